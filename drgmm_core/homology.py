@@ -1,0 +1,217 @@
+"""Number of GMM components by 0-dimensional persistent homology (paper Sec. III-A, Algorithm 2 step 4).
+
+The rule (documented with its measurements in docs/homology.md):
+
+1. Scale x = [s; nu] block-wise: each block is centred and divided by the square root of its total variance
+   (trace of its covariance), so that neither the units of the context nor the dimension of the latent space
+   decide the distances; then the context block is multiplied by ``context_weight`` (default 10): the context is
+   what selects an action through h_k(s), so it leads the filtration and the latent block refines it.
+2. Build the Vietoris-Rips filtration of the scaled points with gudhi, its 1-skeleton bounded by the paper's
+   L_max = 1/2 sqrt(N_d max_i lambda_i) (lambda_i the eigenvalues of the covariance of the scaled x), and read
+   the H0 barcode (every bar is born at 0; its death is a single-linkage merge height).
+3. Size-filtered persistence: replay the H0 merges (gudhi's persistence pairs) with a union-find. A cluster is
+   *born* when it first holds ``min_cluster_size`` demonstrations and *dies* when it merges with an older
+   cluster that is also that large (elder rule). Single outlier demonstrations never form a cluster, however
+   late they merge.
+4. K = 1 + the number of finite size-filtered bars above the largest gap in their sorted persistences.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import gudhi
+import numpy as np
+
+from .errors import DrgmmInputError
+
+
+@dataclass
+class HomologyResult:
+    """Result of the persistence analysis.
+
+    barcode : (N_d, 2) H0 bars (birth, death) of the scaled x, longest first; the immortal bar has death inf.
+    clusters : (n, 2) size-filtered bars (birth, death), longest first, death inf for the oldest cluster.
+    n_components : K.
+    threshold : a persistence value inside the chosen gap (bars above it count).
+    labels : (N_d,) cluster of every demonstration at the chosen filtration scale, 0..K-1.
+    """
+
+    barcode: np.ndarray
+    clusters: np.ndarray
+    n_components: int
+    threshold: float
+    filtration_scale: float
+    labels: np.ndarray
+    l_max: float
+    settings: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return {
+            "rule": "size-filtered H0 persistence, largest gap",
+            "n_components": int(self.n_components),
+            "threshold": float(self.threshold),
+            "filtration_scale": float(self.filtration_scale),
+            "l_max": float(self.l_max),
+            **self.settings,
+        }
+
+
+def scale_blocks(x: np.ndarray, n_context: int, context_weight: float = 10.0) -> np.ndarray:
+    """Centre x (N, n_s + M) and scale its context and latent blocks to unit total variance, then weight the
+    context block by ``context_weight``."""
+    x = np.asarray(x, float)
+    out = x - x.mean(axis=0)
+    for sl, w in ((slice(0, n_context), context_weight), (slice(n_context, None), 1.0)):
+        block = out[:, sl]
+        if block.shape[1] == 0:
+            continue
+        total = float(np.sum(block.var(axis=0)))
+        out[:, sl] = w * block / np.sqrt(total) if total > 0 else 0.0
+    return out
+
+
+def paper_l_max(x: np.ndarray) -> float:
+    """The paper's L_max = 1/2 sqrt(N_d max_i lambda_i) of the points x (N, D)."""
+    lam = np.linalg.eigvalsh(np.atleast_2d(np.cov(np.asarray(x, float).T)))
+    return 0.5 * float(np.sqrt(len(x) * max(lam.max(), 0.0)))
+
+
+def h0_persistence(points: np.ndarray, max_edge_length: float = np.inf
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """H0 of the Rips filtration by gudhi.
+
+    Returns the barcode (N, 2) of (birth, death) and the finite death edges (n_finite, 3) as (i, j, length),
+    sorted by length: the merges of single linkage.
+    """
+    rips = gudhi.RipsComplex(points=np.asarray(points, float), max_edge_length=float(max_edge_length))
+    st = rips.create_simplex_tree(max_dimension=1)
+    st.compute_persistence(min_persistence=-1.0, persistence_dim_max=False)
+    edges = []
+    for birth_simplex, death_simplex in st.persistence_pairs():
+        if len(birth_simplex) == 1 and len(death_simplex) == 2:
+            i, j = death_simplex
+            edges.append((i, j, st.filtration(death_simplex)))
+    edges = np.array(sorted(edges, key=lambda e: e[2]), dtype=float).reshape(-1, 3)
+    deaths = np.concatenate([edges[:, 2], np.full(len(points) - len(edges), np.inf)])
+    barcode = np.column_stack([np.zeros(len(points)), np.sort(deaths)[::-1]])
+    return barcode, edges
+
+
+def _find(parent: list[int], i: int) -> int:
+    while parent[i] != i:
+        parent[i] = parent[parent[i]]
+        i = parent[i]
+    return i
+
+
+def _replay(n_points: int, edges: np.ndarray, min_cluster_size: int, end: float,
+            threshold: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Replay the H0 merges with a union-find and the elder rule on clusters of >= min_cluster_size points.
+
+    Returns the size-filtered bars (n, 2), longest first (the oldest cluster never dies; other survivors of a
+    bounded filtration die at ``end``), and, when ``threshold`` is given, labels (N,): every point belongs to the
+    first cluster of persistence > threshold that it is part of when that cluster dies (the oldest cluster takes
+    the rest), numbered 0..K-1 by decreasing persistence.
+    """
+    parent = list(range(n_points))
+    members = [[i] for i in range(n_points)]
+    born: list[float | None] = [0.0 if min_cluster_size <= 1 else None] * n_points
+    bars: list[tuple[float, float]] = []
+    final = np.full(n_points, -1)
+    chosen: list[tuple[float, list[int]]] = []  # (persistence, points) of every cluster kept
+
+    def close(root: int, birth: float, death: float) -> None:
+        bars.append((birth, death))
+        if threshold is not None and death - birth > threshold:
+            pts = [p for p in members[root] if final[p] < 0]
+            final[pts] = len(chosen)
+            chosen.append((death - birth, pts))
+
+    for i, j, length in edges:
+        a, b = _find(parent, int(i)), _find(parent, int(j))
+        if a == b:
+            continue
+        ba, bb = born[a], born[b]
+        if ba is not None and bb is not None:
+            young, old = (a, b) if ba > bb else (b, a)
+            close(young, born[young], float(length))
+            new_birth = born[old]
+        elif ba is not None or bb is not None:
+            new_birth = ba if ba is not None else bb
+        else:
+            new_birth = float(length) if len(members[a]) + len(members[b]) >= min_cluster_size else None
+        if len(members[a]) < len(members[b]):
+            a, b = b, a
+        parent[b] = a
+        members[a].extend(members[b])
+        members[b] = []
+        born[a] = new_birth
+    roots = sorted({_find(parent, i) for i in range(n_points)},
+                   key=lambda r: (born[r] is None, born[r] if born[r] is not None else 0.0))
+    for n, r in enumerate(roots):
+        if born[r] is not None:
+            close(r, born[r], np.inf if n == 0 else max(end, born[r]))
+    out = np.array(bars, float).reshape(-1, 2)
+    out = out[np.argsort(-(out[:, 1] - out[:, 0]), kind="stable")]
+    if threshold is None:
+        return out, final
+    # number the kept clusters by decreasing persistence; the leftovers (never in a kept cluster) join the
+    # oldest cluster, which is kept by construction
+    order = np.argsort([-p for p, _ in chosen], kind="stable")
+    relabel = np.empty(len(chosen), int)
+    relabel[order] = np.arange(len(chosen))
+    labels = np.where(final >= 0, relabel[np.maximum(final, 0)], 0)
+    return out, labels
+
+
+class PersistentHomologyCounter:
+    """Choose K by size-filtered 0-dimensional persistence of x = [s; nu] (see the module docstring).
+
+    Parameters
+    ----------
+    min_cluster_size : demonstrations a cluster needs before it counts (default 3).
+    context_weight : weight of the unit-variance context block against the unit-variance latent block.
+    bound_by_l_max : bound the Rips 1-skeleton by the paper's L_max (default True).
+    """
+
+    def __init__(self, min_cluster_size: int = 3, context_weight: float = 10.0, bound_by_l_max: bool = True
+                 ) -> None:
+        if int(min_cluster_size) < 1:
+            raise DrgmmInputError("min_cluster_size must be >= 1")
+        if not context_weight > 0:
+            raise DrgmmInputError("context_weight must be > 0")
+        self.min_cluster_size = int(min_cluster_size)
+        self.context_weight = float(context_weight)
+        self.bound_by_l_max = bool(bound_by_l_max)
+
+    def fit(self, x: np.ndarray, n_context: int) -> HomologyResult:
+        x = np.asarray(x, float)
+        if x.ndim != 2 or len(x) < 2 or not np.all(np.isfinite(x)):
+            raise DrgmmInputError("persistent homology needs at least 2 finite points (N, D)")
+        z = scale_blocks(x, n_context, self.context_weight)
+        l_max = paper_l_max(z)
+        barcode, edges = h0_persistence(z, l_max if self.bound_by_l_max else np.inf)
+        m = min(self.min_cluster_size, len(x))
+        bars, _ = _replay(len(z), edges, m, l_max)
+        finite = bars[np.isfinite(bars[:, 1])]
+        pers = np.sort(finite[:, 1] - finite[:, 0])[::-1]
+        if len(pers) == 0:
+            k, threshold = 1, float("inf")
+        elif len(pers) == 1:
+            k, threshold = 2, 0.5 * float(pers[0])
+        else:
+            gaps = pers[:-1] - pers[1:]
+            i = int(np.argmax(gaps))
+            k, threshold = i + 2, 0.5 * float(pers[i] + pers[i + 1])
+        if k == 1:
+            labels = np.zeros(len(z), int)
+        else:
+            _, labels = _replay(len(z), edges, m, l_max, threshold)
+        # filtration scale of the chosen partition: the K-th largest death among the kept clusters
+        kept = finite[(finite[:, 1] - finite[:, 0]) > threshold]
+        scale = float(kept[:, 1].min()) if len(kept) else float("inf")
+        return HomologyResult(barcode=barcode, clusters=bars, n_components=k, threshold=threshold,
+                              filtration_scale=scale, labels=labels, l_max=l_max,
+                              settings={"min_cluster_size": m, "context_weight": self.context_weight,
+                                        "scaling": "block trace-normalised, context weighted"})

@@ -1,0 +1,340 @@
+"""Gaussian Mixture Models with sample weights (paper Sec. III-A, eqs. 6-13) and their conditioning (eqs. 15-18).
+
+Shapes: K components over D dimensions; ``weights`` (K,), ``means`` (K, D), ``covariances`` (K, D, D).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import linalg
+from scipy.special import logsumexp
+
+from .errors import DrgmmInputError
+
+LOG2PI = np.log(2.0 * np.pi)
+
+
+def _as_reg(reg: float | np.ndarray, dim: int) -> np.ndarray:
+    r = np.broadcast_to(np.asarray(reg, float), (dim,)).copy()
+    if np.any(r < 0) or not np.all(np.isfinite(r)):
+        raise DrgmmInputError("reg_covar must be finite and non-negative")
+    return r
+
+
+def cholesky_batch(covs: np.ndarray) -> np.ndarray:
+    """Lower Cholesky factors of (K, D, D) SPD matrices, with a clear error if one is not SPD."""
+    try:
+        return np.linalg.cholesky(covs)
+    except np.linalg.LinAlgError as exc:
+        raise DrgmmInputError("a covariance matrix is not positive definite; raise reg_covar") from exc
+
+
+def _whiten(X: np.ndarray, means: np.ndarray, chols: np.ndarray) -> np.ndarray:
+    """L_k^-1 (x_i - mu_k) by triangular solves: X (N, D) -> (K, N, D)."""
+    out = np.empty((len(means),) + X.shape)
+    for k in range(len(means)):
+        out[k] = linalg.solve_triangular(chols[k], (X - means[k]).T, lower=True, check_finite=False).T
+    return out
+
+
+def gaussian_log_pdf(X: np.ndarray, means: np.ndarray, chols: np.ndarray) -> np.ndarray:
+    """log N(x_i | mu_k, L_k L_k^T) for every sample and component: X (N, D) -> (N, K)."""
+    maha = mahalanobis_sq(X, means, chols).T
+    logdet = 2.0 * np.sum(np.log(np.diagonal(chols, axis1=1, axis2=2)), axis=1)
+    return (-0.5 * (X.shape[1] * LOG2PI + logdet[:, None] + maha)).T
+
+
+def mahalanobis_sq(X: np.ndarray, means: np.ndarray, chols: np.ndarray) -> np.ndarray:
+    """Squared Mahalanobis distance of every sample to every component: (N, K)."""
+    sol = _whiten(X, means, chols)
+    return np.einsum("knd,knd->kn", sol, sol).T
+
+
+def safe_cholesky(covs: np.ndarray) -> np.ndarray:
+    """Cholesky factors of (K, D, D) matrices that are SPD up to round-off (jitter added only if needed)."""
+    try:
+        return np.linalg.cholesky(covs)
+    except np.linalg.LinAlgError:
+        scale = np.maximum(np.trace(covs, axis1=1, axis2=2) / covs.shape[1], 1e-300)
+        return np.linalg.cholesky(covs + 1e-10 * scale[:, None, None] * np.eye(covs.shape[1])[None])
+
+
+def weighted_statistics(X: np.ndarray, resp: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Zeroth, first and centred second moments of the data under (already weighted) responsibilities.
+
+    resp (N, K), e.g. d_j * gamma_jk (eq. 19). Returns N_k (K,), mu_k (K, D), S_k (K, D, D) with
+    S_k = sum_j resp_jk (x_j - mu_k)(x_j - mu_k)^T / N_k (eqs. 9, 10, 12; 20, 21, 23).
+    """
+    nk = resp.sum(axis=0)
+    safe = np.where(nk > 0, nk, 1.0)
+    means = (resp.T @ X) / safe[:, None]
+    diff = X[None, :, :] - means[:, None, :]
+    covs = np.einsum("nk,kni,knj->kij", resp, diff, diff) / safe[:, None, None]
+    return nk, means, covs
+
+
+class GMM:
+    """A Gaussian mixture: a fitted model or one given by its parameters.
+
+    ``GMM(weights, means, covariances)`` builds a model; ``GMM(n_components=K).fit(X)`` learns one by EM.
+
+    Parameters
+    ----------
+    reg_covar : float or (D,) array added to the diagonal of every covariance after each M-step.
+    max_iter, tol : EM stops when the weighted mean log-likelihood gains less than ``tol``.
+    random_state : seed of the k-means++ initialisation.
+    """
+
+    def __init__(self, weights: np.ndarray | None = None, means: np.ndarray | None = None,
+                 covariances: np.ndarray | None = None, *, n_components: int | None = None,
+                 reg_covar: float | np.ndarray = 1e-6, max_iter: int = 200, tol: float = 1e-8,
+                 random_state: int | None = 0) -> None:
+        self.reg_covar = reg_covar
+        self.max_iter = int(max_iter)
+        self.tol = float(tol)
+        self.random_state = random_state
+        self.n_components = n_components
+        self._chols: np.ndarray | None = None
+        self._cond_cache: dict[tuple[int, ...], dict[str, np.ndarray]] = {}
+        if means is not None:
+            self.set_parameters(weights, means, covariances)
+        elif weights is not None or covariances is not None:
+            raise DrgmmInputError("GMM needs weights, means and covariances together")
+
+    # ----------------------------------------------------------- parameters
+    def set_parameters(self, weights: np.ndarray, means: np.ndarray, covariances: np.ndarray) -> None:
+        means = np.atleast_2d(np.asarray(means, float))
+        k, dim = means.shape
+        weights = np.asarray(weights, float).reshape(-1)
+        covariances = np.asarray(covariances, float).reshape(k, dim, dim)
+        if weights.shape != (k,):
+            raise DrgmmInputError(f"weights must have shape ({k},), got {weights.shape}")
+        for name, arr in (("weights", weights), ("means", means), ("covariances", covariances)):
+            if not np.all(np.isfinite(arr)):
+                raise DrgmmInputError(f"GMM {name} contain NaN or infinite values")
+        if np.any(weights < 0) or weights.sum() <= 0:
+            raise DrgmmInputError("GMM weights must be non-negative and not all zero")
+        self.weights = weights / weights.sum()
+        self.means = means
+        self.covariances = 0.5 * (covariances + np.swapaxes(covariances, 1, 2))
+        self.n_components = k
+        self._chols = cholesky_batch(self.covariances)
+        self._cond_cache = {}
+
+    @property
+    def n_dims(self) -> int:
+        return self.means.shape[1]
+
+    @property
+    def chols(self) -> np.ndarray:
+        if self._chols is None:
+            self._chols = cholesky_batch(self.covariances)
+        return self._chols
+
+    # ----------------------------------------------------------- densities
+    def _check_X(self, X: np.ndarray) -> np.ndarray:
+        X = np.atleast_2d(np.asarray(X, float))
+        if X.shape[1] != self.n_dims:
+            raise DrgmmInputError(f"expected {self.n_dims} dimensions, got {X.shape[1]}")
+        if not np.all(np.isfinite(X)):
+            raise DrgmmInputError("input contains NaN or infinite values")
+        return X
+
+    def log_joint(self, X: np.ndarray) -> np.ndarray:
+        """log pi_k + log N(x_i | mu_k, Sigma_k): (N, K)."""
+        X = self._check_X(X)
+        with np.errstate(divide="ignore"):
+            return np.log(self.weights)[None, :] + gaussian_log_pdf(X, self.means, self.chols)
+
+    def score_samples(self, X: np.ndarray) -> np.ndarray:
+        """log p(x_i), eq. (6): (N,)."""
+        return logsumexp(self.log_joint(X), axis=1)
+
+    def responsibilities(self, X: np.ndarray) -> np.ndarray:
+        """gamma(z_ik), eq. (8), by log-sum-exp: (N, K)."""
+        lj = self.log_joint(X)
+        return np.exp(lj - logsumexp(lj, axis=1, keepdims=True))
+
+    def log_likelihood(self, X: np.ndarray, sample_weight: np.ndarray | None = None) -> float:
+        """Eq. (13), weighted: sum_i d_i log p(x_i)."""
+        ll = self.score_samples(X)
+        return float(ll.sum() if sample_weight is None else np.asarray(sample_weight, float) @ ll)
+
+    def predict(self, X: np.ndarray) -> np.ndarray:
+        return np.argmax(self.log_joint(X), axis=1)
+
+    def sample(self, n: int, rng: np.random.Generator | int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """n samples and their component labels: (n, D), (n,)."""
+        rng = np.random.default_rng(rng)
+        labels = rng.choice(self.n_components, size=n, p=self.weights)
+        z = rng.standard_normal((n, self.n_dims))
+        X = self.means[labels] + np.einsum("nij,nj->ni", self.chols[labels], z)
+        return X, labels
+
+    # ----------------------------------------------------------------- EM
+    def _m_step(self, X: np.ndarray, resp: np.ndarray, reg: np.ndarray) -> None:
+        nk, means, covs = weighted_statistics(X, resp)
+        empty = nk <= 1e-12 * max(nk.sum(), 1e-300)
+        if np.any(empty):  # an empty component keeps its old parameters with zero weight
+            means[empty] = self.means[empty]
+            covs[empty] = self.covariances[empty] - np.diag(reg)[None]
+        covs = covs + np.diag(reg)[None]
+        self.set_parameters(np.maximum(nk, 0.0), means, covs)
+
+    def init_from_labels(self, X: np.ndarray, labels: np.ndarray, sample_weight: np.ndarray | None = None
+                         ) -> "GMM":
+        """Initial parameters from a hard partition (labels 0..K-1)."""
+        X = np.atleast_2d(np.asarray(X, float))
+        labels = np.asarray(labels, int)
+        k = int(labels.max()) + 1
+        w = np.ones(len(X)) if sample_weight is None else np.asarray(sample_weight, float)
+        resp = np.zeros((len(X), k))
+        resp[np.arange(len(X)), labels] = w
+        nk, means, covs = weighted_statistics(X, resp)
+        if np.any(nk <= 0):
+            raise DrgmmInputError("every initial cluster needs at least one sample of positive weight")
+        reg = _as_reg(self.reg_covar, X.shape[1])
+        self.set_parameters(nk, means, covs + np.diag(reg)[None])
+        return self
+
+    def fit(self, X: np.ndarray, sample_weight: np.ndarray | None = None, init: str | np.ndarray = "kmeans++",
+            ) -> "GMM":
+        """Weighted EM (eqs. 8-13 with d_i multiplying the responsibilities, eq. 19).
+
+        init: ``"kmeans++"`` (seeded), ``"given"`` (start from the current parameters) or an array of labels.
+        After fitting: ``log_likelihood_`` (list, weighted LL before each M-step and at the end),
+        ``n_iter_``, ``converged_``.
+        """
+        X = np.atleast_2d(np.asarray(X, float))
+        if not np.all(np.isfinite(X)):
+            raise DrgmmInputError("training data contain NaN or infinite values")
+        n, dim = X.shape
+        w = np.ones(n) if sample_weight is None else np.asarray(sample_weight, float).reshape(-1)
+        if w.shape != (n,) or np.any(~np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0:
+            raise DrgmmInputError("sample_weight must be finite, non-negative, not all zero, one per sample")
+        reg = _as_reg(self.reg_covar, dim)
+        if isinstance(init, str) and init == "given":
+            if getattr(self, "means", None) is None:
+                raise DrgmmInputError("init='given' needs initial parameters")
+        elif isinstance(init, str) and init == "kmeans++":
+            k = self.n_components
+            if k is None or not 1 <= k <= n:
+                raise DrgmmInputError(f"n_components must be in [1, {n}], got {k}")
+            self.init_from_labels(X, kmeans_labels(X, k, w, self.random_state), w)
+        else:
+            self.init_from_labels(X, np.asarray(init), w)
+        self.log_likelihood_ = []
+        self.converged_ = False
+        wsum = w.sum()
+        for _ in range(self.max_iter):
+            lj = self.log_joint(X)
+            lse = logsumexp(lj, axis=1, keepdims=True)
+            self.log_likelihood_.append(float(w @ lse[:, 0]))
+            if len(self.log_likelihood_) > 1 and \
+                    (self.log_likelihood_[-1] - self.log_likelihood_[-2]) / wsum < self.tol:
+                self.converged_ = True
+                break
+            resp = np.exp(lj - lse) * w[:, None]  # phi_ik = d_i gamma_ik
+            self._m_step(X, resp, reg)
+        else:
+            self.log_likelihood_.append(self.log_likelihood(X, w))
+        self.n_iter_ = len(self.log_likelihood_) - 1
+        return self
+
+    # ------------------------------------------------------- conditioning
+    def _conditioner(self, idx: tuple[int, ...]) -> dict[str, np.ndarray]:
+        """Per-component regression matrices for conditioning on dims ``idx`` (cached per index set)."""
+        c = self._cond_cache.get(idx)
+        if c is not None:
+            return c
+        i_in = np.asarray(idx, int)
+        i_out = np.setdiff1d(np.arange(self.n_dims), i_in)
+        S_ss = self.covariances[:, i_in][:, :, i_in]
+        S_os = self.covariances[:, i_out][:, :, i_in]
+        S_oo = self.covariances[:, i_out][:, :, i_out]
+        L = cholesky_batch(S_ss)
+        eye = np.eye(len(i_in))
+        L_inv = np.stack([linalg.solve_triangular(Lk, eye, lower=True) for Lk in L])  # (K, n_in, n_in)
+        T = L_inv @ np.swapaxes(S_os, 1, 2)  # L^-1 S_so, (K, n_in, n_out)
+        A = np.swapaxes(np.swapaxes(L_inv, 1, 2) @ T, 1, 2)  # S_os S_ss^-1, eq. (16), (K, n_out, n_in)
+        cond_cov = S_oo - np.swapaxes(T, 1, 2) @ T  # eq. (17)
+        cond_cov = 0.5 * (cond_cov + np.swapaxes(cond_cov, 1, 2))
+        c = {
+            "in": i_in, "out": i_out, "L_inv": L_inv, "A": A, "cond_cov": cond_cov,
+            "mu_in": self.means[:, i_in], "mu_out": self.means[:, i_out],
+            "logdet": 2.0 * np.sum(np.log(np.diagonal(L, axis1=1, axis2=2)), axis=1),
+            "cond_chol": safe_cholesky(cond_cov),
+        }
+        self._cond_cache[idx] = c
+        return c
+
+    def condition_batch(self, indices: np.ndarray, values: np.ndarray) -> dict[str, np.ndarray]:
+        """Eqs. (15)-(18) for B contexts at once.
+
+        values (B, n_in). Returns ``log_h`` (B, K) log mixing proportions (log-sum-exp normalised, never NaN),
+        ``maha`` (B, K) squared Mahalanobis distances of the values to each component's input marginal,
+        ``means`` (B, K, n_out) and ``covariances`` (K, n_out, n_out) (independent of the values).
+        """
+        idx = tuple(int(i) for i in np.atleast_1d(indices))
+        if len(set(idx)) != len(idx) or min(idx) < 0 or max(idx) >= self.n_dims:
+            raise DrgmmInputError(f"condition indices must be distinct and in [0, {self.n_dims})")
+        V = np.atleast_2d(np.asarray(values, float))
+        if V.shape[1] != len(idx):
+            raise DrgmmInputError(f"expected {len(idx)} conditioning values, got {V.shape[1]}")
+        if not np.all(np.isfinite(V)):
+            raise DrgmmInputError("conditioning values contain NaN or infinite values")
+        c = self._conditioner(idx)
+        diff = V[:, None, :] - c["mu_in"][None]  # (B, K, n_in)
+        sol = np.einsum("kij,bkj->bki", c["L_inv"], diff)  # L_k^-1 (s - mu_k)
+        maha = np.einsum("bki,bki->bk", sol, sol)
+        with np.errstate(divide="ignore"):
+            log_joint = np.log(self.weights)[None] - 0.5 * (len(idx) * LOG2PI + c["logdet"][None] + maha)
+        log_h = log_joint - logsumexp(log_joint, axis=1, keepdims=True)  # eq. (18)
+        means = c["mu_out"][None] + np.einsum("koi,bki->bko", c["A"], diff)  # eq. (16)
+        return {"log_h": log_h, "maha": maha, "means": means, "covariances": c["cond_cov"],
+                "out": c["out"], "log_joint": log_joint}
+
+    def condition(self, indices: np.ndarray, values: np.ndarray) -> "GMM":
+        """The conditional mixture p(x_out | x_in = values), every mode kept (eq. 15)."""
+        r = self.condition_batch(indices, np.asarray(values, float).reshape(1, -1))
+        out = GMM.__new__(GMM)
+        GMM.__init__(out, reg_covar=self.reg_covar, max_iter=self.max_iter, tol=self.tol,
+                     random_state=self.random_state)
+        out.weights = np.exp(r["log_h"][0])
+        out.means = r["means"][0]
+        out.covariances = r["covariances"].copy()
+        out.n_components = self.n_components
+        out._chols = self._cond_cache[tuple(int(i) for i in np.atleast_1d(indices))]["cond_chol"]
+        return out
+
+
+def kmeans_labels(X: np.ndarray, k: int, sample_weight: np.ndarray | None = None,
+                  random_state: int | None = 0, n_iter: int = 50) -> np.ndarray:
+    """Weighted k-means++ seeding followed by Lloyd iterations; returns labels (N,) in 0..k-1, none empty."""
+    rng = np.random.default_rng(random_state)
+    n = len(X)
+    w = np.ones(n) if sample_weight is None else np.asarray(sample_weight, float)
+    first = rng.choice(n, p=w / w.sum())
+    centres = [X[first]]
+    d2 = np.sum((X - centres[0]) ** 2, axis=1)
+    for _ in range(1, k):
+        p = w * d2
+        nxt = rng.choice(n, p=p / p.sum()) if p.sum() > 0 else rng.choice(n)
+        centres.append(X[nxt])
+        d2 = np.minimum(d2, np.sum((X - X[nxt]) ** 2, axis=1))
+    C = np.array(centres)
+    labels = np.full(n, -1)
+    for _ in range(n_iter):
+        dist = np.sum((X[:, None, :] - C[None]) ** 2, axis=2)
+        new = np.argmin(dist, axis=1)
+        for j in range(k):  # an empty cluster takes the point farthest from its centre
+            if not np.any(new == j):
+                far = np.argmax(dist[np.arange(n), new] * w)
+                new[far] = j
+        if np.array_equal(new, labels):
+            break
+        labels = new
+        for j in range(k):
+            m = labels == j
+            C[j] = np.average(X[m], axis=0, weights=w[m]) if w[m].sum() > 0 else X[m].mean(axis=0)
+    return labels

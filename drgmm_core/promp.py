@@ -1,0 +1,188 @@
+"""Probabilistic Movement Primitives (paper Sec. II).
+
+Weight layout: for d DoFs and N_f basis functions per DoF, ``omega`` has length d*N_f and is DoF-major,
+``omega = [w_1; ...; w_d]`` with ``w_i`` the N_f weights of DoF i. With Phi (N_t, N_f) the normalised basis
+evaluated on the phase grid, a trajectory is ``Y = Phi @ W`` with ``W = omega.reshape(d, N_f).T`` (N_f, d);
+this is eq. (1) with Psi_t = I_d (x) Phi_t.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import linalg
+
+from .errors import DrgmmInputError
+
+
+@dataclass(frozen=True)
+class BasisSettings:
+    """Normalised Gaussian basis over the phase z in [0, 1].
+
+    ``n_basis`` centres are spread uniformly over ``[-margin, 1 + margin]``; every kernel has the width
+    ``width_factor`` times the centre spacing (standard deviation).
+    """
+
+    n_basis: int = 10
+    width_factor: float = 1.0
+    margin: float = 0.0
+
+    def __post_init__(self) -> None:
+        if int(self.n_basis) < 1:
+            raise DrgmmInputError(f"n_basis must be >= 1, got {self.n_basis}")
+        if not self.width_factor > 0:
+            raise DrgmmInputError(f"width_factor must be > 0, got {self.width_factor}")
+
+    @property
+    def centres(self) -> np.ndarray:
+        return np.linspace(-self.margin, 1.0 + self.margin, self.n_basis)
+
+    @property
+    def width(self) -> float:
+        span = 1.0 + 2.0 * self.margin
+        spacing = span / max(self.n_basis - 1, 1)
+        return self.width_factor * spacing
+
+    def __call__(self, z: np.ndarray) -> np.ndarray:
+        """Phi(z): (len(z), n_basis), rows sum to one."""
+        z = np.asarray(z, dtype=float).reshape(-1)
+        logb = -0.5 * ((z[:, None] - self.centres[None, :]) / self.width) ** 2
+        logb -= logb.max(axis=1, keepdims=True)  # normalised basis: shift-invariant, never 0/0
+        b = np.exp(logb)
+        return b / b.sum(axis=1, keepdims=True)
+
+
+def phase(n_steps: int) -> np.ndarray:
+    """Phase grid of a trajectory of n_steps samples: z_t = t / (n_steps - 1)."""
+    if n_steps < 2:
+        raise DrgmmInputError(f"a trajectory needs at least 2 samples, got {n_steps}")
+    return np.linspace(0.0, 1.0, n_steps)
+
+
+def omega_to_matrix(omega: np.ndarray, n_dofs: int) -> np.ndarray:
+    """(..., d*N_f) -> (..., N_f, d)."""
+    omega = np.asarray(omega)
+    n_basis = omega.shape[-1] // n_dofs
+    return np.swapaxes(omega.reshape(omega.shape[:-1] + (n_dofs, n_basis)), -1, -2)
+
+
+def matrix_to_omega(w: np.ndarray) -> np.ndarray:
+    """(..., N_f, d) -> (..., d*N_f)."""
+    w = np.asarray(w)
+    return np.swapaxes(w, -1, -2).reshape(w.shape[:-2] + (-1,))
+
+
+def segment_statistics(basis: BasisSettings, trajectories: list[np.ndarray]) -> dict[str, np.ndarray]:
+    """Per-demo sufficient statistics of the linear-Gaussian ProMP model.
+
+    Returns ``G`` (N_d, N_f, N_f) = Phi_j^T Phi_j, ``PhiTY`` (N_d, N_f, d), ``YTY`` (N_d, d, d) and
+    ``n_steps`` (N_d,). Every demo is mapped to the phase [0, 1] by its own length.
+    """
+    n_demos = len(trajectories)
+    n_f = basis.n_basis
+    d = trajectories[0].shape[1]
+    G = np.empty((n_demos, n_f, n_f))
+    PhiTY = np.empty((n_demos, n_f, d))
+    YTY = np.empty((n_demos, d, d))
+    n_steps = np.array([len(y) for y in trajectories])
+    for length in np.unique(n_steps):
+        idx = np.flatnonzero(n_steps == length)
+        Phi = basis(phase(int(length)))
+        Ys = np.stack([trajectories[i] for i in idx])  # (n, T, d)
+        G[idx] = Phi.T @ Phi
+        PhiTY[idx] = np.einsum("tf,ntd->nfd", Phi, Ys)
+        YTY[idx] = np.einsum("nta,ntb->nab", Ys, Ys)
+    return {"G": G, "PhiTY": PhiTY, "YTY": YTY, "n_steps": n_steps}
+
+
+class ProMP:
+    """A ProMP: basis, least-squares weights of the demos, and the Gaussian weight distribution (eq. 2).
+
+    Parameters
+    ----------
+    n_basis : N_f, Gaussians per DoF.
+    ridge : ridge factor of the per-demo weight least squares.
+    reg_covar : added to the diagonal of Sigma_omega.
+    """
+
+    def __init__(self, n_basis: int = 10, ridge: float = 1e-8, reg_covar: float = 1e-8,
+                 width_factor: float = 1.0, margin: float = 0.0) -> None:
+        self.basis = BasisSettings(int(n_basis), float(width_factor), float(margin))
+        self.ridge = float(ridge)
+        self.reg_covar = float(reg_covar)
+
+    @property
+    def n_basis(self) -> int:
+        return self.basis.n_basis
+
+    def weights_from_stats(self, G: np.ndarray, PhiTY: np.ndarray) -> np.ndarray:
+        """Ridge LS weights of every demo in one batched solve: (N_d, d*N_f)."""
+        n_f = G.shape[-1]
+        A = G + self.ridge * np.eye(n_f)
+        W = np.linalg.solve(A, PhiTY)  # batched over demos, all DoFs at once
+        return matrix_to_omega(W)
+
+    def fit(self, trajectories: list[np.ndarray], sample_weight: np.ndarray | None = None) -> "ProMP":
+        """Fit the weights of each demo (list of (N_t_j, d) arrays) and their (weighted) Gaussian."""
+        stats = segment_statistics(self.basis, trajectories)
+        self.n_dofs_ = trajectories[0].shape[1]
+        self.weights_ = self.weights_from_stats(stats["G"], stats["PhiTY"])
+        w = np.ones(len(trajectories)) if sample_weight is None else np.asarray(sample_weight, float)
+        w = w / w.sum()
+        self.mean_ = w @ self.weights_
+        diff = self.weights_ - self.mean_
+        self.cov_ = (diff * w[:, None]).T @ diff + self.reg_covar * np.eye(diff.shape[1])
+        return self
+
+    def design(self, z: np.ndarray, n_dofs: int | None = None) -> np.ndarray:
+        """Stacked Psi^T for the phases z: (len(z)*d, d*N_f), rows ordered (t, dof)."""
+        d = self.n_dofs_ if n_dofs is None else n_dofs
+        Phi = self.basis(z)
+        # row (t, a), column (b, f): Psi_t^T = I_d (x) Phi_t^T
+        return np.einsum("ab,tf->tabf", np.eye(d), Phi).reshape(len(Phi) * d, d * self.n_basis)
+
+    def trajectory(self, omega: np.ndarray, n_steps: int = 100) -> np.ndarray:
+        """y_t = Psi_t^T omega for t on a phase grid: (..., n_steps, d)."""
+        Phi = self.basis(phase(n_steps))
+        return Phi @ omega_to_matrix(omega, self.n_dofs_)
+
+    def trajectory_distribution(self, n_steps: int = 100, sigma_y: np.ndarray | None = None,
+                                mean: np.ndarray | None = None, cov: np.ndarray | None = None
+                                ) -> tuple[np.ndarray, np.ndarray]:
+        """Eq. (3): mean (n_steps, d) and covariance (n_steps, d, d) of y_t = Psi_t^T omega + eps_y."""
+        mean = self.mean_ if mean is None else mean
+        cov = self.cov_ if cov is None else cov
+        d = self.n_dofs_
+        Phi = self.basis(phase(n_steps))
+        mu = Phi @ omega_to_matrix(mean, d)
+        C = cov.reshape(d, self.n_basis, d, self.n_basis)
+        covs = np.einsum("ti,aibj,tj->tab", Phi, C, Phi)
+        if sigma_y is not None:
+            covs = covs + sigma_y
+        return mu, covs
+
+    def condition(self, z: np.ndarray, y: np.ndarray, sigma_obs: float | np.ndarray = 1e-8,
+                  dofs: np.ndarray | None = None, mean: np.ndarray | None = None,
+                  cov: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Condition the weight distribution on via-points (standard ProMP operation).
+
+        z : (n,) phases; y : (n, k) desired values of the DoFs ``dofs`` (default all d); sigma_obs: scalar or
+        (n*k, n*k) observation covariance. Returns the conditioned (mean, cov) of omega.
+        """
+        mean = self.mean_ if mean is None else mean
+        cov = self.cov_ if cov is None else cov
+        z = np.atleast_1d(np.asarray(z, float))
+        d = self.n_dofs_
+        dofs = np.arange(d) if dofs is None else np.asarray(dofs, int)
+        y = np.asarray(y, float).reshape(len(z), len(dofs))
+        if not (np.all(np.isfinite(y)) and np.all(np.isfinite(z))):
+            raise DrgmmInputError("via-point contains NaN or infinite values")
+        H = self.design(z, d).reshape(len(z), d, -1)[:, dofs, :].reshape(len(z) * len(dofs), -1)
+        S = np.atleast_2d(sigma_obs) * (np.eye(H.shape[0]) if np.ndim(sigma_obs) == 0 else 1.0)
+        S = S + H @ cov @ H.T
+        cf = linalg.cho_factor(S)
+        K = linalg.cho_solve(cf, H @ cov).T  # Sigma H^T S^-1
+        new_mean = mean + K @ (y.reshape(-1) - H @ mean)
+        new_cov = cov - K @ H @ cov
+        return new_mean, 0.5 * (new_cov + new_cov.T)

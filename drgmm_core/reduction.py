@@ -1,0 +1,231 @@
+"""Linear dimensionality reduction of the ProMP weight space (paper Sec. II-A, eq. 30 and Appendix).
+
+Model (eqs. 4, 32, 35): for demo j with N_j samples, Y^j = H_j Omega nu_j + eps, nu_j ~ N(mu_nu, Sigma_nu),
+eps ~ N(0, I_{N_j} (x) Sigma_y), H_j the stacked Psi_t^T. Omega is (d*N_f, M_f).
+
+The EM never forms the (N_j d) x (N_j d) matrix Gamma of the paper's E-step. By the Woodbury identity the posterior
+of nu_j is Gaussian with precision ``P_j = Sigma_nu^-1 + Omega^T (Sigma_y^-1 (x) G_j) Omega`` (M_f x M_f), where
+``G_j = Phi_j^T Phi_j``; every quantity needs only the per-demo statistics Phi_j^T Phi_j, Phi_j^T Y_j and Y_j^T Y_j.
+The derivation (and the paper's typos it corrects) is in docs/derivations.md.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import linalg
+
+from .errors import DrgmmInputError
+from .promp import BasisSettings, matrix_to_omega, omega_to_matrix, segment_statistics
+
+LOG2PI = np.log(2.0 * np.pi)
+
+
+def n_latent_for_variance(singular_values: np.ndarray, rho: float) -> int:
+    """Eq. (30): the smallest M_f whose first singular values hold a fraction rho of sum(sigma^2)."""
+    if not 0.0 < rho <= 1.0:
+        raise DrgmmInputError(f"rho must be in (0, 1], got {rho}")
+    energy = np.cumsum(np.asarray(singular_values, float) ** 2)
+    if energy[-1] <= 0:
+        return 1
+    return int(min(np.searchsorted(energy / energy[-1], rho - 1e-12) + 1, len(energy)))
+
+
+def _chol_inv_logdet(P: np.ndarray) -> tuple[np.ndarray, float]:
+    """Inverse and log-determinant of an SPD matrix through its Cholesky factor."""
+    c = linalg.cho_factor(P, lower=True)
+    inv = linalg.cho_solve(c, np.eye(len(P)))
+    return 0.5 * (inv + inv.T), 2.0 * float(np.sum(np.log(np.diag(c[0]))))
+
+
+class _Groups:
+    """Demos grouped by length: demos of one length share G = Phi^T Phi."""
+
+    def __init__(self, stats: dict[str, np.ndarray]) -> None:
+        n = stats["n_steps"]
+        self.lengths = np.unique(n)
+        self.index = [np.flatnonzero(n == length) for length in self.lengths]
+        self.G = [stats["G"][idx[0]] for idx in self.index]
+
+
+class DRProMP:
+    """DR-ProMP: PCA initialisation (eq. 30) refined by the weighted EM of the Appendix.
+
+    Parameters
+    ----------
+    n_latent : M_f; if None it is chosen by ``rho`` (eq. 30).
+    rho : fraction of the squared singular values kept.
+    max_iter, tol : EM stops when the weighted log-likelihood gains less than ``tol * |LL|``.
+    reg_covar : added to the diagonals of Sigma_nu and Sigma_y, relative to their mean diagonal.
+
+    Attributes after ``fit``: ``omega_`` (d*N_f, M_f), ``mu_nu_`` (M_f,), ``sigma_nu_`` (M_f, M_f),
+    ``sigma_y_`` (d, d), ``singular_values_``, ``explained_variance_`` (fraction kept), ``n_latent_``,
+    ``log_likelihood_`` (list, one per EM iteration, weighted marginal LL of the parameters entering it),
+    ``latents_`` (N_d, M_f) by eq. (31).
+    """
+
+    def __init__(self, basis: BasisSettings, n_latent: int | None = None, rho: float = 0.98,
+                 max_iter: int = 100, tol: float = 1e-7, reg_covar: float = 1e-9, ridge: float = 1e-8) -> None:
+        self.basis = basis
+        self.n_latent = n_latent
+        self.rho = float(rho)
+        self.max_iter = int(max_iter)
+        self.tol = float(tol)
+        self.reg_covar = float(reg_covar)
+        self.ridge = float(ridge)
+
+    # ------------------------------------------------------------------ fitting
+    def fit(self, trajectories: list[np.ndarray], sample_weight: np.ndarray | None = None,
+            stats: dict[str, np.ndarray] | None = None) -> "DRProMP":
+        """trajectories: list of (N_j, d) arrays; sample_weight: (N_d,) the d_j of the weighted EM."""
+        stats = segment_statistics(self.basis, trajectories) if stats is None else stats
+        n_demos = len(stats["n_steps"])
+        self.n_dofs_ = stats["PhiTY"].shape[-1]
+        d_j = np.ones(n_demos) if sample_weight is None else np.asarray(sample_weight, float)
+        if d_j.shape != (n_demos,) or np.any(~np.isfinite(d_j)) or np.any(d_j < 0) or d_j.sum() <= 0:
+            raise DrgmmInputError("sample_weight must be finite, non-negative, not all zero, one per demo")
+        self._init_pca(stats, d_j)
+        groups = _Groups(stats)
+        self.log_likelihood_ = []
+        for _ in range(self.max_iter):
+            post = self._e_step(stats, groups)
+            ll = float(d_j @ post["loglik"])
+            self.log_likelihood_.append(ll)
+            if len(self.log_likelihood_) > 1 and ll - self.log_likelihood_[-2] < self.tol * abs(ll):
+                break
+            self._m_step(stats, groups, post, d_j)
+        self.n_iter_ = len(self.log_likelihood_)
+        self.latents_ = self.latents_from_stats(stats)
+        return self
+
+    def _init_pca(self, stats: dict[str, np.ndarray], d_j: np.ndarray) -> None:
+        """Algorithm 2, step 1: PCA of the demos' LS weight vectors gives M_f and theta_0.
+
+        The SVD is of the (weighted) weight matrix itself, not centred: the model y = Psi^T Omega nu has no
+        offset, so the mean weight vector must lie in span(Omega); the first singular direction carries it.
+        """
+        n_f = self.basis.n_basis
+        W = np.linalg.solve(stats["G"] + self.ridge * np.eye(n_f), stats["PhiTY"])
+        omegas = matrix_to_omega(W)  # (N_d, d*N_f)
+        w = d_j / d_j.sum()
+        _, sv, vt = np.linalg.svd(np.sqrt(w)[:, None] * omegas, full_matrices=False)
+        self.singular_values_ = sv
+        m = self.n_latent if self.n_latent is not None else n_latent_for_variance(sv, self.rho)
+        m = int(m)
+        if not 1 <= m <= omegas.shape[1]:
+            raise DrgmmInputError(f"n_latent must be in [1, {omegas.shape[1]}], got {m}")
+        self.n_latent_ = m
+        self.explained_variance_ = float(np.sum(sv[:m] ** 2) / np.sum(sv ** 2)) if np.sum(sv ** 2) > 0 else 1.0
+        self.omega_ = vt[:m].T.copy()
+        nu = omegas @ self.omega_
+        self.mu_nu_ = w @ nu
+        diff = nu - self.mu_nu_
+        self.sigma_nu_ = self._regularise((diff * w[:, None]).T @ diff)
+        Wm = omega_to_matrix(nu @ self.omega_.T, self.n_dofs_)
+        self.sigma_y_ = self._regularise(self._residual_scatter(stats, Wm, d_j) / (d_j @ stats["n_steps"]))
+
+    def _regularise(self, S: np.ndarray) -> np.ndarray:
+        S = 0.5 * (S + S.T)
+        scale = max(float(np.trace(S)) / len(S), 1e-300)
+        return S + self.reg_covar * scale * np.eye(len(S))
+
+    @staticmethod
+    def _residual_scatter(stats: dict[str, np.ndarray], Wm: np.ndarray, d_j: np.ndarray) -> np.ndarray:
+        """sum_j d_j sum_t (y_t - Phi_t^T W_j)(y_t - Phi_t^T W_j)^T from the statistics; Wm (N_d, N_f, d)."""
+        YtPW = np.einsum("nfa,nfb->nab", stats["PhiTY"], Wm)
+        WGW = np.einsum("nfa,nfg,ngb->nab", Wm, stats["G"], Wm)
+        E = stats["YTY"] - YtPW - np.swapaxes(YtPW, 1, 2) + WGW
+        return np.einsum("n,nab->ab", d_j, E)
+
+    def _e_step(self, stats: dict[str, np.ndarray], groups: _Groups) -> dict[str, object]:
+        """Posterior N(mu_j, Sigma_j) of every nu_j and the marginal log-likelihood of every demo."""
+        d = self.n_dofs_
+        om = self.omega_
+        Sy_inv, logdet_y = _chol_inv_logdet(self.sigma_y_)
+        Snu_inv, logdet_nu = _chol_inv_logdet(self.sigma_nu_)
+        n_demos = len(stats["n_steps"])
+        m = om.shape[1]
+        mu = np.empty((n_demos, m))
+        loglik = np.empty(n_demos)
+        covs = []
+        W_mu = omega_to_matrix(om @ self.mu_nu_, d)  # mean trajectory weights (N_f, d)
+        for idx, G in zip(groups.index, groups.G):
+            A = np.kron(Sy_inv, G)  # sum_t Psi_t Sigma_y^-1 Psi_t^T, (d N_f)^2
+            OA = om.T @ A
+            P = Snu_inv + OA @ om  # Woodbury: posterior precision, M_f x M_f
+            P_inv, logdet_P = _chol_inv_logdet(P)
+            covs.append(P_inv)
+            b = matrix_to_omega(stats["PhiTY"][idx] @ Sy_inv)  # H^T R^-1 Y^j, (n, d N_f)
+            rhs = Snu_inv @ self.mu_nu_ + b @ om
+            mu[idx] = rhs @ P_inv
+            # log N(Y^j | H Omega mu_nu, Gamma) with Gamma^-1 and |Gamma| by Woodbury / determinant lemma
+            R = stats["PhiTY"][idx] - G @ W_mu  # Phi^T (Y - Phi W_mu), (n, N_f, d)
+            EtE = (stats["YTY"][idx] - np.einsum("nfa,fb->nab", stats["PhiTY"][idx], W_mu)
+                   - np.einsum("fa,nfb->nab", W_mu, stats["PhiTY"][idx]) + W_mu.T @ G @ W_mu)
+            quad = np.einsum("ab,nba->n", Sy_inv, EtE)
+            u = matrix_to_omega(R @ Sy_inv) @ om
+            quad -= np.einsum("ni,ij,nj->n", u, P_inv, u)
+            n_t = stats["n_steps"][idx]
+            loglik[idx] = -0.5 * (n_t * d * LOG2PI + n_t * logdet_y + logdet_nu + logdet_P + quad)
+        return {"mu": mu, "covs": covs, "loglik": loglik}
+
+    def _m_step(self, stats: dict[str, np.ndarray], groups: _Groups, post: dict[str, object],
+                d_j: np.ndarray) -> None:
+        d = self.n_dofs_
+        n_f = self.basis.n_basis
+        mu = post["mu"]
+        covs = post["covs"]
+        D = d_j.sum()
+        w_group = [d_j[idx].sum() for idx in groups.index]
+        # eq. (36)
+        self.mu_nu_ = d_j @ mu / D
+        # corrected eq. (36b): mean of the posteriors about mu_nu (the paper writes mu_omega)
+        diff = mu - self.mu_nu_
+        scatter = (diff * d_j[:, None]).T @ diff + sum(wg * C for wg, C in zip(w_group, covs))
+        self.sigma_nu_ = self._regularise(scatter / D)
+        # corrected eq. (37): sum_g G_g Omega_a S_g = sum_j d_j Phi_j^T y_a^j mu_j^T for every DoF a, where
+        # S_g = sum_{j in g} d_j (Sigma_j + mu_j mu_j^T). Sigma_y cancels; one small Kronecker solve.
+        rhs = np.einsum("n,nfa,nm->afm", d_j, stats["PhiTY"], mu)  # (d, N_f, M)
+        S = [np.einsum("n,ni,nj->ij", d_j[idx], mu[idx], mu[idx]) + wg * C
+             for idx, wg, C in zip(groups.index, w_group, covs)]
+        m = mu.shape[1]
+        if len(groups.G) == 1:
+            G = groups.G[0]
+            X = np.linalg.solve(G, rhs)  # (d, N_f, M)
+            X = np.linalg.solve(S[0], np.swapaxes(X, 1, 2)).swapaxes(1, 2)  # right-multiply by S^-1
+        else:
+            K = sum(np.kron(Sg, Gg) for Sg, Gg in zip(S, groups.G))  # column-major vec(G X S)
+            B = rhs.transpose(2, 1, 0).reshape(m * n_f, d)
+            X = linalg.solve(K, B, assume_a="pos").reshape(m, n_f, d).transpose(2, 1, 0)
+        self.omega_ = X.reshape(d * n_f, m)  # DoF-major rows
+        # corrected eq. (39): mean squared residual plus the posterior covariance term, per sample
+        Wm = omega_to_matrix(mu @ self.omega_.T, d)
+        scatter_y = self._residual_scatter(stats, Wm, d_j)
+        for wg, C, G in zip(w_group, covs, groups.G):
+            OCO = (self.omega_ @ C @ self.omega_.T).reshape(d, n_f, d, n_f)
+            scatter_y += wg * np.einsum("afbg,fg->ab", OCO, G)
+        self.sigma_y_ = self._regularise(scatter_y / (d_j @ stats["n_steps"]))
+
+    # --------------------------------------------------------------- using it
+    def latents_from_stats(self, stats: dict[str, np.ndarray]) -> np.ndarray:
+        """Eq. (31): least-squares nu_j with Y^j = H_j Omega nu_j: (N_d, M_f)."""
+        d = self.n_dofs_
+        out = np.empty((len(stats["n_steps"]), self.omega_.shape[1]))
+        for idx, G in zip(_Groups(stats).index, _Groups(stats).G):
+            A = self.omega_.T @ np.kron(np.eye(d), G) @ self.omega_
+            b = matrix_to_omega(stats["PhiTY"][idx]) @ self.omega_
+            out[idx] = linalg.solve(A, b.T, assume_a="pos").T
+        return out
+
+    def latents(self, trajectories: list[np.ndarray]) -> np.ndarray:
+        """Eq. (31) for new trajectories (list of (N_j, d)): (N, M_f)."""
+        return self.latents_from_stats(segment_statistics(self.basis, trajectories))
+
+    def omega_from_latent(self, nu: np.ndarray) -> np.ndarray:
+        """omega = Omega nu: (..., d*N_f)."""
+        return np.asarray(nu) @ self.omega_.T
+
+    def log_likelihood(self, trajectories: list[np.ndarray], sample_weight: np.ndarray | None = None) -> float:
+        """Weighted marginal log-likelihood sum_j d_j log p(Y^j | theta)."""
+        stats = segment_statistics(self.basis, trajectories)
+        d_j = np.ones(len(trajectories)) if sample_weight is None else np.asarray(sample_weight, float)
+        return float(d_j @ self._e_step(stats, _Groups(stats))["loglik"])
