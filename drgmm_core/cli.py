@@ -1,0 +1,214 @@
+"""The ``drgmm`` command line. Every error exits non-zero with one line on stderr."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from .errors import DrgmmError, DrgmmInputError, ModelFormatError
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _floats(text: str) -> np.ndarray:
+    try:
+        vals = [float(v) for v in text.replace(" ", "").split(",") if v != ""]
+    except ValueError:
+        raise DrgmmInputError(f"context {text!r} is not a comma-separated list of numbers") from None
+    if not vals:
+        raise DrgmmInputError("context is empty")
+    return np.array(vals)
+
+
+def _emit(obj: dict[str, Any], as_json: bool, text: str) -> None:
+    if as_json:
+        print(json.dumps(obj, allow_nan=False))
+    else:
+        print(text)
+
+
+def _load_model(path: str):
+    from .model import DrGmmModel
+
+    return DrGmmModel.load(path)
+
+
+# ----------------------------------------------------------------- commands
+def cmd_fit(a: argparse.Namespace) -> None:
+    from .demos import DemoSet
+    from .model import DrGmmModel
+
+    demos = DemoSet.load(a.demos)
+    if a.n_components == "auto":
+        k: int | str = "auto"
+    else:
+        try:
+            k = int(a.n_components)
+        except ValueError:
+            raise DrgmmInputError(f"--n-components must be 'auto' or an integer, got {a.n_components!r}") from None
+    if a.rho is not None and not 0 < a.rho <= 1:
+        raise DrgmmInputError(f"--rho must be in (0, 1], got {a.rho}")
+    model = DrGmmModel(n_basis=a.n_basis, rho=a.rho if a.rho is not None else 0.98, n_latent=a.n_latent,
+                       n_components=k, seed=a.seed).fit(demos)
+    model.save(a.output)
+    h = model.homology_
+    out = {
+        "n_demos": demos.n_demos, "n_dofs": demos.n_dofs, "n_basis": model.n_basis,
+        "n_params": demos.n_dofs * model.n_basis, "n_latent": model.n_latent_,
+        "explained_variance": model.dr_.explained_variance_, "n_components": model.gmm_.n_components,
+        "component_rule": model.component_rule_,
+        "barcode": [[float(b), float(d) if np.isfinite(d) else None] for b, d in h.barcode] if h else None,
+        "log_likelihood": model.gmm_.log_likelihood_[-1], "model": str(a.output),
+    }
+    _emit(out, a.json, f"fitted {demos.n_demos} demos: M_f={model.n_latent_} (of {out['n_params']}), "
+                       f"K={out['n_components']} ({model.component_rule_}) -> {a.output}")
+
+
+def cmd_condition(a: argparse.Namespace) -> None:
+    model = _load_model(a.model)
+    r = model.condition(_floats(a.context))
+    traj = model.trajectory(r.latent_mean, a.n_steps).tolist() if r.in_support else None
+    out = {"weights": r.weights.tolist(), "in_support": bool(r.in_support), "component": r.component,
+           "mean_trajectory": traj}
+    text = (f"component {r.component} (weight {r.weights[r.component]:.3f})" if r.in_support
+            else "no action: no component supports this context") + \
+        "\nweights: " + " ".join(f"{w:.3g}" for w in r.weights)
+    _emit(out, a.json, text)
+
+
+def cmd_sample(a: argparse.Namespace) -> None:
+    model = _load_model(a.model)
+    if a.n < 1:
+        raise DrgmmInputError("--n must be >= 1")
+    samples = model.sample(_floats(a.context), a.n, a.seed, a.n_steps)
+    out = {"samples": [{"component": s.component, "latent": s.latent.tolist(),
+                        "trajectory": s.trajectory.tolist()} for s in samples]}
+    _emit(out, a.json, f"{len(samples)} samples" + ("" if samples else " (no action for this context)"))
+
+
+def cmd_update(a: argparse.Namespace) -> None:
+    from .fileio import read_npz
+
+    model = _load_model(a.model)
+    arrays, _ = read_npz(a.rollouts, "rollouts")
+    missing = [k for k in ("contexts", "latents", "rewards") if k not in arrays]
+    if missing:
+        raise ModelFormatError(f"rollouts {a.rollouts}: missing arrays {', '.join(missing)}")
+    new = model.update(arrays["contexts"], arrays["latents"], arrays["rewards"], forgetting=a.forgetting,
+                       epsilon=a.epsilon)
+    new.save(a.output)
+    out = {"version": new.version_, "n_rollouts": int(len(arrays["rewards"])),
+           "weights": new.gmm_.weights.tolist(), "counts": new.counts_.tolist(), **new.last_update_,
+           "model": str(a.output)}
+    _emit(out, a.json, f"updated with {out['n_rollouts']} rollouts -> version {new.version_} at {a.output}")
+
+
+def cmd_inspect(a: argparse.Namespace) -> None:
+    model = _load_model(a.model)
+    s = model.summary()
+    _emit(s, a.json, "\n".join(f"{k}: {v}" for k, v in s.items()))
+
+
+def cmd_demo(a: argparse.Namespace) -> None:
+    from .letters import run_letters
+
+    res = run_letters(out_dir=Path(a.out), data_dir=a.data, quick=a.quick)
+    _emit(res, a.json, res["text"])
+
+
+# ----------------------------------------------------------------- parser
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="drgmm", description="DR-GMM of ProMPs: fit, condition, sample, update, inspect.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    f = sub.add_parser("fit", help="Algorithm 2: build a model from a demo set (.npz)")
+    f.add_argument("demos")
+    f.add_argument("-o", "--output", required=True)
+    f.add_argument("--n-basis", type=int, default=10)
+    g = f.add_mutually_exclusive_group()
+    g.add_argument("--rho", type=float, default=None)
+    g.add_argument("--n-latent", type=int, default=None)
+    f.add_argument("--n-components", default="auto")
+    f.add_argument("--seed", type=int, default=0)
+    f.add_argument("--json", action="store_true")
+    f.set_defaults(func=cmd_fit)
+
+    c = sub.add_parser("condition", help="GMR: mixing weights and mean trajectory for a context")
+    c.add_argument("model")
+    c.add_argument("--context", required=True)
+    c.add_argument("--n-steps", type=int, default=100)
+    c.add_argument("--json", action="store_true")
+    c.set_defaults(func=cmd_condition)
+
+    s = sub.add_parser("sample", help="sample latent weights and trajectories for a context")
+    s.add_argument("model")
+    s.add_argument("--context", required=True)
+    s.add_argument("--n", type=int, default=1)
+    s.add_argument("--seed", type=int, default=None)
+    s.add_argument("--n-steps", type=int, default=100)
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=cmd_sample)
+
+    u = sub.add_parser("update", help="Algorithm 1 step: REPS + iterative RWR-GMM from rollouts (.npz)")
+    u.add_argument("model")
+    u.add_argument("rollouts")
+    u.add_argument("-o", "--output", required=True)
+    u.add_argument("--forgetting", type=float, default=0.8)
+    u.add_argument("--epsilon", type=float, default=0.5)
+    u.add_argument("--json", action="store_true")
+    u.set_defaults(func=cmd_update)
+
+    i = sub.add_parser("inspect", help="print a model's dimensions, names and training ranges")
+    i.add_argument("model")
+    i.add_argument("--json", action="store_true")
+    i.set_defaults(func=cmd_inspect)
+
+    d = sub.add_parser("demo", help="the letters pipeline end to end (figures and a model)")
+    d.add_argument("--out", default="build/demo")
+    d.add_argument("--data", default=None, help="2Dletters folder (default ../shared/data/2Dletters)")
+    d.add_argument("--quick", action="store_true")
+    d.add_argument("--json", action="store_true")
+    d.set_defaults(func=cmd_demo)
+    return p
+
+
+def _fix_negative_values(argv: list[str]) -> list[str]:
+    """``--context -1,2`` would read as an option; glue such values to their flag."""
+    out: list[str] = []
+    it = iter(range(len(argv)))
+    for i in it:
+        if argv[i] == "--context" and i + 1 < len(argv) and argv[i + 1].startswith("-"):
+            out.append(f"--context={argv[i + 1]}")
+            next(it, None)
+        else:
+            out.append(argv[i])
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = _fix_negative_values(list(sys.argv[1:] if argv is None else argv))
+    args = build_parser().parse_args(argv)
+    from .threads import single_blas_thread
+
+    try:
+        with single_blas_thread():
+            args.func(args)
+    except (DrgmmError, OSError) as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(f"drgmm: error: {msg}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,86 @@
+"""Datasets: the real 2-D letters A-L (pbdlib, the paper's ref. [16]) and generated shape sets.
+
+``load_letters`` reads ``../shared/data/2Dletters`` (one MATLAB file per letter, ``demos[i].pos`` 2 x 200).
+``make_shapes`` generates a demo set of 2-D strokes of several classes, with human-like variability (time
+warping, amplitude and offset jitter, smooth noise, occasional outlier demos); it stands in for the letters where
+the real data are absent and is the held-out family on which the component-count rule is tested.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from .demos import DemoSet
+from .errors import DrgmmInputError
+
+LETTERS = "ABCDEFGHIJKL"
+
+
+def default_letters_dir() -> Path:
+    """``$DRGMM_LETTERS_DIR`` or ``../shared/data/2Dletters`` next to the project checkout."""
+    env = os.environ.get("DRGMM_LETTERS_DIR")
+    if env:
+        return Path(env)
+    return Path(__file__).resolve().parents[2] / "shared" / "data" / "2Dletters"
+
+
+def load_letters(directory: str | os.PathLike | None = None, letters: str = LETTERS) -> DemoSet:
+    """Letters as a DemoSet: context s = index of the letter in ``letters`` (1-based), label = index - 1."""
+    from scipy.io import loadmat
+
+    directory = Path(directory) if directory is not None else default_letters_dir()
+    trajs, ctx, labels = [], [], []
+    for k, letter in enumerate(letters):
+        f = directory / f"{letter}.mat"
+        if not f.exists():
+            raise DrgmmInputError(f"letters: {f} not found")
+        demos = np.atleast_1d(loadmat(f, squeeze_me=True, struct_as_record=False)["demos"])
+        for d in demos:
+            trajs.append(np.asarray(d.pos, float).T)
+            ctx.append(k + 1)
+            labels.append(k)
+    return DemoSet(trajs, np.array(ctx, float)[:, None], ["x", "y"], ["letter"], np.array(labels))
+
+
+def _smooth_noise(rng: np.random.Generator, n: int, scale: float, n_knots: int = 6) -> np.ndarray:
+    knots = rng.normal(0.0, scale, n_knots)
+    return np.interp(np.linspace(0, 1, n), np.linspace(0, 1, n_knots), knots)
+
+
+def make_shapes(n_classes: int = 5, demos_per_class: int | tuple[int, int] = (8, 14), n_steps: int = 200,
+                seed: int = 0, outlier_rate: float = 0.05, variable_length: bool = False) -> DemoSet:
+    """A generated set of 2-D stroke classes; context s = class index 1..n_classes.
+
+    Every class is a random smooth closed-or-open curve (a few random Fourier terms); demos of a class differ by a
+    monotone time warp, scale (±8 %), offset, rotation (±5°) and smooth noise; a fraction ``outlier_rate`` of the
+    demos is drawn with triple variability (sloppy demonstrations).
+    """
+    if n_classes < 1:
+        raise DrgmmInputError("n_classes must be >= 1")
+    rng = np.random.default_rng(seed)
+    trajs, ctx, labels = [], [], []
+    for c in range(n_classes):
+        n_harm = 3
+        a = rng.normal(0, 1, (2, n_harm)) / np.arange(1, n_harm + 1)
+        b = rng.normal(0, 1, (2, n_harm)) / np.arange(1, n_harm + 1)
+        lo, hi = (demos_per_class, demos_per_class) if np.isscalar(demos_per_class) else demos_per_class
+        for _ in range(int(rng.integers(lo, hi + 1))):
+            sloppy = 3.0 if rng.random() < outlier_rate else 1.0
+            n = int(rng.integers(int(0.7 * n_steps), int(1.3 * n_steps))) if variable_length else n_steps
+            u = np.linspace(0, 1, n)
+            warp = u + sloppy * 0.05 * np.sin(np.pi * u) * rng.normal()
+            warp = np.clip(np.maximum.accumulate(warp), 0, 1)
+            h = np.arange(1, n_harm + 1)
+            phase_ = 2 * np.pi * warp[:, None] * h[None]
+            xy = np.stack([np.sin(phase_) @ a[i] + np.cos(phase_) @ b[i] for i in range(2)], axis=1)
+            ang = np.deg2rad(sloppy * rng.normal(0, 5))
+            rot = np.array([[np.cos(ang), -np.sin(ang)], [np.sin(ang), np.cos(ang)]])
+            xy = (1 + sloppy * 0.08 * rng.normal()) * xy @ rot.T + sloppy * rng.normal(0, 0.05, 2)
+            xy += np.stack([_smooth_noise(rng, n, sloppy * 0.03) for _ in range(2)], axis=1)
+            trajs.append(5.0 * xy)
+            ctx.append(c + 1)
+            labels.append(c)
+    return DemoSet(trajs, np.array(ctx, float)[:, None], ["x", "y"], ["class"], np.array(labels))

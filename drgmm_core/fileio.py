@@ -1,0 +1,83 @@
+"""Safe ``.npz`` files: atomic writes (temp file + fsync + rename) and reads with one-line errors, no pickle."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import ModelFormatError
+
+META_KEY = "__metadata__"
+
+
+def atomic_write_npz(path: str | os.PathLike, arrays: dict[str, np.ndarray], metadata: dict[str, Any]) -> None:
+    """Write arrays and a JSON metadata entry to ``path`` atomically: readers see the old file or the new one,
+    never a partial one, even if the process is killed mid-write."""
+    path = Path(path)
+    directory = path.parent if str(path.parent) else Path(".")
+    directory.mkdir(parents=True, exist_ok=True)
+    payload = {k: np.asarray(v) for k, v in arrays.items()}
+    for k, v in payload.items():
+        if v.dtype == object:
+            raise TypeError(f"array {k!r} has dtype object; model files hold plain arrays only")
+    payload[META_KEY] = np.array(json.dumps(metadata, sort_keys=True))
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, **payload)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    try:
+        dfd = os.open(directory, os.O_RDONLY)
+        try:
+            os.fsync(dfd)
+        finally:
+            os.close(dfd)
+    except OSError:
+        pass
+
+
+def read_npz(path: str | os.PathLike, what: str = "file") -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Read every array of an ``.npz`` (allow_pickle=False) and its JSON metadata (empty if absent)."""
+    path = Path(path)
+    if not path.exists():
+        raise ModelFormatError(f"{what} {path}: no such file")
+    if path.is_dir():
+        raise ModelFormatError(f"{what} {path}: is a directory")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except (zipfile.BadZipFile, EOFError) as exc:
+        raise ModelFormatError(f"{what} {path}: truncated or corrupt ({exc})") from None
+    except ValueError as exc:
+        msg = str(exc)
+        if "pickle" in msg.lower():
+            raise ModelFormatError(f"{what} {path}: contains pickled objects, refused") from None
+        raise ModelFormatError(f"{what} {path}: not a readable .npz ({msg.splitlines()[0]})") from None
+    except (OSError, zipfile.LargeZipFile) as exc:
+        raise ModelFormatError(f"{what} {path}: cannot be read ({exc})") from None
+    except Exception as exc:  # zlib errors and the like inside a damaged archive
+        raise ModelFormatError(f"{what} {path}: truncated or corrupt ({type(exc).__name__}: {exc})") from None
+    meta: dict[str, Any] = {}
+    if META_KEY in arrays:
+        raw = arrays.pop(META_KEY)
+        try:
+            meta = json.loads(str(raw[()]))
+        except (ValueError, TypeError) as exc:
+            raise ModelFormatError(f"{what} {path}: corrupt metadata ({exc})") from None
+        if not isinstance(meta, dict):
+            raise ModelFormatError(f"{what} {path}: corrupt metadata (not an object)")
+    return arrays, meta

@@ -1,0 +1,356 @@
+"""DrGmmModel: Algorithm 2 (build the model from demonstrations) and one step of Algorithm 1 (learn from
+experience), with GMR-based action selection and the model file format.
+
+Joint variable x = [s; nu] (context first), as in eq. (14).
+"""
+
+from __future__ import annotations
+
+import copy
+import datetime as _dt
+import os
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from . import __version__
+from .demos import DemoSet
+from .errors import DrgmmInputError, ModelFormatError
+from .fileio import atomic_write_npz, read_npz
+from .homology import HomologyResult, PersistentHomologyCounter
+from .mixture import GMM
+from .policy_search import reps_weights, rwr_gmm_update
+from .promp import BasisSettings, omega_to_matrix, phase, segment_statistics
+from .reduction import DRProMP
+from .regression import GMRPolicy
+
+MODEL_KIND = "drgmm-model"
+FORMAT_VERSION = 1
+
+
+@dataclass
+class ConditionResult:
+    """The answer for one context: weights h_k(s) (K,), in_support, component (None = no action),
+    latent_mean (M,) of the selected component (None when not in support), and the whole conditional
+    mixture (means (K, M), covariances (K, M, M))."""
+
+    weights: np.ndarray
+    in_support: bool
+    component: int | None
+    latent_mean: np.ndarray | None
+    means: np.ndarray
+    covariances: np.ndarray
+    support: np.ndarray
+    mahalanobis2: np.ndarray
+
+
+@dataclass
+class Sample:
+    component: int
+    latent: np.ndarray
+    trajectory: np.ndarray
+
+
+class DrGmmModel:
+    """GMM over [context; latent ProMP weights] with DR-ProMP decoding.
+
+    Parameters (settings; learned results are attributes ending in ``_``)
+    ----------
+    n_basis : N_f Gaussians per DoF; rho / n_latent : eq. (30) or a fixed M_f;
+    n_components : ``"auto"`` (persistent homology) or K; seed : k-means++ seed (used when PH is off);
+    reg_covar : GMM covariance regularisation, relative to the variance of each dimension of x;
+    support_level : chi-square level of the GMR support test; min_cluster_size, context_weight : PH rule.
+    """
+
+    def __init__(self, n_basis: int = 10, rho: float = 0.98, n_latent: int | None = None,
+                 n_components: int | str = "auto", seed: int = 0, reg_covar: float = 1e-3,
+                 support_level: float = 0.999, min_cluster_size: int = 3, context_weight: float = 10.0,
+                 width_factor: float = 1.0, dr_max_iter: int = 100, gmm_max_iter: int = 200) -> None:
+        self.n_basis = int(n_basis)
+        self.rho = float(rho)
+        self.n_latent = None if n_latent is None else int(n_latent)
+        if not (n_components == "auto" or (isinstance(n_components, (int, np.integer)) and n_components >= 1)):
+            raise DrgmmInputError(f"n_components must be 'auto' or an integer >= 1, got {n_components!r}")
+        self.n_components = n_components if n_components == "auto" else int(n_components)
+        self.seed = int(seed)
+        self.reg_covar = float(reg_covar)
+        self.support_level = float(support_level)
+        self.min_cluster_size = int(min_cluster_size)
+        self.context_weight = float(context_weight)
+        self.width_factor = float(width_factor)
+        self.dr_max_iter = int(dr_max_iter)
+        self.gmm_max_iter = int(gmm_max_iter)
+        self.version_ = 0
+
+    # ================================================================= Algorithm 2
+    def fit(self, demos: DemoSet) -> "DrGmmModel":
+        """Algorithm 2: PCA -> EM for Omega -> nu_j (eq. 31) -> persistent homology -> GMM on [s; nu]."""
+        if not isinstance(demos, DemoSet):
+            raise DrgmmInputError("fit expects a DemoSet")
+        self.basis_ = BasisSettings(self.n_basis, self.width_factor)
+        stats = segment_statistics(self.basis_, demos.trajectories)
+        self.dr_ = DRProMP(self.basis_, n_latent=self.n_latent, rho=self.rho, max_iter=self.dr_max_iter)
+        self.dr_.fit(demos.trajectories, stats=stats)
+        nu = self.dr_.latents_
+        x = np.hstack([demos.contexts, nu])
+        self.n_context_ = demos.n_context
+        self.n_dofs_ = demos.n_dofs
+        self.dof_names_ = list(demos.dof_names)
+        self.context_names_ = list(demos.context_names)
+        self.context_min_ = demos.contexts.min(axis=0)
+        self.context_max_ = demos.contexts.max(axis=0)
+        self.n_demos_ = demos.n_demos
+        self.reg_vector_ = self.reg_covar * np.maximum(x.var(axis=0), 1e-12)
+        self.homology_: HomologyResult | None = None
+        if self.n_components == "auto":
+            self.homology_ = PersistentHomologyCounter(self.min_cluster_size, self.context_weight).fit(
+                x, self.n_context_)
+            k = self.homology_.n_components
+            init: Any = self.homology_.labels
+            rule = "persistent-homology"
+        else:
+            k = int(self.n_components)
+            if k > len(x):
+                raise DrgmmInputError(f"n_components={k} exceeds the {len(x)} demonstrations")
+            init = "kmeans++"
+            rule = "fixed"
+        gmm = GMM(n_components=k, reg_covar=self.reg_vector_, max_iter=self.gmm_max_iter,
+                  random_state=self.seed)
+        gmm.fit(x, init=init)
+        self.gmm_ = gmm
+        self.component_rule_ = rule
+        self.counts_ = gmm.responsibilities(x).sum(axis=0)  # N_k^0 of Algorithm 1
+        self.training_x_ = x
+        self.provenance_ = {"created": _now(), "drgmm_version": __version__, "source": "fit",
+                            "n_demos": demos.n_demos}
+        self.version_ = 0
+        self._policy = None
+        return self
+
+    # ============================================================ using the model
+    @property
+    def policy(self) -> GMRPolicy:
+        if getattr(self, "_policy", None) is None:
+            self._policy = GMRPolicy(self.gmm_, self.n_context_, self.support_level)
+        return self._policy
+
+    @property
+    def n_latent_(self) -> int:
+        return self.dr_.omega_.shape[1]
+
+    def _check_context(self, context: np.ndarray) -> np.ndarray:
+        s = np.asarray(context, float)
+        if s.ndim == 0:
+            s = s.reshape(1)
+        if s.shape[-1] != self.n_context_:
+            raise DrgmmInputError(f"context must have {self.n_context_} values "
+                                  f"({', '.join(self.context_names_)}), got {s.shape[-1]}")
+        if not np.all(np.isfinite(s)):
+            raise DrgmmInputError("context contains NaN or infinite values")
+        return s
+
+    def condition(self, context: np.ndarray) -> ConditionResult:
+        """GMR on one context (n_s,): eqs. (15)-(18) plus the support test."""
+        s = self._check_context(context).reshape(1, -1)
+        c = self.policy.condition(s)
+        comp = int(c.component[0])
+        return ConditionResult(weights=c.weights[0], in_support=comp >= 0, component=comp if comp >= 0 else None,
+                               latent_mean=c.means[0, comp] if comp >= 0 else None, means=c.means[0],
+                               covariances=c.covariances, support=c.in_support[0], mahalanobis2=c.maha[0])
+
+    def condition_batch(self, contexts: np.ndarray):
+        """Batched GMR for (B, n_s) contexts (see ``GMRPolicy.condition``)."""
+        return self.policy.condition(self._check_context(contexts).reshape(-1, self.n_context_))
+
+    def sample(self, context: np.ndarray, n: int = 1, seed: int | None = None, n_steps: int = 100,
+               component: str = "sample") -> list[Sample]:
+        """n samples nu ~ p(nu | s) with their trajectories; [] when the context has no action."""
+        s = self._check_context(context).reshape(1, -1)
+        if n < 1:
+            raise DrgmmInputError("n must be >= 1")
+        nu, comps = self.policy.sample(s, n, seed, component)
+        out = []
+        for i in range(n):
+            if comps[0, i] < 0:
+                continue
+            out.append(Sample(int(comps[0, i]), nu[0, i], self.trajectory(nu[0, i], n_steps)))
+        return out
+
+    def trajectory(self, latent: np.ndarray, n_steps: int = 100) -> np.ndarray:
+        """y_t = Psi_t^T Omega nu (eq. 4) on a phase grid: (..., n_steps, d)."""
+        nu = np.asarray(latent, float)
+        if nu.shape[-1] != self.n_latent_:
+            raise DrgmmInputError(f"latent must have {self.n_latent_} values, got {nu.shape[-1]}")
+        Phi = self.basis_(phase(int(n_steps)))
+        return Phi @ omega_to_matrix(self.dr_.omega_from_latent(nu), self.n_dofs_)
+
+    def latents(self, trajectories: list[np.ndarray]) -> np.ndarray:
+        """Latent weights of trajectories by eq. (31): (N, M_f)."""
+        return self.dr_.latents(trajectories)
+
+    # ============================================================ Algorithm 1 step
+    def update(self, contexts: np.ndarray, latents: np.ndarray, rewards: np.ndarray, forgetting: float = 0.8,
+               epsilon: float = 0.5, max_iter: int = 100) -> "DrGmmModel":
+        """One policy update (Algorithm 1, lines 7-11): REPS weights from the rewards, then the iterative
+        RWR-GMM with the old model as prior (counts multiplied by ``forgetting``). Returns a new model with
+        version + 1; this one is left untouched."""
+        S = np.atleast_2d(np.asarray(contexts, float))
+        V = np.atleast_2d(np.asarray(latents, float))
+        R = np.asarray(rewards, float).reshape(-1)
+        if S.shape[1] != self.n_context_:
+            raise DrgmmInputError(f"rollout contexts must have {self.n_context_} columns, got {S.shape[1]}")
+        if V.shape[1] != self.n_latent_:
+            raise DrgmmInputError(f"rollout latents must have {self.n_latent_} columns, got {V.shape[1]}")
+        if not len(S) == len(V) == len(R):
+            raise DrgmmInputError(f"rollouts disagree in length: {len(S)} contexts, {len(V)} latents, "
+                                  f"{len(R)} rewards")
+        for name, a in (("contexts", S), ("latents", V), ("rewards", R)):
+            if not np.all(np.isfinite(a)):
+                raise DrgmmInputError(f"rollout {name} contain NaN or infinite values")
+        reps = reps_weights(R, epsilon)
+        x = np.hstack([S, V])
+        gmm, counts, report = rwr_gmm_update(self.gmm_, self.counts_, x, reps.weights, forgetting,
+                                             max_iter=max_iter, reg_covar=self.reg_vector_)
+        new = copy.copy(self)
+        new.gmm_ = gmm
+        new.counts_ = counts
+        new._policy = None
+        new.version_ = self.version_ + 1
+        new.context_min_ = np.minimum(self.context_min_, S.min(axis=0))
+        new.context_max_ = np.maximum(self.context_max_, S.max(axis=0))
+        new.provenance_ = dict(self.provenance_, updated=_now(), source="update", n_rollouts=int(len(R)),
+                               forgetting=float(forgetting), epsilon=float(epsilon))
+        new.last_update_ = {"eta": reps.eta, "kl": reps.kl, "n_iter": report["n_iter"],
+                            "mean_reward": float(R.mean())}
+        return new
+
+    # ============================================================ file format
+    def save(self, path: str | os.PathLike) -> None:
+        """One ``.npz`` of arrays plus a JSON metadata entry, written atomically."""
+        self._require_fitted()
+        arrays = {
+            "omega": self.dr_.omega_, "mu_nu": self.dr_.mu_nu_, "sigma_nu": self.dr_.sigma_nu_,
+            "sigma_y": self.dr_.sigma_y_, "singular_values": self.dr_.singular_values_,
+            "dr_log_likelihood": np.asarray(self.dr_.log_likelihood_),
+            "gmm_weights": self.gmm_.weights, "gmm_means": self.gmm_.means,
+            "gmm_covariances": self.gmm_.covariances, "counts": self.counts_,
+            "reg_vector": self.reg_vector_, "context_min": self.context_min_, "context_max": self.context_max_,
+            "training_x": self.training_x_,
+        }
+        if self.homology_ is not None:
+            arrays["barcode"] = self.homology_.barcode
+            arrays["ph_clusters"] = self.homology_.clusters
+            arrays["ph_labels"] = self.homology_.labels
+        meta = {
+            "kind": MODEL_KIND, "format_version": FORMAT_VERSION, "version": int(self.version_),
+            "settings": self.get_params(),
+            "dims": {"n_dofs": self.n_dofs_, "n_basis": self.n_basis, "n_latent": self.n_latent_,
+                     "n_context": self.n_context_, "n_components": self.gmm_.n_components},
+            "dof_names": self.dof_names_, "context_names": self.context_names_,
+            "basis": {"n_basis": self.basis_.n_basis, "width_factor": self.basis_.width_factor,
+                      "margin": self.basis_.margin},
+            "explained_variance": self.dr_.explained_variance_,
+            "component_rule": self.component_rule_,
+            "homology": self.homology_.to_dict() if self.homology_ is not None else None,
+            "provenance": self.provenance_, "n_demos": self.n_demos_,
+            "last_update": getattr(self, "last_update_", None),
+        }
+        atomic_write_npz(path, arrays, meta)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "DrGmmModel":
+        arrays, meta = read_npz(path, "model")
+        where = f"model {path}"
+        kind = meta.get("kind")
+        if kind != MODEL_KIND:
+            raise ModelFormatError(f"{where}: not a drgmm model (kind={kind!r})")
+        ver = meta.get("format_version")
+        if not isinstance(ver, int):
+            raise ModelFormatError(f"{where}: corrupt metadata (format_version={ver!r})")
+        if ver > FORMAT_VERSION:
+            raise ModelFormatError(f"{where}: format version {ver} is newer than this drgmm supports "
+                                   f"({FORMAT_VERSION}); upgrade drgmm")
+        need = ["omega", "mu_nu", "sigma_nu", "sigma_y", "gmm_weights", "gmm_means", "gmm_covariances",
+                "counts", "reg_vector", "context_min", "context_max"]
+        missing = [k for k in need if k not in arrays]
+        if missing:
+            raise ModelFormatError(f"{where}: missing arrays {', '.join(missing)}")
+        try:
+            settings = dict(meta["settings"])
+            m = cls(**settings)
+            basis = meta["basis"]
+            m.basis_ = BasisSettings(int(basis["n_basis"]), float(basis["width_factor"]), float(basis["margin"]))
+            dims = meta["dims"]
+            m.n_dofs_, m.n_context_ = int(dims["n_dofs"]), int(dims["n_context"])
+            m.dof_names_, m.context_names_ = list(meta["dof_names"]), list(meta["context_names"])
+            dr = DRProMP(m.basis_, n_latent=m.n_latent, rho=m.rho)
+            dr.n_dofs_ = m.n_dofs_
+            dr.omega_, dr.mu_nu_ = arrays["omega"].astype(float), arrays["mu_nu"].astype(float)
+            dr.sigma_nu_, dr.sigma_y_ = arrays["sigma_nu"].astype(float), arrays["sigma_y"].astype(float)
+            dr.singular_values_ = arrays.get("singular_values", np.zeros(0))
+            dr.log_likelihood_ = list(arrays.get("dr_log_likelihood", np.zeros(0)))
+            dr.explained_variance_ = float(meta["explained_variance"])
+            dr.n_latent_ = dr.omega_.shape[1]
+            m.dr_ = dr
+            if dr.omega_.shape != (m.n_dofs_ * m.basis_.n_basis, int(dims["n_latent"])):
+                raise ModelFormatError(f"{where}: omega has shape {dr.omega_.shape}, metadata disagrees")
+            m.reg_vector_ = arrays["reg_vector"].astype(float)
+            m.gmm_ = GMM(arrays["gmm_weights"], arrays["gmm_means"], arrays["gmm_covariances"],
+                         reg_covar=m.reg_vector_, max_iter=m.gmm_max_iter, random_state=m.seed)
+            if m.gmm_.n_dims != m.n_context_ + dr.n_latent_:
+                raise ModelFormatError(f"{where}: GMM dimension {m.gmm_.n_dims} != n_context + n_latent")
+            m.counts_ = arrays["counts"].astype(float)
+            m.context_min_, m.context_max_ = arrays["context_min"], arrays["context_max"]
+            m.training_x_ = arrays.get("training_x", np.zeros((0, m.gmm_.n_dims)))
+            m.component_rule_ = meta["component_rule"]
+            m.n_demos_ = int(meta.get("n_demos", 0))
+            m.provenance_ = dict(meta.get("provenance", {}))
+            m.version_ = int(meta.get("version", 0))
+            if meta.get("last_update") is not None:
+                m.last_update_ = meta["last_update"]
+            m.homology_ = None
+            if meta.get("homology") is not None and "barcode" in arrays:
+                h = meta["homology"]
+                m.homology_ = HomologyResult(
+                    barcode=arrays["barcode"], clusters=arrays["ph_clusters"],
+                    n_components=int(h["n_components"]), threshold=float(h["threshold"]),
+                    filtration_scale=float(h["filtration_scale"]), labels=arrays["ph_labels"],
+                    l_max=float(h["l_max"]),
+                    settings={k: h[k] for k in ("min_cluster_size", "context_weight", "scaling") if k in h})
+            m._policy = None
+        except ModelFormatError:
+            raise
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ModelFormatError(f"{where}: inconsistent contents ({type(exc).__name__}: {exc})") from None
+        return m
+
+    # ============================================================ misc
+    def get_params(self) -> dict[str, Any]:
+        return {"n_basis": self.n_basis, "rho": self.rho, "n_latent": self.n_latent,
+                "n_components": self.n_components, "seed": self.seed, "reg_covar": self.reg_covar,
+                "support_level": self.support_level, "min_cluster_size": self.min_cluster_size,
+                "context_weight": self.context_weight, "width_factor": self.width_factor,
+                "dr_max_iter": self.dr_max_iter, "gmm_max_iter": self.gmm_max_iter}
+
+    def _require_fitted(self) -> None:
+        if not hasattr(self, "gmm_"):
+            raise DrgmmInputError("the model is not fitted")
+
+    def summary(self) -> dict[str, Any]:
+        """The fields of ``drgmm inspect``."""
+        self._require_fitted()
+        return {
+            "format_version": FORMAT_VERSION, "version": int(self.version_), "n_dofs": self.n_dofs_,
+            "n_basis": self.n_basis, "n_params": self.n_dofs_ * self.n_basis, "n_latent": self.n_latent_,
+            "n_context": self.n_context_, "n_components": self.gmm_.n_components,
+            "dof_names": self.dof_names_, "context_names": self.context_names_,
+            "context_min": self.context_min_.tolist(), "context_max": self.context_max_.tolist(),
+            "explained_variance": self.dr_.explained_variance_, "component_rule": self.component_rule_,
+            "weights": self.gmm_.weights.tolist(), "counts": self.counts_.tolist(),
+            "provenance": self.provenance_, "support_level": self.support_level,
+        }
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")

@@ -1,0 +1,112 @@
+"""Multimodal Gaussian Mixture Regression p(nu | s) (paper Sec. III-B, eqs. 14-18) and action selection.
+
+The support rule: a context s is *in support* of component k when its squared Mahalanobis distance to the
+component's context marginal N(mu_k^s, Sigma_k^s) is at most the chi-square quantile ``chi2.ppf(level, n_s)``
+(default level 0.999). When no component supports s there is no action: the mixing proportions h_k(s) are still
+reported (computed by log-sum-exp, never NaN), the selected component is None. This is the paper's Fig. 4
+zero regions made explicit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.stats import chi2
+
+from .errors import DrgmmInputError
+from .mixture import GMM
+
+
+@dataclass
+class Conditioned:
+    """p(nu | s) for B contexts: weights (B, K) = h_k(s), means (B, K, M), covariances (K, M, M),
+    in_support (B, K) bool, maha (B, K), component (B,) int (-1 = no action)."""
+
+    weights: np.ndarray
+    means: np.ndarray
+    covariances: np.ndarray
+    chols: np.ndarray
+    in_support: np.ndarray
+    maha: np.ndarray
+    component: np.ndarray
+
+    @property
+    def any_support(self) -> np.ndarray:
+        return self.in_support.any(axis=1)
+
+
+class GMRPolicy:
+    """GMR over a joint GMM on x = [s; nu] with the context in the first ``n_context`` dimensions.
+
+    Parameters
+    ----------
+    support_level : chi-square level of the support test (see module docstring).
+    """
+
+    def __init__(self, gmm: GMM, n_context: int, support_level: float = 0.999) -> None:
+        if not 0 < n_context < gmm.n_dims:
+            raise DrgmmInputError(f"n_context must be in (0, {gmm.n_dims}), got {n_context}")
+        if not 0.0 < support_level < 1.0:
+            raise DrgmmInputError("support_level must be in (0, 1)")
+        self.gmm = gmm
+        self.n_context = int(n_context)
+        self.support_level = float(support_level)
+        self.support_radius2 = float(chi2.ppf(support_level, n_context))
+        self._idx = np.arange(n_context)
+
+    def condition(self, contexts: np.ndarray) -> Conditioned:
+        """Condition on B contexts (B, n_s) (or one (n_s,)) in one batched pass."""
+        S = np.atleast_2d(np.asarray(contexts, float))
+        if S.shape[1] != self.n_context:
+            raise DrgmmInputError(f"context must have {self.n_context} values, got {S.shape[1]}")
+        r = self.gmm.condition_batch(self._idx, S)
+        in_support = r["maha"] <= self.support_radius2
+        # most responsible component among those that support the context
+        masked = np.where(in_support, r["log_h"], -np.inf)
+        comp = np.where(in_support.any(axis=1), np.argmax(masked, axis=1), -1)
+        c = self.gmm._cond_cache[tuple(int(i) for i in self._idx)]
+        return Conditioned(weights=np.exp(r["log_h"]), means=r["means"], covariances=r["covariances"],
+                           chols=c["cond_chol"], in_support=in_support, maha=r["maha"], component=comp)
+
+    def select(self, contexts: np.ndarray, mode: str = "max", rng: np.random.Generator | int | None = None
+               ) -> np.ndarray:
+        """Component per context: ``max`` (most responsible) or ``sample`` (drawn from h_k(s) restricted to
+        the supporting components); -1 where there is no action."""
+        c = self.condition(contexts)
+        if mode == "max":
+            return c.component
+        if mode != "sample":
+            raise DrgmmInputError("mode must be 'max' or 'sample'")
+        return _sample_components(c, np.random.default_rng(rng))
+
+    def sample(self, contexts: np.ndarray, n: int = 1, rng: np.random.Generator | int | None = None,
+               component: str = "sample") -> tuple[np.ndarray, np.ndarray]:
+        """n latent samples per context from p(nu | s): (B, n, M) and components (B, n); NaN-free, rows of
+        unsupported contexts are NaN-free zeros with component -1."""
+        rng = np.random.default_rng(rng)
+        c = self.condition(contexts)
+        B, K, M = c.means.shape
+        comps = np.stack([_sample_components(c, rng) if component == "sample" else c.component
+                          for _ in range(n)], axis=1)  # (B, n)
+        z = rng.standard_normal((B, n, M))
+        safe = np.maximum(comps, 0)
+        mu = c.means[np.arange(B)[:, None], safe]
+        nu = mu + np.einsum("bnij,bnj->bni", c.chols[safe], z)
+        nu[comps < 0] = 0.0
+        return nu, comps
+
+
+def _sample_components(c: Conditioned, rng: np.random.Generator) -> np.ndarray:
+    w = np.where(c.in_support, c.weights, 0.0)
+    tot = w.sum(axis=1)
+    out = np.full(len(w), -1)
+    ok = tot > 0
+    if np.any(ok):
+        cdf = np.cumsum(w[ok] / tot[ok, None], axis=1)
+        u = rng.random(int(ok.sum()))[:, None]
+        out[ok] = np.minimum((u > cdf).sum(axis=1), w.shape[1] - 1)
+    # supported contexts whose weights underflowed to 0: fall back to the most responsible supporter
+    under = c.any_support & ~ok
+    out[under] = c.component[under]
+    return out
