@@ -51,8 +51,13 @@ def _smooth_noise(rng: np.random.Generator, n: int, scale: float, n_knots: int =
 
 
 def make_shapes(n_classes: int = 5, demos_per_class: int | tuple[int, int] = (8, 14), n_steps: int = 200,
-                seed: int = 0, outlier_rate: float = 0.05, variable_length: bool = False) -> DemoSet:
-    """A generated set of 2-D stroke classes; context s = class index 1..n_classes.
+                seed: int = 0, outlier_rate: float = 0.05, variable_length: bool = False,
+                context: str = "class") -> DemoSet:
+    """A generated set of 2-D stroke classes.
+
+    context ``"class"``: s = class index 1..n_classes (the letters' setting). ``"position"``: s = a 2-D start
+    position drawn uniformly in [-1, 1]^2 for every demo, whatever its class, and the stroke is translated by
+    5 s: several actions share one context range and only the latent block tells them apart.
 
     Every class is a random smooth closed-or-open curve (a few random Fourier terms); demos of a class differ by a
     monotone time warp, scale (±8 %), offset, rotation (±5°) and smooth noise; a fraction ``outlier_rate`` of the
@@ -80,7 +85,15 @@ def make_shapes(n_classes: int = 5, demos_per_class: int | tuple[int, int] = (8,
             rot = np.array([[np.cos(ang), -np.sin(ang)], [np.sin(ang), np.cos(ang)]])
             xy = (1 + sloppy * 0.08 * rng.normal()) * xy @ rot.T + sloppy * rng.normal(0, 0.05, 2)
             xy += np.stack([_smooth_noise(rng, n, sloppy * 0.03) for _ in range(2)], axis=1)
-            trajs.append(5.0 * xy)
-            ctx.append(c + 1)
+            if context == "position":
+                start = rng.uniform(-1.0, 1.0, 2)
+                trajs.append(5.0 * (xy + start))
+                ctx.append(start)
+            else:
+                trajs.append(5.0 * xy)
+                ctx.append([c + 1])
             labels.append(c)
-    return DemoSet(trajs, np.array(ctx, float)[:, None], ["x", "y"], ["class"], np.array(labels))
+    if context not in ("class", "position"):
+        raise DrgmmInputError(f"context must be 'class' or 'position', got {context!r}")
+    names = ["class"] if context == "class" else ["start_x", "start_y"]
+    return DemoSet(trajs, np.array(ctx, float), ["x", "y"], names, np.array(labels))

@@ -57,6 +57,16 @@ def read_npz(path: str | os.PathLike, what: str = "file") -> tuple[dict[str, np.
         raise ModelFormatError(f"{what} {path}: no such file")
     if path.is_dir():
         raise ModelFormatError(f"{what} {path}: is a directory")
+    # np.load falls back to unpickling for anything that is neither .npz nor .npy, so random bytes would be
+    # reported as "pickled objects": check the zip signature first.
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(4)
+    except OSError as exc:
+        raise ModelFormatError(f"{what} {path}: cannot be read ({exc})") from None
+    if head not in (b"PK\x03\x04", b"PK\x05\x06"):
+        problem = "empty file" if not head else "not an .npz archive"
+        raise ModelFormatError(f"{what} {path}: truncated or corrupt ({problem})")
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}

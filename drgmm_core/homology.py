@@ -4,8 +4,10 @@ The rule (documented with its measurements in docs/homology.md):
 
 1. Scale x = [s; nu] block-wise: each block is centred and divided by the square root of its total variance
    (trace of its covariance), so that neither the units of the context nor the dimension of the latent space
-   decide the distances; then the context block is multiplied by ``context_weight`` (default 10): the context is
-   what selects an action through h_k(s), so it leads the filtration and the latent block refines it.
+   decide the distances; then the context block is multiplied by a weight w. With ``context_weight="auto"``
+   (default) steps 2-4 run for w in (1, 3, 10, 30) and the scaling whose largest persistence gap is the most
+   decisive (the largest fraction of the longest finite bar) is kept: when the context selects the action (the
+   letters) the context must lead, when several actions share one context the latent block must count as much.
 2. Build the Vietoris-Rips filtration of the scaled points with gudhi, its 1-skeleton bounded by the paper's
    L_max = 1/2 sqrt(N_d max_i lambda_i) (lambda_i the eigenvalues of the covariance of the scaled x), and read
    the H0 barcode (every bar is born at 0; its death is a single-linkage merge height).
@@ -165,53 +167,76 @@ def _replay(n_points: int, edges: np.ndarray, min_cluster_size: int, end: float,
     return out, labels
 
 
+CONTEXT_WEIGHTS = (1.0, 3.0, 10.0, 30.0)
+
+
+def _choose(pers: np.ndarray) -> tuple[int, float, float]:
+    """K, threshold and decisiveness (largest gap / longest finite bar) from sorted persistences."""
+    if len(pers) == 0:
+        return 1, float("inf"), 0.0
+    if len(pers) == 1:
+        return 2, 0.5 * float(pers[0]), 1.0
+    gaps = pers[:-1] - pers[1:]
+    i = int(np.argmax(gaps))
+    return i + 2, 0.5 * float(pers[i] + pers[i + 1]), float(gaps[i] / pers[0]) if pers[0] > 0 else 0.0
+
+
 class PersistentHomologyCounter:
     """Choose K by size-filtered 0-dimensional persistence of x = [s; nu] (see the module docstring).
 
     Parameters
     ----------
     min_cluster_size : demonstrations a cluster needs before it counts (default 3).
-    context_weight : weight of the unit-variance context block against the unit-variance latent block.
+    context_weight : weight of the unit-variance context block against the unit-variance latent block, or
+        ``"auto"`` (default): scan ``CONTEXT_WEIGHTS`` and keep the scaling whose largest persistence gap is the
+        most decisive (largest fraction of the longest finite bar) — the scaling under which the cluster
+        structure is clearest. Letters need the context to lead; several actions sharing one context need the
+        latent block to count as much as the context.
     bound_by_l_max : bound the Rips 1-skeleton by the paper's L_max (default True).
     """
 
-    def __init__(self, min_cluster_size: int = 3, context_weight: float = 10.0, bound_by_l_max: bool = True
-                 ) -> None:
+    def __init__(self, min_cluster_size: int = 3, context_weight: float | str = "auto",
+                 bound_by_l_max: bool = True) -> None:
         if int(min_cluster_size) < 1:
             raise DrgmmInputError("min_cluster_size must be >= 1")
-        if not context_weight > 0:
-            raise DrgmmInputError("context_weight must be > 0")
+        if not (context_weight == "auto" or (isinstance(context_weight, (int, float)) and context_weight > 0)):
+            raise DrgmmInputError(f"context_weight must be 'auto' or > 0, got {context_weight!r}")
         self.min_cluster_size = int(min_cluster_size)
-        self.context_weight = float(context_weight)
+        self.context_weight = context_weight if context_weight == "auto" else float(context_weight)
         self.bound_by_l_max = bool(bound_by_l_max)
+
+    def _analyse(self, x: np.ndarray, n_context: int, weight: float, m: int) -> dict:
+        z = scale_blocks(x, n_context, weight)
+        l_max = paper_l_max(z)
+        barcode, edges = h0_persistence(z, l_max if self.bound_by_l_max else np.inf)
+        bars, _ = _replay(len(z), edges, m, l_max)
+        finite = bars[np.isfinite(bars[:, 1])]
+        k, threshold, score = _choose(np.sort(finite[:, 1] - finite[:, 0])[::-1])
+        return {"weight": weight, "z": z, "l_max": l_max, "barcode": barcode, "edges": edges, "bars": bars,
+                "finite": finite, "k": k, "threshold": threshold, "score": score}
 
     def fit(self, x: np.ndarray, n_context: int) -> HomologyResult:
         x = np.asarray(x, float)
         if x.ndim != 2 or len(x) < 2 or not np.all(np.isfinite(x)):
             raise DrgmmInputError("persistent homology needs at least 2 finite points (N, D)")
-        z = scale_blocks(x, n_context, self.context_weight)
-        l_max = paper_l_max(z)
-        barcode, edges = h0_persistence(z, l_max if self.bound_by_l_max else np.inf)
         m = min(self.min_cluster_size, len(x))
-        bars, _ = _replay(len(z), edges, m, l_max)
-        finite = bars[np.isfinite(bars[:, 1])]
-        pers = np.sort(finite[:, 1] - finite[:, 0])[::-1]
-        if len(pers) == 0:
-            k, threshold = 1, float("inf")
-        elif len(pers) == 1:
-            k, threshold = 2, 0.5 * float(pers[0])
-        else:
-            gaps = pers[:-1] - pers[1:]
-            i = int(np.argmax(gaps))
-            k, threshold = i + 2, 0.5 * float(pers[i] + pers[i + 1])
+        weights = CONTEXT_WEIGHTS if self.context_weight == "auto" else (self.context_weight,)
+        if n_context == 0 or n_context == x.shape[1]:
+            weights = (1.0,)  # one block only: the weight is irrelevant
+        scans = [self._analyse(x, n_context, w, m) for w in weights]
+        best = max(scans, key=lambda r: r["score"])  # first (smallest weight) wins ties
+        k, threshold = best["k"], best["threshold"]
         if k == 1:
-            labels = np.zeros(len(z), int)
+            labels = np.zeros(len(x), int)
         else:
-            _, labels = _replay(len(z), edges, m, l_max, threshold)
-        # filtration scale of the chosen partition: the K-th largest death among the kept clusters
+            _, labels = _replay(len(x), best["edges"], m, best["l_max"], threshold)
+        finite = best["finite"]
         kept = finite[(finite[:, 1] - finite[:, 0]) > threshold]
         scale = float(kept[:, 1].min()) if len(kept) else float("inf")
-        return HomologyResult(barcode=barcode, clusters=bars, n_components=k, threshold=threshold,
-                              filtration_scale=scale, labels=labels, l_max=l_max,
-                              settings={"min_cluster_size": m, "context_weight": self.context_weight,
-                                        "scaling": "block trace-normalised, context weighted"})
+        return HomologyResult(barcode=best["barcode"], clusters=best["bars"], n_components=k, threshold=threshold,
+                              filtration_scale=scale, labels=labels, l_max=best["l_max"],
+                              settings={"min_cluster_size": m, "context_weight": best["weight"],
+                                        "context_weight_rule": str(self.context_weight),
+                                        "scan": [[float(r["weight"]), int(r["k"]), float(r["score"])]
+                                                 for r in scans],
+                                        "scaling": "blocks to unit total variance, context block weighted"})

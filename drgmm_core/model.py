@@ -65,7 +65,7 @@ class DrGmmModel:
 
     def __init__(self, n_basis: int = 10, rho: float = 0.98, n_latent: int | None = None,
                  n_components: int | str = "auto", seed: int = 0, reg_covar: float = 1e-3,
-                 support_level: float = 0.999, min_cluster_size: int = 3, context_weight: float = 10.0,
+                 support_level: float = 0.999, min_cluster_size: int = 3, context_weight: float | str = "auto",
                  width_factor: float = 1.0, dr_max_iter: int = 100, gmm_max_iter: int = 200) -> None:
         self.n_basis = int(n_basis)
         self.rho = float(rho)
@@ -77,7 +77,7 @@ class DrGmmModel:
         self.reg_covar = float(reg_covar)
         self.support_level = float(support_level)
         self.min_cluster_size = int(min_cluster_size)
-        self.context_weight = float(context_weight)
+        self.context_weight = context_weight if context_weight == "auto" else float(context_weight)
         self.width_factor = float(width_factor)
         self.dr_max_iter = int(dr_max_iter)
         self.gmm_max_iter = int(gmm_max_iter)
@@ -298,6 +298,11 @@ class DrGmmModel:
             m.reg_vector_ = arrays["reg_vector"].astype(float)
             m.gmm_ = GMM(arrays["gmm_weights"], arrays["gmm_means"], arrays["gmm_covariances"],
                          reg_covar=m.reg_vector_, max_iter=m.gmm_max_iter, random_state=m.seed)
+            # GMM() renormalises the weights and w / w.sum() is not idempotent in floating point: keep the
+            # stored weights when they already sum to 1, so that a save -> load round trip is exact
+            stored_w = np.asarray(arrays["gmm_weights"], float).reshape(-1)
+            if stored_w.shape == m.gmm_.weights.shape and abs(stored_w.sum() - 1.0) < 1e-12:
+                m.gmm_.weights = stored_w
             if m.gmm_.n_dims != m.n_context_ + dr.n_latent_:
                 raise ModelFormatError(f"{where}: GMM dimension {m.gmm_.n_dims} != n_context + n_latent")
             m.counts_ = arrays["counts"].astype(float)
@@ -317,7 +322,8 @@ class DrGmmModel:
                     n_components=int(h["n_components"]), threshold=float(h["threshold"]),
                     filtration_scale=float(h["filtration_scale"]), labels=arrays["ph_labels"],
                     l_max=float(h["l_max"]),
-                    settings={k: h[k] for k in ("min_cluster_size", "context_weight", "scaling") if k in h})
+                    settings={k: h[k] for k in ("min_cluster_size", "context_weight", "context_weight_rule", "scan",
+                                                              "scaling") if k in h})
             m._policy = None
         except ModelFormatError:
             raise
