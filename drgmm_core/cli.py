@@ -124,6 +124,29 @@ def cmd_demo(a: argparse.Namespace) -> None:
     _emit(res, a.json, res["text"])
 
 
+EXPERIMENTS = ("letters", "feeding", "peg")
+
+
+def cmd_experiment(a: argparse.Namespace) -> None:
+    out = Path(a.out)
+    if a.name == "letters":
+        from .letters import run_letters
+
+        res = run_letters(out_dir=out, data_dir=a.data, quick=a.quick, seed=a.seed)
+        text = res["text"]
+    elif a.name == "feeding":
+        from .feeding import run
+
+        res = run(out, quick=a.quick, seed=a.seed)
+        text = (out / "summary.md").read_text() if (out / "summary.md").exists() else json.dumps(res)
+    else:
+        from .peg import run
+
+        res = run(out, quick=a.quick, seed=a.seed)
+        text = (out / "summary.md").read_text() if (out / "summary.md").exists() else json.dumps(res)
+    _emit({k: v for k, v in res.items() if k != "text"}, a.json, text + f"\nresults: {out / 'results.json'}")
+
+
 # ----------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="drgmm", description="DR-GMM of ProMPs: fit, condition, sample, update, inspect.")
@@ -177,6 +200,15 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--quick", action="store_true")
     d.add_argument("--json", action="store_true")
     d.set_defaults(func=cmd_demo)
+
+    e = sub.add_parser("experiment", help="reproduce one of the paper's experiments (figures, results.json)")
+    e.add_argument("name", choices=EXPERIMENTS)
+    e.add_argument("--out", required=True)
+    e.add_argument("--quick", action="store_true", help="a reduced run (what the tests exercise)")
+    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--data", default=None, help="letters only: the 2Dletters folder")
+    e.add_argument("--json", action="store_true")
+    e.set_defaults(func=cmd_experiment)
     return p
 
 
@@ -201,6 +233,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         with single_blas_thread():
             args.func(args)
+    except BrokenPipeError:  # output piped into a closed reader (e.g. `| head`): not an error of ours
+        sys.stderr.close()
+        return 0
     except (DrgmmError, OSError) as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         print(f"drgmm: error: {msg}", file=sys.stderr)

@@ -85,11 +85,13 @@ def run_letters(out_dir: Path, data_dir: str | Path | None = None, quick: bool =
         "figures": figs, "model": str(model_path),
     }
     (out_dir / "results.json").write_text(json.dumps(res, indent=2))
+    real = names == list(LETTERS)
     lines = [
         f"letters pipeline on {source}",
         f"  demos: {demos.n_demos}, ProMP parameters: {res['n_params']} -> latent M_f = {model.n_latent_} "
-        f"(rho = 0.98; the paper reports 14)",
-        f"  components K = {res['n_components']} by {model.component_rule_} (the paper reports 12)",
+        f"(rho = 0.98{'; the paper reports 14' if real else ''})",
+        f"  components K = {res['n_components']} by {model.component_rule_} "
+        f"({'the paper reports 12' if real else f'{len(names)} classes generated'})",
         f"  conditioned-mean RMSE / bounding-box diagonal: max {np.max(rmse):.3f}, mean {np.mean(rmse):.3f}",
     ]
     if between is not None:
@@ -99,4 +101,31 @@ def run_letters(out_dir: Path, data_dir: str | Path | None = None, quick: bool =
     lines.append(f"  fit took {fit_s:.2f} s; model: {model_path}")
     lines.append(f"  figures: {', '.join(figs.values())}")
     res["text"] = "\n".join(lines)
+    (out_dir / "summary.md").write_text(_summary(res, real))
     return res
+
+
+def _summary(res: dict[str, Any], real: bool) -> str:
+    rows = "\n".join(f"| {i + 1} | {r:.4f} | {c} |" for i, (r, c) in enumerate(zip(res["rmse"], res["components"])))
+    paper = "M_f = 14, K = 12" if real else "n/a (generated data)"
+    between = res["between_6_7"]
+    return f"""# Letters experiment (paper Sec. V-A)
+
+Data: {res['source']}, {res['n_demos']} demonstrations, N_f = 10 per DoF ({res['n_params']} ProMP parameters), rho = 0.98.
+
+| quantity | ours | paper |
+|---|---|---|
+| latent dimension M_f | {res['n_latent']} | {'14' if real else 'n/a'} |
+| components K ({res['component_rule']}) | {res['n_components']} | {'12' if real else 'n/a'} |
+| explained variance at M_f | {res['explained_variance']:.4f} | 0.98 (target) |
+
+Paper: {paper}. RMSE of the conditioned mean (s = k) against letter k's mean demo, relative to its bounding-box
+diagonal:
+
+| s | RMSE / diagonal | component |
+|---|---|---|
+{rows}
+
+s = 6.5: {('no action' if between and not between['in_support'] else between)}.
+Figures: {', '.join(Path(f).name for f in res['figures'].values())}.
+"""
