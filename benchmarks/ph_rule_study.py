@@ -82,12 +82,12 @@ def main() -> None:
             for _ in range(1 if a.quick else 3):
                 cls = sorted(rng.choice(12, size=k, replace=False).tolist())
                 sets.append((f"letters {''.join(LETTERS[c] for c in cls)}", k, joint(subset(letters, cls)), 1))
-    for seed in range(4 if a.quick else 12):
+    for seed in range(4 if a.quick else 40):
         k = int(rng.integers(2, 9))
         demos = make_shapes(n_classes=k, demos_per_class=(6, 14), seed=100 + seed, outlier_rate=0.05,
                             variable_length=bool(seed % 2))
         sets.append((f"shapes seed {100 + seed}", k, joint(demos), 1))
-    for seed in range(4 if a.quick else 12):
+    for seed in range(4 if a.quick else 20):
         k = int(rng.integers(2, 6))
         demos = make_shapes(n_classes=k, demos_per_class=(8, 14), seed=300 + seed, outlier_rate=0.05,
                             context="position")

@@ -30,6 +30,8 @@ def atomic_write_npz(path: str | os.PathLike, arrays: dict[str, np.ndarray], met
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
     try:
         with os.fdopen(fd, "wb") as fh:
+            # mkstemp creates the file 0600; give it the mode a plain open() would (the old file's, or by umask)
+            os.fchmod(fh.fileno(), _target_mode(path))
             np.savez(fh, **payload)
             fh.flush()
             os.fsync(fh.fileno())
@@ -48,6 +50,15 @@ def atomic_write_npz(path: str | os.PathLike, arrays: dict[str, np.ndarray], met
             os.close(dfd)
     except OSError:
         pass
+
+
+def _target_mode(path: Path) -> int:
+    try:
+        return path.stat().st_mode & 0o7777
+    except OSError:
+        mask = os.umask(0o022)
+        os.umask(mask)
+        return 0o666 & ~mask
 
 
 def read_npz(path: str | os.PathLike, what: str = "file") -> tuple[dict[str, np.ndarray], dict[str, Any]]:

@@ -15,7 +15,8 @@ The rule (documented with its measurements in docs/homology.md):
    *born* when it first holds ``min_cluster_size`` demonstrations and *dies* when it merges with an older
    cluster that is also that large (elder rule). Single outlier demonstrations never form a cluster, however
    late they merge.
-4. K = 1 + the number of finite size-filtered bars above the largest gap in their sorted persistences.
+4. K = 1 + the number of finite size-filtered bars above the largest gap in their sorted persistences (the gap
+   from the shortest bar down to zero counts too).
 """
 
 from __future__ import annotations
@@ -86,7 +87,8 @@ def h0_persistence(points: np.ndarray, max_edge_length: float = np.inf
     Returns the barcode (N, 2) of (birth, death) and the finite death edges (n_finite, 3) as (i, j, length),
     sorted by length: the merges of single linkage.
     """
-    rips = gudhi.RipsComplex(points=np.asarray(points, float), max_edge_length=float(max_edge_length))
+    # a fresh C array: gudhi misreads arrays with a zero stride, e.g. the (N, 1) view ``v[:, None]``
+    rips = gudhi.RipsComplex(points=np.array(points, dtype=float), max_edge_length=float(max_edge_length))
     st = rips.create_simplex_tree(max_dimension=1)
     st.compute_persistence(min_persistence=-1.0, persistence_dim_max=False)
     edges = []
@@ -171,14 +173,18 @@ CONTEXT_WEIGHTS = (1.0, 3.0, 10.0, 30.0)
 
 
 def _choose(pers: np.ndarray) -> tuple[int, float, float]:
-    """K, threshold and decisiveness (largest gap / longest finite bar) from sorted persistences."""
+    """K, threshold and decisiveness from the finite persistences sorted in decreasing order.
+
+    The candidate cuts are the gaps between consecutive persistences and the gap from the last one down to zero
+    (when every finite bar is a real cluster, there is no noise bar below them). K = 1 + the number of bars above
+    the largest gap; decisiveness = that gap / the longest finite bar.
+    """
     if len(pers) == 0:
         return 1, float("inf"), 0.0
-    if len(pers) == 1:
-        return 2, 0.5 * float(pers[0]), 1.0
-    gaps = pers[:-1] - pers[1:]
+    p = np.append(pers, 0.0)
+    gaps = p[:-1] - p[1:]
     i = int(np.argmax(gaps))
-    return i + 2, 0.5 * float(pers[i] + pers[i + 1]), float(gaps[i] / pers[0]) if pers[0] > 0 else 0.0
+    return i + 2, 0.5 * float(p[i] + p[i + 1]), float(gaps[i] / p[0]) if p[0] > 0 else 0.0
 
 
 class PersistentHomologyCounter:

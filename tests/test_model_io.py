@@ -497,3 +497,20 @@ def test_demo_load_corrupt_and_model_file(model, tmp_path):
     model.save(mpath)
     with pytest.raises(ModelFormatError, match="contexts"):
         DemoSet.load(mpath)
+
+
+# ----------------------------------------------------------------------------------------------- file mode
+def test_new_file_gets_the_mode_a_plain_open_would(model, tmp_path):
+    plain = tmp_path / "plain.bin"
+    plain.write_bytes(b"x")
+    path = tmp_path / "m.npz"
+    model.save(path)
+    assert (path.stat().st_mode & 0o777) == (plain.stat().st_mode & 0o777)
+
+
+def test_overwrite_keeps_the_existing_mode(model, tmp_path):
+    path = tmp_path / "m.npz"
+    model.save(path)
+    os.chmod(path, 0o640)
+    model.save(path)
+    assert (path.stat().st_mode & 0o777) == 0o640

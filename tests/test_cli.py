@@ -1,0 +1,356 @@
+"""The ``drgmm`` command line, run as a subprocess: JSON outputs and one-line errors without tracebacks."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drgmm_core.datasets import make_shapes
+from drgmm_core.model import DrGmmModel
+
+ENV = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+FIT_KEYS = {"n_demos", "n_dofs", "n_basis", "n_params", "n_latent", "explained_variance", "n_components",
+            "component_rule", "barcode", "log_likelihood"}
+N_CLASSES = 3
+
+
+def run(*args: str | os.PathLike, cwd: Path | None = None, timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "drgmm_core.cli", *map(str, args)], capture_output=True,
+                          text=True, env=ENV, cwd=cwd, timeout=timeout, stdin=subprocess.DEVNULL)
+
+
+def ok_json(*args) -> dict:
+    p = run(*args)
+    assert p.returncode == 0, p.stderr
+    assert p.stderr == "", p.stderr
+    return json.loads(p.stdout)
+
+
+def assert_one_line_error(p: subprocess.CompletedProcess, *needles: str) -> str:
+    assert p.returncode != 0, (p.stdout, p.stderr)
+    assert "Traceback" not in p.stderr and "Traceback" not in p.stdout
+    lines = p.stderr.strip("\n").split("\n")
+    assert len(lines) == 1 and lines[0].strip(), repr(p.stderr)
+    assert p.stderr.endswith("\n")
+    assert p.stdout == ""
+    for n in needles:
+        assert n in lines[0], lines[0]
+    return lines[0]
+
+
+# ----------------------------------------------------------------------------------------------- fixtures
+@pytest.fixture(scope="module")
+def work(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("cli")
+
+
+@pytest.fixture(scope="module")
+def demos_file(work) -> Path:
+    path = work / "demos.npz"
+    make_shapes(n_classes=N_CLASSES, demos_per_class=(8, 12), seed=0).save(path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def fitted(work, demos_file) -> tuple[Path, dict]:
+    path = work / "model.npz"
+    out = ok_json("fit", demos_file, "-o", path, "--json")
+    return path, out
+
+
+@pytest.fixture(scope="module")
+def model_file(fitted) -> Path:
+    return fitted[0]
+
+
+@pytest.fixture(scope="module")
+def rollouts(work, model_file) -> tuple[Path, dict]:
+    m = DrGmmModel.load(model_file)
+    rng = np.random.default_rng(0)
+    contexts = rng.integers(1, N_CLASSES + 1, 15).astype(float)[:, None]
+    latents = np.stack([m.sample(c, 1, seed=i)[0].latent for i, c in enumerate(contexts)])
+    rewards = -np.linalg.norm(latents - latents[0], axis=1)
+    arrays = {"contexts": contexts, "latents": latents, "rewards": rewards}
+    path = work / "rollouts.npz"
+    np.savez(path, **arrays)
+    return path, arrays
+
+
+# ----------------------------------------------------------------------------------------------- fit
+def test_fit_json_has_exactly_the_documented_keys(fitted, demos_file):
+    path, out = fitted
+    assert FIT_KEYS <= set(out) <= FIT_KEYS | {"model"}
+    n_demos = np.load(demos_file)["contexts"].shape[0]
+    assert out["n_demos"] == n_demos
+    assert (out["n_dofs"], out["n_basis"], out["n_params"]) == (2, 10, 20)
+    assert 1 <= out["n_latent"] <= 20
+    assert 0.98 <= out["explained_variance"] <= 1.0
+    assert out["n_components"] == N_CLASSES
+    assert out["component_rule"] == "persistent-homology"
+    assert isinstance(out["log_likelihood"], float) and np.isfinite(out["log_likelihood"])
+    bars = out["barcode"]
+    assert len(bars) == n_demos
+    assert bars[0][1] is None  # the immortal bar
+    assert all(b == 0.0 and d is not None and d > 0 for b, d in bars[1:])
+    assert path.is_file()
+    m = DrGmmModel.load(path)
+    assert m.n_latent_ == out["n_latent"] and m.gmm_.n_components == out["n_components"]
+
+
+def test_fit_text_output(work, demos_file):
+    p = run("fit", demos_file, "-o", work / "text_model.npz")
+    assert p.returncode == 0, p.stderr
+    assert "K=3" in p.stdout and "persistent-homology" in p.stdout
+    assert (work / "text_model.npz").is_file()
+
+
+def test_fit_with_fixed_n_latent_n_components_and_n_basis(work, demos_file):
+    path = work / "fixed.npz"
+    out = ok_json("fit", demos_file, "-o", path, "--n-latent", "4", "--n-components", "2", "--n-basis", "8",
+                  "--seed", "5", "--json")
+    assert out["n_latent"] == 4
+    assert out["n_components"] == 2
+    assert out["component_rule"] == "fixed"
+    assert out["barcode"] is None
+    assert (out["n_basis"], out["n_params"]) == (8, 16)
+    m = DrGmmModel.load(path)
+    assert (m.n_latent_, m.gmm_.n_components, m.n_basis, m.seed) == (4, 2, 8, 5)
+
+
+def test_fit_rho_controls_n_latent(work, demos_file, fitted):
+    low = ok_json("fit", demos_file, "-o", work / "rho.npz", "--rho", "0.6", "--json")
+    assert low["n_latent"] < fitted[1]["n_latent"]
+    assert 0.6 <= low["explained_variance"] < fitted[1]["explained_variance"]
+
+
+# ----------------------------------------------------------------------------------------------- condition
+def test_condition_in_support(model_file):
+    out = ok_json("condition", model_file, "--context", "2", "--json")
+    assert set(out) == {"weights", "in_support", "component", "mean_trajectory"}
+    w = np.array(out["weights"])
+    assert w.shape == (N_CLASSES,) and np.all(w >= 0) and abs(w.sum() - 1) < 1e-9
+    assert out["in_support"] is True
+    assert isinstance(out["component"], int) and 0 <= out["component"] < N_CLASSES
+    traj = np.array(out["mean_trajectory"])
+    assert traj.shape == (100, 2)
+    m = DrGmmModel.load(model_file)
+    r = m.condition(np.array([2.0]))
+    assert r.component == out["component"]
+    np.testing.assert_allclose(w, r.weights, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(traj, m.trajectory(r.latent_mean, 100), rtol=1e-12, atol=1e-12)
+
+
+def test_condition_each_class_selects_a_different_component(model_file):
+    comps = [ok_json("condition", model_file, "--context", str(k), "--json")["component"]
+             for k in range(1, N_CLASSES + 1)]
+    assert sorted(comps) == list(range(N_CLASSES))
+
+
+def test_condition_n_steps(model_file):
+    out = ok_json("condition", model_file, "--context", "1", "--n-steps", "30", "--json")
+    assert np.array(out["mean_trajectory"]).shape == (30, 2)
+
+
+@pytest.mark.parametrize("flag", [["--context", "-1.5"], ["--context=-1.5"], ["--context", "9"]])
+def test_condition_out_of_support_and_negative_values(model_file, flag):
+    out = ok_json("condition", model_file, *flag, "--json")
+    assert out["in_support"] is False
+    assert out["component"] is None
+    assert out["mean_trajectory"] is None
+    w = np.array(out["weights"])
+    assert w.shape == (N_CLASSES,) and np.all(np.isfinite(w)) and abs(w.sum() - 1) < 1e-9
+
+
+def test_condition_text_output(model_file):
+    p = run("condition", model_file, "--context", "1")
+    assert p.returncode == 0 and p.stdout.startswith("component ")
+    p = run("condition", model_file, "--context", "-4")
+    assert p.returncode == 0 and p.stdout.startswith("no action")
+
+
+# ----------------------------------------------------------------------------------------------- sample
+def test_sample_reproducible(model_file):
+    args = ("sample", model_file, "--context", "3", "--json", "--n", "3", "--seed", "1")
+    a = ok_json(*args)
+    b = ok_json(*args)
+    assert a == b
+    assert len(a["samples"]) == 3
+    m = DrGmmModel.load(model_file)
+    expected_comp = m.condition(np.array([3.0])).component
+    for s in a["samples"]:
+        assert set(s) == {"component", "latent", "trajectory"}
+        assert s["component"] == expected_comp
+        assert len(s["latent"]) == m.n_latent_
+        traj = np.array(s["trajectory"])
+        assert traj.shape == (100, 2)
+        np.testing.assert_allclose(traj, m.trajectory(np.array(s["latent"]), 100), rtol=1e-12, atol=1e-12)
+    assert len({tuple(s["latent"]) for s in a["samples"]}) == 3
+    c = ok_json("sample", model_file, "--context", "3", "--json", "--n", "3", "--seed", "2")
+    assert c["samples"][0]["latent"] != a["samples"][0]["latent"]
+
+
+def test_sample_out_of_support_gives_no_samples(model_file):
+    out = ok_json("sample", model_file, "--context", "-2.5", "--json", "--n", "2", "--seed", "0")
+    assert out == {"samples": []}
+
+
+# ----------------------------------------------------------------------------------------------- update / inspect
+INSPECT_KEYS = {"format_version", "n_dofs", "n_basis", "n_latent", "n_components", "context_names",
+                "context_min", "context_max"}
+
+
+def test_inspect_json(model_file, fitted):
+    out = ok_json("inspect", model_file, "--json")
+    assert INSPECT_KEYS <= set(out)
+    assert out["format_version"] == 1
+    assert out["version"] == 0
+    assert (out["n_dofs"], out["n_basis"]) == (2, 10)
+    assert out["n_latent"] == fitted[1]["n_latent"]
+    assert out["n_components"] == N_CLASSES
+    assert out["context_names"] == ["class"]
+    assert out["context_min"] == [1.0] and out["context_max"] == [float(N_CLASSES)]
+
+
+def test_inspect_text(model_file):
+    p = run("inspect", model_file)
+    assert p.returncode == 0
+    assert "n_components: 3" in p.stdout and "format_version: 1" in p.stdout
+
+
+def test_update_writes_version_1(work, model_file, rollouts):
+    path, arrays = rollouts
+    out_path = work / "updated.npz"
+    before = model_file.read_bytes()
+    out = ok_json("update", model_file, path, "-o", out_path, "--json")
+    assert out["version"] == 1
+    assert out["n_rollouts"] == len(arrays["rewards"])
+    assert abs(sum(out["weights"]) - 1) < 1e-9 and len(out["weights"]) == N_CLASSES
+    assert {"eta", "kl", "n_iter", "mean_reward"} <= set(out)
+    np.testing.assert_allclose(out["mean_reward"], arrays["rewards"].mean())
+    ins = ok_json("inspect", out_path, "--json")
+    assert ins["version"] == 1
+    assert ins["provenance"]["source"] == "update"
+    assert ok_json("inspect", model_file, "--json")["version"] == 0
+    assert model_file.read_bytes() == before
+    # a second update from the updated model counts on
+    out2 = ok_json("update", out_path, path, "-o", work / "updated2.npz", "--json")
+    assert out2["version"] == 2
+
+
+def test_console_script_exists_and_runs(model_file):
+    script = Path(sys.executable).parent / "drgmm"
+    if not script.exists():
+        pytest.skip(f"console script {script} not installed")
+    p = subprocess.run([str(script), "inspect", str(model_file), "--json"], capture_output=True, text=True,
+                       env=ENV, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert json.loads(p.stdout)["n_components"] == N_CLASSES
+
+
+# ----------------------------------------------------------------------------------------------- errors
+@pytest.fixture(scope="module")
+def bad_files(work, model_file, rollouts) -> dict[str, Path]:
+    rng = np.random.default_rng(0)
+    files = {}
+    files["corrupt"] = work / "corrupt.npz"
+    files["corrupt"].write_bytes(rng.bytes(3000))
+    files["truncated"] = work / "truncated.npz"
+    files["truncated"].write_bytes(model_file.read_bytes()[:2000])
+    files["plain"] = work / "plain.npz"
+    np.savez(files["plain"], x=np.zeros(3))
+    _, arrays = rollouts
+    files["nan_rewards"] = work / "nan_rewards.npz"
+    r = arrays["rewards"].copy()
+    r[3] = np.nan
+    np.savez(files["nan_rewards"], contexts=arrays["contexts"], latents=arrays["latents"], rewards=r)
+    files["no_latents"] = work / "no_latents.npz"
+    np.savez(files["no_latents"], contexts=arrays["contexts"], rewards=arrays["rewards"])
+    files["bad_cols"] = work / "bad_cols.npz"
+    np.savez(files["bad_cols"], contexts=arrays["contexts"], latents=arrays["latents"][:, :1],
+             rewards=arrays["rewards"])
+    files["short"] = work / "short.npz"
+    np.savez(files["short"], contexts=arrays["contexts"], latents=arrays["latents"],
+             rewards=arrays["rewards"][:-2])
+    return files
+
+
+# (name, argv with placeholders, substrings of the message); {M} model, {D} demos, {R} rollouts, {O} output,
+# {X:key} a bad file
+ERROR_CASES = [
+    ("missing model", ["condition", "{W}/absent.npz", "--context", "1"], ["no such file"]),
+    ("missing model inspect", ["inspect", "{W}/absent.npz"], ["no such file"]),
+    ("corrupt model", ["condition", "{X:corrupt}", "--context", "1"], ["truncated or corrupt"]),
+    ("truncated model", ["inspect", "{X:truncated}"], ["truncated or corrupt"]),
+    ("npz that is not a model", ["inspect", "{X:plain}"], ["not a drgmm model"]),
+    ("demo set given as model", ["sample", "{D}", "--context", "1"], ["not a drgmm model"]),
+    ("model given as demos", ["fit", "{M}", "-o", "{O}"], ["demo set", "contexts"]),
+    ("corrupt demos", ["fit", "{X:corrupt}", "-o", "{O}"], ["truncated or corrupt"]),
+    ("missing demos", ["fit", "{W}/absent.npz", "-o", "{O}"], ["no such file"]),
+    ("wrong context length", ["condition", "{M}", "--context", "1,2"], ["context must have 1 values"]),
+    ("wrong context length sample", ["sample", "{M}", "--context", "1,2,3"], ["context must have 1 values"]),
+    ("nan context", ["condition", "{M}", "--context", "nan"], ["NaN"]),
+    ("inf context", ["sample", "{M}", "--context", "inf"], ["infinite"]),
+    ("non-numeric context", ["condition", "{M}", "--context", "abc"], ["not a comma-separated list"]),
+    ("empty context", ["condition", "{M}", "--context", ","], ["empty"]),
+    ("nan rewards", ["update", "{M}", "{X:nan_rewards}", "-o", "{O}"], ["rewards", "NaN"]),
+    ("rollouts missing array", ["update", "{M}", "{X:no_latents}", "-o", "{O}"], ["missing", "latents"]),
+    ("rollouts wrong latent columns", ["update", "{M}", "{X:bad_cols}", "-o", "{O}"], ["latents", "columns"]),
+    ("rollouts disagree in length", ["update", "{M}", "{X:short}", "-o", "{O}"], ["disagree"]),
+    ("corrupt rollouts", ["update", "{M}", "{X:corrupt}", "-o", "{O}"], ["truncated or corrupt"]),
+    ("n-components word", ["fit", "{D}", "-o", "{O}", "--n-components", "many"], ["--n-components"]),
+    ("n-components zero", ["fit", "{D}", "-o", "{O}", "--n-components", "0"], ["n_components"]),
+    ("n-components negative", ["fit", "{D}", "-o", "{O}", "--n-components", "-2"], ["n_components"]),
+    ("n-components float", ["fit", "{D}", "-o", "{O}", "--n-components", "2.5"], ["--n-components"]),
+    ("n-components too many", ["fit", "{D}", "-o", "{O}", "--n-components", "1000"], ["exceeds"]),
+    ("rho above 1", ["fit", "{D}", "-o", "{O}", "--rho", "1.5"], ["--rho"]),
+    ("rho zero", ["fit", "{D}", "-o", "{O}", "--rho", "0"], ["--rho"]),
+    ("rho negative", ["fit", "{D}", "-o", "{O}", "--rho", "-0.5"], ["--rho"]),
+    ("rho not a number", ["fit", "{D}", "-o", "{O}", "--rho", "high"], ["rho"]),
+    ("sample n zero", ["sample", "{M}", "--context", "1", "--n", "0"], ["--n"]),
+    ("no command", [], ["error"]),
+    ("unknown command", ["frobnicate"], ["invalid choice"]),
+    ("missing required option", ["condition", "{M}"], ["--context"]),
+]
+
+
+def _expand(argv: list[str], subst: dict[str, str], bad_files: dict[str, Path]) -> list[str]:
+    args = []
+    for a in argv:
+        if a.startswith("{X:"):
+            a = str(bad_files[a[3:-1]])
+        for k, v in subst.items():
+            a = a.replace(k, v)
+        args.append(a)
+    return args
+
+
+@pytest.fixture(scope="module")
+def error_runs(work, model_file, demos_file, rollouts, bad_files):
+    """Run the whole error matrix at once, in parallel (each run is a fresh interpreter, ~1 s of imports)."""
+    before = model_file.read_bytes()
+    jobs = {}
+    for i, (name, argv, _) in enumerate(ERROR_CASES):
+        out = work / f"err_out_{i}.npz"
+        subst = {"{M}": str(model_file), "{D}": str(demos_file), "{R}": str(rollouts[0]), "{O}": str(out),
+                 "{W}": str(work)}
+        jobs[name] = (out, _expand(argv, subst, bad_files))
+    with ThreadPoolExecutor(max_workers=max(2, os.cpu_count() or 2)) as pool:
+        futures = {name: pool.submit(run, *args) for name, (_, args) in jobs.items()}
+        results = {name: (f.result(), jobs[name][0]) for name, f in futures.items()}
+    assert model_file.read_bytes() == before, "a failing command changed the model file"
+    return results
+
+
+@pytest.mark.parametrize("name,argv,needles", ERROR_CASES, ids=[c[0] for c in ERROR_CASES])
+def test_error_is_one_line_without_traceback(name, argv, needles, error_runs):
+    p, out = error_runs[name]
+    line = assert_one_line_error(p, *needles)
+    assert line.startswith("drgmm")
+    assert not out.exists(), "a failed command must not write its output"
