@@ -87,8 +87,12 @@ class GMRPolicy:
         rng = np.random.default_rng(rng)
         c = self.condition(contexts)
         B, K, M = c.means.shape
-        comps = np.stack([_sample_components(c, rng) if component == "sample" else c.component
-                          for _ in range(n)], axis=1)  # (B, n)
+        if component == "sample":
+            comps = _sample_components(c, rng, n)  # (B, n)
+        elif component == "max":
+            comps = np.repeat(c.component[:, None], n, axis=1)
+        else:
+            raise DrgmmInputError("component must be 'sample' or 'max'")
         z = rng.standard_normal((B, n, M))
         safe = np.maximum(comps, 0)
         mu = c.means[np.arange(B)[:, None], safe]
@@ -97,16 +101,18 @@ class GMRPolicy:
         return nu, comps
 
 
-def _sample_components(c: Conditioned, rng: np.random.Generator) -> np.ndarray:
+def _sample_components(c: Conditioned, rng: np.random.Generator, n: int | None = None) -> np.ndarray:
+    """Components drawn from h_k(s) restricted to the supporting components: (B,) or (B, n); -1 = no action."""
     w = np.where(c.in_support, c.weights, 0.0)
     tot = w.sum(axis=1)
-    out = np.full(len(w), -1)
+    draws = 1 if n is None else int(n)
+    out = np.full((len(w), draws), -1)
     ok = tot > 0
     if np.any(ok):
-        cdf = np.cumsum(w[ok] / tot[ok, None], axis=1)
-        u = rng.random(int(ok.sum()))[:, None]
-        out[ok] = np.minimum((u > cdf).sum(axis=1), w.shape[1] - 1)
+        cdf = np.cumsum(w[ok] / tot[ok, None], axis=1)  # (b, K)
+        u = rng.random((int(ok.sum()), draws))
+        out[ok] = np.minimum((u[:, :, None] > cdf[:, None, :]).sum(axis=2), w.shape[1] - 1)
     # supported contexts whose weights underflowed to 0: fall back to the most responsible supporter
     under = c.any_support & ~ok
-    out[under] = c.component[under]
-    return out
+    out[under] = c.component[under, None]
+    return out[:, 0] if n is None else out

@@ -1,0 +1,298 @@
+"""Policy search (paper Sec. III-C/D, Algorithm 1): episodic REPS weights and the iterative reward-weighted
+responsibility GMM update with the old model as a prior of pseudo-counts (eqs. 24-29)."""
+
+import numpy as np
+import pytest
+from hypothesis import assume, given, settings, strategies as st
+from scipy.special import logsumexp
+from scipy.stats import multivariate_normal
+
+from drgmm_core import DrgmmInputError, GMM, reps_weights, rwr_gmm_update
+from drgmm_core.mixture import weighted_statistics
+from drgmm_core.policy_search import prior_objective
+
+
+def kl_to_uniform(weights):
+    p = np.asarray(weights) / np.sum(weights)
+    nz = p > 0
+    return float(np.sum(p[nz] * np.log(p[nz] * len(p))))
+
+
+def reps_dual(rewards, eta, eps):
+    """g(eta) = eta eps + eta log mean exp(R / eta), written directly (not max-shifted: moderate rewards)."""
+    return eta * eps + eta * (logsumexp(rewards / eta) - np.log(len(rewards)))
+
+
+# --------------------------------------------------------------------------------------------- REPS
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(3, 60), frac=st.floats(0.05, 0.8))
+def test_reps_kl_meets_the_bound_when_active(seed, n, frac):
+    rng = np.random.default_rng(seed)
+    R = rng.normal(size=n) * rng.uniform(0.1, 10.0)
+    eps = frac * np.log(n)  # below log n, the KL of all weight on the (unique) best sample: the bound binds
+    res = reps_weights(R, eps)
+    w = res.weights
+    assert w.shape == (n,) and np.all(np.isfinite(w)) and np.all(w > 0)
+    np.testing.assert_allclose(w.mean(), 1.0, rtol=1e-12)
+    kl = kl_to_uniform(w)
+    np.testing.assert_allclose(kl, eps, rtol=1e-3)
+    np.testing.assert_allclose(res.kl, kl, rtol=1e-9, atol=1e-12)
+    # exponential weighting with the returned temperature: log w_i - log w_j = (R_i - R_j) / eta
+    np.testing.assert_allclose(np.log(w) - np.log(w[0]), (R - R[0]) / res.eta, atol=1e-8 * (1 + np.abs(R).max()
+                                                                                         / res.eta))
+    # eta is the minimiser of the dual (checked independently of the implementation's parametrisation)
+    g = reps_dual(R - R.max(), res.eta, eps)
+    for f in (0.99, 1.01):
+        assert reps_dual(R - R.max(), f * res.eta, eps) >= g - 1e-12 * abs(g)
+
+
+def test_reps_weights_order_follows_the_rewards():
+    R = np.array([3.0, -1.0, 0.5, 2.0, 10.0])
+    w = reps_weights(R, 0.5).weights
+    np.testing.assert_array_equal(np.argsort(w), np.argsort(R))
+
+
+def test_larger_epsilon_concentrates_the_weights():
+    rng = np.random.default_rng(0)
+    R = rng.normal(size=40)
+    eps = [0.05, 0.2, 0.5, 1.0, 2.0, 3.0]
+    results = [reps_weights(R, e) for e in eps]
+    kls = [r.kl for r in results]
+    top = [r.weights[np.argmax(R)] for r in results]
+    entropy = [-np.sum(r.weights / 40 * np.log(r.weights / 40)) for r in results]
+    assert np.all(np.diff(kls) > 0)
+    assert np.all(np.diff(top) > 0)
+    assert np.all(np.diff(entropy) < 0)
+    assert np.all(np.diff([r.eta for r in results]) < 0)  # colder temperature
+
+
+def test_constant_rewards_give_uniform_weights():
+    for value in (0.0, -3.5, 1e6):
+        res = reps_weights(np.full(7, value), 0.5)
+        np.testing.assert_array_equal(res.weights, np.ones(7))
+        assert res.kl == 0.0
+
+
+def test_single_reward_gives_weight_one():
+    np.testing.assert_array_equal(reps_weights(np.array([4.2]), 1.0).weights, [1.0])
+
+
+@pytest.mark.parametrize("scale", [1e-6, 1e6, 1e150])
+def test_reps_is_scale_invariant_and_does_not_overflow(scale):
+    rng = np.random.default_rng(1)
+    base = rng.normal(size=30)
+    ref = reps_weights(base, 0.7)
+    res = reps_weights(scale * base, 0.7)
+    assert np.all(np.isfinite(res.weights))
+    # the dual is flat at its minimum: eta is located to ~sqrt(machine eps), not to round-off
+    np.testing.assert_allclose(res.weights, ref.weights, rtol=1e-4)
+    np.testing.assert_allclose(res.eta, scale * ref.eta, rtol=1e-4)
+    np.testing.assert_allclose(res.kl, 0.7, rtol=1e-3)
+
+
+@pytest.mark.parametrize("offset", [1e6, -1e6, 1e9])
+def test_reps_is_shift_invariant_for_large_offsets(offset):
+    rng = np.random.default_rng(2)
+    base = rng.normal(size=25)
+    ref = reps_weights(base, 0.5)
+    res = reps_weights(base + offset, 0.5)  # exp(1e6 / eta) would overflow without the max shift
+    assert np.all(np.isfinite(res.weights))
+    np.testing.assert_allclose(res.weights, ref.weights, rtol=1e-4)
+    np.testing.assert_allclose(res.weights.mean(), 1.0, rtol=1e-12)
+
+
+def test_inactive_bound_puts_the_weight_on_the_best_samples():
+    # two tied best samples: the largest reachable KL is log(n / 2) < epsilon, so the bound cannot bind
+    R = np.array([0.0, 1.0, 5.0, 5.0, 2.0, -1.0])
+    res = reps_weights(R, 5.0)
+    assert res.kl <= 5.0
+    np.testing.assert_allclose(res.weights[[2, 3]], [3.0, 3.0], rtol=1e-6)
+    np.testing.assert_allclose(res.kl, np.log(3.0), rtol=1e-6)
+
+
+@pytest.mark.parametrize("bad", [[1.0, np.nan, 2.0], [np.inf, 0.0], [-np.inf, 1.0], []])
+def test_reps_rejects_non_finite_or_empty_rewards(bad):
+    with pytest.raises(DrgmmInputError):
+        reps_weights(np.array(bad, float), 0.5)
+
+
+@pytest.mark.parametrize("eps", [0.0, -1.0, np.nan])
+def test_reps_rejects_bad_epsilon(eps):
+    with pytest.raises(DrgmmInputError):
+        reps_weights(np.array([1.0, 2.0]), eps)
+
+
+# ------------------------------------------------------------------------------------------ RWR-GMM
+def blobs(rng, sizes, dim, spread=5.0):
+    centres = rng.normal(size=(len(sizes), dim)) * spread
+    return np.vstack([c + rng.normal(size=(n, dim)) for c, n in zip(centres, sizes)])
+
+
+def old_model_from(rng, A, k):
+    """Old model GMM^0 from data A with fixed (soft) responsibilities: its exact sufficient statistics."""
+    R = rng.dirichlet(np.ones(k) * 0.3, size=len(A)) * rng.uniform(0.5, 2.0, size=(len(A), 1))
+    n0, mu0, S0 = weighted_statistics(A, R)
+    return R, n0, GMM(n0, mu0, S0)
+
+
+@pytest.mark.parametrize("n_iter", [1, 5, 30])
+def test_unit_weights_and_zero_prior_counts_equal_plain_em(n_iter):
+    rng = np.random.default_rng(3)
+    X = blobs(rng, [40, 30, 50], 3)
+    reg = 1e-4
+    g0 = GMM(n_components=3, reg_covar=reg, max_iter=0).fit(X)
+    em = GMM(g0.weights, g0.means, g0.covariances, reg_covar=reg, max_iter=n_iter, tol=-np.inf)
+    em.fit(X, init="given")
+    new, counts, report = rwr_gmm_update(g0, np.zeros(3), X, np.ones(len(X)), max_iter=n_iter, tol=-1.0,
+                                         reg_covar=reg)
+    assert report["n_iter"] == n_iter
+    np.testing.assert_allclose(new.weights, em.weights, atol=1e-10)
+    np.testing.assert_allclose(new.means, em.means, atol=1e-9)
+    np.testing.assert_allclose(new.covariances, em.covariances, atol=1e-9)
+    np.testing.assert_allclose(counts.sum(), len(X), rtol=1e-12)
+    np.testing.assert_allclose(counts / counts.sum(), new.weights, atol=1e-12)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), k=st.integers(1, 3), dim=st.integers(1, 3),
+       forgetting=st.sampled_from([1.0, 0.5, 0.1]), reg=st.sampled_from([0.0, 1e-3]))
+def test_old_model_as_prior_equals_pooling_the_old_sufficient_statistics(seed, k, dim, forgetting, reg):
+    """One update step (max_iter=1) is the M-step on [A; B] with A's fixed responsibilities (scaled by the
+    forgetting factor) and B's reward-weighted responsibilities under the current (= old) model."""
+    rng = np.random.default_rng(seed)
+    A = blobs(rng, [30] * k, dim)
+    R_A, n0, g0 = old_model_from(rng, A, k)
+    # the old model's covariances carry reg_covar once, as they would after its own M-step
+    g0 = GMM(g0.weights, g0.means, g0.covariances + reg * np.eye(dim))
+    B = A[rng.integers(len(A), size=20)] + rng.normal(size=(20, dim)) + 1.0
+    d = rng.uniform(0.0, 3.0, size=20)
+    new, counts, _ = rwr_gmm_update(g0, n0, B, d, forgetting=forgetting, max_iter=1, reg_covar=reg)
+    phi_B = d[:, None] * g0.responsibilities(B)  # eq. (24) with the current model
+    nk, mu, S = weighted_statistics(np.vstack([A, B]), np.vstack([forgetting * R_A, phi_B]))
+    np.testing.assert_allclose(counts, nk, rtol=1e-12)
+    np.testing.assert_allclose(new.weights, nk / nk.sum(), atol=1e-12)
+    np.testing.assert_allclose(new.means, mu, atol=1e-9)
+    np.testing.assert_allclose(new.covariances, S + reg * np.eye(dim), atol=1e-9)
+
+
+def test_converged_update_is_a_fixed_point_of_the_pooled_m_step():
+    rng = np.random.default_rng(4)
+    A = blobs(rng, [40, 40], 2)
+    R_A, n0, g0 = old_model_from(rng, A, 2)
+    B = blobs(rng, [25], 2, spread=3.0)
+    d = reps_weights(-np.sum(B ** 2, axis=1), 0.5).weights
+    new, counts, report = rwr_gmm_update(g0, n0, B, d, max_iter=500, tol=1e-13)
+    assert report["n_iter"] < 500
+    phi_B = d[:, None] * new.responsibilities(B)
+    nk, mu, S = weighted_statistics(np.vstack([A, B]), np.vstack([R_A, phi_B]))
+    np.testing.assert_allclose(new.means, mu, atol=1e-9)
+    np.testing.assert_allclose(new.covariances, S, atol=1e-9)
+    np.testing.assert_allclose(counts, nk, rtol=1e-9)
+
+
+def test_prior_objective_equals_the_log_likelihood_of_the_pooled_data():
+    """With the old statistics from data A and fixed responsibilities R_A, the prior term of the objective is
+    sum_ik R_A[i, k] (log pi_k + log N(a_i | mu_k, Sigma_k)) for any model."""
+    rng = np.random.default_rng(5)
+    A = blobs(rng, [30, 30, 30], 2)
+    R_A, n0, g0 = old_model_from(rng, A, 3)
+    B = rng.normal(size=(15, 2)) * 3
+    d = rng.uniform(size=15)
+    other = GMM(rng.uniform(0.2, 1, 3), rng.normal(size=(3, 2)) * 2,
+                np.stack([np.eye(2) * s for s in (0.5, 1.0, 2.0)]))
+    for model in (g0, other):
+        lj = np.column_stack([np.log(w) + multivariate_normal(m, c).logpdf(A)
+                              for w, m, c in zip(model.weights, model.means, model.covariances)])
+        expected = model.log_likelihood(B, d) + np.sum(R_A * lj)
+        np.testing.assert_allclose(prior_objective(model, g0, n0, B, d), expected, rtol=1e-10)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), k=st.integers(1, 3), dim=st.integers(1, 3),
+       forgetting=st.sampled_from([1.0, 0.7, 0.2]), n_new=st.integers(5, 40))
+def test_objective_trace_never_decreases(seed, k, dim, forgetting, n_new):
+    rng = np.random.default_rng(seed)
+    A = blobs(rng, [25] * k, dim)
+    _, n0, g0 = old_model_from(rng, A, k)
+    B = blobs(rng, [n_new], dim, spread=4.0)
+    d = reps_weights(rng.normal(size=n_new), 0.5).weights
+    new, counts, report = rwr_gmm_update(g0, n0, B, d, forgetting=forgetting, max_iter=50, tol=0.0)
+    trace = np.asarray(report["objective"])
+    assert len(trace) == report["n_iter"] + 1 and np.all(np.isfinite(trace))
+    assert np.all(np.diff(trace) >= -1e-9 * np.abs(trace[1:])), np.diff(trace).min()
+    np.testing.assert_allclose(counts.sum(), forgetting * n0.sum() + d.sum(), rtol=1e-10)
+    np.testing.assert_allclose(new.weights.sum(), 1.0, atol=1e-12)
+    np.linalg.cholesky(new.covariances)
+
+
+def test_forgetting_moves_a_single_component_toward_the_new_data():
+    rng = np.random.default_rng(6)
+    A = rng.normal(size=(50, 2))
+    _, n0, g0 = old_model_from(rng, A, 1)
+    B = rng.normal(size=(10, 2)) + [6.0, -3.0]
+    d = rng.uniform(0.5, 1.5, size=10)
+    mu_B = d @ B / d.sum()
+    dist = []
+    for lam in (1.0, 0.5, 0.1, 0.01):
+        new, counts, _ = rwr_gmm_update(g0, n0, B, d, forgetting=lam)
+        # K = 1: every responsibility is 1, eq. (27) with N_k^0 -> lambda N_k^0 in closed form
+        np.testing.assert_allclose(new.means[0], (lam * n0[0] * g0.means[0] + d.sum() * mu_B)
+                                   / (lam * n0[0] + d.sum()), atol=1e-10)
+        np.testing.assert_allclose(counts, lam * n0 + d.sum())
+        dist.append(np.linalg.norm(new.means[0] - mu_B))
+    assert np.all(np.diff(dist) < 0)
+
+
+def test_forgetting_moves_every_component_toward_its_new_data():
+    rng = np.random.default_rng(7)
+    A = blobs(rng, [40, 40, 40], 2, spread=6.0)
+    _, n0, g0 = old_model_from(rng, A, 3)
+    B = g0.means[rng.integers(3, size=30)] + rng.normal(size=(30, 2)) + 1.5
+    d = rng.uniform(0.5, 2.0, size=30)
+    phi = d[:, None] * g0.responsibilities(B)
+    mu_new = phi.T @ B / phi.sum(0)[:, None]  # the new samples' share, the same for every lambda at step 1
+    dist = [np.linalg.norm(rwr_gmm_update(g0, n0, B, d, forgetting=lam, max_iter=1)[0].means - mu_new, axis=1)
+            for lam in (1.0, 0.3, 0.05)]
+    assert np.all(dist[1] < dist[0]) and np.all(dist[2] < dist[1])
+
+
+def test_no_new_weight_leaves_the_model_unchanged():
+    rng = np.random.default_rng(8)
+    A = blobs(rng, [30, 30], 2)
+    _, n0, g0 = old_model_from(rng, A, 2)
+    B = rng.normal(size=(10, 2)) * 10
+    for X, d in ((B, np.zeros(10)), (np.zeros((0, 2)), np.zeros(0))):
+        new, counts, _ = rwr_gmm_update(g0, n0, X, d)
+        np.testing.assert_allclose(new.weights, g0.weights, atol=1e-12)
+        np.testing.assert_allclose(new.means, g0.means, atol=1e-12)
+        np.testing.assert_allclose(new.covariances, g0.covariances, atol=1e-12)
+        np.testing.assert_allclose(counts, n0)
+
+
+def test_large_prior_counts_keep_the_old_model():
+    rng = np.random.default_rng(9)
+    A = blobs(rng, [30, 30], 2)
+    _, n0, g0 = old_model_from(rng, A, 2)
+    B = rng.normal(size=(10, 2)) + 20.0
+    new, _, _ = rwr_gmm_update(g0, 1e9 * n0, B, np.ones(10))
+    np.testing.assert_allclose(new.means, g0.means, atol=1e-6)
+    np.testing.assert_allclose(new.covariances, g0.covariances, atol=1e-5)
+
+
+@pytest.mark.parametrize("kwargs", [dict(forgetting=0.0), dict(forgetting=1.5), dict(d=-np.ones(5)),
+                                    dict(d=np.ones(4)), dict(X=np.zeros((5, 3))), dict(prior_counts=-np.ones(2)),
+                                    dict(X=np.full((5, 2), np.nan))])
+def test_rwr_rejects_bad_input(kwargs):
+    rng = np.random.default_rng(10)
+    A = blobs(rng, [20, 20], 2)
+    _, n0, g0 = old_model_from(rng, A, 2)
+    args = dict(gmm=g0, prior_counts=n0, X=rng.normal(size=(5, 2)), d=np.ones(5))
+    args.update(kwargs)
+    with pytest.raises(DrgmmInputError):
+        rwr_gmm_update(**args)
+
+
+def test_all_zero_weight_update_raises():
+    g0 = GMM([1.0], np.zeros((1, 2)), np.eye(2)[None])
+    with pytest.raises(DrgmmInputError):
+        rwr_gmm_update(g0, np.zeros(1), np.ones((3, 2)), np.zeros(3))
