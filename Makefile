@@ -8,9 +8,14 @@ export OPENBLAS_NUM_THREADS := 1
 export OMP_NUM_THREADS := 1
 export MKL_NUM_THREADS := 1
 
+IFACE_STAMP := $(VENV)/.drgmm-interfaces-built
+IFACE_DEPS  := requirements-ros-build.txt tools/build_interfaces.sh tools/cmake/venv_fixups.cmake \
+               ros2_ws/src/drgmm_interfaces/package.xml ros2_ws/src/drgmm_interfaces/CMakeLists.txt \
+               $(wildcard ros2_ws/src/drgmm_interfaces/msg/*.msg)
+
 .PHONY: venv test demo bench clean
 
-venv: $(STAMP)
+venv: $(STAMP) $(IFACE_STAMP)
 
 $(STAMP): requirements.txt requirements-test.txt pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -19,13 +24,17 @@ $(STAMP): requirements.txt requirements-test.txt pyproject.toml
 	$(PY) -m pip install --quiet --no-deps -e .
 	touch $(STAMP)
 
-test: $(STAMP)
+# drgmm_interfaces (ROS 2 messages) built from the Jazzy wheels into the venv; the script is idempotent
+$(IFACE_STAMP): $(STAMP) $(IFACE_DEPS)
+	bash tools/build_interfaces.sh $(VENV)
+
+test: venv
 	$(PY) -m pytest -q tests
 
-demo: $(STAMP)
+demo: venv
 	$(PY) -m drgmm_core.cli demo --out build/demo
 
-bench: $(STAMP)
+bench: venv
 	$(PY) benchmarks/bench_core.py
 
 clean:

@@ -1,0 +1,226 @@
+"""The generated ROS 2 interface package ``drgmm_interfaces`` (built into the venv by
+tools/build_interfaces.sh): field layout, CDR round trip of a Rollout with a nested
+JointTrajectory, and a Reward sent over DDS from one process to another.
+
+Every ROS process here runs with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and the
+loopback-only Fast DDS profile tools/fastdds_localhost.xml; waits are bounded by
+deadlines, never fixed sleeps.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+FASTDDS_PROFILE = REPO / "tools" / "fastdds_localhost.xml"
+
+# A domain of its own per test run (not 0, and <= 101 to stay out of the Linux ephemeral port range).
+ROS_DOMAIN_ID = str(random.Random(os.getpid()).randrange(1, 102))
+ROS_ENV = {
+    "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+    "FASTRTPS_DEFAULT_PROFILES_FILE": str(FASTDDS_PROFILE),
+    "FASTDDS_DEFAULT_PROFILES_FILE": str(FASTDDS_PROFILE),
+    "ROS_DOMAIN_ID": ROS_DOMAIN_ID,
+    "RMW_IMPLEMENTATION": "rmw_fastrtps_cpp",
+}
+# This process uses rclpy too (serialization): same settings, before rclpy is imported.
+os.environ.update(ROS_ENV)
+os.environ.pop("ROS_LOCALHOST_ONLY", None)
+
+try:
+    import drgmm_interfaces.msg as dmsg
+except ImportError as exc:  # pragma: no cover - a message that says what to run
+    raise ImportError(
+        f"drgmm_interfaces is not installed in this venv ({exc}); run: tools/build_interfaces.sh {sys.prefix}"
+    ) from exc
+
+from builtin_interfaces.msg import Duration, Time  # noqa: E402
+from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
+
+# rosidl_generator_py imports lark-parser 0.12 on the first type-support load, which uses sre_parse.
+pytestmark = pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")
+
+DEADLINE_S = 60.0  # generous upper bound for a loaded 2-core CI machine; usually < 2 s
+
+
+def test_profile_is_loopback_only():
+    text = FASTDDS_PROFILE.read_text()
+    assert "<address>127.0.0.1</address>" in text
+    assert "<useBuiltinTransports>false</useBuiltinTransports>" in text
+    assert "<type>SHM</type>" in text
+
+
+def test_field_layout():
+    assert dmsg.Rollout.get_fields_and_field_types() == {
+        "id": "string",
+        "stamp": "builtin_interfaces/Time",
+        "context": "sequence<double>",
+        "context_names": "sequence<string>",
+        "component": "int32",
+        "weights": "sequence<double>",
+        "latent": "sequence<double>",
+        "trajectory": "trajectory_msgs/JointTrajectory",
+        "model_version": "uint32",
+    }
+    assert dmsg.Reward.get_fields_and_field_types() == {
+        "rollout_id": "string",
+        "reward": "double",
+        "stamp": "builtin_interfaces/Time",
+    }
+    assert dmsg.ModelUpdate.get_fields_and_field_types() == {
+        "version": "uint32",
+        "path": "string",
+        "n_rollouts": "uint32",
+        "mean_reward": "double",
+        "stamp": "builtin_interfaces/Time",
+    }
+
+
+def make_rollout() -> dmsg.Rollout:
+    traj = JointTrajectory(joint_names=["shoulder", "elbow", "wrist"])
+    traj.header.frame_id = "base_link"
+    traj.header.stamp = Time(sec=12, nanosec=34)
+    traj.points = [
+        JointTrajectoryPoint(
+            positions=[0.1 * k, -0.2 * k, 0.3 * k],
+            velocities=[1.0, 2.0, 3.0],
+            time_from_start=Duration(sec=k, nanosec=500_000_000),
+        )
+        for k in range(4)
+    ]
+    return dmsg.Rollout(
+        id="rollout-0042",
+        stamp=Time(sec=1_700_000_000, nanosec=123_456_789),
+        context=[0.25, -1.5, 3.0],
+        context_names=["goal_x", "goal_y", "obstacle_r"],
+        component=2,
+        weights=[0.2, 0.3, 0.5],
+        latent=[-0.75, 0.125],
+        trajectory=traj,
+        model_version=7,
+    )
+
+
+def test_rollout_cdr_round_trip():
+    msg = make_rollout()
+    raw = serialize_message(msg)
+    assert isinstance(raw, bytes) and len(raw) > 0
+    back = deserialize_message(raw, dmsg.Rollout)
+    assert back == msg
+    assert list(back.context) == [0.25, -1.5, 3.0]
+    assert list(back.context_names) == ["goal_x", "goal_y", "obstacle_r"]
+    assert back.component == 2 and back.model_version == 7
+    assert back.trajectory.joint_names == ["shoulder", "elbow", "wrist"]
+    assert len(back.trajectory.points) == 4
+    assert list(back.trajectory.points[3].positions) == pytest.approx([0.3, -0.6, 0.9])
+    assert back.trajectory.points[3].time_from_start == Duration(sec=3, nanosec=500_000_000)
+    assert back.stamp == Time(sec=1_700_000_000, nanosec=123_456_789)
+
+
+def test_reward_and_model_update_round_trip():
+    reward = dmsg.Reward(rollout_id="rollout-0042", reward=-3.25, stamp=Time(sec=5, nanosec=6))
+    assert deserialize_message(serialize_message(reward), dmsg.Reward) == reward
+    update = dmsg.ModelUpdate(version=8, path="/tmp/model-8.npz", n_rollouts=64, mean_reward=1.5,
+                              stamp=Time(sec=9, nanosec=10))
+    assert deserialize_message(serialize_message(update), dmsg.ModelUpdate) == update
+
+
+def test_field_types_are_checked_on_request():
+    # Jazzy checks field types only with check_fields=True or ROS_PYTHON_CHECK_FIELDS=1.
+    with pytest.raises(AssertionError):
+        dmsg.Rollout(component="two", check_fields=True)
+    with pytest.raises(AssertionError):
+        dmsg.Rollout(model_version=-1, check_fields=True)
+    with pytest.raises(AssertionError):
+        dmsg.Reward(reward="high", check_fields=True)
+
+
+N_REWARDS = 5
+
+# Both sides: reliable, keep-all-5 QoS; each waits for the other with a deadline.
+_COMMON = textwrap.dedent(
+    """
+    import json, sys, time
+    import rclpy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
+    from builtin_interfaces.msg import Time
+    from drgmm_interfaces.msg import Reward
+    N, DEADLINE, TOPIC = int(sys.argv[1]), float(sys.argv[2]), sys.argv[3]
+    QOS = QoSProfile(depth=N, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+    end = time.monotonic() + DEADLINE
+    rclpy.init()
+    node = rclpy.create_node(sys.argv[4])
+    """
+)
+
+SUBSCRIBER = _COMMON + textwrap.dedent(
+    """
+    got = []
+    node.create_subscription(Reward, TOPIC, got.append, QOS)
+    while len(got) < N and time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.1)
+    for m in got:
+        print(json.dumps({"rollout_id": m.rollout_id, "reward": m.reward,
+                          "sec": m.stamp.sec, "nanosec": m.stamp.nanosec}), flush=True)
+    node.destroy_node()
+    rclpy.shutdown()
+    sys.exit(0 if len(got) >= N else 3)
+    """
+)
+
+PUBLISHER = _COMMON + textwrap.dedent(
+    """
+    pub = node.create_publisher(Reward, TOPIC, QOS)
+    while pub.get_subscription_count() == 0 and time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    if pub.get_subscription_count() == 0:
+        print("no subscriber matched before the deadline", file=sys.stderr)
+        sys.exit(4)
+    for i in range(N):
+        pub.publish(Reward(rollout_id=f"r{i}", reward=0.5 * i - 1.0, stamp=Time(sec=100 + i, nanosec=i)))
+    # Reliable delivery: block until the subscriber acknowledged every sample (bounded).
+    from rclpy.duration import Duration
+    acked = pub.wait_for_all_acked(Duration(seconds=max(0.0, end - time.monotonic())))
+    node.destroy_node()
+    rclpy.shutdown()
+    sys.exit(0 if acked else 5)
+    """
+)
+
+
+def _spawn(code: str, topic: str, name: str) -> subprocess.Popen:
+    env = dict(os.environ, **ROS_ENV)
+    env.pop("ROS_LOCALHOST_ONLY", None)
+    return subprocess.Popen(
+        [sys.executable, "-c", code, str(N_REWARDS), str(DEADLINE_S), topic, name],
+        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+    )
+
+
+def test_reward_pub_sub_between_two_processes():
+    topic = f"/drgmm_test/reward_{os.getpid()}"
+    sub = _spawn(SUBSCRIBER, topic, "test_reward_sub")
+    pub = _spawn(PUBLISHER, topic, "test_reward_pub")
+    try:
+        pub_out, pub_err = pub.communicate(timeout=DEADLINE_S + 30)
+        sub_out, sub_err = sub.communicate(timeout=DEADLINE_S + 30)
+    finally:
+        for p in (pub, sub):
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+    assert pub.returncode == 0, f"publisher exit {pub.returncode}\n{pub_out}\n{pub_err}"
+    assert sub.returncode == 0, f"subscriber exit {sub.returncode}\n{sub_out}\n{sub_err}"
+    got = [json.loads(line) for line in sub_out.splitlines() if line.startswith("{")]
+    assert got == [
+        {"rollout_id": f"r{i}", "reward": 0.5 * i - 1.0, "sec": 100 + i, "nanosec": i} for i in range(N_REWARDS)
+    ]
