@@ -1,0 +1,198 @@
+"""The learner of Algorithm 1 as a crash-safe state machine (ROS-free; the learner node is a thin shell on it).
+
+Rollouts (context, latent, component, ...) and rewards (rollout id, reward) arrive in any order. Each is appended
+to a journal (one JSON object per line, flushed and fsync'ed) *before* it counts, so whatever was acknowledged
+survives a SIGKILL. Every ``batch_size`` rewarded rollouts, the learner runs one policy update (REPS +
+iterative RWR-GMM, ``DrGmmModel.update``), writes the new model atomically as ``model_v{version}.npz``, and only
+then journals the update with the ids it consumed. On restart the journal is replayed: pending rollouts and
+rewards come back; an update that was computed but not journaled is simply computed again from the same data
+(deterministic, same version number, same file name).
+
+Journal records: ``{"type": "rollout", "id", "context", "latent", "component", "model_version"}``,
+``{"type": "reward", "rollout_id", "reward"}``, ``{"type": "update", "version", "path", "consumed": [...]}``.
+A torn last line (a crash in the middle of a write) is dropped and cut off when the journal is reopened.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import DrgmmInputError
+from .model import DrGmmModel
+
+
+class Journal:
+    """Append-only JSON-lines file with fsync after every record."""
+
+    def __init__(self, path: str | os.PathLike) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.records = self._read_and_repair()
+        self._fh = open(self.path, "a", encoding="utf-8")
+
+    def _read_and_repair(self) -> list[dict[str, Any]]:
+        if not self.path.exists():
+            return []
+        data = self.path.read_bytes()
+        good_end = data.rfind(b"\n") + 1  # everything after the last newline is a torn write
+        records = []
+        for line in data[:good_end].splitlines():
+            if not line.strip():
+                continue
+            try:
+                rec = json.loads(line)
+            except ValueError:
+                continue  # a damaged line (should not happen with fsync'ed appends): skip it, keep the rest
+            if isinstance(rec, dict):
+                records.append(rec)
+        if good_end < len(data):
+            with open(self.path, "r+b") as fh:
+                fh.truncate(good_end)
+                fh.flush()
+                os.fsync(fh.fileno())
+        return records
+
+    def append(self, record: dict[str, Any]) -> None:
+        self._fh.write(json.dumps(record, allow_nan=False, separators=(",", ":")) + "\n")
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+        self.records.append(record)
+
+    def close(self) -> None:
+        self._fh.close()
+
+
+@dataclass
+class Rollout:
+    id: str
+    context: np.ndarray
+    latent: np.ndarray
+    component: int = -1
+    model_version: int = 0
+
+
+@dataclass
+class UpdateResult:
+    version: int
+    path: Path
+    n_rollouts: int
+    mean_reward: float
+    model: DrGmmModel = field(repr=False)
+
+
+class Learner:
+    """Pairs rollouts with rewards and updates the model every ``batch_size`` rewarded rollouts.
+
+    model_path : the starting model (version 0 unless the file says otherwise);
+    out_dir : where the journal and the versioned models live.
+    """
+
+    def __init__(self, model_path: str | os.PathLike, out_dir: str | os.PathLike, batch_size: int = 10,
+                 forgetting: float = 0.8, epsilon: float = 0.5) -> None:
+        if int(batch_size) < 1:
+            raise DrgmmInputError("batch_size must be >= 1")
+        if not 0.0 < forgetting <= 1.0:
+            raise DrgmmInputError("forgetting must be in (0, 1]")
+        if not epsilon > 0.0:
+            raise DrgmmInputError("epsilon must be > 0")
+        self.batch_size = int(batch_size)
+        self.forgetting = float(forgetting)
+        self.epsilon = float(epsilon)
+        self.out_dir = Path(out_dir)
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self.journal = Journal(self.out_dir / "journal.jsonl")
+        self.rollouts: dict[str, Rollout] = {}
+        self.rewards: dict[str, float] = {}
+        self.consumed: set[str] = set()
+        self.model_path = Path(model_path)
+        self.model = DrGmmModel.load(self.model_path)
+        self._replay()
+
+    # ------------------------------------------------------------------ state
+    def _replay(self) -> None:
+        for rec in self.journal.records:
+            kind = rec.get("type")
+            if kind == "rollout":
+                self.rollouts[rec["id"]] = Rollout(rec["id"], np.asarray(rec["context"], float),
+                                                   np.asarray(rec["latent"], float), int(rec.get("component", -1)),
+                                                   int(rec.get("model_version", 0)))
+            elif kind == "reward":
+                self.rewards[rec["rollout_id"]] = float(rec["reward"])
+            elif kind == "update":
+                self.consumed.update(rec["consumed"])
+                self.model_path = Path(rec["path"])
+        if self.model_path.exists():
+            self.model = DrGmmModel.load(self.model_path)
+
+    @property
+    def version(self) -> int:
+        return int(self.model.version_)
+
+    def ready(self) -> list[str]:
+        """Ids of rewarded rollouts not yet used by an update, in arrival order."""
+        return [rid for rid in self.rollouts if rid in self.rewards and rid not in self.consumed]
+
+    @property
+    def pending(self) -> int:
+        return len(self.ready())
+
+    # ------------------------------------------------------------------ input
+    def add_rollout(self, rollout: Rollout) -> None:
+        """Validate and journal a rollout (then it counts). A repeated id is ignored."""
+        ctx = np.asarray(rollout.context, float).reshape(-1)
+        lat = np.asarray(rollout.latent, float).reshape(-1)
+        if not rollout.id:
+            raise DrgmmInputError("rollout id is empty")
+        if len(ctx) != self.model.n_context_ or len(lat) != self.model.n_latent_:
+            raise DrgmmInputError(f"rollout {rollout.id}: context/latent sizes {len(ctx)}/{len(lat)} do not match "
+                                  f"the model ({self.model.n_context_}/{self.model.n_latent_})")
+        if not (np.all(np.isfinite(ctx)) and np.all(np.isfinite(lat))):
+            raise DrgmmInputError(f"rollout {rollout.id}: NaN or infinite values")
+        if rollout.id in self.rollouts:
+            return
+        self.journal.append({"type": "rollout", "id": rollout.id, "context": ctx.tolist(), "latent": lat.tolist(),
+                             "component": int(rollout.component), "model_version": int(rollout.model_version)})
+        self.rollouts[rollout.id] = Rollout(rollout.id, ctx, lat, int(rollout.component),
+                                            int(rollout.model_version))
+
+    def add_reward(self, rollout_id: str, reward: float) -> None:
+        """Validate and journal a reward (then it counts). It may arrive before its rollout."""
+        if not rollout_id:
+            raise DrgmmInputError("reward without a rollout id")
+        if not math.isfinite(float(reward)):
+            raise DrgmmInputError(f"reward for {rollout_id} is not finite")
+        if rollout_id in self.rewards:
+            return
+        self.journal.append({"type": "reward", "rollout_id": rollout_id, "reward": float(reward)})
+        self.rewards[rollout_id] = float(reward)
+
+    # ------------------------------------------------------------------ update
+    def maybe_update(self) -> UpdateResult | None:
+        """Run one policy update when ``batch_size`` rewarded rollouts are waiting."""
+        ids = self.ready()
+        if len(ids) < self.batch_size:
+            return None
+        return self.update(ids[: self.batch_size])
+
+    def update(self, ids: list[str]) -> UpdateResult:
+        S = np.stack([self.rollouts[i].context for i in ids])
+        V = np.stack([self.rollouts[i].latent for i in ids])
+        R = np.array([self.rewards[i] for i in ids])
+        new = self.model.update(S, V, R, forgetting=self.forgetting, epsilon=self.epsilon)
+        path = (self.out_dir / f"model_v{new.version_}.npz").resolve()
+        new.save(path)  # atomic: the old model stays readable until this one is complete
+        self.journal.append({"type": "update", "version": int(new.version_), "path": str(path),
+                             "consumed": list(ids)})
+        self.consumed.update(ids)
+        self.model, self.model_path = new, path
+        return UpdateResult(int(new.version_), path, len(ids), float(R.mean()), new)
+
+    def close(self) -> None:
+        self.journal.close()

@@ -1,0 +1,168 @@
+"""The crash-safe learner (Algorithm 1 bookkeeping): pairing, batching, journal replay, SIGKILL."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pytest
+
+from drgmm_core.datasets import make_shapes
+from drgmm_core.learner import Journal, Learner, Rollout
+from drgmm_core.model import DrGmmModel
+
+
+@pytest.fixture(scope="module")
+def model_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("learner") / "model.npz"
+    DrGmmModel(n_basis=8, n_latent=4).fit(make_shapes(n_classes=2, demos_per_class=10, seed=3)).save(path)
+    return path
+
+
+def _rollouts(model: DrGmmModel, n: int, seed: int) -> list[tuple[Rollout, float]]:
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(n):
+        s = np.array([float(rng.integers(1, 3))])
+        smp = model.sample(s, 1, seed=int(rng.integers(1 << 30)))[0]
+        out.append((Rollout(f"r{seed}-{i}", s, smp.latent, smp.component), float(-np.sum(smp.latent ** 2) * 1e-3)))
+    return out
+
+
+def test_update_every_batch_equals_the_core_update(model_file, tmp_path):
+    model = DrGmmModel.load(model_file)
+    learner = Learner(model_file, tmp_path, batch_size=6, forgetting=0.8, epsilon=0.5)
+    data = _rollouts(model, 6, seed=1)
+    # rewards first for half of them: pairing must not depend on arrival order
+    for r, rew in data[:3]:
+        learner.add_reward(r.id, rew)
+    for r, _ in data:
+        learner.add_rollout(r)
+        assert learner.maybe_update() is None or r is data[-1][0]
+    res = None
+    for r, rew in data[3:]:
+        learner.add_reward(r.id, rew)
+        res = learner.maybe_update() or res
+    assert res is not None and res.version == 1 and res.n_rollouts == 6
+    expected = model.update(np.stack([r.context for r, _ in data]), np.stack([r.latent for r, _ in data]),
+                            np.array([w for _, w in data]), forgetting=0.8, epsilon=0.5)
+    loaded = DrGmmModel.load(res.path)
+    np.testing.assert_allclose(loaded.gmm_.means, expected.gmm_.means, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(loaded.gmm_.covariances, expected.gmm_.covariances, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(loaded.counts_, expected.counts_, rtol=0, atol=1e-12)
+    assert learner.pending == 0
+
+
+def test_restart_replays_pending_data_and_the_current_version(model_file, tmp_path):
+    model = DrGmmModel.load(model_file)
+    learner = Learner(model_file, tmp_path, batch_size=4)
+    data = _rollouts(model, 7, seed=2)
+    for r, rew in data:
+        learner.add_rollout(r)
+        learner.add_reward(r.id, rew)
+        learner.maybe_update()
+    assert learner.version == 1 and learner.pending == 3
+    learner.close()
+    again = Learner(model_file, tmp_path, batch_size=4)
+    assert again.version == 1 and again.pending == 3
+    assert set(again.ready()) == {r.id for r, _ in data[4:]}
+
+
+def test_an_update_lost_before_its_journal_entry_is_recomputed_identically(model_file, tmp_path):
+    model = DrGmmModel.load(model_file)
+    learner = Learner(model_file, tmp_path, batch_size=5)
+    for r, rew in _rollouts(model, 5, seed=3):
+        learner.add_rollout(r)
+        learner.add_reward(r.id, rew)
+    res = learner.maybe_update()
+    first = DrGmmModel.load(res.path)
+    learner.close()
+    # simulate a crash after the model file was written but before the update was journaled
+    lines = (tmp_path / "journal.jsonl").read_text().splitlines()
+    assert '"type":"update"' in lines[-1]
+    (tmp_path / "journal.jsonl").write_text("\n".join(lines[:-1]) + "\n")
+    again = Learner(model_file, tmp_path, batch_size=5)
+    assert again.version == 0 and again.pending == 5
+    res2 = again.maybe_update()
+    assert res2.version == 1 and res2.path == res.path
+    np.testing.assert_array_equal(DrGmmModel.load(res2.path).gmm_.means, first.gmm_.means)
+
+
+def test_torn_last_line_is_dropped_and_cut(tmp_path):
+    j = Journal(tmp_path / "j.jsonl")
+    j.append({"type": "reward", "rollout_id": "a", "reward": 1.0})
+    j.close()
+    with open(tmp_path / "j.jsonl", "a") as fh:
+        fh.write('{"type": "reward", "rollout_id": "b", "rew')
+    j2 = Journal(tmp_path / "j.jsonl")
+    assert [r["rollout_id"] for r in j2.records] == ["a"]
+    j2.append({"type": "reward", "rollout_id": "c", "reward": 2.0})
+    j2.close()
+    assert [r["rollout_id"] for r in Journal(tmp_path / "j.jsonl").records] == ["a", "c"]
+
+
+def test_bad_input_is_refused_and_not_journaled(model_file, tmp_path):
+    learner = Learner(model_file, tmp_path, batch_size=2)
+    m = learner.model
+    with pytest.raises(ValueError):
+        learner.add_reward("x", float("nan"))
+    with pytest.raises(ValueError):
+        learner.add_rollout(Rollout("y", np.zeros(m.n_context_ + 1), np.zeros(m.n_latent_)))
+    with pytest.raises(ValueError):
+        learner.add_rollout(Rollout("z", np.zeros(m.n_context_), np.full(m.n_latent_, np.nan)))
+    with pytest.raises(ValueError):
+        learner.add_reward("", 1.0)
+    assert learner.journal.records == []
+
+
+WORKER = textwrap.dedent("""
+    import sys, numpy as np
+    from drgmm_core.learner import Learner, Rollout
+    model_path, out, seed = sys.argv[1], sys.argv[2], int(sys.argv[3])
+    learner = Learner(model_path, out, batch_size=5)
+    rng = np.random.default_rng(seed)
+    m = learner.model
+    i = 0
+    while True:
+        rid = f"{seed}-{i}"
+        s = np.array([float(rng.integers(1, 3))])
+        smp = m.sample(s, 1, seed=i)[0]
+        learner.add_rollout(Rollout(rid, s, smp.latent, smp.component))
+        learner.add_reward(rid, float(-np.sum(smp.latent ** 2) * 1e-3))
+        print("ack", rid, flush=True)
+        learner.maybe_update()
+        i += 1
+""")
+
+
+def test_sigkill_at_any_moment_loses_no_acknowledged_reward(model_file, tmp_path):
+    acked: set[str] = set()
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+    for round_, kill_at in enumerate([7, 13, 21, 9]):
+        p = subprocess.Popen([sys.executable, "-c", WORKER, str(model_file), str(tmp_path), str(round_)],
+                             stdout=subprocess.PIPE, text=True, env=env)
+        deadline = time.monotonic() + 60
+        # kill right after the kill_at-th acknowledgement: the worker is then about to update (batch of 5), is in
+        # the middle of one, or is journaling the next rollout, depending on where the count falls
+        for _ in range(kill_at):
+            line = p.stdout.readline()
+            assert line.startswith("ack"), line
+            acked.add(line.split()[1])
+            assert time.monotonic() < deadline
+        os.kill(p.pid, signal.SIGKILL)
+        out, _ = p.communicate(timeout=max(1.0, deadline - time.monotonic()))
+        acked.update(line.split()[1] for line in out.splitlines() if line.startswith("ack "))
+        learner = Learner(model_file, tmp_path, batch_size=5)  # must open whatever the kill left
+        known = set(learner.rollouts) & set(learner.rewards)
+        assert acked <= known, sorted(acked - known)[:5]
+        assert learner.model.gmm_.n_components >= 1  # the current model file loads
+        learner.close()
+    final = Learner(model_file, tmp_path, batch_size=5)
+    assert final.version >= 1  # updates did happen between the kills
+    consumed_or_pending = final.consumed | set(final.ready())
+    assert acked <= consumed_or_pending
