@@ -3,7 +3,7 @@ tools/build_interfaces.sh): field layout, CDR round trip of a Rollout with a nes
 JointTrajectory, and a Reward sent over DDS from one process to another.
 
 Every ROS process here runs with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and the
-loopback-only Fast DDS profile tools/fastdds_localhost.xml; waits are bounded by
+loopback-only Fast DDS profile drgmm_ros/config/fastdds_localhost.xml; waits are bounded by
 deadlines, never fixed sleeps.
 """
 
@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-FASTDDS_PROFILE = REPO / "tools" / "fastdds_localhost.xml"
+FASTDDS_PROFILE = REPO / "drgmm_ros" / "config" / "fastdds_localhost.xml"
 
 # A domain of its own per test run (not 0, and <= 101 to stay out of the Linux ephemeral port range).
 ROS_DOMAIN_ID = str(random.Random(os.getpid()).randrange(1, 102))

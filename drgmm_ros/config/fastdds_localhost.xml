@@ -3,8 +3,8 @@
   Fast DDS profile for every ROS 2 process of this project (tests, CI, demo).
   Use it together with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST:
     export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
-    export FASTRTPS_DEFAULT_PROFILES_FILE=$PWD/tools/fastdds_localhost.xml
-    export FASTDDS_DEFAULT_PROFILES_FILE=$PWD/tools/fastdds_localhost.xml
+    export FASTRTPS_DEFAULT_PROFILES_FILE=$PWD/drgmm_ros/config/fastdds_localhost.xml
+    export FASTDDS_DEFAULT_PROFILES_FILE=$PWD/drgmm_ros/config/fastdds_localhost.xml
 
   - UDPv4 only on the loopback interface (interfaceWhiteList 127.0.0.1).
   - Shared memory with an 8 MiB segment: a 1280x720 rgb8 image is 2.76 MB,
