@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.drgmm-installed
-# One BLAS thread: small matrices are ~3x slower with two OpenBLAS threads on 2-core machines.
+# One BLAS thread for the small matrices of the core (two threads were never faster here: make bench measures it).
 export OPENBLAS_NUM_THREADS := 1
 export OMP_NUM_THREADS := 1
 export MKL_NUM_THREADS := 1

@@ -4,7 +4,8 @@ Run:  make bench            (= .venv/bin/python benchmarks/bench_core.py)
       .venv/bin/python benchmarks/bench_core.py --quick     (fewer repetitions)
 
 What is compared (every figure is the median of repeated runs, after warm-up; A and B of a ratio are measured
-in interleaved rounds so that machine noise hits both alike):
+in interleaved rounds so that machine noise hits both alike, and the ratio is the median of the per-round
+ratios):
 
 1. GMR conditioning of a K=12 GMM in 34-D on its first 7 dims: ``drgmm_core.GMM.condition`` (cached per index
    set, and the first, uncached call) vs ``gmr.GMM.condition``; and ``GMRPolicy.condition`` on 1000 contexts.
@@ -58,9 +59,9 @@ def _per_call(fn: Callable[[], object], number: int) -> float:
     return (time.perf_counter() - t0) / number
 
 
-def _autonumber(fn: Callable[[], object], budget: float = 0.02) -> int:
+def _autonumber(fn: Callable[[], object], budget: float = 0.005) -> int:
     """Calls per timed sample so that one sample lasts about ``budget`` seconds (at least 1)."""
-    t = _per_call(fn, 1)
+    t = min(_per_call(fn, 1) for _ in range(3))
     return max(1, min(100_000, int(budget / max(t, 1e-9))))
 
 
@@ -73,8 +74,15 @@ def median_time(fn: Callable[[], object], repeat: int, number: int | None = None
 
 
 def median_pair(fa: Callable[[], object], fb: Callable[[], object], repeat: int, warmup: int = 3,
-                na: int | None = None, nb: int | None = None) -> tuple[float, float]:
-    """Medians of A and B measured in interleaved rounds (A, B, A, B, ...)."""
+                na: int | None = None, nb: int | None = None, rewarm_a: bool = False,
+                samples: dict[str, list[float]] | None = None) -> tuple[float, float, float]:
+    """A and B measured in interleaved rounds (A, B, A, B, ...): median of A, median of B, and the median
+    over the rounds of the per-round ratio B/A (a burst of load from other processes slows the A and B of
+    one round alike, so the paired ratio is steadier than the ratio of the medians).
+
+    rewarm_a: three untimed calls of A before each of its samples, so that a heavy B evicting the caches does
+    not count against A. samples: if given, receives the raw per-call times under "a" and "b".
+    """
     for _ in range(warmup):
         fa()
         fb()
@@ -82,9 +90,14 @@ def median_pair(fa: Callable[[], object], fb: Callable[[], object], repeat: int,
     nb = _autonumber(fb) if nb is None else nb
     ta, tb = [], []
     for _ in range(repeat):
+        if rewarm_a:
+            for _ in range(3):
+                fa()
         ta.append(_per_call(fa, na))
         tb.append(_per_call(fb, nb))
-    return statistics.median(ta), statistics.median(tb)
+    if samples is not None:
+        samples["a"], samples["b"] = ta, tb
+    return statistics.median(ta), statistics.median(tb), statistics.median(b / a for a, b in zip(ta, tb))
 
 
 def fmt_t(t: float) -> str:
@@ -155,8 +168,8 @@ def bench_gmr(rng: np.random.Generator, rep: int) -> None:
               np.max(np.abs(a.covariances - b.covariances)))
     print(f"agreement with gmr (weights, means, covariances): max abs difference {err:.2e}")
 
-    t_ours, t_gmr = median_pair(lambda: ours.condition(idx, s), lambda: theirs.condition(idx, s), rep)
-    ratio = t_gmr / t_ours
+    t_ours, t_gmr, ratio = median_pair(lambda: ours.condition(idx, s), lambda: theirs.condition(idx, s),
+                                       3 * rep)
 
     # first (uncached) call: a fresh model per call, built outside the timed region
     n_fresh = 20 * rep
@@ -179,7 +192,7 @@ def bench_gmr(rng: np.random.Generator, rep: int) -> None:
     print(f"ours, cached (same index set, per call): {fmt_t(t_ours)}")
     print(f"ours, first call (builds the conditioner): {fmt_t(t_first)}  ({t_gmr / t_first:.1f}x faster than gmr)")
     print(f"gmr.GMM.condition (per call):            {fmt_t(t_gmr)}")
-    print(f"ratio gmr / ours (cached):               {ratio:.1f}x")
+    print(f"ratio gmr / ours (cached):               {ratio:.1f}x  (median of the per-round ratios)")
     print(f"GMRPolicy.condition, 1000 contexts:      {fmt_t(t_batch)}  "
           f"(= {fmt_t(t_batch / 1000)} per context; 1000 gmr calls ~ {fmt_t(t_gmr_batch)})")
     row("GMM.condition, cached, per call", fmt_t(t_ours), "K=12, 34-D, 7 context dims")
@@ -251,34 +264,37 @@ def bench_em(demos: DemoSet, rep: int) -> None:
         naive_e_step(dr, demos.trajectories, H_by_len)
 
     naive_rep = max(3, rep // 4)
-    t_ours, t_naive = median_pair(ours_iter, naive, naive_rep, warmup=1, nb=1)
-    ratio = t_naive / t_ours
+    # ours is re-warmed after every naive call (which flushes the caches: 40 inversions of 600x600)
+    t_ours, t_naive, ratio = median_pair(ours_iter, naive, naive_rep, warmup=1, nb=1, rewarm_a=True)
     t_e = median_time(lambda: dr._e_step(stats, groups), rep)
 
-    # 1 vs 2 BLAS threads, same run, interleaved
-    def with_threads(n: int) -> Callable[[], None]:
-        def run() -> None:
+    # 1 vs 2 BLAS threads, same run, interleaved rounds; the limit is switched outside the timed loop
+    number = _autonumber(ours_iter)
+    times: dict[int, list[float]] = {1: [], 2: []}
+    threads_seen: dict[int, list[int]] = {}
+    for _ in range(2 * rep):
+        for n in (1, 2):
             with threadpool_limits(limits=n, user_api="blas"):
-                ours_iter()
-        return run
-
-    with threadpool_limits(limits=2, user_api="blas"):
-        threads_seen = sorted({p["num_threads"] for p in blas_report()})
-    t1, t2 = median_pair(with_threads(1), with_threads(2), rep)
+                if n not in threads_seen:  # threadpool_info is slow: look once
+                    threads_seen[n] = sorted({p["num_threads"] for p in blas_report()})
+                ours_iter()  # warm the thread pool
+                times[n].append(_per_call(ours_iter, number))
+    t1, t2 = statistics.median(times[1]), statistics.median(times[2])
+    r21 = statistics.median(b / a for a, b in zip(times[1], times[2]))  # paired per round
     print(f"ours, one EM iteration (E + M):      {fmt_t(t_ours)}   (E-step alone {fmt_t(t_e)})")
     print(f"naive Gamma E-step (40 demos):       {fmt_t(t_naive)}  ({fmt_t(t_naive / demos.n_demos)} per demo, "
           f"Gamma {H_by_len[100].shape[0]}x{H_by_len[100].shape[0]})")
     print(f"ratio naive E-step / our iteration:  {ratio:.0f}x")
     print(f"our iteration, 1 BLAS thread:        {fmt_t(t1)}")
-    print(f"our iteration, 2 BLAS threads:       {fmt_t(t2)}   (threadpoolctl reported num_threads "
-          f"{threads_seen} inside threadpool_limits(2))")
-    print(f"ratio 2 threads / 1 thread:          {t2 / t1:.2f}  (> 1 means two threads are slower)")
+    print(f"our iteration, 2 BLAS threads:       {fmt_t(t2)}   (threadpoolctl: num_threads "
+          f"{threads_seen[1]} inside threadpool_limits(1), {threads_seen[2]} inside threadpool_limits(2))")
+    print(f"ratio 2 threads / 1 thread:          {r21:.2f}  (> 1 means two threads are slower)")
     row("DR-EM iteration (E + M), 1 thread", fmt_t(t_ours), "40 x 100 x 6, N_f=15, M_f=27")
     row("DR-EM E-step alone", fmt_t(t_e), "")
     row("naive Gamma E-step", fmt_t(t_naive), "peer, 40 inversions of 600x600")
     row("ratio naive / ours", f"{ratio:.0f}x", "target >= 400x")
     row("DR-EM iteration, 1 BLAS thread", fmt_t(t1), "interleaved with the next line")
-    row("DR-EM iteration, 2 BLAS threads", fmt_t(t2), f"ratio 2/1 = {t2 / t1:.2f}")
+    row("DR-EM iteration, 2 BLAS threads", fmt_t(t2), f"ratio 2/1 = {r21:.2f}")
     verdict("DR-EM iteration >= 400x faster than the naive Gamma E-step", ratio >= 400, f"{ratio:.0f}x")
 
 
@@ -294,12 +310,21 @@ def bench_fit(demos: DemoSet, rep: int) -> None:
     def fit_rho() -> None:
         info["rho"] = DrGmmModel(n_basis=15).fit(demos)
 
-    t_fixed, t_rho = median_pair(fit_fixed, fit_rho, fit_rep, warmup=1, na=1, nb=1)
+    raw: dict[str, list[float]] = {}
+    t_fixed, t_rho, _ = median_pair(fit_fixed, fit_rho, fit_rep, warmup=1, na=1, nb=1, samples=raw)
     mf, mr = info["fixed"], info["rho"]
-    for name, m, t in (("n_latent=27", mf, t_fixed), (f"rho={mr.rho} -> M_f={mr.n_latent_}", mr, t_rho)):
-        print(f"fit ({name}): {fmt_t(t)}; DR-EM iterations {mf.dr_.n_iter_ if m is mf else mr.dr_.n_iter_}, "
-              f"K = {m.gmm_.n_components} ({m.component_rule_}), GMM EM iterations {m.gmm_.n_iter_}, "
+    for name, m, t, key in (("n_latent=27", mf, t_fixed, "a"),
+                            (f"rho={mr.rho} -> M_f={mr.n_latent_}", mr, t_rho, "b")):
+        print(f"fit ({name}): median {fmt_t(t)} (min {fmt_t(min(raw[key]))}, max {fmt_t(max(raw[key]))}, "
+              f"{len(raw[key])} runs); DR-EM iterations {m.dr_.n_iter_}, K = {m.gmm_.n_components} "
+              f"({m.component_rule_}), GMM EM iterations {m.gmm_.n_iter_}, "
               f"explained variance {m.dr_.explained_variance_:.4f}")
+    basis = BasisSettings(15)
+    stats = segment_statistics(basis, demos.trajectories)
+    t_dr, _, share = median_pair(lambda: DRProMP(basis, n_latent=27).fit(demos.trajectories, stats=stats),
+                                 fit_fixed, fit_rep, warmup=1, na=1, nb=1)
+    print(f"of which DR-ProMP fit (PCA + {mf.dr_.n_iter_} EM iterations, n_latent=27): {fmt_t(t_dr)} "
+          f"({100 / share:.0f} % of the whole fit; interleaved with it, median of the per-round shares)")
     row("DrGmmModel.fit, n_latent=27", fmt_t(t_fixed), f"K={mf.gmm_.n_components}, {mf.dr_.n_iter_} DR-EM iter.; "
         "target < 0.2 s")
     row(f"DrGmmModel.fit, rho={mr.rho}", fmt_t(t_rho), f"M_f={mr.n_latent_}, K={mr.gmm_.n_components}, "
@@ -314,7 +339,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     rep = 5 if args.quick else 21
 
-    print(f"drgmm_core {drgmm_core.__version__}, numpy {np.__version__}, python {platform.python_version()}, "
+    print(f"drgmm_core {drgmm_core.__version__} ({os.path.dirname(drgmm_core.__file__)}), numpy {np.__version__}, python {platform.python_version()}, "
           f"{os.cpu_count()} CPUs, mode {'quick' if args.quick else 'full'} ({rep} repetitions)")
     print("environment: " + ", ".join(f"{v}={os.environ.get(v)}" for v in
                                        ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")))

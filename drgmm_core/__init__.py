@@ -1,7 +1,8 @@
 """drgmm_core: the ROS-free DR-GMM model of Colomé & Torras (RA-L 2018).
 
-Importing the package pins BLAS to one thread unless the environment already chose: the matrices here are small
-and two OpenBLAS threads make the EM about 3x slower on 2-core machines (see docs/performance.md).
+Importing the package pins BLAS to one thread unless the environment already chose: the matrices here are small,
+and a second OpenBLAS thread never made the EM faster on these 2-core machines (equal when idle, 1.2-1.8x slower
+when the other core is busy; docs/performance.md).
 """
 
 import os as _os

@@ -21,6 +21,20 @@ def _as_reg(reg: float | np.ndarray, dim: int) -> np.ndarray:
     return r
 
 
+def _logsumexp_rows(a: np.ndarray) -> np.ndarray:
+    """log sum_k exp(a_ik) of every row, keepdims; plain numpy (scipy's logsumexp costs ~80 us per call,
+    most of a cached GMR call; see docs/performance.md). A row of only -inf gives -inf, as scipy does."""
+    if len(a) <= 16:  # few rows: one ufunc reduction has the least overhead (~1 us)
+        return np.logaddexp.reduce(a, axis=1, keepdims=True)
+    m = a.max(axis=1, keepdims=True)  # many rows: shift by the max, 3x cheaper per element than logaddexp
+    finite = np.isfinite(m)
+    if finite.all():  # the usual case: every sum is >= 1
+        return m + np.log(np.exp(a - m).sum(axis=1, keepdims=True))
+    m = np.where(finite, m, 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return m + np.log(np.exp(a - m).sum(axis=1, keepdims=True))
+
+
 def cholesky_batch(covs: np.ndarray) -> np.ndarray:
     """Lower Cholesky factors of (K, D, D) SPD matrices, with a clear error if one is not SPD."""
     try:
@@ -259,10 +273,19 @@ class GMM:
         A = np.swapaxes(np.swapaxes(L_inv, 1, 2) @ T, 1, 2)  # S_os S_ss^-1, eq. (16), (K, n_out, n_in)
         cond_cov = S_oo - np.swapaxes(T, 1, 2) @ T  # eq. (17)
         cond_cov = 0.5 * (cond_cov + np.swapaxes(cond_cov, 1, 2))
+        k, n_out, n_in = A.shape
+        mu_in, mu_out = self.means[:, i_in], self.means[:, i_out]
+        logdet = 2.0 * np.sum(np.log(np.diagonal(L, axis1=1, axis2=2)), axis=1)
+        # [L_k^-1; A_k] of all components stacked, so that a batch of contexts is one GEMM (condition_batch)
+        W_flat = np.vstack([L_inv.reshape(k * n_in, n_in), A.reshape(k * n_out, n_in)])
+        W_offset = np.concatenate([-np.einsum("kij,kj->ki", L_inv, mu_in).reshape(-1),
+                                   (mu_out - np.einsum("koi,ki->ko", A, mu_in)).reshape(-1)])
         c = {
+            "W_flat": W_flat, "W_offset": W_offset, "W_aug": np.hstack([W_flat, W_offset[:, None]]),
+            "log_norm": -0.5 * (len(i_in) * LOG2PI + logdet),  # log-normalisers of the input marginals
             "in": i_in, "out": i_out, "L_inv": L_inv, "A": A, "cond_cov": cond_cov,
-            "mu_in": self.means[:, i_in], "mu_out": self.means[:, i_out],
-            "logdet": 2.0 * np.sum(np.log(np.diagonal(L, axis1=1, axis2=2)), axis=1),
+            "mu_in": mu_in, "mu_out": mu_out,
+            "logdet": logdet,
             "cond_chol": safe_cholesky(cond_cov),
         }
         self._cond_cache[idx] = c
@@ -275,22 +298,39 @@ class GMM:
         ``maha`` (B, K) squared Mahalanobis distances of the values to each component's input marginal,
         ``means`` (B, K, n_out) and ``covariances`` (K, n_out, n_out) (independent of the values).
         """
-        idx = tuple(int(i) for i in np.atleast_1d(indices))
-        if len(set(idx)) != len(idx) or min(idx) < 0 or max(idx) >= self.n_dims:
-            raise DrgmmInputError(f"condition indices must be distinct and in [0, {self.n_dims})")
+        idx = tuple(map(int, np.atleast_1d(indices).tolist()))
+        c = self._cond_cache.get(idx)
+        if c is None:  # an index set is validated once, when its conditioner is built
+            if len(set(idx)) != len(idx) or min(idx) < 0 or max(idx) >= self.n_dims:
+                raise DrgmmInputError(f"condition indices must be distinct and in [0, {self.n_dims})")
+            c = self._conditioner(idx)
         V = np.atleast_2d(np.asarray(values, float))
         if V.shape[1] != len(idx):
             raise DrgmmInputError(f"expected {len(idx)} conditioning values, got {V.shape[1]}")
-        if not np.all(np.isfinite(V)):
+        if not np.isfinite(V).all():
             raise DrgmmInputError("conditioning values contain NaN or infinite values")
-        c = self._conditioner(idx)
-        diff = V[:, None, :] - c["mu_in"][None]  # (B, K, n_in)
-        sol = np.einsum("kij,bkj->bki", c["L_inv"], diff)  # L_k^-1 (s - mu_k)
+        n_b, (k, n_out, n_in) = len(V), c["A"].shape
+        # one GEMM for all components: L_k^-1 (s - mu_k) = L_k^-1 s - L_k^-1 mu_k, and eq. (16)
+        # mu_o + A_k (s - mu_s) = A_k s + (mu_o - A_k mu_s)
+        if n_b <= 16:
+            Z = V @ c["W_flat"].T
+            Z += c["W_offset"]
+        else:  # the offset as a column of ones in the GEMM: saves a pass over the (B, K (n_in + n_out)) result
+            Z = np.hstack([V, np.ones((n_b, 1))]) @ c["W_aug"].T
+        sol = Z[:, :k * n_in].reshape(n_b, k, n_in)  # (B, K, n_in)
+        means = Z[:, k * n_in:].reshape(n_b, k, n_out)  # (B, K, n_out)
         maha = np.einsum("bki,bki->bk", sol, sol)
         with np.errstate(divide="ignore"):
-            log_joint = np.log(self.weights)[None] - 0.5 * (len(idx) * LOG2PI + c["logdet"][None] + maha)
-        log_h = log_joint - logsumexp(log_joint, axis=1, keepdims=True)  # eq. (18)
-        means = c["mu_out"][None] + np.einsum("koi,bki->bko", c["A"], diff)  # eq. (16)
+            log_joint = np.log(self.weights) + c["log_norm"] - 0.5 * maha
+        norm = _logsumexp_rows(log_joint)
+        with np.errstate(invalid="ignore"):
+            log_h = log_joint - norm  # eq. (18)
+        lost = ~np.isfinite(norm[:, 0])
+        if lost.any():  # far from every component the Mahalanobis distances overflow and every density is 0:
+            # the nearest components (all of them if every distance is inf) share h_k(s), never NaN
+            m = np.where(np.isnan(maha[lost]), np.inf, maha[lost])
+            near = (m == m.min(axis=1, keepdims=True)) & (self.weights > 0)[None]
+            log_h[lost] = np.where(near, -np.log(near.sum(axis=1, keepdims=True)), -np.inf)
         return {"log_h": log_h, "maha": maha, "means": means, "covariances": c["cond_cov"],
                 "out": c["out"], "log_joint": log_joint}
 
@@ -304,7 +344,7 @@ class GMM:
         out.means = r["means"][0]
         out.covariances = r["covariances"].copy()
         out.n_components = self.n_components
-        out._chols = self._cond_cache[tuple(int(i) for i in np.atleast_1d(indices))]["cond_chol"]
+        out._chols = self._cond_cache[tuple(map(int, np.atleast_1d(indices).tolist()))]["cond_chol"]
         return out
 
 

@@ -132,7 +132,7 @@ class DRProMP:
     def _residual_scatter(stats: dict[str, np.ndarray], Wm: np.ndarray, d_j: np.ndarray) -> np.ndarray:
         """sum_j d_j sum_t (y_t - Phi_t^T W_j)(y_t - Phi_t^T W_j)^T from the statistics; Wm (N_d, N_f, d)."""
         YtPW = np.einsum("nfa,nfb->nab", stats["PhiTY"], Wm)
-        WGW = np.einsum("nfa,nfg,ngb->nab", Wm, stats["G"], Wm)
+        WGW = np.swapaxes(Wm, 1, 2) @ (stats["G"] @ Wm)  # W^T G W (matmul: 3-operand einsum is ~15x slower)
         E = stats["YTY"] - YtPW - np.swapaxes(YtPW, 1, 2) + WGW
         return np.einsum("n,nab->ab", d_j, E)
 
@@ -159,11 +159,11 @@ class DRProMP:
             mu[idx] = rhs @ P_inv
             # log N(Y^j | H Omega mu_nu, Gamma) with Gamma^-1 and |Gamma| by Woodbury / determinant lemma
             R = stats["PhiTY"][idx] - G @ W_mu  # Phi^T (Y - Phi W_mu), (n, N_f, d)
-            EtE = (stats["YTY"][idx] - np.einsum("nfa,fb->nab", stats["PhiTY"][idx], W_mu)
-                   - np.einsum("fa,nfb->nab", W_mu, stats["PhiTY"][idx]) + W_mu.T @ G @ W_mu)
+            YPW = np.swapaxes(stats["PhiTY"][idx], 1, 2) @ W_mu  # Y^T Phi W_mu, (n, d, d); matmul, not einsum
+            EtE = stats["YTY"][idx] - YPW - np.swapaxes(YPW, 1, 2) + W_mu.T @ G @ W_mu
             quad = np.einsum("ab,nba->n", Sy_inv, EtE)
             u = matrix_to_omega(R @ Sy_inv) @ om
-            quad -= np.einsum("ni,ij,nj->n", u, P_inv, u)
+            quad -= np.sum((u @ P_inv) * u, axis=1)  # u_j^T P^-1 u_j
             n_t = stats["n_steps"][idx]
             loglik[idx] = -0.5 * (n_t * d * LOG2PI + n_t * logdet_y + logdet_nu + logdet_P + quad)
         return {"mu": mu, "covs": covs, "loglik": loglik}
@@ -184,8 +184,9 @@ class DRProMP:
         self.sigma_nu_ = self._regularise(scatter / D)
         # corrected eq. (37): sum_g G_g Omega_a S_g = sum_j d_j Phi_j^T y_a^j mu_j^T for every DoF a, where
         # S_g = sum_{j in g} d_j (Sigma_j + mu_j mu_j^T). Sigma_y cancels; one small Kronecker solve.
-        rhs = np.einsum("n,nfa,nm->afm", d_j, stats["PhiTY"], mu)  # (d, N_f, M)
-        S = [np.einsum("n,ni,nj->ij", d_j[idx], mu[idx], mu[idx]) + wg * C
+        phity = stats["PhiTY"].reshape(len(mu), -1)  # (N_d, N_f d)
+        rhs = (phity.T @ (d_j[:, None] * mu)).reshape(n_f, d, -1).transpose(1, 0, 2)  # (d, N_f, M)
+        S = [(d_j[idx, None] * mu[idx]).T @ mu[idx] + wg * C
              for idx, wg, C in zip(groups.index, w_group, covs)]
         m = mu.shape[1]
         if len(groups.G) == 1:
@@ -204,6 +205,23 @@ class DRProMP:
             OCO = (self.omega_ @ C @ self.omega_.T).reshape(d, n_f, d, n_f)
             scatter_y += wg * np.einsum("afbg,fg->ab", OCO, G)
         self.sigma_y_ = self._regularise(scatter_y / (d_j @ stats["n_steps"]))
+        self._orthonormalise()
+
+    def _orthonormalise(self) -> None:
+        """Re-parametrise so that Omega has orthonormal columns: Omega = Q R, Omega <- Q, nu <- R nu.
+
+        The model only sees Omega nu, so (Omega A^-1, A mu_nu, A Sigma_nu A^T) has the same likelihood for any
+        invertible A; left free, EM lets Omega drift towards ill-conditioning (cond ~1e13 when M_f reaches the
+        weight dimension). Fixing the gauge after every M-step changes no likelihood, keeps the latent solve of
+        eq. (31) well conditioned and puts nu in the units of the ProMP weights.
+        """
+        Q, R = np.linalg.qr(self.omega_)
+        sign = np.where(np.diag(R) < 0, -1.0, 1.0)  # unique factors: positive diagonal of R
+        Q, R = Q * sign, R * sign[:, None]
+        self.omega_ = Q
+        self.mu_nu_ = R @ self.mu_nu_
+        S = R @ self.sigma_nu_ @ R.T
+        self.sigma_nu_ = 0.5 * (S + S.T)
 
     # --------------------------------------------------------------- using it
     def latents_from_stats(self, stats: dict[str, np.ndarray]) -> np.ndarray:

@@ -1,0 +1,842 @@
+"""Peg insertion in a movable hole (paper Sec. V-C, Figs. 6-7): Algorithm 2 on generated demonstrations, then
+Algorithm 1 (REPS weights + iterative RWR-GMM) against three baselines, 10 independent learning trials.
+
+Task
+----
+A planar 2-DoF ProMP (x, y), N_f = 10 Gaussians per DoF, trajectories of ``n_steps`` = 100 samples on the phase
+z in [0, 1]. Context s = [s1; s2]: s1 is the angle of the goal point g(s1) = R [cos s1, sin s1] on the upper
+semicircle of radius R = 1, s2 the desired arrival orientation of the peg into the hole at g (the hole axis is the
+unit vector u(s2) = [cos s2, sin s2]). The context distribution is the paper's GMM: four equally weighted
+components with means mu_s1 = [pi/6, 2pi/5, 13pi/20, 11pi/14], mu_s2 = mu_s1 + eps (eps ~ N(0, 0.1) per
+component, drawn once per task seed) and covariances Sigma_s = 0.05 I.
+
+Demonstrations (``make_demos``), ``n_per_component`` = 20 per context component, 80 in all: the context is drawn
+from its component; the trajectory goes from the origin through a via-point, the mid-point of origin -> goal plus an
+offset ``via_offsets[k]`` (+ N(0, 0.03^2)) along the left normal n(s1) = [-sin s1, cos s1] of that line, to a
+perturbed end point g(s1) + N(0, 0.05^2 I); it is the quadratic in z through (0, 0), (0.5, via), (1, end), plus a
+smooth jitter Phi N(0, 0.01^2 I) of the 20 ProMP weights (demonstrator variability outside that 4-D family, so that
+the full weight space is not degenerate for the no-DR baselines) and N(0, 0.003^2) observation noise per sample. The
+offsets alternate in sign, (-0.25, +0.25, -0.25, +0.25): neighbouring actions bulge to opposite sides, so the four
+actions differ in shape as well as in goal region. The demonstrations are deliberately imperfect: their ProMP
+reconstructions miss the goal by 0.066 on average and arrive 0.70 rad (40 deg) off the hole axis (reward -1.41).
+
+Reward (``peg_rewards``; all terms >= 0, reward = minus their weighted sum, larger is better, 0 is ideal):
+
+    r = -( W_GOAL * ||y(1) - g(s1)||                   goal error (R = 1 units)
+         + W_ANGLE * angle(v_end, u(s2))                arrival-angle error in rad, in [0, pi]
+         + W_ACC * mean_t ||y''(z_t)||^2 )              acceleration (second differences / dz^2, phase units)
+
+with W_GOAL = 10, W_ANGLE = 1, W_ACC = 0.01, and v_end = y(1) - y(1 - 0.05) the mean velocity over the last 5 % of
+the phase (the last 5 samples), the peg's arrival direction. With these weights a 0.1 end-point error costs as
+much as a 1 rad (57 deg) arrival error; a straight constant-speed path (y'' = 0) pays nothing for acceleration, a
+demonstration (mean ||y''||^2 = 5.2) pays 0.05: the term only keeps the paths smooth.
+
+Learning (Algorithm 1): ``n_updates`` = 100 policy updates of ``n_samples`` = 100 rollouts; contexts drawn from the
+context GMM; every method sees the same context sequence in a trial (common random numbers) and the same reward.
+
+* ``rwr_gmm_dr`` (ours): DrGmmModel fitted by Algorithm 2 (M_f by eq. 30 with rho = 0.98, K by persistent
+  homology). Samples from GMR: component k ~ h_k(s), nu ~ N(mu_k(s), Sigma_k|s); the chi-square support test of
+  ``GMRPolicy`` is not applied (the learner must act on every context the task draws). Update:
+  ``DrGmmModel.update`` = REPS weights (KL bound ``EPSILON`` = 1.0) + iterative RWR-GMM, lambda = 0.8.
+  epsilon was chosen on task seeds 1 and 2 (4 trials each; never on the reported seed 0) from {0.5, 1, 2}:
+  epsilon = 1 gave the best mean reward over the 100 updates for the three RWR methods and tied with 0.5 for
+  C-REPS (final rewards of 0.5 and 1 within 0.05 of each other, 2 worse), so every method uses 1.
+* ``rwr_dr``: the same with one component (n_components = 1).
+* ``rwr_gmm``: Algorithm 2 without DR: n_latent = 20 = d N_f and no EM refinement of Omega (it stays the
+  orthonormal PCA basis, so nu is the ProMP weight vector in rotated coordinates, i.e. the GMM is on [s; omega]);
+  K by persistent homology on its own 22-D x. (The DR EM is not identifiable at M_f = d N_f: Omega's condition
+  number grows without bound and eq. (31) becomes singular, so it is skipped.)
+* ``creps_cma``: contextual REPS with covariance matrix adaptation (``CRepsCma``), a linear-Gaussian policy
+  omega ~ N(M^T phi(s), sigma^2 C) in the full 20-D weight space, phi(s) = [1, s1, s2], initialised by weighted
+  least squares on the demonstrations' ProMP weights; C-REPS weights with the quadratic value baseline
+  V(s) = theta^T [1, s1, s2, s1^2, s1 s2, s2^2] (the dual solved by L-BFGS-B, same KL bound ``EPSILON``), weighted
+  ML mean, CMA-ES rank-mu + rank-one (evolution path) covariance update and cumulative step-size adaptation.
+
+Curves: ``curve[u]`` is the mean reward of the ``n_samples`` rollouts drawn from the policy after u updates,
+u = 0..n_updates (length n_updates + 1; u = 0 is the initial model, the rollouts at u < n_updates are also the
+data of update u + 1, the last batch only evaluates the final policy). ``final_mean`` / ``final_ci``: mean over
+trials of curve[n_updates] and the 95 % Student-t half-width. ``updates_to_90``: with our trial-mean curve c,
+r0 = c[0] and rF = c[n_updates], the threshold is tau = r0 + 0.9 (rF - r0), i.e. 90 % of our reward improvement
+closed on the reward axis (rewards are negative, so no ratios are taken); a method's updates_to_90 is the first u
+with its trial-mean curve >= tau (the same absolute level for every method), None if never reached (or if our
+method did not improve).
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import multiprocessing as mp
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy import optimize
+from scipy.special import logsumexp
+from scipy.stats import t as student_t
+
+from .demos import DemoSet
+from .errors import DrgmmInputError
+from .mixture import GMM
+from .model import DrGmmModel
+from .promp import BasisSettings, ProMP, phase
+
+METHODS = ("rwr_gmm_dr", "rwr_dr", "rwr_gmm", "creps_cma")
+LABELS = {"rwr_gmm_dr": "RWR+GMM+DR (ours)", "rwr_dr": "RWR+DR (1 component)",
+          "rwr_gmm": "RWR+GMM (no DR, 20-D)", "creps_cma": "C-REPS + CMA (20-D)"}
+COLORS = {"rwr_gmm_dr": "tab:blue", "rwr_dr": "tab:orange", "rwr_gmm": "tab:green", "creps_cma": "tab:red"}
+
+W_GOAL = 10.0
+W_ANGLE = 1.0
+W_ACC = 0.01
+ARRIVAL_WINDOW = 0.05  # fraction of the phase over which the arrival velocity is averaged
+EPSILON = 1.0  # KL bound of REPS (RWR methods) and of C-REPS
+FORGETTING = 0.8  # lambda of eq. (29)
+RWR_MAX_ITER = 100  # iterations of the iterative RWR-GMM per update (it usually converges far earlier)
+
+FULL = {"n_trials": 10, "n_updates": 100, "n_samples": 100}
+QUICK = {"n_trials": 2, "n_updates": 15, "n_samples": 50}
+
+
+# ================================================================================================ the task
+@dataclass(frozen=True)
+class PegTask:
+    """The peg-insertion task; ``make_task(seed)`` draws the eps of mu_s2."""
+
+    mu_s2: tuple[float, ...]
+    mu_s1: tuple[float, ...] = (np.pi / 6, 2 * np.pi / 5, 13 * np.pi / 20, 11 * np.pi / 14)
+    context_var: float = 0.05
+    radius: float = 1.0
+    n_steps: int = 100
+    n_basis: int = 10
+    via_offsets: tuple[float, ...] = (-0.25, 0.25, -0.25, 0.25)
+    via_offset_std: float = 0.03
+    end_std: float = 0.05
+    obs_noise: float = 0.003
+    weight_jitter: float = 0.01
+    w_goal: float = W_GOAL
+    w_angle: float = W_ANGLE
+    w_acc: float = W_ACC
+    arrival_window: float = ARRIVAL_WINDOW
+    _cache: dict = field(default_factory=dict, compare=False, repr=False, hash=False)
+
+    @property
+    def n_components(self) -> int:
+        return len(self.mu_s1)
+
+    @property
+    def context_means(self) -> np.ndarray:
+        return np.column_stack([self.mu_s1, self.mu_s2])
+
+    def context_gmm(self) -> GMM:
+        k = self.n_components
+        return GMM(np.full(k, 1.0 / k), self.context_means, np.tile(self.context_var * np.eye(2), (k, 1, 1)))
+
+    def sample_contexts(self, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """n contexts from the context GMM and their components: (n, 2), (n,)."""
+        gmm = self._cache.get("gmm")
+        if gmm is None:
+            gmm = self._cache.setdefault("gmm", self.context_gmm())
+        return gmm.sample(int(n), rng)
+
+    def goal(self, s1: np.ndarray) -> np.ndarray:
+        s1 = np.asarray(s1, float)
+        return self.radius * np.stack([np.cos(s1), np.sin(s1)], axis=-1)
+
+    @property
+    def n_back(self) -> int:
+        """Samples back from the end over which the arrival velocity is taken."""
+        return max(1, int(round(self.arrival_window * (self.n_steps - 1))))
+
+    def weight_to_trajectory(self) -> np.ndarray:
+        """B (d N_f, n_steps d): a trajectory (flattened (t, dof)) is omega @ B for DoF-major omega."""
+        B = self._cache.get("B")
+        if B is None:
+            Phi = BasisSettings(self.n_basis)(phase(self.n_steps))  # (T, N_f)
+            d = 2
+            B = np.einsum("ab,tf->bfta", np.eye(d), Phi).reshape(d * self.n_basis, self.n_steps * d)
+            B = self._cache.setdefault("B", B)
+        return B
+
+
+def make_task(seed: int = 0) -> PegTask:
+    rng = np.random.default_rng([int(seed), 7])
+    mu_s1 = np.array(PegTask.__dataclass_fields__["mu_s1"].default)
+    eps = rng.normal(0.0, np.sqrt(0.1), len(mu_s1))
+    return PegTask(mu_s2=tuple(float(v) for v in mu_s1 + eps))
+
+
+def make_demos(task: PegTask, n_per_component: int = 20, rng: np.random.Generator | int | None = 0) -> DemoSet:
+    """The initial demonstrations (see the module docstring); labels = context component."""
+    rng = np.random.default_rng(rng)
+    z = phase(task.n_steps)[:, None]
+    a, b = 4.0 * z * (1.0 - z), z * (2.0 * z - 1.0)  # quadratic Lagrange weights of the via and end points
+    Phi = BasisSettings(task.n_basis)(phase(task.n_steps))
+    trajs, ctx, labels = [], [], []
+    for k in range(task.n_components):
+        S = task.context_means[k] + np.sqrt(task.context_var) * rng.standard_normal((n_per_component, 2))
+        for s in S:
+            g = task.goal(s[0])
+            end = g + task.end_std * rng.standard_normal(2)
+            normal = np.array([-np.sin(s[0]), np.cos(s[0])])
+            via = 0.5 * g + (task.via_offsets[k] + task.via_offset_std * rng.standard_normal()) * normal
+            y = (a * via + b * end + Phi @ (task.weight_jitter * rng.standard_normal((task.n_basis, 2)))
+                 + task.obs_noise * rng.standard_normal((task.n_steps, 2)))
+            trajs.append(y)
+            ctx.append(s)
+            labels.append(k)
+    return DemoSet(trajs, np.array(ctx), dof_names=["x", "y"], context_names=["goal_angle", "arrival_angle"],
+                   labels=np.array(labels))
+
+
+# ================================================================================================ rewards
+def reward_terms(Y: np.ndarray, S: np.ndarray, task: PegTask) -> dict[str, np.ndarray]:
+    """Vectorised reward terms of N trajectories Y (N, T, 2) for contexts S (N, 2): goal error, arrival angle
+    error (rad), mean squared acceleration; each (N,)."""
+    Y = np.asarray(Y, float)
+    S = np.asarray(S, float)
+    goal_err = np.linalg.norm(Y[:, -1] - task.goal(S[:, 0]), axis=1)
+    v = Y[:, -1] - Y[:, -1 - task.n_back]
+    cs, sn = np.cos(S[:, 1]), np.sin(S[:, 1])
+    angle = np.abs(np.arctan2(v[:, 0] * sn - v[:, 1] * cs, v[:, 0] * cs + v[:, 1] * sn))
+    dz = 1.0 / (Y.shape[1] - 1)
+    acc = (Y[:, 2:] - 2.0 * Y[:, 1:-1] + Y[:, :-2]) / dz ** 2
+    acc2 = np.mean(np.sum(acc ** 2, axis=2), axis=1)
+    return {"goal_error": goal_err, "angle_error": angle, "acceleration": acc2}
+
+
+def peg_rewards(Y: np.ndarray, S: np.ndarray, task: PegTask) -> np.ndarray:
+    """r (N,) of N trajectories at once (see the module docstring)."""
+    t = reward_terms(Y, S, task)
+    return -(task.w_goal * t["goal_error"] + task.w_angle * t["angle_error"] + task.w_acc * t["acceleration"])
+
+
+def peg_reward_single(y: np.ndarray, s: np.ndarray, task: PegTask) -> float:
+    """The reward of one trajectory (T, 2), written as a plain loop: the reference for ``peg_rewards``."""
+    g = task.goal(float(s[0]))
+    goal_err = float(np.hypot(y[-1, 0] - g[0], y[-1, 1] - g[1]))
+    vx, vy = y[-1, 0] - y[-1 - task.n_back, 0], y[-1, 1] - y[-1 - task.n_back, 1]
+    heading = np.arctan2(vy, vx)
+    diff = (heading - float(s[1]) + np.pi) % (2 * np.pi) - np.pi
+    if vx == 0.0 and vy == 0.0:
+        diff = 0.0
+    dz = 1.0 / (len(y) - 1)
+    acc = 0.0
+    for t in range(1, len(y) - 1):
+        ax = (y[t + 1, 0] - 2 * y[t, 0] + y[t - 1, 0]) / dz ** 2
+        ay = (y[t + 1, 1] - 2 * y[t, 1] + y[t - 1, 1]) / dz ** 2
+        acc += ax * ax + ay * ay
+    acc /= len(y) - 2
+    return -(task.w_goal * goal_err + task.w_angle * abs(diff) + task.w_acc * acc)
+
+
+def latent_decoder(model: DrGmmModel, task: PegTask) -> np.ndarray:
+    """(M_f, T d): a batch of latents (N, M_f) @ this = the flattened trajectories (one matrix product)."""
+    return model.dr_.omega_.T @ task.weight_to_trajectory()
+
+
+# ================================================================================================ GMR sampling
+def gmr_sample(model: DrGmmModel, S: np.ndarray, rng: np.random.Generator
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One latent per context from p(nu | s): component k ~ h_k(s), nu ~ N(mu_k(s), Sigma_k|s).
+    Returns (N, M_f) latents, (N,) components and (N,) whether any component passes the chi-square support test
+    (reported only: every context gets an action)."""
+    c = model.condition_batch(S)
+    n = len(S)
+    cdf = np.cumsum(c.weights, axis=1)
+    u = rng.random(n)[:, None] * cdf[:, -1:]
+    comp = np.minimum((u > cdf).sum(axis=1), c.weights.shape[1] - 1)
+    z = rng.standard_normal((n, c.means.shape[2]))
+    nu = c.means[np.arange(n), comp] + np.einsum("nij,nj->ni", c.chols[comp], z)
+    return nu, comp, c.any_support
+
+
+# ================================================================================================ C-REPS + CMA
+def quadratic_features(S: np.ndarray, centre: np.ndarray | None = None, scale: np.ndarray | None = None
+                       ) -> np.ndarray:
+    """[1, z1, z2, z1^2, z1 z2, z2^2] of the standardised contexts z = (s - centre) / scale: (N, 6)."""
+    S = np.atleast_2d(np.asarray(S, float))
+    centre = S.mean(axis=0) if centre is None else centre
+    scale = np.maximum(S.std(axis=0), 1e-12) if scale is None else scale
+    Z = (S - centre) / scale
+    iu = np.triu_indices(Z.shape[1])
+    quad = (Z[:, :, None] * Z[:, None, :])[:, iu[0], iu[1]]
+    return np.hstack([np.ones((len(Z), 1)), Z, quad])
+
+
+@dataclass
+class CRepsWeights:
+    """weights (N,) summing to 1; eta, theta (value-function parameters, in standardised reward units);
+    kl = KL(p || uniform) of the weights; feature_error = max |sum_i p_i phi_i - mean_i phi_i|."""
+
+    weights: np.ndarray
+    eta: float
+    theta: np.ndarray
+    kl: float
+    feature_error: float
+
+
+def creps_weights(rewards: np.ndarray, features: np.ndarray, epsilon: float = EPSILON) -> CRepsWeights:
+    """Contextual (episodic) REPS: maximise E_p[R] s.t. KL(p || q) <= epsilon and the context feature
+    expectations of p equal those of the samples. The dual, with the value function V(s) = theta^T phi(s),
+
+        g(eta, theta) = eta epsilon + theta^T mean_i phi_i + eta log mean_i exp((R_i - theta^T phi_i) / eta),
+
+    is minimised over (log eta, theta) by L-BFGS-B with its analytic gradient; p_i ∝ exp((R_i - V(s_i)) / eta).
+    Rewards are standardised first (the weights do not depend on the reward's offset and scale)."""
+    R = np.asarray(rewards, float).reshape(-1)
+    F = np.asarray(features, float)
+    if F.shape[0] != len(R) or not (np.all(np.isfinite(R)) and np.all(np.isfinite(F))):
+        raise DrgmmInputError("C-REPS needs finite rewards and one feature row per reward")
+    if not epsilon > 0:
+        raise DrgmmInputError(f"epsilon must be > 0, got {epsilon}")
+    n = len(R)
+    sd = R.std()
+    if sd == 0:
+        return CRepsWeights(np.full(n, 1.0 / n), float("inf"), np.zeros(F.shape[1]), 0.0, 0.0)
+    r = (R - R.mean()) / sd
+    fbar = F.mean(axis=0)
+
+    def dual(x: np.ndarray) -> tuple[float, np.ndarray]:
+        log_eta, theta = x[0], x[1:]
+        eta = np.exp(log_eta)
+        a = (r - F @ theta) / eta
+        lse = logsumexp(a)
+        p = np.exp(a - lse)
+        g = eta * epsilon + theta @ fbar + eta * (lse - np.log(n))
+        d_theta = fbar - p @ F
+        d_eta = epsilon + lse - np.log(n) - p @ a  # dg/deta
+        return float(g), np.concatenate([[d_eta * eta], d_theta])  # chain rule for log eta
+
+    x0 = np.zeros(1 + F.shape[1])
+    res = optimize.minimize(dual, x0, jac=True, method="L-BFGS-B",
+                            bounds=[(np.log(1e-6), np.log(1e6))] + [(None, None)] * F.shape[1],
+                            options={"maxiter": 500, "gtol": 1e-9, "ftol": 1e-13})
+    eta, theta = float(np.exp(res.x[0])), res.x[1:]
+    a = (r - F @ theta) / eta
+    logp = a - logsumexp(a)
+    p = np.exp(logp)
+    kl = float(np.sum(p * (logp + np.log(n))))
+    return CRepsWeights(p, eta, theta, kl, float(np.max(np.abs(p @ F - fbar))))
+
+
+class CRepsCma:
+    """Contextual REPS with CMA-ES covariance adaptation (after Abdolmaleki et al., "Contextual covariance matrix
+    adaptation evolutionary strategies", IJCAI 2017; the paper's ref. [5]).
+
+    Policy: omega ~ N(M^T phi(s), sigma^2 C), phi(s) = [1, s] (linear context features), omega in R^n.
+    Update from N rollouts (s_i, omega_i, R_i):
+
+    1. C-REPS weights p_i (``creps_weights``, quadratic value baseline), mu_eff = 1 / sum p_i^2;
+    2. mean: weighted ridge least squares M = argmin sum_i p_i ||omega_i - M^T phi_i||^2;
+    3. the context-averaged mean shift delta = sum_i p_i (m_new(s_i) - m_old(s_i)) / sigma drives the evolution
+       paths p_sigma (through C^-1/2) and p_c; sigma <- sigma exp(c_sigma / d_sigma (|p_sigma| / E|N(0, I)| - 1));
+    4. C <- (1 - c_1 - c_mu) C + c_1 (p_c p_c^T + (1 - h_sigma) c_c (2 - c_c) C) + c_mu sum_i p_i y_i y_i^T with
+       y_i = (omega_i - m_old(s_i)) / sigma (rank-mu around the old mean), the CMA-ES default rates for n and mu_eff.
+    """
+
+    def __init__(self, M: np.ndarray, cov: np.ndarray, epsilon: float = EPSILON, ridge: float = 1e-8) -> None:
+        self.M = np.asarray(M, float)  # (n_feat, n)
+        cov = np.asarray(cov, float)
+        n = cov.shape[0]
+        self.n = n
+        self.sigma = float(np.sqrt(np.trace(cov) / n))
+        self.C = cov / self.sigma ** 2
+        self.epsilon = float(epsilon)
+        self.ridge = float(ridge)
+        self.p_sigma = np.zeros(n)
+        self.p_c = np.zeros(n)
+        self.generation = 0
+        self.chi_n = np.sqrt(n) * (1 - 1 / (4 * n) + 1 / (21 * n ** 2))
+
+    @staticmethod
+    def features(S: np.ndarray) -> np.ndarray:
+        S = np.atleast_2d(np.asarray(S, float))
+        return np.hstack([np.ones((len(S), 1)), S])
+
+    @classmethod
+    def from_demos(cls, contexts: np.ndarray, weights: np.ndarray, epsilon: float = EPSILON,
+                   reg_covar: float = 1e-3) -> "CRepsCma":
+        """Least-squares linear-Gaussian fit of the demonstrations' ProMP weights on phi(s); the residual covariance
+        regularised like the DR-GMM (reg_covar times each dimension's variance on the diagonal)."""
+        F = cls.features(contexts)
+        M = np.linalg.lstsq(F, weights, rcond=None)[0]
+        res = weights - F @ M
+        cov = res.T @ res / len(res) + np.diag(reg_covar * np.maximum(weights.var(axis=0), 1e-12))
+        return cls(M, cov, epsilon)
+
+    @property
+    def cov(self) -> np.ndarray:
+        return self.sigma ** 2 * self.C
+
+    def mean(self, S: np.ndarray) -> np.ndarray:
+        return self.features(S) @ self.M
+
+    def sample(self, S: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        L = np.linalg.cholesky(self.cov + 1e-12 * np.eye(self.n))
+        return self.mean(S) + rng.standard_normal((len(S), self.n)) @ L.T
+
+    def update(self, S: np.ndarray, W: np.ndarray, R: np.ndarray) -> dict[str, Any]:
+        S, W, R = np.atleast_2d(S), np.atleast_2d(W), np.asarray(R, float).reshape(-1)
+        n = self.n
+        rep = creps_weights(R, quadratic_features(S), self.epsilon)
+        p = rep.weights
+        mu_eff = 1.0 / np.sum(p ** 2)
+        F = self.features(S)
+        old_mean = F @ self.M
+        A = F.T @ (p[:, None] * F) + self.ridge * np.eye(F.shape[1])
+        M_new = np.linalg.solve(A, F.T @ (p[:, None] * W))
+        new_mean = F @ M_new
+        # CMA-ES default learning rates (Hansen's tutorial) for dimension n and mu_eff
+        c_sigma = (mu_eff + 2) / (n + mu_eff + 5)
+        d_sigma = 1 + 2 * max(0.0, np.sqrt((mu_eff - 1) / (n + 1)) - 1) + c_sigma
+        c_c = (4 + mu_eff / n) / (n + 4 + 2 * mu_eff / n)
+        c_1 = 2 / ((n + 1.3) ** 2 + mu_eff)
+        c_mu = min(1 - c_1, 2 * (mu_eff - 2 + 1 / mu_eff) / ((n + 2) ** 2 + mu_eff))
+        delta = p @ (new_mean - old_mean) / self.sigma
+        evals, evecs = np.linalg.eigh(self.C)
+        inv_sqrt = evecs @ np.diag(1.0 / np.sqrt(np.maximum(evals, 1e-20))) @ evecs.T
+        self.generation += 1
+        self.p_sigma = (1 - c_sigma) * self.p_sigma + np.sqrt(c_sigma * (2 - c_sigma) * mu_eff) * inv_sqrt @ delta
+        norm_ps = float(np.linalg.norm(self.p_sigma))
+        h_sigma = float(norm_ps / np.sqrt(1 - (1 - c_sigma) ** (2 * self.generation))
+                        < (1.4 + 2 / (n + 1)) * self.chi_n)
+        self.p_c = (1 - c_c) * self.p_c + h_sigma * np.sqrt(c_c * (2 - c_c) * mu_eff) * delta
+        Y = (W - old_mean) / self.sigma
+        rank_mu = (Y * p[:, None]).T @ Y
+        C = ((1 - c_1 - c_mu) * self.C + c_1 * (np.outer(self.p_c, self.p_c) + (1 - h_sigma) * c_c * (2 - c_c)
+                                                 * self.C) + c_mu * rank_mu)
+        self.C = 0.5 * (C + C.T)
+        self.sigma *= float(np.exp(c_sigma / d_sigma * (norm_ps / self.chi_n - 1)))
+        self.M = M_new
+        return {"eta": rep.eta, "kl": rep.kl, "mu_eff": float(mu_eff), "sigma": self.sigma,
+                "feature_error": rep.feature_error}
+
+
+# ================================================================================================ trials
+def _trial_rngs(seed: int, trial: int, method: str) -> tuple[np.random.Generator, np.random.Generator]:
+    """Contexts: shared by every method of a trial; policy noise: per method."""
+    return (np.random.default_rng([int(seed), 1, int(trial)]),
+            np.random.default_rng([int(seed), 2, int(trial), METHODS.index(method)]))
+
+
+def run_rwr_trial(model: DrGmmModel, task: PegTask, n_updates: int, n_samples: int, ctx_rng: np.random.Generator,
+                  pol_rng: np.random.Generator, epsilon: float = EPSILON, forgetting: float = FORGETTING,
+                  max_iter: int = RWR_MAX_ITER) -> dict[str, Any]:
+    """Algorithm 1 with a DrGmmModel: the curve (n_updates + 1,), the final model and the final terms."""
+    D = latent_decoder(model, task)
+    curve = np.empty(n_updates + 1)
+    kls = []
+    unsupported = 0
+    for u in range(n_updates + 1):
+        S, _ = task.sample_contexts(n_samples, ctx_rng)
+        nu, _, sup = gmr_sample(model, S, pol_rng)
+        unsupported += int(np.sum(~sup))
+        Y = (nu @ D).reshape(n_samples, task.n_steps, 2)
+        R = peg_rewards(Y, S, task)
+        curve[u] = R.mean()
+        if u < n_updates:
+            model = model.update(S, nu, R, forgetting=forgetting, epsilon=epsilon, max_iter=max_iter)
+            kls.append(model.last_update_["kl"])
+    terms = {k: float(v.mean()) for k, v in reward_terms(Y, S, task).items()}
+    return {"curve": curve, "model": model, "terms": terms, "kl": kls, "final_weights": model.gmm_.weights.copy(),
+            "unsupported": unsupported / ((n_updates + 1) * n_samples)}
+
+
+def run_creps_trial(policy: CRepsCma, task: PegTask, n_updates: int, n_samples: int,
+                    ctx_rng: np.random.Generator, pol_rng: np.random.Generator) -> dict[str, Any]:
+    B = task.weight_to_trajectory()
+    curve = np.empty(n_updates + 1)
+    kls = []
+    for u in range(n_updates + 1):
+        S, _ = task.sample_contexts(n_samples, ctx_rng)
+        W = policy.sample(S, pol_rng)
+        Y = (W @ B).reshape(n_samples, task.n_steps, 2)
+        R = peg_rewards(Y, S, task)
+        curve[u] = R.mean()
+        if u < n_updates:
+            kls.append(policy.update(S, W, R)["kl"])
+    terms = {k: float(v.mean()) for k, v in reward_terms(Y, S, task).items()}
+    return {"curve": curve, "model": policy, "terms": terms, "kl": kls}
+
+
+def _worker_init() -> None:
+    try:
+        from threadpoolctl import threadpool_limits
+        threadpool_limits(1)
+    except Exception:  # pragma: no cover - threadpoolctl is a dependency, the env vars are set anyway
+        pass
+
+
+def _run_one(job: tuple) -> tuple[str, int, dict[str, Any], float]:
+    method, trial, start, task, seed, cfg = job
+    t0 = time.perf_counter()
+    ctx_rng, pol_rng = _trial_rngs(seed, trial, method)
+    if method == "creps_cma":
+        out = run_creps_trial(copy.deepcopy(start), task, cfg["n_updates"], cfg["n_samples"], ctx_rng, pol_rng)
+    else:
+        out = run_rwr_trial(start, task, cfg["n_updates"], cfg["n_samples"], ctx_rng, pol_rng,
+                            epsilon=cfg["epsilon"])
+    if not (method == "rwr_gmm_dr" and trial == 0):
+        out["model"] = None  # only ours, trial 0, is drawn in Fig. 7
+    return method, trial, out, time.perf_counter() - t0
+
+
+# ================================================================================================ statistics
+def ci95(values: np.ndarray, axis: int = 0) -> np.ndarray:
+    """Half-width of the 95 % Student-t confidence interval of the mean over ``axis``."""
+    v = np.asarray(values, float)
+    n = v.shape[axis]
+    if n < 2:
+        raise DrgmmInputError("a confidence interval needs at least 2 trials")
+    return student_t.ppf(0.975, n - 1) * v.std(axis=axis, ddof=1) / np.sqrt(n)
+
+
+def updates_to_90(ours: np.ndarray, curve: np.ndarray) -> int | None:
+    """First update index u with curve[u] >= r0 + 0.9 (rF - r0), r0 / rF the first / last value of ``ours``
+    (trial-mean curves); None if never reached or if ours did not improve."""
+    r0, rf = float(ours[0]), float(ours[-1])
+    if not rf > r0:
+        return None
+    tau = r0 + 0.9 * (rf - r0)
+    hit = np.flatnonzero(np.asarray(curve) >= tau)
+    return int(hit[0]) if len(hit) else None
+
+
+def ph_seed_study(n_seeds: int = 10, n_per_component: int = 20) -> list[dict[str, int]]:
+    """M_f and K found by Algorithm 2 on the demonstrations of task seeds 0..n_seeds-1 (for the summary)."""
+    out = []
+    for sd in range(n_seeds):
+        task = make_task(sd)
+        m = DrGmmModel(n_basis=task.n_basis, rho=0.98, seed=sd).fit(
+            make_demos(task, n_per_component, np.random.default_rng([sd, 0])))
+        out.append({"seed": sd, "n_latent": int(m.n_latent_), "n_components": int(m.gmm_.n_components)})
+    return out
+
+
+# ================================================================================================ experiment
+def build_initial_models(task: PegTask, demos: DemoSet, seed: int = 0) -> dict[str, Any]:
+    """Algorithm 2 for the three RWR methods and the least-squares initialisation of C-REPS."""
+    ours = DrGmmModel(n_basis=task.n_basis, rho=0.98, n_components="auto", seed=seed).fit(demos)
+    unimodal = DrGmmModel(n_basis=task.n_basis, rho=0.98, n_components=1, seed=seed).fit(demos)
+    # no DR: M_f = d N_f and no EM refinement (Omega stays the orthonormal PCA basis, so nu is the ProMP weight
+    # vector rotated; the EM of Omega is not identifiable when M_f exceeds the data's dimension and degenerates)
+    full = DrGmmModel(n_basis=task.n_basis, n_latent=2 * task.n_basis, n_components="auto", seed=seed,
+                      dr_max_iter=0).fit(demos)
+    W = ProMP(n_basis=task.n_basis).fit(demos.trajectories).weights_
+    creps = CRepsCma.from_demos(demos.contexts, W)
+    return {"rwr_gmm_dr": ours, "rwr_dr": unimodal, "rwr_gmm": full, "creps_cma": creps}
+
+
+def run(out_dir: str | os.PathLike, quick: bool = False, seed: int = 0, n_workers: int = 2,
+        epsilon: float = EPSILON, progress: bool = True) -> dict[str, Any]:
+    """The whole experiment; writes fig6_learning_curves.png, fig7_final_trajectories.png, results.json,
+    curves.npz (per-trial curves) and summary.md into ``out_dir``; returns the results.json dict."""
+    from tqdm import tqdm
+
+    t_start = time.perf_counter()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    cfg = dict(QUICK if quick else FULL)
+    cfg["epsilon"] = float(epsilon)
+    if cfg["n_trials"] < 2:
+        raise DrgmmInputError("the confidence intervals need at least 2 trials")
+    task = make_task(seed)
+    demos = make_demos(task, 20, np.random.default_rng([int(seed), 0]))
+    starts = build_initial_models(task, demos, seed)
+    ours0 = starts["rwr_gmm_dr"]
+    jobs = [(m, tr, starts[m], task, seed, cfg) for tr in range(cfg["n_trials"]) for m in METHODS]
+    results: dict[str, dict[int, dict]] = {m: {} for m in METHODS}
+    job_seconds = []
+    bar = tqdm(total=len(jobs), desc="peg trials", unit="trial", file=sys.stderr, disable=not progress)
+    if n_workers > 1:
+        ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+        with ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx, initializer=_worker_init) as ex:
+            futs = [ex.submit(_run_one, j) for j in jobs]
+            for f in as_completed(futs):
+                m, tr, res, sec = f.result()
+                results[m][tr] = res
+                job_seconds.append(sec)
+                bar.update(1)
+    else:
+        for j in jobs:
+            m, tr, res, sec = _run_one(j)
+            results[m][tr] = res
+            job_seconds.append(sec)
+            bar.update(1)
+    bar.close()
+    curves = {m: np.stack([results[m][tr]["curve"] for tr in range(cfg["n_trials"])]) for m in METHODS}
+    mean_curves = {m: curves[m].mean(axis=0) for m in METHODS}
+    methods_out = {}
+    for m in METHODS:
+        methods_out[m] = {
+            "final_mean": float(mean_curves[m][-1]),
+            "final_ci": float(ci95(curves[m][:, -1])),
+            "updates_to_90": updates_to_90(mean_curves["rwr_gmm_dr"], mean_curves[m]),
+            "curve": [float(v) for v in mean_curves[m]],
+        }
+    fig6 = plot_learning_curves(curves, out / "fig6_learning_curves.png", cfg)
+    final_model = results["rwr_gmm_dr"][0]["model"]
+    fig7 = plot_final_trajectories(final_model, task, out / "fig7_final_trajectories.png", seed)
+    study = ph_seed_study(10 if not quick else 3)
+    wall = time.perf_counter() - t_start
+    res = {"n_trials": cfg["n_trials"], "n_updates": cfg["n_updates"], "n_samples": cfg["n_samples"],
+           "n_latent": int(ours0.n_latent_), "n_components": int(ours0.gmm_.n_components),
+           "wall_seconds": float(wall), "methods": methods_out}
+    (out / "results.json").write_text(json.dumps(res, indent=2))
+    np.savez(out / "curves.npz", **{m: curves[m] for m in METHODS})
+    write_summary(out / "summary.md", res, curves, results, starts, demos, task, study, cfg, job_seconds,
+                  n_workers, [fig6, fig7])
+    return res
+
+
+# ================================================================================================ figures
+def plot_learning_curves(curves: dict[str, np.ndarray], path: Path, cfg: dict) -> Path:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 5))
+    for m in METHODS:
+        c = curves[m]
+        mu, hw = c.mean(axis=0), ci95(c)
+        x = np.arange(len(mu))
+        ax.plot(x, mu, color=COLORS[m], lw=2, label=LABELS[m])
+        ax.fill_between(x, mu - hw, mu + hw, color=COLORS[m], alpha=0.2, lw=0)
+    ax.set_xlabel("policy update")
+    ax.set_ylabel(f"mean reward of the {cfg['n_samples']} rollouts")
+    ax.set_title(f"Peg insertion: learning curves, mean and 95 % CI over {cfg['n_trials']} trials")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right")
+    ax.set_xlim(0, len(mu) - 1)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_final_trajectories(model: DrGmmModel, task: PegTask, path: Path, seed: int = 0, per_component: int = 5,
+                            peg_length: float = 0.15) -> Path:
+    """Conditioned-mean trajectories of the final model of ours (trial 0) for contexts drawn from each context
+    component, coloured by the GMM component selected (largest h_k(s)); the peg (thick segment) along the arrival
+    direction at the end point, the hole axis u(s2) (thin black) at the goal, the goal semicircle dashed."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rng = np.random.default_rng([int(seed), 3])
+    S = np.concatenate([task.context_means[k] + np.sqrt(task.context_var) * rng.standard_normal((per_component, 2))
+                        for k in range(task.n_components)])
+    c = model.condition_batch(S)
+    comp = np.argmax(c.weights, axis=1)
+    nu = c.means[np.arange(len(S)), comp]
+    Y = (nu @ latent_decoder(model, task)).reshape(len(S), task.n_steps, 2)
+    terms = reward_terms(Y, S, task)
+    cmap = plt.get_cmap("tab10")
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(13, 6.2), gridspec_kw={"width_ratios": [1.3, 1]})
+    th = np.linspace(0, np.pi, 200)
+    ax.plot(task.radius * np.cos(th), task.radius * np.sin(th), color="0.6", ls="--", lw=1, label="goal semicircle")
+    z = phase(task.n_steps)
+    for i in range(len(S)):
+        col = cmap(comp[i] % 10)
+        ax.plot(Y[i, :, 0], Y[i, :, 1], color=col, lw=1.5)
+        end = Y[i, -1]
+        v = end - Y[i, -1 - task.n_back]
+        v = v / max(np.linalg.norm(v), 1e-12)
+        ax.plot([end[0] - peg_length * v[0], end[0]], [end[1] - peg_length * v[1], end[1]], color=col, lw=5,
+                solid_capstyle="butt")
+        g = task.goal(S[i, 0])
+        u = np.array([np.cos(S[i, 1]), np.sin(S[i, 1])])
+        ax.plot([g[0] - 0.6 * peg_length * u[0], g[0] + 0.6 * peg_length * u[0]],
+                [g[1] - 0.6 * peg_length * u[1], g[1] + 0.6 * peg_length * u[1]], color="k", lw=1)
+        ax.plot(*g, "k.", ms=4)
+        ax2.plot(z, Y[i, :, 0], color=col, lw=1.2)
+        ax2.plot(z, Y[i, :, 1], color=col, lw=1.2, ls="--")
+    for k in sorted(set(comp.tolist())):
+        ax.plot([], [], color=cmap(k % 10), lw=3, label=f"component {k}")
+    ax.plot([], [], color="k", lw=1, label="hole axis u(s2) at the goal")
+    ax.plot([], [], color="0.3", lw=5, label="peg (arrival direction)")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    ax.set_xlim(-1.35, 1.35)
+    ax.set_ylim(-0.15, 1.35)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), fontsize=8, ncol=3, frameon=False)
+    ax.set_title(f"Final policy (ours, trial 0): goal error {terms['goal_error'].mean():.3f}, "
+                 f"arrival error {np.degrees(terms['angle_error']).mean():.1f} deg", fontsize=10)
+    ax2.plot([], [], color="0.3", lw=1.2, label="x(z)")
+    ax2.plot([], [], color="0.3", lw=1.2, ls="--", label="y(z)")
+    ax2.set_xlabel("phase z")
+    ax2.set_ylabel("position")
+    ax2.set_title("x and y components")
+    ax2.legend(loc="upper left", fontsize=8)
+    ax2.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+# ================================================================================================ summary
+def write_summary(path: Path, res: dict, curves: dict, results: dict, starts: dict, demos: DemoSet,
+                  task: PegTask, study: list, cfg: dict, job_seconds: list, n_workers: int, figs: list) -> Path:
+    ms = res["methods"]
+    trials = range(cfg["n_trials"])
+    terms = {m: {k: float(np.mean([results[m][tr]["terms"][k] for tr in trials]))
+                 for k in ("goal_error", "angle_error", "acceleration")} for m in METHODS}
+    kl_max = {m: (float(max(max(results[m][tr]["kl"]) for tr in trials)) if cfg["n_updates"] else float("nan"))
+              for m in METHODS}
+    ours = starts["rwr_gmm_dr"]
+    full = starts["rwr_gmm"]
+    h = ours.homology_
+    W = ProMP(n_basis=task.n_basis).fit(demos.trajectories).weights_
+    Wc = W - W.mean(axis=0)
+    Q, _ = np.linalg.qr(ours.dr_.omega_)
+    outside = float(np.sum((Wc - Wc @ Q @ Q.T) ** 2) / np.sum(Wc ** 2))
+    purity = [np.bincount(demos.labels[h.labels == c], minlength=task.n_components).tolist()
+              for c in range(h.n_components)] if h is not None else []
+    lines = [
+        "# Peg insertion in a movable hole (paper Sec. V-C, Figs. 6-7)",
+        "",
+        f"Run: {res['n_trials']} trials x {res['n_updates']} policy updates x {res['n_samples']} rollouts, "
+        f"4 methods, {n_workers} worker process(es), 1 BLAS thread each; wall time {res['wall_seconds']:.1f} s "
+        f"(sum of per-trial times {sum(job_seconds):.1f} s). Module: drgmm_core/peg.py (its docstring defines the "
+        "task, the reward and every setting).",
+        "",
+        "## Model (Algorithm 2)",
+        "",
+        f"{demos.n_demos} demonstrations ({demos.n_demos // task.n_components} per context component), "
+        f"N_f = {task.n_basis} per DoF (20 ProMP weights). rho = 0.98 gives **M_f = {res['n_latent']}** "
+        f"(explained {ours.dr_.explained_variance_:.3f}); persistent homology gives **K = {res['n_components']}** "
+        f"(context weight {h.settings.get('context_weight') if h else 'n/a'}; scan (w, K, decisiveness): "
+        f"{[[w, k, round(sc, 3)] for w, k, sc in h.settings.get('scan', [])] if h else 'n/a'}). "
+        "The paper reports M_f = 4 and K = 4. "
+        f"Demonstrations per PH cluster by true context component: {purity}.",
+        "",
+        "Robustness over task seeds (each seed draws its own eps of mu_s2 and its own demonstrations): "
+        + ", ".join(f"seed {r['seed']}: M_f = {r['n_latent']}, K = {r['n_components']}" for r in study) + ". "
+        f"K = 4 in {sum(r['n_components'] == 4 for r in study)} of {len(study)} seeds. The context components "
+        "overlap (std 0.22 rad against 0.73-0.85 rad between the mu_s1), so the actions are told apart mainly by "
+        "the latent block; where PH finds fewer components its context-weight scan picked a context-led weight, "
+        "under which neighbouring actions chain together.",
+        "",
+        f"The demonstrations' 20 ProMP weights keep {100 * outside:.2f} % of their (centred) variance outside "
+        f"the {ours.n_latent_}-D DR subspace (span of Omega): the demonstrated family (a quadratic through a via "
+        "and an end point, plus a small weight jitter) is essentially 4-dimensional.",
+        "",
+        f"Baselines: rwr_dr = the same DR (M_f = {starts['rwr_dr'].n_latent_}) with K = 1; rwr_gmm = no DR "
+        f"(n_latent = {full.n_latent_}, the GMM on [s; omega] up to a rotation), K = {full.gmm_.n_components} by PH "
+        "on its own 22-D x; creps_cma = linear-Gaussian policy on [1, s1, s2] in the 20-D weight space, initialised "
+        "by least squares on the demonstrations' ProMP weights.",
+        "",
+        "## Reward and settings",
+        "",
+        f"r = -({task.w_goal:g} * goal error + {task.w_angle:g} * arrival-angle error [rad] + {task.w_acc:g} * "
+        f"mean squared acceleration); arrival direction = y(1) - y(1 - {task.arrival_window:g}). REPS / C-REPS KL "
+        f"bound epsilon = {cfg['epsilon']:g}, forgetting lambda = {FORGETTING:g}, iterative RWR-GMM up to "
+        f"{RWR_MAX_ITER} iterations per update. Largest KL(p || uniform) over all updates: "
+        + ", ".join(f"{m} {kl_max[m]:.4f}" for m in METHODS) + ".",
+        "",
+        "## Results (Fig. 6)",
+        "",
+        "| method | initial reward | final reward (mean ± 95 % CI) | updates to 90 % | final goal error | "
+        "final arrival error [deg] | final mean sq. acceleration |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for m in METHODS:
+        c = curves[m]
+        u90 = ms[m]["updates_to_90"]
+        lines.append(f"| {LABELS[m]} | {c[:, 0].mean():.3f} | {ms[m]['final_mean']:.3f} ± {ms[m]['final_ci']:.3f} "
+                     f"| {u90 if u90 is not None else 'never'} | {terms[m]['goal_error']:.3f} "
+                     f"| {np.degrees(terms[m]['angle_error']):.1f} | {terms[m]['acceleration']:.2f} |")
+    lines += ["", "Rewards are negative (0 is a perfect insertion). *updates to 90 %*: the first update at which the "
+              "method's trial-mean reward reaches r0 + 0.9 (rF - r0), r0 and rF being our method's initial and final "
+              "trial-mean rewards (one absolute level for every method). The final terms are the means over the "
+              "last batch of rollouts (exploration included).", ""]
+    lines += ["## Mixture health", ""]
+    for m in ("rwr_gmm_dr", "rwr_gmm"):
+        w = np.stack([results[m][tr]["final_weights"] for tr in trials])
+        lines.append(f"- {LABELS[m]}: final mixing weights per trial {np.round(w, 2).tolist()}; components below "
+                     f"0.02 at the end: {int(np.sum(w < 0.02))} of {w.size}.")
+    unsup = {m: float(np.mean([results[m][tr]["unsupported"] for tr in trials]))
+             for m in ("rwr_gmm_dr", "rwr_dr", "rwr_gmm")}
+    lines.append("- Contexts outside every component's chi-square support (acted on anyway): "
+                 + ", ".join(f"{m} {100 * v:.1f} %" for m, v in unsup.items()) + ".")
+    lines += ["", "The REPS weights of Algorithm 1 compare rollouts across contexts (there is no context baseline), "
+              "so an action whose contexts are harder than the others' (e.g. a larger offset eps between its goal "
+              "angle and its hole orientation) receives less weight at every update; with lambda = 0.8 its count "
+              "N_k decays and the mixture can starve it (rich get richer). Its contexts are then served by the "
+              "neighbouring component's linear conditional.", ""]
+    claims = _claims(ms, curves, outside, int(ours.n_latent_), int(full.n_latent_), int(ours.n_context_))
+    lines += ["## The paper's claims", ""] + claims + [""]
+    lines += ["Figures: " + ", ".join(Path(f).name for f in figs) + "; per-trial curves in curves.npz.", ""]
+    path.write_text("\n".join(lines))
+    return path
+
+
+def _claims(ms: dict, curves: dict, outside: float, m_dr: int, m_full: int, n_s: int) -> list[str]:
+    f = {m: ms[m]["final_mean"] for m in METHODS}
+    ci = {m: ms[m]["final_ci"] for m in METHODS}
+
+    def beats(a: str, b: str) -> str:
+        if f[a] - ci[a] > f[b] + ci[b]:
+            return "yes (CIs separate)"
+        if f[a] > f[b]:
+            return "higher mean, CIs overlap"
+        return "no"
+
+    out = ["1. *A multimodal model is preferable* (final reward): "
+           f"ours vs RWR+DR: {beats('rwr_gmm_dr', 'rwr_dr')}; ours vs C-REPS: {beats('rwr_gmm_dr', 'creps_cma')}; "
+           f"RWR+GMM vs RWR+DR: {beats('rwr_gmm', 'rwr_dr')}; RWR+GMM vs C-REPS: {beats('rwr_gmm', 'creps_cma')}."]
+    u_ours, u_full = ms["rwr_gmm_dr"]["updates_to_90"], ms["rwr_gmm"]["updates_to_90"]
+    early = min(10, curves["rwr_gmm_dr"].shape[1] - 1)
+    e_ours, e_full = curves["rwr_gmm_dr"][:, early].mean(), curves["rwr_gmm"][:, early].mean()
+    # paired by trial (both methods see the same contexts): mean over updates 1..n of ours - no-DR
+    diff = (curves["rwr_gmm_dr"][:, 1:] - curves["rwr_gmm"][:, 1:]).mean(axis=1)
+    d_mean, d_ci = float(diff.mean()), float(ci95(diff))
+    faster = u_ours is not None and (u_full is None or u_ours < u_full) and d_mean - d_ci > 0
+    out.append(f"2. *DR learns faster*: updates to reach 90 % of our improvement: ours {u_ours}, RWR+GMM without "
+               f"DR {u_full if u_full is not None else 'never'}; mean reward after {early} updates: ours {e_ours:.3f},"
+               f" RWR+GMM {e_full:.3f}; mean over all updates of (ours - RWR+GMM), paired by trial: "
+               f"{d_mean:+.3f} ± {d_ci:.3f}. "
+               + ("Holds." if faster else
+                  "Not reproduced: the curves of DR and no-DR coincide within their confidence bands."
+                  if abs(d_mean) <= d_ci else
+                  "Not reproduced: the model without DR learns faster." if d_mean < 0 else
+                  "Partly: DR is ahead on average but reaches the 90 % level later.")
+               + ("" if faster else
+                  f" Why: the demonstrations keep only {100 * outside:.2f} % of their weight variance outside the DR "
+                  f"subspace, so the no-DR mixture explores almost nothing in its {m_full - m_dr} extra dimensions "
+                  "and the two models make nearly the same rollouts; the speed of Algorithm 1 is then set by the "
+                  "REPS weighting (which compares rollouts across contexts) and lambda, not by the dimension. DR "
+                  "still makes each "
+                  f"update cheaper ({n_s + m_dr}-D instead of {n_s + m_full}-D mixture)."))
+    i_ours, i_full = curves["rwr_gmm_dr"][:, 0].mean(), curves["rwr_gmm"][:, 0].mean()
+    out.append(f"3. *DR may start lower* (smaller model): initial reward ours {i_ours:.3f}, RWR+GMM {i_full:.3f}: "
+               + ("DR starts lower here too." if i_ours < i_full else
+                  "DR does not start lower here (the DR subspace loses nothing the reward needs)."))
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description="peg-insertion experiment (paper Sec. V-C, Figs. 6-7)")
+    ap.add_argument("--out", default="build/peg")
+    ap.add_argument("--quick", action="store_true", help="2 trials x 15 updates x 50 samples")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args(argv)
+    res = run(args.out, quick=args.quick, seed=args.seed, n_workers=args.workers)
+    print(json.dumps({k: v for k, v in res.items() if k != "methods"}))
+    for m, v in res["methods"].items():
+        print(f"{m:11s} final {v['final_mean']:.3f} ± {v['final_ci']:.3f}  updates_to_90 {v['updates_to_90']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
