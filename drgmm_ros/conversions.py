@@ -1,0 +1,319 @@
+"""Message conversions, one place, symmetric ``*_to_msg`` / ``*_from_msg`` pairs. No node logic here.
+
+Every ``*_from_msg`` validates what it reads and raises :class:`drgmm_core.errors.DrgmmInputError` with one clear
+line, so a node can log it and go on.
+
+Context messages (``std_msgs/Float64MultiArray`` on ``/drgmm/context``): ``data`` holds the context values; the
+first layout dimension carries the names, comma-separated, in its ``label`` (``size`` = number of values). A
+message without a layout (as ``ros2 topic pub /drgmm/context std_msgs/msg/Float64MultiArray "{data: [...]}"``
+sends) is accepted and read in the documented order.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+from builtin_interfaces.msg import Duration, Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point, Pose, PoseArray, Quaternion
+from sensor_msgs.msg import CameraInfo, Image
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout, String
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from drgmm_core.errors import DrgmmInputError
+from drgmm_core.vision import Camera
+
+try:  # the project's own interfaces (built into the venv by `make venv`, or by colcon on a full install)
+    from drgmm_interfaces.msg import ModelUpdate, Reward, Rollout
+except ImportError:  # pragma: no cover - only the nodes that need them fail, with a clear message
+    ModelUpdate = Reward = Rollout = None
+
+
+# ------------------------------------------------------------------ time
+def duration_to_msg(seconds: float) -> Duration:
+    sec = int(np.floor(seconds))
+    return Duration(sec=sec, nanosec=int(round((seconds - sec) * 1e9)) % 1_000_000_000)
+
+
+def duration_from_msg(msg: Duration) -> float:
+    return float(msg.sec) + 1e-9 * float(msg.nanosec)
+
+
+def time_to_msg(seconds: float) -> Time:
+    sec = int(np.floor(seconds))
+    return Time(sec=sec, nanosec=int(round((seconds - sec) * 1e9)) % 1_000_000_000)
+
+
+def time_from_msg(msg: Time) -> float:
+    return float(msg.sec) + 1e-9 * float(msg.nanosec)
+
+
+# ------------------------------------------------------------------ context
+def context_to_msg(values: np.ndarray, names: Sequence[str] = ()) -> Float64MultiArray:
+    values = np.asarray(values, float).reshape(-1)
+    layout = MultiArrayLayout(dim=[MultiArrayDimension(label=",".join(names), size=len(values),
+                                                       stride=len(values))], data_offset=0)
+    return Float64MultiArray(layout=layout, data=values.tolist())
+
+
+def context_from_msg(msg: Float64MultiArray, expected_names: Sequence[str] | None = None) -> np.ndarray:
+    """The context values (n,), checked for NaN and, when both sides name them, for the expected order."""
+    values = np.asarray(msg.data, float)
+    if values.size == 0:
+        raise DrgmmInputError("context message is empty")
+    if not np.all(np.isfinite(values)):
+        raise DrgmmInputError("context contains NaN or infinite values")
+    if expected_names is not None and len(values) != len(expected_names):
+        raise DrgmmInputError(f"context has {len(values)} values, expected {len(expected_names)} "
+                              f"({', '.join(expected_names)})")
+    dims = list(msg.layout.dim)
+    if dims and dims[0].label and expected_names is not None:
+        names = dims[0].label.split(",")
+        if names != list(expected_names):
+            raise DrgmmInputError(f"context layout names {names} differ from the expected {list(expected_names)}")
+    return values
+
+
+def context_names_from_msg(msg: Float64MultiArray) -> list[str]:
+    dims = list(msg.layout.dim)
+    return dims[0].label.split(",") if dims and dims[0].label else []
+
+
+# ------------------------------------------------------------------ trajectories
+def trajectory_to_msg(joint_names: Sequence[str], positions: np.ndarray, duration: float,
+                      velocities: np.ndarray | None = None, stamp: Time | None = None,
+                      frame_id: str = "") -> JointTrajectory:
+    """positions (T, n) sampled uniformly over ``duration`` seconds; velocities by finite differences if absent."""
+    Q = np.asarray(positions, float)
+    if Q.ndim != 2 or Q.shape[1] != len(joint_names) or len(Q) < 2:
+        raise DrgmmInputError(f"trajectory must be (T >= 2, {len(joint_names)}), got {Q.shape}")
+    t = np.linspace(0.0, float(duration), len(Q))
+    V = np.gradient(Q, t, axis=0) if velocities is None else np.asarray(velocities, float)
+    msg = JointTrajectory()
+    if stamp is not None:
+        msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.joint_names = list(joint_names)
+    msg.points = [JointTrajectoryPoint(positions=Q[i].tolist(), velocities=V[i].tolist(),
+                                       time_from_start=duration_to_msg(t[i])) for i in range(len(Q))]
+    return msg
+
+
+def trajectory_from_msg(msg: JointTrajectory) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray]:
+    """joint names, times (T,), positions (T, n), velocities (T, n) (zeros when absent)."""
+    names = list(msg.joint_names)
+    if not msg.points:
+        raise DrgmmInputError("trajectory has no points")
+    Q = np.array([p.positions for p in msg.points], float)
+    if Q.ndim != 2 or Q.shape[1] != len(names):
+        raise DrgmmInputError("trajectory points do not match the joint names")
+    V = np.array([p.velocities if len(p.velocities) else np.zeros(len(names)) for p in msg.points], float)
+    t = np.array([duration_from_msg(p.time_from_start) for p in msg.points])
+    if not (np.all(np.isfinite(Q)) and np.all(np.isfinite(V))):
+        raise DrgmmInputError("trajectory contains NaN or infinite values")
+    return names, t, Q, V
+
+
+# ------------------------------------------------------------------ rollouts, rewards, model updates
+def _require_interfaces() -> None:
+    if Rollout is None:
+        raise ImportError("drgmm_interfaces is not built: run `make venv` (or colcon build on a full install)")
+
+
+def rollout_to_msg(rollout_id: str, context: np.ndarray, context_names: Sequence[str], component: int,
+                   weights: np.ndarray, latent: np.ndarray, trajectory: JointTrajectory, model_version: int,
+                   stamp: Time | None = None):
+    _require_interfaces()
+    msg = Rollout()
+    msg.id = rollout_id
+    if stamp is not None:
+        msg.stamp = stamp
+    msg.context = np.asarray(context, float).tolist()
+    msg.context_names = list(context_names)
+    msg.component = int(component)
+    msg.weights = np.asarray(weights, float).tolist()
+    msg.latent = np.asarray(latent, float).tolist()
+    msg.trajectory = trajectory
+    msg.model_version = int(model_version)
+    return msg
+
+
+def rollout_from_msg(msg) -> dict:
+    """id, context (n_s,), context_names, component, weights (K,), latent (M,), model_version, trajectory."""
+    if not msg.id:
+        raise DrgmmInputError("rollout without an id")
+    ctx = np.asarray(msg.context, float)
+    lat = np.asarray(msg.latent, float)
+    w = np.asarray(msg.weights, float)
+    if ctx.size == 0 or lat.size == 0:
+        raise DrgmmInputError(f"rollout {msg.id}: empty context or latent")
+    if not (np.all(np.isfinite(ctx)) and np.all(np.isfinite(lat)) and np.all(np.isfinite(w))):
+        raise DrgmmInputError(f"rollout {msg.id}: NaN or infinite values")
+    return {"id": msg.id, "context": ctx, "context_names": list(msg.context_names), "component": int(msg.component),
+            "weights": w, "latent": lat, "model_version": int(msg.model_version), "trajectory": msg.trajectory}
+
+
+def reward_to_msg(rollout_id: str, reward: float, stamp: Time | None = None):
+    _require_interfaces()
+    msg = Reward(rollout_id=rollout_id, reward=float(reward))
+    if stamp is not None:
+        msg.stamp = stamp
+    return msg
+
+
+def reward_from_msg(msg) -> tuple[str, float]:
+    if not msg.rollout_id:
+        raise DrgmmInputError("reward without a rollout id")
+    if not np.isfinite(msg.reward):
+        raise DrgmmInputError(f"reward for {msg.rollout_id} is not finite")
+    return msg.rollout_id, float(msg.reward)
+
+
+def model_update_to_msg(version: int, path: str, n_rollouts: int, mean_reward: float, stamp: Time | None = None):
+    _require_interfaces()
+    msg = ModelUpdate(version=int(version), path=str(path), n_rollouts=int(n_rollouts),
+                      mean_reward=float(mean_reward))
+    if stamp is not None:
+        msg.stamp = stamp
+    return msg
+
+
+def model_update_from_msg(msg) -> tuple[int, str]:
+    if not msg.path:
+        raise DrgmmInputError("model update without a path")
+    return int(msg.version), str(msg.path)
+
+
+# ------------------------------------------------------------------ images and cameras
+_CHANNELS = {"mono8": (1, np.uint8), "8UC1": (1, np.uint8), "rgb8": (3, np.uint8), "bgr8": (3, np.uint8),
+             "rgba8": (4, np.uint8), "bgra8": (4, np.uint8), "mono16": (1, np.uint16), "16UC1": (1, np.uint16)}
+
+
+def image_to_msg(img: np.ndarray, encoding: str = "mono8", stamp: Time | None = None,
+                 frame_id: str = "camera") -> Image:
+    img = np.ascontiguousarray(img)
+    ch, dt = _CHANNELS[encoding]
+    if img.dtype != dt or (img.ndim == 2 and ch != 1) or (img.ndim == 3 and img.shape[2] != ch):
+        raise DrgmmInputError(f"image of shape {img.shape} and dtype {img.dtype} is not {encoding}")
+    msg = Image()
+    if stamp is not None:
+        msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.height, msg.width = int(img.shape[0]), int(img.shape[1])
+    msg.encoding = encoding
+    msg.is_bigendian = 0
+    msg.step = int(img.strides[0])
+    msg.data = img.tobytes()
+    return msg
+
+
+def image_from_msg(msg: Image) -> np.ndarray:
+    """A grey (H, W) uint8 or a BGR (H, W, 3) uint8 array; 16-bit mono is scaled to 8 bits."""
+    if msg.encoding not in _CHANNELS:
+        raise DrgmmInputError(f"unsupported image encoding {msg.encoding!r} (supported: {', '.join(_CHANNELS)})")
+    ch, dt = _CHANNELS[msg.encoding]
+    h, w, step = int(msg.height), int(msg.width), int(msg.step)
+    item = np.dtype(dt).itemsize
+    if h == 0 or w == 0:
+        raise DrgmmInputError("empty image")
+    if step < w * ch * item or len(msg.data) < step * h:
+        raise DrgmmInputError(f"image data too short: {len(msg.data)} bytes for {h} rows of step {step}")
+    buf = np.frombuffer(bytes(msg.data) if not isinstance(msg.data, (bytes, bytearray)) else msg.data,
+                        dtype=np.uint8, count=step * h).reshape(h, step)
+    arr = buf[:, : w * ch * item].copy().view(np.dtype(dt).newbyteorder(">" if msg.is_bigendian else "<"))
+    arr = arr.reshape(h, w, ch) if ch > 1 else arr.reshape(h, w)
+    if dt == np.uint16:
+        arr = (arr >> 8).astype(np.uint8)
+    if msg.encoding in ("rgb8", "rgba8"):
+        arr = arr[:, :, [2, 1, 0]]
+    elif msg.encoding == "bgra8":
+        arr = arr[:, :, :3]
+    return np.ascontiguousarray(arr)
+
+
+def camera_info_to_msg(camera: Camera, stamp: Time | None = None, frame_id: str = "camera") -> CameraInfo:
+    msg = CameraInfo()
+    if stamp is not None:
+        msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.width, msg.height = int(camera.width), int(camera.height)
+    msg.distortion_model = "plumb_bob"
+    msg.d = np.asarray(camera.dist, float).reshape(-1).tolist()
+    msg.k = np.asarray(camera.K, float).reshape(-1).tolist()
+    P = np.zeros((3, 4))
+    P[:, :3] = camera.K
+    msg.p = P.reshape(-1).tolist()
+    msg.r = np.eye(3).reshape(-1).tolist()
+    return msg
+
+
+def camera_from_msg(msg: CameraInfo, T_table_cam: np.ndarray) -> Camera:
+    K = np.asarray(msg.k, float).reshape(3, 3)
+    if msg.width == 0 or msg.height == 0 or not np.all(np.isfinite(K)) or K[0, 0] <= 0 or K[1, 1] <= 0:
+        raise DrgmmInputError("camera_info has no valid intrinsics")
+    dist = np.asarray(msg.d, float) if len(msg.d) else np.zeros(5)
+    return Camera(K, int(msg.width), int(msg.height), np.asarray(T_table_cam, float), dist)
+
+
+# ------------------------------------------------------------------ poses, status
+def _rot_to_quat(R: np.ndarray) -> Quaternion:
+    from scipy.spatial.transform import Rotation
+
+    x, y, z, w = Rotation.from_matrix(R).as_quat()
+    return Quaternion(x=float(x), y=float(y), z=float(z), w=float(w))
+
+
+def pose_to_msg(T: np.ndarray) -> Pose:
+    return Pose(position=Point(x=float(T[0, 3]), y=float(T[1, 3]), z=float(T[2, 3])), orientation=_rot_to_quat(T[:3, :3]))
+
+
+def pose_from_msg(msg: Pose) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    T = np.eye(4)
+    q = msg.orientation
+    T[:3, :3] = Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix()
+    T[:3, 3] = [msg.position.x, msg.position.y, msg.position.z]
+    return T
+
+
+def poses_to_msg(transforms: Sequence[np.ndarray], frame_id: str = "table", stamp: Time | None = None) -> PoseArray:
+    msg = PoseArray()
+    msg.header.frame_id = frame_id
+    if stamp is not None:
+        msg.header.stamp = stamp
+    msg.poses = [pose_to_msg(T) for T in transforms]
+    return msg
+
+
+def poses_from_msg(msg: PoseArray) -> list[np.ndarray]:
+    return [pose_from_msg(p) for p in msg.poses]
+
+
+LEVELS = {"ok": DiagnosticStatus.OK, "warn": DiagnosticStatus.WARN, "error": DiagnosticStatus.ERROR}
+
+
+def status_to_msg(node: str, level: str, message: str, values: dict | None = None,
+                  stamp: Time | None = None) -> DiagnosticArray:
+    arr = DiagnosticArray()
+    if stamp is not None:
+        arr.header.stamp = stamp
+    st = DiagnosticStatus(level=LEVELS[level], name=node, message=message, hardware_id="drgmm")
+    st.values = [KeyValue(key=str(k), value=str(v)) for k, v in (values or {}).items()]
+    arr.status = [st]
+    return arr
+
+
+def status_from_msg(msg: DiagnosticArray) -> tuple[str, str, str, dict]:
+    st = msg.status[0]
+    level = {v: k for k, v in LEVELS.items()}.get(st.level, "error")
+    return st.name, level, st.message, {kv.key: kv.value for kv in st.values}
+
+
+def string_to_msg(text: str) -> String:
+    return String(data=text)
+
+
+def string_from_msg(msg: String) -> str:
+    return msg.data

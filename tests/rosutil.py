@@ -1,0 +1,71 @@
+"""Helpers for tests that touch ROS: loopback environment, a DDS domain of the run's own, node processes, and
+waits with deadlines (never fixed sleeps).
+
+Import this module before rclpy. Every process it starts gets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and the
+loopback Fast DDS profile (drgmm_ros.env).
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Callable
+
+from drgmm_ros import env as ros_env_mod
+
+REPO = Path(__file__).resolve().parents[1]
+CONFIG = REPO / "ros2_ws" / "src" / "drgmm_bringup" / "config"
+
+# One domain per test run (1..101 keeps the ports out of the Linux ephemeral range); DRGMM_TEST_DOMAIN overrides.
+DOMAIN = os.environ.get("DRGMM_TEST_DOMAIN") or str(random.Random(os.getpid() ^ int(time.time())).randrange(1, 102))
+os.environ["ROS_DOMAIN_ID"] = DOMAIN
+ros_env_mod.configure()
+
+DEADLINE = float(os.environ.get("DRGMM_TEST_DEADLINE", "60"))  # generous for a loaded 2-core machine
+
+
+def ros_env(**extra: str) -> dict[str, str]:
+    """Environment for a child ROS process: loopback DDS, this run's domain, one BLAS thread."""
+    e = ros_env_mod.loopback_env()
+    e.update({"ROS_DOMAIN_ID": DOMAIN, "OPENBLAS_NUM_THREADS": "1", "PYTHONUNBUFFERED": "1"})
+    e.update(extra)
+    return e
+
+
+def wait_for(predicate: Callable[[], bool], timeout: float = DEADLINE, spin: Callable[[], None] | None = None,
+             what: str = "condition") -> None:
+    """Poll ``predicate`` (spinning ``spin`` between polls) until it holds; fail after ``timeout`` seconds."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return
+        if spin is not None:
+            spin()
+        else:
+            time.sleep(0.01)
+    raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
+
+
+def start_node(executable: str, *ros_args: str, log: Path | None = None, **extra_env: str) -> subprocess.Popen:
+    """Start a console-script node (``perception_node`` ...) from the venv as its own process."""
+    exe = Path(sys.executable).parent / executable
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", f"drgmm_ros.{executable}"]
+    cmd += ["--ros-args", *ros_args] if ros_args else []
+    out = open(log, "w") if log is not None else subprocess.DEVNULL
+    return subprocess.Popen(cmd, env=ros_env(**extra_env), stdout=out, stderr=subprocess.STDOUT)
+
+
+def stop_node(p: subprocess.Popen, timeout: float = 15.0) -> int:
+    """SIGINT, then wait (SIGKILL after ``timeout``); returns the exit code."""
+    if p.poll() is None:
+        p.send_signal(2)
+        try:
+            p.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+    return p.returncode
