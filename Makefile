@@ -13,7 +13,7 @@ IFACE_DEPS  := requirements-ros-build.txt tools/build_interfaces.sh tools/cmake/
                ros2_ws/src/drgmm_interfaces/package.xml ros2_ws/src/drgmm_interfaces/CMakeLists.txt \
                $(wildcard ros2_ws/src/drgmm_interfaces/msg/*.msg)
 
-.PHONY: venv test demo bench clean
+.PHONY: venv test demo bench models clean
 
 venv: $(STAMP) $(IFACE_STAMP)
 
@@ -33,6 +33,10 @@ test: venv
 
 demo: venv
 	$(PY) -m drgmm_core.cli demo --out build/demo
+
+# the shipped models (models/letters.npz needs ../shared/data/2Dletters)
+models: venv
+	$(PY) -m drgmm_core.shipped --out models
 
 bench: venv
 	$(PY) benchmarks/bench_core.py
