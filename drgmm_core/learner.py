@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import DrgmmInputError
+from .errors import DrgmmInputError, ModelFormatError
 from .model import DrGmmModel
 
 
@@ -117,6 +117,7 @@ class Learner:
 
     # ------------------------------------------------------------------ state
     def _replay(self) -> None:
+        last_update = None
         for rec in self.journal.records:
             kind = rec.get("type")
             if kind == "rollout":
@@ -128,8 +129,17 @@ class Learner:
             elif kind == "update":
                 self.consumed.update(rec["consumed"])
                 self.model_path = Path(rec["path"])
-        if self.model_path.exists():
+                last_update = rec
+        if last_update is not None:
+            # the journal says this model is current: without it the learner would silently go on from an older
+            # one (and write a different model under a version number already announced)
+            if not self.model_path.exists():
+                raise ModelFormatError(f"journal {self.journal.path}: the model of update v{last_update['version']}"
+                                       f" ({self.model_path}) is missing; restore it or use a new out_dir")
             self.model = DrGmmModel.load(self.model_path)
+            if int(self.model.version_) != int(last_update["version"]):
+                raise ModelFormatError(f"journal {self.journal.path}: {self.model_path} holds model version "
+                                       f"{self.model.version_}, the journal expects v{last_update['version']}")
 
     @property
     def version(self) -> int:

@@ -18,8 +18,9 @@ from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Pose, PoseArray, Quaternion
 from sensor_msgs.msg import CameraInfo, Image
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout, String
+from std_msgs.msg import Empty, Float64MultiArray, MultiArrayDimension, MultiArrayLayout, String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from visualization_msgs.msg import Marker, MarkerArray
 
 from drgmm_core.errors import DrgmmInputError
 from drgmm_core.vision import Camera
@@ -105,10 +106,13 @@ def trajectory_from_msg(msg: JointTrajectory) -> tuple[list[str], np.ndarray, np
     names = list(msg.joint_names)
     if not msg.points:
         raise DrgmmInputError("trajectory has no points")
-    Q = np.array([p.positions for p in msg.points], float)
-    if Q.ndim != 2 or Q.shape[1] != len(names):
-        raise DrgmmInputError("trajectory points do not match the joint names")
-    V = np.array([p.velocities if len(p.velocities) else np.zeros(len(names)) for p in msg.points], float)
+    n = len(names)
+    bad = [i for i, p in enumerate(msg.points) if len(p.positions) != n or len(p.velocities) not in (0, n)]
+    if bad:  # checked before np.array, which would raise a numpy error on ragged rows
+        raise DrgmmInputError(f"trajectory point {bad[0]} has {len(msg.points[bad[0]].positions)} positions / "
+                              f"{len(msg.points[bad[0]].velocities)} velocities for {n} joint names")
+    Q = np.array([p.positions for p in msg.points], float).reshape(len(msg.points), n)
+    V = np.array([p.velocities if len(p.velocities) else np.zeros(n) for p in msg.points], float).reshape(Q.shape)
     t = np.array([duration_from_msg(p.time_from_start) for p in msg.points])
     if not (np.all(np.isfinite(Q)) and np.all(np.isfinite(V))):
         raise DrgmmInputError("trajectory contains NaN or infinite values")
@@ -183,6 +187,38 @@ def model_update_from_msg(msg) -> tuple[int, str]:
     if not msg.path:
         raise DrgmmInputError("model update without a path")
     return int(msg.version), str(msg.path)
+
+
+#: kinds of records the learner acknowledges on ``/drgmm/learner/ack``
+ACK_KINDS = ("rollout", "reward")
+
+
+def learner_ack_to_msg(kind: str, record_id: str) -> String:
+    """``std_msgs/String`` "<kind> <id>": the learner journaled (fsync) the rollout / the reward of that id."""
+    if kind not in ACK_KINDS:
+        raise DrgmmInputError(f"ack kind must be one of {ACK_KINDS}, got {kind!r}")
+    if not record_id:
+        raise DrgmmInputError("ack without an id")
+    return String(data=f"{kind} {record_id}")
+
+
+def learner_ack_from_msg(msg: String) -> tuple[str, str]:
+    """(kind, id) of a learner acknowledgement."""
+    kind, _, record_id = msg.data.partition(" ")
+    if kind not in ACK_KINDS or not record_id:
+        raise DrgmmInputError(f"not a learner ack: {msg.data!r}")
+    return kind, record_id
+
+
+def empty_to_msg() -> Empty:
+    """``std_msgs/Empty`` (an event without data, e.g. ``/sim/next_episode``)."""
+    return Empty()
+
+
+def empty_from_msg(msg: Empty) -> None:
+    if not isinstance(msg, Empty):
+        raise DrgmmInputError(f"expected std_msgs/Empty, got {type(msg).__name__}")
+    return None
 
 
 # ------------------------------------------------------------------ images and cameras
@@ -317,3 +353,46 @@ def string_to_msg(text: str) -> String:
 
 def string_from_msg(msg: String) -> str:
     return msg.data
+
+
+# ------------------------------------------------------------------ RViz markers of the detected tags
+def tag_markers_to_msg(tags: Sequence[tuple[str, np.ndarray, float]], frame_id: str = "table",
+                       stamp: Time | None = None, lifetime: float = 0.5) -> MarkerArray:
+    """One thin white CUBE (namespace = payload, the tag's pose and side) and one TEXT_VIEW_FACING label
+    (namespace ``<payload>/label``) per tag; ``tags`` = (payload, T_frame_tag (4 x 4), side in m). The markers
+    expire after ``lifetime`` seconds, so a tag that is no longer seen disappears from RViz."""
+    arr = MarkerArray()
+    for i, (payload, T, side) in enumerate(tags):
+        T = np.asarray(T, float)
+        if T.shape != (4, 4) or not np.all(np.isfinite(T)) or not side > 0:
+            raise DrgmmInputError(f"tag marker {payload!r}: needs a finite 4 x 4 pose and a positive side")
+        cube = Marker(ns=str(payload), id=i, type=Marker.CUBE, action=Marker.ADD, pose=pose_to_msg(T))
+        cube.scale.x = cube.scale.y = float(side)
+        cube.scale.z = 0.002
+        cube.color.r = cube.color.g = cube.color.b = cube.color.a = 1.0
+        label = Marker(ns=f"{payload}/label", id=i, type=Marker.TEXT_VIEW_FACING, action=Marker.ADD, text=str(payload))
+        label.pose.position.x, label.pose.position.y, label.pose.position.z = (float(v) for v in T[:3, 3])
+        label.pose.position.z += 0.05
+        label.pose.orientation.w = 1.0
+        label.scale.z = 0.03
+        label.color.r, label.color.g, label.color.b, label.color.a = 1.0, 1.0, 0.2, 1.0
+        for m in (cube, label):
+            m.header.frame_id = frame_id
+            if stamp is not None:
+                m.header.stamp = stamp
+            m.lifetime = duration_to_msg(lifetime)
+        arr.markers += [cube, label]
+    return arr
+
+
+def tag_markers_from_msg(msg: MarkerArray) -> list[tuple[str, np.ndarray, float]]:
+    """(payload, pose (4 x 4), side) of every tag CUBE of a :func:`tag_markers_to_msg` array (labels skipped)."""
+    out = []
+    for m in msg.markers:
+        if m.type != Marker.CUBE or m.action != Marker.ADD:
+            continue
+        T = pose_from_msg(m.pose)
+        if not np.all(np.isfinite(T)) or not m.scale.x > 0:
+            raise DrgmmInputError(f"tag marker {m.ns!r}: non-finite pose or non-positive side")
+        out.append((m.ns, T, float(m.scale.x)))
+    return out

@@ -1,0 +1,496 @@
+"""The ``drgmm`` command: the ROS-free commands of :mod:`drgmm_core.cli` plus the ROS tools.
+
+ROS tools (the venv stand-ins for ``ros2 topic pub|echo`` and ``ros2 bag record|play``; bags are rosbag2 bags that
+``ros2 bag play`` reads):
+
+    drgmm context pub V1 V2 ... [--once | --rate HZ [--times N]] [--names a,b,...] [--topic /drgmm/context]
+    drgmm context echo [--topic /drgmm/context] [--count N] [--timeout S] [--json]
+    drgmm bag record TOPIC... -o BAG [--duration S | --count N] [--storage mcap|sqlite3] [--type [TOPIC=]TYPE]
+    drgmm bag play BAG [--rate R] [--topics T...] [--remap FROM:=TO] [--wait-for-subscribers]
+    drgmm bag info BAG [--json]
+
+Anything after ``--ros-args`` goes to ROS (remaps, ``__ns:=``, log levels). Every error: one line on stderr, exit
+status 2. rclpy is imported only by the ROS tools, after :func:`drgmm_ros.env.configure` (loopback DDS unless the
+user set otherwise), so the model commands run where ROS is not installed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+ROS_COMMANDS = ("context", "bag")
+DEFAULT_CONTEXT_TOPIC = "/drgmm/context"
+
+
+class CliError(Exception):
+    """An error of a ROS tool: printed as one line, exit status 2."""
+
+
+# ----------------------------------------------------------------- parser
+def build_parser() -> argparse.ArgumentParser:
+    from drgmm_core import cli as core
+
+    p = core.build_parser()
+    p.description = ("DR-GMM of ProMPs: fit, condition, sample, update, inspect; ROS 2 tools: context pub/echo, "
+                     "bag record/play/info.")
+    sub = next(a for a in p._actions if isinstance(a, argparse._SubParsersAction))
+    parser_class = type(p)
+
+    c = sub.add_parser("context", help="publish or print contexts (std_msgs/Float64MultiArray) over ROS 2")
+    csub = c.add_subparsers(dest="action", required=True, parser_class=parser_class)
+
+    pub = csub.add_parser("pub", help="publish a context (the stand-in for `ros2 topic pub`)")
+    pub.add_argument("values", nargs="+", help="the context values, in the model's order (negative values work)")
+    mode = pub.add_mutually_exclusive_group()
+    mode.add_argument("--once", action="store_true",
+                      help="wait for a subscriber (up to --wait S), publish once, wait for delivery, exit")
+    mode.add_argument("--rate", type=float, default=None, help="publish repeatedly at HZ (default 1 Hz)")
+    pub.add_argument("--times", type=int, default=None, help="with --rate: stop after N messages")
+    pub.add_argument("--names", default="", help="comma-separated names for the layout label (default none)")
+    pub.add_argument("--topic", default=DEFAULT_CONTEXT_TOPIC)
+    pub.add_argument("--wait", type=float, default=10.0,
+                     help="deadline in seconds for a subscriber to appear (--once, --times)")
+    pub.set_defaults(func=cmd_context_pub)
+
+    echo = csub.add_parser("echo", help="print the contexts published on a topic")
+    echo.add_argument("--topic", default=DEFAULT_CONTEXT_TOPIC)
+    echo.add_argument("--count", type=int, default=None, help="exit after N messages")
+    echo.add_argument("--timeout", type=float, default=None,
+                      help="give up after S seconds (an error if fewer than --count messages, or none, arrived)")
+    echo.add_argument("--json", action="store_true", help="one JSON object per message: data, names")
+    echo.set_defaults(func=cmd_context_echo)
+
+    b = sub.add_parser("bag", help="record, play and inspect rosbag2 bags (mcap or sqlite3, CDR)")
+    bsub = b.add_subparsers(dest="action", required=True, parser_class=parser_class)
+
+    rec = bsub.add_parser("record", help="record topics into a new bag")
+    rec.add_argument("topics", nargs="+")
+    rec.add_argument("-o", "--output", required=True, help="the bag directory (must not exist)")
+    stop = rec.add_mutually_exclusive_group()
+    stop.add_argument("--duration", type=float, default=None, help="stop after S seconds")
+    stop.add_argument("--count", type=int, default=None, help="stop after N messages (all topics together)")
+    rec.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
+    rec.add_argument("--type", action="append", default=[], metavar="[TOPIC=]TYPE",
+                     help="message type (pkg/msg/Type) of TOPIC, or of every topic; default: from the ROS graph")
+    rec.add_argument("--discovery-timeout", type=float, default=10.0,
+                     help="seconds to wait for a topic's type to appear in the graph")
+    rec.set_defaults(func=cmd_bag_record)
+
+    play = bsub.add_parser("play", help="publish a bag's messages with their original timing")
+    play.add_argument("bag")
+    play.add_argument("--rate", type=float, default=1.0, help="speed factor (2 = twice as fast)")
+    play.add_argument("--topics", nargs="+", default=None, help="play only these topics")
+    play.add_argument("--remap", action="append", default=[], metavar="FROM:=TO", help="publish FROM on TO")
+    play.add_argument("--wait-for-subscribers", action="store_true",
+                      help="start only when every played topic has a subscriber (up to --wait S)")
+    play.add_argument("--wait", type=float, default=10.0)
+    play.set_defaults(func=cmd_bag_play)
+
+    info = bsub.add_parser("info", help="topics, types, counts and duration of a bag")
+    info.add_argument("bag")
+    info.add_argument("--json", action="store_true")
+    info.set_defaults(func=cmd_bag_info)
+    return p
+
+
+# ----------------------------------------------------------------- ROS session
+class _Ros:
+    """rclpy initialised with the loopback environment, one node, and SIGINT/SIGTERM turned into ``stopped``."""
+
+    def __init__(self, ros_args: Sequence[str], name: str) -> None:
+        from . import env
+
+        env.configure()
+        try:
+            import rclpy
+            from rclpy.signals import SignalHandlerOptions
+        except ImportError as exc:
+            raise CliError(f"ROS 2 (rclpy) is not available ({exc}): run `make venv`, or source a ROS 2 Jazzy "
+                           "install") from None
+        self.rclpy = rclpy
+        self.stopped = False
+        self._old = {s: signal.signal(s, self._stop) for s in (signal.SIGINT, signal.SIGTERM)}
+        rclpy.init(args=["drgmm", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            self.node = rclpy.create_node(f"drgmm_{name}_{os.getpid()}")
+        except Exception:
+            rclpy.try_shutdown()
+            raise
+
+    def _stop(self, *_: Any) -> None:
+        self.stopped = True
+
+    def spin(self, timeout: float = 0.05) -> None:
+        self.rclpy.spin_once(self.node, timeout_sec=max(0.0, timeout))
+
+    def sleep_until(self, t: float, spin: bool = False) -> None:
+        """Sleep (or spin) until monotonic time ``t``, waking for a stop request."""
+        while not self.stopped:
+            left = t - time.monotonic()
+            if left <= 0:
+                return
+            if spin:
+                self.spin(min(left, 0.1))
+            else:
+                time.sleep(min(left, 0.1))
+
+    def wait_for(self, cond: Callable[[], bool], timeout: float, what: str) -> None:
+        end = time.monotonic() + timeout
+        while not cond():
+            if self.stopped:
+                raise KeyboardInterrupt
+            if time.monotonic() >= end:
+                raise CliError(f"{what} within {timeout:g} s")
+            self.spin(0.05)
+
+    def close(self) -> None:
+        try:
+            self.node.destroy_node()
+        finally:
+            self.rclpy.try_shutdown()
+            for s, h in self._old.items():
+                signal.signal(s, h)
+
+    def __enter__(self) -> "_Ros":
+        return self
+
+    def __exit__(self, *_: Any) -> None:
+        self.close()
+
+
+def _topic(name: str) -> str:
+    name = name.strip()
+    return name if name.startswith("/") or name.startswith("~") else "/" + name
+
+
+def _sub_qos(node: Any, topic: str, depth: int = 10) -> Any:
+    """A subscription QoS that matches every current publisher of ``topic`` (best effort if any of them is,
+    transient local if all of them are), reliable and volatile when there is none yet."""
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    infos = node.get_publishers_info_by_topic(topic)
+    best_effort = any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in infos)
+    latched = bool(infos) and all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
+    return QoSProfile(depth=depth,
+                      reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+def _wait_acked(publishers: Sequence[Any], timeout: float) -> None:
+    from rclpy.duration import Duration
+    from rclpy.qos import ReliabilityPolicy
+
+    end = time.monotonic() + timeout
+    for p in publishers:
+        if p.qos_profile.reliability == ReliabilityPolicy.RELIABLE and p.get_subscription_count() > 0:
+            p.wait_for_all_acked(Duration(seconds=max(0.0, end - time.monotonic())))
+
+
+# ----------------------------------------------------------------- context
+def _context_values(tokens: Sequence[str]) -> list[float]:
+    values = []
+    for tok in tokens:
+        for part in (x for x in tok.strip().split(",") if x != ""):
+            try:
+                v = float(part)
+            except ValueError:
+                raise CliError(f"context value {part!r} is not a number") from None
+            if not math.isfinite(v):
+                raise CliError(f"context value {part!r} is not finite")
+            values.append(v)
+    if not values:
+        raise CliError("no context values given")
+    return values
+
+
+def _fmt(values: Sequence[float], names: Sequence[str]) -> str:
+    if names and len(names) == len(values):
+        return " ".join(f"{n}={v:.6g}" for n, v in zip(names, values))
+    return "[" + ", ".join(f"{v:.6g}" for v in values) + "]"
+
+
+def cmd_context_pub(a: argparse.Namespace) -> None:
+    values = _context_values(a.values)
+    names = [n.strip() for n in a.names.split(",")] if a.names else []
+    if names and len(names) != len(values):
+        raise CliError(f"--names has {len(names)} names for {len(values)} values")
+    rate = 1.0 if a.rate is None else a.rate
+    if not (math.isfinite(rate) and rate > 0):
+        raise CliError(f"--rate must be a positive number of Hz, got {a.rate}")
+    if a.times is not None and (a.once or a.times < 1):
+        raise CliError("--times must be >= 1 and goes with --rate, not --once")
+    with _Ros(a.ros_args, "context_pub") as ros:
+        from std_msgs.msg import Float64MultiArray
+
+        from .conversions import context_to_msg
+
+        topic = _topic(a.topic)
+        pub = ros.node.create_publisher(Float64MultiArray, topic, 10)
+        msg = context_to_msg(values, names)
+        if a.once or a.times:
+            ros.wait_for(lambda: pub.get_subscription_count() > 0, a.wait, f"no subscriber on {topic}")
+        n_max = 1 if a.once else a.times
+        t0, n = time.monotonic(), 0
+        while not ros.stopped and (n_max is None or n < n_max):
+            ros.sleep_until(t0 + n / rate)
+            if ros.stopped:
+                break
+            pub.publish(msg)
+            n += 1
+            print(f"published on {topic}: {_fmt(values, names)}" if a.once else
+                  f"publishing #{n} on {topic}: {_fmt(values, names)}", flush=True)
+        _wait_acked([pub], a.wait if a.once else 2.0)
+
+
+def cmd_context_echo(a: argparse.Namespace) -> None:
+    if a.count is not None and a.count < 1:
+        raise CliError("--count must be >= 1")
+    if a.timeout is not None and not a.timeout > 0:
+        raise CliError("--timeout must be > 0")
+    with _Ros(a.ros_args, "context_echo") as ros:
+        from std_msgs.msg import Float64MultiArray
+
+        from .conversions import context_names_from_msg
+
+        topic = _topic(a.topic)
+        got = [0]
+
+        def on_msg(msg: Float64MultiArray) -> None:
+            if a.count is not None and got[0] >= a.count:
+                return
+            got[0] += 1
+            data = [float(v) for v in msg.data]
+            names = context_names_from_msg(msg)
+            if a.json:
+                print(json.dumps({"data": [v if math.isfinite(v) else None for v in data], "names": names}),
+                      flush=True)
+            else:
+                print(_fmt(data, names), flush=True)
+
+        ros.node.create_subscription(Float64MultiArray, topic, on_msg, _sub_qos(ros.node, topic))
+        end = None if a.timeout is None else time.monotonic() + a.timeout
+        while not ros.stopped and (a.count is None or got[0] < a.count):
+            if end is not None and time.monotonic() >= end:
+                break
+            ros.spin(0.1 if end is None else min(0.1, end - time.monotonic()))
+        if ros.stopped:
+            return
+        if a.count is not None and got[0] < a.count:
+            raise CliError(f"received {got[0]} of {a.count} messages on {topic} within {a.timeout:g} s")
+        if a.count is None and got[0] == 0:
+            raise CliError(f"no message on {topic} within {a.timeout:g} s")
+
+
+# ----------------------------------------------------------------- bags
+def _record_types(specs: Sequence[str], topics: Sequence[str]) -> dict[str, str]:
+    from .bags import normalize_type
+
+    out: dict[str, str] = {}
+    for spec in specs:
+        if "=" in spec:
+            topic, typ = spec.split("=", 1)
+            topic = _topic(topic)
+            if topic not in topics:
+                raise CliError(f"--type {spec}: {topic} is not one of the recorded topics")
+            out[topic] = normalize_type(typ)
+        else:
+            typ = normalize_type(spec)
+            for t in topics:
+                out.setdefault(t, typ)
+    return out
+
+
+def cmd_bag_record(a: argparse.Namespace) -> None:
+    from .bags import BagWriter, message_class, qos_to_rosbags
+
+    topics = list(dict.fromkeys(_topic(t) for t in a.topics))
+    given = _record_types(a.type, topics)
+    if a.duration is not None and not a.duration > 0:
+        raise CliError("--duration must be > 0")
+    if a.count is not None and a.count < 1:
+        raise CliError("--count must be >= 1")
+    out = Path(a.output)
+    for typ in set(given.values()):
+        message_class(typ)  # installed?
+    with _Ros(a.ros_args, "bag_record") as ros:
+        writer = BagWriter(out, a.storage)
+        total = [0]
+        subs: dict[str, Any] = {}
+
+        def callback(topic: str) -> Callable[[bytes, dict], None]:
+            def on_msg(data: bytes, info: dict) -> None:
+                if a.count is not None and total[0] >= a.count:
+                    return
+                writer.write(topic, data, info.get("received_timestamp") or time.time_ns())
+                total[0] += 1
+            return on_msg
+
+        t0 = time.monotonic()
+        try:
+            while not ros.stopped:
+                pending = [t for t in topics if t not in subs]
+                if pending:
+                    graph = dict(ros.node.get_topic_names_and_types())
+                    for t in pending:
+                        typ = given.get(t)
+                        if typ is None:
+                            seen = graph.get(t, [])
+                            if len(seen) > 1:
+                                raise CliError(f"topic {t} has several types ({', '.join(seen)}): pass --type "
+                                               f"{t}=TYPE")
+                            typ = seen[0] if seen else None
+                        if typ is None:
+                            continue
+                        cls = message_class(typ)
+                        infos = ros.node.get_publishers_info_by_topic(t)
+                        writer.add_topic(t, typ, [qos_to_rosbags(i.qos_profile) for i in infos])
+                        subs[t] = ros.node.create_subscription(cls, t, callback(t), _sub_qos(ros.node, t, 100),
+                                                               raw=True)
+                    still = [t for t in topics if t not in subs]
+                    if not still:
+                        print(f"recording {', '.join(topics)} -> {out}", flush=True)
+                    elif time.monotonic() - t0 > a.discovery_timeout:
+                        raise CliError(f"unknown type of topic {', '.join(still)}: nothing published within "
+                                       f"{a.discovery_timeout:g} s (pass --type TOPIC=pkg/msg/Type)")
+                if a.duration is not None and time.monotonic() - t0 >= a.duration:
+                    break
+                if a.count is not None and total[0] >= a.count:
+                    break
+                ros.spin(0.05 if a.duration is None else min(0.05, t0 + a.duration - time.monotonic()))
+        except BaseException:
+            if total[0] == 0:
+                writer.abort()
+            else:
+                writer.close()
+            raise
+        writer.close()
+        counts = ", ".join(f"{t}: {n}" for t, n in writer.counts.items())
+        print(f"recorded {total[0]} messages ({counts}) -> {out}", flush=True)
+
+
+def _remaps(specs: Sequence[str]) -> dict[str, str]:
+    out = {}
+    for spec in specs:
+        if ":=" not in spec:
+            raise CliError(f"--remap {spec!r}: expected FROM:=TO")
+        src, dst = spec.split(":=", 1)
+        out[_topic(src)] = _topic(dst)
+    return out
+
+
+def cmd_bag_play(a: argparse.Namespace) -> None:
+    from .bags import bag_info, iter_raw, message_class, qos_from_rosbags
+
+    if not (math.isfinite(a.rate) and a.rate > 0):
+        raise CliError(f"--rate must be > 0, got {a.rate}")
+    info = bag_info(a.bag)
+    selected = list(info["topics"]) if a.topics is None else [_topic(t) for t in a.topics]
+    missing = [t for t in selected if t not in info["topics"]]
+    if missing:
+        raise CliError(f"topic {', '.join(missing)} is not in bag {a.bag} (it has {', '.join(info['topics'])})")
+    remap = _remaps(a.remap)
+    classes = {t: message_class(info["topics"][t]["type"]) for t in selected}
+    with _Ros(a.ros_args, "bag_play") as ros:
+        pubs = {t: ros.node.create_publisher(classes[t], remap.get(t, t), qos_from_rosbags(info["topics"][t]["qos"]))
+                for t in selected}
+        if a.wait_for_subscribers:
+            ros.wait_for(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), a.wait,
+                         "no subscriber on " + ", ".join(remap.get(t, t) for t, p in pubs.items()
+                                                         if p.get_subscription_count() == 0))
+        t_wall0, t_bag0, n = time.monotonic(), None, 0
+        for m in iter_raw(a.bag, selected):
+            if t_bag0 is None:
+                t_bag0 = m.t_ns
+            ros.sleep_until(t_wall0 + (m.t_ns - t_bag0) * 1e-9 / a.rate)
+            if ros.stopped:
+                break
+            pubs[m.topic].publish(m.data)
+            n += 1
+        _wait_acked(list(pubs.values()), 5.0)
+        print(f"played {n} messages from {a.bag}", flush=True)
+
+
+def cmd_bag_info(a: argparse.Namespace) -> None:
+    from .bags import bag_info
+
+    info = bag_info(a.bag)
+    if a.json:
+        out = {k: v for k, v in info.items() if k != "topics"}
+        out["topics"] = {t: {"type": d["type"], "count": d["count"]} for t, d in info["topics"].items()}
+        print(json.dumps(out))
+        return
+    print(f"bag: {info['path']} ({info['storage']})\nduration: {info['duration_ns'] * 1e-9:.3f} s\n"
+          f"messages: {info['message_count']}")
+    for t, d in info["topics"].items():
+        print(f"  {t}  {d['type']}  {d['count']}")
+
+
+# ----------------------------------------------------------------- main
+def _protect_negative_values(argv: list[str]) -> list[str]:
+    """``drgmm context pub 0.1 -2e-3``: a number with a leading minus must not read as an option."""
+    if argv[:2] != ["context", "pub"]:
+        return argv
+    takes_value = {"--rate", "--times", "--names", "--topic", "--wait"}
+    out = argv[:2]
+    for prev, tok in zip(argv[1:], argv[2:]):
+        if tok.startswith("-") and prev not in takes_value:
+            try:
+                float(tok.split(",")[0])
+                tok = " " + tok  # argparse takes it as a positional; float() ignores the space
+            except ValueError:
+                pass
+        out.append(tok)
+    return out
+
+
+def _core_commands() -> set[str]:
+    from drgmm_core import cli as core
+
+    sub = next(a for a in core.build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    return set(sub.choices)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    first = next((t for t in argv if not t.startswith("-")), None)
+    if first is not None and first in _core_commands():
+        from drgmm_core import cli as core  # the model commands, exactly as drgmm_core.cli runs them
+
+        return core.main(argv)
+    ros_args: list[str] = []
+    if "--ros-args" in argv:
+        i = argv.index("--ros-args")
+        argv, ros_args = argv[:i], argv[i:]
+    args = build_parser().parse_args(_protect_negative_values(argv))
+    args.ros_args = ros_args
+    try:
+        args.func(args)
+    except KeyboardInterrupt:
+        return 130
+    except BrokenPipeError:
+        sys.stderr.close()
+        return 0
+    except Exception as exc:  # every error of a ROS tool: one line
+        if os.environ.get("DRGMM_DEBUG"):
+            raise
+        from drgmm_core.errors import DrgmmError
+
+        text = str(exc).strip().splitlines()
+        line = text[0] if text else type(exc).__name__
+        if text and not isinstance(exc, (CliError, DrgmmError, OSError)):
+            line = f"{type(exc).__name__}: {line}"  # e.g. rclpy's UnknownROSArgsError: ['--bogus']
+        print(f"drgmm: error: {line}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

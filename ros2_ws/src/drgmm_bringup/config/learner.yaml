@@ -1,0 +1,21 @@
+# learner_node parameters (drgmm_ros/learner_node.py). All are read-only at run time: edit and restart.
+# Override on the command line, e.g.
+#   ros2 run drgmm_ros learner_node --ros-args --params-file learner.yaml -p model_path:=/path/to/model.npz
+learner_node:
+  ros__parameters:
+    # start model (.npz from `drgmm fit` / DrGmmModel.save); required. A newer model in out_dir wins on restart.
+    model_path: ""
+    # journal (journal.jsonl) and versioned models model_v{N}.npz; keep it to resume after a restart
+    out_dir: "~/.ros/drgmm_learner"
+    # rewarded rollouts per policy update, [1, 100000]
+    batch_size: 10
+    # factor on the old model's counts in the RWR-GMM update, (0, 1]
+    forgetting: 0.8
+    # KL bound of the REPS weights, [1e-6, 100]
+    epsilon: 0.5
+    # keep-last depth of the RELIABLE rollout/reward subscriptions and of the ack publisher, [1, 1000000]
+    qos_depth: 1000
+    # seconds between periodic /drgmm/status messages, [0.05, 3600]
+    status_period: 1.0
+    # seconds between a complete batch and its update; 0 in normal use (fault-injection tests), [0, 3600]
+    update_delay: 0.0

@@ -1,0 +1,94 @@
+"""The feeding task: perception_node -> policy_node -> learner_node, plus the simulated camera and arm.
+
+    ros2 launch drgmm_bringup feeding.launch.py                      # simulated scene and arm (use_sim:=true)
+    ros2 launch drgmm_bringup feeding.launch.py use_sim:=false \\
+        image_topic:=/camera/color/image_raw camera_info_topic:=/camera/color/camera_info \\
+        trajectory_topic:=/panda_arm_controller/joint_trajectory    # a real camera and arm
+
+Arguments:
+  use_sim            true: also start camera_sim_node and executor_sim_node (default true)
+  model_path         start model of policy_node and learner_node (default: share/drgmm_ros/models/feeding.npz)
+  config_dir         folder of the params files perception.yaml, policy.yaml, learner.yaml, camera_sim.yaml,
+                     executor_sim.yaml (default: share/drgmm_bringup/config); copy it to edit the parameters
+  image_topic        camera image topic (default /camera/image_raw)
+  camera_info_topic  camera intrinsics topic (default /camera/camera_info)
+  trajectory_topic   where the JointTrajectory goes (default /drgmm/joint_trajectory)
+  log_level          log level of every node (default info)
+
+The topic arguments are remappings applied to every node that uses the topic, so the simulators follow them.
+Each node is started as `ros2 run drgmm_ros <node> --ros-args --params-file <config_dir>/<file>` would start it.
+"""
+
+import os
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, LogInfo, OpaqueFunction
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+# (executable of drgmm_ros, params file in config_dir, simulator?)
+NODES = (
+    ("perception_node", "perception.yaml", False),
+    ("policy_node", "policy.yaml", False),
+    ("learner_node", "learner.yaml", False),
+    ("camera_sim_node", "camera_sim.yaml", True),
+    ("executor_sim_node", "executor_sim.yaml", True),
+)
+USES_MODEL = ("policy_node", "learner_node")
+TOPIC_ARGS = (  # launch argument, topic name inside the nodes, description
+    ("image_topic", "/camera/image_raw", "camera image (sensor_msgs/Image)"),
+    ("camera_info_topic", "/camera/camera_info", "camera intrinsics (sensor_msgs/CameraInfo)"),
+    ("trajectory_topic", "/drgmm/joint_trajectory",
+     "output JointTrajectory, e.g. /panda_arm_controller/joint_trajectory for a JointTrajectoryController"),
+)
+
+
+def _true(text):
+    if text.strip().lower() in ("true", "1", "yes", "on"):
+        return True
+    if text.strip().lower() in ("false", "0", "no", "off"):
+        return False
+    raise ValueError(f"use_sim must be true or false, got {text!r}")
+
+
+def _nodes(context):
+    def arg(name):
+        return LaunchConfiguration(name).perform(context)
+
+    use_sim = _true(arg("use_sim"))
+    config_dir = arg("config_dir") or os.path.join(get_package_share_directory("drgmm_bringup"), "config")
+    model_path = arg("model_path") or os.path.join(get_package_share_directory("drgmm_ros"), "models",
+                                                   "feeding.npz")
+    remappings = [(inner, arg(name)) for name, inner, _ in TOPIC_ARGS if arg(name) and arg(name) != inner]
+    actions = []
+    for executable, params_file, simulator in NODES:
+        if simulator and not use_sim:
+            continue
+        parameters = []
+        path = os.path.join(config_dir, params_file)
+        if os.path.isfile(path):
+            parameters.append(path)
+        else:
+            actions.append(LogInfo(msg=f"feeding.launch.py: no {path}; {executable} runs with its defaults"))
+        if executable in USES_MODEL:
+            parameters.append({"model_path": model_path})
+        actions.append(Node(package="drgmm_ros", executable=executable, name=executable, output="screen",
+                            parameters=parameters, remappings=remappings,
+                            ros_arguments=["--log-level", arg("log_level")]))
+    return actions
+
+
+def generate_launch_description():
+    args = [
+        DeclareLaunchArgument("use_sim", default_value="true",
+                              description="start camera_sim_node and executor_sim_node (simulated scene and arm)"),
+        DeclareLaunchArgument("model_path", default_value="",
+                              description="start model of policy_node and learner_node "
+                                          "(empty: share/drgmm_ros/models/feeding.npz)"),
+        DeclareLaunchArgument("config_dir", default_value="",
+                              description="folder of the params files (empty: share/drgmm_bringup/config)"),
+        DeclareLaunchArgument("log_level", default_value="info", description="log level of every node"),
+    ]
+    args += [DeclareLaunchArgument(name, default_value=inner, description=text) for name, inner, text in TOPIC_ARGS]
+    return LaunchDescription(args + [OpaqueFunction(function=_nodes)])

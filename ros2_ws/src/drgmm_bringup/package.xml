@@ -1,0 +1,23 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>drgmm_bringup</name>
+  <version>0.1.0</version>
+  <description>
+    Launch files and parameter files of the DR-GMM node suite: feeding.launch.py starts perception_node,
+    policy_node and learner_node, plus camera_sim_node and executor_sim_node when use_sim is true.
+  </description>
+  <maintainer email="drgmm@example.com">drgmm</maintainer>
+  <license>MIT</license>
+
+  <buildtool_depend>ament_cmake</buildtool_depend>
+
+  <exec_depend>drgmm_ros</exec_depend>
+  <exec_depend>drgmm_interfaces</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+
+  <export>
+    <build_type>ament_cmake</build_type>
+  </export>
+</package>

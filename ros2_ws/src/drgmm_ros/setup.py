@@ -1,0 +1,33 @@
+"""ament_python package drgmm_ros: the repository's drgmm_ros and drgmm_core packages (relative symlinks in this
+directory), the node executables in lib/drgmm_ros, the Fast DDS profile and the shipped models in
+share/drgmm_ros."""
+
+from glob import glob
+
+from setuptools import setup
+
+PACKAGE = "drgmm_ros"
+# the console scripts of the repository's pyproject.toml ([project.scripts]); tests/test_dockerfile.py keeps
+# the two lists equal
+NODES = ("perception_node", "policy_node", "learner_node", "camera_sim_node", "executor_sim_node")
+SCRIPTS = [f"{name} = drgmm_ros.{name}:main" for name in NODES] + ["drgmm = drgmm_ros.cli:main"]
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=["drgmm_ros", "drgmm_core"],
+    package_data={"drgmm_ros": ["config/*.xml", "config/*.yaml"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", sorted(glob("drgmm_ros/config/*.xml"))),
+        (f"share/{PACKAGE}/models", sorted(glob("models/*.npz"))),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=False,
+    maintainer="drgmm",
+    maintainer_email="drgmm@example.com",
+    description="DR-GMM node suite (perception, policy, learner, simulators) and the drgmm command line",
+    license="MIT",
+    entry_points={"console_scripts": SCRIPTS},
+)

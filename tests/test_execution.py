@@ -1,0 +1,214 @@
+"""The simulated execution of joint trajectories in the feeding scene and its reward (drgmm_core.execution)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from drgmm_core import feeding as F
+from drgmm_core.errors import DrgmmInputError
+from drgmm_core.execution import (BatchForwardKinematics, FeedingExecutor, RewardWeights, scene_from_context)
+
+DURATION = 10.0
+N = 100
+
+
+@pytest.fixture(scope="module")
+def ex() -> FeedingExecutor:
+    return FeedingExecutor()
+
+
+@pytest.fixture(scope="module")
+def demos(ex):
+    """(scene, food, joint path (N, 7)) for two scenes and both foods, IK-feasible demonstrations."""
+    rng = np.random.default_rng(11)
+    out = []
+    for _ in range(2):
+        scene = F.random_scene(rng)
+        for food in ("soup", "apple"):
+            _, ik = F.demonstration(scene, food, rng, n_steps=N, robot=ex.robot, return_ik=True)
+            out.append((scene, food, ik.q))
+    return out
+
+
+def _t(n=N, duration=DURATION):
+    return np.linspace(0.0, duration, n)
+
+
+def _shift(scene: F.Scene, food: str, d: float) -> F.Scene:
+    """The plate of ``food`` moved by d sideways (perpendicular to its bearing from the base, across the scoop)."""
+    key = f"{food}_xy"
+    xy = np.asarray(getattr(scene, key))
+    side = np.array([-xy[1], xy[0]]) / np.linalg.norm(xy)
+    return dataclasses.replace(scene, **{key: tuple(xy + d * side)})
+
+
+# ------------------------------------------------------------------------------------ kinematics
+def test_batch_forward_kinematics_equals_pinocchio(ex):
+    rng = np.random.default_rng(0)
+    Q = np.stack([ex.robot.random_configuration(rng) for _ in range(40)])
+    joints, tool = ex.fk(Q)
+    m, d = ex.robot.model, ex.robot.data
+    for t in range(len(Q)):
+        np.testing.assert_allclose(tool[t], ex.robot.fk_matrix(Q[t]), atol=1e-12)
+        pin.forwardKinematics(m, d, Q[t])
+        for i in range(m.njoints):
+            np.testing.assert_allclose(joints[t, i], d.oMi[i].homogeneous, atol=1e-12)
+    assert ex.fk.vectorised
+    slow_j, slow_tool = ex.fk._pinocchio(Q)  # the fallback of unsupported joint types agrees
+    np.testing.assert_allclose(slow_tool, tool, atol=1e-12)
+    np.testing.assert_allclose(slow_j, joints, atol=1e-12)
+
+
+def test_fk_refuses_wrong_shapes(ex):
+    with pytest.raises(DrgmmInputError):
+        ex.fk(np.zeros((5, 6)))
+    with pytest.raises(DrgmmInputError):
+        BatchForwardKinematics(ex.robot)(np.zeros(7))
+
+
+# ------------------------------------------------------------------------------------ reward
+def test_demonstrations_reach_food_and_mouth_and_score_high(ex, demos):
+    for scene, food, Q in demos:
+        r = ex.execute(scene, food, ex.joint_names, _t(), Q)
+        assert r.plate_hit and r.mouth_hit and not r.collision, r.summary()
+        assert r.limit_violation == 0.0
+        assert np.isfinite(r.reward) and -0.3 < r.reward < 0.0
+        assert r.reward == pytest.approx(sum(r.terms.values()), abs=1e-12)
+        assert all(v <= 0.0 for v in r.terms.values())
+        assert r.spoon_path.shape == (N, 3)
+        np.testing.assert_allclose(r.spoon_path[-1], ex.robot.fk(Q[-1])[0], atol=1e-12)
+
+
+def test_missing_the_food_or_the_mouth_scores_lower(ex, demos):
+    for scene, food, Q in demos:
+        good = ex.execute(scene, food, ex.joint_names, _t(), Q).reward
+        # the chosen plate moved away under the same motion: monotone in the distance
+        rewards = [ex.execute(_shift(scene, food, d), food, ex.joint_names, _t(), Q).reward
+                   for d in (0.03, 0.06, 0.12)]
+        assert good > rewards[0] > rewards[1] > rewards[2]
+        # the head moved: the spoon ends away from the mouth
+        moved = dataclasses.replace(scene, head_xy=(scene.head_xy[0], scene.head_xy[1] + 0.08))
+        r = ex.execute(moved, food, ex.joint_names, _t(), Q)
+        assert not r.mouth_hit and r.reward < good
+        assert r.mouth_distance == pytest.approx(0.08, abs=0.01)
+        # the motion of the other food: it misses the requested plate and dips into the other one
+        other = "apple" if food == "soup" else "soup"
+        r = ex.execute(scene, other, ex.joint_names, _t(), Q)
+        assert not r.plate_hit and r.collision and r.collision_depth > 0.005
+        assert r.terms["collision"] < 0 and r.reward < good - 1.0
+
+
+def test_smoothness_penalises_jerky_and_fast_motion(ex, demos):
+    scene, food, Q = demos[0]
+    base = ex.execute(scene, food, ex.joint_names, _t(), Q)
+    noisy = ex.execute(scene, food, ex.joint_names, _t(),
+                       Q + 0.003 * np.random.default_rng(1).standard_normal(Q.shape))
+    assert noisy.smoothness > base.smoothness and noisy.terms["smooth"] < base.terms["smooth"]
+    fast = ex.execute(scene, food, ex.joint_names, _t(duration=5.0), Q)
+    assert fast.rms_acceleration == pytest.approx(4 * base.rms_acceleration, rel=1e-9)
+    assert fast.rms_jerk == pytest.approx(8 * base.rms_jerk, rel=1e-9)
+    # distances do not depend on the timing (same phase grid)
+    assert fast.food_distance == pytest.approx(base.food_distance) and fast.mouth_distance == base.mouth_distance
+
+
+def test_non_uniform_times_are_used(ex, demos):
+    scene, food, Q = demos[1]
+    z = np.linspace(0.0, 1.0, N)
+    t = DURATION * (z + 0.05 * np.sin(2 * np.pi * z))  # still strictly increasing
+    r = ex.execute(scene, food, ex.joint_names, t, Q)
+    assert np.isfinite(r.reward) and r.smoothness != ex.execute(scene, food, ex.joint_names, _t(), Q).smoothness
+
+
+def test_joint_limits_and_speed_limits_are_penalised(ex, demos):
+    scene, food, Q = demos[0]
+    base = ex.execute(scene, food, ex.joint_names, _t(), Q)
+    Qb = Q.copy()
+    Qb[40:60, 3] = ex.robot.upper[3] + 0.1  # joint 4 beyond its upper limit
+    r = ex.execute(scene, food, ex.joint_names, _t(), Qb)
+    assert r.limit_violation >= 0.1 and r.terms["limits"] < base.terms["limits"] == 0.0
+    r = ex.execute(scene, food, ex.joint_names, _t(duration=0.5), Q)  # 20x too fast
+    assert r.limit_violation > 0.0
+
+
+def test_joint_order_does_not_matter(ex, demos):
+    scene, food, Q = demos[2]
+    perm = np.random.default_rng(3).permutation(7)
+    names = [ex.joint_names[i] for i in perm]
+    a = ex.execute(scene, food, ex.joint_names, _t(), Q)
+    b = ex.execute(scene, food, names, _t(), Q[:, perm])
+    assert a.reward == b.reward
+
+
+def test_weights_scale_their_terms(ex, demos):
+    scene, food, Q = demos[3]
+    a = ex.execute(scene, food, ex.joint_names, _t(), Q)
+    ex2 = FeedingExecutor(ex.robot, RewardWeights(food=20.0, mouth=0.0))
+    b = ex2.execute(scene, food, ex.joint_names, _t(), Q)
+    assert b.terms["food"] == pytest.approx(2 * a.terms["food"]) and b.terms["mouth"] == 0.0
+    assert b.terms["smooth"] == a.terms["smooth"]
+    with pytest.raises(DrgmmInputError):
+        RewardWeights(food=-1.0)
+    with pytest.raises(DrgmmInputError):
+        RewardWeights(smooth=float("nan"))
+
+
+def test_random_trajectories_give_finite_rewards(ex):
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        scene = F.random_scene(rng)
+        q0, q1 = ex.robot.random_configuration(rng), ex.robot.random_configuration(rng)
+        s = np.linspace(0, 1, 50)[:, None]
+        Q = q0 + (q1 - q0) * (3 * s ** 2 - 2 * s ** 3)
+        r = ex.execute(scene, ("soup", "apple")[int(rng.integers(2))], ex.joint_names, _t(50), Q)
+        assert np.isfinite(r.reward) and r.reward <= 0.0
+
+
+def test_bad_trajectories_are_refused(ex, demos):
+    scene, food, Q = demos[0]
+    names, t = ex.joint_names, _t()
+    bad_names = [names[:-1] + ["panda_finger_joint1"], names[:-1], names[:-1] + [names[0]], [n.upper() for n in names]]
+    for nm in bad_names:
+        with pytest.raises(DrgmmInputError):
+            ex.execute(scene, food, nm, t, Q[:, : len(nm)])
+    for bad in (np.nan, np.inf):
+        Qb = Q.copy()
+        Qb[5, 2] = bad
+        with pytest.raises(DrgmmInputError, match="NaN"):
+            ex.execute(scene, food, names, t, Qb)
+    with pytest.raises(DrgmmInputError, match="waypoints"):
+        ex.execute(scene, food, names, t[:3], Q[:3])
+    with pytest.raises(DrgmmInputError, match="increasing"):
+        ex.execute(scene, food, names, np.zeros(N), Q)
+    with pytest.raises(DrgmmInputError):
+        ex.execute(scene, food, names, t[:-1], Q)
+    with pytest.raises(DrgmmInputError):
+        ex.execute(scene, food, names, t, Q[:, :6])
+    with pytest.raises(DrgmmInputError):
+        ex.execute(scene, "bread", names, t, Q)
+
+
+def test_scene_from_context_round_trip_and_refusals(ex, demos):
+    scene, food, Q = demos[0]
+    s2, f2 = scene_from_context(scene.context(food))
+    assert (s2, f2) == (scene, food)
+    r = ex.execute_context(scene.context(food), ex.joint_names, _t(), Q)
+    assert r.reward == ex.execute(scene, food, ex.joint_names, _t(), Q).reward
+    c = scene.context(food)
+    for bad in (c[:6], np.r_[c, 1.0], np.r_[c[:6], 3.0], np.r_[c[:6], 1.5], np.r_[np.nan, c[1:]],
+                np.r_[c[:4], 0.0, 0.0, 1.0]):
+        with pytest.raises(DrgmmInputError):
+            scene_from_context(bad)
+
+
+def test_execution_is_fast(ex, demos):
+    import time
+
+    scene, food, Q = demos[0]
+    t0 = time.perf_counter()
+    for _ in range(50):
+        ex.execute(scene, food, ex.joint_names, _t(), Q)
+    assert (time.perf_counter() - t0) / 50 < 0.02  # typically < 1 ms for 100 waypoints

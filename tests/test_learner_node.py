@@ -1,0 +1,450 @@
+"""learner_node over DDS (separate processes, loopback, a domain of the run's own): rollouts + rewards replayed
+from a rosbag2 fixture -> a new versioned model equal to drgmm_core's update; the bad-input matrix; bad parameters
+and model files; SIGKILL with a complete, acknowledged batch and during an update, restart, nothing lost.
+
+Acknowledgement (what the fault test relies on): the learner publishes "rollout <id>" / "reward <id>" on
+/drgmm/learner/ack only after that record is fsync'ed in its journal.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import rosutil  # noqa: I001  (before rclpy: loopback DDS, this run's domain)
+from rosutil import CONFIG, DEADLINE, start_node, stop_node, wait_for
+
+import numpy as np
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
+from std_msgs.msg import String
+
+from drgmm_core.feeding import CONTEXT_NAMES, make_feeding_demos, random_scene
+from drgmm_core.learner import Journal
+from drgmm_core.model import DrGmmModel
+from drgmm_ros import conversions as conv
+
+pytestmark = pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")
+
+IFACES = rosutil.REPO / "ros2_ws" / "src" / "drgmm_interfaces" / "msg"
+YAML = CONFIG / "learner.yaml"
+RELIABLE = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=1000,
+                      durability=DurabilityPolicy.VOLATILE)
+LATCHED = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=1000,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+JOINTS = [f"panda_joint{i}" for i in range(1, 8)]
+
+
+# ------------------------------------------------------------------------------------ fixtures and helpers
+@pytest.fixture(scope="session")
+def start_model(tmp_path_factory) -> Path:
+    """The feeding model (20 demonstrations per food, N_f = 15, rho = 0.998), saved in tmp."""
+    path = tmp_path_factory.mktemp("learner_model") / "feeding_model.npz"
+    DrGmmModel(n_basis=15, rho=0.998).fit(make_feeding_demos(20, seed=0)).save(path)
+    return path
+
+
+def make_rollouts(model: DrGmmModel, n: int, seed: int, prefix: str):
+    """n (Rollout msg, Reward msg) pairs sampled from the model in random scenes; rewards from the latent."""
+    rng = np.random.default_rng(seed)
+    traj = conv.trajectory_to_msg(JOINTS, np.zeros((4, 7)) + np.linspace(0, 0.1, 4)[:, None], 1.0)
+    out = []
+    while len(out) < n:
+        ctx = random_scene(rng).context(("soup", "apple")[len(out) % 2])
+        c = model.condition(ctx)
+        smp = model.sample(ctx, 1, seed=int(rng.integers(1 << 30)))
+        if not smp:
+            continue
+        rid = f"{prefix}-{len(out)}"
+        r = conv.rollout_to_msg(rid, ctx, CONTEXT_NAMES, smp[0].component, c.weights, smp[0].latent, traj,
+                                model.version_)
+        reward = float(-np.sum((smp[0].latent - c.latent_mean) ** 2)) if c.latent_mean is not None else -1.0
+        out.append((r, conv.reward_to_msg(rid, reward)))
+    return out
+
+
+def core_update(model: DrGmmModel, pairs, forgetting: float, epsilon: float) -> DrGmmModel:
+    S = np.stack([np.asarray(r.context) for r, _ in pairs])
+    V = np.stack([np.asarray(r.latent) for r, _ in pairs])
+    R = np.array([w.reward for _, w in pairs])
+    return model.update(S, V, R, forgetting=forgetting, epsilon=epsilon)
+
+
+def assert_same_model(path: str | Path, expected: DrGmmModel) -> None:
+    got = DrGmmModel.load(path)
+    assert got.version_ == expected.version_
+    for a, b in ((got.gmm_.weights, expected.gmm_.weights), (got.gmm_.means, expected.gmm_.means),
+                 (got.gmm_.covariances, expected.gmm_.covariances), (got.counts_, expected.counts_),
+                 (got.context_min_, expected.context_min_), (got.context_max_, expected.context_max_)):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-10)
+
+
+class Peer:
+    """The test's own ROS participant (a private context): publishers to the learner, recorders of its outputs."""
+
+    def __init__(self, name: str) -> None:
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node(name, context=self.ctx)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self.rollout_pub = self.node.create_publisher(conv.Rollout, "/drgmm/rollout", RELIABLE)
+        self.reward_pub = self.node.create_publisher(conv.Reward, "/drgmm/reward", RELIABLE)
+        self.acks: list[tuple[str, str]] = []
+        self.models: list = []
+        self.status: list[tuple[str, str, str, dict]] = []
+        self.ack_sub = self.node.create_subscription(String, "/drgmm/learner/ack",
+                                                     lambda m: self.acks.append(conv.learner_ack_from_msg(m)),
+                                                     LATCHED)
+        self.model_sub = self.node.create_subscription(conv.ModelUpdate, "/drgmm/model", self.models.append,
+                                                       LATCHED)
+        self.status_sub = self.node.create_subscription(DiagnosticArray, "/drgmm/status", self._on_status, 100)
+
+    def _on_status(self, msg) -> None:
+        st = conv.status_from_msg(msg)
+        if st[0] == "learner_node":
+            self.status.append(st)
+
+    def spin(self) -> None:
+        self.executor.spin_once(timeout_sec=0.02)
+
+    def wait(self, pred, what: str, timeout: float = DEADLINE) -> None:
+        wait_for(pred, timeout, self.spin, what)
+
+    def wait_connected(self) -> None:
+        self.wait(lambda: self.rollout_pub.get_subscription_count() >= 1 and
+                  self.reward_pub.get_subscription_count() >= 1 and self.ack_sub.get_publisher_count() >= 1 and
+                  self.model_sub.get_publisher_count() >= 1 and self.status_sub.get_publisher_count() >= 1,
+                  "the learner's endpoints")
+
+    def acked(self, kind: str) -> set[str]:
+        return {i for k, i in self.acks if k == kind}
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.ctx)
+
+
+@pytest.fixture
+def peer():
+    p = Peer(f"learner_test_{os.getpid()}")
+    yield p
+    p.close()
+
+
+def start_learner(model: Path, out: Path, log: Path, *params: str) -> subprocess.Popen:
+    args = ["--params-file", str(YAML), "-p", f"model_path:={model}", "-p", f"out_dir:={out}",
+            "-p", "status_period:=0.2"]
+    for p in params:
+        args += ["-p", p]
+    return start_node("learner_node", *args, log=log)
+
+
+def journal_ids(out: Path) -> tuple[set[str], set[str]]:
+    j = Journal(out / "journal.jsonl")
+    j.close()
+    return ({r["id"] for r in j.records if r.get("type") == "rollout"},
+            {r["rollout_id"] for r in j.records if r.get("type") == "reward"})
+
+
+def to_cdr(ts, msg, typename: str) -> bytes:
+    """The CDR bytes of an rclpy message, serialised by rosbags.
+
+    rclpy's ``serialize_message`` (rmw_fastrtps, Jazzy) returns a buffer with trailing bytes past the end of the
+    CDR data for messages with nested sequences (its size estimate); rosbags refuses such records ("CDR message
+    size mismatch"). So the rclpy bytes are decoded by rosbags' generated reader and written again by rosbags."""
+    from rclpy.serialization import deserialize_message
+
+    raw = serialize_message(msg)
+    md = ts.get_msgdef(typename)
+    decoded, _ = (md.deserialize_cdr_le if raw[1] else md.deserialize_cdr_be)(raw[4:], 0, md.cls, ts)
+    out = bytes(ts.serialize_cdr(decoded, typename))
+    assert deserialize_message(out, type(msg)) == msg  # the same message for ROS
+    return out
+
+
+def write_bag(path: Path, pairs) -> None:
+    """A rosbag2 (mcap) of rollouts and rewards written with the `rosbags` library; the drgmm_interfaces
+    definitions are registered from the package's .msg files."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    types = {}
+    for name in ("Rollout", "Reward", "ModelUpdate"):
+        types.update(get_types_from_msg((IFACES / f"{name}.msg").read_text(), f"drgmm_interfaces/msg/{name}"))
+    ts.register(types)
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        c_roll = w.add_connection("/drgmm/rollout", "drgmm_interfaces/msg/Rollout", typestore=ts)
+        c_rew = w.add_connection("/drgmm/reward", "drgmm_interfaces/msg/Reward", typestore=ts)
+        t = 1_700_000_000_000_000_000
+        # rewards of the first three before their rollouts: pairing must not depend on the arrival order
+        order = [("w", i) for i in range(3)] + [("r", i) for i in range(len(pairs))] + \
+                [("w", i) for i in range(3, len(pairs))]
+        for kind, i in order:
+            t += 10_000_000
+            r, w_ = pairs[i]
+            if kind == "r":
+                w.write(c_roll, t, to_cdr(ts, r, "drgmm_interfaces/msg/Rollout"))
+            else:
+                w.write(c_rew, t, to_cdr(ts, w_, "drgmm_interfaces/msg/Reward"))
+
+
+def read_bag(path: Path):
+    """[(topic, raw CDR bytes, decoded by rosbags)] in recording order."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    with Reader(path) as reader:
+        types = {}
+        for c in reader.connections:
+            types.update(get_types_from_msg(c.msgdef.data, c.msgtype))
+        ts.register(types)
+        return [(c.topic, bytes(raw), ts.deserialize_cdr(raw, c.msgtype)) for c, _, raw in reader.messages()]
+
+
+# ------------------------------------------------------------------------------------ tests
+def test_bag_replay_gives_the_core_update(start_model, peer, tmp_path):
+    model = DrGmmModel.load(start_model)
+    pairs = make_rollouts(model, 10, seed=1, prefix="bag")
+    bag = tmp_path / "rollouts_bag"
+    write_bag(bag, pairs)
+    records = read_bag(bag)
+    assert [t for t, _, _ in records].count("/drgmm/rollout") == 10
+    assert [m.id for t, _, m in records if t == "/drgmm/rollout"] == [r.id for r, _ in pairs]
+
+    out = tmp_path / "learner"
+    proc = start_learner(start_model, out, tmp_path / "learner.log", "batch_size:=10", "forgetting:=0.7",
+                         "epsilon:=0.4")
+    try:
+        peer.wait_connected()
+        peer.wait(lambda: any(m.version == 0 for m in peer.models), "the start model's announcement")
+        assert Path(peer.models[0].path) == start_model.resolve() and peer.models[0].n_rollouts == 0
+        pubs = {"/drgmm/rollout": peer.rollout_pub, "/drgmm/reward": peer.reward_pub}
+        for topic, raw, _ in records:
+            pubs[topic].publish(raw)  # the recorded bytes, as `ros2 bag play` sends them
+        peer.wait(lambda: any(m.version == 1 for m in peer.models), "model v1")
+        peer.wait(lambda: len(peer.acked("rollout")) == 10 and len(peer.acked("reward")) == 10, "20 acks")
+        ann = [m for m in peer.models if m.version == 1][0]
+        expected = core_update(model, pairs, 0.7, 0.4)
+        assert Path(ann.path) == (out / "model_v1.npz").resolve()
+        assert ann.n_rollouts == 10 and ann.mean_reward == pytest.approx(np.mean([w.reward for _, w in pairs]))
+        assert_same_model(ann.path, expected)
+        peer.wait(lambda: peer.status and peer.status[-1][3]["version"] == "1"
+                  and peer.status[-1][3]["pending"] == "0", "status v1, 0 pending")
+        assert proc.poll() is None
+    finally:
+        assert stop_node(proc) == 0, (tmp_path / "learner.log").read_text()
+
+
+BAD_ROLLOUTS = {
+    "empty id": dict(rid=""),
+    "NaN context": dict(ctx=lambda c: np.r_[np.nan, c[1:]]),
+    "inf latent": dict(lat=lambda v: np.r_[v[:-1], np.inf]),
+    "short context": dict(ctx=lambda c: c[:6], names=CONTEXT_NAMES[:6]),
+    "long latent": dict(lat=lambda v: np.r_[v, 0.0]),
+    "unknown context names": dict(names=["a", "b", "c", "d", "e", "f", "g"]),
+    "swapped context names": dict(names=[CONTEXT_NAMES[1], CONTEXT_NAMES[0], *CONTEXT_NAMES[2:]]),
+    "unknown component": dict(comp=17),
+    "weights size": dict(w=lambda w: np.r_[w, 0.5]),
+    "NaN weights": dict(w=lambda w: np.full_like(w, np.nan)),
+}
+BAD_REWARDS = {"empty id": ("", 1.0), "NaN": ("bad-nan", float("nan")), "inf": ("bad-inf", float("-inf"))}
+
+
+def test_bad_input_matrix_is_refused_and_the_node_lives(start_model, peer, tmp_path):
+    model = DrGmmModel.load(start_model)
+    (good, good_reward), = make_rollouts(model, 1, seed=2, prefix="good")
+    out = tmp_path / "learner"
+    proc = start_learner(start_model, out, tmp_path / "learner.log", "batch_size:=3")
+    try:
+        peer.wait_connected()
+        peer.wait(lambda: len(peer.status) > 0, "a first status")
+        n_bad = 0
+        for label, spec in BAD_ROLLOUTS.items():
+            ctx = np.asarray(good.context)
+            ctx = spec.get("ctx", lambda c: c)(ctx)
+            lat = spec.get("lat", lambda v: v)(np.asarray(good.latent))
+            w = spec.get("w", lambda v: v)(np.asarray(good.weights))
+            msg = conv.rollout_to_msg(spec.get("rid", f"bad-{label}"), ctx, spec.get("names", CONTEXT_NAMES),
+                                      spec.get("comp", good.component), w, lat, good.trajectory, 0)
+            peer.rollout_pub.publish(msg)
+            n_bad += 1
+            peer.wait(lambda: any(s[3].get("bad_inputs") == str(n_bad) for s in peer.status),
+                      f"the refusal of a rollout with {label}")
+            st = [s for s in peer.status if s[3].get("bad_inputs") == str(n_bad)][0]
+            assert st[1] == "warn" and st[2].startswith("rollout refused:"), (label, st)
+        for label, (rid, value) in BAD_REWARDS.items():
+            peer.reward_pub.publish(conv.reward_to_msg(rid, value))
+            n_bad += 1
+            peer.wait(lambda: any(s[3].get("bad_inputs") == str(n_bad) for s in peer.status),
+                      f"the refusal of a reward with {label}")
+            st = [s for s in peer.status if s[3].get("bad_inputs") == str(n_bad)][0]
+            assert st[1] == "warn" and st[2].startswith("reward refused:"), (label, st)
+        # alive: a good pair is journaled and acknowledged, and counts
+        peer.rollout_pub.publish(good)
+        peer.reward_pub.publish(good_reward)
+        peer.wait(lambda: ("rollout", good.id) in peer.acks and ("reward", good.id) in peer.acks, "the good acks")
+        assert peer.acks == [("rollout", good.id), ("reward", good.id)] or \
+            sorted(peer.acks) == sorted([("rollout", good.id), ("reward", good.id)])
+        peer.wait(lambda: peer.status[-1][3]["pending"] == "1", "pending = 1")
+        # a repeated id is acknowledged again but counted once
+        peer.reward_pub.publish(conv.reward_to_msg(good.id, 123.0))
+        peer.wait(lambda: peer.acks.count(("reward", good.id)) == 2, "the repeated reward's ack")
+        roll_ids, rew_ids = journal_ids(out)
+        assert roll_ids == {good.id} and rew_ids == {good.id}  # nothing bad was journaled
+        assert sum(1 for line in (out / "journal.jsonl").read_text().splitlines() if line) == 2
+        assert proc.poll() is None
+        # a run-time change of a read-only parameter is refused
+        from rclpy.parameter import Parameter
+        from rclpy.parameter_client import AsyncParameterClient
+
+        client = AsyncParameterClient(peer.node, "learner_node")
+        peer.wait(lambda: client.services_are_ready(), "the parameter services")
+        fut = client.set_parameters([Parameter("batch_size", Parameter.Type.INTEGER, 5)])
+        peer.wait(fut.done, "the set_parameters answer")
+        assert not fut.result().results[0].successful
+    finally:
+        assert stop_node(proc) == 0
+    log = (tmp_path / "learner.log").read_text()
+    for text in ("rollout without an id", "NaN or infinite", "do not match the model", "differ from the model's",
+                 "component 17", "weights for", "reward without a rollout id", "is not finite"):
+        assert text in log, text
+
+
+def test_bad_parameters_and_model_files_stop_the_node_with_one_line(start_model, tmp_path):
+    corrupt = tmp_path / "corrupt.npz"
+    corrupt.write_bytes(b"PK\x03\x04" + os.urandom(200))
+    lost = tmp_path / "lost"  # a journal whose current model file was deleted
+    lost.mkdir()
+    (lost / "journal.jsonl").write_text(json.dumps({"type": "update", "version": 1, "path": str(lost / "gone.npz"),
+                                                    "consumed": []}) + "\n")
+    cases = {
+        "is missing; restore it": ["-p", f"model_path:={start_model}", "-p", f"out_dir:={lost}"],
+        "batch_size": ["-p", f"model_path:={start_model}", "-p", "batch_size:=0"],
+        "forgetting": ["-p", f"model_path:={start_model}", "-p", "forgetting:=1.5"],
+        "epsilon": ["-p", f"model_path:={start_model}", "-p", "epsilon:=0.0"],
+        "model_path is required": [],
+        "truncated or corrupt": ["-p", f"model_path:={corrupt}"],
+        "no such file": ["-p", f"model_path:={tmp_path / 'missing.npz'}"],
+    }
+    procs = {}
+    for key, args in cases.items():
+        log = tmp_path / f"{len(procs)}.log"
+        if not any(a.startswith("out_dir:=") for a in args):
+            args = ["-p", f"out_dir:={tmp_path / 'o'}", *args]
+        procs[key] = (start_node("learner_node", "--params-file", str(YAML), *args, log=log), log)
+    for key, (p, log) in procs.items():
+        rc = p.wait(timeout=DEADLINE)
+        text = log.read_text()
+        assert rc == 2 and key in text, (key, rc, text)
+        assert "Traceback" not in text
+
+
+def test_sigkill_loses_no_acknowledged_reward_and_leaves_a_loadable_model(start_model, peer, tmp_path):
+    model = DrGmmModel.load(start_model)
+    out = tmp_path / "learner"
+    log = tmp_path / "learner.log"
+    batch1 = make_rollouts(model, 5, seed=3, prefix="k1")
+
+    # 1. a complete, acknowledged batch whose update is pending (update_delay): SIGKILL
+    proc = start_learner(start_model, out, log, "batch_size:=5", "update_delay:=30.0")
+    peer.wait_connected()
+    for r, w in batch1:
+        peer.rollout_pub.publish(r)
+        peer.reward_pub.publish(w)
+    peer.wait(lambda: len(peer.acked("reward")) == 5 and len(peer.acked("rollout")) == 5, "the acks of batch 1")
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=DEADLINE)
+    roll_ids, rew_ids = journal_ids(out)
+    assert peer.acked("rollout") <= roll_ids and peer.acked("reward") <= rew_ids
+    assert not (out / "model_v1.npz").exists()
+
+    # 2. restart: the replay finds the complete batch and updates at once
+    peer.models.clear()
+    proc = start_learner(start_model, out, log, "batch_size:=5")
+    peer.wait(lambda: any(m.version == 1 for m in peer.models), "model v1 after the restart")
+    v1 = core_update(model, batch1, 0.8, 0.5)
+    assert_same_model(out / "model_v1.npz", v1)
+
+    # 3. the next batch, SIGKILL right after its last reward is acknowledged (inside or just after the update)
+    peer.wait_connected()
+    batch2 = make_rollouts(model, 5, seed=4, prefix="k2")
+    for r, w in batch2:
+        peer.rollout_pub.publish(r)
+    peer.wait(lambda: {r.id for r, _ in batch2} <= peer.acked("rollout"), "the rollout acks of batch 2")
+    for _, w in batch2:
+        peer.reward_pub.publish(w)
+
+    def last_acked() -> bool:
+        return {r.id for r, _ in batch2} <= peer.acked("reward")
+
+    end = time.monotonic() + DEADLINE
+    while not last_acked() and time.monotonic() < end:
+        peer.executor.spin_once(timeout_sec=0.001)
+    assert last_acked(), "the reward acks of batch 2"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=DEADLINE)
+    roll_ids, rew_ids = journal_ids(out)
+    assert peer.acked("rollout") <= roll_ids and peer.acked("reward") <= rew_ids
+    for f in out.glob("model_v*.npz"):  # whatever the kill interrupted, every model file loads
+        DrGmmModel.load(f)
+
+    # 4. restart: v2 (computed before the kill or again now) equals the core's update chain
+    peer.models.clear()
+    proc = start_learner(start_model, out, log, "batch_size:=5")
+    try:
+        peer.wait(lambda: any(m.version == 2 for m in peer.models), "model v2 after the second restart")
+        assert_same_model(out / "model_v2.npz", core_update(v1, batch2, 0.8, 0.5))
+        peer.wait(lambda: peer.status and peer.status[-1][3]["version"] == "2"
+                  and peer.status[-1][3]["pending"] == "0" and peer.status[-1][3]["consumed"] == "10",
+                  "status v2, 10 consumed")
+        leftovers = [p.name for p in out.iterdir() if p.suffix == ".tmp"]
+        assert all(p.startswith(".model_v") for p in leftovers)  # at most an interrupted temp file
+    finally:
+        assert stop_node(proc) == 0, log.read_text()
+    records = [json.loads(line) for line in (out / "journal.jsonl").read_text().splitlines() if line]
+    assert [r["version"] for r in records if r["type"] == "update"] == [1, 2]
+
+
+def test_yaml_declares_every_parameter_with_a_description_and_range(start_model, tmp_path):
+    import yaml
+
+    params = yaml.safe_load(YAML.read_text())["learner_node"]["ros__parameters"]
+    code = f"""
+import sys, json
+from drgmm_ros import learner_node
+import rclpy
+rclpy.init(args=['x', '--ros-args', '--params-file', {str(YAML)!r}, '-p', 'model_path:={start_model}',
+                 '-p', 'out_dir:={tmp_path / "o"}'])
+n = learner_node.LearnerNode()
+out = {{}}
+for name in {list(params)!r}:
+    d = n.describe_parameter(name)
+    out[name] = [d.description, len(d.integer_range) + len(d.floating_point_range), d.read_only,
+                 n.get_parameter(name).value]
+print(json.dumps(out))
+n.destroy_node(); rclpy.shutdown()
+"""
+    res = subprocess.run([sys.executable, "-c", code], env=rosutil.ros_env(), capture_output=True, text=True,
+                         timeout=DEADLINE)
+    assert res.returncode == 0, res.stderr
+    desc = json.loads(res.stdout.strip().splitlines()[-1])
+    for name, value in params.items():
+        text, n_ranges, read_only, actual = desc[name]
+        assert text and read_only, name
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            assert n_ranges == 1, name
+        if name not in ("model_path", "out_dir"):
+            assert actual == value, name

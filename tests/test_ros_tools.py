@@ -1,0 +1,271 @@
+"""The ROS tools of the ``drgmm`` command (context pub/echo, bag record/play/info) and drgmm_ros.bags.
+
+Every tool runs as its own process and talks to this test process over DDS on loopback (rosutil: this run's
+domain, ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, the loopback Fast DDS profile). Conditions are waited on with
+deadlines, never fixed sleeps; the only timed pauses pace the messages of the timing check.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import pytest
+
+from rosutil import DEADLINE, REPO, ros_env, wait_for  # noqa: I001  (before rclpy: loopback environment)
+
+import rclpy  # noqa: E402
+from rclpy.qos import QoSProfile  # noqa: E402
+from std_msgs.msg import Float64MultiArray  # noqa: E402
+from trajectory_msgs.msg import JointTrajectoryPoint  # noqa: E402
+
+from drgmm_ros import bags  # noqa: E402
+from drgmm_ros.conversions import (context_from_msg, context_names_from_msg, context_to_msg,  # noqa: E402
+                                   duration_to_msg, rollout_to_msg, trajectory_to_msg)
+
+pytestmark = pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")
+
+TOPIC_PREFIX = f"/drgmm_test_tools_{os.getpid()}"
+
+
+def drgmm_cmd(*args: str | os.PathLike) -> list[str]:
+    exe = Path(sys.executable).parent / "drgmm"
+    head = [str(exe)] if exe.exists() else [sys.executable, "-m", "drgmm_ros.cli"]
+    return head + [str(a) for a in args]
+
+
+def start(*args: str | os.PathLike) -> subprocess.Popen:
+    return subprocess.Popen(drgmm_cmd(*args), env=ros_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, stdin=subprocess.DEVNULL)
+
+
+def finish(p: subprocess.Popen, timeout: float = DEADLINE) -> tuple[int, str, str]:
+    try:
+        out, err = p.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        out, err = p.communicate()
+        raise AssertionError(f"{p.args} did not finish within {timeout:.0f} s: {out}\n{err}")
+    return p.returncode, out, err
+
+
+def run(*args: str | os.PathLike, timeout: float = DEADLINE) -> tuple[int, str, str]:
+    return finish(start(*args), timeout)
+
+
+def assert_one_line_error(rc: int, out: str, err: str, *needles: str) -> str:
+    assert rc == 2, (rc, out, err)
+    assert "Traceback" not in err, err
+    lines = err.strip("\n").split("\n")
+    assert len(lines) == 1 and lines[0].startswith("drgmm: error: "), repr(err)
+    for n in needles:
+        assert n in lines[0], lines[0]
+    return lines[0]
+
+
+@pytest.fixture(scope="module")
+def node():
+    rclpy.init()
+    n = rclpy.create_node(f"test_ros_tools_{os.getpid()}")
+    yield n
+    n.destroy_node()
+    rclpy.try_shutdown()
+
+
+def spinner(node):
+    return lambda: rclpy.spin_once(node, timeout_sec=0.02)
+
+
+def make_rollout(i: int):
+    traj = trajectory_to_msg(["j1", "j2"], [[0.1 * i, -0.2], [0.3, 0.4 + i], [0.5, 0.6]], 1.5)
+    return rollout_to_msg(f"r{i}", [0.1 * i, -0.5, 2.0], ["a", "b", "c"], i % 3, [0.2, 0.8], [1.0, -1.0 * i],
+                          traj, model_version=i)
+
+
+# ----------------------------------------------------------------------------------------------- context
+def test_context_pub_once_reaches_a_subscriber(node):
+    topic = f"{TOPIC_PREFIX}/ctx_pub"
+    got = []
+    node.create_subscription(Float64MultiArray, topic, got.append, 10)
+    p = start("context", "pub", "0.25", "-1.5", "-2e-3", "3", "--names", "a,b,c,d", "--once", "--topic", topic)
+    wait_for(lambda: bool(got) or p.poll() is not None, spin=spinner(node), what="the published context")
+    rc, out, err = finish(p)
+    assert rc == 0, err
+    assert len(got) == 1
+    assert context_from_msg(got[0], ["a", "b", "c", "d"]).tolist() == [0.25, -1.5, -2e-3, 3.0]
+    assert context_names_from_msg(got[0]) == ["a", "b", "c", "d"]
+    assert topic in out
+
+
+def test_context_echo_prints_what_is_published(node):
+    topic = f"{TOPIC_PREFIX}/ctx_echo"
+    pub = node.create_publisher(Float64MultiArray, topic, 10)
+    p = start("context", "echo", "--topic", topic, "--count", "1", "--json", "--timeout", str(DEADLINE))
+    wait_for(lambda: pub.get_subscription_count() > 0 or p.poll() is not None, spin=spinner(node),
+             what="the echo subscriber")
+    pub.publish(context_to_msg([1.5, -0.25, 7.0], ["x", "y", "z"]))
+    rc, out, err = finish(p)
+    assert rc == 0, err
+    assert [json.loads(line) for line in out.splitlines()] == [{"data": [1.5, -0.25, 7.0], "names": ["x", "y", "z"]}]
+
+
+# ----------------------------------------------------------------------------------------------- bags
+def test_record_then_play_keeps_messages_order_and_timing(node, tmp_path):
+    t_ctx, t_roll = f"{TOPIC_PREFIX}/rec_ctx", f"{TOPIC_PREFIX}/rec_rollout"
+    rollout_cls = type(make_rollout(0))
+    qos = QoSProfile(depth=50)
+    pub_ctx = node.create_publisher(Float64MultiArray, t_ctx, qos)
+    pub_roll = node.create_publisher(rollout_cls, t_roll, qos)
+    n, gap = 5, 0.1
+    sent = []
+    for i in range(n):
+        sent.append((t_ctx, context_to_msg([i, -0.5 * i, 1e-3], ["a", "b", "c"])))
+        sent.append((t_roll, make_rollout(i)))
+
+    bag = tmp_path / "roundtrip"
+    rec = start("bag", "record", t_ctx, t_roll, "-o", bag, "--count", str(len(sent)))
+    wait_for(lambda: (pub_ctx.get_subscription_count() > 0 and pub_roll.get_subscription_count() > 0)
+             or rec.poll() is not None, spin=spinner(node), what="the recorder's subscriptions")
+    t0 = time.monotonic()
+    for k, (topic, msg) in enumerate(sent):  # paced stimulus: one message every `gap` seconds
+        while time.monotonic() < t0 + k * gap:
+            rclpy.spin_once(node, timeout_sec=0.005)
+        (pub_ctx if topic == t_ctx else pub_roll).publish(msg)
+    rc, out, err = finish(rec)
+    assert rc == 0, err
+    assert f"recorded {len(sent)} messages" in out
+
+    recorded = bags.read_bag(bag)
+    assert [(t, m) for t, m, _ in recorded] == sent
+    stamps = [ts for _, _, ts in recorded]
+    span = (stamps[-1] - stamps[0]) * 1e-9
+    assert abs(span - gap * (len(sent) - 1)) < 0.25, span
+    info = bags.bag_info(bag)
+    assert info["storage"] == "mcap"
+    assert {t: d["type"] for t, d in info["topics"].items()} == {
+        t_ctx: "std_msgs/msg/Float64MultiArray", t_roll: "drgmm_interfaces/msg/Rollout"}
+
+    # play at twice the speed into fresh subscribers on remapped topics
+    got = []
+    t_ctx2, t_roll2 = t_ctx + "_played", t_roll + "_played"
+    node.create_subscription(Float64MultiArray, t_ctx2, lambda m: got.append((t_ctx, m, time.monotonic())), qos)
+    node.create_subscription(rollout_cls, t_roll2, lambda m: got.append((t_roll, m, time.monotonic())), qos)
+    play = start("bag", "play", bag, "--rate", "2", "--wait-for-subscribers",
+                 "--remap", f"{t_ctx}:={t_ctx2}", "--remap", f"{t_roll}:={t_roll2}")
+    wait_for(lambda: len(got) >= len(sent) or play.poll() is not None, spin=spinner(node),
+             what="the played messages")
+    wait_for(lambda: len(got) >= len(sent), timeout=5.0, spin=spinner(node), what="the last played messages")
+    rc, out, err = finish(play)
+    assert rc == 0, err
+    assert f"played {len(sent)} messages" in out
+    assert [(t, m) for t, m, _ in got] == sent
+    played_span = got[-1][2] - got[0][2]
+    assert abs(played_span - span / 2) < 0.25, (played_span, span)
+
+
+@pytest.mark.parametrize("storage", bags.STORAGES)
+def test_bag_written_by_drgmm_ros_is_a_rosbag2_bag(tmp_path, storage):
+    from rosbags.rosbag2 import Reader
+    from ruamel.yaml import YAML
+
+    roll = make_rollout(4)
+    msgs = [("/drgmm/context", context_to_msg([0.1, -0.2], ["p", "q"]), 1_000_000_000),
+            ("/drgmm/rollout", roll, 1_250_000_000),
+            ("/drgmm/context", context_to_msg([0.3, 0.4], ["p", "q"]), 1_500_000_000)]
+    path = bags.write_bag(tmp_path / f"bag_{storage}", msgs, storage=storage)
+
+    meta = YAML(typ="safe").load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["version"] == 9 and meta["storage_identifier"] == storage and meta["message_count"] == 3
+    files = [path / f for f in meta["relative_file_paths"]]
+    assert files and all(f.is_file() for f in files)
+    share = Path(sys.prefix) / "share"
+    for entry in meta["topics_with_message_count"]:
+        tm = entry["topic_metadata"]
+        assert tm["serialization_format"] == "cdr"
+        pkg, kind, name = tm["type"].split("/")
+        generated = json.loads((share / pkg / kind / f"{name}.json").read_text())
+        assert tm["type_description_hash"] in [h["hash_string"] for h in generated["type_hashes"]]
+
+    store = bags.typestore(["std_msgs/msg/Float64MultiArray", "drgmm_interfaces/msg/Rollout"])
+    with Reader(path) as reader:
+        assert reader.message_count == 3
+        assert {c.topic: c.msgtype for c in reader.connections} == {
+            "/drgmm/context": "std_msgs/msg/Float64MultiArray", "/drgmm/rollout": "drgmm_interfaces/msg/Rollout"}
+        assert all(c.msgdef.data for c in reader.connections)  # the definitions travel with the bag
+        read = [(c.topic, t, store.deserialize_cdr(d, c.msgtype)) for c, t, d in reader.messages()]
+    assert [(t, ts) for t, ts, _ in read] == [(t, ts) for t, _, ts in msgs]
+    assert read[0][2].data.tolist() == [0.1, -0.2] and read[0][2].layout.dim[0].label == "p,q"
+    r = read[1][2]
+    assert (r.id, r.component, r.model_version, list(r.context_names)) == ("r4", 1, 4, ["a", "b", "c"])
+    assert r.latent.tolist() == [1.0, -4.0]
+    assert r.trajectory.joint_names == ["j1", "j2"]
+    assert [p.positions.tolist() for p in r.trajectory.points] == [list(p.positions) for p in roll.trajectory.points]
+    assert (r.trajectory.points[-1].time_from_start.sec, r.trajectory.points[-1].time_from_start.nanosec) == (1, 5e8)
+    # and back through rclpy: the same messages
+    assert [(t, m) for t, m, _ in bags.read_bag(path)] == [(t, m) for t, m, _ in msgs]
+
+
+def test_serialize_gives_the_bytes_dds_carries():
+    p = JointTrajectoryPoint(positions=[1.0], time_from_start=duration_to_msg(0.5))
+    data = bags.serialize(p)
+    store = bags.typestore(["trajectory_msgs/msg/JointTrajectoryPoint"])
+    back = store.deserialize_cdr(data, "trajectory_msgs/msg/JointTrajectoryPoint")  # strict about the length
+    assert back.positions.tolist() == [1.0] and back.time_from_start.nanosec == 500_000_000
+    assert bags.deserialize(data, "trajectory_msgs/msg/JointTrajectoryPoint") == p
+
+
+# ----------------------------------------------------------------------------------------------- errors
+def test_error_lines(tmp_path):
+    (tmp_path / "not_a_bag").mkdir()
+    bags.write_bag(tmp_path / "exists", [], types={"/a": "std_msgs/msg/String"})
+    topic = f"{TOPIC_PREFIX}/nobody_publishes_this"
+    unknown = tmp_path / "unknown_type"
+    cases = [
+        (("bag", "play", tmp_path / "no_such_bag"), ("no bag at",)),
+        (("bag", "play", tmp_path / "not_a_bag"), ("not a rosbag2 bag",)),
+        (("bag", "info", tmp_path / "no_such_bag"), ("no bag at",)),
+        (("bag", "play", tmp_path / "exists", "--topics", "/b"), ("/b", "not in bag")),
+        (("bag", "play", tmp_path / "exists", "--rate", "0"), ("--rate",)),
+        (("bag", "record", topic, "-o", unknown, "--discovery-timeout", "1"),
+         ("unknown type of topic", topic, "--type")),
+        (("bag", "record", topic, "-o", tmp_path / "b2", "--type", "nope_msgs/msg/Nothing"),
+         ("nope_msgs/msg/Nothing", "not installed")),
+        (("bag", "record", topic, "-o", tmp_path / "exists", "--type", "std_msgs/msg/String"), ("exists already",)),
+        (("context", "pub", "0.5", "abc", "--once"), ("'abc' is not a number",)),
+        (("context", "pub", "0.5", "nan", "--once"), ("not finite",)),
+        (("context", "pub", "1", "2", "--names", "a", "--once"), ("--names",)),
+        (("context", "pub", "1", "--once", "--wait", "0.5", "--topic", topic + "_pub"), ("no subscriber on", topic)),
+        (("context", "echo", "--topic", topic + "_echo", "--count", "1", "--timeout", "0.5"), ("received 0 of 1",)),
+    ]
+    with ThreadPoolExecutor(4) as pool:  # independent processes (distinct topics); the machine may have 2 cores
+        results = list(pool.map(lambda case: run(*case[0]), cases))
+    for (args, needles), result in zip(cases, results):
+        assert_one_line_error(*result, *needles)
+    assert not unknown.exists() and not (tmp_path / "b2").exists()
+
+
+def test_model_commands_run_without_rclpy(tmp_path):
+    """drgmm_ros.cli keeps the ROS-free commands working where rclpy cannot be imported."""
+    from drgmm_core.datasets import make_shapes
+
+    demos = tmp_path / "demos.npz"
+    make_shapes(n_classes=2, demos_per_class=(6, 8), seed=0).save(demos)
+    code = ("import sys; sys.modules['rclpy'] = None; from drgmm_ros.cli import main; "
+            "sys.exit(main(sys.argv[1:]))")
+
+    def no_ros(*args):
+        p = subprocess.run([sys.executable, "-c", code, *map(str, args)], capture_output=True, text=True,
+                           env=ros_env(), timeout=DEADLINE, cwd=REPO)
+        return p.returncode, p.stdout, p.stderr
+
+    rc, out, err = no_ros("fit", demos, "-o", tmp_path / "m.npz", "--json")
+    assert rc == 0, err
+    assert json.loads(out)["n_demos"] > 0
+    rc, out, err = no_ros("inspect", tmp_path / "m.npz", "--json")
+    assert rc == 0 and json.loads(out)
+    assert_one_line_error(*no_ros("context", "pub", "1", "--once"), "rclpy")
