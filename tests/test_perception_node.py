@@ -1,0 +1,495 @@
+"""perception_node and camera_sim_node, each its own process over DDS (loopback, this run's domain).
+
+* A rosbag2 bag (MCAP, written with ``rosbags``) of camera frames recorded from camera_sim_node in a session
+  fixture: for three episodes (a new scene on ``/sim/next_episode``, the food set on ``/drgmm/food``), the raw CDR
+  records of ``/camera/image_raw`` and ``/camera/camera_info`` as they came over DDS, with the simulator's
+  ``/sim/context_truth`` and the food. About 11 MB: written to the test's temporary directory, never committed.
+* Replay: the records are published as they are (what ``ros2 bag play`` does), one frame at a time, into a
+  perception_node process; every frame gives a context within 5 mm of the ground truth, with its choice.
+* The bad-input matrix: an image before any camera_info, unsupported encoding, empty image, truncated data, a size
+  that does not match camera_info, invalid camera_info, an image without tags, an unknown payload, a bad food on
+  /drgmm/food, bad parameter values at run time (rejected) and at start (exit status 2, one line on stderr).
+  The node is alive afterwards and publishes nothing wrong.
+
+Conditions are waited on with deadlines (rosutil.wait_for), never fixed sleeps.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rosutil import CONFIG, DEADLINE, ros_env, start_node, stop_node, wait_for  # noqa: I001  (before rclpy)
+
+import rclpy  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from geometry_msgs.msg import PoseArray  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,  # noqa: E402
+                       qos_profile_sensor_data)
+from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
+from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
+from std_msgs.msg import Empty, Float64MultiArray, String  # noqa: E402
+from visualization_msgs.msg import MarkerArray  # noqa: E402
+
+from drgmm_core import vision as V  # noqa: E402
+from drgmm_core.feeding import random_scene  # noqa: E402
+from drgmm_ros import conversions as conv  # noqa: E402
+
+pytestmark = pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")
+
+TOL = 0.005  # m
+FOOD_CODE = {"soup": 1.0, "apple": 2.0}
+RELIABLE = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=100,
+                      durability=DurabilityPolicy.VOLATILE)
+LATCHED = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=1,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+TOPIC_TYPES = {"/camera/image_raw": "sensor_msgs/msg/Image", "/camera/camera_info": "sensor_msgs/msg/CameraInfo",
+               "/sim/context_truth": "std_msgs/msg/Float64MultiArray", "/drgmm/food": "std_msgs/msg/String"}
+EPISODES = (("soup", 4), ("apple", 4), ("soup", 4))  # food, frames per episode
+
+
+class Ros:
+    """This test's own rclpy context, node and executor (independent of other test modules' rclpy use)."""
+
+    def __init__(self, name: str) -> None:
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node(name, context=self.ctx)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+
+    def spin(self) -> None:
+        self.executor.spin_once(timeout_sec=0.02)
+
+    def until(self, pred, what: str, timeout: float = DEADLINE) -> None:
+        wait_for(pred, timeout, spin=self.spin, what=what)
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.ctx)
+
+
+# ============================================================================ the bag, recorded from the simulator
+def _settled(events: list, target: np.ndarray) -> list[int]:
+    """Indices of image events bracketed by truths equal to ``target``: frames of that scene for sure (the
+    simulator publishes each frame's truth right after its image)."""
+    out, before, pending = [], None, []
+    for i, (topic, _raw, values) in enumerate(events):
+        if topic == "/camera/image_raw":
+            if before is not None and np.array_equal(before, target):
+                pending.append(i)
+        elif topic == "/sim/context_truth":
+            if np.array_equal(values, target):
+                out += pending
+            pending, before = [], values
+    return out
+
+
+@pytest.fixture(scope="session")
+def sim_bag(tmp_path_factory) -> Path:
+    """Three episodes of camera_sim_node frames (raw CDR as received), with truth and food, in an MCAP bag."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    out = tmp_path_factory.mktemp("perception_bag")
+    sim = start_node("camera_sim_node", "--params-file", str(CONFIG / "camera_sim.yaml"), "-p", "seed:=11",
+                     "-p", "rate:=12.0", log=out / "camera_sim.log")
+    ros = Ros("perception_bag_recorder")
+    events: list[tuple] = []  # (topic, raw bytes, truth values or None), in arrival order
+
+    def keep(topic: str):
+        def cb(raw: bytes) -> None:
+            values = np.asarray(deserialize_message(raw, Float64MultiArray).data) if topic == "/sim/context_truth" \
+                else None
+            events.append((topic, raw, values))
+        return cb
+
+    n = ros.node
+    n.create_subscription(Image, "/camera/image_raw", keep("/camera/image_raw"), qos_profile_sensor_data, raw=True)
+    n.create_subscription(CameraInfo, "/camera/camera_info", keep("/camera/camera_info"), qos_profile_sensor_data,
+                          raw=True)
+    n.create_subscription(Float64MultiArray, "/sim/context_truth", keep("/sim/context_truth"), LATCHED, raw=True)
+    next_pub = n.create_publisher(Empty, "/sim/next_episode", RELIABLE)
+    food_pub = n.create_publisher(String, "/drgmm/food", RELIABLE)
+    segments = []  # (food, truth values, truth raw, [(info raw, image raw)])
+    try:
+        ros.until(lambda: sim.poll() is None and next_pub.get_subscription_count() > 0
+                  and food_pub.get_subscription_count() > 0 and any(e[0] == "/sim/context_truth" for e in events),
+                  "camera_sim_node and its first frame")
+        previous = None
+        for k, (food, frames) in enumerate(EPISODES):
+            start = len(events)
+            if k > 0:
+                next_pub.publish(Empty())
+            food_pub.publish(conv.string_to_msg(food))
+
+            def target():
+                truths = [e[2] for e in events[start:] if e[0] == "/sim/context_truth"]
+                if not truths:
+                    return None
+                t = truths[-1]
+                new_scene = previous is None or not np.array_equal(t[:6], previous[:6])
+                return t if new_scene and t[6] == FOOD_CODE[food] else None
+
+            ros.until(lambda: target() is not None and len(_settled(events[start:], target())) >= frames,
+                      f"{frames} frames of episode {k}")
+            seg = events[start:]
+            truth = target()
+            picked = _settled(seg, truth)[:frames]
+            info = next(e[1] for e in reversed(seg) if e[0] == "/camera/camera_info")
+            truth_raw = next(e[1] for e in reversed(seg)
+                             if e[0] == "/sim/context_truth" and np.array_equal(e[2], truth))
+            segments.append((food, truth, truth_raw, [(info, seg[i][1]) for i in picked]))
+            previous = truth
+        assert sim.poll() is None
+    finally:
+        ros.close()
+        stop_node(sim)
+
+    bag = out / "camera_sim_bag"
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conns = {t: w.add_connection(t, m, typestore=typestore) for t, m in TOPIC_TYPES.items()}
+        t_ns = 1_000_000_000
+        for food, _truth, truth_raw, frames in segments:
+            for topic, raw in (("/drgmm/food", bytes(serialize_message(conv.string_to_msg(food)))),
+                               ("/sim/context_truth", truth_raw)):
+                w.write(conns[topic], t_ns, raw)
+                t_ns += 1_000_000
+            for info, image in frames:
+                w.write(conns["/camera/camera_info"], t_ns, info)
+                w.write(conns["/camera/image_raw"], t_ns + 1000, image)
+                t_ns += 100_000_000
+    return bag
+
+
+def read_bag(bag: Path) -> list[tuple[str, bytes]]:
+    from rosbags.rosbag2 import Reader
+
+    with Reader(bag) as r:
+        return [(c.topic, bytes(raw)) for c, _t, raw in r.messages()]
+
+
+def test_the_bag_holds_the_recorded_episodes(sim_bag):
+    from rosbags.rosbag2 import Reader
+
+    with Reader(sim_bag) as r:
+        topics = {c.topic: c.msgtype for c in r.connections}
+        counts = {t: i.msgcount for t, i in r.topics.items()}
+    assert topics == TOPIC_TYPES
+    n_frames = sum(f for _, f in EPISODES)
+    assert counts["/camera/image_raw"] == counts["/camera/camera_info"] == n_frames
+    assert counts["/sim/context_truth"] == counts["/drgmm/food"] == len(EPISODES)
+    records = read_bag(sim_bag)
+    truths = [np.asarray(deserialize_message(raw, Float64MultiArray).data) for t, raw in records
+              if t == "/sim/context_truth"]
+    assert [t[6] for t in truths] == [FOOD_CODE[f] for f, _ in EPISODES]
+    assert all(not np.array_equal(a[:6], b[:6]) for a, b in zip(truths, truths[1:]))  # one scene per episode
+    for t in truths:
+        assert np.all(np.isfinite(t)) and len(t) == len(V.CONTEXT_NAMES)
+    img = deserialize_message(next(raw for t, raw in records if t == "/camera/image_raw"), Image)
+    assert (img.width, img.height, img.encoding) == (1280, 720, "mono8")
+    info = deserialize_message(next(raw for t, raw in records if t == "/camera/camera_info"), CameraInfo)
+    cam = conv.camera_from_msg(info, np.eye(4))
+    np.testing.assert_allclose(cam.K, V.feeding_camera().K)
+
+
+# ============================================================================ replay into the perception node
+class Probe(Ros):
+    """Publishers of camera frames and food into one perception node; everything it publishes."""
+
+    def __init__(self, name: str) -> None:
+        super().__init__(name)
+        n = self.node
+        self.contexts: list[tuple[np.ndarray, list[str]]] = []
+        self.detections: list[PoseArray] = []
+        self.markers: list[MarkerArray] = []
+        self.status: list[tuple[str, str, str, dict]] = []
+        n.create_subscription(Float64MultiArray, "/drgmm/context", lambda m: self.contexts.append(
+            (conv.context_from_msg(m), conv.context_names_from_msg(m))), RELIABLE)
+        n.create_subscription(PoseArray, "/drgmm/detections", self.detections.append, RELIABLE)
+        n.create_subscription(MarkerArray, "/drgmm/markers", self.markers.append, RELIABLE)
+        n.create_subscription(DiagnosticArray, "/drgmm/status", lambda m: self.status.append(conv.status_from_msg(m)),
+                              RELIABLE)
+        self.image_pub = n.create_publisher(Image, "/camera/image_raw", qos_profile_sensor_data)
+        self.info_pub = n.create_publisher(CameraInfo, "/camera/camera_info", qos_profile_sensor_data)
+        self.food_pub = n.create_publisher(String, "/drgmm/food", RELIABLE)
+        self.resent = 0  # frames published again (best effort: lost on the way)
+
+    def connected(self, proc) -> None:
+        assert proc.poll() is None
+        self.until(lambda: self.image_pub.get_subscription_count() > 0 and self.info_pub.get_subscription_count() > 0
+                   and self.food_pub.get_subscription_count() > 0
+                   and self.node.count_publishers("/drgmm/context") > 0
+                   and self.node.count_publishers("/drgmm/status") > 0
+                   and self.node.count_publishers("/drgmm/detections") > 0, "perception_node's topics")
+
+    def statuses(self, since: int = 0, level: str | None = None) -> list[tuple[str, str, str, dict]]:
+        return [s for s in self.status[since:] if s[0] == "perception_node" and (level is None or s[1] == level)]
+
+    def frame(self, image: bytes | Image, info: bytes | CameraInfo | None = None, timeout: float = 1.5,
+              tries: int = 5) -> PoseArray:
+        """Publish (camera_info and) an image; wait for the detections of its stamp (re-sent when the
+        best-effort frame was lost)."""
+        img = deserialize_message(image, Image) if isinstance(image, bytes) else image
+        stamp = (img.header.stamp.sec, img.header.stamp.nanosec)
+        for _ in range(tries):
+            if info is not None:
+                self.info_pub.publish(info)
+            self.image_pub.publish(image)
+            try:
+                self.until(lambda: any((d.header.stamp.sec, d.header.stamp.nanosec) == stamp for d in self.detections),
+                           "the detections of a frame", timeout)
+            except AssertionError:
+                self.resent += 1
+                continue
+            return next(d for d in self.detections if (d.header.stamp.sec, d.header.stamp.nanosec) == stamp)
+        raise AssertionError(f"no detections for the frame stamped {stamp}")
+
+
+@pytest.fixture
+def probe():
+    p = Probe("perception_test")
+    yield p
+    p.close()
+
+
+def _perception(tmp_path: Path, *extra: str):
+    return start_node("perception_node", "--params-file", str(CONFIG / "perception.yaml"), *extra,
+                      log=tmp_path / "perception.log")
+
+
+def test_bag_replay_gives_the_context_within_5mm(sim_bag, probe, tmp_path):
+    proc = _perception(tmp_path)
+    try:
+        probe.connected(proc)
+        truth, food, worst = None, "soup", 0.0
+        records = read_bag(sim_bag)
+        info = None
+        for topic, raw in records:
+            if topic == "/sim/context_truth":
+                truth = np.asarray(deserialize_message(raw, Float64MultiArray).data)
+            elif topic == "/drgmm/food":
+                new = deserialize_message(raw, String).data
+                if new != food:
+                    n0 = len(probe.status)
+                    probe.food_pub.publish(raw)
+                    probe.until(lambda: any(s[2] == f"food: {new}" for s in probe.statuses(n0)), "the food change")
+                    food = new
+            elif topic == "/camera/camera_info":
+                info = raw
+            elif topic == "/camera/image_raw":
+                n_ctx = len(probe.contexts)
+                dets = probe.frame(raw, info)
+                probe.until(lambda: len(probe.contexts) == n_ctx + 1, "the context of a frame", 5.0)
+                ctx, names = probe.contexts[-1]
+                assert names == list(V.CONTEXT_NAMES)
+                assert ctx[6] == truth[6] == FOOD_CODE[food]
+                err = float(np.max(np.abs(ctx[:6] - truth[:6])))
+                assert err < TOL, f"context error {err * 1000:.2f} mm"
+                worst = max(worst, err)
+                # the detections: the three tags, table frame, soup and apple plates at their truth
+                assert dets.header.frame_id == "table" and len(dets.poses) == 3
+                poses = conv.poses_from_msg(dets)
+                np.testing.assert_allclose([poses[0][0, 3], poses[0][1, 3], poses[1][0, 3], poses[1][1, 3]],
+                                           truth[:4], atol=TOL)
+        assert len(probe.contexts) == sum(f for _, f in EPISODES)
+        print(f"\nbag replay: {len(probe.contexts)} frames, worst context error {worst * 1000:.2f} mm, "
+              f"{probe.resent} frames sent again")
+        probe.until(lambda: bool(probe.markers), "markers")
+        tags = conv.tag_markers_from_msg(probe.markers[-1])
+        assert [t[0] for t in tags] == list(V.TAGS) and all(abs(t[2] - V.SIM_TAG_SIZE) < 1e-12 for t in tags)
+        probe.until(lambda: any(s[1] == "ok" and s[2] == "all tags seen" for s in probe.statuses()), "an ok status")
+        assert proc.poll() is None
+    finally:
+        assert stop_node(proc) == 0
+
+
+# ============================================================================ the bad-input matrix
+def _scene_frame(rng, scene=None, extra=(), stamp_s: int = 0):
+    cam = V.feeding_camera()
+    scene = scene or random_scene(rng)
+    img = V.render_feeding_scene(cam, scene, rng, extra_tags=extra)
+    return scene, conv.image_to_msg(img, "mono8", conv.time_to_msg(100.0 + stamp_s)), conv.camera_info_to_msg(cam)
+
+
+def _log_count(path: Path, text: str) -> int:
+    return path.read_text(errors="replace").count(text)
+
+
+def test_bad_inputs_are_skipped_with_a_status_and_the_node_stays_up(probe, tmp_path):
+    from test_vision import free_spot
+
+    rng = np.random.default_rng(21)
+    proc = _perception(tmp_path, "-p", "warn_period:=0.0")
+    log = tmp_path / "perception.log"
+    stamp = iter(range(1, 1000))
+
+    def bad(msg: Image, expect: str, info: CameraInfo | None = None) -> None:
+        """A bad frame: an error status that says why, no context, no detections for it; the node is up."""
+        n_st, n_ctx, n_det = len(probe.status), len(probe.contexts), len(probe.detections)
+        for _ in range(5):  # best effort: re-send until the node reacts
+            if info is not None:
+                probe.info_pub.publish(info)
+            probe.image_pub.publish(msg)
+            try:
+                probe.until(lambda: any(expect in s[2] for s in probe.statuses(n_st, "error")),
+                            f"status {expect!r}", 3.0)
+                break
+            except AssertionError:
+                continue
+        else:
+            raise AssertionError(f"no error status containing {expect!r}")
+        assert len(probe.contexts) == n_ctx and len(probe.detections) == n_det
+        assert proc.poll() is None
+
+    def good(scene, msg: Image) -> np.ndarray:
+        n_ctx = len(probe.contexts)
+        probe.frame(msg, info)
+        probe.until(lambda: len(probe.contexts) == n_ctx + 1, "a context")
+        ctx = probe.contexts[-1][0]
+        assert np.max(np.abs(ctx[:6] - scene.context("soup")[:6])) < TOL
+        return ctx
+
+    try:
+        probe.connected(proc)
+        scene, msg, info = _scene_frame(rng, stamp_s=next(stamp))
+        # 1. an image before any camera_info
+        bad(msg, "no camera_info")
+        # 2. a camera_info without intrinsics: ignored, the node still has none
+        bad(msg, "camera_info ignored", info=CameraInfo(width=1280, height=720))
+        # a good frame: the node works
+        probe.info_pub.publish(info)
+        ctx = good(scene, _scene_frame(rng, scene, stamp_s=next(stamp))[1])
+        assert ctx[6] == 1.0
+        # 3. unsupported encoding, empty image, truncated data, a size that does not match camera_info
+        wrong = conv.image_to_msg(np.zeros((720, 1280), np.uint8), "mono8", conv.time_to_msg(1.0))
+        wrong.encoding = "yuv422"
+        bad(wrong, "unsupported image encoding 'yuv422'")
+        bad(Image(encoding="mono8"), "empty image")
+        short = conv.image_to_msg(np.zeros((720, 1280), np.uint8), "mono8", conv.time_to_msg(2.0))
+        short.data = bytes(short.data)[: 1280 * 300]
+        bad(short, "image data too short")
+        bad(conv.image_to_msg(np.zeros((480, 640), np.uint8), "mono8", conv.time_to_msg(3.0)),
+            "but camera_info says 1280x720")
+        float_img = conv.image_to_msg(np.zeros((720, 1280), np.uint8), "mono8", conv.time_to_msg(4.0))
+        float_img.encoding, float_img.step = "32FC1", 1280 * 4
+        bad(float_img, "unsupported image encoding '32FC1'")
+        # 4. an image without tags: empty detections, no context, a warning that names the missing tags
+        n_st, n_ctx = len(probe.status), len(probe.contexts)
+        noise = conv.image_to_msg(rng.integers(0, 256, (720, 1280), dtype=np.uint8), "mono8",
+                                  conv.time_to_msg(200.0 + next(stamp)))
+        assert len(probe.frame(noise, info).poses) == 0
+        probe.until(lambda: any("soup_plate, apple_plate, head not seen" in s[2] for s in probe.statuses(n_st, "warn")),
+                    "a missing-tags warning")
+        assert len(probe.contexts) == n_ctx
+        # 5. an unknown payload in view: ignored, logged once, the context is still right (bgr8 this time)
+        cam = V.feeding_camera()
+        scene2 = random_scene(rng)
+        spoon = [V.flat_tag("spoon", free_spot(scene2, cam), 0.0, V.SIM_TAG_SIZE, 0.3)]
+        for _ in range(3):
+            img = V.render_feeding_scene(cam, scene2, rng, extra_tags=spoon)
+            good(scene2, conv.image_to_msg(np.repeat(img[:, :, None], 3, axis=2), "bgr8",
+                                           conv.time_to_msg(300.0 + next(stamp))))
+        probe.until(lambda: _log_count(log, "unknown payload 'spoon'") >= 1, "the unknown-payload log line")
+        assert _log_count(log, "unknown payload 'spoon'") == 1
+        # 6. the food: a bad value on /drgmm/food is ignored (warning), a good one is taken
+        n_st = len(probe.status)
+        probe.food_pub.publish(String(data="banana"))
+        probe.until(lambda: any("'banana' ignored" in s[2] for s in probe.statuses(n_st, "warn")), "food warning")
+        assert good(scene2, _scene_frame(rng, scene2, stamp_s=next(stamp))[1])[6] == 1.0
+        # 7. bad parameter values at run time: rejected, the node keeps its values
+        client = AsyncParameterClient(probe.node, "perception_node")
+        assert client.wait_for_services(timeout_sec=DEADLINE)
+        for name, value in [("food", "banana"), ("tag_size", -0.1), ("T_table_cam", [1.0] * 15),
+                            ("T_table_cam", [2.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0,
+                                             0.0, 0.0, 0.0, 1.0]),
+                            ("head_offset", [0.0, 5.0, 0.0]), ("status_period", 3.0)]:
+            future = client.set_parameters([Parameter(name, value=value)])
+            probe.until(future.done, f"set {name}")
+            assert not future.result().results[0].successful, name
+        future = client.set_parameters([Parameter("food", value="apple")])
+        probe.until(future.done, "set food")
+        assert future.result().results[0].successful
+        ctx = good(scene2, _scene_frame(rng, scene2, stamp_s=next(stamp))[1])
+        assert ctx[6] == 2.0  # apple now; the rejected values changed nothing (the context is still right)
+        assert proc.poll() is None
+    finally:
+        assert stop_node(proc) == 0
+
+
+def _start_fails(executable: str, *ros_args: str) -> subprocess.CompletedProcess:
+    exe = Path(sys.executable).parent / executable
+    return subprocess.run([str(exe), "--ros-args", *ros_args], env=ros_env(), capture_output=True, text=True,
+                          timeout=DEADLINE)
+
+
+@pytest.mark.parametrize("executable, arg, expect", [
+    ("perception_node", "food:=banana", "food"),
+    ("perception_node", "tag_size:=-1.0", "tag_size"),
+    ("perception_node", "T_table_cam:=[1.0,0.0,0.0]", "T_table_cam must be 16"),
+    ("camera_sim_node", "encoding:=yuv422", "encoding"),
+    ("camera_sim_node", "rate:=0.0", "rate"),
+])
+def test_a_bad_parameter_at_start_exits_with_one_clear_line(executable, arg, expect):
+    r = _start_fails(executable, "-p", arg)
+    assert r.returncode == 2
+    lines = [ln for ln in (r.stdout + r.stderr).splitlines() if ln.strip()]
+    assert len(lines) == 1 and "error" in lines[0] and expect in lines[0], lines
+
+
+# ============================================================================ the simulator on its own
+def test_camera_sim_episodes_food_and_encoding(tmp_path):
+    """Scene k is the k-th random_scene draw of the seed; episode_period advances it; random_food publishes
+    the food on /drgmm/food and the truth carries it; bgr8 frames with a matching camera_info."""
+    sim = start_node("camera_sim_node", "--params-file", str(CONFIG / "camera_sim.yaml"), "-p", "seed:=5",
+                     "-p", "rate:=20.0", "-p", "episode_period:=0.25", "-p", "random_food:=true",
+                     "-p", "encoding:=bgr8", log=tmp_path / "camera_sim.log")
+    ros = Ros("camera_sim_test")
+    truths, foods, images, infos, status = [], [], [], [], []
+    n = ros.node
+    n.create_subscription(Float64MultiArray, "/sim/context_truth", lambda m: truths.append(np.asarray(m.data)),
+                          RELIABLE)
+    n.create_subscription(String, "/drgmm/food", lambda m: foods.append(m.data), RELIABLE)
+    n.create_subscription(Image, "/camera/image_raw", images.append, qos_profile_sensor_data)
+    n.create_subscription(CameraInfo, "/camera/camera_info", infos.append, qos_profile_sensor_data)
+    n.create_subscription(DiagnosticArray, "/drgmm/status", lambda m: status.append(conv.status_from_msg(m)), RELIABLE)
+
+    def scenes() -> list[np.ndarray]:
+        out: list[np.ndarray] = []
+        for t in truths:
+            if not out or not np.array_equal(t[:6], out[-1][:6]):
+                out.append(t)
+        return out
+
+    try:
+        ros.until(lambda: len(scenes()) >= 4 and images and infos and foods, "four scenes")
+        draws = np.random.default_rng(5)
+        expected = [random_scene(draws).context("soup")[:6] for _ in range(12)]
+        got = scenes()[1:4]  # the first one may predate our subscription
+        for t in got:
+            assert any(np.allclose(t[:6], e) for e in expected)
+        idx = [next(i for i, e in enumerate(expected) if np.allclose(t[:6], e)) for t in got]
+        assert idx == list(range(idx[0], idx[0] + 3))  # consecutive draws: one per episode
+        assert set(foods) <= {"soup", "apple"} and all(t[6] in (1.0, 2.0) for t in truths)
+        # the truth follows the food the simulator announced (checked between two announcements)
+        ros.until(lambda: truths[-1][6] == FOOD_CODE[foods[-1]], "a truth with the announced food")
+        img = conv.image_from_msg(images[-1])
+        assert img.shape == (720, 1280, 3) and images[-1].encoding == "bgr8"
+        assert np.array_equal(img[:, :, 0], img[:, :, 2])  # grey in three channels
+        cam = conv.camera_from_msg(infos[-1], np.eye(4))
+        assert (cam.width, cam.height) == (1280, 720) and infos[-1].header.frame_id == "camera"
+        eps = [int(v["episode"]) for name, _lvl, _msg, v in status if name == "camera_sim_node"]
+        assert eps == sorted(eps) and len(eps) >= 2
+        assert sim.poll() is None
+    finally:
+        ros.close()
+        assert stop_node(sim) == 0

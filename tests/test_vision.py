@@ -1,0 +1,229 @@
+"""drgmm_core.vision: the simulated feeding camera (rendering) and the QR-tag detector (decode, then track),
+poses by solvePnP, the feeding context; accuracy against the rendered ground truth over many random scenes,
+tracking, unknown payloads, missing tags and bad images."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from drgmm_core import vision as V
+from drgmm_core.errors import DrgmmInputError
+from drgmm_core.feeding import Scene, random_scene
+
+HEAD_OFFSET = np.array([0.0, -V.SIM_HEAD_TAG_ABOVE_MOUTH, 0.0])
+TOL = 0.005  # the issue's accuracy bound (m)
+
+
+@pytest.fixture(scope="module")
+def camera() -> V.Camera:
+    return V.feeding_camera()
+
+
+def _frame(camera, scene, rng, yaws=(0.0, 0.0), **kw):
+    return V.render_feeding_scene(camera, scene, rng, yaws=yaws, **kw)
+
+
+def free_spot(scene: Scene, camera: V.Camera, clearance: float = 0.16) -> np.ndarray:
+    """A table point in view, at least ``clearance`` from the plates and the head (for an extra tag)."""
+    for x in np.linspace(0.22, 0.9, 35):
+        for y in np.linspace(-0.4, 0.4, 41):
+            p = np.array([x, y])
+            objects = (scene.soup_xy, scene.apple_xy, scene.head_xy)
+            if min(np.linalg.norm(p - np.asarray(q)) for q in objects) < clearance:
+                continue
+            px, _ = camera.project(V.flat_tag("x", p, 0.0, V.SIM_TAG_SIZE).corners(margin=0.5))
+            if px.min() > 20 and px[:, 0].max() < camera.width - 20 and px[:, 1].max() < camera.height - 20:
+                return p
+    raise AssertionError("no free spot")  # pragma: no cover
+
+
+# ------------------------------------------------------------------------------------------ rendering
+def test_render_is_reproducible_and_the_scene_is_in_view(camera):
+    rng = np.random.default_rng(0)
+    scene = random_scene(rng)
+    a = _frame(camera, scene, np.random.default_rng(5))
+    b = _frame(camera, scene, np.random.default_rng(5))
+    c = _frame(camera, scene, np.random.default_rng(6))
+    assert a.shape == (720, 1280) and a.dtype == np.uint8
+    assert np.array_equal(a, b) and not np.array_equal(a, c)
+    # every tag of scenes at the corners of the ranges projects inside the image with a margin
+    for sx in (0.35, 0.60):
+        for hy in (-0.30, 0.30):
+            s = Scene((sx, -hy), (sx, hy), (0.85 if sx < 0.5 else 0.70, hy))
+            for tag in V.feeding_tags(s):
+                px, depth = camera.project(tag.corners(margin=4 / 21))
+                assert np.all(depth > 0)
+                assert px.min() > 10 and px[:, 0].max() < 1270 and px[:, 1].max() < 710
+
+
+def test_rendered_sticker_edges_are_where_the_camera_projects_them(camera):
+    """Area-sampled rendering: the sub-pixel sticker corners found in a noiseless, unblurred frame are within
+    0.1 px of the projected ones (a bilinear warp that minifies the texture misplaced them by up to 0.5 px)."""
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        scene = random_scene(rng)
+        yaws = rng.uniform(-np.pi, np.pi, 2)
+        img = _frame(camera, scene, rng, yaws, noise=0.0, blur=0.0)
+        for tag in V.feeding_tags(scene, yaws=yaws):
+            px, _ = camera.project(tag.corners(margin=4 / 21))
+            found = V.refine_outline(img, px + rng.normal(0, 0.8, px.shape))
+            assert found is not None
+            assert np.max(np.abs(found - px)) < 0.1
+
+
+def test_module_sampling_reads_the_rendered_code(camera):
+    rng = np.random.default_rng(2)
+    scene = random_scene(rng)
+    img = _frame(camera, scene, rng)
+    for tag in V.feeding_tags(scene):
+        px, _ = camera.project(tag.corners(margin=4 / 21))
+        bits = V.sample_modules(img, px)
+        assert bits is not None
+        assert np.sum(bits != V.code_modules(tag.payload)) <= 5
+        others = [np.sum(bits != V.code_modules(t)) for t in V.TAGS if t != tag.payload]
+        assert min(others) > 2 * V.MAX_MODULE_ERRORS  # the known payloads are far apart
+    with pytest.raises(DrgmmInputError):
+        V.code_modules("a payload far too long for a version-1 code")
+
+
+# ------------------------------------------------------------------------------------------ detection accuracy
+def test_context_within_5mm_over_many_random_scenes(camera):
+    """80 random scenes (positions in the feeding ranges, random plate-tag yaw, noise 2, blur 0.6): every tag
+    found in the first frame, the context within 5 mm (measured: < 1 mm), the tag orientations within 1.5 deg,
+    the choice from the food."""
+    rng = np.random.default_rng(3)
+    worst, worst_deg = 0.0, 0.0
+    for i in range(80):
+        scene = random_scene(rng)
+        yaws = rng.uniform(-np.pi, np.pi, 2)
+        img = _frame(camera, scene, rng, yaws)
+        det = V.TagDetector(V.SIM_TAG_SIZE)
+        dets = det.detect(img, camera)
+        assert set(dets) == set(V.TAGS), f"scene {i}: found {sorted(dets)}"
+        food = ("soup", "apple")[i % 2]
+        ctx = V.context_from_detections(dets, food, HEAD_OFFSET)
+        truth = scene.context(food)
+        assert ctx[6] == truth[6]
+        worst = max(worst, float(np.max(np.abs(ctx[:6] - truth[:6]))))
+        for tag in V.feeding_tags(scene, yaws=yaws):
+            d = dets[tag.payload]
+            assert d.decoded and d.reprojection_error < 0.5
+            c = (np.trace(tag.R.T @ d.T_table_tag[:3, :3]) - 1) / 2
+            worst_deg = max(worst_deg, float(np.degrees(np.arccos(np.clip(c, -1, 1)))))
+    assert worst < TOL, f"worst context error {worst * 1000:.2f} mm"
+    assert worst < 0.002  # what it measures here: well inside the bound
+    assert worst_deg < 1.5
+
+
+def test_bgr_and_grey_images_give_the_same_context(camera):
+    rng = np.random.default_rng(4)
+    scene = random_scene(rng)
+    grey = _frame(camera, scene, rng)
+    bgr = np.repeat(grey[:, :, None], 3, axis=2)
+    a = V.context_from_detections(V.TagDetector(V.SIM_TAG_SIZE).detect(grey, camera), "soup", HEAD_OFFSET)
+    b = V.context_from_detections(V.TagDetector(V.SIM_TAG_SIZE).detect(bgr, camera), "soup", HEAD_OFFSET)
+    one = V.context_from_detections(V.TagDetector(V.SIM_TAG_SIZE).detect(grey[:, :, None], camera), "soup",
+                                    HEAD_OFFSET)
+    np.testing.assert_allclose(a, b, atol=1e-9)
+    np.testing.assert_allclose(a, one, atol=1e-9)
+
+
+# ------------------------------------------------------------------------------------------ tracking
+def test_tracking_follows_the_tags_without_decoding_and_stays_accurate(camera):
+    rng = np.random.default_rng(5)
+    scene = random_scene(rng)
+    clean = _frame(camera, scene, rng, noise=0.0).astype(np.float32)
+    det = V.TagDetector(V.SIM_TAG_SIZE, full_search_every=10)
+    truth = scene.context("apple")
+    for k in range(25):
+        img = np.clip(clean + rng.normal(0, 2.0, clean.shape), 0, 255).astype(np.uint8)
+        dets = det.detect(img, camera)
+        assert set(dets) == set(V.TAGS)
+        periodic = k == 0 or (k + 1) % 10 == 0
+        assert all(d.decoded == periodic for d in dets.values()), k  # tracked between the periodic searches
+        ctx = V.context_from_detections(dets, "apple", HEAD_OFFSET)
+        assert np.max(np.abs(ctx[:6] - truth[:6])) < TOL
+    assert det.stats["tracked"] == 3 * (25 - 3)
+    assert det.stats["roi_decodes"] == 0 and det.stats["full_decodes"] == 3
+
+
+def test_a_new_scene_is_found_again_and_swapped_tags_are_not_confused(camera):
+    """The tracker verifies a tracked sticker's modules: when the plates swap places, the old tracks do not
+    survive under the wrong payloads; the new positions are decoded in the same frame."""
+    rng = np.random.default_rng(6)
+    a = random_scene(rng)
+    swapped = Scene(a.apple_xy, a.soup_xy, a.head_xy)
+    moved = random_scene(rng)
+    det = V.TagDetector(V.SIM_TAG_SIZE, full_search_every=0)  # no periodic search: only tracking and recovery
+    for scene in (a, a, swapped, swapped, moved, moved):
+        dets = det.detect(_frame(camera, scene, rng), camera)
+        assert set(dets) == set(V.TAGS)
+        ctx = V.context_from_detections(dets, "soup", HEAD_OFFSET)
+        assert np.max(np.abs(ctx[:6] - scene.context("soup")[:6])) < TOL
+
+
+def test_a_lost_tag_is_recovered_near_its_last_position(camera):
+    rng = np.random.default_rng(7)
+    scene = random_scene(rng)
+    det = V.TagDetector(V.SIM_TAG_SIZE, full_search_every=0)
+    full = _frame(camera, scene, rng)
+    assert set(det.detect(full, camera)) == set(V.TAGS)
+    # the head is hidden for one frame (the tag is not rendered): no head detection, no context
+    no_head = V.render(camera, V.feeding_tags(scene)[:2], rng, shapes=V.feeding_shapes(scene), background=135)
+    dets = det.detect(no_head, camera)
+    assert set(dets) == {"soup_plate", "apple_plate"}
+    assert V.context_from_detections(dets, "soup", HEAD_OFFSET) is None
+    # back in view: found again (full-frame search, the head is no longer tracked)
+    dets = det.detect(_frame(camera, scene, rng), camera)
+    assert set(dets) == set(V.TAGS) and dets["head"].decoded
+
+
+# ---------------------------------------------------------------------------------- unknown payloads, bad images
+def test_unknown_payloads_are_reported_and_ignored(camera):
+    rng = np.random.default_rng(8)
+    scene = random_scene(rng)
+    spot = free_spot(scene, camera)
+    extra = [V.flat_tag("spoon", spot, 0.0, V.SIM_TAG_SIZE, 0.4)]
+    det = V.TagDetector(V.SIM_TAG_SIZE)
+    dets = det.detect(_frame(camera, scene, rng, extra_tags=extra), camera)
+    assert set(dets) == set(V.TAGS)
+    assert det.unknown_payloads == {"spoon"}
+    ctx = V.context_from_detections(dets, "soup", HEAD_OFFSET)
+    assert np.max(np.abs(ctx[:6] - scene.context("soup")[:6])) < TOL
+    # an unknown code alone: nothing detected
+    det2 = V.TagDetector(V.SIM_TAG_SIZE)
+    alone = V.render(camera, extra, rng)
+    assert det2.detect(alone, camera) == {} and det2.unknown_payloads == {"spoon"}
+
+
+@pytest.mark.parametrize("image", [
+    np.zeros((0, 0), np.uint8), np.zeros((720, 0), np.uint8), np.zeros((2, 3, 4, 5), np.uint8),
+    np.zeros(10, np.uint8)], ids=["empty", "no-columns", "4-d", "1-d"])
+def test_malformed_arrays_raise_a_clear_input_error(camera, image):
+    with pytest.raises(DrgmmInputError, match="image"):
+        V.TagDetector().detect(image, camera)
+
+
+@pytest.mark.parametrize("kind", ["black", "white", "noise", "tiny", "stripes", "bgra"])
+def test_images_without_tags_give_no_detection_and_no_error(camera, kind):
+    rng = np.random.default_rng(9)
+    img = {"black": np.zeros((720, 1280), np.uint8), "white": np.full((720, 1280), 255, np.uint8),
+           "noise": rng.integers(0, 256, (720, 1280), dtype=np.uint8), "tiny": np.full((5, 7), 128, np.uint8),
+           "stripes": np.tile((np.arange(1280) // 16 % 2 * 255).astype(np.uint8), (720, 1)),
+           "bgra": rng.integers(0, 256, (720, 1280, 4), dtype=np.uint8)}[kind]
+    det = V.TagDetector(V.SIM_TAG_SIZE)
+    for _ in range(2):
+        assert det.detect(img, camera) == {}
+    assert V.context_from_detections({}, "soup") is None
+
+
+def test_context_needs_a_known_food(camera):
+    with pytest.raises(DrgmmInputError, match="food"):
+        V.context_from_detections({}, "banana")
+
+
+def test_a_tag_behind_the_camera_is_not_drawn(camera):
+    behind = V.flat_tag("head", camera.T_table_cam[:2, 3] - [0.5, 0.0], 0.0, 0.1)
+    img = V.render(camera, [behind], noise=0.0, blur=0.0)
+    assert img.max() < 200  # no white sticker anywhere
