@@ -32,7 +32,7 @@ test: venv
 	$(PY) -m pytest -q tests
 
 demo: venv
-	$(PY) -m drgmm_core.cli demo --out build/demo
+	$(PY) -m drgmm_ros.cli demo --out build/demo
 
 # the shipped models (models/letters.npz needs ../shared/data/2Dletters)
 models: venv

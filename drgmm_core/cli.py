@@ -117,13 +117,6 @@ def cmd_inspect(a: argparse.Namespace) -> None:
     _emit(s, a.json, "\n".join(f"{k}: {v}" for k, v in s.items()))
 
 
-def cmd_demo(a: argparse.Namespace) -> None:
-    from .letters import run_letters
-
-    res = run_letters(out_dir=Path(a.out), data_dir=a.data, quick=a.quick)
-    _emit(res, a.json, res["text"])
-
-
 EXPERIMENTS = ("letters", "feeding", "peg")
 
 
@@ -149,7 +142,7 @@ def cmd_experiment(a: argparse.Namespace) -> None:
 
 # ----------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="drgmm", description="DR-GMM of ProMPs: fit, condition, sample, update, inspect.")
+    p = _Parser(prog="drgmm", description="DR-GMM of ProMPs: fit, condition, sample, update, inspect, experiment.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     f = sub.add_parser("fit", help="Algorithm 2: build a model from a demo set (.npz)")
@@ -193,13 +186,6 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("model")
     i.add_argument("--json", action="store_true")
     i.set_defaults(func=cmd_inspect)
-
-    d = sub.add_parser("demo", help="the letters pipeline end to end (figures and a model)")
-    d.add_argument("--out", default="build/demo")
-    d.add_argument("--data", default=None, help="2Dletters folder (default ../shared/data/2Dletters)")
-    d.add_argument("--quick", action="store_true")
-    d.add_argument("--json", action="store_true")
-    d.set_defaults(func=cmd_demo)
 
     e = sub.add_parser("experiment", help="reproduce one of the paper's experiments (figures, results.json)")
     e.add_argument("name", choices=EXPERIMENTS)

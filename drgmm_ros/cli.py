@@ -94,6 +94,13 @@ def build_parser() -> argparse.ArgumentParser:
     play.add_argument("--wait", type=float, default=10.0)
     play.set_defaults(func=cmd_bag_play)
 
+    d = sub.add_parser("demo", help="the feeding loop with learning: every node its own process over DDS")
+    d.add_argument("--episodes", type=int, default=30)
+    d.add_argument("--out", default="build/demo")
+    d.add_argument("--batch-size", type=int, default=10)
+    d.add_argument("--seed", type=int, default=0)
+    d.set_defaults(func=cmd_demo)
+
     info = bsub.add_parser("info", help="topics, types, counts and duration of a bag")
     info.add_argument("bag")
     info.add_argument("--json", action="store_true")
@@ -449,6 +456,15 @@ def _protect_negative_values(argv: list[str]) -> list[str]:
                 pass
         out.append(tok)
     return out
+
+
+def cmd_demo(a: argparse.Namespace) -> None:
+    from .demo import run_demo
+
+    if a.episodes < 1:
+        raise CliError("--episodes must be >= 1")
+    res = run_demo(a.episodes, Path(a.out), a.batch_size, a.seed)
+    print(res["text"])
 
 
 def _core_commands() -> set[str]:
