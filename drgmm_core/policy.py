@@ -80,6 +80,7 @@ SETTING_RANGES: dict[str, tuple[float, float]] = {
     "max_step": (1e-3, 3.2),
     "null_gain": (0.0, 1.0),
     "max_speed_ratio": (0.0, 100.0),
+    "exploration": (0.0, 10.0),
 }
 
 
@@ -95,7 +96,9 @@ class PolicySettings:
     n_restarts : random restarts of the first waypoint; damping : Levenberg-Marquardt lambda^2 (its floor);
     max_step : largest joint change of one IK step (rad); null_gain : gain of the joint-limit avoidance in the
     null space of the pose task (0: none); max_speed_ratio : largest allowed joint speed as a
-    fraction of the URDF velocity limits (0: no check).
+    fraction of the URDF velocity limits (0: no check); exploration : sample mode draws
+    nu = mean + exploration * L z, L the Cholesky factor of the selected component's conditional covariance
+    (1: the model's own distribution, as in the paper; smaller: less exploration noise).
     """
 
     mode: str = "mean"
@@ -111,6 +114,7 @@ class PolicySettings:
     max_step: float = 0.25
     null_gain: float = 0.05
     max_speed_ratio: float = 1.0
+    exploration: float = 1.0
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -569,7 +573,7 @@ class Policy:
         else:
             rng = np.random.default_rng([int(st.seed), int(index)])
             z = rng.standard_normal(cond.means.shape[2])
-            latent = cond.means[row, comp] + cond.chols[comp] @ z
+            latent = cond.means[row, comp] + st.exploration * (cond.chols[comp] @ z)
         D = self.decoder(st.n_waypoints)
         Y = D @ latent  # (T, 6)
         if not np.all(np.isfinite(Y)):

@@ -37,6 +37,12 @@ env.configure()
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / "ros2_ws" / "src" / "drgmm_bringup" / "config"
 FOODS = ("soup", "apple")
+# Learning settings of the demo (docs/results.md, "Learning on the robot"): on the feeding task the demonstrations
+# are already good, and full-width samples of the 27-D conditional (exploration 1) are much worse than the mean,
+# so RWR on them drags the mean policy down; a third of the width, lambda = 0.95 and epsilon = 0.5 improve it.
+EXPLORATION = 0.3
+FORGETTING = 0.95
+EPSILON = 0.5
 
 
 def _node_cmd(executable: str) -> list[str]:
@@ -164,10 +170,12 @@ def run_demo(episodes: int = 30, out_dir: Path = Path("build/demo"), batch_size:
         procs.start("perception", "perception_node", [*_params("perception"),
                                                       "-r", "/drgmm/context:=/demo/context_stream"])
         procs.start("policy", "policy_node", [*_params("policy"), "-p", f"model_path:={model_path}",
-                                              "-p", "mode:=sample", "-p", f"seed:={seed}"])
+                                              "-p", "mode:=sample", "-p", f"exploration:={EXPLORATION}",
+                                              "-p", f"seed:={seed}"])
         procs.start("executor", "executor_sim_node", _params("executor_sim"))
         procs.start("learner", "learner_node", [*_params("learner"), "-p", f"model_path:={model_path}",
-                                                "-p", f"out_dir:={learn_dir}", "-p", f"batch_size:={batch_size}"])
+                                                "-p", f"out_dir:={learn_dir}", "-p", f"batch_size:={batch_size}",
+                                                "-p", f"forgetting:={FORGETTING}", "-p", f"epsilon:={EPSILON}"])
         if not spin_until(lambda: state["stream"] is not None and state["truth"] is not None, 90.0,
                           "the first perceived context"):
             raise RuntimeError(f"no context from perception within 90 s; logs in {log_dir}")
@@ -218,7 +226,34 @@ def run_demo(episodes: int = 30, out_dir: Path = Path("build/demo"), batch_size:
         node.destroy_node()
         rclpy.try_shutdown()
     wall = time.monotonic() - t_start
-    return _report(rows, state["versions"], codes, wall, out_dir, batch_size)
+    versions = sorted(set(state["versions"]))
+    final = learn_dir / f"model_v{versions[-1]}.npz" if versions else None
+    greedy = greedy_evaluation(model_path, final) if final is not None and final.exists() else None
+    return _report(rows, state["versions"], codes, wall, out_dir, batch_size, greedy)
+
+
+def greedy_evaluation(initial: Path, final: Path, n_scenes: int = 30, seed: int = 4242) -> dict[str, Any]:
+    """Mean-policy reward of the initial and the final model on the same held-out scenes (core only, the same
+    IK and reward as the nodes): the learning effect without exploration noise or scene-to-scene variance."""
+    from drgmm_core.execution import FeedingExecutor
+    from drgmm_core.feeding import random_scene
+    from drgmm_core.model import DrGmmModel
+    from drgmm_core.policy import Policy, PolicySettings, build_robot
+
+    robot = build_robot()
+    ex = FeedingExecutor(robot)
+    rng = np.random.default_rng(seed)
+    contexts = [random_scene(rng).context(FOODS[i % 2]) for i in range(n_scenes)]
+    out: dict[str, Any] = {"n_scenes": n_scenes, "seed": seed}
+    for name, path in (("initial", initial), ("final", final)):
+        pol = Policy(DrGmmModel.load(path), robot, PolicySettings(mode="mean"))
+        rewards = []
+        for c in contexts:
+            a = pol.act(c)
+            rewards.append(ex.execute_context(c, a.joint_names, a.times, a.positions).reward if a.ok else np.nan)
+        r = np.array(rewards)
+        out[name] = {"model": str(path), "mean_reward": float(np.nanmean(r)), "no_action_rate": float(np.mean(np.isnan(r)))}
+    return out
 
 
 def _layout():
@@ -230,7 +265,7 @@ def _layout():
 
 
 def _report(rows: list[dict], versions: list[int], codes: dict[str, int], wall: float, out_dir: Path,
-            batch_size: int) -> dict[str, Any]:
+            batch_size: int, greedy: dict[str, Any] | None = None) -> dict[str, Any]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -265,7 +300,8 @@ def _report(rows: list[dict], versions: list[int], codes: dict[str, int], wall: 
         "reward_first_batch": float(rewards[:batch_size].mean()) if len(rewards) else None,
         "reward_last_batch": float(rewards[-batch_size:].mean()) if len(rewards) else None,
         "model_versions": sorted(set(versions)), "wall_seconds": wall, "exit_codes": codes,
-        "figure": str(png), "episodes_detail": rows,
+        "batch_mean_rewards": [float(rewards[i:i + batch_size].mean()) for i in range(0, len(rewards), batch_size)],
+        "greedy_evaluation": greedy, "figure": str(png), "episodes_detail": rows,
     }
     (out_dir / "demo_summary.json").write_text(json.dumps(summary, indent=2))
     lines = [f"drgmm demo: {len(rows)} episodes, {len(ok)} acted, right food {correct:.0%}",
@@ -274,6 +310,10 @@ def _report(rows: list[dict], versions: list[int], codes: dict[str, int], wall: 
              f"  reward: first {batch_size} episodes {summary['reward_first_batch']:.3f}, last {batch_size} "
              f"{summary['reward_last_batch']:.3f}" if len(rewards) else "  no reward",
              f"  model versions announced by the learner: {summary['model_versions']}",
+             (f"  mean policy on {greedy['n_scenes']} held-out scenes: reward {greedy['initial']['mean_reward']:.3f} "
+              f"(v0) -> {greedy['final']['mean_reward']:.3f} (v{max(versions)}), no action "
+              f"{greedy['initial']['no_action_rate']:.0%} -> {greedy['final']['no_action_rate']:.0%}")
+             if greedy else "  no model update: no held-out evaluation",
              f"  {wall:.0f} s; nodes stopped with exit codes {codes}",
              f"  learning curve: {png}; summary: {out_dir / 'demo_summary.json'}"]
     (out_dir / "demo_summary.md").write_text("\n".join(lines) + "\n")

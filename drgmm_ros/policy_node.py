@@ -35,7 +35,7 @@ Parameters (``ros2_ws/src/drgmm_bringup/config/policy.yaml``)
 --------------------------------------------------------------
 model_path (default: the shipped feeding model, :func:`default_model_path`), follow_model_updates, mode
 (mean|sample), seed, duration, n_waypoints, the IK settings ik_pos_tol, ik_rot_tol, ik_max_iter,
-ik_max_iter_first, ik_restarts, ik_damping, ik_max_step, ik_null_gain, max_speed_ratio (changeable at run time);
+ik_max_iter_first, ik_restarts, ik_damping, ik_max_step, ik_null_gain, max_speed_ratio, exploration (changeable at run time);
 urdf_path, tip_frame, tool_frame, tool_offset, joint_names, q_home, qos_depth (read-only). A bad value at start-up
 -> one line on stderr and exit code 2; at run time -> the change is refused and the node goes on.
 """
@@ -79,6 +79,7 @@ SETTING_PARAMS = {
     "ik_pos_tol": "pos_tol", "ik_rot_tol": "rot_tol", "ik_max_iter": "max_iter",
     "ik_max_iter_first": "max_iter_first", "ik_restarts": "n_restarts", "ik_damping": "damping",
     "ik_max_step": "max_step", "ik_null_gain": "null_gain", "max_speed_ratio": "max_speed_ratio",
+    "exploration": "exploration",
 }
 SETTING_HELP = {
     "mode": "Action selection: the conditional mean of the selected component, or one sample of it.",
@@ -94,6 +95,8 @@ SETTING_HELP = {
     "ik_max_step": "Largest joint change of one IK step (rad).",
     "ik_null_gain": "Gain of the joint-limit avoidance in the null space of the pose task (0 = none).",
     "max_speed_ratio": "Largest joint speed allowed, as a fraction of the URDF velocity limits (0 = no check).",
+    "exploration": "Sample mode: scale of the conditional standard deviation of the draws (1 = the model's own "
+                   "distribution, as in the paper; smaller = less exploration noise).",
 }
 
 

@@ -33,6 +33,9 @@ policy_node:
     ik_null_gain: 0.05
     # largest joint speed as a fraction of the URDF velocity limits over `duration`, 0 = no check, [0, 100]
     max_speed_ratio: 1.0
+    # sample mode: scale of the conditional standard deviation of the draws, 1 = the model's own distribution,
+    # [0, 10]
+    exploration: 1.0
     # robot (read-only): empty urdf_path = the Panda of example-robot-data; the tool (default: the feeding spoon)
     # is placed in tip_frame by [x, y, z, roll, pitch, yaw] (m, rad), all zeros = control tip_frame itself
     urdf_path: ""
