@@ -18,7 +18,8 @@ Topics
   table height is this node's ``table_z`` parameter: keep it equal to the camera simulator's). The last ``scene_history``
   distinct scenes are kept; a rollout is executed in the newest one whose object positions are within
   ``scene_match_tolerance`` (m, max over the 6 coordinates) of the rollout's context, i.e. the scene the rollout was
-  planned for even when the simulator has already moved on (0 = always the newest scene). The food to reach is the
+  planned for even when the simulator has already moved on (0 = always the newest scene); the scene's choice must
+  equal the rollout's (the same table asked for the other food is another episode). The food to reach is the
   ground truth's choice. A rollout without a matching scene waits up to ``scene_timeout`` s, then is dropped.
 * publishes ``/drgmm/reward`` (``drgmm_interfaces/Reward``: rollout id, reward; RELIABLE keep-last ``qos_depth``).
 * publishes ``/sim/next_episode`` (``std_msgs/Empty``) after each executed rollout — and, when
@@ -239,8 +240,9 @@ class ExecutorSimNode(Node):
         if tol <= 0.0 or len(context) < 6:
             return self.truths[-1]
         for tr in reversed(self.truths):
-            if float(np.max(np.abs(tr.values[:6] - context[:6]))) <= tol:
-                return tr
+            same_food = len(context) < 7 or len(tr.values) < 7 or tr.values[6] == context[6]
+            if same_food and float(np.max(np.abs(tr.values[:6] - context[:6]))) <= tol:
+                return tr  # the scene *and the food* the rollout was planned for
         return None
 
     def _run_waiting(self) -> None:

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import os
-import random
 import subprocess
 import sys
 import textwrap
@@ -22,17 +21,13 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 FASTDDS_PROFILE = REPO / "drgmm_ros" / "config" / "fastdds_localhost.xml"
 
-# A domain of its own per test run (not 0, and <= 101 to stay out of the Linux ephemeral port range).
-ROS_DOMAIN_ID = str(random.Random(os.getpid()).randrange(1, 102))
-ROS_ENV = {
-    "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-    "FASTRTPS_DEFAULT_PROFILES_FILE": str(FASTDDS_PROFILE),
-    "FASTDDS_DEFAULT_PROFILES_FILE": str(FASTDDS_PROFILE),
-    "ROS_DOMAIN_ID": ROS_DOMAIN_ID,
-    "RMW_IMPLEMENTATION": "rmw_fastrtps_cpp",
-}
-# This process uses rclpy too (serialization): same settings, before rclpy is imported.
-os.environ.update(ROS_ENV)
+# The run's DDS domain and the loopback environment come from tests/rosutil.py, shared with every other ROS test
+# (a second choice of domain here would split the pytest process from the nodes the other modules start).
+from rosutil import DOMAIN as ROS_DOMAIN_ID, ros_env  # noqa: E402
+
+ROS_ENV = {k: v for k, v in ros_env().items() if k in (
+    "ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE",
+    "ROS_DOMAIN_ID", "RMW_IMPLEMENTATION")}
 os.environ.pop("ROS_LOCALHOST_ONLY", None)
 
 try:

@@ -1,0 +1,49 @@
+"""The colcon build of ros2_ws that the Dockerfile runs (same package list), here against the venv's Jazzy wheels:
+it must build and install the five node executables, the drgmm tool, the launch file and the params files."""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+VENV = Path(sys.prefix)
+COLCON = VENV / "bin" / "colcon"
+NODES = ["perception_node", "policy_node", "learner_node", "camera_sim_node", "executor_sim_node"]
+
+
+def _docker_packages() -> list[str]:
+    text = (REPO / "Dockerfile").read_text()
+    m = re.search(r"--packages-select((?:\s+[a-z_]+)+)", text)
+    assert m, "the Dockerfile must build an explicit --packages-select list"
+    return m.group(1).split()
+
+
+@pytest.mark.skipif(not COLCON.exists(), reason="colcon is not installed in this venv (requirements-test.txt)")
+def test_colcon_builds_what_the_dockerfile_builds(tmp_path):
+    pkgs = _docker_packages()
+    assert sorted(pkgs) == sorted(p.name for p in (REPO / "ros2_ws" / "src").iterdir() if (p / "package.xml").exists())
+    env = dict(os.environ, AMENT_PREFIX_PATH=str(VENV), CMAKE_PREFIX_PATH=str(VENV),
+               PATH=f"{VENV / 'bin'}:{os.environ.get('PATH', '')}")
+    cmd = [str(COLCON), "--log-base", str(tmp_path / "log"), "build", "--packages-select", *pkgs,
+           "--install-base", str(tmp_path / "install"), "--build-base", str(tmp_path / "build"),
+           "--cmake-args", "-DBUILD_TESTING=OFF", f"-DCMAKE_PROJECT_INCLUDE={REPO / 'tools/cmake/venv_fixups.cmake'}",
+           f"-DPython3_EXECUTABLE={sys.executable}", "-DPython3_FIND_VIRTUALENV=ONLY"]
+    p = subprocess.run(cmd, cwd=REPO / "ros2_ws", env=env, capture_output=True, text=True, timeout=900)
+    assert p.returncode == 0, (p.stdout + p.stderr)[-3000:]
+    inst = tmp_path / "install"
+    for exe in [*NODES, "drgmm"]:
+        assert (inst / "drgmm_ros" / "lib" / "drgmm_ros" / exe).exists(), exe  # what `ros2 run drgmm_ros X` runs
+    share = inst / "drgmm_bringup" / "share" / "drgmm_bringup"
+    assert (share / "launch" / "feeding.launch.py").exists()
+    for name in ("perception", "policy", "learner", "camera_sim", "executor_sim"):
+        assert (share / "config" / f"{name}.yaml").exists(), name
+    assert (inst / "drgmm_ros" / "share" / "drgmm_ros" / "models" / "feeding.npz").exists()
+    assert (inst / "drgmm_interfaces" / "share" / "drgmm_interfaces" / "msg" / "Rollout.msg").exists()
+    shutil.rmtree(tmp_path / "build", ignore_errors=True)
