@@ -3,7 +3,7 @@ responsibility GMM update with the old model as a prior of pseudo-counts (eqs. 2
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings, strategies as st
+from hypothesis import assume, example, given, settings, strategies as st
 from scipy.special import logsumexp
 from scipy.stats import multivariate_normal
 
@@ -26,20 +26,26 @@ def reps_dual(rewards, eta, eps):
 # --------------------------------------------------------------------------------------------- REPS
 @settings(max_examples=25, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), n=st.integers(3, 60), frac=st.floats(0.05, 0.8))
+@example(seed=13, n=7, frac=0.75)  # weights that underflow to 0 (found by hypothesis)
 def test_reps_kl_meets_the_bound_when_active(seed, n, frac):
     rng = np.random.default_rng(seed)
     R = rng.normal(size=n) * rng.uniform(0.1, 10.0)
     eps = frac * np.log(n)  # below log n, the KL of all weight on the (unique) best sample: the bound binds
     res = reps_weights(R, eps)
     w = res.weights
-    assert w.shape == (n,) and np.all(np.isfinite(w)) and np.all(w > 0)
+    # every weight is positive in exact arithmetic; in float64 exp((R_i - max R) / eta) underflows to 0 once the
+    # exponent is below about -745 (hypothesis found such a case: a tight bound, two close best rewards)
+    representable = (R - R.max()) / res.eta > -700.0
+    assert w.shape == (n,) and np.all(np.isfinite(w)) and np.all(w >= 0) and np.all(w[representable] > 0)
     np.testing.assert_allclose(w.mean(), 1.0, rtol=1e-12)
     kl = kl_to_uniform(w)
     np.testing.assert_allclose(kl, eps, rtol=1e-3)
     np.testing.assert_allclose(res.kl, kl, rtol=1e-9, atol=1e-12)
     # exponential weighting with the returned temperature: log w_i - log w_j = (R_i - R_j) / eta
-    np.testing.assert_allclose(np.log(w) - np.log(w[0]), (R - R[0]) / res.eta, atol=1e-8 * (1 + np.abs(R).max()
-                                                                                         / res.eta))
+    best = int(np.argmax(R))
+    lw = np.log(w[representable]) - np.log(w[best])
+    np.testing.assert_allclose(lw, (R[representable] - R[best]) / res.eta,
+                               atol=1e-8 * (1 + np.abs(R).max() / res.eta))
     # eta is the minimiser of the dual (checked independently of the implementation's parametrisation)
     g = reps_dual(R - R.max(), res.eta, eps)
     for f in (0.99, 1.01):
