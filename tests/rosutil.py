@@ -69,3 +69,32 @@ def stop_node(p: subprocess.Popen, timeout: float = 15.0) -> int:
             p.kill()
             p.wait()
     return p.returncode
+
+
+class Participant:
+    """A test's own ROS participant: a private rclpy context, one node and its executor (independent of other test
+    modules' rclpy use). Subclasses add their publishers and subscriptions to ``self.node``."""
+
+    def __init__(self, name: str) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        self._rclpy = rclpy
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node(name, context=self.ctx)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+
+    def spin(self) -> None:
+        self.executor.spin_once(timeout_sec=0.02)
+
+    def wait(self, pred: Callable[[], bool], what: str, timeout: float = DEADLINE) -> None:
+        wait_for(pred, timeout, self.spin, what)
+
+    until = wait
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self._rclpy.try_shutdown(context=self.ctx)

@@ -10,13 +10,12 @@ import os
 from pathlib import Path
 
 import rosutil  # noqa: I001  (before rclpy: loopback DDS, this run's domain)
-from rosutil import CONFIG, DEADLINE, start_node, stop_node, wait_for
+from rosutil import CONFIG, DEADLINE, Participant, start_node, stop_node, wait_for
 
 import numpy as np
 import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Empty, Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -51,13 +50,9 @@ def scenes(core):
     return out
 
 
-class Peer:
+class Peer(Participant):
     def __init__(self, name: str) -> None:
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx)
-        self.node = rclpy.create_node(name, context=self.ctx)
-        self.executor = SingleThreadedExecutor(context=self.ctx)
-        self.executor.add_node(self.node)
+        super().__init__(name)
         n = self.node
         # like camera_sim_node: reliable, transient local (depth 20: the refusal test sends a quick burst)
         self.truth_pub = n.create_publisher(Float64MultiArray, "/sim/context_truth", QoSProfile(
@@ -84,20 +79,10 @@ class Peer:
         if st[0] == "executor_sim_node":
             self.status.append(st)
 
-    def spin(self) -> None:
-        self.executor.spin_once(timeout_sec=0.02)
-
-    def wait(self, pred, what: str, timeout: float = DEADLINE) -> None:
-        wait_for(pred, timeout, self.spin, what)
-
     def reward(self, rid: str) -> float:
         self.wait(lambda: any(i == rid for i, _ in self.rewards), f"the reward of {rid}")
         return [r for i, r in self.rewards if i == rid][0]
 
-    def close(self) -> None:
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.ctx)
 
 
 def traj_msg(Q: np.ndarray, names=None) -> JointTrajectory:

@@ -17,13 +17,12 @@ import time
 from pathlib import Path
 
 import rosutil  # noqa: I001  (before rclpy: loopback DDS, this run's domain)
-from rosutil import CONFIG, DEADLINE, start_node, stop_node, wait_for
+from rosutil import CONFIG, DEADLINE, Participant, start_node, stop_node
 
 import numpy as np
 import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from std_msgs.msg import String
@@ -88,15 +87,11 @@ def assert_same_model(path: str | Path, expected: DrGmmModel) -> None:
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-10)
 
 
-class Peer:
+class Peer(Participant):
     """The test's own ROS participant (a private context): publishers to the learner, recorders of its outputs."""
 
     def __init__(self, name: str) -> None:
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx)
-        self.node = rclpy.create_node(name, context=self.ctx)
-        self.executor = SingleThreadedExecutor(context=self.ctx)
-        self.executor.add_node(self.node)
+        super().__init__(name)
         self.rollout_pub = self.node.create_publisher(conv.Rollout, "/drgmm/rollout", RELIABLE)
         self.reward_pub = self.node.create_publisher(conv.Reward, "/drgmm/reward", RELIABLE)
         self.acks: list[tuple[str, str]] = []
@@ -114,12 +109,6 @@ class Peer:
         if st[0] == "learner_node":
             self.status.append(st)
 
-    def spin(self) -> None:
-        self.executor.spin_once(timeout_sec=0.02)
-
-    def wait(self, pred, what: str, timeout: float = DEADLINE) -> None:
-        wait_for(pred, timeout, self.spin, what)
-
     def wait_connected(self) -> None:
         self.wait(lambda: self.rollout_pub.get_subscription_count() >= 1 and
                   self.reward_pub.get_subscription_count() >= 1 and self.ack_sub.get_publisher_count() >= 1 and
@@ -129,10 +118,6 @@ class Peer:
     def acked(self, kind: str) -> set[str]:
         return {i for k, i in self.acks if k == kind}
 
-    def close(self) -> None:
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.ctx)
 
 
 @pytest.fixture

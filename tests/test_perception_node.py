@@ -23,12 +23,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rosutil import CONFIG, DEADLINE, ros_env, start_node, stop_node, wait_for  # noqa: I001  (before rclpy)
+from rosutil import CONFIG, DEADLINE, Participant, ros_env, start_node, stop_node  # noqa: I001
 
 import rclpy  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import PoseArray  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,  # noqa: E402
@@ -55,26 +54,12 @@ TOPIC_TYPES = {"/camera/image_raw": "sensor_msgs/msg/Image", "/camera/camera_inf
 EPISODES = (("soup", 4), ("apple", 4), ("soup", 4))  # food, frames per episode
 
 
-class Ros:
+class Ros(Participant):
     """This test's own rclpy context, node and executor (independent of other test modules' rclpy use)."""
 
     def __init__(self, name: str) -> None:
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx)
-        self.node = rclpy.create_node(name, context=self.ctx)
-        self.executor = SingleThreadedExecutor(context=self.ctx)
-        self.executor.add_node(self.node)
+        super().__init__(name)
 
-    def spin(self) -> None:
-        self.executor.spin_once(timeout_sec=0.02)
-
-    def until(self, pred, what: str, timeout: float = DEADLINE) -> None:
-        wait_for(pred, timeout, spin=self.spin, what=what)
-
-    def close(self) -> None:
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.ctx)
 
 
 # ============================================================================ the bag, recorded from the simulator
