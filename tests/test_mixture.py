@@ -13,6 +13,7 @@ from sklearn.mixture import GaussianMixture
 
 from drgmm_core import DrgmmInputError, GMM
 from drgmm_core.mixture import kmeans_labels, weighted_statistics
+import numutil
 
 
 def blobs(rng, sizes, dim, spread=4.0):
@@ -25,8 +26,7 @@ def blobs(rng, sizes, dim, spread=4.0):
 
 
 def random_spd(rng, n, scale=1.0, jitter=0.2):
-    a = rng.normal(size=(n, n))
-    return scale * (a @ a.T / n + jitter * np.eye(n))
+    return numutil.random_spd(rng, n, scale, jitter)
 
 
 def random_gmm(rng, k, dim):

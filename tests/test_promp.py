@@ -7,19 +7,15 @@ from hypothesis import given, settings, strategies as st
 
 from drgmm_core import BasisSettings, DrgmmInputError, ProMP
 from drgmm_core.promp import matrix_to_omega, omega_to_matrix, phase, segment_statistics
+import numutil
 
 
 def smooth_trajectory(rng, n_steps, d, n_waves=3, noise=0.02):
-    t = np.linspace(0.0, 1.0, n_steps)[:, None]
-    amp = rng.normal(size=(n_waves, d))
-    shift = rng.uniform(0.0, 2 * np.pi, size=(n_waves, d))
-    y = sum(amp[i] * np.sin((i + 1) * np.pi * t + shift[i]) for i in range(n_waves))
-    return y + noise * rng.normal(size=y.shape)
+    return numutil.smooth_trajectory(rng, n_steps, d, n_waves, noise)
 
 
 def random_spd(rng, n, scale=1.0, jitter=0.1):
-    a = rng.normal(size=(n, n))
-    return scale * (a @ a.T / n + jitter * np.eye(n))
+    return numutil.random_spd(rng, n, scale, jitter)
 
 
 def stacked(promp, n_steps, d):

@@ -10,19 +10,15 @@ from scipy.stats import multivariate_normal
 from drgmm_core import BasisSettings, DrgmmInputError, DRProMP, ProMP
 from drgmm_core.promp import phase, segment_statistics
 from drgmm_core.reduction import _Groups, n_latent_for_variance
+import numutil
 
 
 def smooth_trajectory(rng, n_steps, d, n_waves=3, noise=0.05):
-    t = np.linspace(0.0, 1.0, n_steps)[:, None]
-    amp = rng.normal(size=(n_waves, d))
-    shift = rng.uniform(0.0, 2 * np.pi, size=(n_waves, d))
-    y = sum(amp[i] * np.sin((i + 1) * np.pi * t + shift[i]) for i in range(n_waves))
-    return y + noise * rng.normal(size=y.shape)
+    return numutil.smooth_trajectory(rng, n_steps, d, n_waves, noise)
 
 
 def random_spd(rng, n, scale=1.0, jitter=0.2):
-    a = rng.normal(size=(n, n))
-    return scale * (a @ a.T / n + jitter * np.eye(n))
+    return numutil.random_spd(rng, n, scale, jitter)
 
 
 def model_with_random_parameters(rng, basis, d, m):

@@ -7,11 +7,11 @@ from hypothesis import given, settings, strategies as st
 from scipy.stats import chi2
 
 from drgmm_core import DrgmmInputError, GMM, GMRPolicy
+import numutil
 
 
 def random_spd(rng, n, scale=1.0, jitter=0.3):
-    a = rng.normal(size=(n, n))
-    return scale * (a @ a.T / n + jitter * np.eye(n))
+    return numutil.random_spd(rng, n, scale, jitter)
 
 
 def joint_gmm(rng, k=3, n_s=2, m=3, sep=6.0):
