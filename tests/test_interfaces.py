@@ -28,7 +28,6 @@ from rosutil import DOMAIN as ROS_DOMAIN_ID, ros_env  # noqa: E402
 ROS_ENV = {k: v for k, v in ros_env().items() if k in (
     "ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE",
     "ROS_DOMAIN_ID", "RMW_IMPLEMENTATION")}
-os.environ.pop("ROS_LOCALHOST_ONLY", None)
 
 try:
     import drgmm_interfaces.msg as dmsg
@@ -194,7 +193,6 @@ PUBLISHER = _COMMON + textwrap.dedent(
 
 def _spawn(code: str, topic: str, name: str) -> subprocess.Popen:
     env = dict(os.environ, **ROS_ENV)
-    env.pop("ROS_LOCALHOST_ONLY", None)
     return subprocess.Popen(
         [sys.executable, "-c", code, str(N_REWARDS), str(DEADLINE_S), topic, name],
         stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
