@@ -5,14 +5,12 @@
 * ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless already set (set it to ``SUBNET`` to go beyond one machine);
 * ``FASTRTPS_DEFAULT_PROFILES_FILE`` and ``FASTDDS_DEFAULT_PROFILES_FILE`` to the packaged profile
   ``config/fastdds_localhost.xml`` (UDP whitelisted to 127.0.0.1, shared memory segments of 8 MiB for camera
-  images, 250 ms discovery announcements) unless already set;
-* ``ROS_LOCALHOST_ONLY`` is deprecated in Jazzy and overrides the range setting: it is removed, with a warning.
+  images, 250 ms discovery announcements) unless already set.
 """
 
 from __future__ import annotations
 
 import os
-import sys
 from pathlib import Path
 
 PROFILE = Path(__file__).resolve().parent / "config" / "fastdds_localhost.xml"
@@ -26,17 +24,12 @@ def loopback_env(base: dict[str, str] | None = None) -> dict[str, str]:
     for var in PROFILE_VARS:
         env.setdefault(var, str(PROFILE))
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
-    env.pop("ROS_LOCALHOST_ONLY", None)
     return env
 
 
 def configure() -> None:
     """Apply :func:`loopback_env` to this process (call before importing rclpy)."""
-    if "ROS_LOCALHOST_ONLY" in os.environ:
-        print("drgmm: ROS_LOCALHOST_ONLY is deprecated in Jazzy and overrides ROS_AUTOMATIC_DISCOVERY_RANGE; "
-              "ignoring it", file=sys.stderr)
     env = loopback_env()
-    os.environ.pop("ROS_LOCALHOST_ONLY", None)
     for k, v in env.items():
         if os.environ.get(k) != v:
             os.environ[k] = v

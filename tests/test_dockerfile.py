@@ -90,7 +90,7 @@ def test_dockerfile_environment_is_loopback_by_default():
     (only,) = profile
     assert only.endswith("/drgmm_ros/share/drgmm_ros/config/fastdds_localhost.xml"), only
     assert (REPO / "drgmm_ros" / "config" / "fastdds_localhost.xml").is_file()
-    assert "ROS_LOCALHOST_ONLY" not in text
+    assert "LOCALHOST_ONLY" not in text  # the deprecated variable, which overrides the discovery range
     for pip in re.findall(r"pip3? install([^&]*)", text):  # the system numpy of the ROS packages stays
         assert not [t for t in pip.split() if re.match(r"^['\"]?numpy([=<>~!\[]|$)", t)], pip
     assert "ENTRYPOINT" in text and "/opt/drgmm/install/setup.bash" in text
