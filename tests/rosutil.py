@@ -98,3 +98,36 @@ class Participant:
         self.executor.shutdown()
         self.node.destroy_node()
         self._rclpy.try_shutdown(context=self.ctx)
+
+
+def describe_parameters(module: str, node_class: str, yaml_path: Path, node_key: str, *ros_args: str
+                        ) -> tuple[dict, dict]:
+    """Construct ``drgmm_ros.<module>.<node_class>`` in a child process with the params file ``yaml_path`` (plus
+    ``ros_args``) and describe every parameter the file sets for ``node_key``.
+
+    Returns (the file's values, {name: {"description", "n_ranges", "read_only", "value"}}).
+    """
+    import json
+
+    import yaml
+
+    params = yaml.safe_load(Path(yaml_path).read_text())[node_key]["ros__parameters"]
+    args = ["x", "--ros-args", "--params-file", str(yaml_path), *ros_args]
+    code = f"""
+import json
+import rclpy
+from drgmm_ros import {module}
+rclpy.init(args={args!r})
+n = {module}.{node_class}()
+out = {{}}
+for name in {list(params)!r}:
+    d = n.describe_parameter(name)
+    out[name] = {{"description": d.description, "n_ranges": len(d.integer_range) + len(d.floating_point_range),
+                 "read_only": d.read_only, "value": n.get_parameter(name).value}}
+print(json.dumps(out))
+n.destroy_node(); rclpy.shutdown()
+"""
+    res = subprocess.run([sys.executable, "-c", code], env=ros_env(), capture_output=True, text=True,
+                         timeout=DEADLINE)
+    assert res.returncode == 0, res.stderr
+    return params, json.loads(res.stdout.strip().splitlines()[-1])

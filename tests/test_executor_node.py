@@ -256,36 +256,13 @@ def test_a_rollouts_trajectory_runs_once_and_a_bare_one_is_only_scored(node, cor
 
 
 def test_yaml_declares_every_parameter_with_a_description_and_range():
-    import json
-    import subprocess
-    import sys
-
-    import yaml
-
-    params = yaml.safe_load(YAML.read_text())["executor_sim_node"]["ros__parameters"]
-    code = f"""
-import json
-from drgmm_ros import executor_sim_node
-import rclpy
-rclpy.init(args=['x', '--ros-args', '--params-file', {str(YAML)!r}])
-n = executor_sim_node.ExecutorSimNode()
-out = {{}}
-for name in {list(params)!r}:
-    d = n.describe_parameter(name)
-    out[name] = [d.description, len(d.integer_range) + len(d.floating_point_range), n.get_parameter(name).value]
-print(json.dumps(out))
-n.destroy_node(); rclpy.shutdown()
-"""
-    res = subprocess.run([sys.executable, "-c", code], env=rosutil.ros_env(), capture_output=True, text=True,
-                         timeout=DEADLINE)
-    assert res.returncode == 0, res.stderr
-    desc = json.loads(res.stdout.strip().splitlines()[-1])
+    params, desc = rosutil.describe_parameters("executor_sim_node", "ExecutorSimNode", YAML, "executor_sim_node")
     for name, value in params.items():
-        text, n_ranges, actual = desc[name]
-        assert text, name
+        d = desc[name]
+        assert d["description"], name
         if isinstance(value, (int, float)) and not isinstance(value, bool):
-            assert n_ranges == 1, name
-        assert actual == value, name
+            assert d["n_ranges"] == 1, name
+        assert d["value"] == value, name
 
 
 def test_bad_parameter_values_stop_the_node_with_one_line(tmp_path):

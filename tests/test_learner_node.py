@@ -404,32 +404,12 @@ def test_sigkill_loses_no_acknowledged_reward_and_leaves_a_loadable_model(start_
 
 
 def test_yaml_declares_every_parameter_with_a_description_and_range(start_model, tmp_path):
-    import yaml
-
-    params = yaml.safe_load(YAML.read_text())["learner_node"]["ros__parameters"]
-    code = f"""
-import sys, json
-from drgmm_ros import learner_node
-import rclpy
-rclpy.init(args=['x', '--ros-args', '--params-file', {str(YAML)!r}, '-p', 'model_path:={start_model}',
-                 '-p', 'out_dir:={tmp_path / "o"}'])
-n = learner_node.LearnerNode()
-out = {{}}
-for name in {list(params)!r}:
-    d = n.describe_parameter(name)
-    out[name] = [d.description, len(d.integer_range) + len(d.floating_point_range), d.read_only,
-                 n.get_parameter(name).value]
-print(json.dumps(out))
-n.destroy_node(); rclpy.shutdown()
-"""
-    res = subprocess.run([sys.executable, "-c", code], env=rosutil.ros_env(), capture_output=True, text=True,
-                         timeout=DEADLINE)
-    assert res.returncode == 0, res.stderr
-    desc = json.loads(res.stdout.strip().splitlines()[-1])
+    params, desc = rosutil.describe_parameters("learner_node", "LearnerNode", YAML, "learner_node",
+                                               "-p", f"model_path:={start_model}", "-p", f"out_dir:={tmp_path / 'o'}")
     for name, value in params.items():
-        text, n_ranges, read_only, actual = desc[name]
-        assert text and read_only, name
+        d = desc[name]
+        assert d["description"] and d["read_only"], name
         if isinstance(value, (int, float)) and not isinstance(value, bool):
-            assert n_ranges == 1, name
+            assert d["n_ranges"] == 1, name
         if name not in ("model_path", "out_dir"):
-            assert actual == value, name
+            assert d["value"] == value, name
