@@ -6,7 +6,7 @@
 import numpy as np
 
 from drgmm_core.datasets import load_letters
-from drgmm_core.promp import ProMP, phase
+from drgmm_core.promp import ProMP
 from drgmm_core.reduction import n_latent_for_variance
 
 letters = load_letters()

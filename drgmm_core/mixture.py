@@ -337,9 +337,7 @@ class GMM:
     def condition(self, indices: np.ndarray, values: np.ndarray) -> "GMM":
         """The conditional mixture p(x_out | x_in = values), every mode kept (eq. 15)."""
         r = self.condition_batch(indices, np.asarray(values, float).reshape(1, -1))
-        out = GMM.__new__(GMM)
-        GMM.__init__(out, reg_covar=self.reg_covar, max_iter=self.max_iter, tol=self.tol,
-                     random_state=self.random_state)
+        out = GMM(reg_covar=self.reg_covar, max_iter=self.max_iter, tol=self.tol, random_state=self.random_state)
         out.weights = np.exp(r["log_h"][0])
         out.means = r["means"][0]
         out.covariances = r["covariances"].copy()

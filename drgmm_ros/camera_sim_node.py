@@ -40,8 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from . import node_utils  # noqa: F401  (loopback DDS environment before rclpy)
-from .node_utils import choices_guard, declare, run
+from .node_utils import choices_guard, declare, run  # first: loopback DDS env before rclpy
 
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402

@@ -47,8 +47,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drgmm_ros import node_utils  # noqa: F401  (configures the loopback DDS environment before rclpy)
-from drgmm_ros.node_utils import declare, run
+from drgmm_ros.node_utils import declare, run  # first: loopback DDS env before rclpy
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rclpy.node import Node  # noqa: E402

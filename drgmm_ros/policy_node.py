@@ -50,10 +50,8 @@ from collections import deque
 from pathlib import Path
 from typing import Any
 
-from drgmm_ros import node_utils  # noqa: F401  (configures the loopback DDS environment before rclpy)
-from drgmm_ros.node_utils import declare, run
+from drgmm_ros.node_utils import declare, run  # first: loopback DDS env before rclpy
 
-import rclpy  # noqa: E402,F401
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rcl_interfaces.msg import SetParametersResult  # noqa: E402
 from rclpy.node import Node  # noqa: E402

@@ -14,7 +14,6 @@ from rosutil import CONFIG, DEADLINE, Participant, start_node, stop_node, wait_f
 
 import numpy as np
 import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Empty, Float64MultiArray

@@ -23,7 +23,7 @@ FASTDDS_PROFILE = REPO / "drgmm_ros" / "config" / "fastdds_localhost.xml"
 
 # The run's DDS domain and the loopback environment come from tests/rosutil.py, shared with every other ROS test
 # (a second choice of domain here would split the pytest process from the nodes the other modules start).
-from rosutil import DOMAIN as ROS_DOMAIN_ID, ros_env  # noqa: E402
+from rosutil import ros_env  # noqa: E402
 
 ROS_ENV = {k: v for k, v in ros_env().items() if k in (
     "ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE",

@@ -25,7 +25,6 @@ import pytest
 
 from rosutil import CONFIG, DEADLINE, Participant, ros_env, start_node, stop_node  # noqa: I001
 
-import rclpy  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import PoseArray  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402

@@ -3,7 +3,7 @@ responsibility GMM update with the old model as a prior of pseudo-counts (eqs. 2
 
 import numpy as np
 import pytest
-from hypothesis import assume, example, given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 from scipy.special import logsumexp
 from scipy.stats import multivariate_normal
 
