@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import signal
 import sys
+import time
 from typing import Any, Callable, Sequence
 
 from . import env
@@ -80,6 +81,16 @@ def run(node_factory: Callable[[], Node], argv: Sequence[str] | None = None,
         executor.spin()
     except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
         pass
+    except RuntimeError:
+        # a SIGINT that lands while the executor takes a message breaks the take (rclpy: "Unable to convert call
+        # argument") before Python raises the KeyboardInterrupt it is pending: that is the requested shutdown
+        try:
+            time.sleep(0.2)  # a pending SIGINT surfaces here
+        except KeyboardInterrupt:
+            pass
+        else:
+            if rclpy.ok():
+                raise
     finally:
         try:
             node.destroy_node()
