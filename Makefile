@@ -36,7 +36,7 @@ demo: venv
 
 # the shipped models (models/letters.npz needs ../shared/data/2Dletters)
 models: venv
-	$(PY) -m drgmm_core.shipped --out models
+	$(PY) -m drgmm_core.experiments.shipped --out models
 
 bench: venv
 	$(PY) benchmarks/bench_core.py

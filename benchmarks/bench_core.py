@@ -37,9 +37,9 @@ from threadpoolctl import threadpool_limits  # noqa: E402
 
 import drgmm_core  # noqa: E402
 from drgmm_core import DemoSet, DrGmmModel, GMM  # noqa: E402
-from drgmm_core.promp import BasisSettings, phase, segment_statistics  # noqa: E402
-from drgmm_core.reduction import DRProMP, _Groups  # noqa: E402
-from drgmm_core.regression import GMRPolicy  # noqa: E402
+from drgmm_core.model.promp import BasisSettings, phase, segment_statistics  # noqa: E402
+from drgmm_core.model.reduction import DRProMP, _Groups  # noqa: E402
+from drgmm_core.model.regression import GMRPolicy  # noqa: E402
 from drgmm_core.threads import blas_report  # noqa: E402
 
 try:

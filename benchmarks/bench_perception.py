@@ -2,7 +2,7 @@
 
 Run:  .venv/bin/python benchmarks/bench_perception.py [--frames 150] [--scenes 3] [--quick]
 
-Frames come from the simulated camera (drgmm_core.vision.render_feeding_scene, default camera, noise 2, blur 0.6):
+Frames come from the simulated camera (drgmm_core.robot.vision.render_feeding_scene, default camera, noise 2, blur 0.6):
 one noiseless render per scene and fresh Gaussian noise per frame, so every frame is a new image of a static
 scene, as a camera on a tripod delivers it. Measured per frame (wall clock, one thread, after warm-up, in
 interleaved rounds of 10 frames; fps = frames / total time, periodic full searches included; ratios = median of
@@ -35,8 +35,8 @@ import time  # noqa: E402
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
-from drgmm_core import vision as V  # noqa: E402
-from drgmm_core.feeding import random_scene  # noqa: E402
+from drgmm_core.robot import vision as V  # noqa: E402
+from drgmm_core.experiments.feeding import random_scene  # noqa: E402
 
 TARGET_FPS = 15.0
 HEAD_OFFSET = np.array([0.0, -V.SIM_HEAD_TAG_ABOVE_MOUTH, 0.0])

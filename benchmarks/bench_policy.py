@@ -4,7 +4,7 @@ Run:  .venv/bin/python benchmarks/bench_policy.py [--n 200] [--model models/feed
 
 Three figures, each p50 / p90 over ``--n`` requests (random feeding scenes, both foods) after a warm-up:
 
-1. core: ``drgmm_core.policy.Policy.act`` (GMR + selection + decoding + IK), with its breakdown;
+1. core: ``drgmm_core.robot.policy.Policy.act`` (GMR + selection + decoding + IK), with its breakdown;
 2. in-process: a ``PolicyNode`` in this process, its context callback called with a ``Float64MultiArray``;
    measured from the callback's entry to the return of the trajectory ``publish`` (the whole callback, with the
    rollout and status messages, is printed too);
@@ -16,7 +16,7 @@ Three figures, each p50 / p90 over ``--n`` requests (random feeding scenes, both
 Targets (issue 4): in-process p50 <= 10 ms, across processes p50 <= 15 ms. BLAS is pinned to one thread (the
 environment variables before numpy is imported, and threadpoolctl); the script says so and always exits 0.
 The model is ``--model``, else the shipped ``models/feeding.npz``, else a feeding model fitted here (as
-``drgmm_core.feeding.run`` does) into a temporary directory.
+``drgmm_core.experiments.feeding.run`` does) into a temporary directory.
 """
 
 from __future__ import annotations
@@ -56,7 +56,7 @@ def get_model(arg: str | None, tmp: Path) -> Path:
     shipped = REPO / "models" / "feeding.npz"
     if shipped.is_file():
         return shipped
-    from drgmm_core import feeding as F
+    from drgmm_core.experiments import feeding as F
     from drgmm_core.model import DrGmmModel
 
     print("models/feeding.npz not found: fitting the feeding model (20 demos per food, seed 0) ...", flush=True)
@@ -83,9 +83,9 @@ def main(argv: list[str] | None = None) -> int:
     from std_msgs.msg import Float64MultiArray
     from trajectory_msgs.msg import JointTrajectory
 
-    from drgmm_core import feeding as F
+    from drgmm_core.experiments import feeding as F
     from drgmm_core.model import DrGmmModel
-    from drgmm_core.policy import Policy, build_robot
+    from drgmm_core.robot.policy import Policy, build_robot
     from drgmm_core.threads import blas_report
     from drgmm_ros import conversions as conv
 

@@ -5,9 +5,9 @@
 
 import numpy as np
 
-from drgmm_core.datasets import load_letters
-from drgmm_core.promp import ProMP
-from drgmm_core.reduction import n_latent_for_variance
+from drgmm_core.experiments.datasets import load_letters
+from drgmm_core.model.promp import ProMP
+from drgmm_core.model.reduction import n_latent_for_variance
 
 letters = load_letters()
 Y = np.stack(letters.trajectories)

@@ -17,11 +17,11 @@ from threadpoolctl import threadpool_limits
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from drgmm_core.datasets import LETTERS, default_letters_dir, load_letters, make_shapes  # noqa: E402
-from drgmm_core.demos import DemoSet  # noqa: E402
-from drgmm_core.homology import PersistentHomologyCounter, paper_l_max, scale_blocks  # noqa: E402
-from drgmm_core.promp import BasisSettings  # noqa: E402
-from drgmm_core.reduction import DRProMP  # noqa: E402
+from drgmm_core.experiments.datasets import LETTERS, default_letters_dir, load_letters, make_shapes  # noqa: E402
+from drgmm_core.model.demos import DemoSet  # noqa: E402
+from drgmm_core.model.homology import PersistentHomologyCounter, paper_l_max, scale_blocks  # noqa: E402
+from drgmm_core.model.promp import BasisSettings  # noqa: E402
+from drgmm_core.model.reduction import DRProMP  # noqa: E402
 
 
 def joint(demos: DemoSet) -> np.ndarray:

@@ -36,15 +36,15 @@ def _emit(obj: dict[str, Any], as_json: bool, text: str) -> None:
 
 
 def _load_model(path: str):
-    from .model import DrGmmModel
+    from .model.drgmm import DrGmmModel
 
     return DrGmmModel.load(path)
 
 
 # ----------------------------------------------------------------- commands
 def cmd_fit(a: argparse.Namespace) -> None:
-    from .demos import DemoSet
-    from .model import DrGmmModel
+    from .model.demos import DemoSet
+    from .model.drgmm import DrGmmModel
 
     demos = DemoSet.load(a.demos)
     if a.n_components == "auto":
@@ -95,7 +95,7 @@ def cmd_sample(a: argparse.Namespace) -> None:
 
 
 def cmd_update(a: argparse.Namespace) -> None:
-    from .fileio import read_npz
+    from .model.fileio import read_npz
 
     model = _load_model(a.model)
     arrays, _ = read_npz(a.rollouts, "rollouts")
@@ -123,17 +123,17 @@ EXPERIMENTS = ("letters", "feeding", "peg")
 def cmd_experiment(a: argparse.Namespace) -> None:
     out = Path(a.out)
     if a.name == "letters":
-        from .letters import run_letters
+        from .experiments.letters import run_letters
 
         res = run_letters(out_dir=out, data_dir=a.data, quick=a.quick, seed=a.seed)
         text = res["text"]
     elif a.name == "feeding":
-        from .feeding import run
+        from .experiments.feeding import run
 
         res = run(out, quick=a.quick, seed=a.seed)
         text = (out / "summary.md").read_text() if (out / "summary.md").exists() else json.dumps(res)
     else:
-        from .peg import run
+        from .experiments.peg import run
 
         res = run(out, quick=a.quick, seed=a.seed)
         text = (out / "summary.md").read_text() if (out / "summary.md").exists() else json.dumps(res)

@@ -1,6 +1,6 @@
 """camera_sim_node: the simulated camera of the feeding scene (embedded default, tests, ``drgmm demo``).
 
-Renders the scene of the current episode with :func:`drgmm_core.vision.render_feeding_scene` — the table, the
+Renders the scene of the current episode with :func:`drgmm_core.robot.vision.render_feeding_scene` — the table, the
 soup plate and the apple plate with a QR tag at each centre (payloads ``soup_plate``, ``apple_plate``), the
 mannequin's head on its stand with the ``head`` tag on the forehead, ``head_tag_above_mouth`` above the mouth —
 through a pinhole camera (intrinsics from ``fov_x_deg`` and the image size, pose from ``camera_eye`` /
@@ -10,10 +10,10 @@ through a pinhole camera (intrinsics from ``fov_x_deg`` and the image size, pose
   grey images; a mono camera is what a real setup would use too), or ``bgr8`` (the grey image in 3 channels);
 * ``/camera/camera_info`` (``sensor_msgs/CameraInfo``, sensor-data QoS, same stamp): K, no distortion;
 * ``/sim/context_truth`` (``std_msgs/Float64MultiArray``, reliable, transient local): the true context of the
-  scene in the layout of ``/drgmm/context`` (``drgmm_core.vision.CONTEXT_NAMES``), with the current food,
+  scene in the layout of ``/drgmm/context`` (``drgmm_core.robot.vision.CONTEXT_NAMES``), with the current food,
   once per frame right after the image, and at once when the food changes.
 
-Episodes. Scene k of a run is the k-th draw of :func:`drgmm_core.feeding.random_scene` from
+Episodes. Scene k of a run is the k-th draw of :func:`drgmm_core.experiments.feeding.random_scene` from
 ``numpy.random.default_rng(seed)`` (the table frame is the robot base frame), so a seed replays the same scene
 sequence. The scene advances (the next frame shows the new one) when
 
@@ -50,9 +50,9 @@ from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
 from std_msgs.msg import Empty, Float64MultiArray, String  # noqa: E402
 
-from drgmm_core import vision  # noqa: E402
+from drgmm_core.robot import vision  # noqa: E402
 from drgmm_core.errors import DrgmmInputError  # noqa: E402
-from drgmm_core.feeding import Scene, random_scene  # noqa: E402
+from drgmm_core.experiments.feeding import Scene, random_scene  # noqa: E402
 
 from . import conversions as conv  # noqa: E402
 

@@ -23,7 +23,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
 from drgmm_core.errors import DrgmmInputError
-from drgmm_core.vision import Camera
+from drgmm_core.robot.vision import Camera
 
 try:  # the project's own interfaces (built into the venv by `make venv`, or by colcon on a full install)
     from drgmm_interfaces.msg import ModelUpdate, Reward, Rollout

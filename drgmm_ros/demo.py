@@ -97,10 +97,10 @@ def run_demo(episodes: int = 30, out_dir: Path = Path("build/demo"), batch_size:
     from std_msgs.msg import Empty, Float64MultiArray, String
     from tqdm import tqdm
 
-    from drgmm_core.feeding import component_foods
+    from drgmm_core.experiments.feeding import component_foods
     from drgmm_core.model import DrGmmModel
-    from drgmm_core.shipped import path_of
-    from drgmm_core.vision import FOODS as FOOD_CODES
+    from drgmm_core.experiments.shipped import path_of
+    from drgmm_core.robot.vision import FOODS as FOOD_CODES
 
     from .conversions import Reward, Rollout, ModelUpdate, empty_to_msg, status_from_msg, string_to_msg
 
@@ -235,10 +235,10 @@ def run_demo(episodes: int = 30, out_dir: Path = Path("build/demo"), batch_size:
 def greedy_evaluation(initial: Path, final: Path, n_scenes: int = 30, seed: int = 4242) -> dict[str, Any]:
     """Mean-policy reward of the initial and the final model on the same held-out scenes (core only, the same
     IK and reward as the nodes): the learning effect without exploration noise or scene-to-scene variance."""
-    from drgmm_core.execution import FeedingExecutor
-    from drgmm_core.feeding import random_scene
+    from drgmm_core.tasks.feeding import FeedingExecutor
+    from drgmm_core.experiments.feeding import random_scene
     from drgmm_core.model import DrGmmModel
-    from drgmm_core.policy import Policy, PolicySettings, build_robot
+    from drgmm_core.robot.policy import Policy, PolicySettings, build_robot
 
     robot = build_robot()
     ex = FeedingExecutor(robot)
@@ -259,7 +259,7 @@ def greedy_evaluation(initial: Path, final: Path, n_scenes: int = 30, seed: int 
 def _layout():
     from std_msgs.msg import MultiArrayDimension, MultiArrayLayout
 
-    from drgmm_core.vision import CONTEXT_NAMES
+    from drgmm_core.robot.vision import CONTEXT_NAMES
 
     return MultiArrayLayout(dim=[MultiArrayDimension(label=",".join(CONTEXT_NAMES), size=7, stride=7)])
 

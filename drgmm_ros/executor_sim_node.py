@@ -1,5 +1,5 @@
 """executor_sim_node: "executes" each rollout's joint trajectory on the Panda model by forward kinematics in the
-simulated feeding scene and publishes its reward — a thin ROS shell on :mod:`drgmm_core.execution`.
+simulated feeding scene and publishes its reward — a thin ROS shell on :mod:`drgmm_core.tasks.feeding`.
 
 Topics
 ------
@@ -29,7 +29,7 @@ Topics
   execution (level ok; values rollout_id, reward, its terms and distances, context_error = max |rollout context -
   ground truth| over the object coordinates, food, planned_food) and every refusal (warn, with the reason).
 
-The reward (``drgmm_core.execution``): -(w_food * food distance in the food phase + w_mouth * final mouth distance
+The reward (``drgmm_core.tasks.feeding``): -(w_food * food distance in the food phase + w_mouth * final mouth distance
 + w_smooth * joint acceleration/jerk + w_collision * penetration into the other plate or the table + w_limits *
 joint limit excess); the weights are parameters, changeable at run time.
 
@@ -56,9 +56,9 @@ from std_msgs.msg import Empty, Float64MultiArray  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from drgmm_core.errors import DrgmmInputError  # noqa: E402
-from drgmm_core.execution import FeedingExecutor, RewardWeights, scene_from_context  # noqa: E402
-from drgmm_core.feeding import CONTEXT_NAMES, FOODS, Scene  # noqa: E402
-from drgmm_core.robot import PANDA_ARM_JOINTS, PANDA_TCP_FRAME, RobotModel, load_panda, spoon_offset  # noqa: E402
+from drgmm_core.tasks.feeding import FeedingExecutor, RewardWeights, scene_from_context  # noqa: E402
+from drgmm_core.experiments.feeding import CONTEXT_NAMES, FOODS, Scene  # noqa: E402
+from drgmm_core.robot.kinematics import PANDA_ARM_JOINTS, PANDA_TCP_FRAME, RobotModel, load_panda, spoon_offset  # noqa: E402
 from drgmm_ros import conversions as conv  # noqa: E402
 
 NODE_NAME = "executor_sim_node"
@@ -110,7 +110,7 @@ class ExecutorSimNode(Node):
                                lo=-2.0, hi=2.0)
         for w in WEIGHTS:
             declare(self, f"w_{w}", float(getattr(_DEFAULT_W, w)), f"Weight of the {w} term of the reward "
-                    "(drgmm_core.execution).", lo=0.0, hi=1e6)
+                    "(drgmm_core.tasks.feeding).", lo=0.0, hi=1e6)
         declare(self, "scene_match_tolerance", 0.03, "Max distance (m) between a rollout's context and a ground-"
                 "truth scene to execute it there; 0 = always the newest scene.", lo=0.0, hi=10.0)
         declare(self, "scene_timeout", 5.0, "Seconds a rollout waits for a matching ground-truth scene.",
@@ -131,7 +131,7 @@ class ExecutorSimNode(Node):
                                          tool_frame="spoon")
         else:
             if tip != PANDA_TCP_FRAME or list(joints) != list(PANDA_ARM_JOINTS):
-                from drgmm_core.robot import panda_urdf_path
+                from drgmm_core.robot.kinematics import panda_urdf_path
 
                 robot = RobotModel.from_urdf(panda_urdf_path(), tip, list(joints),
                                              tool_offset=spoon_offset(spoon), tool_frame="spoon")
@@ -224,7 +224,7 @@ class ExecutorSimNode(Node):
 
     @staticmethod
     def _check_times(t: np.ndarray, n: int) -> None:
-        from drgmm_core.execution import MIN_WAYPOINTS
+        from drgmm_core.tasks.feeding import MIN_WAYPOINTS
 
         if n < MIN_WAYPOINTS:
             raise DrgmmInputError(f"a trajectory needs at least {MIN_WAYPOINTS} points, got {n}")

@@ -1,4 +1,4 @@
-"""learner_node: learns from experience (Algorithm 1) — a thin ROS shell on :class:`drgmm_core.learner.Learner`.
+"""learner_node: learns from experience (Algorithm 1) — a thin ROS shell on :class:`drgmm_core.robot.learner.Learner`.
 
 Topics
 ------
@@ -48,7 +48,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from std_msgs.msg import String  # noqa: E402
 
 from drgmm_core.errors import DrgmmInputError  # noqa: E402
-from drgmm_core.learner import Learner, Rollout  # noqa: E402
+from drgmm_core.robot.learner import Learner, Rollout  # noqa: E402
 from drgmm_ros import conversions as conv  # noqa: E402
 
 NODE_NAME = "learner_node"

@@ -2,7 +2,7 @@
 
 Subscribes ``/camera/image_raw`` (``sensor_msgs/Image``, sensor-data QoS; mono8, bgr8, rgb8, bgra8, rgba8, 8UC1,
 mono16, 16UC1) and ``/camera/camera_info`` (sensor-data QoS: compatible with reliable and best-effort cameras),
-finds the tags ``soup_plate``, ``apple_plate`` and ``head`` with :class:`drgmm_core.vision.TagDetector` (decode
+finds the tags ``soup_plate``, ``apple_plate`` and ``head`` with :class:`drgmm_core.robot.vision.TagDetector` (decode
 once, then track the stickers' edges; full-frame search when a tag is lost), estimates each tag's pose with
 solvePnP (camera_info intrinsics, ``tag_size``), maps it to the table frame with ``T_table_cam`` and publishes,
 for every frame in which all three tags are seen:
@@ -30,7 +30,7 @@ anything else is rejected) and topic ``/drgmm/food`` (``std_msgs/String``: a bad
 ``T_table_cam``: the camera pose in the table (robot base) frame, 16 floats of the 4 x 4 homogeneous matrix, row
 major (it maps camera coordinates, OpenCV convention x right / y down / z forward, to the table frame). It must
 be a rigid transform (orthonormal rotation, det +1, last row 0 0 0 1); write floats in YAML (1.0, not 1). The
-default is the simulated camera's pose (``drgmm_core.vision.feeding_camera``).
+default is the simulated camera's pose (``drgmm_core.robot.vision.feeding_camera``).
 """
 
 from __future__ import annotations
@@ -53,7 +53,7 @@ from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
 from std_msgs.msg import Float64MultiArray, String  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
-from drgmm_core import vision  # noqa: E402
+from drgmm_core.robot import vision  # noqa: E402
 from drgmm_core.errors import DrgmmInputError  # noqa: E402
 
 from . import conversions as conv  # noqa: E402

@@ -1,4 +1,4 @@
-"""policy_node: contexts in, joint trajectories out — a thin ROS shell on :mod:`drgmm_core.policy`.
+"""policy_node: contexts in, joint trajectories out — a thin ROS shell on :mod:`drgmm_core.robot.policy`.
 
 Topics (all remappable)
 -----------------------
@@ -22,7 +22,7 @@ Topics (all remappable)
 No action: an empty, NaN/inf, wrong-length or wrongly named context, a context out of the model's support, an end-
 effector path the IK cannot follow (unreachable, or only outside the joint limits) or one too fast for the
 velocity limits -> nothing on the trajectory and rollout topics, one log line (identical reasons are throttled to
-one line per second) and a warn status whose values give the reason code (``drgmm_core.policy.REASONS``). A
+one line per second) and a warn status whose values give the reason code (``drgmm_core.robot.policy.REASONS``). A
 message that breaks anything else is logged as an error; the node never dies of a message.
 
 Model reload: an announcement on ``/drgmm/model`` (or setting the ``model_path`` parameter) loads the new model in
@@ -61,9 +61,9 @@ from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from drgmm_core.errors import DrgmmError, DrgmmInputError  # noqa: E402
 from drgmm_core.model import DrGmmModel  # noqa: E402
-from drgmm_core.policy import (MODES, SETTING_RANGES, SPOON_TOOL_OFFSET, Action, NoAction, Policy,  # noqa: E402
+from drgmm_core.robot.policy import (MODES, SETTING_RANGES, SPOON_TOOL_OFFSET, Action, NoAction, Policy,  # noqa: E402
                                PolicySettings, build_robot)
-from drgmm_core.robot import PANDA_ARM_JOINTS, PANDA_HOME, PANDA_TCP_FRAME, panda_urdf_path  # noqa: E402
+from drgmm_core.robot.kinematics import PANDA_ARM_JOINTS, PANDA_HOME, PANDA_TCP_FRAME, panda_urdf_path  # noqa: E402
 from drgmm_ros import conversions as conv  # noqa: E402
 
 NODE_NAME = "policy_node"

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drgmm_core.datasets import make_shapes
+from drgmm_core.experiments.datasets import make_shapes
 from drgmm_core.model import DrGmmModel
 
 ENV = dict(os.environ, OPENBLAS_NUM_THREADS="1")

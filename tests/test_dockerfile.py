@@ -126,6 +126,9 @@ def test_drgmm_ros_package_installs_the_repository_packages():
     captured = {}
     fake = types.ModuleType("setuptools")
     fake.setup = lambda **kw: captured.update(kw)
+    import setuptools
+
+    fake.find_packages = setuptools.find_packages
     saved = sys.modules.get("setuptools")
     sys.modules["setuptools"] = fake
     try:
@@ -140,7 +143,11 @@ def test_drgmm_ros_package_installs_the_repository_packages():
         if saved is not None:
             sys.modules["setuptools"] = saved
     assert captured["name"] == "drgmm_ros"
-    assert set(captured["packages"]) == {"drgmm_ros", "drgmm_core"}
+    # every package and subpackage of the repository (drgmm_core.model, .robot, ...), found through the symlinks
+    expected = {".".join(p.parent.relative_to(REPO).parts) for top in ("drgmm_core", "drgmm_ros")
+                for p in (REPO / top).rglob("__init__.py")}
+    assert {"drgmm_core.model", "drgmm_core.robot", "drgmm_core.tasks", "drgmm_core.experiments"} <= expected
+    assert set(captured["packages"]) == expected
     scripts = dict(s.replace(" ", "").split("=", 1) for s in captured["entry_points"]["console_scripts"])
     project = pyproject_scripts()
     assert scripts == project  # the venv's console scripts and `ros2 run drgmm_ros ...` are the same commands

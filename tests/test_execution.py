@@ -1,4 +1,4 @@
-"""The simulated execution of joint trajectories in the feeding scene and its reward (drgmm_core.execution)."""
+"""The simulated execution of joint trajectories in the feeding scene and its reward (drgmm_core.tasks.feeding)."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from drgmm_core import feeding as F
+from drgmm_core.experiments import feeding as F
 from drgmm_core.errors import DrgmmInputError
-from drgmm_core.execution import (BatchForwardKinematics, FeedingExecutor, RewardWeights, scene_from_context)
+from drgmm_core.tasks.feeding import (BatchForwardKinematics, FeedingExecutor, RewardWeights, scene_from_context)
 
 DURATION = 10.0
 N = 100

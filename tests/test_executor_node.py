@@ -1,5 +1,5 @@
 """executor_sim_node over DDS (its own process, loopback, the run's domain): rollouts executed by forward
-kinematics in the ground-truth scene -> rewards equal to drgmm_core.execution's; reaching food and mouth beats
+kinematics in the ground-truth scene -> rewards equal to drgmm_core.tasks.feeding's; reaching food and mouth beats
 missing; scene matching; bad trajectories and bad ground truth refused with the node alive; a rollout's trajectory
 on /drgmm/joint_trajectory is not executed twice and a bare one is only scored on the status."""
 
@@ -19,8 +19,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from std_msgs.msg import Empty, Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from drgmm_core import feeding as F
-from drgmm_core.execution import FeedingExecutor
+from drgmm_core.experiments import feeding as F
+from drgmm_core.tasks.feeding import FeedingExecutor
 from drgmm_ros import conversions as conv
 
 pytestmark = pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")

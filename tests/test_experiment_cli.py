@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from drgmm_core.datasets import default_letters_dir
+from drgmm_core.experiments.datasets import default_letters_dir
 
 KEYS = {
     "letters": {"n_demos", "n_latent", "n_components", "rmse"},

@@ -8,9 +8,9 @@ import json
 import numpy as np
 import pytest
 
-from drgmm_core import feeding as F
-from drgmm_core.demos import DemoSet
-from drgmm_core.robot import PANDA_HOME, POS_TOL, ROT_TOL
+from drgmm_core.experiments import feeding as F
+from drgmm_core.model.demos import DemoSet
+from drgmm_core.robot.kinematics import PANDA_HOME, POS_TOL, ROT_TOL
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,7 @@ from scipy.cluster.hierarchy import fcluster, linkage
 from scipy.spatial.distance import pdist
 
 from drgmm_core import DrgmmInputError, PersistentHomologyCounter
-from drgmm_core.homology import _replay, h0_persistence, paper_l_max, scale_blocks
+from drgmm_core.model.homology import _replay, h0_persistence, paper_l_max, scale_blocks
 
 
 def finite_deaths(barcode):

@@ -12,8 +12,8 @@ import time
 import numpy as np
 import pytest
 
-from drgmm_core.datasets import make_shapes
-from drgmm_core.learner import Journal, Learner, Rollout
+from drgmm_core.experiments.datasets import make_shapes
+from drgmm_core.robot.learner import Journal, Learner, Rollout
 from drgmm_core.model import DrGmmModel
 
 
@@ -122,7 +122,7 @@ def test_bad_input_is_refused_and_not_journaled(model_file, tmp_path):
 
 WORKER = textwrap.dedent("""
     import sys, numpy as np
-    from drgmm_core.learner import Learner, Rollout
+    from drgmm_core.robot.learner import Learner, Rollout
     model_path, out, seed = sys.argv[1], sys.argv[2], int(sys.argv[3])
     learner = Learner(model_path, out, batch_size=5)
     rng = np.random.default_rng(seed)

@@ -7,10 +7,10 @@ import json
 import numpy as np
 import pytest
 
-from drgmm_core.datasets import LETTERS, default_letters_dir, load_letters
-from drgmm_core.letters import letter_rmse, run_letters
+from drgmm_core.experiments.datasets import LETTERS, default_letters_dir, load_letters
+from drgmm_core.experiments.letters import letter_rmse, run_letters
 from drgmm_core.model import DrGmmModel
-from drgmm_core.promp import phase
+from drgmm_core.model.promp import phase
 
 LETTERS_DIR = default_letters_dir()
 pytestmark = pytest.mark.skipif(not (LETTERS_DIR / "A.mat").exists(),
@@ -52,7 +52,7 @@ def test_load_subset_of_letters_reindexes_context(tmp_path):
 def _independent_singular_values(demos, n_basis: int) -> np.ndarray:
     """Singular values of the demos' least-squares ProMP weight vectors (uncentred, equal demo weights),
     computed here without the package's EM code."""
-    from drgmm_core.promp import BasisSettings
+    from drgmm_core.model.promp import BasisSettings
 
     basis = BasisSettings(n_basis)
     rows = []

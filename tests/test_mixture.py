@@ -12,7 +12,7 @@ from sklearn.exceptions import ConvergenceWarning
 from sklearn.mixture import GaussianMixture
 
 from drgmm_core import DrgmmInputError, GMM
-from drgmm_core.mixture import kmeans_labels, weighted_statistics
+from drgmm_core.model.mixture import kmeans_labels, weighted_statistics
 import numutil
 
 

@@ -8,10 +8,10 @@ import os
 import numpy as np
 import pytest
 
-from drgmm_core.datasets import make_shapes
-from drgmm_core.demos import DemoSet
+from drgmm_core.experiments.datasets import make_shapes
+from drgmm_core.model.demos import DemoSet
 from drgmm_core.errors import DrgmmInputError, ModelFormatError
-from drgmm_core.fileio import META_KEY
+from drgmm_core.model.fileio import META_KEY
 from drgmm_core.model import FORMAT_VERSION, MODEL_KIND, DrGmmModel
 
 

@@ -7,8 +7,9 @@ import time
 import numpy as np
 import pytest
 
-from drgmm_core import peg, reps_weights
-from drgmm_core.promp import BasisSettings, phase
+from drgmm_core import reps_weights
+from drgmm_core.experiments import peg
+from drgmm_core.model.promp import BasisSettings, phase
 
 
 @pytest.fixture(scope="module")

@@ -36,8 +36,8 @@ from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
 from std_msgs.msg import Empty, Float64MultiArray, String  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
-from drgmm_core import vision as V  # noqa: E402
-from drgmm_core.feeding import random_scene  # noqa: E402
+from drgmm_core.robot import vision as V  # noqa: E402
+from drgmm_core.experiments.feeding import random_scene  # noqa: E402
 from drgmm_ros import conversions as conv  # noqa: E402
 
 pytestmark = pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from drgmm_core.homology import PersistentHomologyCounter
+from drgmm_core.model.homology import PersistentHomologyCounter
 
 
 def _two_actions_one_context(seed: int) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""drgmm_core.policy: context -> GMR -> latent -> end-effector trajectory -> IK -> joint trajectory, or a clear
+"""drgmm_core.robot.policy: context -> GMR -> latent -> end-effector trajectory -> IK -> joint trajectory, or a clear
 no-action reason. ROS-free.
 
 The feeding model is made here as ``feeding.run`` makes it (20 demonstrations per food, seed 0, N_f = 15,
@@ -15,12 +15,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from drgmm_core import feeding as F
+from drgmm_core.experiments import feeding as F
 from drgmm_core.errors import DrgmmInputError
 from drgmm_core.model import DrGmmModel
-from drgmm_core.policy import (REASONS, SPOON_TOOL_OFFSET, Action, NoAction, Policy, PolicySettings, build_robot,
+from drgmm_core.robot.policy import (REASONS, SPOON_TOOL_OFFSET, Action, NoAction, Policy, PolicySettings, build_robot,
                                rotation_vectors_to_matrices, tool_offset_se3)
-from drgmm_core.robot import PANDA_ARM_JOINTS, PANDA_HOME, SPOON_OFFSET, load_panda
+from drgmm_core.robot.kinematics import PANDA_ARM_JOINTS, PANDA_HOME, SPOON_OFFSET, load_panda
 
 
 def feeding_model_file(tmp_path_factory) -> str:

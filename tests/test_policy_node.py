@@ -2,7 +2,7 @@
 matrix, model reloads, start-up failures.
 
 The contexts come from a rosbag2 bag (sqlite3) written here with ``rosbags`` and replayed by publishing its raw CDR
-records as they are (what ``ros2 bag play`` does). The expected trajectories are drgmm_core.policy's for the same
+records as they are (what ``ros2 bag play`` does). The expected trajectories are drgmm_core.robot.policy's for the same
 contexts, model, robot and settings (and, in sample mode, the same request index, which the node reports in its
 status). Conditions are waited on with deadlines (rosutil.wait_for), never fixed sleeps.
 """
@@ -27,9 +27,9 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
-from drgmm_core import feeding as F  # noqa: E402
+from drgmm_core.experiments import feeding as F  # noqa: E402
 from drgmm_core.model import DrGmmModel  # noqa: E402
-from drgmm_core.policy import PANDA_ARM_JOINTS, Policy, PolicySettings, build_robot  # noqa: E402
+from drgmm_core.robot.policy import PANDA_ARM_JOINTS, Policy, PolicySettings, build_robot  # noqa: E402
 from drgmm_ros import conversions as conv  # noqa: E402
 from drgmm_ros.policy_node import default_model_path  # noqa: E402
 from test_policy_core import feeding_model_file  # noqa: E402

@@ -8,8 +8,8 @@ from scipy.special import logsumexp
 from scipy.stats import multivariate_normal
 
 from drgmm_core import DrgmmInputError, GMM, reps_weights, rwr_gmm_update
-from drgmm_core.mixture import weighted_statistics
-from drgmm_core.policy_search import prior_objective
+from drgmm_core.model.mixture import weighted_statistics
+from drgmm_core.model.policy_search import prior_objective
 
 
 def kl_to_uniform(weights):

@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from drgmm_core import BasisSettings, DrgmmInputError, ProMP
-from drgmm_core.promp import matrix_to_omega, omega_to_matrix, phase, segment_statistics
+from drgmm_core.model.promp import matrix_to_omega, omega_to_matrix, phase, segment_statistics
 import numutil
 
 

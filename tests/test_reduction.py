@@ -8,8 +8,8 @@ from hypothesis import given, settings, strategies as st
 from scipy.stats import multivariate_normal
 
 from drgmm_core import BasisSettings, DrgmmInputError, DRProMP, ProMP
-from drgmm_core.promp import phase, segment_statistics
-from drgmm_core.reduction import _Groups, n_latent_for_variance
+from drgmm_core.model.promp import phase, segment_statistics
+from drgmm_core.model.reduction import _Groups, n_latent_for_variance
 import numutil
 
 

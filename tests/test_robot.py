@@ -1,4 +1,4 @@
-"""Panda kinematics with Pinocchio (drgmm_core.robot): FK, frame Jacobian, damped-least-squares CLIK with joint
+"""Panda kinematics with Pinocchio (drgmm_core.robot.kinematics): FK, frame Jacobian, damped-least-squares CLIK with joint
 limits, and the 6-DoF pose vector (position + rotation vector about a reference, unwrapped along a path)."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import pinocchio as pin
 import pytest
 
 from drgmm_core.errors import DrgmmInputError
-from drgmm_core.robot import (PANDA_ARM_JOINTS, PANDA_HOME, PANDA_TCP_FRAME, POS_TOL, ROT_TOL, SPOON_LENGTH,
+from drgmm_core.robot.kinematics import (PANDA_ARM_JOINTS, PANDA_HOME, PANDA_TCP_FRAME, POS_TOL, ROT_TOL, SPOON_LENGTH,
                               RobotModel, load_panda, panda_urdf_path, pose_to_vector, poses_to_vectors,
                               rotation_angle, unwrap_rotation_vectors, vector_to_pose, vectors_to_poses)
 

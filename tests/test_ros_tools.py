@@ -251,7 +251,7 @@ def test_error_lines(tmp_path):
 
 def test_model_commands_run_without_rclpy(tmp_path):
     """drgmm_ros.cli keeps the ROS-free commands working where rclpy cannot be imported."""
-    from drgmm_core.datasets import make_shapes
+    from drgmm_core.experiments.datasets import make_shapes
 
     demos = tmp_path / "demos.npz"
     make_shapes(n_classes=2, demos_per_class=(6, 8), seed=0).save(demos)

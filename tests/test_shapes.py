@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from drgmm_core.datasets import LETTERS, default_letters_dir, load_letters, make_shapes
-from drgmm_core.demos import DemoSet
+from drgmm_core.experiments.datasets import LETTERS, default_letters_dir, load_letters, make_shapes
+from drgmm_core.model.demos import DemoSet
 from drgmm_core.model import DrGmmModel
 
 SEEDS = [*range(15), *range(1000, 1005)]

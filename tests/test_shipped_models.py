@@ -1,12 +1,12 @@
-"""The models shipped in models/ load with the safe reader and agree with a fresh build (drgmm_core.shipped)."""
+"""The models shipped in models/ load with the safe reader and agree with a fresh build (drgmm_core.experiments.shipped)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from drgmm_core import shipped
-from drgmm_core.datasets import default_letters_dir
+from drgmm_core.experiments import shipped
+from drgmm_core.experiments.datasets import default_letters_dir
 from drgmm_core.model import DrGmmModel
 
 HAVE_LETTERS = (default_letters_dir() / "A.mat").exists()

@@ -1,4 +1,4 @@
-"""drgmm_core.vision: the simulated feeding camera (rendering) and the QR-tag detector (decode, then track),
+"""drgmm_core.robot.vision: the simulated feeding camera (rendering) and the QR-tag detector (decode, then track),
 poses by solvePnP, the feeding context; accuracy against the rendered ground truth over many random scenes,
 tracking, unknown payloads, missing tags and bad images."""
 
@@ -7,9 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from drgmm_core import vision as V
+from drgmm_core.robot import vision as V
 from drgmm_core.errors import DrgmmInputError
-from drgmm_core.feeding import Scene, random_scene
+from drgmm_core.experiments.feeding import Scene, random_scene
 
 HEAD_OFFSET = np.array([0.0, -V.SIM_HEAD_TAG_ABOVE_MOUTH, 0.0])
 TOL = 0.005  # the issue's accuracy bound (m)

@@ -4,7 +4,7 @@ share/drgmm_ros."""
 
 from glob import glob
 
-from setuptools import setup
+from setuptools import find_packages, setup
 
 PACKAGE = "drgmm_ros"
 # the console scripts of the repository's pyproject.toml ([project.scripts]); tests/test_dockerfile.py keeps
@@ -15,7 +15,7 @@ SCRIPTS = [f"{name} = drgmm_ros.{name}:main" for name in NODES] + ["drgmm = drgm
 setup(
     name=PACKAGE,
     version="0.1.0",
-    packages=["drgmm_ros", "drgmm_core"],
+    packages=find_packages(include=["drgmm_ros", "drgmm_ros.*", "drgmm_core", "drgmm_core.*"]),
     package_data={"drgmm_ros": ["config/*.xml", "config/*.yaml"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),

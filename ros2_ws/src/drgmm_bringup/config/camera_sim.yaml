@@ -8,7 +8,7 @@ camera_sim_node:
   ros__parameters:
     # frames per second on /camera/image_raw + /camera/camera_info (+ /sim/context_truth), [0.1, 120]
     rate: 15.0
-    # seed of the scene sequence (scene k = k-th drgmm_core.feeding.random_scene draw) and of the noise, [0, 2^31-1]
+    # seed of the scene sequence (scene k = k-th drgmm_core.experiments.feeding.random_scene draw) and of the noise, [0, 2^31-1]
     seed: 0
     # image size (px), [64, 4096] x [48, 4096]
     width: 1280

@@ -1,5 +1,5 @@
 """The models shipped in ``models/``: how each is built (fixed seeds, deterministic), where it lives, and
-``python -m drgmm_core.shipped [--out models] [--only NAME]`` (what ``make models`` runs) to rebuild them.
+``python -m drgmm_core.experiments.shipped [--out models] [--only NAME]`` (what ``make models`` runs) to rebuild them.
 
 * ``letters.npz`` — Algorithm 2 on the real 2Dletters A-L (N_f = 10, rho = 0.98); needs ../shared/data/2Dletters.
 * ``feeding.npz`` — Algorithm 2 on the 40 simulated kinesthetic demonstrations (data seed 0, N_f = 15,
@@ -15,9 +15,9 @@ import sys
 from pathlib import Path
 from typing import Callable
 
-from .model import DrGmmModel
+from ..model.drgmm import DrGmmModel
 
-MODELS_DIR = Path(__file__).resolve().parents[1] / "models"
+MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
 NAMES = ("letters", "feeding", "peg")
 
 
@@ -54,11 +54,11 @@ def path_of(name: str, directory: Path = MODELS_DIR) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m drgmm_core.shipped", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m drgmm_core.experiments.shipped", description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(MODELS_DIR))
     ap.add_argument("--only", choices=NAMES, action="append")
     a = ap.parse_args(argv)
-    from .threads import single_blas_thread
+    from ..threads import single_blas_thread
 
     with single_blas_thread():
         for name in a.only or NAMES:
@@ -67,7 +67,7 @@ def main(argv: list[str] | None = None) -> int:
             except Exception as exc:  # e.g. the letters data are absent
                 print(f"{name}: not rebuilt ({exc})", file=sys.stderr)
                 continue
-            model.provenance_ = dict(model.provenance_, shipped=name, builder=f"drgmm_core.shipped.build_{name}")
+            model.provenance_ = dict(model.provenance_, shipped=name, builder=f"drgmm_core.experiments.shipped.build_{name}")
             path = path_of(name, Path(a.out))
             model.save(path)
             print(f"{name}: {path} (M_f = {model.n_latent_}, K = {model.gmm_.n_components}, "

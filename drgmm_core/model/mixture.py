@@ -9,7 +9,7 @@ import numpy as np
 from scipy import linalg
 from scipy.special import logsumexp
 
-from .errors import DrgmmInputError
+from ..errors import DrgmmInputError
 
 LOG2PI = np.log(2.0 * np.pi)
 

@@ -15,7 +15,7 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 from scipy.special import logsumexp
 
-from .errors import DrgmmInputError
+from ..errors import DrgmmInputError
 from .mixture import GMM, _as_reg, weighted_statistics
 
 

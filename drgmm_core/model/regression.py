@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import chi2
 
-from .errors import DrgmmInputError
+from ..errors import DrgmmInputError
 from .mixture import GMM
 
 

@@ -14,9 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from . import __version__
+from .. import __version__
 from .demos import DemoSet
-from .errors import DrgmmInputError, ModelFormatError
+from ..errors import DrgmmInputError, ModelFormatError
 from .fileio import atomic_write_npz, read_npz
 from .homology import HomologyResult, PersistentHomologyCounter
 from .mixture import GMM

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import gudhi
 import numpy as np
 
-from .errors import DrgmmInputError
+from ..errors import DrgmmInputError
 
 
 @dataclass

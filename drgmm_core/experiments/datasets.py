@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .demos import DemoSet
-from .errors import DrgmmInputError
+from ..model.demos import DemoSet
+from ..errors import DrgmmInputError
 
 LETTERS = "ABCDEFGHIJKL"
 
@@ -24,7 +24,7 @@ def default_letters_dir() -> Path:
     env = os.environ.get("DRGMM_LETTERS_DIR")
     if env:
         return Path(env)
-    return Path(__file__).resolve().parents[2] / "shared" / "data" / "2Dletters"
+    return Path(__file__).resolve().parents[3] / "shared" / "data" / "2Dletters"
 
 
 def load_letters(directory: str | os.PathLike | None = None, letters: str = LETTERS) -> DemoSet:

@@ -11,8 +11,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .demos import DemoSet  # noqa: E402
-from .homology import HomologyResult  # noqa: E402
+from ..model.demos import DemoSet  # noqa: E402
+from ..model.homology import HomologyResult  # noqa: E402
 
 
 def barcode(h: HomologyResult, path: Path, n_bars: int = 30) -> Path:

@@ -24,8 +24,8 @@ from typing import Any
 
 import numpy as np
 
-from .errors import DrgmmInputError, ModelFormatError
-from .model import DrGmmModel
+from ..errors import DrgmmInputError, ModelFormatError
+from ..model.drgmm import DrGmmModel
 
 
 class Journal:

@@ -13,8 +13,8 @@ from typing import Any
 import numpy as np
 
 from .datasets import LETTERS, default_letters_dir, load_letters, make_shapes
-from .demos import DemoSet
-from .model import DrGmmModel
+from ..model.demos import DemoSet
+from ..model.drgmm import DrGmmModel
 
 
 def letter_rmse(model: DrGmmModel, demos: DemoSet) -> tuple[np.ndarray, list[int | None]]:
@@ -46,7 +46,7 @@ def _resample(y: np.ndarray, n: int) -> np.ndarray:
 
 def run_letters(out_dir: Path, data_dir: str | Path | None = None, quick: bool = False, seed: int = 0
                 ) -> dict[str, Any]:
-    from . import plots
+    from . import figures as plots
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -5,14 +5,14 @@ Pipeline of :meth:`Policy.act` for one context s (n_s,):
 
 1. **check** the context: not empty, finite, the model's length, and (when the caller knows them) the model's
    context names in the model's order;
-2. **condition** the model (GMR, eqs. 15-18, the support test of :mod:`drgmm_core.regression`): no supporting
+2. **condition** the model (GMR, eqs. 15-18, the support test of :mod:`drgmm_core.model.regression`): no supporting
    component -> no action ``out_of_support``;
 3. **select**: the most responsible supporting component k; its conditional mean (``mode="mean"``) or one draw
    nu ~ N(mu_k(s), Sigma_k(s)) (``mode="sample"``) from ``numpy.random.default_rng([seed, index])``, where
    ``index`` counts the requests (so a replay of the same contexts with the same seed gives the same samples);
 4. **decode** the end-effector trajectory on ``n_waypoints`` phase points, y_t = Psi_t^T Omega nu (eq. 4), with a
    decoding matrix cached per ``n_waypoints`` (equal to :meth:`DrGmmModel.trajectory` to rounding); the model's 6
-   DoFs are a pose vector [p; r] of the controlled frame (:mod:`drgmm_core.robot`: position and rotation vector
+   DoFs are a pose vector [p; r] of the controlled frame (:mod:`drgmm_core.robot.kinematics`: position and rotation vector
    relative to a reference orientation), turned into rotation matrices by one vectorised Rodrigues formula;
 5. **IK** (:class:`Clik`): damped least-squares closed-loop IK (Levenberg-Marquardt damping, clamping plus an active
    set for the joint limits, a joint-limit avoidance task in the null space of the pose task; pinocchio with its
@@ -45,10 +45,10 @@ from typing import Any, Sequence
 import numpy as np
 import pinocchio as pin
 
-from .errors import DrgmmInputError
-from .model import DrGmmModel
-from .promp import phase
-from .robot import (PANDA_ARM_JOINTS, PANDA_HOME, PANDA_TCP_FRAME, POS_TOL, ROT_TOL, SPOON_OFFSET, RobotModel,
+from ..errors import DrgmmInputError
+from ..model.drgmm import DrGmmModel
+from ..model.promp import phase
+from .kinematics import (PANDA_ARM_JOINTS, PANDA_HOME, PANDA_TCP_FRAME, POS_TOL, ROT_TOL, SPOON_OFFSET, RobotModel,
                     panda_urdf_path)
 
 MODES = ("mean", "sample")

@@ -62,7 +62,7 @@ from typing import Iterable, Sequence
 import numpy as np
 import pinocchio as pin
 
-from .errors import DrgmmInputError
+from ..errors import DrgmmInputError
 
 PANDA_ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 PANDA_TCP_FRAME = "panda_hand_tcp"

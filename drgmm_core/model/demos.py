@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import DrgmmInputError, ModelFormatError
+from ..errors import DrgmmInputError, ModelFormatError
 from .fileio import atomic_write_npz, read_npz
 
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import linalg
 
-from .errors import DrgmmInputError
+from ..errors import DrgmmInputError
 from .promp import BasisSettings, matrix_to_omega, omega_to_matrix, segment_statistics
 
 LOG2PI = np.log(2.0 * np.pi)

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import linalg
 
-from .errors import DrgmmInputError
+from ..errors import DrgmmInputError
 
 
 @dataclass(frozen=True)

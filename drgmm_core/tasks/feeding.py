@@ -2,11 +2,11 @@
 
 The simulated executor of the feeding task (``executor_sim_node`` is a thin shell on this module). A joint
 trajectory (joint names, times ``t`` (T,), positions ``Q`` (T, n)) is "executed" by forward kinematics of the
-robot (the Panda with the spoon of :mod:`drgmm_core.robot` by default): no dynamics, the arm is assumed to follow
+robot (the Panda with the spoon of :mod:`drgmm_core.robot.kinematics` by default): no dynamics, the arm is assumed to follow
 the commanded positions exactly. The forward kinematics is vectorised over the waypoints (one batched 4x4 product
 per joint, :class:`BatchForwardKinematics`), and so is every term of the reward.
 
-Scene and food come from the feeding context layout (:data:`drgmm_core.feeding.CONTEXT_NAMES`: soup x, y, apple
+Scene and food come from the feeding context layout (:data:`drgmm_core.experiments.feeding.CONTEXT_NAMES`: soup x, y, apple
 x, y, head x, y, choice; 1 = soup, 2 = apple), see :func:`scene_from_context`.
 
 Reward (higher is better, 0 is the best possible)
@@ -48,10 +48,10 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .errors import DrgmmInputError
-from .feeding import (CONTEXT_NAMES, FOOD_PHASE, FOODS, MOUTH_HIT_TOL, PLATE_HIT_TOL, PLATE_RADIUS, Scene,
+from ..errors import DrgmmInputError
+from ..experiments.feeding import (CONTEXT_NAMES, FOOD_PHASE, FOODS, MOUTH_HIT_TOL, PLATE_HIT_TOL, PLATE_RADIUS, Scene,
                       default_robot, food_name)
-from .robot import RobotModel
+from ..robot.kinematics import RobotModel
 
 #: height above the table of the other plate's collision cylinder (plate rim plus food), metres
 OTHER_PLATE_HEIGHT = 0.05

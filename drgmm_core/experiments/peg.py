@@ -81,11 +81,11 @@ from scipy import optimize
 from scipy.special import logsumexp
 from scipy.stats import t as student_t
 
-from .demos import DemoSet
-from .errors import DrgmmInputError
-from .mixture import GMM
-from .model import DrGmmModel
-from .promp import BasisSettings, ProMP, phase
+from ..model.demos import DemoSet
+from ..errors import DrgmmInputError
+from ..model.mixture import GMM
+from ..model.drgmm import DrGmmModel
+from ..model.promp import BasisSettings, ProMP, phase
 
 METHODS = ("rwr_gmm_dr", "rwr_dr", "rwr_gmm", "creps_cma")
 LABELS = {"rwr_gmm_dr": "RWR+GMM+DR (ours)", "rwr_dr": "RWR+DR (1 component)",

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import ModelFormatError
+from ..errors import ModelFormatError
 
 META_KEY = "__metadata__"
 

@@ -30,7 +30,7 @@ from typing import Sequence
 import cv2
 import numpy as np
 
-from .errors import DrgmmInputError
+from ..errors import DrgmmInputError
 
 TAGS = ("soup_plate", "apple_plate", "head")
 CONTEXT_NAMES = ("soup_x", "soup_y", "apple_x", "apple_y", "head_x", "head_y", "choice")
@@ -209,7 +209,7 @@ def feeding_camera(eye=SIM_CAMERA_EYE, target=SIM_CAMERA_TARGET, width: int = 12
 def feeding_tags(scene, tag_size: float = SIM_TAG_SIZE, plate_height: float = SIM_PLATE_HEIGHT,
                  head_tag_above_mouth: float = SIM_HEAD_TAG_ABOVE_MOUTH,
                  yaws: Sequence[float] = (0.0, 0.0)) -> list[TagPlacement]:
-    """The three tags of a feeding scene (``drgmm_core.feeding.Scene``, duck-typed: ``soup_xy``, ``apple_xy``,
+    """The three tags of a feeding scene (``drgmm_core.experiments.feeding.Scene``, duck-typed: ``soup_xy``, ``apple_xy``,
     ``table_z``, ``mouth``, ``face_normal``): one flat at each plate centre (rotated by ``yaws``), one vertical on
     the forehead, facing the robot, ``head_tag_above_mouth`` above the mouth (the perception node's
     ``head_offset`` is then (0, -head_tag_above_mouth, 0) in the tag frame: tag y points up)."""

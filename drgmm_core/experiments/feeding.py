@@ -70,10 +70,10 @@ import numpy as np
 from scipy.interpolate import PchipInterpolator
 from scipy.spatial.transform import Rotation
 
-from .demos import DemoSet
-from .errors import DrgmmInputError
-from .reduction import n_latent_for_variance
-from .robot import PANDA_HOME, RobotModel, load_panda, poses_to_vectors
+from ..model.demos import DemoSet
+from ..errors import DrgmmInputError
+from ..model.reduction import n_latent_for_variance
+from ..robot.kinematics import PANDA_HOME, RobotModel, load_panda, poses_to_vectors
 
 FOODS = {1: "soup", 2: "apple"}
 FOOD_CODES = {v: k for k, v in FOODS.items()}
@@ -552,7 +552,7 @@ def run(out_dir: str | Path, quick: bool = False, seed: int = 0, eval_seed: int 
     summary.md in out_dir."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    from .model import DrGmmModel
+    from ..model.drgmm import DrGmmModel
 
     timings = {}
     t0 = time.perf_counter()
@@ -634,7 +634,7 @@ figure {t['plot_s']:.1f} s. Figure: {r['figure']}.
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m drgmm_core.feeding", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="python -m drgmm_core.experiments.feeding", description=__doc__.splitlines()[0])
     p.add_argument("--out", default="build/feeding")
     p.add_argument("--quick", action="store_true")
     p.add_argument("--seed", type=int, default=0)
