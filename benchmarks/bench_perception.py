@@ -36,7 +36,7 @@ import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
 from drgmm_core.robot import vision as V  # noqa: E402
-from drgmm_core.experiments.feeding import random_scene  # noqa: E402
+from drgmm_core.tasks.feeding import random_scene  # noqa: E402
 
 TARGET_FPS = 15.0
 HEAD_OFFSET = np.array([0.0, -V.SIM_HEAD_TAG_ABOVE_MOUTH, 0.0])

@@ -57,6 +57,7 @@ def get_model(arg: str | None, tmp: Path) -> Path:
     if shipped.is_file():
         return shipped
     from drgmm_core.experiments import feeding as F
+    from drgmm_core.tasks import feeding as W
     from drgmm_core.model import DrGmmModel
 
     print("models/feeding.npz not found: fitting the feeding model (20 demos per food, seed 0) ...", flush=True)
@@ -85,15 +86,16 @@ def main(argv: list[str] | None = None) -> int:
 
     from drgmm_core.experiments import feeding as F
     from drgmm_core.model import DrGmmModel
-    from drgmm_core.robot.policy import Policy, build_robot
+    from drgmm_core.robot.policy import Policy
+    from drgmm_core.tasks.feeding import feeding_robot
     from drgmm_core.threads import blas_report
     from drgmm_ros import conversions as conv
 
     tmp = Path(tempfile.mkdtemp(prefix="bench_policy_"))
     model_path = get_model(a.model, tmp)
     rng = np.random.default_rng(0)
-    contexts = [F.random_scene(rng).context(("soup", "apple")[i % 2]) for i in range(a.n)]
-    names = list(F.CONTEXT_NAMES)
+    contexts = [W.random_scene(rng).context(("soup", "apple")[i % 2]) for i in range(a.n)]
+    names = list(W.CONTEXT_NAMES)
     blas = ", ".join(f"{b['internal_api']} num_threads={b['num_threads']}" for b in blas_report())
     print(f"policy node latency — model {model_path}, Panda (7 joints, spoon frame), 100 waypoints, mean mode")
     print(f"BLAS pinned to 1 thread: OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']}, threadpoolctl "
@@ -101,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
     results = {}
     with threadpool_limits(limits=1, user_api="blas"):
         # ------------------------------------------------------------ 1. core
-        policy = Policy(DrGmmModel.load(model_path), build_robot())
+        policy = Policy(DrGmmModel.load(model_path), feeding_robot())
         for c in contexts[:10]:
             policy.act(c)
         ts, parts, no_action = [], {"condition_ms": [], "decode_ms": [], "ik_ms": []}, {}

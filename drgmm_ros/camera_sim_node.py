@@ -52,7 +52,7 @@ from std_msgs.msg import Empty, Float64MultiArray, String  # noqa: E402
 
 from drgmm_core.robot import vision  # noqa: E402
 from drgmm_core.errors import DrgmmInputError  # noqa: E402
-from drgmm_core.experiments.feeding import Scene, random_scene  # noqa: E402
+from drgmm_core.tasks.feeding import Scene, random_scene  # noqa: E402
 
 from . import conversions as conv  # noqa: E402
 

@@ -236,11 +236,12 @@ def greedy_evaluation(initial: Path, final: Path, n_scenes: int = 30, seed: int 
     """Mean-policy reward of the initial and the final model on the same held-out scenes (core only, the same
     IK and reward as the nodes): the learning effect without exploration noise or scene-to-scene variance."""
     from drgmm_core.tasks.feeding import FeedingExecutor
-    from drgmm_core.experiments.feeding import random_scene
+    from drgmm_core.tasks.feeding import random_scene
     from drgmm_core.model import DrGmmModel
-    from drgmm_core.robot.policy import Policy, PolicySettings, build_robot
+    from drgmm_core.robot.policy import Policy, PolicySettings
+    from drgmm_core.tasks.feeding import feeding_robot
 
-    robot = build_robot()
+    robot = feeding_robot()
     ex = FeedingExecutor(robot)
     rng = np.random.default_rng(seed)
     contexts = [random_scene(rng).context(FOODS[i % 2]) for i in range(n_scenes)]

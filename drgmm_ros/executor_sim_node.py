@@ -57,8 +57,9 @@ from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from drgmm_core.errors import DrgmmInputError  # noqa: E402
 from drgmm_core.tasks.feeding import FeedingExecutor, RewardWeights, scene_from_context  # noqa: E402
-from drgmm_core.experiments.feeding import CONTEXT_NAMES, FOODS, Scene  # noqa: E402
-from drgmm_core.robot.kinematics import PANDA_ARM_JOINTS, PANDA_TCP_FRAME, RobotModel, load_panda, spoon_offset  # noqa: E402
+from drgmm_core.tasks.feeding import CONTEXT_NAMES, FOODS, Scene  # noqa: E402
+from drgmm_core.robot.kinematics import PANDA_ARM_JOINTS, PANDA_TCP_FRAME, RobotModel, load_panda  # noqa: E402
+from drgmm_core.tasks.feeding import spoon_offset  # noqa: E402
 from drgmm_ros import conversions as conv  # noqa: E402
 
 NODE_NAME = "executor_sim_node"
@@ -136,7 +137,7 @@ class ExecutorSimNode(Node):
                 robot = RobotModel.from_urdf(panda_urdf_path(), tip, list(joints),
                                              tool_offset=spoon_offset(spoon), tool_frame="spoon")
             else:
-                robot = load_panda(spoon_offset(spoon))
+                robot = load_panda(spoon_offset(spoon), tool_frame="spoon")
         self.sim = FeedingExecutor(robot, self._weights())
         self.truths: deque[_Truth] = deque(maxlen=int(history))
         self.waiting: deque[_Job] = deque()

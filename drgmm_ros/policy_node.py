@@ -61,7 +61,8 @@ from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from drgmm_core.errors import DrgmmError, DrgmmInputError  # noqa: E402
 from drgmm_core.model import DrGmmModel  # noqa: E402
-from drgmm_core.robot.policy import (MODES, SETTING_RANGES, SPOON_TOOL_OFFSET, Action, NoAction, Policy,  # noqa: E402
+from drgmm_core.tasks.feeding import SPOON_TOOL_OFFSET  # noqa: E402
+from drgmm_core.robot.policy import (MODES, SETTING_RANGES, Action, NoAction, Policy,  # noqa: E402
                                PolicySettings, build_robot)
 from drgmm_core.robot.kinematics import PANDA_ARM_JOINTS, PANDA_HOME, PANDA_TCP_FRAME, panda_urdf_path  # noqa: E402
 from drgmm_ros import conversions as conv  # noqa: E402

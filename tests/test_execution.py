@@ -9,6 +9,8 @@ import pinocchio as pin
 import pytest
 
 from drgmm_core.experiments import feeding as F
+
+from drgmm_core.tasks import feeding as W
 from drgmm_core.errors import DrgmmInputError
 from drgmm_core.tasks.feeding import (BatchForwardKinematics, FeedingExecutor, RewardWeights, scene_from_context)
 
@@ -27,7 +29,7 @@ def demos(ex):
     rng = np.random.default_rng(11)
     out = []
     for _ in range(2):
-        scene = F.random_scene(rng)
+        scene = W.random_scene(rng)
         for food in ("soup", "apple"):
             _, ik = F.demonstration(scene, food, rng, n_steps=N, robot=ex.robot, return_ik=True)
             out.append((scene, food, ik.q))
@@ -38,7 +40,7 @@ def _t(n=N, duration=DURATION):
     return np.linspace(0.0, duration, n)
 
 
-def _shift(scene: F.Scene, food: str, d: float) -> F.Scene:
+def _shift(scene: W.Scene, food: str, d: float) -> W.Scene:
     """The plate of ``food`` moved by d sideways (perpendicular to its bearing from the base, across the scoop)."""
     key = f"{food}_xy"
     xy = np.asarray(getattr(scene, key))
@@ -159,7 +161,7 @@ def test_weights_scale_their_terms(ex, demos):
 def test_random_trajectories_give_finite_rewards(ex):
     rng = np.random.default_rng(4)
     for _ in range(20):
-        scene = F.random_scene(rng)
+        scene = W.random_scene(rng)
         q0, q1 = ex.robot.random_configuration(rng), ex.robot.random_configuration(rng)
         s = np.linspace(0, 1, 50)[:, None]
         Q = q0 + (q1 - q0) * (3 * s ** 2 - 2 * s ** 3)

@@ -20,6 +20,8 @@ from std_msgs.msg import Empty, Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from drgmm_core.experiments import feeding as F
+
+from drgmm_core.tasks import feeding as W
 from drgmm_core.tasks.feeding import FeedingExecutor
 from drgmm_ros import conversions as conv
 
@@ -42,7 +44,7 @@ def scenes(core):
     rng = np.random.default_rng(21)
     out = []
     for _ in range(2):
-        scene = F.random_scene(rng)
+        scene = W.random_scene(rng)
         q = {f: F.demonstration(scene, f, rng, n_steps=100, robot=core.robot, return_ik=True)[1].q
              for f in ("soup", "apple")}
         out.append((scene, q))
@@ -89,7 +91,7 @@ def traj_msg(Q: np.ndarray, names=None) -> JointTrajectory:
 
 
 def rollout_msg(rid: str, context: np.ndarray, traj: JointTrajectory):
-    return conv.rollout_to_msg(rid, context, F.CONTEXT_NAMES, 0, np.array([1.0, 0.0]), np.zeros(3), traj, 0)
+    return conv.rollout_to_msg(rid, context, W.CONTEXT_NAMES, 0, np.array([1.0, 0.0]), np.zeros(3), traj, 0)
 
 
 def expected(core: FeedingExecutor, scene, food, traj: JointTrajectory) -> float:
@@ -115,7 +117,7 @@ def node(tmp_path_factory, scenes):
             nonlocal k
             if peer.rewards:
                 return True
-            peer.truth_pub.publish(conv.context_to_msg(scene.context("soup"), F.CONTEXT_NAMES))
+            peer.truth_pub.publish(conv.context_to_msg(scene.context("soup"), W.CONTEXT_NAMES))
             peer.rollout_pub.publish(rollout_msg(f"warmup-{k}", scene.context("soup"), traj_msg(q["soup"])))
             k += 1
             for _ in range(25):
@@ -136,7 +138,7 @@ def test_reaching_food_and_mouth_beats_missing(node, core, scenes):
     proc, peer, _ = node
     (scene, q), (other_scene, q2) = scenes
     ctx = scene.context("soup")
-    peer.truth_pub.publish(conv.context_to_msg(ctx, F.CONTEXT_NAMES))
+    peer.truth_pub.publish(conv.context_to_msg(ctx, W.CONTEXT_NAMES))
     good, other_food, other_scene_traj = traj_msg(q["soup"]), traj_msg(q["apple"]), traj_msg(q2["soup"])
     episodes = peer.episodes
     for rid, tr in (("hit", good), ("wrong-food", other_food), ("wrong-scene", other_scene_traj)):
@@ -157,8 +159,8 @@ def test_reaching_food_and_mouth_beats_missing(node, core, scenes):
 def test_rollouts_run_in_the_scene_they_were_planned_for(node, core, scenes):
     proc, peer, _ = node
     (scene, q), (scene2, q2) = scenes
-    peer.truth_pub.publish(conv.context_to_msg(scene.context("apple"), F.CONTEXT_NAMES))
-    peer.truth_pub.publish(conv.context_to_msg(scene2.context("apple"), F.CONTEXT_NAMES))  # the sim moved on
+    peer.truth_pub.publish(conv.context_to_msg(scene.context("apple"), W.CONTEXT_NAMES))
+    peer.truth_pub.publish(conv.context_to_msg(scene2.context("apple"), W.CONTEXT_NAMES))  # the sim moved on
     tr = traj_msg(q["apple"])
     noisy = scene.context("apple") + np.r_[0.004, -0.003, 0.002, 0.0, -0.004, 0.001, 0.0]  # perception error
     peer.rollout_pub.publish(rollout_msg("planned-in-1", noisy, tr))
@@ -166,7 +168,7 @@ def test_rollouts_run_in_the_scene_they_were_planned_for(node, core, scenes):
     # a rollout that arrives before its scene's ground truth waits for it
     later = dataclasses.replace(scene, apple_xy=(scene.apple_xy[0], scene.apple_xy[1] + 0.05))  # > tolerance
     peer.rollout_pub.publish(rollout_msg("before-truth", later.context("apple"), tr))
-    peer.truth_pub.publish(conv.context_to_msg(later.context("apple"), F.CONTEXT_NAMES))
+    peer.truth_pub.publish(conv.context_to_msg(later.context("apple"), W.CONTEXT_NAMES))
     assert peer.reward("before-truth") == pytest.approx(expected(core, later, "apple", tr), abs=1e-12)
     # a context that matches no scene waits scene_timeout, then is dropped without a reward
     far = dataclasses.replace(scene, soup_xy=(scene.soup_xy[0] + 0.2, scene.soup_xy[1]))
@@ -203,7 +205,7 @@ def test_bad_trajectories_and_ground_truth_are_refused_and_the_node_lives(node, 
     proc, peer, log = node
     scene, q = scenes[0]
     ctx = scene.context("soup")
-    peer.truth_pub.publish(conv.context_to_msg(ctx, F.CONTEXT_NAMES))
+    peer.truth_pub.publish(conv.context_to_msg(ctx, W.CONTEXT_NAMES))
     n0 = len(peer.status)
     bad = _bad_trajectories(q["soup"])
     for label, tr in bad.items():
@@ -216,8 +218,8 @@ def test_bad_trajectories_and_ground_truth_are_refused_and_the_node_lives(node, 
     peer.wait(lambda: sum(1 for s in peer.status[n0:] if s[1] == "warn" and "refused" in s[2]) >= n_bad,
               f"{n_bad} refusals")
     # bad ground truth: wrong size, NaN, a choice that is no food, wrong layout names
-    for values, names in ((ctx[:6], F.CONTEXT_NAMES[:6]), (np.r_[np.nan, ctx[1:]], F.CONTEXT_NAMES),
-                          (np.r_[ctx[:6], 3.0], F.CONTEXT_NAMES), (ctx, [*F.CONTEXT_NAMES[:6], "food"])):
+    for values, names in ((ctx[:6], W.CONTEXT_NAMES[:6]), (np.r_[np.nan, ctx[1:]], W.CONTEXT_NAMES),
+                          (np.r_[ctx[:6], 3.0], W.CONTEXT_NAMES), (ctx, [*W.CONTEXT_NAMES[:6], "food"])):
         peer.truth_pub.publish(conv.context_to_msg(values, names))
     peer.wait(lambda: sum(1 for s in peer.status[n0:] if "ground truth refused" in s[2]) >= 4,
               "4 ground-truth refusals")
@@ -237,7 +239,7 @@ def test_a_rollouts_trajectory_runs_once_and_a_bare_one_is_only_scored(node, cor
     proc, peer, _ = node
     scene, q = scenes[1]
     ctx = scene.context("apple")
-    peer.truth_pub.publish(conv.context_to_msg(ctx, F.CONTEXT_NAMES))
+    peer.truth_pub.publish(conv.context_to_msg(ctx, W.CONTEXT_NAMES))
     tr = traj_msg(q["apple"])
     n0 = len(peer.status)
     peer.traj_pub.publish(tr)  # the policy sends the trajectory to the arm and the rollout to the learners

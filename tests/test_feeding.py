@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 
 from drgmm_core.experiments import feeding as F
+
+from drgmm_core.tasks import feeding as W
 from drgmm_core.model.demos import DemoSet
 from drgmm_core.robot.kinematics import PANDA_HOME, POS_TOL, ROT_TOL
 
@@ -33,28 +35,28 @@ def quick(tmp_path_factory):
 def test_random_scenes_respect_ranges_and_layout():
     rng = np.random.default_rng(0)
     for _ in range(200):
-        s = F.random_scene(rng)
+        s = W.random_scene(rng)
         assert s.in_ranges() and s.distance_outside() == 0.0
         soup, apple, head = map(np.asarray, (s.soup_xy, s.apple_xy, s.head_xy))
-        assert np.linalg.norm(soup - apple) >= F.MIN_PLATE_SEPARATION
-        assert min(np.linalg.norm(head - soup), np.linalg.norm(head - apple)) >= F.MIN_HEAD_CLEARANCE
+        assert np.linalg.norm(soup - apple) >= W.MIN_PLATE_SEPARATION
+        assert min(np.linalg.norm(head - soup), np.linalg.norm(head - apple)) >= W.MIN_HEAD_CLEARANCE
         # the face looks horizontally at the robot base
         n = s.face_normal
         assert n[2] == 0.0 and np.isclose(np.linalg.norm(n), 1.0)
         assert np.dot(n[:2], -head) > 0.99 * np.linalg.norm(head)
-        assert s.mouth[2] == pytest.approx(s.table_z + F.MOUTH_HEIGHT)
+        assert s.mouth[2] == pytest.approx(s.table_z + W.MOUTH_HEIGHT)
 
 
 def test_out_of_range_scenes_are_outside():
     rng = np.random.default_rng(1)
     for _ in range(100):
-        s = F.out_of_range_scene(rng)
+        s = W.out_of_range_scene(rng)
         assert not s.in_ranges()
         assert 0.10 - 1e-12 <= s.distance_outside() <= 0.40 + 1e-12
 
 
 def test_context_layout():
-    s = F.Scene((0.4, 0.1), (0.5, -0.2), (0.75, 0.05))
+    s = W.Scene((0.4, 0.1), (0.5, -0.2), (0.75, 0.05))
     np.testing.assert_allclose(s.context("soup"), [0.4, 0.1, 0.5, -0.2, 0.75, 0.05, 1.0])
     np.testing.assert_allclose(s.context(2), [0.4, 0.1, 0.5, -0.2, 0.75, 0.05, 2.0])
     with pytest.raises(ValueError):
@@ -71,7 +73,7 @@ def test_demo_set_layout(demos):
     assert np.sum(choice == 1) == 20 and np.sum(choice == 2) == 20
     np.testing.assert_array_equal(demos.labels, choice.astype(int))
     for c in demos.contexts:  # every demo in its own, valid scene
-        s = F.Scene(tuple(c[0:2]), tuple(c[2:4]), tuple(c[4:6]))
+        s = W.Scene(tuple(c[0:2]), tuple(c[2:4]), tuple(c[4:6]))
         assert s.in_ranges()
     assert len({tuple(c[:6]) for c in demos.contexts}) == 40
 
@@ -89,20 +91,20 @@ def test_every_demo_is_ik_feasible_on_the_panda(demos, robot):
         assert res.success
         assert res.max_position_error < POS_TOL and res.max_orientation_error_deg < np.rad2deg(ROT_TOL)
         assert res.within_limits.all()
-        assert robot.speed_ratio(res.q, F.DEMO_DURATION) <= 1.0  # no jumps: joint speeds within limits
+        assert robot.speed_ratio(res.q, W.DEMO_DURATION) <= 1.0  # no jumps: joint speeds within limits
 
 
 def test_demos_do_the_task(demos, robot):
     home = robot.fk(PANDA_HOME)[0]
     for y, c in zip(demos.trajectories, demos.contexts):
-        s = F.Scene(tuple(c[0:2]), tuple(c[2:4]), tuple(c[4:6]))
-        food = F.food_name(c[6])
+        s = W.Scene(tuple(c[0:2]), tuple(c[2:4]), tuple(c[4:6]))
+        food = W.food_name(c[6])
         other = "apple" if food == "soup" else "soup"
         pos = y[:, :3]
         np.testing.assert_allclose(pos[0], home, atol=1e-9)  # starts at the robot's home posture
         assert np.linalg.norm(pos[-1] - s.mouth) < 0.015  # stops at the mouth
         assert np.min(np.linalg.norm(pos - s.food_point(food), axis=1)) < 0.03  # reaches the food
-        assert np.min(np.linalg.norm(pos - s.food_point(other), axis=1)) > F.OTHER_PLATE_CLEARANCE
+        assert np.min(np.linalg.norm(pos - s.food_point(other), axis=1)) > W.OTHER_PLATE_CLEARANCE
         # arrives along the face normal: the last 10 % of the path comes from the side of the robot
         approach = pos[-1] - pos[int(0.84 * len(pos))]
         if np.linalg.norm(approach) > 0.03:
@@ -150,7 +152,7 @@ def test_component_food_mapping_is_learned_from_the_data(quick, demos):
     nu = model.latents(demos.trajectories)
     comp = model.gmm_.predict(np.hstack([demos.contexts, nu]))
     for k, food in foods.items():
-        assert np.all(demos.contexts[comp == k, 6] == F.FOOD_CODES[food])
+        assert np.all(demos.contexts[comp == k, 6] == W.FOOD_CODES[food])
 
 
 def test_quick_run_when_the_model_acts(quick):

@@ -25,7 +25,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.serialization import serialize_message
 from std_msgs.msg import String
 
-from drgmm_core.experiments.feeding import CONTEXT_NAMES, make_feeding_demos, random_scene
+from drgmm_core.experiments.feeding import make_feeding_demos
+from drgmm_core.tasks.feeding import CONTEXT_NAMES, random_scene
 from drgmm_core.robot.learner import Journal
 from drgmm_core.model import DrGmmModel
 from drgmm_ros import conversions as conv

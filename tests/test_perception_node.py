@@ -37,7 +37,7 @@ from std_msgs.msg import Empty, Float64MultiArray, String  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
 from drgmm_core.robot import vision as V  # noqa: E402
-from drgmm_core.experiments.feeding import random_scene  # noqa: E402
+from drgmm_core.tasks.feeding import random_scene  # noqa: E402
 from drgmm_ros import conversions as conv  # noqa: E402
 
 pytestmark = pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")

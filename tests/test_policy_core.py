@@ -16,11 +16,14 @@ import pinocchio as pin
 import pytest
 
 from drgmm_core.experiments import feeding as F
+
+from drgmm_core.tasks import feeding as W
 from drgmm_core.errors import DrgmmInputError
 from drgmm_core.model import DrGmmModel
-from drgmm_core.robot.policy import (REASONS, SPOON_TOOL_OFFSET, Action, NoAction, Policy, PolicySettings, build_robot,
+from drgmm_core.robot.policy import (REASONS, Action, NoAction, Policy, PolicySettings, build_robot,
                                rotation_vectors_to_matrices, tool_offset_se3)
-from drgmm_core.robot.kinematics import PANDA_ARM_JOINTS, PANDA_HOME, SPOON_OFFSET, load_panda
+from drgmm_core.robot.kinematics import PANDA_ARM_JOINTS, PANDA_HOME
+from drgmm_core.tasks.feeding import SPOON_FRAME, SPOON_OFFSET, SPOON_TOOL_OFFSET, feeding_robot
 
 
 def feeding_model_file(tmp_path_factory) -> str:
@@ -45,7 +48,7 @@ def model(model_file) -> DrGmmModel:
 
 @pytest.fixture(scope="module")
 def robot():
-    return build_robot()
+    return build_robot(tool_offset=SPOON_TOOL_OFFSET, tool_frame=SPOON_FRAME)
 
 
 @pytest.fixture(scope="module")
@@ -56,7 +59,7 @@ def policy(model, robot) -> Policy:
 @pytest.fixture(scope="module")
 def contexts() -> np.ndarray:
     rng = np.random.default_rng(2024)
-    return np.array([F.random_scene(rng).context(("soup", "apple")[i % 2]) for i in range(16)])
+    return np.array([W.random_scene(rng).context(("soup", "apple")[i % 2]) for i in range(16)])
 
 
 def _acting(policy: Policy, contexts: np.ndarray) -> list[tuple[np.ndarray, Action]]:
@@ -86,7 +89,7 @@ def test_decoder_equals_model_trajectory(policy, model, contexts):
 
 
 def test_default_robot_is_the_feeding_robot(robot):
-    panda = load_panda()
+    panda = feeding_robot()
     assert robot.joint_names == list(PANDA_ARM_JOINTS)
     np.testing.assert_array_equal(robot.q_home, panda.q_home)
     rng = np.random.default_rng(1)

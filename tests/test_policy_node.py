@@ -28,15 +28,18 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayou
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from drgmm_core.experiments import feeding as F  # noqa: E402
+
+from drgmm_core.tasks import feeding as W  # noqa: E402
 from drgmm_core.model import DrGmmModel  # noqa: E402
 from drgmm_core.robot.policy import PANDA_ARM_JOINTS, Policy, PolicySettings, build_robot  # noqa: E402
+from drgmm_core.tasks.feeding import feeding_robot  # noqa: E402
 from drgmm_ros import conversions as conv  # noqa: E402
 from drgmm_ros.policy_node import default_model_path  # noqa: E402
 from test_policy_core import feeding_model_file  # noqa: E402
 
 pytestmark = pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")
 
-NAMES = list(F.CONTEXT_NAMES)
+NAMES = list(W.CONTEXT_NAMES)
 RELIABLE = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=1000,
                       durability=DurabilityPolicy.VOLATILE)
 # announcements as the learner sends them (latched): both of the node's /drgmm/model subscriptions get each one
@@ -53,13 +56,13 @@ def model_file(tmp_path_factory) -> str:
 @pytest.fixture(scope="module")
 def contexts() -> np.ndarray:
     rng = np.random.default_rng(77)
-    return np.array([F.random_scene(rng).context(("soup", "apple")[i % 2]) for i in range(8)])
+    return np.array([W.random_scene(rng).context(("soup", "apple")[i % 2]) for i in range(8)])
 
 
 @pytest.fixture(scope="module")
 def core(model_file) -> Policy:
     """The core the node must agree with: same model file, robot parameters and settings."""
-    return Policy(DrGmmModel.load(model_file), build_robot(), PolicySettings())
+    return Policy(DrGmmModel.load(model_file), feeding_robot(), PolicySettings())
 
 
 class Probe:
@@ -161,7 +164,7 @@ def nodes(model_file, tmp_path_factory, ros):
                  or arm3.poll() is not None, spin=probes["main"].spin, what="the policy nodes")
         assert main.poll() is None, (logs / "policy_node.log").read_text()
         assert arm3.poll() is None, (logs / "policy_unreach.log").read_text()
-        context = F.Scene((0.5, -0.15), (0.45, 0.15), (0.8, 0.0)).context("soup")
+        context = W.Scene((0.5, -0.15), (0.45, 0.15), (0.8, 0.0)).context("soup")
         probes["main"].handshake(context)
         probes["arm3"].handshake(context, acts=False)
         yield {"main": main, "arm3": arm3, "probes": probes, "logs": logs}
@@ -299,7 +302,7 @@ def test_sample_mode_and_runtime_parameters(nodes, probe, ros, model_file, conte
         for c in contexts[:4]:
             probe.send(c)
         probe.wait_requests(first, 4)
-        sampler = Policy(DrGmmModel.load(model_file), build_robot(), PolicySettings(mode="sample", seed=5))
+        sampler = Policy(DrGmmModel.load(model_file), feeding_robot(), PolicySettings(mode="sample", seed=5))
         expected = {first + i: sampler.act(c, NAMES, first + i) for i, c in enumerate(contexts[:4])}
         assert all(a.ok for a in expected.values())
         check_actions(probe, first, expected, n_traj)
@@ -391,7 +394,7 @@ def test_reload_without_dropping_a_request(nodes, probe, core, model_file, conte
     assert m1.version_ == 1
     path = tmp_path / "model_v1.npz"
     m1.save(path)
-    cores = {0: core, 1: Policy(DrGmmModel.load(path), build_robot(), PolicySettings())}
+    cores = {0: core, 1: Policy(DrGmmModel.load(path), feeding_robot(), PolicySettings())}
     burst = np.vstack([contexts] * 3)  # 24 requests
     first, n_traj = probe.next_index(), len(probe.traj)
     n_loaded = len(probe.events("model_loaded"))

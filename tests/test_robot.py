@@ -8,14 +8,15 @@ import pinocchio as pin
 import pytest
 
 from drgmm_core.errors import DrgmmInputError
-from drgmm_core.robot.kinematics import (PANDA_ARM_JOINTS, PANDA_HOME, PANDA_TCP_FRAME, POS_TOL, ROT_TOL, SPOON_LENGTH,
+from drgmm_core.tasks.feeding import SPOON_LENGTH, feeding_robot
+from drgmm_core.robot.kinematics import (PANDA_ARM_JOINTS, PANDA_HOME, PANDA_TCP_FRAME, POS_TOL, ROT_TOL,
                               RobotModel, load_panda, panda_urdf_path, pose_to_vector, poses_to_vectors,
                               rotation_angle, unwrap_rotation_vectors, vector_to_pose, vectors_to_poses)
 
 
 @pytest.fixture(scope="module")
 def panda() -> RobotModel:
-    return load_panda()
+    return feeding_robot()
 
 
 def random_rotation(rng) -> np.ndarray:

@@ -9,7 +9,7 @@ import pytest
 
 from drgmm_core.robot import vision as V
 from drgmm_core.errors import DrgmmInputError
-from drgmm_core.experiments.feeding import Scene, random_scene
+from drgmm_core.tasks.feeding import Scene, random_scene
 
 HEAD_OFFSET = np.array([0.0, -V.SIM_HEAD_TAG_ABOVE_MOUTH, 0.0])
 TOL = 0.005  # the accuracy bound (m)

@@ -73,143 +73,13 @@ from scipy.spatial.transform import Rotation
 from ..model.demos import DemoSet
 from ..errors import DrgmmInputError
 from ..model.reduction import n_latent_for_variance
-from ..robot.kinematics import PANDA_HOME, RobotModel, load_panda, poses_to_vectors
+from ..robot.kinematics import PANDA_HOME, RobotModel, poses_to_vectors
+from ..tasks.feeding import (CONTEXT_NAMES, DEMO_DURATION, DOF_NAMES, FOOD_PHASE, FOODS, HEAD_RANGE, MOUTH_HIT_TOL,
+                             N_STEPS, OTHER_PLATE_CLEARANCE, PLATE_HIT_TOL, PLATE_RADIUS, PLATE_RANGE,
+                             PRE_MOUTH_DISTANCE, FOOD_HEIGHT, Scene, feeding_robot, food_name, out_of_range_scene,
+                             random_scene)
 
-FOODS = {1: "soup", 2: "apple"}
-FOOD_CODES = {v: k for k, v in FOODS.items()}
-DOF_NAMES = ["x", "y", "z", "rx", "ry", "rz"]
-CONTEXT_NAMES = ["soup_x", "soup_y", "apple_x", "apple_y", "head_x", "head_y", "choice"]
-
-PLATE_RANGE = ((0.35, 0.60), (-0.30, 0.30))
-HEAD_RANGE = ((0.70, 0.85), (-0.30, 0.30))
-RANGES = {"soup": PLATE_RANGE, "apple": PLATE_RANGE, "head": HEAD_RANGE}
-MIN_PLATE_SEPARATION = 0.22
-MIN_HEAD_CLEARANCE = 0.20
-MOUTH_HEIGHT = 0.25
-FOOD_HEIGHT = {"soup": 0.02, "apple": 0.03}
-PLATE_RADIUS = {"soup": 0.10, "apple": 0.09}
-PRE_MOUTH_DISTANCE = 0.10
-#: phase window of the food phase used by the evaluation (nominal [0.22, 0.50] widened by the timing warps)
-FOOD_PHASE = (0.12, 0.62)
-PLATE_HIT_TOL = 0.02
-OTHER_PLATE_CLEARANCE = 0.08
-MOUTH_HIT_TOL = 0.02
-N_STEPS = 200
-#: nominal duration of a demonstration (s): its joint path must respect the Panda's velocity limits at this pace
-#: (a person moving the real robot cannot make it jump between IK branches)
-DEMO_DURATION = 10.0
-
-
-# ============================================================================ scene
-@dataclass(frozen=True)
-class Scene:
-    soup_xy: tuple[float, float]
-    apple_xy: tuple[float, float]
-    head_xy: tuple[float, float]
-    table_z: float = 0.0
-    mouth_height: float = MOUTH_HEIGHT
-
-    @property
-    def mouth(self) -> np.ndarray:
-        return np.array([self.head_xy[0], self.head_xy[1], self.table_z + self.mouth_height])
-
-    @property
-    def face_normal(self) -> np.ndarray:
-        """Unit horizontal vector from the mouth toward the robot base (the face looks at the robot)."""
-        h = np.array([self.head_xy[0], self.head_xy[1], 0.0])
-        return -h / np.linalg.norm(h)
-
-    def plate_xy(self, food: str | int) -> np.ndarray:
-        f = food_name(food)
-        return np.array(self.soup_xy if f == "soup" else self.apple_xy, float)
-
-    def food_point(self, food: str | int) -> np.ndarray:
-        f = food_name(food)
-        xy = self.plate_xy(f)
-        return np.array([xy[0], xy[1], self.table_z + FOOD_HEIGHT[f]])
-
-    def context(self, food: str | int) -> np.ndarray:
-        return np.array([*self.soup_xy, *self.apple_xy, *self.head_xy, float(FOOD_CODES[food_name(food)])])
-
-    def in_ranges(self) -> bool:
-        return all(_inside(getattr(self, f"{k}_xy"), r) for k, r in RANGES.items())
-
-    def distance_outside(self) -> float:
-        """Largest distance (m) by which an object lies outside its range box (0 inside)."""
-        return max(_outside_distance(getattr(self, f"{k}_xy"), r) for k, r in RANGES.items())
-
-
-def food_name(food: str | int) -> str:
-    if isinstance(food, str) and food in FOOD_CODES:
-        return food
-    try:
-        code = int(round(float(food)))
-    except (TypeError, ValueError):
-        code = -1
-    if code not in FOODS:
-        raise DrgmmInputError(f"food must be 'soup'/'apple' or 1/2, got {food!r}")
-    return FOODS[code]
-
-
-def _inside(xy, rng_box) -> bool:
-    (x0, x1), (y0, y1) = rng_box
-    return x0 <= xy[0] <= x1 and y0 <= xy[1] <= y1
-
-
-def _outside_distance(xy, rng_box) -> float:
-    (x0, x1), (y0, y1) = rng_box
-    dx = max(x0 - xy[0], 0.0, xy[0] - x1)
-    dy = max(y0 - xy[1], 0.0, xy[1] - y1)
-    return float(np.hypot(dx, dy))
-
-
-def _layout_ok(soup, apple, head) -> bool:
-    soup, apple, head = (np.asarray(v, float) for v in (soup, apple, head))
-    return (np.linalg.norm(soup - apple) >= MIN_PLATE_SEPARATION
-            and np.linalg.norm(head - soup) >= MIN_HEAD_CLEARANCE
-            and np.linalg.norm(head - apple) >= MIN_HEAD_CLEARANCE)
-
-
-def _uniform(rng: np.random.Generator, box, grow: float = 0.0) -> tuple[float, float]:
-    (x0, x1), (y0, y1) = box
-    return (float(rng.uniform(x0 - grow, x1 + grow)), float(rng.uniform(y0 - grow, y1 + grow)))
-
-
-def random_scene(rng: np.random.Generator, table_z: float = 0.0) -> Scene:
-    """Plates and head uniform in their ranges, redrawn until the layout constraints hold."""
-    for _ in range(10000):
-        soup, apple, head = (_uniform(rng, RANGES[k]) for k in ("soup", "apple", "head"))
-        if _layout_ok(soup, apple, head):
-            return Scene(soup, apple, head, table_z)
-    raise RuntimeError("could not draw a valid scene")  # pragma: no cover
-
-
-def out_of_range_scene(rng: np.random.Generator, margin: tuple[float, float] = (0.10, 0.40),
-                       table_z: float = 0.0) -> Scene:
-    """A valid layout with at least one object outside its range box by a distance drawn in ``margin``:
-    one object (chosen at random) is moved out along x or y, the others stay inside."""
-    for _ in range(10000):
-        s = random_scene(rng, table_z)
-        objs = {"soup": s.soup_xy, "apple": s.apple_xy, "head": s.head_xy}
-        key = ("soup", "apple", "head")[int(rng.integers(3))]
-        (x0, x1), (y0, y1) = RANGES[key]
-        d = float(rng.uniform(*margin))
-        side = int(rng.integers(4))
-        x, y = objs[key]
-        if side == 0:
-            x = x0 - d
-        elif side == 1:
-            x = x1 + d
-        elif side == 2:
-            y = y0 - d
-        else:
-            y = y1 + d
-        objs[key] = (x, y)
-        if np.hypot(x, y) < 0.15:  # not inside the robot
-            continue
-        if _layout_ok(objs["soup"], objs["apple"], objs["head"]):
-            return Scene(objs["soup"], objs["apple"], objs["head"], table_z)
-    raise RuntimeError("could not draw an out-of-range scene")  # pragma: no cover
+# the feeding world (scene, layout, geometry, tolerances) lives in drgmm_core.tasks.feeding
 
 
 # ============================================================================ demonstrations
@@ -219,7 +89,7 @@ _ROBOT: RobotModel | None = None
 def default_robot() -> RobotModel:
     global _ROBOT
     if _ROBOT is None:
-        _ROBOT = load_panda()
+        _ROBOT = feeding_robot()
     return _ROBOT
 
 

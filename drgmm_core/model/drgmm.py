@@ -21,7 +21,7 @@ from .fileio import atomic_write_npz, read_npz
 from .homology import HomologyResult, PersistentHomologyCounter
 from .mixture import GMM
 from .policy_search import reps_weights, rwr_gmm_update
-from .promp import BasisSettings, omega_to_matrix, phase, segment_statistics
+from .promp import BasisSettings, decoding_matrix, segment_statistics
 from .reduction import DRProMP
 from .regression import GMRPolicy
 
@@ -82,6 +82,7 @@ class DrGmmModel:
         self.dr_max_iter = int(dr_max_iter)
         self.gmm_max_iter = int(gmm_max_iter)
         self.version_ = 0
+        self._decoders: dict[int, np.ndarray] = {}
 
     # ================================================================= Algorithm 2
     def fit(self, demos: DemoSet) -> "DrGmmModel":
@@ -92,6 +93,7 @@ class DrGmmModel:
         stats = segment_statistics(self.basis_, demos.trajectories)
         self.dr_ = DRProMP(self.basis_, n_latent=self.n_latent, rho=self.rho, max_iter=self.dr_max_iter)
         self.dr_.fit(demos.trajectories, stats=stats)
+        self._decoders = {}
         nu = self.dr_.latents_
         x = np.hstack([demos.contexts, nu])
         self.n_context_ = demos.n_context
@@ -177,13 +179,43 @@ class DrGmmModel:
             out.append(Sample(int(comps[0, i]), nu[0, i], self.trajectory(nu[0, i], n_steps)))
         return out
 
+    def decoder(self, n_steps: int = 100) -> np.ndarray:
+        """The one latent -> trajectory map: y_t = D[t] @ nu (eq. 4 with omega = Omega nu).
+
+        Parameters
+        ----------
+        n_steps : int
+            T, phase points ``phase(n_steps)``.
+
+        Returns
+        -------
+        D : ndarray, shape (T, d, M_f)
+            Read-only, cached per ``n_steps`` (the model's Omega never changes after ``fit`` / ``load``).
+        """
+        n = int(n_steps)
+        D = self._decoders.get(n)
+        if D is None:
+            D = np.ascontiguousarray(decoding_matrix(self.basis_, self.n_dofs_, n) @ self.dr_.omega_)
+            D.flags.writeable = False
+            self._decoders[n] = D
+        return D
+
     def trajectory(self, latent: np.ndarray, n_steps: int = 100) -> np.ndarray:
-        """y_t = Psi_t^T Omega nu (eq. 4) on a phase grid: (..., n_steps, d)."""
+        """y_t = Psi_t^T Omega nu (eq. 4) on a phase grid.
+
+        Parameters
+        ----------
+        latent : ndarray, shape (..., M_f)
+        n_steps : int
+
+        Returns
+        -------
+        ndarray, shape (..., n_steps, d)
+        """
         nu = np.asarray(latent, float)
         if nu.shape[-1] != self.n_latent_:
             raise DrgmmInputError(f"latent must have {self.n_latent_} values, got {nu.shape[-1]}")
-        Phi = self.basis_(phase(int(n_steps)))
-        return Phi @ omega_to_matrix(self.dr_.omega_from_latent(nu), self.n_dofs_)
+        return np.einsum("tdm,...m->...td", self.decoder(n_steps), nu)
 
     def latents(self, trajectories: list[np.ndarray]) -> np.ndarray:
         """Latent weights of trajectories by eq. (31): (N, M_f)."""

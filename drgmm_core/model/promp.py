@@ -67,6 +67,29 @@ def omega_to_matrix(omega: np.ndarray, n_dofs: int) -> np.ndarray:
     return np.swapaxes(omega.reshape(omega.shape[:-1] + (n_dofs, n_basis)), -1, -2)
 
 
+def decoding_matrix(basis: "BasisSettings", n_dofs: int, n_steps: int) -> np.ndarray:
+    """The ProMP observation matrices of eq. (4) on a phase grid.
+
+    Parameters
+    ----------
+    basis : BasisSettings
+        The N_f normalised Gaussians per DoF.
+    n_dofs : int
+        d, the number of degrees of freedom.
+    n_steps : int
+        T, the number of phase points (``phase(n_steps)``).
+
+    Returns
+    -------
+    H : ndarray, shape (T, d, d N_f)
+        y_t = H[t] @ omega for a DoF-major weight vector omega (``matrix_to_omega``): the block-diagonal
+        Psi_t^T of eq. (4).
+    """
+    Phi = basis(phase(int(n_steps)))  # (T, N_f)
+    d = int(n_dofs)
+    return np.einsum("ab,tf->tabf", np.eye(d), Phi).reshape(len(Phi), d, d * basis.n_basis)
+
+
 def matrix_to_omega(w: np.ndarray) -> np.ndarray:
     """(..., N_f, d) -> (..., d*N_f)."""
     w = np.asarray(w)

@@ -35,6 +35,30 @@ class Conditioned:
     def any_support(self) -> np.ndarray:
         return self.in_support.any(axis=1)
 
+    def draw(self, rows: np.ndarray, components: np.ndarray, z: np.ndarray, scale: float = 1.0) -> np.ndarray:
+        """Latents from the conditional components: nu_i = mu_k(s_r) + scale L_k z_i (eqs. 17-18; L_k the
+        Cholesky factor of Sigma_k|s, which does not depend on s).
+
+        Parameters
+        ----------
+        rows : int array, shape (N,)
+            Context row r_i of each draw.
+        components : int array, shape (N,)
+            Component k_i of each draw (>= 0: choose it with the support test first).
+        z : ndarray, shape (N, M)
+            Standard normal draws.
+        scale : float
+            Exploration scale (1: the model's own conditional distribution).
+
+        Returns
+        -------
+        ndarray, shape (N, M)
+        """
+        r = np.asarray(rows, int).reshape(-1)
+        k = np.asarray(components, int).reshape(-1)
+        z = np.asarray(z, float).reshape(len(k), -1)
+        return self.means[r, k] + scale * np.einsum("nij,nj->ni", self.chols[k], z)
+
 
 class GMRPolicy:
     """GMR over a joint GMM on x = [s; nu] with the context in the first ``n_context`` dimensions.
@@ -94,9 +118,8 @@ class GMRPolicy:
         else:
             raise DrgmmInputError("component must be 'sample' or 'max'")
         z = rng.standard_normal((B, n, M))
-        safe = np.maximum(comps, 0)
-        mu = c.means[np.arange(B)[:, None], safe]
-        nu = mu + np.einsum("bnij,bnj->bni", c.chols[safe], z)
+        rows = np.repeat(np.arange(B), n)
+        nu = c.draw(rows, np.maximum(comps, 0).reshape(-1), z.reshape(B * n, M)).reshape(B, n, M)
         nu[comps < 0] = 0.0
         return nu, comps
 

@@ -2,19 +2,10 @@
 
 Robot
 -----
-``load_panda()`` builds the Franka Emika Panda of example-robot-data (the 7 arm joints; the two finger joints are
-locked at their neutral value) and adds a ``spoon`` frame, the controlled end-effector of the feeding experiment.
-The spoon is rigidly held by the hand: its frame is the ``panda_hand_tcp`` frame (between the fingertips, 0.1034 m
-out of the flange) composed with the fixed placement ``SPOON_OFFSET = spoon_offset(SPOON_LENGTH, SPOON_ANGLE)``:
-
-* origin: ``SPOON_LENGTH`` = 0.12 m along the spoon axis from the TCP — the centre of the spoon bowl, the point
-  that touches the food and the mouth;
-* axes: spoon x (the direction the spoon points) = TCP x turned by ``SPOON_ANGLE`` toward TCP z (0 by default:
-  the handle lies straight across the fingers, horizontal when the hand points down), spoon z (the bowl normal) =
-  -TCP z turned alike (*up* when the hand points down), spoon y = z cross x (= -TCP y). So with the Panda in its
-  SRDF ``default`` posture ``PANDA_HOME`` (hand pointing down) the spoon frame is aligned with the base frame:
-  the spoon is level, points along +x and its bowl faces up. (A bent spoon, ``SPOON_ANGLE`` > 0, was tried: it
-  brings the wrist closer to the base and makes plates near the robot unreachable.)
+``load_panda(tool)`` builds the Franka Emika Panda of example-robot-data (the 7 arm joints; the two finger
+joints are locked at their neutral value), controlling the ``panda_hand_tcp`` frame (between the fingertips,
+0.1034 m out of the flange) or a tool rigidly attached to it (the feeding task's spoon:
+:func:`drgmm_core.tasks.feeding.feeding_robot`).
 
 ``RobotModel.from_urdf(path, frame, joint_names, tool_offset)`` does the same for any URDF (all joints not in
 ``joint_names`` are locked at the neutral configuration); the ROS policy node takes these as parameters.
@@ -68,22 +59,6 @@ PANDA_ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 PANDA_TCP_FRAME = "panda_hand_tcp"
 #: the SRDF ``default`` posture (hand pointing down in front of the robot)
 PANDA_HOME = np.array([0.0, -0.785398, 0.0, -2.35619, 0.0, 1.5707, 0.785398])
-#: distance from the TCP to the spoon-bowl centre along the spoon (m)
-SPOON_LENGTH = 0.12
-#: angle of the spoon below the TCP x axis, toward the TCP z (approach) axis (rad)
-SPOON_ANGLE = 0.0
-
-
-def spoon_offset(length: float = SPOON_LENGTH, angle: float = SPOON_ANGLE) -> pin.SE3:
-    """TCP -> spoon frame. In TCP coordinates: spoon x = (cos a, 0, sin a), spoon y = (0, -1, 0), spoon z =
-    (sin a, 0, -cos a) (the bowl normal), origin ``length`` along spoon x."""
-    c, s = np.cos(angle), np.sin(angle)
-    R = np.array([[c, 0.0, s], [0.0, -1.0, 0.0], [s, 0.0, -c]])
-    return pin.SE3(R, length * R[:, 0])
-
-
-SPOON_OFFSET = spoon_offset()
-
 POS_TOL = 1e-3  # m
 ROT_TOL = np.deg2rad(1.0)  # rad
 
@@ -454,12 +429,10 @@ class RobotModel:
                         success=bool(reached.all()), iterations=iters)
 
 
-def load_panda(spoon: pin.SE3 | np.ndarray | None = SPOON_OFFSET, urdf_path: str | Path | None = None
-               ) -> RobotModel:
-    """The Panda arm (7 joints, fingers locked) controlling the ``spoon`` frame (placement ``spoon`` in the
-    ``panda_hand_tcp`` frame, default ``SPOON_OFFSET``); ``spoon=None`` controls the TCP frame itself."""
+def load_panda(tool: pin.SE3 | np.ndarray | None = None, urdf_path: str | Path | None = None,
+               tool_frame: str = "tool") -> RobotModel:
+    """The Panda arm (7 joints, fingers locked) controlling the ``panda_hand_tcp`` frame, or with ``tool`` (the
+    placement of a tool in the TCP frame, SE3 or 4x4) a new frame ``tool_frame`` rigidly attached to it."""
     path = panda_urdf_path() if urdf_path is None else Path(urdf_path)
-    if spoon is None:
-        return RobotModel.from_urdf(path, PANDA_TCP_FRAME, PANDA_ARM_JOINTS, q_home=PANDA_HOME)
-    return RobotModel.from_urdf(path, PANDA_TCP_FRAME, PANDA_ARM_JOINTS, tool_offset=spoon,
-                                tool_frame="spoon", q_home=PANDA_HOME)
+    return RobotModel.from_urdf(path, PANDA_TCP_FRAME, PANDA_ARM_JOINTS, tool_offset=tool, tool_frame=tool_frame,
+                                q_home=PANDA_HOME)

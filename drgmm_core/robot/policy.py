@@ -48,7 +48,7 @@ import pinocchio as pin
 from ..errors import DrgmmInputError
 from ..model.drgmm import DrGmmModel
 from ..model.promp import phase
-from .kinematics import (PANDA_ARM_JOINTS, PANDA_HOME, PANDA_TCP_FRAME, POS_TOL, ROT_TOL, SPOON_OFFSET, RobotModel,
+from .kinematics import (PANDA_ARM_JOINTS, PANDA_HOME, PANDA_TCP_FRAME, POS_TOL, ROT_TOL, RobotModel,
                     panda_urdf_path)
 
 MODES = ("mean", "sample")
@@ -379,9 +379,8 @@ class Clik:
 
 
 # ============================================================================ robot
-#: the spoon of the feeding experiment in the Panda TCP frame, [x, y, z, roll, pitch, yaw] (m, rad)
-SPOON_TOOL_OFFSET = (*(float(v) for v in SPOON_OFFSET.translation),
-                     *(float(v) for v in pin.rpy.matrixToRpy(SPOON_OFFSET.rotation)))
+#: no tool: control the tip frame itself
+NO_TOOL = (0.0,) * 6
 
 
 def tool_offset_se3(xyzrpy: Sequence[float]) -> pin.SE3:
@@ -393,8 +392,8 @@ def tool_offset_se3(xyzrpy: Sequence[float]) -> pin.SE3:
 
 
 def build_robot(urdf_path: str | None = None, tip_frame: str = PANDA_TCP_FRAME,
-                joint_names: Sequence[str] = PANDA_ARM_JOINTS, tool_offset: Sequence[float] = SPOON_TOOL_OFFSET,
-                tool_frame: str = "spoon", q_home: Sequence[float] | None = PANDA_HOME) -> RobotModel:
+                joint_names: Sequence[str] = PANDA_ARM_JOINTS, tool_offset: Sequence[float] = NO_TOOL,
+                tool_frame: str = "tool", q_home: Sequence[float] | None = PANDA_HOME) -> RobotModel:
     """The controlled robot from the policy node's parameters: ``urdf_path`` (None/"" = the Panda of
     example-robot-data), the joints to control (the others locked at the neutral configuration), the tip frame,
     a tool rigidly attached to it (``tool_offset`` [x, y, z, roll, pitch, yaw] in the tip frame; all zeros = control

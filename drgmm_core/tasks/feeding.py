@@ -44,15 +44,196 @@ Input errors (wrong or repeated joint names, NaN, fewer than 4 waypoints, times 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
+import pinocchio as pin
 
 from ..errors import DrgmmInputError
-from ..experiments.feeding import (CONTEXT_NAMES, FOOD_PHASE, FOODS, MOUTH_HIT_TOL, PLATE_HIT_TOL, PLATE_RADIUS, Scene,
-                      default_robot, food_name)
-from ..robot.kinematics import RobotModel
+from ..robot.kinematics import RobotModel, load_panda
 
+
+# ============================================================================ the tool
+#: distance from the Panda TCP to the spoon-bowl centre along the spoon (m)
+SPOON_LENGTH = 0.12
+#: angle of the spoon below the TCP x axis, toward the TCP z (approach) axis (rad)
+SPOON_ANGLE = 0.0
+
+
+def spoon_offset(length: float = SPOON_LENGTH, angle: float = SPOON_ANGLE) -> pin.SE3:
+    """TCP -> spoon frame. In TCP coordinates: spoon x = (cos a, 0, sin a), spoon y = (0, -1, 0), spoon z =
+    (sin a, 0, -cos a) (the bowl normal), origin ``length`` along spoon x.
+
+    The spoon is rigidly held by the hand: its frame is the ``panda_hand_tcp`` frame (between the fingertips,
+    0.1034 m out of the flange) composed with this placement. Origin: the centre of the spoon bowl, the point
+    that touches the food and the mouth. Axes: spoon x (the direction the spoon points) = TCP x turned by
+    ``angle`` toward TCP z (0 by default: the handle lies straight across the fingers, horizontal when the hand
+    points down), spoon z (the bowl normal) = -TCP z turned alike (*up* when the hand points down), spoon y =
+    z cross x (= -TCP y). So with the Panda in its SRDF ``default`` posture (hand pointing down) the spoon frame
+    is aligned with the base frame: the spoon is level, points along +x and its bowl faces up. (A bent spoon,
+    ``angle`` > 0, was tried: it brings the wrist closer to the base and makes plates near the robot
+    unreachable.)
+    """
+    c, s = np.cos(angle), np.sin(angle)
+    R = np.array([[c, 0.0, s], [0.0, -1.0, 0.0], [s, 0.0, -c]])
+    return pin.SE3(R, length * R[:, 0])
+
+
+SPOON_OFFSET = spoon_offset()
+#: the spoon as the ``tool_offset`` parameter of the nodes (policy, executor): [x, y, z, roll, pitch, yaw] of the
+#: spoon frame in the Panda TCP frame (m, rad); the one definition of the tool every node reads
+SPOON_TOOL_OFFSET = (*(float(v) for v in SPOON_OFFSET.translation),
+                     *(float(v) for v in pin.rpy.matrixToRpy(SPOON_OFFSET.rotation)))
+#: the name of the controlled frame the spoon adds to the robot model
+SPOON_FRAME = "spoon"
+
+
+def feeding_robot(urdf_path: str | Path | None = None) -> RobotModel:
+    """The feeding robot: the Panda arm (7 joints, fingers locked) controlling the ``spoon`` frame."""
+    return load_panda(SPOON_OFFSET, urdf_path, tool_frame=SPOON_FRAME)
+
+
+# ============================================================================ the world
+FOODS = {1: "soup", 2: "apple"}
+FOOD_CODES = {v: k for k, v in FOODS.items()}
+DOF_NAMES = ["x", "y", "z", "rx", "ry", "rz"]
+CONTEXT_NAMES = ["soup_x", "soup_y", "apple_x", "apple_y", "head_x", "head_y", "choice"]
+
+PLATE_RANGE = ((0.35, 0.60), (-0.30, 0.30))
+HEAD_RANGE = ((0.70, 0.85), (-0.30, 0.30))
+RANGES = {"soup": PLATE_RANGE, "apple": PLATE_RANGE, "head": HEAD_RANGE}
+MIN_PLATE_SEPARATION = 0.22
+MIN_HEAD_CLEARANCE = 0.20
+MOUTH_HEIGHT = 0.25
+FOOD_HEIGHT = {"soup": 0.02, "apple": 0.03}
+PLATE_RADIUS = {"soup": 0.10, "apple": 0.09}
+PRE_MOUTH_DISTANCE = 0.10
+#: phase window of the food phase used by the evaluation (nominal [0.22, 0.50] widened by the timing warps)
+FOOD_PHASE = (0.12, 0.62)
+PLATE_HIT_TOL = 0.02
+OTHER_PLATE_CLEARANCE = 0.08
+MOUTH_HIT_TOL = 0.02
+N_STEPS = 200
+#: nominal duration of a demonstration (s): its joint path must respect the Panda's velocity limits at this pace
+#: (a person moving the real robot cannot make it jump between IK branches)
+DEMO_DURATION = 10.0
+
+
+# ============================================================================ scene
+@dataclass(frozen=True)
+class Scene:
+    soup_xy: tuple[float, float]
+    apple_xy: tuple[float, float]
+    head_xy: tuple[float, float]
+    table_z: float = 0.0
+    mouth_height: float = MOUTH_HEIGHT
+
+    @property
+    def mouth(self) -> np.ndarray:
+        return np.array([self.head_xy[0], self.head_xy[1], self.table_z + self.mouth_height])
+
+    @property
+    def face_normal(self) -> np.ndarray:
+        """Unit horizontal vector from the mouth toward the robot base (the face looks at the robot)."""
+        h = np.array([self.head_xy[0], self.head_xy[1], 0.0])
+        return -h / np.linalg.norm(h)
+
+    def plate_xy(self, food: str | int) -> np.ndarray:
+        f = food_name(food)
+        return np.array(self.soup_xy if f == "soup" else self.apple_xy, float)
+
+    def food_point(self, food: str | int) -> np.ndarray:
+        f = food_name(food)
+        xy = self.plate_xy(f)
+        return np.array([xy[0], xy[1], self.table_z + FOOD_HEIGHT[f]])
+
+    def context(self, food: str | int) -> np.ndarray:
+        return np.array([*self.soup_xy, *self.apple_xy, *self.head_xy, float(FOOD_CODES[food_name(food)])])
+
+    def in_ranges(self) -> bool:
+        return all(_inside(getattr(self, f"{k}_xy"), r) for k, r in RANGES.items())
+
+    def distance_outside(self) -> float:
+        """Largest distance (m) by which an object lies outside its range box (0 inside)."""
+        return max(_outside_distance(getattr(self, f"{k}_xy"), r) for k, r in RANGES.items())
+
+
+def food_name(food: str | int) -> str:
+    if isinstance(food, str) and food in FOOD_CODES:
+        return food
+    try:
+        code = int(round(float(food)))
+    except (TypeError, ValueError):
+        code = -1
+    if code not in FOODS:
+        raise DrgmmInputError(f"food must be 'soup'/'apple' or 1/2, got {food!r}")
+    return FOODS[code]
+
+
+def _inside(xy, rng_box) -> bool:
+    (x0, x1), (y0, y1) = rng_box
+    return x0 <= xy[0] <= x1 and y0 <= xy[1] <= y1
+
+
+def _outside_distance(xy, rng_box) -> float:
+    (x0, x1), (y0, y1) = rng_box
+    dx = max(x0 - xy[0], 0.0, xy[0] - x1)
+    dy = max(y0 - xy[1], 0.0, xy[1] - y1)
+    return float(np.hypot(dx, dy))
+
+
+def _layout_ok(soup, apple, head) -> bool:
+    soup, apple, head = (np.asarray(v, float) for v in (soup, apple, head))
+    return (np.linalg.norm(soup - apple) >= MIN_PLATE_SEPARATION
+            and np.linalg.norm(head - soup) >= MIN_HEAD_CLEARANCE
+            and np.linalg.norm(head - apple) >= MIN_HEAD_CLEARANCE)
+
+
+def _uniform(rng: np.random.Generator, box, grow: float = 0.0) -> tuple[float, float]:
+    (x0, x1), (y0, y1) = box
+    return (float(rng.uniform(x0 - grow, x1 + grow)), float(rng.uniform(y0 - grow, y1 + grow)))
+
+
+def random_scene(rng: np.random.Generator, table_z: float = 0.0) -> Scene:
+    """Plates and head uniform in their ranges, redrawn until the layout constraints hold."""
+    for _ in range(10000):
+        soup, apple, head = (_uniform(rng, RANGES[k]) for k in ("soup", "apple", "head"))
+        if _layout_ok(soup, apple, head):
+            return Scene(soup, apple, head, table_z)
+    raise RuntimeError("could not draw a valid scene")  # pragma: no cover
+
+
+def out_of_range_scene(rng: np.random.Generator, margin: tuple[float, float] = (0.10, 0.40),
+                       table_z: float = 0.0) -> Scene:
+    """A valid layout with at least one object outside its range box by a distance drawn in ``margin``:
+    one object (chosen at random) is moved out along x or y, the others stay inside."""
+    for _ in range(10000):
+        s = random_scene(rng, table_z)
+        objs = {"soup": s.soup_xy, "apple": s.apple_xy, "head": s.head_xy}
+        key = ("soup", "apple", "head")[int(rng.integers(3))]
+        (x0, x1), (y0, y1) = RANGES[key]
+        d = float(rng.uniform(*margin))
+        side = int(rng.integers(4))
+        x, y = objs[key]
+        if side == 0:
+            x = x0 - d
+        elif side == 1:
+            x = x1 + d
+        elif side == 2:
+            y = y0 - d
+        else:
+            y = y1 + d
+        objs[key] = (x, y)
+        if np.hypot(x, y) < 0.15:  # not inside the robot
+            continue
+        if _layout_ok(objs["soup"], objs["apple"], objs["head"]):
+            return Scene(objs["soup"], objs["apple"], objs["head"], table_z)
+    raise RuntimeError("could not draw an out-of-range scene")  # pragma: no cover
+
+
+
+# ============================================================================ reward
 #: height above the table of the other plate's collision cylinder (plate rim plus food), metres
 OTHER_PLATE_HEIGHT = 0.05
 #: normalisers of the smoothness term
@@ -211,7 +392,7 @@ class FeedingExecutor:
     """Executes joint trajectories on ``robot`` (default: the Panda with the spoon) in feeding scenes."""
 
     def __init__(self, robot: RobotModel | None = None, weights: RewardWeights | None = None) -> None:
-        self.robot = default_robot() if robot is None else robot
+        self.robot = feeding_robot() if robot is None else robot
         self.weights = RewardWeights() if weights is None else weights
         self.fk = BatchForwardKinematics(self.robot)
         m = self.robot.model
