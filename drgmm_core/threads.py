@@ -1,22 +1,73 @@
-"""BLAS thread pinning for the small linear algebra of the core."""
+"""BLAS threads of the process, chosen by the entry points.
+
+The matrices of the core are small: one BLAS thread is never slower here (``make bench`` measures it), and several
+processes of the node suite share the cores. Importing :mod:`drgmm_core` changes nothing: each entry point (the
+``drgmm`` command, the nodes' ``main``, ``python -m drgmm_core.experiments.shipped``, the benchmarks) calls
+:func:`configure_blas` once, and says so in its docstring.
+"""
 
 from __future__ import annotations
 
+import os
 from contextlib import contextmanager
 from typing import Iterator
+
+#: the environment variables the BLAS libraries (OpenBLAS, OpenMP builds, MKL) read when they are loaded
+BLAS_ENV_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def configure_blas(n_threads: int = 1) -> list[dict]:
+    """Run every BLAS library of this process on ``n_threads`` threads. For entry points only.
+
+    Changes the process: sets ``OPENBLAS_NUM_THREADS``, ``OMP_NUM_THREADS`` and ``MKL_NUM_THREADS`` to
+    ``n_threads`` (read by the BLAS libraries loaded later, e.g. the OpenBLAS of scipy when ``scipy.linalg`` is first
+    imported, and inherited by child processes), and limits the libraries already loaded (numpy's) with
+    threadpoolctl, for the rest of the process.
+
+    Parameters
+    ----------
+    n_threads : int
+        Threads per BLAS library, >= 1.
+
+    Returns
+    -------
+    list of dict
+        :func:`blas_report` after the change: one entry per loaded BLAS library.
+    """
+    from threadpoolctl import threadpool_limits
+
+    n = int(n_threads)
+    if n < 1:
+        raise ValueError(f"n_threads must be >= 1, got {n_threads}")
+    for var in BLAS_ENV_VARS:
+        os.environ[var] = str(n)
+    threadpool_limits(limits=n, user_api="blas")  # applied now; kept (never restored) for the process
+    return blas_report()
 
 
 @contextmanager
 def single_blas_thread() -> Iterator[dict]:
-    """Limit BLAS to one thread inside the block (threadpoolctl); yields the pools' info for reporting."""
-    from threadpoolctl import threadpool_info, threadpool_limits
+    """Limit the loaded BLAS libraries to one thread inside the block (threadpoolctl), restored after it.
+
+    Yields
+    ------
+    dict
+        ``{"blas": [(internal_api, num_threads), ...]}`` inside the limit, for reporting.
+    """
+    from threadpoolctl import threadpool_limits
 
     with threadpool_limits(limits=1, user_api="blas"):
-        yield {"blas": [(p.get("internal_api"), p.get("num_threads")) for p in threadpool_info()
-                        if p.get("user_api") == "blas"]}
+        yield {"blas": [(p["internal_api"], p["num_threads"]) for p in blas_report()]}
 
 
 def blas_report() -> list[dict]:
+    """The loaded BLAS libraries.
+
+    Returns
+    -------
+    list of dict
+        One dict per library with keys ``internal_api``, ``num_threads``, ``version``, ``architecture``.
+    """
     from threadpoolctl import threadpool_info
 
     return [{k: p.get(k) for k in ("internal_api", "num_threads", "version", "architecture")}
