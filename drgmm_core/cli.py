@@ -1,21 +1,82 @@
-"""The ``drgmm`` command line. Every error exits non-zero with one line on stderr."""
+"""The ``drgmm`` command line (the model commands). Every error exits non-zero with one line on stderr.
+
+Entry point: :func:`main` (``python -m drgmm_core.cli``; the installed ``drgmm`` script is :func:`drgmm_ros.cli.main`,
+which hands these commands to it). It runs the commands with one BLAS thread
+(:func:`drgmm_core.threads.configure_blas`), which it sets for the whole process.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
+from decimal import Decimal
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Collection, Sequence
 
 import numpy as np
 
 from .errors import DrgmmError, DrgmmInputError, ModelFormatError
 
+#: the model commands (what :func:`add_commands` adds)
+COMMANDS = ("fit", "condition", "sample", "update", "inspect", "experiment")
+EXPERIMENTS = ("letters", "feeding", "peg")
+# what argparse's documentation calls "looks like a negative number": such a token is a value, never an option
+_NEGATIVE_NUMBER = re.compile(r"^-\d+$|^-\d*\.\d+$")
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, exit 2
+
+class OneLineParser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose usage errors are one line on stderr and exit status 2 (it overrides the
+    documented :meth:`argparse.ArgumentParser.error`)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
         self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def protect_negative_numbers(argv: Sequence[str], value_options: Collection[str] = ()) -> list[str]:
+    """Rewrite the negative numbers argparse would read as options, with argparse's documented rules only.
+
+    ``--context -1,2`` (an option of ``value_options`` followed by a value that starts with ``-``) becomes
+    ``--context=-1,2``; a lone number such as ``-2e-3`` becomes the plain decimal ``-0.002``, which argparse takes
+    as a value (the parsers have no option that looks like a negative number). Other tokens are kept.
+
+    Parameters
+    ----------
+    argv : sequence of str
+        The command line without the program name.
+    value_options : collection of str
+        Options whose value may start with ``-``.
+
+    Returns
+    -------
+    list of str
+        The command line to give to ``parse_args``.
+    """
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        tok = argv[i]
+        if tok in value_options and i + 1 < len(argv) and argv[i + 1].startswith("-"):
+            out.append(f"{tok}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(_plain_negative(tok))
+        i += 1
+    return out
+
+
+def _plain_negative(tok: str) -> str:
+    if not tok.startswith("-") or _NEGATIVE_NUMBER.match(tok):
+        return tok
+    try:
+        v = float(tok)
+    except ValueError:
+        return tok
+    if not np.isfinite(v):
+        return tok
+    text = repr(v)
+    return text if _NEGATIVE_NUMBER.match(text) else format(Decimal(v), "f")  # exact: float(text) == v
 
 
 def _floats(text: str) -> np.ndarray:
@@ -76,11 +137,11 @@ def cmd_condition(a: argparse.Namespace) -> None:
     model = _load_model(a.model)
     r = model.condition(_floats(a.context))
     traj = model.trajectory(r.latent_mean, a.n_steps).tolist() if r.in_support else None
-    out = {"weights": r.weights.tolist(), "in_support": bool(r.in_support), "component": r.component,
+    h = r.responsibilities  # h_k(s); the output keeps its documented key "weights"
+    out = {"weights": h.tolist(), "in_support": bool(r.in_support), "component": r.component,
            "mean_trajectory": traj}
-    text = (f"component {r.component} (weight {r.weights[r.component]:.3f})" if r.in_support
-            else "no action: no component supports this context") + \
-        "\nweights: " + " ".join(f"{w:.3g}" for w in r.weights)
+    text = (f"component {r.component} (weight {h[r.component]:.3f})" if r.in_support
+            else "no action: no component supports this context") + "\nweights: " + " ".join(f"{w:.3g}" for w in h)
     _emit(out, a.json, text)
 
 
@@ -117,9 +178,6 @@ def cmd_inspect(a: argparse.Namespace) -> None:
     _emit(s, a.json, "\n".join(f"{k}: {v}" for k, v in s.items()))
 
 
-EXPERIMENTS = ("letters", "feeding", "peg")
-
-
 def cmd_experiment(a: argparse.Namespace) -> None:
     out = Path(a.out)
     if a.name == "letters":
@@ -142,9 +200,29 @@ def cmd_experiment(a: argparse.Namespace) -> None:
 
 # ----------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="drgmm", description="DR-GMM of ProMPs: fit, condition, sample, update, inspect, experiment.")
-    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    """The parser of the model commands.
 
+    Returns
+    -------
+    argparse.ArgumentParser
+        ``drgmm`` with the subcommands :data:`COMMANDS`.
+    """
+    p = OneLineParser(prog="drgmm", description="DR-GMM of ProMPs: fit, condition, sample, update, inspect, "
+                                                "experiment.")
+    add_commands(p.add_subparsers(dest="command", required=True, parser_class=OneLineParser))
+    return p
+
+
+def add_commands(sub: Any) -> None:
+    """Add the model commands (:data:`COMMANDS`) to ``sub``, the object ``ArgumentParser.add_subparsers``
+    returned; ``drgmm_ros.cli`` adds them to its parser with the ROS tools."""
+    _add_fit(sub)
+    _add_condition_and_sample(sub)
+    _add_update_and_inspect(sub)
+    _add_experiment(sub)
+
+
+def _add_fit(sub: Any) -> None:
     f = sub.add_parser("fit", help="Algorithm 2: build a model from a demo set (.npz)")
     f.add_argument("demos")
     f.add_argument("-o", "--output", required=True)
@@ -157,6 +235,8 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--json", action="store_true")
     f.set_defaults(func=cmd_fit)
 
+
+def _add_condition_and_sample(sub: Any) -> None:
     c = sub.add_parser("condition", help="GMR: mixing weights and mean trajectory for a context")
     c.add_argument("model")
     c.add_argument("--context", required=True)
@@ -173,6 +253,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_sample)
 
+
+def _add_update_and_inspect(sub: Any) -> None:
     u = sub.add_parser("update", help="Algorithm 1 step: REPS + iterative RWR-GMM from rollouts (.npz)")
     u.add_argument("model")
     u.add_argument("rollouts")
@@ -187,6 +269,8 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--json", action="store_true")
     i.set_defaults(func=cmd_inspect)
 
+
+def _add_experiment(sub: Any) -> None:
     e = sub.add_parser("experiment", help="reproduce one of the paper's experiments (figures, results.json)")
     e.add_argument("name", choices=EXPERIMENTS)
     e.add_argument("--out", required=True)
@@ -195,30 +279,28 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--data", default=None, help="letters only: the 2Dletters folder")
     e.add_argument("--json", action="store_true")
     e.set_defaults(func=cmd_experiment)
-    return p
-
-
-def _fix_negative_values(argv: list[str]) -> list[str]:
-    """``--context -1,2`` would read as an option; glue such values to their flag."""
-    out: list[str] = []
-    it = iter(range(len(argv)))
-    for i in it:
-        if argv[i] == "--context" and i + 1 < len(argv) and argv[i + 1].startswith("-"):
-            out.append(f"--context={argv[i + 1]}")
-            next(it, None)
-        else:
-            out.append(argv[i])
-    return out
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    argv = _fix_negative_values(list(sys.argv[1:] if argv is None else argv))
+    """Run one model command; sets one BLAS thread for the process (:func:`drgmm_core.threads.configure_blas`).
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        The command line without the program name (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The exit status: 0, 2 for every error (one line on stderr), 130 on Ctrl-C.
+    """
+    argv = protect_negative_numbers(list(sys.argv[1:] if argv is None else argv), ("--context",))
     args = build_parser().parse_args(argv)
-    from .threads import single_blas_thread
+    from .threads import configure_blas
 
     try:
-        with single_blas_thread():
-            args.func(args)
+        configure_blas(1)
+        args.func(args)
     except BrokenPipeError:  # output piped into a closed reader (e.g. `| head`): not an error of ours
         sys.stderr.close()
         return 0

@@ -133,23 +133,15 @@ def typestore(type_names: Iterable[str] = (), store: Any = None) -> Any:
 
 
 # ------------------------------------------------------------------ serialization
-_STORE: Any = None
-
-
-def _shared_store() -> Any:
-    """One type store for the module's own (de)serialization, filled as types come up."""
-    global _STORE
-    if _STORE is None:
-        _STORE = typestore()
-    return _STORE
-
-
 def cdr_length(data: bytes, msgtype: str, store: Any = None) -> int:
-    """Length of the CDR message at the start of ``data`` (header + payload, padded to 4 bytes)."""
+    """Length of the CDR message at the start of ``data`` (header + payload, padded to 4 bytes).
+
+    ``store``: a rosbags type store to reuse and extend (a :class:`BagWriter` passes its own); a new one when None.
+    """
     from rosbags.serde import SerdeError
 
     msgtype = normalize_type(msgtype)
-    store = typestore([msgtype], _shared_store() if store is None else store)
+    store = typestore([msgtype], store)
     if len(data) < 4 or bytes(data[:2]) not in (b"\x00\x00", b"\x00\x01"):
         raise BagError(f"not a CDR message of {msgtype} (bad encapsulation header)")
     msgdef = store.get_msgdef(msgtype)

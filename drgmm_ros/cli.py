@@ -8,10 +8,12 @@ ROS tools (the venv stand-ins for ``ros2 topic pub|echo`` and ``ros2 bag record|
     drgmm bag record TOPIC... -o BAG [--duration S | --count N] [--storage mcap|sqlite3] [--type [TOPIC=]TYPE]
     drgmm bag play BAG [--rate R] [--topics T...] [--remap FROM:=TO] [--wait-for-subscribers]
     drgmm bag info BAG [--json]
+    drgmm demo [--episodes 30] [--out build/demo] [--batch-size 10] [--seed S]
 
 Anything after ``--ros-args`` goes to ROS (remaps, ``__ns:=``, log levels). Every error: one line on stderr, exit
 status 2. rclpy is imported only by the ROS tools, after :func:`drgmm_ros.env.configure` (loopback DDS unless the
-user set otherwise), so the model commands run where ROS is not installed.
+user set otherwise), so the model commands run where ROS is not installed. :func:`main` sets one BLAS thread for
+the process (:func:`drgmm_core.threads.configure_blas`).
 """
 
 from __future__ import annotations
@@ -26,27 +28,43 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+from drgmm_core import cli as core
+from drgmm_core.errors import DrgmmError
+
 ROS_COMMANDS = ("context", "bag")
 DEFAULT_CONTEXT_TOPIC = "/drgmm/context"
 
 
-class CliError(Exception):
-    """An error of a ROS tool: printed as one line, exit status 2."""
+class CliError(DrgmmError):
+    """An error of a ROS tool (a bad argument, nothing received within a deadline): one line, exit status 2."""
 
 
 # ----------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
-    from drgmm_core import cli as core
+    """The parser of the whole ``drgmm`` command: the model commands of :mod:`drgmm_core.cli` and the ROS tools.
 
-    p = core.build_parser()
-    p.description = ("DR-GMM of ProMPs: fit, condition, sample, update, inspect; ROS 2 tools: context pub/echo, "
-                     "bag record/play/info.")
-    sub = next(a for a in p._actions if isinstance(a, argparse._SubParsersAction))
-    parser_class = type(p)
+    Returns
+    -------
+    argparse.ArgumentParser
+        ``drgmm`` with the subcommands :data:`drgmm_core.cli.COMMANDS` and ``context``, ``bag``, ``demo``.
+    """
+    p = core.OneLineParser(prog="drgmm", description="DR-GMM of ProMPs: fit, condition, sample, update, inspect; "
+                                                     "ROS 2 tools: context pub/echo, bag record/play/info; demo.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=core.OneLineParser)
+    core.add_commands(sub)
+    _add_context(sub.add_parser("context", help="publish or print contexts (std_msgs/Float64MultiArray) over ROS 2"))
+    _add_bag(sub.add_parser("bag", help="record, play and inspect rosbag2 bags (mcap or sqlite3, CDR)"))
+    d = sub.add_parser("demo", help="the feeding loop with learning: every node its own process over DDS")
+    d.add_argument("--episodes", type=int, default=30, help="feeding episodes (one context each)")
+    d.add_argument("--out", default="build/demo", help="folder of the learning curve, summary and node logs")
+    d.add_argument("--batch-size", type=int, default=10, help="rewarded rollouts per model update")
+    d.add_argument("--seed", type=int, default=0, help="seed of the scenes and of the policy's samples")
+    d.set_defaults(func=cmd_demo)
+    return p
 
-    c = sub.add_parser("context", help="publish or print contexts (std_msgs/Float64MultiArray) over ROS 2")
-    csub = c.add_subparsers(dest="action", required=True, parser_class=parser_class)
 
+def _add_context(c: argparse.ArgumentParser) -> None:
+    csub = c.add_subparsers(dest="action", required=True, parser_class=core.OneLineParser)
     pub = csub.add_parser("pub", help="publish a context (the stand-in for `ros2 topic pub`)")
     pub.add_argument("values", nargs="+", help="the context values, in the model's order (negative values work)")
     mode = pub.add_mutually_exclusive_group()
@@ -68,9 +86,9 @@ def build_parser() -> argparse.ArgumentParser:
     echo.add_argument("--json", action="store_true", help="one JSON object per message: data, names")
     echo.set_defaults(func=cmd_context_echo)
 
-    b = sub.add_parser("bag", help="record, play and inspect rosbag2 bags (mcap or sqlite3, CDR)")
-    bsub = b.add_subparsers(dest="action", required=True, parser_class=parser_class)
 
+def _add_bag(b: argparse.ArgumentParser) -> None:
+    bsub = b.add_subparsers(dest="action", required=True, parser_class=core.OneLineParser)
     rec = bsub.add_parser("record", help="record topics into a new bag")
     rec.add_argument("topics", nargs="+")
     rec.add_argument("-o", "--output", required=True, help="the bag directory (must not exist)")
@@ -94,18 +112,10 @@ def build_parser() -> argparse.ArgumentParser:
     play.add_argument("--wait", type=float, default=10.0)
     play.set_defaults(func=cmd_bag_play)
 
-    d = sub.add_parser("demo", help="the feeding loop with learning: every node its own process over DDS")
-    d.add_argument("--episodes", type=int, default=30)
-    d.add_argument("--out", default="build/demo")
-    d.add_argument("--batch-size", type=int, default=10)
-    d.add_argument("--seed", type=int, default=0)
-    d.set_defaults(func=cmd_demo)
-
     info = bsub.add_parser("info", help="topics, types, counts and duration of a bag")
     info.add_argument("bag")
     info.add_argument("--json", action="store_true")
     info.set_defaults(func=cmd_bag_info)
-    return p
 
 
 # ----------------------------------------------------------------- ROS session
@@ -316,7 +326,7 @@ def _record_types(specs: Sequence[str], topics: Sequence[str]) -> dict[str, str]
 
 
 def cmd_bag_record(a: argparse.Namespace) -> None:
-    from .bags import BagWriter, message_class, qos_to_rosbags
+    from .bags import BagWriter, message_class
 
     topics = list(dict.fromkeys(_topic(t) for t in a.topics))
     given = _record_types(a.type, topics)
@@ -328,40 +338,13 @@ def cmd_bag_record(a: argparse.Namespace) -> None:
     for typ in set(given.values()):
         message_class(typ)  # installed?
     with _Ros(a.ros_args, "bag_record") as ros:
-        writer = BagWriter(out, a.storage)
-        total = [0]
-        subs: dict[str, Any] = {}
-
-        def callback(topic: str) -> Callable[[bytes, dict], None]:
-            def on_msg(data: bytes, info: dict) -> None:
-                if a.count is not None and total[0] >= a.count:
-                    return
-                writer.write(topic, data, info.get("received_timestamp") or time.time_ns())
-                total[0] += 1
-            return on_msg
-
+        rec = _Recorder(ros, BagWriter(out, a.storage), given, a.count)
         t0 = time.monotonic()
         try:
             while not ros.stopped:
-                pending = [t for t in topics if t not in subs]
-                if pending:
-                    graph = dict(ros.node.get_topic_names_and_types())
-                    for t in pending:
-                        typ = given.get(t)
-                        if typ is None:
-                            seen = graph.get(t, [])
-                            if len(seen) > 1:
-                                raise CliError(f"topic {t} has several types ({', '.join(seen)}): pass --type "
-                                               f"{t}=TYPE")
-                            typ = seen[0] if seen else None
-                        if typ is None:
-                            continue
-                        cls = message_class(typ)
-                        infos = ros.node.get_publishers_info_by_topic(t)
-                        writer.add_topic(t, typ, [qos_to_rosbags(i.qos_profile) for i in infos])
-                        subs[t] = ros.node.create_subscription(cls, t, callback(t), _sub_qos(ros.node, t, 100),
-                                                               raw=True)
-                    still = [t for t in topics if t not in subs]
+                if len(rec.subs) < len(topics):
+                    rec.subscribe([t for t in topics if t not in rec.subs])
+                    still = [t for t in topics if t not in rec.subs]
                     if not still:
                         print(f"recording {', '.join(topics)} -> {out}", flush=True)
                     elif time.monotonic() - t0 > a.discovery_timeout:
@@ -369,18 +352,55 @@ def cmd_bag_record(a: argparse.Namespace) -> None:
                                        f"{a.discovery_timeout:g} s (pass --type TOPIC=pkg/msg/Type)")
                 if a.duration is not None and time.monotonic() - t0 >= a.duration:
                     break
-                if a.count is not None and total[0] >= a.count:
+                if a.count is not None and rec.total >= a.count:
                     break
                 ros.spin(0.05 if a.duration is None else min(0.05, t0 + a.duration - time.monotonic()))
         except BaseException:
-            if total[0] == 0:
-                writer.abort()
+            if rec.total:
+                rec.writer.close()
             else:
-                writer.close()
+                rec.writer.abort()  # nothing recorded: no bag
             raise
-        writer.close()
-        counts = ", ".join(f"{t}: {n}" for t, n in writer.counts.items())
-        print(f"recorded {total[0]} messages ({counts}) -> {out}", flush=True)
+        rec.writer.close()
+        counts = ", ".join(f"{t}: {n}" for t, n in rec.writer.counts.items())
+        print(f"recorded {rec.total} messages ({counts}) -> {out}", flush=True)
+
+
+class _Recorder:
+    """The subscriptions of ``drgmm bag record``: each topic subscribed (raw CDR) once its type is known."""
+
+    def __init__(self, ros: _Ros, writer: Any, given: dict[str, str], count: int | None) -> None:
+        self.ros, self.writer, self.given, self.count = ros, writer, given, count
+        self.total = 0
+        self.subs: dict[str, Any] = {}
+
+    def subscribe(self, pending: Sequence[str]) -> None:
+        """Subscribe every topic of ``pending`` whose type is given or seen in the ROS graph."""
+        from .bags import message_class, qos_to_rosbags
+
+        graph = dict(self.ros.node.get_topic_names_and_types())
+        for t in pending:
+            typ = self.given.get(t)
+            if typ is None:
+                seen = graph.get(t, [])
+                if len(seen) > 1:
+                    raise CliError(f"topic {t} has several types ({', '.join(seen)}): pass --type {t}=TYPE")
+                typ = seen[0] if seen else None
+            if typ is None:
+                continue
+            cls = message_class(typ)
+            infos = self.ros.node.get_publishers_info_by_topic(t)
+            self.writer.add_topic(t, typ, [qos_to_rosbags(i.qos_profile) for i in infos])
+            self.subs[t] = self.ros.node.create_subscription(cls, t, self._callback(t),
+                                                             _sub_qos(self.ros.node, t, 100), raw=True)
+
+    def _callback(self, topic: str) -> Callable[[bytes, dict], None]:
+        def on_msg(data: bytes, info: dict) -> None:
+            if self.count is not None and self.total >= self.count:
+                return
+            self.writer.write(topic, data, info.get("received_timestamp") or time.time_ns())
+            self.total += 1
+        return on_msg
 
 
 def _remaps(specs: Sequence[str]) -> dict[str, str]:
@@ -441,23 +461,6 @@ def cmd_bag_info(a: argparse.Namespace) -> None:
 
 
 # ----------------------------------------------------------------- main
-def _protect_negative_values(argv: list[str]) -> list[str]:
-    """``drgmm context pub 0.1 -2e-3``: a number with a leading minus must not read as an option."""
-    if argv[:2] != ["context", "pub"]:
-        return argv
-    takes_value = {"--rate", "--times", "--names", "--topic", "--wait"}
-    out = argv[:2]
-    for prev, tok in zip(argv[1:], argv[2:]):
-        if tok.startswith("-") and prev not in takes_value:
-            try:
-                float(tok.split(",")[0])
-                tok = " " + tok  # argparse takes it as a positional; float() ignores the space
-            except ValueError:
-                pass
-        out.append(tok)
-    return out
-
-
 def cmd_demo(a: argparse.Namespace) -> None:
     from .demo import run_demo
 
@@ -467,45 +470,59 @@ def cmd_demo(a: argparse.Namespace) -> None:
     print(res["text"])
 
 
-def _core_commands() -> set[str]:
-    from drgmm_core import cli as core
-
-    sub = next(a for a in core.build_parser()._actions if isinstance(a, argparse._SubParsersAction))
-    return set(sub.choices)
-
-
 def main(argv: Sequence[str] | None = None) -> int:
+    """The ``drgmm`` console script: the model commands go to :func:`drgmm_core.cli.main` (which sets one BLAS
+    thread for the process), the ROS tools run here with one BLAS thread too
+    (:func:`drgmm_core.threads.configure_blas`) and the loopback DDS environment of :func:`drgmm_ros.env.configure`.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        The command line without the program name (default ``sys.argv[1:]``); anything from ``--ros-args`` on goes
+        to ROS.
+
+    Returns
+    -------
+    int
+        The exit status: 0, 2 for every error (one line on stderr; ``DRGMM_DEBUG=1`` shows the traceback of an
+        unexpected one), 130 on Ctrl-C.
+    """
     argv = list(sys.argv[1:] if argv is None else argv)
     first = next((t for t in argv if not t.startswith("-")), None)
-    if first is not None and first in _core_commands():
-        from drgmm_core import cli as core  # the model commands, exactly as drgmm_core.cli runs them
-
-        return core.main(argv)
+    if first in core.COMMANDS:
+        return core.main(argv)  # exactly as drgmm_core.cli runs them, without importing rclpy
     ros_args: list[str] = []
     if "--ros-args" in argv:
         i = argv.index("--ros-args")
         argv, ros_args = argv[:i], argv[i:]
-    args = build_parser().parse_args(_protect_negative_values(argv))
+    args = build_parser().parse_args(core.protect_negative_numbers(argv))
     args.ros_args = ros_args
+    from drgmm_core.threads import configure_blas
+
     try:
+        configure_blas(1)
         args.func(args)
     except KeyboardInterrupt:
         return 130
     except BrokenPipeError:
         sys.stderr.close()
         return 0
-    except Exception as exc:  # every error of a ROS tool: one line
+    except Exception as exc:  # noqa: BLE001 - every error of a ROS tool is reported, as one line
         if os.environ.get("DRGMM_DEBUG"):
             raise
-        from drgmm_core.errors import DrgmmError
-
-        text = str(exc).strip().splitlines()
-        line = text[0] if text else type(exc).__name__
-        if text and not isinstance(exc, (CliError, DrgmmError, OSError)):
-            line = f"{type(exc).__name__}: {line}"  # e.g. rclpy's UnknownROSArgsError: ['--bogus']
-        print(f"drgmm: error: {line}", file=sys.stderr)
+        print(f"drgmm: error: {_error_line(exc)}", file=sys.stderr)
         return 2
     return 0
+
+
+def _error_line(exc: Exception) -> str:
+    """One line for ``exc``: its message; prefixed with its type when it is not one of ours (e.g. rclpy's
+    ``UnknownROSArgsError: ['--bogus']``)."""
+    text = str(exc).strip().splitlines()
+    line = text[0] if text else type(exc).__name__
+    if text and not isinstance(exc, (DrgmmError, OSError)):
+        line = f"{type(exc).__name__}: {line}"
+    return line
 
 
 if __name__ == "__main__":

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
@@ -15,7 +16,7 @@ import pytest
 from drgmm_core.experiments.datasets import make_shapes
 from drgmm_core.model import DrGmmModel
 
-ENV = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+ENV = dict(os.environ)
 FIT_KEYS = {"n_demos", "n_dofs", "n_basis", "n_params", "n_latent", "explained_variance", "n_components",
             "component_rule", "barcode", "log_likelihood"}
 N_CLASSES = 3
@@ -143,7 +144,7 @@ def test_condition_in_support(model_file):
     m = DrGmmModel.load(model_file)
     r = m.condition(np.array([2.0]))
     assert r.component == out["component"]
-    np.testing.assert_allclose(w, r.weights, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(w, r.responsibilities, rtol=0, atol=1e-12)
     np.testing.assert_allclose(traj, m.trajectory(r.latent_mean, 100), rtol=1e-12, atol=1e-12)
 
 
@@ -354,3 +355,74 @@ def test_error_is_one_line_without_traceback(name, argv, needles, error_runs):
     line = assert_one_line_error(p, *needles)
     assert line.startswith("drgmm")
     assert not out.exists(), "a failed command must not write its output"
+
+
+# ----------------------------------------------------------------------------------------------- parser
+REPO = Path(__file__).resolve().parents[1]
+DOCS = [REPO / "README.md", REPO / "ros2_ws" / "README.md", REPO / "docs" / "results.md"]
+
+
+def documented_command_lines() -> list[tuple[str, str]]:
+    """(file, line) of every ``drgmm ...`` command in the fenced code blocks of the docs, comments cut off."""
+    out = []
+    for doc in DOCS:
+        fenced = False
+        for raw in doc.read_text().splitlines():
+            if raw.startswith("```"):
+                fenced = not fenced
+                continue
+            line = raw.split("  #")[0].strip().removeprefix(".venv/bin/")
+            words = line.split()
+            if fenced and len(words) > 1 and words[0] == "drgmm" and not words[1].endswith(":"):
+                out.append((doc.name, line))
+    return out
+
+
+def test_every_documented_command_line_is_accepted(capsys):
+    """Each documented command exists with every option the docs name; lines without placeholders parse whole."""
+    from drgmm_core.cli import protect_negative_numbers
+    from drgmm_ros.cli import build_parser
+
+    lines = documented_command_lines()
+    assert any(line.startswith("drgmm demo") for _, line in lines) and len(lines) >= 12
+    for doc, line in lines:
+        words = line.split()[1:]
+        path = words[:2] if words[0] in ("context", "bag") else words[:1]
+        with pytest.raises(SystemExit) as exit_:
+            build_parser().parse_args([*path, "--help"])
+        usage = capsys.readouterr().out
+        assert exit_.value.code == 0, (doc, line)
+        for flag in re.findall(r"(?<![\w-])--[a-z][a-z-]*", line):
+            assert flag in usage, f"{doc}: `{line}` names {flag}, which `drgmm {' '.join(path)}` does not have"
+        if "[" not in line and "..." not in line:
+            build_parser().parse_args(protect_negative_numbers(words, ("--context",)))
+
+
+def test_negative_numbers_are_read_as_values():
+    from drgmm_core.cli import build_parser as core_parser, protect_negative_numbers
+    from drgmm_ros.cli import build_parser
+
+    values = ["0.25", "-1.5", "-2e-3", "-1e-300", "-7", "-3.5E+2"]
+    a = build_parser().parse_args(protect_negative_numbers(["context", "pub", *values, "--names", "a,b,c,d,e,f",
+                                                            "--once"]))
+    assert [float(v) for v in a.values] == [float(v) for v in values]  # exactly the same numbers
+    assert a.once and a.names == "a,b,c,d,e,f"
+    for ctx in ("-1,2e-3", "-2e-3", "-0.5,-0.25"):
+        a = core_parser().parse_args(protect_negative_numbers(["condition", "m.npz", "--context", ctx], ("--context",)))
+        assert a.context == ctx
+    assert protect_negative_numbers(["-o", "-x", "--json"]) == ["-o", "-x", "--json"]  # not numbers: kept
+
+
+def test_no_private_argparse_api():
+    for path in (REPO / "drgmm_core" / "cli.py", REPO / "drgmm_ros" / "cli.py"):
+        text = path.read_text()
+        assert not re.search(r"argparse\._|\._actions\b|\._option_string_actions|\._get_", text), path
+
+
+def test_cli_error_is_a_drgmm_error():
+    from drgmm_core.errors import DrgmmError
+    from drgmm_ros.cli import CliError, _error_line
+
+    assert issubclass(CliError, DrgmmError)
+    assert _error_line(CliError("no subscriber on /x within 1 s\nmore")) == "no subscriber on /x within 1 s"
+    assert _error_line(RuntimeError("rcl failed")) == "RuntimeError: rcl failed"

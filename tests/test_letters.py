@@ -116,7 +116,7 @@ def test_conditioned_component_is_the_letters_cluster(model, demos):
     for k, letter in enumerate(LETTERS):
         r = model.condition(np.array([k + 1.0]))
         assert r.in_support, letter
-        assert r.weights[r.component] > 0.99, letter
+        assert r.responsibilities[r.component] > 0.99, letter
         owners = np.argmax(resp[demos.labels == k], axis=1)
         assert np.all(owners == r.component), letter
 
@@ -126,8 +126,8 @@ def test_between_f_and_g_gives_no_action(model):
     assert r.in_support is False
     assert r.component is None
     assert r.latent_mean is None
-    assert not np.any(np.isnan(r.weights)) and r.weights.shape == (12,)
-    assert r.weights.sum() == pytest.approx(1.0)
+    assert not np.any(np.isnan(r.responsibilities)) and r.responsibilities.shape == (12,)
+    assert r.responsibilities.sum() == pytest.approx(1.0)
     assert model.sample(np.array([6.5]), 3, seed=0) == []
 
 
@@ -135,7 +135,7 @@ def test_between_f_and_g_gives_no_action(model):
 def test_no_action_outside_and_between_letters(model, s):
     r = model.condition(np.array([s]))
     assert r.in_support is False and r.component is None
-    assert np.all(np.isfinite(r.weights))
+    assert np.all(np.isfinite(r.responsibilities))
 
 
 def test_demo_pipeline_writes_figures_and_results(tmp_path):

@@ -15,6 +15,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from rosutil import DEADLINE, REPO, ros_env, wait_for  # noqa: I001  (before rclpy: loopback environment)
@@ -25,8 +26,10 @@ from std_msgs.msg import Float64MultiArray  # noqa: E402
 from trajectory_msgs.msg import JointTrajectoryPoint  # noqa: E402
 
 from drgmm_ros import bags  # noqa: E402
+from drgmm_core.robot.learner import Rollout  # noqa: E402
+from drgmm_core.robot.trajectory import Trajectory  # noqa: E402
 from drgmm_ros.conversions import (context_from_msg, context_names_from_msg, context_to_msg,  # noqa: E402
-                                   duration_to_msg, rollout_to_msg, trajectory_to_msg)
+                                   duration_to_msg, rollout_to_msg)
 
 pytestmark = pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")
 
@@ -82,9 +85,10 @@ def spinner(node):
 
 
 def make_rollout(i: int):
-    traj = trajectory_to_msg(["j1", "j2"], [[0.1 * i, -0.2], [0.3, 0.4 + i], [0.5, 0.6]], 1.5)
-    return rollout_to_msg(f"r{i}", [0.1 * i, -0.5, 2.0], ["a", "b", "c"], i % 3, [0.2, 0.8], [1.0, -1.0 * i],
-                          traj, model_version=i)
+    traj = Trajectory.uniform(["j1", "j2"], [[0.1 * i, -0.2], [0.3, 0.4 + i], [0.5, 0.6]], 1.5)
+    return rollout_to_msg(Rollout(id=f"r{i}", context=np.array([0.1 * i, -0.5, 2.0]),
+                                  latent=np.array([1.0, -1.0 * i]), component=i % 3, model_version=i, context_names=("a", "b", "c"),
+                                  weights=np.array([0.2, 0.8]), trajectory=traj))
 
 
 # ----------------------------------------------------------------------------------------------- context

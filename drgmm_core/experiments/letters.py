@@ -72,7 +72,8 @@ def run_letters(out_dir: Path, data_dir: str | Path | None = None, quick: bool =
         "barcode": str(plots.barcode(model.homology_, out_dir / "fig2_barcode.png")),
         "letters": str(plots.letters(model, demos, names, out_dir / "fig3_letters.png",
                                      n_samples=3 if quick else 5, seed=seed)),
-        "mixing": str(plots.mixing(grid, cond.weights, cond.in_support, names, out_dir / "fig4_mixing.png")),
+        "mixing": str(plots.mixing(grid, cond.responsibilities, cond.in_support, names,
+                                   out_dir / "fig4_mixing.png")),
     }
     res = {
         "source": source, "n_demos": demos.n_demos, "n_params": demos.n_dofs * model.n_basis,
@@ -81,7 +82,7 @@ def run_letters(out_dir: Path, data_dir: str | Path | None = None, quick: bool =
         "rmse": rmse.tolist(), "components": comps, "fit_seconds": fit_s,
         "between_6_7": None if between is None else {
             "in_support": bool(between.in_support), "component": between.component,
-            "weights": between.weights.tolist()},
+            "weights": between.responsibilities.tolist()},
         "figures": figs, "model": str(model_path),
     }
     (out_dir / "results.json").write_text(json.dumps(res, indent=2))
