@@ -1,4 +1,5 @@
-"""The simulated execution of joint trajectories in the feeding scene and its reward (drgmm_core.tasks.feeding)."""
+"""The simulated execution of joint trajectories in the feeding scene, its reward and the one set of feeding checks
+(drgmm_core.tasks.feeding.reward)."""
 
 from __future__ import annotations
 
@@ -9,10 +10,10 @@ import pinocchio as pin
 import pytest
 
 from drgmm_core.experiments import feeding as F
-
 from drgmm_core.tasks import feeding as W
 from drgmm_core.errors import DrgmmInputError
-from drgmm_core.tasks.feeding import (BatchForwardKinematics, FeedingExecutor, RewardWeights, scene_from_context)
+from drgmm_core.robot.kinematics import BatchForwardKinematics
+from drgmm_core.tasks.feeding import FeedingExecutor, RewardWeights, scene_from_context
 
 DURATION = 10.0
 N = 100
@@ -70,6 +71,72 @@ def test_fk_refuses_wrong_shapes(ex):
         ex.fk(np.zeros((5, 6)))
     with pytest.raises(DrgmmInputError):
         BatchForwardKinematics(ex.robot)(np.zeros(7))
+
+
+# ------------------------------------------------------------------------------------ the feeding checks
+SCENE = W.Scene((0.45, 0.10), (0.50, -0.20), (0.78, 0.0))
+
+
+def _far_path(n: int = 101) -> np.ndarray:
+    """A path (n, 3) that stays at one point 30 cm above the table, far from both plates and the mouth."""
+    return np.tile([0.30, 0.0, 0.30], (n, 1))
+
+
+def test_feeding_checks_of_a_known_path():
+    pos = _far_path()
+    soup = SCENE.food_point("soup")
+    pos[5] = soup  # phase 0.05: before the food phase, does not count
+    pos[30] = soup + [0.0, 0.0, 0.01]  # phase 0.30: 1 cm above the food
+    pos[-1] = SCENE.mouth + [0.005, 0.0, 0.0]
+    c = W.feeding_checks(SCENE, "soup", pos)
+    assert c.food == "soup"
+    assert c.food_distance == pytest.approx(0.01) and c.plate_hit
+    assert c.mouth_distance == pytest.approx(0.005) and c.mouth_hit
+    closest = np.linalg.norm(pos[30] - SCENE.food_point("apple"))  # 1 cm above the soup, level with the apple
+    assert c.other_plate_distance == pytest.approx(closest) and c.other_plate_clear
+    # the other plate 5 cm away at any phase: not clear; the requested food 3 cm away: no hit
+    pos[70] = SCENE.food_point("apple") + [0.0, 0.05, 0.0]
+    pos[30] = soup + [0.03, 0.0, 0.0]
+    c = W.feeding_checks(SCENE, 1, pos)
+    assert c.other_plate_distance == pytest.approx(0.05) and not c.other_plate_clear
+    assert c.food_distance == pytest.approx(0.03) and not c.plate_hit
+    # the phase decides what counts as the food phase; extra columns (a rotation vector) are ignored
+    z = np.linspace(0.0, 1.0, len(pos)) + 0.1
+    assert W.feeding_checks(SCENE, "soup", np.hstack([pos, np.ones((len(pos), 3))]), z).food_distance == 0.0
+
+
+def test_feeding_checks_of_a_path_without_food_phase_points():
+    """A path with no point in the food phase (two points; or times that skip it) takes the food distance over
+    the whole path (the experiment's check raised on an empty minimum, the executor's did this)."""
+    pos = np.array([SCENE.food_point("apple"), SCENE.mouth])
+    c = W.feeding_checks(SCENE, "apple", pos)
+    assert c.food_distance == 0.0 and c.plate_hit and c.mouth_hit
+    with pytest.raises(DrgmmInputError):
+        W.feeding_checks(SCENE, "apple", pos, phase=[0.0, 0.5, 1.0])
+    with pytest.raises(DrgmmInputError):
+        W.feeding_checks(SCENE, "apple", pos[:, :2])
+    with pytest.raises(DrgmmInputError):
+        W.feeding_checks(SCENE, "bread", pos)
+
+
+def test_executor_and_experiment_report_the_same_checks(ex, demos):
+    """One set of feeding metrics: the executor's result carries feeding_checks of its spoon path, and the
+    experiment's trial_metrics (on the spoon pose path of the same joint path) reports the same values."""
+    from drgmm_core.robot.kinematics import poses_to_vectors
+
+    for scene, food, Q in demos:
+        r = ex.execute(scene, food, ex.joint_names, _t(), Q)
+        c = W.feeding_checks(scene, food, r.spoon_path)
+        for f in dataclasses.fields(c):
+            assert getattr(r, f.name) == getattr(c, f.name), f.name
+        assert r.summary()["other_plate_clear"] is c.other_plate_clear
+        y = poses_to_vectors([ex.robot.fk(q) for q in Q])
+        m = F.trial_metrics(scene, food, y, ex.robot)
+        assert m["plate_distance"] == pytest.approx(c.food_distance, abs=1e-12)
+        assert m["mouth_distance"] == pytest.approx(c.mouth_distance, abs=1e-12)
+        assert m["other_plate_distance"] == pytest.approx(c.other_plate_distance, abs=1e-12)
+        assert (m["plate_hit"], m["mouth_hit"], m["other_plate_clear"]) == (c.plate_hit, c.mouth_hit,
+                                                                           c.other_plate_clear)
 
 
 # ------------------------------------------------------------------------------------ reward

@@ -1,5 +1,6 @@
-"""The feeding experiment (paper Sec. V-B): scenes, the simulated kinesthetic demonstrations (IK-feasible on the
-Panda, human-like variability), the context layout, and the quick end-to-end run with its evaluation."""
+"""The feeding world's scenes and context layout (drgmm_core.tasks.feeding) and the feeding experiment (paper
+Sec. V-B, drgmm_core.experiments.feeding): the simulated kinesthetic demonstrations (IK-feasible on the Panda,
+human-like variability), and the quick end-to-end run with its evaluation."""
 
 from __future__ import annotations
 
@@ -9,20 +10,20 @@ import numpy as np
 import pytest
 
 from drgmm_core.experiments import feeding as F
-
 from drgmm_core.tasks import feeding as W
 from drgmm_core.model.demos import DemoSet
-from drgmm_core.robot.kinematics import PANDA_HOME, POS_TOL, ROT_TOL
+from drgmm_core.robot.ik import POS_TOL, ROT_TOL, Clik
+from drgmm_core.robot.kinematics import PANDA_HOME, RobotModel, split_pose_vectors
 
 
 @pytest.fixture(scope="module")
 def robot():
-    return F.default_robot()
+    return W.feeding_robot()
 
 
 @pytest.fixture(scope="module")
-def demos() -> DemoSet:
-    return F.make_feeding_demos(n_per_food=20, seed=0)
+def demos(robot) -> DemoSet:
+    return F.make_feeding_demos(n_per_food=20, seed=0, robot=robot)
 
 
 @pytest.fixture(scope="module")
@@ -61,6 +62,27 @@ def test_context_layout():
     np.testing.assert_allclose(s.context(2), [0.4, 0.1, 0.5, -0.2, 0.75, 0.05, 2.0])
     with pytest.raises(ValueError):
         s.context("cake")
+    assert W.CONTEXT_NAMES == ("soup_x", "soup_y", "apple_x", "apple_y", "head_x", "head_y", "choice")
+    assert dict(W.FOODS) == {1: "soup", 2: "apple"} and dict(W.FOOD_CODES) == {"soup": 1, "apple": 2}
+    assert W.other_food("soup") == "apple" and W.other_food(2) == "soup"
+
+
+def test_the_world_constants_cannot_be_changed_by_a_caller():
+    """One feeding world for every module: its tables are read-only (a caller that edits them would change the
+    world under every other module)."""
+    for table in (W.FOODS, W.FOOD_CODES, W.RANGES, W.FOOD_HEIGHT, W.PLATE_RADIUS):
+        with pytest.raises(TypeError):
+            table["soup"] = 0.0
+    with pytest.raises((TypeError, AttributeError)):
+        W.CONTEXT_NAMES.append("spoon")  # type: ignore[attr-defined]
+
+
+def test_the_experiment_keeps_no_robot_between_calls(robot):
+    """No module-level robot in the experiment: a caller's robot is used, none is cached in the module."""
+    F.make_feeding_demos(n_per_food=1, seed=3, robot=robot)
+    F.make_feeding_demos(n_per_food=1, seed=3)
+    assert not [k for k, v in vars(F).items() if isinstance(v, RobotModel)]
+    assert not hasattr(F, "default_robot")
 
 
 # ------------------------------------------------------------------------------------------ demonstrations
@@ -87,10 +109,10 @@ def test_demos_are_deterministic():
 
 def test_every_demo_is_ik_feasible_on_the_panda(demos, robot):
     for y in demos.trajectories:
-        res = robot.solve_ik(y)
+        res = Clik(robot).solve_path(*split_pose_vectors(y))
         assert res.success
         assert res.max_position_error < POS_TOL and res.max_orientation_error_deg < np.rad2deg(ROT_TOL)
-        assert res.within_limits.all()
+        assert np.all(res.q >= robot.lower) and np.all(res.q <= robot.upper)
         assert robot.speed_ratio(res.q, W.DEMO_DURATION) <= 1.0  # no jumps: joint speeds within limits
 
 

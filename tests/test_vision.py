@@ -1,6 +1,7 @@
-"""drgmm_core.robot.vision: the simulated feeding camera (rendering) and the QR-tag detector (decode, then track),
-poses by solvePnP, the feeding context; accuracy against the rendered ground truth over many random scenes,
-tracking, unknown payloads, missing tags and bad images."""
+"""drgmm_core.robot.vision (rendering, the QR-tag detector: decode, then track; poses by solvePnP) on the simulated
+feeding scene of drgmm_core.tasks.feeding.tags (its camera, tags, look, the context from detections): accuracy
+against the rendered ground truth over many random scenes, tracking, unknown payloads, missing tags, bad images;
+the detector knows only the payloads it is given."""
 
 from __future__ import annotations
 
@@ -10,18 +11,19 @@ import pytest
 from drgmm_core.robot import vision as V
 from drgmm_core.errors import DrgmmInputError
 from drgmm_core.tasks.feeding import Scene, random_scene
+from drgmm_core.tasks.feeding import tags as FT
 
-HEAD_OFFSET = np.array([0.0, -V.SIM_HEAD_TAG_ABOVE_MOUTH, 0.0])
+HEAD_OFFSET = np.array(FT.HEAD_OFFSET)
 TOL = 0.005  # the issue's accuracy bound (m)
 
 
 @pytest.fixture(scope="module")
 def camera() -> V.Camera:
-    return V.feeding_camera()
+    return FT.feeding_camera()
 
 
 def _frame(camera, scene, rng, yaws=(0.0, 0.0), **kw):
-    return V.render_feeding_scene(camera, scene, rng, yaws=yaws, **kw)
+    return FT.render_feeding_scene(camera, scene, rng, yaws=yaws, **kw)
 
 
 def free_spot(scene: Scene, camera: V.Camera, clearance: float = 0.16) -> np.ndarray:
@@ -32,7 +34,7 @@ def free_spot(scene: Scene, camera: V.Camera, clearance: float = 0.16) -> np.nda
             objects = (scene.soup_xy, scene.apple_xy, scene.head_xy)
             if min(np.linalg.norm(p - np.asarray(q)) for q in objects) < clearance:
                 continue
-            px, _ = camera.project(V.flat_tag("x", p, 0.0, V.SIM_TAG_SIZE).corners(margin=0.5))
+            px, _ = camera.project(V.flat_tag("x", p, 0.0, FT.SIM_TAG_SIZE).corners(margin=0.5))
             if px.min() > 20 and px[:, 0].max() < camera.width - 20 and px[:, 1].max() < camera.height - 20:
                 return p
     raise AssertionError("no free spot")  # pragma: no cover
@@ -51,7 +53,7 @@ def test_render_is_reproducible_and_the_scene_is_in_view(camera):
     for sx in (0.35, 0.60):
         for hy in (-0.30, 0.30):
             s = Scene((sx, -hy), (sx, hy), (0.85 if sx < 0.5 else 0.70, hy))
-            for tag in V.feeding_tags(s):
+            for tag in FT.feeding_tags(s):
                 px, depth = camera.project(tag.corners(margin=4 / 21))
                 assert np.all(depth > 0)
                 assert px.min() > 10 and px[:, 0].max() < 1270 and px[:, 1].max() < 710
@@ -65,7 +67,7 @@ def test_rendered_sticker_edges_are_where_the_camera_projects_them(camera):
         scene = random_scene(rng)
         yaws = rng.uniform(-np.pi, np.pi, 2)
         img = _frame(camera, scene, rng, yaws, noise=0.0, blur=0.0)
-        for tag in V.feeding_tags(scene, yaws=yaws):
+        for tag in FT.feeding_tags(scene, yaws=yaws):
             px, _ = camera.project(tag.corners(margin=4 / 21))
             found = V.refine_outline(img, px + rng.normal(0, 0.8, px.shape))
             assert found is not None
@@ -76,12 +78,12 @@ def test_module_sampling_reads_the_rendered_code(camera):
     rng = np.random.default_rng(2)
     scene = random_scene(rng)
     img = _frame(camera, scene, rng)
-    for tag in V.feeding_tags(scene):
+    for tag in FT.feeding_tags(scene):
         px, _ = camera.project(tag.corners(margin=4 / 21))
         bits = V.sample_modules(img, px)
         assert bits is not None
         assert np.sum(bits != V.code_modules(tag.payload)) <= 5
-        others = [np.sum(bits != V.code_modules(t)) for t in V.TAGS if t != tag.payload]
+        others = [np.sum(bits != V.code_modules(t)) for t in FT.TAGS if t != tag.payload]
         assert min(others) > 2 * V.MAX_MODULE_ERRORS  # the known payloads are far apart
     with pytest.raises(DrgmmInputError):
         V.code_modules("a payload far too long for a version-1 code")
@@ -98,15 +100,15 @@ def test_context_within_5mm_over_many_random_scenes(camera):
         scene = random_scene(rng)
         yaws = rng.uniform(-np.pi, np.pi, 2)
         img = _frame(camera, scene, rng, yaws)
-        det = V.TagDetector(V.SIM_TAG_SIZE)
+        det = FT.feeding_detector()
         dets = det.detect(img, camera)
-        assert set(dets) == set(V.TAGS), f"scene {i}: found {sorted(dets)}"
+        assert set(dets) == set(FT.TAGS), f"scene {i}: found {sorted(dets)}"
         food = ("soup", "apple")[i % 2]
-        ctx = V.context_from_detections(dets, food, HEAD_OFFSET)
+        ctx = FT.context_from_detections(dets, food, HEAD_OFFSET)
         truth = scene.context(food)
         assert ctx[6] == truth[6]
         worst = max(worst, float(np.max(np.abs(ctx[:6] - truth[:6]))))
-        for tag in V.feeding_tags(scene, yaws=yaws):
+        for tag in FT.feeding_tags(scene, yaws=yaws):
             d = dets[tag.payload]
             assert d.decoded and d.reprojection_error < 0.5
             c = (np.trace(tag.R.T @ d.T_table_tag[:3, :3]) - 1) / 2
@@ -121,9 +123,9 @@ def test_bgr_and_grey_images_give_the_same_context(camera):
     scene = random_scene(rng)
     grey = _frame(camera, scene, rng)
     bgr = np.repeat(grey[:, :, None], 3, axis=2)
-    a = V.context_from_detections(V.TagDetector(V.SIM_TAG_SIZE).detect(grey, camera), "soup", HEAD_OFFSET)
-    b = V.context_from_detections(V.TagDetector(V.SIM_TAG_SIZE).detect(bgr, camera), "soup", HEAD_OFFSET)
-    one = V.context_from_detections(V.TagDetector(V.SIM_TAG_SIZE).detect(grey[:, :, None], camera), "soup",
+    a = FT.context_from_detections(FT.feeding_detector().detect(grey, camera), "soup", HEAD_OFFSET)
+    b = FT.context_from_detections(FT.feeding_detector().detect(bgr, camera), "soup", HEAD_OFFSET)
+    one = FT.context_from_detections(FT.feeding_detector().detect(grey[:, :, None], camera), "soup",
                                     HEAD_OFFSET)
     np.testing.assert_allclose(a, b, atol=1e-9)
     np.testing.assert_allclose(a, one, atol=1e-9)
@@ -134,15 +136,15 @@ def test_tracking_follows_the_tags_without_decoding_and_stays_accurate(camera):
     rng = np.random.default_rng(5)
     scene = random_scene(rng)
     clean = _frame(camera, scene, rng, noise=0.0).astype(np.float32)
-    det = V.TagDetector(V.SIM_TAG_SIZE, full_search_every=10)
+    det = FT.feeding_detector(full_search_every=10)
     truth = scene.context("apple")
     for k in range(25):
         img = np.clip(clean + rng.normal(0, 2.0, clean.shape), 0, 255).astype(np.uint8)
         dets = det.detect(img, camera)
-        assert set(dets) == set(V.TAGS)
+        assert set(dets) == set(FT.TAGS)
         periodic = k == 0 or (k + 1) % 10 == 0
         assert all(d.decoded == periodic for d in dets.values()), k  # tracked between the periodic searches
-        ctx = V.context_from_detections(dets, "apple", HEAD_OFFSET)
+        ctx = FT.context_from_detections(dets, "apple", HEAD_OFFSET)
         assert np.max(np.abs(ctx[:6] - truth[:6])) < TOL
     assert det.stats["tracked"] == 3 * (25 - 3)
     assert det.stats["roi_decodes"] == 0 and det.stats["full_decodes"] == 3
@@ -155,28 +157,28 @@ def test_a_new_scene_is_found_again_and_swapped_tags_are_not_confused(camera):
     a = random_scene(rng)
     swapped = Scene(a.apple_xy, a.soup_xy, a.head_xy)
     moved = random_scene(rng)
-    det = V.TagDetector(V.SIM_TAG_SIZE, full_search_every=0)  # no periodic search: only tracking and recovery
+    det = FT.feeding_detector(full_search_every=0)  # no periodic search: only tracking and recovery
     for scene in (a, a, swapped, swapped, moved, moved):
         dets = det.detect(_frame(camera, scene, rng), camera)
-        assert set(dets) == set(V.TAGS)
-        ctx = V.context_from_detections(dets, "soup", HEAD_OFFSET)
+        assert set(dets) == set(FT.TAGS)
+        ctx = FT.context_from_detections(dets, "soup", HEAD_OFFSET)
         assert np.max(np.abs(ctx[:6] - scene.context("soup")[:6])) < TOL
 
 
 def test_a_lost_tag_is_recovered_near_its_last_position(camera):
     rng = np.random.default_rng(7)
     scene = random_scene(rng)
-    det = V.TagDetector(V.SIM_TAG_SIZE, full_search_every=0)
+    det = FT.feeding_detector(full_search_every=0)
     full = _frame(camera, scene, rng)
-    assert set(det.detect(full, camera)) == set(V.TAGS)
+    assert set(det.detect(full, camera)) == set(FT.TAGS)
     # the head is hidden for one frame (the tag is not rendered): no head detection, no context
-    no_head = V.render(camera, V.feeding_tags(scene)[:2], rng, shapes=V.feeding_shapes(scene), background=135)
+    no_head = V.render(camera, FT.feeding_tags(scene)[:2], rng, shapes=FT.feeding_shapes(scene), background=135)
     dets = det.detect(no_head, camera)
     assert set(dets) == {"soup_plate", "apple_plate"}
-    assert V.context_from_detections(dets, "soup", HEAD_OFFSET) is None
+    assert FT.context_from_detections(dets, "soup", HEAD_OFFSET) is None
     # back in view: found again (full-frame search, the head is no longer tracked)
     dets = det.detect(_frame(camera, scene, rng), camera)
-    assert set(dets) == set(V.TAGS) and dets["head"].decoded
+    assert set(dets) == set(FT.TAGS) and dets["head"].decoded
 
 
 # ---------------------------------------------------------------------------------- unknown payloads, bad images
@@ -184,15 +186,15 @@ def test_unknown_payloads_are_reported_and_ignored(camera):
     rng = np.random.default_rng(8)
     scene = random_scene(rng)
     spot = free_spot(scene, camera)
-    extra = [V.flat_tag("spoon", spot, 0.0, V.SIM_TAG_SIZE, 0.4)]
-    det = V.TagDetector(V.SIM_TAG_SIZE)
+    extra = [V.flat_tag("spoon", spot, 0.0, FT.SIM_TAG_SIZE, 0.4)]
+    det = FT.feeding_detector()
     dets = det.detect(_frame(camera, scene, rng, extra_tags=extra), camera)
-    assert set(dets) == set(V.TAGS)
+    assert set(dets) == set(FT.TAGS)
     assert det.unknown_payloads == {"spoon"}
-    ctx = V.context_from_detections(dets, "soup", HEAD_OFFSET)
+    ctx = FT.context_from_detections(dets, "soup", HEAD_OFFSET)
     assert np.max(np.abs(ctx[:6] - scene.context("soup")[:6])) < TOL
     # an unknown code alone: nothing detected
-    det2 = V.TagDetector(V.SIM_TAG_SIZE)
+    det2 = FT.feeding_detector()
     alone = V.render(camera, extra, rng)
     assert det2.detect(alone, camera) == {} and det2.unknown_payloads == {"spoon"}
 
@@ -202,7 +204,7 @@ def test_unknown_payloads_are_reported_and_ignored(camera):
     np.zeros(10, np.uint8)], ids=["empty", "no-columns", "4-d", "1-d"])
 def test_malformed_arrays_raise_a_clear_input_error(camera, image):
     with pytest.raises(DrgmmInputError, match="image"):
-        V.TagDetector().detect(image, camera)
+        V.TagDetector(FT.TAGS).detect(image, camera)
 
 
 @pytest.mark.parametrize("kind", ["black", "white", "noise", "tiny", "stripes", "bgra"])
@@ -212,18 +214,79 @@ def test_images_without_tags_give_no_detection_and_no_error(camera, kind):
            "noise": rng.integers(0, 256, (720, 1280), dtype=np.uint8), "tiny": np.full((5, 7), 128, np.uint8),
            "stripes": np.tile((np.arange(1280) // 16 % 2 * 255).astype(np.uint8), (720, 1)),
            "bgra": rng.integers(0, 256, (720, 1280, 4), dtype=np.uint8)}[kind]
-    det = V.TagDetector(V.SIM_TAG_SIZE)
+    det = FT.feeding_detector()
     for _ in range(2):
         assert det.detect(img, camera) == {}
-    assert V.context_from_detections({}, "soup") is None
+    assert FT.context_from_detections({}, "soup") is None
 
 
 def test_context_needs_a_known_food(camera):
     with pytest.raises(DrgmmInputError, match="food"):
-        V.context_from_detections({}, "banana")
+        FT.context_from_detections({}, "banana")
 
 
 def test_a_tag_behind_the_camera_is_not_drawn(camera):
     behind = V.flat_tag("head", camera.T_table_cam[:2, 3] - [0.5, 0.0], 0.0, 0.1)
     img = V.render(camera, [behind], noise=0.0, blur=0.0)
     assert img.max() < 200  # no white sticker anywhere
+
+
+# ---------------------------------------------------------------------------------- a generic detector
+def test_the_detector_finds_the_payloads_it_is_given_and_only_those(camera):
+    """Vision knows no task: a detector of other payloads finds them (poses from the rendered ground truth) and
+    reports the feeding tags in the same frame as unknown."""
+    rng = np.random.default_rng(10)
+    scene = random_scene(rng)
+    spot = free_spot(scene, camera)
+    cup = V.flat_tag("cup", spot, 0.0, FT.SIM_TAG_SIZE, 0.7)
+    img = FT.render_feeding_scene(camera, scene, rng, extra_tags=[cup])
+    det = V.TagDetector(["cup"], FT.SIM_TAG_SIZE)
+    dets = det.detect(img, camera)
+    assert set(dets) == {"cup"} and det.unknown_payloads == set(FT.TAGS)
+    np.testing.assert_allclose(dets["cup"].T_table_tag[:3, 3], cup.centre, atol=0.003)
+    # sizes per payload: the pose scales with the declared size
+    half = V.TagDetector(["cup"], {"cup": FT.SIM_TAG_SIZE / 2}).detect(img, camera)
+    cam = camera.T_table_cam[:3, 3]
+    np.testing.assert_allclose(half["cup"].T_table_tag[:3, 3] - cam, 0.5 * (cup.centre - cam), atol=0.003)
+
+
+def test_the_detector_refuses_payloads_it_cannot_tell_apart():
+    with pytest.raises(DrgmmInputError, match="payload"):
+        V.TagDetector([])
+    with pytest.raises(DrgmmInputError, match="sequence"):
+        V.TagDetector("head")  # one string, not a sequence of payloads
+    with pytest.raises(DrgmmInputError, match="version 1"):
+        V.TagDetector(["a payload far too long for a version-1 code"])
+    with pytest.raises(DrgmmInputError, match="size"):
+        V.TagDetector(["cup", "fork"], {"cup": 0.05})
+    assert V.TagDetector(["cup", "cup", "fork"]).payloads == ("cup", "fork")
+
+
+def test_vision_knows_nothing_of_the_feeding_world():
+    import inspect
+    import re
+
+    src = inspect.getsource(V)
+    assert not re.search(r"\b(soup|apple|head|plate|mouth|feeding)\b", src.split('"""', 2)[2].lower())
+    assert "tasks" not in {m.split(".")[0] for m in re.findall(r"^from \.\.(\w+)", src, re.M)}
+
+
+def test_feeding_tags_are_the_scene_objects(camera):
+    """Each object's tag is where the world puts it: plate tags at the plate centres, the head tag above the
+    mouth facing the robot, so the context from perfect detections is the scene's."""
+    scene = Scene((0.45, 0.12), (0.52, -0.15), (0.78, 0.05))
+    tags = {t.payload: t for t in FT.feeding_tags(scene)}
+    assert set(tags) == set(FT.TAGS) == set(FT.TAG_OF.values())
+    np.testing.assert_allclose(tags[FT.TAG_OF["soup"]].centre[:2], scene.soup_xy)
+    np.testing.assert_allclose(tags[FT.TAG_OF["apple"]].centre[:2], scene.apple_xy)
+    head = tags[FT.TAG_OF["head"]]
+    np.testing.assert_allclose(head.R[:, 2], scene.face_normal, atol=1e-12)
+
+    def det(t):
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = t.R, t.centre
+        return V.Detection(t.payload, np.zeros((4, 2)), np.eye(4), T, 0.0, True)
+
+    for food in ("soup", "apple", 1, 2):
+        ctx = FT.context_from_detections({p: det(t) for p, t in tags.items()}, food, FT.HEAD_OFFSET)
+        np.testing.assert_allclose(ctx, scene.context(food), atol=1e-12)

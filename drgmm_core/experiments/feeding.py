@@ -1,26 +1,14 @@
 """The feeding experiment (paper Sec. V-B, Fig. 5): simulated kinesthetic teaching on a Panda and its evaluation.
 
-Scene (robot base frame: origin at the base of the Panda, x forward, z up; metres)
------------------------------------------------------------------------------
-The robot stands on the table (``table_z`` = 0 by default). On the table: a soup plate and an apple plate
-(centres ``soup_xy``, ``apple_xy``) and the mannequin's head, whose mouth is at ``head_xy`` and the fixed height
-``table_z + MOUTH_HEIGHT`` (0.25 m: the head stands on a stand), the face looking horizontally toward the robot
-base (face normal n = -head_xy / |head_xy|). The ranges (checked reachable with the Panda IK, see the tests):
-
-* plates: x in [0.35, 0.60], y in [-0.30, 0.30], centres at least ``MIN_PLATE_SEPARATION`` = 0.22 m apart;
-* head (mouth): x in [0.70, 0.85], y in [-0.30, 0.30], at least ``MIN_HEAD_CLEARANCE`` = 0.20 m from each plate.
-
-(Measured with the IK on the box corners: at |y| = 0.35 and x = 0.6 the apple stab is at the edge of the Panda's
-reach, and a plate at x < 0.35 brings the spoon over the robot's own base; about 2 % of random draws inside these
-ranges still need a redraw of the variability, and a layout without any feasible demonstration is redrawn.)
-
-The food lies at ``FOOD_HEIGHT`` above the table at the plate centre: 0.02 m (soup), 0.03 m (apple pieces).
+The world (scene, ranges, geometry, food codes, context layout, tolerances, the spoon) is
+:mod:`drgmm_core.tasks.feeding`; this module draws demonstrations in it, fits the model and evaluates it.
 
 Demonstrations (what a person guiding the robot by hand does)
 -------------------------------------------------------------
-A demonstration is the pose of the spoon frame (``robot.SPOON_OFFSET``: the bowl centre, x the spoon direction,
-z the bowl normal) as a 6-DoF vector [x, y, z, r_x, r_y, r_z] (``robot.pose_to_vector``: position and rotation
-vector relative to the level, forward-pointing spoon), sampled on ``n_steps`` points. Key poses, in order:
+A demonstration is the pose of the spoon frame (``tasks.feeding.SPOON_OFFSET``: the bowl centre, x the spoon
+direction, z the bowl normal) as a 6-DoF vector [x, y, z, r_x, r_y, r_z] (``robot.kinematics.pose_to_vector``:
+position and rotation vector relative to the level, forward-pointing spoon), sampled on ``n_steps`` points. Key
+poses, in order:
 
 1. rest at the robot's home posture;
 2. above the chosen plate, the spoon turned toward the plate (yaw = bearing of the plate from the base);
@@ -38,12 +26,14 @@ demo), the poses between keys are a shape-preserving (PCHIP) interpolation, and 
 (every sample within 1 mm / 1 deg, joints inside their limits, joint speeds within the velocity limits when
 the demonstration lasts ``DEMO_DURATION`` = 10 s, i.e. no jump between IK branches); an infeasible one is redrawn.
 
-Contexts: s = [soup x, soup y, apple x, apple y, head x, head y, choice], choice 1 = soup, 2 = apple.
+Contexts: s = [soup x, soup y, apple x, apple y, head x, head y, choice], choice 1 = soup, 2 = apple
+(``tasks.feeding.CONTEXT_NAMES``, ``Scene.context``).
 
 Evaluation (``evaluate``)
 -------------------------
 On new scenes (a seed distinct from the data seed), for each scene and food: condition the model, decode the
-selected component's conditional mean, and check (distances in 3-D to the food point / mouth):
+selected component's conditional mean, and check (distances in 3-D to the food point / mouth; the checks are
+``tasks.feeding.feeding_checks``, the same the executor reports):
 
 * food: the selected component's food (learned: the component's mean choice value) is the requested one;
 * plate hit: during the food phase (phase in ``FOOD_PHASE``, the nominal window widened by the timing spread)
@@ -64,6 +54,7 @@ import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -71,28 +62,15 @@ from scipy.interpolate import PchipInterpolator
 from scipy.spatial.transform import Rotation
 
 from ..model.demos import DemoSet
-from ..errors import DrgmmInputError
 from ..model.reduction import n_latent_for_variance
-from ..robot.kinematics import PANDA_HOME, RobotModel, poses_to_vectors
-from ..tasks.feeding import (CONTEXT_NAMES, DEMO_DURATION, DOF_NAMES, FOOD_PHASE, FOODS, HEAD_RANGE, MOUTH_HIT_TOL,
-                             N_STEPS, OTHER_PLATE_CLEARANCE, PLATE_HIT_TOL, PLATE_RADIUS, PLATE_RANGE,
-                             PRE_MOUTH_DISTANCE, FOOD_HEIGHT, Scene, feeding_robot, food_name, out_of_range_scene,
-                             random_scene)
-
-# the feeding world (scene, layout, geometry, tolerances) lives in drgmm_core.tasks.feeding
+from ..robot.ik import Clik
+from ..robot.kinematics import PANDA_HOME, RobotModel, poses_to_vectors, split_pose_vectors
+from ..tasks.feeding import (CONTEXT_NAMES, DEMO_DURATION, DOF_NAMES, FOOD_HEIGHT, FOOD_PHASE, FOODS, HEAD_RANGE,
+                             N_STEPS, PLATE_RADIUS, PLATE_RANGE, PRE_MOUTH_DISTANCE, Scene, feeding_checks,
+                             feeding_robot, food_name, out_of_range_scene, random_scene)
 
 
 # ============================================================================ demonstrations
-_ROBOT: RobotModel | None = None
-
-
-def default_robot() -> RobotModel:
-    global _ROBOT
-    if _ROBOT is None:
-        _ROBOT = feeding_robot()
-    return _ROBOT
-
-
 @dataclass
 class _Key:
     t: float  # nominal phase
@@ -181,12 +159,14 @@ def demonstration(scene: Scene, food: str | int, rng: np.random.Generator, n_ste
                   robot: RobotModel | None = None, max_tries: int = 20, return_ik: bool = False):
     """One demonstration (n_steps, 6) of feeding ``food`` in ``scene``, feasible on the Panda: IK within 1 mm /
     1 deg and the joint limits at every sample, joint speeds within the velocity limits over ``DEMO_DURATION``
-    (redrawn up to ``max_tries`` times; RuntimeError if never feasible). With ``return_ik`` also the IKResult."""
+    (redrawn up to ``max_tries`` times; RuntimeError if never feasible). With ``return_ik`` also the IKResult.
+    ``robot``: the feeding robot (built by ``feeding_robot()`` when not given: pass one to draw many)."""
     f = food_name(food)
-    robot = default_robot() if robot is None else robot
+    robot = feeding_robot() if robot is None else robot
+    clik = Clik(robot)
     for _ in range(max_tries):
         y = _draw_demonstration(scene, f, rng, n_steps, robot)
-        ik = robot.solve_ik(y)
+        ik = clik.solve_path(*split_pose_vectors(y))
         if ik.success and robot.speed_ratio(ik.q, DEMO_DURATION) <= 1.0:
             return (y, ik) if return_ik else y
     raise RuntimeError(f"no IK-feasible {f} demonstration for {scene} in {max_tries} draws")
@@ -194,9 +174,10 @@ def demonstration(scene: Scene, food: str | int, rng: np.random.Generator, n_ste
 
 def make_feeding_demos(n_per_food: int = 20, seed: int = 0, n_steps: int = N_STEPS,
                        robot: RobotModel | None = None) -> DemoSet:
-    """n_per_food demonstrations of each food, each in its own random scene; labels 1 = soup, 2 = apple."""
+    """n_per_food demonstrations of each food, each in its own random scene; labels 1 = soup, 2 = apple.
+    ``robot``: the feeding robot (default: a new ``feeding_robot()``)."""
     rng = np.random.default_rng(seed)
-    robot = default_robot() if robot is None else robot
+    robot = feeding_robot() if robot is None else robot
     trajs, ctx, labels = [], [], []
     for _ in range(int(n_per_food)):
         for code in (1, 2):
@@ -225,19 +206,14 @@ def component_foods(model) -> dict[int, str]:
 
 
 def trial_metrics(scene: Scene, food: str, y: np.ndarray, robot: RobotModel) -> dict[str, Any]:
-    """The checks of one decoded trajectory y (T, 6) for ``food`` in ``scene``."""
-    pos = y[:, :3]
-    z = np.linspace(0.0, 1.0, len(y))
-    phase_mask = (z >= FOOD_PHASE[0]) & (z <= FOOD_PHASE[1])
-    other = "apple" if food == "soup" else "soup"
-    d_plate = float(np.min(np.linalg.norm(pos[phase_mask] - scene.food_point(food), axis=1)))
-    d_other = float(np.min(np.linalg.norm(pos - scene.food_point(other), axis=1)))
-    d_mouth = float(np.linalg.norm(pos[-1] - scene.mouth))
-    ik = robot.solve_ik(y)
-    return {"ik_speed_ratio": robot.speed_ratio(ik.q, DEMO_DURATION), "plate_distance": d_plate,
-            "other_plate_distance": d_other, "mouth_distance": d_mouth,
-            "plate_hit": d_plate <= PLATE_HIT_TOL, "other_plate_clear": d_other >= OTHER_PLATE_CLEARANCE,
-            "mouth_hit": d_mouth <= MOUTH_HIT_TOL, "ik_success": ik.success,
+    """The checks of one decoded trajectory y (T, 6) for ``food`` in ``scene``: the feeding checks of its spoon
+    path (``plate_distance`` is their food distance) and the Panda IK's."""
+    checks = feeding_checks(scene, food, y[:, :3])
+    ik = Clik(robot).solve_path(*split_pose_vectors(y), stop_on_failure=False)
+    return {"ik_speed_ratio": robot.speed_ratio(ik.q, DEMO_DURATION), "plate_distance": checks.food_distance,
+            "other_plate_distance": checks.other_plate_distance, "mouth_distance": checks.mouth_distance,
+            "plate_hit": checks.plate_hit, "other_plate_clear": checks.other_plate_clear,
+            "mouth_hit": checks.mouth_hit, "ik_success": ik.success,
             "ik_max_position_error": ik.max_position_error,
             "ik_max_orientation_error_deg": ik.max_orientation_error_deg,
             "ik_max_joint_step": ik.max_joint_step}
@@ -245,61 +221,98 @@ def trial_metrics(scene: Scene, food: str, y: np.ndarray, robot: RobotModel) -> 
 
 def evaluate(model, n_scenes: int = 50, seed: int = 1234, n_out_of_range: int | None = None,
              n_steps: int = N_STEPS, robot: RobotModel | None = None) -> dict[str, Any]:
-    """The feeding experiment's evaluation on new scenes (see the module docstring)."""
-    robot = default_robot() if robot is None else robot
+    """The feeding experiment's evaluation on new scenes (see the module docstring).
+
+    Parameters
+    ----------
+    model : DrGmmModel
+        A model fitted on feeding demonstrations.
+    n_scenes : int
+        In-range evaluation scenes (each with both foods); half as many for the intermediate choice value.
+    seed : int
+        Evaluation seed (the out-of-range and intermediate-choice scenes use ``[seed, 1]`` and ``[seed, 2]``).
+    n_out_of_range : int, optional
+        Out-of-range scenes (default ``n_scenes``).
+    n_steps : int
+        Waypoints of the decoded trajectories.
+    robot : RobotModel, optional
+        The feeding robot (default: a new ``feeding_robot()``).
+
+    Returns
+    -------
+    dict
+        The rates, distances and diagnostics (``results.json``), and ``trials``: one record per scene and food.
+    """
+    robot = feeding_robot() if robot is None else robot
     rng = np.random.default_rng(seed)
     foods = component_foods(model)
     trials = []
     for i in range(int(n_scenes)):
         scene = random_scene(rng)
-        for food in ("soup", "apple"):
-            c = model.condition(scene.context(food))
-            rec: dict[str, Any] = {"scene": i, "food": food, "in_support": bool(c.in_support),
-                                   "component": c.component,
-                                   "component_food": None if c.component is None else foods[c.component]}
-            rec["food_correct"] = rec["component_food"] == food
-            # diagnostic: the most responsible component whatever the support test says
-            best = int(np.argmax(c.weights))
-            rec["food_correct_ignoring_support"] = foods[best] == food
-            if c.in_support:
-                rec.update(trial_metrics(scene, food, model.trajectory(c.latent_mean, n_steps), robot))
-            else:
-                rec.update({"plate_hit": False, "other_plate_clear": False, "mouth_hit": False,
-                            "ik_success": False})
-            trials.append(rec)
+        trials += [_trial(model, i, scene, food, foods, n_steps, robot) for food in ("soup", "apple")]
     n_out = int(n_scenes) if n_out_of_range is None else int(n_out_of_range)
-    out_rng = np.random.default_rng([seed, 1])
-    outs = []
-    for _ in range(n_out):
-        scene = out_of_range_scene(out_rng)
-        for food in ("soup", "apple"):
-            c = model.condition(scene.context(food))
-            outs.append({"distance_outside": scene.distance_outside(), "no_action": not c.in_support})
+    outs = _out_of_range_trials(model, n_out, np.random.default_rng([seed, 1]))
     # intermediate (meaningless) choice values on the in-range scenes: 1.5 is neither food
     mid_rng = np.random.default_rng([seed, 2])
     mid = [not model.condition(np.r_[random_scene(mid_rng).context("soup")[:6], 1.5]).in_support
            for _ in range(max(int(n_scenes) // 2, 1))]
+    res = _rates(model, trials, outs, mid, foods, n_scenes, seed)
+    res["trials"] = trials
+    return res
 
-    def rate(key, rows):
-        return float(np.mean([bool(r[key]) for r in rows])) if rows else float("nan")
 
+def _trial(model, i: int, scene: Scene, food: str, foods: dict[int, str], n_steps: int,
+           robot: RobotModel) -> dict[str, Any]:
+    """The record of one evaluation trial: scene index, food, support, selected component and the checks."""
+    c = model.condition(scene.context(food))
+    rec: dict[str, Any] = {"scene": i, "food": food, "in_support": bool(c.in_support), "component": c.component,
+                           "component_food": None if c.component is None else foods[c.component]}
+    rec["food_correct"] = rec["component_food"] == food
+    # diagnostic: the most responsible component whatever the support test says
+    best = int(np.argmax(c.responsibilities))
+    rec["food_correct_ignoring_support"] = foods[best] == food
+    if c.in_support:
+        rec.update(trial_metrics(scene, food, model.trajectory(c.latent_mean, n_steps), robot))
+    else:
+        rec.update({"plate_hit": False, "other_plate_clear": False, "mouth_hit": False, "ik_success": False})
+    return rec
+
+
+def _out_of_range_trials(model, n_out: int, rng: np.random.Generator) -> list[dict[str, Any]]:
+    """For each of ``n_out`` out-of-range scenes and both foods: how far out, and whether the model refuses."""
+    outs = []
+    for _ in range(n_out):
+        scene = out_of_range_scene(rng)
+        for food in ("soup", "apple"):
+            c = model.condition(scene.context(food))
+            outs.append({"distance_outside": scene.distance_outside(), "no_action": not c.in_support})
+    return outs
+
+
+def _rate(key: str, rows: list[dict[str, Any]]) -> float:
+    return float(np.mean([bool(r[key]) for r in rows])) if rows else float("nan")
+
+
+def _rates(model, trials: list[dict], outs: list[dict], mid: list[bool], foods: dict[int, str], n_scenes: int,
+           seed: int) -> dict[str, Any]:
+    """The evaluation's summary (every key of ``results.json`` that ``evaluate`` produces, in a fixed order)."""
     ok = [t for t in trials if t["in_support"]]
     res: dict[str, Any] = {
         "n_params": int(model.n_dofs_ * model.n_basis), "n_latent": int(model.n_latent_),
         "n_components": int(model.gmm_.n_components), "eval_scenes": int(n_scenes),
-        "food_correct_rate": rate("food_correct", trials), "plate_hit_rate": rate("plate_hit", trials),
-        "mouth_hit_rate": rate("mouth_hit", trials), "ik_success_rate": rate("ik_success", trials),
-        "out_of_range_no_action_rate": rate("no_action", outs),
-        "other_plate_clear_rate": rate("other_plate_clear", trials),
-        "in_support_rate": rate("in_support", trials),
+        "food_correct_rate": _rate("food_correct", trials), "plate_hit_rate": _rate("plate_hit", trials),
+        "mouth_hit_rate": _rate("mouth_hit", trials), "ik_success_rate": _rate("ik_success", trials),
+        "out_of_range_no_action_rate": _rate("no_action", outs),
+        "other_plate_clear_rate": _rate("other_plate_clear", trials),
+        "in_support_rate": _rate("in_support", trials),
         "all_checks_rate": float(np.mean([t["food_correct"] and t["plate_hit"] and t["mouth_hit"]
                                           and t["ik_success"] and t["other_plate_clear"] for t in trials])),
         "intermediate_choice_no_action_rate": float(np.mean(mid)),
-        "food_correct_rate_ignoring_support": rate("food_correct_ignoring_support", trials),
-        "food_correct_rate_when_acting": rate("food_correct", ok),
-        "plate_hit_rate_when_acting": rate("plate_hit", ok),
-        "mouth_hit_rate_when_acting": rate("mouth_hit", ok),
-        "ik_success_rate_when_acting": rate("ik_success", ok),
+        "food_correct_rate_ignoring_support": _rate("food_correct_ignoring_support", trials),
+        "food_correct_rate_when_acting": _rate("food_correct", ok),
+        "plate_hit_rate_when_acting": _rate("plate_hit", ok),
+        "mouth_hit_rate_when_acting": _rate("mouth_hit", ok),
+        "ik_success_rate_when_acting": _rate("ik_success", ok),
         "component_foods": {str(k): v for k, v in foods.items()},
         "component_choice_means": model.gmm_.means[:, model.n_context_ - 1].tolist(),
         "eval_seed": int(seed), "n_trials": len(trials), "n_out_of_range_trials": len(outs),
@@ -314,50 +327,75 @@ def evaluate(model, n_scenes: int = 50, seed: int = 1234, n_out_of_range: int | 
             np.max(v) if key != "other_plate_distance" else np.min(v))
     for food in ("soup", "apple"):
         rows = [t for t in trials if t["food"] == food]
-        res[f"{food}_plate_hit_rate"] = rate("plate_hit", rows)
-        res[f"{food}_mouth_hit_rate"] = rate("mouth_hit", rows)
+        res[f"{food}_plate_hit_rate"] = _rate("plate_hit", rows)
+        res[f"{food}_mouth_hit_rate"] = _rate("mouth_hit", rows)
     # no-action rate by how far out the displaced object is
     bins = [(0.10, 0.20), (0.20, 0.30), (0.30, 0.40)]
     res["out_of_range_no_action_by_distance"] = {
-        f"{a:.2f}-{b:.2f} m": rate("no_action", [o for o in outs if a <= o["distance_outside"] < b])
+        f"{a:.2f}-{b:.2f} m": _rate("no_action", [o for o in outs if a <= o["distance_outside"] < b])
         for a, b in bins}
-    res["trials"] = trials
     return res
 
 
 # ============================================================================ figure
+_COLOURS = MappingProxyType({"soup": "tab:orange", "apple": "tab:green"})
+_LABEL_BOX = MappingProxyType({"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.8})
+
+
 def plot_scene(model, scene: Scene, demos: DemoSet | None, path: str | Path, n_samples: int = 5, seed: int = 0,
                n_steps: int = N_STEPS) -> Path:
     """Fig. 5: (a) top view of a scene — plates, head and face direction, the conditioned mean spoon path of
     each food with a few samples of p(nu | s), and the training demonstrations (each from its own scene) in
-    light colours; (b) spoon height over the phase; units are metres."""
+    light colours; (b) spoon height over the phase; units are metres. Returns the written PNG's path."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.patches import Circle
 
-    colours = {"soup": "tab:orange", "apple": "tab:green"}
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(14, 6), gridspec_kw={"width_ratios": [1.35, 1]})
     if demos is not None:
-        for y, s in zip(demos.trajectories, demos.contexts):
-            f = food_name(s[-1])
-            ax.plot(y[:, 0], y[:, 1], color=colours[f], alpha=0.18, lw=0.8)
-            ax2.plot(np.linspace(0, 1, len(y)), y[:, 2], color=colours[f], alpha=0.18, lw=0.8)
+        _draw_demos(ax, ax2, demos)
+    _draw_scene_top_view(ax, scene)
+    _draw_model_paths(ax, ax2, model, scene, n_samples, seed, n_steps)
+    _finish_top_view(ax)
+    _finish_height_view(ax2, scene)
+    s, m = scene, scene.mouth
+    fig.suptitle(f"Feeding (Fig. 5): soup plate ({s.soup_xy[0]:.2f}, {s.soup_xy[1]:.2f}) m, apple plate "
+                 f"({s.apple_xy[0]:.2f}, {s.apple_xy[1]:.2f}) m, mouth ({s.head_xy[0]:.2f}, {s.head_xy[1]:.2f}, "
+                 f"{m[2]:.2f}) m", fontsize=11)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _draw_demos(ax, ax2, demos: DemoSet) -> None:
+    """The training demonstrations, light: top view on ``ax``, height over the phase on ``ax2``."""
+    for y, s in zip(demos.trajectories, demos.contexts):
+        f = food_name(s[-1])
+        ax.plot(y[:, 0], y[:, 1], color=_COLOURS[f], alpha=0.18, lw=0.8)
+        ax2.plot(np.linspace(0, 1, len(y)), y[:, 2], color=_COLOURS[f], alpha=0.18, lw=0.8)
+
+
+def _draw_scene_top_view(ax, scene: Scene) -> None:
+    """Plates, head with its face direction, robot base and the range boxes, seen from above."""
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle
+
     for f in ("soup", "apple"):
         xy = scene.plate_xy(f)
-        ax.add_patch(Circle(xy, PLATE_RADIUS[f], fc=colours[f], ec="k", alpha=0.25, lw=1.2))
+        ax.add_patch(Circle(xy, PLATE_RADIUS[f], fc=_COLOURS[f], ec="k", alpha=0.25, lw=1.2))
         ax.plot(*xy, "+", color="k", ms=10)
         ax.annotate(f"{f} plate", (xy[0], xy[1] + PLATE_RADIUS[f] + 0.015), ha="center", va="bottom",
-                    fontsize=10, bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.8})
+                    fontsize=10, bbox=dict(_LABEL_BOX))
     m, nrm = scene.mouth, scene.face_normal
     ax.add_patch(Circle(m[:2] - 0.09 * nrm[:2], 0.09, fc="0.85", ec="k", lw=1.2))
     ax.plot(m[0], m[1], "o", color="tab:red", ms=7, label="mouth")
     ax.annotate("", xy=m[:2] + 0.12 * nrm[:2], xytext=m[:2],
                 arrowprops={"arrowstyle": "->", "color": "tab:red", "lw": 1.5})
     ax.annotate("head\n(arrow: face direction)", (m[0] - 0.09 * nrm[0], m[1] - 0.09 * nrm[1] + 0.1),
-                ha="center", va="bottom", fontsize=9,
-                bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.8})
+                ha="center", va="bottom", fontsize=9, bbox=dict(_LABEL_BOX))
     ax.plot(0, 0, "ks", ms=9, label="robot base")
     (px0, px1), (py0, py1) = PLATE_RANGE
     ax.add_patch(plt.Rectangle((px0, py0), px1 - px0, py1 - py0, fill=False, ls=":", ec="0.4",
@@ -365,21 +403,29 @@ def plot_scene(model, scene: Scene, demos: DemoSet | None, path: str | Path, n_s
     (hx0, hx1), (hy0, hy1) = HEAD_RANGE
     ax.add_patch(plt.Rectangle((hx0, hy0), hx1 - hx0, hy1 - hy0, fill=False, ls="--", ec="0.4",
                                label="head range"))
+
+
+def _draw_model_paths(ax, ax2, model, scene: Scene, n_samples: int, seed: int, n_steps: int) -> None:
+    """For each food: the conditioned mean spoon path and ``n_samples`` samples of p(nu | s) (or "no action")."""
     z = np.linspace(0, 1, n_steps)
     for f in ("soup", "apple"):
+        col = _COLOURS[f]
         c = model.condition(scene.context(f))
         if not c.in_support:
-            ax.plot([], [], color=colours[f], label=f"{f}: no action")
+            ax.plot([], [], color=col, label=f"{f}: no action")
             continue
         y = model.trajectory(c.latent_mean, n_steps)
         for k, smp in enumerate(model.sample(scene.context(f), n_samples, seed=seed, n_steps=n_steps,
                                              component="max")):
-            ax.plot(smp.trajectory[:, 0], smp.trajectory[:, 1], "--", color=colours[f], lw=0.9,
+            ax.plot(smp.trajectory[:, 0], smp.trajectory[:, 1], "--", color=col, lw=0.9,
                     label=f"{f}: samples of p(ν|s)" if k == 0 else None)
-            ax2.plot(z, smp.trajectory[:, 2], "--", color=colours[f], lw=0.9)
-        ax.plot(y[:, 0], y[:, 1], color=colours[f], lw=2.8, label=f"{f}: conditioned mean (comp. {c.component})")
-        ax.plot(y[-1, 0], y[-1, 1], "o", mfc="none", mec=colours[f], ms=10)
-        ax2.plot(z, y[:, 2], color=colours[f], lw=2.8, label=f"{f}: conditioned mean")
+            ax2.plot(z, smp.trajectory[:, 2], "--", color=col, lw=0.9)
+        ax.plot(y[:, 0], y[:, 1], color=col, lw=2.8, label=f"{f}: conditioned mean (comp. {c.component})")
+        ax.plot(y[-1, 0], y[-1, 1], "o", mfc="none", mec=col, ms=10)
+        ax2.plot(z, y[:, 2], color=col, lw=2.8, label=f"{f}: conditioned mean")
+
+
+def _finish_top_view(ax) -> None:
     ax.plot([], [], color="0.5", alpha=0.5, lw=0.8, label="training demos, each in its own scene")
     ax.set_xlabel("x (m), forward from the robot base")
     ax.set_ylabel("y (m)")
@@ -389,25 +435,19 @@ def plot_scene(model, scene: Scene, demos: DemoSet | None, path: str | Path, n_s
     ax.grid(alpha=0.3)
     ax.set_title("(a) top view: scene and spoon paths (bowl centre)")
     ax.legend(loc="upper left", fontsize=8, framealpha=0.95)
+
+
+def _finish_height_view(ax2, scene: Scene) -> None:
     for f in ("soup", "apple"):
-        ax2.axhline(scene.table_z + FOOD_HEIGHT[f], color=colours[f], ls=":", lw=1.2,
+        ax2.axhline(scene.table_z + FOOD_HEIGHT[f], color=_COLOURS[f], ls=":", lw=1.2,
                     label=f"{f} food height")
-    ax2.axhline(m[2], color="tab:red", ls=":", lw=1.2, label="mouth height")
+    ax2.axhline(scene.mouth[2], color="tab:red", ls=":", lw=1.2, label="mouth height")
     ax2.axvspan(*FOOD_PHASE, color="0.9", zorder=0, label="food phase (evaluation)")
     ax2.set_xlabel("phase z (0 = start, 1 = end)")
     ax2.set_ylabel("spoon height above the robot base (m)")
     ax2.set_title("(b) spoon height")
     ax2.grid(alpha=0.3)
     ax2.legend(loc="upper right", fontsize=8, framealpha=0.9)
-    s = scene
-    fig.suptitle(f"Feeding (Fig. 5): soup plate ({s.soup_xy[0]:.2f}, {s.soup_xy[1]:.2f}) m, apple plate "
-                 f"({s.apple_xy[0]:.2f}, {s.apple_xy[1]:.2f}) m, mouth ({s.head_xy[0]:.2f}, {s.head_xy[1]:.2f}, "
-                 f"{m[2]:.2f}) m", fontsize=11)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
 
 
 # ============================================================================ pipeline
@@ -424,16 +464,17 @@ def run(out_dir: str | Path, quick: bool = False, seed: int = 0, eval_seed: int 
     out.mkdir(parents=True, exist_ok=True)
     from ..model.drgmm import DrGmmModel
 
+    robot = feeding_robot()
     timings = {}
     t0 = time.perf_counter()
-    demos = make_feeding_demos(20, seed=seed)
+    demos = make_feeding_demos(20, seed=seed, robot=robot)
     timings["demos_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     model = DrGmmModel(n_basis=15, rho=rho, seed=seed).fit(demos)
     timings["fit_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     n_scenes = 10 if quick else 50
-    res = evaluate(model, n_scenes=n_scenes, seed=eval_seed)
+    res = evaluate(model, n_scenes=n_scenes, seed=eval_seed, robot=robot)
     timings["evaluate_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     fig_scene = random_scene(np.random.default_rng([eval_seed, 3]))

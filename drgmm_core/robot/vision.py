@@ -1,24 +1,21 @@
-"""QR-tag perception of the feeding scene, ROS-free: tag rendering for the simulator, detection with region-of-
-interest tracking, pose by solvePnP, and the table-frame context.
+"""QR-tag vision, ROS-free and task-free: cameras, tag rendering for simulators, detection with region-of-
+interest tracking, and tag poses by solvePnP.
 
-The simulated scene (``feeding_camera``, ``feeding_tags``, ``feeding_shapes``, ``render_feeding_scene``): a tag
-flat at each plate centre, one upright on the head's forehead ``SIM_HEAD_TAG_ABOVE_MOUTH`` above the mouth, the
-camera above and behind the robot base. Rendering samples every tag's area (no aliased edges), so the sticker
-corners the detector finds are the projected ones to ~0.05 px.
+Rendering (``render``): tags (:class:`TagPlacement`, e.g. ``flat_tag``, ``facing_tag``) and flat shapes
+(:class:`Shape`) seen by a pinhole :class:`Camera`. Rendering samples every tag's area (no aliased edges), so the
+sticker corners the detector finds are the projected ones to ~0.05 px. What a scene looks like (which tags, where,
+which shapes) belongs to the task that renders it (the feeding world: :mod:`drgmm_core.tasks.feeding.tags`).
 
-Detection (``TagDetector``): the white stickers are found by their edges (``sticker_candidates``), refined to
-sub-pixel lines (``refine_outline``), and identified by sampling their 21 x 21 modules against the known payloads'
-patterns (``sample_modules``, ``code_modules``), with OpenCV's QR decoders for codes that match none; then
-tracked frame to frame by their edges. At the simulated camera's 2.5-3.5 px per module, OpenCV's multi-code
-decoder alone reads all three codes in almost no frame.
+Detection (``TagDetector``, given the payloads it knows): the white stickers are found by their edges
+(``sticker_candidates``), refined to sub-pixel lines (``refine_outline``), and identified by sampling their 21 x 21
+modules against the known payloads' patterns (``sample_modules``, ``code_modules``), with OpenCV's QR decoders for
+codes that match none; then tracked frame to frame by their edges. At 2.5-3.5 px per module, OpenCV's multi-code
+decoder alone reads three codes in almost no frame.
 
-Frames: the *table* frame has its origin at the robot base, z up, the table top at ``table_z``. A camera pose
-``T_table_cam`` (4 x 4) maps camera coordinates (OpenCV convention: x right, y down, z forward) to the table
-frame. A tag's pose is that of its centre, x/y along its sides, z out of its printed face. The payloads that
-count are ``soup_plate``, ``apple_plate`` and ``head``; any other payload is reported as unknown.
-
-Context layout (the feeding context, paper Sec. V-B): [soup_x, soup_y, apple_x, apple_y, head_x, head_y, choice]
-with choice 1 = soup, 2 = apple.
+Frames: the *table* frame is the world frame of the camera's pose: ``T_table_cam`` (4 x 4) maps camera
+coordinates (OpenCV convention: x right, y down, z forward) to the table frame. A tag's pose is that of its
+centre, x/y along its sides, z out of its printed face. Payloads the detector does not know are reported as
+unknown (``TagDetector.unknown_payloads``), never detected.
 """
 
 from __future__ import annotations
@@ -31,10 +28,6 @@ import cv2
 import numpy as np
 
 from ..errors import DrgmmInputError
-
-TAGS = ("soup_plate", "apple_plate", "head")
-CONTEXT_NAMES = ("soup_x", "soup_y", "apple_x", "apple_y", "head_x", "head_y", "choice")
-FOODS = {"soup": 1.0, "apple": 2.0}
 
 
 @dataclass
@@ -92,7 +85,7 @@ class TagPlacement:
 
 
 def flat_tag(payload: str, xy: np.ndarray, z: float, size: float, yaw: float = 0.0) -> TagPlacement:
-    """A tag lying face-up on the table (or a plate rim) at height z."""
+    """A tag lying face-up on the table (or on an object on it) at height z."""
     c, s = np.cos(yaw), np.sin(yaw)
     R = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
     return TagPlacement(payload, np.array([xy[0], xy[1], z], float), R, size)
@@ -140,7 +133,7 @@ def render(camera: Camera, tags: list[TagPlacement], rng: np.random.Generator | 
            shapes: Sequence[Shape] = ()) -> np.ndarray:
     """A grey image (H, W) of the table with the tags, projective warping, blur and sensor noise.
 
-    ``shapes`` (plates, the head and its stand...) are drawn in order on the table before the tags; a shape or a
+    ``shapes`` (the objects of the scene) are drawn in order on the table before the tags; a shape or a
     tag with a vertex behind the camera is skipped. Each tag is warped into its own bounding box only.
     """
     rng = np.random.default_rng(rng)
@@ -189,73 +182,6 @@ def render(camera: Camera, tags: list[TagPlacement], rng: np.random.Generator | 
     return np.clip(img, 0, 255).astype(np.uint8)
 
 
-# ------------------------------------------------------------------ the simulated feeding scene
-#: default simulated camera: above and behind the robot base, looking down at the workspace (table frame, m)
-SIM_CAMERA_EYE = (0.0, 0.0, 1.1)
-SIM_CAMERA_TARGET = (0.60, 0.0, 0.10)
-SIM_CAMERA_FOV_X = 70.0
-SIM_TAG_SIZE = 0.08  # printed code side (m); the sticker is 25/21 of it
-SIM_PLATE_HEIGHT = 0.015  # the plate tags lie on the plates, this high above the table
-SIM_HEAD_TAG_ABOVE_MOUTH = 0.10  # the head tag is on the forehead, this far above the mouth
-SIM_PLATE_RADIUS = {"soup_plate": 0.10, "apple_plate": 0.09}
-
-
-def feeding_camera(eye=SIM_CAMERA_EYE, target=SIM_CAMERA_TARGET, width: int = 1280, height: int = 720,
-                   fov_x_deg: float = SIM_CAMERA_FOV_X) -> Camera:
-    """The simulated camera of the feeding scene (its pose is the perception node's default extrinsics)."""
-    return Camera.looking_at(np.asarray(eye, float), np.asarray(target, float), width, height, fov_x_deg)
-
-
-def feeding_tags(scene, tag_size: float = SIM_TAG_SIZE, plate_height: float = SIM_PLATE_HEIGHT,
-                 head_tag_above_mouth: float = SIM_HEAD_TAG_ABOVE_MOUTH,
-                 yaws: Sequence[float] = (0.0, 0.0)) -> list[TagPlacement]:
-    """The three tags of a feeding scene (``drgmm_core.experiments.feeding.Scene``, duck-typed: ``soup_xy``, ``apple_xy``,
-    ``table_z``, ``mouth``, ``face_normal``): one flat at each plate centre (rotated by ``yaws``), one vertical on
-    the forehead, facing the robot, ``head_tag_above_mouth`` above the mouth (the perception node's
-    ``head_offset`` is then (0, -head_tag_above_mouth, 0) in the tag frame: tag y points up)."""
-    z = scene.table_z + plate_height
-    return [flat_tag("soup_plate", np.asarray(scene.soup_xy, float), z, tag_size, yaws[0]),
-            flat_tag("apple_plate", np.asarray(scene.apple_xy, float), z, tag_size, yaws[1]),
-            facing_tag("head", scene.mouth + np.array([0.0, 0.0, head_tag_above_mouth]), scene.face_normal,
-                       tag_size)]
-
-
-def feeding_shapes(scene, plate_height: float = SIM_PLATE_HEIGHT,
-                   head_tag_above_mouth: float = SIM_HEAD_TAG_ABOVE_MOUTH) -> list[Shape]:
-    """Plates (rim and well), the head's stand and the head (an upright ellipse facing the robot)."""
-    shapes: list[Shape] = []
-    a = np.linspace(0, 2 * np.pi, 48, endpoint=False)
-    ring = np.column_stack([np.cos(a), np.sin(a), np.zeros_like(a)])
-    for payload, xy in (("soup_plate", scene.soup_xy), ("apple_plate", scene.apple_xy)):
-        c = np.array([xy[0], xy[1], scene.table_z + plate_height])
-        r = SIM_PLATE_RADIUS[payload]
-        shapes.append(Shape(c + r * ring, 200.0))
-        shapes.append(Shape(c + 0.75 * r * ring, 185.0))
-    n = scene.face_normal
-    side = np.cross([0.0, 0.0, 1.0], n)
-    up = np.array([0.0, 0.0, 1.0])
-    mouth = scene.mouth
-    # the stand: a post 6 cm wide behind the face, from the table to just under the head
-    post = mouth - 0.05 * n
-    bottom, top = scene.table_z - mouth[2], -0.06
-    shapes.append(Shape(np.array([post + 0.03 * side + bottom * up, post - 0.03 * side + bottom * up,
-                                  post - 0.03 * side + top * up, post + 0.03 * side + top * up]), 90.0))
-    # the head: an upright ellipse (17 cm x 26 cm) in the plane of the face, around mouth and forehead
-    centre = mouth + 0.5 * head_tag_above_mouth * up + 0.005 * n
-    shapes.append(Shape(centre + 0.085 * np.cos(a)[:, None] * side + 0.13 * np.sin(a)[:, None] * up, 120.0))
-    return shapes
-
-
-def render_feeding_scene(camera: Camera, scene, rng: np.random.Generator | None = None, noise: float = 2.0,
-                         blur: float = 0.6, tag_size: float = SIM_TAG_SIZE, plate_height: float = SIM_PLATE_HEIGHT,
-                         head_tag_above_mouth: float = SIM_HEAD_TAG_ABOVE_MOUTH,
-                         yaws: Sequence[float] = (0.0, 0.0), extra_tags: Sequence[TagPlacement] = ()) -> np.ndarray:
-    """A camera frame of a feeding scene: table, plates, head and stand, the three tags (and ``extra_tags``)."""
-    tags = feeding_tags(scene, tag_size, plate_height, head_tag_above_mouth, yaws) + list(extra_tags)
-    return render(camera, tags, rng, noise=noise, blur=blur, background=135,
-                  shapes=feeding_shapes(scene, plate_height, head_tag_above_mouth))
-
-
 @dataclass
 class Detection:
     payload: str
@@ -267,7 +193,7 @@ class Detection:
 
 
 class TagDetector:
-    """Finds the feeding scene's QR tags: decode once, then track.
+    """Finds the QR tags of known payloads in camera frames: decode once, then track.
 
     Tracking: a tag seen in the previous frame is re-found by its sticker edges around the last outline
     (``refine_outline``, < 1 ms) and verified by its modules against those seen when it was decoded, without
@@ -277,12 +203,32 @@ class TagDetector:
     interest), and on the full frame every ``full_search_every`` frames to catch tags that moved far or were
     swapped (0: never).
 
-    tag_size : printed side of each code without its quiet zone (m), one value or a dict per payload.
-    max_reprojection_error : a pose whose corners reproject worse than this (px) is rejected (not a flat square).
+    Parameters
+    ----------
+    payloads : sequence of str
+        The payloads to detect (version-1 codes, i.e. at most 17 bytes, whose module patterns differ pairwise
+        in more than ``2 * MAX_MODULE_ERRORS`` of their 441 modules, so that a sampled sticker matches one
+        payload at most). Any other payload read in a frame goes to ``unknown_payloads``.
+    tag_size : float or dict of str to float
+        Printed side of each code without its quiet zone (m), one value or one per payload.
+    roi_margin : float
+        Growth of a lost tag's region of interest, as a fraction of its last outline's size.
+    full_search_every : int
+        A full-frame search every that many frames (0: only on the first frame and when a tag is lost).
+    max_reprojection_error : float
+        A pose whose corners reproject worse than this (px) is rejected (not a flat square).
     """
 
-    def __init__(self, tag_size: float | dict[str, float] = 0.1, roi_margin: float = 0.6,
-                 full_search_every: int = 30, max_reprojection_error: float = 2.0) -> None:
+    def __init__(self, payloads: Sequence[str], tag_size: float | dict[str, float] = 0.1,
+                 roi_margin: float = 0.6, full_search_every: int = 30,
+                 max_reprojection_error: float = 2.0) -> None:
+        if isinstance(payloads, str):
+            raise DrgmmInputError("payloads must be a sequence of strings, not one string")
+        self.payloads = tuple(dict.fromkeys(str(p) for p in payloads))
+        if not self.payloads:
+            raise DrgmmInputError("a tag detector needs at least one payload")
+        if isinstance(tag_size, dict) and any(p not in tag_size for p in self.payloads):
+            raise DrgmmInputError(f"tag_size has no size for {[p for p in self.payloads if p not in tag_size]}")
         self.tag_size = tag_size
         self.roi_margin = float(roi_margin)
         self.full_search_every = int(full_search_every)
@@ -290,7 +236,7 @@ class TagDetector:
         self._detectors = [cv2.QRCodeDetectorAruco(), cv2.QRCodeDetector()] if hasattr(
             cv2, "QRCodeDetectorAruco") else [cv2.QRCodeDetector()]
         self._patch_detectors = [cv2.QRCodeDetector()] + self._detectors[:1]
-        self._templates = {t: code_modules(t) for t in TAGS}
+        self._templates = _distinct_templates(self.payloads)
         self._last: dict[str, np.ndarray] = {}  # payload -> sticker outline (4, 2)
         self._bits: dict[str, np.ndarray] = {}  # payload -> modules (21, 21) seen when it was last decoded
         self._frames = 0
@@ -320,12 +266,12 @@ class TagDetector:
             if tracked is not None and self._verify(img, payload, tracked) and not _overlaps(tracked, outlines):
                 outlines[payload] = (tracked, False)
                 self.stats["tracked"] += 1
-        for payload in [t for t in TAGS if t not in outlines and t in self._last]:
+        for payload in [t for t in self.payloads if t not in outlines and t in self._last]:
             x0, y0, x1, y1 = self._roi(self._last[payload], img.shape)
             self.stats["roi_decodes"] += 1
             for text, outline in self._decode(img[y0:y1, x0:x1], (x0, y0), thorough=True).items():
                 self._accept(img, text, outline, outlines)
-        if not periodic and any(t not in outlines for t in TAGS):
+        if not periodic and any(t not in outlines for t in self.payloads):
             self.stats["full_decodes"] += 1
             for text, outline in self._decode(img).items():
                 self._accept(img, text, outline, outlines)
@@ -362,7 +308,7 @@ class TagDetector:
             r = self._decode_sticker(img, quad)
             if r is not None:
                 out.setdefault(*r)
-        if thorough and not all(t in out for t in TAGS):
+        if thorough and not all(t in out for t in self.payloads):
             for det in self._detectors:
                 try:
                     ok, texts, pts, _ = det.detectAndDecodeMulti(img)
@@ -385,7 +331,7 @@ class TagDetector:
                         if outline is None:
                             continue
                     out.setdefault(text, outline)
-                if all(t in out for t in TAGS):
+                if all(t in out for t in self.payloads):
                     break
         return {k: v + np.array(offset, float) for k, v in out.items()}
 
@@ -448,7 +394,7 @@ class TagDetector:
                 outlines: dict[str, tuple[np.ndarray, bool]]) -> None:
         """Take a decoded sticker (its sub-pixel outline from ``_decode``) unless its payload is unknown or
         already found, or another payload's sticker is there."""
-        if text not in TAGS:
+        if text not in self.payloads:
             self.unknown_payloads.add(text)
             return
         if text in outlines or _overlaps(outline, outlines):
@@ -494,18 +440,33 @@ def code_to_outline(code_corners: np.ndarray) -> np.ndarray:
 
 def refine_outline(img: np.ndarray, outline: np.ndarray, n_samples: int = 24,
                    half_width: float = 3.0, max_drift: float = 3.0, outermost: bool = False) -> np.ndarray | None:
-    """Sub-pixel corners (4, 2) of a white sticker from its four outer edges, starting from an outline guess.
+    """Sub-pixel corners of a white sticker from its four outer edges, starting from an outline guess.
 
     Along each side, the intensity profile across the edge is sampled at ``n_samples`` points; the edge is the
-    centroid of the outward gradient near its peak; a total-least-squares line through the edge points of each
-    side, refitted without the points more than 2.5 robust deviations (at least 0.75 px) off it; adjacent lines
-    intersect at the corners. None when an edge is weak or the result drifts > ``max_drift`` px from the guess
-    (the tag is not there any more).
+    centroid of the outward gradient near its peak (``_side_edge_points``); a total-least-squares line through
+    the edge points of each side, refitted without the points more than 2.5 robust deviations (at least 0.75 px)
+    off it (``_robust_line``); adjacent lines intersect at the corners (``_intersect_sides``).
 
     The peak is the strongest outward gradient in the window (``half_width`` px each side), or with
     ``outermost`` the outermost peak of at least 30 % of the strongest: for a wide search from a rough guess,
     whose window reaches the code's own white -> black module edges inside the sticker, which can be stronger
     than the sticker's edge on a light background.
+
+    Parameters
+    ----------
+    img : ndarray, shape (H, W)
+        Grey image.
+    outline : ndarray, shape (4, 2)
+        The guess: the sticker's corners (pixels), in order around it.
+    n_samples, half_width, max_drift, outermost
+        Edge points per side, half width of the search window across an edge (px), largest allowed move of a
+        corner from the guess (px), peak rule (above).
+
+    Returns
+    -------
+    ndarray, shape (4, 2), or None
+        The refined corners in the guess's order; None when an edge is weak, a side degenerate, or the result
+        drifts more than ``max_drift`` from the guess (the tag is not there any more).
     """
     outer = np.asarray(outline, float)
     if outer.shape != (4, 2) or not np.all(np.isfinite(outer)):
@@ -520,61 +481,83 @@ def refine_outline(img: np.ndarray, outline: np.ndarray, n_samples: int = 24,
     origin = np.array([x0, y0], float)
     lines = []
     for i in range(4):
-        a, b = outer[i], outer[(i + 1) % 4]
-        if np.linalg.norm(b - a) < 2.0:
-            return None  # degenerate side
-        t = np.linspace(0.15, 0.85, n_samples)
-        p = a[None] + t[:, None] * (b - a)[None]
-        tang = (b - a) / np.linalg.norm(b - a)
-        nrm = np.array([tang[1], -tang[0]])
-        if np.dot(nrm, p.mean(axis=0) - centre) < 0:
-            nrm = -nrm  # outward
-        offs = np.arange(-half_width, half_width + 0.5, 0.5)
-        q = p[:, None, :] + offs[None, :, None] * nrm[None, None, :]
-        q = q - origin
-        prof = cv2.remap(f, q[..., 0].astype(np.float32), q[..., 1].astype(np.float32), cv2.INTER_LINEAR,
-                         borderMode=cv2.BORDER_REPLICATE)
-        g = -np.diff(prof, axis=1)  # white inside -> darker outside: positive gradient outward
-        if outermost:
-            strong = np.maximum(8.0, 0.3 * g.max(axis=1, keepdims=True))
-            peak = (g[:, 1:-1] >= g[:, :-2]) & (g[:, 1:-1] > g[:, 2:]) & (g[:, 1:-1] > strong)
-            ok = peak.any(axis=1)
-            j = np.where(ok, g.shape[1] - 2 - np.argmax(peak[:, ::-1], axis=1), 0)
-        else:
-            j = np.argmax(g, axis=1)
-            ok = (j > 0) & (j < g.shape[1] - 1) & (g[np.arange(len(j)), j] > 8.0)
-        if ok.sum() < n_samples // 2:
+        pts = _side_edge_points(f, origin, outer[i], outer[(i + 1) % 4], centre, n_samples, half_width, outermost)
+        if pts is None:
             return None
-        # edge = centroid of the positive gradient within 1.5 px of its peak (unbiased for the linear ramps of
-        # a rendered or blurred edge, where a parabola through the peak is not)
-        gg = np.clip(g[ok], 0.0, None)
-        centres = offs[:-1] + 0.25  # diff k sits between samples k and k+1
-        near = np.abs(centres[None, :] - centres[j[ok]][:, None]) <= 1.5
-        w = gg * near
-        pos = (w @ centres) / w.sum(axis=1)
-        pts = p[ok] + pos[:, None] * nrm[None]
-        m, d = _fit_line(pts)
-        r = np.abs((pts - m) @ np.array([d[1], -d[0]]))
-        keep = r <= max(0.75, 2.5 * 1.4826 * float(np.median(r)))
-        if keep.sum() >= n_samples // 2 and not keep.all():
-            m, d = _fit_line(pts[keep])
-        lines.append((m, d))
+        lines.append(_robust_line(pts, n_samples // 2))
+    corners = _intersect_sides(lines)
+    if corners is None or not np.all(np.isfinite(corners)) or np.max(
+            np.linalg.norm(corners - outer, axis=1)) > max_drift:
+        return None  # refinement drifted: do not trust it
+    return corners
+
+
+def _side_edge_points(f: np.ndarray, origin: np.ndarray, a: np.ndarray, b: np.ndarray, centre: np.ndarray,
+                      n_samples: int, half_width: float, outermost: bool) -> np.ndarray | None:
+    """Sub-pixel edge points (n, 2), n >= n_samples / 2, along the side a -> b of an outline (``f``: the float
+    crop of the image at ``origin``); None when the side is degenerate or too few of its profiles show an edge."""
+    if np.linalg.norm(b - a) < 2.0:
+        return None  # degenerate side
+    t = np.linspace(0.15, 0.85, n_samples)
+    p = a[None] + t[:, None] * (b - a)[None]
+    tang = (b - a) / np.linalg.norm(b - a)
+    nrm = np.array([tang[1], -tang[0]])
+    if np.dot(nrm, p.mean(axis=0) - centre) < 0:
+        nrm = -nrm  # outward
+    offs = np.arange(-half_width, half_width + 0.5, 0.5)
+    q = p[:, None, :] + offs[None, :, None] * nrm[None, None, :]
+    q = q - origin
+    prof = cv2.remap(f, q[..., 0].astype(np.float32), q[..., 1].astype(np.float32), cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_REPLICATE)
+    g = -np.diff(prof, axis=1)  # white inside -> darker outside: positive gradient outward
+    if outermost:
+        strong = np.maximum(8.0, 0.3 * g.max(axis=1, keepdims=True))
+        peak = (g[:, 1:-1] >= g[:, :-2]) & (g[:, 1:-1] > g[:, 2:]) & (g[:, 1:-1] > strong)
+        ok = peak.any(axis=1)
+        j = np.where(ok, g.shape[1] - 2 - np.argmax(peak[:, ::-1], axis=1), 0)
+    else:
+        j = np.argmax(g, axis=1)
+        ok = (j > 0) & (j < g.shape[1] - 1) & (g[np.arange(len(j)), j] > 8.0)
+    if ok.sum() < n_samples // 2:
+        return None
+    # edge = centroid of the positive gradient within 1.5 px of its peak (unbiased for the linear ramps of
+    # a rendered or blurred edge, where a parabola through the peak is not)
+    gg = np.clip(g[ok], 0.0, None)
+    centres = offs[:-1] + 0.25  # diff k sits between samples k and k+1
+    near = np.abs(centres[None, :] - centres[j[ok]][:, None]) <= 1.5
+    w = gg * near
+    pos = (w @ centres) / w.sum(axis=1)
+    return p[ok] + pos[:, None] * nrm[None]
+
+
+def _robust_line(pts: np.ndarray, min_points: int) -> tuple[np.ndarray, np.ndarray]:
+    """Total-least-squares line (point, unit direction) through ``pts`` (n, 2), refitted without the points more
+    than 2.5 robust deviations (at least 0.75 px) off it when at least ``min_points`` remain."""
+    m, d = _fit_line(pts)
+    r = np.abs((pts - m) @ np.array([d[1], -d[0]]))
+    keep = r <= max(0.75, 2.5 * 1.4826 * float(np.median(r)))
+    if keep.sum() >= min_points and not keep.all():
+        m, d = _fit_line(pts[keep])
+    return m, d
+
+
+def _intersect_sides(lines: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray | None:
+    """Corners (4, 2) of four side lines (point, direction): corner i is where side i-1 meets side i; None when
+    two adjacent sides are parallel."""
     corners = []
-    for i in range(4):  # corner i is where side i-1 meets side i
+    for i in range(4):
         (m1, d1), (m2, d2) = lines[i - 1], lines[i]
         A = np.column_stack([d1, -d2])
         if abs(np.linalg.det(A)) < 1e-9:
             return None
         t = np.linalg.solve(A, m2 - m1)
         corners.append(m1 + t[0] * d1)
-    corners = np.array(corners)
-    if not np.all(np.isfinite(corners)) or np.max(np.linalg.norm(corners - outer, axis=1)) > max_drift:
-        # refinement drifted: do not trust it
-        return None
-    return corners
+    return np.array(corners)
 
 
-MAX_MODULE_ERRORS = 30  # of 441 modules; the three known payloads differ in >= 72 (finder, timing, format are common)
+#: sampled modules (of 441) that may differ from a payload's pattern for a sticker to be identified as that payload;
+#: the payloads a detector knows must differ pairwise in more than twice this (finder, timing, format are common)
+MAX_MODULE_ERRORS = 30
 
 
 def code_modules(payload: str) -> np.ndarray:
@@ -583,6 +566,19 @@ def code_modules(payload: str) -> np.ndarray:
     if img.shape[0] != 25:
         raise DrgmmInputError(f"payload {payload!r} does not fit a 21 x 21 (version 1) QR code")
     return img[2:23, 2:23] < 128
+
+
+def _distinct_templates(payloads: Sequence[str]) -> dict[str, np.ndarray]:
+    """payload -> its module pattern (21, 21); DrgmmInputError when two patterns are too close to tell apart."""
+    templates = {p: code_modules(p) for p in payloads}
+    names = list(templates)
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            diff = int(np.sum(templates[a] != templates[b]))
+            if diff <= 2 * MAX_MODULE_ERRORS:
+                raise DrgmmInputError(f"payloads {a!r} and {b!r} differ in only {diff} modules (need more than "
+                                      f"{2 * MAX_MODULE_ERRORS} to tell them apart)")
+    return templates
 
 
 def _finder_pattern() -> tuple[np.ndarray, np.ndarray]:
@@ -654,8 +650,8 @@ def sticker_candidates(img: np.ndarray, min_side: float = 12.0, max_candidates: 
     """Bright convex quadrilaterals (4, 2) of a grey image, largest first: where the white stickers may be.
 
     A pixel is bright when it is above the midpoint of its neighbourhood's (41 x 41) mean and maximum and that
-    neighbourhood has contrast (max - mean > 20): a white sticker on a light plate stays apart from the plate.
-    Then a 3 x 3 opening (noise bridges), the outer boundaries of the components (also those inside another
+    neighbourhood has contrast (max - mean > 20): a white sticker on a light object stays apart from the
+    object. Then a 3 x 3 opening (noise bridges), the outer boundaries of the components (also those inside another
     one's hole), the convex hull simplified to 4 vertices, kept when the component fills that quadrilateral."""
     mean = cv2.blur(img, (41, 41)).astype(np.int16)
     top = cv2.dilate(img, np.ones((41, 41), np.uint8)).astype(np.int16)
@@ -693,17 +689,3 @@ def _to_grey(image: np.ndarray) -> np.ndarray:
             return img[:, :, 0]
         return cv2.cvtColor(img[:, :, :3], cv2.COLOR_BGR2GRAY)
     return img
-
-
-def context_from_detections(dets: dict[str, Detection], food: str,
-                            head_offset: np.ndarray | None = None) -> np.ndarray | None:
-    """The 7-value feeding context, or None when a tag is missing. ``head_offset``: mouth position relative to
-    the head tag, in the tag frame (default: the tag marks the mouth)."""
-    if food not in FOODS:
-        raise DrgmmInputError(f"food must be one of {sorted(FOODS)}, got {food!r}")
-    if not all(t in dets for t in TAGS):
-        return None
-    head = dets["head"].T_table_tag
-    mouth = head[:3, 3] + (head[:3, :3] @ head_offset if head_offset is not None else 0.0)
-    soup, apple = dets["soup_plate"].T_table_tag[:3, 3], dets["apple_plate"].T_table_tag[:3, 3]
-    return np.array([soup[0], soup[1], apple[0], apple[1], mouth[0], mouth[1], FOODS[food]])

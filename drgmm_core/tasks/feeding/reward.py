@@ -1,0 +1,314 @@
+"""Executing a joint trajectory on the robot model in a feeding scene, and its reward (ROS-free).
+
+The simulated executor of the feeding task (``executor_sim_node`` is a thin shell on this module). A joint
+trajectory (joint names, times ``t`` (T,), positions ``Q`` (T, n)) is "executed" by forward kinematics of the
+robot (the Panda with the spoon, :func:`drgmm_core.tasks.feeding.tool.feeding_robot`, by default): no dynamics, the arm is assumed to follow
+the commanded positions exactly. The forward kinematics is vectorised over the waypoints (one batched 4x4 product
+per joint, :class:`~drgmm_core.robot.kinematics.BatchForwardKinematics`), and so is every term.
+
+Scene and food come from the feeding context layout (:data:`drgmm_core.tasks.feeding.world.CONTEXT_NAMES`: soup x, y,
+apple x, y, head x, y, choice; 1 = soup, 2 = apple), see :func:`drgmm_core.tasks.feeding.world.scene_from_context`.
+
+Reward (higher is better, 0 is the best possible)
+-------------------------------------------------
+``reward = -(w_food * food_distance + w_mouth * mouth_distance + w_smooth * smoothness
+             + w_collision * collision_depth + w_limits * limit_violation)``
+
+with the weights of :class:`RewardWeights` (defaults in brackets) and the terms, all >= 0:
+
+* ``food_distance`` (m) [w_food = 10 /m]: the smallest 3-D distance between the spoon-bowl centre and the chosen
+  food point (plate centre at the food height, ``Scene.food_point``) while the phase ``t / t[-1]`` is inside the
+  food phase ``feeding.FOOD_PHASE``. 2 cm (the evaluation's plate-hit tolerance) costs 0.2.
+* ``mouth_distance`` (m) [w_mouth = 10 /m]: distance between the spoon-bowl centre at the last waypoint and the
+  mouth.
+* ``smoothness`` (dimensionless) [w_smooth = 0.02]: the time-weighted RMS joint acceleration over
+  ``ACC_SCALE`` = 1 rad/s^2 plus the RMS joint jerk over ``JERK_SCALE`` = 10 rad/s^3 (derivatives by second-order
+  finite differences on the given, possibly non-uniform, times). The feeding demonstrations
+  (``feeding.demonstration``, IK joint paths executed in 10 s) score 0.5 - 1.3 (cost 0.01 - 0.03, less than a
+  5 mm miss); 2 mrad of white joint noise on 200 waypoints doubles it.
+* ``collision_depth`` (m) [w_collision = 50 /m]: the deepest penetration, over all waypoints, of any checked point
+  (the spoon-bowl centre, the controlled frame's parent joint origin and every joint origin) into the *other*
+  plate — a vertical cylinder of radius ``feeding.PLATE_RADIUS`` and height ``OTHER_PLATE_HEIGHT`` = 0.05 m above
+  the table — or below the table top. The depth inside the cylinder is the smaller of the radial and the vertical
+  distances to its surface. 1 cm costs 0.5.
+* ``limit_violation`` [w_limits = 10]: the largest excursion beyond a joint position limit (rad) plus the largest
+  excess of a joint speed over its velocity limit, as a fraction of that limit.
+
+The feeding checks (:func:`feeding_checks`, the one computation of them: the executor's result, the experiment's
+evaluation and the demo's use it): ``food_distance`` as above, ``mouth_distance`` as above, ``other_plate_distance``
+(the smallest distance of the spoon path to the other food point), ``plate_hit`` (food distance <= 2 cm),
+``mouth_hit`` (mouth distance <= 2 cm), ``other_plate_clear`` (other-plate distance >= 8 cm). The result of
+:meth:`FeedingExecutor.execute` carries them, ``collision`` (any penetration) and the spoon path.
+
+Input errors (wrong or repeated joint names, NaN, fewer than 4 waypoints, times not strictly increasing) raise
+:class:`drgmm_core.errors.DrgmmInputError` with one line; no reward is computed for them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from ...errors import DrgmmInputError
+from ...robot.kinematics import BatchForwardKinematics, RobotModel
+from .tool import feeding_robot
+from .world import (FOOD_PHASE, MOUTH_HIT_TOL, OTHER_PLATE_CLEARANCE, PLATE_HIT_TOL, PLATE_RADIUS, Scene, food_name,
+                    other_food, scene_from_context)
+
+
+# ============================================================================ reward
+#: height above the table of the other plate's collision cylinder (plate rim plus food), metres
+OTHER_PLATE_HEIGHT = 0.05
+#: normalisers of the smoothness term
+ACC_SCALE = 1.0  # rad/s^2
+JERK_SCALE = 10.0  # rad/s^3
+MIN_WAYPOINTS = 4
+
+
+@dataclass(frozen=True)
+class FeedingChecks:
+    """The feeding checks of one spoon path (distances in m, 3-D, to the scene's food points and mouth).
+
+    ``food_distance``: closest approach to the requested food point during the food phase; ``mouth_distance``:
+    the last point to the mouth; ``other_plate_distance``: closest approach to the other food point over the
+    whole path; ``plate_hit`` = food distance <= ``PLATE_HIT_TOL``, ``mouth_hit`` = mouth distance <=
+    ``MOUTH_HIT_TOL``, ``other_plate_clear`` = other-plate distance >= ``OTHER_PLATE_CLEARANCE``.
+    """
+
+    food: str
+    food_distance: float
+    mouth_distance: float
+    other_plate_distance: float
+    plate_hit: bool
+    mouth_hit: bool
+    other_plate_clear: bool
+
+
+def feeding_checks(scene: Scene, food: str | int, spoon_path: np.ndarray,
+                   phase: np.ndarray | None = None) -> FeedingChecks:
+    """The feeding checks of a spoon path in ``scene`` for ``food`` (the one implementation of them).
+
+    Parameters
+    ----------
+    scene : Scene
+        The feeding scene.
+    food : str or int
+        The requested food (name or code).
+    spoon_path : ndarray, shape (T, 3) or (T, >= 3)
+        Spoon-bowl centre along the motion (further columns, e.g. a rotation vector, are ignored).
+    phase : ndarray, shape (T,), optional
+        Phase in [0, 1] of each point (default: uniform, ``linspace(0, 1, T)``). The food distance is taken over
+        the points whose phase lies in ``FOOD_PHASE``, over the whole path when there is none.
+
+    Returns
+    -------
+    FeedingChecks
+    """
+    f = food_name(food)
+    pos = np.asarray(spoon_path, float)
+    if pos.ndim != 2 or pos.shape[1] < 3 or len(pos) == 0:
+        raise DrgmmInputError(f"a spoon path is (T >= 1, 3), got {pos.shape}")
+    pos = pos[:, :3]
+    z = np.linspace(0.0, 1.0, len(pos)) if phase is None else np.asarray(phase, float).reshape(-1)
+    if len(z) != len(pos):
+        raise DrgmmInputError(f"{len(z)} phase values for {len(pos)} path points")
+    in_phase = (z >= FOOD_PHASE[0]) & (z <= FOOD_PHASE[1])
+    near = pos[in_phase] if in_phase.any() else pos
+    d_food = float(np.min(np.linalg.norm(near - scene.food_point(f), axis=1)))
+    d_mouth = float(np.linalg.norm(pos[-1] - scene.mouth))
+    d_other = float(np.min(np.linalg.norm(pos - scene.food_point(other_food(f)), axis=1)))
+    return FeedingChecks(food=f, food_distance=d_food, mouth_distance=d_mouth, other_plate_distance=d_other,
+                         plate_hit=d_food <= PLATE_HIT_TOL, mouth_hit=d_mouth <= MOUTH_HIT_TOL,
+                         other_plate_clear=d_other >= OTHER_PLATE_CLEARANCE)
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """Weights of the reward terms (see the module docstring for units)."""
+
+    food: float = 10.0
+    mouth: float = 10.0
+    smooth: float = 0.02
+    collision: float = 50.0
+    limits: float = 10.0
+
+    def __post_init__(self) -> None:
+        for k, v in asdict(self).items():
+            if not (np.isfinite(v) and v >= 0.0):
+                raise DrgmmInputError(f"reward weight {k} must be finite and >= 0, got {v}")
+
+
+@dataclass
+class ExecutionResult:
+    """The reward, its weighted terms (each <= 0, summing to the reward), the raw measurements and the checks
+    (the fields of :class:`FeedingChecks`, ``collision``: any penetration), and the spoon path (T, 3)."""
+
+    reward: float
+    terms: dict[str, float]
+    food: str
+    food_distance: float
+    mouth_distance: float
+    other_plate_distance: float
+    smoothness: float
+    rms_acceleration: float
+    rms_jerk: float
+    collision_depth: float
+    limit_violation: float
+    plate_hit: bool
+    mouth_hit: bool
+    other_plate_clear: bool
+    collision: bool
+    spoon_path: np.ndarray = field(repr=False)
+
+    def summary(self) -> dict[str, Any]:
+        """Everything but the path, as plain Python values (for logs and status messages)."""
+        out = {k: v for k, v in asdict(self).items() if k not in ("spoon_path", "terms")}
+        out.update({f"term_{k}": v for k, v in self.terms.items()})
+        return {k: (bool(v) if isinstance(v, (bool, np.bool_)) else v) for k, v in out.items()}
+
+
+# ============================================================================ the executor
+class FeedingExecutor:
+    """Executes joint trajectories by forward kinematics in feeding scenes and scores them.
+
+    Parameters
+    ----------
+    robot : RobotModel, optional
+        The controlled robot (default: :func:`feeding_robot`, the Panda with the spoon).
+    weights : RewardWeights, optional
+        Weights of the reward terms (default: ``RewardWeights()``).
+    """
+
+    def __init__(self, robot: RobotModel | None = None, weights: RewardWeights | None = None) -> None:
+        self.robot = feeding_robot() if robot is None else robot
+        self.weights = RewardWeights() if weights is None else weights
+        self.fk = BatchForwardKinematics(self.robot)
+        m = self.robot.model
+        # joint name -> column of q (the model's order, whatever order RobotModel.joint_names lists them in)
+        self.q_index = {name: int(m.joints[m.getJointId(name)].idx_q) for name in self.robot.joint_names}
+
+    @property
+    def joint_names(self) -> list[str]:
+        return list(self.robot.joint_names)
+
+    def joint_matrix(self, joint_names: Sequence[str], positions: np.ndarray) -> np.ndarray:
+        """positions (T, len(joint_names)) in any joint order -> (T, nq) in the model's order (validated)."""
+        names = list(joint_names)
+        P = np.asarray(positions, float)
+        if len(set(names)) != len(names):
+            raise DrgmmInputError(f"repeated joint names in {names}")
+        unknown = [n for n in names if n not in self.q_index]
+        missing = [n for n in self.q_index if n not in names]
+        if unknown or missing:
+            raise DrgmmInputError(f"trajectory joints do not match the robot: unknown {unknown}, missing {missing} "
+                                  f"(expected {self.joint_names})")
+        if P.ndim != 2 or P.shape[1] != len(names):
+            raise DrgmmInputError(f"positions must be (T, {len(names)}), got {P.shape}")
+        if not np.all(np.isfinite(P)):
+            raise DrgmmInputError("trajectory positions contain NaN or infinite values")
+        Q = np.empty((len(P), self.robot.nq))
+        for j, n in enumerate(names):
+            Q[:, self.q_index[n]] = P[:, j]
+        return Q
+
+    def execute(self, scene: Scene, food: str | int, joint_names: Sequence[str], times: np.ndarray,
+                positions: np.ndarray) -> ExecutionResult:
+        """Run the trajectory by forward kinematics in ``scene`` for ``food`` and score it.
+
+        Parameters
+        ----------
+        scene : Scene
+            The true scene.
+        food : str or int
+            The requested food.
+        joint_names : sequence of str, length n
+            The robot's joints, in any order.
+        times : ndarray, shape (T,)
+            Strictly increasing times from the start (s), T >= ``MIN_WAYPOINTS``.
+        positions : ndarray, shape (T, n)
+            Joint positions (rad, m) in the order of ``joint_names``.
+
+        Returns
+        -------
+        ExecutionResult
+        """
+        f = food_name(food)
+        Q = self.joint_matrix(joint_names, positions)
+        t = _checked_times(times, len(Q))
+        w = self.weights
+        joints, tool = self.fk(Q)
+        spoon = tool[:, :3, 3]
+        # reach the food during the food phase, the mouth at the end
+        checks = feeding_checks(scene, f, spoon, (t - t[0]) / (t[-1] - t[0]))
+        V, rms_acc, rms_jerk = _rms_acceleration_and_jerk(Q, t)
+        smooth = rms_acc / ACC_SCALE + rms_jerk / JERK_SCALE
+        # collisions: spoon, controlled frame's joint and every joint origin vs the other plate and the table
+        pts = np.concatenate([spoon[:, None, :], joints[:, 1:, :3, 3]], axis=1)  # (T, P, 3)
+        depth = _collision_depth(scene, other_food(f), pts)
+        limits = self._limit_violation(Q, V)
+        terms = {"food": -w.food * checks.food_distance, "mouth": -w.mouth * checks.mouth_distance,
+                 "smooth": -w.smooth * smooth, "collision": -w.collision * depth, "limits": -w.limits * limits}
+        reward = float(sum(terms.values()))
+        if not np.isfinite(reward):  # pragma: no cover - finite inputs give a finite reward
+            raise DrgmmInputError("the reward is not finite")
+        return ExecutionResult(reward=reward, terms=terms, **asdict(checks), smoothness=float(smooth),
+                               rms_acceleration=rms_acc, rms_jerk=rms_jerk, collision_depth=depth,
+                               limit_violation=limits, collision=depth > 0.0, spoon_path=spoon)
+
+    def _limit_violation(self, Q: np.ndarray, V: np.ndarray) -> float:
+        """Largest excursion beyond a position limit (rad) plus the largest speed excess over the velocity limit
+        (fraction of the limit) of positions Q and velocities V (T, nq)."""
+        lo, hi = self.robot.lower, self.robot.upper
+        pos_excess = float(np.max(np.maximum(lo - Q, 0.0) + np.maximum(Q - hi, 0.0)))
+        vlim = np.where(self.robot.velocity_limit > 0, self.robot.velocity_limit, np.inf)
+        vel_excess = float(max(np.max(np.abs(V) / vlim) - 1.0, 0.0))
+        return pos_excess + vel_excess
+
+    def execute_context(self, context: np.ndarray, joint_names: Sequence[str], times: np.ndarray,
+                        positions: np.ndarray, table_z: float = 0.0) -> ExecutionResult:
+        """:meth:`execute` in the scene and for the food of a feeding context (the ground truth layout)."""
+        scene, food = scene_from_context(context, table_z)
+        return self.execute(scene, food, joint_names, times, positions)
+
+
+def _checked_times(times: np.ndarray, n_waypoints: int) -> np.ndarray:
+    """The trajectory's times (T,) as floats; DrgmmInputError unless there are ``n_waypoints`` >= MIN_WAYPOINTS
+    finite, strictly increasing ones."""
+    t = np.asarray(times, float).reshape(-1)
+    if n_waypoints < MIN_WAYPOINTS:
+        raise DrgmmInputError(f"a trajectory needs at least {MIN_WAYPOINTS} waypoints, got {n_waypoints}")
+    if len(t) != n_waypoints:
+        raise DrgmmInputError(f"{len(t)} times for {n_waypoints} waypoints")
+    if not np.all(np.isfinite(t)):
+        raise DrgmmInputError("trajectory times contain NaN or infinite values")
+    if not np.all(np.diff(t) > 0):
+        raise DrgmmInputError("trajectory times (time_from_start) must be strictly increasing")
+    return t
+
+
+def _rms_acceleration_and_jerk(Q: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """Joint velocities (T, n) and the time-weighted RMS joint acceleration and jerk of positions Q (T, n) at
+    times t (T,) (second-order finite differences)."""
+    V = np.gradient(Q, t, axis=0, edge_order=2)
+    A = np.gradient(V, t, axis=0, edge_order=2)
+    Jk = np.gradient(A, t, axis=0, edge_order=2)
+    dt = np.gradient(t)
+    wt = dt / dt.sum()
+    rms_acc = float(np.sqrt(np.sum(wt * np.sum(A ** 2, axis=1)) / Q.shape[1]))
+    rms_jerk = float(np.sqrt(np.sum(wt * np.sum(Jk ** 2, axis=1)) / Q.shape[1]))
+    return V, rms_acc, rms_jerk
+
+
+def _collision_depth(scene: Scene, other: str, pts: np.ndarray) -> float:
+    """Deepest penetration (m) of points (T, P, 3) into the ``other`` plate's cylinder or below the table."""
+    centre = scene.plate_xy(other)
+    r_xy = np.linalg.norm(pts[..., :2] - centre, axis=-1)
+    height = pts[..., 2] - scene.table_z
+    radial = PLATE_RADIUS[other] - r_xy
+    vertical = OTHER_PLATE_HEIGHT - height
+    inside = (radial > 0) & (vertical > 0) & (height >= 0)
+    plate_depth = np.where(inside, np.minimum(radial, vertical), 0.0)
+    table_depth = np.maximum(-height, 0.0)
+    return float(max(plate_depth.max(), table_depth.max()))
