@@ -2,9 +2,9 @@
 
 Run:  .venv/bin/python benchmarks/bench_perception.py [--frames 150] [--scenes 3] [--quick]
 
-Frames come from the simulated camera (drgmm_core.robot.vision.render_feeding_scene, default camera, noise 2, blur 0.6):
-one noiseless render per scene and fresh Gaussian noise per frame, so every frame is a new image of a static
-scene, as a camera on a tripod delivers it. Measured per frame (wall clock, one thread, after warm-up, in
+Frames come from the simulated camera (drgmm_core.tasks.feeding.tags.render_feeding_scene, default camera, noise 2,
+blur 0.6): one noiseless render per scene and fresh Gaussian noise per frame, so every frame is a new image of a
+static scene, as a camera on a tripod delivers it. Measured per frame (wall clock, one thread, after warm-up, in
 interleaved rounds of 10 frames; fps = frames / total time, periodic full searches included; ratios = median of
 the per-round ratios):
 
@@ -35,15 +35,15 @@ import time  # noqa: E402
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
-from drgmm_core.robot import vision as V  # noqa: E402
 from drgmm_core.tasks.feeding import random_scene  # noqa: E402
+from drgmm_core.tasks.feeding import tags as FT  # noqa: E402
 
 TARGET_FPS = 15.0
-HEAD_OFFSET = np.array([0.0, -V.SIM_HEAD_TAG_ABOVE_MOUTH, 0.0])
+HEAD_OFFSET = np.array(FT.HEAD_OFFSET)
 
 
 def frames_of(scene, camera, rng, n: int) -> list[np.ndarray]:
-    clean = V.render_feeding_scene(camera, scene, rng, noise=0.0).astype(np.float32)
+    clean = FT.render_feeding_scene(camera, scene, rng, noise=0.0).astype(np.float32)
     return [np.clip(clean + rng.normal(0, 2.0, clean.shape), 0, 255).astype(np.uint8) for _ in range(n)]
 
 
@@ -53,7 +53,7 @@ def opencv_multi(img: np.ndarray, detectors) -> set[str]:
         ok, texts, _pts, _ = det.detectAndDecodeMulti(img)
         if ok:
             found |= {t for t in texts if t}
-        if found >= set(V.TAGS):
+        if found >= set(FT.TAGS):
             break
     return found
 
@@ -70,9 +70,9 @@ def main() -> None:
 
     from drgmm_ros import conversions as conv  # the node's message conversion (rclpy message types)
 
-    camera = V.feeding_camera()
+    camera = FT.feeding_camera()
     rng = np.random.default_rng(0)
-    print(f"perception benchmark: {camera.width}x{camera.height} mono8, 3 QR codes ({V.SIM_TAG_SIZE * 100:.0f} cm), "
+    print(f"perception benchmark: {camera.width}x{camera.height} mono8, 3 QR codes ({FT.SIM_TAG_SIZE * 100:.0f} cm), "
           f"{args.scenes} scenes x {args.frames} frames; {platform.processor() or platform.machine()}, "
           f"OpenCV {cv2.__version__}, 1 thread")
     cv_dets = [cv2.QRCodeDetectorAruco(), cv2.QRCodeDetector()] if hasattr(cv2, "QRCodeDetectorAruco") else \
@@ -86,8 +86,8 @@ def main() -> None:
         truth = scene.context("soup")
         frames = frames_of(scene, camera, rng, args.frames)
         msgs = [conv.image_to_msg(f, "mono8") for f in frames]
-        tracker = V.TagDetector(V.SIM_TAG_SIZE)  # A (node settings: full search every 30 frames)
-        full = V.TagDetector(V.SIM_TAG_SIZE, full_search_every=1)  # B
+        tracker = FT.feeding_detector()  # A (node settings: full search every 30 frames)
+        full = FT.feeding_detector(full_search_every=1)  # B
         for det in (tracker, full):  # warm-up (first decode, caches)
             det.detect(frames[0], camera)
         opencv_multi(frames[0], cv_dets)
@@ -99,7 +99,7 @@ def main() -> None:
                 d = tracker.detect(conv.image_from_msg(msgs[i]), camera)
                 if len(d) == 3:
                     found["A"] += 1
-                    ctx = V.context_from_detections(d, "soup", HEAD_OFFSET)
+                    ctx = FT.context_from_detections(d, "soup", HEAD_OFFSET)
                     errors.append(float(np.max(np.abs(ctx[:6] - truth[:6]))))
             per["A"].append((time.perf_counter() - t) / len(chunk))
             t = time.perf_counter()
@@ -108,7 +108,7 @@ def main() -> None:
             per["B"].append((time.perf_counter() - t) / len(chunk))
             t = time.perf_counter()
             for i in chunk:
-                found["C"] += opencv_multi(frames[i], cv_dets) >= set(V.TAGS)
+                found["C"] += opencv_multi(frames[i], cv_dets) >= set(FT.TAGS)
             per["C"].append((time.perf_counter() - t) / len(chunk))
             total += len(chunk)
         print(f"  scene {s}: tracker stats {tracker.stats}")
