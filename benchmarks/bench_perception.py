@@ -17,26 +17,22 @@ C. OpenCV's own multi-code decoder on every frame (``QRCodeDetectorAruco`` then 
 
 Printed: frames per second of each, the ratios A/B and A/C (speed-up from tracking), how often each found all
 three tags, and the context error of A against the ground truth. Target: A >= 15 fps (PASS/FAIL line; the script
-always exits 0).
+always exits 0). The script runs BLAS on one thread (``drgmm_core.threads.configure_blas(1)``) and OpenCV on one.
 """
 
 from __future__ import annotations
 
-import os
+import argparse
+import platform
+import statistics
+import time
 
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
+import cv2
+import numpy as np
 
-import argparse  # noqa: E402
-import platform  # noqa: E402
-import statistics  # noqa: E402
-import time  # noqa: E402
-
-import cv2  # noqa: E402
-import numpy as np  # noqa: E402
-
-from drgmm_core.tasks.feeding import random_scene  # noqa: E402
-from drgmm_core.tasks.feeding import tags as FT  # noqa: E402
+from drgmm_core.tasks.feeding import random_scene
+from drgmm_core.tasks.feeding import tags as FT
+from drgmm_core.threads import configure_blas
 
 TARGET_FPS = 15.0
 HEAD_OFFSET = np.array(FT.HEAD_OFFSET)
@@ -66,9 +62,8 @@ def main() -> None:
     args = ap.parse_args()
     if args.quick:
         args.frames, args.scenes = 30, 2
+    configure_blas(1)
     cv2.setNumThreads(1)
-
-    from drgmm_ros import conversions as conv  # the node's message conversion (rclpy message types)
 
     camera = FT.feeding_camera()
     rng = np.random.default_rng(0)
@@ -77,57 +72,76 @@ def main() -> None:
           f"OpenCV {cv2.__version__}, 1 thread")
     cv_dets = [cv2.QRCodeDetectorAruco(), cv2.QRCodeDetector()] if hasattr(cv2, "QRCodeDetectorAruco") else \
         [cv2.QRCodeDetector()]
-    per = {"A": [], "B": [], "C": []}
-    found = {"A": 0, "B": 0, "C": 0}
-    total = 0
-    errors: list[float] = []
+    m = Measurements()
     for s in range(args.scenes):
-        scene = random_scene(rng)
-        truth = scene.context("soup")
-        frames = frames_of(scene, camera, rng, args.frames)
-        msgs = [conv.image_to_msg(f, "mono8") for f in frames]
-        tracker = FT.feeding_detector()  # A (node settings: full search every 30 frames)
-        full = FT.feeding_detector(full_search_every=1)  # B
-        for det in (tracker, full):  # warm-up (first decode, caches)
-            det.detect(frames[0], camera)
-        opencv_multi(frames[0], cv_dets)
-        # interleaved rounds of 10 frames: machine noise hits the three alike
-        for r0 in range(0, args.frames, 10):
-            chunk = range(r0, min(r0 + 10, args.frames))
-            t = time.perf_counter()
-            for i in chunk:
-                d = tracker.detect(conv.image_from_msg(msgs[i]), camera)
-                if len(d) == 3:
-                    found["A"] += 1
-                    ctx = FT.context_from_detections(d, "soup", HEAD_OFFSET)
-                    errors.append(float(np.max(np.abs(ctx[:6] - truth[:6]))))
-            per["A"].append((time.perf_counter() - t) / len(chunk))
-            t = time.perf_counter()
-            for i in chunk:
-                found["B"] += len(full.detect(frames[i], camera)) == 3
-            per["B"].append((time.perf_counter() - t) / len(chunk))
-            t = time.perf_counter()
-            for i in chunk:
-                found["C"] += opencv_multi(frames[i], cv_dets) >= set(FT.TAGS)
-            per["C"].append((time.perf_counter() - t) / len(chunk))
-            total += len(chunk)
-        print(f"  scene {s}: tracker stats {tracker.stats}")
+        stats = measure_scene(random_scene(rng), camera, rng, args.frames, cv_dets, m)
+        print(f"  scene {s}: tracker stats {stats}")
+    report(m)
+
+
+class Measurements:
+    """Per-round mean times (s / frame) of the three methods, frames with all three tags found, context errors."""
+
+    def __init__(self) -> None:
+        self.per: dict[str, list[float]] = {"A": [], "B": [], "C": []}
+        self.found = {"A": 0, "B": 0, "C": 0}
+        self.total = 0
+        self.errors: list[float] = []
+
+
+def measure_scene(scene, camera, rng, n_frames: int, cv_dets, m: Measurements) -> dict[str, int]:
+    """Time the three methods on ``n_frames`` frames of ``scene`` in interleaved rounds of 10 frames (machine
+    noise hits the three alike); returns the tracker's stats."""
+    from drgmm_ros import conversions as conv  # the node's message conversion (rclpy message types)
+
+    truth = scene.context("soup")
+    frames = frames_of(scene, camera, rng, n_frames)
+    msgs = [conv.image_to_msg(f, "mono8") for f in frames]
+    tracker = FT.feeding_detector()  # A (node settings: full search every 30 frames)
+    full = FT.feeding_detector(full_search_every=1)  # B
+    for det in (tracker, full):  # warm-up (first decode, caches)
+        det.detect(frames[0], camera)
+    opencv_multi(frames[0], cv_dets)
+    for r0 in range(0, n_frames, 10):
+        chunk = range(r0, min(r0 + 10, n_frames))
+        t = time.perf_counter()
+        for i in chunk:
+            d = tracker.detect(conv.image_from_msg(msgs[i]), camera)
+            if len(d) == 3:
+                m.found["A"] += 1
+                ctx = FT.context_from_detections(d, "soup", HEAD_OFFSET)
+                m.errors.append(float(np.max(np.abs(ctx[:6] - truth[:6]))))
+        m.per["A"].append((time.perf_counter() - t) / len(chunk))
+        t = time.perf_counter()
+        for i in chunk:
+            m.found["B"] += len(full.detect(frames[i], camera)) == 3
+        m.per["B"].append((time.perf_counter() - t) / len(chunk))
+        t = time.perf_counter()
+        for i in chunk:
+            m.found["C"] += opencv_multi(frames[i], cv_dets) >= set(FT.TAGS)
+        m.per["C"].append((time.perf_counter() - t) / len(chunk))
+        m.total += len(chunk)
+    return tracker.stats
+
+
+def report(m: Measurements) -> None:
+    """Print fps, speed-ups, context error and the PASS / FAIL line."""
+    # fps over all frames (the periodic full searches included); per-round times are means over 10 frames;
     # ratios per round (interleaved), then the median
-    # fps over all frames (the periodic full searches included); per-round times are means over 10 frames
-    fps = {k: 1.0 / statistics.fmean(v) for k, v in per.items()}
-    ratio_b = statistics.median(b / a for a, b in zip(per["A"], per["B"]))
-    ratio_c = statistics.median(c / a for a, c in zip(per["A"], per["C"]))
+    fps = {k: 1.0 / statistics.fmean(v) for k, v in m.per.items()}
+    ratio_b = statistics.median(b / a for a, b in zip(m.per["A"], m.per["B"]))
+    ratio_c = statistics.median(c / a for a, c in zip(m.per["A"], m.per["C"]))
     names = {"A": "tracking (node pipeline, incl. image_from_msg)", "B": "full-frame decode every frame (ours)",
              "C": "OpenCV detectAndDecodeMulti every frame"}
     print()
     for k in "ABC":
         print(f"  {k}. {names[k]:<50} {fps[k]:7.1f} fps  ({1000 / fps[k]:6.1f} ms/frame), all 3 tags in "
-              f"{found[k]}/{total} frames")
+              f"{m.found[k]}/{m.total} frames")
     print(f"  speed-up of tracking: {ratio_b:.1f}x vs B, {ratio_c:.1f}x vs C")
-    if errors:
-        e = np.array(errors) * 1000
+    if m.errors:
+        e = np.array(m.errors) * 1000
         print(f"  context error of A vs ground truth: median {np.median(e):.2f} mm, max {e.max():.2f} mm")
-    ok = fps["A"] >= TARGET_FPS and found["A"] == total
+    ok = fps["A"] >= TARGET_FPS and m.found["A"] == m.total
     print(f"{'PASS' if ok else 'FAIL'}: tracking at {fps['A']:.0f} fps >= {TARGET_FPS:.0f} fps at 1280x720 "
           f"with 3 codes, all tags in every frame")
 
