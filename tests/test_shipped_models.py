@@ -39,3 +39,74 @@ def test_shipped_model_agrees_with_a_fresh_build(name):
     # and it behaves the same: the same decision on the training contexts
     S = shipped_model.training_x_[:, : shipped_model.n_context_]
     np.testing.assert_array_equal(fresh.condition_batch(S).component, shipped_model.condition_batch(S).component)
+
+
+# ----------------------------------------------------------------------------------------------- make models
+def _small_model() -> DrGmmModel:
+    from drgmm_core.experiments.datasets import make_shapes
+
+    return DrGmmModel(n_basis=5, n_latent=2, n_components=2, seed=0).fit(
+        make_shapes(n_classes=2, demos_per_class=(6, 6), seed=0))
+
+
+def test_main_exits_non_zero_when_a_builder_fails(tmp_path, monkeypatch, capsys):
+    """`make models` must fail when a model is not rebuilt (it returned 0 and kept the stale file)."""
+    from drgmm_core import threads
+    from drgmm_core.errors import DrgmmInputError
+
+    def no_data():
+        raise DrgmmInputError("letters: A.mat not found")
+
+    blas = []
+    monkeypatch.setattr(threads, "configure_blas", blas.append)  # the entry point chooses one thread
+    monkeypatch.setitem(shipped.BUILDERS, "letters", no_data)
+    monkeypatch.setitem(shipped.BUILDERS, "feeding", _small_model)
+    monkeypatch.setitem(shipped.BUILDERS, "peg", _small_model)
+    assert shipped.main(["--out", str(tmp_path)]) == 1
+    err = capsys.readouterr().err
+    assert "letters: not rebuilt" in err and "A.mat not found" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["feeding.npz", "peg.npz"]  # the others are still built
+    assert blas == [1]
+    assert DrGmmModel.load(tmp_path / "peg.npz").provenance_["shipped"] == "peg"
+    assert shipped.main(["--out", str(tmp_path), "--only", "feeding"]) == 0
+
+
+def test_a_builder_bug_keeps_its_traceback(tmp_path, monkeypatch):
+    from drgmm_core import threads
+
+    def bug():
+        raise TypeError("a bug in a builder")
+
+    monkeypatch.setattr(threads, "configure_blas", lambda n: None)
+    monkeypatch.setitem(shipped.BUILDERS, "feeding", bug)
+    with pytest.raises(TypeError):
+        shipped.main(["--out", str(tmp_path), "--only", "feeding"])
+
+
+def test_make_models_command_exits_non_zero_without_the_letters(tmp_path):
+    """What `make models` runs, as a process, with the letters data pointed at an empty folder."""
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, DRGMM_LETTERS_DIR=str(tmp_path / "no_letters"))
+    p = subprocess.run([sys.executable, "-m", "drgmm_core.experiments.shipped", "--out", str(tmp_path),
+                        "--only", "letters"], capture_output=True, text=True, env=env, timeout=120)
+    assert p.returncode == 1, (p.stdout, p.stderr)
+    assert "letters: not rebuilt" in p.stderr and "DRGMM_LETTERS_DIR" in p.stderr
+    assert not (tmp_path / "letters.npz").exists()
+
+
+def test_models_are_package_data_and_the_top_level_folder():
+    """The shipped models are found through importlib.resources (as in a wheel or a colcon install); in the
+    checkout the package folder is a relative symlink to models/, which `make models` writes."""
+    from importlib import resources
+    from pathlib import Path
+
+    assert shipped.MODELS_DIR == resources.files("drgmm_core.experiments") / "models"
+    repo = Path(__file__).resolve().parents[1]
+    link = repo / "drgmm_core" / "experiments" / "models"
+    assert link.is_symlink() and not Path(link.readlink()).is_absolute()
+    assert link.resolve() == (repo / "models").resolve()
+    for name in shipped.NAMES:
+        assert shipped.path_of(name).resolve() == (repo / "models" / f"{name}.npz").resolve()

@@ -1,6 +1,7 @@
 """Datasets: the real 2-D letters A-L (pbdlib, the paper's ref. [16]) and generated shape sets.
 
-``load_letters`` reads ``../shared/data/2Dletters`` (one MATLAB file per letter, ``demos[i].pos`` 2 x 200).
+``load_letters`` reads the 2Dletters folder (one MATLAB file per letter, ``demos[i].pos`` 2 x 200); the data are
+not shipped with drgmm, :func:`default_letters_dir` says where they are looked for.
 ``make_shapes`` generates a demo set of 2-D strokes of several classes, with human-like variability (time
 warping, amplitude and offset jitter, smooth noise, occasional outlier demos); it stands in for the letters where
 the real data are absent and is the held-out family on which the component-count rule is tested.
@@ -17,14 +18,37 @@ from ..model.demos import DemoSet
 from ..errors import DrgmmInputError
 
 LETTERS = "ABCDEFGHIJKL"
+#: the environment variable that names the 2Dletters folder
+LETTERS_ENV = "DRGMM_LETTERS_DIR"
+_LETTERS_SUBDIR = Path("shared") / "data" / "2Dletters"
+
+
+def letters_dir_candidates() -> list[Path]:
+    """The folders :func:`default_letters_dir` looks in, in order.
+
+    Returns
+    -------
+    list of Path
+        ``$DRGMM_LETTERS_DIR`` alone when it is set; else ``../shared/data/2Dletters`` beside the source checkout
+        drgmm_core runs from (when it runs from one: a wheel or colcon install has none), then
+        ``../shared/data/2Dletters`` of the current directory.
+    """
+    env = os.environ.get(LETTERS_ENV)
+    if env:
+        return [Path(env)]
+    out = []
+    root = Path(__file__).resolve().parents[2]
+    if (root / "pyproject.toml").is_file() and (root / "drgmm_core").is_dir():
+        out.append(root.parent / _LETTERS_SUBDIR)
+    out.append(Path.cwd().resolve().parent / _LETTERS_SUBDIR)
+    return list(dict.fromkeys(out))
 
 
 def default_letters_dir() -> Path:
-    """``$DRGMM_LETTERS_DIR`` or ``../shared/data/2Dletters`` next to the project checkout."""
-    env = os.environ.get("DRGMM_LETTERS_DIR")
-    if env:
-        return Path(env)
-    return Path(__file__).resolve().parents[3] / "shared" / "data" / "2Dletters"
+    """The 2Dletters folder: the first of :func:`letters_dir_candidates` that holds ``A.mat``, else the first
+    candidate (so that an error names where the data are expected)."""
+    candidates = letters_dir_candidates()
+    return next((d for d in candidates if (d / "A.mat").is_file()), candidates[0])
 
 
 def load_letters(directory: str | os.PathLike | None = None, letters: str = LETTERS) -> DemoSet:
@@ -36,7 +60,7 @@ def load_letters(directory: str | os.PathLike | None = None, letters: str = LETT
     for k, letter in enumerate(letters):
         f = directory / f"{letter}.mat"
         if not f.exists():
-            raise DrgmmInputError(f"letters: {f} not found")
+            raise DrgmmInputError(f"letters: {f} not found (the 2Dletters folder: --data DIR or ${LETTERS_ENV})")
         demos = np.atleast_1d(loadmat(f, squeeze_me=True, struct_as_record=False)["demos"])
         for d in demos:
             trajs.append(np.asarray(d.pos, float).T)

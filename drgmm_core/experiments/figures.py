@@ -1,23 +1,39 @@
-"""Figures (matplotlib, Agg backend): the H0 barcode (Fig. 2), regenerated letters (Fig. 3) and the mixing
-proportions h_k(s) (Fig. 4)."""
+"""Figures: the H0 barcode (Fig. 2), regenerated letters (Fig. 3) and the mixing proportions h_k(s) (Fig. 4).
+
+Drawn on :class:`matplotlib.figure.Figure` objects (:func:`new_figure`) and written with :func:`save`: no pyplot,
+so drawing changes no global matplotlib state (backend, open figures) and needs no display. matplotlib is imported
+by this module only, which the experiments import when they draw.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
-import matplotlib
+import numpy as np
+from matplotlib import colormaps
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from ..model.demos import DemoSet
+from ..model.homology import HomologyResult
 
-from ..model.demos import DemoSet  # noqa: E402
-from ..model.homology import HomologyResult  # noqa: E402
+
+def new_figure(**kwargs: Any) -> Figure:
+    """A figure not registered with pyplot (``kwargs`` as for :class:`matplotlib.figure.Figure`, e.g. figsize)."""
+    return Figure(**kwargs)
+
+
+def save(fig: Figure, path: Path, dpi: int = 110) -> Path:
+    """Lay out ``fig`` (tight layout) and write it to ``path`` (format from the suffix); returns ``path``."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    return Path(path)
 
 
 def barcode(h: HomologyResult, path: Path, n_bars: int = 30) -> Path:
     """The n_bars longest H0 bars and the size-filtered clusters with the chosen cut."""
-    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 5))
+    fig = new_figure(figsize=(11, 5))
+    ax, ax2 = fig.subplots(1, 2)
     bars = h.barcode[:n_bars]
     finite_max = float(np.max(h.barcode[np.isfinite(h.barcode[:, 1]), 1])) if np.any(
         np.isfinite(h.barcode[:, 1])) else 1.0
@@ -44,10 +60,7 @@ def barcode(h: HomologyResult, path: Path, n_bars: int = 30) -> Path:
     ax2.set_xlabel("filtration value")
     ax2.set_ylabel("cluster (≥ %d demos), most persistent first" % h.settings.get("min_cluster_size", 3))
     ax2.set_title(f"size-filtered bars: {h.n_components} kept (green)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save(fig, path)
 
 
 def letters(model, demos: DemoSet, names: list[str], path: Path, n_samples: int = 5, seed: int = 0) -> Path:
@@ -55,7 +68,8 @@ def letters(model, demos: DemoSet, names: list[str], path: Path, n_samples: int 
     classes = np.unique(demos.contexts[:, 0])
     ncol = 4 if len(classes) > 6 else 3
     nrow = int(np.ceil(len(classes) / ncol))
-    fig, axes = plt.subplots(nrow, ncol, figsize=(3 * ncol, 3 * nrow), squeeze=False)
+    fig = new_figure(figsize=(3 * ncol, 3 * nrow))
+    axes = fig.subplots(nrow, ncol, squeeze=False)
     for ax, s, name in zip(axes.ravel(), classes, names):
         for i in np.flatnonzero(demos.contexts[:, 0] == s):
             ax.plot(*demos.trajectories[i].T, color="tab:red", alpha=0.35, lw=1)
@@ -68,18 +82,33 @@ def letters(model, demos: DemoSet, names: list[str], path: Path, n_samples: int 
     for ax in axes.ravel()[len(classes):]:
         ax.axis("off")
     fig.suptitle("Dataset (red) and samples conditioned on s (dashed black)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save(fig, path)
 
 
-def mixing(grid: np.ndarray, weights: np.ndarray, in_support: np.ndarray, names: list[str], path: Path) -> Path:
-    """h_k(s) over a grid of s, zero where component k does not support s (the paper's zero regions)."""
-    fig, ax = plt.subplots(figsize=(10, 3.8))
-    shown = np.where(in_support, weights, 0.0)
-    cmap = plt.get_cmap("tab20")
-    for k in range(weights.shape[1]):
+def mixing(grid: np.ndarray, responsibilities: np.ndarray, in_support: np.ndarray, path: Path) -> Path:
+    """h_k(s) over a grid of s, zero where component k does not support s (the paper's zero regions).
+
+    Parameters
+    ----------
+    grid : ndarray, shape (G,)
+        The contexts s.
+    responsibilities : ndarray, shape (G, K)
+        h_k(s) at each s.
+    in_support : bool ndarray, shape (G, K)
+        Whether component k supports s.
+    path : Path
+        The PNG to write.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    fig = new_figure(figsize=(10, 3.8))
+    ax = fig.subplots()
+    shown = np.where(in_support, responsibilities, 0.0)
+    cmap = colormaps["tab20"]
+    for k in range(responsibilities.shape[1]):
         ax.plot(grid, shown[:, k], color=cmap(k % 20), lw=1.5, label=f"k = {k}")
     none = ~in_support.any(axis=1)
     ax.fill_between(grid, 0, 1.05, where=none, color="0.9", step="mid", label="no action")
@@ -89,7 +118,4 @@ def mixing(grid: np.ndarray, weights: np.ndarray, in_support: np.ndarray, names:
     ax.set_xlim(grid[0], grid[-1])
     ax.set_title("Mixing proportions of the conditioned GMM (zero outside each component's support)")
     ax.legend(ncol=7, fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.2))
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save(fig, path)

@@ -1,6 +1,7 @@
 """The letters pipeline (paper Sec. V-A): fit A-L, count components, regenerate letters, map h_k(s).
 
-Used by ``drgmm demo`` (and ``make demo``). Falls back to a generated shape set when the real data are absent.
+Run by ``drgmm experiment letters`` (``run_letters``). Falls back to a generated shape set when the real data are
+absent (:func:`drgmm_core.experiments.datasets.default_letters_dir`).
 """
 
 from __future__ import annotations
@@ -46,19 +47,28 @@ def _resample(y: np.ndarray, n: int) -> np.ndarray:
 
 def run_letters(out_dir: Path, data_dir: str | Path | None = None, quick: bool = False, seed: int = 0
                 ) -> dict[str, Any]:
-    from . import figures as plots
+    """The letters experiment: fit A-L, count components, regenerate each letter, map h_k(s).
 
+    Parameters
+    ----------
+    out_dir : Path
+        Where ``results.json``, ``summary.md``, the model and the figures (Figs. 2-4) are written.
+    data_dir : str or Path, optional
+        The 2Dletters folder (default :func:`~drgmm_core.experiments.datasets.default_letters_dir`); a generated
+        shape set of 6 classes is used when it holds no ``A.mat``.
+    quick : bool
+        A coarser mixing grid and fewer samples per panel (what the tests run).
+    seed : int
+        Seed of the model fit, the shape set and the samples.
+
+    Returns
+    -------
+    dict
+        The contents of ``results.json`` plus ``text``, the printed summary.
+    """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    ddir = Path(data_dir) if data_dir is not None else default_letters_dir()
-    if (ddir / "A.mat").exists():
-        demos = load_letters(ddir)
-        source = f"2Dletters A-L from {ddir}"
-        names = list(LETTERS)
-    else:
-        demos = make_shapes(n_classes=6, seed=seed)
-        source = "generated shape set (no 2Dletters folder found)"
-        names = [f"shape {i + 1}" for i in range(6)]
+    demos, source, names = _letters_or_shapes(data_dir, seed)
     t0 = time.perf_counter()
     model = DrGmmModel(n_basis=10, rho=0.98, seed=seed).fit(demos)
     fit_s = time.perf_counter() - t0
@@ -66,15 +76,6 @@ def run_letters(out_dir: Path, data_dir: str | Path | None = None, quick: bool =
     model.save(model_path)
     rmse, comps = letter_rmse(model, demos)
     between = model.condition(np.array([6.5])) if demos.contexts.max() >= 7 else None
-    grid = np.linspace(demos.contexts.min() - 0.5, demos.contexts.max() + 0.5, 601 if not quick else 201)
-    cond = model.condition_batch(grid[:, None])
-    figs = {
-        "barcode": str(plots.barcode(model.homology_, out_dir / "fig2_barcode.png")),
-        "letters": str(plots.letters(model, demos, names, out_dir / "fig3_letters.png",
-                                     n_samples=3 if quick else 5, seed=seed)),
-        "mixing": str(plots.mixing(grid, cond.responsibilities, cond.in_support, names,
-                                   out_dir / "fig4_mixing.png")),
-    }
     res = {
         "source": source, "n_demos": demos.n_demos, "n_params": demos.n_dofs * model.n_basis,
         "n_latent": model.n_latent_, "explained_variance": model.dr_.explained_variance_,
@@ -83,27 +84,55 @@ def run_letters(out_dir: Path, data_dir: str | Path | None = None, quick: bool =
         "between_6_7": None if between is None else {
             "in_support": bool(between.in_support), "component": between.component,
             "weights": between.responsibilities.tolist()},
-        "figures": figs, "model": str(model_path),
+        "figures": _draw(model, demos, names, out_dir, quick, seed), "model": str(model_path),
     }
     (out_dir / "results.json").write_text(json.dumps(res, indent=2))
     real = names == list(LETTERS)
+    res["text"] = _text(res, model, real, len(names))
+    (out_dir / "summary.md").write_text(_summary(res, real))
+    return res
+
+
+def _letters_or_shapes(data_dir: str | Path | None, seed: int) -> tuple[DemoSet, str, list[str]]:
+    ddir = Path(data_dir) if data_dir is not None else default_letters_dir()
+    if (ddir / "A.mat").exists():
+        return load_letters(ddir), f"2Dletters A-L from {ddir}", list(LETTERS)
+    return (make_shapes(n_classes=6, seed=seed), "generated shape set (no 2Dletters folder found)",
+            [f"shape {i + 1}" for i in range(6)])
+
+
+def _draw(model: DrGmmModel, demos: DemoSet, names: list[str], out_dir: Path, quick: bool, seed: int
+          ) -> dict[str, str]:
+    from . import figures as plots
+
+    grid = np.linspace(demos.contexts.min() - 0.5, demos.contexts.max() + 0.5, 601 if not quick else 201)
+    cond = model.condition_batch(grid[:, None])
+    return {
+        "barcode": str(plots.barcode(model.homology_, out_dir / "fig2_barcode.png")),
+        "letters": str(plots.letters(model, demos, names, out_dir / "fig3_letters.png",
+                                     n_samples=3 if quick else 5, seed=seed)),
+        "mixing": str(plots.mixing(grid, cond.responsibilities, cond.in_support, out_dir / "fig4_mixing.png")),
+    }
+
+
+def _text(res: dict[str, Any], model: DrGmmModel, real: bool, n_classes: int) -> str:
+    rmse = np.array(res["rmse"])
+    between = res["between_6_7"]
     lines = [
-        f"letters pipeline on {source}",
-        f"  demos: {demos.n_demos}, ProMP parameters: {res['n_params']} -> latent M_f = {model.n_latent_} "
+        f"letters pipeline on {res['source']}",
+        f"  demos: {res['n_demos']}, ProMP parameters: {res['n_params']} -> latent M_f = {model.n_latent_} "
         f"(rho = 0.98{'; the paper reports 14' if real else ''})",
         f"  components K = {res['n_components']} by {model.component_rule_} "
-        f"({'the paper reports 12' if real else f'{len(names)} classes generated'})",
+        f"({'the paper reports 12' if real else f'{n_classes} classes generated'})",
         f"  conditioned-mean RMSE / bounding-box diagonal: max {np.max(rmse):.3f}, mean {np.mean(rmse):.3f}",
     ]
     if between is not None:
         lines.append("  s = 6.5 (between F and G): " + (
-            "no action (no component supports it)" if not between.in_support
-            else f"component {between.component}"))
-    lines.append(f"  fit took {fit_s:.2f} s; model: {model_path}")
-    lines.append(f"  figures: {', '.join(figs.values())}")
-    res["text"] = "\n".join(lines)
-    (out_dir / "summary.md").write_text(_summary(res, real))
-    return res
+            "no action (no component supports it)" if not between["in_support"]
+            else f"component {between['component']}"))
+    lines.append(f"  fit took {res['fit_seconds']:.2f} s; model: {res['model']}")
+    lines.append(f"  figures: {', '.join(res['figures'].values())}")
+    return "\n".join(lines)
 
 
 def _summary(res: dict[str, Any], real: bool) -> str:

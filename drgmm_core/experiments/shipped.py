@@ -1,23 +1,39 @@
-"""The models shipped in ``models/``: how each is built (fixed seeds, deterministic), where it lives, and
-``python -m drgmm_core.experiments.shipped [--out models] [--only NAME]`` (what ``make models`` runs) to rebuild them.
+"""The shipped models: how each is built (fixed seeds, deterministic), where it lives, and
+``python -m drgmm_core.experiments.shipped [--out DIR] [--only NAME]`` (what ``make models`` runs) to rebuild them.
 
-* ``letters.npz`` — Algorithm 2 on the real 2Dletters A-L (N_f = 10, rho = 0.98); needs ../shared/data/2Dletters.
+* ``letters.npz`` — Algorithm 2 on the real 2Dletters A-L (N_f = 10, rho = 0.98); needs the letters data
+  (:func:`drgmm_core.experiments.datasets.default_letters_dir`).
 * ``feeding.npz`` — Algorithm 2 on the 40 simulated kinesthetic demonstrations (data seed 0, N_f = 15,
   rho = 0.998); the policy node's default model.
 * ``peg.npz`` — the peg-in-hole model after learning: Algorithm 2 on the initial demonstrations (task seed 0),
   then Algorithm 1 for 100 updates of 100 rollouts (trial 0 of the experiment's RWR+GMM+DR method).
+
+Where they live: :data:`MODELS_DIR`, the package data directory ``models`` of :mod:`drgmm_core.experiments`
+(found with :mod:`importlib.resources`, so a wheel, a colcon install and the checkout read the same files). In the
+checkout it is a relative symlink to the top-level ``models/``, which ``make models`` writes.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from importlib import resources
 from pathlib import Path
 from typing import Callable
 
+from ..errors import DrgmmError
 from ..model.drgmm import DrGmmModel
 
-MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
+
+def _package_models_dir() -> Path:
+    root = resources.files(__package__)
+    if not isinstance(root, Path):  # e.g. a zipped install: the models are files, never zipped (zip_safe False)
+        raise DrgmmError(f"drgmm_core.experiments is not installed as files ({root!r}): no shipped models")
+    return root / "models"
+
+
+#: the shipped models' directory (package data; in the checkout a symlink to the top-level models/)
+MODELS_DIR = _package_models_dir()
 NAMES = ("letters", "feeding", "peg")
 
 
@@ -50,29 +66,54 @@ BUILDERS: dict[str, Callable[[], DrGmmModel]] = {"letters": build_letters, "feed
 
 
 def path_of(name: str, directory: Path = MODELS_DIR) -> Path:
+    """The file of shipped model ``name`` (one of :data:`NAMES`) in ``directory`` (default :data:`MODELS_DIR`).
+
+    Returns
+    -------
+    Path
+        ``directory / f"{name}.npz"`` (it may not exist).
+    """
     return Path(directory) / f"{name}.npz"
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m drgmm_core.experiments.shipped", description=__doc__.splitlines()[0])
+    """Rebuild the shipped models; sets one BLAS thread for the process (:func:`drgmm_core.threads.configure_blas`).
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        ``[--out DIR] [--only NAME ...]`` (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        0 when every requested model was rebuilt, 1 when a builder failed (the others are still built; each
+        failure is one line on stderr, its model file is left as it was).
+    """
+    ap = argparse.ArgumentParser(prog="python -m drgmm_core.experiments.shipped",
+                                 description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(MODELS_DIR))
     ap.add_argument("--only", choices=NAMES, action="append")
     a = ap.parse_args(argv)
-    from ..threads import single_blas_thread
+    from ..threads import configure_blas
 
-    with single_blas_thread():
-        for name in a.only or NAMES:
-            try:
-                model = BUILDERS[name]()
-            except Exception as exc:  # e.g. the letters data are absent
-                print(f"{name}: not rebuilt ({exc})", file=sys.stderr)
-                continue
-            model.provenance_ = dict(model.provenance_, shipped=name, builder=f"drgmm_core.experiments.shipped.build_{name}")
-            path = path_of(name, Path(a.out))
-            model.save(path)
-            print(f"{name}: {path} (M_f = {model.n_latent_}, K = {model.gmm_.n_components}, "
-                  f"version {model.version_})")
-    return 0
+    configure_blas(1)
+    failed = []
+    for name in a.only or NAMES:
+        try:
+            model = BUILDERS[name]()
+        except (DrgmmError, OSError) as exc:  # e.g. the letters data are absent; a bug keeps its traceback
+            print(f"{name}: not rebuilt: {type(exc).__name__}: {exc}", file=sys.stderr)
+            failed.append(name)
+            continue
+        model.provenance_ = dict(model.provenance_, shipped=name,
+                                 builder=f"drgmm_core.experiments.shipped.build_{name}")
+        path = path_of(name, Path(a.out))
+        model.save(path)
+        print(f"{name}: {path} (M_f = {model.n_latent_}, K = {model.gmm_.n_components}, version {model.version_})")
+    if failed:
+        print(f"not rebuilt: {', '.join(failed)}", file=sys.stderr)
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":
