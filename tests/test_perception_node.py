@@ -37,7 +37,8 @@ from std_msgs.msg import Empty, Float64MultiArray, String  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
 from drgmm_core.robot import vision as V  # noqa: E402
-from drgmm_core.tasks.feeding import random_scene  # noqa: E402
+from drgmm_core.tasks.feeding import CONTEXT_NAMES, random_scene  # noqa: E402
+from drgmm_core.tasks.feeding import tags as FT  # noqa: E402
 from drgmm_ros import conversions as conv  # noqa: E402
 
 pytestmark = pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")
@@ -178,12 +179,12 @@ def test_the_bag_holds_the_recorded_episodes(sim_bag):
     assert [t[6] for t in truths] == [FOOD_CODE[f] for f, _ in EPISODES]
     assert all(not np.array_equal(a[:6], b[:6]) for a, b in zip(truths, truths[1:]))  # one scene per episode
     for t in truths:
-        assert np.all(np.isfinite(t)) and len(t) == len(V.CONTEXT_NAMES)
+        assert np.all(np.isfinite(t)) and len(t) == len(CONTEXT_NAMES)
     img = deserialize_message(next(raw for t, raw in records if t == "/camera/image_raw"), Image)
     assert (img.width, img.height, img.encoding) == (1280, 720, "mono8")
     info = deserialize_message(next(raw for t, raw in records if t == "/camera/camera_info"), CameraInfo)
     cam = conv.camera_from_msg(info, np.eye(4))
-    np.testing.assert_allclose(cam.K, V.feeding_camera().K)
+    np.testing.assert_allclose(cam.K, FT.feeding_camera().K)
 
 
 # ============================================================================ replay into the perception node
@@ -275,7 +276,7 @@ def test_bag_replay_gives_the_context_within_5mm(sim_bag, probe, tmp_path):
                 dets = probe.frame(raw, info)
                 probe.until(lambda: len(probe.contexts) == n_ctx + 1, "the context of a frame", 5.0)
                 ctx, names = probe.contexts[-1]
-                assert names == list(V.CONTEXT_NAMES)
+                assert names == list(CONTEXT_NAMES)
                 assert ctx[6] == truth[6] == FOOD_CODE[food]
                 err = float(np.max(np.abs(ctx[:6] - truth[:6])))
                 assert err < TOL, f"context error {err * 1000:.2f} mm"
@@ -290,7 +291,7 @@ def test_bag_replay_gives_the_context_within_5mm(sim_bag, probe, tmp_path):
               f"{probe.resent} frames sent again")
         probe.until(lambda: bool(probe.markers), "markers")
         tags = conv.tag_markers_from_msg(probe.markers[-1])
-        assert [t[0] for t in tags] == list(V.TAGS) and all(abs(t[2] - V.SIM_TAG_SIZE) < 1e-12 for t in tags)
+        assert [t[0] for t in tags] == list(FT.TAGS) and all(abs(t[2] - FT.SIM_TAG_SIZE) < 1e-12 for t in tags)
         probe.until(lambda: any(s[1] == "ok" and s[2] == "all tags seen" for s in probe.statuses()), "an ok status")
         assert proc.poll() is None
     finally:
@@ -299,9 +300,9 @@ def test_bag_replay_gives_the_context_within_5mm(sim_bag, probe, tmp_path):
 
 # ============================================================================ the bad-input matrix
 def _scene_frame(rng, scene=None, extra=(), stamp_s: int = 0):
-    cam = V.feeding_camera()
+    cam = FT.feeding_camera()
     scene = scene or random_scene(rng)
-    img = V.render_feeding_scene(cam, scene, rng, extra_tags=extra)
+    img = FT.render_feeding_scene(cam, scene, rng, extra_tags=extra)
     return scene, conv.image_to_msg(img, "mono8", conv.time_to_msg(100.0 + stamp_s)), conv.camera_info_to_msg(cam)
 
 
@@ -376,11 +377,11 @@ def test_bad_inputs_are_skipped_with_a_status_and_the_node_stays_up(probe, tmp_p
                     "a missing-tags warning")
         assert len(probe.contexts) == n_ctx
         # 5. an unknown payload in view: ignored, logged once, the context is still right (bgr8 this time)
-        cam = V.feeding_camera()
+        cam = FT.feeding_camera()
         scene2 = random_scene(rng)
-        spoon = [V.flat_tag("spoon", free_spot(scene2, cam), 0.0, V.SIM_TAG_SIZE, 0.3)]
+        spoon = [V.flat_tag("spoon", free_spot(scene2, cam), 0.0, FT.SIM_TAG_SIZE, 0.3)]
         for _ in range(3):
-            img = V.render_feeding_scene(cam, scene2, rng, extra_tags=spoon)
+            img = FT.render_feeding_scene(cam, scene2, rng, extra_tags=spoon)
             good(scene2, conv.image_to_msg(np.repeat(img[:, :, None], 3, axis=2), "bgr8",
                                            conv.time_to_msg(300.0 + next(stamp))))
         probe.until(lambda: _log_count(log, "unknown payload 'spoon'") >= 1, "the unknown-payload log line")
