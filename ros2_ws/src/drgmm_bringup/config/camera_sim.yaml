@@ -1,4 +1,4 @@
-# camera_sim_node parameters (drgmm_ros/camera_sim_node.py; rendering in drgmm_core/vision.py).
+# camera_sim_node parameters (drgmm_ros/camera_sim_node.py; rendering in drgmm_core/robot/vision.py, the scene's look in drgmm_core/tasks/feeding/tags.py).
 # The simulated camera of the feeding scene: table, soup plate and apple plate (a QR tag at each centre), the head
 # on its stand with the "head" tag on the forehead. Only noise, blur and food can be changed at run time
 # (ros2 param set /camera_sim_node noise 4.0); everything else is read-only: edit and restart.
@@ -8,7 +8,7 @@ camera_sim_node:
   ros__parameters:
     # frames per second on /camera/image_raw + /camera/camera_info (+ /sim/context_truth), [0.1, 120]
     rate: 15.0
-    # seed of the scene sequence (scene k = k-th drgmm_core.experiments.feeding.random_scene draw) and of the noise, [0, 2^31-1]
+    # seed of the scene sequence (scene k = k-th drgmm_core.tasks.feeding.random_scene draw) and of the noise, [0, 2^31-1]
     seed: 0
     # image size (px), [64, 4096] x [48, 4096]
     width: 1280

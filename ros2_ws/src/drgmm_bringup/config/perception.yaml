@@ -1,4 +1,4 @@
-# perception_node parameters (drgmm_ros/perception_node.py; detection in drgmm_core/vision.py).
+# perception_node parameters (drgmm_ros/perception_node.py; detection in drgmm_core/robot/vision.py, the feeding tags in drgmm_core/tasks/feeding/tags.py).
 # Run-time changeable (ros2 param set /perception_node NAME VALUE, validated): food, tag_size, T_table_cam,
 # head_offset, full_search_every, warn_period, table_frame. status_period is read-only.
 # Override on the command line, e.g.
