@@ -11,6 +11,7 @@ sends) is accepted and read in the documented order.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Sequence
 
 import numpy as np
@@ -23,6 +24,8 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
 from drgmm_core.errors import DrgmmInputError
+from drgmm_core.robot import learner as core
+from drgmm_core.robot.trajectory import Trajectory
 from drgmm_core.robot.vision import Camera
 
 try:  # the project's own interfaces (built into the venv by `make venv`, or by colcon on a full install)
@@ -30,11 +33,31 @@ try:  # the project's own interfaces (built into the venv by `make venv`, or by 
 except ImportError:  # pragma: no cover - only the nodes that need them fail, with a clear message
     ModelUpdate = Reward = Rollout = None
 
+INTERFACES_MISSING = "drgmm_interfaces is not built: run `make venv` (or colcon build on a full install)"
+
+
+def interfaces_available() -> bool:
+    """Whether the project's messages (Rollout, Reward, ModelUpdate) can be imported."""
+    return Rollout is not None
+
+
+def require_interfaces() -> None:
+    """Raise ImportError (one line saying what to run) when the project's messages are not built."""
+    if Rollout is None:
+        raise ImportError(INTERFACES_MISSING)
+
 
 # ------------------------------------------------------------------ time
+def seconds_to_sec_nanosec(seconds: float) -> tuple[int, int]:
+    """(sec, nanosec) with 0 <= nanosec < 1e9 of ``seconds`` rounded to the nearest nanosecond (a fraction that
+    rounds up to a whole second carries into ``sec``: 0.9999999999999999 s -> (1, 0))."""
+    sec, nanosec = divmod(int(round(float(seconds) * 1e9)), 1_000_000_000)
+    return int(sec), int(nanosec)
+
+
 def duration_to_msg(seconds: float) -> Duration:
-    sec = int(np.floor(seconds))
-    return Duration(sec=sec, nanosec=int(round((seconds - sec) * 1e9)) % 1_000_000_000)
+    sec, nanosec = seconds_to_sec_nanosec(seconds)
+    return Duration(sec=sec, nanosec=nanosec)
 
 
 def duration_from_msg(msg: Duration) -> float:
@@ -42,8 +65,8 @@ def duration_from_msg(msg: Duration) -> float:
 
 
 def time_to_msg(seconds: float) -> Time:
-    sec = int(np.floor(seconds))
-    return Time(sec=sec, nanosec=int(round((seconds - sec) * 1e9)) % 1_000_000_000)
+    sec, nanosec = seconds_to_sec_nanosec(seconds)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 def time_from_msg(msg: Time) -> float:
@@ -82,27 +105,29 @@ def context_names_from_msg(msg: Float64MultiArray) -> list[str]:
 
 
 # ------------------------------------------------------------------ trajectories
-def trajectory_to_msg(joint_names: Sequence[str], positions: np.ndarray, duration: float,
-                      velocities: np.ndarray | None = None, stamp: Time | None = None,
-                      frame_id: str = "") -> JointTrajectory:
-    """positions (T, n) sampled uniformly over ``duration`` seconds; velocities by finite differences if absent."""
-    Q = np.asarray(positions, float)
-    if Q.ndim != 2 or Q.shape[1] != len(joint_names) or len(Q) < 2:
-        raise DrgmmInputError(f"trajectory must be (T >= 2, {len(joint_names)}), got {Q.shape}")
-    t = np.linspace(0.0, float(duration), len(Q))
-    V = np.gradient(Q, t, axis=0) if velocities is None else np.asarray(velocities, float)
+def trajectory_to_msg(trajectory: Trajectory, stamp: Time | None = None, frame_id: str = "") -> JointTrajectory:
+    """A :class:`drgmm_core.robot.trajectory.Trajectory` (or the policy's ``Action``, which has the same
+    ``joint_names``, ``times`` (T,), ``positions`` and ``velocities`` (T, n)) as a JointTrajectory; the header
+    stamp is zero unless given (a JointTrajectoryController starts a zero-stamped trajectory on receipt)."""
+    Q = np.asarray(trajectory.positions, float)
+    V = np.asarray(trajectory.velocities, float)
+    t = np.asarray(trajectory.times, float).reshape(-1)
+    names = list(trajectory.joint_names)
+    if Q.ndim != 2 or Q.shape != (len(t), len(names)) or V.shape != Q.shape or len(t) < 2:
+        raise DrgmmInputError(f"trajectory must be (T >= 2, {len(names)}), got {Q.shape} at {len(t)} times")
     msg = JointTrajectory()
     if stamp is not None:
         msg.header.stamp = stamp
     msg.header.frame_id = frame_id
-    msg.joint_names = list(joint_names)
+    msg.joint_names = names
     msg.points = [JointTrajectoryPoint(positions=Q[i].tolist(), velocities=V[i].tolist(),
                                        time_from_start=duration_to_msg(t[i])) for i in range(len(Q))]
     return msg
 
 
-def trajectory_from_msg(msg: JointTrajectory) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray]:
-    """joint names, times (T,), positions (T, n), velocities (T, n) (zeros when absent)."""
+def trajectory_from_msg(msg: JointTrajectory) -> Trajectory:
+    """The trajectory of a JointTrajectory (velocities zero where a point has none); DrgmmInputError on no points,
+    ragged points or NaN/inf. Monotonic times are the executor's check, not a conversion's."""
     names = list(msg.joint_names)
     if not msg.points:
         raise DrgmmInputError("trajectory has no points")
@@ -114,37 +139,38 @@ def trajectory_from_msg(msg: JointTrajectory) -> tuple[list[str], np.ndarray, np
     Q = np.array([p.positions for p in msg.points], float).reshape(len(msg.points), n)
     V = np.array([p.velocities if len(p.velocities) else np.zeros(n) for p in msg.points], float).reshape(Q.shape)
     t = np.array([duration_from_msg(p.time_from_start) for p in msg.points])
-    if not (np.all(np.isfinite(Q)) and np.all(np.isfinite(V))):
-        raise DrgmmInputError("trajectory contains NaN or infinite values")
-    return names, t, Q, V
+    return Trajectory(tuple(names), t, Q, V)
 
 
 # ------------------------------------------------------------------ rollouts, rewards, model updates
-def _require_interfaces() -> None:
-    if Rollout is None:
-        raise ImportError("drgmm_interfaces is not built: run `make venv` (or colcon build on a full install)")
-
-
-def rollout_to_msg(rollout_id: str, context: np.ndarray, context_names: Sequence[str], component: int,
-                   weights: np.ndarray, latent: np.ndarray, trajectory: JointTrajectory, model_version: int,
-                   stamp: Time | None = None):
-    _require_interfaces()
+def rollout_to_msg(rollout: core.Rollout, stamp: Time | None = None,
+                   trajectory_msg: JointTrajectory | None = None):
+    """A :class:`drgmm_core.robot.learner.Rollout` (with its trajectory, when it has one) as a
+    ``drgmm_interfaces/Rollout``; ``trajectory_msg``: the trajectory already converted (the policy sends the same
+    message to the arm), used instead of converting ``rollout.trajectory`` again."""
+    require_interfaces()
     msg = Rollout()
-    msg.id = rollout_id
+    msg.id = rollout.id
     if stamp is not None:
         msg.stamp = stamp
-    msg.context = np.asarray(context, float).tolist()
-    msg.context_names = list(context_names)
-    msg.component = int(component)
-    msg.weights = np.asarray(weights, float).tolist()
-    msg.latent = np.asarray(latent, float).tolist()
-    msg.trajectory = trajectory
-    msg.model_version = int(model_version)
+    msg.context = np.asarray(rollout.context, float).tolist()
+    msg.context_names = list(rollout.context_names)
+    msg.component = int(rollout.component)
+    msg.weights = np.asarray(rollout.weights, float).tolist()
+    msg.latent = np.asarray(rollout.latent, float).tolist()
+    if trajectory_msg is not None:
+        msg.trajectory = trajectory_msg
+    elif rollout.trajectory is not None:
+        msg.trajectory = trajectory_to_msg(rollout.trajectory)
+    msg.model_version = int(rollout.model_version)
     return msg
 
 
-def rollout_from_msg(msg) -> dict:
-    """id, context (n_s,), context_names, component, weights (K,), latent (M,), model_version, trajectory."""
+def rollout_from_msg(msg) -> core.Rollout:
+    """The Rollout of a message: id, context (n_s,), context_names, component, weights (K,), latent (M,),
+    model_version and the trajectory (None when the message carries no points). DrgmmInputError on an empty id,
+    an empty context or latent, NaN/inf, or a malformed trajectory; the model-specific checks are
+    :meth:`drgmm_core.robot.learner.Learner.check_rollout`'s."""
     if not msg.id:
         raise DrgmmInputError("rollout without an id")
     ctx = np.asarray(msg.context, float)
@@ -154,39 +180,48 @@ def rollout_from_msg(msg) -> dict:
         raise DrgmmInputError(f"rollout {msg.id}: empty context or latent")
     if not (np.all(np.isfinite(ctx)) and np.all(np.isfinite(lat)) and np.all(np.isfinite(w))):
         raise DrgmmInputError(f"rollout {msg.id}: NaN or infinite values")
-    return {"id": msg.id, "context": ctx, "context_names": list(msg.context_names), "component": int(msg.component),
-            "weights": w, "latent": lat, "model_version": int(msg.model_version), "trajectory": msg.trajectory}
+    try:
+        traj = trajectory_from_msg(msg.trajectory) if msg.trajectory.points else None
+    except DrgmmInputError as exc:
+        raise DrgmmInputError(f"rollout {msg.id}: {exc}") from None
+    return core.Rollout(msg.id, ctx, lat, int(msg.component), int(msg.model_version),
+                        tuple(msg.context_names), w, traj)
 
 
-def reward_to_msg(rollout_id: str, reward: float, stamp: Time | None = None):
-    _require_interfaces()
-    msg = Reward(rollout_id=rollout_id, reward=float(reward))
+def reward_to_msg(reward: core.Reward, stamp: Time | None = None):
+    require_interfaces()
+    msg = Reward(rollout_id=reward.rollout_id, reward=float(reward.reward))
     if stamp is not None:
         msg.stamp = stamp
     return msg
 
 
-def reward_from_msg(msg) -> tuple[str, float]:
+def reward_from_msg(msg) -> core.Reward:
+    """(rollout_id, reward); DrgmmInputError on an empty id or a non-finite reward."""
     if not msg.rollout_id:
         raise DrgmmInputError("reward without a rollout id")
     if not np.isfinite(msg.reward):
         raise DrgmmInputError(f"reward for {msg.rollout_id} is not finite")
-    return msg.rollout_id, float(msg.reward)
+    return core.Reward(msg.rollout_id, float(msg.reward))
 
 
-def model_update_to_msg(version: int, path: str, n_rollouts: int, mean_reward: float, stamp: Time | None = None):
-    _require_interfaces()
-    msg = ModelUpdate(version=int(version), path=str(path), n_rollouts=int(n_rollouts),
-                      mean_reward=float(mean_reward))
+def model_update_to_msg(update: core.UpdateResult, stamp: Time | None = None):
+    """A model version (:class:`drgmm_core.robot.learner.UpdateResult`) as a ``drgmm_interfaces/ModelUpdate``; a
+    non-finite mean reward is sent as 0."""
+    require_interfaces()
+    mean = float(update.mean_reward)
+    msg = ModelUpdate(version=int(update.version), path=str(update.path), n_rollouts=int(update.n_rollouts),
+                      mean_reward=mean if np.isfinite(mean) else 0.0)
     if stamp is not None:
         msg.stamp = stamp
     return msg
 
 
-def model_update_from_msg(msg) -> tuple[int, str]:
+def model_update_from_msg(msg) -> core.UpdateResult:
+    """The announced version, path, n_rollouts and mean_reward (``model`` None); DrgmmInputError without a path."""
     if not msg.path:
         raise DrgmmInputError("model update without a path")
-    return int(msg.version), str(msg.path)
+    return core.UpdateResult(int(msg.version), Path(msg.path), int(msg.n_rollouts), float(msg.mean_reward))
 
 
 #: kinds of records the learner acknowledges on ``/drgmm/learner/ack``

@@ -1,5 +1,10 @@
 """executor_sim_node: "executes" each rollout's joint trajectory on the Panda model by forward kinematics in the
-simulated feeding scene and publishes its reward — a thin ROS shell on :mod:`drgmm_core.tasks.feeding`.
+simulated feeding scene and publishes its reward — a thin ROS shell on :class:`drgmm_core.sim.executor.SimExecutor`
+(scene matching, deadlines, pairing) and :class:`drgmm_core.tasks.feeding.FeedingExecutor` (the reward).
+
+The robot and its tool come from the shared robot parameters (:func:`drgmm_ros.node_utils.declare_robot`:
+urdf_path, tip_frame, tool_frame, tool_offset, joint_names; drgmm_bringup's ``config/robot.yaml``), the same the
+policy node plans with, so the executor scores the tool the policy plans for.
 
 Topics
 ------
@@ -40,126 +45,66 @@ points, times not strictly increasing) and bad ground-truth messages (wrong size
 
 from __future__ import annotations
 
-import hashlib
 import time
-from collections import OrderedDict, deque
-from dataclasses import dataclass
 
-import numpy as np
+from rclpy.node import Node
+from std_msgs.msg import Empty, Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory
 
-from drgmm_ros.node_utils import declare, run  # first: loopback DDS env before rclpy
+from drgmm_core.errors import DrgmmInputError
+from drgmm_core.robot import learner as core
+from drgmm_core.sim.executor import ExecutorSettings, Outcome, SimExecutor
+from drgmm_core.tasks.feeding import CONTEXT_NAMES, FeedingExecutor, RewardWeights
 
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from rclpy.node import Node  # noqa: E402
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
-from std_msgs.msg import Empty, Float64MultiArray  # noqa: E402
-from trajectory_msgs.msg import JointTrajectory  # noqa: E402
-
-from drgmm_core.errors import DrgmmInputError  # noqa: E402
-from drgmm_core.tasks.feeding import FeedingExecutor, RewardWeights, scene_from_context  # noqa: E402
-from drgmm_core.tasks.feeding import CONTEXT_NAMES, FOODS, Scene  # noqa: E402
-from drgmm_core.robot.kinematics import PANDA_ARM_JOINTS, PANDA_TCP_FRAME, RobotModel, load_panda  # noqa: E402
-from drgmm_core.tasks.feeding import spoon_offset  # noqa: E402
-from drgmm_ros import conversions as conv  # noqa: E402
+from . import conversions as conv
+from .node_utils import StatusPublisher, declare, declare_robot, latched_qos, reliable_qos, run
 
 NODE_NAME = "executor_sim_node"
 WEIGHTS = ("food", "mouth", "smooth", "collision", "limits")
 _DEFAULT_W = RewardWeights()
 
 
-@dataclass
-class _Truth:
-    values: np.ndarray
-    scene: Scene
-    food: str
-    received: float
-
-
-@dataclass
-class _Job:
-    rollout_id: str
-    context: np.ndarray
-    names: list
-    times: np.ndarray
-    positions: np.ndarray
-    planned_food: str | None
-    deadline: float
-
-
-def trajectory_key(names, times: np.ndarray, positions: np.ndarray) -> str:
-    """Content key of a trajectory (joint names, times, positions), to recognise a rollout's trajectory."""
-    h = hashlib.sha1()
-    h.update("\0".join(names).encode())
-    h.update(np.ascontiguousarray(times, float).tobytes())
-    h.update(np.ascontiguousarray(positions, float).tobytes())
-    return h.hexdigest()
+def declare_parameters(node: Node) -> None:
+    """Declare the executor's own parameters (``config/executor_sim.yaml``; the robot's are
+    :func:`~drgmm_ros.node_utils.declare_robot`'s)."""
+    declare(node, "table_z", 0.0, "Height (m) of the table top in the robot base frame.", lo=-2.0, hi=2.0)
+    for w in WEIGHTS:
+        declare(node, f"w_{w}", float(getattr(_DEFAULT_W, w)), f"Weight of the {w} term of the reward "
+                "(drgmm_core.tasks.feeding).", lo=0.0, hi=1e6)
+    declare(node, "scene_match_tolerance", 0.03, "Max distance (m) between a rollout's context and a ground-truth "
+            "scene to execute it there; 0 = always the newest scene.", lo=0.0, hi=10.0)
+    declare(node, "scene_timeout", 5.0, "Seconds a rollout waits for a matching ground-truth scene.", lo=0.0,
+            hi=3600.0)
+    declare(node, "pair_timeout", 1.0, "Seconds a trajectory on /drgmm/joint_trajectory waits for its rollout.",
+            lo=0.0, hi=3600.0)
+    declare(node, "score_bare_trajectories", True, "Score trajectories that come without a rollout (status and log "
+            "only).")
+    declare(node, "next_episode_on_failure", True, "Publish /sim/next_episode also after a refused or dropped "
+            "rollout.")
+    declare(node, "scene_history", 50, "Ground-truth scenes kept for matching.", lo=1, hi=100000, read_only=True)
+    declare(node, "qos_depth", 100, "Keep-last depth of the rollout subscription and the reward publisher "
+            "(RELIABLE).", lo=1, hi=1000000, read_only=True)
 
 
 class ExecutorSimNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        if conv.Rollout is None:
-            raise ImportError("drgmm_interfaces is not built: run `make venv` (or colcon build on a full install)")
-        urdf = declare(self, "urdf_path", "", "Robot URDF; empty = the Panda of example-robot-data.",
-                       read_only=True)
-        tip = declare(self, "tip_frame", PANDA_TCP_FRAME, "Frame holding the spoon.", read_only=True)
-        joints = declare(self, "joint_names", list(PANDA_ARM_JOINTS), "Controlled joints (the others are locked "
-                         "at their neutral value); trajectories must name exactly these.", read_only=True)
-        spoon = declare(self, "spoon_length", 0.12, "Distance (m) from tip_frame to the spoon-bowl centre along the "
-                        "spoon.", lo=0.0, hi=1.0, read_only=True)
-        self.table_z = declare(self, "table_z", 0.0, "Height (m) of the table top in the robot base frame.",
-                               lo=-2.0, hi=2.0)
-        for w in WEIGHTS:
-            declare(self, f"w_{w}", float(getattr(_DEFAULT_W, w)), f"Weight of the {w} term of the reward "
-                    "(drgmm_core.tasks.feeding).", lo=0.0, hi=1e6)
-        declare(self, "scene_match_tolerance", 0.03, "Max distance (m) between a rollout's context and a ground-"
-                "truth scene to execute it there; 0 = always the newest scene.", lo=0.0, hi=10.0)
-        declare(self, "scene_timeout", 5.0, "Seconds a rollout waits for a matching ground-truth scene.",
-                lo=0.0, hi=3600.0)
-        declare(self, "pair_timeout", 1.0, "Seconds a trajectory on /drgmm/joint_trajectory waits for its rollout.",
-                lo=0.0, hi=3600.0)
-        declare(self, "score_bare_trajectories", True, "Score trajectories that come without a rollout (status and "
-                "log only).")
-        declare(self, "next_episode_on_failure", True, "Publish /sim/next_episode also after a refused or dropped "
-                "rollout.")
-        history = declare(self, "scene_history", 50, "Ground-truth scenes kept for matching.", lo=1, hi=100000,
-                          read_only=True)
-        depth = declare(self, "qos_depth", 100, "Keep-last depth of the rollout subscription and the reward "
-                        "publisher (RELIABLE).", lo=1, hi=1000000, read_only=True)
+        conv.require_interfaces()
+        robot = declare_robot(self)
+        declare_parameters(self)
+        self.core = SimExecutor(FeedingExecutor(robot), self._settings(), int(self._param("scene_history")))
+        self.add_post_set_parameters_callback(lambda _params: setattr(self.core, "settings", self._settings()))
 
-        if urdf:
-            robot = RobotModel.from_urdf(urdf, tip, list(joints), tool_offset=spoon_offset(spoon),
-                                         tool_frame="spoon")
-        else:
-            if tip != PANDA_TCP_FRAME or list(joints) != list(PANDA_ARM_JOINTS):
-                from drgmm_core.robot.kinematics import panda_urdf_path
-
-                robot = RobotModel.from_urdf(panda_urdf_path(), tip, list(joints),
-                                             tool_offset=spoon_offset(spoon), tool_frame="spoon")
-            else:
-                robot = load_panda(spoon_offset(spoon), tool_frame="spoon")
-        self.sim = FeedingExecutor(robot, self._weights())
-        self.truths: deque[_Truth] = deque(maxlen=int(history))
-        self.waiting: deque[_Job] = deque()
-        self.bare: OrderedDict[str, tuple[float, list, np.ndarray, np.ndarray]] = OrderedDict()
-        self.rollout_keys: OrderedDict[str, float] = OrderedDict()  # trajectory keys of received rollouts
-        self.done_ids: OrderedDict[str, None] = OrderedDict()
-        self.n_executed = 0
-        self.n_refused = 0
-
-        reliable = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
-                              depth=int(depth), durability=DurabilityPolicy.VOLATILE)
+        reliable = reliable_qos(int(self._param("qos_depth")))
         self.reward_pub = self.create_publisher(conv.Reward, "/drgmm/reward", reliable)
         self.episode_pub = self.create_publisher(Empty, "/sim/next_episode", 10)
-        self.status_pub = self.create_publisher(DiagnosticArray, "/drgmm/status", 10)
+        self.status = StatusPublisher(self, NODE_NAME)
         self.create_subscription(conv.Rollout, "/drgmm/rollout", self._on_rollout, reliable)
         self.create_subscription(JointTrajectory, "/drgmm/joint_trajectory", self._on_trajectory, 10)
         # ground truth twice: VOLATILE matches every reliable publisher (``ros2 topic pub`` too), TRANSIENT_LOCAL
         # also gets camera_sim_node's latched last scene when this node starts later; repeats are merged
         self.create_subscription(Float64MultiArray, "/sim/context_truth", self._on_truth, 20)
-        latched = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=1,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.create_subscription(Float64MultiArray, "/sim/context_truth", self._on_truth, latched)
+        self.create_subscription(Float64MultiArray, "/sim/context_truth", self._on_truth, latched_qos())
         self.create_timer(0.05, self._tick)
         self.get_logger().info(f"executing {robot.joint_names} on {robot.frame!r}; waiting for /sim/context_truth")
 
@@ -167,191 +112,86 @@ class ExecutorSimNode(Node):
     def _param(self, name):
         return self.get_parameter(name).value
 
-    def _weights(self) -> RewardWeights:
-        return RewardWeights(**{w: float(self._param(f"w_{w}")) for w in WEIGHTS})
+    def _settings(self) -> ExecutorSettings:
+        return ExecutorSettings(RewardWeights(**{w: float(self._param(f"w_{w}")) for w in WEIGHTS}),
+                                float(self._param("table_z")), float(self._param("scene_match_tolerance")),
+                                float(self._param("scene_timeout")), float(self._param("pair_timeout")),
+                                bool(self._param("score_bare_trajectories")))
 
-    # ------------------------------------------------------------------ inputs
+    # ------------------------------------------------------------------ inputs: convert, call the core, publish
     def _on_truth(self, msg: Float64MultiArray) -> None:
         try:
             values = conv.context_from_msg(msg, CONTEXT_NAMES)
-            scene, food = scene_from_context(values, float(self._param("table_z")))
-        except Exception as exc:
-            self._refuse(f"ground truth refused: {exc}")
+        except DrgmmInputError as exc:
+            self._publish([self.core.refuse(f"ground truth refused: {exc}")])
             return
-        if not self.truths or not np.array_equal(self.truths[-1].values, values):
-            self.truths.append(_Truth(values, scene, food, time.monotonic()))
-        self._run_waiting()
+        self._publish(self.core.add_truth(values, time.monotonic()))
 
     def _on_rollout(self, msg) -> None:
-        rid = msg.id or "<no id>"
         try:
-            d = conv.rollout_from_msg(msg)
-            rid = d["id"]
-            if rid in self.done_ids:
-                self.get_logger().info(f"rollout {rid} repeated: executed once already, ignored")
-                return
-            names, t, Q, _ = conv.trajectory_from_msg(d["trajectory"])
-            self.sim.joint_matrix(names, Q)  # joint names, NaN: refuse now, not after waiting for a scene
-            self._check_times(t, len(Q))
-        except Exception as exc:
-            self._refuse(f"rollout {rid} refused: {exc}", episode=True)
+            rollout = conv.rollout_from_msg(msg)
+        except DrgmmInputError as exc:
+            self._publish([self.core.refuse(f"rollout {msg.id or '<no id>'} refused: {exc}", episode=True)])
             return
-        key = trajectory_key(names, t, Q)
-        self.bare.pop(key, None)
-        self.rollout_keys[key] = time.monotonic()
-        self._trim(self.rollout_keys, 10000)
-        self._mark_done(rid)
-        planned = None
-        ctx = d["context"]
-        if len(ctx) == len(CONTEXT_NAMES) and int(round(ctx[-1])) in FOODS:
-            planned = FOODS[int(round(ctx[-1]))]
-        self.waiting.append(_Job(rid, ctx, names, t, Q, planned,
-                                 time.monotonic() + float(self._param("scene_timeout"))))
-        self._run_waiting()
+        self._publish(self.core.add_rollout(rollout, time.monotonic()))
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
         try:
-            names, t, Q, _ = conv.trajectory_from_msg(msg)
-            self.sim.joint_matrix(names, Q)
-            self._check_times(t, len(Q))
-        except Exception as exc:
-            self._refuse(f"trajectory refused: {exc}")
+            traj = conv.trajectory_from_msg(msg)
+        except DrgmmInputError as exc:
+            self._publish([self.core.refuse(f"trajectory refused: {exc}")])
             return
-        key = trajectory_key(names, t, Q)
-        if key in self.rollout_keys:
-            return  # a rollout's trajectory: executed with the rollout
-        self.bare[key] = (time.monotonic(), names, t, Q)
-        self._trim(self.bare, 1000)
-
-    @staticmethod
-    def _check_times(t: np.ndarray, n: int) -> None:
-        from drgmm_core.tasks.feeding import MIN_WAYPOINTS
-
-        if n < MIN_WAYPOINTS:
-            raise DrgmmInputError(f"a trajectory needs at least {MIN_WAYPOINTS} points, got {n}")
-        if not np.all(np.diff(t) > 0):
-            raise DrgmmInputError("time_from_start must be strictly increasing")
-
-    # ------------------------------------------------------------------ execution
-    def _match(self, context: np.ndarray) -> _Truth | None:
-        if not self.truths:
-            return None
-        tol = float(self._param("scene_match_tolerance"))
-        if tol <= 0.0 or len(context) < 6:
-            return self.truths[-1]
-        for tr in reversed(self.truths):
-            same_food = len(context) < 7 or len(tr.values) < 7 or tr.values[6] == context[6]
-            if same_food and float(np.max(np.abs(tr.values[:6] - context[:6]))) <= tol:
-                return tr  # the scene *and the food* the rollout was planned for
-        return None
-
-    def _run_waiting(self) -> None:
-        now = time.monotonic()
-        keep = deque()
-        while self.waiting:
-            job = self.waiting.popleft()
-            truth = self._match(job.context)
-            if truth is not None:
-                self._execute(job, truth)
-            elif now >= job.deadline:
-                near = (min(float(np.max(np.abs(tr.values[:6] - job.context[:6]))) for tr in self.truths)
-                        if self.truths and len(job.context) >= 6 else None)
-                why = "no ground truth received" if not self.truths else \
-                    f"no ground-truth scene within {self._param('scene_match_tolerance')} m of its context" + \
-                    (f" (nearest {near:.3f} m)" if near is not None else "")
-                self._refuse(f"rollout {job.rollout_id} dropped after {self._param('scene_timeout')} s: {why}",
-                             episode=True)
-            else:
-                keep.append(job)
-        self.waiting = keep
-
-    def _execute(self, job: _Job, truth: _Truth) -> None:
-        try:
-            self.sim.weights = self._weights()
-            res = self.sim.execute(truth.scene, truth.food, job.names, job.times, job.positions)
-        except Exception as exc:
-            self._refuse(f"rollout {job.rollout_id} refused: {exc}", episode=True)
-            return
-        self.reward_pub.publish(conv.reward_to_msg(job.rollout_id, res.reward,
-                                                   stamp=self.get_clock().now().to_msg()))
-        self.n_executed += 1
-        ctx_err = float(np.max(np.abs(truth.values[:6] - job.context[:6]))) if len(job.context) >= 6 else \
-            float("nan")
-        values = {"rollout_id": job.rollout_id, "planned_food": job.planned_food or "", "context_error": ctx_err,
-                  "executed": self.n_executed, "refused": self.n_refused}
-        values.update({k: (round(v, 6) if isinstance(v, float) else v) for k, v in res.summary().items()})
-        if job.planned_food is not None and job.planned_food != truth.food:
-            self.get_logger().warning(f"rollout {job.rollout_id} was planned for {job.planned_food}, the scene asks "
-                                      f"for {truth.food}")
-        self.get_logger().info(
-            f"rollout {job.rollout_id}: reward {res.reward:.4f} ({truth.food}: food {100 * res.food_distance:.1f} "
-            f"cm, mouth {100 * res.mouth_distance:.1f} cm, smoothness {res.smoothness:.2f}, collision "
-            f"{100 * res.collision_depth:.1f} cm)")
-        self.status_pub.publish(conv.status_to_msg(NODE_NAME, "ok", f"rollout {job.rollout_id}: reward "
-                                                   f"{res.reward:.4f}", values,
-                                                   stamp=self.get_clock().now().to_msg()))
-        self.episode_pub.publish(conv.empty_to_msg())
+        self._publish(self.core.add_trajectory(traj, time.monotonic()))
 
     def _tick(self) -> None:
         try:
-            self._run_waiting()
-            self._score_bare()
-            # a rollout's copy on /drgmm/joint_trajectory comes within pair_timeout of it: forget older keys
-            keep = max(2.0 * float(self._param("pair_timeout")), 1.0)
-            now = time.monotonic()
-            while self.rollout_keys and now - next(iter(self.rollout_keys.values())) > keep:
-                self.rollout_keys.popitem(last=False)
+            self._publish(self.core.tick(time.monotonic()))
         except Exception as exc:  # pragma: no cover - never let the timer take the node down
             self.get_logger().error(f"{type(exc).__name__}: {exc}")
 
-    def _score_bare(self) -> None:
-        timeout = float(self._param("pair_timeout"))
-        now = time.monotonic()
-        while self.bare:
-            key, (arrived, names, t, Q) = next(iter(self.bare.items()))
-            if now - arrived < timeout:
-                return
-            self.bare.pop(key)
-            if not self._param("score_bare_trajectories"):
-                continue
-            if not self.truths:
-                self.get_logger().warning("trajectory without a rollout and no ground truth: not scored")
-                continue
-            truth = self.truths[-1]
-            try:
-                self.sim.weights = self._weights()
-                res = self.sim.execute(truth.scene, truth.food, names, t, Q)
-            except Exception as exc:
-                self._refuse(f"trajectory refused: {exc}")
-                continue
-            text = (f"trajectory without a rollout: reward {res.reward:.4f} in the newest scene (no reward "
-                    "published: no rollout id)")
-            self.get_logger().info(text)
-            values = {k: (round(v, 6) if isinstance(v, float) else v) for k, v in res.summary().items()}
-            self.status_pub.publish(conv.status_to_msg(NODE_NAME, "ok", text, values,
-                                                       stamp=self.get_clock().now().to_msg()))
+    # ------------------------------------------------------------------ outputs
+    def _publish(self, outcomes: list[Outcome]) -> None:
+        for o in outcomes:
+            if o.kind == "executed":
+                self._executed(o)
+            elif o.kind == "scored":
+                self.get_logger().info(o.message)
+                self.status.publish("ok", o.message, _rounded(o.result.summary()))
+            elif o.kind == "repeated":
+                self.get_logger().info(o.message)
+            elif o.kind == "unscored":
+                self.get_logger().warning(o.message)
+            else:  # refused, dropped
+                self.get_logger().warning(o.message)
+                self.status.publish("warn", o.message, self._counts())
+                if o.episode and self._param("next_episode_on_failure"):
+                    self.episode_pub.publish(conv.empty_to_msg())
 
-    # ------------------------------------------------------------------ helpers
-    def _refuse(self, text: str, episode: bool = False) -> None:
-        self.n_refused += 1
-        self.get_logger().warning(text)
-        self.status_pub.publish(conv.status_to_msg(NODE_NAME, "warn", text,
-                                                   {"executed": self.n_executed, "refused": self.n_refused},
+    def _executed(self, o: Outcome) -> None:
+        res, truth = o.result, o.truth
+        self.reward_pub.publish(conv.reward_to_msg(core.Reward(o.rollout_id, res.reward),
                                                    stamp=self.get_clock().now().to_msg()))
-        if episode and self._param("next_episode_on_failure"):
-            self.episode_pub.publish(conv.empty_to_msg())
+        values = {"rollout_id": o.rollout_id, "planned_food": o.planned_food or "", "context_error": o.context_error,
+                  **self._counts(), **_rounded(res.summary())}
+        if o.planned_food is not None and o.planned_food != truth.food:
+            self.get_logger().warning(f"rollout {o.rollout_id} was planned for {o.planned_food}, the scene asks "
+                                      f"for {truth.food}")
+        self.get_logger().info(
+            f"{o.message} ({truth.food}: food {100 * res.food_distance:.1f} cm, mouth {100 * res.mouth_distance:.1f}"
+            f" cm, smoothness {res.smoothness:.2f}, collision {100 * res.collision_depth:.1f} cm)")
+        self.status.publish("ok", o.message, values)
+        self.episode_pub.publish(conv.empty_to_msg())
 
-    def _mark_done(self, rid: str) -> None:
-        self.done_ids[rid] = None
-        self._trim(self.done_ids, 100000)
+    def _counts(self) -> dict:
+        return {"executed": self.core.n_executed, "refused": self.core.n_refused}
 
-    @staticmethod
-    def _trim(d: OrderedDict, n: int) -> None:
-        while len(d) > n:
-            d.popitem(last=False)
+
+def _rounded(summary: dict) -> dict:
+    return {k: (round(v, 6) if isinstance(v, float) else v) for k, v in summary.items()}
 
 
 def main(argv=None) -> int:
+    """``executor_sim_node`` entry point: loopback DDS and one BLAS thread (:func:`drgmm_ros.node_utils.run`)."""
     return run(ExecutorSimNode, argv)
 
 

@@ -34,22 +34,18 @@ one line on stderr and exit code 2, as does an unreadable model file.
 
 from __future__ import annotations
 
-import math
 import os
 from pathlib import Path
 
 import numpy as np
+from rclpy.node import Node
+from std_msgs.msg import String
 
-from drgmm_ros.node_utils import declare, run  # first: loopback DDS env before rclpy
+from drgmm_core.errors import DrgmmInputError
+from drgmm_core.robot.learner import Learner
 
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from rclpy.node import Node  # noqa: E402
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
-from std_msgs.msg import String  # noqa: E402
-
-from drgmm_core.errors import DrgmmInputError  # noqa: E402
-from drgmm_core.robot.learner import Learner, Rollout  # noqa: E402
-from drgmm_ros import conversions as conv  # noqa: E402
+from . import conversions as conv
+from .node_utils import StatusPublisher, declare, latched_qos, reliable_qos, run
 
 NODE_NAME = "learner_node"
 DEFAULT_OUT_DIR = "~/.ros/drgmm_learner"
@@ -58,8 +54,7 @@ DEFAULT_OUT_DIR = "~/.ros/drgmm_learner"
 class LearnerNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        if conv.Rollout is None:
-            raise ImportError("drgmm_interfaces is not built: run `make venv` (or colcon build on a full install)")
+        conv.require_interfaces()
         model_path = declare(self, "model_path", "", "Start model (.npz written by `drgmm fit` / DrGmmModel.save); "
                              "used when out_dir holds no newer model.", read_only=True)
         out_dir = declare(self, "out_dir", DEFAULT_OUT_DIR, "Directory of the journal (journal.jsonl) and of the "
@@ -87,15 +82,10 @@ class LearnerNode(Node):
         self.last_update_error = ""
         self._update_timer = None
 
-        reliable = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
-                              depth=int(depth), durability=DurabilityPolicy.VOLATILE)
-        latched = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
-                             depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        acks = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
-                          depth=int(depth), durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.model_pub = self.create_publisher(conv.ModelUpdate, "/drgmm/model", latched)
-        self.ack_pub = self.create_publisher(String, "/drgmm/learner/ack", acks)
-        self.status_pub = self.create_publisher(DiagnosticArray, "/drgmm/status", 10)
+        reliable = reliable_qos(int(depth))
+        self.model_pub = self.create_publisher(conv.ModelUpdate, "/drgmm/model", latched_qos())
+        self.ack_pub = self.create_publisher(String, "/drgmm/learner/ack", latched_qos(int(depth)))
+        self.status = StatusPublisher(self, NODE_NAME)
         self.create_subscription(conv.Rollout, "/drgmm/rollout", self._on_rollout, reliable)
         self.create_subscription(conv.Reward, "/drgmm/reward", self._on_reward, reliable)
         self.create_timer(float(period), self._periodic_status)
@@ -112,15 +102,14 @@ class LearnerNode(Node):
     # ------------------------------------------------------------------ inputs
     def _on_rollout(self, msg) -> None:
         try:
-            d = conv.rollout_from_msg(msg)
-            self._check_rollout(d)
-            rid = d["id"]
+            rollout = conv.rollout_from_msg(msg)
+            rid = rollout.id
             known = self.learner.rollouts.get(rid)
-            if known is not None:
-                same = np.array_equal(known.context, d["context"]) and np.array_equal(known.latent, d["latent"])
+            if not self.learner.add_rollout(rollout):  # every check is the Learner's
+                same = np.array_equal(known.context, rollout.context) and np.array_equal(known.latent,
+                                                                                         rollout.latent)
                 self.get_logger().info(f"rollout {rid} repeated{'' if same else ' with different data'}: "
                                        "the first one is kept")
-            self.learner.add_rollout(Rollout(rid, d["context"], d["latent"], d["component"], d["model_version"]))
         except DrgmmInputError as exc:
             self._refuse("rollout", exc)
             return
@@ -130,27 +119,12 @@ class LearnerNode(Node):
         self._ack("rollout", rid)
         self._schedule_update()
 
-    def _check_rollout(self, d: dict) -> None:
-        m = self.learner.model
-        rid = d["id"]
-        names = d["context_names"]
-        if names and list(names) != list(m.context_names_):
-            raise DrgmmInputError(f"rollout {rid}: context names {names} differ from the model's "
-                                  f"{list(m.context_names_)}")
-        k = int(m.gmm_.n_components)
-        if not -1 <= d["component"] < k:
-            raise DrgmmInputError(f"rollout {rid}: component {d['component']} is not one of the model's {k} "
-                                  "(or -1)")
-        if len(d["weights"]) not in (0, k):
-            raise DrgmmInputError(f"rollout {rid}: {len(d['weights'])} weights for {k} components")
-
     def _on_reward(self, msg) -> None:
         try:
             rid, value = conv.reward_from_msg(msg)
             old = self.learner.rewards.get(rid)
-            if old is not None:
+            if not self.learner.add_reward(rid, value):
                 self.get_logger().info(f"reward for {rid} repeated ({value} after {old}): the first one is kept")
-            self.learner.add_reward(rid, value)
         except DrgmmInputError as exc:
             self._refuse("reward", exc)
             return
@@ -202,35 +176,23 @@ class LearnerNode(Node):
             self.last_update_error = ""
             self.get_logger().info(f"model v{res.version} written to {res.path} ({res.n_rollouts} rollouts, "
                                    f"mean reward {res.mean_reward:.4g})")
-            self._announce(res.n_rollouts, res.mean_reward)
+            self._announce(res)
             self._publish_status("ok", f"model v{res.version} from {res.n_rollouts} rollouts")
 
-    def _announce(self, n_rollouts: int | None = None, mean_reward: float | None = None) -> None:
-        lr = self.learner
-        m = lr.model
-        if n_rollouts is None:  # the model we start with: what its file says about its last update
-            last = getattr(m, "last_update_", None) or {}
-            n_rollouts = int(m.provenance_.get("n_rollouts", 0)) if lr.version > 0 else 0
-            mean_reward = float(last.get("mean_reward", 0.0)) if lr.version > 0 else 0.0
-        mean = float(mean_reward) if mean_reward is not None and math.isfinite(mean_reward) else 0.0
-        self.model_pub.publish(conv.model_update_to_msg(lr.version, str(Path(lr.model_path).resolve()),
-                                                        int(n_rollouts), mean,
+    def _announce(self, update=None) -> None:
+        """Announce ``update`` (default: the current model, as its file describes its last update)."""
+        self.model_pub.publish(conv.model_update_to_msg(update or self.learner.current(),
                                                         stamp=self.get_clock().now().to_msg()))
 
     # ------------------------------------------------------------------ status
     def _values(self) -> dict:
         lr = self.learner
-        rewarded = set(lr.rewards)
-        return {"version": lr.version, "pending": lr.pending, "rollouts": len(lr.rollouts),
-                "rewards": len(lr.rewards), "unpaired_rollouts": sum(1 for r in lr.rollouts if r not in rewarded),
-                "unpaired_rewards": sum(1 for r in lr.rewards if r not in lr.rollouts),
-                "consumed": len(lr.consumed), "batch_size": lr.batch_size, "model_path": str(lr.model_path),
+        return {"version": lr.version, **lr.counts(), "batch_size": lr.batch_size, "model_path": str(lr.model_path),
                 "journal": str(lr.journal.path), "bad_inputs": self.bad_inputs,
                 "last_bad_input": self.last_bad_input, "updating": self._update_timer is not None}
 
     def _publish_status(self, level: str, message: str) -> None:
-        self.status_pub.publish(conv.status_to_msg(NODE_NAME, level, message, self._values(),
-                                                   stamp=self.get_clock().now().to_msg()))
+        self.status.publish(level, message, self._values())
 
     def _periodic_status(self) -> None:
         lr = self.learner
@@ -242,12 +204,13 @@ class LearnerNode(Node):
     def destroy_node(self) -> None:
         try:
             self.learner.close()
-        except Exception:
-            pass
+        except OSError as exc:  # the journal's file: every record was fsync'ed already, say it and go on
+            self.get_logger().error(f"journal not closed cleanly: {exc}")
         super().destroy_node()
 
 
 def main(argv=None) -> int:
+    """``learner_node`` entry point: loopback DDS and one BLAS thread (:func:`drgmm_ros.node_utils.run`)."""
     return run(LearnerNode, argv)
 
 

@@ -1,23 +1,35 @@
-"""What every node shares: the loopback environment, parameter declaration with descriptions and ranges, status
-publishing, and a ``main`` that accepts ``--ros-args`` exactly as ``ros2 run`` passes them."""
+"""What every node shares, written once: parameter declaration with descriptions and ranges, the controlled robot's
+parameters, the QoS profiles, status publishing on ``/drgmm/status``, throttled logging, and :func:`run`, the body
+of every node's ``main`` (accepts ``--ros-args`` exactly as ``ros2 run`` passes them).
+
+Importing this module changes nothing global. :func:`run` — called only by the nodes' ``main`` entry points —
+configures the process: loopback DDS (:func:`drgmm_ros.env.configure`, before ``rclpy.init``) and one BLAS thread
+(:func:`drgmm_core.threads.configure_blas`).
+"""
 
 from __future__ import annotations
 
 import signal
 import sys
 import time
+from collections import OrderedDict
 from typing import Any, Callable, Sequence
 
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+
+from drgmm_core.errors import DrgmmInputError
+
+from . import conversions as conv
 from . import env
 
-env.configure()  # before rclpy is imported anywhere
-
-import rclpy  # noqa: E402
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,  # noqa: E402
-                                SetParametersResult)
-from rclpy.node import Node  # noqa: E402
+STATUS_TOPIC = "/drgmm/status"
 
 
+# ============================================================================ parameters
 def declare(node: Node, name: str, default: Any, description: str, *, lo: float | None = None,
             hi: float | None = None, choices: Sequence[str] | None = None, read_only: bool = False) -> Any:
     """Declare a parameter with a description (and a numeric range or a list of choices); returns its value."""
@@ -55,19 +67,157 @@ def choices_guard(node: Node, allowed: dict[str, Sequence[str]],
     node.add_on_set_parameters_callback(check)
 
 
+#: the parameters that define the controlled robot and its tool, the same for every node that needs the robot
+ROBOT_PARAMS = ("urdf_path", "tip_frame", "tool_frame", "tool_offset", "joint_names")
+
+
+def default_urdf_path() -> str:
+    """The Panda URDF of example-robot-data: the Python package's, else ``share/example-robot-data`` of a prefix on
+    ``AMENT_PREFIX_PATH`` (``ros-jazzy-example-robot-data`` on a full install)."""
+    from drgmm_core.robot.kinematics import panda_urdf_path
+
+    from .resources import ament_prefixes
+
+    try:
+        return str(panda_urdf_path())
+    except FileNotFoundError:
+        pass
+    for prefix in ament_prefixes():
+        p = prefix / "share" / "example-robot-data" / "robots" / "panda_description" / "urdf" / "panda.urdf"
+        if p.is_file():
+            return str(p)
+    raise DrgmmInputError("the Panda URDF of example-robot-data was not found: install example-robot-data or set "
+                          "the urdf_path parameter")
+
+
+def declare_robot(node: Node, q_home: Sequence[float] | None = None):
+    """Declare the robot parameters (:data:`ROBOT_PARAMS`, read-only) and build the controlled robot.
+
+    Every node that plans or scores the tool reads it from these parameters (``config/robot.yaml`` of
+    drgmm_bringup gives them once, for every node): the URDF (empty = the Panda of example-robot-data), the frame
+    the tool is attached to, the controlled joints, and the tool — ``tool_offset`` [x, y, z, roll, pitch, yaw] in
+    ``tip_frame``, default the feeding spoon (:data:`drgmm_core.tasks.feeding.SPOON_TOOL_OFFSET`, frame
+    :data:`~drgmm_core.tasks.feeding.SPOON_FRAME`).
+
+    Parameters
+    ----------
+    node : rclpy Node
+    q_home : sequence of float (n,), optional
+        The home configuration (IK seed) of the joints; None = the neutral configuration.
+
+    Returns
+    -------
+    drgmm_core.robot.kinematics.RobotModel
+    """
+    from drgmm_core.robot.kinematics import PANDA_ARM_JOINTS, PANDA_TCP_FRAME
+    from drgmm_core.robot.kinematics import build_robot
+    from drgmm_core.tasks.feeding import SPOON_FRAME, SPOON_TOOL_OFFSET
+
+    urdf = declare(node, "urdf_path", "", "URDF of the robot; empty = the Panda of example-robot-data.",
+                   read_only=True)
+    tip = declare(node, "tip_frame", PANDA_TCP_FRAME, "Frame of the URDF the tool is attached to.", read_only=True)
+    tool_frame = declare(node, "tool_frame", SPOON_FRAME, "Name of the controlled tool frame.", read_only=True)
+    tool = declare(node, "tool_offset", list(SPOON_TOOL_OFFSET),
+                   "Tool placement in tip_frame, [x, y, z, roll, pitch, yaw] (m, rad); all zeros = control "
+                   "tip_frame itself. The default is the feeding spoon.", read_only=True)
+    joints = declare(node, "joint_names", list(PANDA_ARM_JOINTS),
+                     "Controlled joints (the URDF's other joints are locked at neutral); trajectories name exactly "
+                     "these.", read_only=True)
+    return build_robot(urdf or default_urdf_path(), tip, joints, tool, tool_frame, q_home)
+
+
+# ============================================================================ QoS
+def reliable_qos(depth: int = 10) -> QoSProfile:
+    """RELIABLE, keep-last ``depth``, VOLATILE: commands and records (contexts, trajectories, rollouts, rewards)."""
+    return QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=int(depth),
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def latched_qos(depth: int = 1) -> QoSProfile:
+    """RELIABLE, keep-last ``depth``, TRANSIENT_LOCAL: the last ``depth`` messages reach a late subscriber (model
+    announcements, acks, the simulator's ground truth)."""
+    return QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=int(depth),
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def sensor_qos() -> QoSProfile:
+    """The sensor-data profile (BEST_EFFORT, keep-last 5): images and camera_info, compatible with reliable and
+    best-effort cameras."""
+    return QoSProfile(reliability=qos_profile_sensor_data.reliability, history=qos_profile_sensor_data.history,
+                      depth=qos_profile_sensor_data.depth, durability=qos_profile_sensor_data.durability)
+
+
+# ============================================================================ status and logging
+class StatusPublisher:
+    """``diagnostic_msgs/DiagnosticArray`` on ``/drgmm/status`` under the node's name, stamped with its clock; a
+    failure to publish is logged, never raised (a status must not take a request down)."""
+
+    def __init__(self, node: Node, name: str, depth: int = 10) -> None:
+        self.node = node
+        self.name = name
+        self.pub = node.create_publisher(DiagnosticArray, STATUS_TOPIC, reliable_qos(depth))
+
+    def publish(self, level: str, message: str, values: dict | None = None) -> None:
+        """``level`` ok | warn | error, a one-line ``message`` and key/value pairs (stringified)."""
+        try:
+            self.pub.publish(conv.status_to_msg(self.name, level, message, values,
+                                                stamp=self.node.get_clock().now().to_msg()))
+        except Exception as exc:  # pragma: no cover - rclpy errors at shutdown; logged, the caller goes on
+            self.node.get_logger().error(f"status not published: {type(exc).__name__}: {exc}")
+
+
+class ThrottledLog:
+    """At most one line per key and ``period`` seconds; the next line logged says how many were suppressed. Keeps
+    the ``max_keys`` most recent keys."""
+
+    def __init__(self, logger: Any, period: float = 1.0, max_keys: int = 64) -> None:
+        self.logger = logger
+        self.period = float(period)
+        self.max_keys = int(max_keys)
+        self._state: OrderedDict[str, tuple[float, int]] = OrderedDict()  # key -> (last logged, suppressed)
+
+    def __call__(self, key: str, level: str, text: str, period: float | None = None) -> bool:
+        """Log ``text`` at ``level`` (info | warn | error) unless ``key`` was logged within the period; returns
+        whether it was logged."""
+        now = time.monotonic()
+        last, suppressed = self._state.get(key, (-float("inf"), 0))
+        if now - last < (self.period if period is None else float(period)):
+            self._state[key] = (last, suppressed + 1)
+            return False
+        if suppressed:
+            text += f" ({suppressed} similar lines suppressed)"
+        self._state[key] = (now, 0)
+        self._state.move_to_end(key)
+        while len(self._state) > self.max_keys:
+            self._state.popitem(last=False)
+        if level == "error":  # one call site per severity (rclpy refuses to change it at a call site)
+            self.logger.error(text)
+        elif level == "info":
+            self.logger.info(text)
+        else:
+            self.logger.warning(text)
+        return True
+
+
+# ============================================================================ main
 def run(node_factory: Callable[[], Node], argv: Sequence[str] | None = None,
         executor_threads: int = 1) -> int:
-    """rclpy.init with the given arguments (``--ros-args`` and all), spin until SIGINT/SIGTERM, clean shutdown."""
+    """The body of a node's ``main``: configure the process (loopback DDS unless the user chose otherwise, one BLAS
+    thread), rclpy.init with the given arguments (``--ros-args`` and all), spin until SIGINT/SIGTERM, clean
+    shutdown. A node that cannot start (a bad parameter, a bad model file) -> one line on stderr, exit code 2."""
+    from drgmm_core.threads import configure_blas
+
+    env.configure()
+    configure_blas(1)
     args = list(sys.argv if argv is None else argv)
     rclpy.init(args=args)
-    node = None
     try:
         node = node_factory()
     except Exception as exc:  # a bad parameter or a bad model file: one line, non-zero exit
         print(f"{args[0] if args else 'node'}: error: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
-    from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 
     executor = MultiThreadedExecutor(executor_threads) if executor_threads > 1 else SingleThreadedExecutor()
     executor.add_node(node)
@@ -79,7 +229,7 @@ def run(node_factory: Callable[[], Node], argv: Sequence[str] | None = None,
     signal.signal(signal.SIGTERM, stop)
     try:
         executor.spin()
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+    except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:
         # a SIGINT that lands while the executor takes a message breaks the take (rclpy: "Unable to convert call
@@ -92,9 +242,14 @@ def run(node_factory: Callable[[], Node], argv: Sequence[str] | None = None,
             if rclpy.ok():
                 raise
     finally:
-        try:
-            node.destroy_node()
-        except Exception:
-            pass
+        _destroy(node)
         rclpy.try_shutdown()
     return 0
+
+
+def _destroy(node: Node) -> None:
+    """destroy_node, saying on stderr what went wrong if it fails (the process is exiting anyway)."""
+    try:
+        node.destroy_node()
+    except (RuntimeError, OSError, rclpy.exceptions.InvalidHandle) as exc:
+        print(f"{node.get_name()}: error while shutting down: {type(exc).__name__}: {exc}", file=sys.stderr)

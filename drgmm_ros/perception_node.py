@@ -8,8 +8,8 @@ solvePnP (camera_info intrinsics, ``tag_size``), maps it to the table frame with
 for every frame in which all three tags are seen:
 
 * ``/drgmm/context`` (``std_msgs/Float64MultiArray``): [soup_x, soup_y, apple_x, apple_y, head_x, head_y, choice]
-  (``vision.CONTEXT_NAMES`` in the layout label; head = the mouth: the head tag's pose moved by ``head_offset``;
-  choice 1 = soup, 2 = apple, from ``food``);
+  (``drgmm_core.tasks.feeding.CONTEXT_NAMES`` in the layout label; head = the mouth: the head tag's pose moved
+  by ``head_offset``; choice 1 = soup, 2 = apple, from ``food``);
 
 and for every frame (the tags seen, possibly none):
 
@@ -30,40 +30,37 @@ anything else is rejected) and topic ``/drgmm/food`` (``std_msgs/String``: a bad
 ``T_table_cam``: the camera pose in the table (robot base) frame, 16 floats of the 4 x 4 homogeneous matrix, row
 major (it maps camera coordinates, OpenCV convention x right / y down / z forward, to the table frame). It must
 be a rigid transform (orthonormal rotation, det +1, last row 0 0 0 1); write floats in YAML (1.0, not 1). The
-default is the simulated camera's pose (``drgmm_core.robot.vision.feeding_camera``).
+default is the simulated camera's pose (``drgmm_core.tasks.feeding.tags.feeding_camera``).
 """
 
 from __future__ import annotations
 
 import time
-from collections import OrderedDict
 from typing import Any
 
 import numpy as np
+from geometry_msgs.msg import PoseArray
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import CameraInfo, Image
+from std_msgs.msg import Float64MultiArray, String
+from visualization_msgs.msg import MarkerArray
 
-from .node_utils import choices_guard, declare, run  # first: loopback DDS env before rclpy
+from drgmm_core.errors import DrgmmInputError
+from drgmm_core.robot import vision
+from drgmm_core.tasks.feeding import CONTEXT_NAMES, FOOD_CODES
+from drgmm_core.tasks.feeding import tags as feeding_tags
 
-from rcl_interfaces.msg import SetParametersResult  # noqa: E402
-from rclpy.node import Node  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-from rclpy.qos import qos_profile_sensor_data  # noqa: E402
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from geometry_msgs.msg import PoseArray  # noqa: E402
-from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
-from std_msgs.msg import Float64MultiArray, String  # noqa: E402
-from visualization_msgs.msg import MarkerArray  # noqa: E402
-
-from drgmm_core.robot import vision  # noqa: E402
-from drgmm_core.errors import DrgmmInputError  # noqa: E402
-
-from . import conversions as conv  # noqa: E402
+from . import conversions as conv
+from .node_utils import StatusPublisher, ThrottledLog, choices_guard, declare, run, sensor_qos
 
 NODE_NAME = "perception_node"
-FOOD_CHOICES = tuple(vision.FOODS)
+FOOD_CHOICES = tuple(FOOD_CODES)
 
 
 def default_T_table_cam() -> list[float]:
-    return [float(v) for v in vision.feeding_camera().T_table_cam.reshape(-1)]
+    return [float(v) for v in feeding_tags.feeding_camera().T_table_cam.reshape(-1)]
 
 
 def parse_T_table_cam(values: Any) -> np.ndarray:
@@ -90,14 +87,14 @@ def parse_head_offset(values: Any) -> np.ndarray:
 class PerceptionNode(Node):
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        self.tag_size = declare(self, "tag_size", float(vision.SIM_TAG_SIZE),
+        self.tag_size = declare(self, "tag_size", float(feeding_tags.SIM_TAG_SIZE),
                                 "Printed side of each QR code without its quiet zone (m).", lo=0.005, hi=1.0)
         self.T_table_cam = parse_T_table_cam(declare(
             self, "T_table_cam", default_T_table_cam(),
             "Camera pose in the table (robot base) frame: 4 x 4 homogeneous matrix, 16 floats row major, "
             "mapping camera coordinates (OpenCV: x right, y down, z forward) to the table frame."))
         self.head_offset = parse_head_offset(declare(
-            self, "head_offset", [0.0, -float(vision.SIM_HEAD_TAG_ABOVE_MOUTH), 0.0],
+            self, "head_offset", [float(v) for v in feeding_tags.HEAD_OFFSET],
             "Mouth position relative to the head tag, in the tag frame (x right, y up along the printed code, "
             "z out of its face), m."))
         declare(self, "food", "soup", "Food to bring (the context's choice: soup = 1, apple = 2); also set by "
@@ -113,10 +110,10 @@ class PerceptionNode(Node):
         choices_guard(self, {"food": FOOD_CHOICES}, extra=self._check_params)
         self.add_post_set_parameters_callback(self._on_params)
 
-        self.detector = vision.TagDetector(self.tag_size, full_search_every=int(full_every))
+        self.detector = feeding_tags.feeding_detector(self.tag_size, full_search_every=int(full_every))
         self.camera: vision.Camera | None = None
         self._camera_info_key: tuple | None = None
-        self._warned: OrderedDict[str, float] = OrderedDict()  # kind -> last time logged
+        self._log = ThrottledLog(self.get_logger(), self.warn_period)
         self._logged_unknown: set[str] = set()
         self.counts = {"frames": 0, "contexts": 0, "missing": 0, "bad_messages": 0}
         self._last_problem: tuple[str, str] | None = None  # (level, message) of the last frame
@@ -126,9 +123,9 @@ class PerceptionNode(Node):
         self.pub_context = self.create_publisher(Float64MultiArray, "/drgmm/context", 10)
         self.pub_dets = self.create_publisher(PoseArray, "/drgmm/detections", 10)
         self.pub_markers = self.create_publisher(MarkerArray, "/drgmm/markers", 10)
-        self.pub_status = self.create_publisher(DiagnosticArray, "/drgmm/status", 10)
-        self.create_subscription(Image, "/camera/image_raw", self._on_image, qos_profile_sensor_data)
-        self.create_subscription(CameraInfo, "/camera/camera_info", self._on_camera_info, qos_profile_sensor_data)
+        self.status = StatusPublisher(self, NODE_NAME)
+        self.create_subscription(Image, "/camera/image_raw", self._on_image, sensor_qos())
+        self.create_subscription(CameraInfo, "/camera/camera_info", self._on_camera_info, sensor_qos())
         self.create_subscription(String, "/drgmm/food", self._on_food, 10)
         self.create_timer(float(self.status_period), self._publish_status)
         self.get_logger().info(f"waiting for /camera/image_raw and /camera/camera_info; tag size "
@@ -162,13 +159,12 @@ class PerceptionNode(Node):
             elif p.name == "full_search_every":
                 self.detector.full_search_every = int(p.value)
             elif p.name == "warn_period":
-                self.warn_period = float(p.value)
+                self.warn_period = self._log.period = float(p.value)
             elif p.name == "table_frame":
                 self.table_frame = str(p.value)
             elif p.name == "food":
                 self.get_logger().info(f"food: {p.value}")
-                self.pub_status.publish(conv.status_to_msg(NODE_NAME, "ok", f"food: {p.value}",
-                                                           {"food": p.value}))
+                self.status.publish("ok", f"food: {p.value}", {"food": p.value})
 
     def _on_food(self, msg: String) -> None:
         food = conv.string_from_msg(msg).strip()
@@ -181,19 +177,8 @@ class PerceptionNode(Node):
     # ------------------------------------------------------------------ logging and status
     def _problem(self, kind: str, level: str, message: str, throttle: bool = True) -> None:
         """Log a problem (at most every warn_period per kind) and publish a status right away when logged."""
-        now = time.monotonic()
-        last = self._warned.get(kind)
-        if throttle and last is not None and now - last < self.warn_period:
-            return
-        self._warned[kind] = now
-        self._warned.move_to_end(kind)
-        while len(self._warned) > 64:
-            self._warned.popitem(last=False)
-        if level == "error":  # one call site per severity (rclpy refuses to change it at a call site)
-            self.get_logger().error(message)
-        else:
-            self.get_logger().warning(message)
-        self.pub_status.publish(conv.status_to_msg(NODE_NAME, level, message, self._status_values()))
+        if self._log(kind, level, message, period=None if throttle else 0.0):
+            self.status.publish(level, message, self._status_values())
 
     def _status_values(self) -> dict:
         proc = np.asarray(self._proc_s[-100:])
@@ -212,7 +197,7 @@ class PerceptionNode(Node):
             level, message = "warn", "no image received yet on /camera/image_raw"
         else:
             level, message = "ok", "all tags seen"
-        self.pub_status.publish(conv.status_to_msg(NODE_NAME, level, message, self._status_values()))
+        self.status.publish(level, message, self._status_values())
 
     # ------------------------------------------------------------------ messages
     def _on_camera_info(self, msg: CameraInfo) -> None:
@@ -269,28 +254,29 @@ class PerceptionNode(Node):
         for payload in sorted(self.detector.unknown_payloads - self._logged_unknown):
             self._logged_unknown.add(payload)
             self.get_logger().warning(f"ignoring a QR code with the unknown payload {payload!r} "
-                                      f"(known: {', '.join(vision.TAGS)})")
-        seen = [t for t in vision.TAGS if t in dets]
+                                      f"(known: {', '.join(feeding_tags.TAGS)})")
+        seen = [t for t in feeding_tags.TAGS if t in dets]
         stamp = msg.header.stamp
         self.pub_dets.publish(conv.poses_to_msg([dets[t].T_table_tag for t in seen], self.table_frame, stamp))
         self.pub_markers.publish(conv.tag_markers_to_msg(
             [(t, dets[t].T_table_tag, self.detector.size_of(t)) for t in seen], self.table_frame, stamp))
-        self._missing = [t for t in vision.TAGS if t not in dets]
+        self._missing = [t for t in feeding_tags.TAGS if t not in dets]
         if self._missing:
             self.counts["missing"] += 1
             text = f"no context: tag(s) {', '.join(self._missing)} not seen"
             self._last_problem = ("warn", text)
             self._problem("missing", "warn", text)
             return
-        ctx = vision.context_from_detections(dets, self.food, self.head_offset)
+        ctx = feeding_tags.context_from_detections(dets, self.food, self.head_offset)
         if ctx is None or not np.all(np.isfinite(ctx)):  # pragma: no cover - all tags are there
             return
-        self.pub_context.publish(conv.context_to_msg(ctx, vision.CONTEXT_NAMES))
+        self.pub_context.publish(conv.context_to_msg(ctx, CONTEXT_NAMES))
         self.counts["contexts"] += 1
         self._last_problem = None
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``perception_node`` entry point: loopback DDS and one BLAS thread (:func:`drgmm_ros.node_utils.run`)."""
     return run(PerceptionNode, argv)
 
 

@@ -50,22 +50,20 @@ from collections import deque
 from pathlib import Path
 from typing import Any
 
-from drgmm_ros.node_utils import declare, run  # first: loopback DDS env before rclpy
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory
 
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from rcl_interfaces.msg import SetParametersResult  # noqa: E402
-from rclpy.node import Node  # noqa: E402
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
-from std_msgs.msg import Float64MultiArray  # noqa: E402
-from trajectory_msgs.msg import JointTrajectory  # noqa: E402
+from drgmm_core.errors import DrgmmError, DrgmmInputError
+from drgmm_core.model import DrGmmModel
+from drgmm_core.robot.kinematics import PANDA_HOME
+from drgmm_core.robot.learner import Rollout
+from drgmm_core.robot.policy import MODES, SETTING_RANGES, Action, NoAction, Policy, PolicySettings
 
-from drgmm_core.errors import DrgmmError, DrgmmInputError  # noqa: E402
-from drgmm_core.model import DrGmmModel  # noqa: E402
-from drgmm_core.tasks.feeding import SPOON_TOOL_OFFSET  # noqa: E402
-from drgmm_core.robot.policy import (MODES, SETTING_RANGES, Action, NoAction, Policy,  # noqa: E402
-                               PolicySettings, build_robot)
-from drgmm_core.robot.kinematics import PANDA_ARM_JOINTS, PANDA_HOME, PANDA_TCP_FRAME, panda_urdf_path  # noqa: E402
-from drgmm_ros import conversions as conv  # noqa: E402
+from . import conversions as conv
+from .node_utils import StatusPublisher, ThrottledLog, declare, declare_robot, latched_qos, reliable_qos, run
+from .resources import share_dir
 
 NODE_NAME = "policy_node"
 REPO = Path(__file__).resolve().parents[1]
@@ -115,74 +113,43 @@ def default_model_path() -> Path:
 
 
 def _share_dirs() -> list[Path]:
-    out = []
-    try:
-        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
-    except ImportError:
-        return out
-    for pkg in SHARE_PACKAGES:
-        try:
-            out.append(Path(get_package_share_directory(pkg)))
-        except (PackageNotFoundError, ValueError, LookupError):
+    return [d for d in (share_dir(pkg) for pkg in SHARE_PACKAGES) if d is not None]
+
+
+def declare_settings(node: Node) -> PolicySettings:
+    """Declare the run-time changeable policy settings (:data:`SETTING_PARAMS`, ranges of
+    :data:`drgmm_core.robot.policy.SETTING_RANGES`); returns them."""
+    d = PolicySettings()
+    values: dict[str, Any] = {}
+    for name, field_name in SETTING_PARAMS.items():
+        default = getattr(d, field_name)
+        if name == "mode":
+            values[field_name] = declare(node, name, default, SETTING_HELP[name], choices=MODES)
             continue
-    return out
-
-
-def default_urdf_path() -> str:
-    """The Panda URDF of example-robot-data: the Python package's, else ``share/example-robot-data`` of any
-    prefix on ``AMENT_PREFIX_PATH`` (``ros-jazzy-example-robot-data`` on a full install)."""
-    try:
-        return str(panda_urdf_path())
-    except FileNotFoundError:
-        pass
-    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
-        p = Path(prefix) / "share" / "example-robot-data" / "robots" / "panda_description" / "urdf" / "panda.urdf"
-        if prefix and p.is_file():
-            return str(p)
-    raise DrgmmInputError("the Panda URDF of example-robot-data was not found: install example-robot-data or set "
-                          "the urdf_path parameter")
+        lo, hi = SETTING_RANGES[field_name]
+        if isinstance(default, int):
+            lo, hi = int(lo), int(hi)
+        values[field_name] = declare(node, name, default, SETTING_HELP[name], lo=lo, hi=hi)
+    return PolicySettings(**values)
 
 
 # ============================================================================ node
 class PolicyNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        if conv.Rollout is None:
-            raise ImportError("drgmm_interfaces is not built: run `make venv` (or colcon build on a full install)")
+        conv.require_interfaces()
         self.model_path = declare(self, "model_path", str(default_model_path()),
                                   "Model file (.npz of DrGmmModel.save); empty = the shipped feeding model. Setting "
                                   "it at run time loads that model in the background.")
         self.follow_updates = declare(self, "follow_model_updates", True,
                                       "Reload the model announced on /drgmm/model (the learner's new versions).")
-        d = PolicySettings()
-        values: dict[str, Any] = {}
-        for name, field_name in SETTING_PARAMS.items():
-            default = getattr(d, field_name)
-            if name == "mode":
-                values[field_name] = declare(self, name, default, SETTING_HELP[name], choices=MODES)
-                continue
-            lo, hi = SETTING_RANGES[field_name]
-            if isinstance(default, int):
-                lo, hi = int(lo), int(hi)
-            values[field_name] = declare(self, name, default, SETTING_HELP[name], lo=lo, hi=hi)
-        self.settings = PolicySettings(**values)
-        urdf = declare(self, "urdf_path", "", "URDF of the robot; empty = the Panda of example-robot-data.",
-                       read_only=True)
-        tip = declare(self, "tip_frame", PANDA_TCP_FRAME, "Frame of the URDF the tool is attached to.",
-                      read_only=True)
-        tool_frame = declare(self, "tool_frame", "spoon", "Name of the controlled tool frame.", read_only=True)
-        tool = declare(self, "tool_offset", list(SPOON_TOOL_OFFSET),
-                       "Tool placement in tip_frame, [x, y, z, roll, pitch, yaw] (m, rad); all zeros = control "
-                       "tip_frame itself. The default is the feeding spoon.", read_only=True)
-        joints = declare(self, "joint_names", list(PANDA_ARM_JOINTS),
-                         "Joints the trajectory commands (the URDF's other joints are locked at neutral).",
-                         read_only=True)
+        self.settings = declare_settings(self)
         q_home = declare(self, "q_home", [float(v) for v in PANDA_HOME],
                          "Home configuration (IK seed) of joint_names; the Panda default is ignored for other "
                          "robots (neutral configuration).", read_only=True)
         depth = declare(self, "qos_depth", 100, "Keep-last depth of the RELIABLE context subscription and of the "
                         "publishers.", lo=1, hi=100000, read_only=True)
-        self.robot = build_robot(urdf or default_urdf_path(), tip, joints, tool, tool_frame, q_home)
+        self.robot = declare_robot(self, q_home)  # the robot and tool parameters every node shares
         path = self._resolve(self.model_path)
         self.policy = Policy(DrGmmModel.load(path), self.robot, self.settings)  # raises: one line, exit 2
         self.policy_path = str(path)
@@ -190,22 +157,19 @@ class PolicyNode(Node):
         self.requests = 0
         self.published = 0
         self.no_actions: dict[str, int] = {}
-        self._log_state: dict[str, tuple[float, int]] = {}
+        self._log = ThrottledLog(self.get_logger(), period=1.0)
         self._lock = threading.Lock()
         self._pending: tuple[str, int | None] | None = None
         self._seen: deque[tuple[str, int | None]] = deque(maxlen=64)  # announcements already handled
         self._loader: threading.Thread | None = None
 
-        reliable = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
-                              depth=int(depth), durability=DurabilityPolicy.VOLATILE)
-        latched = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=1,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        reliable = reliable_qos(int(depth))
         self.traj_pub = self.create_publisher(JointTrajectory, "/drgmm/joint_trajectory", reliable)
         self.rollout_pub = self.create_publisher(conv.Rollout, "/drgmm/rollout", reliable)
-        self.status_pub = self.create_publisher(DiagnosticArray, "/drgmm/status", reliable)
+        self.status = StatusPublisher(self, NODE_NAME, int(depth))
         self.create_subscription(Float64MultiArray, "/drgmm/context", self._on_context, reliable)
         self.create_subscription(conv.ModelUpdate, "/drgmm/model", self._on_model, reliable)
-        self.create_subscription(conv.ModelUpdate, "/drgmm/model", self._on_model, latched)
+        self.create_subscription(conv.ModelUpdate, "/drgmm/model", self._on_model, latched_qos())
         self.add_on_set_parameters_callback(self._check_params)
         self.add_post_set_parameters_callback(self._apply_params)
 
@@ -223,23 +187,7 @@ class PolicyNode(Node):
         return Path(os.path.expanduser(path)).resolve() if path else default_model_path()
 
     def _status(self, level: str, message: str, values: dict | None = None) -> None:
-        try:
-            self.status_pub.publish(conv.status_to_msg(NODE_NAME, level, message, values,
-                                                       stamp=self.get_clock().now().to_msg()))
-        except Exception as exc:  # pragma: no cover - the status must never take a request down
-            self.get_logger().error(f"status not published: {exc}")
-
-    def _log_throttled(self, key: str, level: str, text: str, period: float = 1.0) -> None:
-        """One line per ``key`` and ``period`` seconds; the next line says how many were suppressed."""
-        now = time.monotonic()
-        last, suppressed = self._log_state.get(key, (-1e18, 0))
-        if now - last < period:
-            self._log_state[key] = (last, suppressed + 1)
-            return
-        if suppressed:
-            text += f" ({suppressed} similar lines suppressed)"
-        self._log_state[key] = (now, 0)
-        getattr(self.get_logger(), level)(text)
+        self.status.publish(level, message, values)
 
     # ------------------------------------------------------------------ requests
     def _on_context(self, msg: Float64MultiArray) -> None:
@@ -254,18 +202,19 @@ class PolicyNode(Node):
             else:
                 self._refuse(result)
         except Exception as exc:  # never let a message take the node down
-            self._log_throttled("exception", "error", f"request {index} failed: {type(exc).__name__}: {exc}")
+            self._log("exception", "error", f"request {index} failed: {type(exc).__name__}: {exc}")
             self._status("error", f"request {index} failed: {type(exc).__name__}: {exc}",
                          {"event": "no_action", "reason": "internal_error", "index": index})
 
     def _publish_action(self, a: Action, policy: Policy, t0: float) -> None:
-        traj = conv.trajectory_to_msg(a.joint_names, a.positions, a.duration, velocities=a.velocities)
+        traj = conv.trajectory_to_msg(a)  # the Action's joint names, times, positions, velocities
         self.traj_pub.publish(traj)
         t_pub = time.perf_counter()
         rid = str(uuid.uuid4())
-        self.rollout_pub.publish(conv.rollout_to_msg(rid, a.context, policy.context_names, a.component, a.weights,
-                                                     a.latent, traj, a.model_version,
-                                                     stamp=self.get_clock().now().to_msg()))
+        rollout = Rollout(rid, a.context, a.latent, a.component, a.model_version, tuple(policy.context_names),
+                          a.weights)
+        self.rollout_pub.publish(conv.rollout_to_msg(rollout, stamp=self.get_clock().now().to_msg(),
+                                                     trajectory_msg=traj))
         self.published += 1
         latency = 1e3 * (t_pub - t0)
         self._status("ok", f"trajectory {rid}: component {a.component}, {len(a.times)} points over "
@@ -279,7 +228,7 @@ class PolicyNode(Node):
 
     def _refuse(self, r: NoAction) -> None:
         self.no_actions[r.reason] = self.no_actions.get(r.reason, 0) + 1
-        self._log_throttled(r.reason, "warn", f"no action for request {r.index} ({r.reason}): {r.message}")
+        self._log(r.reason, "warn", f"no action for request {r.index} ({r.reason}): {r.message}")
         self._status("warn", f"no action ({r.reason}): {r.message}",
                      {"event": "no_action", "reason": r.reason, "index": r.index,
                       "model_version": self.policy.model_version})
@@ -287,7 +236,8 @@ class PolicyNode(Node):
     # ------------------------------------------------------------------ model reload
     def _on_model(self, msg) -> None:
         try:
-            version, path = conv.model_update_from_msg(msg)
+            update = conv.model_update_from_msg(msg)
+            version, path = update.version, str(update.path)
             if not self.follow_updates:
                 self.get_logger().info(f"model update v{version} ({path}) ignored: follow_model_updates is false")
                 return
@@ -370,6 +320,7 @@ class PolicyNode(Node):
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``policy_node`` entry point: loopback DDS and one BLAS thread (:func:`drgmm_ros.node_utils.run`)."""
     return run(PolicyNode, argv)
 
 

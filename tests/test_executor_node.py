@@ -22,12 +22,15 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from drgmm_core.experiments import feeding as F
 
 from drgmm_core.tasks import feeding as W
+from drgmm_core.robot.learner import Rollout
+from drgmm_core.robot.trajectory import Trajectory
 from drgmm_core.tasks.feeding import FeedingExecutor
 from drgmm_ros import conversions as conv
 
 pytestmark = pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")
 
 YAML = CONFIG / "executor_sim.yaml"
+ROBOT_YAML = CONFIG / "robot.yaml"
 RELIABLE = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=100,
                       durability=DurabilityPolicy.VOLATILE)
 DURATION = 10.0
@@ -87,22 +90,24 @@ class Peer(Participant):
 
 
 def traj_msg(Q: np.ndarray, names=None) -> JointTrajectory:
-    return conv.trajectory_to_msg(names or [f"panda_joint{i}" for i in range(1, 8)], Q, DURATION)
+    return conv.trajectory_to_msg(Trajectory.uniform(names or [f"panda_joint{i}" for i in range(1, 8)], Q, DURATION))
 
 
 def rollout_msg(rid: str, context: np.ndarray, traj: JointTrajectory):
-    return conv.rollout_to_msg(rid, context, W.CONTEXT_NAMES, 0, np.array([1.0, 0.0]), np.zeros(3), traj, 0)
+    rollout = Rollout(rid, context, np.zeros(3), 0, 0, tuple(W.CONTEXT_NAMES), np.array([1.0, 0.0]))
+    return conv.rollout_to_msg(rollout, trajectory_msg=traj)
 
 
 def expected(core: FeedingExecutor, scene, food, traj: JointTrajectory) -> float:
-    names, t, Q, _ = conv.trajectory_from_msg(traj)  # the times exactly as the node reads them
-    return core.execute(scene, food, names, t, Q).reward
+    tr = conv.trajectory_from_msg(traj)  # the times exactly as the node reads them
+    return core.execute(scene, food, tr.joint_names, tr.times, tr.positions).reward
 
 
 @pytest.fixture(scope="module")
 def node(tmp_path_factory, scenes):
     log = tmp_path_factory.mktemp("executor") / "executor.log"
-    proc = start_node("executor_sim_node", "--params-file", str(YAML), "-p", "pair_timeout:=0.5",
+    proc = start_node("executor_sim_node", "--params-file", str(ROBOT_YAML), "--params-file", str(YAML),
+                      "-p", "pair_timeout:=0.5",
                       "-p", "scene_timeout:=1.0", log=log)
     peer = Peer(f"executor_test_{os.getpid()}")
     try:
@@ -181,9 +186,9 @@ def test_rollouts_run_in_the_scene_they_were_planned_for(node, core, scenes):
 def _bad_trajectories(q: np.ndarray) -> dict[str, JointTrajectory]:
     out = {}
     out["wrong joint names"] = traj_msg(q, [f"joint{i}" for i in range(1, 8)])
-    nan = q.copy()
-    nan[10, 3] = np.nan
-    out["NaN position"] = traj_msg(nan)
+    nan = traj_msg(q)
+    nan.points[10].positions[3] = float("nan")
+    out["NaN position"] = nan
     ragged = traj_msg(q)
     ragged.points[5].positions = list(q[5, :6])
     out["ragged points"] = ragged
@@ -258,6 +263,10 @@ def test_a_rollouts_trajectory_runs_once_and_a_bare_one_is_only_scored(node, cor
 
 def test_yaml_declares_every_parameter_with_a_description_and_range():
     params, desc = rosutil.describe_parameters("executor_sim_node", "ExecutorSimNode", YAML, "executor_sim_node")
+    robot, robot_desc = rosutil.describe_parameters("executor_sim_node", "ExecutorSimNode", ROBOT_YAML, "/**")
+    params.update(robot)
+    desc.update(robot_desc)
+    assert "spoon_length" not in params  # the tool is robot.yaml's tool_offset, shared with the policy
     for name, value in params.items():
         d = desc[name]
         assert d["description"], name

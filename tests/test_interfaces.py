@@ -16,6 +16,7 @@ import sys
 import textwrap
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
@@ -217,3 +218,50 @@ def test_reward_pub_sub_between_two_processes():
     assert got == [
         {"rollout_id": f"r{i}", "reward": 0.5 * i - 1.0, "sec": 100 + i, "nanosec": i} for i in range(N_REWARDS)
     ]
+
+
+# ----------------------------------------------------------------------------------------------- conversions
+def test_times_carry_a_fraction_that_rounds_to_a_whole_second():
+    from drgmm_ros import conversions as conv
+
+    for to_msg, from_msg in ((conv.duration_to_msg, conv.duration_from_msg), (conv.time_to_msg, conv.time_from_msg)):
+        m = to_msg(0.9999999999999999)
+        assert (m.sec, m.nanosec) == (1, 0)  # was (0, 0): the second was dropped
+        m = to_msg(2.0 - 1e-10)
+        assert (m.sec, m.nanosec) == (2, 0)
+        m = to_msg(3.25)
+        assert (m.sec, m.nanosec) == (3, 250_000_000) and from_msg(m) == 3.25
+        assert 0 <= to_msg(-0.5).nanosec < 1_000_000_000 and from_msg(to_msg(-0.5)) == -0.5
+
+
+def test_trajectory_times_of_95_points_over_12_s_are_strictly_increasing():
+    from drgmm_core.robot.trajectory import Trajectory
+    from drgmm_ros import conversions as conv
+
+    traj = Trajectory.uniform(["j1", "j2"], np.zeros((95, 2)), 12.0)
+    msg = conv.trajectory_to_msg(traj)
+    t = [p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec for p in msg.points]
+    assert all(b > a for a, b in zip(t, t[1:]))  # controllers reject a trajectory whose times go back
+    back = conv.trajectory_from_msg(msg)
+    np.testing.assert_allclose(back.times, traj.times, rtol=0, atol=1e-9)
+
+
+def test_core_dataclasses_round_trip():
+    from drgmm_core.robot.learner import Reward, Rollout, UpdateResult
+    from drgmm_core.robot.trajectory import Trajectory
+    from drgmm_ros import conversions as conv
+
+    traj = Trajectory.uniform(["a", "b"], np.arange(8.0).reshape(4, 2), 1.5)
+    r = Rollout("id-1", np.array([0.1, 0.2]), np.array([1.0, -1.0, 0.5]), 2, 7, ("x", "y"), np.array([0.3, 0.7]),
+                traj)
+    back = conv.rollout_from_msg(deserialize_message(serialize_message(conv.rollout_to_msg(r)), dmsg.Rollout))
+    assert (back.id, back.component, back.model_version, back.context_names) == ("id-1", 2, 7, ("x", "y"))
+    for f in ("context", "latent", "weights"):
+        np.testing.assert_array_equal(getattr(back, f), getattr(r, f))
+    assert back.trajectory.joint_names == ("a", "b")
+    np.testing.assert_array_equal(back.trajectory.positions, traj.positions)
+    assert conv.reward_from_msg(conv.reward_to_msg(Reward("id-1", -0.25))) == Reward("id-1", -0.25)
+    u = conv.model_update_from_msg(conv.model_update_to_msg(UpdateResult(3, Path("/m/v3.npz"), 10, -1.5)))
+    assert (u.version, u.path, u.n_rollouts, u.mean_reward, u.model) == (3, Path("/m/v3.npz"), 10, -1.5, None)
+    empty = dmsg.Rollout(id="no-traj", context=[1.0], latent=[2.0])
+    assert conv.rollout_from_msg(empty).trajectory is None

@@ -166,3 +166,54 @@ def test_sigkill_at_any_moment_loses_no_acknowledged_reward(model_file, tmp_path
     assert final.version >= 1  # updates did happen between the kills
     consumed_or_pending = final.consumed | set(final.ready())
     assert acked <= consumed_or_pending
+
+
+# ------------------------------------------------------------------ every check of a rollout is the Learner's
+def _good(model: DrGmmModel) -> Rollout:
+    (r, _), = _rollouts(model, 1, seed=9)
+    k = model.gmm_.n_components
+    return Rollout(r.id, r.context, r.latent, r.component, 0, tuple(model.context_names_), np.full(k, 1.0 / k))
+
+
+REFUSED = {
+    "rollout id is empty": lambda r, k: dict(id=""),
+    "context/latent sizes": lambda r, k: dict(context=np.r_[r.context, 0.0]),
+    "NaN or infinite": lambda r, k: dict(latent=np.r_[r.latent[:-1], np.inf]),
+    "NaN or infinite ": lambda r, k: dict(weights=np.full(k, np.nan)),
+    "differ from the model's": lambda r, k: dict(context_names=("not_the_name",)),
+    "is not one of the model's": lambda r, k: dict(component=k),
+    "weights for": lambda r, k: dict(weights=np.ones(k + 1) / (k + 1)),
+}
+
+
+@pytest.mark.parametrize("why", list(REFUSED))
+def test_add_rollout_refuses_what_does_not_fit_the_model(model_file, tmp_path, why):
+    import dataclasses
+
+    from drgmm_core.errors import DrgmmInputError
+
+    model = DrGmmModel.load(model_file)
+    learner = Learner(model_file, tmp_path)
+    good = _good(model)
+    bad = dataclasses.replace(good, **REFUSED[why](good, model.gmm_.n_components))
+    with pytest.raises(DrgmmInputError, match=why.strip()):
+        learner.add_rollout(bad)
+    assert learner.rollouts == {} and learner.journal.records == []  # nothing journaled
+    assert learner.add_rollout(good) is True  # the learner goes on
+    assert learner.add_rollout(good) is False  # a repeated id: the first one is kept, not journaled again
+    assert len(learner.journal.records) == 1
+
+
+def test_current_describes_the_model_in_use(model_file, tmp_path):
+    model = DrGmmModel.load(model_file)
+    learner = Learner(model_file, tmp_path, batch_size=3)
+    start = learner.current()
+    assert (start.version, start.n_rollouts, start.mean_reward) == (0, 0, 0.0)
+    data = _rollouts(model, 3, seed=4)
+    for r, rew in data:
+        learner.add_rollout(r)
+        learner.add_reward(r.id, rew)
+    res = learner.maybe_update()
+    now = learner.current()
+    assert (now.version, now.path, now.n_rollouts) == (1, res.path, 3)
+    assert now.mean_reward == pytest.approx(np.mean([w for _, w in data]))

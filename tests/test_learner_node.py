@@ -27,7 +27,8 @@ from std_msgs.msg import String
 
 from drgmm_core.experiments.feeding import make_feeding_demos
 from drgmm_core.tasks.feeding import CONTEXT_NAMES, random_scene
-from drgmm_core.robot.learner import Journal
+from drgmm_core.robot.learner import Journal, Reward, Rollout
+from drgmm_core.robot.trajectory import Trajectory
 from drgmm_core.model import DrGmmModel
 from drgmm_ros import conversions as conv
 
@@ -54,7 +55,7 @@ def start_model(tmp_path_factory) -> Path:
 def make_rollouts(model: DrGmmModel, n: int, seed: int, prefix: str):
     """n (Rollout msg, Reward msg) pairs sampled from the model in random scenes; rewards from the latent."""
     rng = np.random.default_rng(seed)
-    traj = conv.trajectory_to_msg(JOINTS, np.zeros((4, 7)) + np.linspace(0, 0.1, 4)[:, None], 1.0)
+    traj = Trajectory.uniform(JOINTS, np.zeros((4, 7)) + np.linspace(0, 0.1, 4)[:, None], 1.0)
     out = []
     while len(out) < n:
         ctx = random_scene(rng).context(("soup", "apple")[len(out) % 2])
@@ -63,10 +64,10 @@ def make_rollouts(model: DrGmmModel, n: int, seed: int, prefix: str):
         if not smp:
             continue
         rid = f"{prefix}-{len(out)}"
-        r = conv.rollout_to_msg(rid, ctx, CONTEXT_NAMES, smp[0].component, c.weights, smp[0].latent, traj,
-                                model.version_)
+        r = conv.rollout_to_msg(Rollout(rid, ctx, smp[0].latent, smp[0].component, model.version_,
+                                        tuple(CONTEXT_NAMES), c.responsibilities, traj))
         reward = float(-np.sum((smp[0].latent - c.latent_mean) ** 2)) if c.latent_mean is not None else -1.0
-        out.append((r, conv.reward_to_msg(rid, reward)))
+        out.append((r, conv.reward_to_msg(Reward(rid, reward))))
     return out
 
 
@@ -261,8 +262,9 @@ def test_bad_input_matrix_is_refused_and_the_node_lives(start_model, peer, tmp_p
             ctx = spec.get("ctx", lambda c: c)(ctx)
             lat = spec.get("lat", lambda v: v)(np.asarray(good.latent))
             w = spec.get("w", lambda v: v)(np.asarray(good.weights))
-            msg = conv.rollout_to_msg(spec.get("rid", f"bad-{label}"), ctx, spec.get("names", CONTEXT_NAMES),
-                                      spec.get("comp", good.component), w, lat, good.trajectory, 0)
+            msg = conv.rollout_to_msg(Rollout(spec.get("rid", f"bad-{label}"), ctx, lat, spec.get("comp", good.component),
+                                              0, tuple(spec.get("names", CONTEXT_NAMES)), w),
+                                      trajectory_msg=good.trajectory)
             peer.rollout_pub.publish(msg)
             n_bad += 1
             peer.wait(lambda: any(s[3].get("bad_inputs") == str(n_bad) for s in peer.status),
@@ -270,7 +272,7 @@ def test_bad_input_matrix_is_refused_and_the_node_lives(start_model, peer, tmp_p
             st = [s for s in peer.status if s[3].get("bad_inputs") == str(n_bad)][0]
             assert st[1] == "warn" and st[2].startswith("rollout refused:"), (label, st)
         for label, (rid, value) in BAD_REWARDS.items():
-            peer.reward_pub.publish(conv.reward_to_msg(rid, value))
+            peer.reward_pub.publish(conv.reward_to_msg(Reward(rid, value)))
             n_bad += 1
             peer.wait(lambda: any(s[3].get("bad_inputs") == str(n_bad) for s in peer.status),
                       f"the refusal of a reward with {label}")
@@ -284,7 +286,7 @@ def test_bad_input_matrix_is_refused_and_the_node_lives(start_model, peer, tmp_p
             sorted(peer.acks) == sorted([("rollout", good.id), ("reward", good.id)])
         peer.wait(lambda: peer.status[-1][3]["pending"] == "1", "pending = 1")
         # a repeated id is acknowledged again but counted once
-        peer.reward_pub.publish(conv.reward_to_msg(good.id, 123.0))
+        peer.reward_pub.publish(conv.reward_to_msg(Reward(good.id, 123.0)))
         peer.wait(lambda: peer.acks.count(("reward", good.id)) == 2, "the repeated reward's ack")
         roll_ids, rew_ids = journal_ids(out)
         assert roll_ids == {good.id} and rew_ids == {good.id}  # nothing bad was journaled

@@ -31,8 +31,10 @@ from drgmm_core.experiments import feeding as F  # noqa: E402
 
 from drgmm_core.tasks import feeding as W  # noqa: E402
 from drgmm_core.model import DrGmmModel  # noqa: E402
-from drgmm_core.robot.policy import PANDA_ARM_JOINTS, Policy, PolicySettings, build_robot  # noqa: E402
+from drgmm_core.robot.kinematics import PANDA_ARM_JOINTS, build_robot  # noqa: E402
+from drgmm_core.robot.policy import Policy, PolicySettings  # noqa: E402
 from drgmm_core.tasks.feeding import feeding_robot  # noqa: E402
+from drgmm_core.robot.learner import UpdateResult  # noqa: E402
 from drgmm_ros import conversions as conv  # noqa: E402
 from drgmm_ros.policy_node import default_model_path  # noqa: E402
 from test_policy_core import feeding_model_file  # noqa: E402
@@ -220,22 +222,22 @@ def read_bag(path: Path) -> list[tuple[bytes, np.ndarray, list[str]]]:
 
 # ============================================================================ helpers
 def assert_trajectory_equals(msg: JointTrajectory, a) -> None:
-    names, t, Q, V = conv.trajectory_from_msg(msg)
-    assert names == a.joint_names
-    np.testing.assert_allclose(Q, a.positions, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(V, a.velocities, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(t, a.times, rtol=0, atol=1e-9)
+    tr = conv.trajectory_from_msg(msg)
+    assert list(tr.joint_names) == list(a.joint_names)
+    np.testing.assert_allclose(tr.positions, a.positions, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(tr.velocities, a.velocities, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(tr.times, a.times, rtol=0, atol=1e-9)
 
 
 def assert_rollout_equals(r, a, rollout_id: str) -> None:
     d = conv.rollout_from_msg(r)
-    assert d["id"] == rollout_id
-    np.testing.assert_array_equal(d["context"], a.context)
-    assert d["context_names"] == NAMES
-    assert d["component"] == a.component and d["model_version"] == a.model_version
-    np.testing.assert_allclose(d["weights"], a.weights, rtol=0, atol=1e-15)
-    np.testing.assert_allclose(d["latent"], a.latent, rtol=0, atol=1e-12)
-    assert_trajectory_equals(d["trajectory"], a)
+    assert d.id == rollout_id
+    np.testing.assert_array_equal(d.context, a.context)
+    assert list(d.context_names) == list(NAMES)
+    assert d.component == a.component and d.model_version == a.model_version
+    np.testing.assert_allclose(d.weights, a.weights, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(d.latent, a.latent, rtol=0, atol=1e-12)
+    assert_trajectory_equals(r.trajectory, a)
 
 
 def check_actions(probe: Probe, first: int, expected: dict[int, object], n_traj: int) -> None:
@@ -366,7 +368,7 @@ def test_corrupt_model_announced_keeps_the_old_model(nodes, probe, core, context
     bad.write_bytes(b"PK\x03\x04 not really a zip")
     n_refused = len(probe.events("model_refused"))
     for version, path in ((9, bad), (10, tmp_path / "missing.npz")):  # one at a time: a newer one would win
-        probe.model_pub.publish(conv.model_update_to_msg(version, str(path), 10, -1.0))
+        probe.model_pub.publish(conv.model_update_to_msg(UpdateResult(version, path, 10, -1.0)))
         wait_for(lambda p=str(path): any(v["path"] == p for _, _, v in probe.events("model_refused")[n_refused:]),
                  spin=probe.spin, what=f"the refusal of {path.name}")
     # a request after both: still answered by the old model, and each announcement was refused once although
@@ -401,7 +403,7 @@ def test_reload_without_dropping_a_request(nodes, probe, core, model_file, conte
     for i, c in enumerate(burst):
         probe.send(c)
         if i == 5:
-            probe.model_pub.publish(conv.model_update_to_msg(1, str(path), len(S), float(R.mean())))
+            probe.model_pub.publish(conv.model_update_to_msg(UpdateResult(1, path, len(S), float(R.mean()))))
     got = probe.wait_requests(first, len(burst), "an answer to every request of the burst")
     wait_for(lambda: len(probe.events("model_loaded")) > n_loaded, spin=probe.spin, what="the reload")
     assert probe.events("model_loaded")[-1][2]["model_version"] == "1"
@@ -418,7 +420,7 @@ def test_reload_without_dropping_a_request(nodes, probe, core, model_file, conte
     assert int(probe.rollouts[-1].model_version) == 1
     # the same announcement again (e.g. a latched repeat) is ignored
     n_loaded = len(probe.events("model_loaded"))
-    probe.model_pub.publish(conv.model_update_to_msg(1, str(path), len(S), float(R.mean())))
+    probe.model_pub.publish(conv.model_update_to_msg(UpdateResult(1, path, len(S), float(R.mean()))))
     first = probe.next_index()
     probe.send(contexts[1])
     probe.wait_requests(first, 1)

@@ -20,12 +20,13 @@ import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from ..errors import DrgmmInputError, ModelFormatError
 from ..model.drgmm import DrGmmModel
+from .trajectory import Trajectory
 
 
 class Journal:
@@ -71,27 +72,84 @@ class Journal:
 
 @dataclass
 class Rollout:
+    """One execution of the policy, what the learner needs to learn from its reward.
+
+    Parameters
+    ----------
+    id : str
+        Unique id; the reward of the rollout names it.
+    context : array (n_s,)
+        The context s the policy acted in.
+    latent : array (M,)
+        The latent sample nu the trajectory was decoded from.
+    component : int
+        The GMM component k that produced it (-1: unknown).
+    model_version : int
+        Version of the model that acted.
+    context_names : tuple of str
+        Names of the context values (empty: the model's order, unchecked).
+    weights : array (K,) or (0,)
+        The GMR responsibilities h_k(s) of the context (empty: not given).
+    trajectory : Trajectory or None
+        The joint trajectory that was sent to the arm (not journaled: the learner does not need it).
+    """
+
     id: str
     context: np.ndarray
     latent: np.ndarray
     component: int = -1
     model_version: int = 0
+    context_names: tuple[str, ...] = ()
+    weights: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    trajectory: Trajectory | None = field(default=None, repr=False)
+
+
+class Reward(NamedTuple):
+    """The reward of one rollout (higher is better)."""
+
+    rollout_id: str
+    reward: float
 
 
 @dataclass
 class UpdateResult:
+    """A model version: ``version``, its file ``path``, the ``n_rollouts`` and their ``mean_reward`` that made it
+    (0 and 0.0 for a start model), and the ``model`` itself when it is at hand (None when read from a message)."""
+
     version: int
     path: Path
     n_rollouts: int
     mean_reward: float
-    model: DrGmmModel = field(repr=False)
+    model: DrGmmModel | None = field(default=None, repr=False)
 
 
 class Learner:
     """Pairs rollouts with rewards and updates the model every ``batch_size`` rewarded rollouts.
 
-    model_path : the starting model (version 0 unless the file says otherwise);
-    out_dir : where the journal and the versioned models live.
+    Parameters
+    ----------
+    model_path : path
+        The starting model (version 0 unless the file says otherwise).
+    out_dir : path
+        Where the journal (``journal.jsonl``) and the versioned models ``model_v{N}.npz`` live; reusing it
+        resumes after a restart.
+    batch_size : int >= 1
+        Rewarded rollouts per policy update.
+    forgetting : float in (0, 1]
+        Factor on the old model's counts in the RWR-GMM update.
+    epsilon : float > 0
+        KL bound of the REPS weights.
+
+    Attributes
+    ----------
+    model : DrGmmModel
+        The current model; ``version`` its version, ``model_path`` its file.
+    rollouts : dict of str to Rollout
+        Journaled rollouts by id (context, latent, component, model_version).
+    rewards : dict of str to float
+        Journaled rewards by rollout id.
+    consumed : set of str
+        Ids used by an update already.
     """
 
     def __init__(self, model_path: str | os.PathLike, out_dir: str | os.PathLike, batch_size: int = 10,
@@ -153,35 +211,103 @@ class Learner:
     def pending(self) -> int:
         return len(self.ready())
 
+    def current(self) -> UpdateResult:
+        """The current model as an announcement: version, resolved path and, for an updated model, the rollouts
+        and the mean reward of its last update (what its file says); 0 and 0.0 for version 0."""
+        m = self.model
+        n, mean = 0, 0.0
+        if self.version > 0:
+            n = int(m.provenance_.get("n_rollouts", 0))
+            mean = float((getattr(m, "last_update_", None) or {}).get("mean_reward", 0.0))
+        return UpdateResult(self.version, Path(self.model_path).resolve(), n, mean if math.isfinite(mean) else 0.0,
+                            m)
+
+    def counts(self) -> dict[str, int]:
+        """Bookkeeping for a status: rollouts, rewards, unpaired of each, consumed, pending."""
+        rewarded = set(self.rewards)
+        return {"pending": self.pending, "rollouts": len(self.rollouts), "rewards": len(self.rewards),
+                "unpaired_rollouts": sum(1 for r in self.rollouts if r not in rewarded),
+                "unpaired_rewards": sum(1 for r in self.rewards if r not in self.rollouts),
+                "consumed": len(self.consumed)}
+
     # ------------------------------------------------------------------ input
-    def add_rollout(self, rollout: Rollout) -> None:
-        """Validate and journal a rollout (then it counts). A repeated id is ignored."""
+    def check_rollout(self, rollout: Rollout) -> tuple[np.ndarray, np.ndarray]:
+        """Every check a rollout must pass against the current model.
+
+        Parameters
+        ----------
+        rollout : Rollout
+
+        Returns
+        -------
+        context : array (n_s,)
+        latent : array (M,)
+
+        Raises
+        ------
+        DrgmmInputError
+            Empty id; context or latent sizes other than the model's; NaN or infinite values; context names other
+            than the model's (when given); a component that is not one of the model's K (or -1); weights that are
+            neither empty nor K values, or not finite.
+        """
+        m = self.model
+        rid = rollout.id
         ctx = np.asarray(rollout.context, float).reshape(-1)
         lat = np.asarray(rollout.latent, float).reshape(-1)
-        if not rollout.id:
+        w = np.asarray(rollout.weights, float).reshape(-1)
+        if not rid:
             raise DrgmmInputError("rollout id is empty")
-        if len(ctx) != self.model.n_context_ or len(lat) != self.model.n_latent_:
-            raise DrgmmInputError(f"rollout {rollout.id}: context/latent sizes {len(ctx)}/{len(lat)} do not match "
-                                  f"the model ({self.model.n_context_}/{self.model.n_latent_})")
-        if not (np.all(np.isfinite(ctx)) and np.all(np.isfinite(lat))):
-            raise DrgmmInputError(f"rollout {rollout.id}: NaN or infinite values")
+        if len(ctx) != m.n_context_ or len(lat) != m.n_latent_:
+            raise DrgmmInputError(f"rollout {rid}: context/latent sizes {len(ctx)}/{len(lat)} do not match "
+                                  f"the model ({m.n_context_}/{m.n_latent_})")
+        if not (np.all(np.isfinite(ctx)) and np.all(np.isfinite(lat)) and np.all(np.isfinite(w))):
+            raise DrgmmInputError(f"rollout {rid}: NaN or infinite values")
+        names = list(rollout.context_names)
+        if names and names != list(m.context_names_):
+            raise DrgmmInputError(f"rollout {rid}: context names {names} differ from the model's "
+                                  f"{list(m.context_names_)}")
+        k = int(m.gmm_.n_components)
+        if not -1 <= int(rollout.component) < k:
+            raise DrgmmInputError(f"rollout {rid}: component {rollout.component} is not one of the model's {k} "
+                                  "(or -1)")
+        if len(w) not in (0, k):
+            raise DrgmmInputError(f"rollout {rid}: {len(w)} weights for {k} components")
+        return ctx, lat
+
+    def add_rollout(self, rollout: Rollout) -> bool:
+        """Validate (:meth:`check_rollout`) and journal a rollout (then it counts).
+
+        Returns
+        -------
+        bool
+            True when journaled; False when its id was known already (the first one is kept).
+        """
+        ctx, lat = self.check_rollout(rollout)
         if rollout.id in self.rollouts:
-            return
+            return False
         self.journal.append({"type": "rollout", "id": rollout.id, "context": ctx.tolist(), "latent": lat.tolist(),
                              "component": int(rollout.component), "model_version": int(rollout.model_version)})
         self.rollouts[rollout.id] = Rollout(rollout.id, ctx, lat, int(rollout.component),
                                             int(rollout.model_version))
+        return True
 
-    def add_reward(self, rollout_id: str, reward: float) -> None:
-        """Validate and journal a reward (then it counts). It may arrive before its rollout."""
+    def add_reward(self, rollout_id: str, reward: float) -> bool:
+        """Validate and journal a reward (then it counts). It may arrive before its rollout.
+
+        Returns
+        -------
+        bool
+            True when journaled; False when that rollout had a reward already (the first one is kept).
+        """
         if not rollout_id:
             raise DrgmmInputError("reward without a rollout id")
         if not math.isfinite(float(reward)):
             raise DrgmmInputError(f"reward for {rollout_id} is not finite")
         if rollout_id in self.rewards:
-            return
+            return False
         self.journal.append({"type": "reward", "rollout_id": rollout_id, "reward": float(reward)})
         self.rewards[rollout_id] = float(reward)
+        return True
 
     # ------------------------------------------------------------------ update
     def maybe_update(self) -> UpdateResult | None:

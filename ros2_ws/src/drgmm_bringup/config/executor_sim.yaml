@@ -1,14 +1,9 @@
-# executor_sim_node parameters (drgmm_ros/executor_sim_node.py, reward of drgmm_core/execution.py).
+# executor_sim_node parameters (drgmm_ros/executor_sim_node.py; logic in drgmm_core/sim/executor.py, reward of
+# drgmm_core/tasks/feeding). The robot and its tool are robot.yaml's (the same as policy_node's): load it first,
+#   ros2 run drgmm_ros executor_sim_node --ros-args --params-file robot.yaml --params-file executor_sim.yaml
 # The reward weights, table_z, the timeouts and the switches can be changed at run time (ros2 param set).
 executor_sim_node:
   ros__parameters:
-    # robot: empty urdf_path = the Panda of example-robot-data (read-only)
-    urdf_path: ""
-    tip_frame: "panda_hand_tcp"
-    joint_names: ["panda_joint1", "panda_joint2", "panda_joint3", "panda_joint4", "panda_joint5",
-                  "panda_joint6", "panda_joint7"]
-    # tip_frame -> spoon-bowl centre along the spoon (m), [0, 1] (read-only)
-    spoon_length: 0.12
     # table top in the robot base frame (m), [-2, 2]
     table_z: 0.0
     # reward = -(w_food * food distance (m) + w_mouth * mouth distance (m) + w_smooth * smoothness

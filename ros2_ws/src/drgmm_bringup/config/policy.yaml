@@ -1,8 +1,9 @@
-# policy_node parameters (drgmm_ros/policy_node.py, logic in drgmm_core/policy.py).
+# policy_node parameters (drgmm_ros/policy_node.py, logic in drgmm_core/robot/policy.py). The robot and its tool
+# (urdf_path, tip_frame, tool_frame, tool_offset, joint_names) are robot.yaml's, shared with executor_sim_node.
 # Changeable at run time (ros2 param set /policy_node NAME VALUE): model_path, follow_model_updates, mode, seed,
 # duration, n_waypoints, the ik_* settings and max_speed_ratio. The robot parameters and qos_depth are read-only.
 # Override on the command line, e.g.
-#   ros2 run drgmm_ros policy_node --ros-args --params-file policy.yaml -p mode:=sample
+#   ros2 run drgmm_ros policy_node --ros-args --params-file robot.yaml --params-file policy.yaml -p mode:=sample
 policy_node:
   ros__parameters:
     # model file (.npz of DrGmmModel.save); "" = the shipped feeding model (models/feeding.npz of the source
@@ -36,14 +37,7 @@ policy_node:
     # sample mode: scale of the conditional standard deviation of the draws, 1 = the model's own distribution,
     # [0, 10]
     exploration: 1.0
-    # robot (read-only): empty urdf_path = the Panda of example-robot-data; the tool (default: the feeding spoon)
-    # is placed in tip_frame by [x, y, z, roll, pitch, yaw] (m, rad), all zeros = control tip_frame itself
-    urdf_path: ""
-    tip_frame: "panda_hand_tcp"
-    tool_frame: "spoon"
-    tool_offset: [0.12, 0.0, 0.0, 3.141592653589793, 0.0, 0.0]
-    joint_names: ["panda_joint1", "panda_joint2", "panda_joint3", "panda_joint4", "panda_joint5",
-                  "panda_joint6", "panda_joint7"]
+    # home configuration (IK seed) of robot.yaml's joint_names (read-only)
     q_home: [0.0, -0.785398, 0.0, -2.35619, 0.0, 1.5707, 0.785398]
     # keep-last depth of the RELIABLE context subscription and the publishers (read-only), [1, 100000]
     qos_depth: 100

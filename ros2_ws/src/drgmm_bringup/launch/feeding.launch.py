@@ -9,14 +9,17 @@ Arguments:
   use_sim            true: also start camera_sim_node and executor_sim_node (default true)
   model_path         start model of policy_node and learner_node (default: share/drgmm_ros/models/feeding.npz)
   config_dir         folder of the params files perception.yaml, policy.yaml, learner.yaml, camera_sim.yaml,
-                     executor_sim.yaml (default: share/drgmm_bringup/config); copy it to edit the parameters
+                     executor_sim.yaml and robot.yaml (default: share/drgmm_bringup/config); copy it to edit the
+                     parameters. robot.yaml (the robot and its tool) is loaded by policy_node and
+                     executor_sim_node, before their own file: one tool definition for the planner and the scorer
   image_topic        camera image topic (default /camera/image_raw)
   camera_info_topic  camera intrinsics topic (default /camera/camera_info)
   trajectory_topic   where the JointTrajectory goes (default /drgmm/joint_trajectory)
   log_level          log level of every node (default info)
 
 The topic arguments are remappings applied to every node that uses the topic, so the simulators follow them.
-Each node is started as `ros2 run drgmm_ros <node> --ros-args --params-file <config_dir>/<file>` would start it.
+Each node is started as `ros2 run drgmm_ros <node> --ros-args --params-file <config_dir>/<file>` would start it
+(with `--params-file <config_dir>/robot.yaml` first for the nodes that use the robot).
 """
 
 import os
@@ -36,6 +39,8 @@ NODES = (
     ("executor_sim_node", "executor_sim.yaml", True),
 )
 USES_MODEL = ("policy_node", "learner_node")
+ROBOT_FILE = "robot.yaml"  # the robot and its tool, shared by the nodes that plan or score it
+USES_ROBOT = ("policy_node", "executor_sim_node")
 TOPIC_ARGS = (  # launch argument, topic name inside the nodes, description
     ("image_topic", "/camera/image_raw", "camera image (sensor_msgs/Image)"),
     ("camera_info_topic", "/camera/camera_info", "camera intrinsics (sensor_msgs/CameraInfo)"),
@@ -66,11 +71,13 @@ def _nodes(context):
         if simulator and not use_sim:
             continue
         parameters = []
-        path = os.path.join(config_dir, params_file)
-        if os.path.isfile(path):
-            parameters.append(path)
-        else:
-            actions.append(LogInfo(msg=f"feeding.launch.py: no {path}; {executable} runs with its defaults"))
+        files = ([ROBOT_FILE] if executable in USES_ROBOT else []) + [params_file]
+        for name in files:
+            path = os.path.join(config_dir, name)
+            if os.path.isfile(path):
+                parameters.append(path)
+            else:
+                actions.append(LogInfo(msg=f"feeding.launch.py: no {path}; {executable} uses its defaults for it"))
         if executable in USES_MODEL:
             parameters.append({"model_path": model_path})
         actions.append(Node(package="drgmm_ros", executable=executable, name=executable, output="screen",

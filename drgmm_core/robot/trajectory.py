@@ -1,0 +1,86 @@
+"""A joint trajectory: what the policy sends to the arm and the executor runs (ROS-free).
+
+The nodes convert it to and from ``trajectory_msgs/JointTrajectory`` (:mod:`drgmm_ros.conversions`); the policy's
+:class:`drgmm_core.robot.policy.Action` carries the same four fields, so it converts the same way.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from ..errors import DrgmmInputError
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Joint positions and velocities at given times.
+
+    Parameters
+    ----------
+    joint_names : sequence of str, length n
+        The joints, in the column order of ``positions`` and ``velocities``.
+    times : array (T,)
+        Seconds from the start of the movement.
+    positions : array (T, n)
+        Joint positions (rad or m).
+    velocities : array (T, n)
+        Joint velocities.
+
+    Raises
+    ------
+    DrgmmInputError
+        When the shapes disagree or a value is NaN or infinite.
+    """
+
+    joint_names: tuple[str, ...]
+    times: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+
+    def __post_init__(self) -> None:
+        names = tuple(str(n) for n in self.joint_names)
+        t = np.asarray(self.times, float).reshape(-1)
+        Q = np.asarray(self.positions, float)
+        V = np.asarray(self.velocities, float)
+        if Q.ndim != 2 or Q.shape != (len(t), len(names)) or V.shape != Q.shape:
+            raise DrgmmInputError(f"trajectory of {len(names)} joints and {len(t)} times needs positions and "
+                                  f"velocities ({len(t)}, {len(names)}), got {Q.shape} and {V.shape}")
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(Q)) and np.all(np.isfinite(V))):
+            raise DrgmmInputError("trajectory contains NaN or infinite values")
+        object.__setattr__(self, "joint_names", names)
+        object.__setattr__(self, "times", t)
+        object.__setattr__(self, "positions", Q)
+        object.__setattr__(self, "velocities", V)
+
+    @classmethod
+    def uniform(cls, joint_names: Sequence[str], positions: np.ndarray, duration: float,
+                velocities: np.ndarray | None = None) -> "Trajectory":
+        """Positions sampled uniformly over ``duration`` seconds.
+
+        Parameters
+        ----------
+        joint_names : sequence of str, length n
+        positions : array (T, n), T >= 2
+        duration : float
+            Seconds from the first to the last point.
+        velocities : array (T, n), optional
+            Default: finite differences of ``positions`` over the uniform times.
+
+        Returns
+        -------
+        Trajectory
+        """
+        Q = np.asarray(positions, float)
+        if Q.ndim != 2 or Q.shape[1] != len(joint_names) or len(Q) < 2:
+            raise DrgmmInputError(f"trajectory must be (T >= 2, {len(joint_names)}), got {Q.shape}")
+        t = np.linspace(0.0, float(duration), len(Q))
+        V = np.gradient(Q, t, axis=0) if velocities is None else np.asarray(velocities, float)
+        return cls(tuple(joint_names), t, Q, V)
+
+    @property
+    def duration(self) -> float:
+        """Seconds from the start to the last point."""
+        return float(self.times[-1]) if len(self.times) else 0.0

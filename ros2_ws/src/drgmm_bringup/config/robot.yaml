@@ -1,0 +1,19 @@
+# The controlled robot and its tool, ONE definition for every node that plans or scores the tool: policy_node
+# plans the tool path with it, executor_sim_node scores the same tool (drgmm_ros/node_utils.py, declare_robot).
+# feeding.launch.py and `drgmm demo` load this file for both nodes before their own params file; all read-only.
+# Change the tool here and both follow, e.g.
+#   ros2 run drgmm_ros policy_node --ros-args --params-file robot.yaml --params-file policy.yaml
+/**:
+  ros__parameters:
+    # empty urdf_path = the Panda of example-robot-data
+    urdf_path: ""
+    # the URDF frame the tool is attached to
+    tip_frame: "panda_hand_tcp"
+    # the tool: its frame's name and its placement in tip_frame, [x, y, z, roll, pitch, yaw] (m, rad); all zeros =
+    # control tip_frame itself. This is the feeding spoon (drgmm_core.tasks.feeding.SPOON_TOOL_OFFSET): its bowl
+    # 0.12 m along the TCP's x axis, turned half a turn about it
+    tool_frame: "spoon"
+    tool_offset: [0.12, 0.0, 0.0, 3.141592653589793, 0.0, 0.0]
+    # the controlled joints (the URDF's other joints are locked at neutral); trajectories name exactly these
+    joint_names: ["panda_joint1", "panda_joint2", "panda_joint3", "panda_joint4", "panda_joint5",
+                  "panda_joint6", "panda_joint7"]

@@ -1,0 +1,202 @@
+"""What the nodes share (drgmm_ros.node_utils, .env, .resources): importing changes nothing, the entry points
+configure the process; throttled logging; the params files found with a clear error; one tool definition that the
+policy and the executor both read."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+
+import rosutil  # noqa: I001  (before rclpy: loopback DDS, this run's domain)
+from rosutil import CONFIG, DEADLINE, ros_env
+
+import numpy as np
+import pytest
+import yaml
+
+from drgmm_core.errors import DrgmmInputError
+
+pytestmark = pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")
+
+MODULES = ["drgmm_ros.node_utils", "drgmm_ros.conversions", "drgmm_ros.env", "drgmm_ros.resources",
+           "drgmm_ros.demo", "drgmm_ros.perception_node", "drgmm_ros.policy_node", "drgmm_ros.learner_node",
+           "drgmm_ros.camera_sim_node", "drgmm_ros.executor_sim_node", "drgmm_core.sim",
+           "drgmm_core.experiments.learning_demo"]
+WATCHED = ("ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE",
+           "RMW_IMPLEMENTATION", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def _clean_env() -> dict[str, str]:
+    env = ros_env()
+    for k in WATCHED:
+        env.pop(k, None)
+    return env
+
+
+def test_importing_the_node_modules_changes_no_environment_variable():
+    # LD_LIBRARY_PATH is not ours: the venv's ROS wheels extend it for their shared libraries as they are imported
+    code = textwrap.dedent(f"""
+        import json, os, sys
+        before = dict(os.environ)
+        for m in {MODULES!r}:
+            __import__(m)
+        after = dict(os.environ)
+        print(json.dumps({{k: [before.get(k), after.get(k)] for k in set(before) | set(after)
+                          if before.get(k) != after.get(k) and k != "LD_LIBRARY_PATH"}}))
+    """)
+    p = subprocess.run([sys.executable, "-c", code], env=_clean_env(), capture_output=True, text=True,
+                       timeout=DEADLINE)
+    assert p.returncode == 0, p.stderr
+    assert json.loads(p.stdout.strip().splitlines()[-1]) == {}
+
+
+def test_a_node_entry_point_configures_loopback_dds_and_one_blas_thread():
+    code = textwrap.dedent("""
+        import json, os
+        from drgmm_ros import node_utils
+        seen = {}
+        def factory():
+            seen.update({k: os.environ.get(k) for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTDDS_DEFAULT_PROFILES_FILE",
+                                                         "OPENBLAS_NUM_THREADS", "RMW_IMPLEMENTATION")})
+            raise ValueError("stop here")
+        rc = node_utils.run(factory, ["x"])
+        print(json.dumps({"rc": rc, **seen}))
+    """)
+    p = subprocess.run([sys.executable, "-c", code], env=_clean_env(), capture_output=True, text=True,
+                       timeout=DEADLINE)
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout.strip().splitlines()[-1])
+    assert out["rc"] == 2 and "stop here" in p.stderr  # a node that cannot start: one line, exit code 2
+    assert out["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    assert out["FASTDDS_DEFAULT_PROFILES_FILE"].endswith("fastdds_localhost.xml")
+    assert out["OPENBLAS_NUM_THREADS"] == "1"
+    assert out["RMW_IMPLEMENTATION"] is None  # the user's choice: configure() does not set it
+
+
+def test_env_configure_keeps_the_users_choices(monkeypatch):
+    from drgmm_ros import env
+
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET")
+    monkeypatch.delenv("RMW_IMPLEMENTATION", raising=False)
+    e = env.loopback_env()
+    assert e["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET" and "RMW_IMPLEMENTATION" not in e
+
+
+class _Logger:
+    def __init__(self) -> None:
+        self.lines: list[tuple[str, str]] = []
+
+    def info(self, text):
+        self.lines.append(("info", text))
+
+    def warning(self, text):
+        self.lines.append(("warn", text))
+
+    def error(self, text):
+        self.lines.append(("error", text))
+
+
+def test_throttled_log_says_how_many_lines_it_suppressed(monkeypatch):
+    from drgmm_ros import node_utils
+
+    now = [100.0]
+    monkeypatch.setattr(node_utils.time, "monotonic", lambda: now[0])
+    logger = _Logger()
+    log = node_utils.ThrottledLog(logger, period=1.0, max_keys=2)
+    assert log("a", "warn", "first")
+    assert not log("a", "warn", "again") and not log("a", "warn", "again")
+    assert log("b", "error", "other key")  # keys are throttled separately
+    now[0] += 1.0
+    assert log("a", "warn", "later")
+    assert log("c", "info", "third key", period=0.0) and log("c", "info", "unthrottled", period=0.0)
+    assert logger.lines == [("warn", "first"), ("error", "other key"),
+                            ("warn", "later (2 similar lines suppressed)"), ("info", "third key"),
+                            ("info", "unthrottled")]
+    assert len(log._state) == 2  # the oldest keys are forgotten
+
+
+def test_qos_profiles():
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+
+    from drgmm_ros import node_utils as nu
+
+    assert nu.reliable_qos(7).depth == 7 and nu.reliable_qos().reliability == ReliabilityPolicy.RELIABLE
+    assert nu.latched_qos().durability == DurabilityPolicy.TRANSIENT_LOCAL and nu.latched_qos().depth == 1
+    assert nu.sensor_qos().reliability == ReliabilityPolicy.BEST_EFFORT
+    assert nu.sensor_qos() is not nu.sensor_qos()  # a fresh profile each time: nothing shared to mutate
+
+
+def test_params_files_are_found_or_named_in_a_clear_error(monkeypatch, tmp_path):
+    from drgmm_ros import resources
+
+    for name in ("perception", "policy", "learner", "camera_sim", "executor_sim", "robot"):
+        assert resources.params_file(name) == CONFIG / f"{name}.yaml"
+    share = tmp_path / "share" / "drgmm_bringup"
+    (share / "config").mkdir(parents=True)
+    (share / "config" / "policy.yaml").write_text("policy_node: {ros__parameters: {}}\n")
+    monkeypatch.setattr(resources, "SOURCE_CONFIG", tmp_path / "no_checkout")  # as in a colcon install ...
+    monkeypatch.setattr(resources, "PACKAGE_CONFIG", tmp_path / "no_package_data")
+    monkeypatch.setattr(resources, "share_dir", lambda pkg: share if pkg == "drgmm_bringup" else None)
+    assert resources.params_file("policy") == share / "config" / "policy.yaml"
+    wheel = tmp_path / "site-packages" / "drgmm_ros" / "config"  # ... or a wheel's package data
+    wheel.mkdir(parents=True)
+    (wheel / "learner.yaml").write_text("learner_node: {ros__parameters: {}}\n")
+    monkeypatch.setattr(resources, "PACKAGE_CONFIG", wheel)
+    assert resources.params_file("learner") == wheel / "learner.yaml"
+    with pytest.raises(DrgmmInputError, match="robot.yaml not found.*drgmm_bringup"):
+        resources.params_file("robot")
+
+
+def _tool_fk(robot_yaml) -> dict:
+    """FK of the tool frame at one configuration, as the policy node and the executor node each build the robot
+    from ``robot_yaml`` (+ their own params file), in a child process."""
+    args = ["x", "--ros-args", "--params-file", str(robot_yaml)]
+    code = textwrap.dedent(f"""
+        import json
+        import numpy as np
+        import rclpy
+        from drgmm_ros.policy_node import PolicyNode
+        from drgmm_ros.executor_sim_node import ExecutorSimNode
+        q = np.array([0.1, -0.6, 0.2, -2.2, 0.1, 1.7, 0.6])
+        out = {{}}
+        for name, cls, own in (("policy", PolicyNode, {str(CONFIG / "policy.yaml")!r}),
+                               ("executor", ExecutorSimNode, {str(CONFIG / "executor_sim.yaml")!r})):
+            rclpy.init(args={args!r} + ["--params-file", own])
+            n = cls()
+            robot = n.robot if name == "policy" else n.core.feeding.robot
+            out[name] = {{"frame": robot.frame, "T": robot.fk_matrix(q).tolist()}}
+            n.destroy_node()
+            rclpy.shutdown()
+        print(json.dumps(out))
+    """)
+    p = subprocess.run([sys.executable, "-c", code], env=ros_env(), capture_output=True, text=True,
+                       timeout=3 * DEADLINE)
+    assert p.returncode == 0, p.stderr[-3000:]
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def test_one_tool_definition_the_policy_plans_and_the_executor_scores(tmp_path):
+    from drgmm_core.tasks.feeding import feeding_robot
+
+    shipped = _tool_fk(CONFIG / "robot.yaml")
+    q = np.array([0.1, -0.6, 0.2, -2.2, 0.1, 1.7, 0.6])
+    spoon = feeding_robot().fk_matrix(q)
+    for who in ("policy", "executor"):
+        assert shipped[who]["frame"] == "spoon"
+        np.testing.assert_allclose(shipped[who]["T"], spoon, atol=1e-12)  # the feeding spoon by default
+    # a longer, bent spoon given once, in robot.yaml: both nodes follow
+    params = yaml.safe_load((CONFIG / "robot.yaml").read_text())
+    params["/**"]["ros__parameters"].update(tool_offset=[0.2, 0.0, 0.03, 3.141592653589793, 0.3, 0.0],
+                                            tool_frame="long_spoon")
+    changed = tmp_path / "robot.yaml"
+    changed.write_text(yaml.safe_dump(params))
+    fk = _tool_fk(changed)
+    assert fk["policy"]["frame"] == fk["executor"]["frame"] == "long_spoon"
+    np.testing.assert_allclose(fk["policy"]["T"], fk["executor"]["T"], atol=1e-12)
+    assert np.linalg.norm(np.asarray(fk["policy"]["T"])[:3, 3] - spoon[:3, 3]) > 0.05
+    for f in ("policy.yaml", "executor_sim.yaml"):  # the tool is nowhere else
+        own = yaml.safe_load((CONFIG / f).read_text())
+        (params_of_node,) = own.values()
+        assert not {"tool_offset", "spoon_length", "tip_frame", "urdf_path"} & set(params_of_node["ros__parameters"])
