@@ -2,9 +2,10 @@
 
 The simulated executor of the feeding task (``executor_sim_node`` is a thin shell on this module). A joint
 trajectory (joint names, times ``t`` (T,), positions ``Q`` (T, n)) is "executed" by forward kinematics of the
-robot (the Panda with the spoon, :func:`drgmm_core.tasks.feeding.tool.feeding_robot`, by default): no dynamics, the arm is assumed to follow
-the commanded positions exactly. The forward kinematics is vectorised over the waypoints (one batched 4x4 product
-per joint, :class:`~drgmm_core.robot.kinematics.BatchForwardKinematics`), and so is every term.
+robot (the Panda with the spoon, :func:`drgmm_core.tasks.feeding.tool.feeding_robot`, by default): no dynamics,
+the arm is assumed to follow the commanded positions exactly. The forward kinematics is vectorised over the
+waypoints (one batched 4x4 product per joint, :class:`~drgmm_core.robot.kinematics.BatchForwardKinematics`), and
+so is every term.
 
 Scene and food come from the feeding context layout (:data:`drgmm_core.tasks.feeding.world.CONTEXT_NAMES`: soup x, y,
 apple x, y, head x, y, choice; 1 = soup, 2 = apple), see :func:`drgmm_core.tasks.feeding.world.scene_from_context`.
@@ -18,17 +19,17 @@ with the weights of :class:`RewardWeights` (defaults in brackets) and the terms,
 
 * ``food_distance`` (m) [w_food = 10 /m]: the smallest 3-D distance between the spoon-bowl centre and the chosen
   food point (plate centre at the food height, ``Scene.food_point``) while the phase ``t / t[-1]`` is inside the
-  food phase ``feeding.FOOD_PHASE``. 2 cm (the evaluation's plate-hit tolerance) costs 0.2.
+  food phase ``world.FOOD_PHASE``. 2 cm (the evaluation's plate-hit tolerance) costs 0.2.
 * ``mouth_distance`` (m) [w_mouth = 10 /m]: distance between the spoon-bowl centre at the last waypoint and the
   mouth.
 * ``smoothness`` (dimensionless) [w_smooth = 0.02]: the time-weighted RMS joint acceleration over
   ``ACC_SCALE`` = 1 rad/s^2 plus the RMS joint jerk over ``JERK_SCALE`` = 10 rad/s^3 (derivatives by second-order
   finite differences on the given, possibly non-uniform, times). The feeding demonstrations
-  (``feeding.demonstration``, IK joint paths executed in 10 s) score 0.5 - 1.3 (cost 0.01 - 0.03, less than a
-  5 mm miss); 2 mrad of white joint noise on 200 waypoints doubles it.
+  (``drgmm_core.experiments.feeding.demonstration``, IK joint paths executed in 10 s) score 0.5 - 1.3 (cost
+  0.01 - 0.03, less than a 5 mm miss); 2 mrad of white joint noise on 200 waypoints doubles it.
 * ``collision_depth`` (m) [w_collision = 50 /m]: the deepest penetration, over all waypoints, of any checked point
   (the spoon-bowl centre, the controlled frame's parent joint origin and every joint origin) into the *other*
-  plate — a vertical cylinder of radius ``feeding.PLATE_RADIUS`` and height ``OTHER_PLATE_HEIGHT`` = 0.05 m above
+  plate — a vertical cylinder of radius ``world.PLATE_RADIUS`` and height ``OTHER_PLATE_HEIGHT`` = 0.05 m above
   the table — or below the table top. The depth inside the cylinder is the smaller of the radial and the vertical
   distances to its surface. 1 cm costs 0.5.
 * ``limit_violation`` [w_limits = 10]: the largest excursion beyond a joint position limit (rad) plus the largest
