@@ -57,7 +57,6 @@ def get_model(arg: str | None, tmp: Path) -> Path:
     if shipped.is_file():
         return shipped
     from drgmm_core.experiments import feeding as F
-    from drgmm_core.tasks import feeding as W
     from drgmm_core.model import DrGmmModel
 
     print("models/feeding.npz not found: fitting the feeding model (20 demos per food, seed 0) ...", flush=True)
@@ -84,9 +83,9 @@ def main(argv: list[str] | None = None) -> int:
     from std_msgs.msg import Float64MultiArray
     from trajectory_msgs.msg import JointTrajectory
 
-    from drgmm_core.experiments import feeding as F
     from drgmm_core.model import DrGmmModel
     from drgmm_core.robot.policy import Policy
+    from drgmm_core.tasks import feeding as W
     from drgmm_core.tasks.feeding import feeding_robot
     from drgmm_core.threads import blas_report
     from drgmm_ros import conversions as conv

@@ -12,7 +12,7 @@ import pytest
 from drgmm_core.experiments import feeding as F
 from drgmm_core.tasks import feeding as W
 from drgmm_core.model.demos import DemoSet
-from drgmm_core.robot.ik import POS_TOL, ROT_TOL, Clik
+from drgmm_core.robot.ik import POS_TOL, ROT_TOL, Clik, IKSettings
 from drgmm_core.robot.kinematics import PANDA_HOME, RobotModel, split_pose_vectors
 
 
@@ -109,7 +109,7 @@ def test_demos_are_deterministic():
 
 def test_every_demo_is_ik_feasible_on_the_panda(demos, robot):
     for y in demos.trajectories:
-        res = Clik(robot).solve_path(*split_pose_vectors(y))
+        res = Clik(robot, IKSettings(extrapolate=False)).solve_path(*split_pose_vectors(y))  # as demonstration()
         assert res.success
         assert res.max_position_error < POS_TOL and res.max_orientation_error_deg < np.rad2deg(ROT_TOL)
         assert np.all(res.q >= robot.lower) and np.all(res.q <= robot.upper)

@@ -20,9 +20,9 @@ from drgmm_core.experiments import feeding as F
 from drgmm_core.tasks import feeding as W
 from drgmm_core.errors import DrgmmInputError
 from drgmm_core.model import DrGmmModel
-from drgmm_core.robot.policy import (REASONS, Action, NoAction, Policy, PolicySettings, build_robot,
-                               rotation_vectors_to_matrices, tool_offset_se3)
-from drgmm_core.robot.kinematics import PANDA_ARM_JOINTS, PANDA_HOME
+from drgmm_core.robot.kinematics import (PANDA_ARM_JOINTS, PANDA_HOME, build_robot, rotation_vectors_to_matrices,
+                                         tool_offset_se3)
+from drgmm_core.robot.policy import REASONS, Action, NoAction, Policy, PolicySettings
 from drgmm_core.tasks.feeding import SPOON_FRAME, SPOON_OFFSET, SPOON_TOOL_OFFSET, feeding_robot
 
 
@@ -72,20 +72,15 @@ def _acting(policy: Policy, contexts: np.ndarray) -> list[tuple[np.ndarray, Acti
 
 
 # ------------------------------------------------------------------ pieces
-def test_rodrigues_matches_pinocchio():
-    rng = np.random.default_rng(0)
-    r = np.vstack([rng.normal(size=(50, 3)), 1e-6 * rng.normal(size=(5, 3)), np.zeros((1, 3)),
-                   [[np.pi, 0, 0], [0, 2.5 * np.pi, 0]]])
-    R = rotation_vectors_to_matrices(r)
-    for v, M in zip(r, R):
-        np.testing.assert_allclose(M, pin.exp3(v), atol=1e-14)
-
-
-def test_decoder_equals_model_trajectory(policy, model, contexts):
-    c = model.condition(contexts[0])
-    for n in (2, 37, 100):
-        np.testing.assert_allclose(policy.decoder(n) @ c.latent_mean, model.trajectory(c.latent_mean, n),
-                                   atol=1e-12)
+def test_the_policy_decodes_with_the_model_decoder(model, robot, contexts):
+    p = Policy(model, robot)
+    assert not hasattr(p, "decoder") and not hasattr(p, "_decoders")  # no decoder of its own
+    for n in (37, 100):
+        p.settings = PolicySettings(n_waypoints=n)
+        a = p.act(contexts[0])
+        assert a.ok
+        np.testing.assert_array_equal(a.poses, model.decoder(n) @ a.latent)
+        np.testing.assert_allclose(a.poses, model.trajectory(a.latent, n), atol=1e-12)
 
 
 def test_default_robot_is_the_feeding_robot(robot):
@@ -97,22 +92,6 @@ def test_default_robot_is_the_feeding_robot(robot):
         q = panda.random_configuration(rng)
         np.testing.assert_allclose(robot.fk_matrix(q), panda.fk_matrix(q), atol=1e-12)
     np.testing.assert_allclose(tool_offset_se3(SPOON_TOOL_OFFSET).homogeneous, SPOON_OFFSET.homogeneous, atol=1e-15)
-
-
-def test_build_robot_errors():
-    with pytest.raises(DrgmmInputError, match="no such file"):
-        build_robot("/nonexistent/robot.urdf")
-    with pytest.raises(DrgmmInputError, match="frame 'nope'"):
-        build_robot(tip_frame="nope")
-    with pytest.raises(DrgmmInputError, match="q_home has 2 values"):
-        build_robot(q_home=[0.0, 1.0])
-    with pytest.raises(DrgmmInputError, match="tool offset"):
-        build_robot(tool_offset=[0.0, 0.1])
-    three = build_robot(joint_names=PANDA_ARM_JOINTS[:3])  # the Panda default q_home does not apply
-    assert three.nq == 3
-    np.testing.assert_array_equal(three.q_home, np.zeros(3))
-    tcp = build_robot(tool_offset=[0.0] * 6)
-    assert tcp.frame == "panda_hand_tcp"
 
 
 def test_settings_are_validated():
@@ -143,7 +122,7 @@ def test_mean_actions_track_the_decoded_poses(policy, robot, contexts):
         c = policy.model.condition(s)
         assert a.component == c.component
         np.testing.assert_allclose(a.latent, c.latent_mean)
-        np.testing.assert_allclose(a.weights, c.weights)
+        np.testing.assert_allclose(a.weights, c.responsibilities)
         np.testing.assert_allclose(a.poses, policy.model.trajectory(c.latent_mean, st.n_waypoints), atol=1e-12)
         for q, y in zip(a.positions, a.poses):  # every waypoint within the IK tolerances, checked by FK
             p, R = robot.fk(q)
@@ -189,6 +168,11 @@ def test_sample_mode_is_reproducible_by_index(model, robot, contexts):
     L = np.linalg.cholesky(cond.covariances[a.component])
     z = np.linalg.solve(L, a.latent - cond.means[a.component])
     np.testing.assert_allclose(z, np.random.default_rng([7, 3]).standard_normal(len(z)), atol=1e-8)
+    # the draw is the GMR's one conditional-sampling formula, with the exploration scale
+    half = Policy(model, robot, st.replace(exploration=0.5)).act(s, index=3)
+    z3 = np.random.default_rng([7, 3]).standard_normal((1, len(z)))
+    g = model.policy.condition(s[None])
+    np.testing.assert_array_equal(half.latent, g.draw([0], [half.component], z3, 0.5)[0])
     # the internal counter: a replay of the same contexts gives the same samples
     p3, p4 = Policy(model, robot, st), Policy(model, robot, st)
     r3 = [p3.act(x) for x in contexts[:3]]

@@ -1,17 +1,21 @@
-"""Panda kinematics with Pinocchio (drgmm_core.robot.kinematics): FK, frame Jacobian, damped-least-squares CLIK with joint
-limits, and the 6-DoF pose vector (position + rotation vector about a reference, unwrapped along a path)."""
+"""Robot kinematics with Pinocchio (drgmm_core.robot.kinematics): building the robot, FK (one configuration and
+batched), the one rotation-vector -> matrix map, and the 6-DoF pose vector (position + rotation vector about a
+reference, unwrapped along a path). The IK is tested in test_ik.py."""
 
 from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
 import pytest
+from scipy.spatial.transform import Rotation
 
 from drgmm_core.errors import DrgmmInputError
 from drgmm_core.tasks.feeding import SPOON_LENGTH, feeding_robot
-from drgmm_core.robot.kinematics import (PANDA_ARM_JOINTS, PANDA_HOME, PANDA_TCP_FRAME, POS_TOL, ROT_TOL,
-                              RobotModel, load_panda, panda_urdf_path, pose_to_vector, poses_to_vectors,
-                              rotation_angle, unwrap_rotation_vectors, vector_to_pose, vectors_to_poses)
+from drgmm_core.robot.kinematics import (PANDA_ARM_JOINTS, PANDA_HOME, PANDA_TCP_FRAME, BatchForwardKinematics,
+                                         RobotModel, build_robot, load_panda, panda_urdf_path, pose_to_vector,
+                                         poses_to_vectors, rotation_angle, rotation_vectors_to_matrices,
+                                         split_pose_vectors, tool_offset_se3, unwrap_rotation_vectors,
+                                         vector_to_pose, vectors_to_poses)
 
 
 @pytest.fixture(scope="module")
@@ -54,20 +58,6 @@ def test_fk_returns_copies_not_views(panda):
     np.testing.assert_allclose(M1.translation, panda.fk(PANDA_HOME)[0])
 
 
-def test_local_frame_jacobian_matches_finite_differences(panda):
-    rng = np.random.default_rng(3)
-    q = panda.random_configuration(rng, 0.3)
-    J = panda.jacobian(q, "local")
-    M0 = panda.fk_se3(q)
-    eps = 1e-7
-    Jn = np.empty((6, 7))
-    for k in range(7):
-        dq = np.zeros(7)
-        dq[k] = eps
-        Jn[:, k] = pin.log6(M0.actInv(panda.fk_se3(q + dq))).vector / eps
-    np.testing.assert_allclose(J, Jn, atol=1e-5)
-
-
 def test_generic_constructor_rejects_unknown_names():
     with pytest.raises(DrgmmInputError):
         RobotModel.from_urdf(panda_urdf_path(), "no_such_frame", PANDA_ARM_JOINTS)
@@ -80,74 +70,64 @@ def test_generic_constructor_keeps_all_joints_when_not_told():
     assert full.nq == 9  # 7 arm joints + 2 fingers
 
 
-# ------------------------------------------------------------------------------------------ IK
-def test_fk_ik_round_trip_on_random_reachable_poses(panda):
-    rng = np.random.default_rng(0)
-    for _ in range(30):
-        q = panda.random_configuration(rng, 0.1)
-        target = panda.fk_se3(q)
-        res = panda.solve_ik([target], q0=PANDA_HOME, seed=1)
-        assert res.success, (res.position_error, res.orientation_error)
-        assert res.position_error[0] < POS_TOL and res.orientation_error[0] < ROT_TOL
-        assert panda.within_limits(res.q[0])
-        # the reported errors are the true ones
-        p, R = panda.fk(res.q[0])
-        assert np.linalg.norm(p - target.translation) == pytest.approx(res.position_error[0], abs=1e-12)
-        assert rotation_angle(target.rotation.T @ R) == pytest.approx(res.orientation_error[0], abs=1e-9)
-
-
-def test_ik_follows_a_trajectory_with_warm_starts_and_small_joint_steps(panda):
-    z = np.linspace(0, 1, 80)
-    Y = np.stack([0.45 + 0.1 * z, 0.2 * np.sin(2 * np.pi * z), 0.25 + 0.1 * z,
-                  np.zeros_like(z), 0.5 * z, 0.6 * np.sin(np.pi * z)], axis=1)
-    res = panda.solve_ik(Y)
-    assert res.success
-    assert res.q.shape == (80, 7)
-    assert res.max_position_error < POS_TOL and res.max_orientation_error_deg < 1.0
-    assert res.max_joint_step < 0.15  # continuous joint path, no branch flips
-    # every kind of pose input gives the same answer
-    poses = vectors_to_poses(Y)
-    for alt in (poses, np.stack([M.homogeneous for M in poses]),
-                [(M.translation, M.rotation) for M in poses]):
-        np.testing.assert_allclose(panda.solve_ik(alt).q, res.q, atol=1e-9)
-
-
-def test_unreachable_pose_reports_failure_without_raising(panda):
-    far = pin.SE3(np.eye(3), np.array([1.5, 0.0, 0.4]))  # beyond the Panda's 0.855 m reach
-    res = panda.solve_ik([far], n_restarts=2)
-    assert not res.success
-    assert not res.reached[0]
-    assert res.position_error[0] > 0.3
-    assert panda.within_limits(res.q[0])
-    # a trajectory with one unreachable waypoint fails as a whole but solves the others
-    ok = panda.fk_se3(PANDA_HOME)
-    res = panda.solve_ik([ok, far, ok], n_restarts=0)
-    assert not res.success
-    assert res.reached.tolist() == [True, False, True]
-
-
-def test_joint_limits_are_respected_when_the_target_needs_them_violated(panda):
-    # a pose reached by a configuration with joint 4 beyond its upper limit (-0.0698): the IK must stay inside
-    q = PANDA_HOME.copy()
-    q[3] = 0.3
-    target = panda.fk_se3(q)
-    q0 = PANDA_HOME.copy()
-    q0[3] = -0.2
-    res = panda.solve_ik([target], q0=q0, n_restarts=3)
-    assert np.all(res.q >= panda.lower - 1e-12) and np.all(res.q <= panda.upper + 1e-12)
-    assert res.within_limits.all()
-    # and a warm start outside the limits is brought inside
-    res2 = panda.solve_ik([panda.fk_se3(PANDA_HOME)], q0=PANDA_HOME + np.array([0, 0, 0, 5.0, 0, 0, 0]))
-    assert res2.within_limits.all()
-
-
-def test_ik_rejects_bad_input(panda):
-    with pytest.raises(DrgmmInputError):
-        panda.solve_ik([])
-    with pytest.raises(DrgmmInputError):
-        panda.solve_ik(np.full((3, 6), np.nan))
+def test_fk_refuses_a_wrong_length(panda):
     with pytest.raises(DrgmmInputError):
         panda.fk(np.zeros(6))
+
+
+def test_batch_forward_kinematics_of_the_tcp_robot_equals_pinocchio():
+    tcp = load_panda()
+    fk = BatchForwardKinematics(tcp)
+    rng = np.random.default_rng(8)
+    Q = np.stack([tcp.random_configuration(rng) for _ in range(10)])
+    joints, frame = fk(Q)
+    assert joints.shape == (10, tcp.model.njoints, 4, 4) and frame.shape == (10, 4, 4)
+    for q, M in zip(Q, frame):
+        np.testing.assert_allclose(M, tcp.fk_matrix(q), atol=1e-12)
+
+
+def test_build_robot_and_tool_offset():
+    np.testing.assert_allclose(tool_offset_se3([0.1, 0.2, 0.3, 0.4, -0.5, 0.6]).rotation,
+                               Rotation.from_euler("ZYX", [0.6, -0.5, 0.4]).as_matrix(), atol=1e-12)
+    with pytest.raises(DrgmmInputError, match="no such file"):
+        build_robot("/nonexistent/robot.urdf")
+    with pytest.raises(DrgmmInputError, match="frame 'nope'"):
+        build_robot(tip_frame="nope")
+    with pytest.raises(DrgmmInputError, match="q_home has 2 values"):
+        build_robot(q_home=[0.0, 1.0])
+    with pytest.raises(DrgmmInputError, match="tool offset"):
+        build_robot(tool_offset=[0.0, 0.1])
+    three = build_robot(joint_names=PANDA_ARM_JOINTS[:3])  # the Panda default q_home does not apply
+    assert three.nq == 3
+    np.testing.assert_array_equal(three.q_home, np.zeros(3))
+    tcp = build_robot(tool_offset=[0.0] * 6)
+    assert tcp.frame == "panda_hand_tcp"
+
+
+# ------------------------------------------------------------------------------------------ rotations
+def test_rotation_vectors_to_matrices_match_pinocchio_and_scipy():
+    rng = np.random.default_rng(0)
+    r = np.vstack([rng.normal(size=(50, 3)), 1e-6 * rng.normal(size=(5, 3)), 9e-5 * rng.normal(size=(5, 3)),
+                   np.zeros((1, 3)), [[np.pi, 0, 0], [0, 2.5 * np.pi, 0], [1e-4, 0, 0]]])
+    R = rotation_vectors_to_matrices(r)
+    assert R.shape == (len(r), 3, 3)
+    np.testing.assert_allclose(R, Rotation.from_rotvec(r).as_matrix(), atol=1e-14)
+    for v, M in zip(r, R):
+        np.testing.assert_allclose(M, pin.exp3(v), atol=1e-14)
+    np.testing.assert_allclose(rotation_vectors_to_matrices(r[0]), R[:1])  # one vector (3,)
+
+
+def test_split_pose_vectors_with_a_reference():
+    rng = np.random.default_rng(2)
+    Y = rng.normal(size=(7, 6))
+    Rref = random_rotation(rng)
+    P, R = split_pose_vectors(Y, Rref)
+    np.testing.assert_array_equal(P, Y[:, :3])
+    for y, p, Rt in zip(Y, P, R):
+        M = vector_to_pose(y, Rref, as_se3=True)
+        np.testing.assert_allclose(Rt, Rref @ pin.exp3(y[3:]), atol=1e-14)
+        np.testing.assert_allclose(M.rotation, Rt, atol=1e-15)
+        np.testing.assert_allclose(M.translation, p)
 
 
 # ------------------------------------------------------------------------------------------ pose vectors

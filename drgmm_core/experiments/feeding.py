@@ -63,7 +63,7 @@ from scipy.spatial.transform import Rotation
 
 from ..model.demos import DemoSet
 from ..model.reduction import n_latent_for_variance
-from ..robot.ik import Clik
+from ..robot.ik import Clik, IKSettings
 from ..robot.kinematics import PANDA_HOME, RobotModel, poses_to_vectors, split_pose_vectors
 from ..tasks.feeding import (CONTEXT_NAMES, DEMO_DURATION, DOF_NAMES, FOOD_HEIGHT, FOOD_PHASE, FOODS, HEAD_RANGE,
                              N_STEPS, PLATE_RADIUS, PLATE_RANGE, PRE_MOUTH_DISTANCE, Scene, feeding_checks,
@@ -163,7 +163,7 @@ def demonstration(scene: Scene, food: str | int, rng: np.random.Generator, n_ste
     ``robot``: the feeding robot (built by ``feeding_robot()`` when not given: pass one to draw many)."""
     f = food_name(food)
     robot = feeding_robot() if robot is None else robot
-    clik = Clik(robot)
+    clik = Clik(robot, IKSettings(extrapolate=False))  # judge the demonstration, not the warm start
     for _ in range(max_tries):
         y = _draw_demonstration(scene, f, rng, n_steps, robot)
         ik = clik.solve_path(*split_pose_vectors(y))

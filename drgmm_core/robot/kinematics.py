@@ -1,4 +1,5 @@
-"""Robot kinematics with Pinocchio (ROS-free): forward kinematics, closed-loop IK and the 6-DoF pose vector.
+"""Robot kinematics with Pinocchio (ROS-free): building the robot, forward kinematics (one configuration or a
+batch) and the 6-DoF pose vector. The inverse kinematics is :mod:`drgmm_core.robot.ik`.
 
 Robot
 -----
@@ -8,7 +9,8 @@ joints are locked at their neutral value), controlling the ``panda_hand_tcp`` fr
 :func:`drgmm_core.tasks.feeding.feeding_robot`).
 
 ``RobotModel.from_urdf(path, frame, joint_names, tool_offset)`` does the same for any URDF (all joints not in
-``joint_names`` are locked at the neutral configuration); the ROS policy node takes these as parameters.
+``joint_names`` are locked at the neutral configuration); ``build_robot`` builds it from the nodes' parameters
+(the tool as ``tool_offset`` [x, y, z, roll, pitch, yaw]).
 
 Pose parameterisation (the 6 DoFs of the movement primitives)
 -------------------------------------------------------------
@@ -20,33 +22,18 @@ A pose (p, R) of the controlled frame in the robot base frame is the vector ``y 
   ``R_ref`` is the identity, which for the spoon frame is "spoon level, pointing along +x, bowl up": a level
   spoon turned by a yaw psi is ``r = (0, 0, psi)``, a spoon tilted tip-down by theta is ``r = (0, theta, 0)``.
 
+``exp([r]_x)`` is :func:`rotation_vectors_to_matrices` (vectorised Rodrigues), the one rotation-vector ->
+matrix map of drgmm_core (pose vectors, the policy, the batch forward kinematics' joint rotations).
 ``log`` gives ``|r| <= pi``; a rotation through pi has two vectors (r and -r) and a path through it jumps by
 2 pi in |r|. ``poses_to_vectors`` therefore *unwraps* along a trajectory: every rotation vector is replaced by
 the equivalent one ``(|r| + 2 pi k) r/|r|`` (k integer) nearest to the previous sample, so consecutive vectors
 differ by about the true rotation step and the 6 DoFs are continuous (the ProMP basis can fit them). Any vector,
-unwrapped or not, maps back to the same pose (``vector_to_pose`` uses exp, which is 2 pi periodic along the axis).
-
-IK
---
-``RobotModel.solve_ik`` is damped-least-squares closed-loop IK on the 6-D error ``e = log6(oMdes^-1 oMf(q))``
-(a twist in the *local* frame of the controlled frame), with the exact error Jacobian ``Jlog6(.) J_local``
-(``pin.computeFrameJacobian`` in ``pin.LOCAL``), step ``dq = -J^T (J J^T + lambda^2 I)^-1 e`` (at most
-``max_step`` rad per joint; Levenberg-Marquardt damping: lambda^2 grows tenfold when a step does not reduce |e|,
-which keeps the iteration stable at the border of the workspace), ``pin.integrate``, and joint limits by clamping
-plus an active set (a joint at a limit whose step points outward is dropped from the Jacobian for the next step).
-A secondary task in the null space of the pose task pulls the joints away from their limits (toward mid-range)
-during the first iterations of every waypoint. Waypoints are solved in order, each warm-started from the previous
-solution, so the joint path follows one IK branch (``speed_ratio`` measures the joint speeds of a path against
-the URDF's velocity limits, which also catches branch jumps). A waypoint succeeds when its position error is
-within ``pos_tol`` (1 mm) and its orientation error within ``rot_tol`` (1 degree) with every joint inside its
-limits; an unreachable pose is reported (``success=False`` and its errors), never raised. The first waypoint is
-retried from random configurations when the warm start does not reach it.
+unwrapped or not, maps back to the same pose (exp is 2 pi periodic along the axis).
 """
 
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Sequence
 
@@ -59,8 +46,6 @@ PANDA_ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 PANDA_TCP_FRAME = "panda_hand_tcp"
 #: the SRDF ``default`` posture (hand pointing down in front of the robot)
 PANDA_HOME = np.array([0.0, -0.785398, 0.0, -2.35619, 0.0, 1.5707, 0.785398])
-POS_TOL = 1e-3  # m
-ROT_TOL = np.deg2rad(1.0)  # rad
 
 
 # ============================================================================ URDF location
@@ -93,9 +78,63 @@ def panda_urdf_path() -> Path:
     return example_robot_data_dir() / "panda_description" / "urdf" / "panda.urdf"
 
 
-# ============================================================================ pose vectors
+# ============================================================================ rotations and pose vectors
 def _as_rotation(x) -> np.ndarray:
     return np.asarray(x, float).reshape(3, 3)
+
+
+def rotation_vectors_to_matrices(r: np.ndarray) -> np.ndarray:
+    """exp([r]_x): rotation vectors (axis times angle) to rotation matrices, vectorised Rodrigues.
+
+    Parameters
+    ----------
+    r : ndarray, shape (T, 3) or (3,)
+        Rotation vectors (rad); any length (exp is 2 pi periodic along the axis).
+
+    Returns
+    -------
+    ndarray, shape (T, 3, 3)
+        R_t = I + a_t [r_t]_x + b_t [r_t]_x^2 with a = sin|r| / |r|, b = (1 - cos|r|) / |r|^2 (their Taylor
+        series below |r| = 1e-4).
+    """
+    r = np.asarray(r, float).reshape(-1, 3)
+    th2 = np.einsum("ij,ij->i", r, r)
+    th = np.sqrt(th2)
+    small = th < 1e-4
+    safe = np.where(small, 1.0, th)
+    a = np.where(small, 1.0 - th2 / 6.0, np.sin(safe) / safe)
+    b = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(safe)) / (safe * safe))
+    K = np.zeros((len(r), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -r[:, 2], r[:, 1], -r[:, 0]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = r[:, 2], -r[:, 1], r[:, 0]
+    R = a[:, None, None] * K + b[:, None, None] * (K @ K)
+    R[:, 0, 0] += 1.0
+    R[:, 1, 1] += 1.0
+    R[:, 2, 2] += 1.0
+    return R
+
+
+def split_pose_vectors(Y: np.ndarray, reference: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Pose vectors to positions and rotation matrices (the targets of :meth:`drgmm_core.robot.ik.Clik.solve_path`).
+
+    Parameters
+    ----------
+    Y : ndarray, shape (T, 6) or (6,)
+        [p; r] per pose.
+    reference : ndarray, shape (3, 3), optional
+        R_ref (default identity).
+
+    Returns
+    -------
+    P : ndarray, shape (T, 3)
+    R : ndarray, shape (T, 3, 3)
+        R_t = R_ref exp([r_t]_x).
+    """
+    Y = np.asarray(Y, float).reshape(-1, 6)
+    R = rotation_vectors_to_matrices(Y[:, 3:])
+    if reference is not None:
+        R = _as_rotation(reference) @ R
+    return Y[:, :3].copy(), R
 
 
 def pose_to_vector(pose, reference: np.ndarray | None = None) -> np.ndarray:
@@ -107,12 +146,10 @@ def pose_to_vector(pose, reference: np.ndarray | None = None) -> np.ndarray:
 
 def vector_to_pose(y: np.ndarray, reference: np.ndarray | None = None, as_se3: bool = False):
     """y = [p; r] (6,) -> (p, R) with R = R_ref exp(r), or a pin.SE3 with ``as_se3``."""
-    y = np.asarray(y, float).reshape(6)
-    Rr = np.eye(3) if reference is None else _as_rotation(reference)
-    R = Rr @ pin.exp3(y[3:])
+    P, R = split_pose_vectors(np.asarray(y, float).reshape(6), reference)
     if as_se3:
-        return pin.SE3(R, y[:3].copy())
-    return y[:3].copy(), R
+        return pin.SE3(R[0], P[0])
+    return P[0], R[0]
 
 
 def unwrap_rotation_vectors(r: np.ndarray) -> np.ndarray:
@@ -145,8 +182,9 @@ def poses_to_vectors(poses, reference: np.ndarray | None = None, unwrap: bool = 
 
 
 def vectors_to_poses(Y: np.ndarray, reference: np.ndarray | None = None) -> list[pin.SE3]:
-    Y = np.asarray(Y, float).reshape(-1, 6)
-    return [vector_to_pose(y, reference, as_se3=True) for y in Y]
+    """Pose vectors (T, 6) -> T pin.SE3."""
+    P, R = split_pose_vectors(Y, reference)
+    return [pin.SE3(Rt, p) for p, Rt in zip(P, R)]
 
 
 def split_pose(pose) -> tuple[np.ndarray, np.ndarray]:
@@ -173,41 +211,31 @@ def rotation_angle(R: np.ndarray) -> float:
 
 
 # ============================================================================ robot model
-@dataclass
-class IKResult:
-    """Joint trajectory q (T, n), per-waypoint position error (m) and orientation error (rad), the joint limits
-    check, the success flag (every waypoint within pos_tol / rot_tol and inside the limits) and iterations."""
-
-    q: np.ndarray
-    position_error: np.ndarray
-    orientation_error: np.ndarray
-    within_limits: np.ndarray
-    reached: np.ndarray
-    success: bool
-    iterations: np.ndarray
-
-    @property
-    def max_position_error(self) -> float:
-        return float(np.max(self.position_error))
-
-    @property
-    def max_orientation_error_deg(self) -> float:
-        return float(np.rad2deg(np.max(self.orientation_error)))
-
-    @property
-    def max_joint_step(self) -> float:
-        """Largest joint change between consecutive waypoints (rad)."""
-        return float(np.max(np.abs(np.diff(self.q, axis=0)))) if len(self.q) > 1 else 0.0
-
-
 class RobotModel:
-    """Kinematics of a serial arm for one controlled frame.
+    """Kinematics of a serial arm for one controlled frame (the IK is :class:`drgmm_core.robot.ik.Clik`).
 
     Parameters
     ----------
-    model : pinocchio Model (only the controlled joints; use ``from_urdf`` to reduce a full URDF).
-    frame : name of the controlled frame (already in the model).
-    q_home : a default configuration (warm start of the IK), default the neutral one clipped to the limits.
+    model : pinocchio.Model
+        Only the controlled joints, revolute or prismatic (nq == nv); ``from_urdf`` reduces a full URDF.
+    frame : str
+        Name of the controlled frame (already in the model).
+    q_home : ndarray, shape (n,), optional
+        A default configuration (the IK's warm start), default the neutral one; clipped to the limits.
+    joint_names : sequence of str, optional
+        Names of the n joints (default: the model's joint names).
+
+    Attributes
+    ----------
+    nq : int
+        n, the number of joints.
+    lower, upper, velocity_limit : ndarray, shape (n,)
+        The URDF's joint position limits (rad or m) and velocity limits.
+    q_home : ndarray, shape (n,)
+    frame_id : int
+        Pinocchio id of the controlled frame.
+    data : pinocchio.Data
+        Scratch data of the ``fk*`` methods (not thread-safe).
     """
 
     def __init__(self, model: pin.Model, frame: str, q_home: np.ndarray | None = None,
@@ -262,14 +290,15 @@ class RobotModel:
     def nq(self) -> int:
         return self.model.nq
 
-    def _check_q(self, q: np.ndarray) -> np.ndarray:
+    def check_q(self, q: np.ndarray) -> np.ndarray:
+        """q as a float vector (n,); DrgmmInputError for another length."""
         q = np.asarray(q, float).reshape(-1)
         if q.shape != (self.nq,):
             raise DrgmmInputError(f"q must have {self.nq} values, got {q.shape}")
         return q
 
     def fk_se3(self, q: np.ndarray) -> pin.SE3:
-        q = self._check_q(q)
+        q = self.check_q(q)
         pin.forwardKinematics(self.model, self.data, q)
         pin.updateFramePlacement(self.model, self.data, self.frame_id)
         M = self.data.oMf[self.frame_id]
@@ -287,14 +316,6 @@ class RobotModel:
     def fk_vector(self, q: np.ndarray, reference: np.ndarray | None = None) -> np.ndarray:
         return pose_to_vector(self.fk_se3(q), reference)
 
-    def jacobian(self, q: np.ndarray, reference: str = "local") -> np.ndarray:
-        """6 x nq frame Jacobian (linear; angular) in the local, world or local-world-aligned frame."""
-        rf = {"local": pin.LOCAL, "world": pin.WORLD, "aligned": pin.LOCAL_WORLD_ALIGNED}[reference]
-        q = self._check_q(q)
-        pin.forwardKinematics(self.model, self.data, q)
-        pin.updateFramePlacement(self.model, self.data, self.frame_id)
-        return np.array(pin.computeFrameJacobian(self.model, self.data, q, self.frame_id, rf))
-
     def within_limits(self, q: np.ndarray, tol: float = 1e-9) -> bool:
         q = np.asarray(q, float)
         return bool(np.all(q >= self.lower - tol) and np.all(q <= self.upper + tol))
@@ -310,123 +331,22 @@ class RobotModel:
         return float(np.max(v / lim))
 
     def random_configuration(self, rng: np.random.Generator, margin: float = 0.0) -> np.ndarray:
-        lo, hi = self.lower + margin, self.upper - margin
-        return lo + rng.random(self.nq) * (hi - lo)
+        """A configuration uniform in the limits shrunk by ``margin``.
 
-    # ------------------------------------------------------------------ inverse kinematics
-    def _task_error(self, oMdes: pin.SE3, q: np.ndarray) -> tuple[np.ndarray, pin.SE3]:
-        """e = log6(oMdes^-1 oMf(q)) and that relative placement (forward kinematics at q left in data)."""
-        pin.forwardKinematics(self.model, self.data, q)
-        pin.updateFramePlacement(self.model, self.data, self.frame_id)
-        dM = oMdes.actInv(self.data.oMf[self.frame_id])  # the current frame seen from the desired one
-        return pin.log6(dM).vector, dM
+        Parameters
+        ----------
+        rng : numpy.random.Generator
+            Draws ``rng.random(n)``.
+        margin : float
+            Distance (rad or m) kept from each limit, at most half the joint's range.
 
-    def _ik_one(self, oMdes: pin.SE3, q: np.ndarray, max_iter: int, damping: float, max_step: float,
-                null_gain: float, tol_pos: float, tol_rot: float, margin: float, null_iters: int = 10
-                ) -> tuple[np.ndarray, int]:
-        """Damped least squares (Levenberg-Marquardt: the damping grows when a step does not reduce |e| and
-        shrinks back when it does) with joint clamping, active set and the limit-avoidance null-space task in
-        the first ``null_iters`` iterations."""
-        model, data, fid = self.model, self.data, self.frame_id
-        lo, hi = self.lower + margin, self.upper - margin
-        mid, span = 0.5 * (self.lower + self.upper), self.upper - self.lower
-        n = self.nq
-        lam = damping
-        e, dM = self._task_error(oMdes, q)
-        cost = float(e @ e)
-        it = 0
-        for it in range(1, max_iter + 1):
-            if np.linalg.norm(e[:3]) < tol_pos and np.linalg.norm(e[3:]) < tol_rot:
-                break
-            J = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL)
-            Je = pin.Jlog6(dM) @ J
-            active = np.ones(n, bool)
-            use_null = null_gain > 0 and it <= null_iters
-            for _ in range(3):  # active set of joints not blocked at a limit
-                Ja = Je[:, active]
-                A = Ja @ Ja.T + lam * np.eye(6)
-                dq = np.zeros(n)
-                dq[active] = -Ja.T @ np.linalg.solve(A, e)
-                # secondary task: away from the limits, projected into the (damped) null space of the task
-                if use_null:
-                    g = -null_gain * (q - mid) / (span ** 2) * (span.mean() ** 2)
-                    ga = g[active]
-                    dq[active] += ga - Ja.T @ np.linalg.solve(A, Ja @ ga)
-                blocked = active & (((q <= lo + 1e-12) & (dq < 0)) | ((q >= hi - 1e-12) & (dq > 0)))
-                if not blocked.any():
-                    break
-                active &= ~blocked
-            big = np.max(np.abs(dq))
-            if big > max_step:
-                dq *= max_step / big
-            q_new = np.clip(pin.integrate(model, q, dq), lo, hi)
-            e_new, dM_new = self._task_error(oMdes, q_new)
-            cost_new = float(e_new @ e_new)
-            if cost_new < cost or use_null:
-                q, e, dM, cost = q_new, e_new, dM_new, cost_new
-                lam = max(lam / 3.0, damping)
-            else:
-                lam *= 10.0
-                if lam > 1e2:
-                    break
-                e, dM = self._task_error(oMdes, q)  # restore the kinematics of q in data
-        return q, it
-
-    def _pose_errors(self, oMdes: pin.SE3, q: np.ndarray) -> tuple[float, float]:
-        M = self.fk_se3(q)
-        return (float(np.linalg.norm(M.translation - oMdes.translation)),
-                rotation_angle(oMdes.rotation.T @ M.rotation))
-
-    def solve_ik(self, poses, q0: np.ndarray | None = None, reference: np.ndarray | None = None,
-                 max_iter: int = 200, max_iter_first: int = 400, damping: float = 1e-6, max_step: float = 0.25,
-                 null_gain: float = 0.05, pos_tol: float = POS_TOL, rot_tol: float = ROT_TOL,
-                 limit_margin: float = 0.0, n_restarts: int = 8, seed: int = 0) -> IKResult:
-        """CLIK through a sequence of waypoints, each warm-started from the previous solution.
-
-        poses : sequence of pin.SE3 / 4x4 / (p, R), an array (T, 4, 4) or pose vectors (T, 6) (with ``reference``).
-        q0 : warm start of the first waypoint (default ``q_home``); when the first waypoint is not reached from
-        it, up to ``n_restarts`` random configurations are tried (``seed``). The iteration converges to 1/10 of
-        the tolerances; the tolerances decide the success.
+        Returns
+        -------
+        ndarray, shape (n,)
         """
-        if isinstance(poses, np.ndarray) and poses.ndim == 2 and poses.shape[1] == 6:
-            targets = vectors_to_poses(poses, reference)
-        else:
-            targets = []
-            for p in _iter_poses(poses):
-                pos, R = split_pose(p)
-                targets.append(pin.SE3(R, pos))
-        if len(targets) == 0:
-            raise DrgmmInputError("solve_ik needs at least one pose")
-        for t in targets:
-            if not (np.all(np.isfinite(t.translation)) and np.all(np.isfinite(t.rotation))):
-                raise DrgmmInputError("pose contains NaN or infinite values")
-        q = self.q_home.copy() if q0 is None else np.clip(self._check_q(q0), self.lower, self.upper)
-        T = len(targets)
-        Q = np.empty((T, self.nq))
-        pe, re, iters = np.empty(T), np.empty(T), np.zeros(T, int)
-        ctol_p, ctol_r = 0.1 * pos_tol, 0.1 * rot_tol
-        rng = np.random.default_rng(seed)
-        for t, target in enumerate(targets):
-            qi, it = self._ik_one(target, q, max_iter_first if t == 0 else max_iter, damping, max_step, null_gain,
-                                  ctol_p, ctol_r, limit_margin)
-            ep, er = self._pose_errors(target, qi)
-            if t == 0 and not (ep <= pos_tol and er <= rot_tol):
-                score = ep / pos_tol + er / rot_tol
-                for _ in range(n_restarts):
-                    qr, itr = self._ik_one(target, self.random_configuration(rng, 0.2), max_iter_first, damping,
-                                           max_step, null_gain, ctol_p, ctol_r, limit_margin)
-                    epr, err = self._pose_errors(target, qr)
-                    it += itr
-                    if epr / pos_tol + err / rot_tol < score:
-                        qi, ep, er, score = qr, epr, err, epr / pos_tol + err / rot_tol
-                    if ep <= pos_tol and er <= rot_tol:
-                        break
-            Q[t], pe[t], re[t], iters[t] = qi, ep, er, it
-            q = qi
-        inside = (Q >= self.lower - 1e-9).all(axis=1) & (Q <= self.upper + 1e-9).all(axis=1)
-        reached = (pe <= pos_tol) & (re <= rot_tol) & inside
-        return IKResult(q=Q, position_error=pe, orientation_error=re, within_limits=inside, reached=reached,
-                        success=bool(reached.all()), iterations=iters)
+        m = np.minimum(float(margin), 0.5 * (self.upper - self.lower))
+        lo, hi = self.lower + m, self.upper - m
+        return lo + rng.random(self.nq) * (hi - lo)
 
 
 def load_panda(tool: pin.SE3 | np.ndarray | None = None, urdf_path: str | Path | None = None,
@@ -436,3 +356,170 @@ def load_panda(tool: pin.SE3 | np.ndarray | None = None, urdf_path: str | Path |
     path = panda_urdf_path() if urdf_path is None else Path(urdf_path)
     return RobotModel.from_urdf(path, PANDA_TCP_FRAME, PANDA_ARM_JOINTS, tool_offset=tool, tool_frame=tool_frame,
                                 q_home=PANDA_HOME)
+
+
+# ============================================================================ the robot from parameters
+#: no tool: control the tip frame itself
+NO_TOOL = (0.0,) * 6
+
+
+def tool_offset_se3(xyzrpy: Sequence[float]) -> pin.SE3:
+    """A tool placement from the nodes' ``tool_offset`` parameter.
+
+    Parameters
+    ----------
+    xyzrpy : sequence of 6 floats
+        [x, y, z, roll, pitch, yaw] (m, rad) of the tool in the tip frame.
+
+    Returns
+    -------
+    pin.SE3
+        R = Rz(yaw) Ry(pitch) Rx(roll), translation (x, y, z).
+    """
+    v = np.asarray(xyzrpy, float).reshape(-1)
+    if v.shape != (6,) or not np.all(np.isfinite(v)):
+        raise DrgmmInputError(f"a tool offset is 6 finite values [x, y, z, roll, pitch, yaw], got {list(v)}")
+    return pin.SE3(pin.rpy.rpyToMatrix(float(v[3]), float(v[4]), float(v[5])), v[:3].copy())
+
+
+def build_robot(urdf_path: str | None = None, tip_frame: str = PANDA_TCP_FRAME,
+                joint_names: Sequence[str] = PANDA_ARM_JOINTS, tool_offset: Sequence[float] = NO_TOOL,
+                tool_frame: str = "tool", q_home: Sequence[float] | None = PANDA_HOME) -> RobotModel:
+    """The controlled robot from the nodes' parameters.
+
+    Parameters
+    ----------
+    urdf_path : str, optional
+        None or "": the Panda of example-robot-data.
+    tip_frame : str
+        Frame of the URDF the tool is attached to.
+    joint_names : sequence of str
+        The joints to control (the others are locked at the neutral configuration).
+    tool_offset : sequence of 6 floats
+        [x, y, z, roll, pitch, yaw] of the tool in ``tip_frame``; all zeros: control ``tip_frame`` itself.
+    tool_frame : str
+        Name of the tool frame added to the model.
+    q_home : sequence of floats, optional
+        Home configuration of ``joint_names``; the Panda default is ignored (neutral configuration) when its
+        length is not the number of joints.
+
+    Returns
+    -------
+    RobotModel
+
+    Raises
+    ------
+    DrgmmInputError
+        A missing URDF, unknown joints or frame, a bad tool offset or q_home, a URDF pinocchio cannot parse.
+    """
+    path = panda_urdf_path() if not urdf_path else urdf_path
+    if not Path(path).is_file():  # before pinocchio, whose parser prints its own lines
+        raise DrgmmInputError(f"URDF {path}: no such file")
+    joints = list(joint_names)
+    if not joints:
+        raise DrgmmInputError("joint_names is empty")
+    off = np.asarray(tool_offset, float).reshape(-1)
+    se3 = None if off.shape == (6,) and not off.any() else tool_offset_se3(off)
+    home = None if q_home is None else np.asarray(q_home, float).reshape(-1)
+    if home is not None and home.shape != (len(joints),):
+        if home.shape == PANDA_HOME.shape and np.array_equal(home, PANDA_HOME):
+            home = None
+        else:
+            raise DrgmmInputError(f"q_home has {home.size} values for {len(joints)} joints")
+    try:
+        return RobotModel.from_urdf(path, tip_frame, joints, tool_offset=se3, tool_frame=tool_frame, q_home=home)
+    except DrgmmInputError:
+        raise
+    except (OSError, ValueError, RuntimeError) as exc:  # pinocchio's URDF parser errors
+        raise DrgmmInputError(f"cannot build the robot from {path}: {str(exc).strip().splitlines()[0]}") from None
+
+
+# ============================================================================ batch forward kinematics
+_AXES = {"X": np.array([1.0, 0.0, 0.0]), "Y": np.array([0.0, 1.0, 0.0]), "Z": np.array([0.0, 0.0, 1.0])}
+
+
+def _joint_kind(joint) -> tuple[str, np.ndarray] | None:
+    """('R' | 'P', unit axis) of a 1-DoF pinocchio joint model, None when not supported by the batch FK."""
+    name = joint.shortname()
+    for prefix, kind in (("JointModelR", "R"), ("JointModelP", "P")):
+        if name.startswith(prefix):
+            rest = name[len(prefix):]
+            if rest in _AXES:
+                return kind, _AXES[rest]
+            if rest in ("evoluteUnaligned", "rismaticUnaligned"):
+                axis = np.asarray(joint.extract().axis, float).reshape(3)
+                return kind, axis / np.linalg.norm(axis)
+    return None
+
+
+class BatchForwardKinematics:
+    """Forward kinematics of a :class:`RobotModel` for many configurations at once.
+
+    Revolute and prismatic joints (aligned or not) are computed in numpy, one batched product per joint (a
+    joint rotation is :func:`rotation_vectors_to_matrices` of angle times axis); a model with any other joint
+    type falls back to pinocchio, configuration by configuration (with ``robot.data``).
+
+    Parameters
+    ----------
+    robot : RobotModel
+    """
+
+    def __init__(self, robot: RobotModel) -> None:
+        self.robot = robot
+        m = robot.model
+        self.parents = [int(m.parents[i]) for i in range(m.njoints)]
+        self.placements = [np.array(m.jointPlacements[i].homogeneous) for i in range(m.njoints)]
+        self.idx_q = [int(m.joints[i].idx_q) for i in range(m.njoints)]
+        kinds = [_joint_kind(m.joints[i]) for i in range(1, m.njoints)]
+        self.vectorised = all(k is not None for k in kinds)
+        self.kinds = [None, *kinds]
+        frame = m.frames[robot.frame_id]
+        self.frame_joint = int(frame.parentJoint)
+        self.frame_placement = np.array(frame.placement.homogeneous)
+
+    def __call__(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World placements of every joint and of the controlled frame.
+
+        Parameters
+        ----------
+        Q : ndarray, shape (T, n)
+
+        Returns
+        -------
+        joints : ndarray, shape (T, njoints, 4, 4)
+            Index 0 is the universe (identity).
+        frame : ndarray, shape (T, 4, 4)
+            The controlled frame.
+        """
+        Q = np.asarray(Q, float)
+        if Q.ndim != 2 or Q.shape[1] != self.robot.nq:
+            raise DrgmmInputError(f"configurations must be (T, {self.robot.nq}), got {Q.shape}")
+        if not self.vectorised:
+            return self._pinocchio(Q)
+        T = len(Q)
+        n = len(self.parents)
+        out = np.empty((T, n, 4, 4))
+        out[:, 0] = np.eye(4)
+        for i in range(1, n):
+            kind, axis = self.kinds[i]
+            J = np.tile(np.eye(4), (T, 1, 1))
+            q = Q[:, self.idx_q[i]]
+            if kind == "R":
+                J[:, :3, :3] = rotation_vectors_to_matrices(q[:, None] * axis)
+            else:
+                J[:, :3, 3] = q[:, None] * axis
+            out[:, i] = out[:, self.parents[i]] @ (self.placements[i] @ J)
+        return out, out[:, self.frame_joint] @ self.frame_placement
+
+    def _pinocchio(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        m, d = self.robot.model, self.robot.data
+        T, n = len(Q), len(self.parents)
+        out = np.empty((T, n, 4, 4))
+        tool = np.empty((T, 4, 4))
+        for t in range(T):
+            pin.forwardKinematics(m, d, Q[t])
+            pin.updateFramePlacement(m, d, self.robot.frame_id)
+            for i in range(n):
+                out[t, i] = d.oMi[i].homogeneous
+            tool[t] = d.oMf[self.robot.frame_id].homogeneous
+        return out, tool

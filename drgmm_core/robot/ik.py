@@ -1,0 +1,447 @@
+"""The one closed-loop inverse kinematics (CLIK) of drgmm_core: a joint path through end-effector waypoints.
+
+Every user of IK runs this solver with its settings (:class:`IKSettings`): the on-robot policy
+(:mod:`drgmm_core.robot.policy`), the feeding experiment's demonstration feasibility and IK success rate, the
+tests. This is the only module of drgmm_core that calls Pinocchio's frame Jacobian.
+
+One iteration (:meth:`Clik.solve_point`)
+----------------------------------------
+The 6-D error e = log6(oMdes^-1 oMf(q)) (a twist in the *local* frame of the controlled frame) and its exact
+Jacobian Je = Jlog6(.) J, J = ``computeFrameJacobian`` in ``pin.LOCAL``; the damped least-squares step
+dq = -Je^T (Je Je^T + lambda^2 I)^-1 e plus the joint-limit avoidance gradient g = -null_gain (q - mid) / span^2
+(times the mean span^2; 0 for unlimited joints) projected into the damped null space of the task (one solve with
+two right-hand sides). Joint limits: clamping plus an active set (a joint at a limit whose step points outward
+is dropped from the Jacobian, up to three rounds). At most ``max_step`` rad per joint. The step is kept when
+|e| decreases; otherwise lambda^2 grows tenfold (Levenberg-Marquardt, which keeps the iteration stable at the
+border of the workspace; the null-space term is dropped for the rest of the waypoint) and it shrinks back by 3
+after a good step. The iteration stops within a tenth of the tolerances, after ``max_iter`` steps, or when
+lambda^2 exceeds 100.
+
+A path (:meth:`Clik.solve_path`)
+--------------------------------
+Waypoints are solved in order. The first starts from ``q0`` (default ``q_home``), then from the caller's
+``seeds``, then from ``n_restarts`` random configurations (``default_rng(seed)``, drawn ``RESTART_MARGIN`` rad
+inside the limits), each with ``max_iter_first`` iterations, keeping the best. Every later waypoint starts, with
+``max_iter`` iterations, from the *extrapolation* of the two previous solutions (2 q_{t-1} - q_{t-2}, second-order
+accurate, so most waypoints need one step: the policy's setting) or, with ``extrapolate=False``, from the previous
+solution itself; it is retried from the previous solution with ``max_iter_first`` when that fails. Either way
+the joint path follows one IK branch; the extrapolation also carries on any self-motion of a redundant arm
+(joints moving without moving the frame) from waypoint to waypoint, which the previous-solution start damps out
+(the feeding demonstrations' feasibility check uses it: it judges the demonstration, not the warm start). A waypoint is *reached* when its position error is within
+``pos_tol`` (1 mm) and its orientation error within ``rot_tol`` (1 degree); joints never leave their limits.
+An unreachable pose is reported (:class:`IKResult`), never raised; for the first unreached waypoint the result
+also says whether it would be reached without the joint limits (``limited``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import DrgmmInputError
+from .kinematics import RobotModel
+
+#: acceptance of a waypoint: position (m) and orientation (rad) error
+POS_TOL = 1e-3
+ROT_TOL = float(np.deg2rad(1.0))
+#: random restarts are drawn this far (rad) inside the joint limits
+RESTART_MARGIN = 0.2
+
+#: the numeric IK settings and their ranges
+IK_RANGES: dict[str, tuple[float, float]] = {
+    "pos_tol": (1e-6, 0.1),
+    "rot_tol": (1e-6, 0.5),
+    "max_iter": (1, 1000),
+    "max_iter_first": (1, 10000),
+    "n_restarts": (0, 100),
+    "damping": (0.0, 1.0),
+    "max_step": (1e-3, 3.2),
+    "null_gain": (0.0, 1.0),
+    "seed": (0, 2**31 - 1),
+}
+
+_FRAMES = {"local": pin.LOCAL, "world": pin.WORLD, "aligned": pin.LOCAL_WORLD_ALIGNED}
+
+
+def check_ranges(settings: Any, ranges: Mapping[str, tuple[float, float]]) -> None:
+    """Validate the numeric fields of a frozen settings dataclass and coerce them to ``int`` / ``float``.
+
+    Parameters
+    ----------
+    settings : dataclass instance
+        Its fields named in ``ranges`` are checked; an ``int`` field must hold an integral value.
+    ranges : mapping of str to (float, float)
+        Inclusive bounds per field name.
+
+    Raises
+    ------
+    DrgmmInputError
+        A value that is not a number, not finite, outside its range, or not integral for an ``int`` field.
+    """
+    for f in fields(settings):
+        if f.name not in ranges:
+            continue
+        v = getattr(settings, f.name)
+        lo, hi = ranges[f.name]
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+            raise DrgmmInputError(f"{f.name} must be a number, got {v!r}")
+        if not math.isfinite(float(v)) or not (lo <= v <= hi):
+            raise DrgmmInputError(f"{f.name}={v!r} is outside [{lo:g}, {hi:g}]")
+        if f.type in ("int", int):
+            if int(v) != v:
+                raise DrgmmInputError(f"{f.name} must be an integer, got {v!r}")
+            object.__setattr__(settings, f.name, int(v))
+        else:
+            object.__setattr__(settings, f.name, float(v))
+
+
+@dataclass(frozen=True)
+class IKSettings:
+    """Settings of :class:`Clik` (validated against :data:`IK_RANGES`).
+
+    Parameters
+    ----------
+    pos_tol, rot_tol : float
+        Acceptance of a waypoint: position error (m) and orientation error (rad); the iteration aims at a tenth.
+    max_iter : int
+        Iterations of a warm-started waypoint.
+    max_iter_first : int
+        Iterations of the first waypoint, of each of its restarts and of a retried waypoint.
+    n_restarts : int
+        Random restarts of the first waypoint.
+    damping : float
+        Levenberg-Marquardt lambda^2 (its floor).
+    max_step : float
+        Largest joint change of one step (rad).
+    null_gain : float
+        Gain of the joint-limit avoidance in the null space of the pose task (0: none).
+    seed : int
+        Seed of the random restarts.
+    extrapolate : bool
+        Warm-start waypoint t from 2 q_{t-1} - q_{t-2} (True) or from q_{t-1} (False).
+    """
+
+    pos_tol: float = POS_TOL
+    rot_tol: float = ROT_TOL
+    max_iter: int = 20
+    max_iter_first: int = 200
+    n_restarts: int = 8
+    damping: float = 1e-6
+    max_step: float = 0.25
+    null_gain: float = 0.05
+    seed: int = 0
+    extrapolate: bool = True
+
+    def __post_init__(self) -> None:
+        check_ranges(self, IK_RANGES)
+        if not isinstance(self.extrapolate, (bool, np.bool_)):
+            raise DrgmmInputError(f"extrapolate must be True or False, got {self.extrapolate!r}")
+        object.__setattr__(self, "extrapolate", bool(self.extrapolate))
+
+    def replace(self, **changes: Any) -> "IKSettings":
+        return replace(self, **changes)
+
+
+@dataclass
+class IKResult:
+    """A joint path through waypoints, solved in order.
+
+    Attributes
+    ----------
+    q : ndarray, shape (T', n)
+        Joint configurations of the waypoints solved (T' = T, or up to the first unreached waypoint when the
+        solve stopped there); always inside the joint limits.
+    position_error, orientation_error : ndarray, shape (T',)
+        Distance (m) and rotation angle (rad) between each target and the pose reached.
+    iterations : int ndarray, shape (T',)
+        Iterations spent on each waypoint (restarts and retries included).
+    reached : bool ndarray, shape (T',)
+        Within (pos_tol, rot_tol).
+    failed_at : int or None
+        The first unreached waypoint, None when all were reached.
+    limited : bool
+        The waypoint ``failed_at`` is reached when the joint limits are ignored.
+    """
+
+    q: np.ndarray
+    position_error: np.ndarray
+    orientation_error: np.ndarray
+    iterations: np.ndarray
+    reached: np.ndarray
+    failed_at: int | None
+    limited: bool = False
+
+    @property
+    def success(self) -> bool:
+        """Every waypoint reached."""
+        return self.failed_at is None
+
+    @property
+    def max_position_error(self) -> float:
+        return float(np.max(self.position_error))
+
+    @property
+    def max_orientation_error_deg(self) -> float:
+        return float(np.rad2deg(np.max(self.orientation_error)))
+
+    @property
+    def max_joint_step(self) -> float:
+        """Largest joint change between consecutive waypoints (rad)."""
+        return float(np.max(np.abs(np.diff(self.q, axis=0)))) if len(self.q) > 1 else 0.0
+
+
+class Clik:
+    """Damped least-squares CLIK for the controlled frame of a :class:`RobotModel` (see the module docstring).
+
+    It has its own Pinocchio Data, so it never touches ``robot.data``; one instance is not thread-safe.
+
+    Parameters
+    ----------
+    robot : RobotModel
+        The arm, its controlled frame, joint limits and ``q_home``.
+    settings : IKSettings, optional
+        Default settings of :meth:`solve_path` (default ``IKSettings()``).
+    """
+
+    def __init__(self, robot: RobotModel, settings: IKSettings | None = None) -> None:
+        self.robot = robot
+        self.settings = IKSettings() if settings is None else settings
+        self.model = robot.model
+        self.data = robot.model.createData()
+        self.fid = robot.frame_id
+        self.lower = np.array(robot.lower, float)
+        self.upper = np.array(robot.upper, float)
+        self.nq = robot.nq
+        self._eye6 = np.eye(6)
+        # limit avoidance: the gradient -(q - mid) / span^2, scaled by the mean span^2 (0 for unlimited joints)
+        span = self.upper - self.lower
+        finite = np.isfinite(span) & (span > 0)
+        mean2 = float(np.mean(span[finite] ** 2)) if finite.any() else 1.0
+        self._mid = np.where(finite, 0.5 * (self.lower + self.upper), 0.0)
+        self._null_unit = np.where(finite, -mean2 / np.where(finite, span, 1.0) ** 2, 0.0)
+        self._gscale: dict[float, np.ndarray] = {}  # null_gain * _null_unit per gain (settings may change)
+        inf = np.full(self.nq, np.inf)
+        self._bounds = (self.lower, self.upper, self.lower + 1e-12, self.upper - 1e-12)
+        self._no_bounds = (-inf, inf, -inf, inf)
+
+    # ------------------------------------------------------------------ Jacobian
+    def jacobian(self, q: np.ndarray, reference: str = "local") -> np.ndarray:
+        """The frame Jacobian of the controlled frame.
+
+        Parameters
+        ----------
+        q : ndarray, shape (n,)
+        reference : {"local", "world", "aligned"}
+            Frame of the twist: the controlled frame, the world, or local-world-aligned.
+
+        Returns
+        -------
+        ndarray, shape (6, n)
+            Rows: linear velocity (3), angular velocity (3).
+        """
+        rf = _FRAMES[reference]
+        q = self.robot.check_q(q)
+        pin.forwardKinematics(self.model, self.data, q)
+        pin.updateFramePlacement(self.model, self.data, self.fid)
+        return np.array(pin.computeFrameJacobian(self.model, self.data, q, self.fid, rf))
+
+    # ------------------------------------------------------------------ one waypoint
+    def _direction(self, Je: np.ndarray, e: np.ndarray, q: np.ndarray, lam: float, gscale: np.ndarray | None,
+                   rhs: np.ndarray) -> np.ndarray:
+        """The damped least-squares step of the task, plus the null-space limit avoidance when ``gscale``."""
+        A = Je @ Je.T
+        A += lam * self._eye6
+        if gscale is None:
+            return -(Je.T @ np.linalg.solve(A, e))
+        g = gscale * (q - self._mid)
+        rhs[:, 0] = e
+        rhs[:, 1] = Je @ g
+        x = np.linalg.solve(A, rhs)
+        return g - Je.T @ (x[:, 0] + x[:, 1])
+
+    def _active_set(self, Je: np.ndarray, e: np.ndarray, dq: np.ndarray, lam: float, at_lo: np.ndarray,
+                    at_hi: np.ndarray) -> np.ndarray:
+        """Drop the joints whose step points out of the limits (up to three rounds); the task step on the rest."""
+        active = np.ones(self.nq, bool)
+        for _ in range(3):
+            blocked = active & ((at_lo & (dq < 0)) | (at_hi & (dq > 0)))
+            if not blocked.any():
+                break
+            active &= ~blocked
+            Ja = Je * active  # zero columns: no step for the blocked joints
+            A = Ja @ Ja.T
+            A += lam * self._eye6
+            dq = -(Ja.T @ np.linalg.solve(A, e))
+        return dq
+
+    def solve_point(self, target: pin.SE3, q: np.ndarray, max_iter: int, settings: IKSettings,
+                    limits: bool = True) -> tuple[np.ndarray, float, float, int]:
+        """Iterate from ``q`` toward ``target`` until within a tenth of the tolerances or ``max_iter`` steps.
+
+        Parameters
+        ----------
+        target : pin.SE3
+            Desired placement of the controlled frame in the base frame.
+        q : ndarray, shape (n,)
+            Start configuration.
+        max_iter : int
+        settings : IKSettings
+            Tolerances, damping, max_step, null_gain.
+        limits : bool
+            Respect the joint limits (False: the diagnosis "reachable without the limits").
+
+        Returns
+        -------
+        q : ndarray, shape (n,)
+        position_error : float
+            m.
+        orientation_error : float
+            rad.
+        iterations : int
+        """
+        m, d, f = self.model, self.data, self.fid
+        lo, hi, lo_eps, hi_eps = self._bounds if limits else self._no_bounds
+        fk, place, cfj, log6, jlog6, LOCAL = (pin.forwardKinematics, pin.updateFramePlacement,
+                                              pin.computeFrameJacobian, pin.log6, pin.Jlog6, pin.LOCAL)
+        tp2, tr2 = (0.1 * settings.pos_tol) ** 2, (0.1 * settings.rot_tol) ** 2
+        damping, max_step = settings.damping, settings.max_step
+        gscale = self._gscale.get(settings.null_gain) if settings.null_gain > 0 else None
+        if gscale is None and settings.null_gain > 0:
+            gscale = self._gscale.setdefault(settings.null_gain, settings.null_gain * self._null_unit)
+        rhs = np.empty((6, 2))
+        direction, active_set = self._direction, self._active_set
+        fk(m, d, q)
+        dM = target.actInv(place(m, d, f))  # a new SE3: computeFrameJacobian below overwrites data.oMi
+        e = log6(dM).vector
+        cost, lam, it = float(e @ e), damping, 0
+        while True:
+            tr = dM.translation
+            ep2, er2 = float(tr @ tr), float(e[3:] @ e[3:])
+            if (ep2 <= tp2 and er2 <= tr2) or it >= max_iter:
+                break
+            it += 1
+            Je = jlog6(dM) @ cfj(m, d, q, f, LOCAL)
+            dq = direction(Je, e, q, lam, gscale, rhs)
+            at_lo, at_hi = q <= lo_eps, q >= hi_eps
+            if at_lo.any() or at_hi.any():
+                dq = active_set(Je, e, dq, lam, at_lo, at_hi)
+            big = float(np.max(np.abs(dq)))
+            if big > max_step:
+                dq *= max_step / big
+            qn = np.minimum(np.maximum(q + dq, lo), hi)
+            fk(m, d, qn)
+            dMn = target.actInv(place(m, d, f))
+            en = log6(dMn).vector
+            cn = float(en @ en)
+            if cn < cost:
+                q, dM, e, cost = qn, dMn, en, cn
+                lam = max(lam / 3.0, damping)
+            else:  # Levenberg-Marquardt: more damping, no secondary task for the rest of the waypoint
+                gscale = None
+                lam *= 10.0
+                if lam > 1e2:
+                    break
+        return q, math.sqrt(ep2), math.sqrt(er2), it
+
+    # ------------------------------------------------------------------ a path
+    def _first(self, target: pin.SE3, q0: np.ndarray, seeds: Sequence[np.ndarray], s: IKSettings
+               ) -> tuple[np.ndarray, float, float, int]:
+        """The first waypoint: from q0, then the seeds, then random restarts; the best one."""
+        q, ep, er, it = self.solve_point(target, q0, s.max_iter_first, s)
+        if ep <= s.pos_tol and er <= s.rot_tol:
+            return q, ep, er, it
+        starts = [np.asarray(x, float) for x in seeds]
+        rng = np.random.default_rng(s.seed)
+        starts += [self.robot.random_configuration(rng, RESTART_MARGIN) for _ in range(s.n_restarts)]
+        for start in starts:
+            qr, epr, err, itr = self.solve_point(target, start, s.max_iter_first, s)
+            it += itr
+            if epr / s.pos_tol + err / s.rot_tol < ep / s.pos_tol + er / s.rot_tol:
+                q, ep, er = qr, epr, err
+            if ep <= s.pos_tol and er <= s.rot_tol:
+                break
+        return q, ep, er, it
+
+    def _next(self, target: pin.SE3, Q: np.ndarray, t: int, s: IKSettings) -> tuple[np.ndarray, float, float, int]:
+        """Waypoint t > 0: from the extrapolated previous solutions (or the previous one), retried from the
+        previous one."""
+        if t == 1 or not s.extrapolate:
+            start = Q[t - 1]
+        else:
+            start = np.minimum(np.maximum(2.0 * Q[t - 1] - Q[t - 2], self.lower), self.upper)
+        q, ep, er, it = self.solve_point(target, start, s.max_iter, s)
+        if not (ep <= s.pos_tol and er <= s.rot_tol):  # retry from the previous solution, longer
+            q2, ep2, er2, it2 = self.solve_point(target, Q[t - 1], s.max_iter_first, s)
+            it += it2
+            if ep2 / s.pos_tol + er2 / s.rot_tol < ep / s.pos_tol + er / s.rot_tol:
+                q, ep, er = q2, ep2, er2
+        return q, ep, er, it
+
+    def _check_targets(self, P: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        P = np.asarray(P, float)
+        R = np.asarray(R, float)
+        if P.ndim != 2 or P.shape[1] != 3 or R.shape != (len(P), 3, 3):
+            raise DrgmmInputError(f"IK targets must be positions (T, 3) and rotations (T, 3, 3), got {P.shape} "
+                                  f"and {R.shape}")
+        if len(P) == 0:
+            raise DrgmmInputError("IK needs at least one waypoint")
+        if not (np.all(np.isfinite(P)) and np.all(np.isfinite(R))):
+            raise DrgmmInputError("IK target contains NaN or infinite values")
+        return P, R
+
+    def solve_path(self, P: np.ndarray, R: np.ndarray, q0: np.ndarray | None = None,
+                   seeds: Sequence[np.ndarray] = (), settings: IKSettings | None = None,
+                   stop_on_failure: bool = True) -> IKResult:
+        """The joint path through the waypoints (see the module docstring).
+
+        Parameters
+        ----------
+        P : ndarray, shape (T, 3)
+            Target positions of the controlled frame (m, base frame).
+        R : ndarray, shape (T, 3, 3)
+            Target rotations (``kinematics.split_pose_vectors`` makes P, R from pose vectors).
+        q0 : ndarray, shape (n,), optional
+            Start of the first waypoint (default ``robot.q_home``), clipped to the limits.
+        seeds : sequence of ndarray, shape (n,)
+            Further starts of the first waypoint, tried before the random restarts.
+        settings : IKSettings, optional
+            Default: this solver's ``settings``.
+        stop_on_failure : bool
+            Stop at the first unreached waypoint (the result then holds T' = failed_at + 1 waypoints);
+            False: solve every waypoint (each after a failure still starts from the previous solutions).
+
+        Returns
+        -------
+        IKResult
+
+        Raises
+        ------
+        DrgmmInputError
+            Targets of the wrong shape, none, or not finite; a q0 of the wrong length.
+        """
+        s = self.settings if settings is None else settings
+        P, R = self._check_targets(P, R)
+        q0 = self.robot.q_home if q0 is None else self.robot.check_q(q0)
+        q0 = np.minimum(np.maximum(q0, self.lower), self.upper)
+        T = len(P)
+        Q = np.empty((T, self.nq))
+        pe, re, iters = np.empty(T), np.empty(T), np.zeros(T, int)
+        failed_at, limited = None, False
+        for t in range(T):
+            target = pin.SE3(R[t], P[t])
+            q, ep, er, it = self._first(target, q0, seeds, s) if t == 0 else self._next(target, Q, t, s)
+            Q[t], pe[t], re[t], iters[t] = q, ep, er, it
+            if failed_at is None and not (ep <= s.pos_tol and er <= s.rot_tol):
+                failed_at = t
+                # would the waypoint be reached without the joint limits?
+                _, epf, erf, _ = self.solve_point(target, q0 if t == 0 else Q[t - 1], s.max_iter_first, s, False)
+                limited = epf <= s.pos_tol and erf <= s.rot_tol
+                if stop_on_failure:
+                    T = t + 1
+                    break
+        reached = (pe[:T] <= s.pos_tol) & (re[:T] <= s.rot_tol)
+        return IKResult(Q[:T], pe[:T], re[:T], iters[:T], reached, failed_at, limited)
