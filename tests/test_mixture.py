@@ -127,7 +127,7 @@ def test_condition_batch_equals_explicit_eqs_15_18():
             np.testing.assert_allclose(r["covariances"][k], c[np.ix_(out, out)] - A @ c[np.ix_(idx, out)],
                                        atol=1e-11)
             diff = V[b] - g.means[k, idx]
-            np.testing.assert_allclose(r["maha"][b, k], diff @ np.linalg.solve(c[np.ix_(idx, idx)], diff),
+            np.testing.assert_allclose(r["mahalanobis2"][b, k], diff @ np.linalg.solve(c[np.ix_(idx, idx)], diff),
                                        rtol=1e-10)
 
 
@@ -278,3 +278,27 @@ def test_fit_rejects_nan_data_and_bad_parameters():
         GMM([1.0, -1.0], np.zeros((2, 2)), np.stack([np.eye(2)] * 2))
     with pytest.raises(DrgmmInputError):
         GMM(n_components=20).fit(np.zeros((5, 2)))
+
+
+def test_normalize_false_takes_the_weights_exactly():
+    w = np.array([0.1, 0.2, 0.7])  # sums to 1 only up to round-off: w / w.sum() changes its last bits
+    means, covs = np.zeros((3, 2)), np.tile(np.eye(2), (3, 1, 1))
+    g = GMM(w, means, covs, normalize=False)
+    assert g.weights.tobytes() == w.tobytes()
+    assert GMM(w, means, covs).weights.sum() == pytest.approx(1.0)
+    with pytest.raises(DrgmmInputError, match="sum to 1"):
+        GMM(2 * w, means, covs, normalize=False)
+
+
+def test_condition_batch_returns_the_conditional_cholesky_factors():
+    """What regression needs from the conditioning (the factors of Sigma_k|s) is public output, not the private
+    cache of the GMM."""
+    rng = np.random.default_rng(21)
+    A = rng.normal(size=(4, 4, 4))
+    g = GMM(np.full(4, 0.25), rng.normal(size=(4, 4)), A @ np.swapaxes(A, 1, 2) + 0.5 * np.eye(4))
+    r = g.condition_batch(np.array([0, 1]), rng.normal(size=(5, 2)))
+    L = r["chols"]
+    assert L.shape == (4, 2, 2)
+    np.testing.assert_allclose(L @ np.swapaxes(L, 1, 2), r["covariances"], atol=1e-12)
+    assert np.allclose(np.triu(L[0], 1), 0.0)
+    assert r["mahalanobis2"].shape == (5, 4) and "maha" not in r

@@ -104,7 +104,7 @@ def _assert_same_behaviour(m: DrGmmModel, r: DrGmmModel) -> None:
     for s in _contexts_to_probe(m):
         a, b = m.condition(np.array([s])), r.condition(np.array([s]))
         assert a.in_support == b.in_support and a.component == b.component
-        for field in ("weights", "means", "covariances", "support", "mahalanobis2"):
+        for field in ("responsibilities", "means", "covariances", "support", "mahalanobis2"):
             _assert_bitwise_equal(getattr(a, field), getattr(b, field), field)
         if a.latent_mean is None:
             assert b.latent_mean is None
@@ -119,7 +119,7 @@ def _assert_same_behaviour(m: DrGmmModel, r: DrGmmModel) -> None:
             _assert_bitwise_equal(x.trajectory, y.trajectory)
     grid = np.linspace(m.context_min_[0] - 1, m.context_max_[0] + 1, 37)[:, None]
     ca, cb = m.condition_batch(grid), r.condition_batch(grid)
-    _assert_bitwise_equal(ca.weights, cb.weights)
+    _assert_bitwise_equal(ca.responsibilities, cb.responsibilities)
     _assert_bitwise_equal(ca.component, cb.component)
 
 
@@ -514,3 +514,16 @@ def test_overwrite_keeps_the_existing_mode(model, tmp_path):
     os.chmod(path, 0o640)
     model.save(path)
     assert (path.stat().st_mode & 0o777) == 0o640
+
+
+# ----------------------------------------------------------------------------------------------- exact parameters
+def test_the_mixture_is_loaded_with_its_stored_parameters_exactly(saved, tmp_path, model):
+    """load builds the GMM from the stored parameters (GMM(..., normalize=False)) instead of constructing it and
+    then patching its weights: the weights are bit-exact, and weights that do not sum to 1 are a corrupt file,
+    not silently renormalised."""
+    m = DrGmmModel.load(saved)
+    _assert_bitwise_equal(m.gmm_.weights, model.gmm_.weights)
+    bad = tmp_path / "bad_weights.npz"
+    _rewrite(saved, bad, extra={"gmm_weights": 2.0 * model.gmm_.weights})
+    msg = _load_error(bad)
+    assert "sum to 1" in msg

@@ -1,7 +1,9 @@
-"""The peg-insertion experiment (paper Sec. V-C): the quick run end to end, the vectorised reward, GMR sampling,
-C-REPS weights and the C-REPS + CMA policy update."""
+"""The peg-insertion task and experiment (paper Sec. V-C): the quick run end to end, the vectorised reward, the one
+decoder, GMR sampling with the support test, C-REPS weights and the C-REPS + CMA policy update."""
 
+import dataclasses
 import json
+import pickle
 import time
 
 import numpy as np
@@ -9,7 +11,9 @@ import pytest
 
 from drgmm_core import reps_weights
 from drgmm_core.experiments import peg
-from drgmm_core.model.promp import BasisSettings, phase
+from drgmm_core.model.policy_search import creps_weights
+from drgmm_core.model.promp import BasisSettings, decode, phase
+from drgmm_core.tasks import peg as peg_task
 
 
 @pytest.fixture(scope="module")
@@ -22,8 +26,8 @@ def quick_run(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def task_and_models():
-    task = peg.make_task(0)
-    demos = peg.make_demos(task, 20, np.random.default_rng([0, 0]))
+    task = peg_task.make_task(0)
+    demos = peg_task.make_demos(task, 20, np.random.default_rng([0, 0]))
     return task, demos, peg.build_initial_models(task, demos, 0)
 
 
@@ -77,10 +81,10 @@ def test_rewards_vectorised_equal_a_per_sample_loop(task_and_models):
     S, _ = task.sample_contexts(n, rng)
     W = rng.normal(0, 0.5, (n, 20))
     W[0] = 0.0  # a trajectory that never moves: zero arrival velocity
-    Y = (W @ task.weight_to_trajectory()).reshape(n, task.n_steps, 2)
+    Y = decode(task.decoder, W)
     S[1, 1] += 2 * np.pi  # orientations are angles: a full turn changes nothing
-    vec = peg.peg_rewards(Y, S, task)
-    loop = np.array([peg.peg_reward_single(Y[i], S[i], task) for i in range(n)])
+    vec = peg_task.peg_rewards(Y, S, task)
+    loop = np.array([peg_task.peg_reward_single(Y[i], S[i], task) for i in range(n)])
     np.testing.assert_allclose(vec, loop, rtol=1e-10, atol=1e-10)
 
 
@@ -90,11 +94,43 @@ def test_weight_decoding_is_the_promp_layout(task_and_models):
     w = rng.normal(size=20)
     Phi = BasisSettings(10)(phase(task.n_steps))
     expected = np.column_stack([Phi @ w[:10], Phi @ w[10:]])
-    np.testing.assert_allclose((w @ task.weight_to_trajectory()).reshape(task.n_steps, 2), expected, atol=1e-12)
+    np.testing.assert_allclose(decode(task.decoder, w), expected, atol=1e-12)
     ours = models["rwr_gmm_dr"]
     nu = rng.normal(size=(3, ours.n_latent_))
-    Y = (nu @ peg.latent_decoder(ours, task)).reshape(3, task.n_steps, 2)
-    np.testing.assert_allclose(Y, ours.trajectory(nu, task.n_steps), atol=1e-12)
+    # the latent decoder is the weight decoder times Omega: decoding nu is decoding omega = Omega nu
+    np.testing.assert_allclose(decode(ours.decoder(task.n_steps), nu), decode(task.decoder, nu @ ours.dr_.omega_.T),
+                               atol=1e-12)
+
+
+def test_the_task_is_a_value_whose_derived_arrays_cannot_be_changed(task_and_models):
+    task, _, _ = task_and_models
+    assert [f.name for f in dataclasses.fields(peg_task.PegTask)][0] == "mu_s2"
+    assert not any(f.name.startswith("_") for f in dataclasses.fields(peg_task.PegTask))  # no hidden state
+    H = task.decoder
+    assert task.decoder is H  # computed once
+    with pytest.raises(ValueError):
+        H[0, 0, 0] = 1.0  # read-only: a caller cannot corrupt the task's decoder for everyone else
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        task.n_steps = 3
+    fresh = peg_task.make_task(0)
+    assert fresh == task and hash(fresh) == hash(task)  # derived arrays take no part in equality
+    clone = pickle.loads(pickle.dumps(task))  # the trial jobs send the task to worker processes
+    assert clone == task
+    np.testing.assert_array_equal(clone.decoder, H)
+    S1, c1 = task.sample_contexts(50, np.random.default_rng(4))
+    S2, c2 = task.context_gmm().sample(50, np.random.default_rng(4))
+    np.testing.assert_array_equal(S1, S2)
+    np.testing.assert_array_equal(c1, c2)
+
+
+def test_tasks_do_not_import_experiments():
+    import ast
+    import inspect
+
+    tree = ast.parse(inspect.getsource(peg_task))
+    modules = [n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)]
+    modules += [a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names]
+    assert modules and not any("experiments" in m for m in modules)
 
 
 def test_a_straight_insertion_along_the_hole_axis_is_nearly_perfect(task_and_models):
@@ -102,8 +138,8 @@ def test_a_straight_insertion_along_the_hole_axis_is_nearly_perfect(task_and_mod
     s = np.array([[1.0, 1.0]])
     z = phase(task.n_steps)[:, None]
     y = (z * task.goal(1.0))[None]
-    assert peg.peg_rewards(y, s, task)[0] == pytest.approx(0.0, abs=1e-9)
-    t = peg.reward_terms(y, np.array([[1.0, 1.0 + 0.3]]), task)
+    assert peg_task.peg_rewards(y, s, task)[0] == pytest.approx(0.0, abs=1e-9)
+    t = peg_task.reward_terms(y, np.array([[1.0, 1.0 + 0.3]]), task)
     assert t["angle_error"][0] == pytest.approx(0.3)
 
 
@@ -128,7 +164,9 @@ def test_gmr_sampling_draws_the_component_from_h_and_nu_from_its_conditional(tas
     s = np.tile(task.context_means[2], (4000, 1))
     nu, comp, sup = peg.gmr_sample(ours, s, np.random.default_rng(3))
     c = ours.condition_batch(s[:1])
-    h = c.weights[0]
+    h = np.where(c.in_support[0], c.responsibilities[0], 0.0)  # h_k(s) restricted to the supporting components
+    assert c.in_support[0].sum() >= 2
+    h = h / h.sum()
     freq = np.bincount(comp, minlength=len(h)) / len(comp)
     np.testing.assert_allclose(freq, h, atol=0.03)
     k = int(np.argmax(h))
@@ -137,6 +175,57 @@ def test_gmr_sampling_draws_the_component_from_h_and_nu_from_its_conditional(tas
                                / np.sqrt(len(sel)) + 1e-9)
     np.testing.assert_allclose(np.cov(sel.T), c.covariances[k], atol=0.15 * np.abs(c.covariances[k]).max())
     assert sup.all()
+
+
+def test_gmr_sampling_applies_the_support_test(task_and_models):
+    """The peg learner samples by the one GMR path (Conditioned.sample): only supporting components are drawn;
+    a context no component supports gets its most responsible component (or no action with "drop")."""
+    task, _, models = task_and_models
+    ours = models["rwr_gmm_dr"]
+    S, _ = task.sample_contexts(4000, np.random.default_rng(5))
+    S[:20] += np.array([3.0, -3.0])  # far outside every component
+    c = ours.condition_batch(S)
+    nu, comp, sup = peg.gmr_sample(ours, S, np.random.default_rng(6))
+    np.testing.assert_array_equal(sup, c.any_support)
+    assert not sup[:20].any() and sup.mean() > 0.9
+    rows = np.arange(len(S))
+    assert c.in_support[rows[sup], comp[sup]].all()  # a supported context only draws supporting components
+    np.testing.assert_array_equal(comp[~sup], c.most_responsible[~sup])
+    assert np.all(np.isfinite(nu))
+    # the same random numbers: every supported row draws the same latent whatever is done with the others
+    nu_d, comp_d, _ = peg.gmr_sample(ours, S, np.random.default_rng(6), unsupported="drop")
+    assert np.all(comp_d[~sup] == -1) and np.all(nu_d[~sup] == 0.0)
+    np.testing.assert_array_equal(nu_d[sup], nu[sup])
+    with pytest.raises(peg.DrgmmInputError):
+        peg.gmr_sample(ours, S, np.random.default_rng(6), unsupported="ignore")
+
+
+def test_dropping_unsupported_rollouts_scores_fewer_contexts(task_and_models):
+    task, _, models = task_and_models
+    start = models["rwr_dr"]  # one component: the choice only matters through the support test
+    task = dataclasses.replace(task, context_var=0.3)  # wider contexts: some fall outside the support
+    kw = dict(n_updates=2, n_samples=60)
+    rngs = peg._trial_rngs(0, 0, "rwr_dr")
+    acted = peg.run_rwr_trial(start, task, ctx_rng=rngs[0], pol_rng=rngs[1], **kw)
+    rngs = peg._trial_rngs(0, 0, "rwr_dr")
+    dropped = peg.run_rwr_trial(start, task, ctx_rng=rngs[0], pol_rng=rngs[1], unsupported="drop", **kw)
+    assert acted["unsupported"] > 0  # the task draws contexts outside the single component's support
+    assert acted["curve"][0] != dropped["curve"][0]  # the first batch scores different rollouts
+    assert acted["model"].version_ == dropped["model"].version_ == 2
+
+
+def test_a_failing_worker_initialisation_is_not_silenced(monkeypatch):
+    import threadpoolctl
+
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        monkeypatch.setenv(var, "1")  # restored after the test
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("no BLAS control")
+
+    monkeypatch.setattr(threadpoolctl, "threadpool_limits", broken)
+    with pytest.raises(RuntimeError, match="no BLAS control"):
+        peg._worker_init()
 
 
 # ------------------------------------------------------------------------------------------- statistics
@@ -165,14 +254,14 @@ def test_creps_weights_satisfy_the_kl_bound_and_match_the_context_features(epsil
     rng = np.random.default_rng(4)
     S, R = _context_rewards(rng)
     F = peg.quadratic_features(S)
-    w = peg.creps_weights(R, F, epsilon)
-    assert np.all(w.weights >= 0) and w.weights.sum() == pytest.approx(1.0)
-    kl = float(np.sum(w.weights * np.log(len(R) * w.weights)))
+    w = creps_weights(R, F, epsilon)
+    assert np.all(w.probabilities >= 0) and w.probabilities.sum() == pytest.approx(1.0)
+    kl = float(np.sum(w.probabilities * np.log(len(R) * w.probabilities)))
     assert kl == pytest.approx(w.kl)
     assert kl <= epsilon + 1e-4
     assert kl >= 0.9 * epsilon  # the bound is active: rewards vary
     assert w.feature_error < 1e-3  # the weighted context features equal the sampled ones
-    np.testing.assert_allclose(w.weights @ F, F.mean(axis=0), atol=1e-3)
+    np.testing.assert_allclose(w.probabilities @ F, F.mean(axis=0), atol=1e-3)
 
 
 def test_creps_baseline_removes_the_context_dependent_part_of_the_reward():
@@ -180,10 +269,10 @@ def test_creps_baseline_removes_the_context_dependent_part_of_the_reward():
     S, _ = _context_rewards(rng)
     F = peg.quadratic_features(S)
     R = 10.0 * F @ rng.normal(size=F.shape[1])  # purely context-dependent: no action is better than another
-    w = peg.creps_weights(R, F, 0.5)
-    np.testing.assert_allclose(w.weights, 1.0 / len(R), atol=1e-3)
+    w = creps_weights(R, F, 0.5)
+    np.testing.assert_allclose(w.probabilities, 1.0 / len(R), atol=1e-3)
     plain = reps_weights(R, 0.5)  # REPS without a baseline prefers the easy contexts
-    assert plain.weights.max() / plain.weights.mean() > 3
+    assert plain.sample_weights.max() / plain.sample_weights.mean() > 3
 
 
 def test_creps_cma_update_moves_the_mean_toward_high_reward_samples():
@@ -205,7 +294,7 @@ def test_creps_cma_update_moves_the_mean_toward_high_reward_samples():
     assert after < before
     assert info["kl"] <= 1.0 + 1e-4
     # the new mean is the weighted least-squares fit: the weighted residuals are orthogonal to the features
-    p = peg.creps_weights(R, peg.quadratic_features(S), 1.0).weights
+    p = creps_weights(R, peg.quadratic_features(S), 1.0).probabilities
     F = peg.CRepsCma.features(S)
     np.testing.assert_allclose(F.T @ (p[:, None] * (W - pol.mean(S))), 0.0, atol=1e-6)
     # repeated updates converge toward the target and keep a symmetric positive definite covariance
@@ -221,6 +310,6 @@ def test_creps_is_initialised_from_the_demonstrations(task_and_models):
     task, demos, models = task_and_models
     pol = models["creps_cma"]
     assert pol.M.shape == (3, 20) and pol.cov.shape == (20, 20)
-    Y = (pol.mean(demos.contexts) @ task.weight_to_trajectory()).reshape(demos.n_demos, task.n_steps, 2)
+    Y = decode(task.decoder, pol.mean(demos.contexts))
     goal_err = np.linalg.norm(Y[:, -1] - task.goal(demos.contexts[:, 0]), axis=1)
     assert goal_err.mean() < 0.3  # a linear fit over the whole semicircle: rough, but aimed at the goals

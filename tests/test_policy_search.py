@@ -9,7 +9,8 @@ from scipy.stats import multivariate_normal
 
 from drgmm_core import DrgmmInputError, GMM, reps_weights, rwr_gmm_update
 from drgmm_core.model.mixture import weighted_statistics
-from drgmm_core.model.policy_search import prior_objective
+from drgmm_core.model import policy_search as ps
+from drgmm_core.model.policy_search import creps_weights, prior_objective
 
 
 def kl_to_uniform(weights):
@@ -32,7 +33,7 @@ def test_reps_kl_meets_the_bound_when_active(seed, n, frac):
     R = rng.normal(size=n) * rng.uniform(0.1, 10.0)
     eps = frac * np.log(n)  # below log n, the KL of all weight on the (unique) best sample: the bound binds
     res = reps_weights(R, eps)
-    w = res.weights
+    w = res.sample_weights
     # every weight is positive in exact arithmetic; in float64 exp((R_i - max R) / eta) underflows to 0 once the
     # exponent is below about -745 (hypothesis found such a case: a tight bound, two close best rewards)
     representable = (R - R.max()) / res.eta > -700.0
@@ -54,7 +55,7 @@ def test_reps_kl_meets_the_bound_when_active(seed, n, frac):
 
 def test_reps_weights_order_follows_the_rewards():
     R = np.array([3.0, -1.0, 0.5, 2.0, 10.0])
-    w = reps_weights(R, 0.5).weights
+    w = reps_weights(R, 0.5).sample_weights
     np.testing.assert_array_equal(np.argsort(w), np.argsort(R))
 
 
@@ -64,8 +65,8 @@ def test_larger_epsilon_concentrates_the_weights():
     eps = [0.05, 0.2, 0.5, 1.0, 2.0, 3.0]
     results = [reps_weights(R, e) for e in eps]
     kls = [r.kl for r in results]
-    top = [r.weights[np.argmax(R)] for r in results]
-    entropy = [-np.sum(r.weights / 40 * np.log(r.weights / 40)) for r in results]
+    top = [r.sample_weights[np.argmax(R)] for r in results]
+    entropy = [-np.sum(r.sample_weights / 40 * np.log(r.sample_weights / 40)) for r in results]
     assert np.all(np.diff(kls) > 0)
     assert np.all(np.diff(top) > 0)
     assert np.all(np.diff(entropy) < 0)
@@ -75,12 +76,12 @@ def test_larger_epsilon_concentrates_the_weights():
 def test_constant_rewards_give_uniform_weights():
     for value in (0.0, -3.5, 1e6):
         res = reps_weights(np.full(7, value), 0.5)
-        np.testing.assert_array_equal(res.weights, np.ones(7))
+        np.testing.assert_array_equal(res.sample_weights, np.ones(7))
         assert res.kl == 0.0
 
 
 def test_single_reward_gives_weight_one():
-    np.testing.assert_array_equal(reps_weights(np.array([4.2]), 1.0).weights, [1.0])
+    np.testing.assert_array_equal(reps_weights(np.array([4.2]), 1.0).sample_weights, [1.0])
 
 
 @pytest.mark.parametrize("scale", [1e-6, 1e6, 1e150])
@@ -89,9 +90,9 @@ def test_reps_is_scale_invariant_and_does_not_overflow(scale):
     base = rng.normal(size=30)
     ref = reps_weights(base, 0.7)
     res = reps_weights(scale * base, 0.7)
-    assert np.all(np.isfinite(res.weights))
+    assert np.all(np.isfinite(res.sample_weights))
     # the dual is flat at its minimum: eta is located to ~sqrt(machine eps), not to round-off
-    np.testing.assert_allclose(res.weights, ref.weights, rtol=1e-4)
+    np.testing.assert_allclose(res.sample_weights, ref.sample_weights, rtol=1e-4)
     np.testing.assert_allclose(res.eta, scale * ref.eta, rtol=1e-4)
     np.testing.assert_allclose(res.kl, 0.7, rtol=1e-3)
 
@@ -102,9 +103,9 @@ def test_reps_is_shift_invariant_for_large_offsets(offset):
     base = rng.normal(size=25)
     ref = reps_weights(base, 0.5)
     res = reps_weights(base + offset, 0.5)  # exp(1e6 / eta) would overflow without the max shift
-    assert np.all(np.isfinite(res.weights))
-    np.testing.assert_allclose(res.weights, ref.weights, rtol=1e-4)
-    np.testing.assert_allclose(res.weights.mean(), 1.0, rtol=1e-12)
+    assert np.all(np.isfinite(res.sample_weights))
+    np.testing.assert_allclose(res.sample_weights, ref.sample_weights, rtol=1e-4)
+    np.testing.assert_allclose(res.sample_weights.mean(), 1.0, rtol=1e-12)
 
 
 def test_inactive_bound_puts_the_weight_on_the_best_samples():
@@ -112,7 +113,7 @@ def test_inactive_bound_puts_the_weight_on_the_best_samples():
     R = np.array([0.0, 1.0, 5.0, 5.0, 2.0, -1.0])
     res = reps_weights(R, 5.0)
     assert res.kl <= 5.0
-    np.testing.assert_allclose(res.weights[[2, 3]], [3.0, 3.0], rtol=1e-6)
+    np.testing.assert_allclose(res.sample_weights[[2, 3]], [3.0, 3.0], rtol=1e-6)
     np.testing.assert_allclose(res.kl, np.log(3.0), rtol=1e-6)
 
 
@@ -186,7 +187,7 @@ def test_converged_update_is_a_fixed_point_of_the_pooled_m_step():
     A = blobs(rng, [40, 40], 2)
     R_A, n0, g0 = old_model_from(rng, A, 2)
     B = blobs(rng, [25], 2, spread=3.0)
-    d = reps_weights(-np.sum(B ** 2, axis=1), 0.5).weights
+    d = reps_weights(-np.sum(B ** 2, axis=1), 0.5).sample_weights
     new, counts, report = rwr_gmm_update(g0, n0, B, d, max_iter=500, tol=1e-13)
     assert report["n_iter"] < 500
     phi_B = d[:, None] * new.responsibilities(B)
@@ -221,7 +222,7 @@ def test_objective_trace_never_decreases(seed, k, dim, forgetting, n_new):
     A = blobs(rng, [25] * k, dim)
     _, n0, g0 = old_model_from(rng, A, k)
     B = blobs(rng, [n_new], dim, spread=4.0)
-    d = reps_weights(rng.normal(size=n_new), 0.5).weights
+    d = reps_weights(rng.normal(size=n_new), 0.5).sample_weights
     new, counts, report = rwr_gmm_update(g0, n0, B, d, forgetting=forgetting, max_iter=50, tol=0.0)
     trace = np.asarray(report["objective"])
     assert len(trace) == report["n_iter"] + 1 and np.all(np.isfinite(trace))
@@ -302,3 +303,46 @@ def test_all_zero_weight_update_raises():
     g0 = GMM([1.0], np.zeros((1, 2)), np.eye(2)[None])
     with pytest.raises(DrgmmInputError):
         rwr_gmm_update(g0, np.zeros(1), np.ones((3, 2)), np.zeros(3))
+
+
+def test_zero_iterations_return_the_old_model_and_its_forgotten_counts():
+    # the report counted the iterations with the loop variable, undefined when the loop does not run (NameError)
+    rng = np.random.default_rng(12)
+    A = blobs(rng, [20, 20], 2)
+    _, n0, g0 = old_model_from(rng, A, 2)
+    new, counts, report = rwr_gmm_update(g0, n0, rng.normal(size=(6, 2)), np.ones(6), forgetting=0.5, max_iter=0)
+    assert report["n_iter"] == 0 and len(report["objective"]) == 1
+    np.testing.assert_array_equal(counts, 0.5 * n0)
+    np.testing.assert_array_equal(new.means, g0.means)
+    assert new is not g0  # a new model: the old one is never modified
+    _, _, one = rwr_gmm_update(g0, n0, rng.normal(size=(6, 2)), np.ones(6), max_iter=1)
+    assert one["n_iter"] == 1 and len(one["objective"]) == 2
+
+
+# ------------------------------------------------------------------------------------------- one REPS
+def test_creps_with_only_a_constant_feature_is_reps_of_the_standardised_rewards():
+    """C-REPS and REPS share the dual and the weights (policy_search.reps_dual, reps_probabilities): with phi = 1
+    the baseline is a constant, which the weights do not depend on, and the two must give the same weights."""
+    rng = np.random.default_rng(13)
+    R = rng.normal(0, 3, 80) - 40.0
+    c = creps_weights(R, np.ones((len(R), 1)), 0.7)
+    r = reps_weights((R - R.mean()) / R.std(), 0.7)
+    np.testing.assert_allclose(c.probabilities, r.sample_weights / len(R), rtol=2e-3)
+    assert c.kl == pytest.approx(r.kl, rel=1e-3)
+    assert c.eta == pytest.approx(r.eta, rel=2e-3)
+
+
+def test_reps_dual_gradient_and_weights():
+    rng = np.random.default_rng(14)
+    a = rng.normal(size=30) * 5
+    g, dg, p = ps.reps_dual(a, 2.0, 0.5, offset=1.5)
+    n = len(a)
+    assert g == pytest.approx(2.0 * 0.5 + 1.5 + 2.0 * np.log(np.mean(np.exp(a / 2.0))))
+    h = 1e-6
+    num = (ps.reps_dual(a, 2.0 + h, 0.5, 1.5)[0] - ps.reps_dual(a, 2.0 - h, 0.5, 1.5)[0]) / (2 * h)
+    assert dg == pytest.approx(num, rel=1e-6)
+    q, kl = ps.reps_probabilities(a, 2.0)
+    np.testing.assert_allclose(p, q, rtol=1e-12)
+    assert kl == pytest.approx(float(np.sum(q * np.log(n * q))))
+    # invariant to a shift of the advantages (the max shift of REPS changes nothing)
+    np.testing.assert_allclose(ps.reps_probabilities(a + 1e6, 2.0)[0], q, rtol=1e-6)

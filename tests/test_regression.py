@@ -33,16 +33,16 @@ def test_batched_conditioning_over_1000_contexts_equals_the_single_context_loop(
     # contexts around every component and in between, some of them outside every support
     S = g.means[rng.integers(3, size=1000), :2] + 3.0 * rng.normal(size=(1000, 2))
     c = policy.condition(S)
-    assert c.weights.shape == (1000, 3) and c.means.shape == (1000, 3, 3) and c.covariances.shape == (3, 3, 3)
+    assert c.responsibilities.shape == (1000, 3) and c.means.shape == (1000, 3, 3) and c.covariances.shape == (3, 3, 3)
     radius2 = chi2.ppf(policy.support_level, 2)
     for b, s in enumerate(S):
         single = g.condition(np.arange(2), s)
-        np.testing.assert_allclose(c.weights[b], single.weights, rtol=1e-10, atol=1e-14)
+        np.testing.assert_allclose(c.responsibilities[b], single.weights, rtol=1e-10, atol=1e-14)
         np.testing.assert_allclose(c.means[b], single.means, rtol=1e-10, atol=1e-12)
         np.testing.assert_allclose(c.covariances, single.covariances, rtol=1e-12, atol=1e-14)
         maha = np.array([(s - m[:2]) @ np.linalg.solve(cv[:2, :2], s - m[:2])
                          for m, cv in zip(g.means, g.covariances)])
-        np.testing.assert_allclose(c.maha[b], maha, rtol=1e-9)
+        np.testing.assert_allclose(c.mahalanobis2[b], maha, rtol=1e-9)
         support = maha <= radius2
         np.testing.assert_array_equal(c.in_support[b], support)
         expected = int(np.argmax(np.where(support, single.weights, -1.0))) if support.any() else -1
@@ -58,7 +58,7 @@ def test_policy_conditioning_equals_gmr(policy):
     c = policy.condition(S)
     for b, s in enumerate(S):
         theirs = ref.condition(np.arange(2), s)
-        np.testing.assert_allclose(c.weights[b], theirs.priors, atol=1e-10)
+        np.testing.assert_allclose(c.responsibilities[b], theirs.priors, atol=1e-10)
         np.testing.assert_allclose(c.means[b], theirs.means, atol=1e-10)
         np.testing.assert_allclose(c.covariances, theirs.covariances, atol=1e-10)
     # the Cholesky factors handed out for sampling are those of the conditional covariances
@@ -67,7 +67,7 @@ def test_policy_conditioning_equals_gmr(policy):
 
 def test_one_dimensional_context_vector_is_accepted(policy):
     s = policy.gmm.means[0, :2]
-    np.testing.assert_allclose(policy.condition(s).weights, policy.condition(s[None]).weights)
+    np.testing.assert_allclose(policy.condition(s).responsibilities, policy.condition(s[None]).responsibilities)
 
 
 @settings(max_examples=25, deadline=None)
@@ -86,9 +86,9 @@ def test_contexts_far_out_of_support_never_give_nan(seed, log_distance, angle, n
     direction /= np.linalg.norm(direction)
     s = g.means[0, :n_context] + 10.0 ** log_distance * direction
     c = pol.condition(s)
-    assert np.all(np.isfinite(c.weights))
-    np.testing.assert_allclose(c.weights.sum(axis=1), 1.0, rtol=1e-12)
-    assert np.all(c.weights >= 0)
+    assert np.all(np.isfinite(c.responsibilities))
+    np.testing.assert_allclose(c.responsibilities.sum(axis=1), 1.0, rtol=1e-12)
+    assert np.all(c.responsibilities >= 0)
     assert not c.in_support.any()
     np.testing.assert_array_equal(c.component, [-1])
     np.testing.assert_array_equal(pol.select(s, mode="max"), [-1])
@@ -102,8 +102,8 @@ def test_contexts_far_out_of_support_in_a_batch_with_supported_ones(policy):
     g = policy.gmm
     S = np.vstack([g.means[:, :2], [[1e200, -1e200], [1e6, 0.0], [-1e300, 3.0]]])
     c = policy.condition(S)
-    assert np.all(np.isfinite(c.weights))
-    np.testing.assert_allclose(c.weights.sum(axis=1), 1.0)
+    assert np.all(np.isfinite(c.responsibilities))
+    np.testing.assert_allclose(c.responsibilities.sum(axis=1), 1.0)
     np.testing.assert_array_equal(c.component[3:], -1)
     assert np.all(c.component[:3] >= 0)
     assert not c.in_support[3:].any()
@@ -126,7 +126,7 @@ def test_select_only_returns_supporting_components():
     s_out0 = np.array([4.0, 0.0])
     c = pol.condition(s_out0)
     np.testing.assert_array_equal(c.in_support[0], [False, True, False])
-    assert c.weights[0, 0] > 0.99  # the most responsible component does not support s
+    assert c.responsibilities[0, 0] > 0.99  # the most responsible component does not support s
     assert pol.select(s_out0, mode="max")[0] == 1
     draws = pol.select(np.repeat(s_out0[None], 2000, axis=0), mode="sample", rng=3)
     np.testing.assert_array_equal(draws, 1)
@@ -136,7 +136,7 @@ def test_select_only_returns_supporting_components():
     np.testing.assert_array_equal(c.in_support[0], [True, True, False])
     draws = pol.select(np.repeat(s_both[None], 20000, axis=0), mode="sample", rng=4)
     assert set(np.unique(draws).tolist()) <= {0, 1}
-    p1 = c.weights[0, 1] / (c.weights[0, 0] + c.weights[0, 1])
+    p1 = c.responsibilities[0, 1] / (c.responsibilities[0, 0] + c.responsibilities[0, 1])
     freq1 = np.mean(draws == 1)
     assert abs(freq1 - p1) < 5 * np.sqrt(p1 * (1 - p1) / len(draws)) + 1e-3
 
@@ -172,7 +172,7 @@ def test_sample_mean_approaches_the_conditional_mean():
     # two supporting components: the mixture mean of the supporters; one draw for each of n copies of s
     s = np.array([0.5, 0.0])
     c = pol.condition(s)
-    h = np.where(c.in_support[0], c.weights[0], 0.0)
+    h = np.where(c.in_support[0], c.responsibilities[0], 0.0)
     h /= h.sum()
     mean = h @ c.means[0, :, 0]
     var = h @ (c.covariances[:, 0, 0] + (c.means[0, :, 0] - mean) ** 2)
@@ -224,3 +224,32 @@ def test_support_level_widens_the_support(policy):
     wide = GMRPolicy(policy.gmm, 2, support_level=0.99999).condition(S).in_support
     assert np.all(wide[narrow])
     assert wide.sum() > narrow.sum()
+
+
+# ------------------------------------------------------------------------------------------- one sampling path
+def test_a_context_draws_the_same_latent_whatever_the_support_of_the_others():
+    """Conditioned.sample uses (B, n) uniforms and (B, n, M) normals whatever the support: the draws of one context
+    never shift with the support of another (before, unsupported rows consumed no uniform)."""
+    policy = GMRPolicy(joint_gmm(np.random.default_rng(30)), n_context=2)
+    S = policy.gmm.means[:, :2][np.arange(40) % 3] + 0.1
+    far = S.copy()
+    far[::2] = 1e3  # every other context out of support
+    nu_a, k_a = policy.sample(S, n=3, rng=5)
+    nu_b, k_b = policy.sample(far, n=3, rng=5)
+    assert np.all(k_b[::2] == -1) and np.all(k_a >= 0)
+    np.testing.assert_array_equal(nu_a[1::2], nu_b[1::2])
+    np.testing.assert_array_equal(k_a[1::2], k_b[1::2])
+
+
+def test_unsupported_contexts_can_be_given_their_most_responsible_component():
+    policy = GMRPolicy(joint_gmm(np.random.default_rng(31)), n_context=2)
+    S = np.array([[1e3, 1e3], [-1e3, 5.0]])
+    c = policy.condition(S)
+    assert not c.any_support.any()
+    nu, comps = c.sample(np.random.default_rng(1), 4, unsupported="most_responsible")
+    np.testing.assert_array_equal(comps, np.repeat(c.most_responsible[:, None], 4, axis=1))
+    assert np.all(np.isfinite(nu)) and np.all(nu != 0.0)
+    none, k = c.sample(np.random.default_rng(1), 4)
+    assert np.all(k == -1) and np.all(none == 0.0)
+    with pytest.raises(DrgmmInputError):
+        c.sample(np.random.default_rng(1), 1, unsupported="nearest")

@@ -1,46 +1,23 @@
 """Peg insertion in a movable hole (paper Sec. V-C, Figs. 6-7): Algorithm 2 on generated demonstrations, then
 Algorithm 1 (REPS weights + iterative RWR-GMM) against three baselines, 10 independent learning trials.
 
-Task
-----
-A planar 2-DoF ProMP (x, y), N_f = 10 Gaussians per DoF, trajectories of ``n_steps`` = 100 samples on the phase
-z in [0, 1]. Context s = [s1; s2]: s1 is the angle of the goal point g(s1) = R [cos s1, sin s1] on the upper
-semicircle of radius R = 1, s2 the desired arrival orientation of the peg into the hole at g (the hole axis is the
-unit vector u(s2) = [cos s2, sin s2]). The context distribution is the paper's GMM: four equally weighted
-components with means mu_s1 = [pi/6, 2pi/5, 13pi/20, 11pi/14], mu_s2 = mu_s1 + eps (eps ~ N(0, 0.1) per
-component, drawn once per task seed) and covariances Sigma_s = 0.05 I.
-
-Demonstrations (``make_demos``), ``n_per_component`` = 20 per context component, 80 in all: the context is drawn
-from its component; the trajectory goes from the origin through a via-point, the mid-point of origin -> goal plus an
-offset ``via_offsets[k]`` (+ N(0, 0.03^2)) along the left normal n(s1) = [-sin s1, cos s1] of that line, to a
-perturbed end point g(s1) + N(0, 0.05^2 I); it is the quadratic in z through (0, 0), (0.5, via), (1, end), plus a
-smooth jitter Phi N(0, 0.01^2 I) of the 20 ProMP weights (demonstrator variability outside that 4-D family, so that
-the full weight space is not degenerate for the no-DR baselines) and N(0, 0.003^2) observation noise per sample. The
-offsets alternate in sign, (-0.25, +0.25, -0.25, +0.25): neighbouring actions bulge to opposite sides, so the four
-actions differ in shape as well as in goal region. The demonstrations are deliberately imperfect: their ProMP
-reconstructions miss the goal by 0.066 on average and arrive 0.70 rad (40 deg) off the hole axis (reward -1.41).
-
-Reward (``peg_rewards``; all terms >= 0, reward = minus their weighted sum, larger is better, 0 is ideal):
-
-    r = -( W_GOAL * ||y(1) - g(s1)||                   goal error (R = 1 units)
-         + W_ANGLE * angle(v_end, u(s2))                arrival-angle error in rad, in [0, pi]
-         + W_ACC * mean_t ||y''(z_t)||^2 )              acceleration (second differences / dz^2, phase units)
-
-with W_GOAL = 10, W_ANGLE = 1, W_ACC = 0.01, and v_end = y(1) - y(1 - 0.05) the mean velocity over the last 5 % of
-the phase (the last 5 samples), the peg's arrival direction. With these weights a 0.1 end-point error costs as
-much as a 1 rad (57 deg) arrival error; a straight constant-speed path (y'' = 0) pays nothing for acceleration, a
-demonstration (mean ||y''||^2 = 5.2) pays 0.05: the term only keeps the paths smooth.
+The task, its demonstrations and its reward are :mod:`drgmm_core.tasks.peg` (its docstring defines them).
 
 Learning (Algorithm 1): ``n_updates`` = 100 policy updates of ``n_samples`` = 100 rollouts; contexts drawn from the
 context GMM; every method sees the same context sequence in a trial (common random numbers) and the same reward.
 
 * ``rwr_gmm_dr`` (ours): DrGmmModel fitted by Algorithm 2 (M_f by eq. 30 with rho = 0.98, K by persistent
-  homology). Samples from GMR: component k ~ h_k(s), nu ~ N(mu_k(s), Sigma_k|s); the chi-square support test of
-  ``GMRPolicy`` is not applied (the learner must act on every context the task draws). Update:
-  ``DrGmmModel.update`` = REPS weights (KL bound ``EPSILON`` = 1.0) + iterative RWR-GMM, lambda = 0.8.
-  epsilon was chosen on task seeds 1 and 2 (4 trials each; never on the reported seed 0) from {0.5, 1, 2}:
-  epsilon = 1 gave the best mean reward over the 100 updates for the three RWR methods and tied with 0.5 for
-  C-REPS (final rewards of 0.5 and 1 within 0.05 of each other, 2 worse), so every method uses 1.
+  homology). Samples from GMR with the support test (``Conditioned.sample``, the one GMR sampling path): component
+  k ~ h_k(s) restricted to the components that support s, nu ~ N(mu_k(s), Sigma_k|s). A context that no component
+  supports (the paper's policy has no action there) is given its most responsible component argmax_k h_k(s)
+  (``UNSUPPORTED = "most_responsible"``): the task draws its contexts from a fixed distribution whose tails lie
+  outside the model's chi-square support, every method must act on the same contexts for the comparison to be fair
+  (C-REPS acts everywhere), and the curve is the mean reward of the contexts the task drew; dropping those rollouts
+  (``"drop"``) would score and train the RWR methods on an easier, self-selected subset. Measured in
+  docs/results.md, section C. Update: ``DrGmmModel.update`` = REPS weights (KL bound ``EPSILON`` = 1.0) + iterative
+  RWR-GMM, lambda = 0.8. epsilon was chosen on task seeds 1 and 2 (4 trials each; never on the reported seed 0)
+  from {0.5, 1, 2}: epsilon = 1 gave the best mean reward over the 100 updates for the three RWR methods and tied
+  with 0.5 for C-REPS (final rewards of 0.5 and 1 within 0.05 of each other, 2 worse), so every method uses 1.
 * ``rwr_dr``: the same with one component (n_components = 1).
 * ``rwr_gmm``: Algorithm 2 without DR: n_latent = 20 = d N_f and no EM refinement of Omega (it stays the
   orthonormal PCA basis, so nu is the ProMP weight vector in rotated coordinates, i.e. the GMM is on [s; omega]);
@@ -48,9 +25,13 @@ context GMM; every method sees the same context sequence in a trial (common rand
   number grows without bound and eq. (31) becomes singular, so it is skipped.)
 * ``creps_cma``: contextual REPS with covariance matrix adaptation (``CRepsCma``), a linear-Gaussian policy
   omega ~ N(M^T phi(s), sigma^2 C) in the full 20-D weight space, phi(s) = [1, s1, s2], initialised by weighted
-  least squares on the demonstrations' ProMP weights; C-REPS weights with the quadratic value baseline
-  V(s) = theta^T [1, s1, s2, s1^2, s1 s2, s2^2] (the dual solved by L-BFGS-B, same KL bound ``EPSILON``), weighted
-  ML mean, CMA-ES rank-mu + rank-one (evolution path) covariance update and cumulative step-size adaptation.
+  least squares on the demonstrations' ProMP weights; C-REPS weights (``policy_search.creps_weights``) with the
+  quadratic value baseline V(s) = theta^T [1, s1, s2, s1^2, s1 s2, s2^2] (the dual solved by L-BFGS-B, same KL
+  bound ``EPSILON``), weighted ML mean, CMA-ES rank-mu + rank-one (evolution path) covariance update and cumulative
+  step-size adaptation.
+
+Every trajectory is decoded by the one decoder, ``promp.decode``: ``DrGmmModel.decoder`` for the latents,
+``PegTask.decoder`` (``promp.decoding_matrix``) for C-REPS's ProMP weights.
 
 Curves: ``curve[u]`` is the mean reward of the ``n_samples`` rollouts drawn from the policy after u updates,
 u = 0..n_updates (length n_updates + 1; u = 0 is the initial model, the rollouts at u < n_updates are also the
@@ -72,189 +53,61 @@ import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy import optimize
-from scipy.special import logsumexp
 from scipy.stats import t as student_t
 
-from ..model.demos import DemoSet
 from ..errors import DrgmmInputError
-from ..model.mixture import GMM
+from ..model.demos import DemoSet
 from ..model.drgmm import DrGmmModel
-from ..model.promp import BasisSettings, ProMP, phase
+from ..model.policy_search import creps_weights
+from ..model.promp import ProMP, decode, phase
+from ..tasks.peg import PegTask, make_demos, make_task, peg_rewards, reward_terms
 
 METHODS = ("rwr_gmm_dr", "rwr_dr", "rwr_gmm", "creps_cma")
 LABELS = {"rwr_gmm_dr": "RWR+GMM+DR (ours)", "rwr_dr": "RWR+DR (1 component)",
           "rwr_gmm": "RWR+GMM (no DR, 20-D)", "creps_cma": "C-REPS + CMA (20-D)"}
 COLORS = {"rwr_gmm_dr": "tab:blue", "rwr_dr": "tab:orange", "rwr_gmm": "tab:green", "creps_cma": "tab:red"}
 
-W_GOAL = 10.0
-W_ANGLE = 1.0
-W_ACC = 0.01
-ARRIVAL_WINDOW = 0.05  # fraction of the phase over which the arrival velocity is averaged
 EPSILON = 1.0  # KL bound of REPS (RWR methods) and of C-REPS
 FORGETTING = 0.8  # lambda of eq. (29)
 RWR_MAX_ITER = 100  # iterations of the iterative RWR-GMM per update (it usually converges far earlier)
+UNSUPPORTED = "most_responsible"  # what the RWR learners do with a context no component supports (docstring)
+ON_UNSUPPORTED = ("most_responsible", "drop")
 
 FULL = {"n_trials": 10, "n_updates": 100, "n_samples": 100}
 QUICK = {"n_trials": 2, "n_updates": 15, "n_samples": 50}
 
 
-# ================================================================================================ the task
-@dataclass(frozen=True)
-class PegTask:
-    """The peg-insertion task; ``make_task(seed)`` draws the eps of mu_s2."""
-
-    mu_s2: tuple[float, ...]
-    mu_s1: tuple[float, ...] = (np.pi / 6, 2 * np.pi / 5, 13 * np.pi / 20, 11 * np.pi / 14)
-    context_var: float = 0.05
-    radius: float = 1.0
-    n_steps: int = 100
-    n_basis: int = 10
-    via_offsets: tuple[float, ...] = (-0.25, 0.25, -0.25, 0.25)
-    via_offset_std: float = 0.03
-    end_std: float = 0.05
-    obs_noise: float = 0.003
-    weight_jitter: float = 0.01
-    w_goal: float = W_GOAL
-    w_angle: float = W_ANGLE
-    w_acc: float = W_ACC
-    arrival_window: float = ARRIVAL_WINDOW
-    _cache: dict = field(default_factory=dict, compare=False, repr=False, hash=False)
-
-    @property
-    def n_components(self) -> int:
-        return len(self.mu_s1)
-
-    @property
-    def context_means(self) -> np.ndarray:
-        return np.column_stack([self.mu_s1, self.mu_s2])
-
-    def context_gmm(self) -> GMM:
-        k = self.n_components
-        return GMM(np.full(k, 1.0 / k), self.context_means, np.tile(self.context_var * np.eye(2), (k, 1, 1)))
-
-    def sample_contexts(self, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-        """n contexts from the context GMM and their components: (n, 2), (n,)."""
-        gmm = self._cache.get("gmm")
-        if gmm is None:
-            gmm = self._cache.setdefault("gmm", self.context_gmm())
-        return gmm.sample(int(n), rng)
-
-    def goal(self, s1: np.ndarray) -> np.ndarray:
-        s1 = np.asarray(s1, float)
-        return self.radius * np.stack([np.cos(s1), np.sin(s1)], axis=-1)
-
-    @property
-    def n_back(self) -> int:
-        """Samples back from the end over which the arrival velocity is taken."""
-        return max(1, int(round(self.arrival_window * (self.n_steps - 1))))
-
-    def weight_to_trajectory(self) -> np.ndarray:
-        """B (d N_f, n_steps d): a trajectory (flattened (t, dof)) is omega @ B for DoF-major omega."""
-        B = self._cache.get("B")
-        if B is None:
-            Phi = BasisSettings(self.n_basis)(phase(self.n_steps))  # (T, N_f)
-            d = 2
-            B = np.einsum("ab,tf->bfta", np.eye(d), Phi).reshape(d * self.n_basis, self.n_steps * d)
-            B = self._cache.setdefault("B", B)
-        return B
-
-
-def make_task(seed: int = 0) -> PegTask:
-    rng = np.random.default_rng([int(seed), 7])
-    mu_s1 = np.array(PegTask.__dataclass_fields__["mu_s1"].default)
-    eps = rng.normal(0.0, np.sqrt(0.1), len(mu_s1))
-    return PegTask(mu_s2=tuple(float(v) for v in mu_s1 + eps))
-
-
-def make_demos(task: PegTask, n_per_component: int = 20, rng: np.random.Generator | int | None = 0) -> DemoSet:
-    """The initial demonstrations (see the module docstring); labels = context component."""
-    rng = np.random.default_rng(rng)
-    z = phase(task.n_steps)[:, None]
-    a, b = 4.0 * z * (1.0 - z), z * (2.0 * z - 1.0)  # quadratic Lagrange weights of the via and end points
-    Phi = BasisSettings(task.n_basis)(phase(task.n_steps))
-    trajs, ctx, labels = [], [], []
-    for k in range(task.n_components):
-        S = task.context_means[k] + np.sqrt(task.context_var) * rng.standard_normal((n_per_component, 2))
-        for s in S:
-            g = task.goal(s[0])
-            end = g + task.end_std * rng.standard_normal(2)
-            normal = np.array([-np.sin(s[0]), np.cos(s[0])])
-            via = 0.5 * g + (task.via_offsets[k] + task.via_offset_std * rng.standard_normal()) * normal
-            y = (a * via + b * end + Phi @ (task.weight_jitter * rng.standard_normal((task.n_basis, 2)))
-                 + task.obs_noise * rng.standard_normal((task.n_steps, 2)))
-            trajs.append(y)
-            ctx.append(s)
-            labels.append(k)
-    return DemoSet(trajs, np.array(ctx), dof_names=["x", "y"], context_names=["goal_angle", "arrival_angle"],
-                   labels=np.array(labels))
-
-
-# ================================================================================================ rewards
-def reward_terms(Y: np.ndarray, S: np.ndarray, task: PegTask) -> dict[str, np.ndarray]:
-    """Vectorised reward terms of N trajectories Y (N, T, 2) for contexts S (N, 2): goal error, arrival angle
-    error (rad), mean squared acceleration; each (N,)."""
-    Y = np.asarray(Y, float)
-    S = np.asarray(S, float)
-    goal_err = np.linalg.norm(Y[:, -1] - task.goal(S[:, 0]), axis=1)
-    v = Y[:, -1] - Y[:, -1 - task.n_back]
-    cs, sn = np.cos(S[:, 1]), np.sin(S[:, 1])
-    angle = np.abs(np.arctan2(v[:, 0] * sn - v[:, 1] * cs, v[:, 0] * cs + v[:, 1] * sn))
-    dz = 1.0 / (Y.shape[1] - 1)
-    acc = (Y[:, 2:] - 2.0 * Y[:, 1:-1] + Y[:, :-2]) / dz ** 2
-    acc2 = np.mean(np.sum(acc ** 2, axis=2), axis=1)
-    return {"goal_error": goal_err, "angle_error": angle, "acceleration": acc2}
-
-
-def peg_rewards(Y: np.ndarray, S: np.ndarray, task: PegTask) -> np.ndarray:
-    """r (N,) of N trajectories at once (see the module docstring)."""
-    t = reward_terms(Y, S, task)
-    return -(task.w_goal * t["goal_error"] + task.w_angle * t["angle_error"] + task.w_acc * t["acceleration"])
-
-
-def peg_reward_single(y: np.ndarray, s: np.ndarray, task: PegTask) -> float:
-    """The reward of one trajectory (T, 2), written as a plain loop: the reference for ``peg_rewards``."""
-    g = task.goal(float(s[0]))
-    goal_err = float(np.hypot(y[-1, 0] - g[0], y[-1, 1] - g[1]))
-    vx, vy = y[-1, 0] - y[-1 - task.n_back, 0], y[-1, 1] - y[-1 - task.n_back, 1]
-    heading = np.arctan2(vy, vx)
-    diff = (heading - float(s[1]) + np.pi) % (2 * np.pi) - np.pi
-    if vx == 0.0 and vy == 0.0:
-        diff = 0.0
-    dz = 1.0 / (len(y) - 1)
-    acc = 0.0
-    for t in range(1, len(y) - 1):
-        ax = (y[t + 1, 0] - 2 * y[t, 0] + y[t - 1, 0]) / dz ** 2
-        ay = (y[t + 1, 1] - 2 * y[t, 1] + y[t - 1, 1]) / dz ** 2
-        acc += ax * ax + ay * ay
-    acc /= len(y) - 2
-    return -(task.w_goal * goal_err + task.w_angle * abs(diff) + task.w_acc * acc)
-
-
-def latent_decoder(model: DrGmmModel, task: PegTask) -> np.ndarray:
-    """(M_f, T d): a batch of latents (N, M_f) @ this = the flattened trajectories (one matrix product)."""
-    return model.dr_.omega_.T @ task.weight_to_trajectory()
-
-
 # ================================================================================================ GMR sampling
-def gmr_sample(model: DrGmmModel, S: np.ndarray, rng: np.random.Generator
+def gmr_sample(model: DrGmmModel, S: np.ndarray, rng: np.random.Generator, unsupported: str = UNSUPPORTED
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One latent per context from p(nu | s): component k ~ h_k(s), nu ~ N(mu_k(s), Sigma_k|s).
-    Returns (N, M_f) latents, (N,) components and (N,) whether any component passes the chi-square support test
-    (reported only: every context gets an action)."""
+    """One latent per context from p(nu | s) by the one GMR sampling path (``Conditioned.sample``, with the support
+    test).
+
+    Parameters
+    ----------
+    model : DrGmmModel
+    S : ndarray, shape (N, n_s)
+    rng : numpy.random.Generator
+    unsupported : {"most_responsible", "drop"}
+        A context without support gets its most responsible component, or no action (component -1, latent 0).
+
+    Returns
+    -------
+    nu : ndarray, shape (N, M_f)
+    components : int ndarray, shape (N,)
+    supported : bool ndarray, shape (N,)
+        Whether any component supports the context.
+    """
+    if unsupported not in ON_UNSUPPORTED:
+        raise DrgmmInputError(f"unsupported must be one of {ON_UNSUPPORTED}, got {unsupported!r}")
     c = model.condition_batch(S)
-    n = len(S)
-    cdf = np.cumsum(c.weights, axis=1)
-    u = rng.random(n)[:, None] * cdf[:, -1:]
-    comp = np.minimum((u > cdf).sum(axis=1), c.weights.shape[1] - 1)
-    z = rng.standard_normal((n, c.means.shape[2]))
-    nu = c.means[np.arange(n), comp] + np.einsum("nij,nj->ni", c.chols[comp], z)
-    return nu, comp, c.any_support
+    nu, comp = c.sample(rng, 1, "sample", "most_responsible" if unsupported == "most_responsible" else "none")
+    return nu[:, 0], comp[:, 0], c.any_support
 
 
 # ================================================================================================ C-REPS + CMA
@@ -268,62 +121,6 @@ def quadratic_features(S: np.ndarray, centre: np.ndarray | None = None, scale: n
     iu = np.triu_indices(Z.shape[1])
     quad = (Z[:, :, None] * Z[:, None, :])[:, iu[0], iu[1]]
     return np.hstack([np.ones((len(Z), 1)), Z, quad])
-
-
-@dataclass
-class CRepsWeights:
-    """weights (N,) summing to 1; eta, theta (value-function parameters, in standardised reward units);
-    kl = KL(p || uniform) of the weights; feature_error = max |sum_i p_i phi_i - mean_i phi_i|."""
-
-    weights: np.ndarray
-    eta: float
-    theta: np.ndarray
-    kl: float
-    feature_error: float
-
-
-def creps_weights(rewards: np.ndarray, features: np.ndarray, epsilon: float = EPSILON) -> CRepsWeights:
-    """Contextual (episodic) REPS: maximise E_p[R] s.t. KL(p || q) <= epsilon and the context feature
-    expectations of p equal those of the samples. The dual, with the value function V(s) = theta^T phi(s),
-
-        g(eta, theta) = eta epsilon + theta^T mean_i phi_i + eta log mean_i exp((R_i - theta^T phi_i) / eta),
-
-    is minimised over (log eta, theta) by L-BFGS-B with its analytic gradient; p_i ∝ exp((R_i - V(s_i)) / eta).
-    Rewards are standardised first (the weights do not depend on the reward's offset and scale)."""
-    R = np.asarray(rewards, float).reshape(-1)
-    F = np.asarray(features, float)
-    if F.shape[0] != len(R) or not (np.all(np.isfinite(R)) and np.all(np.isfinite(F))):
-        raise DrgmmInputError("C-REPS needs finite rewards and one feature row per reward")
-    if not epsilon > 0:
-        raise DrgmmInputError(f"epsilon must be > 0, got {epsilon}")
-    n = len(R)
-    sd = R.std()
-    if sd == 0:
-        return CRepsWeights(np.full(n, 1.0 / n), float("inf"), np.zeros(F.shape[1]), 0.0, 0.0)
-    r = (R - R.mean()) / sd
-    fbar = F.mean(axis=0)
-
-    def dual(x: np.ndarray) -> tuple[float, np.ndarray]:
-        log_eta, theta = x[0], x[1:]
-        eta = np.exp(log_eta)
-        a = (r - F @ theta) / eta
-        lse = logsumexp(a)
-        p = np.exp(a - lse)
-        g = eta * epsilon + theta @ fbar + eta * (lse - np.log(n))
-        d_theta = fbar - p @ F
-        d_eta = epsilon + lse - np.log(n) - p @ a  # dg/deta
-        return float(g), np.concatenate([[d_eta * eta], d_theta])  # chain rule for log eta
-
-    x0 = np.zeros(1 + F.shape[1])
-    res = optimize.minimize(dual, x0, jac=True, method="L-BFGS-B",
-                            bounds=[(np.log(1e-6), np.log(1e6))] + [(None, None)] * F.shape[1],
-                            options={"maxiter": 500, "gtol": 1e-9, "ftol": 1e-13})
-    eta, theta = float(np.exp(res.x[0])), res.x[1:]
-    a = (r - F @ theta) / eta
-    logp = a - logsumexp(a)
-    p = np.exp(logp)
-    kl = float(np.sum(p * (logp + np.log(n))))
-    return CRepsWeights(p, eta, theta, kl, float(np.max(np.abs(p @ F - fbar))))
 
 
 class CRepsCma:
@@ -386,7 +183,7 @@ class CRepsCma:
         S, W, R = np.atleast_2d(S), np.atleast_2d(W), np.asarray(R, float).reshape(-1)
         n = self.n
         rep = creps_weights(R, quadratic_features(S), self.epsilon)
-        p = rep.weights
+        p = rep.probabilities
         mu_eff = 1.0 / np.sum(p ** 2)
         F = self.features(S)
         old_mean = F @ self.M
@@ -428,17 +225,40 @@ def _trial_rngs(seed: int, trial: int, method: str) -> tuple[np.random.Generator
 
 def run_rwr_trial(model: DrGmmModel, task: PegTask, n_updates: int, n_samples: int, ctx_rng: np.random.Generator,
                   pol_rng: np.random.Generator, epsilon: float = EPSILON, forgetting: float = FORGETTING,
-                  max_iter: int = RWR_MAX_ITER) -> dict[str, Any]:
-    """Algorithm 1 with a DrGmmModel: the curve (n_updates + 1,), the final model and the final terms."""
-    D = latent_decoder(model, task)
+                  max_iter: int = RWR_MAX_ITER, unsupported: str = UNSUPPORTED) -> dict[str, Any]:
+    """Algorithm 1 with a DrGmmModel.
+
+    Parameters
+    ----------
+    model : DrGmmModel
+        The initial model (left untouched).
+    task : PegTask
+    n_updates, n_samples : int
+    ctx_rng, pol_rng : numpy.random.Generator
+        The contexts (shared by the methods of a trial) and the policy's draws.
+    epsilon, forgetting, max_iter : float, float, int
+        REPS KL bound, lambda of eq. (29), iterations of the iterative RWR-GMM.
+    unsupported : {"most_responsible", "drop"}
+        What a context without support gets (:func:`gmr_sample`); ``drop``: no rollout, so the curve and the update
+        use the supported contexts only.
+
+    Returns
+    -------
+    dict
+        ``curve`` (n_updates + 1,), the final ``model``, the final reward ``terms``, the REPS ``kl`` per update,
+        ``final_weights`` (K,) the final mixing weights, ``unsupported`` the fraction of contexts without support.
+    """
+    D = model.decoder(task.n_steps)
     curve = np.empty(n_updates + 1)
     kls = []
-    unsupported = 0
+    n_unsupported = 0
     for u in range(n_updates + 1):
         S, _ = task.sample_contexts(n_samples, ctx_rng)
-        nu, _, sup = gmr_sample(model, S, pol_rng)
-        unsupported += int(np.sum(~sup))
-        Y = (nu @ D).reshape(n_samples, task.n_steps, 2)
+        nu, comp, sup = gmr_sample(model, S, pol_rng, unsupported)
+        n_unsupported += int(np.sum(~sup))
+        acted = comp >= 0
+        S, nu = S[acted], nu[acted]
+        Y = decode(D, nu)
         R = peg_rewards(Y, S, task)
         curve[u] = R.mean()
         if u < n_updates:
@@ -446,18 +266,19 @@ def run_rwr_trial(model: DrGmmModel, task: PegTask, n_updates: int, n_samples: i
             kls.append(model.last_update_["kl"])
     terms = {k: float(v.mean()) for k, v in reward_terms(Y, S, task).items()}
     return {"curve": curve, "model": model, "terms": terms, "kl": kls, "final_weights": model.gmm_.weights.copy(),
-            "unsupported": unsupported / ((n_updates + 1) * n_samples)}
+            "unsupported": n_unsupported / ((n_updates + 1) * n_samples)}
 
 
 def run_creps_trial(policy: CRepsCma, task: PegTask, n_updates: int, n_samples: int,
                     ctx_rng: np.random.Generator, pol_rng: np.random.Generator) -> dict[str, Any]:
-    B = task.weight_to_trajectory()
+    """Algorithm 1's loop with the C-REPS + CMA policy (updated in place): ``curve``, ``model``, ``terms``, ``kl``
+    as in :func:`run_rwr_trial`."""
     curve = np.empty(n_updates + 1)
     kls = []
     for u in range(n_updates + 1):
         S, _ = task.sample_contexts(n_samples, ctx_rng)
         W = policy.sample(S, pol_rng)
-        Y = (W @ B).reshape(n_samples, task.n_steps, 2)
+        Y = decode(task.decoder, W)
         R = peg_rewards(Y, S, task)
         curve[u] = R.mean()
         if u < n_updates:
@@ -467,11 +288,11 @@ def run_creps_trial(policy: CRepsCma, task: PegTask, n_updates: int, n_samples: 
 
 
 def _worker_init() -> None:
-    try:
-        from threadpoolctl import threadpool_limits
-        threadpool_limits(1)
-    except Exception:  # pragma: no cover - threadpoolctl is a dependency, the env vars are set anyway
-        pass
+    """A worker process of the trial pool: one BLAS thread (the processes share the cores). A failure here is a
+    real error (threadpoolctl is a dependency) and stops the run."""
+    from ..threads import configure_blas
+
+    configure_blas(1)
 
 
 def _run_one(job: tuple) -> tuple[str, int, dict[str, Any], float]:
@@ -538,8 +359,6 @@ def run(out_dir: str | os.PathLike, quick: bool = False, seed: int = 0, n_worker
         epsilon: float = EPSILON, progress: bool = True) -> dict[str, Any]:
     """The whole experiment; writes fig6_learning_curves.png, fig7_final_trajectories.png, results.json,
     curves.npz (per-trial curves) and summary.md into ``out_dir``; returns the results.json dict."""
-    from tqdm import tqdm
-
     t_start = time.perf_counter()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -552,35 +371,8 @@ def run(out_dir: str | os.PathLike, quick: bool = False, seed: int = 0, n_worker
     starts = build_initial_models(task, demos, seed)
     ours0 = starts["rwr_gmm_dr"]
     jobs = [(m, tr, starts[m], task, seed, cfg) for tr in range(cfg["n_trials"]) for m in METHODS]
-    results: dict[str, dict[int, dict]] = {m: {} for m in METHODS}
-    job_seconds = []
-    bar = tqdm(total=len(jobs), desc="peg trials", unit="trial", file=sys.stderr, disable=not progress)
-    if n_workers > 1:
-        ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-        with ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx, initializer=_worker_init) as ex:
-            futs = [ex.submit(_run_one, j) for j in jobs]
-            for f in as_completed(futs):
-                m, tr, res, sec = f.result()
-                results[m][tr] = res
-                job_seconds.append(sec)
-                bar.update(1)
-    else:
-        for j in jobs:
-            m, tr, res, sec = _run_one(j)
-            results[m][tr] = res
-            job_seconds.append(sec)
-            bar.update(1)
-    bar.close()
+    results, job_seconds = run_jobs(jobs, n_workers, progress)
     curves = {m: np.stack([results[m][tr]["curve"] for tr in range(cfg["n_trials"])]) for m in METHODS}
-    mean_curves = {m: curves[m].mean(axis=0) for m in METHODS}
-    methods_out = {}
-    for m in METHODS:
-        methods_out[m] = {
-            "final_mean": float(mean_curves[m][-1]),
-            "final_ci": float(ci95(curves[m][:, -1])),
-            "updates_to_90": updates_to_90(mean_curves["rwr_gmm_dr"], mean_curves[m]),
-            "curve": [float(v) for v in mean_curves[m]],
-        }
     fig6 = plot_learning_curves(curves, out / "fig6_learning_curves.png", cfg)
     final_model = results["rwr_gmm_dr"][0]["model"]
     fig7 = plot_final_trajectories(final_model, task, out / "fig7_final_trajectories.png", seed)
@@ -588,12 +380,56 @@ def run(out_dir: str | os.PathLike, quick: bool = False, seed: int = 0, n_worker
     wall = time.perf_counter() - t_start
     res = {"n_trials": cfg["n_trials"], "n_updates": cfg["n_updates"], "n_samples": cfg["n_samples"],
            "n_latent": int(ours0.n_latent_), "n_components": int(ours0.gmm_.n_components),
-           "wall_seconds": float(wall), "methods": methods_out}
+           "wall_seconds": float(wall), "methods": method_statistics(curves)}
     (out / "results.json").write_text(json.dumps(res, indent=2))
     np.savez(out / "curves.npz", **{m: curves[m] for m in METHODS})
-    write_summary(out / "summary.md", res, curves, results, starts, demos, task, study, cfg, job_seconds,
-                  n_workers, [fig6, fig7])
+    write_summary(out / "summary.md", RunRecord(res, curves, results, starts, demos, task, study, cfg, job_seconds,
+                                                n_workers, [fig6, fig7]))
     return res
+
+
+def run_jobs(jobs: list[tuple], n_workers: int, progress: bool = True
+             ) -> tuple[dict[str, dict[int, dict]], list[float]]:
+    """Every (method, trial) job, on ``n_workers`` processes (one BLAS thread each) or in this process.
+
+    Returns
+    -------
+    results : dict
+        method -> trial -> the trial runner's dict.
+    job_seconds : list of float
+        Seconds per job, in completion order.
+    """
+    from tqdm import tqdm
+
+    results: dict[str, dict[int, dict]] = {m: {} for m in METHODS}
+    job_seconds = []
+    bar = tqdm(total=len(jobs), desc="peg trials", unit="trial", file=sys.stderr, disable=not progress)
+
+    def record(m: str, tr: int, res: dict, sec: float) -> None:
+        results[m][tr] = res
+        job_seconds.append(sec)
+        bar.update(1)
+
+    if n_workers > 1:
+        ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+        with ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx, initializer=_worker_init) as ex:
+            for f in as_completed([ex.submit(_run_one, j) for j in jobs]):
+                record(*f.result())
+    else:
+        for j in jobs:
+            record(*_run_one(j))
+    bar.close()
+    return results, job_seconds
+
+
+def method_statistics(curves: dict[str, np.ndarray]) -> dict[str, dict[str, Any]]:
+    """results.json's ``methods``: per method the final mean and CI, updates_to_90 and the trial-mean curve, from
+    the per-trial curves (method -> (n_trials, n_updates + 1))."""
+    mean_curves = {m: curves[m].mean(axis=0) for m in METHODS}
+    return {m: {"final_mean": float(mean_curves[m][-1]),
+                "final_ci": float(ci95(curves[m][:, -1])),
+                "updates_to_90": updates_to_90(mean_curves["rwr_gmm_dr"], mean_curves[m]),
+                "curve": [float(v) for v in mean_curves[m]]} for m in METHODS}
 
 
 # ================================================================================================ figures
@@ -634,9 +470,8 @@ def plot_final_trajectories(model: DrGmmModel, task: PegTask, path: Path, seed: 
     S = np.concatenate([task.context_means[k] + np.sqrt(task.context_var) * rng.standard_normal((per_component, 2))
                         for k in range(task.n_components)])
     c = model.condition_batch(S)
-    comp = np.argmax(c.weights, axis=1)
-    nu = c.means[np.arange(len(S)), comp]
-    Y = (nu @ latent_decoder(model, task)).reshape(len(S), task.n_steps, 2)
+    comp = c.most_responsible
+    Y = decode(model.decoder(task.n_steps), c.means[np.arange(len(S)), comp])
     terms = reward_terms(Y, S, task)
     cmap = plt.get_cmap("tab10")
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(13, 6.2), gridspec_kw={"width_ratios": [1.3, 1]})
@@ -684,31 +519,64 @@ def plot_final_trajectories(model: DrGmmModel, task: PegTask, path: Path, seed: 
 
 
 # ================================================================================================ summary
-def write_summary(path: Path, res: dict, curves: dict, results: dict, starts: dict, demos: DemoSet,
-                  task: PegTask, study: list, cfg: dict, job_seconds: list, n_workers: int, figs: list) -> Path:
-    ms = res["methods"]
-    trials = range(cfg["n_trials"])
-    terms = {m: {k: float(np.mean([results[m][tr]["terms"][k] for tr in trials]))
-                 for k in ("goal_error", "angle_error", "acceleration")} for m in METHODS}
-    kl_max = {m: (float(max(max(results[m][tr]["kl"]) for tr in trials)) if cfg["n_updates"] else float("nan"))
-              for m in METHODS}
-    ours = starts["rwr_gmm_dr"]
-    full = starts["rwr_gmm"]
-    h = ours.homology_
-    W = ProMP(n_basis=task.n_basis).fit(demos.trajectories).weights_
+@dataclass(frozen=True)
+class RunRecord:
+    """What ``summary.md`` is written from: the results.json dict ``res``, the per-trial ``curves`` (method ->
+    (n_trials, n_updates + 1)), the per-trial ``results`` (method -> trial -> dict of the trial runner), the initial
+    models ``starts``, the demonstrations, the task, the PH ``study`` over task seeds, the configuration, the
+    per-trial seconds, the number of worker processes and the figure paths."""
+
+    res: dict
+    curves: dict
+    results: dict
+    starts: dict
+    demos: DemoSet
+    task: PegTask
+    study: list
+    cfg: dict
+    job_seconds: list
+    n_workers: int
+    figs: list
+
+
+def write_summary(path: Path, rec: RunRecord) -> Path:
+    """summary.md: the model, the settings, the results table (Fig. 6), the mixture health and the paper's claims."""
+    outside = _variance_outside(rec)
+    lines = ["# Peg insertion in a movable hole (paper Sec. V-C, Figs. 6-7)", "", _run_line(rec), ""]
+    lines += _model_section(rec, outside) + _settings_section(rec) + _results_table(rec) + _mixture_health(rec)
+    ours, full = rec.starts["rwr_gmm_dr"], rec.starts["rwr_gmm"]
+    claims = _claims(rec.res["methods"], rec.curves, outside, int(ours.n_latent_), int(full.n_latent_),
+                     int(ours.n_context_))
+    lines += ["## The paper's claims", ""] + claims + [""]
+    lines += ["Figures: " + ", ".join(Path(f).name for f in rec.figs) + "; per-trial curves in curves.npz.", ""]
+    path.write_text("\n".join(lines))
+    return path
+
+
+def _variance_outside(rec: RunRecord) -> float:
+    """Fraction of the demonstrations' centred ProMP-weight variance outside span(Omega) of our model."""
+    W = ProMP(n_basis=rec.task.n_basis).fit(rec.demos.trajectories).weights_
     Wc = W - W.mean(axis=0)
-    Q, _ = np.linalg.qr(ours.dr_.omega_)
-    outside = float(np.sum((Wc - Wc @ Q @ Q.T) ** 2) / np.sum(Wc ** 2))
+    Q, _ = np.linalg.qr(rec.starts["rwr_gmm_dr"].dr_.omega_)
+    return float(np.sum((Wc - Wc @ Q @ Q.T) ** 2) / np.sum(Wc ** 2))
+
+
+def _run_line(rec: RunRecord) -> str:
+    res = rec.res
+    return (f"Run: {res['n_trials']} trials x {res['n_updates']} policy updates x {res['n_samples']} rollouts, "
+            f"4 methods, {rec.n_workers} worker process(es), 1 BLAS thread each; wall time "
+            f"{res['wall_seconds']:.1f} s (sum of per-trial times {sum(rec.job_seconds):.1f} s). Modules: "
+            "drgmm_core/tasks/peg.py (its docstring defines the task and the reward) and "
+            "drgmm_core/experiments/peg.py (the methods and every learning setting).")
+
+
+def _model_section(rec: RunRecord, outside: float) -> list[str]:
+    res, task, demos, starts, study = rec.res, rec.task, rec.demos, rec.starts, rec.study
+    ours, full = starts["rwr_gmm_dr"], starts["rwr_gmm"]
+    h = ours.homology_
     purity = [np.bincount(demos.labels[h.labels == c], minlength=task.n_components).tolist()
               for c in range(h.n_components)] if h is not None else []
-    lines = [
-        "# Peg insertion in a movable hole (paper Sec. V-C, Figs. 6-7)",
-        "",
-        f"Run: {res['n_trials']} trials x {res['n_updates']} policy updates x {res['n_samples']} rollouts, "
-        f"4 methods, {n_workers} worker process(es), 1 BLAS thread each; wall time {res['wall_seconds']:.1f} s "
-        f"(sum of per-trial times {sum(job_seconds):.1f} s). Module: drgmm_core/peg.py (its docstring defines the "
-        "task, the reward and every setting).",
-        "",
+    return [
         "## Model (Algorithm 2)",
         "",
         f"{demos.n_demos} demonstrations ({demos.n_demos // task.n_components} per context component), "
@@ -735,6 +603,14 @@ def write_summary(path: Path, res: dict, curves: dict, results: dict, starts: di
         "on its own 22-D x; creps_cma = linear-Gaussian policy on [1, s1, s2] in the 20-D weight space, initialised "
         "by least squares on the demonstrations' ProMP weights.",
         "",
+    ]
+
+
+def _settings_section(rec: RunRecord) -> list[str]:
+    task, cfg, trials = rec.task, rec.cfg, range(rec.cfg["n_trials"])
+    kl_max = {m: (float(max(max(rec.results[m][tr]["kl"]) for tr in trials)) if cfg["n_updates"] else float("nan"))
+              for m in METHODS}
+    return [
         "## Reward and settings",
         "",
         f"r = -({task.w_goal:g} * goal error + {task.w_angle:g} * arrival-angle error [rad] + {task.w_acc:g} * "
@@ -743,41 +619,45 @@ def write_summary(path: Path, res: dict, curves: dict, results: dict, starts: di
         f"{RWR_MAX_ITER} iterations per update. Largest KL(p || uniform) over all updates: "
         + ", ".join(f"{m} {kl_max[m]:.4f}" for m in METHODS) + ".",
         "",
-        "## Results (Fig. 6)",
-        "",
-        "| method | initial reward | final reward (mean ± 95 % CI) | updates to 90 % | final goal error | "
-        "final arrival error [deg] | final mean sq. acceleration |",
-        "|---|---|---|---|---|---|---|",
     ]
+
+
+def _results_table(rec: RunRecord) -> list[str]:
+    ms, trials = rec.res["methods"], range(rec.cfg["n_trials"])
+    terms = {m: {k: float(np.mean([rec.results[m][tr]["terms"][k] for tr in trials]))
+                 for k in ("goal_error", "angle_error", "acceleration")} for m in METHODS}
+    lines = ["## Results (Fig. 6)", "",
+             "| method | initial reward | final reward (mean ± 95 % CI) | updates to 90 % | final goal error | "
+             "final arrival error [deg] | final mean sq. acceleration |",
+             "|---|---|---|---|---|---|---|"]
     for m in METHODS:
-        c = curves[m]
         u90 = ms[m]["updates_to_90"]
-        lines.append(f"| {LABELS[m]} | {c[:, 0].mean():.3f} | {ms[m]['final_mean']:.3f} ± {ms[m]['final_ci']:.3f} "
-                     f"| {u90 if u90 is not None else 'never'} | {terms[m]['goal_error']:.3f} "
-                     f"| {np.degrees(terms[m]['angle_error']):.1f} | {terms[m]['acceleration']:.2f} |")
-    lines += ["", "Rewards are negative (0 is a perfect insertion). *updates to 90 %*: the first update at which the "
-              "method's trial-mean reward reaches r0 + 0.9 (rF - r0), r0 and rF being our method's initial and final "
-              "trial-mean rewards (one absolute level for every method). The final terms are the means over the "
-              "last batch of rollouts (exploration included).", ""]
-    lines += ["## Mixture health", ""]
+        lines.append(f"| {LABELS[m]} | {rec.curves[m][:, 0].mean():.3f} | {ms[m]['final_mean']:.3f} ± "
+                     f"{ms[m]['final_ci']:.3f} | {u90 if u90 is not None else 'never'} | "
+                     f"{terms[m]['goal_error']:.3f} | {np.degrees(terms[m]['angle_error']):.1f} | "
+                     f"{terms[m]['acceleration']:.2f} |")
+    return lines + ["", "Rewards are negative (0 is a perfect insertion). *updates to 90 %*: the first update at "
+                    "which the method's trial-mean reward reaches r0 + 0.9 (rF - r0), r0 and rF being our method's "
+                    "initial and final trial-mean rewards (one absolute level for every method). The final terms "
+                    "are the means over the last batch of rollouts (exploration included).", ""]
+
+
+def _mixture_health(rec: RunRecord) -> list[str]:
+    trials = range(rec.cfg["n_trials"])
+    lines = ["## Mixture health", ""]
     for m in ("rwr_gmm_dr", "rwr_gmm"):
-        w = np.stack([results[m][tr]["final_weights"] for tr in trials])
+        w = np.stack([rec.results[m][tr]["final_weights"] for tr in trials])
         lines.append(f"- {LABELS[m]}: final mixing weights per trial {np.round(w, 2).tolist()}; components below "
                      f"0.02 at the end: {int(np.sum(w < 0.02))} of {w.size}.")
-    unsup = {m: float(np.mean([results[m][tr]["unsupported"] for tr in trials]))
+    unsup = {m: float(np.mean([rec.results[m][tr]["unsupported"] for tr in trials]))
              for m in ("rwr_gmm_dr", "rwr_dr", "rwr_gmm")}
-    lines.append("- Contexts outside every component's chi-square support (acted on anyway): "
-                 + ", ".join(f"{m} {100 * v:.1f} %" for m, v in unsup.items()) + ".")
-    lines += ["", "The REPS weights of Algorithm 1 compare rollouts across contexts (there is no context baseline), "
-              "so an action whose contexts are harder than the others' (e.g. a larger offset eps between its goal "
-              "angle and its hole orientation) receives less weight at every update; with lambda = 0.8 its count "
-              "N_k decays and the mixture can starve it (rich get richer). Its contexts are then served by the "
-              "neighbouring component's linear conditional.", ""]
-    claims = _claims(ms, curves, outside, int(ours.n_latent_), int(full.n_latent_), int(ours.n_context_))
-    lines += ["## The paper's claims", ""] + claims + [""]
-    lines += ["Figures: " + ", ".join(Path(f).name for f in figs) + "; per-trial curves in curves.npz.", ""]
-    path.write_text("\n".join(lines))
-    return path
+    lines.append("- Contexts outside every component's chi-square support (given their most responsible "
+                 "component): " + ", ".join(f"{m} {100 * v:.1f} %" for m, v in unsup.items()) + ".")
+    return lines + ["", "The REPS weights of Algorithm 1 compare rollouts across contexts (there is no context "
+                    "baseline), so an action whose contexts are harder than the others' (e.g. a larger offset eps "
+                    "between its goal angle and its hole orientation) receives less weight at every update; with "
+                    "lambda = 0.8 its count N_k decays and the mixture can starve it (rich get richer). Its contexts "
+                    "are then served by the neighbouring component's linear conditional.", ""]
 
 
 def _claims(ms: dict, curves: dict, outside: float, m_dr: int, m_full: int, n_s: int) -> list[str]:

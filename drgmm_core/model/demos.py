@@ -18,7 +18,26 @@ from .fileio import atomic_write_npz, read_npz
 
 @dataclass
 class DemoSet:
-    """trajectories: list of (N_t_j, d) arrays; contexts (N_d, n_s)."""
+    """Demonstrations with their contexts (validated on construction).
+
+    Parameters
+    ----------
+    trajectories : list of ndarray, each of shape (N_t_j, d)
+        The demonstrated trajectories (lengths may differ), at least 2 samples each, finite.
+    contexts : ndarray, shape (N_d, n_s) or (N_d,)
+        The context of every demonstration (a 1-D array is one context value each).
+    dof_names : list of str, optional
+        d names (default ``y0, y1, ...``).
+    context_names : list of str, optional
+        n_s names (default ``s0, s1, ...``).
+    labels : int ndarray, shape (N_d,), optional
+        A known grouping (e.g. the demonstrated action), for reports; never used for fitting.
+
+    Attributes
+    ----------
+    n_demos, n_dofs, n_context : int
+        N_d, d, n_s.
+    """
 
     trajectories: list[np.ndarray]
     contexts: np.ndarray

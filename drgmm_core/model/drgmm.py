@@ -21,7 +21,7 @@ from .fileio import atomic_write_npz, read_npz
 from .homology import HomologyResult, PersistentHomologyCounter
 from .mixture import GMM
 from .policy_search import reps_weights, rwr_gmm_update
-from .promp import BasisSettings, decoding_matrix, segment_statistics
+from .promp import BasisSettings, decode, decoding_matrix, latent_decoding_matrix, segment_statistics
 from .reduction import DRProMP
 from .regression import GMRPolicy
 
@@ -31,11 +31,29 @@ FORMAT_VERSION = 1
 
 @dataclass
 class ConditionResult:
-    """The answer for one context: weights h_k(s) (K,), in_support, component (None = no action),
-    latent_mean (M,) of the selected component (None when not in support), and the whole conditional
-    mixture (means (K, M), covariances (K, M, M))."""
+    """The GMR answer for one context (eqs. 15-18 and the support test of :mod:`.regression`).
 
-    weights: np.ndarray
+    Attributes
+    ----------
+    responsibilities : ndarray, shape (K,)
+        h_k(s), eq. (18).
+    in_support : bool
+        Whether any component supports the context.
+    component : int or None
+        The most responsible supporting component; None = no action.
+    latent_mean : ndarray, shape (M_f,) or None
+        mu_k(s) of ``component``; None when not in support.
+    means : ndarray, shape (K, M_f)
+        mu_k(s) of every component.
+    covariances : ndarray, shape (K, M_f, M_f)
+        Sigma_k|s.
+    support : bool ndarray, shape (K,)
+        Which components support the context.
+    mahalanobis2 : ndarray, shape (K,)
+        Squared Mahalanobis distances of the context to the components' context marginals.
+    """
+
+    responsibilities: np.ndarray
     in_support: bool
     component: int | None
     latent_mean: np.ndarray | None
@@ -47,20 +65,68 @@ class ConditionResult:
 
 @dataclass
 class Sample:
+    """One draw nu ~ p(nu | s): its component k, the latent (M_f,) and its trajectory (T, d)."""
+
     component: int
     latent: np.ndarray
     trajectory: np.ndarray
 
 
 class DrGmmModel:
-    """GMM over [context; latent ProMP weights] with DR-ProMP decoding.
+    """GMM over x = [context s; latent ProMP weights nu] with DR-ProMP decoding (Algorithms 1 and 2).
 
-    Parameters (settings; learned results are attributes ending in ``_``)
+    Parameters
     ----------
-    n_basis : N_f Gaussians per DoF; rho / n_latent : eq. (30) or a fixed M_f;
-    n_components : ``"auto"`` (persistent homology) or K; seed : k-means++ seed (used when PH is off);
-    reg_covar : GMM covariance regularisation, relative to the variance of each dimension of x;
-    support_level : chi-square level of the GMR support test; min_cluster_size, context_weight : PH rule.
+    n_basis : int
+        N_f Gaussians per DoF.
+    rho : float
+        Fraction of the squared singular values kept by eq. (30) when ``n_latent`` is None.
+    n_latent : int, optional
+        A fixed M_f.
+    n_components : int or "auto"
+        K, or ``"auto"``: persistent homology (:class:`PersistentHomologyCounter`).
+    seed : int
+        k-means++ seed (used when K is fixed).
+    reg_covar : float
+        GMM covariance regularisation, relative to the variance of each dimension of x.
+    support_level : float
+        Chi-square level of the GMR support test.
+    min_cluster_size : int
+        Persistent homology: demonstrations a cluster needs.
+    context_weight : float or "auto"
+        Persistent homology: weight of the context block.
+    width_factor : float
+        Basis width in centre spacings.
+    dr_max_iter, gmm_max_iter : int
+        EM iterations of the DR-ProMP and of the GMM.
+
+    Attributes
+    ----------
+    basis_ : BasisSettings
+    dr_ : DRProMP
+        The reduction; ``dr_.omega_`` (d N_f, M_f) is Omega.
+    gmm_ : GMM
+        The joint mixture over [s; nu], D = n_s + M_f; ``gmm_.weights`` are the mixing weights pi_k.
+    counts_ : ndarray, shape (K,)
+        N_k, the (reward-weighted) sample counts of the components (pseudo-counts of Algorithm 1).
+    n_context_, n_dofs_, n_latent_ : int
+        n_s, d, M_f.
+    dof_names_, context_names_ : list of str
+    context_min_, context_max_ : ndarray, shape (n_s,)
+        The range of the contexts seen (demonstrations and rollouts).
+    reg_vector_ : ndarray, shape (D,)
+        The absolute covariance regularisation.
+    homology_ : HomologyResult or None
+        The persistent-homology result when K was chosen by it.
+    component_rule_ : str
+        ``"persistent-homology"`` or ``"fixed"``.
+    training_x_ : ndarray, shape (N_d, D)
+        The demonstrations' [s; nu].
+    version_ : int
+        0 after ``fit``, + 1 per ``update``.
+    provenance_ : dict
+    last_update_ : dict
+        After ``update``: REPS eta and KL, RWR iterations, mean reward.
     """
 
     def __init__(self, n_basis: int = 10, rho: float = 0.98, n_latent: int | None = None,
@@ -157,9 +223,11 @@ class DrGmmModel:
         s = self._check_context(context).reshape(1, -1)
         c = self.policy.condition(s)
         comp = int(c.component[0])
-        return ConditionResult(weights=c.weights[0], in_support=comp >= 0, component=comp if comp >= 0 else None,
+        return ConditionResult(responsibilities=c.responsibilities[0], in_support=comp >= 0,
+                               component=comp if comp >= 0 else None,
                                latent_mean=c.means[0, comp] if comp >= 0 else None, means=c.means[0],
-                               covariances=c.covariances, support=c.in_support[0], mahalanobis2=c.maha[0])
+                               covariances=c.covariances, support=c.in_support[0],
+                               mahalanobis2=c.mahalanobis2[0])
 
     def condition_batch(self, contexts: np.ndarray):
         """Batched GMR for (B, n_s) contexts (see ``GMRPolicy.condition``)."""
@@ -190,13 +258,13 @@ class DrGmmModel:
         Returns
         -------
         D : ndarray, shape (T, d, M_f)
-            Read-only, cached per ``n_steps`` (the model's Omega never changes after ``fit`` / ``load``).
+            Read-only, cached per ``n_steps`` (the model's Omega never changes after ``fit`` / ``load``);
+            ``promp.decode(D, nu)`` decodes a batch (:func:`promp.latent_decoding_matrix`).
         """
         n = int(n_steps)
         D = self._decoders.get(n)
         if D is None:
-            D = np.ascontiguousarray(decoding_matrix(self.basis_, self.n_dofs_, n) @ self.dr_.omega_)
-            D.flags.writeable = False
+            D = latent_decoding_matrix(decoding_matrix(self.basis_, self.n_dofs_, n), self.dr_.omega_)
             self._decoders[n] = D
         return D
 
@@ -215,7 +283,7 @@ class DrGmmModel:
         nu = np.asarray(latent, float)
         if nu.shape[-1] != self.n_latent_:
             raise DrgmmInputError(f"latent must have {self.n_latent_} values, got {nu.shape[-1]}")
-        return np.einsum("tdm,...m->...td", self.decoder(n_steps), nu)
+        return decode(self.decoder(n_steps), nu)
 
     def latents(self, trajectories: list[np.ndarray]) -> np.ndarray:
         """Latent weights of trajectories by eq. (31): (N, M_f)."""
@@ -242,7 +310,7 @@ class DrGmmModel:
                 raise DrgmmInputError(f"rollout {name} contain NaN or infinite values")
         reps = reps_weights(R, epsilon)
         x = np.hstack([S, V])
-        gmm, counts, report = rwr_gmm_update(self.gmm_, self.counts_, x, reps.weights, forgetting,
+        gmm, counts, report = rwr_gmm_update(self.gmm_, self.counts_, x, reps.sample_weights, forgetting,
                                              max_iter=max_iter, reg_covar=self.reg_vector_)
         new = copy.copy(self)
         new.gmm_ = gmm
@@ -316,25 +384,13 @@ class DrGmmModel:
             dims = meta["dims"]
             m.n_dofs_, m.n_context_ = int(dims["n_dofs"]), int(dims["n_context"])
             m.dof_names_, m.context_names_ = list(meta["dof_names"]), list(meta["context_names"])
-            dr = DRProMP(m.basis_, n_latent=m.n_latent, rho=m.rho)
-            dr.n_dofs_ = m.n_dofs_
-            dr.omega_, dr.mu_nu_ = arrays["omega"].astype(float), arrays["mu_nu"].astype(float)
-            dr.sigma_nu_, dr.sigma_y_ = arrays["sigma_nu"].astype(float), arrays["sigma_y"].astype(float)
-            dr.singular_values_ = arrays.get("singular_values", np.zeros(0))
-            dr.log_likelihood_ = list(arrays.get("dr_log_likelihood", np.zeros(0)))
-            dr.explained_variance_ = float(meta["explained_variance"])
-            dr.n_latent_ = dr.omega_.shape[1]
-            m.dr_ = dr
+            m.dr_ = dr = _dr_from_arrays(m, arrays, meta)
             if dr.omega_.shape != (m.n_dofs_ * m.basis_.n_basis, int(dims["n_latent"])):
                 raise ModelFormatError(f"{where}: omega has shape {dr.omega_.shape}, metadata disagrees")
             m.reg_vector_ = arrays["reg_vector"].astype(float)
+            # the stored parameters exactly (no renormalisation), so that a save -> load round trip is exact
             m.gmm_ = GMM(arrays["gmm_weights"], arrays["gmm_means"], arrays["gmm_covariances"],
-                         reg_covar=m.reg_vector_, max_iter=m.gmm_max_iter, random_state=m.seed)
-            # GMM() renormalises the weights and w / w.sum() is not idempotent in floating point: keep the
-            # stored weights when they already sum to 1, so that a save -> load round trip is exact
-            stored_w = np.asarray(arrays["gmm_weights"], float).reshape(-1)
-            if stored_w.shape == m.gmm_.weights.shape and abs(stored_w.sum() - 1.0) < 1e-12:
-                m.gmm_.weights = stored_w
+                         reg_covar=m.reg_vector_, max_iter=m.gmm_max_iter, random_state=m.seed, normalize=False)
             if m.gmm_.n_dims != m.n_context_ + dr.n_latent_:
                 raise ModelFormatError(f"{where}: GMM dimension {m.gmm_.n_dims} != n_context + n_latent")
             m.counts_ = arrays["counts"].astype(float)
@@ -346,16 +402,7 @@ class DrGmmModel:
             m.version_ = int(meta.get("version", 0))
             if meta.get("last_update") is not None:
                 m.last_update_ = meta["last_update"]
-            m.homology_ = None
-            if meta.get("homology") is not None and "barcode" in arrays:
-                h = meta["homology"]
-                m.homology_ = HomologyResult(
-                    barcode=arrays["barcode"], clusters=arrays["ph_clusters"],
-                    n_components=int(h["n_components"]), threshold=float(h["threshold"]),
-                    filtration_scale=float(h["filtration_scale"]), labels=arrays["ph_labels"],
-                    l_max=float(h["l_max"]),
-                    settings={k: h[k] for k in ("min_cluster_size", "context_weight", "context_weight_rule", "scan",
-                                                              "scaling") if k in h})
+            m.homology_ = _homology_from_arrays(arrays, meta)
             m._policy = None
         except ModelFormatError:
             raise
@@ -388,6 +435,32 @@ class DrGmmModel:
             "weights": self.gmm_.weights.tolist(), "counts": self.counts_.tolist(),
             "provenance": self.provenance_, "support_level": self.support_level,
         }
+
+
+def _dr_from_arrays(m: DrGmmModel, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> DRProMP:
+    """The fitted DRProMP of a model file (``m`` has its settings, basis and dimensions already)."""
+    dr = DRProMP(m.basis_, n_latent=m.n_latent, rho=m.rho)
+    dr.n_dofs_ = m.n_dofs_
+    dr.omega_, dr.mu_nu_ = arrays["omega"].astype(float), arrays["mu_nu"].astype(float)
+    dr.sigma_nu_, dr.sigma_y_ = arrays["sigma_nu"].astype(float), arrays["sigma_y"].astype(float)
+    dr.singular_values_ = arrays.get("singular_values", np.zeros(0))
+    dr.log_likelihood_ = list(arrays.get("dr_log_likelihood", np.zeros(0)))
+    dr.explained_variance_ = float(meta["explained_variance"])
+    dr.n_latent_ = dr.omega_.shape[1]
+    return dr
+
+
+def _homology_from_arrays(arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> HomologyResult | None:
+    """The persistent-homology result of a model file, None when K was fixed."""
+    h = meta.get("homology")
+    if h is None or "barcode" not in arrays:
+        return None
+    return HomologyResult(
+        barcode=arrays["barcode"], clusters=arrays["ph_clusters"], n_components=int(h["n_components"]),
+        threshold=float(h["threshold"]), filtration_scale=float(h["filtration_scale"]), labels=arrays["ph_labels"],
+        l_max=float(h["l_max"]),
+        settings={k: h[k] for k in ("min_cluster_size", "context_weight", "context_weight_rule", "scan", "scaling")
+                  if k in h})
 
 
 def _now() -> str:

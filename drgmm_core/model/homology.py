@@ -192,13 +192,22 @@ class PersistentHomologyCounter:
 
     Parameters
     ----------
-    min_cluster_size : demonstrations a cluster needs before it counts (default 3).
-    context_weight : weight of the unit-variance context block against the unit-variance latent block, or
-        ``"auto"`` (default): scan ``CONTEXT_WEIGHTS`` and keep the scaling whose largest persistence gap is the
-        most decisive (largest fraction of the longest finite bar) — the scaling under which the cluster
-        structure is clearest. Letters need the context to lead; several actions sharing one context need the
-        latent block to count as much as the context.
-    bound_by_l_max : bound the Rips 1-skeleton by the paper's L_max (default True).
+    min_cluster_size : int
+        Demonstrations a cluster needs before it counts (default 3).
+    context_weight : float or "auto"
+        Weight of the unit-variance context block against the unit-variance latent block, or ``"auto"``
+        (default): scan ``CONTEXT_WEIGHTS`` and keep the scaling whose largest persistence gap is the most decisive
+        (largest fraction of the longest finite bar) — the scaling under which the cluster structure is clearest.
+        Letters need the context to lead; several actions sharing one context need the latent block to count as
+        much as the context.
+    bound_by_l_max : bool
+        Bound the Rips 1-skeleton by the paper's L_max (default True).
+
+    Notes
+    -----
+    ``fit(x, n_context)`` takes x = [s; nu] of shape (N_d, n_s + M_f) and returns a :class:`HomologyResult`
+    (K, the per-point cluster labels (N_d,), the barcode and the settings chosen); the counter itself learns no
+    attributes.
     """
 
     def __init__(self, min_cluster_size: int = 3, context_weight: float | str = "auto",
@@ -222,6 +231,19 @@ class PersistentHomologyCounter:
                 "finite": finite, "k": k, "threshold": threshold, "score": score}
 
     def fit(self, x: np.ndarray, n_context: int) -> HomologyResult:
+        """Count the components of x.
+
+        Parameters
+        ----------
+        x : ndarray, shape (N_d, D)
+            The joint points [s; nu], context first.
+        n_context : int
+            n_s, the size of the context block.
+
+        Returns
+        -------
+        HomologyResult
+        """
         x = np.asarray(x, float)
         if x.ndim != 2 or len(x) < 2 or not np.all(np.isfinite(x)):
             raise DrgmmInputError("persistent homology needs at least 2 finite points (N, D)")

@@ -1,6 +1,10 @@
 """Gaussian Mixture Models with sample weights (paper Sec. III-A, eqs. 6-13) and their conditioning (eqs. 15-18).
 
-Shapes: K components over D dimensions; ``weights`` (K,), ``means`` (K, D), ``covariances`` (K, D, D).
+Shapes: K components over D dimensions; ``weights`` (K,) = the mixing weights pi_k, ``means`` (K, D),
+``covariances`` (K, D, D). Three kinds of weights are kept apart by name: the mixing weights pi_k (``weights``),
+the responsibilities gamma_ik = p(k | x_i) (``responsibilities``; h_k(s) of eq. 18 are the responsibilities of the
+context marginal, ``log_h`` of ``condition_batch``) and the sample weights d_i of the weighted EM
+(``sample_weight``). ``mahalanobis2`` is the squared Mahalanobis distance everywhere.
 """
 
 from __future__ import annotations
@@ -14,7 +18,8 @@ from ..errors import DrgmmInputError
 LOG2PI = np.log(2.0 * np.pi)
 
 
-def _as_reg(reg: float | np.ndarray, dim: int) -> np.ndarray:
+def regularisation_vector(reg: float | np.ndarray, dim: int) -> np.ndarray:
+    """``reg_covar`` as the (D,) vector added to the diagonal of a covariance; finite and non-negative."""
     r = np.broadcast_to(np.asarray(reg, float), (dim,)).copy()
     if np.any(r < 0) or not np.all(np.isfinite(r)):
         raise DrgmmInputError("reg_covar must be finite and non-negative")
@@ -53,12 +58,12 @@ def _whiten(X: np.ndarray, means: np.ndarray, chols: np.ndarray) -> np.ndarray:
 
 def gaussian_log_pdf(X: np.ndarray, means: np.ndarray, chols: np.ndarray) -> np.ndarray:
     """log N(x_i | mu_k, L_k L_k^T) for every sample and component: X (N, D) -> (N, K)."""
-    maha = mahalanobis_sq(X, means, chols).T
+    m2 = mahalanobis2(X, means, chols).T
     logdet = 2.0 * np.sum(np.log(np.diagonal(chols, axis1=1, axis2=2)), axis=1)
-    return (-0.5 * (X.shape[1] * LOG2PI + logdet[:, None] + maha)).T
+    return (-0.5 * (X.shape[1] * LOG2PI + logdet[:, None] + m2)).T
 
 
-def mahalanobis_sq(X: np.ndarray, means: np.ndarray, chols: np.ndarray) -> np.ndarray:
+def mahalanobis2(X: np.ndarray, means: np.ndarray, chols: np.ndarray) -> np.ndarray:
     """Squared Mahalanobis distance of every sample to every component: (N, K)."""
     sol = _whiten(X, means, chols)
     return np.einsum("knd,knd->kn", sol, sol).T
@@ -94,15 +99,42 @@ class GMM:
 
     Parameters
     ----------
-    reg_covar : float or (D,) array added to the diagonal of every covariance after each M-step.
-    max_iter, tol : EM stops when the weighted mean log-likelihood gains less than ``tol``.
-    random_state : seed of the k-means++ initialisation.
+    weights : ndarray, shape (K,), optional
+        Mixing weights pi_k, non-negative, not all zero; divided by their sum unless ``normalize=False``.
+    means : ndarray, shape (K, D), optional
+    covariances : ndarray, shape (K, D, D), optional
+        Symmetric positive definite (symmetrised as 0.5 (C + C^T)).
+    n_components : int, optional
+        K for ``fit`` with the k-means++ initialisation.
+    reg_covar : float or ndarray, shape (D,)
+        Added to the diagonal of every covariance after each M-step.
+    max_iter, tol : int, float
+        EM stops when the weighted mean log-likelihood gains less than ``tol``, or after ``max_iter`` M-steps.
+    random_state : int, optional
+        Seed of the k-means++ initialisation.
+    normalize : bool
+        False: take ``weights`` exactly as given (they must already sum to 1 within 1e-9), e.g. when reading a
+        model file, so that a save -> load round trip is bit-exact (``w / w.sum()`` is not idempotent).
+
+    Attributes
+    ----------
+    weights : ndarray, shape (K,)
+        pi_k, summing to 1.
+    means : ndarray, shape (K, D)
+    covariances : ndarray, shape (K, D, D)
+    n_components : int
+    chols : ndarray, shape (K, D, D)
+        Lower Cholesky factors of ``covariances``.
+    log_likelihood_ : list of float
+        After ``fit``: the weighted log-likelihood before each M-step and at the end.
+    n_iter_ : int
+    converged_ : bool
     """
 
     def __init__(self, weights: np.ndarray | None = None, means: np.ndarray | None = None,
                  covariances: np.ndarray | None = None, *, n_components: int | None = None,
                  reg_covar: float | np.ndarray = 1e-6, max_iter: int = 200, tol: float = 1e-8,
-                 random_state: int | None = 0) -> None:
+                 random_state: int | None = 0, normalize: bool = True) -> None:
         self.reg_covar = reg_covar
         self.max_iter = int(max_iter)
         self.tol = float(tol)
@@ -111,12 +143,15 @@ class GMM:
         self._chols: np.ndarray | None = None
         self._cond_cache: dict[tuple[int, ...], dict[str, np.ndarray]] = {}
         if means is not None:
-            self.set_parameters(weights, means, covariances)
+            self.set_parameters(weights, means, covariances, normalize=normalize)
         elif weights is not None or covariances is not None:
             raise DrgmmInputError("GMM needs weights, means and covariances together")
 
     # ----------------------------------------------------------- parameters
-    def set_parameters(self, weights: np.ndarray, means: np.ndarray, covariances: np.ndarray) -> None:
+    def set_parameters(self, weights: np.ndarray, means: np.ndarray, covariances: np.ndarray,
+                       normalize: bool = True) -> None:
+        """Replace the parameters (shapes as in the class docstring); ``normalize=False`` keeps ``weights``
+        bit-exact and requires them to sum to 1 within 1e-9. Invalidates the cached factors."""
         means = np.atleast_2d(np.asarray(means, float))
         k, dim = means.shape
         weights = np.asarray(weights, float).reshape(-1)
@@ -128,7 +163,9 @@ class GMM:
                 raise DrgmmInputError(f"GMM {name} contain NaN or infinite values")
         if np.any(weights < 0) or weights.sum() <= 0:
             raise DrgmmInputError("GMM weights must be non-negative and not all zero")
-        self.weights = weights / weights.sum()
+        if not normalize and abs(weights.sum() - 1.0) > 1e-9:
+            raise DrgmmInputError(f"GMM weights must sum to 1 (they sum to {weights.sum()!r})")
+        self.weights = weights / weights.sum() if normalize else weights.copy()
         self.means = means
         self.covariances = 0.5 * (covariances + np.swapaxes(covariances, 1, 2))
         self.n_components = k
@@ -207,7 +244,7 @@ class GMM:
         nk, means, covs = weighted_statistics(X, resp)
         if np.any(nk <= 0):
             raise DrgmmInputError("every initial cluster needs at least one sample of positive weight")
-        reg = _as_reg(self.reg_covar, X.shape[1])
+        reg = regularisation_vector(self.reg_covar, X.shape[1])
         self.set_parameters(nk, means, covs + np.diag(reg)[None])
         return self
 
@@ -226,7 +263,7 @@ class GMM:
         w = np.ones(n) if sample_weight is None else np.asarray(sample_weight, float).reshape(-1)
         if w.shape != (n,) or np.any(~np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0:
             raise DrgmmInputError("sample_weight must be finite, non-negative, not all zero, one per sample")
-        reg = _as_reg(self.reg_covar, dim)
+        reg = regularisation_vector(self.reg_covar, dim)
         if isinstance(init, str) and init == "given":
             if getattr(self, "means", None) is None:
                 raise DrgmmInputError("init='given' needs initial parameters")
@@ -294,9 +331,20 @@ class GMM:
     def condition_batch(self, indices: np.ndarray, values: np.ndarray) -> dict[str, np.ndarray]:
         """Eqs. (15)-(18) for B contexts at once.
 
-        values (B, n_in). Returns ``log_h`` (B, K) log mixing proportions (log-sum-exp normalised, never NaN),
-        ``maha`` (B, K) squared Mahalanobis distances of the values to each component's input marginal,
-        ``means`` (B, K, n_out) and ``covariances`` (K, n_out, n_out) (independent of the values).
+        Parameters
+        ----------
+        indices : int array, shape (n_in,)
+            The conditioning dimensions (distinct).
+        values : ndarray, shape (B, n_in)
+
+        Returns
+        -------
+        dict
+            ``log_h`` (B, K): log h_k(s), the log responsibilities of the input marginal (eq. 18, log-sum-exp
+            normalised, never NaN); ``mahalanobis2`` (B, K): squared Mahalanobis distances of the values to each
+            component's input marginal; ``means`` (B, K, n_out) (eq. 16); ``covariances`` (K, n_out, n_out)
+            (eq. 17, independent of the values) and ``chols`` (K, n_out, n_out) their lower Cholesky factors;
+            ``out`` (n_out,) the output dimensions; ``log_joint`` (B, K) log pi_k N(s | mu_k^s, Sigma_k^s).
         """
         idx = tuple(map(int, np.atleast_1d(indices).tolist()))
         c = self._cond_cache.get(idx)
@@ -319,31 +367,26 @@ class GMM:
             Z = np.hstack([V, np.ones((n_b, 1))]) @ c["W_aug"].T
         sol = Z[:, :k * n_in].reshape(n_b, k, n_in)  # (B, K, n_in)
         means = Z[:, k * n_in:].reshape(n_b, k, n_out)  # (B, K, n_out)
-        maha = np.einsum("bki,bki->bk", sol, sol)
+        m2 = np.einsum("bki,bki->bk", sol, sol)
         with np.errstate(divide="ignore"):
-            log_joint = np.log(self.weights) + c["log_norm"] - 0.5 * maha
+            log_joint = np.log(self.weights) + c["log_norm"] - 0.5 * m2
         norm = _logsumexp_rows(log_joint)
         with np.errstate(invalid="ignore"):
             log_h = log_joint - norm  # eq. (18)
         lost = ~np.isfinite(norm[:, 0])
         if lost.any():  # far from every component the Mahalanobis distances overflow and every density is 0:
             # the nearest components (all of them if every distance is inf) share h_k(s), never NaN
-            m = np.where(np.isnan(maha[lost]), np.inf, maha[lost])
+            m = np.where(np.isnan(m2[lost]), np.inf, m2[lost])
             near = (m == m.min(axis=1, keepdims=True)) & (self.weights > 0)[None]
             log_h[lost] = np.where(near, -np.log(near.sum(axis=1, keepdims=True)), -np.inf)
-        return {"log_h": log_h, "maha": maha, "means": means, "covariances": c["cond_cov"],
-                "out": c["out"], "log_joint": log_joint}
+        return {"log_h": log_h, "mahalanobis2": m2, "means": means, "covariances": c["cond_cov"],
+                "chols": c["cond_chol"], "out": c["out"], "log_joint": log_joint}
 
     def condition(self, indices: np.ndarray, values: np.ndarray) -> "GMM":
         """The conditional mixture p(x_out | x_in = values), every mode kept (eq. 15)."""
         r = self.condition_batch(indices, np.asarray(values, float).reshape(1, -1))
-        out = GMM(reg_covar=self.reg_covar, max_iter=self.max_iter, tol=self.tol, random_state=self.random_state)
-        out.weights = np.exp(r["log_h"][0])
-        out.means = r["means"][0]
-        out.covariances = r["covariances"].copy()
-        out.n_components = self.n_components
-        out._chols = self._cond_cache[tuple(map(int, np.atleast_1d(indices).tolist()))]["cond_chol"]
-        return out
+        return GMM(np.exp(r["log_h"][0]), r["means"][0], r["covariances"], reg_covar=self.reg_covar,
+                   max_iter=self.max_iter, tol=self.tol, random_state=self.random_state, normalize=False)
 
 
 def kmeans_labels(X: np.ndarray, k: int, sample_weight: np.ndarray | None = None,

@@ -1,6 +1,11 @@
-"""Policy search: episodic REPS weights and the (iterative) reward-weighted responsibility GMM.
+"""Policy search: episodic REPS and contextual REPS weights, and the (iterative) reward-weighted responsibility GMM.
 
-* ``reps_weights`` — rewards to relative weights d_j with a KL bound epsilon (paper ref. [15]).
+* ``reps_weights`` — rewards to relative sample weights d_j with a KL bound epsilon (paper ref. [15]).
+* ``creps_weights`` — contextual REPS: the same KL-bounded weights with a value baseline V(s) = theta^T phi(s)
+  (used by the C-REPS + CMA baseline of the peg experiment). Both are one machinery: the max-shifted log-sum-exp
+  dual ``reps_dual`` of the advantages a_j and the weights ``reps_probabilities`` from the optimal eta; REPS has
+  a_j = R_j - max R and nothing else to optimise, C-REPS a_j = r_j - theta^T phi_j and the extra term
+  theta^T mean(phi). See docs/derivations.md, section 5.
 * ``rwr_gmm_update`` — eqs. (19)-(29): EM on new samples x_j with responsibilities phi_jk = d_j gamma_jk,
   keeping the old model as a prior of pseudo-counts lambda * N_k^0 (forgetting factor lambda, eq. 29).
   The covariance update pools the old sufficient statistics exactly (the paper's eq. 28 drops the term
@@ -12,54 +17,193 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import minimize_scalar
+from scipy import optimize
 from scipy.special import logsumexp
 
 from ..errors import DrgmmInputError
-from .mixture import GMM, _as_reg, weighted_statistics
+from .mixture import GMM, regularisation_vector, weighted_statistics
+
+#: bounds of the temperature eta in the C-REPS dual (standardised rewards)
+CREPS_ETA_BOUNDS = (1e-6, 1e6)
 
 
 @dataclass
 class RepsResult:
-    """weights (N,) with mean 1, eta the temperature, kl the KL(p || uniform) reached."""
+    """Episodic REPS weights.
 
-    weights: np.ndarray
+    Attributes
+    ----------
+    sample_weights : ndarray, shape (N,)
+        d_j = N p_j, mean 1 (they weigh like N samples against the old model's pseudo-counts).
+    eta : float
+        The temperature (inf when every reward is equal).
+    kl : float
+        KL(p || uniform) reached, <= epsilon.
+    """
+
+    sample_weights: np.ndarray
     eta: float
     kl: float
 
 
-def reps_weights(rewards: np.ndarray, epsilon: float = 0.5) -> RepsResult:
-    """Episodic REPS: d_j ∝ exp((R_j - max R) / eta), eta minimising the dual
-    g(eta) = eta * epsilon + eta * log mean_j exp((R_j - max R) / eta) + max R (max-shifted, stable).
+@dataclass
+class CRepsResult:
+    """Contextual REPS weights.
 
-    The weights are normalised to mean 1 (they sum to N), so that N new samples weigh like N demonstrations
-    against the pseudo-counts of the old model.
+    Attributes
+    ----------
+    probabilities : ndarray, shape (N,)
+        p_j, summing to 1.
+    eta : float
+        The temperature, in standardised reward units.
+    theta : ndarray, shape (F,)
+        Value-function parameters, V(s) = theta^T phi(s) (standardised reward units).
+    kl : float
+        KL(p || uniform).
+    feature_error : float
+        max |sum_j p_j phi_j - mean_j phi_j|, the violation of the feature constraint.
     """
-    R = np.asarray(rewards, float).reshape(-1)
+
+    probabilities: np.ndarray
+    eta: float
+    theta: np.ndarray
+    kl: float
+    feature_error: float
+
+
+def reps_dual(advantages: np.ndarray, eta: float, epsilon: float, offset: float = 0.0
+              ) -> tuple[float, float, np.ndarray]:
+    """The REPS dual g(eta) = eta epsilon + offset + eta log mean_j exp(a_j / eta) and its eta-derivative.
+
+    Parameters
+    ----------
+    advantages : ndarray, shape (N,)
+        a_j (R_j - max R for REPS, r_j - V(s_j) for C-REPS); any scale, evaluated by log-sum-exp.
+    eta : float
+        Temperature, > 0.
+    epsilon : float
+        KL bound.
+    offset : float
+        Added to g (C-REPS: theta^T mean(phi)).
+
+    Returns
+    -------
+    g : float
+    dg_deta : float
+        epsilon + log mean_j exp(a_j / eta) - sum_j p_j a_j / eta.
+    p : ndarray, shape (N,)
+        p_j = exp(a_j / eta) / sum_l exp(a_l / eta).
+    """
+    a = advantages / eta
+    lse = logsumexp(a)
+    log_n = np.log(len(a))
+    p = np.exp(a - lse)
+    return float(eta * epsilon + offset + eta * (lse - log_n)), float(epsilon + lse - log_n - p @ a), p
+
+
+def reps_probabilities(advantages: np.ndarray, eta: float) -> tuple[np.ndarray, float]:
+    """The REPS weights at the temperature eta: p_j ∝ exp(a_j / eta), and KL(p || uniform).
+
+    Parameters
+    ----------
+    advantages : ndarray, shape (N,)
+    eta : float
+
+    Returns
+    -------
+    p : ndarray, shape (N,)
+        Summing to 1.
+    kl : float
+    """
+    logw = advantages / eta
+    logp = logw - logsumexp(logw)
+    p = np.exp(logp)
+    return p, float(np.sum(p * (logp + np.log(len(p)))))
+
+
+def _check_rewards(R: np.ndarray, epsilon: float) -> None:
     if len(R) == 0:
         raise DrgmmInputError("REPS needs at least one reward")
     if not np.all(np.isfinite(R)):
         raise DrgmmInputError("rewards contain NaN or infinite values")
     if not epsilon > 0:
         raise DrgmmInputError(f"epsilon must be > 0, got {epsilon}")
+
+
+def reps_weights(rewards: np.ndarray, epsilon: float = 0.5) -> RepsResult:
+    """Episodic REPS: d_j ∝ exp((R_j - max R) / eta), eta minimising the dual :func:`reps_dual` of
+    a = R - max R (max-shifted, stable; the constant max R of the dual is dropped).
+
+    Parameters
+    ----------
+    rewards : ndarray, shape (N,)
+    epsilon : float
+        KL bound, > 0.
+
+    Returns
+    -------
+    RepsResult
+        ``sample_weights`` normalised to mean 1 (they sum to N).
+    """
+    R = np.asarray(rewards, float).reshape(-1)
+    _check_rewards(R, epsilon)
     n = len(R)
     a = R - R.max()
     spread = float(np.max(np.abs(a)))
     if spread == 0.0:
         return RepsResult(np.ones(n), float("inf"), 0.0)
-
-    def dual(log_eta: float) -> float:
-        eta = np.exp(log_eta)
-        return eta * epsilon + eta * (logsumexp(a / eta) - np.log(n))
-
     lo, hi = np.log(spread * 1e-6), np.log(spread * 1e6)
-    res = minimize_scalar(dual, bounds=(lo, hi), method="bounded", options={"xatol": 1e-10})
+    res = optimize.minimize_scalar(lambda log_eta: reps_dual(a, np.exp(log_eta), epsilon)[0], bounds=(lo, hi),
+                                   method="bounded", options={"xatol": 1e-10})
     eta = float(np.exp(res.x))
-    logw = a / eta
-    logp = logw - logsumexp(logw)
-    p = np.exp(logp)
-    kl = float(np.sum(p * (logp + np.log(n))))
+    p, kl = reps_probabilities(a, eta)
     return RepsResult(p * n, eta, kl)
+
+
+def creps_weights(rewards: np.ndarray, features: np.ndarray, epsilon: float = 1.0) -> CRepsResult:
+    """Contextual (episodic) REPS: maximise E_p[R] s.t. KL(p || q) <= epsilon and the context feature
+    expectations of p equal those of the samples.
+
+    The dual, with the value function V(s) = theta^T phi(s), is :func:`reps_dual` of the advantages
+    a_j = r_j - theta^T phi_j plus theta^T mean_j phi_j; it is minimised over (log eta, theta) by L-BFGS-B with its
+    analytic gradient (d/dtheta = mean phi - sum_j p_j phi_j). Rewards are standardised first (the weights do not
+    depend on the reward's offset and scale).
+
+    Parameters
+    ----------
+    rewards : ndarray, shape (N,)
+    features : ndarray, shape (N, F)
+        phi(s_j) of the rollouts' contexts.
+    epsilon : float
+        KL bound, > 0.
+
+    Returns
+    -------
+    CRepsResult
+    """
+    R = np.asarray(rewards, float).reshape(-1)
+    F = np.asarray(features, float)
+    if F.shape[0] != len(R) or not (np.all(np.isfinite(R)) and np.all(np.isfinite(F))):
+        raise DrgmmInputError("C-REPS needs finite rewards and one feature row per reward")
+    _check_rewards(R, epsilon)
+    n = len(R)
+    sd = R.std()
+    if sd == 0:
+        return CRepsResult(np.full(n, 1.0 / n), float("inf"), np.zeros(F.shape[1]), 0.0, 0.0)
+    r = (R - R.mean()) / sd
+    fbar = F.mean(axis=0)
+
+    def dual(x: np.ndarray) -> tuple[float, np.ndarray]:
+        eta, theta = np.exp(x[0]), x[1:]
+        g, d_eta, p = reps_dual(r - F @ theta, eta, epsilon, theta @ fbar)
+        return g, np.concatenate([[d_eta * eta], fbar - p @ F])  # chain rule for log eta
+
+    res = optimize.minimize(dual, np.zeros(1 + F.shape[1]), jac=True, method="L-BFGS-B",
+                            bounds=[tuple(np.log(CREPS_ETA_BOUNDS))] + [(None, None)] * F.shape[1],
+                            options={"maxiter": 500, "gtol": 1e-9, "ftol": 1e-13})
+    eta, theta = float(np.exp(res.x[0])), res.x[1:]
+    p, kl = reps_probabilities(r - F @ theta, eta)
+    return CRepsResult(p, eta, theta, kl, float(np.max(np.abs(p @ F - fbar))))
 
 
 def prior_objective(gmm: GMM, prior: GMM, prior_counts: np.ndarray, X: np.ndarray, d: np.ndarray) -> float:
@@ -105,12 +249,14 @@ def rwr_gmm_update(gmm: GMM, prior_counts: np.ndarray, X: np.ndarray, d: np.ndar
     n0 = forgetting * np.asarray(prior_counts, float).reshape(K)
     if np.any(n0 < 0) or not np.all(np.isfinite(n0)):
         raise DrgmmInputError("prior counts must be finite and non-negative")
-    reg = np.diag(_as_reg(reg_covar, D))
+    reg = np.diag(regularisation_vector(reg_covar, D))
     prior = gmm
     cur = GMM(gmm.weights, gmm.means, gmm.covariances, reg_covar=gmm.reg_covar)
     trace = [prior_objective(cur, prior, n0, X, d)]
     counts = n0.copy()
-    for it in range(max_iter):
+    n_iter = 0
+    for _ in range(max_iter):
+        n_iter += 1
         phi = cur.responsibilities(X) * d[:, None] if len(X) else np.zeros((0, K))  # eq. (24)
         nk_new, mu_new, S_new = weighted_statistics(X, phi) if len(X) else (np.zeros(K), prior.means, 0)
         counts = n0 + nk_new  # eq. (25)
@@ -133,4 +279,4 @@ def rwr_gmm_update(gmm: GMM, prior_counts: np.ndarray, X: np.ndarray, d: np.ndar
         cur = new
         if change < tol:
             break
-    return cur, counts, {"n_iter": it + 1, "objective": trace}
+    return cur, counts, {"n_iter": n_iter, "objective": trace}

@@ -67,8 +67,37 @@ def omega_to_matrix(omega: np.ndarray, n_dofs: int) -> np.ndarray:
     return np.swapaxes(omega.reshape(omega.shape[:-1] + (n_dofs, n_basis)), -1, -2)
 
 
+def observation_matrices(basis: "BasisSettings", n_dofs: int, z: np.ndarray) -> np.ndarray:
+    """The ProMP observation matrices Psi_t^T of eq. (4) at the phases z.
+
+    Parameters
+    ----------
+    basis : BasisSettings
+        The N_f normalised Gaussians per DoF.
+    n_dofs : int
+        d, the number of degrees of freedom.
+    z : ndarray, shape (T,)
+        Phases.
+
+    Returns
+    -------
+    H : ndarray, shape (T, d, d N_f)
+        y_t = H[t] @ omega for a DoF-major weight vector omega (``matrix_to_omega``): the block-diagonal
+        Psi_t^T = I_d (x) Phi_t^T. Read-only. Stored coefficient-major (``H.reshape(T * d, -1).T`` is
+        C-contiguous), so that :func:`decode` of N weight vectors is one (N, d N_f) @ (d N_f, T d) product.
+    """
+    Phi = basis(z)  # (T, N_f)
+    d = int(n_dofs)
+    T = len(Phi)
+    # element [(b, f), (t, a)] = delta_ab Phi_tf, then viewed as (T, d, d N_f)
+    flat = np.einsum("ab,tf->bfta", np.eye(d), Phi).reshape(d * basis.n_basis, T * d)
+    H = flat.T.reshape(T, d, d * basis.n_basis)
+    H.flags.writeable = False
+    return H
+
+
 def decoding_matrix(basis: "BasisSettings", n_dofs: int, n_steps: int) -> np.ndarray:
-    """The ProMP observation matrices of eq. (4) on a phase grid.
+    """The ProMP observation matrices of eq. (4) on the phase grid ``phase(n_steps)``.
 
     Parameters
     ----------
@@ -77,17 +106,57 @@ def decoding_matrix(basis: "BasisSettings", n_dofs: int, n_steps: int) -> np.nda
     n_dofs : int
         d, the number of degrees of freedom.
     n_steps : int
-        T, the number of phase points (``phase(n_steps)``).
+        T, the number of phase points.
 
     Returns
     -------
     H : ndarray, shape (T, d, d N_f)
-        y_t = H[t] @ omega for a DoF-major weight vector omega (``matrix_to_omega``): the block-diagonal
-        Psi_t^T of eq. (4).
+        See :func:`observation_matrices`.
     """
-    Phi = basis(phase(int(n_steps)))  # (T, N_f)
-    d = int(n_dofs)
-    return np.einsum("ab,tf->tabf", np.eye(d), Phi).reshape(len(Phi), d, d * basis.n_basis)
+    return observation_matrices(basis, n_dofs, phase(int(n_steps)))
+
+
+def latent_decoding_matrix(H: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """The decoder of the latent weights: y_t = H[t] Omega nu = D[t] @ nu (eq. 4 with omega = Omega nu).
+
+    Parameters
+    ----------
+    H : ndarray, shape (T, d, d N_f)
+        Observation matrices (:func:`decoding_matrix`).
+    omega : ndarray, shape (d N_f, M_f)
+        The DR basis Omega.
+
+    Returns
+    -------
+    D : ndarray, shape (T, d, M_f)
+        Read-only, stored latent-major like ``H`` (``D.reshape(T * d, M_f).T`` is C-contiguous).
+    """
+    T, d, n = H.shape
+    flat = np.asarray(omega, float).T @ H.reshape(T * d, n).T  # (M_f, T d)
+    D = flat.T.reshape(T, d, flat.shape[0])
+    D.flags.writeable = False
+    return D
+
+
+def decode(D: np.ndarray, coefficients: np.ndarray) -> np.ndarray:
+    """The one coefficient -> trajectory map: y_t = D[t] @ c for every coefficient vector (eq. 4).
+
+    Parameters
+    ----------
+    D : ndarray, shape (T, d, M)
+        A decoder: :func:`decoding_matrix` (c = the ProMP weights omega) or :func:`latent_decoding_matrix`
+        (c = the latent weights nu).
+    coefficients : ndarray, shape (..., M)
+
+    Returns
+    -------
+    Y : ndarray, shape (..., T, d)
+    """
+    c = np.asarray(coefficients, float)
+    T, d, m = D.shape
+    if c.shape[-1] != m:
+        raise DrgmmInputError(f"the decoder takes {m} coefficients, got {c.shape[-1]}")
+    return (c.reshape(-1, m) @ D.reshape(T * d, m).T).reshape(c.shape[:-1] + (T, d))
 
 
 def matrix_to_omega(w: np.ndarray) -> np.ndarray:
@@ -124,9 +193,26 @@ class ProMP:
 
     Parameters
     ----------
-    n_basis : N_f, Gaussians per DoF.
-    ridge : ridge factor of the per-demo weight least squares.
-    reg_covar : added to the diagonal of Sigma_omega.
+    n_basis : int
+        N_f, Gaussians per DoF.
+    ridge : float
+        Ridge factor of the per-demo weight least squares.
+    reg_covar : float
+        Added to the diagonal of Sigma_omega.
+    width_factor, margin : float
+        The basis (:class:`BasisSettings`).
+
+    Attributes
+    ----------
+    basis : BasisSettings
+    n_dofs_ : int
+        d, after ``fit``.
+    weights_ : ndarray, shape (N_d, d N_f)
+        The least-squares weight vector omega_j of every demonstration (DoF-major).
+    mean_ : ndarray, shape (d N_f,)
+        mu_omega, the (sample-weighted) mean of ``weights_``.
+    cov_ : ndarray, shape (d N_f, d N_f)
+        Sigma_omega, their (sample-weighted) covariance plus ``reg_covar`` I.
     """
 
     def __init__(self, n_basis: int = 10, ridge: float = 1e-8, reg_covar: float = 1e-8,
@@ -161,14 +247,22 @@ class ProMP:
     def design(self, z: np.ndarray, n_dofs: int | None = None) -> np.ndarray:
         """Stacked Psi^T for the phases z: (len(z)*d, d*N_f), rows ordered (t, dof)."""
         d = self.n_dofs_ if n_dofs is None else n_dofs
-        Phi = self.basis(z)
-        # row (t, a), column (b, f): Psi_t^T = I_d (x) Phi_t^T
-        return np.einsum("ab,tf->tabf", np.eye(d), Phi).reshape(len(Phi) * d, d * self.n_basis)
+        z = np.asarray(z, float).reshape(-1)
+        return observation_matrices(self.basis, d, z).reshape(len(z) * d, d * self.n_basis)
 
     def trajectory(self, omega: np.ndarray, n_steps: int = 100) -> np.ndarray:
-        """y_t = Psi_t^T omega for t on a phase grid: (..., n_steps, d)."""
-        Phi = self.basis(phase(n_steps))
-        return Phi @ omega_to_matrix(omega, self.n_dofs_)
+        """y_t = Psi_t^T omega on the phase grid ``phase(n_steps)``.
+
+        Parameters
+        ----------
+        omega : ndarray, shape (..., d N_f)
+        n_steps : int
+
+        Returns
+        -------
+        ndarray, shape (..., n_steps, d)
+        """
+        return decode(decoding_matrix(self.basis, self.n_dofs_, n_steps), omega)
 
     def trajectory_distribution(self, n_steps: int = 100, sigma_y: np.ndarray | None = None,
                                 mean: np.ndarray | None = None, cov: np.ndarray | None = None
@@ -178,7 +272,7 @@ class ProMP:
         cov = self.cov_ if cov is None else cov
         d = self.n_dofs_
         Phi = self.basis(phase(n_steps))
-        mu = Phi @ omega_to_matrix(mean, d)
+        mu = decode(decoding_matrix(self.basis, d, n_steps), mean)
         C = cov.reshape(d, self.n_basis, d, self.n_basis)
         covs = np.einsum("ti,aibj,tj->tab", Phi, C, Phi)
         if sigma_y is not None:

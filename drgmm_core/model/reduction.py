@@ -52,15 +52,34 @@ class DRProMP:
 
     Parameters
     ----------
-    n_latent : M_f; if None it is chosen by ``rho`` (eq. 30).
-    rho : fraction of the squared singular values kept.
-    max_iter, tol : EM stops when the weighted log-likelihood gains less than ``tol * |LL|``.
-    reg_covar : added to the diagonals of Sigma_nu and Sigma_y, relative to their mean diagonal.
+    basis : BasisSettings
+        The N_f Gaussians per DoF.
+    n_latent : int, optional
+        M_f; if None it is chosen by ``rho`` (eq. 30).
+    rho : float
+        Fraction of the squared singular values kept.
+    max_iter, tol : int, float
+        EM stops when the weighted log-likelihood gains less than ``tol * |LL|``.
+    reg_covar : float
+        Added to the diagonals of Sigma_nu and Sigma_y, relative to their mean diagonal.
+    ridge : float
+        Ridge factor of the per-demo least-squares weights of the PCA.
 
-    Attributes after ``fit``: ``omega_`` (d*N_f, M_f), ``mu_nu_`` (M_f,), ``sigma_nu_`` (M_f, M_f),
-    ``sigma_y_`` (d, d), ``singular_values_``, ``explained_variance_`` (fraction kept), ``n_latent_``,
-    ``log_likelihood_`` (list, one per EM iteration, weighted marginal LL of the parameters entering it),
-    ``latents_`` (N_d, M_f) by eq. (31).
+    Attributes
+    ----------
+    omega_ : ndarray, shape (d N_f, M_f)
+        Omega, orthonormal after the PCA, refined by the EM.
+    mu_nu_ : ndarray, shape (M_f,)
+    sigma_nu_ : ndarray, shape (M_f, M_f)
+    sigma_y_ : ndarray, shape (d, d)
+    singular_values_ : ndarray, shape (min(N_d, d N_f),)
+    explained_variance_ : float
+        Fraction of the squared singular values kept.
+    n_latent_, n_dofs_, n_iter_ : int
+    log_likelihood_ : list of float
+        One per EM iteration: the weighted marginal LL of the parameters entering it.
+    latents_ : ndarray, shape (N_d, M_f)
+        The demonstrations' nu_j by eq. (31).
     """
 
     def __init__(self, basis: BasisSettings, n_latent: int | None = None, rho: float = 0.98,

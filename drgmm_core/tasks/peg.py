@@ -1,0 +1,215 @@
+"""Peg insertion in a movable hole (paper Sec. V-C): the task, its demonstrations and its reward. The learning
+experiment (Algorithm 1 against three baselines) is :mod:`drgmm_core.experiments.peg`.
+
+Task
+----
+A planar 2-DoF ProMP (x, y), N_f = 10 Gaussians per DoF, trajectories of ``n_steps`` = 100 samples on the phase
+z in [0, 1]. Context s = [s1; s2]: s1 is the angle of the goal point g(s1) = R [cos s1, sin s1] on the upper
+semicircle of radius R = 1, s2 the desired arrival orientation of the peg into the hole at g (the hole axis is the
+unit vector u(s2) = [cos s2, sin s2]). The context distribution is the paper's GMM: four equally weighted
+components with means mu_s1 = [pi/6, 2pi/5, 13pi/20, 11pi/14], mu_s2 = mu_s1 + eps (eps ~ N(0, 0.1) per
+component, drawn once per task seed) and covariances Sigma_s = 0.05 I.
+
+Demonstrations (``make_demos``), ``n_per_component`` = 20 per context component, 80 in all: the context is drawn
+from its component; the trajectory goes from the origin through a via-point, the mid-point of origin -> goal plus an
+offset ``via_offsets[k]`` (+ N(0, 0.03^2)) along the left normal n(s1) = [-sin s1, cos s1] of that line, to a
+perturbed end point g(s1) + N(0, 0.05^2 I); it is the quadratic in z through (0, 0), (0.5, via), (1, end), plus a
+smooth jitter Phi N(0, 0.01^2 I) of the 20 ProMP weights (demonstrator variability outside that 4-D family, so that
+the full weight space is not degenerate for the no-DR baselines) and N(0, 0.003^2) observation noise per sample. The
+offsets alternate in sign, (-0.25, +0.25, -0.25, +0.25): neighbouring actions bulge to opposite sides, so the four
+actions differ in shape as well as in goal region. The demonstrations are deliberately imperfect: their ProMP
+reconstructions miss the goal by 0.066 on average and arrive 0.70 rad (40 deg) off the hole axis (reward -1.41).
+
+Reward (``peg_rewards``; all terms >= 0, reward = minus their weighted sum, larger is better, 0 is ideal):
+
+    r = -( W_GOAL * ||y(1) - g(s1)||                   goal error (R = 1 units)
+         + W_ANGLE * angle(v_end, u(s2))                arrival-angle error in rad, in [0, pi]
+         + W_ACC * mean_t ||y''(z_t)||^2 )              acceleration (second differences / dz^2, phase units)
+
+with W_GOAL = 10, W_ANGLE = 1, W_ACC = 0.01, and v_end = y(1) - y(1 - 0.05) the mean velocity over the last 5 % of
+the phase (the last 5 samples), the peg's arrival direction. With these weights a 0.1 end-point error costs as
+much as a 1 rad (57 deg) arrival error; a straight constant-speed path (y'' = 0) pays nothing for acceleration, a
+demonstration (mean ||y''||^2 = 5.2) pays 0.05: the term only keeps the paths smooth.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from ..model.demos import DemoSet
+from ..model.mixture import GMM
+from ..model.promp import BasisSettings, decoding_matrix, phase
+
+W_GOAL = 10.0
+W_ANGLE = 1.0
+W_ACC = 0.01
+ARRIVAL_WINDOW = 0.05  # fraction of the phase over which the arrival velocity is averaged
+N_DOFS = 2  # x, y
+MU_S1 = (np.pi / 6, 2 * np.pi / 5, 13 * np.pi / 20, 11 * np.pi / 14)
+
+
+@dataclass(frozen=True)
+class PegTask:
+    """The peg-insertion task (module docstring); ``make_task(seed)`` draws the eps of mu_s2.
+
+    A value object: its fields never change, and the two derived quantities (the context mixture and the weight
+    decoder) are computed once per task on first use (``functools.cached_property``; they are not fields, so they
+    take no part in equality, hashing or ``repr``).
+    """
+
+    mu_s2: tuple[float, ...]
+    mu_s1: tuple[float, ...] = MU_S1
+    context_var: float = 0.05
+    radius: float = 1.0
+    n_steps: int = 100
+    n_basis: int = 10
+    via_offsets: tuple[float, ...] = (-0.25, 0.25, -0.25, 0.25)
+    via_offset_std: float = 0.03
+    end_std: float = 0.05
+    obs_noise: float = 0.003
+    weight_jitter: float = 0.01
+    w_goal: float = W_GOAL
+    w_angle: float = W_ANGLE
+    w_acc: float = W_ACC
+    arrival_window: float = ARRIVAL_WINDOW
+
+    @property
+    def n_components(self) -> int:
+        """Components of the context distribution (4)."""
+        return len(self.mu_s1)
+
+    @property
+    def context_means(self) -> np.ndarray:
+        """(K, 2): [mu_s1, mu_s2] of every context component."""
+        return np.column_stack([self.mu_s1, self.mu_s2])
+
+    def context_gmm(self) -> GMM:
+        """A new GMM of the context distribution (equal weights, covariances ``context_var`` I)."""
+        k = self.n_components
+        return GMM(np.full(k, 1.0 / k), self.context_means, np.tile(self.context_var * np.eye(2), (k, 1, 1)))
+
+    @cached_property
+    def _context_mixture(self) -> GMM:
+        return self.context_gmm()
+
+    def sample_contexts(self, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """n contexts from the context GMM and their components.
+
+        Returns
+        -------
+        S : ndarray, shape (n, 2)
+        components : int ndarray, shape (n,)
+        """
+        return self._context_mixture.sample(int(n), rng)
+
+    def goal(self, s1: np.ndarray) -> np.ndarray:
+        """g(s1) = R [cos s1, sin s1]: (..., 2) for s1 of shape (...)."""
+        s1 = np.asarray(s1, float)
+        return self.radius * np.stack([np.cos(s1), np.sin(s1)], axis=-1)
+
+    @property
+    def n_back(self) -> int:
+        """Samples back from the end over which the arrival velocity is taken."""
+        return max(1, int(round(self.arrival_window * (self.n_steps - 1))))
+
+    @property
+    def basis(self) -> BasisSettings:
+        """The N_f normalised Gaussians per DoF."""
+        return BasisSettings(self.n_basis)
+
+    @cached_property
+    def decoder(self) -> np.ndarray:
+        """H (n_steps, 2, 2 N_f), read-only: ``promp.decode(task.decoder, W)`` maps ProMP weights W (N, 2 N_f)
+        (DoF-major) to trajectories (N, n_steps, 2)."""
+        return decoding_matrix(self.basis, N_DOFS, self.n_steps)
+
+
+def make_task(seed: int = 0) -> PegTask:
+    """The task of a seed: mu_s2 = mu_s1 + eps, eps ~ N(0, 0.1) per component (generator ``[seed, 7]``)."""
+    rng = np.random.default_rng([int(seed), 7])
+    mu_s1 = np.array(MU_S1)
+    eps = rng.normal(0.0, np.sqrt(0.1), len(mu_s1))
+    return PegTask(mu_s2=tuple(float(v) for v in mu_s1 + eps))
+
+
+def make_demos(task: PegTask, n_per_component: int = 20, rng: np.random.Generator | int | None = 0) -> DemoSet:
+    """The initial demonstrations (module docstring).
+
+    Returns
+    -------
+    DemoSet
+        ``n_components * n_per_component`` trajectories (n_steps, 2), contexts (N, 2), labels = context component.
+    """
+    rng = np.random.default_rng(rng)
+    z = phase(task.n_steps)[:, None]
+    a, b = 4.0 * z * (1.0 - z), z * (2.0 * z - 1.0)  # quadratic Lagrange weights of the via and end points
+    Phi = task.basis(phase(task.n_steps))
+    trajs, ctx, labels = [], [], []
+    for k in range(task.n_components):
+        S = task.context_means[k] + np.sqrt(task.context_var) * rng.standard_normal((n_per_component, 2))
+        for s in S:
+            g = task.goal(s[0])
+            end = g + task.end_std * rng.standard_normal(2)
+            normal = np.array([-np.sin(s[0]), np.cos(s[0])])
+            via = 0.5 * g + (task.via_offsets[k] + task.via_offset_std * rng.standard_normal()) * normal
+            y = (a * via + b * end + Phi @ (task.weight_jitter * rng.standard_normal((task.n_basis, 2)))
+                 + task.obs_noise * rng.standard_normal((task.n_steps, 2)))
+            trajs.append(y)
+            ctx.append(s)
+            labels.append(k)
+    return DemoSet(trajs, np.array(ctx), dof_names=["x", "y"], context_names=["goal_angle", "arrival_angle"],
+                   labels=np.array(labels))
+
+
+def reward_terms(Y: np.ndarray, S: np.ndarray, task: PegTask) -> dict[str, np.ndarray]:
+    """The reward terms of N trajectories at once.
+
+    Parameters
+    ----------
+    Y : ndarray, shape (N, T, 2)
+    S : ndarray, shape (N, 2)
+    task : PegTask
+
+    Returns
+    -------
+    dict of ndarray, shape (N,)
+        ``goal_error``, ``angle_error`` (rad) and ``acceleration`` (mean squared, phase units).
+    """
+    Y = np.asarray(Y, float)
+    S = np.asarray(S, float)
+    goal_err = np.linalg.norm(Y[:, -1] - task.goal(S[:, 0]), axis=1)
+    v = Y[:, -1] - Y[:, -1 - task.n_back]
+    cs, sn = np.cos(S[:, 1]), np.sin(S[:, 1])
+    angle = np.abs(np.arctan2(v[:, 0] * sn - v[:, 1] * cs, v[:, 0] * cs + v[:, 1] * sn))
+    dz = 1.0 / (Y.shape[1] - 1)
+    acc = (Y[:, 2:] - 2.0 * Y[:, 1:-1] + Y[:, :-2]) / dz ** 2
+    acc2 = np.mean(np.sum(acc ** 2, axis=2), axis=1)
+    return {"goal_error": goal_err, "angle_error": angle, "acceleration": acc2}
+
+
+def peg_rewards(Y: np.ndarray, S: np.ndarray, task: PegTask) -> np.ndarray:
+    """r (N,) of N trajectories Y (N, T, 2) for contexts S (N, 2) (module docstring)."""
+    t = reward_terms(Y, S, task)
+    return -(task.w_goal * t["goal_error"] + task.w_angle * t["angle_error"] + task.w_acc * t["acceleration"])
+
+
+def peg_reward_single(y: np.ndarray, s: np.ndarray, task: PegTask) -> float:
+    """The reward of one trajectory (T, 2), written as a plain loop: the reference for ``peg_rewards``."""
+    g = task.goal(float(s[0]))
+    goal_err = float(np.hypot(y[-1, 0] - g[0], y[-1, 1] - g[1]))
+    vx, vy = y[-1, 0] - y[-1 - task.n_back, 0], y[-1, 1] - y[-1 - task.n_back, 1]
+    heading = np.arctan2(vy, vx)
+    diff = (heading - float(s[1]) + np.pi) % (2 * np.pi) - np.pi
+    if vx == 0.0 and vy == 0.0:
+        diff = 0.0
+    dz = 1.0 / (len(y) - 1)
+    acc = 0.0
+    for t in range(1, len(y) - 1):
+        ax = (y[t + 1, 0] - 2 * y[t, 0] + y[t - 1, 0]) / dz ** 2
+        ay = (y[t + 1, 1] - 2 * y[t, 1] + y[t - 1, 1]) / dz ** 2
+        acc += ax * ax + ay * ay
+    acc /= len(y) - 2
+    return -(task.w_goal * goal_err + task.w_angle * abs(diff) + task.w_acc * acc)
