@@ -259,6 +259,10 @@ def test_the_detector_refuses_payloads_it_cannot_tell_apart():
         V.TagDetector(["a payload far too long for a version-1 code"])
     with pytest.raises(DrgmmInputError, match="size"):
         V.TagDetector(["cup", "fork"], {"cup": 0.05})
+    # these two codes differ in 22 of 441 modules: a sampled sticker of one would match both
+    assert int(np.sum(V.code_modules("fc") != V.code_modules("hc"))) <= 2 * V.MAX_MODULE_ERRORS
+    with pytest.raises(DrgmmInputError, match="tell them apart"):
+        V.TagDetector(["fc", "hc"])
     assert V.TagDetector(["cup", "cup", "fork"]).payloads == ("cup", "fork")
 
 
