@@ -184,6 +184,9 @@ def render(camera: Camera, tags: list[TagPlacement], rng: np.random.Generator | 
 
 @dataclass
 class Detection:
+    """One tag found in a frame: its payload, sticker outline, pose in the camera and table frames, the RMS
+    reprojection error of its corners (px), and whether it was decoded in this frame or tracked by its edges."""
+
     payload: str
     corners: np.ndarray  # (4, 2) pixels of the sticker outline (TL, TR, BR, BL of the code)
     T_cam_tag: np.ndarray  # 4 x 4
@@ -250,7 +253,21 @@ class TagDetector:
         self._frames = 0
 
     def detect(self, image: np.ndarray, camera: Camera) -> dict[str, Detection]:
-        """Detections of the known tags in a grey or BGR image (H, W[, 3])."""
+        """The known tags in one frame.
+
+        Parameters
+        ----------
+        image : ndarray, shape (H, W), (H, W, 1) or (H, W, 3+)
+            Grey or BGR(A) image, uint8.
+        camera : Camera
+            The camera that took it (intrinsics, distortion, pose in the table frame).
+
+        Returns
+        -------
+        dict of str to Detection
+            One detection per payload found (a subset of ``payloads``); payloads read but not known are added to
+            ``unknown_payloads``. DrgmmInputError for an array that is not an image.
+        """
         img = _to_grey(image)
         self._frames += 1
         outlines: dict[str, tuple[np.ndarray, bool]] = {}
