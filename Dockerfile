@@ -69,9 +69,9 @@ RUN . /opt/ros/jazzy/setup.bash \
        --cmake-args -DBUILD_TESTING=OFF \
     && rm -rf /tmp/colcon-build log \
     && . /opt/drgmm/install/setup.bash \
-    && python3 -c 'import cv2, gudhi, pinocchio, rosbags, drgmm_core; from drgmm_ros import conversions as c; \
-c.rollout_to_msg("r", [0.5], ["s"], 0, [1.0], [0.1], c.trajectory_to_msg(["j"], [[0.0], [1.0]], 1.0), 0); \
-cv2.QRCodeDetectorAruco' \
+    && python3 -c 'import cv2, gudhi, pinocchio, rosbags, drgmm_ros.conversions; cv2.QRCodeDetectorAruco; \
+from drgmm_interfaces.msg import Rollout; Rollout(); from drgmm_core.experiments import shipped; \
+assert all(shipped.path_of(n).is_file() for n in shipped.NAMES), shipped.MODELS_DIR' \
     && ros2 pkg executables drgmm_ros \
     && ros2 run drgmm_ros drgmm --help > /dev/null
 

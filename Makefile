@@ -4,6 +4,8 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.drgmm-installed
 # One BLAS thread for the small matrices of the core (two threads were never faster here: make bench measures it).
+# The Python entry points set it themselves (drgmm_core.threads.configure_blas); these exports cover what is no
+# entry point of ours (pytest, and the processes the tests start).
 export OPENBLAS_NUM_THREADS := 1
 export OMP_NUM_THREADS := 1
 export MKL_NUM_THREADS := 1
@@ -34,7 +36,8 @@ test: venv
 demo: venv
 	$(PY) -m drgmm_ros.cli demo --out build/demo
 
-# the shipped models (models/letters.npz needs ../shared/data/2Dletters)
+# the shipped models (drgmm_core/experiments/models is a symlink to models/); letters.npz needs the 2Dletters
+# data (../shared/data/2Dletters or $$DRGMM_LETTERS_DIR): fails, naming the model, when one is not rebuilt
 models: venv
 	$(PY) -m drgmm_core.experiments.shipped --out models
 

@@ -21,10 +21,6 @@ from __future__ import annotations
 
 import os
 
-# Pin BLAS before numpy is imported (drgmm_core does the same on import); threadpoolctl enforces it below.
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
-
 import argparse  # noqa: E402
 import platform  # noqa: E402
 import statistics  # noqa: E402
@@ -40,7 +36,7 @@ from drgmm_core import DemoSet, DrGmmModel, GMM  # noqa: E402
 from drgmm_core.model.promp import BasisSettings, phase, segment_statistics  # noqa: E402
 from drgmm_core.model.reduction import DRProMP, _Groups  # noqa: E402
 from drgmm_core.model.regression import GMRPolicy  # noqa: E402
-from drgmm_core.threads import blas_report  # noqa: E402
+from drgmm_core.threads import blas_report, configure_blas  # noqa: E402
 
 try:
     import gmr  # the peer of target 1
@@ -338,12 +334,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="fewer repetitions (noisier)")
     args = ap.parse_args(argv)
     rep = 5 if args.quick else 21
+    configure_blas(1)  # the entry point's choice (environment variables and threadpoolctl, drgmm_core.threads)
 
     print(f"drgmm_core {drgmm_core.__version__} ({os.path.dirname(drgmm_core.__file__)}), numpy {np.__version__}, python {platform.python_version()}, "
           f"{os.cpu_count()} CPUs, mode {'quick' if args.quick else 'full'} ({rep} repetitions)")
     print("environment: " + ", ".join(f"{v}={os.environ.get(v)}" for v in
                                        ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")))
-    print(f"BLAS at start: {blas_report()}")
+    print(f"BLAS after configure_blas(1): {blas_report()}")
     rng = np.random.default_rng(12345)
     demos = make_demo_set(np.random.default_rng(7))
     with threadpool_limits(limits=1, user_api="blas"):

@@ -13,7 +13,6 @@ from pathlib import Path
 
 import numpy as np
 from scipy.cluster.hierarchy import linkage
-from threadpoolctl import threadpool_limits
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -22,6 +21,7 @@ from drgmm_core.model.demos import DemoSet  # noqa: E402
 from drgmm_core.model.homology import PersistentHomologyCounter, paper_l_max, scale_blocks  # noqa: E402
 from drgmm_core.model.promp import BasisSettings  # noqa: E402
 from drgmm_core.model.reduction import DRProMP  # noqa: E402
+from drgmm_core.threads import configure_blas  # noqa: E402
 
 
 def joint(demos: DemoSet) -> np.ndarray:
@@ -65,6 +65,7 @@ def main() -> None:
     ap.add_argument("--letters", default=str(default_letters_dir()))
     ap.add_argument("--quick", action="store_true")
     a = ap.parse_args()
+    configure_blas(1)  # one BLAS thread for the process (drgmm_core.threads)
     rules = {
         "paper L_max as cut (raw x)": k_paper_threshold,
         "largest gap, raw x": k_largest_gap_raw,
@@ -92,20 +93,19 @@ def main() -> None:
         demos = make_shapes(n_classes=k, demos_per_class=(8, 14), seed=300 + seed, outlier_rate=0.05,
                             context="position")
         sets.append((f"shared seed {300 + seed}", k, joint(demos), 2))
-    with threadpool_limits(1, "blas"):
-        print(f"{'rule':44s} {'K on A-L':>8s} {'letter subsets':>15s} {'shape sets':>11s} "
-              f"{'shared-context sets':>20s}")
-        for name, f in rules.items():
-            found = [(label, k, f(x, n)) for label, k, x, n in sets]
-            al = next((kk for label, _, kk in found if label == "A-L"), None)
-            sub = [kk == k for label, k, kk in found if label.startswith("letters")]
-            shp = [kk == k for label, k, kk in found if label.startswith("shapes")]
-            shr = [kk == k for label, k, kk in found if label.startswith("shared")]
-            print(f"{name:44s} {str(al):>8s} {np.mean(sub) if sub else float('nan'):15.2f} "
-                  f"{np.mean(shp):11.2f} {np.mean(shr):20.2f}")
-        print(f"({sum(1 for s in sets if s[0].startswith('letters'))} letter subsets, "
-              f"{sum(1 for s in sets if s[0].startswith('shapes'))} shape sets, "
-              f"{sum(1 for s in sets if s[0].startswith('shared'))} shared-context sets; BLAS pinned to 1 thread)")
+    print(f"{'rule':44s} {'K on A-L':>8s} {'letter subsets':>15s} {'shape sets':>11s} "
+          f"{'shared-context sets':>20s}")
+    for name, f in rules.items():
+        found = [(label, k, f(x, n)) for label, k, x, n in sets]
+        al = next((kk for label, _, kk in found if label == "A-L"), None)
+        sub = [kk == k for label, k, kk in found if label.startswith("letters")]
+        shp = [kk == k for label, k, kk in found if label.startswith("shapes")]
+        shr = [kk == k for label, k, kk in found if label.startswith("shared")]
+        print(f"{name:44s} {str(al):>8s} {np.mean(sub) if sub else float('nan'):15.2f} "
+              f"{np.mean(shp):11.2f} {np.mean(shr):20.2f}")
+    print(f"({sum(1 for s in sets if s[0].startswith('letters'))} letter subsets, "
+          f"{sum(1 for s in sets if s[0].startswith('shapes'))} shape sets, "
+          f"{sum(1 for s in sets if s[0].startswith('shared'))} shared-context sets; BLAS pinned to 1 thread)")
 
 
 if __name__ == "__main__":

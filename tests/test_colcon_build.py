@@ -1,5 +1,6 @@
 """The colcon build of ros2_ws that the Dockerfile runs (same package list), here against the venv's Jazzy wheels:
-it must build and install the five node executables, the drgmm tool, the launch file and the params files."""
+it must build and install the five node executables, the drgmm tool, the launch file and the params files, every
+subpackage of drgmm_core and drgmm_ros and their package data (Fast DDS profile, params files, shipped models)."""
 
 from __future__ import annotations
 
@@ -45,5 +46,25 @@ def test_colcon_builds_what_the_dockerfile_builds(tmp_path):
     for name in ("perception", "policy", "learner", "camera_sim", "executor_sim"):
         assert (share / "config" / f"{name}.yaml").exists(), name
     assert (inst / "drgmm_ros" / "share" / "drgmm_ros" / "models" / "feeding.npz").exists()
+    _check_installed_packages(inst / "drgmm_ros")
     assert (inst / "drgmm_interfaces" / "share" / "drgmm_interfaces" / "msg" / "Rollout.msg").exists()
     shutil.rmtree(tmp_path / "build", ignore_errors=True)
+
+
+def _check_installed_packages(prefix: Path) -> None:
+    """Every package of the checkout and the package data, as real files, in the install's site-packages."""
+    (site,) = prefix.glob("lib/python3*/site-packages")
+    packages = {".".join(p.parent.relative_to(REPO).parts) for top in ("drgmm_core", "drgmm_ros")
+                for p in (REPO / top).rglob("__init__.py") if "__pycache__" not in p.parts}
+    assert {"drgmm_core.model", "drgmm_core.robot", "drgmm_core.tasks", "drgmm_core.experiments",
+            "drgmm_core.sim"} <= packages
+    missing = sorted(p for p in packages if not (site / p.replace(".", "/") / "__init__.py").is_file())
+    assert not missing, f"subpackages missing from the colcon install: {missing}"
+    data = {site / "drgmm_ros" / "config" / "fastdds_localhost.xml": REPO / "drgmm_ros/config/fastdds_localhost.xml"}
+    for f in (REPO / "ros2_ws" / "src" / "drgmm_bringup" / "config").glob("*.yaml"):
+        data[site / "drgmm_ros" / "config" / f.name] = f
+    for name in ("letters", "feeding", "peg"):
+        data[site / "drgmm_core" / "experiments" / "models" / f"{name}.npz"] = REPO / "models" / f"{name}.npz"
+    for installed, source in data.items():
+        assert installed.is_file() and not installed.is_symlink(), installed
+        assert installed.read_bytes() == source.read_bytes(), installed

@@ -77,6 +77,18 @@ def test_dockerfile_builds_exactly_the_workspace_packages():
     assert set(selected) == set(workspace_packages()) == {"drgmm_interfaces", "drgmm_ros", "drgmm_bringup"}
 
 
+def test_dockerfile_import_check_runs_against_this_checkout(tmp_path):
+    """The image's build-time check (``python3 -c '...'`` after colcon build) imports and calls only what exists:
+    it would stop the build otherwise. Run here with this venv, outside the checkout."""
+    (cmd,) = [c for c in dockerfile_commands() if "colcon build" in c]
+    codes = re.findall(r"python3 -c '([^']*)'", cmd)
+    assert len(codes) == 1 and "shipped.path_of" in codes[0], codes
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    p = subprocess.run([sys.executable, "-c", codes[0]], capture_output=True, text=True, cwd=tmp_path, env=env,
+                       timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+
+
 def test_dockerfile_environment_is_loopback_by_default():
     text = " ".join(dockerfile_commands())
     assert re.search(r"^FROM ros:jazzy-ros-base\b", DOCKERFILE.read_text(), re.M)
@@ -156,6 +168,12 @@ def test_drgmm_ros_package_installs_the_repository_packages():
     assert data["share/ament_index/resource_index/packages"] == ["resource/drgmm_ros"]
     assert "drgmm_ros/config/fastdds_localhost.xml" in data["share/drgmm_ros/config"]
     assert "models/feeding.npz" in data["share/drgmm_ros/models"]
+    # the same package data as the wheel (the Fast DDS profile, params files, shipped models)
+    tomllib = pytest.importorskip("tomllib")
+
+    pyproject = tomllib.loads((REPO / "pyproject.toml").read_text())
+    assert captured["package_data"] == pyproject["tool"]["setuptools"]["package-data"]
+    assert captured["package_data"]["drgmm_core.experiments"] == ["models/*.npz"]
 
 
 # ----------------------------------------------------------------------------------------------- launch

@@ -1,4 +1,4 @@
-"""The models shipped in models/ load with the safe reader and agree with a fresh build (drgmm_core.experiments.shipped)."""
+"""The models shipped in models/ load with the safe reader and agree with a fresh build; `make models` fails loudly."""
 
 from __future__ import annotations
 

@@ -1,6 +1,11 @@
 """ament_python package drgmm_ros: the repository's drgmm_ros and drgmm_core packages (relative symlinks in this
 directory), the node executables in lib/drgmm_ros, the Fast DDS profile and the shipped models in
-share/drgmm_ros."""
+share/drgmm_ros.
+
+The package data are those of the repository's pyproject.toml (tests/test_dockerfile.py keeps them equal): the Fast
+DDS profile and the params files in drgmm_ros/config, the shipped models in drgmm_core/experiments/models (what
+drgmm_core finds with importlib.resources); share/drgmm_ros/models holds the models again for the launch file.
+"""
 
 from glob import glob
 
@@ -11,12 +16,14 @@ PACKAGE = "drgmm_ros"
 # the two lists equal
 NODES = ("perception_node", "policy_node", "learner_node", "camera_sim_node", "executor_sim_node")
 SCRIPTS = [f"{name} = drgmm_ros.{name}:main" for name in NODES] + ["drgmm = drgmm_ros.cli:main"]
+# [tool.setuptools.package-data] of pyproject.toml
+PACKAGE_DATA = {"drgmm_ros": ["config/*.xml", "config/*.yaml"], "drgmm_core.experiments": ["models/*.npz"]}
 
 setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(include=["drgmm_ros", "drgmm_ros.*", "drgmm_core", "drgmm_core.*"]),
-    package_data={"drgmm_ros": ["config/*.xml", "config/*.yaml"]},
+    package_data=PACKAGE_DATA,
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
