@@ -313,6 +313,22 @@ def test_sample_mode_and_runtime_parameters(nodes, probe, ros, model_file, conte
     assert nodes["main"].poll() is None
 
 
+def test_published_times_strictly_increase_for_95_waypoints_over_12_s(nodes, probe, ros, contexts):
+    """np.linspace(0, 12, 95) holds values a hair below a whole second (0.9999999999999999 s...): the message
+    must carry them into the next second, or time_from_start goes back and a controller rejects the trajectory."""
+    assert set_params(ros, "policy_node", duration=12.0, n_waypoints=95) == [True, True]
+    try:
+        n_traj = len(probe.traj)
+        probe.send(contexts[0])
+        wait_for(lambda: len(probe.traj) > n_traj, spin=probe.spin, what="the 95-point trajectory")
+        msg = probe.traj[n_traj]
+        t = [p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec for p in msg.points]
+        assert len(t) == 95 and all(b > a for a, b in zip(t, t[1:]))
+        assert t[-1] == 12_000_000_000
+    finally:
+        assert set_params(ros, "policy_node", duration=10.0, n_waypoints=100) == [True, True]
+
+
 def test_bad_input_matrix(nodes, probe, core, contexts):
     """Every bad message: a warn status with its reason, nothing on the trajectory or rollout topics, a log
     line; the node then serves a good context."""
