@@ -66,7 +66,6 @@ from .node_utils import StatusPublisher, ThrottledLog, declare, declare_robot, l
 from .resources import share_dir
 
 NODE_NAME = "policy_node"
-REPO = Path(__file__).resolve().parents[1]
 MODEL_FILE = Path("models") / "feeding.npz"
 SHARE_PACKAGES = ("drgmm_ros", "drgmm_bringup")
 
@@ -99,17 +98,20 @@ SETTING_HELP = {
 
 # ============================================================================ defaults
 def default_model_path() -> Path:
-    """The shipped feeding model: ``models/feeding.npz`` of the source tree this module runs from, else
+    """The shipped feeding model: the package data of drgmm_core (:func:`drgmm_core.experiments.shipped.path_of`,
+    the same file in a checkout, a wheel and a colcon install), else
     ``share/<drgmm_ros|drgmm_bringup>/models/feeding.npz`` of an installed ROS package (ament index), else the
-    source-tree path (so that the error names where the file is expected)."""
-    repo_file = REPO / MODEL_FILE
-    if repo_file.is_file():
-        return repo_file
+    package-data path (so that the error names where the file is expected)."""
+    from drgmm_core.experiments.shipped import path_of
+
+    packaged = path_of("feeding")
+    if packaged.is_file():
+        return packaged
     for share in _share_dirs():
         p = share / MODEL_FILE
         if p.is_file():
             return p
-    return repo_file
+    return packaged
 
 
 def _share_dirs() -> list[Path]:
