@@ -35,8 +35,10 @@ Parameters (``ros2_ws/src/drgmm_bringup/config/policy.yaml``)
 --------------------------------------------------------------
 model_path (default: the shipped feeding model, :func:`default_model_path`), follow_model_updates, mode
 (mean|sample), seed, duration, n_waypoints, the IK settings ik_pos_tol, ik_rot_tol, ik_max_iter,
-ik_max_iter_first, ik_restarts, ik_damping, ik_max_step, ik_null_gain, max_speed_ratio, exploration (changeable at run time);
-urdf_path, tip_frame, tool_frame, tool_offset, joint_names, q_home, qos_depth (read-only). A bad value at start-up
+ik_max_iter_first, ik_restarts, ik_damping, ik_max_step, ik_null_gain, max_speed_ratio, exploration (changeable at
+run time); q_home, qos_depth and the robot (read-only): urdf_path, tip_frame, tool_frame, tool_offset,
+joint_names, declared by :func:`drgmm_ros.node_utils.declare_robot` as executor_sim_node declares them
+(drgmm_bringup's ``robot.yaml``). A bad value at start-up
 -> one line on stderr and exit code 2; at run time -> the change is refused and the node goes on.
 """
 
@@ -98,24 +100,19 @@ SETTING_HELP = {
 
 # ============================================================================ defaults
 def default_model_path() -> Path:
-    """The shipped feeding model: the package data of drgmm_core (:func:`drgmm_core.experiments.shipped.path_of`,
-    the same file in a checkout, a wheel and a colcon install), else
-    ``share/<drgmm_ros|drgmm_bringup>/models/feeding.npz`` of an installed ROS package (ament index), else the
-    package-data path (so that the error names where the file is expected)."""
+    """The shipped feeding model: the package data of :mod:`drgmm_core.experiments.shipped` (the checkout's
+    ``models/feeding.npz``, a wheel's or a colcon install's copy), else ``share/<drgmm_ros|drgmm_bringup>/models/
+    feeding.npz`` of an installed ROS package (ament index), else the package-data path (so that the error names
+    where the file is expected)."""
     from drgmm_core.experiments.shipped import path_of
 
-    packaged = path_of("feeding")
+    packaged = path_of("feeding").resolve()
     if packaged.is_file():
         return packaged
-    for share in _share_dirs():
-        p = share / MODEL_FILE
-        if p.is_file():
-            return p
+    for share in (share_dir(pkg) for pkg in SHARE_PACKAGES):
+        if share is not None and (share / MODEL_FILE).is_file():
+            return share / MODEL_FILE
     return packaged
-
-
-def _share_dirs() -> list[Path]:
-    return [d for d in (share_dir(pkg) for pkg in SHARE_PACKAGES) if d is not None]
 
 
 def declare_settings(node: Node) -> PolicySettings:
