@@ -128,6 +128,8 @@ def test_split_pose_vectors_with_a_reference():
         np.testing.assert_allclose(Rt, Rref @ pin.exp3(y[3:]), atol=1e-14)
         np.testing.assert_allclose(M.rotation, Rt, atol=1e-15)
         np.testing.assert_allclose(M.translation, p)
+    for M, Rt in zip(vectors_to_poses(Y, Rref), R):
+        np.testing.assert_array_equal(M.rotation, Rt)
 
 
 # ------------------------------------------------------------------------------------------ pose vectors

@@ -27,10 +27,12 @@ accurate, so most waypoints need one step: the policy's setting) or, with ``extr
 solution itself; it is retried from the previous solution with ``max_iter_first`` when that fails. Either way
 the joint path follows one IK branch; the extrapolation also carries on any self-motion of a redundant arm
 (joints moving without moving the frame) from waypoint to waypoint, which the previous-solution start damps out
-(the feeding demonstrations' feasibility check uses it: it judges the demonstration, not the warm start). A waypoint is *reached* when its position error is within
-``pos_tol`` (1 mm) and its orientation error within ``rot_tol`` (1 degree); joints never leave their limits.
-An unreachable pose is reported (:class:`IKResult`), never raised; for the first unreached waypoint the result
-also says whether it would be reached without the joint limits (``limited``).
+(the feeding demonstrations' feasibility check uses it: it judges the demonstration, not the warm start).
+
+A waypoint is *reached* when its position error is within ``pos_tol`` (1 mm) and its orientation error within
+``rot_tol`` (1 degree); joints never leave their limits. An unreachable pose is reported (:class:`IKResult`),
+never raised; for the first unreached waypoint the result also says whether it would be reached without the
+joint limits (``limited``).
 """
 
 from __future__ import annotations
@@ -250,19 +252,6 @@ class Clik:
         return np.array(pin.computeFrameJacobian(self.model, self.data, q, self.fid, rf))
 
     # ------------------------------------------------------------------ one waypoint
-    def _direction(self, Je: np.ndarray, e: np.ndarray, q: np.ndarray, lam: float, gscale: np.ndarray | None,
-                   rhs: np.ndarray) -> np.ndarray:
-        """The damped least-squares step of the task, plus the null-space limit avoidance when ``gscale``."""
-        A = Je @ Je.T
-        A += lam * self._eye6
-        if gscale is None:
-            return -(Je.T @ np.linalg.solve(A, e))
-        g = gscale * (q - self._mid)
-        rhs[:, 0] = e
-        rhs[:, 1] = Je @ g
-        x = np.linalg.solve(A, rhs)
-        return g - Je.T @ (x[:, 0] + x[:, 1])
-
     def _active_set(self, Je: np.ndarray, e: np.ndarray, dq: np.ndarray, lam: float, at_lo: np.ndarray,
                     at_hi: np.ndarray) -> np.ndarray:
         """Drop the joints whose step points out of the limits (up to three rounds); the task step on the rest."""
@@ -312,8 +301,7 @@ class Clik:
         gscale = self._gscale.get(settings.null_gain) if settings.null_gain > 0 else None
         if gscale is None and settings.null_gain > 0:
             gscale = self._gscale.setdefault(settings.null_gain, settings.null_gain * self._null_unit)
-        rhs = np.empty((6, 2))
-        direction, active_set = self._direction, self._active_set
+        rhs, eye6, mid, solve, active_set = np.empty((6, 2)), self._eye6, self._mid, np.linalg.solve, self._active_set
         fk(m, d, q)
         dM = target.actInv(place(m, d, f))  # a new SE3: computeFrameJacobian below overwrites data.oMi
         e = log6(dM).vector
@@ -325,7 +313,16 @@ class Clik:
                 break
             it += 1
             Je = jlog6(dM) @ cfj(m, d, q, f, LOCAL)
-            dq = direction(Je, e, q, lam, gscale, rhs)
+            A = Je @ Je.T
+            A += lam * eye6
+            if gscale is None:  # the damped least-squares step of the task
+                dq = -(Je.T @ solve(A, e))
+            else:  # plus the limit-avoidance gradient projected into the task's null space: one solve, two columns
+                g = gscale * (q - mid)
+                rhs[:, 0] = e
+                rhs[:, 1] = Je @ g
+                x = solve(A, rhs)
+                dq = g - Je.T @ (x[:, 0] + x[:, 1])
             at_lo, at_hi = q <= lo_eps, q >= hi_eps
             if at_lo.any() or at_hi.any():
                 dq = active_set(Je, e, dq, lam, at_lo, at_hi)

@@ -46,6 +46,7 @@ PANDA_ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 PANDA_TCP_FRAME = "panda_hand_tcp"
 #: the SRDF ``default`` posture (hand pointing down in front of the robot)
 PANDA_HOME = np.array([0.0, -0.785398, 0.0, -2.35619, 0.0, 1.5707, 0.785398])
+PANDA_HOME.flags.writeable = False  # a constant: copy it to change it
 
 
 # ============================================================================ URDF location
