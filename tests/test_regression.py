@@ -40,10 +40,10 @@ def test_batched_conditioning_over_1000_contexts_equals_the_single_context_loop(
         np.testing.assert_allclose(c.responsibilities[b], single.weights, rtol=1e-10, atol=1e-14)
         np.testing.assert_allclose(c.means[b], single.means, rtol=1e-10, atol=1e-12)
         np.testing.assert_allclose(c.covariances, single.covariances, rtol=1e-12, atol=1e-14)
-        maha = np.array([(s - m[:2]) @ np.linalg.solve(cv[:2, :2], s - m[:2])
-                         for m, cv in zip(g.means, g.covariances)])
-        np.testing.assert_allclose(c.mahalanobis2[b], maha, rtol=1e-9)
-        support = maha <= radius2
+        m2 = np.array([(s - m[:2]) @ np.linalg.solve(cv[:2, :2], s - m[:2])
+                       for m, cv in zip(g.means, g.covariances)])
+        np.testing.assert_allclose(c.mahalanobis2[b], m2, rtol=1e-9)
+        support = m2 <= radius2
         np.testing.assert_array_equal(c.in_support[b], support)
         expected = int(np.argmax(np.where(support, single.weights, -1.0))) if support.any() else -1
         assert c.component[b] == expected

@@ -23,7 +23,7 @@ from .mixture import GMM
 from .policy_search import reps_weights, rwr_gmm_update
 from .promp import BasisSettings, decode, decoding_matrix, latent_decoding_matrix, segment_statistics
 from .reduction import DRProMP
-from .regression import GMRPolicy
+from .regression import Conditioned, GMRPolicy
 
 MODEL_KIND = "drgmm-model"
 FORMAT_VERSION = 1
@@ -219,7 +219,16 @@ class DrGmmModel:
         return s
 
     def condition(self, context: np.ndarray) -> ConditionResult:
-        """GMR on one context (n_s,): eqs. (15)-(18) plus the support test."""
+        """GMR on one context: eqs. (15)-(18) plus the support test.
+
+        Parameters
+        ----------
+        context : ndarray, shape (n_s,)
+
+        Returns
+        -------
+        ConditionResult
+        """
         s = self._check_context(context).reshape(1, -1)
         c = self.policy.condition(s)
         comp = int(c.component[0])
@@ -229,13 +238,40 @@ class DrGmmModel:
                                covariances=c.covariances, support=c.in_support[0],
                                mahalanobis2=c.mahalanobis2[0])
 
-    def condition_batch(self, contexts: np.ndarray):
-        """Batched GMR for (B, n_s) contexts (see ``GMRPolicy.condition``)."""
+    def condition_batch(self, contexts: np.ndarray) -> Conditioned:
+        """Batched GMR (``GMRPolicy.condition``).
+
+        Parameters
+        ----------
+        contexts : ndarray, shape (B, n_s)
+
+        Returns
+        -------
+        Conditioned
+            Responsibilities (B, K), conditional means (B, K, M_f), the support test; ``Conditioned.sample`` draws.
+        """
         return self.policy.condition(self._check_context(contexts).reshape(-1, self.n_context_))
 
     def sample(self, context: np.ndarray, n: int = 1, seed: int | None = None, n_steps: int = 100,
                component: str = "sample") -> list[Sample]:
-        """n samples nu ~ p(nu | s) with their trajectories; [] when the context has no action."""
+        """n samples nu ~ p(nu | s) with their trajectories (``Conditioned.sample``).
+
+        Parameters
+        ----------
+        context : ndarray, shape (n_s,)
+        n : int
+            Draws, >= 1.
+        seed : int, optional
+        n_steps : int
+            T of the trajectories.
+        component : {"sample", "max"}
+            Draw the component from h_k(s) (restricted to the supporting ones) or take the most responsible one.
+
+        Returns
+        -------
+        list of Sample
+            Empty when the context has no action.
+        """
         s = self._check_context(context).reshape(1, -1)
         if n < 1:
             raise DrgmmInputError("n must be >= 1")
@@ -292,9 +328,27 @@ class DrGmmModel:
     # ============================================================ Algorithm 1 step
     def update(self, contexts: np.ndarray, latents: np.ndarray, rewards: np.ndarray, forgetting: float = 0.8,
                epsilon: float = 0.5, max_iter: int = 100) -> "DrGmmModel":
-        """One policy update (Algorithm 1, lines 7-11): REPS weights from the rewards, then the iterative
-        RWR-GMM with the old model as prior (counts multiplied by ``forgetting``). Returns a new model with
-        version + 1; this one is left untouched."""
+        """One policy update (Algorithm 1, lines 7-11): REPS sample weights d_j from the rewards, then the iterative
+        RWR-GMM with the old model as prior (counts multiplied by ``forgetting``).
+
+        Parameters
+        ----------
+        contexts : ndarray, shape (N, n_s)
+        latents : ndarray, shape (N, M_f)
+            The nu_j of the rollouts.
+        rewards : ndarray, shape (N,)
+        forgetting : float
+            lambda of eq. (29), in (0, 1].
+        epsilon : float
+            REPS KL bound.
+        max_iter : int
+            Iterations of the iterative RWR-GMM.
+
+        Returns
+        -------
+        DrGmmModel
+            A new model with version + 1 and ``last_update_``; this one is left untouched.
+        """
         S = np.atleast_2d(np.asarray(contexts, float))
         V = np.atleast_2d(np.asarray(latents, float))
         R = np.asarray(rewards, float).reshape(-1)
