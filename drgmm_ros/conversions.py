@@ -1,5 +1,12 @@
 """Message conversions, one place, symmetric ``*_to_msg`` / ``*_from_msg`` pairs. No node logic here.
 
+The project's records travel as the core's dataclasses: ``trajectory_to_msg(Trajectory)`` /
+``trajectory_from_msg(msg) -> Trajectory`` (:mod:`drgmm_core.robot.trajectory`; the policy's ``Action`` converts
+like a Trajectory), ``rollout_to_msg(Rollout)`` / ``rollout_from_msg(msg) -> Rollout``, ``reward_to_msg(Reward)`` /
+``reward_from_msg(msg) -> Reward``, ``model_update_to_msg(UpdateResult)`` / ``model_update_from_msg(msg) ->
+UpdateResult`` (:mod:`drgmm_core.robot.learner`). Times: :func:`seconds_to_sec_nanosec` is the one split of
+seconds into (sec, nanosec) of ``Duration`` and ``Time``.
+
 Every ``*_from_msg`` validates what it reads and raises :class:`drgmm_core.errors.DrgmmInputError` with one clear
 line, so a node can log it and go on.
 
