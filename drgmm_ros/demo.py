@@ -38,7 +38,7 @@ from typing import Any, Callable
 import numpy as np
 
 from drgmm_core.errors import DrgmmInputError
-from drgmm_core.experiments.learning_demo import FOODS, greedy_evaluation, write_report
+from drgmm_core.experiments.learning_demo import alternating_food, greedy_evaluation, write_report
 
 from . import env
 from .resources import params_file
@@ -205,7 +205,7 @@ class Coordinator:
         action); then make sure the next episode gets a new scene. Returns the episode's row."""
         from drgmm_core.tasks.feeding import CONTEXT_NAMES, FOOD_CODES
 
-        food = FOODS[ep % 2]
+        food = alternating_food(ep)
         self.food_pub.publish(self.conv.string_to_msg(food))
         n0 = max(self.n_stream, self.n_stream_at_scene)
         # a context of this scene, with this food: the third perception after the food was set (frames in flight

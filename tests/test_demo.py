@@ -23,3 +23,12 @@ def test_demo_runs_the_loop_learns_and_stops_cleanly(tmp_path):
     assert s["greedy_evaluation"] is not None and s["greedy_evaluation"]["final"]["no_action_rate"] < 0.5
     assert (out / "learning_curve.png").stat().st_size > 10_000
     assert "drgmm demo: 8 episodes" in p.stdout
+
+
+def test_the_demo_alternates_the_foods_of_the_feeding_world():
+    from drgmm_core.experiments.learning_demo import alternating_food
+    from drgmm_core.tasks.feeding import FOOD_CODES, FOODS
+
+    foods = [alternating_food(i) for i in range(5)]
+    assert foods == ["soup", "apple", "soup", "apple", "soup"]
+    assert set(foods) == set(FOODS.values()) and [FOOD_CODES[f] for f in foods[:2]] == sorted(FOODS)

@@ -172,6 +172,41 @@ def test_importing_the_library_changes_nothing():
     assert out["pyplot"] is False, "the figures use pyplot (global figure manager, backend)"
 
 
+DRAW_ALL = """
+import json, sys
+from pathlib import Path
+import numpy as np
+import matplotlib
+from drgmm_core import DrGmmModel
+from drgmm_core.experiments import feeding, learning_demo, peg, shipped
+from drgmm_core.tasks import peg as peg_task
+from drgmm_core.tasks.feeding import random_scene
+out = Path(sys.argv[1])
+rows = [{"episode": i, "status": "ok", "reward": -1.0 + 0.1 * i, "model_version": i // 2} for i in range(6)]
+written = [learning_demo.plot_learning_curve(rows, 2, out / "demo.png"),
+           feeding.plot_scene(DrGmmModel.load(shipped.path_of("feeding")), random_scene(np.random.default_rng(0)),
+                              None, out / "feeding.png", n_samples=1),
+           peg.plot_learning_curves({m: np.zeros((2, 3)) for m in peg.METHODS}, out / "curves.png",
+                                    {"n_samples": 4, "n_trials": 2}),
+           peg.plot_final_trajectories(DrGmmModel.load(shipped.path_of("peg")), peg_task.make_task(0),
+                                       out / "final.png", per_component=1)]
+print(json.dumps({"written": [Path(p).stat().st_size for p in written], "pyplot": "matplotlib.pyplot" in sys.modules,
+                  "backend": matplotlib.rcParams["backend"]}))
+"""
+
+
+def test_drawing_the_experiment_figures_changes_no_matplotlib_state(tmp_path):
+    # a user's backend choice (here svg) survives: the figures are drawn on Figure objects, without pyplot
+    env = dict(os.environ, MPLBACKEND="svg")
+    p = subprocess.run([sys.executable, "-c", DRAW_ALL, str(tmp_path)], capture_output=True, text=True, env=env,
+                       cwd=REPO, timeout=300)
+    assert p.returncode == 0, p.stderr[-3000:]
+    out = json.loads(p.stdout.strip().splitlines()[-1])
+    assert len(out["written"]) == 4 and min(out["written"]) > 5_000
+    assert out["pyplot"] is False, "an experiment figure is drawn with pyplot"
+    assert out["backend"] == "svg", "drawing a figure switched the matplotlib backend"
+
+
 CONFIGURE = """
 import importlib.util, json, os, sys
 import numpy

@@ -347,12 +347,10 @@ def plot_scene(model, scene: Scene, demos: DemoSet | None, path: str | Path, n_s
     """Fig. 5: (a) top view of a scene — plates, head and face direction, the conditioned mean spoon path of
     each food with a few samples of p(nu | s), and the training demonstrations (each from its own scene) in
     light colours; (b) spoon height over the phase; units are metres. Returns the written PNG's path."""
-    import matplotlib
+    from . import figures
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(14, 6), gridspec_kw={"width_ratios": [1.35, 1]})
+    fig = figures.new_figure(figsize=(14, 6))
+    ax, ax2 = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1.35, 1]})
     if demos is not None:
         _draw_demos(ax, ax2, demos)
     _draw_scene_top_view(ax, scene)
@@ -363,11 +361,7 @@ def plot_scene(model, scene: Scene, demos: DemoSet | None, path: str | Path, n_s
     fig.suptitle(f"Feeding (Fig. 5): soup plate ({s.soup_xy[0]:.2f}, {s.soup_xy[1]:.2f}) m, apple plate "
                  f"({s.apple_xy[0]:.2f}, {s.apple_xy[1]:.2f}) m, mouth ({s.head_xy[0]:.2f}, {s.head_xy[1]:.2f}, "
                  f"{m[2]:.2f}) m", fontsize=11)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return figures.save(fig, Path(path), dpi=110)
 
 
 def _draw_demos(ax, ax2, demos: DemoSet) -> None:
@@ -380,8 +374,7 @@ def _draw_demos(ax, ax2, demos: DemoSet) -> None:
 
 def _draw_scene_top_view(ax, scene: Scene) -> None:
     """Plates, head with its face direction, robot base and the range boxes, seen from above."""
-    import matplotlib.pyplot as plt
-    from matplotlib.patches import Circle
+    from matplotlib.patches import Circle, Rectangle
 
     for f in ("soup", "apple"):
         xy = scene.plate_xy(f)
@@ -398,11 +391,11 @@ def _draw_scene_top_view(ax, scene: Scene) -> None:
                 ha="center", va="bottom", fontsize=9, bbox=dict(_LABEL_BOX))
     ax.plot(0, 0, "ks", ms=9, label="robot base")
     (px0, px1), (py0, py1) = PLATE_RANGE
-    ax.add_patch(plt.Rectangle((px0, py0), px1 - px0, py1 - py0, fill=False, ls=":", ec="0.4",
-                               label="plate range"))
+    ax.add_patch(Rectangle((px0, py0), px1 - px0, py1 - py0, fill=False, ls=":", ec="0.4",
+                           label="plate range"))
     (hx0, hx1), (hy0, hy1) = HEAD_RANGE
-    ax.add_patch(plt.Rectangle((hx0, hy0), hx1 - hx0, hy1 - hy0, fill=False, ls="--", ec="0.4",
-                               label="head range"))
+    ax.add_patch(Rectangle((hx0, hy0), hx1 - hx0, hy1 - hy0, fill=False, ls="--", ec="0.4",
+                           label="head range"))
 
 
 def _draw_model_paths(ax, ax2, model, scene: Scene, n_samples: int, seed: int, n_steps: int) -> None:

@@ -16,7 +16,25 @@ from typing import Any
 
 import numpy as np
 
-FOODS = ("soup", "apple")
+from ..tasks.feeding import FOODS
+
+
+def alternating_food(i: int) -> str:
+    """The food asked for in demo episode ``i`` and on held-out scene ``i``: the foods of the feeding world
+    (:data:`drgmm_core.tasks.feeding.FOODS`) in code order, in turn (soup, apple, soup, ...).
+
+    Parameters
+    ----------
+    i : int
+        Episode or scene index, >= 0.
+
+    Returns
+    -------
+    str
+        The food's name.
+    """
+    codes = sorted(FOODS)
+    return FOODS[codes[int(i) % len(codes)]]
 
 
 def greedy_evaluation(initial: Path, final: Path, n_scenes: int = 30, seed: int = 4242) -> dict[str, Any]:
@@ -44,7 +62,7 @@ def greedy_evaluation(initial: Path, final: Path, n_scenes: int = 30, seed: int 
     robot = feeding_robot()
     ex = FeedingExecutor(robot)
     rng = np.random.default_rng(seed)
-    contexts = [random_scene(rng).context(FOODS[i % 2]) for i in range(n_scenes)]
+    contexts = [random_scene(rng).context(alternating_food(i)) for i in range(n_scenes)]
     out: dict[str, Any] = {"n_scenes": n_scenes, "seed": seed}
     for name, path in (("initial", initial), ("final", final)):
         pol = Policy(DrGmmModel.load(path), robot, PolicySettings(mode="mean"))
@@ -125,13 +143,11 @@ def summary_text(s: dict[str, Any], batch_size: int, paths: tuple[Path, Path]) -
 def plot_learning_curve(rows: list[dict], batch_size: int, path: Path) -> Path:
     """The rewards of the acted episodes, their running mean over a batch and the model versions in use
     (PNG at ``path``)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from . import figures
 
     ok = [r for r in rows if r["status"] == "ok"]
-    fig, ax = plt.subplots(figsize=(8, 4))
+    fig = figures.new_figure(figsize=(8, 4))
+    ax = fig.subplots()
     if ok:
         ep = np.array([r["episode"] for r in ok])
         rewards = np.array([r["reward"] for r in ok])
@@ -146,10 +162,7 @@ def plot_learning_curve(rows: list[dict], batch_size: int, path: Path) -> Path:
     ax.set_ylabel("reward (higher is better)")
     ax.set_title("drgmm demo: feeding with learning (dashed: a new model version in use)")
     ax.legend(loc="lower right")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return figures.save(fig, path, dpi=110)
 
 
 def write_report(rows: list[dict], versions: list[int], codes: dict[str, int], wall: float, out_dir: Path,

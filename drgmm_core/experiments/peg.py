@@ -434,11 +434,13 @@ def method_statistics(curves: dict[str, np.ndarray]) -> dict[str, dict[str, Any]
 
 # ================================================================================================ figures
 def plot_learning_curves(curves: dict[str, np.ndarray], path: Path, cfg: dict) -> Path:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    """Fig. 6: per method the trial-mean reward over the policy updates with its 95 % CI band (``curves``: method
+    -> (n_trials, n_updates + 1); ``cfg``: the run's settings, for ``n_samples`` and ``n_trials``). Returns the
+    written PNG's path."""
+    from . import figures
 
-    fig, ax = plt.subplots(figsize=(8, 5))
+    fig = figures.new_figure(figsize=(8, 5))
+    ax = fig.subplots()
     for m in METHODS:
         c = curves[m]
         mu, hw = c.mean(axis=0), ci95(c)
@@ -451,20 +453,18 @@ def plot_learning_curves(curves: dict[str, np.ndarray], path: Path, cfg: dict) -
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right")
     ax.set_xlim(0, len(mu) - 1)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return figures.save(fig, path, dpi=120)
 
 
 def plot_final_trajectories(model: DrGmmModel, task: PegTask, path: Path, seed: int = 0, per_component: int = 5,
                             peg_length: float = 0.15) -> Path:
     """Conditioned-mean trajectories of the final model of ours (trial 0) for contexts drawn from each context
     component, coloured by the GMM component selected (largest h_k(s)); the peg (thick segment) along the arrival
-    direction at the end point, the hole axis u(s2) (thin black) at the goal, the goal semicircle dashed."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    direction at the end point, the hole axis u(s2) (thin black) at the goal, the goal semicircle dashed (Fig. 7).
+    Returns the written PNG's path."""
+    from matplotlib import colormaps
+
+    from . import figures
 
     rng = np.random.default_rng([int(seed), 3])
     S = np.concatenate([task.context_means[k] + np.sqrt(task.context_var) * rng.standard_normal((per_component, 2))
@@ -473,8 +473,9 @@ def plot_final_trajectories(model: DrGmmModel, task: PegTask, path: Path, seed: 
     comp = c.most_responsible
     Y = decode(model.decoder(task.n_steps), c.means[np.arange(len(S)), comp])
     terms = reward_terms(Y, S, task)
-    cmap = plt.get_cmap("tab10")
-    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(13, 6.2), gridspec_kw={"width_ratios": [1.3, 1]})
+    cmap = colormaps["tab10"]
+    fig = figures.new_figure(figsize=(13, 6.2))
+    ax, ax2 = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1.3, 1]})
     th = np.linspace(0, np.pi, 200)
     ax.plot(task.radius * np.cos(th), task.radius * np.sin(th), color="0.6", ls="--", lw=1, label="goal semicircle")
     z = phase(task.n_steps)
@@ -512,10 +513,7 @@ def plot_final_trajectories(model: DrGmmModel, task: PegTask, path: Path, seed: 
     ax2.set_title("x and y components")
     ax2.legend(loc="upper left", fontsize=8)
     ax2.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return figures.save(fig, path, dpi=120)
 
 
 # ================================================================================================ summary
