@@ -163,7 +163,7 @@ def rollout_to_msg(rollout: core.Rollout, stamp: Time | None = None,
     msg.context = np.asarray(rollout.context, float).tolist()
     msg.context_names = list(rollout.context_names)
     msg.component = int(rollout.component)
-    msg.weights = np.asarray(rollout.weights, float).tolist()
+    msg.weights = np.asarray(rollout.responsibilities, float).tolist()
     msg.latent = np.asarray(rollout.latent, float).tolist()
     if trajectory_msg is not None:
         msg.trajectory = trajectory_msg

@@ -211,7 +211,7 @@ class PolicyNode(Node):
         t_pub = time.perf_counter()
         rid = str(uuid.uuid4())
         rollout = Rollout(rid, a.context, a.latent, a.component, a.model_version, tuple(policy.context_names),
-                          a.weights)
+                          a.responsibilities)
         self.rollout_pub.publish(conv.rollout_to_msg(rollout, stamp=self.get_clock().now().to_msg(),
                                                      trajectory_msg=traj))
         self.published += 1

@@ -14,6 +14,7 @@ from drgmm_core.tasks import feeding as W
 from drgmm_core.errors import DrgmmInputError
 from drgmm_core.robot.kinematics import BatchForwardKinematics
 from drgmm_core.tasks.feeding import FeedingExecutor, RewardWeights, scene_from_context
+from feedingutil import feasible_joint_paths
 
 DURATION = 10.0
 N = 100
@@ -27,14 +28,7 @@ def ex() -> FeedingExecutor:
 @pytest.fixture(scope="module")
 def demos(ex):
     """(scene, food, joint path (N, 7)) for two scenes and both foods, IK-feasible demonstrations."""
-    rng = np.random.default_rng(11)
-    out = []
-    for _ in range(2):
-        scene = W.random_scene(rng)
-        for food in ("soup", "apple"):
-            _, ik = F.demonstration(scene, food, rng, n_steps=N, robot=ex.robot, return_ik=True)
-            out.append((scene, food, ik.q))
-    return out
+    return [(scene, food, q[food]) for scene, q in feasible_joint_paths(ex.robot, 11, n_steps=N) for food in q]
 
 
 def _t(n=N, duration=DURATION):

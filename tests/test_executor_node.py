@@ -19,13 +19,12 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from std_msgs.msg import Empty, Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from drgmm_core.experiments import feeding as F
-
 from drgmm_core.tasks import feeding as W
 from drgmm_core.robot.learner import Rollout
 from drgmm_core.robot.trajectory import Trajectory
 from drgmm_core.tasks.feeding import FeedingExecutor
 from drgmm_ros import conversions as conv
+from feedingutil import feasible_joint_paths
 
 pytestmark = pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")
 
@@ -44,14 +43,7 @@ def core() -> FeedingExecutor:
 @pytest.fixture(scope="module")
 def scenes(core):
     """Two scenes with IK-feasible demonstrations (joint paths, 100 waypoints) of both foods."""
-    rng = np.random.default_rng(21)
-    out = []
-    for _ in range(2):
-        scene = W.random_scene(rng)
-        q = {f: F.demonstration(scene, f, rng, n_steps=100, robot=core.robot, return_ik=True)[1].q
-             for f in ("soup", "apple")}
-        out.append((scene, q))
-    return out
+    return feasible_joint_paths(core.robot, 21, n_steps=100)
 
 
 class Peer(Participant):

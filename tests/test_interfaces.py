@@ -256,7 +256,7 @@ def test_core_dataclasses_round_trip():
                 traj)
     back = conv.rollout_from_msg(deserialize_message(serialize_message(conv.rollout_to_msg(r)), dmsg.Rollout))
     assert (back.id, back.component, back.model_version, back.context_names) == ("id-1", 2, 7, ("x", "y"))
-    for f in ("context", "latent", "weights"):
+    for f in ("context", "latent", "responsibilities"):
         np.testing.assert_array_equal(getattr(back, f), getattr(r, f))
     assert back.trajectory.joint_names == ("a", "b")
     np.testing.assert_array_equal(back.trajectory.positions, traj.positions)

@@ -179,10 +179,10 @@ REFUSED = {
     "rollout id is empty": lambda r, k: dict(id=""),
     "context/latent sizes": lambda r, k: dict(context=np.r_[r.context, 0.0]),
     "NaN or infinite": lambda r, k: dict(latent=np.r_[r.latent[:-1], np.inf]),
-    "NaN or infinite ": lambda r, k: dict(weights=np.full(k, np.nan)),
+    "NaN or infinite ": lambda r, k: dict(responsibilities=np.full(k, np.nan)),
     "differ from the model's": lambda r, k: dict(context_names=("not_the_name",)),
     "is not one of the model's": lambda r, k: dict(component=k),
-    "weights for": lambda r, k: dict(weights=np.ones(k + 1) / (k + 1)),
+    "responsibilities for": lambda r, k: dict(responsibilities=np.ones(k + 1) / (k + 1)),
 }
 
 

@@ -305,7 +305,7 @@ def test_bad_input_matrix_is_refused_and_the_node_lives(start_model, peer, tmp_p
         assert stop_node(proc) == 0
     log = (tmp_path / "learner.log").read_text()
     for text in ("rollout without an id", "NaN or infinite", "do not match the model", "differ from the model's",
-                 "component 17", "weights for", "reward without a rollout id", "is not finite"):
+                 "component 17", "responsibilities for", "reward without a rollout id", "is not finite"):
         assert text in log, text
 
 

@@ -122,7 +122,7 @@ def test_mean_actions_track_the_decoded_poses(policy, robot, contexts):
         c = policy.model.condition(s)
         assert a.component == c.component
         np.testing.assert_allclose(a.latent, c.latent_mean)
-        np.testing.assert_allclose(a.weights, c.responsibilities)
+        np.testing.assert_allclose(a.responsibilities, c.responsibilities)
         np.testing.assert_allclose(a.poses, policy.model.trajectory(c.latent_mean, st.n_waypoints), atol=1e-12)
         for q, y in zip(a.positions, a.poses):  # every waypoint within the IK tolerances, checked by FK
             p, R = robot.fk(q)

@@ -235,7 +235,7 @@ def assert_rollout_equals(r, a, rollout_id: str) -> None:
     np.testing.assert_array_equal(d.context, a.context)
     assert list(d.context_names) == list(NAMES)
     assert d.component == a.component and d.model_version == a.model_version
-    np.testing.assert_allclose(d.weights, a.weights, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(d.responsibilities, a.responsibilities, rtol=0, atol=1e-15)
     np.testing.assert_allclose(d.latent, a.latent, rtol=0, atol=1e-12)
     assert_trajectory_equals(r.trajectory, a)
 

@@ -88,7 +88,7 @@ def make_rollout(i: int):
     traj = Trajectory.uniform(["j1", "j2"], [[0.1 * i, -0.2], [0.3, 0.4 + i], [0.5, 0.6]], 1.5)
     return rollout_to_msg(Rollout(id=f"r{i}", context=np.array([0.1 * i, -0.5, 2.0]),
                                   latent=np.array([1.0, -1.0 * i]), component=i % 3, model_version=i, context_names=("a", "b", "c"),
-                                  weights=np.array([0.2, 0.8]), trajectory=traj))
+                                  responsibilities=np.array([0.2, 0.8]), trajectory=traj))
 
 
 # ----------------------------------------------------------------------------------------------- context

@@ -88,7 +88,7 @@ class Rollout:
         Version of the model that acted.
     context_names : tuple of str
         Names of the context values (empty: the model's order, unchecked).
-    weights : array (K,) or (0,)
+    responsibilities : array (K,) or (0,)
         The GMR responsibilities h_k(s) of the context (empty: not given).
     trajectory : Trajectory or None
         The joint trajectory that was sent to the arm (not journaled: the learner does not need it).
@@ -100,7 +100,7 @@ class Rollout:
     component: int = -1
     model_version: int = 0
     context_names: tuple[str, ...] = ()
-    weights: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    responsibilities: np.ndarray = field(default_factory=lambda: np.zeros(0))
     trajectory: Trajectory | None = field(default=None, repr=False)
 
 
@@ -254,7 +254,7 @@ class Learner:
         rid = rollout.id
         ctx = np.asarray(rollout.context, float).reshape(-1)
         lat = np.asarray(rollout.latent, float).reshape(-1)
-        w = np.asarray(rollout.weights, float).reshape(-1)
+        w = np.asarray(rollout.responsibilities, float).reshape(-1)
         if not rid:
             raise DrgmmInputError("rollout id is empty")
         if len(ctx) != m.n_context_ or len(lat) != m.n_latent_:
@@ -271,7 +271,7 @@ class Learner:
             raise DrgmmInputError(f"rollout {rid}: component {rollout.component} is not one of the model's {k} "
                                   "(or -1)")
         if len(w) not in (0, k):
-            raise DrgmmInputError(f"rollout {rid}: {len(w)} weights for {k} components")
+            raise DrgmmInputError(f"rollout {rid}: {len(w)} responsibilities for {k} components")
         return ctx, lat
 
     def add_rollout(self, rollout: Rollout) -> bool:

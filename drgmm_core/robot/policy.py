@@ -135,13 +135,13 @@ _IK_FIELDS = tuple(f.name for f in fields(IKSettings) if f.name in {g.name for g
 class Action:
     """A joint trajectory for one context: ``positions`` / ``velocities`` (T, n) at ``times`` (T,) seconds for
     ``joint_names``; ``poses`` (T, 6) the end-effector pose vectors it tracks; the GMR facts that produced it
-    (``component``, ``weights`` h_k(s), ``latent`` nu); IK quality (largest position / orientation error, total
+    (``component``, ``responsibilities`` h_k(s), ``latent`` nu); IK quality (largest position / orientation error, total
     iterations, joint speed ratio) and ``timings`` (ms)."""
 
     index: int
     context: np.ndarray
     component: int
-    weights: np.ndarray
+    responsibilities: np.ndarray
     latent: np.ndarray
     poses: np.ndarray
     times: np.ndarray
@@ -332,15 +332,15 @@ class Policy:
 
     # ------------------------------------------------------------------ the steps of one request
     def _out_of_support(self, s: np.ndarray, cond, row: int, index: int, timings: dict) -> NoAction:
-        maha = np.where(np.isnan(cond.mahalanobis2[row]), np.inf, cond.mahalanobis2[row])
-        k = int(np.argmin(maha))
+        m2 = np.where(np.isnan(cond.mahalanobis2[row]), np.inf, cond.mahalanobis2[row])
+        k = int(np.argmin(m2))
         radius = self.model.policy.support_radius2
         return NoAction(index, "out_of_support",
-                        f"context out of support: smallest squared Mahalanobis distance {maha[k]:.1f} "
+                        f"context out of support: smallest squared Mahalanobis distance {m2[k]:.1f} "
                         f"(component {k}) > {radius:.1f} (chi-square level {self.model.support_level:g}, "
                         f"{self.n_context} values)",
-                        {"mahalanobis2": maha.tolist(), "radius2": radius,
-                         "weights": cond.responsibilities[row].tolist()},
+                        {"mahalanobis2": m2.tolist(), "radius2": radius,
+                         "responsibilities": cond.responsibilities[row].tolist()},
                         context=s, timings=timings)
 
     def _latent(self, cond, row: int, comp: int, index: int) -> np.ndarray:
@@ -382,7 +382,7 @@ class Policy:
             return NoAction(index, "velocity_limits", f"joint speeds reach {ratio:.2f} x the URDF velocity limits "
                             f"over {st.duration:g} s (allowed {st.max_speed_ratio:g}); raise the duration",
                             {"speed_ratio": ratio, "component": comp}, context=s, timings=timings)
-        return Action(index=index, context=s, component=comp, weights=np.array(cond.responsibilities[row]),
+        return Action(index=index, context=s, component=comp, responsibilities=np.array(cond.responsibilities[row]),
                       latent=latent, poses=Y, times=times, positions=Q, velocities=V, joint_names=self.joint_names,
                       model_version=self.model_version, mode=st.mode,
                       max_position_error=float(path.position_error.max()),

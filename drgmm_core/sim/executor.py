@@ -28,7 +28,7 @@ import numpy as np
 from ..errors import DrgmmInputError
 from ..robot.learner import Rollout
 from ..robot.trajectory import Trajectory
-from ..tasks.feeding import (CONTEXT_NAMES, FOODS, MIN_WAYPOINTS, ExecutionResult, FeedingExecutor, RewardWeights,
+from ..tasks.feeding import (CONTEXT_NAMES, FOODS, ExecutionResult, FeedingExecutor, RewardWeights,
                              Scene, scene_from_context)
 
 N_OBJECT_COORDS = 6  # soup x, y, apple x, y, head x, y: the part of the context a scene is matched on
@@ -151,14 +151,9 @@ class SceneHistory:
         return min(context_distance(tr.values, context) for tr in self.truths)
 
 
-def check_trajectory(feeding: FeedingExecutor, traj: Trajectory) -> None:
-    """DrgmmInputError unless ``traj`` names exactly the robot's joints, has at least MIN_WAYPOINTS points and
-    strictly increasing times (checked on arrival, not after waiting for a scene)."""
-    feeding.joint_matrix(traj.joint_names, traj.positions)
-    if len(traj.times) < MIN_WAYPOINTS:
-        raise DrgmmInputError(f"a trajectory needs at least {MIN_WAYPOINTS} points, got {len(traj.times)}")
-    if not np.all(np.diff(traj.times) > 0):
-        raise DrgmmInputError("time_from_start must be strictly increasing")
+def _arrays(traj: Trajectory) -> tuple:
+    """(joint_names, times, positions) of a trajectory, as :meth:`FeedingExecutor.checked` takes them."""
+    return traj.joint_names, traj.times, traj.positions
 
 
 def planned_food(context: np.ndarray) -> str | None:
@@ -222,7 +217,7 @@ class SimExecutor:
         try:
             if rollout.trajectory is None:
                 raise DrgmmInputError("trajectory has no points")
-            check_trajectory(self.feeding, rollout.trajectory)
+            self.feeding.checked(*_arrays(rollout.trajectory))
         except DrgmmInputError as exc:
             return [self.refuse(f"rollout {rid} refused: {exc}", episode=True)]
         key = _key(rollout.trajectory)
@@ -239,7 +234,7 @@ class SimExecutor:
     def add_trajectory(self, traj: Trajectory, now: float) -> list[Outcome]:
         """A trajectory sent to the arm: a rollout's (ignored) or a bare one (scored after ``pair_timeout``)."""
         try:
-            check_trajectory(self.feeding, traj)
+            self.feeding.checked(*_arrays(traj))
         except DrgmmInputError as exc:
             return [self.refuse(f"trajectory refused: {exc}")]
         key = _key(traj)

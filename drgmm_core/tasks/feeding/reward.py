@@ -236,8 +236,7 @@ class FeedingExecutor:
         ExecutionResult
         """
         f = food_name(food)
-        Q = self.joint_matrix(joint_names, positions)
-        t = _checked_times(times, len(Q))
+        Q, t = self.checked(joint_names, times, positions)
         w = self.weights
         joints, tool = self.fk(Q)
         spoon = tool[:, :3, 3]
@@ -257,6 +256,31 @@ class FeedingExecutor:
         return ExecutionResult(reward=reward, terms=terms, **asdict(checks), smoothness=float(smooth),
                                rms_acceleration=rms_acc, rms_jerk=rms_jerk, collision_depth=depth,
                                limit_violation=limits, collision=depth > 0.0, spoon_path=spoon)
+
+    def checked(self, joint_names: Sequence[str], times: np.ndarray, positions: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """A trajectory validated for :meth:`execute` (the one check, also run by the simulated arm on arrival).
+
+        Parameters
+        ----------
+        joint_names : sequence of str, length n
+        times : ndarray, shape (T,)
+        positions : ndarray, shape (T, n)
+
+        Returns
+        -------
+        Q : ndarray, shape (T, nq)
+            The positions in the robot model's joint order.
+        t : ndarray, shape (T,)
+
+        Raises
+        ------
+        DrgmmInputError
+            Unless the joints are exactly the robot's, the values finite, T >= ``MIN_WAYPOINTS`` and the times
+            strictly increasing.
+        """
+        Q = self.joint_matrix(joint_names, positions)
+        return Q, _checked_times(times, len(Q))
 
     def _limit_violation(self, Q: np.ndarray, V: np.ndarray) -> float:
         """Largest excursion beyond a position limit (rad) plus the largest speed excess over the velocity limit
