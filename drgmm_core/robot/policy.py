@@ -45,6 +45,7 @@ from ..errors import DrgmmInputError
 from ..model.drgmm import DrGmmModel
 from .ik import IK_RANGES, Clik, IKResult, IKSettings, check_ranges
 from .kinematics import RobotModel, split_pose_vectors
+from .trajectory import Trajectory
 
 MODES = ("mean", "sample")
 
@@ -374,8 +375,8 @@ class Policy:
         """Time the joint path uniformly over the duration and check its joint speeds."""
         st = self.settings
         Q = path.q
-        times = np.linspace(0.0, float(st.duration), len(Q))
-        V = np.gradient(Q, times, axis=0)
+        timed = Trajectory.uniform(self.joint_names, Q, st.duration)
+        times, V = timed.times, timed.velocities
         ratio = self.robot.speed_ratio(Q, st.duration)
         timings["total_ms"] = 1e3 * (time.perf_counter() - t0)
         if st.max_speed_ratio > 0 and ratio > st.max_speed_ratio:
