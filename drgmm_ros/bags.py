@@ -197,17 +197,14 @@ def qos_to_rosbags(profile: Any) -> Any:
 def qos_from_rosbags(profiles: Sequence[Any], depth: int = 100) -> Any:
     """The rclpy QoSProfile a player offers for a topic recorded with ``profiles`` (reliability and durability
     kept when every recorded publisher agreed; keep-last ``depth`` unless they kept all)."""
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     from rosbags.interfaces import QosDurability, QosHistory, QosReliability
+
+    from .node_utils import matching_qos
 
     best_effort = any(p.reliability == QosReliability.BEST_EFFORT for p in profiles)
     latched = bool(profiles) and all(p.durability == QosDurability.TRANSIENT_LOCAL for p in profiles)
     keep_all = bool(profiles) and all(p.history == QosHistory.KEEP_ALL for p in profiles)
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_ALL if keep_all else HistoryPolicy.KEEP_LAST,
-        depth=max(depth, max((int(p.depth) for p in profiles), default=0)),
-        reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+    return matching_qos(best_effort, latched, max(depth, max((int(p.depth) for p in profiles), default=0)), keep_all)
 
 
 # ------------------------------------------------------------------ writing

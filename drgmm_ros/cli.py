@@ -191,14 +191,14 @@ def _topic(name: str) -> str:
 def _sub_qos(node: Any, topic: str, depth: int = 10) -> Any:
     """A subscription QoS that matches every current publisher of ``topic`` (best effort if any of them is,
     transient local if all of them are), reliable and volatile when there is none yet."""
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+
+    from .node_utils import matching_qos
 
     infos = node.get_publishers_info_by_topic(topic)
     best_effort = any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in infos)
     latched = bool(infos) and all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
-    return QoSProfile(depth=depth,
-                      reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+    return matching_qos(best_effort, latched, depth)
 
 
 def _wait_acked(publishers: Sequence[Any], timeout: float) -> None:

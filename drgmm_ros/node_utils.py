@@ -140,6 +140,15 @@ def latched_qos(depth: int = 1) -> QoSProfile:
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
+def matching_qos(best_effort: bool, latched: bool, depth: int = 10, keep_all: bool = False) -> QoSProfile:
+    """The profile a reader or a replaying writer takes to match its peers: BEST_EFFORT when any peer is (a reliable
+    reader gets nothing from a best-effort writer), TRANSIENT_LOCAL when all are, else RELIABLE / VOLATILE; keep-last
+    ``depth`` (keep-all with ``keep_all``). Used by ``drgmm context echo`` and ``drgmm bag play``."""
+    return QoSProfile(history=HistoryPolicy.KEEP_ALL if keep_all else HistoryPolicy.KEEP_LAST, depth=int(depth),
+                      reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
 def sensor_qos() -> QoSProfile:
     """The sensor-data profile (BEST_EFFORT, keep-last 5): images and camera_info, compatible with reliable and
     best-effort cameras."""
