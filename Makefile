@@ -13,7 +13,9 @@ export MKL_NUM_THREADS := 1
 IFACE_STAMP := $(VENV)/.drgmm-interfaces-built
 IFACE_DEPS  := requirements-ros-build.txt tools/build_interfaces.sh tools/cmake/venv_fixups.cmake \
                ros2_ws/src/drgmm_interfaces/package.xml ros2_ws/src/drgmm_interfaces/CMakeLists.txt \
-               $(wildcard ros2_ws/src/drgmm_interfaces/msg/*.msg)
+               $(wildcard ros2_ws/src/drgmm_interfaces/msg/*.msg) \
+               $(wildcard ros2_ws/src/drgmm_interfaces/srv/*.srv) \
+               $(wildcard ros2_ws/src/drgmm_interfaces/action/*.action)
 
 .PHONY: venv test demo bench models clean
 

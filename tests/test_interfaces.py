@@ -129,6 +129,88 @@ def test_reward_and_model_update_round_trip():
     assert deserialize_message(serialize_message(update), dmsg.ModelUpdate) == update
 
 
+def test_context_layout_and_round_trip():
+    assert dmsg.Context.get_fields_and_field_types() == {
+        "header": "std_msgs/Header",
+        "names": "sequence<string>",
+        "values": "sequence<double>",
+    }
+    msg = dmsg.Context(names=["goal_x", "goal_y"], values=[0.25, -1.5])
+    msg.header.stamp = Time(sec=5, nanosec=6)
+    msg.header.frame_id = "panda_link0"
+    back = deserialize_message(serialize_message(msg), dmsg.Context)
+    assert back == msg and list(back.values) == [0.25, -1.5] and back.header.frame_id == "panda_link0"
+    assert dmsg.Context().names == [] and len(dmsg.Context().values) == 0  # empty names = the model's order
+
+
+def test_submit_reward_service_layout_and_round_trip():
+    import drgmm_interfaces.srv as srv
+    assert srv.SubmitReward.Request.get_fields_and_field_types() == {"rollout_id": "string", "reward": "double"}
+    assert srv.SubmitReward.Response.get_fields_and_field_types() == {"accepted": "boolean", "message": "string"}
+    req = srv.SubmitReward.Request(rollout_id="r-7", reward=-0.5)
+    assert deserialize_message(serialize_message(req), srv.SubmitReward.Request) == req
+    res = srv.SubmitReward.Response(accepted=True, message="ok")
+    assert deserialize_message(serialize_message(res), srv.SubmitReward.Response) == res
+
+
+def test_act_action_layout_and_round_trip():
+    from drgmm_interfaces.action import Act
+
+    assert Act.Goal.get_fields_and_field_types() == {
+        "context": "drgmm_interfaces/Context", "mode": "string", "execute": "boolean"}
+    assert Act.Result.get_fields_and_field_types() == {
+        "acted": "boolean", "reason": "string", "message": "string", "rollout_id": "string", "component": "int32",
+        "trajectory": "trajectory_msgs/JointTrajectory", "controller_error_code": "int32",
+        "controller_error_string": "string"}
+    assert Act.Feedback.get_fields_and_field_types() == {"stage": "string", "progress": "double"}
+    goal = Act.Goal(context=dmsg.Context(names=["x"], values=[1.0]), mode="sample", execute=True)
+    assert deserialize_message(serialize_message(goal), Act.Goal) == goal
+    result = Act.Result(acted=True, rollout_id="r-1", component=3, trajectory=make_rollout().trajectory,
+                        controller_error_code=-4, controller_error_string="path tolerance violated")
+    back = deserialize_message(serialize_message(result), Act.Result)
+    assert back == result and len(back.trajectory.points) == 4
+    fb = Act.Feedback(stage="executing", progress=0.5)
+    assert deserialize_message(serialize_message(fb), Act.Feedback) == fb
+    # the wrapped messages rclpy.action sends: a goal request carries a UUID beside the goal
+    assert set(Act.Impl.SendGoalService.Request.get_fields_and_field_types()) == {"goal_id", "goal"}
+
+
+def test_act_goal_feedback_and_result_through_rclpy_action():
+    """An ActionServer and an ActionClient of Act in one process, over loopback DDS."""
+    from rclpy.action import ActionClient, ActionServer
+    from rosutil import Participant
+
+    from drgmm_interfaces.action import Act
+
+    seen = []
+
+    def execute(handle):
+        seen.append((list(handle.request.context.values), handle.request.mode, handle.request.execute))
+        handle.publish_feedback(Act.Feedback(stage="planning", progress=0.0))
+        handle.succeed()
+        return Act.Result(acted=True, rollout_id="r-9", component=1, message="planned")
+
+    p = Participant(f"test_act_{os.getpid()}")
+    try:
+        ActionServer(p.node, Act, "act", execute)
+        client = ActionClient(p.node, Act, "act")
+        p.wait(lambda: client.server_is_ready(), "the Act server")
+        feedback = []
+        sent = client.send_goal_async(Act.Goal(context=dmsg.Context(values=[0.5, 0.25]), mode="mean"),
+                                      feedback_callback=lambda m: feedback.append(m.feedback))
+        p.wait(sent.done, "the goal's acceptance")
+        assert sent.result().accepted
+        got = sent.result().get_result_async()
+        p.wait(got.done, "the result")
+        res = got.result().result
+        assert (res.acted, res.rollout_id, res.component, res.message) == (True, "r-9", 1, "planned")
+        assert seen == [([0.5, 0.25], "mean", False)]
+        p.wait(lambda: bool(feedback), "the feedback")
+        assert (feedback[0].stage, feedback[0].progress) == ("planning", 0.0)
+    finally:
+        p.close()
+
+
 def test_field_types_are_checked_on_request():
     # Jazzy checks field types only with check_fields=True or ROS_PYTHON_CHECK_FIELDS=1.
     with pytest.raises(AssertionError):

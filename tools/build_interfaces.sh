@@ -109,7 +109,8 @@ cmake --build "$build_dir" --parallel "$(nproc 2>/dev/null || echo 2)"
 cmake --install "$build_dir" >/dev/null
 
 # The generated package must import in the venv (this also runs its typesupport).
-"$py" -c "import drgmm_interfaces.msg as m; m.Rollout(); m.Reward(); m.ModelUpdate()"
+"$py" -c "import drgmm_interfaces.msg as m, drgmm_interfaces.srv as s, drgmm_interfaces.action as a
+m.Rollout(); m.Reward(); m.ModelUpdate(); m.Context(); s.SubmitReward.Request(); a.Act.Goal(); a.Act.Result()"
 
 # after the pip step, so that the installed build wheels are part of the hash
 compute_hash > "$stamp"

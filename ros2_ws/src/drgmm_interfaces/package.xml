@@ -3,7 +3,7 @@
 <package format="3">
   <name>drgmm_interfaces</name>
   <version>0.1.0</version>
-  <description>Messages exchanged by the DR-GMM node suite: rollouts, rewards and model updates.</description>
+  <description>Interfaces of the DR-GMM node suite: rollouts, rewards, model updates and contexts (messages), the Act action of the policy and the SubmitReward service of the learner.</description>
   <maintainer email="drgmm@example.com">drgmm</maintainer>
   <license>Apache-2.0</license>
 
@@ -11,7 +11,9 @@
   <buildtool_depend>rosidl_default_generators</buildtool_depend>
 
   <depend>builtin_interfaces</depend>
+  <depend>std_msgs</depend>
   <depend>trajectory_msgs</depend>
+  <depend>action_msgs</depend>
 
   <exec_depend>rosidl_default_runtime</exec_depend>
 
