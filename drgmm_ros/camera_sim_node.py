@@ -7,21 +7,21 @@ mannequin's head on its stand with the ``head`` tag on the forehead, ``head_tag_
 through a pinhole camera (intrinsics from ``fov_x_deg`` and the image size, pose from ``camera_eye`` /
 ``camera_target``), with blur and sensor noise, and publishes at ``rate`` Hz:
 
-* ``/camera/image_raw`` (``sensor_msgs/Image``, sensor-data QoS): ``mono8`` by default (the detector works on
+* ``camera/image_raw`` (``sensor_msgs/Image``, sensor-data QoS): ``mono8`` by default (the detector works on
   grey images; a mono camera is what a real setup would use too), or ``bgr8`` (the grey image in 3 channels);
-* ``/camera/camera_info`` (``sensor_msgs/CameraInfo``, sensor-data QoS, same stamp): K, no distortion;
-* ``/sim/context_truth`` (``std_msgs/Float64MultiArray``, reliable, transient local): the true context of the
-  scene in the layout of ``/drgmm/context`` (``drgmm_core.tasks.feeding.CONTEXT_NAMES``), with the current food,
+* ``camera/camera_info`` (``sensor_msgs/CameraInfo``, sensor-data QoS, same stamp): K, no distortion;
+* ``sim/context_truth`` (``std_msgs/Float64MultiArray``, reliable, transient local): the true context of the
+  scene in the layout of ``drgmm/context`` (``drgmm_core.tasks.feeding.CONTEXT_NAMES``), with the current food,
   once per frame right after the image, and at once when the food changes.
 
 Episodes. Scene k of a run is the k-th draw of :func:`drgmm_core.tasks.feeding.random_scene` from
 ``numpy.random.default_rng(seed)`` (the table frame is the robot base frame), so a seed replays the same scene
 sequence. The scene advances (the next frame shows the new one) when
 
-* a message arrives on ``/sim/next_episode`` (``std_msgs/Empty``): ``executor_sim_node`` publishes one after
+* a message arrives on ``sim/next_episode`` (``std_msgs/Empty``): ``executor_sim_node`` publishes one after
   each executed trajectory (right after its reward), so the demo loop gets one scene per episode and a new scene
   after each executed trajectory, with nothing else to coordinate; or
-* a reward arrives on ``/drgmm/reward`` (``drgmm_interfaces/Reward``) and ``advance_on_reward`` is true (for a
+* a reward arrives on ``drgmm/reward`` (``drgmm_interfaces/Reward``) and ``advance_on_reward`` is true (for a
   setup whose executor does not announce episodes; off by default, or each episode would advance twice); or
 * ``episode_period`` > 0 seconds have passed since the last change (a stand-alone camera, e.g. for RViz).
 
@@ -29,10 +29,10 @@ Triggers that arrive between two frames count once: the next frame shows the nex
 with every frame, so the first truth after a trigger is the new scene's.
 
 Food. The truth's ``choice`` is the food the user asked for: the ``food`` parameter (soup|apple), which follows
-``/drgmm/food`` (``std_msgs/String``, the topic the perception node listens to as well). With ``random_food`` the
-simulator itself plays the user: it draws the food of each episode and publishes it on ``/drgmm/food``.
+``drgmm/food`` (``std_msgs/String``, the topic the perception node listens to as well). With ``random_food`` the
+simulator itself plays the user: it draws the food of each episode and publishes it on ``drgmm/food``.
 
-Each new episode is announced on ``/drgmm/status`` (``diagnostic_msgs/DiagnosticArray``: episode, scene, food).
+Each new episode is announced on ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``: episode, scene, food).
 """
 
 from __future__ import annotations
@@ -61,7 +61,7 @@ RUNTIME = ("noise", "blur", "food")  # the parameters changeable at run time
 def declare_parameters(node: Node) -> dict[str, Any]:
     """Declare every parameter of the camera simulator (``config/camera_sim.yaml``); returns their values."""
     ro = {"read_only": True}
-    P = {"rate": declare(node, "rate", 15.0, "Frames per second published on /camera/image_raw.", lo=0.1,
+    P = {"rate": declare(node, "rate", 15.0, "Frames per second published on camera/image_raw.", lo=0.1,
                          hi=120.0, **ro),
          "seed": declare(node, "seed", 0, "Seed of the scene sequence (scene k = k-th random_scene draw) and of the "
                          "sensor noise.", lo=0, hi=2**31 - 1, **ro),
@@ -88,13 +88,13 @@ def declare_parameters(node: Node) -> dict[str, Any]:
          "encoding": declare(node, "encoding", "mono8", "Image encoding.", choices=ENCODINGS, **ro),
          "random_yaw": declare(node, "random_yaw", True, "Rotate the plate tags at random in each episode.", **ro),
          "episode_period": declare(node, "episode_period", 0.0, "Seconds between scene changes (0: only on "
-                                   "/sim/next_episode or a reward).", lo=0.0, hi=86400.0, **ro),
+                                   "sim/next_episode or a reward).", lo=0.0, hi=86400.0, **ro),
          "advance_on_reward": declare(node, "advance_on_reward", False, "Also a new scene after each reward on "
-                                      "/drgmm/reward (off when the executor publishes /sim/next_episode).", **ro),
-         "food": declare(node, "food", "soup", "Food the user asks for (the truth's choice); follows /drgmm/food.",
+                                      "drgmm/reward (off when the executor publishes sim/next_episode).", **ro),
+         "food": declare(node, "food", "soup", "Food the user asks for (the truth's choice); follows drgmm/food.",
                          choices=FOOD_CHOICES),
          "random_food": declare(node, "random_food", False, "Draw the food of each episode and publish it on "
-                                "/drgmm/food (the simulator plays the user).", **ro),
+                                "drgmm/food (the simulator plays the user).", **ro),
          "frame_id": declare(node, "frame_id", "camera", "frame_id of the image and camera_info headers.", **ro)}
     return P
 
@@ -120,16 +120,16 @@ class CameraSimNode(Node):
         self._last_change = self.get_clock().now()
         self._advance_pending = True  # the first scene
 
-        self.pub_image = self.create_publisher(Image, "/camera/image_raw", sensor_qos())
-        self.pub_info = self.create_publisher(CameraInfo, "/camera/camera_info", sensor_qos())
-        self.pub_truth = self.create_publisher(Float64MultiArray, "/sim/context_truth", latched_qos())
-        self.status = StatusPublisher(self, NODE_NAME)
-        self.pub_food = self.create_publisher(String, "/drgmm/food", 10)
-        self.create_subscription(Empty, "/sim/next_episode", self._on_next_episode, 10)
-        self.create_subscription(String, "/drgmm/food", self._on_food, 10)
+        self.pub_image = self.create_publisher(Image, "camera/image_raw", sensor_qos())
+        self.pub_info = self.create_publisher(CameraInfo, "camera/camera_info", sensor_qos())
+        self.pub_truth = self.create_publisher(Float64MultiArray, "sim/context_truth", latched_qos())
+        self.status = StatusPublisher(self)
+        self.pub_food = self.create_publisher(String, "drgmm/food", 10)
+        self.create_subscription(Empty, "sim/next_episode", self._on_next_episode, 10)
+        self.create_subscription(String, "drgmm/food", self._on_food, 10)
         if P["advance_on_reward"]:
             if conv.interfaces_available():
-                self.create_subscription(conv.Reward, "/drgmm/reward", self._on_next_episode, 10)
+                self.create_subscription(conv.Reward, "drgmm/reward", self._on_next_episode, 10)
             else:
                 self.get_logger().warning(f"{conv.INTERFACES_MISSING}: advance_on_reward disabled")
         choices_guard(self, {"food": FOOD_CHOICES})
@@ -137,8 +137,8 @@ class CameraSimNode(Node):
         self.create_timer(1.0 / float(P["rate"]), self._tick)
         self.get_logger().info(
             f"camera {self.camera.width}x{self.camera.height} {P['encoding']} at {P['rate']:g} Hz, seed "
-            f"{P['seed']}, scene changes on /sim/next_episode"
-            + (", on each /drgmm/reward" if P["advance_on_reward"] else "")
+            f"{P['seed']}, scene changes on sim/next_episode"
+            + (", on each drgmm/reward" if P["advance_on_reward"] else "")
             + (f", every {P['episode_period']:g} s" if P["episode_period"] > 0 else ""))
 
     @property
@@ -176,7 +176,7 @@ class CameraSimNode(Node):
         if food == self._params["food"]:
             return
         if food not in FOOD_CHOICES:
-            self.get_logger().warning(f"/drgmm/food: {food!r} is not one of {list(FOOD_CHOICES)}; ignored")
+            self.get_logger().warning(f"drgmm/food: {food!r} is not one of {list(FOOD_CHOICES)}; ignored")
             return
         self.set_parameters([Parameter("food", value=food)])
 

@@ -3,13 +3,19 @@
 ROS tools (the venv stand-ins for ``ros2 topic pub|echo`` and ``ros2 bag record|play``; bags are rosbag2 bags that
 ``ros2 bag play`` reads):
 
-    drgmm context pub V1 V2 ... [--once | --rate HZ [--times N]] [--names a,b,...] [--topic /drgmm/context]
-    drgmm context echo [--topic /drgmm/context] [--count N] [--timeout S] [--json]
+    drgmm context pub V1 V2 ... [--once | --rate HZ [--times N]] [--names a,b,...] [--topic drgmm/context] [-n NS]
+    drgmm context echo [--topic drgmm/context] [--count N] [--timeout S] [--json] [-n NS]
     drgmm bag record TOPIC... -o BAG [--duration S | --count N] [--storage mcap|sqlite3] [--type [TOPIC=]TYPE]
-    drgmm bag play BAG [--rate R] [--topics T...] [--remap FROM:=TO] [--wait-for-subscribers]
+                     [-n NS]
+    drgmm bag play BAG [--rate R] [--topics T...] [--remap FROM:=TO] [--wait-for-subscribers] [-n NS]
     drgmm bag info BAG [--json]
     drgmm demo [--episodes 30] [--out build/demo] [--batch-size 10] [--seed S]
 
+Topic names resolve as a node's do: a relative name (``drgmm/context``, the default) in the tool's namespace
+(``--namespace``/``-n``, or ``--ros-args -r __ns:=/arm1``), so ``drgmm context pub ... -n /arm1`` reaches the
+policy started with ``__ns:=/arm1`` on ``/arm1/drgmm/context``; an absolute name (``/drgmm/context``) as it is;
+``--ros-args -r FROM:=TO`` remaps apply. Bags store the resolved (absolute) names; ``bag play`` publishes them as
+recorded (``--remap FROM:=TO`` with TO resolved in the namespace moves a topic elsewhere).
 Anything after ``--ros-args`` goes to ROS (remaps, ``__ns:=``, log levels). Every error: one line on stderr, exit
 status 2. rclpy is imported only by the ROS tools, after :func:`drgmm_ros.env.configure` (loopback DDS unless the
 user set otherwise), so the model commands run where ROS is not installed. :func:`main` sets one BLAS thread for
@@ -32,7 +38,7 @@ from drgmm_core import cli as core
 from drgmm_core.errors import DrgmmError
 
 ROS_COMMANDS = ("context", "bag")
-DEFAULT_CONTEXT_TOPIC = "/drgmm/context"
+DEFAULT_CONTEXT_TOPIC = "drgmm/context"
 
 
 class CliError(DrgmmError):
@@ -63,6 +69,12 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _add_namespace(p: argparse.ArgumentParser) -> None:
+    p.add_argument("-n", "--namespace", default="",
+                   help="namespace the relative topic names resolve in (default: the root, or --ros-args -r "
+                        "__ns:=NS)")
+
+
 def _add_context(c: argparse.ArgumentParser) -> None:
     csub = c.add_subparsers(dest="action", required=True, parser_class=core.OneLineParser)
     pub = csub.add_parser("pub", help="publish a context (the stand-in for `ros2 topic pub`)")
@@ -76,6 +88,7 @@ def _add_context(c: argparse.ArgumentParser) -> None:
     pub.add_argument("--topic", default=DEFAULT_CONTEXT_TOPIC)
     pub.add_argument("--wait", type=float, default=10.0,
                      help="deadline in seconds for a subscriber to appear (--once, --times)")
+    _add_namespace(pub)
     pub.set_defaults(func=cmd_context_pub)
 
     echo = csub.add_parser("echo", help="print the contexts published on a topic")
@@ -84,6 +97,7 @@ def _add_context(c: argparse.ArgumentParser) -> None:
     echo.add_argument("--timeout", type=float, default=None,
                       help="give up after S seconds (an error if fewer than --count messages, or none, arrived)")
     echo.add_argument("--json", action="store_true", help="one JSON object per message: data, names")
+    _add_namespace(echo)
     echo.set_defaults(func=cmd_context_echo)
 
 
@@ -100,6 +114,7 @@ def _add_bag(b: argparse.ArgumentParser) -> None:
                      help="message type (pkg/msg/Type) of TOPIC, or of every topic; default: from the ROS graph")
     rec.add_argument("--discovery-timeout", type=float, default=10.0,
                      help="seconds to wait for a topic's type to appear in the graph")
+    _add_namespace(rec)
     rec.set_defaults(func=cmd_bag_record)
 
     play = bsub.add_parser("play", help="publish a bag's messages with their original timing")
@@ -110,6 +125,7 @@ def _add_bag(b: argparse.ArgumentParser) -> None:
     play.add_argument("--wait-for-subscribers", action="store_true",
                       help="start only when every played topic has a subscriber (up to --wait S)")
     play.add_argument("--wait", type=float, default=10.0)
+    _add_namespace(play)
     play.set_defaults(func=cmd_bag_play)
 
     info = bsub.add_parser("info", help="topics, types, counts and duration of a bag")
@@ -122,7 +138,7 @@ def _add_bag(b: argparse.ArgumentParser) -> None:
 class _Ros:
     """rclpy initialised with the loopback environment, one node, and SIGINT/SIGTERM turned into ``stopped``."""
 
-    def __init__(self, ros_args: Sequence[str], name: str) -> None:
+    def __init__(self, ros_args: Sequence[str], name: str, namespace: str = "") -> None:
         from . import env
 
         env.configure()
@@ -137,13 +153,24 @@ class _Ros:
         self._old = {s: signal.signal(s, self._stop) for s in (signal.SIGINT, signal.SIGTERM)}
         rclpy.init(args=["drgmm", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
         try:
-            self.node = rclpy.create_node(f"drgmm_{name}_{os.getpid()}")
+            self.node = rclpy.create_node(f"drgmm_{name}_{os.getpid()}", namespace=namespace.strip() or None)
         except Exception:
             rclpy.try_shutdown()
             raise
 
     def _stop(self, *_: Any) -> None:
         self.stopped = True
+
+    def resolve(self, name: str) -> str:
+        """The fully qualified name of topic ``name`` as this tool's node resolves it (its namespace, the
+        ``--ros-args`` remaps); a CliError for an empty or invalid name."""
+        if not name.strip():
+            raise CliError("empty topic name")
+        try:
+            return self.node.resolve_topic_name(name.strip())
+        except Exception as exc:  # rclpy's InvalidTopicNameException and friends: one line
+            why = str(exc).splitlines()[0].split(", at /")[0]  # rcl appends its source file
+            raise CliError(f"invalid topic name {name!r}: {why}") from None
 
     def spin(self, timeout: float = 0.05) -> None:
         self.rclpy.spin_once(self.node, timeout_sec=max(0.0, timeout))
@@ -181,11 +208,6 @@ class _Ros:
 
     def __exit__(self, *_: Any) -> None:
         self.close()
-
-
-def _topic(name: str) -> str:
-    name = name.strip()
-    return name if name.startswith("/") or name.startswith("~") else "/" + name
 
 
 def _sub_qos(node: Any, topic: str, depth: int = 10) -> Any:
@@ -244,12 +266,12 @@ def cmd_context_pub(a: argparse.Namespace) -> None:
         raise CliError(f"--rate must be a positive number of Hz, got {a.rate}")
     if a.times is not None and (a.once or a.times < 1):
         raise CliError("--times must be >= 1 and goes with --rate, not --once")
-    with _Ros(a.ros_args, "context_pub") as ros:
+    with _Ros(a.ros_args, "context_pub", a.namespace) as ros:
         from std_msgs.msg import Float64MultiArray
 
         from .conversions import context_to_msg
 
-        topic = _topic(a.topic)
+        topic = ros.resolve(a.topic)
         pub = ros.node.create_publisher(Float64MultiArray, topic, 10)
         msg = context_to_msg(values, names)
         if a.once or a.times:
@@ -272,12 +294,12 @@ def cmd_context_echo(a: argparse.Namespace) -> None:
         raise CliError("--count must be >= 1")
     if a.timeout is not None and not a.timeout > 0:
         raise CliError("--timeout must be > 0")
-    with _Ros(a.ros_args, "context_echo") as ros:
+    with _Ros(a.ros_args, "context_echo", a.namespace) as ros:
         from std_msgs.msg import Float64MultiArray
 
         from .conversions import context_names_from_msg
 
-        topic = _topic(a.topic)
+        topic = ros.resolve(a.topic)
         got = [0]
 
         def on_msg(msg: Float64MultiArray) -> None:
@@ -307,14 +329,14 @@ def cmd_context_echo(a: argparse.Namespace) -> None:
 
 
 # ----------------------------------------------------------------- bags
-def _record_types(specs: Sequence[str], topics: Sequence[str]) -> dict[str, str]:
+def _record_types(specs: Sequence[str], topics: Sequence[str], resolve: Callable[[str], str]) -> dict[str, str]:
     from .bags import normalize_type
 
     out: dict[str, str] = {}
     for spec in specs:
         if "=" in spec:
             topic, typ = spec.split("=", 1)
-            topic = _topic(topic)
+            topic = resolve(topic)
             if topic not in topics:
                 raise CliError(f"--type {spec}: {topic} is not one of the recorded topics")
             out[topic] = normalize_type(typ)
@@ -328,16 +350,16 @@ def _record_types(specs: Sequence[str], topics: Sequence[str]) -> dict[str, str]
 def cmd_bag_record(a: argparse.Namespace) -> None:
     from .bags import BagWriter, message_class
 
-    topics = list(dict.fromkeys(_topic(t) for t in a.topics))
-    given = _record_types(a.type, topics)
     if a.duration is not None and not a.duration > 0:
         raise CliError("--duration must be > 0")
     if a.count is not None and a.count < 1:
         raise CliError("--count must be >= 1")
     out = Path(a.output)
-    for typ in set(given.values()):
-        message_class(typ)  # installed?
-    with _Ros(a.ros_args, "bag_record") as ros:
+    with _Ros(a.ros_args, "bag_record", a.namespace) as ros:
+        topics = list(dict.fromkeys(ros.resolve(t) for t in a.topics))
+        given = _record_types(a.type, topics, ros.resolve)
+        for typ in set(given.values()):
+            message_class(typ)  # installed?
         rec = _Recorder(ros, BagWriter(out, a.storage), given, a.count)
         t0 = time.monotonic()
         try:
@@ -403,13 +425,13 @@ class _Recorder:
         return on_msg
 
 
-def _remaps(specs: Sequence[str]) -> dict[str, str]:
+def _remaps(specs: Sequence[str], resolve: Callable[[str], str]) -> dict[str, str]:
     out = {}
     for spec in specs:
         if ":=" not in spec:
             raise CliError(f"--remap {spec!r}: expected FROM:=TO")
         src, dst = spec.split(":=", 1)
-        out[_topic(src)] = _topic(dst)
+        out[resolve(src)] = resolve(dst)
     return out
 
 
@@ -419,13 +441,14 @@ def cmd_bag_play(a: argparse.Namespace) -> None:
     if not (math.isfinite(a.rate) and a.rate > 0):
         raise CliError(f"--rate must be > 0, got {a.rate}")
     info = bag_info(a.bag)
-    selected = list(info["topics"]) if a.topics is None else [_topic(t) for t in a.topics]
-    missing = [t for t in selected if t not in info["topics"]]
-    if missing:
-        raise CliError(f"topic {', '.join(missing)} is not in bag {a.bag} (it has {', '.join(info['topics'])})")
-    remap = _remaps(a.remap)
-    classes = {t: message_class(info["topics"][t]["type"]) for t in selected}
-    with _Ros(a.ros_args, "bag_play") as ros:
+    with _Ros(a.ros_args, "bag_play", a.namespace) as ros:
+        selected = list(info["topics"]) if a.topics is None else [ros.resolve(t) for t in a.topics]
+        missing = [t for t in selected if t not in info["topics"]]
+        if missing:
+            raise CliError(f"topic {', '.join(missing)} is not in bag {a.bag} (it has "
+                           f"{', '.join(info['topics'])})")
+        remap = _remaps(a.remap, ros.resolve)
+        classes = {t: message_class(info["topics"][t]["type"]) for t in selected}
         pubs = {t: ros.node.create_publisher(classes[t], remap.get(t, t), qos_from_rosbags(info["topics"][t]["qos"]))
                 for t in selected}
         if a.wait_for_subscribers:

@@ -10,9 +10,9 @@ seconds into (sec, nanosec) of ``Duration`` and ``Time``.
 Every ``*_from_msg`` validates what it reads and raises :class:`drgmm_core.errors.DrgmmInputError` with one clear
 line, so a node can log it and go on.
 
-Context messages (``std_msgs/Float64MultiArray`` on ``/drgmm/context``): ``data`` holds the context values; the
+Context messages (``std_msgs/Float64MultiArray`` on ``drgmm/context``): ``data`` holds the context values; the
 first layout dimension carries the names, comma-separated, in its ``label`` (``size`` = number of values). A
-message without a layout (as ``ros2 topic pub /drgmm/context std_msgs/msg/Float64MultiArray "{data: [...]}"``
+message without a layout (as ``ros2 topic pub drgmm/context std_msgs/msg/Float64MultiArray "{data: [...]}"``
 sends) is accepted and read in the documented order.
 """
 
@@ -231,7 +231,7 @@ def model_update_from_msg(msg) -> core.UpdateResult:
     return core.UpdateResult(int(msg.version), Path(msg.path), int(msg.n_rollouts), float(msg.mean_reward))
 
 
-#: kinds of records the learner acknowledges on ``/drgmm/learner/ack``
+#: kinds of records the learner acknowledges on ``~/ack`` (``/learner_node/ack``)
 ACK_KINDS = ("rollout", "reward")
 
 
@@ -253,7 +253,7 @@ def learner_ack_from_msg(msg: String) -> tuple[str, str]:
 
 
 def empty_to_msg() -> Empty:
-    """``std_msgs/Empty`` (an event without data, e.g. ``/sim/next_episode``)."""
+    """``std_msgs/Empty`` (an event without data, e.g. ``sim/next_episode``)."""
     return Empty()
 
 
@@ -369,24 +369,57 @@ def poses_from_msg(msg: PoseArray) -> list[np.ndarray]:
     return [pose_from_msg(p) for p in msg.poses]
 
 
-LEVELS = {"ok": DiagnosticStatus.OK, "warn": DiagnosticStatus.WARN, "error": DiagnosticStatus.ERROR}
+#: the status levels of ``diagnostic_msgs/DiagnosticStatus``: ok, warn, error, and stale (the node's input stopped
+#: arriving: what it reports is out of date)
+LEVELS = {"ok": DiagnosticStatus.OK, "warn": DiagnosticStatus.WARN, "error": DiagnosticStatus.ERROR,
+          "stale": DiagnosticStatus.STALE}
 
 
-def status_to_msg(node: str, level: str, message: str, values: dict | None = None,
-                  stamp: Time | None = None) -> DiagnosticArray:
+def status_to_msg(name: str, level: str, message: str, values: dict | None = None, stamp: Time | None = None,
+                  hardware_id: str = "drgmm") -> DiagnosticArray:
+    """One ``DiagnosticStatus`` in a ``DiagnosticArray`` (what a node publishes on ``/diagnostics``).
+
+    Parameters
+    ----------
+    name : str
+        The status's name: the publishing node's fully qualified name (``/arm1/policy_node``).
+    level : str
+        A key of :data:`LEVELS` (ok | warn | error | stale).
+    message : str
+        One line.
+    values : dict, optional
+        Key/value pairs, stringified.
+    stamp : builtin_interfaces/Time, optional
+        The array's header stamp.
+    hardware_id : str
+        What the status is about (the robot, the camera, ``drgmm`` for the software).
+
+    Returns
+    -------
+    diagnostic_msgs/DiagnosticArray
+    """
+    if level not in LEVELS:
+        raise DrgmmInputError(f"status level {level!r} is not one of {list(LEVELS)}")
     arr = DiagnosticArray()
     if stamp is not None:
         arr.header.stamp = stamp
-    st = DiagnosticStatus(level=LEVELS[level], name=node, message=message, hardware_id="drgmm")
+    st = DiagnosticStatus(level=LEVELS[level], name=name, message=message, hardware_id=hardware_id)
     st.values = [KeyValue(key=str(k), value=str(v)) for k, v in (values or {}).items()]
     arr.status = [st]
     return arr
 
 
-def status_from_msg(msg: DiagnosticArray) -> tuple[str, str, str, dict]:
-    st = msg.status[0]
-    level = {v: k for k, v in LEVELS.items()}.get(st.level, "error")
-    return st.name, level, st.message, {kv.key: kv.value for kv in st.values}
+def statuses_from_msg(msg: DiagnosticArray) -> list[tuple[str, str, str, dict]]:
+    """Every status of a ``DiagnosticArray`` (``/diagnostics`` carries arrays of any publisher, of any length).
+
+    Returns
+    -------
+    list of (name, level, message, values)
+        ``level`` a key of :data:`LEVELS` (an unknown level reads as error), ``values`` {key: value} strings.
+    """
+    names = {v: k for k, v in LEVELS.items()}
+    return [(st.name, names.get(st.level, "error"), st.message, {kv.key: kv.value for kv in st.values})
+            for st in msg.status]
 
 
 def string_to_msg(text: str) -> String:

@@ -2,15 +2,15 @@
 
     camera_sim_node --image--> perception_node --context--> [demo coordinator] --context--> policy_node
          ^                                                                                   |
-         |  /sim/next_episode                                               rollout + trajectory
+         |  sim/next_episode                                                rollout + trajectory
          +------------------------- executor_sim_node <------------------------------------+
                                           | reward                                          |
                                           v                                                 v
                                      learner_node <------------------------------------ rollout
-                                          | /drgmm/model (new version) --> policy_node reloads
+                                          | drgmm/model (new version) --> policy_node reloads
 
-The perception node's context stream is remapped to ``/demo/context_stream``; the coordinator (this process)
-forwards one context per episode to ``/drgmm/context`` — the step a person or a task planner would take on a real
+The perception node's context stream is remapped to ``demo/context_stream``; the coordinator (this process)
+forwards one context per episode to ``drgmm/context`` — the step a person or a task planner would take on a real
 robot ("feed now") — and alternates the requested food (soup, apple). Per episode it records the perception
 error against the simulator's ground truth, the food the policy chose and the reward; at the end it writes a
 learning-curve PNG and a summary (:mod:`drgmm_core.experiments.learning_demo`), and stops every process cleanly
@@ -50,6 +50,7 @@ EXPLORATION = 0.3
 FORGETTING = 0.95
 EPSILON = 0.5
 USES_ROBOT = ("policy", "executor_sim")  # the nodes that read robot.yaml (the tool they plan / score)
+POLICY_NODE = "/policy_node"  # the policy's fully qualified name: the name of its statuses on /diagnostics
 
 
 def _node_cmd(executable: str) -> list[str]:
@@ -100,7 +101,7 @@ def start_nodes(procs: Processes, model_path: Path, learn_dir: Path, batch_size:
     """The five nodes, with the demo's learning settings and the perception's context stream remapped."""
     procs.start("camera_sim", "camera_sim_node", [*_params("camera_sim"), "-p", f"seed:={seed}"])
     procs.start("perception", "perception_node", [*_params("perception"),
-                                                  "-r", "/drgmm/context:=/demo/context_stream"])
+                                                  "-r", "drgmm/context:=demo/context_stream"])
     procs.start("policy", "policy_node", [*_params("policy"), "-p", f"model_path:={model_path}",
                                           "-p", "mode:=sample", "-p", f"exploration:={EXPLORATION}",
                                           "-p", f"seed:={seed}"])
@@ -133,15 +134,15 @@ class Coordinator:
         self.versions: list[int] = []
         self.no_action: list[tuple[float, str, str]] = []
         reliable = reliable_qos(100)
-        self._subscribe(Float64MultiArray, "/demo/context_stream", self._on_stream, 10)
-        self._subscribe(Float64MultiArray, "/sim/context_truth", self._on_truth, 10)
-        self._subscribe(conv.Rollout, "/drgmm/rollout", self._on_rollout, reliable)
-        self._subscribe(conv.Reward, "/drgmm/reward", self._on_reward, reliable)
-        self._subscribe(conv.ModelUpdate, "/drgmm/model", self._on_model, reliable)
-        self._subscribe(DiagnosticArray, "/drgmm/status", self._on_status, reliable)
-        self.ctx_pub = n.create_publisher(Float64MultiArray, "/drgmm/context", reliable)
-        self.next_pub = n.create_publisher(Empty, "/sim/next_episode", 10)
-        self.food_pub = n.create_publisher(String, "/drgmm/food", reliable)
+        self._subscribe(Float64MultiArray, "demo/context_stream", self._on_stream, 10)
+        self._subscribe(Float64MultiArray, "sim/context_truth", self._on_truth, 10)
+        self._subscribe(conv.Rollout, "drgmm/rollout", self._on_rollout, reliable)
+        self._subscribe(conv.Reward, "drgmm/reward", self._on_reward, reliable)
+        self._subscribe(conv.ModelUpdate, "drgmm/model", self._on_model, reliable)
+        self._subscribe(DiagnosticArray, "/diagnostics", self._on_status, reliable)
+        self.ctx_pub = n.create_publisher(Float64MultiArray, "drgmm/context", reliable)
+        self.next_pub = n.create_publisher(Empty, "sim/next_episode", 10)
+        self.food_pub = n.create_publisher(String, "drgmm/food", reliable)
 
     def _subscribe(self, msg_type, topic: str, callback: Callable, qos) -> None:
         def convert_or_skip(msg) -> None:
@@ -176,12 +177,9 @@ class Coordinator:
         self.versions.append(int(self.conv.model_update_from_msg(msg).version))
 
     def _on_status(self, msg) -> None:
-        try:
-            name, _level, text, values = self.conv.status_from_msg(msg)
-        except (IndexError, KeyError):
-            return
-        if name == "policy_node" and values.get("event") == "no_action":
-            self.no_action.append((time.monotonic(), values.get("reason", "?"), text))
+        for name, _level, text, values in self.conv.statuses_from_msg(msg):
+            if name == POLICY_NODE and values.get("event") == "no_action":
+                self.no_action.append((time.monotonic(), values.get("reason", "?"), text))
 
     # ------------------------------------------------------------------ the loop
     def spin_until(self, pred: Callable[[], bool], timeout: float) -> bool:

@@ -30,7 +30,7 @@ Topics
 * publishes ``/sim/next_episode`` (``std_msgs/Empty``) after each executed rollout — and, when
   ``next_episode_on_failure`` is true, after a rollout that was refused or dropped — so that the camera simulator
   draws a new scene.
-* publishes ``/drgmm/status`` (``diagnostic_msgs/DiagnosticArray``, name ``executor_sim_node``): after every
+* publishes ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``, name ``/executor_sim_node``): after every
   execution (level ok; values rollout_id, reward, its terms and distances, context_error = max |rollout context -
   ground truth| over the object coordinates, food, planned_food) and every refusal (warn, with the reason).
 
@@ -96,15 +96,15 @@ class ExecutorSimNode(Node):
         self.add_post_set_parameters_callback(lambda _params: setattr(self.core, "settings", self._settings()))
 
         reliable = reliable_qos(int(self._param("qos_depth")))
-        self.reward_pub = self.create_publisher(conv.Reward, "/drgmm/reward", reliable)
-        self.episode_pub = self.create_publisher(Empty, "/sim/next_episode", 10)
-        self.status = StatusPublisher(self, NODE_NAME)
-        self.create_subscription(conv.Rollout, "/drgmm/rollout", self._on_rollout, reliable)
-        self.create_subscription(JointTrajectory, "/drgmm/joint_trajectory", self._on_trajectory, 10)
+        self.reward_pub = self.create_publisher(conv.Reward, "drgmm/reward", reliable)
+        self.episode_pub = self.create_publisher(Empty, "sim/next_episode", 10)
+        self.status = StatusPublisher(self)
+        self.create_subscription(conv.Rollout, "drgmm/rollout", self._on_rollout, reliable)
+        self.create_subscription(JointTrajectory, "drgmm/joint_trajectory", self._on_trajectory, 10)
         # ground truth twice: VOLATILE matches every reliable publisher (``ros2 topic pub`` too), TRANSIENT_LOCAL
         # also gets camera_sim_node's latched last scene when this node starts later; repeats are merged
-        self.create_subscription(Float64MultiArray, "/sim/context_truth", self._on_truth, 20)
-        self.create_subscription(Float64MultiArray, "/sim/context_truth", self._on_truth, latched_qos())
+        self.create_subscription(Float64MultiArray, "sim/context_truth", self._on_truth, 20)
+        self.create_subscription(Float64MultiArray, "sim/context_truth", self._on_truth, latched_qos())
         self.create_timer(0.05, self._tick)
         self.get_logger().info(f"executing {robot.joint_names} on {robot.frame!r}; waiting for /sim/context_truth")
 

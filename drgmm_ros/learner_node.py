@@ -2,18 +2,21 @@
 
 Topics
 ------
-* subscribes ``/drgmm/rollout`` (``drgmm_interfaces/Rollout``) and ``/drgmm/reward`` (``drgmm_interfaces/Reward``),
+Relative names, resolved in the node's namespace (``drgmm/rollout`` is ``/arm1/drgmm/rollout`` under
+``__ns:=/arm1``); the status goes to the global ``/diagnostics``.
+
+* subscribes ``drgmm/rollout`` (``drgmm_interfaces/Rollout``) and ``drgmm/reward`` (``drgmm_interfaces/Reward``),
   RELIABLE, keep-last ``qos_depth`` (1000: nothing is dropped while an update runs; the publishers must be RELIABLE
   too). Rollouts and rewards are paired by id and may arrive in any order.
-* publishes ``/drgmm/model`` (``drgmm_interfaces/ModelUpdate``: version, path, n_rollouts, mean_reward), RELIABLE +
+* publishes ``drgmm/model`` (``drgmm_interfaces/ModelUpdate``: version, path, n_rollouts, mean_reward), RELIABLE +
   TRANSIENT_LOCAL depth 1: the current model is announced at start (after the journal replay) and after every
   update; a late subscriber with transient-local durability still gets the latest announcement.
-* publishes ``/drgmm/learner/ack`` (``std_msgs/String`` "rollout <id>" / "reward <id>",
-  ``conversions.learner_ack_to_msg``), RELIABLE + TRANSIENT_LOCAL keep-last ``qos_depth``. **Acknowledgement**: an
+* publishes ``~/ack`` (``/learner_node/ack`` in the root namespace; ``std_msgs/String`` "rollout <id>" /
+  "reward <id>", ``conversions.learner_ack_to_msg``), RELIABLE + TRANSIENT_LOCAL keep-last ``qos_depth``. **Acknowledgement**: an
   ack is published only after the record is in the journal and fsync'ed (or was already there: a repeated id is
   acknowledged again). A reward that was acknowledged survives a SIGKILL of the node at any later moment.
-* publishes ``/drgmm/status`` (``diagnostic_msgs/DiagnosticArray``, name ``learner_node``) every
-  ``status_period`` s and after every update or refused message; values: version, pending (rewarded rollouts not yet
+* publishes ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``, status name = the node's fully qualified name,
+  ``/learner_node``) every ``status_period`` s and after every update or refused message; values: version, pending (rewarded rollouts not yet
   used), rollouts, rewards, unpaired_rollouts, unpaired_rewards, consumed, batch_size, model_path, journal,
   bad_inputs, last_bad_input, updating.
 
@@ -83,11 +86,11 @@ class LearnerNode(Node):
         self._update_timer = None
 
         reliable = reliable_qos(int(depth))
-        self.model_pub = self.create_publisher(conv.ModelUpdate, "/drgmm/model", latched_qos())
-        self.ack_pub = self.create_publisher(String, "/drgmm/learner/ack", latched_qos(int(depth)))
-        self.status = StatusPublisher(self, NODE_NAME)
-        self.create_subscription(conv.Rollout, "/drgmm/rollout", self._on_rollout, reliable)
-        self.create_subscription(conv.Reward, "/drgmm/reward", self._on_reward, reliable)
+        self.model_pub = self.create_publisher(conv.ModelUpdate, "drgmm/model", latched_qos())
+        self.ack_pub = self.create_publisher(String, "~/ack", latched_qos(int(depth)))
+        self.status = StatusPublisher(self)
+        self.create_subscription(conv.Rollout, "drgmm/rollout", self._on_rollout, reliable)
+        self.create_subscription(conv.Reward, "drgmm/reward", self._on_reward, reliable)
         self.create_timer(float(period), self._periodic_status)
 
         lr = self.learner

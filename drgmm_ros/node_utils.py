@@ -1,5 +1,5 @@
 """What every node shares, written once: parameter declaration with descriptions and ranges, the controlled robot's
-parameters, the QoS profiles, status publishing on ``/drgmm/status``, throttled logging, and :func:`run`, the body
+parameters, the QoS profiles, status publishing on ``/diagnostics``, throttled logging, and :func:`run`, the body
 of every node's ``main`` (accepts ``--ros-args`` exactly as ``ros2 run`` passes them).
 
 Importing this module changes nothing global. :func:`run` — called only by the nodes' ``main`` entry points —
@@ -26,7 +26,9 @@ from drgmm_core.errors import DrgmmInputError
 from . import conversions as conv
 from . import env
 
-STATUS_TOPIC = "/drgmm/status"
+#: where every node's status goes: the ROS-wide diagnostics topic (absolute: one for the whole system, whatever the
+#: node's namespace), read by rqt_robot_monitor and diagnostic_aggregator
+STATUS_TOPIC = "/diagnostics"
 
 
 # ============================================================================ parameters
@@ -158,19 +160,33 @@ def sensor_qos() -> QoSProfile:
 
 # ============================================================================ status and logging
 class StatusPublisher:
-    """``diagnostic_msgs/DiagnosticArray`` on ``/drgmm/status`` under the node's name, stamped with its clock; a
-    failure to publish is logged, never raised (a status must not take a request down)."""
+    """The node's status on ``/diagnostics`` (:data:`STATUS_TOPIC`, ``diagnostic_msgs/DiagnosticArray``): one
+    ``DiagnosticStatus`` per message, named with the node's fully qualified name (``/arm1/policy_node`` under a
+    namespace), ``hardware_id`` what it is about, the array stamped with the node's clock. A failure to publish is
+    logged, never raised (a status must not take a request down).
 
-    def __init__(self, node: Node, name: str, depth: int = 10) -> None:
+    Parameters
+    ----------
+    node : rclpy Node
+    hardware_id : str
+        The status's ``hardware_id`` (default ``drgmm``: the software; a camera driver would name the camera).
+    depth : int
+        Keep-last depth of the RELIABLE publisher.
+    """
+
+    def __init__(self, node: Node, hardware_id: str = "drgmm", depth: int = 10) -> None:
         self.node = node
-        self.name = name
+        self.name = node.get_fully_qualified_name()
+        self.hardware_id = str(hardware_id)
         self.pub = node.create_publisher(DiagnosticArray, STATUS_TOPIC, reliable_qos(depth))
 
     def publish(self, level: str, message: str, values: dict | None = None) -> None:
-        """``level`` ok | warn | error, a one-line ``message`` and key/value pairs (stringified)."""
+        """Publish one status: ``level`` ok | warn | error | stale (:data:`drgmm_ros.conversions.LEVELS`), a
+        one-line ``message`` and key/value pairs (stringified)."""
         try:
             self.pub.publish(conv.status_to_msg(self.name, level, message, values,
-                                                stamp=self.node.get_clock().now().to_msg()))
+                                                stamp=self.node.get_clock().now().to_msg(),
+                                                hardware_id=self.hardware_id))
         except Exception as exc:  # pragma: no cover - rclpy errors at shutdown; logged, the caller goes on
             self.node.get_logger().error(f"status not published: {type(exc).__name__}: {exc}")
 

@@ -1,23 +1,23 @@
 """perception_node: QR tags in the camera image -> the feeding context.
 
-Subscribes ``/camera/image_raw`` (``sensor_msgs/Image``, sensor-data QoS; mono8, bgr8, rgb8, bgra8, rgba8, 8UC1,
-mono16, 16UC1) and ``/camera/camera_info`` (sensor-data QoS: compatible with reliable and best-effort cameras),
+Subscribes ``camera/image_raw`` (``sensor_msgs/Image``, sensor-data QoS; mono8, bgr8, rgb8, bgra8, rgba8, 8UC1,
+mono16, 16UC1) and ``camera/camera_info`` (sensor-data QoS: compatible with reliable and best-effort cameras),
 finds the tags ``soup_plate``, ``apple_plate`` and ``head`` with :class:`drgmm_core.robot.vision.TagDetector` (decode
 once, then track the stickers' edges; full-frame search when a tag is lost), estimates each tag's pose with
 solvePnP (camera_info intrinsics, ``tag_size``), maps it to the table frame with ``T_table_cam`` and publishes,
 for every frame in which all three tags are seen:
 
-* ``/drgmm/context`` (``std_msgs/Float64MultiArray``): [soup_x, soup_y, apple_x, apple_y, head_x, head_y, choice]
+* ``drgmm/context`` (``std_msgs/Float64MultiArray``): [soup_x, soup_y, apple_x, apple_y, head_x, head_y, choice]
   (``drgmm_core.tasks.feeding.CONTEXT_NAMES`` in the layout label; head = the mouth: the head tag's pose moved
   by ``head_offset``; choice 1 = soup, 2 = apple, from ``food``);
 
 and for every frame (the tags seen, possibly none):
 
-* ``/drgmm/detections`` (``geometry_msgs/PoseArray``, frame ``table_frame``, the image's stamp): the poses of the
+* ``~/detections`` (``geometry_msgs/PoseArray``, frame ``table_frame``, the image's stamp): the poses of the
   tags seen, in the order soup_plate, apple_plate, head (missing ones skipped; the markers name them);
-* ``/drgmm/markers`` (``visualization_msgs/MarkerArray``): a square and a label per tag seen (0.5 s lifetime).
+* ``~/markers`` (``visualization_msgs/MarkerArray``): a square and a label per tag seen (0.5 s lifetime).
 
-``/drgmm/status`` (``diagnostic_msgs/DiagnosticArray``) every ``status_period`` s: ok / warn (tags missing) /
+``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``) every ``status_period`` s: ok / warn (tags missing) /
 error (no camera_info yet, bad messages), with counters. A missing tag gives no context, a warning at most every
 ``warn_period`` s and a warn status. A QR code with another payload is ignored and logged once. A bad message
 (unsupported encoding, empty image, truncated data, an image that does not match camera_info, invalid
@@ -25,7 +25,7 @@ camera_info, an image before any camera_info) is skipped with one log line (thro
 status; the node goes on.
 
 The food: parameter ``food`` (soup|apple, settable at run time: ``ros2 param set /perception_node food apple``;
-anything else is rejected) and topic ``/drgmm/food`` (``std_msgs/String``: a bad value is logged and ignored).
+anything else is rejected) and topic ``drgmm/food`` (``std_msgs/String``: a bad value is logged and ignored).
 
 ``T_table_cam``: the camera pose in the table (robot base) frame, 16 floats of the 4 x 4 homogeneous matrix, row
 major (it maps camera coordinates, OpenCV convention x right / y down / z forward, to the table frame). It must
@@ -98,13 +98,13 @@ class PerceptionNode(Node):
             "Mouth position relative to the head tag, in the tag frame (x right, y up along the printed code, "
             "z out of its face), m."))
         declare(self, "food", "soup", "Food to bring (the context's choice: soup = 1, apple = 2); also set by "
-                "/drgmm/food.", choices=FOOD_CHOICES)
+                "drgmm/food.", choices=FOOD_CHOICES)
         full_every = declare(self, "full_search_every", 30, "A full-frame search every N frames even when every "
                              "tag is tracked (catches moved or swapped tags; 0: never).", lo=0, hi=100000)
         self.warn_period = declare(self, "warn_period", 2.0, "Minimum seconds between two warnings of the same "
                                    "kind (missing tags, bad messages).", lo=0.0, hi=3600.0)
         self.status_period = declare(self, "status_period", 1.0, "Seconds between two status messages on "
-                                     "/drgmm/status.", lo=0.05, hi=3600.0, read_only=True)
+                                     "/diagnostics.", lo=0.05, hi=3600.0, read_only=True)
         self.table_frame = declare(self, "table_frame", "table", "frame_id of the detections and markers "
                                    "(the table = robot base frame).")
         choices_guard(self, {"food": FOOD_CHOICES}, extra=self._check_params)
@@ -120,15 +120,17 @@ class PerceptionNode(Node):
         self._missing: list[str] = []
         self._proc_s: list[float] = []
 
-        self.pub_context = self.create_publisher(Float64MultiArray, "/drgmm/context", 10)
-        self.pub_dets = self.create_publisher(PoseArray, "/drgmm/detections", 10)
-        self.pub_markers = self.create_publisher(MarkerArray, "/drgmm/markers", 10)
-        self.status = StatusPublisher(self, NODE_NAME)
-        self.create_subscription(Image, "/camera/image_raw", self._on_image, sensor_qos())
-        self.create_subscription(CameraInfo, "/camera/camera_info", self._on_camera_info, sensor_qos())
-        self.create_subscription(String, "/drgmm/food", self._on_food, 10)
+        self.pub_context = self.create_publisher(Float64MultiArray, "drgmm/context", 10)
+        self.pub_dets = self.create_publisher(PoseArray, "~/detections", 10)
+        self.pub_markers = self.create_publisher(MarkerArray, "~/markers", 10)
+        self.status = StatusPublisher(self)
+        self.image_topic = self.create_subscription(Image, "camera/image_raw", self._on_image,
+                                                    sensor_qos()).topic_name
+        self.info_topic = self.create_subscription(CameraInfo, "camera/camera_info", self._on_camera_info,
+                                                   sensor_qos()).topic_name
+        self.create_subscription(String, "drgmm/food", self._on_food, 10)
         self.create_timer(float(self.status_period), self._publish_status)
-        self.get_logger().info(f"waiting for /camera/image_raw and /camera/camera_info; tag size "
+        self.get_logger().info(f"waiting for {self.image_topic} and {self.info_topic}; tag size "
                                f"{self.tag_size:g} m, food {self.food}")
 
     # ------------------------------------------------------------------ parameters
@@ -172,7 +174,7 @@ class PerceptionNode(Node):
             return
         result = self.set_parameters([Parameter("food", value=food)])[0]
         if not result.successful:
-            self._problem("food", "warn", f"/drgmm/food: {food!r} ignored: {result.reason}", throttle=False)
+            self._problem("food", "warn", f"drgmm/food: {food!r} ignored: {result.reason}", throttle=False)
 
     # ------------------------------------------------------------------ logging and status
     def _problem(self, kind: str, level: str, message: str, throttle: bool = True) -> None:
@@ -190,11 +192,11 @@ class PerceptionNode(Node):
 
     def _publish_status(self) -> None:
         if self.camera is None:
-            level, message = "error", "no camera_info received yet on /camera/camera_info"
+            level, message = "error", f"no camera_info received yet on {self.info_topic}"
         elif self._last_problem is not None:
             level, message = self._last_problem
         elif self.counts["frames"] == 0:
-            level, message = "warn", "no image received yet on /camera/image_raw"
+            level, message = "warn", f"no image received yet on {self.image_topic}"
         else:
             level, message = "ok", "all tags seen"
         self.status.publish(level, message, self._status_values())
@@ -224,7 +226,7 @@ class PerceptionNode(Node):
             if self.camera is None:
                 self.counts["bad_messages"] += 1
                 self._problem("no_camera_info", "error", "image skipped: no camera_info received yet on "
-                              "/camera/camera_info")
+                              f"{self.info_topic}")
                 return
             img = conv.image_from_msg(msg)
             if (img.shape[1], img.shape[0]) != (self.camera.width, self.camera.height):

@@ -11,7 +11,7 @@ Topics (all remappable)
 * publishes ``/drgmm/rollout`` (``drgmm_interfaces/Rollout``, RELIABLE): a unique id (uuid4), the context and its
   names, the selected component, the GMR weights h_k(s), the latent sample, the same trajectory and the model
   version — what the learner needs to learn from the reward of that id.
-* publishes ``/drgmm/status`` (``diagnostic_msgs/DiagnosticArray``, name ``policy_node``) after every request (ok
+* publishes ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``, name ``/policy_node``) after every request (ok
   with the rollout id and the latency, or warn with the no-action reason) and every model (re)load (ok or error).
 * subscribes ``/drgmm/model`` (``drgmm_interfaces/ModelUpdate``: version, path) twice, RELIABLE VOLATILE and
   RELIABLE TRANSIENT_LOCAL, so that it matches any reliable publisher and still gets a latched learner's last
@@ -163,12 +163,12 @@ class PolicyNode(Node):
         self._loader: threading.Thread | None = None
 
         reliable = reliable_qos(int(depth))
-        self.traj_pub = self.create_publisher(JointTrajectory, "/drgmm/joint_trajectory", reliable)
-        self.rollout_pub = self.create_publisher(conv.Rollout, "/drgmm/rollout", reliable)
-        self.status = StatusPublisher(self, NODE_NAME, int(depth))
-        self.create_subscription(Float64MultiArray, "/drgmm/context", self._on_context, reliable)
-        self.create_subscription(conv.ModelUpdate, "/drgmm/model", self._on_model, reliable)
-        self.create_subscription(conv.ModelUpdate, "/drgmm/model", self._on_model, latched_qos())
+        self.traj_pub = self.create_publisher(JointTrajectory, "drgmm/joint_trajectory", reliable)
+        self.rollout_pub = self.create_publisher(conv.Rollout, "drgmm/rollout", reliable)
+        self.status = StatusPublisher(self, depth=int(depth))
+        self.create_subscription(Float64MultiArray, "drgmm/context", self._on_context, reliable)
+        self.create_subscription(conv.ModelUpdate, "drgmm/model", self._on_model, reliable)
+        self.create_subscription(conv.ModelUpdate, "drgmm/model", self._on_model, latched_qos())
         self.add_on_set_parameters_callback(self._check_params)
         self.add_post_set_parameters_callback(self._apply_params)
 
