@@ -39,6 +39,7 @@ RUN apt-get update \
        ros-jazzy-rosbag2-storage-mcap \
        ros-jazzy-rmw-fastrtps-cpp \
        ros-jazzy-common-interfaces \
+       ros-jazzy-control-msgs \
     && rm -rf /var/lib/apt/lists/*
 
 # What Ubuntu lacks, from the package index, pinned (the versions of requirements.txt where they work with the
@@ -60,6 +61,8 @@ COPY . /opt/drgmm/src
 
 # The same three packages as the venv build (tools/build_interfaces.sh builds drgmm_interfaces; drgmm_ros and
 # drgmm_bringup are plain Python and data): tests/test_dockerfile.py keeps this list equal to ros2_ws/src.
+# control_msgs (FollowJointTrajectory, the action of ros2_control's trajectory controllers) is the real
+# ros-jazzy-control-msgs installed above; tools/venv_interfaces/control_msgs is only the venv's stand-in for it.
 WORKDIR /opt/drgmm/src/ros2_ws
 RUN . /opt/ros/jazzy/setup.bash \
     && colcon build \
@@ -70,7 +73,10 @@ RUN . /opt/ros/jazzy/setup.bash \
     && rm -rf /tmp/colcon-build log \
     && . /opt/drgmm/install/setup.bash \
     && python3 -c 'import cv2, gudhi, pinocchio, rosbags, drgmm_ros.conversions; cv2.QRCodeDetectorAruco; \
-from drgmm_interfaces.msg import Rollout; Rollout(); from drgmm_core.experiments import shipped; \
+from drgmm_interfaces.msg import Rollout, Context; Rollout(); Context(); \
+from drgmm_interfaces.action import Act; Act.Goal(); from drgmm_interfaces.srv import SubmitReward; \
+from control_msgs.action import FollowJointTrajectory; FollowJointTrajectory.Goal(); \
+from drgmm_core.experiments import shipped; \
 assert all(shipped.path_of(n).is_file() for n in shipped.NAMES), shipped.MODELS_DIR' \
     && ros2 pkg executables drgmm_ros \
     && ros2 run drgmm_ros drgmm --help > /dev/null

@@ -15,7 +15,9 @@ IFACE_DEPS  := requirements-ros-build.txt tools/build_interfaces.sh tools/cmake/
                ros2_ws/src/drgmm_interfaces/package.xml ros2_ws/src/drgmm_interfaces/CMakeLists.txt \
                $(wildcard ros2_ws/src/drgmm_interfaces/msg/*.msg) \
                $(wildcard ros2_ws/src/drgmm_interfaces/srv/*.srv) \
-               $(wildcard ros2_ws/src/drgmm_interfaces/action/*.action)
+               $(wildcard ros2_ws/src/drgmm_interfaces/action/*.action) \
+               $(wildcard tools/venv_interfaces/control_msgs/*.txt tools/venv_interfaces/control_msgs/*.xml) \
+               $(wildcard tools/venv_interfaces/control_msgs/msg/*.msg tools/venv_interfaces/control_msgs/action/*.action)
 
 .PHONY: venv test demo bench models clean
 
@@ -28,7 +30,8 @@ $(STAMP): requirements.txt requirements-test.txt pyproject.toml
 	$(PY) -m pip install --quiet --no-deps -e .
 	touch $(STAMP)
 
-# drgmm_interfaces (ROS 2 messages) built from the Jazzy wheels into the venv; the script is idempotent
+# drgmm_interfaces and the venv-only control_msgs (ROS 2 interfaces) built from the Jazzy wheels into the venv; the
+# script is idempotent
 $(IFACE_STAMP): $(STAMP) $(IFACE_DEPS)
 	bash tools/build_interfaces.sh $(VENV)
 

@@ -1,6 +1,8 @@
 """The colcon build of ros2_ws that the Dockerfile runs (same package list), here against the venv's Jazzy wheels:
 it must build and install the five node executables, the drgmm tool, the launch file and the params files, every
-subpackage of drgmm_core and drgmm_ros and their package data (Fast DDS profile, params files, shipped models)."""
+subpackage of drgmm_core and drgmm_ros and their package data (Fast DDS profile, params files, shipped models), and
+the interfaces (messages, service, action) of drgmm_interfaces; control_msgs then comes from the underlay (the venv's
+stand-in here, ros-jazzy-control-msgs on a full install)."""
 
 from __future__ import annotations
 
@@ -47,8 +49,29 @@ def test_colcon_builds_what_the_dockerfile_builds(tmp_path):
         assert (share / "config" / f"{name}.yaml").exists(), name
     assert (inst / "drgmm_ros" / "share" / "drgmm_ros" / "models" / "feeding.npz").exists()
     _check_installed_packages(inst / "drgmm_ros")
-    assert (inst / "drgmm_interfaces" / "share" / "drgmm_interfaces" / "msg" / "Rollout.msg").exists()
+    iface = inst / "drgmm_interfaces" / "share" / "drgmm_interfaces"
+    for f in ("msg/Rollout.msg", "msg/Context.msg", "srv/SubmitReward.srv", "action/Act.action"):
+        assert (iface / f).exists(), f
+    assert not (inst / "control_msgs").exists()  # not a workspace package: the underlay (here the venv) has it
+    _check_interfaces_import(inst, env)
     shutil.rmtree(tmp_path / "build", ignore_errors=True)
+
+
+def _check_interfaces_import(inst: Path, env: dict) -> None:
+    """With the workspace install over the venv (as `source install/setup.bash` over /opt/ros/jazzy), the Act action
+    comes from the install and control_msgs from the underlay, and both work together."""
+    (site,) = (inst / "drgmm_interfaces").glob("lib/python3*/site-packages")
+    code = ("import drgmm_interfaces.action as a, control_msgs.action as c, ament_index_python as ai\n"
+            "from rclpy.serialization import serialize_message as s\n"
+            "s(a.Act.Result(acted=True)); s(c.FollowJointTrajectory.Goal())\n"
+            "print(a.__file__); print(c.__file__); print(ai.get_package_prefix('control_msgs'))")
+    run_env = dict(env, PYTHONPATH=str(site), AMENT_PREFIX_PATH=f"{inst / 'drgmm_interfaces'}:{VENV}",
+                   LD_LIBRARY_PATH=f"{inst / 'drgmm_interfaces' / 'lib'}:{env.get('LD_LIBRARY_PATH', '')}")
+    p = subprocess.run([sys.executable, "-c", code], env=run_env, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr[-2000:]
+    act_file, control_file, control_prefix = p.stdout.split()[-3:]
+    assert Path(act_file).is_relative_to(inst), act_file
+    assert Path(control_file).is_relative_to(VENV) and Path(control_prefix) == VENV, (control_file, control_prefix)
 
 
 def _check_installed_packages(prefix: Path) -> None:

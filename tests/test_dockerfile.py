@@ -89,6 +89,22 @@ def test_dockerfile_import_check_runs_against_this_checkout(tmp_path):
     assert p.returncode == 0, p.stderr[-2000:]
 
 
+def test_dockerfile_installs_the_interfaces_the_nodes_use():
+    """control_msgs comes from ros-jazzy-control-msgs in the image (the venv's stand-in,
+    tools/venv_interfaces/control_msgs, is not part of the workspace), and the build-time check imports the Act
+    action, the Context message, the SubmitReward service and FollowJointTrajectory."""
+    apt = [c for c in dockerfile_commands() if "apt-get install" in c]
+    assert len(apt) == 1, apt
+    packages = set(re.findall(r"\b(ros-jazzy-[a-z0-9-]+)", apt[0]))
+    assert {"ros-jazzy-control-msgs", "ros-jazzy-common-interfaces"} <= packages
+    assert not (WS_SRC / "control_msgs").exists() and "control_msgs" not in workspace_packages()
+    assert (REPO / "tools" / "venv_interfaces" / "control_msgs" / "package.xml").is_file()
+    (cmd,) = [c for c in dockerfile_commands() if "colcon build" in c]
+    (code,) = re.findall(r"python3 -c '([^']*)'", cmd)
+    for name in ("Act", "Context", "SubmitReward", "FollowJointTrajectory"):
+        assert re.search(rf"\bimport [\w, ]*\b{name}\b", code), name
+
+
 def test_dockerfile_environment_is_loopback_by_default():
     text = " ".join(dockerfile_commands())
     assert re.search(r"^FROM ros:jazzy-ros-base\b", DOCKERFILE.read_text(), re.M)
@@ -229,14 +245,15 @@ def test_launch_file_starts_the_five_nodes_with_their_params(tmp_path, monkeypat
         assert all(Path(f).parent == BRINGUP / "config" and Path(f).is_file() for f in files)
         overrides = [p for p in kw["parameters"] if isinstance(p, dict)]
         assert overrides == ([{"model_path": model}] if exe in ("policy_node", "learner_node") else [])
-        assert kw["remappings"] == []
+        assert kw["remappings"] == [] and kw["namespace"] is None  # the root namespace by default
     # every params file in config/ is used, and names its node
     import yaml
 
     used = {Path(f).name: exe for exe, kw in nodes.items() for f in kw["parameters"] if isinstance(f, str)}
     assert used.keys() == {p.name for p in (BRINGUP / "config").glob("*.yaml")}
     for fname, exe in used.items():
-        assert set(yaml.safe_load((BRINGUP / "config" / fname).read_text())) <= {exe, "/**"}, fname
+        # keyed /**/<node> (issue 8): the file applies to the node under any namespace
+        assert set(yaml.safe_load((BRINGUP / "config" / fname).read_text())) <= {f"/**/{exe}", "/**"}, fname
 
 
 def test_launch_file_for_a_real_camera_and_arm(tmp_path, monkeypatch):
@@ -247,7 +264,15 @@ def test_launch_file_for_a_real_camera_and_arm(tmp_path, monkeypatch):
     assert {"model_path": "/data/m.npz"} in nodes["policy_node"]["parameters"]
     assert {"model_path": "/data/m.npz"} in nodes["learner_node"]["parameters"]
     assert set(nodes["policy_node"]["remappings"]) == {
-        ("/drgmm/joint_trajectory", "/panda_arm_controller/joint_trajectory"),
-        ("/camera/image_raw", "/camera/color/image_raw"), ("/camera/camera_info", "/camera/color/camera_info")}
+        ("drgmm/joint_trajectory", "/panda_arm_controller/joint_trajectory"),
+        ("camera/image_raw", "/camera/color/image_raw"), ("camera/camera_info", "/camera/color/camera_info")}
     with pytest.raises(ValueError, match="use_sim"):
         run_launch(tmp_path, monkeypatch, use_sim="maybe")
+
+
+def test_launch_file_pushes_the_namespace_onto_every_node(tmp_path, monkeypatch):
+    declared, nodes = run_launch(tmp_path, monkeypatch, namespace="arm1", image_topic="image")
+    assert declared["namespace"] == ""
+    assert set(nodes) == set(NODES) and {kw["namespace"] for kw in nodes.values()} == {"arm1"}
+    # a relative remap target resolves in the namespace too: /arm1/image
+    assert ("camera/image_raw", "image") in nodes["perception_node"]["remappings"]

@@ -1,6 +1,8 @@
-"""The generated ROS 2 interface package ``drgmm_interfaces`` (built into the venv by
-tools/build_interfaces.sh): field layout, CDR round trip of a Rollout with a nested
-JointTrajectory, and a Reward sent over DDS from one process to another.
+"""The generated ROS 2 interface packages of the venv (built by tools/build_interfaces.sh):
+``drgmm_interfaces`` (field layouts, CDR round trips of every message, the SubmitReward service
+and the Act action, a Reward sent over DDS from one process to another, an Act goal through
+rclpy.action) and the venv-only ``control_msgs`` (fields, constants and type hashes of the
+Jazzy FollowJointTrajectory, JointTolerance and JointComponentTolerance).
 
 Every ROS process here runs with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and the
 loopback-only Fast DDS profile drgmm_ros/config/fastdds_localhost.xml; waits are bounded by
@@ -347,3 +349,120 @@ def test_core_dataclasses_round_trip():
     assert (u.version, u.path, u.n_rollouts, u.mean_reward, u.model) == (3, Path("/m/v3.npz"), 10, -1.5, None)
     empty = dmsg.Rollout(id="no-traj", context=[1.0], latent=[2.0])
     assert conv.rollout_from_msg(empty).trajectory is None
+
+
+# ----------------------------------------------------------------------------------------------- control_msgs
+# The venv's control_msgs (tools/venv_interfaces/control_msgs) must be the wire type of ros-jazzy-control-msgs, so
+# that a real joint_trajectory_controller accepts our goals. These are the RIHS01 type hashes of the real
+# definitions: control_msgs tag 5.8.0 (commit f901df2662f22a39a06aa04a85a34602c47e3cc0, the tip of the jazzy branch;
+# the three files are unchanged from 5.0.0 to 6.x), built with the Jazzy rosidl wheels of requirements-ros-build.txt.
+JAZZY_CONTROL_MSGS_HASHES = {
+    "msg/JointTolerance": "RIHS01_c254f9cece0f3b733017b6990fd46d1326e25242d6b8844398c97d9a88e7d648",
+    "msg/JointComponentTolerance": "RIHS01_739ea7566931944d33830fa10f1bf5e7a7fbdc3172bce7a7eaac642bd6e3ffa4",
+    "action/FollowJointTrajectory": "RIHS01_738ebcb7a2d7cfa42f9f1001cc99ce3a4383d1cfe508015d9be8485e4b1c66f6",
+    "action/FollowJointTrajectory_Goal": "RIHS01_8a9060704b269608f5a340934cc26e66869dd14bdac29e2e7fd9ec8b9882d205",
+    "action/FollowJointTrajectory_Result": "RIHS01_8002e99ed2c14c6faa522f2a93c26d744c5982f254f9e98ff9c6f19789bdb220",
+    "action/FollowJointTrajectory_Feedback": "RIHS01_3fd0aaecf71725121ae1ff7f01098a5e0da581e672be18a6b2c286cb43d96b49",
+    "action/FollowJointTrajectory_FeedbackMessage":
+        "RIHS01_80398fcb9674a79081a9906e2ccf0c804dd7cb15e22e362e606ee87186beab71",
+    "action/FollowJointTrajectory_SendGoal": "RIHS01_b13789dddc325a7a962825c45e28c77d37237ec129dd0c34dc5994562938c57f",
+    "action/FollowJointTrajectory_SendGoal_Request":
+        "RIHS01_179c93691f1f6d1d115881ff88c3917b7cc6eac2ba4bf56766cc7c4389e19ef1",
+    "action/FollowJointTrajectory_SendGoal_Response":
+        "RIHS01_e6a48ba740ae254500129a877f0b071be8663a115da1a539b74599cc97921fbf",
+    "action/FollowJointTrajectory_SendGoal_Event":
+        "RIHS01_906dd566308db02673c73c654f69bdd84738589629c1bc2841ddb49059ed1c6f",
+    "action/FollowJointTrajectory_GetResult": "RIHS01_e3ceb38e3e1867c8dc0f46014df26e90eb93422f27e9e97f936e07f94be4bc8b",
+    "action/FollowJointTrajectory_GetResult_Request":
+        "RIHS01_ecf7ea8463d3beec7084bca75216d0b01b87b6e1e4e09679bb26093041efcbe9",
+    "action/FollowJointTrajectory_GetResult_Response":
+        "RIHS01_08eefbaa146ce02ba45898d5e99160afd6c4c54a30d159aee0f2ca6035b1580f",
+    "action/FollowJointTrajectory_GetResult_Event":
+        "RIHS01_43161a489e52daaa5bbc2fa74f73f1804d099574fcf8f819170807d75472662a",
+}
+
+
+def _constants(msg_class) -> dict:
+    """The constants of a generated message class (its metaclass holds them)."""
+    return dict(type(msg_class).__prepare__("_", ()))
+
+
+def test_control_msgs_type_hashes_are_those_of_jazzy():
+    share = Path(sys.prefix) / "share" / "control_msgs"
+    hashes = {}
+    for name in ("msg/JointTolerance", "msg/JointComponentTolerance", "action/FollowJointTrajectory"):
+        desc = json.loads((share / f"{name}.json").read_text())
+        hashes.update({h["type_name"].removeprefix("control_msgs/"): h["hash_string"]
+                       for h in desc["type_hashes"] if h["type_name"].startswith("control_msgs/")})
+    assert hashes == JAZZY_CONTROL_MSGS_HASHES
+
+
+def test_control_msgs_fields_and_constants():
+    from control_msgs.action import FollowJointTrajectory as FJT
+    from control_msgs.msg import JointComponentTolerance, JointTolerance
+
+    assert JointTolerance.get_fields_and_field_types() == {
+        "name": "string", "position": "double", "velocity": "double", "acceleration": "double"}
+    assert _constants(JointTolerance) == {}
+    assert JointComponentTolerance.get_fields_and_field_types() == {
+        "joint_name": "string", "component": "uint16", "position": "double", "velocity": "double",
+        "acceleration": "double"}
+    assert _constants(JointComponentTolerance) == {
+        "X_AXIS": 1, "Y_AXIS": 2, "Z_AXIS": 3, "TRANSLATION": 4, "ROTATION": 5}
+    assert FJT.Goal.get_fields_and_field_types() == {
+        "trajectory": "trajectory_msgs/JointTrajectory",
+        "multi_dof_trajectory": "trajectory_msgs/MultiDOFJointTrajectory",
+        "path_tolerance": "sequence<control_msgs/JointTolerance>",
+        "component_path_tolerance": "sequence<control_msgs/JointComponentTolerance>",
+        "goal_tolerance": "sequence<control_msgs/JointTolerance>",
+        "component_goal_tolerance": "sequence<control_msgs/JointComponentTolerance>",
+        "goal_time_tolerance": "builtin_interfaces/Duration"}
+    assert FJT.Result.get_fields_and_field_types() == {"error_code": "int32", "error_string": "string"}
+    assert _constants(FJT.Result) == {
+        "SUCCESSFUL": 0, "INVALID_GOAL": -1, "INVALID_JOINTS": -2, "OLD_HEADER_TIMESTAMP": -3,
+        "PATH_TOLERANCE_VIOLATED": -4, "GOAL_TOLERANCE_VIOLATED": -5}
+    assert FJT.Result.PATH_TOLERANCE_VIOLATED == -4
+    pt = "trajectory_msgs/JointTrajectoryPoint"
+    mpt = "trajectory_msgs/MultiDOFJointTrajectoryPoint"
+    assert FJT.Feedback.get_fields_and_field_types() == {
+        "header": "std_msgs/Header", "joint_names": "sequence<string>", "desired": pt, "actual": pt, "error": pt,
+        "multi_dof_joint_names": "sequence<string>", "multi_dof_desired": mpt, "multi_dof_actual": mpt,
+        "multi_dof_error": mpt}
+
+
+def test_control_msgs_round_trip():
+    from control_msgs.action import FollowJointTrajectory as FJT
+    from control_msgs.msg import JointComponentTolerance, JointTolerance
+
+    goal = FJT.Goal(trajectory=make_rollout().trajectory,
+                    path_tolerance=[JointTolerance(name="elbow", position=0.05, velocity=-1.0)],
+                    component_goal_tolerance=[JointComponentTolerance(
+                        joint_name="base", component=JointComponentTolerance.TRANSLATION, position=0.01)],
+                    goal_time_tolerance=Duration(sec=0, nanosec=500_000_000))
+    back = deserialize_message(serialize_message(goal), FJT.Goal)
+    assert back == goal and back.path_tolerance[0].velocity == -1.0 and len(back.trajectory.points) == 4
+    res = FJT.Result(error_code=FJT.Result.INVALID_JOINTS, error_string="joints do not match")
+    assert deserialize_message(serialize_message(res), FJT.Result) == res
+    fb = FJT.Feedback(joint_names=["elbow"])
+    fb.actual.positions = [0.5]
+    assert deserialize_message(serialize_message(fb), FJT.Feedback) == fb
+
+
+def test_follow_joint_trajectory_server_announces_the_jazzy_type_hash():
+    """What a real controller's client sees in the graph: the feedback topic of our action server carries the
+    Jazzy type hash (the hash DDS discovery compares)."""
+    from control_msgs.action import FollowJointTrajectory as FJT
+    from rclpy.action import ActionServer
+    from rosutil import Participant
+
+    name = f"drgmm_test_ctl_{os.getpid()}/follow_joint_trajectory"
+    p = Participant(f"test_fjt_{os.getpid()}")
+    try:
+        ActionServer(p.node, FJT, name, lambda handle: FJT.Result())
+        topic = f"/{name}/_action/feedback"
+        p.wait(lambda: bool(p.node.get_publishers_info_by_topic(topic)), "the feedback publisher in the graph")
+        (info,) = p.node.get_publishers_info_by_topic(topic)
+        assert info.topic_type == "control_msgs/action/FollowJointTrajectory_FeedbackMessage"
+        assert str(info.topic_type_hash) == JAZZY_CONTROL_MSGS_HASHES["action/FollowJointTrajectory_FeedbackMessage"]
+    finally:
+        p.close()
