@@ -168,6 +168,17 @@ def test_a_future_stamp_moves_from_now_to_reach_the_first_point_at_its_time():
     assert result.status == "succeeded" and now == pytest.approx(2.0)
 
 
+def test_a_past_stamp_joins_the_trajectory_where_it_is_now():
+    ctl = make()
+    g = goal(stamp=9.5)
+    assert ctl.start(g, 10.0).verdict.ok
+    feedback, result, _ = run(ctl, 10.0)
+    a, b = g.points
+    want = interpolate(0.5, a, b, 10.0 + DT - 9.5 - 0.5)
+    np.testing.assert_allclose(feedback[0].desired.positions, want.positions, atol=1e-12)
+    assert result.status == "succeeded"
+
+
 def test_integration_goals_need_the_setting_and_integrate_velocities():
     points = tuple(TrajectoryPoint(t, velocities=v) for t, v in ((0.5, [0.2, 0.0, 0.0]), (1.0, [0.0, 0.0, 0.0])))
     g = TrajectoryGoal(J, points)
@@ -221,6 +232,13 @@ def test_a_first_point_at_time_zero_away_from_the_arm_violates_the_path_toleranc
     assert result.error_code == ErrorCode.PATH_TOLERANCE_VIOLATED and now == pytest.approx(DT)
     run(ctl, now, 20)
     np.testing.assert_allclose(ctl.joint_state(now + 0.2).positions, Q0)  # held where it was
+
+
+def test_the_path_tolerance_is_checked_on_the_first_sample_even_past_the_last_point():
+    ctl = make(trajectory={"a": 0.05})
+    single = goal(times=(0.0,), positions=[Q0 + [0.2, 0.0, 0.0]], velocities=[np.zeros(3)])
+    assert ctl.start(single, 0.0).verdict.ok
+    assert run(ctl)[1].error_code == ErrorCode.PATH_TOLERANCE_VIOLATED
 
 
 def test_without_a_path_tolerance_the_far_first_point_is_jumped_to():
