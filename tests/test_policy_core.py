@@ -22,7 +22,8 @@ from drgmm_core.errors import DrgmmInputError
 from drgmm_core.model import DrGmmModel
 from drgmm_core.robot.kinematics import (PANDA_ARM_JOINTS, PANDA_HOME, build_robot, rotation_vectors_to_matrices,
                                          tool_offset_se3)
-from drgmm_core.robot.policy import REASONS, Action, NoAction, Policy, PolicySettings
+from drgmm_core.robot.policy import REASONS, Action, JointState, NoAction, Policy, PolicySettings
+from drgmm_core.robot.timing import sample_interpolant
 from drgmm_core.tasks.feeding import SPOON_FRAME, SPOON_OFFSET, SPOON_TOOL_OFFSET, feeding_robot
 
 
@@ -62,6 +63,28 @@ def contexts() -> np.ndarray:
     return np.array([W.random_scene(rng).context(("soup", "apple")[i % 2]) for i in range(16)])
 
 
+def dense_peaks(a: Action, per_segment: int = 40) -> tuple[np.ndarray, np.ndarray]:
+    """Largest |qdot| and |qddot| (n,) on the curve a joint_trajectory_controller runs through the action's points
+    (quintic segments), sampled ``per_segment`` times in every segment."""
+    t = np.unique(np.concatenate([np.linspace(x, y, per_segment + 1) for x, y in zip(a.times[:-1], a.times[1:])]))
+    _, qd, qdd = sample_interpolant(a.times, a.positions, a.velocities, a.accelerations, t)
+    return np.abs(qd).max(0), np.abs(qdd).max(0)
+
+
+def assert_controller_ready(a: Action, robot, st: PolicySettings) -> None:
+    """What a joint_trajectory_controller needs and the limits: times from 0 strictly increasing, at rest at the
+    end, every joint within max_speed_ratio x its velocity limit and max_acceleration between the points."""
+    assert a.times[0] == 0.0 and np.all(np.diff(a.times) > 0)
+    assert a.positions.shape == a.velocities.shape == a.accelerations.shape == (len(a.times), robot.nq)
+    np.testing.assert_array_equal(a.velocities[-1], 0.0)
+    np.testing.assert_array_equal(a.accelerations[-1], 0.0)
+    pv, pa = dense_peaks(a)
+    assert np.all(pv <= st.max_speed_ratio * robot.velocity_limit * (1 + 1e-3)), pv / robot.velocity_limit
+    assert np.all(pa <= np.asarray(st.max_acceleration) * (1 + 1e-3)), pa
+    assert a.speed_ratio == pytest.approx(np.max(pv / robot.velocity_limit), rel=1e-3)
+    assert a.acceleration_ratio == pytest.approx(np.max(pa / st.max_acceleration), rel=1e-3)
+
+
 def _acting(policy: Policy, contexts: np.ndarray) -> list[tuple[np.ndarray, Action]]:
     out = []
     for s in contexts:
@@ -96,7 +119,9 @@ def test_default_robot_is_the_feeding_robot(robot):
 
 def test_settings_are_validated():
     for bad in ({"mode": "median"}, {"n_waypoints": 1}, {"duration": 0.0}, {"pos_tol": -1.0},
-                {"max_iter": 2.5}, {"seed": -1}, {"duration": float("nan")}, {"max_speed_ratio": "fast"}):
+                {"max_iter": 2.5}, {"seed": -1}, {"duration": float("nan")}, {"max_speed_ratio": "fast"},
+                {"max_acceleration": -1.0}, {"max_acceleration": "fast"}, {"max_duration": -1.0}, {"ramp": 0.0},
+                {"ramp": 0.75}):
         with pytest.raises(DrgmmInputError):
             PolicySettings(**bad)
     assert PolicySettings().replace(mode="sample").mode == "sample"
@@ -115,9 +140,10 @@ def test_mean_actions_track_the_decoded_poses(policy, robot, contexts):
     assert len(acting) >= 12  # nearly every in-range feeding scene gets an action
     st = policy.settings
     for s, a in acting:
-        assert a.positions.shape == (st.n_waypoints, robot.nq) == a.velocities.shape
-        np.testing.assert_allclose(a.times, np.linspace(0, st.duration, st.n_waypoints))
-        np.testing.assert_allclose(a.velocities, np.gradient(a.positions, a.times, axis=0))
+        assert a.positions.shape == (st.n_waypoints, robot.nq) and a.motion_start == 0  # no joint state: no approach
+        assert st.duration <= a.duration <= st.max_duration
+        np.testing.assert_array_equal(a.velocities[0], 0.0)  # starts at rest too
+        assert_controller_ready(a, robot, st)
         assert np.all(a.positions >= robot.lower) and np.all(a.positions <= robot.upper)
         c = policy.model.condition(s)
         assert a.component == c.component
@@ -129,8 +155,8 @@ def test_mean_actions_track_the_decoded_poses(policy, robot, contexts):
             assert np.linalg.norm(p - y[:3]) <= st.pos_tol
             R_des = rotation_vectors_to_matrices(y[3:])[0]
             assert np.linalg.norm(pin.log3(R_des.T @ R)) <= st.rot_tol
-        assert a.speed_ratio <= st.max_speed_ratio
         assert a.model_version == policy.model_version
+    assert any(a.duration == st.duration for _, a in acting)  # most keep the nominal duration
 
 
 def test_actions_are_deterministic_and_history_free(model, robot, contexts):
@@ -142,6 +168,8 @@ def test_actions_are_deterministic_and_history_free(model, robot, contexts):
         if a.ok:
             np.testing.assert_array_equal(a.positions, b.positions)
             np.testing.assert_array_equal(a.velocities, b.velocities)
+            np.testing.assert_array_equal(a.accelerations, b.accelerations)
+            np.testing.assert_array_equal(a.times, b.times)
 
 
 def test_batch_equals_single(policy, contexts):
@@ -233,12 +261,47 @@ def test_joint_limits_are_reported(model, contexts):
     assert "outside the joint limits" in r.message
 
 
-def test_too_fast_gives_velocity_limits(model, robot, contexts):
-    p = Policy(model, robot, PolicySettings(duration=0.5))
+def test_too_fast_is_slowed_down_up_to_max_duration(model, robot, contexts):
+    st = PolicySettings(duration=0.5)
+    a = Policy(model, robot, st).act(contexts[0])
+    assert a.ok and 0.5 < a.duration <= st.max_duration  # stretched to meet the limits, not refused
+    assert_controller_ready(a, robot, st)
+    assert max(a.speed_ratio, a.acceleration_ratio) == pytest.approx(1.0, abs=1e-3)  # no slower than needed
+    # no stretching allowed: refused, with the limit that binds
+    p = Policy(model, robot, PolicySettings(duration=0.5, max_duration=0.0, max_acceleration=0.0))
     r = p.act(contexts[0])
-    assert isinstance(r, NoAction) and r.reason == "velocity_limits"
-    p.settings = PolicySettings(duration=0.5, max_speed_ratio=0.0)  # check off
-    assert p.act(contexts[0]).ok
+    assert isinstance(r, NoAction) and r.reason == "velocity_limits", r
+    assert "needs" in r.message and "URDF velocity limit" in r.message and r.details["needed"] > 0.5
+    p.settings = PolicySettings(duration=0.5, max_duration=0.0)
+    r = p.act(contexts[0])
+    assert isinstance(r, NoAction) and r.reason == "acceleration_limits", r
+    assert "max_acceleration" in r.message and r.reason in REASONS
+    p.settings = PolicySettings(duration=0.5, max_duration=0.0, max_speed_ratio=0.0, max_acceleration=0.0)
+    assert p.act(contexts[0]).duration == 0.5  # both checks off
+
+
+def test_max_duration_bounds_the_stretch(model, robot, contexts):
+    need = Policy(model, robot, PolicySettings(duration=1.0, max_duration=3600.0)).act(contexts[0]).duration
+    r = Policy(model, robot, PolicySettings(duration=1.0, max_duration=0.9 * need)).act(contexts[0])
+    assert isinstance(r, NoAction) and r.reason in ("velocity_limits", "acceleration_limits")
+    assert r.details["needed"] == pytest.approx(need) and r.details["allowed"] == pytest.approx(0.9 * need)
+    assert Policy(model, robot, PolicySettings(duration=1.0, max_duration=need * 1.001)).act(contexts[0]).ok
+
+
+def test_per_joint_max_acceleration(model, robot, contexts):
+    acc = (5.0, 5.0, 5.0, 5.0, 1.0, 5.0, 5.0)  # a slow wrist
+    st = PolicySettings(max_acceleration=acc)
+    assert st.max_acceleration == acc
+    a = Policy(model, robot, st).act(contexts[0])
+    b = Policy(model, robot).act(contexts[0])
+    assert a.ok and a.duration > b.duration
+    assert_controller_ready(a, robot, st)
+    for bad in ((5.0, -1.0), (5.0, float("nan")), ("a",), ()):
+        with pytest.raises(DrgmmInputError):
+            PolicySettings(max_acceleration=bad)
+    p = Policy(model, robot)
+    with pytest.raises(DrgmmInputError, match="3 values for 7 joints"):
+        p.settings = PolicySettings(max_acceleration=(1.0, 2.0, 3.0))
 
 
 def test_speed_in_process(policy, contexts):
@@ -257,3 +320,112 @@ def test_first_waypoint_seed_is_cached(policy, model):
     assert policy.start_seeds.shape == (model.gmm_.n_components, 7)
     # the feeding demonstrations start at the home posture: the seeds are next to it
     assert np.max(np.abs(policy.start_seeds - PANDA_HOME)) < 0.1
+
+
+# ------------------------------------------------------------------ from the arm's current joint state
+def _self_motion(policy: Policy, q: np.ndarray, step: float) -> np.ndarray:
+    """Another IK solution of the pose of q: a step along the Jacobian's null space (the Panda's self-motion),
+    brought back onto the pose by the IK."""
+    J = policy.ik.jacobian(q)
+    null = np.linalg.svd(J)[2][-1]
+    target = pin.SE3(*reversed(policy.robot.fk(q)))
+    q2, ep, er, _ = policy.ik.solve_point(target, q + step * null, 200, policy.settings.ik)
+    assert ep < 1e-4 and er < 1e-4
+    return q2
+
+
+def test_trajectory_starts_at_the_current_state(policy, robot, contexts):
+    st = policy.settings
+    a0 = policy.act(contexts[0])
+    q_now = robot.q_home + np.array([0.2, -0.1, 0.1, 0.15, -0.1, 0.1, 0.2])
+    a = policy.act(contexts[0], current=JointState(robot.joint_names, q_now))
+    assert a.ok and a.motion_start >= 1
+    assert a.times[0] == 0.0
+    np.testing.assert_array_equal(a.positions[0], q_now)  # the current state at time 0
+    np.testing.assert_array_equal(a.velocities[0], 0.0)
+    assert_controller_ready(a, robot, st)
+    k = a.motion_start  # the approach arrives at the motion's first waypoint at rest
+    np.testing.assert_array_equal(a.velocities[k], 0.0)
+    np.testing.assert_array_equal(a.accelerations[k], 0.0)
+    assert a.approach_duration >= st.duration / (st.n_waypoints - 1)
+    assert a.positions.shape[0] == k + st.n_waypoints
+    assert st.duration <= a.duration - a.approach_duration <= st.max_duration
+    np.testing.assert_allclose(a.poses, a0.poses)
+    for q, y in zip(a.positions[k:], a.poses):  # the motion tracks the decoded poses
+        assert np.linalg.norm(robot.fk(q)[0] - y[:3]) <= st.pos_tol
+
+
+def test_a_far_current_state_gives_a_longer_approach(policy, robot, contexts):
+    near = policy.act(contexts[0], current=JointState(robot.joint_names, policy.act(contexts[0]).positions[0]))
+    far = policy.act(contexts[0], current=JointState(robot.joint_names, robot.q_home + 0.6))
+    assert near.ok and far.ok
+    assert far.approach_duration > 3 * near.approach_duration
+    assert near.approach_duration == pytest.approx(policy.settings.duration / (policy.settings.n_waypoints - 1))
+    assert_controller_ready(far, robot, policy.settings)
+
+
+def test_ik_is_seeded_from_the_current_configuration(policy, robot, contexts):
+    """From another IK solution of the first pose (a self-motion of the seed's), the path starts there: the IK
+    started from the current configuration, not from the cached seed."""
+    a = policy.act(contexts[0])
+    q_other = _self_motion(policy, a.positions[0], 0.4)
+    assert np.max(np.abs(q_other - a.positions[0])) > 0.1
+    b = policy.act(contexts[0], current=JointState(robot.joint_names, q_other))
+    assert b.ok
+    np.testing.assert_allclose(b.positions[b.motion_start], q_other, atol=1e-3)
+    assert b.approach_duration == pytest.approx(policy.settings.duration / (policy.settings.n_waypoints - 1))
+
+
+def test_joint_state_names_in_any_order_with_extra_joints(policy, robot, contexts):
+    q_now = robot.q_home + 0.1
+    a = policy.act(contexts[1], current=JointState(robot.joint_names, q_now, np.zeros(7)))
+    order = [6, 2, 0, 5, 1, 3, 4]
+    names = ["panda_finger_joint1"] + [robot.joint_names[i] for i in order] + ["panda_finger_joint2"]
+    b = policy.act(contexts[1], current=JointState(names, np.r_[0.04, q_now[order], 0.04]))
+    assert a.ok and b.ok
+    np.testing.assert_array_equal(a.positions, b.positions)
+    np.testing.assert_array_equal(a.times, b.times)
+
+
+def test_a_moving_arm_starts_with_its_velocity(policy, robot, contexts):
+    v = np.array([0.2, 0.0, -0.1, 0.0, 0.1, 0.0, 0.0])
+    a = policy.act(contexts[0], current=JointState(robot.joint_names, robot.q_home, v))
+    assert a.ok
+    np.testing.assert_array_equal(a.velocities[0], v)
+    assert_controller_ready(a, robot, policy.settings)
+    r = policy.act(contexts[0], current=JointState(robot.joint_names, robot.q_home, 3 * robot.velocity_limit))
+    assert isinstance(r, NoAction) and r.reason == "velocity_limits" and "already moves faster" in r.message
+
+
+def test_bad_joint_states_give_no_joint_state(policy, robot, contexts):
+    names, q = robot.joint_names, robot.q_home
+    cases = {
+        "lacks panda_joint4": JointState(names[:3] + names[4:], np.r_[q[:3], q[4:]]),
+        "NaN or infinite": JointState(names, np.r_[q[:2], np.nan, q[3:]]),
+        "infinite values": JointState(names, q, np.r_[np.inf, np.zeros(6)]),
+        "7 names, 6 positions": JointState(names, q[:6]),
+        "not a joint state": object(),
+    }
+    for words, js in cases.items():
+        r = policy.act(contexts[0], current=js)
+        assert isinstance(r, NoAction) and r.reason == "no_joint_state", (words, r)
+        assert words in r.message and "\n" not in r.message
+        np.testing.assert_array_equal(r.context, contexts[0])
+    assert "no_joint_state" in REASONS and "acceleration_limits" in REASONS
+    assert policy.act([np.nan] * 7, current=object()).reason == "nan_context"  # the context is checked first
+
+
+def test_acting_from_a_joint_state_is_deterministic(model, robot, contexts):
+    js = JointState(robot.joint_names, robot.q_home + 0.3)
+    p1, p2 = Policy(model, robot), Policy(model, robot)
+    p1.act(contexts[2])  # an earlier request changes nothing
+    a, b = p1.act(contexts[0], current=js), p2.act(contexts[0], current=js)
+    for f in ("times", "positions", "velocities", "accelerations"):
+        np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
+    batch = p1.act_batch(contexts[:3], start_index=0, current=js)
+    for i, x in enumerate(batch):
+        y = p2.act(contexts[i], index=i, current=js)
+        assert x.ok == y.ok
+        if x.ok:  # the batched GMR rounds differently (as in test_batch_equals_single)
+            np.testing.assert_allclose(x.positions, y.positions, atol=1e-9)
+    assert p1.act_batch(contexts[:1], current=object())[0].reason == "no_joint_state"

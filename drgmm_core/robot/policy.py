@@ -17,24 +17,35 @@ Pipeline of :meth:`Policy.act` for one context s (n_s,):
    (:func:`~drgmm_core.robot.kinematics.split_pose_vectors`);
 5. **IK** (:class:`drgmm_core.robot.ik.Clik`, the one CLIK of drgmm_core; its own pinocchio Data, about 1 step
    of ~35 us per waypoint on the feeding model) through the waypoints in order, each warm-started from the
-   *extrapolation* of the two previous solutions. The first waypoint starts from a seed cached when the policy is
-   built: the IK solution of the start pose of each component's mean trajectory (then ``q_home``, then seeded
-   random restarts). If a waypoint cannot be reached the request ends there: ``joint_limits`` when the
-   waypoint is reachable without the limits, ``ik_unreachable`` otherwise;
-6. **time** the path uniformly over ``duration`` seconds, velocities by finite differences (``numpy.gradient``),
-   and check the joint speeds against the URDF velocity limits (``max_speed_ratio``; 0 disables the check):
-   ``velocity_limits``.
+   *extrapolation* of the two previous solutions. The first waypoint starts from the arm's current configuration
+   when the request gives one (``current``), else from a seed cached when the policy is built: the IK solution of
+   the start pose of each component's mean trajectory; then from that cached seed, ``q_home`` and seeded random
+   restarts. If a waypoint cannot be reached the request ends there: ``joint_limits`` when the waypoint is
+   reachable without the limits, ``ik_unreachable`` otherwise;
+6. **time** the path for a joint_trajectory_controller (:mod:`drgmm_core.robot.timing`): positions, velocities and
+   accelerations on a rest-to-rest profile (a smooth trapezoid of the phase rate, ramps of ``ramp`` of the
+   duration) over ``duration`` seconds, zero velocity and acceleration at both ends, every joint within
+   ``max_speed_ratio`` x its URDF velocity limit and ``max_acceleration`` on the curve the controller interpolates
+   (quintic segments) between the points. When the limits need more time the motion is *stretched*, up to
+   ``max_duration``; beyond that the request ends with ``velocity_limits`` or ``acceleration_limits`` (whichever
+   needs the longer duration). A user expects a real arm to slow down rather than refuse; ``max_duration`` still
+   refuses IK branch jumps and paths far too fast for the arm;
+7. **approach** (only with ``current``): the trajectory starts with the current state at time 0, moves in joint
+   space on one quintic (minimum jerk from rest) to the first waypoint, as fast as the limits allow but at least
+   one waypoint interval, arrives there at rest, then runs the timed motion; ``Action.motion_start`` is the index
+   of the motion's first point. A current state that lacks a robot joint or is not finite gives ``no_joint_state``.
 
 The result is an :class:`Action` or a :class:`NoAction` (``reason`` is one of :data:`REASONS`, ``message`` one line
 for a log). Nothing here raises on bad *input*; bad *settings* raise :class:`DrgmmInputError`.
 
-Deterministic: an action depends only on the model, the robot, the settings, the context and (in sample mode) the
-request index; never on earlier requests (the IK warm start of a request comes from the cached seeds, not from the
-previous request).
+Deterministic: an action depends only on the model, the robot, the settings, the context, the current joint state
+(when given) and (in sample mode) the request index; never on earlier requests (the IK warm start of a request comes
+from its current state or the cached seeds, not from the previous request).
 """
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, Sequence
@@ -45,7 +56,7 @@ from ..errors import DrgmmInputError
 from ..model.drgmm import DrGmmModel
 from .ik import IK_RANGES, Clik, IKResult, IKSettings, check_ranges
 from .kinematics import RobotModel, split_pose_vectors
-from .trajectory import Trajectory
+from .timing import TimedPath, TimingFailure, approach, join, time_path
 
 MODES = ("mean", "sample")
 
@@ -59,7 +70,11 @@ REASONS = {
     "bad_trajectory": "the decoded end-effector trajectory is not finite",
     "ik_unreachable": "a waypoint of the end-effector trajectory is out of the robot's reach",
     "joint_limits": "a waypoint is reachable only outside the joint limits",
-    "velocity_limits": "the joint path is too fast for the URDF velocity limits over the duration",
+    "velocity_limits": "the joint path needs more than max_duration to stay within the URDF velocity limits "
+                       "(times max_speed_ratio), or the arm already moves faster than them",
+    "acceleration_limits": "the joint path needs more than max_duration to stay within max_acceleration",
+    "no_joint_state": "no usable current joint state: none received or too old (the node's check), or it lacks a "
+                      "joint of the robot, or its positions or velocities are not finite",
 }
 
 #: the numeric settings and their ranges (the ROS node declares its parameters with these)
@@ -68,6 +83,9 @@ SETTING_RANGES: dict[str, tuple[float, float]] = {
     "duration": (0.01, 3600.0),
     "n_waypoints": (2, 10000),
     "max_speed_ratio": (0.0, 100.0),
+    "max_acceleration": (0.0, 1000.0),
+    "max_duration": (0.0, 3600.0),
+    "ramp": (0.01, 0.5),
     "exploration": (0.0, 10.0),
 }
 
@@ -85,13 +103,24 @@ class PolicySettings:
     seed : int
         Sample-mode seed (draw ``index`` uses ``default_rng([seed, index])``) and the IK restarts' seed.
     duration : float
-        Seconds from the first to the last waypoint.
+        Seconds from the first to the last waypoint when the limits allow it (the nominal duration of the motion,
+        the approach not included).
     n_waypoints : int
         Points of the trajectory.
     pos_tol, rot_tol, max_iter, max_iter_first, n_restarts, damping, max_step, null_gain : float or int
         The IK settings (:class:`drgmm_core.robot.ik.IKSettings`, same names and defaults).
     max_speed_ratio : float
-        Largest allowed joint speed as a fraction of the URDF velocity limits (0: no check).
+        Largest allowed joint speed as a fraction of the URDF velocity limits (0: no velocity limit).
+    max_acceleration : float or tuple of float
+        Largest joint acceleration (rad/s^2), one value for every joint or one per joint of the robot (0: no
+        acceleration limit). URDFs carry no acceleration limits; the default, 5, is two thirds of the smallest of
+        the Panda's (7.5 to 20 rad/s^2 per joint).
+    max_duration : float
+        Longest duration (s) a motion is stretched to when the limits need more than ``duration`` (a value at or
+        below ``duration``: never stretched, refused instead).
+    ramp : float
+        Fraction of the motion's duration spent accelerating, and again decelerating (timing profile; short ramps
+        suit the feeding paths, whose largest accelerations come mid-motion).
     exploration : float
         Sample mode draws nu = mean + exploration * L z, L the Cholesky factor of the selected component's
         conditional covariance (1: the model's own distribution, as in the paper; smaller: less noise).
@@ -115,17 +144,38 @@ class PolicySettings:
     max_step: float = _IK.max_step
     null_gain: float = _IK.null_gain
     max_speed_ratio: float = 1.0
+    max_acceleration: float | tuple[float, ...] = 5.0
+    max_duration: float = 30.0
+    ramp: float = 0.1
     exploration: float = 1.0
     ik: IKSettings = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise DrgmmInputError(f"mode must be one of {list(MODES)}, got {self.mode!r}")
-        check_ranges(self, SETTING_RANGES)
+        per_joint = np.ndim(self.max_acceleration) > 0 and not isinstance(self.max_acceleration, str)
+        check_ranges(self, {k: v for k, v in SETTING_RANGES.items() if not (per_joint and k == "max_acceleration")})
+        if per_joint:
+            object.__setattr__(self, "max_acceleration", _per_joint(self.max_acceleration, "max_acceleration"))
         object.__setattr__(self, "ik", IKSettings(**{name: getattr(self, name) for name in _IK_FIELDS}))
 
     def replace(self, **changes: Any) -> "PolicySettings":
         return replace(self, **changes)
+
+
+def _per_joint(values, name: str) -> tuple[float, ...]:
+    """A per-joint setting as a tuple of floats, each within the setting's range."""
+    lo, hi = SETTING_RANGES[name]
+    out = []
+    for v in values:
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+            raise DrgmmInputError(f"{name} must be numbers, got {v!r}")
+        if not (np.isfinite(v) and lo <= v <= hi):
+            raise DrgmmInputError(f"{name} value {v!r} is outside [{lo:g}, {hi:g}]")
+        out.append(float(v))
+    if not out:
+        raise DrgmmInputError(f"{name} needs one value or one per joint, got none")
+    return tuple(out)
 
 
 #: the IK settings a PolicySettings sets (all but ``extrapolate``)
@@ -134,10 +184,14 @@ _IK_FIELDS = tuple(f.name for f in fields(IKSettings) if f.name in {g.name for g
 
 @dataclass
 class Action:
-    """A joint trajectory for one context: ``positions`` / ``velocities`` (T, n) at ``times`` (T,) seconds for
-    ``joint_names``; ``poses`` (T, 6) the end-effector pose vectors it tracks; the GMR facts that produced it
-    (``component``, ``responsibilities`` h_k(s), ``latent`` nu); IK quality (largest position / orientation error, total
-    iterations, joint speed ratio) and ``timings`` (ms)."""
+    """A joint trajectory for one context, as a joint_trajectory_controller takes it: ``positions``, ``velocities``,
+    ``accelerations`` (T', n) at strictly increasing ``times`` (T',) seconds from 0 for ``joint_names``, at rest at
+    the end; the points from ``motion_start`` on (T of them, T' = motion_start + T) track ``poses`` (T, 6), the
+    end-effector pose vectors of the decoded motion, the ones before are the approach from the current state
+    (none without one). Also the GMR facts that produced it (``component``, ``responsibilities`` h_k(s), ``latent``
+    nu); IK quality (largest position / orientation error, total iterations); ``speed_ratio`` (largest joint speed /
+    URDF velocity limit) and ``acceleration_ratio`` (largest joint acceleration / ``max_acceleration``, 0 without a
+    limit) on the controller's curve; ``timings`` (ms)."""
 
     index: int
     context: np.ndarray
@@ -148,6 +202,7 @@ class Action:
     times: np.ndarray
     positions: np.ndarray
     velocities: np.ndarray
+    accelerations: np.ndarray
     joint_names: list[str]
     model_version: int
     mode: str
@@ -155,12 +210,43 @@ class Action:
     max_orientation_error: float
     ik_iterations: int
     speed_ratio: float
+    acceleration_ratio: float
+    motion_start: int = 0
     timings: dict[str, float] = field(default_factory=dict)
     ok: bool = True
 
     @property
     def duration(self) -> float:
+        """Seconds from the first point (the current state, when given) to the last."""
         return float(self.times[-1])
+
+    @property
+    def approach_duration(self) -> float:
+        """Seconds before the decoded motion starts (0 without a current state)."""
+        return float(self.times[self.motion_start])
+
+
+@dataclass(frozen=True)
+class JointState:
+    """The arm's current state, as a ``sensor_msgs/JointState`` carries it.
+
+    Parameters
+    ----------
+    names : sequence of str, length m
+        Any order; joints the robot does not have are ignored.
+    positions : sequence of float, length m
+    velocities : sequence of float, length m, optional
+        None or empty: at rest.
+
+    Notes
+    -----
+    Not validated here: :meth:`Policy.act` answers a state that lacks a joint of the robot, has the wrong lengths
+    or values that are not finite with the no-action reason ``no_joint_state``.
+    """
+
+    names: Sequence[str]
+    positions: Sequence[float]
+    velocities: Sequence[float] | None = None
 
 
 @dataclass
@@ -204,8 +290,8 @@ class Policy:
 
     Notes
     -----
-    :meth:`act` and :meth:`act_batch` return an :class:`Action` (positions / velocities (T, n) at times (T,)) or a
-    :class:`NoAction` (``reason`` in :data:`REASONS`); they never raise on bad input.
+    :meth:`act` and :meth:`act_batch` return an :class:`Action` (positions / velocities / accelerations (T', n) at
+    times (T',)) or a :class:`NoAction` (``reason`` in :data:`REASONS`); they never raise on bad input.
     """
 
     def __init__(self, model: DrGmmModel, robot: RobotModel, settings: PolicySettings | None = None,
@@ -228,6 +314,19 @@ class Policy:
         # warm the GMR conditioner (built on the first call) with the first component's context mean
         self.model.policy.condition(model.gmm_.means[:1, : self.n_context])
         self.start_seeds = self._start_seeds()
+
+    @property
+    def settings(self) -> PolicySettings:
+        """The settings of the next request; a per-joint ``max_acceleration`` must have one value per joint."""
+        return self._settings
+
+    @settings.setter
+    def settings(self, settings: PolicySettings) -> None:
+        acc = settings.max_acceleration
+        if isinstance(acc, tuple) and len(acc) not in (1, self.robot.nq):
+            raise DrgmmInputError(f"max_acceleration has {len(acc)} values for {self.robot.nq} joints "
+                                  f"({', '.join(self.robot.joint_names)})")
+        self._settings = settings
 
     def _start_seeds(self) -> np.ndarray:
         """IK of the start pose of every component's mean trajectory (K, n), from ``q_home`` with restarts;
@@ -269,8 +368,42 @@ class Policy:
                                   f"{self.context_names}", {"got": list(names)}, context=s)
         return s, None
 
+    def check_joint_state(self, current, index: int = -1) -> tuple[tuple[np.ndarray, np.ndarray] | None,
+                                                                   NoAction | None]:
+        """The robot's joints' current positions and velocities (n,) each, or a NoAction ``no_joint_state``.
+
+        Parameters
+        ----------
+        current : JointState or an object with ``names``, ``positions`` and optional ``velocities``
+        index : int
+            Request index of the NoAction.
+        """
+        def refuse(why: str, details: dict | None = None):
+            return None, NoAction(index, "no_joint_state", f"current joint state {why}", details or {})
+
+        try:
+            names = [str(n) for n in current.names]
+            pos = np.asarray(current.positions, dtype=float).reshape(-1)
+            vel = getattr(current, "velocities", None)
+            vel = np.zeros(len(names)) if vel is None or len(vel) == 0 else np.asarray(vel, float).reshape(-1)
+        except (AttributeError, TypeError, ValueError) as exc:
+            return refuse(f"is not a joint state ({exc})")
+        if len(pos) != len(names) or len(vel) != len(names):
+            return refuse(f"has {len(names)} names, {len(pos)} positions and {len(vel)} velocities")
+        where = {n: i for i, n in enumerate(names)}
+        missing = [n for n in self.joint_names if n not in where]
+        if missing:
+            return refuse(f"lacks {', '.join(missing)}", {"missing": missing})
+        rows = [where[n] for n in self.joint_names]
+        q, v = pos[rows], vel[rows]
+        bad = [n for n, x, y in zip(self.joint_names, q, v) if not (np.isfinite(x) and np.isfinite(y))]
+        if bad:
+            return refuse(f"has NaN or infinite values ({', '.join(bad)})", {"bad": bad})
+        return (q, v), None
+
     # ------------------------------------------------------------------ acting
-    def act(self, context, names: Sequence[str] | None = None, index: int | None = None) -> Action | NoAction:
+    def act(self, context, names: Sequence[str] | None = None, index: int | None = None,
+            current: JointState | None = None) -> Action | NoAction:
         """One request.
 
         Parameters
@@ -280,6 +413,9 @@ class Policy:
             The context's names, when the caller knows them: must be the model's, in its order.
         index : int, optional
             Request index (default: an internal counter of calls); picks the sample-mode draw.
+        current : JointState, optional
+            The arm's current state: the IK starts from it and the trajectory from it (an approach, then the
+            motion). None: the cached seeds, the trajectory starts at the motion's first waypoint.
 
         Returns
         -------
@@ -290,14 +426,18 @@ class Policy:
             index = self._count
         self._count = int(index) + 1
         s, bad = self.check_context(context, names, index)
+        start = None
+        if bad is None and current is not None:
+            start, bad = self.check_joint_state(current, index)
+            bad = None if bad is None else replace(bad, context=s)
         if bad is not None:
             return bad
         with np.errstate(over="ignore", invalid="ignore"):  # huge values: out of support, without warnings
             cond = self.model.policy.condition(s[None])
-        return self._finish(s, cond, 0, index, t0)
+        return self._finish(s, cond, 0, index, t0, start)
 
-    def act_batch(self, contexts, names: Sequence[str] | None = None, start_index: int | None = None
-                  ) -> list[Action | NoAction]:
+    def act_batch(self, contexts, names: Sequence[str] | None = None, start_index: int | None = None,
+                  current: JointState | None = None) -> list[Action | NoAction]:
         """Many contexts: one batched GMR, then IK per context. Equal to :meth:`act` on each row in order.
 
         Parameters
@@ -306,6 +446,8 @@ class Policy:
         names : sequence of str, optional
         start_index : int, optional
             Request index of the first row (default: the internal counter); row i is request start_index + i.
+        current : JointState, optional
+            The arm's current state, the start of every row's trajectory (as in :meth:`act`).
 
         Returns
         -------
@@ -319,6 +461,9 @@ class Policy:
         good, S = [], []
         for i, row in enumerate(rows):
             s, bad = self.check_context(row, names, first + i)
+            if bad is None and current is not None:
+                start, bad = self.check_joint_state(current, first + i)
+                bad = None if bad is None else replace(bad, context=s)
             if bad is not None:
                 out[i] = bad
             else:
@@ -327,8 +472,9 @@ class Policy:
         if good:
             with np.errstate(over="ignore", invalid="ignore"):
                 cond = self.model.policy.condition(np.stack(S))
+            start = None if current is None else self.check_joint_state(current)[0]
             for j, i in enumerate(good):
-                out[i] = self._finish(S[j], cond, j, first + i, t0 if j == 0 else time.perf_counter())
+                out[i] = self._finish(S[j], cond, j, first + i, t0 if j == 0 else time.perf_counter(), start)
         return out  # type: ignore[return-value]
 
     # ------------------------------------------------------------------ the steps of one request
@@ -370,28 +516,72 @@ class Policy:
         return NoAction(index, "ik_unreachable", f"IK unreachable: {where}, {err}", details, context=s,
                         timings=timings)
 
-    def _timed(self, s: np.ndarray, cond, row: int, comp: int, latent: np.ndarray, Y: np.ndarray,
-               path: IKResult, index: int, timings: dict, t0: float) -> Action | NoAction:
-        """Time the joint path uniformly over the duration and check its joint speeds."""
+    def _limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """Velocity and acceleration limits (n,) of the timing (inf: none)."""
         st = self.settings
-        Q = path.q
-        timed = Trajectory.uniform(self.joint_names, Q, st.duration)
-        times, V = timed.times, timed.velocities
-        ratio = self.robot.speed_ratio(Q, st.duration)
+        v = self.robot.velocity_limit * st.max_speed_ratio
+        a = np.broadcast_to(np.asarray(st.max_acceleration, float), (self.robot.nq,))
+        return np.where(v > 0, v, np.inf), np.where(a > 0, a, np.inf)
+
+    def _timing_failure(self, f: TimingFailure, s: np.ndarray, comp: int, index: int, timings: dict,
+                        what: str) -> NoAction:
+        st = self.settings
+        joint = self.joint_names[f.joint]
+        if f.reason == "velocity_limits":
+            limit = (f"{st.max_speed_ratio:g} x its URDF velocity limit "
+                     f"({st.max_speed_ratio * self.robot.velocity_limit[f.joint]:.3g} rad/s)")
+        else:
+            limit = f"max_acceleration ({self._limits()[1][f.joint]:g} rad/s^2)"
+        if math.isinf(f.needed):
+            msg = f"{what}: {joint} already moves faster than {limit}"
+        else:
+            msg = (f"{what} needs {f.needed:.3g} s to keep {joint} within {limit}; allowed {f.allowed:g} s "
+                   f"(duration {st.duration:g}, max_duration {st.max_duration:g})")
+        return NoAction(index, f.reason, msg, {"needed": f.needed, "allowed": f.allowed, "joint": joint,
+                                               "component": comp}, context=s, timings=timings)
+
+    def _trajectory(self, Q: np.ndarray, start: tuple[np.ndarray, np.ndarray] | None
+                    ) -> tuple[TimedPath | TimingFailure, str]:
+        """The timed motion through the joint path Q, after the approach from ``start`` (q, qdot) when given."""
+        st = self.settings
+        vmax, amax = self._limits()
+        motion = time_path(Q, vmax, amax, st.duration, st.max_duration, st.ramp)
+        if isinstance(motion, TimingFailure) or start is None:
+            return motion, "the motion"
+        spacing = st.duration / (st.n_waypoints - 1)
+        move = approach(start[0], Q[0], vmax, amax, start[1], min_duration=spacing, spacing=spacing)
+        if isinstance(move, TimingFailure):
+            return move, "the approach from the current state"
+        return join(move, motion), ""
+
+    def _timed(self, s: np.ndarray, cond, row: int, comp: int, latent: np.ndarray, Y: np.ndarray,
+               path: IKResult, index: int, timings: dict, t0: float,
+               start: tuple[np.ndarray, np.ndarray] | None) -> Action | NoAction:
+        """Time the joint path (and the approach from ``start``) for the controller, within the limits."""
+        st = self.settings
+        t1 = time.perf_counter()
+        timed, what = self._trajectory(path.q, start)
+        timings["timing_ms"] = 1e3 * (time.perf_counter() - t1)
         timings["total_ms"] = 1e3 * (time.perf_counter() - t0)
-        if st.max_speed_ratio > 0 and ratio > st.max_speed_ratio:
-            return NoAction(index, "velocity_limits", f"joint speeds reach {ratio:.2f} x the URDF velocity limits "
-                            f"over {st.duration:g} s (allowed {st.max_speed_ratio:g}); raise the duration",
-                            {"speed_ratio": ratio, "component": comp}, context=s, timings=timings)
+        if isinstance(timed, TimingFailure):
+            return self._timing_failure(timed, s, comp, index, timings, what)
+        urdf = np.where(self.robot.velocity_limit > 0, self.robot.velocity_limit, np.inf)
+        amax = self._limits()[1]
         return Action(index=index, context=s, component=comp, responsibilities=np.array(cond.responsibilities[row]),
-                      latent=latent, poses=Y, times=times, positions=Q, velocities=V, joint_names=self.joint_names,
+                      latent=latent, poses=Y, times=timed.times, positions=timed.positions,
+                      velocities=timed.velocities, accelerations=timed.accelerations, joint_names=self.joint_names,
                       model_version=self.model_version, mode=st.mode,
                       max_position_error=float(path.position_error.max()),
                       max_orientation_error=float(path.orientation_error.max()),
-                      ik_iterations=int(path.iterations.sum()), speed_ratio=ratio, timings=timings)
+                      ik_iterations=int(path.iterations.sum()),
+                      speed_ratio=float(np.max(timed.peak_velocity / urdf)),
+                      acceleration_ratio=float(np.max(timed.peak_acceleration / amax)),
+                      motion_start=len(timed.times) - len(path.q), timings=timings)
 
-    def _finish(self, s: np.ndarray, cond, row: int, index: int, t0: float) -> Action | NoAction:
-        """Steps 3-6 of a request whose context ``s`` is row ``row`` of the GMR result ``cond``."""
+    def _finish(self, s: np.ndarray, cond, row: int, index: int, t0: float,
+                start: tuple[np.ndarray, np.ndarray] | None = None) -> Action | NoAction:
+        """Steps 3-7 of a request whose context ``s`` is row ``row`` of the GMR result ``cond``; ``start`` the
+        current (q, qdot) of the robot's joints, when known."""
         st = self.settings
         comp = int(cond.component[row])
         t1 = time.perf_counter()
@@ -404,12 +594,15 @@ class Policy:
                             context=s)
         P, R = split_pose_vectors(Y, self.reference)
         t2 = time.perf_counter()
-        path = self.ik.solve_path(P, R, self.start_seeds[comp], (self.robot.q_home,), st.ik)
+        if start is None:
+            path = self.ik.solve_path(P, R, self.start_seeds[comp], (self.robot.q_home,), st.ik)
+        else:
+            path = self.ik.solve_path(P, R, start[0], (self.start_seeds[comp], self.robot.q_home), st.ik)
         t3 = time.perf_counter()
         timings = {"condition_ms": 1e3 * (t1 - t0), "decode_ms": 1e3 * (t2 - t1), "ik_ms": 1e3 * (t3 - t2)}
         if not path.success:
             return self._ik_failure(s, Y, path, comp, index, timings)
-        return self._timed(s, cond, row, comp, latent, Y, path, index, timings, t0)
+        return self._timed(s, cond, row, comp, latent, Y, path, index, timings, t0, start)
 
 
 def load_policy(model_path, robot: RobotModel, settings: PolicySettings | None = None) -> Policy:
