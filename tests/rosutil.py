@@ -100,12 +100,18 @@ class Participant:
         self._rclpy.try_shutdown(context=self.ctx)
 
 
+#: parameters rclpy itself declares on every node (not ours to describe)
+RCLPY_PARAMETERS = ("use_sim_time", "start_type_description_service")
+
+
 def describe_parameters(module: str, node_class: str, yaml_path: Path, node_key: str, *ros_args: str
                         ) -> tuple[dict, dict]:
     """Construct ``drgmm_ros.<module>.<node_class>`` in a child process with the params file ``yaml_path`` (plus
-    ``ros_args``) and describe every parameter the file sets for ``node_key``.
+    ``ros_args``) and describe every parameter the node declares (rclpy's own, :data:`RCLPY_PARAMETERS`, aside).
 
-    Returns (the file's values, {name: {"description", "n_ranges", "read_only", "value"}}).
+    Returns (the values the file sets under ``node_key`` (``/**/policy_node``, ``/**``), {name: {"description",
+    "n_ranges", "read_only", "value", "type"}} of every declared parameter; ``type`` is the rcl_interfaces
+    ParameterType of the descriptor).
     """
     import json
 
@@ -120,10 +126,12 @@ from drgmm_ros import {module}
 rclpy.init(args={args!r})
 n = {module}.{node_class}()
 out = {{}}
-for name in {list(params)!r}:
+for name in n.list_parameters([], 0).names:
+    if name in {RCLPY_PARAMETERS!r}:
+        continue
     d = n.describe_parameter(name)
     out[name] = {{"description": d.description, "n_ranges": len(d.integer_range) + len(d.floating_point_range),
-                 "read_only": d.read_only, "value": n.get_parameter(name).value}}
+                 "read_only": d.read_only, "value": n.get_parameter(name).value, "type": d.type}}
 print(json.dumps(out))
 n.destroy_node(); rclpy.shutdown()
 """
@@ -131,3 +139,18 @@ n.destroy_node(); rclpy.shutdown()
                          timeout=DEADLINE)
     assert res.returncode == 0, res.stderr
     return params, json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def subscribe_statuses(node, into: list, name: str | None = None, depth: int = 100):
+    """Subscribe ``node`` to ``/diagnostics`` and append to ``into`` every status (name, level, message, values)
+    it carries, only those named ``name`` (a node's fully qualified name, ``/policy_node``) when given. Returns the
+    subscription."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from drgmm_ros.conversions import statuses_from_msg
+    from drgmm_ros.node_utils import STATUS_TOPIC
+
+    def on_msg(msg) -> None:
+        into.extend(st for st in statuses_from_msg(msg) if name is None or st[0] == name)
+
+    return node.create_subscription(DiagnosticArray, STATUS_TOPIC, on_msg, depth)

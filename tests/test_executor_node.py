@@ -10,11 +10,10 @@ import os
 from pathlib import Path
 
 import rosutil  # noqa: I001  (before rclpy: loopback DDS, this run's domain)
-from rosutil import CONFIG, DEADLINE, Participant, start_node, stop_node, wait_for
+from rosutil import CONFIG, DEADLINE, Participant, start_node, stop_node, subscribe_statuses, wait_for
 
 import numpy as np
 import pytest
-from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Empty, Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -63,17 +62,12 @@ class Peer(Participant):
             n.create_subscription(conv.Reward, "/drgmm/reward",
                                   lambda m: self.rewards.append(conv.reward_from_msg(m)), RELIABLE),
             n.create_subscription(Empty, "/sim/next_episode", self._on_episode, 10),
-            n.create_subscription(DiagnosticArray, "/drgmm/status", self._on_status, 100),
+            subscribe_statuses(n, self.status, "/executor_sim_node"),
         ]
 
     def _on_episode(self, msg) -> None:
         conv.empty_from_msg(msg)
         self.episodes += 1
-
-    def _on_status(self, msg) -> None:
-        st = conv.status_from_msg(msg)
-        if st[0] == "executor_sim_node":
-            self.status.append(st)
 
     def reward(self, rid: str) -> float:
         self.wait(lambda: any(i == rid for i, _ in self.rewards), f"the reward of {rid}")
@@ -254,7 +248,7 @@ def test_a_rollouts_trajectory_runs_once_and_a_bare_one_is_only_scored(node, cor
 
 
 def test_yaml_declares_every_parameter_with_a_description_and_range():
-    params, desc = rosutil.describe_parameters("executor_sim_node", "ExecutorSimNode", YAML, "executor_sim_node")
+    params, desc = rosutil.describe_parameters("executor_sim_node", "ExecutorSimNode", YAML, "/**/executor_sim_node")
     robot, robot_desc = rosutil.describe_parameters("executor_sim_node", "ExecutorSimNode", ROBOT_YAML, "/**")
     params.update(robot)
     desc.update(robot_desc)

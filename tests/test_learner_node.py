@@ -16,11 +16,10 @@ import time
 from pathlib import Path
 
 import rosutil  # noqa: I001  (before rclpy: loopback DDS, this run's domain)
-from rosutil import CONFIG, DEADLINE, Participant, start_node, stop_node
+from rosutil import CONFIG, DEADLINE, Participant, start_node, stop_node, subscribe_statuses
 
 import numpy as np
 import pytest
-from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from std_msgs.msg import String
@@ -97,17 +96,12 @@ class Peer(Participant):
         self.acks: list[tuple[str, str]] = []
         self.models: list = []
         self.status: list[tuple[str, str, str, dict]] = []
-        self.ack_sub = self.node.create_subscription(String, "/drgmm/learner/ack",
+        self.ack_sub = self.node.create_subscription(String, "/learner_node/ack",
                                                      lambda m: self.acks.append(conv.learner_ack_from_msg(m)),
                                                      LATCHED)
         self.model_sub = self.node.create_subscription(conv.ModelUpdate, "/drgmm/model", self.models.append,
                                                        LATCHED)
-        self.status_sub = self.node.create_subscription(DiagnosticArray, "/drgmm/status", self._on_status, 100)
-
-    def _on_status(self, msg) -> None:
-        st = conv.status_from_msg(msg)
-        if st[0] == "learner_node":
-            self.status.append(st)
+        self.status_sub = subscribe_statuses(self.node, self.status, "/learner_node")
 
     def wait_connected(self) -> None:
         self.wait(lambda: self.rollout_pub.get_subscription_count() >= 1 and
@@ -405,7 +399,7 @@ def test_sigkill_loses_no_acknowledged_reward_and_leaves_a_loadable_model(start_
 
 
 def test_yaml_declares_every_parameter_with_a_description_and_range(start_model, tmp_path):
-    params, desc = rosutil.describe_parameters("learner_node", "LearnerNode", YAML, "learner_node",
+    params, desc = rosutil.describe_parameters("learner_node", "LearnerNode", YAML, "/**/learner_node",
                                                "-p", f"model_path:={start_model}", "-p", f"out_dir:={tmp_path / 'o'}")
     for name, value in params.items():
         d = desc[name]

@@ -200,3 +200,66 @@ def test_one_tool_definition_the_policy_plans_and_the_executor_scores(tmp_path):
         own = yaml.safe_load((CONFIG / f).read_text())
         (params_of_node,) = own.values()
         assert not {"tool_offset", "spoon_length", "tip_frame", "urdf_path"} & set(params_of_node["ros__parameters"])
+
+
+# ------------------------------------------------------------------------------------------- params files
+#: params file -> (module, node class) of drgmm_ros
+PARAMS_FILES = {"perception": ("perception_node", "PerceptionNode"), "policy": ("policy_node", "PolicyNode"),
+                "learner": ("learner_node", "LearnerNode"), "camera_sim": ("camera_sim_node", "CameraSimNode"),
+                "executor_sim": ("executor_sim_node", "ExecutorSimNode")}
+USES_ROBOT = ("policy", "executor_sim")
+
+
+@pytest.mark.parametrize("name", sorted(PARAMS_FILES))
+def test_params_files_match_the_node_in_any_namespace_and_every_parameter_is_described(name, tmp_path):
+    from rcl_interfaces.msg import ParameterType
+
+    module, cls = PARAMS_FILES[name]
+    path = CONFIG / f"{name}.yaml"
+    assert list(yaml.safe_load(path.read_text())) == [f"/**/{module}"]  # a bare node name misses /arm1/<node>
+    extra = ["--params-file", str(CONFIG / "robot.yaml")] if name in USES_ROBOT else []
+    if name == "learner":
+        from drgmm_core.experiments.shipped import path_of
+
+        extra += ["-p", f"model_path:={path_of('feeding')}", "-p", f"out_dir:={tmp_path / 'learner'}"]
+    params, desc = rosutil.describe_parameters(module, cls, path, f"/**/{module}", "-r", "__ns:=/arm1", *extra)
+    assert set(params) <= set(desc)
+    for pname, d in desc.items():
+        assert d["description"].strip(), pname
+        if d["type"] in (ParameterType.PARAMETER_INTEGER, ParameterType.PARAMETER_DOUBLE):
+            assert d["n_ranges"] == 1, f"{pname}: a numeric parameter without a range"
+
+
+def test_robot_params_are_shared_by_every_node():
+    assert list(yaml.safe_load((CONFIG / "robot.yaml").read_text())) == ["/**"]
+
+
+def test_a_namespaced_node_reads_its_params_file(tmp_path):
+    """A value of perception.yaml reaches /arm1/perception_node (a file keyed ``perception_node`` would not)."""
+    params = yaml.safe_load((CONFIG / "perception.yaml").read_text())
+    (key,) = params
+    params[key]["ros__parameters"]["tag_size"] = 0.0512
+    changed = tmp_path / "perception.yaml"
+    changed.write_text(yaml.safe_dump(params))
+    _, desc = rosutil.describe_parameters("perception_node", "PerceptionNode", changed, key, "-r", "__ns:=/arm1")
+    assert desc["tag_size"]["value"] == 0.0512
+
+
+# ------------------------------------------------------------------------------------------- status
+def test_status_messages_name_the_node_and_carry_every_level():
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+    from drgmm_ros import conversions as conv
+
+    for level, code in (("ok", DiagnosticStatus.OK), ("warn", DiagnosticStatus.WARN),
+                        ("error", DiagnosticStatus.ERROR), ("stale", DiagnosticStatus.STALE)):
+        msg = conv.status_to_msg("/arm1/policy_node", level, "m", {"k": 1}, hardware_id="panda")
+        (st,) = msg.status
+        assert (st.level, st.name, st.hardware_id) == (code, "/arm1/policy_node", "panda")
+        assert conv.statuses_from_msg(msg) == [("/arm1/policy_node", level, "m", {"k": "1"})]
+    with pytest.raises(DrgmmInputError, match="level"):
+        conv.status_to_msg("/n", "fine", "m")
+    two = DiagnosticArray(status=[DiagnosticStatus(name="/a", level=DiagnosticStatus.OK),
+                                  DiagnosticStatus(name="/b", level=b"\x07")])
+    assert [(n, lv) for n, lv, _, _ in conv.statuses_from_msg(two)] == [("/a", "ok"), ("/b", "error")]
+    assert conv.statuses_from_msg(DiagnosticArray()) == []

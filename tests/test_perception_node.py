@@ -23,9 +23,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rosutil import CONFIG, DEADLINE, Participant, ros_env, start_node, stop_node  # noqa: I001
+from rosutil import CONFIG, DEADLINE, Participant, ros_env, start_node, stop_node, subscribe_statuses  # noqa: I001
 
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import PoseArray  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
@@ -200,10 +199,9 @@ class Probe(Ros):
         self.status: list[tuple[str, str, str, dict]] = []
         n.create_subscription(Float64MultiArray, "/drgmm/context", lambda m: self.contexts.append(
             (conv.context_from_msg(m), conv.context_names_from_msg(m))), RELIABLE)
-        n.create_subscription(PoseArray, "/drgmm/detections", self.detections.append, RELIABLE)
-        n.create_subscription(MarkerArray, "/drgmm/markers", self.markers.append, RELIABLE)
-        n.create_subscription(DiagnosticArray, "/drgmm/status", lambda m: self.status.append(conv.status_from_msg(m)),
-                              RELIABLE)
+        n.create_subscription(PoseArray, "/perception_node/detections", self.detections.append, RELIABLE)
+        n.create_subscription(MarkerArray, "/perception_node/markers", self.markers.append, RELIABLE)
+        subscribe_statuses(n, self.status, "/perception_node")
         self.image_pub = n.create_publisher(Image, "/camera/image_raw", qos_profile_sensor_data)
         self.info_pub = n.create_publisher(CameraInfo, "/camera/camera_info", qos_profile_sensor_data)
         self.food_pub = n.create_publisher(String, "/drgmm/food", RELIABLE)
@@ -214,11 +212,11 @@ class Probe(Ros):
         self.until(lambda: self.image_pub.get_subscription_count() > 0 and self.info_pub.get_subscription_count() > 0
                    and self.food_pub.get_subscription_count() > 0
                    and self.node.count_publishers("/drgmm/context") > 0
-                   and self.node.count_publishers("/drgmm/status") > 0
-                   and self.node.count_publishers("/drgmm/detections") > 0, "perception_node's topics")
+                   and self.node.count_publishers("/diagnostics") > 0
+                   and self.node.count_publishers("/perception_node/detections") > 0, "perception_node's topics")
 
     def statuses(self, since: int = 0, level: str | None = None) -> list[tuple[str, str, str, dict]]:
-        return [s for s in self.status[since:] if s[0] == "perception_node" and (level is None or s[1] == level)]
+        return [s for s in self.status[since:] if level is None or s[1] == level]
 
     def frame(self, image: bytes | Image, info: bytes | CameraInfo | None = None, timeout: float = 1.5,
               tries: int = 5) -> PoseArray:
@@ -446,7 +444,7 @@ def test_camera_sim_episodes_food_and_encoding(tmp_path):
     n.create_subscription(String, "/drgmm/food", lambda m: foods.append(m.data), RELIABLE)
     n.create_subscription(Image, "/camera/image_raw", images.append, qos_profile_sensor_data)
     n.create_subscription(CameraInfo, "/camera/camera_info", infos.append, qos_profile_sensor_data)
-    n.create_subscription(DiagnosticArray, "/drgmm/status", lambda m: status.append(conv.status_from_msg(m)), RELIABLE)
+    subscribe_statuses(n, status, "/camera_sim_node")
 
     def scenes() -> list[np.ndarray]:
         out: list[np.ndarray] = []
@@ -472,7 +470,7 @@ def test_camera_sim_episodes_food_and_encoding(tmp_path):
         assert np.array_equal(img[:, :, 0], img[:, :, 2])  # grey in three channels
         cam = conv.camera_from_msg(infos[-1], np.eye(4))
         assert (cam.width, cam.height) == (1280, 720) and infos[-1].header.frame_id == "camera"
-        eps = [int(v["episode"]) for name, _lvl, _msg, v in status if name == "camera_sim_node"]
+        eps = [int(v["episode"]) for _name, _lvl, _msg, v in status]
         assert eps == sorted(eps) and len(eps) >= 2
         assert sim.poll() is None
     finally:

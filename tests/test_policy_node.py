@@ -17,10 +17,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rosutil import DEADLINE, ros_env, start_node, stop_node, wait_for  # noqa: I001  (before rclpy)
+from rosutil import DEADLINE, ros_env, start_node, stop_node, subscribe_statuses, wait_for  # noqa: I001  (before rclpy)
 
 import rclpy  # noqa: E402
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
@@ -68,10 +67,10 @@ def core(model_file) -> Policy:
 
 
 class Probe:
-    """This test's ROS side for one policy node (topics under ``prefix``): publishers of contexts and model
-    announcements, and every trajectory, rollout and status it receives."""
+    """This test's ROS side for one policy node (topics under ``prefix``, statuses named ``name`` on /diagnostics):
+    publishers of contexts and model announcements, and every trajectory, rollout and status it receives."""
 
-    def __init__(self, node, prefix: str = "/drgmm") -> None:
+    def __init__(self, node, prefix: str = "/drgmm", name: str = "/policy_node") -> None:
         self.node = node
         self.traj: list[JointTrajectory] = []
         self.rollouts: list = []
@@ -81,8 +80,7 @@ class Probe:
         self.subs = [
             node.create_subscription(JointTrajectory, f"{prefix}/joint_trajectory", self.traj.append, RELIABLE),
             node.create_subscription(conv.Rollout, f"{prefix}/rollout", self.rollouts.append, RELIABLE),
-            node.create_subscription(DiagnosticArray, f"{prefix}/status",
-                                     lambda m: self.status.append(conv.status_from_msg(m)), RELIABLE),
+            subscribe_statuses(node, self.status, name),
         ]
 
     def spin(self) -> None:
@@ -151,16 +149,14 @@ def ros():
 
 @pytest.fixture(scope="module")
 def nodes(model_file, tmp_path_factory, ros):
-    """The policy node (default settings, the tmp feeding model) and, on /unreach/*, one whose arm cannot follow
-    the spoon (elbow and wrist locked): both started at once."""
+    """The policy node (default settings, the tmp feeding model) and, in namespace /unreach, one whose arm cannot
+    follow the spoon (elbow and wrist locked): both started at once."""
     logs = tmp_path_factory.mktemp("policy_node_logs")
     main = start_node("policy_node", "-p", f"model_path:={model_file}", log=logs / "policy_node.log")
-    remaps = [x for t in ("context", "joint_trajectory", "rollout", "status", "model")
-              for x in ("-r", f"/drgmm/{t}:=/unreach/{t}")]
-    arm3 = start_node("policy_node", "-r", "__node:=policy_unreach", "-p", f"model_path:={model_file}", "-p",
-                      f"joint_names:={list(PANDA_ARM_JOINTS[:3])!r}".replace("'", '"'), *remaps,
+    arm3 = start_node("policy_node", "-r", "__ns:=/unreach", "-p", f"model_path:={model_file}", "-p",
+                      f"joint_names:={list(PANDA_ARM_JOINTS[:3])!r}".replace("'", '"'),
                       log=logs / "policy_unreach.log")
-    probes = {"main": Probe(ros), "arm3": Probe(ros, "/unreach")}
+    probes = {"main": Probe(ros), "arm3": Probe(ros, "/unreach/drgmm", "/unreach/policy_node")}
     try:
         wait_for(lambda: all(p.connected() for p in probes.values()) or main.poll() is not None
                  or arm3.poll() is not None, spin=probes["main"].spin, what="the policy nodes")

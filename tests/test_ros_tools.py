@@ -118,6 +118,33 @@ def test_context_echo_prints_what_is_published(node):
     assert [json.loads(line) for line in out.splitlines()] == [{"data": [1.5, -0.25, 7.0], "names": ["x", "y", "z"]}]
 
 
+def test_topic_names_resolve_in_the_tools_namespace(node, tmp_path):
+    """The default topic drgmm/context is relative: -n NS and --ros-args -r __ns:=NS put it under NS, as a
+    namespaced node's; bag record stores the resolved name."""
+    ns_a, ns_b = f"{TOPIC_PREFIX}_a", f"{TOPIC_PREFIX}_b"
+    got_a, got_b = [], []
+    node.create_subscription(Float64MultiArray, f"{ns_a}/drgmm/context", got_a.append, 10)
+    node.create_subscription(Float64MultiArray, f"{ns_b}/drgmm/context", got_b.append, 10)
+    pubs = [start("context", "pub", "1", "--once", "-n", ns_a),
+            start("context", "pub", "2", "--once", "--ros-args", "-r", f"__ns:={ns_b}")]
+    wait_for(lambda: (got_a and got_b) or any(p.poll() not in (None, 0) for p in pubs), spin=spinner(node),
+             what="the namespaced contexts")
+    (rc_a, out_a, err_a), (rc_b, out_b, err_b) = finish(pubs[0]), finish(pubs[1])
+    assert (rc_a, rc_b) == (0, 0), (err_a, err_b)
+    assert [list(m.data) for m in got_a] == [[1.0]] and [list(m.data) for m in got_b] == [[2.0]]
+    assert f"published on {ns_a}/drgmm/context" in out_a and f"{ns_b}/drgmm/context" in out_b
+
+    pub = node.create_publisher(Float64MultiArray, f"{ns_a}/drgmm/recorded", 10)  # no other reader than the bag's
+    rec = start("bag", "record", "drgmm/recorded", "-o", tmp_path / "bag", "--count", "1", "-n", ns_a,
+                "--type", "std_msgs/msg/Float64MultiArray")
+    wait_for(lambda: pub.get_subscription_count() > 0 or rec.poll() is not None, spin=spinner(node),
+             what="the recorder's subscription")
+    pub.publish(context_to_msg([3.0], []))
+    rc, _, err = finish(rec)
+    assert rc == 0, err
+    assert list(bags.bag_info(tmp_path / "bag")["topics"]) == [f"{ns_a}/drgmm/recorded"]
+
+
 # ----------------------------------------------------------------------------------------------- bags
 def test_record_then_play_keeps_messages_order_and_timing(node, tmp_path):
     t_ctx, t_roll = f"{TOPIC_PREFIX}/rec_ctx", f"{TOPIC_PREFIX}/rec_rollout"

@@ -4,7 +4,7 @@
 # (ros2 param set /camera_sim_node noise 4.0); everything else is read-only: edit and restart.
 # Override on the command line, e.g.
 #   ros2 run drgmm_ros camera_sim_node --ros-args --params-file camera_sim.yaml -p seed:=3
-camera_sim_node:
+/**/camera_sim_node:
   ros__parameters:
     # frames per second on /camera/image_raw + /camera/camera_info (+ /sim/context_truth), [0.1, 120]
     rate: 15.0

@@ -2,7 +2,7 @@
 # drgmm_core/tasks/feeding). The robot and its tool are robot.yaml's (the same as policy_node's): load it first,
 #   ros2 run drgmm_ros executor_sim_node --ros-args --params-file robot.yaml --params-file executor_sim.yaml
 # The reward weights, table_z, the timeouts and the switches can be changed at run time (ros2 param set).
-executor_sim_node:
+/**/executor_sim_node:
   ros__parameters:
     # table top in the robot base frame (m), [-2, 2]
     table_z: 0.0

@@ -1,7 +1,7 @@
 # learner_node parameters (drgmm_ros/learner_node.py). All are read-only at run time: edit and restart.
 # Override on the command line, e.g.
 #   ros2 run drgmm_ros learner_node --ros-args --params-file learner.yaml -p model_path:=/path/to/model.npz
-learner_node:
+/**/learner_node:
   ros__parameters:
     # start model (.npz from `drgmm fit` / DrGmmModel.save); required. A newer model in out_dir wins on restart.
     model_path: ""

@@ -3,7 +3,7 @@
 # head_offset, full_search_every, warn_period, table_frame. status_period is read-only.
 # Override on the command line, e.g.
 #   ros2 run drgmm_ros perception_node --ros-args --params-file perception.yaml -p food:=apple
-perception_node:
+/**/perception_node:
   ros__parameters:
     # printed side of each QR code without its quiet zone (the white border) in m, [0.005, 1.0]
     tag_size: 0.08

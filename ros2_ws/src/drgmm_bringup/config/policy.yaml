@@ -4,7 +4,7 @@
 # duration, n_waypoints, the ik_* settings and max_speed_ratio. The robot parameters and qos_depth are read-only.
 # Override on the command line, e.g.
 #   ros2 run drgmm_ros policy_node --ros-args --params-file robot.yaml --params-file policy.yaml -p mode:=sample
-policy_node:
+/**/policy_node:
   ros__parameters:
     # model file (.npz of DrGmmModel.save); "" = the shipped feeding model (models/feeding.npz of the source
     # tree, or share/drgmm_ros/models/feeding.npz of an installed package). Setting it at run time reloads.

@@ -1,23 +1,28 @@
 """The feeding task: perception_node -> policy_node -> learner_node, plus the simulated camera and arm.
 
     ros2 launch drgmm_bringup feeding.launch.py                      # simulated scene and arm (use_sim:=true)
+    ros2 launch drgmm_bringup feeding.launch.py namespace:=arm1      # the same, every node under /arm1
     ros2 launch drgmm_bringup feeding.launch.py use_sim:=false \\
         image_topic:=/camera/color/image_raw camera_info_topic:=/camera/color/camera_info \\
         trajectory_topic:=/panda_arm_controller/joint_trajectory    # a real camera and arm
 
 Arguments:
   use_sim            true: also start camera_sim_node and executor_sim_node (default true)
+  namespace          namespace of every node (default: none, the root): the nodes' relative topic names resolve
+                     in it (namespace:=arm1 -> /arm1/drgmm/context, /arm1/camera/image_raw, /arm1/policy_node);
+                     /diagnostics stays global
   model_path         start model of policy_node and learner_node (default: share/drgmm_ros/models/feeding.npz)
   config_dir         folder of the params files perception.yaml, policy.yaml, learner.yaml, camera_sim.yaml,
                      executor_sim.yaml and robot.yaml (default: share/drgmm_bringup/config); copy it to edit the
                      parameters. robot.yaml (the robot and its tool) is loaded by policy_node and
                      executor_sim_node, before their own file: one tool definition for the planner and the scorer
-  image_topic        camera image topic (default /camera/image_raw)
-  camera_info_topic  camera intrinsics topic (default /camera/camera_info)
-  trajectory_topic   where the JointTrajectory goes (default /drgmm/joint_trajectory)
+  image_topic        camera image topic (default camera/image_raw: relative, in the namespace)
+  camera_info_topic  camera intrinsics topic (default camera/camera_info)
+  trajectory_topic   where the JointTrajectory goes (default drgmm/joint_trajectory)
   log_level          log level of every node (default info)
 
-The topic arguments are remappings applied to every node that uses the topic, so the simulators follow them.
+The topic arguments are remappings applied to every node that uses the topic, so the simulators follow them; a
+relative value resolves in the namespace, an absolute one (/camera/color/image_raw) is used as it is.
 Each node is started as `ros2 run drgmm_ros <node> --ros-args --params-file <config_dir>/<file>` would start it
 (with `--params-file <config_dir>/robot.yaml` first for the nodes that use the robot).
 """
@@ -42,9 +47,9 @@ USES_MODEL = ("policy_node", "learner_node")
 ROBOT_FILE = "robot.yaml"  # the robot and its tool, shared by the nodes that plan or score it
 USES_ROBOT = ("policy_node", "executor_sim_node")
 TOPIC_ARGS = (  # launch argument, topic name inside the nodes, description
-    ("image_topic", "/camera/image_raw", "camera image (sensor_msgs/Image)"),
-    ("camera_info_topic", "/camera/camera_info", "camera intrinsics (sensor_msgs/CameraInfo)"),
-    ("trajectory_topic", "/drgmm/joint_trajectory",
+    ("image_topic", "camera/image_raw", "camera image (sensor_msgs/Image)"),
+    ("camera_info_topic", "camera/camera_info", "camera intrinsics (sensor_msgs/CameraInfo)"),
+    ("trajectory_topic", "drgmm/joint_trajectory",
      "output JointTrajectory, e.g. /panda_arm_controller/joint_trajectory for a JointTrajectoryController"),
 )
 
@@ -62,6 +67,7 @@ def _nodes(context):
         return LaunchConfiguration(name).perform(context)
 
     use_sim = _true(arg("use_sim"))
+    namespace = arg("namespace").strip() or None
     config_dir = arg("config_dir") or os.path.join(get_package_share_directory("drgmm_bringup"), "config")
     model_path = arg("model_path") or os.path.join(get_package_share_directory("drgmm_ros"), "models",
                                                    "feeding.npz")
@@ -80,8 +86,8 @@ def _nodes(context):
                 actions.append(LogInfo(msg=f"feeding.launch.py: no {path}; {executable} uses its defaults for it"))
         if executable in USES_MODEL:
             parameters.append({"model_path": model_path})
-        actions.append(Node(package="drgmm_ros", executable=executable, name=executable, output="screen",
-                            parameters=parameters, remappings=remappings,
+        actions.append(Node(package="drgmm_ros", executable=executable, name=executable, namespace=namespace,
+                            output="screen", parameters=parameters, remappings=remappings,
                             ros_arguments=["--log-level", arg("log_level")]))
     return actions
 
@@ -90,6 +96,8 @@ def generate_launch_description():
     args = [
         DeclareLaunchArgument("use_sim", default_value="true",
                               description="start camera_sim_node and executor_sim_node (simulated scene and arm)"),
+        DeclareLaunchArgument("namespace", default_value="",
+                              description="namespace of every node (empty: the root), e.g. arm1"),
         DeclareLaunchArgument("model_path", default_value="",
                               description="start model of policy_node and learner_node "
                                           "(empty: share/drgmm_ros/models/feeding.npz)"),
