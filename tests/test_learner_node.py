@@ -3,7 +3,7 @@ from a rosbag2 fixture -> a new versioned model equal to drgmm_core's update; th
 and model files; SIGKILL with a complete, acknowledged batch and during an update, restart, nothing lost.
 
 Acknowledgement (what the fault test relies on): the learner publishes "rollout <id>" / "reward <id>" on
-/drgmm/learner/ack only after that record is fsync'ed in its journal.
+/learner_node/ack only after that record is fsync'ed in its journal.
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@
 #   ros2 run drgmm_ros camera_sim_node --ros-args --params-file camera_sim.yaml -p seed:=3
 /**/camera_sim_node:
   ros__parameters:
-    # frames per second on /camera/image_raw + /camera/camera_info (+ /sim/context_truth), [0.1, 120]
+    # frames per second on camera/image_raw + camera/camera_info (+ sim/context_truth), [0.1, 120]
     rate: 15.0
     # seed of the scene sequence (scene k = k-th drgmm_core.tasks.feeding.random_scene draw) and of the noise, [0, 2^31-1]
     seed: 0
@@ -34,12 +34,12 @@
     encoding: "mono8"
     # rotate the plate tags at random in each episode
     random_yaw: true
-    # scene changes: on /sim/next_episode (std_msgs/Empty; executor_sim_node sends one per executed
-    # trajectory), on each /drgmm/reward when advance_on_reward is true, every episode_period s when > 0
+    # scene changes: on sim/next_episode (std_msgs/Empty; executor_sim_node sends one per executed
+    # trajectory), on each drgmm/reward when advance_on_reward is true, every episode_period s when > 0
     episode_period: 0.0
     advance_on_reward: false
-    # food the user asks for (soup | apple, the truth's choice); follows /drgmm/food. random_food: the
-    # simulator draws the food of each episode itself and publishes it on /drgmm/food
+    # food the user asks for (soup | apple, the truth's choice); follows drgmm/food. random_food: the
+    # simulator draws the food of each episode itself and publishes it on drgmm/food
     food: "soup"
     random_food: false
     # frame_id of the image and camera_info headers

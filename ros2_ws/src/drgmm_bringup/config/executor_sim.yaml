@@ -17,11 +17,11 @@
     scene_match_tolerance: 0.03
     # seconds a rollout waits for a matching scene before it is dropped, [0, 3600]
     scene_timeout: 5.0
-    # seconds a /drgmm/joint_trajectory message waits for the rollout carrying it, [0, 3600]
+    # seconds a drgmm/joint_trajectory message waits for the rollout carrying it, [0, 3600]
     pair_timeout: 1.0
     # score trajectories that come without a rollout (status and log only, no reward)
     score_bare_trajectories: true
-    # publish /sim/next_episode also after a refused or dropped rollout
+    # publish sim/next_episode also after a refused or dropped rollout
     next_episode_on_failure: true
     # ground-truth scenes kept for matching, [1, 100000] (read-only)
     scene_history: 50

@@ -15,7 +15,7 @@
     epsilon: 0.5
     # keep-last depth of the RELIABLE rollout/reward subscriptions and of the ack publisher, [1, 1000000]
     qos_depth: 1000
-    # seconds between periodic /drgmm/status messages, [0.05, 3600]
+    # seconds between periodic status messages on /diagnostics, [0.05, 3600]
     status_period: 1.0
     # seconds between a complete batch and its update; 0 in normal use (fault-injection tests), [0, 3600]
     update_delay: 0.0

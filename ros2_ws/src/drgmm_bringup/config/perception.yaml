@@ -18,13 +18,13 @@
     # mouth position relative to the head tag, in the tag frame (x right, y up along the printed code, z out of
     # its face), m, |offset| <= 1. The simulator puts the tag 0.1 m above the mouth.
     head_offset: [0.0, -0.1, 0.0]
-    # food to bring: soup (choice 1) or apple (choice 2); also set by /drgmm/food (std_msgs/String)
+    # food to bring: soup (choice 1) or apple (choice 2); also set by drgmm/food (std_msgs/String)
     food: "soup"
     # a full-frame search every N frames even when all tags are tracked (moved/swapped tags), [0, 100000]; 0 never
     full_search_every: 30
     # minimum seconds between two warnings of one kind (missing tags, bad messages), [0, 3600]
     warn_period: 2.0
-    # seconds between two /drgmm/status messages, [0.05, 3600]
+    # seconds between two status messages on /diagnostics, [0.05, 3600]
     status_period: 1.0
-    # frame_id of /drgmm/detections and /drgmm/markers
+    # frame_id of ~/detections and ~/markers (/perception_node/detections, .../markers)
     table_frame: "table"

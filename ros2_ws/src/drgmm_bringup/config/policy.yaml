@@ -9,7 +9,7 @@
     # model file (.npz of DrGmmModel.save); "" = the shipped feeding model (models/feeding.npz of the source
     # tree, or share/drgmm_ros/models/feeding.npz of an installed package). Setting it at run time reloads.
     model_path: ""
-    # reload the model the learner announces on /drgmm/model
+    # reload the model the learner announces on drgmm/model
     follow_model_updates: true
     # action selection: mean (conditional mean of the selected component) or sample (one draw from it)
     mode: "mean"
