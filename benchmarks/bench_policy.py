@@ -4,7 +4,9 @@ Run:  .venv/bin/python benchmarks/bench_policy.py [--n 200] [--model models/feed
 
 Three figures, each p50 / p90 over ``--n`` requests (random feeding scenes, both foods) after a warm-up:
 
-1. core: ``drgmm_core.robot.policy.Policy.act`` (GMR + selection + decoding + IK), with its breakdown;
+1. core: ``drgmm_core.robot.policy.Policy.act`` (GMR + selection + decoding + IK + timing), with its breakdown;
+   then the same requests from a current joint state (``current=JointState``: the IK seeded from it, an approach
+   segment before the motion), and the ratio of the two p50s;
 2. in-process: a ``PolicyNode`` in this process, its context callback called with a ``Float64MultiArray``;
    measured from the callback's entry to the return of the trajectory ``publish`` (the whole callback, with the
    rollout and status messages, is printed too);
@@ -89,19 +91,32 @@ def feeding_contexts(n: int) -> list[np.ndarray]:
 
 # ------------------------------------------------------------------------------------------------ 1. core
 def bench_core(model_path: Path, contexts: list[np.ndarray], names: list[str]) -> tuple[list[float], list]:
-    """Time ``Policy.act`` on each context and print the figures; returns the durations of the requests acted on
-    (s) and the contexts acted on (the ones the node measurements use)."""
+    """Time ``Policy.act`` on each context, without and with a current joint state, and print the figures; returns
+    the durations of the requests acted on without one (s) and the contexts acted on (the ones the node
+    measurements use)."""
     from drgmm_core.model import DrGmmModel
-    from drgmm_core.robot.policy import Policy
+    from drgmm_core.robot.policy import JointState, Policy
     from drgmm_core.tasks.feeding import feeding_robot
 
-    policy = Policy(DrGmmModel.load(model_path), feeding_robot())
+    robot = feeding_robot()
+    policy = Policy(DrGmmModel.load(model_path), robot)
     for c in contexts[:WARMUP]:
         policy.act(c)
-    ts, parts, no_action = [], {"condition_ms": [], "decode_ms": [], "ik_ms": []}, {}
+    print()
+    ts = time_core(policy, contexts, names, None, "1. core Policy.act:                 ")
+    here = JointState(robot.joint_names, robot.q_home + 0.2)  # the arm 0.2 rad from home in every joint
+    with_state = time_core(policy, contexts, names, here, "   from a current joint state:      ")
+    print(f"   ratio of the p50s, from a joint state / without: {np.median(with_state) / np.median(ts):.2f}")
+    return ts, [c for c in contexts if policy.act(c).ok]
+
+
+def time_core(policy, contexts: list[np.ndarray], names: list[str], current, label: str) -> list[float]:
+    """Time ``policy.act(c, names, current=current)`` on each context; prints the figures with the breakdown and
+    returns the durations (s) of the requests acted on."""
+    ts, parts, no_action = [], {"condition_ms": [], "decode_ms": [], "ik_ms": [], "timing_ms": []}, {}
     for c in contexts:
         t = time.perf_counter()
-        r = policy.act(c, names)
+        r = policy.act(c, names, current=current)
         dt = time.perf_counter() - t
         if r.ok:
             ts.append(dt)
@@ -109,11 +124,11 @@ def bench_core(model_path: Path, contexts: list[np.ndarray], names: list[str]) -
                 parts[k].append(r.timings[k])
         else:
             no_action[r.reason] = no_action.get(r.reason, 0) + 1
-    print(f"\n1. core Policy.act:              {pct(ts)}")
+    print(f"{label}{pct(ts)}")
     print("   breakdown (median): " + ", ".join(f"{k[:-3]} {np.median(v):.2f} ms" for k, v in parts.items()))
     if no_action:
         print(f"   no action (not timed): {no_action}")
-    return ts, [c for c in contexts if policy.act(c).ok]
+    return ts
 
 
 # ------------------------------------------------------------------------------------------ 2. in-process node

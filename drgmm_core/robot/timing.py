@@ -134,14 +134,15 @@ def interpolant_peaks(times, positions, velocities, accelerations, samples: int 
     peak_v, peak_a = np.max(np.abs(V), axis=0), np.max(np.abs(A), axis=0)
     if len(tp) < 2:
         return peak_v, peak_a
-    h = np.diff(tp)[:, None]
-    w = _segment_data(h, P[:-1], V[:-1], A[:-1], P[1:], V[1:], A[1:])  # (6, S, n)
-    _, b1, b2 = _basis(np.arange(1, samples + 1) / (samples + 1))  # (K, 6)
-    qd = np.tensordot(b1, w / h, 1)  # (K, S, n)
-    qdd = np.tensordot(b2, w / (h * h), 1)
     n = P.shape[1]
-    peak_v = np.maximum(peak_v, np.abs(qd).reshape(-1, n).max(axis=0))
-    peak_a = np.maximum(peak_a, np.abs(qdd).reshape(-1, n).max(axis=0))
+    h = np.diff(tp)[:, None]
+    w = _segment_data(h, P[:-1], V[:-1], A[:-1], P[1:], V[1:], A[1:]).reshape(6, -1)  # (6, S n)
+    hf = np.repeat(h[:, 0], n)  # (S n,): the duration of each column's segment
+    _, b1, b2 = _basis(np.arange(1, samples + 1) / (samples + 1))  # (K, 6)
+    qd = (b1 @ w) / hf  # (K, S n): velocities at the samples
+    qdd = (b2 @ w) / (hf * hf)
+    peak_v = np.maximum(peak_v, np.abs(qd).max(axis=0).reshape(-1, n).max(axis=0))
+    peak_a = np.maximum(peak_a, np.abs(qdd).max(axis=0).reshape(-1, n).max(axis=0))
     return peak_v, peak_a
 
 
@@ -194,12 +195,13 @@ class RampProfile:
         on_ramp = y < 0.5 * c * r  # sigma(ramp) = c r / 2
         # ramp: c r (x^3 - x^4 / 2) = y; G(x) = x^3 - x^4/2 is convex on [0, 1] and x^3/2 <= G(x) <= x^3, so Newton
         # from cbrt(2 y') (at or right of the root) decreases monotonically to it
-        g = np.where(on_ramp, y / (c * r), 0.0)
+        w = y / c + 0.5 * r
+        g = y[on_ramp] / (c * r)
         x = np.minimum(np.cbrt(2.0 * g), 1.0)
-        for _ in range(8):
+        for _ in range(6):
             dg = x * x * (3.0 - 2.0 * x)
             x = np.where(dg > 0, x - (x ** 3 - 0.5 * x ** 4 - g) / np.where(dg > 0, dg, 1.0), x)
-        w = np.where(on_ramp, r * np.clip(x, 0.0, 1.0), y / c + 0.5 * r)
+        w[on_ramp] = r * np.clip(x, 0.0, 1.0)
         return np.where(end, 1.0 - w, w)
 
 
