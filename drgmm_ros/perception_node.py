@@ -18,7 +18,7 @@ and for every frame (the tags seen, possibly none):
 * ``~/markers`` (``visualization_msgs/MarkerArray``): a square and a label per tag seen (0.5 s lifetime).
 
 ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``) every ``status_period`` s: ok / warn (tags missing) /
-error (no camera_info yet, bad messages), with counters. A missing tag gives no context, a warning at most every
+error (no camera_info yet, bad messages) / stale (no image for ``stale_after`` s), with counters. A missing tag gives no context, a warning at most every
 ``warn_period`` s and a warn status. A QR code with another payload is ignored and logged once. A bad message
 (unsupported encoding, empty image, truncated data, an image that does not match camera_info, invalid
 camera_info, an image before any camera_info) is skipped with one log line (throttled per kind) and an error
@@ -107,6 +107,8 @@ class PerceptionNode(Node):
                                      "/diagnostics.", lo=0.05, hi=3600.0, read_only=True)
         self.table_frame = declare(self, "table_frame", "table", "frame_id of the detections and markers "
                                    "(the table = robot base frame).")
+        self.stale_after = declare(self, "stale_after", 5.0, "Seconds without an image after which the status "
+                                   "turns STALE (the contexts it reported are out of date).", lo=0.05, hi=3600.0)
         choices_guard(self, {"food": FOOD_CHOICES}, extra=self._check_params)
         self.add_post_set_parameters_callback(self._on_params)
 
@@ -119,6 +121,7 @@ class PerceptionNode(Node):
         self._last_problem: tuple[str, str] | None = None  # (level, message) of the last frame
         self._missing: list[str] = []
         self._proc_s: list[float] = []
+        self._last_image: float | None = None  # monotonic time of the last image message
 
         self.pub_context = self.create_publisher(Float64MultiArray, "drgmm/context", 10)
         self.pub_dets = self.create_publisher(PoseArray, "~/detections", 10)
@@ -164,6 +167,8 @@ class PerceptionNode(Node):
                 self.warn_period = self._log.period = float(p.value)
             elif p.name == "table_frame":
                 self.table_frame = str(p.value)
+            elif p.name == "stale_after":
+                self.stale_after = float(p.value)
             elif p.name == "food":
                 self.get_logger().info(f"food: {p.value}")
                 self.status.publish("ok", f"food: {p.value}", {"food": p.value})
@@ -193,6 +198,9 @@ class PerceptionNode(Node):
     def _publish_status(self) -> None:
         if self.camera is None:
             level, message = "error", f"no camera_info received yet on {self.info_topic}"
+        elif self._last_image is not None and time.monotonic() - self._last_image > self.stale_after:
+            level, message = "stale", (f"no image on {self.image_topic} for "
+                                       f"{time.monotonic() - self._last_image:.1f} s")
         elif self._last_problem is not None:
             level, message = self._last_problem
         elif self.counts["frames"] == 0:
@@ -222,6 +230,7 @@ class PerceptionNode(Node):
 
     def _on_image(self, msg: Image) -> None:
         t0 = time.perf_counter()
+        self._last_image = time.monotonic()
         try:
             if self.camera is None:
                 self.counts["bad_messages"] += 1

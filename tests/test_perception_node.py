@@ -296,6 +296,25 @@ def test_bag_replay_gives_the_context_within_5mm(sim_bag, probe, tmp_path):
         assert stop_node(proc) == 0
 
 
+def test_the_status_turns_stale_when_images_stop_and_recovers(probe, tmp_path):
+    rng = np.random.default_rng(5)
+    proc = _perception(tmp_path, "-p", "status_period:=0.1", "-p", "stale_after:=0.5")
+    try:
+        probe.connected(proc)
+        _, image, info = _scene_frame(rng, stamp_s=1)
+        probe.frame(image, info)
+        n0 = len(probe.status)
+        probe.until(lambda: any(s[1] == "stale" and "no image on /camera/image_raw for" in s[2]
+                                for s in probe.statuses(n0)), "a stale status")
+        _, image, _ = _scene_frame(rng, stamp_s=2)
+        probe.frame(image)
+        n1 = len(probe.status)
+        probe.until(lambda: any(s[1] != "stale" for s in probe.statuses(n1)), "a fresh status after the new image")
+        assert proc.poll() is None
+    finally:
+        assert stop_node(proc) == 0
+
+
 # ============================================================================ the bad-input matrix
 def _scene_frame(rng, scene=None, extra=(), stamp_s: int = 0):
     cam = FT.feeding_camera()

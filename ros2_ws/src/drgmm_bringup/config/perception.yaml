@@ -1,6 +1,6 @@
 # perception_node parameters (drgmm_ros/perception_node.py; detection in drgmm_core/robot/vision.py, the feeding tags in drgmm_core/tasks/feeding/tags.py).
 # Run-time changeable (ros2 param set /perception_node NAME VALUE, validated): food, tag_size, T_table_cam,
-# head_offset, full_search_every, warn_period, table_frame. status_period is read-only.
+# head_offset, full_search_every, warn_period, table_frame, stale_after. status_period is read-only.
 # Override on the command line, e.g.
 #   ros2 run drgmm_ros perception_node --ros-args --params-file perception.yaml -p food:=apple
 /**/perception_node:
@@ -28,3 +28,5 @@
     status_period: 1.0
     # frame_id of ~/detections and ~/markers (/perception_node/detections, .../markers)
     table_frame: "table"
+    # seconds without an image after which the status turns STALE, [0.05, 3600]
+    stale_after: 5.0
