@@ -34,6 +34,8 @@ Pipeline of :meth:`Policy.act` for one context s (n_s,):
    space on one quintic (minimum jerk from rest) to the first waypoint, as fast as the limits allow but at least
    one waypoint interval, arrives there at rest, then runs the timed motion; ``Action.motion_start`` is the index
    of the motion's first point. A current state that lacks a robot joint or is not finite gives ``no_joint_state``.
+   The approach is a straight line in joint space with no collision check (the policy knows no obstacles): start
+   the arm near the model's start poses (the demonstrations start at ``q_home``) or bring it there first.
 
 The result is an :class:`Action` or a :class:`NoAction` (``reason`` is one of :data:`REASONS`, ``message`` one line
 for a log). Nothing here raises on bad *input*; bad *settings* raise :class:`DrgmmInputError`.
@@ -459,11 +461,11 @@ class Policy:
         self._count = first + len(rows)
         out: list[Action | NoAction | None] = [None] * len(rows)
         good, S = [], []
+        start, bad_state = (None, None) if current is None else self.check_joint_state(current)
         for i, row in enumerate(rows):
             s, bad = self.check_context(row, names, first + i)
-            if bad is None and current is not None:
-                start, bad = self.check_joint_state(current, first + i)
-                bad = None if bad is None else replace(bad, context=s)
+            if bad is None and bad_state is not None:
+                bad = replace(bad_state, index=first + i, context=s)
             if bad is not None:
                 out[i] = bad
             else:
@@ -472,7 +474,6 @@ class Policy:
         if good:
             with np.errstate(over="ignore", invalid="ignore"):
                 cond = self.model.policy.condition(np.stack(S))
-            start = None if current is None else self.check_joint_state(current)[0]
             for j, i in enumerate(good):
                 out[i] = self._finish(S[j], cond, j, first + i, t0 if j == 0 else time.perf_counter(), start)
         return out  # type: ignore[return-value]
