@@ -33,6 +33,7 @@ Food. The truth's ``choice`` is the food the user asked for: the ``food`` parame
 simulator itself plays the user: it draws the food of each episode and publishes it on ``drgmm/food``.
 
 Each new episode is announced on ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``: episode, scene, food).
+Every other topic name is relative: under ``__ns:=/arm1`` the camera publishes ``/arm1/camera/image_raw``.
 """
 
 from __future__ import annotations

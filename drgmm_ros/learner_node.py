@@ -11,14 +11,15 @@ Relative names, resolved in the node's namespace (``drgmm/rollout`` is ``/arm1/d
 * publishes ``drgmm/model`` (``drgmm_interfaces/ModelUpdate``: version, path, n_rollouts, mean_reward), RELIABLE +
   TRANSIENT_LOCAL depth 1: the current model is announced at start (after the journal replay) and after every
   update; a late subscriber with transient-local durability still gets the latest announcement.
-* publishes ``~/ack`` (``/learner_node/ack`` in the root namespace; ``std_msgs/String`` "rollout <id>" /
-  "reward <id>", ``conversions.learner_ack_to_msg``), RELIABLE + TRANSIENT_LOCAL keep-last ``qos_depth``. **Acknowledgement**: an
-  ack is published only after the record is in the journal and fsync'ed (or was already there: a repeated id is
-  acknowledged again). A reward that was acknowledged survives a SIGKILL of the node at any later moment.
+* publishes ``~/ack`` (``/learner_node/ack`` in the root namespace; ``std_msgs/String`` "rollout <id>" / "reward
+  <id>", ``conversions.learner_ack_to_msg``), RELIABLE + TRANSIENT_LOCAL keep-last ``qos_depth``.
+  **Acknowledgement**: an ack is published only after the record is in the journal and fsync'ed (or was already
+  there: a repeated id is acknowledged again). A reward that was acknowledged survives a SIGKILL of the node at any
+  later moment.
 * publishes ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``, status name = the node's fully qualified name,
-  ``/learner_node``) every ``status_period`` s and after every update or refused message; values: version, pending (rewarded rollouts not yet
-  used), rollouts, rewards, unpaired_rollouts, unpaired_rewards, consumed, batch_size, model_path, journal,
-  bad_inputs, last_bad_input, updating.
+  ``/learner_node``) every ``status_period`` s and after every update or refused message; values: version, pending
+  (rewarded rollouts not yet used), rollouts, rewards, unpaired_rollouts, unpaired_rewards, consumed, batch_size,
+  model_path, journal, bad_inputs, last_bad_input, updating.
 
 Every ``batch_size`` rewarded rollouts the node runs one policy update (REPS weights with KL bound ``epsilon`` +
 iterative RWR-GMM with ``forgetting``: ``DrGmmModel.update``), writes ``out_dir/model_v{version}.npz`` atomically,

@@ -17,12 +17,12 @@ and for every frame (the tags seen, possibly none):
   tags seen, in the order soup_plate, apple_plate, head (missing ones skipped; the markers name them);
 * ``~/markers`` (``visualization_msgs/MarkerArray``): a square and a label per tag seen (0.5 s lifetime).
 
-``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``) every ``status_period`` s: ok / warn (tags missing) /
-error (no camera_info yet, bad messages) / stale (no image for ``stale_after`` s), with counters. A missing tag gives no context, a warning at most every
-``warn_period`` s and a warn status. A QR code with another payload is ignored and logged once. A bad message
-(unsupported encoding, empty image, truncated data, an image that does not match camera_info, invalid
-camera_info, an image before any camera_info) is skipped with one log line (throttled per kind) and an error
-status; the node goes on.
+``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``) every ``status_period`` s: ok / warn (tags missing) / error
+(no camera_info yet, bad messages) / stale (no image for ``stale_after`` s), with counters. A missing tag gives no
+context, a warning at most every ``warn_period`` s and a warn status. A QR code with another payload is ignored and
+logged once. A bad message (unsupported encoding, empty image, truncated data, an image that does not match
+camera_info, invalid camera_info, an image before any camera_info) is skipped with one log line (throttled per kind)
+and an error status; the node goes on.
 
 The food: parameter ``food`` (soup|apple, settable at run time: ``ros2 param set /perception_node food apple``;
 anything else is rejected) and topic ``drgmm/food`` (``std_msgs/String``: a bad value is logged and ignored).
@@ -31,6 +31,9 @@ anything else is rejected) and topic ``drgmm/food`` (``std_msgs/String``: a bad 
 major (it maps camera coordinates, OpenCV convention x right / y down / z forward, to the table frame). It must
 be a rigid transform (orthonormal rotation, det +1, last row 0 0 0 1); write floats in YAML (1.0, not 1). The
 default is the simulated camera's pose (``drgmm_core.tasks.feeding.tags.feeding_camera``).
+
+Names: the topics are relative (``camera/image_raw`` is ``/arm1/camera/image_raw`` under ``__ns:=/arm1``),
+``~/detections`` and ``~/markers`` the node's own; the status goes to the global ``/diagnostics``.
 """
 
 from __future__ import annotations
