@@ -70,7 +70,7 @@ def choices_guard(node: Node, allowed: dict[str, Sequence[str]],
 
 
 #: the parameters that define the controlled robot and its tool, the same for every node that needs the robot
-ROBOT_PARAMS = ("urdf_path", "tip_frame", "tool_frame", "tool_offset", "joint_names")
+ROBOT_PARAMS = ("robot_description", "urdf_path", "tip_frame", "tool_frame", "tool_offset", "joint_names")
 
 
 def default_urdf_path() -> str:
@@ -93,13 +93,8 @@ def default_urdf_path() -> str:
 
 
 def declare_robot(node: Node, q_home: Sequence[float] | None = None):
-    """Declare the robot parameters (:data:`ROBOT_PARAMS`, read-only) and build the controlled robot.
-
-    Every node that plans or scores the tool reads it from these parameters (``config/robot.yaml`` of
-    drgmm_bringup gives them once, for every node): the URDF (empty = the Panda of example-robot-data), the frame
-    the tool is attached to, the controlled joints, and the tool — ``tool_offset`` [x, y, z, roll, pitch, yaw] in
-    ``tip_frame``, default the feeding spoon (:data:`drgmm_core.tasks.feeding.SPOON_TOOL_OFFSET`, frame
-    :data:`~drgmm_core.tasks.feeding.SPOON_FRAME`).
+    """Declare the robot parameters (:data:`ROBOT_PARAMS`, read-only) and build the controlled robot
+    (:func:`declare_robot_params`, then :func:`robot_from_params`).
 
     Parameters
     ----------
@@ -111,21 +106,62 @@ def declare_robot(node: Node, q_home: Sequence[float] | None = None):
     -------
     drgmm_core.robot.kinematics.RobotModel
     """
+    declare_robot_params(node)
+    return robot_from_params(node, q_home)
+
+
+def declare_robot_params(node: Node) -> None:
+    """Declare the robot parameters (:data:`ROBOT_PARAMS`, read-only), without building the robot (a managed node
+    builds it when it is configured: :func:`robot_from_params`).
+
+    Every node that plans or scores the tool reads it from these parameters (``config/robot.yaml`` of
+    drgmm_bringup gives them once, for every node): the URDF — ``robot_description``, its text as
+    robot_state_publisher holds it, else the file ``urdf_path`` (both empty = the Panda of example-robot-data) —,
+    the frame the tool is attached to, the controlled joints (checked against the URDF), and the tool —
+    ``tool_offset`` [x, y, z, roll, pitch, yaw] in ``tip_frame``, default the feeding spoon
+    (:data:`drgmm_core.tasks.feeding.SPOON_TOOL_OFFSET`, frame :data:`~drgmm_core.tasks.feeding.SPOON_FRAME`).
+    """
     from drgmm_core.robot.kinematics import PANDA_ARM_JOINTS, PANDA_TCP_FRAME
-    from drgmm_core.robot.kinematics import build_robot
     from drgmm_core.tasks.feeding import SPOON_FRAME, SPOON_TOOL_OFFSET
 
-    urdf = declare(node, "urdf_path", "", "URDF of the robot; empty = the Panda of example-robot-data.",
-                   read_only=True)
-    tip = declare(node, "tip_frame", PANDA_TCP_FRAME, "Frame of the URDF the tool is attached to.", read_only=True)
-    tool_frame = declare(node, "tool_frame", SPOON_FRAME, "Name of the controlled tool frame.", read_only=True)
-    tool = declare(node, "tool_offset", list(SPOON_TOOL_OFFSET),
-                   "Tool placement in tip_frame, [x, y, z, roll, pitch, yaw] (m, rad); all zeros = control "
-                   "tip_frame itself. The default is the feeding spoon.", read_only=True)
-    joints = declare(node, "joint_names", list(PANDA_ARM_JOINTS),
-                     "Controlled joints (the URDF's other joints are locked at neutral); trajectories name exactly "
-                     "these.", read_only=True)
-    return build_robot(urdf or default_urdf_path(), tip, joints, tool, tool_frame, q_home)
+    declare(node, "robot_description", "", "The robot's URDF as text (what robot_state_publisher publishes and "
+            "launch files pass as a parameter); empty = read urdf_path.", read_only=True)
+    declare(node, "urdf_path", "", "URDF file of the robot, read when robot_description is empty; both empty = "
+            "the Panda of example-robot-data.", read_only=True)
+    declare(node, "tip_frame", PANDA_TCP_FRAME, "Frame of the URDF the tool is attached to.", read_only=True)
+    declare(node, "tool_frame", SPOON_FRAME, "Name of the controlled tool frame.", read_only=True)
+    declare(node, "tool_offset", list(SPOON_TOOL_OFFSET),
+            "Tool placement in tip_frame, [x, y, z, roll, pitch, yaw] (m, rad); all zeros = control tip_frame "
+            "itself. The default is the feeding spoon.", read_only=True)
+    declare(node, "joint_names", list(PANDA_ARM_JOINTS),
+            "Controlled joints (the URDF's other joints are locked at neutral); trajectories name exactly these.",
+            read_only=True)
+
+
+def robot_from_params(node: Node, q_home: Sequence[float] | None = None):
+    """The controlled robot of the parameters :func:`declare_robot_params` declared.
+
+    Parameters
+    ----------
+    node : rclpy Node
+    q_home : sequence of float (n,), optional
+        The home configuration (IK seed) of the joints; None = the neutral configuration.
+
+    Returns
+    -------
+    drgmm_core.robot.kinematics.RobotModel
+
+    Raises
+    ------
+    DrgmmInputError
+        A missing or unreadable URDF, joints or frame it does not have, a bad tool offset.
+    """
+    from drgmm_core.robot.kinematics import build_robot
+
+    value = {name: node.get_parameter(name).value for name in ROBOT_PARAMS}
+    xml = value["robot_description"]
+    return build_robot(value["urdf_path"] or ("" if xml else default_urdf_path()), value["tip_frame"],
+                       value["joint_names"], value["tool_offset"], value["tool_frame"], q_home, urdf_xml=xml)
 
 
 # ============================================================================ QoS

@@ -261,11 +261,13 @@ class RobotModel:
     @classmethod
     def from_urdf(cls, urdf_path: str | Path, frame: str, joint_names: Sequence[str] | None = None,
                   tool_offset: pin.SE3 | np.ndarray | None = None, tool_frame: str = "tool",
-                  q_home: np.ndarray | None = None) -> "RobotModel":
+                  q_home: np.ndarray | None = None, urdf_xml: str | None = None) -> "RobotModel":
         """Build from any URDF: keep ``joint_names`` (default: every non-fixed joint), lock the others at the
         neutral configuration; control ``frame`` or, with ``tool_offset`` (SE3 or 4x4 of the tool in ``frame``),
-        a new frame ``tool_frame`` rigidly attached to it."""
-        full = pin.buildModelFromUrdf(str(urdf_path))
+        a new frame ``tool_frame`` rigidly attached to it. ``urdf_xml``: the URDF's text itself (what
+        robot_state_publisher's ``robot_description`` holds), read instead of the file; ``urdf_path`` then only
+        names it in messages."""
+        full = pin.buildModelFromXML(urdf_xml) if urdf_xml else pin.buildModelFromUrdf(str(urdf_path))
         if joint_names is not None:
             missing = [j for j in joint_names if not full.existJointName(j)]
             if missing:
@@ -385,7 +387,8 @@ def tool_offset_se3(xyzrpy: Sequence[float]) -> pin.SE3:
 
 def build_robot(urdf_path: str | None = None, tip_frame: str = PANDA_TCP_FRAME,
                 joint_names: Sequence[str] = PANDA_ARM_JOINTS, tool_offset: Sequence[float] = NO_TOOL,
-                tool_frame: str = "tool", q_home: Sequence[float] | None = PANDA_HOME) -> RobotModel:
+                tool_frame: str = "tool", q_home: Sequence[float] | None = PANDA_HOME,
+                urdf_xml: str = "") -> RobotModel:
     """The controlled robot from the nodes' parameters.
 
     Parameters
@@ -403,6 +406,8 @@ def build_robot(urdf_path: str | None = None, tip_frame: str = PANDA_TCP_FRAME,
     q_home : sequence of floats, optional
         Home configuration of ``joint_names``; the Panda default is ignored (neutral configuration) when its
         length is not the number of joints.
+    urdf_xml : str, optional
+        The URDF's text (a ``robot_description`` parameter); when given it is used and ``urdf_path`` is not read.
 
     Returns
     -------
@@ -413,8 +418,8 @@ def build_robot(urdf_path: str | None = None, tip_frame: str = PANDA_TCP_FRAME,
     DrgmmInputError
         A missing URDF, unknown joints or frame, a bad tool offset or q_home, a URDF pinocchio cannot parse.
     """
-    path = panda_urdf_path() if not urdf_path else urdf_path
-    if not Path(path).is_file():  # before pinocchio, whose parser prints its own lines
+    path = "robot_description" if urdf_xml else panda_urdf_path() if not urdf_path else urdf_path
+    if not urdf_xml and not Path(path).is_file():  # before pinocchio, whose parser prints its own lines
         raise DrgmmInputError(f"URDF {path}: no such file")
     joints = list(joint_names)
     if not joints:
@@ -428,7 +433,8 @@ def build_robot(urdf_path: str | None = None, tip_frame: str = PANDA_TCP_FRAME,
         else:
             raise DrgmmInputError(f"q_home has {home.size} values for {len(joints)} joints")
     try:
-        return RobotModel.from_urdf(path, tip_frame, joints, tool_offset=se3, tool_frame=tool_frame, q_home=home)
+        return RobotModel.from_urdf(path, tip_frame, joints, tool_offset=se3, tool_frame=tool_frame, q_home=home,
+                                    urdf_xml=urdf_xml or None)
     except DrgmmInputError:
         raise
     except (OSError, ValueError, RuntimeError) as exc:  # pinocchio's URDF parser errors
