@@ -239,6 +239,8 @@ class JointState:
     positions : sequence of float, length m
     velocities : sequence of float, length m, optional
         None or empty: at rest.
+    stamp : float
+        When the state was measured, seconds on the arm's (ROS) clock; 0 = not stamped.
 
     Notes
     -----
@@ -249,6 +251,7 @@ class JointState:
     names: Sequence[str]
     positions: Sequence[float]
     velocities: Sequence[float] | None = None
+    stamp: float = 0.0
 
 
 @dataclass
