@@ -59,6 +59,7 @@ from ..model.drgmm import DrGmmModel
 from .ik import IK_RANGES, Clik, IKResult, IKSettings, check_ranges
 from .kinematics import RobotModel, split_pose_vectors
 from .timing import TimedPath, TimingFailure, approach, join, time_path
+from .trajectory import JointState  # noqa: F401  (the arm state Policy.act starts from; re-exported)
 
 MODES = ("mean", "sample")
 
@@ -226,32 +227,6 @@ class Action:
     def approach_duration(self) -> float:
         """Seconds before the decoded motion starts (0 without a current state)."""
         return float(self.times[self.motion_start])
-
-
-@dataclass(frozen=True)
-class JointState:
-    """The arm's current state, as a ``sensor_msgs/JointState`` carries it.
-
-    Parameters
-    ----------
-    names : sequence of str, length m
-        Any order; joints the robot does not have are ignored.
-    positions : sequence of float, length m
-    velocities : sequence of float, length m, optional
-        None or empty: at rest.
-    stamp : float
-        When the state was measured, seconds on the arm's (ROS) clock; 0 = not stamped.
-
-    Notes
-    -----
-    Not validated here: :meth:`Policy.act` answers a state that lacks a joint of the robot, has the wrong lengths
-    or values that are not finite with the no-action reason ``no_joint_state``.
-    """
-
-    names: Sequence[str]
-    positions: Sequence[float]
-    velocities: Sequence[float] | None = None
-    stamp: float = 0.0
 
 
 @dataclass

@@ -1,7 +1,9 @@
 """A joint trajectory: what the policy sends to the arm and the executor runs (ROS-free).
 
 The nodes convert it to and from ``trajectory_msgs/JointTrajectory`` (:mod:`drgmm_ros.conversions`); the policy's
-:class:`drgmm_core.robot.policy.Action` carries the same four fields, so it converts the same way.
+:class:`drgmm_core.robot.policy.Action` carries the same four fields, so it converts the same way. :class:`JointState`
+is where the arm is (``sensor_msgs/JointState``): what the policy starts a trajectory from and the simulated arm
+publishes.
 """
 
 from __future__ import annotations
@@ -84,3 +86,30 @@ class Trajectory:
     def duration(self) -> float:
         """Seconds from the start to the last point."""
         return float(self.times[-1]) if len(self.times) else 0.0
+
+
+@dataclass(frozen=True)
+class JointState:
+    """The arm's current state, as a ``sensor_msgs/JointState`` carries it.
+
+    Parameters
+    ----------
+    names : sequence of str, length m
+        Any order; joints the robot does not have are ignored.
+    positions : sequence of float, length m
+    velocities : sequence of float, length m, optional
+        None or empty: at rest.
+    stamp : float
+        When the state was measured, seconds on the arm's (ROS) clock; 0 = not stamped.
+
+    Notes
+    -----
+    Not validated here: :meth:`drgmm_core.robot.policy.Policy.act` answers a state that lacks a joint of the robot,
+    has the wrong lengths or values that are not finite with the no-action reason ``no_joint_state``;
+    ``drgmm_ros.conversions.joint_state_from_msg`` checks a message's lengths and values.
+    """
+
+    names: Sequence[str]
+    positions: Sequence[float]
+    velocities: Sequence[float] | None = None
+    stamp: float = 0.0
