@@ -1,8 +1,27 @@
-"""The simulators behind the sim nodes, ROS-free: :mod:`.executor` (runs rollouts in the ground-truth scene they were
-planned for and scores them) and :mod:`.camera` (the simulated camera's episodes and frames)."""
+"""The simulators behind the sim nodes, ROS-free: :mod:`.arm` (the simulated ros2_control arm: Jazzy's
+joint_trajectory_controller on a position-controlled arm), :mod:`.recording` (that arm recording the motions it
+executes), :mod:`.executor` (scores each executed motion in the ground-truth scene its rollout was planned for) and
+:mod:`.camera` (the simulated camera's episodes and frames).
 
-from .camera import CameraSimulator, Episode, NoiseBank, SceneLook
-from .executor import ExecutorSettings, Outcome, SceneHistory, SimExecutor, Truth, trajectory_key
+The names below are imported on first use, so that ``drgmm_core.sim.arm`` (numpy only) can be imported without the
+robot model and the feeding world the executor needs.
+"""
 
-__all__ = ["CameraSimulator", "Episode", "NoiseBank", "SceneLook", "ExecutorSettings", "Outcome", "SceneHistory",
-           "SimExecutor", "Truth", "trajectory_key"]
+from importlib import import_module
+
+_EXPORTS = {
+    "CameraSimulator": "camera", "Episode": "camera", "NoiseBank": "camera", "SceneLook": "camera",
+    "ExecutorSettings": "executor", "Outcome": "executor", "SceneHistory": "executor", "SimExecutor": "executor",
+    "Truth": "executor", "trajectory_key": "executor",
+    "ControllerSettings": "arm", "SimulatedJointTrajectoryController": "arm", "TrajectoryGoal": "arm",
+    "TrajectoryPoint": "arm",
+    "Execution": "recording", "RecordingArm": "recording",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name not in _EXPORTS:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(import_module(f".{_EXPORTS[name]}", __name__), name)

@@ -641,6 +641,13 @@ class SimulatedJointTrajectoryController:
         """Whether an action goal is being executed."""
         return self._goal_active
 
+    @property
+    def moving(self) -> bool:
+        """Whether the arm follows a trajectory (an action goal's or a topic message's, also one accepted and not yet
+        picked up by :meth:`step`) rather than holding a position."""
+        upcoming = self._pending if self._pending is not None else self._motion
+        return not upcoming.holding
+
     def validate(self, goal: TrajectoryGoal, now: float) -> Verdict:
         """:func:`validate_goal` with this controller's joints and settings."""
         return validate_goal(goal, self.joint_names, self.settings, now)
