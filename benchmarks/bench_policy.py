@@ -7,7 +7,7 @@ Three figures, each p50 / p90 over ``--n`` requests (random feeding scenes, both
 1. core: ``drgmm_core.robot.policy.Policy.act`` (GMR + selection + decoding + IK + timing), with its breakdown;
    then the same requests from a current joint state (``current=JointState``: the IK seeded from it, an approach
    segment before the motion), and the ratio of the two p50s;
-2. in-process: a ``PolicyNode`` in this process, its context callback called with a ``Float64MultiArray``;
+2. in-process: a ``PolicyNode`` in this process, its context callback called with a ``drgmm_interfaces/Context``;
    measured from the callback's entry to the return of the trajectory ``publish`` (the whole callback, with the
    rollout and status messages, is printed too);
 3. across processes: ``policy_node`` as its own process (the console script), this process publishing each
@@ -229,9 +229,9 @@ def bench_across(model_path: Path, msgs: list, domain: int, log_path: Path) -> l
     """Time context -> trajectory against a ``policy_node`` process; prints the figures and returns the durations
     (s), or None when the node did not answer (the reason is printed; its log is ``log_path``)."""
     import rclpy
-    from std_msgs.msg import Float64MultiArray
     from trajectory_msgs.msg import JointTrajectory
 
+    from drgmm_ros import conversions as conv
     from drgmm_ros.node_utils import reliable_qos
 
     log = open(log_path, "w")
@@ -240,7 +240,7 @@ def bench_across(model_path: Path, msgs: list, domain: int, log_path: Path) -> l
     arrivals: list[float] = []
     sub = probe.create_subscription(JointTrajectory, "/drgmm/joint_trajectory",
                                     lambda m: arrivals.append(time.perf_counter()), reliable_qos())
-    pub = probe.create_publisher(Float64MultiArray, "/drgmm/context", reliable_qos())
+    pub = probe.create_publisher(conv.Context, "/drgmm/context", reliable_qos())
 
     def failed() -> str | None:
         return None if proc.poll() is None else f"policy_node exited: {log_path.read_text()}"

@@ -2,7 +2,7 @@
 
 What ``ros2 bag`` writes and reads, without rosbag2 itself:
 
-* message types are named as ROS names them (``std_msgs/msg/Float64MultiArray``); their definitions are taken
+* message types are named as ROS names them (``drgmm_interfaces/msg/Context``); their definitions are taken
   from the ``.msg`` files of the installed ROS packages (``share/<pkg>/msg/<Type>.msg`` under every prefix of
   ``AMENT_PREFIX_PATH``, the venv, or the prefix the Python package was imported from), registered in a rosbags
   type store, so the project's own ``drgmm_interfaces`` types work like the standard ones. The store gives the

@@ -10,8 +10,8 @@ through a pinhole camera (intrinsics from ``fov_x_deg`` and the image size, pose
 * ``camera/image_raw`` (``sensor_msgs/Image``, sensor-data QoS): ``mono8`` by default (the detector works on
   grey images; a mono camera is what a real setup would use too), or ``bgr8`` (the grey image in 3 channels);
 * ``camera/camera_info`` (``sensor_msgs/CameraInfo``, sensor-data QoS, same stamp): K, no distortion;
-* ``sim/context_truth`` (``std_msgs/Float64MultiArray``, reliable, transient local): the true context of the
-  scene in the layout of ``drgmm/context`` (``drgmm_core.tasks.feeding.CONTEXT_NAMES``), with the current food,
+* ``sim/context_truth`` (``drgmm_interfaces/Context``, reliable, transient local): the true context of the
+  scene, named as on ``drgmm/context`` (``drgmm_core.tasks.feeding.CONTEXT_NAMES``), with the current food,
   once per frame right after the image, and at once when the food changes.
 
 Episodes. Scene k of a run is the k-th draw of :func:`drgmm_core.tasks.feeding.random_scene` from
@@ -44,7 +44,7 @@ import numpy as np
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import CameraInfo, Image
-from std_msgs.msg import Empty, Float64MultiArray, String
+from std_msgs.msg import Empty, String
 
 from drgmm_core.errors import DrgmmInputError
 from drgmm_core.sim.camera import FOOD_CHOICES, CameraSimulator, SceneLook, as_encoding, vec3
@@ -115,6 +115,7 @@ def simulator_from(P: dict[str, Any]) -> CameraSimulator:
 class CameraSimNode(Node):
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
+        conv.require_interfaces()  # the truth is a drgmm_interfaces/Context
         P = self._params = declare_parameters(self)
         self.sim = simulator_from(P)
         self.camera = self.sim.camera
@@ -123,7 +124,7 @@ class CameraSimNode(Node):
 
         self.pub_image = self.create_publisher(Image, "camera/image_raw", sensor_qos())
         self.pub_info = self.create_publisher(CameraInfo, "camera/camera_info", sensor_qos())
-        self.pub_truth = self.create_publisher(Float64MultiArray, "sim/context_truth", latched_qos())
+        self.pub_truth = self.create_publisher(conv.Context, "sim/context_truth", latched_qos())
         self.status = StatusPublisher(self)
         self.pub_food = self.create_publisher(String, "drgmm/food", 10)
         self.create_subscription(Empty, "sim/next_episode", self._on_next_episode, 10)
@@ -167,7 +168,8 @@ class CameraSimNode(Node):
                 self._publish_truth()
 
     def _publish_truth(self) -> None:
-        self.pub_truth.publish(conv.context_to_msg(self.sim.truth(self._params["food"]), CONTEXT_NAMES))
+        self.pub_truth.publish(conv.context_to_msg(self.sim.truth(self._params["food"]), CONTEXT_NAMES,
+                                                   self.get_clock().now().to_msg(), "table"))
 
     def _on_next_episode(self, msg: Any) -> None:
         self._advance_pending = True

@@ -1,10 +1,13 @@
 """The ``drgmm`` command: the ROS-free commands of :mod:`drgmm_core.cli` plus the ROS tools.
 
-ROS tools (the venv stand-ins for ``ros2 topic pub|echo`` and ``ros2 bag record|play``; bags are rosbag2 bags that
-``ros2 bag play`` reads):
+ROS tools (the venv stand-ins for ``ros2 topic pub|echo``, ``ros2 action send_goal`` and ``ros2 bag record|play``;
+bags are rosbag2 bags that ``ros2 bag play`` reads):
 
-    drgmm context pub V1 V2 ... [--once | --rate HZ [--times N]] [--names a,b,...] [--topic drgmm/context] [-n NS]
+    drgmm context pub V1 V2 ... [--once | --rate HZ [--times N]] [--names a,b,...] [--frame-id F]
+                      [--topic drgmm/context] [-n NS]
     drgmm context echo [--topic drgmm/context] [--count N] [--timeout S] [--json] [-n NS]
+    drgmm act [--context V,...] [--names N,...] [--mode mean|sample] [--dry-run] [--node NAME] [--json] [-n NS]
+              [--wait S] [--timeout S]
     drgmm bag record TOPIC... -o BAG [--duration S | --count N] [--storage mcap|sqlite3] [--type [TOPIC=]TYPE]
                      [-n NS]
     drgmm bag play BAG [--rate R] [--topics T...] [--remap FROM:=TO] [--wait-for-subscribers] [-n NS]
@@ -15,7 +18,10 @@ Topic names resolve as a node's do: a relative name (``drgmm/context``, the defa
 (``--namespace``/``-n``, or ``--ros-args -r __ns:=/arm1``), so ``drgmm context pub ... -n /arm1`` reaches the
 policy started with ``__ns:=/arm1`` on ``/arm1/drgmm/context``; an absolute name (``/drgmm/context``) as it is;
 ``--ros-args -r FROM:=TO`` remaps apply. Bags store the resolved (absolute) names; ``bag play`` publishes them as
-recorded (``--remap FROM:=TO`` with TO resolved in the namespace moves a topic elsewhere).
+recorded (``--remap FROM:=TO`` with TO resolved in the namespace moves a topic elsewhere). ``drgmm act`` sends one
+``drgmm_interfaces/action/Act`` goal to ``<node>/act`` (``policy_node/act``, so ``/arm1/policy_node/act`` with
+``-n /arm1``): no ``--context`` = the policy's latest context; ``--dry-run`` = plan only; it prints the feedback and
+the result and exits 0 when the policy acted, 1 when it answered with no action (or refused the goal, e.g. busy).
 Anything after ``--ros-args`` goes to ROS (remaps, ``__ns:=``, log levels). Every error: one line on stderr, exit
 status 2. rclpy is imported only by the ROS tools, after :func:`drgmm_ros.env.configure` (loopback DDS unless the
 user set otherwise), so the model commands run where ROS is not installed. :func:`main` sets one BLAS thread for
@@ -37,8 +43,11 @@ from typing import Any, Callable, Sequence
 from drgmm_core import cli as core
 from drgmm_core.errors import DrgmmError
 
-ROS_COMMANDS = ("context", "bag")
+ROS_COMMANDS = ("context", "act", "bag")
 DEFAULT_CONTEXT_TOPIC = "drgmm/context"
+DEFAULT_POLICY_NODE = "policy_node"
+#: exit statuses of ``drgmm act``: the policy acted; it answered with no action (or refused the goal); errors are 2
+ACTED, NO_ACTION = 0, 1
 
 
 class CliError(DrgmmError):
@@ -58,7 +67,8 @@ def build_parser() -> argparse.ArgumentParser:
                                                      "ROS 2 tools: context pub/echo, bag record/play/info; demo.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=core.OneLineParser)
     core.add_commands(sub)
-    _add_context(sub.add_parser("context", help="publish or print contexts (std_msgs/Float64MultiArray) over ROS 2"))
+    _add_context(sub.add_parser("context", help="publish or print contexts (drgmm_interfaces/Context) over ROS 2"))
+    _add_act(sub.add_parser("act", help="send one Act goal to a policy node and print its feedback and result"))
     _add_bag(sub.add_parser("bag", help="record, play and inspect rosbag2 bags (mcap or sqlite3, CDR)"))
     d = sub.add_parser("demo", help="the feeding loop with learning: every node its own process over DDS")
     d.add_argument("--episodes", type=int, default=30, help="feeding episodes (one context each)")
@@ -84,7 +94,9 @@ def _add_context(c: argparse.ArgumentParser) -> None:
                       help="wait for a subscriber (up to --wait S), publish once, wait for delivery, exit")
     mode.add_argument("--rate", type=float, default=None, help="publish repeatedly at HZ (default 1 Hz)")
     pub.add_argument("--times", type=int, default=None, help="with --rate: stop after N messages")
-    pub.add_argument("--names", default="", help="comma-separated names for the layout label (default none)")
+    pub.add_argument("--names", default="", help="comma-separated names of the values (default none: the "
+                     "model's order)")
+    pub.add_argument("--frame-id", default="", help="header frame_id (the frame of the positions)")
     pub.add_argument("--topic", default=DEFAULT_CONTEXT_TOPIC)
     pub.add_argument("--wait", type=float, default=10.0,
                      help="deadline in seconds for a subscriber to appear (--once, --times)")
@@ -96,9 +108,29 @@ def _add_context(c: argparse.ArgumentParser) -> None:
     echo.add_argument("--count", type=int, default=None, help="exit after N messages")
     echo.add_argument("--timeout", type=float, default=None,
                       help="give up after S seconds (an error if fewer than --count messages, or none, arrived)")
-    echo.add_argument("--json", action="store_true", help="one JSON object per message: data, names")
+    echo.add_argument("--json", action="store_true",
+                      help="one JSON object per message: values, names, stamp (s), frame_id")
     _add_namespace(echo)
     echo.set_defaults(func=cmd_context_echo)
+
+
+def _add_act(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--context", default="", metavar="V,...",
+                   help="the context values, comma-separated (default none: the policy's latest context)")
+    p.add_argument("--names", default="", metavar="N,...", help="comma-separated names of the values (default "
+                   "none: the model's order)")
+    p.add_argument("--mode", choices=("mean", "sample"), default="", help="default: the node's mode parameter")
+    p.add_argument("--dry-run", action="store_true", help="plan only: nothing is sent to the arm")
+    p.add_argument("--node", default=DEFAULT_POLICY_NODE,
+                   help="the policy node; its action is <node>/act, resolved in the namespace (default "
+                        f"{DEFAULT_POLICY_NODE})")
+    p.add_argument("--wait", type=float, default=10.0, help="deadline in seconds for the action server to appear")
+    p.add_argument("--timeout", type=float, default=None,
+                   help="give up (and cancel the goal) after S seconds without a result (default: wait)")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object: the result, its trajectory and the feedback received")
+    _add_namespace(p)
+    p.set_defaults(func=cmd_act)
 
 
 def _add_bag(b: argparse.ArgumentParser) -> None:
@@ -267,13 +299,11 @@ def cmd_context_pub(a: argparse.Namespace) -> None:
     if a.times is not None and (a.once or a.times < 1):
         raise CliError("--times must be >= 1 and goes with --rate, not --once")
     with _Ros(a.ros_args, "context_pub", a.namespace) as ros:
-        from std_msgs.msg import Float64MultiArray
+        from . import conversions as conv
 
-        from .conversions import context_to_msg
-
+        conv.require_interfaces()
         topic = ros.resolve(a.topic)
-        pub = ros.node.create_publisher(Float64MultiArray, topic, 10)
-        msg = context_to_msg(values, names)
+        pub = ros.node.create_publisher(conv.Context, topic, 10)
         if a.once or a.times:
             ros.wait_for(lambda: pub.get_subscription_count() > 0, a.wait, f"no subscriber on {topic}")
         n_max = 1 if a.once else a.times
@@ -282,7 +312,7 @@ def cmd_context_pub(a: argparse.Namespace) -> None:
             ros.sleep_until(t0 + n / rate)
             if ros.stopped:
                 break
-            pub.publish(msg)
+            pub.publish(conv.context_to_msg(values, names, ros.node.get_clock().now().to_msg(), a.frame_id))
             n += 1
             print(f"published on {topic}: {_fmt(values, names)}" if a.once else
                   f"publishing #{n} on {topic}: {_fmt(values, names)}", flush=True)
@@ -295,26 +325,25 @@ def cmd_context_echo(a: argparse.Namespace) -> None:
     if a.timeout is not None and not a.timeout > 0:
         raise CliError("--timeout must be > 0")
     with _Ros(a.ros_args, "context_echo", a.namespace) as ros:
-        from std_msgs.msg import Float64MultiArray
+        from . import conversions as conv
 
-        from .conversions import context_names_from_msg
-
+        conv.require_interfaces()
         topic = ros.resolve(a.topic)
         got = [0]
 
-        def on_msg(msg: Float64MultiArray) -> None:
+        def on_msg(msg: Any) -> None:
             if a.count is not None and got[0] >= a.count:
                 return
             got[0] += 1
-            data = [float(v) for v in msg.data]
-            names = context_names_from_msg(msg)
+            c = conv.context_from_msg(msg, check=False)  # print what came, NaN and all
+            values = [float(v) for v in c.values]
             if a.json:
-                print(json.dumps({"data": [v if math.isfinite(v) else None for v in data], "names": names}),
-                      flush=True)
+                print(json.dumps({"values": [v if math.isfinite(v) else None for v in values],
+                                  "names": list(c.names), "stamp": c.stamp, "frame_id": c.frame_id}), flush=True)
             else:
-                print(_fmt(data, names), flush=True)
+                print(_fmt(values, c.names), flush=True)
 
-        ros.node.create_subscription(Float64MultiArray, topic, on_msg, _sub_qos(ros.node, topic))
+        ros.node.create_subscription(conv.Context, topic, on_msg, _sub_qos(ros.node, topic))
         end = None if a.timeout is None else time.monotonic() + a.timeout
         while not ros.stopped and (a.count is None or got[0] < a.count):
             if end is not None and time.monotonic() >= end:
@@ -326,6 +355,139 @@ def cmd_context_echo(a: argparse.Namespace) -> None:
             raise CliError(f"received {got[0]} of {a.count} messages on {topic} within {a.timeout:g} s")
         if a.count is None and got[0] == 0:
             raise CliError(f"no message on {topic} within {a.timeout:g} s")
+
+
+# ----------------------------------------------------------------- act
+def _act_context(a: argparse.Namespace) -> tuple[list[float], list[str]]:
+    """The goal's context values and names from ``--context`` / ``--names`` (both empty: the latest context)."""
+    values = _context_values([a.context]) if a.context.strip() else []
+    names = [n.strip() for n in a.names.split(",")] if a.names.strip() else []
+    if names and len(names) != len(values):
+        raise CliError(f"--names has {len(names)} names for {len(values)} values" if values else
+                       "--names needs --context (the values they name)")
+    if not (math.isfinite(a.wait) and a.wait > 0):
+        raise CliError(f"--wait must be > 0 s, got {a.wait}")
+    if a.timeout is not None and not (math.isfinite(a.timeout) and a.timeout > 0):
+        raise CliError(f"--timeout must be > 0 s, got {a.timeout}")
+    return values, names
+
+
+def _act_interface() -> Any:
+    try:
+        from drgmm_interfaces.action import Act
+    except ImportError:
+        from .conversions import INTERFACES_MISSING
+
+        raise CliError(INTERFACES_MISSING) from None
+    return Act
+
+
+def cmd_act(a: argparse.Namespace) -> int:
+    """``drgmm act``: one Act goal to ``<node>/act``; prints the feedback and the result.
+
+    Returns
+    -------
+    int
+        :data:`ACTED` (0) when the policy acted, :data:`NO_ACTION` (1) when it answered with no action or refused
+        the goal; a CliError (exit 2) when no server answers in time.
+    """
+    values, names = _act_context(a)
+    Act = _act_interface()
+    with _Ros(a.ros_args, "act", a.namespace) as ros:
+        from rclpy.action import ActionClient
+
+        from . import conversions as conv
+
+        name = ros.resolve(f"{a.node.strip().rstrip('/') or DEFAULT_POLICY_NODE}/act")
+        client = ActionClient(ros.node, Act, name)
+        ros.wait_for(client.server_is_ready, a.wait, f"no Act server at {name} (is the policy node running and "
+                     "active?)")
+        stamp = ros.node.get_clock().now().to_msg() if values else None  # observed now: given on the command line
+        goal = Act.Goal(context=conv.context_to_msg(values, names, stamp), mode=a.mode, execute=not a.dry_run)
+        feedback: list[tuple[str, float]] = []
+
+        def on_feedback(msg: Any) -> None:
+            feedback.append((msg.feedback.stage, float(msg.feedback.progress)))
+            if not a.json:
+                print(f"feedback: {msg.feedback.stage} {100 * msg.feedback.progress:.0f} %", flush=True)
+
+        sent = client.send_goal_async(goal, feedback_callback=on_feedback)
+        end = time.monotonic() + a.wait
+        while not sent.done():  # even after a Ctrl-C: an accepted goal must be known, to be canceled
+            if time.monotonic() >= end:
+                raise CliError(f"no answer to the goal from {name} within {a.wait:g} s")
+            ros.spin(0.05)
+        handle = sent.result()
+        if not handle.accepted:
+            _print_act(None, "rejected", feedback, a.json, f"goal rejected by {name} (another goal is running, or "
+                       "the node is not active)")
+            return NO_ACTION
+        if not a.json:
+            print(f"goal accepted by {name}" + (" (plan only)" if a.dry_run else ""), flush=True)
+        wrapped = _act_result(ros, handle, a.timeout, name)
+        _print_act(wrapped.result, _GOAL_STATUS.get(wrapped.status, str(wrapped.status)), feedback, a.json)
+        return ACTED if wrapped.result.acted else NO_ACTION
+
+
+#: action_msgs/GoalStatus codes of a finished goal
+_GOAL_STATUS = {4: "succeeded", 5: "canceled", 6: "aborted"}
+
+
+def _act_result(ros: _Ros, handle: Any, timeout: float | None, name: str) -> Any:
+    """Wait for the goal's result; on Ctrl-C or after ``timeout`` s cancel the goal first (bounded wait)."""
+    future = handle.get_result_async()
+    end = None if timeout is None else time.monotonic() + timeout
+    while not future.done():
+        if ros.stopped or (end is not None and time.monotonic() >= end):
+            cancel = handle.cancel_goal_async()
+            stop = time.monotonic() + 5.0
+            while not (cancel.done() and future.done()) and time.monotonic() < stop:
+                ros.spin(0.05)
+            if ros.stopped:
+                raise KeyboardInterrupt
+            raise CliError(f"no result from {name} within {timeout:g} s: the goal was canceled")
+        ros.spin(0.05)
+    return future.result()
+
+
+def _trajectory_json(msg: Any) -> dict[str, Any]:
+    from .conversions import duration_from_msg
+
+    return {"joint_names": list(msg.joint_names),
+            "times": [duration_from_msg(p.time_from_start) for p in msg.points],
+            "positions": [[float(v) for v in p.positions] for p in msg.points],
+            "velocities": [[float(v) for v in p.velocities] for p in msg.points]}
+
+
+def _print_act(result: Any, status: str, feedback: Sequence[tuple[str, float]], as_json: bool,
+               text: str = "") -> None:
+    """The outcome of a goal: one JSON object, or lines for a person."""
+    if as_json:
+        out: dict[str, Any] = {"accepted": result is not None, "status": status, "acted": False,
+                               "reason": "rejected" if result is None else result.reason, "message": text}
+        if result is not None:
+            out.update({k: getattr(result, k) for k in ("acted", "message", "rollout_id", "component",
+                                                        "controller_error_code", "controller_error_string")})
+            out["trajectory"] = _trajectory_json(result.trajectory)
+        out["feedback"] = [{"stage": s, "progress": p} for s, p in feedback]
+        print(json.dumps(out), flush=True)
+        return
+    if result is None:
+        print(text, flush=True)
+        return
+    from .conversions import duration_from_msg
+
+    pts = result.trajectory.points
+    if result.acted:
+        span = duration_from_msg(pts[-1].time_from_start) if pts else 0.0
+        print(f"acted: rollout {result.rollout_id}, component {result.component}, {len(pts)} points over "
+              f"{span:.3g} s" + (f"; {result.message}" if result.message else ""), flush=True)
+    else:
+        print(f"no action ({result.reason or status}): {result.message}", flush=True)
+    if result.controller_error_code or result.controller_error_string:
+        print(f"controller: {result.controller_error_code} {result.controller_error_string}".rstrip(), flush=True)
+    if status != "succeeded":
+        print(f"goal {status}", flush=True)
 
 
 # ----------------------------------------------------------------- bags
@@ -507,8 +669,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     Returns
     -------
     int
-        The exit status: 0, 2 for every error (one line on stderr; ``DRGMM_DEBUG=1`` shows the traceback of an
-        unexpected one), 130 on Ctrl-C.
+        The exit status: 0 (``drgmm act``: 0 acted, 1 no action), 2 for every error (one line on stderr;
+        ``DRGMM_DEBUG=1`` shows the traceback of an unexpected one), 130 on Ctrl-C.
     """
     argv = list(sys.argv[1:] if argv is None else argv)
     first = next((t for t in argv if not t.startswith("-")), None)
@@ -518,13 +680,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     if "--ros-args" in argv:
         i = argv.index("--ros-args")
         argv, ros_args = argv[:i], argv[i:]
-    args = build_parser().parse_args(core.protect_negative_numbers(argv))
+    args = build_parser().parse_args(core.protect_negative_numbers(argv, ("--context",)))
     args.ros_args = ros_args
     from drgmm_core.threads import configure_blas
 
     try:
         configure_blas(1)
-        args.func(args)
+        status = args.func(args)
     except KeyboardInterrupt:
         return 130
     except BrokenPipeError:
@@ -535,7 +697,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         print(f"drgmm: error: {_error_line(exc)}", file=sys.stderr)
         return 2
-    return 0
+    return int(status or 0)
 
 
 def _error_line(exc: Exception) -> str:

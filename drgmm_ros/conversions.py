@@ -1,23 +1,24 @@
 """Message conversions, one place, symmetric ``*_to_msg`` / ``*_from_msg`` pairs. No node logic here.
 
-The project's records travel as the core's dataclasses: ``trajectory_to_msg(Trajectory)`` /
-``trajectory_from_msg(msg) -> Trajectory`` (:mod:`drgmm_core.robot.trajectory`; the policy's ``Action`` converts
-like a Trajectory), ``rollout_to_msg(Rollout)`` / ``rollout_from_msg(msg) -> Rollout``, ``reward_to_msg(Reward)`` /
-``reward_from_msg(msg) -> Reward``, ``model_update_to_msg(UpdateResult)`` / ``model_update_from_msg(msg) ->
-UpdateResult`` (:mod:`drgmm_core.robot.learner`). Times: :func:`seconds_to_sec_nanosec` is the one split of
+The project's records travel as the core's dataclasses: ``context_to_msg(Context)`` / ``context_from_msg(msg) ->
+Context`` (:mod:`drgmm_core.robot.context`), ``trajectory_to_msg(Trajectory)`` / ``trajectory_from_msg(msg) ->
+Trajectory`` (:mod:`drgmm_core.robot.trajectory`; the policy's ``Action`` converts like a Trajectory),
+``rollout_to_msg(Rollout)`` / ``rollout_from_msg(msg) -> Rollout``, ``reward_to_msg(Reward)`` / ``reward_from_msg(msg)
+-> Reward``, ``model_update_to_msg(UpdateResult)`` / ``model_update_from_msg(msg) -> UpdateResult``
+(:mod:`drgmm_core.robot.learner`). Times: :func:`seconds_to_sec_nanosec` is the one split of
 seconds into (sec, nanosec) of ``Duration`` and ``Time``.
 
 Every ``*_from_msg`` validates what it reads and raises :class:`drgmm_core.errors.DrgmmInputError` with one clear
 line, so a node can log it and go on.
 
-Context messages (``std_msgs/Float64MultiArray`` on ``drgmm/context``): ``data`` holds the context values; the
-first layout dimension carries the names, comma-separated, in its ``label`` (``size`` = number of values). A
-message without a layout (as ``ros2 topic pub drgmm/context std_msgs/msg/Float64MultiArray "{data: [...]}"``
-sends) is accepted and read in the documented order.
+Contexts (``drgmm_interfaces/Context`` on ``drgmm/context`` and ``sim/context_truth``): ``values``, ``names`` (empty
+= the model's order, as ``ros2 topic pub drgmm/context drgmm_interfaces/msg/Context "{values: [...]}"`` sends), the
+header's stamp (when it was observed) and frame_id (the frame of its positions).
 """
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Sequence
 
@@ -27,20 +28,21 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Pose, PoseArray, Quaternion
 from sensor_msgs.msg import CameraInfo, Image
 from sensor_msgs.msg import JointState as JointStateMsg
-from std_msgs.msg import Empty, Float64MultiArray, MultiArrayDimension, MultiArrayLayout, String
+from std_msgs.msg import Empty, String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
 from drgmm_core.errors import DrgmmInputError
+from drgmm_core.robot import context as ctxcore
 from drgmm_core.robot import learner as core
 from drgmm_core.robot.trajectory import JointState, Trajectory
 from drgmm_core.sim import arm
 from drgmm_core.robot.vision import Camera
 
 try:  # the project's own interfaces (built into the venv by `make venv`, or by colcon on a full install)
-    from drgmm_interfaces.msg import ModelUpdate, Reward, Rollout
+    from drgmm_interfaces.msg import Context, ModelUpdate, Reward, Rollout
 except ImportError:  # pragma: no cover - only the nodes that need them fail, with a clear message
-    ModelUpdate = Reward = Rollout = None
+    Context = ModelUpdate = Reward = Rollout = None
 
 try:  # control_msgs: the Jazzy package on a full install, the venv's build of it otherwise (`make venv`)
     from control_msgs.action import FollowJointTrajectory
@@ -52,7 +54,7 @@ INTERFACES_MISSING = "drgmm_interfaces is not built: run `make venv` (or colcon 
 
 
 def interfaces_available() -> bool:
-    """Whether the project's messages (Rollout, Reward, ModelUpdate) can be imported."""
+    """Whether the project's messages (Context, Rollout, Reward, ModelUpdate) can be imported."""
     return Rollout is not None
 
 
@@ -65,9 +67,11 @@ def require_interfaces() -> None:
 # ------------------------------------------------------------------ time
 def seconds_to_sec_nanosec(seconds: float) -> tuple[int, int]:
     """(sec, nanosec) with 0 <= nanosec < 1e9 of ``seconds`` rounded to the nearest nanosecond (a fraction that
-    rounds up to a whole second carries into ``sec``: 0.9999999999999999 s -> (1, 0))."""
-    sec, nanosec = divmod(int(round(float(seconds) * 1e9)), 1_000_000_000)
-    return int(sec), int(nanosec)
+    rounds up to a whole second carries into ``sec``: 0.9999999999999999 s -> (1, 0)). The whole seconds are split
+    off first (exactly), so a stamp since the epoch keeps its fraction: 1.7e9 s x 1e9 would round to 256 ns."""
+    whole = math.floor(float(seconds))
+    carry, nanosec = divmod(int(round((float(seconds) - whole) * 1e9)), 1_000_000_000)
+    return int(whole) + carry, int(nanosec)
 
 
 def duration_to_msg(seconds: float) -> Duration:
@@ -89,34 +93,61 @@ def time_from_msg(msg: Time) -> float:
 
 
 # ------------------------------------------------------------------ context
-def context_to_msg(values: np.ndarray, names: Sequence[str] = ()) -> Float64MultiArray:
-    values = np.asarray(values, float).reshape(-1)
-    layout = MultiArrayLayout(dim=[MultiArrayDimension(label=",".join(names), size=len(values),
-                                                       stride=len(values))], data_offset=0)
-    return Float64MultiArray(layout=layout, data=values.tolist())
+def context_to_msg(context, names: Sequence[str] = (), stamp: Time | None = None, frame_id: str | None = None):
+    """A context as a ``drgmm_interfaces/Context`` (not validated: a receiver's checks see what was sent).
+
+    Parameters
+    ----------
+    context : drgmm_core.robot.context.Context or array-like (n,)
+        The context, or its values.
+    names : sequence of str
+        With values only: their names (empty = the model's order).
+    stamp : builtin_interfaces/Time, optional
+        The header stamp (e.g. the camera image's, exactly); default: the Context's ``stamp`` (zero when it has
+        none, or for bare values).
+    frame_id : str, optional
+        The header frame_id; default: the Context's ``frame_id`` ("" for bare values).
+
+    Returns
+    -------
+    drgmm_interfaces/Context
+    """
+    require_interfaces()
+    c = context if isinstance(context, ctxcore.Context) else ctxcore.Context(context, tuple(names))
+    msg = Context(names=list(c.names), values=c.values.tolist())
+    if stamp is not None:
+        msg.header.stamp = stamp
+    elif c.stamp:
+        msg.header.stamp = time_to_msg(c.stamp)
+    msg.header.frame_id = c.frame_id if frame_id is None else frame_id
+    return msg
 
 
-def context_from_msg(msg: Float64MultiArray, expected_names: Sequence[str] | None = None) -> np.ndarray:
-    """The context values (n,), checked for NaN and, when both sides name them, for the expected order."""
-    values = np.asarray(msg.data, float)
-    if values.size == 0:
-        raise DrgmmInputError("context message is empty")
-    if not np.all(np.isfinite(values)):
-        raise DrgmmInputError("context contains NaN or infinite values")
-    if expected_names is not None and len(values) != len(expected_names):
-        raise DrgmmInputError(f"context has {len(values)} values, expected {len(expected_names)} "
-                              f"({', '.join(expected_names)})")
-    dims = list(msg.layout.dim)
-    if dims and dims[0].label and expected_names is not None:
-        names = dims[0].label.split(",")
-        if names != list(expected_names):
-            raise DrgmmInputError(f"context layout names {names} differ from the expected {list(expected_names)}")
-    return values
+def context_from_msg(msg, expected_names: Sequence[str] | None = None, check: bool = True) -> ctxcore.Context:
+    """The :class:`drgmm_core.robot.context.Context` of a message: values (n,), names, stamp (s), frame_id.
 
+    Parameters
+    ----------
+    msg : drgmm_interfaces/Context
+    expected_names : sequence of str, optional
+        The receiver's context names: the values must match them (by name when the message names them; reordered
+        to this order), :meth:`~drgmm_core.robot.context.Context.checked`.
+    check : bool
+        False: the conversion only, nothing checked (the policy checks the values itself, to answer with a
+        no-action reason code).
 
-def context_names_from_msg(msg: Float64MultiArray) -> list[str]:
-    dims = list(msg.layout.dim)
-    return dims[0].label.split(",") if dims and dims[0].label else []
+    Returns
+    -------
+    drgmm_core.robot.context.Context
+
+    Raises
+    ------
+    DrgmmInputError
+        With ``check``: an empty context, NaN/inf, names not one per value, or not the expected ones.
+    """
+    c = ctxcore.Context(np.asarray(msg.values, float), tuple(msg.names), time_from_msg(msg.header.stamp),
+                        msg.header.frame_id)
+    return c.checked(expected_names) if check else c
 
 
 # ------------------------------------------------------------------ trajectories

@@ -118,7 +118,7 @@ class Coordinator:
     def __init__(self, procs: Processes) -> None:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
-        from std_msgs.msg import Empty, Float64MultiArray, String
+        from std_msgs.msg import Empty, String
 
         from . import conversions as conv
         from .node_utils import reliable_qos
@@ -126,7 +126,7 @@ class Coordinator:
         self.rclpy, self.conv, self.procs = rclpy, conv, procs
         rclpy.init()
         self.node = n = rclpy.create_node("drgmm_demo")
-        self.stream: np.ndarray | None = None
+        self.stream = None  # the last perceived context (drgmm_core.robot.context.Context: values, stamp, ...)
         self.truth: np.ndarray | None = None
         self.n_stream = self.n_stream_at_scene = self.scene = 0  # scene: scene changes seen in the ground truth
         self.rollouts: dict[str, Any] = {}
@@ -134,13 +134,13 @@ class Coordinator:
         self.versions: list[int] = []
         self.no_action: list[tuple[float, str, str]] = []
         reliable = reliable_qos(100)
-        self._subscribe(Float64MultiArray, "demo/context_stream", self._on_stream, 10)
-        self._subscribe(Float64MultiArray, "sim/context_truth", self._on_truth, 10)
+        self._subscribe(conv.Context, "demo/context_stream", self._on_stream, 10)
+        self._subscribe(conv.Context, "sim/context_truth", self._on_truth, 10)
         self._subscribe(conv.Rollout, "drgmm/rollout", self._on_rollout, reliable)
         self._subscribe(conv.Reward, "drgmm/reward", self._on_reward, reliable)
         self._subscribe(conv.ModelUpdate, "drgmm/model", self._on_model, reliable)
         self._subscribe(DiagnosticArray, "/diagnostics", self._on_status, reliable)
-        self.ctx_pub = n.create_publisher(Float64MultiArray, "drgmm/context", reliable)
+        self.ctx_pub = n.create_publisher(conv.Context, "drgmm/context", reliable)
         self.next_pub = n.create_publisher(Empty, "sim/next_episode", 10)
         self.food_pub = n.create_publisher(String, "drgmm/food", reliable)
 
@@ -159,7 +159,7 @@ class Coordinator:
         self.n_stream += 1
 
     def _on_truth(self, msg) -> None:
-        new = self.conv.context_from_msg(msg)
+        new = self.conv.context_from_msg(msg).values
         if self.truth is None or np.max(np.abs(new[:6] - self.truth[:6])) > 1e-9:
             self.scene += 1
             self.n_stream_at_scene = self.n_stream
@@ -201,25 +201,25 @@ class Coordinator:
     def episode(self, ep: int, foods_of: dict[int, str], timeout: float) -> dict[str, Any]:
         """Ask for this episode's food, forward a context of this scene with it, wait for the reward (or a no
         action); then make sure the next episode gets a new scene. Returns the episode's row."""
-        from drgmm_core.tasks.feeding import CONTEXT_NAMES, FOOD_CODES
+        from drgmm_core.tasks.feeding import FOOD_CODES
 
         food = alternating_food(ep)
         self.food_pub.publish(self.conv.string_to_msg(food))
         n0 = max(self.n_stream, self.n_stream_at_scene)
         # a context of this scene, with this food: the third perception after the food was set (frames in flight
         # from before belong to the previous request)
-        ok = self.spin_until(lambda: self.n_stream >= n0 + 3 and abs(self.stream[6] - FOOD_CODES[food]) < 1e-9,
-                             timeout)
+        ok = self.spin_until(lambda: self.n_stream >= n0 + 3
+                             and abs(self.stream.values[6] - FOOD_CODES[food]) < 1e-9, timeout)
         scene = self.scene
         if not ok:
             row = {"episode": ep, "food": food, "status": "no context"}
         else:
-            ctx, truth = self.stream.copy(), self.truth.copy()
+            sent, truth = self.stream, self.truth.copy()
             before, t_pub = set(self.rewards), time.monotonic()
-            self.ctx_pub.publish(self.conv.context_to_msg(ctx, CONTEXT_NAMES))
+            self.ctx_pub.publish(self.conv.context_to_msg(sent))  # as perceived: values, names, stamp, frame
             self.spin_until(lambda: len(set(self.rewards) - before) > 0
                             or any(t > t_pub for t, _, _ in self.no_action), timeout)
-            row = self._row(ep, food, float(np.max(np.abs(ctx[:6] - truth[:6]))), before, t_pub, foods_of)
+            row = self._row(ep, food, float(np.max(np.abs(sent.values[:6] - truth[:6]))), before, t_pub, foods_of)
         # the next episode needs a new scene: the executor asks for one after executing; after a no action the
         # coordinator does
         if self.scene == scene:

@@ -17,7 +17,7 @@ Topics
   trajectory without a rollout (e.g. from ``ros2 topic pub``) is executed after ``pair_timeout`` when
   ``score_bare_trajectories`` is true, and its score goes to the status and the log only: there is no rollout id to
   publish a reward for.
-* subscribes ``/sim/context_truth`` (``std_msgs/Float64MultiArray``, the feeding context layout: soup x, y, apple
+* subscribes ``/sim/context_truth`` (``drgmm_interfaces/Context``, the feeding context: soup x, y, apple
   x, y, head x, y, choice; RELIABLE, once VOLATILE and once TRANSIENT_LOCAL so that the latched last scene of
   ``camera_sim_node`` reaches an executor started later) from ``camera_sim_node``: the ground-truth scene (the
   table height is this node's ``table_z`` parameter: keep it equal to the camera simulator's). The last ``scene_history``
@@ -48,7 +48,7 @@ from __future__ import annotations
 import time
 
 from rclpy.node import Node
-from std_msgs.msg import Empty, Float64MultiArray
+from std_msgs.msg import Empty
 from trajectory_msgs.msg import JointTrajectory
 
 from drgmm_core.errors import DrgmmInputError
@@ -103,8 +103,8 @@ class ExecutorSimNode(Node):
         self.create_subscription(JointTrajectory, "drgmm/joint_trajectory", self._on_trajectory, 10)
         # ground truth twice: VOLATILE matches every reliable publisher (``ros2 topic pub`` too), TRANSIENT_LOCAL
         # also gets camera_sim_node's latched last scene when this node starts later; repeats are merged
-        self.create_subscription(Float64MultiArray, "sim/context_truth", self._on_truth, 20)
-        self.create_subscription(Float64MultiArray, "sim/context_truth", self._on_truth, latched_qos())
+        self.create_subscription(conv.Context, "sim/context_truth", self._on_truth, 20)
+        self.create_subscription(conv.Context, "sim/context_truth", self._on_truth, latched_qos())
         self.create_timer(0.05, self._tick)
         self.get_logger().info(f"executing {robot.joint_names} on {robot.frame!r}; waiting for /sim/context_truth")
 
@@ -119,9 +119,9 @@ class ExecutorSimNode(Node):
                                 bool(self._param("score_bare_trajectories")))
 
     # ------------------------------------------------------------------ inputs: convert, call the core, publish
-    def _on_truth(self, msg: Float64MultiArray) -> None:
+    def _on_truth(self, msg) -> None:
         try:
-            values = conv.context_from_msg(msg, CONTEXT_NAMES)
+            values = conv.context_from_msg(msg, CONTEXT_NAMES).values
         except DrgmmInputError as exc:
             self._publish([self.core.refuse(f"ground truth refused: {exc}")])
             return

@@ -7,9 +7,10 @@ once, then track the stickers' edges; full-frame search when a tag is lost), est
 solvePnP (camera_info intrinsics, ``tag_size``), maps it to the table frame with ``T_table_cam`` and publishes,
 for every frame in which all three tags are seen:
 
-* ``drgmm/context`` (``std_msgs/Float64MultiArray``): [soup_x, soup_y, apple_x, apple_y, head_x, head_y, choice]
-  (``drgmm_core.tasks.feeding.CONTEXT_NAMES`` in the layout label; head = the mouth: the head tag's pose moved
-  by ``head_offset``; choice 1 = soup, 2 = apple, from ``food``);
+* ``drgmm/context`` (``drgmm_interfaces/Context``, reliable keep-last 10): values [soup_x, soup_y, apple_x, apple_y,
+  head_x, head_y, choice] named ``drgmm_core.tasks.feeding.CONTEXT_NAMES`` (head = the mouth: the head tag's pose
+  moved by ``head_offset``; choice 1 = soup, 2 = apple, from ``food``); header stamp = the image's (so that a
+  policy can tell a stale context from a fresh one), frame_id = ``table_frame`` (the robot base frame);
 
 and for every frame (the tags seen, possibly none):
 
@@ -47,7 +48,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import CameraInfo, Image
-from std_msgs.msg import Float64MultiArray, String
+from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from drgmm_core.errors import DrgmmInputError
@@ -90,6 +91,7 @@ def parse_head_offset(values: Any) -> np.ndarray:
 class PerceptionNode(Node):
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
+        conv.require_interfaces()
         self.tag_size = declare(self, "tag_size", float(feeding_tags.SIM_TAG_SIZE),
                                 "Printed side of each QR code without its quiet zone (m).", lo=0.005, hi=1.0)
         self.T_table_cam = parse_T_table_cam(declare(
@@ -108,8 +110,8 @@ class PerceptionNode(Node):
                                    "kind (missing tags, bad messages).", lo=0.0, hi=3600.0)
         self.status_period = declare(self, "status_period", 1.0, "Seconds between two status messages on "
                                      "/diagnostics.", lo=0.05, hi=3600.0, read_only=True)
-        self.table_frame = declare(self, "table_frame", "table", "frame_id of the detections and markers "
-                                   "(the table = robot base frame).")
+        self.table_frame = declare(self, "table_frame", "table", "frame_id of the contexts, detections and "
+                                   "markers (the table = robot base frame).")
         self.stale_after = declare(self, "stale_after", 5.0, "Seconds without an image after which the status "
                                    "turns STALE (the contexts it reported are out of date).", lo=0.05, hi=3600.0)
         choices_guard(self, {"food": FOOD_CHOICES}, extra=self._check_params)
@@ -126,7 +128,7 @@ class PerceptionNode(Node):
         self._proc_s: list[float] = []
         self._last_image: float | None = None  # monotonic time of the last image message
 
-        self.pub_context = self.create_publisher(Float64MultiArray, "drgmm/context", 10)
+        self.pub_context = self.create_publisher(conv.Context, "drgmm/context", 10)
         self.pub_dets = self.create_publisher(PoseArray, "~/detections", 10)
         self.pub_markers = self.create_publisher(MarkerArray, "~/markers", 10)
         self.status = StatusPublisher(self)
@@ -284,7 +286,7 @@ class PerceptionNode(Node):
         ctx = feeding_tags.context_from_detections(dets, self.food, self.head_offset)
         if ctx is None or not np.all(np.isfinite(ctx)):  # pragma: no cover - all tags are there
             return
-        self.pub_context.publish(conv.context_to_msg(ctx, CONTEXT_NAMES))
+        self.pub_context.publish(conv.context_to_msg(ctx, CONTEXT_NAMES, stamp, self.table_frame))
         self.counts["contexts"] += 1
         self._last_problem = None
 

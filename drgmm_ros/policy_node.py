@@ -2,9 +2,9 @@
 
 Topics (all remappable)
 -----------------------
-* subscribes ``/drgmm/context`` (``std_msgs/Float64MultiArray``, RELIABLE keep-last ``qos_depth``): the context
-  values in the model's order; when the first layout dimension names them (``label`` "soup_x,soup_y,...") the names
-  must be the model's ``context_names``. One request per message, served in order.
+* subscribes ``/drgmm/context`` (``drgmm_interfaces/Context``, RELIABLE keep-last ``qos_depth``): the context
+  values in the model's order; when the message names them the names must be the model's ``context_names``. One
+  request per message, served in order.
 * publishes ``/drgmm/joint_trajectory`` (``trajectory_msgs/JointTrajectory``, RELIABLE): joint names, positions,
   velocities and ``time_from_start`` of ``n_waypoints`` points over ``duration`` seconds; the header stamp is zero
   (a JointTrajectoryController starts it on receipt).
@@ -54,7 +54,6 @@ from typing import Any
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
-from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from drgmm_core.errors import DrgmmError, DrgmmInputError
@@ -166,7 +165,7 @@ class PolicyNode(Node):
         self.traj_pub = self.create_publisher(JointTrajectory, "drgmm/joint_trajectory", reliable)
         self.rollout_pub = self.create_publisher(conv.Rollout, "drgmm/rollout", reliable)
         self.status = StatusPublisher(self, depth=int(depth))
-        self.create_subscription(Float64MultiArray, "drgmm/context", self._on_context, reliable)
+        self.create_subscription(conv.Context, "drgmm/context", self._on_context, reliable)
         self.create_subscription(conv.ModelUpdate, "drgmm/model", self._on_model, reliable)
         self.create_subscription(conv.ModelUpdate, "drgmm/model", self._on_model, latched_qos())
         self.add_on_set_parameters_callback(self._check_params)
@@ -189,13 +188,14 @@ class PolicyNode(Node):
         self.status.publish(level, message, values)
 
     # ------------------------------------------------------------------ requests
-    def _on_context(self, msg: Float64MultiArray) -> None:
+    def _on_context(self, msg) -> None:
         t0 = time.perf_counter()
         index = self.requests
         self.requests += 1
         try:
             policy = self.policy  # one model for the whole request, whatever a reload does meanwhile
-            result = policy.act(msg.data, conv.context_names_from_msg(msg), index)
+            ctx = conv.context_from_msg(msg, check=False)  # the policy checks it, with a reason code
+            result = policy.act(ctx.values, ctx.names, index)
             if isinstance(result, Action):
                 self._publish_action(result, policy, t0)
             else:

@@ -15,7 +15,7 @@ from rosutil import CONFIG, DEADLINE, Participant, start_node, stop_node, subscr
 import numpy as np
 import pytest
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from std_msgs.msg import Empty, Float64MultiArray
+from std_msgs.msg import Empty
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from drgmm_core.tasks import feeding as W
@@ -50,7 +50,7 @@ class Peer(Participant):
         super().__init__(name)
         n = self.node
         # like camera_sim_node: reliable, transient local (depth 20: the refusal test sends a quick burst)
-        self.truth_pub = n.create_publisher(Float64MultiArray, "/sim/context_truth", QoSProfile(
+        self.truth_pub = n.create_publisher(conv.Context, "/sim/context_truth", QoSProfile(
             reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=20,
             durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self.rollout_pub = n.create_publisher(conv.Rollout, "/drgmm/rollout", RELIABLE)

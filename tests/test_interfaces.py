@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 import textwrap
@@ -143,6 +144,44 @@ def test_context_layout_and_round_trip():
     back = deserialize_message(serialize_message(msg), dmsg.Context)
     assert back == msg and list(back.values) == [0.25, -1.5] and back.header.frame_id == "panda_link0"
     assert dmsg.Context().names == [] and len(dmsg.Context().values) == 0  # empty names = the model's order
+
+
+def test_context_conversion_round_trip_checks_and_order():
+    """context_to_msg / context_from_msg over drgmm_core.robot.context.Context: values, names, the exact stamp and
+    the frame survive; the checks refuse what a model cannot take; named values are put in the expected order."""
+    from drgmm_core.errors import DrgmmInputError
+    from drgmm_core.robot.context import Context
+    from drgmm_ros import conversions as conv
+
+    c = Context([0.25, -1.5, 3.0], ("x", "y", "r"), stamp=1_700_000_000.25, frame_id="panda_link0")
+    msg = deserialize_message(serialize_message(conv.context_to_msg(c)), dmsg.Context)
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id) == (1_700_000_000, 250_000_000,
+                                                                                    "panda_link0")
+    back = conv.context_from_msg(msg)
+    assert back.values.tolist() == [0.25, -1.5, 3.0] and back.names == ("x", "y", "r")
+    assert (back.stamp, back.frame_id) == (1_700_000_000.25, "panda_link0")
+    stamp = Time(sec=1_700_000_123, nanosec=456_789_001)  # an image's stamp, kept to the nanosecond
+    exact = conv.context_to_msg(c, stamp=stamp, frame_id="table")
+    assert exact.header.stamp == stamp and exact.header.frame_id == "table"
+    bare = conv.context_to_msg([1.0, 2.0])
+    assert (list(bare.names), bare.header.stamp.sec, bare.header.frame_id) == ([], 0, "")
+
+    # expected names: the model's order; a permutation is reordered, unnamed values are taken as they are
+    shuffled = conv.context_to_msg([3.0, 0.25, -1.5], ["r", "x", "y"])
+    ordered = conv.context_from_msg(shuffled, ["x", "y", "r"])
+    assert ordered.values.tolist() == [0.25, -1.5, 3.0] and ordered.names == ("x", "y", "r")
+    unnamed = conv.context_from_msg(conv.context_to_msg([3.0, 0.25, -1.5]), ["x", "y", "r"])
+    assert unnamed.values.tolist() == [3.0, 0.25, -1.5] and unnamed.names == ("x", "y", "r")
+    bad = {"no values": ([], [], None), "NaN or infinite values (y)": ([1.0, np.nan], ["x", "y"], None),
+           "1 names for 2 values": ([1.0, 2.0], ["x"], None), "names repeat": ([1.0, 2.0], ["x", "x"], None),
+           "has 2 values, expected 3": ([1.0, 2.0], [], ["x", "y", "r"]),
+           "differ from the expected": ([1.0, 2.0, 3.0], ["x", "y", "z"], ["x", "y", "r"])}
+    for needle, (values, names, expected) in bad.items():
+        with pytest.raises(DrgmmInputError, match=re.escape(needle)):
+            conv.context_from_msg(conv.context_to_msg(values, names), expected)
+    raw = conv.context_from_msg(conv.context_to_msg([np.inf], ["a", "b"]), ["x"], check=False)  # only converted
+    assert raw.values.tolist() == [np.inf] and raw.names == ("a", "b")
+    assert not raw.values.flags.writeable  # a Context is a value: its array cannot be changed under a reader
 
 
 def test_submit_reward_service_layout_and_round_trip():
@@ -316,6 +355,8 @@ def test_times_carry_a_fraction_that_rounds_to_a_whole_second():
         m = to_msg(3.25)
         assert (m.sec, m.nanosec) == (3, 250_000_000) and from_msg(m) == 3.25
         assert 0 <= to_msg(-0.5).nanosec < 1_000_000_000 and from_msg(to_msg(-0.5)) == -0.5
+        m = to_msg(1_700_000_000.25)  # a stamp since the epoch: the fraction exactly (was 249999872 ns)
+        assert (m.sec, m.nanosec) == (1_700_000_000, 250_000_000)
 
 
 def test_trajectory_times_of_95_points_over_12_s_are_strictly_increasing():

@@ -32,12 +32,13 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityP
                        qos_profile_sensor_data)
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
-from std_msgs.msg import Empty, Float64MultiArray, String  # noqa: E402
+from std_msgs.msg import Empty, String  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
 from drgmm_core.robot import vision as V  # noqa: E402
 from drgmm_core.tasks.feeding import CONTEXT_NAMES, random_scene  # noqa: E402
 from drgmm_core.tasks.feeding import tags as FT  # noqa: E402
+from drgmm_ros import bags  # noqa: E402
 from drgmm_ros import conversions as conv  # noqa: E402
 
 pytestmark = pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")
@@ -49,7 +50,7 @@ RELIABLE = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPol
 LATCHED = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=1,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 TOPIC_TYPES = {"/camera/image_raw": "sensor_msgs/msg/Image", "/camera/camera_info": "sensor_msgs/msg/CameraInfo",
-               "/sim/context_truth": "std_msgs/msg/Float64MultiArray", "/drgmm/food": "std_msgs/msg/String"}
+               "/sim/context_truth": "drgmm_interfaces/msg/Context", "/drgmm/food": "std_msgs/msg/String"}
 EPISODES = (("soup", 4), ("apple", 4), ("soup", 4))  # food, frames per episode
 
 
@@ -91,8 +92,7 @@ def sim_bag(tmp_path_factory) -> Path:
 
     def keep(topic: str):
         def cb(raw: bytes) -> None:
-            values = np.asarray(deserialize_message(raw, Float64MultiArray).data) if topic == "/sim/context_truth" \
-                else None
+            values = truth_values(raw) if topic == "/sim/context_truth" else None
             events.append((topic, raw, values))
         return cb
 
@@ -100,7 +100,7 @@ def sim_bag(tmp_path_factory) -> Path:
     n.create_subscription(Image, "/camera/image_raw", keep("/camera/image_raw"), qos_profile_sensor_data, raw=True)
     n.create_subscription(CameraInfo, "/camera/camera_info", keep("/camera/camera_info"), qos_profile_sensor_data,
                           raw=True)
-    n.create_subscription(Float64MultiArray, "/sim/context_truth", keep("/sim/context_truth"), LATCHED, raw=True)
+    n.create_subscription(conv.Context, "/sim/context_truth", keep("/sim/context_truth"), LATCHED, raw=True)
     next_pub = n.create_publisher(Empty, "/sim/next_episode", RELIABLE)
     food_pub = n.create_publisher(String, "/drgmm/food", RELIABLE)
     segments = []  # (food, truth values, truth raw, [(info raw, image raw)])
@@ -139,7 +139,7 @@ def sim_bag(tmp_path_factory) -> Path:
         stop_node(sim)
 
     bag = out / "camera_sim_bag"
-    typestore = get_typestore(Stores.ROS2_JAZZY)
+    typestore = bags.typestore(TOPIC_TYPES.values(), get_typestore(Stores.ROS2_JAZZY))  # + drgmm_interfaces
     with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as w:
         conns = {t: w.add_connection(t, m, typestore=typestore) for t, m in TOPIC_TYPES.items()}
         t_ns = 1_000_000_000
@@ -153,6 +153,11 @@ def sim_bag(tmp_path_factory) -> Path:
                 w.write(conns["/camera/image_raw"], t_ns + 1000, image)
                 t_ns += 100_000_000
     return bag
+
+
+def truth_values(raw: bytes) -> np.ndarray:
+    """The values of a raw sim/context_truth message."""
+    return conv.context_from_msg(deserialize_message(raw, conv.Context)).values
 
 
 def read_bag(bag: Path) -> list[tuple[str, bytes]]:
@@ -173,8 +178,7 @@ def test_the_bag_holds_the_recorded_episodes(sim_bag):
     assert counts["/camera/image_raw"] == counts["/camera/camera_info"] == n_frames
     assert counts["/sim/context_truth"] == counts["/drgmm/food"] == len(EPISODES)
     records = read_bag(sim_bag)
-    truths = [np.asarray(deserialize_message(raw, Float64MultiArray).data) for t, raw in records
-              if t == "/sim/context_truth"]
+    truths = [truth_values(raw) for t, raw in records if t == "/sim/context_truth"]
     assert [t[6] for t in truths] == [FOOD_CODE[f] for f, _ in EPISODES]
     assert all(not np.array_equal(a[:6], b[:6]) for a, b in zip(truths, truths[1:]))  # one scene per episode
     for t in truths:
@@ -193,12 +197,12 @@ class Probe(Ros):
     def __init__(self, name: str) -> None:
         super().__init__(name)
         n = self.node
-        self.contexts: list[tuple[np.ndarray, list[str]]] = []
+        self.contexts: list = []  # drgmm_core.robot.context.Context of every drgmm/context message
         self.detections: list[PoseArray] = []
         self.markers: list[MarkerArray] = []
         self.status: list[tuple[str, str, str, dict]] = []
-        n.create_subscription(Float64MultiArray, "/drgmm/context", lambda m: self.contexts.append(
-            (conv.context_from_msg(m), conv.context_names_from_msg(m))), RELIABLE)
+        n.create_subscription(conv.Context, "/drgmm/context",
+                              lambda m: self.contexts.append(conv.context_from_msg(m)), RELIABLE)
         n.create_subscription(PoseArray, "/perception_node/detections", self.detections.append, RELIABLE)
         n.create_subscription(MarkerArray, "/perception_node/markers", self.markers.append, RELIABLE)
         subscribe_statuses(n, self.status, "/perception_node")
@@ -259,7 +263,7 @@ def test_bag_replay_gives_the_context_within_5mm(sim_bag, probe, tmp_path):
         info = None
         for topic, raw in records:
             if topic == "/sim/context_truth":
-                truth = np.asarray(deserialize_message(raw, Float64MultiArray).data)
+                truth = truth_values(raw)
             elif topic == "/drgmm/food":
                 new = deserialize_message(raw, String).data
                 if new != food:
@@ -273,8 +277,12 @@ def test_bag_replay_gives_the_context_within_5mm(sim_bag, probe, tmp_path):
                 n_ctx = len(probe.contexts)
                 dets = probe.frame(raw, info)
                 probe.until(lambda: len(probe.contexts) == n_ctx + 1, "the context of a frame", 5.0)
-                ctx, names = probe.contexts[-1]
-                assert names == list(CONTEXT_NAMES)
+                c = probe.contexts[-1]
+                ctx = c.values
+                assert c.names == CONTEXT_NAMES
+                img = deserialize_message(raw, Image)
+                assert c.stamp == conv.time_from_msg(img.header.stamp) > 0  # the image's: a stale one can be told
+                assert c.frame_id == "table"  # the base frame (table_frame)
                 assert ctx[6] == truth[6] == FOOD_CODE[food]
                 err = float(np.max(np.abs(ctx[:6] - truth[:6])))
                 assert err < TOL, f"context error {err * 1000:.2f} mm"
@@ -357,7 +365,7 @@ def test_bad_inputs_are_skipped_with_a_status_and_the_node_stays_up(probe, tmp_p
         n_ctx = len(probe.contexts)
         probe.frame(msg, info)
         probe.until(lambda: len(probe.contexts) == n_ctx + 1, "a context")
-        ctx = probe.contexts[-1][0]
+        ctx = probe.contexts[-1].values
         assert np.max(np.abs(ctx[:6] - scene.context("soup")[:6])) < TOL
         return ctx
 
@@ -458,7 +466,7 @@ def test_camera_sim_episodes_food_and_encoding(tmp_path):
     ros = Ros("camera_sim_test")
     truths, foods, images, infos, status = [], [], [], [], []
     n = ros.node
-    n.create_subscription(Float64MultiArray, "/sim/context_truth", lambda m: truths.append(np.asarray(m.data)),
+    n.create_subscription(conv.Context, "/sim/context_truth", lambda m: truths.append(np.asarray(m.values)),
                           RELIABLE)
     n.create_subscription(String, "/drgmm/food", lambda m: foods.append(m.data), RELIABLE)
     n.create_subscription(Image, "/camera/image_raw", images.append, qos_profile_sensor_data)

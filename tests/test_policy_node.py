@@ -23,7 +23,6 @@ import rclpy  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from drgmm_core.experiments import feeding as F  # noqa: E402
@@ -75,7 +74,7 @@ class Probe:
         self.traj: list[JointTrajectory] = []
         self.rollouts: list = []
         self.status: list[tuple[str, str, str, dict]] = []
-        self.ctx_pub = node.create_publisher(Float64MultiArray, f"{prefix}/context", RELIABLE)
+        self.ctx_pub = node.create_publisher(conv.Context, f"{prefix}/context", RELIABLE)
         self.model_pub = node.create_publisher(conv.ModelUpdate, f"{prefix}/model", LATCHED)
         self.subs = [
             node.create_subscription(JointTrajectory, f"{prefix}/joint_trajectory", self.traj.append, RELIABLE),
@@ -178,41 +177,28 @@ def probe(nodes) -> Probe:
 
 @pytest.fixture(scope="module")
 def context_bag(tmp_path_factory, contexts) -> Path:
-    """A rosbag2 bag of /drgmm/context: the feeding contexts with their layout names, one without a layout (what
-    ``ros2 topic pub ... "{data: [...]}"`` sends), and three bad ones in between."""
-    from rosbags.rosbag2 import Writer
-    from rosbags.typesys import Stores, get_typestore
+    """A rosbag2 bag (sqlite3) of /drgmm/context: the feeding contexts with their names, one without names (what
+    ``ros2 topic pub ... "{values: [...]}"`` sends), and three bad ones in between."""
+    from drgmm_ros import bags
 
-    ts = get_typestore(Stores.ROS2_JAZZY)
-    F64 = ts.types["std_msgs/msg/Float64MultiArray"]
-    Layout = ts.types["std_msgs/msg/MultiArrayLayout"]
-    Dim = ts.types["std_msgs/msg/MultiArrayDimension"]
     items = [(c, NAMES) for c in contexts]
     items.insert(2, (np.r_[contexts[0][:3], np.nan, contexts[0][4:]], NAMES))
     items.insert(4, (contexts[1][:5], NAMES[:5]))
     items.insert(6, (np.r_[1.6, contexts[2][1:]], NAMES))  # soup plate 1 m out of the demonstrated range
     items.append((contexts[3], []))
     path = tmp_path_factory.mktemp("policy_bag") / "contexts"
-    with Writer(path, version=9) as w:
-        conn = w.add_connection("/drgmm/context", F64.__msgtype__, typestore=ts)
-        for i, (values, names) in enumerate(items):
-            dims = [Dim(label=",".join(names), size=len(values), stride=len(values))] if names else []
-            msg = F64(layout=Layout(dim=dims, data_offset=0), data=np.asarray(values, np.float64))
-            w.write(conn, 1_700_000_000_000_000_000 + i * 100_000_000, ts.serialize_cdr(msg, F64.__msgtype__))
-    return path
+    t0 = 1_700_000_000_000_000_000
+    return bags.write_bag(path, [("/drgmm/context", conv.context_to_msg(values, names), t0 + i * 100_000_000)
+                                 for i, (values, names) in enumerate(items)], storage="sqlite3")
 
 
 def read_bag(path: Path) -> list[tuple[bytes, np.ndarray, list[str]]]:
-    from rosbags.rosbag2 import Reader
-    from rosbags.typesys import Stores, get_typestore
+    from drgmm_ros import bags
 
-    ts = get_typestore(Stores.ROS2_JAZZY)
     out = []
-    with Reader(path) as r:
-        for conn, _, raw in r.messages():
-            m = ts.deserialize_cdr(raw, conn.msgtype)
-            names = m.layout.dim[0].label.split(",") if len(m.layout.dim) and m.layout.dim[0].label else []
-            out.append((bytes(raw), np.asarray(m.data, float), names))
+    for m in bags.iter_raw(path):
+        c = conv.context_from_msg(bags.deserialize(m.data, m.msgtype), check=False)
+        out.append((m.data, c.values, list(c.names)))
     return out
 
 
@@ -340,11 +326,8 @@ def test_bad_input_matrix(nodes, probe, core, contexts):
     }
     for values, names in bad.values():
         probe.send(values, names)
-    inf = Float64MultiArray(data=[float("inf")] * 7)
-    probe.ctx_pub.publish(inf)
-    odd_layout = Float64MultiArray(layout=MultiArrayLayout(dim=[MultiArrayDimension(label="a,b", size=7)]),
-                                   data=[float(v) for v in s])
-    probe.ctx_pub.publish(odd_layout)
+    probe.ctx_pub.publish(conv.Context(values=[float("inf")] * 7))
+    probe.ctx_pub.publish(conv.Context(names=["a", "b"], values=[float(v) for v in s]))  # 2 names for 7 values
     probe.model_pub.publish(conv.ModelUpdate(version=3, path=""))  # an announcement without a path
     probe.send(s)  # and a good one after all that
     got = probe.wait_requests(first, len(bad) + 3)

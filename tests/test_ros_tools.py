@@ -22,14 +22,13 @@ from rosutil import DEADLINE, REPO, ros_env, wait_for  # noqa: I001  (before rcl
 
 import rclpy  # noqa: E402
 from rclpy.qos import QoSProfile  # noqa: E402
-from std_msgs.msg import Float64MultiArray  # noqa: E402
 from trajectory_msgs.msg import JointTrajectoryPoint  # noqa: E402
 
 from drgmm_ros import bags  # noqa: E402
 from drgmm_core.robot.learner import Rollout  # noqa: E402
 from drgmm_core.robot.trajectory import Trajectory  # noqa: E402
-from drgmm_ros.conversions import (context_from_msg, context_names_from_msg, context_to_msg,  # noqa: E402
-                                   duration_to_msg, rollout_to_msg)
+from drgmm_ros.conversions import (Context, context_from_msg, context_to_msg, duration_to_msg,  # noqa: E402
+                                   rollout_to_msg, time_to_msg)
 
 pytestmark = pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")
 
@@ -95,27 +94,30 @@ def make_rollout(i: int):
 def test_context_pub_once_reaches_a_subscriber(node):
     topic = f"{TOPIC_PREFIX}/ctx_pub"
     got = []
-    node.create_subscription(Float64MultiArray, topic, got.append, 10)
-    p = start("context", "pub", "0.25", "-1.5", "-2e-3", "3", "--names", "a,b,c,d", "--once", "--topic", topic)
+    node.create_subscription(Context, topic, got.append, 10)
+    p = start("context", "pub", "0.25", "-1.5", "-2e-3", "3", "--names", "a,b,c,d", "--once", "--topic", topic,
+              "--frame-id", "base")
     wait_for(lambda: bool(got) or p.poll() is not None, spin=spinner(node), what="the published context")
     rc, out, err = finish(p)
     assert rc == 0, err
     assert len(got) == 1
-    assert context_from_msg(got[0], ["a", "b", "c", "d"]).tolist() == [0.25, -1.5, -2e-3, 3.0]
-    assert context_names_from_msg(got[0]) == ["a", "b", "c", "d"]
+    c = context_from_msg(got[0], ["a", "b", "c", "d"])
+    assert c.values.tolist() == [0.25, -1.5, -2e-3, 3.0] and c.names == ("a", "b", "c", "d")
+    assert c.frame_id == "base" and c.stamp > 0  # stamped when sent
     assert topic in out
 
 
 def test_context_echo_prints_what_is_published(node):
     topic = f"{TOPIC_PREFIX}/ctx_echo"
-    pub = node.create_publisher(Float64MultiArray, topic, 10)
+    pub = node.create_publisher(Context, topic, 10)
     p = start("context", "echo", "--topic", topic, "--count", "1", "--json", "--timeout", str(DEADLINE))
     wait_for(lambda: pub.get_subscription_count() > 0 or p.poll() is not None, spin=spinner(node),
              what="the echo subscriber")
-    pub.publish(context_to_msg([1.5, -0.25, 7.0], ["x", "y", "z"]))
+    pub.publish(context_to_msg([1.5, -0.25, 7.0], ["x", "y", "z"], time_to_msg(12.5), "table"))
     rc, out, err = finish(p)
     assert rc == 0, err
-    assert [json.loads(line) for line in out.splitlines()] == [{"data": [1.5, -0.25, 7.0], "names": ["x", "y", "z"]}]
+    assert [json.loads(line) for line in out.splitlines()] == [
+        {"values": [1.5, -0.25, 7.0], "names": ["x", "y", "z"], "stamp": 12.5, "frame_id": "table"}]
 
 
 def test_topic_names_resolve_in_the_tools_namespace(node, tmp_path):
@@ -123,20 +125,20 @@ def test_topic_names_resolve_in_the_tools_namespace(node, tmp_path):
     namespaced node's; bag record stores the resolved name."""
     ns_a, ns_b = f"{TOPIC_PREFIX}_a", f"{TOPIC_PREFIX}_b"
     got_a, got_b = [], []
-    node.create_subscription(Float64MultiArray, f"{ns_a}/drgmm/context", got_a.append, 10)
-    node.create_subscription(Float64MultiArray, f"{ns_b}/drgmm/context", got_b.append, 10)
+    node.create_subscription(Context, f"{ns_a}/drgmm/context", got_a.append, 10)
+    node.create_subscription(Context, f"{ns_b}/drgmm/context", got_b.append, 10)
     pubs = [start("context", "pub", "1", "--once", "-n", ns_a),
             start("context", "pub", "2", "--once", "--ros-args", "-r", f"__ns:={ns_b}")]
     wait_for(lambda: (got_a and got_b) or any(p.poll() not in (None, 0) for p in pubs), spin=spinner(node),
              what="the namespaced contexts")
     (rc_a, out_a, err_a), (rc_b, out_b, err_b) = finish(pubs[0]), finish(pubs[1])
     assert (rc_a, rc_b) == (0, 0), (err_a, err_b)
-    assert [list(m.data) for m in got_a] == [[1.0]] and [list(m.data) for m in got_b] == [[2.0]]
+    assert [list(m.values) for m in got_a] == [[1.0]] and [list(m.values) for m in got_b] == [[2.0]]
     assert f"published on {ns_a}/drgmm/context" in out_a and f"{ns_b}/drgmm/context" in out_b
 
-    pub = node.create_publisher(Float64MultiArray, f"{ns_a}/drgmm/recorded", 10)  # no other reader than the bag's
+    pub = node.create_publisher(Context, f"{ns_a}/drgmm/recorded", 10)  # no other reader than the bag's
     rec = start("bag", "record", "drgmm/recorded", "-o", tmp_path / "bag", "--count", "1", "-n", ns_a,
-                "--type", "std_msgs/msg/Float64MultiArray")
+                "--type", "drgmm_interfaces/msg/Context")
     wait_for(lambda: pub.get_subscription_count() > 0 or rec.poll() is not None, spin=spinner(node),
              what="the recorder's subscription")
     pub.publish(context_to_msg([3.0], []))
@@ -145,17 +147,165 @@ def test_topic_names_resolve_in_the_tools_namespace(node, tmp_path):
     assert list(bags.bag_info(tmp_path / "bag")["topics"]) == [f"{ns_a}/drgmm/recorded"]
 
 
+# ----------------------------------------------------------------------------------------------- act
+class FakeActServer:
+    """A stand-in policy node: an Act server at ``name`` in its own rclpy context, spun by a thread (two threads:
+    a goal that runs until canceled does not block the cancel request). The goal decides the answer: no values ->
+    ``no_context``; a first value < 0 -> a motion that runs until canceled; else acted, with feedback and a
+    three-point trajectory. ``reject`` refuses every goal (a busy policy)."""
+
+    def __init__(self, name: str, reject: bool = False) -> None:
+        import threading
+
+        from rclpy.action import ActionServer, CancelResponse, GoalResponse
+        from rclpy.callback_groups import ReentrantCallbackGroup
+        from rclpy.executors import MultiThreadedExecutor
+
+        from drgmm_interfaces.action import Act
+
+        self.Act, self.goals, self.canceled = Act, [], []
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node(f"fake_act_{os.getpid()}", context=self.ctx)
+        self.server = ActionServer(
+            self.node, Act, name, self._execute, callback_group=ReentrantCallbackGroup(),
+            goal_callback=lambda goal: GoalResponse.REJECT if reject else GoalResponse.ACCEPT,
+            cancel_callback=lambda handle: CancelResponse.ACCEPT)
+        self.executor = MultiThreadedExecutor(num_threads=2, context=self.ctx)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+
+    def _execute(self, handle):
+        g = handle.request
+        self.goals.append((list(g.context.values), list(g.context.names), g.context.header.stamp.sec, g.mode,
+                           g.execute))
+        Act = self.Act
+        if len(g.context.values) == 0:
+            handle.succeed()
+            return Act.Result(acted=False, reason="no_context", message="no context received yet")
+        handle.publish_feedback(Act.Feedback(stage="planning", progress=0.0))
+        if g.context.values[0] < 0:
+            handle.publish_feedback(Act.Feedback(stage="executing", progress=0.0))
+            end = time.monotonic() + DEADLINE
+            while not handle.is_cancel_requested and time.monotonic() < end:
+                time.sleep(0.01)
+            self.canceled.append(handle.is_cancel_requested)
+            handle.canceled()
+            return Act.Result(acted=False, reason="canceled", message="canceled during execution",
+                              controller_error_code=-5, controller_error_string="canceled")
+        for progress in (0.0, 0.5, 1.0) if g.execute else ():
+            handle.publish_feedback(Act.Feedback(stage="executing", progress=progress))
+        traj = Trajectory.uniform(["j1", "j2"], [[0.0, 0.1], [0.2, 0.3], [0.4, 0.5]], 1.0)
+        handle.succeed()
+        from drgmm_ros.conversions import trajectory_to_msg
+
+        return Act.Result(acted=True, rollout_id="r-1", component=2, message="planned" if not g.execute else "",
+                          trajectory=trajectory_to_msg(traj))
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.server.destroy()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.ctx)
+        self.thread.join(5.0)
+
+
+@pytest.fixture
+def act_server():
+    servers = []
+
+    def make(name: str, reject: bool = False) -> FakeActServer:
+        servers.append(FakeActServer(name, reject))
+        return servers[-1]
+    yield make
+    for s in servers:
+        s.close()
+
+
+def test_act_sends_one_goal_and_prints_feedback_and_result(act_server):
+    """The goal carries the context, its names and a stamp, the mode and execute; --json gives the result, its
+    trajectory and the feedback; -n resolves <node>/act in the namespace; exit 0 when the policy acted."""
+    ns = f"{TOPIC_PREFIX}_act"
+    server = act_server(f"{ns}/policy_node/act")
+    rc, out, err = run("act", "--context", "-0.0,1.5", "--names", "a,b", "--mode", "sample", "--json", "-n", ns)
+    assert rc == 0, err
+    res = json.loads(out)
+    assert (res["accepted"], res["status"], res["acted"], res["rollout_id"], res["component"]) == (
+        True, "succeeded", True, "r-1", 2)
+    assert res["trajectory"]["joint_names"] == ["j1", "j2"] and res["trajectory"]["times"] == [0.0, 0.5, 1.0]
+    assert res["trajectory"]["positions"][-1] == [0.4, 0.5]
+    assert [f["stage"] for f in res["feedback"]] == ["planning", "executing", "executing", "executing"]
+    assert res["feedback"][-1]["progress"] == 1.0
+    values, names, stamp_sec, mode, execute = server.goals[-1]
+    assert (values, names, mode, execute) == ([0.0, 1.5], ["a", "b"], "sample", True) and stamp_sec > 0
+
+    rc, out, err = run("act", "--context", "0.5", "--dry-run", "--node", f"{ns}/policy_node")  # plan only
+    assert rc == 0, err
+    assert server.goals[-1][3:] == ("", False)  # the node's own mode, nothing executed
+    assert f"goal accepted by {ns}/policy_node/act (plan only)" in out
+    assert "feedback: planning 0 %" in out and "acted: rollout r-1, component 2, 3 points over 1 s" in out
+
+
+def test_act_no_action_rejection_and_errors(act_server):
+    """Exit 1 for a no-action answer and for a refused goal; 2 (one line) without a server or with bad options."""
+    ns = f"{TOPIC_PREFIX}_act_no"
+    server = act_server(f"{ns}/policy_node/act")
+    act_server(f"{ns}/busy/act", reject=True)
+    rc, out, err = run("act", "-n", ns)  # no context: the policy's latest, which it has not got
+    assert rc == 1, err
+    assert server.goals[-1][:2] == ([], []) and "no action (no_context): no context received yet" in out
+    rc, out, err = run("act", "--context", "1", "--node", "busy", "-n", ns, "--json")
+    assert rc == 1, err
+    assert json.loads(out) == {"accepted": False, "status": "rejected", "acted": False, "reason": "rejected",
+                               "message": f"goal rejected by {ns}/busy/act (another goal is running, or the node is "
+                                          "not active)", "feedback": []}
+    cases = [(("act", "--node", f"{ns}/nobody", "--wait", "0.5"), ("no Act server at", f"{ns}/nobody/act")),
+             (("act", "--names", "a"), ("--names needs --context",)),
+             (("act", "--context", "1,2", "--names", "a"), ("--names has 1 names for 2 values",)),
+             (("act", "--context", "1,x"), ("'x' is not a number",)),
+             (("act", "--context", "1", "--timeout", "0"), ("--timeout must be > 0",))]
+    with ThreadPoolExecutor(3) as pool:
+        results = list(pool.map(lambda case: run(*case[0]), cases))
+    for (args, needles), result in zip(cases, results):
+        assert_one_line_error(*result, *needles)
+
+
+def test_act_cancels_its_goal_on_ctrl_c_and_on_timeout(act_server):
+    """Ctrl-C while the motion runs cancels the goal at the server (exit 130); so does --timeout (exit 2)."""
+    import threading
+
+    ns = f"{TOPIC_PREFIX}_act_cancel"
+    server = act_server(f"{ns}/policy_node/act")
+    p = start("act", "--context", "-1", "-n", ns)
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(iter(p.stdout.readline, "")), daemon=True)
+    reader.start()
+    wait_for(lambda: any("feedback: executing" in line for line in lines) or p.poll() is not None,
+             what="the CLI waiting for the result of an executing goal")
+    p.send_signal(2)
+    p.wait(DEADLINE)
+    reader.join(DEADLINE)
+    assert p.returncode == 130, (lines, p.stderr.read())
+    wait_for(lambda: len(server.canceled) == 1, what="the cancel request at the server")
+    assert server.canceled == [True]
+    rc, out, err = run("act", "--context", "-1", "-n", ns, "--timeout", "0.5")
+    assert_one_line_error(rc, out, err, "no result from", "within 0.5 s: the goal was canceled")
+    wait_for(lambda: len(server.canceled) == 2, what="the second cancel request")
+    assert server.canceled == [True, True]
+
+
 # ----------------------------------------------------------------------------------------------- bags
 def test_record_then_play_keeps_messages_order_and_timing(node, tmp_path):
     t_ctx, t_roll = f"{TOPIC_PREFIX}/rec_ctx", f"{TOPIC_PREFIX}/rec_rollout"
     rollout_cls = type(make_rollout(0))
     qos = QoSProfile(depth=50)
-    pub_ctx = node.create_publisher(Float64MultiArray, t_ctx, qos)
+    pub_ctx = node.create_publisher(Context, t_ctx, qos)
     pub_roll = node.create_publisher(rollout_cls, t_roll, qos)
     n, gap = 5, 0.1
     sent = []
     for i in range(n):
-        sent.append((t_ctx, context_to_msg([i, -0.5 * i, 1e-3], ["a", "b", "c"])))
+        sent.append((t_ctx, context_to_msg([i, -0.5 * i, 1e-3], ["a", "b", "c"], time_to_msg(i), "table")))
         sent.append((t_roll, make_rollout(i)))
 
     bag = tmp_path / "roundtrip"
@@ -179,12 +329,12 @@ def test_record_then_play_keeps_messages_order_and_timing(node, tmp_path):
     info = bags.bag_info(bag)
     assert info["storage"] == "mcap"
     assert {t: d["type"] for t, d in info["topics"].items()} == {
-        t_ctx: "std_msgs/msg/Float64MultiArray", t_roll: "drgmm_interfaces/msg/Rollout"}
+        t_ctx: "drgmm_interfaces/msg/Context", t_roll: "drgmm_interfaces/msg/Rollout"}
 
     # play at twice the speed into fresh subscribers on remapped topics
     got = []
     t_ctx2, t_roll2 = t_ctx + "_played", t_roll + "_played"
-    node.create_subscription(Float64MultiArray, t_ctx2, lambda m: got.append((t_ctx, m, time.monotonic())), qos)
+    node.create_subscription(Context, t_ctx2, lambda m: got.append((t_ctx, m, time.monotonic())), qos)
     node.create_subscription(rollout_cls, t_roll2, lambda m: got.append((t_roll, m, time.monotonic())), qos)
     play = start("bag", "play", bag, "--rate", "2", "--wait-for-subscribers",
                  "--remap", f"{t_ctx}:={t_ctx2}", "--remap", f"{t_roll}:={t_roll2}")
@@ -222,15 +372,15 @@ def test_bag_written_by_drgmm_ros_is_a_rosbag2_bag(tmp_path, storage):
         generated = json.loads((share / pkg / kind / f"{name}.json").read_text())
         assert tm["type_description_hash"] in [h["hash_string"] for h in generated["type_hashes"]]
 
-    store = bags.typestore(["std_msgs/msg/Float64MultiArray", "drgmm_interfaces/msg/Rollout"])
+    store = bags.typestore(["drgmm_interfaces/msg/Context", "drgmm_interfaces/msg/Rollout"])
     with Reader(path) as reader:
         assert reader.message_count == 3
         assert {c.topic: c.msgtype for c in reader.connections} == {
-            "/drgmm/context": "std_msgs/msg/Float64MultiArray", "/drgmm/rollout": "drgmm_interfaces/msg/Rollout"}
+            "/drgmm/context": "drgmm_interfaces/msg/Context", "/drgmm/rollout": "drgmm_interfaces/msg/Rollout"}
         assert all(c.msgdef.data for c in reader.connections)  # the definitions travel with the bag
         read = [(c.topic, t, store.deserialize_cdr(d, c.msgtype)) for c, t, d in reader.messages()]
     assert [(t, ts) for t, ts, _ in read] == [(t, ts) for t, _, ts in msgs]
-    assert read[0][2].data.tolist() == [0.1, -0.2] and read[0][2].layout.dim[0].label == "p,q"
+    assert read[0][2].values.tolist() == [0.1, -0.2] and read[0][2].names == ["p", "q"]
     r = read[1][2]
     assert (r.id, r.component, r.model_version, list(r.context_names)) == ("r4", 1, 4, ["a", "b", "c"])
     assert r.latent.tolist() == [1.0, -4.0]

@@ -26,7 +26,8 @@
     warn_period: 2.0
     # seconds between two status messages on /diagnostics, [0.05, 3600]
     status_period: 1.0
-    # frame_id of ~/detections and ~/markers (/perception_node/detections, .../markers)
+    # frame_id of the contexts on drgmm/context (drgmm_interfaces/Context, stamped with the image's stamp), of
+    # ~/detections and ~/markers (/perception_node/detections, .../markers): the robot base frame
     table_frame: "table"
     # seconds without an image after which the status turns STALE, [0.05, 3600]
     stale_after: 5.0
