@@ -26,6 +26,17 @@ iterative RWR-GMM with ``forgetting``: ``DrGmmModel.update``), writes ``out_dir/
 journals the update and announces it. On restart with the same ``out_dir`` the journal is replayed: pending data
 come back, the latest model is loaded, and a batch that was complete but not yet used is updated at once.
 
+Services (in the node's own namespace: ``/learner_node/...``, ``/arm1/learner_node/...`` under ``__ns:=/arm1``):
+
+* ``~/submit_reward`` (``drgmm_interfaces/srv/SubmitReward``: rollout_id, reward -> accepted, message): the reward
+  topic with an answer. The same checks and journaling (and the same ack on ``~/ack``); in addition the rollout must
+  have been received and not be rewarded yet (a reward topic message may come before its rollout; a service caller
+  gets told). ``accepted`` true = the reward is in the journal, fsync'ed: a SIGKILL after the answer loses nothing.
+* ``~/save`` (``std_srvs/Trigger``): writes the current model to ``out_dir/model_current.npz`` (a stable path to the
+  latest version) and ``out_dir/learner_state.json`` (version, model file, settings, counts, the ids pending an
+  update or waiting for their rollout / reward), each atomically (temporary file, fsync, rename); the message names
+  both files. The journal needs no saving (every record is fsync'ed as it arrives) and stays what a restart replays.
+
 Bad messages (empty id, NaN/inf, context or latent sizes that do not match the model, context names other than the
 model's, a component or weights size that does not fit the model, non-finite rewards) are refused: one log line,
 a ``warn`` status naming the problem, nothing journaled, no ack; the node stays up.
@@ -44,6 +55,7 @@ from pathlib import Path
 import numpy as np
 from rclpy.node import Node
 from std_msgs.msg import String
+from std_srvs.srv import Trigger
 
 from drgmm_core.errors import DrgmmInputError
 from drgmm_core.robot.learner import Learner
@@ -92,6 +104,10 @@ class LearnerNode(Node):
         self.status = StatusPublisher(self)
         self.create_subscription(conv.Rollout, "drgmm/rollout", self._on_rollout, reliable)
         self.create_subscription(conv.Reward, "drgmm/reward", self._on_reward, reliable)
+        from drgmm_interfaces.srv import SubmitReward
+
+        self.create_service(SubmitReward, "~/submit_reward", self._on_submit_reward)
+        self.create_service(Trigger, "~/save", self._on_save)
         self.create_timer(float(period), self._periodic_status)
 
         lr = self.learner
@@ -137,6 +153,42 @@ class LearnerNode(Node):
             return
         self._ack("reward", rid)
         self._schedule_update()
+
+    def _on_submit_reward(self, request, response):
+        """``~/submit_reward``: the reward topic's checks (:func:`conversions.reward_from_msg`) and journaling, plus
+        a known, not yet rewarded rollout; accepted = journaled and fsync'ed."""
+        try:
+            rid, value = conv.reward_from_msg(request)
+            response.message = self.learner.submit_reward(rid, value)
+        except DrgmmInputError as exc:
+            self._refuse("reward", exc)
+            response.accepted, response.message = False, str(exc)
+            return response
+        except Exception as exc:  # never let a request take the node down
+            self._refuse("reward", exc, level="error")
+            response.accepted, response.message = False, f"{type(exc).__name__}: {exc}"
+            return response
+        response.accepted = True
+        self.get_logger().info(f"~/submit_reward: {response.message}")
+        self._ack("reward", rid)
+        self._schedule_update()
+        return response
+
+    def _on_save(self, request, response):
+        """``~/save``: the current model and a state summary, atomically (:meth:`Learner.save_snapshot`)."""
+        try:
+            model_file, state_file = self.learner.save_snapshot()
+        except Exception as exc:  # a full disk, a removed out_dir: say it, stay up
+            response.success, response.message = False, f"save failed: {type(exc).__name__}: {exc}"
+            self.get_logger().error(response.message)
+            return response
+        lr = self.learner
+        response.success = True
+        response.message = (f"saved model v{lr.version} to {model_file} and the learner state ({lr.pending} pending, "
+                            f"{len(lr.rollouts)} rollouts, {len(lr.rewards)} rewards) to {state_file}; the journal "
+                            f"{lr.journal.path} is on disk already (fsync per record) and is what a restart replays")
+        self.get_logger().info(response.message)
+        return response
 
     def _ack(self, kind: str, rid: str) -> None:
         self.ack_pub.publish(conv.learner_ack_to_msg(kind, rid))

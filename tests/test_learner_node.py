@@ -102,6 +102,7 @@ class Peer(Participant):
         self.model_sub = self.node.create_subscription(conv.ModelUpdate, "/drgmm/model", self.models.append,
                                                        LATCHED)
         self.status_sub = subscribe_statuses(self.node, self.status, "/learner_node")
+        self.clients: dict = {}
 
     def wait_connected(self) -> None:
         self.wait(lambda: self.rollout_pub.get_subscription_count() >= 1 and
@@ -111,6 +112,25 @@ class Peer(Participant):
 
     def acked(self, kind: str) -> set[str]:
         return {i for k, i in self.acks if k == kind}
+
+    def call(self, srv_type, name: str, request):
+        """Call a learner service (waiting for it) and return the response."""
+        client = self.clients.get(name) or self.clients.setdefault(name, self.node.create_client(srv_type, name))
+        self.wait(client.service_is_ready, f"the service {name}")
+        future = client.call_async(request)
+        self.wait(future.done, f"the answer of {name}")
+        return future.result()
+
+    def submit(self, rollout_id: str, reward: float):
+        from drgmm_interfaces.srv import SubmitReward
+
+        return self.call(SubmitReward, "/learner_node/submit_reward",
+                         SubmitReward.Request(rollout_id=rollout_id, reward=reward))
+
+    def save(self):
+        from std_srvs.srv import Trigger
+
+        return self.call(Trigger, "/learner_node/save", Trigger.Request())
 
 
 
@@ -396,6 +416,74 @@ def test_sigkill_loses_no_acknowledged_reward_and_leaves_a_loadable_model(start_
         assert stop_node(proc) == 0, log.read_text()
     records = [json.loads(line) for line in (out / "journal.jsonl").read_text().splitlines() if line]
     assert [r["version"] for r in records if r["type"] == "update"] == [1, 2]
+
+
+def test_submit_reward_service_and_save(start_model, peer, tmp_path):
+    """~/submit_reward: the reward topic's checks and journaling with an answer (and the ack), refusing an unknown
+    or already rewarded rollout; the batch it completes updates as from the topic. ~/save: the current model and the
+    state summary, atomically."""
+    model = DrGmmModel.load(start_model)
+    out, log = tmp_path / "learner", tmp_path / "learner.log"
+    pairs = make_rollouts(model, 3, seed=5, prefix="s")
+    proc = start_learner(start_model, out, log, "batch_size:=3")
+    try:
+        peer.wait_connected()
+        for r, _ in pairs:
+            peer.rollout_pub.publish(r)
+        peer.wait(lambda: len(peer.acked("rollout")) == 3, "the rollout acks")
+        first = pairs[0][1]
+        res = peer.submit(first.rollout_id, first.reward)
+        assert res.accepted and "journaled; 1 of 3 rewarded rollouts pending" in res.message, res.message
+        assert journal_ids(out)[1] == {first.rollout_id}  # on disk when answered
+        peer.wait(lambda: first.rollout_id in peer.acked("reward"), "the reward's ack")
+        refused = {"has a reward already": (first.rollout_id, 0.0), "unknown rollout id": ("nobody", 1.0),
+                   "not finite": (pairs[1][0].id, float("nan")), "reward without a rollout id": ("", 1.0)}
+        for needle, (rid, value) in refused.items():
+            res = peer.submit(rid, value)
+            assert not res.accepted and needle in res.message, (needle, res.message)
+        assert journal_ids(out)[1] == {first.rollout_id}  # nothing journaled for a refused one
+        assert all(peer.submit(w.rollout_id, w.reward).accepted for _, w in pairs[1:])
+        peer.wait(lambda: any(m.version == 1 for m in peer.models), "model v1 from the service's rewards")
+        v1 = core_update(model, pairs, 0.8, 0.5)
+        assert_same_model(out / "model_v1.npz", v1)
+
+        res = peer.save()
+        assert res.success and str(out / "model_current.npz") in res.message, res.message
+        assert_same_model(out / "model_current.npz", v1)
+        state = json.loads((out / "learner_state.json").read_text())
+        assert (state["version"], state["pending"], state["consumed"], state["rollouts"], state["rewards"]) == (
+            1, 0, 3, 3, 3)
+        assert state["model_path"] == str((out / "model_v1.npz").resolve()) and state["pending_ids"] == []
+        assert not [p for p in out.iterdir() if p.suffix == ".tmp"]  # renamed into place
+        assert proc.poll() is None
+    finally:
+        assert stop_node(proc) == 0, log.read_text()
+    text = log.read_text()
+    assert "unknown rollout id 'nobody'" in text and "saved model v1" in text
+
+
+def test_a_reward_the_service_accepted_survives_sigkill(start_model, peer, tmp_path):
+    """accepted = journaled and fsync'ed: SIGKILL right after the answer (update pending), restart -> the update."""
+    model = DrGmmModel.load(start_model)
+    out, log = tmp_path / "learner", tmp_path / "learner.log"
+    pairs = make_rollouts(model, 2, seed=6, prefix="kill")
+    proc = start_learner(start_model, out, log, "batch_size:=2", "update_delay:=30.0")
+    peer.wait_connected()
+    for r, _ in pairs:
+        peer.rollout_pub.publish(r)
+    peer.wait(lambda: len(peer.acked("rollout")) == 2, "the rollout acks")
+    assert all(peer.submit(w.rollout_id, w.reward).accepted for _, w in pairs)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=DEADLINE)
+    assert journal_ids(out) == ({r.id for r, _ in pairs}, {w.rollout_id for _, w in pairs})
+    assert not (out / "model_v1.npz").exists()
+    peer.models.clear()
+    proc = start_learner(start_model, out, log, "batch_size:=2")
+    try:
+        peer.wait(lambda: any(m.version == 1 for m in peer.models), "model v1 after the restart")
+        assert_same_model(out / "model_v1.npz", core_update(model, pairs, 0.8, 0.5))
+    finally:
+        assert stop_node(proc) == 0, log.read_text()
 
 
 def test_yaml_declares_every_parameter_with_a_description_and_range(start_model, tmp_path):

@@ -19,20 +19,31 @@ META_KEY = "__metadata__"
 def atomic_write_npz(path: str | os.PathLike, arrays: dict[str, np.ndarray], metadata: dict[str, Any]) -> None:
     """Write arrays and a JSON metadata entry to ``path`` atomically: readers see the old file or the new one,
     never a partial one, even if the process is killed mid-write."""
-    path = Path(path)
-    directory = path.parent if str(path.parent) else Path(".")
-    directory.mkdir(parents=True, exist_ok=True)
     payload = {k: np.asarray(v) for k, v in arrays.items()}
     for k, v in payload.items():
         if v.dtype == object:
             raise TypeError(f"array {k!r} has dtype object; model files hold plain arrays only")
     payload[META_KEY] = np.array(json.dumps(metadata, sort_keys=True))
+    _atomic_write(Path(path), lambda fh: np.savez(fh, **payload))
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> None:
+    """Write ``text`` (UTF-8) to ``path`` atomically, as :func:`atomic_write_npz` writes a model file."""
+    data = text.encode("utf-8")
+    _atomic_write(Path(path), lambda fh: fh.write(data))
+
+
+def _atomic_write(path: Path, write: Any) -> None:
+    """``write(binary file)`` into a temporary file beside ``path``, fsync, rename over ``path``, fsync the
+    directory."""
+    directory = path.parent if str(path.parent) else Path(".")
+    directory.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
     try:
         with os.fdopen(fd, "wb") as fh:
             # mkstemp creates the file 0600; give it the mode a plain open() would (the old file's, or by umask)
             os.fchmod(fh.fileno(), _target_mode(path))
-            np.savez(fh, **payload)
+            write(fh)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)

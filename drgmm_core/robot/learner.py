@@ -26,6 +26,7 @@ import numpy as np
 
 from ..errors import DrgmmInputError, ModelFormatError
 from ..model.drgmm import DrGmmModel
+from ..model.fileio import atomic_write_text
 from .trajectory import Trajectory
 
 
@@ -308,6 +309,62 @@ class Learner:
         self.journal.append({"type": "reward", "rollout_id": rollout_id, "reward": float(reward)})
         self.rewards[rollout_id] = float(reward)
         return True
+
+    def submit_reward(self, rollout_id: str, reward: float) -> str:
+        """The strict :meth:`add_reward` of a caller that waits for an answer (the learner node's
+        ``~/submit_reward`` service): the rollout must be known and not rewarded yet.
+
+        Parameters
+        ----------
+        rollout_id : str
+        reward : float
+
+        Returns
+        -------
+        str
+            One line saying what was journaled (the reward is on disk when this returns).
+
+        Raises
+        ------
+        DrgmmInputError
+            An empty id, a reward that is not finite (:meth:`add_reward`'s checks), an id no journaled rollout has,
+            or a rollout that has a reward already (the first one is kept).
+        """
+        if not rollout_id:
+            raise DrgmmInputError("reward without a rollout id")
+        if rollout_id in self.rewards:
+            raise DrgmmInputError(f"rollout {rollout_id} has a reward already ({self.rewards[rollout_id]:g}): the "
+                                  "first one is kept")
+        if not math.isfinite(float(reward)):
+            raise DrgmmInputError(f"reward for {rollout_id} is not finite")
+        if rollout_id not in self.rollouts:
+            raise DrgmmInputError(f"unknown rollout id {rollout_id!r} (no such rollout received)")
+        self.add_reward(rollout_id, reward)
+        return (f"reward {float(reward):g} for rollout {rollout_id} journaled; {self.pending} of {self.batch_size} "
+                "rewarded rollouts pending")
+
+    # ------------------------------------------------------------------ snapshot
+    def save_snapshot(self) -> tuple[Path, Path]:
+        """Write the current state where a person or a tool can take it, atomically (temporary file, fsync,
+        rename): the current model as ``out_dir/model_current.npz`` and ``out_dir/learner_state.json`` (version,
+        the versioned model file, the settings, :meth:`counts`, the ids pending an update and those waiting for
+        their rollout or reward). The journal needs nothing: every record is fsync'ed as it is appended, and it
+        stays what a restart replays (the snapshot is never read back).
+
+        Returns
+        -------
+        model_file, state_file : Path
+        """
+        model_file = self.out_dir / "model_current.npz"
+        self.model.save(model_file)  # atomic
+        state = {"version": self.version, "model_path": str(Path(self.model_path).resolve()),
+                 "journal": str(self.journal.path.resolve()), "batch_size": self.batch_size,
+                 "forgetting": self.forgetting, "epsilon": self.epsilon, **self.counts(), "pending_ids": self.ready(),
+                 "unrewarded_rollouts": [r for r in self.rollouts if r not in self.rewards],
+                 "rewards_without_rollout": [r for r in self.rewards if r not in self.rollouts]}
+        state_file = self.out_dir / "learner_state.json"
+        atomic_write_text(state_file, json.dumps(state, indent=1, allow_nan=False) + "\n")
+        return model_file, state_file
 
     # ------------------------------------------------------------------ update
     def maybe_update(self) -> UpdateResult | None:

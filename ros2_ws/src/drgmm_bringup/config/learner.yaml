@@ -1,4 +1,7 @@
 # learner_node parameters (drgmm_ros/learner_node.py). All are read-only at run time: edit and restart.
+# Services beside the topics: ~/submit_reward (drgmm_interfaces/srv/SubmitReward, the reward topic with an answer)
+# and ~/save (std_srvs/Trigger: out_dir/model_current.npz and out_dir/learner_state.json, atomically), e.g.
+#   ros2 service call /learner_node/save std_srvs/srv/Trigger
 # Override on the command line, e.g.
 #   ros2 run drgmm_ros learner_node --ros-args --params-file learner.yaml -p model_path:=/path/to/model.npz
 /**/learner_node:
