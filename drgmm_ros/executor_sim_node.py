@@ -1,59 +1,88 @@
-"""executor_sim_node: "executes" each rollout's joint trajectory on the Panda model by forward kinematics in the
-simulated feeding scene and publishes its reward — a thin ROS shell on :class:`drgmm_core.sim.executor.SimExecutor`
-(scene matching, deadlines, pairing) and :class:`drgmm_core.tasks.feeding.FeedingExecutor` (the reward).
+"""executor_sim_node: the simulated ros2_control arm — a ``FollowJointTrajectory`` action server that accepts,
+executes and answers goals as Jazzy's joint_trajectory_controller does, publishes ``joint_states``, and scores each
+executed motion in the simulated feeding scene its rollout was planned for. A thin ROS shell on
+:class:`drgmm_core.sim.recording.RecordingArm` (the controller core
+:class:`drgmm_core.sim.arm.SimulatedJointTrajectoryController`, ``docs/controller.md``, recording what the arm did)
+and :class:`drgmm_core.sim.executor.SimExecutor` (scene matching, pairing, the reward of
+:class:`drgmm_core.tasks.feeding.FeedingExecutor`).
 
 The robot and its tool come from the shared robot parameters (:func:`drgmm_ros.node_utils.declare_robot`:
-urdf_path, tip_frame, tool_frame, tool_offset, joint_names; drgmm_bringup's ``config/robot.yaml``), the same the
-policy node plans with, so the executor scores the tool the policy plans for.
+robot_description / urdf_path, tip_frame, tool_frame, tool_offset, joint_names; drgmm_bringup's ``config/robot.yaml``),
+the same the policy node plans with; the controller's ``joints`` are ``joint_names``.
 
-Topics
-------
-* subscribes ``/drgmm/rollout`` (``drgmm_interfaces/Rollout``, RELIABLE keep-last ``qos_depth``): the unit of
-  execution. A Rollout carries its id *and* the trajectory, so no pairing is needed to know which rollout a
-  reward belongs to.
-* subscribes ``/drgmm/joint_trajectory`` (``trajectory_msgs/JointTrajectory``, RELIABLE): the same trajectories the
-  policy sends to the arm. A trajectory whose content (joint names, times, positions) equals the trajectory of a
-  rollout received within ``pair_timeout`` s (before or after it) is that rollout's and is not executed twice. A
-  trajectory without a rollout (e.g. from ``ros2 topic pub``) is executed after ``pair_timeout`` when
-  ``score_bare_trajectories`` is true, and its score goes to the status and the log only: there is no rollout id to
-  publish a reward for.
-* subscribes ``/sim/context_truth`` (``drgmm_interfaces/Context``, the feeding context: soup x, y, apple
-  x, y, head x, y, choice; RELIABLE, once VOLATILE and once TRANSIENT_LOCAL so that the latched last scene of
-  ``camera_sim_node`` reaches an executor started later) from ``camera_sim_node``: the ground-truth scene (the
-  table height is this node's ``table_z`` parameter: keep it equal to the camera simulator's). The last ``scene_history``
-  distinct scenes are kept; a rollout is executed in the newest one whose object positions are within
-  ``scene_match_tolerance`` (m, max over the 6 coordinates) of the rollout's context, i.e. the scene the rollout was
-  planned for even when the simulator has already moved on (0 = always the newest scene); the scene's choice must
-  equal the rollout's (the same table asked for the other food is another episode). The food to reach is the
-  ground truth's choice. A rollout without a matching scene waits up to ``scene_timeout`` s, then is dropped.
-* publishes ``/drgmm/reward`` (``drgmm_interfaces/Reward``: rollout id, reward; RELIABLE keep-last ``qos_depth``).
-* publishes ``/sim/next_episode`` (``std_msgs/Empty``) after each executed rollout — and, when
-  ``next_episode_on_failure`` is true, after a rollout that was refused or dropped — so that the camera simulator
-  draws a new scene.
-* publishes ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``, name ``/executor_sim_node``): after every
-  execution (level ok; values rollout_id, reward, its terms and distances, context_error = max |rollout context -
-  ground truth| over the object coordinates, food, planned_food) and every refusal (warn, with the reason).
+The arm
+-------
+* action server ``controller_action`` (``control_msgs/action/FollowJointTrajectory``, default
+  ``/panda_arm_controller/follow_joint_trajectory``; a relative name resolves in the node's namespace): a goal the
+  controller's rules reject (joints other than its own, times not strictly increasing, a non-zero last velocity
+  unless ``allow_nonzero_velocity_at_trajectory_end``, efforts, ragged points, ...) is rejected by the goal callback
+  (no result, as the real controller does), with its reason in the log and on ``/diagnostics``. An accepted goal
+  preempts the running one (aborted, INVALID_GOAL), is executed at ``update_rate`` with feedback every cycle, and
+  ends with the controller's error code and string: SUCCESSFUL, PATH_TOLERANCE_VIOLATED (a first point at t = 0
+  farther than the path tolerance from the arm aborts at once), GOAL_TOLERANCE_VIOLATED; a cancel holds the arm
+  where it is and answers canceled.
+* subscribes ``drgmm/joint_trajectory`` (``trajectory_msgs/JointTrajectory``, RELIABLE): the controller's topic
+  interface (what policy_node sends with ``controller_action`` ""): executed the same way, without result or
+  tolerances of its own; a rejected one is logged and put on ``/diagnostics``.
+* publishes ``joint_states`` (``sensor_msgs/JointState``, RELIABLE keep-last 10, stamped with the node's clock) every
+  control cycle, also when idle. The arm starts at ``initial_positions`` (default the Panda home).
+* Time: the simulated arm's clock advances exactly one period (1 / ``update_rate``) per control cycle, so the motion
+  it records has no timer jitter; a loaded machine slows the simulation (as a simulator's real-time factor below 1),
+  it never makes it jerk. Header stamps (goals, feedback, joint states) are the node's ROS clock.
+* The controller's parameters (read-only, as a configured controller's): ``update_rate``,
+  ``allow_partial_joints_goal``, ``allow_nonzero_velocity_at_trajectory_end``,
+  ``allow_integration_in_goal_trajectories``, ``interpolate_from_desired_state``, ``interpolation_method``,
+  ``constraints.stopped_velocity_tolerance``, ``constraints.goal_time``, ``constraints.<joint>.trajectory`` /
+  ``.goal`` for every joint, and the arm's ``lag`` (first-order time constant, s; 0 = it is where it was commanded).
+
+The reward
+----------
+* subscribes ``drgmm/rollout`` (``drgmm_interfaces/Rollout``, RELIABLE keep-last ``qos_depth``): the rollout a
+  trajectory belongs to. The execution whose trajectory (an action goal's or a topic message's) has the content of
+  the rollout's (joint names, times, positions) is that rollout's, in either order (an execution that ended waits
+  ``pair_timeout`` s for its rollout; a rollout waits while its trajectory executes). The reward is computed on the
+  **executed** motion (the joint positions the arm went through, with their times); a canceled or preempted
+  execution gets none. A rollout whose trajectory does not reach the arm within ``pair_timeout`` s is scored on its
+  planned trajectory when ``score_unexecuted_rollouts`` (the status says so), else dropped. An execution without a
+  rollout is scored on the status only (``score_bare_trajectories``: there is no rollout id to reward).
+* subscribes ``sim/context_truth`` (``drgmm_interfaces/Context``, the feeding context: soup x, y, apple x, y, head x,
+  y, choice; RELIABLE, once VOLATILE and once TRANSIENT_LOCAL so that the latched last scene of ``camera_sim_node``
+  reaches an executor started later): the ground-truth scene (the table height is this node's ``table_z``
+  parameter: keep it equal to the camera simulator's). The last ``scene_history`` distinct scenes are kept; a
+  rollout is scored in the newest one whose object positions are within ``scene_match_tolerance`` (m, max over the
+  6 coordinates) of the rollout's context and whose choice equals the rollout's (0 = always the newest scene). A
+  rollout without a matching scene waits up to ``scene_timeout`` s, then is dropped.
+* publishes ``drgmm/reward`` (``drgmm_interfaces/Reward``: rollout id, reward; RELIABLE keep-last ``qos_depth``) and
+  ``sim/next_episode`` (``std_msgs/Empty``) after each scored rollout — and, when ``next_episode_on_failure``, after
+  a rollout that was refused or dropped — so that the camera simulator draws a new scene.
+* publishes ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``, name = the node's fully qualified name): after
+  every scored rollout (ok; rollout_id, reward, its terms and distances, context_error, food, planned_food, the
+  execution's status and samples), every refusal and every rejected goal (warn, with the reason).
 
 The reward (``drgmm_core.tasks.feeding``): -(w_food * food distance in the food phase + w_mouth * final mouth distance
 + w_smooth * joint acceleration/jerk + w_collision * penetration into the other plate or the table + w_limits *
-joint limit excess); the weights are parameters, changeable at run time.
-
-Bad rollouts/trajectories (empty id, NaN/inf, joint names other than the robot's, ragged points, fewer than 4
-points, times not strictly increasing) and bad ground-truth messages (wrong size or names, NaN, a choice that is not
-1/2) are refused with one log line and a warn status; no reward is published for them and the node stays up.
+joint limit excess); the weights are parameters, changeable at run time. Bad rollouts (empty id, NaN/inf, joint
+names other than the robot's, ragged points, fewer than 4 points, times not strictly increasing) and bad
+ground-truth messages are refused with one log line and a warn status; no reward is published for them and the node
+stays up.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.node import Node
 from std_msgs.msg import Empty
 from trajectory_msgs.msg import JointTrajectory
 
 from drgmm_core.errors import DrgmmInputError
 from drgmm_core.robot import learner as core
+from drgmm_core.robot.kinematics import PANDA_HOME
+from drgmm_core.sim.arm import ControllerSettings, ErrorCode, SimulatedJointTrajectoryController, TrajectoryGoal
 from drgmm_core.sim.executor import ExecutorSettings, Outcome, SimExecutor
+from drgmm_core.sim.recording import Execution, RecordingArm, goal_key
 from drgmm_core.tasks.feeding import CONTEXT_NAMES, FeedingExecutor, RewardWeights
 
 from . import conversions as conv
@@ -62,42 +91,107 @@ from .node_utils import StatusPublisher, declare, declare_robot, latched_qos, re
 NODE_NAME = "executor_sim_node"
 WEIGHTS = ("food", "mouth", "smooth", "collision", "limits")
 _DEFAULT_W = RewardWeights()
+_DEFAULT_C = ControllerSettings()
+CONTROLLER_ACTION = "/panda_arm_controller/follow_joint_trajectory"
+SWITCHES = ("allow_partial_joints_goal", "allow_nonzero_velocity_at_trajectory_end",
+            "allow_integration_in_goal_trajectories", "interpolate_from_desired_state")
 
 
 def declare_parameters(node: Node) -> None:
-    """Declare the executor's own parameters (``config/executor_sim.yaml``; the robot's are
-    :func:`~drgmm_ros.node_utils.declare_robot`'s)."""
+    """Declare the scoring parameters (``config/executor_sim.yaml``; the robot's are
+    :func:`~drgmm_ros.node_utils.declare_robot`'s, the controller's :func:`declare_controller_parameters`')."""
     declare(node, "table_z", 0.0, "Height (m) of the table top in the robot base frame.", lo=-2.0, hi=2.0)
     for w in WEIGHTS:
         declare(node, f"w_{w}", float(getattr(_DEFAULT_W, w)), f"Weight of the {w} term of the reward "
                 "(drgmm_core.tasks.feeding).", lo=0.0, hi=1e6)
     declare(node, "scene_match_tolerance", 0.03, "Max distance (m) between a rollout's context and a ground-truth "
-            "scene to execute it there; 0 = always the newest scene.", lo=0.0, hi=10.0)
+            "scene to score it there; 0 = always the newest scene.", lo=0.0, hi=10.0)
     declare(node, "scene_timeout", 5.0, "Seconds a rollout waits for a matching ground-truth scene.", lo=0.0,
             hi=3600.0)
-    declare(node, "pair_timeout", 1.0, "Seconds a trajectory on /drgmm/joint_trajectory waits for its rollout.",
-            lo=0.0, hi=3600.0)
-    declare(node, "score_bare_trajectories", True, "Score trajectories that come without a rollout (status and log "
+    declare(node, "pair_timeout", 1.0, "Seconds an execution waits for its rollout after it ended, and a rollout "
+            "for its trajectory to reach the arm.", lo=0.0, hi=3600.0)
+    declare(node, "score_bare_trajectories", True, "Score executions that come without a rollout (status and log "
             "only).")
-    declare(node, "next_episode_on_failure", True, "Publish /sim/next_episode also after a refused or dropped "
+    declare(node, "score_unexecuted_rollouts", True, "Score a rollout whose trajectory never reached the arm on its "
+            "planned trajectory (else it is dropped).")
+    declare(node, "next_episode_on_failure", True, "Publish sim/next_episode also after a refused or dropped "
             "rollout.")
     declare(node, "scene_history", 50, "Ground-truth scenes kept for matching.", lo=1, hi=100000, read_only=True)
     declare(node, "qos_depth", 100, "Keep-last depth of the rollout subscription and the reward publisher "
             "(RELIABLE).", lo=1, hi=1000000, read_only=True)
 
 
+def declare_controller_parameters(node: Node, joints) -> None:
+    """Declare the simulated controller's parameters (read-only; joint_trajectory_controller's names)."""
+    declare(node, "controller_action", CONTROLLER_ACTION, "Name of the FollowJointTrajectory action server "
+            "(relative names resolve in the node's namespace).", read_only=True)
+    declare(node, "update_rate", _DEFAULT_C.update_rate, "Control cycles per second (Hz); joint_states are "
+            "published every cycle.", lo=1.0, hi=2000.0, read_only=True)
+    declare(node, "initial_positions", [float(q) for q in PANDA_HOME], "Where the arm starts, one position per "
+            "joint of joint_names (default the Panda home).", read_only=True)
+    for name in SWITCHES:
+        declare(node, name, bool(getattr(_DEFAULT_C, name)), f"joint_trajectory_controller's {name}.",
+                read_only=True)
+    declare(node, "interpolation_method", _DEFAULT_C.interpolation_method, "How the controller samples between "
+            "points.", choices=("splines", "none"), read_only=True)
+    declare(node, "constraints.stopped_velocity_tolerance", _DEFAULT_C.stopped_velocity_tolerance, "Default goal "
+            "velocity tolerance of every joint (rad/s; checked only with a velocity command interface).", lo=0.0,
+            hi=100.0, read_only=True)
+    declare(node, "constraints.goal_time", _DEFAULT_C.goal_time, "Default seconds after the last point to reach the "
+            "goal tolerances; 0 = wait without limit.", lo=0.0, hi=3600.0, read_only=True)
+    for j in joints:
+        for kind, what in (("trajectory", "path"), ("goal", "goal")):
+            declare(node, f"constraints.{j}.{kind}", 0.0, f"Default {what} position tolerance of {j} (rad or m); "
+                    "0 = not enforced.", lo=0.0, hi=100.0, read_only=True)
+    declare(node, "lag", _DEFAULT_C.lag, "The simulated arm's first-order time constant (s); 0 = the arm is where "
+            "it was commanded.", lo=0.0, hi=10.0, read_only=True)
+
+
+def controller_settings(get, joints) -> ControllerSettings:
+    """The :class:`ControllerSettings` of the parameters (``get(name)`` -> value)."""
+    return ControllerSettings(
+        update_rate=float(get("update_rate")), **{name: bool(get(name)) for name in SWITCHES},
+        interpolation_method=str(get("interpolation_method")),
+        stopped_velocity_tolerance=float(get("constraints.stopped_velocity_tolerance")),
+        goal_time=float(get("constraints.goal_time")),
+        trajectory={j: float(get(f"constraints.{j}.trajectory")) for j in joints},
+        goal={j: float(get(f"constraints.{j}.goal")) for j in joints}, lag=float(get("lag")))
+
+
+@dataclasses.dataclass
+class _ActiveGoal:
+    handle: object
+    result: object = None  # the controller's Result once the goal ended
+
+
 class ExecutorSimNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
         conv.require_interfaces()
+        if conv.FollowJointTrajectory is None:
+            raise ImportError("control_msgs is not built: run `make venv` (or source a ROS install that has it)")
         robot = declare_robot(self)
         declare_parameters(self)
+        joints = tuple(robot.joint_names)
+        declare_controller_parameters(self, joints)
         self.core = SimExecutor(FeedingExecutor(robot), self._settings(), int(self._param("scene_history")))
         self.add_post_set_parameters_callback(lambda _params: setattr(self.core, "settings", self._settings()))
+        settings = controller_settings(self._param, joints)
+        self.arm = RecordingArm(SimulatedJointTrajectoryController(joints, self._param("initial_positions"),
+                                                                   settings))
+        self.rate = settings.update_rate
+        self._cycles, self._offset = 0, self._ros_seconds()  # the arm's clock: cycles / rate; ROS = arm + offset
+        self._goal: _ActiveGoal | None = None
+        self.n_rejected = 0
+        self._make_interfaces()
+        self.get_logger().info(f"simulated arm {list(joints)} at {self.rate:g} Hz, FollowJointTrajectory server "
+                               f"{self._param('controller_action')!r}; scoring the tool {robot.frame!r}")
 
+    def _make_interfaces(self) -> None:
         reliable = reliable_qos(int(self._param("qos_depth")))
         self.reward_pub = self.create_publisher(conv.Reward, "drgmm/reward", reliable)
         self.episode_pub = self.create_publisher(Empty, "sim/next_episode", 10)
+        self.joint_state_pub = self.create_publisher(conv.JointStateMsg, "joint_states", reliable_qos(10))
         self.status = StatusPublisher(self)
         self.create_subscription(conv.Rollout, "drgmm/rollout", self._on_rollout, reliable)
         self.create_subscription(JointTrajectory, "drgmm/joint_trajectory", self._on_trajectory, 10)
@@ -105,10 +199,13 @@ class ExecutorSimNode(Node):
         # also gets camera_sim_node's latched last scene when this node starts later; repeats are merged
         self.create_subscription(conv.Context, "sim/context_truth", self._on_truth, 20)
         self.create_subscription(conv.Context, "sim/context_truth", self._on_truth, latched_qos())
+        self.action = ActionServer(self, conv.FollowJointTrajectory, str(self._param("controller_action")),
+                                   execute_callback=self._execute, goal_callback=self._on_goal,
+                                   cancel_callback=lambda _handle: CancelResponse.ACCEPT)
+        self.create_timer(1.0 / self.rate, self._cycle)
         self.create_timer(0.05, self._tick)
-        self.get_logger().info(f"executing {robot.joint_names} on {robot.frame!r}; waiting for /sim/context_truth")
 
-    # ------------------------------------------------------------------ parameters
+    # ------------------------------------------------------------------ parameters, clocks
     def _param(self, name):
         return self.get_parameter(name).value
 
@@ -116,9 +213,108 @@ class ExecutorSimNode(Node):
         return ExecutorSettings(RewardWeights(**{w: float(self._param(f"w_{w}")) for w in WEIGHTS}),
                                 float(self._param("table_z")), float(self._param("scene_match_tolerance")),
                                 float(self._param("scene_timeout")), float(self._param("pair_timeout")),
-                                bool(self._param("score_bare_trajectories")))
+                                bool(self._param("score_bare_trajectories")),
+                                bool(self._param("score_unexecuted_rollouts")))
 
-    # ------------------------------------------------------------------ inputs: convert, call the core, publish
+    def _ros_seconds(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    @property
+    def arm_now(self) -> float:
+        """The simulated arm's clock (s): one period per control cycle."""
+        return self._cycles / self.rate
+
+    def _arm_goal(self, goal: TrajectoryGoal) -> TrajectoryGoal:
+        """A goal with its header stamp (ROS time) on the arm's clock (0 stays "start now")."""
+        return goal if goal.stamp == 0.0 else dataclasses.replace(goal, stamp=goal.stamp - self._offset)
+
+    # ------------------------------------------------------------------ the controller: goals, topic, cycles
+    def _on_goal(self, request) -> GoalResponse:
+        goal = self._arm_goal(conv.fjt_goal_from_msg(request))
+        verdict = self.arm.validate(goal, self.arm_now)
+        if verdict.ok:
+            return GoalResponse.ACCEPT
+        self._rejected("goal", verdict)
+        return GoalResponse.REJECT
+
+    def _rejected(self, what: str, verdict) -> None:
+        self.n_rejected += 1
+        text = f"{what} rejected ({ErrorCode(verdict.error_code).name}): {verdict.reason}"
+        self.get_logger().warning(text)
+        self.status.publish("warn", text, {"error_code": int(verdict.error_code), **self._counts()})
+
+    async def _execute(self, handle):
+        goal = self._arm_goal(conv.fjt_goal_from_msg(handle.request))
+        outcome, ended = self.arm.start(goal, self.arm_now, action=True)
+        if not outcome.verdict.ok:  # the arm moved on since the goal callback accepted it
+            self._rejected("goal", outcome.verdict)
+            handle.abort()
+            return conv.FollowJointTrajectory.Result(error_code=int(outcome.verdict.error_code),
+                                                     error_string=outcome.verdict.reason)
+        if outcome.tolerance_warning:
+            self.get_logger().warning(outcome.tolerance_warning)
+        mine, previous = _ActiveGoal(handle), self._goal
+        self._goal = mine
+        if previous is not None and outcome.preempted is not None:
+            previous.result = outcome.preempted  # its execute callback answers it
+        self._started(goal, "goal", ended)
+        while mine.result is None:  # the control cycles set it (result, cancel, preemption)
+            await _Turn()
+        return self._finish(mine)
+
+    def _finish(self, goal: _ActiveGoal):
+        """Put the goal in its terminal state; its result message."""
+        result, handle = goal.result, goal.handle
+        {"succeeded": handle.succeed, "canceled": handle.canceled}.get(result.status, handle.abort)()
+        if self._goal is goal:
+            self._goal = None
+        self.get_logger().info(f"goal {result.status} (error code {int(result.error_code)}"
+                               f"{': ' + result.error_string if result.error_string else ''})")
+        return conv.fjt_result_to_msg(result)
+
+    def _on_trajectory(self, msg: JointTrajectory) -> None:
+        goal = self._arm_goal(conv.trajectory_goal_from_msg(msg))
+        outcome, ended = self.arm.start(goal, self.arm_now, action=False)
+        if not outcome.verdict.ok:
+            self._rejected("trajectory", outcome.verdict)
+            self._publish([self.core.refuse(f"trajectory refused: {outcome.verdict.reason}")])
+            return
+        self._started(goal, "trajectory", ended)
+
+    def _started(self, goal: TrajectoryGoal, what: str, ended: tuple[Execution, ...]) -> None:
+        for exe in ended:
+            self._execution_ended(exe)
+        self.core.started(goal_key(goal), time.monotonic())
+        self.get_logger().info(f"{what} accepted: {len(goal.points)} points over {goal.duration:.2f} s")
+
+    def _cycle(self) -> None:
+        """One control cycle: cancel requests, the controller's step, feedback and results, joint_states."""
+        try:
+            self._cycles += 1
+            now, ros = self.arm_now, self.get_clock().now()
+            self._offset = ros.nanoseconds * 1e-9 - now
+            active = self._goal
+            if active is not None and active.result is None and active.handle.is_cancel_requested:
+                active.result, ended = self.arm.cancel(now)
+                for exe in ended:
+                    self._execution_ended(exe)
+            step = self.arm.step(now)
+            if active is not None and active.result is None:
+                if step.feedback is not None:
+                    active.handle.publish_feedback(conv.fjt_feedback_to_msg(step.feedback, stamp=ros.to_msg()))
+                if step.result is not None:
+                    active.result = step.result
+            for exe in step.ended:
+                self._execution_ended(exe)
+            state = dataclasses.replace(self.arm.joint_state(now), stamp=ros.nanoseconds * 1e-9)
+            self.joint_state_pub.publish(conv.joint_state_to_msg(state))
+        except Exception as exc:  # pragma: no cover - never let the timer take the node down
+            self.get_logger().error(f"control cycle: {type(exc).__name__}: {exc}")
+
+    def _execution_ended(self, exe: Execution) -> None:
+        self._publish(self.core.add_execution(exe, time.monotonic()))
+
+    # ------------------------------------------------------------------ scoring inputs: convert, call the core
     def _on_truth(self, msg) -> None:
         try:
             values = conv.context_from_msg(msg, CONTEXT_NAMES).values
@@ -134,14 +330,6 @@ class ExecutorSimNode(Node):
             self._publish([self.core.refuse(f"rollout {msg.id or '<no id>'} refused: {exc}", episode=True)])
             return
         self._publish(self.core.add_rollout(rollout, time.monotonic()))
-
-    def _on_trajectory(self, msg: JointTrajectory) -> None:
-        try:
-            traj = conv.trajectory_from_msg(msg)
-        except DrgmmInputError as exc:
-            self._publish([self.core.refuse(f"trajectory refused: {exc}")])
-            return
-        self._publish(self.core.add_trajectory(traj, time.monotonic()))
 
     def _tick(self) -> None:
         try:
@@ -168,11 +356,13 @@ class ExecutorSimNode(Node):
                     self.episode_pub.publish(conv.empty_to_msg())
 
     def _executed(self, o: Outcome) -> None:
-        res, truth = o.result, o.truth
+        res, truth, exe = o.result, o.truth, o.execution
         self.reward_pub.publish(conv.reward_to_msg(core.Reward(o.rollout_id, res.reward),
                                                    stamp=self.get_clock().now().to_msg()))
+        motion = {"execution": exe.status if exe is not None else "planned (not executed)",
+                  "samples": len(exe.motion.times) if exe is not None else 0}
         values = {"rollout_id": o.rollout_id, "planned_food": o.planned_food or "", "context_error": o.context_error,
-                  **self._counts(), **_rounded(res.summary())}
+                  **motion, **self._counts(), **_rounded(res.summary())}
         if o.planned_food is not None and o.planned_food != truth.food:
             self.get_logger().warning(f"rollout {o.rollout_id} was planned for {o.planned_food}, the scene asks "
                                       f"for {truth.food}")
@@ -183,7 +373,15 @@ class ExecutorSimNode(Node):
         self.episode_pub.publish(conv.empty_to_msg())
 
     def _counts(self) -> dict:
-        return {"executed": self.core.n_executed, "refused": self.core.n_refused}
+        return {"executed": self.core.n_executed, "refused": self.core.n_refused, "goals_rejected": self.n_rejected}
+
+
+class _Turn:
+    """Awaiting it gives the executor one turn: rclpy resumes a task that yielded after its next wait (the control
+    timer wakes it every cycle)."""
+
+    def __await__(self):
+        yield
 
 
 def _rounded(summary: dict) -> dict:

@@ -1,7 +1,11 @@
-"""executor_sim_node over DDS (its own process, loopback, the run's domain): rollouts executed by forward
-kinematics in the ground-truth scene -> rewards equal to drgmm_core.tasks.feeding's; reaching food and mouth beats
-missing; scene matching; bad trajectories and bad ground truth refused with the node alive; a rollout's trajectory
-on /drgmm/joint_trajectory is not executed twice and a bare one is only scored on the status."""
+"""executor_sim_node over DDS (its own process, loopback, the run's domain): the simulated ros2_control arm — a
+FollowJointTrajectory action client's goals executed with feedback and the controller's result (SUCCESSFUL,
+PATH_TOLERANCE_VIOLATED, canceled), each rejection reason of the controller core (nothing executed, node alive),
+joint_states also when idle; the reward of a rollout on its executed motion (equal to the motion the controller core
+makes offline, in the scene the rollout was planned for); rollouts that never reached the arm scored on their plan
+(rewards equal to drgmm_core.tasks.feeding's; reaching food and mouth beats missing; scene matching); bad rollouts
+and bad ground truth refused with the node alive; a rollout's topic trajectory executed once and a bare one only
+scored on the status; the FollowJointTrajectory and JointState conversions round trip."""
 
 from __future__ import annotations
 
@@ -14,13 +18,19 @@ from rosutil import CONFIG, DEADLINE, Participant, start_node, stop_node, subscr
 
 import numpy as np
 import pytest
+from action_msgs.msg import GoalStatus
+from rclpy.action import ActionClient
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Empty
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from drgmm_core.errors import DrgmmInputError
 from drgmm_core.tasks import feeding as W
 from drgmm_core.robot.learner import Rollout
-from drgmm_core.robot.trajectory import Trajectory
+from drgmm_core.robot.trajectory import JointState, Trajectory
+from drgmm_core.sim.arm import (ControllerSettings, ErrorCode, Feedback, JointSample, JointTolerance, Result,
+                                SimulatedJointTrajectoryController, TrajectoryGoal)
+from drgmm_core.sim.recording import RecordingArm
 from drgmm_core.tasks.feeding import FeedingExecutor
 from drgmm_ros import conversions as conv
 from feedingutil import feasible_joint_paths
@@ -32,6 +42,9 @@ ROBOT_YAML = CONFIG / "robot.yaml"
 RELIABLE = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=100,
                       durability=DurabilityPolicy.VOLATILE)
 DURATION = 10.0
+JOINTS = [f"panda_joint{i}" for i in range(1, 8)]
+ACTION = "/panda_arm_controller/follow_joint_trajectory"
+RATE = 100.0
 
 
 @pytest.fixture(scope="module")
@@ -63,7 +76,31 @@ class Peer(Participant):
                                   lambda m: self.rewards.append(conv.reward_from_msg(m)), RELIABLE),
             n.create_subscription(Empty, "/sim/next_episode", self._on_episode, 10),
             subscribe_statuses(n, self.status, "/executor_sim_node"),
+            n.create_subscription(conv.JointStateMsg, "/joint_states", self._on_joint_state, 10),
         ]
+        self.joint_states: list[JointState] = []
+        self.arm = ActionClient(n, conv.FollowJointTrajectory, ACTION)
+
+    def _on_joint_state(self, msg) -> None:
+        self.joint_states.append(conv.joint_state_from_msg(msg))
+
+    def here(self) -> np.ndarray:
+        """The arm's position (the next joint state received)."""
+        n = len(self.joint_states)
+        self.wait(lambda: len(self.joint_states) > n, "a joint state")
+        return np.asarray(self.joint_states[-1].positions)
+
+    def send(self, goal: TrajectoryGoal, feedback: list | None = None):
+        """Send a FollowJointTrajectory goal; (accepted, goal handle)."""
+        fut = self.arm.send_goal_async(conv.fjt_goal_to_msg(goal), feedback_callback=(
+            (lambda f: feedback.append(conv.fjt_feedback_from_msg(f.feedback))) if feedback is not None else None))
+        self.wait(fut.done, "the goal's acceptance")
+        return fut.result().accepted, fut.result()
+
+    def result(self, handle) -> Result:
+        fut = handle.get_result_async()
+        self.wait(fut.done, "the goal's result")
+        return conv.fjt_result_from_msg(fut.result().result, fut.result().status)
 
     def _on_episode(self, msg) -> None:
         conv.empty_from_msg(msg)
@@ -99,7 +136,8 @@ def node(tmp_path_factory, scenes):
     try:
         peer.wait(lambda: peer.rollout_pub.get_subscription_count() >= 1
                   and peer.truth_pub.get_subscription_count() >= 1 and peer.traj_pub.get_subscription_count() >= 1
-                  and all(s.get_publisher_count() >= 1 for s in peer.subs), "the executor's endpoints")
+                  and all(s.get_publisher_count() >= 1 for s in peer.subs) and peer.arm.server_is_ready(),
+                  "the executor's endpoints")
         # warm-up: until a first reward comes back (the reward writer has matched this reader)
         scene, q = scenes[0]
         k = 0
@@ -226,29 +264,220 @@ def test_bad_trajectories_and_ground_truth_are_refused_and_the_node_lives(node, 
         assert needle in text, needle
 
 
-def test_a_rollouts_trajectory_runs_once_and_a_bare_one_is_only_scored(node, core, scenes):
+def executed_offline(start: np.ndarray, goal: TrajectoryGoal, action: bool = True) -> Trajectory:
+    """The motion the controller core makes of ``goal`` from ``start`` at the node's rate (what the node records)."""
+    arm = RecordingArm(SimulatedJointTrajectoryController(JOINTS, start, ControllerSettings(update_rate=RATE)))
+    assert arm.start(goal, 0.0, action)[0].verdict.ok
+    for k in range(1, 100_000):
+        step = arm.step(k / RATE)
+        if step.ended:
+            return step.ended[0].motion
+    raise AssertionError("the offline motion did not end")
+
+
+def move_from(q0: np.ndarray, dq: np.ndarray, duration: float, n: int = 21) -> TrajectoryGoal:
+    """A rest-to-rest quintic move q0 -> q0 + dq (positions, velocities, accelerations; zero at both ends)."""
+    s = np.linspace(0.0, 1.0, n)
+    shape = np.stack([10 * s**3 - 15 * s**4 + 6 * s**5, (30 * s**2 - 60 * s**3 + 30 * s**4) / duration,
+                      (60 * s - 180 * s**2 + 120 * s**3) / duration**2])
+    Q, V, A = (q0 + c[:, None] * dq if i == 0 else c[:, None] * dq for i, c in enumerate(shape))
+    return TrajectoryGoal.from_arrays(JOINTS, s * duration, Q, V, A)
+
+
+def as_received(goal: TrajectoryGoal) -> TrajectoryGoal:
+    return conv.fjt_goal_from_msg(conv.fjt_goal_to_msg(goal))
+
+
+def test_a_good_goal_executes_with_feedback_and_its_rollout_gets_the_reward_of_the_executed_motion(node, core,
+                                                                                                  scenes):
+    proc, peer, _ = node
+    scene, _ = scenes[0]
+    ctx = scene.context("soup")
+    peer.truth_pub.publish(conv.context_to_msg(ctx, W.CONTEXT_NAMES))
+    q0 = peer.here()
+    goal = move_from(q0, np.array([0.3, 0.2, -0.2, 0.3, 0.1, -0.2, 0.3]), 1.5)
+    feedback: list[Feedback] = []
+    accepted, handle = peer.send(goal, feedback)
+    assert accepted
+    rx = as_received(goal)
+    plan = Trajectory(JOINTS, [p.time_from_start for p in rx.points], [p.positions for p in rx.points],
+                      [p.velocities for p in rx.points])
+    peer.rollout_pub.publish(rollout_msg("by-goal", ctx, conv.trajectory_to_msg(plan)))  # once accepted, as the policy
+    result = peer.result(handle)
+    assert (result.status, result.error_code) == ("succeeded", ErrorCode.SUCCESSFUL)
+    assert len(feedback) > 10 and feedback[-1].joint_names == tuple(JOINTS)
+    assert all(np.all(np.abs(f.error.positions) < 1e-9) for f in feedback)  # lag 0: the arm is where commanded
+    np.testing.assert_allclose(peer.here(), goal.points[-1].positions, atol=1e-12)  # joint_states end there
+    motion = executed_offline(q0, rx)
+    reward = peer.reward("by-goal")
+    expected = core.execute(scene, "soup", JOINTS, motion.times, motion.positions)
+    st = [x for x in peer.status if x[3].get("rollout_id") == "by-goal"][-1][3]
+    assert st["execution"] == "succeeded" and int(st["samples"]) == len(motion.times) > 100
+    for term in ("mouth_distance", "smoothness", "rms_jerk", "other_plate_distance"):
+        assert float(st[term]) == pytest.approx(getattr(expected, term), abs=1e-6), term
+    # the food term takes its minimum over the samples inside the food phase (t / t[-1]): a sample at the phase's
+    # border may fall on either side with the last bit of its time, hence the looser comparison of the total
+    assert reward == pytest.approx(expected.reward, abs=2e-3)
+    plan = core.execute(scene, "soup", JOINTS, plan.times, plan.positions)
+    assert abs(plan.smoothness - expected.smoothness) > 1e-3  # the executed motion (100 Hz) was scored, not the plan
+    assert proc.poll() is None
+
+
+def _rejected_goals(q0: np.ndarray) -> dict[str, TrajectoryGoal]:
+    good = move_from(q0, np.full(7, 0.05), 1.0, n=5)
+    pts = list(good.points)
+    bump = dataclasses.replace(pts[-1], velocities=np.full(7, 0.1))
+    same_t = dataclasses.replace(pts[2], time_from_start=pts[1].time_from_start)
+    return {
+        "is not one of the controller's": dataclasses.replace(good, joint_names=(*JOINTS[:6], "elbow")),
+        "not strictly increasing": dataclasses.replace(good, points=(*pts[:2], same_t, *pts[3:])),
+        "allow_nonzero_velocity_at_trajectory_end": dataclasses.replace(good, points=(*pts[:-1], bump)),
+        "effort": dataclasses.replace(good, points=(dataclasses.replace(pts[0], effort=np.ones(7)), *pts[1:])),
+        "partial goals are not allowed": dataclasses.replace(good, joint_names=tuple(JOINTS[:6]), points=tuple(
+            dataclasses.replace(p, positions=p.positions[:6], velocities=p.velocities[:6],
+                                accelerations=p.accelerations[:6]) for p in pts)),
+    }
+
+
+def test_each_rejection_reason_of_the_controller_rejects_the_goal_and_nothing_moves(node):
+    proc, peer, log = node
+    q0 = peer.here()
+    n0 = len(peer.status)
+    goals = _rejected_goals(q0)
+    for why, goal in goals.items():
+        accepted, _ = peer.send(goal)
+        assert not accepted, why
+    peer.wait(lambda: sum(1 for x in peer.status[n0:] if "goal rejected" in x[2]) >= len(goals), "the rejections")
+    rejected = [x[2] for x in peer.status[n0:] if "goal rejected" in x[2]]
+    for why in goals:
+        assert any(why in r for r in rejected), (why, rejected)
+    assert any("INVALID_JOINTS" in r for r in rejected) and any("INVALID_GOAL" in r for r in rejected)
+    np.testing.assert_array_equal(peer.here(), q0)  # nothing executed
+    assert proc.poll() is None
+
+
+def test_a_first_point_beyond_the_path_tolerance_aborts_with_path_tolerance_violated_and_the_arm_holds(node):
+    proc, peer, _ = node
+    q0 = peer.here()
+    far = move_from(q0 + 0.1, np.full(7, 0.05), 1.0)  # its first point, at t = 0, is 0.1 rad away
+    goal = dataclasses.replace(far, path_tolerance=tuple(JointTolerance(j, 0.01) for j in JOINTS))
+    accepted, handle = peer.send(goal)
+    assert accepted
+    result = peer.result(handle)
+    assert (result.status, result.error_code) == ("aborted", ErrorCode.PATH_TOLERANCE_VIOLATED)
+    assert "path tolerance" in result.error_string
+    np.testing.assert_array_equal(peer.here(), q0)
+    assert proc.poll() is None
+
+
+def test_cancel_during_execution_answers_canceled_and_the_arm_holds_and_a_new_goal_preempts(node):
+    proc, peer, _ = node
+    q0 = peer.here()
+    dq = np.full(7, 0.2)
+    feedback: list[Feedback] = []
+    accepted, handle = peer.send(move_from(q0, dq, 3.0), feedback)
+    assert accepted
+    peer.wait(lambda: len(feedback) > 50, "half a second of feedback")
+    cancel = handle.cancel_goal_async()
+    result = peer.result(handle)
+    assert cancel.done() and result.status == "canceled"
+    held = peer.here()
+    assert 0.0 < held[0] - q0[0] < 0.2  # stopped on the way
+    n = len(peer.joint_states)
+    peer.wait(lambda: len(peer.joint_states) > n + 20, "joint states after the cancel")
+    np.testing.assert_array_equal(peer.here(), held)  # and holds
+    # a goal while another executes preempts it: the first is aborted (INVALID_GOAL), the second runs
+    _, first = peer.send(move_from(held, -dq, 3.0))
+    peer.spin()
+    _, second = peer.send(move_from(held, -dq / 2, 0.5))
+    r1, r2 = peer.result(first), peer.result(second)
+    assert (r1.status, r1.error_code) == ("aborted", ErrorCode.INVALID_GOAL) and r2.status == "succeeded"
+    assert proc.poll() is None
+
+
+def test_joint_states_are_published_at_the_update_rate_when_idle(node):
+    proc, peer, _ = node
+    peer.here()
+    n0 = len(peer.joint_states)
+    peer.wait(lambda: len(peer.joint_states) >= n0 + 30, "30 joint states")
+    last = peer.joint_states[n0:]
+    stamps = [s.stamp for s in last]
+    assert all(b > a for a, b in zip(stamps, stamps[1:])) and stamps[-1] - stamps[0] < 30 / RATE * 3
+    assert all(s.names == tuple(JOINTS) and s.velocities is not None for s in last)
+    assert all(np.array_equal(s.positions, last[0].positions) for s in last)  # idle: it holds
+
+
+def test_a_rollouts_topic_trajectory_runs_once_and_a_bare_one_is_only_scored(node, core, scenes):
     proc, peer, _ = node
     scene, q = scenes[1]
     ctx = scene.context("apple")
     peer.truth_pub.publish(conv.context_to_msg(ctx, W.CONTEXT_NAMES))
-    tr = traj_msg(q["apple"])
+    q0 = peer.here()
+    tr = conv.trajectory_to_msg(Trajectory.uniform(JOINTS, q["apple"], 2.0))
     n0 = len(peer.status)
     peer.traj_pub.publish(tr)  # the policy sends the trajectory to the arm and the rollout to the learners
     peer.rollout_pub.publish(rollout_msg("paired", ctx, tr))
-    assert peer.reward("paired") == pytest.approx(expected(core, scene, "apple", tr), abs=1e-12)
+    motion = executed_offline(q0, conv.trajectory_goal_from_msg(tr), action=False)
+    assert peer.reward("paired") == pytest.approx(
+        core.execute(scene, "apple", JOINTS, motion.times, motion.positions).reward, abs=2e-3)
     peer.rollout_pub.publish(rollout_msg("paired", ctx, tr))  # a repeated rollout id is not executed again
-    bare = traj_msg(q["soup"] + 1e-3)  # a trajectory no rollout carried
+    q1 = peer.here()
+    bare = conv.trajectory_to_msg(Trajectory.uniform(JOINTS, q["soup"] + 1e-3, 2.0))  # no rollout carried it
     peer.traj_pub.publish(bare)
-    peer.wait(lambda: any("without a rollout" in s[2] for s in peer.status[n0:]), "the bare trajectory's score")
-    scored = [s for s in peer.status[n0:] if "without a rollout" in s[2]]
+    def bare_scores():
+        return [x for x in peer.status[n0:] if "topic trajectory" in x[2] and "without a rollout" in x[2]]
+    peer.wait(lambda: bare_scores(), "the bare trajectory's score")
+    scored = bare_scores()
     assert len(scored) == 1  # the paired trajectory was not scored as a bare one
-    assert float(scored[0][3]["reward"]) == pytest.approx(expected(core, scene, "apple", bare), abs=1e-5)
+    m = executed_offline(q1, conv.trajectory_goal_from_msg(bare), action=False)
+    assert float(scored[0][3]["reward"]) == pytest.approx(
+        core.execute(scene, "apple", JOINTS, m.times, m.positions).reward, abs=2e-3)
     assert [i for i, _ in peer.rewards].count("paired") == 1
     assert proc.poll() is None
 
 
+def test_the_arm_conversions_round_trip():
+    goal = TrajectoryGoal.from_arrays(JOINTS[:2], [0.5, 1.25], [[1.0, 2.0], [3.0, 4.0]], [[0.1, 0.2], [0.0, 0.0]],
+                                      [[0.3, 0.4], [0.0, 0.0]], stamp=12.5, goal_time_tolerance=-1.0,
+                                      path_tolerance=[JointTolerance(JOINTS[0], 0.1, -1.0, 0.0)],
+                                      goal_tolerance=[JointTolerance(JOINTS[1], 0.02)])
+    back = conv.fjt_goal_from_msg(conv.fjt_goal_to_msg(goal))
+    assert (back.joint_names, back.stamp, back.goal_time_tolerance) == (goal.joint_names, 12.5, -1.0)
+    assert back.path_tolerance == goal.path_tolerance and back.goal_tolerance == goal.goal_tolerance
+    for a, b in zip(goal.points, back.points):
+        assert a.time_from_start == b.time_from_start
+        for f in ("positions", "velocities", "accelerations", "effort"):
+            np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
+    ragged = conv.trajectory_goal_from_msg(JointTrajectory(joint_names=["a"], points=[JointTrajectoryPoint(
+        positions=[1.0, float("nan")])]))
+    assert ragged.points[0].positions.size == 2  # kept as sent: the controller judges it
+    z = np.zeros(2)
+    fb = Feedback(3.5, ("a", "b"), JointSample(np.ones(2), z, z), JointSample(z, z, z), JointSample(np.ones(2), z, z),
+                  0.75)
+    fb2 = conv.fjt_feedback_from_msg(conv.fjt_feedback_to_msg(fb))
+    assert (fb2.time, fb2.joint_names, fb2.time_from_start) == (3.5, ("a", "b"), 0.75)
+    np.testing.assert_array_equal(fb2.error.positions, np.ones(2))
+    res = Result("aborted", ErrorCode.PATH_TOLERANCE_VIOLATED, "path", 0.0)
+    assert conv.fjt_result_from_msg(conv.fjt_result_to_msg(res), GoalStatus.STATUS_ABORTED) == res
+    with pytest.raises(DrgmmInputError, match="terminal"):
+        conv.fjt_result_from_msg(conv.fjt_result_to_msg(res), GoalStatus.STATUS_EXECUTING)
+    js = JointState(("a", "b"), np.array([0.5, -1.0]), np.array([0.0, 0.25]), 7.25)
+    js2 = conv.joint_state_from_msg(conv.joint_state_to_msg(js))
+    assert js2.names == ("a", "b") and js2.stamp == 7.25
+    np.testing.assert_array_equal(js2.positions, js.positions)
+    np.testing.assert_array_equal(js2.velocities, js.velocities)
+    assert conv.joint_state_from_msg(conv.joint_state_to_msg(JointState(["a"], [1.0]))).velocities is None
+    for bad, why in ((JointState(["a", "a"], [1.0, 2.0]), "twice"), (JointState(["a", "b"], [1.0]), "positions"),
+                     (JointState(["a"], [float("nan")]), "NaN"), (JointState([], []), "no joints")):
+        with pytest.raises(DrgmmInputError, match=why):
+            conv.joint_state_from_msg(conv.joint_state_to_msg(bad))
+
+
 def test_yaml_declares_every_parameter_with_a_description_and_range():
     params, desc = rosutil.describe_parameters("executor_sim_node", "ExecutorSimNode", YAML, "/**/executor_sim_node")
+    params = _flat(params)
+    assert {"controller_action", "update_rate", "initial_positions", "constraints.goal_time",
+            "constraints.panda_joint4.trajectory", "constraints.panda_joint4.goal"} <= set(params)
     robot, robot_desc = rosutil.describe_parameters("executor_sim_node", "ExecutorSimNode", ROBOT_YAML, "/**")
     params.update(robot)
     desc.update(robot_desc)
@@ -261,9 +490,18 @@ def test_yaml_declares_every_parameter_with_a_description_and_range():
         assert d["value"] == value, name
 
 
+def _flat(params: dict, prefix: str = "") -> dict:
+    """The dotted parameter names of a params file's nested mappings (``constraints: {goal_time: ...}``)."""
+    out = {}
+    for k, v in params.items():
+        out.update(_flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
+    return out
+
+
 def test_bad_parameter_values_stop_the_node_with_one_line(tmp_path):
     cases = {"w_food": ["-p", "w_food:=-1.0"], "scene_timeout": ["-p", "scene_timeout:=-2.0"],
-             "joints not in": ["-p", "joint_names:=[a,b]"]}
+             "joints not in": ["-p", "joint_names:=[a,b]"],
+             "initial positions": ["-p", "initial_positions:=[0.0,1.0]"], "update_rate": ["-p", "update_rate:=0.0"]}
     procs = {k: (start_node("executor_sim_node", "--params-file", str(YAML), *a, log=tmp_path / f"{i}.log"),
                  tmp_path / f"{i}.log") for i, (k, a) in enumerate(cases.items())}
     for key, (p, log) in procs.items():

@@ -1,5 +1,6 @@
-"""The simulators' logic without ROS (drgmm_core.sim): scene matching, deadlines, pairing by content, counters;
-the camera's episode sequence and its noise bank."""
+"""The simulators' logic without ROS (drgmm_core.sim): the recording arm, scene matching, deadlines, pairing of
+rollouts with executed motions by content, what is scored, counters; the camera's episode sequence and its noise
+bank."""
 
 from __future__ import annotations
 
@@ -11,7 +12,9 @@ import pytest
 from drgmm_core.robot.learner import Rollout
 from drgmm_core.robot.trajectory import Trajectory
 from drgmm_core.sim import CameraSimulator, ExecutorSettings, NoiseBank, SceneHistory, SimExecutor, Truth
+from drgmm_core.sim.arm import ErrorCode, SimulatedJointTrajectoryController, TrajectoryGoal, TrajectoryPoint
 from drgmm_core.sim.executor import trajectory_key
+from drgmm_core.sim.recording import Execution, RecordingArm, goal_key
 from drgmm_core.tasks import feeding as W
 from drgmm_core.tasks.feeding import FeedingExecutor
 from drgmm_core.tasks.feeding.tags import feeding_camera
@@ -57,22 +60,71 @@ def test_scene_history_matches_the_scene_and_the_food_a_rollout_was_planned_for(
     assert h.nearest_distance(a.context("soup")) > 0.03
 
 
-def test_rollout_is_executed_once_in_its_scene_with_the_reward_of_the_feeding_executor(feeding, scenes):
+def executed(t: Trajectory, status: str = "succeeded", source: str = "action", code: int = 0) -> Execution:
+    """An execution of ``t`` whose executed motion is ``t`` shifted by 1 mrad (not the plan: the arm's own)."""
+    motion = dataclasses.replace(t, positions=t.positions + 1e-3)
+    return Execution(goal_key(TrajectoryGoal.from_arrays(t.joint_names, t.times, t.positions)), source, status,
+                     motion, 0.0, 1.0, code)
+
+
+def test_a_rollout_is_scored_on_its_executed_motion_once_in_its_scene(feeding, scenes):
     sim = SimExecutor(feeding, ExecutorSettings(scene_timeout=1.0))
     a, b, _ = scenes
     assert sim.add_truth(a.context("soup"), 0.0) == []
     sim.add_truth(b.context("soup"), 0.1)  # the simulator moved on
-    out = sim.add_rollout(rollout("r1", a.context("soup"), traj()), 0.2)
-    assert [o.kind for o in out] == ["executed"] and out[0].episode and out[0].rollout_id == "r1"
     t = traj()
-    assert out[0].result.reward == feeding.execute(a, "soup", t.joint_names, t.times, t.positions).reward
-    assert out[0].truth.scene == a and out[0].context_error == 0.0 and out[0].planned_food == "soup"
-    assert [o.kind for o in sim.add_rollout(rollout("r1", a.context("soup"), traj()), 0.3)] == ["repeated"]
+    sim.started(executed(t).key, 0.1)
+    assert sim.add_rollout(rollout("r1", a.context("soup"), t), 0.2) == []  # waits while its trajectory executes
+    assert sim.tick(5.0) == []  # ... however long it takes
+    (out,) = sim.add_execution(executed(t), 5.1)
+    assert out.kind == "executed" and out.episode and out.rollout_id == "r1" and out.execution.status == "succeeded"
+    m = executed(t).motion
+    assert out.result.reward == feeding.execute(a, "soup", m.joint_names, m.times, m.positions).reward
+    assert out.result.reward != feeding.execute(a, "soup", t.joint_names, t.times, t.positions).reward
+    assert out.truth.scene == a and out.context_error == 0.0 and out.planned_food == "soup"
+    assert [o.kind for o in sim.add_rollout(rollout("r1", a.context("soup"), traj()), 5.2)] == ["repeated"]
+    assert [o.kind for o in sim.add_execution(executed(t), 5.3)] == ["repeated"]  # its trajectory again
     assert (sim.n_executed, sim.n_refused) == (1, 0)
 
 
+def test_an_execution_that_ended_waits_for_its_rollout_and_a_canceled_one_gets_no_reward(feeding, scenes):
+    sim = SimExecutor(feeding, ExecutorSettings(pair_timeout=0.5))
+    a = scenes[0]
+    sim.add_truth(a.context("soup"), 0.0)
+    t, t2, t3 = traj(), traj(offset=0.01), traj(offset=0.02)
+    assert sim.add_execution(executed(t), 1.0) == []
+    (out,) = sim.add_rollout(rollout("late", a.context("soup"), t), 1.3)
+    assert out.kind == "executed" and out.execution is not None
+    for status, code, rid, tr in (("canceled", 0, "c", t2), ("aborted", int(ErrorCode.INVALID_GOAL), "p", t3)):
+        sim.add_rollout(rollout(rid, a.context("soup"), tr), 2.0)
+        (drop,) = sim.add_execution(executed(tr, status, code=code), 2.1)
+        assert drop.kind == "dropped" and drop.episode and "no reward" in drop.message
+    assert "preempted" in drop.message
+    sim.add_rollout(rollout("tol", a.context("soup"), traj(offset=0.03)), 3.0)  # a tolerance abort is scored
+    (out,) = sim.add_execution(executed(traj(offset=0.03), "aborted", code=int(ErrorCode.PATH_TOLERANCE_VIOLATED)),
+                               3.1)
+    assert out.kind == "executed" and "error -4" in out.message
+
+
+def test_a_rollout_that_never_reached_the_arm_is_scored_on_its_plan_after_pair_timeout(feeding, scenes):
+    a = scenes[0]
+    sim = SimExecutor(feeding, ExecutorSettings(pair_timeout=0.5))
+    sim.add_truth(a.context("soup"), 0.0)
+    t = traj()
+    assert sim.add_rollout(rollout("plan", a.context("soup"), t), 0.0) == []
+    assert sim.tick(0.4) == []
+    (out,) = sim.tick(0.5)
+    assert out.kind == "executed" and out.execution is None and "did not reach the arm" in out.message
+    assert out.result.reward == feeding.execute(a, "soup", t.joint_names, t.times, t.positions).reward
+    strict = SimExecutor(feeding, ExecutorSettings(pair_timeout=0.5, score_unexecuted_rollouts=False))
+    strict.add_truth(a.context("soup"), 0.0)
+    strict.add_rollout(rollout("plan", a.context("soup"), t), 0.0)
+    (out,) = strict.tick(0.6)
+    assert out.kind == "dropped" and "did not reach the arm" in out.message
+
+
 def test_rollout_waits_for_its_scene_then_is_dropped_at_its_deadline(feeding, scenes):
-    sim = SimExecutor(feeding, ExecutorSettings(scene_timeout=1.0))
+    sim = SimExecutor(feeding, ExecutorSettings(scene_timeout=1.0, pair_timeout=0.0))
     a, b, c = scenes
     assert sim.add_rollout(rollout("early", a.context("soup"), traj()), 0.0) == []  # no ground truth yet
     out = sim.add_truth(a.context("soup"), 0.5)
@@ -99,36 +151,72 @@ def test_bad_rollouts_and_ground_truth_are_refused_and_counted(feeding, scenes):
     assert sim.n_refused == 5 and sim.n_executed == 0
 
 
-def test_a_rollouts_trajectory_is_not_scored_twice_and_a_bare_one_is_scored_after_pair_timeout(feeding, scenes):
+def test_an_execution_without_a_rollout_is_scored_bare_after_pair_timeout(feeding, scenes):
     sim = SimExecutor(feeding, ExecutorSettings(pair_timeout=0.5))
     a = scenes[0]
-    sim.add_truth(a.context("soup"), 0.0)
-    paired, bare = traj(), traj(offset=1e-3)
-    assert sim.add_trajectory(paired, 0.1) == []  # the arm's copy may come before the rollout
-    assert [o.kind for o in sim.add_rollout(rollout("r", a.context("soup"), paired), 0.2)] == ["executed"]
-    assert sim.add_trajectory(paired, 0.3) == []  # ... or after it
-    assert sim.add_trajectory(bare, 0.3) == []
-    assert sim.tick(0.7) == []
-    (scored,) = sim.tick(0.8)
+    bare = traj(offset=1e-3)
+    assert sim.add_execution(executed(bare, "completed", "topic"), 0.3) == []  # no ground truth yet
+    (unscored,) = sim.tick(0.9)
+    assert unscored.kind == "unscored" and "no ground truth" in unscored.message
+    sim.add_truth(a.context("soup"), 1.0)
+    assert sim.add_execution(executed(bare, "completed", "topic"), 1.0) == []
+    assert sim.tick(1.4) == []
+    (scored,) = sim.tick(1.5)
     assert scored.kind == "scored" and scored.rollout_id is None and "without a rollout" in scored.message
-    assert scored.result.reward == feeding.execute(a, "soup", bare.joint_names, bare.times, bare.positions).reward
+    m = executed(bare).motion
+    assert scored.result.reward == feeding.execute(a, "soup", m.joint_names, m.times, m.positions).reward
     assert sim.tick(5.0) == []
     off = SimExecutor(feeding, ExecutorSettings(pair_timeout=0.0, score_bare_trajectories=False))
-    off.add_trajectory(bare, 0.0)
+    off.add_execution(executed(bare), 0.0)
     assert off.tick(1.0) == []
+    paired = traj()
     assert trajectory_key(paired.joint_names, paired.times, paired.positions) != \
         trajectory_key(bare.joint_names, bare.times, bare.positions)
 
 
 def test_settings_change_the_reward_weights_at_run_time(feeding, scenes):
     a = scenes[0]
-    sim = SimExecutor(feeding)
+    sim = SimExecutor(feeding, ExecutorSettings(pair_timeout=0.0))
     sim.add_truth(a.context("soup"), 0.0)
     (r1,) = sim.add_rollout(rollout("w1", a.context("soup"), traj()), 0.0)
     sim.settings = dataclasses.replace(sim.settings, weights=W.RewardWeights(food=0.0, mouth=0.0, smooth=0.0,
                                                                             collision=0.0, limits=0.0))
     (r2,) = sim.add_rollout(rollout("w2", a.context("soup"), traj()), 0.0)
     assert r1.result.reward < 0.0 and r2.result.reward == 0.0
+
+
+def test_the_recording_arm_records_the_motion_the_arm_made_and_how_it_ended():
+    q0 = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
+    arm = RecordingArm(SimulatedJointTrajectoryController(JOINTS, q0))
+    t = np.linspace(0.0, 1.0, 11)
+    Q = q0 + np.linspace(0.0, 0.1, 11)[:, None]
+    goal = TrajectoryGoal.from_arrays(JOINTS, t, Q, np.zeros_like(Q))
+    outcome, ended = arm.start(goal, 0.0)
+    assert outcome.verdict.ok and ended == ()
+    steps = [arm.step(0.01 * k) for k in range(1, 120)]
+    (exe,) = [e for s in steps for e in s.ended]
+    assert exe.source == "action" and exe.status == "succeeded" and exe.key == goal_key(goal)
+    assert exe.key == trajectory_key(JOINTS, t, Q)
+    m = exe.motion
+    np.testing.assert_allclose(m.times, 0.01 * np.arange(len(m.times)), atol=1e-12)
+    np.testing.assert_array_equal(m.positions[0], q0)  # the first cycle reads the arm before it moves
+    np.testing.assert_allclose(m.positions[-1], Q[-1], atol=1e-12)
+    assert abs(m.times[-1] - 1.0) < 0.011 and np.all(np.diff(m.positions[:, 0]) >= -1e-12)
+    np.testing.assert_allclose(arm.joint_state(2.0).positions, Q[-1], atol=1e-12)
+    # a topic trajectory that replaces it midway: the first ends "replaced", the second "completed"
+    back = TrajectoryGoal.from_arrays(JOINTS, t, Q[::-1], np.zeros_like(Q))
+    arm.start(back, 2.0, action=False)
+    [arm.step(2.0 + 0.01 * k) for k in range(1, 30)]
+    _, (replaced,) = arm.start(goal, 2.3, action=False)
+    assert replaced.status == "replaced" and replaced.source == "topic" and len(replaced.motion.times) == 29
+    (done,) = [e for k in range(1, 150) for e in arm.step(2.3 + 0.01 * k).ended]
+    assert done.status == "completed" and done.key == goal_key(goal)
+    # cancel: the goal's execution ends canceled where the arm was
+    arm.start(back, 4.0)
+    [arm.step(4.0 + 0.01 * k) for k in range(1, 30)]
+    result, (canceled,) = arm.cancel(4.3)
+    assert result.status == "canceled" and canceled.status == "canceled" and not arm.controller.moving
+    assert goal_key(TrajectoryGoal(JOINTS, (goal.points[0], TrajectoryPoint(1.0, np.zeros(3))))) is None
 
 
 def test_camera_episodes_replay_with_the_seed_and_frames_get_fresh_noise():

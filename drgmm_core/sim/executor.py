@@ -1,27 +1,34 @@
-"""The simulated arm: runs each rollout's joint trajectory by forward kinematics in the ground-truth scene it was
-planned for and scores it (:class:`drgmm_core.tasks.feeding.FeedingExecutor`) — the logic of ``executor_sim_node``,
-without ROS.
+"""The simulated arm's scoring: each executed motion (:class:`~drgmm_core.sim.recording.Execution`: the joint
+positions the arm actually went through, with their times) is scored by forward kinematics in the ground-truth scene
+its rollout was planned for (:class:`drgmm_core.tasks.feeding.FeedingExecutor`) — the logic of
+``executor_sim_node``, without ROS.
 
 * **Scene history.** The last ``history`` distinct ground-truth scenes are kept (:class:`SceneHistory`); a rollout
-  runs in the newest one whose object positions are within ``scene_match_tolerance`` (m, max over the 6
+  is scored in the newest one whose object positions are within ``scene_match_tolerance`` (m, max over the 6
   coordinates) of the rollout's context and whose choice (the food) equals the rollout's, i.e. the scene the
   rollout was planned for even when the simulator has moved on (tolerance 0: always the newest scene).
-* **Deadlines.** A rollout without a matching scene waits ``scene_timeout`` s, then is dropped.
-* **Pairing by content.** The trajectory a rollout carries is also sent to the arm; a trajectory whose content
-  (joint names, times, positions: :func:`trajectory_key`) equals a rollout's received within ``pair_timeout`` s is
-  that rollout's and is not executed twice. A trajectory without a rollout is scored in the newest scene after
-  ``pair_timeout`` when ``score_bare_trajectories`` (no rollout id, so no reward: status and log only).
+* **Pairing by content.** The trajectory a rollout carries is also sent to the arm (an action goal or a topic
+  message); the execution whose trajectory has the same content (joint names, times, positions:
+  :func:`~drgmm_core.sim.recording.trajectory_key`) is that rollout's, in either order: a rollout waits while its
+  trajectory executes, an execution that ended waits ``pair_timeout`` s for its rollout.
+* **What is scored.** A rollout's executed motion when its execution ended by itself (succeeded, completed, or
+  aborted / stopped by a tolerance: the arm really moved so); an execution canceled, preempted or replaced by a new
+  trajectory gets no reward (dropped). A rollout whose trajectory does not reach the arm within ``pair_timeout`` s
+  is scored on its planned trajectory when ``score_unexecuted_rollouts`` (the status says so), else dropped.
+* **Deadlines.** A rollout without a matching scene waits ``scene_timeout`` s from its arrival (and at least until
+  its execution ended), then is dropped.
+* **Executions without a rollout** (``ros2 action send_goal``, ``ros2 topic pub``) are scored in the newest scene
+  ``pair_timeout`` s after they ended when ``score_bare_trajectories`` (no rollout id, so no reward: status and log
+  only).
 
 Every input method returns the :class:`Outcome` list of what happened (executed, scored, refused, dropped, ...);
-the node turns each into its publications. Times are the caller's clock (seconds, monotonic).
+the node turns each into its publications. Times are the caller's clock (seconds).
 """
 
 from __future__ import annotations
 
-import hashlib
 from collections import OrderedDict, deque
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 
@@ -30,16 +37,19 @@ from ..robot.learner import Rollout
 from ..robot.trajectory import Trajectory
 from ..tasks.feeding import (CONTEXT_NAMES, FOODS, ExecutionResult, FeedingExecutor, RewardWeights,
                              Scene, scene_from_context)
+from .arm import ErrorCode
+from .recording import Execution, trajectory_key
 
 N_OBJECT_COORDS = 6  # soup x, y, apple x, y, head x, y: the part of the context a scene is matched on
 MAX_DONE_IDS = 100_000
-MAX_ROLLOUT_KEYS = 10_000
-MAX_BARE = 1_000
+MAX_KEYS = 10_000
+#: how executions end that are scored: the arm moved so by itself (an abort by a tolerance is the motion's failure)
+SCORED_STATUSES = ("succeeded", "completed", "aborted", "stopped")
 
 
 @dataclass(frozen=True)
 class ExecutorSettings:
-    """The run-time settings of the simulated arm (the node's parameters; module docstring)."""
+    """The run-time settings of the simulated arm's scoring (the node's parameters; module docstring)."""
 
     weights: RewardWeights = field(default_factory=RewardWeights)
     table_z: float = 0.0
@@ -47,6 +57,7 @@ class ExecutorSettings:
     scene_timeout: float = 5.0
     pair_timeout: float = 1.0
     score_bare_trajectories: bool = True
+    score_unexecuted_rollouts: bool = True
 
 
 @dataclass(frozen=True)
@@ -63,10 +74,12 @@ class Truth:
 class Outcome:
     """What happened to an input.
 
-    ``kind``: ``executed`` (a rollout: publish its reward), ``scored`` (a trajectory without a rollout),
-    ``refused`` / ``dropped`` (a bad input, a rollout without a scene), ``repeated`` (a rollout id seen before),
-    ``unscored`` (a bare trajectory and no ground truth yet). ``episode``: whether the episode ended (the node asks
-    for the next scene: always after ``executed``, after a failed rollout when it is configured to).
+    ``kind``: ``executed`` (a rollout: publish its reward), ``scored`` (an execution without a rollout),
+    ``refused`` / ``dropped`` (a bad input, a rollout without a scene or whose execution was canceled),
+    ``repeated`` (a rollout id seen before, or its trajectory executed again), ``unscored`` (an execution without
+    a rollout and no ground truth yet). ``execution``: the executed motion scored (None: the planned trajectory
+    was, or nothing). ``episode``: whether the episode ended (the node asks for the next scene: always after
+    ``executed``, after a failed rollout when it is configured to).
     """
 
     kind: str
@@ -77,6 +90,7 @@ class Outcome:
     planned_food: str | None = None
     context_error: float = float("nan")
     episode: bool = False
+    execution: Execution | None = None
 
     @property
     def failed(self) -> bool:
@@ -89,16 +103,11 @@ class _Job:
     context: np.ndarray
     trajectory: Trajectory
     planned_food: str | None
+    key: str
+    arrived: float
     deadline: float
-
-
-def trajectory_key(names: Sequence[str], times: np.ndarray, positions: np.ndarray) -> str:
-    """Content key of a trajectory (joint names, times (T,), positions (T, n)), to recognise a rollout's."""
-    h = hashlib.sha1()
-    h.update("\0".join(names).encode())
-    h.update(np.ascontiguousarray(times, float).tobytes())
-    h.update(np.ascontiguousarray(positions, float).tobytes())
-    return h.hexdigest()
+    execution: Execution | None = None
+    unexecuted: bool = False  # no execution came: the planned trajectory is scored
 
 
 def _key(traj: Trajectory) -> str:
@@ -151,11 +160,6 @@ class SceneHistory:
         return min(context_distance(tr.values, context) for tr in self.truths)
 
 
-def _arrays(traj: Trajectory) -> tuple:
-    """(joint_names, times, positions) of a trajectory, as :meth:`FeedingExecutor.checked` takes them."""
-    return traj.joint_names, traj.times, traj.positions
-
-
 def planned_food(context: np.ndarray) -> str | None:
     """The food a feeding context asks for (None when the context has no valid choice)."""
     if len(context) != len(CONTEXT_NAMES):
@@ -163,8 +167,31 @@ def planned_food(context: np.ndarray) -> str | None:
     return FOODS.get(int(round(float(context[-1]))))
 
 
+def _arrays(traj: Trajectory) -> tuple:
+    """(joint_names, times, positions) of a trajectory, as :meth:`FeedingExecutor.checked` takes them."""
+    return traj.joint_names, traj.times, traj.positions
+
+
+def describe(execution: Execution) -> str:
+    """One line on an execution: source, how it ended, how many cycles over how long."""
+    m = execution.motion
+    span = f"{len(m.times)} samples over {m.duration:.2f} s" if m is not None else "no samples"
+    code = f", error {execution.error_code}" if execution.error_code else ""
+    return f"{execution.source} trajectory {execution.status}{code}, {span}"
+
+
+def _unscorable(execution: Execution) -> str | None:
+    """Why an execution gets no reward (None: it is scored)."""
+    if execution.motion is None:
+        return "its execution ran no control cycle: no reward"
+    preempted = execution.status == "aborted" and execution.error_code == ErrorCode.INVALID_GOAL
+    if execution.status not in SCORED_STATUSES or preempted:
+        return f"its execution was {'preempted' if preempted else execution.status}: no reward"
+    return None
+
+
 class SimExecutor:
-    """The simulated arm (module docstring).
+    """The simulated arm's scoring (module docstring).
 
     Parameters
     ----------
@@ -178,7 +205,7 @@ class SimExecutor:
     Attributes
     ----------
     n_executed, n_refused : int
-        Rollouts executed; inputs refused or dropped.
+        Rollouts scored; inputs refused or dropped.
     """
 
     def __init__(self, feeding: FeedingExecutor, settings: ExecutorSettings | None = None,
@@ -187,8 +214,9 @@ class SimExecutor:
         self.settings = ExecutorSettings() if settings is None else settings
         self.history = SceneHistory(history)
         self.waiting: deque[_Job] = deque()
-        self.bare: OrderedDict[str, tuple[float, Trajectory]] = OrderedDict()
-        self.rollout_keys: OrderedDict[str, float] = OrderedDict()  # trajectory keys of received rollouts
+        self.running: OrderedDict[str, float] = OrderedDict()  # keys of the trajectories executing now
+        self.ended: OrderedDict[str, tuple[float, Execution]] = OrderedDict()  # executions waiting for a rollout
+        self.scored_keys: OrderedDict[str, str] = OrderedDict()  # trajectory key -> id of the rollout it scored
         self.done_ids: OrderedDict[str, None] = OrderedDict()
         self.n_executed = 0
         self.n_refused = 0
@@ -200,7 +228,7 @@ class SimExecutor:
         return Outcome(kind, message, episode=episode)
 
     def add_truth(self, values: np.ndarray, now: float) -> list[Outcome]:
-        """A ground-truth context (7,) of the simulator; then every waiting rollout it matches is executed."""
+        """A ground-truth context (7,) of the simulator; then every waiting rollout it completes is scored."""
         values = np.asarray(values, float).reshape(-1)
         try:
             scene, food = scene_from_context(values, float(self.settings.table_z))
@@ -210,56 +238,74 @@ class SimExecutor:
         return self._run_waiting(now)
 
     def add_rollout(self, rollout: Rollout, now: float) -> list[Outcome]:
-        """A rollout to execute (once per id) in the scene it was planned for."""
+        """A rollout to score (once per id) on its trajectory's execution, in the scene it was planned for."""
         rid = rollout.id
         if rid in self.done_ids:
-            return [Outcome("repeated", f"rollout {rid} repeated: executed once already, ignored", rid)]
+            return [Outcome("repeated", f"rollout {rid} repeated: scored once already, ignored", rid)]
         try:
             if rollout.trajectory is None:
                 raise DrgmmInputError("trajectory has no points")
             self.feeding.checked(*_arrays(rollout.trajectory))
         except DrgmmInputError as exc:
             return [self.refuse(f"rollout {rid} refused: {exc}", episode=True)]
-        key = _key(rollout.trajectory)
-        self.bare.pop(key, None)
-        self.rollout_keys[key] = now
-        _trim(self.rollout_keys, MAX_ROLLOUT_KEYS)
         self.done_ids[rid] = None
         _trim(self.done_ids, MAX_DONE_IDS)
         ctx = np.asarray(rollout.context, float).reshape(-1)
-        self.waiting.append(_Job(rid, ctx, rollout.trajectory, planned_food(ctx),
+        self.waiting.append(_Job(rid, ctx, rollout.trajectory, planned_food(ctx), _key(rollout.trajectory), now,
                                  now + float(self.settings.scene_timeout)))
         return self._run_waiting(now)
 
-    def add_trajectory(self, traj: Trajectory, now: float) -> list[Outcome]:
-        """A trajectory sent to the arm: a rollout's (ignored) or a bare one (scored after ``pair_timeout``)."""
-        try:
-            self.feeding.checked(*_arrays(traj))
-        except DrgmmInputError as exc:
-            return [self.refuse(f"trajectory refused: {exc}")]
-        key = _key(traj)
-        if key not in self.rollout_keys:  # else a rollout's trajectory: executed with the rollout
-            self.bare[key] = (now, traj)
-            _trim(self.bare, MAX_BARE)
-        return []
+    def started(self, key: str | None, now: float) -> None:
+        """The arm started executing a trajectory of content ``key`` (a rollout of that key waits for its end)."""
+        if key is not None:
+            self.running[key] = now
+            _trim(self.running, MAX_KEYS)
+
+    def add_execution(self, execution: Execution, now: float) -> list[Outcome]:
+        """An execution ended: it goes to its rollout (waiting or still to come), or is scored bare later."""
+        key = execution.key
+        if key is not None:
+            self.running.pop(key, None)
+        if key is not None and key in self.scored_keys:
+            return [Outcome("repeated", f"{describe(execution)}: the trajectory of rollout {self.scored_keys[key]}, "
+                            "already scored, not scored again", self.scored_keys[key])]
+        self.ended[key or f"<no key {now}>"] = (now, execution)
+        _trim(self.ended, MAX_KEYS)
+        return self._run_waiting(now)
 
     def tick(self, now: float) -> list[Outcome]:
-        """Deadlines and bare trajectories; forgets rollout keys older than the pairing window."""
-        out = self._run_waiting(now) + self._score_bare(now)
-        keep = max(2.0 * float(self.settings.pair_timeout), 1.0)
-        while self.rollout_keys and now - next(iter(self.rollout_keys.values())) > keep:
-            self.rollout_keys.popitem(last=False)
-        return out
+        """Deadlines, executions without a rollout, rollouts whose trajectory never reached the arm."""
+        return self._run_waiting(now) + self._score_bare(now)
 
-    # ------------------------------------------------------------------ execution
+    # ------------------------------------------------------------------ pairing and scoring
+    def _pair(self, job: _Job, now: float) -> bool:
+        """Give ``job`` its execution (or decide it has none); False while it must wait for one."""
+        if job.execution is not None or job.unexecuted:
+            return True
+        if job.key in self.ended:
+            job.execution = self.ended.pop(job.key)[1]
+            return True
+        if job.key in self.running:
+            return False
+        if now - job.arrived >= float(self.settings.pair_timeout):
+            job.unexecuted = True
+            return True
+        return False
+
     def _run_waiting(self, now: float) -> list[Outcome]:
         out: list[Outcome] = []
         keep: deque[_Job] = deque()
         tol = float(self.settings.scene_match_tolerance)
         while self.waiting:
             job = self.waiting.popleft()
-            truth = self.history.match(job.context, tol)
-            if truth is not None:
+            if not self._pair(job, now):
+                keep.append(job)
+                continue
+            why = self._not_scored(job)
+            truth = self.history.match(job.context, tol) if why is None else None
+            if why is not None:
+                out.append(self.refuse(f"rollout {job.rollout_id} dropped: {why}", episode=True, kind="dropped"))
+            elif truth is not None:
                 out.append(self._execute(job, truth))
             elif now >= job.deadline:
                 out.append(self.refuse(f"rollout {job.rollout_id} dropped after {self.settings.scene_timeout} s: "
@@ -268,6 +314,11 @@ class SimExecutor:
                 keep.append(job)
         self.waiting = keep
         return out
+
+    def _not_scored(self, job: _Job) -> str | None:
+        if job.unexecuted and not self.settings.score_unexecuted_rollouts:
+            return f"its trajectory did not reach the arm within {self.settings.pair_timeout} s"
+        return _unscorable(job.execution) if job.execution is not None else None
 
     def _why_unmatched(self, context: np.ndarray) -> str:
         if not len(self.history):
@@ -281,35 +332,42 @@ class SimExecutor:
         return self.feeding.execute(truth.scene, truth.food, traj.joint_names, traj.times, traj.positions)
 
     def _execute(self, job: _Job, truth: Truth) -> Outcome:
+        exe = job.execution
+        motion = exe.motion if exe is not None else job.trajectory
+        what = describe(exe) if exe is not None else "planned trajectory: it did not reach the arm"
         try:
-            res = self._score(truth, job.trajectory)
+            res = self._score(truth, motion)
         except DrgmmInputError as exc:
-            return self.refuse(f"rollout {job.rollout_id} refused: {exc}", episode=True)
+            return self.refuse(f"rollout {job.rollout_id} refused: {exc} ({what})", episode=True)
         self.n_executed += 1
+        self.scored_keys[job.key] = job.rollout_id
+        _trim(self.scored_keys, MAX_KEYS)
         err = context_distance(truth.values, job.context) if len(job.context) >= N_OBJECT_COORDS else float("nan")
-        return Outcome("executed", f"rollout {job.rollout_id}: reward {res.reward:.4f}", job.rollout_id, res, truth,
-                       job.planned_food, err, episode=True)
+        return Outcome("executed", f"rollout {job.rollout_id}: reward {res.reward:.4f} ({what})", job.rollout_id,
+                       res, truth, job.planned_food, err, episode=True, execution=exe)
 
     def _score_bare(self, now: float) -> list[Outcome]:
         out: list[Outcome] = []
-        while self.bare:
-            key, (arrived, traj) = next(iter(self.bare.items()))
-            if now - arrived < float(self.settings.pair_timeout):
+        while self.ended:
+            key, (ended, exe) = next(iter(self.ended.items()))
+            if now - ended < float(self.settings.pair_timeout):
                 break
-            self.bare.pop(key)
-            if not self.settings.score_bare_trajectories:
+            self.ended.pop(key)
+            if not self.settings.score_bare_trajectories or _unscorable(exe) is not None:
                 continue
             truth = self.history.newest
             if truth is None:
-                out.append(Outcome("unscored", "trajectory without a rollout and no ground truth: not scored"))
+                out.append(Outcome("unscored", f"{describe(exe)} without a rollout and no ground truth: not scored",
+                                   execution=exe))
                 continue
             try:
-                res = self._score(truth, traj)
+                res = self._score(truth, exe.motion)
             except DrgmmInputError as exc:
-                out.append(self.refuse(f"trajectory refused: {exc}"))
+                out.append(self.refuse(f"execution without a rollout refused: {exc} ({describe(exe)})"))
                 continue
-            out.append(Outcome("scored", f"trajectory without a rollout: reward {res.reward:.4f} in the newest "
-                               "scene (no reward published: no rollout id)", None, res, truth))
+            out.append(Outcome("scored", f"{describe(exe)} without a rollout: reward {res.reward:.4f} in the "
+                               "newest scene (no reward published: no rollout id)", None, res, truth,
+                               execution=exe))
         return out
 
 
