@@ -1,45 +1,77 @@
-"""policy_node: contexts in, joint trajectories out — a thin ROS shell on :mod:`drgmm_core.robot.policy`.
+"""policy_node: contexts in, joint trajectories out, executed through the arm's controller — a managed (lifecycle)
+ROS node, a thin shell on :mod:`drgmm_core.robot.policy` (the policy) and :mod:`drgmm_core.robot.acting` (the rules
+of a request: one at a time, the context and its age, the joint state, the controller's answer).
 
-Topics (all remappable)
------------------------
-* subscribes ``/drgmm/context`` (``drgmm_interfaces/Context``, RELIABLE keep-last ``qos_depth``): the context
-  values in the model's order; when the message names them the names must be the model's ``context_names``. One
-  request per message, served in order.
-* publishes ``/drgmm/joint_trajectory`` (``trajectory_msgs/JointTrajectory``, RELIABLE): joint names, positions,
-  velocities and ``time_from_start`` of ``n_waypoints`` points over ``duration`` seconds; the header stamp is zero
-  (a JointTrajectoryController starts it on receipt).
-* publishes ``/drgmm/rollout`` (``drgmm_interfaces/Rollout``, RELIABLE): a unique id (uuid4), the context and its
-  names, the selected component, the GMR weights h_k(s), the latent sample, the same trajectory and the model
-  version — what the learner needs to learn from the reward of that id.
-* publishes ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``, name ``/policy_node``) after every request (ok
-  with the rollout id and the latency, or warn with the no-action reason) and every model (re)load (ok or error).
-* subscribes ``/drgmm/model`` (``drgmm_interfaces/ModelUpdate``: version, path) twice, RELIABLE VOLATILE and
-  RELIABLE TRANSIENT_LOCAL, so that it matches any reliable publisher and still gets a latched learner's last
-  announcement at start-up; an announcement (version, path) already seen (one of the last 64) or equal to the
-  current model is ignored (setting ``model_path`` always reloads). Announcements that arrive while a model loads
-  are coalesced: only the newest is loaded next.
+Lifecycle (``lifecycle_msgs`` services ``~/change_state``, ``~/get_state``...)
+------------------------------------------------------------------------------
+* **configure** builds the robot (``robot_description``, else ``urdf_path``; ``joint_names`` checked against the
+  URDF; ``tip_frame`` + ``tool_offset``) and loads the model, then creates the publishers, subscriptions, the
+  ``~/act`` action server, the ``~/reload_model`` service and the controller's action client; a robot or model
+  that cannot be loaded fails the transition (the node stays unconfigured, an error line and status say why);
+* **activate** starts answering: goals are accepted, context messages act (``act_on_context``), the trajectory and
+  rollout publishers (lifecycle publishers) publish;
+* **deactivate** cancels the executing request (its controller goal is canceled, its result says ``canceled``),
+  refuses new goals and stops publishing; contexts and joint states are still recorded;
+* **cleanup** / **shutdown** destroy what configure created. ``autostart`` (default true) configures and
+  activates at start-up, so ``ros2 run drgmm_ros policy_node`` is one command; a failure there exits with one line
+  and code 2.
 
-No action: an empty, NaN/inf, wrong-length or wrongly named context, a context out of the model's support, an end-
-effector path the IK cannot follow (unreachable, or only outside the joint limits) or one too fast for the
-velocity limits -> nothing on the trajectory and rollout topics, one log line (identical reasons are throttled to
-one line per second) and a warn status whose values give the reason code (``drgmm_core.robot.policy.REASONS``). A
-message that breaks anything else is logged as an error; the node never dies of a message.
+Interfaces (names relative: ``__ns:=/arm1`` moves them all)
+-----------------------------------------------------------
+* action server ``~/act`` (``drgmm_interfaces/action/Act``): a goal's context (no values = the latest one received
+  on ``drgmm/context``, at most ``max_context_age`` old), mode ("" = the ``mode`` parameter, "mean", "sample") and
+  ``execute`` (false = plan only: the result carries the trajectory, nothing is published or sent). Feedback:
+  stage ``planning``, then ``executing`` with the progress 0..1 of the motion's duration. Result: ``acted``, a
+  no-action ``reason`` (:data:`drgmm_core.robot.policy.REASONS`), ``message``, ``rollout_id``, ``component``, the
+  ``trajectory`` and the controller's error code and string. One request executes at a time: a goal that arrives
+  meanwhile is accepted and answered at once with ``acted: false, reason: busy`` (a reason code says more than a
+  rejected goal). Goal status: succeeded when acted, canceled when canceled on request, aborted otherwise. A goal
+  sent while the node is inactive is rejected.
+* subscribes ``drgmm/context`` (``drgmm_interfaces/Context``, RELIABLE keep-last ``qos_depth``): every message
+  becomes the latest context; with ``act_on_context`` (default true) it is also one request, executed (sent to the
+  arm), with its own context as given (a replayed bag acts). Names that are a permutation of the model's are put in
+  its order; other names -> ``wrong_names``.
+* subscribes ``joint_states`` (``sensor_msgs/JointState``, sensor-data QoS: matches any publisher), merged by joint
+  name. A request that executes through the controller, and every executing Act goal, needs every robot joint no
+  older than ``max_joint_state_age`` (``no_joint_state``); its trajectory then starts where the arm is (the approach
+  of :meth:`~drgmm_core.robot.policy.Policy.act`). Other requests use a fresh complete state when there is one, else
+  the policy's cached IK seeds. A joint state with NaN or ragged fields is refused (a warning, throttled) and the
+  next ``no_joint_state`` says so.
+* executing: with ``controller_action`` "" the trajectory is published on ``trajectory_topic``
+  (``trajectory_msgs/JointTrajectory``, RELIABLE; positions, velocities, accelerations; stamp zero = start now) and
+  the rollout right after. With ``controller_action`` (e.g. ``/panda_arm_controller/follow_joint_trajectory``) the
+  node is a ``control_msgs/action/FollowJointTrajectory`` client: no server within ``controller_wait`` s ->
+  ``controller_unavailable``; no accept/reject within ``controller_timeout`` s -> ``controller_failed``; rejected
+  -> ``controller_rejected``; once accepted the rollout is published and the result awaited up to the motion's
+  duration + ``controller_timeout`` (then the controller goal is canceled: ``controller_failed``); aborted or a
+  non-zero error code -> ``controller_failed``; the Act result reports the controller's code and string.
+* publishes ``drgmm/rollout`` (``drgmm_interfaces/Rollout``, RELIABLE): a unique id (uuid4), the context and its
+  names, the component, h_k(s), the latent sample, the trajectory and the model version — what the learner learns
+  from, with the reward of that id.
+* subscribes ``drgmm/model`` (``drgmm_interfaces/ModelUpdate``) twice, RELIABLE VOLATILE and RELIABLE
+  TRANSIENT_LOCAL (any reliable publisher, and a latched learner's last announcement); a repeated announcement
+  (one of the last 64, or the current model) is ignored; loads coalesce (only the newest pending one is loaded).
+* service ``~/reload_model`` (``std_srvs/Trigger``): reload ``model_path`` now; answers when the load is done
+  (success, and the version loaded or why it was refused).
+* publishes ``/diagnostics`` (name = the node's fully qualified name) after every request (ok with the rollout id
+  and the latency, or warn with the reason code), every model (re)load and lifecycle transition.
 
-Model reload: an announcement on ``/drgmm/model`` (or setting the ``model_path`` parameter) loads the new model in
-a background thread, builds its policy (GMR cache, IK seeds) there and swaps it in with one assignment; requests
-keep being served by the old model meanwhile, and each request uses one model from start to end. A model file
-that cannot be read, or that does not fit the robot, is refused: the old model stays, an error line and an error
-status say why.
+Logging: one INFO line per request (its index, whether planned, published or executed, rollout id, component,
+points and duration; or the no-action reason and why), at most one line per second per kind (an action, each
+reason) with the count of lines suppressed. The node never dies of a message or a goal.
+
+Model reload: an announcement, setting ``model_path`` or ``~/reload_model`` loads the model in a background thread
+and builds its policy there; the swap is one assignment, each request uses one model from start to end. A model
+that cannot be read or does not fit the robot is refused and the old one stays.
 
 Parameters (``ros2_ws/src/drgmm_bringup/config/policy.yaml``)
 --------------------------------------------------------------
-model_path (default: the shipped feeding model, :func:`default_model_path`), follow_model_updates, mode
-(mean|sample), seed, duration, n_waypoints, the IK settings ik_pos_tol, ik_rot_tol, ik_max_iter,
-ik_max_iter_first, ik_restarts, ik_damping, ik_max_step, ik_null_gain, max_speed_ratio, exploration (changeable at
-run time); q_home, qos_depth and the robot (read-only): urdf_path, tip_frame, tool_frame, tool_offset,
-joint_names, declared by :func:`drgmm_ros.node_utils.declare_robot` as executor_sim_node declares them
-(drgmm_bringup's ``robot.yaml``). A bad value at start-up
--> one line on stderr and exit code 2; at run time -> the change is refused and the node goes on.
+Changeable at run time: model_path, follow_model_updates, mode, seed, duration, n_waypoints, the IK settings ik_*,
+max_speed_ratio, max_acceleration, max_duration, ramp, exploration, act_on_context, max_context_age,
+max_joint_state_age, controller_timeout, controller_wait. Read-only: autostart, controller_action,
+trajectory_topic, q_home, qos_depth and the robot (robot_description, urdf_path, tip_frame, tool_frame,
+tool_offset, joint_names: :func:`drgmm_ros.node_utils.declare_robot_params`, drgmm_bringup's ``robot.yaml``). A bad
+value at start-up -> one line on stderr and exit code 2; at run time -> the change is refused.
 """
 
 from __future__ import annotations
@@ -53,22 +85,35 @@ from pathlib import Path
 from typing import Any
 
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.clock import Clock, ClockType
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.node import Node
+from rclpy.task import Future
+from sensor_msgs.msg import JointState as JointStateMsg
+from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from drgmm_core.errors import DrgmmError, DrgmmInputError
 from drgmm_core.model import DrGmmModel
+from drgmm_core.robot.acting import (GOAL_MODES, ActFeedback, ActGoal, ActResult, JointStates, RequestGate,
+                                     controller_outcome, in_model_order, pick_context, pick_joint_state, progress)
 from drgmm_core.robot.kinematics import PANDA_HOME
 from drgmm_core.robot.learner import Rollout
 from drgmm_core.robot.policy import MODES, SETTING_RANGES, Action, NoAction, Policy, PolicySettings
+from drgmm_core.sim.arm import TrajectoryGoal
 
 from . import conversions as conv
-from .node_utils import StatusPublisher, ThrottledLog, declare, declare_robot, latched_qos, reliable_qos, run
+from .node_utils import (StatusPublisher, ThrottledLog, declare, declare_robot_params, latched_qos, reliable_qos,
+                         robot_from_params, run, sensor_qos)
 from .resources import share_dir
 
 NODE_NAME = "policy_node"
 MODEL_FILE = Path("models") / "feeding.npz"
 SHARE_PACKAGES = ("drgmm_ros", "drgmm_bringup")
+FEEDBACK_PERIOD = 0.1  # s between two "executing" feedback messages
+POLL_PERIOD = 0.05  # s between two checks for the controller's server
 
 # ROS parameter -> PolicySettings field (the run-time changeable part)
 SETTING_PARAMS = {
@@ -76,13 +121,14 @@ SETTING_PARAMS = {
     "ik_pos_tol": "pos_tol", "ik_rot_tol": "rot_tol", "ik_max_iter": "max_iter",
     "ik_max_iter_first": "max_iter_first", "ik_restarts": "n_restarts", "ik_damping": "damping",
     "ik_max_step": "max_step", "ik_null_gain": "null_gain", "max_speed_ratio": "max_speed_ratio",
+    "max_acceleration": "max_acceleration", "max_duration": "max_duration", "ramp": "ramp",
     "exploration": "exploration",
 }
 SETTING_HELP = {
     "mode": "Action selection: the conditional mean of the selected component, or one sample of it.",
     "seed": "Seed of the sample-mode draws (request i uses default_rng([seed, i])) and of the IK restarts.",
-    "duration": "Seconds from the first to the last point of the joint trajectory.",
-    "n_waypoints": "Points of the trajectory (phase grid of the movement primitive).",
+    "duration": "Seconds from the first to the last point of the decoded motion when the limits allow it.",
+    "n_waypoints": "Points of the decoded motion (phase grid of the movement primitive).",
     "ik_pos_tol": "IK acceptance: largest position error of a waypoint (m).",
     "ik_rot_tol": "IK acceptance: largest orientation error of a waypoint (rad).",
     "ik_max_iter": "IK iterations per waypoint (each warm-started from the previous solutions).",
@@ -92,6 +138,11 @@ SETTING_HELP = {
     "ik_max_step": "Largest joint change of one IK step (rad).",
     "ik_null_gain": "Gain of the joint-limit avoidance in the null space of the pose task (0 = none).",
     "max_speed_ratio": "Largest joint speed allowed, as a fraction of the URDF velocity limits (0 = no check).",
+    "max_acceleration": "Largest joint acceleration (rad/s^2) on the curve the controller interpolates (0 = no "
+                        "limit).",
+    "max_duration": "Longest duration (s) a motion is stretched to when the limits need more than duration; "
+                    "beyond it the request is refused (velocity_limits / acceleration_limits).",
+    "ramp": "Fraction of the motion's duration spent accelerating, and again decelerating.",
     "exploration": "Sample mode: scale of the conditional standard deviation of the draws (1 = the model's own "
                    "distribution, as in the paper; smaller = less exploration noise).",
 }
@@ -131,53 +182,75 @@ def declare_settings(node: Node) -> PolicySettings:
     return PolicySettings(**values)
 
 
+def _why(exc: BaseException) -> str:
+    return str(exc) if isinstance(exc, (DrgmmError, OSError)) else f"{type(exc).__name__}: {exc}"
+
+
 # ============================================================================ node
-class PolicyNode(Node):
+class PolicyNode(LifecycleNode):
+    """The managed policy node (module docstring); ``autostart`` is done by :func:`make_node`, not here."""
+
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         conv.require_interfaces()
+        if conv.FollowJointTrajectory is None:
+            raise ImportError("control_msgs is not available: run `make venv` (or source a ROS 2 Jazzy install)")
+        self._declare_parameters()
+        self.status = StatusPublisher(self, depth=self.depth)
+        self._log = ThrottledLog(self.get_logger(), period=1.0)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.robot = None
+        self.policy: Policy | None = None
+        self.policy_path = ""
+        self.configure_error = ""
+        self.active = False
+        self.requests = 0
+        self.published = 0
+        self.no_actions: dict[str, int] = {}
+        self.gate = RequestGate()
+        self.joints = JointStates()
+        self.latest = None  # (Context, received time) of the last context message
+        self._running: tuple[Any, Future] | None = None  # the executing request's token and cancel signal
+        self._entities: list[tuple[str, Any]] = []
+        self._lock = threading.Lock()
+        self._pending: tuple[str, int | None] | None = None
+        self._waiters: list[Future] = []
+        self._seen: deque[tuple[str, int | None]] = deque(maxlen=64)  # announcements already handled
+        self._loader: threading.Thread | None = None
+        self.add_on_set_parameters_callback(self._check_params)
+        self.add_post_set_parameters_callback(self._apply_params)
+
+    def _declare_parameters(self) -> None:
+        self.autostart = declare(self, "autostart", True, "Configure and activate at start-up (false: wait for "
+                                 "the lifecycle transitions).", read_only=True)
         self.model_path = declare(self, "model_path", str(default_model_path()),
                                   "Model file (.npz of DrGmmModel.save); empty = the shipped feeding model. Setting "
                                   "it at run time loads that model in the background.")
         self.follow_updates = declare(self, "follow_model_updates", True,
-                                      "Reload the model announced on /drgmm/model (the learner's new versions).")
+                                      "Reload the model announced on drgmm/model (the learner's new versions).")
         self.settings = declare_settings(self)
-        q_home = declare(self, "q_home", [float(v) for v in PANDA_HOME],
-                         "Home configuration (IK seed) of joint_names; the Panda default is ignored for other "
-                         "robots (neutral configuration).", read_only=True)
-        depth = declare(self, "qos_depth", 100, "Keep-last depth of the RELIABLE context subscription and of the "
-                        "publishers.", lo=1, hi=100000, read_only=True)
-        self.robot = declare_robot(self, q_home)  # the robot and tool parameters every node shares
-        path = self._resolve(self.model_path)
-        self.policy = Policy(DrGmmModel.load(path), self.robot, self.settings)  # raises: one line, exit 2
-        self.policy_path = str(path)
-
-        self.requests = 0
-        self.published = 0
-        self.no_actions: dict[str, int] = {}
-        self._log = ThrottledLog(self.get_logger(), period=1.0)
-        self._lock = threading.Lock()
-        self._pending: tuple[str, int | None] | None = None
-        self._seen: deque[tuple[str, int | None]] = deque(maxlen=64)  # announcements already handled
-        self._loader: threading.Thread | None = None
-
-        reliable = reliable_qos(int(depth))
-        self.traj_pub = self.create_publisher(JointTrajectory, "drgmm/joint_trajectory", reliable)
-        self.rollout_pub = self.create_publisher(conv.Rollout, "drgmm/rollout", reliable)
-        self.status = StatusPublisher(self, depth=int(depth))
-        self.create_subscription(conv.Context, "drgmm/context", self._on_context, reliable)
-        self.create_subscription(conv.ModelUpdate, "drgmm/model", self._on_model, reliable)
-        self.create_subscription(conv.ModelUpdate, "drgmm/model", self._on_model, latched_qos())
-        self.add_on_set_parameters_callback(self._check_params)
-        self.add_post_set_parameters_callback(self._apply_params)
-
-        p = self.policy
-        msg = (f"ready: model v{p.model_version} ({self.policy_path}), {p.model.gmm_.n_components} components, "
-               f"context {', '.join(p.context_names)}; robot frame {self.robot.frame} of "
-               f"{', '.join(self.robot.joint_names)}; mode={self.settings.mode}, {self.settings.n_waypoints} "
-               f"waypoints over {self.settings.duration:g} s")
-        self.get_logger().info(msg)
-        self._status("ok", msg, {"event": "ready", "model_version": p.model_version, "model_path": self.policy_path})
+        self.act_on_context = declare(self, "act_on_context", True, "Each drgmm/context message is one request, "
+                                      "executed; false: contexts only update the latest context (goals act).")
+        self.controller_action = declare(self, "controller_action", "", "FollowJointTrajectory action of the "
+                                         "arm's controller; empty = publish on trajectory_topic.", read_only=True)
+        self.trajectory_topic = declare(self, "trajectory_topic", "drgmm/joint_trajectory", "JointTrajectory topic "
+                                        "the trajectories go to when controller_action is empty.", read_only=True)
+        self.max_context_age = declare(self, "max_context_age", 1.0, "Largest age (s, from its stamp, else its "
+                                       "arrival) of the latest context a goal without values uses; 0 = any age.",
+                                       lo=0.0, hi=1e6)
+        self.max_joint_state_age = declare(self, "max_joint_state_age", 0.5, "Largest age (s) of the joint state "
+                                           "an executing request starts from; 0 = any age.", lo=0.0, hi=1e6)
+        self.controller_timeout = declare(self, "controller_timeout", 5.0, "Seconds the controller has to accept "
+                                          "or reject a goal, and beyond the motion's duration to send its result.",
+                                          lo=0.01, hi=3600.0)
+        self.controller_wait = declare(self, "controller_wait", 2.0, "Seconds to wait for the controller's action "
+                                       "server when a goal is sent (then controller_unavailable).", lo=0.0, hi=3600.0)
+        self.q_home = declare(self, "q_home", [float(v) for v in PANDA_HOME],
+                              "Home configuration (IK seed) of joint_names; the Panda default is ignored for other "
+                              "robots (neutral configuration).", read_only=True)
+        self.depth = int(declare(self, "qos_depth", 100, "Keep-last depth of the RELIABLE context subscription and "
+                                 "of the publishers.", lo=1, hi=100000, read_only=True))
+        declare_robot_params(self)  # the robot and tool parameters every node shares; built when configured
 
     # ------------------------------------------------------------------ helpers
     @staticmethod
@@ -187,50 +260,325 @@ class PolicyNode(Node):
     def _status(self, level: str, message: str, values: dict | None = None) -> None:
         self.status.publish(level, message, values)
 
-    # ------------------------------------------------------------------ requests
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def start(self) -> None:
+        """Configure and activate (``autostart``); DrgmmInputError with the reason when either fails."""
+        if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+            raise DrgmmInputError(self.configure_error or "configure failed")
+        if self.trigger_activate() != TransitionCallbackReturn.SUCCESS:
+            raise DrgmmInputError("activate failed")
+
+    # ------------------------------------------------------------------ lifecycle
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        try:
+            robot = robot_from_params(self, self.q_home)
+            path = self._resolve(self.model_path)
+            policy = Policy(DrGmmModel.load(path), robot, self.settings)
+        except Exception as exc:  # a bad URDF, robot or model: the node stays unconfigured and says why
+            self.configure_error = _why(exc)
+            if not self.autostart:  # an autostart failure is the one line of the exit, not a log line too
+                self.get_logger().error(f"configure failed: {self.configure_error}")
+            self._status("error", f"configure failed: {self.configure_error}", {"event": "configure_failed"})
+            return TransitionCallbackReturn.FAILURE
+        self.robot, self.policy, self.policy_path = robot, policy, str(path)
+        self._create_entities()
+        p = self.policy
+        msg = (f"configured: model v{p.model_version} ({self.policy_path}), {p.model.gmm_.n_components} "
+               f"components, context {', '.join(p.context_names)}; robot frame {robot.frame} of "
+               f"{', '.join(robot.joint_names)}; mode={self.settings.mode}, {self.settings.n_waypoints} waypoints "
+               f"over {self.settings.duration:g} s; trajectories to "
+               f"{self.controller_action or self.traj_pub.topic_name}")
+        self.get_logger().info(msg)
+        self._status("ok", msg, {"event": "configured", "model_version": p.model_version,
+                                 "model_path": self.policy_path})
+        return super().on_configure(state)
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.active = True
+        self.get_logger().info("active: answering goals on ~/act" + (" and contexts" if self.act_on_context else ""))
+        self._status("ok", "active", {"event": "ready", "model_version": self.policy.model_version,
+                                      "model_path": self.policy_path})
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.active = False
+        self._cancel_running("the node was deactivated")
+        self._status("ok", "inactive", {"event": "inactive"})
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._release()
+        self._status("ok", "unconfigured", {"event": "cleanup"})
+        return super().on_cleanup(state)
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.active = False
+        self._cancel_running("the node is shutting down")
+        self._release()
+        return super().on_shutdown(state)
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.get_logger().error("lifecycle error: releasing everything (back to unconfigured)")
+        self.active = False
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _create_entities(self) -> None:
+        reliable = reliable_qos(self.depth)
+        self.traj_pub = self.create_lifecycle_publisher(JointTrajectory, self.trajectory_topic, reliable)
+        self.rollout_pub = self.create_lifecycle_publisher(conv.Rollout, "drgmm/rollout", reliable)
+        self.controller = (ActionClient(self, conv.FollowJointTrajectory, self.controller_action)
+                           if self.controller_action else None)
+        self._entities = [
+            ("publisher", self.traj_pub), ("publisher", self.rollout_pub),
+            ("subscription", self.create_subscription(conv.Context, "drgmm/context", self._on_context, reliable)),
+            ("subscription", self.create_subscription(JointStateMsg, "joint_states", self._on_joint_state,
+                                                      sensor_qos())),
+            ("subscription", self.create_subscription(conv.ModelUpdate, "drgmm/model", self._on_model, reliable)),
+            ("subscription", self.create_subscription(conv.ModelUpdate, "drgmm/model", self._on_model,
+                                                      latched_qos())),
+            ("service", self.create_service(Trigger, "~/reload_model", self._on_reload,
+                                            callback_group=MutuallyExclusiveCallbackGroup())),
+            ("action", ActionServer(self, conv.Act, "~/act", self._execute_goal, goal_callback=self._on_goal,
+                                    cancel_callback=self._on_cancel)),
+        ]
+        if self.controller is not None:
+            self._entities.append(("action", self.controller))
+
+    def _release(self) -> None:
+        destroy = {"publisher": self.destroy_lifecycle_publisher, "subscription": self.destroy_subscription,
+                   "service": self.destroy_service, "action": lambda e: e.destroy()}
+        for kind, entity in reversed(self._entities):
+            destroy[kind](entity)
+        self._entities = []
+        self.controller = None
+        self.policy = None
+
+    # ------------------------------------------------------------------ inputs
     def _on_context(self, msg) -> None:
+        ctx = conv.context_from_msg(msg, check=False)  # the policy checks it, with a reason code
+        self.latest = (ctx, self._now())
+        if self.active and self.act_on_context and self.policy is not None:
+            token = f"context message {uuid.uuid4().hex[:8]}"
+            self.executor.create_task(self._serve(ActGoal(ctx, "", True), token, None))
+
+    def _on_joint_state(self, msg) -> None:
+        try:
+            self.joints.update(conv.joint_state_from_msg(msg), self._now())
+        except DrgmmInputError as exc:
+            self.joints.refuse(str(exc))
+            self._log("joint_state", "warn", f"joint state refused: {exc}")
+
+    # ------------------------------------------------------------------ the Act action
+    def _on_goal(self, goal) -> GoalResponse:
+        return GoalResponse.ACCEPT if self.active and self.policy is not None else GoalResponse.REJECT
+
+    def _on_cancel(self, handle) -> CancelResponse:
+        token = bytes(handle.goal_id.uuid).hex()
+        if self._running is not None and self._running[0] == token:
+            self._cancel_running("canceled by its client")
+        return CancelResponse.ACCEPT
+
+    def _cancel_running(self, why: str) -> None:
+        if self._running is not None and not self._running[1].done():
+            self._running[1].set_result(why)
+
+    async def _execute_goal(self, handle):
+        token = bytes(handle.goal_id.uuid).hex()
+        result, traj_msg = await self._serve(conv.act_goal_from_msg(handle.request), token, handle)
+        if result.acted:
+            handle.succeed()
+        elif result.reason == "canceled" and handle.is_cancel_requested:
+            handle.canceled()
+        else:
+            handle.abort()
+        return conv.act_result_to_msg(result, trajectory_msg=traj_msg)
+
+    @staticmethod
+    def _feedback(handle, stage: str, fraction: float = 0.0) -> None:
+        if handle is not None:
+            handle.publish_feedback(conv.act_feedback_to_msg(ActFeedback(stage, fraction)))
+
+    # ------------------------------------------------------------------ requests
+    async def _serve(self, goal: ActGoal, token: Any, handle) -> tuple[ActResult, JointTrajectory | None]:
+        """One request from start to end: (its result, the trajectory message sent, None when none)."""
         t0 = time.perf_counter()
         index = self.requests
         self.requests += 1
+        policy, traj_msg, planned = self.policy, None, None
         try:
-            policy = self.policy  # one model for the whole request, whatever a reload does meanwhile
-            ctx = conv.context_from_msg(msg, check=False)  # the policy checks it, with a reason code
-            result = policy.act(ctx.values, ctx.names, index)
-            if isinstance(result, Action):
-                self._publish_action(result, policy, t0)
+            planned = self._plan(goal, token, index, policy, handle)
+            if isinstance(planned, NoAction):
+                result = ActResult(False, planned.reason, planned.message)
             else:
-                self._refuse(result)
-        except Exception as exc:  # never let a message take the node down
+                traj_msg = conv.trajectory_goal_to_msg(self._trajectory_goal(planned))
+                if not goal.execute:
+                    result = ActResult(True, "", "planned, not executed", "", planned.component, planned)
+                elif self.controller is None:
+                    result = self._publish(planned, policy, traj_msg)
+                else:
+                    result = await self._execute(planned, policy, traj_msg, token, handle)
+        except Exception as exc:  # never let a request take the node down
             self._log("exception", "error", f"request {index} failed: {type(exc).__name__}: {exc}")
-            self._status("error", f"request {index} failed: {type(exc).__name__}: {exc}",
-                         {"event": "no_action", "reason": "internal_error", "index": index})
+            result = ActResult(False, "internal_error", f"{type(exc).__name__}: {exc}")
+        finally:
+            self.gate.leave(token)
+        self._report(index, goal, result, planned, policy, t0)
+        return result, traj_msg
 
-    def _publish_action(self, a: Action, policy: Policy, t0: float) -> None:
-        traj = conv.trajectory_to_msg(a)  # the Action's joint names, times, positions, velocities
-        self.traj_pub.publish(traj)
-        t_pub = time.perf_counter()
+    def _plan(self, goal: ActGoal, token: Any, index: int, policy: Policy, handle) -> Action | NoAction:
+        """The request's checks (mode, busy, context, joint state), then the policy; an executing request holds
+        the gate from here on."""
+        now = self._now()
+        if goal.mode not in GOAL_MODES:
+            return NoAction(index, "bad_goal", f"mode {goal.mode!r} is not one of {list(GOAL_MODES)}")
+        busy = self.gate.enter(token, index, now)
+        if busy is not None:
+            return busy
+        if not goal.execute:
+            self.gate.leave(token)  # planning only: never holds the gate
+        ctx = goal.context if handle is None else pick_context(goal.context, self.latest, now,
+                                                               self.max_context_age, index)
+        if isinstance(ctx, NoAction):
+            return ctx
+        required = goal.execute and (self.controller is not None or handle is not None)
+        current = pick_joint_state(self.joints, policy.joint_names, now, self.max_joint_state_age, required, index)
+        if isinstance(current, NoAction):
+            return current
+        self._feedback(handle, "planning")
+        values, names = in_model_order(ctx, policy.context_names)
+        settings = self.settings if goal.mode in ("", self.settings.mode) else self.settings.replace(mode=goal.mode)
+        policy.settings = settings  # this request's mode; the executor runs one request's planning at a time
+        try:
+            return policy.act(values, names, index, current=current)
+        finally:
+            policy.settings = self.settings
+
+    @staticmethod
+    def _trajectory_goal(a: Action) -> TrajectoryGoal:
+        return TrajectoryGoal.from_arrays(a.joint_names, a.times, a.positions, a.velocities, a.accelerations)
+
+    def _rollout(self, a: Action, policy: Policy, traj_msg: JointTrajectory) -> str:
+        """Publish the rollout of an action sent to the arm; returns its id."""
         rid = str(uuid.uuid4())
         rollout = Rollout(rid, a.context, a.latent, a.component, a.model_version, tuple(policy.context_names),
                           a.responsibilities)
         self.rollout_pub.publish(conv.rollout_to_msg(rollout, stamp=self.get_clock().now().to_msg(),
-                                                     trajectory_msg=traj))
+                                                     trajectory_msg=traj_msg))
         self.published += 1
-        latency = 1e3 * (t_pub - t0)
-        self._status("ok", f"trajectory {rid}: component {a.component}, {len(a.times)} points over "
-                     f"{a.duration:g} s", {
-                         "event": "action", "index": a.index, "rollout_id": rid, "component": a.component,
-                         "model_version": a.model_version, "latency_ms": f"{latency:.3f}",
-                         "ik_ms": f"{a.timings.get('ik_ms', 0.0):.3f}",
-                         "max_position_error": f"{a.max_position_error:.3g}",
-                         "max_orientation_error": f"{a.max_orientation_error:.3g}",
-                         "speed_ratio": f"{a.speed_ratio:.3f}"})
+        return rid
 
-    def _refuse(self, r: NoAction) -> None:
-        self.no_actions[r.reason] = self.no_actions.get(r.reason, 0) + 1
-        self._log(r.reason, "warn", f"no action for request {r.index} ({r.reason}): {r.message}")
-        self._status("warn", f"no action ({r.reason}): {r.message}",
-                     {"event": "no_action", "reason": r.reason, "index": r.index,
-                      "model_version": self.policy.model_version})
+    def _publish(self, a: Action, policy: Policy, traj_msg: JointTrajectory) -> ActResult:
+        self.traj_pub.publish(traj_msg)
+        rid = self._rollout(a, policy, traj_msg)
+        return ActResult(True, "", f"published on {self.traj_pub.topic_name}", rid, a.component, a)
+
+    # ------------------------------------------------------------------ executing through the controller
+    async def _execute(self, a: Action, policy: Policy, traj_msg: JointTrajectory, token: Any,
+                       handle) -> ActResult:
+        cancel = Future(executor=self.executor)
+        self._running = (token, cancel)
+        try:
+            outcome, code, text, rid = await self._follow(a, policy, traj_msg, cancel, handle)
+        finally:
+            self._running = None
+        ex = controller_outcome(outcome, self.controller_action, code, text, self.controller_timeout)
+        message = ex.message if outcome != "canceled" else f"{cancel.result()}: {ex.message}"
+        return ActResult(ex.acted, ex.reason, message, rid, a.component, a, code, text)
+
+    async def _follow(self, a: Action, policy: Policy, traj_msg: JointTrajectory, cancel: Future,
+                      handle) -> tuple[str, int, str, str]:
+        """Send the goal and wait for its end: (outcome, error code, error string, rollout id)."""
+        if not await self._server_ready(cancel):
+            return ("canceled" if cancel.done() else "unavailable"), 0, "", ""
+        self._feedback(handle, "executing")
+        sent = self.controller.send_goal_async(conv.FollowJointTrajectory.Goal(trajectory=traj_msg))
+        if not await self._wait(sent, self.controller_timeout, cancel):
+            sent.add_done_callback(self._cancel_late)  # accepted after all: stop it
+            return ("canceled" if cancel.done() else "no_response"), 0, "", ""
+        goal = sent.result()
+        if not goal.accepted:
+            return "rejected", 0, "", ""
+        rid = self._rollout(a, policy, traj_msg)
+        started = time.monotonic()
+        timer = None if handle is None else self.create_timer(
+            FEEDBACK_PERIOD, lambda: self._feedback(handle, "executing", progress(time.monotonic() - started,
+                                                                                  a.duration)), clock=self._steady)
+        try:
+            done = goal.get_result_async()
+            if await self._wait(done, a.duration + self.controller_timeout, cancel):
+                r = conv.fjt_result_from_msg(done.result().result, done.result().status)
+                self._feedback(handle, "executing", 1.0 if r.status == "succeeded" else
+                               progress(time.monotonic() - started, a.duration))
+                return r.status, r.error_code, r.error_string, rid
+            outcome = "canceled" if cancel.done() else "timeout"
+            await self._wait(goal.cancel_goal_async(), self.controller_timeout)
+            if await self._wait(done, self.controller_timeout) and outcome == "canceled":
+                r = conv.fjt_result_from_msg(done.result().result, done.result().status)
+                return ("succeeded" if r.status == "succeeded" else "canceled"), r.error_code, r.error_string, rid
+            return outcome, 0, "", rid
+        finally:
+            if timer is not None:
+                self.destroy_timer(timer)
+
+    @staticmethod
+    def _cancel_late(sent: Future) -> None:
+        goal = sent.result()
+        if goal is not None and goal.accepted:
+            goal.cancel_goal_async()
+
+    async def _server_ready(self, cancel: Future) -> bool:
+        deadline = time.monotonic() + self.controller_wait
+        while not self.controller.server_is_ready():
+            if time.monotonic() >= deadline or cancel.done():
+                return False
+            await self._wait(Future(), min(POLL_PERIOD, max(1e-3, deadline - time.monotonic())), cancel)
+        return True
+
+    async def _wait(self, future: Future, timeout: float, *also: Future) -> bool:
+        """Wait until ``future`` is done, one of ``also`` is, or ``timeout`` s (steady clock) passed; returns
+        whether ``future`` is done."""
+        if future.done():
+            return True
+        woken = Future(executor=self.executor)
+
+        def wake(*_: Any) -> None:
+            if not woken.done():
+                woken.set_result(None)
+
+        for f in (future, *also):
+            f.add_done_callback(wake)
+        timer = self.create_timer(timeout, wake, clock=self._steady)
+        try:
+            await woken
+        finally:
+            self.destroy_timer(timer)
+        return future.done()
+
+    # ------------------------------------------------------------------ reporting
+    def _report(self, index: int, goal: ActGoal, result: ActResult, planned, policy: Policy | None,
+                t0: float) -> None:
+        """The request's log line (throttled) and status."""
+        version = policy.model_version if policy is not None else -1
+        if not result.acted:
+            self.no_actions[result.reason] = self.no_actions.get(result.reason, 0) + 1
+            self._log(result.reason, "info", f"no action for request {index} ({result.reason}): {result.message}")
+            self._status("warn", f"no action ({result.reason}): {result.message}",
+                         {"event": "no_action", "reason": result.reason, "index": index, "model_version": version,
+                          "rollout_id": result.rollout_id, "controller_error_code": result.controller_error_code})
+            return
+        a: Action = planned
+        latency = 1e3 * (time.perf_counter() - t0)
+        text = (f"request {index}: {result.message}; rollout {result.rollout_id or '-'}, component {a.component}, "
+                f"{len(a.times)} points over {a.duration:.3g} s")
+        self._log("action", "info", text)
+        self._status("ok", text, {
+            "event": "action", "index": index, "rollout_id": result.rollout_id, "component": a.component,
+            "executed": goal.execute, "model_version": a.model_version, "latency_ms": f"{latency:.3f}",
+            "ik_ms": f"{a.timings.get('ik_ms', 0.0):.3f}", "max_position_error": f"{a.max_position_error:.3g}",
+            "max_orientation_error": f"{a.max_orientation_error:.3g}", "speed_ratio": f"{a.speed_ratio:.3f}"})
 
     # ------------------------------------------------------------------ model reload
     def _on_model(self, msg) -> None:
@@ -247,15 +595,28 @@ class PolicyNode(Node):
         except Exception as exc:  # pragma: no cover
             self.get_logger().error(f"model update failed: {type(exc).__name__}: {exc}")
 
-    def request_reload(self, path: str, version: int | None = None) -> None:
-        """Load ``path`` in the background (the latest request wins if several arrive during a load)."""
+    async def _on_reload(self, request, response):
+        if self.policy is None:
+            response.success, response.message = False, "not configured"
+            return response
+        done = Future(executor=self.executor)
+        done.add_done_callback(lambda _: None)  # a done callback wakes the executor when the loader sets it
+        self.request_reload(self.model_path, None, done)
+        response.success, response.message = await done
+        return response
+
+    def request_reload(self, path: str, version: int | None = None, done: Future | None = None) -> None:
+        """Load ``path`` in the background (the latest request wins if several arrive during a load); ``done`` gets
+        (success, message) when the load that serves this request ends."""
         job = (str(self._resolve(path)), version)
         with self._lock:
             if version is not None:
-                if job in self._seen or job == (self.policy_path, self.policy.model_version):
+                if job in self._seen or job == (self.policy_path, getattr(self.policy, "model_version", None)):
                     return  # the same announcement again (both subscriptions, or a repeated latched message)
                 self._seen.append(job)
             self._pending = job
+            if done is not None:
+                self._waiters.append(done)
             if self._loader is None or not self._loader.is_alive():
                 self._loader = threading.Thread(target=self._load_loop, name="policy_model_loader", daemon=True)
                 self._loader.start()
@@ -264,30 +625,36 @@ class PolicyNode(Node):
         while True:
             with self._lock:
                 job, self._pending = self._pending, None
+                waiters, self._waiters = self._waiters, []
                 if job is None:
                     return
-            path, version = job
-            old = self.policy
-            try:
-                model = DrGmmModel.load(path)
-                new = Policy(model, self.robot, self.settings)
-            except Exception as exc:  # a bad file, or anything else: the same answer, never a dead thread
-                why = str(exc) if isinstance(exc, (DrgmmError, OSError)) else f"{type(exc).__name__}: {exc}"
-                text = (f"model {'v' + str(version) + ' ' if version is not None else ''}from {path} refused, "
-                        f"keeping model v{old.model_version} ({self.policy_path}): {why}")
-                self.get_logger().error(text)
-                self._status("error", text, {"event": "model_refused", "path": path,
-                                             "model_version": old.model_version})
-                continue
-            new.settings = self.settings
-            with self._lock:
-                self.policy, self.policy_path = new, path  # the swap: one assignment, seen by the next request
-            if version is not None and version != new.model_version:
-                self.get_logger().warn(f"model {path} announced as v{version} holds v{new.model_version}")
-            text = (f"model v{new.model_version} loaded from {path} ({model.gmm_.n_components} components); "
-                    f"was v{old.model_version}")
-            self.get_logger().info(text)
-            self._status("ok", text, {"event": "model_loaded", "model_version": new.model_version, "path": path})
+            answer = self._load(*job)
+            for w in waiters:
+                w.set_result(answer)
+
+    def _load(self, path: str, version: int | None) -> tuple[bool, str]:
+        old = self.policy
+        if old is None:
+            return False, "not configured"
+        try:
+            model = DrGmmModel.load(path)
+            new = Policy(model, self.robot, self.settings)
+        except Exception as exc:  # a bad file, or anything else: the same answer, never a dead thread
+            text = (f"model {'v' + str(version) + ' ' if version is not None else ''}from {path} refused, "
+                    f"keeping model v{old.model_version} ({self.policy_path}): {_why(exc)}")
+            self.get_logger().error(text)
+            self._status("error", text, {"event": "model_refused", "path": path, "model_version": old.model_version})
+            return False, text
+        new.settings = self.settings
+        with self._lock:
+            self.policy, self.policy_path = new, path  # the swap: one assignment, seen by the next request
+        if version is not None and version != new.model_version:
+            self.get_logger().warn(f"model {path} announced as v{version} holds v{new.model_version}")
+        text = (f"model v{new.model_version} loaded from {path} ({model.gmm_.n_components} components); "
+                f"was v{old.model_version}")
+        self.get_logger().info(text)
+        self._status("ok", text, {"event": "model_loaded", "model_version": new.model_version, "path": path})
+        return True, text
 
     # ------------------------------------------------------------------ parameters
     def _settings_with(self, params: list) -> PolicySettings:
@@ -309,18 +676,36 @@ class PolicyNode(Node):
 
     def _apply_params(self, params: list) -> None:
         self.settings = self._settings_with(params)
-        self.policy.settings = self.settings
+        if self.policy is not None:
+            self.policy.settings = self.settings
+        plain = {"follow_model_updates": "follow_updates", "act_on_context": "act_on_context",
+                 "max_context_age": "max_context_age", "max_joint_state_age": "max_joint_state_age",
+                 "controller_timeout": "controller_timeout", "controller_wait": "controller_wait"}
         for p in params:
-            if p.name == "model_path":
+            if p.name in plain:
+                setattr(self, plain[p.name], p.value)
+            elif p.name == "model_path":
                 self.model_path = p.value
-                self.request_reload(p.value)
-            elif p.name == "follow_model_updates":
-                self.follow_updates = bool(p.value)
+                if self.policy is not None:
+                    self.request_reload(p.value)
+
+
+def make_node() -> PolicyNode:
+    """A PolicyNode, configured and activated when its ``autostart`` parameter is true (raises with the reason when
+    that fails: :func:`drgmm_ros.node_utils.run` prints it as one line and exits with code 2)."""
+    node = PolicyNode()
+    if node.autostart:
+        try:
+            node.start()
+        except Exception:
+            node.destroy_node()
+            raise
+    return node
 
 
 def main(argv: list[str] | None = None) -> int:
     """``policy_node`` entry point: loopback DDS and one BLAS thread (:func:`drgmm_ros.node_utils.run`)."""
-    return run(PolicyNode, argv)
+    return run(make_node, argv)
 
 
 if __name__ == "__main__":

@@ -1,5 +1,7 @@
 """policy_node as its own process over DDS (loopback, this run's domain): bag replay against the core, the bad-input
-matrix, model reloads, start-up failures.
+matrix, model reloads, start-up failures; the Act action (plan only, executing through a strict fake
+FollowJointTrajectory controller, busy, cancel, every controller refusal, bad goals), the lifecycle sequence through
+the lifecycle_msgs services, the joint-state and context rules, ~/reload_model.
 
 The contexts come from a rosbag2 bag (sqlite3) written here with ``rosbags`` and replayed by publishing its raw CDR
 records as they are (what ``ros2 bag play`` does). The expected trajectories are drgmm_core.robot.policy's for the same
@@ -12,25 +14,30 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from rosutil import DEADLINE, ros_env, start_node, stop_node, subscribe_statuses, wait_for  # noqa: I001  (before rclpy)
+from rosutil import (DEADLINE, Participant, ros_env, start_node, stop_node, subscribe_statuses,  # noqa: I001
+                     wait_for)  # (before rclpy)
 
 import rclpy  # noqa: E402
+from action_msgs.msg import GoalStatus  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from drgmm_core.experiments import feeding as F  # noqa: E402
+from drgmm_core.robot.acting import ActGoal  # noqa: E402
+from drgmm_core.robot.context import Context  # noqa: E402
 
 from drgmm_core.tasks import feeding as W  # noqa: E402
 from drgmm_core.model import DrGmmModel  # noqa: E402
-from drgmm_core.robot.kinematics import PANDA_ARM_JOINTS, build_robot  # noqa: E402
-from drgmm_core.robot.policy import Policy, PolicySettings  # noqa: E402
+from drgmm_core.robot.kinematics import PANDA_ARM_JOINTS, PANDA_HOME, build_robot  # noqa: E402
+from drgmm_core.robot.policy import JointState, Policy, PolicySettings  # noqa: E402
 from drgmm_core.tasks.feeding import feeding_robot  # noqa: E402
 from drgmm_core.robot.learner import UpdateResult  # noqa: E402
 from drgmm_ros import conversions as conv  # noqa: E402
@@ -321,7 +328,7 @@ def test_bad_input_matrix(nodes, probe, core, contexts):
         "nan_context": ([np.nan] * 7, NAMES),
         "wrong_length": (s[:3], NAMES[:3]),
         "empty_context": ([], []),
-        "wrong_names": (s, NAMES[::-1]),
+        "wrong_names": (s, ["spoon_x", *NAMES[1:]]),  # not the model's names (a permutation is reordered)
         "out_of_support": (np.r_[s[:4], 2.0, 1.5, s[6]], NAMES),  # the head 1 m behind its range
     }
     for values, names in bad.values():
@@ -343,6 +350,15 @@ def test_bad_input_matrix(nodes, probe, core, contexts):
     log = (nodes["logs"] / "policy_node.log").read_text()
     for reason in bad:
         assert f"({reason})" in log
+
+
+def test_permuted_context_names_are_put_in_the_model_order(nodes, probe, core, contexts):
+    """A context whose names are a permutation of the model's acts as the same context in the model's order."""
+    order = np.arange(len(NAMES))[::-1]
+    first, n_traj = probe.next_index(), len(probe.traj)
+    probe.send(contexts[1][order], [NAMES[i] for i in order])
+    probe.wait_requests(first, 1)
+    check_actions(probe, first, {first: core.act(contexts[1], NAMES, first)}, n_traj)
 
 
 def test_ik_unreachable_robot(nodes, contexts):
@@ -447,3 +463,355 @@ def test_startup_failures_exit_with_one_line(model_file, tmp_path):
         lines = [ln for ln in out.splitlines() if ln.strip()]
         assert p.returncode != 0, (k, out)
         assert len(lines) == 1 and cases[k][1] in lines[0], (k, out)
+
+
+# ============================================================================ the Act action, the lifecycle, the arm
+class ActPeer(Participant):
+    """This test's side of one namespaced policy node: an Act client on ``<ns>/policy_node/act``, a context
+    publisher, the trajectory and rollout topics, the node's statuses, and the lifecycle and reload services."""
+
+    def __init__(self, ns: str) -> None:
+        from lifecycle_msgs.srv import ChangeState, GetState
+        from rclpy.action import ActionClient
+        from sensor_msgs.msg import JointState as JointStateMsg
+        from std_srvs.srv import Trigger
+
+        super().__init__(f"act_peer_{ns.strip('/')}_{os.getpid()}")
+        n, self.ns = self.node, ns
+        self.client = ActionClient(n, conv.Act, f"{ns}/policy_node/act")
+        self.ctx_pub = n.create_publisher(conv.Context, f"{ns}/drgmm/context", RELIABLE)
+        self.js_pub = n.create_publisher(JointStateMsg, f"{ns}/joint_states", RELIABLE)
+        self.traj: list[JointTrajectory] = []
+        self.rollouts: list = []
+        self.status: list[tuple[str, str, str, dict]] = []
+        self.subs = [n.create_subscription(JointTrajectory, f"{ns}/drgmm/joint_trajectory", self.traj.append,
+                                           RELIABLE),
+                     n.create_subscription(conv.Rollout, f"{ns}/drgmm/rollout", self.rollouts.append, RELIABLE),
+                     subscribe_statuses(n, self.status, f"{ns}/policy_node")]
+        self.change = n.create_client(ChangeState, f"{ns}/policy_node/change_state")
+        self.get = n.create_client(GetState, f"{ns}/policy_node/get_state")
+        self.reload = n.create_client(Trigger, f"{ns}/policy_node/reload_model")
+
+    def call(self, client, request):
+        self.wait(client.service_is_ready, f"the service {client.srv_name}")
+        f = client.call_async(request)
+        self.wait(f.done, f"the answer of {client.srv_name}")
+        return f.result()
+
+    def state(self) -> str:
+        from lifecycle_msgs.srv import GetState
+
+        return self.call(self.get, GetState.Request()).current_state.label
+
+    def transition(self, label: str) -> bool:
+        from lifecycle_msgs.msg import Transition
+        from lifecycle_msgs.srv import ChangeState
+
+        return self.call(self.change, ChangeState.Request(transition=Transition(label=label))).success
+
+    def send(self, values=(), names=NAMES, mode: str = "", execute: bool = False, stamp: float = 0.0):
+        """Send one goal: (its goal handle, the feedback list it fills)."""
+        feedback: list = []
+        goal = conv.act_goal_to_msg(ActGoal(Context(values, tuple(names) if len(values) else (), stamp), mode,
+                                            execute))
+        self.wait(self.client.server_is_ready, "the Act server")
+        f = self.client.send_goal_async(goal, lambda m: feedback.append(conv.act_feedback_from_msg(m.feedback)))
+        self.wait(f.done, "the goal response")
+        return f.result(), feedback
+
+    def result(self, handle, timeout: float = DEADLINE):
+        """(goal status, ActResult, the result message) of an accepted goal."""
+        f = handle.get_result_async()
+        self.wait(f.done, "the Act result", timeout)
+        return f.result().status, conv.act_result_from_msg(f.result().result), f.result().result
+
+    def act(self, values=(), names=NAMES, **kw):
+        handle, feedback = self.send(values, names, **kw)
+        assert handle.accepted
+        status, res, raw = self.result(handle)
+        return status, res, feedback, raw
+
+    def set_params(self, **values) -> list[bool]:
+        client = AsyncParameterClient(self.node, f"{self.ns}/policy_node")
+        self.wait(lambda: client.services_are_ready(), "the parameter services")
+        f = client.set_parameters([Parameter(k, value=v) for k, v in values.items()])
+        self.wait(f.done, "the parameter change")
+        return [r.successful for r in f.result().results]
+
+    def publish_joint_state(self, names, positions, velocities=()) -> None:
+        from sensor_msgs.msg import JointState as JointStateMsg
+
+        self.js_pub.publish(JointStateMsg(name=list(names), position=[float(v) for v in positions],
+                                          velocity=[float(v) for v in velocities]))
+
+
+class FakeController:
+    """A strict FollowJointTrajectory server in the test process, on the peer's node: goals are judged by the
+    simulated controller's goal rules (drgmm_core.sim.arm.validate_goal: joint names, point sizes, increasing
+    times, zero final velocity) and their first point must be the arm's state; the arm's state goes out on
+    ``joint_states`` at 20 Hz. ``mode``: succeed (the arm then is at the last point), abort (error
+    code -4 at once), reject, hold (never finishes; a cancel ends it). Succeeding takes at most 1 s, not the
+    trajectory's duration (the policy needs no more)."""
+
+    def __init__(self, peer: ActPeer, name: str, joints, q0) -> None:
+        from control_msgs.action import FollowJointTrajectory
+        from rclpy.action import ActionServer, CancelResponse, GoalResponse
+
+        self.peer, self.joints, self.q = peer, list(joints), np.array(q0, float)
+        self.mode = "succeed"
+        self.goals: list = []
+        self.canceled = 0
+        self.publishing = True
+        self.FJT = FollowJointTrajectory
+        self.server = ActionServer(
+            peer.node, FollowJointTrajectory, name, self._execute,
+            goal_callback=lambda g: GoalResponse.REJECT if self.mode == "reject" else GoalResponse.ACCEPT,
+            cancel_callback=lambda h: CancelResponse.ACCEPT)
+        self.timer = peer.node.create_timer(0.05, self._publish)
+
+    def _publish(self) -> None:
+        if self.publishing:
+            self.peer.publish_joint_state(self.joints, self.q, np.zeros(len(self.q)))
+
+    async def _sleep(self, seconds: float) -> None:
+        from rclpy.task import Future
+
+        done = Future()
+        timer = self.peer.node.create_timer(seconds, lambda: done.done() or done.set_result(None))
+        await done
+        self.peer.node.destroy_timer(timer)
+
+    async def _execute(self, handle):
+        from drgmm_core.sim.arm import ControllerSettings, validate_goal
+
+        goal = conv.fjt_goal_from_msg(handle.request)
+        self.goals.append(goal)
+        verdict = validate_goal(goal, self.joints, ControllerSettings(), 0.0)
+        start = np.array([goal.points[0].positions[goal.joint_names.index(j)] for j in self.joints])
+        if not verdict.ok or not np.allclose(start, self.q, atol=1e-9) or goal.points[0].time_from_start != 0:
+            handle.abort()
+            return self.FJT.Result(error_code=-1, error_string=f"strict fake: {verdict.reason or 'start'}")
+        if self.mode == "abort":
+            handle.abort()
+            return self.FJT.Result(error_code=-4, error_string="panda_joint2 left its path tolerance")
+        end = time.monotonic() + (min(goal.duration, 1.0) if self.mode == "succeed" else 1e9)
+        while time.monotonic() < end:
+            if handle.is_cancel_requested:
+                self.canceled += 1
+                handle.canceled()
+                return self.FJT.Result(error_code=0, error_string="canceled, holding")
+            await self._sleep(0.02)
+        self.q = np.array([goal.points[-1].positions[goal.joint_names.index(j)] for j in self.joints])
+        handle.succeed()
+        return self.FJT.Result(error_code=0, error_string="")
+
+
+def statuses_since(peer: ActPeer, n: int, event: str) -> list[dict]:
+    return [v for _, _, _, v in peer.status[n:] if v.get("event") == event]
+
+
+@pytest.fixture(scope="module")
+def arm(model_file, tmp_path_factory):
+    """A policy node in /arm executing through the FakeController at /arm/fake_controller/follow_joint_trajectory
+    (act_on_context false, a short motion, a 1.5 s controller timeout), and its peer."""
+    log = tmp_path_factory.mktemp("policy_arm") / "policy_node.log"
+    proc = start_node("policy_node", "-r", "__ns:=/arm", "-p", f"model_path:={model_file}",
+                      "-p", "controller_action:=/arm/fake_controller/follow_joint_trajectory",
+                      "-p", "act_on_context:=false", "-p", "duration:=1.0", "-p", "max_duration:=20.0",
+                      "-p", "controller_timeout:=1.5", "-p", "n_waypoints:=30", log=log)
+    peer = ActPeer("/arm")
+    fake = FakeController(peer, "/arm/fake_controller/follow_joint_trajectory", PANDA_ARM_JOINTS, PANDA_HOME)
+    try:
+        peer.wait(lambda: peer.client.server_is_ready() or proc.poll() is not None, "the arm's policy node")
+        assert proc.poll() is None, log.read_text()
+        peer.wait(lambda: all(s.get_publisher_count() > 0 for s in peer.subs[:2]), "the node's publishers")
+        yield {"proc": proc, "peer": peer, "fake": fake, "log": log}
+    finally:
+        code = stop_node(proc)
+        peer.close()
+    assert code == 0
+
+
+@pytest.fixture(scope="module")
+def arm_core(model_file) -> Policy:
+    return Policy(DrGmmModel.load(model_file), feeding_robot(),
+                  PolicySettings(duration=1.0, max_duration=20.0, n_waypoints=30))
+
+
+SOUP = W.Scene((0.5, -0.15), (0.45, 0.15), (0.8, 0.0)).context("soup")
+
+
+def test_act_executes_through_the_controller(arm, arm_core):
+    """An executing goal: the trajectory starts at the arm's state and is the core's for that state; the
+    controller gets it once, the rollout (same trajectory, the result's id) is published once it is accepted;
+    feedback planning, then executing with a progress that grows to 1; the result reports the controller's code."""
+    peer, fake = arm["peer"], arm["fake"]
+    fake.mode = "succeed"
+    n_goals, n_roll, n_status = len(fake.goals), len(peer.rollouts), len(peer.status)
+    status, res, feedback, raw = peer.act(SOUP, execute=True)
+    assert res.acted and res.reason == "" and status == GoalStatus.STATUS_SUCCEEDED, res
+    assert res.controller_error_code == 0 and "executed by /arm/fake_controller" in res.message
+    expected = arm_core.act(SOUP, NAMES, current=JointState(PANDA_ARM_JOINTS, PANDA_HOME))
+    assert expected.ok and expected.motion_start > 0
+    assert_trajectory_equals(raw.trajectory, expected)
+    np.testing.assert_allclose(res.trajectory.positions[0], PANDA_HOME, atol=1e-12)
+    assert len(fake.goals) == n_goals + 1
+    sent = fake.goals[-1]
+    np.testing.assert_allclose([p.accelerations for p in sent.points], expected.accelerations, atol=1e-12)
+    np.testing.assert_array_equal(sent.points[-1].velocities, 0.0)
+    peer.wait(lambda: len(peer.rollouts) > n_roll, "the rollout")
+    assert len(peer.rollouts) == n_roll + 1 and peer.rollouts[-1].id == res.rollout_id
+    assert res.component == expected.component == peer.rollouts[-1].component
+    assert_trajectory_equals(peer.rollouts[-1].trajectory, expected)
+    stages = [f.stage for f in feedback]
+    assert stages[0] == "planning" and "executing" in stages
+    done = [f.progress for f in feedback if f.stage == "executing"]
+    assert done == sorted(done) and done[-1] == 1.0 and any(0 < p < 1 for p in done)
+    assert not peer.traj  # with a controller nothing goes to the trajectory topic
+    peer.wait(lambda: statuses_since(peer, n_status, "action"), "the action status")
+    assert statuses_since(peer, n_status, "action")[0]["rollout_id"] == res.rollout_id
+    assert "request" in arm["log"].read_text() and res.rollout_id in arm["log"].read_text()
+
+
+def test_busy_then_cancel_during_execution(arm):
+    """While one goal executes, another is answered busy at once (nothing sent, nothing published); canceling the
+    executing goal cancels the controller's goal and answers canceled."""
+    peer, fake = arm["peer"], arm["fake"]
+    fake.mode = "hold"
+    assert peer.set_params(controller_timeout=60.0) == [True]  # the held goal must not time out meanwhile
+    n_goals, canceled, n_roll = len(fake.goals), fake.canceled, len(peer.rollouts)
+    first, feedback = peer.send(SOUP, execute=True)
+    assert first.accepted
+    peer.wait(lambda: len(fake.goals) > n_goals and any(f.stage == "executing" for f in feedback),
+              "the first goal executing")
+    for execute in (True, False):  # plan-only goals too: one request at a time
+        status, res, _, _ = peer.act(SOUP, execute=execute)
+        assert not res.acted and res.reason == "busy" and status == GoalStatus.STATUS_ABORTED, res
+        assert res.rollout_id == "" and not res.trajectory
+    assert len(fake.goals) == n_goals + 1
+    f = first.cancel_goal_async()
+    peer.wait(f.done, "the cancel response")
+    status, res, _ = peer.result(first)
+    assert status == GoalStatus.STATUS_CANCELED and not res.acted and res.reason == "canceled", res
+    assert "canceled by its client" in res.message and res.rollout_id
+    assert fake.canceled == canceled + 1
+    peer.wait(lambda: len(peer.rollouts) > n_roll, "the held goal's rollout")
+    assert [r.id for r in peer.rollouts[n_roll:]] == [res.rollout_id]  # it was accepted; none for the busy goals
+    assert peer.set_params(controller_timeout=1.5) == [True]
+
+
+@pytest.mark.parametrize("mode, reason, code", [("reject", "controller_rejected", 0),
+                                                ("abort", "controller_failed", -4),
+                                                ("hold", "controller_failed", 0)])
+def test_controller_refusals(arm, mode, reason, code):
+    """A controller that rejects, aborts (path tolerance) or never answers (its goal is canceled after the
+    motion's duration + controller_timeout): a clear result; a rejected goal publishes no rollout."""
+    peer, fake = arm["peer"], arm["fake"]
+    fake.mode = mode
+    n_roll, canceled = len(peer.rollouts), fake.canceled
+    try:
+        status, res, _, _ = peer.act(SOUP, execute=True)
+    finally:
+        fake.mode = "succeed"
+    assert not res.acted and res.reason == reason and status == GoalStatus.STATUS_ABORTED, res
+    assert res.controller_error_code == code
+    if mode == "abort":
+        assert "path tolerance" in res.controller_error_string and "error code -4" in res.message
+    if mode == "hold":
+        assert "controller_timeout" in res.message and fake.canceled == canceled + 1
+    if mode == "reject":
+        assert res.rollout_id == ""
+        peer.wait(lambda: statuses_since(peer, 0, "no_action"), "the status")
+        assert len(peer.rollouts) == n_roll
+    assert arm["proc"].poll() is None
+
+
+def test_bad_goal_contexts_and_modes(arm, arm_core):
+    """NaN, short and wrongly named contexts, an unknown mode: each a clear reason, nothing sent or published; a
+    sample-mode goal is the core's sample for its request index."""
+    peer, fake = arm["peer"], arm["fake"]
+    n_goals, n_roll = len(fake.goals), len(peer.rollouts)
+    cases = {"nan_context": dict(values=np.r_[SOUP[:2], np.nan, SOUP[3:]]),
+             "wrong_length": dict(values=SOUP[:5], names=NAMES[:5]),
+             "wrong_names": dict(values=SOUP, names=["a", *NAMES[1:]]),
+             "bad_goal": dict(values=SOUP, mode="banana")}
+    for reason, kw in cases.items():
+        status, res, _, _ = peer.act(execute=True, **kw)
+        assert not res.acted and res.reason == reason and status == GoalStatus.STATUS_ABORTED, (reason, res)
+    n_status = len(peer.status)
+    status, res, _, raw = peer.act(SOUP, mode="sample")  # plan only
+    assert res.acted and res.rollout_id == ""
+    peer.wait(lambda: statuses_since(peer, n_status, "action"), "the plan's status")
+    index = int(statuses_since(peer, n_status, "action")[0]["index"])
+    sampler = Policy(arm_core.model, arm_core.robot, arm_core.settings.replace(mode="sample"))
+    expected = sampler.act(SOUP, NAMES, index, current=JointState(PANDA_ARM_JOINTS, fake.q))
+    assert_trajectory_equals(raw.trajectory, expected)
+    assert len(fake.goals) == n_goals and len(peer.rollouts) == n_roll and not peer.traj
+
+
+@pytest.fixture(scope="module")
+def managed(model_file, tmp_path_factory):
+    """A policy node in /lc with autostart false (driven through the lifecycle services), act_on_context false, a
+    controller action nobody serves, and its peer."""
+    log = tmp_path_factory.mktemp("policy_lc") / "policy_node.log"
+    proc = start_node("policy_node", "-r", "__ns:=/lc", "-p", f"model_path:={model_file}", "-p", "autostart:=false",
+                      "-p", "act_on_context:=false", "-p", "controller_action:=/lc/nobody/follow_joint_trajectory",
+                      "-p", "controller_wait:=0.3", "-p", "max_context_age:=2.0", log=log)
+    peer = ActPeer("/lc")
+    try:
+        yield {"proc": proc, "peer": peer, "log": log}
+    finally:
+        code = stop_node(proc)
+        peer.close()
+    assert code == 0
+
+
+def test_lifecycle_sequence_and_requests_without_an_arm(managed, core):
+    """unconfigured -> configure -> inactive (goals rejected) -> activate -> active: no_context, a context from
+    the topic acts for a goal without values, a stale one does not, no_joint_state (none, missing joints, NaN),
+    controller_unavailable, reload_model; deactivate (goals rejected), cleanup, shutdown; the process stays up."""
+    peer, proc = managed["peer"], managed["proc"]
+    assert peer.state() == "unconfigured"
+    assert peer.transition("configure") and peer.state() == "inactive"
+    handle, _ = peer.send(SOUP)
+    assert not handle.accepted  # inactive: goals are refused
+    assert peer.transition("activate") and peer.state() == "active"
+    _, res, _, _ = peer.act()
+    assert res.reason == "no_context"
+    peer.wait(lambda: peer.ctx_pub.get_subscription_count() > 0, "the context subscription")
+    n_status = len(peer.status)
+    peer.ctx_pub.publish(conv.context_to_msg(Context(SOUP, tuple(NAMES))))  # act_on_context false: stored only
+
+    peer.wait(lambda: peer.act()[1].acted, "a goal acting on the latest context")  # once it has arrived
+    _, res, _, raw = peer.act()
+    assert res.acted and res.rollout_id == ""
+    assert_trajectory_equals(raw.trajectory, core.act(SOUP, NAMES))
+    assert not statuses_since(peer, n_status, "no_action") or all(
+        v["reason"] == "no_context" for v in statuses_since(peer, n_status, "no_action"))
+    old = conv.context_to_msg(Context(SOUP, tuple(NAMES), stamp=time.time() - 30.0))
+    peer.ctx_pub.publish(old)
+    peer.wait(lambda: peer.act()[1].reason == "stale_context", "the stale context's answer")
+    _, res, _, _ = peer.act(SOUP, stamp=time.time() - 30.0)  # a goal's own context is used as given
+    assert res.acted
+    # executing needs the arm's state
+    _, res, _, _ = peer.act(SOUP, execute=True)
+    assert res.reason == "no_joint_state" and "panda_joint1" in res.message
+    peer.publish_joint_state(PANDA_ARM_JOINTS[:3], PANDA_HOME[:3])
+    peer.wait(lambda: "panda_joint1" not in peer.act(SOUP, execute=True)[1].message, "the partial joint state")
+    _, res, _, _ = peer.act(SOUP, execute=True)
+    assert res.reason == "no_joint_state" and "panda_joint4" in res.message
+    peer.publish_joint_state(PANDA_ARM_JOINTS, [np.nan, *PANDA_HOME[1:]])
+    peer.wait(lambda: "NaN" in peer.act(SOUP, execute=True)[1].message, "the NaN joint state's refusal")
+    peer.publish_joint_state(PANDA_ARM_JOINTS, PANDA_HOME)
+    peer.wait(lambda: peer.act(SOUP, execute=True)[1].reason == "controller_unavailable", "no controller")
+    assert not peer.rollouts and not peer.traj  # nothing published for any refused goal
+    from std_srvs.srv import Trigger
+
+    answer = peer.call(peer.reload, Trigger.Request())
+    assert answer.success and "model v0 loaded" in answer.message, answer.message
+    assert peer.transition("deactivate") and peer.state() == "inactive"
+    handle, _ = peer.send(SOUP)
+    assert not handle.accepted
+    assert peer.transition("cleanup") and peer.state() == "unconfigured"
+    assert peer.transition("shutdown") and peer.state() == "finalized"
+    assert proc.poll() is None

@@ -78,6 +78,17 @@ REASONS = {
     "acceleration_limits": "the joint path needs more than max_duration to stay within max_acceleration",
     "no_joint_state": "no usable current joint state: none received or too old (the node's check), or it lacks a "
                       "joint of the robot, or its positions or velocities are not finite",
+    # the request's own reasons (policy_node's Act action and context topic, drgmm_core.robot.acting)
+    "bad_goal": "the Act goal is malformed: a mode other than \"\", \"mean\" or \"sample\"",
+    "busy": "another request is executing on the arm (one at a time)",
+    "canceled": "the request was canceled (by its client, or the node was deactivated) while it executed",
+    "no_context": "the request has no context values and no context was received on the context topic",
+    "stale_context": "the latest context received is older than max_context_age",
+    "controller_unavailable": "no FollowJointTrajectory server at controller_action when the goal was sent",
+    "controller_rejected": "the controller rejected the trajectory",
+    "controller_failed": "the controller aborted the motion or ended it with an error code, or did not answer "
+                         "within controller_timeout",
+    "internal_error": "the node failed while serving the request (a bug: its log says where)",
 }
 
 #: the numeric settings and their ranges (the ROS node declares its parameters with these)

@@ -1,9 +1,13 @@
-# policy_node parameters (drgmm_ros/policy_node.py, logic in drgmm_core/robot/policy.py). The robot and its tool
-# (urdf_path, tip_frame, tool_frame, tool_offset, joint_names) are robot.yaml's, shared with executor_sim_node.
-# Changeable at run time (ros2 param set /policy_node NAME VALUE): model_path, follow_model_updates, mode, seed,
-# duration, n_waypoints, the ik_* settings and max_speed_ratio. The robot parameters and qos_depth are read-only.
-# Override on the command line, e.g.
-#   ros2 run drgmm_ros policy_node --ros-args --params-file robot.yaml --params-file policy.yaml -p mode:=sample
+# policy_node parameters (drgmm_ros/policy_node.py, logic in drgmm_core/robot/policy.py and acting.py). The robot
+# and its tool (robot_description, urdf_path, tip_frame, tool_frame, tool_offset, joint_names) are robot.yaml's,
+# shared with executor_sim_node. policy_node is a managed (lifecycle) node; with autostart it configures and
+# activates itself. Changeable at run time (ros2 param set /policy_node NAME VALUE): model_path,
+# follow_model_updates, mode, seed, duration, n_waypoints, the ik_* settings, max_speed_ratio, max_acceleration,
+# max_duration, ramp, exploration, act_on_context, max_context_age, max_joint_state_age, controller_timeout,
+# controller_wait. Read-only: autostart, controller_action, trajectory_topic, q_home, qos_depth and the robot.
+# Override on the command line, e.g. for a real arm driven by ros2_control:
+#   ros2 run drgmm_ros policy_node --ros-args --params-file robot.yaml --params-file policy.yaml \
+#     -p controller_action:=/panda_arm_controller/follow_joint_trajectory -p act_on_context:=false
 /**/policy_node:
   ros__parameters:
     # model file (.npz of DrGmmModel.save); "" = the shipped feeding model (models/feeding.npz of the source
@@ -32,11 +36,40 @@
     ik_damping: 0.000001
     ik_max_step: 0.25
     ik_null_gain: 0.05
-    # largest joint speed as a fraction of the URDF velocity limits over `duration`, 0 = no check, [0, 100]
+    # largest joint speed as a fraction of the URDF velocity limits, 0 = no check, [0, 100]
     max_speed_ratio: 1.0
+    # largest joint acceleration (rad/s^2) on the curve the controller interpolates, 0 = no limit, [0, 1000]
+    max_acceleration: 5.0
+    # longest duration (s) a motion is stretched to when the limits need more than `duration`; beyond it the
+    # request is refused (velocity_limits / acceleration_limits), [0, 3600]
+    max_duration: 30.0
+    # fraction of the motion spent accelerating, and again decelerating, [0.01, 0.5]
+    ramp: 0.1
     # sample mode: scale of the conditional standard deviation of the draws, 1 = the model's own distribution,
     # [0, 10]
     exploration: 1.0
+    # configure and activate at start-up (false: wait for the lifecycle transitions, e.g. from a lifecycle manager)
+    # (read-only)
+    autostart: true
+    # each drgmm/context message is one request, executed (today's `drgmm context pub` use); false: contexts only
+    # update the latest context and actions come from ~/act goals (a camera-rate perception_node on a real arm)
+    act_on_context: true
+    # FollowJointTrajectory action of the arm's controller, e.g. /panda_arm_controller/follow_joint_trajectory;
+    # "" = publish the trajectories on trajectory_topic (the simulated arm's topic interface) (read-only)
+    controller_action: ""
+    # JointTrajectory topic used when controller_action is "" (read-only)
+    trajectory_topic: "drgmm/joint_trajectory"
+    # largest age (s) of the latest context an ~/act goal without values uses (from its header stamp, else its
+    # arrival), 0 = any age, [0, 1e6]
+    max_context_age: 1.0
+    # largest age (s) of the joint state an executing request starts from, 0 = any age, [0, 1e6]
+    max_joint_state_age: 0.5
+    # seconds the controller has to accept or reject a goal, and beyond the motion's duration to send its result
+    # (then its goal is canceled: controller_failed), [0.01, 3600]
+    controller_timeout: 5.0
+    # seconds to wait for the controller's action server when a goal is sent (then controller_unavailable),
+    # [0, 3600]
+    controller_wait: 2.0
     # home configuration (IK seed) of robot.yaml's joint_names (read-only)
     q_home: [0.0, -0.785398, 0.0, -2.35619, 0.0, 1.5707, 0.785398]
     # keep-last depth of the RELIABLE context subscription and the publishers (read-only), [1, 100000]

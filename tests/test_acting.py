@@ -1,0 +1,108 @@
+"""drgmm_core.robot.acting: the rules policy_node applies around Policy.act (busy, the context and its age, the
+merged joint state and its age, the controller's answer), without ROS."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from drgmm_core.robot.acting import (CONTROLLER_OUTCOMES, JointStates, RequestGate, age, controller_outcome,
+                                     in_model_order, pick_context, pick_joint_state, progress)
+from drgmm_core.robot.context import Context
+from drgmm_core.robot.policy import REASONS, JointState, NoAction
+
+JOINTS = ["j1", "j2", "j3"]
+
+
+def test_gate_admits_one_request_at_a_time():
+    g = RequestGate()
+    assert g.enter("a", 0, now=10.0) is None and g.busy
+    r = g.enter("b", 1, now=12.5)
+    assert isinstance(r, NoAction) and r.reason == "busy" and r.index == 1
+    assert "a" in r.message and "2.50 s" in r.message
+    g.leave("b")  # not the holder: changes nothing
+    assert g.busy and g.holder == "a"
+    g.leave("a")
+    assert not g.busy and g.enter("b", 2, now=13.0) is None
+
+
+def test_age_counts_from_the_stamp_else_the_arrival():
+    assert age(stamp=5.0, received=9.0, now=10.0) == 5.0
+    assert age(stamp=0.0, received=9.0, now=10.0) == 1.0
+    assert age(stamp=11.0, received=9.0, now=10.0) == 0.0  # ahead of the clock: fresh
+
+
+def test_pick_context_own_latest_none_stale():
+    own = Context([1.0, 2.0], ("a", "b"), stamp=1.0)
+    latest = (Context([3.0, 4.0], stamp=95.0), 99.0)
+    assert pick_context(own, latest, now=100.0, max_age=1.0, index=0) is own  # its old stamp is not checked
+    assert pick_context(Context([]), latest, now=100.0, max_age=10.0, index=0) is latest[0]
+    assert pick_context(None, latest, now=100.0, max_age=0.0, index=0) is latest[0]  # 0 = any age
+    none = pick_context(Context([]), None, now=100.0, max_age=1.0, index=3)
+    assert isinstance(none, NoAction) and none.reason == "no_context" and none.index == 3
+    stale = pick_context(None, latest, now=100.0, max_age=2.0, index=4)
+    assert stale.reason == "stale_context" and stale.details["age"] == pytest.approx(5.0)
+    np.testing.assert_array_equal(stale.context, [3.0, 4.0])
+    unstamped = (Context([3.0, 4.0]), 99.0)  # its arrival counts: 1 s old
+    assert pick_context(None, unstamped, now=100.0, max_age=2.0, index=0) is unstamped[0]
+
+
+def test_in_model_order_reorders_a_permutation_only():
+    c = Context([2.0, 1.0, 3.0], ("b", "a", "c"))
+    v, n = in_model_order(c, ["a", "b", "c"])
+    np.testing.assert_array_equal(v, [1.0, 2.0, 3.0])
+    assert n == ["a", "b", "c"]
+    for ctx in (Context([1.0, 2.0, 3.0], ("a", "b", "x")), Context([1.0, 2.0], ("b", "a")),
+                Context([1.0, 2.0, 3.0])):
+        v, n = in_model_order(ctx, ["a", "b", "c"])  # left as they are, for the policy's check
+        np.testing.assert_array_equal(v, ctx.values)
+        assert n == list(ctx.names)
+
+
+def test_joint_states_merge_messages():
+    js = JointStates()
+    assert js.state(JOINTS, 0.0) == (None, math.inf, JOINTS)
+    js.update(JointState(("j1", "j2", "finger"), (0.1, 0.2, 0.04)), received=5.0)
+    state, a, missing = js.state(JOINTS, 6.0)
+    assert missing == ["j3"] and state.names == ("j1", "j2") and a == 1.0
+    js.update(JointState(("j3",), (0.3,), (0.5,), stamp=5.5), received=99.0)  # another publisher, stamped
+    state, a, missing = js.state(JOINTS, 6.0)
+    assert missing == [] and a == 1.0  # the oldest joint counts
+    assert state == JointState(("j1", "j2", "j3"), (0.1, 0.2, 0.3), (0.0, 0.0, 0.5), 5.0)
+
+
+def test_pick_joint_state_required_or_optional():
+    js = JointStates()
+    r = pick_joint_state(js, JOINTS, 10.0, 0.5, required=True, index=2)
+    assert r.reason == "no_joint_state" and "j1, j2, j3" in r.message and r.index == 2
+    assert pick_joint_state(js, JOINTS, 10.0, 0.5, required=False, index=2) is None
+    js.update(JointState(tuple(JOINTS), (0.0, 0.1, 0.2)), received=9.0)
+    old = pick_joint_state(js, JOINTS, 10.0, 0.5, required=True, index=0)
+    assert old.reason == "no_joint_state" and "1 s old" in old.message
+    assert pick_joint_state(js, JOINTS, 10.0, 0.5, required=False, index=0) is None
+    assert pick_joint_state(js, JOINTS, 10.0, 0.0, required=True, index=0).names == tuple(JOINTS)  # any age
+    js.refuse("joint state has NaN or infinite positions or velocities")  # what the node's conversion said
+    old = pick_joint_state(js, JOINTS, 10.0, 0.5, required=True, index=0)
+    assert "1 s old" in old.message and "last joint state refused: joint state has NaN" in old.message
+
+
+def test_controller_outcomes_map_to_documented_reasons():
+    expected = {"succeeded": "", "unavailable": "controller_unavailable", "rejected": "controller_rejected",
+                "no_response": "controller_failed", "aborted": "controller_failed", "canceled": "canceled",
+                "timeout": "controller_failed"}
+    assert set(expected) == set(CONTROLLER_OUTCOMES)
+    for outcome, reason in expected.items():
+        r = controller_outcome(outcome, "/arm/follow", error_code=0, timeout=2.0)
+        assert r.reason == reason and r.acted == (reason == "") and "/arm/follow" in r.message
+        assert not reason or reason in REASONS
+    bad = controller_outcome("aborted", "/c", -4, "joint j2 left its path tolerance")
+    assert "error code -4" in bad.message and "path tolerance" in bad.message
+    assert controller_outcome("succeeded", "/c", -5).reason == "controller_failed"  # a code, whatever the status
+    assert "2 s" in controller_outcome("timeout", "/c", timeout=2.0).message
+
+
+def test_progress_is_a_clamped_fraction():
+    assert progress(-1.0, 4.0) == 0.0 and progress(1.0, 4.0) == 0.25 and progress(9.0, 4.0) == 1.0
+    assert progress(0.0, 0.0) == 1.0
