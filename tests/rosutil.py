@@ -109,15 +109,15 @@ def describe_parameters(module: str, node_class: str, yaml_path: Path, node_key:
     """Construct ``drgmm_ros.<module>.<node_class>`` in a child process with the params file ``yaml_path`` (plus
     ``ros_args``) and describe every parameter the node declares (rclpy's own, :data:`RCLPY_PARAMETERS`, aside).
 
-    Returns (the values the file sets under ``node_key`` (``/**/policy_node``, ``/**``), {name: {"description",
-    "n_ranges", "read_only", "value", "type"}} of every declared parameter; ``type`` is the rcl_interfaces
-    ParameterType of the descriptor).
+    Returns (the values the file sets under ``node_key`` (``/**/policy_node``, ``/**``), by dotted parameter name,
+    {name: {"description", "n_ranges", "read_only", "value", "type"}} of every declared parameter; ``type`` is the
+    rcl_interfaces ParameterType of the descriptor).
     """
     import json
 
     import yaml
 
-    params = yaml.safe_load(Path(yaml_path).read_text())[node_key]["ros__parameters"]
+    params = _dotted(yaml.safe_load(Path(yaml_path).read_text())[node_key]["ros__parameters"])
     args = ["x", "--ros-args", "--params-file", str(yaml_path), *ros_args]
     code = f"""
 import json
@@ -139,6 +139,15 @@ n.destroy_node(); rclpy.shutdown()
                          timeout=DEADLINE)
     assert res.returncode == 0, res.stderr
     return params, json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def _dotted(params: dict, prefix: str = "") -> dict:
+    """A params file's values by parameter name: nested mappings are dotted names (``constraints: {goal_time: 0}``
+    sets ``constraints.goal_time``), as ROS reads them."""
+    out = {}
+    for k, v in params.items():
+        out.update(_dotted(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
+    return out
 
 
 def subscribe_statuses(node, into: list, name: str | None = None, depth: int = 100):

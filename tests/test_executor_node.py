@@ -475,7 +475,6 @@ def test_the_arm_conversions_round_trip():
 
 def test_yaml_declares_every_parameter_with_a_description_and_range():
     params, desc = rosutil.describe_parameters("executor_sim_node", "ExecutorSimNode", YAML, "/**/executor_sim_node")
-    params = _flat(params)
     assert {"controller_action", "update_rate", "initial_positions", "constraints.goal_time",
             "constraints.panda_joint4.trajectory", "constraints.panda_joint4.goal"} <= set(params)
     robot, robot_desc = rosutil.describe_parameters("executor_sim_node", "ExecutorSimNode", ROBOT_YAML, "/**")
@@ -488,14 +487,6 @@ def test_yaml_declares_every_parameter_with_a_description_and_range():
         if isinstance(value, (int, float)) and not isinstance(value, bool):
             assert d["n_ranges"] == 1, name
         assert d["value"] == value, name
-
-
-def _flat(params: dict, prefix: str = "") -> dict:
-    """The dotted parameter names of a params file's nested mappings (``constraints: {goal_time: ...}``)."""
-    out = {}
-    for k, v in params.items():
-        out.update(_flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
-    return out
 
 
 def test_bad_parameter_values_stop_the_node_with_one_line(tmp_path):
