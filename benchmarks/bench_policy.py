@@ -132,12 +132,29 @@ def time_core(policy, contexts: list[np.ndarray], names: list[str], current, lab
 
 
 # ------------------------------------------------------------------------------------------ 2. in-process node
-def bench_in_process(msgs: list) -> list[float]:
-    """Call a ``PolicyNode``'s context callback with each message (rclpy initialised with the model parameter);
-    prints the figures and returns the durations from the callback's entry to the trajectory publish (s)."""
-    from drgmm_ros.policy_node import PolicyNode
+def serve_now(node, msg):
+    """The request a ``PolicyNode``'s context callback starts for ``msg`` (``act_on_context``), run to its end in
+    this thread: the message conversion, then ``_serve`` (plan, trajectory message, publish, rollout, status, log
+    line). With ``controller_action`` empty (the default) nothing in it waits, so one ``send`` completes it."""
+    from drgmm_core.robot.acting import ActGoal
+    from drgmm_ros import conversions as conv
 
-    node = PolicyNode()
+    coro = node._serve(ActGoal(conv.context_from_msg(msg, check=False), "", True), "bench", None)
+    try:
+        coro.send(None)
+    except StopIteration as done:
+        return done.value[0]
+    coro.close()
+    raise RuntimeError("the request waited (is controller_action set?)")
+
+
+def bench_in_process(msgs: list) -> list[float]:
+    """Run the node's request for each context message in this process (a configured and activated
+    ``PolicyNode``, rclpy initialised with the model parameter); prints the figures and returns the durations from
+    the request's start to the trajectory publish (s)."""
+    from drgmm_ros.policy_node import make_node
+
+    node = make_node()  # autostart: configured and active
     pub_times: list[float] = []
     real_publish = node.traj_pub.publish
 
@@ -147,16 +164,18 @@ def bench_in_process(msgs: list) -> list[float]:
 
     node.traj_pub.publish = timed_publish
     for m in msgs[:WARMUP]:
-        node._on_context(m)
+        serve_now(node, m)
     to_pub, whole = [], []
     for m in msgs:
         t = time.perf_counter()
-        node._on_context(m)
+        result = serve_now(node, m)
         t_end = time.perf_counter()
+        if not result.acted:
+            raise RuntimeError(f"the node did not act: {result.reason}: {result.message}")
         to_pub.append(pub_times[-1] - t)
         whole.append(t_end - t)
     print(f"2. in-process, to trajectory publish: {pct(to_pub)}")
-    print(f"   whole callback (+ rollout, status): {pct(whole)}")
+    print(f"   whole request (+ rollout, status): {pct(whole)}")
     node.destroy_node()
     return to_pub
 
