@@ -254,3 +254,22 @@ def test_join_runs_one_after_the_other():
     assert rv <= 1 + TOL and ra <= 1 + TOL
     with pytest.raises(DrgmmInputError, match="does not start"):
         join(motion, a)
+
+
+def test_the_policy_checks_the_curve_the_simulated_arm_runs():
+    """The timing's interpolant (which the limits are checked on) equals the simulated controller's spline
+    (drgmm_core.sim.arm.interpolate) on every segment of a timed trajectory with an approach."""
+    from drgmm_core.sim.arm import TrajectoryPoint, interpolate
+
+    Q = wavy_path(T=25, n=3)
+    tp = join(approach(Q[0] + 0.4, Q[0], 1.0, 2.0, spacing=0.2), time_path(Q, 1.0, 2.0, 4.0, 100.0))
+    pts = [TrajectoryPoint(t, p, v, a) for t, p, v, a in zip(tp.times, tp.positions, tp.velocities,
+                                                              tp.accelerations)]
+    for k in range(len(pts) - 1):
+        h = pts[k + 1].time_from_start - pts[k].time_from_start
+        for x in (0.1, 0.37, 0.5, 0.83):
+            ours = sample_interpolant(tp.times, tp.positions, tp.velocities, tp.accelerations,
+                                      [pts[k].time_from_start + x * h])
+            arm = interpolate(h, pts[k], pts[k + 1], x * h)
+            for mine, theirs in zip(ours, (arm.positions, arm.velocities, arm.accelerations)):
+                np.testing.assert_allclose(mine[0], theirs, rtol=1e-9, atol=1e-9)
