@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rosutil import (DEADLINE, Participant, ros_env, start_node, stop_node, subscribe_statuses,  # noqa: I001
+from rosutil import (CONFIG, DEADLINE, Participant, ros_env, start_node, stop_node, subscribe_statuses,  # noqa: I001
                      wait_for)  # (before rclpy)
 
 import rclpy  # noqa: E402
@@ -749,12 +749,93 @@ def test_bad_goal_contexts_and_modes(arm, arm_core):
     assert len(fake.goals) == n_goals and len(peer.rollouts) == n_roll and not peer.traj
 
 
+def test_deactivate_cancels_the_executing_goal(arm):
+    """Deactivating the node ends the executing goal (canceled, its controller goal canceled), refuses goals until
+    it is active again."""
+    peer, fake = arm["peer"], arm["fake"]
+    fake.mode = "hold"
+    assert peer.set_params(controller_timeout=60.0) == [True]
+    n_goals, canceled = len(fake.goals), fake.canceled
+    try:
+        handle, feedback = peer.send(SOUP, execute=True)
+        peer.wait(lambda: len(fake.goals) > n_goals and any(f.stage == "executing" for f in feedback),
+                  "the goal executing")
+        assert peer.transition("deactivate") and peer.state() == "inactive"
+        status, res, _ = peer.result(handle)
+        assert status == GoalStatus.STATUS_ABORTED and res.reason == "canceled", res
+        assert "deactivated" in res.message and fake.canceled == canceled + 1
+        refused, _ = peer.send(SOUP)
+        assert not refused.accepted
+    finally:
+        fake.mode = "succeed"
+        assert peer.transition("activate") and peer.state() == "active"
+        assert peer.set_params(controller_timeout=1.5) == [True]
+    _, res, _, _ = peer.act(SOUP, execute=True)
+    assert res.acted, res
+
+
+def test_act_on_the_simulated_arm(model_file, tmp_path):
+    """The real executor_sim_node as the controller (both in /sim, the action at its default absolute name): an
+    executing goal is carried out, the trajectory starts where joint_states says the arm is, and the arm's reward
+    for the rollout id arrives."""
+
+    sim = start_node("executor_sim_node", "-r", "__ns:=/sim", "--params-file", str(CONFIG / "robot.yaml"),
+                     "--params-file", str(CONFIG / "executor_sim.yaml"), log=tmp_path / "executor.log")
+    pol = start_node("policy_node", "-r", "__ns:=/sim", "--params-file", str(CONFIG / "robot.yaml"),
+                     "-p", f"model_path:={model_file}", "-p", "act_on_context:=false",
+                     "-p", "controller_action:=/panda_arm_controller/follow_joint_trajectory",
+                     "-p", "duration:=1.0", "-p", "max_duration:=20.0", "-p", "n_waypoints:=30",
+                     log=tmp_path / "policy.log")
+    peer = ActPeer("/sim")
+    rewards: list = []
+    truth = peer.node.create_publisher(conv.Context, "/sim/sim/context_truth", LATCHED)
+    peer.node.create_subscription(conv.Reward, "/sim/drgmm/reward", rewards.append, RELIABLE)
+    states: list = []
+    from sensor_msgs.msg import JointState as JointStateMsg
+
+    peer.node.create_subscription(JointStateMsg, "/sim/joint_states", states.append, 10)
+    from rclpy.action import ActionClient
+
+    arm_client = ActionClient(peer.node, conv.FollowJointTrajectory, "/panda_arm_controller/follow_joint_trajectory")
+    try:
+        truth.publish(conv.context_to_msg(Context(SOUP, tuple(NAMES))))
+        peer.wait(lambda: peer.client.server_is_ready() and arm_client.server_is_ready() and states
+                  or sim.poll() is not None or pol.poll() is not None, "the simulated arm and the policy")
+        assert sim.poll() is None and pol.poll() is None, (tmp_path / "executor.log").read_text()
+
+        def plans_from_the_arm() -> bool:  # a plan-only goal starts at the arm's state once the policy has it
+            res = peer.act(SOUP)[1]
+            return res.acted and np.allclose(res.trajectory.positions[0], PANDA_HOME, atol=1e-9)
+        peer.wait(plans_from_the_arm, "the policy planning from the arm's joint_states")
+        for _ in range(2):  # the second starts where the first ended
+            q = np.array([states[-1].position[states[-1].name.index(j)] for j in PANDA_ARM_JOINTS])
+            status, res, feedback, raw = peer.act(SOUP, execute=True)
+            assert res.acted and status == GoalStatus.STATUS_SUCCEEDED and res.controller_error_code == 0, res
+            np.testing.assert_allclose(res.trajectory.positions[0], q, atol=1e-9)
+            assert feedback[-1].stage == "executing" and feedback[-1].progress == 1.0
+            peer.wait(lambda: any(r.rollout_id == res.rollout_id for r in rewards), "the arm's reward")
+    finally:
+        codes = [stop_node(pol), stop_node(sim)]
+        peer.close()
+    assert codes == [0, 0]
+
+
 @pytest.fixture(scope="module")
 def managed(model_file, tmp_path_factory):
     """A policy node in /lc with autostart false (driven through the lifecycle services), act_on_context false, a
-    controller action nobody serves, and its peer."""
-    log = tmp_path_factory.mktemp("policy_lc") / "policy_node.log"
-    proc = start_node("policy_node", "-r", "__ns:=/lc", "-p", f"model_path:={model_file}", "-p", "autostart:=false",
+    controller action nobody serves, the robot from a robot_description parameter (urdf_path names no file), and
+    its peer."""
+    import yaml
+
+    from drgmm_core.robot.kinematics import panda_urdf_path
+
+    tmp = tmp_path_factory.mktemp("policy_lc")
+    log = tmp / "policy_node.log"
+    params = tmp / "robot_description.yaml"
+    params.write_text(yaml.safe_dump({"/**": {"ros__parameters": {
+        "robot_description": panda_urdf_path().read_text(), "urdf_path": "/no/such/robot.urdf"}}}))
+    proc = start_node("policy_node", "-r", "__ns:=/lc", "--params-file", str(params),
+                      "-p", f"model_path:={model_file}", "-p", "autostart:=false",
                       "-p", "act_on_context:=false", "-p", "controller_action:=/lc/nobody/follow_joint_trajectory",
                       "-p", "controller_wait:=0.3", "-p", "max_context_age:=2.0", log=log)
     peer = ActPeer("/lc")
