@@ -30,16 +30,14 @@ from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
-from drgmm_core.experiments import feeding as F  # noqa: E402
+from drgmm_core.model import DrGmmModel  # noqa: E402
 from drgmm_core.robot.acting import ActGoal  # noqa: E402
 from drgmm_core.robot.context import Context  # noqa: E402
-
-from drgmm_core.tasks import feeding as W  # noqa: E402
-from drgmm_core.model import DrGmmModel  # noqa: E402
-from drgmm_core.robot.kinematics import PANDA_ARM_JOINTS, PANDA_HOME, build_robot  # noqa: E402
-from drgmm_core.robot.policy import JointState, Policy, PolicySettings  # noqa: E402
-from drgmm_core.tasks.feeding import feeding_robot  # noqa: E402
+from drgmm_core.robot.kinematics import PANDA_ARM_JOINTS, PANDA_HOME  # noqa: E402
 from drgmm_core.robot.learner import UpdateResult  # noqa: E402
+from drgmm_core.robot.policy import JointState, Policy, PolicySettings  # noqa: E402
+from drgmm_core.tasks import feeding as W  # noqa: E402
+from drgmm_core.tasks.feeding import feeding_robot  # noqa: E402
 from drgmm_ros import conversions as conv  # noqa: E402
 from drgmm_ros.policy_node import default_model_path  # noqa: E402
 from test_policy_core import feeding_model_file  # noqa: E402
