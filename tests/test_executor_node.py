@@ -85,9 +85,9 @@ class Peer(Participant):
         self.joint_states.append(conv.joint_state_from_msg(msg))
 
     def here(self) -> np.ndarray:
-        """The arm's position (the next joint state received)."""
-        n = len(self.joint_states)
-        self.wait(lambda: len(self.joint_states) > n, "a joint state")
+        """The arm's position: the first joint state stamped after now (not one queued before)."""
+        now = self.node.get_clock().now().nanoseconds * 1e-9
+        self.wait(lambda: self.joint_states and self.joint_states[-1].stamp > now, "a fresh joint state")
         return np.asarray(self.joint_states[-1].positions)
 
     def send(self, goal: TrajectoryGoal, feedback: list | None = None):
