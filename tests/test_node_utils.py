@@ -165,6 +165,8 @@ def _tool_fk(robot_yaml) -> dict:
                                ("executor", ExecutorSimNode, {str(CONFIG / "executor_sim.yaml")!r})):
             rclpy.init(args={args!r} + ["--params-file", own])
             n = cls()
+            if name == "policy":
+                n.trigger_configure()  # a managed node: it builds its robot when configured
             robot = n.robot if name == "policy" else n.core.feeding.robot
             out[name] = {{"frame": robot.frame, "T": robot.fk_matrix(q).tolist()}}
             n.destroy_node()
