@@ -10,7 +10,8 @@ bags are rosbag2 bags that ``ros2 bag play`` reads):
               [--wait S] [--timeout S]
     drgmm bag record TOPIC... -o BAG [--duration S | --count N] [--storage mcap|sqlite3] [--type [TOPIC=]TYPE]
                      [-n NS]
-    drgmm bag play BAG [--rate R] [--topics T...] [--remap FROM:=TO] [--wait-for-subscribers] [-n NS]
+    drgmm bag play BAG [--rate R] [--topics T...] [--remap FROM:=TO] [--wait S] [--wait-for-subscribers]
+                   [--clock [HZ]] [-n NS]
     drgmm bag info BAG [--json]
     drgmm demo [--episodes 30] [--out build/demo] [--batch-size 10] [--seed S]
 
@@ -18,7 +19,10 @@ Topic names resolve as a node's do: a relative name (``drgmm/context``, the defa
 (``--namespace``/``-n``, or ``--ros-args -r __ns:=/arm1``), so ``drgmm context pub ... -n /arm1`` reaches the
 policy started with ``__ns:=/arm1`` on ``/arm1/drgmm/context``; an absolute name (``/drgmm/context``) as it is;
 ``--ros-args -r FROM:=TO`` remaps apply. Bags store the resolved (absolute) names; ``bag play`` publishes them as
-recorded (``--remap FROM:=TO`` with TO resolved in the namespace moves a topic elsewhere). ``drgmm act`` sends one
+recorded (``--remap FROM:=TO`` with TO resolved in the namespace moves a topic elsewhere); before its first message
+it waits (up to ``--wait`` s) until its publishers have matched every subscriber the graph shows
+(:func:`_wait_matched`), so that the nodes already running get every message, and ``--clock [HZ]`` publishes
+``/clock`` with the bag's time (for nodes run with ``use_sim_time``). ``drgmm act`` sends one
 ``drgmm_interfaces/action/Act`` goal to ``<node>/act`` (``policy_node/act``, so ``/arm1/policy_node/act`` with
 ``-n /arm1``): no ``--context`` = the policy's latest context; ``--dry-run`` = plan only; it prints the feedback and
 the result and exits 0 when the policy acted, 1 when it answered with no action (or refused the goal, e.g. busy).
@@ -154,9 +158,15 @@ def _add_bag(b: argparse.ArgumentParser) -> None:
     play.add_argument("--rate", type=float, default=1.0, help="speed factor (2 = twice as fast)")
     play.add_argument("--topics", nargs="+", default=None, help="play only these topics")
     play.add_argument("--remap", action="append", default=[], metavar="FROM:=TO", help="publish FROM on TO")
+    play.add_argument("--wait", type=float, default=5.0,
+                      help="seconds to wait, before playing, until every publisher has matched the subscribers the "
+                           "ROS graph shows on its topic (so that nodes already running get every message); 0 = "
+                           "play at once")
     play.add_argument("--wait-for-subscribers", action="store_true",
-                      help="start only when every played topic has a subscriber (up to --wait S)")
-    play.add_argument("--wait", type=float, default=10.0)
+                      help="also require at least one subscriber on every played topic (an error after --wait S)")
+    play.add_argument("--clock", type=float, nargs="?", const=40.0, default=None, metavar="HZ",
+                      help="publish /clock (rosgraph_msgs/Clock) with the bag's time, at HZ (default 40) and with "
+                           "each message, for nodes run with use_sim_time")
     _add_namespace(play)
     play.set_defaults(func=cmd_bag_play)
 
@@ -597,11 +607,22 @@ def _remaps(specs: Sequence[str], resolve: Callable[[str], str]) -> dict[str, st
     return out
 
 
+#: seconds the ROS graph must stay unchanged, every subscriber matched, before ``bag play`` starts: discovery brings
+#: the peers in over time (a graph seen at once can still lack them), and a subscriber matches the player a moment
+#: after the player matched it (a message published in between is lost to a volatile subscriber)
+SETTLE_S = 0.5
+CLOCK_TOPIC = "/clock"
+
+
 def cmd_bag_play(a: argparse.Namespace) -> None:
     from .bags import bag_info, iter_raw, message_class, qos_from_rosbags
 
     if not (math.isfinite(a.rate) and a.rate > 0):
         raise CliError(f"--rate must be > 0, got {a.rate}")
+    if not (math.isfinite(a.wait) and a.wait >= 0):
+        raise CliError(f"--wait must be >= 0 s, got {a.wait}")
+    if a.clock is not None and not (math.isfinite(a.clock) and a.clock > 0):
+        raise CliError(f"--clock must be a positive rate in Hz, got {a.clock}")
     info = bag_info(a.bag)
     with _Ros(a.ros_args, "bag_play", a.namespace) as ros:
         selected = list(info["topics"]) if a.topics is None else [ros.resolve(t) for t in a.topics]
@@ -613,21 +634,99 @@ def cmd_bag_play(a: argparse.Namespace) -> None:
         classes = {t: message_class(info["topics"][t]["type"]) for t in selected}
         pubs = {t: ros.node.create_publisher(classes[t], remap.get(t, t), qos_from_rosbags(info["topics"][t]["qos"]))
                 for t in selected}
-        if a.wait_for_subscribers:
-            ros.wait_for(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), a.wait,
-                         "no subscriber on " + ", ".join(remap.get(t, t) for t, p in pubs.items()
-                                                         if p.get_subscription_count() == 0))
-        t_wall0, t_bag0, n = time.monotonic(), None, 0
-        for m in iter_raw(a.bag, selected):
-            if t_bag0 is None:
-                t_bag0 = m.t_ns
-            ros.sleep_until(t_wall0 + (m.t_ns - t_bag0) * 1e-9 / a.rate)
-            if ros.stopped:
-                break
-            pubs[m.topic].publish(m.data)
-            n += 1
-        _wait_acked(list(pubs.values()), 5.0)
+        clock = _clock_publisher(ros) if a.clock is not None else None
+        waited = [*pubs.values(), *([clock] if clock is not None else [])]
+        short = _wait_matched(ros, waited, a.wait, a.wait_for_subscribers)
+        if short and a.wait_for_subscribers:
+            raise CliError(f"no subscriber on {', '.join(short)} within {a.wait:g} s")
+        if short:
+            print(f"drgmm: warning: {', '.join(short)}: not every subscriber matched within {a.wait:g} s; "
+                  "playing anyway", file=sys.stderr, flush=True)
+        n = _play(ros, pubs, iter_raw(a.bag, selected), a.rate, clock, a.clock)
+        _wait_acked(waited, 5.0)
         print(f"played {n} messages from {a.bag}", flush=True)
+
+
+def _wait_matched(ros: _Ros, publishers: Sequence[Any], wait: float, need_one: bool) -> list[str]:
+    """Wait (spinning, at most ``wait`` s) until the graph shows another node (discovery has run: before, an empty
+    graph says nothing), every publisher has matched every subscription the graph shows on its topic with a
+    compatible QoS (and, with ``need_one``, at least one), and that has held for :data:`SETTLE_S`. Returns the
+    topics still short when the time is up ([] when all matched)."""
+    def state() -> dict[str, tuple[int, int]]:
+        out = {}
+        for p in publishers:
+            infos = ros.node.get_subscriptions_info_by_topic(p.topic_name)
+            present = sum(1 for i in infos if _can_match(p.qos_profile, i.qos_profile))
+            out[p.topic_name] = (p.get_subscription_count(), present)
+        return out
+
+    me = ros.node.get_fully_qualified_name()
+    t0 = time.monotonic()
+    last, since = None, t0
+    while True:
+        now, seen = time.monotonic(), state()
+        if seen != last:
+            last, since = seen, now
+        short = [t for t, (matched, present) in seen.items() if matched < present or (need_one and present == 0)]
+        discovered = any(f"{ns.rstrip('/')}/{n}" != me for n, ns in ros.node.get_node_names_and_namespaces())
+        if not short and now - since >= min(SETTLE_S, wait) and (discovered or now - t0 >= wait):
+            return []
+        if now - t0 >= wait:
+            return short
+        if ros.stopped:
+            raise KeyboardInterrupt
+        ros.spin(0.02)
+
+
+def _can_match(pub: Any, sub: Any) -> bool:
+    """Whether a subscription of QoS ``sub`` (as the graph reports it) can match a publisher of QoS ``pub``: by the
+    two policies a player's publisher sets (rclpy's qos_check_compatible reads the graph's infinite deadline and
+    lease duration as set, the publisher's defaults as not, and calls every pair incompatible)."""
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+
+    if sub.reliability == ReliabilityPolicy.RELIABLE and pub.reliability == ReliabilityPolicy.BEST_EFFORT:
+        return False
+    return not (sub.durability == DurabilityPolicy.TRANSIENT_LOCAL and pub.durability == DurabilityPolicy.VOLATILE)
+
+
+def _clock_publisher(ros: _Ros) -> Any:
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+
+    # reliable: matches the best-effort /clock subscription of use_sim_time (rclpy's and rclcpp's) and reliable ones
+    return ros.node.create_publisher(Clock, CLOCK_TOPIC, QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+
+
+def _publish_clock(pub: Any, t_ns: int) -> None:
+    from builtin_interfaces.msg import Time
+    from rosgraph_msgs.msg import Clock
+
+    sec, nanosec = divmod(int(t_ns), 1_000_000_000)
+    pub.publish(Clock(clock=Time(sec=sec, nanosec=nanosec)))
+
+
+def _play(ros: _Ros, pubs: dict[str, Any], messages: Any, rate: float, clock: Any, clock_hz: float | None) -> int:
+    """Publish the bag's messages with their timing (scaled by ``rate``); with ``clock``, /clock carries the bag's
+    time: every 1 / ``clock_hz`` s between messages, and each message's own time just before it. Returns the
+    number of messages published."""
+    t_wall0 = t_bag0 = None
+    n = 0
+    for m in messages:
+        if t_bag0 is None:
+            t_bag0 = m.t_ns
+            t_wall0 = time.monotonic() + (1.0 / clock_hz if clock is not None else 0.0)  # a first tick goes first
+        due = t_wall0 + (m.t_ns - t_bag0) * 1e-9 / rate
+        while clock is not None and not ros.stopped and time.monotonic() < due:
+            _publish_clock(clock, min(m.t_ns, t_bag0 + int(max(0.0, time.monotonic() - t_wall0) * rate * 1e9)))
+            ros.sleep_until(min(due, time.monotonic() + 1.0 / clock_hz))
+        ros.sleep_until(due)
+        if ros.stopped:
+            break
+        if clock is not None:
+            _publish_clock(clock, m.t_ns)
+        pubs[m.topic].publish(m.data)
+        n += 1
+    return n
 
 
 def cmd_bag_info(a: argparse.Namespace) -> None:

@@ -350,6 +350,65 @@ def test_record_then_play_keeps_messages_order_and_timing(node, tmp_path):
 
 
 @pytest.mark.parametrize("storage", bags.STORAGES)
+def test_play_delivers_every_message_to_a_subscriber_already_running(node, tmp_path, storage):
+    """A subscriber process that runs before the player starts gets 8 of 8 contexts: by default the player waits
+    until its publisher matched the subscribers in the graph. Without the wait (``--wait 0``, what play did before),
+    6 runs delivered 8, 3, 8, 8, 8, 0 of the 8 from mcap and 8, 8, 0, 0, 2, 8 from sqlite3; with it 12 of 12 runs
+    delivered 8."""
+    for k in range(3):
+        topic = f"{TOPIC_PREFIX}/play_{storage}_{k}"
+        values = [[float(i), -1.0] for i in range(8)]
+        bag = bags.write_bag(tmp_path / f"contexts_{storage}_{k}", [
+            (topic, context_to_msg(v, ["a", "b"], time_to_msg(1000.0 + 0.02 * i)), 1_000_000_000_000 + 20_000_000 * i)
+            for i, v in enumerate(values)], storage=storage)
+        echo = start("context", "echo", "--topic", topic, "--count", "8", "--timeout", str(DEADLINE), "--json")
+        wait_for(lambda: node.count_subscribers(topic) > 0 or echo.poll() is not None, spin=spinner(node),
+                 what="the subscriber process")
+        rc, out, err = run("bag", "play", bag)
+        assert rc == 0, err
+        assert "played 8 messages" in out
+        rc, out, err = finish(echo)
+        assert rc == 0, err
+        got = [json.loads(line) for line in out.splitlines()]
+        assert [g["values"] for g in got] == values and all(g["names"] == ["a", "b"] for g in got)
+
+
+def test_play_clock_drives_a_node_that_uses_sim_time(tmp_path):
+    """--clock publishes /clock from the bag's timestamps: a use_sim_time node's clock reads the bag's time."""
+    from rclpy.parameter import Parameter
+    from rosgraph_msgs.msg import Clock
+
+    from rosutil import Participant
+
+    topic = f"{TOPIC_PREFIX}/clocked"
+    t0 = 1_700_000_000_000_000_000
+    bag = bags.write_bag(tmp_path / "clocked", [(topic, context_to_msg([float(i)]), t0 + 100_000_000 * i)
+                                                for i in range(8)])
+    p = Participant(f"sim_time_{os.getpid()}")
+    try:
+        p.node.set_parameters([Parameter("use_sim_time", value=True)])
+        clocks, got = [], []
+        p.node.create_subscription(Clock, "/clock", lambda m: clocks.append(conv_time(m.clock)), 10)
+        p.node.create_subscription(Context, topic, lambda m: got.append(p.node.get_clock().now().nanoseconds), 10)
+        assert p.node.get_clock().now().nanoseconds == 0  # no /clock yet
+        play = start("bag", "play", bag, "--clock", "50", "--rate", "2")
+        p.wait(lambda: len(got) == 8 or play.poll() is not None, "the played messages")
+        rc, out, err = finish(play)
+        assert rc == 0, err
+        p.wait(lambda: len(got) == 8, "the last played messages")
+        assert clocks == sorted(clocks) and clocks[0] >= t0 and clocks[-1] == t0 + 700_000_000, clocks
+        assert len(clocks) >= 15  # 50 Hz over the 0.35 s the bag lasts at rate 2, and one per message
+        assert t0 <= got[0] and got[-1] <= t0 + 700_000_000  # the node's clock is the bag's
+        assert p.node.get_clock().now().nanoseconds == t0 + 700_000_000
+    finally:
+        p.close()
+
+
+def conv_time(t) -> int:
+    return t.sec * 1_000_000_000 + t.nanosec
+
+
+@pytest.mark.parametrize("storage", bags.STORAGES)
 def test_bag_written_by_drgmm_ros_is_a_rosbag2_bag(tmp_path, storage):
     from rosbags.rosbag2 import Reader
     from ruamel.yaml import YAML
@@ -412,6 +471,10 @@ def test_error_lines(tmp_path):
         (("bag", "info", tmp_path / "no_such_bag"), ("no bag at",)),
         (("bag", "play", tmp_path / "exists", "--topics", "/b"), ("/b", "not in bag")),
         (("bag", "play", tmp_path / "exists", "--rate", "0"), ("--rate",)),
+        (("bag", "play", tmp_path / "exists", "--wait", "-1"), ("--wait must be >= 0",)),
+        (("bag", "play", tmp_path / "exists", "--clock", "0"), ("--clock must be a positive rate",)),
+        (("bag", "play", tmp_path / "exists", "--wait-for-subscribers", "--wait", "0.5"),
+         ("no subscriber on /a within 0.5 s",)),
         (("bag", "record", topic, "-o", unknown, "--discovery-timeout", "1"),
          ("unknown type of topic", topic, "--type")),
         (("bag", "record", topic, "-o", tmp_path / "b2", "--type", "nope_msgs/msg/Nothing"),
