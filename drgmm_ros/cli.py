@@ -406,20 +406,28 @@ def cmd_act(a: argparse.Namespace) -> int:
     with _Ros(a.ros_args, "act", a.namespace) as ros:
         from rclpy.action import ActionClient
 
+        from drgmm_core.robot.acting import ActGoal
+        from drgmm_core.robot.context import Context
+
         from . import conversions as conv
 
         name = ros.resolve(f"{a.node.strip().rstrip('/') or DEFAULT_POLICY_NODE}/act")
         client = ActionClient(ros.node, Act, name)
         ros.wait_for(client.server_is_ready, a.wait, f"no Act server at {name} (is the policy node running and "
                      "active?)")
-        stamp = ros.node.get_clock().now().to_msg() if values else None  # observed now: given on the command line
-        goal = Act.Goal(context=conv.context_to_msg(values, names, stamp), mode=a.mode, execute=not a.dry_run)
+        now = ros.node.get_clock().now().nanoseconds * 1e-9 if values else 0.0  # given now, on the command line
+        goal = conv.act_goal_to_msg(ActGoal(Context(values, tuple(names), now), a.mode, not a.dry_run))
         feedback: list[tuple[str, float]] = []
 
         def on_feedback(msg: Any) -> None:
-            feedback.append((msg.feedback.stage, float(msg.feedback.progress)))
+            try:
+                fb = conv.act_feedback_from_msg(msg.feedback)
+            except DrgmmError as exc:  # a server that is not ours: say it, keep waiting for the result
+                print(f"drgmm: warning: {exc}", file=sys.stderr, flush=True)
+                return
+            feedback.append((fb.stage, fb.progress))
             if not a.json:
-                print(f"feedback: {msg.feedback.stage} {100 * msg.feedback.progress:.0f} %", flush=True)
+                print(f"feedback: {fb.stage} {100 * fb.progress:.0f} %", flush=True)
 
         sent = client.send_goal_async(goal, feedback_callback=on_feedback)
         end = time.monotonic() + a.wait
@@ -435,8 +443,9 @@ def cmd_act(a: argparse.Namespace) -> int:
         if not a.json:
             print(f"goal accepted by {name}" + (" (plan only)" if a.dry_run else ""), flush=True)
         wrapped = _act_result(ros, handle, a.timeout, name)
-        _print_act(wrapped.result, _GOAL_STATUS.get(wrapped.status, str(wrapped.status)), feedback, a.json)
-        return ACTED if wrapped.result.acted else NO_ACTION
+        result = conv.act_result_from_msg(wrapped.result)
+        _print_act(result, _GOAL_STATUS.get(wrapped.status, str(wrapped.status)), feedback, a.json)
+        return ACTED if result.acted else NO_ACTION
 
 
 #: action_msgs/GoalStatus codes of a finished goal
@@ -460,18 +469,18 @@ def _act_result(ros: _Ros, handle: Any, timeout: float | None, name: str) -> Any
     return future.result()
 
 
-def _trajectory_json(msg: Any) -> dict[str, Any]:
-    from .conversions import duration_from_msg
-
-    return {"joint_names": list(msg.joint_names),
-            "times": [duration_from_msg(p.time_from_start) for p in msg.points],
-            "positions": [[float(v) for v in p.positions] for p in msg.points],
-            "velocities": [[float(v) for v in p.velocities] for p in msg.points]}
+def _trajectory_json(traj: Any) -> dict[str, Any] | None:
+    """A :class:`drgmm_core.robot.trajectory.Trajectory` as JSON lists (None for none)."""
+    if traj is None:
+        return None
+    return {"joint_names": list(traj.joint_names), "times": [float(t) for t in traj.times],
+            "positions": traj.positions.tolist(), "velocities": traj.velocities.tolist()}
 
 
 def _print_act(result: Any, status: str, feedback: Sequence[tuple[str, float]], as_json: bool,
                text: str = "") -> None:
-    """The outcome of a goal: one JSON object, or lines for a person."""
+    """The outcome of a goal (a :class:`drgmm_core.robot.acting.ActResult`, None when the goal was rejected): one
+    JSON object, or lines for a person."""
     if as_json:
         out: dict[str, Any] = {"accepted": result is not None, "status": status, "acted": False,
                                "reason": "rejected" if result is None else result.reason, "message": text}
@@ -485,12 +494,10 @@ def _print_act(result: Any, status: str, feedback: Sequence[tuple[str, float]], 
     if result is None:
         print(text, flush=True)
         return
-    from .conversions import duration_from_msg
-
-    pts = result.trajectory.points
+    traj = result.trajectory
     if result.acted:
-        span = duration_from_msg(pts[-1].time_from_start) if pts else 0.0
-        print(f"acted: rollout {result.rollout_id}, component {result.component}, {len(pts)} points over "
+        points, span = (0, 0.0) if traj is None else (len(traj.times), float(traj.times[-1]))
+        print(f"acted: rollout {result.rollout_id}, component {result.component}, {points} points over "
               f"{span:.3g} s" + (f"; {result.message}" if result.message else ""), flush=True)
     else:
         print(f"no action ({result.reason or status}): {result.message}", flush=True)

@@ -295,6 +295,42 @@ def test_act_cancels_its_goal_on_ctrl_c_and_on_timeout(act_server):
     assert server.canceled == [True, True]
 
 
+def test_act_against_the_policy_node(tmp_path):
+    """drgmm act and the real policy_node (managed, Act server, no arm): a plan-only goal gets the core's
+    trajectory; a goal without a context while none was received is no_context; one out of the model's support is
+    out_of_support (exit 1)."""
+    from rosutil import start_node, stop_node
+
+    from drgmm_core.model import DrGmmModel
+    from drgmm_core.robot.policy import Policy, PolicySettings
+    from drgmm_core.tasks import feeding as W
+    from drgmm_ros.policy_node import default_model_path
+
+    ns = f"{TOPIC_PREFIX}_policy"
+    log = tmp_path / "policy_node.log"
+    proc = start_node("policy_node", "-r", f"__ns:={ns}", "-p", "act_on_context:=false", log=log)
+    try:
+        ctx = W.random_scene(np.random.default_rng(3)).context("soup")
+        rc, out, err = run("act", "--context", ",".join(repr(float(v)) for v in ctx), "--names",
+                           ",".join(W.CONTEXT_NAMES), "--dry-run", "--json", "-n", ns, "--wait", str(DEADLINE))
+        assert rc == 0, (out, err, log.read_text())
+        res = json.loads(out)
+        expected = Policy(DrGmmModel.load(default_model_path()), W.feeding_robot(), PolicySettings()).act(ctx, None, 0)
+        assert res["acted"] and res["status"] == "succeeded" and res["component"] == expected.component
+        assert res["trajectory"]["joint_names"] == list(expected.joint_names)
+        np.testing.assert_allclose(res["trajectory"]["positions"], expected.positions, rtol=0, atol=1e-9)
+        assert res["controller_error_code"] == 0 and [f["stage"] for f in res["feedback"]][:1] == ["planning"]
+
+        rc, out, err = run("act", "--dry-run", "-n", ns)
+        assert (rc, "no action (no_context)" in out) == (1, True), (out, err)
+        far = np.r_[ctx[:4], 2.0, 1.5, ctx[6]]  # the head 1 m behind the demonstrated range
+        rc, out, err = run("act", "--context", ",".join(repr(float(v)) for v in far), "--dry-run", "-n", ns)
+        assert (rc, "no action (out_of_support)" in out) == (1, True), (out, err)
+        assert proc.poll() is None
+    finally:
+        assert stop_node(proc) == 0, log.read_text()
+
+
 # ----------------------------------------------------------------------------------------------- bags
 def test_record_then_play_keeps_messages_order_and_timing(node, tmp_path):
     t_ctx, t_roll = f"{TOPIC_PREFIX}/rec_ctx", f"{TOPIC_PREFIX}/rec_rollout"
