@@ -253,7 +253,7 @@ def test_launch_file_starts_the_five_nodes_with_their_params(tmp_path, monkeypat
     assert used.keys() == {p.name for p in (BRINGUP / "config").glob("*.yaml")}
     for fname, exe in used.items():
         # keyed /**/<node> (issue 8): the file applies to the node under any namespace
-        assert set(yaml.safe_load((BRINGUP / "config" / fname).read_text())) <= {f"/**/{exe}", "/**"}, fname
+        assert set(yaml.safe_load((BRINGUP / "config" / fname).read_text())) <= {f"/**/{exe}", "/**/*"}, fname
 
 
 def test_launch_file_for_a_real_camera_and_arm(tmp_path, monkeypatch):

@@ -190,7 +190,7 @@ def test_one_tool_definition_the_policy_plans_and_the_executor_scores(tmp_path):
         np.testing.assert_allclose(shipped[who]["T"], spoon, atol=1e-12)  # the feeding spoon by default
     # a longer, bent spoon given once, in robot.yaml: both nodes follow
     params = yaml.safe_load((CONFIG / "robot.yaml").read_text())
-    params["/**"]["ros__parameters"].update(tool_offset=[0.2, 0.0, 0.03, 3.141592653589793, 0.3, 0.0],
+    params["/**/*"]["ros__parameters"].update(tool_offset=[0.2, 0.0, 0.03, 3.141592653589793, 0.3, 0.0],
                                             tool_frame="long_spoon")
     changed = tmp_path / "robot.yaml"
     changed.write_text(yaml.safe_dump(params))
@@ -233,7 +233,19 @@ def test_params_files_match_the_node_in_any_namespace_and_every_parameter_is_des
 
 
 def test_robot_params_are_shared_by_every_node():
-    assert list(yaml.safe_load((CONFIG / "robot.yaml").read_text())) == ["/**"]
+    assert list(yaml.safe_load((CONFIG / "robot.yaml").read_text())) == ["/**/*"]
+
+
+def test_a_p_override_after_the_params_files_wins_over_both_files():
+    """What `drgmm demo` and users do (robot.yaml, the node's file, then ``-p``): the override reaches the node,
+    also for a value the node's own file sets, also under a namespace. (With robot.yaml keyed /** it did not: the
+    demo's policy silently ran with policy.yaml's mode and exploration.)"""
+    for ns in ("/", "/arm1"):
+        _, desc = rosutil.describe_parameters(
+            "policy_node", "PolicyNode", CONFIG / "robot.yaml", "/**/*", "--params-file", str(CONFIG / "policy.yaml"),
+            "-r", f"__ns:={ns}", "-p", "mode:=sample", "-p", "exploration:=0.3", "-p", "tip_frame:=panda_link8")
+        got = tuple(desc[k]["value"] for k in ("mode", "exploration", "tip_frame"))
+        assert got == ("sample", 0.3, "panda_link8"), ns
 
 
 def test_a_namespaced_node_reads_its_params_file(tmp_path):

@@ -3,7 +3,10 @@
 # feeding.launch.py and `drgmm demo` load this file for both nodes before their own params file; all read-only.
 # Change the tool here and both follow, e.g.
 #   ros2 run drgmm_ros policy_node --ros-args --params-file robot.yaml --params-file policy.yaml
-/**:
+# Keyed /**/* (every node, any namespace), not /**: rcl files a `-p name:=value` override under /**, and rclpy
+# applies the node keys in the order they first appeared, so a robot.yaml keyed /** loaded first would make every
+# later `-p` override of a value in the node's own file silently lose to that file (tests/test_node_utils.py).
+/**/*:
   ros__parameters:
     # empty urdf_path = the Panda of example-robot-data
     urdf_path: ""
