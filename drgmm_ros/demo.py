@@ -50,6 +50,8 @@ EXPLORATION = 0.3
 FORGETTING = 0.95
 EPSILON = 0.5
 USES_ROBOT = ("policy", "executor_sim")  # the nodes that read robot.yaml (the tool they plan / score)
+#: the simulated arm runs this many times faster than real time in the demo (a 10 s motion in half a second)
+SIM_SPEED = 20.0
 POLICY_NODE = "/policy_node"  # the policy's fully qualified name: the name of its statuses on /diagnostics
 
 
@@ -105,7 +107,8 @@ def start_nodes(procs: Processes, model_path: Path, learn_dir: Path, batch_size:
     procs.start("policy", "policy_node", [*_params("policy"), "-p", f"model_path:={model_path}",
                                           "-p", "mode:=sample", "-p", f"exploration:={EXPLORATION}",
                                           "-p", f"seed:={seed}"])
-    procs.start("executor", "executor_sim_node", _params("executor_sim"))
+    procs.start("executor", "executor_sim_node", [*_params("executor_sim"), "-p",
+                                                  f"real_time_factor:={SIM_SPEED!r}"])
     procs.start("learner", "learner_node", [*_params("learner"), "-p", f"model_path:={model_path}",
                                             "-p", f"out_dir:={learn_dir}", "-p", f"batch_size:={batch_size}",
                                             "-p", f"forgetting:={FORGETTING}", "-p", f"epsilon:={EPSILON}"])

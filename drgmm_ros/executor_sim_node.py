@@ -127,6 +127,9 @@ def declare_controller_parameters(node: Node, joints) -> None:
             "(relative names resolve in the node's namespace).", read_only=True)
     declare(node, "update_rate", _DEFAULT_C.update_rate, "Control cycles per second (Hz); joint_states are "
             "published every cycle.", lo=1.0, hi=2000.0, read_only=True)
+    declare(node, "real_time_factor", 1.0, "Simulated seconds per wall-clock second: the arm runs this many control "
+            "cycles per timer period of 1 / update_rate (1: real time, as a real arm; the demo runs faster). "
+            "Header stamps of goals are honoured at 1 only.", lo=0.1, hi=100.0, read_only=True)
     declare(node, "initial_positions", [float(q) for q in PANDA_HOME], "Where the arm starts, one position per "
             "joint of joint_names (default the Panda home).", read_only=True)
     for name in SWITCHES:
@@ -180,6 +183,8 @@ class ExecutorSimNode(Node):
         self.arm = RecordingArm(SimulatedJointTrajectoryController(joints, self._param("initial_positions"),
                                                                    settings))
         self.rate = settings.update_rate
+        self.real_time_factor = float(self._param("real_time_factor"))
+        self._owed = 0.0  # control cycles owed to the real-time factor, carried from tick to tick
         self._cycles, self._offset = 0, self._ros_seconds()  # the arm's clock: cycles / rate; ROS = arm + offset
         self._goal: _ActiveGoal | None = None
         self.n_rejected = 0
@@ -288,28 +293,36 @@ class ExecutorSimNode(Node):
         self.get_logger().info(f"{what} accepted: {len(goal.points)} points over {goal.duration:.2f} s")
 
     def _cycle(self) -> None:
-        """One control cycle: cancel requests, the controller's step, feedback and results, joint_states."""
+        """One timer period: ``real_time_factor`` control cycles (on average), then joint_states."""
         try:
-            self._cycles += 1
-            now, ros = self.arm_now, self.get_clock().now()
-            self._offset = ros.nanoseconds * 1e-9 - now
-            active = self._goal
-            if active is not None and active.result is None and active.handle.is_cancel_requested:
-                active.result, ended = self.arm.cancel(now)
-                for exe in ended:
-                    self._execution_ended(exe)
-            step = self.arm.step(now)
-            if active is not None and active.result is None:
-                if step.feedback is not None:
-                    active.handle.publish_feedback(conv.fjt_feedback_to_msg(step.feedback, stamp=ros.to_msg()))
-                if step.result is not None:
-                    active.result = step.result
-            for exe in step.ended:
-                self._execution_ended(exe)
-            state = dataclasses.replace(self.arm.joint_state(now), stamp=ros.nanoseconds * 1e-9)
+            self._owed += self.real_time_factor
+            n, self._owed = int(self._owed), self._owed - int(self._owed)
+            ros = self.get_clock().now()
+            for _ in range(n):
+                self._control_cycle(ros)
+            state = dataclasses.replace(self.arm.joint_state(self.arm_now), stamp=ros.nanoseconds * 1e-9)
             self.joint_state_pub.publish(conv.joint_state_to_msg(state))
         except Exception as exc:  # pragma: no cover - never let the timer take the node down
             self.get_logger().error(f"control cycle: {type(exc).__name__}: {exc}")
+
+    def _control_cycle(self, ros) -> None:
+        """One control cycle of the arm's clock: cancel requests, the controller's step, feedback and results."""
+        self._cycles += 1
+        now = self.arm_now
+        self._offset = ros.nanoseconds * 1e-9 - now
+        active = self._goal
+        if active is not None and active.result is None and active.handle.is_cancel_requested:
+            active.result, ended = self.arm.cancel(now)
+            for exe in ended:
+                self._execution_ended(exe)
+        step = self.arm.step(now)
+        if active is not None and active.result is None:
+            if step.feedback is not None:
+                active.handle.publish_feedback(conv.fjt_feedback_to_msg(step.feedback, stamp=ros.to_msg()))
+            if step.result is not None:
+                active.result = step.result
+        for exe in step.ended:
+            self._execution_ended(exe)
 
     def _execution_ended(self, exe: Execution) -> None:
         self._publish(self.core.add_execution(exe, time.monotonic()))

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import time
 from pathlib import Path
 
 import rosutil  # noqa: I001  (before rclpy: loopback DDS, this run's domain)
@@ -59,27 +60,28 @@ def scenes(core):
 
 
 class Peer(Participant):
-    def __init__(self, name: str) -> None:
+    def __init__(self, name: str, ns: str = "") -> None:
+        """A peer of the executor running in namespace ``ns`` ("" = the root)."""
         super().__init__(name)
         n = self.node
         # like camera_sim_node: reliable, transient local (depth 20: the refusal test sends a quick burst)
-        self.truth_pub = n.create_publisher(conv.Context, "/sim/context_truth", QoSProfile(
+        self.truth_pub = n.create_publisher(conv.Context, f"{ns}/sim/context_truth", QoSProfile(
             reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=20,
             durability=DurabilityPolicy.TRANSIENT_LOCAL))
-        self.rollout_pub = n.create_publisher(conv.Rollout, "/drgmm/rollout", RELIABLE)
-        self.traj_pub = n.create_publisher(JointTrajectory, "/drgmm/joint_trajectory", 10)
+        self.rollout_pub = n.create_publisher(conv.Rollout, f"{ns}/drgmm/rollout", RELIABLE)
+        self.traj_pub = n.create_publisher(JointTrajectory, f"{ns}/drgmm/joint_trajectory", 10)
         self.rewards: list[tuple[str, float]] = []
         self.status: list[tuple[str, str, str, dict]] = []
         self.episodes = 0
         self.subs = [
-            n.create_subscription(conv.Reward, "/drgmm/reward",
+            n.create_subscription(conv.Reward, f"{ns}/drgmm/reward",
                                   lambda m: self.rewards.append(conv.reward_from_msg(m)), RELIABLE),
-            n.create_subscription(Empty, "/sim/next_episode", self._on_episode, 10),
-            subscribe_statuses(n, self.status, "/executor_sim_node"),
-            n.create_subscription(conv.JointStateMsg, "/joint_states", self._on_joint_state, 10),
+            n.create_subscription(Empty, f"{ns}/sim/next_episode", self._on_episode, 10),
+            subscribe_statuses(n, self.status, f"{ns}/executor_sim_node"),
+            n.create_subscription(conv.JointStateMsg, f"{ns}/joint_states", self._on_joint_state, 10),
         ]
         self.joint_states: list[JointState] = []
-        self.arm = ActionClient(n, conv.FollowJointTrajectory, ACTION)
+        self.arm = ActionClient(n, conv.FollowJointTrajectory, f"{ns}{ACTION}")
 
     def _on_joint_state(self, msg) -> None:
         self.joint_states.append(conv.joint_state_from_msg(msg))
@@ -477,7 +479,7 @@ def test_yaml_declares_every_parameter_with_a_description_and_range():
     params, desc = rosutil.describe_parameters("executor_sim_node", "ExecutorSimNode", YAML, "/**/executor_sim_node")
     assert {"controller_action", "update_rate", "initial_positions", "constraints.goal_time",
             "constraints.panda_joint4.trajectory", "constraints.panda_joint4.goal"} <= set(params)
-    robot, robot_desc = rosutil.describe_parameters("executor_sim_node", "ExecutorSimNode", ROBOT_YAML, "/**")
+    robot, robot_desc = rosutil.describe_parameters("executor_sim_node", "ExecutorSimNode", ROBOT_YAML, "/**/*")
     params.update(robot)
     desc.update(robot_desc)
     assert "spoon_length" not in params  # the tool is robot.yaml's tool_offset, shared with the policy
@@ -499,3 +501,27 @@ def test_bad_parameter_values_stop_the_node_with_one_line(tmp_path):
         rc = p.wait(timeout=DEADLINE)
         text = log.read_text()
         assert rc == 2 and key in text and "Traceback" not in text, (key, rc, text)
+
+
+def test_the_real_time_factor_runs_the_arm_faster_than_the_wall_clock(tmp_path):
+    """real_time_factor 10: a 3 s goal ends in well under 3 s of wall time, exactly at its last point."""
+    proc = start_node("executor_sim_node", "--params-file", str(ROBOT_YAML), "--params-file", str(YAML),
+                      "-r", "__ns:=/fast", "-p", "real_time_factor:=10.0",
+                      "-p", "controller_action:=panda_arm_controller/follow_joint_trajectory",
+                      log=tmp_path / "fast.log")
+    peer = Peer(f"executor_fast_test_{os.getpid()}", ns="/fast")
+    try:
+        peer.wait(peer.arm.server_is_ready, "the fast arm's action server")
+        q0 = peer.here()
+        goal = move_from(q0, np.array([0.2, -0.1, 0.1, 0.2, -0.1, 0.1, 0.2]), 3.0)
+        t0 = time.monotonic()
+        accepted, handle = peer.send(goal)
+        assert accepted
+        result = peer.result(handle)
+        wall = time.monotonic() - t0
+        assert (result.status, result.error_code) == ("succeeded", ErrorCode.SUCCESSFUL)
+        assert wall < 1.5, f"a 3 s motion took {wall:.2f} s of wall time at real_time_factor 10"
+        np.testing.assert_allclose(peer.here(), goal.points[-1].positions, atol=1e-12)
+    finally:
+        peer.close()
+        assert stop_node(proc) == 0, (tmp_path / "fast.log").read_text()

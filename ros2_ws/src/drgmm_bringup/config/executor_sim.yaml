@@ -38,6 +38,8 @@
     controller_action: /panda_arm_controller/follow_joint_trajectory
     # control cycles per second (Hz), [1, 2000]; joint_states are published every cycle
     update_rate: 100.0
+    # simulated seconds per wall-clock second, [0.1, 100]: 1 = real time, as a real arm (drgmm demo runs 20)
+    real_time_factor: 1.0
     # where the arm starts, one position per joint of joint_names (the Panda home)
     initial_positions: [0.0, -0.785398, 0.0, -2.35619, 0.0, 1.5707, 0.785398]
     allow_partial_joints_goal: false
