@@ -835,7 +835,7 @@ def managed(model_file, tmp_path_factory):
     proc = start_node("policy_node", "-r", "__ns:=/lc", "--params-file", str(params),
                       "-p", f"model_path:={model_file}", "-p", "autostart:=false",
                       "-p", "act_on_context:=false", "-p", "controller_action:=/lc/nobody/follow_joint_trajectory",
-                      "-p", "controller_wait:=0.3", "-p", "max_context_age:=2.0", log=log)
+                      "-p", "controller_wait:=0.3", "-p", "max_context_age:=30.0", log=log)
     peer = ActPeer("/lc")
     try:
         yield {"proc": proc, "peer": peer, "log": log}
@@ -867,22 +867,27 @@ def test_lifecycle_sequence_and_requests_without_an_arm(managed, core):
     assert_trajectory_equals(raw.trajectory, core.act(SOUP, NAMES))
     assert not statuses_since(peer, n_status, "no_action") or all(
         v["reason"] == "no_context" for v in statuses_since(peer, n_status, "no_action"))
-    old = conv.context_to_msg(Context(SOUP, tuple(NAMES), stamp=time.time() - 30.0))
+    old = conv.context_to_msg(Context(SOUP, tuple(NAMES), stamp=time.time() - 300.0))
     peer.ctx_pub.publish(old)
     peer.wait(lambda: peer.act()[1].reason == "stale_context", "the stale context's answer")
-    _, res, _, _ = peer.act(SOUP, stamp=time.time() - 30.0)  # a goal's own context is used as given
+    _, res, _, _ = peer.act(SOUP, stamp=time.time() - 300.0)  # a goal's own context is used as given
     assert res.acted
     # executing needs the arm's state
     _, res, _, _ = peer.act(SOUP, execute=True)
     assert res.reason == "no_joint_state" and "panda_joint1" in res.message
-    peer.publish_joint_state(PANDA_ARM_JOINTS[:3], PANDA_HOME[:3])
-    peer.wait(lambda: "panda_joint1" not in peer.act(SOUP, execute=True)[1].message, "the partial joint state")
-    _, res, _, _ = peer.act(SOUP, execute=True)
+    peer.wait(lambda: peer.js_pub.get_subscription_count() > 0, "the joint_states subscription")
+
+    def after_state(names, positions):  # a state just sent, then an executing goal (states age in 0.5 s)
+        peer.publish_joint_state(names, positions)
+        return peer.act(SOUP, execute=True)[1]
+    partial = (PANDA_ARM_JOINTS[:3], PANDA_HOME[:3])
+    peer.wait(lambda: "panda_joint1" not in after_state(*partial).message, "the partial joint state")
+    res = after_state(*partial)
     assert res.reason == "no_joint_state" and "panda_joint4" in res.message
-    peer.publish_joint_state(PANDA_ARM_JOINTS, [np.nan, *PANDA_HOME[1:]])
-    peer.wait(lambda: "NaN" in peer.act(SOUP, execute=True)[1].message, "the NaN joint state's refusal")
-    peer.publish_joint_state(PANDA_ARM_JOINTS, PANDA_HOME)
-    peer.wait(lambda: peer.act(SOUP, execute=True)[1].reason == "controller_unavailable", "no controller")
+    nan = (PANDA_ARM_JOINTS, [np.nan, *PANDA_HOME[1:]])
+    peer.wait(lambda: "NaN" in after_state(*nan).message, "the refused NaN state's reason")
+    assert after_state(*nan).reason == "no_joint_state"
+    peer.wait(lambda: after_state(PANDA_ARM_JOINTS, PANDA_HOME).reason == "controller_unavailable", "no controller")
     assert not peer.rollouts and not peer.traj  # nothing published for any refused goal
     from std_srvs.srv import Trigger
 
