@@ -259,10 +259,14 @@ def test_launch_file_starts_the_five_nodes_with_their_params(tmp_path, monkeypat
 def test_launch_file_for_a_real_camera_and_arm(tmp_path, monkeypatch):
     _, nodes = run_launch(tmp_path, monkeypatch, use_sim="false", model_path="/data/m.npz",
                           trajectory_topic="/panda_arm_controller/joint_trajectory",
+                          controller_action="/panda_arm_controller/follow_joint_trajectory",
                           image_topic="/camera/color/image_raw", camera_info_topic="/camera/color/camera_info")
     assert set(nodes) == set(NODES) - set(SIMULATORS)
     assert {"model_path": "/data/m.npz"} in nodes["policy_node"]["parameters"]
     assert {"model_path": "/data/m.npz"} in nodes["learner_node"]["parameters"]
+    # a real arm: the policy acts on Act goals only, through the controller's action
+    assert {"act_on_context": False} in nodes["policy_node"]["parameters"]
+    assert {"controller_action": "/panda_arm_controller/follow_joint_trajectory"} in nodes["policy_node"]["parameters"]
     assert set(nodes["policy_node"]["remappings"]) == {
         ("drgmm/joint_trajectory", "/panda_arm_controller/joint_trajectory"),
         ("camera/image_raw", "/camera/color/image_raw"), ("camera/camera_info", "/camera/color/camera_info")}

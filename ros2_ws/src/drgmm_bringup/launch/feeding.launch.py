@@ -4,10 +4,14 @@
     ros2 launch drgmm_bringup feeding.launch.py namespace:=arm1      # the same, every node under /arm1
     ros2 launch drgmm_bringup feeding.launch.py use_sim:=false \\
         image_topic:=/camera/color/image_raw camera_info_topic:=/camera/color/camera_info \\
-        trajectory_topic:=/panda_arm_controller/joint_trajectory    # a real camera and arm
+        controller_action:=/panda_arm_controller/follow_joint_trajectory   # a real camera and arm
 
 Arguments:
-  use_sim            true: also start camera_sim_node and executor_sim_node (default true)
+  use_sim            true: also start camera_sim_node and executor_sim_node (default true); false (a real arm):
+                     policy_node gets act_on_context false, so it acts only on Act goals, never on every
+                     context the camera streams
+  controller_action  the arm controller's FollowJointTrajectory action for policy_node (default: empty, the
+                     policy's params file decides; "" there = publish on trajectory_topic)
   namespace          namespace of every node (default: none, the root): the nodes' relative topic names resolve
                      in it (namespace:=arm1 -> /arm1/drgmm/context, /arm1/camera/image_raw, /arm1/policy_node);
                      /diagnostics stays global
@@ -62,6 +66,12 @@ def _true(text):
     raise ValueError(f"use_sim must be true or false, got {text!r}")
 
 
+def _policy_overrides(use_sim, controller_action):
+    """What the launch arguments set on policy_node beside its params file."""
+    out = [] if use_sim else [{"act_on_context": False}]
+    return out + ([{"controller_action": controller_action}] if controller_action else [])
+
+
 def _nodes(context):
     def arg(name):
         return LaunchConfiguration(name).perform(context)
@@ -86,6 +96,8 @@ def _nodes(context):
                 actions.append(LogInfo(msg=f"feeding.launch.py: no {path}; {executable} uses its defaults for it"))
         if executable in USES_MODEL:
             parameters.append({"model_path": model_path})
+        if executable == "policy_node":
+            parameters += _policy_overrides(use_sim, arg("controller_action"))
         actions.append(Node(package="drgmm_ros", executable=executable, name=executable, namespace=namespace,
                             output="screen", parameters=parameters, remappings=remappings,
                             ros_arguments=["--log-level", arg("log_level")]))
@@ -104,6 +116,9 @@ def generate_launch_description():
         DeclareLaunchArgument("config_dir", default_value="",
                               description="folder of the params files (empty: share/drgmm_bringup/config)"),
         DeclareLaunchArgument("log_level", default_value="info", description="log level of every node"),
+        DeclareLaunchArgument("controller_action", default_value="",
+                              description="FollowJointTrajectory action of the arm's controller for policy_node "
+                                          "(empty: policy.yaml's)"),
     ]
     args += [DeclareLaunchArgument(name, default_value=inner, description=text) for name, inner, text in TOPIC_ARGS]
     return LaunchDescription(args + [OpaqueFunction(function=_nodes)])
