@@ -1,20 +1,26 @@
 """``drgmm demo``: the whole feeding loop with learning, every node its own process over DDS on loopback.
 
-    camera_sim_node --image--> perception_node --context--> [demo coordinator] --context--> policy_node
-         ^                                                                                   |
-         |  sim/next_episode                                                rollout + trajectory
-         +------------------------- executor_sim_node <------------------------------------+
-                                          | reward                                          |
-                                          v                                                 v
-                                     learner_node <------------------------------------ rollout
-                                          | drgmm/model (new version) --> policy_node reloads
+    camera_sim_node --image--> perception_node --context--> [demo coordinator] <--Act goal / result--> policy_node
+         ^                                                                               joint_states  ^  |
+         | sim/next_episode                                                                            |  | FJT goal
+         +------------------------ executor_sim_node (the simulated arm) ------------------------------+  |
+                                       ^     | reward                        <----------------------------+
+                                       |     v                                                          |
+                                       |  learner_node <---------------------- rollout -----------------+
+                                       +---- rollout         | drgmm/model (new version) --> policy_node reloads
 
-The perception node's context stream is remapped to ``demo/context_stream``; the coordinator (this process)
-forwards one context per episode to ``drgmm/context`` — the step a person or a task planner would take on a real
-robot ("feed now") — and alternates the requested food (soup, apple). Per episode it records the perception
-error against the simulator's ground truth, the food the policy chose and the reward; at the end it writes a
-learning-curve PNG and a summary (:mod:`drgmm_core.experiments.learning_demo`), and stops every process cleanly
-(SIGINT, then waits).
+The demo drives the policy as a real arm is driven: through its action. ``policy_node`` runs with
+``act_on_context`` false (the perceived contexts only update its latest context) and ``controller_action`` the
+simulated arm's ``FollowJointTrajectory`` action (:data:`ARM_ACTION`), so it plans from the arm's
+``joint_states`` and sends the trajectory to the arm's controller. The perception node's context stream is
+remapped to ``demo/context_stream``; per episode the coordinator (this process) takes one perceived context of the
+scene, with the requested food (soup, apple in turn), and sends one ``drgmm_interfaces/action/Act`` goal (that
+context, mode "" = the node's sample mode, execute) to ``/policy_node/act`` — the step a person or a task planner
+would take on a real robot ("feed now") — and waits for its result (acted, or the no-action reason; the
+controller's error code and string). The reward is the executor's, on ``drgmm/reward``, for the result's rollout
+id. Per episode it records the perception error against the simulator's ground truth, the food the policy chose,
+the reward and the controller's error; at the end it writes a learning-curve PNG and a summary
+(:mod:`drgmm_core.experiments.learning_demo`), and stops every process cleanly (SIGINT, then waits).
 
 The nodes get the params files of drgmm_bringup (:func:`drgmm_ros.resources.params_file`: the source tree, else
 the installed share directory, else the package data; an error naming them when none has one): ``robot.yaml``
@@ -38,7 +44,8 @@ from typing import Any, Callable
 import numpy as np
 
 from drgmm_core.errors import DrgmmInputError
-from drgmm_core.experiments.learning_demo import alternating_food, greedy_evaluation, write_report
+from drgmm_core.experiments.learning_demo import (alternating_food, controller_error, greedy_evaluation,
+                                                  write_report)
 
 from . import env
 from .resources import params_file
@@ -52,7 +59,10 @@ EPSILON = 0.5
 USES_ROBOT = ("policy", "executor_sim")  # the nodes that read robot.yaml (the tool they plan / score)
 #: the simulated arm runs this many times faster than real time in the demo (a 10 s motion in half a second)
 SIM_SPEED = 20.0
-POLICY_NODE = "/policy_node"  # the policy's fully qualified name: the name of its statuses on /diagnostics
+ACT_ACTION = "/policy_node/act"  # the policy's Act action (the node's name kept: its params file uses it)
+#: the simulated arm's FollowJointTrajectory action (executor_sim_node's ``controller_action`` default), the
+#: policy's controller in the demo
+ARM_ACTION = "/panda_arm_controller/follow_joint_trajectory"
 
 
 def _node_cmd(executable: str) -> list[str]:
@@ -100,27 +110,29 @@ class Processes:
 
 
 def start_nodes(procs: Processes, model_path: Path, learn_dir: Path, batch_size: int, seed: int) -> None:
-    """The five nodes, with the demo's learning settings and the perception's context stream remapped."""
+    """The five nodes, with the demo's learning settings, the perception's context stream remapped and the policy
+    acting on Act goals only, through the simulated arm's action."""
     procs.start("camera_sim", "camera_sim_node", [*_params("camera_sim"), "-p", f"seed:={seed}"])
     procs.start("perception", "perception_node", [*_params("perception"),
                                                   "-r", "drgmm/context:=demo/context_stream"])
     procs.start("policy", "policy_node", [*_params("policy"), "-p", f"model_path:={model_path}",
                                           "-p", "mode:=sample", "-p", f"exploration:={EXPLORATION}",
-                                          "-p", f"seed:={seed}"])
-    procs.start("executor", "executor_sim_node", [*_params("executor_sim"), "-p",
-                                                  f"real_time_factor:={SIM_SPEED!r}"])
+                                          "-p", f"seed:={seed}", "-p", "act_on_context:=false",
+                                          "-p", f"controller_action:={ARM_ACTION}"])
+    procs.start("executor", "executor_sim_node", [*_params("executor_sim"), "-p", f"controller_action:={ARM_ACTION}",
+                                                  "-p", f"real_time_factor:={SIM_SPEED!r}"])
     procs.start("learner", "learner_node", [*_params("learner"), "-p", f"model_path:={model_path}",
                                             "-p", f"out_dir:={learn_dir}", "-p", f"batch_size:={batch_size}",
                                             "-p", f"forgetting:={FORGETTING}", "-p", f"epsilon:={EPSILON}"])
 
 
 class Coordinator:
-    """The demo's own ROS participant: watches the perceived contexts, the ground truth, rollouts, rewards, model
-    announcements and no-action statuses, and forwards one context per episode to the policy."""
+    """The demo's own ROS participant: watches the perceived contexts, the ground truth, rollouts, rewards and
+    model announcements, and sends one Act goal per episode to the policy."""
 
     def __init__(self, procs: Processes) -> None:
         import rclpy
-        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.action import ActionClient
         from std_msgs.msg import Empty, String
 
         from . import conversions as conv
@@ -135,15 +147,13 @@ class Coordinator:
         self.rollouts: dict[str, Any] = {}
         self.rewards: dict[str, float] = {}
         self.versions: list[int] = []
-        self.no_action: list[tuple[float, str, str]] = []
         reliable = reliable_qos(100)
         self._subscribe(conv.Context, "demo/context_stream", self._on_stream, 10)
         self._subscribe(conv.Context, "sim/context_truth", self._on_truth, 10)
         self._subscribe(conv.Rollout, "drgmm/rollout", self._on_rollout, reliable)
         self._subscribe(conv.Reward, "drgmm/reward", self._on_reward, reliable)
         self._subscribe(conv.ModelUpdate, "drgmm/model", self._on_model, reliable)
-        self._subscribe(DiagnosticArray, "/diagnostics", self._on_status, reliable)
-        self.ctx_pub = n.create_publisher(conv.Context, "drgmm/context", reliable)
+        self.act = ActionClient(n, conv.Act, ACT_ACTION)
         self.next_pub = n.create_publisher(Empty, "sim/next_episode", 10)
         self.food_pub = n.create_publisher(String, "drgmm/food", reliable)
 
@@ -179,11 +189,6 @@ class Coordinator:
     def _on_model(self, msg) -> None:
         self.versions.append(int(self.conv.model_update_from_msg(msg).version))
 
-    def _on_status(self, msg) -> None:
-        for name, _level, text, values in self.conv.statuses_from_msg(msg):
-            if name == POLICY_NODE and values.get("event") == "no_action":
-                self.no_action.append((time.monotonic(), values.get("reason", "?"), text))
-
     # ------------------------------------------------------------------ the loop
     def spin_until(self, pred: Callable[[], bool], timeout: float) -> bool:
         end = time.monotonic() + timeout
@@ -197,13 +202,14 @@ class Coordinator:
     def wait_ready(self, log_dir: Path) -> None:
         if not self.spin_until(lambda: self.stream is not None and self.truth is not None, 90.0):
             raise RuntimeError(f"no context from perception within 90 s; logs in {log_dir}")
-        if not self.spin_until(lambda: self.ctx_pub.get_subscription_count() > 0
-                               and self.food_pub.get_subscription_count() > 0, 60.0):
-            raise RuntimeError(f"policy_node / perception_node never subscribed; logs in {log_dir}")
+        if not self.spin_until(lambda: self.act.server_is_ready() and self.food_pub.get_subscription_count() > 0
+                               and self.node.count_publishers("/joint_states") > 0, 60.0):
+            raise RuntimeError(f"no Act server at {ACT_ACTION}, or perception_node / the simulated arm never "
+                               f"connected; logs in {log_dir}")
 
     def episode(self, ep: int, foods_of: dict[int, str], timeout: float) -> dict[str, Any]:
-        """Ask for this episode's food, forward a context of this scene with it, wait for the reward (or a no
-        action); then make sure the next episode gets a new scene. Returns the episode's row."""
+        """Ask for this episode's food, send an Act goal with a context of this scene, wait for its result and
+        the reward of its rollout; then make sure the next episode gets a new scene. Returns the episode's row."""
         from drgmm_core.tasks.feeding import FOOD_CODES
 
         food = alternating_food(ep)
@@ -218,11 +224,8 @@ class Coordinator:
             row = {"episode": ep, "food": food, "status": "no context"}
         else:
             sent, truth = self.stream, self.truth.copy()
-            before, t_pub = set(self.rewards), time.monotonic()
-            self.ctx_pub.publish(self.conv.context_to_msg(sent))  # as perceived: values, names, stamp, frame
-            self.spin_until(lambda: len(set(self.rewards) - before) > 0
-                            or any(t > t_pub for t, _, _ in self.no_action), timeout)
-            row = self._row(ep, food, float(np.max(np.abs(sent.values[:6] - truth[:6]))), before, t_pub, foods_of)
+            row = {"episode": ep, "food": food, "context_error_m": float(np.max(np.abs(sent.values[:6] - truth[:6])))}
+            row.update(self._act(sent, foods_of, timeout))
         # the next episode needs a new scene: the executor asks for one after executing; after a no action the
         # coordinator does
         if self.scene == scene:
@@ -231,18 +234,32 @@ class Coordinator:
             self.spin_until(lambda: self.scene > scene, timeout)
         return row
 
-    def _row(self, ep: int, food: str, err: float, before: set, t_pub: float,
-             foods_of: dict[int, str]) -> dict[str, Any]:
-        new_ids = sorted(set(self.rewards) - before)
-        if not new_ids:
-            refused = [r for t, r, _ in self.no_action if t > t_pub]
-            return {"episode": ep, "food": food, "context_error_m": err,
-                    "status": f"no action ({refused[0]})" if refused else "no reward"}
-        ro = self.rollouts.get(new_ids[0])
-        comp = int(ro.component) if ro is not None else -1
-        return {"episode": ep, "food": food, "context_error_m": err, "component": comp,
-                "chosen_food": foods_of.get(comp, "?"), "reward": float(self.rewards[new_ids[0]]),
-                "model_version": int(ro.model_version) if ro is not None else None, "status": "ok"}
+    def _act(self, context: Any, foods_of: dict[int, str], timeout: float) -> dict[str, Any]:
+        """One executing Act goal on ``context`` (as perceived: values, names, stamp, frame) in the node's mode;
+        the row's fields of its outcome: status, the controller's error, and when acted the reward of its
+        rollout, the component, the food it chose and the model version."""
+        from drgmm_core.robot.acting import ActGoal
+
+        sent = self.act.send_goal_async(self.conv.act_goal_to_msg(ActGoal(context, "", True)))
+        if not self.spin_until(sent.done, timeout) or not sent.result().accepted:
+            return {"status": "goal rejected" if sent.done() else "no answer to the goal"}
+        done = sent.result().get_result_async()
+        if not self.spin_until(done.done, timeout):
+            cancel = sent.result().cancel_goal_async()
+            self.spin_until(lambda: cancel.done() and done.done(), 5.0)
+            return {"status": "no result"}
+        res = self.conv.act_result_from_msg(done.result().result)
+        out: dict[str, Any] = {"rollout_id": res.rollout_id, "controller_error_code": res.controller_error_code,
+                               "controller_error_string": res.controller_error_string}
+        if not res.acted:
+            return {**out, "status": f"no action ({res.reason})"}
+        rid = res.rollout_id
+        if not self.spin_until(lambda: rid in self.rewards, timeout):
+            return {**out, "status": "no reward"}
+        ro = self.rollouts.get(rid)
+        return {**out, "component": int(res.component), "chosen_food": foods_of.get(int(res.component), "?"),
+                "reward": float(self.rewards[rid]), "model_version": int(ro.model_version) if ro is not None
+                else None, "status": "ok"}
 
     def close(self) -> None:
         self.node.destroy_node()
@@ -276,9 +293,12 @@ def run_demo(episodes: int = 30, out_dir: Path = Path("build/demo"), batch_size:
         bar = tqdm(range(episodes), desc="episodes", unit="ep", file=sys.stderr, disable=not progress)
         for ep in bar:
             rows.append(coord.episode(ep, foods_of, episode_timeout))
+            ctrl_err = sum(controller_error(r) for r in rows)
             if rows[-1]["status"] == "ok":
                 bar.set_postfix(err_mm=f"{1000 * rows[-1]['context_error_m']:.1f}", food=rows[-1]["chosen_food"],
-                                reward=f"{rows[-1]['reward']:.2f}")
+                                reward=f"{rows[-1]['reward']:.2f}", ctrl_err=ctrl_err)
+            else:
+                bar.set_postfix(status=rows[-1]["status"], ctrl_err=ctrl_err)
     finally:
         codes = procs.stop()
         coord.close()

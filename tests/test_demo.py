@@ -1,4 +1,5 @@
-"""`drgmm demo`: every node its own process over loopback DDS, a few episodes with learning, clean stop."""
+"""`drgmm demo`: every node its own process over loopback DDS, a few episodes with learning through the policy's
+Act action and the simulated arm's FollowJointTrajectory action, clean stop."""
 
 from __future__ import annotations
 
@@ -22,7 +23,33 @@ def test_demo_runs_the_loop_learns_and_stops_cleanly(tmp_path):
     assert set(s["exit_codes"].values()) == {0}, s["exit_codes"]  # every node stopped cleanly on SIGINT
     assert s["greedy_evaluation"] is not None and s["greedy_evaluation"]["final"]["no_action_rate"] < 0.5
     assert (out / "learning_curve.png").stat().st_size > 10_000
-    assert "drgmm demo: 8 episodes" in p.stdout
+    assert "drgmm demo: 8 episodes" in p.stdout and "0 controller error(s)" in p.stdout
+    # the action path: every reward is of an Act result's rollout, the arm's controller answered SUCCESSFUL (0),
+    # and the policy acted on goals only, executing through the arm's action (not on the context stream)
+    ok = [r for r in s["episodes_detail"] if r["status"] == "ok"]
+    assert all(len(r["rollout_id"]) == 36 and r["controller_error_code"] == 0 for r in ok), ok
+    assert len({r["rollout_id"] for r in ok}) == len(ok) and s["controller_errors"] == 0
+    log = (out / "logs" / "policy.log").read_text()
+    assert "active: answering goals on ~/act\n" in log  # not "... and contexts": act_on_context false
+    assert "executed by /panda_arm_controller/follow_joint_trajectory" in log
+
+
+def test_controller_errors_are_counted_in_the_summary():
+    from drgmm_core.experiments.learning_demo import controller_error, summarize
+
+    ok = {"episode": 0, "food": "soup", "context_error_m": 1e-4, "component": 0, "chosen_food": "soup",
+          "reward": -0.1, "model_version": 0, "status": "ok", "rollout_id": "a", "controller_error_code": 0,
+          "controller_error_string": "goal reached"}
+    aborted = {**ok, "episode": 1, "status": "no action (controller_failed)", "controller_error_code": -4,
+               "controller_error_string": "path tolerance violated"}
+    unavailable = {"episode": 2, "food": "soup", "context_error_m": 1e-4, "status": "no action "
+                   "(controller_unavailable)", "rollout_id": "", "controller_error_code": 0,
+                   "controller_error_string": ""}
+    refused = {**unavailable, "episode": 3, "status": "no action (out_of_support)"}
+    assert [controller_error(r) for r in (ok, aborted, unavailable, refused)] == [False, True, True, False]
+    assert controller_error({"episode": 4, "food": "soup", "status": "no context"}) is False
+    s = summarize([ok, aborted, unavailable, refused], [0], {}, 1.0, 10)
+    assert s["controller_errors"] == 2 and s["acted"] == 1
 
 
 def test_the_demo_alternates_the_foods_of_the_feeding_world():

@@ -3,9 +3,11 @@ ROS-free: the held-out evaluation of the mean policy before and after learning, 
 learning-curve figure.
 
 An episode row (one per episode of the demo) is a dict: ``episode``, ``food`` (asked for), ``status`` ("ok", "no
-context", "no action (<reason>)", "no reward") and, when a context was perceived, ``context_error_m`` (max |x, y -
-ground truth| over the objects); when the policy acted, ``component``, ``chosen_food`` (the food of the
-component), ``reward`` and ``model_version``.
+context", "goal rejected", "no answer to the goal", "no result", "no action (<reason>)", "no reward") and, when a
+context was perceived, ``context_error_m`` (max |x, y - ground truth| over the objects); when the Act goal got a
+result, ``rollout_id`` ("" when nothing was sent to the arm) and the arm controller's ``controller_error_code`` /
+``controller_error_string`` (0 = SUCCESSFUL, the string its note; 0 / "" when nothing was sent); when the policy acted, ``component``,
+``chosen_food`` (the food of the component), ``reward`` and ``model_version``.
 """
 
 from __future__ import annotations
@@ -76,6 +78,24 @@ def greedy_evaluation(initial: Path, final: Path, n_scenes: int = 30, seed: int 
     return out
 
 
+def controller_error(row: dict) -> bool:
+    """Whether an episode went wrong at the arm's controller: a non-zero ``controller_error_code`` (0 is
+    FollowJointTrajectory's SUCCESSFUL; its error string is then the controller's note, e.g. "goal reached"), or a
+    no action for a ``controller_*`` reason (unavailable, rejected, failed: :data:`drgmm_core.robot.policy.
+    REASONS`).
+
+    Parameters
+    ----------
+    row : dict
+        An episode row (module docstring).
+
+    Returns
+    -------
+    bool
+    """
+    return bool(row.get("controller_error_code", 0)) or row["status"].startswith("no action (controller_")
+
+
 def update_episodes(ok: list[dict]) -> list[tuple[int, int]]:
     """(version, episode) of each episode whose model version differs from the previous acted episode's."""
     out, last = [], None
@@ -112,6 +132,7 @@ def summarize(rows: list[dict], versions: list[int], codes: dict[str, int], wall
     correct = np.mean([r["chosen_food"] == r["food"] for r in ok]) if ok else float("nan")
     return {
         "episodes": len(rows), "acted": len(ok), "food_correct_rate": float(correct),
+        "controller_errors": sum(controller_error(r) for r in rows),
         "context_error_mm": {"median": float(np.median(errs) * 1000) if len(errs) else None,
                              "max": float(np.max(errs) * 1000) if len(errs) else None},
         "reward_first_batch": float(rewards[:batch_size].mean()) if len(rewards) else None,
@@ -125,7 +146,8 @@ def summarize(rows: list[dict], versions: list[int], codes: dict[str, int], wall
 def summary_text(s: dict[str, Any], batch_size: int, paths: tuple[Path, Path]) -> str:
     """The summary as the few lines the demo prints; ``paths`` = (figure, summary JSON)."""
     g, cem = s["greedy_evaluation"], s["context_error_mm"]
-    lines = [f"drgmm demo: {s['episodes']} episodes, {s['acted']} acted, right food {s['food_correct_rate']:.0%}",
+    lines = [f"drgmm demo: {s['episodes']} episodes, {s['acted']} acted, right food {s['food_correct_rate']:.0%}, "
+             f"{s['controller_errors']} controller error(s)",
              f"  perception error (max |xy - truth|): median {cem['median']:.1f} mm, max {cem['max']:.1f} mm"
              if cem["median"] is not None else "  no context perceived",
              f"  reward: first {batch_size} episodes {s['reward_first_batch']:.3f}, last {batch_size} "
