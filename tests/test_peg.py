@@ -3,8 +3,8 @@ decoder, GMR sampling with the support test, C-REPS weights and the C-REPS + CMA
 
 import dataclasses
 import json
-import pickle
 import time
+from multiprocessing.reduction import ForkingPickler
 
 import numpy as np
 import pytest
@@ -114,7 +114,8 @@ def test_the_task_is_a_value_whose_derived_arrays_cannot_be_changed(task_and_mod
         task.n_steps = 3
     fresh = peg_task.make_task(0)
     assert fresh == task and hash(fresh) == hash(task)  # derived arrays take no part in equality
-    clone = pickle.loads(pickle.dumps(task))  # the trial jobs send the task to worker processes
+    # the trial jobs send the task to worker processes, serialised as multiprocessing does it
+    clone = ForkingPickler.loads(ForkingPickler.dumps(task))
     assert clone == task
     np.testing.assert_array_equal(clone.decoder, H)
     S1, c1 = task.sample_contexts(50, np.random.default_rng(4))
