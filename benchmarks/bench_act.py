@@ -41,9 +41,9 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "benchmarks"))
 
-from bench_policy import first_trajectory, get_model, spin_until  # noqa: E402
+from bench_policy import configure_process, first_trajectory, get_model, spin_until  # noqa: E402
 
-from drgmm_core.threads import blas_report, configure_blas  # noqa: E402
+from drgmm_core.threads import blas_report  # noqa: E402
 
 WARMUP = 10  # untimed requests of each kind
 HELD_OUT_SEED = 4242
@@ -228,12 +228,7 @@ def bench(model_path: Path, contexts: list[np.ndarray], domain: int, tmp: Path) 
 def main(argv: list[str] | None = None) -> int:
     """Run the measurement (module docstring) and print it; always returns 0."""
     a = parse_args(argv)
-    configure_blas(1)  # the entry point's choice (drgmm_core.threads); inherited by the policy_node children
-    os.environ["ROS_DOMAIN_ID"] = str(a.domain)
-    from drgmm_ros import env
-
-    env.configure()  # loopback DDS, before rclpy
-    import rclpy
+    rclpy = configure_process(a.domain)
 
     tmp = Path(tempfile.mkdtemp(prefix="bench_act_"))
     model_path = get_model(a.model, tmp)

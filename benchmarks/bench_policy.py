@@ -64,6 +64,19 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     return ap.parse_args(argv)
 
 
+def configure_process(domain: int):
+    """What a benchmark entry point sets before ROS: one BLAS thread (drgmm_core.threads; inherited by the node
+    processes it starts), its own DDS domain, loopback DDS (drgmm_ros.env); returns rclpy, imported after that."""
+    configure_blas(1)
+    os.environ["ROS_DOMAIN_ID"] = str(domain)
+    from drgmm_ros import env
+
+    env.configure()  # before rclpy
+    import rclpy
+
+    return rclpy
+
+
 def get_model(arg: str | None, tmp: Path) -> Path:
     """The model file: ``arg``, else the shipped feeding model, else one fitted into ``tmp``."""
     if arg:
@@ -300,12 +313,7 @@ def report_targets(results: dict[str, Any]) -> None:
 def main(argv: list[str] | None = None) -> int:
     """Run the three measurements (module docstring) and print them; always returns 0."""
     a = parse_args(argv)
-    configure_blas(1)  # the entry point's choice (drgmm_core.threads); inherited by the policy_node child
-    os.environ["ROS_DOMAIN_ID"] = str(a.domain)
-    from drgmm_ros import env
-
-    env.configure()  # loopback DDS, before rclpy
-    import rclpy
+    rclpy = configure_process(a.domain)
 
     from drgmm_core.tasks.feeding import CONTEXT_NAMES
     from drgmm_ros import conversions as conv
