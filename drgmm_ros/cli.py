@@ -40,6 +40,7 @@ import math
 import os
 import signal
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -177,6 +178,10 @@ def _add_bag(b: argparse.ArgumentParser) -> None:
 
 
 # ----------------------------------------------------------------- ROS session
+#: set when a command's DDS teardown did not finish in time (see :mod:`drgmm_ros.teardown`)
+_TEARDOWN_HUNG = threading.Event()
+
+
 class _Ros:
     """rclpy initialised with the loopback environment, one node, and SIGINT/SIGTERM turned into ``stopped``."""
 
@@ -238,10 +243,20 @@ class _Ros:
             self.spin(0.05)
 
     def close(self) -> None:
+        """Destroy the node and shut rclpy down, within :data:`drgmm_ros.teardown.TEARDOWN_TIMEOUT_S`: when the DDS
+        teardown deadlocks, :func:`main` leaves with the command's exit status without it."""
+        from .teardown import run_bounded
+
+        def steps() -> None:
+            try:
+                self.node.destroy_node()
+            finally:
+                self.rclpy.try_shutdown()
+
         try:
-            self.node.destroy_node()
+            if not run_bounded(steps, "drgmm"):
+                _TEARDOWN_HUNG.set()
         finally:
-            self.rclpy.try_shutdown()
             for s, h in self._old.items():
                 signal.signal(s, h)
 
@@ -788,6 +803,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         argv, ros_args = argv[:i], argv[i:]
     args = build_parser().parse_args(core.protect_negative_numbers(argv, ("--context",)))
     args.ros_args = ros_args
+    code = _run_command(args)
+    if _TEARDOWN_HUNG.is_set():  # the command is done and its output written; the stuck teardown is not waited for
+        from .teardown import exit_now
+
+        exit_now(code)
+    return code
+
+
+def _run_command(args: argparse.Namespace) -> int:
     from drgmm_core.threads import configure_blas
 
     try:

@@ -37,6 +37,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 from typing import Any, Callable
@@ -59,6 +60,8 @@ EPSILON = 0.5
 USES_ROBOT = ("policy", "executor_sim")  # the nodes that read robot.yaml (the tool they plan / score)
 #: the simulated arm runs this many times faster than real time in the demo (a 10 s motion in half a second)
 SIM_SPEED = 20.0
+#: set when the coordinator's DDS teardown did not finish in time (see :mod:`drgmm_ros.teardown`)
+TEARDOWN_HUNG = threading.Event()
 ACT_ACTION = "/policy_node/act"  # the policy's Act action (the node's name kept: its params file uses it)
 #: the simulated arm's FollowJointTrajectory action (executor_sim_node's ``controller_action`` default), the
 #: policy's controller in the demo
@@ -262,8 +265,15 @@ class Coordinator:
                 else None, "status": "ok"}
 
     def close(self) -> None:
-        self.node.destroy_node()
-        self.rclpy.try_shutdown()
+        """Destroy the node and shut rclpy down within a deadline (:mod:`drgmm_ros.teardown`)."""
+        from .teardown import run_bounded
+
+        def steps() -> None:
+            self.node.destroy_node()
+            self.rclpy.try_shutdown()
+
+        if not run_bounded(steps, "drgmm demo"):
+            TEARDOWN_HUNG.set()
 
 
 def run_demo(episodes: int = 30, out_dir: Path = Path("build/demo"), batch_size: int = 10, seed: int = 0,
@@ -323,6 +333,10 @@ def main(argv: list[str] | None = None) -> int:
     configure_blas(1)
     res = run_demo(a.episodes, Path(a.out), a.batch_size, a.seed)
     print(res["text"])
+    if TEARDOWN_HUNG.is_set():  # the report is written; the stuck DDS teardown is not waited for
+        from .teardown import exit_now
+
+        exit_now(0)
     return 0
 
 

@@ -25,6 +25,7 @@ from drgmm_core.errors import DrgmmInputError
 
 from . import conversions as conv
 from . import env
+from .teardown import exit_now, run_bounded
 
 #: where every node's status goes: the ROS-wide diagnostics topic (absolute: one for the whole system, whatever the
 #: node's namespace), read by rqt_robot_monitor and diagnostic_aggregator
@@ -303,8 +304,12 @@ def run(node_factory: Callable[[], Node], argv: Sequence[str] | None = None,
             if rclpy.ok():
                 raise
     finally:
-        _destroy(node)
-        rclpy.try_shutdown()
+        def steps() -> None:
+            _destroy(node)
+            rclpy.try_shutdown()
+
+        if not run_bounded(steps, node.get_fully_qualified_name()):
+            exit_now(0)  # stopped as asked; the deadlocked DDS teardown is left to the operating system
     return 0
 
 

@@ -34,7 +34,9 @@ Interfaces (names relative: ``__ns:=/arm1`` moves them all)
 * subscribes ``joint_states`` (``sensor_msgs/JointState``, sensor-data QoS: matches any publisher), merged by joint
   name. A request that executes through the controller, and every executing Act goal, needs every robot joint no
   older than ``max_joint_state_age`` (``no_joint_state``); its trajectory then starts where the arm is (the approach
-  of :meth:`~drgmm_core.robot.policy.Policy.act`). Other requests use a fresh complete state when there is one, else
+  of :meth:`~drgmm_core.robot.policy.Policy.act`). After a motion through the controller, the next one needs a
+  state of every joint received after that motion ended (else it would start where the arm was): it waits up to
+  ``max_joint_state_age`` (0.5 s when 0) for one. Other requests use a fresh complete state when there is one, else
   the policy's cached IK seeds. A joint state with NaN or ragged fields is refused (a warning, throttled) and the
   next ``no_joint_state`` says so.
 * executing: with ``controller_action`` "" the trajectory is published on ``trajectory_topic``
@@ -82,7 +84,7 @@ import time
 import uuid
 from collections import deque
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
@@ -209,6 +211,7 @@ class PolicyNode(LifecycleNode):
         self.no_actions: dict[str, int] = {}
         self.gate = RequestGate()
         self.joints = JointStates()
+        self.motion_end: float | None = None  # when (self._now()) the last goal sent to the controller ended
         self.latest = None  # (Context, received time) of the last context message
         self._running: tuple[Any, Future] | None = None  # the executing request's token and cancel signal
         self._entities: list[tuple[str, Any]] = []
@@ -409,6 +412,8 @@ class PolicyNode(LifecycleNode):
         self.requests += 1
         policy, traj_msg, planned = self.policy, None, None
         try:
+            if goal.execute and self.controller is not None and self._running is None and policy is not None:
+                await self._state_after_motion(policy.joint_names)
             planned = self._plan(goal, token, index, policy, handle)
             if isinstance(planned, NoAction):
                 result = ActResult(False, planned.reason, planned.message)
@@ -444,7 +449,8 @@ class PolicyNode(LifecycleNode):
         if isinstance(ctx, NoAction):
             return ctx
         required = goal.execute and (self.controller is not None or handle is not None)
-        current = pick_joint_state(self.joints, policy.joint_names, now, self.max_joint_state_age, required, index)
+        current = pick_joint_state(self.joints, policy.joint_names, now, self.max_joint_state_age, required, index,
+                                   after=self.motion_end if self.controller is not None else None)
         if isinstance(current, NoAction):
             return current
         self._feedback(handle, "planning")
@@ -484,6 +490,7 @@ class PolicyNode(LifecycleNode):
             outcome, code, text, rid = await self._follow(a, policy, traj_msg, cancel, handle)
         finally:
             self._running = None
+            self.motion_end = self._now()
         ex = controller_outcome(outcome, self.controller_action, code, text, self.controller_timeout)
         message = ex.message if outcome != "canceled" else f"{cancel.result()}: {ex.message}"
         return ActResult(ex.acted, ex.reason, message, rid, a.component, a, code, text)
@@ -522,6 +529,15 @@ class PolicyNode(LifecycleNode):
         finally:
             if timer is not None:
                 self.destroy_timer(timer)
+
+    async def _state_after_motion(self, joints: Sequence[str]) -> None:
+        """Wait (at most ``max_joint_state_age``, 0.5 s when that is 0) until every joint's state came after the
+        last motion ended; the request's joint-state check then says whether it did."""
+        if self.motion_end is None:
+            return
+        deadline = time.monotonic() + (self.max_joint_state_age or 0.5)
+        while not self.joints.received_since(joints, self.motion_end) and time.monotonic() < deadline:
+            await self._wait(Future(), min(POLL_PERIOD, max(1e-3, deadline - time.monotonic())))
 
     @staticmethod
     def _cancel_late(sent: Future) -> None:

@@ -95,9 +95,17 @@ class Participant:
     until = wait
 
     def close(self) -> None:
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self._rclpy.try_shutdown(context=self.ctx)
+        """Shut the executor down, destroy the node and the context; a DDS teardown that deadlocks (see
+        drgmm_ros.teardown) is left behind on its thread after a warning, so one stuck participant does not hang
+        the test run."""
+        from drgmm_ros.teardown import run_bounded
+
+        def steps() -> None:
+            self.executor.shutdown()
+            self.node.destroy_node()
+            self._rclpy.try_shutdown(context=self.ctx)
+
+        run_bounded(steps, f"test participant {self.node.get_name()}")
 
 
 #: parameters rclpy itself declares on every node (not ours to describe)

@@ -88,6 +88,23 @@ def test_pick_joint_state_required_or_optional():
     assert "1 s old" in old.message and "last joint state refused: joint state has NaN" in old.message
 
 
+def test_a_state_received_before_the_last_motion_ended_is_not_where_the_arm_is():
+    """Fresh by its stamp, but received before the motion ended: refused when required; one message of every joint
+    received after the end is needed (a gripper's message alone does not do)."""
+    js = JointStates()
+    js.update(JointState(tuple(JOINTS), (0.0, 0.1, 0.2), stamp=9.9), received=9.9)
+    assert pick_joint_state(js, JOINTS, 10.0, 0.5, True, 0).names == tuple(JOINTS)  # no motion yet
+    r = pick_joint_state(js, JOINTS, 10.0, 0.5, True, 3, after=9.95)
+    assert r.reason == "no_joint_state" and "since the last motion ended 0.05 s ago" in r.message and r.index == 3
+    assert pick_joint_state(js, JOINTS, 10.0, 0.5, False, 3, after=9.95) is None
+    js.update(JointState(("j1", "j2"), (0.5, 0.6), stamp=9.9), received=9.97)  # j3 still from before
+    assert not js.received_since(JOINTS, 9.95) and js.received_since(("j1", "j2"), 9.95)
+    assert pick_joint_state(js, JOINTS, 10.0, 0.5, True, 3, after=9.95).reason == "no_joint_state"
+    js.update(JointState(("j3",), (0.7,)), received=9.98)
+    state = pick_joint_state(js, JOINTS, 10.0, 0.5, True, 3, after=9.95)
+    assert state.positions == (0.5, 0.6, 0.7)
+
+
 def test_controller_outcomes_map_to_documented_reasons():
     expected = {"succeeded": "", "unavailable": "controller_unavailable", "rejected": "controller_rejected",
                 "no_response": "controller_failed", "aborted": "controller_failed", "canceled": "canceled",

@@ -40,6 +40,7 @@ from drgmm_core.tasks import feeding as W  # noqa: E402
 from drgmm_core.tasks.feeding import feeding_robot  # noqa: E402
 from drgmm_ros import conversions as conv  # noqa: E402
 from drgmm_ros.policy_node import default_model_path  # noqa: E402
+from drgmm_ros.teardown import run_bounded  # noqa: E402
 from test_policy_core import feeding_model_file  # noqa: E402
 
 pytestmark = pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")
@@ -147,8 +148,7 @@ def ros():
     rclpy.init()
     node = rclpy.create_node(f"policy_node_test_{os.getpid()}")
     yield node
-    node.destroy_node()
-    rclpy.try_shutdown()
+    run_bounded(lambda: (node.destroy_node(), rclpy.try_shutdown()), "policy_node test node")
 
 
 @pytest.fixture(scope="module")
@@ -623,6 +623,11 @@ def arm(model_file, tmp_path_factory):
         peer.wait(lambda: peer.client.server_is_ready() or proc.poll() is not None, "the arm's policy node")
         assert proc.poll() is None, log.read_text()
         peer.wait(lambda: all(s.get_publisher_count() > 0 for s in peer.subs[:2]), "the node's publishers")
+        # the arm's joint states reach the node (discovery of that pair can lag the others on a crowded domain):
+        # until they do an executing goal is answered no_joint_state; the fake refuses these probes meanwhile
+        fake.mode = "reject"
+        peer.wait(lambda: peer.act(SOUP, execute=True)[1].reason != "no_joint_state", "the arm's joint states")
+        fake.mode = "succeed"
         yield {"proc": proc, "peer": peer, "fake": fake, "log": log}
     finally:
         code = stop_node(proc)
@@ -669,6 +674,21 @@ def test_act_executes_through_the_controller(arm, arm_core):
     peer.wait(lambda: statuses_since(peer, n_status, "action"), "the action status")
     assert statuses_since(peer, n_status, "action")[0]["rollout_id"] == res.rollout_id
     assert "request" in arm["log"].read_text() and res.rollout_id in arm["log"].read_text()
+
+
+def test_back_to_back_goals_each_start_where_the_last_motion_left_the_arm(arm):
+    """Goals sent as soon as the last one's result came: each starts at the last one's end (the strict fake aborts
+    a goal that does not start at its state), not at a joint state received before that motion ended."""
+    peer, fake = arm["peer"], arm["fake"]
+    fake.mode = "succeed"
+    n_goals = len(fake.goals)
+    for _ in range(3):
+        status, res, _, _ = peer.act(SOUP, execute=True)
+        assert res.acted and status == GoalStatus.STATUS_SUCCEEDED, res
+    sent = fake.goals[n_goals:]
+    assert len(sent) == 3
+    for before, after in zip(sent, sent[1:]):
+        np.testing.assert_allclose(after.points[0].positions, before.points[-1].positions, atol=1e-9)
 
 
 def test_busy_then_cancel_during_execution(arm):

@@ -25,6 +25,7 @@ from rclpy.qos import QoSProfile  # noqa: E402
 from trajectory_msgs.msg import JointTrajectoryPoint  # noqa: E402
 
 from drgmm_ros import bags  # noqa: E402
+from drgmm_ros.teardown import run_bounded  # noqa: E402
 from drgmm_core.robot.learner import Rollout  # noqa: E402
 from drgmm_core.robot.trajectory import Trajectory  # noqa: E402
 from drgmm_ros.conversions import (Context, context_from_msg, context_to_msg, duration_to_msg,  # noqa: E402
@@ -75,8 +76,7 @@ def node():
     rclpy.init()
     n = rclpy.create_node(f"test_ros_tools_{os.getpid()}")
     yield n
-    n.destroy_node()
-    rclpy.try_shutdown()
+    run_bounded(lambda: (n.destroy_node(), rclpy.try_shutdown()), "test_ros_tools node")
 
 
 def spinner(node):
@@ -204,10 +204,13 @@ class FakeActServer:
                           trajectory=trajectory_to_msg(traj))
 
     def close(self) -> None:
-        self.executor.shutdown()
-        self.server.destroy()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.ctx)
+        def steps() -> None:
+            self.executor.shutdown()
+            self.server.destroy()
+            self.node.destroy_node()
+            rclpy.try_shutdown(context=self.ctx)
+
+        run_bounded(steps, "fake Act server")
         self.thread.join(5.0)
 
 

@@ -324,6 +324,30 @@ def test_a_good_goal_runs_to_success_and_ends_at_the_last_point():
     assert ctl.step(now + DT) is None  # holding, no goal
 
 
+def test_a_motion_samples_the_same_instants_whatever_the_clock_reads_when_it_starts():
+    """The real controller's times are integer nanoseconds: a goal started at cycle c of a 100 Hz clock (time c / 100)
+    runs the same cycles, with the same feedback, as when started at cycle 0. In float seconds, starts at cycles
+    such as 77 or 238 came out one cycle longer."""
+    def cycles_from(c0: int):
+        ctl = make(trajectory={j: 0.01 for j in J}, goal={j: 1e-6 for j in J})
+        assert ctl.start(goal(times=(0.37, 2.0)), c0 / RATE).verdict.ok
+        feedback, now = [], None
+        for k in range(1, 1000):
+            out = ctl.step((c0 + k) / RATE)
+            if isinstance(out, Result):
+                return k, np.array([f.time_from_start for f in feedback]), np.array([f.desired.positions
+                                                                                  for f in feedback])
+            feedback.append(out)
+        raise AssertionError("no result")
+
+    k0, tfs0, q0 = cycles_from(0)
+    for c0 in (77, 238, 280, 371, 602, 12_345, 1_000_003):
+        k, tfs, q = cycles_from(c0)
+        assert k == k0, c0
+        np.testing.assert_array_equal(tfs, tfs0)
+        np.testing.assert_allclose(q, q0, rtol=0, atol=1e-12)
+
+
 def test_the_desired_state_is_the_spline_between_the_points_at_every_cycle():
     g = goal()
     ctl = make()

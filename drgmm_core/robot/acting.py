@@ -184,6 +184,7 @@ class JointStates:
 
     def __init__(self) -> None:
         self._joints: dict[str, tuple[float, float, float]] = {}  # name -> (position, velocity, time)
+        self._received: dict[str, float] = {}  # name -> when (the node's clock) its latest message came
         self.refused = ""
 
     def update(self, state: JointState, received: float) -> None:
@@ -193,6 +194,11 @@ class JointStates:
             [0.0] * len(state.names)
         for n, q, v in zip(state.names, state.positions, vel):
             self._joints[str(n)] = (float(q), float(v), t)
+            self._received[str(n)] = float(received)
+
+    def received_since(self, joints: Sequence[str], t: float) -> bool:
+        """Whether every one of ``joints`` came in a message received after ``t`` (the node's clock, s)."""
+        return all(self._received.get(j, -math.inf) > t for j in joints)
 
     def refuse(self, why: str) -> None:
         """Record why a message was not stored."""
@@ -212,7 +218,7 @@ class JointStates:
 
 
 def pick_joint_state(states: JointStates, joints: Sequence[str], now: float, max_age: float, required: bool,
-                     index: int) -> JointState | NoAction | None:
+                     index: int, after: float | None = None) -> JointState | NoAction | None:
     """The current state a request starts from.
 
     Parameters
@@ -226,6 +232,9 @@ def pick_joint_state(states: JointStates, joints: Sequence[str], now: float, max
         The request sends its trajectory to a controller: no usable state is a NoAction ``no_joint_state``.
     index : int
         Request index (of the NoAction).
+    after : float, optional
+        When the arm's last motion ended (the node's clock): a state received before it shows the arm where it
+        was, not where the motion left it, whatever its age.
 
     Returns
     -------
@@ -237,6 +246,8 @@ def pick_joint_state(states: JointStates, joints: Sequence[str], now: float, max
         why = f"no joint state received for {', '.join(missing)}"
     elif max_age > 0 and a > max_age:
         why = f"the joint state is {a:.3g} s old (max_joint_state_age {max_age:g} s)"
+    elif after is not None and not states.received_since(joints, after):
+        why = f"no joint state received since the last motion ended {max(0.0, now - after):.3g} s ago"
     else:
         return state
     if not required:

@@ -15,7 +15,10 @@ which function each comes from); the node only converts messages to and from the
 * **Results** (:class:`Result`): the ``FollowJointTrajectory`` error codes (:class:`ErrorCode`); cancel and every
   abort hold the position the arm was read at; success holds the last point.
 
-Times are seconds on the caller's clock (the node's ROS clock); a header stamp of 0 means "start now".
+Times are seconds on the caller's clock (the node's ROS clock); a header stamp of 0 means "start now". Inside, the
+controller keeps its times in integer nanoseconds, as the real one's ``rclcpp::Time`` does: a motion then samples
+the same instants relative to its start whatever the clock's value when it starts (in float seconds, the 2 s of a
+motion that starts at cycle 77 of a 100 Hz clock come out one cycle longer than the same motion's at cycle 0).
 """
 
 from __future__ import annotations
@@ -519,51 +522,63 @@ def _full(point: _Point) -> JointSample:
     return JointSample(point.positions.copy(), pad(point.velocities), pad(point.accelerations))
 
 
+def _ns(seconds: float) -> int:
+    """``seconds`` as integer nanoseconds (the real controller's ``rclcpp::Time`` / ``Duration``)."""
+    return int(round(float(seconds) * 1e9))
+
+
+def _seconds(ns: int) -> float:
+    return ns / 1e9
+
+
 class _Motion:
     """A trajectory being followed: its points in the controller's joint order, the state it starts from (set at
-    its first sample) and its start time (the header stamp, or the first sample's time)."""
+    its first sample) and its start time (the header stamp, or the first sample's time). Times in integer
+    nanoseconds: ``start``, ``before_time``, ``times`` (the points' time_from_start)."""
 
     def __init__(self, points: list[_Point], stamp: float, holding: bool) -> None:
         self.points = points
-        self.start = float(stamp)
+        self.times = [_ns(p.time) for p in points]
+        self.start = _ns(stamp)
         self.holding = holding
         self.before: _Point | None = None
-        self.before_time = 0.0
+        self.before_time = 0
 
     @property
     def sampled(self) -> bool:
         return self.before is not None
 
-    def set_before(self, time: float, state: _Point, now: float) -> None:
-        """The state the motion leaves from (at ``time``), set at its first sample (at ``now``, its start when it
-        has no stamp); a derivative the first point has and the state lacks starts at 0."""
+    def set_before(self, time: int, state: _Point, now: int) -> None:
+        """The state the motion leaves from (at ``time``, ns), set at its first sample (at ``now``, ns: its start
+        when it has no stamp); a derivative the first point has and the state lacks starts at 0."""
         before, first, n = state.copy(), self.points[0], state.positions.size
         if not before.velocities.size and first.velocities.size:
             before.velocities = np.zeros(n)
         if not before.accelerations.size and first.accelerations.size:
             before.accelerations = np.zeros(n)
-        self.before, self.before_time = before, float(time)
-        if self.start == 0.0:
-            self.start = float(now)
+        self.before, self.before_time = before, int(time)
+        if self.start == 0:
+            self.start = int(now)
 
-    def sample(self, t: float, splines: bool) -> tuple[JointSample, int, bool] | None:
-        """The desired state at ``t``, the index of the point that starts its segment (0 before the first point),
-        and whether ``t`` is past the last point; None before the state the motion leaves from."""
+    def sample(self, t: int, splines: bool) -> tuple[JointSample, int, bool] | None:
+        """The desired state at ``t`` (ns), the index of the point that starts its segment (0 before the first
+        point), and whether ``t`` is past the last point; None before the state the motion leaves from."""
         if t < self.before_time:
             return None
-        pts, first_time = self.points, self.start + self.points[0].time
+        pts, first_time = self.points, self.start + self.times[0]
         if t < first_time:
             if not splines:
                 return _full(self.before), 0, False
-            _deduce(self.before, pts[0], first_time - self.before_time)
-            return interpolate(first_time - self.before_time, self.before, pts[0], t - self.before_time), 0, False
+            span = _seconds(first_time - self.before_time)
+            _deduce(self.before, pts[0], span)
+            return interpolate(span, self.before, pts[0], _seconds(t - self.before_time)), 0, False
         for k in range(len(pts) - 1):
-            t0, t1 = self.start + pts[k].time, self.start + pts[k + 1].time
+            t0, t1 = self.start + self.times[k], self.start + self.times[k + 1]
             if t0 <= t < t1:
                 if not splines:
                     return _full(pts[k + 1]), k, False
-                _deduce(pts[k], pts[k + 1], t1 - t0)
-                return interpolate(t1 - t0, pts[k], pts[k + 1], t - t0), k, False
+                _deduce(pts[k], pts[k + 1], _seconds(t1 - t0))
+                return interpolate(_seconds(t1 - t0), pts[k], pts[k + 1], _seconds(t - t0)), k, False
         last = len(pts) - 1
         if not pts[last].positions.size and last > 0 and pts[last - 1].positions.size:
             _deduce(pts[last - 1], pts[last], pts[last].time - pts[last - 1].time)
@@ -595,13 +610,14 @@ class SimulatedJointTrajectoryController:
                                   f"got {q.size}")
         zero = np.zeros_like(q)
         self.period = 1.0 / self.settings.update_rate
+        self._period_ns = _ns(self.period)
         self._defaults = default_tolerances(self.joint_names, self.settings)
         self.tolerances = self._defaults
         self._command = JointSample(q.copy(), zero, zero.copy())  # last written command
         self._arm = JointSample(q.copy(), zero.copy(), zero.copy())  # the arm at the last write
         self._write_time: float | None = None
-        self._last_cycle: float | None = None
-        self._traj_time = 0.0
+        self._last_cycle: int | None = None  # ns, as every time of the control cycle
+        self._traj_time = 0
         self._pending: _Motion | None = None
         self._motion = self._hold(q)
         self._last_read = self._read(0.0)
@@ -725,10 +741,11 @@ class SimulatedJointTrajectoryController:
         Feedback, Result or None
             The goal's result when it ended this cycle, else its feedback while a goal is active, else None.
         """
-        period = self.period if self._last_cycle is None else now - self._last_cycle
-        if period <= 0.0:
+        now_ns = _ns(now)
+        period = self._period_ns if self._last_cycle is None else now_ns - self._last_cycle
+        if period <= 0:
             return None
-        self._last_cycle = now
+        self._last_cycle = now_ns
         if self._pending is not None:
             self._motion, self._pending = self._pending, None
         current = self._last_read = self._read(now)
@@ -736,10 +753,11 @@ class SimulatedJointTrajectoryController:
         if not motion.sampled:
             if self.settings.interpolate_from_desired_state and self._write_time is not None:
                 c = self._command
-                motion.set_before(self._write_time, _Point(0.0, c.positions, c.velocities, c.accelerations), now)
+                motion.set_before(_ns(self._write_time), _Point(0.0, c.positions, c.velocities, c.accelerations),
+                                  now_ns)
             else:
-                motion.set_before(now, current, now)
-            self._traj_time, first_sample = now, True
+                motion.set_before(now_ns, current, now_ns)
+            self._traj_time, first_sample = now_ns, True
         else:
             self._traj_time, first_sample = self._traj_time + period, False
         return self._cycle(motion, current, now, first_sample)
@@ -753,11 +771,11 @@ class SimulatedJointTrajectoryController:
     def _cycle(self, motion: _Motion, current: _Point, now: float, first_sample: bool) -> Feedback | Result | None:
         splines = self.settings.interpolation_method == "splines"
         sampled = motion.sample(self._traj_time, splines)
-        ahead = motion.sample(self._traj_time + self.period, splines)
+        ahead = motion.sample(self._traj_time + self._period_ns, splines)
         if sampled is None or ahead is None:
             return None
         desired, segment, past_end = sampled
-        since = self._traj_time - (motion.start + motion.points[segment].time)
+        since = _seconds(self._traj_time - (motion.start + motion.times[segment]))
         error = self._error(desired, current)
         checking = not motion.holding  # a hold (after a result, a cancel, at start) checks nothing
         path_checked = checking and (not past_end or first_sample)  # the first sample even if it is past the end
@@ -768,7 +786,7 @@ class SimulatedJointTrajectoryController:
         if path_ok and not late:
             self._write(ahead[0], now)
         actual = JointSample(current.positions, _pad(current.velocities, desired), _pad(current.accelerations, desired))
-        feedback = Feedback(now, self.joint_names, desired, actual, error, self._traj_time - motion.start)
+        feedback = Feedback(now, self.joint_names, desired, actual, error, _seconds(self._traj_time - motion.start))
         if not path_ok or late:
             self._motion = self._hold(current.positions)
         elif past_end and goal_ok and checking:

@@ -1,0 +1,90 @@
+"""A ROS process's teardown with a deadline (drgmm_ros.teardown): a DDS participant whose deletion deadlocks does
+not keep a finished command, a stopped node or the demo from exiting."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+from rosutil import ros_env  # noqa: F401  (loopback environment for the child processes)
+from rosutil import DEADLINE
+
+from drgmm_ros.teardown import run_bounded
+
+
+def test_a_teardown_that_finishes_returns_true():
+    done = []
+    assert run_bounded(lambda: done.append(1), "x", timeout=5.0) is True
+    assert done == [1]
+
+
+def test_a_teardown_that_fails_raises_its_error_in_the_callers_thread():
+    def boom() -> None:
+        raise RuntimeError("rcl says no")
+
+    with pytest.raises(RuntimeError, match="rcl says no"):
+        run_bounded(boom, "x", timeout=5.0)
+
+
+def test_a_teardown_that_hangs_is_given_up_after_the_deadline_with_one_warning(capsys):
+    release = threading.Event()
+    t0 = time.monotonic()
+    assert run_bounded(release.wait, "my_node", timeout=0.3) is False
+    waited = time.monotonic() - t0
+    release.set()
+    assert 0.3 <= waited < 3.0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("my_node: warning: the DDS teardown did not finish within 0.3 s")
+
+
+HANGING_TEARDOWN = """
+import sys, threading
+import rclpy.node
+from drgmm_ros import teardown
+teardown.TEARDOWN_TIMEOUT_S = 1.0
+rclpy.node.Node.destroy_node = lambda self: threading.Event().wait()  # the deadlock, made certain
+from drgmm_ros import cli
+print("before", flush=True)
+sys.exit(cli.main(sys.argv[1:]))
+"""
+
+
+def test_a_command_whose_teardown_hangs_still_exits_with_its_status_and_output():
+    """`drgmm context echo` with destroy_node blocking forever: it reports its result (no message: status 2, one
+    error line), warns once about the teardown and leaves within the deadline instead of hanging."""
+    t0 = time.monotonic()
+    res = subprocess.run([sys.executable, "-c", HANGING_TEARDOWN, "context", "echo", "--topic", "/teardown_test",
+                          "--count", "1", "--timeout", "0.5"], env=ros_env(), capture_output=True, text=True,
+                         timeout=DEADLINE)
+    took = time.monotonic() - t0
+    assert res.returncode == 2, res
+    assert "before" in res.stdout
+    lines = res.stderr.strip().splitlines()
+    assert any(line.startswith("drgmm: error: received 0 of 1 messages on /teardown_test") for line in lines), lines
+    assert sum("warning: the DDS teardown did not finish within 1 s" in line for line in lines) == 1, lines
+    assert took < DEADLINE / 2
+
+
+HANGING_NODE = """
+import os, signal, sys, threading
+import rclpy.node
+from drgmm_ros import node_utils, teardown
+teardown.TEARDOWN_TIMEOUT_S = 1.0
+rclpy.node.Node.destroy_node = lambda self: threading.Event().wait()
+def factory():
+    n = rclpy.node.Node("hanging_teardown_node")
+    n.create_timer(0.2, lambda: os.kill(os.getpid(), signal.SIGTERM))  # asked to stop once spinning
+    return n
+sys.exit(node_utils.run(factory, ["hanging"]))
+"""
+
+
+def test_a_node_whose_teardown_hangs_still_stops_when_asked():
+    res = subprocess.run([sys.executable, "-c", HANGING_NODE], env=ros_env(), capture_output=True, text=True,
+                         timeout=DEADLINE)
+    assert res.returncode == 0, res
+    assert "/hanging_teardown_node: warning: the DDS teardown did not finish within 1 s" in res.stderr
