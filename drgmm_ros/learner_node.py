@@ -7,7 +7,9 @@ Relative names, resolved in the node's namespace (``drgmm/rollout`` is ``/arm1/d
 
 * subscribes ``drgmm/rollout`` (``drgmm_interfaces/Rollout``) and ``drgmm/reward`` (``drgmm_interfaces/Reward``),
   RELIABLE, keep-last ``qos_depth`` (1000: nothing is dropped while an update runs; the publishers must be RELIABLE
-  too). Rollouts and rewards are paired by id and may arrive in any order.
+  too). Rollouts and rewards are paired by id and may arrive in any order. One learner serving several robots
+  subscribes each one's topics instead: ``rollout_topics`` and ``reward_topics`` (string arrays, default the two
+  names above).
 * publishes ``drgmm/model`` (``drgmm_interfaces/ModelUpdate``: version, path, n_rollouts, mean_reward), RELIABLE +
   TRANSIENT_LOCAL depth 1: the current model is announced at start (after the journal replay) and after every
   update; a late subscriber with transient-local durability still gets the latest announcement.
@@ -50,6 +52,7 @@ one line on stderr and exit code 2, as does an unreadable model file.
 from __future__ import annotations
 
 import os
+from typing import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -89,8 +92,15 @@ class LearnerNode(Node):
             self, "update_delay", 0.0, "Seconds between a batch becoming complete and its update (0 in normal use; "
             "fault-injection tests use it to kill the node with a complete, acknowledged, unused batch).",
             lo=0.0, hi=3600.0, read_only=True))
+        rollout_topics = declare(self, "rollout_topics", ["drgmm/rollout"], "Topics of the rollouts to learn from "
+                                 "(one per robot when one learner serves several, e.g. /arm1/drgmm/rollout).",
+                                 read_only=True)
+        reward_topics = declare(self, "reward_topics", ["drgmm/reward"], "Topics of the rewards of those rollouts "
+                                "(one per robot, beside the ~/submit_reward service).", read_only=True)
         if not model_path:
             raise DrgmmInputError("parameter model_path is required (the start model .npz)")
+        rollout_topics, reward_topics = _topics("rollout_topics", rollout_topics), _topics("reward_topics",
+                                                                                           reward_topics)
         out = Path(os.path.expanduser(out_dir))
         self.learner = Learner(model_path, out, batch_size=batch_size, forgetting=forgetting, epsilon=epsilon)
         self.bad_inputs = 0
@@ -102,8 +112,10 @@ class LearnerNode(Node):
         self.model_pub = self.create_publisher(conv.ModelUpdate, "drgmm/model", latched_qos())
         self.ack_pub = self.create_publisher(String, "~/ack", latched_qos(int(depth)))
         self.status = StatusPublisher(self)
-        self.create_subscription(conv.Rollout, "drgmm/rollout", self._on_rollout, reliable)
-        self.create_subscription(conv.Reward, "drgmm/reward", self._on_reward, reliable)
+        for topic in rollout_topics:
+            self.create_subscription(conv.Rollout, topic, self._on_rollout, reliable)
+        for topic in reward_topics:
+            self.create_subscription(conv.Reward, topic, self._on_reward, reliable)
         from drgmm_interfaces.srv import SubmitReward
 
         self.create_service(SubmitReward, "~/submit_reward", self._on_submit_reward)
@@ -263,6 +275,14 @@ class LearnerNode(Node):
         except OSError as exc:  # the journal's file: every record was fsync'ed already, say it and go on
             self.get_logger().error(f"journal not closed cleanly: {exc}")
         super().destroy_node()
+
+
+def _topics(name: str, values: Sequence[str]) -> list[str]:
+    """The distinct non-empty topic names of parameter ``name``, in order; a DrgmmInputError when there is none."""
+    out = list(dict.fromkeys(str(v).strip() for v in values if str(v).strip()))
+    if not out:
+        raise DrgmmInputError(f"parameter {name} needs at least one topic name")
+    return out
 
 
 def main(argv=None) -> int:

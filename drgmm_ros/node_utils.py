@@ -266,13 +266,22 @@ def run(node_factory: Callable[[], Node], argv: Sequence[str] | None = None,
         executor_threads: int = 1) -> int:
     """The body of a node's ``main``: configure the process (loopback DDS unless the user chose otherwise, one BLAS
     thread), rclpy.init with the given arguments (``--ros-args`` and all), spin until SIGINT/SIGTERM, clean
-    shutdown. A node that cannot start (a bad parameter, a bad model file) -> one line on stderr, exit code 2."""
+    shutdown. A node that cannot start (a bad parameter, a bad model file) -> one line on stderr, exit code 2.
+
+    SIGINT and SIGTERM are handled here, not by rclpy (whose handler shuts the context down at once): on the first
+    one the node's ``before_shutdown(spin)`` runs while the node can still talk (the policy cancels the controller
+    goal it is executing and waits for the answer; ``spin(seconds)`` spins and returns True, False once a second
+    signal came: the wait ends). Then the node is destroyed within
+    :data:`drgmm_ros.teardown.TEARDOWN_TIMEOUT_S`.
+    """
+    from rclpy.signals import SignalHandlerOptions
+
     from drgmm_core.threads import configure_blas
 
     env.configure()
     configure_blas(1)
     args = list(sys.argv if argv is None else argv)
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = node_factory()
     except Exception as exc:  # a bad parameter or a bad model file: one line, non-zero exit
@@ -283,27 +292,37 @@ def run(node_factory: Callable[[], Node], argv: Sequence[str] | None = None,
 
     executor = MultiThreadedExecutor(executor_threads) if executor_threads > 1 else SingleThreadedExecutor()
     executor.add_node(node)
+    signals: list[int] = []
 
-    def stop(*_: Any) -> None:
-        executor.create_task(lambda: None)
-        rclpy.try_shutdown()
+    def on_signal(signum: int, _frame: Any) -> None:
+        signals.append(signum)
+        executor.wake()
 
-    signal.signal(signal.SIGTERM, stop)
+    old = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+
+    def spin(seconds: float) -> None:
+        executor.spin_once(timeout_sec=max(0.0, seconds))
+
     try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
+        while not signals and rclpy.ok():
+            spin(0.1)
+        hook = getattr(node, "before_shutdown", None)
+        if hook is not None and rclpy.ok():
+            seen = len(signals)
+
+            def spin_unless_asked_again(seconds: float) -> bool:
+                if len(signals) > seen:
+                    return False
+                spin(seconds)
+                return True
+
+            hook(spin_unless_asked_again)
+    except ExternalShutdownException:
         pass
-    except RuntimeError:
-        # a SIGINT that lands while the executor takes a message breaks the take (rclpy: "Unable to convert call
-        # argument") before Python raises the KeyboardInterrupt it is pending: that is the requested shutdown
-        try:
-            time.sleep(0.2)  # a pending SIGINT surfaces here
-        except KeyboardInterrupt:
-            pass
-        else:
-            if rclpy.ok():
-                raise
     finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+
         def steps() -> None:
             _destroy(node)
             rclpy.try_shutdown()

@@ -84,7 +84,7 @@ import time
 import uuid
 from collections import deque
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
@@ -321,6 +321,21 @@ class PolicyNode(LifecycleNode):
         self._cancel_running("the node is shutting down")
         self._release()
         return super().on_shutdown(state)
+
+    def before_shutdown(self, spin: Callable[[float], bool]) -> None:
+        """SIGINT / SIGTERM (:func:`drgmm_ros.node_utils.run`): a goal executing on the controller is canceled there
+        (the arm stops), and its Act goal ends ``canceled``, before the node goes; waits at most twice
+        ``controller_timeout`` (the cancel's answer, then the result), or until a second signal."""
+        if self._running is None:
+            return
+        self.get_logger().warn("shutting down: canceling the controller goal being executed")
+        self._cancel_running("the node is shutting down")
+        end = time.monotonic() + 2.0 * self.controller_timeout + 0.5
+        while self._running is not None and time.monotonic() < end and spin(0.05):
+            pass
+        for _ in range(5):  # the Act result goes out
+            if not spin(0.02):
+                break
 
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.get_logger().error("lifecycle error: releasing everything (back to unconfigured)")

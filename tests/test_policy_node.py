@@ -12,6 +12,7 @@ status). Conditions are waited on with deadlines (rosutil.wait_for), never fixed
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -716,6 +717,39 @@ def test_busy_then_cancel_during_execution(arm):
     peer.wait(lambda: len(peer.rollouts) > n_roll, "the held goal's rollout")
     assert [r.id for r in peer.rollouts[n_roll:]] == [res.rollout_id]  # it was accepted; none for the busy goals
     assert peer.set_params(controller_timeout=1.5) == [True]
+
+
+def test_sigint_cancels_the_goal_the_arm_executes_and_the_node_exits_cleanly(model_file, tmp_path):
+    """Ctrl-C on a policy whose goal the controller is executing: the controller's goal is canceled (the arm
+    stops: it does not run on after its commander left), the Act goal ends with reason canceled, exit code 0."""
+    ns = "/arm_sigint"
+    log = tmp_path / "policy_node.log"
+    proc = start_node("policy_node", "-r", f"__ns:={ns}", "-p", f"model_path:={model_file}",
+                      "-p", f"controller_action:={ns}/fake_controller/follow_joint_trajectory",
+                      "-p", "act_on_context:=false", "-p", "duration:=1.0", "-p", "max_duration:=20.0",
+                      "-p", "controller_timeout:=5.0", "-p", "n_waypoints:=30", log=log)
+    peer = ActPeer(ns)
+    fake = FakeController(peer, f"{ns}/fake_controller/follow_joint_trajectory", PANDA_ARM_JOINTS, PANDA_HOME)
+    try:
+        peer.wait(lambda: peer.client.server_is_ready() or proc.poll() is not None, "the policy node")
+        assert proc.poll() is None, log.read_text()
+        fake.mode = "reject"
+        peer.wait(lambda: peer.act(SOUP, execute=True)[1].reason != "no_joint_state", "the arm's joint states")
+        fake.mode = "hold"
+        handle, feedback = peer.send(SOUP, execute=True)
+        assert handle.accepted
+        peer.wait(lambda: fake.goals and any(f.stage == "executing" for f in feedback), "the goal executing")
+        proc.send_signal(signal.SIGINT)
+        status, res, _ = peer.result(handle)
+        assert not res.acted and res.reason == "canceled" and "shutting down" in res.message, res
+        assert status == GoalStatus.STATUS_ABORTED  # the client did not cancel it: the node ended it
+        assert fake.canceled == 1
+        peer.wait(lambda: proc.poll() is not None, "the node's exit")
+        assert proc.returncode == 0, log.read_text()
+        assert "canceling the controller goal being executed" in log.read_text()
+    finally:
+        stop_node(proc)
+        peer.close()
 
 
 @pytest.mark.parametrize("mode, reason, code", [("reject", "controller_rejected", 0),

@@ -22,3 +22,7 @@
     status_period: 1.0
     # seconds between a complete batch and its update; 0 in normal use (fault-injection tests), [0, 3600]
     update_delay: 0.0
+    # topics of the rollouts and of their rewards (relative: in the node's namespace); one learner serving several
+    # robots lists each one's, e.g. ["/arm1/drgmm/rollout", "/arm2/drgmm/rollout"]
+    rollout_topics: ["drgmm/rollout"]
+    reward_topics: ["drgmm/reward"]
