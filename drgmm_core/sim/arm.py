@@ -31,6 +31,7 @@ from typing import Mapping, NamedTuple, Sequence
 import numpy as np
 
 from ..errors import DrgmmInputError
+from ..robot.timing import sample_interpolant
 
 FLOAT32_EPS = float(np.finfo(np.float32).eps)  # the real controller's "zero" for velocities and the -1 tolerance
 COMMAND_INTERFACES = ("position", "velocity", "acceleration")  # effort (a PID on effort) is not simulated
@@ -483,20 +484,16 @@ def interpolate(duration: float, a: _Point | TrajectoryPoint, b: _Point | Trajec
     if not has_v:
         slope = (pb - pa) / T
         return JointSample(pa + slope * tau, slope, zero)
-    va, vb = a.velocities, b.velocities
-    aa, ab = (a.accelerations, b.accelerations) if has_a else (zero, zero)
-    # residuals of the part fixed by a's state, left for the higher coefficients to close at b
-    D, E, F = pb - pa - va * T - 0.5 * aa * T * T, vb - va - aa * T, ab - aa
-    if has_a:
-        c3 = (20 * D - 8 * E * T + F * T * T) / (2 * T ** 3)
-        c4 = (-30 * D + 14 * E * T - 2 * F * T * T) / (2 * T ** 4)
-        c5 = (12 * D - 6 * E * T + F * T * T) / (2 * T ** 5)
-    else:
-        c3, c4, c5 = (E * T - 2 * D) / T ** 3, zero, zero
-    c2 = 0.5 * aa if has_a else (3 * D - E * T) / T ** 2
-    p = pa + tau * (va + tau * (c2 + tau * (c3 + tau * (c4 + tau * c5))))
-    v = va + tau * (2 * c2 + tau * (3 * c3 + tau * (4 * c4 + tau * 5 * c5)))
-    acc = 2 * c2 + tau * (6 * c3 + tau * (12 * c4 + tau * 20 * c5))
+    va, vb = np.asarray(a.velocities, float), np.asarray(b.velocities, float)
+    if has_a:  # the quintic: the one the policy's timing plans with (drgmm_core.robot.timing)
+        q, qd, qdd = sample_interpolant([0.0, T], [pa, pb], [va, vb], [a.accelerations, b.accelerations], [tau])
+        return JointSample(q[0], qd[0], qdd[0])
+    # the cubic: positions and velocities matched at both ends (residuals of a's part, closed at b)
+    D, E = pb - pa - va * T, vb - va
+    c2, c3 = (3 * D - E * T) / T ** 2, (E * T - 2 * D) / T ** 3
+    p = pa + tau * (va + tau * (c2 + tau * c3))
+    v = va + tau * (2 * c2 + tau * 3 * c3)
+    acc = 2 * c2 + tau * 6 * c3
     return JointSample(p, v, acc)
 
 
