@@ -8,7 +8,10 @@
 # later `-p` override of a value in the node's own file silently lose to that file (tests/test_node_utils.py).
 /**/*:
   ros__parameters:
-    # empty urdf_path = the Panda of example-robot-data
+    # the robot's URDF as text, what robot_state_publisher publishes (on a real arm pass it at start:
+    #   -p robot_description:="$(ros2 param get --hide-type /robot_state_publisher robot_description)");
+    # empty = read urdf_path; both empty = the Panda of example-robot-data
+    robot_description: ""
     urdf_path: ""
     # the URDF frame the tool is attached to
     tip_frame: "panda_hand_tcp"
