@@ -514,12 +514,13 @@ def image_from_msg(msg: Image) -> np.ndarray:
 
 
 def camera_info_to_msg(camera: Camera, stamp: Time | None = None, frame_id: str = "camera") -> CameraInfo:
+    """The CameraInfo of ``camera``: its K, distortion model and D, R = I, P = [K | 0] (a monocular camera)."""
     msg = CameraInfo()
     if stamp is not None:
         msg.header.stamp = stamp
     msg.header.frame_id = frame_id
     msg.width, msg.height = int(camera.width), int(camera.height)
-    msg.distortion_model = "plumb_bob"
+    msg.distortion_model = camera.model
     msg.d = np.asarray(camera.dist, float).reshape(-1).tolist()
     msg.k = np.asarray(camera.K, float).reshape(-1).tolist()
     P = np.zeros((3, 4))
@@ -529,12 +530,11 @@ def camera_info_to_msg(camera: Camera, stamp: Time | None = None, frame_id: str 
     return msg
 
 
-def camera_from_msg(msg: CameraInfo, T_table_cam: np.ndarray) -> Camera:
-    K = np.asarray(msg.k, float).reshape(3, 3)
-    if msg.width == 0 or msg.height == 0 or not np.all(np.isfinite(K)) or K[0, 0] <= 0 or K[1, 1] <= 0:
-        raise DrgmmInputError("camera_info has no valid intrinsics")
-    dist = np.asarray(msg.d, float) if len(msg.d) else np.zeros(5)
-    return Camera(K, int(msg.width), int(msg.height), np.asarray(T_table_cam, float), dist)
+def camera_from_msg(msg: CameraInfo, T_table_cam: np.ndarray, rectified: bool = False) -> Camera:
+    """The camera of a CameraInfo (:meth:`Camera.from_info`: its model checked; ``rectified``: the camera of P,
+    for ``image_rect`` topics); a DrgmmInputError says what is wrong or unsupported."""
+    return Camera.from_info(msg.width, msg.height, msg.distortion_model, list(msg.d), list(msg.k), list(msg.p),
+                            T_table_cam, rectified=rectified)
 
 
 # ------------------------------------------------------------------ poses, status

@@ -114,6 +114,9 @@ class PerceptionNode(Node):
                                    "markers (the table = robot base frame).")
         self.stale_after = declare(self, "stale_after", 5.0, "Seconds without an image after which the status "
                                    "turns STALE (the contexts it reported are out of date).", lo=0.05, hi=3600.0)
+        self.rectified = declare(self, "rectified", False, "The images are rectified (an image_rect topic): use "
+                                 "camera_info's projection matrix P and no distortion; false: K, D and "
+                                 "distortion_model (plumb_bob, rational_polynomial, equidistant).", read_only=True)
         choices_guard(self, {"food": FOOD_CHOICES}, extra=self._check_params)
         self.add_post_set_parameters_callback(self._on_params)
 
@@ -161,6 +164,8 @@ class PerceptionNode(Node):
         for p in params:
             if p.name == "T_table_cam":
                 self.T_table_cam = parse_T_table_cam(p.value)
+                if self.camera is not None:
+                    self.camera.T_table_cam = self.T_table_cam
             elif p.name == "head_offset":
                 self.head_offset = parse_head_offset(p.value)
             elif p.name == "tag_size":
@@ -217,13 +222,10 @@ class PerceptionNode(Node):
     # ------------------------------------------------------------------ messages
     def _on_camera_info(self, msg: CameraInfo) -> None:
         try:
-            key = (msg.width, msg.height, tuple(msg.k), tuple(msg.d))
+            key = (msg.width, msg.height, msg.distortion_model, tuple(msg.k), tuple(msg.d), tuple(msg.p))
             if key == self._camera_info_key:
                 return
-            cam = conv.camera_from_msg(msg, self.T_table_cam)
-            if len(cam.dist) not in (4, 5, 8, 12, 14):
-                raise DrgmmInputError(f"camera_info has {len(cam.dist)} distortion coefficients "
-                                      "(OpenCV takes 4, 5, 8, 12 or 14)")
+            cam = conv.camera_from_msg(msg, self.T_table_cam, rectified=self.rectified)
         except Exception as exc:
             self.counts["bad_messages"] += 1
             self._last_problem = ("error", f"camera_info ignored: {exc}")
@@ -263,8 +265,7 @@ class PerceptionNode(Node):
             self._proc_s = self._proc_s[-200:] + [time.perf_counter() - t0]
 
     def _process(self, img: np.ndarray, msg: Image) -> None:
-        camera = vision.Camera(self.camera.K, self.camera.width, self.camera.height, self.T_table_cam,
-                               self.camera.dist)
+        camera = self.camera
         dets = self.detector.detect(img, camera)
         self.counts["frames"] += 1
         for payload in sorted(self.detector.unknown_payloads - self._logged_unknown):

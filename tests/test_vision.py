@@ -69,7 +69,7 @@ def test_rendered_sticker_edges_are_where_the_camera_projects_them(camera):
         img = _frame(camera, scene, rng, yaws, noise=0.0, blur=0.0)
         for tag in FT.feeding_tags(scene, yaws=yaws):
             px, _ = camera.project(tag.corners(margin=4 / 21))
-            found = V.refine_outline(img, px + rng.normal(0, 0.8, px.shape))
+            found = V.detector.refine_outline(img, px + rng.normal(0, 0.8, px.shape))
             assert found is not None
             assert np.max(np.abs(found - px)) < 0.1
 
@@ -80,13 +80,13 @@ def test_module_sampling_reads_the_rendered_code(camera):
     img = _frame(camera, scene, rng)
     for tag in FT.feeding_tags(scene):
         px, _ = camera.project(tag.corners(margin=4 / 21))
-        bits = V.sample_modules(img, px)
+        bits = V.detector.sample_modules(img, px)
         assert bits is not None
-        assert np.sum(bits != V.code_modules(tag.payload)) <= 5
-        others = [np.sum(bits != V.code_modules(t)) for t in FT.TAGS if t != tag.payload]
-        assert min(others) > 2 * V.MAX_MODULE_ERRORS  # the known payloads are far apart
+        assert np.sum(bits != V.detector.code_modules(tag.payload)) <= 5
+        others = [np.sum(bits != V.detector.code_modules(t)) for t in FT.TAGS if t != tag.payload]
+        assert min(others) > 2 * V.detector.MAX_MODULE_ERRORS  # the known payloads are far apart
     with pytest.raises(DrgmmInputError):
-        V.code_modules("a payload far too long for a version-1 code")
+        V.detector.code_modules("a payload far too long for a version-1 code")
 
 
 # ------------------------------------------------------------------------------------------ detection accuracy
@@ -260,7 +260,7 @@ def test_the_detector_refuses_payloads_it_cannot_tell_apart():
     with pytest.raises(DrgmmInputError, match="size"):
         V.TagDetector(["cup", "fork"], {"cup": 0.05})
     # these two codes differ in 22 of 441 modules: a sampled sticker of one would match both
-    assert int(np.sum(V.code_modules("fc") != V.code_modules("hc"))) <= 2 * V.MAX_MODULE_ERRORS
+    assert int(np.sum(V.detector.code_modules("fc") != V.detector.code_modules("hc"))) <= 2 * V.detector.MAX_MODULE_ERRORS
     with pytest.raises(DrgmmInputError, match="tell them apart"):
         V.TagDetector(["fc", "hc"])
     assert V.TagDetector(["cup", "cup", "fork"]).payloads == ("cup", "fork")

@@ -31,3 +31,6 @@
     table_frame: "table"
     # seconds without an image after which the status turns STALE, [0.05, 3600]
     stale_after: 5.0
+    # the images are rectified (an image_rect topic): camera_info's P is the camera, no distortion; false: K, D and
+    # distortion_model (plumb_bob, rational_polynomial or equidistant; another model is an error status)
+    rectified: false
