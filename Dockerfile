@@ -49,6 +49,7 @@ RUN python3 -c 'import numpy; print(f"numpy=={numpy.__version__}")' > /tmp/syste
     && pip3 install --break-system-packages --constraint /tmp/system-numpy.txt \
        gudhi==3.13.0 \
        opencv-python-headless==4.11.0.86 \
+       zxing-cpp==3.1.1 \
        rosbags==0.11.9 \
        ruamel.yaml==0.19.1 \
        apsw==3.54.1.0 \
