@@ -1,4 +1,4 @@
-"""drgmm_core.robot.vision (rendering, the QR-tag detector: decode, then track; poses by solvePnP) on the simulated
+"""drgmm_core.robot.vision (rendering, the QR-tag detector: read and decode, refine the corners, track; poses by solvePnP) on the simulated
 feeding scene of drgmm_core.tasks.feeding.tags (its camera, tags, look, the context from detections): accuracy
 against the rendered ground truth over many random scenes, tracking, unknown payloads, missing tags, bad images;
 the detector knows only the payloads it is given."""
@@ -40,6 +40,15 @@ def free_spot(scene: Scene, camera: V.Camera, clearance: float = 0.16) -> np.nda
     raise AssertionError("no free spot")  # pragma: no cover
 
 
+def read_all(img) -> list:
+    """One reading per payload, at the detector's search scales in turn (what a full search reads)."""
+    found: dict = {}
+    for scale in V.detector.FULL_SEARCH_SCALES:
+        for r in V.detector.read_codes(img, upscale=scale):
+            found.setdefault(r.payload, r)
+    return list(found.values())
+
+
 # ------------------------------------------------------------------------------------------ rendering
 def test_render_is_reproducible_and_the_scene_is_in_view(camera):
     rng = np.random.default_rng(0)
@@ -59,34 +68,38 @@ def test_render_is_reproducible_and_the_scene_is_in_view(camera):
                 assert px.min() > 10 and px[:, 0].max() < 1270 and px[:, 1].max() < 710
 
 
-def test_rendered_sticker_edges_are_where_the_camera_projects_them(camera):
-    """Area-sampled rendering: the sub-pixel sticker corners found in a noiseless, unblurred frame are within
-    0.1 px of the projected ones (a bilinear warp that minifies the texture misplaced them by up to 0.5 px)."""
+def test_refined_code_corners_are_where_the_camera_projects_them(camera):
+    """The reader's corners (~1 px) refined from the finder patterns' and the sides' edges: within 0.3 px of the
+    projected code corners (median < 0.1 px) in noiseless unblurred frames and with the default blur and noise
+    (measured: 0.22 / 0.17 px at most, 0.06 px median; the reader's own corners were off by up to 2.7 px)."""
     rng = np.random.default_rng(1)
-    for _ in range(5):
+    errs, raw = [], []
+    for _ in range(6):
         scene = random_scene(rng)
         yaws = rng.uniform(-np.pi, np.pi, 2)
-        img = _frame(camera, scene, rng, yaws, noise=0.0, blur=0.0)
-        for tag in FT.feeding_tags(scene, yaws=yaws):
-            px, _ = camera.project(tag.corners(margin=4 / 21))
-            found = V.detector.refine_outline(img, px + rng.normal(0, 0.8, px.shape))
-            assert found is not None
-            assert np.max(np.abs(found - px)) < 0.1
+        tags = {t.payload: t for t in FT.feeding_tags(scene, yaws=yaws)}
+        for blur, noise in ((0.0, 0.0), (0.6, 2.0)):
+            img = _frame(camera, scene, rng, yaws, noise=noise, blur=blur)
+            readings = read_all(img)
+            assert sorted(r.payload for r in readings) == sorted(FT.TAGS)
+            for r in readings:
+                true, _ = camera.project(tags[r.payload].corners())
+                found = V.detector.refine_corners(img, r, camera)
+                assert found is not None and r.modules == 21
+                errs.append(np.linalg.norm(found - true, axis=1))
+                raw.append(np.linalg.norm(r.corners - true, axis=1))
+    errs = np.concatenate(errs)
+    assert errs.max() < 0.3 and np.median(errs) < 0.1
+    assert np.concatenate(raw).max() > 3 * errs.max()  # the refinement is what makes them exact
 
 
-def test_module_sampling_reads_the_rendered_code(camera):
-    rng = np.random.default_rng(2)
-    scene = random_scene(rng)
-    img = _frame(camera, scene, rng)
-    for tag in FT.feeding_tags(scene):
-        px, _ = camera.project(tag.corners(margin=4 / 21))
-        bits = V.detector.sample_modules(img, px)
-        assert bits is not None
-        assert np.sum(bits != V.detector.code_modules(tag.payload)) <= 5
-        others = [np.sum(bits != V.detector.code_modules(t)) for t in FT.TAGS if t != tag.payload]
-        assert min(others) > 2 * V.detector.MAX_MODULE_ERRORS  # the known payloads are far apart
-    with pytest.raises(DrgmmInputError):
-        V.detector.code_modules("a payload far too long for a version-1 code")
+def test_the_reader_decodes_the_payload_and_the_code_size():
+    """Codes of versions 1 to 4 (21 to 33 modules), read at 6 px per module, frontal: payload and size."""
+    camera = V.Camera.looking_at((0.0, 0.0, 0.6), (0.0, 0.001, 0.0), 1280, 720, 60.0)
+    for payload, modules in (("head", 21), ("a" * 30, 25), ("b" * 50, 29), ("c" * 70, 33)):
+        img = V.render(camera, [V.flat_tag(payload, (0.0, 0.0), 0.0, 0.3)], noise=0.0, blur=0.0)
+        readings = V.detector.read_codes(img)
+        assert [(r.payload, r.modules) for r in readings] == [(payload, modules)]
 
 
 # ------------------------------------------------------------------------------------------ detection accuracy
@@ -142,17 +155,17 @@ def test_tracking_follows_the_tags_without_decoding_and_stays_accurate(camera):
         img = np.clip(clean + rng.normal(0, 2.0, clean.shape), 0, 255).astype(np.uint8)
         dets = det.detect(img, camera)
         assert set(dets) == set(FT.TAGS)
-        periodic = k == 0 or (k + 1) % 10 == 0
+        periodic = k % 10 == 0
         assert all(d.decoded == periodic for d in dets.values()), k  # tracked between the periodic searches
         ctx = FT.context_from_detections(dets, "apple", HEAD_OFFSET)
         assert np.max(np.abs(ctx[:6] - truth[:6])) < TOL
     assert det.stats["tracked"] == 3 * (25 - 3)
-    assert det.stats["roi_decodes"] == 0 and det.stats["full_decodes"] == 3
+    assert det.stats["full_searches"] == 3 and det.stats["refine_failures"] == 0
 
 
 def test_a_new_scene_is_found_again_and_swapped_tags_are_not_confused(camera):
-    """The tracker verifies a tracked sticker's modules: when the plates swap places, the old tracks do not
-    survive under the wrong payloads; the new positions are decoded in the same frame."""
+    """Every tracked tag is decoded again in its region of interest: when the plates swap places, each is read
+    under its own payload at its new place in the same frame, never tracked under the other's."""
     rng = np.random.default_rng(6)
     a = random_scene(rng)
     swapped = Scene(a.apple_xy, a.soup_xy, a.head_xy)
@@ -250,20 +263,16 @@ def test_the_detector_finds_the_payloads_it_is_given_and_only_those(camera):
     np.testing.assert_allclose(half["cup"].T_table_tag[:3, 3] - cam, 0.5 * (cup.centre - cam), atol=0.003)
 
 
-def test_the_detector_refuses_payloads_it_cannot_tell_apart():
+def test_the_detector_refuses_bad_settings():
     with pytest.raises(DrgmmInputError, match="payload"):
         V.TagDetector([])
     with pytest.raises(DrgmmInputError, match="sequence"):
         V.TagDetector("head")  # one string, not a sequence of payloads
-    with pytest.raises(DrgmmInputError, match="version 1"):
-        V.TagDetector(["a payload far too long for a version-1 code"])
     with pytest.raises(DrgmmInputError, match="size"):
         V.TagDetector(["cup", "fork"], {"cup": 0.05})
-    # these two codes differ in 22 of 441 modules: a sampled sticker of one would match both
-    assert int(np.sum(V.detector.code_modules("fc") != V.detector.code_modules("hc"))) <= 2 * V.detector.MAX_MODULE_ERRORS
-    with pytest.raises(DrgmmInputError, match="tell them apart"):
-        V.TagDetector(["fc", "hc"])
     assert V.TagDetector(["cup", "cup", "fork"]).payloads == ("cup", "fork")
+    # payloads that differ by one character are told apart: each is decoded, not matched against a pattern
+    assert V.TagDetector(["fc", "hc"]).payloads == ("fc", "hc")
 
 
 def test_vision_knows_nothing_of_the_feeding_world():

@@ -1,76 +1,320 @@
-"""QR-tag vision, ROS-free and task-free: cameras, tag rendering for simulators, detection with region-of-
-interest tracking, and tag poses by solvePnP.
+"""The QR-tag detector: standard printed QR codes found, decoded, located to sub-pixel accuracy and posed.
 
-Rendering (``render``): tags (:class:`TagPlacement`, e.g. ``flat_tag``, ``facing_tag``) and flat shapes
-(:class:`Shape`) seen by a pinhole :class:`Camera`. Rendering samples every tag's area (no aliased edges), so the
-sticker corners the detector finds are the projected ones to ~0.05 px. What a scene looks like (which tags, where,
-which shapes) belongs to the task that renders it (the feeding world: :mod:`drgmm_core.tasks.feeding.tags`).
+* **Found and identified by the code itself**: zxing-cpp's QR reader (finder patterns, timing and alignment
+  patterns, error-corrected decoding) on the frame, or, for tags seen in the last frame, on a region of interest
+  around each (tracking). Any standard code is read — versions 1-40, every mask and error-correction level, any
+  generator, any quiet zone the reader can see (the QR standard asks for 4 modules; 2 are enough here), on white,
+  coloured or patterned plates — and identified by its decoded payload. A payload the detector was not given is
+  reported in :attr:`TagDetector.unknown_payloads`, never detected.
+* **Sub-pixel corners** (:func:`refine_corners`): the reader's corners (to ~1 px) give the code's module grid; the
+  outer edges of the three finder patterns — a black ring with at least two white modules of quiet zone outside,
+  whatever the code's data — are located to sub-pixel along their normals, taken to ideal pixels (the camera's
+  lens undone: :meth:`~drgmm_core.robot.vision.camera.Camera.undistort`), and fitted with lines: the top and left
+  sides through two finder patterns each, the right and bottom sides through one; the four lines intersect at
+  the code's corners.
+* **Pose**: ``cv2.solvePnP`` (IPPE for a square) of the four corners on the pinhole camera of the ideal pixels; a
+  pose whose corners reproject worse than ``max_reprojection_error`` px is rejected.
 
-Detection (``TagDetector``, given the payloads it knows): the white stickers are found by their edges
-(``sticker_candidates``), refined to sub-pixel lines (``refine_outline``), and identified by sampling their 21 x 21
-modules against the known payloads' patterns (``sample_modules``, ``code_modules``), with OpenCV's QR decoders for
-codes that match none; then tracked frame to frame by their edges. At 2.5-3.5 px per module, OpenCV's multi-code
-decoder alone reads three codes in almost no frame.
-
-Frames: the *table* frame is the world frame of the camera's pose: ``T_table_cam`` (4 x 4) maps camera
-coordinates (OpenCV convention: x right, y down, z forward) to the table frame. A tag's pose is that of its
-centre, x/y along its sides, z out of its printed face. Payloads the detector does not know are reported as
-unknown (``TagDetector.unknown_payloads``), never detected.
+Frames: the *table* frame is the world frame of the camera's pose (``Camera.T_table_cam``). A tag's pose is that of
+its code's centre, x/y along its sides (x to the right of the printed code, y up), z out of its printed face.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from functools import lru_cache
+from dataclasses import dataclass
 from typing import Sequence
 
 import cv2
 import numpy as np
 
 from ...errors import DrgmmInputError
-
 from .camera import Camera
-from .render import tag_image
+
+#: edge points sampled per module along a finder pattern's side; the first and last 0.6 module are skipped (the
+#: corner's blur)
+_SAMPLES_PER_MODULE = 3
+_EDGE_INSET = 0.6
+#: the search window across an edge, in modules: from this far inside (the finder's 1-module black ring) to this far
+#: outside (the quiet zone)
+_SEARCH_IN, _SEARCH_OUT = 0.6, 1.2
+#: an edge point is kept when its gradient is at least this fraction of the side's median one
+_MIN_GRADIENT_FRACTION = 0.35
+#: the refined corners may move at most this far (modules) from the reader's
+_MAX_CORNER_SHIFT = 1.5
+#: a search of the whole frame reads it at these scales in turn until every payload is found (2, 3: codes of 2-3 px
+#: per module); a region of interest is read at ROI_UPSCALE
+FULL_SEARCH_SCALES = (1.0, 2.0, 3.0)
+ROI_UPSCALE = 3.0
 
 
 @dataclass
 class Detection:
-    """One tag found in a frame: its payload, sticker outline, pose in the camera and table frames, the RMS
-    reprojection error of its corners (px), and whether it was decoded in this frame or tracked by its edges."""
+    """One tag found in a frame: its payload, code corners (image pixels, TL, TR, BR, BL of the printed code),
+    pose in the camera and table frames, the RMS reprojection error of its corners (ideal px), and whether it was
+    read in a search of the whole frame (False: in the region of interest where it was in the last frame)."""
 
     payload: str
-    corners: np.ndarray  # (4, 2) pixels of the sticker outline (TL, TR, BR, BL of the code)
+    corners: np.ndarray  # (4, 2)
     T_cam_tag: np.ndarray  # 4 x 4
     T_table_tag: np.ndarray  # 4 x 4
     reprojection_error: float
-    decoded: bool  # True when the payload was decoded in this frame, False when tracked by its edges
+    decoded: bool
 
 
+@dataclass(frozen=True)
+class Reading:
+    """A QR code the reader decoded: payload, corners (4, 2) in image pixels in the code's own order (TL, TR, BR, BL
+    of the printed code: TL, TR and BL carry the finder patterns), and its size in modules (21 for version 1)."""
+
+    payload: str
+    corners: np.ndarray
+    modules: int
+
+
+def read_codes(grey: np.ndarray, offset: tuple[int, int] = (0, 0), upscale: float = 1.0) -> list[Reading]:
+    """Every QR code zxing-cpp decodes in ``grey`` (H, W) uint8, read ``upscale`` times larger (bicubic: small
+    codes of 2-3 px per module are read better so); corners in ``grey``'s pixels shifted by ``offset`` (x, y) (a
+    region of interest's origin in the frame)."""
+    import zxingcpp
+
+    img = np.ascontiguousarray(grey)
+    if upscale != 1.0:
+        img = cv2.resize(img, None, fx=upscale, fy=upscale, interpolation=cv2.INTER_CUBIC)
+    out = []
+    for r in zxingcpp.read_barcodes(img, formats=zxingcpp.BarcodeFormat.QRCode, try_rotate=True,
+                                    try_downscale=upscale == 1.0, try_invert=False):
+        if not r.valid:
+            continue
+        p = r.position
+        corners = np.array([[p.top_left.x, p.top_left.y], [p.top_right.x, p.top_right.y],
+                            [p.bottom_right.x, p.bottom_right.y], [p.bottom_left.x, p.bottom_left.y]], float)
+        try:
+            version = int(str(r.extra.get("Version", "0")).strip())
+        except ValueError:
+            version = 0
+        if version < 1:
+            continue  # a Micro QR or rMQR code, or no version: not a standard QR code
+        corners = (corners + 0.5) / upscale - 0.5  # pixel centres at integers in both images
+        out.append(Reading(r.text, corners + np.asarray(offset, float), 17 + 4 * version))
+    return out
+
+
+# ============================================================================ sub-pixel corners
+def _sample(grey: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Bilinear samples of ``grey`` at pixel coordinates ``pts`` (..., 2) (x, y); outside the image: NaN."""
+    shape = pts.shape[:-1]
+    p = pts.reshape(-1, 2).astype(np.float32)
+    mx, my = p[:, 0].reshape(-1, 1), p[:, 1].reshape(-1, 1)
+    vals = cv2.remap(grey, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
+    return vals.reshape(shape)
+
+
+def _segments(modules: np.ndarray | None, n: int) -> dict[str, list[tuple[np.ndarray, np.ndarray]]]:
+    """Per side of an ``n``-module code, the (points along it, outward normal) in module coordinates (x right, y
+    down, the code in [0, n]^2) where its outer boundary is a dark -> bright edge: the finder patterns' outer
+    sides, and, given the code's boundary ``modules`` (n, n) bool (True = dark), every dark module on the side."""
+    t_finder = np.arange(_EDGE_INSET, 7.0 - _EDGE_INSET + 1e-9, 1.0 / _SAMPLES_PER_MODULE)
+    runs: dict[str, list[np.ndarray]] = {"top": [t_finder, n - 7 + t_finder], "left": [t_finder, n - 7 + t_finder],
+                                         "right": [t_finder], "bottom": [t_finder]}
+    if modules is not None:
+        inner = np.array([0.25, 0.5, 0.75])
+        edge_modules = {"top": modules[0, :], "left": modules[:, 0], "right": modules[:, n - 1],
+                        "bottom": modules[n - 1, :]}
+        for side, dark in edge_modules.items():
+            finder = [range(0, 7), range(n - 7, n)] if side in ("top", "left") else [range(0, 7)]
+            covered = {j for r in finder for j in r}
+            extra = [j + inner for j in range(n) if dark[j] and j not in covered]
+            if extra:
+                runs[side].append(np.concatenate(extra))
+    out = {}
+    for side, parts in runs.items():
+        t = np.concatenate(parts)
+        zero, full = np.zeros_like(t), np.full_like(t, float(n))
+        along = {"top": np.stack([t, zero], 1), "left": np.stack([zero, t], 1), "right": np.stack([full, t], 1),
+                 "bottom": np.stack([t, full], 1)}[side]
+        normal = {"top": (0.0, -1.0), "left": (-1.0, 0.0), "right": (1.0, 0.0), "bottom": (0.0, 1.0)}[side]
+        out[side] = [(along, np.array(normal))]
+    return out
+
+
+def _edge_points(grey: np.ndarray, to_image, along: np.ndarray, normal: np.ndarray,
+                 window: tuple[float, float] = (_SEARCH_IN, _SEARCH_OUT)) -> np.ndarray:
+    """Sub-pixel image points (K, 2) of a dark -> bright edge: along each module-space normal through the points
+    ``along`` (P, 2), from ``window[0]`` modules inside to ``window[1]`` outside, the gradient peak (parabola
+    through the three samples around the maximum); ``to_image`` maps module coordinates (M, 2) to image pixels."""
+    steps = np.linspace(-window[0], window[1], 25)
+    mod = along[:, None, :] + steps[None, :, None] * normal  # (P, S, 2) module coordinates
+    img = to_image(mod.reshape(-1, 2)).reshape(mod.shape)
+    prof = _sample(grey, img)  # (P, S)
+    grad = np.diff(prof, axis=1)  # dark inside -> bright outside: positive; grad[:, i] sits between i and i + 1
+    grad = np.where(np.isfinite(grad), grad, 0.0)
+    rows = np.arange(grad.shape[0])
+    k = np.argmax(grad, axis=1)
+    peak = grad[rows, k]
+    # the edge: the centroid of the gradient over the contiguous run around the peak above a third of it
+    idx = np.arange(grad.shape[1])[None, :]
+    above = grad >= peak[:, None] / 3.0
+    below_left = np.where(~above & (idx < k[:, None]), idx, -1).max(axis=1)
+    below_right = np.where(~above & (idx > k[:, None]), idx, grad.shape[1]).min(axis=1)
+    run = (idx > below_left[:, None]) & (idx < below_right[:, None])
+    w = np.where(run, grad, 0.0)
+    pos = (w * (idx + 0.5)).sum(axis=1) / np.where(w.sum(axis=1) > 0, w.sum(axis=1), 1.0)
+    ok = (peak > 0) & (k > 0) & (k < grad.shape[1] - 1) & np.all(np.isfinite(prof), axis=1)
+    i0 = np.floor(pos).astype(int).clip(0, len(steps) - 2)
+    f = (pos - i0)[:, None]
+    pt = img[rows, i0] * (1 - f) + img[rows, i0 + 1] * f
+    if ok.sum() >= 3:
+        ok &= peak >= _MIN_GRADIENT_FRACTION * np.median(peak[ok])
+    return pt[ok]
+
+
+def _boundary_modules(grey: np.ndarray, to_image, n: int) -> np.ndarray | None:
+    """The code's outermost rows and columns of modules, dark (True) or light, sampled at their centres and split
+    at the middle between the finder patterns' dark ring and the quiet zone; None when they do not contrast."""
+    c = np.arange(n) + 0.5
+    cells = np.concatenate([np.stack([c, np.full(n, 0.5)], 1), np.stack([c, np.full(n, n - 0.5)], 1),
+                            np.stack([np.full(n, 0.5), c], 1), np.stack([np.full(n, n - 0.5), c], 1)])
+    ring = np.array([[0.5, 3.5], [3.5, 0.5], [n - 0.5, 3.5], [n - 3.5, 0.5], [0.5, n - 3.5], [3.5, n - 0.5]])
+    quiet = np.array([[-1.0, 3.5], [3.5, -1.0], [n + 1.0, 3.5], [n - 3.5, -1.0], [-1.0, n - 3.5], [3.5, n + 1.0]])
+    v = _sample(grey, to_image(np.vstack([cells, ring, quiet])))
+    vc, vr, vq = v[:len(cells)], v[len(cells):len(cells) + 6], v[len(cells) + 6:]
+    if not (np.all(np.isfinite(vr)) and np.all(np.isfinite(vq))) or np.median(vq) - np.median(vr) < 20:
+        return None
+    dark = vc < 0.5 * (np.median(vq) + np.median(vr))
+    out = np.zeros((n, n), bool)
+    out[0, :], out[n - 1, :], out[:, 0], out[:, n - 1] = dark[:n], dark[n:2 * n], dark[2 * n:3 * n], dark[3 * n:]
+    return out
+
+
+def _fit_line(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """Total-least-squares line (point, unit direction) through ``pts`` (K, 2), refitted without the points more
+    than 2.5 robust deviations (at least 0.3 px) off it; None with fewer than 4 points."""
+    if len(pts) < 4:
+        return None
+    for _ in range(3):
+        c = pts.mean(axis=0)
+        _, _, vt = np.linalg.svd(pts - c, full_matrices=False)
+        d = vt[0]
+        dist = np.abs((pts - c) @ np.array([-d[1], d[0]]))
+        mad = 1.4826 * np.median(dist)
+        keep = dist <= max(2.5 * mad, 0.3)
+        if keep.all() or keep.sum() < 4:
+            break
+        pts = pts[keep]
+    return c, d
+
+
+def _intersect(a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray]) -> np.ndarray | None:
+    (p, d), (q, e) = a, b
+    A = np.array([d, -e]).T
+    if abs(np.linalg.det(A)) < 1e-6:
+        return None
+    s = np.linalg.solve(A, q - p)
+    return p + s[0] * d
+
+
+def _to_distorted(camera: Camera, ideal: np.ndarray) -> np.ndarray:
+    """Image pixels (N, 2) of ideal pixels (N, 2): the rays of the pinhole camera of K through the lens."""
+    if not camera.distorted:
+        return np.asarray(ideal, float)
+    rays = np.column_stack([ideal, np.ones(len(ideal))]) @ np.linalg.inv(camera.K).T
+    return camera.project_camera(rays)
+
+
+def refine_corners(grey: np.ndarray, reading: Reading, camera: Camera, passes: int = 2) -> np.ndarray | None:
+    """The code's four corners (TL, TR, BR, BL) in ideal pixels (the lens undone), to sub-pixel (module docstring).
+
+    Each pass maps the module grid into the image (first by the reader's corners, then by the last pass's
+    corners through the lens), reads the code's outermost modules, locates the dark -> bright edges of its outer
+    boundary (the finder patterns' sides and every dark module on a side), undoes the lens and fits one line per
+    side; the lines intersect at the corners.
+
+    Parameters
+    ----------
+    grey : ndarray, shape (H, W), uint8 or float32
+        The frame.
+    reading : Reading
+        The decoded code (its corners to ~1 px, its size in modules).
+    camera : Camera
+        The frame's camera (its lens).
+    passes : int
+        Refinement passes after the first (which uses the finder patterns only).
+
+    Returns
+    -------
+    ndarray, shape (4, 2), or None
+        None when a side has too few edge points or a corner moved more than ``_MAX_CORNER_SHIFT`` modules from
+        the reader's.
+    """
+    n = reading.modules
+    square = np.float32([[0, 0], [n, 0], [n, n], [0, n]])
+    H = cv2.getPerspectiveTransform(square, reading.corners.astype(np.float32))
+
+    def by_reader(mod: np.ndarray) -> np.ndarray:
+        return cv2.perspectiveTransform(mod.reshape(-1, 1, 2).astype(np.float64), H).reshape(-1, 2)
+
+    # work on a float crop around the code (edges sampled with sub-pixel bilinear interpolation)
+    lo = np.floor(reading.corners.min(axis=0) - 0.5 * np.ptp(reading.corners, axis=0) - 4).astype(int)
+    hi = np.ceil(reading.corners.max(axis=0) + 0.5 * np.ptp(reading.corners, axis=0) + 4).astype(int)
+    lo, hi = np.maximum(lo, 0), np.minimum(hi, [grey.shape[1], grey.shape[0]])
+    crop = grey[lo[1]:hi[1], lo[0]:hi[0]].astype(np.float32)
+    to_image, corners = by_reader, None
+    for k in range(1 + max(1, int(passes))):
+        def local(mod: np.ndarray, f=to_image) -> np.ndarray:
+            return f(mod) - lo
+        # the first pass, from the reader's corners, on the finder patterns only; then the dark modules of the
+        # sides too, read with the last pass's grid, in a narrower window
+        modules = _boundary_modules(crop, local, n) if k > 0 else None
+        window = (_SEARCH_IN, _SEARCH_OUT) if k == 0 else (0.5, 0.8)
+        lines = {}
+        for side, parts in _segments(modules, n).items():
+            pts = np.concatenate([_edge_points(crop, local, a, nrm, window) for a, nrm in parts]) + lo
+            line = _fit_line(camera.undistort(pts)) if len(pts) >= 4 else None
+            if line is None:
+                return None
+            lines[side] = line
+        found = [_intersect(lines[a], lines[b]) for a, b in
+                 (("top", "left"), ("top", "right"), ("bottom", "right"), ("bottom", "left"))]
+        if any(c is None for c in found):
+            return None
+        corners = np.array(found)
+        Hi = cv2.getPerspectiveTransform(square, corners.astype(np.float32))
+
+        def to_image(mod: np.ndarray, Hi=Hi) -> np.ndarray:
+            ideal = cv2.perspectiveTransform(mod.reshape(-1, 1, 2).astype(np.float64), Hi).reshape(-1, 2)
+            return _to_distorted(camera, ideal)
+    module = np.linalg.norm(np.diff(np.vstack([corners, corners[:1]]), axis=0), axis=1).mean() / n
+    if np.max(np.linalg.norm(corners - camera.undistort(reading.corners), axis=1)) > _MAX_CORNER_SHIFT * module:
+        return None
+    return corners
+
+
+# ============================================================================ the detector
 class TagDetector:
-    """Finds the QR tags of known payloads in camera frames: decode once, then track.
-
-    Tracking: a tag seen in the previous frame is re-found by its sticker edges around the last outline
-    (``refine_outline``, < 1 ms) and verified by its modules against those seen when it was decoded, without
-    decoding. Decoding runs on a region of interest around a lost tag's last outline, then on the full frame when
-    that fails (``_decode``: the white stickers found by their edges, rectified and identified; OpenCV's QR
-    detectors as a fallback on the first frame, every ``full_search_every`` frames and in the regions of
-    interest), and on the full frame every ``full_search_every`` frames to catch tags that moved far or were
-    swapped (0: never).
+    """Finds the QR tags of known payloads in camera frames: read once in the whole frame, then in a region of
+    interest around each tag's last place (tracking), with a search of the whole frame when a tag is lost and
+    every ``full_search_every`` frames.
 
     Parameters
     ----------
     payloads : sequence of str
-        The payloads to detect (version-1 codes, i.e. at most 17 bytes, whose module patterns differ pairwise
-        in more than ``2 * MAX_MODULE_ERRORS`` of their 441 modules, so that a sampled sticker matches one
-        payload at most). Any other payload read in a frame goes to ``unknown_payloads``.
+        The payloads to detect; any other code read goes to ``unknown_payloads``.
     tag_size : float or dict of str to float
         Printed side of each code without its quiet zone (m), one value or one per payload.
     roi_margin : float
-        Growth of a lost tag's region of interest, as a fraction of its last outline's size.
+        Growth of a tag's region of interest on each side, as a fraction of its last corners' extent.
     full_search_every : int
-        A full-frame search every that many frames (0: only on the first frame and when a tag is lost).
+        A search of the whole frame every that many frames (0: only on the first frame and when a tag is lost).
     max_reprojection_error : float
-        A pose whose corners reproject worse than this (px) is rejected (not a flat square).
+        A pose whose corners reproject worse than this (px) is rejected.
+
+    Attributes
+    ----------
+    unknown_payloads : set of str
+        Payloads read that the detector was not given.
+    stats : dict
+        Counts: ``tracked`` (tags read in their region of interest), ``full_searches`` (frames searched whole),
+        ``refine_failures`` (codes read whose corners could not be refined: no detection).
     """
 
     def __init__(self, payloads: Sequence[str], tag_size: float | dict[str, float] = 0.1,
@@ -87,21 +331,18 @@ class TagDetector:
         self.roi_margin = float(roi_margin)
         self.full_search_every = int(full_search_every)
         self.max_reprojection_error = float(max_reprojection_error)
-        self._detectors = [cv2.QRCodeDetectorAruco(), cv2.QRCodeDetector()] if hasattr(
-            cv2, "QRCodeDetectorAruco") else [cv2.QRCodeDetector()]
-        self._patch_detectors = [cv2.QRCodeDetector()] + self._detectors[:1]
-        self._templates = _distinct_templates(self.payloads)
-        self._last: dict[str, np.ndarray] = {}  # payload -> sticker outline (4, 2)
-        self._bits: dict[str, np.ndarray] = {}  # payload -> modules (21, 21) seen when it was last decoded
+        self._last: dict[str, np.ndarray] = {}  # payload -> image corners (4, 2) in the last frame
         self._frames = 0
         self.unknown_payloads: set[str] = set()
-        self.stats = {"tracked": 0, "roi_decodes": 0, "full_decodes": 0}
+        self.stats = {"tracked": 0, "full_searches": 0, "refine_failures": 0}
 
     def reset(self) -> None:
-        """Forget the tracked tags (the next frame is searched in full, with every decoder)."""
+        """Forget the tracked tags (the next frame is searched whole)."""
         self._last.clear()
-        self._bits.clear()
         self._frames = 0
+
+    def size_of(self, payload: str) -> float:
+        return float(self.tag_size[payload] if isinstance(self.tag_size, dict) else self.tag_size)
 
     def detect(self, image: np.ndarray, camera: Camera) -> dict[str, Detection]:
         """The known tags in one frame.
@@ -109,169 +350,52 @@ class TagDetector:
         Parameters
         ----------
         image : ndarray, shape (H, W), (H, W, 1) or (H, W, 3+)
-            Grey or BGR(A) image, uint8.
+            The frame (grey, or BGR(A)), uint8.
         camera : Camera
-            The camera that took it (intrinsics, distortion, pose in the table frame).
+            Its camera (intrinsics, lens, pose in the table frame).
 
         Returns
         -------
         dict of str to Detection
-            One detection per payload found (a subset of ``payloads``); payloads read but not known are added to
-            ``unknown_payloads``. DrgmmInputError for an array that is not an image.
+            By payload, the tags found in this frame with a pose.
         """
-        img = _to_grey(image)
-        self._frames += 1
-        outlines: dict[str, tuple[np.ndarray, bool]] = {}
-        periodic = self._frames == 1 or (self.full_search_every > 0 and self._frames % self.full_search_every == 0)
+        grey = _to_grey(image)
+        readings: dict[str, tuple[Reading, bool]] = {}
+        periodic = self._frames == 0 or (self.full_search_every > 0 and self._frames % self.full_search_every == 0)
         if periodic:
-            self.stats["full_decodes"] += 1
-            for text, outline in self._decode(img, thorough=True).items():
-                self._accept(img, text, outline, outlines)
-        for payload, last in self._last.items():
-            if payload in outlines:
-                continue
-            tracked = refine_outline(img, last)
-            if tracked is not None and self._verify(img, payload, tracked) and not _overlaps(tracked, outlines):
-                outlines[payload] = (tracked, False)
-                self.stats["tracked"] += 1
-        for payload in [t for t in self.payloads if t not in outlines and t in self._last]:
-            x0, y0, x1, y1 = self._roi(self._last[payload], img.shape)
-            self.stats["roi_decodes"] += 1
-            for text, outline in self._decode(img[y0:y1, x0:x1], (x0, y0), thorough=True).items():
-                self._accept(img, text, outline, outlines)
-        if not periodic and any(t not in outlines for t in self.payloads):
-            self.stats["full_decodes"] += 1
-            for text, outline in self._decode(img).items():
-                self._accept(img, text, outline, outlines)
-        dets: dict[str, Detection] = {}
-        self._last = {}
-        for payload, (outline, decoded) in outlines.items():
-            d = self._pose(payload, outline, camera, decoded)
-            if d is not None and d.reprojection_error <= self.max_reprojection_error:
-                dets[payload] = d
-                self._last[payload] = outline
-        return dets
+            self._search(grey, readings)
+        for payload, corners in list(self._last.items()):  # tracking: where each tag was
+            if payload not in readings:
+                x0, y0, x1, y1 = self._roi(corners, grey.shape)
+                for r in read_codes(grey[y0:y1, x0:x1], (x0, y0), upscale=ROI_UPSCALE):
+                    self._take(r, readings, full=False)
+        if not periodic and len(readings) < len(self.payloads):
+            self._search(grey, readings)
+        self._frames += 1
+        out: dict[str, Detection] = {}
+        for payload, (reading, full) in readings.items():
+            det = self._pose(grey, reading, camera, full)
+            if det is not None:
+                out[payload] = det
+        self.stats["tracked"] += sum(1 for _, full in readings.values() if not full)
+        self._last = {p: d.corners for p, d in out.items()}
+        return out
 
-    def _verify(self, img: np.ndarray, payload: str, outline: np.ndarray) -> bool:
-        """The tracked outline still shows the modules seen when the tag was decoded (not another tag)."""
-        ref = self._bits.get(payload)
-        bits = sample_modules(img, outline)
-        return ref is not None and bits is not None and int(np.sum(bits != ref)) <= MAX_MODULE_ERRORS
+    def _search(self, grey: np.ndarray, readings: dict[str, tuple[Reading, bool]]) -> None:
+        """Read the whole frame at :data:`FULL_SEARCH_SCALES` in turn until every payload is read."""
+        self.stats["full_searches"] += 1
+        for scale in FULL_SEARCH_SCALES:
+            for r in read_codes(grey, upscale=scale):
+                self._take(r, readings, full=True)
+            if all(p in readings for p in self.payloads):
+                break
 
-    def size_of(self, payload: str) -> float:
-        return float(self.tag_size[payload] if isinstance(self.tag_size, dict) else self.tag_size)
-
-    def _decode(self, img: np.ndarray, offset: tuple[int, int] = (0, 0),
-                thorough: bool = False) -> dict[str, np.ndarray]:
-        """payload -> sub-pixel sticker outline (4, 2) in full-image pixels, TL, TR, BR, BL of the code (``img``
-        is a crop at ``offset``).
-
-        First the bright quadrilaterals (the white stickers) are refined to sub-pixel edges and identified one
-        by one (about 10 ms for a whole frame); when that leaves one of the known tags unfound and ``thorough``
-        is set, OpenCV's QR detectors run on the whole region (50-100 ms on a full frame), and a code they locate
-        but cannot read (small, oblique) is identified from its sticker edges.
-        """
-        out: dict[str, np.ndarray] = {}
-        for quad in sticker_candidates(img):
-            r = self._decode_sticker(img, quad)
-            if r is not None:
-                out.setdefault(*r)
-        if thorough and not all(t in out for t in self.payloads):
-            for det in self._detectors:
-                try:
-                    ok, texts, pts, _ = det.detectAndDecodeMulti(img)
-                except cv2.error:
-                    continue
-                if not ok or pts is None:
-                    continue
-                for text, p in zip(texts, pts):
-                    try:
-                        outline = code_to_outline(np.asarray(p, float).reshape(4, 2))
-                    except cv2.error:  # degenerate corners
-                        continue
-                    if not text:
-                        r = self._decode_sticker(img, outline)
-                        if r is None:
-                            continue
-                        text, outline = r
-                    else:
-                        outline = polish_outline(img, outline)
-                        if outline is None:
-                            continue
-                    out.setdefault(text, outline)
-                if all(t in out for t in self.payloads):
-                    break
-        return {k: v + np.array(offset, float) for k, v in out.items()}
-
-    def _decode_sticker(self, img: np.ndarray, guess: np.ndarray) -> tuple[str, np.ndarray] | None:
-        """Identify a sticker from a rough outline (4, 2; any corner first, clockwise in the image): (payload,
-        sub-pixel outline in the code's own TL, TR, BR, BL order), or None when it is not a readable code.
-
-        The outline is refined to the sticker's edges, the 21 x 21 modules are sampled through that homography
-        and compared, in the 4 rotations, with the module patterns of the known payloads (as this library encodes
-        them): a match within ``MAX_MODULE_ERRORS`` identifies the tag and its orientation, and is robust where a
-        decoder's own localisation of a small, oblique code is not. A code that matches none (an unknown payload,
-        or a known one printed by another encoder) is rectified and read by OpenCV's decoders.
-        """
-        outline = polish_outline(img, guess)
-        if outline is None:
-            return None  # no sticker edges there
-        best: tuple[int, str, int] | None = None
-        finder_ok = False
-        for k in range(4):
-            grid = sample_modules(img, np.roll(outline, -k, axis=0))
-            if grid is None:
-                return None
-            finder_ok |= int(np.sum(grid[_FINDER_MASK] != _FINDER_BITS[_FINDER_MASK])) <= 12
-            for payload, bits in self._templates.items():
-                err = int(np.sum(grid != bits))
-                if best is None or err < best[0]:
-                    best = (err, payload, k)
-        if best is not None and best[0] <= MAX_MODULE_ERRORS:
-            return best[1], np.roll(outline, -best[2], axis=0)
-        if not finder_ok:
-            return None  # no QR finder patterns: a bright quadrilateral, not a code
-        return self._read_sticker(img, outline)
-
-    def _read_sticker(self, img: np.ndarray, outline: np.ndarray) -> tuple[str, np.ndarray] | None:
-        """Rectify a sticker (white margin added) and read it with OpenCV's decoders, at a few scales."""
-        for ppm in (6, 4, 8):
-            m, s = 2 * ppm, 25 * ppm
-            dst = np.float32([[m, m], [m + s, m], [m + s, m + s], [m, m + s]]) - 0.5
-            try:
-                H = cv2.getPerspectiveTransform(outline.astype(np.float32), dst)
-                patch = cv2.warpPerspective(img, H, (s + 2 * m, s + 2 * m), flags=cv2.INTER_LINEAR,
-                                            borderMode=cv2.BORDER_REPLICATE)
-            except cv2.error:
-                return None
-            patch[:m], patch[-m:], patch[:, :m], patch[:, -m:] = 255, 255, 255, 255
-            for det in self._patch_detectors:
-                try:
-                    text, pts, _ = det.detectAndDecode(patch)
-                except cv2.error:
-                    continue
-                if text and pts is not None:
-                    code = cv2.perspectiveTransform(np.asarray(pts, np.float32).reshape(-1, 1, 2), np.linalg.inv(H))
-                    rough = code_to_outline(code.reshape(4, 2))
-                    # the code's orientation: the rotation of the outline closest to the decoder's corners
-                    k = min(range(4), key=lambda k: float(np.sum((np.roll(outline, -k, axis=0) - rough) ** 2)))
-                    return text, np.roll(outline, -k, axis=0)
-        return None
-
-    def _accept(self, img: np.ndarray, text: str, outline: np.ndarray,
-                outlines: dict[str, tuple[np.ndarray, bool]]) -> None:
-        """Take a decoded sticker (its sub-pixel outline from ``_decode``) unless its payload is unknown or
-        already found, or another payload's sticker is there."""
-        if text not in self.payloads:
-            self.unknown_payloads.add(text)
+    def _take(self, r: Reading, readings: dict[str, tuple[Reading, bool]], full: bool) -> None:
+        if r.payload not in self.payloads:
+            self.unknown_payloads.add(r.payload)
             return
-        if text in outlines or _overlaps(outline, outlines):
-            return
-        bits = sample_modules(img, outline)
-        if bits is None:
-            return
-        outlines[text] = (outline, True)
-        self._bits[text] = bits
+        if r.payload not in readings:
+            readings[r.payload] = (r, full)
 
     def _roi(self, corners: np.ndarray, shape: tuple[int, ...]) -> tuple[int, int, int, int]:
         lo, hi = corners.min(axis=0), corners.max(axis=0)
@@ -280,280 +404,35 @@ class TagDetector:
         x1, y1 = np.minimum(hi + grow, [shape[1], shape[0]]).astype(int)
         return x0, y0, x1, y1
 
-    def _pose(self, payload: str, outline: np.ndarray, camera: Camera, decoded: bool) -> Detection | None:
-        h = 0.5 * self.size_of(payload) * QUIET_RATIO
+    def _pose(self, grey: np.ndarray, reading: Reading, camera: Camera, full: bool) -> Detection | None:
+        ideal = refine_corners(grey, reading, camera)
+        if ideal is None:
+            self.stats["refine_failures"] += 1
+            return None
+        h = 0.5 * self.size_of(reading.payload)
         obj = np.array([[-h, h, 0], [h, h, 0], [h, -h, 0], [-h, -h, 0]], float)
-        ok, rvec, tvec = cv2.solvePnP(obj, outline.astype(np.float64), camera.K, camera.dist,
-                                      flags=cv2.SOLVEPNP_IPPE_SQUARE)
+        pin = camera.pinhole
+        ok, rvec, tvec = cv2.solvePnP(obj, ideal.astype(np.float64), pin.K, None, flags=cv2.SOLVEPNP_IPPE_SQUARE)
         if not ok:
             return None
-        proj, _ = cv2.projectPoints(obj, rvec, tvec, camera.K, camera.dist)
-        err = float(np.sqrt(np.mean(np.sum((proj.reshape(4, 2) - outline) ** 2, axis=1))))
+        proj, _ = cv2.projectPoints(obj, rvec, tvec, pin.K, None)
+        err = float(np.sqrt(np.mean(np.sum((proj.reshape(4, 2) - ideal) ** 2, axis=1))))
+        if err > self.max_reprojection_error:
+            return None
         T = np.eye(4)
         T[:3, :3] = cv2.Rodrigues(rvec)[0]
         T[:3, 3] = tvec.reshape(3)
-        return Detection(payload, outline, T, camera.T_table_cam @ T, err, decoded)
-
-
-QUIET_RATIO = 25.0 / 21.0  # sticker side (code + 2-module quiet zone each side) over the printed code side
-
-
-def code_to_outline(code_corners: np.ndarray) -> np.ndarray:
-    """The sticker outline (4, 2): the code's corners (TL, TR, BR, BL) pushed 2 modules out by the homography."""
-    src = np.float32([[0, 0], [21, 0], [21, 21], [0, 21]])
-    H = cv2.getPerspectiveTransform(src, np.asarray(code_corners, np.float32))
-    out_sq = np.float32([[-2, -2], [23, -2], [23, 23], [-2, 23]]).reshape(-1, 1, 2)
-    return cv2.perspectiveTransform(out_sq, H).reshape(4, 2).astype(float)
-
-
-def refine_outline(img: np.ndarray, outline: np.ndarray, n_samples: int = 24,
-                   half_width: float = 3.0, max_drift: float = 3.0, outermost: bool = False) -> np.ndarray | None:
-    """Sub-pixel corners of a white sticker from its four outer edges, starting from an outline guess.
-
-    Along each side, the intensity profile across the edge is sampled at ``n_samples`` points; the edge is the
-    centroid of the outward gradient near its peak (``_side_edge_points``); a total-least-squares line through
-    the edge points of each side, refitted without the points more than 2.5 robust deviations (at least 0.75 px)
-    off it (``_robust_line``); adjacent lines intersect at the corners (``_intersect_sides``).
-
-    The peak is the strongest outward gradient in the window (``half_width`` px each side), or with
-    ``outermost`` the outermost peak of at least 30 % of the strongest: for a wide search from a rough guess,
-    whose window reaches the code's own white -> black module edges inside the sticker, which can be stronger
-    than the sticker's edge on a light background.
-
-    Parameters
-    ----------
-    img : ndarray, shape (H, W)
-        Grey image.
-    outline : ndarray, shape (4, 2)
-        The guess: the sticker's corners (pixels), in order around it.
-    n_samples, half_width, max_drift, outermost
-        Edge points per side, half width of the search window across an edge (px), largest allowed move of a
-        corner from the guess (px), peak rule (above).
-
-    Returns
-    -------
-    ndarray, shape (4, 2), or None
-        The refined corners in the guess's order; None when an edge is weak, a side degenerate, or the result
-        drifts more than ``max_drift`` from the guess (the tag is not there any more).
-    """
-    outer = np.asarray(outline, float)
-    if outer.shape != (4, 2) or not np.all(np.isfinite(outer)):
-        return None
-    centre = outer.mean(axis=0)
-    # only the outline's neighbourhood is converted to float (a whole 1280 x 720 frame would cost ~1 ms)
-    x0, y0 = np.clip(np.floor(outer.min(axis=0) - half_width - 2), 0, None).astype(int)
-    x1, y1 = np.ceil(outer.max(axis=0) + half_width + 3).astype(int)
-    f = img[y0:y1, x0:x1].astype(np.float32)
-    if f.size == 0:
-        return None
-    origin = np.array([x0, y0], float)
-    lines = []
-    for i in range(4):
-        pts = _side_edge_points(f, origin, outer[i], outer[(i + 1) % 4], centre, n_samples, half_width, outermost)
-        if pts is None:
-            return None
-        lines.append(_robust_line(pts, n_samples // 2))
-    corners = _intersect_sides(lines)
-    if corners is None or not np.all(np.isfinite(corners)) or np.max(
-            np.linalg.norm(corners - outer, axis=1)) > max_drift:
-        return None  # refinement drifted: do not trust it
-    return corners
-
-
-def _side_edge_points(f: np.ndarray, origin: np.ndarray, a: np.ndarray, b: np.ndarray, centre: np.ndarray,
-                      n_samples: int, half_width: float, outermost: bool) -> np.ndarray | None:
-    """Sub-pixel edge points (n, 2), n >= n_samples / 2, along the side a -> b of an outline (``f``: the float
-    crop of the image at ``origin``); None when the side is degenerate or too few of its profiles show an edge."""
-    if np.linalg.norm(b - a) < 2.0:
-        return None  # degenerate side
-    t = np.linspace(0.15, 0.85, n_samples)
-    p = a[None] + t[:, None] * (b - a)[None]
-    tang = (b - a) / np.linalg.norm(b - a)
-    nrm = np.array([tang[1], -tang[0]])
-    if np.dot(nrm, p.mean(axis=0) - centre) < 0:
-        nrm = -nrm  # outward
-    offs = np.arange(-half_width, half_width + 0.5, 0.5)
-    q = p[:, None, :] + offs[None, :, None] * nrm[None, None, :]
-    q = q - origin
-    prof = cv2.remap(f, q[..., 0].astype(np.float32), q[..., 1].astype(np.float32), cv2.INTER_LINEAR,
-                     borderMode=cv2.BORDER_REPLICATE)
-    g = -np.diff(prof, axis=1)  # white inside -> darker outside: positive gradient outward
-    if outermost:
-        strong = np.maximum(8.0, 0.3 * g.max(axis=1, keepdims=True))
-        peak = (g[:, 1:-1] >= g[:, :-2]) & (g[:, 1:-1] > g[:, 2:]) & (g[:, 1:-1] > strong)
-        ok = peak.any(axis=1)
-        j = np.where(ok, g.shape[1] - 2 - np.argmax(peak[:, ::-1], axis=1), 0)
-    else:
-        j = np.argmax(g, axis=1)
-        ok = (j > 0) & (j < g.shape[1] - 1) & (g[np.arange(len(j)), j] > 8.0)
-    if ok.sum() < n_samples // 2:
-        return None
-    # edge = centroid of the positive gradient within 1.5 px of its peak (unbiased for the linear ramps of
-    # a rendered or blurred edge, where a parabola through the peak is not)
-    gg = np.clip(g[ok], 0.0, None)
-    centres = offs[:-1] + 0.25  # diff k sits between samples k and k+1
-    near = np.abs(centres[None, :] - centres[j[ok]][:, None]) <= 1.5
-    w = gg * near
-    pos = (w @ centres) / w.sum(axis=1)
-    return p[ok] + pos[:, None] * nrm[None]
-
-
-def _robust_line(pts: np.ndarray, min_points: int) -> tuple[np.ndarray, np.ndarray]:
-    """Total-least-squares line (point, unit direction) through ``pts`` (n, 2), refitted without the points more
-    than 2.5 robust deviations (at least 0.75 px) off it when at least ``min_points`` remain."""
-    m, d = _fit_line(pts)
-    r = np.abs((pts - m) @ np.array([d[1], -d[0]]))
-    keep = r <= max(0.75, 2.5 * 1.4826 * float(np.median(r)))
-    if keep.sum() >= min_points and not keep.all():
-        m, d = _fit_line(pts[keep])
-    return m, d
-
-
-def _intersect_sides(lines: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray | None:
-    """Corners (4, 2) of four side lines (point, direction): corner i is where side i-1 meets side i; None when
-    two adjacent sides are parallel."""
-    corners = []
-    for i in range(4):
-        (m1, d1), (m2, d2) = lines[i - 1], lines[i]
-        A = np.column_stack([d1, -d2])
-        if abs(np.linalg.det(A)) < 1e-9:
-            return None
-        t = np.linalg.solve(A, m2 - m1)
-        corners.append(m1 + t[0] * d1)
-    return np.array(corners)
-
-
-#: sampled modules (of 441) that may differ from a payload's pattern for a sticker to be identified as that payload;
-#: the payloads a detector knows must differ pairwise in more than twice this (finder, timing, format are common)
-MAX_MODULE_ERRORS = 30
-
-
-def code_modules(payload: str) -> np.ndarray:
-    """The 21 x 21 module pattern (True = black) of ``payload`` as ``tag_image`` prints it (version-1 codes)."""
-    img = tag_image(payload, 1)
-    if img.shape[0] != 25:
-        raise DrgmmInputError(f"payload {payload!r} does not fit a 21 x 21 (version 1) QR code")
-    return img[2:23, 2:23] < 128
-
-
-def _distinct_templates(payloads: Sequence[str]) -> dict[str, np.ndarray]:
-    """payload -> its module pattern (21, 21); DrgmmInputError when two patterns are too close to tell apart."""
-    templates = {p: code_modules(p) for p in payloads}
-    names = list(templates)
-    for i, a in enumerate(names):
-        for b in names[i + 1:]:
-            diff = int(np.sum(templates[a] != templates[b]))
-            if diff <= 2 * MAX_MODULE_ERRORS:
-                raise DrgmmInputError(f"payloads {a!r} and {b!r} differ in only {diff} modules (need more than "
-                                      f"{2 * MAX_MODULE_ERRORS} to tell them apart)")
-    return templates
-
-
-def _finder_pattern() -> tuple[np.ndarray, np.ndarray]:
-    """Mask and bits (21 x 21) of the three finder patterns with their separators, common to every code."""
-    mask = np.zeros((21, 21), bool)
-    bits = np.zeros((21, 21), bool)
-    f = np.ones((7, 7), bool)
-    f[1:6, 1:6] = False
-    f[2:5, 2:5] = True
-    for r, c in ((0, 0), (0, 14), (14, 0)):
-        bits[r:r + 7, c:c + 7] = f
-    mask[:8, :8] = mask[:8, 13:] = mask[13:, :8] = True
-    return mask, bits
-
-
-_FINDER_MASK, _FINDER_BITS = _finder_pattern()
-
-
-def sample_modules(img: np.ndarray, outline: np.ndarray) -> np.ndarray | None:
-    """The 21 x 21 modules (True = dark) of a sticker (outline (4, 2), TL, TR, BR, BL of the code): grey values
-    at the module centres through the sticker's homography, split at the midpoint of their 5th and 95th
-    percentiles; None when there is no contrast (< 40 grey levels) or the outline is degenerate."""
-    src = np.float32([[-2, -2], [23, -2], [23, 23], [-2, 23]])
-    try:
-        H = cv2.getPerspectiveTransform(src, np.asarray(outline, np.float32))
-    except cv2.error:
-        return None
-    c = np.arange(21, dtype=np.float32) + 0.5
-    grid = np.stack(np.meshgrid(c, c), axis=-1).reshape(-1, 1, 2)
-    px = cv2.perspectiveTransform(grid, H).reshape(21, 21, 2)
-    if not np.all(np.isfinite(px)):
-        return None
-    vals = cv2.remap(img, px[..., 0], px[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    lo, hi = np.percentile(vals, [5, 95])
-    if hi - lo < 40:
-        return None
-    return vals < 0.5 * (lo + hi)
-
-
-def _overlaps(outline: np.ndarray, others: dict[str, tuple[np.ndarray, bool]]) -> bool:
-    """The outline's centre lies within half a side of another accepted outline's centre (one sticker, two
-    payloads: a stale track of a tag that was replaced)."""
-    c = outline.mean(axis=0)
-    for o, _ in others.values():
-        side = np.mean(np.linalg.norm(o - np.roll(o, 1, axis=0), axis=1))
-        if np.linalg.norm(o.mean(axis=0) - c) < 0.5 * side:
-            return True
-    return False
-
-
-def _fit_line(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Total least squares: a point of the line and its unit direction."""
-    m = pts.mean(axis=0)
-    _, _, vt = np.linalg.svd(pts - m)
-    return m, vt[0]
-
-
-def polish_outline(img: np.ndarray, guess: np.ndarray) -> np.ndarray | None:
-    """Sticker outline from a rough guess (a decoder's corners, a few px off): a wide edge search (6 px), then
-    the fine one (3 px) from its result."""
-    coarse = refine_outline(img, guess, half_width=6.0, max_drift=8.0, outermost=True)
-    if coarse is None:
-        return None
-    fine = refine_outline(img, coarse)
-    return coarse if fine is None else fine
-
-
-def sticker_candidates(img: np.ndarray, min_side: float = 12.0, max_candidates: int = 12) -> list[np.ndarray]:
-    """Bright convex quadrilaterals (4, 2) of a grey image, largest first: where the white stickers may be.
-
-    A pixel is bright when it is above the midpoint of its neighbourhood's (41 x 41) mean and maximum and that
-    neighbourhood has contrast (max - mean > 20): a white sticker on a light object stays apart from the
-    object. Then a 3 x 3 opening (noise bridges), the outer boundaries of the components (also those inside another
-    one's hole), the convex hull simplified to 4 vertices, kept when the component fills that quadrilateral."""
-    mean = cv2.blur(img, (41, 41)).astype(np.int16)
-    top = cv2.dilate(img, np.ones((41, 41), np.uint8)).astype(np.int16)
-    bw = ((img > (mean + top) // 2) & (top - mean > 20)).astype(np.uint8) * 255
-    bw = cv2.morphologyEx(bw, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
-    contours, hierarchy = cv2.findContours(bw, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
-    found = []
-    for c, h in zip(contours, hierarchy[0] if hierarchy is not None else []):
-        if h[3] >= 0:
-            continue  # a hole
-        area = cv2.contourArea(c)
-        if area < min_side * min_side:
-            continue
-        hull = cv2.convexHull(c)
-        quad = cv2.approxPolyDP(hull, 0.04 * cv2.arcLength(hull, True), True)
-        if len(quad) != 4:
-            continue
-        qa = cv2.contourArea(quad)
-        if qa <= 0 or area < 0.8 * qa:
-            continue
-        q = quad.reshape(4, 2).astype(float)
-        if np.sum(q[:, 0] * np.roll(q[:, 1], -1) - np.roll(q[:, 0], -1) * q[:, 1]) < 0:
-            q = q[::-1]  # clockwise in the image (y down), as the rectification expects
-        found.append((area, q))
-    found.sort(key=lambda t: -t[0])
-    return [q for _, q in found[:max_candidates]]
+        corners = camera.project_camera(obj @ T[:3, :3].T + T[:3, 3])
+        return Detection(reading.payload, corners, T, camera.T_table_cam @ T, err, full)
 
 
 def _to_grey(image: np.ndarray) -> np.ndarray:
     img = np.asarray(image)
     if img.size == 0 or img.ndim not in (2, 3):
         raise DrgmmInputError(f"expected a non-empty (H, W) or (H, W, C) image, got shape {img.shape}")
+    if img.dtype != np.uint8:
+        raise DrgmmInputError(f"expected a uint8 image, got {img.dtype}")
     if img.ndim == 3:
-        if img.shape[2] == 1:
-            return img[:, :, 0]
-        return cv2.cvtColor(img[:, :, :3], cv2.COLOR_BGR2GRAY)
-    return img
+        img = img[:, :, 0] if img.shape[2] == 1 else cv2.cvtColor(np.ascontiguousarray(img[:, :, :3]),
+                                                                   cv2.COLOR_BGR2GRAY)
+    return np.ascontiguousarray(img)
