@@ -11,6 +11,7 @@ from importlib import import_module
 
 _EXPORTS = {
     "CameraSimulator": "camera", "Episode": "camera", "NoiseBank": "camera", "SceneLook": "camera",
+    "varied_camera": "camera", "varied_look": "camera",
     "ExecutorSettings": "executor", "Outcome": "executor", "SceneHistory": "executor", "SimExecutor": "executor",
     "Truth": "executor", "trajectory_key": "executor",
     "ControllerSettings": "arm", "SimulatedJointTrajectoryController": "arm", "TrajectoryGoal": "arm",

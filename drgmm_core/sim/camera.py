@@ -8,35 +8,217 @@ generator ``default_rng([seed, 2])``; the sensor noise from a third, ``default_r
 
 Noise: one standard normal field a little larger than the image (:class:`NoiseBank`) is drawn once; each frame adds
 a random window of it, with a random sign, times the noise level, to the clean rendering (blur included). Rendering
-the scene costs ~100 ms; a frame ~3 ms.
+the scene costs ~100 ms; a frame ~3 ms (plus ~5 ms with JPEG compression, applied to each frame after the noise).
+
+Looks: :class:`SceneLook` says how the scene is drawn; its defaults are the original look (OpenCV codes with a
+2-module quiet zone on grey plates, the faint sinusoid table, blur 0.6 px, noise 2, no light gradient, no JPEG).
+:func:`varied_look` and :func:`varied_camera` draw looks and cameras that vary like the world's (code generators,
+quiet zones, plates, textures, light, blur, noise, JPEG, lens distortion, resolution), for benchmarks and tests.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import colorsys
+from dataclasses import dataclass, fields, replace
 from typing import Sequence
 
 import numpy as np
 
 from ..errors import DrgmmInputError
 from ..robot.vision import Camera
+from ..robot.vision.render import GENERATORS, PATTERNS, TEXTURES, jpeg
 from ..tasks.feeding import FOODS, Scene, random_scene
-from ..tasks.feeding.tags import (SIM_HEAD_TAG_ABOVE_MOUTH, SIM_PLATE_HEIGHT, SIM_TAG_SIZE,
-                                  render_feeding_scene)
+from ..tasks.feeding.tags import (PLATE_COLOUR, PLATES, SIM_CAMERA_EYE, SIM_CAMERA_FOV_X, SIM_CAMERA_TARGET,
+                                  SIM_HEAD_TAG_ABOVE_MOUTH, SIM_PLATE_HEIGHT, SIM_TAG_SIZE, render_feeding_scene)
 
 NOISE_BANK_MARGIN = 64  # the per-frame noise is a random window of a pre-drawn field this much larger
 FOOD_CHOICES = tuple(FOODS.values())
 
 
+#: quiet zones (modules) a look may have
+QUIET_ZONE_RANGE = (0, 16)
+#: the image sizes (width, height) :func:`varied_camera` draws from
+RESOLUTIONS = ((640, 480), (1280, 720))
+#: the settings of a look that only change the frames, not the clean rendering of a scene
+FRAME_SETTINGS = ("noise", "jpeg_quality")
+
+
 @dataclass(frozen=True)
 class SceneLook:
-    """How the scene is drawn: tag side (m), plate tags' height above the table (m), head tag's centre above the
-    mouth (m), optical blur (Gaussian sigma, px)."""
+    """How the scene is drawn; the defaults are the original look.
+
+    Attributes
+    ----------
+    tag_size : float
+        Printed side of each code without its quiet zone (m).
+    plate_height : float
+        Height of the plate tags above the table (m).
+    head_tag_above_mouth : float
+        Height of the head tag's centre above the mouth (m).
+    blur : float
+        Optical blur, Gaussian sigma (px).
+    noise : float
+        Sensor noise standard deviation (grey levels).
+    generator : str
+        QR code generator (:data:`drgmm_core.robot.vision.render.GENERATORS`).
+    quiet_zone : int
+        White margin around each code (modules), :data:`QUIET_ZONE_RANGE`.
+    plate : str
+        Plates' look (:data:`drgmm_core.tasks.feeding.tags.PLATES`: grey, white, colour, pattern).
+    plate_colour : (int, int, int)
+        RGB (0-255) of colour plates and of the pattern plates' bands.
+    plate_pattern : str
+        ``stripes`` or ``checks`` (pattern plates).
+    pattern_period : float
+        Period of the plates' pattern (m).
+    texture : str
+        Table texture (:data:`drgmm_core.robot.vision.render.TEXTURES`).
+    texture_seed : int
+        Seed of the texture's random features.
+    light_gradient : float
+        Strength of the linear light gradient (0 = even light, 0.4 = +-40 %), in [0, 0.9].
+    light_angle : float
+        Direction of the gradient (rad, image x toward image y).
+    jpeg_quality : int
+        0 = raw frames, else the JPEG quality (1-100) each frame is compressed with.
+    """
 
     tag_size: float = SIM_TAG_SIZE
     plate_height: float = SIM_PLATE_HEIGHT
     head_tag_above_mouth: float = SIM_HEAD_TAG_ABOVE_MOUTH
     blur: float = 0.6
+    noise: float = 2.0
+    generator: str = "opencv"
+    quiet_zone: int = 2
+    plate: str = "grey"
+    plate_colour: tuple[int, int, int] = PLATE_COLOUR
+    plate_pattern: str = "stripes"
+    pattern_period: float = 0.012
+    texture: str = "sinusoid"
+    texture_seed: int = 0
+    light_gradient: float = 0.0
+    light_angle: float = 0.0
+    jpeg_quality: int = 0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "plate_colour", tuple(int(v) for v in self.plate_colour))
+        for name, allowed in (("generator", GENERATORS), ("plate", PLATES), ("plate_pattern", PATTERNS),
+                              ("texture", TEXTURES)):
+            if getattr(self, name) not in allowed:
+                raise DrgmmInputError(f"look {name} {getattr(self, name)!r} is not one of {', '.join(allowed)}")
+        lo, hi = QUIET_ZONE_RANGE
+        checks = (("quiet_zone", lo <= int(self.quiet_zone) <= hi and int(self.quiet_zone) == self.quiet_zone,
+                   f"an integer in [{lo}, {hi}]"),
+                  ("plate_colour", len(self.plate_colour) == 3 and all(0 <= v <= 255 for v in self.plate_colour),
+                   "3 integers in [0, 255]"),
+                  ("jpeg_quality", int(self.jpeg_quality) == self.jpeg_quality and 0 <= self.jpeg_quality <= 100,
+                   "0 (none) or an integer in [1, 100]"),
+                  ("light_gradient", 0.0 <= self.light_gradient <= 0.9, "in [0, 0.9]"),
+                  ("blur", self.blur >= 0, ">= 0"), ("noise", self.noise >= 0, ">= 0"),
+                  ("pattern_period", self.pattern_period > 0, "> 0"), ("tag_size", self.tag_size > 0, "> 0"))
+        for name, ok, what in checks:
+            if not ok:
+                raise DrgmmInputError(f"look {name} must be {what}, got {getattr(self, name)!r}")
+
+    def render_settings(self) -> dict:
+        """The keyword arguments of :func:`~drgmm_core.tasks.feeding.tags.render_feeding_scene` for the clean
+        rendering of this look (geometry, codes, plates, table, light, blur; no noise, no JPEG)."""
+        return dict(blur=float(self.blur), tag_size=float(self.tag_size), plate_height=float(self.plate_height),
+                    head_tag_above_mouth=float(self.head_tag_above_mouth), generator=self.generator,
+                    quiet_zone=int(self.quiet_zone), plate=self.plate, plate_colour=self.plate_colour,
+                    plate_pattern=self.plate_pattern, pattern_period=float(self.pattern_period),
+                    texture=self.texture, texture_seed=int(self.texture_seed),
+                    light_gradient=float(self.light_gradient), light_angle=float(self.light_angle))
+
+
+def varied_look(rng: np.random.Generator | int | None = None, base: SceneLook | None = None) -> SceneLook:
+    """A look drawn at random among the world's variations (the scene's geometry kept from ``base``).
+
+    Draws, in this order: generator (uniform over :data:`~drgmm_core.robot.vision.render.GENERATORS`), quiet zone
+    (2-8 modules), plate (white 40 %, grey, colour, pattern 20 % each), plate colour (a saturated hue), pattern
+    (stripes or checks, period 6-20 mm), texture (uniform over the textures but ``plain``) and its seed, blur
+    (0.4-1.5 px), noise (1-5 grey levels), light gradient (0-40 %, any direction), JPEG (none 30 %, else quality
+    50-95).
+
+    Parameters
+    ----------
+    rng : numpy Generator or seed
+        The draws (a seed replays the same look).
+    base : SceneLook, optional
+        Tag size, plate height and head tag height (default: the default look's).
+
+    Returns
+    -------
+    SceneLook
+    """
+    rng = np.random.default_rng(rng)
+    base = SceneLook() if base is None else base
+    generator = GENERATORS[int(rng.integers(len(GENERATORS)))]
+    quiet_zone = int(rng.integers(2, 9))
+    plate = str(rng.choice(["white", "grey", "colour", "pattern"], p=[0.4, 0.2, 0.2, 0.2]))
+    rgb = colorsys.hsv_to_rgb(float(rng.random()), 1.0, float(rng.uniform(0.6, 1.0)))
+    plate_pattern = PATTERNS[int(rng.integers(len(PATTERNS)))]
+    pattern_period = float(rng.uniform(0.006, 0.02))
+    textures = [t for t in TEXTURES if t != "plain"]
+    texture = textures[int(rng.integers(len(textures)))]
+    texture_seed = int(rng.integers(1, 2**31 - 1))
+    blur = float(rng.uniform(0.4, 1.5))
+    noise = float(rng.uniform(1.0, 5.0))
+    light_gradient = float(rng.uniform(0.0, 0.4))
+    light_angle = float(rng.uniform(-np.pi, np.pi))
+    jpeg_quality = 0 if rng.random() < 0.3 else int(rng.integers(50, 96))
+    return replace(base, blur=blur, noise=noise, generator=generator, quiet_zone=quiet_zone, plate=plate,
+                   plate_colour=tuple(int(round(255 * v)) for v in rgb), plate_pattern=plate_pattern,
+                   pattern_period=pattern_period, texture=texture, texture_seed=texture_seed,
+                   light_gradient=light_gradient, light_angle=light_angle, jpeg_quality=jpeg_quality)
+
+
+def mild_distortion(rng: np.random.Generator, model: str) -> np.ndarray:
+    """Distortion coefficients of ``model`` like a real lens's (at most a few percent at the image corners of a 70
+    deg camera): plumb_bob (k1, k2, p1, p2, k3), rational_polynomial (k1, k2, p1, p2, k3, k4, k5, k6), equidistant
+    (k1..k4 near the Taylor series of tan, i.e. a pinhole-like lens, plus a few percent)."""
+    if model == "plumb_bob":
+        return np.array([rng.uniform(-0.15, 0.1), rng.uniform(-0.05, 0.05), rng.uniform(-1e-3, 1e-3),
+                         rng.uniform(-1e-3, 1e-3), 0.0])
+    if model == "rational_polynomial":
+        k1, k4 = rng.uniform(-0.15, 0.1), rng.uniform(-0.1, 0.1)
+        return np.array([k1, rng.uniform(-0.05, 0.05), rng.uniform(-1e-3, 1e-3), rng.uniform(-1e-3, 1e-3), 0.0,
+                         k4, rng.uniform(-0.02, 0.02), 0.0])
+    if model == "equidistant":
+        tan_series = np.array([1 / 3, 2 / 15, 17 / 315, 62 / 2835])
+        return tan_series + np.array([rng.uniform(-0.1, 0.05), rng.uniform(-0.03, 0.03), 0.0, 0.0])
+    raise DrgmmInputError(f"distortion model {model!r} is not one of plumb_bob, rational_polynomial, equidistant")
+
+
+def varied_camera(rng: np.random.Generator | int | None = None, eye: Sequence[float] = SIM_CAMERA_EYE,
+                  target: Sequence[float] = SIM_CAMERA_TARGET, fov_x_deg: float = SIM_CAMERA_FOV_X) -> Camera:
+    """A camera at the feeding camera's pose with a random resolution and lens.
+
+    Draws, in this order: the image size (:data:`RESOLUTIONS`, 640 x 480 or 1280 x 720, even odds), the lens (none
+    with probability 1/4, else a distortion model, uniform over plumb_bob, rational_polynomial, equidistant, with
+    :func:`mild_distortion` coefficients).
+
+    Parameters
+    ----------
+    rng : numpy Generator or seed
+    eye, target : array_like, shape (3,)
+        The pose (default: the feeding camera's, the perception node's default extrinsics).
+    fov_x_deg : float
+        Horizontal field of view of the pinhole K (deg).
+
+    Returns
+    -------
+    Camera
+    """
+    rng = np.random.default_rng(rng)
+    width, height = RESOLUTIONS[int(rng.integers(len(RESOLUTIONS)))]
+    if rng.random() < 0.25:
+        dist, model = None, "plumb_bob"
+    else:
+        model = ("plumb_bob", "rational_polynomial", "equidistant")[int(rng.integers(3))]
+        dist = mild_distortion(rng, model)
+    return Camera.looking_at(np.asarray(eye, float), np.asarray(target, float), width, height, fov_x_deg, dist,
+                             model)
 
 
 @dataclass(frozen=True)
@@ -88,13 +270,14 @@ class CameraSimulator:
     seed : int
         Seed of the scene sequence, the episode extras and the noise.
     look : SceneLook, optional
-        How the scene is drawn (``blur`` changeable with :meth:`set_look`).
+        How the scene is drawn (changeable with :meth:`set_look`).
     table_z : float
         Height of the table top in the robot base frame (m).
     random_yaw : bool
         Rotate the plate tags at random in each episode.
-    noise : float
-        Sensor noise standard deviation (grey levels); an attribute, changeable at any time.
+    noise : float, optional
+        Sensor noise standard deviation (grey levels), default the look's; ``noise`` is an attribute, changeable
+        at any time (it is the look's ``noise``).
 
     Attributes
     ----------
@@ -103,12 +286,13 @@ class CameraSimulator:
     """
 
     def __init__(self, camera: Camera, seed: int = 0, look: SceneLook | None = None, table_z: float = 0.0,
-                 random_yaw: bool = True, noise: float = 2.0) -> None:
+                 random_yaw: bool = True, noise: float | None = None) -> None:
         self.camera = camera
         self.look = SceneLook() if look is None else look
+        if noise is not None:
+            self.look = replace(self.look, noise=float(noise))
         self.table_z = float(table_z)
         self.random_yaw = bool(random_yaw)
-        self.noise = float(noise)
         self._scene_rng = np.random.default_rng(int(seed))  # random_scene draws only
         self._extra_rng = np.random.default_rng([int(seed), 2])  # tag yaws, random food
         self.noise_bank = NoiseBank(camera.height, camera.width, np.random.default_rng([int(seed), 1]))
@@ -126,26 +310,41 @@ class CameraSimulator:
         self._clean = None
         return self.episode
 
-    def set_look(self, **changes: float) -> None:
-        """Change how the scene is drawn (e.g. ``blur=1.0``); the next frame is rendered again."""
-        self.look = SceneLook(**{**self.look.__dict__, **changes})
-        self._clean = None
+    @property
+    def noise(self) -> float:
+        """Sensor noise standard deviation (grey levels): the look's."""
+        return float(self.look.noise)
+
+    @noise.setter
+    def noise(self, value: float) -> None:
+        self.look = replace(self.look, noise=float(value))
+
+    def set_look(self, **changes) -> None:
+        """Change how the scene is drawn (e.g. ``blur=1.0``; fields of :class:`SceneLook`); the next frame is
+        rendered again unless only :data:`FRAME_SETTINGS` changed."""
+        unknown = set(changes) - {f.name for f in fields(SceneLook)}
+        if unknown:
+            raise DrgmmInputError(f"SceneLook has no setting {', '.join(sorted(unknown))}")
+        new = replace(self.look, **changes)
+        if any(getattr(new, k) != getattr(self.look, k) for k in changes if k not in FRAME_SETTINGS):
+            self._clean = None
+        self.look = new
 
     def clean(self) -> np.ndarray:
         """The current episode's rendering without sensor noise, float32 (H, W) (rendered once per episode)."""
         if self.episode is None:
             raise RuntimeError("no episode yet: call new_episode() first")
         if self._clean is None:
-            lk = self.look
-            img = render_feeding_scene(self.camera, self.episode.scene, noise=0.0, blur=float(lk.blur),
-                                       tag_size=float(lk.tag_size), plate_height=float(lk.plate_height),
-                                       head_tag_above_mouth=float(lk.head_tag_above_mouth), yaws=self.episode.yaws)
+            img = render_feeding_scene(self.camera, self.episode.scene, noise=0.0, yaws=self.episode.yaws,
+                                       **self.look.render_settings())
             self._clean = img.astype(np.float32)
         return self._clean
 
     def frame(self) -> np.ndarray:
-        """The current episode's image with fresh sensor noise, grey uint8 (H, W)."""
-        return self.noise_bank.apply(self.clean(), self.noise)
+        """The current episode's image with fresh sensor noise (then JPEG compression if the look has it), grey
+        uint8 (H, W)."""
+        img = self.noise_bank.apply(self.clean(), self.noise)
+        return jpeg(img, self.look.jpeg_quality) if self.look.jpeg_quality else img
 
     def truth(self, food: str) -> np.ndarray:
         """The true context (7,) of the current scene for ``food`` (the layout of ``/drgmm/context``)."""

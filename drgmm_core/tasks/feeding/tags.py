@@ -18,6 +18,7 @@ from typing import Sequence
 
 import numpy as np
 
+from ...errors import DrgmmInputError
 from ...robot.vision import Camera, Detection, Shape, TagDetector, TagPlacement, facing_tag, flat_tag, render
 from .world import FOOD_CODES, PLATE_RADIUS, Scene, food_name
 
@@ -30,13 +31,27 @@ TAGS = tuple(TAG_OF.values())
 SIM_CAMERA_EYE = (0.0, 0.0, 1.1)
 SIM_CAMERA_TARGET = (0.60, 0.0, 0.10)
 SIM_CAMERA_FOV_X = 70.0
-SIM_TAG_SIZE = 0.08  # printed code side (m); the sticker is 25/21 of it
+SIM_TAG_SIZE = 0.08  # printed code side (m) without its quiet zone; the sticker is (N + 2 q) / N of it
 SIM_PLATE_HEIGHT = 0.015  # the plate tags lie on the plates, this high above the table
 SIM_HEAD_TAG_ABOVE_MOUTH = 0.10  # the head tag is on the forehead, this far above the mouth
 #: the mouth in the simulated head tag's frame (tag y points up)
 HEAD_OFFSET = (0.0, -SIM_HEAD_TAG_ABOVE_MOUTH, 0.0)
 #: grey levels of the simulated scene: table background, plate rim, plate well, the head's stand, the head
 _GREY = MappingProxyType({"table": 135, "rim": 200.0, "well": 185.0, "stand": 90.0, "head": 120.0})
+#: plate looks (:func:`feeding_shapes`): grey (the original look), white (as white as the codes' quiet zone),
+#: colour (a saturated colour, drawn as its grey level), pattern (white with stripes or checks of the colour in the
+#: well, so the pattern meets the quiet zone's edge)
+PLATES = ("grey", "white", "colour", "pattern")
+#: grey levels (rim, well) of a white plate
+_WHITE_PLATE = MappingProxyType({"rim": 250.0, "well": 243.0})
+#: the default plate colour (RGB, 0-255) of the colour and pattern looks
+PLATE_COLOUR = (200, 40, 40)
+
+
+def colour_grey(rgb: Sequence[float]) -> float:
+    """The grey level (ITU-R BT.601 luma, OpenCV's ``COLOR_RGB2GRAY`` weights) of a colour (R, G, B), 0-255."""
+    r, g, b = (float(v) for v in rgb)
+    return 0.299 * r + 0.587 * g + 0.114 * b
 
 
 def feeding_camera(eye=SIM_CAMERA_EYE, target=SIM_CAMERA_TARGET, width: int = 1280, height: int = 720,
@@ -95,18 +110,52 @@ def feeding_tags(scene: Scene, tag_size: float = SIM_TAG_SIZE, plate_height: flo
 
 
 def feeding_shapes(scene: Scene, plate_height: float = SIM_PLATE_HEIGHT,
-                   head_tag_above_mouth: float = SIM_HEAD_TAG_ABOVE_MOUTH) -> list[Shape]:
+                   head_tag_above_mouth: float = SIM_HEAD_TAG_ABOVE_MOUTH, plate: str = "grey",
+                   plate_colour: Sequence[float] = PLATE_COLOUR, plate_pattern: str = "stripes",
+                   pattern_period: float = 0.012) -> list[Shape]:
     """The scene's look under the tags: the plates (rim and well, radii ``PLATE_RADIUS``), the head's stand and
-    the head (an upright ellipse facing the robot), in drawing order."""
+    the head (an upright ellipse facing the robot), in drawing order.
+
+    Parameters
+    ----------
+    scene : Scene
+    plate_height, head_tag_above_mouth : float
+        As in :func:`feeding_tags`.
+    plate : str
+        The plates' look, one of :data:`PLATES` (``grey`` = the original).
+    plate_colour : (R, G, B)
+        The colour (0-255) of ``colour`` plates and of the ``pattern`` plates' bands.
+    plate_pattern : str
+        ``stripes`` or ``checks`` (:data:`drgmm_core.robot.vision.render.PATTERNS`), for ``pattern`` plates.
+    pattern_period : float
+        Period of the pattern (m).
+
+    Returns
+    -------
+    list of Shape
+    """
+    if plate not in PLATES:
+        raise DrgmmInputError(f"plate look {plate!r} is not one of {', '.join(PLATES)}")
     shapes: list[Shape] = []
     a = np.linspace(0, 2 * np.pi, 48, endpoint=False)
     ring = np.column_stack([np.cos(a), np.sin(a), np.zeros_like(a)])
+    if plate == "grey":
+        rim, well = _GREY["rim"], _GREY["well"]
+    elif plate == "colour":
+        rim = colour_grey(plate_colour)
+        well = 0.92 * rim
+    else:
+        rim, well = _WHITE_PLATE["rim"], _WHITE_PLATE["well"]
     for food in ("soup", "apple"):
         xy = scene.plate_xy(food)
         c = np.array([xy[0], xy[1], scene.table_z + plate_height])
         r = PLATE_RADIUS[food]
-        shapes.append(Shape(c + r * ring, _GREY["rim"]))
-        shapes.append(Shape(c + 0.75 * r * ring, _GREY["well"]))
+        shapes.append(Shape(c + r * ring, rim))
+        if plate == "pattern":
+            shapes.append(Shape(c + 0.75 * r * ring, well, plate_pattern, colour_grey(plate_colour),
+                                float(pattern_period)))
+        else:
+            shapes.append(Shape(c + 0.75 * r * ring, well))
     n = scene.face_normal
     side = np.cross([0.0, 0.0, 1.0], n)
     up = np.array([0.0, 0.0, 1.0])
@@ -126,13 +175,18 @@ def feeding_shapes(scene: Scene, plate_height: float = SIM_PLATE_HEIGHT,
 def render_feeding_scene(camera: Camera, scene: Scene, rng: np.random.Generator | None = None, noise: float = 2.0,
                          blur: float = 0.6, tag_size: float = SIM_TAG_SIZE, plate_height: float = SIM_PLATE_HEIGHT,
                          head_tag_above_mouth: float = SIM_HEAD_TAG_ABOVE_MOUTH,
-                         yaws: Sequence[float] = (0.0, 0.0), extra_tags: Sequence[TagPlacement] = ()) -> np.ndarray:
+                         yaws: Sequence[float] = (0.0, 0.0), extra_tags: Sequence[TagPlacement] = (), *,
+                         generator: str = "opencv", quiet_zone: int = 2, plate: str = "grey",
+                         plate_colour: Sequence[float] = PLATE_COLOUR, plate_pattern: str = "stripes",
+                         pattern_period: float = 0.012, texture: str = "sinusoid", texture_seed: int = 0,
+                         light_gradient: float = 0.0, light_angle: float = 0.0,
+                         jpeg_quality: int = 0) -> np.ndarray:
     """A camera frame of a feeding scene: table, plates, head and stand, the three tags (and ``extra_tags``).
 
     Parameters
     ----------
     camera : Camera
-        The camera.
+        The camera (its lens distortion included).
     scene : Scene
         The scene.
     rng : numpy Generator or seed, optional
@@ -143,6 +197,12 @@ def render_feeding_scene(camera: Camera, scene: Scene, rng: np.random.Generator 
         As in :func:`feeding_tags`.
     extra_tags : sequence of TagPlacement
         Further tags (e.g. unknown payloads) drawn after the scene's.
+    generator, quiet_zone, texture, texture_seed, light_gradient, light_angle, jpeg_quality
+        The codes and the image (:func:`drgmm_core.robot.vision.render.render`).
+    plate, plate_colour, plate_pattern, pattern_period
+        The plates (:func:`feeding_shapes`).
+
+    Every look setting defaults to the original look.
 
     Returns
     -------
@@ -150,7 +210,10 @@ def render_feeding_scene(camera: Camera, scene: Scene, rng: np.random.Generator 
     """
     tags = feeding_tags(scene, tag_size, plate_height, head_tag_above_mouth, yaws) + list(extra_tags)
     return render(camera, tags, rng, noise=noise, blur=blur, background=_GREY["table"],
-                  shapes=feeding_shapes(scene, plate_height, head_tag_above_mouth))
+                  shapes=feeding_shapes(scene, plate_height, head_tag_above_mouth, plate, plate_colour,
+                                        plate_pattern, pattern_period),
+                  generator=generator, quiet_zone=quiet_zone, texture=texture, texture_seed=texture_seed,
+                  light_gradient=light_gradient, light_angle=light_angle, jpeg_quality=jpeg_quality)
 
 
 def context_from_detections(dets: dict[str, Detection], food: str | int,
