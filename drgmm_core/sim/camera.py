@@ -174,16 +174,15 @@ def varied_look(rng: np.random.Generator | int | None = None, base: SceneLook | 
 
 
 def mild_distortion(rng: np.random.Generator, model: str) -> np.ndarray:
-    """Distortion coefficients of ``model`` like a real lens's (at most a few percent at the image corners of a 70
-    deg camera): plumb_bob (k1, k2, p1, p2, k3), rational_polynomial (k1, k2, p1, p2, k3, k4, k5, k6), equidistant
-    (k1..k4 near the Taylor series of tan, i.e. a pinhole-like lens, plus a few percent)."""
+    """Distortion coefficients (k,) of ``model`` like a real lens's: a corner pixel of a 70 deg camera moves by at
+    most ~7 % of the image diagonal. plumb_bob (k1, k2, p1, p2, k3), rational_polynomial (k1, k2, p1, p2, k3, k4,
+    k5, k6), equidistant (k1..k4 near the Taylor series of tan, i.e. a pinhole-like lens, plus a few percent)."""
     if model == "plumb_bob":
-        return np.array([rng.uniform(-0.15, 0.1), rng.uniform(-0.05, 0.05), rng.uniform(-1e-3, 1e-3),
+        return np.array([rng.uniform(-0.1, 0.05), rng.uniform(-0.02, 0.02), rng.uniform(-1e-3, 1e-3),
                          rng.uniform(-1e-3, 1e-3), 0.0])
     if model == "rational_polynomial":
-        k1, k4 = rng.uniform(-0.15, 0.1), rng.uniform(-0.1, 0.1)
-        return np.array([k1, rng.uniform(-0.05, 0.05), rng.uniform(-1e-3, 1e-3), rng.uniform(-1e-3, 1e-3), 0.0,
-                         k4, rng.uniform(-0.02, 0.02), 0.0])
+        return np.array([rng.uniform(-0.1, 0.05), rng.uniform(-0.02, 0.02), rng.uniform(-1e-3, 1e-3),
+                         rng.uniform(-1e-3, 1e-3), 0.0, rng.uniform(-0.05, 0.05), rng.uniform(-0.01, 0.01), 0.0])
     if model == "equidistant":
         tan_series = np.array([1 / 3, 2 / 15, 17 / 315, 62 / 2835])
         return tan_series + np.array([rng.uniform(-0.1, 0.05), rng.uniform(-0.03, 0.03), 0.0, 0.0])
