@@ -540,6 +540,9 @@ class PolicyNode(LifecycleNode):
             if await self._wait(done, self.controller_timeout) and outcome == "canceled":
                 r = conv.fjt_result_from_msg(done.result().result, done.result().status)
                 return ("succeeded" if r.status == "succeeded" else "canceled"), r.error_code, r.error_string, rid
+            if outcome == "canceled":  # the controller did not end the goal: say so, the arm may still move
+                return outcome, 0, (f"no result from the controller within {self.controller_timeout:g} s of the "
+                                    "cancel: its goal may still be executing"), rid
             return outcome, 0, "", rid
         finally:
             if timer is not None:

@@ -491,16 +491,26 @@ class ActPeer(Participant):
         self.get = n.create_client(GetState, f"{ns}/policy_node/get_state")
         self.reload = n.create_client(Trigger, f"{ns}/policy_node/reload_model")
 
-    def call(self, client, request):
+    def call(self, client, request, resend_every: float | None = None):
+        """The service's answer; ``resend_every`` (idempotent requests only): send again after that many seconds
+        without an answer (on a loaded machine a server can answer before its response writer has matched this
+        client, and DDS drops that answer)."""
         self.wait(client.service_is_ready, f"the service {client.srv_name}")
-        f = client.call_async(request)
-        self.wait(f.done, f"the answer of {client.srv_name}")
-        return f.result()
+        end = time.monotonic() + DEADLINE
+        while True:
+            f = client.call_async(request)
+            step = DEADLINE if resend_every is None else resend_every
+            try:
+                self.wait(f.done, f"the answer of {client.srv_name}", timeout=min(step, end - time.monotonic()))
+                return f.result()
+            except AssertionError:
+                if resend_every is None or time.monotonic() >= end:
+                    raise
 
     def state(self) -> str:
         from lifecycle_msgs.srv import GetState
 
-        return self.call(self.get, GetState.Request()).current_state.label
+        return self.call(self.get, GetState.Request(), resend_every=5.0).current_state.label
 
     def transition(self, label: str) -> bool:
         from lifecycle_msgs.msg import Transition
@@ -719,39 +729,6 @@ def test_busy_then_cancel_during_execution(arm):
     assert peer.set_params(controller_timeout=1.5) == [True]
 
 
-def test_sigint_cancels_the_goal_the_arm_executes_and_the_node_exits_cleanly(model_file, tmp_path):
-    """Ctrl-C on a policy whose goal the controller is executing: the controller's goal is canceled (the arm
-    stops: it does not run on after its commander left), the Act goal ends with reason canceled, exit code 0."""
-    ns = "/arm_sigint"
-    log = tmp_path / "policy_node.log"
-    proc = start_node("policy_node", "-r", f"__ns:={ns}", "-p", f"model_path:={model_file}",
-                      "-p", f"controller_action:={ns}/fake_controller/follow_joint_trajectory",
-                      "-p", "act_on_context:=false", "-p", "duration:=1.0", "-p", "max_duration:=20.0",
-                      "-p", "controller_timeout:=5.0", "-p", "n_waypoints:=30", log=log)
-    peer = ActPeer(ns)
-    fake = FakeController(peer, f"{ns}/fake_controller/follow_joint_trajectory", PANDA_ARM_JOINTS, PANDA_HOME)
-    try:
-        peer.wait(lambda: peer.client.server_is_ready() or proc.poll() is not None, "the policy node")
-        assert proc.poll() is None, log.read_text()
-        fake.mode = "reject"
-        peer.wait(lambda: peer.act(SOUP, execute=True)[1].reason != "no_joint_state", "the arm's joint states")
-        fake.mode = "hold"
-        handle, feedback = peer.send(SOUP, execute=True)
-        assert handle.accepted
-        peer.wait(lambda: fake.goals and any(f.stage == "executing" for f in feedback), "the goal executing")
-        proc.send_signal(signal.SIGINT)
-        status, res, _ = peer.result(handle)
-        assert not res.acted and res.reason == "canceled" and "shutting down" in res.message, res
-        assert status == GoalStatus.STATUS_ABORTED  # the client did not cancel it: the node ended it
-        assert fake.canceled == 1
-        peer.wait(lambda: proc.poll() is not None, "the node's exit")
-        assert proc.returncode == 0, log.read_text()
-        assert "canceling the controller goal being executed" in log.read_text()
-    finally:
-        stop_node(proc)
-        peer.close()
-
-
 @pytest.mark.parametrize("mode, reason, code", [("reject", "controller_rejected", 0),
                                                 ("abort", "controller_failed", -4),
                                                 ("hold", "controller_failed", 0)])
@@ -953,3 +930,37 @@ def test_lifecycle_sequence_and_requests_without_an_arm(managed, core):
     assert peer.transition("cleanup") and peer.state() == "unconfigured"
     assert peer.transition("shutdown") and peer.state() == "finalized"
     assert proc.poll() is None
+
+
+def test_sigint_cancels_the_goal_the_arm_executes_and_the_node_exits_cleanly(model_file, tmp_path):
+    """Ctrl-C on a policy whose goal the controller is executing: the controller's goal is canceled (the arm
+    stops: it does not run on after its commander left), the Act goal ends with reason canceled, exit code 0."""
+    ns = "/arm_sigint"
+    log = tmp_path / "policy_node.log"
+    proc = start_node("policy_node", "-r", f"__ns:={ns}", "-p", f"model_path:={model_file}",
+                      "-p", f"controller_action:={ns}/fake_controller/follow_joint_trajectory",
+                      "-p", "act_on_context:=false", "-p", "duration:=1.0", "-p", "max_duration:=20.0",
+                      "-p", "controller_timeout:=5.0", "-p", "n_waypoints:=30", log=log)
+    peer = ActPeer(ns)
+    fake = FakeController(peer, f"{ns}/fake_controller/follow_joint_trajectory", PANDA_ARM_JOINTS, PANDA_HOME)
+    try:
+        peer.wait(lambda: peer.client.server_is_ready() or proc.poll() is not None, "the policy node")
+        assert proc.poll() is None, log.read_text()
+        fake.mode = "reject"
+        peer.wait(lambda: peer.act(SOUP, execute=True)[1].reason != "no_joint_state", "the arm's joint states")
+        fake.mode = "hold"
+        handle, feedback = peer.send(SOUP, execute=True)
+        assert handle.accepted
+        peer.wait(lambda: fake.goals and any(f.stage == "executing" for f in feedback), "the goal executing")
+        proc.send_signal(signal.SIGINT)
+        status, res, _ = peer.result(handle)
+        assert not res.acted and res.reason == "canceled" and "shutting down" in res.message, (res, log.read_text())
+        assert "may still be executing" not in res.controller_error_string, res  # the controller ended it
+        assert status == GoalStatus.STATUS_ABORTED  # the client did not cancel it: the node ended it
+        assert fake.canceled == 1, log.read_text()
+        peer.wait(lambda: proc.poll() is not None, "the node's exit")
+        assert proc.returncode == 0, log.read_text()
+        assert "canceling the controller goal being executed" in log.read_text()
+    finally:
+        stop_node(proc)
+        peer.close()
