@@ -4,12 +4,14 @@ A thin ROS shell on :class:`drgmm_core.sim.camera.CameraSimulator`. Renders the 
 :func:`drgmm_core.tasks.feeding.tags.render_feeding_scene` — the table, the
 soup plate and the apple plate with a QR tag at each centre (payloads ``soup_plate``, ``apple_plate``), the
 mannequin's head on its stand with the ``head`` tag on the forehead, ``head_tag_above_mouth`` above the mouth —
-through a pinhole camera (intrinsics from ``fov_x_deg`` and the image size, pose from ``camera_eye`` /
-``camera_target``), with blur and sensor noise, and publishes at ``rate`` Hz:
+through a camera (intrinsics from ``fov_x_deg`` and the image size, lens distortion ``distortion_model`` /
+``distortion_coefficients``, none by default, pose from ``camera_eye`` / ``camera_target``), with blur and sensor
+noise, and publishes at ``rate`` Hz:
 
 * ``camera/image_raw`` (``sensor_msgs/Image``, sensor-data QoS): ``mono8`` by default (the detector works on
   grey images; a mono camera is what a real setup would use too), or ``bgr8`` (the grey image in 3 channels);
-* ``camera/camera_info`` (``sensor_msgs/CameraInfo``, sensor-data QoS, same stamp): K, no distortion;
+* ``camera/camera_info`` (``sensor_msgs/CameraInfo``, sensor-data QoS, same stamp): K, the distortion model and
+  the D the image is rendered with;
 * ``sim/context_truth`` (``drgmm_interfaces/Context``, reliable, transient local): the true context of the
   scene, named as on ``drgmm/context`` (``drgmm_core.tasks.feeding.CONTEXT_NAMES``), with the current food,
   once per frame right after the image, and at once when the food changes.
@@ -32,22 +34,33 @@ Food. The truth's ``choice`` is the food the user asked for: the ``food`` parame
 ``drgmm/food`` (``std_msgs/String``, the topic the perception node listens to as well). With ``random_food`` the
 simulator itself plays the user: it draws the food of each episode and publishes it on ``drgmm/food``.
 
+Look. The codes' generator (``generator``: opencv, segno, qrcode) and ``quiet_zone``, the plates (``plate``: grey,
+white, colour, pattern; ``plate_colour``, ``plate_pattern``, ``pattern_period``), the table ``texture``, a
+``light_gradient`` and JPEG compression of every frame (``jpeg_quality``) are parameters of
+:class:`drgmm_core.sim.camera.SceneLook`; their defaults are the original look. They, ``noise`` and ``blur`` can be
+changed at run time (the scene is rendered again); the image size and the lens cannot.
+
 Each new episode is announced on ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``: episode, scene, food).
 Every other topic name is relative: under ``__ns:=/arm1`` the camera publishes ``/arm1/camera/image_raw``.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Empty, String
 
 from drgmm_core.errors import DrgmmInputError
-from drgmm_core.sim.camera import FOOD_CHOICES, CameraSimulator, SceneLook, as_encoding, vec3
+from drgmm_core.robot.vision import Camera
+from drgmm_core.robot.vision.camera import DISTORTION_MODELS
+from drgmm_core.robot.vision.render import GENERATORS, PATTERNS, TEXTURES
+from drgmm_core.sim.camera import FOOD_CHOICES, QUIET_ZONE_RANGE, CameraSimulator, SceneLook, as_encoding, vec3
 from drgmm_core.tasks.feeding import CONTEXT_NAMES
 from drgmm_core.tasks.feeding import tags as look
 
@@ -56,7 +69,10 @@ from .node_utils import StatusPublisher, choices_guard, declare, latched_qos, ru
 
 NODE_NAME = "camera_sim_node"
 ENCODINGS = ("mono8", "bgr8")
-RUNTIME = ("noise", "blur", "food")  # the parameters changeable at run time
+#: the parameters of the look (SceneLook fields of the same names), changeable at run time
+LOOK = ("noise", "blur", "generator", "quiet_zone", "plate", "plate_colour", "plate_pattern", "pattern_period",
+        "texture", "texture_seed", "light_gradient", "light_angle", "jpeg_quality")
+RUNTIME = LOOK + ("food",)  # the parameters changeable at run time
 
 
 def declare_parameters(node: Node) -> dict[str, Any]:
@@ -96,8 +112,49 @@ def declare_parameters(node: Node) -> dict[str, Any]:
                          choices=FOOD_CHOICES),
          "random_food": declare(node, "random_food", False, "Draw the food of each episode and publish it on "
                                 "drgmm/food (the simulator plays the user).", **ro),
-         "frame_id": declare(node, "frame_id", "camera", "frame_id of the image and camera_info headers.", **ro)}
+         "frame_id": declare(node, "frame_id", "camera", "frame_id of the image and camera_info headers.", **ro),
+         "distortion_model": declare(node, "distortion_model", "plumb_bob", "Lens distortion model (the "
+                                     "CameraInfo distortion_model).", choices=tuple(DISTORTION_MODELS), **ro),
+         "distortion_coefficients": declare(node, "distortion_coefficients", [0.0] * 5, "Lens distortion D of "
+                                            "distortion_model (plumb_bob: k1 k2 p1 p2 [k3]; rational_polynomial: "
+                                            "k1 k2 p1 p2 k3 k4 k5 k6; equidistant: k1 k2 k3 k4); all zeros = no "
+                                            "distortion. Published on camera_info.", **ro)}
+    d = SceneLook()
+    P.update({
+        "generator": declare(node, "generator", d.generator, "QR code generator of the printed codes, each with its "
+                             "own defaults (segno and qrcode are Python packages of the test extra).",
+                             choices=GENERATORS),
+        "quiet_zone": declare(node, "quiet_zone", d.quiet_zone, "White margin around each code (modules), outside "
+                              "tag_size.", lo=QUIET_ZONE_RANGE[0], hi=QUIET_ZONE_RANGE[1]),
+        "plate": declare(node, "plate", d.plate, "Look of the plates under the tags.", choices=look.PLATES),
+        "plate_colour": declare(node, "plate_colour", list(d.plate_colour), "RGB [0-255] x 3 of colour plates and "
+                                "of the pattern plates' bands (drawn as its grey level)."),
+        "plate_pattern": declare(node, "plate_pattern", d.plate_pattern, "Pattern of pattern plates.",
+                                 choices=PATTERNS),
+        "pattern_period": declare(node, "pattern_period", d.pattern_period, "Period of the plates' pattern (m).",
+                                  lo=0.001, hi=0.1),
+        "texture": declare(node, "texture", d.texture, "Table texture.", choices=TEXTURES),
+        "texture_seed": declare(node, "texture_seed", d.texture_seed, "Seed of the table texture's random "
+                                "features (0 = the original sinusoid's phase).", lo=0, hi=2**31 - 1),
+        "light_gradient": declare(node, "light_gradient", d.light_gradient, "Strength of a linear light gradient "
+                                  "across the image (0 = even light, 0.4 = +-40 %).", lo=0.0, hi=0.9),
+        "light_angle": declare(node, "light_angle", d.light_angle, "Direction of the light gradient (rad, image x "
+                               "toward image y).", lo=-3.15, hi=3.15),
+        "jpeg_quality": declare(node, "jpeg_quality", d.jpeg_quality, "JPEG quality each frame is compressed with "
+                                "(0 = none).", lo=0, hi=100)})
     return P
+
+
+def look_from(P: dict[str, Any], base: SceneLook | None = None) -> SceneLook:
+    """The :class:`SceneLook` of the parameter values ``P`` (the :data:`LOOK` ones and the tag geometry); a
+    DrgmmInputError says which value is bad."""
+    base = SceneLook() if base is None else base
+    geometry = {k: float(P[k]) for k in ("tag_size", "plate_height", "head_tag_above_mouth") if k in P}
+    values = {k: (tuple(int(v) for v in P[k]) if k == "plate_colour" else P[k]) for k in LOOK if k in P}
+    try:
+        return replace(base, **geometry, **values)
+    except (TypeError, ValueError) as exc:
+        raise DrgmmInputError(str(exc)) from None
 
 
 def simulator_from(P: dict[str, Any]) -> CameraSimulator:
@@ -105,11 +162,9 @@ def simulator_from(P: dict[str, Any]) -> CameraSimulator:
     eye, target = vec3("camera_eye", P["camera_eye"]), vec3("camera_target", P["camera_target"])
     if np.linalg.norm(target - eye) < 1e-6:
         raise DrgmmInputError("camera_eye and camera_target must differ")
-    camera = look.feeding_camera(eye, target, int(P["width"]), int(P["height"]), float(P["fov_x_deg"]))
-    scene_look = SceneLook(float(P["tag_size"]), float(P["plate_height"]), float(P["head_tag_above_mouth"]),
-                           float(P["blur"]))
-    return CameraSimulator(camera, int(P["seed"]), scene_look, float(P["table_z"]), bool(P["random_yaw"]),
-                           float(P["noise"]))
+    camera = Camera.looking_at(eye, target, int(P["width"]), int(P["height"]), float(P["fov_x_deg"]),
+                               [float(v) for v in P["distortion_coefficients"]], str(P["distortion_model"]))
+    return CameraSimulator(camera, int(P["seed"]), look_from(P), float(P["table_z"]), bool(P["random_yaw"]))
 
 
 class CameraSimNode(Node):
@@ -134,7 +189,8 @@ class CameraSimNode(Node):
                 self.create_subscription(conv.Reward, "drgmm/reward", self._on_next_episode, 10)
             else:
                 self.get_logger().warning(f"{conv.INTERFACES_MISSING}: advance_on_reward disabled")
-        choices_guard(self, {"food": FOOD_CHOICES})
+        choices_guard(self, {"food": FOOD_CHOICES, "generator": GENERATORS, "plate": look.PLATES,
+                             "plate_pattern": PATTERNS, "texture": TEXTURES}, self._check_look)
         self.add_post_set_parameters_callback(self._on_params)
         self.create_timer(1.0 / float(P["rate"]), self._tick)
         self.get_logger().info(
@@ -152,16 +208,25 @@ class CameraSimNode(Node):
         return -1 if self.sim.episode is None else self.sim.episode.index
 
     # ------------------------------------------------------------------ parameters and triggers
+    def _check_look(self, params: list) -> SetParametersResult | None:
+        """Refuse a look change SceneLook refuses (e.g. a plate_colour that is not 3 values in [0, 255])."""
+        changes = {p.name: p.value for p in params if p.name in LOOK}
+        if changes:
+            try:
+                look_from(changes, self.sim.look)
+            except DrgmmInputError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        return None
+
     def _on_params(self, params: list) -> None:
         for p in params:
             if p.name not in RUNTIME:
                 continue
             changed = self._params[p.name] != p.value
             self._params[p.name] = p.value
-            if p.name == "noise":
-                self.sim.noise = float(p.value)
-            elif p.name == "blur":
-                self.sim.set_look(blur=float(p.value))  # re-render the scene with the new blur
+            if p.name in LOOK:  # the scene is rendered again unless only noise or JPEG changed
+                new = look_from({p.name: p.value}, self.sim.look)
+                self.sim.set_look(**{p.name: getattr(new, p.name)})
             elif changed and self.scene is not None:
                 # the truth with the new food right away, not at the next frame: it leads every context
                 # perceived with that food (the perception needs the food and a frame)

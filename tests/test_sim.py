@@ -9,6 +9,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from drgmm_core.errors import DrgmmInputError
 from drgmm_core.robot.learner import Rollout
 from drgmm_core.robot.trajectory import Trajectory
 from drgmm_core.sim import CameraSimulator, ExecutorSettings, NoiseBank, SceneHistory, SimExecutor, Truth
@@ -242,3 +243,174 @@ def test_noise_bank_windows_have_the_noise_level():
     img = bank.apply(clean, 5.0).astype(float)
     assert img.shape == (100, 120) and abs(img.std() - 5.0) < 0.5 and abs(img.mean() - 128.0) < 1.0
     np.testing.assert_array_equal(bank.apply(clean, 0.0), clean.astype(np.uint8))
+
+
+# ------------------------------------------------------------------------------------------- looks
+#: sha256 (first 16 hex digits) of the original renderer's images (computed before the looks were added), with
+#: the pinned numpy / OpenCV: a feeding scene with an extra tag (1280 x 720, noise seed 7) and a simulator's clean
+#: rendering (640 x 360, seed 2)
+ORIGINAL_RENDERS = {"feeding": "8b30f70e4d3cce3f", "simulator_clean": "7548c06467653903"}
+
+
+def _digest(img: np.ndarray) -> str:
+    import hashlib
+
+    return hashlib.sha256(np.ascontiguousarray(img).tobytes()).hexdigest()[:16]
+
+
+def test_the_default_look_renders_the_original_images():
+    from drgmm_core.robot.vision import flat_tag
+    from drgmm_core.sim import SceneLook
+    from drgmm_core.tasks.feeding import tags as FT
+
+    scene = W.random_scene(np.random.default_rng(3))
+    cup = flat_tag("cup", np.array([0.5, 0.25]), 0.0, 0.05, 0.3)
+    img = FT.render_feeding_scene(feeding_camera(), scene, np.random.default_rng(7), yaws=(0.4, -1.2),
+                                  extra_tags=[cup])
+    assert _digest(img) == ORIGINAL_RENDERS["feeding"]
+    sim = CameraSimulator(feeding_camera(width=640, height=360), seed=2)
+    sim.new_episode()
+    assert _digest(sim.clean()) == ORIGINAL_RENDERS["simulator_clean"]
+    explicit = CameraSimulator(feeding_camera(width=640, height=360), seed=2, look=SceneLook(
+        generator="opencv", quiet_zone=2, plate="grey", texture="sinusoid", light_gradient=0.0, jpeg_quality=0))
+    explicit.new_episode()
+    np.testing.assert_array_equal(explicit.clean(), sim.clean())
+    other = CameraSimulator(feeding_camera(width=640, height=360), seed=2, look=SceneLook(generator="qrcode"))
+    other.new_episode()
+    assert _digest(other.clean()) != ORIGINAL_RENDERS["simulator_clean"]
+
+
+def test_varied_look_replays_from_its_seed_and_covers_the_ranges():
+    from drgmm_core.robot.vision.render import GENERATORS
+    from drgmm_core.sim import SceneLook, varied_look
+
+    assert varied_look(11) == varied_look(np.random.default_rng(11)) and varied_look(11) != varied_look(12)
+    looks = [varied_look(np.random.default_rng([5, k])) for k in range(300)]
+    assert {lk.generator for lk in looks} == set(GENERATORS)
+    assert {lk.quiet_zone for lk in looks} == set(range(2, 9))
+    plates = [lk.plate for lk in looks]
+    assert set(plates) == {"grey", "white", "colour", "pattern"} and plates.count("white") >= 100  # >= 1/3
+    assert {lk.plate_pattern for lk in looks} == {"stripes", "checks"}
+    assert {lk.texture for lk in looks} == {"sinusoid", "wood", "cloth"}
+    blur, noise = np.array([lk.blur for lk in looks]), np.array([lk.noise for lk in looks])
+    assert 0.4 <= blur.min() < 0.5 and 1.4 < blur.max() <= 1.5 and 1.0 <= noise.min() < 1.2 and 4.8 < noise.max() <= 5
+    light = np.array([lk.light_gradient for lk in looks])
+    assert 0.0 <= light.min() < 0.05 and 0.35 < light.max() <= 0.4
+    q = np.array([lk.jpeg_quality for lk in looks])
+    assert 50 < np.mean(q == 0) * 300 < 130 and q[q > 0].min() == 50 and q[q > 0].max() == 95
+    assert all(len(lk.plate_colour) == 3 and max(lk.plate_colour) >= 150 and min(lk.plate_colour) <= 5
+               for lk in looks)  # saturated colours
+    base = SceneLook(tag_size=0.05)
+    assert varied_look(3, base).tag_size == 0.05  # the geometry is the base's
+
+
+def test_varied_camera_draws_resolutions_and_mild_lenses_at_the_feeding_pose():
+    from drgmm_core.sim import varied_camera
+
+    cams = [varied_camera(np.random.default_rng([9, k])) for k in range(120)]
+    assert {(c.width, c.height) for c in cams} == {(640, 480), (1280, 720)}
+    assert {c.model for c in cams if c.distorted} == {"plumb_bob", "rational_polynomial", "equidistant"}
+    assert 10 < sum(not c.distorted for c in cams) < 50
+    ref = feeding_camera()
+    for c in cams:
+        np.testing.assert_allclose(c.T_table_cam, ref.T_table_cam)
+        assert c.K[0, 0] == pytest.approx(c.width / 1280 * ref.K[0, 0]) and c.K[0, 2] == c.width / 2
+        W_, H_ = c.width, c.height
+        edge = np.array([[0, 0], [W_ - 1, 0], [0, H_ - 1], [W_ - 1, H_ - 1]], float)
+        moved = np.linalg.norm(c.undistort(edge) - edge, axis=1).max()
+        assert moved < 0.08 * np.hypot(W_, H_)  # mild: at most a few % of the diagonal at the corners
+    assert max(np.linalg.norm(c.undistort(np.array([[0.0, 0.0]])) - [0, 0]) for c in cams if c.distorted) > 5
+    assert varied_camera(4).dist.tolist() == varied_camera(4).dist.tolist()
+
+
+def test_a_varied_look_renders_in_time_and_frames_get_jpeg_after_the_noise():
+    import time
+
+    from drgmm_core.sim import SceneLook
+
+    cam = feeding_camera()
+    look = SceneLook(generator="segno", quiet_zone=6, plate="pattern", texture="wood", texture_seed=4, blur=1.0,
+                     light_gradient=0.3, jpeg_quality=60, noise=3.0)
+    sim = CameraSimulator(cam, seed=1, look=look)
+    sim.new_episode()
+    t = time.perf_counter()
+    clean = sim.clean()
+    took = time.perf_counter() - t
+    assert took < 1.5  # ~0.1 s; a generous bound for a loaded machine
+    f1, f2 = sim.frame(), sim.frame()
+    assert f1.shape == (720, 1280) and not np.array_equal(f1, f2)
+    raw = sim.noise_bank.apply(clean, 0.0)
+    assert 0.3 < np.abs(f1.astype(float) - raw).mean() < 8.0
+    sim.set_look(noise=0.0)
+    assert sim.clean() is clean  # noise and JPEG do not render the scene again
+    comp = sim.frame()
+    assert not np.array_equal(comp, raw) and np.abs(comp.astype(float) - raw).mean() < 3.0  # JPEG only
+    sim.set_look(jpeg_quality=0)
+    np.testing.assert_array_equal(sim.frame(), raw)
+    sim.set_look(plate="white")
+    assert sim.clean() is not clean and not np.array_equal(sim.clean(), clean)
+    with pytest.raises(DrgmmInputError, match="no setting"):
+        sim.set_look(sparkle=1.0)
+    for bad in (dict(quiet_zone=17), dict(generator="zint"), dict(plate_colour=(300, 0, 0)),
+                dict(jpeg_quality=101), dict(light_gradient=-0.1)):
+        with pytest.raises(DrgmmInputError):
+            SceneLook(**bad)
+
+
+def test_camera_sim_node_publishes_the_distortion_and_look_it_renders(tmp_path):
+    """camera_sim_node with a lens and a look: camera_info carries the model and D, and the image is the core's
+    rendering through that lens (noise 0: exactly); a look parameter changes the image at run time, a bad one is
+    refused."""
+    import rosutil  # noqa: I001 - before rclpy: loopback DDS, this run's domain
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import CameraInfo, Image
+
+    from drgmm_core.robot.vision import Camera
+    from drgmm_core.sim import SceneLook
+    from drgmm_ros import conversions as conv
+
+    D = [-0.1, 0.02, 5e-4, -5e-4, 0.0, 0.05, 0.01, 0.0]
+    sim = rosutil.start_node("camera_sim_node", "--params-file", str(rosutil.CONFIG / "camera_sim.yaml"),
+                             "-p", "seed:=3", "-p", "rate:=10.0", "-p", "width:=640", "-p", "height:=480",
+                             "-p", "noise:=0.0", "-p", "distortion_model:=rational_polynomial",
+                             "-p", f"distortion_coefficients:={D}", "-p", "generator:=qrcode",
+                             "-p", "quiet_zone:=4", "-p", "plate:=white", "-p", "texture:=cloth",
+                             log=tmp_path / "camera_sim.log")
+    ros = rosutil.Participant("camera_sim_look_test")
+    images, infos = [], []
+    ros.node.create_subscription(Image, "/camera/image_raw", images.append, qos_profile_sensor_data)
+    ros.node.create_subscription(CameraInfo, "/camera/camera_info", infos.append, qos_profile_sensor_data)
+    try:
+        ros.until(lambda: images and infos, "a frame and its camera_info")
+        info = infos[-1]
+        assert info.distortion_model == "rational_polynomial" and list(info.d) == pytest.approx(D)
+        assert (info.width, info.height) == (640, 480)
+        cam = Camera.looking_at(feeding_camera().T_table_cam[:3, 3], (0.6, 0.0, 0.1), 640, 480, 70.0, D,
+                                "rational_polynomial")
+        np.testing.assert_allclose(conv.camera_from_msg(info, cam.T_table_cam).K, cam.K)
+        core = CameraSimulator(cam, seed=3, look=SceneLook(noise=0.0, generator="qrcode", quiet_zone=4,
+                                                           plate="white", texture="cloth"))
+        core.new_episode()
+        np.testing.assert_array_equal(conv.image_from_msg(images[-1]), core.frame())
+        pinhole = CameraSimulator(cam.pinhole, seed=3, look=core.look)
+        pinhole.new_episode()
+        assert np.mean(np.abs(pinhole.frame().astype(float) - core.frame()) > 3) > 0.02  # the lens shows
+        client = AsyncParameterClient(ros.node, "camera_sim_node")
+        assert client.wait_for_services(timeout_sec=rosutil.DEADLINE)
+        for name, value in (("plate_colour", [300, 0, 0]), ("generator", "zint"), ("quiet_zone", 40),
+                            ("distortion_model", "plumb_bob")):
+            future = client.set_parameters([Parameter(name, value=value)])
+            ros.until(future.done, f"set {name}")
+            assert not future.result().results[0].successful, name
+        future = client.set_parameters([Parameter("jpeg_quality", value=55)])
+        ros.until(future.done, "set jpeg_quality")
+        assert future.result().results[0].successful
+        core.set_look(jpeg_quality=55)
+        expected = core.frame()
+        ros.until(lambda: np.array_equal(conv.image_from_msg(images[-1]), expected), "a JPEG-compressed frame")
+        assert sim.poll() is None
+    finally:
+        ros.close()
+        assert rosutil.stop_node(sim) == 0

@@ -1,7 +1,8 @@
-# camera_sim_node parameters (drgmm_ros/camera_sim_node.py; rendering in drgmm_core/robot/vision.py, the scene's look in drgmm_core/tasks/feeding/tags.py).
+# camera_sim_node parameters (drgmm_ros/camera_sim_node.py; rendering in drgmm_core/robot/vision/render.py, the scene's look in drgmm_core/tasks/feeding/tags.py).
 # The simulated camera of the feeding scene: table, soup plate and apple plate (a QR tag at each centre), the head
-# on its stand with the "head" tag on the forehead. Only noise, blur and food can be changed at run time
-# (ros2 param set /camera_sim_node noise 4.0); everything else is read-only: edit and restart.
+# on its stand with the "head" tag on the forehead. The look (noise, blur, generator ... jpeg_quality below) and
+# food can be changed at run time (ros2 param set /camera_sim_node noise 4.0); everything else is read-only: edit
+# and restart. Every look default is the original look (drgmm_core.sim.camera.SceneLook).
 # Override on the command line, e.g.
 #   ros2 run drgmm_ros camera_sim_node --ros-args --params-file camera_sim.yaml -p seed:=3
 /**/camera_sim_node:
@@ -44,3 +45,26 @@
     random_food: false
     # frame_id of the image and camera_info headers
     frame_id: "camera"
+    # lens distortion (read-only), published on camera_info: plumb_bob (D = k1 k2 p1 p2 [k3]), rational_polynomial
+    # (k1 k2 p1 p2 k3 k4 k5 k6) or equidistant (k1 k2 k3 k4); all zeros = none
+    distortion_model: "plumb_bob"
+    distortion_coefficients: [0.0, 0.0, 0.0, 0.0, 0.0]
+    # --- the look (run-time changeable; the scene is rendered again)
+    # QR code generator, with its own defaults: opencv | segno | qrcode (segno, qrcode: Python packages of the
+    # test extra); white quiet zone around each code (modules), [0, 16], outside tag_size
+    generator: "opencv"
+    quiet_zone: 2
+    # plates under the tags: grey | white | colour | pattern; colour (RGB 0-255, drawn as its grey level) of colour
+    # plates and of the pattern plates' bands; pattern: stripes | checks, period (m) [0.001, 0.1]
+    plate: "grey"
+    plate_colour: [200, 40, 40]
+    plate_pattern: "stripes"
+    pattern_period: 0.012
+    # table texture: sinusoid | wood | cloth | plain, and the seed of its random features, [0, 2^31-1]
+    texture: "sinusoid"
+    texture_seed: 0
+    # linear light gradient: strength [0, 0.9] (0.4 = +-40 % across the image), direction (rad, image x toward y)
+    light_gradient: 0.0
+    light_angle: 0.0
+    # JPEG quality of every frame, [0, 100] (0 = raw frames)
+    jpeg_quality: 0
