@@ -117,15 +117,24 @@ def _segments(modules: np.ndarray | None, n: int) -> dict[str, list[tuple[np.nda
     runs: dict[str, list[np.ndarray]] = {"top": [t_finder, n - 7 + t_finder], "left": [t_finder, n - 7 + t_finder],
                                          "right": [t_finder], "bottom": [t_finder]}
     if modules is not None:
-        inner = np.array([0.25, 0.5, 0.75])
         edge_modules = {"top": modules[0, :], "left": modules[:, 0], "right": modules[:, n - 1],
                         "bottom": modules[n - 1, :]}
         for side, dark in edge_modules.items():
-            finder = [range(0, 7), range(n - 7, n)] if side in ("top", "left") else [range(0, 7)]
-            covered = {j for r in finder for j in r}
-            extra = [j + inner for j in range(n) if dark[j] and j not in covered]
-            if extra:
-                runs[side].append(np.concatenate(extra))
+            finder = [range(0, 8), range(n - 8, n)] if side in ("top", "left") else [range(0, 8)]
+            covered = {j for r in finder for j in r}  # the finder patterns and their separators
+            free = np.array([bool(dark[j]) and j not in covered for j in range(n)])
+            # runs of dark modules along the side, sampled away from their ends (blur rounds a run's corners)
+            j = 0
+            while j < n:
+                if not free[j]:
+                    j += 1
+                    continue
+                end = j
+                while end + 1 < n and free[end + 1]:
+                    end += 1
+                a, b = j + 0.5, end + 0.5  # the first and last module centres of the run
+                runs[side].append(np.arange(a, b + 1e-9, 1.0 / _SAMPLES_PER_MODULE))
+                j = end + 1
     out = {}
     for side, parts in runs.items():
         t = np.concatenate(parts)
