@@ -9,6 +9,11 @@ perception node's default extrinsics.
 The context (:func:`context_from_detections`): the plate tags' centres are the plates, the head tag's pose moved
 by ``head_offset`` (in the tag frame) is the mouth — (0, -``SIM_HEAD_TAG_ABOVE_MOUTH``, 0) for the simulated
 head (``HEAD_OFFSET``), the tag's y axis pointing up —, the choice the requested food's code.
+
+The look (:func:`render_feeding_scene`): every setting defaults to the original look (OpenCV codes with a 2-module
+quiet zone on grey plates, the faint sinusoid table); the codes' generator and quiet zone, the plates (``PLATES``:
+grey, white, colour, pattern), the table texture, a light gradient, JPEG and the camera's lens can vary
+(:func:`drgmm_core.sim.camera.varied_look` draws them).
 """
 
 from __future__ import annotations
