@@ -37,6 +37,12 @@ _EDGE_INSET = 0.6
 #: the search window across an edge, in modules: from this far inside (the finder's 1-module black ring) to this far
 #: outside (the quiet zone)
 _SEARCH_IN, _SEARCH_OUT = 0.6, 1.2
+#: the edge is the centroid of the gradient's run around its peak above this fraction of it. Under blur a
+#: neighbouring edge of the other sign (the finder ring's inner edge, one module in) cuts the run's inner flank and
+#: pulls the edge out (1-D, 4.5 px modules, blur 1.5 px: 0.16 px at 1/3, 0.15 at 0.5, 0.04 at 0.7); 0.7 loses
+#: precision on sharp edges (simulated scenes, 10 cm codes, contexts p50 / max: blur 0.6 0.17 / 0.57 mm at 1/3,
+#: 0.19 / 0.38 at 0.5, 0.25 / 1.13 at 0.7; blur 1.5 5.1 / 6.5, 4.5 / 5.6, 3.4 / 4.4 mm)
+_RUN_FRACTION = 0.5
 #: an edge point is kept when its gradient is at least this fraction of the side's median one
 _MIN_GRADIENT_FRACTION = 0.35
 #: the refined corners may move at most this far (modules) from the reader's
@@ -160,9 +166,9 @@ def _edge_points(grey: np.ndarray, to_image, along: np.ndarray, normal: np.ndarr
     rows = np.arange(grad.shape[0])
     k = np.argmax(grad, axis=1)
     peak = grad[rows, k]
-    # the edge: the centroid of the gradient over the contiguous run around the peak above a third of it
+    # the edge: the centroid of the gradient over the contiguous run around the peak above _RUN_FRACTION of it
     idx = np.arange(grad.shape[1])[None, :]
-    above = grad >= peak[:, None] / 3.0
+    above = grad >= _RUN_FRACTION * peak[:, None]
     below_left = np.where(~above & (idx < k[:, None]), idx, -1).max(axis=1)
     below_right = np.where(~above & (idx > k[:, None]), idx, grad.shape[1]).min(axis=1)
     run = (idx > below_left[:, None]) & (idx < below_right[:, None])
@@ -274,7 +280,7 @@ def refine_corners(grey: np.ndarray, reading: Reading, camera: Camera, passes: i
         # the first pass, from the reader's corners, on the finder patterns only; then the dark modules of the
         # sides too, read with the last pass's grid, in a narrower window
         modules = _boundary_modules(crop, local, n) if k > 0 else None
-        window = (_SEARCH_IN, _SEARCH_OUT) if k == 0 else (0.5, 0.8)
+        window = (_SEARCH_IN, _SEARCH_OUT) if k == 0 else (0.75, 0.9)
         lines = {}
         for side, parts in _segments(modules, n).items():
             pts = np.concatenate([_edge_points(crop, local, a, nrm, window) for a, nrm in parts]) + lo
