@@ -1,149 +1,169 @@
-"""Benchmark of the perception pipeline at 1280 x 720 with the three QR codes of the feeding scene.
+"""Benchmark of the perception on varied scenes: our detector against OpenCV's two QR decoders, in the same run.
 
-Run:  .venv/bin/python benchmarks/bench_perception.py [--frames 150] [--scenes 3] [--quick]
+Run:  .venv/bin/python benchmarks/bench_perception.py [--scenes 40] [--frames 10] [--quick]
 
-Frames come from the simulated camera (drgmm_core.tasks.feeding.tags.render_feeding_scene, default camera, noise 2,
-blur 0.6): one noiseless render per scene and fresh Gaussian noise per frame, so every frame is a new image of a
-static scene, as a camera on a tripod delivers it. Measured per frame (wall clock, one thread, after warm-up, in
-interleaved rounds of 10 frames; fps = frames / total time, periodic full searches included; ratios = median of
-the per-round ratios):
+Scenes (drgmm_core.sim.camera): a random feeding scene with a varied look (``varied_look``: codes of three
+generators, quiet zones 2-8 modules, white / grey / coloured / patterned plates, table textures, blur 0.4-1.5 px,
+noise 1-5, light gradients up to 40 %, JPEG 50-95 or none) and 10 cm codes (the issue's geometry: camera 1.1 m above
+the robot base), seen by the default camera pose with a random lens (none, plumb_bob, rational_polynomial or
+equidistant, ``mild_distortion``), at 1280 x 720 and, in a second set, 640 x 480. Each scene gives ``--frames``
+frames (fresh noise and JPEG per frame: a camera on a tripod).
 
-A. ``TagDetector`` as the node runs it: decode once, then track the sticker edges (verify the modules), a full
-   search every 30 frames (``full_search_every``) — plus the message conversion the node does
-   (``image_from_msg`` of a mono8 sensor_msgs/Image);
-B. the same detector with a full-frame decode on every frame (no tracking: ``full_search_every=1``);
-C. OpenCV's own multi-code decoder on every frame (``QRCodeDetectorAruco`` then ``QRCodeDetector``
-   ``detectAndDecodeMulti``, what a straightforward node would do; its corners are not refined).
+Per set, measured on the same frames (wall clock, one thread, interleaved per scene):
 
-Printed: frames per second of each, the ratios A/B and A/C (speed-up from tracking), how often each found all
-three tags, and the context error of A against the ground truth. Target: A >= 15 fps (PASS/FAIL line; the script
-always exits 0). The script runs BLAS on one thread (``drgmm_core.threads.configure_blas(1)``) and OpenCV on one.
+A. ``TagDetector`` as perception_node runs it (read in the whole frame once, then tracked in regions of interest,
+   a full search every 30 frames): frames with all three contexts positions within 5 mm of the truth, frames with a
+   wrong tag (a payload detected more than 5 cm from where that tag is), mean time per frame (fps);
+B. OpenCV ``QRCodeDetector.detectAndDecodeMulti`` on each frame: codes decoded per frame (of 3), time per frame;
+C. OpenCV ``QRCodeDetectorAruco.detectAndDecodeMulti`` likewise.
+
+Then the size the codes must be printed: frames of the default camera at 1280 x 720 with codes of 4 to 12 cm (blur
+0.6 and 1.0), the modules per pixel of the plate codes against the fraction of frames in which our detector gives
+all three positions within 5 mm.
+
+Targets (issue 9): >= 95 % of 1280 x 720 frames within 5 mm, no wrong tag, >= 15 fps at 1280 x 720 (PASS / FAIL
+lines; the script always exits 0). One BLAS thread, one OpenCV thread.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import platform
-import statistics
 import time
 
 import cv2
 import numpy as np
 
-from drgmm_core.tasks.feeding import random_scene
+from drgmm_core.robot.vision import Camera
+from drgmm_core.sim.camera import CameraSimulator, SceneLook, mild_distortion, varied_look
 from drgmm_core.tasks.feeding import tags as FT
 from drgmm_core.threads import configure_blas
 
-TARGET_FPS = 15.0
+TARGET_RATE, TARGET_FPS, TOL, WRONG = 0.95, 15.0, 0.005, 0.05
+TAG_SIZE = 0.10
 HEAD_OFFSET = np.array(FT.HEAD_OFFSET)
 
 
-def frames_of(scene, camera, rng, n: int) -> list[np.ndarray]:
-    clean = FT.render_feeding_scene(camera, scene, rng, noise=0.0).astype(np.float32)
-    return [np.clip(clean + rng.normal(0, 2.0, clean.shape), 0, 255).astype(np.uint8) for _ in range(n)]
+def scene_camera(rng: np.random.Generator, width: int, height: int) -> Camera:
+    """The default camera pose at ``width`` x ``height`` with a random lens (none 1/4)."""
+    if rng.random() < 0.25:
+        return FT.feeding_camera(width=width, height=height)
+    model = ("plumb_bob", "rational_polynomial", "equidistant")[int(rng.integers(3))]
+    return Camera.looking_at(np.array(FT.SIM_CAMERA_EYE), np.array(FT.SIM_CAMERA_TARGET), width, height,
+                             FT.SIM_CAMERA_FOV_X, dist=mild_distortion(rng, model), model=model)
 
 
-def opencv_multi(img: np.ndarray, detectors) -> set[str]:
-    found: set[str] = set()
-    for det in detectors:
-        ok, texts, _pts, _ = det.detectAndDecodeMulti(img)
-        if ok:
-            found |= {t for t in texts if t}
-        if found >= set(FT.TAGS):
-            break
-    return found
+def opencv_decoded(det, img: np.ndarray) -> int:
+    ok, texts, _pts, _ = det.detectAndDecodeMulti(img)
+    return len({t for t in texts if t in FT.TAGS}) if ok else 0
+
+
+def evaluate(dets: dict, scene, look_tags: dict) -> tuple[bool, bool]:
+    """(all three positions within TOL, a wrong tag) of one frame's detections."""
+    wrong = any(np.linalg.norm(d.T_table_tag[:3, 3] - look_tags[p].centre) > WRONG for p, d in dets.items())
+    ctx = FT.context_from_detections(dets, "soup", HEAD_OFFSET)
+    good = ctx is not None and float(np.max(np.abs(ctx[:6] - scene.context("soup")[:6]))) < TOL
+    return good, wrong
+
+
+def run_set(width: int, height: int, n_scenes: int, n_frames: int, seed: int) -> dict:
+    rng = np.random.default_rng(seed)
+    cv_b, cv_c = cv2.QRCodeDetector(), cv2.QRCodeDetectorAruco()
+    out = {"frames": 0, "good": 0, "wrong": 0, "t_a": 0.0, "t_b": 0.0, "t_c": 0.0, "dec_b": 0, "dec_c": 0,
+           "dec_a": 0, "bad_scenes": []}
+    for s in range(n_scenes):
+        look = dataclasses.replace(varied_look(rng), tag_size=TAG_SIZE)
+        camera = scene_camera(rng, width, height)
+        sim = CameraSimulator(camera, seed=seed * 1000 + s, look=look)
+        ep = sim.new_episode()
+        tags = {t.payload: t for t in FT.feeding_tags(ep.scene, TAG_SIZE, look.plate_height,
+                                                      look.head_tag_above_mouth, ep.yaws)}
+        frames = [sim.frame() for _ in range(n_frames)]
+        det = FT.feeding_detector(TAG_SIZE)
+        good = 0
+        t = time.perf_counter()
+        results = [det.detect(f, camera) for f in frames]
+        out["t_a"] += time.perf_counter() - t
+        for dets in results:
+            g, w = evaluate(dets, ep.scene, tags)
+            good += g
+            out["wrong"] += w
+            out["dec_a"] += len(dets)
+        t = time.perf_counter()
+        out["dec_b"] += sum(opencv_decoded(cv_b, f) for f in frames)
+        out["t_b"] += time.perf_counter() - t
+        t = time.perf_counter()
+        out["dec_c"] += sum(opencv_decoded(cv_c, f) for f in frames)
+        out["t_c"] += time.perf_counter() - t
+        out["frames"] += n_frames
+        out["good"] += good
+        if good < n_frames:
+            out["bad_scenes"].append((s, good, look.generator, look.quiet_zone, look.plate, round(look.blur, 2),
+                                      look.jpeg_quality, camera.model if camera.distorted else "none"))
+    return out
+
+
+def print_set(name: str, r: dict) -> None:
+    n = r["frames"]
+    print(f"\n{name}: {n} frames")
+    print(f"  A. ours (tracking)           {100 * r['good'] / n:5.1f} % frames all 3 within 5 mm, "
+          f"{r['wrong']} wrong tags, {r['dec_a'] / n:.2f} codes/frame, {1e3 * r['t_a'] / n:6.1f} ms/frame "
+          f"({n / r['t_a']:.0f} fps)")
+    print(f"  B. QRCodeDetector            {r['dec_b'] / n:.2f} codes/frame decoded, {1e3 * r['t_b'] / n:6.1f} ms/frame")
+    print(f"  C. QRCodeDetectorAruco       {r['dec_c'] / n:.2f} codes/frame decoded, {1e3 * r['t_c'] / n:6.1f} ms/frame")
+    print(f"  time ratios: B/A {r['t_b'] / r['t_a']:.1f}, C/A {r['t_c'] / r['t_a']:.1f}")
+    for b in r["bad_scenes"]:
+        print(f"    scene {b[0]}: {b[1]} good frames; generator {b[2]}, quiet zone {b[3]}, plate {b[4]}, blur {b[5]}, "
+              f"jpeg {b[6]}, lens {b[7]}")
+
+
+def size_sweep(n_scenes: int, seed: int) -> None:
+    """Modules per pixel against success, default camera 1280 x 720, blur 0.6 and 1.0, no lens."""
+    camera = FT.feeding_camera()
+    print("\nprint size (default camera 1280x720, 1.1 m above the base; px/module of the plate codes, median):")
+    for blur in (0.6, 1.0):
+        for size in (0.04, 0.05, 0.06, 0.08, 0.10, 0.12):
+            rng = np.random.default_rng(seed)
+            good, ppm = 0, []
+            for s in range(n_scenes):
+                look = SceneLook(tag_size=size, blur=blur)
+                sim = CameraSimulator(camera, seed=seed * 1000 + s, look=look)
+                ep = sim.new_episode()
+                tags = {t.payload: t for t in FT.feeding_tags(ep.scene, size, yaws=ep.yaws)}
+                for p in ("soup_plate", "apple_plate"):
+                    px, _ = camera.project(tags[p].corners())
+                    ppm.append(np.mean(np.linalg.norm(np.diff(np.vstack([px, px[:1]]), axis=0), axis=1)) / 21)
+                dets = FT.feeding_detector(size).detect(sim.frame(), camera)
+                good += evaluate(dets, ep.scene, tags)[0]
+            _ = rng
+            print(f"  blur {blur}: {100 * size:4.0f} cm codes, {np.median(ppm):4.1f} px/module: "
+                  f"{100 * good / n_scenes:5.1f} % of frames within 5 mm")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--frames", type=int, default=150, help="frames per scene and method (default 150)")
-    ap.add_argument("--scenes", type=int, default=3, help="random scenes (default 3)")
-    ap.add_argument("--quick", action="store_true", help="30 frames, 2 scenes")
-    args = ap.parse_args()
-    if args.quick:
-        args.frames, args.scenes = 30, 2
+    ap.add_argument("--scenes", type=int, default=40, help="varied scenes per set (default 40)")
+    ap.add_argument("--frames", type=int, default=10, help="frames per scene (default 10)")
+    ap.add_argument("--quick", action="store_true", help="8 scenes x 5 frames, a short size sweep")
+    a = ap.parse_args()
+    if a.quick:
+        a.scenes, a.frames = 8, 5
     configure_blas(1)
     cv2.setNumThreads(1)
-
-    camera = FT.feeding_camera()
-    rng = np.random.default_rng(0)
-    print(f"perception benchmark: {camera.width}x{camera.height} mono8, 3 QR codes ({FT.SIM_TAG_SIZE * 100:.0f} cm), "
-          f"{args.scenes} scenes x {args.frames} frames; {platform.processor() or platform.machine()}, "
-          f"OpenCV {cv2.__version__}, 1 thread")
-    cv_dets = [cv2.QRCodeDetectorAruco(), cv2.QRCodeDetector()] if hasattr(cv2, "QRCodeDetectorAruco") else \
-        [cv2.QRCodeDetector()]
-    m = Measurements()
-    for s in range(args.scenes):
-        stats = measure_scene(random_scene(rng), camera, rng, args.frames, cv_dets, m)
-        print(f"  scene {s}: tracker stats {stats}")
-    report(m)
-
-
-class Measurements:
-    """Per-round mean times (s / frame) of the three methods, frames with all three tags found, context errors."""
-
-    def __init__(self) -> None:
-        self.per: dict[str, list[float]] = {"A": [], "B": [], "C": []}
-        self.found = {"A": 0, "B": 0, "C": 0}
-        self.total = 0
-        self.errors: list[float] = []
-
-
-def measure_scene(scene, camera, rng, n_frames: int, cv_dets, m: Measurements) -> dict[str, int]:
-    """Time the three methods on ``n_frames`` frames of ``scene`` in interleaved rounds of 10 frames (machine
-    noise hits the three alike); returns the tracker's stats."""
-    from drgmm_ros import conversions as conv  # the node's message conversion (rclpy message types)
-
-    truth = scene.context("soup")
-    frames = frames_of(scene, camera, rng, n_frames)
-    msgs = [conv.image_to_msg(f, "mono8") for f in frames]
-    tracker = FT.feeding_detector()  # A (node settings: full search every 30 frames)
-    full = FT.feeding_detector(full_search_every=1)  # B
-    for det in (tracker, full):  # warm-up (first decode, caches)
-        det.detect(frames[0], camera)
-    opencv_multi(frames[0], cv_dets)
-    for r0 in range(0, n_frames, 10):
-        chunk = range(r0, min(r0 + 10, n_frames))
-        t = time.perf_counter()
-        for i in chunk:
-            d = tracker.detect(conv.image_from_msg(msgs[i]), camera)
-            if len(d) == 3:
-                m.found["A"] += 1
-                ctx = FT.context_from_detections(d, "soup", HEAD_OFFSET)
-                m.errors.append(float(np.max(np.abs(ctx[:6] - truth[:6]))))
-        m.per["A"].append((time.perf_counter() - t) / len(chunk))
-        t = time.perf_counter()
-        for i in chunk:
-            m.found["B"] += len(full.detect(frames[i], camera)) == 3
-        m.per["B"].append((time.perf_counter() - t) / len(chunk))
-        t = time.perf_counter()
-        for i in chunk:
-            m.found["C"] += opencv_multi(frames[i], cv_dets) >= set(FT.TAGS)
-        m.per["C"].append((time.perf_counter() - t) / len(chunk))
-        m.total += len(chunk)
-    return tracker.stats
-
-
-def report(m: Measurements) -> None:
-    """Print fps, speed-ups, context error and the PASS / FAIL line."""
-    # fps over all frames (the periodic full searches included); per-round times are means over 10 frames;
-    # ratios per round (interleaved), then the median
-    fps = {k: 1.0 / statistics.fmean(v) for k, v in m.per.items()}
-    ratio_b = statistics.median(b / a for a, b in zip(m.per["A"], m.per["B"]))
-    ratio_c = statistics.median(c / a for a, c in zip(m.per["A"], m.per["C"]))
-    names = {"A": "tracking (node pipeline, incl. image_from_msg)", "B": "full-frame decode every frame (ours)",
-             "C": "OpenCV detectAndDecodeMulti every frame"}
-    print()
-    for k in "ABC":
-        print(f"  {k}. {names[k]:<50} {fps[k]:7.1f} fps  ({1000 / fps[k]:6.1f} ms/frame), all 3 tags in "
-              f"{m.found[k]}/{m.total} frames")
-    print(f"  speed-up of tracking: {ratio_b:.1f}x vs B, {ratio_c:.1f}x vs C")
-    if m.errors:
-        e = np.array(m.errors) * 1000
-        print(f"  context error of A vs ground truth: median {np.median(e):.2f} mm, max {e.max():.2f} mm")
-    ok = fps["A"] >= TARGET_FPS and m.found["A"] == m.total
-    print(f"{'PASS' if ok else 'FAIL'}: tracking at {fps['A']:.0f} fps >= {TARGET_FPS:.0f} fps at 1280x720 "
-          f"with 3 codes, all tags in every frame")
+    print(f"perception benchmark: {a.scenes} varied scenes x {a.frames} frames per set, 10 cm codes; "
+          f"{platform.processor() or platform.machine()}, OpenCV {cv2.__version__}, 1 thread")
+    hd = run_set(1280, 720, a.scenes, a.frames, seed=1)
+    print_set("1280x720", hd)
+    vga = run_set(640, 480, a.scenes, a.frames, seed=2)
+    print_set("640x480", vga)
+    size_sweep(max(6, a.scenes // 2), seed=3)
+    rate, fps = hd["good"] / hd["frames"], hd["frames"] / hd["t_a"]
+    print(f"\n{'PASS' if rate >= TARGET_RATE else 'FAIL'}: {100 * rate:.1f} % of 1280x720 frames within 5 mm "
+          f"(target {100 * TARGET_RATE:.0f} %)")
+    print(f"{'PASS' if hd['wrong'] + vga['wrong'] == 0 else 'FAIL'}: {hd['wrong'] + vga['wrong']} wrong tags")
+    print(f"{'PASS' if fps >= TARGET_FPS else 'FAIL'}: {fps:.0f} fps at 1280x720 with tracking "
+          f"(target {TARGET_FPS:.0f})")
 
 
 if __name__ == "__main__":
