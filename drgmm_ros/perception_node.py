@@ -2,10 +2,12 @@
 
 Subscribes ``camera/image_raw`` (``sensor_msgs/Image``, sensor-data QoS; mono8, bgr8, rgb8, bgra8, rgba8, 8UC1,
 mono16, 16UC1) and ``camera/camera_info`` (sensor-data QoS: compatible with reliable and best-effort cameras),
-finds the tags ``soup_plate``, ``apple_plate`` and ``head`` with :class:`drgmm_core.robot.vision.TagDetector` (decode
-once, then track the stickers' edges; full-frame search when a tag is lost), estimates each tag's pose with
-solvePnP (camera_info intrinsics, ``tag_size``), maps it to the table frame with ``T_table_cam`` and publishes,
-for every frame in which all three tags are seen:
+finds the tags ``soup_plate``, ``apple_plate`` and ``head`` with :class:`drgmm_core.robot.vision.TagDetector` (any
+standard printed QR code, decoded by zxing-cpp in the whole frame, then in a region of interest around each tag's
+last place; corners refined to sub-pixel from the finder patterns), estimates each tag's pose with solvePnP
+(camera_info's K, D and ``distortion_model`` — plumb_bob, rational_polynomial, equidistant — or, with ``rectified``,
+its P; ``tag_size``), maps it to the table frame with ``T_table_cam`` and publishes, for every frame in which all
+three tags are seen:
 
 * ``drgmm/context`` (``drgmm_interfaces/Context``, reliable keep-last 10): values [soup_x, soup_y, apple_x, apple_y,
   head_x, head_y, choice] named ``drgmm_core.tasks.feeding.CONTEXT_NAMES`` (head = the mouth: the head tag's pose
@@ -22,8 +24,8 @@ and for every frame (the tags seen, possibly none):
 (no camera_info yet, bad messages) / stale (no image for ``stale_after`` s), with counters. A missing tag gives no
 context, a warning at most every ``warn_period`` s and a warn status. A QR code with another payload is ignored and
 logged once. A bad message (unsupported encoding, empty image, truncated data, an image that does not match
-camera_info, invalid camera_info, an image before any camera_info) is skipped with one log line (throttled per kind)
-and an error status; the node goes on.
+camera_info, invalid camera_info or an unsupported distortion model, an image before any camera_info) is skipped with
+one log line (throttled per kind) and an error status; the node goes on.
 
 The food: parameter ``food`` (soup|apple, settable at run time: ``ros2 param set /perception_node food apple``;
 anything else is rejected) and topic ``drgmm/food`` (``std_msgs/String``: a bad value is logged and ignored).
