@@ -343,8 +343,10 @@ def test_bad_inputs_are_skipped_with_a_status_and_the_node_stays_up(probe, tmp_p
     log = tmp_path / "perception.log"
     stamp = iter(range(1, 1000))
 
-    def bad(msg: Image, expect: str, info: CameraInfo | None = None) -> None:
-        """A bad frame: an error status that says why, no context, no detections for it; the node is up."""
+    def bad(msg: Image, expect: str, info: CameraInfo | None = None, keeps_camera: bool = False) -> None:
+        """A bad frame: an error status that says why, no context, no detections for it; the node is up.
+        ``keeps_camera``: the bad one is the camera_info; the node keeps its last good camera (its frames may give
+        contexts)."""
         n_st, n_ctx, n_det = len(probe.status), len(probe.contexts), len(probe.detections)
         for _ in range(5):  # best effort: re-send until the node reacts
             if info is not None:
@@ -358,7 +360,8 @@ def test_bad_inputs_are_skipped_with_a_status_and_the_node_stays_up(probe, tmp_p
                 continue
         else:
             raise AssertionError(f"no error status containing {expect!r}")
-        assert len(probe.contexts) == n_ctx and len(probe.detections) == n_det
+        if not keeps_camera:
+            assert len(probe.contexts) == n_ctx and len(probe.detections) == n_det
         assert proc.poll() is None
 
     def good(scene, msg: Image) -> np.ndarray:
@@ -380,6 +383,14 @@ def test_bad_inputs_are_skipped_with_a_status_and_the_node_stays_up(probe, tmp_p
         probe.info_pub.publish(info)
         ctx = good(scene, _scene_frame(rng, scene, stamp_s=next(stamp))[1])
         assert ctx[6] == 1.0
+        # 2b. an unsupported distortion model, and D of the wrong size: a clear error, the last good camera kept
+        fov = conv.camera_info_to_msg(FT.feeding_camera())
+        fov.distortion_model, fov.d = "fov", [0.1]
+        bad(msg, "distortion model 'fov' is not supported", info=fov, keeps_camera=True)
+        ragged = conv.camera_info_to_msg(FT.feeding_camera())
+        ragged.distortion_model, ragged.d = "equidistant", [0.1, 0.0, 0.0, 0.0, 0.0]
+        bad(msg, "distortion model equidistant takes 4 coefficients, got 5", info=ragged, keeps_camera=True)
+        ctx = good(scene, _scene_frame(rng, scene, stamp_s=next(stamp))[1])
         # 3. unsupported encoding, empty image, truncated data, a size that does not match camera_info
         wrong = conv.image_to_msg(np.zeros((720, 1280), np.uint8), "mono8", conv.time_to_msg(1.0))
         wrong.encoding = "yuv422"

@@ -303,3 +303,40 @@ def test_feeding_tags_are_the_scene_objects(camera):
     for food in ("soup", "apple", 1, 2):
         ctx = FT.context_from_detections({p: det(t) for p, t in tags.items()}, food, FT.HEAD_OFFSET)
         np.testing.assert_allclose(ctx, scene.context(food), atol=1e-12)
+
+
+# ---------------------------------------------------------------------------------- printed codes, varied scenes
+def test_varied_printed_codes_give_the_context_within_5mm_and_never_a_wrong_tag():
+    """Issue 9's target on fixed seeds: 1280 x 720 frames of 10 cm codes of three generators, quiet zones 2-8,
+    white / grey / coloured / patterned plates, textures, blur 0.4-1.5 px, noise, light gradients, JPEG and lenses
+    (drgmm_core.sim.camera.varied_look, a random lens): >= 95 % of the frames give all three positions within
+    5 mm (white plates among them), no frame a tag more than 5 cm from where it is (measured here: 58 of 60 frames,
+    18 of them on white plates; benchmarks/bench_perception.py: 99.8 % of 400)."""
+    import dataclasses
+
+    from drgmm_core.sim.camera import CameraSimulator, mild_distortion, varied_look
+
+    rng = np.random.default_rng(91)
+    good = frames = white = 0
+    for s in range(20):
+        look = dataclasses.replace(varied_look(rng), tag_size=0.10)
+        model = ("none", "plumb_bob", "rational_polynomial", "equidistant")[s % 4]
+        camera = FT.feeding_camera() if model == "none" else V.Camera.looking_at(
+            np.array(FT.SIM_CAMERA_EYE), np.array(FT.SIM_CAMERA_TARGET), 1280, 720, FT.SIM_CAMERA_FOV_X,
+            dist=mild_distortion(rng, model), model=model)
+        sim = CameraSimulator(camera, seed=500 + s, look=look)
+        ep = sim.new_episode()
+        tags = {t.payload: t for t in FT.feeding_tags(ep.scene, 0.10, look.plate_height, look.head_tag_above_mouth,
+                                                      ep.yaws)}
+        det = FT.feeding_detector(0.10)
+        for _ in range(3):
+            dets = det.detect(sim.frame(), camera)
+            for p, d in dets.items():
+                assert np.linalg.norm(d.T_table_tag[:3, 3] - tags[p].centre) < 0.05, (s, p, look)
+            ctx = FT.context_from_detections(dets, "soup", HEAD_OFFSET)
+            ok = ctx is not None and np.max(np.abs(ctx[:6] - ep.scene.context("soup")[:6])) < TOL
+            good += ok
+            white += ok and look.plate == "white"
+            frames += 1
+    assert good >= 0.95 * frames, f"{good} of {frames} frames within 5 mm"
+    assert white > 0
