@@ -59,7 +59,7 @@ from std_msgs.msg import Empty, String
 from drgmm_core.errors import DrgmmInputError
 from drgmm_core.robot.vision import Camera
 from drgmm_core.robot.vision.camera import DISTORTION_MODELS
-from drgmm_core.robot.vision.render import GENERATORS, PATTERNS, TEXTURES
+from drgmm_core.robot.vision.rendering import GENERATORS, PATTERNS, TEXTURES
 from drgmm_core.sim.camera import FOOD_CHOICES, QUIET_ZONE_RANGE, CameraSimulator, SceneLook, as_encoding, vec3
 from drgmm_core.tasks.feeding import CONTEXT_NAMES
 from drgmm_core.tasks.feeding import tags as look

@@ -1,10 +1,9 @@
-"""The simulator's rendering (drgmm_core.robot.vision.render): codes of three generators, quiet zones, the corner
+"""The simulator's rendering (drgmm_core.robot.vision.rendering): codes of three generators, quiet zones, the corner
 invariant (a code's corners are where the camera projects them, through a lens too), the lens maps, light, JPEG,
 plates and table textures. Decoding is checked with zxing-cpp, a decoder independent of the generators."""
 
 from __future__ import annotations
 
-import importlib
 import sys
 
 import numpy as np
@@ -16,7 +15,7 @@ from drgmm_core.tasks.feeding import random_scene
 from drgmm_core.tasks.feeding import tags as FT
 
 zxingcpp = pytest.importorskip("zxingcpp")
-R = importlib.import_module("drgmm_core.robot.vision.render")  # the module (the package exports render, the function)
+from drgmm_core.robot.vision import rendering as R
 
 PAYLOADS = ("soup_plate", "apple_plate", "head")
 #: the error correction each generator chooses by default for "soup_plate" (zxing reads it from the code's format

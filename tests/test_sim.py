@@ -281,7 +281,7 @@ def test_the_default_look_renders_the_original_images():
 
 
 def test_varied_look_replays_from_its_seed_and_covers_the_ranges():
-    from drgmm_core.robot.vision.render import GENERATORS
+    from drgmm_core.robot.vision.rendering import GENERATORS
     from drgmm_core.sim import SceneLook, varied_look
 
     assert varied_look(11) == varied_look(np.random.default_rng(11)) and varied_look(11) != varied_look(12)

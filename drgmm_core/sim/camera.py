@@ -26,7 +26,7 @@ import numpy as np
 
 from ..errors import DrgmmInputError
 from ..robot.vision import Camera
-from ..robot.vision.render import GENERATORS, PATTERNS, TEXTURES, jpeg
+from ..robot.vision.rendering import GENERATORS, PATTERNS, TEXTURES, jpeg
 from ..tasks.feeding import FOODS, Scene, random_scene
 from ..tasks.feeding.tags import (PLATE_COLOUR, PLATES, SIM_CAMERA_EYE, SIM_CAMERA_FOV_X, SIM_CAMERA_TARGET,
                                   SIM_HEAD_TAG_ABOVE_MOUTH, SIM_PLATE_HEIGHT, SIM_TAG_SIZE, render_feeding_scene)
@@ -60,7 +60,7 @@ class SceneLook:
     noise : float
         Sensor noise standard deviation (grey levels).
     generator : str
-        QR code generator (:data:`drgmm_core.robot.vision.render.GENERATORS`).
+        QR code generator (:data:`drgmm_core.robot.vision.rendering.GENERATORS`).
     quiet_zone : int
         White margin around each code (modules), :data:`QUIET_ZONE_RANGE`.
     plate : str
@@ -72,7 +72,7 @@ class SceneLook:
     pattern_period : float
         Period of the plates' pattern (m).
     texture : str
-        Table texture (:data:`drgmm_core.robot.vision.render.TEXTURES`).
+        Table texture (:data:`drgmm_core.robot.vision.rendering.TEXTURES`).
     texture_seed : int
         Seed of the texture's random features.
     light_gradient : float
@@ -134,7 +134,7 @@ class SceneLook:
 def varied_look(rng: np.random.Generator | int | None = None, base: SceneLook | None = None) -> SceneLook:
     """A look drawn at random among the world's variations (the scene's geometry kept from ``base``).
 
-    Draws, in this order: generator (uniform over :data:`~drgmm_core.robot.vision.render.GENERATORS`), quiet zone
+    Draws, in this order: generator (uniform over :data:`~drgmm_core.robot.vision.rendering.GENERATORS`), quiet zone
     (2-8 modules), plate (white 40 %, grey, colour, pattern 20 % each), plate colour (a saturated hue), pattern
     (stripes or checks, period 6-20 mm), texture (uniform over the textures but ``plain``) and its seed, blur
     (0.4-1.5 px), noise (1-5 grey levels), light gradient (0-40 %, any direction), JPEG (none 30 %, else quality

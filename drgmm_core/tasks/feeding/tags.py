@@ -131,7 +131,7 @@ def feeding_shapes(scene: Scene, plate_height: float = SIM_PLATE_HEIGHT,
     plate_colour : (R, G, B)
         The colour (0-255) of ``colour`` plates and of the ``pattern`` plates' bands.
     plate_pattern : str
-        ``stripes`` or ``checks`` (:data:`drgmm_core.robot.vision.render.PATTERNS`), for ``pattern`` plates.
+        ``stripes`` or ``checks`` (:data:`drgmm_core.robot.vision.rendering.PATTERNS`), for ``pattern`` plates.
     pattern_period : float
         Period of the pattern (m).
 
@@ -203,7 +203,7 @@ def render_feeding_scene(camera: Camera, scene: Scene, rng: np.random.Generator 
     extra_tags : sequence of TagPlacement
         Further tags (e.g. unknown payloads) drawn after the scene's.
     generator, quiet_zone, texture, texture_seed, light_gradient, light_angle, jpeg_quality
-        The codes and the image (:func:`drgmm_core.robot.vision.render.render`).
+        The codes and the image (:func:`drgmm_core.robot.vision.rendering.render`).
     plate, plate_colour, plate_pattern, pattern_period
         The plates (:func:`feeding_shapes`).
 
