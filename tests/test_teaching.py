@@ -9,6 +9,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from drgmm_core.errors import DrgmmError, DrgmmInputError
 from drgmm_core.experiments.feeding import demonstration as feeding_demonstration
@@ -285,10 +286,27 @@ def test_pose_vectors_are_the_policy_frames(robot, feeding_paths):
     np.testing.assert_allclose(P, fk[:, :3, 3], atol=1e-9)
     np.testing.assert_allclose(R, fk[:, :3, :3], atol=1e-9)
     # a non-identity reference: the vectors change, the decoded frames do not
-    ref_R = build_robot().fk(PANDA_HOME)[1]
+    ref_R = Rotation.from_rotvec([0.3, -0.5, 1.1]).as_matrix()
     Y = pose_vectors(robot, d.joint_positions, ref_R)
     assert not np.allclose(Y[:, 3:], d.poses[:, 3:])
     np.testing.assert_allclose(split_pose_vectors(Y, ref_R)[1], fk[:, :3, :3], atol=1e-9)
+
+
+def test_pose_vectors_continuous_through_half_a_turn(robot):
+    """A spoon turned by more than pi about the vertical: the rotation vectors are unwrapped (continuous, |r| > pi)
+    and still decode to the FK frames."""
+    z = np.linspace(0.0, 1.0, 400)
+    turned = []
+    for sign in (1.0, -1.0):
+        Q = np.tile(PANDA_HOME, (len(z), 1))
+        Q[:, 0] += 2.5 * z
+        Q[:, 6] = PANDA_HOME[6] + sign * 2.5 * z - (1.2 if sign > 0 else -1.2) * z
+        Y = pose_vectors(robot, Q)
+        assert np.abs(np.diff(Y[:, 3:], axis=0)).max() < 0.05
+        fk = np.stack([robot.fk_matrix(q) for q in Q])
+        np.testing.assert_allclose(split_pose_vectors(Y)[1], fk[:, :3, :3], atol=1e-9)
+        turned.append(np.linalg.norm(Y[:, 3:], axis=1).max())
+    assert max(turned) > np.pi + 0.5
 
 
 def test_demonstration_trims_and_resamples(robot):
