@@ -733,3 +733,82 @@ def act_feedback_from_msg(msg):
         raise DrgmmInputError(f"Act feedback stage {msg.stage!r} / progress {msg.progress!r} is not one of "
                               f"{list(STAGES)} / within 0..1")
     return ActFeedback(str(msg.stage), float(msg.progress))
+
+
+# ------------------------------------------------------------------ pose paths (RViz: a taught demonstration)
+def pose_path_to_msg(poses: np.ndarray, times: Sequence[float] | None = None, frame_id: str = "table",
+                     stamp: Time | None = None, reference: np.ndarray | None = None):
+    """A path of 6-D pose vectors as a ``nav_msgs/Path`` (what RViz draws): one ``PoseStamped`` per pose.
+
+    Parameters
+    ----------
+    poses : ndarray, shape (T, 6)
+        Pose vectors [x, y, z, r_x, r_y, r_z] (:func:`drgmm_core.robot.kinematics.pose_to_vector`: position and
+        rotation vector relative to ``reference``), e.g. a taught demonstration's poses.
+    times : sequence of float (T,), optional
+        Each pose's time (s, on the ROS clock): its ``PoseStamped`` stamp; None = unstamped poses.
+    frame_id : str
+        The frame of the poses (the robot base frame), in the path's and every pose's header.
+    stamp : builtin_interfaces/Time, optional
+        The path's header stamp; default the first pose's time (zero without times).
+    reference : ndarray (3, 3), optional
+        R_ref of the pose vectors (default identity, the policy's).
+
+    Returns
+    -------
+    nav_msgs/Path
+    """
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Path as PathMsg
+
+    from drgmm_core.robot.kinematics import split_pose_vectors
+
+    Y = np.asarray(poses, float).reshape(-1, 6)
+    t = None if times is None else np.asarray(times, float).reshape(-1)
+    if t is not None and len(t) != len(Y):
+        raise DrgmmInputError(f"pose path: {len(t)} times for {len(Y)} poses")
+    P, R = split_pose_vectors(Y, reference)
+    msg = PathMsg()
+    msg.header.frame_id = str(frame_id)
+    if stamp is not None:
+        msg.header.stamp = stamp
+    elif t is not None and len(t):
+        msg.header.stamp = time_to_msg(float(t[0]))
+    out = []
+    for i in range(len(Y)):
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R[i], P[i]
+        ps = PoseStamped(pose=pose_to_msg(T))
+        ps.header.frame_id = msg.header.frame_id
+        if t is not None:
+            ps.header.stamp = time_to_msg(float(t[i]))
+        out.append(ps)
+    msg.poses = out
+    return msg
+
+
+def pose_path_from_msg(msg, reference: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The (times (T,), pose vectors (T, 6)) of a ``nav_msgs/Path`` (:func:`pose_path_to_msg`'s inverse): each
+    pose's stamp (s), its position and rotation vector relative to ``reference`` (continuous along the path).
+
+    Raises
+    ------
+    DrgmmInputError
+        No poses, NaN/inf, a quaternion that is not a rotation (norm far from 1).
+    """
+    from drgmm_core.robot.kinematics import poses_to_vectors
+
+    if not msg.poses:
+        raise DrgmmInputError("pose path has no poses")
+    times, transforms = [], []
+    for i, ps in enumerate(msg.poses):
+        p, q = ps.pose.position, ps.pose.orientation
+        vals = np.array([p.x, p.y, p.z, q.x, q.y, q.z, q.w], float)
+        if not np.all(np.isfinite(vals)):
+            raise DrgmmInputError(f"pose path: pose {i} has NaN or infinite values")
+        if abs(float(np.linalg.norm(vals[3:])) - 1.0) > 1e-3:
+            raise DrgmmInputError(f"pose path: pose {i} has a quaternion of norm {np.linalg.norm(vals[3:]):.4g}, "
+                                  "not a rotation")
+        times.append(time_from_msg(ps.header.stamp))
+        transforms.append(pose_from_msg(ps.pose))
+    return np.array(times, float), poses_to_vectors(transforms, reference)

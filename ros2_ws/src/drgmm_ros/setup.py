@@ -14,7 +14,7 @@ from setuptools import find_packages, setup
 PACKAGE = "drgmm_ros"
 # the console scripts of the repository's pyproject.toml ([project.scripts]); tests/test_dockerfile.py keeps
 # the two lists equal
-NODES = ("perception_node", "policy_node", "learner_node", "camera_sim_node", "executor_sim_node")
+NODES = ("perception_node", "policy_node", "learner_node", "camera_sim_node", "executor_sim_node", "teach_node")
 SCRIPTS = [f"{name} = drgmm_ros.{name}:main" for name in NODES] + ["drgmm = drgmm_ros.cli:main"]
 # [tool.setuptools.package-data] of pyproject.toml
 PACKAGE_DATA = {"drgmm_ros": ["config/*.xml", "config/*.yaml"], "drgmm_core.experiments": ["models/*.npz"]}

@@ -1,0 +1,364 @@
+"""teach_node: kinesthetic teaching on the arm — joint states recorded into demonstrations, saved as a demo set.
+
+A thin ROS shell on :mod:`drgmm_core.robot.teaching` (the checks of the joint states, the trimming, resampling and
+forward kinematics of a demonstration, the demo-set file). The person guides the arm by hand (gravity compensation
+is the robot's business; this node only records) and calls the services around each demonstration.
+
+Interfaces (names relative: ``__ns:=/arm1`` moves them all)
+-----------------------------------------------------------
+* subscribes ``joint_states`` (``sensor_msgs/JointState``, sensor-data QoS: matches any publisher), merged by
+  joint name (an arm and its gripper may publish apart);
+* subscribes ``drgmm/context`` (``drgmm_interfaces/Context``, RELIABLE keep-last ``qos_depth``): the latest one
+  is what ``~/start`` snapshots;
+* services (``std_srvs/Trigger``; every answer is one line, a refusal has ``success: false`` and its reason):
+
+  - ``~/start``: snapshot the latest context (at most ``max_context_age`` old, from its stamp, else its arrival;
+    with the same names as the demonstrations kept so far) and start recording. Refused: no context, a stale
+    one, no joint state of every robot joint in the last ``max_joint_state_age`` s, a recording already running;
+  - ``~/stop``: end the recording and make it a demonstration: the still parts at both ends trimmed (joint speed
+    below ``rest_velocity``), at least ``min_duration`` s of motion, resampled to ``n_steps`` points (0 = the
+    samples as recorded), converted by forward kinematics to the 6-D pose vector of the controlled frame
+    (``tip_frame`` + ``tool_offset``, the policy's convention: a model taught here drives the policy as it is);
+    kept with its context and ``label``. Refused (nothing kept, the recording is over): stop without start, no
+    joint state recorded, joint states with a missing joint, NaN / inf or stamps going backwards during the
+    recording, a demonstration shorter than ``min_duration``;
+  - ``~/discard``: drop the last kept demonstration (refused when there is none);
+  - ``~/save``: write the demonstrations to ``out_path`` as a demo set (``.npz`` of
+    :class:`drgmm_core.model.demos.DemoSet`: the pose trajectories, ``dof_names`` x y z rx ry rz,
+    ``context_names`` of the Context messages, ``labels``), atomically (a failed save leaves the previous file as
+    it was). With ``append`` false the file holds every demonstration kept since the node started; with
+    ``append`` true the ones not saved yet are appended to the file's. Refused: nothing to save, a file that
+    cannot be read or does not match (other DoFs or context names), a write error. The demonstrations stay in
+    memory (a ``~/discard`` after a save is said to leave the file as it is);
+* publishes ``~/demonstration`` (``nav_msgs/Path``, RELIABLE TRANSIENT_LOCAL depth 1, frame ``base_frame``): the
+  pose path of each kept demonstration, for RViz;
+* publishes ``/diagnostics`` (name = the node's fully qualified name): after every service call (ok, or warn with
+  the refusal) and every ``status_period`` s (recording, samples, kept, unsaved, the last refusal...).
+
+A joint-state message that cannot be read (NaN, ragged fields) is refused: a throttled warning, and a recording
+running then ends refused at ``~/stop``. The node never dies of a message or a request.
+
+Parameters (``ros2_ws/src/drgmm_bringup/config/teach.yaml``)
+------------------------------------------------------------
+Changeable at run time (``ros2 param set /teach_node label 2``; read at each service call): max_context_age,
+max_joint_state_age, rest_velocity, min_duration, n_steps, label, out_path, append. Read-only: base_frame,
+qos_depth, status_period, max_samples and the robot (robot_description, urdf_path, tip_frame, tool_frame,
+tool_offset, joint_names: drgmm_bringup's ``robot.yaml``, loaded before this node's file, as for the policy). A bad
+value at start-up -> one line on stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from nav_msgs.msg import Path as PathMsg
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from sensor_msgs.msg import JointState as JointStateMsg
+from std_srvs.srv import Trigger
+
+from drgmm_core.errors import DrgmmError, DrgmmInputError
+from drgmm_core.robot import teaching
+from drgmm_core.robot.acting import JointStates, NoAction, age, pick_context
+
+from . import conversions as conv
+from .node_utils import (StatusPublisher, ThrottledLog, declare, declare_robot_params, latched_qos, reliable_qos,
+                         robot_from_params, run, sensor_qos)
+
+NODE_NAME = "teach_node"
+DEFAULT_OUT_PATH = "~/.ros/drgmm_teach/demos.npz"
+#: the run-time changeable parameters (read at each service call)
+RUNTIME = ("max_context_age", "max_joint_state_age", "rest_velocity", "min_duration", "n_steps", "label",
+           "out_path", "append")
+
+
+def _why(exc: BaseException) -> str:
+    return str(exc) if isinstance(exc, (DrgmmError, OSError)) else f"{type(exc).__name__}: {exc}"
+
+
+def _fmt(values) -> str:
+    return "[" + ", ".join(f"{v:.3f}" for v in np.asarray(values, float).reshape(-1)) + "]"
+
+
+class TeachNode(Node):
+    """The teaching node (module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        conv.require_interfaces()
+        self._declare_parameters()
+        declare_robot_params(self)
+        self.robot = robot_from_params(self)  # a bad URDF / frame / joint / tool: the node does not start
+        self.joint_names = list(self.robot.joint_names)
+        self.status = StatusPublisher(self, depth=self.depth)
+        self._log = ThrottledLog(self.get_logger(), period=1.0)
+        self.joints = JointStates()
+        self.latest = None  # (Context, received) of the last context message
+        self.recorder: teaching.JointRecorder | None = None
+        self.recording_context = None  # the Context snapshot of the running recording
+        self.recording_label = -1
+        self.recording_error = ""  # why the running recording can no longer be kept ("" = fine)
+        self.demos: list[teaching.Demonstration] = []
+        self.saved = 0  # how many of self.demos (the first ones) the file out_path holds since the last save
+        self.saved_path = ""
+        self.last_refusal = ""
+        self.bad_joint_states = 0
+        self.bad_contexts = 0
+        self.n_started = 0
+
+        reliable = reliable_qos(self.depth)
+        self.create_subscription(JointStateMsg, "joint_states", self._on_joint_state, sensor_qos())
+        self.create_subscription(conv.Context, "drgmm/context", self._on_context, reliable)
+        self.path_pub = self.create_publisher(PathMsg, "~/demonstration", latched_qos(1))
+        self.create_service(Trigger, "~/start", self._guarded(self._start))
+        self.create_service(Trigger, "~/stop", self._guarded(self._stop))
+        self.create_service(Trigger, "~/discard", self._guarded(self._discard))
+        self.create_service(Trigger, "~/save", self._guarded(self._save))
+        self.create_timer(self.status_period, self._periodic_status)
+        r = self.robot
+        msg = (f"ready: robot frame {r.frame} of {', '.join(self.joint_names)}; demonstrations to "
+               f"{self._out_path()} (append={self._p('append')}); services ~/start ~/stop ~/discard ~/save")
+        self.get_logger().info(msg)
+        self.status.publish("ok", msg, self._values())
+
+    # ------------------------------------------------------------------ parameters
+    def _declare_parameters(self) -> None:
+        s = teaching.TeachSettings()
+        declare(self, "max_context_age", float(s.max_context_age), "Largest age (s, from its stamp, else its "
+                "arrival) of the latest context ~/start snapshots; 0 = any age.", lo=0.0, hi=1e6)
+        declare(self, "max_joint_state_age", 0.5, "~/start needs a joint state of every robot joint received "
+                "within this many seconds; 0 = any age.", lo=0.0, hi=1e6)
+        declare(self, "rest_velocity", float(s.rest_velocity), "Joint speed (norm over the joints, rad/s) below "
+                "which the arm is at rest: the still parts at both ends of a demonstration are trimmed.",
+                lo=1e-6, hi=100.0)
+        declare(self, "min_duration", float(s.min_duration), "Shortest demonstration kept (s of motion, after "
+                "the trimming).", lo=0.0, hi=3600.0)
+        n_steps = declare(self, "n_steps", int(s.n_steps), "Points each demonstration is resampled to (uniform "
+                          "in time), 0 or >= 2; 0 = keep the samples as recorded.", lo=0, hi=1000000)
+        if n_steps == 1:
+            raise DrgmmInputError("parameter n_steps must be 0 (keep the samples) or >= 2, got 1")
+        self.add_on_set_parameters_callback(self._check_params)
+        declare(self, "label", -1, "Label of the next demonstrations (e.g. the food code: 1 soup, 2 apple), saved "
+                "in the demo set's labels; -1 = none.", lo=-1, hi=2**31 - 1)
+        declare(self, "out_path", DEFAULT_OUT_PATH, "Demo set file (.npz) ~/save writes (~ expanded).")
+        declare(self, "append", False, "~/save appends the demonstrations not saved yet to an existing out_path "
+                "(false: the file is replaced by every demonstration kept since the start).")
+        self.base_frame = declare(self, "base_frame", "table", "frame_id of the ~/demonstration paths: the robot "
+                                  "base frame the poses are in.", read_only=True)
+        self.depth = declare(self, "qos_depth", 100, "Keep-last depth of the RELIABLE context subscription.",
+                             lo=1, hi=100000, read_only=True)
+        self.status_period = declare(self, "status_period", 1.0, "Seconds between two periodic status messages "
+                                     "on /diagnostics.", lo=0.05, hi=3600.0, read_only=True)
+        self.max_samples = declare(self, "max_samples", 1000000, "Largest number of joint states one recording "
+                                   "holds; beyond it the recording is refused at ~/stop.", lo=10, hi=100000000,
+                                   read_only=True)
+
+    @staticmethod
+    def _check_params(params: list) -> SetParametersResult:
+        for p in params:
+            if p.name == "n_steps" and p.value == 1:
+                return SetParametersResult(successful=False, reason="n_steps must be 0 (keep the samples) or >= 2")
+        return SetParametersResult(successful=True)
+
+    def _p(self, name: str) -> Any:
+        return self.get_parameter(name).value
+
+    def _settings(self) -> teaching.TeachSettings:
+        # max_context_age 0 (any age, the node's check) is no TeachSettings value: the default stands in for it
+        return teaching.TeachSettings(rest_velocity=float(self._p("rest_velocity")),
+                                      min_duration=float(self._p("min_duration")), n_steps=int(self._p("n_steps")),
+                                      max_context_age=float(self._p("max_context_age")) or 1.0)
+
+    def _out_path(self) -> Path:
+        return Path(os.path.expanduser(str(self._p("out_path"))))
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    # ------------------------------------------------------------------ inputs
+    def _on_joint_state(self, msg) -> None:
+        now = self._now()
+        try:
+            # the positions only: teaching does not use the velocities (a driver's NaN velocities must not refuse)
+            state = conv.joint_state_from_msg(JointStateMsg(header=msg.header, name=list(msg.name),
+                                                            position=list(msg.position)))
+        except DrgmmInputError as exc:
+            self._bad_joint_state(str(exc))
+            return
+        except Exception as exc:  # never let a message take the node down
+            self._bad_joint_state(_why(exc))
+            return
+        self.joints.update(state, now)
+        if self.recorder is None or self.recording_error:
+            return
+        try:
+            if len(self.recorder) >= self.max_samples:
+                raise DrgmmInputError(f"the recording reached max_samples={self.max_samples} joint states")
+            self.recorder.add(state, now)
+        except DrgmmInputError as exc:
+            self._recording_failed(str(exc))
+        except Exception as exc:
+            self._recording_failed(_why(exc))
+
+    def _bad_joint_state(self, why: str) -> None:
+        self.bad_joint_states += 1
+        self.joints.refuse(why)
+        self._log("joint_state", "warn", f"joint state refused: {why}")
+        if self.recorder is not None and not self.recording_error:
+            self._recording_failed(why)
+
+    def _recording_failed(self, why: str) -> None:
+        self.recording_error = why
+        text = f"recording {self.n_started} can no longer be kept: joint states with {why}" \
+            if not why.startswith("the recording") else f"recording {self.n_started} can no longer be kept: {why}"
+        self.get_logger().warning(text)
+        self.status.publish("warn", text, self._values())
+
+    def _on_context(self, msg) -> None:
+        try:
+            ctx = conv.context_from_msg(msg)  # non-empty, finite, one name per value
+        except Exception as exc:
+            self.bad_contexts += 1
+            self._log("context", "warn", f"context refused: {_why(exc)}")
+            return
+        self.latest = (ctx, self._now())
+
+    # ------------------------------------------------------------------ services
+    def _guarded(self, handler):
+        """The service callback: ``handler()`` -> (success, message); a failure inside is an answer, never a crash;
+        every answer is logged and is one status."""
+
+        def callback(request, response):
+            try:
+                ok, message = handler()
+            except Exception as exc:  # pragma: no cover - a bug: answer it, stay up
+                ok, message = False, f"internal error: {_why(exc)}"
+            message = " ".join(str(message).split())  # one line
+            response.success, response.message = bool(ok), message
+            if ok:
+                self.get_logger().info(message)
+            else:
+                self.last_refusal = message
+                self.get_logger().warning(message)
+            self.status.publish("ok" if ok else "warn", message, self._values())
+            return response
+
+        return callback
+
+    def _start(self) -> tuple[bool, str]:
+        if self.recorder is not None:
+            return False, (f"refused: recording {self.n_started} is already running ({len(self.recorder)} joint "
+                           "states); call ~/stop first")
+        now = self._now()
+        ctx = pick_context(None, self.latest, now, float(self._p("max_context_age")), self.n_started + 1)
+        if isinstance(ctx, NoAction):
+            what = "no context was received on drgmm/context" if ctx.reason == "no_context" else \
+                f"no fresh context: {ctx.message}"
+            return False, f"refused: {what}"
+        if self.demos and tuple(ctx.names) != tuple(self.demos[-1].context_names):
+            return False, (f"refused: the context names {list(ctx.names)} are not those of the demonstrations kept "
+                           f"so far {list(self.demos[-1].context_names)}")
+        max_age = float(self._p("max_joint_state_age"))
+        _, _, missing = self.joints.state(self.joint_names, now)
+        if missing:
+            why = f" (last refused: {self.joints.refused})" if self.joints.refused else ""
+            return False, f"refused: no joint states of {', '.join(missing)} on joint_states{why}"
+        if max_age > 0 and not self.joints.received_since(self.joint_names, now - max_age):
+            return False, (f"refused: no joint states of every robot joint in the last {max_age:g} s "
+                           "(max_joint_state_age)")
+        self.recorder = teaching.JointRecorder(self.joint_names)
+        self.recording_context = ctx
+        self.recording_label = int(self._p("label"))
+        self.recording_error = ""
+        self.n_started += 1
+        return True, (f"recording {self.n_started} started: context {_fmt(ctx.values)} "
+                      f"({age(ctx.stamp, self.latest[1], now):.2f} s old), label {self.recording_label}")
+
+    def _stop(self) -> tuple[bool, str]:
+        if self.recorder is None:
+            return False, "refused: stop without start (no recording is running)"
+        rec, ctx, label, error = self.recorder, self.recording_context, self.recording_label, self.recording_error
+        self.recorder, self.recording_context, self.recording_error = None, None, ""
+        n = self.n_started
+        if error:
+            return False, f"refused: recording {n} not kept: joint states with {error}" \
+                if not error.startswith("the recording") else f"refused: recording {n} not kept: {error}"
+        if len(rec) == 0:
+            return False, f"refused: recording {n} not kept: no joint states were received while recording"
+        try:
+            rec.check_complete()
+            settings = self._settings()
+            times, positions = rec.times, rec.positions
+            demo = teaching.demonstration(self.robot, times, positions, ctx.values, ctx.names, label, settings)
+            # the trimmed start on the joint states' clock: the path's poses are stamped with their times
+            start = float(teaching.trim_rests(times, positions, settings.rest_velocity)[0][0])
+        except DrgmmInputError as exc:
+            return False, f"refused: recording {n} not kept ({len(rec)} joint states): {exc}"
+        self.demos.append(demo)
+        self._publish_path(demo, start)
+        return True, f"demo {len(self.demos)}: {demo.summary()}, label {demo.label}"
+
+
+    def _discard(self) -> tuple[bool, str]:
+        if not self.demos:
+            return False, "refused: no demonstration to discard"
+        k = len(self.demos)
+        self.demos.pop()
+        note = ""
+        if self.saved >= k:
+            self.saved = k - 1
+            note = (f"; it is already in {self.saved_path}, which stays as it is until the next ~/save (with append "
+                    "false to rewrite it without it)")
+        return True, f"demo {k} discarded, {len(self.demos)} kept{note}"
+
+    def _save(self) -> tuple[bool, str]:
+        path = self._out_path()
+        append = bool(self._p("append"))
+        new = self.demos[self.saved:] if append and self.saved_path == str(path) else self.demos
+        if not new:
+            return False, ("refused: nothing to save (no demonstration kept)" if not self.demos else
+                           f"refused: nothing to save (the {len(self.demos)} demonstrations are in {path} already)")
+        try:
+            ds = teaching.save_demos(path, list(new), append=append)
+        except (DrgmmError, OSError, ValueError) as exc:
+            return False, f"refused: not saved to {path} (the file is as it was): {_why(exc)}"
+        self.saved, self.saved_path = len(self.demos), str(path)
+        how = f"appended to {path}" if append and ds.n_demos > len(new) else f"written to {path}"
+        return True, f"{len(new)} demonstrations {how}: {ds.n_demos} in the file"
+
+    # ------------------------------------------------------------------ outputs
+    def _publish_path(self, demo, start: float) -> None:
+        """The demonstration's poses as a Path, each pose stamped with its time on the joint states' clock (the
+        recorded stamps themselves when the samples are kept)."""
+        try:
+            self.path_pub.publish(conv.pose_path_to_msg(demo.poses, start + demo.times, self.base_frame))
+        except Exception as exc:  # pragma: no cover - a path that cannot be drawn must not lose the demonstration
+            self.get_logger().error(f"~/demonstration not published: {_why(exc)}")
+
+    def _values(self) -> dict:
+        return {"recording": self.recorder is not None, "samples": len(self.recorder) if self.recorder else 0,
+                "recording_error": self.recording_error, "kept": len(self.demos),
+                "unsaved": len(self.demos) - self.saved, "out_path": str(self._out_path()),
+                "last_refusal": self.last_refusal, "bad_joint_states": self.bad_joint_states,
+                "bad_contexts": self.bad_contexts}
+
+    def _periodic_status(self) -> None:
+        if self.recorder is not None:
+            level = "warn" if self.recording_error else "ok"
+            text = f"recording {self.n_started}: {len(self.recorder)} joint states" + (
+                f" (can no longer be kept: {self.recording_error})" if self.recording_error else "")
+        else:
+            level, text = "ok", f"idle: {len(self.demos)} demonstrations kept, {len(self.demos) - self.saved} unsaved"
+        self.status.publish(level, text, self._values())
+
+
+def main(argv=None) -> int:
+    """``teach_node`` entry point: loopback DDS and one BLAS thread (:func:`drgmm_ros.node_utils.run`)."""
+    return run(TeachNode, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
