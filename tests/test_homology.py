@@ -1,6 +1,8 @@
-"""0-dimensional persistent homology (paper Sec. III-A, Algorithm 2 step 4): gudhi's H0 barcode against
-scipy's single linkage, the size-filtered replay, and the component count on data with a known answer."""
+"""0-dimensional persistent homology (paper Sec. III-A, Algorithm 2 step 4): the minimum-spanning-tree H0
+barcode against gudhi's Rips persistence (the oracle) and scipy's single linkage, the size-filtered replay, and
+the component count on data with a known answer."""
 
+import gudhi
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
@@ -8,7 +10,38 @@ from scipy.cluster.hierarchy import fcluster, linkage
 from scipy.spatial.distance import pdist
 
 from drgmm_core import DrgmmInputError, PersistentHomologyCounter
-from drgmm_core.model.homology import _replay, h0_persistence, paper_l_max, scale_blocks
+from drgmm_core.model.homology import CONTEXT_WEIGHTS, _choose, _replay, h0_persistence, paper_l_max, scale_blocks
+
+
+def gudhi_h0(points, max_edge_length=np.inf):
+    """The oracle: gudhi's Rips H0 of points, as (barcode (N, 2) longest first, death edges (n, 3) by length) --
+    what the rule computed before the minimum spanning tree replaced it."""
+    rips = gudhi.RipsComplex(points=np.array(points, dtype=float), max_edge_length=float(max_edge_length))
+    st = rips.create_simplex_tree(max_dimension=1)
+    st.compute_persistence(min_persistence=-1.0, persistence_dim_max=False)
+    edges = [(*d, st.filtration(d)) for b, d in st.persistence_pairs() if len(b) == 1 and len(d) == 2]
+    edges = np.array(sorted(edges, key=lambda e: e[2]), dtype=float).reshape(-1, 3)
+    deaths = np.concatenate([edges[:, 2], np.full(len(points) - len(edges), np.inf)])
+    return np.column_stack([np.zeros(len(points)), np.sort(deaths)[::-1]]), edges
+
+
+def gudhi_rule(x, n_context, min_cluster_size=3):
+    """The component-count rule with gudhi's persistence pairs as the merges (the oracle of the counter):
+    (K, threshold, labels, chosen weight)."""
+    m = min(min_cluster_size, len(x))
+    best = None
+    for w in CONTEXT_WEIGHTS:
+        z = scale_blocks(x, n_context, w)
+        l_max = paper_l_max(z)
+        _, edges = gudhi_h0(z, l_max)
+        bars, _ = _replay(len(z), edges, m, l_max)
+        finite = bars[np.isfinite(bars[:, 1])]
+        k, thr, score = _choose(np.sort(finite[:, 1] - finite[:, 0])[::-1])
+        if best is None or score > best[2]:
+            best = (k, thr, score, w, edges, l_max)
+    k, thr, _, w, edges, l_max = best
+    labels = np.zeros(len(x), int) if k == 1 else _replay(len(x), edges, m, l_max, thr)[1]
+    return k, thr, labels, w
 
 
 def finite_deaths(barcode):
@@ -28,22 +61,41 @@ points_case = dict(seed=st.integers(0, 2**32 - 1), n=st.integers(2, 40), dim=st.
 
 @settings(max_examples=25, deadline=None)
 @given(**points_case)
-def test_h0_deaths_equal_single_linkage_heights(seed, n, dim):
+def test_h0_deaths_equal_gudhi_and_single_linkage(seed, n, dim):
     rng = np.random.default_rng(seed)
     P = rng.normal(size=(n, dim)) * rng.uniform(0.1, 10.0, size=dim)
     barcode, edges = h0_persistence(P)
     assert barcode.shape == (n, 2)
     np.testing.assert_array_equal(barcode[:, 0], 0.0)
     assert np.sum(np.isinf(barcode[:, 1])) == 1  # one immortal component
+    oracle, _ = gudhi_h0(P)
+    np.testing.assert_allclose(finite_deaths(barcode), finite_deaths(oracle), rtol=1e-12, atol=1e-12)
     heights = np.sort(linkage(P, "single")[:, 2])
     np.testing.assert_allclose(finite_deaths(barcode), heights, rtol=1e-12, atol=1e-12)
     # bars are reported longest first
     assert np.all(np.diff(barcode[:, 1]) <= 0)
-    # the death edges are real edges whose length is the distance of their end points, sorted
+    # the merges are sorted, and each joins two clusters at their single-linkage distance (brute force)
     assert edges.shape == (n - 1, 3)
-    i, j = edges[:, 0].astype(int), edges[:, 1].astype(int)
-    np.testing.assert_allclose(edges[:, 2], np.linalg.norm(P[i] - P[j], axis=1), rtol=1e-12)
     assert np.all(np.diff(edges[:, 2]) >= 0)
+    label = np.arange(n)
+    D = np.linalg.norm(P[:, None] - P[None], axis=2)
+    for i, j, h in edges:
+        a, b = label[int(i)], label[int(j)]
+        assert a != b
+        np.testing.assert_allclose(D[np.ix_(label == a, label == b)].min(), h, rtol=1e-12, atol=1e-12)
+        label[label == b] = a
+
+
+@pytest.mark.parametrize("n, dim", [(300, 3), (800, 34)])
+def test_h0_deaths_equal_gudhi_on_larger_sets(n, dim):
+    rng = np.random.default_rng(n + dim)
+    P = np.vstack([rng.normal(size=(n // 4, dim)) * rng.uniform(0.05, 1.0) + rng.normal(size=dim) * 5
+                   for _ in range(4)])
+    for bound in (np.inf, paper_l_max(P), 0.3):
+        ours, _ = h0_persistence(P, bound)
+        oracle, _ = gudhi_h0(P, bound)
+        assert np.sum(np.isinf(ours[:, 1])) == np.sum(np.isinf(oracle[:, 1]))
+        np.testing.assert_allclose(finite_deaths(ours), finite_deaths(oracle), rtol=1e-12, atol=1e-12)
 
 
 def test_h0_deaths_equal_single_linkage_heights_with_clusters_and_duplicates():
@@ -52,6 +104,7 @@ def test_h0_deaths_equal_single_linkage_heights_with_clusters_and_duplicates():
     P = np.vstack([P, P[:3]])  # exact duplicates: zero-length merges
     barcode, _ = h0_persistence(P)
     np.testing.assert_allclose(finite_deaths(barcode), np.sort(linkage(P, "single")[:, 2]), atol=1e-12)
+    np.testing.assert_allclose(finite_deaths(barcode), finite_deaths(gudhi_h0(P)[0]), rtol=1e-12, atol=1e-12)
     assert np.sum(finite_deaths(barcode) == 0.0) >= 3
 
 
@@ -68,6 +121,8 @@ def test_bounded_filtration_keeps_the_merges_below_the_bound(seed, n, dim, frac)
     if np.any(np.isclose(heights, bound, rtol=1e-9)):
         return
     np.testing.assert_allclose(finite_deaths(barcode), kept, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(finite_deaths(barcode), finite_deaths(gudhi_h0(P, bound)[0]), rtol=1e-12,
+                               atol=1e-12)
     assert np.sum(np.isinf(barcode[:, 1])) == n - len(kept)
     assert len(edges) == len(kept)
 
@@ -207,7 +262,7 @@ def test_counter_rejects_bad_settings(kwargs):
         PersistentHomologyCounter(**kwargs)
 
 
-def test_pdist_sanity_of_the_edge_lengths_used_by_gudhi():
+def test_pdist_sanity_of_the_merge_heights():
     # the Rips 1-skeleton uses Euclidean distances: the largest death is at most the largest pairwise distance
     rng = np.random.default_rng(6)
     P = rng.normal(size=(20, 4))
@@ -215,3 +270,41 @@ def test_pdist_sanity_of_the_edge_lengths_used_by_gudhi():
     assert finite_deaths(barcode).max() <= pdist(P).max()
     # and the smallest death is the closest pair
     np.testing.assert_allclose(finite_deaths(barcode).min(), pdist(P).min(), rtol=1e-12)
+
+
+def _reaching_like(rng, n, n_context=7, n_latent=27):
+    """Points shaped like the benchmark's [s; nu]: a uniform goal, a choice, latents affine in the goal plus a
+    per-choice offset and noise."""
+    goal = rng.uniform(-1, 1, (n, n_context - 1))
+    choice = rng.integers(1, 3, n)
+    A = rng.normal(size=(n_context - 1, n_latent))
+    offset = rng.normal(size=(2, n_latent)) * 3
+    nu = goal @ A + offset[choice - 1] + 0.2 * rng.normal(size=(n, n_latent))
+    return np.column_stack([goal, choice, nu])
+
+
+@pytest.mark.parametrize("case", ["clusters", "reaching", "shared", "duplicates"])
+def test_counter_equals_the_gudhi_rule(case):
+    # the whole rule (the context-weight scan, the size filter, the cut, the labels) on gudhi's merges and on ours
+    rng = np.random.default_rng(7)
+    if case == "clusters":
+        x, n_ctx = clustered(rng, 5, 30, n_context=2, n_latent=6)[0], 2
+    elif case == "reaching":
+        x, n_ctx = _reaching_like(rng, 400), 7
+    elif case == "shared":
+        s = rng.uniform(0, 1, (200, 2))
+        mode = rng.integers(0, 2, 200)
+        x = np.column_stack([s, 3 * (2 * mode - 1) + 0.3 * rng.normal(size=200), s @ rng.normal(size=(2, 3))])
+        n_ctx = 2
+    else:
+        x, _ = clustered(rng, 3, 20)
+        x, n_ctx = np.vstack([x, x[:7], x[30:33]]), 1
+    res = PersistentHomologyCounter().fit(x, n_ctx)
+    k, thr, labels, w = gudhi_rule(x, n_ctx)
+    assert res.n_components == k
+    assert res.settings["context_weight"] == w
+    np.testing.assert_allclose(res.threshold, thr, rtol=1e-10)
+    assert same_partition(res.labels, labels)
+    z = scale_blocks(x, n_ctx, w)
+    oracle, _ = gudhi_h0(z, paper_l_max(z))
+    np.testing.assert_allclose(finite_deaths(res.barcode), finite_deaths(oracle), rtol=1e-12, atol=1e-12)

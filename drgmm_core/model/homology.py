@@ -8,10 +8,14 @@ The rule (documented with its measurements in docs/homology.md):
    (default) steps 2-4 run for w in (1, 3, 10, 30) and the scaling whose largest persistence gap is the most
    decisive (the largest fraction of the longest finite bar) is kept: when the context selects the action (the
    letters) the context must lead, when several actions share one context the latent block must count as much.
-2. Build the Vietoris-Rips filtration of the scaled points with gudhi, its 1-skeleton bounded by the paper's
-   L_max = 1/2 sqrt(N_d max_i lambda_i) (lambda_i the eigenvalues of the covariance of the scaled x), and read
-   the H0 barcode (every bar is born at 0; its death is a single-linkage merge height).
-3. Size-filtered persistence: replay the H0 merges (gudhi's persistence pairs) with a union-find. A cluster is
+2. Read the H0 barcode of the Vietoris-Rips filtration of the scaled points, its 1-skeleton bounded by the
+   paper's L_max = 1/2 sqrt(N_d max_i lambda_i) (lambda_i the eigenvalues of the covariance of the scaled x).
+   Every H0 bar is born at 0 and dies at a single-linkage merge height, i.e. at an edge of the Euclidean minimum
+   spanning tree, so the barcode is computed from that tree (scipy's single linkage, O(N_d^2) time and no
+   simplex tree); the bound keeps the merges of height <= L_max. gudhi's Rips persistence gives the same deaths
+   (tests/test_homology.py checks them to 1e-12); the context-weight scan computes the latent block's pairwise
+   distances once for every weight.
+3. Size-filtered persistence: replay the H0 merges (the tree's edges by height) with a union-find. A cluster is
    *born* when it first holds ``min_cluster_size`` demonstrations and *dies* when it merges with an older
    cluster that is also that large (elder rule). Single outlier demonstrations never form a cluster, however
    late they merge.
@@ -23,8 +27,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import gudhi
 import numpy as np
+from scipy.cluster.hierarchy import linkage
+from scipy.spatial.distance import pdist
 
 from ..errors import DrgmmInputError
 
@@ -80,26 +85,66 @@ def paper_l_max(x: np.ndarray) -> float:
     return 0.5 * float(np.sqrt(len(x) * max(lam.max(), 0.0)))
 
 
+def _merges(sq_dist: np.ndarray, n_points: int, max_edge_length: float = np.inf) -> np.ndarray:
+    """The H0 merges of N points from their condensed squared distances, by single linkage (a minimum spanning
+    tree: Prim's algorithm in scipy, O(N^2) time, O(N) extra memory).
+
+    Parameters
+    ----------
+    sq_dist : ndarray, shape (N (N - 1) / 2,)
+        Condensed squared Euclidean distances (``pdist(points, "sqeuclidean")``); squaring does not change the
+        tree, the heights are their square roots.
+    n_points : int
+        N.
+    max_edge_length : float
+        Merges above it are left out (the bounded filtration's 1-skeleton).
+
+    Returns
+    -------
+    ndarray, shape (n_finite, 3)
+        (i, j, height) by increasing height: i and j are points of the two clusters that merge at that height.
+    """
+    if n_points < 2:
+        return np.zeros((0, 3))
+    Z = linkage(sq_dist, "single")
+    a, b = Z[:, 0].astype(np.intp), Z[:, 1].astype(np.intp)
+    rep = np.arange(2 * n_points - 1)  # a point of every cluster of the tree: cluster n + k is merge k
+    for k in range(n_points - 1):
+        rep[n_points + k] = rep[a[k]]
+    height = np.sqrt(Z[:, 2])
+    keep = height <= max_edge_length  # heights are non-decreasing: a prefix
+    return np.column_stack([rep[a[keep]], rep[b[keep]], height[keep]]).astype(float)
+
+
+def _barcode(n_points: int, edges: np.ndarray) -> np.ndarray:
+    """The H0 barcode (N, 2) of the merges ``edges`` (n_finite, 3): every bar born at 0, the deaths longest
+    first, the N - n_finite surviving components immortal (death inf)."""
+    deaths = np.concatenate([edges[:, 2], np.full(n_points - len(edges), np.inf)])
+    return np.column_stack([np.zeros(n_points), np.sort(deaths)[::-1]])
+
+
 def h0_persistence(points: np.ndarray, max_edge_length: float = np.inf
                    ) -> tuple[np.ndarray, np.ndarray]:
-    """H0 of the Rips filtration by gudhi.
+    """H0 persistence of the Rips filtration of points, from their Euclidean minimum spanning tree.
 
-    Returns the barcode (N, 2) of (birth, death) and the finite death edges (n_finite, 3) as (i, j, length),
-    sorted by length: the merges of single linkage.
+    Parameters
+    ----------
+    points : ndarray, shape (N, D)
+    max_edge_length : float
+        Bound of the Rips 1-skeleton (inf: unbounded).
+
+    Returns
+    -------
+    barcode : ndarray, shape (N, 2)
+        (birth, death), birth 0, deaths longest first; the components that survive the bound die at inf.
+    edges : ndarray, shape (n_finite, 3)
+        The finite deaths as merges (i, j, height) by increasing height, i and j points of the two merged
+        clusters (the merges of single linkage).
     """
-    # a fresh C array: gudhi misreads arrays with a zero stride, e.g. the (N, 1) view ``v[:, None]``
-    rips = gudhi.RipsComplex(points=np.array(points, dtype=float), max_edge_length=float(max_edge_length))
-    st = rips.create_simplex_tree(max_dimension=1)
-    st.compute_persistence(min_persistence=-1.0, persistence_dim_max=False)
-    edges = []
-    for birth_simplex, death_simplex in st.persistence_pairs():
-        if len(birth_simplex) == 1 and len(death_simplex) == 2:
-            i, j = death_simplex
-            edges.append((i, j, st.filtration(death_simplex)))
-    edges = np.array(sorted(edges, key=lambda e: e[2]), dtype=float).reshape(-1, 3)
-    deaths = np.concatenate([edges[:, 2], np.full(len(points) - len(edges), np.inf)])
-    barcode = np.column_stack([np.zeros(len(points)), np.sort(deaths)[::-1]])
-    return barcode, edges
+    p = np.asarray(points, dtype=float)
+    p = p.reshape(len(p), -1)
+    edges = _merges(pdist(p, "sqeuclidean"), len(p), float(max_edge_length))
+    return _barcode(len(p), edges), edges
 
 
 def _find(parent: list[int], i: int) -> int:
@@ -220,15 +265,36 @@ class PersistentHomologyCounter:
         self.context_weight = context_weight if context_weight == "auto" else float(context_weight)
         self.bound_by_l_max = bool(bound_by_l_max)
 
-    def _analyse(self, x: np.ndarray, n_context: int, weight: float, m: int) -> dict:
-        z = scale_blocks(x, n_context, weight)
+    def _analyse(self, z: np.ndarray, weight: float, m: int, sq_dist: np.ndarray) -> dict:
+        """Steps 2-4 on the points z (N, D) scaled with the context weight ``weight``; ``sq_dist``
+        (N (N - 1) / 2,) holds their condensed squared distances."""
         l_max = paper_l_max(z)
-        barcode, edges = h0_persistence(z, l_max if self.bound_by_l_max else np.inf)
+        edges = _merges(sq_dist, len(z), l_max if self.bound_by_l_max else np.inf)
         bars, _ = _replay(len(z), edges, m, l_max)
         finite = bars[np.isfinite(bars[:, 1])]
         k, threshold, score = _choose(np.sort(finite[:, 1] - finite[:, 0])[::-1])
-        return {"weight": weight, "z": z, "l_max": l_max, "barcode": barcode, "edges": edges, "bars": bars,
-                "finite": finite, "k": k, "threshold": threshold, "score": score}
+        return {"weight": weight, "z": z, "l_max": l_max, "barcode": _barcode(len(z), edges), "edges": edges,
+                "bars": bars, "finite": finite, "k": k, "threshold": threshold, "score": score}
+
+    def _scan(self, x: np.ndarray, n_context: int, weights: tuple[float, ...], m: int) -> list[dict]:
+        """:meth:`_analyse` for every context weight, sharing the work: the latent block (the same at every
+        weight) has its squared distances computed once; each weight adds those of its context block in one
+        reused buffer (O(N^2) memory for two condensed matrices whatever the number of weights)."""
+        if len(weights) == 1:
+            z = scale_blocks(x, n_context, weights[0])
+            return [self._analyse(z, weights[0], m, pdist(z, "sqeuclidean"))]
+        latent = None
+        buf = None
+        scans = []
+        for w in weights:
+            z = scale_blocks(x, n_context, w)
+            if latent is None:
+                latent = pdist(z[:, n_context:], "sqeuclidean")
+                buf = np.empty_like(latent)
+            pdist(z[:, :n_context], "sqeuclidean", out=buf)
+            buf += latent
+            scans.append(self._analyse(z, w, m, buf))
+        return scans
 
     def fit(self, x: np.ndarray, n_context: int) -> HomologyResult:
         """Count the components of x.
@@ -251,7 +317,7 @@ class PersistentHomologyCounter:
         weights = CONTEXT_WEIGHTS if self.context_weight == "auto" else (self.context_weight,)
         if n_context == 0 or n_context == x.shape[1]:
             weights = (1.0,)  # one block only: the weight is irrelevant
-        scans = [self._analyse(x, n_context, w, m) for w in weights]
+        scans = self._scan(x, n_context, weights, m)
         best = max(scans, key=lambda r: r["score"])  # first (smallest weight) wins ties
         k, threshold = best["k"], best["threshold"]
         if k == 1:
