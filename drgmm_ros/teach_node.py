@@ -212,8 +212,7 @@ class TeachNode(Node):
 
     def _recording_failed(self, why: str) -> None:
         self.recording_error = why
-        text = f"recording {self.n_started} can no longer be kept: joint states with {why}" \
-            if not why.startswith("the recording") else f"recording {self.n_started} can no longer be kept: {why}"
+        text = f"recording {self.n_started} can no longer be kept: {why}"
         self.get_logger().warning(text)
         self.status.publish("warn", text, self._values())
 
@@ -284,8 +283,7 @@ class TeachNode(Node):
         self.recorder, self.recording_context, self.recording_error = None, None, ""
         n = self.n_started
         if error:
-            return False, f"refused: recording {n} not kept: joint states with {error}" \
-                if not error.startswith("the recording") else f"refused: recording {n} not kept: {error}"
+            return False, f"refused: recording {n} not kept: {error}"
         if len(rec) == 0:
             return False, f"refused: recording {n} not kept: no joint states were received while recording"
         try:

@@ -18,7 +18,7 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 VENV = Path(sys.prefix)
 COLCON = VENV / "bin" / "colcon"
-NODES = ["perception_node", "policy_node", "learner_node", "camera_sim_node", "executor_sim_node"]
+NODES = ["perception_node", "policy_node", "learner_node", "camera_sim_node", "executor_sim_node", "teach_node"]
 
 
 def _docker_packages() -> list[str]:
@@ -45,7 +45,7 @@ def test_colcon_builds_what_the_dockerfile_builds(tmp_path):
         assert (inst / "drgmm_ros" / "lib" / "drgmm_ros" / exe).exists(), exe  # what `ros2 run drgmm_ros X` runs
     share = inst / "drgmm_bringup" / "share" / "drgmm_bringup"
     assert (share / "launch" / "feeding.launch.py").exists()
-    for name in ("perception", "policy", "learner", "camera_sim", "executor_sim"):
+    for name in ("perception", "policy", "learner", "camera_sim", "executor_sim", "teach"):
         assert (share / "config" / f"{name}.yaml").exists(), name
     assert (inst / "drgmm_ros" / "share" / "drgmm_ros" / "models" / "feeding.npz").exists()
     _check_installed_packages(inst / "drgmm_ros")

@@ -208,8 +208,8 @@ def test_one_tool_definition_the_policy_plans_and_the_executor_scores(tmp_path):
 #: params file -> (module, node class) of drgmm_ros
 PARAMS_FILES = {"perception": ("perception_node", "PerceptionNode"), "policy": ("policy_node", "PolicyNode"),
                 "learner": ("learner_node", "LearnerNode"), "camera_sim": ("camera_sim_node", "CameraSimNode"),
-                "executor_sim": ("executor_sim_node", "ExecutorSimNode")}
-USES_ROBOT = ("policy", "executor_sim")
+                "executor_sim": ("executor_sim_node", "ExecutorSimNode"), "teach": ("teach_node", "TeachNode")}
+USES_ROBOT = ("policy", "executor_sim", "teach")
 
 
 @pytest.mark.parametrize("name", sorted(PARAMS_FILES))
