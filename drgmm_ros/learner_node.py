@@ -124,8 +124,8 @@ class LearnerNode(Node):
 
         lr = self.learner
         self.get_logger().info(
-            f"model v{lr.version} ({lr.model_path}), journal {lr.journal.path}: {len(lr.rollouts)} rollouts, "
-            f"{len(lr.rewards)} rewards replayed, {lr.pending} pending; batch_size={lr.batch_size}, "
+            f"model v{lr.version} ({lr.model_path}), journal {lr.journal.path}: {lr.counts()['rollouts']} rollouts, "
+            f"{lr.counts()['rewards']} rewards replayed, {lr.pending} pending; batch_size={lr.batch_size}, "
             f"forgetting={lr.forgetting}, epsilon={lr.epsilon}")
         self._announce()
         self._schedule_update()
@@ -138,10 +138,14 @@ class LearnerNode(Node):
             rid = rollout.id
             known = self.learner.rollouts.get(rid)
             if not self.learner.add_rollout(rollout):  # every check is the Learner's
-                same = np.array_equal(known.context, rollout.context) and np.array_equal(known.latent,
-                                                                                         rollout.latent)
-                self.get_logger().info(f"rollout {rid} repeated{'' if same else ' with different data'}: "
-                                       "the first one is kept")
+                if known is None:  # consumed: its data is in the model, no longer in memory
+                    self.get_logger().info(f"rollout {rid} repeated (used by an update already): the first one "
+                                           "is kept")
+                else:
+                    same = np.array_equal(known.context, rollout.context) and np.array_equal(known.latent,
+                                                                                             rollout.latent)
+                    self.get_logger().info(f"rollout {rid} repeated{'' if same else ' with different data'}: "
+                                           "the first one is kept")
         except DrgmmInputError as exc:
             self._refuse("rollout", exc)
             return
@@ -156,7 +160,8 @@ class LearnerNode(Node):
             rid, value = conv.reward_from_msg(msg)
             old = self.learner.rewards.get(rid)
             if not self.learner.add_reward(rid, value):
-                self.get_logger().info(f"reward for {rid} repeated ({value} after {old}): the first one is kept")
+                first = "one used by an update already" if old is None else old
+                self.get_logger().info(f"reward for {rid} repeated ({value} after {first}): the first one is kept")
         except DrgmmInputError as exc:
             self._refuse("reward", exc)
             return
@@ -197,7 +202,8 @@ class LearnerNode(Node):
         lr = self.learner
         response.success = True
         response.message = (f"saved model v{lr.version} to {model_file} and the learner state ({lr.pending} pending, "
-                            f"{len(lr.rollouts)} rollouts, {len(lr.rewards)} rewards) to {state_file}; the journal "
+                            f"{lr.counts()['rollouts']} rollouts, {lr.counts()['rewards']} rewards) to {state_file}; "
+                            f"the journal "
                             f"{lr.journal.path} is on disk already (fsync per record) and is what a restart replays")
         self.get_logger().info(response.message)
         return response

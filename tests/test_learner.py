@@ -158,7 +158,7 @@ def test_sigkill_at_any_moment_loses_no_acknowledged_reward(model_file, tmp_path
         out, _ = p.communicate(timeout=max(1.0, deadline - time.monotonic()))
         acked.update(line.split()[1] for line in out.splitlines() if line.startswith("ack "))
         learner = Learner(model_file, tmp_path, batch_size=5)  # must open whatever the kill left
-        known = set(learner.rollouts) & set(learner.rewards)
+        known = (set(learner.rollouts) & set(learner.rewards)) | learner.consumed
         assert acked <= known, sorted(acked - known)[:5]
         assert learner.model.gmm_.n_components >= 1  # the current model file loads
         learner.close()

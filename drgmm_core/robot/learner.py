@@ -20,7 +20,7 @@ import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any, Iterator, NamedTuple
 
 import numpy as np
 
@@ -31,41 +31,62 @@ from .trajectory import Trajectory
 
 
 class Journal:
-    """Append-only JSON-lines file with fsync after every record."""
+    """Append-only JSON-lines file with fsync after every record.
+
+    The journal is not held in memory: :meth:`replay` streams its records from the file (one line at a time),
+    so opening and replaying a journal of any length needs the memory of one record.
+    """
 
     def __init__(self, path: str | os.PathLike) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.records = self._read_and_repair()
+        self._repair()
         self._fh = open(self.path, "a", encoding="utf-8")
 
-    def _read_and_repair(self) -> list[dict[str, Any]]:
+    def _repair(self) -> None:
+        """Cut a torn last line (everything after the last newline: a crash in the middle of a write), reading
+        the file's end only."""
         if not self.path.exists():
-            return []
-        data = self.path.read_bytes()
-        good_end = data.rfind(b"\n") + 1  # everything after the last newline is a torn write
-        records = []
-        for line in data[:good_end].splitlines():
-            if not line.strip():
-                continue
-            try:
-                rec = json.loads(line)
-            except ValueError:
-                continue  # a damaged line (should not happen with fsync'ed appends): skip it, keep the rest
-            if isinstance(rec, dict):
-                records.append(rec)
-        if good_end < len(data):
-            with open(self.path, "r+b") as fh:
+            return
+        with open(self.path, "r+b") as fh:
+            size = fh.seek(0, os.SEEK_END)
+            good_end, pos = 0, size
+            while pos > 0:
+                step = min(1 << 16, pos)
+                pos -= step
+                fh.seek(pos)
+                k = fh.read(step).rfind(b"\n")
+                if k >= 0:
+                    good_end = pos + k + 1
+                    break
+            if good_end < size:
                 fh.truncate(good_end)
                 fh.flush()
                 os.fsync(fh.fileno())
-        return records
+
+    def replay(self) -> Iterator[dict[str, Any]]:
+        """The records in the order they were appended, read from the file as they are consumed (a damaged line,
+        which fsync'ed appends should never leave, is skipped)."""
+        with open(self.path, "rb") as fh:
+            for line in fh:
+                if not line.strip():
+                    continue
+                try:
+                    rec = json.loads(line)
+                except ValueError:
+                    continue
+                if isinstance(rec, dict):
+                    yield rec
+
+    @property
+    def records(self) -> list[dict[str, Any]]:
+        """Every record, read from the file now (for tools and tests; the learner streams :meth:`replay`)."""
+        return list(self.replay())
 
     def append(self, record: dict[str, Any]) -> None:
         self._fh.write(json.dumps(record, allow_nan=False, separators=(",", ":")) + "\n")
         self._fh.flush()
         os.fsync(self._fh.fileno())
-        self.records.append(record)
 
     def close(self) -> None:
         self._fh.close()
@@ -146,11 +167,18 @@ class Learner:
     model : DrGmmModel
         The current model; ``version`` its version, ``model_path`` its file.
     rollouts : dict of str to Rollout
-        Journaled rollouts by id (context, latent, component, model_version).
+        Journaled rollouts not used by an update yet, by id (context, latent, component, model_version).
     rewards : dict of str to float
-        Journaled rewards by rollout id.
+        Journaled rewards not used by an update yet, by rollout id.
     consumed : set of str
-        Ids used by an update already.
+        Ids used by an update already (their rollouts and rewards are dropped from memory; the ids stay, so that
+        a repeated id is still recognised).
+
+    Notes
+    -----
+    Memory is what the learner keeps — the data waiting for an update and one id per consumed rollout — not the
+    length of the run: the journal is streamed at start (:meth:`Journal.replay`), an update drops the rollouts
+    and rewards it consumed.
     """
 
     def __init__(self, model_path: str | os.PathLike, out_dir: str | os.PathLike, batch_size: int = 10,
@@ -170,23 +198,40 @@ class Learner:
         self.rollouts: dict[str, Rollout] = {}
         self.rewards: dict[str, float] = {}
         self.consumed: set[str] = set()
+        self._n_rollouts = 0  # journaled, consumed ones included
+        self._n_rewards = 0
         self.model_path = Path(model_path)
         self.model = DrGmmModel.load(self.model_path)
         self._replay()
 
     # ------------------------------------------------------------------ state
     def _replay(self) -> None:
+        """Rebuild the state from the journal in one streamed pass: an update record drops the rollouts and
+        rewards it consumed (they precede it in the journal), so memory never holds more than the run's pending
+        data."""
         last_update = None
-        for rec in self.journal.records:
+        rollouts, rewards, consumed = self.rollouts, self.rewards, self.consumed
+        for rec in self.journal.replay():
             kind = rec.get("type")
             if kind == "rollout":
-                self.rollouts[rec["id"]] = Rollout(rec["id"], np.asarray(rec["context"], float),
-                                                   np.asarray(rec["latent"], float), int(rec.get("component", -1)),
-                                                   int(rec.get("model_version", 0)))
+                rid = rec["id"]
+                if rid in rollouts or rid in consumed:
+                    continue
+                rollouts[rid] = Rollout(rid, np.asarray(rec["context"], float), np.asarray(rec["latent"], float),
+                                        int(rec.get("component", -1)), int(rec.get("model_version", 0)))
+                self._n_rollouts += 1
             elif kind == "reward":
-                self.rewards[rec["rollout_id"]] = float(rec["reward"])
+                rid = rec["rollout_id"]
+                if rid in rewards or rid in consumed:
+                    continue
+                rewards[rid] = float(rec["reward"])
+                self._n_rewards += 1
             elif kind == "update":
-                self.consumed.update(rec["consumed"])
+                ids = rec["consumed"]
+                consumed.update(ids)
+                for rid in ids:
+                    rollouts.pop(rid, None)
+                    rewards.pop(rid, None)
                 self.model_path = Path(rec["path"])
                 last_update = rec
         if last_update is not None:
@@ -225,9 +270,8 @@ class Learner:
 
     def counts(self) -> dict[str, int]:
         """Bookkeeping for a status: rollouts, rewards, unpaired of each, consumed, pending."""
-        rewarded = set(self.rewards)
-        return {"pending": self.pending, "rollouts": len(self.rollouts), "rewards": len(self.rewards),
-                "unpaired_rollouts": sum(1 for r in self.rollouts if r not in rewarded),
+        return {"pending": self.pending, "rollouts": self._n_rollouts, "rewards": self._n_rewards,
+                "unpaired_rollouts": sum(1 for r in self.rollouts if r not in self.rewards),
                 "unpaired_rewards": sum(1 for r in self.rewards if r not in self.rollouts),
                 "consumed": len(self.consumed)}
 
@@ -281,15 +325,17 @@ class Learner:
         Returns
         -------
         bool
-            True when journaled; False when its id was known already (the first one is kept).
+            True when journaled; False when its id was known already, pending or used by an update (the first
+            one is kept).
         """
         ctx, lat = self.check_rollout(rollout)
-        if rollout.id in self.rollouts:
+        if rollout.id in self.rollouts or rollout.id in self.consumed:
             return False
         self.journal.append({"type": "rollout", "id": rollout.id, "context": ctx.tolist(), "latent": lat.tolist(),
                              "component": int(rollout.component), "model_version": int(rollout.model_version)})
         self.rollouts[rollout.id] = Rollout(rollout.id, ctx, lat, int(rollout.component),
                                             int(rollout.model_version))
+        self._n_rollouts += 1
         return True
 
     def add_reward(self, rollout_id: str, reward: float) -> bool:
@@ -298,16 +344,18 @@ class Learner:
         Returns
         -------
         bool
-            True when journaled; False when that rollout had a reward already (the first one is kept).
+            True when journaled; False when that rollout had a reward already, pending or used by an update (the
+            first one is kept).
         """
         if not rollout_id:
             raise DrgmmInputError("reward without a rollout id")
         if not math.isfinite(float(reward)):
             raise DrgmmInputError(f"reward for {rollout_id} is not finite")
-        if rollout_id in self.rewards:
+        if rollout_id in self.rewards or rollout_id in self.consumed:
             return False
         self.journal.append({"type": "reward", "rollout_id": rollout_id, "reward": float(reward)})
         self.rewards[rollout_id] = float(reward)
+        self._n_rewards += 1
         return True
 
     def submit_reward(self, rollout_id: str, reward: float) -> str:
@@ -335,6 +383,9 @@ class Learner:
         if rollout_id in self.rewards:
             raise DrgmmInputError(f"rollout {rollout_id} has a reward already ({self.rewards[rollout_id]:g}): the "
                                   "first one is kept")
+        if rollout_id in self.consumed:
+            raise DrgmmInputError(f"rollout {rollout_id} has a reward already, used by an update: the first one is "
+                                  "kept")
         if not math.isfinite(float(reward)):
             raise DrgmmInputError(f"reward for {rollout_id} is not finite")
         if rollout_id not in self.rollouts:
@@ -384,6 +435,8 @@ class Learner:
         self.journal.append({"type": "update", "version": int(new.version_), "path": str(path),
                              "consumed": list(ids)})
         self.consumed.update(ids)
+        for rid in ids:  # their data is in the model now; the ids stay in consumed
+            del self.rollouts[rid], self.rewards[rid]
         self.model, self.model_path = new, path
         return UpdateResult(int(new.version_), path, len(ids), float(R.mean()), new)
 
