@@ -14,6 +14,16 @@ bags are rosbag2 bags that ``ros2 bag play`` reads):
                    [--clock [HZ]] [-n NS]
     drgmm bag info BAG [--json]
     drgmm demo [--episodes 30] [--out build/demo] [--batch-size 10] [--seed S]
+    drgmm demos from-bag BAG -o DEMOS.npz [--joint-states TOPIC] [--context TOPIC] [--rest-velocity V]
+                         [--min-duration S] [--min-rest S] [--n-steps N] [--label L] [--append] [--urdf PATH]
+                         [--tip-frame F] [--tool-offset X Y Z R P YAW] [--joint-names J,...] [--json]
+    drgmm teach-sim [--demos 40] [--out build/teach/demos.npz] [--seed S] [--json]
+
+``demos from-bag`` turns a bag recorded while teaching (``sensor_msgs/JointState`` and ``drgmm_interfaces/Context``)
+into a demo set (:mod:`drgmm_core.robot.teaching`): one demonstration per motion between rests, each with the latest
+context (in the bag's time) before it starts, its poses the forward kinematics of the robot of ``robot.yaml`` (the
+policy's: ``--urdf``, ``--tip-frame``, ``--tool-offset``, ``--joint-names`` override it); a bad message is skipped
+with a warning. ``teach-sim`` is :func:`drgmm_ros.teach_sim.cmd_teach_sim`.
 
 Topic names resolve as a node's do: a relative name (``drgmm/context``, the default) in the tool's namespace
 (``--namespace``/``-n``, or ``--ros-args -r __ns:=/arm1``), so ``drgmm context pub ... -n /arm1`` reaches the
@@ -51,6 +61,7 @@ from drgmm_core.errors import DrgmmError
 ROS_COMMANDS = ("context", "act", "bag")
 DEFAULT_CONTEXT_TOPIC = "drgmm/context"
 DEFAULT_POLICY_NODE = "policy_node"
+DEFAULT_JOINT_STATES_TOPIC = "joint_states"
 #: exit statuses of ``drgmm act``: the policy acted; it answered with no action (or refused the goal); errors are 2
 ACTED, NO_ACTION = 0, 1
 
@@ -81,6 +92,9 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--batch-size", type=int, default=10, help="rewarded rollouts per model update")
     d.add_argument("--seed", type=int, default=0, help="seed of the scenes and of the policy's samples")
     d.set_defaults(func=cmd_demo)
+    _add_demos(sub.add_parser("demos", help="demo sets from teaching: a bag recorded while teaching -> a demo set"))
+    _add_teach_sim(sub.add_parser("teach-sim", help="simulated kinesthetic teaching: camera_sim, perception, "
+                                                    "teach_node and a simulated teacher -> a demo set"))
     return p
 
 
@@ -175,6 +189,48 @@ def _add_bag(b: argparse.ArgumentParser) -> None:
     info.add_argument("bag")
     info.add_argument("--json", action="store_true")
     info.set_defaults(func=cmd_bag_info)
+
+
+def _add_demos(d: argparse.ArgumentParser) -> None:
+    dsub = d.add_subparsers(dest="action", required=True, parser_class=core.OneLineParser)
+    fb = dsub.add_parser("from-bag", help="one demonstration per motion between rests of a bag's joint states, "
+                                          "each with the latest context before it starts")
+    fb.add_argument("bag")
+    fb.add_argument("-o", "--output", required=True, metavar="DEMOS.npz", help="the demo set to write (atomically)")
+    fb.add_argument("--joint-states", default=DEFAULT_JOINT_STATES_TOPIC, metavar="TOPIC",
+                    help=f"sensor_msgs/JointState topic (default {DEFAULT_JOINT_STATES_TOPIC}; relative = under /)")
+    fb.add_argument("--context", default=DEFAULT_CONTEXT_TOPIC, metavar="TOPIC",
+                    help=f"drgmm_interfaces/Context topic (default {DEFAULT_CONTEXT_TOPIC})")
+    fb.add_argument("--rest-velocity", type=float, default=None, metavar="V",
+                    help="joint speed norm (rad/s) below which the arm is at rest (default 0.05)")
+    fb.add_argument("--min-duration", type=float, default=None, metavar="S",
+                    help="shortest motion kept, s (default 1.0)")
+    fb.add_argument("--min-rest", type=float, default=0.5, metavar="S",
+                    help="a rest shorter than S s inside a motion does not end it (default 0.5)")
+    fb.add_argument("--n-steps", type=int, default=None, metavar="N",
+                    help="resample every demonstration to N points uniform in time (default 0: keep the samples)")
+    fb.add_argument("--label", type=int, default=-1, help="label of every demonstration (default -1: none)")
+    fb.add_argument("--append", action="store_true", help="append to the demo set when it exists")
+    fb.add_argument("--urdf", default=None, metavar="PATH",
+                    help="the robot's URDF (default robot.yaml's urdf_path: the Panda of example-robot-data)")
+    fb.add_argument("--tip-frame", default=None, metavar="F", help="frame the tool is attached to (default "
+                                                                   "robot.yaml's)")
+    fb.add_argument("--tool-offset", type=float, nargs=6, default=None, metavar=("X", "Y", "Z", "R", "P", "YAW"),
+                    help="the tool in the tip frame, m and rad (default robot.yaml's: the feeding spoon); all "
+                         "zeros = the tip frame itself")
+    fb.add_argument("--joint-names", default=None, metavar="J,...", help="the controlled joints, comma-separated "
+                                                                         "(default robot.yaml's)")
+    fb.add_argument("--json", action="store_true",
+                    help="print one JSON object: n_demos, demos (duration, samples, context, start), skipped")
+    fb.set_defaults(func=cmd_demos_from_bag)
+
+
+def _add_teach_sim(t: argparse.ArgumentParser) -> None:
+    t.add_argument("--demos", type=int, default=40, help="demonstrations to teach (default 40)")
+    t.add_argument("--out", default="build/teach/demos.npz", help="the demo set (default build/teach/demos.npz)")
+    t.add_argument("--seed", type=int, default=0, help="seed of the scenes and of the teacher")
+    t.add_argument("--json", action="store_true", help="print one JSON object")
+    t.set_defaults(func=cmd_teach_sim)
 
 
 # ----------------------------------------------------------------- ROS session
@@ -767,6 +823,131 @@ def cmd_bag_info(a: argparse.Namespace) -> None:
           f"messages: {info['message_count']}")
     for t, d in info["topics"].items():
         print(f"  {t}  {d['type']}  {d['count']}")
+
+
+# ----------------------------------------------------------------- teaching
+JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
+CONTEXT_TYPE = "drgmm_interfaces/msg/Context"
+
+
+def robot_defaults() -> dict[str, Any]:
+    """The robot parameters of the shipped ``robot.yaml`` (urdf_path, tip_frame, tool_frame, tool_offset,
+    joint_names, robot_description)."""
+    from ruamel.yaml import YAML
+
+    from .resources import params_file
+
+    path = params_file("robot")
+    data = YAML(typ="safe").load(path.read_text()) or {}
+    out: dict[str, Any] = {}
+    for key in data.values():
+        out.update((key or {}).get("ros__parameters", {}) or {})
+    return out
+
+
+def _bag_topic(name: str) -> str:
+    name = name.strip()
+    if not name:
+        raise CliError("empty topic name")
+    return name if name.startswith("/") else "/" + name
+
+
+def cmd_demos_from_bag(a: argparse.Namespace) -> None:
+    import numpy as np
+
+    from drgmm_core.robot.context import Context
+    from drgmm_core.robot.kinematics import build_robot
+    from drgmm_core.robot.teaching import JointRecorder, TeachSettings, demonstrations_from_stream, save_demos
+
+    from . import env
+    from .bags import bag_info, deserialize, iter_raw
+
+    env.configure()  # rclpy deserializes the messages (no DDS traffic)
+    base = TeachSettings()
+    settings = TeachSettings(base.rest_velocity if a.rest_velocity is None else a.rest_velocity,
+                             base.min_duration if a.min_duration is None else a.min_duration,
+                             base.n_steps if a.n_steps is None else a.n_steps)
+    if not (math.isfinite(a.min_rest) and a.min_rest >= 0):
+        raise CliError(f"--min-rest must be >= 0 s, got {a.min_rest}")
+    js_topic, ctx_topic = _bag_topic(a.joint_states), _bag_topic(a.context)
+    info = bag_info(a.bag)
+    for topic, typ in ((js_topic, JOINT_STATE_TYPE), (ctx_topic, CONTEXT_TYPE)):
+        if topic not in info["topics"]:
+            has = ", ".join(info["topics"]) or "no topics"
+            raise CliError(f"topic {topic} is not in bag {a.bag} (it has {has})")
+        if info["topics"][topic]["type"] != typ:
+            raise CliError(f"topic {topic} of bag {a.bag} is {info['topics'][topic]['type']}, not {typ}")
+    d = robot_defaults()
+    joints = [j.strip() for j in a.joint_names.split(",") if j.strip()] if a.joint_names else d["joint_names"]
+    robot = build_robot(a.urdf if a.urdf is not None else d.get("urdf_path", ""),
+                        a.tip_frame or d["tip_frame"],
+                        joints, a.tool_offset if a.tool_offset is not None else d["tool_offset"],
+                        d.get("tool_frame", "tool"), None)
+    from .conversions import context_from_msg, joint_state_from_msg
+
+    rec = JointRecorder(robot.joint_names)
+    order: list[float] = []  # the bag's time of every recorded sample
+    contexts: list[tuple[float, Context]] = []
+    bad: dict[str, list[str]] = {"joint state": [], "context": []}
+    n_js = 0
+    for m in iter_raw(a.bag, [js_topic, ctx_topic]):
+        t_bag = m.t_ns * 1e-9
+        try:
+            msg = deserialize(m.data, m.msgtype)
+            if m.topic == ctx_topic:
+                c = context_from_msg(msg)
+                contexts.append((t_bag, c))
+                continue
+            n_js += 1
+            before = len(rec)
+            rec.add(joint_state_from_msg(msg), t_bag)
+            if len(rec) > before:
+                order.append(t_bag)
+        except Exception as exc:  # noqa: BLE001 - a bad message is skipped and reported, never fatal
+            kind = "context" if m.topic == ctx_topic else "joint state"
+            bad[kind].append(f"{kind} at {t_bag - info['start_ns'] * 1e-9:.3f} s: {_error_line(exc)}")
+    if n_js == 0:
+        raise CliError(f"bag {a.bag} has no joint states on {js_topic}")
+    if len(rec) < 2:
+        why = bad["joint state"][0] if bad["joint state"] else f"missing joints {', '.join(rec.missing)}"
+        raise CliError(f"bag {a.bag}: no usable joint states on {js_topic} ({why})")
+    if not contexts:
+        why = f" ({bad['context'][0]})" if bad["context"] else ""
+        raise CliError(f"bag {a.bag} has no usable context on {ctx_topic}{why}")
+    demos, skipped = demonstrations_from_stream(robot, rec.times, rec.positions, contexts, settings,
+                                                np.array(order), a.label, a.min_rest)
+    if not demos:
+        why = f": {skipped[0]}" if skipped else ""
+        raise CliError(f"bag {a.bag}: no motion between rests of at least {settings.min_duration:g} s{why}")
+    out = save_demos(a.output, demos, append=a.append)
+    notes = bad["joint state"] + bad["context"] + skipped
+    for note in notes[:10]:
+        print(f"drgmm: warning: {note}", file=sys.stderr)
+    if len(notes) > 10:
+        print(f"drgmm: warning: ... and {len(notes) - 10} more", file=sys.stderr)
+    t0 = rec.times[0]
+    if a.json:
+        print(json.dumps({
+            "n_demos": len(demos), "output": str(a.output), "n_demos_in_file": out.n_demos,
+            "demos": [{"duration": dm.duration, "samples": dm.n_samples, "context": dm.context.tolist(),
+                       "context_names": list(dm.context_names), "label": dm.label, "start": dm.start - t0}
+                      for dm in demos],
+            "skipped": skipped, "bad_messages": {k: len(v) for k, v in bad.items()}}))
+        return
+    for i, dm in enumerate(demos):
+        print(f"demo {i}: {dm.summary()}, from {dm.start - t0:.2f} s")
+    total = f" ({out.n_demos} in the file)" if out.n_demos != len(demos) else ""
+    print(f"{len(demos)} demonstrations{total} -> {a.output}", flush=True)
+
+
+def cmd_teach_sim(a: argparse.Namespace) -> int:
+    if a.demos < 1:
+        raise CliError("--demos must be >= 1")
+    try:
+        from .teach_sim import cmd_teach_sim as run
+    except ImportError as exc:
+        raise CliError(f"drgmm teach-sim is not available: drgmm_ros.teach_sim cannot be imported ({exc})") from None
+    return run(a)
 
 
 # ----------------------------------------------------------------- main

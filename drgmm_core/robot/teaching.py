@@ -421,6 +421,8 @@ class Demonstration:
     label : int
         A known grouping (e.g. the food), :data:`NO_LABEL` = none.
     joint_names : tuple of str, length n or 0
+    start : float
+        The time of its first sample on the recording's clock (s; ``times`` count from there).
     """
 
     times: np.ndarray
@@ -430,6 +432,7 @@ class Demonstration:
     context_names: tuple[str, ...] = ()
     label: int = NO_LABEL
     joint_names: tuple[str, ...] = field(default=())
+    start: float = 0.0
 
     @property
     def duration(self) -> float:
@@ -511,7 +514,7 @@ def demonstration(robot: RobotModel, times, positions, context, context_names: S
                               f"{settings.min_duration:g} s")
     t, Q = resample(t, Q, settings.n_steps)
     Y = pose_vectors(robot, Q, reference)
-    return Demonstration(t - t[0], Q, Y, s, names, int(label), tuple(robot.joint_names))
+    return Demonstration(t - t[0], Q, Y, s, names, int(label), tuple(robot.joint_names), float(t[0]))
 
 
 def demo_set(demos: Sequence[Demonstration], dof_names: Sequence[str] = POSE_DOF_NAMES) -> DemoSet:
@@ -546,6 +549,60 @@ def demo_set(demos: Sequence[Demonstration], dof_names: Sequence[str] = POSE_DOF
                                   f"{list(names)}")
     return DemoSet([d.poses for d in demos], np.stack([np.asarray(d.context, float) for d in demos]),
                    list(dof_names), list(names), np.array([int(d.label) for d in demos], int))
+
+
+def demonstrations_from_stream(robot: RobotModel, times, positions, contexts: Sequence[tuple[float, object]],
+                               settings: TeachSettings = TeachSettings(), order_times=None, label: int = NO_LABEL,
+                               min_rest: float = 0.5, max_gap: float = 0.5,
+                               reference: np.ndarray | None = None) -> tuple[list[Demonstration], list[str]]:
+    """The demonstrations of a long joint stream (a bag recorded while teaching): one per motion between rests
+    (:func:`split_motions`), each with the latest context before it starts.
+
+    Parameters
+    ----------
+    robot : RobotModel
+    times : ndarray, shape (T,)
+        The joint states' times (stamps), non-decreasing.
+    positions : ndarray, shape (T, n)
+    contexts : sequence of (float, Context-like)
+        (time, context) in time order; a context has ``values`` and ``names``
+        (:class:`drgmm_core.robot.context.Context`).
+    settings : TeachSettings
+        ``rest_velocity``, ``min_duration``, ``n_steps``.
+    order_times : ndarray, shape (T,), optional
+        The joint states' times on the clock of the contexts' times (e.g. when a bag received them); default
+        ``times``.
+    label : int
+    min_rest, max_gap : float
+        Of :func:`split_motions`.
+    reference : ndarray, shape (3, 3), optional
+
+    Returns
+    -------
+    demos : list of Demonstration
+    skipped : list of str
+        One line per motion not kept (no context before it, or refused by :func:`demonstration`).
+    """
+    t, Q = _check_path(times, positions)
+    order = t if order_times is None else np.asarray(order_times, float).reshape(-1)
+    if order.shape != t.shape:
+        raise DrgmmInputError(f"order_times ({order.size},) for {t.size} joint states")
+    ctx_t = np.array([float(c[0]) for c in contexts], float)
+    demos: list[Demonstration] = []
+    skipped: list[str] = []
+    for s, e in split_motions(t, Q, settings.rest_velocity, settings.min_duration, min_rest, max_gap):
+        k = int(np.searchsorted(ctx_t, order[s], side="right")) - 1
+        where = f"motion at {t[s] - t[0]:.2f}-{t[e - 1] - t[0]:.2f} s"
+        if k < 0:
+            skipped.append(f"{where}: no context before it")
+            continue
+        c = contexts[k][1]
+        try:
+            demos.append(demonstration(robot, t[s:e], Q[s:e], c.values, tuple(c.names), label, settings,
+                                       reference))
+        except DrgmmInputError as exc:
+            skipped.append(f"{where}: {exc}")
+    return demos, skipped
 
 
 def save_demos(path: str | os.PathLike, demos: Sequence[Demonstration], append: bool = False) -> DemoSet:

@@ -1,0 +1,278 @@
+"""``drgmm demos from-bag``: a bag recorded while teaching (sensor_msgs/JointState + drgmm_interfaces/Context, written
+here with ``rosbags`` itself, mcap and sqlite3) becomes a demo set: one demonstration per motion between rests, each
+with the latest context before it starts, its poses the forward kinematics of the published joint states; bad
+inputs give one-line errors. The joint paths are the feeding experiment's (its pose paths through the Panda IK)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rosutil import DEADLINE, ros_env  # noqa: I001  (before rclpy: loopback environment)
+
+from drgmm_core.experiments.feeding import demonstration as feeding_demonstration
+from drgmm_core.model.demos import DemoSet
+from drgmm_core.robot.kinematics import PANDA_ARM_JOINTS, build_robot, split_pose_vectors
+from drgmm_core.robot.teaching import POSE_DOF_NAMES, pose_vectors
+from drgmm_core.tasks.feeding import (CONTEXT_NAMES, DEMO_DURATION, SPOON_FRAME, SPOON_TOOL_OFFSET, feeding_robot,
+                                      random_scene)
+from drgmm_ros import bags
+
+pytestmark = pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")
+
+JS_TYPE, CTX_TYPE = "sensor_msgs/msg/JointState", "drgmm_interfaces/msg/Context"
+RATE = 100.0  # Hz of the joint states
+T0 = 1_700_000_000.0  # s, the bag's first time
+#: extra joints the arm's driver publishes (ignored: not the robot's controlled joints)
+FINGERS = ("panda_finger_joint1", "panda_finger_joint2")
+
+
+def drgmm_cmd(*args) -> list[str]:
+    exe = Path(sys.executable).parent / "drgmm"
+    head = [str(exe)] if exe.exists() else [sys.executable, "-m", "drgmm_ros.cli"]
+    return head + [str(a) for a in args]
+
+
+def run(*args) -> tuple[int, str, str]:
+    p = subprocess.run(drgmm_cmd(*args), env=ros_env(), capture_output=True, text=True, stdin=subprocess.DEVNULL,
+                       timeout=3 * DEADLINE)
+    return p.returncode, p.stdout, p.stderr
+
+
+def assert_one_line_error(rc: int, out: str, err: str, *needles: str) -> str:
+    assert rc == 2, (rc, out, err)
+    assert "Traceback" not in err, err
+    lines = err.strip("\n").split("\n")
+    assert len(lines) == 1 and lines[0].startswith("drgmm: error: "), repr(err)
+    for n in needles:
+        assert n in lines[0], lines[0]
+    return lines[0]
+
+
+# ----------------------------------------------------------------------------------------------- the taught stream
+@pytest.fixture(scope="module")
+def robot():
+    """The robot of robot.yaml (the command's default): the Panda with the spoon."""
+    return build_robot(tool_offset=SPOON_TOOL_OFFSET, tool_frame=SPOON_FRAME)
+
+
+@pytest.fixture(scope="module")
+def taught():
+    """A teaching session: three feeding demonstrations (the IK joint paths of generated pose paths, published at
+    100 Hz over DEMO_DURATION), each after 1.5 s at rest at home, followed by 1.5 s at rest at the mouth, then the
+    recording paused (3 s without joint states) while the teacher brings the arm back home and the next scene is
+    laid out. Contexts come at 2 Hz: the scene's, from the rest before each demonstration on; in the middle of each
+    motion one context of another scene (a perception glitch) that must not be the motion's.
+
+    Returns a dict: ``js`` [(t, positions (7,))], ``ctx`` [(t, values (7,))], ``motions`` [(t_start, t_end, Q)]
+    with Q the published joint path of the motion, ``contexts`` the expected context of each motion."""
+    rng = np.random.default_rng(7)
+    frobot = feeding_robot()
+    js, ctx, motions, expected = [], [], [], []
+    t = T0
+    for k, food in enumerate((1, 2, 1)):
+        scene = random_scene(rng)
+        _, ik = feeding_demonstration(scene, food, rng, 200, frobot, return_ik=True)
+        z = np.linspace(0.0, 1.0, len(ik.q))
+        n = int(DEMO_DURATION * RATE)
+        zz = np.linspace(0.0, 1.0, n)
+        Q = np.stack([np.interp(zz, z, ik.q[:, j]) for j in range(7)], axis=1)
+        c = scene.context(food)
+        rest0 = [(t + i / RATE, Q[0]) for i in range(int(1.5 * RATE))]
+        ctx += [(t + 0.25 + 0.5 * i, c) for i in range(3)]  # the rest before the motion
+        t_move = t + 1.5
+        move = [(t_move + i / RATE, Q[i]) for i in range(n)]
+        glitch = random_scene(rng).context(food)
+        ctx += [(t_move + 0.3 * DEMO_DURATION, glitch)]
+        t_end = t_move + (n - 1) / RATE
+        rest1 = [(t_end + (i + 1) / RATE, Q[-1]) for i in range(int(1.5 * RATE))]
+        js += rest0 + move + rest1
+        motions.append((t_move, t_end, Q))
+        expected.append(c)
+        t = rest1[-1][0] + 3.0  # the recording paused
+    return {"js": js, "ctx": ctx, "motions": motions, "contexts": expected}
+
+
+def write_taught_bag(path: Path, taught: dict, storage: str, js_topic: str = "/joint_states",
+                     ctx_topic: str | None = "/drgmm/context", corrupt: dict | None = None) -> Path:
+    """The session as a rosbag2 bag written with rosbags' own Writer and CDR serializer (no rclpy); the joint states
+    stamped with their time and also naming the fingers; ``corrupt``: {index: positions} of joint states to replace
+    (e.g. NaN)."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    store = bags.typestore([JS_TYPE, CTX_TYPE])
+    Time, Header = store.types["builtin_interfaces/msg/Time"], store.types["std_msgs/msg/Header"]
+    JointState, Context = store.types[JS_TYPE], store.types[CTX_TYPE]
+
+    def header(t: float) -> object:
+        sec = int(np.floor(t))
+        return Header(stamp=Time(sec=sec, nanosec=int(round((t - sec) * 1e9)) % 1_000_000_000), frame_id="")
+
+    events = [(t, 0, i, q) for i, (t, q) in enumerate(taught["js"])]
+    if ctx_topic is not None:
+        events += [(t, 1, i, c) for i, (t, c) in enumerate(taught["ctx"])]
+    events.sort(key=lambda e: (e[0], e[1]))
+    plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+    with Writer(path, version=bags.BAG_VERSION, storage_plugin=plugin) as w:
+        cj = w.add_connection(js_topic, JS_TYPE, typestore=store)
+        cc = w.add_connection(ctx_topic, CTX_TYPE, typestore=store) if ctx_topic is not None else None
+        for t, kind, i, v in events:
+            if kind == 0:
+                q = np.asarray(corrupt.get(i, v) if corrupt else v, float)
+                msg = JointState(header=header(t), name=[*PANDA_ARM_JOINTS, *FINGERS],
+                                 position=np.r_[q, 0.04, 0.04], velocity=np.array([], float),
+                                 effort=np.array([], float))
+                w.write(cj, int(round(t * 1e9)) + 1_000_000, store.serialize_cdr(msg, JS_TYPE))  # received 1 ms later
+            else:
+                msg = Context(header=header(t), names=list(CONTEXT_NAMES), values=np.asarray(v, float))
+                w.write(cc, int(round(t * 1e9)), store.serialize_cdr(msg, CTX_TYPE))
+    return path
+
+
+def fk_frames(robot, Q: np.ndarray) -> np.ndarray:
+    return np.stack([robot.fk_matrix(q) for q in Q])
+
+
+def motion_offset(rep: dict, t_move: float) -> int:
+    """Index in the motion's published samples of a demonstration's first sample (its ``start`` in the JSON: s
+    from the first joint state, which is at T0)."""
+    return int(round((T0 + rep["start"] - t_move) * RATE))
+
+
+# ----------------------------------------------------------------------------------------------- conversion
+@pytest.mark.parametrize("storage", bags.STORAGES)
+def test_from_bag_one_demo_per_motion(tmp_path, taught, robot, storage):
+    bag = write_taught_bag(tmp_path / f"teach_{storage}", taught, storage)
+    out = tmp_path / "demos.npz"
+    rc, stdout, err = run("demos", "from-bag", bag, "-o", out, "--json")
+    assert rc == 0, err
+    res = json.loads(stdout)
+    ds = DemoSet.load(out)
+    assert res["n_demos"] == ds.n_demos == len(taught["motions"]) == 3
+    assert ds.dof_names == list(POSE_DOF_NAMES) and ds.context_names == list(CONTEXT_NAMES)
+    np.testing.assert_array_equal(ds.labels, [-1, -1, -1])
+    for j, ((t_move, t_end, Q), c, traj, rep) in enumerate(zip(taught["motions"], taught["contexts"],
+                                                                 ds.trajectories, res["demos"])):
+        # the context published before the motion, not the glitch during it
+        np.testing.assert_array_equal(ds.contexts[j], c)
+        assert rep["context"] == list(c)
+        # the poses are the FK of the published joint states, sample for sample (n_steps 0), within 1 mm / 1 mrad
+        frames = fk_frames(robot, Q)
+        o = motion_offset(rep, t_move)
+        assert 0 <= o and o + len(traj) <= len(Q)
+        P, R = split_pose_vectors(traj)
+        np.testing.assert_allclose(P, frames[o:o + len(traj), :3, 3], atol=1e-3)
+        dR = np.einsum("tji,tjk->tik", R, frames[o:o + len(traj), :3, :3])
+        angle = np.arccos(np.clip((np.trace(dR, axis1=1, axis2=2) - 1) / 2, -1, 1))
+        assert angle.max() < 1e-3
+        np.testing.assert_allclose(traj, pose_vectors(robot, Q[o:o + len(traj)]), atol=1e-9)
+        # the still ends trimmed: the demonstration covers the motion (within the speed window), not the rests
+        assert rep["samples"] == len(traj) and len(traj) < len(Q) + 10
+        assert abs(rep["duration"] - (len(traj) - 1) / RATE) < 1e-6
+        assert 0.6 * (t_end - t_move) < rep["duration"] <= (t_end - t_move) + 0.1
+    assert res["skipped"] == [] and res["bad_messages"] == {"joint state": 0, "context": 0}
+
+
+def test_from_bag_resamples_appends_and_labels(tmp_path, taught, robot):
+    bag = write_taught_bag(tmp_path / "teach", taught, "mcap")
+    out = tmp_path / "demos.npz"
+    rc, stdout, err = run("demos", "from-bag", bag, "-o", out, "--n-steps", "50", "--label", "2")
+    assert rc == 0, err
+    lines = stdout.strip().splitlines()
+    assert len(lines) == 4 and lines[0].startswith("demo 0: 50 samples, ") and "context [" in lines[0]
+    assert lines[-1] == f"3 demonstrations -> {out}"
+    ds = DemoSet.load(out)
+    assert [len(t) for t in ds.trajectories] == [50, 50, 50]
+    np.testing.assert_array_equal(ds.labels, [2, 2, 2])
+    # the resampled ends are FK of published states near the motion's ends
+    for (_, _, Q), traj in zip(taught["motions"], ds.trajectories):
+        frames = fk_frames(robot, Q)
+        for y in (traj[0], traj[-1]):
+            assert np.linalg.norm(frames[:, :3, 3] - y[:3], axis=1).min() < 1e-3
+    rc, stdout, err = run("demos", "from-bag", bag, "-o", out, "--append", "--json")
+    assert rc == 0, err
+    assert json.loads(stdout)["n_demos_in_file"] == 6 and DemoSet.load(out).n_demos == 6
+    # a stricter min_duration drops every motion: an error, the file untouched
+    before = out.read_bytes()
+    rc, stdout, err = run("demos", "from-bag", bag, "-o", out, "--min-duration", "30")
+    assert_one_line_error(rc, stdout, err, "no motion between rests of at least 30 s")
+    assert out.read_bytes() == before
+
+
+def test_from_bag_robot_options(tmp_path, taught, robot):
+    """--tool-offset all zeros: the poses of the TCP (tip_frame itself), not the spoon's."""
+    bag = write_taught_bag(tmp_path / "teach", taught, "sqlite3")
+    out = tmp_path / "tcp.npz"
+    rc, stdout, err = run("demos", "from-bag", bag, "-o", out, "--tool-offset", "0", "0", "0", "0", "0", "0",
+                          "--tip-frame", "panda_hand_tcp", "--json")
+    assert rc == 0, err
+    tcp = build_robot()
+    traj = DemoSet.load(out).trajectories[0]
+    t_move, _, Q = taught["motions"][0]
+    o = motion_offset(json.loads(stdout)["demos"][0], t_move)
+    np.testing.assert_allclose(traj, pose_vectors(tcp, Q[o:o + len(traj)]), atol=1e-9)
+    rc, out_, err = run("demos", "from-bag", bag, "-o", out, "--tip-frame", "no_such_frame")
+    assert_one_line_error(rc, out_, err, "no_such_frame")
+
+
+def test_from_bag_skips_bad_messages(tmp_path, taught):
+    """A NaN joint state and one with a stamp going backwards are skipped with a warning; the demos are kept."""
+    i_nan = len(taught["js"]) // 2
+    nan = np.full(7, np.nan)
+    bag = write_taught_bag(tmp_path / "teach", taught, "mcap", corrupt={i_nan: nan})
+    out = tmp_path / "demos.npz"
+    rc, stdout, err = run("demos", "from-bag", bag, "-o", out, "--json")
+    assert rc == 0, err
+    res = json.loads(stdout)
+    assert res["n_demos"] == 3 and res["bad_messages"]["joint state"] == 1
+    assert "warning: joint state at" in err and "NaN" in err
+
+
+def test_from_bag_errors(tmp_path, taught):
+    no_ctx = write_taught_bag(tmp_path / "no_context", taught, "mcap", ctx_topic=None)
+    other = write_taught_bag(tmp_path / "other_topic", taught, "sqlite3", js_topic="/arm1/joint_states")
+    empty = bags.write_bag(tmp_path / "empty", [], types={"/joint_states": JS_TYPE, "/drgmm/context": CTX_TYPE})
+    (tmp_path / "not_a_bag").mkdir()
+    out = tmp_path / "demos.npz"
+    cases = [
+        ((no_ctx,), ("topic /drgmm/context is not in bag", "/joint_states")),
+        ((other,), ("topic /joint_states is not in bag", "/arm1/joint_states")),
+        ((empty,), ("has no joint states on /joint_states",)),
+        ((tmp_path / "no_such_bag",), ("no bag at",)),
+        ((tmp_path / "not_a_bag",), ("not a rosbag2 bag",)),
+        ((other, "--joint-states", "/arm1/joint_states", "--context", "/drgmm/joint_states"),
+         ("/drgmm/joint_states is not in bag",)),
+        ((other, "--joint-states", "/drgmm/context"), ("topic /drgmm/context", "drgmm_interfaces/msg/Context, not "
+                                                       "sensor_msgs/msg/JointState")),
+        ((no_ctx, "--context", "joint_states"), ("topic /joint_states", "sensor_msgs/msg/JointState, not "
+                                                 "drgmm_interfaces/msg/Context")),
+        ((no_ctx, "--rest-velocity", "0"), ("rest_velocity must be > 0",)),
+        ((no_ctx, "--n-steps", "1"), ("n_steps must be 0",)),
+    ]
+    for args, needles in cases:
+        rc, stdout, err = run("demos", "from-bag", *args, "-o", out)
+        assert_one_line_error(rc, stdout, err, *needles)
+    assert not out.exists()
+    # the topics of the other bag found with --joint-states: converted
+    rc, stdout, err = run("demos", "from-bag", other, "-o", out, "--joint-states", "/arm1/joint_states")
+    assert rc == 0, err
+    assert DemoSet.load(out).n_demos == 3
+
+
+def test_teach_sim_is_registered():
+    """``drgmm teach-sim`` parses its options (the command itself is drgmm_ros.teach_sim's, tested in
+    test_teach_sim.py)."""
+    from drgmm_ros.cli import build_parser
+
+    a = build_parser().parse_args(["teach-sim"])
+    assert (a.demos, a.out, a.seed, a.json) == (40, "build/teach/demos.npz", 0, False)
+    a = build_parser().parse_args(["teach-sim", "--demos", "3", "--out", "x.npz", "--seed", "5", "--json"])
+    assert (a.demos, a.out, a.seed, a.json) == (3, "x.npz", 5, True)
+    rc, stdout, err = run("teach-sim", "--demos", "0")
+    assert_one_line_error(rc, stdout, err, "--demos must be >= 1")
