@@ -1,0 +1,354 @@
+"""``drgmm teach-sim``: simulated kinesthetic teaching over ROS 2 — what a person teaching the real arm does, played by
+a simulated teacher, recorded by the real ``teach_node``.
+
+    camera_sim_node --image--> perception_node --drgmm/context--> teach_node <--joint_states-- [teacher]
+         ^  sim/next_episode, drgmm/food                              ^  ~/start ~/stop ~/save      |
+         +---------------------------------------------------------- [teacher] ---------------------+
+
+Every node is its own process over DDS on loopback (as ``drgmm demo`` runs them); the teacher is this process. Per
+demonstration it
+
+1. asks for the food (soup, apple in turn: ``drgmm/food``, which the camera and the perception follow) and the
+   ``label`` of the teach node (the food code, as the generated demo sets label them);
+2. waits for the perceived context of the camera's scene with that food (the third perception after the scene or
+   the food changed);
+3. moves the simulated arm — ``joint_states`` (``sensor_msgs/JointState``) at :data:`RATE` Hz of stamps — from home
+   along a feeding demonstration of that scene (:func:`drgmm_core.experiments.feeding.demonstration`: the key poses
+   of the food, jittered, through the Panda IK to a joint path) with human timing (:func:`human_joint_path`: a
+   duration of 8-12 s, a speed that varies along the motion, pauses of 0.5-1.5 s before and after, a tremor of
+   about 0.5 mrad), calling ``~/start`` in the pause before and ``~/stop`` in the pause after;
+4. brings the arm back home (not recorded) and asks the camera for the next scene (``sim/next_episode``).
+
+A refused demonstration (e.g. a context that aged while the machine was busy) is taught again in the same scene.
+Finally ``~/save`` writes the demo set (``--out``, replaced). The teacher runs faster than real time
+(:data:`SPEEDUP`): the joint states' stamps, not their arrival, are the recorder's clock, so the demonstrations keep
+their human timing. Then ``drgmm fit DEMOS.npz -o MODEL.npz --n-basis 15 --rho 0.998`` gives the feeding model and
+``policy_node -p model_path:=MODEL.npz`` acts with it (README, "Teach your own model").
+
+The nodes get the params files of drgmm_bringup (:func:`drgmm_ros.resources.params_file`): ``robot.yaml`` then
+``teach.yaml`` for teach_node (the one tool definition, the policy's), ``camera_sim.yaml``, ``perception.yaml``.
+Their logs go to ``<out's directory>/logs``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from drgmm_core.errors import DrgmmInputError
+
+#: Hz of the simulated arm's joint states (their stamps)
+RATE = 100.0
+#: the teacher publishes this many times faster than its stamps advance (40 demonstrations in a few minutes)
+SPEEDUP = 5.0
+#: frames per second of the simulated camera during teaching (the context is needed once per demonstration)
+CAMERA_RATE = 5.0
+#: points of each taught demonstration (the generated feeding demonstrations' N_STEPS)
+N_STEPS = 200
+TEACH_NODE = "/teach_node"
+DURATION_RANGE = (8.0, 12.0)  # s of motion of one demonstration
+PAUSE_RANGE = (0.5, 1.5)  # s still before and after it
+TREMOR = 5e-4  # rad: standard deviation of the tremor of each joint
+SPEED_VARIATION = (0.02, 0.10)  # amplitude range of each of the two sinusoids of the phase speed (1 = nominal)
+RETURN_DURATION = 2.0  # s to bring the arm back home between demonstrations (not recorded)
+
+
+# ============================================================================ the teacher's motion (ROS-free)
+def human_joint_path(q_phase: np.ndarray, rng: np.random.Generator, rate: float = RATE
+                     ) -> tuple[np.ndarray, np.ndarray, tuple[float, float]]:
+    """A joint path over the phase played with human timing.
+
+    Parameters
+    ----------
+    q_phase : ndarray, shape (N, n)
+        The demonstration's joint path on a uniform phase grid 0..1 (its IK solution).
+    rng : numpy Generator
+    rate : float
+        Hz of the samples.
+
+    Returns
+    -------
+    times : ndarray, shape (T,)
+        Seconds from 0, 1 / rate apart.
+    positions : ndarray, shape (T, n)
+        The still start (a pause of :data:`PAUSE_RANGE` s), the motion over a duration of :data:`DURATION_RANGE`
+        s whose speed varies along the way (the phase advances at 1 + two slow sinusoids of random amplitudes up to
+        0.25, frequencies and phases), the still end (another pause); a tremor on every joint throughout (a sum of
+        three 1-3 Hz sinusoids, :data:`TREMOR` rad standard deviation: its joint speed stays well below a
+        rest_velocity of 0.05 rad/s, so the pauses read as rests).
+    (motion_start, motion_end) : (float, float)
+        Seconds of the motion's start and end in ``times``.
+    """
+    from scipy.interpolate import PchipInterpolator
+
+    Q = np.asarray(q_phase, float)
+    duration = rng.uniform(*DURATION_RANGE)
+    p0, p1 = rng.uniform(*PAUSE_RANGE), rng.uniform(*PAUSE_RANGE)
+    n_move = int(round(duration * rate)) + 1
+    u = np.linspace(0.0, 1.0, n_move)
+    speed = np.ones(n_move)
+    for _ in range(2):
+        speed += rng.uniform(*SPEED_VARIATION) * np.sin(2 * np.pi * rng.uniform(0.3, 1.5) * u + rng.uniform(0, 2 * np.pi))
+    z = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]))])
+    z /= z[-1]
+    motion = PchipInterpolator(np.linspace(0.0, 1.0, len(Q)), Q, axis=0)(z)
+    n0, n1 = int(round(p0 * rate)), int(round(p1 * rate))
+    positions = np.concatenate([np.repeat(Q[:1], n0, axis=0), motion, np.repeat(Q[-1:], n1, axis=0)])
+    times = np.arange(len(positions)) / rate
+    tremor = np.zeros_like(positions)
+    for _ in range(3):
+        f = rng.uniform(1.0, 3.0, size=Q.shape[1])
+        ph = rng.uniform(0.0, 2 * np.pi, size=Q.shape[1])
+        tremor += np.sin(2 * np.pi * f[None, :] * times[:, None] + ph[None, :])
+    positions = positions + TREMOR * np.sqrt(2.0 / 3.0) * tremor
+    return times, positions, (n0 / rate, (n0 + n_move - 1) / rate)
+
+
+def return_path(q_from: np.ndarray, q_to: np.ndarray, rate: float = RATE,
+                duration: float = RETURN_DURATION) -> np.ndarray:
+    """(T, n) a smooth (quintic, at rest at both ends) joint path from ``q_from`` to ``q_to``."""
+    s = np.linspace(0.0, 1.0, max(int(round(duration * rate)), 2))
+    w = 10 * s**3 - 15 * s**4 + 6 * s**5
+    return np.asarray(q_from, float)[None, :] + w[:, None] * (np.asarray(q_to, float) - np.asarray(q_from, float))
+
+
+# ============================================================================ over ROS
+class Teacher:
+    """The teacher's ROS participant: perceived contexts and the scene's truth in; joint states, the food, the
+    next-episode trigger and the teach node's services out."""
+
+    def __init__(self, procs, log_dir: Path) -> None:
+        import rclpy
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Empty, String
+        from std_srvs.srv import Trigger
+
+        from . import conversions as conv
+        from .node_utils import reliable_qos
+
+        self.rclpy, self.conv, self.procs, self.log_dir = rclpy, conv, procs, log_dir
+        self.JointState, self.Trigger = JointState, Trigger
+        rclpy.init()
+        self.node = n = rclpy.create_node("drgmm_teacher")
+        self.stream = None  # the last perceived context (drgmm_core.robot.context.Context)
+        self.stream_wall = 0.0
+        self.truth: np.ndarray | None = None
+        self.n_stream = self.n_stream_at_scene = self.scene = 0
+        n.create_subscription(conv.Context, "drgmm/context", self._on_stream, 10)
+        n.create_subscription(conv.Context, "sim/context_truth", self._on_truth, 10)
+        self.js_pub = n.create_publisher(JointState, "joint_states", 50)
+        self.next_pub = n.create_publisher(Empty, "sim/next_episode", 10)
+        self.food_pub = n.create_publisher(String, "drgmm/food", reliable_qos(10))
+        self.clients = {s: n.create_client(Trigger, f"{TEACH_NODE}/{s}") for s in ("start", "stop", "save")}
+        from rcl_interfaces.srv import SetParameters
+
+        self.SetParameters = SetParameters
+        self.param_client = n.create_client(SetParameters, f"{TEACH_NODE}/set_parameters")
+        self.stamp = time.time()  # the arm's clock (s): RATE samples per second of stamps
+        self.q = None  # where the simulated arm is
+
+    # ------------------------------------------------------------------ inputs
+    def _on_stream(self, msg) -> None:
+        try:
+            self.stream = self.conv.context_from_msg(msg)
+        except DrgmmInputError:
+            return
+        self.stream_wall = time.monotonic()
+        self.n_stream += 1
+
+    def _on_truth(self, msg) -> None:
+        try:
+            new = self.conv.context_from_msg(msg).values
+        except DrgmmInputError:
+            return
+        if self.truth is None or np.max(np.abs(new[:6] - self.truth[:6])) > 1e-9:
+            self.scene += 1
+            self.n_stream_at_scene = self.n_stream
+        self.truth = np.array(new)
+
+    # ------------------------------------------------------------------ waiting, calling
+    def spin_until(self, pred: Callable[[], bool], timeout: float, what: str) -> None:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            self.rclpy.spin_once(self.node, timeout_sec=0.02)
+            if pred():
+                return
+            self.procs.check_alive()
+        raise RuntimeError(f"timed out after {timeout:.0f} s waiting for {what}; logs in {self.log_dir}")
+
+    def call(self, service: str, timeout: float = 60.0) -> tuple[bool, str]:
+        client = self.clients[service]
+        self.spin_until(client.service_is_ready, timeout, f"the service {TEACH_NODE}/{service}")
+        future = client.call_async(self.Trigger.Request())
+        self.spin_until(future.done, timeout, f"the answer of {TEACH_NODE}/{service}")
+        res = future.result()
+        return bool(res.success), str(res.message)
+
+    def set_label(self, label: int, timeout: float = 60.0) -> None:
+        from rclpy.parameter import Parameter
+
+        self.spin_until(self.param_client.service_is_ready, timeout, f"{TEACH_NODE}/set_parameters")
+        req = self.SetParameters.Request(parameters=[Parameter("label", value=int(label)).to_parameter_msg()])
+        future = self.param_client.call_async(req)
+        self.spin_until(future.done, timeout, f"the answer of {TEACH_NODE}/set_parameters")
+        if not all(r.successful for r in future.result().results):
+            raise RuntimeError(f"teach_node refused label {label}: {future.result().results}")
+
+    def wait_ready(self, timeout: float = 120.0) -> None:
+        self.spin_until(lambda: self.stream is not None and self.truth is not None, timeout,
+                        "a context from perception_node and the camera's truth")
+        self.spin_until(lambda: self.js_pub.get_subscription_count() > 0 and all(
+            c.service_is_ready() for c in self.clients.values()) and self.food_pub.get_subscription_count() >= 2,
+            timeout, "teach_node, camera_sim_node and perception_node to connect")
+
+    # ------------------------------------------------------------------ the arm
+    def publish(self, positions: np.ndarray, names: list[str], spin_every: int = 10) -> None:
+        """Publish the rows of ``positions`` as joint states, one per 1/RATE s of stamps, SPEEDUP times faster than
+        real time."""
+        wall0 = time.monotonic()
+        for k, q in enumerate(positions):
+            self.stamp += 1.0 / RATE
+            msg = self.JointState(name=names, position=[float(v) for v in q])
+            msg.header.stamp = self.conv.time_to_msg(self.stamp)
+            self.js_pub.publish(msg)
+            self.q = np.asarray(q, float)
+            if k % spin_every == 0:
+                self.rclpy.spin_once(self.node, timeout_sec=0.0)
+            lag = wall0 + (k + 1) / (RATE * SPEEDUP) - time.monotonic()
+            if lag > 0:
+                time.sleep(lag)
+
+    def close(self) -> None:
+        from .teardown import run_bounded
+
+        def steps() -> None:
+            self.node.destroy_node()
+            self.rclpy.try_shutdown()
+
+        run_bounded(steps, "drgmm teach-sim")
+
+
+def _params(*names: str) -> list[str]:
+    from .resources import params_file
+
+    return [a for f in names for a in ("--params-file", str(params_file(f)))]
+
+
+def start_nodes(procs, out: Path, seed: int) -> None:
+    """camera_sim_node (scene sequence of ``seed``, :data:`CAMERA_RATE` fps), perception_node, teach_node (robot.yaml
+    + teach.yaml, ``out_path`` = ``out`` replaced, :data:`N_STEPS` points)."""
+    procs.start("camera_sim", "camera_sim_node", [*_params("camera_sim"), "-p", f"seed:={seed}",
+                                                  "-p", f"rate:={CAMERA_RATE!r}"])
+    procs.start("perception", "perception_node", _params("perception"))
+    procs.start("teach", "teach_node", [*_params("robot", "teach"), "-p", f"out_path:={out}",
+                                        "-p", "append:=false", "-p", f"n_steps:={N_STEPS}"])
+
+
+def teach_one(teacher: Teacher, index: int, food: str, robot, rng: np.random.Generator, timeout: float,
+              max_tries: int = 3) -> dict[str, Any]:
+    """Teach demonstration ``index`` (food ``food``) in the camera's current scene; returns its row."""
+    from drgmm_core.experiments.feeding import demonstration
+    from drgmm_core.tasks.feeding import FOOD_CODES, scene_from_context
+
+    names = list(robot.joint_names)
+    code = FOOD_CODES[food]
+    teacher.food_pub.publish(teacher.conv.string_to_msg(food))
+    teacher.set_label(code)
+    n0 = max(teacher.n_stream, teacher.n_stream_at_scene)
+    teacher.spin_until(lambda: teacher.n_stream >= n0 + 3 and abs(teacher.stream.values[6] - code) < 1e-9
+                       and teacher.truth is not None and abs(teacher.truth[6] - code) < 1e-9, timeout,
+                       f"a perceived context with {food} (demonstration {index + 1})")
+    truth = teacher.truth.copy()
+    scene, _ = scene_from_context(truth)  # the person sees where the plates and the head are
+    _, ik = demonstration(scene, food, rng, N_STEPS, robot, return_ik=True)
+    row: dict[str, Any] = {"demo": index + 1, "food": food, "truth": truth.tolist()}
+    for attempt in range(max_tries):
+        times, Q, (m0, m1) = human_joint_path(ik.q, rng)
+        if teacher.q is not None:  # back home (or to this demonstration's start), not recorded
+            teacher.publish(return_path(teacher.q, Q[0]), names)
+        split = int(round(0.3 * RATE))  # ~/start 0.3 s into the pause before the motion
+        teacher.publish(np.repeat(Q[:1], split, axis=0), names)
+        # a context perceived in the last second (the node takes the latest one, max_context_age old at most)
+        teacher.spin_until(lambda: time.monotonic() - teacher.stream_wall < 0.5, timeout, "a fresh perception")
+        perceived = np.array(teacher.stream.values)
+        ok, msg = teacher.call("start")
+        if ok:
+            teacher.publish(Q, names)
+            ok, msg = teacher.call("stop")
+        row.update({"attempts": attempt + 1, "ok": ok, "message": msg, "context": perceived.tolist(),
+                    "context_error_m": float(np.max(np.abs(perceived[:6] - truth[:6]))),
+                    "duration_s": float(m1 - m0), "pauses_s": [float(m0), float(times[-1] - m1)]})
+        if ok:
+            break
+    return row
+
+
+def run_teach_sim(n_demos: int = 40, out: Path = Path("build/teach/demos.npz"), seed: int = 0,
+                  timeout: float = 120.0, progress: bool = True) -> dict[str, Any]:
+    """Teach ``n_demos`` demonstrations (module docstring) into ``out``; returns the summary: n_demos (kept and
+    saved), rows (one per demonstration), the save's message, wall seconds, the nodes' exit codes. The caller
+    configures the process (:func:`cmd_teach_sim` does)."""
+    from tqdm import tqdm
+
+    from drgmm_core.tasks.feeding import feeding_robot
+
+    from .demo import Processes
+
+    out = Path(out).resolve()
+    log_dir = out.parent / "logs"
+    log_dir.mkdir(parents=True, exist_ok=True)
+    _params("robot", "teach", "camera_sim", "perception")  # every params file found before a process starts
+    robot = feeding_robot()
+    rng = np.random.default_rng([seed, 10])
+    procs = Processes(log_dir)
+    teacher = Teacher(procs, log_dir)
+    rows: list[dict[str, Any]] = []
+    t0 = time.monotonic()
+    saved = (False, "not saved")
+    try:
+        start_nodes(procs, out, seed)
+        teacher.wait_ready(timeout)
+        bar = tqdm(range(n_demos), desc="demonstrations", unit="demo", file=sys.stderr, disable=not progress)
+        for i in bar:
+            rows.append(teach_one(teacher, i, ("soup", "apple")[i % 2], robot, rng, timeout))
+            bar.set_postfix(kept=sum(r["ok"] for r in rows), err_mm=f"{1000 * rows[-1]['context_error_m']:.1f}")
+            if i + 1 < n_demos:  # the next scene
+                scene = teacher.scene
+                teacher.next_pub.publish(teacher.conv.empty_to_msg())
+                teacher.spin_until(lambda: teacher.scene > scene, timeout, "the camera's next scene")
+        saved = teacher.call("save")
+    finally:
+        codes = procs.stop()
+        teacher.close()
+    kept = sum(r["ok"] for r in rows)
+    errs = [r["context_error_m"] for r in rows if r["ok"]]
+    return {"n_demos": kept if saved[0] else 0, "requested": n_demos, "out": str(out), "saved": saved[0],
+            "save_message": saved[1], "wall_s": time.monotonic() - t0, "exit_codes": codes,
+            "context_error_max_m": max(errs) if errs else None,
+            "context_error_median_m": float(np.median(errs)) if errs else None, "rows": rows}
+
+
+def cmd_teach_sim(args: argparse.Namespace) -> int:
+    """``drgmm teach-sim`` (args: demos, out, seed, json): run the simulated teaching, print the summary (JSON with
+    ``--json``); 0 when every demonstration was kept and saved, 1 otherwise."""
+    from . import env
+
+    env.configure()
+    res = run_teach_sim(int(args.demos), Path(args.out), int(args.seed), progress=not args.json)
+    if args.json:
+        print(json.dumps(res, indent=1))
+    else:
+        for r in res["rows"]:
+            print(f"{r['food']:5s} {r['message']} (perceived within {1000 * r['context_error_m']:.1f} mm)")
+        med, worst = res["context_error_median_m"], res["context_error_max_m"]
+        print(f"{res['save_message']} ({res['wall_s']:.0f} s; contexts within {1000 * (worst or 0):.1f} mm of the "
+              f"scenes, median {1000 * (med or 0):.2f} mm)")
+        if res["saved"]:
+            print(f"next: drgmm fit {res['out']} -o model.npz --n-basis 15 --rho 0.998")
+    return 0 if res["saved"] and res["n_demos"] == res["requested"] else 1
