@@ -15,7 +15,8 @@ bags are rosbag2 bags that ``ros2 bag play`` reads):
     drgmm bag info BAG [--json]
     drgmm demo [--episodes 30] [--out build/demo] [--batch-size 10] [--seed S]
     drgmm demos from-bag BAG -o DEMOS.npz [--joint-states TOPIC] [--context TOPIC] [--rest-velocity V]
-                         [--min-duration S] [--min-rest S] [--n-steps N] [--label L] [--append] [--urdf PATH]
+                         [--min-duration S] [--min-rest S] [--skip-returns [RAD]] [--n-steps N] [--label L]
+                         [--append] [--urdf PATH]
                          [--tip-frame F] [--tool-offset X Y Z R P YAW] [--joint-names J,...] [--json]
     drgmm teach-sim [--demos 40] [--out build/teach/demos.npz] [--seed S] [--json]
 
@@ -23,7 +24,9 @@ bags are rosbag2 bags that ``ros2 bag play`` reads):
 into a demo set (:mod:`drgmm_core.robot.teaching`): one demonstration per motion between rests, each with the latest
 context (in the bag's time) before it starts, its poses the forward kinematics of the robot of ``robot.yaml`` (the
 policy's: ``--urdf``, ``--tip-frame``, ``--tool-offset``, ``--joint-names`` override it); a bad message is skipped
-with a warning. ``teach-sim`` is :func:`drgmm_ros.teach_sim.cmd_teach_sim`.
+with a warning. Bringing the arm back to the start between demonstrations is a motion too: pause the recording
+meanwhile (a gap in the joint states ends a motion), or ``--skip-returns`` drops the motions that end where the first
+one started. ``teach-sim`` is :func:`drgmm_ros.teach_sim.cmd_teach_sim`.
 
 Topic names resolve as a node's do: a relative name (``drgmm/context``, the default) in the tool's namespace
 (``--namespace``/``-n``, or ``--ros-args -r __ns:=/arm1``), so ``drgmm context pub ... -n /arm1`` reaches the
@@ -209,6 +212,9 @@ def _add_demos(d: argparse.ArgumentParser) -> None:
                     help="a rest shorter than S s inside a motion does not end it (default 0.5)")
     fb.add_argument("--n-steps", type=int, default=None, metavar="N",
                     help="resample every demonstration to N points uniform in time (default 0: keep the samples)")
+    fb.add_argument("--skip-returns", type=float, nargs="?", const=0.1, default=None, metavar="RAD",
+                    help="skip the motions that end within RAD (joint-space norm, default 0.1) of where the first "
+                         "motion started: the teacher bringing the arm back between demonstrations")
     fb.add_argument("--label", type=int, default=-1, help="label of every demonstration (default -1: none)")
     fb.add_argument("--append", action="store_true", help="append to the demo set when it exists")
     fb.add_argument("--urdf", default=None, metavar="PATH",
@@ -869,6 +875,13 @@ def cmd_demos_from_bag(a: argparse.Namespace) -> None:
                              base.n_steps if a.n_steps is None else a.n_steps)
     if not (math.isfinite(a.min_rest) and a.min_rest >= 0):
         raise CliError(f"--min-rest must be >= 0 s, got {a.min_rest}")
+    if a.skip_returns is not None and not (math.isfinite(a.skip_returns) and a.skip_returns > 0):
+        raise CliError(f"--skip-returns must be > 0 rad, got {a.skip_returns}")
+    try:
+        import rclpy.serialization  # noqa: F401  (the messages are deserialized by rclpy)
+    except ImportError as exc:
+        raise CliError(f"ROS 2 (rclpy) is not available ({exc}): run `make venv`, or source a ROS 2 Jazzy "
+                       "install") from None
     js_topic, ctx_topic = _bag_topic(a.joint_states), _bag_topic(a.context)
     info = bag_info(a.bag)
     for topic, typ in ((js_topic, JOINT_STATE_TYPE), (ctx_topic, CONTEXT_TYPE)):
@@ -915,7 +928,8 @@ def cmd_demos_from_bag(a: argparse.Namespace) -> None:
         why = f" ({bad['context'][0]})" if bad["context"] else ""
         raise CliError(f"bag {a.bag} has no usable context on {ctx_topic}{why}")
     demos, skipped = demonstrations_from_stream(robot, rec.times, rec.positions, contexts, settings,
-                                                np.array(order), a.label, a.min_rest)
+                                                np.array(order), a.label, a.min_rest,
+                                                return_tolerance=a.skip_returns)
     if not demos:
         why = f": {skipped[0]}" if skipped else ""
         raise CliError(f"bag {a.bag}: no motion between rests of at least {settings.min_duration:g} s{why}")

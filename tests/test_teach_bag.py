@@ -64,10 +64,19 @@ def robot():
 
 @pytest.fixture(scope="module")
 def taught():
+    return teaching_session(returns=False)
+
+
+@pytest.fixture(scope="module")
+def taught_with_returns():
+    return teaching_session(returns=True)
+
+
+def teaching_session(returns: bool) -> dict:
     """A teaching session: three feeding demonstrations (the IK joint paths of generated pose paths, published at
     100 Hz over DEMO_DURATION), each after 1.5 s at rest at home, followed by 1.5 s at rest at the mouth, then the
     recording paused (3 s without joint states) while the teacher brings the arm back home and the next scene is
-    laid out. Contexts come at 2 Hz: the scene's, from the rest before each demonstration on; in the middle of each
+    laid out (``returns``: the arm brought back in 4 s while recording, then 1.5 s at rest). Contexts come at 2 Hz: the scene's, from the rest before each demonstration on; in the middle of each
     motion one context of another scene (a perception glitch) that must not be the motion's.
 
     Returns a dict: ``js`` [(t, positions (7,))], ``ctx`` [(t, values (7,))], ``motions`` [(t_start, t_end, Q)]
@@ -95,7 +104,15 @@ def taught():
         js += rest0 + move + rest1
         motions.append((t_move, t_end, Q))
         expected.append(c)
-        t = rest1[-1][0] + 3.0  # the recording paused
+        if returns:
+            back = Q[::-1][np.linspace(0, n - 1, int(4.0 * RATE)).astype(int)]
+            t_back = rest1[-1][0] + 1.0 / RATE
+            js += [(t_back + i / RATE, q) for i, q in enumerate(back)]
+            t_home = js[-1][0] + 1.0 / RATE
+            js += [(t_home + i / RATE, Q[0]) for i in range(int(1.5 * RATE))]
+            t = js[-1][0] + 1.0 / RATE
+        else:
+            t = rest1[-1][0] + 3.0  # the recording paused
     return {"js": js, "ctx": ctx, "motions": motions, "contexts": expected}
 
 
@@ -203,6 +220,22 @@ def test_from_bag_resamples_appends_and_labels(tmp_path, taught, robot):
     rc, stdout, err = run("demos", "from-bag", bag, "-o", out, "--min-duration", "30")
     assert_one_line_error(rc, stdout, err, "no motion between rests of at least 30 s")
     assert out.read_bytes() == before
+
+
+def test_from_bag_skip_returns(tmp_path, taught_with_returns):
+    """Bringing the arm back while recording is a motion too; --skip-returns drops the motions that end where the
+    first one started."""
+    bag = write_taught_bag(tmp_path / "teach", taught_with_returns, "mcap")
+    out = tmp_path / "demos.npz"
+    rc, stdout, err = run("demos", "from-bag", bag, "-o", out, "--json")
+    assert rc == 0, err
+    assert json.loads(stdout)["n_demos"] == 6  # 3 demonstrations, each followed by its return
+    rc, stdout, err = run("demos", "from-bag", bag, "-o", out, "--json", "--skip-returns")
+    assert rc == 0, err
+    res = json.loads(stdout)
+    assert res["n_demos"] == 3 and len(res["skipped"]) == 3 and all("return" in x for x in res["skipped"])
+    np.testing.assert_array_equal(DemoSet.load(out).contexts, np.stack(taught_with_returns["contexts"]))
+    assert "a return to the start" in err
 
 
 def test_from_bag_robot_options(tmp_path, taught, robot):

@@ -554,7 +554,8 @@ def demo_set(demos: Sequence[Demonstration], dof_names: Sequence[str] = POSE_DOF
 def demonstrations_from_stream(robot: RobotModel, times, positions, contexts: Sequence[tuple[float, object]],
                                settings: TeachSettings = TeachSettings(), order_times=None, label: int = NO_LABEL,
                                min_rest: float = 0.5, max_gap: float = 0.5,
-                               reference: np.ndarray | None = None) -> tuple[list[Demonstration], list[str]]:
+                               reference: np.ndarray | None = None,
+                               return_tolerance: float | None = None) -> tuple[list[Demonstration], list[str]]:
     """The demonstrations of a long joint stream (a bag recorded while teaching): one per motion between rests
     (:func:`split_motions`), each with the latest context before it starts.
 
@@ -576,12 +577,15 @@ def demonstrations_from_stream(robot: RobotModel, times, positions, contexts: Se
     min_rest, max_gap : float
         Of :func:`split_motions`.
     reference : ndarray, shape (3, 3), optional
+    return_tolerance : float, optional
+        When given (rad): a motion that ends within this distance (joint-space norm) of the first motion's start is
+        the teacher bringing the arm back to the start, not a demonstration: skipped. None: every motion is one.
 
     Returns
     -------
     demos : list of Demonstration
     skipped : list of str
-        One line per motion not kept (no context before it, or refused by :func:`demonstration`).
+        One line per motion not kept (a return, no context before it, or refused by :func:`demonstration`).
     """
     t, Q = _check_path(times, positions)
     order = t if order_times is None else np.asarray(order_times, float).reshape(-1)
@@ -590,9 +594,13 @@ def demonstrations_from_stream(robot: RobotModel, times, positions, contexts: Se
     ctx_t = np.array([float(c[0]) for c in contexts], float)
     demos: list[Demonstration] = []
     skipped: list[str] = []
-    for s, e in split_motions(t, Q, settings.rest_velocity, settings.min_duration, min_rest, max_gap):
+    motions = split_motions(t, Q, settings.rest_velocity, settings.min_duration, min_rest, max_gap)
+    for s, e in motions:
         k = int(np.searchsorted(ctx_t, order[s], side="right")) - 1
         where = f"motion at {t[s] - t[0]:.2f}-{t[e - 1] - t[0]:.2f} s"
+        if return_tolerance is not None and np.linalg.norm(Q[e - 1] - Q[motions[0][0]]) <= return_tolerance:
+            skipped.append(f"{where}: a return to the start")
+            continue
         if k < 0:
             skipped.append(f"{where}: no context before it")
             continue
