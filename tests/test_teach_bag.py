@@ -6,7 +6,6 @@ inputs give one-line errors. The joint paths are the feeding experiment's (its p
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -76,8 +75,9 @@ def teaching_session(returns: bool) -> dict:
     """A teaching session: three feeding demonstrations (the IK joint paths of generated pose paths, published at
     100 Hz over DEMO_DURATION), each after 1.5 s at rest at home, followed by 1.5 s at rest at the mouth, then the
     recording paused (3 s without joint states) while the teacher brings the arm back home and the next scene is
-    laid out (``returns``: the arm brought back in 4 s while recording, then 1.5 s at rest). Contexts come at 2 Hz: the scene's, from the rest before each demonstration on; in the middle of each
-    motion one context of another scene (a perception glitch) that must not be the motion's.
+    laid out (``returns``: the arm brought back in 4 s while recording, then 1.5 s at rest). Contexts come at 2 Hz:
+    the scene's, from the rest before each demonstration on; in the middle of each motion one context of another
+    scene (a perception glitch) that must not be the motion's.
 
     Returns a dict: ``js`` [(t, positions (7,))], ``ctx`` [(t, values (7,))], ``motions`` [(t_start, t_end, Q)]
     with Q the published joint path of the motion, ``contexts`` the expected context of each motion."""
