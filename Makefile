@@ -48,6 +48,7 @@ models: venv
 
 bench: venv
 	$(PY) benchmarks/bench_core.py
+	$(PY) benchmarks/bench_growth.py
 
 clean:
 	rm -rf build .pytest_cache

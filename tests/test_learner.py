@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 import time
 
 import numpy as np
@@ -217,3 +218,42 @@ def test_current_describes_the_model_in_use(model_file, tmp_path):
     now = learner.current()
     assert (now.version, now.path, now.n_rollouts) == (1, res.path, 3)
     assert now.mean_reward == pytest.approx(np.mean([w for _, w in data]))
+
+
+def test_memory_holds_the_pending_data_not_the_run(model_file, tmp_path):
+    # an update drops the data it consumed, live and on replay; a consumed id is still refused when repeated
+    model = DrGmmModel.load(model_file)
+    learner = Learner(model_file, tmp_path, batch_size=4)
+    data = _rollouts(model, 10, seed=11)
+    for r, rew in data:
+        learner.add_rollout(r)
+        learner.add_reward(r.id, rew)
+        learner.maybe_update()
+    assert learner.version == 2 and set(learner.rollouts) == set(learner.rewards) == {r.id for r, _ in data[8:]}
+    assert learner.counts() == {"pending": 2, "rollouts": 10, "rewards": 10, "unpaired_rollouts": 0,
+                                "unpaired_rewards": 0, "consumed": 8}
+    first, reward = data[0]
+    assert learner.add_rollout(first) is False and learner.add_reward(first.id, reward) is False
+    from drgmm_core.errors import DrgmmInputError
+
+    with pytest.raises(DrgmmInputError, match="used by an update"):
+        learner.submit_reward(first.id, reward)
+    n_lines = len(learner.journal.records)
+    learner.close()
+    again = Learner(model_file, tmp_path, batch_size=4)
+    assert set(again.rollouts) == set(again.rewards) == {r.id for r, _ in data[8:]}
+    assert again.counts() == learner.counts() and len(again.consumed) == 8
+    assert len(again.journal.records) == n_lines  # nothing journaled for the refused repeats
+
+
+def test_replay_of_a_long_run_keeps_every_reward(model_file, tmp_path):
+    # the records of a 20 000-reward run (benchmarks/bench_growth.py:write_run; the benchmark times 100 000)
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from bench_growth import write_run
+
+    ids = write_run(tmp_path, model_file, 20_000, batch_size=10)
+    learner = Learner(model_file, tmp_path, batch_size=10)
+    assert learner.version == 1999 and learner.pending == 10
+    assert set(ids) == learner.consumed | set(learner.ready())
+    assert len(learner.rollouts) == len(learner.rewards) == 10  # the consumed data is not in memory
+    assert learner.counts()["rewards"] == 20_000

@@ -496,3 +496,45 @@ def test_yaml_declares_every_parameter_with_a_description_and_range(start_model,
             assert d["n_ranges"] == 1, name
         if name not in ("model_path", "out_dir"):
             assert d["value"] == value, name
+
+def test_sigkill_after_a_long_run_loses_no_acknowledged_reward(start_model, peer, tmp_path):
+    """A journal of 100 000 acknowledged rewards (9 999 updates, 10 pending; the records a run leaves, written by
+    benchmarks/bench_growth.py:write_run, which also times the replay): the node replays it, journals and
+    acknowledges a few more, is SIGKILLed with its update pending, and a restart has every reward, consumed or
+    pending, and updates from the oldest pending batch."""
+    import sys
+
+    sys.path.insert(0, str(rosutil.REPO / "benchmarks"))
+    from bench_growth import write_run
+
+    model = DrGmmModel.load(start_model)
+    out, log = tmp_path / "learner", tmp_path / "learner.log"
+    n = 100_000
+    ids = write_run(out, start_model, n, batch_size=10)
+    extra = make_rollouts(model, 4, seed=8, prefix="late")
+    proc = start_learner(start_model, out, log, "batch_size:=10", "update_delay:=60.0")
+    peer.wait_connected()
+    peer.wait(lambda: peer.status and peer.status[-1][3]["rewards"] == str(n), "the replayed status")
+    for r, w in extra:
+        peer.rollout_pub.publish(r)
+        peer.reward_pub.publish(w)
+    peer.wait(lambda: {r.id for r, _ in extra} <= peer.acked("reward") & peer.acked("rollout"), "the late acks")
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=DEADLINE)
+
+    peer.models.clear()
+    peer.status.clear()
+    proc = start_learner(start_model, out, log, "batch_size:=10")
+    try:
+        v = n // 10
+        peer.wait(lambda: any(m.version == v for m in peer.models), f"model v{v} after the restart")
+        peer.wait(lambda: peer.status and peer.status[-1][3]["version"] == str(v)
+                  and peer.status[-1][3]["rewards"] == str(n + 4) and peer.status[-1][3]["consumed"] == str(n)
+                  and peer.status[-1][3]["pending"] == "4", f"status v{v}: every reward, 4 pending")
+    finally:
+        assert stop_node(proc) == 0, log.read_text()
+    records = [json.loads(line) for line in (out / "journal.jsonl").read_text().splitlines() if line]
+    rewarded = {r["rollout_id"] for r in records if r["type"] == "reward"}
+    assert set(ids) | {r.id for r, _ in extra} == rewarded
+    consumed = {i for r in records if r["type"] == "update" for i in r["consumed"]}
+    assert set(ids) <= consumed  # the 10 pending of the run went into the first update after the restart

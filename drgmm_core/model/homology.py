@@ -265,24 +265,27 @@ class PersistentHomologyCounter:
         self.context_weight = context_weight if context_weight == "auto" else float(context_weight)
         self.bound_by_l_max = bool(bound_by_l_max)
 
-    def _analyse(self, z: np.ndarray, weight: float, m: int, sq_dist: np.ndarray) -> dict:
-        """Steps 2-4 on the points z (N, D) scaled with the context weight ``weight``; ``sq_dist``
-        (N (N - 1) / 2,) holds their condensed squared distances."""
+    def _analyse(self, z: np.ndarray, weight: float, m: int, edges: np.ndarray) -> dict:
+        """Steps 3-4 on the points z (N, D) scaled with the context weight ``weight``, from their H0 merges
+        ``edges`` (n_finite, 3) (:func:`_merges`, bounded by :meth:`bound`)."""
         l_max = paper_l_max(z)
-        edges = _merges(sq_dist, len(z), l_max if self.bound_by_l_max else np.inf)
         bars, _ = _replay(len(z), edges, m, l_max)
         finite = bars[np.isfinite(bars[:, 1])]
         k, threshold, score = _choose(np.sort(finite[:, 1] - finite[:, 0])[::-1])
         return {"weight": weight, "z": z, "l_max": l_max, "barcode": _barcode(len(z), edges), "edges": edges,
                 "bars": bars, "finite": finite, "k": k, "threshold": threshold, "score": score}
 
+    def bound(self, z: np.ndarray) -> float:
+        """The bound of the filtration of the scaled points z (N, D): L_max, or inf with ``bound_by_l_max=False``."""
+        return paper_l_max(z) if self.bound_by_l_max else np.inf
+
     def _scan(self, x: np.ndarray, n_context: int, weights: tuple[float, ...], m: int) -> list[dict]:
         """:meth:`_analyse` for every context weight, sharing the work: the latent block (the same at every
         weight) has its squared distances computed once; each weight adds those of its context block in one
-        reused buffer (O(N^2) memory for two condensed matrices whatever the number of weights)."""
+        reused buffer (two condensed matrices, O(N^2) memory, whatever the number of weights)."""
         if len(weights) == 1:
             z = scale_blocks(x, n_context, weights[0])
-            return [self._analyse(z, weights[0], m, pdist(z, "sqeuclidean"))]
+            return [self._analyse(z, weights[0], m, _merges(pdist(z, "sqeuclidean"), len(z), self.bound(z)))]
         latent = None
         buf = None
         scans = []
@@ -293,7 +296,7 @@ class PersistentHomologyCounter:
                 buf = np.empty_like(latent)
             pdist(z[:, :n_context], "sqeuclidean", out=buf)
             buf += latent
-            scans.append(self._analyse(z, w, m, buf))
+            scans.append(self._analyse(z, w, m, _merges(buf, len(z), self.bound(z))))
         return scans
 
     def fit(self, x: np.ndarray, n_context: int) -> HomologyResult:

@@ -206,11 +206,10 @@ def creps_weights(rewards: np.ndarray, features: np.ndarray, epsilon: float = 1.
     return CRepsResult(p, eta, theta, kl, float(np.max(np.abs(p @ F - fbar))))
 
 
-def prior_objective(gmm: GMM, prior: GMM, prior_counts: np.ndarray, X: np.ndarray, d: np.ndarray) -> float:
-    """The objective the iterative RWR-GMM increases: the d-weighted log-likelihood of the new samples plus
-    the log-density of the old model's sufficient statistics treated as N_k^0 pseudo-samples
-    (sum_k N_k^0 [log pi_k + log N(mu_k^0 | mu_k, Sigma_k) - 1/2 tr(Sigma_k^-1 Sigma_k^0)])."""
-    val = gmm.log_likelihood(X, d) if len(X) else 0.0
+def _prior_term(gmm: GMM, prior: GMM, prior_counts: np.ndarray) -> float:
+    """sum_k N_k^0 [log pi_k + log N(mu_k^0 | mu_k, Sigma_k) - 1/2 tr(Sigma_k^-1 Sigma_k^0)]: the old model's
+    sufficient statistics as N_k^0 pseudo-samples (by the Cholesky factors; K (D, D) solves)."""
+    val = 0.0
     for k in range(gmm.n_components):
         n0 = prior_counts[k]
         if n0 <= 0:
@@ -222,6 +221,21 @@ def prior_objective(gmm: GMM, prior: GMM, prior_counts: np.ndarray, X: np.ndarra
         val += n0 * (np.log(gmm.weights[k]) - 0.5 * (len(L) * np.log(2 * np.pi) + logdet + diff @ diff
                                                       + np.sum((Li @ prior.chols[k]) ** 2)))
     return float(val)
+
+
+def prior_objective(gmm: GMM, prior: GMM, prior_counts: np.ndarray, X: np.ndarray, d: np.ndarray) -> float:
+    """The objective the iterative RWR-GMM increases: the d-weighted log-likelihood of the new samples plus
+    the log-density of the old model's sufficient statistics treated as N_k^0 pseudo-samples
+    (sum_k N_k^0 [log pi_k + log N(mu_k^0 | mu_k, Sigma_k) - 1/2 tr(Sigma_k^-1 Sigma_k^0)])."""
+    val = gmm.log_likelihood(X, d) if len(X) else 0.0
+    return float(val + _prior_term(gmm, prior, prior_counts))
+
+
+def _log_joint_and_norm(gmm: GMM, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """log pi_k N(x_j | mu_k, Sigma_k) (N, K) and its log-sum-exp over k (N, 1): the one pass over the samples
+    that gives both the responsibilities and the log-likelihood of a model."""
+    lj = gmm.log_joint(X)
+    return lj, logsumexp(lj, axis=1, keepdims=True)
 
 
 def rwr_gmm_update(gmm: GMM, prior_counts: np.ndarray, X: np.ndarray, d: np.ndarray,
@@ -252,12 +266,15 @@ def rwr_gmm_update(gmm: GMM, prior_counts: np.ndarray, X: np.ndarray, d: np.ndar
     reg = np.diag(regularisation_vector(reg_covar, D))
     prior = gmm
     cur = GMM(gmm.weights, gmm.means, gmm.covariances, reg_covar=gmm.reg_covar)
-    trace = [prior_objective(cur, prior, n0, X, d)]
+    # one pass over the samples per model: its log-joint gives the responsibilities of the next iteration and
+    # the log-likelihood term of its objective (prior_objective, without computing it twice)
+    lj, norm = _log_joint_and_norm(cur, X) if len(X) else (np.zeros((0, K)), np.zeros((0, 1)))
+    trace = [float((d @ norm[:, 0] if len(X) else 0.0) + _prior_term(cur, prior, n0))]
     counts = n0.copy()
     n_iter = 0
     for _ in range(max_iter):
         n_iter += 1
-        phi = cur.responsibilities(X) * d[:, None] if len(X) else np.zeros((0, K))  # eq. (24)
+        phi = np.exp(lj - norm) * d[:, None] if len(X) else np.zeros((0, K))  # eq. (24)
         nk_new, mu_new, S_new = weighted_statistics(X, phi) if len(X) else (np.zeros(K), prior.means, 0)
         counts = n0 + nk_new  # eq. (25)
         safe = np.where(counts > 0, counts, 1.0)
@@ -273,7 +290,9 @@ def rwr_gmm_update(gmm: GMM, prior_counts: np.ndarray, X: np.ndarray, d: np.ndar
         if counts.sum() <= 0:
             raise DrgmmInputError("the update has no weight: all prior counts and sample weights are zero")
         new = GMM(counts, means, covs, reg_covar=gmm.reg_covar)  # eq. (26): pi_k = N_k / sum_l N_l
-        trace.append(prior_objective(new, prior, n0, X, d))
+        if len(X):
+            lj, norm = _log_joint_and_norm(new, X)
+        trace.append(float((d @ norm[:, 0] if len(X) else 0.0) + _prior_term(new, prior, n0)))
         change = max(np.max(np.abs(new.means - cur.means)) / (1.0 + np.max(np.abs(cur.means))),
                      np.max(np.abs(new.weights - cur.weights)))
         cur = new
