@@ -1,0 +1,142 @@
+"""`drgmm teach-sim`: camera_sim_node, perception_node and teach_node as processes over loopback DDS, the simulated
+teacher in the command's process (drgmm_ros/teach_sim.py).
+
+* a small run: every demonstration kept and saved, each with the context of the camera's scene (scene k of the run
+  is the k-th ``random_scene`` draw of the seed) within the perception's accuracy and the requested food; each
+  taught path is a feeding motion of its scene (it starts at the home pose, reaches the chosen plate in the food
+  phase and ends at the mouth — the feeding checks of the spoon path);
+* the human timing (ROS-free): pauses, durations and tremor as documented, the pauses read as rests;
+* 40 demonstrations (the CLI's default seed) -> ``drgmm fit`` -> the feeding evaluation: the model acts like the
+  model of the generated demonstrations of the same scenes (the same support, the right food and the plate and
+  mouth hits whenever it acts); the absolute rates are printed (the seed's scenes decide how many new scenes the
+  support test of 20 demonstrations per food accepts, generated or taught alike).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import rosutil  # noqa: F401,I001  (loopback DDS, this run's domain)
+from rosutil import ros_env
+
+import numpy as np
+import pytest
+
+from drgmm_core.model.demos import DemoSet
+from drgmm_core.tasks.feeding import CONTEXT_NAMES, FOOD_CODES, feeding_checks, feeding_robot, random_scene
+
+PERCEPTION_TOL = 0.005  # m: the perception's accuracy on the simulated scenes (docs: contexts within 5 mm)
+
+
+def teach_sim(out, n: int, seed: int | None = None, timeout: float = 900.0) -> dict:
+    cmd = [sys.executable, "-m", "drgmm_ros.cli", "teach-sim", "--demos", str(n), "--out", str(out), "--json"]
+    if seed is not None:
+        cmd += ["--seed", str(seed)]
+    p = subprocess.run(cmd, capture_output=True, text=True, env=ros_env(), timeout=timeout)
+    assert p.returncode == 0, (p.stdout[-2000:], p.stderr[-3000:])
+    return json.loads(p.stdout)
+
+
+def camera_scenes(seed: int, n: int):
+    rng = np.random.default_rng(seed)
+    return [random_scene(rng) for _ in range(n)]
+
+
+def test_human_timing_pauses_durations_and_tremor():
+    from drgmm_core.robot.teaching import joint_speeds, trim_rests
+    from drgmm_ros.teach_sim import DURATION_RANGE, PAUSE_RANGE, RATE, human_joint_path
+
+    rng = np.random.default_rng(0)
+    z = np.linspace(0.0, 1.0, 200)
+    q = (3 * z**2 - 2 * z**3)[:, None] * np.linspace(0.5, 1.2, 7)[None, :]  # a joint motion at rest at both ends
+    durations, speeds_mid = [], []
+    for _ in range(20):
+        t, Q, (m0, m1) = human_joint_path(q, rng)
+        assert np.allclose(np.diff(t), 1.0 / RATE)
+        assert PAUSE_RANGE[0] - 0.01 <= m0 <= PAUSE_RANGE[1] + 0.01
+        assert PAUSE_RANGE[0] - 0.01 <= t[-1] - m1 <= PAUSE_RANGE[1] + 0.01
+        assert DURATION_RANGE[0] - 0.01 <= m1 - m0 <= DURATION_RANGE[1] + 0.01
+        durations.append(m1 - m0)
+        # the tremor: about 0.5 mrad on each joint in the pauses, slow enough to read as rest (0.05 rad/s)
+        pause = Q[t < m0]
+        assert 1e-4 < np.std(pause - q[0], axis=0).mean() < 1e-3
+        sp = joint_speeds(t, Q)
+        assert sp[t < m0 - 0.1].max() < 0.05 and sp[t > m1 + 0.1].max() < 0.05
+        tt, _ = trim_rests(t, Q, 0.05)
+        assert m0 - 0.2 <= tt[0] and tt[-1] <= m1 + 0.2
+        # the speed varies along the motion: the phase does not advance uniformly in time
+        mid = (t > m0 + 0.2 * (m1 - m0)) & (t < m0 + 0.8 * (m1 - m0))
+        speeds_mid.append(np.std(sp[mid]) / np.mean(sp[mid]))
+    assert np.std(durations) > 0.5
+    assert min(speeds_mid) > 0.0
+
+
+def test_a_small_run_teaches_the_camera_scenes(tmp_path):
+    n, seed = 6, 3
+    out = tmp_path / "teach" / "demos.npz"
+    res = teach_sim(out, n, seed)
+    assert res["n_demos"] == n and res["saved"], res["save_message"]
+    assert set(res["exit_codes"].values()) == {0}, res["exit_codes"]  # every node stopped cleanly on SIGINT
+    assert all(r["ok"] for r in res["rows"]), [r["message"] for r in res["rows"]]
+    ds = DemoSet.load(out)
+    assert ds.n_demos == n and ds.dof_names == ["x", "y", "z", "rx", "ry", "rz"]
+    assert ds.context_names == list(CONTEXT_NAMES)
+    foods = [("soup", "apple")[k % 2] for k in range(n)]
+    assert ds.labels.tolist() == [FOOD_CODES[f] for f in foods]
+    robot = feeding_robot()
+    home = robot.fk_vector(robot.q_home)
+    for k, (scene, food) in enumerate(zip(camera_scenes(seed, n), foods)):
+        truth = scene.context(food)
+        # the perceived context of the scene (what the node snapshotted), with the requested food
+        np.testing.assert_allclose(ds.contexts[k, :6], truth[:6], atol=PERCEPTION_TOL)
+        assert ds.contexts[k, 6] == truth[6]
+        y = ds.trajectories[k]
+        assert y.shape == (200, 6)
+        assert np.linalg.norm(y[0, :3] - home[:3]) < 0.01  # the motion starts at home (the rest trimmed)
+        checks = feeding_checks(scene, food, y[:, :3])
+        assert checks.plate_hit and checks.mouth_hit and checks.other_plate_clear, (k, food, checks)
+
+
+@pytest.fixture(scope="module")
+def taught_40(tmp_path_factory):
+    out = tmp_path_factory.mktemp("teach40") / "demos.npz"
+    return out, teach_sim(out, 40, timeout=1200.0)
+
+
+def test_forty_taught_demonstrations_fit_a_model_that_feeds_like_the_generated_one(taught_40, tmp_path):
+    from drgmm_core.experiments.feeding import demonstration, evaluate
+    from drgmm_core.model import DrGmmModel
+
+    out, res = taught_40
+    assert res["n_demos"] == 40, res["save_message"]
+    model_path = tmp_path / "model.npz"
+    p = subprocess.run([sys.executable, "-m", "drgmm_ros.cli", "fit", str(out), "-o", str(model_path),
+                        "--n-basis", "15", "--rho", "0.998", "--json"], capture_output=True, text=True,
+                       env=ros_env(), timeout=600)
+    assert p.returncode == 0, p.stderr[-2000:]
+    fit = json.loads(p.stdout)
+    assert fit["n_components"] == 2 and fit["n_demos"] == 40
+    taught = evaluate(DrGmmModel.load(model_path), n_scenes=50)
+    # the generated demonstrations of the same scenes and foods (the experiment's, without the teaching)
+    robot = feeding_robot()
+    rng = np.random.default_rng([0, 10])
+    scenes = camera_scenes(0, 40)
+    foods = [("soup", "apple")[k % 2] for k in range(40)]
+    gen = DemoSet([demonstration(s, f, rng, 200, robot) for s, f in zip(scenes, foods)],
+                  np.stack([s.context(f) for s, f in zip(scenes, foods)]), ["x", "y", "z", "rx", "ry", "rz"],
+                  list(CONTEXT_NAMES), np.array([FOOD_CODES[f] for f in foods]))
+    generated = evaluate(DrGmmModel(n_basis=15, rho=0.998).fit(gen), n_scenes=50)
+    keys = ("food_correct_rate", "in_support_rate", "plate_hit_rate", "mouth_hit_rate", "food_correct_rate_when_acting",
+            "plate_hit_rate_when_acting", "mouth_hit_rate_when_acting")
+    print("taught   ", {k: taught[k] for k in keys})
+    print("generated", {k: generated[k] for k in keys})
+    assert taught["n_components"] == 2
+    # whenever it acts: the right food, the plate and the mouth, as the generated model
+    assert taught["food_correct_rate_when_acting"] >= 0.98
+    assert taught["plate_hit_rate_when_acting"] >= 0.95
+    assert taught["mouth_hit_rate_when_acting"] >= 0.95
+    # and it acts on the new scenes the generated model acts on (the support of 20 demonstrations per food)
+    assert taught["in_support_rate"] >= generated["in_support_rate"] - 0.03
+    assert taught["food_correct_rate"] >= generated["food_correct_rate"] - 0.03
