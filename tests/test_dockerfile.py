@@ -246,11 +246,13 @@ def test_launch_file_starts_the_five_nodes_with_their_params(tmp_path, monkeypat
         overrides = [p for p in kw["parameters"] if isinstance(p, dict)]
         assert overrides == ([{"model_path": model}] if exe in ("policy_node", "learner_node") else [])
         assert kw["remappings"] == [] and kw["namespace"] is None  # the root namespace by default
-    # every params file in config/ is used, and names its node
+    # every params file in config/ is used, and names its node (but teach.yaml: teach_node is the teaching
+    # workflow's, run on its own, README "Teach your own model")
     import yaml
 
     used = {Path(f).name: exe for exe, kw in nodes.items() for f in kw["parameters"] if isinstance(f, str)}
-    assert used.keys() == {p.name for p in (BRINGUP / "config").glob("*.yaml")}
+    assert used.keys() == {p.name for p in (BRINGUP / "config").glob("*.yaml")} - {"teach.yaml"}
+    assert set(yaml.safe_load((BRINGUP / "config" / "teach.yaml").read_text())) == {"/**/teach_node"}
     for fname, exe in used.items():
         # keyed /**/<node> (issue 8): the file applies to the node under any namespace
         assert set(yaml.safe_load((BRINGUP / "config" / fname).read_text())) <= {f"/**/{exe}", "/**/*"}, fname
