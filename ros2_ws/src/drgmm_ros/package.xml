@@ -5,7 +5,7 @@
   <version>0.1.0</version>
   <description>
     DR-GMM node suite for contextual action selection (Colome and Torras, RA-L 2018): perception_node,
-    policy_node, learner_node, camera_sim_node, executor_sim_node and the drgmm command line. Installs the
+    policy_node, learner_node, camera_sim_node, executor_sim_node, teach_node and the drgmm command line. Installs the
     repository's Python packages drgmm_ros (the nodes) and drgmm_core (the ROS-free model).
   </description>
   <maintainer email="drgmm@example.com">drgmm</maintainer>
@@ -21,6 +21,8 @@
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
+  <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
   <exec_depend>drgmm_interfaces</exec_depend>
   <exec_depend>rmw_fastrtps_cpp</exec_depend>
   <!-- robot model: Pinocchio and the Panda of example-robot-data -->
