@@ -58,6 +58,8 @@ def verdict(name: str, ok: bool, detail: str) -> None:
 
 
 def fmt_t(t: float) -> str:
+    if t < 1e-3:
+        return f"{t * 1e6:.0f} us"
     return f"{t * 1e3:.1f} ms" if t < 1.0 else f"{t:.2f} s"
 
 
