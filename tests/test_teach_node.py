@@ -163,12 +163,24 @@ class Arm(Participant):
         msg.header.stamp = conv.time_to_msg(time.time() if stamp is None else stamp)
         self.ctx_pub.publish(msg)
 
-    def fresh_context(self, values) -> None:
-        """Publish a context now and make sure the node has it (a status follows every message it answers... not
-        contexts: the start refusal says whether it was there, so publish and give DDS a moment through spins)."""
-        self.context(values)
-        for _ in range(10):
-            self.spin()
+    def start(self, values, q) -> str:
+        """~/start with a fresh context of ``values``, the arm still at ``q``: the context is published again
+        until the node has it (a refusal changes nothing, so the call is repeated); returns the answer."""
+        self.hold(q)
+        answers = []
+
+        def attempt() -> bool:
+            self.context(values)
+            for _ in range(5):
+                self.spin()
+            answers.append(self.call("start"))
+            return answers[-1][0]
+
+        try:
+            self.wait(attempt, "a recording to start")
+        except AssertionError as exc:
+            raise AssertionError(f"{exc}; the last answer: {answers[-1] if answers else None}") from None
+        return answers[-1][1]
 
 
 @pytest.fixture(scope="module")
@@ -177,6 +189,7 @@ def node(tmp_path_factory):
     log = tmp / "teach_node.log"
     p = start_node("teach_node", "--params-file", str(CONFIG / "robot.yaml"), "--params-file",
                    str(CONFIG / "teach.yaml"), "-p", f"out_path:={tmp / 'demos.npz'}", "-p", "status_period:=0.5",
+                   "-p", "max_joint_state_age:=0.0",  # any age: a loaded machine may take seconds per call
                    log=log)
     yield {"proc": p, "tmp": tmp, "log": log}
     code = stop_node(p)
@@ -198,10 +211,7 @@ def paths():
 
 def teach(arm: Arm, scene_ctx, path, duration: float = 6.0, **play_kw) -> tuple[bool, str, dict]:
     """One demonstration: a fresh context, ~/start, the path played, ~/stop."""
-    arm.hold(path(0.0))
-    arm.fresh_context(scene_ctx)
-    ok, msg = arm.call("start")
-    assert ok, msg
+    arm.start(scene_ctx, path(0.0))
     span = arm.play(path, duration, **play_kw)
     ok, msg = arm.call("stop")
     return ok, msg, span
@@ -285,16 +295,11 @@ def test_resampled_to_n_steps_points_uniform_in_time(arm, paths):
 def test_every_refusal_while_teaching(arm, paths):
     _, ctx, path = paths[2]
     q0 = path(0.0)
-    # a recording already running
-    arm.hold(q0)
-    arm.fresh_context(ctx)
-    assert arm.call("start")[0]
-    refused(arm.call("start"), "already running")
-    # a demonstration shorter than min_duration (0.5 s of motion from the middle of the path, min_duration 1 s)
+    # a recording already running; then a demonstration shorter than min_duration (0.5 s of motion from the
+    # middle of the path, min_duration 1 s)
     seg = lambda t: path(2.0 + t)  # noqa: E731
-    arm.hold(seg(0.0))
-    arm.fresh_context(ctx)
-    assert arm.call("start")[0]
+    arm.start(ctx, seg(0.0))
+    refused(arm.call("start"), "already running")
     arm.play(seg, 0.5, rest_before=0.3, rest_after=0.3)
     refused(arm.call("stop"), "shorter than min_duration")
     refused(arm.call("stop"), "stop without start")  # the refused stop ended the recording
@@ -303,24 +308,19 @@ def test_every_refusal_while_teaching(arm, paths):
     arm.context(ctx, stamp=time.time() - 5.0)
     arm.wait(lambda: "no fresh context" in arm.call("start")[1], "the stale context to reach the node")
     # NaN in a joint state while recording
-    arm.fresh_context(ctx)
-    assert arm.call("start")[0]
+    arm.start(ctx, q0)
     arm.hold(q0)
     arm.joint_state(np.r_[q0[:3], np.nan, q0[4:]])
     arm.hold(q0)
     refused(arm.call("stop"), "NaN")
     # stamps going backwards
-    arm.hold(q0)
-    arm.fresh_context(ctx)
-    assert arm.call("start")[0]
+    arm.start(ctx, q0)
     arm.hold(q0)
     arm.joint_state(q0, stamp=arm.t - 1.0)
     arm.hold(q0)
     refused(arm.call("stop"), "backwards")
     # missing joints: the recording's joint states lack panda_joint7
-    arm.hold(q0)
-    arm.fresh_context(ctx)
-    assert arm.call("start")[0]
+    arm.start(ctx, q0)
     for _ in range(5):
         arm.joint_state(q0[:6], names=JOINTS[:6])
     refused(arm.call("stop"), "lacks joints", "panda_joint7")
