@@ -391,3 +391,20 @@ def test_save_atomic_append_and_discard(arm, node, paths):
     np.testing.assert_array_equal(ds.contexts[2], paths[0][1])
     arm.set_params(append=False, out_path=str(out))
     assert node["proc"].poll() is None
+
+
+@pytest.mark.parametrize("override, word", [("n_steps:=1", "n_steps"), ("urdf_path:=/nonexistent/arm.urdf",
+                                                                        "/nonexistent/arm.urdf"),
+                                            ("tip_frame:=no_such_frame", "no_such_frame")])
+def test_a_bad_parameter_stops_the_node_with_one_line(tmp_path, override, word):
+    log = tmp_path / "teach_node.log"
+    p = start_node("teach_node", "--params-file", str(CONFIG / "robot.yaml"), "--params-file",
+                   str(CONFIG / "teach.yaml"), "-p", override, log=log)
+    try:
+        p.wait(timeout=rosutil.DEADLINE)
+    finally:
+        stop_node(p)
+    text = log.read_text()
+    assert p.returncode == 2, text[-2000:]
+    errors = [line for line in text.splitlines() if "error" in line]
+    assert len(errors) == 1 and word in errors[0], text[-2000:]
