@@ -55,7 +55,11 @@ TEACH_NODE = "/teach_node"
 DURATION_RANGE = (8.0, 12.0)  # s of motion of one demonstration
 PAUSE_RANGE = (0.5, 1.5)  # s still before and after it
 TREMOR = 5e-4  # rad: standard deviation of the tremor of each joint
-SPEED_VARIATION = (0.02, 0.10)  # amplitude range of each of the two sinusoids of the phase speed (1 = nominal)
+# amplitude range of each of the two sinusoids of the phase speed (1 = nominal). Measured without ROS (the same
+# pipeline, camera scenes of seed 1, N_f = 15, rho = 0.998, 50 new scenes): plate hits 0.97 at a constant speed,
+# 0.95 with (0.02, 0.10), 0.92 with (0.05, 0.15), 0.87 with (0.05, 0.25) -- the ProMP of phase-normalised
+# demonstrations has no time alignment, so timing variability blurs the conditional mean's scoop or stab
+SPEED_VARIATION = (0.02, 0.10)
 RETURN_DURATION = 2.0  # s to bring the arm back home between demonstrations (not recorded)
 
 
@@ -78,8 +82,8 @@ def human_joint_path(q_phase: np.ndarray, rng: np.random.Generator, rate: float 
         Seconds from 0, 1 / rate apart.
     positions : ndarray, shape (T, n)
         The still start (a pause of :data:`PAUSE_RANGE` s), the motion over a duration of :data:`DURATION_RANGE`
-        s whose speed varies along the way (the phase advances at 1 + two slow sinusoids of random amplitudes up to
-        0.25, frequencies and phases), the still end (another pause); a tremor on every joint throughout (a sum of
+        s whose speed varies along the way (the phase advances at 1 + two slow sinusoids of random amplitudes in
+        :data:`SPEED_VARIATION`, frequencies and phases), the still end (another pause); a tremor on every joint throughout (a sum of
         three 1-3 Hz sinusoids, :data:`TREMOR` rad standard deviation: its joint speed stays well below a
         rest_velocity of 0.05 rad/s, so the pauses read as rests).
     (motion_start, motion_end) : (float, float)
