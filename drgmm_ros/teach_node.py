@@ -284,10 +284,13 @@ class TeachNode(Node):
         n = self.n_started
         if error:
             return False, f"refused: recording {n} not kept: {error}"
+        try:
+            rec.check_complete()  # joint states came, but never with every robot joint
+        except DrgmmInputError as exc:
+            return False, f"refused: recording {n} not kept: {exc}"
         if len(rec) == 0:
             return False, f"refused: recording {n} not kept: no joint states were received while recording"
         try:
-            rec.check_complete()
             settings = self._settings()
             times, positions = rec.times, rec.positions
             demo = teaching.demonstration(self.robot, times, positions, ctx.values, ctx.names, label, settings)

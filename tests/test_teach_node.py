@@ -321,8 +321,9 @@ def test_every_refusal_while_teaching(arm, paths):
     refused(arm.call("stop"), "backwards")
     # missing joints: the recording's joint states lack panda_joint7
     arm.start(ctx, q0)
-    for _ in range(5):
+    for _ in range(10):
         arm.joint_state(q0[:6], names=JOINTS[:6])
+        time.sleep(1.0 / (RATE * SPEEDUP))
     refused(arm.call("stop"), "lacks joints", "panda_joint7")
     # context names other than the kept demonstrations'
     arm.hold(q0)
@@ -391,6 +392,23 @@ def test_save_atomic_append_and_discard(arm, node, paths):
     np.testing.assert_array_equal(ds.contexts[2], paths[0][1])
     arm.set_params(append=False, out_path=str(out))
     assert node["proc"].poll() is None
+
+
+def test_start_refused_when_the_joint_states_stopped(arm, paths):
+    """max_joint_state_age (the tests run with 0, any age): the joint states stopped coming -> refused."""
+    arm.context(paths[0][1])
+    arm.set_params(max_joint_state_age=0.5)
+    try:
+        def refused_as_stale() -> bool:
+            arm.context(paths[0][1])
+            ok, msg = arm.call("start")
+            if ok:  # the last joint states were still fresh: end that recording (refused: it did not move)
+                arm.call("stop")
+            return not ok and "no joint states of every robot joint in the last 0.5 s" in msg
+
+        arm.wait(refused_as_stale, "the refusal of stale joint states")
+    finally:
+        arm.set_params(max_joint_state_age=0.0)
 
 
 @pytest.mark.parametrize("override, word", [("n_steps:=1", "n_steps"), ("urdf_path:=/nonexistent/arm.urdf",
