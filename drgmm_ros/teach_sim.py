@@ -1,5 +1,5 @@
-"""``drgmm teach-sim``: simulated kinesthetic teaching over ROS 2 — what a person teaching the real arm does, played by
-a simulated teacher, recorded by the real ``teach_node``.
+"""``drgmm teach-sim``: simulated kinesthetic teaching over ROS 2 — what a person teaching the real arm does,
+played by a simulated teacher, recorded by the real ``teach_node``.
 
     camera_sim_node --image--> perception_node --drgmm/context--> teach_node <--joint_states-- [teacher]
          ^  sim/next_episode, drgmm/food                              ^  ~/start ~/stop ~/save      |
@@ -83,9 +83,9 @@ def human_joint_path(q_phase: np.ndarray, rng: np.random.Generator, rate: float 
     positions : ndarray, shape (T, n)
         The still start (a pause of :data:`PAUSE_RANGE` s), the motion over a duration of :data:`DURATION_RANGE`
         s whose speed varies along the way (the phase advances at 1 + two slow sinusoids of random amplitudes in
-        :data:`SPEED_VARIATION`, frequencies and phases), the still end (another pause); a tremor on every joint throughout (a sum of
-        three 1-3 Hz sinusoids, :data:`TREMOR` rad standard deviation: its joint speed stays well below a
-        rest_velocity of 0.05 rad/s, so the pauses read as rests).
+        :data:`SPEED_VARIATION`, frequencies and phases), the still end (another pause); a tremor on every joint
+        throughout (a sum of three 1-3 Hz sinusoids, :data:`TREMOR` rad standard deviation: its joint speed stays
+        well below a rest_velocity of 0.05 rad/s, so the pauses read as rests).
     (motion_start, motion_end) : (float, float)
         Seconds of the motion's start and end in ``times``.
     """
@@ -98,7 +98,8 @@ def human_joint_path(q_phase: np.ndarray, rng: np.random.Generator, rate: float 
     u = np.linspace(0.0, 1.0, n_move)
     speed = np.ones(n_move)
     for _ in range(2):
-        speed += rng.uniform(*SPEED_VARIATION) * np.sin(2 * np.pi * rng.uniform(0.3, 1.5) * u + rng.uniform(0, 2 * np.pi))
+        amplitude = rng.uniform(*SPEED_VARIATION)  # (the draws in this order: the runs measured in the README)
+        speed += amplitude * np.sin(2 * np.pi * rng.uniform(0.3, 1.5) * u + rng.uniform(0, 2 * np.pi))
     z = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]))])
     z /= z[-1]
     motion = PchipInterpolator(np.linspace(0.0, 1.0, len(Q)), Q, axis=0)(z)

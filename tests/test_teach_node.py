@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import os
 import time
-from pathlib import Path
 
 import rosutil  # noqa: I001  (before rclpy: loopback DDS, this run's domain)
 from rosutil import CONFIG, Participant, start_node, stop_node, subscribe_statuses
