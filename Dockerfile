@@ -73,7 +73,7 @@ RUN . /opt/ros/jazzy/setup.bash \
        --cmake-args -DBUILD_TESTING=OFF \
     && rm -rf /tmp/colcon-build log \
     && . /opt/drgmm/install/setup.bash \
-    && python3 -c 'import cv2, gudhi, pinocchio, rosbags, drgmm_ros.conversions; cv2.QRCodeDetectorAruco; \
+    && python3 -c 'import cv2, zxingcpp, pinocchio, rosbags, drgmm_ros.conversions; cv2.QRCodeDetectorAruco; \
 from drgmm_interfaces.msg import Rollout, Context; Rollout(); Context(); \
 from drgmm_interfaces.action import Act; Act.Goal(); from drgmm_interfaces.srv import SubmitReward; \
 from control_msgs.action import FollowJointTrajectory; FollowJointTrajectory.Goal(); \
