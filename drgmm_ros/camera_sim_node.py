@@ -25,7 +25,10 @@ sequence. The scene advances (the next frame shows the new one) when
   after each executed trajectory, with nothing else to coordinate; or
 * a reward arrives on ``drgmm/reward`` (``drgmm_interfaces/Reward``) and ``advance_on_reward`` is true (for a
   setup whose executor does not announce episodes; off by default, or each episode would advance twice); or
-* ``episode_period`` > 0 seconds have passed since the last change (a stand-alone camera, e.g. for RViz).
+* ``episode_period`` > 0 seconds have passed since the last change (a stand-alone camera, e.g. for RViz); or
+* a layout arrives on ``sim/arrange`` (``drgmm_interfaces/Context``, the six object coordinates named as the truth's,
+  the choice ignored): someone (a simulated teacher) arranged the plates and the head; the next frame shows that
+  scene and the sequence does not advance. A layout that breaks the scene's constraints is refused (a warning).
 
 Triggers that arrive between two frames count once: the next frame shows the next scene. The truth is published
 with every frame, so the first truth after a trigger is the new scene's.
@@ -61,7 +64,7 @@ from drgmm_core.robot.vision import Camera
 from drgmm_core.robot.vision.camera import DISTORTION_MODELS
 from drgmm_core.robot.vision.rendering import GENERATORS, PATTERNS, TEXTURES
 from drgmm_core.sim.camera import FOOD_CHOICES, QUIET_ZONE_RANGE, CameraSimulator, SceneLook, as_encoding, vec3
-from drgmm_core.tasks.feeding import CONTEXT_NAMES
+from drgmm_core.tasks.feeding import CONTEXT_NAMES, layout_ok, scene_from_context
 from drgmm_core.tasks.feeding import tags as look
 
 from . import conversions as conv
@@ -183,6 +186,9 @@ class CameraSimNode(Node):
         self.status = StatusPublisher(self)
         self.pub_food = self.create_publisher(String, "drgmm/food", 10)
         self.create_subscription(Empty, "sim/next_episode", self._on_next_episode, 10)
+        self._arranged: Any = None
+        if conv.interfaces_available():
+            self.create_subscription(conv.Context, "sim/arrange", self._on_arrange, 10)
         self.create_subscription(String, "drgmm/food", self._on_food, 10)
         if P["advance_on_reward"]:
             if conv.interfaces_available():
@@ -239,6 +245,17 @@ class CameraSimNode(Node):
     def _on_next_episode(self, msg: Any) -> None:
         self._advance_pending = True
 
+    def _on_arrange(self, msg: Any) -> None:
+        try:
+            values = conv.context_from_msg(msg, CONTEXT_NAMES).values
+            scene, _ = scene_from_context(values, self.sim.table_z)
+            if not layout_ok(scene.soup_xy, scene.apple_xy, scene.head_xy):
+                raise DrgmmInputError("the plates are too close together or the head too close to a plate")
+        except DrgmmInputError as exc:
+            self.get_logger().warning(f"sim/arrange refused: {exc}")
+            return
+        self._arranged = scene
+
     def _on_food(self, msg: String) -> None:
         food = conv.string_from_msg(msg).strip()
         if food == self._params["food"]:
@@ -249,8 +266,8 @@ class CameraSimNode(Node):
         self.set_parameters([Parameter("food", value=food)])
 
     # ------------------------------------------------------------------ frames
-    def _new_episode(self) -> None:
-        ep = self.sim.new_episode(draw_food=bool(self._params["random_food"]))
+    def _new_episode(self, scene: Any = None) -> None:
+        ep = self.sim.new_episode(draw_food=bool(self._params["random_food"]), scene=scene)
         self._last_change = self.get_clock().now()
         if ep.food is not None:
             self.set_parameters([Parameter("food", value=ep.food)])
@@ -272,7 +289,10 @@ class CameraSimNode(Node):
             period = float(self._params["episode_period"])
             if period > 0 and (self.get_clock().now() - self._last_change).nanoseconds * 1e-9 >= period:
                 self._advance_pending = True
-            if self._advance_pending:
+            if self._arranged is not None:
+                scene, self._arranged, self._advance_pending = self._arranged, None, False
+                self._new_episode(scene)
+            elif self._advance_pending:
                 self._advance_pending = False
                 self._new_episode()
             encoding = self._params["encoding"]

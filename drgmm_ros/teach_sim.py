@@ -2,7 +2,7 @@
 played by a simulated teacher, recorded by the real ``teach_node``.
 
     camera_sim_node --image--> perception_node --drgmm/context--> teach_node <--joint_states-- [teacher]
-         ^  sim/next_episode, drgmm/food                              ^  ~/start ~/stop ~/save      |
+         ^  sim/arrange, drgmm/food                                   ^  ~/start ~/stop ~/save      |
          +---------------------------------------------------------- [teacher] ---------------------+
 
 Every node is its own process over DDS on loopback (as ``drgmm demo`` runs them); the teacher is this process. Per
@@ -17,7 +17,9 @@ demonstration it
    of the food, jittered, through the Panda IK to a joint path) with human timing (:func:`human_joint_path`: a
    duration of 8-12 s, a speed that varies along the motion, pauses of 0.5-1.5 s before and after, a tremor of
    about 0.5 mrad), calling ``~/start`` in the pause before and ``~/stop`` in the pause after;
-4. brings the arm back home (not recorded) and asks the camera for the next scene (``sim/next_episode``).
+4. brings the arm back home (not recorded) and arranges the next scene (``sim/arrange``: of
+   :data:`ARRANGE_CANDIDATES` random layouts the one farthest from those taught, :func:`next_layout`, as a person
+   spreads the demonstrations over the workspace).
 
 A refused demonstration (e.g. a context that aged while the machine was busy) is taught again in the same scene.
 Finally ``~/save`` writes the demo set (``--out``, replaced). The teacher runs faster than real time
@@ -61,6 +63,12 @@ TREMOR = 5e-4  # rad: standard deviation of the tremor of each joint
 # demonstrations has no time alignment, so timing variability blurs the conditional mean's scoop or stab
 SPEED_VARIATION = (0.02, 0.10)
 RETURN_DURATION = 2.0  # s to bring the arm back home between demonstrations (not recorded)
+#: a person arranging the plates and the head for each new demonstration looks for a layout unlike those already
+#: taught: of this many random layouts, the farthest from every taught one (coordinates scaled by their ranges).
+#: Measured without ROS (40 demonstrations, N_f = 15, rho = 0.998, 50 new scenes): the camera's scene sequence as it
+#: comes gave right food 0.93 (seed 0; the misses are the support test's no action where the 40 scenes left gaps),
+#: the farthest of 4 layouts 1.00, 0.99, 1.00 (seeds 0, 1, 2)
+ARRANGE_CANDIDATES = 4
 
 
 # ============================================================================ the teacher's motion (ROS-free)
@@ -115,6 +123,28 @@ def human_joint_path(q_phase: np.ndarray, rng: np.random.Generator, rate: float 
     return times, positions, (n0 / rate, (n0 + n_move - 1) / rate)
 
 
+def layout_key(scene) -> np.ndarray:
+    """The six object coordinates of a scene, each divided by the width of its range (soup, apple, head xy)."""
+    from drgmm_core.tasks.feeding import RANGES
+
+    widths = np.array([hi - lo for k in ("soup", "apple", "head") for lo, hi in RANGES[k]])
+    return np.concatenate([scene.soup_xy, scene.apple_xy, scene.head_xy]) / widths
+
+
+def next_layout(taught: list, rng: np.random.Generator, n_candidates: int = ARRANGE_CANDIDATES):
+    """The layout (a Scene) a person arranges next: of ``n_candidates`` random valid layouts
+    (:func:`drgmm_core.tasks.feeding.random_scene`), the one whose nearest taught layout (``taught``: scenes) is
+    farthest (:func:`layout_key` distances); the first when nothing was taught."""
+    from drgmm_core.tasks.feeding import random_scene
+
+    candidates = [random_scene(rng) for _ in range(int(n_candidates))]
+    if not taught:
+        return candidates[0]
+    T = np.array([layout_key(t) for t in taught])
+    gaps = [float(np.min(np.linalg.norm(T - layout_key(c), axis=1))) for c in candidates]
+    return candidates[int(np.argmax(gaps))]
+
+
 def return_path(q_from: np.ndarray, q_to: np.ndarray, rate: float = RATE,
                 duration: float = RETURN_DURATION) -> np.ndarray:
     """(T, n) a smooth (quintic, at rest at both ends) joint path from ``q_from`` to ``q_to``."""
@@ -149,6 +179,7 @@ class Teacher:
         n.create_subscription(conv.Context, "sim/context_truth", self._on_truth, 10)
         self.js_pub = n.create_publisher(JointState, "joint_states", 50)
         self.next_pub = n.create_publisher(Empty, "sim/next_episode", 10)
+        self.arrange_pub = n.create_publisher(conv.Context, "sim/arrange", 10)
         self.food_pub = n.create_publisher(String, "drgmm/food", reliable_qos(10))
         self.clients = {s: n.create_client(Trigger, f"{TEACH_NODE}/{s}") for s in ("start", "stop", "save")}
         from rcl_interfaces.srv import SetParameters
@@ -311,6 +342,7 @@ def run_teach_sim(n_demos: int = 40, out: Path = Path("build/teach/demos.npz"), 
     _params("robot", "teach", "camera_sim", "perception")  # every params file found before a process starts
     robot = feeding_robot()
     rng = np.random.default_rng([seed, 10])
+    layout_rng = np.random.default_rng([seed, 11])  # the layouts the teacher arranges
     procs = Processes(log_dir)
     teacher = Teacher(procs, log_dir)
     rows: list[dict[str, Any]] = []
@@ -323,10 +355,14 @@ def run_teach_sim(n_demos: int = 40, out: Path = Path("build/teach/demos.npz"), 
         for i in bar:
             rows.append(teach_one(teacher, i, ("soup", "apple")[i % 2], robot, rng, timeout))
             bar.set_postfix(kept=sum(r["ok"] for r in rows), err_mm=f"{1000 * rows[-1]['context_error_m']:.1f}")
-            if i + 1 < n_demos:  # the next scene
+            if i + 1 < n_demos:  # the next scene: the teacher arranges one unlike those taught
+                from drgmm_core.tasks.feeding import CONTEXT_NAMES, scene_from_context
+
+                taught = [scene_from_context(np.asarray(r["truth"]))[0] for r in rows if r["ok"]]
+                layout = next_layout(taught, layout_rng)
                 scene = teacher.scene
-                teacher.next_pub.publish(teacher.conv.empty_to_msg())
-                teacher.spin_until(lambda: teacher.scene > scene, timeout, "the camera's next scene")
+                teacher.arrange_pub.publish(teacher.conv.context_to_msg(layout.context(1), CONTEXT_NAMES))
+                teacher.spin_until(lambda: teacher.scene > scene, timeout, "the arranged scene")
         saved = teacher.call("save")
     finally:
         codes = procs.stop()

@@ -414,3 +414,21 @@ def test_camera_sim_node_publishes_the_distortion_and_look_it_renders(tmp_path):
     finally:
         ros.close()
         assert rosutil.stop_node(sim) == 0
+
+
+def test_an_arranged_scene_is_shown_and_the_sequence_does_not_advance():
+    """new_episode(scene=...): someone arranged the plates and the head (teach-sim's teacher, sim/arrange): that
+    layout is the episode's (at the simulator's table height); the seeded sequence goes on where it was."""
+    cam = W.tags.feeding_camera(width=640, height=480)
+    a, b = CameraSimulator(cam, seed=5), CameraSimulator(cam, seed=5)
+    first = a.new_episode().scene
+    assert first == b.new_episode().scene
+    layout = W.random_scene(np.random.default_rng(99), table_z=0.3)
+    ep = a.new_episode(scene=layout)
+    assert ep.index == 1 and ep.scene.soup_xy == layout.soup_xy and ep.scene.head_xy == layout.head_xy
+    assert ep.scene.table_z == a.table_z
+    np.testing.assert_allclose(a.truth("soup"), W.Scene(layout.soup_xy, layout.apple_xy, layout.head_xy,
+                                                         a.table_z).context("soup"))
+    assert a.new_episode().scene == b.new_episode().scene  # the sequence's second scene, for both
+    assert W.layout_ok(layout.soup_xy, layout.apple_xy, layout.head_xy)
+    assert not W.layout_ok((0.4, 0.0), (0.41, 0.0), (0.8, 0.0))  # plates on top of each other

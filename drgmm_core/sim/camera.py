@@ -298,9 +298,11 @@ class CameraSimulator:
         self.episode: Episode | None = None
         self._clean: np.ndarray | None = None
 
-    def new_episode(self, draw_food: bool = False) -> Episode:
-        """The next scene of the sequence (and a food from :data:`FOOD_CHOICES` when ``draw_food``)."""
-        scene = random_scene(self._scene_rng, table_z=self.table_z)
+    def new_episode(self, draw_food: bool = False, scene: Scene | None = None) -> Episode:
+        """The next scene of the sequence (and a food from :data:`FOOD_CHOICES` when ``draw_food``); ``scene``: this
+        layout instead (someone arranged the plates and the head: the sequence does not advance)."""
+        scene = random_scene(self._scene_rng, table_z=self.table_z) if scene is None else \
+            Scene(scene.soup_xy, scene.apple_xy, scene.head_xy, self.table_z)
         yaw = self._extra_rng.uniform(-np.pi, np.pi, 2)
         food = FOOD_CHOICES[int(self._extra_rng.integers(len(FOOD_CHOICES)))] if draw_food else None
         index = 0 if self.episode is None else self.episode.index + 1

@@ -23,7 +23,8 @@ from .tool import (SPOON_ANGLE, SPOON_FRAME, SPOON_LENGTH, SPOON_OFFSET, SPOON_T
 from .world import (CONTEXT_NAMES, DEMO_DURATION, DOF_NAMES, FOOD_CODES, FOOD_HEIGHT, FOOD_PHASE, FOODS, HEAD_RANGE,
                     MIN_HEAD_CLEARANCE, MIN_PLATE_SEPARATION, MOUTH_HEIGHT, MOUTH_HIT_TOL, N_STEPS,
                     OTHER_PLATE_CLEARANCE, PLATE_HIT_TOL, PLATE_RADIUS, PLATE_RANGE, PRE_MOUTH_DISTANCE, RANGES,
-                    Scene, food_name, other_food, out_of_range_scene, random_scene, scene_from_context)
+                    Scene, food_name, layout_ok, other_food, out_of_range_scene, random_scene,
+                    scene_from_context)
 
 __all__ = [
     "ACC_SCALE", "JERK_SCALE", "MIN_WAYPOINTS", "OTHER_PLATE_HEIGHT", "ExecutionResult",
@@ -33,5 +34,5 @@ __all__ = [
     "CONTEXT_NAMES", "DEMO_DURATION", "DOF_NAMES", "FOOD_CODES", "FOOD_HEIGHT", "FOOD_PHASE", "FOODS", "HEAD_RANGE",
     "MIN_HEAD_CLEARANCE", "MIN_PLATE_SEPARATION", "MOUTH_HEIGHT", "MOUTH_HIT_TOL", "N_STEPS",
     "OTHER_PLATE_CLEARANCE", "PLATE_HIT_TOL", "PLATE_RADIUS", "PLATE_RANGE", "PRE_MOUTH_DISTANCE", "RANGES",
-    "Scene", "food_name", "other_food", "out_of_range_scene", "random_scene", "scene_from_context",
+    "Scene", "food_name", "layout_ok", "other_food", "out_of_range_scene", "random_scene", "scene_from_context",
 ]

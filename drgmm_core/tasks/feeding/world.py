@@ -151,7 +151,9 @@ def _outside_distance(xy, rng_box) -> float:
     return float(np.hypot(dx, dy))
 
 
-def _layout_ok(soup, apple, head) -> bool:
+def layout_ok(soup, apple, head) -> bool:
+    """Whether a layout keeps the scene's constraints: the plates at least ``MIN_PLATE_SEPARATION`` apart, the
+    head at least ``MIN_HEAD_CLEARANCE`` from each (xy, m)."""
     soup, apple, head = (np.asarray(v, float) for v in (soup, apple, head))
     return (np.linalg.norm(soup - apple) >= MIN_PLATE_SEPARATION
             and np.linalg.norm(head - soup) >= MIN_HEAD_CLEARANCE
@@ -167,7 +169,7 @@ def random_scene(rng: np.random.Generator, table_z: float = 0.0) -> Scene:
     """Plates and head uniform in their ranges, redrawn until the layout constraints hold."""
     for _ in range(10000):
         soup, apple, head = (_uniform(rng, RANGES[k]) for k in ("soup", "apple", "head"))
-        if _layout_ok(soup, apple, head):
+        if layout_ok(soup, apple, head):
             return Scene(soup, apple, head, table_z)
     raise RuntimeError("could not draw a valid scene")  # pragma: no cover
 
@@ -195,7 +197,7 @@ def out_of_range_scene(rng: np.random.Generator, margin: tuple[float, float] = (
         objs[key] = (x, y)
         if np.hypot(x, y) < 0.15:  # not inside the robot
             continue
-        if _layout_ok(objs["soup"], objs["apple"], objs["head"]):
+        if layout_ok(objs["soup"], objs["apple"], objs["head"]):
             return Scene(objs["soup"], objs["apple"], objs["head"], table_z)
     raise RuntimeError("could not draw an out-of-range scene")  # pragma: no cover
 
