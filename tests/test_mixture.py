@@ -302,3 +302,22 @@ def test_condition_batch_returns_the_conditional_cholesky_factors():
     np.testing.assert_allclose(L @ np.swapaxes(L, 1, 2), r["covariances"], atol=1e-12)
     assert np.allclose(np.triu(L[0], 1), 0.0)
     assert r["mahalanobis2"].shape == (5, 4) and "maha" not in r
+
+
+def test_a_conditional_mixture_carries_the_conditioners_factors_read_only():
+    """GMM.condition returns the cached conditioner's covariances and Cholesky factors (no second factorisation):
+    they factor each other, and the returned arrays cannot be written (they are views of the cache: a write would
+    change every later conditioning on the same inputs)."""
+    rng = np.random.default_rng(7)
+    K, D = 3, 5
+    A = rng.normal(size=(K, D, D))
+    g = GMM(np.full(K, 1 / K), rng.normal(size=(K, D)), A @ np.swapaxes(A, 1, 2) + 0.5 * np.eye(D))
+    idx, s = np.arange(2), rng.normal(size=2)
+    c1 = g.condition(idx, s)
+    np.testing.assert_allclose(c1.chols @ np.swapaxes(c1.chols, 1, 2), c1.covariances, atol=1e-12)
+    assert abs(c1.weights.sum() - 1.0) < 1e-12 and c1.n_components == K and c1.means.shape == (K, D - 2)
+    with pytest.raises(ValueError):
+        c1.covariances[0, 0, 0] = 1e6
+    c2 = g.condition(idx, s)
+    np.testing.assert_array_equal(c2.covariances, c1.covariances)
+    np.testing.assert_allclose(c2.log_likelihood(c2.means[:1]), c1.log_likelihood(c1.means[:1]))

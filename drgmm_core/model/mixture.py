@@ -385,8 +385,14 @@ class GMM:
     def condition(self, indices: np.ndarray, values: np.ndarray) -> "GMM":
         """The conditional mixture p(x_out | x_in = values), every mode kept (eq. 15)."""
         r = self.condition_batch(indices, np.asarray(values, float).reshape(1, -1))
-        return GMM(np.exp(r["log_h"][0]), r["means"][0], r["covariances"], reg_covar=self.reg_covar,
-                   max_iter=self.max_iter, tol=self.tol, random_state=self.random_state, normalize=False)
+        out = GMM(reg_covar=self.reg_covar, max_iter=self.max_iter, tol=self.tol, random_state=self.random_state)
+        # the conditional parameters come checked and factored from the cached conditioner: no second validation
+        # and Cholesky (two thirds of a call's time)
+        out.weights, out.means = np.exp(r["log_h"][0]), r["means"][0]
+        out.covariances, out._chols = r["covariances"].view(), r["chols"].view()
+        out.covariances.flags.writeable = out._chols.flags.writeable = False  # views of the cache: read only
+        out.n_components = len(out.weights)
+        return out
 
 
 def kmeans_labels(X: np.ndarray, k: int, sample_weight: np.ndarray | None = None,
