@@ -35,8 +35,9 @@ Interfaces (names relative: ``__ns:=/arm1`` moves them all)
   name. A request that executes through the controller, and every executing Act goal, needs every robot joint no
   older than ``max_joint_state_age`` (``no_joint_state``); its trajectory then starts where the arm is (the approach
   of :meth:`~drgmm_core.robot.policy.Policy.act`). After a motion through the controller, the next one needs a
-  state of every joint received after that motion ended (else it would start where the arm was): it waits up to
-  ``max_joint_state_age`` (0.5 s when 0) for one. Other requests use a fresh complete state when there is one, else
+  state of every joint received after that motion ended (else it would start where the arm was). An executing
+  request waits up to ``controller_wait`` for such a state (a node just started has none yet) before it answers
+  ``no_joint_state``. Other requests use a fresh complete state when there is one, else
   the policy's cached IK seeds. A joint state with NaN or ragged fields is refused (a warning, throttled) and the
   next ``no_joint_state`` says so.
 * executing: with ``controller_action`` "" the trajectory is published on ``trajectory_topic``
@@ -247,7 +248,9 @@ class PolicyNode(LifecycleNode):
                                           "or reject a goal, and beyond the motion's duration to send its result.",
                                           lo=0.01, hi=3600.0)
         self.controller_wait = declare(self, "controller_wait", 2.0, "Seconds to wait for the controller's action "
-                                       "server when a goal is sent (then controller_unavailable).", lo=0.0, hi=3600.0)
+                                       "server when a goal is sent (then controller_unavailable), and for the arm's "
+                                       "joint state of an executing request (then no_joint_state).", lo=0.0,
+                                       hi=3600.0)
         self.q_home = declare(self, "q_home", [float(v) for v in PANDA_HOME],
                               "Home configuration (IK seed) of joint_names; the Panda default is ignored for other "
                               "robots (neutral configuration).", read_only=True)
@@ -428,7 +431,7 @@ class PolicyNode(LifecycleNode):
         policy, traj_msg, planned = self.policy, None, None
         try:
             if goal.execute and self.controller is not None and self._running is None and policy is not None:
-                await self._state_after_motion(policy.joint_names)
+                await self._arm_state(policy.joint_names)
             planned = self._plan(goal, token, index, policy, handle)
             if isinstance(planned, NoAction):
                 result = ActResult(False, planned.reason, planned.message)
@@ -548,13 +551,16 @@ class PolicyNode(LifecycleNode):
             if timer is not None:
                 self.destroy_timer(timer)
 
-    async def _state_after_motion(self, joints: Sequence[str]) -> None:
-        """Wait (at most ``max_joint_state_age``, 0.5 s when that is 0) until every joint's state came after the
-        last motion ended; the request's joint-state check then says whether it did."""
-        if self.motion_end is None:
-            return
-        deadline = time.monotonic() + (self.max_joint_state_age or 0.5)
-        while not self.joints.received_since(joints, self.motion_end) and time.monotonic() < deadline:
+    async def _arm_state(self, joints: Sequence[str]) -> None:
+        """Wait (at most ``controller_wait``) for the state an executing request starts from: every joint fresher
+        than ``max_joint_state_age`` and, after a motion, received after that motion ended (a node just started,
+        or a publisher just discovered, has none yet); the request's joint-state check then says whether it came."""
+        deadline = time.monotonic() + self.controller_wait
+        while time.monotonic() < deadline:
+            state = pick_joint_state(self.joints, joints, self._now(), self.max_joint_state_age, True, -1,
+                                     after=self.motion_end)
+            if not isinstance(state, NoAction):
+                return
             await self._wait(Future(), min(POLL_PERIOD, max(1e-3, deadline - time.monotonic())))
 
     @staticmethod

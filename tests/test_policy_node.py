@@ -702,6 +702,26 @@ def test_back_to_back_goals_each_start_where_the_last_motion_left_the_arm(arm):
         np.testing.assert_allclose(after.points[0].positions, before.points[-1].positions, atol=1e-9)
 
 
+def test_an_executing_goal_waits_briefly_for_the_arms_state(arm):
+    """The arm's joint states stop (stale after max_joint_state_age 0.5 s), a goal comes, the states resume 0.4 s
+    later: the goal waits for them (up to controller_wait) and executes from the new state instead of answering
+    no_joint_state."""
+    peer, fake = arm["peer"], arm["fake"]
+    fake.mode = "succeed"
+    fake.publishing = False
+    try:
+        t0 = time.monotonic()
+        peer.wait(lambda: time.monotonic() - t0 > 0.8, "the arm's state to age")
+        handle, _ = peer.send(SOUP, execute=True)
+        assert handle.accepted
+        t1 = time.monotonic()
+        peer.wait(lambda: time.monotonic() - t1 > 0.4, "a pause before the states resume")
+    finally:
+        fake.publishing = True
+    status, res, _ = peer.result(handle)
+    assert res.acted and status == GoalStatus.STATUS_SUCCEEDED, res
+
+
 def test_busy_then_cancel_during_execution(arm):
     """While one goal executes, another is answered busy at once (nothing sent, nothing published); canceling the
     executing goal cancels the controller's goal and answers canceled."""

@@ -67,8 +67,8 @@
     # seconds the controller has to accept or reject a goal, and beyond the motion's duration to send its result
     # (then its goal is canceled: controller_failed), [0.01, 3600]
     controller_timeout: 5.0
-    # seconds to wait for the controller's action server when a goal is sent (then controller_unavailable),
-    # [0, 3600]
+    # seconds to wait for the controller's action server when a goal is sent (then controller_unavailable), and
+    # for the arm's joint state of an executing request (then no_joint_state), [0, 3600]
     controller_wait: 2.0
     # home configuration (IK seed) of robot.yaml's joint_names (read-only)
     q_home: [0.0, -0.785398, 0.0, -2.35619, 0.0, 1.5707, 0.785398]
