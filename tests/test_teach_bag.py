@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from rosutil import DEADLINE, ros_env  # noqa: I001  (before rclpy: loopback environment)
+from test_ros_tools import assert_one_line_error  # noqa: E402  (the CLI's one-line error, checked once)
 
 from drgmm_core.experiments.feeding import demonstration as feeding_demonstration
 from drgmm_core.model.demos import DemoSet
@@ -42,16 +43,6 @@ def run(*args) -> tuple[int, str, str]:
     p = subprocess.run(drgmm_cmd(*args), env=ros_env(), capture_output=True, text=True, stdin=subprocess.DEVNULL,
                        timeout=3 * DEADLINE)
     return p.returncode, p.stdout, p.stderr
-
-
-def assert_one_line_error(rc: int, out: str, err: str, *needles: str) -> str:
-    assert rc == 2, (rc, out, err)
-    assert "Traceback" not in err, err
-    lines = err.strip("\n").split("\n")
-    assert len(lines) == 1 and lines[0].startswith("drgmm: error: "), repr(err)
-    for n in needles:
-        assert n in lines[0], lines[0]
-    return lines[0]
 
 
 # ----------------------------------------------------------------------------------------------- the taught stream
