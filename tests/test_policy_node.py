@@ -966,6 +966,10 @@ def test_sigint_cancels_the_goal_the_arm_executes_and_the_node_exits_cleanly(mod
     try:
         peer.wait(lambda: peer.client.server_is_ready() or proc.poll() is not None, "the policy node")
         assert proc.poll() is None, log.read_text()
+        # a goal sent the moment the server shows ready can lose its response under load (the server's response
+        # writer not yet matched to this client: a fresh clone's run timed out so once): let discovery settle
+        t0 = time.monotonic()
+        peer.wait(lambda: time.monotonic() - t0 > 2.0, "discovery to settle")
         fake.mode = "reject"
         peer.wait(lambda: peer.act(SOUP, execute=True)[1].reason != "no_joint_state", "the arm's joint states")
         fake.mode = "hold"
