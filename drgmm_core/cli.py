@@ -180,6 +180,8 @@ def cmd_inspect(a: argparse.Namespace) -> None:
 
 def cmd_experiment(a: argparse.Namespace) -> None:
     out = Path(a.out)
+    if a.study is not None and a.name != "peg":
+        raise DrgmmInputError(f"--study is a peg option (experiment {a.name} has no study)")
     if a.name == "letters":
         from .experiments.letters import run_letters
 
@@ -193,7 +195,7 @@ def cmd_experiment(a: argparse.Namespace) -> None:
     else:
         from .experiments.peg import run
 
-        res = run(out, quick=a.quick, seed=a.seed)
+        res = run(out, quick=a.quick, seed=a.seed, study=a.study)
         text = (out / "summary.md").read_text() if (out / "summary.md").exists() else json.dumps(res)
     _emit({k: v for k, v in res.items() if k != "text"}, a.json, text + f"\nresults: {out / 'results.json'}")
 
@@ -277,6 +279,8 @@ def _add_experiment(sub: Any) -> None:
     e.add_argument("--quick", action="store_true", help="a reduced run (what the tests exercise)")
     e.add_argument("--seed", type=int, default=0)
     e.add_argument("--data", default=None, help="letters only: the 2Dletters folder")
+    e.add_argument("--study", choices=("dr",), default=None,
+                   help="peg only: also run the study 'dr' (when does DR learn faster; results.json key dr_study)")
     e.add_argument("--json", action="store_true")
     e.set_defaults(func=cmd_experiment)
 

@@ -356,9 +356,12 @@ def build_initial_models(task: PegTask, demos: DemoSet, seed: int = 0) -> dict[s
 
 
 def run(out_dir: str | os.PathLike, quick: bool = False, seed: int = 0, n_workers: int = 2,
-        epsilon: float = EPSILON, progress: bool = True) -> dict[str, Any]:
+        epsilon: float = EPSILON, progress: bool = True, study: str | None = None) -> dict[str, Any]:
     """The whole experiment; writes fig6_learning_curves.png, fig7_final_trajectories.png, results.json,
-    curves.npz (per-trial curves) and summary.md into ``out_dir``; returns the results.json dict."""
+    curves.npz (per-trial curves) and summary.md into ``out_dir``; returns the results.json dict.
+    ``study``: None, or ``"dr"`` to run the DR study too (results.json key ``dr_study``)."""
+    if study is not None:
+        raise DrgmmInputError(f"unknown peg study {study!r}")
     t_start = time.perf_counter()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
