@@ -45,8 +45,8 @@ from typing import Any, Callable
 import numpy as np
 
 from drgmm_core.errors import DrgmmInputError
-from drgmm_core.experiments.learning_demo import (alternating_food, controller_error, greedy_evaluation,
-                                                  write_report)
+from drgmm_core.experiments.learning_demo import (alternating_food, controller_error, heldout_contexts,
+                                                  heldout_evaluation, write_report)
 
 from . import env
 from .resources import params_file
@@ -313,10 +313,16 @@ def run_demo(episodes: int = 30, out_dir: Path = Path("build/demo"), batch_size:
         codes = procs.stop()
         coord.close()
     wall = time.monotonic() - t_start
-    versions = sorted(set(coord.versions))
-    final = learn_dir / f"model_v{versions[-1]}.npz" if versions else None
-    greedy = greedy_evaluation(model_path, final) if final is not None and final.exists() else None
-    return write_report(rows, coord.versions, codes, wall, out_dir, batch_size, greedy)
+    return write_report(rows, coord.versions, codes, wall, out_dir, batch_size,
+                        evaluate_versions(model_path, learn_dir, coord.versions))
+
+
+def evaluate_versions(start: Path, learn_dir: Path, announced: list[int]) -> dict[str, Any] | None:
+    """The held-out evaluation (:func:`drgmm_core.experiments.learning_demo.heldout_evaluation`) of the start
+    model and of every version the learner announced and wrote (``model_v{N}.npz``); None without an update."""
+    paths = [learn_dir / f"model_v{v}.npz" for v in sorted(set(announced)) if v > 0]
+    paths = [p for p in paths if p.exists()]
+    return heldout_evaluation([start, *paths], heldout_contexts()) if paths else None
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -21,7 +21,10 @@ def test_demo_runs_the_loop_learns_and_stops_cleanly(tmp_path):
     assert s["context_error_mm"]["max"] < 5.0  # perception within 5 mm of the simulator's ground truth
     assert max(s["model_versions"]) >= 2  # the learner updated (batches of 3) and announced new versions
     assert set(s["exit_codes"].values()) == {0}, s["exit_codes"]  # every node stopped cleanly on SIGINT
-    assert s["greedy_evaluation"] is not None and s["greedy_evaluation"]["final"]["no_action_rate"] < 0.5
+    h = s["heldout"]  # the mean policy of every version on the same held-out scenes
+    assert h["versions"][0] == 0 and h["versions"][1:] == s["model_versions"][-len(h["versions"]) + 1:]
+    assert len(h["reward_mean"]) == len(h["reward_ci95"]) == len(h["mouth_error_mm"]) == len(h["versions"])
+    assert max(h["no_action_rate"]) < 0.5 and all(c > 0 for c in h["reward_ci95"])
     assert (out / "learning_curve.png").stat().st_size > 10_000
     assert "drgmm demo: 8 episodes" in p.stdout and "0 controller error(s)" in p.stdout
     # the action path: every reward is of an Act result's rollout, the arm's controller answered SUCCESSFUL (0),

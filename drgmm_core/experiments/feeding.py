@@ -172,19 +172,64 @@ def demonstration(scene: Scene, food: str | int, rng: np.random.Generator, n_ste
     raise RuntimeError(f"no IK-feasible {f} demonstration for {scene} in {max_tries} draws")
 
 
+def mannequin_scene(scene: Scene, mouth_offset=(0.0, 0.0, 0.0)) -> Scene:
+    """The scene the teacher actually fed: the mouth displaced by ``mouth_offset`` from where the context (the
+    head tag and its offset, ``tasks.feeding.HEAD_OFFSET``) puts it.
+
+    Parameters
+    ----------
+    scene : Scene
+        The scene as perceived (its context is what the demonstration records).
+    mouth_offset : (float, float, float)
+        Metres, in the face's frame: to the face's left (the robot's right when it faces the robot), toward the
+        robot (along ``Scene.face_normal``), up.
+
+    Returns
+    -------
+    Scene
+        ``scene`` with the mouth moved (plates unchanged).
+    """
+    left, toward, up = (float(v) for v in mouth_offset)
+    n = scene.face_normal
+    side = np.array([-n[1], n[0]])  # n rotated by +90 deg about z: the left of a face looking along n
+    xy = np.asarray(scene.head_xy, float) + left * side + toward * n[:2]
+    return Scene(scene.soup_xy, scene.apple_xy, (float(xy[0]), float(xy[1])), scene.table_z,
+                 scene.mouth_height + up)
+
+
 def make_feeding_demos(n_per_food: int = 20, seed: int = 0, n_steps: int = N_STEPS,
-                       robot: RobotModel | None = None) -> DemoSet:
+                       robot: RobotModel | None = None, mouth_offset=(0.0, 0.0, 0.0)) -> DemoSet:
     """n_per_food demonstrations of each food, each in its own random scene; labels 1 = soup, 2 = apple.
-    ``robot``: the feeding robot (default: a new ``feeding_robot()``)."""
+
+    Parameters
+    ----------
+    n_per_food : int
+    seed : int
+        The data seed (scenes, jitter, timing).
+    n_steps : int
+        Samples per demonstration.
+    robot : RobotModel, optional
+        The feeding robot (default: a new ``feeding_robot()``).
+    mouth_offset : (float, float, float)
+        A systematic teaching error (:func:`mannequin_scene`): the teacher fed a mouth this far from where the
+        recorded context puts it. (0, 0, 0) (the default) draws the same demonstrations as before the option.
+
+    Returns
+    -------
+    DemoSet
+        Trajectories (n_steps, 6), contexts of the perceived scenes, labels.
+    """
     rng = np.random.default_rng(seed)
     robot = feeding_robot() if robot is None else robot
+    biased = any(float(v) != 0.0 for v in mouth_offset)
     trajs, ctx, labels = [], [], []
     for _ in range(int(n_per_food)):
         for code in (1, 2):
             while True:
                 scene = random_scene(rng)
+                taught = mannequin_scene(scene, mouth_offset) if biased else scene
                 try:
-                    y = demonstration(scene, code, rng, n_steps, robot)
+                    y = demonstration(taught, code, rng, n_steps, robot)
                 except RuntimeError:
                     continue  # a scene with no feasible demonstration: draw another scene
                 break

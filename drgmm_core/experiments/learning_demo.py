@@ -14,11 +14,16 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from ..tasks.feeding import FOODS
+
+#: held-out scenes of the demo's evaluation and their seed
+HELDOUT_SCENES = 30
+HELDOUT_SEED = 4242
 
 
 def alternating_food(i: int) -> str:
@@ -39,43 +44,127 @@ def alternating_food(i: int) -> str:
     return FOODS[codes[int(i) % len(codes)]]
 
 
-def greedy_evaluation(initial: Path, final: Path, n_scenes: int = 30, seed: int = 4242) -> dict[str, Any]:
-    """Mean-policy reward of the initial and the final model on the same held-out scenes (core only, the same IK
-    and reward as the nodes): the learning effect without exploration noise or scene-to-scene variance.
+def heldout_contexts(n_scenes: int = HELDOUT_SCENES, seed: int = HELDOUT_SEED) -> np.ndarray:
+    """The held-out contexts (n_scenes, 7): ``random_scene`` draws of ``default_rng(seed)``, the food alternating
+    (:func:`alternating_food`). The demo's episodes draw their scenes from another seed (the camera simulator's)."""
+    from ..tasks.feeding import random_scene
+
+    rng = np.random.default_rng(seed)
+    return np.array([random_scene(rng).context(alternating_food(i)) for i in range(int(n_scenes))])
+
+
+def finite_ci95(values: np.ndarray) -> float:
+    """The 95 % Student-t half-width of the mean of the finite ``values`` (:func:`drgmm_core.experiments.peg.ci95`;
+    NaN with fewer than two)."""
+    from .peg import ci95
+
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    return float(ci95(v)) if len(v) >= 2 else float("nan")
+
+
+def heldout_evaluation(models: list, contexts: np.ndarray, robot=None) -> dict[str, Any]:
+    """The mean policy of each model version on the same held-out scenes (core only: the policy's GMR and IK, the
+    executor's reward), without exploration noise or scene-to-scene variance between versions.
 
     Parameters
     ----------
-    initial, final : path
-        The model files before and after learning.
-    n_scenes : int
-        Held-out scenes (``random_scene`` draws of ``default_rng(seed)``), the food alternating soup, apple.
-    seed : int
+    models : list of DrGmmModel or path
+        The versions in order (v0 first).
+    contexts : ndarray, shape (n_scenes, 7)
+        Held-out feeding contexts (:func:`heldout_contexts`).
+    robot : RobotModel, optional
+        The feeding robot (default ``feeding_robot()``).
 
     Returns
     -------
     dict
-        ``n_scenes``, ``seed``, and for ``initial`` and ``final``: ``model``, ``mean_reward`` (over the scenes
-        acted on), ``no_action_rate``.
+        ``n_scenes`` and per version (lists, one entry each): ``versions``, ``reward_mean`` (over the scenes
+        acted on), ``reward_ci95`` (its 95 % half-width), ``mouth_error_mm`` (mean distance of the last spoon
+        point to the mouth), ``mouth_error_ci95_mm``, ``no_action_rate``.
     """
     from ..model import DrGmmModel
     from ..robot.policy import Policy, PolicySettings
+    from ..tasks.feeding import FeedingExecutor, feeding_robot
+
+    robot = feeding_robot() if robot is None else robot
+    ex = FeedingExecutor(robot)
+    keys = ("versions", "reward_mean", "reward_ci95", "mouth_error_mm", "mouth_error_ci95_mm", "no_action_rate")
+    out: dict[str, Any] = {"n_scenes": int(len(contexts)), **{k: [] for k in keys}}
+    for i, m in enumerate(models):
+        model = m if isinstance(m, DrGmmModel) else DrGmmModel.load(m)
+        pol = Policy(model, robot, PolicySettings(mode="mean"))
+        reward, mouth = np.full(len(contexts), np.nan), np.full(len(contexts), np.nan)
+        for j, c in enumerate(contexts):
+            a = pol.act(c)
+            if a.ok:
+                res = ex.execute_context(c, a.joint_names, a.times, a.positions)
+                reward[j], mouth[j] = res.reward, 1000.0 * res.mouth_distance
+        acted = np.isfinite(reward)
+        for k, v in zip(keys, (int(getattr(model, "version_", i)), _mean(reward), finite_ci95(reward), _mean(mouth),
+                               finite_ci95(mouth), float(1.0 - acted.mean()))):
+            out[k].append(v)
+    return out
+
+
+def _mean(v: np.ndarray) -> float:
+    v = v[np.isfinite(v)]
+    return float(v.mean()) if len(v) else float("nan")
+
+
+@dataclass(frozen=True)
+class LearningSettings:
+    """The learning loop's settings (the demo's nodes get the same: policy ``exploration``, learner
+    ``batch_size``, ``forgetting``, ``epsilon``; docs/learning.md derives them)."""
+
+    exploration: float = 0.3
+    batch_size: int = 10
+    forgetting: float = 0.95
+    epsilon: float = 0.5
+
+
+def simulate_learning(model, n_episodes: int, settings: LearningSettings = LearningSettings(), seed: int = 0,
+                      robot=None) -> list:
+    """The demo's learning loop in one process (no ROS, no camera: the true contexts): per episode a random
+    scene, the food alternating, one sample-mode action, its reward; every ``batch_size`` rewarded rollouts one
+    update (``DrGmmModel.update``, Algorithm 1 lines 7-11).
+
+    Parameters
+    ----------
+    model : DrGmmModel
+        The starting model (v0).
+    n_episodes : int
+    settings : LearningSettings
+    seed : int
+        Scenes (``default_rng([seed, 1])``) and the policy's draws.
+    robot : RobotModel, optional
+
+    Returns
+    -------
+    list of DrGmmModel
+        Every version, v0 first.
+    """
+    from ..robot.policy import Policy, PolicySettings
     from ..tasks.feeding import FeedingExecutor, feeding_robot, random_scene
 
-    robot = feeding_robot()
+    robot = feeding_robot() if robot is None else robot
     ex = FeedingExecutor(robot)
-    rng = np.random.default_rng(seed)
-    contexts = [random_scene(rng).context(alternating_food(i)) for i in range(n_scenes)]
-    out: dict[str, Any] = {"n_scenes": n_scenes, "seed": seed}
-    for name, path in (("initial", initial), ("final", final)):
-        pol = Policy(DrGmmModel.load(path), robot, PolicySettings(mode="mean"))
-        rewards = []
-        for c in contexts:
-            a = pol.act(c)
-            rewards.append(ex.execute_context(c, a.joint_names, a.times, a.positions).reward if a.ok else np.nan)
-        r = np.array(rewards)
-        out[name] = {"model": str(path), "mean_reward": float(np.nanmean(r)),
-                     "no_action_rate": float(np.mean(np.isnan(r)))}
-    return out
+    rng = np.random.default_rng([int(seed), 1])
+    st = settings
+    versions, batch = [model], []
+    pol = Policy(model, robot, PolicySettings(mode="sample", exploration=st.exploration, seed=int(seed)))
+    for ep in range(int(n_episodes)):
+        c = random_scene(rng).context(alternating_food(ep))
+        a = pol.act(c, index=ep)
+        if not a.ok:
+            continue
+        batch.append((c, a.latent, ex.execute_context(c, a.joint_names, a.times, a.positions).reward))
+        if len(batch) == st.batch_size:
+            S, V, R = (np.array(col) for col in zip(*batch))
+            versions.append(versions[-1].update(S, V, R, forgetting=st.forgetting, epsilon=st.epsilon))
+            pol = Policy(versions[-1], robot, pol.settings)
+            batch = []
+    return versions
 
 
 def controller_error(row: dict) -> bool:
@@ -108,7 +197,7 @@ def update_episodes(ok: list[dict]) -> list[tuple[int, int]]:
 
 
 def summarize(rows: list[dict], versions: list[int], codes: dict[str, int], wall: float, batch_size: int,
-              greedy: dict[str, Any] | None = None) -> dict[str, Any]:
+              heldout: dict[str, Any] | None = None) -> dict[str, Any]:
     """The demo's summary (``demo_summary.json`` without ``figure`` and ``text``).
 
     Parameters
@@ -123,8 +212,8 @@ def summarize(rows: list[dict], versions: list[int], codes: dict[str, int], wall
         Seconds the demo took.
     batch_size : int
         Rollouts per update (the reward is reported per batch).
-    greedy : dict, optional
-        :func:`greedy_evaluation`'s result.
+    heldout : dict, optional
+        :func:`heldout_evaluation` of every model version.
     """
     ok = [r for r in rows if r["status"] == "ok"]
     rewards = np.array([r["reward"] for r in ok])
@@ -139,13 +228,13 @@ def summarize(rows: list[dict], versions: list[int], codes: dict[str, int], wall
         "reward_last_batch": float(rewards[-batch_size:].mean()) if len(rewards) else None,
         "model_versions": sorted(set(versions)), "wall_seconds": wall, "exit_codes": codes,
         "batch_mean_rewards": [float(rewards[i:i + batch_size].mean()) for i in range(0, len(rewards), batch_size)],
-        "greedy_evaluation": greedy, "episodes_detail": rows,
+        "heldout": heldout, "episodes_detail": rows,
     }
 
 
 def summary_text(s: dict[str, Any], batch_size: int, paths: tuple[Path, Path]) -> str:
     """The summary as the few lines the demo prints; ``paths`` = (figure, summary JSON)."""
-    g, cem = s["greedy_evaluation"], s["context_error_mm"]
+    h, cem = s["heldout"], s["context_error_mm"]
     lines = [f"drgmm demo: {s['episodes']} episodes, {s['acted']} acted, right food {s['food_correct_rate']:.0%}, "
              f"{s['controller_errors']} controller error(s)",
              f"  perception error (max |xy - truth|): median {cem['median']:.1f} mm, max {cem['max']:.1f} mm"
@@ -153,23 +242,32 @@ def summary_text(s: dict[str, Any], batch_size: int, paths: tuple[Path, Path]) -
              f"  reward: first {batch_size} episodes {s['reward_first_batch']:.3f}, last {batch_size} "
              f"{s['reward_last_batch']:.3f}" if s["reward_first_batch"] is not None else "  no reward",
              f"  model versions announced by the learner: {s['model_versions']}",
-             (f"  mean policy on {g['n_scenes']} held-out scenes: reward {g['initial']['mean_reward']:.3f} "
-              f"(v0) -> {g['final']['mean_reward']:.3f} (v{max(s['model_versions'])}), no action "
-              f"{g['initial']['no_action_rate']:.0%} -> {g['final']['no_action_rate']:.0%}")
-             if g else "  no model update: no held-out evaluation",
+             heldout_line(h) if h and len(h["versions"]) > 1 else "  no model update: no held-out evaluation",
              f"  {s['wall_seconds']:.0f} s; nodes stopped with exit codes {s['exit_codes']}",
              f"  learning curve: {paths[0]}; summary: {paths[1]}"]
     return "\n".join(lines)
 
 
-def plot_learning_curve(rows: list[dict], batch_size: int, path: Path) -> Path:
-    """The rewards of the acted episodes, their running mean over a batch and the model versions in use
-    (PNG at ``path``)."""
+def heldout_line(h: dict[str, Any]) -> str:
+    """The summary's line of the held-out evaluation: first and last version's reward (95 % CI) and mouth error."""
+    def at(i: int) -> str:
+        return (f"{h['reward_mean'][i]:.3f} +- {h['reward_ci95'][i]:.3f} (v{h['versions'][i]}, mouth "
+                f"{h['mouth_error_mm'][i]:.1f} mm)")
+
+    return (f"  mean policy on {h['n_scenes']} held-out scenes: reward {at(0)} -> {at(-1)}, no action "
+            f"{h['no_action_rate'][0]:.0%} -> {h['no_action_rate'][-1]:.0%}")
+
+
+def plot_learning_curve(rows: list[dict], batch_size: int, path: Path,
+                        heldout: dict[str, Any] | None = None) -> Path:
+    """The rewards of the acted episodes, their running mean over a batch and the model versions in use; below,
+    with ``heldout``, the mean policy's held-out reward of each version with its 95 % band and the mouth error
+    (mm) on a second axis (PNG at ``path``)."""
     from . import figures
 
     ok = [r for r in rows if r["status"] == "ok"]
-    fig = figures.new_figure(figsize=(8, 4))
-    ax = fig.subplots()
+    fig = figures.new_figure(figsize=(8, 7 if heldout else 4))
+    ax, ax_h = fig.subplots(2, 1) if heldout else (fig.subplots(), None)
     if ok:
         ep = np.array([r["episode"] for r in ok])
         rewards = np.array([r["reward"] for r in ok])
@@ -184,16 +282,33 @@ def plot_learning_curve(rows: list[dict], batch_size: int, path: Path) -> Path:
     ax.set_ylabel("reward (higher is better)")
     ax.set_title("drgmm demo: feeding with learning (dashed: a new model version in use)")
     ax.legend(loc="lower right")
+    if ax_h is not None:
+        _plot_heldout(ax_h, heldout)
     return figures.save(fig, path, dpi=110)
 
 
+def _plot_heldout(ax, h: dict[str, Any]) -> None:
+    v = np.array(h["versions"])
+    mean, ci = np.array(h["reward_mean"]), np.array(h["reward_ci95"])
+    ax.plot(v, mean, "o-", color="tab:blue", label="held-out reward (mean policy)")
+    ax.fill_between(v, mean - ci, mean + ci, color="tab:blue", alpha=0.2, label="95 % CI")
+    ax.set_xlabel("model version")
+    ax.set_ylabel("held-out reward")
+    ax2 = ax.twinx()
+    ax2.plot(v, h["mouth_error_mm"], "s--", color="tab:red", label="mouth error (mm)")
+    ax2.set_ylabel("mouth error (mm)", color="tab:red")
+    ax.set_title(f"the mean policy of each version on {h['n_scenes']} held-out scenes")
+    lines = ax.get_legend_handles_labels()[0] + ax2.get_legend_handles_labels()[0]
+    ax.legend(lines, [ln.get_label() for ln in lines], loc="lower right", fontsize=8)
+
+
 def write_report(rows: list[dict], versions: list[int], codes: dict[str, int], wall: float, out_dir: Path,
-                 batch_size: int, greedy: dict[str, Any] | None = None) -> dict[str, Any]:
+                 batch_size: int, heldout: dict[str, Any] | None = None) -> dict[str, Any]:
     """Figure (``learning_curve.png``), ``demo_summary.json`` and ``demo_summary.md`` in ``out_dir``; returns the
     summary with ``figure`` and ``text`` (the printed lines)."""
     out_dir = Path(out_dir)
-    png = plot_learning_curve(rows, batch_size, out_dir / "learning_curve.png")
-    summary = summarize(rows, versions, codes, wall, batch_size, greedy)
+    png = plot_learning_curve(rows, batch_size, out_dir / "learning_curve.png", heldout)
+    summary = summarize(rows, versions, codes, wall, batch_size, heldout)
     summary["figure"] = str(png)
     (out_dir / "demo_summary.json").write_text(json.dumps(summary, indent=2))
     text = summary_text(summary, batch_size, (png, out_dir / "demo_summary.json"))

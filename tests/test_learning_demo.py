@@ -1,0 +1,66 @@
+"""The demo's learning study, ROS-free: a teacher's systematic error (the mannequin's mouth off where the head tag
+puts it), the held-out evaluation of every model version, the in-process learning loop."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from drgmm_core.experiments.feeding import RHO, make_feeding_demos, mannequin_scene
+from drgmm_core.experiments.learning_demo import (LearningSettings, heldout_contexts, heldout_evaluation,
+                                                  heldout_line, simulate_learning)
+from drgmm_core.model import DrGmmModel
+from drgmm_core.tasks.feeding import Scene, scene_from_context
+
+OFFSET = 0.04
+
+
+def test_the_mannequin_mouth_is_moved_in_the_faces_frame():
+    s = Scene((0.45, -0.2), (0.45, 0.2), (0.8, 0.0))
+    assert np.allclose(mannequin_scene(s).mouth, s.mouth)
+    # the face looks at the robot (along -x here): its left is -y; toward the robot is -x; up is +z
+    assert np.allclose(mannequin_scene(s, (OFFSET, 0, 0)).mouth - s.mouth, [0, -OFFSET, 0])
+    assert np.allclose(mannequin_scene(s, (0, OFFSET, 0)).mouth - s.mouth, [-OFFSET, 0, 0])
+    assert np.allclose(mannequin_scene(s, (0, 0, OFFSET)).mouth - s.mouth, [0, 0, OFFSET])
+    tilted = Scene((0.45, -0.2), (0.45, 0.2), (0.75, 0.25))
+    d = mannequin_scene(tilted, (OFFSET, 0, 0)).mouth - tilted.mouth
+    assert np.isclose(np.linalg.norm(d), OFFSET) and abs(d[:2] @ tilted.face_normal[:2]) < 1e-12
+    assert mannequin_scene(tilted, (OFFSET, 0, 0)).soup_xy == tilted.soup_xy
+
+
+@pytest.fixture(scope="module")
+def taught():
+    """The accurate and the mis-taught demonstrations of the same seed and their models."""
+    good, bad = (make_feeding_demos(20, seed=0, mouth_offset=(off, 0, 0)) for off in (0.0, OFFSET))
+    return good, bad, DrGmmModel(n_basis=15, rho=RHO, seed=0).fit(bad)
+
+
+def test_the_mistaught_demonstrations_feed_a_mouth_off_by_the_offset_and_record_the_true_context(taught):
+    good, bad, _ = taught
+    for demos, expected in ((good, 0.0), (bad, OFFSET)):
+        miss = [np.linalg.norm(y[-1, :3] - scene_from_context(c)[0].mouth)
+                for y, c in zip(demos.trajectories, demos.contexts)]
+        assert abs(np.median(miss) - expected) < 0.005, (expected, np.median(miss))
+    # the default draws the same demonstrations as before the option
+    assert np.array_equal(make_feeding_demos(1, seed=3).trajectories[0],
+                          make_feeding_demos(1, seed=3, mouth_offset=(0, 0, 0)).trajectories[0])
+
+
+def test_heldout_evaluation_measures_the_mistaught_models_mouth_error(taught):
+    from drgmm_core.experiments.shipped import path_of
+
+    _, _, bad = taught
+    h = heldout_evaluation([path_of("feeding"), bad], heldout_contexts(8))
+    assert h["n_scenes"] == 8 and len(h["versions"]) == 2 and max(h["no_action_rate"]) < 0.3
+    assert h["mouth_error_mm"][0] < 10.0 and abs(h["mouth_error_mm"][1] - 1000 * OFFSET) < 8.0, h
+    assert h["reward_mean"][1] < h["reward_mean"][0] - 0.2  # 4 cm cost 0.4 of the reward's mouth term
+    assert all(c > 0 for c in h["reward_ci95"]) and "mouth" in heldout_line(h)
+
+
+def test_simulate_learning_updates_every_batch_and_is_deterministic(taught):
+    _, _, bad = taught
+    st = LearningSettings(exploration=1.0, batch_size=4, forgetting=0.9, epsilon=1.0)
+    a, b = (simulate_learning(bad, 12, st, seed=2) for _ in range(2))
+    assert [m.version_ for m in a] == list(range(len(a))) and len(a) >= 3  # 12 episodes, batches of 4
+    assert np.array_equal(a[-1].gmm_.means, b[-1].gmm_.means)
+    assert not np.allclose(a[-1].gmm_.means, bad.gmm_.means)
