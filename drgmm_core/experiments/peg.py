@@ -65,12 +65,20 @@ from ..model.demos import DemoSet
 from ..model.drgmm import DrGmmModel
 from ..model.policy_search import creps_weights
 from ..model.promp import ProMP, decode, phase
-from ..tasks.peg import PegTask, make_demos, make_task, peg_rewards, reward_terms
+from ..tasks.peg import (FAMILY_DIM, N_DOFS, PegTask, make_demos, make_task, peg_rewards, reward_terms,
+                         variance_outside, with_outside_variance)
 
-METHODS = ("rwr_gmm_dr", "rwr_dr", "rwr_gmm", "creps_cma")
+METHODS = ("rwr_gmm_dr", "rwr_dr", "rwr_gmm", "creps_cma", "rwr_gmm_dr_pc")
 LABELS = {"rwr_gmm_dr": "RWR+GMM+DR (ours)", "rwr_dr": "RWR+DR (1 component)",
-          "rwr_gmm": "RWR+GMM (no DR, 20-D)", "creps_cma": "C-REPS + CMA (20-D)"}
-COLORS = {"rwr_gmm_dr": "tab:blue", "rwr_dr": "tab:orange", "rwr_gmm": "tab:green", "creps_cma": "tab:red"}
+          "rwr_gmm": "RWR+GMM (no DR, 20-D)", "creps_cma": "C-REPS + CMA (20-D)",
+          "rwr_gmm_dr_pc": "RWR+GMM+DR, per-component REPS"}
+COLORS = {"rwr_gmm_dr": "tab:blue", "rwr_dr": "tab:orange", "rwr_gmm": "tab:green", "creps_cma": "tab:red",
+          "rwr_gmm_dr_pc": "tab:purple"}
+#: the REPS of each RWR method's update (``DrGmmModel.update(reps=...)``); the others use Algorithm 1's global one
+REPS = {"rwr_gmm_dr_pc": "per_component"}
+#: methods that share another's initial model and policy-noise stream (common random numbers: a paired comparison)
+SAME_AS = {"rwr_gmm_dr_pc": "rwr_gmm_dr"}
+STARVED = 0.02  # a component whose final mixing weight is below this is counted as starved
 
 EPSILON = 1.0  # KL bound of REPS (RWR methods) and of C-REPS
 FORGETTING = 0.8  # lambda of eq. (29)
@@ -218,14 +226,17 @@ class CRepsCma:
 
 # ================================================================================================ trials
 def _trial_rngs(seed: int, trial: int, method: str) -> tuple[np.random.Generator, np.random.Generator]:
-    """Contexts: shared by every method of a trial; policy noise: per method."""
+    """Contexts: shared by every method of a trial; policy noise: per method, except that a method of
+    :data:`SAME_AS` draws the stream of the method it varies (it starts from the same model, so its first batch is
+    the same and the two differ only by the update)."""
     return (np.random.default_rng([int(seed), 1, int(trial)]),
-            np.random.default_rng([int(seed), 2, int(trial), METHODS.index(method)]))
+            np.random.default_rng([int(seed), 2, int(trial), METHODS.index(SAME_AS.get(method, method))]))
 
 
 def run_rwr_trial(model: DrGmmModel, task: PegTask, n_updates: int, n_samples: int, ctx_rng: np.random.Generator,
                   pol_rng: np.random.Generator, epsilon: float = EPSILON, forgetting: float = FORGETTING,
-                  max_iter: int = RWR_MAX_ITER, unsupported: str = UNSUPPORTED) -> dict[str, Any]:
+                  max_iter: int = RWR_MAX_ITER, unsupported: str = UNSUPPORTED, reps: str = "global"
+                  ) -> dict[str, Any]:
     """Algorithm 1 with a DrGmmModel.
 
     Parameters
@@ -241,6 +252,9 @@ def run_rwr_trial(model: DrGmmModel, task: PegTask, n_updates: int, n_samples: i
     unsupported : {"most_responsible", "drop"}
         What a context without support gets (:func:`gmr_sample`); ``drop``: no rollout, so the curve and the update
         use the supported contexts only.
+    reps : {"global", "per_component"}
+        The REPS of the update (``DrGmmModel.update``); per_component credits each rollout to the component it
+        was drawn from.
 
     Returns
     -------
@@ -262,7 +276,8 @@ def run_rwr_trial(model: DrGmmModel, task: PegTask, n_updates: int, n_samples: i
         R = peg_rewards(Y, S, task)
         curve[u] = R.mean()
         if u < n_updates:
-            model = model.update(S, nu, R, forgetting=forgetting, epsilon=epsilon, max_iter=max_iter)
+            model = model.update(S, nu, R, forgetting=forgetting, epsilon=epsilon, max_iter=max_iter, reps=reps,
+                                 components=comp[acted])
             kls.append(model.last_update_["kl"])
     terms = {k: float(v.mean()) for k, v in reward_terms(Y, S, task).items()}
     return {"curve": curve, "model": model, "terms": terms, "kl": kls, "final_weights": model.gmm_.weights.copy(),
@@ -295,18 +310,20 @@ def _worker_init() -> None:
     configure_blas(1)
 
 
-def _run_one(job: tuple) -> tuple[str, int, dict[str, Any], float]:
-    method, trial, start, task, seed, cfg = job
+def _run_one(job: tuple) -> tuple[Any, int, dict[str, Any], float]:
+    """One trial: ``job`` = (key, method, trial, start model, task, seed, cfg); ``method`` (one of METHODS) sets
+    the runner, the REPS and the policy-noise stream, ``key`` where :func:`run_jobs` files the result."""
+    key, method, trial, start, task, seed, cfg = job
     t0 = time.perf_counter()
     ctx_rng, pol_rng = _trial_rngs(seed, trial, method)
     if method == "creps_cma":
         out = run_creps_trial(copy.deepcopy(start), task, cfg["n_updates"], cfg["n_samples"], ctx_rng, pol_rng)
     else:
         out = run_rwr_trial(start, task, cfg["n_updates"], cfg["n_samples"], ctx_rng, pol_rng,
-                            epsilon=cfg["epsilon"])
-    if not (method == "rwr_gmm_dr" and trial == 0):
+                            epsilon=cfg["epsilon"], reps=REPS.get(method, "global"))
+    if not (key == "rwr_gmm_dr" and trial == 0):
         out["model"] = None  # only ours, trial 0, is drawn in Fig. 7
-    return method, trial, out, time.perf_counter() - t0
+    return key, trial, out, time.perf_counter() - t0
 
 
 # ================================================================================================ statistics
@@ -335,24 +352,35 @@ def ph_seed_study(n_seeds: int = 10, n_per_component: int = 20) -> list[dict[str
     out = []
     for sd in range(n_seeds):
         task = make_task(sd)
-        m = DrGmmModel(n_basis=task.n_basis, rho=0.98, seed=sd).fit(
-            make_demos(task, n_per_component, np.random.default_rng([sd, 0])))
+        m = fit_model("rwr_gmm_dr", task, make_demos(task, n_per_component, np.random.default_rng([sd, 0])), sd)
         out.append({"seed": sd, "n_latent": int(m.n_latent_), "n_components": int(m.gmm_.n_components)})
     return out
 
 
 # ================================================================================================ experiment
+#: Algorithm 2's settings of each RWR model (besides n_basis = N_f and the seed); K by persistent homology unless
+#: given. No DR: M_f = d N_f and no EM refinement (Omega stays the orthonormal PCA basis, so nu is the ProMP weight
+#: vector rotated; the EM of Omega is not identifiable when M_f exceeds the data's dimension and degenerates).
+#: rwr_gmm_dr_mf4 (the DR study only): M_f fixed at the demonstrated family's dimension instead of eq. (30).
+MODEL_SETTINGS = {"rwr_gmm_dr": {"rho": 0.98}, "rwr_dr": {"rho": 0.98, "n_components": 1},
+                  "rwr_gmm": {"n_latent": "all", "dr_max_iter": 0}, "rwr_gmm_dr_mf4": {"n_latent": FAMILY_DIM}}
+
+
+def fit_model(name: str, task: PegTask, demos: DemoSet, seed: int = 0) -> DrGmmModel:
+    """Algorithm 2 with the settings :data:`MODEL_SETTINGS` of ``name`` (``"all"`` latents = d N_f)."""
+    kw = dict(MODEL_SETTINGS[name])
+    if kw.get("n_latent") == "all":
+        kw["n_latent"] = N_DOFS * task.n_basis
+    return DrGmmModel(n_basis=task.n_basis, seed=seed, **kw).fit(demos)
+
+
 def build_initial_models(task: PegTask, demos: DemoSet, seed: int = 0) -> dict[str, Any]:
-    """Algorithm 2 for the three RWR methods and the least-squares initialisation of C-REPS."""
-    ours = DrGmmModel(n_basis=task.n_basis, rho=0.98, n_components="auto", seed=seed).fit(demos)
-    unimodal = DrGmmModel(n_basis=task.n_basis, rho=0.98, n_components=1, seed=seed).fit(demos)
-    # no DR: M_f = d N_f and no EM refinement (Omega stays the orthonormal PCA basis, so nu is the ProMP weight
-    # vector rotated; the EM of Omega is not identifiable when M_f exceeds the data's dimension and degenerates)
-    full = DrGmmModel(n_basis=task.n_basis, n_latent=2 * task.n_basis, n_components="auto", seed=seed,
-                      dr_max_iter=0).fit(demos)
+    """Algorithm 2 for the RWR methods and the least-squares initialisation of C-REPS (rwr_gmm_dr_pc starts from
+    ours, the same model)."""
+    ours, unimodal, full = (fit_model(m, task, demos, seed) for m in ("rwr_gmm_dr", "rwr_dr", "rwr_gmm"))
     W = ProMP(n_basis=task.n_basis).fit(demos.trajectories).weights_
     creps = CRepsCma.from_demos(demos.contexts, W)
-    return {"rwr_gmm_dr": ours, "rwr_dr": unimodal, "rwr_gmm": full, "creps_cma": creps}
+    return {"rwr_gmm_dr": ours, "rwr_dr": unimodal, "rwr_gmm": full, "creps_cma": creps, "rwr_gmm_dr_pc": ours}
 
 
 def run(out_dir: str | os.PathLike, quick: bool = False, seed: int = 0, n_workers: int = 2,
@@ -360,8 +388,8 @@ def run(out_dir: str | os.PathLike, quick: bool = False, seed: int = 0, n_worker
     """The whole experiment; writes fig6_learning_curves.png, fig7_final_trajectories.png, results.json,
     curves.npz (per-trial curves) and summary.md into ``out_dir``; returns the results.json dict.
     ``study``: None, or ``"dr"`` to run the DR study too (results.json key ``dr_study``)."""
-    if study is not None:
-        raise DrgmmInputError(f"unknown peg study {study!r}")
+    if study not in (None, "dr"):
+        raise DrgmmInputError(f"unknown peg study {study!r} (the one study is 'dr')")
     t_start = time.perf_counter()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -373,43 +401,50 @@ def run(out_dir: str | os.PathLike, quick: bool = False, seed: int = 0, n_worker
     demos = make_demos(task, 20, np.random.default_rng([int(seed), 0]))
     starts = build_initial_models(task, demos, seed)
     ours0 = starts["rwr_gmm_dr"]
-    jobs = [(m, tr, starts[m], task, seed, cfg) for tr in range(cfg["n_trials"]) for m in METHODS]
+    jobs = [(m, m, tr, starts[m], task, seed, cfg) for tr in range(cfg["n_trials"]) for m in METHODS]
     results, job_seconds = run_jobs(jobs, n_workers, progress)
     curves = {m: np.stack([results[m][tr]["curve"] for tr in range(cfg["n_trials"])]) for m in METHODS}
     fig6 = plot_learning_curves(curves, out / "fig6_learning_curves.png", cfg)
     final_model = results["rwr_gmm_dr"][0]["model"]
     fig7 = plot_final_trajectories(final_model, task, out / "fig7_final_trajectories.png", seed)
-    study = ph_seed_study(10 if not quick else 3)
+    ph_study = ph_seed_study(10 if not quick else 3)
     wall = time.perf_counter() - t_start
     res = {"n_trials": cfg["n_trials"], "n_updates": cfg["n_updates"], "n_samples": cfg["n_samples"],
            "n_latent": int(ours0.n_latent_), "n_components": int(ours0.gmm_.n_components),
-           "wall_seconds": float(wall), "methods": method_statistics(curves)}
+           "wall_seconds": float(wall), "methods": method_statistics(curves, results)}
+    figs = [fig6, fig7]
+    if study == "dr":
+        res["dr_study"], study_curves = run_dr_study(task, seed, cfg, QUICK_STUDY_LEVELS if quick else STUDY_LEVELS,
+                                                     n_workers, progress)
+        figs.append(plot_dr_study(res["dr_study"], study_curves, out / "fig_dr_study.png"))
+        np.savez(out / "dr_study_curves.npz", **{f"level{i}_{a}": c for (i, a), c in study_curves.items()})
     (out / "results.json").write_text(json.dumps(res, indent=2))
     np.savez(out / "curves.npz", **{m: curves[m] for m in METHODS})
-    write_summary(out / "summary.md", RunRecord(res, curves, results, starts, demos, task, study, cfg, job_seconds,
-                                                n_workers, [fig6, fig7]))
+    write_summary(out / "summary.md", RunRecord(res, curves, results, starts, demos, task, ph_study, cfg,
+                                                job_seconds, n_workers, figs))
     return res
 
 
 def run_jobs(jobs: list[tuple], n_workers: int, progress: bool = True
-             ) -> tuple[dict[str, dict[int, dict]], list[float]]:
-    """Every (method, trial) job, on ``n_workers`` processes (one BLAS thread each) or in this process.
+             ) -> tuple[dict[Any, dict[int, dict]], list[float]]:
+    """Every (key, method, trial, ...) job (:func:`_run_one`), on ``n_workers`` processes (one BLAS thread each) or
+    in this process.
 
     Returns
     -------
     results : dict
-        method -> trial -> the trial runner's dict.
+        key -> trial -> the trial runner's dict (key = the method in the main experiment).
     job_seconds : list of float
         Seconds per job, in completion order.
     """
     from tqdm import tqdm
 
-    results: dict[str, dict[int, dict]] = {m: {} for m in METHODS}
+    results: dict[Any, dict[int, dict]] = {j[0]: {} for j in jobs}
     job_seconds = []
     bar = tqdm(total=len(jobs), desc="peg trials", unit="trial", file=sys.stderr, disable=not progress)
 
-    def record(m: str, tr: int, res: dict, sec: float) -> None:
-        results[m][tr] = res
+    def record(key: Any, tr: int, res: dict, sec: float) -> None:
+        results[key][tr] = res
         job_seconds.append(sec)
         bar.update(1)
 
@@ -425,14 +460,127 @@ def run_jobs(jobs: list[tuple], n_workers: int, progress: bool = True
     return results, job_seconds
 
 
-def method_statistics(curves: dict[str, np.ndarray]) -> dict[str, dict[str, Any]]:
-    """results.json's ``methods``: per method the final mean and CI, updates_to_90 and the trial-mean curve, from
-    the per-trial curves (method -> (n_trials, n_updates + 1))."""
+def method_statistics(curves: dict[str, np.ndarray], results: dict[str, dict[int, dict]]
+                      ) -> dict[str, dict[str, Any]]:
+    """results.json's ``methods``: per method the final mean and CI, updates_to_90, the trial-mean curve (from the
+    per-trial curves, method -> (n_trials, n_updates + 1)) and ``starved_components`` (from the trial results)."""
     mean_curves = {m: curves[m].mean(axis=0) for m in METHODS}
     return {m: {"final_mean": float(mean_curves[m][-1]),
                 "final_ci": float(ci95(curves[m][:, -1])),
                 "updates_to_90": updates_to_90(mean_curves["rwr_gmm_dr"], mean_curves[m]),
-                "curve": [float(v) for v in mean_curves[m]]} for m in METHODS}
+                "curve": [float(v) for v in mean_curves[m]],
+                "starved_components": starved_components(results[m])} for m in METHODS}
+
+
+def starved_components(trials: dict[int, dict]) -> dict[str, Any] | None:
+    """Components whose final mixing weight is below :data:`STARVED`: ``per_trial`` counts, their ``total`` and
+    ``mean``, and ``n_components`` (K of each trial's model); None for a method without a mixture (C-REPS)."""
+    if any("final_weights" not in r for r in trials.values()):
+        return None
+    w = [np.asarray(trials[tr]["final_weights"]) for tr in sorted(trials)]
+    per = [int(np.sum(x < STARVED)) for x in w]
+    return {"per_trial": per, "total": int(sum(per)), "mean": float(np.mean(per)), "n_components": len(w[0])}
+
+
+# ================================================================================================ DR study
+#: nominal fractions of the demonstrations' weight variance outside the dominant 4-D subspace (None: the
+#: experiment's own demonstrations, 0.29 %); the fraction reached is measured and reported
+STUDY_LEVELS = (None, 0.01, 0.03, 0.1, 0.3)
+QUICK_STUDY_LEVELS = (None, 0.1)
+STUDY_ARMS = ("rwr_gmm_dr", "rwr_gmm_dr_mf4", "rwr_gmm")
+STUDY_LABELS = {"rwr_gmm_dr": "DR, M_f by eq. (30), rho = 0.98", "rwr_gmm_dr_mf4": f"DR, M_f = {FAMILY_DIM}",
+                "rwr_gmm": "no DR (20-D)"}
+STUDY_METHOD = {"rwr_gmm_dr": "rwr_gmm_dr", "rwr_gmm_dr_mf4": "rwr_gmm_dr", "rwr_gmm": "rwr_gmm"}
+
+
+def run_dr_study(task: PegTask, seed: int, cfg: dict, levels: tuple = STUDY_LEVELS, n_workers: int = 2,
+                 progress: bool = True) -> tuple[dict[str, Any], dict]:
+    """When does DR learn faster? Per level of out-of-subspace variance (:func:`tasks.peg.with_outside_variance`),
+    demonstrations drawn as in the experiment (generator ``[seed, 0]``), the three arms :data:`STUDY_ARMS` fitted
+    by Algorithm 2 and run by Algorithm 1 with the experiment's ``cfg``, contexts and seeds (so the level None
+    repeats the experiment's rwr_gmm_dr and rwr_gmm exactly).
+
+    Returns
+    -------
+    study : dict
+        results.json's ``dr_study`` (:func:`study_statistics` per level).
+    curves : dict
+        (level index, arm) -> (n_trials, n_updates + 1), for the figure.
+    """
+    t0 = time.perf_counter()
+    jobs, info = [], []
+    for i, level in enumerate(levels):
+        lt = task if level is None else with_outside_variance(task, level, seed=seed)
+        demos = make_demos(lt, 20, np.random.default_rng([int(seed), 0]))
+        W = ProMP(n_basis=task.n_basis).fit(demos.trajectories).weights_
+        models = {a: fit_model(a, lt, demos, seed) for a in STUDY_ARMS}
+        info.append({"nominal": level, "weight_jitter": lt.weight_jitter, "measured": variance_outside(W),
+                     "outside_omega": {a: _outside_span(W, models[a].dr_.omega_) for a in STUDY_ARMS},
+                     "models": {a: {"n_latent": int(m.n_latent_), "n_components": int(m.gmm_.n_components)}
+                                for a, m in models.items()}})
+        jobs += [((i, a), STUDY_METHOD[a], tr, models[a], lt, seed, cfg) for tr in range(cfg["n_trials"])
+                 for a in STUDY_ARMS]
+    results, _ = run_jobs(jobs, n_workers, progress)
+    curves = {k: np.stack([results[k][tr]["curve"] for tr in range(cfg["n_trials"])]) for k in results}
+    out = {"arms": {a: STUDY_LABELS[a] for a in STUDY_ARMS}, "reference": "rwr_gmm",
+           "levels": [dict(inf, **study_statistics({a: curves[(i, a)] for a in STUDY_ARMS},
+                                                   {a: results[(i, a)] for a in STUDY_ARMS}))
+                      for i, inf in enumerate(info)]}
+    out["wall_seconds"] = float(time.perf_counter() - t0)
+    return out, curves
+
+
+def _outside_span(W: np.ndarray, omega: np.ndarray) -> float:
+    """Fraction of the centred variance of W (N, P) outside span(omega) (P, M)."""
+    Wc = W - W.mean(axis=0)
+    Q, _ = np.linalg.qr(omega)
+    return float(np.sum((Wc - Wc @ Q @ Q.T) ** 2) / np.sum(Wc ** 2))
+
+
+def own_updates_to_90(curve: np.ndarray, tail: int = 5) -> int | None:
+    """First u with curve[u] >= c0 + 0.9 (cF - c0), c0 = curve[0], cF = the mean of the last ``tail`` points (one
+    trial's own gain); None when the curve did not improve."""
+    c = np.asarray(curve, float)
+    c0, cf = c[0], c[-min(tail, len(c) - 1):].mean()
+    if not cf > c0:
+        return None
+    return int(np.flatnonzero(c >= c0 + 0.9 * (cf - c0))[0])
+
+
+def _mean_ci(v: list | np.ndarray) -> dict[str, Any]:
+    v = np.asarray([x for x in v if x is not None], float)
+    return {"mean": float(v.mean()) if len(v) else None,
+            "ci": float(ci95(v)) if len(v) >= 2 else None, "n": int(len(v))}
+
+
+def study_statistics(curves: dict[str, np.ndarray], results: dict[str, dict[int, dict]]) -> dict[str, Any]:
+    """One level of the DR study: per arm the initial and final reward, the per-trial updates to 90 % of its own
+    gain and the mean reward over updates 1..n (mean, 95 % CI, n), and starved components; per DR arm the paired
+    (by trial) differences to no DR and a verdict on "DR learns faster" (fewer updates to 90 %, CI excluding 0)."""
+    arms = {}
+    u90 = {a: [own_updates_to_90(c) for c in curves[a]] for a in curves}
+    for a, c in curves.items():
+        arms[a] = {"initial": _mean_ci(c[:, 0]), "final": _mean_ci(c[:, -1]), "updates_to_90": _mean_ci(u90[a]),
+                   "mean_over_updates": _mean_ci(c[:, 1:].mean(axis=1)),
+                   "starved_components": starved_components(results[a])["total"]}
+    ref = "rwr_gmm"
+    paired = {}
+    for a in (x for x in curves if x != ref):
+        du = [x - y for x, y in zip(u90[a], u90[ref]) if x is not None and y is not None]
+        d_u, d_all = _mean_ci(du), _mean_ci((curves[a][:, 1:] - curves[ref][:, 1:]).mean(axis=1))
+        d_fin = _mean_ci(curves[a][:, -1] - curves[ref][:, -1])
+        paired[a] = {"updates_to_90": d_u, "mean_over_updates": d_all, "final": d_fin,
+                     "faster": _verdict(d_u, negative_is_better=True), "higher": _verdict(d_all),
+                     "better_final": _verdict(d_fin)}
+    return {"arms": arms, "paired_vs_no_dr": paired}
+
+
+def _verdict(d: dict[str, Any], negative_is_better: bool = False) -> str:
+    """"yes" / "no" when the paired mean's 95 % CI excludes 0 on the better / worse side, else "tie"."""
+    if d["mean"] is None or d["ci"] is None:
+        return "tie"
+    m = -d["mean"] if negative_is_better else d["mean"]
+    return "yes" if m - d["ci"] > 0 else "no" if m + d["ci"] < 0 else "tie"
 
 
 # ================================================================================================ figures
@@ -457,6 +605,45 @@ def plot_learning_curves(curves: dict[str, np.ndarray], path: Path, cfg: dict) -
     ax.legend(loc="lower right")
     ax.set_xlim(0, len(mu) - 1)
     return figures.save(fig, path, dpi=120)
+
+
+def plot_dr_study(st: dict, curves: dict, path: Path) -> Path:
+    """The DR study: final reward, updates to 90 % of the own gain and the paired mean difference to no DR over
+    all updates, each against the measured out-of-subspace variance (mean and 95 % CI per arm), and the learning
+    curves at the largest level. Returns the written PNG's path."""
+    from . import figures
+
+    fig = figures.new_figure(figsize=(15, 4.2))
+    axes = fig.subplots(1, 4)
+    x = np.array([100 * lv["measured"] for lv in st["levels"]])
+    colors = {"rwr_gmm_dr": COLORS["rwr_gmm_dr"], "rwr_gmm_dr_mf4": "tab:cyan", "rwr_gmm": COLORS["rwr_gmm"]}
+    panels = [("final", "final reward"), ("updates_to_90", "updates to 90 % of own gain")]
+    for ax, (key, title) in zip(axes[:2], panels):
+        for a in STUDY_ARMS:
+            ys = [lv["arms"][a][key] for lv in st["levels"]]
+            ax.errorbar(x, [y["mean"] if y["mean"] is not None else np.nan for y in ys],
+                        yerr=[y["ci"] or 0.0 for y in ys], color=colors[a], marker="o", capsize=3,
+                        label=STUDY_LABELS[a])
+        ax.set_title(title)
+    for a in STUDY_ARMS[:-1]:
+        ys = [lv["paired_vs_no_dr"][a]["mean_over_updates"] for lv in st["levels"]]
+        axes[2].errorbar(x, [y["mean"] for y in ys], yerr=[y["ci"] or 0.0 for y in ys], color=colors[a],
+                         marker="o", capsize=3, label=STUDY_LABELS[a])
+    axes[2].axhline(0.0, color="0.5", lw=1)
+    axes[2].set_title("mean reward over updates: DR − no DR")
+    for ax in axes[:3]:
+        ax.set_xscale("log")
+        ax.set_xlabel("measured variance outside the 4-D subspace [%]")
+        ax.grid(alpha=0.3)
+    last = len(st["levels"]) - 1
+    for a in STUDY_ARMS:
+        c = curves[(last, a)]
+        axes[3].plot(c.mean(axis=0), color=colors[a], lw=2, label=STUDY_LABELS[a])
+    axes[3].set_title(f"learning curves at {x[-1]:.1f} % outside")
+    axes[3].set_xlabel("policy update")
+    axes[3].grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    return figures.save(fig, path, dpi=110)
 
 
 def plot_final_trajectories(model: DrGmmModel, task: PegTask, path: Path, seed: int = 0, per_component: int = 5,
@@ -549,6 +736,8 @@ def write_summary(path: Path, rec: RunRecord) -> Path:
     claims = _claims(rec.res["methods"], rec.curves, outside, int(ours.n_latent_), int(full.n_latent_),
                      int(ours.n_context_))
     lines += ["## The paper's claims", ""] + claims + [""]
+    if "dr_study" in rec.res:
+        lines += _dr_study_section(rec.res["dr_study"])
     lines += ["Figures: " + ", ".join(Path(f).name for f in rec.figs) + "; per-trial curves in curves.npz.", ""]
     path.write_text("\n".join(lines))
     return path
@@ -557,15 +746,13 @@ def write_summary(path: Path, rec: RunRecord) -> Path:
 def _variance_outside(rec: RunRecord) -> float:
     """Fraction of the demonstrations' centred ProMP-weight variance outside span(Omega) of our model."""
     W = ProMP(n_basis=rec.task.n_basis).fit(rec.demos.trajectories).weights_
-    Wc = W - W.mean(axis=0)
-    Q, _ = np.linalg.qr(rec.starts["rwr_gmm_dr"].dr_.omega_)
-    return float(np.sum((Wc - Wc @ Q @ Q.T) ** 2) / np.sum(Wc ** 2))
+    return _outside_span(W, rec.starts["rwr_gmm_dr"].dr_.omega_)
 
 
 def _run_line(rec: RunRecord) -> str:
     res = rec.res
     return (f"Run: {res['n_trials']} trials x {res['n_updates']} policy updates x {res['n_samples']} rollouts, "
-            f"4 methods, {rec.n_workers} worker process(es), 1 BLAS thread each; wall time "
+            f"{len(METHODS)} methods, {rec.n_workers} worker process(es), 1 BLAS thread each; wall time "
             f"{res['wall_seconds']:.1f} s (sum of per-trial times {sum(rec.job_seconds):.1f} s). Modules: "
             "drgmm_core/tasks/peg.py (its docstring defines the task and the reward) and "
             "drgmm_core/experiments/peg.py (the methods and every learning setting).")
@@ -646,19 +833,59 @@ def _results_table(rec: RunRecord) -> list[str]:
 def _mixture_health(rec: RunRecord) -> list[str]:
     trials = range(rec.cfg["n_trials"])
     lines = ["## Mixture health", ""]
-    for m in ("rwr_gmm_dr", "rwr_gmm"):
+    for m in ("rwr_gmm_dr", "rwr_gmm_dr_pc", "rwr_gmm"):
         w = np.stack([rec.results[m][tr]["final_weights"] for tr in trials])
         lines.append(f"- {LABELS[m]}: final mixing weights per trial {np.round(w, 2).tolist()}; components below "
                      f"0.02 at the end: {int(np.sum(w < 0.02))} of {w.size}.")
     unsup = {m: float(np.mean([rec.results[m][tr]["unsupported"] for tr in trials]))
-             for m in ("rwr_gmm_dr", "rwr_dr", "rwr_gmm")}
+             for m in ("rwr_gmm_dr", "rwr_dr", "rwr_gmm", "rwr_gmm_dr_pc")}
     lines.append("- Contexts outside every component's chi-square support (given their most responsible "
                  "component): " + ", ".join(f"{m} {100 * v:.1f} %" for m, v in unsup.items()) + ".")
+    lines += _per_component_lines(rec)
     return lines + ["", "The REPS weights of Algorithm 1 compare rollouts across contexts (there is no context "
                     "baseline), so an action whose contexts are harder than the others' (e.g. a larger offset eps "
                     "between its goal angle and its hole orientation) receives less weight at every update; with "
                     "lambda = 0.8 its count N_k decays and the mixture can starve it (rich get richer). Its contexts "
-                    "are then served by the neighbouring component's linear conditional.", ""]
+                    "are then served by the neighbouring component's linear conditional. The per-component REPS "
+                    "(rwr_gmm_dr_pc, docs/derivations.md section 6b) compares each component's rollouts among "
+                    "themselves and keeps their total weight, so N_k follows how often the component acts.", ""]
+
+
+def _dr_study_section(st: dict) -> list[str]:
+    """summary.md's table of the DR study (``drgmm experiment peg --study dr``)."""
+    def f(d: dict, digits: int = 3) -> str:
+        if d["mean"] is None:
+            return "n/a"
+        return f"{d['mean']:.{digits}f}" + (f" ± {d['ci']:.{digits}f}" if d["ci"] is not None else "")
+
+    lines = ["## When does DR learn faster? (--study dr)", "",
+             f"Wall time {st['wall_seconds']:.1f} s. Per level: the demonstrations' weight variance outside their "
+             "dominant 4-D subspace (nominal / measured), per arm M_f and K, the final reward, the updates to 90 % "
+             "of the arm's own gain (per trial, mean ± 95 % CI) and the paired difference to no DR of the mean "
+             "reward over all updates.", "",
+             "| outside variance (nominal / measured) | arm | M_f, K | initial reward | final reward | updates to "
+             "90 % | mean over updates − no DR | DR faster? |", "|---|---|---|---|---|---|---|---|"]
+    for lv in st["levels"]:
+        nom = "experiment's" if lv["nominal"] is None else f"{100 * lv['nominal']:g} %"
+        for a, v in lv["arms"].items():
+            p = lv["paired_vs_no_dr"].get(a)
+            mk = lv["models"][a]
+            lines.append(f"| {nom} / {100 * lv['measured']:.2f} % | {STUDY_LABELS[a]} | {mk['n_latent']}, "
+                         f"{mk['n_components']} | {f(v['initial'])} | {f(v['final'])} | {f(v['updates_to_90'], 1)} "
+                         f"| {f(p['mean_over_updates']) if p else '–'} | {p['faster'] if p else '–'} |")
+    return lines + ["", "*DR faster?*: yes / no when the paired (by trial) difference of the updates to 90 % has a "
+                    "95 % CI on one side of 0, else tie.", ""]
+
+
+def _per_component_lines(rec: RunRecord) -> list[str]:
+    """The per-component REPS against Algorithm 1's global one: paired final and all-update differences."""
+    a, b = rec.curves["rwr_gmm_dr_pc"], rec.curves["rwr_gmm_dr"]
+    fin, allu = a[:, -1] - b[:, -1], (a[:, 1:] - b[:, 1:]).mean(axis=1)
+    st = {m: rec.res["methods"][m]["starved_components"] for m in ("rwr_gmm_dr", "rwr_gmm_dr_pc")}
+    return [f"- Per-component vs global REPS (same model, same contexts and policy noise), paired by trial: final "
+            f"reward {fin.mean():+.3f} ± {ci95(fin):.3f}, mean over all updates {allu.mean():+.3f} ± "
+            f"{ci95(allu):.3f}; starved components (final weight < {STARVED:g}): global {st['rwr_gmm_dr']['total']}, "
+            f"per-component {st['rwr_gmm_dr_pc']['total']} of {st['rwr_gmm_dr']['n_components'] * len(a)}."]
 
 
 def _claims(ms: dict, curves: dict, outside: float, m_dr: int, m_full: int, n_s: int) -> list[str]:

@@ -20,12 +20,14 @@ from ..errors import DrgmmInputError, ModelFormatError
 from .fileio import atomic_write_npz, read_npz
 from .homology import HomologyResult, PersistentHomologyCounter
 from .mixture import GMM
-from .policy_search import reps_weights, rwr_gmm_update
+from .policy_search import per_component_reps_weights, reps_weights, rwr_gmm_update
 from .promp import BasisSettings, decode, decoding_matrix, latent_decoding_matrix, segment_statistics
 from .reduction import DRProMP
 from .regression import Conditioned, GMRPolicy
 
 MODEL_KIND = "drgmm-model"
+#: the REPS variants of :meth:`DrGmmModel.update`: one REPS over all rollouts (Algorithm 1) or one per component
+REPS_MODES = ("global", "per_component")
 FORMAT_VERSION = 1
 
 
@@ -327,7 +329,8 @@ class DrGmmModel:
 
     # ============================================================ Algorithm 1 step
     def update(self, contexts: np.ndarray, latents: np.ndarray, rewards: np.ndarray, forgetting: float = 0.8,
-               epsilon: float = 0.5, max_iter: int = 100) -> "DrGmmModel":
+               epsilon: float = 0.5, max_iter: int = 100, reps: str = "global",
+               components: np.ndarray | None = None, min_rollouts: int = 2) -> "DrGmmModel":
         """One policy update (Algorithm 1, lines 7-11): REPS sample weights d_j from the rewards, then the iterative
         RWR-GMM with the old model as prior (counts multiplied by ``forgetting``).
 
@@ -343,12 +346,44 @@ class DrGmmModel:
             REPS KL bound.
         max_iter : int
             Iterations of the iterative RWR-GMM.
+        reps : {"global", "per_component"}
+            ``"global"``: one REPS over all rollouts (Algorithm 1 as published). ``"per_component"``: one REPS per
+            mixture component over the rollouts credited to it (:func:`per_component_reps_weights`,
+            docs/derivations.md section 6b).
+        components : int ndarray, shape (N,), optional
+            per_component only: the component each rollout was drawn from; -1 (or None for all) = unknown, then
+            the old model's most probable component given x_j = [s_j; nu_j].
+        min_rollouts : int
+            per_component only: a component with fewer rollouts is not compared (its rollouts keep d_j = 1).
 
         Returns
         -------
         DrGmmModel
             A new model with version + 1 and ``last_update_``; this one is left untouched.
         """
+        if reps not in REPS_MODES:
+            raise DrgmmInputError(f"reps must be one of {REPS_MODES}, got {reps!r}")
+        S, V, R = self._check_rollouts(contexts, latents, rewards)
+        x = np.hstack([S, V])
+        d, info = self._reps_weights(x, R, epsilon, reps, components, min_rollouts)
+        gmm, counts, report = rwr_gmm_update(self.gmm_, self.counts_, x, d, forgetting,
+                                             max_iter=max_iter, reg_covar=self.reg_vector_)
+        new = copy.copy(self)
+        new.gmm_ = gmm
+        new.counts_ = counts
+        new._policy = None
+        new.version_ = self.version_ + 1
+        new.context_min_ = np.minimum(self.context_min_, S.min(axis=0))
+        new.context_max_ = np.maximum(self.context_max_, S.max(axis=0))
+        new.provenance_ = dict(self.provenance_, updated=_now(), source="update", n_rollouts=int(len(R)),
+                               forgetting=float(forgetting), epsilon=float(epsilon),
+                               **({} if reps == "global" else {"reps": reps}))
+        new.last_update_ = dict(info, n_iter=report["n_iter"], mean_reward=float(R.mean()))
+        return new
+
+    def _check_rollouts(self, contexts: np.ndarray, latents: np.ndarray, rewards: np.ndarray
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The rollouts of :meth:`update` as arrays S (N, n_s), V (N, M_f), R (N,), checked against the model."""
         S = np.atleast_2d(np.asarray(contexts, float))
         V = np.atleast_2d(np.asarray(latents, float))
         R = np.asarray(rewards, float).reshape(-1)
@@ -362,22 +397,27 @@ class DrGmmModel:
         for name, a in (("contexts", S), ("latents", V), ("rewards", R)):
             if not np.all(np.isfinite(a)):
                 raise DrgmmInputError(f"rollout {name} contain NaN or infinite values")
-        reps = reps_weights(R, epsilon)
-        x = np.hstack([S, V])
-        gmm, counts, report = rwr_gmm_update(self.gmm_, self.counts_, x, reps.sample_weights, forgetting,
-                                             max_iter=max_iter, reg_covar=self.reg_vector_)
-        new = copy.copy(self)
-        new.gmm_ = gmm
-        new.counts_ = counts
-        new._policy = None
-        new.version_ = self.version_ + 1
-        new.context_min_ = np.minimum(self.context_min_, S.min(axis=0))
-        new.context_max_ = np.maximum(self.context_max_, S.max(axis=0))
-        new.provenance_ = dict(self.provenance_, updated=_now(), source="update", n_rollouts=int(len(R)),
-                               forgetting=float(forgetting), epsilon=float(epsilon))
-        new.last_update_ = {"eta": reps.eta, "kl": reps.kl, "n_iter": report["n_iter"],
-                            "mean_reward": float(R.mean())}
-        return new
+        return S, V, R
+
+    def _reps_weights(self, x: np.ndarray, R: np.ndarray, epsilon: float, reps: str,
+                      components: np.ndarray | None, min_rollouts: int) -> tuple[np.ndarray, dict[str, Any]]:
+        """The sample weights d (N,) of :meth:`update` and what ``last_update_`` reports about them."""
+        if reps == "global":
+            res = reps_weights(R, epsilon)
+            return res.sample_weights, {"eta": res.eta, "kl": res.kl}  # the keys of Algorithm 1's update
+        K = self.gmm_.n_components
+        c = np.full(len(R), -1) if components is None else np.asarray(components).reshape(-1)
+        if len(c) != len(R) or not np.issubdtype(c.dtype, np.integer) or np.any((c < -1) | (c >= K)):
+            raise DrgmmInputError(f"components must be {len(R)} integers in [-1, {K})")
+        unknown = c < 0
+        if np.any(unknown):  # the old model's posterior over the components given x_j
+            c = c.copy()
+            c[unknown] = np.argmax(self.gmm_.log_joint(x[unknown]), axis=1)
+        res = per_component_reps_weights(R, c, K, epsilon, min_rollouts)
+        return res.sample_weights, {
+            "reps": reps, "eta": [None if np.isnan(e) else float(e) for e in res.eta], "kl": res.total_kl,
+            "kl_components": res.kl.tolist(), "rollouts_per_component": res.counts.tolist(),
+            "compared_components": res.compared.tolist()}
 
     # ============================================================ file format
     def save(self, path: str | os.PathLike) -> None:

@@ -1,6 +1,9 @@
 """Policy search: episodic REPS and contextual REPS weights, and the (iterative) reward-weighted responsibility GMM.
 
 * ``reps_weights`` — rewards to relative sample weights d_j with a KL bound epsilon (paper ref. [15]).
+* ``per_component_reps_weights`` — the same REPS solved once per mixture component over that component's own
+  rollouts (each with the KL bound epsilon), so that a rollout is compared only with the rollouts of its own
+  component; see docs/derivations.md, section 6b.
 * ``creps_weights`` — contextual REPS: the same KL-bounded weights with a value baseline V(s) = theta^T phi(s)
   (used by the C-REPS + CMA baseline of the peg experiment). Both are one machinery: the max-shifted log-sum-exp
   dual ``reps_dual`` of the advantages a_j and the weights ``reps_probabilities`` from the optimal eta; REPS has
@@ -44,6 +47,38 @@ class RepsResult:
     sample_weights: np.ndarray
     eta: float
     kl: float
+
+
+@dataclass
+class ComponentRepsResult:
+    """REPS weights computed per mixture component.
+
+    Attributes
+    ----------
+    sample_weights : ndarray, shape (N,)
+        d_j; over the rollouts of each component they have mean 1 (they sum to that component's rollout count n_k).
+    components : int ndarray, shape (N,)
+        k_j, the component of each rollout.
+    counts : int ndarray, shape (K,)
+        n_k, rollouts per component.
+    compared : bool ndarray, shape (K,)
+        Whether the component had ``min_rollouts`` or more rollouts and so had its own REPS; the rollouts of the
+        others keep d_j = 1 (nothing to compare them with).
+    eta : ndarray, shape (K,)
+        Temperature per component (inf for equal rewards, nan where not compared).
+    kl : ndarray, shape (K,)
+        KL(p^k || uniform over the component's rollouts), each <= epsilon (0 where not compared).
+    total_kl : float
+        KL(d / N || uniform over all N) = sum_k (n_k / N) kl_k, <= epsilon.
+    """
+
+    sample_weights: np.ndarray
+    components: np.ndarray
+    counts: np.ndarray
+    compared: np.ndarray
+    eta: np.ndarray
+    kl: np.ndarray
+    total_kl: float
 
 
 @dataclass
@@ -158,6 +193,50 @@ def reps_weights(rewards: np.ndarray, epsilon: float = 0.5) -> RepsResult:
     eta = float(np.exp(res.x))
     p, kl = reps_probabilities(a, eta)
     return RepsResult(p * n, eta, kl)
+
+
+def per_component_reps_weights(rewards: np.ndarray, components: np.ndarray, n_components: int,
+                               epsilon: float = 0.5, min_rollouts: int = 2) -> ComponentRepsResult:
+    """Per-component episodic REPS: for every component k, :func:`reps_weights` of the rewards of its own rollouts
+    {j : k_j = k} with the KL bound epsilon, d_j = n_k p^k_j (docs/derivations.md, section 6b).
+
+    This is REPS over all N rollouts with the component masses held at sum_{j in k} p_j = n_k / N and one KL bound
+    per component: a component's weights never depend on another component's rewards, and every component's
+    rollouts keep their total weight n_k, so the RWR-GMM mixing weights follow how often each component acted,
+    not how well it did against the others.
+
+    Parameters
+    ----------
+    rewards : ndarray, shape (N,)
+    components : int ndarray, shape (N,)
+        k_j in [0, n_components), the component each rollout is credited to.
+    n_components : int
+        K.
+    epsilon : float
+        KL bound of every component's REPS, > 0.
+    min_rollouts : int
+        A component with fewer rollouts is not compared (its rollouts keep d_j = 1), >= 1.
+
+    Returns
+    -------
+    ComponentRepsResult
+    """
+    R = np.asarray(rewards, float).reshape(-1)
+    _check_rewards(R, epsilon)
+    c = np.asarray(components).reshape(-1)
+    K = int(n_components)
+    if len(c) != len(R) or not np.issubdtype(c.dtype, np.integer) or np.any((c < 0) | (c >= K)):
+        raise DrgmmInputError(f"components must be {len(R)} integers in [0, {K})")
+    if int(min_rollouts) < 1:
+        raise DrgmmInputError(f"min_rollouts must be >= 1, got {min_rollouts}")
+    counts = np.bincount(c, minlength=K)
+    compared = counts >= int(min_rollouts)
+    d, eta, kl = np.ones(len(R)), np.full(K, np.nan), np.zeros(K)
+    for k in np.flatnonzero(compared):
+        mine = c == k
+        res = reps_weights(R[mine], epsilon)
+        d[mine], eta[k], kl[k] = res.sample_weights, res.eta, res.kl
+    return ComponentRepsResult(d, c.astype(int), counts, compared, eta, kl, float(counts @ kl / len(R)))
 
 
 def creps_weights(rewards: np.ndarray, features: np.ndarray, epsilon: float = 1.0) -> CRepsResult:

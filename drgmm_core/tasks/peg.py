@@ -20,6 +20,12 @@ offsets alternate in sign, (-0.25, +0.25, -0.25, +0.25): neighbouring actions bu
 actions differ in shape as well as in goal region. The demonstrations are deliberately imperfect: their ProMP
 reconstructions miss the goal by 0.066 on average and arrive 0.70 rad (40 deg) off the hole axis (reward -1.41).
 
+Variance outside the demonstrated family. The quadratic family (a via and an end point, 2-D each) spans a
+``FAMILY_DIM`` = 4-D subspace of the 20 ProMP weights; the default jitter leaves 0.29 % of the weights' centred
+variance outside their dominant 4-D principal subspace (``variance_outside``). Noisy kinesthetic data have far more:
+``with_outside_variance(task, fraction)`` returns the task whose jitter std gives about that fraction (the
+DR study of :mod:`drgmm_core.experiments.peg`; the fraction reached is measured on the demonstrations drawn).
+
 Reward (``peg_rewards``; all terms >= 0, reward = minus their weighted sum, larger is better, 0 is ideal):
 
     r = -( W_GOAL * ||y(1) - g(s1)||                   goal error (R = 1 units)
@@ -34,11 +40,13 @@ demonstration (mean ||y''||^2 = 5.2) pays 0.05: the term only keeps the paths sm
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 
+from ..errors import DrgmmInputError
 from ..model.demos import DemoSet
 from ..model.mixture import GMM
 from ..model.promp import BasisSettings, decoding_matrix, phase
@@ -48,6 +56,7 @@ W_ANGLE = 1.0
 W_ACC = 0.01
 ARRIVAL_WINDOW = 0.05  # fraction of the phase over which the arrival velocity is averaged
 N_DOFS = 2  # x, y
+FAMILY_DIM = 4  # dimension of the demonstrated family in weight space: via point (2) + end point (2)
 MU_S1 = (np.pi / 6, 2 * np.pi / 5, 13 * np.pi / 20, 11 * np.pi / 14)
 
 
@@ -162,6 +171,60 @@ def make_demos(task: PegTask, n_per_component: int = 20, rng: np.random.Generato
             labels.append(k)
     return DemoSet(trajs, np.array(ctx), dof_names=["x", "y"], context_names=["goal_angle", "arrival_angle"],
                    labels=np.array(labels))
+
+
+def variance_outside(weights: np.ndarray, n_dims: int = FAMILY_DIM) -> float:
+    """Fraction of the centred variance of weight vectors outside their dominant ``n_dims``-D principal subspace.
+
+    Parameters
+    ----------
+    weights : ndarray, shape (N, P)
+        E.g. the demonstrations' ProMP weights.
+    n_dims : int
+
+    Returns
+    -------
+    float
+        1 - (sum of the n_dims largest squared singular values) / (sum of all) of the centred weights.
+    """
+    W = np.asarray(weights, float)
+    sv2 = np.linalg.svd(W - W.mean(axis=0), compute_uv=False) ** 2
+    return float(1.0 - sv2[:n_dims].sum() / sv2.sum())
+
+
+def with_outside_variance(task: PegTask, fraction: float, n_per_component: int = 20, seed: int = 0) -> PegTask:
+    """The task with the weight jitter std sigma whose demonstrations keep about ``fraction`` of their weight
+    variance outside the dominant ``FAMILY_DIM``-D subspace.
+
+    The jitter adds N(0, sigma^2) to each of the P = 20 weights, independently of the family: with T0 and O0 the
+    total and the outside centred variance (per demonstration) of jitter-free demonstrations, the fraction is
+    f(sigma) = (O0 + (P - 4) sigma^2) / (T0 + P sigma^2), so sigma^2 = (f T0 - O0) / (P - 4 - P f). T0 and O0 are
+    measured on ``n_per_component`` jitter-free demonstrations per component (generator ``[seed, 5]``).
+
+    Parameters
+    ----------
+    task : PegTask
+    fraction : float
+        The target, in [O0 / T0, (P - 4) / P).
+    n_per_component, seed : int
+
+    Returns
+    -------
+    PegTask
+        ``dataclasses.replace(task, weight_jitter=sigma)``.
+    """
+    from ..model.promp import ProMP
+
+    base = dataclasses.replace(task, weight_jitter=0.0)
+    W = ProMP(n_basis=task.n_basis).fit(make_demos(base, n_per_component, [int(seed), 5]).trajectories).weights_
+    Wc = W - W.mean(axis=0)
+    total = float(np.sum(Wc ** 2)) / len(W)
+    outside = variance_outside(W) * total
+    P = W.shape[1]
+    if not outside / total <= fraction < (P - FAMILY_DIM) / P:
+        raise DrgmmInputError(f"fraction {fraction} outside [{outside / total:.4f}, {(P - FAMILY_DIM) / P:.2f})")
+    sigma2 = (fraction * total - outside) / (P - FAMILY_DIM - P * fraction)
+    return dataclasses.replace(task, weight_jitter=float(np.sqrt(sigma2)))
 
 
 def reward_terms(Y: np.ndarray, S: np.ndarray, task: PegTask) -> dict[str, np.ndarray]:
