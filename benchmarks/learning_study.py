@@ -1,0 +1,92 @@
+"""How fast the demo's learner removes a teacher's systematic error (issue 11): the demo's loop in one process.
+
+Run:  .venv/bin/python benchmarks/learning_study.py [--offset 0.04] [--seeds 5] [--episodes 100]
+          [--exploration 0.3] [--batch-size 10] [--forgetting 0.95] [--epsilon 0.5] [--json OUT]
+
+The start model is Algorithm 2 on 40 feeding demonstrations taught with the mannequin's mouth ``--offset`` metres
+to the side of where the head tag puts it (``experiments.feeding.make_feeding_demos(mouth_offset=...)``); each
+seed runs ``learning_demo.simulate_learning`` (the demo's episodes without ROS and camera: sample-mode actions,
+the executor's reward, ``DrGmmModel.update`` every batch) and evaluates every version's mean policy on the same 30
+held-out scenes (``learning_demo.heldout_evaluation``). Printed per version: the held-out reward and mouth error,
+mean over seeds with the 95 % Student-t half-width over seeds, and the no-action rate; then the first and last
+version's per-seed CIs (over scenes) and whether they separate. docs/learning.md reports what this measured.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import numpy as np
+
+
+def study(offset: float, seeds: int, episodes: int, settings) -> dict:
+    from drgmm_core.experiments.feeding import RHO, make_feeding_demos
+    from drgmm_core.experiments.learning_demo import heldout_contexts, heldout_evaluation, simulate_learning
+    from drgmm_core.model import DrGmmModel
+    from drgmm_core.tasks.feeding import feeding_robot
+
+    robot = feeding_robot()
+    start = DrGmmModel(n_basis=15, rho=RHO, seed=0).fit(make_feeding_demos(20, seed=0, mouth_offset=(offset, 0, 0)))
+    contexts = heldout_contexts()
+    runs = []
+    for sd in range(seeds):
+        t0 = time.perf_counter()
+        versions = simulate_learning(start, episodes, settings, seed=sd, robot=robot)
+        h = heldout_evaluation(versions, contexts, robot)
+        h["seconds"] = time.perf_counter() - t0
+        runs.append(h)
+        print(f"seed {sd}: {len(versions) - 1} updates, mouth {h['mouth_error_mm'][0]:.1f} -> "
+              f"{h['mouth_error_mm'][-1]:.1f} mm, reward {h['reward_mean'][0]:.3f} -> {h['reward_mean'][-1]:.3f} "
+              f"({h['seconds']:.1f} s)", flush=True)
+    return {"offset": offset, "episodes": episodes, "settings": vars(settings), "runs": runs}
+
+
+def report(res: dict) -> None:
+    from drgmm_core.experiments.peg import ci95
+
+    runs = res["runs"]
+    n = min(len(r["versions"]) for r in runs)
+    print(f"\nheld-out mean policy over {len(runs)} seeds (mean +- 95 % CI over seeds):")
+    for v in range(n):
+        rew = np.array([r["reward_mean"][v] for r in runs])
+        mouth = np.array([r["mouth_error_mm"][v] for r in runs])
+        noact = np.mean([r["no_action_rate"][v] for r in runs])
+        ci = (ci95(rew), ci95(mouth)) if len(runs) > 1 else (np.nan, np.nan)
+        print(f"  v{v:<3d} reward {rew.mean():7.3f} +- {ci[0]:.3f}   mouth {mouth.mean():5.1f} +- {ci[1]:4.1f} mm"
+              f"   no action {noact:.0%}")
+    sep = [r["reward_mean"][-1] - r["reward_ci95"][-1] > r["reward_mean"][0] + r["reward_ci95"][0] for r in runs]
+    halved = [r["mouth_error_mm"][-1] <= 0.5 * r["mouth_error_mm"][0] for r in runs]
+    print(f"final above first with separate 95 % CIs (over scenes): {sum(sep)}/{len(runs)} seeds; "
+          f"mouth error halved: {sum(halved)}/{len(runs)} seeds")
+
+
+def main(argv: list[str] | None = None) -> int:
+    from drgmm_core.experiments.learning_demo import LearningSettings
+    from drgmm_core.threads import configure_blas
+
+    d = LearningSettings()
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--offset", type=float, default=0.04)
+    ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--episodes", type=int, default=100)
+    ap.add_argument("--exploration", type=float, default=d.exploration)
+    ap.add_argument("--batch-size", type=int, default=d.batch_size)
+    ap.add_argument("--forgetting", type=float, default=d.forgetting)
+    ap.add_argument("--epsilon", type=float, default=d.epsilon)
+    ap.add_argument("--json", help="write the per-seed, per-version figures here")
+    a = ap.parse_args(argv)
+    configure_blas(1)
+    st = LearningSettings(a.exploration, a.batch_size, a.forgetting, a.epsilon)
+    res = study(a.offset, a.seeds, a.episodes, st)
+    report(res)
+    if a.json:
+        with open(a.json, "w") as fh:
+            json.dump(res, fh, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
