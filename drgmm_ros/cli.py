@@ -858,17 +858,10 @@ def _bag_topic(name: str) -> str:
     return name if name.startswith("/") else "/" + name
 
 
-def cmd_demos_from_bag(a: argparse.Namespace) -> None:
-    import numpy as np
+def _teach_settings(a: argparse.Namespace):
+    """The trimming / resampling settings of ``demos from-bag`` (TeachSettings' defaults where not given)."""
+    from drgmm_core.robot.teaching import TeachSettings
 
-    from drgmm_core.robot.context import Context
-    from drgmm_core.robot.kinematics import build_robot
-    from drgmm_core.robot.teaching import JointRecorder, TeachSettings, demonstrations_from_stream, save_demos
-
-    from . import env
-    from .bags import bag_info, deserialize, iter_raw
-
-    env.configure()  # rclpy deserializes the messages (no DDS traffic)
     base = TeachSettings()
     settings = TeachSettings(base.rest_velocity if a.rest_velocity is None else a.rest_velocity,
                              base.min_duration if a.min_duration is None else a.min_duration,
@@ -877,30 +870,41 @@ def cmd_demos_from_bag(a: argparse.Namespace) -> None:
         raise CliError(f"--min-rest must be >= 0 s, got {a.min_rest}")
     if a.skip_returns is not None and not (math.isfinite(a.skip_returns) and a.skip_returns > 0):
         raise CliError(f"--skip-returns must be > 0 rad, got {a.skip_returns}")
-    try:
-        import rclpy.serialization  # noqa: F401  (the messages are deserialized by rclpy)
-    except ImportError as exc:
-        raise CliError(f"ROS 2 (rclpy) is not available ({exc}): run `make venv`, or source a ROS 2 Jazzy "
-                       "install") from None
-    js_topic, ctx_topic = _bag_topic(a.joint_states), _bag_topic(a.context)
-    info = bag_info(a.bag)
-    for topic, typ in ((js_topic, JOINT_STATE_TYPE), (ctx_topic, CONTEXT_TYPE)):
+    return settings
+
+
+def _check_bag_topics(bag: str, info: dict, wanted: tuple[tuple[str, str], ...]) -> None:
+    """Each (topic, type) of ``wanted`` is in the bag with that type, else a one-line error."""
+    for topic, typ in wanted:
         if topic not in info["topics"]:
             has = ", ".join(info["topics"]) or "no topics"
-            raise CliError(f"topic {topic} is not in bag {a.bag} (it has {has})")
+            raise CliError(f"topic {topic} is not in bag {bag} (it has {has})")
         if info["topics"][topic]["type"] != typ:
-            raise CliError(f"topic {topic} of bag {a.bag} is {info['topics'][topic]['type']}, not {typ}")
+            raise CliError(f"topic {topic} of bag {bag} is {info['topics'][topic]['type']}, not {typ}")
+
+
+def _bag_robot(a: argparse.Namespace):
+    """The robot of ``demos from-bag``: the options, else robot.yaml's defaults (the policy's convention)."""
+    from drgmm_core.robot.kinematics import build_robot
+
     d = robot_defaults()
     joints = [j.strip() for j in a.joint_names.split(",") if j.strip()] if a.joint_names else d["joint_names"]
-    robot = build_robot(a.urdf if a.urdf is not None else d.get("urdf_path", ""),
-                        a.tip_frame or d["tip_frame"],
-                        joints, a.tool_offset if a.tool_offset is not None else d["tool_offset"],
-                        d.get("tool_frame", "tool"), None)
+    return build_robot(a.urdf if a.urdf is not None else d.get("urdf_path", ""), a.tip_frame or d["tip_frame"],
+                       joints, a.tool_offset if a.tool_offset is not None else d["tool_offset"],
+                       d.get("tool_frame", "tool"), None)
+
+
+def _read_teaching_bag(a: argparse.Namespace, robot, js_topic: str, ctx_topic: str, info: dict):
+    """The bag's joint states (a JointRecorder, with each kept sample's bag time) and contexts; a bad message is
+    skipped and noted (``bad``: one line per message, by kind), never fatal."""
+    from drgmm_core.robot.teaching import JointRecorder
+
+    from .bags import deserialize, iter_raw
     from .conversions import context_from_msg, joint_state_from_msg
 
     rec = JointRecorder(robot.joint_names)
     order: list[float] = []  # the bag's time of every recorded sample
-    contexts: list[tuple[float, Context]] = []
+    contexts: list = []  # (bag time, Context)
     bad: dict[str, list[str]] = {"joint state": [], "context": []}
     n_js = 0
     for m in iter_raw(a.bag, [js_topic, ctx_topic]):
@@ -908,8 +912,7 @@ def cmd_demos_from_bag(a: argparse.Namespace) -> None:
         try:
             msg = deserialize(m.data, m.msgtype)
             if m.topic == ctx_topic:
-                c = context_from_msg(msg)
-                contexts.append((t_bag, c))
+                contexts.append((t_bag, context_from_msg(msg)))
                 continue
             n_js += 1
             before = len(rec)
@@ -927,19 +930,17 @@ def cmd_demos_from_bag(a: argparse.Namespace) -> None:
     if not contexts:
         why = f" ({bad['context'][0]})" if bad["context"] else ""
         raise CliError(f"bag {a.bag} has no usable context on {ctx_topic}{why}")
-    demos, skipped = demonstrations_from_stream(robot, rec.times, rec.positions, contexts, settings,
-                                                np.array(order), a.label, a.min_rest,
-                                                return_tolerance=a.skip_returns)
-    if not demos:
-        why = f": {skipped[0]}" if skipped else ""
-        raise CliError(f"bag {a.bag}: no motion between rests of at least {settings.min_duration:g} s{why}")
-    out = save_demos(a.output, demos, append=a.append)
+    return rec, order, contexts, bad
+
+
+def _print_demos(a: argparse.Namespace, demos: list, out, t0: float, skipped: list[str],
+                 bad: dict[str, list[str]]) -> None:
+    """The warnings (at most 10 lines) and the result of ``demos from-bag``, as lines or as JSON."""
     notes = bad["joint state"] + bad["context"] + skipped
     for note in notes[:10]:
         print(f"drgmm: warning: {note}", file=sys.stderr)
     if len(notes) > 10:
         print(f"drgmm: warning: ... and {len(notes) - 10} more", file=sys.stderr)
-    t0 = rec.times[0]
     if a.json:
         print(json.dumps({
             "n_demos": len(demos), "output": str(a.output), "n_demos_in_file": out.n_demos,
@@ -952,6 +953,36 @@ def cmd_demos_from_bag(a: argparse.Namespace) -> None:
         print(f"demo {i}: {dm.summary()}, from {dm.start - t0:.2f} s")
     total = f" ({out.n_demos} in the file)" if out.n_demos != len(demos) else ""
     print(f"{len(demos)} demonstrations{total} -> {a.output}", flush=True)
+
+
+def cmd_demos_from_bag(a: argparse.Namespace) -> None:
+    import numpy as np
+
+    from drgmm_core.robot.teaching import demonstrations_from_stream, save_demos
+
+    from . import env
+    from .bags import bag_info
+
+    env.configure()  # rclpy deserializes the messages (no DDS traffic)
+    settings = _teach_settings(a)
+    try:
+        import rclpy.serialization  # noqa: F401  (the messages are deserialized by rclpy)
+    except ImportError as exc:
+        raise CliError(f"ROS 2 (rclpy) is not available ({exc}): run `make venv`, or source a ROS 2 Jazzy "
+                       "install") from None
+    js_topic, ctx_topic = _bag_topic(a.joint_states), _bag_topic(a.context)
+    info = bag_info(a.bag)
+    _check_bag_topics(a.bag, info, ((js_topic, JOINT_STATE_TYPE), (ctx_topic, CONTEXT_TYPE)))
+    robot = _bag_robot(a)
+    rec, order, contexts, bad = _read_teaching_bag(a, robot, js_topic, ctx_topic, info)
+    demos, skipped = demonstrations_from_stream(robot, rec.times, rec.positions, contexts, settings,
+                                                np.array(order), a.label, a.min_rest,
+                                                return_tolerance=a.skip_returns)
+    if not demos:
+        why = f": {skipped[0]}" if skipped else ""
+        raise CliError(f"bag {a.bag}: no motion between rests of at least {settings.min_duration:g} s{why}")
+    out = save_demos(a.output, demos, append=a.append)
+    _print_demos(a, demos, out, rec.times[0], skipped, bad)
 
 
 def cmd_teach_sim(a: argparse.Namespace) -> int:
