@@ -46,16 +46,64 @@ def test_quick_run_is_quick_and_writes_everything(quick_run):
     assert 0 < on_disk["wall_seconds"] < 60
 
 
-def test_four_methods_with_curves_of_the_right_length_and_finite_ci(quick_run):
+def test_five_methods_with_curves_of_the_right_length_and_finite_ci(quick_run):
     _, res, _ = quick_run
-    assert set(res["methods"]) == {"rwr_gmm_dr", "rwr_dr", "rwr_gmm", "creps_cma"}
+    assert set(res["methods"]) == {"rwr_gmm_dr", "rwr_dr", "rwr_gmm", "creps_cma", "rwr_gmm_dr_pc"}
     for m, v in res["methods"].items():
-        assert set(v) == {"final_mean", "final_ci", "updates_to_90", "curve"}
+        assert set(v) == {"final_mean", "final_ci", "updates_to_90", "curve", "starved_components"}
         assert len(v["curve"]) == res["n_updates"] + 1
         assert np.all(np.isfinite(v["curve"])) and np.all(np.asarray(v["curve"]) < 0)
         assert np.isfinite(v["final_ci"]) and v["final_ci"] >= 0
         assert v["final_mean"] == pytest.approx(v["curve"][-1])
         assert v["updates_to_90"] is None or 0 <= v["updates_to_90"] <= res["n_updates"]
+
+
+def test_starved_components_are_counted_per_trial_for_the_mixtures(quick_run):
+    _, res, _ = quick_run
+    ms = res["methods"]
+    assert ms["creps_cma"]["starved_components"] is None  # no mixture
+    for m in ("rwr_gmm_dr", "rwr_dr", "rwr_gmm", "rwr_gmm_dr_pc"):
+        st = ms[m]["starved_components"]
+        assert len(st["per_trial"]) == res["n_trials"] and st["total"] == sum(st["per_trial"])
+        assert st["mean"] == pytest.approx(st["total"] / res["n_trials"])
+        assert all(0 <= v <= st["n_components"] for v in st["per_trial"])
+    assert ms["rwr_dr"]["starved_components"]["n_components"] == 1
+    assert ms["rwr_dr"]["starved_components"]["total"] == 0
+
+
+def test_starved_components_counts_weights_below_the_threshold():
+    trials = {0: {"final_weights": np.array([0.5, 0.019, 0.481])}, 1: {"final_weights": np.array([0.3, 0.3, 0.4])}}
+    assert peg.starved_components(trials) == {"per_trial": [1, 0], "total": 1, "mean": 0.5, "n_components": 3}
+    assert peg.starved_components({0: {"curve": np.zeros(3)}}) is None
+
+
+def test_per_component_method_starts_from_ours_with_the_same_random_numbers(quick_run):
+    """rwr_gmm_dr_pc: ours' model and policy-noise stream, so the first batch is ours exactly; the updates differ."""
+    _, res, _ = quick_run
+    a, b = res["methods"]["rwr_gmm_dr_pc"]["curve"], res["methods"]["rwr_gmm_dr"]["curve"]
+    assert a[0] == b[0] and a[1:] != b[1:]
+    ctx, pol = peg._trial_rngs(0, 1, "rwr_gmm_dr_pc")
+    ctx0, pol0 = peg._trial_rngs(0, 1, "rwr_gmm_dr")
+    assert np.array_equal(pol.random(5), pol0.random(5)) and np.array_equal(ctx.random(5), ctx0.random(5))
+    assert not np.array_equal(peg._trial_rngs(0, 1, "rwr_gmm")[1].random(5), pol0.random(5))
+
+
+def test_per_component_trial_credits_each_rollout_to_its_component(task_and_models, monkeypatch):
+    task, _, models = task_and_models
+    seen = []
+    update = peg.DrGmmModel.update
+
+    def spy(self, S, V, R, **kw):
+        seen.append(kw)
+        return update(self, S, V, R, **kw)
+
+    monkeypatch.setattr(peg.DrGmmModel, "update", spy)
+    rngs = peg._trial_rngs(0, 0, "rwr_gmm_dr_pc")
+    out = peg.run_rwr_trial(models["rwr_gmm_dr"], task, 2, 40, *rngs, reps="per_component")
+    assert [kw["reps"] for kw in seen] == ["per_component"] * 2
+    assert all(len(kw["components"]) == 40 and kw["components"].min() >= 0 for kw in seen)
+    assert out["model"].last_update_["reps"] == "per_component"
+    assert sum(out["model"].last_update_["rollouts_per_component"]) == 40
 
 
 def test_our_reward_improves_over_the_updates(quick_run):
@@ -71,6 +119,8 @@ def test_summary_reports_the_model_and_the_claims(quick_run):
     text = (out / "summary.md").read_text()
     assert f"M_f = {res['n_latent']}" in text and f"K = {res['n_components']}" in text
     assert "The paper's claims" in text and "DR learns faster" in text
+    assert "Per-component vs global REPS" in text and "5 methods" in text
+    assert "When does DR learn faster" not in text  # the study only runs with study="dr"
 
 
 # ------------------------------------------------------------------------------------------- task and reward
@@ -314,3 +364,68 @@ def test_creps_is_initialised_from_the_demonstrations(task_and_models):
     Y = decode(task.decoder, pol.mean(demos.contexts))
     goal_err = np.linalg.norm(Y[:, -1] - task.goal(demos.contexts[:, 0]), axis=1)
     assert goal_err.mean() < 0.3  # a linear fit over the whole semicircle: rough, but aimed at the goals
+
+
+# ------------------------------------------------------------------------------------------- the DR study
+def test_variance_outside_is_the_share_beyond_the_dominant_subspace():
+    rng = np.random.default_rng(40)
+    basis = np.linalg.qr(rng.normal(size=(20, 4)))[0]
+    W = rng.normal(size=(200, 4)) * [3.0, 2.0, 1.5, 1.0] @ basis.T + 5.0  # rank 4 around an offset
+    assert peg_task.variance_outside(W) == pytest.approx(0.0, abs=1e-12)
+    noise = 0.1 * rng.normal(size=W.shape)
+    Wn = W + noise
+    Wc = Wn - Wn.mean(axis=0)
+    sv2 = np.linalg.svd(Wc, compute_uv=False) ** 2
+    assert peg_task.variance_outside(Wn) == pytest.approx(sv2[4:].sum() / sv2.sum(), rel=1e-9)
+    assert peg_task.variance_outside(Wn, n_dims=20) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_the_generator_sets_the_variance_outside_the_family(task_and_models):
+    task = task_and_models[0]
+    measured = []
+    for f in (0.01, 0.1, 0.3):
+        t = peg_task.with_outside_variance(task, f)
+        assert t.weight_jitter > task.weight_jitter and dataclasses.replace(t, weight_jitter=0.01) == task
+        d = peg_task.make_demos(t, 20, np.random.default_rng([0, 0]))
+        measured.append(peg_task.variance_outside(peg.ProMP(n_basis=10).fit(d.trajectories).weights_))
+        assert 0.6 * f < measured[-1] < 1.2 * f  # the closed-form calibration is approximate; the study measures
+    assert measured == sorted(measured)
+    with pytest.raises(peg.DrgmmInputError):
+        peg_task.with_outside_variance(task, 0.9)
+
+
+def test_dr_study_quick_levels_arms_and_paired_statistics(task_and_models):
+    task = task_and_models[0]
+    cfg = {"n_trials": 2, "n_updates": 4, "n_samples": 20, "epsilon": peg.EPSILON}
+    t0 = time.perf_counter()
+    st, curves = peg.run_dr_study(task, 0, cfg, (None, 0.1), n_workers=1, progress=False)
+    assert time.perf_counter() - t0 < 60
+    assert json.loads(json.dumps(st)) == st  # results.json material
+    lv0, lv1 = st["levels"]
+    assert lv0["nominal"] is None and lv0["weight_jitter"] == task.weight_jitter
+    assert lv0["measured"] == pytest.approx(0.0029, abs=5e-4) and lv1["measured"] > 10 * lv0["measured"]
+    assert lv0["models"]["rwr_gmm"]["n_latent"] == 20 and lv0["models"]["rwr_gmm_dr_mf4"]["n_latent"] == 4
+    for lv in st["levels"]:
+        assert set(lv["arms"]) == set(peg.STUDY_ARMS) and set(lv["paired_vs_no_dr"]) == {"rwr_gmm_dr", "rwr_gmm_dr_mf4"}
+        for a, v in lv["arms"].items():
+            c = curves[(st["levels"].index(lv), a)]
+            assert c.shape == (2, 5)
+            assert v["final"]["mean"] == pytest.approx(c[:, -1].mean()) and v["final"]["n"] == 2
+        p = lv["paired_vs_no_dr"]["rwr_gmm_dr"]
+        assert p["faster"] in ("yes", "no", "tie")
+        diff = (curves[(st["levels"].index(lv), "rwr_gmm_dr")][:, 1:]
+                - curves[(st["levels"].index(lv), "rwr_gmm")][:, 1:]).mean(axis=1)
+        assert p["mean_over_updates"]["mean"] == pytest.approx(diff.mean())
+    # the level None is the experiment itself: its arms repeat the experiment's trials (same models and seeds)
+    start = peg.fit_model("rwr_gmm_dr", task, task_and_models[1], 0)
+    ref = peg.run_rwr_trial(start, task, 4, 20, *peg._trial_rngs(0, 1, "rwr_gmm_dr"))["curve"]
+    np.testing.assert_array_equal(curves[(0, "rwr_gmm_dr")][1], ref)
+
+
+def test_own_updates_to_90_and_verdicts():
+    assert peg.own_updates_to_90(np.array([-2.0, -1.5, -1.05, -1.0, -1.0, -1.0, -1.0, -1.0])) == 2
+    assert peg.own_updates_to_90(np.array([-1.0, -1.2, -1.5])) is None
+    assert peg._verdict({"mean": -5.0, "ci": 2.0, "n": 10}, negative_is_better=True) == "yes"
+    assert peg._verdict({"mean": 5.0, "ci": 2.0, "n": 10}, negative_is_better=True) == "no"
+    assert peg._verdict({"mean": 1.0, "ci": 2.0, "n": 10}) == "tie"
+    assert peg._verdict({"mean": None, "ci": None, "n": 0}) == "tie"

@@ -346,3 +346,187 @@ def test_reps_dual_gradient_and_weights():
     assert kl == pytest.approx(float(np.sum(q * np.log(n * q))))
     # invariant to a shift of the advantages (the max shift of REPS changes nothing)
     np.testing.assert_allclose(ps.reps_probabilities(a + 1e6, 2.0)[0], q, rtol=1e-6)
+
+
+# ------------------------------------------------------------------------------- per-component REPS
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), k=st.integers(1, 4), frac=st.floats(0.05, 0.8))
+def test_per_component_reps_is_reps_within_each_component(seed, k, frac):
+    rng = np.random.default_rng(seed)
+    n = 60
+    comp = rng.integers(k, size=n)
+    R = rng.normal(size=n) * rng.uniform(0.1, 10.0) + 5.0 * comp  # components of very different rewards
+    eps = frac * np.log(max(2, np.bincount(comp).min()))
+    res = ps.per_component_reps_weights(R, comp, k, eps)
+    d = res.sample_weights
+    assert np.all(np.isfinite(d)) and np.all(d >= 0)
+    np.testing.assert_array_equal(res.counts, np.bincount(comp, minlength=k))
+    for c in range(k):
+        mine = comp == c
+        if mine.sum() < 2:
+            np.testing.assert_array_equal(d[mine], 1.0)
+            continue
+        # each component: mean weight 1 over its own rollouts, its own KL bound, the weights of REPS on its rewards
+        np.testing.assert_allclose(d[mine].mean(), 1.0, rtol=1e-12)
+        kl = kl_to_uniform(d[mine])
+        assert kl <= eps * (1 + 1e-3) and res.kl[c] == pytest.approx(kl, rel=1e-9, abs=1e-12)
+        np.testing.assert_allclose(d[mine], reps_weights(R[mine], eps).sample_weights, rtol=1e-12)
+    # the whole set: KL(d / N || uniform) = sum_k n_k / N kl_k <= epsilon
+    assert res.total_kl == pytest.approx(kl_to_uniform(d), rel=1e-9, abs=1e-12)
+    assert res.total_kl <= eps * (1 + 1e-3)
+
+
+def test_per_component_reps_ignores_the_other_components_rewards():
+    rng = np.random.default_rng(20)
+    comp = np.repeat([0, 1, 2], 15)
+    R = rng.normal(size=45)
+    d0 = ps.per_component_reps_weights(R, comp, 3, 0.5).sample_weights
+    R2 = R.copy()
+    R2[comp == 1] += 100.0  # component 1 far better: the global REPS moves the weight to it
+    d = ps.per_component_reps_weights(R2, comp, 3, 0.5).sample_weights
+    np.testing.assert_array_equal(d[comp != 1], d0[comp != 1])  # the others' weights: the same computation
+    np.testing.assert_allclose(d[comp == 1], d0[comp == 1], rtol=1e-6)  # its own: shifted rewards, same REPS
+    g = reps_weights(R2, 0.5).sample_weights
+    assert g[comp != 1].sum() < 0.3 * np.sum(comp != 1)  # global REPS: the others lose most of their weight
+
+
+def test_per_component_reps_leaves_a_lone_rollout_uncompared():
+    comp = np.array([0, 0, 0, 1, 2, 2])
+    res = ps.per_component_reps_weights(np.array([1.0, 2.0, 3.0, -50.0, 0.0, 0.0]), comp, 4, 0.5)
+    np.testing.assert_array_equal(res.compared, [True, False, True, False])
+    np.testing.assert_array_equal(res.counts, [3, 1, 2, 0])
+    assert res.sample_weights[3] == 1.0 and np.isnan(res.eta[1]) and res.kl[1] == 0.0
+    np.testing.assert_array_equal(res.sample_weights[4:], 1.0)  # equal rewards: uniform
+    assert res.eta[2] == np.inf
+    # min_rollouts = 4: no component compared, every weight 1
+    np.testing.assert_array_equal(ps.per_component_reps_weights(np.arange(6.0), comp, 4, 0.5, 4).sample_weights,
+                                  1.0)
+
+
+@pytest.mark.parametrize("kwargs", [dict(components=np.array([0, 1, 3])), dict(components=np.array([0, -1, 1])),
+                                    dict(components=np.array([0, 1])), dict(components=np.array([0.0, 1.0, 1.0])),
+                                    dict(min_rollouts=0), dict(epsilon=0.0)])
+def test_per_component_reps_rejects_bad_input(kwargs):
+    args = dict(rewards=np.array([1.0, 2.0, 3.0]), components=np.array([0, 1, 1]), n_components=3, epsilon=0.5)
+    args.update(kwargs)
+    with pytest.raises(DrgmmInputError):
+        ps.per_component_reps_weights(**args)
+
+
+def _two_component_case(rng):
+    """An old model of two far-apart components and 30 rollouts drawn from each; component 1's rewards all below
+    component 0's."""
+    g0 = GMM(np.array([0.5, 0.5]), np.array([[0.0, 0.0], [12.0, 0.0]]), np.stack([np.eye(2)] * 2))
+    n0 = np.array([40.0, 40.0])
+    comp = np.repeat([0, 1], 30)
+    X = g0.means[comp] + rng.normal(size=(60, 2))
+    # within each component the reward prefers rollouts to the right of its mean
+    R = np.where(comp == 0, 0.0, -10.0) - np.sum((X - g0.means[comp] - [1.0, 0.0]) ** 2, axis=1)
+    return g0, n0, X, R, comp
+
+
+def test_per_component_keeps_the_mixing_weight_of_a_worse_component_global_starves_it():
+    g0, n0, X, R, comp = _two_component_case(np.random.default_rng(21))
+    glob, _, _ = rwr_gmm_update(g0, n0, X, reps_weights(R, 1.0).sample_weights, forgetting=0.8)
+    pc, _, _ = rwr_gmm_update(g0, n0, X, ps.per_component_reps_weights(R, comp, 2, 1.0).sample_weights,
+                              forgetting=0.8)
+    # global REPS: component 1's rollouts lose their weight to component 0's, its mixing weight falls
+    assert glob.weights[1] < 0.4
+    # per component: each component's rollouts keep their total weight n_k = 30, the mixing weight stays 0.5
+    assert pc.weights[1] == pytest.approx(0.5, abs=1e-6)
+    # and the worse component still learns from its own best rollouts: its mean moves to the right
+    assert pc.means[1, 0] > g0.means[1, 0] + 0.2
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), k=st.integers(1, 3), dim=st.integers(1, 3),
+       forgetting=st.sampled_from([1.0, 0.7, 0.2]), n_new=st.integers(5, 40))
+def test_objective_trace_never_decreases_with_per_component_weights(seed, k, dim, forgetting, n_new):
+    """The iterative RWR-GMM with per-component REPS weights: still EM on J, monotone, counts add up."""
+    rng = np.random.default_rng(seed)
+    A = blobs(rng, [25] * k, dim)
+    _, n0, g0 = old_model_from(rng, A, k)
+    B = blobs(rng, [n_new], dim, spread=4.0)
+    comp = np.argmax(g0.log_joint(B), axis=1)
+    d = ps.per_component_reps_weights(rng.normal(size=n_new), comp, k, 0.5).sample_weights
+    np.testing.assert_allclose(d.sum(), n_new, rtol=1e-12)
+    new, counts, report = rwr_gmm_update(g0, n0, B, d, forgetting=forgetting, max_iter=50, tol=0.0)
+    trace = np.asarray(report["objective"])
+    assert np.all(np.diff(trace) >= -1e-9 * np.abs(trace[1:])), np.diff(trace).min()
+    np.testing.assert_allclose(counts.sum(), forgetting * n0.sum() + n_new, rtol=1e-10)
+    np.linalg.cholesky(new.covariances)
+    # the fixed point is the pooled M-step of the old statistics and the d-weighted new samples
+    np.testing.assert_allclose(prior_objective(new, g0, forgetting * n0, B, d), trace[-1], rtol=1e-10)
+
+
+# ------------------------------------------------------------------- DrGmmModel.update(reps=...)
+@pytest.fixture(scope="module")
+def peg_model_and_rollouts():
+    from drgmm_core import DrGmmModel
+    from drgmm_core.tasks.peg import make_demos, make_task
+
+    task = make_task(0)
+    model = DrGmmModel(n_basis=task.n_basis, n_components=3, seed=0).fit(
+        make_demos(task, 10, np.random.default_rng([0, 0])))
+    rng = np.random.default_rng(30)
+    S, _ = task.sample_contexts(40, rng)
+    c = model.condition_batch(S)
+    nu, comp = c.sample(rng, 1, "sample", "most_responsible")
+    return model, S, nu[:, 0], comp[:, 0], rng.normal(size=40) - 0.5 * comp[:, 0]
+
+
+def test_model_update_per_component_is_the_rwr_gmm_of_the_per_component_weights(peg_model_and_rollouts):
+    model, S, V, comp, R = peg_model_and_rollouts
+    new = model.update(S, V, R, forgetting=0.7, epsilon=0.4, reps="per_component", components=comp)
+    K = model.gmm_.n_components
+    d = ps.per_component_reps_weights(R, comp, K, 0.4).sample_weights
+    gmm, counts, _ = rwr_gmm_update(model.gmm_, model.counts_, np.hstack([S, V]), d, 0.7,
+                                    reg_covar=model.reg_vector_)
+    np.testing.assert_allclose(new.gmm_.means, gmm.means, atol=1e-12)
+    np.testing.assert_allclose(new.counts_, counts, atol=1e-12)
+    lu = new.last_update_
+    assert lu["reps"] == "per_component" and lu["rollouts_per_component"] == np.bincount(comp, minlength=K).tolist()
+    assert lu["kl"] <= 0.4 * (1 + 1e-3) and max(lu["kl_components"]) <= 0.4 * (1 + 1e-3)
+    assert new.provenance_["reps"] == "per_component"
+    # the global default is Algorithm 1 as before, and differs
+    glob = model.update(S, V, R, forgetting=0.7, epsilon=0.4)
+    assert set(glob.last_update_) == {"eta", "kl", "n_iter", "mean_reward"} and "reps" not in glob.provenance_
+    np.testing.assert_array_equal(glob.gmm_.means, model.update(S, V, R, forgetting=0.7, epsilon=0.4,
+                                                                reps="global", components=comp).gmm_.means)
+    assert not np.allclose(glob.gmm_.means, new.gmm_.means)
+
+
+def test_model_update_credits_unknown_components_to_the_most_probable_one(peg_model_and_rollouts):
+    model, S, V, comp, R = peg_model_and_rollouts
+    x = np.hstack([S, V])
+    post = np.argmax(model.gmm_.responsibilities(x), axis=1)
+    given = model.update(S, V, R, reps="per_component", components=post)
+    for unknown in (None, np.full(len(R), -1)):
+        got = model.update(S, V, R, reps="per_component", components=unknown)
+        np.testing.assert_array_equal(got.gmm_.means, given.gmm_.means)
+    mixed = comp.copy()
+    mixed[::2] = -1
+    expect = np.where(mixed < 0, post, mixed)
+    np.testing.assert_array_equal(model.update(S, V, R, reps="per_component", components=mixed).gmm_.means,
+                                  model.update(S, V, R, reps="per_component", components=expect).gmm_.means)
+
+
+@pytest.mark.parametrize("kwargs", [dict(reps="local"), dict(reps="per_component", components=np.zeros(3, int)),
+                                    dict(reps="per_component", components=np.full(40, 7)),
+                                    dict(reps="per_component", components=np.full(40, 0.5)),
+                                    dict(reps="per_component", min_rollouts=0)])
+def test_model_update_rejects_bad_reps_settings(peg_model_and_rollouts, kwargs):
+    model, S, V, _, R = peg_model_and_rollouts
+    with pytest.raises(DrgmmInputError):
+        model.update(S, V, R, **kwargs)
+
+
+def test_model_update_per_component_round_trips_through_the_model_file(peg_model_and_rollouts, tmp_path):
+    from drgmm_core import DrGmmModel
+
+    model, S, V, comp, R = peg_model_and_rollouts
+    comp = comp.copy()
+    comp[comp == comp.max()] = comp.max() - 1 if comp.max() > 0 else 0  # a component without rollouts: eta None
+    new = model.update(S, V, R, reps="per_component", components=comp)
+    new.save(tmp_path / "m.npz")
+    assert DrGmmModel.load(tmp_path / "m.npz").last_update_ == new.last_update_
