@@ -122,8 +122,14 @@ def declare_parameters(node: Node) -> dict[str, Any]:
                                             "distortion_model (plumb_bob: k1 k2 p1 p2 [k3]; rational_polynomial: "
                                             "k1 k2 p1 p2 k3 k4 k5 k6; equidistant: k1 k2 k3 k4); all zeros = no "
                                             "distortion. Published on camera_info.", **ro)}
+    P.update(_declare_look(node))
+    return P
+
+
+def _declare_look(node: Node) -> dict[str, Any]:
+    """Declare the printed codes' and the scene's look parameters (:class:`SceneLook`'s defaults)."""
     d = SceneLook()
-    P.update({
+    return {
         "generator": declare(node, "generator", d.generator, "QR code generator of the printed codes, each with its "
                              "own defaults (segno and qrcode are Python packages of the test extra).",
                              choices=GENERATORS),
@@ -144,8 +150,7 @@ def declare_parameters(node: Node) -> dict[str, Any]:
         "light_angle": declare(node, "light_angle", d.light_angle, "Direction of the light gradient (rad, image x "
                                "toward image y).", lo=-3.15, hi=3.15),
         "jpeg_quality": declare(node, "jpeg_quality", d.jpeg_quality, "JPEG quality each frame is compressed with "
-                                "(0 = none).", lo=0, hi=100)})
-    return P
+                                "(0 = none).", lo=0, hi=100)}
 
 
 def look_from(P: dict[str, Any], base: SceneLook | None = None) -> SceneLook:
