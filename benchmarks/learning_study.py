@@ -1,7 +1,8 @@
 """How fast the demo's learner removes a teacher's systematic error (issue 11): the demo's loop in one process.
 
 Run:  .venv/bin/python benchmarks/learning_study.py [--offset 0.04] [--seeds 5] [--episodes 100]
-          [--exploration 0.3] [--batch-size 10] [--forgetting 0.95] [--epsilon 0.5] [--json OUT]
+          [--exploration 0.3] [--batch-size 10] [--forgetting 0.95] [--epsilon 0.5] [--reps global|per_component]
+          [--json OUT]
 
 The start model is Algorithm 2 on 40 feeding demonstrations taught with the mannequin's mouth ``--offset`` metres
 to the side of where the head tag puts it (``experiments.feeding.make_feeding_demos(mouth_offset=...)``); each
@@ -76,10 +77,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--batch-size", type=int, default=d.batch_size)
     ap.add_argument("--forgetting", type=float, default=d.forgetting)
     ap.add_argument("--epsilon", type=float, default=d.epsilon)
+    ap.add_argument("--reps", default=d.reps, choices=("global", "per_component"))
     ap.add_argument("--json", help="write the per-seed, per-version figures here")
     a = ap.parse_args(argv)
     configure_blas(1)
-    st = LearningSettings(a.exploration, a.batch_size, a.forgetting, a.epsilon)
+    st = LearningSettings(a.exploration, a.batch_size, a.forgetting, a.epsilon, a.reps)
     res = study(a.offset, a.seeds, a.episodes, st)
     report(res)
     if a.json:

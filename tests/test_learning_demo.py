@@ -64,3 +64,5 @@ def test_simulate_learning_updates_every_batch_and_is_deterministic(taught):
     assert [m.version_ for m in a] == list(range(len(a))) and len(a) >= 3  # 12 episodes, batches of 4
     assert np.array_equal(a[-1].gmm_.means, b[-1].gmm_.means)
     assert not np.allclose(a[-1].gmm_.means, bad.gmm_.means)
+    pc = simulate_learning(bad, 12, LearningSettings(1.0, 4, 0.9, 1.0, "per_component"), seed=2)
+    assert len(pc) == len(a) and not np.allclose(pc[-1].gmm_.means, a[-1].gmm_.means)  # the components' REPS

@@ -121,6 +121,7 @@ class LearningSettings:
     batch_size: int = 10
     forgetting: float = 0.95
     epsilon: float = 0.5
+    reps: str = "global"  # DrGmmModel.update's REPS: "global" (Algorithm 1) or "per_component"
 
 
 def simulate_learning(model, n_episodes: int, settings: LearningSettings = LearningSettings(), seed: int = 0,
@@ -158,10 +159,11 @@ def simulate_learning(model, n_episodes: int, settings: LearningSettings = Learn
         a = pol.act(c, index=ep)
         if not a.ok:
             continue
-        batch.append((c, a.latent, ex.execute_context(c, a.joint_names, a.times, a.positions).reward))
+        batch.append((c, a.latent, ex.execute_context(c, a.joint_names, a.times, a.positions).reward, a.component))
         if len(batch) == st.batch_size:
-            S, V, R = (np.array(col) for col in zip(*batch))
-            versions.append(versions[-1].update(S, V, R, forgetting=st.forgetting, epsilon=st.epsilon))
+            S, V, R, comp = (np.array(col) for col in zip(*batch))
+            versions.append(versions[-1].update(S, V, R, forgetting=st.forgetting, epsilon=st.epsilon, reps=st.reps,
+                                                components=comp))
             pol = Policy(versions[-1], robot, pol.settings)
             batch = []
     return versions
