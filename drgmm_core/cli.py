@@ -117,8 +117,15 @@ def cmd_fit(a: argparse.Namespace) -> None:
             raise DrgmmInputError(f"--n-components must be 'auto' or an integer, got {a.n_components!r}") from None
     if a.rho is not None and not 0 < a.rho <= 1:
         raise DrgmmInputError(f"--rho must be in (0, 1], got {a.rho}")
+    alignment = {"method": "none"}
+    if a.align == "dtw":  # DTW time alignment of the demonstrations (drgmm_core.model.alignment)
+        from .model.alignment import align_demos
+
+        demos, fitted = align_demos(demos)
+        alignment = fitted.summary()
     model = DrGmmModel(n_basis=a.n_basis, rho=a.rho if a.rho is not None else 0.98, n_latent=a.n_latent,
                        n_components=k, seed=a.seed).fit(demos)
+    model.provenance_ = dict(model.provenance_, time_alignment=alignment)
     model.save(a.output)
     h = model.homology_
     out = {
@@ -234,6 +241,9 @@ def _add_fit(sub: Any) -> None:
     g.add_argument("--n-latent", type=int, default=None)
     f.add_argument("--n-components", default="auto")
     f.add_argument("--seed", type=int, default=0)
+    f.add_argument("--align", choices=("dtw", "none"), default="dtw",
+                   help="time alignment of the demonstrations before the fit (default dtw; none: each demo's "
+                        "phase linear in its samples)")
     f.add_argument("--json", action="store_true")
     f.set_defaults(func=cmd_fit)
 

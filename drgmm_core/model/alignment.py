@@ -1,0 +1,441 @@
+"""Time alignment of demonstrations before the ProMP fit: dynamic time warping (DTW) of every demonstration to
+a reference of its context, refined iteratively, with smooth monotone time maps.
+
+The ProMP (paper Sec. II, eq. 1) gives every demonstration the phase z_t = t / (N_t - 1) of its own samples, so a
+feature that people teach at different speeds along the way (the scoop of a feeding motion), or a motion whose
+still ends are trimmed a little earlier or later, lands at different phases in different demonstrations and the
+mean trajectory blurs it. :class:`TimeAlignment` finds for every demonstration j a time map
+tau_j: [0, 1] -> [0, 1] (its own phase at each phase of the aligned set), monotone, tau_j(0) = 0 and
+tau_j(1) = 1, such that the warped demonstration Y_j(tau_j(z)) matches its reference, and returns the warped
+demonstrations on ``n_steps`` phase points for the ProMP fit.
+
+Algorithm (one :meth:`TimeAlignment.fit`)
+-----------------------------------------
+1. resample every demonstration linearly in phase to ``n_steps`` points (what the ProMP's phase does anyway);
+   features: each DoF standardised over the set (weight 1 - ``velocity_share``) and its standardised phase
+   velocity (weight ``velocity_share``);
+2. the references: demonstrations of other contexts reach other places, so demonstration j is compared with the
+   prediction of its features from its context s_j by a ridge regression on [1, s] of the *other* demonstrations
+   (leave-one-out, so that it is not aligned to itself; with fewer than n_s + 4 demonstrations, or no contexts,
+   the mean of the others);
+3. DTW of every demonstration to its reference, all at once (vectorised over demonstrations and samples, one
+   loop over the reference's samples): the path j(i) advances the demonstration by 0 .. ``max_step`` samples per
+   reference sample, each step other than 1 costing ``slope_penalty``, which keeps the path on the diagonal where
+   the features do not tell (without it the paths chase the part of the trajectories the references cannot
+   predict, and move from round to round);
+4. the staircase path -> a smooth monotone map: its phase averaged over ``n_knots`` - 2 windows, end points
+   pinned, a small share of the identity added (strictly increasing), a monotone cubic (PCHIP, scipy) through the
+   knots;
+5. the maps re-centred so that their mean is the identity (the model keeps the demonstrations' average timing);
+   the references again from the warped demonstrations; back to 3 until no map moves more than ``tol`` in phase
+   or ``max_iter`` rounds.
+
+The alignment changes only *when* along the phase each pose comes. A demo set carries no time (the poses are
+resampled uniformly in time, :mod:`drgmm_core.robot.teaching`), so the execution duration is the policy's own
+(``PolicySettings.duration`` with its timing profile), with or without alignment.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+from scipy import linalg
+from scipy.interpolate import PchipInterpolator
+
+from ..errors import DrgmmInputError
+from .demos import DemoSet
+from .promp import phase
+
+#: fewest samples a demonstration needs to be aligned (a velocity and a path that can bend)
+MIN_STEPS = 4
+
+
+def check_trajectories(trajectories) -> list[np.ndarray]:
+    """The demonstrations as float arrays, checked for alignment.
+
+    Parameters
+    ----------
+    trajectories : sequence of array-like, each of shape (N_t_j, d)
+
+    Returns
+    -------
+    list of ndarray, each of shape (N_t_j, d)
+
+    Raises
+    ------
+    DrgmmInputError
+        No demonstration, not 2-D, DoFs that differ, fewer than :data:`MIN_STEPS` samples, NaN or infinity.
+    """
+    trajs = [np.asarray(t, float) for t in trajectories]
+    if not trajs:
+        raise DrgmmInputError("time alignment needs at least one demonstration")
+    d = trajs[0].shape[1] if trajs[0].ndim == 2 else None
+    for j, t in enumerate(trajs):
+        if t.ndim != 2 or t.shape[1] != d or d == 0:
+            raise DrgmmInputError(f"demonstration {j} must be (N_t, {d}) to be aligned, got {t.shape}")
+        if len(t) < MIN_STEPS:
+            raise DrgmmInputError(f"demonstration {j} has {len(t)} samples; time alignment needs at least "
+                                  f"{MIN_STEPS}")
+        if not np.all(np.isfinite(t)):
+            raise DrgmmInputError(f"demonstration {j} contains NaN or infinite values")
+    return trajs
+
+
+def warp(y: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """A demonstration at the phases ``tau`` of its own phase grid (linear interpolation between samples).
+
+    Parameters
+    ----------
+    y : ndarray, shape (N_t, d)
+        Samples at ``phase(N_t)``.
+    tau : ndarray, shape (T,)
+        Phases in [0, 1].
+
+    Returns
+    -------
+    ndarray, shape (T, d)
+    """
+    x = np.clip(np.asarray(tau, float), 0.0, 1.0) * (len(y) - 1)
+    k = np.minimum(x.astype(int), len(y) - 2)
+    w = (x - k)[:, None]
+    return y[k] * (1.0 - w) + y[k + 1] * w
+
+
+def dtw_paths(reference: np.ndarray, features: np.ndarray, max_step: int = 2,
+              slope_penalty: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """DTW of every demonstration to one reference, all demonstrations at once.
+
+    The path j(i) gives the demonstration's sample matched to reference sample i: j(0) = 0, j(T - 1) = T' - 1,
+    j(i) - j(i - 1) in {0, ..., ``max_step``}; it minimises sum_i ||r_i - f_{j(i)}||^2 plus ``slope_penalty``
+    for every step other than 1 (dynamic programming row by row: D[i, j] = c[i, j] + min_s (D[i-1, j-s] +
+    penalty_s)).
+
+    Parameters
+    ----------
+    reference : ndarray, shape (T, n) or (N, T, n)
+        Reference features: one for all demonstrations, or one each.
+    features : ndarray, shape (N, T', n)
+        The demonstrations' features; T' <= max_step (T - 1) + 1.
+    max_step : int
+        Largest advance of the demonstration per reference sample (>= 2 so that paths may bend both ways).
+    slope_penalty : float
+        Cost of a step other than 1 (>= 0), in the units of the squared feature distance.
+
+    Returns
+    -------
+    paths : int ndarray, shape (N, T)
+        j(i) of every demonstration, non-decreasing.
+    costs : ndarray, shape (N,)
+        The minimal path costs.
+    """
+    n, t_demo, _ = features.shape
+    t_ref = reference.shape[-2]
+    if t_demo > max_step * (t_ref - 1) + 1:
+        raise DrgmmInputError(f"a demonstration of {t_demo} samples cannot be warped onto {t_ref} reference "
+                              f"samples with steps of at most {max_step}")
+    # c[:, i, j] = ||r_i - f_j||^2, from the expanded square (one matrix product)
+    cost = reference @ features.transpose(0, 2, 1)
+    cost *= -2.0
+    cost += np.sum(reference**2, axis=-1)[..., :, None] + np.sum(features**2, axis=2)[:, None, :]
+    np.maximum(cost, 0.0, out=cost)
+    penalty = np.full(max_step + 1, float(slope_penalty))
+    penalty[1] = 0.0
+    back = np.zeros((n, t_ref, t_demo), np.int8)
+    acc = np.full((n, t_demo), np.inf)
+    acc[:, 0] = cost[:, 0, 0]
+    best, shifted, better = np.empty_like(acc), np.empty_like(acc), np.empty(acc.shape, bool)
+    for i in range(1, t_ref):
+        best[:] = acc + penalty[0]  # step 0
+        for s in range(1, max_step + 1):
+            shifted[:, :s] = np.inf
+            np.add(acc[:, :t_demo - s], penalty[s], out=shifted[:, s:])
+            np.less(shifted, best, out=better)
+            np.copyto(best, shifted, where=better)
+            np.copyto(back[:, i], s, where=better)
+        np.add(cost[:, i], best, out=acc)
+    paths = np.empty((n, t_ref), int)
+    paths[:, -1] = t_demo - 1
+    rows = np.arange(n)
+    for i in range(t_ref - 1, 0, -1):
+        paths[:, i - 1] = paths[:, i] - back[rows, i, paths[:, i]]
+    return paths, acc[:, -1]
+
+
+def smooth_time_maps(paths: np.ndarray, n_demo_steps: int, n_knots: int = 12, identity_share: float = 0.02
+                     ) -> np.ndarray:
+    """Staircase DTW paths -> smooth, strictly increasing time maps with fixed end points.
+
+    Parameters
+    ----------
+    paths : int ndarray, shape (N, T)
+        j(i) from :func:`dtw_paths`.
+    n_demo_steps : int
+        T', the demonstrations' samples (the path's phase is j / (T' - 1)).
+    n_knots : int
+        Knots of the monotone cubic (>= 2): the path's mean phase over equal windows of the reference phase.
+    identity_share : float
+        Share of the identity blended in, in [0, 1): the map's slope is at least this.
+
+    Returns
+    -------
+    tau : ndarray, shape (N, T)
+        tau_j at the reference phases ``phase(T)``: tau_j(0) = 0, tau_j(1) = 1, strictly increasing.
+    """
+    n, t_ref = paths.shape
+    z = phase(t_ref)
+    raw = paths / (n_demo_steps - 1.0)
+    edges = np.linspace(0, t_ref, n_knots - 1).round().astype(int)  # n_knots - 2 windows
+    inner = [raw[:, a:b].mean(axis=1) for a, b in zip(edges[:-1], edges[1:])]
+    knots_z = np.concatenate([[0.0], [z[a:b].mean() for a, b in zip(edges[:-1], edges[1:])], [1.0]])
+    knots_tau = np.column_stack([np.zeros(n), *inner, np.ones(n)])
+    knots_tau = (1.0 - identity_share) * knots_tau + identity_share * knots_z
+    return PchipInterpolator(knots_z, knots_tau, axis=1)(z)
+
+
+def recentre(tau: np.ndarray) -> np.ndarray:
+    """Time maps whose mean is the identity: tau_j o m^-1 with m the mean of the maps (the demonstrations'
+    average timing is kept, not that of the first references).
+
+    Parameters
+    ----------
+    tau : ndarray, shape (N, T)
+        Strictly increasing maps at ``phase(T)`` with fixed end points.
+
+    Returns
+    -------
+    ndarray, shape (N, T)
+    """
+    z = phase(tau.shape[1])
+    m_inv = np.interp(z, tau.mean(axis=0), z)
+    return np.stack([np.interp(m_inv, z, t) for t in tau])
+
+
+def context_design(contexts: np.ndarray, offset: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """[1, standardised context] rows: (N, 1 + n_s)."""
+    return np.column_stack([np.ones(len(contexts)), (contexts - offset) / scale])
+
+
+def ridge_references(X: np.ndarray, F: np.ndarray, ridge: float) -> tuple[np.ndarray, np.ndarray]:
+    """Context-conditioned references: the ridge regression of the features on the contexts, each demonstration
+    predicted without itself (leave-one-out, closed form e_j / (1 - h_jj)).
+
+    Parameters
+    ----------
+    X : ndarray, shape (N, p)
+        :func:`context_design` rows.
+    F : ndarray, shape (N, T, n)
+        The (aligned) demonstrations' features.
+    ridge : float
+        lambda of (X^T X + lambda I) B = X^T F.
+
+    Returns
+    -------
+    references : ndarray, shape (N, T, n)
+        The leave-one-out prediction of every demonstration's features from the others and its context.
+    B : ndarray, shape (p, T, n)
+        The coefficients of all demonstrations (the reference of a new context x is ``x @ B``).
+    """
+    n, p = X.shape
+    cf = linalg.cho_factor(X.T @ X + ridge * np.eye(p))
+    B = linalg.cho_solve(cf, X.T @ F.reshape(n, -1))
+    h = np.einsum("np,pn->n", X, linalg.cho_solve(cf, X.T))  # leverages h_jj < 1
+    flat = F.reshape(n, -1)
+    loo = flat - (flat - X @ B) / (1.0 - h)[:, None]
+    return loo.reshape(F.shape), B.reshape((p,) + F.shape[1:])
+
+
+def _standardisation(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and standard deviation of each column of (N, T, k) values over N and T; a column that hardly varies
+    (below 1e-6 of the largest) gets that floor, so that it weighs nothing instead of its rounding noise."""
+    std = values.std(axis=(0, 1))
+    return values.mean(axis=(0, 1)), np.maximum(std, 1e-6 * std.max() + 1e-300)
+
+
+class TimeAlignment:
+    """DTW time alignment of demonstrations to context-conditioned references (module docstring: the algorithm).
+
+    Parameters
+    ----------
+    n_steps : int, optional
+        Samples of the aligned demonstrations (default: the longest demonstration's).
+    max_iter : int
+        Rounds of align -> new references (>= 1).
+    tol : float
+        Stop when no time map moves more than this in phase.
+    max_step : int
+        Largest advance of a demonstration per reference sample (>= 2): locally at most this much slower than
+        the reference.
+    slope_penalty : float
+        Cost of a DTW step other than 1, in squared standardised feature units (>= 0).
+    velocity_share : float
+        Weight of the phase velocity features, in [0, 1]; the pose features weigh 1 - ``velocity_share``.
+    n_knots : int
+        Knots of each smooth time map (>= 3).
+    ridge : float
+        Ridge factor (times N_d) of the regression of the features on the contexts.
+    dtw_steps : int
+        Samples of the grid the DTW runs on (>= :data:`MIN_STEPS`; at most ``n_steps``): the time maps are smooth,
+        so a coarser grid than the output's loses nothing and costs (dtw_steps)^2 instead of (n_steps)^2.
+
+    Attributes
+    ----------
+    n_steps_, n_dofs_ : int
+    time_maps_ : ndarray, shape (N_d, n_steps_)
+        tau_j at ``phase(n_steps_)``: the phase of demonstration j matched to each reference phase.
+    aligned_ : ndarray, shape (N_d, n_steps_, d)
+        Y_j(tau_j(z)).
+    reference_ : ndarray, shape (n_steps_, d)
+        The mean of the aligned demonstrations.
+    costs_ : ndarray, shape (N_d,)
+        The DTW path costs of the last round.
+    n_iter_ : int
+        Rounds run.
+    """
+
+    def __init__(self, n_steps: int | None = None, max_iter: int = 10, tol: float = 5e-3, max_step: int = 2,
+                 slope_penalty: float = 1.0, velocity_share: float = 0.5, n_knots: int = 12,
+                 ridge: float = 1e-2, dtw_steps: int = 100) -> None:
+        self.n_steps = None if n_steps is None else int(n_steps)
+        self.max_iter, self.tol, self.max_step = int(max_iter), float(tol), int(max_step)
+        self.slope_penalty, self.velocity_share = float(slope_penalty), float(velocity_share)
+        self.n_knots, self.ridge, self.dtw_steps = int(n_knots), float(ridge), int(dtw_steps)
+        if min(self.n_steps or MIN_STEPS, self.dtw_steps) < MIN_STEPS:
+            raise DrgmmInputError(f"n_steps and dtw_steps must be >= {MIN_STEPS}, got {n_steps}, {dtw_steps}")
+        if self.max_iter < 1 or self.max_step < 2 or self.n_knots < 3:
+            raise DrgmmInputError(f"max_iter >= 1, max_step >= 2 and n_knots >= 3 needed, got {self.max_iter}, "
+                                  f"{self.max_step}, {self.n_knots}")
+        if not (self.tol >= 0 and self.slope_penalty >= 0 and 0 <= self.velocity_share <= 1 and self.ridge > 0):
+            raise DrgmmInputError(f"tol >= 0, slope_penalty >= 0, velocity_share in [0, 1] and ridge > 0 needed, "
+                                  f"got {self.tol}, {self.slope_penalty}, {self.velocity_share}, {self.ridge}")
+
+    def get_params(self) -> dict:
+        """The settings (what a model file records)."""
+        return {"n_steps": self.n_steps, "max_iter": self.max_iter, "tol": self.tol, "max_step": self.max_step,
+                "slope_penalty": self.slope_penalty, "velocity_share": self.velocity_share,
+                "n_knots": self.n_knots, "ridge": self.ridge, "dtw_steps": self.dtw_steps}
+
+    def _features(self, Y: np.ndarray) -> np.ndarray:
+        """(N, T, d) -> (N, T, 2 d): standardised poses and standardised phase velocities, weighted."""
+        vel = np.gradient(Y, axis=1) * (Y.shape[1] - 1)
+        w = self.velocity_share
+        return np.concatenate([(1.0 - w) * (Y - self._offset) / self._scale,
+                               w * (vel - self._voffset) / self._vscale], axis=2)
+
+    def _maps(self, references: np.ndarray, trajs: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """Smooth DTW time maps of ``trajs`` to the reference features, on the DTW grid: (N, G), costs (N,)."""
+        g = len(self._grid)
+        Y = np.stack([warp(y, self._grid) for y in trajs])
+        paths, costs = dtw_paths(references, self._features(Y), self.max_step, self.slope_penalty)
+        return smooth_time_maps(paths, g, self.n_knots), costs
+
+    def _warp_all(self, trajs: list[np.ndarray], tau: np.ndarray, n_steps: int) -> np.ndarray:
+        """Y_j(tau_j(z)) on ``n_steps`` phase points, tau on the DTW grid: (N, n_steps, d)."""
+        z = phase(n_steps)
+        return np.stack([warp(y, np.interp(z, self._grid, t)) for y, t in zip(trajs, tau)])
+
+    def _prepare(self, trajs: list[np.ndarray], contexts) -> tuple[np.ndarray, np.ndarray]:
+        """Scales of the features and the context design; returns the linearly resampled demos and X."""
+        n = len(trajs)
+        c = np.zeros((n, 0)) if contexts is None else np.asarray(contexts, float).reshape(n, -1)
+        if not np.all(np.isfinite(c)):
+            raise DrgmmInputError("contexts contain NaN or infinite values")
+        Y = np.stack([warp(y, self._grid) for y in trajs])
+        self._offset, self._scale = _standardisation(Y)
+        self._voffset, self._vscale = _standardisation(np.gradient(Y, axis=1) * (len(self._grid) - 1))
+        # fewer demonstrations than the regression needs: the mean of the others is every reference
+        c = c if n >= c.shape[1] + 4 else c[:, :0]
+        self._c_offset, self._c_scale = c.mean(axis=0), np.maximum(c.std(axis=0), 1e-9)
+        return Y, context_design(c, self._c_offset, self._c_scale)
+
+    def fit(self, trajectories, contexts=None) -> "TimeAlignment":
+        """Align the demonstrations.
+
+        Parameters
+        ----------
+        trajectories : sequence of ndarray, each of shape (N_t_j, d)
+        contexts : ndarray, shape (N_d, n_s), optional
+            Their contexts (the references are conditioned on them); none: the mean of the others.
+        """
+        trajs = check_trajectories(trajectories)
+        if contexts is not None and len(np.asarray(contexts)) != len(trajs):
+            raise DrgmmInputError(f"{len(np.asarray(contexts))} contexts for {len(trajs)} demonstrations")
+        self.n_steps_ = self.n_steps or max(len(t) for t in trajs)
+        self.n_dofs_ = trajs[0].shape[1]
+        self._grid = phase(min(self.n_steps_, self.dtw_steps))
+        aligned, X = self._prepare(trajs, contexts)
+        tau = np.tile(self._grid, (len(trajs), 1))
+        self.costs_, self.n_iter_ = np.zeros(len(trajs)), 0
+        for self.n_iter_ in range(1, self.max_iter + 1) if len(trajs) > 1 else ():
+            references, _ = ridge_references(X, self._features(aligned), self.ridge * len(trajs))
+            new, self.costs_ = self._maps(references, trajs)
+            new = recentre(new)
+            aligned = self._warp_all(trajs, new, len(self._grid))
+            moved, tau = np.abs(new - tau).max(), new
+            if moved < self.tol:
+                break
+        _, self._coef = ridge_references(X, self._features(aligned), self.ridge * len(trajs))
+        z = phase(self.n_steps_)
+        self.time_maps_ = np.stack([np.interp(z, self._grid, t) for t in tau])
+        self.aligned_ = self._warp_all(trajs, tau, self.n_steps_)
+        self.reference_ = self.aligned_.mean(axis=0)
+        return self
+
+    def transform(self, trajectories, contexts=None) -> list[np.ndarray]:
+        """New demonstrations aligned to the fitted references of their contexts.
+
+        Parameters
+        ----------
+        trajectories : sequence of ndarray, each of shape (N_t_j, d_fit)
+        contexts : ndarray, shape (N, n_s), optional
+            Needed when the fit used contexts.
+
+        Returns
+        -------
+        list of ndarray, each of shape (n_steps_, d)
+        """
+        if not hasattr(self, "time_maps_"):
+            raise DrgmmInputError("TimeAlignment.transform before fit")
+        trajs = check_trajectories(trajectories)
+        if trajs[0].shape[1] != self.n_dofs_:
+            raise DrgmmInputError(f"demonstrations of {trajs[0].shape[1]} DoFs for an alignment fitted on "
+                                  f"{self.n_dofs_}")
+        n_s = len(self._c_offset)
+        c = np.zeros((len(trajs), 0)) if n_s == 0 else np.asarray(contexts, float).reshape(len(trajs), n_s)
+        references = np.einsum("np,ptf->ntf", context_design(c, self._c_offset, self._c_scale), self._coef)
+        tau, _ = self._maps(references, trajs)
+        return list(self._warp_all(trajs, tau, self.n_steps_))
+
+    def summary(self) -> dict:
+        """What a model file records of the alignment: ``method`` "dtw", the settings, the rounds run and the
+        largest shift of a time map from the identity (phase)."""
+        out = {"method": "dtw", **self.get_params()}
+        if hasattr(self, "time_maps_"):
+            shift = np.abs(self.time_maps_ - phase(self.n_steps_)).max()
+            out.update({"n_iter": int(self.n_iter_), "max_shift": float(shift)})
+        return out
+
+    def fit_transform(self, trajectories, contexts=None) -> list[np.ndarray]:
+        """:meth:`fit`, then the aligned demonstrations: list of (n_steps_, d) arrays."""
+        return list(self.fit(trajectories, contexts).aligned_)
+
+
+def align_demos(demos: DemoSet, alignment: TimeAlignment | None = None) -> tuple[DemoSet, TimeAlignment]:
+    """A demo set with its trajectories time-aligned (contexts, names and labels kept).
+
+    Parameters
+    ----------
+    demos : DemoSet
+    alignment : TimeAlignment, optional
+        The settings (default ``TimeAlignment()``); fitted here, on the demonstrations and their contexts.
+
+    Returns
+    -------
+    aligned : DemoSet
+        Every trajectory on ``alignment.n_steps_`` samples.
+    alignment : TimeAlignment
+        Fitted (``time_maps_``, ``reference_``).
+    """
+    alignment = TimeAlignment() if alignment is None else alignment
+    aligned = alignment.fit_transform(demos.trajectories, demos.contexts)
+    return replace(demos, trajectories=aligned), alignment
