@@ -23,8 +23,10 @@ Relative names, resolved in the node's namespace (``drgmm/rollout`` is ``/arm1/d
   (rewarded rollouts not yet used), rollouts, rewards, unpaired_rollouts, unpaired_rewards, consumed, batch_size,
   model_path, journal, bad_inputs, last_bad_input, updating.
 
-Every ``batch_size`` rewarded rollouts the node runs one policy update (REPS weights with KL bound ``epsilon`` +
-iterative RWR-GMM with ``forgetting``: ``DrGmmModel.update``), writes ``out_dir/model_v{version}.npz`` atomically,
+Every ``batch_size`` rewarded rollouts the node runs one policy update (REPS weights with KL bound ``epsilon`` —
+one REPS over the batch, or with ``reps`` = per_component one per mixture component over the rollouts it produced
+(the Rollout's component; -1 = the model's most probable one) — + iterative RWR-GMM with ``forgetting``:
+``DrGmmModel.update``), writes ``out_dir/model_v{version}.npz`` atomically,
 journals the update and announces it. On restart with the same ``out_dir`` the journal is replayed: pending data
 come back, the latest model is loaded, and a batch that was complete but not yet used is updated at once.
 
@@ -44,7 +46,7 @@ model's, a component or weights size that does not fit the model, non-finite rew
 a ``warn`` status naming the problem, nothing journaled, no ack; the node stays up.
 
 Parameters (``ros2_ws/src/drgmm_bringup/config/learner.yaml``): model_path, out_dir, batch_size, forgetting,
-epsilon, qos_depth, status_period, update_delay. All are read-only at run time (the journal replay recomputes an
+epsilon, reps, qos_depth, status_period, update_delay. All are read-only at run time (the journal replay recomputes an
 interrupted update with the settings it was started with); a value outside its range stops the node at start with
 one line on stderr and exit code 2, as does an unreadable model file.
 """
@@ -61,6 +63,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from drgmm_core.errors import DrgmmInputError
+from drgmm_core.model.drgmm import REPS_MODES
 from drgmm_core.robot.learner import Learner
 
 from . import conversions as conv
@@ -84,6 +87,10 @@ class LearnerNode(Node):
                              "update (1 = never forget the demonstrations).", lo=0.0, hi=1.0, read_only=True)
         epsilon = declare(self, "epsilon", 0.5, "KL bound of the REPS weights (larger = greedier updates).",
                           lo=1e-6, hi=100.0, read_only=True)
+        reps = declare(self, "reps", "global", "REPS of the update: global = one over the batch (Algorithm 1), "
+                       "per_component = one per mixture component over the rollouts it produced (a component's "
+                       "rollouts are compared among themselves; its mixing weight is not driven down by another's "
+                       "better rewards).", choices=REPS_MODES, read_only=True)
         depth = declare(self, "qos_depth", 1000, "Keep-last depth of the rollout/reward subscriptions and of the "
                         "ack publisher (RELIABLE).", lo=1, hi=1000000, read_only=True)
         period = declare(self, "status_period", 1.0, "Seconds between periodic status messages.", lo=0.05,
@@ -102,7 +109,8 @@ class LearnerNode(Node):
         rollout_topics, reward_topics = _topics("rollout_topics", rollout_topics), _topics("reward_topics",
                                                                                            reward_topics)
         out = Path(os.path.expanduser(out_dir))
-        self.learner = Learner(model_path, out, batch_size=batch_size, forgetting=forgetting, epsilon=epsilon)
+        self.learner = Learner(model_path, out, batch_size=batch_size, forgetting=forgetting, epsilon=epsilon,
+                               reps=reps)
         self.bad_inputs = 0
         self.last_bad_input = ""
         self.last_update_error = ""
@@ -126,7 +134,7 @@ class LearnerNode(Node):
         self.get_logger().info(
             f"model v{lr.version} ({lr.model_path}), journal {lr.journal.path}: {lr.counts()['rollouts']} rollouts, "
             f"{lr.counts()['rewards']} rewards replayed, {lr.pending} pending; batch_size={lr.batch_size}, "
-            f"forgetting={lr.forgetting}, epsilon={lr.epsilon}")
+            f"forgetting={lr.forgetting}, epsilon={lr.epsilon}, reps={lr.reps}")
         self._announce()
         self._schedule_update()
         self._publish_status("ok", "started")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -13,6 +14,7 @@ import time
 import numpy as np
 import pytest
 
+from drgmm_core import DrgmmInputError
 from drgmm_core.experiments.datasets import make_shapes
 from drgmm_core.robot.learner import Journal, Learner, Rollout
 from drgmm_core.model import DrGmmModel
@@ -57,6 +59,32 @@ def test_update_every_batch_equals_the_core_update(model_file, tmp_path):
     np.testing.assert_allclose(loaded.gmm_.covariances, expected.gmm_.covariances, rtol=0, atol=1e-12)
     np.testing.assert_allclose(loaded.counts_, expected.counts_, rtol=0, atol=1e-12)
     assert learner.pending == 0
+
+
+def test_per_component_learner_credits_the_journaled_components_and_survives_a_restart(model_file, tmp_path):
+    model = DrGmmModel.load(model_file)
+    data = _rollouts(model, 12, seed=5)
+    data[0] = (Rollout(data[0][0].id, data[0][0].context, data[0][0].latent, -1), data[0][1])  # component unknown
+    learner = Learner(model_file, tmp_path, batch_size=12, reps="per_component")
+    for r, rew in data[:-1]:
+        learner.add_rollout(r)
+        learner.add_reward(r.id, rew)
+    learner.close()
+    again = Learner(model_file, tmp_path, batch_size=12, reps="per_component")  # the components come from the journal
+    again.add_rollout(data[-1][0])
+    res = again.add_reward(data[-1][0].id, data[-1][1]) and again.maybe_update()
+    S, V = np.stack([r.context for r, _ in data]), np.stack([r.latent for r, _ in data])
+    R, comp = np.array([w for _, w in data]), np.array([r.component for r, _ in data])
+    assert comp.min() == -1 and len(set(comp[1:])) == 2
+    expected = model.update(S, V, R, forgetting=0.8, epsilon=0.5, reps="per_component", components=comp)
+    loaded = DrGmmModel.load(res.path)
+    np.testing.assert_allclose(loaded.gmm_.means, expected.gmm_.means, rtol=0, atol=1e-12)
+    assert loaded.last_update_["reps"] == "per_component"
+    glob = model.update(S, V, R, forgetting=0.8, epsilon=0.5)
+    assert not np.allclose(loaded.gmm_.means, glob.gmm_.means)
+    assert json.loads(again.save_snapshot()[1].read_text())["reps"] == "per_component"
+    with pytest.raises(DrgmmInputError, match="reps"):
+        Learner(model_file, tmp_path / "other", reps="componentwise")
 
 
 def test_restart_replays_pending_data_and_the_current_version(model_file, tmp_path):

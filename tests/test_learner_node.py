@@ -70,11 +70,12 @@ def make_rollouts(model: DrGmmModel, n: int, seed: int, prefix: str):
     return out
 
 
-def core_update(model: DrGmmModel, pairs, forgetting: float, epsilon: float) -> DrGmmModel:
+def core_update(model: DrGmmModel, pairs, forgetting: float, epsilon: float, reps: str = "global") -> DrGmmModel:
     S = np.stack([np.asarray(r.context) for r, _ in pairs])
     V = np.stack([np.asarray(r.latent) for r, _ in pairs])
     R = np.array([w.reward for _, w in pairs])
-    return model.update(S, V, R, forgetting=forgetting, epsilon=epsilon)
+    comp = np.array([r.component for r, _ in pairs])
+    return model.update(S, V, R, forgetting=forgetting, epsilon=epsilon, reps=reps, components=comp)
 
 
 def assert_same_model(path: str | Path, expected: DrGmmModel) -> None:
@@ -214,7 +215,8 @@ def read_bag(path: Path):
 
 
 # ------------------------------------------------------------------------------------ tests
-def test_bag_replay_gives_the_core_update(start_model, peer, tmp_path):
+@pytest.mark.parametrize("reps", ["global", "per_component"])
+def test_bag_replay_gives_the_core_update(start_model, peer, tmp_path, reps):
     model = DrGmmModel.load(start_model)
     pairs = make_rollouts(model, 10, seed=1, prefix="bag")
     bag = tmp_path / "rollouts_bag"
@@ -225,7 +227,7 @@ def test_bag_replay_gives_the_core_update(start_model, peer, tmp_path):
 
     out = tmp_path / "learner"
     proc = start_learner(start_model, out, tmp_path / "learner.log", "batch_size:=10", "forgetting:=0.7",
-                         "epsilon:=0.4")
+                         "epsilon:=0.4", f"reps:={reps}")
     try:
         peer.wait_connected()
         peer.wait(lambda: any(m.version == 0 for m in peer.models), "the start model's announcement")
@@ -236,7 +238,9 @@ def test_bag_replay_gives_the_core_update(start_model, peer, tmp_path):
         peer.wait(lambda: any(m.version == 1 for m in peer.models), "model v1")
         peer.wait(lambda: len(peer.acked("rollout")) == 10 and len(peer.acked("reward")) == 10, "20 acks")
         ann = [m for m in peer.models if m.version == 1][0]
-        expected = core_update(model, pairs, 0.7, 0.4)
+        expected = core_update(model, pairs, 0.7, 0.4, reps)
+        if reps == "per_component":  # the two REPS give different models: the parameter reached the update
+            assert not np.allclose(expected.gmm_.means, core_update(model, pairs, 0.7, 0.4).gmm_.means)
         assert Path(ann.path) == (out / "model_v1.npz").resolve()
         assert ann.n_rollouts == 10 and ann.mean_reward == pytest.approx(np.mean([w.reward for _, w in pairs]))
         assert_same_model(ann.path, expected)
@@ -335,6 +339,7 @@ def test_bad_parameters_and_model_files_stop_the_node_with_one_line(start_model,
         "batch_size": ["-p", f"model_path:={start_model}", "-p", "batch_size:=0"],
         "forgetting": ["-p", f"model_path:={start_model}", "-p", "forgetting:=1.5"],
         "epsilon": ["-p", f"model_path:={start_model}", "-p", "epsilon:=0.0"],
+        "reps=": ["-p", f"model_path:={start_model}", "-p", "reps:=componentwise"],
         "model_path is required": [],
         "truncated or corrupt": ["-p", f"model_path:={corrupt}"],
         "no such file": ["-p", f"model_path:={tmp_path / 'missing.npz'}"],
@@ -496,6 +501,8 @@ def test_yaml_declares_every_parameter_with_a_description_and_range(start_model,
             assert d["n_ranges"] == 1, name
         if name not in ("model_path", "out_dir"):
             assert d["value"] == value, name
+    assert params["reps"] == "global"
+    assert "One of: global, per_component." in desc["reps"]["description"]
 
 def test_sigkill_after_a_long_run_loses_no_acknowledged_reward(start_model, peer, tmp_path):
     """A journal of 100 000 acknowledged rewards (9 999 updates, 10 pending; the records a run leaves, written by

@@ -3,7 +3,8 @@
 Rollouts (context, latent, component, ...) and rewards (rollout id, reward) arrive in any order. Each is appended
 to a journal (one JSON object per line, flushed and fsync'ed) *before* it counts, so whatever was acknowledged
 survives a SIGKILL. Every ``batch_size`` rewarded rollouts, the learner runs one policy update (REPS +
-iterative RWR-GMM, ``DrGmmModel.update``), writes the new model atomically as ``model_v{version}.npz``, and only
+iterative RWR-GMM, ``DrGmmModel.update``; ``reps="per_component"`` credits each rollout to the component that
+produced it, -1 = unknown: the model's most probable one), writes the new model atomically as ``model_v{version}.npz``, and only
 then journals the update with the ids it consumed. On restart the journal is replayed: pending rollouts and
 rewards come back; an update that was computed but not journaled is simply computed again from the same data
 (deterministic, same version number, same file name).
@@ -25,7 +26,7 @@ from typing import Any, Iterator, NamedTuple
 import numpy as np
 
 from ..errors import DrgmmInputError, ModelFormatError
-from ..model.drgmm import DrGmmModel
+from ..model.drgmm import REPS_MODES, DrGmmModel
 from ..model.fileio import atomic_write_text
 from .trajectory import Trajectory
 
@@ -161,6 +162,9 @@ class Learner:
         Factor on the old model's counts in the RWR-GMM update.
     epsilon : float > 0
         KL bound of the REPS weights.
+    reps : {"global", "per_component"}
+        One REPS over the batch (Algorithm 1) or one per mixture component over the rollouts it produced
+        (``DrGmmModel.update``).
 
     Attributes
     ----------
@@ -182,13 +186,16 @@ class Learner:
     """
 
     def __init__(self, model_path: str | os.PathLike, out_dir: str | os.PathLike, batch_size: int = 10,
-                 forgetting: float = 0.8, epsilon: float = 0.5) -> None:
+                 forgetting: float = 0.8, epsilon: float = 0.5, reps: str = "global") -> None:
         if int(batch_size) < 1:
             raise DrgmmInputError("batch_size must be >= 1")
         if not 0.0 < forgetting <= 1.0:
             raise DrgmmInputError("forgetting must be in (0, 1]")
         if not epsilon > 0.0:
             raise DrgmmInputError("epsilon must be > 0")
+        if reps not in REPS_MODES:
+            raise DrgmmInputError(f"reps must be one of {', '.join(REPS_MODES)}, got {reps!r}")
+        self.reps = reps
         self.batch_size = int(batch_size)
         self.forgetting = float(forgetting)
         self.epsilon = float(epsilon)
@@ -410,7 +417,7 @@ class Learner:
         self.model.save(model_file)  # atomic
         state = {"version": self.version, "model_path": str(Path(self.model_path).resolve()),
                  "journal": str(self.journal.path.resolve()), "batch_size": self.batch_size,
-                 "forgetting": self.forgetting, "epsilon": self.epsilon, **self.counts(), "pending_ids": self.ready(),
+                 "forgetting": self.forgetting, "epsilon": self.epsilon, "reps": self.reps, **self.counts(), "pending_ids": self.ready(),
                  "unrewarded_rollouts": [r for r in self.rollouts if r not in self.rewards],
                  "rewards_without_rollout": [r for r in self.rewards if r not in self.rollouts]}
         state_file = self.out_dir / "learner_state.json"
@@ -429,7 +436,9 @@ class Learner:
         S = np.stack([self.rollouts[i].context for i in ids])
         V = np.stack([self.rollouts[i].latent for i in ids])
         R = np.array([self.rewards[i] for i in ids])
-        new = self.model.update(S, V, R, forgetting=self.forgetting, epsilon=self.epsilon)
+        comp = np.array([self.rollouts[i].component for i in ids], dtype=int)
+        new = self.model.update(S, V, R, forgetting=self.forgetting, epsilon=self.epsilon, reps=self.reps,
+                                components=comp)
         path = (self.out_dir / f"model_v{new.version_}.npz").resolve()
         new.save(path)  # atomic: the old model stays readable until this one is complete
         self.journal.append({"type": "update", "version": int(new.version_), "path": str(path),

@@ -16,6 +16,9 @@
     forgetting: 0.8
     # KL bound of the REPS weights, [1e-6, 100]
     epsilon: 0.5
+    # REPS of the update, one of: global (one over the batch, Algorithm 1), per_component (one per mixture
+    # component over the rollouts it produced: a component's rollouts are compared among themselves)
+    reps: "global"
     # keep-last depth of the RELIABLE rollout/reward subscriptions and of the ack publisher, [1, 1000000]
     qos_depth: 1000
     # seconds between periodic status messages on /diagnostics, [0.05, 3600]
