@@ -214,19 +214,27 @@ def test_prior_objective_equals_the_log_likelihood_of_the_pooled_data():
         np.testing.assert_allclose(prior_objective(model, g0, n0, B, d), expected, rtol=1e-10)
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=40, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), k=st.integers(1, 3), dim=st.integers(1, 3),
-       forgetting=st.sampled_from([1.0, 0.7, 0.2]), n_new=st.integers(5, 40))
-def test_objective_trace_never_decreases(seed, k, dim, forgetting, n_new):
+       forgetting=st.sampled_from([1.0, 0.7, 0.2]), n_new=st.integers(5, 40), per_component=st.booleans())
+def test_objective_trace_never_decreases(seed, k, dim, forgetting, n_new, per_component):
+    """The iterative RWR-GMM is EM on J with the weights of either REPS (global, or per component: the rollouts
+    credited to their most probable component under the old model, each component's weights summing to n_k)."""
     rng = np.random.default_rng(seed)
     A = blobs(rng, [25] * k, dim)
     _, n0, g0 = old_model_from(rng, A, k)
     B = blobs(rng, [n_new], dim, spread=4.0)
-    d = reps_weights(rng.normal(size=n_new), 0.5).sample_weights
+    if per_component:
+        d = ps.per_component_reps_weights(rng.normal(size=n_new), np.argmax(g0.log_joint(B), axis=1), k,
+                                          0.5).sample_weights
+    else:
+        d = reps_weights(rng.normal(size=n_new), 0.5).sample_weights
+    np.testing.assert_allclose(d.sum(), n_new, rtol=1e-12)
     new, counts, report = rwr_gmm_update(g0, n0, B, d, forgetting=forgetting, max_iter=50, tol=0.0)
     trace = np.asarray(report["objective"])
     assert len(trace) == report["n_iter"] + 1 and np.all(np.isfinite(trace))
     assert np.all(np.diff(trace) >= -1e-9 * np.abs(trace[1:])), np.diff(trace).min()
+    np.testing.assert_allclose(trace[-1], prior_objective(new, g0, forgetting * n0, B, d), rtol=1e-10)
     np.testing.assert_allclose(counts.sum(), forgetting * n0.sum() + d.sum(), rtol=1e-10)
     np.testing.assert_allclose(new.weights.sum(), 1.0, atol=1e-12)
     np.linalg.cholesky(new.covariances)
@@ -436,27 +444,6 @@ def test_per_component_keeps_the_mixing_weight_of_a_worse_component_global_starv
     assert pc.weights[1] == pytest.approx(0.5, abs=1e-6)
     # and the worse component still learns from its own best rollouts: its mean moves to the right
     assert pc.means[1, 0] > g0.means[1, 0] + 0.2
-
-
-@settings(max_examples=20, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), k=st.integers(1, 3), dim=st.integers(1, 3),
-       forgetting=st.sampled_from([1.0, 0.7, 0.2]), n_new=st.integers(5, 40))
-def test_objective_trace_never_decreases_with_per_component_weights(seed, k, dim, forgetting, n_new):
-    """The iterative RWR-GMM with per-component REPS weights: still EM on J, monotone, counts add up."""
-    rng = np.random.default_rng(seed)
-    A = blobs(rng, [25] * k, dim)
-    _, n0, g0 = old_model_from(rng, A, k)
-    B = blobs(rng, [n_new], dim, spread=4.0)
-    comp = np.argmax(g0.log_joint(B), axis=1)
-    d = ps.per_component_reps_weights(rng.normal(size=n_new), comp, k, 0.5).sample_weights
-    np.testing.assert_allclose(d.sum(), n_new, rtol=1e-12)
-    new, counts, report = rwr_gmm_update(g0, n0, B, d, forgetting=forgetting, max_iter=50, tol=0.0)
-    trace = np.asarray(report["objective"])
-    assert np.all(np.diff(trace) >= -1e-9 * np.abs(trace[1:])), np.diff(trace).min()
-    np.testing.assert_allclose(counts.sum(), forgetting * n0.sum() + n_new, rtol=1e-10)
-    np.linalg.cholesky(new.covariances)
-    # the fixed point is the pooled M-step of the old statistics and the d-weighted new samples
-    np.testing.assert_allclose(prior_objective(new, g0, forgetting * n0, B, d), trace[-1], rtol=1e-10)
 
 
 # ------------------------------------------------------------------- DrGmmModel.update(reps=...)

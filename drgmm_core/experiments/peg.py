@@ -361,9 +361,12 @@ def ph_seed_study(n_seeds: int = 10, n_per_component: int = 20) -> list[dict[str
 #: Algorithm 2's settings of each RWR model (besides n_basis = N_f and the seed); K by persistent homology unless
 #: given. No DR: M_f = d N_f and no EM refinement (Omega stays the orthonormal PCA basis, so nu is the ProMP weight
 #: vector rotated; the EM of Omega is not identifiable when M_f exceeds the data's dimension and degenerates).
-#: rwr_gmm_dr_mf4 (the DR study only): M_f fixed at the demonstrated family's dimension instead of eq. (30).
+#: rwr_gmm_dr_mf4 (the DR study only): M_f fixed at the demonstrated family's dimension instead of eq. (30) and
+#: K = 4, the task's actions (persistent homology finds only 2 in the 6-D x of the noisiest demonstrations, which
+#: would confound the dimension with the number of actions; the other arms find 4 at every level).
 MODEL_SETTINGS = {"rwr_gmm_dr": {"rho": 0.98}, "rwr_dr": {"rho": 0.98, "n_components": 1},
-                  "rwr_gmm": {"n_latent": "all", "dr_max_iter": 0}, "rwr_gmm_dr_mf4": {"n_latent": FAMILY_DIM}}
+                  "rwr_gmm": {"n_latent": "all", "dr_max_iter": 0},
+                  "rwr_gmm_dr_mf4": {"n_latent": FAMILY_DIM, "n_components": 4}}
 
 
 def fit_model(name: str, task: PegTask, demos: DemoSet, seed: int = 0) -> DrGmmModel:
@@ -488,7 +491,7 @@ def starved_components(trials: dict[int, dict]) -> dict[str, Any] | None:
 STUDY_LEVELS = (None, 0.01, 0.03, 0.1, 0.3)
 QUICK_STUDY_LEVELS = (None, 0.1)
 STUDY_ARMS = ("rwr_gmm_dr", "rwr_gmm_dr_mf4", "rwr_gmm")
-STUDY_LABELS = {"rwr_gmm_dr": "DR, M_f by eq. (30), rho = 0.98", "rwr_gmm_dr_mf4": f"DR, M_f = {FAMILY_DIM}",
+STUDY_LABELS = {"rwr_gmm_dr": "DR, M_f by eq. (30), rho = 0.98", "rwr_gmm_dr_mf4": f"DR, M_f = {FAMILY_DIM}, K = 4",
                 "rwr_gmm": "no DR (20-D)"}
 STUDY_METHOD = {"rwr_gmm_dr": "rwr_gmm_dr", "rwr_gmm_dr_mf4": "rwr_gmm_dr", "rwr_gmm": "rwr_gmm"}
 
@@ -864,7 +867,8 @@ def _dr_study_section(st: dict) -> list[str]:
              "of the arm's own gain (per trial, mean ± 95 % CI) and the paired difference to no DR of the mean "
              "reward over all updates.", "",
              "| outside variance (nominal / measured) | arm | M_f, K | initial reward | final reward | updates to "
-             "90 % | mean over updates − no DR | DR faster? |", "|---|---|---|---|---|---|---|---|"]
+             "90 % | mean over updates − no DR | fewer updates to 90 %? | higher over the updates? |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for lv in st["levels"]:
         nom = "experiment's" if lv["nominal"] is None else f"{100 * lv['nominal']:g} %"
         for a, v in lv["arms"].items():
@@ -872,9 +876,12 @@ def _dr_study_section(st: dict) -> list[str]:
             mk = lv["models"][a]
             lines.append(f"| {nom} / {100 * lv['measured']:.2f} % | {STUDY_LABELS[a]} | {mk['n_latent']}, "
                          f"{mk['n_components']} | {f(v['initial'])} | {f(v['final'])} | {f(v['updates_to_90'], 1)} "
-                         f"| {f(p['mean_over_updates']) if p else '–'} | {p['faster'] if p else '–'} |")
-    return lines + ["", "*DR faster?*: yes / no when the paired (by trial) difference of the updates to 90 % has a "
-                    "95 % CI on one side of 0, else tie.", ""]
+                         f"| {f(p['mean_over_updates']) if p else '–'} | {p['faster'] if p else '–'} "
+                         f"| {p['higher'] if p else '–'} |")
+    return lines + ["", "The two verdicts compare each DR arm with no DR, paired by trial: yes / no when the "
+                    "difference (of the updates to 90 % of the own gain; of the mean reward over updates 1..n) has "
+                    "a 95 % CI on the better / worse side of 0, else tie. Fewer updates to 90 % of a smaller gain "
+                    "is no faster learning: read it with the final reward.", ""]
 
 
 def _per_component_lines(rec: RunRecord) -> list[str]:
