@@ -147,6 +147,7 @@ class Coordinator:
         self.stream = None  # the last perceived context (drgmm_core.robot.context.Context: values, stamp, ...)
         self.truth: np.ndarray | None = None
         self.n_stream = self.n_stream_at_scene = self.scene = 0  # scene: scene changes seen in the ground truth
+        self.scene_stamp = 0.0  # the stamp of the current scene's first truth
         self.rollouts: dict[str, Any] = {}
         self.rewards: dict[str, float] = {}
         self.versions: list[int] = []
@@ -175,10 +176,14 @@ class Coordinator:
         self.n_stream += 1
 
     def _on_truth(self, msg) -> None:
-        new = self.conv.context_from_msg(msg).values
+        truth = self.conv.context_from_msg(msg)
+        new = truth.values
         if self.truth is None or np.max(np.abs(new[:6] - self.truth[:6])) > 1e-9:
             self.scene += 1
             self.n_stream_at_scene = self.n_stream
+            # the simulator publishes a scene's first truth just after its first frame: a context stamped
+            # at or after it was measured in this scene (a loaded perception may still deliver older frames)
+            self.scene_stamp = truth.stamp
         self.truth = new
 
     def _on_rollout(self, msg) -> None:
@@ -218,9 +223,10 @@ class Coordinator:
         food = alternating_food(ep)
         self.food_pub.publish(self.conv.string_to_msg(food))
         n0 = max(self.n_stream, self.n_stream_at_scene)
-        # a context of this scene, with this food: the third perception after the food was set (frames in flight
-        # from before belong to the previous request)
-        ok = self.spin_until(lambda: self.n_stream >= n0 + 3
+        # a context of this scene, with this food: measured in a frame of this scene (stamped after its first
+        # truth) and at least the third perception after the food was set (frames in flight from before belong
+        # to the previous request)
+        ok = self.spin_until(lambda: self.n_stream >= n0 + 3 and self.stream.stamp >= self.scene_stamp
                              and abs(self.stream.values[6] - FOOD_CODES[food]) < 1e-9, timeout)
         scene = self.scene
         if not ok:
