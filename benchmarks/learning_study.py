@@ -2,6 +2,7 @@
 
 Run:  .venv/bin/python benchmarks/learning_study.py [--offset 0.04] [--seeds 5] [--episodes 100]
           [--exploration 0.3] [--batch-size 10] [--forgetting 0.95] [--epsilon 0.5] [--reps global|per_component]
+          [--scope joint|conditional_mean]
           [--json OUT]
 
 The start model is Algorithm 2 on 40 feeding demonstrations taught with the mannequin's mouth ``--offset`` metres
@@ -78,10 +79,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--forgetting", type=float, default=d.forgetting)
     ap.add_argument("--epsilon", type=float, default=d.epsilon)
     ap.add_argument("--reps", default=d.reps, choices=("global", "per_component"))
+    ap.add_argument("--scope", default=d.scope, choices=("joint", "conditional_mean"))
     ap.add_argument("--json", help="write the per-seed, per-version figures here")
     a = ap.parse_args(argv)
     configure_blas(1)
-    st = LearningSettings(a.exploration, a.batch_size, a.forgetting, a.epsilon, a.reps)
+    st = LearningSettings(a.exploration, a.batch_size, a.forgetting, a.epsilon, a.reps, a.scope)
     res = study(a.offset, a.seeds, a.episodes, st)
     report(res)
     if a.json:

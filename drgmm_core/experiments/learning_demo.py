@@ -122,6 +122,7 @@ class LearningSettings:
     forgetting: float = 0.95
     epsilon: float = 0.5
     reps: str = "global"  # DrGmmModel.update's REPS: "global" (Algorithm 1) or "per_component"
+    scope: str = "joint"  # DrGmmModel.update's scope: "joint" (Algorithm 1) or "conditional_mean"
 
 
 def simulate_learning(model, n_episodes: int, settings: LearningSettings = LearningSettings(), seed: int = 0,
@@ -163,7 +164,7 @@ def simulate_learning(model, n_episodes: int, settings: LearningSettings = Learn
         if len(batch) == st.batch_size:
             S, V, R, comp = (np.array(col) for col in zip(*batch))
             versions.append(versions[-1].update(S, V, R, forgetting=st.forgetting, epsilon=st.epsilon, reps=st.reps,
-                                                components=comp))
+                                                components=comp, scope=st.scope))
             pol = Policy(versions[-1], robot, pol.settings)
             batch = []
     return versions

@@ -20,7 +20,7 @@ from ..errors import DrgmmInputError, ModelFormatError
 from .fileio import atomic_write_npz, read_npz
 from .homology import HomologyResult, PersistentHomologyCounter
 from .mixture import GMM
-from .policy_search import per_component_reps_weights, reps_weights, rwr_gmm_update
+from .policy_search import per_component_reps_weights, reps_weights, rwr_gmm_update, rwr_intercept_update
 from .promp import BasisSettings, decode, decoding_matrix, latent_decoding_matrix, segment_statistics
 from .reduction import DRProMP
 from .regression import Conditioned, GMRPolicy
@@ -28,6 +28,8 @@ from .regression import Conditioned, GMRPolicy
 MODEL_KIND = "drgmm-model"
 #: the REPS variants of :meth:`DrGmmModel.update`: one REPS over all rollouts (Algorithm 1) or one per component
 REPS_MODES = ("global", "per_component")
+#: what DrGmmModel.update re-estimates: the whole joint GMM (Algorithm 1) or the conditional means only
+UPDATE_SCOPES = ("joint", "conditional_mean")
 FORMAT_VERSION = 1
 
 
@@ -330,7 +332,7 @@ class DrGmmModel:
     # ============================================================ Algorithm 1 step
     def update(self, contexts: np.ndarray, latents: np.ndarray, rewards: np.ndarray, forgetting: float = 0.8,
                epsilon: float = 0.5, max_iter: int = 100, reps: str = "global",
-               components: np.ndarray | None = None, min_rollouts: int = 2) -> "DrGmmModel":
+               components: np.ndarray | None = None, min_rollouts: int = 2, scope: str = "joint") -> "DrGmmModel":
         """One policy update (Algorithm 1, lines 7-11): REPS sample weights d_j from the rewards, then the iterative
         RWR-GMM with the old model as prior (counts multiplied by ``forgetting``).
 
@@ -355,6 +357,12 @@ class DrGmmModel:
             the old model's most probable component given x_j = [s_j; nu_j].
         min_rollouts : int
             per_component only: a component with fewer rollouts is not compared (its rollouts keep d_j = 1).
+        scope : {"joint", "conditional_mean"}
+            ``"joint"``: the iterative RWR-GMM re-estimates every component's weight, mean and covariance over
+            [s; nu] (Algorithm 1 as published). ``"conditional_mean"``: only the components' latent intercepts
+            move (:func:`~drgmm_core.model.policy_search.rwr_intercept_update`, each rollout credited to
+            ``components``, unknown ones to the most probable component given x_j), for batches too small to
+            re-estimate a joint covariance (docs/learning.md).
 
         Returns
         -------
@@ -363,11 +371,17 @@ class DrGmmModel:
         """
         if reps not in REPS_MODES:
             raise DrgmmInputError(f"reps must be one of {REPS_MODES}, got {reps!r}")
+        if scope not in UPDATE_SCOPES:
+            raise DrgmmInputError(f"scope must be one of {UPDATE_SCOPES}, got {scope!r}")
         S, V, R = self._check_rollouts(contexts, latents, rewards)
         x = np.hstack([S, V])
         d, info = self._reps_weights(x, R, epsilon, reps, components, min_rollouts)
-        gmm, counts, report = rwr_gmm_update(self.gmm_, self.counts_, x, d, forgetting,
-                                             max_iter=max_iter, reg_covar=self.reg_vector_)
+        if scope == "joint":
+            gmm, counts, report = rwr_gmm_update(self.gmm_, self.counts_, x, d, forgetting,
+                                                 max_iter=max_iter, reg_covar=self.reg_vector_)
+        else:
+            gmm, counts, report = rwr_intercept_update(self.gmm_, self.counts_, self.n_context_, x, d,
+                                                       self._rollout_components(x, components), forgetting)
         new = copy.copy(self)
         new.gmm_ = gmm
         new.counts_ = counts
@@ -377,7 +391,8 @@ class DrGmmModel:
         new.context_max_ = np.maximum(self.context_max_, S.max(axis=0))
         new.provenance_ = dict(self.provenance_, updated=_now(), source="update", n_rollouts=int(len(R)),
                                forgetting=float(forgetting), epsilon=float(epsilon),
-                               **({} if reps == "global" else {"reps": reps}))
+                               **({} if reps == "global" else {"reps": reps}),
+                               **({} if scope == "joint" else {"scope": scope}))
         new.last_update_ = dict(info, n_iter=report["n_iter"], mean_reward=float(R.mean()))
         return new
 
@@ -399,6 +414,19 @@ class DrGmmModel:
                 raise DrgmmInputError(f"rollout {name} contain NaN or infinite values")
         return S, V, R
 
+    def _rollout_components(self, x: np.ndarray, components: np.ndarray | None) -> np.ndarray:
+        """The component of each rollout (N,): the given one, or for -1 (all when None) the old model's most
+        probable component given x_j = [s_j; nu_j]."""
+        K = self.gmm_.n_components
+        c = np.full(len(x), -1) if components is None else np.asarray(components).reshape(-1)
+        if len(c) != len(x) or not np.issubdtype(c.dtype, np.integer) or np.any((c < -1) | (c >= K)):
+            raise DrgmmInputError(f"components must be {len(x)} integers in [-1, {K})")
+        unknown = c < 0
+        if np.any(unknown):  # the old model's posterior over the components given x_j
+            c = c.copy()
+            c[unknown] = np.argmax(self.gmm_.log_joint(x[unknown]), axis=1)
+        return c
+
     def _reps_weights(self, x: np.ndarray, R: np.ndarray, epsilon: float, reps: str,
                       components: np.ndarray | None, min_rollouts: int) -> tuple[np.ndarray, dict[str, Any]]:
         """The sample weights d (N,) of :meth:`update` and what ``last_update_`` reports about them."""
@@ -406,14 +434,7 @@ class DrGmmModel:
             res = reps_weights(R, epsilon)
             return res.sample_weights, {"eta": res.eta, "kl": res.kl}  # the keys of Algorithm 1's update
         K = self.gmm_.n_components
-        c = np.full(len(R), -1) if components is None else np.asarray(components).reshape(-1)
-        if len(c) != len(R) or not np.issubdtype(c.dtype, np.integer) or np.any((c < -1) | (c >= K)):
-            raise DrgmmInputError(f"components must be {len(R)} integers in [-1, {K})")
-        unknown = c < 0
-        if np.any(unknown):  # the old model's posterior over the components given x_j
-            c = c.copy()
-            c[unknown] = np.argmax(self.gmm_.log_joint(x[unknown]), axis=1)
-        res = per_component_reps_weights(R, c, K, epsilon, min_rollouts)
+        res = per_component_reps_weights(R, self._rollout_components(x, components), K, epsilon, min_rollouts)
         return res.sample_weights, {
             "reps": reps, "eta": [None if np.isnan(e) else float(e) for e in res.eta], "kl": res.total_kl,
             "kl_components": res.kl.tolist(), "rollouts_per_component": res.counts.tolist(),

@@ -378,3 +378,89 @@ def rwr_gmm_update(gmm: GMM, prior_counts: np.ndarray, X: np.ndarray, d: np.ndar
         if change < tol:
             break
     return cur, counts, {"n_iter": n_iter, "objective": trace}
+
+
+def rwr_intercept_update(gmm: GMM, prior_counts: np.ndarray, n_context: int, X: np.ndarray, d: np.ndarray,
+                         components: np.ndarray, forgetting: float = 1.0) -> tuple[GMM, np.ndarray, dict]:
+    """The reward-weighted update of the conditional means only: each component's latent intercept moves, its
+    regression on the context, its conditional covariance, its context marginal and the mixing weights stay
+    (docs/derivations.md, section 7; docs/learning.md says when and why).
+
+    For component k with the old joint N(mu_k, Sigma_k) over x = [s; nu], the conditional mean is
+    mu_k(s) = mu_k^nu + A_k (s - mu_k^s), A_k = Sigma_k^{nu s} (Sigma_k^{ss})^-1 (eq. 16). With the residuals
+    r_j = nu_j - mu_k(s_j) of the rollouts drawn from k and the old intercept as lambda N_k^0 pseudo-observations,
+    the d-weighted maximum-likelihood intercept shift under the fixed conditional covariance is
+
+        delta_k = sum_{j in k} d_j r_j / (lambda N_k^0 + sum_{j in k} d_j),
+
+    and mu_k^nu <- mu_k^nu + delta_k moves mu_k(s) by delta_k at every context. Counts: N_k = lambda N_k^0 +
+    sum_{j in k} d_j (they set the next steps' share; the mixing weights are not re-estimated).
+
+    Parameters
+    ----------
+    gmm : GMM
+        The old model over D = n_context + M dimensions.
+    prior_counts : ndarray, shape (K,)
+        N_k^0.
+    n_context : int
+        n_s, the leading context dimensions of x.
+    X : ndarray, shape (N, D)
+        The rollouts x_j = [s_j; nu_j].
+    d : ndarray, shape (N,)
+        Their weights (REPS), >= 0.
+    components : int ndarray, shape (N,)
+        The component each rollout was drawn from, in [0, K).
+    forgetting : float in (0, 1]
+        lambda.
+
+    Returns
+    -------
+    gmm : GMM
+        The new model (same weights and covariances).
+    counts : ndarray, shape (K,)
+    report : dict
+        ``n_iter`` (1: closed form), ``shift`` (K, M) the delta_k, ``objective`` [before, after] of the weighted
+        log-likelihood of the residuals plus the pseudo-observations' term.
+    """
+    X = np.atleast_2d(np.asarray(X, float))
+    d = np.asarray(d, float).reshape(-1)
+    c = np.asarray(components).reshape(-1)
+    K, D = gmm.n_components, gmm.n_dims
+    ns = int(n_context)
+    if not 0 < ns < D or X.shape[1] != D:
+        raise DrgmmInputError(f"samples must have {D} dimensions with 0 < n_context < {D}, got {X.shape}, {ns}")
+    if not len(d) == len(c) == len(X):
+        raise DrgmmInputError(f"{len(X)} samples, {len(d)} weights, {len(c)} components")
+    if not (np.all(np.isfinite(X)) and np.all(np.isfinite(d))) or np.any(d < 0):
+        raise DrgmmInputError("samples and weights must be finite, weights non-negative")
+    if not np.issubdtype(c.dtype, np.integer) or np.any((c < 0) | (c >= K)):
+        raise DrgmmInputError(f"components must be integers in [0, {K})")
+    if not 0.0 < forgetting <= 1.0:
+        raise DrgmmInputError(f"forgetting must be in (0, 1], got {forgetting}")
+    n0 = forgetting * np.asarray(prior_counts, float).reshape(K)
+    cond = gmm.condition_batch(np.arange(ns), X[:, :ns])
+    resid = X[:, ns:] - cond["means"][np.arange(len(X)), c]  # r_j against the component it came from
+    w = np.zeros((len(X), K))
+    w[np.arange(len(X)), c] = d
+    mass = w.sum(axis=0)
+    counts = n0 + mass
+    safe = np.where(counts > 0, counts, 1.0)
+    shift = (w.T @ resid) / safe[:, None]  # delta_k (K, M); 0 for a component without rollouts or weight
+    means = gmm.means.copy()
+    means[:, ns:] += shift
+    new = GMM(gmm.weights, means, gmm.covariances, reg_covar=gmm.reg_covar)
+    objective = [_intercept_objective(cond["chols"], resid, w, n0, np.zeros_like(shift)),
+                 _intercept_objective(cond["chols"], resid, w, n0, shift)]
+    return new, counts, {"n_iter": 1, "shift": shift, "objective": objective}
+
+
+def _intercept_objective(chols: np.ndarray, resid: np.ndarray, w: np.ndarray, n0: np.ndarray,
+                         shift: np.ndarray) -> float:
+    """sum_k [sum_j w_jk log N(r_j | delta_k, S_k) + N_k^0 log N(0 | delta_k, S_k)] up to the delta-free terms
+    (S_k the conditional covariance, by its Cholesky factor): what :func:`rwr_intercept_update` maximises."""
+    val = 0.0
+    for k in range(len(n0)):
+        z = np.linalg.solve(chols[k], (resid - shift[k]).T)  # (M, N)
+        z0 = np.linalg.solve(chols[k], shift[k])
+        val -= 0.5 * (w[:, k] @ np.sum(z ** 2, axis=0) + n0[k] * z0 @ z0)
+    return float(val)
