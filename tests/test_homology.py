@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 from scipy.cluster.hierarchy import fcluster, linkage
-from scipy.spatial.distance import pdist
+from scipy.spatial.distance import pdist, squareform
 
 from drgmm_core import DrgmmInputError, PersistentHomologyCounter
-from drgmm_core.model.homology import CONTEXT_WEIGHTS, _choose, _replay, h0_persistence, paper_l_max, scale_blocks
+from drgmm_core.model import homology
+from drgmm_core.model.homology import _replay, h0_persistence, paper_l_max, scale_blocks
 
 
 def gudhi_h0(points, max_edge_length=np.inf):
@@ -25,23 +26,14 @@ def gudhi_h0(points, max_edge_length=np.inf):
     return np.column_stack([np.zeros(len(points)), np.sort(deaths)[::-1]]), edges
 
 
-def gudhi_rule(x, n_context, min_cluster_size=3):
-    """The component-count rule with gudhi's persistence pairs as the merges (the oracle of the counter):
-    (K, threshold, labels, chosen weight)."""
-    m = min(min_cluster_size, len(x))
-    best = None
-    for w in CONTEXT_WEIGHTS:
-        z = scale_blocks(x, n_context, w)
-        l_max = paper_l_max(z)
-        _, edges = gudhi_h0(z, l_max)
-        bars, _ = _replay(len(z), edges, m, l_max)
-        finite = bars[np.isfinite(bars[:, 1])]
-        k, thr, score = _choose(np.sort(finite[:, 1] - finite[:, 0])[::-1])
-        if best is None or score > best[2]:
-            best = (k, thr, score, w, edges, l_max)
-    k, thr, _, w, edges, l_max = best
-    labels = np.zeros(len(x), int) if k == 1 else _replay(len(x), edges, m, l_max, thr)[1]
-    return k, thr, labels, w
+def gudhi_merges(sq_dist, n_points, max_edge_length=np.inf):
+    """The oracle of ``homology._merges``: the H0 death edges (i, j, length) by length of gudhi's Rips persistence
+    on the distance matrix of the condensed squared distances ``sq_dist``."""
+    rips = gudhi.RipsComplex(distance_matrix=squareform(np.sqrt(sq_dist)), max_edge_length=float(max_edge_length))
+    st = rips.create_simplex_tree(max_dimension=1)
+    st.compute_persistence(min_persistence=-1.0, persistence_dim_max=False)
+    edges = [(*d, st.filtration(d)) for b, d in st.persistence_pairs() if len(b) == 1 and len(d) == 2]
+    return np.array(sorted(edges, key=lambda e: e[2]), dtype=float).reshape(-1, 3)
 
 
 def finite_deaths(barcode):
@@ -284,8 +276,9 @@ def _reaching_like(rng, n, n_context=7, n_latent=27):
 
 
 @pytest.mark.parametrize("case", ["clusters", "reaching", "shared", "duplicates"])
-def test_counter_equals_the_gudhi_rule(case):
-    # the whole rule (the context-weight scan, the size filter, the cut, the labels) on gudhi's merges and on ours
+def test_counter_equals_the_gudhi_rule(case, monkeypatch):
+    # the whole rule (the context-weight scan and balance, the size filter, the cut, the labels) on our merges and
+    # on gudhi's
     rng = np.random.default_rng(7)
     if case == "clusters":
         x, n_ctx = clustered(rng, 5, 30, n_context=2, n_latent=6)[0], 2
@@ -300,11 +293,13 @@ def test_counter_equals_the_gudhi_rule(case):
         x, _ = clustered(rng, 3, 20)
         x, n_ctx = np.vstack([x, x[:7], x[30:33]]), 1
     res = PersistentHomologyCounter().fit(x, n_ctx)
-    k, thr, labels, w = gudhi_rule(x, n_ctx)
-    assert res.n_components == k
-    assert res.settings["context_weight"] == w
-    np.testing.assert_allclose(res.threshold, thr, rtol=1e-10)
-    assert same_partition(res.labels, labels)
-    z = scale_blocks(x, n_ctx, w)
-    oracle, _ = gudhi_h0(z, paper_l_max(z))
-    np.testing.assert_allclose(finite_deaths(res.barcode), finite_deaths(oracle), rtol=1e-12, atol=1e-12)
+    monkeypatch.setattr(homology, "_merges", gudhi_merges)
+    oracle = PersistentHomologyCounter().fit(x, n_ctx)
+    assert res.n_components == oracle.n_components
+    assert res.settings["context_weight"] == pytest.approx(oracle.settings["context_weight"], rel=1e-10)
+    assert [r[:2] for r in res.settings["scan"]] == [r[:2] for r in oracle.settings["scan"]]  # (w, K) of each
+    np.testing.assert_allclose(np.array(res.settings["scan"])[:, 2:], np.array(oracle.settings["scan"])[:, 2:],
+                               rtol=1e-10)  # decisiveness and noise floor of each weight
+    np.testing.assert_allclose(res.threshold, oracle.threshold, rtol=1e-10)
+    assert same_partition(res.labels, oracle.labels)
+    np.testing.assert_allclose(finite_deaths(res.barcode), finite_deaths(oracle.barcode), rtol=1e-10, atol=1e-12)

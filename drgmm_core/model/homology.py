@@ -4,23 +4,28 @@ The rule (documented with its measurements in docs/homology.md):
 
 1. Scale x = [s; nu] block-wise: each block is centred and divided by the square root of its total variance
    (trace of its covariance), so that neither the units of the context nor the dimension of the latent space
-   decide the distances; then the context block is multiplied by a weight w. With ``context_weight="auto"``
-   (default) steps 2-4 run for w in (1, 3, 10, 30) and the scaling whose largest persistence gap is the most
-   decisive (the largest fraction of the longest finite bar) is kept: when the context selects the action (the
-   letters) the context must lead, when several actions share one context the latent block must count as much.
+   decide the distances; then the context block is multiplied by a weight w (step 5 chooses it).
 2. Read the H0 barcode of the Vietoris-Rips filtration of the scaled points, its 1-skeleton bounded by the
    paper's L_max = 1/2 sqrt(N_d max_i lambda_i) (lambda_i the eigenvalues of the covariance of the scaled x).
    Every H0 bar is born at 0 and dies at a single-linkage merge height, i.e. at an edge of the Euclidean minimum
    spanning tree, so the barcode is computed from that tree (scipy's single linkage, O(N_d^2) time and no
    simplex tree); the bound keeps the merges of height <= L_max. gudhi's Rips persistence gives the same deaths
-   (tests/test_homology.py checks them to 1e-12); the context-weight scan computes the latent block's pairwise
-   distances once for every weight.
+   (tests/test_homology.py checks them to 1e-12); every context weight reuses the latent block's pairwise
+   distances.
 3. Size-filtered persistence: replay the H0 merges (the tree's edges by height) with a union-find. A cluster is
    *born* when it first holds ``min_cluster_size`` demonstrations and *dies* when it merges with an older
    cluster that is also that large (elder rule). Single outlier demonstrations never form a cluster, however
    late they merge.
-4. K = 1 + the number of finite size-filtered bars above the largest gap in their sorted persistences (the gap
-   from the shortest bar down to zero counts too).
+4. K = 1 + the number of finite size-filtered bars above the largest *ratio* between consecutive sorted
+   persistences, every persistence raised to the noise floor (the median H0 death: the typical distance between
+   neighbouring demonstrations) and the floor appended as the last value, so that the cut below the shortest
+   bar is a candidate too. K = 1 when no bar stands above the floor.
+5. Context weight (``context_weight="auto"``, default): steps 1-4 run for w in (1, 3, 10, 30) and the most
+   decisive count (the largest ratio of step 4) gives a first partition; then w is set to the ratio of the
+   within-cluster spreads of the latent and the context blocks of that partition (each block at unit total
+   variance), so that a gap of one within-cluster spread counts the same in either block, and steps 1-4 run
+   again, until the weight settles. A context that is constant within every cluster (the letters) takes the
+   largest weight; a context that spreads as much as the motion within each action (the peg) takes w near 1.
 """
 
 from __future__ import annotations
@@ -43,6 +48,8 @@ class HomologyResult:
     n_components : K.
     threshold : a persistence value inside the chosen gap (bars above it count).
     labels : (N_d,) cluster of every demonstration at the chosen filtration scale, 0..K-1.
+    settings : the rule's settings; ``scan`` holds (w, K, decisiveness, noise floor) of every context weight
+        analysed, in order: the scan's, then the balancing steps' (``context_weight`` is the one kept).
     """
 
     barcode: np.ndarray
@@ -215,21 +222,63 @@ def _replay(n_points: int, edges: np.ndarray, min_cluster_size: int, end: float,
 
 
 CONTEXT_WEIGHTS = (1.0, 3.0, 10.0, 30.0)
+MAX_BALANCE_STEPS = 5  # re-weightings of step 5 (measured: at most 3 on the study sets, docs/homology.md)
 
 
-def _choose(pers: np.ndarray) -> tuple[int, float, float]:
+def noise_floor(edges: np.ndarray) -> float:
+    """The persistence below which a cluster is noise: the median H0 death of the merges ``edges`` (n, 3), i.e.
+    the typical distance between neighbouring demonstrations (0 without merges)."""
+    return float(np.median(edges[:, 2])) if len(edges) else 0.0
+
+
+def _choose(pers: np.ndarray, floor: float) -> tuple[int, float, float]:
     """K, threshold and decisiveness from the finite persistences sorted in decreasing order.
 
-    The candidate cuts are the gaps between consecutive persistences and the gap from the last one down to zero
-    (when every finite bar is a real cluster, there is no noise bar below them). K = 1 + the number of bars above
-    the largest gap; decisiveness = that gap / the longest finite bar.
+    Every persistence is raised to the noise ``floor`` and the floor is appended (the cut below the shortest bar,
+    when every finite bar is a real cluster). K = 1 + the number of bars above the largest ratio of consecutive
+    values, decisiveness = the log of that ratio (0 when no bar stands above the floor: K = 2 then, the least
+    decisive count; K = 1 only without finite bars, as before). A ratio, not a difference: the persistence of a cluster is a multiple of the noise, and clusters at uneven
+    distances (two pairs of actions) must not make the longest bar the only one kept.
     """
     if len(pers) == 0:
         return 1, float("inf"), 0.0
-    p = np.append(pers, 0.0)
-    gaps = p[:-1] - p[1:]
+    floor = max(floor, 1e-12 * float(pers[0]))  # most merges at 0 (duplicates): every positive bar stands out
+    q = np.maximum(np.append(pers, floor), floor)
+    gaps = np.log(q[:-1]) - np.log(q[1:])
     i = int(np.argmax(gaps))
-    return i + 2, 0.5 * float(p[i] + p[i + 1]), float(gaps[i] / p[0]) if p[0] > 0 else 0.0
+    return i + 2, float(np.sqrt(q[i] * q[i + 1])), float(gaps[i])
+
+
+def balance_weight(x: np.ndarray, n_context: int, labels: np.ndarray,
+                   bounds: tuple[float, float] = (min(CONTEXT_WEIGHTS), max(CONTEXT_WEIGHTS))) -> float:
+    """The context weight at which both blocks have the same within-cluster spread.
+
+    Parameters
+    ----------
+    x : ndarray, shape (N, n_s + M)
+        The joint points [s; nu].
+    n_context : int
+        n_s.
+    labels : int ndarray, shape (N,)
+        A partition of the points (cluster 0..K-1).
+    bounds : (float, float)
+        The weight is clipped to them (a context constant within every cluster has zero spread).
+
+    Returns
+    -------
+    float
+        sigma_nu / sigma_s, the root mean squared distances of the points to their cluster's mean in the latent
+        and the context block of ``scale_blocks(x, n_context, 1)``, clipped to ``bounds``.
+    """
+    z = scale_blocks(x, n_context, 1.0)
+    labels = np.asarray(labels, np.intp)
+    counts = np.bincount(labels)
+    means = np.zeros((len(counts), z.shape[1]))
+    np.add.at(means, labels, z)
+    r = z - means[labels] / np.maximum(counts[labels], 1)[:, None]
+    ss_ctx, ss_lat = float(np.sum(r[:, :n_context] ** 2)), float(np.sum(r[:, n_context:] ** 2))
+    w = np.sqrt(ss_lat / ss_ctx) if ss_ctx > 0 else np.inf
+    return float(np.clip(w, *bounds))
 
 
 class PersistentHomologyCounter:
@@ -241,10 +290,9 @@ class PersistentHomologyCounter:
         Demonstrations a cluster needs before it counts (default 3).
     context_weight : float or "auto"
         Weight of the unit-variance context block against the unit-variance latent block, or ``"auto"``
-        (default): scan ``CONTEXT_WEIGHTS`` and keep the scaling whose largest persistence gap is the most decisive
-        (largest fraction of the longest finite bar) — the scaling under which the cluster structure is clearest.
-        Letters need the context to lead; several actions sharing one context need the latent block to count as
-        much as the context.
+        (default): scan ``CONTEXT_WEIGHTS``, keep the most decisive count (largest ratio gap) as a first partition,
+        then re-weight the blocks to equal within-cluster spreads (:func:`balance_weight`) and count again until
+        the weight settles (at most ``MAX_BALANCE_STEPS`` times).
     bound_by_l_max : bool
         Bound the Rips 1-skeleton by the paper's L_max (default True).
 
@@ -265,19 +313,22 @@ class PersistentHomologyCounter:
         self.context_weight = context_weight if context_weight == "auto" else float(context_weight)
         self.bound_by_l_max = bool(bound_by_l_max)
 
-    def _analyse(self, z: np.ndarray, weight: float, m: int, edges: np.ndarray) -> dict:
-        """Steps 3-4 on the points z (N, D) scaled with the context weight ``weight``, from their H0 merges
-        ``edges`` (n_finite, 3) (:func:`_merges`, bounded by :meth:`bound`)."""
-        l_max = paper_l_max(z)
-        bars, _ = _replay(len(z), edges, m, l_max)
-        finite = bars[np.isfinite(bars[:, 1])]
-        k, threshold, score = _choose(np.sort(finite[:, 1] - finite[:, 0])[::-1])
-        return {"weight": weight, "z": z, "l_max": l_max, "barcode": _barcode(len(z), edges), "edges": edges,
-                "bars": bars, "finite": finite, "k": k, "threshold": threshold, "score": score}
-
     def bound(self, z: np.ndarray) -> float:
         """The bound of the filtration of the scaled points z (N, D): L_max, or inf with ``bound_by_l_max=False``."""
         return paper_l_max(z) if self.bound_by_l_max else np.inf
+
+    def _analyse(self, z: np.ndarray, weight: float, m: int, edges: np.ndarray) -> dict:
+        """Steps 3-4 on the points z (N, D) scaled with the context weight ``weight``, from their H0 merges
+        ``edges`` (n_finite, 3) (:func:`_merges`, bounded by :meth:`bound`): the size-filtered bars, K, the labels."""
+        l_max = paper_l_max(z)
+        bars, _ = _replay(len(z), edges, m, l_max)
+        finite = bars[np.isfinite(bars[:, 1])]
+        floor = noise_floor(edges)
+        k, threshold, score = _choose(np.sort(finite[:, 1] - finite[:, 0])[::-1], floor)
+        labels = np.zeros(len(z), int) if k == 1 else _replay(len(z), edges, m, l_max, threshold)[1]
+        return {"weight": float(weight), "l_max": l_max, "barcode": _barcode(len(z), edges), "bars": bars,
+                "finite": finite, "floor": floor, "k": k, "threshold": threshold, "score": score,
+                "labels": labels}
 
     def _scan(self, x: np.ndarray, n_context: int, weights: tuple[float, ...], m: int) -> list[dict]:
         """:meth:`_analyse` for every context weight, sharing the work: the latent block (the same at every
@@ -299,6 +350,17 @@ class PersistentHomologyCounter:
             scans.append(self._analyse(z, w, m, _merges(buf, len(z), self.bound(z))))
         return scans
 
+    def _balance(self, x: np.ndarray, n_context: int, start: dict, m: int) -> list[dict]:
+        """Step 5's re-weighting from the partition ``start``: the analyses at the balanced weights, in order,
+        until a weight repeats (within 1 %) or ``MAX_BALANCE_STEPS``."""
+        steps = [start]
+        for _ in range(MAX_BALANCE_STEPS):
+            w = balance_weight(x, n_context, steps[-1]["labels"])
+            if any(abs(np.log(w / r["weight"])) < 0.01 for r in steps):
+                break
+            steps.append(self._scan(x, n_context, (w,), m)[0])
+        return steps[1:]
+
     def fit(self, x: np.ndarray, n_context: int) -> HomologyResult:
         """Count the components of x.
 
@@ -317,23 +379,20 @@ class PersistentHomologyCounter:
         if x.ndim != 2 or len(x) < 2 or not np.all(np.isfinite(x)):
             raise DrgmmInputError("persistent homology needs at least 2 finite points (N, D)")
         m = min(self.min_cluster_size, len(x))
-        weights = CONTEXT_WEIGHTS if self.context_weight == "auto" else (self.context_weight,)
-        if n_context == 0 or n_context == x.shape[1]:
-            weights = (1.0,)  # one block only: the weight is irrelevant
+        one_block = n_context == 0 or n_context == x.shape[1]
+        auto = self.context_weight == "auto" and not one_block
+        weights = CONTEXT_WEIGHTS if auto else (1.0 if one_block else self.context_weight,)
         scans = self._scan(x, n_context, weights, m)
         best = max(scans, key=lambda r: r["score"])  # first (smallest weight) wins ties
-        k, threshold = best["k"], best["threshold"]
-        if k == 1:
-            labels = np.zeros(len(x), int)
-        else:
-            _, labels = _replay(len(x), best["edges"], m, best["l_max"], threshold)
-        finite = best["finite"]
+        balanced = self._balance(x, n_context, best, m) if auto else []
+        final = balanced[-1] if balanced else best
+        finite, threshold = final["finite"], final["threshold"]
         kept = finite[(finite[:, 1] - finite[:, 0]) > threshold]
         scale = float(kept[:, 1].min()) if len(kept) else float("inf")
-        return HomologyResult(barcode=best["barcode"], clusters=best["bars"], n_components=k, threshold=threshold,
-                              filtration_scale=scale, labels=labels, l_max=best["l_max"],
-                              settings={"min_cluster_size": m, "context_weight": best["weight"],
-                                        "context_weight_rule": str(self.context_weight),
-                                        "scan": [[float(r["weight"]), int(r["k"]), float(r["score"])]
-                                                 for r in scans],
-                                        "scaling": "blocks to unit total variance, context block weighted"})
+        return HomologyResult(
+            barcode=final["barcode"], clusters=final["bars"], n_components=final["k"], threshold=threshold,
+            filtration_scale=scale, labels=final["labels"], l_max=final["l_max"],
+            settings={"min_cluster_size": m, "context_weight": final["weight"],
+                      "context_weight_rule": str(self.context_weight),
+                      "scan": [[r["weight"], int(r["k"]), r["score"], r["floor"]] for r in scans + balanced],
+                      "scaling": "blocks to unit total variance, context block weighted"})
