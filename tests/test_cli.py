@@ -131,6 +131,27 @@ def test_fit_rho_controls_n_latent(work, demos_file, fitted):
     assert 0.6 <= low["explained_variance"] < fitted[1]["explained_variance"]
 
 
+def test_fit_aligns_the_demonstrations_in_time_by_default_and_records_it(work, demos_file, fitted):
+    """--align dtw (the default) fits on the DTW-aligned demonstrations (drgmm_core.model.alignment), --align none on
+    the demonstrations as they are; the model's provenance records which."""
+    from drgmm_core.model.alignment import align_demos
+    from drgmm_core.model.demos import DemoSet
+
+    dtw = DrGmmModel.load(fitted[0])
+    rec = dtw.provenance_["time_alignment"]
+    assert rec["method"] == "dtw" and rec["n_iter"] >= 1 and 0 < rec["max_shift"] < 0.5
+    none_path = work / "unaligned.npz"
+    ok_json("fit", demos_file, "-o", none_path, "--align", "none", "--json")
+    unaligned = DrGmmModel.load(none_path)
+    assert unaligned.provenance_["time_alignment"] == {"method": "none"}
+    ds = DemoSet.load(demos_file)
+    # the default's model is the model of the aligned demonstrations, the other that of the demonstrations
+    np.testing.assert_allclose(dtw.training_x_, DrGmmModel().fit(align_demos(ds)[0]).training_x_, atol=1e-9)
+    np.testing.assert_allclose(unaligned.training_x_, DrGmmModel().fit(ds).training_x_, atol=1e-9)
+    assert dtw.training_x_.shape != unaligned.training_x_.shape or not np.allclose(dtw.training_x_,
+                                                                                    unaligned.training_x_, atol=1e-3)
+
+
 # ----------------------------------------------------------------------------------------------- condition
 def test_condition_in_support(model_file):
     out = ok_json("condition", model_file, "--context", "2", "--json")
@@ -314,6 +335,7 @@ ERROR_CASES = [
     ("rho zero", ["fit", "{D}", "-o", "{O}", "--rho", "0"], ["--rho"]),
     ("rho negative", ["fit", "{D}", "-o", "{O}", "--rho", "-0.5"], ["--rho"]),
     ("rho not a number", ["fit", "{D}", "-o", "{O}", "--rho", "high"], ["rho"]),
+    ("unknown alignment", ["fit", "{D}", "-o", "{O}", "--align", "warp"], ["--align", "invalid choice"]),
     ("sample n zero", ["sample", "{M}", "--context", "1", "--n", "0"], ["--n"]),
     ("no command", [], ["error"]),
     ("unknown command", ["frobnicate"], ["invalid choice"]),
