@@ -46,7 +46,7 @@ model's, a component or weights size that does not fit the model, non-finite rew
 a ``warn`` status naming the problem, nothing journaled, no ack; the node stays up.
 
 Parameters (``ros2_ws/src/drgmm_bringup/config/learner.yaml``): model_path, out_dir, batch_size, forgetting,
-epsilon, reps, qos_depth, status_period, update_delay. All are read-only at run time (the journal replay recomputes an
+epsilon, reps, scope, qos_depth, status_period, update_delay. All are read-only at run time (the journal replay recomputes an
 interrupted update with the settings it was started with); a value outside its range stops the node at start with
 one line on stderr and exit code 2, as does an unreadable model file.
 """
@@ -63,7 +63,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from drgmm_core.errors import DrgmmInputError
-from drgmm_core.model.drgmm import REPS_MODES
+from drgmm_core.model.drgmm import REPS_MODES, UPDATE_SCOPES
 from drgmm_core.robot.learner import Learner
 
 from . import conversions as conv
@@ -91,6 +91,10 @@ class LearnerNode(Node):
                        "per_component = one per mixture component over the rollouts it produced (a component's "
                        "rollouts are compared among themselves; its mixing weight is not driven down by another's "
                        "better rewards).", choices=REPS_MODES, read_only=True)
+        scope = declare(self, "scope", "joint", "What an update re-estimates: joint = every component's weight, "
+                        "mean and covariance over [context; latent] (Algorithm 1), conditional_mean = only the "
+                        "components' latent intercepts (for batches smaller than the joint dimension).",
+                        choices=UPDATE_SCOPES, read_only=True)
         depth = declare(self, "qos_depth", 1000, "Keep-last depth of the rollout/reward subscriptions and of the "
                         "ack publisher (RELIABLE).", lo=1, hi=1000000, read_only=True)
         period = declare(self, "status_period", 1.0, "Seconds between periodic status messages.", lo=0.05,
@@ -110,7 +114,7 @@ class LearnerNode(Node):
                                                                                            reward_topics)
         out = Path(os.path.expanduser(out_dir))
         self.learner = Learner(model_path, out, batch_size=batch_size, forgetting=forgetting, epsilon=epsilon,
-                               reps=reps)
+                               reps=reps, scope=scope)
         self.bad_inputs = 0
         self.last_bad_input = ""
         self.last_update_error = ""
@@ -134,7 +138,7 @@ class LearnerNode(Node):
         self.get_logger().info(
             f"model v{lr.version} ({lr.model_path}), journal {lr.journal.path}: {lr.counts()['rollouts']} rollouts, "
             f"{lr.counts()['rewards']} rewards replayed, {lr.pending} pending; batch_size={lr.batch_size}, "
-            f"forgetting={lr.forgetting}, epsilon={lr.epsilon}, reps={lr.reps}")
+            f"forgetting={lr.forgetting}, epsilon={lr.epsilon}, reps={lr.reps}, scope={lr.scope}")
         self._announce()
         self._schedule_update()
         self._publish_status("ok", "started")

@@ -94,3 +94,25 @@ def test_drgmm_model_update_with_the_conditional_mean_scope():
     assert np.allclose(same.gmm_.means, new.gmm_.means)
     with pytest.raises(DrgmmInputError, match="scope"):
         m.update(S, V, R, scope="everything")
+
+
+def test_the_learner_updates_with_the_conditional_mean_scope(tmp_path):
+    from drgmm_core.experiments.shipped import path_of
+    from drgmm_core.model import DrGmmModel
+    from drgmm_core.robot.learner import Learner, Rollout
+
+    model = DrGmmModel.load(path_of("feeding"))
+    rng = np.random.default_rng(4)
+    lr = Learner(path_of("feeding"), tmp_path, batch_size=4, forgetting=0.5, epsilon=1.0, scope="conditional_mean")
+    S = np.repeat(model.gmm_.means[1:, :model.n_context_], 4, axis=0)
+    V = model.gmm_.means[1, model.n_context_:] + 0.01 * rng.normal(size=(4, model.n_latent_))
+    R = rng.normal(size=4)
+    for j in range(4):
+        lr.add_rollout(Rollout(f"r{j}", S[j], V[j], 1))
+        lr.add_reward(f"r{j}", float(R[j]))
+    res = lr.maybe_update()
+    expected = model.update(S, V, R, forgetting=0.5, epsilon=1.0, scope="conditional_mean", components=np.ones(4, int))
+    assert np.allclose(DrGmmModel.load(res.path).gmm_.means, expected.gmm_.means, atol=1e-12)
+    assert DrGmmModel.load(res.path).provenance_["scope"] == "conditional_mean"
+    with pytest.raises(DrgmmInputError, match="scope"):
+        Learner(path_of("feeding"), tmp_path / "other", scope="all")

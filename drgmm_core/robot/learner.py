@@ -26,7 +26,7 @@ from typing import Any, Iterator, NamedTuple
 import numpy as np
 
 from ..errors import DrgmmInputError, ModelFormatError
-from ..model.drgmm import REPS_MODES, DrGmmModel
+from ..model.drgmm import REPS_MODES, UPDATE_SCOPES, DrGmmModel
 from ..model.fileio import atomic_write_text
 from .trajectory import Trajectory
 
@@ -165,6 +165,9 @@ class Learner:
     reps : {"global", "per_component"}
         One REPS over the batch (Algorithm 1) or one per mixture component over the rollouts it produced
         (``DrGmmModel.update``).
+    scope : {"joint", "conditional_mean"}
+        What an update re-estimates (``DrGmmModel.update``): the whole joint GMM (Algorithm 1) or the components'
+        conditional means only (batches smaller than the joint dimension, docs/learning.md).
 
     Attributes
     ----------
@@ -186,7 +189,7 @@ class Learner:
     """
 
     def __init__(self, model_path: str | os.PathLike, out_dir: str | os.PathLike, batch_size: int = 10,
-                 forgetting: float = 0.8, epsilon: float = 0.5, reps: str = "global") -> None:
+                 forgetting: float = 0.8, epsilon: float = 0.5, reps: str = "global", scope: str = "joint") -> None:
         if int(batch_size) < 1:
             raise DrgmmInputError("batch_size must be >= 1")
         if not 0.0 < forgetting <= 1.0:
@@ -195,7 +198,10 @@ class Learner:
             raise DrgmmInputError("epsilon must be > 0")
         if reps not in REPS_MODES:
             raise DrgmmInputError(f"reps must be one of {', '.join(REPS_MODES)}, got {reps!r}")
+        if scope not in UPDATE_SCOPES:
+            raise DrgmmInputError(f"scope must be one of {', '.join(UPDATE_SCOPES)}, got {scope!r}")
         self.reps = reps
+        self.scope = scope
         self.batch_size = int(batch_size)
         self.forgetting = float(forgetting)
         self.epsilon = float(epsilon)
@@ -417,7 +423,8 @@ class Learner:
         self.model.save(model_file)  # atomic
         state = {"version": self.version, "model_path": str(Path(self.model_path).resolve()),
                  "journal": str(self.journal.path.resolve()), "batch_size": self.batch_size,
-                 "forgetting": self.forgetting, "epsilon": self.epsilon, "reps": self.reps, **self.counts(), "pending_ids": self.ready(),
+                 "forgetting": self.forgetting, "epsilon": self.epsilon, "reps": self.reps,
+                 "scope": self.scope, **self.counts(), "pending_ids": self.ready(),
                  "unrewarded_rollouts": [r for r in self.rollouts if r not in self.rewards],
                  "rewards_without_rollout": [r for r in self.rewards if r not in self.rollouts]}
         state_file = self.out_dir / "learner_state.json"
@@ -438,7 +445,7 @@ class Learner:
         R = np.array([self.rewards[i] for i in ids])
         comp = np.array([self.rollouts[i].component for i in ids], dtype=int)
         new = self.model.update(S, V, R, forgetting=self.forgetting, epsilon=self.epsilon, reps=self.reps,
-                                components=comp)
+                                components=comp, scope=self.scope)
         path = (self.out_dir / f"model_v{new.version_}.npz").resolve()
         new.save(path)  # atomic: the old model stays readable until this one is complete
         self.journal.append({"type": "update", "version": int(new.version_), "path": str(path),

@@ -19,6 +19,10 @@
     # REPS of the update, one of: global (one over the batch, Algorithm 1), per_component (one per mixture
     # component over the rollouts it produced: a component's rollouts are compared among themselves)
     reps: "global"
+    # what an update re-estimates, one of: joint (every component's weight, mean and covariance over
+    # [context; latent], Algorithm 1), conditional_mean (the components' latent intercepts only: batches smaller
+    # than the joint dimension; docs/learning.md)
+    scope: "joint"
     # keep-last depth of the RELIABLE rollout/reward subscriptions and of the ack publisher, [1, 1000000]
     qos_depth: 1000
     # seconds between periodic status messages on /diagnostics, [0.05, 3600]
