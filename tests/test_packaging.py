@@ -18,7 +18,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 BRINGUP_CONFIG = REPO / "ros2_ws" / "src" / "drgmm_bringup" / "config"
-MODELS = ("letters", "feeding", "peg")
+MODELS = ("letters", "feeding", "feeding_mistaught", "peg")
 NODES = ("perception_node", "policy_node", "learner_node", "camera_sim_node", "executor_sim_node", "teach_node")
 
 

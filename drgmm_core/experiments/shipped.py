@@ -5,6 +5,10 @@
   (:func:`drgmm_core.experiments.datasets.default_letters_dir`).
 * ``feeding.npz`` — Algorithm 2 on the 40 simulated kinesthetic demonstrations (data seed 0, N_f = 15,
   rho = 0.998); the policy node's default model.
+* ``feeding_mistaught.npz`` — the same, on 40 demonstrations taught with a systematic error: the mannequin's
+  head tag 4 cm to the side of its face's midline (:data:`MISTAUGHT_OFFSET`,
+  ``make_feeding_demos(mouth_offset=...)``), so that the model misses every user's mouth by 4 cm; the start model
+  of ``drgmm demo``, whose learner removes the error from rewards (docs/learning.md).
 * ``peg.npz`` — the peg-in-hole model after learning: Algorithm 2 on the initial demonstrations (task seed 0),
   then Algorithm 1 for 100 updates of 100 rollouts (trial 0 of the experiment's RWR+GMM+DR method).
 
@@ -34,7 +38,9 @@ def _package_models_dir() -> Path:
 
 #: the shipped models' directory (package data; in the checkout a symlink to the top-level models/)
 MODELS_DIR = _package_models_dir()
-NAMES = ("letters", "feeding", "peg")
+NAMES = ("letters", "feeding", "feeding_mistaught", "peg")
+#: the mistaught teacher's error (m, face frame: to the face's left, toward the robot, up)
+MISTAUGHT_OFFSET = (0.04, 0.0, 0.0)
 
 
 def build_letters() -> DrGmmModel:
@@ -47,6 +53,12 @@ def build_feeding() -> DrGmmModel:
     from .feeding import RHO, make_feeding_demos
 
     return DrGmmModel(n_basis=15, rho=RHO, seed=0).fit(make_feeding_demos(20, seed=0))
+
+
+def build_feeding_mistaught() -> DrGmmModel:
+    from .feeding import RHO, make_feeding_demos
+
+    return DrGmmModel(n_basis=15, rho=RHO, seed=0).fit(make_feeding_demos(20, seed=0, mouth_offset=MISTAUGHT_OFFSET))
 
 
 def build_peg(n_updates: int = 100, n_samples: int = 100) -> DrGmmModel:
@@ -62,7 +74,7 @@ def build_peg(n_updates: int = 100, n_samples: int = 100) -> DrGmmModel:
 
 
 BUILDERS: dict[str, Callable[[], DrGmmModel]] = {"letters": build_letters, "feeding": build_feeding,
-                                                  "peg": build_peg}
+                                                  "feeding_mistaught": build_feeding_mistaught, "peg": build_peg}
 
 
 def path_of(name: str, directory: Path = MODELS_DIR) -> Path:
