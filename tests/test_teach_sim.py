@@ -6,9 +6,10 @@ teacher in the command's process (drgmm_ros/teach_sim.py).
   taught path is a feeding motion of its scene (it starts at the home pose, reaches the chosen plate in the food
   phase and ends at the mouth — the feeding checks of the spoon path);
 * the human timing (ROS-free): pauses, durations and tremor as documented, the pauses read as rests;
-* 40 demonstrations (the CLI's default seed) -> ``drgmm fit`` -> the feeding evaluation: the model acts like the
-  model of the generated demonstrations of the same scenes (the same support, the right food and the plate and
-  mouth hits whenever it acts) and picks the right food in >= 98 % of new scenes.
+* 40 demonstrations (the CLI's default seed) -> ``drgmm fit`` (its default DTW time alignment) -> the feeding
+  evaluation: the model acts like the model of the generated demonstrations of the same scenes (the same support,
+  the right food and the plate and mouth hits whenever it acts) and picks the right food in >= 98 % of new scenes;
+  the fit without the alignment reaches the plate less often.
 """
 
 from __future__ import annotations
@@ -124,7 +125,10 @@ def test_forty_taught_demonstrations_fit_a_model_that_feeds_like_the_generated_o
     assert p.returncode == 0, p.stderr[-2000:]
     fit = json.loads(p.stdout)
     assert fit["n_components"] == 2 and fit["n_demos"] == 40
-    taught = evaluate(DrGmmModel.load(model_path), n_scenes=50)
+    model = DrGmmModel.load(model_path)
+    assert model.provenance_["time_alignment"]["method"] == "dtw"  # drgmm fit's default
+    taught = evaluate(model, n_scenes=50)
+    unaligned = evaluate(DrGmmModel(n_basis=15, rho=0.998).fit(DemoSet.load(out)), n_scenes=50)
     # the generated demonstrations of the same scenes and foods (the experiment's, without the teaching)
     robot = feeding_robot()
     rng = np.random.default_rng([0, 10])
@@ -137,6 +141,7 @@ def test_forty_taught_demonstrations_fit_a_model_that_feeds_like_the_generated_o
     keys = ("food_correct_rate", "in_support_rate", "plate_hit_rate", "mouth_hit_rate", "food_correct_rate_when_acting",
             "plate_hit_rate_when_acting", "mouth_hit_rate_when_acting")
     print("taught   ", {k: taught[k] for k in keys})
+    print("unaligned", {k: unaligned[k] for k in keys})
     print("generated", {k: generated[k] for k in keys})
     assert taught["n_components"] == 2
     # the issue's target: the right food in >= 98 % of new scenes (the teacher spreads the layouts; the camera's
@@ -144,9 +149,10 @@ def test_forty_taught_demonstrations_fit_a_model_that_feeds_like_the_generated_o
     assert taught["food_correct_rate"] >= 0.98
     # whenever it acts: the right food, the plate and the mouth, as the generated model
     assert taught["food_correct_rate_when_acting"] >= 0.98
-    # the plate: measured 0.93 (the generated demonstrations of the same scenes 1.00): the human timing blurs the
-    # scoop (the phase-normalised ProMP has no time alignment; drgmm_ros/teach_sim.py SPEED_VARIATION)
-    assert taught["plate_hit_rate_when_acting"] >= 0.90
+    # the plate: measured 1.00 with the DTW time alignment (the generated demonstrations of the same scenes 1.00);
+    # without it 0.92-0.93: the human timing and the rests trimmed at varying phases blur the scoop
+    assert taught["plate_hit_rate_when_acting"] >= 0.97
+    assert taught["plate_hit_rate_when_acting"] >= unaligned["plate_hit_rate_when_acting"]
     assert taught["mouth_hit_rate_when_acting"] >= 0.95
     # and it acts on the new scenes the generated model acts on (the support of 20 demonstrations per food)
     assert taught["in_support_rate"] >= generated["in_support_rate"] - 0.03
