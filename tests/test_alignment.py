@@ -160,8 +160,9 @@ def test_forty_demos_of_200_steps_align_fast():
     t0 = time.perf_counter()
     al = TimeAlignment().fit(demos, contexts)
     elapsed = time.perf_counter() - t0
-    # measured about 0.05 s per round on this machine; generous for a loaded 2-core machine
-    assert elapsed < 2.0 * al.n_iter_ / al.max_iter + 0.5, (elapsed, al.n_iter_)
+    # measured 0.2-0.5 s (10 rounds) on a loaded 2-core machine
+    assert elapsed < 2.0, (elapsed, al.n_iter_)
+    assert al.aligned_.shape == (40, 200, 6)
 
 
 @pytest.mark.parametrize("case, make, needle", [

@@ -104,7 +104,7 @@ def warp(y: np.ndarray, tau: np.ndarray) -> np.ndarray:
 
 def dtw_paths(reference: np.ndarray, features: np.ndarray, max_step: int = 2,
               slope_penalty: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-    """DTW of every demonstration to one reference, all demonstrations at once.
+    """DTW of every demonstration to its reference, all demonstrations at once.
 
     The path j(i) gives the demonstration's sample matched to reference sample i: j(0) = 0, j(T - 1) = T' - 1,
     j(i) - j(i - 1) in {0, ..., ``max_step``}; it minimises sum_i ||r_i - f_{j(i)}||^2 plus ``slope_penalty``
@@ -118,7 +118,8 @@ def dtw_paths(reference: np.ndarray, features: np.ndarray, max_step: int = 2,
     features : ndarray, shape (N, T', n)
         The demonstrations' features; T' <= max_step (T - 1) + 1.
     max_step : int
-        Largest advance of the demonstration per reference sample (>= 2 so that paths may bend both ways).
+        Largest advance of the demonstration per reference sample, 1 .. 127 (>= 2 so that paths may bend both
+        ways).
     slope_penalty : float
         Cost of a step other than 1 (>= 0), in the units of the squared feature distance.
 
@@ -131,6 +132,8 @@ def dtw_paths(reference: np.ndarray, features: np.ndarray, max_step: int = 2,
     """
     n, t_demo, _ = features.shape
     t_ref = reference.shape[-2]
+    if not 1 <= max_step <= 127:  # the back-pointers are int8
+        raise DrgmmInputError(f"max_step must be in 1 .. 127, got {max_step}")
     if t_demo > max_step * (t_ref - 1) + 1:
         raise DrgmmInputError(f"a demonstration of {t_demo} samples cannot be warped onto {t_ref} reference "
                               f"samples with steps of at most {max_step}")
@@ -173,7 +176,7 @@ def smooth_time_maps(paths: np.ndarray, n_demo_steps: int, n_knots: int = 12, id
     n_demo_steps : int
         T', the demonstrations' samples (the path's phase is j / (T' - 1)).
     n_knots : int
-        Knots of the monotone cubic (>= 2): the path's mean phase over equal windows of the reference phase.
+        Knots of the monotone cubic (>= 3): the path's mean phase over equal windows of the reference phase.
     identity_share : float
         Share of the identity blended in, in [0, 1): the map's slope is at least this.
 
@@ -291,6 +294,17 @@ class TimeAlignment:
         The DTW path costs of the last round.
     n_iter_ : int
         Rounds run.
+
+    Notes
+    -----
+    The defaults were measured on the feeding demonstrations (taught by ``drgmm teach-sim`` at seed 0, by its
+    teacher's timing and ``drgmm_core.robot.teaching.demonstration`` without ROS at seeds 1 and 2, and the
+    experiment's generated ones; ``drgmm fit --n-basis 15 --rho 0.998``, plate hits of 50 new scenes x 2 foods):
+    ``velocity_share`` 0.5 and ``slope_penalty`` 1 reached the plate in 0.99-1.00 of them on every set (0.92-1.00
+    without alignment); pose features alone (``velocity_share`` 0) chased the places of other scenes (0.80-0.96),
+    a penalty of 0.05 let the maps change by up to 0.3 in phase from round to round. For exact time-warped copies
+    of one motion, pose features and no penalty recover the warps to within a sample of the DTW grid (the phase
+    velocity of a warped copy scales with the warp's slope).
     """
 
     def __init__(self, n_steps: int | None = None, max_iter: int = 10, tol: float = 5e-3, max_step: int = 2,
@@ -302,9 +316,9 @@ class TimeAlignment:
         self.n_knots, self.ridge, self.dtw_steps = int(n_knots), float(ridge), int(dtw_steps)
         if min(self.n_steps or MIN_STEPS, self.dtw_steps) < MIN_STEPS:
             raise DrgmmInputError(f"n_steps and dtw_steps must be >= {MIN_STEPS}, got {n_steps}, {dtw_steps}")
-        if self.max_iter < 1 or self.max_step < 2 or self.n_knots < 3:
-            raise DrgmmInputError(f"max_iter >= 1, max_step >= 2 and n_knots >= 3 needed, got {self.max_iter}, "
-                                  f"{self.max_step}, {self.n_knots}")
+        if self.max_iter < 1 or not 2 <= self.max_step <= 127 or self.n_knots < 3:
+            raise DrgmmInputError(f"max_iter >= 1, max_step in 2 .. 127 and n_knots >= 3 needed, got "
+                                  f"{self.max_iter}, {self.max_step}, {self.n_knots}")
         if not (self.tol >= 0 and self.slope_penalty >= 0 and 0 <= self.velocity_share <= 1 and self.ridge > 0):
             raise DrgmmInputError(f"tol >= 0, slope_penalty >= 0, velocity_share in [0, 1] and ridge > 0 needed, "
                                   f"got {self.tol}, {self.slope_penalty}, {self.velocity_share}, {self.ridge}")
