@@ -1,5 +1,6 @@
 """Peg insertion in a movable hole (paper Sec. V-C, Figs. 6-7): Algorithm 2 on generated demonstrations, then
-Algorithm 1 (REPS weights + iterative RWR-GMM) against three baselines, 10 independent learning trials.
+Algorithm 1 (REPS weights + iterative RWR-GMM) against three baselines and per-component REPS, 10 independent
+learning trials; optionally the study of when DR learns faster.
 
 The task, its demonstrations and its reward are :mod:`drgmm_core.tasks.peg` (its docstring defines them).
 
@@ -29,6 +30,19 @@ context GMM; every method sees the same context sequence in a trial (common rand
   quadratic value baseline V(s) = theta^T [1, s1, s2, s1^2, s1 s2, s2^2] (the dual solved by L-BFGS-B, same KL
   bound ``EPSILON``), weighted ML mean, CMA-ES rank-mu + rank-one (evolution path) covariance update and cumulative
   step-size adaptation.
+
+* ``rwr_gmm_dr_pc``: ours with per-component REPS (``DrGmmModel.update(reps="per_component")``, each rollout
+  credited to the component GMR drew it from; docs/derivations.md section 6b): the same initial model and the same
+  policy-noise stream as ours (``SAME_AS``), so the two differ only by the REPS of the update.
+
+``starved_components`` (results.json, per method): per trial the components whose final mixing weight is below
+``STARVED`` = 0.02 (None for C-REPS, which has no mixture).
+
+The DR study (``run(..., study="dr")``, ``drgmm experiment peg --study dr``, results.json key ``dr_study``): for
+each level of ``STUDY_LEVELS`` the demonstrations get the weight jitter that puts about that fraction of their
+weight variance outside the dominant 4-D subspace (``tasks.peg.with_outside_variance``; measured fraction
+reported), and the arms ``STUDY_ARMS`` (DR by eq. 30, DR with M_f = 4 and K = 4, no DR) run Algorithm 1 with the
+experiment's settings and seeds (``run_dr_study``, ``study_statistics``).
 
 Every trajectory is decoded by the one decoder, ``promp.decode``: ``DrGmmModel.decoder`` for the latents,
 ``PegTask.decoder`` (``promp.decoding_matrix``) for C-REPS's ProMP weights.
@@ -774,7 +788,7 @@ def _model_section(rec: RunRecord, outside: float) -> list[str]:
         f"N_f = {task.n_basis} per DoF (20 ProMP weights). rho = 0.98 gives **M_f = {res['n_latent']}** "
         f"(explained {ours.dr_.explained_variance_:.3f}); persistent homology gives **K = {res['n_components']}** "
         f"(context weight {h.settings.get('context_weight') if h else 'n/a'}; scan (w, K, decisiveness): "
-        f"{[[w, k, round(sc, 3)] for w, k, sc in h.settings.get('scan', [])] if h else 'n/a'}). "
+        f"{[[w, k, round(sc, 3)] for w, k, sc, *_ in h.settings.get('scan', [])] if h else 'n/a'}). "
         "The paper reports M_f = 4 and K = 4. "
         f"Demonstrations per PH cluster by true context component: {purity}.",
         "",
