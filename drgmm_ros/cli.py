@@ -13,7 +13,7 @@ bags are rosbag2 bags that ``ros2 bag play`` reads):
     drgmm bag play BAG [--rate R] [--topics T...] [--remap FROM:=TO] [--wait S] [--wait-for-subscribers]
                    [--clock [HZ]] [-n NS]
     drgmm bag info BAG [--json]
-    drgmm demo [--episodes 30] [--out build/demo] [--batch-size 10] [--seed S]
+    drgmm demo [--episodes 30] [--out build/demo] [--batch-size 10] [--seed S] [--model NAME|FILE]
     drgmm demos from-bag BAG -o DEMOS.npz [--joint-states TOPIC] [--context TOPIC] [--rest-velocity V]
                          [--min-duration S] [--min-rest S] [--skip-returns [RAD]] [--n-steps N] [--label L]
                          [--append] [--urdf PATH]
@@ -94,6 +94,8 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--out", default="build/demo", help="folder of the learning curve, summary and node logs")
     d.add_argument("--batch-size", type=int, default=10, help="rewarded rollouts per model update")
     d.add_argument("--seed", type=int, default=0, help="seed of the scenes and of the policy's samples")
+    d.add_argument("--model", default="feeding_mistaught", help="start model: a shipped model's name or a model "
+                   "file (default feeding_mistaught: taught with a 4 cm error that the learner removes)")
     d.set_defaults(func=cmd_demo)
     _add_demos(sub.add_parser("demos", help="demo sets from teaching: a bag recorded while teaching -> a demo set"))
     _add_teach_sim(sub.add_parser("teach-sim", help="simulated kinesthetic teaching: camera_sim, perception, "
@@ -1001,7 +1003,10 @@ def cmd_demo(a: argparse.Namespace) -> None:
 
     if a.episodes < 1:
         raise CliError("--episodes must be >= 1")
-    res = run_demo(a.episodes, Path(a.out), a.batch_size, a.seed)
+    try:
+        res = run_demo(a.episodes, Path(a.out), a.batch_size, a.seed, model=a.model)
+    except DrgmmInputError as exc:
+        raise CliError(str(exc)) from None
     print(res["text"])
 
 

@@ -51,12 +51,17 @@ from drgmm_core.experiments.learning_demo import (alternating_food, controller_e
 from . import env
 from .resources import params_file
 
-# Learning settings of the demo (docs/results.md, "Learning on the robot"): on the feeding task the demonstrations
-# are already good, and full-width samples of the 27-D conditional (exploration 1) are much worse than the mean,
-# so RWR on them drags the mean policy down; a third of the width, lambda = 0.95 and epsilon = 0.5 improve it.
-EXPLORATION = 0.3
-FORGETTING = 0.95
-EPSILON = 0.5
+# Learning settings of the demo (docs/learning.md derives them): the start model is the mistaught one (its teacher
+# fed a mouth 4 cm to the side of where the head tag puts it, drgmm_core.experiments.shipped.MISTAUGHT_OFFSET);
+# a batch of 10 holds ~5 rollouts per component, far fewer than the 34 dimensions of [context; latent], so an
+# update moves the components' conditional means only (scope conditional_mean) and may then take a large share of
+# the new rollouts (forgetting 0.25: the share tends to 1 - lambda); the exploration is the model's own width
+# (the step of an update is proportional to it), epsilon = 1 as in the peg experiment.
+START_MODEL = "feeding_mistaught"
+EXPLORATION = 1.0
+FORGETTING = 0.25
+EPSILON = 1.0
+SCOPE = "conditional_mean"
 USES_ROBOT = ("policy", "executor_sim")  # the nodes that read robot.yaml (the tool they plan / score)
 #: the simulated arm runs this many times faster than real time in the demo (a 10 s motion in half a second)
 SIM_SPEED = 20.0
@@ -126,7 +131,8 @@ def start_nodes(procs: Processes, model_path: Path, learn_dir: Path, batch_size:
                                                   "-p", f"real_time_factor:={SIM_SPEED!r}"])
     procs.start("learner", "learner_node", [*_params("learner"), "-p", f"model_path:={model_path}",
                                             "-p", f"out_dir:={learn_dir}", "-p", f"batch_size:={batch_size}",
-                                            "-p", f"forgetting:={FORGETTING}", "-p", f"epsilon:={EPSILON}"])
+                                            "-p", f"forgetting:={FORGETTING}", "-p", f"epsilon:={EPSILON}",
+                                            "-p", f"scope:={SCOPE}"])
 
 
 class Coordinator:
@@ -283,20 +289,20 @@ class Coordinator:
 
 
 def run_demo(episodes: int = 30, out_dir: Path = Path("build/demo"), batch_size: int = 10, seed: int = 0,
-             episode_timeout: float = 30.0, progress: bool = True) -> dict[str, Any]:
+             episode_timeout: float = 30.0, progress: bool = True, model: str = START_MODEL) -> dict[str, Any]:
     """Run the demo (module docstring); returns the summary (:func:`drgmm_core.experiments.learning_demo.
-    write_report`). The caller configures the process (:func:`main` does)."""
+    write_report`). ``model``: the start model, a shipped model's name or a model file. The caller configures the
+    process (:func:`main` does)."""
     from tqdm import tqdm
 
     from drgmm_core.experiments.feeding import component_foods
-    from drgmm_core.experiments.shipped import path_of
     from drgmm_core.model import DrGmmModel
 
     out_dir = Path(out_dir)
     log_dir = out_dir / "logs"
     log_dir.mkdir(parents=True, exist_ok=True)
     learn_dir = Path(tempfile.mkdtemp(prefix="learner_", dir=out_dir))
-    model_path = path_of("feeding")
+    model_path = start_model_path(model)
     foods_of = component_foods(DrGmmModel.load(model_path))
     _params("robot")  # every params file is found before a process starts, or a clear error
     procs = Processes(log_dir)
@@ -323,6 +329,17 @@ def run_demo(episodes: int = 30, out_dir: Path = Path("build/demo"), batch_size:
                         evaluate_versions(model_path, learn_dir, coord.versions))
 
 
+def start_model_path(model: str) -> Path:
+    """The file of the demo's start model: a shipped model's name (:data:`drgmm_core.experiments.shipped.NAMES`)
+    or a path to a model file; DrgmmInputError when neither."""
+    from drgmm_core.experiments.shipped import NAMES, path_of
+
+    path = path_of(model) if model in NAMES else Path(model)
+    if not path.is_file():
+        raise DrgmmInputError(f"start model {model!r}: neither a shipped model ({', '.join(NAMES)}) nor a file")
+    return path
+
+
 def evaluate_versions(start: Path, learn_dir: Path, announced: list[int]) -> dict[str, Any] | None:
     """The held-out evaluation (:func:`drgmm_core.experiments.learning_demo.heldout_evaluation`) of the start
     model and of every version the learner announced and wrote (``model_v{N}.npz``); None without an update."""
@@ -340,10 +357,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default="build/demo")
     ap.add_argument("--batch-size", type=int, default=10)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--model", default=START_MODEL, help="start model: a shipped model's name or a model file "
+                    f"(default {START_MODEL}: taught with a 4 cm error the learner removes)")
     a = ap.parse_args(argv)
     env.configure()
     configure_blas(1)
-    res = run_demo(a.episodes, Path(a.out), a.batch_size, a.seed)
+    res = run_demo(a.episodes, Path(a.out), a.batch_size, a.seed, model=a.model)
     print(res["text"])
     if TEARDOWN_HUNG.is_set():  # the report is written; the stuck DDS teardown is not waited for
         from .teardown import exit_now
