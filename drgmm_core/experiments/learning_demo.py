@@ -302,7 +302,7 @@ def _plot_heldout(ax, h: dict[str, Any]) -> None:
     ax2.set_ylabel("mouth error (mm)", color="tab:red")
     ax.set_title(f"the mean policy of each version on {h['n_scenes']} held-out scenes")
     lines = ax.get_legend_handles_labels()[0] + ax2.get_legend_handles_labels()[0]
-    ax.legend(lines, [ln.get_label() for ln in lines], loc="lower right", fontsize=8)
+    ax.legend(lines, [ln.get_label() for ln in lines], loc="upper left", fontsize=8)
 
 
 def write_report(rows: list[dict], versions: list[int], codes: dict[str, int], wall: float, out_dir: Path,

@@ -1,7 +1,8 @@
 """The paper's model (ROS-free, no robot): ProMPs, the DR-ProMP reduction, the weighted GMM, the component count
 by persistent homology, multimodal GMR, policy search (REPS, iterative RWR-GMM), the DrGmmModel of Algorithms 1
-and 2, demonstration sets and the safe ``.npz`` file format."""
+and 2, demonstration sets, their time alignment and the safe ``.npz`` file format."""
 
+from .alignment import TimeAlignment, align_demos
 from .demos import DemoSet
 from .drgmm import FORMAT_VERSION, MODEL_KIND, ConditionResult, DrGmmModel, Sample
 from .homology import HomologyResult, PersistentHomologyCounter
@@ -13,4 +14,4 @@ from .regression import GMRPolicy
 
 __all__ = ["DemoSet", "DrGmmModel", "ConditionResult", "Sample", "FORMAT_VERSION", "MODEL_KIND", "HomologyResult",
            "PersistentHomologyCounter", "GMM", "reps_weights", "rwr_gmm_update", "BasisSettings", "ProMP",
-           "DRProMP", "GMRPolicy"]
+           "DRProMP", "GMRPolicy", "TimeAlignment", "align_demos"]
