@@ -56,9 +56,9 @@ def k_largest_gap_scaled(x: np.ndarray, n_ctx: int) -> int:
     return int(np.argmax(h[:-1] - h[1:]) + 2)
 
 
-def rule(min_size: int, weight: float | str):
+def rule(min_size: int, weight: float | str, balance: bool = True):
     def f(x: np.ndarray, n_ctx: int) -> int:
-        return PersistentHomologyCounter(min_size, weight).fit(x, n_ctx).n_components
+        return PersistentHomologyCounter(min_size, weight, balance=balance).fit(x, n_ctx).n_components
     return f
 
 
@@ -111,6 +111,7 @@ def main() -> None:
     for w in (1.0, 3.0, 10.0, 30.0, "auto"):
         for m in (2, 3, 4):
             rules[f"size-filtered m={m}, context weight {w}"] = rule(m, w)
+    rules["size-filtered m=3, auto without balance"] = rule(3, "auto", balance=False)
     sets = study_sets(a.letters, a.quick)
     columns = {"letter subsets": "letters", "shape sets": "shapes", "shared-context sets": "shared",
                "peg 0-9": "peg 0-9", "peg 10-19": "peg 10-19"}

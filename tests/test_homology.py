@@ -14,26 +14,28 @@ from drgmm_core.model import homology
 from drgmm_core.model.homology import _replay, h0_persistence, paper_l_max, scale_blocks
 
 
-def gudhi_h0(points, max_edge_length=np.inf):
-    """The oracle: gudhi's Rips H0 of points, as (barcode (N, 2) longest first, death edges (n, 3) by length) --
-    what the rule computed before the minimum spanning tree replaced it."""
-    rips = gudhi.RipsComplex(points=np.array(points, dtype=float), max_edge_length=float(max_edge_length))
+def gudhi_death_edges(rips):
+    """The H0 death edges (i, j, length) by length of gudhi's persistence of the 1-skeleton of ``rips``."""
     st = rips.create_simplex_tree(max_dimension=1)
     st.compute_persistence(min_persistence=-1.0, persistence_dim_max=False)
     edges = [(*d, st.filtration(d)) for b, d in st.persistence_pairs() if len(b) == 1 and len(d) == 2]
-    edges = np.array(sorted(edges, key=lambda e: e[2]), dtype=float).reshape(-1, 3)
+    return np.array(sorted(edges, key=lambda e: e[2]), dtype=float).reshape(-1, 3)
+
+
+def gudhi_h0(points, max_edge_length=np.inf):
+    """The oracle: gudhi's Rips H0 of points, as (barcode (N, 2) longest first, death edges (n, 3) by length) --
+    what the rule computed before the minimum spanning tree replaced it."""
+    edges = gudhi_death_edges(gudhi.RipsComplex(points=np.array(points, dtype=float),
+                                                max_edge_length=float(max_edge_length)))
     deaths = np.concatenate([edges[:, 2], np.full(len(points) - len(edges), np.inf)])
     return np.column_stack([np.zeros(len(points)), np.sort(deaths)[::-1]]), edges
 
 
 def gudhi_merges(sq_dist, n_points, max_edge_length=np.inf):
-    """The oracle of ``homology._merges``: the H0 death edges (i, j, length) by length of gudhi's Rips persistence
-    on the distance matrix of the condensed squared distances ``sq_dist``."""
-    rips = gudhi.RipsComplex(distance_matrix=squareform(np.sqrt(sq_dist)), max_edge_length=float(max_edge_length))
-    st = rips.create_simplex_tree(max_dimension=1)
-    st.compute_persistence(min_persistence=-1.0, persistence_dim_max=False)
-    edges = [(*d, st.filtration(d)) for b, d in st.persistence_pairs() if len(b) == 1 and len(d) == 2]
-    return np.array(sorted(edges, key=lambda e: e[2]), dtype=float).reshape(-1, 3)
+    """The oracle of ``homology._merges`` (same arguments): gudhi's Rips H0 death edges on the distance matrix of
+    the condensed squared distances ``sq_dist``."""
+    return gudhi_death_edges(gudhi.RipsComplex(distance_matrix=squareform(np.sqrt(sq_dist)),
+                                               max_edge_length=float(max_edge_length)))
 
 
 def finite_deaths(barcode):

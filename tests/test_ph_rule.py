@@ -99,3 +99,10 @@ def test_the_cut_is_the_largest_ratio_not_the_largest_difference():
     # bars under the floor are noise: raised to it, they leave the cut below the real bars
     assert _choose(np.array([2.0, 1.9, 0.05, 0.01]), floor=0.2)[0] == 3
     assert _choose(np.array([]), floor=0.2)[0] == 1
+
+
+def test_the_balance_step_is_what_separates_the_peg_actions():
+    # the scan alone keeps its most decisive count, which merges actions on most seeds (measured: 4 on 2 of 5)
+    scan_only = [PersistentHomologyCounter(balance=False).fit(_peg_fit(s)[0], 2).n_components for s in range(5)]
+    balanced = [_peg_fit(s)[2].homology_.n_components for s in range(5)]
+    assert sum(k == 4 for k in scan_only) < sum(k == 4 for k in balanced) == 5, (scan_only, balanced)

@@ -10,8 +10,8 @@ The rule (documented with its measurements in docs/homology.md):
    Every H0 bar is born at 0 and dies at a single-linkage merge height, i.e. at an edge of the Euclidean minimum
    spanning tree, so the barcode is computed from that tree (scipy's single linkage, O(N_d^2) time and no
    simplex tree); the bound keeps the merges of height <= L_max. gudhi's Rips persistence gives the same deaths
-   (tests/test_homology.py checks them to 1e-12); every context weight reuses the latent block's pairwise
-   distances.
+   (tests/test_homology.py checks them to 1e-12); the weights of the scan (step 5) share the latent block's
+   pairwise distances.
 3. Size-filtered persistence: replay the H0 merges (the tree's edges by height) with a union-find. A cluster is
    *born* when it first holds ``min_cluster_size`` demonstrations and *dies* when it merges with an older
    cluster that is also that large (elder rule). Single outlier demonstrations never form a cluster, however
@@ -19,13 +19,14 @@ The rule (documented with its measurements in docs/homology.md):
 4. K = 1 + the number of finite size-filtered bars above the largest *ratio* between consecutive sorted
    persistences, every persistence raised to the noise floor (the median H0 death: the typical distance between
    neighbouring demonstrations) and the floor appended as the last value, so that the cut below the shortest
-   bar is a candidate too. K = 1 when no bar stands above the floor.
+   bar is a candidate too. K = 1 only without finite bars (no two clusters of ``min_cluster_size`` ever merge).
 5. Context weight (``context_weight="auto"``, default): steps 1-4 run for w in (1, 3, 10, 30) and the most
    decisive count (the largest ratio of step 4) gives a first partition; then w is set to the ratio of the
    within-cluster spreads of the latent and the context blocks of that partition (each block at unit total
-   variance), so that a gap of one within-cluster spread counts the same in either block, and steps 1-4 run
-   again, until the weight settles. A context that is constant within every cluster (the letters) takes the
-   largest weight; a context that spreads as much as the motion within each action (the peg) takes w near 1.
+   variance; clipped to [1, 30]), so that a gap of one within-cluster spread counts the same in either block, and
+   steps 1-4 run again, until the weight settles. A context that is constant within every cluster (the letters)
+   takes the largest weight; a context that spreads as much as the motion within each action (the peg) takes w
+   near 1.
 """
 
 from __future__ import annotations
@@ -234,11 +235,12 @@ def noise_floor(edges: np.ndarray) -> float:
 def _choose(pers: np.ndarray, floor: float) -> tuple[int, float, float]:
     """K, threshold and decisiveness from the finite persistences sorted in decreasing order.
 
-    Every persistence is raised to the noise ``floor`` and the floor is appended (the cut below the shortest bar,
-    when every finite bar is a real cluster). K = 1 + the number of bars above the largest ratio of consecutive
-    values, decisiveness = the log of that ratio (0 when no bar stands above the floor: K = 2 then, the least
-    decisive count; K = 1 only without finite bars, as before). A ratio, not a difference: the persistence of a cluster is a multiple of the noise, and clusters at uneven
-    distances (two pairs of actions) must not make the longest bar the only one kept.
+    Every persistence is raised to the noise ``floor`` and the floor is appended (the cut below the shortest bar, when
+    every finite bar is a real cluster). K = 1 + the number of bars above the largest ratio of consecutive values,
+    decisiveness = the log of that ratio (0 when no bar stands above the floor: K = 2 then, the least decisive
+    count; K = 1 only without finite bars, as before). A ratio, not a difference: the persistence of a cluster is a
+    multiple of the noise, and clusters at uneven distances (two pairs of actions) must not make the longest bar the
+    only one kept.
     """
     if len(pers) == 0:
         return 1, float("inf"), 0.0
@@ -295,6 +297,9 @@ class PersistentHomologyCounter:
         the weight settles (at most ``MAX_BALANCE_STEPS`` times).
     bound_by_l_max : bool
         Bound the Rips 1-skeleton by the paper's L_max (default True).
+    balance : bool
+        With ``context_weight="auto"``: re-weight the scan's first partition to equal within-cluster spreads
+        (default True; False keeps the scan's most decisive weight, for the study of docs/homology.md).
 
     Notes
     -----
@@ -304,7 +309,7 @@ class PersistentHomologyCounter:
     """
 
     def __init__(self, min_cluster_size: int = 3, context_weight: float | str = "auto",
-                 bound_by_l_max: bool = True) -> None:
+                 bound_by_l_max: bool = True, balance: bool = True) -> None:
         if int(min_cluster_size) < 1:
             raise DrgmmInputError("min_cluster_size must be >= 1")
         if not (context_weight == "auto" or (isinstance(context_weight, (int, float)) and context_weight > 0)):
@@ -312,6 +317,7 @@ class PersistentHomologyCounter:
         self.min_cluster_size = int(min_cluster_size)
         self.context_weight = context_weight if context_weight == "auto" else float(context_weight)
         self.bound_by_l_max = bool(bound_by_l_max)
+        self.balance = bool(balance)
 
     def bound(self, z: np.ndarray) -> float:
         """The bound of the filtration of the scaled points z (N, D): L_max, or inf with ``bound_by_l_max=False``."""
@@ -350,16 +356,18 @@ class PersistentHomologyCounter:
             scans.append(self._analyse(z, w, m, _merges(buf, len(z), self.bound(z))))
         return scans
 
-    def _balance(self, x: np.ndarray, n_context: int, start: dict, m: int) -> list[dict]:
-        """Step 5's re-weighting from the partition ``start``: the analyses at the balanced weights, in order,
-        until a weight repeats (within 1 %) or ``MAX_BALANCE_STEPS``."""
-        steps = [start]
+    def _balance(self, x: np.ndarray, n_context: int, scans: list[dict], start: dict, m: int) -> list[dict]:
+        """Step 5's re-weighting from the partition ``start``: the analyses at the balanced weights, in order, until
+        the weight of the current partition is its own (within 1 %), a weight repeats, or ``MAX_BALANCE_STEPS``. A
+        weight the scan analysed already is taken from ``scans``."""
+        path = [start]
         for _ in range(MAX_BALANCE_STEPS):
-            w = balance_weight(x, n_context, steps[-1]["labels"])
-            if any(abs(np.log(w / r["weight"])) < 0.01 for r in steps):
-                break
-            steps.append(self._scan(x, n_context, (w,), m)[0])
-        return steps[1:]
+            w = balance_weight(x, n_context, path[-1]["labels"])
+            known = [r for r in path + scans if abs(np.log(w / r["weight"])) < 0.01]
+            if known and any(known[0] is r for r in path):
+                break  # a fixed point (the current weight) or a cycle
+            path.append(known[0] if known else self._scan(x, n_context, (w,), m)[0])
+        return path[1:]
 
     def fit(self, x: np.ndarray, n_context: int) -> HomologyResult:
         """Count the components of x.
@@ -384,7 +392,7 @@ class PersistentHomologyCounter:
         weights = CONTEXT_WEIGHTS if auto else (1.0 if one_block else self.context_weight,)
         scans = self._scan(x, n_context, weights, m)
         best = max(scans, key=lambda r: r["score"])  # first (smallest weight) wins ties
-        balanced = self._balance(x, n_context, best, m) if auto else []
+        balanced = self._balance(x, n_context, scans, best, m) if auto and self.balance else []
         final = balanced[-1] if balanced else best
         finite, threshold = final["finite"], final["threshold"]
         kept = finite[(finite[:, 1] - finite[:, 0]) > threshold]
