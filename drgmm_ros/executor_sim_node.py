@@ -17,8 +17,8 @@ The arm
   controller's rules reject (joints other than its own, times not strictly increasing, a non-zero last velocity
   unless ``allow_nonzero_velocity_at_trajectory_end``, efforts, ragged points, ...) is rejected by the goal callback
   (no result, as the real controller does), with its reason in the log and on ``/diagnostics``. An accepted goal
-  preempts the running one (aborted, INVALID_GOAL), is executed at ``update_rate`` with feedback every cycle, and
-  ends with the controller's error code and string: SUCCESSFUL, PATH_TOLERANCE_VIOLATED (a first point at t = 0
+  preempts the running one (aborted, INVALID_GOAL), is executed at ``update_rate`` with feedback every timer
+  period (every cycle in real time; the last cycle's when ``real_time_factor`` runs several per period), and ends with the controller's error code and string: SUCCESSFUL, PATH_TOLERANCE_VIOLATED (a first point at t = 0
   farther than the path tolerance from the arm aborts at once), GOAL_TOLERANCE_VIOLATED; a cancel holds the arm
   where it is and answers canceled.
 * subscribes ``drgmm/joint_trajectory`` (``trajectory_msgs/JointTrajectory``, RELIABLE): the controller's topic
@@ -71,6 +71,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from typing import Any
 
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.node import Node
@@ -293,20 +294,27 @@ class ExecutorSimNode(Node):
         self.get_logger().info(f"{what} accepted: {len(goal.points)} points over {goal.duration:.2f} s")
 
     def _cycle(self) -> None:
-        """One timer period: ``real_time_factor`` control cycles (on average), then joint_states."""
+        """One timer period: ``real_time_factor`` control cycles (on average), then the latest cycle's feedback of
+        the goal still executing (one per period, the rate a real arm's controller publishes it at on the wall
+        clock, however fast the simulated clock runs) and joint_states."""
         try:
             self._owed += self.real_time_factor
             n, self._owed = int(self._owed), self._owed - int(self._owed)
             ros = self.get_clock().now()
+            feedback = None
             for _ in range(n):
-                self._control_cycle(ros)
+                feedback = self._control_cycle(ros) or feedback
+            active = self._goal
+            if feedback is not None and active is not None and active.result is None:
+                active.handle.publish_feedback(conv.fjt_feedback_to_msg(feedback, stamp=ros.to_msg()))
             state = dataclasses.replace(self.arm.joint_state(self.arm_now), stamp=ros.nanoseconds * 1e-9)
             self.joint_state_pub.publish(conv.joint_state_to_msg(state))
         except Exception as exc:  # pragma: no cover - never let the timer take the node down
             self.get_logger().error(f"control cycle: {type(exc).__name__}: {exc}")
 
-    def _control_cycle(self, ros) -> None:
-        """One control cycle of the arm's clock: cancel requests, the controller's step, feedback and results."""
+    def _control_cycle(self, ros) -> Any:
+        """One control cycle of the arm's clock: cancel requests, the controller's step and results; returns the
+        step's feedback for the executing goal (None when there is none)."""
         self._cycles += 1
         now = self.arm_now
         self._offset = ros.nanoseconds * 1e-9 - now
@@ -316,13 +324,14 @@ class ExecutorSimNode(Node):
             for exe in ended:
                 self._execution_ended(exe)
         step = self.arm.step(now)
+        feedback = None
         if active is not None and active.result is None:
-            if step.feedback is not None:
-                active.handle.publish_feedback(conv.fjt_feedback_to_msg(step.feedback, stamp=ros.to_msg()))
+            feedback = step.feedback
             if step.result is not None:
                 active.result = step.result
         for exe in step.ended:
             self._execution_ended(exe)
+        return feedback
 
     def _execution_ended(self, exe: Execution) -> None:
         self._publish(self.core.add_execution(exe, time.monotonic()))
