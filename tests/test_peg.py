@@ -416,8 +416,9 @@ def test_dr_study_quick_levels_arms_and_paired_statistics(task_and_models):
         diff = (curves[(st["levels"].index(lv), "rwr_gmm_dr")][:, 1:]
                 - curves[(st["levels"].index(lv), "rwr_gmm")][:, 1:]).mean(axis=1)
         assert p["mean_over_updates"]["mean"] == pytest.approx(diff.mean())
-    # the level None is the experiment itself: its arms repeat the experiment's trials (same models and seeds)
-    start = peg.fit_model("rwr_gmm_dr", task, task_and_models[1], 0)
+    assert all(m["n_components"] == peg.STUDY_K for lv in st["levels"] for m in lv["models"].values())
+    # the level None: the experiment's demonstrations, contexts and seeds, the arm's model with K = 4
+    start = peg.fit_model("rwr_gmm_dr", task, task_and_models[1], 0, n_components=peg.STUDY_K)
     ref = peg.run_rwr_trial(start, task, 4, 20, *peg._trial_rngs(0, 1, "rwr_gmm_dr"))["curve"]
     np.testing.assert_array_equal(curves[(0, "rwr_gmm_dr")][1], ref)
 

@@ -41,8 +41,8 @@ context GMM; every method sees the same context sequence in a trial (common rand
 The DR study (``run(..., study="dr")``, ``drgmm experiment peg --study dr``, results.json key ``dr_study``): for
 each level of ``STUDY_LEVELS`` the demonstrations get the weight jitter that puts about that fraction of their
 weight variance outside the dominant 4-D subspace (``tasks.peg.with_outside_variance``; measured fraction
-reported), and the arms ``STUDY_ARMS`` (DR by eq. 30, DR with M_f = 4 and K = 4, no DR) run Algorithm 1 with the
-experiment's settings and seeds (``run_dr_study``, ``study_statistics``).
+reported), and the arms ``STUDY_ARMS`` (DR by eq. 30, DR with M_f = 4, no DR; K = 4 in each) run Algorithm 1
+with the experiment's settings and seeds (``run_dr_study``, ``study_statistics``).
 
 Every trajectory is decoded by the one decoder, ``promp.decode``: ``DrGmmModel.decoder`` for the latents,
 ``PegTask.decoder`` (``promp.decoding_matrix``) for C-REPS's ProMP weights.
@@ -375,17 +375,16 @@ def ph_seed_study(n_seeds: int = 10, n_per_component: int = 20) -> list[dict[str
 #: Algorithm 2's settings of each RWR model (besides n_basis = N_f and the seed); K by persistent homology unless
 #: given. No DR: M_f = d N_f and no EM refinement (Omega stays the orthonormal PCA basis, so nu is the ProMP weight
 #: vector rotated; the EM of Omega is not identifiable when M_f exceeds the data's dimension and degenerates).
-#: rwr_gmm_dr_mf4 (the DR study only): M_f fixed at the demonstrated family's dimension instead of eq. (30) and
-#: K = 4, the task's actions (persistent homology finds only 2 in the 6-D x of the noisiest demonstrations, which
-#: would confound the dimension with the number of actions; the other arms find 4 at every level).
+#: rwr_gmm_dr_mf4 (the DR study only): M_f fixed at the demonstrated family's dimension instead of eq. (30).
 MODEL_SETTINGS = {"rwr_gmm_dr": {"rho": 0.98}, "rwr_dr": {"rho": 0.98, "n_components": 1},
                   "rwr_gmm": {"n_latent": "all", "dr_max_iter": 0},
-                  "rwr_gmm_dr_mf4": {"n_latent": FAMILY_DIM, "n_components": 4}}
+                  "rwr_gmm_dr_mf4": {"n_latent": FAMILY_DIM}}
 
 
-def fit_model(name: str, task: PegTask, demos: DemoSet, seed: int = 0) -> DrGmmModel:
-    """Algorithm 2 with the settings :data:`MODEL_SETTINGS` of ``name`` (``"all"`` latents = d N_f)."""
-    kw = dict(MODEL_SETTINGS[name])
+def fit_model(name: str, task: PegTask, demos: DemoSet, seed: int = 0, **override: Any) -> DrGmmModel:
+    """Algorithm 2 with the settings :data:`MODEL_SETTINGS` of ``name`` (``"all"`` latents = d N_f), updated by
+    ``override`` (e.g. n_components)."""
+    kw = dict(MODEL_SETTINGS[name], **override)
     if kw.get("n_latent") == "all":
         kw["n_latent"] = N_DOFS * task.n_basis
     return DrGmmModel(n_basis=task.n_basis, seed=seed, **kw).fit(demos)
@@ -505,8 +504,12 @@ def starved_components(trials: dict[int, dict]) -> dict[str, Any] | None:
 STUDY_LEVELS = (None, 0.01, 0.03, 0.1, 0.3)
 QUICK_STUDY_LEVELS = (None, 0.1)
 STUDY_ARMS = ("rwr_gmm_dr", "rwr_gmm_dr_mf4", "rwr_gmm")
-STUDY_LABELS = {"rwr_gmm_dr": "DR, M_f by eq. (30), rho = 0.98", "rwr_gmm_dr_mf4": f"DR, M_f = {FAMILY_DIM}, K = 4",
+STUDY_LABELS = {"rwr_gmm_dr": "DR, M_f by eq. (30), rho = 0.98", "rwr_gmm_dr_mf4": f"DR, M_f = {FAMILY_DIM}",
                 "rwr_gmm": "no DR (20-D)"}
+#: K of every arm of the study: the task's 4 actions, so that the arms differ by the dimension only (persistent
+#: homology's K depends on the noise level and the space: with the rule of f0d58e9 it fell to 2 at 2.5 % and 1 at
+#: 25 % out-of-subspace variance, which then decided the comparison; docs/results.md, section C)
+STUDY_K = 4
 STUDY_METHOD = {"rwr_gmm_dr": "rwr_gmm_dr", "rwr_gmm_dr_mf4": "rwr_gmm_dr", "rwr_gmm": "rwr_gmm"}
 
 
@@ -514,8 +517,8 @@ def run_dr_study(task: PegTask, seed: int, cfg: dict, levels: tuple = STUDY_LEVE
                  progress: bool = True) -> tuple[dict[str, Any], dict]:
     """When does DR learn faster? Per level of out-of-subspace variance (:func:`tasks.peg.with_outside_variance`),
     demonstrations drawn as in the experiment (generator ``[seed, 0]``), the three arms :data:`STUDY_ARMS` fitted
-    by Algorithm 2 and run by Algorithm 1 with the experiment's ``cfg``, contexts and seeds (so the level None
-    repeats the experiment's rwr_gmm_dr and rwr_gmm exactly).
+    by Algorithm 2 with K = :data:`STUDY_K` and run by Algorithm 1 with the experiment's ``cfg``, contexts and
+    seeds.
 
     Returns
     -------
@@ -530,7 +533,7 @@ def run_dr_study(task: PegTask, seed: int, cfg: dict, levels: tuple = STUDY_LEVE
         lt = task if level is None else with_outside_variance(task, level, seed=seed)
         demos = make_demos(lt, 20, np.random.default_rng([int(seed), 0]))
         W = ProMP(n_basis=task.n_basis).fit(demos.trajectories).weights_
-        models = {a: fit_model(a, lt, demos, seed) for a in STUDY_ARMS}
+        models = {a: fit_model(a, lt, demos, seed, n_components=STUDY_K) for a in STUDY_ARMS}
         info.append({"nominal": level, "weight_jitter": lt.weight_jitter, "measured": variance_outside(W),
                      "outside_omega": {a: _outside_span(W, models[a].dr_.omega_) for a in STUDY_ARMS},
                      "models": {a: {"n_latent": int(m.n_latent_), "n_components": int(m.gmm_.n_components)}
@@ -877,7 +880,8 @@ def _dr_study_section(st: dict) -> list[str]:
 
     lines = ["## When does DR learn faster? (--study dr)", "",
              f"Wall time {st['wall_seconds']:.1f} s. Per level: the demonstrations' weight variance outside their "
-             "dominant 4-D subspace (nominal / measured), per arm M_f and K, the final reward, the updates to 90 % "
+             "dominant 4-D subspace (nominal / measured), per arm M_f and K (4 in every arm), the final reward, the "
+             "updates to 90 % "
              "of the arm's own gain (per trial, mean ± 95 % CI) and the paired difference to no DR of the mean "
              "reward over all updates.", "",
              "| outside variance (nominal / measured) | arm | M_f, K | initial reward | final reward | updates to "
