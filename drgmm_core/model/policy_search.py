@@ -384,7 +384,7 @@ def rwr_intercept_update(gmm: GMM, prior_counts: np.ndarray, n_context: int, X: 
                          components: np.ndarray, forgetting: float = 1.0) -> tuple[GMM, np.ndarray, dict]:
     """The reward-weighted update of the conditional means only: each component's latent intercept moves, its
     regression on the context, its conditional covariance, its context marginal and the mixing weights stay
-    (docs/derivations.md, section 7; docs/learning.md says when and why).
+    (docs/derivations.md, section 6c; docs/learning.md says when and why).
 
     For component k with the old joint N(mu_k, Sigma_k) over x = [s; nu], the conditional mean is
     mu_k(s) = mu_k^nu + A_k (s - mu_k^s), A_k = Sigma_k^{nu s} (Sigma_k^{ss})^-1 (eq. 16). With the residuals
