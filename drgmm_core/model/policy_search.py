@@ -13,6 +13,9 @@
   keeping the old model as a prior of pseudo-counts lambda * N_k^0 (forgetting factor lambda, eq. 29).
   The covariance update pools the old sufficient statistics exactly (the paper's eq. 28 drops the term
   N_k^0 (mu_k^0 - mu_k)(mu_k^0 - mu_k)^T and writes N_k^N for N_k^0); see docs/derivations.md.
+* ``rwr_intercept_update`` — the same weighted update restricted to the components' latent intercepts (their
+  regressions, covariances, context marginals and weights kept), for batches too small to re-estimate a joint
+  covariance; docs/derivations.md, section 6c.
 """
 
 from __future__ import annotations
