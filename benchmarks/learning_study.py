@@ -1,8 +1,8 @@
 """How fast the demo's learner removes a teacher's systematic error (issue 11): the demo's loop in one process.
 
-Run:  .venv/bin/python benchmarks/learning_study.py [--offset 0.04] [--seeds 5] [--episodes 100]
-          [--exploration 0.3] [--batch-size 10] [--forgetting 0.95] [--epsilon 0.5] [--reps global|per_component]
-          [--scope joint|conditional_mean]
+Run:  .venv/bin/python benchmarks/learning_study.py [--offset 0.04] [--seeds 5] [--episodes 100]   (defaults: the demo's)
+          [--exploration 1] [--batch-size 10] [--forgetting 0.25] [--epsilon 1] [--reps global|per_component]
+          [--scope conditional_mean|joint]
           [--json OUT]
 
 The start model is Algorithm 2 on 40 feeding demonstrations taught with the mannequin's mouth ``--offset`` metres

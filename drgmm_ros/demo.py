@@ -45,23 +45,15 @@ from typing import Any, Callable
 import numpy as np
 
 from drgmm_core.errors import DrgmmInputError
-from drgmm_core.experiments.learning_demo import (alternating_food, controller_error, heldout_contexts,
-                                                  heldout_evaluation, write_report)
+from drgmm_core.experiments.learning_demo import (LearningSettings, alternating_food, controller_error,
+                                                  heldout_contexts, heldout_evaluation, write_report)
 
 from . import env
 from .resources import params_file
 
-# Learning settings of the demo (docs/learning.md derives them): the start model is the mistaught one (its teacher
-# fed a mouth 4 cm to the side of where the head tag puts it, drgmm_core.experiments.shipped.MISTAUGHT_OFFSET);
-# a batch of 10 holds ~5 rollouts per component, far fewer than the 34 dimensions of [context; latent], so an
-# update moves the components' conditional means only (scope conditional_mean) and may then take a large share of
-# the new rollouts (forgetting 0.25: the share tends to 1 - lambda); the exploration is the model's own width
-# (the step of an update is proportional to it), epsilon = 1 as in the peg experiment.
+#: the start model: taught with a 4 cm error (drgmm_core.experiments.shipped.MISTAUGHT_OFFSET) that the learner
+#: removes with the settings of drgmm_core.experiments.learning_demo.LearningSettings (docs/learning.md)
 START_MODEL = "feeding_mistaught"
-EXPLORATION = 1.0
-FORGETTING = 0.25
-EPSILON = 1.0
-SCOPE = "conditional_mean"
 USES_ROBOT = ("policy", "executor_sim")  # the nodes that read robot.yaml (the tool they plan / score)
 #: the simulated arm runs this many times faster than real time in the demo (a 10 s motion in half a second)
 SIM_SPEED = 20.0
@@ -117,22 +109,25 @@ class Processes:
         return codes
 
 
-def start_nodes(procs: Processes, model_path: Path, learn_dir: Path, batch_size: int, seed: int) -> None:
-    """The five nodes, with the demo's learning settings, the perception's context stream remapped and the policy
-    acting on Act goals only, through the simulated arm's action."""
+def start_nodes(procs: Processes, model_path: Path, learn_dir: Path, batch_size: int, seed: int,
+                learning: LearningSettings = LearningSettings()) -> None:
+    """The five nodes, with the demo's learning settings (``batch_size`` replaces ``learning``'s), the
+    perception's context stream remapped and the policy acting on Act goals only, through the simulated arm's
+    action."""
+    st = learning
     procs.start("camera_sim", "camera_sim_node", [*_params("camera_sim"), "-p", f"seed:={seed}"])
     procs.start("perception", "perception_node", [*_params("perception"),
                                                   "-r", "drgmm/context:=demo/context_stream"])
     procs.start("policy", "policy_node", [*_params("policy"), "-p", f"model_path:={model_path}",
-                                          "-p", "mode:=sample", "-p", f"exploration:={EXPLORATION}",
+                                          "-p", "mode:=sample", "-p", f"exploration:={st.exploration!r}",
                                           "-p", f"seed:={seed}", "-p", "act_on_context:=false",
                                           "-p", f"controller_action:={ARM_ACTION}"])
     procs.start("executor", "executor_sim_node", [*_params("executor_sim"), "-p", f"controller_action:={ARM_ACTION}",
                                                   "-p", f"real_time_factor:={SIM_SPEED!r}"])
     procs.start("learner", "learner_node", [*_params("learner"), "-p", f"model_path:={model_path}",
                                             "-p", f"out_dir:={learn_dir}", "-p", f"batch_size:={batch_size}",
-                                            "-p", f"forgetting:={FORGETTING}", "-p", f"epsilon:={EPSILON}",
-                                            "-p", f"scope:={SCOPE}"])
+                                            "-p", f"forgetting:={st.forgetting!r}", "-p", f"epsilon:={st.epsilon!r}",
+                                            "-p", f"reps:={st.reps}", "-p", f"scope:={st.scope}"])
 
 
 class Coordinator:

@@ -66,3 +66,16 @@ def test_simulate_learning_updates_every_batch_and_is_deterministic(taught):
     assert not np.allclose(a[-1].gmm_.means, bad.gmm_.means)
     pc = simulate_learning(bad, 12, LearningSettings(1.0, 4, 0.9, 1.0, "per_component"), seed=2)
     assert len(pc) == len(a) and not np.allclose(pc[-1].gmm_.means, a[-1].gmm_.means)  # the components' REPS
+
+
+def test_the_demos_settings_remove_part_of_the_shipped_mistaught_models_error():
+    """The demo's start model and learning settings (LearningSettings' defaults), in one process: within 50
+    episodes the held-out mouth error falls and the reward rises beyond the first version's 95 % interval."""
+    from drgmm_core.experiments.shipped import path_of
+
+    start = DrGmmModel.load(path_of("feeding_mistaught"))
+    versions = simulate_learning(start, 50, LearningSettings(), seed=0)
+    h = heldout_evaluation([versions[0], versions[-1]], heldout_contexts())
+    assert len(versions) >= 5 and h["mouth_error_mm"][0] > 35.0, h
+    assert h["mouth_error_mm"][1] < h["mouth_error_mm"][0] - 8.0, h
+    assert h["reward_mean"][1] - h["reward_ci95"][1] > h["reward_mean"][0] + h["reward_ci95"][0], h

@@ -114,15 +114,19 @@ def _mean(v: np.ndarray) -> float:
 
 @dataclass(frozen=True)
 class LearningSettings:
-    """The learning loop's settings (the demo's nodes get the same: policy ``exploration``, learner
-    ``batch_size``, ``forgetting``, ``epsilon``; docs/learning.md derives them)."""
+    """The learning loop's settings; the defaults are ``drgmm demo``'s (its nodes get them: policy
+    ``exploration``, learner ``batch_size``, ``forgetting``, ``epsilon``, ``reps``, ``scope``). docs/learning.md
+    derives them: a batch of 10 holds ~5 rollouts per component, fewer than the 34 dimensions of [context; latent],
+    so an update moves the components' conditional means only and may take a large share of the new rollouts
+    (forgetting 0.25: the share tends to 1 - lambda); the exploration is the model's own width (an update's step
+    is proportional to it); epsilon 1 as in the peg experiment."""
 
-    exploration: float = 0.3
+    exploration: float = 1.0
     batch_size: int = 10
-    forgetting: float = 0.95
-    epsilon: float = 0.5
+    forgetting: float = 0.25
+    epsilon: float = 1.0
     reps: str = "global"  # DrGmmModel.update's REPS: "global" (Algorithm 1) or "per_component"
-    scope: str = "joint"  # DrGmmModel.update's scope: "joint" (Algorithm 1) or "conditional_mean"
+    scope: str = "conditional_mean"  # DrGmmModel.update's scope: "joint" (Algorithm 1) or "conditional_mean"
 
 
 def simulate_learning(model, n_episodes: int, settings: LearningSettings = LearningSettings(), seed: int = 0,
