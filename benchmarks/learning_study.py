@@ -2,7 +2,7 @@
 
 Run:  .venv/bin/python benchmarks/learning_study.py [--offset 0.04] [--seeds 5] [--episodes 100]   (defaults: the demo's)
           [--exploration 1] [--batch-size 10] [--forgetting 0.25] [--epsilon 1] [--reps global|per_component]
-          [--scope conditional_mean|joint]
+          [--scope conditional_mean|joint] [--rho R]
           [--json OUT]
 
 The start model is Algorithm 2 on 40 feeding demonstrations taught with the mannequin's mouth ``--offset`` metres
@@ -24,14 +24,16 @@ import time
 import numpy as np
 
 
-def study(offset: float, seeds: int, episodes: int, settings) -> dict:
+def study(offset: float, seeds: int, episodes: int, settings, rho: float | None = None) -> dict:
     from drgmm_core.experiments.feeding import RHO, make_feeding_demos
     from drgmm_core.experiments.learning_demo import heldout_contexts, heldout_evaluation, simulate_learning
     from drgmm_core.model import DrGmmModel
     from drgmm_core.tasks.feeding import feeding_robot
 
     robot = feeding_robot()
-    start = DrGmmModel(n_basis=15, rho=RHO, seed=0).fit(make_feeding_demos(20, seed=0, mouth_offset=(offset, 0, 0)))
+    start = DrGmmModel(n_basis=15, rho=RHO if rho is None else rho, seed=0).fit(
+        make_feeding_demos(20, seed=0, mouth_offset=(offset, 0, 0)))
+    print(f"start model: M_f = {start.n_latent_}, K = {start.gmm_.n_components}", flush=True)
     contexts = heldout_contexts()
     runs = []
     for sd in range(seeds):
@@ -43,7 +45,8 @@ def study(offset: float, seeds: int, episodes: int, settings) -> dict:
         print(f"seed {sd}: {len(versions) - 1} updates, mouth {h['mouth_error_mm'][0]:.1f} -> "
               f"{h['mouth_error_mm'][-1]:.1f} mm, reward {h['reward_mean'][0]:.3f} -> {h['reward_mean'][-1]:.3f} "
               f"({h['seconds']:.1f} s)", flush=True)
-    return {"offset": offset, "episodes": episodes, "settings": vars(settings), "runs": runs}
+    return {"offset": offset, "episodes": episodes, "rho": rho, "n_latent": int(start.n_latent_),
+            "settings": vars(settings), "runs": runs}
 
 
 def report(res: dict) -> None:
@@ -80,11 +83,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--epsilon", type=float, default=d.epsilon)
     ap.add_argument("--reps", default=d.reps, choices=("global", "per_component"))
     ap.add_argument("--scope", default=d.scope, choices=("joint", "conditional_mean"))
+    ap.add_argument("--rho", type=float, help="variance kept by the DR of the start model (default: the shipped "
+                    "feeding models', 0.998)")
     ap.add_argument("--json", help="write the per-seed, per-version figures here")
     a = ap.parse_args(argv)
     configure_blas(1)
     st = LearningSettings(a.exploration, a.batch_size, a.forgetting, a.epsilon, a.reps, a.scope)
-    res = study(a.offset, a.seeds, a.episodes, st)
+    res = study(a.offset, a.seeds, a.episodes, st, a.rho)
     report(res)
     if a.json:
         with open(a.json, "w") as fh:
