@@ -46,8 +46,8 @@ model's, a component or weights size that does not fit the model, non-finite rew
 a ``warn`` status naming the problem, nothing journaled, no ack; the node stays up.
 
 Parameters (``ros2_ws/src/drgmm_bringup/config/learner.yaml``): model_path, out_dir, batch_size, forgetting,
-epsilon, reps, scope, qos_depth, status_period, update_delay. All are read-only at run time (the journal replay recomputes an
-interrupted update with the settings it was started with); a value outside its range stops the node at start with
+epsilon, reps, scope, qos_depth, status_period, update_delay. All are read-only at run time (the journal replay
+recomputes an interrupted update with the settings it was started with); a value outside its range stops the node at start with
 one line on stderr and exit code 2, as does an unreadable model file.
 """
 
