@@ -273,3 +273,17 @@ def test_the_policy_checks_the_curve_the_simulated_arm_runs():
             arm = interpolate(h, pts[k], pts[k + 1], x * h)
             for mine, theirs in zip(ours, (arm.positions, arm.velocities, arm.accelerations)):
                 np.testing.assert_allclose(mine[0], theirs, rtol=1e-9, atol=1e-9)
+
+
+def test_the_control_loops_quintic_is_the_interpolants_on_one_segment():
+    from drgmm_core.robot.timing import quintic_segment, sample_interpolant
+
+    rng = np.random.default_rng(11)
+    for _ in range(100):
+        h = rng.uniform(0.01, 3.0)
+        P, V, A = rng.normal(size=(3, 2, 7))
+        tau = rng.uniform(-0.5, h + 0.5)
+        fast = quintic_segment(h, (P[0], V[0], A[0]), (P[1], V[1], A[1]), tau)
+        ref = sample_interpolant([0.0, h], P, V, A, [min(max(tau, 0.0), h)])
+        for x, y in zip(fast, ref):
+            np.testing.assert_allclose(x, y[0], rtol=1e-9, atol=1e-9)

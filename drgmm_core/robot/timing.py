@@ -115,6 +115,34 @@ def sample_interpolant(times, positions, velocities, accelerations, t) -> tuple[
     return q, qd, qdd
 
 
+def quintic_segment(duration: float, start, end, elapsed: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`sample_interpolant` on one segment at one time, for a control loop: the same quintic (the same
+    Hermite data and basis), without the general path's checks and batching (about a tenth of its time).
+
+    Parameters
+    ----------
+    duration : float
+        Seconds from ``start`` to ``end``, > 0.
+    start, end : tuple of three array-like, shape (n,)
+        (positions, velocities, accelerations) of the segment's points.
+    elapsed : float
+        Seconds after ``start``; clamped to [0, duration].
+
+    Returns
+    -------
+    q, qdot, qddot : ndarray, shape (n,)
+    """
+    h = float(duration)
+    (p0, v0, a0), (p1, v1, a1) = ((np.asarray(x, float) for x in pt) for pt in (start, end))
+    x = min(max(float(elapsed) / h, 0.0), 1.0)
+    x2, x3 = x * x, x * x * x
+    basis = np.array([[1.0, x, x2, x3, x3 * x, x3 * x2],  # x^k, its first and second derivatives
+                      [0.0, 1.0, 2 * x, 3 * x2, 4 * x3, 5 * x3 * x],
+                      [0.0, 0.0, 2.0, 6 * x, 12 * x2, 20 * x3]]) @ _HERMITE
+    q, qd, qdd = basis @ _segment_data(h, p0, v0, a0, p1, v1, a1)
+    return q, qd / h, qdd / (h * h)
+
+
 def interpolant_peaks(times, positions, velocities, accelerations, samples: int = CHECK_SAMPLES
                       ) -> tuple[np.ndarray, np.ndarray]:
     """Largest |velocity| and |acceleration| of each joint on the controller's curve through the points.

@@ -23,6 +23,7 @@ motion that starts at cycle 77 of a 100 Hz clock come out one cycle longer than 
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass, field, replace
 from enum import IntEnum
@@ -31,7 +32,7 @@ from typing import Mapping, NamedTuple, Sequence
 import numpy as np
 
 from ..errors import DrgmmInputError
-from ..robot.timing import sample_interpolant
+from ..robot.timing import quintic_segment
 
 FLOAT32_EPS = float(np.finfo(np.float32).eps)  # the real controller's "zero" for velocities and the -1 tolerance
 COMMAND_INTERFACES = ("position", "velocity", "acceleration")  # effort (a PID on effort) is not simulated
@@ -486,8 +487,8 @@ def interpolate(duration: float, a: _Point | TrajectoryPoint, b: _Point | Trajec
         return JointSample(pa + slope * tau, slope, zero)
     va, vb = np.asarray(a.velocities, float), np.asarray(b.velocities, float)
     if has_a:  # the quintic: the one the policy's timing plans with (drgmm_core.robot.timing)
-        q, qd, qdd = sample_interpolant([0.0, T], [pa, pb], [va, vb], [a.accelerations, b.accelerations], [tau])
-        return JointSample(q[0], qd[0], qdd[0])
+        q, qd, qdd = quintic_segment(T, (pa, va, a.accelerations), (pb, vb, b.accelerations), tau)
+        return JointSample(q, qd, qdd)
     # the cubic: positions and velocities matched at both ends (residuals of a's part, closed at b)
     D, E = pb - pa - va * T, vb - va
     c2, c3 = (3 * D - E * T) / T ** 2, (E * T - 2 * D) / T ** 3
@@ -569,13 +570,13 @@ class _Motion:
             span = _seconds(first_time - self.before_time)
             _deduce(self.before, pts[0], span)
             return interpolate(span, self.before, pts[0], _seconds(t - self.before_time)), 0, False
-        for k in range(len(pts) - 1):
+        k = bisect.bisect_right(self.times, t - self.start) - 1  # the segment [times[k], times[k + 1]) holding t
+        if k < len(pts) - 1:  # (the times increase strictly: validate_goal)
             t0, t1 = self.start + self.times[k], self.start + self.times[k + 1]
-            if t0 <= t < t1:
-                if not splines:
-                    return _full(pts[k + 1]), k, False
-                _deduce(pts[k], pts[k + 1], _seconds(t1 - t0))
-                return interpolate(_seconds(t1 - t0), pts[k], pts[k + 1], _seconds(t - t0)), k, False
+            if not splines:
+                return _full(pts[k + 1]), k, False
+            _deduce(pts[k], pts[k + 1], _seconds(t1 - t0))
+            return interpolate(_seconds(t1 - t0), pts[k], pts[k + 1], _seconds(t - t0)), k, False
         last = len(pts) - 1
         if not pts[last].positions.size and last > 0 and pts[last - 1].positions.size:
             _deduce(pts[last - 1], pts[last], pts[last].time - pts[last - 1].time)
