@@ -81,20 +81,7 @@ class LearnerNode(Node):
                              "used when out_dir holds no newer model.", read_only=True)
         out_dir = declare(self, "out_dir", DEFAULT_OUT_DIR, "Directory of the journal (journal.jsonl) and of the "
                           "versioned models model_v{N}.npz; reuse it to resume after a restart.", read_only=True)
-        batch_size = declare(self, "batch_size", 10, "Rewarded rollouts per policy update.", lo=1, hi=100000,
-                             read_only=True)
-        forgetting = declare(self, "forgetting", 0.8, "Factor (0, 1] on the old model's counts in the RWR-GMM "
-                             "update (1 = never forget the demonstrations).", lo=0.0, hi=1.0, read_only=True)
-        epsilon = declare(self, "epsilon", 0.5, "KL bound of the REPS weights (larger = greedier updates).",
-                          lo=1e-6, hi=100.0, read_only=True)
-        reps = declare(self, "reps", "global", "REPS of the update: global = one over the batch (Algorithm 1), "
-                       "per_component = one per mixture component over the rollouts it produced (a component's "
-                       "rollouts are compared among themselves; its mixing weight is not driven down by another's "
-                       "better rewards).", choices=REPS_MODES, read_only=True)
-        scope = declare(self, "scope", "joint", "What an update re-estimates: joint = every component's weight, "
-                        "mean and covariance over [context; latent] (Algorithm 1), conditional_mean = only the "
-                        "components' latent intercepts (for batches smaller than the joint dimension).",
-                        choices=UPDATE_SCOPES, read_only=True)
+        learning = declare_learning_parameters(self)
         depth = declare(self, "qos_depth", 1000, "Keep-last depth of the rollout/reward subscriptions and of the "
                         "ack publisher (RELIABLE).", lo=1, hi=1000000, read_only=True)
         period = declare(self, "status_period", 1.0, "Seconds between periodic status messages.", lo=0.05,
@@ -113,8 +100,7 @@ class LearnerNode(Node):
         rollout_topics, reward_topics = _topics("rollout_topics", rollout_topics), _topics("reward_topics",
                                                                                            reward_topics)
         out = Path(os.path.expanduser(out_dir))
-        self.learner = Learner(model_path, out, batch_size=batch_size, forgetting=forgetting, epsilon=epsilon,
-                               reps=reps, scope=scope)
+        self.learner = Learner(model_path, out, **learning)
         self.bad_inputs = 0
         self.last_bad_input = ""
         self.last_update_error = ""
@@ -301,6 +287,27 @@ def _topics(name: str, values: Sequence[str]) -> list[str]:
     if not out:
         raise DrgmmInputError(f"parameter {name} needs at least one topic name")
     return out
+
+
+
+def declare_learning_parameters(node: Node) -> dict:
+    """Declare the update's parameters (batch_size, forgetting, epsilon, reps, scope; read-only) and return them
+    as the keyword arguments of :class:`~drgmm_core.robot.learner.Learner`."""
+    batch_size = declare(node, "batch_size", 10, "Rewarded rollouts per policy update.", lo=1, hi=100000,
+                         read_only=True)
+    forgetting = declare(node, "forgetting", 0.8, "Factor (0, 1] on the old model's counts in the RWR-GMM "
+                         "update (1 = never forget the demonstrations).", lo=0.0, hi=1.0, read_only=True)
+    epsilon = declare(node, "epsilon", 0.5, "KL bound of the REPS weights (larger = greedier updates).",
+                      lo=1e-6, hi=100.0, read_only=True)
+    reps = declare(node, "reps", "global", "REPS of the update: global = one over the batch (Algorithm 1), "
+                   "per_component = one per mixture component over the rollouts it produced (a component's "
+                   "rollouts are compared among themselves; its mixing weight is not driven down by another's "
+                   "better rewards).", choices=REPS_MODES, read_only=True)
+    scope = declare(node, "scope", "joint", "What an update re-estimates: joint = every component's weight, "
+                    "mean and covariance over [context; latent] (Algorithm 1), conditional_mean = only the "
+                    "components' latent intercepts (for batches smaller than the joint dimension).",
+                    choices=UPDATE_SCOPES, read_only=True)
+    return {"batch_size": batch_size, "forgetting": forgetting, "epsilon": epsilon, "reps": reps, "scope": scope}
 
 
 def main(argv=None) -> int:

@@ -282,23 +282,31 @@ def run(node_factory: Callable[[], Node], argv: Sequence[str] | None = None,
     configure_blas(1)
     args = list(sys.argv if argv is None else argv)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        node = node_factory()
-    except Exception as exc:  # a bad parameter or a bad model file: one line, non-zero exit
-        print(f"{args[0] if args else 'node'}: error: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
     from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 
     executor = MultiThreadedExecutor(executor_threads) if executor_threads > 1 else SingleThreadedExecutor()
-    executor.add_node(node)
     signals: list[int] = []
+    building = [True]
 
     def on_signal(signum: int, _frame: Any) -> None:
         signals.append(signum)
+        if building[0] and len(signals) > 1:  # asked twice while the node is still starting: stop at once
+            raise KeyboardInterrupt
         executor.wake()
 
+    # handled from the start: a signal while the node is starting (e.g. the learner replaying its journal) lets it
+    # finish starting, then shuts it down cleanly
     old = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        node = node_factory()
+    except Exception as exc:  # a bad parameter or a bad model file: one line, non-zero exit
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+        print(f"{args[0] if args else 'node'}: error: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    building[0] = False
+    executor.add_node(node)
 
     def spin(seconds: float) -> None:
         executor.spin_once(timeout_sec=max(0.0, seconds))

@@ -277,3 +277,24 @@ def test_status_messages_name_the_node_and_carry_every_level():
                                   DiagnosticStatus(name="/b", level=b"\x07")])
     assert [(n, lv) for n, lv, _, _ in conv.statuses_from_msg(two)] == [("/a", "ok"), ("/b", "error")]
     assert conv.statuses_from_msg(DiagnosticArray()) == []
+
+
+SIGNAL_WHILE_STARTING = """
+import os, signal, sys, time
+import rclpy.node
+from drgmm_ros import node_utils
+def factory():
+    os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C while the node is still starting (e.g. replaying a journal)
+    time.sleep(0.3)
+    n = rclpy.node.Node("slow_start_node")
+    print("started", flush=True)
+    return n
+sys.exit(node_utils.run(factory, ["slow"]))
+"""
+
+
+def test_a_signal_while_the_node_is_starting_stops_it_cleanly_once_started():
+    res = subprocess.run([sys.executable, "-c", SIGNAL_WHILE_STARTING], env=ros_env(), capture_output=True,
+                         text=True, timeout=DEADLINE)
+    assert res.returncode == 0 and "started" in res.stdout, res  # before: KeyboardInterrupt in the factory, exit 1
+    assert "Traceback" not in res.stderr, res.stderr
