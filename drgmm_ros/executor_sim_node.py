@@ -18,9 +18,10 @@ The arm
   unless ``allow_nonzero_velocity_at_trajectory_end``, efforts, ragged points, ...) is rejected by the goal callback
   (no result, as the real controller does), with its reason in the log and on ``/diagnostics``. An accepted goal
   preempts the running one (aborted, INVALID_GOAL), is executed at ``update_rate`` with feedback every timer
-  period (every cycle in real time; the last cycle's when ``real_time_factor`` runs several per period), and ends with the controller's error code and string: SUCCESSFUL, PATH_TOLERANCE_VIOLATED (a first point at t = 0
-  farther than the path tolerance from the arm aborts at once), GOAL_TOLERANCE_VIOLATED; a cancel holds the arm
-  where it is and answers canceled.
+  period (every cycle in real time; the last cycle's when ``real_time_factor`` runs several per period), and ends
+  with the controller's error code and string: SUCCESSFUL, PATH_TOLERANCE_VIOLATED (a first point at t = 0 farther
+  than the path tolerance from the arm aborts at once), GOAL_TOLERANCE_VIOLATED; a cancel holds the arm where it is
+  and answers canceled.
 * subscribes ``drgmm/joint_trajectory`` (``trajectory_msgs/JointTrajectory``, RELIABLE): the controller's topic
   interface (what policy_node sends with ``controller_action`` ""): executed the same way, without result or
   tolerances of its own; a rejected one is logged and put on ``/diagnostics``.

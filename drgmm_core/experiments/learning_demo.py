@@ -1,5 +1,6 @@
 """The evaluation and the report of ``drgmm demo`` (the feeding loop with learning over DDS, ``drgmm_ros.demo``),
-ROS-free: the held-out evaluation of the mean policy before and after learning, the summary of the episodes, the
+ROS-free: the held-out evaluation of every model version's mean policy, the demo's learning loop in one process
+(:func:`simulate_learning`, its settings :class:`LearningSettings`), the summary of the episodes, the
 learning-curve figure.
 
 An episode row (one per episode of the demo) is a dict: ``episode``, ``food`` (asked for), ``status`` ("ok", "no
@@ -13,8 +14,8 @@ result, ``rollout_id`` ("" when nothing was sent to the arm) and the arm control
 from __future__ import annotations
 
 import json
-from pathlib import Path
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -101,8 +102,9 @@ def heldout_evaluation(models: list, contexts: np.ndarray, robot=None) -> dict[s
                 res = ex.execute_context(c, a.joint_names, a.times, a.positions)
                 reward[j], mouth[j] = res.reward, 1000.0 * res.mouth_distance
         acted = np.isfinite(reward)
-        for k, v in zip(keys, (int(getattr(model, "version_", i)), _mean(reward), finite_ci95(reward), _mean(mouth),
-                               finite_ci95(mouth), float(1.0 - acted.mean()))):
+        row = (int(getattr(model, "version_", i)), _mean(reward), finite_ci95(reward), _mean(mouth),
+               finite_ci95(mouth), float(1.0 - acted.mean()))
+        for k, v in zip(keys, row):
             out[k].append(v)
     return out
 
