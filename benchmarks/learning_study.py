@@ -2,7 +2,7 @@
 
 Run:  .venv/bin/python benchmarks/learning_study.py [--offset 0.04] [--seeds 5] [--episodes 100]   (defaults: the demo's)
           [--exploration 1] [--batch-size 10] [--forgetting 0.25] [--epsilon 1] [--reps global|per_component]
-          [--scope conditional_mean|joint] [--rho R]
+          [--scope conditional_mean|joint] [--max-draws 5] [--rho R]
           [--json OUT]
 
 The start model is Algorithm 2 on 40 feeding demonstrations taught with the mannequin's mouth ``--offset`` metres
@@ -83,12 +83,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--epsilon", type=float, default=d.epsilon)
     ap.add_argument("--reps", default=d.reps, choices=("global", "per_component"))
     ap.add_argument("--scope", default=d.scope, choices=("joint", "conditional_mean"))
+    ap.add_argument("--max-draws", type=int, default=d.max_draws)
     ap.add_argument("--rho", type=float, help="variance kept by the DR of the start model (default: the shipped "
                     "feeding models', 0.998)")
     ap.add_argument("--json", help="write the per-seed, per-version figures here")
     a = ap.parse_args(argv)
     configure_blas(1)
-    st = LearningSettings(a.exploration, a.batch_size, a.forgetting, a.epsilon, a.reps, a.scope)
+    st = LearningSettings(a.exploration, a.batch_size, a.forgetting, a.epsilon, a.reps, a.scope, a.max_draws)
     res = study(a.offset, a.seeds, a.episodes, st, a.rho)
     report(res)
     if a.json:

@@ -70,7 +70,7 @@ that cannot be read or does not fit the robot is refused and the old one stays.
 Parameters (``ros2_ws/src/drgmm_bringup/config/policy.yaml``)
 --------------------------------------------------------------
 Changeable at run time: model_path, follow_model_updates, mode, seed, duration, n_waypoints, the IK settings ik_*,
-max_speed_ratio, max_acceleration, max_duration, ramp, exploration, act_on_context, max_context_age,
+max_speed_ratio, max_acceleration, max_duration, ramp, exploration, max_draws, act_on_context, max_context_age,
 max_joint_state_age, controller_timeout, controller_wait. Read-only: autostart, controller_action,
 trajectory_topic, q_home, qos_depth and the robot (robot_description, urdf_path, tip_frame, tool_frame,
 tool_offset, joint_names: :func:`drgmm_ros.node_utils.declare_robot_params`, drgmm_bringup's ``robot.yaml``). A bad
@@ -125,7 +125,7 @@ SETTING_PARAMS = {
     "ik_max_iter_first": "max_iter_first", "ik_restarts": "n_restarts", "ik_damping": "damping",
     "ik_max_step": "max_step", "ik_null_gain": "null_gain", "max_speed_ratio": "max_speed_ratio",
     "max_acceleration": "max_acceleration", "max_duration": "max_duration", "ramp": "ramp",
-    "exploration": "exploration",
+    "exploration": "exploration", "max_draws": "max_draws",
 }
 SETTING_HELP = {
     "mode": "Action selection: the conditional mean of the selected component, or one sample of it.",
@@ -148,6 +148,8 @@ SETTING_HELP = {
     "ramp": "Fraction of the motion's duration spent accelerating, and again decelerating.",
     "exploration": "Sample mode: scale of the conditional standard deviation of the draws (1 = the model's own "
                    "distribution, as in the paper; smaller = less exploration noise).",
+    "max_draws": "Sample mode: draws tried per request; a draw the robot cannot run (IK, joint, velocity or "
+                 "acceleration limits) is followed by the next one (1 = answer the first draw).",
 }
 
 

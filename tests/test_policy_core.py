@@ -429,3 +429,34 @@ def test_acting_from_a_joint_state_is_deterministic(model, robot, contexts):
         if x.ok:  # the batched GMR rounds differently (as in test_batch_equals_single)
             np.testing.assert_allclose(x.positions, y.positions, atol=1e-9)
     assert p1.act_batch(contexts[:1], current=object())[0].reason == "no_joint_state"
+
+
+def test_sample_mode_draws_again_when_the_robot_cannot_run_a_draw(model, robot, contexts):
+    """max_draws: a draw the robot cannot run (here: too fast for a tight acceleration limit at wide exploration)
+    is followed by draw k = 1, 2, ... (default_rng([seed, index, k])); the first runnable one is the answer."""
+    st = PolicySettings(mode="sample", seed=5, exploration=3.0, max_acceleration=2.0, max_duration=12.0)
+    once, more = Policy(model, robot, st), Policy(model, robot, st.replace(max_draws=20))
+    failed = [i for i in range(40) if not once.act(contexts[i % len(contexts)], index=i).ok]
+    assert failed, "no draw failed: the test needs an infeasible first draw"
+    i = failed[0]
+    s = contexts[i % len(contexts)]
+    a = more.act(s, index=i)
+    assert a.ok, a
+    cond = model.condition(s)
+    L = np.linalg.cholesky(cond.covariances[a.component])
+    z = np.linalg.solve(L, a.latent - cond.means[a.component]) / 3.0
+    k = next(k for k in range(1, 20) if np.allclose(z, np.random.default_rng([5, i, k]).standard_normal(len(z)),
+                                                   atol=1e-6))
+    for j in range(1, k):  # the earlier draws are the ones the robot could not run
+        bad = Policy(model, robot, st)._run_draw(s, model.policy.condition(s[None]), 0, a.component, i, j,
+                                                  time.perf_counter(), None)
+        assert not bad.ok
+    # the first draw unchanged: max_draws 1 answers as before, and a runnable first draw is kept
+    ok = next(j for j in range(40) if j not in failed)
+    np.testing.assert_array_equal(once.act(contexts[ok % len(contexts)], index=ok).latent,
+                                  more.act(contexts[ok % len(contexts)], index=ok).latent)
+    # none runnable: the last draw's refusal, saying how many were tried
+    never = Policy(model, robot, st.replace(max_acceleration=0.01, max_duration=10.0, max_draws=3)).act(s, index=i)
+    assert isinstance(never, NoAction) and never.details["draws"] == 3
+    # the mean mode draws nothing
+    assert Policy(model, robot, PolicySettings(max_draws=5)).act(s).ok

@@ -129,6 +129,7 @@ class LearningSettings:
     epsilon: float = 1.0
     reps: str = "global"  # DrGmmModel.update's REPS: "global" (Algorithm 1) or "per_component"
     scope: str = "conditional_mean"  # DrGmmModel.update's scope: "joint" (Algorithm 1) or "conditional_mean"
+    max_draws: int = 1  # the policy's draws per request (a draw the robot cannot run is followed by the next)
 
 
 def simulate_learning(model, n_episodes: int, settings: LearningSettings = LearningSettings(), seed: int = 0,
@@ -160,7 +161,8 @@ def simulate_learning(model, n_episodes: int, settings: LearningSettings = Learn
     rng = np.random.default_rng([int(seed), 1])
     st = settings
     versions, batch = [model], []
-    pol = Policy(model, robot, PolicySettings(mode="sample", exploration=st.exploration, seed=int(seed)))
+    pol = Policy(model, robot, PolicySettings(mode="sample", exploration=st.exploration, seed=int(seed),
+                                              max_draws=st.max_draws))
     for ep in range(int(n_episodes)):
         c = random_scene(rng).context(alternating_food(ep))
         a = pol.act(c, index=ep)

@@ -101,6 +101,7 @@ SETTING_RANGES: dict[str, tuple[float, float]] = {
     "max_duration": (0.0, 3600.0),
     "ramp": (0.01, 0.5),
     "exploration": (0.0, 10.0),
+    "max_draws": (1, 100),
 }
 
 _IK = IKSettings()  # the IK defaults (frozen); the policy extrapolates the warm starts (the default)
@@ -138,6 +139,11 @@ class PolicySettings:
     exploration : float
         Sample mode draws nu = mean + exploration * L z, L the Cholesky factor of the selected component's
         conditional covariance (1: the model's own distribution, as in the paper; smaller: less noise).
+    max_draws : int
+        Sample mode: draws tried per request. A draw the robot cannot run (IK unreachable, joint limits, velocity
+        or acceleration limits, a non-finite path) is followed by the next one (``default_rng([seed, index,
+        k])`` for draw k >= 1; draw 0 is ``default_rng([seed, index])``), up to ``max_draws``; the refusal of the
+        last draw is the answer when none can run (1: the first draw's answer, as before).
 
     Attributes
     ----------
@@ -162,6 +168,7 @@ class PolicySettings:
     max_duration: float = 30.0
     ramp: float = 0.1
     exploration: float = 1.0
+    max_draws: int = 1
     ik: IKSettings = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -480,12 +487,13 @@ class Policy:
                          "responsibilities": cond.responsibilities[row].tolist()},
                         context=s, timings=timings)
 
-    def _latent(self, cond, row: int, comp: int, index: int) -> np.ndarray:
-        """The selected component's conditional mean, or in sample mode draw ``index`` from it."""
+    def _latent(self, cond, row: int, comp: int, index: int, draw: int = 0) -> np.ndarray:
+        """The selected component's conditional mean, or in sample mode draw ``draw`` of request ``index``."""
         st = self.settings
         if st.mode == "mean":
             return np.array(cond.means[row, comp])
-        z = np.random.default_rng([int(st.seed), int(index)]).standard_normal((1, cond.means.shape[2]))
+        key = [int(st.seed), int(index)] + ([int(draw)] if draw else [])
+        z = np.random.default_rng(key).standard_normal((1, cond.means.shape[2]))
         return cond.draw(np.array([row]), np.array([comp]), z, st.exploration)[0]
 
     def _ik_failure(self, s: np.ndarray, Y: np.ndarray, path: IKResult, comp: int, index: int,
@@ -577,7 +585,22 @@ class Policy:
         t1 = time.perf_counter()
         if comp < 0:
             return self._out_of_support(s, cond, row, index, {"condition_ms": 1e3 * (t1 - t0)})
-        latent = self._latent(cond, row, comp, index)
+        draws = st.max_draws if st.mode == "sample" else 1
+        for k in range(draws):  # sample mode: the next draw when the robot cannot run this one
+            out = self._run_draw(s, cond, row, comp, index, k, t0, start)
+            if out.ok:
+                return out
+            if draws > 1:
+                out.details["draws"] = k + 1
+        return out
+
+    def _run_draw(self, s: np.ndarray, cond, row: int, comp: int, index: int, draw: int, t0: float,
+                  start: tuple[np.ndarray, np.ndarray] | None) -> Action | NoAction:
+        """Steps 4-7 for one latent (the mean, or sample ``draw``): decode, IK, timing (``t0``: the request's
+        start; ``condition_ms`` is the first draw's GMR time, 0 for the next draws)."""
+        st = self.settings
+        t1 = time.perf_counter()
+        latent = self._latent(cond, row, comp, index, draw)
         Y = self.model.decoder(st.n_waypoints) @ latent  # (T, 6)
         if not np.all(np.isfinite(Y)):
             return NoAction(index, "bad_trajectory", "the decoded end-effector trajectory is not finite",
@@ -589,7 +612,8 @@ class Policy:
         else:
             path = self.ik.solve_path(P, R, start[0], (self.start_seeds[comp], self.robot.q_home), st.ik)
         t3 = time.perf_counter()
-        timings = {"condition_ms": 1e3 * (t1 - t0), "decode_ms": 1e3 * (t2 - t1), "ik_ms": 1e3 * (t3 - t2)}
+        timings = {"condition_ms": 1e3 * (t1 - t0) if draw == 0 else 0.0, "decode_ms": 1e3 * (t2 - t1),
+                   "ik_ms": 1e3 * (t3 - t2)}
         if not path.success:
             return self._ik_failure(s, Y, path, comp, index, timings)
         return self._timed(s, cond, row, comp, latent, Y, path, index, timings, t0, start)

@@ -3,7 +3,7 @@
 # shared with executor_sim_node. policy_node is a managed (lifecycle) node; with autostart it configures and
 # activates itself. Changeable at run time (ros2 param set /policy_node NAME VALUE): model_path,
 # follow_model_updates, mode, seed, duration, n_waypoints, the ik_* settings, max_speed_ratio, max_acceleration,
-# max_duration, ramp, exploration, act_on_context, max_context_age, max_joint_state_age, controller_timeout,
+# max_duration, ramp, exploration, max_draws, act_on_context, max_context_age, max_joint_state_age, controller_timeout,
 # controller_wait. Read-only: autostart, controller_action, trajectory_topic, q_home, qos_depth and the robot.
 # Override on the command line, e.g. for a real arm driven by ros2_control:
 #   ros2 run drgmm_ros policy_node --ros-args --params-file robot.yaml --params-file policy.yaml \
@@ -48,6 +48,9 @@
     # sample mode: scale of the conditional standard deviation of the draws, 1 = the model's own distribution,
     # [0, 10]
     exploration: 1.0
+    # sample mode: draws tried per request; a draw the robot cannot run (IK, joint, velocity or acceleration
+    # limits) is followed by the next one, 1 = answer the first draw, [1, 100]
+    max_draws: 1
     # configure and activate at start-up (false: wait for the lifecycle transitions, e.g. from a lifecycle manager)
     # (read-only)
     autostart: true
