@@ -94,8 +94,9 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--out", default="build/demo", help="folder of the learning curve, summary and node logs")
     d.add_argument("--batch-size", type=int, default=10, help="rewarded rollouts per model update")
     d.add_argument("--seed", type=int, default=0, help="seed of the scenes and of the policy's samples")
-    d.add_argument("--model", default="feeding_mistaught", help="start model: a shipped model's name or a model "
-                   "file (default feeding_mistaught: taught with a 4 cm error that the learner removes)")
+    d.add_argument("--model", default=None, help="start model: a shipped model's name or a model file (default: "
+                   "drgmm_ros.demo.START_MODEL, feeding_mistaught, taught with a 4 cm error that the learner "
+                   "removes)")
     d.set_defaults(func=cmd_demo)
     _add_demos(sub.add_parser("demos", help="demo sets from teaching: a bag recorded while teaching -> a demo set"))
     _add_teach_sim(sub.add_parser("teach-sim", help="simulated kinesthetic teaching: camera_sim, perception, "
@@ -999,12 +1000,12 @@ def cmd_teach_sim(a: argparse.Namespace) -> int:
 
 # ----------------------------------------------------------------- main
 def cmd_demo(a: argparse.Namespace) -> None:
-    from .demo import run_demo
+    from .demo import START_MODEL, run_demo
 
     if a.episodes < 1:
         raise CliError("--episodes must be >= 1")
     try:
-        res = run_demo(a.episodes, Path(a.out), a.batch_size, a.seed, model=a.model)
+        res = run_demo(a.episodes, Path(a.out), a.batch_size, a.seed, model=a.model or START_MODEL)
     except DrgmmInputError as exc:
         raise CliError(str(exc)) from None
     print(res["text"])

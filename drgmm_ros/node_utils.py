@@ -286,11 +286,11 @@ def run(node_factory: Callable[[], Node], argv: Sequence[str] | None = None,
 
     executor = MultiThreadedExecutor(executor_threads) if executor_threads > 1 else SingleThreadedExecutor()
     signals: list[int] = []
-    building = [True]
+    node = None
 
     def on_signal(signum: int, _frame: Any) -> None:
         signals.append(signum)
-        if building[0] and len(signals) > 1:  # asked twice while the node is still starting: stop at once
+        if node is None and len(signals) > 1:  # asked twice while the node is still starting: stop at once
             raise KeyboardInterrupt
         executor.wake()
 
@@ -305,7 +305,6 @@ def run(node_factory: Callable[[], Node], argv: Sequence[str] | None = None,
         print(f"{args[0] if args else 'node'}: error: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
-    building[0] = False
     executor.add_node(node)
 
     def spin(seconds: float) -> None:

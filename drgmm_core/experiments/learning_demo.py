@@ -92,7 +92,7 @@ def heldout_evaluation(models: list, contexts: np.ndarray, robot=None) -> dict[s
     ex = FeedingExecutor(robot)
     keys = ("versions", "reward_mean", "reward_ci95", "mouth_error_mm", "mouth_error_ci95_mm", "no_action_rate")
     out: dict[str, Any] = {"n_scenes": int(len(contexts)), **{k: [] for k in keys}}
-    for i, m in enumerate(models):
+    for m in models:
         model = m if isinstance(m, DrGmmModel) else DrGmmModel.load(m)
         pol = Policy(model, robot, PolicySettings(mode="mean"))
         reward, mouth = np.full(len(contexts), np.nan), np.full(len(contexts), np.nan)
@@ -102,7 +102,7 @@ def heldout_evaluation(models: list, contexts: np.ndarray, robot=None) -> dict[s
                 res = ex.execute_context(c, a.joint_names, a.times, a.positions)
                 reward[j], mouth[j] = res.reward, 1000.0 * res.mouth_distance
         acted = np.isfinite(reward)
-        row = (int(getattr(model, "version_", i)), _mean(reward), finite_ci95(reward), _mean(mouth),
+        row = (int(model.version_), _mean(reward), finite_ci95(reward), _mean(mouth),
                finite_ci95(mouth), float(1.0 - acted.mean()))
         for k, v in zip(keys, row):
             out[k].append(v)

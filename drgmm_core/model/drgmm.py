@@ -375,13 +375,15 @@ class DrGmmModel:
             raise DrgmmInputError(f"scope must be one of {UPDATE_SCOPES}, got {scope!r}")
         S, V, R = self._check_rollouts(contexts, latents, rewards)
         x = np.hstack([S, V])
-        d, info = self._reps_weights(x, R, epsilon, reps, components, min_rollouts)
+        # the rollouts' components, once, where an option credits them (the posterior fills in the unknown ones)
+        comp = self._rollout_components(x, components) if reps == "per_component" or scope != "joint" else None
+        d, info = self._reps_weights(R, epsilon, reps, comp, min_rollouts)
         if scope == "joint":
             gmm, counts, report = rwr_gmm_update(self.gmm_, self.counts_, x, d, forgetting,
                                                  max_iter=max_iter, reg_covar=self.reg_vector_)
         else:
-            gmm, counts, report = rwr_intercept_update(self.gmm_, self.counts_, self.n_context_, x, d,
-                                                       self._rollout_components(x, components), forgetting)
+            gmm, counts, report = rwr_intercept_update(self.gmm_, self.counts_, self.n_context_, x, d, comp,
+                                                       forgetting)
         new = copy.copy(self)
         new.gmm_ = gmm
         new.counts_ = counts
@@ -427,14 +429,14 @@ class DrGmmModel:
             c[unknown] = np.argmax(self.gmm_.log_joint(x[unknown]), axis=1)
         return c
 
-    def _reps_weights(self, x: np.ndarray, R: np.ndarray, epsilon: float, reps: str,
-                      components: np.ndarray | None, min_rollouts: int) -> tuple[np.ndarray, dict[str, Any]]:
-        """The sample weights d (N,) of :meth:`update` and what ``last_update_`` reports about them."""
+    def _reps_weights(self, R: np.ndarray, epsilon: float, reps: str, components: np.ndarray | None,
+                      min_rollouts: int) -> tuple[np.ndarray, dict[str, Any]]:
+        """The sample weights d (N,) of :meth:`update` and what ``last_update_`` reports about them
+        (``components``: the rollouts' resolved components, for per_component)."""
         if reps == "global":
             res = reps_weights(R, epsilon)
             return res.sample_weights, {"eta": res.eta, "kl": res.kl}  # the keys of Algorithm 1's update
-        K = self.gmm_.n_components
-        res = per_component_reps_weights(R, self._rollout_components(x, components), K, epsilon, min_rollouts)
+        res = per_component_reps_weights(R, components, self.gmm_.n_components, epsilon, min_rollouts)
         return res.sample_weights, {
             "reps": reps, "eta": [None if np.isnan(e) else float(e) for e in res.eta], "kl": res.total_kl,
             "kl_components": res.kl.tolist(), "rollouts_per_component": res.counts.tolist(),

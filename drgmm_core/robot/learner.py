@@ -5,9 +5,9 @@ to a journal (one JSON object per line, flushed and fsync'ed) *before* it counts
 survives a SIGKILL. Every ``batch_size`` rewarded rollouts, the learner runs one policy update (REPS +
 iterative RWR-GMM, ``DrGmmModel.update``; ``reps="per_component"`` credits each rollout to the component that
 produced it, -1 = unknown: the model's most probable one), writes the new model atomically as
-``model_v{version}.npz``, and only then journals the update with the ids it consumed. On restart the journal is replayed: pending rollouts and
-rewards come back; an update that was computed but not journaled is simply computed again from the same data
-(deterministic, same version number, same file name).
+``model_v{version}.npz``, and only then journals the update with the ids it consumed. On restart the journal is
+replayed: pending rollouts and rewards come back; an update that was computed but not journaled is simply
+computed again from the same data (deterministic, same version number, same file name).
 
 Journal records: ``{"type": "rollout", "id", "context", "latent", "component", "model_version"}``,
 ``{"type": "reward", "rollout_id", "reward"}``, ``{"type": "update", "version", "path", "consumed": [...]}``.
