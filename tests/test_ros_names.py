@@ -63,10 +63,15 @@ def test_nodes_in_a_namespace_create_every_topic_under_it(arm1):
             camera_seen = any(s[0] == f"{NS}/camera_sim_node" for s in statuses)
             if next_episode.get_subscription_count() > 0 and not camera_seen:
                 next_episode.publish(Empty())  # the camera's status comes with each new episode
-            return bool(trajectories) and {f"{NS}/{e}" for e in NODES} <= {s[0] for s in statuses}
+            # the graph's node list (ros_discovery_info) can lag the nodes' data topics: the endpoints of a node
+            # are only queryable once it is listed
+            listed = {(n, ns) for n, ns in peer.node.get_node_names_and_namespaces()}
+            return (bool(trajectories) and {f"{NS}/{e}" for e in NODES} <= {s[0] for s in statuses}
+                    and all((e, NS) in listed for e in NODES))
 
         # the whole chain runs inside /arm1: image -> perception -> context -> policy -> trajectory
-        peer.wait(running, "a trajectory of /arm1/policy_node and a status of every /arm1 node")
+        peer.wait(running, "a trajectory of /arm1/policy_node, a status of every /arm1 node and every node listed "
+                  "in the graph")
         for exe in NODES:
             outside = {t for t in _endpoints(peer.node, exe) if not t.startswith(NS + "/")} - GLOBAL
             assert not outside, f"{exe} uses {sorted(outside)} outside {NS}"
