@@ -70,6 +70,7 @@ def report(res: dict) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     from drgmm_core.experiments.learning_demo import LearningSettings
+    from drgmm_core.model.drgmm import REPS_MODES, UPDATE_SCOPES
     from drgmm_core.threads import configure_blas
 
     d = LearningSettings()
@@ -81,8 +82,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--batch-size", type=int, default=d.batch_size)
     ap.add_argument("--forgetting", type=float, default=d.forgetting)
     ap.add_argument("--epsilon", type=float, default=d.epsilon)
-    ap.add_argument("--reps", default=d.reps, choices=("global", "per_component"))
-    ap.add_argument("--scope", default=d.scope, choices=("joint", "conditional_mean"))
+    ap.add_argument("--reps", default=d.reps, choices=REPS_MODES)
+    ap.add_argument("--scope", default=d.scope, choices=UPDATE_SCOPES)
     ap.add_argument("--max-draws", type=int, default=d.max_draws)
     ap.add_argument("--rho", type=float, help="variance kept by the DR of the start model (default: the shipped "
                     "feeding models', 0.998)")
