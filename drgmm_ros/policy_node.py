@@ -44,7 +44,9 @@ Interfaces (names relative: ``__ns:=/arm1`` moves them all)
   (``trajectory_msgs/JointTrajectory``, RELIABLE; positions, velocities, accelerations; stamp zero = start now) and
   the rollout right after. With ``controller_action`` (e.g. ``/panda_arm_controller/follow_joint_trajectory``) the
   node is a ``control_msgs/action/FollowJointTrajectory`` client: no server within ``controller_wait`` s ->
-  ``controller_unavailable``; no accept/reject within ``controller_timeout`` s -> ``controller_failed``; rejected
+  ``controller_unavailable``; no accept/reject within ``controller_timeout`` s -> ``controller_failed``, and the
+  goal (sent with the node's own goal id) is canceled by id on the controller's ``_action/cancel_goal`` service
+  and again if it is accepted late (a reply lost in DDS discovery must not leave the arm moving); rejected
   -> ``controller_rejected``; once accepted the rollout is published and the result awaited up to the motion's
   duration + ``controller_timeout`` (then the controller goal is canceled: ``controller_failed``); aborted or a
   non-zero error code -> ``controller_failed``; the Act result reports the controller's code and string.
@@ -87,6 +89,8 @@ from collections import deque
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+from action_msgs.msg import GoalInfo
+from action_msgs.srv import CancelGoal
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -97,6 +101,7 @@ from rclpy.task import Future
 from sensor_msgs.msg import JointState as JointStateMsg
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
+from unique_identifier_msgs.msg import UUID
 
 from drgmm_core.errors import DrgmmError, DrgmmInputError
 from drgmm_core.model import DrGmmModel
@@ -369,10 +374,13 @@ class PolicyNode(LifecycleNode):
         ]
         if self.controller is not None:
             self._entities.append(("action", self.controller))
+            # the controller's cancel service, for a goal whose answer never came (_cancel_unanswered)
+            self.controller_cancel = self.create_client(CancelGoal, f"{self.controller_action}/_action/cancel_goal")
+            self._entities.append(("client", self.controller_cancel))
 
     def _release(self) -> None:
         destroy = {"publisher": self.destroy_lifecycle_publisher, "subscription": self.destroy_subscription,
-                   "service": self.destroy_service, "action": lambda e: e.destroy()}
+                   "service": self.destroy_service, "client": self.destroy_client, "action": lambda e: e.destroy()}
         for kind, entity in reversed(self._entities):
             destroy[kind](entity)
         self._entities = []
@@ -521,9 +529,12 @@ class PolicyNode(LifecycleNode):
         if not await self._server_ready(cancel):
             return ("canceled" if cancel.done() else "unavailable"), 0, "", ""
         self._feedback(handle, "executing")
-        sent = self.controller.send_goal_async(conv.FollowJointTrajectory.Goal(trajectory=traj_msg))
+        goal_id = UUID(uuid=list(uuid.uuid4().bytes))  # ours, so that an unanswered goal can still be canceled
+        sent = self.controller.send_goal_async(conv.FollowJointTrajectory.Goal(trajectory=traj_msg),
+                                               goal_uuid=goal_id)
         if not await self._wait(sent, self.controller_timeout, cancel):
             sent.add_done_callback(self._cancel_late)  # accepted after all: stop it
+            self._cancel_unanswered(goal_id)
             return ("canceled" if cancel.done() else "no_response"), 0, "", ""
         goal = sent.result()
         if not goal.accepted:
@@ -564,6 +575,15 @@ class PolicyNode(LifecycleNode):
             if not isinstance(state, NoAction):
                 return
             await self._wait(Future(), min(POLL_PERIOD, max(1e-3, deadline - time.monotonic())))
+
+    def _cancel_unanswered(self, goal_id: UUID) -> None:
+        """Ask the controller to cancel a goal it never answered: DDS drops a reply sent before the server's reply
+        writer has matched this client, so the controller may have accepted it and be moving the arm. The cancel
+        request itself arrives (only replies are lost); an unknown goal id is refused harmlessly."""
+        self.get_logger().warning(
+            f"no answer from {self.controller_action} to goal {bytes(goal_id.uuid).hex()} within "
+            f"{self.controller_timeout:g} s: asking it to cancel that goal in case it was accepted")
+        self.controller_cancel.call_async(CancelGoal.Request(goal_info=GoalInfo(goal_id=goal_id)))
 
     @staticmethod
     def _cancel_late(sent: Future) -> None:
