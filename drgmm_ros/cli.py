@@ -149,7 +149,8 @@ def _add_act(p: argparse.ArgumentParser) -> None:
     p.add_argument("--node", default=DEFAULT_POLICY_NODE,
                    help="the policy node; its action is <node>/act, resolved in the namespace (default "
                         f"{DEFAULT_POLICY_NODE})")
-    p.add_argument("--wait", type=float, default=10.0, help="deadline in seconds for the action server to appear")
+    p.add_argument("--wait", type=float, default=10.0, help="deadline in seconds for the action server to appear, "
+                   "and then for it to accept or reject the goal (unanswered: the goal is canceled by its id)")
     p.add_argument("--timeout", type=float, default=None,
                    help="give up (and cancel the goal) after S seconds without a result (default: wait)")
     p.add_argument("--json", action="store_true",
@@ -490,9 +491,11 @@ def cmd_act(a: argparse.Namespace) -> int:
         from drgmm_core.robot.context import Context
 
         from . import conversions as conv
+        from . import goal_ids
 
         name = ros.resolve(f"{a.node.strip().rstrip('/') or DEFAULT_POLICY_NODE}/act")
         client = ActionClient(ros.node, Act, name)
+        canceller = goal_ids.cancel_client(ros.node, name)
         ros.wait_for(client.server_is_ready, a.wait, f"no Act server at {name} (is the policy node running and "
                      "active?)")
         now = ros.node.get_clock().now().nanoseconds * 1e-9 if values else 0.0  # given now, on the command line
@@ -509,11 +512,17 @@ def cmd_act(a: argparse.Namespace) -> int:
             if not a.json:
                 print(f"feedback: {fb.stage} {100 * fb.progress:.0f} %", flush=True)
 
-        sent = client.send_goal_async(goal, feedback_callback=on_feedback)
+        goal_id = goal_ids.new_goal_id()
+        sent = client.send_goal_async(goal, feedback_callback=on_feedback, goal_uuid=goal_id)
         end = time.monotonic() + a.wait
         while not sent.done():  # even after a Ctrl-C: an accepted goal must be known, to be canceled
-            if time.monotonic() >= end:
-                raise CliError(f"no answer to the goal from {name} within {a.wait:g} s")
+            if time.monotonic() >= end:  # its acceptance may have been lost: cancel it by its id
+                answer = goal_ids.cancel_by_id(canceller, goal_id)
+                stop = time.monotonic() + 2.0
+                while not answer.done() and time.monotonic() < stop:
+                    ros.spin(0.05)
+                raise CliError(f"no answer to the goal from {name} within {a.wait:g} s; asked it to cancel that "
+                               f"goal ({goal_ids.goal_id_hex(goal_id)}) in case it was accepted")
             ros.spin(0.05)
         handle = sent.result()
         if not handle.accepted:

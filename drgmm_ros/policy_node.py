@@ -89,8 +89,6 @@ from collections import deque
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from action_msgs.msg import GoalInfo
-from action_msgs.srv import CancelGoal
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -101,7 +99,6 @@ from rclpy.task import Future
 from sensor_msgs.msg import JointState as JointStateMsg
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
-from unique_identifier_msgs.msg import UUID
 
 from drgmm_core.errors import DrgmmError, DrgmmInputError
 from drgmm_core.model import DrGmmModel
@@ -113,6 +110,7 @@ from drgmm_core.robot.policy import MODES, SETTING_RANGES, Action, NoAction, Pol
 from drgmm_core.sim.arm import TrajectoryGoal
 
 from . import conversions as conv
+from . import goal_ids
 from .node_utils import (StatusPublisher, ThrottledLog, declare, declare_robot_params, latched_qos, reliable_qos,
                          robot_from_params, run, sensor_qos)
 from .resources import share_dir
@@ -375,7 +373,7 @@ class PolicyNode(LifecycleNode):
         if self.controller is not None:
             self._entities.append(("action", self.controller))
             # the controller's cancel service, for a goal whose answer never came (_cancel_unanswered)
-            self.controller_cancel = self.create_client(CancelGoal, f"{self.controller_action}/_action/cancel_goal")
+            self.controller_cancel = goal_ids.cancel_client(self, self.controller_action)
             self._entities.append(("client", self.controller_cancel))
 
     def _release(self) -> None:
@@ -529,7 +527,7 @@ class PolicyNode(LifecycleNode):
         if not await self._server_ready(cancel):
             return ("canceled" if cancel.done() else "unavailable"), 0, "", ""
         self._feedback(handle, "executing")
-        goal_id = UUID(uuid=list(uuid.uuid4().bytes))  # ours, so that an unanswered goal can still be canceled
+        goal_id = goal_ids.new_goal_id()  # ours, so that an unanswered goal can still be canceled
         sent = self.controller.send_goal_async(conv.FollowJointTrajectory.Goal(trajectory=traj_msg),
                                                goal_uuid=goal_id)
         if not await self._wait(sent, self.controller_timeout, cancel):
@@ -576,14 +574,13 @@ class PolicyNode(LifecycleNode):
                 return
             await self._wait(Future(), min(POLL_PERIOD, max(1e-3, deadline - time.monotonic())))
 
-    def _cancel_unanswered(self, goal_id: UUID) -> None:
-        """Ask the controller to cancel a goal it never answered: DDS drops a reply sent before the server's reply
-        writer has matched this client, so the controller may have accepted it and be moving the arm. The cancel
-        request itself arrives (only replies are lost); an unknown goal id is refused harmlessly."""
+    def _cancel_unanswered(self, goal_id) -> None:
+        """Ask the controller to cancel a goal it never answered: it may have accepted it, its reply lost
+        (:mod:`drgmm_ros.goal_ids`), and be moving the arm."""
         self.get_logger().warning(
-            f"no answer from {self.controller_action} to goal {bytes(goal_id.uuid).hex()} within "
+            f"no answer from {self.controller_action} to goal {goal_ids.goal_id_hex(goal_id)} within "
             f"{self.controller_timeout:g} s: asking it to cancel that goal in case it was accepted")
-        self.controller_cancel.call_async(CancelGoal.Request(goal_info=GoalInfo(goal_id=goal_id)))
+        goal_ids.cancel_by_id(self.controller_cancel, goal_id)
 
     @staticmethod
     def _cancel_late(sent: Future) -> None:

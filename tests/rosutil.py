@@ -171,3 +171,62 @@ def subscribe_statuses(node, into: list, name: str | None = None, depth: int = 1
         into.extend(st for st in statuses_from_msg(msg) if name is None or st[0] == name)
 
     return node.create_subscription(DiagnosticArray, STATUS_TOPIC, on_msg, depth)
+
+
+class SilentActionServer:
+    """An action server whose goal replies are lost (as DDS loses a reply sent before the server's reply writer has
+    matched the client): the action's three services and two topics by hand (``action_type.Impl``), on a
+    participant of its own spun by a multi-threaded executor in a thread. A goal request's callback waits until
+    :meth:`close` (its reply never arrives in time); a cancel request is recorded and answered as by a server that
+    had accepted the goal. ``goal_ids`` / ``cancel_ids``: the ids received (bytes)."""
+
+    def __init__(self, action_type, name: str) -> None:
+        import threading
+
+        import rclpy
+        from action_msgs.msg import GoalStatusArray
+        from action_msgs.srv import CancelGoal
+        from rclpy.callback_groups import ReentrantCallbackGroup
+        from rclpy.executors import MultiThreadedExecutor
+        from rclpy.qos import qos_profile_action_status_default
+
+        self.goal_ids: list[bytes] = []
+        self.cancel_ids: list[bytes] = []
+        self.CancelGoal = CancelGoal
+        self.release = threading.Event()
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        n = self.node = rclpy.create_node(f"silent_action_server_{os.getpid()}", context=self.ctx)
+        group = ReentrantCallbackGroup()
+        impl = action_type.Impl
+        for srv_type, suffix, cb in ((impl.SendGoalService, "send_goal", self._on_goal),
+                                     (impl.GetResultService, "get_result", self._hold),
+                                     (CancelGoal, "cancel_goal", self._on_cancel)):
+            n.create_service(srv_type, f"{name}/_action/{suffix}", cb, callback_group=group)
+        n.create_publisher(impl.FeedbackMessage, f"{name}/_action/feedback", 10)
+        n.create_publisher(GoalStatusArray, f"{name}/_action/status", qos_profile_action_status_default)
+        self.executor = MultiThreadedExecutor(num_threads=3, context=self.ctx)
+        self.executor.add_node(n)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+
+    def _hold(self, request, response):
+        self.release.wait(120.0)
+        return response
+
+    def _on_goal(self, request, response):
+        self.goal_ids.append(bytes(request.goal_id.uuid))
+        return self._hold(request, response)
+
+    def _on_cancel(self, request, response):
+        self.cancel_ids.append(bytes(request.goal_info.goal_id.uuid))
+        response.return_code = self.CancelGoal.Response.ERROR_NONE
+        response.goals_canceling = [request.goal_info]
+        return response
+
+    def close(self) -> None:
+        self.release.set()
+        self.executor.shutdown(timeout_sec=5.0)
+        self.thread.join(5.0)
+        self.node.destroy_node()
+        self.ctx.try_shutdown()

@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rosutil import (CONFIG, DEADLINE, Participant, ros_env, start_node, stop_node, subscribe_statuses,  # noqa: I001
-                     wait_for)  # (before rclpy)
+from rosutil import (CONFIG, DEADLINE, Participant, SilentActionServer, ros_env, start_node, stop_node,  # noqa: I001
+                     subscribe_statuses, wait_for)  # (before rclpy)
 
 import rclpy  # noqa: E402
 from action_msgs.msg import GoalStatus  # noqa: E402
@@ -784,64 +784,6 @@ def test_controller_refusals(arm, mode, reason, code):
     assert arm["proc"].poll() is None
 
 
-class SilentController:
-    """A FollowJointTrajectory server whose goal replies are lost (as DDS loses a reply sent before the server's
-    reply writer has matched the client): the action's services and topics by hand, on a participant of its own
-    spun by a multi-threaded executor in a thread; a goal request's callback waits until :meth:`close` (its reply
-    never arrives in time), a cancel request is recorded and answered as by a controller that had accepted it."""
-
-    def __init__(self, name: str) -> None:
-        import threading
-
-        import rclpy
-        from action_msgs.msg import GoalStatusArray
-        from action_msgs.srv import CancelGoal
-        from control_msgs.action import FollowJointTrajectory as FJT
-        from rclpy.callback_groups import ReentrantCallbackGroup
-        from rclpy.executors import MultiThreadedExecutor
-        from rclpy.qos import qos_profile_action_status_default
-
-        self.goal_ids: list[bytes] = []
-        self.cancel_ids: list[bytes] = []
-        self.CancelGoal = CancelGoal
-        self.release = threading.Event()
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx)
-        n = self.node = rclpy.create_node("silent_controller", context=self.ctx)
-        group = ReentrantCallbackGroup()
-        for srv_type, suffix, cb in ((FJT.Impl.SendGoalService, "send_goal", self._on_goal),
-                                     (FJT.Impl.GetResultService, "get_result", self._hold),
-                                     (CancelGoal, "cancel_goal", self._on_cancel)):
-            n.create_service(srv_type, f"{name}/_action/{suffix}", cb, callback_group=group)
-        n.create_publisher(FJT.Impl.FeedbackMessage, f"{name}/_action/feedback", 10)
-        n.create_publisher(GoalStatusArray, f"{name}/_action/status", qos_profile_action_status_default)
-        self.executor = MultiThreadedExecutor(num_threads=3, context=self.ctx)
-        self.executor.add_node(n)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
-
-    def _hold(self, request, response):
-        self.release.wait(120.0)
-        return response
-
-    def _on_goal(self, request, response):
-        self.goal_ids.append(bytes(request.goal_id.uuid))
-        return self._hold(request, response)
-
-    def _on_cancel(self, request, response):
-        self.cancel_ids.append(bytes(request.goal_info.goal_id.uuid))
-        response.return_code = self.CancelGoal.Response.ERROR_NONE
-        response.goals_canceling = [request.goal_info]
-        return response
-
-    def close(self) -> None:
-        self.release.set()
-        self.executor.shutdown(timeout_sec=5.0)
-        self.thread.join(5.0)
-        self.node.destroy_node()
-        self.ctx.try_shutdown()
-
-
 def test_a_goal_the_controller_never_answers_is_canceled_by_its_id(model_file, tmp_path):
     """A controller whose reply to the goal is lost may be moving the arm: after controller_timeout the request
     answers controller_failed and the node cancels that goal by the id it sent it with."""
@@ -851,7 +793,9 @@ def test_a_goal_the_controller_never_answers_is_canceled_by_its_id(model_file, t
                       "-p", "act_on_context:=false", "-p", "duration:=1.0", "-p", "max_duration:=20.0",
                       "-p", "controller_timeout:=1.0", "-p", "n_waypoints:=30", log=log)
     peer = ActPeer("/mute")
-    silent = SilentController("/mute/arm/follow_joint_trajectory")
+    from control_msgs.action import FollowJointTrajectory
+
+    silent = SilentActionServer(FollowJointTrajectory, "/mute/arm/follow_joint_trajectory")
     timer = peer.node.create_timer(0.05, lambda: peer.publish_joint_state(PANDA_ARM_JOINTS, PANDA_HOME,
                                                                           np.zeros(len(PANDA_HOME))))
     try:

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rosutil import DEADLINE, REPO, ros_env, wait_for  # noqa: I001  (before rclpy: loopback environment)
+from rosutil import DEADLINE, REPO, SilentActionServer, ros_env, wait_for  # noqa: I001  (before rclpy: loopback environment)
 
 import rclpy  # noqa: E402
 from rclpy.qos import QoSProfile  # noqa: E402
@@ -296,6 +296,23 @@ def test_act_cancels_its_goal_on_ctrl_c_and_on_timeout(act_server):
     assert_one_line_error(rc, out, err, "no result from", "within 0.5 s: the goal was canceled")
     wait_for(lambda: len(server.canceled) == 2, what="the second cancel request")
     assert server.canceled == [True, True]
+
+
+def test_act_cancels_a_goal_whose_acceptance_never_arrives():
+    """A goal the server never answers within --wait (its reply lost, it may be executing): exit 2 with one line,
+    and a cancel request for that goal's id at the server."""
+    from drgmm_interfaces.action import Act
+
+    ns = f"{TOPIC_PREFIX}_act_silent"
+    server = SilentActionServer(Act, f"{ns}/policy_node/act")
+    try:
+        rc, out, err = run("act", "--context", "1", "-n", ns, "--wait", "3")
+        assert_one_line_error(rc, out, err, "no answer to the goal from", "within 3 s; asked it to cancel")
+        assert len(server.goal_ids) == 1
+        wait_for(lambda: server.goal_ids[0] in server.cancel_ids, what="the cancel of the unanswered goal")
+        assert server.goal_ids[0].hex() in err
+    finally:
+        server.close()
 
 
 def test_act_against_the_policy_node(tmp_path):
