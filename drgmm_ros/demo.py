@@ -141,9 +141,10 @@ class Coordinator:
         from std_msgs.msg import Empty, String
 
         from . import conversions as conv
+        from . import goal_ids
         from .node_utils import reliable_qos
 
-        self.rclpy, self.conv, self.procs = rclpy, conv, procs
+        self.rclpy, self.conv, self.goal_ids, self.procs = rclpy, conv, goal_ids, procs
         rclpy.init()
         self.node = n = rclpy.create_node("drgmm_demo")
         self.stream = None  # the last perceived context (drgmm_core.robot.context.Context: values, stamp, ...)
@@ -160,6 +161,7 @@ class Coordinator:
         self._subscribe(conv.Reward, "drgmm/reward", self._on_reward, reliable)
         self._subscribe(conv.ModelUpdate, "drgmm/model", self._on_model, reliable)
         self.act = ActionClient(n, conv.Act, ACT_ACTION)
+        self.act_cancel = goal_ids.cancel_client(n, ACT_ACTION)  # for a goal whose acceptance never arrives
         self.next_pub = n.create_publisher(Empty, "sim/next_episode", 10)
         self.food_pub = n.create_publisher(String, "drgmm/food", reliable)
 
@@ -251,9 +253,13 @@ class Coordinator:
         rollout, the component, the food it chose and the model version."""
         from drgmm_core.robot.acting import ActGoal
 
-        sent = self.act.send_goal_async(self.conv.act_goal_to_msg(ActGoal(context, "", True)))
-        if not self.spin_until(sent.done, timeout) or not sent.result().accepted:
-            return {"status": "goal rejected" if sent.done() else "no answer to the goal"}
+        goal_id = self.goal_ids.new_goal_id()
+        sent = self.act.send_goal_async(self.conv.act_goal_to_msg(ActGoal(context, "", True)), goal_uuid=goal_id)
+        if not self.spin_until(sent.done, timeout):
+            self.goal_ids.cancel_by_id(self.act_cancel, goal_id)  # it may be executing: stop it before the next episode
+            return {"status": "no answer to the goal"}
+        if not sent.result().accepted:
+            return {"status": "goal rejected"}
         done = sent.result().get_result_async()
         if not self.spin_until(done.done, timeout):
             cancel = sent.result().cancel_goal_async()

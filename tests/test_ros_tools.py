@@ -18,7 +18,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rosutil import DEADLINE, REPO, SilentActionServer, ros_env, wait_for  # noqa: I001  (before rclpy: loopback environment)
+# before rclpy: the loopback environment
+from rosutil import DEADLINE, REPO, SilentActionServer, ros_env, wait_for  # noqa: I001
 
 import rclpy  # noqa: E402
 from rclpy.qos import QoSProfile  # noqa: E402
