@@ -787,14 +787,14 @@ def test_controller_refusals(arm, mode, reason, code):
 def test_a_goal_the_controller_never_answers_is_canceled_by_its_id(model_file, tmp_path):
     """A controller whose reply to the goal is lost may be moving the arm: after controller_timeout the request
     answers controller_failed and the node cancels that goal by the id it sent it with."""
+    from control_msgs.action import FollowJointTrajectory
+
     log = tmp_path / "policy_node.log"
     proc = start_node("policy_node", "-r", "__ns:=/mute", "-p", f"model_path:={model_file}",
                       "-p", "controller_action:=/mute/arm/follow_joint_trajectory",
                       "-p", "act_on_context:=false", "-p", "duration:=1.0", "-p", "max_duration:=20.0",
                       "-p", "controller_timeout:=1.0", "-p", "n_waypoints:=30", log=log)
     peer = ActPeer("/mute")
-    from control_msgs.action import FollowJointTrajectory
-
     silent = SilentActionServer(FollowJointTrajectory, "/mute/arm/follow_joint_trajectory")
     timer = peer.node.create_timer(0.05, lambda: peer.publish_joint_state(PANDA_ARM_JOINTS, PANDA_HOME,
                                                                           np.zeros(len(PANDA_HOME))))
