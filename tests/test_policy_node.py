@@ -538,10 +538,29 @@ class ActPeer(Participant):
                     raise
 
     def result(self, handle, timeout: float = DEADLINE):
-        """(goal status, ActResult, the result message) of an accepted goal."""
-        f = handle.get_result_async()
-        self.wait(f.done, "the Act result", timeout)
-        return f.result().status, conv.act_result_from_msg(f.result().result), f.result().result
+        """(goal status, ActResult, the result message) of an accepted goal; the result is asked for again every
+        10 s without an answer (asking is idempotent; a reply can be lost as in ``call``)."""
+        end = time.monotonic() + timeout
+        asked = [handle.get_result_async()]
+        while True:
+            try:
+                self.wait(lambda: any(f.done() for f in asked), "the Act result",
+                          timeout=max(0.0, min(10.0, end - time.monotonic())))
+                break
+            except AssertionError:
+                if time.monotonic() >= end:
+                    raise
+                asked.append(handle.get_result_async())
+        r = next(f for f in asked if f.done()).result()
+        return r.status, conv.act_result_from_msg(r.result), r.result
+
+    def handshake(self) -> None:
+        """A plan-only goal without values (sent again while its reply is lost, see ``send``) and its result: once
+        they have come, the node's goal and result replies reach this client, so an executing goal's are not
+        lost (a goal sent the moment the server shows ready can lose its reply on a loaded machine)."""
+        handle, _ = self.send()
+        if handle.accepted:
+            self.result(handle)
 
     def act(self, values=(), names=NAMES, **kw):
         handle, feedback = self.send(values, names, **kw)
@@ -643,6 +662,7 @@ def arm(model_file, tmp_path_factory):
         peer.wait(lambda: peer.client.server_is_ready() or proc.poll() is not None, "the arm's policy node")
         assert proc.poll() is None, log.read_text()
         peer.wait(lambda: all(s.get_publisher_count() > 0 for s in peer.subs[:2]), "the node's publishers")
+        peer.handshake()
         # the arm's joint states reach the node (discovery of that pair can lag the others on a crowded domain):
         # until they do an executing goal is answered no_joint_state; the fake refuses these probes meanwhile
         fake.mode = "reject"
@@ -801,6 +821,7 @@ def test_a_goal_the_controller_never_answers_is_canceled_by_its_id(model_file, t
     try:
         peer.wait(lambda: peer.client.server_is_ready() or proc.poll() is not None, "the policy node")
         assert proc.poll() is None, log.read_text()
+        peer.handshake()
         peer.wait(lambda: peer.act(SOUP, execute=True)[1].reason != "no_joint_state", "the arm's joint states")
         status, res, _, _ = peer.act(SOUP, execute=True)
         assert not res.acted and res.reason == "controller_failed" and "controller_timeout" in res.message, res
@@ -1007,10 +1028,7 @@ def test_sigint_cancels_the_goal_the_arm_executes_and_the_node_exits_cleanly(mod
     try:
         peer.wait(lambda: peer.client.server_is_ready() or proc.poll() is not None, "the policy node")
         assert proc.poll() is None, log.read_text()
-        # a goal sent the moment the server shows ready can lose its response under load (the server's response
-        # writer not yet matched to this client: a fresh clone's run timed out so once): let discovery settle
-        t0 = time.monotonic()
-        peer.wait(lambda: time.monotonic() - t0 > 2.0, "discovery to settle")
+        peer.handshake()  # a fresh clone's run once lost the reply to the first executing goal
         fake.mode = "reject"
         peer.wait(lambda: peer.act(SOUP, execute=True)[1].reason != "no_joint_state", "the arm's joint states")
         fake.mode = "hold"
