@@ -4,6 +4,7 @@ Run:  .venv/bin/python benchmarks/learning_study.py [--offset 0.04] [--seeds 5] 
           [--exploration 1] [--batch-size 10] [--forgetting 0.25] [--epsilon 1] [--reps global|per_component]
           [--scope conditional_mean|joint] [--max-draws 5] [--rho R]
           [--json OUT]
+      .venv/bin/python benchmarks/learning_study.py --diagnose   (the start model's reward terms, spread and floor)
 
 The start model is Algorithm 2 on 40 feeding demonstrations taught with the mannequin's mouth ``--offset`` metres
 to the side of where the head tag puts it (``experiments.feeding.make_feeding_demos(mouth_offset=...)``); each
@@ -49,6 +50,62 @@ def study(offset: float, seeds: int, episodes: int, settings, rho: float | None 
             "settings": vars(settings), "runs": runs}
 
 
+def diagnose(offset: float, rho: float | None = None, n_scenes: int = 60, seed: int = 0) -> None:
+    """What limits the learning, on the start model (docs/learning.md): the reward's terms for one full-width draw
+    per scene against the mean policy; the scenes' share of the reward's spread; the draws' spread of the spoon's
+    end along the error; the floor of a constant end-point shift per component on the held-out scenes."""
+    from drgmm_core.experiments.feeding import RHO, make_feeding_demos
+    from drgmm_core.experiments.learning_demo import heldout_contexts
+    from drgmm_core.model import DrGmmModel
+    from drgmm_core.robot.policy import Policy, PolicySettings
+    from drgmm_core.tasks.feeding import FeedingExecutor, feeding_robot, scene_from_context
+
+    robot = feeding_robot()
+    ex = FeedingExecutor(robot)
+    start = DrGmmModel(n_basis=15, rho=RHO if rho is None else rho, seed=0).fit(
+        make_feeding_demos(20, seed=0, mouth_offset=(offset, 0, 0)))
+    mean = Policy(start, robot, PolicySettings(mode="mean"))
+    draw = Policy(start, robot, PolicySettings(mode="sample", seed=seed))
+    contexts = heldout_contexts(n_scenes)
+
+    def run(a, c):
+        return ex.execute_context(c, a.joint_names, a.times, a.positions) if a.ok else None
+
+    means = [run(mean.act(c), c) for c in contexts]
+    draws = [[run(draw.act(c, index=100 * i + j), c) for j in range(6)] for i, c in enumerate(contexts)]
+    print(f"reward terms over {n_scenes} held-out scenes (mean +- std): one draw per scene | the mean policy")
+    for term in means[0].terms:
+        d = np.array([row[0].terms[term] for row in draws if row[0] is not None])
+        m = np.array([r.terms[term] for r in means if r is not None])
+        print(f"  {term:10s} {d.mean():7.3f} +- {d.std():.3f} | {m.mean():7.3f} +- {m.std():.3f}")
+    within = np.mean([np.std([r.reward for r in row if r is not None]) for row in draws])
+    between = np.std([r.reward for r in means if r is not None])
+    print(f"reward spread: the mean policy's between scenes {between:.3f}, 6 draws' within a scene {within:.3f}")
+    errors: dict[int, list] = {}
+    for c, r, a in zip(contexts, means, (mean.act(c) for c in contexts)):
+        if r is not None:
+            errors.setdefault(a.component, []).append(r.spoon_path[-1] - scene_from_context(c)[0].mouth)
+    for i, c in enumerate(contexts[:4]):
+        if means[i] is None:
+            continue
+        ends = np.array([r.spoon_path[-1] for r in (run(draw.act(c, index=10_000 + 40 * i + j), c)
+                                                     for j in range(40)) if r is not None])
+        e = means[i].spoon_path[-1] - scene_from_context(c)[0].mouth
+        u = e / np.linalg.norm(e)
+        cov = np.cov(ends.T)
+        axes = np.sqrt(np.linalg.eigvalsh(cov))[::-1]
+        print(f"scene {i}: the draws' end spread along the error {1000 * np.sqrt(u @ cov @ u):.1f} mm, principal "
+              f"axes {', '.join(f'{1000 * v:.1f}' for v in axes)} mm")
+    floor = []
+    for k, v in sorted(errors.items()):
+        v = 1000 * np.array(v)
+        res = np.linalg.norm(v - v.mean(axis=0), axis=1)
+        floor += list(res)
+        print(f"component {k}: mean error vector {np.round(v.mean(axis=0), 1)} mm over {len(v)} scenes; without "
+              f"it {res.mean():.1f} mm (max {res.max():.1f})")
+    print(f"floor of a constant end-point shift per component: {np.mean(floor):.1f} mm")
+
+
 def report(res: dict) -> None:
     from drgmm_core.experiments.peg import ci95
 
@@ -88,8 +145,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rho", type=float, help="variance kept by the DR of the start model (default: the shipped "
                     "feeding models', 0.998)")
     ap.add_argument("--json", help="write the per-seed, per-version figures here")
+    ap.add_argument("--diagnose", action="store_true", help="print what limits the learning on the start model "
+                    "(reward terms, spread, the intercept update's floor) instead of learning")
     a = ap.parse_args(argv)
     configure_blas(1)
+    if a.diagnose:
+        diagnose(a.offset, a.rho)
+        return 0
     st = LearningSettings(a.exploration, a.batch_size, a.forgetting, a.epsilon, a.reps, a.scope, a.max_draws)
     res = study(a.offset, a.seeds, a.episodes, st, a.rho)
     report(res)
