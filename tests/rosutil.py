@@ -73,18 +73,21 @@ def stop_node(p: subprocess.Popen, timeout: float = 15.0) -> int:
 
 class Participant:
     """A test's own ROS participant: a private rclpy context, one node and its executor (independent of other test
-    modules' rclpy use). Subclasses add their publishers and subscriptions to ``self.node``."""
+    modules' rclpy use; ``threads`` > 1: a multi-threaded one). Subclasses add their publishers and subscriptions
+    to ``self.node``, and entities with a ``destroy`` of their own (an ActionServer) to ``self.owned``."""
 
-    def __init__(self, name: str) -> None:
+    def __init__(self, name: str, threads: int = 1) -> None:
         import rclpy
-        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
 
         self._rclpy = rclpy
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx)
         self.node = rclpy.create_node(name, context=self.ctx)
-        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor = (SingleThreadedExecutor(context=self.ctx) if threads == 1
+                         else MultiThreadedExecutor(num_threads=threads, context=self.ctx))
         self.executor.add_node(self.node)
+        self.owned: list = []
 
     def spin(self) -> None:
         self.executor.spin_once(timeout_sec=0.02)
@@ -94,14 +97,21 @@ class Participant:
 
     until = wait
 
+    def _release(self) -> None:
+        """What to let go of before the executor stops (subclasses: e.g. callbacks that wait)."""
+
     def close(self) -> None:
-        """Shut the executor down, destroy the node and the context; a DDS teardown that deadlocks (see
-        drgmm_ros.teardown) is left behind on its thread after a warning, so one stuck participant does not hang
-        the test run."""
+        """Release what waits, shut the executor down, destroy the owned entities, the node and the context; a DDS
+        teardown that deadlocks (see drgmm_ros.teardown) is left behind on its thread after a warning, so one stuck
+        participant does not hang the test run."""
         from drgmm_ros.teardown import run_bounded
+
+        self._release()
 
         def steps() -> None:
             self.executor.shutdown()
+            for entity in self.owned:
+                entity.destroy()
             self.node.destroy_node()
             self._rclpy.try_shutdown(context=self.ctx)
 
@@ -173,45 +183,56 @@ def subscribe_statuses(node, into: list, name: str | None = None, depth: int = 1
     return node.create_subscription(DiagnosticArray, STATUS_TOPIC, on_msg, depth)
 
 
-class SilentActionServer:
+
+class ThreadedParticipant(Participant):
+    """A stand-in server's own participant, spun by a multi-threaded executor on a daemon thread (a callback that
+    blocks does not stop the others): create the entities on ``self.node``, then :meth:`start`."""
+
+    def __init__(self, name: str, threads: int = 2) -> None:
+        super().__init__(f"{name}_{os.getpid()}", threads)
+
+    def start(self) -> None:
+        import threading
+
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+
+    def close(self) -> None:
+        super().close()
+        self.thread.join(5.0)
+
+
+class SilentActionServer(ThreadedParticipant):
     """An action server whose goal replies are lost (as DDS loses a reply sent before the server's reply writer has
-    matched the client): the action's three services and two topics by hand (``action_type.Impl``), on a
-    participant of its own spun by a multi-threaded executor in a thread. A goal request's callback waits until
-    :meth:`close` (its reply never arrives in time); a cancel request is recorded and answered as by a server that
-    had accepted the goal. ``goal_ids`` / ``cancel_ids``: the ids received (bytes)."""
+    matched the client): the action's three services and two topics by hand (``action_type.Impl``). A goal
+    request's callback waits until :meth:`close` (its reply never arrives in time); a cancel request is recorded
+    and answered as by a server that had accepted the goal. ``goal_ids`` / ``cancel_ids``: the ids received
+    (bytes)."""
 
     def __init__(self, action_type, name: str) -> None:
         import threading
 
-        import rclpy
         from action_msgs.msg import GoalStatusArray
         from action_msgs.srv import CancelGoal
         from rclpy.callback_groups import ReentrantCallbackGroup
-        from rclpy.executors import MultiThreadedExecutor
         from rclpy.qos import qos_profile_action_status_default
 
+        super().__init__("silent_action_server", threads=3)
         self.goal_ids: list[bytes] = []
         self.cancel_ids: list[bytes] = []
         self.CancelGoal = CancelGoal
-        self.release = threading.Event()
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx)
-        n = self.node = rclpy.create_node(f"silent_action_server_{os.getpid()}", context=self.ctx)
-        group = ReentrantCallbackGroup()
-        impl = action_type.Impl
+        self.released = threading.Event()
+        n, group, impl = self.node, ReentrantCallbackGroup(), action_type.Impl
         for srv_type, suffix, cb in ((impl.SendGoalService, "send_goal", self._on_goal),
                                      (impl.GetResultService, "get_result", self._hold),
                                      (CancelGoal, "cancel_goal", self._on_cancel)):
             n.create_service(srv_type, f"{name}/_action/{suffix}", cb, callback_group=group)
         n.create_publisher(impl.FeedbackMessage, f"{name}/_action/feedback", 10)
         n.create_publisher(GoalStatusArray, f"{name}/_action/status", qos_profile_action_status_default)
-        self.executor = MultiThreadedExecutor(num_threads=3, context=self.ctx)
-        self.executor.add_node(n)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
+        self.start()
 
     def _hold(self, request, response):
-        self.release.wait(120.0)
+        self.released.wait(120.0)
         return response
 
     def _on_goal(self, request, response):
@@ -224,9 +245,5 @@ class SilentActionServer:
         response.goals_canceling = [request.goal_info]
         return response
 
-    def close(self) -> None:
-        self.release.set()
-        self.executor.shutdown(timeout_sec=5.0)
-        self.thread.join(5.0)
-        self.node.destroy_node()
-        self.ctx.try_shutdown()
+    def _release(self) -> None:
+        self.released.set()

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 # before rclpy: the loopback environment
-from rosutil import DEADLINE, REPO, SilentActionServer, ros_env, wait_for  # noqa: I001
+from rosutil import DEADLINE, REPO, SilentActionServer, ThreadedParticipant, ros_env, wait_for  # noqa: I001
 
 import rclpy  # noqa: E402
 from rclpy.qos import QoSProfile  # noqa: E402
@@ -149,33 +149,26 @@ def test_topic_names_resolve_in_the_tools_namespace(node, tmp_path):
 
 
 # ----------------------------------------------------------------------------------------------- act
-class FakeActServer:
-    """A stand-in policy node: an Act server at ``name`` in its own rclpy context, spun by a thread (two threads:
-    a goal that runs until canceled does not block the cancel request). The goal decides the answer: no values ->
+class FakeActServer(ThreadedParticipant):
+    """A stand-in policy node: an Act server at ``name`` on a participant of its own (two threads: a goal that runs
+    until canceled does not block the cancel request). The goal decides the answer: no values ->
     ``no_context``; a first value < 0 -> a motion that runs until canceled; else acted, with feedback and a
     three-point trajectory. ``reject`` refuses every goal (a busy policy)."""
 
     def __init__(self, name: str, reject: bool = False) -> None:
-        import threading
-
         from rclpy.action import ActionServer, CancelResponse, GoalResponse
         from rclpy.callback_groups import ReentrantCallbackGroup
-        from rclpy.executors import MultiThreadedExecutor
 
         from drgmm_interfaces.action import Act
 
+        super().__init__("fake_act")
         self.Act, self.goals, self.canceled = Act, [], []
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx)
-        self.node = rclpy.create_node(f"fake_act_{os.getpid()}", context=self.ctx)
         self.server = ActionServer(
             self.node, Act, name, self._execute, callback_group=ReentrantCallbackGroup(),
             goal_callback=lambda goal: GoalResponse.REJECT if reject else GoalResponse.ACCEPT,
             cancel_callback=lambda handle: CancelResponse.ACCEPT)
-        self.executor = MultiThreadedExecutor(num_threads=2, context=self.ctx)
-        self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
+        self.owned.append(self.server)
+        self.start()
 
     def _execute(self, handle):
         g = handle.request
@@ -203,17 +196,6 @@ class FakeActServer:
 
         return Act.Result(acted=True, rollout_id="r-1", component=2, message="planned" if not g.execute else "",
                           trajectory=trajectory_to_msg(traj))
-
-    def close(self) -> None:
-        def steps() -> None:
-            self.executor.shutdown()
-            self.server.destroy()
-            self.node.destroy_node()
-            rclpy.try_shutdown(context=self.ctx)
-
-        run_bounded(steps, "fake Act server")
-        self.thread.join(5.0)
-
 
 @pytest.fixture
 def act_server():
