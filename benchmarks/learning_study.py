@@ -25,15 +25,22 @@ import time
 import numpy as np
 
 
-def study(offset: float, seeds: int, episodes: int, settings, rho: float | None = None) -> dict:
+def start_model(offset: float, rho: float | None = None):
+    """Algorithm 2 on the 40 feeding demonstrations of a teacher ``offset`` m to the side (the shipped models'
+    settings; ``rho`` None: theirs)."""
     from drgmm_core.experiments.feeding import RHO, make_feeding_demos
-    from drgmm_core.experiments.learning_demo import heldout_contexts, heldout_evaluation, simulate_learning
     from drgmm_core.model import DrGmmModel
+
+    return DrGmmModel(n_basis=15, rho=RHO if rho is None else rho, seed=0).fit(
+        make_feeding_demos(20, seed=0, mouth_offset=(offset, 0, 0)))
+
+
+def study(offset: float, seeds: int, episodes: int, settings, rho: float | None = None) -> dict:
+    from drgmm_core.experiments.learning_demo import heldout_contexts, heldout_evaluation, simulate_learning
     from drgmm_core.tasks.feeding import feeding_robot
 
     robot = feeding_robot()
-    start = DrGmmModel(n_basis=15, rho=RHO if rho is None else rho, seed=0).fit(
-        make_feeding_demos(20, seed=0, mouth_offset=(offset, 0, 0)))
+    start = start_model(offset, rho)
     print(f"start model: M_f = {start.n_latent_}, K = {start.gmm_.n_components}", flush=True)
     contexts = heldout_contexts()
     runs = []
@@ -54,16 +61,13 @@ def diagnose(offset: float, rho: float | None = None, n_scenes: int = 60, seed: 
     """What limits the learning, on the start model (docs/learning.md): the reward's terms for one full-width draw
     per scene against the mean policy; the scenes' share of the reward's spread; the draws' spread of the spoon's
     end along the error; the floor of a constant end-point shift per component on the held-out scenes."""
-    from drgmm_core.experiments.feeding import RHO, make_feeding_demos
     from drgmm_core.experiments.learning_demo import heldout_contexts
-    from drgmm_core.model import DrGmmModel
     from drgmm_core.robot.policy import Policy, PolicySettings
     from drgmm_core.tasks.feeding import FeedingExecutor, feeding_robot, scene_from_context
 
     robot = feeding_robot()
     ex = FeedingExecutor(robot)
-    start = DrGmmModel(n_basis=15, rho=RHO if rho is None else rho, seed=0).fit(
-        make_feeding_demos(20, seed=0, mouth_offset=(offset, 0, 0)))
+    start = start_model(offset, rho)
     mean = Policy(start, robot, PolicySettings(mode="mean"))
     draw = Policy(start, robot, PolicySettings(mode="sample", seed=seed))
     contexts = heldout_contexts(n_scenes)
@@ -71,7 +75,8 @@ def diagnose(offset: float, rho: float | None = None, n_scenes: int = 60, seed: 
     def run(a, c):
         return ex.execute_context(c, a.joint_names, a.times, a.positions) if a.ok else None
 
-    means = [run(mean.act(c), c) for c in contexts]
+    mean_actions = [mean.act(c) for c in contexts]
+    means = [run(a, c) for a, c in zip(mean_actions, contexts)]
     draws = [[run(draw.act(c, index=100 * i + j), c) for j in range(6)] for i, c in enumerate(contexts)]
     print(f"reward terms over {n_scenes} held-out scenes (mean +- std): one draw per scene | the mean policy")
     for term in means[0].terms:
@@ -82,7 +87,7 @@ def diagnose(offset: float, rho: float | None = None, n_scenes: int = 60, seed: 
     between = np.std([r.reward for r in means if r is not None])
     print(f"reward spread: the mean policy's between scenes {between:.3f}, 6 draws' within a scene {within:.3f}")
     errors: dict[int, list] = {}
-    for c, r, a in zip(contexts, means, (mean.act(c) for c in contexts)):
+    for c, r, a in zip(contexts, means, mean_actions):
         if r is not None:
             errors.setdefault(a.component, []).append(r.spoon_path[-1] - scene_from_context(c)[0].mouth)
     for i, c in enumerate(contexts[:4]):
