@@ -47,8 +47,8 @@ a ``warn`` status naming the problem, nothing journaled, no ack; the node stays 
 
 Parameters (``ros2_ws/src/drgmm_bringup/config/learner.yaml``): model_path, out_dir, batch_size, forgetting,
 epsilon, reps, scope, qos_depth, status_period, update_delay. All are read-only at run time (the journal replay
-recomputes an interrupted update with the settings it was started with); a value outside its range stops the node at start with
-one line on stderr and exit code 2, as does an unreadable model file.
+recomputes an interrupted update with the settings it was started with); a value outside its range stops the node
+at start with one line on stderr and exit code 2, as does an unreadable model file.
 """
 
 from __future__ import annotations
@@ -287,7 +287,6 @@ def _topics(name: str, values: Sequence[str]) -> list[str]:
     if not out:
         raise DrgmmInputError(f"parameter {name} needs at least one topic name")
     return out
-
 
 
 def declare_learning_parameters(node: Node) -> dict:
