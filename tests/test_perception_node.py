@@ -360,8 +360,12 @@ def test_bad_inputs_are_skipped_with_a_status_and_the_node_stays_up(probe, tmp_p
                 continue
         else:
             raise AssertionError(f"no error status containing {expect!r}")
-        if not keeps_camera:
-            assert len(probe.contexts) == n_ctx and len(probe.detections) == n_det
+        if not keeps_camera:  # nothing for the bad frame; what came since is a late answer to a re-sent good frame
+            answered = {c.stamp for c in probe.contexts[:n_ctx]}
+            assert all(c.stamp in answered for c in probe.contexts[n_ctx:]), probe.contexts[n_ctx:]
+            answered_det = {(d.header.stamp.sec, d.header.stamp.nanosec) for d in probe.detections[:n_det]}
+            assert all((d.header.stamp.sec, d.header.stamp.nanosec) in answered_det
+                       for d in probe.detections[n_det:]), probe.detections[n_det:]
         assert proc.poll() is None
 
     def good(scene, msg: Image) -> np.ndarray:
