@@ -165,6 +165,30 @@ def test_missing_the_food_or_the_mouth_scores_lower(ex, demos):
         assert r.terms["collision"] < 0 and r.reward < good - 1.0
 
 
+def test_each_term_says_when_it_was_measured_and_what_it_depends_on(ex, demos):
+    """The reward terms for credit by terms: they sum to the reward; the food term at the closest approach (the
+    spoon's distance to the food there is the food distance), the mouth term at the last point, the collision term
+    at the deepest point inside the other plate, smoothness and limits over the whole trajectory."""
+    t = 3.0 + _t()  # the trajectory's first point need not be at 0
+    for scene, food, Q in demos[:2]:
+        r = ex.execute(scene, food, ex.joint_names, t, Q)
+        terms = {x.name: x for x in r.reward_terms()}
+        assert set(terms) == set(r.terms) and sum(x.value for x in terms.values()) == pytest.approx(r.reward)
+        assert terms["mouth"].start == terms["mouth"].end == pytest.approx(DURATION)
+        assert terms["food"].start == terms["food"].end and 0.0 < terms["food"].start < DURATION
+        i = int(round(terms["food"].start / DURATION * (N - 1)))
+        assert np.linalg.norm(r.spoon_path[i] - scene.food_point(food)) == pytest.approx(r.food_distance)
+        assert terms["food"].feature == terms["mouth"].feature == "position"
+        assert (terms["smooth"].start, terms["smooth"].end) == (0.0, pytest.approx(DURATION))
+        assert terms["collision"].feature == "pose"
+        other = "apple" if food == "soup" else "soup"  # the other food's motion dips into this plate
+        hit = ex.execute(scene, other, ex.joint_names, t, Q)
+        tc = {x.name: x for x in hit.reward_terms()}["collision"]
+        j = int(round(tc.start / DURATION * (N - 1)))
+        centre = scene.plate_xy(food)
+        assert np.linalg.norm(hit.spoon_path[j, :2] - centre) < W.PLATE_RADIUS[food] + 0.02
+
+
 def test_smoothness_penalises_jerky_and_fast_motion(ex, demos):
     scene, food, Q = demos[0]
     base = ex.execute(scene, food, ex.joint_names, _t(), Q)

@@ -130,6 +130,7 @@ class LearningSettings:
     reps: str = "global"  # DrGmmModel.update's REPS: "global" (Algorithm 1) or "per_component"
     scope: str = "conditional_mean"  # DrGmmModel.update's scope: "joint" (Algorithm 1) or "conditional_mean"
     max_draws: int = 1  # the policy's draws per request (a draw the robot cannot run is followed by the next)
+    credit: str = "episode"  # DrGmmModel.update's credit: "episode" (Algorithm 1) or "terms"
 
 
 def simulate_learning(model, n_episodes: int, settings: LearningSettings = LearningSettings(), seed: int = 0,
@@ -168,11 +169,14 @@ def simulate_learning(model, n_episodes: int, settings: LearningSettings = Learn
         a = pol.act(c, index=ep)
         if not a.ok:
             continue
-        batch.append((c, a.latent, ex.execute_context(c, a.joint_names, a.times, a.positions).reward, a.component))
+        res = ex.execute_context(c, a.joint_names, a.times, a.positions)
+        batch.append((c, a.latent, res.reward, a.component, res.reward_terms(), a.times[a.motion_start:]))
         if len(batch) == st.batch_size:
-            S, V, R, comp = (np.array(col) for col in zip(*batch))
+            S, V, R, comp = (np.array(col) for col in list(zip(*batch))[:4])
+            terms, times = [b[4] for b in batch], [b[5] for b in batch]
             versions.append(versions[-1].update(S, V, R, forgetting=st.forgetting, epsilon=st.epsilon, reps=st.reps,
-                                                components=comp, scope=st.scope))
+                                                components=comp, scope=st.scope, credit=st.credit, terms=terms,
+                                                motion_times=times))
             pol = Policy(versions[-1], robot, pol.settings)
             batch = []
     return versions

@@ -20,8 +20,11 @@ from ..errors import DrgmmInputError, ModelFormatError
 from .fileio import atomic_write_npz, read_npz
 from .homology import HomologyResult, PersistentHomologyCounter
 from .mixture import GMM
-from .policy_search import per_component_reps_weights, reps_weights, rwr_gmm_update, rwr_intercept_update
-from .promp import BasisSettings, decode, decoding_matrix, latent_decoding_matrix, segment_statistics
+from .credit import CREDIT_MODES, RewardTerm, check_terms, credited_terms, feature_matrix, feature_rows
+from .policy_search import (per_component_reps_weights, reps_weights, rwr_credit_intercept_update, rwr_gmm_update,
+                            rwr_intercept_update, tempered_weights)
+from .promp import (BasisSettings, decode, decoding_matrix, latent_decoding_matrix, observation_matrices,
+                    segment_statistics)
 from .reduction import DRProMP
 from .regression import Conditioned, GMRPolicy
 
@@ -332,7 +335,9 @@ class DrGmmModel:
     # ============================================================ Algorithm 1 step
     def update(self, contexts: np.ndarray, latents: np.ndarray, rewards: np.ndarray, forgetting: float = 0.8,
                epsilon: float = 0.5, max_iter: int = 100, reps: str = "global",
-               components: np.ndarray | None = None, min_rollouts: int = 2, scope: str = "joint") -> "DrGmmModel":
+               components: np.ndarray | None = None, min_rollouts: int = 2, scope: str = "joint",
+               credit: str = "episode", terms: list[list[RewardTerm]] | None = None,
+               motion_times: list[np.ndarray] | None = None) -> "DrGmmModel":
         """One policy update (Algorithm 1, lines 7-11): REPS sample weights d_j from the rewards, then the iterative
         RWR-GMM with the old model as prior (counts multiplied by ``forgetting``).
 
@@ -363,6 +368,18 @@ class DrGmmModel:
             move (:func:`~drgmm_core.model.policy_search.rwr_intercept_update`, each rollout credited to
             ``components``, unknown ones to the most probable component given x_j), for batches too small to
             re-estimate a joint covariance (docs/learning.md).
+        credit : {"episode", "terms"}
+            ``"episode"``: each rollout is weighted by its whole reward (Algorithm 1). ``"terms"``
+            (conditional_mean only): each reward term moves the part of the trajectory it measured
+            (:mod:`~drgmm_core.model.credit`, :func:`~drgmm_core.model.policy_search.rwr_credit_intercept_update`,
+            docs/derivations.md section 6d), weighted at the REPS temperature of the whole reward (``reps``,
+            ``epsilon``); the counts grow as with the episode's weights.
+        terms : list of N lists of RewardTerm, optional
+            terms only: every rollout's reward terms (summing to its reward, the same names in each).
+        motion_times : list of N arrays, optional
+            terms only: each rollout's motion times (s from the trajectory's first point of the decoded motion's
+            points, :func:`~drgmm_core.model.credit.term_phase`); None or an empty array: unknown, its terms cover
+            the whole motion.
 
         Returns
         -------
@@ -373,6 +390,11 @@ class DrGmmModel:
             raise DrgmmInputError(f"reps must be one of {REPS_MODES}, got {reps!r}")
         if scope not in UPDATE_SCOPES:
             raise DrgmmInputError(f"scope must be one of {UPDATE_SCOPES}, got {scope!r}")
+        if credit not in CREDIT_MODES:
+            raise DrgmmInputError(f"credit must be one of {CREDIT_MODES}, got {credit!r}")
+        if credit == "terms" and scope != "conditional_mean":
+            raise DrgmmInputError("credit by terms moves the conditional means only: it needs scope "
+                                  "'conditional_mean'")
         S, V, R = self._check_rollouts(contexts, latents, rewards)
         x = np.hstack([S, V])
         # the rollouts' components, once, where an option credits them (the posterior fills in the unknown ones)
@@ -381,6 +403,9 @@ class DrGmmModel:
         if scope == "joint":
             gmm, counts, report = rwr_gmm_update(self.gmm_, self.counts_, x, d, forgetting,
                                                  max_iter=max_iter, reg_covar=self.reg_vector_)
+        elif credit == "terms":
+            gmm, counts, report = self._credit_update(x, d, R, comp, info["eta"], terms, motion_times, forgetting)
+            info["credited_terms"] = report["credited_terms"]
         else:
             gmm, counts, report = rwr_intercept_update(self.gmm_, self.counts_, self.n_context_, x, d, comp,
                                                        forgetting)
@@ -394,9 +419,33 @@ class DrGmmModel:
         new.provenance_ = dict(self.provenance_, updated=_now(), source="update", n_rollouts=int(len(R)),
                                forgetting=float(forgetting), epsilon=float(epsilon),
                                **({} if reps == "global" else {"reps": reps}),
-                               **({} if scope == "joint" else {"scope": scope}))
+                               **({} if scope == "joint" else {"scope": scope}),
+                               **({} if credit == "episode" else {"credit": credit}))
         new.last_update_ = dict(info, n_iter=report["n_iter"], mean_reward=float(R.mean()))
         return new
+
+    def _credit_update(self, x: np.ndarray, d: np.ndarray, R: np.ndarray, comp: np.ndarray, eta, terms,
+                       motion_times, forgetting: float) -> tuple[GMM, np.ndarray, dict]:
+        """:meth:`update` with credit by terms: the credited terms, their weights at the whole reward's REPS
+        temperature ``eta`` (one, or one per component), their feature matrices, the composite intercept update;
+        the report adds ``credited_terms`` (their names)."""
+        n = len(R)
+        if terms is None or len(terms) != n:
+            raise DrgmmInputError(f"credit by terms needs the reward terms of all {n} rollouts")
+        times = [np.zeros(0)] * n if motion_times is None else list(motion_times)
+        credited = credited_terms([check_terms(ts, float(r)) for ts, r in zip(terms, R)], times)
+        eta = np.asarray([np.inf if e is None else e for e in np.atleast_1d(eta)], float)
+
+        def decode_at(z: np.ndarray) -> np.ndarray:
+            return latent_decoding_matrix(observation_matrices(self.basis_, self.n_dofs_, z), self.dr_.omega_)
+
+        weights = [tempered_weights(ct.rewards, eta, None if len(eta) == 1 else comp) for ct in credited]
+        feats = [[feature_matrix(decode_at, tuple(p), feature_rows(ct.feature, self.dof_names_)) for p in ct.phases]
+                 for ct in credited]
+        gmm, counts, rep = rwr_credit_intercept_update(self.gmm_, self.counts_, self.n_context_, x, d, comp,
+                                                       weights, feats, forgetting)
+        rep["credited_terms"] = [ct.name for ct in credited]
+        return gmm, counts, rep
 
     def _check_rollouts(self, contexts: np.ndarray, latents: np.ndarray, rewards: np.ndarray
                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

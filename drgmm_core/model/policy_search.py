@@ -16,6 +16,9 @@
 * ``rwr_intercept_update`` — the same weighted update restricted to the components' latent intercepts (their
   regressions, covariances, context marginals and weights kept), for batches too small to re-estimate a joint
   covariance; docs/derivations.md, section 6c.
+* ``rwr_credit_intercept_update`` — the intercept update with each reward term credited to the part of the
+  motion it measured (``credit="terms"``, :mod:`drgmm_core.model.credit`): the maximiser of a composite
+  weighted likelihood, one factor per term over the rows of the trajectory it depends on; section 6d.
 """
 
 from __future__ import annotations
@@ -196,6 +199,33 @@ def reps_weights(rewards: np.ndarray, epsilon: float = 0.5) -> RepsResult:
     eta = float(np.exp(res.x))
     p, kl = reps_probabilities(a, eta)
     return RepsResult(p * n, eta, kl)
+
+
+def tempered_weights(rewards: np.ndarray, eta: np.ndarray, components: np.ndarray | None = None) -> np.ndarray:
+    """Weights d_j ∝ exp(R_j / eta) at a given temperature: one eta over all rollouts (mean 1 over them), or one per
+    component (``components`` given: eta[k] for the rollouts of k, mean 1 over each component's; nan = that
+    component was not compared: d_j = 1). An infinite eta gives 1.
+
+    Parameters
+    ----------
+    rewards : ndarray, shape (N,)
+    eta : ndarray, shape (1,) or (K,)
+    components : int ndarray, shape (N,), optional
+
+    Returns
+    -------
+    ndarray, shape (N,)
+    """
+    R = np.asarray(rewards, float).reshape(-1)
+    eta = np.asarray(eta, float).reshape(-1)
+    groups = [np.arange(len(R))] if components is None else [np.flatnonzero(np.asarray(components) == k)
+                                                               for k in range(len(eta))]
+    d = np.ones(len(R))
+    for g, e in zip(groups, eta):
+        if len(g) and np.isfinite(e) and e > 0:
+            p, _ = reps_probabilities(R[g] - R[g].max(), float(e))
+            d[g] = len(g) * p
+    return d
 
 
 def per_component_reps_weights(rewards: np.ndarray, components: np.ndarray, n_components: int,
@@ -467,3 +497,106 @@ def _intercept_objective(chols: np.ndarray, resid: np.ndarray, w: np.ndarray, n0
         z0 = np.linalg.solve(chols[k], shift[k])
         val -= 0.5 * (w[:, k] @ np.sum(z ** 2, axis=0) + n0[k] * z0 @ z0)
     return float(val)
+
+
+def rwr_credit_intercept_update(gmm: GMM, prior_counts: np.ndarray, n_context: int, X: np.ndarray, d: np.ndarray,
+                                components: np.ndarray, term_weights: list[np.ndarray],
+                                features: list[list[np.ndarray]], forgetting: float = 1.0,
+                                rank_tol: float = 1e-9) -> tuple[GMM, np.ndarray, dict]:
+    """The conditional-mean update with each reward term credited to the part of the motion it measured
+    (docs/derivations.md, section 6d).
+
+    Term i of rollout j measured the trajectory's rows F_ij nu (its feature matrix, :func:`credit.feature_matrix`);
+    its REPS weight is w_ij (from its credited reward). With the residuals r_j = nu_j - mu_k(s_j), the fixed
+    conditional covariance S_k = L_k L_k^T and the old intercept as lambda N_k^0 pseudo-observations, the shift
+    delta_k maximises the composite weighted log-likelihood
+
+        sum_i sum_{j in k} w_ij log N(F_ij r_j | F_ij delta, F_ij S_k F_ij^T) + lambda N_k^0 log N(0 | delta, S_k).
+
+    Whitened (delta = L_k u, r_j = L_k rho_j, P_ij the orthogonal projector onto the row space of F_ij L_k):
+
+        u_k = (lambda N_k^0 I + sum_ij w_ij P_ij)^-1 sum_ij w_ij P_ij rho_j.
+
+    A term measured on the whole motion (F of full column rank: P = I) with the episode's weights is
+    :func:`rwr_intercept_update`. Directions no term measured do not move. Counts as there (from ``d``).
+
+    Parameters
+    ----------
+    gmm, prior_counts, n_context, X, d, components, forgetting
+        As :func:`rwr_intercept_update` (``d``: the episode REPS weights, for the counts only).
+    term_weights : list of L arrays, shape (N,)
+        w_ij, each term's REPS weights over the batch.
+    features : list of L lists of N arrays, shape (m_ij, M)
+        F_ij.
+    rank_tol : float
+        Singular values of F_ij L_k below ``rank_tol`` times the largest are dropped.
+
+    Returns
+    -------
+    gmm : GMM
+    counts : ndarray, shape (K,)
+    report : dict
+        ``n_iter`` (1), ``shift`` (K, M), ``objective`` [before, after] of the composite objective.
+    """
+    X = np.atleast_2d(np.asarray(X, float))
+    d = np.asarray(d, float).reshape(-1)
+    c = np.asarray(components).reshape(-1)
+    K, D = gmm.n_components, gmm.n_dims
+    ns = int(n_context)
+    N, M = len(X), D - ns
+    if not 0 < ns < D or X.shape[1] != D or not len(d) == len(c) == N:
+        raise DrgmmInputError(f"samples (N, {D}), weights and components of one length, got {X.shape}, {len(d)}, "
+                              f"{len(c)}")
+    if len(term_weights) != len(features) or any(len(w) != N or len(f) != N for w, f in zip(term_weights, features)):
+        raise DrgmmInputError(f"every term needs {N} weights and {N} feature matrices")
+    if not np.issubdtype(c.dtype, np.integer) or np.any((c < 0) | (c >= K)):
+        raise DrgmmInputError(f"components must be integers in [0, {K})")
+    if not 0.0 < forgetting <= 1.0:
+        raise DrgmmInputError(f"forgetting must be in (0, 1], got {forgetting}")
+    W = np.asarray(term_weights, float)
+    if not (np.all(np.isfinite(X)) and np.all(np.isfinite(W)) and np.all(np.isfinite(d))) or np.any(W < 0) \
+            or np.any(d < 0):
+        raise DrgmmInputError("samples and weights must be finite, weights non-negative")
+    n0 = forgetting * np.asarray(prior_counts, float).reshape(K)
+    cond = gmm.condition_batch(np.arange(ns), X[:, :ns])
+    resid = X[:, ns:] - cond["means"][np.arange(N), c]
+    shift = np.zeros((K, M))
+    before = after = 0.0
+    for k in range(K):
+        L = cond["chols"][k]
+        rows = np.flatnonzero(c == k)
+        if len(rows) == 0:
+            continue
+        rho = np.linalg.solve(L, resid[rows].T).T  # whitened residuals (n_k, M)
+        A = n0[k] * np.eye(M)
+        b = np.zeros(M)
+        projectors = []
+        for i in range(len(W)):
+            for jj, j in enumerate(rows):
+                U, sv, _ = np.linalg.svd((features[i][j] @ L).T, full_matrices=False)
+                U = U[:, sv > rank_tol * max(sv.max(initial=0.0), 1e-300)]
+                Pr = U @ U.T
+                projectors.append((W[i, j], Pr, rho[jj]))
+                A += W[i, j] * Pr
+                b += W[i, j] * (Pr @ rho[jj])
+        u = np.linalg.solve(A, b)
+        shift[k] = L @ u
+        before += _credit_objective(projectors, n0[k], np.zeros(M))
+        after += _credit_objective(projectors, n0[k], u)
+    w = np.zeros((N, K))
+    w[np.arange(N), c] = d
+    counts = n0 + w.sum(axis=0)
+    means = gmm.means.copy()
+    means[:, ns:] += shift
+    new = GMM(gmm.weights, means, gmm.covariances, reg_covar=gmm.reg_covar)
+    return new, counts, {"n_iter": 1, "shift": shift, "objective": [before, after]}
+
+
+def _credit_objective(projectors: list, n0: float, u: np.ndarray) -> float:
+    """The whitened composite objective of :func:`rwr_credit_intercept_update` for one component, up to the
+    u-free terms: -1/2 [sum w ||P (rho - u)||^2 + n0 ||u||^2]."""
+    val = -0.5 * n0 * float(u @ u)
+    for w, Pr, rho in projectors:
+        e = Pr @ (rho - u)
+        val -= 0.5 * w * float(e @ e)
+    return val

@@ -47,12 +47,14 @@ Input errors (wrong or repeated joint names, NaN, fewer than 4 waypoints, times 
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field
 from typing import Any, Sequence
 
 import numpy as np
 
 from ...errors import DrgmmInputError
+from ...model.credit import RewardTerm
 from ...robot.kinematics import BatchForwardKinematics, RobotModel
 from .tool import feeding_robot
 from .world import (FOOD_PHASE, MOUTH_HIT_TOL, OTHER_PLATE_CLEARANCE, PLATE_HIT_TOL, PLATE_RADIUS, Scene, food_name,
@@ -60,6 +62,8 @@ from .world import (FOOD_PHASE, MOUTH_HIT_TOL, OTHER_PLATE_CLEARANCE, PLATE_HIT_
 
 
 # ============================================================================ reward
+#: what each term depends on, for credit by terms (the others: the arm's pose)
+TERM_FEATURE = {"food": "position", "mouth": "position"}
 #: height above the table of the other plate's collision cylinder (plate rim plus food), metres
 OTHER_PLATE_HEIGHT = 0.05
 #: normalisers of the smoothness term
@@ -75,7 +79,8 @@ class FeedingChecks:
     ``food_distance``: closest approach to the requested food point during the food phase; ``mouth_distance``:
     the last point to the mouth; ``other_plate_distance``: closest approach to the other food point over the
     whole path; ``plate_hit`` = food distance <= ``PLATE_HIT_TOL``, ``mouth_hit`` = mouth distance <=
-    ``MOUTH_HIT_TOL``, ``other_plate_clear`` = other-plate distance >= ``OTHER_PLATE_CLEARANCE``.
+    ``MOUTH_HIT_TOL``, ``other_plate_clear`` = other-plate distance >= ``OTHER_PLATE_CLEARANCE``; ``food_index``:
+    the path point of the closest approach to the food.
     """
 
     food: str
@@ -85,6 +90,7 @@ class FeedingChecks:
     plate_hit: bool
     mouth_hit: bool
     other_plate_clear: bool
+    food_index: int = 0
 
 
 def feeding_checks(scene: Scene, food: str | int, spoon_path: np.ndarray,
@@ -116,13 +122,15 @@ def feeding_checks(scene: Scene, food: str | int, spoon_path: np.ndarray,
     if len(z) != len(pos):
         raise DrgmmInputError(f"{len(z)} phase values for {len(pos)} path points")
     in_phase = (z >= FOOD_PHASE[0]) & (z <= FOOD_PHASE[1])
-    near = pos[in_phase] if in_phase.any() else pos
-    d_food = float(np.min(np.linalg.norm(near - scene.food_point(f), axis=1)))
+    near = np.flatnonzero(in_phase) if in_phase.any() else np.arange(len(pos))
+    dist = np.linalg.norm(pos[near] - scene.food_point(f), axis=1)
+    i_food = int(near[np.argmin(dist)])
+    d_food = float(dist.min())
     d_mouth = float(np.linalg.norm(pos[-1] - scene.mouth))
     d_other = float(np.min(np.linalg.norm(pos - scene.food_point(other_food(f)), axis=1)))
     return FeedingChecks(food=f, food_distance=d_food, mouth_distance=d_mouth, other_plate_distance=d_other,
                          plate_hit=d_food <= PLATE_HIT_TOL, mouth_hit=d_mouth <= MOUTH_HIT_TOL,
-                         other_plate_clear=d_other >= OTHER_PLATE_CLEARANCE)
+                         other_plate_clear=d_other >= OTHER_PLATE_CLEARANCE, food_index=i_food)
 
 
 @dataclass(frozen=True)
@@ -144,7 +152,11 @@ class RewardWeights:
 @dataclass
 class ExecutionResult:
     """The reward, its weighted terms (each <= 0, summing to the reward), the raw measurements and the checks
-    (the fields of :class:`FeedingChecks`, ``collision``: any penetration), and the spoon path (T, 3)."""
+    (the fields of :class:`FeedingChecks`, ``collision``: any penetration), and the spoon path (T, 3).
+    ``term_times`` says when each term was measured (s from the trajectory's first point, (start, end)): the food
+    term at the closest approach to the food, the mouth term at the last point, the collision term at the deepest
+    penetration (without one: where the checked points came closest to the other plate or the table), smoothness
+    and limits over the whole trajectory; :meth:`reward_terms` gives them as the learner takes them."""
 
     reward: float
     terms: dict[str, float]
@@ -162,10 +174,21 @@ class ExecutionResult:
     other_plate_clear: bool
     collision: bool
     spoon_path: np.ndarray = field(repr=False)
+    term_times: dict[str, tuple[float, float]] = field(default_factory=dict, repr=False)
+    food_index: int = 0
+
+    def reward_terms(self) -> tuple[RewardTerm, ...]:
+        """The terms with the interval each was measured on and what it depends on (the spoon's position for
+        food and mouth, the arm's pose otherwise), for credit by terms (:mod:`drgmm_core.model.credit`)."""
+        out = []
+        for name, value in self.terms.items():
+            start, end = self.term_times.get(name, (0.0, math.inf))
+            out.append(RewardTerm(name, float(value), float(start), float(end), TERM_FEATURE.get(name, "pose")))
+        return tuple(out)
 
     def summary(self) -> dict[str, Any]:
         """Everything but the path, as plain Python values (for logs and status messages)."""
-        out = {k: v for k, v in asdict(self).items() if k not in ("spoon_path", "terms")}
+        out = {k: v for k, v in asdict(self).items() if k not in ("spoon_path", "terms", "term_times")}
         out.update({f"term_{k}": v for k, v in self.terms.items()})
         return {k: (bool(v) if isinstance(v, (bool, np.bool_)) else v) for k, v in out.items()}
 
@@ -246,16 +269,19 @@ class FeedingExecutor:
         smooth = rms_acc / ACC_SCALE + rms_jerk / JERK_SCALE
         # collisions: spoon, controlled frame's joint and every joint origin vs the other plate and the table
         pts = np.concatenate([spoon[:, None, :], joints[:, 1:, :3, 3]], axis=1)  # (T, P, 3)
-        depth = _collision_depth(scene, other_food(f), pts)
+        depth, i_coll = _collision_depth(scene, other_food(f), pts)
         limits = self._limit_violation(Q, V)
         terms = {"food": -w.food * checks.food_distance, "mouth": -w.mouth * checks.mouth_distance,
                  "smooth": -w.smooth * smooth, "collision": -w.collision * depth, "limits": -w.limits * limits}
         reward = float(sum(terms.values()))
         if not np.isfinite(reward):  # pragma: no cover - finite inputs give a finite reward
             raise DrgmmInputError("the reward is not finite")
+        t0, whole = float(t[0]), (0.0, float(t[-1] - t[0]))
+        when = {"food": (float(t[checks.food_index]) - t0,) * 2, "mouth": (whole[1],) * 2,
+                "collision": (float(t[i_coll]) - t0,) * 2, "smooth": whole, "limits": whole}
         return ExecutionResult(reward=reward, terms=terms, **asdict(checks), smoothness=float(smooth),
                                rms_acceleration=rms_acc, rms_jerk=rms_jerk, collision_depth=depth,
-                               limit_violation=limits, collision=depth > 0.0, spoon_path=spoon)
+                               limit_violation=limits, collision=depth > 0.0, spoon_path=spoon, term_times=when)
 
     def checked(self, joint_names: Sequence[str], times: np.ndarray, positions: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray]:
@@ -326,8 +352,10 @@ def _rms_acceleration_and_jerk(Q: np.ndarray, t: np.ndarray) -> tuple[np.ndarray
     return V, rms_acc, rms_jerk
 
 
-def _collision_depth(scene: Scene, other: str, pts: np.ndarray) -> float:
-    """Deepest penetration (m) of points (T, P, 3) into the ``other`` plate's cylinder or below the table."""
+def _collision_depth(scene: Scene, other: str, pts: np.ndarray) -> tuple[float, int]:
+    """Deepest penetration (m) of points (T, P, 3) into the ``other`` plate's cylinder or below the table, and the
+    waypoint where it happened (without a penetration: where a point came closest to one, by the smaller of the
+    radial and vertical margins)."""
     centre = scene.plate_xy(other)
     r_xy = np.linalg.norm(pts[..., :2] - centre, axis=-1)
     height = pts[..., 2] - scene.table_z
@@ -336,4 +364,5 @@ def _collision_depth(scene: Scene, other: str, pts: np.ndarray) -> float:
     inside = (radial > 0) & (vertical > 0) & (height >= 0)
     plate_depth = np.where(inside, np.minimum(radial, vertical), 0.0)
     table_depth = np.maximum(-height, 0.0)
-    return float(max(plate_depth.max(), table_depth.max()))
+    margin = np.maximum(np.where(height >= 0, np.minimum(radial, vertical), -np.inf), -height).max(axis=1)  # (T,)
+    return float(max(plate_depth.max(), table_depth.max())), int(np.argmax(margin))
