@@ -4,7 +4,8 @@ The project's records travel as the core's dataclasses: ``context_to_msg(Context
 Context`` (:mod:`drgmm_core.robot.context`), ``trajectory_to_msg(Trajectory)`` / ``trajectory_from_msg(msg) ->
 Trajectory`` (:mod:`drgmm_core.robot.trajectory`; the policy's ``Action`` converts like a Trajectory),
 ``rollout_to_msg(Rollout)`` / ``rollout_from_msg(msg) -> Rollout``, ``reward_to_msg(Reward)`` / ``reward_from_msg(msg)
--> Reward``, ``model_update_to_msg(UpdateResult)`` / ``model_update_from_msg(msg) -> UpdateResult``
+-> Reward`` (its terms: ``reward_term_to_msg`` / ``reward_term_from_msg``, :mod:`drgmm_core.model.credit`),
+``model_update_to_msg(UpdateResult)`` / ``model_update_from_msg(msg) -> UpdateResult``
 (:mod:`drgmm_core.robot.learner`). Times: :func:`seconds_to_sec_nanosec` is the one split of
 seconds into (sec, nanosec) of ``Duration`` and ``Time``.
 
@@ -33,6 +34,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
 from drgmm_core.errors import DrgmmInputError
+from drgmm_core.model.credit import RewardTerm
 from drgmm_core.robot import context as ctxcore
 from drgmm_core.robot import learner as core
 from drgmm_core.robot.trajectory import JointState, Trajectory
@@ -41,8 +43,9 @@ from drgmm_core.robot.vision import Camera
 
 try:  # the project's own interfaces (built into the venv by `make venv`, or by colcon on a full install)
     from drgmm_interfaces.msg import Context, ModelUpdate, Reward, Rollout
+    from drgmm_interfaces.msg import RewardTerm as RewardTermMsg
 except ImportError:  # pragma: no cover - only the nodes that need them fail, with a clear message
-    Context = ModelUpdate = Reward = Rollout = None
+    Context = ModelUpdate = Reward = Rollout = RewardTermMsg = None
 
 try:  # control_msgs: the Jazzy package on a full install, the venv's build of it otherwise (`make venv`)
     from control_msgs.action import FollowJointTrajectory
@@ -373,13 +376,21 @@ def rollout_to_msg(rollout: core.Rollout, stamp: Time | None = None,
     elif rollout.trajectory is not None:
         msg.trajectory = trajectory_to_msg(rollout.trajectory)
     msg.model_version = int(rollout.model_version)
+    n_motion = len(np.asarray(rollout.motion_times).reshape(-1))
+    if n_motion:  # the motion is the trajectory's tail
+        n_points = len(msg.trajectory.points)
+        if n_motion > n_points:
+            raise DrgmmInputError(f"rollout {rollout.id}: {n_motion} motion times for {n_points} trajectory points")
+        msg.motion_start = n_points - n_motion
     return msg
 
 
 def rollout_from_msg(msg) -> core.Rollout:
     """The Rollout of a message: id, context (n_s,), context_names, component, weights (K,), latent (M,),
-    model_version and the trajectory (None when the message carries no points). DrgmmInputError on an empty id,
-    an empty context or latent, NaN/inf, or a malformed trajectory; the model-specific checks are
+    model_version, the trajectory (None when the message carries no points) and the motion times (the times of the
+    trajectory's points from ``motion_start`` on; empty without a trajectory). DrgmmInputError on an empty id,
+    an empty context or latent, NaN/inf, a malformed trajectory or a motion start past its end; the model-specific
+    checks are
     :meth:`drgmm_core.robot.learner.Learner.check_rollout`'s."""
     if not msg.id:
         raise DrgmmInputError("rollout without an id")
@@ -394,25 +405,49 @@ def rollout_from_msg(msg) -> core.Rollout:
         traj = trajectory_from_msg(msg.trajectory) if msg.trajectory.points else None
     except DrgmmInputError as exc:
         raise DrgmmInputError(f"rollout {msg.id}: {exc}") from None
+    start = int(msg.motion_start)
+    if traj is not None and start >= len(traj.times):
+        raise DrgmmInputError(f"rollout {msg.id}: motion start {start} past the trajectory's {len(traj.times)} "
+                              "points")
+    times = np.zeros(0) if traj is None else np.asarray(traj.times[start:], float)
     return core.Rollout(msg.id, ctx, lat, int(msg.component), int(msg.model_version),
-                        tuple(msg.context_names), w, traj)
+                        tuple(msg.context_names), w, traj, times)
+
+
+def reward_term_to_msg(term: RewardTerm):
+    """A :class:`drgmm_core.model.credit.RewardTerm` as a ``drgmm_interfaces/RewardTerm``."""
+    require_interfaces()
+    return RewardTermMsg(name=term.name, value=float(term.value), start=float(term.start), end=float(term.end),
+                         feature=term.feature)
+
+
+def reward_term_from_msg(msg) -> RewardTerm:
+    """The RewardTerm of a message; DrgmmInputError (its checks) on a bad one."""
+    return RewardTerm(str(msg.name), float(msg.value), float(msg.start), float(msg.end), str(msg.feature))
 
 
 def reward_to_msg(reward: core.Reward, stamp: Time | None = None):
+    """A :class:`drgmm_core.robot.learner.Reward` (and its terms) as a ``drgmm_interfaces/Reward``."""
     require_interfaces()
-    msg = Reward(rollout_id=reward.rollout_id, reward=float(reward.reward))
+    msg = Reward(rollout_id=reward.rollout_id, reward=float(reward.reward),
+                 terms=[reward_term_to_msg(t) for t in reward.terms])
     if stamp is not None:
         msg.stamp = stamp
     return msg
 
 
 def reward_from_msg(msg) -> core.Reward:
-    """(rollout_id, reward); DrgmmInputError on an empty id or a non-finite reward."""
+    """(rollout_id, reward, terms); DrgmmInputError on an empty id, a non-finite reward or bad terms (the
+    learner checks that they sum to the reward)."""
     if not msg.rollout_id:
         raise DrgmmInputError("reward without a rollout id")
     if not np.isfinite(msg.reward):
         raise DrgmmInputError(f"reward for {msg.rollout_id} is not finite")
-    return core.Reward(msg.rollout_id, float(msg.reward))
+    try:
+        terms = tuple(reward_term_from_msg(t) for t in msg.terms)
+    except DrgmmInputError as exc:
+        raise DrgmmInputError(f"reward for {msg.rollout_id}: {exc}") from None
+    return core.Reward(msg.rollout_id, float(msg.reward), terms)
 
 
 def model_update_to_msg(update: core.UpdateResult, stamp: Time | None = None):

@@ -128,7 +128,8 @@ def start_nodes(procs: Processes, model_path: Path, learn_dir: Path, batch_size:
     procs.start("learner", "learner_node", [*_params("learner"), "-p", f"model_path:={model_path}",
                                             "-p", f"out_dir:={learn_dir}", "-p", f"batch_size:={batch_size}",
                                             "-p", f"forgetting:={st.forgetting!r}", "-p", f"epsilon:={st.epsilon!r}",
-                                            "-p", f"reps:={st.reps}", "-p", f"scope:={st.scope}"])
+                                            "-p", f"reps:={st.reps}", "-p", f"scope:={st.scope}",
+                                            "-p", f"credit:={st.credit}"])
 
 
 class Coordinator:

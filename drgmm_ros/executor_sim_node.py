@@ -53,7 +53,8 @@ The reward
   rollout is scored in the newest one whose object positions are within ``scene_match_tolerance`` (m, max over the
   6 coordinates) of the rollout's context and whose choice equals the rollout's (0 = always the newest scene). A
   rollout without a matching scene waits up to ``scene_timeout`` s, then is dropped.
-* publishes ``drgmm/reward`` (``drgmm_interfaces/Reward``: rollout id, reward; RELIABLE keep-last ``qos_depth``) and
+* publishes ``drgmm/reward`` (``drgmm_interfaces/Reward``: rollout id, reward and its terms, each with when it was
+  measured, seconds from the executed motion's first sample; RELIABLE keep-last ``qos_depth``) and
   ``sim/next_episode`` (``std_msgs/Empty``) after each scored rollout — and, when ``next_episode_on_failure``, after
   a rollout that was refused or dropped — so that the camera simulator draws a new scene.
 * publishes ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``, name = the node's fully qualified name): after
@@ -380,7 +381,7 @@ class ExecutorSimNode(Node):
 
     def _executed(self, o: Outcome) -> None:
         res, truth, exe = o.result, o.truth, o.execution
-        self.reward_pub.publish(conv.reward_to_msg(core.Reward(o.rollout_id, res.reward),
+        self.reward_pub.publish(conv.reward_to_msg(core.Reward(o.rollout_id, res.reward, res.reward_terms()),
                                                    stamp=self.get_clock().now().to_msg()))
         motion = {"execution": exe.status if exe is not None else "planned (not executed)",
                   "samples": len(exe.motion.times) if exe is not None else 0}

@@ -26,13 +26,15 @@ Relative names, resolved in the node's namespace (``drgmm/rollout`` is ``/arm1/d
 Every ``batch_size`` rewarded rollouts the node runs one policy update (REPS weights with KL bound ``epsilon`` —
 one REPS over the batch, or with ``reps`` = per_component one per mixture component over the rollouts it produced
 (the Rollout's component; -1 = the model's most probable one) — + iterative RWR-GMM with ``forgetting``:
-``DrGmmModel.update``), writes ``out_dir/model_v{version}.npz`` atomically,
+``DrGmmModel.update``; with ``scope`` conditional_mean only the components' intercepts move, and with ``credit``
+terms each reward term (the Reward's ``terms``, the Rollout's ``motion_start``) only the part of the motion it
+measured), writes ``out_dir/model_v{version}.npz`` atomically,
 journals the update and announces it. On restart with the same ``out_dir`` the journal is replayed: pending data
 come back, the latest model is loaded, and a batch that was complete but not yet used is updated at once.
 
 Services (in the node's own namespace: ``/learner_node/...``, ``/arm1/learner_node/...`` under ``__ns:=/arm1``):
 
-* ``~/submit_reward`` (``drgmm_interfaces/srv/SubmitReward``: rollout_id, reward -> accepted, message): the reward
+* ``~/submit_reward`` (``drgmm_interfaces/srv/SubmitReward``: rollout_id, reward, terms -> accepted, message): the reward
   topic with an answer. The same checks and journaling (and the same ack on ``~/ack``); in addition the rollout must
   have been received and not be rewarded yet (a reward topic message may come before its rollout; a service caller
   gets told). ``accepted`` true = the reward is in the journal, fsync'ed: a SIGKILL after the answer loses nothing.
@@ -46,13 +48,14 @@ model's, a component or weights size that does not fit the model, non-finite rew
 a ``warn`` status naming the problem, nothing journaled, no ack; the node stays up.
 
 Parameters (``ros2_ws/src/drgmm_bringup/config/learner.yaml``): model_path, out_dir, batch_size, forgetting,
-epsilon, reps, scope, qos_depth, status_period, update_delay. All are read-only at run time (the journal replay
+epsilon, reps, scope, credit, qos_depth, status_period, update_delay. All are read-only at run time (the journal replay
 recomputes an interrupted update with the settings it was started with); a value outside its range stops the node
 at start with one line on stderr and exit code 2, as does an unreadable model file.
 """
 
 from __future__ import annotations
 
+import inspect
 import os
 from typing import Sequence
 from pathlib import Path
@@ -63,6 +66,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from drgmm_core.errors import DrgmmInputError
+from drgmm_core.model.credit import CREDIT_MODES
 from drgmm_core.model.drgmm import REPS_MODES, UPDATE_SCOPES
 from drgmm_core.robot.learner import Learner
 
@@ -124,7 +128,7 @@ class LearnerNode(Node):
         self.get_logger().info(
             f"model v{lr.version} ({lr.model_path}), journal {lr.journal.path}: {lr.counts()['rollouts']} rollouts, "
             f"{lr.counts()['rewards']} rewards replayed, {lr.pending} pending; batch_size={lr.batch_size}, "
-            f"forgetting={lr.forgetting}, epsilon={lr.epsilon}, reps={lr.reps}, scope={lr.scope}")
+            f"forgetting={lr.forgetting}, epsilon={lr.epsilon}, reps={lr.reps}, scope={lr.scope}, credit={lr.credit}")
         self._announce()
         self._schedule_update()
         self._publish_status("ok", "started")
@@ -155,9 +159,9 @@ class LearnerNode(Node):
 
     def _on_reward(self, msg) -> None:
         try:
-            rid, value = conv.reward_from_msg(msg)
+            rid, value, terms = conv.reward_from_msg(msg)
             old = self.learner.rewards.get(rid)
-            if not self.learner.add_reward(rid, value):
+            if not self.learner.add_reward(rid, value, terms):
                 first = "one used by an update already" if old is None else old
                 self.get_logger().info(f"reward for {rid} repeated ({value} after {first}): the first one is kept")
         except DrgmmInputError as exc:
@@ -173,8 +177,8 @@ class LearnerNode(Node):
         """``~/submit_reward``: the reward topic's checks (:func:`conversions.reward_from_msg`) and journaling, plus
         a known, not yet rewarded rollout; accepted = journaled and fsync'ed."""
         try:
-            rid, value = conv.reward_from_msg(request)
-            response.message = self.learner.submit_reward(rid, value)
+            rid, value, terms = conv.reward_from_msg(request)
+            response.message = self.learner.submit_reward(rid, value, terms)
         except DrgmmInputError as exc:
             self._refuse("reward", exc)
             response.accepted, response.message = False, str(exc)
@@ -290,23 +294,29 @@ def _topics(name: str, values: Sequence[str]) -> list[str]:
 
 
 def declare_learning_parameters(node: Node) -> dict:
-    """Declare the update's parameters (batch_size, forgetting, epsilon, reps, scope; read-only) and return them
-    as the keyword arguments of :class:`~drgmm_core.robot.learner.Learner`."""
-    batch_size = declare(node, "batch_size", 10, "Rewarded rollouts per policy update.", lo=1, hi=100000,
-                         read_only=True)
-    forgetting = declare(node, "forgetting", 0.8, "Factor (0, 1] on the old model's counts in the RWR-GMM "
-                         "update (1 = never forget the demonstrations).", lo=0.0, hi=1.0, read_only=True)
-    epsilon = declare(node, "epsilon", 0.5, "KL bound of the REPS weights (larger = greedier updates).",
-                      lo=1e-6, hi=100.0, read_only=True)
-    reps = declare(node, "reps", "global", "REPS of the update: global = one over the batch (Algorithm 1), "
+    """Declare the update's parameters (batch_size, forgetting, epsilon, reps, scope, credit; read-only; defaults:
+    :class:`~drgmm_core.robot.learner.Learner`'s) and return them as its keyword arguments."""
+    default = {k: p.default for k, p in inspect.signature(Learner).parameters.items()}
+    batch_size = declare(node, "batch_size", default["batch_size"], "Rewarded rollouts per policy update.", lo=1,
+                         hi=100000, read_only=True)
+    forgetting = declare(node, "forgetting", default["forgetting"], "Factor (0, 1] on the old model's counts in "
+                         "the RWR-GMM update (1 = never forget the demonstrations).", lo=0.0, hi=1.0, read_only=True)
+    epsilon = declare(node, "epsilon", default["epsilon"], "KL bound of the REPS weights (larger = greedier "
+                      "updates).", lo=1e-6, hi=100.0, read_only=True)
+    reps = declare(node, "reps", default["reps"], "REPS of the update: global = one over the batch (Algorithm 1), "
                    "per_component = one per mixture component over the rollouts it produced (a component's "
                    "rollouts are compared among themselves; its mixing weight is not driven down by another's "
                    "better rewards).", choices=REPS_MODES, read_only=True)
-    scope = declare(node, "scope", "joint", "What an update re-estimates: joint = every component's weight, "
+    scope = declare(node, "scope", default["scope"], "What an update re-estimates: joint = every component's weight, "
                     "mean and covariance over [context; latent] (Algorithm 1), conditional_mean = only the "
                     "components' latent intercepts (for batches smaller than the joint dimension).",
                     choices=UPDATE_SCOPES, read_only=True)
-    return {"batch_size": batch_size, "forgetting": forgetting, "epsilon": epsilon, "reps": reps, "scope": scope}
+    credit = declare(node, "credit", default["credit"], "How rewards are credited: episode = each rollout by its "
+                     "whole reward (Algorithm 1), terms = each reward term to the part of the motion it measured "
+                     "(needs scope conditional_mean and rewards with terms; a batch with a bare reward is credited "
+                     "by episode).", choices=CREDIT_MODES, read_only=True)
+    return {"batch_size": batch_size, "forgetting": forgetting, "epsilon": epsilon, "reps": reps, "scope": scope,
+            "credit": credit}
 
 
 def main(argv=None) -> int:

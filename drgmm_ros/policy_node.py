@@ -496,7 +496,7 @@ class PolicyNode(LifecycleNode):
         """Publish the rollout of an action sent to the arm; returns its id."""
         rid = str(uuid.uuid4())
         rollout = Rollout(rid, a.context, a.latent, a.component, a.model_version, tuple(policy.context_names),
-                          a.responsibilities)
+                          a.responsibilities, motion_times=a.times[a.motion_start:])
         self.rollout_pub.publish(conv.rollout_to_msg(rollout, stamp=self.get_clock().now().to_msg(),
                                                      trajectory_msg=traj_msg))
         self.published += 1

@@ -68,12 +68,16 @@ def test_field_layout():
         "latent": "sequence<double>",
         "trajectory": "trajectory_msgs/JointTrajectory",
         "model_version": "uint32",
+        "motion_start": "uint32",
     }
     assert dmsg.Reward.get_fields_and_field_types() == {
         "rollout_id": "string",
         "reward": "double",
         "stamp": "builtin_interfaces/Time",
+        "terms": "sequence<drgmm_interfaces/RewardTerm>",
     }
+    assert dmsg.RewardTerm.get_fields_and_field_types() == {
+        "name": "string", "value": "double", "start": "double", "end": "double", "feature": "string"}
     assert dmsg.ModelUpdate.get_fields_and_field_types() == {
         "version": "uint32",
         "path": "string",
@@ -186,7 +190,8 @@ def test_context_conversion_round_trip_checks_and_order():
 
 def test_submit_reward_service_layout_and_round_trip():
     import drgmm_interfaces.srv as srv
-    assert srv.SubmitReward.Request.get_fields_and_field_types() == {"rollout_id": "string", "reward": "double"}
+    assert srv.SubmitReward.Request.get_fields_and_field_types() == {
+        "rollout_id": "string", "reward": "double", "terms": "sequence<drgmm_interfaces/RewardTerm>"}
     assert srv.SubmitReward.Response.get_fields_and_field_types() == {"accepted": "boolean", "message": "string"}
     req = srv.SubmitReward.Request(rollout_id="r-7", reward=-0.5)
     assert deserialize_message(serialize_message(req), srv.SubmitReward.Request) == req
@@ -372,6 +377,8 @@ def test_trajectory_times_of_95_points_over_12_s_are_strictly_increasing():
 
 
 def test_core_dataclasses_round_trip():
+    from drgmm_core.errors import DrgmmInputError
+    from drgmm_core.model.credit import RewardTerm
     from drgmm_core.robot.learner import Reward, Rollout, UpdateResult
     from drgmm_core.robot.trajectory import Trajectory
     from drgmm_ros import conversions as conv
@@ -389,7 +396,24 @@ def test_core_dataclasses_round_trip():
     u = conv.model_update_from_msg(conv.model_update_to_msg(UpdateResult(3, Path("/m/v3.npz"), 10, -1.5)))
     assert (u.version, u.path, u.n_rollouts, u.mean_reward, u.model) == (3, Path("/m/v3.npz"), 10, -1.5, None)
     empty = dmsg.Rollout(id="no-traj", context=[1.0], latent=[2.0])
-    assert conv.rollout_from_msg(empty).trajectory is None
+    assert conv.rollout_from_msg(empty).trajectory is None and len(conv.rollout_from_msg(empty).motion_times) == 0
+    # the motion is the trajectory's tail: its times travel as the index of its first point
+    with_motion = Rollout("id-2", r.context, r.latent, 0, 1, trajectory=traj, motion_times=traj.times[1:])
+    msg = conv.rollout_to_msg(with_motion)
+    assert msg.motion_start == 1
+    np.testing.assert_array_equal(conv.rollout_from_msg(msg).motion_times, traj.times[1:])
+    msg.motion_start = 4
+    with pytest.raises(DrgmmInputError, match="motion start"):
+        conv.rollout_from_msg(msg)
+    with pytest.raises(DrgmmInputError, match="motion times"):
+        conv.rollout_to_msg(Rollout("id-3", r.context, r.latent, trajectory=traj, motion_times=np.arange(5.0)))
+    # a reward's terms, infinite ends included; bad terms are refused with the reward's id
+    terms = (RewardTerm("mouth", -0.2, 9.5, 9.5, "position"), RewardTerm("smooth", -0.05))
+    wire = deserialize_message(serialize_message(conv.reward_to_msg(Reward("id-1", -0.25, terms))), dmsg.Reward)
+    assert conv.reward_from_msg(wire) == Reward("id-1", -0.25, terms)
+    wire.terms[0].feature = "speed"
+    with pytest.raises(DrgmmInputError, match="id-1"):
+        conv.reward_from_msg(wire)
 
 
 # ----------------------------------------------------------------------------------------------- control_msgs

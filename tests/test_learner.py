@@ -16,6 +16,7 @@ import pytest
 
 from drgmm_core import DrgmmInputError
 from drgmm_core.experiments.datasets import make_shapes
+from drgmm_core.model.credit import RewardTerm
 from drgmm_core.robot.learner import Journal, Learner, Rollout
 from drgmm_core.model import DrGmmModel
 
@@ -85,6 +86,69 @@ def test_per_component_learner_credits_the_journaled_components_and_survives_a_r
     assert json.loads(again.save_snapshot()[1].read_text())["reps"] == "per_component"
     with pytest.raises(DrgmmInputError, match="reps"):
         Learner(model_file, tmp_path / "other", reps="componentwise")
+
+
+def _with_terms(data, seed: int):
+    """Each reward split into a term at one instant of the motion (position) and a whole-motion term, with the
+    rollouts' motion times (a 1 s approach, then 20 points over 4 s)."""
+    rng = np.random.default_rng(seed)
+    times = 1.0 + np.linspace(0.0, 4.0, 20)
+    out = []
+    for r, rew in data:
+        at = float(rng.uniform(1.0, 5.0))
+        end = rew - 0.01 * at
+        terms = (RewardTerm("end", end, at, at, "position"), RewardTerm("smooth", rew - end))
+        out.append((Rollout(r.id, r.context, r.latent, r.component, motion_times=times), rew, terms))
+    return out
+
+
+def test_credit_by_terms_journals_the_terms_and_motion_times_and_updates_as_the_core(model_file, tmp_path):
+    model = DrGmmModel.load(model_file)
+    data = _with_terms(_rollouts(model, 8, seed=7), seed=1)
+    kw = dict(batch_size=8, forgetting=0.5, epsilon=1.0, scope="conditional_mean", credit="terms")
+    learner = Learner(model_file, tmp_path, **kw)
+    for r, rew, terms in data[:-1]:
+        learner.add_rollout(r)
+        learner.add_reward(r.id, rew, terms)
+    learner.close()
+    again = Learner(model_file, tmp_path, **kw)  # terms and motion times come back from the journal
+    assert again.terms[data[0][0].id] == data[0][2]
+    np.testing.assert_array_equal(again.rollouts[data[0][0].id].motion_times, data[0][0].motion_times)
+    r, rew, terms = data[-1]
+    again.add_rollout(r)
+    res = again.add_reward(r.id, rew, terms) and again.maybe_update()
+    S, V = np.stack([d[0].context for d in data]), np.stack([d[0].latent for d in data])
+    R, comp = np.array([d[1] for d in data]), np.array([d[0].component for d in data])
+    expected = model.update(S, V, R, forgetting=0.5, epsilon=1.0, components=comp, scope="conditional_mean",
+                            credit="terms", terms=[d[2] for d in data], motion_times=[d[0].motion_times for d in data])
+    loaded = DrGmmModel.load(res.path)
+    np.testing.assert_allclose(loaded.gmm_.means, expected.gmm_.means, rtol=0, atol=1e-12)
+    assert loaded.provenance_["credit"] == "terms" and not again.terms  # consumed
+    episode = model.update(S, V, R, forgetting=0.5, epsilon=1.0, components=comp, scope="conditional_mean")
+    assert not np.allclose(loaded.gmm_.means, episode.gmm_.means)
+    assert json.loads(again.save_snapshot()[1].read_text())["credit"] == "terms"
+
+
+def test_credit_by_terms_refuses_terms_that_do_not_sum_and_credits_a_bare_batch_by_episode(model_file, tmp_path):
+    model = DrGmmModel.load(model_file)
+    data = _with_terms(_rollouts(model, 4, seed=8), seed=2)
+    learner = Learner(model_file, tmp_path, batch_size=4, scope="conditional_mean", credit="terms")
+    r, rew, terms = data[0]
+    with pytest.raises(DrgmmInputError, match=f"reward for {r.id}: reward terms sum"):
+        learner.add_reward(r.id, rew + 0.5, terms)
+    assert r.id not in learner.rewards and "terms" not in learner.journal.path.read_text()
+    for i, (r, rew, terms) in enumerate(data):
+        learner.add_rollout(r)
+        learner.add_reward(r.id, rew, () if i == 0 else terms)  # one bare reward
+    res = learner.maybe_update()
+    assert "credit" not in DrGmmModel.load(res.path).provenance_  # by episode
+    with pytest.raises(DrgmmInputError, match="conditional_mean"):
+        Learner(model_file, tmp_path / "other", credit="terms")
+    with pytest.raises(DrgmmInputError, match="credit"):
+        Learner(model_file, tmp_path / "other", scope="conditional_mean", credit="steps")
+    bad = Rollout("bad", r.context, r.latent, motion_times=np.array([0.0, 2.0, 1.0]))
+    with pytest.raises(DrgmmInputError, match="motion times"):
+        learner.add_rollout(bad)
 
 
 def test_restart_replays_pending_data_and_the_current_version(model_file, tmp_path):

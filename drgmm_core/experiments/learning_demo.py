@@ -117,11 +117,12 @@ def _mean(v: np.ndarray) -> float:
 @dataclass(frozen=True)
 class LearningSettings:
     """The learning loop's settings; the defaults are ``drgmm demo``'s (its nodes get them: policy
-    ``exploration``, learner ``batch_size``, ``forgetting``, ``epsilon``, ``reps``, ``scope``). docs/learning.md
-    derives them: a batch of 10 holds ~5 rollouts per component, fewer than the 34 dimensions of [context; latent],
-    so an update moves the components' conditional means only and may take a large share of the new rollouts
-    (forgetting 0.25: the share tends to 1 - lambda); the exploration is the model's own width (an update's step
-    is proportional to it); epsilon 1 as in the peg experiment."""
+    ``exploration``, learner ``batch_size``, ``forgetting``, ``epsilon``, ``reps``, ``scope``, ``credit``).
+    docs/learning.md derives them: a batch of 10 holds ~5 rollouts per component, fewer than the 34 dimensions of
+    [context; latent], so an update moves the components' conditional means only and may take a large share of
+    the new rollouts (forgetting 0.25: the share tends to 1 - lambda); the exploration is the model's own width (an
+    update's step is proportional to it); epsilon 1 as in the peg experiment; each reward term moves the part of
+    the motion it measured (the food term's noise does not move the end point)."""
 
     exploration: float = 1.0
     batch_size: int = 10
@@ -130,7 +131,7 @@ class LearningSettings:
     reps: str = "global"  # DrGmmModel.update's REPS: "global" (Algorithm 1) or "per_component"
     scope: str = "conditional_mean"  # DrGmmModel.update's scope: "joint" (Algorithm 1) or "conditional_mean"
     max_draws: int = 1  # the policy's draws per request (a draw the robot cannot run is followed by the next)
-    credit: str = "episode"  # DrGmmModel.update's credit: "episode" (Algorithm 1) or "terms"
+    credit: str = "terms"  # DrGmmModel.update's credit: "episode" (Algorithm 1) or "terms" (each term to its part)
 
 
 def simulate_learning(model, n_episodes: int, settings: LearningSettings = LearningSettings(), seed: int = 0,

@@ -9,8 +9,14 @@ produced it, -1 = unknown: the model's most probable one), writes the new model 
 replayed: pending rollouts and rewards come back; an update that was computed but not journaled is simply
 computed again from the same data (deterministic, same version number, same file name).
 
-Journal records: ``{"type": "rollout", "id", "context", "latent", "component", "model_version"}``,
-``{"type": "reward", "rollout_id", "reward"}``, ``{"type": "update", "version", "path", "consumed": [...]}``.
+With ``credit="terms"`` an update credits each reward term to the part of the motion it measured
+(``DrGmmModel.update``, :mod:`drgmm_core.model.credit`): rewards then carry their terms and rollouts their motion
+times; a batch in which a reward has no terms is credited by episode (the model's ``provenance_`` names a credit
+by terms only where it was used).
+
+Journal records: ``{"type": "rollout", "id", "context", "latent", "component", "model_version"[, "motion_times"]}``,
+``{"type": "reward", "rollout_id", "reward"[, "terms": [[name, value, start, end, feature], ...]]}``,
+``{"type": "update", "version", "path", "consumed": [...]}``.
 A torn last line (a crash in the middle of a write) is dropped and cut off when the journal is reopened.
 """
 
@@ -26,6 +32,7 @@ from typing import Any, Iterator, NamedTuple
 import numpy as np
 
 from ..errors import DrgmmInputError, ModelFormatError
+from ..model.credit import CREDIT_MODES, RewardTerm, check_terms
 from ..model.drgmm import REPS_MODES, UPDATE_SCOPES, DrGmmModel
 from ..model.fileio import atomic_write_text
 from .trajectory import Trajectory
@@ -115,6 +122,9 @@ class Rollout:
         The GMR responsibilities h_k(s) of the context (empty: not given).
     trajectory : Trajectory or None
         The joint trajectory that was sent to the arm (not journaled: the learner does not need it).
+    motion_times : array (T,) or (0,)
+        The times (s from the trajectory's first point) of the decoded motion's points, in phase order (empty:
+        unknown); credit by terms maps the terms' times to the motion's phase with them.
     """
 
     id: str
@@ -125,13 +135,15 @@ class Rollout:
     context_names: tuple[str, ...] = ()
     responsibilities: np.ndarray = field(default_factory=lambda: np.zeros(0))
     trajectory: Trajectory | None = field(default=None, repr=False)
+    motion_times: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
 
 
 class Reward(NamedTuple):
-    """The reward of one rollout (higher is better)."""
+    """The reward of one rollout (higher is better) and, optionally, its terms (summing to it)."""
 
     rollout_id: str
     reward: float
+    terms: tuple[RewardTerm, ...] = ()
 
 
 @dataclass
@@ -168,6 +180,9 @@ class Learner:
     scope : {"joint", "conditional_mean"}
         What an update re-estimates (``DrGmmModel.update``): the whole joint GMM (Algorithm 1) or the components'
         conditional means only (batches smaller than the joint dimension, docs/learning.md).
+    credit : {"episode", "terms"}
+        Whole rewards to whole rollouts (Algorithm 1), or each reward term to the part of the motion it measured
+        (needs scope conditional_mean; batches whose rewards all carry terms).
 
     Attributes
     ----------
@@ -177,6 +192,8 @@ class Learner:
         Journaled rollouts not used by an update yet, by id (context, latent, component, model_version).
     rewards : dict of str to float
         Journaled rewards not used by an update yet, by rollout id.
+    terms : dict of str to tuple of RewardTerm
+        Their terms, for the rewards that had terms.
     consumed : set of str
         Ids used by an update already (their rollouts and rewards are dropped from memory; the ids stay, so that
         a repeated id is still recognised).
@@ -189,7 +206,8 @@ class Learner:
     """
 
     def __init__(self, model_path: str | os.PathLike, out_dir: str | os.PathLike, batch_size: int = 10,
-                 forgetting: float = 0.8, epsilon: float = 0.5, reps: str = "global", scope: str = "joint") -> None:
+                 forgetting: float = 0.8, epsilon: float = 0.5, reps: str = "global", scope: str = "joint",
+                 credit: str = "episode") -> None:
         if int(batch_size) < 1:
             raise DrgmmInputError("batch_size must be >= 1")
         if not 0.0 < forgetting <= 1.0:
@@ -200,8 +218,13 @@ class Learner:
             raise DrgmmInputError(f"reps must be one of {', '.join(REPS_MODES)}, got {reps!r}")
         if scope not in UPDATE_SCOPES:
             raise DrgmmInputError(f"scope must be one of {', '.join(UPDATE_SCOPES)}, got {scope!r}")
+        if credit not in CREDIT_MODES:
+            raise DrgmmInputError(f"credit must be one of {', '.join(CREDIT_MODES)}, got {credit!r}")
+        if credit == "terms" and scope != "conditional_mean":
+            raise DrgmmInputError("credit by terms needs scope conditional_mean")
         self.reps = reps
         self.scope = scope
+        self.credit = credit
         self.batch_size = int(batch_size)
         self.forgetting = float(forgetting)
         self.epsilon = float(epsilon)
@@ -210,6 +233,7 @@ class Learner:
         self.journal = Journal(self.out_dir / "journal.jsonl")
         self.rollouts: dict[str, Rollout] = {}
         self.rewards: dict[str, float] = {}
+        self.terms: dict[str, tuple[RewardTerm, ...]] = {}
         self.consumed: set[str] = set()
         self._n_rollouts = 0  # journaled, consumed ones included
         self._n_rewards = 0
@@ -231,13 +255,16 @@ class Learner:
                 if rid in rollouts or rid in consumed:
                     continue
                 rollouts[rid] = Rollout(rid, np.asarray(rec["context"], float), np.asarray(rec["latent"], float),
-                                        int(rec.get("component", -1)), int(rec.get("model_version", 0)))
+                                        int(rec.get("component", -1)), int(rec.get("model_version", 0)),
+                                        motion_times=np.asarray(rec.get("motion_times", []), float))
                 self._n_rollouts += 1
             elif kind == "reward":
                 rid = rec["rollout_id"]
                 if rid in rewards or rid in consumed:
                     continue
                 rewards[rid] = float(rec["reward"])
+                if rec.get("terms"):
+                    self.terms[rid] = tuple(RewardTerm.from_list(t) for t in rec["terms"])
                 self._n_rewards += 1
             elif kind == "update":
                 ids = rec["consumed"]
@@ -245,6 +272,7 @@ class Learner:
                 for rid in ids:
                     rollouts.pop(rid, None)
                     rewards.pop(rid, None)
+                    self.terms.pop(rid, None)
                 self.model_path = Path(rec["path"])
                 last_update = rec
         if last_update is not None:
@@ -306,7 +334,7 @@ class Learner:
         DrgmmInputError
             Empty id; context or latent sizes other than the model's; NaN or infinite values; context names other
             than the model's (when given); a component that is not one of the model's K (or -1); weights that are
-            neither empty nor K values, or not finite.
+            neither empty nor K values, or not finite; motion times that are not finite and increasing.
         """
         m = self.model
         rid = rollout.id
@@ -330,6 +358,9 @@ class Learner:
                                   "(or -1)")
         if len(w) not in (0, k):
             raise DrgmmInputError(f"rollout {rid}: {len(w)} responsibilities for {k} components")
+        mt = np.asarray(rollout.motion_times, float).reshape(-1)
+        if not np.all(np.isfinite(mt)) or np.any(np.diff(mt) <= 0):
+            raise DrgmmInputError(f"rollout {rid}: motion times must be finite and strictly increasing")
         return ctx, lat
 
     def add_rollout(self, rollout: Rollout) -> bool:
@@ -344,15 +375,21 @@ class Learner:
         ctx, lat = self.check_rollout(rollout)
         if rollout.id in self.rollouts or rollout.id in self.consumed:
             return False
-        self.journal.append({"type": "rollout", "id": rollout.id, "context": ctx.tolist(), "latent": lat.tolist(),
-                             "component": int(rollout.component), "model_version": int(rollout.model_version)})
+        mt = np.asarray(rollout.motion_times, float).reshape(-1)
+        rec = {"type": "rollout", "id": rollout.id, "context": ctx.tolist(), "latent": lat.tolist(),
+               "component": int(rollout.component), "model_version": int(rollout.model_version)}
+        if len(mt):
+            rec["motion_times"] = mt.tolist()
+        self.journal.append(rec)
         self.rollouts[rollout.id] = Rollout(rollout.id, ctx, lat, int(rollout.component),
-                                            int(rollout.model_version))
+                                            int(rollout.model_version), motion_times=mt)
         self._n_rollouts += 1
         return True
 
-    def add_reward(self, rollout_id: str, reward: float) -> bool:
-        """Validate and journal a reward (then it counts). It may arrive before its rollout.
+    def add_reward(self, rollout_id: str, reward: float, terms=()) -> bool:
+        """Validate and journal a reward and its terms (then it counts). It may arrive before its rollout.
+
+        The terms (:class:`~drgmm_core.model.credit.RewardTerm`, optional) must sum to the reward.
 
         Returns
         -------
@@ -364,14 +401,23 @@ class Learner:
             raise DrgmmInputError("reward without a rollout id")
         if not math.isfinite(float(reward)):
             raise DrgmmInputError(f"reward for {rollout_id} is not finite")
+        try:
+            terms = check_terms(terms, float(reward))
+        except DrgmmInputError as exc:
+            raise DrgmmInputError(f"reward for {rollout_id}: {exc}") from None
         if rollout_id in self.rewards or rollout_id in self.consumed:
             return False
-        self.journal.append({"type": "reward", "rollout_id": rollout_id, "reward": float(reward)})
+        rec = {"type": "reward", "rollout_id": rollout_id, "reward": float(reward)}
+        if terms:
+            rec["terms"] = [t.as_list() for t in terms]
+        self.journal.append(rec)
         self.rewards[rollout_id] = float(reward)
+        if terms:
+            self.terms[rollout_id] = terms
         self._n_rewards += 1
         return True
 
-    def submit_reward(self, rollout_id: str, reward: float) -> str:
+    def submit_reward(self, rollout_id: str, reward: float, terms=()) -> str:
         """The strict :meth:`add_reward` of a caller that waits for an answer (the learner node's
         ``~/submit_reward`` service): the rollout must be known and not rewarded yet.
 
@@ -379,6 +425,7 @@ class Learner:
         ----------
         rollout_id : str
         reward : float
+        terms : sequence of RewardTerm, optional
 
         Returns
         -------
@@ -388,7 +435,8 @@ class Learner:
         Raises
         ------
         DrgmmInputError
-            An empty id, a reward that is not finite (:meth:`add_reward`'s checks), an id no journaled rollout has,
+            An empty id, a reward that is not finite or terms that do not sum to it (:meth:`add_reward`'s checks), an
+            id no journaled rollout has,
             or a rollout that has a reward already (the first one is kept).
         """
         if not rollout_id:
@@ -403,7 +451,7 @@ class Learner:
             raise DrgmmInputError(f"reward for {rollout_id} is not finite")
         if rollout_id not in self.rollouts:
             raise DrgmmInputError(f"unknown rollout id {rollout_id!r} (no such rollout received)")
-        self.add_reward(rollout_id, reward)
+        self.add_reward(rollout_id, reward, terms)
         return (f"reward {float(reward):g} for rollout {rollout_id} journaled; {self.pending} of {self.batch_size} "
                 "rewarded rollouts pending")
 
@@ -424,7 +472,7 @@ class Learner:
         state = {"version": self.version, "model_path": str(Path(self.model_path).resolve()),
                  "journal": str(self.journal.path.resolve()), "batch_size": self.batch_size,
                  "forgetting": self.forgetting, "epsilon": self.epsilon, "reps": self.reps,
-                 "scope": self.scope, **self.counts(), "pending_ids": self.ready(),
+                 "scope": self.scope, "credit": self.credit, **self.counts(), "pending_ids": self.ready(),
                  "unrewarded_rollouts": [r for r in self.rollouts if r not in self.rewards],
                  "rewards_without_rollout": [r for r in self.rewards if r not in self.rollouts]}
         state_file = self.out_dir / "learner_state.json"
@@ -444,8 +492,12 @@ class Learner:
         V = np.stack([self.rollouts[i].latent for i in ids])
         R = np.array([self.rewards[i] for i in ids])
         comp = np.array([self.rollouts[i].component for i in ids], dtype=int)
+        # credit by terms needs every reward's terms; a batch with a bare reward is credited by episode
+        by_terms = self.credit == "terms" and all(i in self.terms for i in ids)
         new = self.model.update(S, V, R, forgetting=self.forgetting, epsilon=self.epsilon, reps=self.reps,
-                                components=comp, scope=self.scope)
+                                components=comp, scope=self.scope, credit="terms" if by_terms else "episode",
+                                terms=[self.terms[i] for i in ids] if by_terms else None,
+                                motion_times=[self.rollouts[i].motion_times for i in ids])
         path = (self.out_dir / f"model_v{new.version_}.npz").resolve()
         new.save(path)  # atomic: the old model stays readable until this one is complete
         self.journal.append({"type": "update", "version": int(new.version_), "path": str(path),
@@ -453,6 +505,7 @@ class Learner:
         self.consumed.update(ids)
         for rid in ids:  # their data is in the model now; the ids stay in consumed
             del self.rollouts[rid], self.rewards[rid]
+            self.terms.pop(rid, None)
         self.model, self.model_path = new, path
         return UpdateResult(int(new.version_), path, len(ids), float(R.mean()), new)
 

@@ -12,6 +12,7 @@ find_package(action_msgs REQUIRED)
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Rollout.msg"
   "msg/Reward.msg"
+  "msg/RewardTerm.msg"
   "msg/ModelUpdate.msg"
   "msg/Context.msg"
   "srv/SubmitReward.srv"

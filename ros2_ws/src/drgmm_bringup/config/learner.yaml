@@ -23,6 +23,10 @@
     # [context; latent], Algorithm 1), conditional_mean (the components' latent intercepts only: batches smaller
     # than the joint dimension; docs/learning.md)
     scope: "joint"
+    # how rewards are credited, one of: episode (each rollout by its whole reward, Algorithm 1), terms (each reward
+    # term to the part of the motion it measured: needs scope conditional_mean and rewards that carry their terms,
+    # as the simulated executor's do; a batch with a bare reward is credited by episode; docs/learning.md)
+    credit: "episode"
     # keep-last depth of the RELIABLE rollout/reward subscriptions and of the ack publisher, [1, 1000000]
     qos_depth: 1000
     # seconds between periodic status messages on /diagnostics, [0.05, 3600]

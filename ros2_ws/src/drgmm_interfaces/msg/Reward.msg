@@ -2,3 +2,5 @@
 string rollout_id
 float64 reward
 builtin_interfaces/Time stamp
+# Optional: the reward's terms (they sum to reward); empty: the reward alone.
+RewardTerm[] terms

@@ -9,3 +9,6 @@ float64[] weights
 float64[] latent
 trajectory_msgs/JointTrajectory trajectory
 uint32 model_version
+# Index in trajectory.points of the decoded motion's first point (the points
+# before it approach from where the arm was; 0: no approach).
+uint32 motion_start
