@@ -196,7 +196,7 @@ class Coordinator:
         self.rollouts[r.id] = r
 
     def _on_reward(self, msg) -> None:
-        rid, value = self.conv.reward_from_msg(msg)
+        rid, value = self.conv.reward_from_msg(msg)[:2]
         self.rewards[rid] = value
 
     def _on_model(self, msg) -> None:

@@ -75,7 +75,7 @@ class Peer(Participant):
         self.episodes = 0
         self.subs = [
             n.create_subscription(conv.Reward, f"{ns}/drgmm/reward",
-                                  lambda m: self.rewards.append(conv.reward_from_msg(m)), RELIABLE),
+                                  lambda m: self.rewards.append(conv.reward_from_msg(m)[:2]), RELIABLE),
             n.create_subscription(Empty, f"{ns}/sim/next_episode", self._on_episode, 10),
             subscribe_statuses(n, self.status, f"{ns}/executor_sim_node"),
             n.create_subscription(conv.JointStateMsg, f"{ns}/joint_states", self._on_joint_state, 10),

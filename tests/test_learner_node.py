@@ -181,7 +181,7 @@ def write_bag(path: Path, pairs) -> None:
 
     ts = get_typestore(Stores.ROS2_JAZZY)
     types = {}
-    for name in ("Rollout", "Reward", "ModelUpdate"):
+    for name in ("Rollout", "Reward", "RewardTerm", "ModelUpdate"):
         types.update(get_types_from_msg((IFACES / f"{name}.msg").read_text(), f"drgmm_interfaces/msg/{name}"))
     ts.register(types)
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:

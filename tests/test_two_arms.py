@@ -66,7 +66,7 @@ class Watcher(Participant):
         self.rollouts[ns][r.id] = r
 
     def _reward(self, ns: str, msg) -> None:
-        rid, value = conv.reward_from_msg(msg)
+        rid, value = conv.reward_from_msg(msg)[:2]
         self.rewards[ns][rid] = value
 
     def loaded(self, ns: str) -> list[int]:
