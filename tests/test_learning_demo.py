@@ -79,3 +79,24 @@ def test_the_demos_settings_remove_part_of_the_shipped_mistaught_models_error():
     assert len(versions) >= 5 and h["mouth_error_mm"][0] > 35.0, h
     assert h["mouth_error_mm"][1] < h["mouth_error_mm"][0] - 8.0, h
     assert h["reward_mean"][1] - h["reward_ci95"][1] > h["reward_mean"][0] + h["reward_ci95"][0], h
+
+
+def test_credit_by_terms_halves_the_error_within_100_episodes_where_credit_by_episode_does_not():
+    """Seed 0 of the demo's loop in one process (docs/learning.md): with credit by terms (the demo's settings) the
+    held-out mouth error is at least halved within 100 episodes and the reward beats the first version's with
+    separate 95 % intervals; the same loop crediting whole rewards to whole rollouts ends above half."""
+    from dataclasses import replace
+
+    from drgmm_core.experiments.shipped import path_of
+
+    start = DrGmmModel.load(path_of("feeding_mistaught"))
+    ctx = heldout_contexts()
+    out = {}
+    for credit in ("terms", "episode"):
+        versions = simulate_learning(start, 100, replace(LearningSettings(), credit=credit), seed=0)
+        out[credit] = heldout_evaluation([versions[0], versions[-1]], ctx)
+    h = out["terms"]
+    assert h["mouth_error_mm"][1] <= 0.5 * h["mouth_error_mm"][0], h
+    assert h["reward_mean"][1] - h["reward_ci95"][1] > h["reward_mean"][0] + h["reward_ci95"][0], h
+    e = out["episode"]
+    assert e["mouth_error_mm"][1] > 0.5 * e["mouth_error_mm"][0] and e["reward_mean"][1] < h["reward_mean"][1], e
