@@ -143,7 +143,7 @@ class Coordinator:
 
         from . import conversions as conv
         from . import goal_ids
-        from .node_utils import reliable_qos
+        from .node_utils import latched_qos, reliable_qos
 
         self.rclpy, self.conv, self.goal_ids, self.procs = rclpy, conv, goal_ids, procs
         rclpy.init()
@@ -160,7 +160,9 @@ class Coordinator:
         self._subscribe(conv.Context, "sim/context_truth", self._on_truth, 10)
         self._subscribe(conv.Rollout, "drgmm/rollout", self._on_rollout, reliable)
         self._subscribe(conv.Reward, "drgmm/reward", self._on_reward, reliable)
-        self._subscribe(conv.ModelUpdate, "drgmm/model", self._on_model, reliable)
+        # latched like the learner's publisher: the start model's announcement comes before the first episode, and a
+        # volatile subscription that matched after it missed it (the summary then listed no v0)
+        self._subscribe(conv.ModelUpdate, "drgmm/model", self._on_model, latched_qos(10))
         self.act = ActionClient(n, conv.Act, ACT_ACTION)
         self.act_cancel = goal_ids.cancel_client(n, ACT_ACTION)  # for a goal whose acceptance never arrives
         self.next_pub = n.create_publisher(Empty, "sim/next_episode", 10)

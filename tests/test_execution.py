@@ -167,8 +167,8 @@ def test_missing_the_food_or_the_mouth_scores_lower(ex, demos):
 
 def test_each_term_says_when_it_was_measured_and_what_it_depends_on(ex, demos):
     """The reward terms for credit by terms: they sum to the reward; the food term at the closest approach (the
-    spoon's distance to the food there is the food distance), the mouth term at the last point, the collision term
-    at the deepest point inside the other plate, smoothness and limits over the whole trajectory."""
+    spoon's distance to the food there is the food distance), the mouth term at the last point; the collision term
+    (a maximum over every point), smoothness and limits over the whole trajectory."""
     t = 3.0 + _t()  # the trajectory's first point need not be at 0
     for scene, food, Q in demos[:2]:
         r = ex.execute(scene, food, ex.joint_names, t, Q)
@@ -180,13 +180,7 @@ def test_each_term_says_when_it_was_measured_and_what_it_depends_on(ex, demos):
         assert np.linalg.norm(r.spoon_path[i] - scene.food_point(food)) == pytest.approx(r.food_distance)
         assert terms["food"].feature == terms["mouth"].feature == "position"
         assert (terms["smooth"].start, terms["smooth"].end) == (0.0, pytest.approx(DURATION))
-        assert terms["collision"].feature == "pose"
-        other = "apple" if food == "soup" else "soup"  # the other food's motion dips into this plate
-        hit = ex.execute(scene, other, ex.joint_names, t, Q)
-        tc = {x.name: x for x in hit.reward_terms()}["collision"]
-        j = int(round(tc.start / DURATION * (N - 1)))
-        centre = scene.plate_xy(food)
-        assert np.linalg.norm(hit.spoon_path[j, :2] - centre) < W.PLATE_RADIUS[food] + 0.02
+        assert (terms["collision"].start, terms["collision"].end) == (0.0, pytest.approx(DURATION))
 
 
 def test_smoothness_penalises_jerky_and_fast_motion(ex, demos):

@@ -81,10 +81,11 @@ def test_the_demos_settings_remove_part_of_the_shipped_mistaught_models_error():
     assert h["reward_mean"][1] - h["reward_ci95"][1] > h["reward_mean"][0] + h["reward_ci95"][0], h
 
 
-def test_credit_by_terms_halves_the_error_within_100_episodes_where_credit_by_episode_does_not():
-    """Seed 0 of the demo's loop in one process (docs/learning.md): with credit by terms (the demo's settings) the
-    held-out mouth error is at least halved within 100 episodes and the reward beats the first version's with
-    separate 95 % intervals; the same loop crediting whole rewards to whole rollouts ends above half."""
+def test_credit_by_terms_halves_the_error_within_100_episodes_over_five_seeds_credit_by_episode_does_not():
+    """Seeds 0-4 of the demo's loop in one process (docs/learning.md): with credit by terms (the demo's settings)
+    every seed's final held-out reward beats the first version's with separate 95 % intervals and the mean mouth
+    error over the seeds is at least halved within 100 episodes; crediting whole rewards to whole rollouts, the
+    same loop's mean error stays above half and its mean reward below."""
     from dataclasses import replace
 
     from drgmm_core.experiments.shipped import path_of
@@ -93,10 +94,13 @@ def test_credit_by_terms_halves_the_error_within_100_episodes_where_credit_by_ep
     ctx = heldout_contexts()
     out = {}
     for credit in ("terms", "episode"):
-        versions = simulate_learning(start, 100, replace(LearningSettings(), credit=credit), seed=0)
-        out[credit] = heldout_evaluation([versions[0], versions[-1]], ctx)
-    h = out["terms"]
-    assert h["mouth_error_mm"][1] <= 0.5 * h["mouth_error_mm"][0], h
-    assert h["reward_mean"][1] - h["reward_ci95"][1] > h["reward_mean"][0] + h["reward_ci95"][0], h
-    e = out["episode"]
-    assert e["mouth_error_mm"][1] > 0.5 * e["mouth_error_mm"][0] and e["reward_mean"][1] < h["reward_mean"][1], e
+        runs = [heldout_evaluation([start, simulate_learning(start, 100, replace(LearningSettings(), credit=credit),
+                                                             seed=sd)[-1]], ctx) for sd in range(5)]
+        out[credit] = (np.mean([h["mouth_error_mm"][1] for h in runs]), np.mean([h["reward_mean"][1] for h in runs]),
+                       runs)
+    mouth, reward, runs = out["terms"]
+    first = runs[0]["mouth_error_mm"][0]
+    assert mouth <= 0.5 * first, out["terms"]
+    for h in runs:
+        assert h["reward_mean"][1] - h["reward_ci95"][1] > h["reward_mean"][0] + h["reward_ci95"][0], h
+    assert out["episode"][0] > 0.5 * first and out["episode"][1] < reward, out["episode"][:2]

@@ -1,8 +1,8 @@
 """Crediting a rollout's reward terms to the parts of the motion they depend on (ROS-free).
 
 A reward is often a sum of terms, each measured on one part of the motion: the feeding reward's food distance at
-the spoon's closest approach to the food, its mouth distance at the last point, its collision depth where the arm
-came closest to the other plate; the smoothness over the whole motion. The paper's update weighs a whole rollout
+the spoon's closest approach to the food, its mouth distance at the last point; its collision depth (the deepest
+point anywhere) and smoothness over the whole motion. The paper's update weighs a whole rollout
 by its whole reward, so the exploration that moved the end point is credited with the food term's noise too.
 With ``credit="terms"`` (``DrGmmModel.update``) each term moves only the part of the trajectory it measured
 (docs/derivations.md, section 6d; docs/learning.md says what it changes):
@@ -16,7 +16,7 @@ With ``credit="terms"`` (``DrGmmModel.update``) each term moves only the part of
   term of every part (it is added to each other term's reward and not credited alone); every other term is
   credited with its own value plus those of the terms whose interval contains its own; without such terms the
   batch has one credited term, the whole reward over the whole motion (the paper's update); a term with the
-  same value in every rollout of the batch (no collision anywhere) tells nothing and is not credited;
+  same value in every rollout of the batch tells nothing and is not credited;
 * :func:`feature_matrix` is the term's part of the decoder: the rows of ``y = D nu`` it measured.
 """
 

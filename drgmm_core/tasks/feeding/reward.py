@@ -154,9 +154,9 @@ class ExecutionResult:
     """The reward, its weighted terms (each <= 0, summing to the reward), the raw measurements and the checks
     (the fields of :class:`FeedingChecks`, ``collision``: any penetration), and the spoon path (T, 3).
     ``term_times`` says when each term was measured (s from the trajectory's first point, (start, end)): the food
-    term at the closest approach to the food, the mouth term at the last point, the collision term at the deepest
-    penetration (without one: where the checked points came closest to the other plate or the table), smoothness
-    and limits over the whole trajectory; :meth:`reward_terms` gives them as the learner takes them."""
+    term at the closest approach to the food, the mouth term at the last point; the collision term (the deepest
+    penetration anywhere), smoothness and limits over the whole trajectory; :meth:`reward_terms` gives them as the
+    learner takes them."""
 
     reward: float
     terms: dict[str, float]
@@ -269,7 +269,7 @@ class FeedingExecutor:
         smooth = rms_acc / ACC_SCALE + rms_jerk / JERK_SCALE
         # collisions: spoon, controlled frame's joint and every joint origin vs the other plate and the table
         pts = np.concatenate([spoon[:, None, :], joints[:, 1:, :3, 3]], axis=1)  # (T, P, 3)
-        depth, i_coll = _collision_depth(scene, other_food(f), pts)
+        depth = _collision_depth(scene, other_food(f), pts)
         limits = self._limit_violation(Q, V)
         terms = {"food": -w.food * checks.food_distance, "mouth": -w.mouth * checks.mouth_distance,
                  "smooth": -w.smooth * smooth, "collision": -w.collision * depth, "limits": -w.limits * limits}
@@ -278,7 +278,7 @@ class FeedingExecutor:
             raise DrgmmInputError("the reward is not finite")
         t0, whole = float(t[0]), (0.0, float(t[-1] - t[0]))
         when = {"food": (float(t[checks.food_index]) - t0,) * 2, "mouth": (whole[1],) * 2,
-                "collision": (float(t[i_coll]) - t0,) * 2, "smooth": whole, "limits": whole}
+                "collision": whole, "smooth": whole, "limits": whole}
         return ExecutionResult(reward=reward, terms=terms, **asdict(checks), smoothness=float(smooth),
                                rms_acceleration=rms_acc, rms_jerk=rms_jerk, collision_depth=depth,
                                limit_violation=limits, collision=depth > 0.0, spoon_path=spoon, term_times=when)
@@ -352,10 +352,8 @@ def _rms_acceleration_and_jerk(Q: np.ndarray, t: np.ndarray) -> tuple[np.ndarray
     return V, rms_acc, rms_jerk
 
 
-def _collision_depth(scene: Scene, other: str, pts: np.ndarray) -> tuple[float, int]:
-    """Deepest penetration (m) of points (T, P, 3) into the ``other`` plate's cylinder or below the table, and the
-    waypoint where it happened (without a penetration: where a point came closest to one, by the smaller of the
-    radial and vertical margins)."""
+def _collision_depth(scene: Scene, other: str, pts: np.ndarray) -> float:
+    """Deepest penetration (m) of points (T, P, 3) into the ``other`` plate's cylinder or below the table."""
     centre = scene.plate_xy(other)
     r_xy = np.linalg.norm(pts[..., :2] - centre, axis=-1)
     height = pts[..., 2] - scene.table_z
@@ -364,5 +362,4 @@ def _collision_depth(scene: Scene, other: str, pts: np.ndarray) -> tuple[float, 
     inside = (radial > 0) & (vertical > 0) & (height >= 0)
     plate_depth = np.where(inside, np.minimum(radial, vertical), 0.0)
     table_depth = np.maximum(-height, 0.0)
-    margin = np.maximum(np.where(height >= 0, np.minimum(radial, vertical), -np.inf), -height).max(axis=1)  # (T,)
-    return float(max(plate_depth.max(), table_depth.max())), int(np.argmax(margin))
+    return float(max(plate_depth.max(), table_depth.max()))
