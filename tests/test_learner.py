@@ -113,14 +113,17 @@ def test_credit_by_terms_journals_the_terms_and_motion_times_and_updates_as_the_
     learner.close()
     again = Learner(model_file, tmp_path, **kw)  # terms and motion times come back from the journal
     assert again.terms[data[0][0].id] == data[0][2]
-    np.testing.assert_array_equal(again.rollouts[data[0][0].id].motion_times, data[0][0].motion_times)
+    kept = again.rollouts[data[0][0].id].motion_times  # to the microsecond, as journaled
+    np.testing.assert_array_equal(kept, np.round(data[0][0].motion_times, 6))
+    assert np.abs(kept - data[0][0].motion_times).max() <= 5e-7
     r, rew, terms = data[-1]
     again.add_rollout(r)
     res = again.add_reward(r.id, rew, terms) and again.maybe_update()
     S, V = np.stack([d[0].context for d in data]), np.stack([d[0].latent for d in data])
     R, comp = np.array([d[1] for d in data]), np.array([d[0].component for d in data])
     expected = model.update(S, V, R, forgetting=0.5, epsilon=1.0, components=comp, scope="conditional_mean",
-                            credit="terms", terms=[d[2] for d in data], motion_times=[d[0].motion_times for d in data])
+                            credit="terms", terms=[d[2] for d in data],
+                            motion_times=[np.round(d[0].motion_times, 6) for d in data])
     loaded = DrGmmModel.load(res.path)
     np.testing.assert_allclose(loaded.gmm_.means, expected.gmm_.means, rtol=0, atol=1e-12)
     assert loaded.provenance_["credit"] == "terms" and not again.terms  # consumed

@@ -11,7 +11,7 @@ computed again from the same data (deterministic, same version number, same file
 
 With ``credit="terms"`` an update credits each reward term to the part of the motion it measured
 (``DrGmmModel.update``, :mod:`drgmm_core.model.credit`): rewards then carry their terms and rollouts their motion
-times; a batch in which a reward has no terms is credited by episode (the model's ``provenance_`` names a credit
+times (to the microsecond); a batch in which a reward has no terms is credited by episode (the model's ``provenance_`` names a credit
 by terms only where it was used).
 
 Journal records: ``{"type": "rollout", "id", "context", "latent", "component", "model_version"[, "motion_times"]}``,
@@ -36,6 +36,9 @@ from ..model.credit import CREDIT_MODES, RewardTerm, check_terms
 from ..model.drgmm import REPS_MODES, UPDATE_SCOPES, DrGmmModel
 from ..model.fileio import atomic_write_text
 from .trajectory import Trajectory
+
+#: the motion times are kept (journal and memory alike) to the microsecond
+MOTION_TIME_DECIMALS = 6
 
 
 class Journal:
@@ -376,6 +379,9 @@ class Learner:
         if rollout.id in self.rollouts or rollout.id in self.consumed:
             return False
         mt = np.asarray(rollout.motion_times, float).reshape(-1)
+        short = np.round(mt, MOTION_TIME_DECIMALS)  # microseconds: a third of the journal line, the same phases
+        if np.all(np.diff(short) > 0):
+            mt = short
         rec = {"type": "rollout", "id": rollout.id, "context": ctx.tolist(), "latent": lat.tolist(),
                "component": int(rollout.component), "model_version": int(rollout.model_version)}
         if len(mt):
