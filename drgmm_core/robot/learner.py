@@ -11,8 +11,8 @@ computed again from the same data (deterministic, same version number, same file
 
 With ``credit="terms"`` an update credits each reward term to the part of the motion it measured
 (``DrGmmModel.update``, :mod:`drgmm_core.model.credit`): rewards then carry their terms and rollouts their motion
-times (to the microsecond); a batch in which a reward has no terms is credited by episode (the model's ``provenance_`` names a credit
-by terms only where it was used).
+times (to the microsecond); a batch in which a reward has no terms is credited by episode (the model's
+``provenance_`` names a credit by terms only where it was used).
 
 Journal records: ``{"type": "rollout", "id", "context", "latent", "component", "model_version"[, "motion_times"]}``,
 ``{"type": "reward", "rollout_id", "reward"[, "terms": [[name, value, start, end, feature], ...]]}``,
