@@ -35,9 +35,9 @@ come back, the latest model is loaded, and a batch that was complete but not yet
 Services (in the node's own namespace: ``/learner_node/...``, ``/arm1/learner_node/...`` under ``__ns:=/arm1``):
 
 * ``~/submit_reward`` (``drgmm_interfaces/srv/SubmitReward``: rollout_id, reward, terms -> accepted, message): the
-  reward topic with an answer. The same checks and journaling (and the same ack on ``~/ack``); in addition the rollout must
-  have been received and not be rewarded yet (a reward topic message may come before its rollout; a service caller
-  gets told). ``accepted`` true = the reward is in the journal, fsync'ed: a SIGKILL after the answer loses nothing.
+  reward topic with an answer. The same checks and journaling (and the same ack on ``~/ack``); in addition the
+  rollout must have been received and not be rewarded yet (a reward topic message may come before its rollout; a
+  service caller gets told). ``accepted`` true = the reward is in the journal, fsync'ed: a SIGKILL after the answer loses nothing.
 * ``~/save`` (``std_srvs/Trigger``): writes the current model to ``out_dir/model_current.npz`` (a stable path to the
   latest version) and ``out_dir/learner_state.json`` (version, model file, settings, counts, the ids pending an
   update or waiting for their rollout / reward), each atomically (temporary file, fsync, rename); the message names
