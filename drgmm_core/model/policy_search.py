@@ -455,6 +455,24 @@ def rwr_intercept_update(gmm: GMM, prior_counts: np.ndarray, n_context: int, X: 
         ``n_iter`` (1: closed form), ``shift`` (K, M) the delta_k, ``objective`` [before, after] of the weighted
         log-likelihood of the residuals plus the pseudo-observations' term.
     """
+    ns, n0, cond, resid, w = _intercept_batch(gmm, prior_counts, n_context, X, d, components, forgetting)
+    mass = w.sum(axis=0)
+    counts = n0 + mass
+    safe = np.where(counts > 0, counts, 1.0)
+    shift = (w.T @ resid) / safe[:, None]  # delta_k (K, M); 0 for a component without rollouts or weight
+    new = _shifted(gmm, ns, shift)
+    objective = [_intercept_objective(cond["chols"], resid, w, n0, np.zeros_like(shift)),
+                 _intercept_objective(cond["chols"], resid, w, n0, shift)]
+    return new, counts, {"n_iter": 1, "shift": shift, "objective": objective}
+
+
+def _intercept_batch(gmm: GMM, prior_counts: np.ndarray, n_context: int, X: np.ndarray, d: np.ndarray,
+                     components: np.ndarray, forgetting: float) -> tuple:
+    """The checked inputs of an intercept update, as :func:`rwr_intercept_update` and
+    :func:`rwr_credit_intercept_update` take them: n_s, the forgotten prior counts lambda N_k^0 (K,), the old
+    model's conditionals at the rollouts' contexts (``GMM.condition_batch``), the residuals r_j = nu_j -
+    mu_{c_j}(s_j) (N, M) and the weights placed in their components' columns w (N, K). DrgmmInputError on bad
+    input."""
     X = np.atleast_2d(np.asarray(X, float))
     d = np.asarray(d, float).reshape(-1)
     c = np.asarray(components).reshape(-1)
@@ -475,16 +493,14 @@ def rwr_intercept_update(gmm: GMM, prior_counts: np.ndarray, n_context: int, X: 
     resid = X[:, ns:] - cond["means"][np.arange(len(X)), c]  # r_j against the component it came from
     w = np.zeros((len(X), K))
     w[np.arange(len(X)), c] = d
-    mass = w.sum(axis=0)
-    counts = n0 + mass
-    safe = np.where(counts > 0, counts, 1.0)
-    shift = (w.T @ resid) / safe[:, None]  # delta_k (K, M); 0 for a component without rollouts or weight
+    return ns, n0, cond, resid, w
+
+
+def _shifted(gmm: GMM, n_context: int, shift: np.ndarray) -> GMM:
+    """The model with each component's latent mean moved by shift[k] (K, M); weights and covariances kept."""
     means = gmm.means.copy()
-    means[:, ns:] += shift
-    new = GMM(gmm.weights, means, gmm.covariances, reg_covar=gmm.reg_covar)
-    objective = [_intercept_objective(cond["chols"], resid, w, n0, np.zeros_like(shift)),
-                 _intercept_objective(cond["chols"], resid, w, n0, shift)]
-    return new, counts, {"n_iter": 1, "shift": shift, "objective": objective}
+    means[:, n_context:] += shift
+    return GMM(gmm.weights, means, gmm.covariances, reg_covar=gmm.reg_covar)
 
 
 def _intercept_objective(chols: np.ndarray, resid: np.ndarray, w: np.ndarray, n0: np.ndarray,
@@ -538,28 +554,14 @@ def rwr_credit_intercept_update(gmm: GMM, prior_counts: np.ndarray, n_context: i
     report : dict
         ``n_iter`` (1), ``shift`` (K, M), ``objective`` [before, after] of the composite objective.
     """
-    X = np.atleast_2d(np.asarray(X, float))
-    d = np.asarray(d, float).reshape(-1)
+    ns, n0, cond, resid, w = _intercept_batch(gmm, prior_counts, n_context, X, d, components, forgetting)
     c = np.asarray(components).reshape(-1)
-    K, D = gmm.n_components, gmm.n_dims
-    ns = int(n_context)
-    N, M = len(X), D - ns
-    if not 0 < ns < D or X.shape[1] != D or not len(d) == len(c) == N:
-        raise DrgmmInputError(f"samples (N, {D}), weights and components of one length, got {X.shape}, {len(d)}, "
-                              f"{len(c)}")
-    if len(term_weights) != len(features) or any(len(w) != N or len(f) != N for w, f in zip(term_weights, features)):
+    (N, K), M = w.shape, resid.shape[1]
+    if len(term_weights) != len(features) or any(len(t) != N or len(f) != N for t, f in zip(term_weights, features)):
         raise DrgmmInputError(f"every term needs {N} weights and {N} feature matrices")
-    if not np.issubdtype(c.dtype, np.integer) or np.any((c < 0) | (c >= K)):
-        raise DrgmmInputError(f"components must be integers in [0, {K})")
-    if not 0.0 < forgetting <= 1.0:
-        raise DrgmmInputError(f"forgetting must be in (0, 1], got {forgetting}")
     W = np.asarray(term_weights, float)
-    if not (np.all(np.isfinite(X)) and np.all(np.isfinite(W)) and np.all(np.isfinite(d))) or np.any(W < 0) \
-            or np.any(d < 0):
-        raise DrgmmInputError("samples and weights must be finite, weights non-negative")
-    n0 = forgetting * np.asarray(prior_counts, float).reshape(K)
-    cond = gmm.condition_batch(np.arange(ns), X[:, :ns])
-    resid = X[:, ns:] - cond["means"][np.arange(N), c]
+    if not np.all(np.isfinite(W)) or np.any(W < 0):
+        raise DrgmmInputError("term weights must be finite and non-negative")
     shift = np.zeros((K, M))
     before = after = 0.0
     for k in range(K):
@@ -583,13 +585,7 @@ def rwr_credit_intercept_update(gmm: GMM, prior_counts: np.ndarray, n_context: i
         shift[k] = L @ u
         before += _credit_objective(projectors, n0[k], np.zeros(M))
         after += _credit_objective(projectors, n0[k], u)
-    w = np.zeros((N, K))
-    w[np.arange(N), c] = d
-    counts = n0 + w.sum(axis=0)
-    means = gmm.means.copy()
-    means[:, ns:] += shift
-    new = GMM(gmm.weights, means, gmm.covariances, reg_covar=gmm.reg_covar)
-    return new, counts, {"n_iter": 1, "shift": shift, "objective": [before, after]}
+    return _shifted(gmm, ns, shift), n0 + w.sum(axis=0), {"n_iter": 1, "shift": shift, "objective": [before, after]}
 
 
 def _credit_objective(projectors: list, n0: float, u: np.ndarray) -> float:
