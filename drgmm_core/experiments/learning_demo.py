@@ -173,11 +173,11 @@ def simulate_learning(model, n_episodes: int, settings: LearningSettings = Learn
         res = ex.execute_context(c, a.joint_names, a.times, a.positions)
         batch.append((c, a.latent, res.reward, a.component, res.reward_terms(), a.times[a.motion_start:]))
         if len(batch) == st.batch_size:
-            S, V, R, comp = (np.array(col) for col in list(zip(*batch))[:4])
-            terms, times = [b[4] for b in batch], [b[5] for b in batch]
-            versions.append(versions[-1].update(S, V, R, forgetting=st.forgetting, epsilon=st.epsilon, reps=st.reps,
-                                                components=comp, scope=st.scope, credit=st.credit, terms=terms,
-                                                motion_times=times))
+            S, V, R, comp, terms, times = zip(*batch)
+            versions.append(versions[-1].update(np.array(S), np.array(V), np.array(R), forgetting=st.forgetting,
+                                                epsilon=st.epsilon, reps=st.reps, components=np.array(comp),
+                                                scope=st.scope, credit=st.credit, terms=list(terms),
+                                                motion_times=list(times)))
             pol = Policy(versions[-1], robot, pol.settings)
             batch = []
     return versions

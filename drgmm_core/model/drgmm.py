@@ -440,8 +440,10 @@ class DrGmmModel:
             return latent_decoding_matrix(observation_matrices(self.basis_, self.n_dofs_, z), self.dr_.omega_)
 
         weights = [tempered_weights(ct.rewards, eta, None if len(eta) == 1 else comp) for ct in credited]
-        feats = [[feature_matrix(decode_at, tuple(p), feature_rows(ct.feature, self.dof_names_)) for p in ct.phases]
-                 for ct in credited]
+        feats = []
+        for ct in credited:
+            rows = feature_rows(ct.feature, self.dof_names_)
+            feats.append([feature_matrix(decode_at, tuple(p), rows) for p in ct.phases])
         gmm, counts, rep = rwr_credit_intercept_update(self.gmm_, self.counts_, self.n_context_, x, d, comp,
                                                        weights, feats, forgetting)
         rep["credited_terms"] = [ct.name for ct in credited]

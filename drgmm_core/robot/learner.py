@@ -320,7 +320,7 @@ class Learner:
                 "consumed": len(self.consumed)}
 
     # ------------------------------------------------------------------ input
-    def check_rollout(self, rollout: Rollout) -> tuple[np.ndarray, np.ndarray]:
+    def check_rollout(self, rollout: Rollout) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Every check a rollout must pass against the current model.
 
         Parameters
@@ -331,6 +331,7 @@ class Learner:
         -------
         context : array (n_s,)
         latent : array (M,)
+        motion_times : array (T,) or (0,)
 
         Raises
         ------
@@ -364,7 +365,7 @@ class Learner:
         mt = np.asarray(rollout.motion_times, float).reshape(-1)
         if not np.all(np.isfinite(mt)) or np.any(np.diff(mt) <= 0):
             raise DrgmmInputError(f"rollout {rid}: motion times must be finite and strictly increasing")
-        return ctx, lat
+        return ctx, lat, mt
 
     def add_rollout(self, rollout: Rollout) -> bool:
         """Validate (:meth:`check_rollout`) and journal a rollout (then it counts).
@@ -375,10 +376,9 @@ class Learner:
             True when journaled; False when its id was known already, pending or used by an update (the first
             one is kept).
         """
-        ctx, lat = self.check_rollout(rollout)
+        ctx, lat, mt = self.check_rollout(rollout)
         if rollout.id in self.rollouts or rollout.id in self.consumed:
             return False
-        mt = np.asarray(rollout.motion_times, float).reshape(-1)
         short = np.round(mt, MOTION_TIME_DECIMALS)  # microseconds: a third of the journal line, the same phases
         if np.all(np.diff(short) > 0):
             mt = short
