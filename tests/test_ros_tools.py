@@ -383,8 +383,19 @@ def test_record_then_play_keeps_messages_order_and_timing(node, tmp_path):
     rc, out, err = finish(play)
     assert rc == 0, err
     assert f"played {len(sent)} messages" in out
-    assert [(t, m) for t, m, _ in got] == sent
-    played_span = got[-1][2] - got[0][2]
+    # DDS orders a writer's samples, not two writers' against each other, and one executor turn may take both
+    # topics' samples in its own order: each topic keeps its order, and every message arrives on the recorded
+    # schedule at twice the speed (which places the two topics' messages against each other within the tolerance)
+    for topic in (t_ctx, t_roll):
+        assert [m for t, m, _ in got if t == topic] == [m for t, m in sent if t == topic]
+    first = min(g[2] for g in got)
+    late = []
+    for topic in (t_ctx, t_roll):
+        due = [(ts - stamps[0]) * 1e-9 / 2 for t, _, ts in recorded if t == topic]
+        arrived = [a - first for t, _, a in got if t == topic]
+        late += [(topic, round(a, 3), round(d, 3)) for a, d in zip(arrived, due) if abs(a - d) > 0.25]
+    assert not late, late
+    played_span = max(g[2] for g in got) - first
     assert abs(played_span - span / 2) < 0.25, (played_span, span)
 
 
