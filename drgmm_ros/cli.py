@@ -8,6 +8,8 @@ bags are rosbag2 bags that ``ros2 bag play`` reads):
     drgmm context echo [--topic drgmm/context] [--count N] [--timeout S] [--json] [-n NS]
     drgmm act [--context V,...] [--names N,...] [--mode mean|sample] [--dry-run] [--node NAME] [--json] [-n NS]
               [--wait S] [--timeout S]
+    drgmm reward ROLLOUT_ID [VALUE] [--term NAME=VALUE[@START[:END]][/FEATURE]]... [--node NAME] [--wait S]
+                 [--json] [-n NS]
     drgmm bag record TOPIC... -o BAG [--duration S | --count N] [--storage mcap|sqlite3] [--type [TOPIC=]TYPE]
                      [-n NS]
     drgmm bag play BAG [--rate R] [--topics T...] [--remap FROM:=TO] [--wait S] [--wait-for-subscribers]
@@ -39,6 +41,9 @@ it waits (up to ``--wait`` s) until its publishers have matched every subscriber
 ``drgmm_interfaces/action/Act`` goal to ``<node>/act`` (``policy_node/act``, so ``/arm1/policy_node/act`` with
 ``-n /arm1``): no ``--context`` = the policy's latest context; ``--dry-run`` = plan only; it prints the feedback and
 the result and exits 0 when the policy acted, 1 when it answered with no action (or refused the goal, e.g. busy).
+``drgmm reward`` gives ``<node>/submit_reward`` (``learner_node/submit_reward``) one rollout's reward, with its
+terms for a learner that credits by terms (:func:`reward_term_from_spec`); it exits 0 when the learner journaled
+it, 1 when the learner refused it (its reason printed).
 Anything after ``--ros-args`` goes to ROS (remaps, ``__ns:=``, log levels). Every error: one line on stderr, exit
 status 2. rclpy is imported only by the ROS tools, after :func:`drgmm_ros.env.configure` (loopback DDS unless the
 user set otherwise), so the model commands run where ROS is not installed. :func:`main` sets one BLAS thread for
@@ -61,12 +66,15 @@ from typing import Any, Callable, Sequence
 from drgmm_core import cli as core
 from drgmm_core.errors import DrgmmError
 
-ROS_COMMANDS = ("context", "act", "bag")
+ROS_COMMANDS = ("context", "act", "reward", "bag")
 DEFAULT_CONTEXT_TOPIC = "drgmm/context"
 DEFAULT_POLICY_NODE = "policy_node"
+DEFAULT_LEARNER_NODE = "learner_node"
 DEFAULT_JOINT_STATES_TOPIC = "joint_states"
 #: exit statuses of ``drgmm act``: the policy acted; it answered with no action (or refused the goal); errors are 2
 ACTED, NO_ACTION = 0, 1
+#: exit statuses of ``drgmm reward``: the learner journaled the reward; it refused it (the reason printed); errors 2
+ACCEPTED, REFUSED = 0, 1
 
 
 class CliError(DrgmmError):
@@ -88,6 +96,8 @@ def build_parser() -> argparse.ArgumentParser:
     core.add_commands(sub)
     _add_context(sub.add_parser("context", help="publish or print contexts (drgmm_interfaces/Context) over ROS 2"))
     _add_act(sub.add_parser("act", help="send one Act goal to a policy node and print its feedback and result"))
+    _add_reward(sub.add_parser("reward", help="give a learner node the reward of one rollout (and its terms) "
+                                              "through its ~/submit_reward service"))
     _add_bag(sub.add_parser("bag", help="record, play and inspect rosbag2 bags (mcap or sqlite3, CDR)"))
     d = sub.add_parser("demo", help="the feeding loop with learning: every node its own process over DDS")
     d.add_argument("--episodes", type=int, default=30, help="feeding episodes (one context each)")
@@ -157,6 +167,25 @@ def _add_act(p: argparse.ArgumentParser) -> None:
                    help="print one JSON object: the result, its trajectory and the feedback received")
     _add_namespace(p)
     p.set_defaults(func=cmd_act)
+
+
+def _add_reward(p: argparse.ArgumentParser) -> None:
+    p.add_argument("rollout_id", help="the rollout's id, as the policy announced it (drgmm act prints it)")
+    p.add_argument("value", nargs="?", type=float, default=None,
+                   help="the reward (higher is better); default: the sum of the --term values")
+    p.add_argument("--term", action="append", default=[], metavar="NAME=VALUE[@START[:END]][/FEATURE]",
+                   help="one term of the reward (repeat it; the terms sum to the reward), measured at START s "
+                        "from the trajectory's first point (START:END an interval, START: to the end; no @: the "
+                        "whole motion), depending on FEATURE position|pose (default pose); e.g. "
+                        "mouth=-0.03@9.8/position, smooth=-0.01")
+    p.add_argument("--node", default=DEFAULT_LEARNER_NODE,
+                   help="the learner node; its service is <node>/submit_reward, resolved in the namespace "
+                        f"(default {DEFAULT_LEARNER_NODE})")
+    p.add_argument("--wait", type=float, default=10.0,
+                   help="deadline in seconds for the service to appear, and then for its answer")
+    p.add_argument("--json", action="store_true", help="print one JSON object: accepted, message, the reward")
+    _add_namespace(p)
+    p.set_defaults(func=cmd_reward)
 
 
 def _add_bag(b: argparse.ArgumentParser) -> None:
@@ -594,6 +623,95 @@ def _print_act(result: Any, status: str, feedback: Sequence[tuple[str, float]], 
         print(f"controller: {result.controller_error_code} {result.controller_error_string}".rstrip(), flush=True)
     if status != "succeeded":
         print(f"goal {status}", flush=True)
+
+
+# ----------------------------------------------------------------- reward
+def reward_term_from_spec(spec: str) -> "RewardTerm":
+    """A reward term from its command-line form ``NAME=VALUE[@START[:END]][/FEATURE]``.
+
+    No ``@``: the whole motion ([0, inf)); ``@T``: the instant T; ``@A:B``: the interval [A, B] s; ``@A:`` (or
+    ``@A:inf``): from A to the end. FEATURE is ``position`` or ``pose`` (the default, as
+    :class:`drgmm_core.model.credit.RewardTerm`'s).
+
+    Raises
+    ------
+    CliError
+        A spec that does not parse, or a term the core refuses (a non-finite value, an interval that is not
+        0 <= start <= end, an unknown feature).
+    """
+    from drgmm_core.errors import DrgmmInputError
+    from drgmm_core.model.credit import RewardTerm
+
+    form = "expected NAME=VALUE[@START[:END]][/FEATURE]"
+    text = spec.strip()
+    rest, slash, feature = text.rpartition("/") if "/" in text else (text, "", "pose")
+    name, eq, tail = rest.partition("=")
+    if not eq or not name.strip():
+        raise CliError(f"--term {spec!r}: {form}")
+    value_text, at, interval = tail.partition("@")
+    try:
+        value = float(value_text)
+        if not at:
+            start, end = 0.0, math.inf
+        elif ":" in interval:
+            a, b = interval.split(":", 1)
+            start, end = float(a), (math.inf if b.strip() == "" else float(b))
+        else:
+            start = end = float(interval)
+    except ValueError:
+        raise CliError(f"--term {spec!r}: {form} (numbers for VALUE, START and END)") from None
+    try:
+        return RewardTerm(name.strip(), value, start, end, feature.strip())
+    except DrgmmInputError as exc:
+        raise CliError(f"--term {spec!r}: {exc}") from None
+
+
+def cmd_reward(a: argparse.Namespace) -> int:
+    """``drgmm reward``: one ``drgmm_interfaces/srv/SubmitReward`` request to ``<node>/submit_reward``.
+
+    Returns
+    -------
+    int
+        :data:`ACCEPTED` (0) when the learner journaled the reward, :data:`REFUSED` (1) when it refused it (an
+        unknown rollout, a second reward, terms that do not sum to it: its message says which); a CliError (exit 2)
+        for a bad argument or no answer in time.
+    """
+    terms = [reward_term_from_spec(t) for t in a.term]
+    if a.value is None and not terms:
+        raise CliError("give the reward VALUE, or its terms (--term)")
+    value = math.fsum(t.value for t in terms) if a.value is None else float(a.value)
+    if not math.isfinite(value):
+        raise CliError(f"the reward {value} is not finite")
+    if not a.rollout_id.strip():
+        raise CliError("empty rollout id")
+    if not (math.isfinite(a.wait) and a.wait > 0):
+        raise CliError(f"--wait must be > 0 s, got {a.wait}")
+    try:
+        from drgmm_interfaces.srv import SubmitReward
+    except ImportError as exc:
+        raise CliError(f"drgmm_interfaces is not available ({exc}): run `make venv`, or source the workspace") \
+            from None
+    from drgmm_core.robot.learner import Reward
+
+    from . import conversions as conv
+
+    with _Ros(a.ros_args, "reward", a.namespace) as ros:
+        name = ros.resolve(f"{a.node.strip().rstrip('/') or DEFAULT_LEARNER_NODE}/submit_reward")
+        client = ros.node.create_client(SubmitReward, name)
+        ros.wait_for(client.service_is_ready, a.wait, f"no SubmitReward service at {name} (is the learner node "
+                     "running?)")
+        msg = conv.reward_to_msg(Reward(a.rollout_id.strip(), value, tuple(terms)))
+        request = SubmitReward.Request(rollout_id=msg.rollout_id, reward=msg.reward, terms=msg.terms)
+        future = client.call_async(request)
+        ros.wait_for(future.done, a.wait, f"no answer from {name}")
+        response = future.result()
+    if a.json:
+        print(json.dumps({"accepted": bool(response.accepted), "message": response.message,
+                          "rollout_id": request.rollout_id, "reward": value,
+                          "terms": [t.as_list() for t in terms]}), flush=True)
+    else:
+        print(("accepted: " if response.accepted else "refused: ") + response.message, flush=True)
+    return ACCEPTED if response.accepted else REFUSED
 
 
 # ----------------------------------------------------------------- bags

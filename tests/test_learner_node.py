@@ -545,3 +545,84 @@ def test_sigkill_after_a_long_run_loses_no_acknowledged_reward(start_model, peer
     assert set(ids) | {r.id for r, _ in extra} == rewarded
     consumed = {i for r in records if r["type"] == "update" for i in r["consumed"]}
     assert set(ids) <= consumed  # the 10 pending of the run went into the first update after the restart
+
+
+# ------------------------------------------------------------------------------------ drgmm reward (the CLI)
+def drgmm(*args: str, timeout: float = DEADLINE) -> tuple[int, str, str]:
+    import sys
+
+    exe = Path(sys.executable).parent / "drgmm"
+    head = [str(exe)] if exe.exists() else [sys.executable, "-m", "drgmm_ros.cli"]
+    p = subprocess.run(head + list(args), env=rosutil.ros_env(), capture_output=True, text=True, timeout=timeout,
+                       stdin=subprocess.DEVNULL)
+    return p.returncode, p.stdout, p.stderr
+
+
+@pytest.mark.parametrize("spec, expected", [
+    ("mouth=-0.03@9.8/position", ("mouth", -0.03, 9.8, 9.8, "position")),
+    ("food=-0.1@2:3.5", ("food", -0.1, 2.0, 3.5, "pose")),
+    ("late = 1e-3 @4:/pose", ("late", 1e-3, 4.0, float("inf"), "pose")),
+    ("smooth=-0.01", ("smooth", -0.01, 0.0, float("inf"), "pose")),
+])
+def test_reward_term_specs_parse(spec, expected):
+    from drgmm_ros.cli import reward_term_from_spec
+
+    t = reward_term_from_spec(spec)
+    assert (t.name, t.value, t.start, t.end, t.feature) == expected
+
+
+@pytest.mark.parametrize("spec, needle", [
+    ("mouth", "expected NAME=VALUE"), ("=1", "expected NAME=VALUE"), ("m=abc", "numbers for VALUE"),
+    ("m=1@x", "numbers for VALUE"), ("m=1@3:2", "0 <= start <= end"), ("m=1@-1", "0 <= start <= end"),
+    ("m=nan", "not finite"), ("m=1/elbow", "feature must be one of"),
+])
+def test_bad_reward_term_specs_are_one_clear_error(spec, needle):
+    from drgmm_ros.cli import CliError, reward_term_from_spec
+
+    with pytest.raises(CliError, match=needle.replace("<", ".").replace("=", ".")):
+        reward_term_from_spec(spec)
+
+
+def test_drgmm_reward_submits_terms_the_learner_journals(start_model, peer, tmp_path):
+    """``drgmm reward ID --term ...``: the learner journals the reward with its terms (VALUE defaults to their sum)
+    and the command exits 0; a second reward, an unknown id or terms that do not sum to VALUE: refused, exit 1,
+    nothing journaled; a bad spec or no learner: one line, exit 2."""
+    model = DrGmmModel.load(start_model)
+    out, log = tmp_path / "learner", tmp_path / "learner.log"
+    pairs = make_rollouts(model, 3, seed=7, prefix="cli")
+    proc = start_learner(start_model, out, log, "batch_size:=10", "credit:=terms",
+                         "scope:=conditional_mean")
+    try:
+        peer.wait_connected()
+        for r, _ in pairs:
+            peer.rollout_pub.publish(r)
+        peer.wait(lambda: len(peer.acked("rollout")) == 3, "the rollout acks")
+        a, b = pairs[0][0].id, pairs[1][0].id
+        rc, so, se = drgmm("reward", a, "--term", "mouth=-0.03@0.9/position", "--term", "smooth=-0.01", "--json")
+        assert rc == 0, (so, se)
+        res = json.loads(so)
+        assert res["accepted"] and res["rollout_id"] == a and res["reward"] == pytest.approx(-0.04), res
+        rc, so, se = drgmm("reward", b, "-0.5")
+        assert (rc, so.startswith("accepted: ")) == (0, True), (so, se)
+
+        for args, needle in ((("reward", a, "-0.2"), "has a reward already"),
+                             (("reward", "nobody", "1"), "unknown rollout id"),
+                             (("reward", pairs[2][0].id, "-1", "--term", "m=-0.5@0.2"), "sum")):
+            rc, so, se = drgmm(*args)
+            assert (rc, so.startswith("refused: "), needle in so) == (1, True, True), (args, so, se)
+        rewards = [r for r in Journal(out / "journal.jsonl").records if r.get("type") == "reward"]
+        assert [(r["rollout_id"], r["reward"]) for r in rewards] == [(a, pytest.approx(-0.04)), (b, -0.5)]
+        assert rewards[0]["terms"] == [["mouth", -0.03, 0.9, 0.9, "position"], ["smooth", -0.01, 0.0, None, "pose"]]
+        assert "terms" not in rewards[1]
+        peer.wait(lambda: {a, b} <= peer.acked("reward"), "the rewards' acks")
+
+        for args, needle in ((("reward", a, "--term", "m=1@3:2"), "0 <= start <= end"),
+                             (("reward", a), "give the reward VALUE"),
+                             (("reward", a, "1", "-n", "/elsewhere", "--wait", "1"),
+                              "no SubmitReward service at /elsewhere/learner_node/submit_reward")):
+            rc, so, se = drgmm(*args)
+            assert rc == 2 and se.strip().startswith("drgmm: error: ") and needle in se, (args, so, se)
+            assert len(se.strip().splitlines()) == 1, se
+        assert proc.poll() is None
+    finally:
+        assert stop_node(proc) == 0, log.read_text()

@@ -304,16 +304,19 @@ def test_per_joint_max_acceleration(model, robot, contexts):
         p.settings = PolicySettings(max_acceleration=(1.0, 2.0, 3.0))
 
 
-def test_speed_in_process(policy, contexts):
-    """The core of a request (GMR + decode + IK of 100 Panda waypoints): a loose bound here (other processes share
-    the machine); benchmarks/bench_policy.py measures it properly."""
-    policy.act(contexts[0])
-    ts = []
+def test_a_request_costs_about_one_ik_step_per_waypoint(policy, contexts):
+    """What makes a request fast, counted rather than timed (timings on a shared machine are noise;
+    benchmarks/bench_policy.py measures the milliseconds against its peers): the first waypoint starts from the
+    cached seed of its component and every later one from the extrapolation of the two before, so a request of 100
+    Panda waypoints takes about one damped least-squares step per waypoint (99 to 108 on these 16 contexts)."""
+    n = policy.settings.n_waypoints
+    steps = []
     for s in contexts:
-        t = time.perf_counter()
-        policy.act(s)
-        ts.append(time.perf_counter() - t)
-    assert np.median(ts) < 0.030, f"median {1e3 * np.median(ts):.1f} ms"
+        a = policy.act(s)
+        assert isinstance(a, Action), a
+        steps.append(a.ik_iterations)
+    assert max(steps) <= 1.2 * n, steps
+    assert np.median(steps) <= 1.05 * n, steps
 
 
 def test_first_waypoint_seed_is_cached(policy, model):
