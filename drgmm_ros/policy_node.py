@@ -128,7 +128,7 @@ SETTING_PARAMS = {
     "ik_max_iter_first": "max_iter_first", "ik_restarts": "n_restarts", "ik_damping": "damping",
     "ik_max_step": "max_step", "ik_null_gain": "null_gain", "max_speed_ratio": "max_speed_ratio",
     "max_acceleration": "max_acceleration", "max_duration": "max_duration", "ramp": "ramp",
-    "exploration": "exploration", "max_draws": "max_draws",
+    "exploration": "exploration", "max_draws": "max_draws", "ik_smooth_iterations": "smooth_iterations",
 }
 SETTING_HELP = {
     "mode": "Action selection: the conditional mean of the selected component, or one sample of it.",
@@ -153,6 +153,9 @@ SETTING_HELP = {
                    "distribution, as in the paper; smaller = less exploration noise).",
     "max_draws": "Sample mode: draws tried per request; a draw the robot cannot run (IK, joint, velocity or "
                  "acceleration limits) is followed by the next one (1 = answer the first draw).",
+    "ik_smooth_iterations": "Linearisations of the self-motion smoothing of a joint path that the limits would "
+                            "stretch past duration (every waypoint moved along the arm's null space, the pose "
+                            "kept; 0 = never smooth).",
 }
 
 

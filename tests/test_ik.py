@@ -212,3 +212,72 @@ def test_the_warm_start_is_extrapolated_or_the_previous_solution(clik):
     # the extrapolated start is second-order accurate: about one step per waypoint, about two from the previous
     assert ext.iterations[2:].sum() < 0.7 * prev.iterations[2:].sum()
     assert ext.max_joint_step < 0.05 and prev.max_joint_step < 0.05  # both follow one branch
+
+
+# ------------------------------------------------------------------------------------------ self-motion smoothing
+def _burst_path(panda, clik, amount: float = 0.6, at: int = 45, width: int = 3):
+    """A solved path of a smooth trajectory with a burst of self-motion injected: waypoints from ``at`` on moved
+    ``amount`` rad along the null space (ramping over ``width`` waypoints), back on their poses: the path a joint
+    running into its limit leaves, every pose still reached."""
+    z = np.linspace(0, 1, 100)
+    Y = np.stack([0.45 + 0.1 * z, 0.2 * z, 0.3 + 0.0 * z, 0.0 * z, 0.3 * z, 0.4 * z], axis=1)
+    P, R = split_pose_vectors(Y)
+    path = clik.solve_path(P, R)
+    assert path.success
+    Q = path.q.copy()
+    ramp = np.clip((np.arange(100) - at) / width, 0.0, 1.0)
+    N = clik.null_directions(Q)
+    N *= np.sign(N @ N[0])[:, None]  # one orientation along the path
+    s = IKSettings(null_gain=0.0)
+    for t in range(100):
+        q, ep, er, _ = clik.solve_point(pin.SE3(R[t], P[t]), Q[t] + amount * ramp[t] * N[t], 200, s)
+        assert ep < POS_TOL and er < ROT_TOL
+        Q[t] = q
+    burst = IKResult(Q, path.position_error, path.orientation_error, path.iterations, path.reached, None)
+    return P, R, path, burst
+
+
+def test_null_directions_do_not_move_the_frame(panda, clik):
+    rng = np.random.default_rng(11)
+    Q = np.stack([panda.random_configuration(rng, 0.3) for _ in range(5)])
+    N = clik.null_directions(Q)
+    np.testing.assert_allclose(np.linalg.norm(N, axis=1), 1.0)
+    for q, n in zip(Q, N):
+        assert np.abs(clik.jacobian(q) @ n).max() < 1e-10
+
+
+def test_smoothing_removes_a_self_motion_burst_and_keeps_every_pose(panda, clik):
+    from drgmm_core.robot.timing import time_path
+
+    P, R, smooth, burst = _burst_path(panda, clik)
+    vmax, amax, tau = panda.velocity_limit, 5.0, 10.0
+    wa, wv = 1.0 / (amax * tau**2), 1.0 / (vmax * tau)
+    before = time_path(burst.q, vmax, amax, tau, 1e6).duration
+    assert before > 2 * tau  # the burst would stretch the motion
+    out = clik.smooth_path(burst, P, R, wa, wv)
+    assert out is not burst and out.success and out.reached.all()
+    assert out.position_error.max() <= POS_TOL and out.orientation_error.max() <= ROT_TOL
+    for t in range(0, 100, 9):  # the poses are the targets, recomputed
+        M = panda.fk_se3(out.q[t])
+        assert np.linalg.norm(M.translation - P[t]) <= POS_TOL
+        assert rotation_angle(M.rotation.T @ R[t]) <= ROT_TOL
+    assert np.all(out.q >= panda.lower) and np.all(out.q <= panda.upper)
+    assert clik.path_cost(out.q, wa, wv) < 0.2 * clik.path_cost(burst.q, wa, wv)
+    assert time_path(out.q, vmax, amax, tau, 1e6).duration <= tau  # fits the nominal duration again
+    assert np.all(out.iterations >= burst.iterations)  # the CLIK passes are counted
+
+
+def test_smoothing_stops_when_good_enough_and_leaves_what_it_cannot_smooth(panda, clik):
+    P, R, smooth, burst = _burst_path(panda, clik)
+    calls = []
+    out = clik.smooth_path(burst, P, R, 1e-3, 1e-2, good_enough=lambda Q: calls.append(1) or True)
+    assert len(calls) == 1 and out is not burst  # one kept step, then done
+    # a path not fully reached, or too short: returned as it is
+    failed = IKResult(burst.q, burst.position_error, burst.orientation_error, burst.iterations, burst.reached, 50)
+    assert clik.smooth_path(failed, P, R, 1e-3, 1e-2) is failed
+    assert clik.smooth_path(failed, P, R, 1e-3, 1e-2, iterations=0) is failed
+    short = IKResult(burst.q[:2], burst.position_error[:2], burst.orientation_error[:2], burst.iterations[:2],
+                     burst.reached[:2], None)
+    assert clik.smooth_path(short, P[:2], R[:2], 1e-3, 1e-2) is short
+    # zero iterations: nothing changes
+    assert clik.smooth_path(burst, P, R, 1e-3, 1e-2, iterations=0) is burst

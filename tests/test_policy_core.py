@@ -290,12 +290,16 @@ def test_max_duration_bounds_the_stretch(model, robot, contexts):
 
 def test_per_joint_max_acceleration(model, robot, contexts):
     acc = (5.0, 5.0, 5.0, 5.0, 1.0, 5.0, 5.0)  # a slow wrist
-    st = PolicySettings(max_acceleration=acc)
+    st = PolicySettings(max_acceleration=acc, smooth_iterations=0)
     assert st.max_acceleration == acc
     a = Policy(model, robot, st).act(contexts[0])
-    b = Policy(model, robot).act(contexts[0])
-    assert a.ok and a.duration > b.duration
+    b = Policy(model, robot, st.replace(max_acceleration=5.0)).act(contexts[0])
+    assert a.ok and a.duration > b.duration  # the same path, stretched for the slow wrist
     assert_controller_ready(a, robot, st)
+    # smoothed in the self-motion, the other joints take over the wrist's motion and the path fits in less time
+    c = Policy(model, robot, st.replace(smooth_iterations=8)).act(contexts[0])
+    assert c.ok and c.duration < a.duration
+    assert_controller_ready(c, robot, st)
     for bad in ((5.0, -1.0), (5.0, float("nan")), ("a",), ()):
         with pytest.raises(DrgmmInputError):
             PolicySettings(max_acceleration=bad)
@@ -304,11 +308,13 @@ def test_per_joint_max_acceleration(model, robot, contexts):
         p.settings = PolicySettings(max_acceleration=(1.0, 2.0, 3.0))
 
 
-def test_a_request_costs_about_one_ik_step_per_waypoint(policy, contexts):
+def test_a_request_costs_about_one_ik_step_per_waypoint(model, robot, contexts):
     """What makes a request fast, counted rather than timed (timings on a shared machine are noise;
     benchmarks/bench_policy.py measures the milliseconds against its peers): the first waypoint starts from the
     cached seed of its component and every later one from the extrapolation of the two before, so a request of 100
-    Panda waypoints takes about one damped least-squares step per waypoint (99 to 108 on these 16 contexts)."""
+    Panda waypoints takes about one damped least-squares step per waypoint (99 to 108 on these 16 contexts; the
+    smoothing of a path the limits would stretch, off here, adds its own CLIK passes)."""
+    policy = Policy(model, robot, PolicySettings(smooth_iterations=0))
     n = policy.settings.n_waypoints
     steps = []
     for s in contexts:
@@ -463,3 +469,36 @@ def test_sample_mode_draws_again_when_the_robot_cannot_run_a_draw(model, robot, 
     assert isinstance(never, NoAction) and never.details["draws"] == 3
     # the mean mode draws nothing
     assert Policy(model, robot, PolicySettings(max_draws=5)).act(s).ok
+
+
+# ------------------------------------------------------------------ self-motion smoothing of a stretched path
+def test_paths_the_limits_would_stretch_are_smoothed_in_the_self_motion(model, robot):
+    """Sample mode on 40 scenes: without the smoothing 3 draws are refused (acceleration_limits: a joint ran into
+    its limit and the others took over within a few waypoints) and 7 stretched past the nominal 10 s; with it
+    (the default) every one of them acts, within the limits, on the same poses, and none needs more time than
+    before; the paths that fit already are not touched."""
+    rng = np.random.default_rng(2024)
+    C = np.array([W.random_scene(rng).context(("soup", "apple")[i % 2]) for i in range(40)])
+    off = Policy(model, robot, PolicySettings(mode="sample", smooth_iterations=0))
+    on = Policy(model, robot, PolicySettings(mode="sample"))
+    assert on.settings.smooth_iterations > 0
+    refused, stretched = 0, 0
+    for i, s in enumerate(C):
+        a, b = off.act(s, index=i), on.act(s, index=i)
+        if not a.ok and a.reason != "acceleration_limits":
+            assert not b.ok and b.reason == a.reason  # IK and support refusals are not the smoothing's
+            continue
+        if a.ok and a.times[-1] <= on.settings.duration + 1e-9:
+            assert "smooth_ms" not in b.timings
+            np.testing.assert_array_equal(b.positions, a.positions)
+            continue
+        refused += not a.ok
+        stretched += a.ok
+        assert b.ok, (i, b.reason, b.message)
+        assert "smooth_ms" in b.timings and b.max_position_error <= on.settings.pos_tol
+        assert b.max_orientation_error <= on.settings.rot_tol
+        assert_controller_ready(b, robot, on.settings)
+        if a.ok:  # the same decoded motion, in no more time
+            np.testing.assert_array_equal(b.poses, a.poses)
+            assert b.times[-1] <= a.times[-1] + 1e-9
+    assert refused >= 2 and stretched >= 4, (refused, stretched)

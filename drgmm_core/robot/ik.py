@@ -29,6 +29,19 @@ the joint path follows one IK branch; the extrapolation also carries on any self
 (joints moving without moving the frame) from waypoint to waypoint, which the previous-solution start damps out
 (the feeding demonstrations' feasibility check uses it: it judges the demonstration, not the warm start).
 
+Smoothing a path in the self-motion (:meth:`Clik.smooth_path`)
+--------------------------------------------------------------
+A path solved waypoint by waypoint can be smooth in the task and still jerk in the joints: when a joint runs into
+its limit, the others take over the motion it can no longer make within a few waypoints (a burst of self-motion),
+and the timing must then stretch the whole motion to keep that burst within the acceleration limit. With one
+degree of redundancy (7 joints, a 6-D pose task: the Panda) every waypoint may move along its null-space direction
+n_t without moving the frame; ``smooth_path`` chooses those moves s_t (one scalar per waypoint) to minimise the
+joint accelerations and velocities of the whole path, each scaled by its joint's limit, in closed form: a linear
+least-squares problem in s (second and first differences of Q + s n) whose joint-limit constraints are bounds on
+each s_t alone (scipy's ``lsq_linear``), inside a trust region; then every waypoint goes back onto its pose with
+the CLIK (the null-space move is exact only to first order). A step is kept when every waypoint is still reached
+and the cost fell (otherwise the trust region halves). docs/derivations.md section 8 derives it.
+
 A waypoint is *reached* when its position error is within ``pos_tol`` (1 mm) and its orientation error within
 ``rot_tol`` (1 degree); joints never leave their limits. An unreachable pose is reported (:class:`IKResult`),
 never raised; for the first unreached waypoint the result also says whether it would be reached without the
@@ -39,10 +52,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields, replace
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg import cholesky, solve_triangular, solveh_banded
+from scipy.optimize import lsq_linear
 
 from ..errors import DrgmmInputError
 from .kinematics import RobotModel
@@ -442,3 +457,123 @@ class Clik:
                     break
         reached = (pe[:T] <= s.pos_tol) & (re[:T] <= s.rot_tol)
         return IKResult(Q[:T], pe[:T], re[:T], iters[:T], reached, failed_at, limited)
+
+    # ------------------------------------------------------------------ smoothing a path in the self-motion
+    def null_directions(self, Q: np.ndarray) -> np.ndarray:
+        """The unit null-space direction of the frame Jacobian at each configuration (one degree of redundancy).
+
+        Parameters
+        ----------
+        Q : ndarray, shape (T, n), n = 7
+
+        Returns
+        -------
+        ndarray, shape (T, n)
+            n_t with J(q_t) n_t = 0, |n_t| = 1 (its sign is arbitrary).
+        """
+        J = np.stack([self.jacobian(q) for q in Q])  # (T, 6, n)
+        return np.linalg.svd(J)[2][:, -1, :]
+
+    @staticmethod
+    def path_cost(Q: np.ndarray, wa: np.ndarray, wv: np.ndarray) -> float:
+        """sum_t,i (wa_i q''_i(s_t))^2 + (wv_i q'_i(s_t))^2 of a path at uniform phase s (derivatives by
+        differences: (T - 1)^2 (q_{t+1} - 2 q_t + q_{t-1}) and (T - 1) (q_{t+1} - q_t))."""
+        m = len(Q) - 1
+        a = (Q[2:] - 2.0 * Q[1:-1] + Q[:-2]) * (m * m) * wa
+        v = (Q[1:] - Q[:-1]) * m * wv
+        return float(np.sum(a * a) + np.sum(v * v))
+
+    def smooth_path(self, path: IKResult, P: np.ndarray, R: np.ndarray, wa, wv, iterations: int = 8,
+                    trust: float = 1.0, settings: IKSettings | None = None,
+                    good_enough: Callable[[np.ndarray], bool] | None = None) -> IKResult:
+        """The path moved along its self-motion to lower :meth:`path_cost` (module docstring; derivations 8).
+
+        Parameters
+        ----------
+        path : IKResult
+            A solved path (every waypoint reached) of the targets ``P``, ``R``.
+        P : ndarray, shape (T, 3)
+        R : ndarray, shape (T, 3, 3)
+        wa, wv : float or ndarray, shape (n,)
+            Weights of each joint's acceleration and velocity (e.g. 1 / (amax tau^2), 1 / (vmax tau) for a
+            motion of tau s; 0: not counted).
+        iterations : int
+            Linearisations at most (each one least-squares solve and one CLIK pass over the waypoints).
+        trust : float
+            Initial largest move of a waypoint along its null direction (rad).
+        settings : IKSettings, optional
+            Tolerances and iterations of the CLIK pass (default: this solver's); no limit-avoidance gradient.
+        good_enough : callable, optional
+            ``good_enough(Q)`` True for a path (T, n) that needs no more smoothing (e.g. one the timing fits in the
+            nominal duration): checked after every kept step.
+
+        Returns
+        -------
+        IKResult
+            The smoothed path (every waypoint reached, inside the limits; ``iterations`` adds the CLIK steps), or
+            ``path`` itself when it is not one of a 7-joint arm, not fully reached, or could not be improved.
+        """
+        s = (self.settings if settings is None else settings).replace(null_gain=0.0)
+        P, R = self._check_targets(P, R)
+        Q = np.array(path.q, float)
+        T, n = Q.shape
+        if not path.success or T < 3 or n != 7 or len(P) != T:
+            return path
+        wa = np.broadcast_to(np.asarray(wa, float), (n,))
+        wv = np.broadcast_to(np.asarray(wv, float), (n,))
+        m = T - 1
+        # second and first differences at uniform phase, the rows of every joint stacked: (n (T-2) + n (T-1), T)
+        D2 = (np.eye(T - 2, T) - 2.0 * np.eye(T - 2, T, 1) + np.eye(T - 2, T, 2)) * (m * m)
+        D1 = (np.eye(T - 1, T, 1) - np.eye(T - 1, T)) * m
+        # per joint the cost's quadratic form Q_i^T G_i Q_i, G_i = wa_i^2 D2^T D2 + wv_i^2 D1^T D1 (banded)
+        G = (wa ** 2)[:, None, None] * (D2.T @ D2) + (wv ** 2)[:, None, None] * (D1.T @ D1)  # (n, T, T)
+        targets = [pin.SE3(R[t], P[t]) for t in range(T)]
+        cost = self.path_cost(Q, wa, wv)
+        pe, re, its = path.position_error.copy(), path.orientation_error.copy(), path.iterations.copy()
+        rho = float(trust)
+        for _ in range(int(iterations)):
+            N = self.null_directions(Q)  # (T, n)
+            # cost(Q + diag(x) N) = x^T H x + 2 g^T x + c: H = sum_i diag(n_i) G_i diag(n_i), g = sum_i n_i * G_i q_i;
+            # as a least-squares problem |U x + U^-T g|^2 with H = U^T U (Cholesky; a T x T problem)
+            H = np.einsum("ti,itu,ui->tu", N, G, N)
+            g = np.einsum("ti,itu,ui->t", N, G, Q)
+            H[np.diag_indices(T)] += 1e-9 * (np.trace(H) / T + 1.0)
+            lo, hi = self._move_bounds(Q, N, rho)
+            # H is banded (second differences: two diagonals each side): the unconstrained minimiser first
+            x = solveh_banded(np.stack([np.r_[np.zeros(k), np.diagonal(H, k)] for k in (2, 1, 0)]), -g)
+            if np.any(x < lo) or np.any(x > hi):  # a bound binds (a third of the steps on feeding paths)
+                U = cholesky(H)
+                x = lsq_linear(U, -solve_triangular(U, g, trans="T"), bounds=(lo, hi), method="trf").x
+            Qn = np.minimum(np.maximum(Q + x[:, None] * N, self.lower), self.upper)
+            out = [self.solve_point(targets[t], Qn[t], s.max_iter_first, s) for t in range(T)]
+            ok = all(ep <= s.pos_tol and er <= s.rot_tol for _, ep, er, _ in out)
+            Qn = np.stack([o[0] for o in out])
+            cn = self.path_cost(Qn, wa, wv) if ok else np.inf
+            if cn < cost:
+                done = cost - cn <= 1e-3 * cost
+                Q, cost = Qn, cn
+                pe, re = np.array([o[1] for o in out]), np.array([o[2] for o in out])
+                its = its + np.array([o[3] for o in out])
+                if done or (good_enough is not None and good_enough(Q)):
+                    break
+            else:
+                rho *= 0.5
+                if rho < 1e-3:
+                    break
+        if Q is path.q or np.array_equal(Q, path.q):
+            return path
+        return IKResult(Q, pe, re, its, np.ones(T, bool), None, False)
+
+    def _move_bounds(self, Q: np.ndarray, N: np.ndarray, rho: float) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds (T,) on the moves s_t: |s_t| <= rho and lower <= q_t + s_t n_t <= upper (each joint bounds s_t
+        alone: a bound divided by n_ti, flipped when n_ti < 0)."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            a = (self.lower - Q) / N
+            b = (self.upper - Q) / N
+        small = np.abs(N) < 1e-12
+        a, b = np.where(small, -np.inf, np.minimum(a, b)), np.where(small, np.inf, np.maximum(a, b))
+        lo = np.maximum(np.max(a, axis=1), -rho)
+        hi = np.minimum(np.min(b, axis=1), rho)
+        lo, hi = np.minimum(lo, 0.0), np.maximum(hi, 0.0)  # q_t is inside its limits: 0 is always allowed
+        hi = np.where(hi - lo < 1e-12, lo + 1e-12, hi)  # lsq_linear needs lo < hi
+        return lo, hi

@@ -26,7 +26,12 @@ Pipeline of :meth:`Policy.act` for one context s (n_s,):
    accelerations on a rest-to-rest profile (a smooth trapezoid of the phase rate, ramps of ``ramp`` of the
    duration) over ``duration`` seconds, zero velocity and acceleration at both ends, every joint within
    ``max_speed_ratio`` x its URDF velocity limit and ``max_acceleration`` on the curve the controller interpolates
-   (quintic segments) between the points. When the limits need more time the motion is *stretched*, up to
+   (quintic segments) between the points. When the limits need more time, the joint path is first *smoothed in
+   its self-motion* (:meth:`drgmm_core.robot.ik.Clik.smooth_path`: every waypoint moved along the arm's
+   null-space direction, the pose kept, to lower the joint accelerations and velocities scaled by their limits;
+   up to ``smooth_iterations`` linearisations): a joint that ran into its limit makes the others take over its
+   motion within a few waypoints, a burst the smoothing spreads over the path. The smoothed path is kept when it
+   needs less time. If the limits still need more than ``duration`` the motion is *stretched*, up to
    ``max_duration``; beyond that the request ends with ``velocity_limits`` or ``acceleration_limits`` (whichever
    needs the longer duration). A user expects a real arm to slow down rather than refuse; ``max_duration`` still
    refuses IK branch jumps and paths far too fast for the arm;
@@ -102,6 +107,7 @@ SETTING_RANGES: dict[str, tuple[float, float]] = {
     "ramp": (0.01, 0.5),
     "exploration": (0.0, 10.0),
     "max_draws": (1, 100),
+    "smooth_iterations": (0, 100),
 }
 
 _IK = IKSettings()  # the IK defaults (frozen); the policy extrapolates the warm starts (the default)
@@ -144,6 +150,9 @@ class PolicySettings:
         or acceleration limits, a non-finite path) is followed by the next one (``default_rng([seed, index,
         k])`` for draw k >= 1; draw 0 is ``default_rng([seed, index])``), up to ``max_draws``; the refusal of the
         last draw is the answer when none can run (1: the first draw's answer, as before).
+    smooth_iterations : int
+        Linearisations of the self-motion smoothing of a joint path the limits would stretch past ``duration``
+        (:meth:`drgmm_core.robot.ik.Clik.smooth_path`; 0: never smoothed).
 
     Attributes
     ----------
@@ -169,6 +178,7 @@ class PolicySettings:
     ramp: float = 0.1
     exploration: float = 1.0
     max_draws: int = 1
+    smooth_iterations: int = 8
     ik: IKSettings = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -539,11 +549,20 @@ class Policy:
                                                "component": comp}, context=s, timings=timings)
 
     def _trajectory(self, Q: np.ndarray, start: tuple[np.ndarray, np.ndarray] | None
-                    ) -> tuple[TimedPath | TimingFailure, str]:
-        """The timed motion through the joint path Q, after the approach from ``start`` (q, qdot) when given."""
+                    ) -> tuple[TimedPath | TimingFailure, str, float]:
+        """The timed motion through the joint path Q, after the approach from ``start`` (q, qdot) when given;
+        what failed ("" when nothing did) and the duration the motion alone needs (s)."""
         st = self.settings
         vmax, amax = self._limits()
         motion = time_path(Q, vmax, amax, st.duration, st.max_duration, st.ramp)
+        needed = motion.needed if isinstance(motion, TimingFailure) else motion.duration
+        timed, what = self._with_approach(motion, Q, start)
+        return timed, what, needed
+
+    def _with_approach(self, motion: TimedPath | TimingFailure, Q: np.ndarray,
+                       start: tuple[np.ndarray, np.ndarray] | None) -> tuple[TimedPath | TimingFailure, str]:
+        st = self.settings
+        vmax, amax = self._limits()
         if isinstance(motion, TimingFailure) or start is None:
             return motion, "the motion"
         spacing = st.duration / (st.n_waypoints - 1)
@@ -552,14 +571,37 @@ class Policy:
             return move, "the approach from the current state"
         return join(move, motion), ""
 
+    def _smoothed(self, path: IKResult, Y: np.ndarray) -> IKResult:
+        """The path smoothed in its self-motion, its accelerations and velocities weighted by the limits over the
+        nominal duration (:meth:`Clik.smooth_path`)."""
+        st = self.settings
+        vmax, amax = self._limits()
+        P, R = split_pose_vectors(Y, self.reference)
+
+        def fits(Q: np.ndarray) -> bool:  # the motion runs in the nominal duration: no more smoothing needed
+            motion = time_path(Q, vmax, amax, st.duration, st.duration, st.ramp)
+            return not isinstance(motion, TimingFailure)
+
+        return self.ik.smooth_path(path, P, R, 1.0 / (amax * st.duration ** 2), 1.0 / (vmax * st.duration),
+                                   st.smooth_iterations, settings=st.ik, good_enough=fits)
+
     def _timed(self, s: np.ndarray, cond, row: int, comp: int, latent: np.ndarray, Y: np.ndarray,
                path: IKResult, index: int, timings: dict, t0: float,
                start: tuple[np.ndarray, np.ndarray] | None) -> Action | NoAction:
-        """Time the joint path (and the approach from ``start``) for the controller, within the limits."""
+        """Time the joint path (and the approach from ``start``) for the controller, within the limits; a path
+        the limits would stretch is smoothed in its self-motion first (kept when it needs less time)."""
         st = self.settings
         t1 = time.perf_counter()
-        timed, what = self._trajectory(path.q, start)
+        timed, what, needed = self._trajectory(path.q, start)
         timings["timing_ms"] = 1e3 * (time.perf_counter() - t1)
+        if st.smooth_iterations > 0 and needed > st.duration * (1.0 + 1e-9):
+            t2 = time.perf_counter()
+            smooth = self._smoothed(path, Y)
+            if smooth is not path:
+                timed2, what2, needed2 = self._trajectory(smooth.q, start)
+                if needed2 < needed:
+                    path, timed, what = smooth, timed2, what2
+            timings["smooth_ms"] = 1e3 * (time.perf_counter() - t2)
         timings["total_ms"] = 1e3 * (time.perf_counter() - t0)
         if isinstance(timed, TimingFailure):
             return self._timing_failure(timed, s, comp, index, timings, what)

@@ -36,6 +36,9 @@
     ik_damping: 0.000001
     ik_max_step: 0.25
     ik_null_gain: 0.05
+    # a joint path the limits would stretch past `duration` is first smoothed in the arm's self-motion (each
+    # waypoint moved along the null space, its pose kept): linearisations at most, 0 = never, [0, 100]
+    ik_smooth_iterations: 8
     # largest joint speed as a fraction of the URDF velocity limits, 0 = no check, [0, 100]
     max_speed_ratio: 1.0
     # largest joint acceleration (rad/s^2) on the curve the controller interpolates, 0 = no limit, [0, 1000]
