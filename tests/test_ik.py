@@ -281,3 +281,46 @@ def test_smoothing_stops_when_good_enough_and_leaves_what_it_cannot_smooth(panda
     assert clik.smooth_path(short, P[:2], R[:2], 1e-3, 1e-2) is short
     # zero iterations: nothing changes
     assert clik.smooth_path(burst, P, R, 1e-3, 1e-2, iterations=0) is burst
+
+
+@pytest.mark.parametrize("T", [3, 4, 7, 50])
+def test_the_move_problem_is_the_cost_of_the_moved_path_exactly(T):
+    """cost(Q + diag(x) N) = x^T H x + 2 g^T x + cost(Q) for any x (a quadratic in x: derivations 8), with H kept
+    in bands (O(T)): checked against the dense matrices of the differences and the cost evaluated directly."""
+    from drgmm_core.robot.ik import _difference_bands, _move_problem
+
+    m = T - 1
+    dense = [(np.eye(T - 2, T) - 2 * np.eye(T - 2, T, 1) + np.eye(T - 2, T, 2)) * m**2,
+             (np.eye(T - 1, T, 1) - np.eye(T - 1, T)) * m]
+    B = _difference_bands(T)
+    for j, D in enumerate(dense):
+        for k in range(3):
+            np.testing.assert_allclose(B[j, 2 - k, k:], np.diagonal(D.T @ D, k), rtol=0, atol=1e-9 * m**4)
+    rng = np.random.default_rng(T)
+    Q, N = rng.normal(size=(T, 7)), rng.normal(size=(T, 7))
+    wa, wv = rng.uniform(size=7), rng.uniform(size=7)
+    H, g = _move_problem(Q, N, wa, wv, B)
+    Hd = sum(np.diag(H[2 - k, k:], k) + (np.diag(H[2 - k, k:], -k) if k else 0) for k in range(3))
+    for _ in range(3):
+        x = rng.normal(size=T)
+        direct = Clik.path_cost(Q + x[:, None] * N, wa, wv)
+        assert x @ Hd @ x + 2 * g @ x + Clik.path_cost(Q, wa, wv) == pytest.approx(direct, rel=1e-8)
+
+
+def test_a_long_path_solves_its_bounded_steps_sparse_with_the_same_moves(monkeypatch):
+    """The bounded step of a path longer than DENSE_MAX_WAYPOINTS goes through sparse matrices (memory O(T)):
+    the same minimiser as the dense solve, on a problem where the bounds bind."""
+    from drgmm_core.robot import ik
+
+    rng = np.random.default_rng(3)
+    T = 60
+    Q, N = rng.normal(size=(T, 7)), rng.normal(size=(T, 7))
+    H, g = ik._move_problem(Q, N, rng.uniform(size=7), rng.uniform(size=7), ik._difference_bands(T))
+    lo, hi = -0.05 * np.ones(T), 0.05 * np.ones(T)
+    free = ik.solveh_banded(H, -g)
+    assert np.any(free < lo) or np.any(free > hi)  # the bounds bind
+    dense = ik._bounded_move(H, g, lo, hi)
+    monkeypatch.setattr(ik, "DENSE_MAX_WAYPOINTS", 10)
+    sparse = ik._bounded_move(H, g, lo, hi)
+    assert np.all(sparse >= lo - 1e-12) and np.all(sparse <= hi + 1e-12)
+    np.testing.assert_allclose(sparse, dense, atol=1e-4)

@@ -56,8 +56,10 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 import pinocchio as pin
-from scipy.linalg import cholesky, solve_triangular, solveh_banded
+from scipy.linalg import cholesky_banded, solveh_banded
 from scipy.optimize import lsq_linear
+from scipy.sparse import dia_matrix
+from scipy.sparse.linalg import spsolve_triangular
 
 from ..errors import DrgmmInputError
 from .kinematics import RobotModel
@@ -82,6 +84,64 @@ IK_RANGES: dict[str, tuple[float, float]] = {
 }
 
 _FRAMES = {"local": pin.LOCAL, "world": pin.WORLD, "aligned": pin.LOCAL_WORLD_ALIGNED}
+
+
+def _difference_bands(T: int) -> np.ndarray:
+    """The upper bands (solveh_banded's form: row 2 - k holds diagonal k, right-aligned) of the Gram matrices of
+    the second and first differences at uniform phase over T points: (2, 3, T), [Delta2^T Delta2, Delta^T Delta],
+    Delta2 = (T - 1)^2 [1 -2 1], Delta = (T - 1) [-1 1] (docs/derivations.md 8)."""
+    m = T - 1
+    t = np.arange(T)
+    out = np.zeros((2, 3, T))
+    for j, (c, rows) in enumerate((((1.0, -2.0, 1.0), T - 2), ((-1.0, 1.0), T - 1))):
+        scale = float(m) ** (2 * (len(c) - 1))  # (m^2)^2 and m^2
+        for k in range(len(c)):
+            # (D^T D)[t, t + k] = sum over rows r = t - i (0 <= r < rows) of c_i c_{i+k}
+            band = sum(c[i] * c[i + k] * ((t - i >= 0) & (t - i < rows)) for i in range(len(c) - k))
+            out[j, 2 - k, k:] = scale * band[:T - k]
+    return out
+
+
+#: paths up to this many waypoints solve a bounded step with dense matrices (exact, fast); longer ones sparse
+DENSE_MAX_WAYPOINTS = 1000
+
+
+def _bounded_move(H: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """argmin x^T H x + 2 g^T x over lo <= x <= hi, H banded ((3, T), positive definite): with H = U^T U (banded
+    Cholesky) the least-squares problem min |U x + U^-T g|^2 within the bounds (scipy's lsq_linear; dense up to
+    :data:`DENSE_MAX_WAYPOINTS` unknowns, sparse beyond)."""
+    T = len(g)
+    U = dia_matrix((cholesky_banded(H), [2, 1, 0]), shape=(T, T)).tocsr()
+    y = spsolve_triangular(U.T.tocsr(), g, lower=True)
+    if T <= DENSE_MAX_WAYPOINTS:
+        return lsq_linear(U.toarray(), -y, bounds=(lo, hi), method="trf").x
+    return lsq_linear(U, -y, bounds=(lo, hi), method="trf", lsq_solver="lsmr").x
+
+
+def _move_problem(Q: np.ndarray, N: np.ndarray, wa: np.ndarray, wv: np.ndarray, B: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """H (banded, (3, T)) and g (T,) of cost(Q + diag(x) N) = x^T H x + 2 g^T x + cost(Q) (derivations 8):
+    H = sum_i diag(n_i) G_i diag(n_i), g = sum_i n_i * (G_i q_i), G_i = wa_i^2 Delta2^T Delta2 + wv_i^2 Delta^T Delta;
+    a tiny ridge keeps H positive definite where the cost does not see a move."""
+    T = len(Q)
+    H = np.zeros((3, T))
+    for k in (0, 1, 2):
+        # band k of G_i per joint (T - k, n), times n_t,i n_t+k,i, summed over the joints
+        Gk = B[0, 2 - k, k:, None] * wa ** 2 + B[1, 2 - k, k:, None] * wv ** 2
+        H[2 - k, k:] = np.einsum("ti,ti,ti->t", Gk, N[:T - k], N[k:])
+    m = T - 1
+    a = (Q[2:] - 2.0 * Q[1:-1] + Q[:-2]) * (m * m)  # Delta2 Q, Delta Q (per joint)
+    v = (Q[1:] - Q[:-1]) * m
+    GQ = np.zeros_like(Q)  # G_i q_i = wa_i^2 Delta2^T (Delta2 q_i) + wv_i^2 Delta^T (Delta q_i)
+    GQ[:-2] += a * (m * m)
+    GQ[1:-1] -= 2.0 * a * (m * m)
+    GQ[2:] += a * (m * m)
+    GQ *= wa ** 2
+    GQ[:-1] -= v * m * wv ** 2
+    GQ[1:] += v * m * wv ** 2
+    g = np.sum(N * GQ, axis=1)
+    H[2] += 1e-9 * (np.mean(H[2]) + 1.0)
+    return H, g
 
 
 def check_ranges(settings: Any, ranges: Mapping[str, tuple[float, float]]) -> None:
@@ -521,29 +581,18 @@ class Clik:
             return path
         wa = np.broadcast_to(np.asarray(wa, float), (n,))
         wv = np.broadcast_to(np.asarray(wv, float), (n,))
-        m = T - 1
-        # second and first differences at uniform phase, the rows of every joint stacked: (n (T-2) + n (T-1), T)
-        D2 = (np.eye(T - 2, T) - 2.0 * np.eye(T - 2, T, 1) + np.eye(T - 2, T, 2)) * (m * m)
-        D1 = (np.eye(T - 1, T, 1) - np.eye(T - 1, T)) * m
-        # per joint the cost's quadratic form Q_i^T G_i Q_i, G_i = wa_i^2 D2^T D2 + wv_i^2 D1^T D1 (banded)
-        G = (wa ** 2)[:, None, None] * (D2.T @ D2) + (wv ** 2)[:, None, None] * (D1.T @ D1)  # (n, T, T)
+        B = _difference_bands(T)  # (2, 3, T): the bands of Delta2^T Delta2 and Delta^T Delta
         targets = [pin.SE3(R[t], P[t]) for t in range(T)]
         cost = self.path_cost(Q, wa, wv)
         pe, re, its = path.position_error.copy(), path.orientation_error.copy(), path.iterations.copy()
         rho = float(trust)
         for _ in range(int(iterations)):
             N = self.null_directions(Q)  # (T, n)
-            # cost(Q + diag(x) N) = x^T H x + 2 g^T x + c: H = sum_i diag(n_i) G_i diag(n_i), g = sum_i n_i * G_i q_i;
-            # as a least-squares problem |U x + U^-T g|^2 with H = U^T U (Cholesky; a T x T problem)
-            H = np.einsum("ti,itu,ui->tu", N, G, N)
-            g = np.einsum("ti,itu,ui->t", N, G, Q)
-            H[np.diag_indices(T)] += 1e-9 * (np.trace(H) / T + 1.0)
+            H, g = _move_problem(Q, N, wa, wv, B)
             lo, hi = self._move_bounds(Q, N, rho)
-            # H is banded (second differences: two diagonals each side): the unconstrained minimiser first
-            x = solveh_banded(np.stack([np.r_[np.zeros(k), np.diagonal(H, k)] for k in (2, 1, 0)]), -g)
+            x = solveh_banded(H, -g)  # the unconstrained minimiser (H is banded: O(T))
             if np.any(x < lo) or np.any(x > hi):  # a bound binds (a third of the steps on feeding paths)
-                U = cholesky(H)
-                x = lsq_linear(U, -solve_triangular(U, g, trans="T"), bounds=(lo, hi), method="trf").x
+                x = _bounded_move(H, g, lo, hi)
             Qn = np.minimum(np.maximum(Q + x[:, None] * N, self.lower), self.upper)
             out = [self.solve_point(targets[t], Qn[t], s.max_iter_first, s) for t in range(T)]
             ok = all(ep <= s.pos_tol and er <= s.rot_tol for _, ep, er, _ in out)
@@ -560,7 +609,7 @@ class Clik:
                 rho *= 0.5
                 if rho < 1e-3:
                     break
-        if Q is path.q or np.array_equal(Q, path.q):
+        if np.array_equal(Q, path.q):
             return path
         return IKResult(Q, pe, re, its, np.ones(T, bool), None, False)
 
