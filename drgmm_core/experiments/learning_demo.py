@@ -183,6 +183,49 @@ def simulate_learning(model, n_episodes: int, settings: LearningSettings = Learn
     return versions
 
 
+def _learn_and_evaluate(job: tuple) -> dict[str, Any]:
+    """One seed of :func:`learning_runs`: (start, n_episodes, settings, seed, contexts) -> the held-out evaluation
+    of its first and last version."""
+    start, n_episodes, settings, seed, contexts = job
+    versions = simulate_learning(start, n_episodes, settings, seed=seed)
+    return heldout_evaluation([versions[0], versions[-1]], contexts)
+
+
+def learning_runs(start, n_episodes: int, settings: LearningSettings, seeds, contexts: np.ndarray | None = None,
+                  n_workers: int = 2) -> list[dict[str, Any]]:
+    """:func:`simulate_learning` for each seed, then :func:`heldout_evaluation` of its first and last version;
+    the seeds on ``n_workers`` processes (one BLAS thread each; 1: in this process).
+
+    Parameters
+    ----------
+    start : DrGmmModel
+    n_episodes : int
+    settings : LearningSettings
+    seeds : sequence of int
+    contexts : ndarray, shape (n_scenes, 7), optional
+        Held-out scenes (default :func:`heldout_contexts`).
+    n_workers : int
+
+    Returns
+    -------
+    list of dict
+        One held-out evaluation per seed, in the order of ``seeds`` (each with two versions: v0 and the last).
+    """
+    contexts = heldout_contexts() if contexts is None else contexts
+    jobs = [(start, int(n_episodes), settings, int(sd), contexts) for sd in seeds]
+    if n_workers <= 1 or len(jobs) <= 1:
+        return [_learn_and_evaluate(j) for j in jobs]
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    from ..threads import configure_blas
+
+    ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+    with ProcessPoolExecutor(max_workers=int(n_workers), mp_context=ctx, initializer=configure_blas,
+                             initargs=(1,)) as ex:
+        return list(ex.map(_learn_and_evaluate, jobs))
+
+
 def controller_error(row: dict) -> bool:
     """Whether an episode went wrong at the arm's controller: a non-zero ``controller_error_code`` (0 is
     FollowJointTrajectory's SUCCESSFUL; its error string is then the controller's note, e.g. "goal reached"), or a
