@@ -3,7 +3,7 @@
 Run:  .venv/bin/python benchmarks/learning_study.py [--offset 0.04] [--seeds 5] [--episodes 100]   (defaults: the demo's)
           [--exploration 1] [--batch-size 10] [--forgetting 0.25] [--epsilon 1] [--reps global|per_component]
           [--scope conditional_mean|joint] [--max-draws 5] [--credit episode|terms] [--rho R]
-          [--json OUT]
+          [--smooth-iterations 0] [--json OUT]
       .venv/bin/python benchmarks/learning_study.py --diagnose   (the start model's reward terms, spread and floor)
 
 The start model is Algorithm 2 on 40 feeding demonstrations taught with the mannequin's mouth ``--offset`` metres
@@ -149,6 +149,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scope", default=d.scope, choices=UPDATE_SCOPES)
     ap.add_argument("--max-draws", type=int, default=d.max_draws)
     ap.add_argument("--credit", default=d.credit, choices=CREDIT_MODES)
+    ap.add_argument("--smooth-iterations", type=int, default=d.smooth_iterations,
+                    help="the policy's self-motion smoothing of stretched paths (0: none)")
     ap.add_argument("--rho", type=float, help="variance kept by the DR of the start model (default: the shipped "
                     "feeding models', 0.998)")
     ap.add_argument("--json", help="write the per-seed, per-version figures here")
@@ -159,7 +161,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.diagnose:
         diagnose(a.offset, a.rho)
         return 0
-    st = LearningSettings(a.exploration, a.batch_size, a.forgetting, a.epsilon, a.reps, a.scope, a.max_draws, a.credit)
+    st = LearningSettings(a.exploration, a.batch_size, a.forgetting, a.epsilon, a.reps, a.scope, a.max_draws, a.credit,
+                           a.smooth_iterations)
     res = study(a.offset, a.seeds, a.episodes, st, a.rho)
     report(res)
     if a.json:

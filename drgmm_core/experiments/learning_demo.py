@@ -132,6 +132,7 @@ class LearningSettings:
     scope: str = "conditional_mean"  # DrGmmModel.update's scope: "joint" (Algorithm 1) or "conditional_mean"
     max_draws: int = 1  # the policy's draws per request (a draw the robot cannot run is followed by the next)
     credit: str = "terms"  # DrGmmModel.update's credit: "episode" (Algorithm 1) or "terms" (each term to its part)
+    smooth_iterations: int = 8  # the policy's self-motion smoothing of stretched paths (PolicySettings; 0: none)
 
 
 def simulate_learning(model, n_episodes: int, settings: LearningSettings = LearningSettings(), seed: int = 0,
@@ -164,7 +165,7 @@ def simulate_learning(model, n_episodes: int, settings: LearningSettings = Learn
     st = settings
     versions, batch = [model], []
     pol = Policy(model, robot, PolicySettings(mode="sample", exploration=st.exploration, seed=int(seed),
-                                              max_draws=st.max_draws))
+                                              max_draws=st.max_draws, smooth_iterations=st.smooth_iterations))
     for ep in range(int(n_episodes)):
         c = random_scene(rng).context(alternating_food(ep))
         a = pol.act(c, index=ep)
