@@ -50,6 +50,13 @@ def wait_for(predicate: Callable[[], bool], timeout: float = DEADLINE, spin: Cal
     raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
 
 
+def drgmm_cmd(*args: str | os.PathLike) -> list[str]:
+    """The command line of the venv's ``drgmm`` console script (``python -m drgmm_ros.cli`` without it)."""
+    exe = Path(sys.executable).parent / "drgmm"
+    head = [str(exe)] if exe.exists() else [sys.executable, "-m", "drgmm_ros.cli"]
+    return head + [str(a) for a in args]
+
+
 def start_node(executable: str, *ros_args: str, log: Path | None = None, **extra_env: str) -> subprocess.Popen:
     """Start a console-script node (``perception_node`` ...) from the venv as its own process."""
     exe = Path(sys.executable).parent / executable

@@ -549,12 +549,8 @@ def test_sigkill_after_a_long_run_loses_no_acknowledged_reward(start_model, peer
 
 # ------------------------------------------------------------------------------------ drgmm reward (the CLI)
 def drgmm(*args: str, timeout: float = DEADLINE) -> tuple[int, str, str]:
-    import sys
-
-    exe = Path(sys.executable).parent / "drgmm"
-    head = [str(exe)] if exe.exists() else [sys.executable, "-m", "drgmm_ros.cli"]
-    p = subprocess.run(head + list(args), env=rosutil.ros_env(), capture_output=True, text=True, timeout=timeout,
-                       stdin=subprocess.DEVNULL)
+    p = subprocess.run(rosutil.drgmm_cmd(*args), env=rosutil.ros_env(), capture_output=True, text=True,
+                       timeout=timeout, stdin=subprocess.DEVNULL)
     return p.returncode, p.stdout, p.stderr
 
 

@@ -19,7 +19,8 @@ import numpy as np
 import pytest
 
 # before rclpy: the loopback environment
-from rosutil import DEADLINE, REPO, SilentActionServer, ThreadedParticipant, ros_env, wait_for  # noqa: I001
+from rosutil import (DEADLINE, REPO, SilentActionServer, ThreadedParticipant, drgmm_cmd, ros_env,  # noqa: I001
+                     wait_for)
 
 import rclpy  # noqa: E402
 from rclpy.qos import QoSProfile  # noqa: E402
@@ -35,12 +36,6 @@ from drgmm_ros.conversions import (Context, context_from_msg, context_to_msg, du
 pytestmark = pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")
 
 TOPIC_PREFIX = f"/drgmm_test_tools_{os.getpid()}"
-
-
-def drgmm_cmd(*args: str | os.PathLike) -> list[str]:
-    exe = Path(sys.executable).parent / "drgmm"
-    head = [str(exe)] if exe.exists() else [sys.executable, "-m", "drgmm_ros.cli"]
-    return head + [str(a) for a in args]
 
 
 def start(*args: str | os.PathLike) -> subprocess.Popen:

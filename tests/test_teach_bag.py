@@ -7,13 +7,12 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from rosutil import DEADLINE, ros_env  # noqa: I001  (before rclpy: loopback environment)
+from rosutil import DEADLINE, drgmm_cmd, ros_env  # noqa: I001  (before rclpy: loopback environment)
 from test_ros_tools import assert_one_line_error  # noqa: E402  (the CLI's one-line error, checked once)
 
 from drgmm_core.experiments.feeding import demonstration as feeding_demonstration
@@ -31,12 +30,6 @@ RATE = 100.0  # Hz of the joint states
 T0 = 1_700_000_000.0  # s, the bag's first time
 #: extra joints the arm's driver publishes (ignored: not the robot's controlled joints)
 FINGERS = ("panda_finger_joint1", "panda_finger_joint2")
-
-
-def drgmm_cmd(*args) -> list[str]:
-    exe = Path(sys.executable).parent / "drgmm"
-    head = [str(exe)] if exe.exists() else [sys.executable, "-m", "drgmm_ros.cli"]
-    return head + [str(a) for a in args]
 
 
 def run(*args) -> tuple[int, str, str]:
