@@ -556,20 +556,13 @@ class Policy:
         vmax, amax = self._limits()
         motion = time_path(Q, vmax, amax, st.duration, st.max_duration, st.ramp)
         needed = motion.needed if isinstance(motion, TimingFailure) else motion.duration
-        timed, what = self._with_approach(motion, Q, start)
-        return timed, what, needed
-
-    def _with_approach(self, motion: TimedPath | TimingFailure, Q: np.ndarray,
-                       start: tuple[np.ndarray, np.ndarray] | None) -> tuple[TimedPath | TimingFailure, str]:
-        st = self.settings
-        vmax, amax = self._limits()
         if isinstance(motion, TimingFailure) or start is None:
-            return motion, "the motion"
+            return motion, "the motion", needed
         spacing = st.duration / (st.n_waypoints - 1)
         move = approach(start[0], Q[0], vmax, amax, start[1], min_duration=spacing, spacing=spacing)
         if isinstance(move, TimingFailure):
-            return move, "the approach from the current state"
-        return join(move, motion), ""
+            return move, "the approach from the current state", needed
+        return join(move, motion), "", needed
 
     def _smoothed(self, path: IKResult, Y: np.ndarray) -> IKResult:
         """The path smoothed in its self-motion, its accelerations and velocities weighted by the limits over the
