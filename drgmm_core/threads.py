@@ -72,3 +72,20 @@ def blas_report() -> list[dict]:
 
     return [{k: p.get(k) for k in ("internal_api", "num_threads", "version", "architecture")}
             for p in threadpool_info() if p.get("user_api") == "blas"]
+
+
+def worker_init() -> None:
+    """The initializer of a :func:`worker_pool` process: one BLAS thread (the processes share the cores). A
+    failure here is a real error (threadpoolctl is a dependency) and stops the run."""
+    configure_blas(1)
+
+
+def worker_pool(n_workers: int):
+    """A ``concurrent.futures.ProcessPoolExecutor`` of ``n_workers`` processes, each on one BLAS thread
+    (:func:`worker_init`); forked where the platform can fork (the jobs' models need not be pickled back in),
+    spawned elsewhere. The experiments' trials and the learning study's seeds run on it."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+    return ProcessPoolExecutor(max_workers=int(n_workers), mp_context=ctx, initializer=worker_init)

@@ -268,6 +268,8 @@ def test_dropping_unsupported_rollouts_scores_fewer_contexts(task_and_models):
 def test_a_failing_worker_initialisation_is_not_silenced(monkeypatch):
     import threadpoolctl
 
+    from drgmm_core.threads import worker_init
+
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         monkeypatch.setenv(var, "1")  # restored after the test
 
@@ -276,7 +278,7 @@ def test_a_failing_worker_initialisation_is_not_silenced(monkeypatch):
 
     monkeypatch.setattr(threadpoolctl, "threadpool_limits", broken)
     with pytest.raises(RuntimeError, match="no BLAS control"):
-        peg._worker_init()
+        worker_init()
 
 
 # ------------------------------------------------------------------------------------------- statistics

@@ -216,14 +216,9 @@ def learning_runs(start, n_episodes: int, settings: LearningSettings, seeds, con
     jobs = [(start, int(n_episodes), settings, int(sd), contexts) for sd in seeds]
     if n_workers <= 1 or len(jobs) <= 1:
         return [_learn_and_evaluate(j) for j in jobs]
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
+    from ..threads import worker_pool
 
-    from ..threads import configure_blas
-
-    ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-    with ProcessPoolExecutor(max_workers=int(n_workers), mp_context=ctx, initializer=configure_blas,
-                             initargs=(1,)) as ex:
+    with worker_pool(n_workers) as ex:
         return list(ex.map(_learn_and_evaluate, jobs))
 
 

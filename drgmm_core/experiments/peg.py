@@ -62,11 +62,10 @@ from __future__ import annotations
 import argparse
 import copy
 import json
-import multiprocessing as mp
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -316,14 +315,6 @@ def run_creps_trial(policy: CRepsCma, task: PegTask, n_updates: int, n_samples: 
     return {"curve": curve, "model": policy, "terms": terms, "kl": kls}
 
 
-def _worker_init() -> None:
-    """A worker process of the trial pool: one BLAS thread (the processes share the cores). A failure here is a
-    real error (threadpoolctl is a dependency) and stops the run."""
-    from ..threads import configure_blas
-
-    configure_blas(1)
-
-
 def _run_one(job: tuple) -> tuple[Any, int, dict[str, Any], float]:
     """One trial: ``job`` = (key, method, trial, start model, task, seed, cfg); ``method`` (one of METHODS) sets
     the runner, the REPS and the policy-noise stream, ``key`` where :func:`run_jobs` files the result."""
@@ -465,8 +456,9 @@ def run_jobs(jobs: list[tuple], n_workers: int, progress: bool = True
         bar.update(1)
 
     if n_workers > 1:
-        ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-        with ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx, initializer=_worker_init) as ex:
+        from ..threads import worker_pool
+
+        with worker_pool(n_workers) as ex:
             for f in as_completed([ex.submit(_run_one, j) for j in jobs]):
                 record(*f.result())
     else:
