@@ -118,6 +118,13 @@ def _bounded_move(H: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) 
     return lsq_linear(U, -y, bounds=(lo, hi), method="trf", lsq_solver="lsmr").x
 
 
+def _differences(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Delta2 Q (T - 2, n) and Delta Q (T - 1, n): the second and first phase derivatives of a path at uniform phase
+    by differences, (T - 1)^2 (q_{t+1} - 2 q_t + q_{t-1}) and (T - 1) (q_{t+1} - q_t)."""
+    m = len(Q) - 1
+    return (Q[2:] - 2.0 * Q[1:-1] + Q[:-2]) * (m * m), (Q[1:] - Q[:-1]) * m
+
+
 def _move_problem(Q: np.ndarray, N: np.ndarray, wa: np.ndarray, wv: np.ndarray, B: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray]:
     """H (banded, (3, T)) and g (T,) of cost(Q + diag(x) N) = x^T H x + 2 g^T x + cost(Q) (derivations 8):
@@ -130,8 +137,7 @@ def _move_problem(Q: np.ndarray, N: np.ndarray, wa: np.ndarray, wv: np.ndarray, 
         Gk = B[0, 2 - k, k:, None] * wa ** 2 + B[1, 2 - k, k:, None] * wv ** 2
         H[2 - k, k:] = np.einsum("ti,ti,ti->t", Gk, N[:T - k], N[k:])
     m = T - 1
-    a = (Q[2:] - 2.0 * Q[1:-1] + Q[:-2]) * (m * m)  # Delta2 Q, Delta Q (per joint)
-    v = (Q[1:] - Q[:-1]) * m
+    a, v = _differences(Q)  # Delta2 Q, Delta Q (per joint)
     GQ = np.zeros_like(Q)  # G_i q_i = wa_i^2 Delta2^T (Delta2 q_i) + wv_i^2 Delta^T (Delta q_i)
     GQ[:-2] += a * (m * m)
     GQ[1:-1] -= 2.0 * a * (m * m)
@@ -537,10 +543,9 @@ class Clik:
     @staticmethod
     def path_cost(Q: np.ndarray, wa: np.ndarray, wv: np.ndarray) -> float:
         """sum_t,i (wa_i q''_i(s_t))^2 + (wv_i q'_i(s_t))^2 of a path at uniform phase s (derivatives by
-        differences: (T - 1)^2 (q_{t+1} - 2 q_t + q_{t-1}) and (T - 1) (q_{t+1} - q_t))."""
-        m = len(Q) - 1
-        a = (Q[2:] - 2.0 * Q[1:-1] + Q[:-2]) * (m * m) * wa
-        v = (Q[1:] - Q[:-1]) * m * wv
+        differences, :func:`_differences`)."""
+        a, v = _differences(Q)
+        a, v = a * wa, v * wv
         return float(np.sum(a * a) + np.sum(v * v))
 
     def smooth_path(self, path: IKResult, P: np.ndarray, R: np.ndarray, wa, wv, iterations: int = 8,
