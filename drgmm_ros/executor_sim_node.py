@@ -26,10 +26,13 @@ The arm
   interface (what policy_node sends with ``controller_action`` ""): executed the same way, without result or
   tolerances of its own; a rejected one is logged and put on ``/diagnostics``.
 * publishes ``joint_states`` (``sensor_msgs/JointState``, RELIABLE keep-last 10, stamped with the node's clock) every
-  control cycle, also when idle. The arm starts at ``initial_positions`` (default the Panda home).
+  timer period of 1 / ``update_rate`` (every control cycle in real time), also when idle. The arm starts at
+  ``initial_positions`` (default the Panda home).
 * Time: the simulated arm's clock advances exactly one period (1 / ``update_rate``) per control cycle, so the motion
-  it records has no timer jitter; a loaded machine slows the simulation (as a simulator's real-time factor below 1),
-  it never makes it jerk. Header stamps (goals, feedback, joint states) are the node's ROS clock.
+  it records has no timer jitter. The cycles run are those the wall clock owes at ``real_time_factor``
+  (:class:`drgmm_core.sim.pacing.Pacer`): a late timer call runs the cycles it missed, up to 0.1 s of them; only a
+  machine too loaded for longer slows the simulation (as a simulator's real-time factor below 1), and it never makes
+  it jerk. Header stamps (goals, feedback, joint states) are the node's ROS clock.
 * The controller's parameters (read-only, as a configured controller's): ``update_rate``,
   ``allow_partial_joints_goal``, ``allow_nonzero_velocity_at_trajectory_end``,
   ``allow_integration_in_goal_trajectories``, ``interpolate_from_desired_state``, ``interpolation_method``,
@@ -85,6 +88,7 @@ from drgmm_core.robot import learner as core
 from drgmm_core.robot.kinematics import PANDA_HOME
 from drgmm_core.sim.arm import ControllerSettings, ErrorCode, SimulatedJointTrajectoryController, TrajectoryGoal
 from drgmm_core.sim.executor import ExecutorSettings, Outcome, SimExecutor
+from drgmm_core.sim.pacing import Pacer
 from drgmm_core.sim.recording import Execution, RecordingArm, goal_key
 from drgmm_core.tasks.feeding import CONTEXT_NAMES, FeedingExecutor, RewardWeights
 
@@ -129,9 +133,10 @@ def declare_controller_parameters(node: Node, joints) -> None:
     declare(node, "controller_action", CONTROLLER_ACTION, "Name of the FollowJointTrajectory action server "
             "(relative names resolve in the node's namespace).", read_only=True)
     declare(node, "update_rate", _DEFAULT_C.update_rate, "Control cycles per second (Hz); joint_states are "
-            "published every cycle.", lo=1.0, hi=2000.0, read_only=True)
-    declare(node, "real_time_factor", 1.0, "Simulated seconds per wall-clock second: the arm runs this many control "
-            "cycles per timer period of 1 / update_rate (1: real time, as a real arm; the demo runs faster). "
+            "published every 1 / update_rate wall seconds.", lo=1.0, hi=2000.0, read_only=True)
+    declare(node, "real_time_factor", 1.0, "Simulated seconds per wall-clock second: the arm runs the control cycles "
+            "the wall clock owes at this factor, this many per timer period of 1 / update_rate on average (a late "
+            "timer call catches up on up to 0.1 s of them; 1: real time, as a real arm; the demo runs faster). "
             "Header stamps of goals are honoured at 1 only.", lo=0.1, hi=100.0, read_only=True)
     declare(node, "initial_positions", [float(q) for q in PANDA_HOME], "Where the arm starts, one position per "
             "joint of joint_names (default the Panda home).", read_only=True)
@@ -187,7 +192,8 @@ class ExecutorSimNode(Node):
                                                                    settings))
         self.rate = settings.update_rate
         self.real_time_factor = float(self._param("real_time_factor"))
-        self._owed = 0.0  # control cycles owed to the real-time factor, carried from tick to tick
+        # control cycles due on the wall clock at the real-time factor (late timer calls catch up, up to 0.1 s)
+        self.pacer = Pacer(self.rate, self.real_time_factor)
         self._cycles, self._offset = 0, self._ros_seconds()  # the arm's clock: cycles / rate; ROS = arm + offset
         self._goal: _ActiveGoal | None = None
         self.n_rejected = 0
@@ -296,12 +302,12 @@ class ExecutorSimNode(Node):
         self.get_logger().info(f"{what} accepted: {len(goal.points)} points over {goal.duration:.2f} s")
 
     def _cycle(self) -> None:
-        """One timer period: ``real_time_factor`` control cycles (on average), then the latest cycle's feedback of
-        the goal still executing (one per period, the rate a real arm's controller publishes it at on the wall
-        clock, however fast the simulated clock runs) and joint_states."""
+        """One timer period: the control cycles the wall clock owes at ``real_time_factor`` (:class:`~drgmm_core.
+        sim.pacing.Pacer`: ``real_time_factor`` per period on average, more after a late call), then the latest
+        cycle's feedback of the goal still executing (one per period, the rate a real arm's controller publishes it
+        at on the wall clock, however fast the simulated clock runs) and joint_states."""
         try:
-            self._owed += self.real_time_factor
-            n, self._owed = int(self._owed), self._owed - int(self._owed)
+            n = self.pacer.due(time.monotonic())
             ros = self.get_clock().now()
             feedback = None
             for _ in range(n):

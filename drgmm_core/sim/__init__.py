@@ -1,7 +1,8 @@
 """The simulators behind the sim nodes, ROS-free: :mod:`.arm` (the simulated ros2_control arm: Jazzy's
 joint_trajectory_controller on a position-controlled arm), :mod:`.recording` (that arm recording the motions it
-executes), :mod:`.executor` (scores each executed motion in the ground-truth scene its rollout was planned for) and
-:mod:`.camera` (the simulated camera's episodes and frames).
+executes), :mod:`.pacing` (the steps the wall clock owes a simulation at a real-time factor), :mod:`.executor`
+(scores each executed motion in the ground-truth scene its rollout was planned for) and :mod:`.camera` (the
+simulated camera's episodes and frames).
 
 The names below are imported on first use, so that ``drgmm_core.sim.arm`` (numpy only) can be imported without the
 robot model and the feeding world the executor needs.
@@ -16,7 +17,7 @@ _EXPORTS = {
     "Truth": "executor", "trajectory_key": "executor",
     "ControllerSettings": "arm", "SimulatedJointTrajectoryController": "arm", "TrajectoryGoal": "arm",
     "TrajectoryPoint": "arm",
-    "Execution": "recording", "RecordingArm": "recording",
+    "Execution": "recording", "RecordingArm": "recording", "Pacer": "pacing",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -36,9 +36,10 @@
     # ---- the simulated arm: a joint_trajectory_controller (Jazzy's rules) on a position-controlled arm
     # the FollowJointTrajectory action server (a relative name resolves in the node's namespace)
     controller_action: /panda_arm_controller/follow_joint_trajectory
-    # control cycles per second (Hz), [1, 2000]; joint_states are published every cycle
+    # control cycles per second (Hz), [1, 2000]; joint_states are published every 1 / update_rate wall seconds
     update_rate: 100.0
-    # simulated seconds per wall-clock second, [0.1, 100]: 1 = real time, as a real arm (drgmm demo runs 20)
+    # simulated seconds per wall-clock second, [0.1, 100]: 1 = real time, as a real arm (drgmm demo runs 20); the
+    # arm runs the cycles the wall clock owes (a late timer call catches up on up to 0.1 s of them)
     real_time_factor: 1.0
     # where the arm starts, one position per joint of joint_names (the Panda home)
     initial_positions: [0.0, -0.785398, 0.0, -2.35619, 0.0, 1.5707, 0.785398]
