@@ -500,3 +500,29 @@ def test_the_spline_is_continuous_across_points_and_clamped_outside_its_segment(
     np.testing.assert_allclose(low.positions, a.positions)
     np.testing.assert_allclose(high.positions, b.positions)
     np.testing.assert_allclose(high.velocities, (b.positions - a.positions) / 0.5)  # treated as linear
+
+
+def test_quintic_goals_follow_the_interpolant_cycle_after_cycle():
+    """Points with velocities and accelerations: every cycle's desired state is the quintic Hermite curve from the
+    arm's state through the points (drgmm_core.robot.timing.sample_interpolant), however the controller keeps its
+    segments' coefficients between cycles; the segments are visited in order and the last point is held."""
+    from drgmm_core.robot.timing import sample_interpolant
+
+    rng = np.random.default_rng(3)
+    times = np.array([0.35, 0.8, 1.2, 1.7])
+    P = Q0 + np.cumsum(rng.normal(0.0, 0.1, (4, 3)), axis=0)
+    V = np.vstack([rng.normal(0.0, 0.3, (3, 3)), np.zeros((1, 3))])
+    A = np.vstack([rng.normal(0.0, 1.0, (3, 3)), np.zeros((1, 3))])
+    ctl = make()
+    assert ctl.start(TrajectoryGoal.from_arrays(J, times, P, V, A), 0.0).verdict.ok
+    feedback, result, _ = run(ctl)
+    assert result is not None and result.status == "succeeded"
+    tau = np.array([f.time_from_start for f in feedback])
+    assert tau.min() == 0.0 and tau.max() >= times[-1] - DT - 1e-9 and np.all(np.diff(tau) > 0)  # to the result
+    zero = np.zeros(3)
+    want = sample_interpolant(np.r_[0.0, times], np.vstack([Q0, P]), np.vstack([zero, V]), np.vstack([zero, A]), tau)
+    got = [np.array([getattr(f.desired, name) for f in feedback]) for name in ("positions", "velocities",
+                                                                               "accelerations")]
+    for g, w in zip(got, want):
+        np.testing.assert_allclose(g, w, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(ctl.joint_state(5.0).positions, P[-1], atol=1e-12)

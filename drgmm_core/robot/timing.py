@@ -132,14 +132,40 @@ def quintic_segment(duration: float, start, end, elapsed: float) -> tuple[np.nda
     -------
     q, qdot, qddot : ndarray, shape (n,)
     """
+    return quintic_at(quintic_coefficients(duration, start, end), duration, elapsed)
+
+
+def quintic_coefficients(duration: float, start, end) -> np.ndarray:
+    """The power-basis coefficients of one segment's quintic in its normalised time x = elapsed / duration (the
+    :data:`_HERMITE` map of its data), to evaluate it at many times with :func:`quintic_at`.
+
+    Parameters
+    ----------
+    duration : float
+        Seconds from ``start`` to ``end``, > 0.
+    start, end : tuple of three array-like, shape (n,)
+        (positions, velocities, accelerations) of the segment's points.
+
+    Returns
+    -------
+    ndarray, shape (6, n)
+        Row k multiplies x^k.
+    """
     h = float(duration)
     (p0, v0, a0), (p1, v1, a1) = ((np.asarray(x, float) for x in pt) for pt in (start, end))
+    return _HERMITE @ _segment_data(h, p0, v0, a0, p1, v1, a1)
+
+
+def quintic_at(coefficients: np.ndarray, duration: float, elapsed: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Position, velocity and acceleration of a segment's quintic (:func:`quintic_coefficients`, shape (6, n))
+    ``elapsed`` s after its start (clamped to [0, duration]); each of shape (n,)."""
+    h = float(duration)
     x = min(max(float(elapsed) / h, 0.0), 1.0)
     x2, x3 = x * x, x * x * x
     basis = np.array([[1.0, x, x2, x3, x3 * x, x3 * x2],  # x^k, its first and second derivatives
                       [0.0, 1.0, 2 * x, 3 * x2, 4 * x3, 5 * x3 * x],
-                      [0.0, 0.0, 2.0, 6 * x, 12 * x2, 20 * x3]]) @ _HERMITE
-    q, qd, qdd = basis @ _segment_data(h, p0, v0, a0, p1, v1, a1)
+                      [0.0, 0.0, 2.0, 6 * x, 12 * x2, 20 * x3]])
+    q, qd, qdd = basis @ coefficients
     return q, qd / h, qdd / (h * h)
 
 

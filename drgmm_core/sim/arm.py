@@ -32,7 +32,7 @@ from typing import Mapping, NamedTuple, Sequence
 import numpy as np
 
 from ..errors import DrgmmInputError
-from ..robot.timing import quintic_segment
+from ..robot.timing import quintic_at, quintic_coefficients, quintic_segment
 
 FLOAT32_EPS = float(np.finfo(np.float32).eps)  # the real controller's "zero" for velocities and the -1 tolerance
 COMMAND_INTERFACES = ("position", "velocity", "acceleration")  # effort (a PID on effort) is not simulated
@@ -541,6 +541,7 @@ class _Motion:
         self.holding = holding
         self.before: _Point | None = None
         self.before_time = 0
+        self._quintics: dict[int, np.ndarray] = {}  # segment (-1: from the state before) -> its coefficients
 
     @property
     def sampled(self) -> bool:
@@ -569,20 +570,32 @@ class _Motion:
                 return _full(self.before), 0, False
             span = _seconds(first_time - self.before_time)
             _deduce(self.before, pts[0], span)
-            return interpolate(span, self.before, pts[0], _seconds(t - self.before_time)), 0, False
+            return self._interpolate(-1, span, self.before, pts[0], _seconds(t - self.before_time)), 0, False
         k = bisect.bisect_right(self.times, t - self.start) - 1  # the segment [times[k], times[k + 1]) holding t
         if k < len(pts) - 1:  # (the times increase strictly: validate_goal)
             t0, t1 = self.start + self.times[k], self.start + self.times[k + 1]
             if not splines:
                 return _full(pts[k + 1]), k, False
             _deduce(pts[k], pts[k + 1], _seconds(t1 - t0))
-            return interpolate(_seconds(t1 - t0), pts[k], pts[k + 1], _seconds(t - t0)), k, False
+            return self._interpolate(k, _seconds(t1 - t0), pts[k], pts[k + 1], _seconds(t - t0)), k, False
         last = len(pts) - 1
         if not pts[last].positions.size and last > 0 and pts[last - 1].positions.size:
             _deduce(pts[last - 1], pts[last], pts[last].time - pts[last - 1].time)
         if not pts[last].positions.size:
             return None
         return _full(pts[last]), last, True
+
+    def _interpolate(self, segment: int, duration: float, a: _Point, b: _Point, elapsed: float) -> JointSample:
+        """:func:`interpolate` on one of this motion's segments; a quintic segment's coefficients are computed at
+        its first sample and kept (its points no longer change once sampled: they are filled by then)."""
+        quintic = (a.velocities.size and b.velocities.size and a.accelerations.size and b.accelerations.size)
+        if not quintic or duration <= 0.0 or not 0.0 <= elapsed <= duration:
+            return interpolate(duration, a, b, elapsed)
+        c = self._quintics.get(segment)
+        if c is None:
+            c = self._quintics[segment] = quintic_coefficients(
+                duration, (a.positions, a.velocities, a.accelerations), (b.positions, b.velocities, b.accelerations))
+        return JointSample(*quintic_at(c, duration, elapsed))
 
 
 # ---------------------------------------------------------------------------------------------- the controller
