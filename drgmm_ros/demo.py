@@ -55,8 +55,8 @@ from .resources import params_file
 #: removes with the settings of drgmm_core.experiments.learning_demo.LearningSettings (docs/learning.md)
 START_MODEL = "feeding_mistaught"
 USES_ROBOT = ("policy", "executor_sim")  # the nodes that read robot.yaml (the tool they plan / score)
-#: the simulated arm runs this many times faster than real time in the demo (a 10 s motion in half a second)
-SIM_SPEED = 20.0
+#: the simulated arm runs this many times faster than real time in the demo (a 10 s motion in a third of a second)
+SIM_SPEED = 30.0
 #: set when the coordinator's DDS teardown did not finish in time (see :mod:`drgmm_ros.teardown`)
 TEARDOWN_HUNG = threading.Event()
 ACT_ACTION = "/policy_node/act"  # the policy's Act action (the node's name kept: its params file uses it)

@@ -38,7 +38,7 @@
     controller_action: /panda_arm_controller/follow_joint_trajectory
     # control cycles per second (Hz), [1, 2000]; joint_states are published every 1 / update_rate wall seconds
     update_rate: 100.0
-    # simulated seconds per wall-clock second, [0.1, 100]: 1 = real time, as a real arm (drgmm demo runs 20); the
+    # simulated seconds per wall-clock second, [0.1, 100]: 1 = real time, as a real arm (drgmm demo runs 30); the
     # arm runs the cycles the wall clock owes (a late timer call catches up on up to 0.1 s of them)
     real_time_factor: 1.0
     # where the arm starts, one position per joint of joint_names (the Panda home)
