@@ -304,8 +304,8 @@ class ExecutorSimNode(Node):
     def _cycle(self) -> None:
         """One timer period: the control cycles the wall clock owes at ``real_time_factor``
         (:class:`~drgmm_core.sim.pacing.Pacer`: ``real_time_factor`` per period on average, more after a late call),
-        then the latest cycle's feedback of the goal still executing (one per period, the rate a real arm's controller publishes it
-        at on the wall clock, however fast the simulated clock runs) and joint_states."""
+        then the latest cycle's feedback of the goal still executing (one per period, the rate a real arm's
+        controller publishes it at on the wall clock, however fast the simulated clock runs) and joint_states."""
         try:
             n = self.pacer.due(time.monotonic())
             ros = self.get_clock().now()
