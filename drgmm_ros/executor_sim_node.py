@@ -191,9 +191,8 @@ class ExecutorSimNode(Node):
         self.arm = RecordingArm(SimulatedJointTrajectoryController(joints, self._param("initial_positions"),
                                                                    settings))
         self.rate = settings.update_rate
-        self.real_time_factor = float(self._param("real_time_factor"))
         # control cycles due on the wall clock at the real-time factor (late timer calls catch up, up to 0.1 s)
-        self.pacer = Pacer(self.rate, self.real_time_factor)
+        self.pacer = Pacer(self.rate, float(self._param("real_time_factor")))
         self._cycles, self._offset = 0, self._ros_seconds()  # the arm's clock: cycles / rate; ROS = arm + offset
         self._goal: _ActiveGoal | None = None
         self.n_rejected = 0

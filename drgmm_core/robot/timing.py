@@ -117,16 +117,9 @@ def sample_interpolant(times, positions, velocities, accelerations, t) -> tuple[
 
 def quintic_segment(duration: float, start, end, elapsed: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`sample_interpolant` on one segment at one time, for a control loop: the same quintic (the same
-    Hermite data and basis), without the general path's checks and batching (about a tenth of its time).
-
-    Parameters
-    ----------
-    duration : float
-        Seconds from ``start`` to ``end``, > 0.
-    start, end : tuple of three array-like, shape (n,)
-        (positions, velocities, accelerations) of the segment's points.
-    elapsed : float
-        Seconds after ``start``; clamped to [0, duration].
+    Hermite data and basis), without the general path's checks and batching (about a tenth of its time):
+    :func:`quintic_at` of :func:`quintic_coefficients` (their parameters), ``elapsed`` s after ``start``
+    (clamped to [0, duration]).
 
     Returns
     -------

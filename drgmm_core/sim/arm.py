@@ -475,7 +475,7 @@ def interpolate(duration: float, a: _Point | TrajectoryPoint, b: _Point | Trajec
     T = float(duration)
     pa, pb = np.asarray(a.positions, float), np.asarray(b.positions, float)
     has_v = a.velocities.size > 0 and b.velocities.size > 0
-    has_a = has_v and a.accelerations.size > 0 and b.accelerations.size > 0
+    has_a = _quintic(a, b)
     tau = float(elapsed)
     if tau < 0.0 or tau > T:
         tau, has_v, has_a = min(max(tau, 0.0), T), False, False
@@ -496,6 +496,11 @@ def interpolate(duration: float, a: _Point | TrajectoryPoint, b: _Point | Trajec
     v = va + tau * (2 * c2 + tau * 3 * c3)
     acc = 2 * c2 + tau * 6 * c3
     return JointSample(p, v, acc)
+
+
+def _quintic(a: _Point | TrajectoryPoint, b: _Point | TrajectoryPoint) -> bool:
+    """Whether :func:`interpolate` joins ``a`` and ``b`` by the quintic: both carry velocities and accelerations."""
+    return bool(a.velocities.size and b.velocities.size and a.accelerations.size and b.accelerations.size)
 
 
 def _deduce(first: _Point, second: _Point, dt: float) -> None:
@@ -588,8 +593,7 @@ class _Motion:
     def _interpolate(self, segment: int, duration: float, a: _Point, b: _Point, elapsed: float) -> JointSample:
         """:func:`interpolate` on one of this motion's segments; a quintic segment's coefficients are computed at
         its first sample and kept (its points no longer change once sampled: they are filled by then)."""
-        quintic = (a.velocities.size and b.velocities.size and a.accelerations.size and b.accelerations.size)
-        if not quintic or duration <= 0.0 or not 0.0 <= elapsed <= duration:
+        if not _quintic(a, b) or duration <= 0.0 or not 0.0 <= elapsed <= duration:
             return interpolate(duration, a, b, elapsed)
         c = self._quintics.get(segment)
         if c is None:

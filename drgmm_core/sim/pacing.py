@@ -45,7 +45,7 @@ class Pacer:
         if not (math.isfinite(max_lag) and max_lag >= 0.0):
             raise DrgmmInputError(f"pacer max_lag must be finite and >= 0, got {max_lag!r}")
         self.steps_per_second = float(rate) * float(real_time_factor)  # steps per wall second
-        self.max_steps_behind = int(math.ceil(max_lag * self.steps_per_second))
+        self.max_steps_behind = max(int(math.ceil(max_lag * self.steps_per_second)), 1)  # made up per call at most
         self.steps = 0
         self.forgiven = 0
         self._start: float | None = None
@@ -53,15 +53,14 @@ class Pacer:
     def due(self, wall: float) -> int:
         """Steps to run now, at wall-clock time ``wall`` (s, non-decreasing over calls; the first call starts the
         clock and is owed one step's worth, as a timer's first period): every step the wall clock owes since the
-        start, less those handed out and forgiven; at most ``max_lag`` worth (plus one step)."""
+        start, less those handed out and forgiven; at most ``max_lag`` worth (at least one step)."""
         if self._start is None:
             self._start = float(wall) - 1.0 / self.steps_per_second
         owed = int(math.floor((float(wall) - self._start) * self.steps_per_second + 1e-9))
         n = owed - self.steps - self.forgiven
-        limit = max(self.max_steps_behind, 1)
-        if n > limit:
-            self.forgiven += n - limit
-            n = limit
+        if n > self.max_steps_behind:
+            self.forgiven += n - self.max_steps_behind
+            n = self.max_steps_behind
         n = max(n, 0)
         self.steps += n
         return n
