@@ -566,6 +566,8 @@ def cmd_act(a: argparse.Namespace) -> int:
         return ACTED if result.acted else NO_ACTION
 
 
+#: seconds ``drgmm act`` keeps taking feedback after the result arrived (the feedback sent before it)
+FEEDBACK_DRAIN = 0.2
 #: action_msgs/GoalStatus codes of a finished goal
 _GOAL_STATUS = {4: "succeeded", 5: "canceled", 6: "aborted"}
 
@@ -584,6 +586,9 @@ def _act_result(ros: _Ros, handle: Any, timeout: float | None, name: str) -> Any
                 raise KeyboardInterrupt
             raise CliError(f"no result from {name} within {timeout:g} s: the goal was canceled")
         ros.spin(0.05)
+    # the result comes by a service response, the feedback on a topic: feedback the server sent before its result
+    # may still be in flight (or unprocessed) when the result is taken; it is taken too before the goal is printed
+    ros.sleep_until(time.monotonic() + FEEDBACK_DRAIN, spin=True)
     return future.result()
 
 
