@@ -17,7 +17,9 @@ IFACE_DEPS  := requirements-ros-build.txt tools/build_interfaces.sh tools/cmake/
                $(wildcard ros2_ws/src/drgmm_interfaces/srv/*.srv) \
                $(wildcard ros2_ws/src/drgmm_interfaces/action/*.action) \
                $(wildcard tools/venv_interfaces/control_msgs/*.txt tools/venv_interfaces/control_msgs/*.xml) \
-               $(wildcard tools/venv_interfaces/control_msgs/msg/*.msg tools/venv_interfaces/control_msgs/action/*.action)
+               $(wildcard tools/venv_interfaces/control_msgs/msg/*.msg tools/venv_interfaces/control_msgs/action/*.action) \
+               $(wildcard tools/venv_interfaces/tf2_msgs/*.txt tools/venv_interfaces/tf2_msgs/*.xml) \
+               $(wildcard tools/venv_interfaces/tf2_msgs/msg/*.msg)
 
 .PHONY: venv test demo bench models clean
 
@@ -30,8 +32,8 @@ $(STAMP): requirements.txt requirements-test.txt pyproject.toml
 	$(PY) -m pip install --quiet --no-deps -e .
 	touch $(STAMP)
 
-# drgmm_interfaces and the venv-only control_msgs (ROS 2 interfaces) built from the Jazzy wheels into the venv; the
-# script is idempotent
+# drgmm_interfaces and the venv-only control_msgs and tf2_msgs (ROS 2 interfaces) built from the Jazzy wheels into
+# the venv; the script is idempotent
 $(IFACE_STAMP): $(STAMP) $(IFACE_DEPS)
 	bash tools/build_interfaces.sh $(VENV)
 

@@ -8,6 +8,8 @@
 #   - tools/venv_interfaces/control_msgs (FollowJointTrajectory and its
 #     tolerances, as control_msgs 5.x for Jazzy defines them): venv only, since
 #     no control_msgs wheel exists; a full Jazzy install has the real package.
+#   - tools/venv_interfaces/tf2_msgs (TFMessage, the type of /tf and /tf_static,
+#     as tf2_msgs 0.36 for Jazzy defines it): venv only, as control_msgs.
 #
 #   tools/build_interfaces.sh [VENV]        (default: .venv next to tools/)
 #   tools/build_interfaces.sh --clean [VENV]  (fresh build directories)
@@ -15,7 +17,7 @@
 # Idempotent: when the sources, this script, the CMake fixups and the pinned
 # build wheels are unchanged since the last successful install, it exits at once.
 #
-# After it, `VENV/bin/python -c "import drgmm_interfaces.msg, control_msgs.action"`
+# After it, `VENV/bin/python -c "import drgmm_interfaces.msg, control_msgs.action, tf2_msgs.msg"`
 # works with no environment set by hand: the libraries go to VENV/lib, which the
 # wheels' ros_wheels_bootstrapper (a .pth hook run by every venv python) puts on
 # LD_LIBRARY_PATH before re-executing the interpreter, exactly as for the
@@ -35,9 +37,10 @@ repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 venv="${1:-$repo/.venv}"
 venv="$(cd "$venv" && pwd)"
 py="$venv/bin/python"
-# name=source directory, in build order (neither depends on the other)
+# name=source directory, in build order (none depends on another)
 packages=(
   "control_msgs=tools/venv_interfaces/control_msgs"
+  "tf2_msgs=tools/venv_interfaces/tf2_msgs"
   "drgmm_interfaces=ros2_ws/src/drgmm_interfaces"
 )
 fixups="$repo/tools/cmake/venv_fixups.cmake"
@@ -133,7 +136,9 @@ done
 "$py" -c "import drgmm_interfaces.msg as m, drgmm_interfaces.srv as s, drgmm_interfaces.action as a
 m.Rollout(); m.Reward(); m.ModelUpdate(); m.Context(); s.SubmitReward.Request(); a.Act.Goal(); a.Act.Result()
 import control_msgs.action as ca, control_msgs.msg as cm
-ca.FollowJointTrajectory.Goal(); ca.FollowJointTrajectory.Result(); cm.JointTolerance(); cm.JointComponentTolerance()"
+ca.FollowJointTrajectory.Goal(); ca.FollowJointTrajectory.Result(); cm.JointTolerance(); cm.JointComponentTolerance()
+import tf2_msgs.msg as tm
+tm.TFMessage()"
 
 # after the pip step, so that the installed build wheels are part of the hash
 compute_hash > "$stamp"
