@@ -123,3 +123,52 @@ def test_controller_outcomes_map_to_documented_reasons():
 def test_progress_is_a_clamped_fraction():
     assert progress(-1.0, 4.0) == 0.0 and progress(1.0, 4.0) == 0.25 and progress(9.0, 4.0) == 1.0
     assert progress(0.0, 0.0) == 1.0
+
+
+def test_the_gate_can_stay_held_until_a_motion_it_left_running_ends():
+    """A request that ends while its motion runs on (a trajectory topic cannot stop the arm) leaves the gate busy
+    until that motion's end; another token cannot change that."""
+    g = RequestGate()
+    assert g.enter("a", 0, now=10.0) is None
+    g.leave("a", until=14.0)
+    assert g.busy_at(13.9) and not g.busy_at(14.0)
+    r = g.enter("b", 1, now=12.0)
+    assert r.reason == "busy" and "its motion ends in 2.00 s" in r.message
+    g.leave("a")  # the holder leaving again does not free it early
+    assert g.busy_at(13.0)
+    assert g.enter("c", 2, now=14.5) is None and g.holder == "c" and g.until is None  # the motion is over
+
+
+def test_at_rest_by_velocities_or_by_the_last_point_after_the_motion_ended():
+    js = JointStates()
+    target = (1.0, 2.0, 3.0)
+    assert not js.seen(JOINTS) and js.distance(JOINTS, target) == math.inf
+    js.update(JointState(tuple(JOINTS), (0.5, 2.0, 3.0), (0.3, 0.0, 0.0)), received=5.0)
+    assert js.seen(JOINTS)
+    assert not js.at_rest(JOINTS, target, 0.01, 0.01, after=5.0)  # no state received after the motion's end
+    assert not js.at_rest(JOINTS, target, 0.01, 0.01, after=4.0)  # moving, and 0.5 rad from the last point
+    js.update(JointState(tuple(JOINTS), (0.5, 2.0, 3.0), (0.005, 0.0, -0.005)), received=6.0)
+    assert js.at_rest(JOINTS, target, 0.01, 0.01, after=5.5)  # still, though far: it stopped
+    assert js.distance(JOINTS, target) == pytest.approx(0.5)
+    js.update(JointState(tuple(JOINTS), (0.995, 2.0, 3.0), (0.3, 0.3, 0.3)), received=7.0)
+    assert js.at_rest(JOINTS, target, 0.01, 0.01, after=6.5)  # there (its velocities aside)
+    js.update(JointState(tuple(JOINTS), (0.5, 2.0, 3.0)), received=8.0)  # no velocities: not known to be still
+    assert not js.at_rest(JOINTS, target, 0.01, 0.01, after=7.5)
+    js.update(JointState(tuple(JOINTS), (1.0, 2.0, 3.0)), received=9.0)
+    assert js.at_rest(JOINTS, target, 0.01, 0.01, after=8.5)
+
+
+def test_tolerances_follow_the_joint_tolerance_conventions():
+    from drgmm_core.errors import DrgmmInputError
+    from drgmm_core.robot.acting import check_tolerance
+
+    assert [check_tolerance("t", v) for v in (0.05, 0.0, -1.0)] == [0.05, 0.0, -1.0]
+    for bad in (-0.5, -2.0, math.nan, math.inf):
+        with pytest.raises(DrgmmInputError, match="t must be > 0"):
+            check_tolerance("t", bad)
+
+
+def test_act_on_context_choices_are_the_documented_ones():
+    from drgmm_core.robot.acting import ACT_ON_CONTEXT
+
+    assert ACT_ON_CONTEXT == ("plan", "execute", "off")

@@ -272,6 +272,7 @@ def test_a_lagging_arm_aborts_on_the_path_tolerance_and_holds():
     ctl.start(goal(), 0.0)
     feedback, result, now = run(ctl)
     assert result.error_code == ErrorCode.PATH_TOLERANCE_VIOLATED and result.status == "aborted"
+    assert result.error_string == "Aborted due to path tolerance violation"  # Jazzy's own string
     assert 0.0 < now < 1.0 and abs(feedback[-1].error.positions[0]) <= 0.02
     held = ctl.joint_state(now).positions
     run(ctl, now, 50)
@@ -284,8 +285,11 @@ def test_goal_tolerance_with_a_goal_time_aborts_and_without_waits_for_the_arm():
     ctl = make(lag=0.2, goal={"a": 0.001}, goal_time=0.1)
     ctl.start(goal(), 0.0)
     _, result, now = run(ctl)
-    assert result.error_code == ErrorCode.GOAL_TOLERANCE_VIOLATED
+    assert result.error_code == ErrorCode.GOAL_TOLERANCE_VIOLATED and result.status == "aborted"
     assert now == pytest.approx(1.0 + DT + 0.1 + DT, abs=1.5 * DT)
+    late = float(result.error_string.split(" by ")[1].split()[0])  # the seconds since the last point, as %f
+    assert result.error_string == f"Aborted due to goal_time_tolerance exceeding by {late:.6f} seconds"
+    assert 0.1 < late <= 0.1 + 1.5 * DT
     ctl = make(lag=0.2, goal={"a": 0.001})  # goal_time 0: no limit
     ctl.start(goal(), 0.0)
     _, result, now = run(ctl, cycles=1000)
@@ -315,7 +319,7 @@ def test_a_good_goal_runs_to_success_and_ends_at_the_last_point():
     g = goal()
     assert ctl.start(g, 0.0).verdict.ok and ctl.active
     feedback, result, now = run(ctl)
-    assert (result.status, result.error_code, result.error_string) == ("succeeded", 0, "goal reached")
+    assert (result.status, result.error_code, result.error_string) == ("succeeded", 0, "Goal successfully reached!")
     assert now == pytest.approx(1.0 + DT) and not ctl.active
     np.testing.assert_allclose(ctl.joint_state(now).positions, g.points[-1].positions, atol=1e-12)
     assert len(feedback) == pytest.approx(RATE, abs=1)

@@ -1,12 +1,14 @@
 """Serving act requests: the ROS-free rules of ``policy_node``'s ``~/act`` action and of its context topic.
 
-A request (an ``Act`` goal, or a context message when ``act_on_context`` is set) goes through these steps before
-and after :meth:`drgmm_core.robot.policy.Policy.act`; each refusal is a
-:class:`~drgmm_core.robot.policy.NoAction` whose reason is a key of :data:`drgmm_core.robot.policy.REASONS`:
+A request (an ``Act`` goal, or a context message: :data:`ACT_ON_CONTEXT`) goes through these steps before and
+after :meth:`drgmm_core.robot.policy.Policy.act`; each refusal is a :class:`~drgmm_core.robot.policy.NoAction`
+whose reason is a key of :data:`drgmm_core.robot.policy.REASONS`:
 
-1. **one at a time** (:class:`RequestGate`): while a request executes on the arm (its trajectory sent to the
-   controller and not finished), every other request is answered ``busy``, plan-only goals included — the node
-   serves one request at a time, never queues and never preempts the arm's motion;
+1. **one at a time** (:class:`RequestGate`): while a request executes on the arm (its trajectory sent and its
+   motion not ended), every other request is answered ``busy``, plan-only goals included — the node serves one
+   request at a time, never queues and never preempts the arm's motion. Without a controller's result (the
+   trajectory topic) the motion ends after its duration once the joint states show the arm at rest
+   (:meth:`JointStates.at_rest`);
 2. **the context** (:func:`pick_context`): a request that carries values is used as given (its stamp is not
    checked: a replayed bag still acts); a request without values takes the latest context received on the context
    topic, which must exist (``no_context``) and be at most ``max_context_age`` seconds old (``stale_context``; its
@@ -15,10 +17,11 @@ and after :meth:`drgmm_core.robot.policy.Policy.act`; each refusal is a
    policy's own check (``wrong_names``);
 3. **the joint state** (:class:`JointStates`, :func:`pick_joint_state`): the latest position and velocity of each
    joint, merged over the ``joint_states`` messages (a robot may publish its arm and gripper apart). A request that
-   sends a trajectory to a controller needs the state of every robot joint, at most ``max_joint_state_age``
-   seconds old (``no_joint_state``): the trajectory then starts where the arm is. Any other request uses that state
-   when it is fresh and complete, else none (the policy's cached IK seeds: planning with no arm, or the simulated
-   arm's topic interface);
+   executes needs the state of every robot joint, at most ``max_joint_state_age`` seconds old
+   (``no_joint_state``), whenever it goes to a controller's action, is an ``Act`` goal, or the node has seen joint
+   states of every joint (:meth:`JointStates.seen`): the trajectory then starts where the arm is. Any other
+   request uses that state when it is fresh and complete, else none (the policy's cached IK seeds: planning with
+   no arm);
 4. **the controller's answer** (:func:`controller_outcome`): what the ``FollowJointTrajectory`` server did with the
    goal — not there (``controller_unavailable``), refused it (``controller_rejected``), no answer or no result in
    time, aborted, or a non-zero error code (``controller_failed``), canceled (``canceled``), or the motion done.
@@ -35,6 +38,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from ..errors import DrgmmInputError
 from .context import Context
 from .policy import MODES, NoAction
 from .trajectory import JointState
@@ -45,6 +49,9 @@ CONTROLLER_OUTCOMES = ("succeeded", "unavailable", "rejected", "no_response", "a
 GOAL_MODES = ("", *MODES)
 #: the stages an Act goal's feedback reports
 STAGES = ("planning", "executing")
+#: what a context message does (``act_on_context``): ``plan`` (planned and shown, nothing sent to the arm),
+#: ``execute`` (one executing request, sent to the arm), ``off`` (it only becomes the latest context)
+ACT_ON_CONTEXT = ("plan", "execute", "off")
 
 
 # ============================================================================ the Act action's values
@@ -96,29 +103,40 @@ class ActFeedback:
 # ============================================================================ one request at a time
 class RequestGate:
     """At most one executing request: :meth:`enter` admits a request when none executes, :meth:`leave` frees the
-    gate. ``holder`` is the admitted request's token (None when free)."""
+    gate (at once, or when the motion its request left running ends). ``holder`` is the admitted request's token
+    (None when free), ``until`` the time the gate frees itself (None: when the holder leaves)."""
 
     def __init__(self) -> None:
         self.holder: Any = None
         self.since = 0.0
+        self.until: float | None = None
 
     @property
     def busy(self) -> bool:
         return self.holder is not None
 
+    def busy_at(self, now: float) -> bool:
+        """Whether a request would be refused ``busy`` at ``now``."""
+        return self.holder is not None and (self.until is None or now < self.until)
+
     def enter(self, token: Any, index: int, now: float) -> NoAction | None:
         """Admit request ``index`` (``token`` identifies it, e.g. its goal id): None, or the NoAction ``busy``."""
-        if self.holder is not None:
+        if self.busy_at(now):
+            left = "" if self.until is None else f" (its motion ends in {self.until - now:.2f} s)"
             return NoAction(index, "busy", f"another request ({self.holder}) is executing since "
-                            f"{max(0.0, now - self.since):.2f} s; one request at a time",
+                            f"{max(0.0, now - self.since):.2f} s{left}; one request at a time",
                             {"executing": str(self.holder)})
-        self.holder, self.since = token, float(now)
+        self.holder, self.since, self.until = token, float(now), None
         return None
 
-    def leave(self, token: Any) -> None:
-        """Free the gate if ``token`` holds it (a token that does not hold it changes nothing)."""
-        if self.holder == token:
-            self.holder = None
+    def leave(self, token: Any, until: float | None = None) -> None:
+        """Free the gate if ``token`` holds it (a token that does not hold it changes nothing); ``until``: only at
+        that time (the request ended, the motion it sent runs on: a trajectory topic cannot stop it)."""
+        if self.holder == token and self.until is None:
+            if until is None:
+                self.holder = None
+            else:
+                self.until = float(until)
 
 
 # ============================================================================ the context
@@ -185,16 +203,47 @@ class JointStates:
     def __init__(self) -> None:
         self._joints: dict[str, tuple[float, float, float]] = {}  # name -> (position, velocity, time)
         self._received: dict[str, float] = {}  # name -> when (the node's clock) its latest message came
+        self._measured: dict[str, bool] = {}  # name -> whether its latest message had a velocity
         self.refused = ""
 
     def update(self, state: JointState, received: float) -> None:
-        """Store one valid state; its joints' time is its stamp, or ``received`` (s) when it is not stamped."""
+        """Store one valid state; its joints' time is its stamp, or ``received`` (s) when it is not stamped. A
+        message without velocities stores 0 (the approach starts at rest) and :meth:`at_rest` does not trust it."""
         t = float(state.stamp) if state.stamp > 0 else float(received)
-        vel = state.velocities if state.velocities is not None and len(state.velocities) else \
-            [0.0] * len(state.names)
+        measured = state.velocities is not None and len(state.velocities) > 0
+        vel = state.velocities if measured else [0.0] * len(state.names)
         for n, q, v in zip(state.names, state.positions, vel):
             self._joints[str(n)] = (float(q), float(v), t)
             self._received[str(n)] = float(received)
+            self._measured[str(n)] = measured
+
+    def seen(self, joints: Sequence[str]) -> bool:
+        """Whether a state of every one of ``joints`` was ever received (the robot publishes its joint states)."""
+        return all(j in self._joints for j in joints)
+
+    def at_rest(self, joints: Sequence[str], target, max_velocity: float, max_distance: float,
+                after: float) -> bool:
+        """Whether the arm is at rest by the states of ``joints`` received after ``after`` (the node's clock):
+        every joint's measured velocity at most ``max_velocity``, or every position within ``max_distance`` of
+        ``target`` (n,) (the last point of the motion).
+
+        Returns
+        -------
+        bool
+            False while a joint has no state received after ``after``.
+        """
+        if not self.received_since(joints, after):
+            return False
+        rows = [self._joints[j] for j in joints]
+        still = all(self._measured[j] for j in joints) and all(abs(v) <= max_velocity for _, v, _ in rows)
+        there = all(abs(q - float(g)) <= max_distance for (q, _, _), g in zip(rows, target))
+        return still or there
+
+    def distance(self, joints: Sequence[str], target) -> float:
+        """Largest |position - target| over ``joints`` (inf when one has no state)."""
+        if not self.seen(joints):
+            return math.inf
+        return max(abs(self._joints[j][0] - float(g)) for j, g in zip(joints, target))
 
     def received_since(self, joints: Sequence[str], t: float) -> bool:
         """Whether every one of ``joints`` came in a message received after ``t`` (the node's clock, s)."""
@@ -310,6 +359,22 @@ def controller_outcome(outcome: str, controller: str, error_code: int = 0, error
         return ExecutionOutcome(False, "controller_failed", f"{controller} sent no result within the motion's "
                                 f"duration + {timeout:g} s (controller_timeout); its goal was canceled")
     return ExecutionOutcome(False, "controller_failed", f"{controller}: unknown outcome {outcome!r}")
+
+
+def check_tolerance(name: str, value: float) -> float:
+    """A ``control_msgs/JointTolerance`` value (or a goal time tolerance, s) as a controller reads it: > 0 a bound,
+    0 the controller's own default, -1 no bound.
+
+    Raises
+    ------
+    DrgmmInputError
+        Any other negative value, NaN or inf (a controller would ignore every tolerance of the goal).
+    """
+    v = float(value)
+    if not math.isfinite(v) or (v < 0.0 and v != -1.0):
+        raise DrgmmInputError(f"{name} must be > 0 (a bound), 0 (the controller's default) or -1 (no bound), "
+                              f"got {value}")
+    return v
 
 
 def progress(elapsed: float, duration: float) -> float:

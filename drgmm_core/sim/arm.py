@@ -12,7 +12,8 @@ which function each comes from); the node only converts messages to and from the
   sample the trajectory (the variable-degree spline: :func:`interpolate`), check the path tolerances while moving
   and the goal tolerances after the last point, write the command sampled one period ahead. The arm's position
   is the last command (``lag`` = 0) or follows it with a first-order lag of time constant ``lag`` s.
-* **Results** (:class:`Result`): the ``FollowJointTrajectory`` error codes (:class:`ErrorCode`); cancel and every
+* **Results** (:class:`Result`): the ``FollowJointTrajectory`` error codes (:class:`ErrorCode`) and the real
+  controller's error strings (:data:`REACHED`, :data:`PATH_VIOLATED`, :data:`GOAL_TIME_EXCEEDED`); cancel and every
   abort hold the position the arm was read at; success holds the last point.
 
 Times are seconds on the caller's clock (the node's ROS clock); a header stamp of 0 means "start now". Inside, the
@@ -37,6 +38,13 @@ from ..robot.timing import quintic_at, quintic_coefficients, quintic_segment
 FLOAT32_EPS = float(np.finfo(np.float32).eps)  # the real controller's "zero" for velocities and the -1 tolerance
 COMMAND_INTERFACES = ("position", "velocity", "acceleration")  # effort (a PID on effort) is not simulated
 STATE_INTERFACES = ("position", "velocity", "acceleration")
+
+
+# the error strings of Jazzy's controller results (a client may show or match them; docs/controller.md)
+REACHED = "Goal successfully reached!"
+PATH_VIOLATED = "Aborted due to path tolerance violation"
+GOAL_TIME_EXCEEDED = "Aborted due to goal_time_tolerance exceeding by {:.6f} seconds"  # C++ std::to_string: %f
+PREEMPTED = "Current goal preempted by new incoming action."
 
 
 class ErrorCode(IntEnum):
@@ -706,7 +714,7 @@ class SimulatedJointTrajectoryController:
             return StartOutcome(verdict, None, "")
         preempted = None
         if self._goal_active:
-            preempted = Result("aborted", ErrorCode.INVALID_GOAL, "preempted by a new goal", now)
+            preempted = Result("aborted", ErrorCode.INVALID_GOAL, PREEMPTED, now)
         self.tolerances, warning = merge_tolerances(self._defaults, goal, self.joint_names)
         self._goal_active = True
         return StartOutcome(verdict, preempted, warning)
@@ -814,16 +822,15 @@ class SimulatedJointTrajectoryController:
                 now: float) -> Result | None:
         if not path_ok:
             self._goal_active = False
-            return Result("aborted", ErrorCode.PATH_TOLERANCE_VIOLATED, "aborted: path tolerance violated", now)
+            return Result("aborted", ErrorCode.PATH_TOLERANCE_VIOLATED, PATH_VIOLATED, now)
         if not past_end:
             return None
         if goal_ok:
             self._goal_active = False
-            return Result("succeeded", ErrorCode.SUCCESSFUL, "goal reached", now)
+            return Result("succeeded", ErrorCode.SUCCESSFUL, REACHED, now)
         if late:
             self._goal_active = False
-            return Result("aborted", ErrorCode.GOAL_TOLERANCE_VIOLATED,
-                          f"aborted: goal tolerances not reached {since:.3f} s after the last point", now)
+            return Result("aborted", ErrorCode.GOAL_TOLERANCE_VIOLATED, GOAL_TIME_EXCEEDED.format(since), now)
         return None
 
 
