@@ -1,16 +1,22 @@
 # drgmm on a full ROS 2 Jazzy install: the colcon workspace ros2_ws (drgmm_interfaces, drgmm_ros, drgmm_bringup)
 # built on ros:jazzy-ros-base, so that `ros2 run drgmm_ros policy_node`, `ros2 launch drgmm_bringup
-# feeding.launch.py` and `ros2 bag play` work.
+# feeding.launch.py` and `ros2 bag play` work. The dependencies are those of the packages' package.xml (rosdep)
+# plus the libraries that only the package index has (pip): ros2_ws/README.md "Build" does the same by hand.
 #
 #   docker build -t drgmm .
-#   docker run --rm -it --network host --ipc host drgmm ros2 launch drgmm_bringup feeding.launch.py
 #
-# DDS stays on this machine by default (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and the loopback-only Fast DDS
-# profile of drgmm_ros). --network host --ipc host let several containers on one machine talk (loopback UDP and
-# shared memory). For nodes on several machines, see ros2_ws/README.md: pass
-#   -e ROS_DOMAIN_ID=<id> -e ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET
-#   -e FASTRTPS_DEFAULT_PROFILES_FILE=/path/profile.xml -e FASTDDS_DEFAULT_PROFILES_FILE=/path/profile.xml
-# with a profile that is not restricted to 127.0.0.1 (mounted with -v).
+# The image sets no DDS variable: a container takes the ROS environment it is given, like any ROS node
+# (ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE, the Fast DDS profile files, RMW_IMPLEMENTATION; unset = the Jazzy
+# defaults: domain 0, discovery on the subnet). To keep DDS on this machine, pass the packaged loopback profile:
+#
+#   P=/opt/drgmm/install/drgmm_ros/share/drgmm_ros/config/fastdds_localhost.xml
+#   docker run --rm -it --network host --ipc host -e ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST \
+#       -e FASTRTPS_DEFAULT_PROFILES_FILE=$P -e FASTDDS_DEFAULT_PROFILES_FILE=$P \
+#       drgmm ros2 launch drgmm_bringup feeding.launch.py
+#
+# --network host --ipc host let containers on one machine talk (loopback UDP and shared memory). Beside a camera
+# driver or ros2_control on other machines: the same -e ROS_DOMAIN_ID=<id> as theirs, and a profile of your own
+# (mounted with -v) or none; ros2_ws/README.md "Beyond one machine".
 FROM ros:jazzy-ros-base
 
 SHELL ["/bin/bash", "-o", "pipefail", "-c"]
@@ -19,37 +25,43 @@ ENV DEBIAN_FRONTEND=noninteractive \
     PIP_DISABLE_PIP_VERSION_CHECK=1 \
     PYTHONUNBUFFERED=1
 
-# Python libraries from Ubuntu and the ROS apt repository. They are built against the system numpy (1.26), as
-# are the message packages of rclpy (rosidl's C support uses the numpy C API), so numpy must not come from pip.
-# The ROS apt repository keeps only the current release of each package: versions are not pinned here.
+# pip, and the ROS tools a user runs beside the nodes (`ros2 launch`, `ros2 bag` with the mcap storage). The ROS apt
+# repository keeps only the current release of each package: versions are not pinned here.
 # hadolint ignore=DL3008
 RUN apt-get update \
     && apt-get install -y --no-install-recommends \
        python3-pip \
-       python3-numpy \
-       python3-scipy \
-       python3-matplotlib \
-       python3-tqdm \
-       python3-threadpoolctl \
-       ros-jazzy-pinocchio \
-       ros-jazzy-example-robot-data \
-       ros-jazzy-launch-ros \
        ros-jazzy-ros2launch \
        ros-jazzy-rosbag2 \
        ros-jazzy-rosbag2-storage-mcap \
-       ros-jazzy-rmw-fastrtps-cpp \
-       ros-jazzy-common-interfaces \
-       ros-jazzy-control-msgs \
     && rm -rf /var/lib/apt/lists/*
 
-# What Ubuntu lacks, from the package index, pinned (the versions of requirements.txt where they work with the
-# system numpy; OpenCV >= 4.8 for QRCodeDetectorAruco, 4.11 being the last release for numpy 1.x). The
-# constraint keeps the system numpy.
+# What the packages declare (package.xml: the ROS packages, Pinocchio, numpy, SciPy, matplotlib, tqdm), installed
+# by rosdep from Ubuntu and the ROS apt repository. numpy comes from apt: the message packages of rclpy are built
+# against the system numpy (1.26; rosidl's C support uses the numpy C API). Only the manifests are copied here, so
+# that this layer is rebuilt only when they change.
+COPY ros2_ws/src/drgmm_interfaces/package.xml /opt/drgmm/src/ros2_ws/src/drgmm_interfaces/package.xml
+COPY ros2_ws/src/drgmm_ros/package.xml /opt/drgmm/src/ros2_ws/src/drgmm_ros/package.xml
+COPY ros2_ws/src/drgmm_bringup/package.xml /opt/drgmm/src/ros2_ws/src/drgmm_bringup/package.xml
+RUN apt-get update \
+    && rosdep update --rosdistro jazzy \
+    && rosdep install --from-paths /opt/drgmm/src/ros2_ws/src --ignore-src -y --rosdistro jazzy \
+    && rm -rf /var/lib/apt/lists/*
+
+# What neither Ubuntu nor the ROS apt repository has (or has too old: OpenCV >= 4.8 for QRCodeDetectorAruco,
+# zxing-cpp >= 2.3), from the package index, pinned: the versions of requirements.txt where they work with the
+# system numpy (opencv-python-headless 4.11 is the last release for numpy 1.x), with the dependencies of
+# example-robot-data (the Panda's URDF, data only: cmeel, jrl-cmakemodules) and of rosbags. The constraint keeps
+# the system numpy.
 RUN python3 -c 'import numpy; print(f"numpy=={numpy.__version__}")' > /tmp/system-numpy.txt \
     && pip3 install --break-system-packages --constraint /tmp/system-numpy.txt \
+       example-robot-data==6.0.0 \
+       cmeel==0.62.0 \
+       jrl-cmakemodules==2.1.0 \
        gudhi==3.13.0 \
        opencv-python-headless==4.11.0.86 \
        zxing-cpp==3.1.1 \
+       threadpoolctl==3.8.0 \
        rosbags==0.11.9 \
        ruamel.yaml==0.19.1 \
        apsw==3.54.1.0 \
@@ -63,7 +75,8 @@ COPY . /opt/drgmm/src
 # The same three packages as the venv build (tools/build_interfaces.sh builds drgmm_interfaces; drgmm_ros and
 # drgmm_bringup are plain Python and data): tests/test_dockerfile.py keeps this list equal to ros2_ws/src.
 # control_msgs (FollowJointTrajectory, the action of ros2_control's trajectory controllers) is the real
-# ros-jazzy-control-msgs installed above; tools/venv_interfaces/control_msgs is only the venv's stand-in for it.
+# ros-jazzy-control-msgs that rosdep installed above (drgmm_ros/package.xml); tools/venv_interfaces/control_msgs is
+# only the venv's stand-in for it.
 WORKDIR /opt/drgmm/src/ros2_ws
 RUN . /opt/ros/jazzy/setup.bash \
     && colcon build \
@@ -78,15 +91,10 @@ from drgmm_interfaces.msg import Rollout, Context; Rollout(); Context(); \
 from drgmm_interfaces.action import Act; Act.Goal(); from drgmm_interfaces.srv import SubmitReward; \
 from control_msgs.action import FollowJointTrajectory; FollowJointTrajectory.Goal(); \
 from drgmm_core.experiments import shipped; \
-assert all(shipped.path_of(n).is_file() for n in shipped.NAMES), shipped.MODELS_DIR' \
+assert all(shipped.path_of(n).is_file() for n in shipped.NAMES), shipped.MODELS_DIR; \
+from drgmm_core.robot.kinematics import panda_urdf_path; assert panda_urdf_path().is_file()' \
     && ros2 pkg executables drgmm_ros \
     && ros2 run drgmm_ros drgmm --help > /dev/null
-
-# Loopback-only DDS unless the user says otherwise (the nodes keep values that are already set).
-ENV ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST \
-    RMW_IMPLEMENTATION=rmw_fastrtps_cpp \
-    FASTRTPS_DEFAULT_PROFILES_FILE=/opt/drgmm/install/drgmm_ros/share/drgmm_ros/config/fastdds_localhost.xml \
-    FASTDDS_DEFAULT_PROFILES_FILE=/opt/drgmm/install/drgmm_ros/share/drgmm_ros/config/fastdds_localhost.xml
 
 # An unprivileged user (numeric id, for hosts that do not know the name); its learner journal and models go to
 # /home/drgmm/.ros/drgmm_learner unless learner.yaml says otherwise (mount a volume there to keep them).

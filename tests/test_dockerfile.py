@@ -90,13 +90,19 @@ def test_dockerfile_import_check_runs_against_this_checkout(tmp_path):
 
 
 def test_dockerfile_installs_the_interfaces_the_nodes_use():
-    """control_msgs comes from ros-jazzy-control-msgs in the image (the venv's stand-in,
-    tools/venv_interfaces/control_msgs, is not part of the workspace), and the build-time check imports the Act
-    action, the Context message, the SubmitReward service and FollowJointTrajectory."""
-    apt = [c for c in dockerfile_commands() if "apt-get install" in c]
-    assert len(apt) == 1, apt
-    packages = set(re.findall(r"\b(ros-jazzy-[a-z0-9-]+)", apt[0]))
-    assert {"ros-jazzy-control-msgs", "ros-jazzy-common-interfaces"} <= packages
+    """control_msgs comes from Jazzy in the image, by rosdep from drgmm_ros's package.xml (the venv's stand-in,
+    tools/venv_interfaces/control_msgs, is not part of the workspace), rosdep installs before colcon builds, and the
+    build-time check imports the Act action, the Context message, the SubmitReward service and
+    FollowJointTrajectory."""
+    cmds = dockerfile_commands()
+    (rosdep,) = [i for i, c in enumerate(cmds) if "rosdep install" in c]
+    (colcon,) = [i for i, c in enumerate(cmds) if "colcon build" in c]
+    assert rosdep < colcon
+    assert re.search(r"rosdep install --from-paths /opt/drgmm/src/ros2_ws/src --ignore-src -y --rosdistro jazzy",
+                     cmds[rosdep])
+    assert not re.search(r"\s-r\b|--skip-keys", cmds[rosdep])  # a key that does not resolve stops the build
+    ros = (WS_SRC / "drgmm_ros" / "package.xml").read_text()
+    assert "<exec_depend>control_msgs</exec_depend>" in ros
     assert not (WS_SRC / "control_msgs").exists() and "control_msgs" not in workspace_packages()
     assert (REPO / "tools" / "venv_interfaces" / "control_msgs" / "package.xml").is_file()
     (cmd,) = [c for c in dockerfile_commands() if "colcon build" in c]
@@ -105,23 +111,30 @@ def test_dockerfile_installs_the_interfaces_the_nodes_use():
         assert re.search(rf"\bimport [\w, ]*\b{name}\b", code), name
 
 
-def test_dockerfile_environment_is_loopback_by_default():
-    text = " ".join(dockerfile_commands())
+DDS_VARS = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_STATIC_PEERS", "ROS_LOCALHOST_ONLY",
+            "FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE", "RMW_IMPLEMENTATION",
+            "CYCLONEDDS_URI")
+
+
+def test_dockerfile_sets_no_dds_variable():
+    """The image takes the ROS environment it is given (docker run -e ...), as every ROS node does; the loopback
+    profile its comment tells the user to pass is the one colcon installs."""
+    cmds = dockerfile_commands()
+    text = " ".join(cmds)
     assert re.search(r"^FROM ros:jazzy-ros-base\b", DOCKERFILE.read_text(), re.M)
-    assert "ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST" in text
-    paths = {v: re.search(rf"{v}=(\S+)", text) for v in ("FASTRTPS_DEFAULT_PROFILES_FILE",
-                                                         "FASTDDS_DEFAULT_PROFILES_FILE")}
-    assert all(paths.values()), paths
-    profile = {m.group(1) for m in paths.values()}
-    assert len(profile) == 1
-    # the path colcon installs drgmm_ros/config/fastdds_localhost.xml to (setup.py data_files)
-    (only,) = profile
-    assert only.endswith("/drgmm_ros/share/drgmm_ros/config/fastdds_localhost.xml"), only
+    for c in cmds:
+        if re.match(r"(ENV|ARG)\b", c):
+            assert not [v for v in DDS_VARS if v in c], c
+        if c.startswith("RUN"):  # nothing written to a profile file or a shell start-up file either
+            assert not [v for v in DDS_VARS if v in c], c
+    assert "ENTRYPOINT" in text and not [v for v in DDS_VARS if v in text]
+    # the documented loopback profile: the path colcon installs drgmm_ros/config/fastdds_localhost.xml to
+    (path,) = set(re.findall(r"^#\s+P=(\S+)$", DOCKERFILE.read_text(), re.M))
+    assert path == "/opt/drgmm/install/drgmm_ros/share/drgmm_ros/config/fastdds_localhost.xml", path
     assert (REPO / "drgmm_ros" / "config" / "fastdds_localhost.xml").is_file()
-    assert "LOCALHOST_ONLY" not in text  # the deprecated variable, which overrides the discovery range
     for pip in re.findall(r"pip3? install([^&]*)", text):  # the system numpy of the ROS packages stays
         assert not [t for t in pip.split() if re.match(r"^['\"]?numpy([=<>~!\[]|$)", t)], pip
-    assert "ENTRYPOINT" in text and "/opt/drgmm/install/setup.bash" in text
+    assert "/opt/drgmm/install/setup.bash" in text
     ignored = (REPO / ".dockerignore").read_text().split()
     assert ".venv" in ignored and ".git" in ignored
 
@@ -177,8 +190,11 @@ def test_drgmm_ros_package_installs_the_repository_packages():
     assert {"drgmm_core.model", "drgmm_core.robot", "drgmm_core.tasks", "drgmm_core.experiments"} <= expected
     assert set(captured["packages"]) == expected
     scripts = dict(s.replace(" ", "").split("=", 1) for s in captured["entry_points"]["console_scripts"])
-    project = pyproject_scripts()
-    assert scripts == project  # the venv's console scripts and `ros2 run drgmm_ros ...` are the same commands
+    from drgmm_ros.venv_entry import ENTRY_POINTS
+
+    # `ros2 run drgmm_ros X` runs the plain entry point; the venv's console script X wraps the same one
+    assert scripts == ENTRY_POINTS
+    assert pyproject_scripts() == {name: f"drgmm_ros.venv_entry:{name}" for name in scripts}
     assert set(NODES) <= set(scripts)
     data = dict(captured["data_files"])
     assert data["share/ament_index/resource_index/packages"] == ["resource/drgmm_ros"]
@@ -244,7 +260,8 @@ def test_launch_file_starts_the_five_nodes_with_their_params(tmp_path, monkeypat
         files = [p for p in kw["parameters"] if isinstance(p, str)]
         assert all(Path(f).parent == BRINGUP / "config" and Path(f).is_file() for f in files)
         overrides = [p for p in kw["parameters"] if isinstance(p, dict)]
-        assert overrides == ([{"model_path": model}] if exe in ("policy_node", "learner_node") else [])
+        assert overrides == ([{"model_path": model}] if exe in ("policy_node", "learner_node") else []) + (
+            [{"act_on_context": "execute"}] if exe == "policy_node" else [])  # the simulated arm moves, asked here
         assert kw["remappings"] == [] and kw["namespace"] is None  # the root namespace by default
     # every params file in config/ is used, and names its node (but teach.yaml: teach_node is the teaching
     # workflow's, run on its own, README "Teach your own model")
@@ -267,7 +284,7 @@ def test_launch_file_for_a_real_camera_and_arm(tmp_path, monkeypatch):
     assert {"model_path": "/data/m.npz"} in nodes["policy_node"]["parameters"]
     assert {"model_path": "/data/m.npz"} in nodes["learner_node"]["parameters"]
     # a real arm: the policy acts on Act goals only, through the controller's action
-    assert {"act_on_context": False} in nodes["policy_node"]["parameters"]
+    assert {"act_on_context": "off"} in nodes["policy_node"]["parameters"]
     assert {"controller_action": "/panda_arm_controller/follow_joint_trajectory"} in nodes["policy_node"]["parameters"]
     assert set(nodes["policy_node"]["remappings"]) == {
         ("drgmm/joint_trajectory", "/panda_arm_controller/joint_trajectory"),

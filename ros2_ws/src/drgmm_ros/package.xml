@@ -23,13 +23,23 @@
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>action_msgs</exec_depend>
+  <exec_depend>unique_identifier_msgs</exec_depend>
+  <!-- FollowJointTrajectory, the action of ros2_control's joint_trajectory_controller -->
+  <exec_depend>control_msgs</exec_depend>
+  <!-- TF: tf2_msgs (/tf, /tf_static), and tf2_ros_py (the Python module tf2_ros: its Buffer and listener where
+       installed; the nodes read /tf_static themselves without it) -->
+  <exec_depend>tf2_msgs</exec_depend>
+  <exec_depend>tf2_ros_py</exec_depend>
   <exec_depend>drgmm_interfaces</exec_depend>
   <exec_depend>rmw_fastrtps_cpp</exec_depend>
-  <!-- robot model: Pinocchio and the Panda of example-robot-data -->
+  <!-- the robot model: Pinocchio (the Panda's URDF comes from example-robot-data, a pip package: no Jazzy
+       package and no rosdep key has it) -->
   <exec_depend>pinocchio</exec_depend>
-  <exec_depend>example-robot-data</exec_depend>
-  <!-- Python libraries with rosdep keys; gudhi, rosbags and OpenCV >= 4.8 (QRCodeDetectorAruco) come from pip,
-       see ros2_ws/README.md and the Dockerfile -->
+  <!-- Python libraries with rosdep keys. From pip instead (no rosdep key on noble, or Ubuntu's is too old):
+       opencv-python-headless >= 4.8 (QRCodeDetectorAruco), zxing-cpp >= 2.3, rosbags, ruamel.yaml, threadpoolctl,
+       example-robot-data, gudhi; see ros2_ws/README.md and the Dockerfile (tests/test_install_names.py) -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>

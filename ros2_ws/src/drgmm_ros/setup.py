@@ -12,8 +12,9 @@ from glob import glob
 from setuptools import find_packages, setup
 
 PACKAGE = "drgmm_ros"
-# the console scripts of the repository's pyproject.toml ([project.scripts]); tests/test_dockerfile.py keeps
-# the two lists equal
+# the plain entry points, which take the user's ROS environment as it is (the venv's console scripts of
+# pyproject.toml wrap the same functions with the loopback default: drgmm_ros.venv_entry.ENTRY_POINTS, which
+# tests/test_dockerfile.py keeps equal to this list)
 NODES = ("perception_node", "policy_node", "learner_node", "camera_sim_node", "executor_sim_node", "teach_node")
 SCRIPTS = [f"{name} = drgmm_ros.{name}:main" for name in NODES] + ["drgmm = drgmm_ros.cli:main"]
 # [tool.setuptools.package-data] of pyproject.toml
