@@ -8,13 +8,20 @@ through a camera (intrinsics from ``fov_x_deg`` and the image size, lens distort
 ``distortion_coefficients``, none by default, pose from ``camera_eye`` / ``camera_target``), with blur and sensor
 noise, and publishes at ``rate`` Hz:
 
-* ``camera/image_raw`` (``sensor_msgs/Image``, sensor-data QoS): ``mono8`` by default (the detector works on
-  grey images; a mono camera is what a real setup would use too), or ``bgr8`` (the grey image in 3 channels);
-* ``camera/camera_info`` (``sensor_msgs/CameraInfo``, sensor-data QoS, same stamp): K, the distortion model and
-  the D the image is rendered with;
+* ``camera/image_raw`` (``sensor_msgs/Image``, RELIABLE keep-last 5, as camera drivers publish: a reliable
+  subscriber such as RViz's image display and a sensor-data one both match): ``mono8`` by default (the detector
+  works on grey images; a mono camera is what a real setup would use too), or ``bgr8`` (the grey image in 3
+  channels); header.frame_id = ``frame_id``, the camera's optical frame;
+* ``camera/camera_info`` (``sensor_msgs/CameraInfo``, the same QoS and stamp): K, the distortion model and the D
+  the image is rendered with;
 * ``sim/context_truth`` (``drgmm_interfaces/Context``, reliable, transient local): the true context of the
   scene, named as on ``drgmm/context`` (``drgmm_core.tasks.feeding.CONTEXT_NAMES``), with the current food,
-  once per frame right after the image, and at once when the food changes.
+  once per frame right after the image, and at once when the food changes; frame_id = ``base_frame``;
+* on ``/tf_static`` (``tf2_msgs/TFMessage``, latched as tf2_ros's static broadcaster), with ``publish_tf``: the
+  camera's body frame ``camera_frame`` (``camera_link``, REP 103 axes: x forward, y left, z up) in ``base_frame``
+  (the simulated arm's root link, ``panda_link0``), and its optical frame ``frame_id``
+  (``camera_color_optical_frame``: z forward, x right, y down) in the body frame, as a camera driver and its
+  calibration publish them; their product is the pose ``camera_eye`` / ``camera_target`` give.
 
 Episodes. Scene k of a run is the k-th draw of :func:`drgmm_core.tasks.feeding.random_scene` from
 ``numpy.random.default_rng(seed)`` (the table frame is the robot base frame), so a seed replays the same scene
@@ -44,7 +51,8 @@ white, colour, pattern; ``plate_colour``, ``plate_pattern``, ``pattern_period``)
 changed at run time (the scene is rendered again); the image size and the lens cannot.
 
 Each new episode is announced on ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``: episode, scene, food).
-Every other topic name is relative: under ``__ns:=/arm1`` the camera publishes ``/arm1/camera/image_raw``.
+Every other topic name is relative but ``/tf_static`` (tf2_ros's): under ``__ns:=/arm1`` the camera publishes
+``/arm1/camera/image_raw``.
 """
 
 from __future__ import annotations
@@ -63,15 +71,18 @@ from drgmm_core.errors import DrgmmInputError
 from drgmm_core.robot.vision import Camera
 from drgmm_core.robot.vision.camera import DISTORTION_MODELS
 from drgmm_core.robot.vision.rendering import GENERATORS, PATTERNS, TEXTURES
-from drgmm_core.sim.camera import FOOD_CHOICES, QUIET_ZONE_RANGE, CameraSimulator, SceneLook, as_encoding, vec3
+from drgmm_core.sim.camera import (FOOD_CHOICES, QUIET_ZONE_RANGE, SIM_BASE_FRAME, SIM_CAMERA_BODY_FRAME,
+                                   SIM_CAMERA_FRAME, CameraSimulator, SceneLook, as_encoding, camera_frames, vec3)
 from drgmm_core.tasks.feeding import CONTEXT_NAMES, layout_ok, scene_from_context
 from drgmm_core.tasks.feeding import tags as look
 
 from . import conversions as conv
-from .node_utils import StatusPublisher, choices_guard, declare, latched_qos, run, sensor_qos
+from .node_utils import StatusPublisher, choices_guard, declare, latched_qos, reliable_qos, run
 
 NODE_NAME = "camera_sim_node"
 ENCODINGS = ("mono8", "bgr8")
+#: depth of the images' and camera_info's reliable keep-last queue
+IMAGE_QOS_DEPTH = 5
 #: the parameters of the look (SceneLook fields of the same names), changeable at run time
 LOOK = ("noise", "blur", "generator", "quiet_zone", "plate", "plate_colour", "plate_pattern", "pattern_period",
         "texture", "texture_seed", "light_gradient", "light_angle", "jpeg_quality")
@@ -115,7 +126,15 @@ def declare_parameters(node: Node) -> dict[str, Any]:
                          choices=FOOD_CHOICES),
          "random_food": declare(node, "random_food", False, "Draw the food of each episode and publish it on "
                                 "drgmm/food (the simulator plays the user).", **ro),
-         "frame_id": declare(node, "frame_id", "camera", "frame_id of the image and camera_info headers.", **ro),
+         "frame_id": declare(node, "frame_id", SIM_CAMERA_FRAME, "frame_id of the image and camera_info headers: "
+                             "the camera's optical frame (z forward, x right, y down).", **ro),
+         "camera_frame": declare(node, "camera_frame", SIM_CAMERA_BODY_FRAME, "The camera's body frame (x forward, "
+                                 "y left, z up), parent of frame_id on /tf_static.", **ro),
+         "base_frame": declare(node, "base_frame", SIM_BASE_FRAME, "The frame the scene is laid out in (the robot "
+                               "base: the simulated arm's root link): parent of camera_frame on /tf_static, "
+                               "frame_id of sim/context_truth.", **ro),
+         "publish_tf": declare(node, "publish_tf", True, "Publish camera_frame in base_frame and frame_id in "
+                               "camera_frame on /tf_static.", **ro),
          "distortion_model": declare(node, "distortion_model", "plumb_bob", "Lens distortion model (the "
                                      "CameraInfo distortion_model).", choices=tuple(DISTORTION_MODELS), **ro),
          "distortion_coefficients": declare(node, "distortion_coefficients", [0.0] * 5, "Lens distortion D of "
@@ -185,8 +204,11 @@ class CameraSimNode(Node):
         self._last_change = self.get_clock().now()
         self._advance_pending = True  # the first scene
 
-        self.pub_image = self.create_publisher(Image, "camera/image_raw", sensor_qos())
-        self.pub_info = self.create_publisher(CameraInfo, "camera/camera_info", sensor_qos())
+        self.pub_image = self.create_publisher(Image, "camera/image_raw", reliable_qos(IMAGE_QOS_DEPTH))
+        self.pub_info = self.create_publisher(CameraInfo, "camera/camera_info", reliable_qos(IMAGE_QOS_DEPTH))
+        self.tf_static = None
+        if P["publish_tf"]:
+            self._publish_frames()
         self.pub_truth = self.create_publisher(conv.Context, "sim/context_truth", latched_qos())
         self.status = StatusPublisher(self)
         self.pub_food = self.create_publisher(String, "drgmm/food", 10)
@@ -209,6 +231,25 @@ class CameraSimNode(Node):
             f"{P['seed']}, scene changes on sim/next_episode"
             + (", on each drgmm/reward" if P["advance_on_reward"] else "")
             + (f", every {P['episode_period']:g} s" if P["episode_period"] > 0 else ""))
+
+    def _publish_frames(self) -> None:
+        """The camera's body and optical frames on /tf_static (latched: sent once)."""
+        P = self._params
+        names = [str(P[k]) for k in ("base_frame", "camera_frame", "frame_id")]
+        if len(set(names)) != 3 or not all(names):
+            raise DrgmmInputError(f"base_frame, camera_frame and frame_id must be three different non-empty frames, "
+                                  f"got {names}")
+        if conv.TFMessage is None:
+            self.get_logger().warning(f"{conv.TF2_MSGS_MISSING}: the camera's frames are not published")
+            return
+        from .tf import StaticBroadcaster
+
+        T_base_body, T_body_optical = camera_frames(self.camera.T_table_cam)
+        stamp = self.get_clock().now().to_msg()
+        self.tf_static = StaticBroadcaster(self)
+        self.tf_static.send([conv.transform_to_msg(T_base_body, names[0], names[1], stamp),
+                             conv.transform_to_msg(T_body_optical, names[1], names[2], stamp)])
+        self.get_logger().info(f"/tf_static: {names[0]} -> {names[1]} -> {names[2]}")
 
     @property
     def scene(self):
@@ -245,7 +286,8 @@ class CameraSimNode(Node):
 
     def _publish_truth(self) -> None:
         self.pub_truth.publish(conv.context_to_msg(self.sim.truth(self._params["food"]), CONTEXT_NAMES,
-                                                   self.get_clock().now().to_msg(), "table"))
+                                                   self.get_clock().now().to_msg(),
+                                                   str(self._params["base_frame"])))
 
     def _on_next_episode(self, msg: Any) -> None:
         self._advance_pending = True

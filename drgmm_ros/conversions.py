@@ -26,7 +26,7 @@ from typing import Sequence
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point, Pose, PoseArray, Quaternion
+from geometry_msgs.msg import Point, Pose, PoseArray, Quaternion, TransformStamped
 from sensor_msgs.msg import CameraInfo, Image
 from sensor_msgs.msg import JointState as JointStateMsg
 from std_msgs.msg import Empty, String
@@ -52,6 +52,13 @@ try:  # control_msgs: the Jazzy package on a full install, the venv's build of i
     from control_msgs.msg import JointTolerance as JointToleranceMsg
 except ImportError:  # pragma: no cover - only the arm's nodes need it
     FollowJointTrajectory = JointToleranceMsg = None
+
+try:  # tf2_msgs: the Jazzy package on a full install, the venv's build of it otherwise (`make venv`)
+    from tf2_msgs.msg import TFMessage
+except ImportError:  # pragma: no cover - only TF needs it
+    TFMessage = None
+
+TF2_MSGS_MISSING = "tf2_msgs is not installed: run `make venv` (or install ros-jazzy-tf2-msgs)"
 
 try:  # the policy's Act action (drgmm_interfaces, as the messages above)
     from drgmm_interfaces.action import Act
@@ -605,6 +612,50 @@ def poses_to_msg(transforms: Sequence[np.ndarray], frame_id: str = "table", stam
 
 def poses_from_msg(msg: PoseArray) -> list[np.ndarray]:
     return [pose_from_msg(p) for p in msg.poses]
+
+
+# ------------------------------------------------------------------ TF
+def stamp_to_ns(msg: Time) -> int:
+    """A stamp in integer nanoseconds (the time of :class:`drgmm_core.robot.frames.TransformTree`)."""
+    return int(msg.sec) * 1_000_000_000 + int(msg.nanosec)
+
+
+def transform_to_msg(T: np.ndarray, parent: str, child: str, stamp: Time | None = None) -> TransformStamped:
+    """The ``TransformStamped`` giving the pose ``T`` (4 x 4) of ``child`` in ``parent``."""
+    from drgmm_core.robot.frames import tq_from_matrix
+
+    T = np.asarray(T, float)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise DrgmmInputError(f"transform {parent} -> {child}: needs a finite 4 x 4 pose")
+    t, q = tq_from_matrix(T)
+    msg = TransformStamped(child_frame_id=str(child))
+    msg.header.frame_id = str(parent)
+    if stamp is not None:
+        msg.header.stamp = stamp
+    msg.transform.translation.x, msg.transform.translation.y, msg.transform.translation.z = (float(v) for v in t)
+    r = msg.transform.rotation
+    r.x, r.y, r.z, r.w = (float(v) for v in q)
+    return msg
+
+
+def transform_from_msg(msg: TransformStamped) -> tuple[str, str, int, np.ndarray, np.ndarray]:
+    """(parent, child, stamp in ns, translation (3,), quaternion (x, y, z, w)) of a ``TransformStamped``, unchecked
+    (:meth:`drgmm_core.robot.frames.TransformTree.set_transform` checks them as tf2 does)."""
+    tr, r = msg.transform.translation, msg.transform.rotation
+    return (msg.header.frame_id, msg.child_frame_id, stamp_to_ns(msg.header.stamp),
+            np.array([tr.x, tr.y, tr.z], float), np.array([r.x, r.y, r.z, r.w], float))
+
+
+def tf_message_to_msg(transforms: Sequence[TransformStamped]):
+    """A ``tf2_msgs/TFMessage`` of transforms (what ``/tf`` and ``/tf_static`` carry)."""
+    if TFMessage is None:
+        raise ImportError(TF2_MSGS_MISSING)
+    return TFMessage(transforms=list(transforms))
+
+
+def tf_message_from_msg(msg) -> list[TransformStamped]:
+    """The transforms of a ``tf2_msgs/TFMessage`` (the inverse of :func:`tf_message_to_msg`)."""
+    return list(msg.transforms)
 
 
 #: the status levels of ``diagnostic_msgs/DiagnosticStatus``: ok, warn, error, and stale (the node's input stopped

@@ -10,6 +10,12 @@ Noise: one standard normal field a little larger than the image (:class:`NoiseBa
 a random window of it, with a random sign, times the noise level, to the clean rendering (blur included). Rendering
 the scene costs ~100 ms; a frame ~3 ms (plus ~5 ms with JPEG compression, applied to each frame after the noise).
 
+Frames: the scene is laid out in the simulated arm's base frame (:data:`SIM_BASE_FRAME`, the Panda's root link);
+the camera's pose ``Camera.T_table_cam`` is that of its optical frame (:data:`SIM_CAMERA_FRAME`, REP 103's optical
+convention: z forward, x right, y down, the axes the rendering projects with), child of the camera's body frame
+(:data:`SIM_CAMERA_BODY_FRAME`, x forward, y left, z up); ``camera_sim_node`` publishes both on ``/tf_static``
+(:func:`camera_frames`).
+
 Looks: :class:`SceneLook` says how the scene is drawn; its defaults are the original look (OpenCV codes with a
 2-module quiet zone on grey plates, the faint sinusoid table, blur 0.6 px, noise 2, no light gradient, no JPEG).
 :func:`varied_look` and :func:`varied_camera` draw looks and cameras that vary like the world's (code generators,
@@ -31,6 +37,13 @@ from ..tasks.feeding import FOODS, Scene, random_scene
 from ..tasks.feeding.tags import (PLATE_COLOUR, PLATES, SIM_CAMERA_EYE, SIM_CAMERA_FOV_X, SIM_CAMERA_TARGET,
                                   SIM_HEAD_TAG_ABOVE_MOUTH, SIM_PLATE_HEIGHT, SIM_TAG_SIZE, render_feeding_scene)
 
+#: the frame the simulated scene is laid out in: the simulated arm's root link (the Panda of example-robot-data)
+SIM_BASE_FRAME = "panda_link0"
+#: the simulated camera's optical frame (REP 103's ``_optical`` suffix, the name a ROS camera driver gives the frame
+#: of its colour image)
+SIM_CAMERA_FRAME = "camera_color_optical_frame"
+#: the simulated camera's body frame (REP 103's axes: x forward, y left, z up), parent of :data:`SIM_CAMERA_FRAME`
+SIM_CAMERA_BODY_FRAME = "camera_link"
 NOISE_BANK_MARGIN = 64  # the per-frame noise is a random window of a pre-drawn field this much larger
 FOOD_CHOICES = tuple(FOODS.values())
 
@@ -352,6 +365,16 @@ class CameraSimulator:
         if self.episode is None:
             raise RuntimeError("no episode yet: call new_episode() first")
         return self.episode.scene.context(food)
+
+
+def camera_frames(T_base_optical: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The poses a camera driver publishes for an optical frame whose pose in the base frame is ``T_base_optical``
+    (4 x 4): (the body frame in the base frame, the optical frame in the body frame,
+    :data:`drgmm_core.robot.frames.OPTICAL_IN_BODY`); their product is ``T_base_optical``."""
+    from ..robot.frames import OPTICAL_IN_BODY, inverse
+
+    T = np.asarray(T_base_optical, float)
+    return T @ inverse(OPTICAL_IN_BODY), OPTICAL_IN_BODY.copy()
 
 
 def as_encoding(img: np.ndarray, encoding: str) -> np.ndarray:

@@ -7,7 +7,8 @@
 #   ros2 run drgmm_ros camera_sim_node --ros-args --params-file camera_sim.yaml -p seed:=3
 /**/camera_sim_node:
   ros__parameters:
-    # frames per second on camera/image_raw + camera/camera_info (+ sim/context_truth), [0.1, 120]
+    # frames per second on camera/image_raw + camera/camera_info (reliable, as drivers publish) (+ sim/context_truth),
+    # [0.1, 120]
     rate: 15.0
     # seed of the scene sequence (scene k = k-th drgmm_core.tasks.feeding.random_scene draw) and of the noise, [0, 2^31-1]
     seed: 0
@@ -16,8 +17,8 @@
     height: 720
     # horizontal field of view (deg), [10, 150]: fx = fy = width / 2 / tan(fov / 2), principal point at the centre
     fov_x_deg: 70.0
-    # camera position and the point it looks at, table (= robot base) frame, m. The perception node's
-    # T_table_cam must be this pose (perception.yaml holds the one of these defaults).
+    # camera position and the point it looks at, in base_frame (the robot base), m; published on /tf_static, where
+    # the perception node finds it.
     camera_eye: [0.0, 0.0, 1.1]
     camera_target: [0.6, 0.0, 0.1]
     # printed side of each QR code without its quiet zone (m), [0.01, 0.5]; = perception tag_size
@@ -43,8 +44,14 @@
     # simulator draws the food of each episode itself and publishes it on drgmm/food
     food: "soup"
     random_food: false
-    # frame_id of the image and camera_info headers
-    frame_id: "camera"
+    # TF (published on /tf_static, latched, with publish_tf): the camera's body frame camera_frame (x forward, y left,
+    # z up) in base_frame (the robot base the scene is laid out in: the simulated Panda's root link; also the
+    # frame_id of sim/context_truth), and its optical frame frame_id (z forward, x right, y down) in camera_frame.
+    # frame_id is the frame of the image and camera_info headers.
+    publish_tf: true
+    base_frame: "panda_link0"
+    camera_frame: "camera_link"
+    frame_id: "camera_color_optical_frame"
     # lens distortion (read-only), published on camera_info: plumb_bob (D = k1 k2 p1 p2 [k3]), rational_polynomial
     # (k1 k2 p1 p2 k3 k4 k5 k6) or equidistant (k1 k2 k3 k4); all zeros = none
     distortion_model: "plumb_bob"

@@ -2,14 +2,16 @@
 
     ros2 launch drgmm_bringup feeding.launch.py                      # simulated scene and arm (use_sim:=true)
     ros2 launch drgmm_bringup feeding.launch.py namespace:=arm1      # the same, every node under /arm1
+    ros2 launch drgmm_bringup feeding.launch.py rviz:=true           # and RViz (rviz/drgmm.rviz)
     ros2 launch drgmm_bringup feeding.launch.py use_sim:=false \\
         image_topic:=/camera/color/image_raw camera_info_topic:=/camera/color/camera_info \\
         controller_action:=/panda_arm_controller/follow_joint_trajectory   # a real camera and arm
 
 Arguments:
-  use_sim            true: also start camera_sim_node and executor_sim_node (default true); false (a real arm):
-                     policy_node gets act_on_context false, so it acts only on Act goals, never on every
-                     context the camera streams
+  use_sim            true: also start camera_sim_node and executor_sim_node (default true), and, unless
+                     controller_action is given, policy_node gets act_on_context execute: each perceived context
+                     moves the simulated arm, one motion at a time; false (a real arm): act_on_context off, so
+                     the arm moves only for Act goals with execute true, never for the contexts the camera streams
   controller_action  the arm controller's FollowJointTrajectory action for policy_node (default: empty, the
                      policy's params file decides; "" there = publish on trajectory_topic)
   namespace          namespace of every node (default: none, the root): the nodes' relative topic names resolve
@@ -24,6 +26,10 @@ Arguments:
   camera_info_topic  camera intrinsics topic (default camera/camera_info)
   trajectory_topic   where the JointTrajectory goes (default drgmm/joint_trajectory)
   log_level          log level of every node (default info)
+  rviz               true: also open rviz2 with rviz_config (default false), in the namespace (the config's topics
+                     are relative)
+  rviz_config        the RViz configuration (default: share/drgmm_bringup/rviz/drgmm.rviz: robot model, TF, the
+                     camera image, the detections and tag markers, the planned tool path)
 
 The topic arguments are remappings applied to every node that uses the topic, so the simulators follow them; a
 relative value resolves in the namespace, an absolute one (/camera/color/image_raw) is used as it is.
@@ -50,6 +56,7 @@ NODES = (
 USES_MODEL = ("policy_node", "learner_node")
 ROBOT_FILE = "robot.yaml"  # the robot and its tool, shared by the nodes that plan or score it
 USES_ROBOT = ("policy_node", "executor_sim_node")
+RVIZ_FILE = "drgmm.rviz"  # in share/drgmm_bringup/rviz
 TOPIC_ARGS = (  # launch argument, topic name inside the nodes, description
     ("image_topic", "camera/image_raw", "camera image (sensor_msgs/Image)"),
     ("camera_info_topic", "camera/camera_info", "camera intrinsics (sensor_msgs/CameraInfo)"),
@@ -58,17 +65,17 @@ TOPIC_ARGS = (  # launch argument, topic name inside the nodes, description
 )
 
 
-def _true(text):
+def _true(text, name="use_sim"):
     if text.strip().lower() in ("true", "1", "yes", "on"):
         return True
     if text.strip().lower() in ("false", "0", "no", "off"):
         return False
-    raise ValueError(f"use_sim must be true or false, got {text!r}")
+    raise ValueError(f"{name} must be true or false, got {text!r}")
 
 
 def _policy_overrides(use_sim, controller_action):
     """What the launch arguments set on policy_node beside its params file."""
-    out = [] if use_sim else [{"act_on_context": False}]
+    out = [{"act_on_context": "execute" if use_sim and not controller_action else "off"}]
     return out + ([{"controller_action": controller_action}] if controller_action else [])
 
 
@@ -101,6 +108,11 @@ def _nodes(context):
         actions.append(Node(package="drgmm_ros", executable=executable, name=executable, namespace=namespace,
                             output="screen", parameters=parameters, remappings=remappings,
                             ros_arguments=["--log-level", arg("log_level")]))
+    if _true(arg("rviz"), "rviz"):
+        rviz_config = arg("rviz_config") or os.path.join(get_package_share_directory("drgmm_bringup"), "rviz",
+                                                         RVIZ_FILE)
+        actions.append(Node(package="rviz2", executable="rviz2", name="rviz2", namespace=namespace, output="screen",
+                            arguments=["-d", rviz_config], remappings=remappings))
     return actions
 
 
@@ -116,6 +128,10 @@ def generate_launch_description():
         DeclareLaunchArgument("config_dir", default_value="",
                               description="folder of the params files (empty: share/drgmm_bringup/config)"),
         DeclareLaunchArgument("log_level", default_value="info", description="log level of every node"),
+        DeclareLaunchArgument("rviz", default_value="false",
+                              description="also open rviz2 with rviz_config (robot, TF, camera, detections, plan)"),
+        DeclareLaunchArgument("rviz_config", default_value="",
+                              description="RViz configuration (empty: share/drgmm_bringup/rviz/drgmm.rviz)"),
         DeclareLaunchArgument("controller_action", default_value="",
                               description="FollowJointTrajectory action of the arm's controller for policy_node "
                                           "(empty: policy.yaml's)"),
