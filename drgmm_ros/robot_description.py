@@ -85,6 +85,43 @@ class RobotSource:
         return urdf_summary(self.text())
 
 
+def choose_source(xml_param: str, urdf_path: str, latest: str | None, expired: bool,
+                  default_path: Callable[[], str]) -> RobotSource | None:
+    """Where a node's URDF comes from (the module docstring's precedence), first match wins.
+
+    Parameters
+    ----------
+    xml_param : str
+        The ``robot_description`` parameter (blank = not set).
+    urdf_path : str
+        The ``urdf_path`` parameter ("" = not set).
+    latest : str or None
+        The last description on the topic (None = none came).
+    expired : bool
+        Whether ``robot_description_timeout`` has passed.
+    default_path : callable() -> str
+        The Panda URDF's path, called only for ``panda_default``.
+
+    Returns
+    -------
+    RobotSource or None
+        None: nothing yet and the timeout not passed (keep waiting).
+    """
+    if xml_param.strip():
+        return RobotSource("parameter", xml=xml_param)
+    if urdf_path:
+        return RobotSource("urdf_path", path=urdf_path)
+    if latest is not None:
+        return RobotSource("topic", xml=latest)
+    return RobotSource("panda_default", path=default_path()) if expired else None
+
+
+def _panda_path() -> str:
+    from .node_utils import default_urdf_path
+
+    return default_urdf_path()
+
+
 class DescriptionWatcher:
     """Subscribes the latched ``robot_description`` topic and decides where the node's URDF comes from.
 
@@ -157,27 +194,12 @@ class DescriptionWatcher:
 
     def override(self) -> RobotSource | None:
         """The source the parameters give (``parameter``, else ``urdf_path``), None when both are empty."""
-        xml, path = self._param("robot_description"), self._param("urdf_path")
-        if xml.strip():
-            return RobotSource("parameter", xml=xml)
-        if path:
-            return RobotSource("urdf_path", path=path)
-        return None
+        return choose_source(self._param("robot_description"), self._param("urdf_path"), None, False, str)
 
     def source(self) -> RobotSource | None:
-        """Where the URDF comes from now (module docstring); None = keep waiting for the topic."""
-        src = self.override()
-        if src is not None:
-            return src
-        if self.latest is not None:
-            return RobotSource("topic", xml=self.latest)
-        if self.expired:
-            if self._default_path is None:
-                from .node_utils import default_urdf_path
-
-                return RobotSource("panda_default", path=default_urdf_path())
-            return RobotSource("panda_default", path=self._default_path())
-        return None
+        """Where the URDF comes from now (:func:`choose_source`); None = keep waiting for the topic."""
+        return choose_source(self._param("robot_description"), self._param("urdf_path"), self.latest, self.expired,
+                             self._default_path or _panda_path)
 
     def when_ready(self, callback: Callable[[RobotSource], None]) -> None:
         """Call ``callback(source)`` once, in the node's executor, as soon as :meth:`source` is known (at the next
