@@ -71,7 +71,10 @@ def choices_guard(node: Node, allowed: dict[str, Sequence[str]],
 
 
 #: the parameters that define the controlled robot and its tool, the same for every node that needs the robot
-ROBOT_PARAMS = ("robot_description", "urdf_path", "tip_frame", "tool_frame", "tool_offset", "joint_names")
+ROBOT_PARAMS = ("robot_description", "urdf_path", "robot_description_timeout", "tip_frame", "tool_frame",
+                "tool_offset", "joint_names")
+#: default of ``robot_description_timeout`` (s): how long a node waits for the robot_description topic
+ROBOT_DESCRIPTION_TIMEOUT = 5.0
 
 
 def default_urdf_path() -> str:
@@ -93,31 +96,14 @@ def default_urdf_path() -> str:
                           "the urdf_path parameter")
 
 
-def declare_robot(node: Node, q_home: Sequence[float] | None = None):
-    """Declare the robot parameters (:data:`ROBOT_PARAMS`, read-only) and build the controlled robot
-    (:func:`declare_robot_params`, then :func:`robot_from_params`).
-
-    Parameters
-    ----------
-    node : rclpy Node
-    q_home : sequence of float (n,), optional
-        The home configuration (IK seed) of the joints; None = the neutral configuration.
-
-    Returns
-    -------
-    drgmm_core.robot.kinematics.RobotModel
-    """
-    declare_robot_params(node)
-    return robot_from_params(node, q_home)
-
-
 def declare_robot_params(node: Node) -> None:
     """Declare the robot parameters (:data:`ROBOT_PARAMS`, read-only), without building the robot (a managed node
-    builds it when it is configured: :func:`robot_from_params`).
+    builds it when it is configured: :func:`build_robot_from`).
 
     Every node that plans or scores the tool reads it from these parameters (``config/robot.yaml`` of
-    drgmm_bringup gives them once, for every node): the URDF — ``robot_description``, its text as
-    robot_state_publisher holds it, else the file ``urdf_path`` (both empty = the Panda of example-robot-data) —,
+    drgmm_bringup gives them once, for every node): the URDF — the ``robot_description`` parameter (its text),
+    else the file ``urdf_path``, else the latched ``robot_description`` topic, waited for up to
+    ``robot_description_timeout`` s, else the Panda of example-robot-data (:mod:`drgmm_ros.robot_description`) —,
     the frame the tool is attached to, the controlled joints (checked against the URDF), and the tool —
     ``tool_offset`` [x, y, z, roll, pitch, yaw] in ``tip_frame``, default the feeding spoon
     (:data:`drgmm_core.tasks.feeding.SPOON_TOOL_OFFSET`, frame :data:`~drgmm_core.tasks.feeding.SPOON_FRAME`).
@@ -125,10 +111,13 @@ def declare_robot_params(node: Node) -> None:
     from drgmm_core.robot.kinematics import PANDA_ARM_JOINTS, PANDA_TCP_FRAME
     from drgmm_core.tasks.feeding import SPOON_FRAME, SPOON_TOOL_OFFSET
 
-    declare(node, "robot_description", "", "The robot's URDF as text (what robot_state_publisher publishes and "
-            "launch files pass as a parameter); empty = read urdf_path.", read_only=True)
-    declare(node, "urdf_path", "", "URDF file of the robot, read when robot_description is empty; both empty = "
-            "the Panda of example-robot-data.", read_only=True)
+    declare(node, "robot_description", "", "The robot's URDF as text; overrides urdf_path and the "
+            "robot_description topic. Empty = urdf_path, else the topic.", read_only=True)
+    declare(node, "urdf_path", "", "URDF file of the robot, read when the robot_description parameter is empty; "
+            "overrides the robot_description topic.", read_only=True)
+    declare(node, "robot_description_timeout", ROBOT_DESCRIPTION_TIMEOUT, "Seconds from start to wait for the "
+            "latched robot_description topic when neither parameter gives the URDF; then the Panda of "
+            "example-robot-data, with a WARN status.", lo=0.0, hi=3600.0, read_only=True)
     declare(node, "tip_frame", PANDA_TCP_FRAME, "Frame of the URDF the tool is attached to.", read_only=True)
     declare(node, "tool_frame", SPOON_FRAME, "Name of the controlled tool frame.", read_only=True)
     declare(node, "tool_offset", list(SPOON_TOOL_OFFSET),
@@ -139,30 +128,68 @@ def declare_robot_params(node: Node) -> None:
             read_only=True)
 
 
-def robot_from_params(node: Node, q_home: Sequence[float] | None = None):
-    """The controlled robot of the parameters :func:`declare_robot_params` declared.
+def params_source(node: Node):
+    """The URDF source the parameters give (:class:`drgmm_ros.robot_description.RobotSource`): the
+    ``robot_description`` parameter, else ``urdf_path``, else the Panda of example-robot-data."""
+    from .robot_description import choose_source
+
+    return choose_source(str(node.get_parameter("robot_description").value), str(node.get_parameter("urdf_path").value),
+                         None, True, default_urdf_path)
+
+
+def build_robot_from(node: Node, source, q_home: Sequence[float] | None = None):
+    """The controlled robot of a URDF source and the node's tip, tool and joint parameters.
 
     Parameters
     ----------
     node : rclpy Node
+        With the parameters of :func:`declare_robot_params`.
+    source : drgmm_ros.robot_description.RobotSource
     q_home : sequence of float (n,), optional
-        The home configuration (IK seed) of the joints; None = the neutral configuration.
+        The home configuration (IK seed); None = the neutral configuration.
 
     Returns
     -------
-    drgmm_core.robot.kinematics.RobotModel
+    robot : drgmm_core.robot.kinematics.RobotModel
+    summary : drgmm_core.robot.urdf.UrdfSummary
+        The URDF's name, root link and joints.
 
     Raises
     ------
     DrgmmInputError
-        A missing or unreadable URDF, joints or frame it does not have, a bad tool offset.
+        "robot from <source>: <why>": not a URDF, ``joint_names`` or ``tip_frame`` not in it, a bad tool offset.
     """
     from drgmm_core.robot.kinematics import build_robot
 
     value = {name: node.get_parameter(name).value for name in ROBOT_PARAMS}
-    xml = value["robot_description"]
-    return build_robot(value["urdf_path"] or ("" if xml else default_urdf_path()), value["tip_frame"],
-                       value["joint_names"], value["tool_offset"], value["tool_frame"], q_home, urdf_xml=xml)
+    try:
+        xml = source.text()
+        summary = source.summary()
+        missing = [j for j in value["joint_names"] if j not in summary.movable]
+        if missing:
+            raise DrgmmInputError(f"joint_names {missing} are not movable joints of robot {summary.name!r} (its "
+                                  f"joints: {', '.join(summary.movable) or 'none'})")
+        if not summary.has_frame(value["tip_frame"]):
+            raise DrgmmInputError(f"tip_frame {value['tip_frame']!r} is not a link or joint of robot "
+                                  f"{summary.name!r}")
+        robot = build_robot(source.path or "robot_description", value["tip_frame"], value["joint_names"],
+                            value["tool_offset"], value["tool_frame"], q_home, urdf_xml=xml)
+    except DrgmmInputError as exc:
+        raise DrgmmInputError(f"robot from {source.describe()}: {exc}") from None
+    return robot, summary
+
+
+def robot_status(node: Node, source, summary, robot) -> tuple[str, str, dict]:
+    """What a node says about the robot it uses: (level, text, values) — level ``warn`` for the Panda default
+    (nothing gave a URDF), else ``ok``; values ``robot_source`` (topic | parameter | urdf_path | panda_default),
+    ``robot_name``, ``robot_root``, ``robot_tip``, ``robot_tool`` ("" = none), ``robot_joints``."""
+    tip = str(node.get_parameter("tip_frame").value)
+    tool = robot.frame if robot.frame != tip else ""
+    values = {"robot_source": source.kind, "robot_name": summary.name, "robot_root": summary.root,
+              "robot_tip": tip, "robot_tool": tool, "robot_joints": ",".join(robot.joint_names)}
+    text = (f"robot {summary.name} from {source.describe()}: root {summary.root}, tip {tip}"
+            + (f", tool {tool}" if tool else "") + f", joints {', '.join(robot.joint_names)}")
+    return ("warn" if source.kind == "panda_default" else "ok"), text, values
 
 
 # ============================================================================ QoS
