@@ -42,9 +42,16 @@ Parameters (``ros2_ws/src/drgmm_bringup/config/teach.yaml``)
 ------------------------------------------------------------
 Changeable at run time (``ros2 param set /teach_node label 2``; read at each service call): max_context_age,
 max_joint_state_age, rest_velocity, min_duration, n_steps, label, out_path, append. Read-only: base_frame,
-qos_depth, status_period, max_samples and the robot (robot_description, urdf_path, tip_frame, tool_frame,
-tool_offset, joint_names: drgmm_bringup's ``robot.yaml``, loaded before this node's file, as for the policy). A bad
-value at start-up -> one line on stderr and exit code 2.
+qos_depth, status_period, max_samples and the robot (robot_description, urdf_path, robot_description_timeout,
+tip_frame, tool_frame, tool_offset, joint_names: drgmm_bringup's ``robot.yaml``, loaded before this node's file, as
+for the policy). A bad value at start-up -> one line on stderr and exit code 2.
+
+The robot: the URDF of the ``robot_description`` parameter, else ``urdf_path`` (one that does not fit stops the
+node at start), else the latched ``robot_description`` topic (robot_state_publisher's), else the Panda of
+example-robot-data once ``robot_description_timeout`` s passed (WARN statuses and log line). A topic URDF without
+``joint_names`` or ``tip_frame`` -> ERROR status with the reason, ``~/start`` refused, the next description tried;
+a different description after the robot was built is kept out (WARN status: restart to use it). The statuses name
+the robot (``robot_source``, ``robot_name``, ``robot_root``, ``robot_tip``, ``robot_joints``).
 """
 
 from __future__ import annotations
@@ -65,8 +72,9 @@ from drgmm_core.robot import teaching
 from drgmm_core.robot.acting import JointStates, NoAction, age, pick_context
 
 from . import conversions as conv
-from .node_utils import (StatusPublisher, ThrottledLog, declare, declare_robot_params, latched_qos, reliable_qos,
-                         robot_from_params, run, sensor_qos)
+from .node_utils import (StatusPublisher, ThrottledLog, build_robot_from, declare, declare_robot_params, latched_qos,
+                         reliable_qos, robot_status, run, sensor_qos)
+from .robot_description import DescriptionWatcher
 
 NODE_NAME = "teach_node"
 DEFAULT_OUT_PATH = "~/.ros/drgmm_teach/demos.npz"
@@ -91,8 +99,10 @@ class TeachNode(Node):
         conv.require_interfaces()
         self._declare_parameters()
         declare_robot_params(self)
-        self.robot = robot_from_params(self)  # a bad URDF / frame / joint / tool: the node does not start
-        self.joint_names = list(self.robot.joint_names)
+        self.robot = None  # built when the URDF's source is known (_use_robot)
+        self.robot_error = ""  # why the URDF that came does not fit ("" = none refused)
+        self.robot_level, self.robot_values, self.robot_source = "warn", {}, None
+        self.joint_names = [str(j) for j in self._p("joint_names")]
         self.status = StatusPublisher(self, depth=self.depth)
         self._log = ThrottledLog(self.get_logger(), period=1.0)
         self.joints = JointStates()
@@ -118,11 +128,53 @@ class TeachNode(Node):
         self.create_service(Trigger, "~/discard", self._guarded(self._discard))
         self.create_service(Trigger, "~/save", self._guarded(self._save))
         self.create_timer(self.status_period, self._periodic_status)
-        r = self.robot
-        msg = (f"ready: robot frame {r.frame} of {', '.join(self.joint_names)}; demonstrations to "
-               f"{self._out_path()} (append={self._p('append')}); services ~/start ~/stop ~/discard ~/save")
-        self.get_logger().info(msg)
-        self.status.publish("ok", msg, self._values())
+        self.description = DescriptionWatcher(self, float(self._p("robot_description_timeout")),
+                                              on_description=self._on_description)
+        source = self.description.override()
+        if source is not None:  # a URDF of the parameters that does not fit: the node does not start
+            self._use_robot(source, *build_robot_from(self, source))
+        else:
+            self.get_logger().info(f"waiting up to {self.description.timeout:g} s for the robot's URDF on "
+                                   f"{self.description.sub.topic_name}")
+            self.description.when_ready(self._try_robot)
+
+    # ------------------------------------------------------------------ the robot
+    def _try_robot(self, source) -> None:
+        """Build the robot of ``source``; one that does not fit -> ERROR status, ~/start refused, and the next
+        description on the topic is tried."""
+        try:
+            robot, summary = build_robot_from(self, source)
+        except DrgmmInputError as exc:
+            self.robot_error = str(exc)
+            self.get_logger().error(f"no robot: {exc}")
+            self.status.publish("error", f"no robot: {exc}", {"event": "robot_refused", "robot_source": source.kind,
+                                                              **self._values()})
+            return
+        self._use_robot(source, robot, summary)
+
+    def _use_robot(self, source, robot, summary) -> None:
+        self.robot, self.robot_error, self.robot_source = robot, "", source
+        self.robot_level, text, self.robot_values = robot_status(self, source, summary, robot)
+        msg = (f"ready: {text}; demonstrations to {self._out_path()} (append={self._p('append')}); services "
+               "~/start ~/stop ~/discard ~/save")
+        if self.robot_level == "warn":  # the Panda default: loudly
+            self.get_logger().warn(msg)
+        else:
+            self.get_logger().info(msg)
+        self.status.publish(self.robot_level, msg, {"event": "ready", **self._values()})
+
+    def _on_description(self, text: str) -> None:
+        """A new URDF on robot_description: tried while the node has none that fits; else kept out (WARN)."""
+        if self.description.override() is not None:
+            return
+        if self.robot is None:
+            if self.robot_error:
+                self._try_robot(self.description.source())
+            return
+        msg = (f"a new robot_description arrived; teach_node keeps robot {self.robot_values.get('robot_name', '?')}"
+               f" ({self.robot_source.describe()}) until it restarts")
+        self.get_logger().warn(msg)
+        self.status.publish("warn", msg, {"event": "robot_description_changed", **self._values()})
 
     # ------------------------------------------------------------------ parameters
     def _declare_parameters(self) -> None:
@@ -248,6 +300,8 @@ class TeachNode(Node):
         return callback
 
     def _start(self) -> tuple[bool, str]:
+        if self.robot is None:
+            return False, "refused: no robot: " + (self.robot_error or "waiting for the URDF on robot_description")
         if self.recorder is not None:
             return False, (f"refused: recording {self.n_started} is already running ({len(self.recorder)} joint "
                            "states); call ~/stop first")
@@ -344,15 +398,20 @@ class TeachNode(Node):
                 "recording_error": self.recording_error, "kept": len(self.demos),
                 "unsaved": len(self.demos) - self.saved, "out_path": str(self._out_path()),
                 "last_refusal": self.last_refusal, "bad_joint_states": self.bad_joint_states,
-                "bad_contexts": self.bad_contexts}
+                "bad_contexts": self.bad_contexts, "robot_error": self.robot_error, **self.robot_values}
 
     def _periodic_status(self) -> None:
         if self.recorder is not None:
             level = "warn" if self.recording_error else "ok"
             text = f"recording {self.n_started}: {len(self.recorder)} joint states" + (
                 f" (can no longer be kept: {self.recording_error})" if self.recording_error else "")
+        elif self.robot is None:
+            level = "error" if self.robot_error else "warn"
+            text = f"no robot: {self.robot_error or 'waiting for the URDF on robot_description'}"
         else:
             level, text = "ok", f"idle: {len(self.demos)} demonstrations kept, {len(self.demos) - self.saved} unsaved"
+        if self.robot is not None and self.robot_level == "warn" and level == "ok":  # the Panda default, loudly
+            level, text = "warn", f"{text}; robot: {self.robot_source.describe()}"
         self.status.publish(level, text, self._values())
 
 

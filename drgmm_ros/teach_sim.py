@@ -22,9 +22,11 @@ demonstration it
    spreads the demonstrations over the workspace).
 
 A refused demonstration (e.g. a context that aged while the machine was busy) is taught again in the same scene.
-Finally ``~/save`` writes the demo set (``--out``, replaced). The teacher runs faster than real time
-(:data:`SPEEDUP`): the joint states' stamps, not their arrival, are the recorder's clock, so the demonstrations keep
-their human timing. Then ``drgmm fit DEMOS.npz -o MODEL.npz --n-basis 15 --rho 0.998`` gives the feeding model and
+Finally ``~/save`` writes the demo set (``--out``, replaced). The teacher stands for the arm: it publishes the arm's
+URDF on ``robot_description`` (latched, as robot_state_publisher does), which teach_node takes its robot from. The
+teacher runs faster than real time (:data:`SPEEDUP`): the joint states' stamps, not their arrival, are the
+recorder's clock, so the demonstrations keep their human timing. Then
+``drgmm fit DEMOS.npz -o MODEL.npz --n-basis 15 --rho 0.998`` gives the feeding model and
 ``policy_node -p model_path:=MODEL.npz`` acts with it (README, "Teach your own model").
 
 The nodes get the params files of drgmm_bringup (:func:`drgmm_ros.resources.params_file`): ``robot.yaml`` then
@@ -160,14 +162,16 @@ class Teacher:
     """The teacher's ROS participant: perceived contexts and the scene's truth in; joint states, the food, the
     next-episode trigger and the teach node's services out."""
 
-    def __init__(self, procs, log_dir: Path) -> None:
+    def __init__(self, procs, log_dir: Path, urdf_xml: str) -> None:
         import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Empty, String
         from std_srvs.srv import Trigger
 
         from . import conversions as conv
-        from .node_utils import reliable_qos
+        from .node_utils import STATUS_TOPIC, reliable_qos
+        from .robot_description import publish_description
 
         self.rclpy, self.conv, self.procs, self.log_dir = rclpy, conv, procs, log_dir
         self.JointState, self.Trigger = JointState, Trigger
@@ -190,6 +194,10 @@ class Teacher:
         self.param_client = n.create_client(SetParameters, f"{TEACH_NODE}/set_parameters")
         self.stamp = time.time()  # the arm's clock (s): RATE samples per second of stamps
         self.q = None  # where the simulated arm is
+        # the arm's URDF, latched on robot_description as robot_state_publisher publishes it beside a real arm
+        self.description_pub = publish_description(n, urdf_xml)
+        self.teach_robot: dict | None = None  # the robot teach_node's status names, once it has one
+        n.create_subscription(DiagnosticArray, STATUS_TOPIC, self._on_status, 50)
 
     # ------------------------------------------------------------------ inputs
     def _on_stream(self, msg) -> None:
@@ -199,6 +207,11 @@ class Teacher:
             return
         self.stream_wall = time.monotonic()
         self.n_stream += 1
+
+    def _on_status(self, msg) -> None:
+        for name, level, text, values in self.conv.statuses_from_msg(msg):
+            if name == TEACH_NODE and "robot_source" in values:
+                self.teach_robot = values
 
     def _on_truth(self, msg) -> None:
         try:
@@ -244,6 +257,8 @@ class Teacher:
         self.spin_until(lambda: self.js_pub.get_subscription_count() > 0 and all(
             c.service_is_ready() for c in self.clients.values()) and self.food_pub.get_subscription_count() >= 2,
             timeout, "teach_node, camera_sim_node and perception_node to connect")
+        self.spin_until(lambda: self.teach_robot is not None, timeout,
+                        "teach_node's robot (from the URDF this teacher publishes on robot_description)")
 
     # ------------------------------------------------------------------ the arm
     def publish(self, positions: np.ndarray, names: list[str], spin_every: int = 10) -> None:
@@ -276,6 +291,14 @@ def _params(*names: str) -> list[str]:
     from .resources import params_file
 
     return [a for f in names for a in ("--params-file", str(params_file(f)))]
+
+
+def robot_urdf_text() -> str:
+    """The simulated arm's URDF (the Panda of example-robot-data, the teacher's :func:`feeding_robot`): the
+    ``robot_description`` the teacher publishes."""
+    from drgmm_core.robot.kinematics import panda_urdf_path
+
+    return panda_urdf_path().read_text(encoding="utf-8")
 
 
 def start_nodes(procs, out: Path, seed: int) -> None:
@@ -346,7 +369,7 @@ def run_teach_sim(n_demos: int = 40, out: Path = Path("build/teach/demos.npz"), 
     rng = np.random.default_rng([seed, 10])
     layout_rng = np.random.default_rng([seed, 11])  # the layouts the teacher arranges
     procs = Processes(log_dir)
-    teacher = Teacher(procs, log_dir)
+    teacher = Teacher(procs, log_dir, robot_urdf_text())
     rows: list[dict[str, Any]] = []
     t0 = time.monotonic()
     saved = (False, "not saved")

@@ -29,7 +29,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from scipy.interpolate import CubicSpline
 
 from drgmm_core.model.demos import DemoSet
-from drgmm_core.robot.kinematics import build_robot, split_pose_vectors
+from drgmm_core.robot.kinematics import build_robot, panda_urdf_path, split_pose_vectors
 from drgmm_core.tasks.feeding import CONTEXT_NAMES, random_scene
 from drgmm_ros import conversions as conv
 
@@ -45,12 +45,15 @@ RELIABLE = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPol
 
 
 def robot_of_robot_yaml():
-    """The robot the node builds: robot.yaml's parameters (the Panda of example-robot-data, the spoon)."""
+    """The robot the node builds: the Panda URDF the test publishes on robot_description, robot.yaml's tip, joints
+    and tool (the spoon)."""
     p = yaml.safe_load((CONFIG / "robot.yaml").read_text())["/**/*"]["ros__parameters"]
     return build_robot(p["urdf_path"] or None, p["tip_frame"], p["joint_names"], p["tool_offset"], p["tool_frame"])
 
 
+PANDA_URDF = panda_urdf_path()
 ROBOT = robot_of_robot_yaml()
+TIP = yaml.safe_load((CONFIG / "robot.yaml").read_text())["/**/*"]["ros__parameters"]["tip_frame"]
 JOINTS = list(ROBOT.joint_names)
 
 
@@ -79,6 +82,8 @@ class Arm(Participant):
         from sensor_msgs.msg import JointState
         from nav_msgs.msg import Path as PathMsg
 
+        from drgmm_ros.robot_description import publish_description
+
         self.JointState = JointState
         self.js_pub = self.node.create_publisher(JointState, "/joint_states", 50)
         self.ctx_pub = self.node.create_publisher(conv.Context, "/drgmm/context", RELIABLE)
@@ -89,11 +94,15 @@ class Arm(Participant):
         self.clients: dict = {}
         self.t = time.time()  # the stamps' clock (s): advances RATE per sample, faster than the wall clock
         self.published: dict[int, np.ndarray] = {}  # stamp (ns) -> positions, of every published joint state
+        # the arm's URDF, latched as robot_state_publisher offers it: the node's robot (robot.yaml sets none)
+        self.description_pub = publish_description(self.node, PANDA_URDF.read_text(), "/robot_description")
 
     def wait_connected(self) -> None:
         self.wait(lambda: self.js_pub.get_subscription_count() >= 1 and self.ctx_pub.get_subscription_count() >= 1
                   and self.path_sub.get_publisher_count() >= 1 and self.status_sub.get_publisher_count() >= 1,
                   "the teach node's endpoints")
+        self.wait(lambda: any(st[3].get("event") == "ready" for st in self.status),
+                  "the teach node's robot (the URDF this arm publishes on robot_description)")
 
     # ------------------------------------------------------------------ services and parameters
     def call(self, service: str) -> tuple[bool, str]:
@@ -189,6 +198,7 @@ def node(tmp_path_factory):
     p = start_node("teach_node", "--params-file", str(CONFIG / "robot.yaml"), "--params-file",
                    str(CONFIG / "teach.yaml"), "-p", f"out_path:={tmp / 'demos.npz'}", "-p", "status_period:=0.5",
                    "-p", "max_joint_state_age:=0.0",  # any age: a loaded machine may take seconds per call
+                   "-p", "robot_description_timeout:=600.0",  # the robot comes from the topic (the Arm's)
                    log=log)
     yield {"proc": p, "tmp": tmp, "log": log}
     code = stop_node(p)
@@ -239,6 +249,19 @@ def test_refusals_before_any_input(arm, node):
     arm.wait(lambda: any(st[1] == "warn" and "no joint states" in st[2] for st in arm.status),
              "a warn status of the refusal")
     assert not (node["tmp"] / "demos.npz").exists()
+
+
+def test_robot_from_the_latched_topic_named_in_the_status(arm):
+    """robot.yaml gives no URDF: the node's robot is the one the arm offers on robot_description, and its statuses
+    say so (source, name, root, tip, tool, joints)."""
+    level, text, values = next(st[1:] for st in arm.status if st[3].get("event") == "ready")
+    assert level == "ok", text
+    assert {k: values[k] for k in ("robot_source", "robot_name", "robot_root", "robot_tip", "robot_tool")} == {
+        "robot_source": "topic", "robot_name": "panda", "robot_root": "panda_link0", "robot_tip": TIP,
+        "robot_tool": ROBOT.frame}
+    assert values["robot_joints"] == ",".join(JOINTS) and "from the robot_description topic" in text
+    arm.wait(lambda: any(st[3].get("event") != "ready" and st[3].get("robot_name") == "panda" for st in arm.status),
+             "a periodic status naming the robot")
 
 
 def test_round_trip_poses_are_the_fk_of_the_published_joint_states(arm, paths):
@@ -412,13 +435,15 @@ def test_start_refused_when_the_joint_states_stopped(arm, paths):
         arm.set_params(max_joint_state_age=0.0)
 
 
-@pytest.mark.parametrize("override, word", [("n_steps:=1", "n_steps"), ("urdf_path:=/nonexistent/arm.urdf",
-                                                                        "/nonexistent/arm.urdf"),
-                                            ("tip_frame:=no_such_frame", "no_such_frame")])
-def test_a_bad_parameter_stops_the_node_with_one_line(tmp_path, override, word):
+@pytest.mark.parametrize("overrides, word", [
+    (["n_steps:=1"], "n_steps"), (["urdf_path:=/nonexistent/arm.urdf"], "/nonexistent/arm.urdf"),
+    ([f"urdf_path:={PANDA_URDF}", "tip_frame:=no_such_frame"], "no_such_frame"),
+    ([f"urdf_path:={PANDA_URDF.parents[2] / 'ur_description' / 'urdf' / 'ur5_robot.urdf'}"], "panda_joint1")])
+def test_a_bad_parameter_stops_the_node_with_one_line(tmp_path, overrides, word):
+    """A value of the parameters that cannot work (also a URDF of urdf_path without joint_names) stops the node."""
     log = tmp_path / "teach_node.log"
     p = start_node("teach_node", "--params-file", str(CONFIG / "robot.yaml"), "--params-file",
-                   str(CONFIG / "teach.yaml"), "-p", override, log=log)
+                   str(CONFIG / "teach.yaml"), *[a for o in overrides for a in ("-p", o)], log=log)
     try:
         p.wait(timeout=rosutil.DEADLINE)
     finally:

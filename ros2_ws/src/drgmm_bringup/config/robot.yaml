@@ -8,11 +8,14 @@
 # later `-p` override of a value in the node's own file silently lose to that file (tests/test_node_utils.py).
 /**/*:
   ros__parameters:
-    # the robot's URDF as text, what robot_state_publisher publishes (on a real arm pass it at start:
-    #   -p robot_description:="$(ros2 param get --hide-type /robot_state_publisher robot_description)");
-    # empty = read urdf_path; both empty = the Panda of example-robot-data
+    # the robot's URDF. Both empty (the default): the latched robot_description topic, as robot_state_publisher
+    # (ros2_control, MoveIt) publishes it -- nothing to pass on a real arm; in the simulated set-ups
+    # executor_sim_node (the simulated arm) and the teach-sim teacher publish it. robot_description (the URDF's
+    # text), else urdf_path (a file), override the topic. Nothing within robot_description_timeout s: the Panda
+    # of example-robot-data, with a WARN status.
     robot_description: ""
     urdf_path: ""
+    robot_description_timeout: 5.0
     # the URDF frame the tool is attached to
     tip_frame: "panda_hand_tcp"
     # the tool: its frame's name and its placement in tip_frame, [x, y, z, roll, pitch, yaw] (m, rad); all zeros =
