@@ -6,9 +6,18 @@ executed motion in the simulated feeding scene its rollout was planned for. A th
 and :class:`drgmm_core.sim.executor.SimExecutor` (scene matching, pairing, the reward of
 :class:`drgmm_core.tasks.feeding.FeedingExecutor`).
 
-The robot and its tool come from the shared robot parameters (:func:`drgmm_ros.node_utils.declare_robot`:
+The robot and its tool come from the shared robot parameters (:func:`drgmm_ros.node_utils.declare_robot_params`:
 robot_description / urdf_path, tip_frame, tool_frame, tool_offset, joint_names; drgmm_bringup's ``config/robot.yaml``),
-the same the policy node plans with; the controller's ``joints`` are ``joint_names``.
+the same the policy node plans with; the controller's ``joints`` are ``joint_names``. The simulated arm stands for
+robot_state_publisher too (``publish_robot_description``, default true): its URDF — the ``robot_description``
+parameter, else ``urdf_path``, else the Panda of example-robot-data — is published on ``robot_description``
+(latched, :func:`drgmm_ros.robot_description.description_qos`), so that the policy beside it takes the robot from
+the topic as beside a real arm; a URDF that does not fit stops the node at start (one line, exit code 2). With
+``publish_robot_description`` false the node takes the URDF as the policy does (the parameters, else the topic,
+else the Panda default after ``robot_description_timeout`` s, WARN); until it has a robot that fits, goals are
+rejected and trajectories and rollouts refused (ERROR status with the reason); a later different description is
+kept out (WARN status). The ready status names the robot (``robot_source``, ``robot_name``, ``robot_root``,
+``robot_tip``, ``robot_joints``).
 
 The arm
 -------
@@ -76,6 +85,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections import deque
 from typing import Any
 
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
@@ -93,7 +103,9 @@ from drgmm_core.sim.recording import Execution, RecordingArm, goal_key
 from drgmm_core.tasks.feeding import CONTEXT_NAMES, FeedingExecutor, RewardWeights
 
 from . import conversions as conv
-from .node_utils import StatusPublisher, declare, declare_robot, latched_qos, reliable_qos, run
+from .node_utils import (StatusPublisher, build_robot_from, declare, declare_robot_params, latched_qos, params_source,
+                         reliable_qos, robot_status, run)
+from .robot_description import DescriptionWatcher, publish_description
 
 NODE_NAME = "executor_sim_node"
 WEIGHTS = ("food", "mouth", "smooth", "collision", "limits")
@@ -106,7 +118,7 @@ SWITCHES = ("allow_partial_joints_goal", "allow_nonzero_velocity_at_trajectory_e
 
 def declare_parameters(node: Node) -> None:
     """Declare the scoring parameters (``config/executor_sim.yaml``; the robot's are
-    :func:`~drgmm_ros.node_utils.declare_robot`'s, the controller's :func:`declare_controller_parameters`')."""
+    :func:`~drgmm_ros.node_utils.declare_robot_params`', the controller's :func:`declare_controller_parameters`')."""
     declare(node, "table_z", 0.0, "Height (m) of the table top in the robot base frame.", lo=-2.0, hi=2.0)
     for w in WEIGHTS:
         declare(node, f"w_{w}", float(getattr(_DEFAULT_W, w)), f"Weight of the {w} term of the reward "
@@ -181,12 +193,21 @@ class ExecutorSimNode(Node):
         conv.require_interfaces()
         if conv.FollowJointTrajectory is None:
             raise ImportError("control_msgs is not built: run `make venv` (or source a ROS install that has it)")
-        robot = declare_robot(self)
+        declare_robot_params(self)
+        self.publish_description = declare(
+            self, "publish_robot_description", True, "Stand for robot_state_publisher too: build the simulated "
+            "arm from robot_description / urdf_path (both empty: the Panda of example-robot-data) and publish its "
+            "URDF on robot_description (latched). false: take the URDF as every other node does (the parameters, "
+            "else the robot_description topic).", read_only=True)
         declare_parameters(self)
-        joints = tuple(robot.joint_names)
+        joints = tuple(self._param("joint_names"))
         declare_controller_parameters(self, joints)
-        self.core = SimExecutor(FeedingExecutor(robot), self._settings(), int(self._param("scene_history")))
-        self.add_post_set_parameters_callback(lambda _params: setattr(self.core, "settings", self._settings()))
+        self.core: SimExecutor | None = None  # built with the robot (_use_robot)
+        self.robot_error = "waiting for the robot's URDF"  # why there is no core ("" once there is one)
+        self.robot_values: dict = {}
+        self._truths: deque = deque(maxlen=int(self._param("scene_history")))  # ground truth before the core
+        self.add_post_set_parameters_callback(
+            lambda _params: self.core is not None and setattr(self.core, "settings", self._settings()))
         settings = controller_settings(self._param, joints)
         self.arm = RecordingArm(SimulatedJointTrajectoryController(joints, self._param("initial_positions"),
                                                                    settings))
@@ -198,7 +219,64 @@ class ExecutorSimNode(Node):
         self.n_rejected = 0
         self._make_interfaces()
         self.get_logger().info(f"simulated arm {list(joints)} at {self.rate:g} Hz, FollowJointTrajectory server "
-                               f"{self._param('controller_action')!r}; scoring the tool {robot.frame!r}")
+                               f"{self._param('controller_action')!r}")
+        self.description = None
+        if self.publish_description:  # the arm's own URDF: a bad one stops the node (one line, exit code 2)
+            source = params_source(self)
+            robot, summary = build_robot_from(self, source)
+            self.description_pub = publish_description(self, source.text())
+            self._use_robot(source, summary, robot)
+        else:
+            self.description = DescriptionWatcher(self, float(self._param("robot_description_timeout")),
+                                                  on_description=self._on_description)
+            self.description.when_ready(self._try_robot)
+
+    # ------------------------------------------------------------------ the robot
+    def _try_robot(self, source) -> None:
+        """Build the robot of ``source``; a URDF that does not fit (joints, tip frame) -> ERROR status, the arm
+        refuses goals, trajectories and rollouts until a description that fits comes on the topic."""
+        try:
+            robot, summary = build_robot_from(self, source)
+        except DrgmmInputError as exc:
+            self.robot_error = str(exc)
+            self.get_logger().error(f"no robot: {exc}")
+            self.status.publish("error", f"no robot: {exc}", {"event": "robot_refused", "robot_source": source.kind})
+            return
+        self._use_robot(source, summary, robot)
+
+    def _use_robot(self, source, summary, robot) -> None:
+        self.core = SimExecutor(FeedingExecutor(robot), self._settings(), int(self._param("scene_history")))
+        self.robot_error = ""
+        level, text, self.robot_values = robot_status(self, source, summary, robot)
+        self.robot_source = source
+        if self.publish_description:
+            level, text = "ok", f"simulating {text}; published on {self.description_pub.topic_name}"
+        if level == "warn":  # the Panda default of a consumer: loudly
+            self.get_logger().warn(f"scoring on {text}")
+        else:
+            self.get_logger().info(f"scoring on {text}")
+        self.status.publish(level, f"ready: {text}", {"event": "ready", **self.robot_values})
+        for values, t in self._truths:
+            self._publish(self.core.add_truth(values, t))
+        self._truths.clear()
+
+    def _on_description(self, text: str) -> None:
+        """A new URDF on robot_description: tried while the node has no robot, else kept out (WARN status)."""
+        if self.description.override() is not None:
+            return
+        if self.core is None:
+            if self.robot_error != "waiting for the robot's URDF":  # a description was refused: try this one
+                self._try_robot(self.description.source())
+            return
+        msg = (f"a new robot_description arrived; the simulated arm keeps robot "
+               f"{self.robot_values.get('robot_name', '?')} ({self.robot_source.describe()}) until it restarts")
+        self.get_logger().warn(msg)
+        self.status.publish("warn", msg, {"event": "robot_description_changed", **self.robot_values})
+
+    def _refuse_without_robot(self, what: str) -> None:
+        text = f"{what} refused: no robot ({self.robot_error})"
+        self.get_logger().warning(text)
+        self.status.publish("error", text, {"event": "no_robot", **self._counts()})
 
     def _make_interfaces(self) -> None:
         reliable = reliable_qos(int(self._param("qos_depth")))
@@ -243,6 +321,9 @@ class ExecutorSimNode(Node):
 
     # ------------------------------------------------------------------ the controller: goals, topic, cycles
     def _on_goal(self, request) -> GoalResponse:
+        if self.core is None:
+            self._refuse_without_robot("goal")
+            return GoalResponse.REJECT
         goal = self._arm_goal(conv.fjt_goal_from_msg(request))
         verdict = self.arm.validate(goal, self.arm_now)
         if verdict.ok:
@@ -286,6 +367,9 @@ class ExecutorSimNode(Node):
         return conv.fjt_result_to_msg(result)
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
+        if self.core is None:
+            self._refuse_without_robot("trajectory")
+            return
         goal = self._arm_goal(conv.trajectory_goal_from_msg(msg))
         outcome, ended = self.arm.start(goal, self.arm_now, action=False)
         if not outcome.verdict.ok:
@@ -348,11 +432,20 @@ class ExecutorSimNode(Node):
         try:
             values = conv.context_from_msg(msg, CONTEXT_NAMES).values
         except DrgmmInputError as exc:
-            self._publish([self.core.refuse(f"ground truth refused: {exc}")])
+            if self.core is not None:
+                self._publish([self.core.refuse(f"ground truth refused: {exc}")])
+            else:
+                self.get_logger().warning(f"ground truth refused: {exc}")
+            return
+        if self.core is None:  # kept for the core built with the robot
+            self._truths.append((values, time.monotonic()))
             return
         self._publish(self.core.add_truth(values, time.monotonic()))
 
     def _on_rollout(self, msg) -> None:
+        if self.core is None:
+            self._refuse_without_robot(f"rollout {msg.id or '<no id>'}")
+            return
         try:
             rollout = conv.rollout_from_msg(msg)
         except DrgmmInputError as exc:
@@ -361,6 +454,8 @@ class ExecutorSimNode(Node):
         self._publish(self.core.add_rollout(rollout, time.monotonic()))
 
     def _tick(self) -> None:
+        if self.core is None:
+            return
         try:
             self._publish(self.core.tick(time.monotonic()))
         except Exception as exc:  # pragma: no cover - never let the timer take the node down
@@ -402,6 +497,8 @@ class ExecutorSimNode(Node):
         self.episode_pub.publish(conv.empty_to_msg())
 
     def _counts(self) -> dict:
+        if self.core is None:
+            return {"executed": 0, "refused": 0, "goals_rejected": self.n_rejected}
         return {"executed": self.core.n_executed, "refused": self.core.n_refused, "goals_rejected": self.n_rejected}
 
 
