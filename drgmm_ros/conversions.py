@@ -19,6 +19,7 @@ header's stamp (when it was observed) and frame_id (the frame of its positions).
 
 from __future__ import annotations
 
+import array
 import math
 from pathlib import Path
 from typing import Sequence
@@ -366,13 +367,13 @@ def fjt_result_from_msg(msg, status: int | str) -> arm.Result:
 def rollout_to_msg(rollout: core.Rollout, stamp: Time | None = None,
                    trajectory_msg: JointTrajectory | None = None):
     """A :class:`drgmm_core.robot.learner.Rollout` (with its trajectory, when it has one) as a
-    ``drgmm_interfaces/Rollout``; ``trajectory_msg``: the trajectory already converted (the policy sends the same
-    message to the arm), used instead of converting ``rollout.trajectory`` again."""
+    ``drgmm_interfaces/Rollout``; ``stamp``: the header stamp (default: the Rollout's ``stamp``; frame_id stays
+    empty); ``trajectory_msg``: the trajectory already converted (the policy sends the same message to the arm),
+    used instead of converting ``rollout.trajectory`` again."""
     require_interfaces()
     msg = Rollout()
     msg.id = rollout.id
-    if stamp is not None:
-        msg.stamp = stamp
+    _stamp_header(msg.header, stamp, rollout.stamp)
     msg.context = np.asarray(rollout.context, float).tolist()
     msg.context_names = list(rollout.context_names)
     msg.component = int(rollout.component)
@@ -394,11 +395,10 @@ def rollout_to_msg(rollout: core.Rollout, stamp: Time | None = None,
 
 def rollout_from_msg(msg) -> core.Rollout:
     """The Rollout of a message: id, context (n_s,), context_names, component, weights (K,), latent (M,),
-    model_version, the trajectory (None when the message carries no points) and the motion times (the times of the
-    trajectory's points from ``motion_start`` on; empty without a trajectory). DrgmmInputError on an empty id,
-    an empty context or latent, NaN/inf, a malformed trajectory or a motion start past its end; the model-specific
-    checks are
-    :meth:`drgmm_core.robot.learner.Learner.check_rollout`'s."""
+    model_version, the trajectory (None when the message carries no points), the motion times (the times of the
+    trajectory's points from ``motion_start`` on; empty without a trajectory) and the header stamp (s).
+    DrgmmInputError on an empty id, an empty context or latent, NaN/inf, a malformed trajectory or a motion start
+    past its end; the model-specific checks are :meth:`drgmm_core.robot.learner.Learner.check_rollout`'s."""
     if not msg.id:
         raise DrgmmInputError("rollout without an id")
     ctx = np.asarray(msg.context, float)
@@ -418,7 +418,7 @@ def rollout_from_msg(msg) -> core.Rollout:
                               "points")
     times = np.zeros(0) if traj is None else np.asarray(traj.times[start:], float)
     return core.Rollout(msg.id, ctx, lat, int(msg.component), int(msg.model_version),
-                        tuple(msg.context_names), w, traj, times)
+                        tuple(msg.context_names), w, traj, times, time_from_msg(msg.header.stamp))
 
 
 def reward_term_to_msg(term: RewardTerm):
@@ -434,18 +434,19 @@ def reward_term_from_msg(msg) -> RewardTerm:
 
 
 def reward_to_msg(reward: core.Reward, stamp: Time | None = None):
-    """A :class:`drgmm_core.robot.learner.Reward` (and its terms) as a ``drgmm_interfaces/Reward``."""
+    """A :class:`drgmm_core.robot.learner.Reward` (and its terms) as a ``drgmm_interfaces/Reward``; ``stamp``: the
+    header stamp (default: the Reward's ``stamp``; frame_id stays empty)."""
     require_interfaces()
     msg = Reward(rollout_id=reward.rollout_id, reward=float(reward.reward),
                  terms=[reward_term_to_msg(t) for t in reward.terms])
-    if stamp is not None:
-        msg.stamp = stamp
+    _stamp_header(msg.header, stamp, reward.stamp)
     return msg
 
 
 def reward_from_msg(msg) -> core.Reward:
-    """(rollout_id, reward, terms); DrgmmInputError on an empty id, a non-finite reward or bad terms (the
-    learner checks that they sum to the reward)."""
+    """(rollout_id, reward, terms, stamp) of a Reward message, or of a SubmitReward request (no header: stamp 0);
+    DrgmmInputError on an empty id, a non-finite reward or bad terms (the learner checks that they sum to the
+    reward)."""
     if not msg.rollout_id:
         raise DrgmmInputError("reward without a rollout id")
     if not np.isfinite(msg.reward):
@@ -454,26 +455,46 @@ def reward_from_msg(msg) -> core.Reward:
         terms = tuple(reward_term_from_msg(t) for t in msg.terms)
     except DrgmmInputError as exc:
         raise DrgmmInputError(f"reward for {msg.rollout_id}: {exc}") from None
-    return core.Reward(msg.rollout_id, float(msg.reward), terms)
+    header = getattr(msg, "header", None)
+    return core.Reward(msg.rollout_id, float(msg.reward), terms, 0.0 if header is None else time_from_msg(header.stamp))
 
 
 def model_update_to_msg(update: core.UpdateResult, stamp: Time | None = None):
-    """A model version (:class:`drgmm_core.robot.learner.UpdateResult`) as a ``drgmm_interfaces/ModelUpdate``; a
-    non-finite mean reward is sent as 0."""
+    """A model version (:class:`drgmm_core.robot.learner.UpdateResult`) as a ``drgmm_interfaces/ModelUpdate``: its
+    path (a hint), sha256, size and the file's bytes when the UpdateResult has them; ``stamp``: the header stamp
+    (default: the UpdateResult's ``stamp``). A non-finite mean reward is sent as 0."""
     require_interfaces()
     mean = float(update.mean_reward)
-    msg = ModelUpdate(version=int(update.version), path=str(update.path), n_rollouts=int(update.n_rollouts),
-                      mean_reward=mean if np.isfinite(mean) else 0.0)
-    if stamp is not None:
-        msg.stamp = stamp
+    msg = ModelUpdate(version=int(update.version), path=str(update.path or ""), n_rollouts=int(update.n_rollouts),
+                      mean_reward=mean if np.isfinite(mean) else 0.0, sha256=str(update.sha256),
+                      size=int(update.size or len(update.data)))
+    if update.data:
+        msg.data = array.array("B", update.data)
+    _stamp_header(msg.header, stamp, update.stamp)
     return msg
 
 
 def model_update_from_msg(msg) -> core.UpdateResult:
-    """The announced version, path, n_rollouts and mean_reward (``model`` None); DrgmmInputError without a path."""
-    if not msg.path:
-        raise DrgmmInputError("model update without a path")
-    return core.UpdateResult(int(msg.version), Path(msg.path), int(msg.n_rollouts), float(msg.mean_reward))
+    """The announced version, path, n_rollouts, mean_reward, sha256, size, the file's bytes and the header stamp
+    (``model`` None); DrgmmInputError (one line) on an announcement with neither a path nor bytes, a sha256 that is
+    not 64 hex digits, or bytes without a sha256 or of another size than announced
+    (:func:`drgmm_core.robot.model_transfer.check_announcement`; the checksum itself is checked where the bytes
+    are used, :func:`~drgmm_core.robot.model_transfer.place_model`)."""
+    from drgmm_core.robot.model_transfer import check_announcement
+
+    update = core.UpdateResult(int(msg.version), Path(msg.path) if msg.path else None, int(msg.n_rollouts),
+                               float(msg.mean_reward), None, str(msg.sha256), int(msg.size), bytes(msg.data),
+                               time_from_msg(msg.header.stamp))
+    check_announcement(update)
+    return update
+
+
+def _stamp_header(header, stamp: Time | None, seconds: float) -> None:
+    """Fill a message header's stamp: ``stamp`` when given, else ``seconds`` (s) when not 0."""
+    if stamp is not None:
+        header.stamp = stamp
+    elif seconds:
+        header.stamp = time_to_msg(seconds)
 
 
 #: kinds of records the learner acknowledges on ``~/ack`` (``/learner_node/ack``)

@@ -10,9 +10,11 @@ Relative names, resolved in the node's namespace (``drgmm/rollout`` is ``/arm1/d
   too). Rollouts and rewards are paired by id and may arrive in any order. One learner serving several robots
   subscribes each one's topics instead: ``rollout_topics`` and ``reward_topics`` (string arrays, default the two
   names above).
-* publishes ``drgmm/model`` (``drgmm_interfaces/ModelUpdate``: version, path, n_rollouts, mean_reward), RELIABLE +
-  TRANSIENT_LOCAL depth 1: the current model is announced at start (after the journal replay) and after every
-  update; a late subscriber with transient-local durability still gets the latest announcement.
+* publishes ``drgmm/model`` (``drgmm_interfaces/ModelUpdate``: version, path, n_rollouts, mean_reward, and the
+  model file itself: its bytes, sha256 and size), RELIABLE + TRANSIENT_LOCAL depth 1: the current model is
+  announced at start (after the journal replay) and after every update; a late subscriber with transient-local
+  durability still gets the latest announcement. A policy on another computer loads the version from the bytes
+  (:mod:`drgmm_core.robot.model_transfer`); the path is a hint for policies that share this filesystem.
 * publishes ``~/ack`` (``/learner_node/ack`` in the root namespace; ``std_msgs/String`` "rollout <id>" / "reward
   <id>", ``conversions.learner_ack_to_msg``), RELIABLE + TRANSIENT_LOCAL keep-last ``qos_depth``.
   **Acknowledgement**: an ack is published only after the record is in the journal and fsync'ed (or was already
@@ -21,7 +23,8 @@ Relative names, resolved in the node's namespace (``drgmm/rollout`` is ``/arm1/d
 * publishes ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``, status name = the node's fully qualified name,
   ``/learner_node``) every ``status_period`` s and after every update or refused message; values: version, pending
   (rewarded rollouts not yet used), rollouts, rewards, unpaired_rollouts, unpaired_rewards, consumed, batch_size,
-  model_path, journal, bad_inputs, last_bad_input, updating.
+  model_path, announced_version, model_sha256, model_bytes (of the last announcement), journal, bad_inputs,
+  last_bad_input, updating.
 
 Every ``batch_size`` rewarded rollouts the node runs one policy update (REPS weights with KL bound ``epsilon`` —
 one REPS over the batch, or with ``reps`` = per_component one per mixture component over the rollouts it produced
@@ -109,6 +112,7 @@ class LearnerNode(Node):
         self.last_bad_input = ""
         self.last_update_error = ""
         self._update_timer = None
+        self.announced: tuple[int, str, int] = (-1, "", 0)  # the last announcement's version, sha256, size
 
         reliable = reliable_qos(int(depth))
         self.model_pub = self.create_publisher(conv.ModelUpdate, "drgmm/model", latched_qos())
@@ -159,9 +163,9 @@ class LearnerNode(Node):
 
     def _on_reward(self, msg) -> None:
         try:
-            rid, value, terms = conv.reward_from_msg(msg)
+            rid, value, terms, stamp = conv.reward_from_msg(msg)
             old = self.learner.rewards.get(rid)
-            if not self.learner.add_reward(rid, value, terms):
+            if not self.learner.add_reward(rid, value, terms, stamp):
                 first = "one used by an update already" if old is None else old
                 self.get_logger().info(f"reward for {rid} repeated ({value} after {first}): the first one is kept")
         except DrgmmInputError as exc:
@@ -177,8 +181,8 @@ class LearnerNode(Node):
         """``~/submit_reward``: the reward topic's checks (:func:`conversions.reward_from_msg`) and journaling, plus
         a known, not yet rewarded rollout; accepted = journaled and fsync'ed."""
         try:
-            rid, value, terms = conv.reward_from_msg(request)
-            response.message = self.learner.submit_reward(rid, value, terms)
+            rid, value, terms, _ = conv.reward_from_msg(request)  # a request has no header: stamped on arrival
+            response.message = self.learner.submit_reward(rid, value, terms, self._now())
         except DrgmmInputError as exc:
             self._refuse("reward", exc)
             response.accepted, response.message = False, str(exc)
@@ -256,14 +260,21 @@ class LearnerNode(Node):
             self._publish_status("ok", f"model v{res.version} from {res.n_rollouts} rollouts")
 
     def _announce(self, update=None) -> None:
-        """Announce ``update`` (default: the current model, as its file describes its last update)."""
-        self.model_pub.publish(conv.model_update_to_msg(update or self.learner.current(),
-                                                        stamp=self.get_clock().now().to_msg()))
+        """Announce ``update`` (default: the current model, as its file describes its last update), the model
+        file's bytes and checksum with it."""
+        update = update or self.learner.current()
+        self.model_pub.publish(conv.model_update_to_msg(update, stamp=self.get_clock().now().to_msg()))
+        self.announced = (update.version, update.sha256, update.size)
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
 
     # ------------------------------------------------------------------ status
     def _values(self) -> dict:
         lr = self.learner
+        version, sha, size = self.announced
         return {"version": lr.version, **lr.counts(), "batch_size": lr.batch_size, "model_path": str(lr.model_path),
+                "announced_version": version, "model_sha256": sha, "model_bytes": size,
                 "journal": str(lr.journal.path), "bad_inputs": self.bad_inputs,
                 "last_bad_input": self.last_bad_input, "updating": self._update_timer is not None}
 

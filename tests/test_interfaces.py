@@ -41,6 +41,7 @@ except ImportError as exc:  # pragma: no cover - a message that says what to run
     ) from exc
 
 from builtin_interfaces.msg import Duration, Time  # noqa: E402
+from std_msgs.msg import Header  # noqa: E402
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
@@ -59,8 +60,8 @@ def test_profile_is_loopback_only():
 
 def test_field_layout():
     assert dmsg.Rollout.get_fields_and_field_types() == {
+        "header": "std_msgs/Header",
         "id": "string",
-        "stamp": "builtin_interfaces/Time",
         "context": "sequence<double>",
         "context_names": "sequence<string>",
         "component": "int32",
@@ -71,19 +72,22 @@ def test_field_layout():
         "motion_start": "uint32",
     }
     assert dmsg.Reward.get_fields_and_field_types() == {
+        "header": "std_msgs/Header",
         "rollout_id": "string",
         "reward": "double",
-        "stamp": "builtin_interfaces/Time",
         "terms": "sequence<drgmm_interfaces/RewardTerm>",
     }
     assert dmsg.RewardTerm.get_fields_and_field_types() == {
         "name": "string", "value": "double", "start": "double", "end": "double", "feature": "string"}
     assert dmsg.ModelUpdate.get_fields_and_field_types() == {
+        "header": "std_msgs/Header",
         "version": "uint32",
         "path": "string",
         "n_rollouts": "uint32",
         "mean_reward": "double",
-        "stamp": "builtin_interfaces/Time",
+        "sha256": "string",
+        "size": "uint64",
+        "data": "sequence<uint8>",
     }
 
 
@@ -100,8 +104,8 @@ def make_rollout() -> dmsg.Rollout:
         for k in range(4)
     ]
     return dmsg.Rollout(
+        header=Header(stamp=Time(sec=1_700_000_000, nanosec=123_456_789)),
         id="rollout-0042",
-        stamp=Time(sec=1_700_000_000, nanosec=123_456_789),
         context=[0.25, -1.5, 3.0],
         context_names=["goal_x", "goal_y", "obstacle_r"],
         component=2,
@@ -125,15 +129,17 @@ def test_rollout_cdr_round_trip():
     assert len(back.trajectory.points) == 4
     assert list(back.trajectory.points[3].positions) == pytest.approx([0.3, -0.6, 0.9])
     assert back.trajectory.points[3].time_from_start == Duration(sec=3, nanosec=500_000_000)
-    assert back.stamp == Time(sec=1_700_000_000, nanosec=123_456_789)
+    assert back.header.stamp == Time(sec=1_700_000_000, nanosec=123_456_789) and back.header.frame_id == ""
 
 
 def test_reward_and_model_update_round_trip():
-    reward = dmsg.Reward(rollout_id="rollout-0042", reward=-3.25, stamp=Time(sec=5, nanosec=6))
+    reward = dmsg.Reward(header=Header(stamp=Time(sec=5, nanosec=6)), rollout_id="rollout-0042", reward=-3.25)
     assert deserialize_message(serialize_message(reward), dmsg.Reward) == reward
-    update = dmsg.ModelUpdate(version=8, path="/tmp/model-8.npz", n_rollouts=64, mean_reward=1.5,
-                              stamp=Time(sec=9, nanosec=10))
-    assert deserialize_message(serialize_message(update), dmsg.ModelUpdate) == update
+    data = bytes(range(256)) * 300  # a model file's size: tens of kB
+    update = dmsg.ModelUpdate(header=Header(stamp=Time(sec=9, nanosec=10)), version=8, path="/tmp/model-8.npz",
+                              n_rollouts=64, mean_reward=1.5, sha256="ab" * 32, size=len(data), data=data)
+    back = deserialize_message(serialize_message(update), dmsg.ModelUpdate)
+    assert back == update and bytes(back.data) == data and back.size == len(data)
 
 
 def test_context_layout_and_round_trip():
@@ -293,7 +299,7 @@ SUBSCRIBER = _COMMON + textwrap.dedent(
         rclpy.spin_once(node, timeout_sec=0.1)
     for m in got:
         print(json.dumps({"rollout_id": m.rollout_id, "reward": m.reward,
-                          "sec": m.stamp.sec, "nanosec": m.stamp.nanosec}), flush=True)
+                          "sec": m.header.stamp.sec, "nanosec": m.header.stamp.nanosec}), flush=True)
     node.destroy_node()
     rclpy.shutdown()
     sys.exit(0 if len(got) >= N else 3)
@@ -309,7 +315,9 @@ PUBLISHER = _COMMON + textwrap.dedent(
         print("no subscriber matched before the deadline", file=sys.stderr)
         sys.exit(4)
     for i in range(N):
-        pub.publish(Reward(rollout_id=f"r{i}", reward=0.5 * i - 1.0, stamp=Time(sec=100 + i, nanosec=i)))
+        msg = Reward(rollout_id=f"r{i}", reward=0.5 * i - 1.0)
+        msg.header.stamp = Time(sec=100 + i, nanosec=i)
+        pub.publish(msg)
     # Reliable delivery: block until the subscriber acknowledged every sample (bounded).
     from rclpy.duration import Duration
     acked = pub.wait_for_all_acked(Duration(seconds=max(0.0, end - time.monotonic())))
@@ -414,6 +422,73 @@ def test_core_dataclasses_round_trip():
     wire.terms[0].feature = "speed"
     with pytest.raises(DrgmmInputError, match="id-1"):
         conv.reward_from_msg(wire)
+
+
+def test_rollouts_rewards_and_model_updates_carry_their_stamp_in_a_header():
+    """The stamp of a Rollout, a Reward and an UpdateResult (s) is its message's header stamp, both ways (frame_id
+    empty); a stamp given to the conversion wins; 0 = not stamped. A model update carries the file's bytes, sha256
+    and size, and an announcement that cannot be used is refused on conversion."""
+    from drgmm_core.errors import DrgmmInputError
+    from drgmm_core.model.credit import RewardTerm
+    from drgmm_core.robot.learner import Reward, Rollout, UpdateResult, sha256_hex
+    from drgmm_ros import conversions as conv
+
+    when, other = 1_700_000_000.25, Time(sec=1_700_000_001, nanosec=500)
+    r = Rollout("id-1", np.array([0.1, 0.2]), np.array([1.0, -1.0]), 1, 2, stamp=when)
+    msg = deserialize_message(serialize_message(conv.rollout_to_msg(r)), dmsg.Rollout)
+    assert (msg.header.stamp, msg.header.frame_id) == (Time(sec=1_700_000_000, nanosec=250_000_000), "")
+    assert conv.rollout_from_msg(msg).stamp == when
+    assert conv.rollout_to_msg(r, stamp=other).header.stamp == other
+    assert conv.rollout_to_msg(Rollout("id-2", r.context, r.latent)).header.stamp == Time()
+    assert conv.rollout_from_msg(conv.rollout_to_msg(Rollout("id-2", r.context, r.latent))).stamp == 0.0
+
+    reward = Reward("id-1", -0.25, (RewardTerm("mouth", -0.25),), when)
+    wire = deserialize_message(serialize_message(conv.reward_to_msg(reward)), dmsg.Reward)
+    assert (wire.header.stamp.sec, wire.header.stamp.nanosec, wire.header.frame_id) == (1_700_000_000,
+                                                                                       250_000_000, "")
+    assert conv.reward_from_msg(wire) == reward
+    assert conv.reward_to_msg(reward, stamp=other).header.stamp == other
+    import drgmm_interfaces.srv as srv  # a SubmitReward request has no header: not stamped
+    assert conv.reward_from_msg(srv.SubmitReward.Request(rollout_id="id-1", reward=-0.5)).stamp == 0.0
+
+    data = bytes(range(256)) * 40
+    update = UpdateResult(4, Path("/srv/learn/model_v4.npz"), 10, -1.5, None, sha256_hex(data), len(data), data,
+                          when)
+    wire = deserialize_message(serialize_message(conv.model_update_to_msg(update)), dmsg.ModelUpdate)
+    assert (wire.header.stamp.sec, wire.header.stamp.nanosec, wire.header.frame_id) == (1_700_000_000,
+                                                                                       250_000_000, "")
+    back = conv.model_update_from_msg(wire)
+    assert (back.version, back.path, back.n_rollouts, back.mean_reward, back.sha256, back.size, back.data,
+            back.stamp) == (4, update.path, 10, -1.5, update.sha256, len(data), data, when)
+    assert conv.model_update_to_msg(update, stamp=other).header.stamp == other
+    bytes_only = conv.model_update_from_msg(conv.model_update_to_msg(UpdateResult(4, None, 0, 0.0, None,
+                                                                                  update.sha256, len(data), data)))
+    assert bytes_only.path is None and bytes_only.data == data
+    bad = {"neither a path nor the model's bytes": dmsg.ModelUpdate(version=4),
+           "without a sha256": dmsg.ModelUpdate(version=4, size=3, data=b"abc"),
+           "3 bytes received, the announcement says 4": dmsg.ModelUpdate(version=4, sha256=sha256_hex(b"abc"),
+                                                                          size=4, data=b"abc"),
+           "not 64 lowercase hex digits": dmsg.ModelUpdate(version=4, path="/m.npz", sha256="xyz")}
+    for needle, m in bad.items():
+        with pytest.raises(DrgmmInputError, match=needle):
+            conv.model_update_from_msg(m)
+
+
+def test_act_codes_are_constants_of_the_interface():
+    """Act's reasons, modes and stages are the interface's constants, exactly the core's (none missing, none
+    extra), each named after its value."""
+    from drgmm_core.robot.acting import GOAL_MODES, STAGES
+    from drgmm_core.robot.policy import REASONS
+    from drgmm_interfaces.action import Act
+
+    for cls, prefix, core in ((Act.Result, "REASON_", set(REASONS)), (Act.Goal, "MODE_", set(GOAL_MODES)),
+                              (Act.Feedback, "STAGE_", set(STAGES))):
+        consts = {k: v for k, v in _constants(cls).items() if k.startswith(prefix)}
+        assert set(consts.values()) == core and len(consts) == len(core), (prefix, consts, core)
+        for k, v in consts.items():
+            assert k == prefix + (v.upper() or "DEFAULT"), (k, v)
+        assert set(_constants(cls)) == set(consts)  # no constant of another kind
+    assert Act.Goal.MODE_DEFAULT == "" and Act.Feedback.STAGE_EXECUTING == "executing"
 
 
 # ----------------------------------------------------------------------------------------------- control_msgs

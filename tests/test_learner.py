@@ -315,6 +315,44 @@ def test_current_describes_the_model_in_use(model_file, tmp_path):
     assert now.mean_reward == pytest.approx(np.mean([w for _, w in data]))
 
 
+def test_a_version_is_announced_with_its_file_and_checksum_and_a_changed_file_is_refused(model_file, tmp_path):
+    """An update and current() carry the model file's bytes, size and sha256 (the journal keeps the sha256); a
+    restart refuses a current model file whose sha256 is not the journal's. Stamps of rollouts and rewards are
+    journaled and replayed."""
+    import hashlib
+
+    from drgmm_core.errors import ModelFormatError
+    from drgmm_core.robot.learner import sha256_hex
+
+    model = DrGmmModel.load(model_file)
+    learner = Learner(model_file, tmp_path, batch_size=3)
+    start = learner.current()
+    assert start.data == Path(model_file).read_bytes() and start.size == len(start.data)
+    assert start.sha256 == sha256_hex(start.data) == hashlib.sha256(start.data).hexdigest()
+    data = _rollouts(model, 4, seed=6)
+    for k, (r, rew) in enumerate(data):
+        learner.add_rollout(Rollout(r.id, r.context, r.latent, r.component, stamp=1_700_000_000.5 + k))
+        learner.add_reward(r.id, rew, stamp=1_700_000_100.25 + k)
+    res = learner.maybe_update()
+    file = Path(res.path).read_bytes()
+    assert (res.data, res.size, res.sha256) == (file, len(file), sha256_hex(file))
+    now = learner.current()
+    assert (now.version, now.sha256, now.size, now.data) == (1, res.sha256, res.size, file)
+    records = [json.loads(line) for line in (tmp_path / "journal.jsonl").read_text().splitlines()]
+    assert [r["sha256"] for r in records if r["type"] == "update"] == [res.sha256]
+    assert [r["stamp"] for r in records if r["type"] == "rollout"] == [1_700_000_000.5 + k for k in range(4)]
+    assert [r["stamp"] for r in records if r["type"] == "reward"] == [1_700_000_100.25 + k for k in range(4)]
+    learner.close()
+    again = Learner(model_file, tmp_path, batch_size=3)  # the unused rollout's stamp is replayed
+    assert again.rollouts[data[3][0].id].stamp == 1_700_000_003.5 and again.current().sha256 == res.sha256
+    again.close()
+    other = DrGmmModel.load(res.path)
+    other.gmm_.means[0, 0] += 1e-3  # another file of the same version: not the one the journal names
+    other.save(res.path)
+    with pytest.raises(ModelFormatError, match="sha256 differs from the journal's"):
+        Learner(model_file, tmp_path, batch_size=3)
+
+
 def test_memory_holds_the_pending_data_not_the_run(model_file, tmp_path):
     # an update drops the data it consumed, live and on replay; a consumed id is still refused when repeated
     model = DrGmmModel.load(model_file)

@@ -499,6 +499,32 @@ def test_demo_load_corrupt_and_model_file(model, tmp_path):
         DemoSet.load(mpath)
 
 
+def test_atomic_write_bytes_replaces_a_file_whole_or_not_at_all(saved, tmp_path, monkeypatch):
+    """A received model file: written whole into a new directory, loadable; a write that fails leaves the old file
+    and no temp file."""
+    from drgmm_core.model import fileio
+
+    data = saved.read_bytes()
+    path = tmp_path / "cache" / "sub" / "m.npz"
+    fileio.atomic_write_bytes(path, data)
+    assert path.read_bytes() == data and DrGmmModel.load(path).version_ == DrGmmModel.load(saved).version_
+    assert _only_file(path.parent) == ["m.npz"]
+
+    real = fileio._atomic_write
+
+    def failing(target, write):
+        def half(fh):
+            fh.write(data[: len(data) // 2])
+            raise OSError("simulated full disk")
+        return real(target, half)
+
+    monkeypatch.setattr(fileio, "_atomic_write", failing)
+    with pytest.raises(OSError, match="simulated full disk"):
+        fileio.atomic_write_bytes(path, b"other bytes")
+    monkeypatch.undo()
+    assert path.read_bytes() == data and _only_file(path.parent) == ["m.npz"]
+
+
 # ----------------------------------------------------------------------------------------------- file mode
 def test_new_file_gets_the_mode_a_plain_open_would(model, tmp_path):
     plain = tmp_path / "plain.bin"

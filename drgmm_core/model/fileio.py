@@ -33,6 +33,11 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     _atomic_write(Path(path), lambda fh: fh.write(data))
 
 
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically, as :func:`atomic_write_npz` writes a model file."""
+    _atomic_write(Path(path), lambda fh: fh.write(data))
+
+
 def _atomic_write(path: Path, write: Any) -> None:
     """``write(binary file)`` into a temporary file beside ``path``, fsync, rename over ``path``, fsync the
     directory."""

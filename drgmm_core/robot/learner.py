@@ -14,14 +14,17 @@ With ``credit="terms"`` an update credits each reward term to the part of the mo
 times (to the microsecond); a batch in which a reward has no terms is credited by episode (the model's
 ``provenance_`` names a credit by terms only where it was used).
 
-Journal records: ``{"type": "rollout", "id", "context", "latent", "component", "model_version"[, "motion_times"]}``,
-``{"type": "reward", "rollout_id", "reward"[, "terms": [[name, value, start, end, feature], ...]]}``,
-``{"type": "update", "version", "path", "consumed": [...]}``.
+Journal records: ``{"type": "rollout", "id", "context", "latent", "component", "model_version"[, "motion_times"]
+[, "stamp"]}``, ``{"type": "reward", "rollout_id", "reward"[, "terms": [[name, value, start, end, feature], ...]]
+[, "stamp"]}`` (stamp: when the policy made the rollout / the reward was made, s; absent when not stamped),
+``{"type": "update", "version", "path", "consumed": [...], "sha256"}`` (sha256: of the model file written; a
+restart refuses a file that differs from it).
 A torn last line (a crash in the middle of a write) is dropped and cut off when the journal is reopened.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -128,6 +131,8 @@ class Rollout:
     motion_times : array (T,) or (0,)
         The times (s from the trajectory's first point) of the decoded motion's points, in phase order (empty:
         unknown); credit by terms maps the terms' times to the motion's phase with them.
+    stamp : float
+        When the policy made it (s, its message's header stamp; 0: not stamped).
     """
 
     id: str
@@ -139,26 +144,35 @@ class Rollout:
     responsibilities: np.ndarray = field(default_factory=lambda: np.zeros(0))
     trajectory: Trajectory | None = field(default=None, repr=False)
     motion_times: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
+    stamp: float = 0.0
 
 
 class Reward(NamedTuple):
-    """The reward of one rollout (higher is better) and, optionally, its terms (summing to it)."""
+    """The reward of one rollout (higher is better), optionally its terms (summing to it), and when it was made
+    (``stamp``, s; 0: not stamped)."""
 
     rollout_id: str
     reward: float
     terms: tuple[RewardTerm, ...] = ()
+    stamp: float = 0.0
 
 
 @dataclass
 class UpdateResult:
-    """A model version: ``version``, its file ``path``, the ``n_rollouts`` and their ``mean_reward`` that made it
-    (0 and 0.0 for a start model), and the ``model`` itself when it is at hand (None when read from a message)."""
+    """A model version: ``version``, its file ``path`` (None: announced without one), the ``n_rollouts`` and their
+    ``mean_reward`` that made it (0 and 0.0 for a start model), the ``model`` itself when it is at hand (None when
+    read from a message), the file's ``sha256`` (hex) and ``size`` (bytes; "" and 0: not known), its bytes ``data``
+    (b"": not at hand) and when it was announced (``stamp``, s; 0: not stamped)."""
 
     version: int
-    path: Path
+    path: Path | None
     n_rollouts: int
     mean_reward: float
     model: DrGmmModel | None = field(default=None, repr=False)
+    sha256: str = ""
+    size: int = 0
+    data: bytes = field(default=b"", repr=False)
+    stamp: float = 0.0
 
 
 class Learner:
@@ -259,7 +273,8 @@ class Learner:
                     continue
                 rollouts[rid] = Rollout(rid, np.asarray(rec["context"], float), np.asarray(rec["latent"], float),
                                         int(rec.get("component", -1)), int(rec.get("model_version", 0)),
-                                        motion_times=np.asarray(rec.get("motion_times", []), float))
+                                        motion_times=np.asarray(rec.get("motion_times", []), float),
+                                        stamp=float(rec.get("stamp", 0.0)))
                 self._n_rollouts += 1
             elif kind == "reward":
                 rid = rec["rollout_id"]
@@ -284,6 +299,10 @@ class Learner:
             if not self.model_path.exists():
                 raise ModelFormatError(f"journal {self.journal.path}: the model of update v{last_update['version']}"
                                        f" ({self.model_path}) is missing; restore it or use a new out_dir")
+            if last_update.get("sha256") and file_sha256(self.model_path) != last_update["sha256"]:
+                raise ModelFormatError(f"journal {self.journal.path}: {self.model_path} is not the file of update "
+                                       f"v{last_update['version']} (its sha256 differs from the journal's); restore "
+                                       "it or use a new out_dir")
             self.model = DrGmmModel.load(self.model_path)
             if int(self.model.version_) != int(last_update["version"]):
                 raise ModelFormatError(f"journal {self.journal.path}: {self.model_path} holds model version "
@@ -302,15 +321,18 @@ class Learner:
         return len(self.ready())
 
     def current(self) -> UpdateResult:
-        """The current model as an announcement: version, resolved path and, for an updated model, the rollouts
-        and the mean reward of its last update (what its file says); 0 and 0.0 for version 0."""
+        """The current model as an announcement: version, resolved path, the file's bytes and sha256 (read now)
+        and, for an updated model, the rollouts and the mean reward of its last update (what its file says); 0 and
+        0.0 for version 0."""
         m = self.model
         n, mean = 0, 0.0
         if self.version > 0:
             n = int(m.provenance_.get("n_rollouts", 0))
             mean = float((getattr(m, "last_update_", None) or {}).get("mean_reward", 0.0))
-        return UpdateResult(self.version, Path(self.model_path).resolve(), n, mean if math.isfinite(mean) else 0.0,
-                            m)
+        path = Path(self.model_path).resolve()
+        data = path.read_bytes()
+        return UpdateResult(self.version, path, n, mean if math.isfinite(mean) else 0.0, m, sha256_hex(data),
+                            len(data), data)
 
     def counts(self) -> dict[str, int]:
         """Bookkeeping for a status: rollouts, rewards, unpaired of each, consumed, pending."""
@@ -386,16 +408,21 @@ class Learner:
                "component": int(rollout.component), "model_version": int(rollout.model_version)}
         if len(mt):
             rec["motion_times"] = mt.tolist()
+        stamp = _stamp(rollout.stamp)
+        if stamp:
+            rec["stamp"] = stamp
         self.journal.append(rec)
         self.rollouts[rollout.id] = Rollout(rollout.id, ctx, lat, int(rollout.component),
-                                            int(rollout.model_version), motion_times=mt)
+                                            int(rollout.model_version), motion_times=mt, stamp=stamp)
         self._n_rollouts += 1
         return True
 
-    def add_reward(self, rollout_id: str, reward: float, terms=()) -> bool:
-        """Validate and journal a reward and its terms (then it counts). It may arrive before its rollout.
+    def add_reward(self, rollout_id: str, reward: float, terms=(), stamp: float = 0.0) -> bool:
+        """Validate and journal a reward, its terms and its stamp (then it counts). It may arrive before its
+        rollout.
 
-        The terms (:class:`~drgmm_core.model.credit.RewardTerm`, optional) must sum to the reward.
+        The terms (:class:`~drgmm_core.model.credit.RewardTerm`, optional) must sum to the reward; ``stamp`` (s,
+        when the reward was made; 0 = not stamped) is journaled only.
 
         Returns
         -------
@@ -416,6 +443,8 @@ class Learner:
         rec = {"type": "reward", "rollout_id": rollout_id, "reward": float(reward)}
         if terms:
             rec["terms"] = [t.as_list() for t in terms]
+        if _stamp(stamp):
+            rec["stamp"] = _stamp(stamp)
         self.journal.append(rec)
         self.rewards[rollout_id] = float(reward)
         if terms:
@@ -423,7 +452,7 @@ class Learner:
         self._n_rewards += 1
         return True
 
-    def submit_reward(self, rollout_id: str, reward: float, terms=()) -> str:
+    def submit_reward(self, rollout_id: str, reward: float, terms=(), stamp: float = 0.0) -> str:
         """The strict :meth:`add_reward` of a caller that waits for an answer (the learner node's
         ``~/submit_reward`` service): the rollout must be known and not rewarded yet.
 
@@ -457,7 +486,7 @@ class Learner:
             raise DrgmmInputError(f"reward for {rollout_id} is not finite")
         if rollout_id not in self.rollouts:
             raise DrgmmInputError(f"unknown rollout id {rollout_id!r} (no such rollout received)")
-        self.add_reward(rollout_id, reward, terms)
+        self.add_reward(rollout_id, reward, terms, stamp)
         return (f"reward {float(reward):g} for rollout {rollout_id} journaled; {self.pending} of {self.batch_size} "
                 "rewarded rollouts pending")
 
@@ -506,14 +535,36 @@ class Learner:
                                 motion_times=[self.rollouts[i].motion_times for i in ids])
         path = (self.out_dir / f"model_v{new.version_}.npz").resolve()
         new.save(path)  # atomic: the old model stays readable until this one is complete
+        data = path.read_bytes()  # what was written: announced with its checksum
+        digest = sha256_hex(data)
         self.journal.append({"type": "update", "version": int(new.version_), "path": str(path),
-                             "consumed": list(ids)})
+                             "consumed": list(ids), "sha256": digest})
         self.consumed.update(ids)
         for rid in ids:  # their data is in the model now; the ids stay in consumed
             del self.rollouts[rid], self.rewards[rid]
             self.terms.pop(rid, None)
         self.model, self.model_path = new, path
-        return UpdateResult(int(new.version_), path, len(ids), float(R.mean()), new)
+        return UpdateResult(int(new.version_), path, len(ids), float(R.mean()), new, digest, len(data), data)
 
     def close(self) -> None:
         self.journal.close()
+
+
+def sha256_hex(data: bytes) -> str:
+    """The SHA-256 of ``data``, 64 lowercase hex digits."""
+    return hashlib.sha256(data).hexdigest()
+
+
+def file_sha256(path: str | os.PathLike) -> str | None:
+    """The SHA-256 (hex) of the file at ``path``; None when it cannot be read (missing, a directory, no
+    permission)."""
+    try:
+        return sha256_hex(Path(path).read_bytes())
+    except OSError:
+        return None
+
+
+def _stamp(value: float) -> float:
+    """A stamp to journal: finite seconds, to the nanosecond; 0.0 for none."""
+    v = float(value)
+    return round(v, 9) if math.isfinite(v) and v > 0 else 0.0
