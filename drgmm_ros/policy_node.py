@@ -4,17 +4,28 @@ of a request: one at a time, the context and its age, the joint state, the contr
 
 Lifecycle (``lifecycle_msgs`` services ``~/change_state``, ``~/get_state``...)
 ------------------------------------------------------------------------------
-* **configure** builds the robot (``robot_description``, else ``urdf_path``; ``joint_names`` checked against the
-  URDF; ``tip_frame`` + ``tool_offset``) and loads the model, then creates the publishers, subscriptions, the
+* **configure** builds the robot and loads the model, then creates the publishers, subscriptions, the
   ``~/act`` action server, the ``~/reload_model`` service and the controller's action client; a robot or model
-  that cannot be loaded fails the transition (the node stays unconfigured, an error line and status say why);
+  that cannot be loaded fails the transition (the node stays unconfigured, an error line and status say why).
+  The URDF: the ``robot_description`` parameter, else ``urdf_path``, else the last message on the latched
+  ``robot_description`` topic (robot_state_publisher's), else — once ``robot_description_timeout`` s passed since
+  start — the Panda of example-robot-data, with a WARN status and log line
+  (:mod:`drgmm_ros.robot_description`). ``joint_names`` must be movable joints of it and ``tip_frame`` one of its
+  links (else an ERROR status with the reason, never a fallback); ``tool_offset`` places the tool. The configured
+  and active statuses name the robot (``robot_source``, ``robot_name``, ``robot_root``, ``robot_tip``,
+  ``robot_joints``). A configure before the topic's URDF came and before the timeout fails, saying so. A
+  different description arriving later is used by the next configure (cleanup, then configure); until then the
+  node keeps its robot and says so in a WARN status;
 * **activate** starts answering: goals are accepted, context messages act (``act_on_context``), the trajectory and
   rollout publishers (lifecycle publishers) publish;
 * **deactivate** cancels the executing request (its controller goal is canceled, its result says ``canceled``),
   refuses new goals and stops publishing; contexts and joint states are still recorded;
 * **cleanup** / **shutdown** destroy what configure created. ``autostart`` (default true) configures and
   activates at start-up, so ``ros2 run drgmm_ros policy_node`` is one command; a failure there exits with one line
-  and code 2.
+  and code 2. When neither parameter gives the URDF, autostart reads the model file at start (a bad one exits the
+  same way), then configures once the topic's URDF came or the timeout passed, without blocking the executor; a
+  failure then (a URDF without ``joint_names``) leaves the node up and unconfigured, its ERROR status saying why,
+  and the next description on the topic is tried again.
 
 Interfaces (names relative: ``__ns:=/arm1`` moves them all)
 -----------------------------------------------------------
@@ -56,10 +67,6 @@ Interfaces (names relative: ``__ns:=/arm1`` moves them all)
 * subscribes ``drgmm/model`` (``drgmm_interfaces/ModelUpdate``) twice, RELIABLE VOLATILE and RELIABLE
   TRANSIENT_LOCAL (any reliable publisher, and a latched learner's last announcement); a repeated announcement
   (one of the last 64, or the current model) is ignored; loads coalesce (only the newest pending one is loaded).
-  An announcement carries the model file (bytes, sha256, size): the node loads the announced path when it can read
-  a file there with that checksum (a shared filesystem), else writes the bytes, checked, atomically into
-  ``model_cache_dir`` and loads them from there (a learner on another computer); bytes that do not match the
-  checksum are refused. The status of a load names the version, the file, its source (path / message) and sha256.
 * service ``~/reload_model`` (``std_srvs/Trigger``): reload ``model_path`` now; answers when the load is done
   (success, and the version loaded or why it was refused).
 * publishes ``/diagnostics`` (name = the node's fully qualified name) after every request (ok with the rollout id
@@ -78,8 +85,9 @@ Parameters (``ros2_ws/src/drgmm_bringup/config/policy.yaml``)
 Changeable at run time: model_path, follow_model_updates, mode, seed, duration, n_waypoints, the IK settings ik_*,
 max_speed_ratio, max_acceleration, max_duration, ramp, exploration, max_draws, act_on_context, max_context_age,
 max_joint_state_age, controller_timeout, controller_wait. Read-only: autostart, controller_action,
-trajectory_topic, q_home, qos_depth and the robot (robot_description, urdf_path, tip_frame, tool_frame,
-tool_offset, joint_names: :func:`drgmm_ros.node_utils.declare_robot_params`, drgmm_bringup's ``robot.yaml``). A bad
+trajectory_topic, q_home, qos_depth and the robot (robot_description, urdf_path, robot_description_timeout,
+tip_frame, tool_frame, tool_offset, joint_names: :func:`drgmm_ros.node_utils.declare_robot_params`, drgmm_bringup's
+``robot.yaml``). A bad
 value at start-up -> one line on stderr and exit code 2; at run time -> the change is refused.
 """
 
@@ -109,15 +117,16 @@ from drgmm_core.model import DrGmmModel
 from drgmm_core.robot.acting import (GOAL_MODES, ActFeedback, ActGoal, ActResult, JointStates, RequestGate,
                                      controller_outcome, in_model_order, pick_context, pick_joint_state, progress)
 from drgmm_core.robot.kinematics import PANDA_HOME
-from drgmm_core.robot.learner import Rollout, UpdateResult, file_sha256
-from drgmm_core.robot.model_transfer import place_model, prune_cache
+from drgmm_core.robot.learner import Rollout
+from drgmm_core.robot.urdf import urdf_summary
 from drgmm_core.robot.policy import MODES, SETTING_RANGES, Action, NoAction, Policy, PolicySettings
 from drgmm_core.sim.arm import TrajectoryGoal
 
 from . import conversions as conv
 from . import goal_ids
-from .node_utils import (StatusPublisher, ThrottledLog, declare, declare_robot_params, latched_qos, reliable_qos,
-                         robot_from_params, run, sensor_qos)
+from .node_utils import (StatusPublisher, ThrottledLog, build_robot_from, declare, declare_robot_params, latched_qos,
+                         reliable_qos, robot_status, run, sensor_qos)
+from .robot_description import DescriptionWatcher, RobotSource
 from .resources import share_dir
 
 NODE_NAME = "policy_node"
@@ -181,13 +190,6 @@ def default_model_path() -> Path:
     return packaged
 
 
-def default_model_cache(node_name: str) -> Path:
-    """``$ROS_HOME/drgmm_model_cache/<node_name>`` (``$ROS_HOME``: ``~/.ros``): a directory of the node's own, by its
-    fully qualified name (``/arm1/policy_node`` -> ``.../arm1/policy_node``)."""
-    home = os.environ.get("ROS_HOME") or os.path.join("~", ".ros")
-    return Path(os.path.expanduser(home)) / "drgmm_model_cache" / node_name.strip("/")
-
-
 def declare_settings(node: Node) -> PolicySettings:
     """Declare the run-time changeable policy settings (:data:`SETTING_PARAMS`, ranges of
     :data:`drgmm_core.robot.policy.SETTING_RANGES`); returns them."""
@@ -237,13 +239,20 @@ class PolicyNode(LifecycleNode):
         self._running: tuple[Any, Future] | None = None  # the executing request's token and cancel signal
         self._entities: list[tuple[str, Any]] = []
         self._lock = threading.Lock()
-        self._pending: tuple[str, int | None, UpdateResult | None] | None = None
+        self._pending: tuple[str, int | None] | None = None
         self._waiters: list[Future] = []
-        self._seen: deque[tuple[str, int | None, str]] = deque(maxlen=64)  # announcements already handled
-        self._current_sha: tuple[tuple, str | None] = ((), None)  # (file identity, sha256) of the policy's file
+        self._seen: deque[tuple[str, int | None]] = deque(maxlen=64)  # announcements already handled
         self._loader: threading.Thread | None = None
         self.add_on_set_parameters_callback(self._check_params)
         self.add_post_set_parameters_callback(self._apply_params)
+        self.robot_source: RobotSource | None = None  # where the configured robot's URDF came from
+        self.robot_values: dict = {}  # the robot's status values (node_utils.robot_status)
+        self._robot_level = "ok"  # warn when the robot is the Panda default
+        self._preloaded: tuple[str, DrGmmModel] | None = None  # autostart's model, read before the robot came
+        self._autostart_tried = False  # autostart waits for the robot: a configure was tried
+        self._autostart_waiting = False  # autostart waits for the robot: not configured yet
+        self.description = DescriptionWatcher(self, float(self.get_parameter("robot_description_timeout").value),
+                                              on_description=self._on_description)
 
     def _declare_parameters(self) -> None:
         self.autostart = declare(self, "autostart", True, "Configure and activate at start-up (false: wait for "
@@ -253,11 +262,6 @@ class PolicyNode(LifecycleNode):
                                   "it at run time loads that model in the background.")
         self.follow_updates = declare(self, "follow_model_updates", True,
                                       "Reload the model announced on drgmm/model (the learner's new versions).")
-        cache = declare(self, "model_cache_dir", "", "Directory of the announced models received over ROS (this "
-                        "node's own: older files in it are removed); empty = $ROS_HOME/drgmm_model_cache/<the node's "
-                        "namespace and name> ($ROS_HOME: ~/.ros).", read_only=True)
-        self.model_cache = default_model_cache(self.get_fully_qualified_name()) if not cache else \
-            Path(os.path.expanduser(cache))
         self.settings = declare_settings(self)
         self.act_on_context = declare(self, "act_on_context", True, "Each drgmm/context message is one request, "
                                       "executed; false: contexts only update the latest context (goals act).")
@@ -296,42 +300,100 @@ class PolicyNode(LifecycleNode):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def start(self) -> None:
-        """Configure and activate (``autostart``); DrgmmInputError with the reason when either fails."""
+        """Configure and activate (``autostart``). With the URDF given by a parameter (``robot_description``,
+        ``urdf_path``) both are done now, DrgmmInputError with the reason when either fails. Else the model file is
+        read now (DrgmmInputError when it cannot be) and the node configures and activates once the
+        ``robot_description`` topic gave the URDF or ``robot_description_timeout`` passed (:meth:`_autostart`),
+        without blocking its executor."""
+        if self.description.override() is None:
+            path = self._resolve(self.model_path)
+            self._preloaded = (str(path), DrGmmModel.load(path))
+            self._autostart_waiting = True
+            self.get_logger().info(f"waiting up to {self.description.timeout:g} s for the robot's URDF on "
+                                   f"{self.description.sub.topic_name}")
+            self.description.when_ready(lambda _source: self._autostart())
+            return
         if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
             raise DrgmmInputError(self.configure_error or "configure failed")
         if self.trigger_activate() != TransitionCallbackReturn.SUCCESS:
             raise DrgmmInputError("activate failed")
 
+    def _autostart(self) -> None:
+        """``autostart`` once the robot's URDF source is known: configure, then activate. A failure leaves the
+        node up and unconfigured, its status saying why; a new description on the topic is tried again."""
+        self._autostart_tried = True
+        if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+            self.get_logger().error(f"configure failed: {self.configure_error}")
+            return
+        self._autostart_waiting = False
+        if self.trigger_activate() != TransitionCallbackReturn.SUCCESS:
+            self.get_logger().error("activate failed")
+
+    def _on_description(self, text: str) -> None:
+        """A new URDF on ``robot_description``: tried at once while autostart waits after a failed configure;
+        else used by the next configure (a configured node keeps its robot and says so in a WARN status)."""
+        override = self.description.override()
+        if override is not None:
+            self.get_logger().info(f"robot_description topic ignored: {override.describe()} overrides it")
+            return
+        if self.policy is None:
+            if self._autostart_waiting and self._autostart_tried:
+                self._autostart()
+            return
+        try:
+            name = f"robot {urdf_summary(text).name}"
+        except DrgmmInputError as exc:
+            name = f"not a usable URDF: {exc}"
+        msg = (f"a new robot_description arrived ({name}); the node keeps robot "
+               f"{self.robot_values.get('robot_name', '?')} from {self.robot_source.describe()} until its next "
+               "configure (cleanup, then configure)")
+        self.get_logger().warn(msg)
+        self._status("warn", msg, {"event": "robot_description_changed", **self.robot_values})
+
     # ------------------------------------------------------------------ lifecycle
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        source = self.description.source()
         try:
-            robot = robot_from_params(self, self.q_home)
+            if source is None:
+                raise DrgmmInputError(f"no URDF yet: none on {self.description.sub.topic_name} within "
+                                      f"robot_description_timeout ({self.description.timeout:g} s from start), and "
+                                      "neither robot_description nor urdf_path is set")
+            robot, summary = build_robot_from(self, source, self.q_home)
             path = self._resolve(self.model_path)
-            policy = Policy(DrGmmModel.load(path), robot, self.settings)
+            preloaded, self._preloaded = self._preloaded, None
+            model = preloaded[1] if preloaded is not None and preloaded[0] == str(path) else DrGmmModel.load(path)
+            policy = Policy(model, robot, self.settings)
         except Exception as exc:  # a bad URDF, robot or model: the node stays unconfigured and says why
             self.configure_error = _why(exc)
             if not self.autostart:  # an autostart failure is the one line of the exit, not a log line too
                 self.get_logger().error(f"configure failed: {self.configure_error}")
-            self._status("error", f"configure failed: {self.configure_error}", {"event": "configure_failed"})
+            self._status("error", f"configure failed: {self.configure_error}",
+                         {"event": "configure_failed", "robot_source": source.kind if source else "none"})
             return TransitionCallbackReturn.FAILURE
         self.robot, self.policy, self.policy_path = robot, policy, str(path)
+        self._robot_level, robot_text, self.robot_values = robot_status(self, source, summary, robot)
+        self.robot_source = source
         self._create_entities()
         p = self.policy
         msg = (f"configured: model v{p.model_version} ({self.policy_path}), {p.model.gmm_.n_components} "
-               f"components, context {', '.join(p.context_names)}; robot frame {robot.frame} of "
-               f"{', '.join(robot.joint_names)}; mode={self.settings.mode}, {self.settings.n_waypoints} waypoints "
-               f"over {self.settings.duration:g} s; trajectories to "
+               f"components, context {', '.join(p.context_names)}; {robot_text}; mode={self.settings.mode}, "
+               f"{self.settings.n_waypoints} waypoints over {self.settings.duration:g} s; trajectories to "
                f"{self.controller_action or self.traj_pub.topic_name}")
-        self.get_logger().info(msg)
-        self._status("ok", msg, {"event": "configured", "model_version": p.model_version,
-                                 "model_path": self.policy_path})
+        if self._robot_level == "warn":  # the Panda default: loudly
+            self.get_logger().warn(msg)
+        else:
+            self.get_logger().info(msg)
+        self._status(self._robot_level, msg, {"event": "configured", "model_version": p.model_version,
+                                              "model_path": self.policy_path, **self.robot_values})
         return super().on_configure(state)
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.active = True
         self.get_logger().info("active: answering goals on ~/act" + (" and contexts" if self.act_on_context else ""))
-        self._status("ok", "active", {"event": "ready", "model_version": self.policy.model_version,
-                                      "model_path": self.policy_path})
+        self._status(self._robot_level, "active" + (f" on the Panda default ({self.robot_source.describe()})"
+                                                    if self._robot_level == "warn" else ""),
+                     {"event": "ready", "model_version": self.policy.model_version, "model_path": self.policy_path,
+                      **self.robot_values})
         return super().on_activate(state)
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -664,12 +726,11 @@ class PolicyNode(LifecycleNode):
     def _on_model(self, msg) -> None:
         try:
             update = conv.model_update_from_msg(msg)
-            version, path = update.version, str(update.path or "")
+            version, path = update.version, str(update.path)
             if not self.follow_updates:
-                self.get_logger().info(f"model update v{version} ({path or 'no path'}) ignored: follow_model_updates "
-                                       "is false")
+                self.get_logger().info(f"model update v{version} ({path}) ignored: follow_model_updates is false")
                 return
-            self.request_reload(path, version, update=update)
+            self.request_reload(path, version)
         except DrgmmInputError as exc:
             self.get_logger().warn(f"model update refused: {exc}")
             self._status("warn", f"model update refused: {exc}", {"event": "model_refused"})
@@ -686,20 +747,15 @@ class PolicyNode(LifecycleNode):
         response.success, response.message = await done
         return response
 
-    def request_reload(self, path: str, version: int | None = None, done: Future | None = None,
-                       update: UpdateResult | None = None) -> None:
-        """Load ``path`` in the background (the latest request wins if several arrive during a load); ``update``:
-        the announcement it came with (its bytes and checksum, :func:`~drgmm_core.robot.model_transfer.place_model`);
-        ``done`` gets (success, message) when the load that serves this request ends."""
-        sha = update.sha256 if update is not None else ""
-        job = (str(self._resolve(path)) if path or not sha else "", version, update)
+    def request_reload(self, path: str, version: int | None = None, done: Future | None = None) -> None:
+        """Load ``path`` in the background (the latest request wins if several arrive during a load); ``done`` gets
+        (success, message) when the load that serves this request ends."""
+        job = (str(self._resolve(path)), version)
         with self._lock:
             if version is not None:
-                key = (job[0], version, sha)
-                if key in self._seen or (not sha and job[:2] == (self.policy_path,
-                                                                  getattr(self.policy, "model_version", None))):
+                if job in self._seen or job == (self.policy_path, getattr(self.policy, "model_version", None)):
                     return  # the same announcement again (both subscriptions, or a repeated latched message)
-                self._seen.append(key)
+                self._seen.append(job)
             self._pending = job
             if done is not None:
                 self._waiters.append(done)
@@ -718,36 +774,16 @@ class PolicyNode(LifecycleNode):
             for w in waiters:
                 w.set_result(answer)
 
-    def _policy_sha(self) -> str | None:
-        """The sha256 of the file the current model was loaded from (None: unreadable), kept while the file is
-        unchanged."""
-        path = self.policy_path
-        try:
-            st = os.stat(path)
-            ident = (path, st.st_mtime_ns, st.st_size)
-        except OSError:
-            return None
-        if self._current_sha[0] != ident:
-            self._current_sha = (ident, file_sha256(path))
-        return self._current_sha[1]
-
-    def _load(self, path: str, version: int | None, update: UpdateResult | None = None) -> tuple[bool, str]:
+    def _load(self, path: str, version: int | None) -> tuple[bool, str]:
         old = self.policy
         if old is None:
             return False, "not configured"
-        announced, source, checked = path, "path", False
         try:
-            if update is not None and update.sha256:
-                if version == old.model_version and update.sha256 == self._policy_sha():
-                    return True, f"model v{version} (sha256 {update.sha256[:12]}...) is loaded already"
-                placed = place_model(update, self.model_cache)
-                path, source, checked = str(placed.path), placed.source, placed.checked
             model = DrGmmModel.load(path)
             new = Policy(model, self.robot, self.settings)
-        except Exception as exc:  # a bad file or checksum, or anything else: the same answer, never a dead thread
-            text = (f"model {'v' + str(version) + ' ' if version is not None else ''}from "
-                    f"{path or 'the announcement'} refused, keeping model v{old.model_version} ({self.policy_path}): "
-                    f"{_why(exc)}")
+        except Exception as exc:  # a bad file, or anything else: the same answer, never a dead thread
+            text = (f"model {'v' + str(version) + ' ' if version is not None else ''}from {path} refused, "
+                    f"keeping model v{old.model_version} ({self.policy_path}): {_why(exc)}")
             self.get_logger().error(text)
             self._status("error", text, {"event": "model_refused", "path": path, "model_version": old.model_version})
             return False, text
@@ -756,19 +792,10 @@ class PolicyNode(LifecycleNode):
             self.policy, self.policy_path = new, path  # the swap: one assignment, seen by the next request
         if version is not None and version != new.model_version:
             self.get_logger().warn(f"model {path} announced as v{version} holds v{new.model_version}")
-        sha = update.sha256 if checked else ""
-        how = {("path", True): f", the announced file, sha256 {sha[:12]}... checked",
-               ("message", True): f", received over ROS ({update.size if update else 0} bytes, sha256 {sha[:12]}... "
-                                  f"checked; announced at {announced or 'no path'})"}.get((source, checked), "")
-        text = (f"model v{new.model_version} loaded from {path}{how} ({model.gmm_.n_components} components); "
+        text = (f"model v{new.model_version} loaded from {path} ({model.gmm_.n_components} components); "
                 f"was v{old.model_version}")
         self.get_logger().info(text)
-        self._status("ok", text, {"event": "model_loaded", "model_version": new.model_version, "path": path,
-                                  "source": source, "sha256": sha, "announced_path": announced})
-        try:
-            prune_cache(self.model_cache, path)  # the received files of older versions
-        except Exception as exc:  # pragma: no cover - a cache that cannot be listed: the model is loaded anyway
-            self.get_logger().warn(f"model cache {self.model_cache} not pruned: {_why(exc)}")
+        self._status("ok", text, {"event": "model_loaded", "model_version": new.model_version, "path": path})
         return True, text
 
     # ------------------------------------------------------------------ parameters
