@@ -67,6 +67,10 @@ Interfaces (names relative: ``__ns:=/arm1`` moves them all)
 * subscribes ``drgmm/model`` (``drgmm_interfaces/ModelUpdate``) twice, RELIABLE VOLATILE and RELIABLE
   TRANSIENT_LOCAL (any reliable publisher, and a latched learner's last announcement); a repeated announcement
   (one of the last 64, or the current model) is ignored; loads coalesce (only the newest pending one is loaded).
+  An announcement carries the model file (bytes, sha256, size): the node loads the announced path when it can read
+  a file there with that checksum (a shared filesystem), else writes the bytes, checked, atomically into
+  ``model_cache_dir`` and loads them from there (a learner on another computer); bytes that do not match the
+  checksum are refused. The status of a load names the version, the file, its source (path / message) and sha256.
 * service ``~/reload_model`` (``std_srvs/Trigger``): reload ``model_path`` now; answers when the load is done
   (success, and the version loaded or why it was refused).
 * publishes ``/diagnostics`` (name = the node's fully qualified name) after every request (ok with the rollout id
@@ -117,7 +121,8 @@ from drgmm_core.model import DrGmmModel
 from drgmm_core.robot.acting import (GOAL_MODES, ActFeedback, ActGoal, ActResult, JointStates, RequestGate,
                                      controller_outcome, in_model_order, pick_context, pick_joint_state, progress)
 from drgmm_core.robot.kinematics import PANDA_HOME
-from drgmm_core.robot.learner import Rollout
+from drgmm_core.robot.learner import Rollout, UpdateResult, file_sha256
+from drgmm_core.robot.model_transfer import place_model, prune_cache
 from drgmm_core.robot.urdf import urdf_summary
 from drgmm_core.robot.policy import MODES, SETTING_RANGES, Action, NoAction, Policy, PolicySettings
 from drgmm_core.sim.arm import TrajectoryGoal
@@ -190,6 +195,13 @@ def default_model_path() -> Path:
     return packaged
 
 
+def default_model_cache(node_name: str) -> Path:
+    """``$ROS_HOME/drgmm_model_cache/<node_name>`` (``$ROS_HOME``: ``~/.ros``): a directory of the node's own, by its
+    fully qualified name (``/arm1/policy_node`` -> ``.../arm1/policy_node``)."""
+    home = os.environ.get("ROS_HOME") or os.path.join("~", ".ros")
+    return Path(os.path.expanduser(home)) / "drgmm_model_cache" / node_name.strip("/")
+
+
 def declare_settings(node: Node) -> PolicySettings:
     """Declare the run-time changeable policy settings (:data:`SETTING_PARAMS`, ranges of
     :data:`drgmm_core.robot.policy.SETTING_RANGES`); returns them."""
@@ -239,9 +251,10 @@ class PolicyNode(LifecycleNode):
         self._running: tuple[Any, Future] | None = None  # the executing request's token and cancel signal
         self._entities: list[tuple[str, Any]] = []
         self._lock = threading.Lock()
-        self._pending: tuple[str, int | None] | None = None
+        self._pending: tuple[str, int | None, UpdateResult | None] | None = None
         self._waiters: list[Future] = []
-        self._seen: deque[tuple[str, int | None]] = deque(maxlen=64)  # announcements already handled
+        self._seen: deque[tuple[str, int | None, str]] = deque(maxlen=64)  # announcements already handled
+        self._current_sha: tuple[tuple, str | None] = ((), None)  # (file identity, sha256) of the policy's file
         self._loader: threading.Thread | None = None
         self.add_on_set_parameters_callback(self._check_params)
         self.add_post_set_parameters_callback(self._apply_params)
@@ -262,6 +275,11 @@ class PolicyNode(LifecycleNode):
                                   "it at run time loads that model in the background.")
         self.follow_updates = declare(self, "follow_model_updates", True,
                                       "Reload the model announced on drgmm/model (the learner's new versions).")
+        cache = declare(self, "model_cache_dir", "", "Directory of the announced models received over ROS (this "
+                        "node's own: older files in it are removed); empty = $ROS_HOME/drgmm_model_cache/<the node's "
+                        "namespace and name> ($ROS_HOME: ~/.ros).", read_only=True)
+        self.model_cache = default_model_cache(self.get_fully_qualified_name()) if not cache else \
+            Path(os.path.expanduser(cache))
         self.settings = declare_settings(self)
         self.act_on_context = declare(self, "act_on_context", True, "Each drgmm/context message is one request, "
                                       "executed; false: contexts only update the latest context (goals act).")
@@ -726,11 +744,12 @@ class PolicyNode(LifecycleNode):
     def _on_model(self, msg) -> None:
         try:
             update = conv.model_update_from_msg(msg)
-            version, path = update.version, str(update.path)
+            version, path = update.version, str(update.path or "")
             if not self.follow_updates:
-                self.get_logger().info(f"model update v{version} ({path}) ignored: follow_model_updates is false")
+                self.get_logger().info(f"model update v{version} ({path or 'no path'}) ignored: follow_model_updates "
+                                       "is false")
                 return
-            self.request_reload(path, version)
+            self.request_reload(path, version, update=update)
         except DrgmmInputError as exc:
             self.get_logger().warn(f"model update refused: {exc}")
             self._status("warn", f"model update refused: {exc}", {"event": "model_refused"})
@@ -747,15 +766,20 @@ class PolicyNode(LifecycleNode):
         response.success, response.message = await done
         return response
 
-    def request_reload(self, path: str, version: int | None = None, done: Future | None = None) -> None:
-        """Load ``path`` in the background (the latest request wins if several arrive during a load); ``done`` gets
-        (success, message) when the load that serves this request ends."""
-        job = (str(self._resolve(path)), version)
+    def request_reload(self, path: str, version: int | None = None, done: Future | None = None,
+                       update: UpdateResult | None = None) -> None:
+        """Load ``path`` in the background (the latest request wins if several arrive during a load); ``update``:
+        the announcement it came with (its bytes and checksum, :func:`~drgmm_core.robot.model_transfer.place_model`);
+        ``done`` gets (success, message) when the load that serves this request ends."""
+        sha = update.sha256 if update is not None else ""
+        job = (str(self._resolve(path)) if path or not sha else "", version, update)
         with self._lock:
             if version is not None:
-                if job in self._seen or job == (self.policy_path, getattr(self.policy, "model_version", None)):
+                key = (job[0], version, sha)
+                if key in self._seen or (not sha and job[:2] == (self.policy_path,
+                                                                  getattr(self.policy, "model_version", None))):
                     return  # the same announcement again (both subscriptions, or a repeated latched message)
-                self._seen.append(job)
+                self._seen.append(key)
             self._pending = job
             if done is not None:
                 self._waiters.append(done)
@@ -774,16 +798,36 @@ class PolicyNode(LifecycleNode):
             for w in waiters:
                 w.set_result(answer)
 
-    def _load(self, path: str, version: int | None) -> tuple[bool, str]:
+    def _policy_sha(self) -> str | None:
+        """The sha256 of the file the current model was loaded from (None: unreadable), kept while the file is
+        unchanged."""
+        path = self.policy_path
+        try:
+            st = os.stat(path)
+            ident = (path, st.st_mtime_ns, st.st_size)
+        except OSError:
+            return None
+        if self._current_sha[0] != ident:
+            self._current_sha = (ident, file_sha256(path))
+        return self._current_sha[1]
+
+    def _load(self, path: str, version: int | None, update: UpdateResult | None = None) -> tuple[bool, str]:
         old = self.policy
         if old is None:
             return False, "not configured"
+        announced, source, checked = path, "path", False
         try:
+            if update is not None and update.sha256:
+                if version == old.model_version and update.sha256 == self._policy_sha():
+                    return True, f"model v{version} (sha256 {update.sha256[:12]}...) is loaded already"
+                placed = place_model(update, self.model_cache)
+                path, source, checked = str(placed.path), placed.source, placed.checked
             model = DrGmmModel.load(path)
             new = Policy(model, self.robot, self.settings)
-        except Exception as exc:  # a bad file, or anything else: the same answer, never a dead thread
-            text = (f"model {'v' + str(version) + ' ' if version is not None else ''}from {path} refused, "
-                    f"keeping model v{old.model_version} ({self.policy_path}): {_why(exc)}")
+        except Exception as exc:  # a bad file or checksum, or anything else: the same answer, never a dead thread
+            text = (f"model {'v' + str(version) + ' ' if version is not None else ''}from "
+                    f"{path or 'the announcement'} refused, keeping model v{old.model_version} ({self.policy_path}): "
+                    f"{_why(exc)}")
             self.get_logger().error(text)
             self._status("error", text, {"event": "model_refused", "path": path, "model_version": old.model_version})
             return False, text
@@ -792,10 +836,19 @@ class PolicyNode(LifecycleNode):
             self.policy, self.policy_path = new, path  # the swap: one assignment, seen by the next request
         if version is not None and version != new.model_version:
             self.get_logger().warn(f"model {path} announced as v{version} holds v{new.model_version}")
-        text = (f"model v{new.model_version} loaded from {path} ({model.gmm_.n_components} components); "
+        sha = update.sha256 if checked else ""
+        how = {("path", True): f", the announced file, sha256 {sha[:12]}... checked",
+               ("message", True): f", received over ROS ({update.size if update else 0} bytes, sha256 {sha[:12]}... "
+                                  f"checked; announced at {announced or 'no path'})"}.get((source, checked), "")
+        text = (f"model v{new.model_version} loaded from {path}{how} ({model.gmm_.n_components} components); "
                 f"was v{old.model_version}")
         self.get_logger().info(text)
-        self._status("ok", text, {"event": "model_loaded", "model_version": new.model_version, "path": path})
+        self._status("ok", text, {"event": "model_loaded", "model_version": new.model_version, "path": path,
+                                  "source": source, "sha256": sha, "announced_path": announced})
+        try:
+            prune_cache(self.model_cache, path)  # the received files of older versions
+        except Exception as exc:  # pragma: no cover - a cache that cannot be listed: the model is loaded anyway
+            self.get_logger().warn(f"model cache {self.model_cache} not pruned: {_why(exc)}")
         return True, text
 
     # ------------------------------------------------------------------ parameters
