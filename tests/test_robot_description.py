@@ -236,3 +236,64 @@ def test_robot_the_simulated_arm_publishes_its_urdf_for_a_policy_without_robot_p
     finally:
         codes = [stop_node(p) for p in (pol, sim) if p is not None]
     assert codes == [0] * len(codes), [lg.read_text()[-2000:] for lg in logs if lg.exists()]
+
+
+@pytest.mark.parametrize("peer", ["/rd_teach"], indirect=True)
+def test_robot_teach_node_refuses_a_urdf_without_its_joints_then_takes_the_next(peer, tmp_path):
+    """teach_node: the UR5 on the topic (the Panda's joint_names) -> ERROR status, ~/start refused saying why; the
+    Panda published next is its robot (ready status naming it)."""
+    from std_srvs.srv import Trigger
+
+    peer.publish(UR5.read_text())
+    log = tmp_path / "teach_node.log"
+    proc = start_node("teach_node", "-r", f"__ns:={peer.ns}", *ROBOT_YAML, "--params-file",
+                      str(CONFIG / "teach.yaml"), "-p", f"out_path:={tmp_path / 'demos.npz'}",
+                      "-p", "robot_description_timeout:=600.0", log=log)
+    try:
+        level, text, values = peer.wait_status("teach_node", lambda lv, t, v: v.get("event") == "robot_refused",
+                                               "the refusal of the UR5")[1:]
+        assert level == "error" and values["robot_source"] == "topic", text
+        assert "joint_names" in text and "'ur5'" in text
+        client = peer.node.create_client(Trigger, f"{peer.ns}/teach_node/start")
+        peer.wait(client.service_is_ready, "teach_node's ~/start")
+        future = client.call_async(Trigger.Request())
+        peer.wait(future.done, "the answer of ~/start")
+        assert not future.result().success and "refused: no robot: robot from the robot_description topic" in \
+            future.result().message
+        peer.publish(PANDA.read_text())
+        level, text, values = peer.wait_status("teach_node", lambda lv, t, v: v.get("event") == "ready",
+                                               "the ready status")[1:]
+        assert level == "ok" and (values["robot_source"], values["robot_name"]) == ("topic", "panda"), text
+    finally:
+        _stopped(proc, log)
+
+
+@pytest.mark.parametrize("peer", ["/rd_exec"], indirect=True)
+def test_robot_executor_sim_node_as_a_consumer_of_the_topic(peer, tmp_path):
+    """executor_sim_node with publish_robot_description false takes the URDF as the policy does: the UR5 (no Panda
+    joints) -> ERROR status, trajectories refused; the Panda next -> ready, from the topic."""
+    from trajectory_msgs.msg import JointTrajectory
+
+    from drgmm_ros.node_utils import reliable_qos
+
+    peer.publish(UR5.read_text())
+    log = tmp_path / "executor_sim_node.log"
+    proc = start_node("executor_sim_node", "-r", f"__ns:={peer.ns}", *ROBOT_YAML, "--params-file",
+                      str(CONFIG / "executor_sim.yaml"), "-p", "publish_robot_description:=false",
+                      "-p", "robot_description_timeout:=600.0", log=log)
+    try:
+        level, text, values = peer.wait_status("executor_sim_node", lambda lv, t, v: v.get("event") ==
+                                               "robot_refused", "the refusal of the UR5")[1:]
+        assert level == "error" and values["robot_source"] == "topic" and "'ur5'" in text, text
+        pub = peer.node.create_publisher(JointTrajectory, f"{peer.ns}/drgmm/joint_trajectory", reliable_qos())
+        peer.wait(lambda: pub.get_subscription_count() > 0, "the arm's trajectory subscription")
+        pub.publish(JointTrajectory(joint_names=list(PANDA_ARM_JOINTS)))
+        level, text, _ = peer.wait_status("executor_sim_node", lambda lv, t, v: v.get("event") == "no_robot",
+                                          "the refused trajectory")[1:]
+        assert level == "error" and "trajectory refused: no robot" in text
+        peer.publish(PANDA.read_text())
+        level, text, values = peer.wait_status("executor_sim_node", lambda lv, t, v: v.get("event") == "ready",
+                                               "the ready status")[1:]
+        assert level == "ok" and (values["robot_source"], values["robot_name"]) == ("topic", "panda"), text
+    finally:
+        _stopped(proc, log)
