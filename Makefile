@@ -9,6 +9,14 @@ STAMP  := $(VENV)/.drgmm-installed
 export OPENBLAS_NUM_THREADS := 1
 export OMP_NUM_THREADS := 1
 export MKL_NUM_THREADS := 1
+# DDS on this machine only for everything make starts (the demo, the tests, the benchmarks), where you set nothing
+# (empty = unset), as drgmm_ros.env.loopback_env does: the discovery range LOCALHOST; a profile you set in either
+# variable for both (Fast DDS 2 reads the first, 3 the second), else the loopback profile. The nodes of a Jazzy
+# install take the user's DDS set-up as it is (ros2_ws/README.md, "The DDS environment").
+DDS_PROFILE := $(or $(FASTRTPS_DEFAULT_PROFILES_FILE),$(FASTDDS_DEFAULT_PROFILES_FILE),$(CURDIR)/drgmm_ros/config/fastdds_localhost.xml)
+export ROS_AUTOMATIC_DISCOVERY_RANGE := $(or $(ROS_AUTOMATIC_DISCOVERY_RANGE),LOCALHOST)
+export FASTRTPS_DEFAULT_PROFILES_FILE := $(or $(FASTRTPS_DEFAULT_PROFILES_FILE),$(DDS_PROFILE))
+export FASTDDS_DEFAULT_PROFILES_FILE := $(or $(FASTDDS_DEFAULT_PROFILES_FILE),$(DDS_PROFILE))
 
 IFACE_STAMP := $(VENV)/.drgmm-interfaces-built
 IFACE_DEPS  := requirements-ros-build.txt tools/build_interfaces.sh tools/cmake/venv_fixups.cmake \
@@ -21,7 +29,7 @@ IFACE_DEPS  := requirements-ros-build.txt tools/build_interfaces.sh tools/cmake/
                $(wildcard tools/venv_interfaces/tf2_msgs/*.txt tools/venv_interfaces/tf2_msgs/*.xml) \
                $(wildcard tools/venv_interfaces/tf2_msgs/msg/*.msg)
 
-.PHONY: venv test demo bench models clean
+.PHONY: venv test demo bench models clean dds-env
 
 venv: $(STAMP) $(IFACE_STAMP)
 
@@ -54,3 +62,9 @@ bench: venv
 
 clean:
 	rm -rf build .pytest_cache
+
+# what DDS set-up make gives the processes it starts (tests/test_dds_env.py runs it)
+dds-env:
+	@echo ROS_AUTOMATIC_DISCOVERY_RANGE=$$ROS_AUTOMATIC_DISCOVERY_RANGE
+	@echo FASTRTPS_DEFAULT_PROFILES_FILE=$$FASTRTPS_DEFAULT_PROFILES_FILE
+	@echo FASTDDS_DEFAULT_PROFILES_FILE=$$FASTDDS_DEFAULT_PROFILES_FILE

@@ -355,7 +355,7 @@ class CameraSimNode(Node):
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``camera_sim_node`` entry point: loopback DDS and one BLAS thread (:func:`drgmm_ros.node_utils.run`)."""
+    """``camera_sim_node`` entry point: one BLAS thread, DDS as given (:func:`drgmm_ros.node_utils.run`)."""
     return run(CameraSimNode, argv)
 
 

@@ -515,7 +515,7 @@ def _rounded(summary: dict) -> dict:
 
 
 def main(argv=None) -> int:
-    """``executor_sim_node`` entry point: loopback DDS and one BLAS thread (:func:`drgmm_ros.node_utils.run`)."""
+    """``executor_sim_node`` entry point: one BLAS thread, DDS as given (:func:`drgmm_ros.node_utils.run`)."""
     return run(ExecutorSimNode, argv)
 
 

@@ -331,7 +331,7 @@ def declare_learning_parameters(node: Node) -> dict:
 
 
 def main(argv=None) -> int:
-    """``learner_node`` entry point: loopback DDS and one BLAS thread (:func:`drgmm_ros.node_utils.run`)."""
+    """``learner_node`` entry point: one BLAS thread, DDS as given (:func:`drgmm_ros.node_utils.run`)."""
     return run(LearnerNode, argv)
 
 

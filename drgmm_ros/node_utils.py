@@ -3,8 +3,9 @@ parameters, the QoS profiles, status publishing on ``/diagnostics``, throttled l
 of every node's ``main`` (accepts ``--ros-args`` exactly as ``ros2 run`` passes them).
 
 Importing this module changes nothing global. :func:`run` — called only by the nodes' ``main`` entry points —
-configures the process: loopback DDS (:func:`drgmm_ros.env.configure`, before ``rclpy.init``) and one BLAS thread
-(:func:`drgmm_core.threads.configure_blas`).
+sets one BLAS thread (:func:`drgmm_core.threads.configure_blas`) and logs the DDS set-up the node runs with
+(:func:`drgmm_ros.env.describe`); it leaves the DDS environment as the user gave it (the venv's console scripts fill
+in the loopback default before: :mod:`drgmm_ros.venv_entry`).
 """
 
 from __future__ import annotations
@@ -291,8 +292,8 @@ class ThrottledLog:
 # ============================================================================ main
 def run(node_factory: Callable[[], Node], argv: Sequence[str] | None = None,
         executor_threads: int = 1) -> int:
-    """The body of a node's ``main``: configure the process (loopback DDS unless the user chose otherwise, one BLAS
-    thread), rclpy.init with the given arguments (``--ros-args`` and all), spin until SIGINT/SIGTERM, clean
+    """The body of a node's ``main``: one BLAS thread, rclpy.init with the given arguments (``--ros-args`` and all)
+    in the DDS environment as given, one INFO line saying what that DDS set-up is, spin until SIGINT/SIGTERM, clean
     shutdown. A node that cannot start (a bad parameter, a bad model file) -> one line on stderr, exit code 2.
 
     SIGINT and SIGTERM are handled here, not by rclpy (whose handler shuts the context down at once): on the first
@@ -305,7 +306,6 @@ def run(node_factory: Callable[[], Node], argv: Sequence[str] | None = None,
 
     from drgmm_core.threads import configure_blas
 
-    env.configure()
     configure_blas(1)
     args = list(sys.argv if argv is None else argv)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -332,6 +332,7 @@ def run(node_factory: Callable[[], Node], argv: Sequence[str] | None = None,
         print(f"{args[0] if args else 'node'}: error: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
+    node.get_logger().info(env.describe(rmw=rclpy.get_rmw_implementation_identifier()))
     executor.add_node(node)
 
     def spin(seconds: float) -> None:

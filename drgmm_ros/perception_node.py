@@ -295,7 +295,7 @@ class PerceptionNode(Node):
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``perception_node`` entry point: loopback DDS and one BLAS thread (:func:`drgmm_ros.node_utils.run`)."""
+    """``perception_node`` entry point: one BLAS thread, DDS as given (:func:`drgmm_ros.node_utils.run`)."""
     return run(PerceptionNode, argv)
 
 

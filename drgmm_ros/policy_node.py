@@ -899,7 +899,7 @@ def make_node() -> PolicyNode:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``policy_node`` entry point: loopback DDS and one BLAS thread (:func:`drgmm_ros.node_utils.run`)."""
+    """``policy_node`` entry point: one BLAS thread, DDS as given (:func:`drgmm_ros.node_utils.run`)."""
     return run(make_node, argv)
 
 

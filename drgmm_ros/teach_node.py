@@ -416,7 +416,7 @@ class TeachNode(Node):
 
 
 def main(argv=None) -> int:
-    """``teach_node`` entry point: loopback DDS and one BLAS thread (:func:`drgmm_ros.node_utils.run`)."""
+    """``teach_node`` entry point: one BLAS thread, DDS as given (:func:`drgmm_ros.node_utils.run`)."""
     return run(TeachNode, argv)
 
 

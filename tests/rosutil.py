@@ -1,8 +1,10 @@
 """Helpers for tests that touch ROS: loopback environment, a DDS domain of the run's own, node processes, and
 waits with deadlines (never fixed sleeps).
 
-Import this module before rclpy. Every process it starts gets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and the
-loopback Fast DDS profile (drgmm_ros.env).
+Importing it changes no environment variable. The test process itself gets this run's domain and the loopback
+DDS set-up from :func:`configure_test_process` (tests/conftest.py calls it before any test module is imported);
+every child process gets them from :func:`ros_env` (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and the loopback
+Fast DDS profile of drgmm_ros.env, where the caller set none).
 """
 
 from __future__ import annotations
@@ -22,10 +24,14 @@ CONFIG = REPO / "ros2_ws" / "src" / "drgmm_bringup" / "config"
 
 # One domain per test run (1..101 keeps the ports out of the Linux ephemeral range); DRGMM_TEST_DOMAIN overrides.
 DOMAIN = os.environ.get("DRGMM_TEST_DOMAIN") or str(random.Random(os.getpid() ^ int(time.time())).randrange(1, 102))
-os.environ["ROS_DOMAIN_ID"] = DOMAIN
-ros_env_mod.configure()
 
 DEADLINE = float(os.environ.get("DRGMM_TEST_DEADLINE", "60"))  # generous for a loaded 2-core machine
+
+
+def configure_test_process() -> None:
+    """This run's domain and the loopback DDS set-up for the test process's own participants (before rclpy.init)."""
+    os.environ["ROS_DOMAIN_ID"] = DOMAIN
+    ros_env_mod.configure()
 
 
 def ros_env(**extra: str) -> dict[str, str]:

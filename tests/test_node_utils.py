@@ -1,5 +1,6 @@
 """What the nodes share (drgmm_ros.node_utils, .env, .resources): importing changes nothing, the entry points
-configure the process; throttled logging; the params files found with a clear error; one tool definition that the
+set one BLAS thread and keep the DDS set-up they are given (tests/test_dds_env.py: the venv's console scripts and
+the loopback default); throttled logging; the params files found with a clear error; one tool definition that the
 policy and the executor both read."""
 
 from __future__ import annotations
@@ -9,7 +10,7 @@ import subprocess
 import sys
 import textwrap
 
-import rosutil  # noqa: I001  (before rclpy: loopback DDS, this run's domain)
+import rosutil  # noqa: I001,F401  (its helpers; tests/conftest.py set this run's domain and loopback DDS)
 from rosutil import CONFIG, DEADLINE, ros_env
 
 import numpy as np
@@ -23,7 +24,7 @@ pytestmark = pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning"
 MODULES = ["drgmm_ros.node_utils", "drgmm_ros.conversions", "drgmm_ros.env", "drgmm_ros.resources",
            "drgmm_ros.demo", "drgmm_ros.perception_node", "drgmm_ros.policy_node", "drgmm_ros.learner_node",
            "drgmm_ros.camera_sim_node", "drgmm_ros.executor_sim_node", "drgmm_core.sim",
-           "drgmm_core.experiments.learning_demo"]
+           "drgmm_core.experiments.learning_demo", "drgmm_ros.venv_entry", "drgmm_ros.cli"]
 WATCHED = ("ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE",
            "RMW_IMPLEMENTATION", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
@@ -52,27 +53,33 @@ def test_importing_the_node_modules_changes_no_environment_variable():
     assert json.loads(p.stdout.strip().splitlines()[-1]) == {}
 
 
-def test_a_node_entry_point_configures_loopback_dds_and_one_blas_thread():
+def test_a_node_entry_point_keeps_the_dds_set_up_it_is_given_and_sets_one_blas_thread(tmp_path):
+    """node_utils.run (every node's main) changes no DDS variable: given a loopback set-up of the test's own (a copy
+    of the packaged profile under another name, only FASTRTPS_... set), it initialises rclpy with exactly that."""
+    from drgmm_ros import env as ros_env_mod
+
+    profile = tmp_path / "own_profile.xml"
+    profile.write_bytes(ros_env_mod.PROFILE.read_bytes())
     code = textwrap.dedent("""
         import json, os
-        from drgmm_ros import node_utils
+        from drgmm_ros import env, node_utils
         seen = {}
         def factory():
-            seen.update({k: os.environ.get(k) for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTDDS_DEFAULT_PROFILES_FILE",
-                                                         "OPENBLAS_NUM_THREADS", "RMW_IMPLEMENTATION")})
+            seen.update({k: os.environ.get(k) for k in (*env.DDS_VARS, "OPENBLAS_NUM_THREADS")})
             raise ValueError("stop here")
         rc = node_utils.run(factory, ["x"])
         print(json.dumps({"rc": rc, **seen}))
     """)
-    p = subprocess.run([sys.executable, "-c", code], env=_clean_env(), capture_output=True, text=True,
-                       timeout=DEADLINE)
+    given = dict(_clean_env(), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", FASTRTPS_DEFAULT_PROFILES_FILE=str(profile))
+    p = subprocess.run([sys.executable, "-c", code], env=given, capture_output=True, text=True, timeout=DEADLINE)
     assert p.returncode == 0, p.stderr
     out = json.loads(p.stdout.strip().splitlines()[-1])
     assert out["rc"] == 2 and "stop here" in p.stderr  # a node that cannot start: one line, exit code 2
     assert out["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
-    assert out["FASTDDS_DEFAULT_PROFILES_FILE"].endswith("fastdds_localhost.xml")
+    assert out["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(profile)
+    assert out["FASTDDS_DEFAULT_PROFILES_FILE"] is None  # not filled in by the node
+    assert out["ROS_DOMAIN_ID"] == rosutil.DOMAIN and out["RMW_IMPLEMENTATION"] is None
     assert out["OPENBLAS_NUM_THREADS"] == "1"
-    assert out["RMW_IMPLEMENTATION"] is None  # the user's choice: configure() does not set it
 
 
 def test_env_configure_keeps_the_users_choices(monkeypatch):
@@ -82,6 +89,27 @@ def test_env_configure_keeps_the_users_choices(monkeypatch):
     monkeypatch.delenv("RMW_IMPLEMENTATION", raising=False)
     e = env.loopback_env()
     assert e["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET" and "RMW_IMPLEMENTATION" not in e
+    # nothing set (or set empty): the loopback default
+    base = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "", "PATH": "/bin"}
+    assert env.loopback_env(base) == {"PATH": "/bin", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+                                      **{v: str(env.PROFILE) for v in env.PROFILE_VARS}}
+    # one profile variable set: the user's profile for both (Fast DDS 2 and 3), never the packaged one
+    for var in env.PROFILE_VARS:
+        e = env.loopback_env({var: "/mine.xml"})
+        assert {v: e[v] for v in env.PROFILE_VARS} == dict.fromkeys(env.PROFILE_VARS, "/mine.xml")
+        assert "ROS_DOMAIN_ID" not in e
+    both = {"FASTRTPS_DEFAULT_PROFILES_FILE": "/a.xml", "FASTDDS_DEFAULT_PROFILES_FILE": "/b.xml"}
+    assert {v: env.loopback_env(both)[v] for v in env.PROFILE_VARS} == both
+
+
+def test_env_describe_names_every_dds_variable():
+    from drgmm_ros import env
+
+    line = env.describe({"ROS_DOMAIN_ID": "7", "FASTRTPS_DEFAULT_PROFILES_FILE": "/p.xml",
+                         "ROS_AUTOMATIC_DISCOVERY_RANGE": ""}, rmw="rmw_fastrtps_cpp")
+    assert line == ("DDS set-up: ROS_DOMAIN_ID=7, ROS_AUTOMATIC_DISCOVERY_RANGE unset, ROS_STATIC_PEERS unset, "
+                    "FASTRTPS_DEFAULT_PROFILES_FILE=/p.xml, FASTDDS_DEFAULT_PROFILES_FILE unset, RMW rmw_fastrtps_cpp")
+    assert env.describe({}).endswith("no Fast DDS profile file, RMW default (RMW_IMPLEMENTATION unset)")
 
 
 class _Logger:
