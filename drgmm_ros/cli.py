@@ -45,9 +45,11 @@ the result and exits 0 when the policy acted, 1 when it answered with no action 
 terms for a learner that credits by terms (:func:`reward_term_from_spec`); it exits 0 when the learner journaled
 it, 1 when the learner refused it (its reason printed).
 Anything after ``--ros-args`` goes to ROS (remaps, ``__ns:=``, log levels). Every error: one line on stderr, exit
-status 2. rclpy is imported only by the ROS tools, after :func:`drgmm_ros.env.configure` (loopback DDS unless the
-user set otherwise), so the model commands run where ROS is not installed. :func:`main` sets one BLAS thread for
-the process (:func:`drgmm_core.threads.configure_blas`).
+status 2. rclpy is imported only by the ROS tools, so the model commands run where ROS is not installed. The ROS
+tools take the DDS environment as given (the venv's ``drgmm`` fills in loopback first, :mod:`drgmm_ros.venv_entry`);
+``drgmm demo`` and ``drgmm teach-sim`` keep the simulated world they start on loopback, on every install
+(:func:`drgmm_ros.env.configure` for their own process and its children, where the user set nothing).
+:func:`main` sets one BLAS thread for the process (:func:`drgmm_core.threads.configure_blas`).
 """
 
 from __future__ import annotations
@@ -278,12 +280,9 @@ _TEARDOWN_HUNG = threading.Event()
 
 
 class _Ros:
-    """rclpy initialised with the loopback environment, one node, and SIGINT/SIGTERM turned into ``stopped``."""
+    """rclpy initialised in the DDS environment as given, one node, and SIGINT/SIGTERM turned into ``stopped``."""
 
     def __init__(self, ros_args: Sequence[str], name: str, namespace: str = "") -> None:
-        from . import env
-
-        env.configure()
         try:
             import rclpy
             from rclpy.signals import SignalHandlerOptions
@@ -1095,10 +1094,8 @@ def cmd_demos_from_bag(a: argparse.Namespace) -> None:
 
     from drgmm_core.robot.teaching import demonstrations_from_stream, save_demos
 
-    from . import env
     from .bags import bag_info
 
-    env.configure()  # rclpy deserializes the messages (no DDS traffic)
     settings = _teach_settings(a)
     try:
         import rclpy.serialization  # noqa: F401  (the messages are deserialized by rclpy)
@@ -1132,10 +1129,12 @@ def cmd_teach_sim(a: argparse.Namespace) -> int:
 
 # ----------------------------------------------------------------- main
 def cmd_demo(a: argparse.Namespace) -> None:
+    from . import env
     from .demo import START_MODEL, run_demo
 
     if a.episodes < 1:
         raise CliError("--episodes must be >= 1")
+    env.configure()  # the demo's own simulated world: loopback where the user set nothing, on every install
     try:
         res = run_demo(a.episodes, Path(a.out), a.batch_size, a.seed, model=a.model or START_MODEL)
     except DrgmmInputError as exc:
@@ -1146,7 +1145,8 @@ def cmd_demo(a: argparse.Namespace) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """The ``drgmm`` console script: the model commands go to :func:`drgmm_core.cli.main` (which sets one BLAS
     thread for the process), the ROS tools run here with one BLAS thread too
-    (:func:`drgmm_core.threads.configure_blas`) and the loopback DDS environment of :func:`drgmm_ros.env.configure`.
+    (:func:`drgmm_core.threads.configure_blas`), in the DDS environment as given (``.venv/bin/drgmm`` is
+    :func:`drgmm_ros.venv_entry.drgmm`: loopback where unset, then this).
 
     Parameters
     ----------
