@@ -520,7 +520,7 @@ class PolicyNode(LifecycleNode):
         result, traj_msg = await self._serve(conv.act_goal_from_msg(handle.request), token, handle)
         if result.acted:
             handle.succeed()
-        elif result.reason == "canceled" and handle.is_cancel_requested:
+        elif result.reason == conv.Act.Result.REASON_CANCELED and handle.is_cancel_requested:
             handle.canceled()
         else:
             handle.abort()
@@ -554,7 +554,7 @@ class PolicyNode(LifecycleNode):
                     result = await self._execute(planned, policy, traj_msg, token, handle)
         except Exception as exc:  # never let a request take the node down
             self._log("exception", "error", f"request {index} failed: {type(exc).__name__}: {exc}")
-            result = ActResult(False, "internal_error", f"{type(exc).__name__}: {exc}")
+            result = ActResult(False, conv.Act.Result.REASON_INTERNAL_ERROR, f"{type(exc).__name__}: {exc}")
         finally:
             self.gate.leave(token)
         self._report(index, goal, result, planned, policy, t0)
@@ -565,7 +565,8 @@ class PolicyNode(LifecycleNode):
         the gate from here on."""
         now = self._now()
         if goal.mode not in GOAL_MODES:
-            return NoAction(index, "bad_goal", f"mode {goal.mode!r} is not one of {list(GOAL_MODES)}")
+            return NoAction(index, conv.Act.Result.REASON_BAD_GOAL,
+                            f"mode {goal.mode!r} is not one of {list(GOAL_MODES)}")
         busy = self.gate.enter(token, index, now)
         if busy is not None:
             return busy
@@ -580,7 +581,7 @@ class PolicyNode(LifecycleNode):
                                    after=self.motion_end if self.controller is not None else None)
         if isinstance(current, NoAction):
             return current
-        self._feedback(handle, "planning")
+        self._feedback(handle, conv.Act.Feedback.STAGE_PLANNING)
         values, names = in_model_order(ctx, policy.context_names)
         settings = self.settings if goal.mode in ("", self.settings.mode) else self.settings.replace(mode=goal.mode)
         policy.settings = settings  # this request's mode; the executor runs one request's planning at a time
@@ -627,7 +628,7 @@ class PolicyNode(LifecycleNode):
         """Send the goal and wait for its end: (outcome, error code, error string, rollout id)."""
         if not await self._server_ready(cancel):
             return ("canceled" if cancel.done() else "unavailable"), 0, "", ""
-        self._feedback(handle, "executing")
+        self._feedback(handle, conv.Act.Feedback.STAGE_EXECUTING)
         goal_id = goal_ids.new_goal_id()  # ours, so that an unanswered goal can still be canceled
         sent = self.controller.send_goal_async(conv.FollowJointTrajectory.Goal(trajectory=traj_msg),
                                                goal_uuid=goal_id)
@@ -641,14 +642,15 @@ class PolicyNode(LifecycleNode):
         rid = self._rollout(a, policy, traj_msg)
         started = time.monotonic()
         timer = None if handle is None else self.create_timer(
-            FEEDBACK_PERIOD, lambda: self._feedback(handle, "executing", progress(time.monotonic() - started,
-                                                                                  a.duration)), clock=self._steady)
+            FEEDBACK_PERIOD, lambda: self._feedback(handle, conv.Act.Feedback.STAGE_EXECUTING,
+                                                    progress(time.monotonic() - started, a.duration)),
+            clock=self._steady)
         try:
             done = goal.get_result_async()
             if await self._wait(done, a.duration + self.controller_timeout, cancel):
                 r = conv.fjt_result_from_msg(done.result().result, done.result().status)
-                self._feedback(handle, "executing", 1.0 if r.status == "succeeded" else
-                               progress(time.monotonic() - started, a.duration))
+                self._feedback(handle, conv.Act.Feedback.STAGE_EXECUTING,
+                               1.0 if r.status == "succeeded" else progress(time.monotonic() - started, a.duration))
                 return r.status, r.error_code, r.error_string, rid
             outcome = "canceled" if cancel.done() else "timeout"
             await self._wait(goal.cancel_goal_async(), self.controller_timeout)
@@ -834,6 +836,10 @@ class PolicyNode(LifecycleNode):
         new.settings = self.settings
         with self._lock:
             self.policy, self.policy_path = new, path  # the swap: one assignment, seen by the next request
+        try:  # before the status: a load's status finds the cache holding the loaded version's file only
+            prune_cache(self.model_cache, path)  # the received files of older versions
+        except Exception as exc:  # pragma: no cover - a cache that cannot be listed: the model is loaded anyway
+            self.get_logger().warn(f"model cache {self.model_cache} not pruned: {_why(exc)}")
         if version is not None and version != new.model_version:
             self.get_logger().warn(f"model {path} announced as v{version} holds v{new.model_version}")
         sha = update.sha256 if checked else ""
@@ -845,10 +851,6 @@ class PolicyNode(LifecycleNode):
         self.get_logger().info(text)
         self._status("ok", text, {"event": "model_loaded", "model_version": new.model_version, "path": path,
                                   "source": source, "sha256": sha, "announced_path": announced})
-        try:
-            prune_cache(self.model_cache, path)  # the received files of older versions
-        except Exception as exc:  # pragma: no cover - a cache that cannot be listed: the model is loaded anyway
-            self.get_logger().warn(f"model cache {self.model_cache} not pruned: {_why(exc)}")
         return True, text
 
     # ------------------------------------------------------------------ parameters

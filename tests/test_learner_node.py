@@ -8,6 +8,7 @@ Acknowledgement (what the fault test relies on): the learner publishes "rollout 
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import signal
@@ -244,8 +245,16 @@ def test_bag_replay_gives_the_core_update(start_model, peer, tmp_path, reps):
         assert Path(ann.path) == (out / "model_v1.npz").resolve()
         assert ann.n_rollouts == 10 and ann.mean_reward == pytest.approx(np.mean([w.reward for _, w in pairs]))
         assert_same_model(ann.path, expected)
+        # the model travels with its announcement (a policy on another computer): the file's bytes, sha256, size
+        data = (out / "model_v1.npz").read_bytes()
+        assert bytes(ann.data) == data and ann.size == len(data) and ann.sha256 == hashlib.sha256(data).hexdigest()
+        assert ann.header.stamp.sec > 0 and ann.header.frame_id == ""
+        assert bytes(peer.models[0].data) == start_model.read_bytes()
         peer.wait(lambda: peer.status and peer.status[-1][3]["version"] == "1"
                   and peer.status[-1][3]["pending"] == "0", "status v1, 0 pending")
+        last = peer.status[-1][3]
+        assert (last["announced_version"], last["model_sha256"], last["model_bytes"]) == ("1", ann.sha256,
+                                                                                         str(len(data)))
         assert proc.poll() is None
     finally:
         assert stop_node(proc) == 0, (tmp_path / "learner.log").read_text()

@@ -8,7 +8,9 @@
   ros__parameters:
     # start model (.npz from `drgmm fit` / DrGmmModel.save); required. A newer model in out_dir wins on restart.
     model_path: ""
-    # journal (journal.jsonl) and versioned models model_v{N}.npz; keep it to resume after a restart
+    # journal (journal.jsonl) and versioned models model_v{N}.npz; keep it to resume after a restart. Policies need
+    # not see it: each version is announced on drgmm/model with the file's bytes and sha256 (and this path, for
+    # policies that share this filesystem)
     out_dir: "~/.ros/drgmm_learner"
     # rewarded rollouts per policy update, [1, 100000]
     batch_size: 10

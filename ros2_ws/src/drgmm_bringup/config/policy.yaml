@@ -80,3 +80,8 @@
     q_home: [0.0, -0.785398, 0.0, -2.35619, 0.0, 1.5707, 0.785398]
     # keep-last depth of the RELIABLE context subscription and the publishers (read-only), [1, 100000]
     qos_depth: 100
+    # where the model versions received over ROS are written (read-only): a learner on another computer announces
+    # each version with its file's bytes and sha256; the policy uses the announced path when it can read that file
+    # there, else writes the checked bytes into this directory (its own: older received files are removed).
+    # "" = $ROS_HOME/drgmm_model_cache/<namespace>/<node name> ($ROS_HOME: ~/.ros)
+    model_cache_dir: ""
