@@ -220,6 +220,10 @@ def _add_bag(b: argparse.ArgumentParser) -> None:
     play.add_argument("--clock", type=float, nargs="?", const=40.0, default=None, metavar="HZ",
                       help="publish /clock (rosgraph_msgs/Clock) with the bag's time, at HZ (default 40) and with "
                            "each message, for nodes run with use_sim_time")
+    play.add_argument("--ack-timeout", type=float, default=30.0, metavar="S",
+                      help="seconds to wait, after the last message (or while a burst fills a publisher's "
+                           "history), until every matched reliable subscriber has acknowledged every message; "
+                           "an error after S (default 30)")
     _add_namespace(play)
     play.set_defaults(func=cmd_bag_play)
 
@@ -836,7 +840,10 @@ CLOCK_TOPIC = "/clock"
 
 
 def cmd_bag_play(a: argparse.Namespace) -> None:
-    from .bags import bag_info, iter_raw, message_class, qos_from_rosbags
+    """Publish the bag's messages (:class:`drgmm_ros.bags.Bag`: every message its storage files hold) with their
+    timing; fewer published than the selected topics hold, or reliable messages some matched subscriber did not
+    acknowledge within ``--ack-timeout``, is an error naming how many were played of how many."""
+    from .bags import Bag, message_class, qos_from_rosbags
 
     if not (math.isfinite(a.rate) and a.rate > 0):
         raise CliError(f"--rate must be > 0, got {a.rate}")
@@ -844,16 +851,27 @@ def cmd_bag_play(a: argparse.Namespace) -> None:
         raise CliError(f"--wait must be >= 0 s, got {a.wait}")
     if a.clock is not None and not (math.isfinite(a.clock) and a.clock > 0):
         raise CliError(f"--clock must be a positive rate in Hz, got {a.clock}")
-    info = bag_info(a.bag)
-    with _Ros(a.ros_args, "bag_play", a.namespace) as ros:
-        selected = list(info["topics"]) if a.topics is None else [ros.resolve(t) for t in a.topics]
-        missing = [t for t in selected if t not in info["topics"]]
+    if not (math.isfinite(a.ack_timeout) and a.ack_timeout > 0):
+        raise CliError(f"--ack-timeout must be > 0 s, got {a.ack_timeout}")
+    with Bag(a.bag) as bag, _Ros(a.ros_args, "bag_play", a.namespace) as ros:
+        selected = list(bag.topics) if a.topics is None else list(dict.fromkeys(ros.resolve(t) for t in a.topics))
+        missing = [t for t in selected if t not in bag.topics]
         if missing:
-            raise CliError(f"topic {', '.join(missing)} is not in bag {a.bag} (it has "
-                           f"{', '.join(info['topics'])})")
+            raise CliError(f"topic {', '.join(missing)} is not in bag {a.bag} (it has {', '.join(bag.topics)})")
         remap = _remaps(a.remap, ros.resolve)
-        classes = {t: message_class(info["topics"][t]["type"]) for t in selected}
-        pubs = {t: ros.node.create_publisher(classes[t], remap.get(t, t), qos_from_rosbags(info["topics"][t]["qos"]))
+        expected = sum(bag.topics[t].count for t in selected)
+        if expected == 0:
+            print(f"bag {a.bag} holds no messages{' of ' + ', '.join(selected) if a.topics else ''}: "
+                  "nothing to play", flush=True)
+            return
+        classes = {}
+        for t in selected:
+            try:
+                classes[t] = message_class(bag.topics[t].type)
+            except DrgmmError as exc:
+                raise CliError(f"cannot play topic {t} ({bag.topics[t].count} of the {expected} messages): "
+                               f"{exc}") from None
+        pubs = {t: ros.node.create_publisher(classes[t], remap.get(t, t), qos_from_rosbags(bag.topics[t].qos))
                 for t in selected}
         clock = _clock_publisher(ros) if a.clock is not None else None
         waited = [*pubs.values(), *([clock] if clock is not None else [])]
@@ -863,8 +881,22 @@ def cmd_bag_play(a: argparse.Namespace) -> None:
         if short:
             print(f"drgmm: warning: {', '.join(short)}: not every subscriber matched within {a.wait:g} s; "
                   "playing anyway", file=sys.stderr, flush=True)
-        n = _play(ros, pubs, iter_raw(a.bag, selected), a.rate, clock, a.clock)
-        _wait_acked(waited, 5.0)
+
+        def played(k: int) -> str:
+            return f"{k} of {expected} messages of {a.bag}"
+
+        n = _play(ros, pubs, bag.messages(selected), a.rate, clock, a.clock, a.ack_timeout, played)
+        if ros.stopped:
+            print(f"drgmm: stopped: played {played(n)}", file=sys.stderr, flush=True)
+            raise KeyboardInterrupt
+        unacked = _unacked(list(pubs.values()), a.ack_timeout)
+        if clock is not None:
+            _unacked([clock], 1.0)
+        if n < expected:
+            raise CliError(f"played {played(n)}")
+        if unacked:
+            raise CliError(f"played {played(n)}, but the subscribers of {', '.join(unacked)} did not "
+                           f"acknowledge them all within {a.ack_timeout:g} s")
         print(f"played {n} messages from {a.bag}", flush=True)
 
 
@@ -926,28 +958,74 @@ def _publish_clock(pub: Any, t_ns: int) -> None:
     pub.publish(Clock(clock=Time(sec=sec, nanosec=nanosec)))
 
 
-def _play(ros: _Ros, pubs: dict[str, Any], messages: Any, rate: float, clock: Any, clock_hz: float | None) -> int:
+def _play(ros: _Ros, pubs: dict[str, Any], messages: Any, rate: float, clock: Any, clock_hz: float | None,
+          stall_s: float, played: Callable[[int], str]) -> int:
     """Publish the bag's messages with their timing (scaled by ``rate``); with ``clock``, /clock carries the bag's
     time: every 1 / ``clock_hz`` s between messages, and each message's own time just before it. Returns the
-    number of messages published."""
+    number of messages published; a bag that cannot be read further, or a publisher stalled for ``stall_s``, is a
+    CliError saying ``played(n)`` (``"n of N messages of BAG"``)."""
     t_wall0 = t_bag0 = None
     n = 0
-    for m in messages:
-        if t_bag0 is None:
-            t_bag0 = m.t_ns
-            t_wall0 = time.monotonic() + (1.0 / clock_hz if clock is not None else 0.0)  # a first tick goes first
-        due = t_wall0 + (m.t_ns - t_bag0) * 1e-9 / rate
-        while clock is not None and not ros.stopped and time.monotonic() < due:
-            _publish_clock(clock, min(m.t_ns, t_bag0 + int(max(0.0, time.monotonic() - t_wall0) * rate * 1e9)))
-            ros.sleep_until(min(due, time.monotonic() + 1.0 / clock_hz))
-        ros.sleep_until(due)
-        if ros.stopped:
-            break
-        if clock is not None:
-            _publish_clock(clock, m.t_ns)
-        pubs[m.topic].publish(m.data)
-        n += 1
+    try:
+        for m in messages:
+            if t_bag0 is None:
+                t_bag0 = m.t_ns
+                t_wall0 = time.monotonic() + (1.0 / clock_hz if clock is not None else 0.0)  # a first tick first
+            due = t_wall0 + (m.t_ns - t_bag0) * 1e-9 / rate
+            while clock is not None and not ros.stopped and time.monotonic() < due:
+                _publish_clock(clock, min(m.t_ns, t_bag0 + int(max(0.0, time.monotonic() - t_wall0) * rate * 1e9)))
+                ros.sleep_until(min(due, time.monotonic() + 1.0 / clock_hz))
+            ros.sleep_until(due)
+            if ros.stopped:
+                break
+            if clock is not None:
+                _publish_clock(clock, m.t_ns)
+            _publish(ros, pubs[m.topic], m.data, stall_s)
+            n += 1
+    except DrgmmError as exc:
+        raise CliError(f"played {played(n)}: {exc}") from None
     return n
+
+
+def _publish(ros: _Ros, pub: Any, data: bytes, stall_s: float) -> None:
+    """Publish ``data`` on ``pub``. A reliable player's writer keeps every message until each matched reader has
+    acknowledged it (:func:`drgmm_ros.bags.qos_from_rosbags`); when that history is full (a burst larger than the
+    DDS resource limits, 5000 samples in Fast DDS), ``publish`` fails after the writer's blocking time: wait for the
+    acknowledgements and publish again, for at most ``stall_s`` seconds."""
+    from rclpy.duration import Duration
+
+    try:
+        from rclpy._rclpy_pybind11 import RCLError
+    except ImportError:  # pragma: no cover - another rclpy layout
+        RCLError = RuntimeError  # noqa: N806
+    end = None
+    while True:
+        try:
+            pub.publish(data)
+            return
+        except RCLError as exc:
+            now = time.monotonic()
+            end = now + stall_s if end is None else end
+            if ros.stopped:
+                raise KeyboardInterrupt from None
+            if now >= end:
+                raise CliError(f"{pub.topic_name}: cannot publish for {stall_s:g} s ({_error_line(exc)})") from None
+            pub.wait_for_all_acked(Duration(seconds=min(0.5, end - now)))
+
+
+def _unacked(publishers: Sequence[Any], timeout: float) -> list[str]:
+    """Wait (at most ``timeout`` s in all) until every reliable publisher's messages are acknowledged by each of
+    its matched reliable subscribers; the topics still waiting."""
+    from rclpy.duration import Duration
+    from rclpy.qos import ReliabilityPolicy
+
+    end = time.monotonic() + timeout
+    out = []
+    for p in publishers:
+        if p.qos_profile.reliability == ReliabilityPolicy.RELIABLE and p.get_subscription_count() > 0:
+            if not p.wait_for_all_acked(Duration(seconds=max(0.0, end - time.monotonic()))):
+                out.append(p.topic_name)
+    return out
 
 
 def cmd_bag_info(a: argparse.Namespace) -> None:

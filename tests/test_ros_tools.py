@@ -24,6 +24,7 @@ from rosutil import (DEADLINE, REPO, SilentActionServer, ThreadedParticipant, dr
 
 import rclpy  # noqa: E402
 from rclpy.qos import QoSProfile  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
 from trajectory_msgs.msg import JointTrajectoryPoint  # noqa: E402
 
 from drgmm_ros import bags  # noqa: E402
@@ -508,6 +509,7 @@ def test_serialize_gives_the_bytes_dds_carries():
 def test_error_lines(tmp_path):
     (tmp_path / "not_a_bag").mkdir()
     bags.write_bag(tmp_path / "exists", [], types={"/a": "std_msgs/msg/String"})
+    one = bags.write_bag(tmp_path / "one", [("/a", String(data="x"), 1)])
     topic = f"{TOPIC_PREFIX}/nobody_publishes_this"
     unknown = tmp_path / "unknown_type"
     cases = [
@@ -518,7 +520,7 @@ def test_error_lines(tmp_path):
         (("bag", "play", tmp_path / "exists", "--rate", "0"), ("--rate",)),
         (("bag", "play", tmp_path / "exists", "--wait", "-1"), ("--wait must be >= 0",)),
         (("bag", "play", tmp_path / "exists", "--clock", "0"), ("--clock must be a positive rate",)),
-        (("bag", "play", tmp_path / "exists", "--wait-for-subscribers", "--wait", "0.5"),
+        (("bag", "play", one, "--wait-for-subscribers", "--wait", "0.5"),
          ("no subscriber on /a within 0.5 s",)),
         (("bag", "record", topic, "-o", unknown, "--discovery-timeout", "1"),
          ("unknown type of topic", topic, "--type")),
