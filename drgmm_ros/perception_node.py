@@ -4,39 +4,55 @@ Subscribes ``camera/image_raw`` (``sensor_msgs/Image``, sensor-data QoS; mono8, 
 mono16, 16UC1) and ``camera/camera_info`` (sensor-data QoS: compatible with reliable and best-effort cameras),
 finds the tags ``soup_plate``, ``apple_plate`` and ``head`` with :class:`drgmm_core.robot.vision.TagDetector` (any
 standard printed QR code, decoded by zxing-cpp in the whole frame, then in a region of interest around each tag's
-last place; corners refined to sub-pixel from the finder patterns), estimates each tag's pose with solvePnP
-(camera_info's K, D and ``distortion_model`` — plumb_bob, rational_polynomial, equidistant — or, with ``rectified``,
-its P; ``tag_size``), maps it to the table frame with ``T_table_cam`` and publishes, for every frame in which all
-three tags are seen:
+last place; corners refined to sub-pixel from the finder patterns), estimates each tag's pose in the camera with
+solvePnP (camera_info's K, D and ``distortion_model`` — plumb_bob, rational_polynomial, equidistant — or, with
+``rectified``, its P; ``tag_size``), maps it to the base frame with the camera's pose and publishes, for every
+frame in which all three tags are seen and the camera's pose is known:
 
 * ``drgmm/context`` (``drgmm_interfaces/Context``, reliable keep-last 10): values [soup_x, soup_y, apple_x, apple_y,
   head_x, head_y, choice] named ``drgmm_core.tasks.feeding.CONTEXT_NAMES`` (head = the mouth: the head tag's pose
   moved by ``head_offset``; choice 1 = soup, 2 = apple, from ``food``); header stamp = the image's (so that a
-  policy can tell a stale context from a fresh one), frame_id = ``table_frame`` (the robot base frame);
+  policy can tell a stale context from a fresh one), frame_id = the base frame;
 
 and for every frame (the tags seen, possibly none):
 
-* ``~/detections`` (``geometry_msgs/PoseArray``, frame ``table_frame``, the image's stamp): the poses of the
-  tags seen, in the order soup_plate, apple_plate, head (missing ones skipped; the markers name them);
-* ``~/markers`` (``visualization_msgs/MarkerArray``): a square and a label per tag seen (0.5 s lifetime).
+* ``~/detections`` (``geometry_msgs/PoseArray``, the image's stamp): the poses of the tags seen, in the order
+  soup_plate, apple_plate, head (missing ones skipped; the markers name them), in the base frame, or in the
+  image's frame while the camera's pose is unknown;
+* ``~/markers`` (``visualization_msgs/MarkerArray``, the same frame): a square and a label per tag seen (0.5 s
+  lifetime);
+* on ``/tf`` (``tf2_msgs/TFMessage``), with ``publish_tag_frames``: each tag seen as the frame
+  ``<tag_frame_prefix><payload>`` (``tag_soup_plate``, ``tag_apple_plate``, ``tag_head``), child of the image's
+  frame, at the image's stamp, as ROS tag detectors publish them.
+
+The base frame: ``base_frame``, or when it is empty the root link of the robot's URDF, taken from the latched
+``robot_description`` topic (``std_msgs/String``, as robot_state_publisher publishes it). The camera's pose: the
+transform from the image's ``header.frame_id`` to the base frame, looked up in TF (``/tf`` and ``/tf_static``;
+:class:`drgmm_ros.tf.TfBuffer`: tf2_ros where it is installed) at the image's stamp (a static transform holds at
+every time); where TF has none, the fallback ``T_table_cam`` when it is set. With no base frame, or no pose from
+either, the node publishes no context, says why in an error status (the frames it looked up and TF's answer) and
+logs it at most every ``warn_period`` s.
 
 ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``) every ``status_period`` s: ok / warn (tags missing) / error
-(no camera_info yet, bad messages) / stale (no image for ``stale_after`` s), with counters. A missing tag gives no
-context, a warning at most every ``warn_period`` s and a warn status. A QR code with another payload is ignored and
-logged once. A bad message (unsupported encoding, empty image, truncated data, an image that does not match
-camera_info, invalid camera_info or an unsupported distortion model, an image before any camera_info) is skipped with
-one log line (throttled per kind) and an error status; the node goes on.
+(no camera_info yet, no base frame or camera pose, bad messages) / stale (no image for ``stale_after`` s), with
+counters, the base frame, the camera frame and where its pose came from (``camera_pose``: tf, parameter, none). A
+missing tag gives no context, a warning at most every ``warn_period`` s and a warn status. A QR code with another
+payload is ignored and logged once. A bad message (unsupported encoding, empty image, truncated data, an image that
+does not match camera_info, invalid camera_info or an unsupported distortion model, an image before any
+camera_info) is skipped with one log line (throttled per kind) and an error status; the node goes on.
 
 The food: parameter ``food`` (soup|apple, settable at run time: ``ros2 param set /perception_node food apple``;
 anything else is rejected) and topic ``drgmm/food`` (``std_msgs/String``: a bad value is logged and ignored).
 
-``T_table_cam``: the camera pose in the table (robot base) frame, 16 floats of the 4 x 4 homogeneous matrix, row
-major (it maps camera coordinates, OpenCV convention x right / y down / z forward, to the table frame). It must
-be a rigid transform (orthonormal rotation, det +1, last row 0 0 0 1); write floats in YAML (1.0, not 1). The
-default is the simulated camera's pose (``drgmm_core.tasks.feeding.tags.feeding_camera``).
+``T_table_cam``: the fallback camera pose in the base frame, used only when TF has no transform for the image's
+frame: empty (the default: no fallback), or 16 numbers of the 4 x 4 homogeneous matrix, row major (it maps camera
+coordinates, OpenCV convention x right / y down / z forward, to the base frame). It must be a rigid transform
+(orthonormal rotation, det +1, last row 0 0 0 1). A calibrated camera is better given to TF, e.g. with
+``ros2 run tf2_ros static_transform_publisher`` (README).
 
 Names: the topics are relative (``camera/image_raw`` is ``/arm1/camera/image_raw`` under ``__ns:=/arm1``),
-``~/detections`` and ``~/markers`` the node's own; the status goes to the global ``/diagnostics``.
+``~/detections`` and ``~/markers`` the node's own; the status goes to the global ``/diagnostics``, TF to the global
+``/tf`` and ``/tf_static``.
 """
 
 from __future__ import annotations
@@ -46,7 +62,7 @@ from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import PoseArray
-from rcl_interfaces.msg import SetParametersResult
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import CameraInfo, Image
@@ -54,26 +70,35 @@ from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from drgmm_core.errors import DrgmmInputError
-from drgmm_core.robot import vision
+from drgmm_core.robot import frames, vision
 from drgmm_core.tasks.feeding import CONTEXT_NAMES, FOOD_CODES
 from drgmm_core.tasks.feeding import tags as feeding_tags
 
 from . import conversions as conv
 from .node_utils import StatusPublisher, ThrottledLog, choices_guard, declare, run, sensor_qos
+from .robot_description import DescriptionWatcher
+from .tf import Broadcaster, TfBuffer
 
 NODE_NAME = "perception_node"
 FOOD_CHOICES = tuple(FOOD_CODES)
+#: where the camera pose of a frame came from
+POSE_SOURCES = ("tf", "parameter", "none")
 
 
-def default_T_table_cam() -> list[float]:
-    return [float(v) for v in feeding_tags.feeding_camera().T_table_cam.reshape(-1)]
-
-
-def parse_T_table_cam(values: Any) -> np.ndarray:
-    """The 4 x 4 camera pose from 16 row-major floats; DrgmmInputError unless it is a rigid transform."""
-    v = np.asarray(list(values), float)
+def parse_T_table_cam(values: Any) -> np.ndarray | None:
+    """The 4 x 4 camera pose from 16 row-major numbers, None for none (empty); DrgmmInputError unless it is a
+    rigid transform."""
+    if values is None:
+        return None
+    try:
+        v = np.asarray(list(values), float)
+    except (TypeError, ValueError):
+        raise DrgmmInputError("T_table_cam must be empty or 16 numbers (4 x 4 row major)") from None
+    if v.size == 0:
+        return None
     if v.shape != (16,) or not np.all(np.isfinite(v)):
-        raise DrgmmInputError(f"T_table_cam must be 16 finite numbers (4 x 4 row major), got {len(v)} values")
+        raise DrgmmInputError(f"T_table_cam must be 16 finite numbers (4 x 4 row major) or empty, got {len(v)} "
+                              "values")
     T = v.reshape(4, 4)
     R = T[:3, :3]
     if not np.allclose(T[3], [0, 0, 0, 1], atol=1e-6):
@@ -96,10 +121,12 @@ class PerceptionNode(Node):
         conv.require_interfaces()
         self.tag_size = declare(self, "tag_size", float(feeding_tags.SIM_TAG_SIZE),
                                 "Printed side of each QR code without its quiet zone (m).", lo=0.005, hi=1.0)
-        self.T_table_cam = parse_T_table_cam(declare(
-            self, "T_table_cam", default_T_table_cam(),
-            "Camera pose in the table (robot base) frame: 4 x 4 homogeneous matrix, 16 floats row major, "
-            "mapping camera coordinates (OpenCV: x right, y down, z forward) to the table frame."))
+        # any array type (an empty default has no element type): the values are checked by parse_T_table_cam
+        self.declare_parameter("T_table_cam", [], ParameterDescriptor(
+            description="Fallback camera pose in the base frame, used when TF has no transform from the image's "
+            "frame to the base frame: empty = none, or the 4 x 4 homogeneous matrix, 16 numbers row major, mapping "
+            "camera coordinates (OpenCV: x right, y down, z forward) to the base frame.", dynamic_typing=True))
+        self.T_table_cam = parse_T_table_cam(self.get_parameter("T_table_cam").value)
         self.head_offset = parse_head_offset(declare(
             self, "head_offset", [float(v) for v in feeding_tags.HEAD_OFFSET],
             "Mouth position relative to the head tag, in the tag frame (x right, y up along the printed code, "
@@ -112,8 +139,13 @@ class PerceptionNode(Node):
                                    "kind (missing tags, bad messages).", lo=0.0, hi=3600.0)
         self.status_period = declare(self, "status_period", 1.0, "Seconds between two status messages on "
                                      "/diagnostics.", lo=0.05, hi=3600.0, read_only=True)
-        self.table_frame = declare(self, "table_frame", "table", "frame_id of the contexts, detections and "
-                                   "markers (the table = robot base frame).")
+        self.base_frame_param = declare(self, "base_frame", "", "The robot's base frame: frame_id of the contexts, "
+                                        "detections and markers, and the frame the camera's pose is looked up in; "
+                                        "empty = the root link of the URDF on robot_description.")
+        self.publish_tag_frames = declare(self, "publish_tag_frames", True, "Publish each tag seen as a TF frame "
+                                          "(child of the image's frame, on /tf at the image's stamp).")
+        self.tag_frame_prefix = declare(self, "tag_frame_prefix", "tag_", "Prefix of the tags' TF frames "
+                                        "(tag_ -> tag_soup_plate).")
         self.stale_after = declare(self, "stale_after", 5.0, "Seconds without an image after which the status "
                                    "turns STALE (the contexts it reported are out of date).", lo=0.05, hi=3600.0)
         self.rectified = declare(self, "rectified", False, "The images are rectified (an image_rect topic): use "
@@ -132,6 +164,11 @@ class PerceptionNode(Node):
         self._missing: list[str] = []
         self._proc_s: list[float] = []
         self._last_image: float | None = None  # monotonic time of the last image message
+        self.camera_frame = ""  # header.frame_id of the last image
+        self.pose_source = "none"  # where the last frame's camera pose came from (POSE_SOURCES)
+        self.tf = TfBuffer(self)
+        self.tf_out = Broadcaster(self)
+        self.description = DescriptionWatcher(self, float("inf"), on_description=self._on_description)
 
         self.pub_context = self.create_publisher(conv.Context, "drgmm/context", 10)
         self.pub_dets = self.create_publisher(PoseArray, "~/detections", 10)
@@ -144,7 +181,9 @@ class PerceptionNode(Node):
         self.create_subscription(String, "drgmm/food", self._on_food, 10)
         self.create_timer(float(self.status_period), self._publish_status)
         self.get_logger().info(f"waiting for {self.image_topic} and {self.info_topic}; tag size "
-                               f"{self.tag_size:g} m, food {self.food}")
+                               f"{self.tag_size:g} m, food {self.food}, base frame "
+                               f"{self.base_frame_param or 'the root link of ' + self.description.sub.topic_name}"
+                               f", TF by {self.tf.backend}")
 
     # ------------------------------------------------------------------ parameters
     @property
@@ -166,8 +205,6 @@ class PerceptionNode(Node):
         for p in params:
             if p.name == "T_table_cam":
                 self.T_table_cam = parse_T_table_cam(p.value)
-                if self.camera is not None:
-                    self.camera.T_table_cam = self.T_table_cam
             elif p.name == "head_offset":
                 self.head_offset = parse_head_offset(p.value)
             elif p.name == "tag_size":
@@ -177,13 +214,30 @@ class PerceptionNode(Node):
                 self.detector.full_search_every = int(p.value)
             elif p.name == "warn_period":
                 self.warn_period = self._log.period = float(p.value)
-            elif p.name == "table_frame":
-                self.table_frame = str(p.value)
+            elif p.name == "base_frame":
+                self.base_frame_param = str(p.value)
+            elif p.name == "publish_tag_frames":
+                self.publish_tag_frames = bool(p.value)
+            elif p.name == "tag_frame_prefix":
+                self.tag_frame_prefix = str(p.value)
             elif p.name == "stale_after":
                 self.stale_after = float(p.value)
             elif p.name == "food":
                 self.get_logger().info(f"food: {p.value}")
                 self.status.publish("ok", f"food: {p.value}", {"food": p.value})
+
+    def _on_description(self, xml: str) -> None:
+        root = self.description.root()
+        if root is None:
+            self._problem("description", "warn", f"{self.description.sub.topic_name}: a URDF without one root link; "
+                          "no base frame from it", throttle=False)
+        elif not self.base_frame_param:
+            self.get_logger().info(f"base frame: {root} (the root link of {self.description.sub.topic_name})")
+
+    @property
+    def base_frame(self) -> str | None:
+        """``base_frame``, else the root link of the last robot_description (None: neither)."""
+        return self.base_frame_param or self.description.root()
 
     def _on_food(self, msg: String) -> None:
         food = conv.string_from_msg(msg).strip()
@@ -204,6 +258,8 @@ class PerceptionNode(Node):
         return {**self.counts, "food": self.food, "missing_tags": ",".join(self._missing),
                 "unknown_payloads": ",".join(sorted(self._logged_unknown)),
                 "camera_info": self.camera is not None,
+                "base_frame": self.base_frame or "", "camera_frame": self.camera_frame,
+                "camera_pose": self.pose_source, "tf_backend": self.tf.backend,
                 "processing_ms_p50": f"{1e3 * np.median(proc):.1f}" if proc.size else "",
                 "max_fps": f"{1.0 / np.median(proc):.0f}" if proc.size else ""}
 
@@ -227,7 +283,7 @@ class PerceptionNode(Node):
             key = (msg.width, msg.height, msg.distortion_model, tuple(msg.k), tuple(msg.d), tuple(msg.p))
             if key == self._camera_info_key:
                 return
-            cam = conv.camera_from_msg(msg, self.T_table_cam, rectified=self.rectified)
+            cam = conv.camera_from_msg(msg, np.eye(4), rectified=self.rectified)
         except Exception as exc:
             self.counts["bad_messages"] += 1
             self._last_problem = ("error", f"camera_info ignored: {exc}")
@@ -266,8 +322,32 @@ class PerceptionNode(Node):
         finally:
             self._proc_s = self._proc_s[-200:] + [time.perf_counter() - t0]
 
+    def _camera_pose(self, msg: Image) -> tuple[np.ndarray | None, str, str]:
+        """The camera's pose in the base frame at the image's stamp: (pose or None, its source, why there is none)."""
+        base, frame = self.base_frame, msg.header.frame_id
+        if base is None:
+            return None, "none", (f"no base frame: base_frame is empty and no URDF has come on "
+                                  f"{self.description.sub.topic_name}")
+        if frame:
+            try:
+                return self.tf.lookup(base, frame, msg.header.stamp), "tf", ""
+            except frames.TransformError as exc:
+                why = (f"no transform from {frame!r} (the image's frame) to {base!r} at "
+                       f"{conv.time_from_msg(msg.header.stamp):.3f} s in TF: {exc}")
+        else:
+            why = "the image has no header.frame_id to look its camera pose up in TF"
+        if self.T_table_cam is not None:
+            return self.T_table_cam, "parameter", ""
+        return None, "none", why + "; and T_table_cam (the fallback) is empty"
+
     def _process(self, img: np.ndarray, msg: Image) -> None:
         camera = self.camera
+        T_base_cam, source, why = self._camera_pose(msg)
+        if source != self.pose_source and source != "none":
+            self.get_logger().info(f"camera pose of {msg.header.frame_id!r} in {self.base_frame!r}: "
+                                   + ("from TF" if source == "tf" else "the T_table_cam parameter (not in TF)"))
+        self.camera_frame, self.pose_source = msg.header.frame_id, source
+        camera.T_table_cam = np.eye(4) if T_base_cam is None else T_base_cam
         dets = self.detector.detect(img, camera)
         self.counts["frames"] += 1
         for payload in sorted(self.detector.unknown_payloads - self._logged_unknown):
@@ -276,10 +356,19 @@ class PerceptionNode(Node):
                                       f"(known: {', '.join(feeding_tags.TAGS)})")
         seen = [t for t in feeding_tags.TAGS if t in dets]
         stamp = msg.header.stamp
-        self.pub_dets.publish(conv.poses_to_msg([dets[t].T_table_tag for t in seen], self.table_frame, stamp))
+        if self.publish_tag_frames and msg.header.frame_id:
+            self.tf_out.send([conv.transform_to_msg(dets[t].T_cam_tag, msg.header.frame_id,
+                                                    self.tag_frame_prefix + t, stamp) for t in seen])
+        out_frame = msg.header.frame_id if T_base_cam is None else self.base_frame
+        self.pub_dets.publish(conv.poses_to_msg([dets[t].T_table_tag for t in seen], out_frame, stamp))
         self.pub_markers.publish(conv.tag_markers_to_msg(
-            [(t, dets[t].T_table_tag, self.detector.size_of(t)) for t in seen], self.table_frame, stamp))
+            [(t, dets[t].T_table_tag, self.detector.size_of(t)) for t in seen], out_frame, stamp))
         self._missing = [t for t in feeding_tags.TAGS if t not in dets]
+        if T_base_cam is None:
+            text = f"no context: {why}"
+            self._last_problem = ("error", text)
+            self._problem("no_pose", "error", text)
+            return
         if self._missing:
             self.counts["missing"] += 1
             text = f"no context: tag(s) {', '.join(self._missing)} not seen"
@@ -289,7 +378,7 @@ class PerceptionNode(Node):
         ctx = feeding_tags.context_from_detections(dets, self.food, self.head_offset)
         if ctx is None or not np.all(np.isfinite(ctx)):  # pragma: no cover - all tags are there
             return
-        self.pub_context.publish(conv.context_to_msg(ctx, CONTEXT_NAMES, stamp, self.table_frame))
+        self.pub_context.publish(conv.context_to_msg(ctx, CONTEXT_NAMES, stamp, self.base_frame))
         self.counts["contexts"] += 1
         self._last_problem = None
 

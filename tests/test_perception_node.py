@@ -3,9 +3,15 @@
 * A rosbag2 bag (MCAP, written with ``rosbags``) of camera frames recorded from camera_sim_node in a session
   fixture: for three episodes (a new scene on ``/sim/next_episode``, the food set on ``/drgmm/food``), the raw CDR
   records of ``/camera/image_raw`` and ``/camera/camera_info`` as they came over DDS, with the simulator's
-  ``/sim/context_truth`` and the food. About 11 MB: written to the test's temporary directory, never committed.
-* Replay: the records are published as they are (what ``ros2 bag play`` does), one frame at a time, into a
-  perception_node process; every frame gives a context within 5 mm of the ground truth, with its choice.
+  ``/sim/context_truth``, the food and its camera frames on ``/tf_static``. About 11 MB: written to the test's
+  temporary directory, never committed.
+* Replay: the records are published as they are (what ``ros2 bag play`` does; ``/tf_static`` latched), one frame
+  at a time, into a perception_node process with its shipped parameters (the camera pose from TF, the base frame
+  the root link of the URDF on ``/robot_description``); every frame gives a context within 5 mm of the ground
+  truth, with its choice.
+* TF: a moved camera (its pose on ``/tf_static``, a wrong fallback parameter) and a camera on a moving link (its
+  pose on ``/tf`` at two stamps, each frame matched by its stamp) give the right contexts; each tag seen is a frame
+  on ``/tf``; with no TF and no fallback there is no context and the status names the frames it looked for.
 * The bad-input matrix: an image before any camera_info, unsupported encoding, empty image, truncated data, a size
   that does not match camera_info, invalid camera_info, an image without tags, an unknown payload, a bad food on
   /drgmm/food, bad parameter values at run time (rejected) and at start (exit status 2, one line on stderr).
@@ -35,11 +41,14 @@ from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
 from std_msgs.msg import Empty, String  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
+from drgmm_core.robot import frames as F  # noqa: E402
 from drgmm_core.robot import vision as V  # noqa: E402
+from drgmm_core.sim.camera import SIM_BASE_FRAME, SIM_CAMERA_BODY_FRAME, SIM_CAMERA_FRAME, camera_frames  # noqa: E402
 from drgmm_core.tasks.feeding import CONTEXT_NAMES, random_scene  # noqa: E402
 from drgmm_core.tasks.feeding import tags as FT  # noqa: E402
 from drgmm_ros import bags  # noqa: E402
 from drgmm_ros import conversions as conv  # noqa: E402
+from drgmm_ros.tf import static_broadcaster_qos, static_listener_qos, tf_qos  # noqa: E402
 
 pytestmark = pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")
 
@@ -50,7 +59,8 @@ RELIABLE = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPol
 LATCHED = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=1,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 TOPIC_TYPES = {"/camera/image_raw": "sensor_msgs/msg/Image", "/camera/camera_info": "sensor_msgs/msg/CameraInfo",
-               "/sim/context_truth": "drgmm_interfaces/msg/Context", "/drgmm/food": "std_msgs/msg/String"}
+               "/sim/context_truth": "drgmm_interfaces/msg/Context", "/drgmm/food": "std_msgs/msg/String",
+               "/tf_static": "tf2_msgs/msg/TFMessage"}
 EPISODES = (("soup", 4), ("apple", 4), ("soup", 4))  # food, frames per episode
 
 
@@ -101,13 +111,15 @@ def sim_bag(tmp_path_factory) -> Path:
     n.create_subscription(CameraInfo, "/camera/camera_info", keep("/camera/camera_info"), qos_profile_sensor_data,
                           raw=True)
     n.create_subscription(conv.Context, "/sim/context_truth", keep("/sim/context_truth"), LATCHED, raw=True)
+    n.create_subscription(conv.TFMessage, "/tf_static", keep("/tf_static"), static_listener_qos(), raw=True)
     next_pub = n.create_publisher(Empty, "/sim/next_episode", RELIABLE)
     food_pub = n.create_publisher(String, "/drgmm/food", RELIABLE)
     segments = []  # (food, truth values, truth raw, [(info raw, image raw)])
     try:
         ros.until(lambda: sim.poll() is None and next_pub.get_subscription_count() > 0
-                  and food_pub.get_subscription_count() > 0 and any(e[0] == "/sim/context_truth" for e in events),
-                  "camera_sim_node and its first frame")
+                  and food_pub.get_subscription_count() > 0 and any(e[0] == "/sim/context_truth" for e in events)
+                  and any(e[0] == "/tf_static" for e in events), "camera_sim_node, its frames and its first frame")
+        tf_static = next(e[1] for e in events if e[0] == "/tf_static")
         previous = None
         for k, (food, frames) in enumerate(EPISODES):
             start = len(events)
@@ -143,6 +155,7 @@ def sim_bag(tmp_path_factory) -> Path:
     with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as w:
         conns = {t: w.add_connection(t, m, typestore=typestore) for t, m in TOPIC_TYPES.items()}
         t_ns = 1_000_000_000
+        w.write(conns["/tf_static"], t_ns - 1_000_000, tf_static)
         for food, _truth, truth_raw, frames in segments:
             for topic, raw in (("/drgmm/food", bytes(serialize_message(conv.string_to_msg(food)))),
                                ("/sim/context_truth", truth_raw)):
@@ -177,6 +190,7 @@ def test_the_bag_holds_the_recorded_episodes(sim_bag):
     n_frames = sum(f for _, f in EPISODES)
     assert counts["/camera/image_raw"] == counts["/camera/camera_info"] == n_frames
     assert counts["/sim/context_truth"] == counts["/drgmm/food"] == len(EPISODES)
+    assert counts["/tf_static"] == 1
     records = read_bag(sim_bag)
     truths = [truth_values(raw) for t, raw in records if t == "/sim/context_truth"]
     assert [t[6] for t in truths] == [FOOD_CODE[f] for f, _ in EPISODES]
@@ -188,6 +202,16 @@ def test_the_bag_holds_the_recorded_episodes(sim_bag):
     info = deserialize_message(next(raw for t, raw in records if t == "/camera/camera_info"), CameraInfo)
     cam = conv.camera_from_msg(info, np.eye(4))
     np.testing.assert_allclose(cam.K, FT.feeding_camera().K)
+    # the camera's frames: the image's frame in camera_link in panda_link0, the simulated camera's pose
+    assert img.header.frame_id == info.header.frame_id == SIM_CAMERA_FRAME
+    tf = deserialize_message(next(raw for t, raw in records if t == "/tf_static"), conv.TFMessage)
+    tree = F.TransformTree()
+    for t in tf.transforms:
+        parent, child, stamp, trans, quat = conv.transform_from_msg(t)
+        tree.set_transform(parent, child, trans, quat, stamp, static=True)
+    assert tree.parent(SIM_CAMERA_FRAME) == SIM_CAMERA_BODY_FRAME and tree.parent(SIM_CAMERA_BODY_FRAME) == SIM_BASE_FRAME
+    np.testing.assert_allclose(tree.lookup(SIM_BASE_FRAME, SIM_CAMERA_FRAME), FT.feeding_camera().T_table_cam,
+                               atol=1e-9)
 
 
 # ============================================================================ replay into the perception node
@@ -209,6 +233,12 @@ class Probe(Ros):
         self.image_pub = n.create_publisher(Image, "/camera/image_raw", qos_profile_sensor_data)
         self.info_pub = n.create_publisher(CameraInfo, "/camera/camera_info", qos_profile_sensor_data)
         self.food_pub = n.create_publisher(String, "/drgmm/food", RELIABLE)
+        # TF as a static broadcaster and a robot_state_publisher publish it
+        self.tf_static_pub = n.create_publisher(conv.TFMessage, "/tf_static", static_broadcaster_qos())
+        self.tf_pub = n.create_publisher(conv.TFMessage, "/tf", tf_qos())
+        self.tf: list = []  # every TransformStamped on /tf
+        n.create_subscription(conv.TFMessage, "/tf", lambda m: self.tf.extend(m.transforms), tf_qos())
+        self.description_pub = n.create_publisher(String, "/robot_description", LATCHED)
         self.resent = 0  # frames published again (best effort: lost on the way)
 
     def connected(self, proc) -> None:
@@ -217,7 +247,29 @@ class Probe(Ros):
                    and self.food_pub.get_subscription_count() > 0
                    and self.node.count_publishers("/drgmm/context") > 0
                    and self.node.count_publishers("/diagnostics") > 0
-                   and self.node.count_publishers("/perception_node/detections") > 0, "perception_node's topics")
+                   and self.node.count_publishers("/perception_node/detections") > 0
+                   and self.tf_static_pub.get_subscription_count() > 0, "perception_node's topics")
+
+    def context_of(self, stamp, timeout: float = 5.0):
+        """The context stamped ``stamp`` (the image's), waited for."""
+        t = conv.time_from_msg(stamp)
+        self.until(lambda: any(c.stamp == t for c in self.contexts), f"the context stamped {t}", timeout)
+        return next(c for c in self.contexts if c.stamp == t)
+
+    def frame_context(self, image: bytes | Image, info: bytes | CameraInfo | None = None, tries: int = 5):
+        """(detections, context) of a frame, sent again until its context comes: /tf_static is latched but may
+        reach the node after the first frames (those give no context: no camera pose)."""
+        img = deserialize_message(image, Image) if isinstance(image, bytes) else image
+        for _ in range(tries):
+            dets = self.frame(image, info)
+            try:
+                return dets, self.context_of(img.header.stamp, 2.0)
+            except AssertionError:
+                self.resent += 1
+        raise AssertionError(f"no context for the frame stamped {conv.time_from_msg(img.header.stamp)}")
+
+    def status_values(self, since: int = 0) -> list[dict]:
+        return [s[3] for s in self.status[since:]]
 
     def statuses(self, since: int = 0, level: str | None = None) -> list[tuple[str, str, str, dict]]:
         return [s for s in self.status[since:] if level is None or s[1] == level]
@@ -249,19 +301,35 @@ def probe():
     p.close()
 
 
+#: the base frame and the fallback camera pose as parameters (the simulated camera's pose): frames whose frame_id TF
+#: does not know (``camera``, conversions' default) get contexts
+FALLBACK = ("-p", f"base_frame:={SIM_BASE_FRAME}",
+            "-p", f"T_table_cam:={[float(v) for v in FT.feeding_camera().T_table_cam.reshape(-1)]}")
+
+
 def _perception(tmp_path: Path, *extra: str):
     return start_node("perception_node", "--params-file", str(CONFIG / "perception.yaml"), *extra,
                       log=tmp_path / "perception.log")
 
 
 def test_bag_replay_gives_the_context_within_5mm(sim_bag, probe, tmp_path):
+    """The shipped parameters: the camera's pose from the bag's /tf_static, the base frame the root link of the
+    Panda's URDF on /robot_description."""
+    from drgmm_ros.node_utils import default_urdf_path
+
     proc = _perception(tmp_path)
     try:
         probe.connected(proc)
-        truth, food, worst = None, "soup", 0.0
+        n_st = len(probe.status)
+        probe.description_pub.publish(String(data=Path(default_urdf_path()).read_text()))
         records = read_bag(sim_bag)
+        assert records[0][0] == "/tf_static"  # the bag's first record, played first
+        probe.tf_static_pub.publish(records[0][1])
+        probe.until(lambda: any(v.get("base_frame") == SIM_BASE_FRAME for v in probe.status_values(n_st)),
+                    "the base frame from /robot_description")
+        truth, food, worst = None, "soup", 0.0
         info = None
-        for topic, raw in records:
+        for topic, raw in records[1:]:
             if topic == "/sim/context_truth":
                 truth = truth_values(raw)
             elif topic == "/drgmm/food":
@@ -274,31 +342,30 @@ def test_bag_replay_gives_the_context_within_5mm(sim_bag, probe, tmp_path):
             elif topic == "/camera/camera_info":
                 info = raw
             elif topic == "/camera/image_raw":
-                n_ctx = len(probe.contexts)
-                dets = probe.frame(raw, info)
-                probe.until(lambda: len(probe.contexts) == n_ctx + 1, "the context of a frame", 5.0)
-                c = probe.contexts[-1]
+                img = deserialize_message(raw, Image)
+                dets, c = probe.frame_context(raw, info)
                 ctx = c.values
                 assert c.names == CONTEXT_NAMES
-                img = deserialize_message(raw, Image)
                 assert c.stamp == conv.time_from_msg(img.header.stamp) > 0  # the image's: a stale one can be told
-                assert c.frame_id == "table"  # the base frame (table_frame)
+                assert c.frame_id == SIM_BASE_FRAME  # the base frame: the URDF's root link
                 assert ctx[6] == truth[6] == FOOD_CODE[food]
                 err = float(np.max(np.abs(ctx[:6] - truth[:6])))
                 assert err < TOL, f"context error {err * 1000:.2f} mm"
                 worst = max(worst, err)
                 # the detections: the three tags, table frame, soup and apple plates at their truth
-                assert dets.header.frame_id == "table" and len(dets.poses) == 3
+                assert dets.header.frame_id == SIM_BASE_FRAME and len(dets.poses) == 3
                 poses = conv.poses_from_msg(dets)
                 np.testing.assert_allclose([poses[0][0, 3], poses[0][1, 3], poses[1][0, 3], poses[1][1, 3]],
                                            truth[:4], atol=TOL)
-        assert len(probe.contexts) == sum(f for _, f in EPISODES)
+        assert len({c.stamp for c in probe.contexts}) == sum(f for _, f in EPISODES)
         print(f"\nbag replay: {len(probe.contexts)} frames, worst context error {worst * 1000:.2f} mm, "
               f"{probe.resent} frames sent again")
         probe.until(lambda: bool(probe.markers), "markers")
         tags = conv.tag_markers_from_msg(probe.markers[-1])
         assert [t[0] for t in tags] == list(FT.TAGS) and all(abs(t[2] - FT.SIM_TAG_SIZE) < 1e-12 for t in tags)
         probe.until(lambda: any(s[1] == "ok" and s[2] == "all tags seen" for s in probe.statuses()), "an ok status")
+        ok = next(s[3] for s in probe.statuses() if s[1] == "ok" and s[2] == "all tags seen")
+        assert (ok["camera_pose"], ok["base_frame"], ok["camera_frame"]) == ("tf", SIM_BASE_FRAME, SIM_CAMERA_FRAME)
         assert proc.poll() is None
     finally:
         assert stop_node(proc) == 0
@@ -306,7 +373,7 @@ def test_bag_replay_gives_the_context_within_5mm(sim_bag, probe, tmp_path):
 
 def test_the_status_turns_stale_when_images_stop_and_recovers(probe, tmp_path):
     rng = np.random.default_rng(5)
-    proc = _perception(tmp_path, "-p", "status_period:=0.1", "-p", "stale_after:=0.5")
+    proc = _perception(tmp_path, *FALLBACK, "-p", "status_period:=0.1", "-p", "stale_after:=0.5")
     try:
         probe.connected(proc)
         _, image, info = _scene_frame(rng, stamp_s=1)
@@ -318,6 +385,174 @@ def test_the_status_turns_stale_when_images_stop_and_recovers(probe, tmp_path):
         probe.frame(image)
         n1 = len(probe.status)
         probe.until(lambda: any(s[1] != "stale" for s in probe.statuses(n1)), "a fresh status after the new image")
+        assert proc.poll() is None
+    finally:
+        assert stop_node(proc) == 0
+
+
+# ============================================================================ the camera's pose from TF
+def _visible_scene(rng, *cameras):
+    """A random scene whose three tags every camera sees (the core detector, on a noise-free rendering)."""
+    for _ in range(50):
+        scene = random_scene(rng)
+        if all(len(FT.feeding_detector(FT.SIM_TAG_SIZE).detect(FT.render_feeding_scene(c, scene, rng, noise=0.0),
+                                                               c)) == 3 for c in cameras):
+            return scene
+    raise AssertionError("no scene with every tag in view")
+
+
+def _static_camera(stamp, T_base_optical, base=SIM_BASE_FRAME, body=SIM_CAMERA_BODY_FRAME, optical=SIM_CAMERA_FRAME):
+    """The /tf_static message of a camera driver plus its calibration: body in base, optical in body."""
+    T_body, T_optical = camera_frames(T_base_optical)
+    return conv.tf_message_to_msg([conv.transform_to_msg(T_body, base, body, stamp),
+                                   conv.transform_to_msg(T_optical, body, optical, stamp)])
+
+
+def _camera_frame(cam, scene, rng, stamp_s: float, frame_id: str = SIM_CAMERA_FRAME):
+    img = FT.render_feeding_scene(cam, scene, rng)
+    return (conv.image_to_msg(img, "mono8", conv.time_to_msg(stamp_s), frame_id),
+            conv.camera_info_to_msg(cam, conv.time_to_msg(stamp_s), frame_id))
+
+
+def _context_error(ctx, scene) -> float:
+    return float(np.max(np.abs(ctx.values[:6] - scene.context("soup")[:6])))
+
+
+def test_a_moved_camera_gives_the_right_context_from_tf_static_and_each_tag_is_a_tf_frame(probe, tmp_path):
+    """The camera 27 cm from the simulator's pose, said by /tf_static; then the T_table_cam fallback set to the old
+    pose: TF still wins (the fallback's contexts would be centimetres off). Each tag seen is a frame on /tf, child of the
+    image's frame at its stamp, where the detection is."""
+    rng = np.random.default_rng(8)
+    moved = V.Camera.looking_at([0.1, 0.25, 1.05], FT.SIM_CAMERA_TARGET, 1280, 720, FT.SIM_CAMERA_FOV_X)
+    assert np.linalg.norm(moved.T_table_cam[:3, 3] - FT.feeding_camera().T_table_cam[:3, 3]) > 0.25
+    scene = _visible_scene(rng, moved, FT.feeding_camera())
+    probe.tf_static_pub.publish(_static_camera(conv.time_to_msg(1.0), moved.T_table_cam))
+    proc = _perception(tmp_path, "-p", f"base_frame:={SIM_BASE_FRAME}", "-p", "status_period:=0.2")
+    try:
+        probe.connected(proc)
+        client = AsyncParameterClient(probe.node, "perception_node")
+        assert client.wait_for_services(timeout_sec=DEADLINE)
+        # the old pose (the fallback) applied to the moved camera's image: what a parameter-only node would say
+        wrong = FT.context_from_detections(
+            FT.feeding_detector(FT.SIM_TAG_SIZE).detect(FT.render_feeding_scene(moved, scene, rng), FT.feeding_camera()),
+            "soup", FT.HEAD_OFFSET)
+        assert np.max(np.abs(wrong[:6] - scene.context("soup")[:6])) > 0.05
+        stamps = []
+        for k in range(3):
+            if k == 1:  # the fallback: the old pose; TF has the image's frame, so it is not used
+                future = client.set_parameters([Parameter(
+                    "T_table_cam", value=[float(v) for v in FT.feeding_camera().T_table_cam.reshape(-1)])])
+                probe.until(future.done, "set T_table_cam")
+                assert future.result().results[0].successful
+            image, info = _camera_frame(moved, scene, rng, 500.0 + k)
+            stamps.append(image.header.stamp)
+            dets, c = probe.frame_context(image, info)
+            assert c.frame_id == dets.header.frame_id == SIM_BASE_FRAME
+            assert _context_error(c, scene) < TOL, f"context error {_context_error(c, scene) * 1000:.1f} mm"
+        n0 = len(probe.status)
+        probe.until(lambda: any(v.get("camera_pose") == "tf" for v in probe.status_values(n0)), "camera_pose tf")
+        # the tags on /tf at the last frame's stamp, children of the optical frame
+        last = stamps[-1]
+        names = {f"tag_{t}" for t in FT.TAGS}
+
+        def tags_at(stamp):
+            return {t.child_frame_id: t for t in probe.tf if t.header.stamp == stamp and t.child_frame_id in names}
+
+        probe.until(lambda: len(tags_at(last)) == 3, "the three tag frames on /tf")
+        poses = dict(zip(FT.TAGS, conv.poses_from_msg(dets)))
+        for tag, t in tags_at(last).items():
+            assert t.header.frame_id == SIM_CAMERA_FRAME
+            _, _, _, trans, quat = conv.transform_from_msg(t)
+            T_base_tag = moved.T_table_cam @ F.matrix_from_tq(trans, quat)
+            np.testing.assert_allclose(T_base_tag, poses[tag.removeprefix("tag_")], atol=1e-6)
+        np.testing.assert_allclose([poses["soup_plate"][0, 3], poses["soup_plate"][1, 3]], scene.soup_xy, atol=TOL)
+        assert proc.poll() is None
+    finally:
+        assert stop_node(proc) == 0
+
+
+def test_a_camera_on_a_moving_link_is_looked_up_at_each_frames_stamp(probe, tmp_path):
+    """The camera's link on /tf at two stamps with two poses (a camera on the arm), its optical frame on
+    /tf_static; frames at both stamps, sent after both poses: each context is right, so each frame was mapped with
+    the pose of its own stamp (the latest pose would put the first one centimetres off). A frame at a stamp TF
+    does not cover gives no context and an error status that says why."""
+    rng = np.random.default_rng(3)
+    cams = [V.Camera.looking_at(eye, FT.SIM_CAMERA_TARGET, 1280, 720, FT.SIM_CAMERA_FOV_X)
+            for eye in ([0.0, 0.0, 1.1], [-0.05, 0.15, 1.15])]
+    scene = _visible_scene(rng, *cams)
+    body, optical = "wrist_camera_link", "wrist_camera_optical_frame"
+    probe.tf_static_pub.publish(conv.tf_message_to_msg(
+        [conv.transform_to_msg(F.OPTICAL_IN_BODY, body, optical, conv.time_to_msg(1.0))]))
+    proc = _perception(tmp_path, "-p", f"base_frame:={SIM_BASE_FRAME}", "-p", "warn_period:=0.0")
+    try:
+        probe.connected(proc)
+        probe.until(lambda: probe.tf_pub.get_subscription_count() > 0, "perception_node's /tf subscription")
+        stamps = (700.0, 700.5)
+        for cam, t in zip(cams, stamps):
+            T_body = camera_frames(cam.T_table_cam)[0]
+            probe.tf_pub.publish(conv.tf_message_to_msg(
+                [conv.transform_to_msg(T_body, SIM_BASE_FRAME, body, conv.time_to_msg(t))]))
+        for cam, t in zip(cams, stamps):
+            image, info = _camera_frame(cam, scene, rng, t, optical)
+            _, c = probe.frame_context(image, info)  # sent again while /tf has not reached the node
+            assert _context_error(c, scene) < TOL, f"{t}: context error {_context_error(c, scene) * 1000:.1f} mm"
+        # a stamp past the link's last pose: extrapolation, no context, the status says so
+        n_st, n_ctx = len(probe.status), len(probe.contexts)
+        image, info = _camera_frame(cams[1], scene, rng, 702.0, optical)
+        probe.frame(image, info)
+        probe.until(lambda: any(s[1] == "error" and "no context" in s[2] and repr(optical) in s[2]
+                                and "extrapolation into the future" in s[2] for s in probe.statuses(n_st)),
+                    "an error status naming the extrapolation")
+        assert len(probe.contexts) == n_ctx
+        assert proc.poll() is None
+    finally:
+        assert stop_node(proc) == 0
+
+
+def test_without_tf_or_fallback_there_is_no_context_and_the_status_says_why(probe, tmp_path):
+    """No base frame (no URDF, base_frame empty): no context, the status says so. A base frame but no transform
+    for the image's frame and an empty T_table_cam: no context, the status names both frames; detections stay in
+    the image's frame. Setting T_table_cam at run time: contexts (camera_pose parameter); emptying it: none again."""
+    rng = np.random.default_rng(4)
+    cam = FT.feeding_camera()
+    scene = _visible_scene(rng, cam)
+    stamp = iter(np.arange(800.0, 900.0))
+    proc = _perception(tmp_path, "-p", "warn_period:=0.0", "-p", "status_period:=0.2")
+
+    def no_context(expect: list[str]) -> None:
+        n_st, n_ctx = len(probe.status), len(probe.contexts)
+        image, info = _camera_frame(cam, scene, rng, next(stamp))
+        dets = probe.frame(image, info)
+        assert dets.header.frame_id == SIM_CAMERA_FRAME and len(dets.poses) == 3  # in the camera's frame
+        probe.until(lambda: any(s[1] == "error" and all(e in s[2] for e in expect) for s in probe.statuses(n_st)),
+                    f"an error status with {expect}")
+        assert len(probe.contexts) == n_ctx
+        assert any(v.get("camera_pose") == "none" for v in probe.status_values(n_st))
+
+    try:
+        probe.connected(proc)
+        no_context(["no context", "no base frame", "/robot_description"])
+        client = AsyncParameterClient(probe.node, "perception_node")
+        assert client.wait_for_services(timeout_sec=DEADLINE)
+
+        def set_param(name, value) -> None:
+            future = client.set_parameters([Parameter(name, value=value)])
+            probe.until(future.done, f"set {name}")
+            assert future.result().results[0].successful, future.result().results[0].reason
+
+        set_param("base_frame", SIM_BASE_FRAME)
+        no_context(["no context", f"no transform from {SIM_CAMERA_FRAME!r}", repr(SIM_BASE_FRAME),
+                    "T_table_cam (the fallback) is empty"])
+        set_param("T_table_cam", [float(v) for v in cam.T_table_cam.reshape(-1)])
+        n_st = len(probe.status)
+        image, info = _camera_frame(cam, scene, rng, next(stamp))
+        probe.frame(image, info)
+        c = probe.context_of(image.header.stamp)
+        assert c.frame_id == SIM_BASE_FRAME and _context_error(c, scene) < TOL
+        probe.until(lambda: any(v.get("camera_pose") == "parameter" for v in probe.status_values(n_st)),
+                    "camera_pose parameter")
+        set_param("T_table_cam", [])
+        no_context(["no context", "T_table_cam (the fallback) is empty"])
         assert proc.poll() is None
     finally:
         assert stop_node(proc) == 0
@@ -339,7 +574,7 @@ def test_bad_inputs_are_skipped_with_a_status_and_the_node_stays_up(probe, tmp_p
     from test_vision import free_spot
 
     rng = np.random.default_rng(21)
-    proc = _perception(tmp_path, "-p", "warn_period:=0.0")
+    proc = _perception(tmp_path, *FALLBACK, "-p", "warn_period:=0.0")
     log = tmp_path / "perception.log"
     stamp = iter(range(1, 1000))
 
@@ -369,10 +604,8 @@ def test_bad_inputs_are_skipped_with_a_status_and_the_node_stays_up(probe, tmp_p
         assert proc.poll() is None
 
     def good(scene, msg: Image) -> np.ndarray:
-        n_ctx = len(probe.contexts)
         probe.frame(msg, info)
-        probe.until(lambda: len(probe.contexts) == n_ctx + 1, "a context")
-        ctx = probe.contexts[-1].values
+        ctx = probe.context_of(msg.header.stamp).values  # by its stamp: a late context of a re-sent frame is not it
         assert np.max(np.abs(ctx[:6] - scene.context("soup")[:6])) < TOL
         return ctx
 
@@ -511,7 +744,7 @@ def test_camera_sim_episodes_food_and_encoding(tmp_path):
         assert img.shape == (720, 1280, 3) and images[-1].encoding == "bgr8"
         assert np.array_equal(img[:, :, 0], img[:, :, 2])  # grey in three channels
         cam = conv.camera_from_msg(infos[-1], np.eye(4))
-        assert (cam.width, cam.height) == (1280, 720) and infos[-1].header.frame_id == "camera"
+        assert (cam.width, cam.height) == (1280, 720) and infos[-1].header.frame_id == SIM_CAMERA_FRAME
         eps = [int(v["episode"]) for _name, _lvl, _msg, v in status]
         assert eps == sorted(eps) and len(eps) >= 2
         assert sim.poll() is None

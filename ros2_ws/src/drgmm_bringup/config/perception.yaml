@@ -1,20 +1,20 @@
 # perception_node parameters (drgmm_ros/perception_node.py; detection in drgmm_core/robot/vision.py, the feeding tags in drgmm_core/tasks/feeding/tags.py).
 # Run-time changeable (ros2 param set /perception_node NAME VALUE, validated): food, tag_size, T_table_cam,
-# head_offset, full_search_every, warn_period, table_frame, stale_after. status_period is read-only.
+# head_offset, full_search_every, warn_period, base_frame, publish_tag_frames, tag_frame_prefix, stale_after.
+# status_period is read-only.
 # Override on the command line, e.g.
 #   ros2 run drgmm_ros perception_node --ros-args --params-file perception.yaml -p food:=apple
 /**/perception_node:
   ros__parameters:
     # printed side of each QR code without its quiet zone (the white border) in m, [0.005, 1.0]
     tag_size: 0.08
-    # camera pose in the table (= robot base) frame: the 4 x 4 homogeneous matrix, 16 floats, ROW MAJOR, mapping
-    # camera coordinates (OpenCV: x right, y down, z forward) to the table frame. Must be rigid (orthonormal
-    # rotation, det +1, last row 0 0 0 1). Write floats (1.0, not 1). These values are the simulated camera
-    # (camera_sim.yaml: eye [0, 0, 1.1] looking at [0.6, 0, 0.1]); for a real camera put its calibrated pose here.
-    T_table_cam: [0.0, -0.857492925713, 0.514495755428, 0.0,
-                  -1.0, 0.0, 0.0, 0.0,
-                  0.0, -0.514495755428, -0.857492925713, 1.1,
-                  0.0, 0.0, 0.0, 1.0]
+    # the camera's pose comes from TF: the transform from the image's header.frame_id to base_frame (/tf_static,
+    # /tf), e.g. a camera driver's frames plus `ros2 run tf2_ros static_transform_publisher` for the calibrated
+    # camera_link. T_table_cam is the fallback used only when TF has none: [] (none) or the pose of the image's frame
+    # in base_frame, a 4 x 4 homogeneous matrix, 16 floats, ROW MAJOR, mapping camera coordinates (OpenCV: x right,
+    # y down, z forward) to base_frame; rigid (orthonormal rotation, det +1, last row 0 0 0 1); write floats (1.0).
+    # With neither, no context: the status says which frames were looked up.
+    T_table_cam: []
     # mouth position relative to the head tag, in the tag frame (x right, y up along the printed code, z out of
     # its face), m, |offset| <= 1. The simulator puts the tag 0.1 m above the mouth.
     head_offset: [0.0, -0.1, 0.0]
@@ -26,9 +26,14 @@
     warn_period: 2.0
     # seconds between two status messages on /diagnostics, [0.05, 3600]
     status_period: 1.0
-    # frame_id of the contexts on drgmm/context (drgmm_interfaces/Context, stamped with the image's stamp), of
-    # ~/detections and ~/markers (/perception_node/detections, .../markers): the robot base frame
-    table_frame: "table"
+    # the robot base frame: frame_id of the contexts on drgmm/context (drgmm_interfaces/Context, stamped with the
+    # image's stamp), of ~/detections and ~/markers (/perception_node/detections, .../markers), and the frame the
+    # camera's pose is looked up in. "" = the root link of the URDF on robot_description (latched, as
+    # robot_state_publisher publishes it; the simulated arm publishes the Panda's, root panda_link0)
+    base_frame: ""
+    # each tag seen as a TF frame on /tf (child of the image's frame, at its stamp): tag_frame_prefix + payload
+    publish_tag_frames: true
+    tag_frame_prefix: "tag_"
     # seconds without an image after which the status turns STALE, [0.05, 3600]
     stale_after: 5.0
     # the images are rectified (an image_rect topic): camera_info's P is the camera, no distortion; false: K, D and
