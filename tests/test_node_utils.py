@@ -191,10 +191,10 @@ def _tool_fk(robot_yaml) -> dict:
         out = {{}}
         for name, cls, own in (("policy", PolicyNode, {str(CONFIG / "policy.yaml")!r}),
                                ("executor", ExecutorSimNode, {str(CONFIG / "executor_sim.yaml")!r})):
-            rclpy.init(args={args!r} + ["--params-file", own])
+            rclpy.init(args={args!r} + ["--params-file", own, "-p", "robot_description_timeout:=0.0"])
             n = cls()
             if name == "policy":
-                n.trigger_configure()  # a managed node: it builds its robot when configured
+                n.trigger_configure()  # a managed node: it builds its robot when configured (no topic wait)
             robot = n.robot if name == "policy" else n.core.feeding.robot
             out[name] = {{"frame": robot.frame, "T": robot.fk_matrix(q).tolist()}}
             n.destroy_node()
