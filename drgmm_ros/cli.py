@@ -13,7 +13,7 @@ bags are rosbag2 bags that ``ros2 bag play`` reads):
     drgmm bag record TOPIC... -o BAG [--duration S | --count N] [--storage mcap|sqlite3] [--type [TOPIC=]TYPE]
                      [-n NS]
     drgmm bag play BAG [--rate R] [--topics T...] [--remap FROM:=TO] [--wait S] [--wait-for-subscribers]
-                   [--clock [HZ]] [-n NS]
+                   [--clock [HZ]] [--ack-timeout S] [-n NS]
     drgmm bag info BAG [--json]
     drgmm demo [--episodes 30] [--out build/demo] [--batch-size 10] [--seed S] [--model NAME|FILE]
     drgmm demos from-bag BAG -o DEMOS.npz [--joint-states TOPIC] [--context TOPIC] [--rest-velocity V]
@@ -37,7 +37,9 @@ policy started with ``__ns:=/arm1`` on ``/arm1/drgmm/context``; an absolute name
 recorded (``--remap FROM:=TO`` with TO resolved in the namespace moves a topic elsewhere); before its first message
 it waits (up to ``--wait`` s) until its publishers have matched every subscriber the graph shows
 (:func:`_wait_matched`), so that the nodes already running get every message, and ``--clock [HZ]`` publishes
-``/clock`` with the bag's time (for nodes run with ``use_sim_time``). ``drgmm act`` sends one
+``/clock`` with the bag's time (for nodes run with ``use_sim_time``). It plays every message of the selected
+topics (:class:`drgmm_ros.bags.Bag`: any rosbag2 bag, Foxy to Jazzy), reliable topics keep-all until each matched
+reader has acknowledged; fewer, or unacknowledged, is exit 2 naming how many of how many. ``drgmm act`` sends one
 ``drgmm_interfaces/action/Act`` goal to ``<node>/act`` (``policy_node/act``, so ``/arm1/policy_node/act`` with
 ``-n /arm1``): no ``--context`` = the policy's latest context; ``--dry-run`` = plan only; it prints the feedback and
 the result and exits 0 when the policy acted, 1 when it answered with no action (or refused the goal, e.g. busy).
@@ -860,6 +862,9 @@ def cmd_bag_play(a: argparse.Namespace) -> None:
             raise CliError(f"topic {', '.join(missing)} is not in bag {a.bag} (it has {', '.join(bag.topics)})")
         remap = _remaps(a.remap, ros.resolve)
         expected = sum(bag.topics[t].count for t in selected)
+        if bag.metadata_message_count != bag.message_count:
+            print(f"drgmm: warning: {a.bag}: metadata.yaml counts {bag.metadata_message_count} messages, its "
+                  f"storage files hold {bag.message_count}; playing the storage's", file=sys.stderr, flush=True)
         if expected == 0:
             print(f"bag {a.bag} holds no messages{' of ' + ', '.join(selected) if a.topics else ''}: "
                   "nothing to play", flush=True)
@@ -1037,7 +1042,8 @@ def cmd_bag_info(a: argparse.Namespace) -> None:
         out["topics"] = {t: {"type": d["type"], "count": d["count"]} for t, d in info["topics"].items()}
         print(json.dumps(out))
         return
-    print(f"bag: {info['path']} ({info['storage']})\nduration: {info['duration_ns'] * 1e-9:.3f} s\n"
+    print(f"bag: {info['path']} ({info['storage']}, metadata version {info['version']}, {info['files']} "
+          f"file{'s' if info['files'] != 1 else ''})\nduration: {info['duration_ns'] * 1e-9:.3f} s\n"
           f"messages: {info['message_count']}")
     for t, d in info["topics"].items():
         print(f"  {t}  {d['type']}  {d['count']}")

@@ -429,21 +429,28 @@ def test_play_errors_and_empty_bags(tmp_path):
                                 [[(0, T0, 0), (1, T0 + 1, b"\x00\x01\x00\x00\x01\x00\x00\x00")]])
     missing = write_rosbag2_bag(tmp_path / "missing", 7, "mcap", topics, [[(0, T0, 0)], [(0, T0 + 1, 1)]])
     (missing / "missing_0.mcap").unlink()
+    overcount = write_rosbag2_bag(tmp_path / "overcount", 5, "sqlite3", topics, [[(0, T0, 0)], [(0, T0 + 1, 1)]])
+    meta = overcount / "metadata.yaml"
+    meta.write_text(meta.read_text().replace("  message_count: 2\n", "  message_count: 5\n"))
     cases = [
-        ((empty, "--wait", "0"), 0, "no messages"),
-        ((no_topics, "--wait", "0"), 0, "no messages"),
-        ((corrupt, "--wait", "0"), 2, "played 3 of 6 messages"),
-        ((unknown, "--wait", "0"), 2, "nope_msgs/msg/Nothing"),
-        ((missing, "--wait", "0"), 2, "missing_0.mcap of metadata.yaml is missing"),
+        (("play", empty, "--wait", "0"), 0, "no messages", ""),
+        (("play", no_topics, "--wait", "0"), 0, "no messages", ""),
+        (("play", overcount, "--wait", "0"), 0, "played 2 messages",
+         "warning: " + f"{overcount}: metadata.yaml counts 5 messages, its storage files hold 2"),
+        (("info", overcount), 0, "(sqlite3, metadata version 5, 2 files)", ""),
+        (("play", corrupt, "--wait", "0"), 2, "played 3 of 6 messages", None),
+        (("play", unknown, "--wait", "0"), 2, "nope_msgs/msg/Nothing", None),
+        (("play", missing, "--wait", "0"), 2, "missing_0.mcap of metadata.yaml is missing", None),
     ]
     with ThreadPoolExecutor(3) as pool:
-        results = list(pool.map(lambda c: run("bag", "play", *c[0]), cases))
-    for (args, code, needle), (rc, out, err) in zip(cases, results):
+        results = list(pool.map(lambda c: run("bag", *c[0]), cases))
+    for (args, code, needle, warning), (rc, out, err) in zip(cases, results):
         assert rc == code, (args, rc, out, err)
         assert "Traceback" not in err, err
         if code == 0:
             assert needle in out, (args, out)
+            assert (warning in err) if warning else not err.strip(), (args, err)
         else:
             lines = err.strip("\n").split("\n")
             assert len(lines) == 1 and lines[0].startswith("drgmm: error: ") and needle in lines[0], (args, err)
-    assert "/odd" in results[3][2]  # the error names the topic
+    assert "/odd" in results[5][2]  # the error names the topic
