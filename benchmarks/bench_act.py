@@ -6,13 +6,13 @@ Two ``policy_node`` processes (the console script) run at the same time, each in
 the bring-up parameters (``ros2_ws/src/drgmm_bringup/config/robot.yaml`` then ``policy.yaml``: Panda, spoon frame,
 100 waypoints, mean mode) and the shipped feeding model (``--model``):
 
-* ``/act_bench/policy_node`` with ``act_on_context:=false``: this process sends it ``drgmm_interfaces/action/Act``
+* ``/act_bench/policy_node`` with ``act_on_context:=off``: this process sends it ``drgmm_interfaces/action/Act``
   goals with ``execute: false`` (plan only) and a context of a held-out feeding scene each, one goal at a time, and
   times the goal's ``send_goal_async`` to the arrival of its result (the goal request, the acceptance, the result
   request and the result: the whole action protocol);
-* ``/ctx_bench/policy_node`` with ``act_on_context:=true`` (the peer, what ``benchmarks/bench_policy.py`` measures
+* ``/ctx_bench/policy_node`` with ``act_on_context:=plan`` (the peer, what ``benchmarks/bench_policy.py`` measures
   as "across processes"): this process publishes each context on ``drgmm/context`` and times the arrival of the
-  ``drgmm/joint_trajectory`` it produces.
+  plan it produces on ``~/planned_trajectory`` (the message an executing request sends to the arm).
 
 The two are measured in alternation (one goal, then one context, ...) after ``WARMUP`` untimed requests of each,
 so that a burst of load from another process hits both sides of a pair; printed are p50 / p99 of each, the ratio
@@ -88,7 +88,7 @@ def start_node(namespace: str, model_path: Path, act_on_context: bool, domain: i
     child_env["ROS_DOMAIN_ID"] = str(domain)
     args = ["--ros-args", "-r", f"__ns:={namespace}", "--params-file", str(CONFIG / "robot.yaml"),
             "--params-file", str(CONFIG / "policy.yaml"), "-p", f"model_path:={model_path}",
-            "-p", f"act_on_context:={'true' if act_on_context else 'false'}"]
+            "-p", f"act_on_context:={'plan' if act_on_context else 'off'}"]
     return subprocess.Popen(cmd + args, env=child_env, stdout=log, stderr=subprocess.STDOUT)
 
 
@@ -194,7 +194,7 @@ def bench(model_path: Path, contexts: list[np.ndarray], domain: int, tmp: Path) 
     probe = rclpy.create_node("bench_act_probe")
     client = ActionClient(probe, conv.Act, f"{ACT_NS}/policy_node/act")
     arrivals: list[float] = []
-    sub = probe.create_subscription(JointTrajectory, f"{CTX_NS}/drgmm/joint_trajectory",
+    sub = probe.create_subscription(JointTrajectory, f"{CTX_NS}/policy_node/planned_trajectory",
                                     lambda m: arrivals.append(time.perf_counter()), reliable_qos())
     pub = probe.create_publisher(conv.Context, f"{CTX_NS}/drgmm/context", reliable_qos())
 

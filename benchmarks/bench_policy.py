@@ -146,19 +146,20 @@ def time_core(policy, contexts: list[np.ndarray], names: list[str], current, lab
 
 # ------------------------------------------------------------------------------------------ 2. in-process node
 def serve_now(node, msg):
-    """The request a ``PolicyNode``'s context callback starts for ``msg`` (``act_on_context``), run to its end in
-    this thread: the message conversion, then ``_serve`` (plan, trajectory message, publish, rollout, status, log
-    line). With ``controller_action`` empty (the default) nothing in it waits, so one ``send`` completes it."""
+    """The request a ``PolicyNode``'s context callback starts for ``msg`` (``act_on_context`` plan, the default),
+    run to its end in this thread: the message conversion, then ``_serve`` (plan, trajectory message, its publish
+    on ``~/planned_trajectory`` with the planned path, status, log line). A plan-only request never waits, so one
+    ``send`` completes it."""
     from drgmm_core.robot.acting import ActGoal
     from drgmm_ros import conversions as conv
 
-    coro = node._serve(ActGoal(conv.context_from_msg(msg, check=False), "", True), "bench", None)
+    coro = node._serve(ActGoal(conv.context_from_msg(msg, check=False), "", False), "bench", None)
     try:
         coro.send(None)
     except StopIteration as done:
         return done.value[0]
     coro.close()
-    raise RuntimeError("the request waited (is controller_action set?)")
+    raise RuntimeError("the plan-only request waited")
 
 
 def bench_in_process(msgs: list) -> list[float]:
@@ -169,13 +170,13 @@ def bench_in_process(msgs: list) -> list[float]:
 
     node = make_node()  # autostart: configured and active
     pub_times: list[float] = []
-    real_publish = node.traj_pub.publish
+    real_publish = node.plan_pub.publish
 
     def timed_publish(msg):
         real_publish(msg)
         pub_times.append(time.perf_counter())
 
-    node.traj_pub.publish = timed_publish
+    node.plan_pub.publish = timed_publish
     for m in msgs[:WARMUP]:
         serve_now(node, m)
     to_pub, whole = [], []
@@ -188,7 +189,7 @@ def bench_in_process(msgs: list) -> list[float]:
         to_pub.append(pub_times[-1] - t)
         whole.append(t_end - t)
     print(f"2. in-process, to trajectory publish: {pct(to_pub)}")
-    print(f"   whole request (+ rollout, status): {pct(whole)}")
+    print(f"   whole request (+ planned path, status): {pct(whole)}")
     node.destroy_node()
     return to_pub
 
@@ -270,7 +271,7 @@ def bench_across(model_path: Path, msgs: list, domain: int, log_path: Path) -> l
     proc = start_policy_node(model_path, domain, log)
     probe = rclpy.create_node("bench_policy_probe")
     arrivals: list[float] = []
-    sub = probe.create_subscription(JointTrajectory, "/drgmm/joint_trajectory",
+    sub = probe.create_subscription(JointTrajectory, "/policy_node/planned_trajectory",
                                     lambda m: arrivals.append(time.perf_counter()), reliable_qos())
     pub = probe.create_publisher(conv.Context, "/drgmm/context", reliable_qos())
 

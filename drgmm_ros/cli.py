@@ -3,8 +3,8 @@
 ROS tools (the venv stand-ins for ``ros2 topic pub|echo``, ``ros2 action send_goal`` and ``ros2 bag record|play``;
 bags are rosbag2 bags that ``ros2 bag play`` reads):
 
-    drgmm context pub V1 V2 ... [--once | --rate HZ [--times N]] [--names a,b,...] [--frame-id F]
-                      [--topic drgmm/context] [-n NS]
+    drgmm context pub V1 V2 ... [--once [--plan] | --rate HZ [--times N]] [--names a,b,...] [--frame-id F]
+                      [--topic drgmm/context] [--node NAME] [-n NS]
     drgmm context echo [--topic drgmm/context] [--count N] [--timeout S] [--json] [-n NS]
     drgmm act [--context V,...] [--names N,...] [--mode mean|sample] [--dry-run] [--node NAME] [--json] [-n NS]
               [--wait S] [--timeout S]
@@ -43,6 +43,10 @@ reader has acknowledged; fewer, or unacknowledged, is exit 2 naming how many of 
 ``drgmm_interfaces/action/Act`` goal to ``<node>/act`` (``policy_node/act``, so ``/arm1/policy_node/act`` with
 ``-n /arm1``): no ``--context`` = the policy's latest context; ``--dry-run`` = plan only; it prints the feedback and
 the result and exits 0 when the policy acted, 1 when it answered with no action (or refused the goal, e.g. busy).
+``drgmm context pub --once --plan`` prints the policy's answer to the context it published (a policy with
+``act_on_context`` plan, the default, plans it and sends nothing to the arm): the plan (points, duration,
+component, where the tool's planned path ends) or the no-action reason, found by the context's stamp in the
+``<node>`` status (:func:`_answer_to`); it exits 0 when the policy planned (or executed) it, 1 on no action.
 ``drgmm reward`` gives ``<node>/submit_reward`` (``learner_node/submit_reward``) one rollout's reward, with its
 terms for a learner that credits by terms (:func:`reward_term_from_spec`); it exits 0 when the learner journaled
 it, 1 when the learner refused it (its reason printed).
@@ -138,7 +142,14 @@ def _add_context(c: argparse.ArgumentParser) -> None:
     pub.add_argument("--frame-id", default="", help="header frame_id (the frame of the positions)")
     pub.add_argument("--topic", default=DEFAULT_CONTEXT_TOPIC)
     pub.add_argument("--wait", type=float, default=10.0,
-                     help="deadline in seconds for a subscriber to appear (--once, --times)")
+                     help="deadline in seconds for a subscriber to appear (--once, --times), and for the policy's "
+                          "answer (--plan)")
+    pub.add_argument("--plan", action="store_true",
+                     help="with --once: wait for the policy's answer to this context and print it (its plan, or "
+                          "why it did not act); exit 1 when it did not act")
+    pub.add_argument("--node", default=DEFAULT_POLICY_NODE,
+                     help=f"with --plan: the policy node that answers (default {DEFAULT_POLICY_NODE}, in the "
+                          "namespace)")
     _add_namespace(pub)
     pub.set_defaults(func=cmd_context_pub)
 
@@ -413,7 +424,7 @@ def _fmt(values: Sequence[float], names: Sequence[str]) -> str:
     return "[" + ", ".join(f"{v:.6g}" for v in values) + "]"
 
 
-def cmd_context_pub(a: argparse.Namespace) -> None:
+def cmd_context_pub(a: argparse.Namespace) -> int:
     values = _context_values(a.values)
     names = [n.strip() for n in a.names.split(",")] if a.names else []
     if names and len(names) != len(values):
@@ -423,25 +434,92 @@ def cmd_context_pub(a: argparse.Namespace) -> None:
         raise CliError(f"--rate must be a positive number of Hz, got {a.rate}")
     if a.times is not None and (a.once or a.times < 1):
         raise CliError("--times must be >= 1 and goes with --rate, not --once")
+    if a.plan and not a.once:
+        raise CliError("--plan goes with --once (one context, one answer)")
     with _Ros(a.ros_args, "context_pub", a.namespace) as ros:
         from . import conversions as conv
 
         conv.require_interfaces()
         topic = ros.resolve(a.topic)
         pub = ros.node.create_publisher(conv.Context, topic, 10)
+        answers = _PlanListener(ros, a.node) if a.plan else None
         if a.once or a.times:
             ros.wait_for(lambda: pub.get_subscription_count() > 0, a.wait, f"no subscriber on {topic}")
+        if answers is not None:
+            ros.wait_for(answers.matched, a.wait, f"no status or planned path of {answers.node} (is the policy "
+                         "node running and active?)")
         n_max = 1 if a.once else a.times
-        t0, n = time.monotonic(), 0
+        t0, n, stamp = time.monotonic(), 0, None
         while not ros.stopped and (n_max is None or n < n_max):
             ros.sleep_until(t0 + n / rate)
             if ros.stopped:
                 break
-            pub.publish(conv.context_to_msg(values, names, ros.node.get_clock().now().to_msg(), a.frame_id))
+            stamp = ros.node.get_clock().now().to_msg()
+            pub.publish(conv.context_to_msg(values, names, stamp, a.frame_id))
             n += 1
             print(f"published on {topic}: {_fmt(values, names)}" if a.once else
                   f"publishing #{n} on {topic}: {_fmt(values, names)}", flush=True)
         _wait_acked([pub], a.wait if a.once else 2.0)
+        if answers is None or stamp is None:
+            return ACTED
+        return answers.report(conv.time_from_msg(stamp), a.wait)
+
+
+class _PlanListener:
+    """``context pub --plan``: the statuses of policy node ``node`` on ``/diagnostics`` and its
+    ``~/planned_path``, to find its answer to one published context by that context's stamp."""
+
+    def __init__(self, ros: _Ros, node: str) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        from nav_msgs.msg import Path as PathMsg
+
+        from . import conversions as conv
+        from .node_utils import STATUS_TOPIC, reliable_qos
+
+        self.ros = ros
+        self.node = ros.resolve(node.strip().rstrip("/") or DEFAULT_POLICY_NODE)
+        self.statuses: list[dict] = []
+        self.paths: list = []
+        self.subs = [
+            ros.node.create_subscription(DiagnosticArray, STATUS_TOPIC, lambda m: self.statuses.extend(
+                {**v, "message": text} for name, _, text, v in conv.statuses_from_msg(m) if name == self.node),
+                reliable_qos(100)),
+            ros.node.create_subscription(PathMsg, f"{self.node}/planned_path", self.paths.append, reliable_qos(100))]
+
+    def matched(self) -> bool:
+        """Whether the policy's planned path publisher and a status publisher are matched (the policy's are
+        discovered as ours are: its answer then reaches this tool)."""
+        return all(s.get_publisher_count() > 0 for s in self.subs)
+
+    def report(self, stamp: float, wait: float) -> int:
+        """Wait up to ``wait`` s for the answer to the context stamped ``stamp`` (s); print it. Returns ACTED or
+        NO_ACTION; a CliError when none came."""
+        from . import conversions as conv
+
+        def answer() -> dict | None:
+            return next((v for v in self.statuses if v.get("event") in ("action", "no_action")
+                         and v.get("context_stamp") and float(v["context_stamp"]) == stamp), None)
+
+        self.ros.wait_for(lambda: answer() is not None, wait, f"no answer of {self.node} to the context (is "
+                          "act_on_context off?)")
+        v = answer()
+        if v["event"] == "no_action":
+            print(f"{self.node}: {v['message']}", flush=True)
+            return NO_ACTION
+        executed = v.get("executed") == "True"
+        path = next((m for m in self.paths if abs(conv.time_from_msg(m.header.stamp) - stamp) < 1e-6), None)
+        if path is None:  # published before the status: it may still be in this tool's queue
+            self.ros.sleep_until(time.monotonic() + 0.5, spin=True)
+            path = next((m for m in self.paths if abs(conv.time_from_msg(m.header.stamp) - stamp) < 1e-6), None)
+        end = ""
+        if path is not None and path.poses:
+            q = path.poses[-1].pose.position
+            end = f", the tool's path ends at ({q.x:.3f}, {q.y:.3f}, {q.z:.3f}) m in {path.header.frame_id}"
+        what = (f"executed by {self.node}, rollout {v.get('rollout_id', '')}" if executed else
+                f"planned by {self.node} (not sent to the arm)")
+        print(f"{what}: {v.get('points', '?')} points over {v.get('duration', '?')} s, component "
+              f"{v.get('component', '?')}{end}; on {self.node}/planned_trajectory", flush=True)
+        return ACTED
 
 
 def cmd_context_echo(a: argparse.Namespace) -> None:
@@ -862,7 +940,10 @@ def cmd_bag_play(a: argparse.Namespace) -> None:
             raise CliError(f"topic {', '.join(missing)} is not in bag {a.bag} (it has {', '.join(bag.topics)})")
         remap = _remaps(a.remap, ros.resolve)
         expected = sum(bag.topics[t].count for t in selected)
-        if bag.metadata_message_count != bag.message_count:
+        if bag.metadata_message_count is None:
+            print(f"drgmm: warning: {a.bag}: no metadata.yaml; playing what its {len(bag.files)} storage "
+                  f"file{'s' if len(bag.files) != 1 else ''} hold", file=sys.stderr, flush=True)
+        elif bag.metadata_message_count != bag.message_count:
             print(f"drgmm: warning: {a.bag}: metadata.yaml counts {bag.metadata_message_count} messages, its "
                   f"storage files hold {bag.message_count}; playing the storage's", file=sys.stderr, flush=True)
         if expected == 0:
@@ -1042,7 +1123,8 @@ def cmd_bag_info(a: argparse.Namespace) -> None:
         out["topics"] = {t: {"type": d["type"], "count": d["count"]} for t, d in info["topics"].items()}
         print(json.dumps(out))
         return
-    print(f"bag: {info['path']} ({info['storage']}, metadata version {info['version']}, {info['files']} "
+    meta = f"metadata version {info['version']}" if info["version"] else "no metadata.yaml"
+    print(f"bag: {info['path']} ({info['storage']}, {meta}, {info['files']} "
           f"file{'s' if info['files'] != 1 else ''})\nduration: {info['duration_ns'] * 1e-9:.3f} s\n"
           f"messages: {info['message_count']}")
     for t, d in info["topics"].items():

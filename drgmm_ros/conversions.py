@@ -363,6 +363,28 @@ def fjt_result_from_msg(msg, status: int | str) -> arm.Result:
     return arm.Result(name, int(msg.error_code), str(msg.error_string), 0.0)
 
 
+def tool_path_to_msg(transforms: np.ndarray, frame_id: str, stamp: Time | None = None):
+    """A planned tool path as a ``nav_msgs/Path`` (what RViz draws): one ``PoseStamped`` per 4x4 pose of the tool in
+    ``frame_id`` (the robot's root), every header stamped ``stamp`` (default zero: the latest transforms)."""
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Path as PathMsg
+
+    msg = PathMsg()
+    msg.header.frame_id = str(frame_id)
+    if stamp is not None:
+        msg.header.stamp = stamp
+    for T in np.asarray(transforms, float).reshape(-1, 4, 4):
+        p = PoseStamped(pose=pose_to_msg(T))
+        p.header = msg.header
+        msg.poses.append(p)
+    return msg
+
+
+def tool_path_from_msg(msg) -> tuple[np.ndarray, str]:
+    """(the 4x4 poses (T, 4, 4), frame_id) of a ``nav_msgs/Path`` (the inverse of :func:`tool_path_to_msg`)."""
+    return np.array([pose_from_msg(p.pose) for p in msg.poses]).reshape(-1, 4, 4), str(msg.header.frame_id)
+
+
 # ------------------------------------------------------------------ rollouts, rewards, model updates
 def rollout_to_msg(rollout: core.Rollout, stamp: Time | None = None,
                    trajectory_msg: JointTrajectory | None = None):

@@ -10,7 +10,7 @@
                                        +---- rollout         | drgmm/model (new version) --> policy_node reloads
 
 The demo drives the policy as a real arm is driven: through its action. ``policy_node`` runs with
-``act_on_context`` false (the perceived contexts only update its latest context) and ``controller_action`` the
+``act_on_context`` off (the perceived contexts only update its latest context) and ``controller_action`` the
 simulated arm's ``FollowJointTrajectory`` action (:data:`ARM_ACTION`), so it plans from the arm's
 ``joint_states`` and sends the trajectory to the arm's controller. The perception node's context stream is
 remapped to ``demo/context_stream``; per episode the coordinator (this process) takes one perceived context of the
@@ -122,7 +122,7 @@ def start_nodes(procs: Processes, model_path: Path, learn_dir: Path, batch_size:
                                           "-p", "mode:=sample", "-p", f"exploration:={st.exploration!r}",
                                           "-p", f"max_draws:={st.max_draws}",
                                           "-p", f"ik_smooth_iterations:={st.smooth_iterations}",
-                                          "-p", f"seed:={seed}", "-p", "act_on_context:=false",
+                                          "-p", f"seed:={seed}", "-p", "act_on_context:=off",
                                           "-p", f"controller_action:={ARM_ACTION}"])
     procs.start("executor", "executor_sim_node", [*_params("executor_sim"), "-p", f"controller_action:={ARM_ACTION}",
                                                   "-p", f"real_time_factor:={SIM_SPEED!r}"])

@@ -30,7 +30,10 @@ The arm
   period (every cycle in real time; the last cycle's when ``real_time_factor`` runs several per period), and ends
   with the controller's error code and string: SUCCESSFUL, PATH_TOLERANCE_VIOLATED (a first point at t = 0 farther
   than the path tolerance from the arm aborts at once), GOAL_TOLERANCE_VIOLATED; a cancel holds the arm where it is
-  and answers canceled.
+  and answers canceled. The tolerances are the goal's ``path_tolerance``, ``goal_tolerance`` and
+  ``goal_time_tolerance`` over the ``constraints`` parameters, as Jazzy resolves them (> 0 a bound, 0 the
+  parameter's, -1 none; an unknown joint or an illegal value anywhere: the goal runs with the parameters' and a
+  warning says why).
 * subscribes ``drgmm/joint_trajectory`` (``trajectory_msgs/JointTrajectory``, RELIABLE): the controller's topic
   interface (what policy_node sends with ``controller_action`` ""): executed the same way, without result or
   tolerances of its own; a rejected one is logged and put on ``/diagnostics``.
@@ -46,7 +49,9 @@ The arm
   ``allow_partial_joints_goal``, ``allow_nonzero_velocity_at_trajectory_end``,
   ``allow_integration_in_goal_trajectories``, ``interpolate_from_desired_state``, ``interpolation_method``,
   ``constraints.stopped_velocity_tolerance``, ``constraints.goal_time``, ``constraints.<joint>.trajectory`` /
-  ``.goal`` for every joint, and the arm's ``lag`` (first-order time constant, s; 0 = it is where it was commanded).
+  ``.goal`` for every joint, the arm's ``lag`` (first-order time constant, s; 0 = it is where it was commanded) and
+  ``max_joint_velocity`` (per joint, rad/s, 0 = no bound: a slow joint, which falls behind and trips the
+  tolerances).
 
 The reward
 ----------
@@ -168,6 +173,9 @@ def declare_controller_parameters(node: Node, joints) -> None:
                     "0 = not enforced.", lo=0.0, hi=100.0, read_only=True)
     declare(node, "lag", _DEFAULT_C.lag, "The simulated arm's first-order time constant (s); 0 = the arm is where "
             "it was commanded.", lo=0.0, hi=10.0, read_only=True)
+    declare(node, "max_joint_velocity", [0.0] * len(joints), "The fastest the simulated arm moves each joint of "
+            "joint_names (rad/s, one per joint; 0 = no bound): a slower joint falls behind its command, and the "
+            "path and goal tolerances see it (a disturbance to try them on).", read_only=True)
 
 
 def controller_settings(get, joints) -> ControllerSettings:
@@ -178,7 +186,16 @@ def controller_settings(get, joints) -> ControllerSettings:
         stopped_velocity_tolerance=float(get("constraints.stopped_velocity_tolerance")),
         goal_time=float(get("constraints.goal_time")),
         trajectory={j: float(get(f"constraints.{j}.trajectory")) for j in joints},
-        goal={j: float(get(f"constraints.{j}.goal")) for j in joints}, lag=float(get("lag")))
+        goal={j: float(get(f"constraints.{j}.goal")) for j in joints}, lag=float(get("lag")),
+        max_velocity=_per_joint("max_joint_velocity", get("max_joint_velocity"), joints))
+
+
+def _per_joint(name: str, values, joints) -> dict[str, float]:
+    """{joint: value} of a list parameter with one value per joint; DrgmmInputError when the lengths differ."""
+    values = [float(v) for v in values]
+    if len(values) != len(joints):
+        raise DrgmmInputError(f"{name} needs one value per joint of joint_names ({len(joints)}), got {len(values)}")
+    return dict(zip(joints, values))
 
 
 @dataclasses.dataclass

@@ -16,8 +16,8 @@ Lifecycle (``lifecycle_msgs`` services ``~/change_state``, ``~/get_state``...)
   ``robot_joints``). A configure before the topic's URDF came and before the timeout fails, saying so. A
   different description arriving later is used by the next configure (cleanup, then configure); until then the
   node keeps its robot and says so in a WARN status;
-* **activate** starts answering: goals are accepted, context messages act (``act_on_context``), the trajectory and
-  rollout publishers (lifecycle publishers) publish;
+* **activate** starts answering: goals are accepted, context messages are planned or executed (``act_on_context``),
+  the trajectory, plan and rollout publishers (lifecycle publishers) publish;
 * **deactivate** cancels the executing request (its controller goal is canceled, its result says ``canceled``),
   refuses new goals and stops publishing; contexts and joint states are still recorded;
 * **cleanup** / **shutdown** destroy what configure created. ``autostart`` (default true) configures and
@@ -31,7 +31,7 @@ Interfaces (names relative: ``__ns:=/arm1`` moves them all)
 -----------------------------------------------------------
 * action server ``~/act`` (``drgmm_interfaces/action/Act``): a goal's context (no values = the latest one received
   on ``drgmm/context``, at most ``max_context_age`` old), mode ("" = the ``mode`` parameter, "mean", "sample") and
-  ``execute`` (false = plan only: the result carries the trajectory, nothing is published or sent). Feedback:
+  ``execute`` (false = plan only: the result carries the trajectory, nothing is sent to the arm). Feedback:
   stage ``planning``, then ``executing`` with the progress 0..1 of the motion's duration. Result: ``acted``, a
   no-action ``reason`` (:data:`drgmm_core.robot.policy.REASONS`), ``message``, ``rollout_id``, ``component``, the
   ``trajectory`` and the controller's error code and string. One request executes at a time: a goal that arrives
@@ -39,22 +39,38 @@ Interfaces (names relative: ``__ns:=/arm1`` moves them all)
   rejected goal). Goal status: succeeded when acted, canceled when canceled on request, aborted otherwise. A goal
   sent while the node is inactive is rejected.
 * subscribes ``drgmm/context`` (``drgmm_interfaces/Context``, RELIABLE keep-last ``qos_depth``): every message
-  becomes the latest context; with ``act_on_context`` (default true) it is also one request, executed (sent to the
-  arm), with its own context as given (a replayed bag acts). Names that are a permutation of the model's are put in
-  its order; other names -> ``wrong_names``.
+  becomes the latest context; ``act_on_context`` says what else it does: ``plan`` (the default) makes it one
+  plan-only request (its plan is published on ``~/planned_trajectory`` and ``~/planned_path``, nothing goes to the
+  arm, no rollout), ``execute`` one executing request (sent to the arm, with its own context as given: a replayed
+  bag moves the arm — ask for it explicitly), ``off`` nothing (an unquoted ``off`` or ``false``, which ROS reads as
+  the boolean false, is ``off``; true is refused). Names that are a permutation of the model's are put in its
+  order; other names -> ``wrong_names``.
+* publishes every plan (context messages, Act goals, executing or not): ``~/planned_trajectory``
+  (``trajectory_msgs/JointTrajectory``, the message an execution sends) and ``~/planned_path`` (``nav_msgs/Path``:
+  the tool frame's poses along it by forward kinematics, in the robot's root frame, stamped with the context's
+  stamp, else the planning time), RELIABLE.
 * subscribes ``joint_states`` (``sensor_msgs/JointState``, sensor-data QoS: matches any publisher), merged by joint
-  name. A request that executes through the controller, and every executing Act goal, needs every robot joint no
-  older than ``max_joint_state_age`` (``no_joint_state``); its trajectory then starts where the arm is (the approach
-  of :meth:`~drgmm_core.robot.policy.Policy.act`). After a motion through the controller, the next one needs a
-  state of every joint received after that motion ended (else it would start where the arm was). An executing
-  request waits up to ``controller_wait`` for such a state (a node just started has none yet) before it answers
-  ``no_joint_state``. Other requests use a fresh complete state when there is one, else
-  the policy's cached IK seeds. A joint state with NaN or ragged fields is refused (a warning, throttled) and the
-  next ``no_joint_state`` says so.
+  name. An executing request needs every robot joint no older than ``max_joint_state_age`` (``no_joint_state``)
+  when it goes to the controller's action, is an Act goal, or the node has seen joint states of every robot joint
+  (so on the trajectory topic too, once the arm publishes them); its trajectory then starts where the arm is (the
+  approach of :meth:`~drgmm_core.robot.policy.Policy.act`). After a motion, the next one needs a state of every
+  joint received after that motion ended (else it would start where the arm was). An executing request waits up to
+  ``controller_wait`` for such a state (a node just started has none yet) before it answers ``no_joint_state``.
+  Other requests use a fresh complete state when there is one, else the policy's cached IK seeds. A joint state
+  with NaN or ragged fields is refused (a warning, throttled) and the next ``no_joint_state`` says so.
 * executing: with ``controller_action`` "" the trajectory is published on ``trajectory_topic``
   (``trajectory_msgs/JointTrajectory``, RELIABLE; positions, velocities, accelerations; stamp zero = start now) and
-  the rollout right after. With ``controller_action`` (e.g. ``/panda_arm_controller/follow_joint_trajectory``) the
-  node is a ``control_msgs/action/FollowJointTrajectory`` client: no server within ``controller_wait`` s ->
+  the rollout right after; the request then holds the one-request gate until its motion has ended: its duration,
+  then — when the node has seen joint states of the robot — a joint state received after it showing the arm at
+  rest (every velocity at most ``rest_velocity``, or every joint within ``rest_position_tolerance`` of the last
+  point) within ``controller_timeout`` s (else ``controller_failed``; at rest farther than
+  ``rest_position_tolerance`` from the last point: ``controller_failed`` too). A topic cannot stop the arm: a
+  canceled request ends ``canceled`` at once, but the gate stays held until the motion's duration is over. With
+  ``controller_action`` (e.g. ``/panda_arm_controller/follow_joint_trajectory``) the node is a
+  ``control_msgs/action/FollowJointTrajectory`` client; each goal carries, for every joint, the ``path_tolerance``
+  and ``goal_tolerance`` (``path_tolerance.position`` / ``.velocity`` / ``.acceleration``, ``goal_tolerance.*``) and
+  the ``goal_time_tolerance`` parameters (> 0 a bound, 0 the controller's own default, -1 no bound; the controller
+  aborts with PATH_TOLERANCE_VIOLATED / GOAL_TOLERANCE_VIOLATED). No server within ``controller_wait`` s ->
   ``controller_unavailable``; no accept/reject within ``controller_timeout`` s -> ``controller_failed``, and the
   goal (sent with the node's own goal id) is canceled by id on the controller's ``_action/cancel_goal`` service
   and again if it is accepted late (a reply lost in DDS discovery must not leave the arm moving); rejected
@@ -73,8 +89,10 @@ Interfaces (names relative: ``__ns:=/arm1`` moves them all)
   checksum are refused. The status of a load names the version, the file, its source (path / message) and sha256.
 * service ``~/reload_model`` (``std_srvs/Trigger``): reload ``model_path`` now; answers when the load is done
   (success, and the version loaded or why it was refused).
-* publishes ``/diagnostics`` (name = the node's fully qualified name) after every request (ok with the rollout id
-  and the latency, or warn with the reason code), every model (re)load and lifecycle transition.
+* publishes ``/diagnostics`` (name = the node's fully qualified name) after every request (ok with the rollout id,
+  points, duration and latency, or warn with the reason code; both with ``context_stamp``, the stamp of the
+  request's own context, by which ``drgmm context pub --plan`` finds the answer to its message), every model
+  (re)load and lifecycle transition.
 
 Logging: one INFO line per request (its index, whether planned, published or executed, rollout id, component,
 points and duration; or the no-action reason and why), at most one line per second per kind (an action, each
@@ -88,15 +106,17 @@ Parameters (``ros2_ws/src/drgmm_bringup/config/policy.yaml``)
 --------------------------------------------------------------
 Changeable at run time: model_path, follow_model_updates, mode, seed, duration, n_waypoints, the IK settings ik_*,
 max_speed_ratio, max_acceleration, max_duration, ramp, exploration, max_draws, act_on_context, max_context_age,
-max_joint_state_age, controller_timeout, controller_wait. Read-only: autostart, controller_action,
-trajectory_topic, q_home, qos_depth and the robot (robot_description, urdf_path, robot_description_timeout,
-tip_frame, tool_frame, tool_offset, joint_names: :func:`drgmm_ros.node_utils.declare_robot_params`, drgmm_bringup's
-``robot.yaml``). A bad
+max_joint_state_age, controller_timeout, controller_wait, path_tolerance.*, goal_tolerance.*, goal_time_tolerance,
+rest_velocity, rest_position_tolerance. Read-only: autostart, controller_action,
+trajectory_topic, q_home, qos_depth, model_cache_dir and the robot (robot_description, urdf_path,
+robot_description_timeout, tip_frame, tool_frame, tool_offset, joint_names:
+:func:`drgmm_ros.node_utils.declare_robot_params`, drgmm_bringup's ``robot.yaml``). A bad
 value at start-up -> one line on stderr and exit code 2; at run time -> the change is refused.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import threading
 import time
@@ -112,6 +132,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.task import Future
+from nav_msgs.msg import Path as PathMsg
 from sensor_msgs.msg import JointState as JointStateMsg
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
@@ -119,13 +140,14 @@ from trajectory_msgs.msg import JointTrajectory
 from drgmm_core.errors import DrgmmError, DrgmmInputError
 from drgmm_core.model import DrGmmModel
 from drgmm_core.robot.acting import (GOAL_MODES, ActFeedback, ActGoal, ActResult, JointStates, RequestGate,
-                                     controller_outcome, in_model_order, pick_context, pick_joint_state, progress)
-from drgmm_core.robot.kinematics import PANDA_HOME
+                                     act_on_context_choice, check_tolerance, controller_outcome, in_model_order,
+                                     pick_context, pick_joint_state, progress)
+from drgmm_core.robot.kinematics import PANDA_HOME, BatchForwardKinematics
 from drgmm_core.robot.learner import Rollout, UpdateResult, file_sha256
 from drgmm_core.robot.model_transfer import place_model, prune_cache
 from drgmm_core.robot.urdf import urdf_summary
 from drgmm_core.robot.policy import MODES, SETTING_RANGES, Action, NoAction, Policy, PolicySettings
-from drgmm_core.sim.arm import TrajectoryGoal
+from drgmm_core.sim.arm import JointTolerance, TrajectoryGoal
 
 from . import conversions as conv
 from . import goal_ids
@@ -178,6 +200,22 @@ SETTING_HELP = {
 }
 
 
+#: the FollowJointTrajectory tolerances every goal carries for each joint: parameter -> (default, what it bounds).
+#: The message's conventions: > 0 a bound, 0 the controller's own default, -1 no bound.
+TOLERANCES = {
+    "path_tolerance.position": (0.05, "|desired - actual| position (rad; m for a prismatic joint) while the motion "
+                                      "runs, and at its first point"),
+    "path_tolerance.velocity": (0.5, "|desired - actual| velocity (rad/s) while the motion runs (measured by "
+                                     "controllers with velocity state and command interfaces)"),
+    "path_tolerance.acceleration": (0.0, "|desired - actual| acceleration (rad/s^2) while the motion runs (measured "
+                                         "only with acceleration state and command interfaces; 0: the controller's)"),
+    "goal_tolerance.position": (0.01, "|last point - actual| position (rad) at the end"),
+    "goal_tolerance.velocity": (0.05, "|actual| velocity (rad/s) at the end (measured as path_tolerance.velocity)"),
+    "goal_tolerance.acceleration": (0.0, "|actual| acceleration (rad/s^2) at the end (0: the controller's)"),
+}
+GOAL_TIME_TOLERANCE = 1.0  # s after the last point's time allowed to reach the goal tolerances
+
+
 # ============================================================================ defaults
 def default_model_path() -> Path:
     """The shipped feeding model: the package data of :mod:`drgmm_core.experiments.shipped` (the checkout's
@@ -219,6 +257,11 @@ def declare_settings(node: Node) -> PolicySettings:
     return PolicySettings(**values)
 
 
+def base_frame(robot) -> str:
+    """The robot's root link (the frame its planned paths are in): the first frame of its model on the universe."""
+    return next((f.name for f in list(robot.model.frames)[1:] if f.parentJoint == 0), "")
+
+
 def _why(exc: BaseException) -> str:
     return str(exc) if isinstance(exc, (DrgmmError, OSError)) else f"{type(exc).__name__}: {exc}"
 
@@ -246,7 +289,9 @@ class PolicyNode(LifecycleNode):
         self.no_actions: dict[str, int] = {}
         self.gate = RequestGate()
         self.joints = JointStates()
-        self.motion_end: float | None = None  # when (self._now()) the last goal sent to the controller ended
+        self.motion_end: float | None = None  # when (self._now()) the last motion sent to the arm ended
+        self._motion_until: dict[Any, float] = {}  # token -> when its motion ends (a canceled topic request)
+        self._fk: tuple | None = None  # (robot, its BatchForwardKinematics, its root frame) of the planned paths
         self.latest = None  # (Context, received time) of the last context message
         self._running: tuple[Any, Future] | None = None  # the executing request's token and cancel signal
         self._entities: list[tuple[str, Any]] = []
@@ -267,6 +312,38 @@ class PolicyNode(LifecycleNode):
         self.description = DescriptionWatcher(self, float(self.get_parameter("robot_description_timeout").value),
                                               on_description=self._on_description)
 
+    def _declare_act_on_context(self) -> str:
+        """``act_on_context`` (one of :data:`~drgmm_core.robot.acting.ACT_ON_CONTEXT`; dynamically typed, since ROS
+        reads an unquoted ``off`` as the boolean false: :func:`~drgmm_core.robot.acting.act_on_context_choice`)."""
+        from rcl_interfaces.msg import ParameterDescriptor
+
+        self.declare_parameter("act_on_context", "plan", ParameterDescriptor(
+            description="What a drgmm/context message does beside becoming the latest context: plan = one "
+            "plan-only request, its plan published on ~/planned_trajectory and ~/planned_path, nothing sent to the "
+            "arm; execute = one executing request, sent to the arm (a topic pub or a bag replay moves it); off "
+            "(or false) = nothing (Act goals act). One of: plan, execute, off.", dynamic_typing=True))
+        return act_on_context_choice(self.get_parameter("act_on_context").value)
+
+    def _declare_motion_parameters(self) -> None:
+        """The tolerances each FollowJointTrajectory goal carries (:data:`TOLERANCES`, ``goal_time_tolerance``) and
+        when a motion sent on the trajectory topic has ended (``rest_velocity``, ``rest_position_tolerance``)."""
+        conventions = " > 0 a bound, 0 the controller's default, -1 no bound."
+        self.tolerances = {name: check_tolerance(name, declare(self, name, default, f"FollowJointTrajectory "
+                                                               f"{name.split('.')[0]} of every joint: {what}.{conventions}",
+                                                               lo=-1.0, hi=100.0))
+                           for name, (default, what) in TOLERANCES.items()}
+        self.tolerances["goal_time_tolerance"] = check_tolerance("goal_time_tolerance", declare(
+            self, "goal_time_tolerance", GOAL_TIME_TOLERANCE, "Seconds after the trajectory's last point the "
+            f"controller allows to reach the goal tolerances, then GOAL_TOLERANCE_VIOLATED;{conventions}",
+            lo=-1.0, hi=3600.0))
+        self.rest_velocity = declare(self, "rest_velocity", 0.02, "Trajectory topic (controller_action empty): "
+                                     "after its duration a motion has ended once a joint state shows every joint "
+                                     "velocity at most this (rad/s), or every joint within rest_position_tolerance "
+                                     "of the last point.", lo=0.0, hi=100.0)
+        self.rest_position_tolerance = declare(self, "rest_position_tolerance", 0.01, "Trajectory topic: how close "
+                                               "(rad) to the last point the arm must end; at rest farther away -> "
+                                               "controller_failed.", lo=0.0, hi=100.0)
+
     def _declare_parameters(self) -> None:
         self.autostart = declare(self, "autostart", True, "Configure and activate at start-up (false: wait for "
                                  "the lifecycle transitions).", read_only=True)
@@ -281,8 +358,7 @@ class PolicyNode(LifecycleNode):
         self.model_cache = default_model_cache(self.get_fully_qualified_name()) if not cache else \
             Path(os.path.expanduser(cache))
         self.settings = declare_settings(self)
-        self.act_on_context = declare(self, "act_on_context", True, "Each drgmm/context message is one request, "
-                                      "executed; false: contexts only update the latest context (goals act).")
+        self.act_on_context = self._declare_act_on_context()
         self.controller_action = declare(self, "controller_action", "", "FollowJointTrajectory action of the "
                                          "arm's controller; empty = publish on trajectory_topic.", read_only=True)
         self.trajectory_topic = declare(self, "trajectory_topic", "drgmm/joint_trajectory", "JointTrajectory topic "
@@ -295,6 +371,7 @@ class PolicyNode(LifecycleNode):
         self.controller_timeout = declare(self, "controller_timeout", 5.0, "Seconds the controller has to accept "
                                           "or reject a goal, and beyond the motion's duration to send its result.",
                                           lo=0.01, hi=3600.0)
+        self._declare_motion_parameters()
         self.controller_wait = declare(self, "controller_wait", 2.0, "Seconds to wait for the controller's action "
                                        "server when a goal is sent (then controller_unavailable), and for the arm's "
                                        "joint state of an executing request (then no_joint_state).", lo=0.0,
@@ -407,7 +484,8 @@ class PolicyNode(LifecycleNode):
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.active = True
-        self.get_logger().info("active: answering goals on ~/act" + (" and contexts" if self.act_on_context else ""))
+        self.get_logger().info("active: answering goals on ~/act" + {"plan": " and planning contexts (not sent to "
+                               "the arm)", "execute": " and executing contexts"}.get(self.act_on_context, ""))
         self._status(self._robot_level, "active" + (f" on the Panda default ({self.robot_source.describe()})"
                                                     if self._robot_level == "warn" else ""),
                      {"event": "ready", "model_version": self.policy.model_version, "model_path": self.policy_path,
@@ -456,10 +534,13 @@ class PolicyNode(LifecycleNode):
         reliable = reliable_qos(self.depth)
         self.traj_pub = self.create_lifecycle_publisher(JointTrajectory, self.trajectory_topic, reliable)
         self.rollout_pub = self.create_lifecycle_publisher(conv.Rollout, "drgmm/rollout", reliable)
+        self.plan_pub = self.create_lifecycle_publisher(JointTrajectory, "~/planned_trajectory", reliable)
+        self.path_pub = self.create_lifecycle_publisher(PathMsg, "~/planned_path", reliable)
         self.controller = (ActionClient(self, conv.FollowJointTrajectory, self.controller_action)
                            if self.controller_action else None)
         self._entities = [
-            ("publisher", self.traj_pub), ("publisher", self.rollout_pub),
+            ("publisher", self.traj_pub), ("publisher", self.rollout_pub), ("publisher", self.plan_pub),
+            ("publisher", self.path_pub),
             ("subscription", self.create_subscription(conv.Context, "drgmm/context", self._on_context, reliable)),
             ("subscription", self.create_subscription(JointStateMsg, "joint_states", self._on_joint_state,
                                                       sensor_qos())),
@@ -490,9 +571,10 @@ class PolicyNode(LifecycleNode):
     def _on_context(self, msg) -> None:
         ctx = conv.context_from_msg(msg, check=False)  # the policy checks it, with a reason code
         self.latest = (ctx, self._now())
-        if self.active and self.act_on_context and self.policy is not None:
+        if self.active and self.act_on_context != "off" and self.policy is not None:
             token = f"context message {uuid.uuid4().hex[:8]}"
-            self.executor.create_task(self._serve(ActGoal(ctx, "", True), token, None))
+            execute = self.act_on_context == "execute"
+            self.executor.create_task(self._serve(ActGoal(ctx, "", execute), token, None))
 
     def _on_joint_state(self, msg) -> None:
         try:
@@ -539,60 +621,80 @@ class PolicyNode(LifecycleNode):
         self.requests += 1
         policy, traj_msg, planned = self.policy, None, None
         try:
-            if goal.execute and self.controller is not None and self._running is None and policy is not None:
+            if goal.execute and policy is not None and self._needs_arm(policy, handle) \
+                    and not self.gate.busy_at(self._now()):
                 await self._arm_state(policy.joint_names)
-            planned = self._plan(goal, token, index, policy, handle)
+            planned, stamp = self._plan(goal, token, index, policy, handle)
             if isinstance(planned, NoAction):
                 result = ActResult(False, planned.reason, planned.message)
             else:
                 traj_msg = conv.trajectory_goal_to_msg(self._trajectory_goal(planned))
+                self._publish_plan(planned, traj_msg, stamp)
                 if not goal.execute:
                     result = ActResult(True, "", "planned, not executed", "", planned.component, planned)
                 elif self.controller is None:
-                    result = self._publish(planned, policy, traj_msg)
+                    result = await self._execute_topic(planned, policy, traj_msg, token, handle)
                 else:
                     result = await self._execute(planned, policy, traj_msg, token, handle)
         except Exception as exc:  # never let a request take the node down
             self._log("exception", "error", f"request {index} failed: {type(exc).__name__}: {exc}")
             result = ActResult(False, conv.Act.Result.REASON_INTERNAL_ERROR, f"{type(exc).__name__}: {exc}")
         finally:
-            self.gate.leave(token)
+            self.gate.leave(token, self._motion_until.pop(token, None))
         self._report(index, goal, result, planned, policy, t0)
         return result, traj_msg
 
-    def _plan(self, goal: ActGoal, token: Any, index: int, policy: Policy, handle) -> Action | NoAction:
-        """The request's checks (mode, busy, context, joint state), then the policy; an executing request holds
-        the gate from here on."""
+    def _needs_arm(self, policy: Policy, handle) -> bool:
+        """Whether an executing request needs a fresh joint state of every joint: through the controller's action,
+        as an Act goal, or once the node has seen joint states of every robot joint."""
+        return self.controller is not None or handle is not None or self.joints.seen(policy.joint_names)
+
+    def _plan(self, goal: ActGoal, token: Any, index: int, policy: Policy,
+              handle) -> tuple[Action | NoAction, float]:
+        """The request's checks (mode, busy, context, joint state), then the policy: (its answer, the context's
+        stamp, 0 when none); an executing request holds the gate from here on."""
         now = self._now()
         if goal.mode not in GOAL_MODES:
             return NoAction(index, conv.Act.Result.REASON_BAD_GOAL,
-                            f"mode {goal.mode!r} is not one of {list(GOAL_MODES)}")
+                            f"mode {goal.mode!r} is not one of {list(GOAL_MODES)}"), 0.0
         busy = self.gate.enter(token, index, now)
         if busy is not None:
-            return busy
+            return busy, 0.0
         if not goal.execute:
             self.gate.leave(token)  # planning only: never holds the gate
         ctx = goal.context if handle is None else pick_context(goal.context, self.latest, now,
                                                                self.max_context_age, index)
         if isinstance(ctx, NoAction):
-            return ctx
-        required = goal.execute and (self.controller is not None or handle is not None)
+            return ctx, 0.0
+        required = goal.execute and self._needs_arm(policy, handle)
         current = pick_joint_state(self.joints, policy.joint_names, now, self.max_joint_state_age, required, index,
-                                   after=self.motion_end if self.controller is not None else None)
+                                   after=self.motion_end)
         if isinstance(current, NoAction):
-            return current
+            return current, ctx.stamp
         self._feedback(handle, conv.Act.Feedback.STAGE_PLANNING)
         values, names = in_model_order(ctx, policy.context_names)
         settings = self.settings if goal.mode in ("", self.settings.mode) else self.settings.replace(mode=goal.mode)
         policy.settings = settings  # this request's mode; the executor runs one request's planning at a time
         try:
-            return policy.act(values, names, index, current=current)
+            return policy.act(values, names, index, current=current), ctx.stamp
         finally:
             policy.settings = self.settings
 
     @staticmethod
     def _trajectory_goal(a: Action) -> TrajectoryGoal:
         return TrajectoryGoal.from_arrays(a.joint_names, a.times, a.positions, a.velocities, a.accelerations)
+
+    def _controller_goal(self, a: Action) -> TrajectoryGoal:
+        """The FollowJointTrajectory goal of an action: its trajectory, and the tolerance parameters for every
+        joint."""
+        t = self.tolerances
+
+        def per_joint(kind: str) -> tuple[JointTolerance, ...]:
+            return tuple(JointTolerance(j, t[f"{kind}.position"], t[f"{kind}.velocity"], t[f"{kind}.acceleration"])
+                         for j in a.joint_names)
+        return dataclasses.replace(self._trajectory_goal(a), path_tolerance=per_joint("path_tolerance"),
+                                   goal_tolerance=per_joint("goal_tolerance"),
+                                   goal_time_tolerance=t["goal_time_tolerance"])
 
     def _rollout(self, a: Action, policy: Policy, traj_msg: JointTrajectory) -> str:
         """Publish the rollout of an action sent to the arm; returns its id."""
@@ -604,10 +706,84 @@ class PolicyNode(LifecycleNode):
         self.published += 1
         return rid
 
-    def _publish(self, a: Action, policy: Policy, traj_msg: JointTrajectory) -> ActResult:
-        self.traj_pub.publish(traj_msg)
-        rid = self._rollout(a, policy, traj_msg)
-        return ActResult(True, "", f"published on {self.traj_pub.topic_name}", rid, a.component, a)
+    def _publish_plan(self, a: Action, traj_msg: JointTrajectory, stamp: float) -> None:
+        """Publish a plan: the trajectory on ``~/planned_trajectory``, the tool's path on ``~/planned_path`` (in
+        the robot's root frame, stamped ``stamp`` (s), else now)."""
+        self.plan_pub.publish(traj_msg)
+        robot = self.robot
+        if self._fk is None or self._fk[0] is not robot:
+            self._fk = (robot, BatchForwardKinematics(robot), base_frame(robot))
+        _, tool = self._fk[1](a.positions)
+        when = conv.time_to_msg(stamp) if stamp > 0 else self.get_clock().now().to_msg()
+        self.path_pub.publish(conv.tool_path_to_msg(tool, self._fk[2], when))
+
+    # ------------------------------------------------------------------ executing on the trajectory topic
+    async def _execute_topic(self, a: Action, policy: Policy, traj_msg: JointTrajectory, token: Any,
+                             handle) -> ActResult:
+        """Publish on ``trajectory_topic``, then hold the gate until the motion has ended (module docstring)."""
+        cancel = Future(executor=self.executor)
+        self._running = (token, cancel)
+        where = self.traj_pub.topic_name
+        try:
+            self.traj_pub.publish(traj_msg)
+            rid = self._rollout(a, policy, traj_msg)
+            end = self._now() + a.duration
+            timer = self._progress(handle, a)
+            try:
+                outcome, why = await self._motion_ended(a, cancel)
+            finally:
+                if timer is not None:
+                    self.destroy_timer(timer)
+        finally:
+            self._running = None
+            self.motion_end = self._now()
+        if outcome == "canceled":
+            self._motion_until[token] = end  # the topic cannot stop the arm: no request until its motion is over
+            return ActResult(False, "canceled", f"{cancel.result()}: the trajectory sent on {where} cannot be "
+                             f"stopped from here and runs to its end ({max(0.0, end - self._now()):.2f} s from now; "
+                             "requests are answered busy until then)", rid, a.component, a)
+        if outcome == "failed":
+            return ActResult(False, "controller_failed", f"published on {where}, but {why}", rid, a.component, a)
+        self._feedback(handle, conv.Act.Feedback.STAGE_EXECUTING, 1.0)
+        return ActResult(True, "", f"published on {where}; {why}", rid, a.component, a)
+
+    async def _motion_ended(self, a: Action, cancel: Future) -> tuple[str, str]:
+        """Wait for the end of a motion sent on the trajectory topic: its duration, then — when the node has seen
+        joint states of its joints — a state received after that shows the arm at rest
+        (:meth:`~drgmm_core.robot.acting.JointStates.at_rest`) within ``controller_timeout``. Returns
+        ("ended" | "failed" | "canceled", why)."""
+        await self._wait(Future(), a.duration, cancel)
+        if cancel.done():
+            return "canceled", ""
+        joints, target = list(a.joint_names), a.positions[-1]
+        if not self.joints.seen(joints):
+            return "ended", f"its {a.duration:.3g} s are over (no joint states of the arm to check its end)"
+        after, deadline = self._now(), time.monotonic() + self.controller_timeout
+        while not self.joints.at_rest(joints, target, self.rest_velocity, self.rest_position_tolerance, after):
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return "failed", (f"the arm was not at rest within controller_timeout ({self.controller_timeout:g} s) "
+                                  f"after the motion's {a.duration:.3g} s (largest distance to its last point "
+                                  f"{self.joints.distance(joints, target):.3g} rad)")
+            await self._wait(Future(), min(POLL_PERIOD, max(1e-3, left)), cancel)
+            if cancel.done():
+                return "canceled", ""
+        d = self.joints.distance(joints, target)
+        if d > self.rest_position_tolerance:
+            return "failed", (f"the arm came to rest {d:.3g} rad from the trajectory's last point "
+                              f"(rest_position_tolerance {self.rest_position_tolerance:g} rad)")
+        return "ended", f"the arm at rest at its end ({d:.2g} rad from it) after {a.duration:.3g} s"
+
+    def _progress(self, handle, a: Action):
+        """Feedback ``executing`` with the motion's progress every FEEDBACK_PERIOD (None without a goal handle): the
+        timer, to destroy when the motion ends."""
+        self._feedback(handle, conv.Act.Feedback.STAGE_EXECUTING)
+        if handle is None:
+            return None
+        started = time.monotonic()
+        return self.create_timer(FEEDBACK_PERIOD, lambda: self._feedback(
+            handle, conv.Act.Feedback.STAGE_EXECUTING, progress(time.monotonic() - started, a.duration)),
+            clock=self._steady)
 
     # ------------------------------------------------------------------ executing through the controller
     async def _execute(self, a: Action, policy: Policy, traj_msg: JointTrajectory, token: Any,
@@ -630,8 +806,7 @@ class PolicyNode(LifecycleNode):
             return ("canceled" if cancel.done() else "unavailable"), 0, "", ""
         self._feedback(handle, conv.Act.Feedback.STAGE_EXECUTING)
         goal_id = goal_ids.new_goal_id()  # ours, so that an unanswered goal can still be canceled
-        sent = self.controller.send_goal_async(conv.FollowJointTrajectory.Goal(trajectory=traj_msg),
-                                               goal_uuid=goal_id)
+        sent = self.controller.send_goal_async(conv.fjt_goal_to_msg(self._controller_goal(a)), goal_uuid=goal_id)
         if not await self._wait(sent, self.controller_timeout, cancel):
             sent.add_done_callback(self._cancel_late)  # accepted after all: stop it
             self._cancel_unanswered(goal_id)
@@ -724,12 +899,15 @@ class PolicyNode(LifecycleNode):
                 t0: float) -> None:
         """The request's log line (throttled) and status."""
         version = policy.model_version if policy is not None else -1
+        # which request this answers for a client that only published a context (``drgmm context pub --plan``)
+        stamp = repr(float(goal.context.stamp)) if len(goal.context) else ""
         if not result.acted:
             self.no_actions[result.reason] = self.no_actions.get(result.reason, 0) + 1
             self._log(result.reason, "info", f"no action for request {index} ({result.reason}): {result.message}")
             self._status("warn", f"no action ({result.reason}): {result.message}",
                          {"event": "no_action", "reason": result.reason, "index": index, "model_version": version,
-                          "rollout_id": result.rollout_id, "controller_error_code": result.controller_error_code})
+                          "rollout_id": result.rollout_id, "controller_error_code": result.controller_error_code,
+                          "context_stamp": stamp})
             return
         a: Action = planned
         latency = 1e3 * (time.perf_counter() - t0)
@@ -738,7 +916,8 @@ class PolicyNode(LifecycleNode):
         self._log("action", "info", text)
         self._status("ok", text, {
             "event": "action", "index": index, "rollout_id": result.rollout_id, "component": a.component,
-            "executed": goal.execute, "model_version": a.model_version, "latency_ms": f"{latency:.3f}",
+            "executed": goal.execute, "points": len(a.times), "duration": f"{a.duration:.6g}",
+            "context_stamp": stamp, "model_version": a.model_version, "latency_ms": f"{latency:.3f}",
             "ik_ms": f"{a.timings.get('ik_ms', 0.0):.3f}", "max_position_error": f"{a.max_position_error:.3g}",
             "max_orientation_error": f"{a.max_orientation_error:.3g}", "speed_ratio": f"{a.speed_ratio:.3f}"})
 
@@ -865,6 +1044,10 @@ class PolicyNode(LifecycleNode):
                     raise DrgmmInputError(f"mode must be one of {list(MODES)}, got {p.value!r}")
                 if p.name == "model_path" and not isinstance(p.value, str):
                     raise DrgmmInputError("model_path must be a string")
+                if p.name == "act_on_context":
+                    act_on_context_choice(p.value)
+                if p.name in self.tolerances:
+                    check_tolerance(p.name, p.value)
             self._settings_with(params)
         except (DrgmmInputError, TypeError) as exc:
             self.get_logger().warn(f"parameter change refused: {exc}")
@@ -875,12 +1058,16 @@ class PolicyNode(LifecycleNode):
         self.settings = self._settings_with(params)
         if self.policy is not None:
             self.policy.settings = self.settings
-        plain = {"follow_model_updates": "follow_updates", "act_on_context": "act_on_context",
-                 "max_context_age": "max_context_age", "max_joint_state_age": "max_joint_state_age",
-                 "controller_timeout": "controller_timeout", "controller_wait": "controller_wait"}
+        plain = {"follow_model_updates": "follow_updates", "max_context_age": "max_context_age", "max_joint_state_age": "max_joint_state_age",
+                 "controller_timeout": "controller_timeout", "controller_wait": "controller_wait",
+                 "rest_velocity": "rest_velocity", "rest_position_tolerance": "rest_position_tolerance"}
         for p in params:
             if p.name in plain:
                 setattr(self, plain[p.name], p.value)
+            elif p.name in self.tolerances:
+                self.tolerances[p.name] = float(p.value)
+            elif p.name == "act_on_context":
+                self.act_on_context = act_on_context_choice(p.value)
             elif p.name == "model_path":
                 self.model_path = p.value
                 if self.policy is not None:

@@ -172,3 +172,16 @@ def test_act_on_context_choices_are_the_documented_ones():
     from drgmm_core.robot.acting import ACT_ON_CONTEXT
 
     assert ACT_ON_CONTEXT == ("plan", "execute", "off")
+
+
+def test_act_on_context_reads_rosparam_false_as_off_and_refuses_true():
+    """ROS parses an unquoted ``off`` (``-p act_on_context:=off``, a params file) as the boolean false."""
+    from drgmm_core.errors import DrgmmInputError
+    from drgmm_core.robot.acting import act_on_context_choice
+
+    assert [act_on_context_choice(v) for v in ("plan", "execute", "off", False)] == ["plan", "execute", "off", "off"]
+    with pytest.raises(DrgmmInputError, match="write execute"):
+        act_on_context_choice(True)  # the old boolean's executing meaning is never guessed
+    for bad in ("Plan", "", 0, None):
+        with pytest.raises(DrgmmInputError, match="must be one of"):
+            act_on_context_choice(bad)

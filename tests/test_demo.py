@@ -33,7 +33,7 @@ def test_demo_runs_the_loop_learns_and_stops_cleanly(tmp_path):
     assert all(len(r["rollout_id"]) == 36 and r["controller_error_code"] == 0 for r in ok), ok
     assert len({r["rollout_id"] for r in ok}) == len(ok) and s["controller_errors"] == 0
     log = (out / "logs" / "policy.log").read_text()
-    assert "active: answering goals on ~/act\n" in log  # not "... and contexts": act_on_context false
+    assert "active: answering goals on ~/act\n" in log  # not "... and contexts": act_on_context off
     assert "executed by /panda_arm_controller/follow_joint_trajectory" in log
 
 

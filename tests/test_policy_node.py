@@ -74,16 +74,23 @@ def core(model_file) -> Policy:
 
 class Probe:
     """This test's ROS side for one policy node (topics under ``prefix``, statuses named ``name`` on /diagnostics):
-    publishers of contexts and model announcements, and every trajectory, rollout and status it receives."""
+    publishers of contexts and model announcements, and every trajectory (sent to the arm), plan and planned path
+    (``<name>/planned_trajectory``, ``<name>/planned_path``), rollout and status it receives."""
 
     def __init__(self, node, prefix: str = "/drgmm", name: str = "/policy_node") -> None:
+        from nav_msgs.msg import Path as PathMsg
+
         self.node = node
         self.traj: list[JointTrajectory] = []
+        self.plans: list[JointTrajectory] = []
+        self.paths: list = []
         self.rollouts: list = []
         self.status: list[tuple[str, str, str, dict]] = []
         self.ctx_pub = node.create_publisher(conv.Context, f"{prefix}/context", RELIABLE)
         self.model_pub = node.create_publisher(conv.ModelUpdate, f"{prefix}/model", LATCHED)
         self.subs = [
+            node.create_subscription(JointTrajectory, f"{name}/planned_trajectory", self.plans.append, RELIABLE),
+            node.create_subscription(PathMsg, f"{name}/planned_path", self.paths.append, RELIABLE),
             node.create_subscription(JointTrajectory, f"{prefix}/joint_trajectory", self.traj.append, RELIABLE),
             node.create_subscription(conv.Rollout, f"{prefix}/rollout", self.rollouts.append, RELIABLE),
             subscribe_statuses(node, self.status, name),
@@ -95,6 +102,9 @@ class Probe:
     def connected(self) -> bool:
         return self.ctx_pub.get_subscription_count() > 0 and self.model_pub.get_subscription_count() > 0 and all(
             s.get_publisher_count() > 0 for s in self.subs)
+
+    def path_stamps(self) -> set[float]:
+        return {conv.time_from_msg(p.header.stamp) for p in self.paths}
 
     def requests(self, first: int = 0) -> dict[int, tuple[str, dict]]:
         """index -> (level, values) of the request statuses with index >= first."""
@@ -112,22 +122,23 @@ class Probe:
         r = self.requests()
         return max(r) + 1 if r else 0
 
-    def send(self, values, names=NAMES) -> None:
-        self.ctx_pub.publish(conv.context_to_msg(np.asarray(values, float), names))
+    def send(self, values, names=NAMES, stamp: float = 0.0) -> None:
+        self.ctx_pub.publish(conv.context_to_msg(Context(np.asarray(values, float), tuple(names), stamp)))
 
     def wait_requests(self, first: int, n: int, what: str = "request statuses") -> dict[int, tuple[str, dict]]:
         wait_for(lambda: len(self.requests(first)) >= n, spin=self.spin, what=what)
         return self.requests(first)
 
-    def handshake(self, context, acts: bool = True) -> None:
+    def handshake(self, context, acts: bool = True, last=None) -> None:
         """Make sure the node's writers know our readers: its first messages can be lost while only our side has
         matched (a VOLATILE writer sends to the readers it knows). Resend ``context`` until its answer (status, and
-        trajectory and rollout when it ``acts``) arrives, then send one more and wait for all of its messages:
-        what was published before it has then arrived, or never will."""
+        plan and planned path when it ``acts``: the node plans contexts) arrives, then send ``last`` (a context
+        whose plan ends elsewhere) and wait for all of its messages: what was published before it has then
+        arrived, or never will."""
         sent = 0
 
         def answered() -> bool:
-            return bool(self.requests()) and (not acts or (bool(self.traj) and bool(self.rollouts)))
+            return bool(self.requests()) and (not acts or (bool(self.plans) and bool(self.paths)))
 
         while not answered():
             self.send(context)  # our writer has matched the node's reader: this is delivered, in order
@@ -136,12 +147,13 @@ class Probe:
                 wait_for(answered, timeout=1.0, spin=self.spin)
             except AssertionError:
                 assert sent < DEADLINE, "the policy node does not answer"
-        self.send(context)
+        self.send(context if last is None else last, stamp=4242.0)
         wait_for(lambda: sent in self.requests(), spin=self.spin, what="the handshake's last answer")
         if acts:
-            rid = self.requests()[sent][1]["rollout_id"]
-            wait_for(lambda: any(r.id == rid for r in self.rollouts) and self.traj[-1] == next(
-                r for r in self.rollouts if r.id == rid).trajectory, spin=self.spin, what="its trajectory")
+            end = self.plans[0].points[-1].positions
+            wait_for(lambda: 4242.0 in self.path_stamps() and not np.allclose(self.plans[-1].points[-1].positions,
+                                                                              end),
+                     spin=self.spin, what="its plan and path")
 
 
 @pytest.fixture(scope="module")
@@ -167,8 +179,9 @@ def nodes(model_file, tmp_path_factory, ros):
                  or arm3.poll() is not None, spin=probes["main"].spin, what="the policy nodes")
         assert main.poll() is None, (logs / "policy_node.log").read_text()
         assert arm3.poll() is None, (logs / "policy_unreach.log").read_text()
-        context = W.Scene((0.5, -0.15), (0.45, 0.15), (0.8, 0.0)).context("soup")
-        probes["main"].handshake(context)
+        scene = W.Scene((0.5, -0.15), (0.45, 0.15), (0.8, 0.0))
+        context = scene.context("soup")
+        probes["main"].handshake(context, last=scene.context("apple"))
         probes["arm3"].handshake(context, acts=False)
         yield {"main": main, "arm3": arm3, "probes": probes, "logs": logs}
     finally:
@@ -228,28 +241,25 @@ def assert_rollout_equals(r, a, rollout_id: str) -> None:
     assert_trajectory_equals(r.trajectory, a)
 
 
-def check_actions(probe: Probe, first: int, expected: dict[int, object], n_traj: int) -> None:
-    """The node's answers to requests first.. equal ``expected`` (index -> core result): actions published with
-    equal trajectories and rollouts, in order, after the ``n_traj`` trajectories received before; no actions with
-    the same reason and nothing published."""
+def check_actions(probe: Probe, first: int, expected: dict[int, object], n_plans: int) -> None:
+    """The node's answers to contexts first.. (act_on_context plan, the default) equal ``expected`` (index -> core
+    result): plans published on ~/planned_trajectory with equal trajectories, in order, after the ``n_plans`` plans
+    received before, each with its planned path; no actions with the same reason and nothing published; nothing
+    sent to the arm, no rollout."""
     got = probe.requests(first)
     assert sorted(got) == sorted(expected)
     acts = [i for i in sorted(expected) if expected[i].ok]
-    ids = [got[i][1].get("rollout_id") for i in acts]
-    assert len(set(ids)) == len(acts)  # unique ids
-    wait_for(lambda: len(probe.traj) >= n_traj + len(acts) and set(ids) <= {r.id for r in probe.rollouts},
-             spin=probe.spin, what="the trajectories and rollouts")
-    assert len(probe.traj) == n_traj + len(acts)  # nothing for the no-action requests
-    by_id = {r.id: r for r in probe.rollouts}
-    order = [probe.rollouts.index(by_id[r]) for r in ids]
-    assert order == sorted(order)
+    wait_for(lambda: len(probe.plans) >= n_plans + len(acts) and len(probe.paths) >= n_plans + len(acts),
+             spin=probe.spin, what="the plans and their paths")
+    assert len(probe.plans) == len(probe.paths) == n_plans + len(acts)  # nothing for the no-action requests
     for k, i in enumerate(acts):
-        assert got[i][0] == "ok"
-        assert_rollout_equals(by_id[ids[k]], expected[i], ids[k])
-        assert_trajectory_equals(probe.traj[n_traj + k], expected[i])
+        assert got[i][0] == "ok" and got[i][1]["rollout_id"] == "" and got[i][1]["executed"] == "False"
+        assert_trajectory_equals(probe.plans[n_plans + k], expected[i])
+        assert len(probe.paths[n_plans + k].poses) == len(expected[i].times)
     for i in sorted(expected):
         if not expected[i].ok:
             assert got[i][0] == "warn" and got[i][1]["reason"] == expected[i].reason, (i, got[i])
+    assert not probe.traj and not probe.rollouts  # planned, never sent
 
 
 def set_params(ros, name: str, **values):
@@ -269,7 +279,7 @@ def test_default_model_path_is_the_shipped_model():
 def test_bag_replay_gives_the_core_trajectories(nodes, probe, core, context_bag):
     records = read_bag(context_bag)
     first = probe.next_index()
-    n_traj = len(probe.traj)
+    n_plans = len(probe.plans)
     pub = probe.ctx_pub
     for raw, _, _ in records:  # the bag's CDR bytes as recorded, back to back
         pub.publish(raw)
@@ -277,7 +287,7 @@ def test_bag_replay_gives_the_core_trajectories(nodes, probe, core, context_bag)
     expected = {first + i: core.act(v, names, first + i) for i, (_, v, names) in enumerate(records)}
     reasons = [expected[i].reason for i in sorted(expected) if not expected[i].ok]
     assert reasons == ["nan_context", "wrong_length", "out_of_support"]
-    check_actions(probe, first, expected, n_traj)
+    check_actions(probe, first, expected, n_plans)
     assert nodes["main"].poll() is None
 
 
@@ -288,14 +298,14 @@ def test_sample_mode_and_runtime_parameters(nodes, probe, ros, model_file, conte
         assert set_params(ros, "policy_node", mode="banana") == [False]
         assert set_params(ros, "policy_node", n_waypoints=1) == [False]
         assert set_params(ros, "policy_node", urdf_path="/other.urdf") == [False]  # read-only
-        first, n_traj = probe.next_index(), len(probe.traj)
+        first, n_plans = probe.next_index(), len(probe.plans)
         for c in contexts[:4]:
             probe.send(c)
         probe.wait_requests(first, 4)
         sampler = Policy(DrGmmModel.load(model_file), feeding_robot(), PolicySettings(mode="sample", seed=5))
         expected = {first + i: sampler.act(c, NAMES, first + i) for i, c in enumerate(contexts[:4])}
         assert all(a.ok for a in expected.values())
-        check_actions(probe, first, expected, n_traj)
+        check_actions(probe, first, expected, n_plans)
     finally:
         assert set_params(ros, "policy_node", mode="mean", seed=0) == [True, True]
     assert nodes["main"].poll() is None
@@ -306,10 +316,10 @@ def test_published_times_strictly_increase_for_95_waypoints_over_12_s(nodes, pro
     must carry them into the next second, or time_from_start goes back and a controller rejects the trajectory."""
     assert set_params(ros, "policy_node", duration=12.0, n_waypoints=95) == [True, True]
     try:
-        n_traj = len(probe.traj)
+        n_plans = len(probe.plans)
         probe.send(contexts[0])
-        wait_for(lambda: len(probe.traj) > n_traj, spin=probe.spin, what="the 95-point trajectory")
-        msg = probe.traj[n_traj]
+        wait_for(lambda: len(probe.plans) > n_plans, spin=probe.spin, what="the 95-point trajectory")
+        msg = probe.plans[n_plans]
         t = [p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec for p in msg.points]
         assert len(t) == 95 and all(b > a for a, b in zip(t, t[1:]))
         assert t[-1] == 12_000_000_000
@@ -321,7 +331,7 @@ def test_bad_input_matrix(nodes, probe, core, contexts):
     """Every bad message: a warn status with its reason, nothing on the trajectory or rollout topics, a log
     line; the node then serves a good context."""
     s = contexts[0]
-    n_traj, n_roll = len(probe.traj), len(probe.rollouts)
+    n_plans, n_roll = len(probe.plans), len(probe.rollouts)
     first = probe.next_index()
     bad = {
         "nan_context": ([np.nan] * 7, NAMES),
@@ -342,9 +352,9 @@ def test_bad_input_matrix(nodes, probe, core, contexts):
     wait_for(lambda: probe.events("model_refused"), spin=probe.spin, what="the refused model announcement")
     i_good = first + len(bad) + 2
     assert got[i_good][0] == "ok"
-    wait_for(lambda: len(probe.traj) > n_traj, spin=probe.spin, what="the good trajectory")
-    assert len(probe.traj) == n_traj + 1 and len(probe.rollouts) == n_roll + 1  # only the good one
-    assert_trajectory_equals(probe.traj[-1], core.act(s, NAMES, i_good))
+    wait_for(lambda: len(probe.plans) > n_plans, spin=probe.spin, what="the good trajectory")
+    assert len(probe.plans) == n_plans + 1 and len(probe.rollouts) == n_roll == 0  # only the good one, planned
+    assert_trajectory_equals(probe.plans[-1], core.act(s, NAMES, i_good))
     assert nodes["main"].poll() is None
     log = (nodes["logs"] / "policy_node.log").read_text()
     for reason in bad:
@@ -354,10 +364,10 @@ def test_bad_input_matrix(nodes, probe, core, contexts):
 def test_permuted_context_names_are_put_in_the_model_order(nodes, probe, core, contexts):
     """A context whose names are a permutation of the model's acts as the same context in the model's order."""
     order = np.arange(len(NAMES))[::-1]
-    first, n_traj = probe.next_index(), len(probe.traj)
+    first, n_plans = probe.next_index(), len(probe.plans)
     probe.send(contexts[1][order], [NAMES[i] for i in order])
     probe.wait_requests(first, 1)
-    check_actions(probe, first, {first: core.act(contexts[1], NAMES, first)}, n_traj)
+    check_actions(probe, first, {first: core.act(contexts[1], NAMES, first)}, n_plans)
 
 
 def test_ik_unreachable_robot(nodes, contexts):
@@ -383,15 +393,15 @@ def test_corrupt_model_announced_keeps_the_old_model(nodes, probe, core, context
                  spin=probe.spin, what=f"the refusal of {path.name}")
     # a request after both: still answered by the old model, and each announcement was refused once although
     # both of the node's subscriptions got it
-    first, n_traj = probe.next_index(), len(probe.traj)
+    first, n_plans = probe.next_index(), len(probe.plans)
     probe.send(contexts[2])
     probe.wait_requests(first, 1)
-    check_actions(probe, first, {first: core.act(contexts[2], NAMES, first)}, n_traj)
+    check_actions(probe, first, {first: core.act(contexts[2], NAMES, first)}, n_plans)
     refused = probe.events("model_refused")[n_refused:]
     assert sorted(v["path"] for _, _, v in refused) == sorted([str(bad), str(tmp_path / "missing.npz")])
     for level, text, _ in refused:
         assert level == "error" and "keeping model v0" in text
-    assert int(probe.rollouts[-1].model_version) == 0
+    assert probe.requests(first)[first][1]["model_version"] == "0"
     assert nodes["main"].poll() is None
 
 
@@ -408,7 +418,7 @@ def test_reload_without_dropping_a_request(nodes, probe, core, model_file, conte
     m1.save(path)
     cores = {0: core, 1: Policy(DrGmmModel.load(path), feeding_robot(), PolicySettings())}
     burst = np.vstack([contexts] * 3)  # 24 requests
-    first, n_traj = probe.next_index(), len(probe.traj)
+    first, n_plans = probe.next_index(), len(probe.plans)
     n_loaded = len(probe.events("model_loaded"))
     for i, c in enumerate(burst):
         probe.send(c)
@@ -421,13 +431,13 @@ def test_reload_without_dropping_a_request(nodes, probe, core, model_file, conte
     assert all(level == "ok" for level, _ in got.values())  # nothing dropped, nothing refused
     assert versions == sorted(versions) and versions[0] == 0
     expected = {first + i: cores[v].act(c, NAMES, first + i) for i, (c, v) in enumerate(zip(burst, versions))}
-    check_actions(probe, first, expected, n_traj)
+    check_actions(probe, first, expected, n_plans)
     # after the swap every request is served by v1
-    first, n_traj = probe.next_index(), len(probe.traj)
+    first, n_plans = probe.next_index(), len(probe.plans)
     probe.send(contexts[0])
     probe.wait_requests(first, 1)
-    check_actions(probe, first, {first: cores[1].act(contexts[0], NAMES, first)}, n_traj)
-    assert int(probe.rollouts[-1].model_version) == 1
+    check_actions(probe, first, {first: cores[1].act(contexts[0], NAMES, first)}, n_plans)
+    assert probe.requests(first)[first][1]["model_version"] == "1"
     # the same announcement again (e.g. a latched repeat) is ignored
     n_loaded = len(probe.events("model_loaded"))
     probe.model_pub.publish(conv.model_update_to_msg(UpdateResult(1, path, len(S), float(R.mean()))))
@@ -461,23 +471,24 @@ def test_startup_failures_exit_with_one_line(model_file, tmp_path):
             raise AssertionError(f"{k}: policy_node did not exit")
         lines = [ln for ln in out.splitlines() if ln.strip()]
         assert p.returncode != 0, (k, out)
-        assert len(lines) == 1 and cases[k][1] in lines[0], (k, out)
+        assert len(lines) == 1 and cases[k][1].lower() in lines[0].lower(), (k, out)
 
 
 # ============================================================================ the Act action, the lifecycle, the arm
 class ActPeer(Participant):
-    """This test's side of one namespaced policy node: an Act client on ``<ns>/policy_node/act``, a context
-    publisher, the trajectory and rollout topics, the node's statuses, and the lifecycle and reload services."""
+    """This test's side of one namespaced policy node (``node``, default policy_node): an Act client on
+    ``<ns>/<node>/act``, a context publisher, the trajectory and rollout topics, the node's statuses, and the
+    lifecycle and reload services."""
 
-    def __init__(self, ns: str) -> None:
+    def __init__(self, ns: str, node: str = "policy_node") -> None:
         from lifecycle_msgs.srv import ChangeState, GetState
         from rclpy.action import ActionClient
         from sensor_msgs.msg import JointState as JointStateMsg
         from std_srvs.srv import Trigger
 
-        super().__init__(f"act_peer_{ns.strip('/')}_{os.getpid()}")
-        n, self.ns = self.node, ns
-        self.client = ActionClient(n, conv.Act, f"{ns}/policy_node/act")
+        super().__init__(f"act_peer_{ns.strip('/')}_{node}_{os.getpid()}")
+        n, self.ns, self.fqn = self.node, ns, f"{ns}/{node}"
+        self.client = ActionClient(n, conv.Act, f"{self.fqn}/act")
         self.ctx_pub = n.create_publisher(conv.Context, f"{ns}/drgmm/context", RELIABLE)
         self.js_pub = n.create_publisher(JointStateMsg, f"{ns}/joint_states", RELIABLE)
         self.traj: list[JointTrajectory] = []
@@ -486,10 +497,10 @@ class ActPeer(Participant):
         self.subs = [n.create_subscription(JointTrajectory, f"{ns}/drgmm/joint_trajectory", self.traj.append,
                                            RELIABLE),
                      n.create_subscription(conv.Rollout, f"{ns}/drgmm/rollout", self.rollouts.append, RELIABLE),
-                     subscribe_statuses(n, self.status, f"{ns}/policy_node")]
-        self.change = n.create_client(ChangeState, f"{ns}/policy_node/change_state")
-        self.get = n.create_client(GetState, f"{ns}/policy_node/get_state")
-        self.reload = n.create_client(Trigger, f"{ns}/policy_node/reload_model")
+                     subscribe_statuses(n, self.status, self.fqn)]
+        self.change = n.create_client(ChangeState, f"{self.fqn}/change_state")
+        self.get = n.create_client(GetState, f"{self.fqn}/get_state")
+        self.reload = n.create_client(Trigger, f"{self.fqn}/reload_model")
 
     def call(self, client, request, resend_every: float | None = None):
         """The service's answer; ``resend_every`` (idempotent requests only): send again after that many seconds
@@ -569,7 +580,7 @@ class ActPeer(Participant):
         return status, res, feedback, raw
 
     def set_params(self, **values) -> list[bool]:
-        client = AsyncParameterClient(self.node, f"{self.ns}/policy_node")
+        client = AsyncParameterClient(self.node, self.fqn)
         self.wait(lambda: client.services_are_ready(), "the parameter services")
         f = client.set_parameters([Parameter(k, value=v) for k, v in values.items()])
         self.wait(f.done, "the parameter change")
@@ -650,11 +661,11 @@ def statuses_since(peer: ActPeer, n: int, event: str) -> list[dict]:
 @pytest.fixture(scope="module")
 def arm(model_file, tmp_path_factory):
     """A policy node in /arm executing through the FakeController at /arm/fake_controller/follow_joint_trajectory
-    (act_on_context false, a short motion, a 1.5 s controller timeout), and its peer."""
+    (act_on_context off, a short motion, a 1.5 s controller timeout), and its peer."""
     log = tmp_path_factory.mktemp("policy_arm") / "policy_node.log"
     proc = start_node("policy_node", "-r", "__ns:=/arm", "-p", f"model_path:={model_file}",
                       "-p", "controller_action:=/arm/fake_controller/follow_joint_trajectory",
-                      "-p", "act_on_context:=false", "-p", "duration:=1.0", "-p", "max_duration:=20.0",
+                      "-p", "act_on_context:=off", "-p", "duration:=1.0", "-p", "max_duration:=20.0",
                       "-p", "controller_timeout:=1.5", "-p", "n_waypoints:=30", log=log)
     peer = ActPeer("/arm")
     fake = FakeController(peer, "/arm/fake_controller/follow_joint_trajectory", PANDA_ARM_JOINTS, PANDA_HOME)
@@ -714,6 +725,33 @@ def test_act_executes_through_the_controller(arm, arm_core):
     peer.wait(lambda: statuses_since(peer, n_status, "action"), "the action status")
     assert statuses_since(peer, n_status, "action")[0]["rollout_id"] == res.rollout_id
     assert "request" in arm["log"].read_text() and res.rollout_id in arm["log"].read_text()
+
+
+def test_goals_carry_the_tolerance_parameters(arm):
+    """Every FollowJointTrajectory goal carries path_tolerance and goal_tolerance for every joint and
+    goal_time_tolerance, from the parameters (changeable at run time); values outside the message's conventions
+    (> 0, 0 or -1) are refused."""
+    peer, fake = arm["peer"], arm["fake"]
+    fake.mode = "succeed"
+    assert peer.act(SOUP, execute=True)[1].acted
+    g = fake.goals[-1]
+    assert [t.name for t in g.path_tolerance] == list(PANDA_ARM_JOINTS) == [t.name for t in g.goal_tolerance]
+    assert {(t.position, t.velocity, t.acceleration) for t in g.path_tolerance} == {(0.05, 0.5, 0.0)}
+    assert {(t.position, t.velocity, t.acceleration) for t in g.goal_tolerance} == {(0.01, 0.05, 0.0)}
+    assert g.goal_time_tolerance == 1.0
+    changed = {"path_tolerance.position": 0.02, "goal_tolerance.velocity": -1.0, "goal_time_tolerance": 2.5}
+    assert peer.set_params(**changed) == [True] * 3
+    try:
+        for bad in (-0.5, -2.0, float("nan"), float("inf")):
+            assert peer.set_params(**{"goal_tolerance.position": bad}) == [False], bad
+        assert peer.set_params(goal_time_tolerance=-0.5) == [False]
+        assert peer.act(SOUP, execute=True)[1].acted
+        g = fake.goals[-1]
+        assert {t.position for t in g.path_tolerance} == {0.02} and {t.velocity for t in g.goal_tolerance} == {-1.0}
+        assert {t.position for t in g.goal_tolerance} == {0.01} and g.goal_time_tolerance == 2.5
+    finally:
+        assert peer.set_params(**{"path_tolerance.position": 0.05, "goal_tolerance.velocity": 0.05,
+                                  "goal_time_tolerance": 1.0}) == [True] * 3
 
 
 def test_back_to_back_goals_each_start_where_the_last_motion_left_the_arm(arm):
@@ -812,7 +850,7 @@ def test_a_goal_the_controller_never_answers_is_canceled_by_its_id(model_file, t
     log = tmp_path / "policy_node.log"
     proc = start_node("policy_node", "-r", "__ns:=/mute", "-p", f"model_path:={model_file}",
                       "-p", "controller_action:=/mute/arm/follow_joint_trajectory",
-                      "-p", "act_on_context:=false", "-p", "duration:=1.0", "-p", "max_duration:=20.0",
+                      "-p", "act_on_context:=off", "-p", "duration:=1.0", "-p", "max_duration:=20.0",
                       "-p", "controller_timeout:=1.0", "-p", "n_waypoints:=30", log=log)
     peer = ActPeer("/mute")
     silent = SilentActionServer(FollowJointTrajectory, "/mute/arm/follow_joint_trajectory")
@@ -893,7 +931,7 @@ def test_act_on_the_simulated_arm(model_file, tmp_path):
     sim = start_node("executor_sim_node", "-r", "__ns:=/sim", "--params-file", str(CONFIG / "robot.yaml"),
                      "--params-file", str(CONFIG / "executor_sim.yaml"), log=tmp_path / "executor.log")
     pol = start_node("policy_node", "-r", "__ns:=/sim", "--params-file", str(CONFIG / "robot.yaml"),
-                     "-p", f"model_path:={model_file}", "-p", "act_on_context:=false",
+                     "-p", f"model_path:={model_file}", "-p", "act_on_context:=off",
                      "-p", "controller_action:=/panda_arm_controller/follow_joint_trajectory",
                      "-p", "duration:=1.0", "-p", "max_duration:=20.0", "-p", "n_waypoints:=30",
                      log=tmp_path / "policy.log")
@@ -931,9 +969,223 @@ def test_act_on_the_simulated_arm(model_file, tmp_path):
     assert codes == [0, 0]
 
 
+# ============================================================================ safe motion: tolerances, the topic's gate
+def send_context(peer: ActPeer, values, stamp: float) -> float:
+    """Publish a context stamped ``stamp`` (s); returns the stamp as the node reads it (the message's)."""
+    msg = conv.context_to_msg(Context(np.asarray(values, float), tuple(NAMES), stamp))
+    peer.ctx_pub.publish(msg)
+    return conv.time_from_msg(msg.header.stamp)
+
+
+def answer_to(peer: ActPeer, stamp: float) -> tuple[str, str, dict] | None:
+    """(level, message, values) of the node's request status for the context message stamped ``stamp``."""
+    return next(((level, text, v) for _, level, text, v in peer.status if v.get("event") in ("action", "no_action")
+                 and v.get("context_stamp") and float(v["context_stamp"]) == stamp), None)
+
+
+def sim_nodes(ns: str, logs: Path, model_file: str, policy_args=(), executor_args=()):
+    """executor_sim_node and policy_node in ``ns`` (robot.yaml, the simulated arm's action in ``ns``)."""
+    action = f"{ns}/panda_arm_controller/follow_joint_trajectory"
+    sim = start_node("executor_sim_node", "-r", f"__ns:={ns}", "--params-file", str(CONFIG / "robot.yaml"),
+                     "--params-file", str(CONFIG / "executor_sim.yaml"), "-p", f"controller_action:={action}",
+                     *executor_args, log=logs / "executor.log")
+    pol = start_node("policy_node", "-r", f"__ns:={ns}", "--params-file", str(CONFIG / "robot.yaml"),
+                     "-p", f"model_path:={model_file}", "-p", "duration:=1.0", "-p", "max_duration:=20.0",
+                     "-p", "n_waypoints:=30", *policy_args, log=logs / "policy.log")
+    return sim, pol, action
+
+
+def wait_planning_from_the_arm(peer: ActPeer, procs, logs: Path) -> None:
+    """Until a plan-only goal starts at the simulated arm's home: the policy has the arm's joint states."""
+    def ready() -> bool:
+        assert all(p.poll() is None for p in procs), [f.read_text()[-2000:] for f in logs.iterdir()]
+        if not peer.client.server_is_ready():
+            return False
+        res = peer.act(SOUP)[1]
+        return res.acted and np.allclose(res.trajectory.positions[0], PANDA_HOME, atol=1e-9)
+    peer.wait(ready, "the policy planning from the arm's joint_states")
+
+
+@pytest.fixture(scope="module")
+def slow_arm(model_file, tmp_path_factory):
+    """The simulated arm in /slow with every joint bounded to 0.15 rad/s (slower than the policy's motions: its
+    joints fall behind), and a policy executing through its action (act_on_context off)."""
+    logs = tmp_path_factory.mktemp("slow_arm")
+    sim, pol, action = sim_nodes("/slow", logs, model_file,
+                                 ("-p", "act_on_context:=off", "-p", f"controller_action:=/slow/panda_arm_controller/"
+                                  "follow_joint_trajectory"),
+                                 ("-p", f"max_joint_velocity:={[0.15] * len(PANDA_ARM_JOINTS)}",))
+    peer = ActPeer("/slow")
+    try:
+        wait_planning_from_the_arm(peer, (sim, pol), logs)
+        yield {"peer": peer, "procs": (sim, pol), "logs": logs}
+    finally:
+        codes = [stop_node(pol), stop_node(sim)]
+        peer.close()
+    assert codes == [0, 0]
+
+
+def test_a_path_tolerance_violated_on_the_simulated_arm_is_controller_failed_with_its_code(slow_arm):
+    """path_tolerance.position 0.01 rad: the slow joints leave it while moving; the simulated controller aborts
+    with PATH_TOLERANCE_VIOLATED and Jazzy's string, and the policy answers controller_failed with both."""
+    peer = slow_arm["peer"]
+    assert peer.set_params(**{"path_tolerance.position": 0.01}) == [True]
+    try:
+        status, res, _, _ = peer.act(SOUP, execute=True)
+    finally:
+        assert peer.set_params(**{"path_tolerance.position": 0.05}) == [True]
+    assert status == GoalStatus.STATUS_ABORTED and not res.acted and res.reason == "controller_failed", res
+    assert res.controller_error_code == -4 and res.controller_error_string == "Aborted due to path tolerance " \
+        "violation", res
+    assert "aborted the motion with error code -4" in res.message and res.rollout_id
+    assert all(p.poll() is None for p in slow_arm["procs"])
+
+
+def test_goal_tolerances_on_the_simulated_arm_abort_late_arrivals_unless_unbounded(slow_arm):
+    """No path bound (-1): the slow joints end their motion behind the last point; with goal_time_tolerance 0.05 s
+    the controller aborts GOAL_TOLERANCE_VIOLATED (controller_failed); with -1 (no bound) it waits until they
+    arrive and the goal succeeds (acted), the arm within goal_tolerance.position of the last point."""
+    peer = slow_arm["peer"]
+    from sensor_msgs.msg import JointState as JointStateMsg
+
+    states: list = []
+    peer.node.create_subscription(JointStateMsg, "/slow/joint_states", states.append, 10)
+    assert peer.set_params(**{"path_tolerance.position": -1.0, "goal_time_tolerance": 0.05}) == [True, True]
+    try:
+        status, res, _, _ = peer.act(SOUP, execute=True)
+        assert status == GoalStatus.STATUS_ABORTED and res.reason == "controller_failed", res
+        assert res.controller_error_code == -5, res
+        assert res.controller_error_string.startswith("Aborted due to goal_time_tolerance exceeding by "), res
+        assert peer.set_params(goal_time_tolerance=-1.0) == [True]
+        status, res, _, _ = peer.act(SOUP, execute=True)
+        assert status == GoalStatus.STATUS_SUCCEEDED and res.acted and res.controller_error_code == 0, res
+        assert res.controller_error_string == "Goal successfully reached!"
+        n = len(states)
+        peer.wait(lambda: len(states) > n, "a joint state after the success")
+        q = [states[-1].position[states[-1].name.index(j)] for j in PANDA_ARM_JOINTS]
+        np.testing.assert_allclose(q, res.trajectory.positions[-1], atol=0.01)
+    finally:
+        assert peer.set_params(**{"path_tolerance.position": 0.05, "goal_time_tolerance": 1.0}) == [True, True]
+
+
+@pytest.fixture(scope="module")
+def topic_arm(model_file, tmp_path_factory):
+    """The simulated arm in /topic and a policy publishing on its trajectory topic (controller_action "") with
+    act_on_context execute: each context message moves the arm."""
+    logs = tmp_path_factory.mktemp("topic_arm")
+    sim, pol, _ = sim_nodes("/topic", logs, model_file, ("-p", "act_on_context:=execute"))
+    peer = ActPeer("/topic")
+    from sensor_msgs.msg import JointState as JointStateMsg
+
+    states: list = []
+    peer.node.create_subscription(JointStateMsg, "/topic/joint_states", states.append, 10)
+    try:
+        wait_planning_from_the_arm(peer, (sim, pol), logs)
+        peer.wait(lambda: all(s.get_publisher_count() > 0 for s in peer.subs), "the policy's publishers")
+        yield {"peer": peer, "procs": (sim, pol), "states": states, "logs": logs}
+    finally:
+        codes = [stop_node(pol), stop_node(sim)]
+        peer.close()
+    assert codes == [0, 0]
+
+
+def test_on_the_trajectory_topic_a_context_holds_the_gate_until_the_arm_is_at_rest_at_the_end(topic_arm):
+    """Two contexts back to back: the first moves the arm; the second, during that motion, is answered busy and
+    sends nothing. The first is answered only after its duration, the arm at rest at the trajectory's last point;
+    a third context then moves the arm again, from there."""
+    peer, states = topic_arm["peer"], topic_arm["states"]
+    n_traj = len(peer.traj)
+    t0 = time.monotonic()
+    s1 = send_context(peer, SOUP, time.time())
+    s2 = send_context(peer, SOUP, time.time() + 1.0)
+    peer.wait(lambda: answer_to(peer, s2) is not None, "the answer to the context sent during the motion")
+    level, text, v = answer_to(peer, s2)
+    assert (level, v["reason"]) == ("warn", "busy") and answer_to(peer, s1) is None, (text, answer_to(peer, s1))
+    peer.wait(lambda: answer_to(peer, s1) is not None, "the end of the first motion")
+    ended = time.monotonic()
+    level, text, v = answer_to(peer, s1)
+    assert level == "ok" and v["executed"] == "True" and v["rollout_id"], text
+    assert "the arm at rest at its end" in text, text
+    assert ended - t0 >= float(v["duration"])  # not before the motion's duration
+    assert len(peer.traj) == n_traj + 1  # nothing for the busy one
+    end = [p.positions for p in peer.traj[-1].points][-1]
+    q = [states[-1].position[states[-1].name.index(j)] for j in PANDA_ARM_JOINTS]
+    np.testing.assert_allclose(q, end, atol=0.01)  # rest_position_tolerance
+    s3 = send_context(peer, SOUP, time.time() + 2.0)
+    peer.wait(lambda: answer_to(peer, s3) is not None, "the third context's motion")
+    level, text, v = answer_to(peer, s3)
+    assert level == "ok" and v["executed"] == "True", text
+    assert len(peer.traj) == n_traj + 2
+    np.testing.assert_allclose(peer.traj[-1].points[0].positions, end, atol=0.01)  # from where the arm was
+    assert all(p.poll() is None for p in topic_arm["procs"])
+
+
+def test_on_the_trajectory_topic_executing_needs_a_fresh_joint_state_once_the_arm_published_them(model_file,
+                                                                                                 tmp_path):
+    """A policy on the trajectory topic with act_on_context execute and no arm: a context executes without joint
+    states while it has seen none (it ends after its duration); once a state of every joint came, a stale one
+    answers no_joint_state; fresh ones are the start of the trajectory, and the motion ends when the arm rests at
+    its last point (at rest elsewhere: controller_failed)."""
+    from sensor_msgs.msg import JointState as JointStateMsg
+
+    ns = "/fresh"
+    log = tmp_path / "policy_node.log"
+    proc = start_node("policy_node", "-r", f"__ns:={ns}", "-p", f"model_path:={model_file}",
+                      "-p", "act_on_context:=execute", "-p", "duration:=0.3", "-p", "max_duration:=20.0",
+                      "-p", "n_waypoints:=10", "-p", "controller_wait:=0.2", "-p", "controller_timeout:=1.0", log=log)
+    peer = ActPeer(ns)
+    arm = {"q": None}  # the fake arm: where it is (None: it publishes nothing)
+
+    def on_trajectory(msg) -> None:  # once asked to follow, it is at the last point at once
+        if arm.get("follow"):
+            arm["q"] = list(msg.points[-1].positions)
+    peer.node.create_subscription(JointTrajectory, f"{ns}/drgmm/joint_trajectory", on_trajectory, RELIABLE)
+    timer = peer.node.create_timer(0.05, lambda: arm["q"] is not None and peer.publish_joint_state(
+        PANDA_ARM_JOINTS, arm["q"], np.zeros(len(PANDA_ARM_JOINTS))))
+    stamp = [time.time()]
+
+    def answer(values=SOUP) -> tuple[str, str, dict]:
+        stamp[0] += 1.0
+        s = send_context(peer, values, stamp[0])
+        peer.wait(lambda: answer_to(peer, s) is not None or proc.poll() is not None, "the context's answer")
+        assert proc.poll() is None, log.read_text()
+        return answer_to(peer, s)
+    try:
+        peer.wait(lambda: peer.ctx_pub.get_subscription_count() > 0 and peer.subs[2].get_publisher_count() > 0
+                  and proc.poll() is None, "the policy node")
+        peer.handshake()  # a plan-only goal without a context: answered no_context, on the status topic too
+        peer.wait(lambda: statuses_since(peer, 0, "no_action"), "the node's status reaching this peer")
+        level, text, v = answer()
+        assert level == "ok" and v["executed"] == "True" and "no joint states of the arm" in text, text
+        old = JointStateMsg(name=list(PANDA_ARM_JOINTS), position=[float(q) for q in PANDA_HOME])
+        old.header.stamp = conv.time_to_msg(time.time() - 30.0)
+
+        def stale_refused() -> bool:
+            peer.js_pub.publish(old)
+            level, text, v = answer()
+            return v.get("reason") == "no_joint_state"
+        peer.wait(stale_refused, "the stale joint state's refusal")
+        assert "s old (max_joint_state_age 0.5 s)" in answer()[1]
+        arm["q"] = [float(q) for q in PANDA_HOME]  # fresh states, the arm does not move
+        peer.wait(lambda: answer()[2].get("reason") != "no_joint_state", "a fresh joint state")
+        n_traj = len(peer.traj)
+        level, text, v = answer()
+        assert v.get("reason") == "controller_failed" and "came to rest" in text, text
+        np.testing.assert_allclose(peer.traj[-1].points[0].positions, PANDA_HOME, atol=1e-9)  # from the arm
+        assert len(peer.traj) == n_traj + 1
+        arm["follow"] = True  # now the arm goes where it is sent
+        level, text, v = answer()
+        assert level == "ok" and "the arm at rest at its end" in text, text
+    finally:
+        peer.node.destroy_timer(timer)
+        code = stop_node(proc)
+        peer.close()
+    assert code == 0, log.read_text()
+
+
 @pytest.fixture(scope="module")
 def managed(model_file, tmp_path_factory):
-    """A policy node in /lc with autostart false (driven through the lifecycle services), act_on_context false, a
+    """A policy node in /lc with autostart false (driven through the lifecycle services), act_on_context off, a
     controller action nobody serves, the robot from a robot_description parameter (urdf_path names no file), and
     its peer."""
     import yaml
@@ -947,7 +1199,7 @@ def managed(model_file, tmp_path_factory):
         "robot_description": panda_urdf_path().read_text(), "urdf_path": "/no/such/robot.urdf"}}}))
     proc = start_node("policy_node", "-r", "__ns:=/lc", "--params-file", str(params),
                       "-p", f"model_path:={model_file}", "-p", "autostart:=false",
-                      "-p", "act_on_context:=false", "-p", "controller_action:=/lc/nobody/follow_joint_trajectory",
+                      "-p", "act_on_context:=off", "-p", "controller_action:=/lc/nobody/follow_joint_trajectory",
                       "-p", "controller_wait:=0.3", "-p", "max_context_age:=30.0", log=log)
     peer = ActPeer("/lc")
     try:
@@ -972,7 +1224,7 @@ def test_lifecycle_sequence_and_requests_without_an_arm(managed, core):
     assert res.reason == "no_context"
     peer.wait(lambda: peer.ctx_pub.get_subscription_count() > 0, "the context subscription")
     n_status = len(peer.status)
-    peer.ctx_pub.publish(conv.context_to_msg(Context(SOUP, tuple(NAMES))))  # act_on_context false: stored only
+    peer.ctx_pub.publish(conv.context_to_msg(Context(SOUP, tuple(NAMES))))  # act_on_context off: stored only
 
     peer.wait(lambda: peer.act()[1].acted, "a goal acting on the latest context")  # once it has arrived
     _, res, _, raw = peer.act()
@@ -1021,7 +1273,7 @@ def test_sigint_cancels_the_goal_the_arm_executes_and_the_node_exits_cleanly(mod
     log = tmp_path / "policy_node.log"
     proc = start_node("policy_node", "-r", f"__ns:={ns}", "-p", f"model_path:={model_file}",
                       "-p", f"controller_action:={ns}/fake_controller/follow_joint_trajectory",
-                      "-p", "act_on_context:=false", "-p", "duration:=1.0", "-p", "max_duration:=20.0",
+                      "-p", "act_on_context:=off", "-p", "duration:=1.0", "-p", "max_duration:=20.0",
                       "-p", "controller_timeout:=5.0", "-p", "n_waypoints:=30", log=log)
     peer = ActPeer(ns)
     fake = FakeController(peer, f"{ns}/fake_controller/follow_joint_trajectory", PANDA_ARM_JOINTS, PANDA_HOME)

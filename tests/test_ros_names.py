@@ -54,7 +54,9 @@ def test_nodes_in_a_namespace_create_every_topic_under_it(arm1):
         statuses: list = []
         subscribe_statuses(peer.node, statuses)
         trajectories: list = []
-        peer.node.create_subscription(JointTrajectory, f"{NS}/drgmm/joint_trajectory", trajectories.append, 10)
+        # policy.yaml's act_on_context plan: each context's plan, on the node's own planned_trajectory
+        peer.node.create_subscription(JointTrajectory, f"{NS}/policy_node/planned_trajectory", trajectories.append,
+                                      10)
         next_episode = peer.node.create_publisher(Empty, f"{NS}/sim/next_episode", 10)
 
         def running() -> bool:
@@ -69,7 +71,7 @@ def test_nodes_in_a_namespace_create_every_topic_under_it(arm1):
             return (bool(trajectories) and {f"{NS}/{e}" for e in NODES} <= {s[0] for s in statuses}
                     and all((e, NS) in listed for e in NODES))
 
-        # the whole chain runs inside /arm1: image -> perception -> context -> policy -> trajectory
+        # the whole chain runs inside /arm1: image -> perception -> context -> policy -> planned trajectory
         peer.wait(running, "a trajectory of /arm1/policy_node, a status of every /arm1 node and every node listed "
                   "in the graph")
         for exe in NODES:

@@ -104,6 +104,44 @@ def test_context_pub_once_reaches_a_subscriber(node):
     assert topic in out
 
 
+def test_context_pub_plan_prints_the_policys_plan_in_the_default_set_up(node, tmp_path):
+    """The venv's default set-up (policy_node with robot.yaml and policy.yaml: act_on_context plan, no
+    controller): ``context pub --once --plan`` gets the plan of its context (the node's status found by the
+    context's stamp, the planned path's end) and exits 0; the plan is on ~/planned_trajectory, nothing goes to the
+    arm's topic. A context out of the model's support: the no-action line, exit 1."""
+    from trajectory_msgs.msg import JointTrajectory
+
+    from rosutil import CONFIG, start_node, stop_node
+
+    from drgmm_core.tasks import feeding as W
+
+    ns = f"{TOPIC_PREFIX}_plan"
+    log = tmp_path / "policy_node.log"
+    proc = start_node("policy_node", "-r", f"__ns:={ns}", "--params-file", str(CONFIG / "robot.yaml"),
+                      "--params-file", str(CONFIG / "policy.yaml"), log=log)
+    plans, sent = [], []
+    node.create_subscription(JointTrajectory, f"{ns}/policy_node/planned_trajectory", plans.append, 10)
+    node.create_subscription(JointTrajectory, f"{ns}/drgmm/joint_trajectory", sent.append, 10)
+    try:
+        ctx = W.Scene((0.5, -0.15), (0.45, 0.15), (0.8, 0.0)).context("soup")
+        rc, out, err = run("context", "pub", *[repr(float(v)) for v in ctx], "--once", "--plan", "-n", ns,
+                           "--wait", str(DEADLINE))
+        assert rc == 0, (out, err, log.read_text())
+        line = out.splitlines()[-1]
+        assert line.startswith(f"planned by {ns}/policy_node (not sent to the arm): 100 points over "), out
+        assert "the tool's path ends at (" in line and f"on {ns}/policy_node/planned_trajectory" in line, line
+        wait_for(lambda: bool(plans), spin=spinner(node), what="the plan")
+        assert len(plans[-1].points) == 100 and not sent
+        far = np.r_[ctx[:4], 2.0, 1.5, ctx[6]]  # the head 1 m behind the demonstrated range
+        rc, out, err = run("context", "pub", *[repr(float(v)) for v in far], "--once", "--plan", "-n", ns)
+        assert rc == 1 and f"{ns}/policy_node: no action (out_of_support)" in out, (out, err)
+        rc, out, err = run("context", "pub", "1", "--rate", "5", "--plan")
+        assert_one_line_error(rc, out, err, "--plan goes with --once")
+        assert proc.poll() is None
+    finally:
+        assert stop_node(proc) == 0, log.read_text()
+
+
 def test_context_echo_prints_what_is_published(node):
     topic = f"{TOPIC_PREFIX}/ctx_echo"
     pub = node.create_publisher(Context, topic, 10)
@@ -307,7 +345,7 @@ def test_act_against_the_policy_node(tmp_path):
 
     ns = f"{TOPIC_PREFIX}_policy"
     log = tmp_path / "policy_node.log"
-    proc = start_node("policy_node", "-r", f"__ns:={ns}", "-p", "act_on_context:=false", log=log)
+    proc = start_node("policy_node", "-r", f"__ns:={ns}", "-p", "act_on_context:=off", log=log)
     try:
         ctx = W.random_scene(np.random.default_rng(3)).context("soup")
         rc, out, err = run("act", "--context", ",".join(repr(float(v)) for v in ctx), "--names",

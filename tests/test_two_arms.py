@@ -92,7 +92,7 @@ def system(tmp_path_factory):
         start(f"{ns}/camera", "camera_sim_node", "-r", f"__ns:={ns}", *params("camera_sim"), "-p", f"seed:={k}")
         start(f"{ns}/perception", "perception_node", "-r", f"__ns:={ns}", *params("perception"))
         start(f"{ns}/policy", "policy_node", "-r", f"__ns:={ns}", *params("robot", "policy"),
-              "-r", "drgmm/model:=/drgmm/model", "-p", f"model_path:={model}", "-p", "act_on_context:=false",
+              "-r", "drgmm/model:=/drgmm/model", "-p", f"model_path:={model}", "-p", "act_on_context:=off",
               "-p", f"controller_action:={arm_action(ns)}", "-p", "mode:=sample", "-p", "exploration:=0.3",
               "-p", f"seed:={k}")
         start(f"{ns}/arm", "executor_sim_node", "-r", f"__ns:={ns}", *params("robot", "executor_sim"),

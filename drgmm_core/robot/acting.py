@@ -54,6 +54,25 @@ STAGES = ("planning", "executing")
 ACT_ON_CONTEXT = ("plan", "execute", "off")
 
 
+def act_on_context_choice(value: Any) -> str:
+    """The :data:`ACT_ON_CONTEXT` choice a parameter value means. ROS reads an unquoted ``off`` (and ``false``) in
+    a params file or a ``-p`` as the boolean false: that is ``off``.
+
+    Raises
+    ------
+    DrgmmInputError
+        Any other value; true (``on``, ``yes``: the old boolean's executing meaning) is not guessed.
+    """
+    if value is False:
+        return "off"
+    if isinstance(value, str) and value in ACT_ON_CONTEXT:
+        return value
+    if value is True:
+        raise DrgmmInputError("act_on_context true is not a choice: write execute (every context message moves the "
+                              "arm) or plan (it is planned and published, nothing is sent to the arm)")
+    raise DrgmmInputError(f"act_on_context must be one of {list(ACT_ON_CONTEXT)}, got {value!r}")
+
+
 # ============================================================================ the Act action's values
 @dataclass(frozen=True)
 class ActGoal:

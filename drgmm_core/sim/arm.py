@@ -179,6 +179,9 @@ class ControllerSettings:
         ``constraints.<joint>.trajectory`` / ``.goal`` position tolerances (missing or 0 = not enforced).
     lag : float
         The simulated arm's first-order time constant (s); 0 = the arm is exactly at its last command.
+    max_velocity : mapping joint name -> float
+        The fastest the simulated arm moves each joint (rad/s; missing or 0 = no bound): a slower joint falls
+        behind its command (a disturbance for the tolerance checks).
     """
 
     update_rate: float = 100.0
@@ -194,6 +197,7 @@ class ControllerSettings:
     trajectory: Mapping[str, float] = field(default_factory=dict)
     goal: Mapping[str, float] = field(default_factory=dict)
     lag: float = 0.0
+    max_velocity: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for name, allowed in (("command_interfaces", COMMAND_INTERFACES), ("state_interfaces", STATE_INTERFACES)):
@@ -210,6 +214,9 @@ class ControllerSettings:
             raise DrgmmInputError("goal_time and lag must be >= 0")
         object.__setattr__(self, "trajectory", dict(self.trajectory))
         object.__setattr__(self, "goal", dict(self.goal))
+        object.__setattr__(self, "max_velocity", {str(k): float(v) for k, v in dict(self.max_velocity).items()})
+        if not all(math.isfinite(v) and v >= 0.0 for v in self.max_velocity.values()):
+            raise DrgmmInputError(f"max_velocity must be >= 0 rad/s (0 = no bound), got {self.max_velocity}")
 
     def measures(self, interface: str) -> bool:
         """Whether errors of ``interface`` (velocity, acceleration) are measured, hence their tolerances checked."""
@@ -634,6 +641,8 @@ class SimulatedJointTrajectoryController:
         zero = np.zeros_like(q)
         self.period = 1.0 / self.settings.update_rate
         self._period_ns = _ns(self.period)
+        vmax = np.array([self.settings.max_velocity.get(j, 0.0) for j in self.joint_names])
+        self._vmax = np.where(vmax > 0.0, vmax, np.inf)  # rad/s each joint moves at most
         self._defaults = default_tolerances(self.joint_names, self.settings)
         self.tolerances = self._defaults
         self._command = JointSample(q.copy(), zero, zero.copy())  # last written command
@@ -648,7 +657,8 @@ class SimulatedJointTrajectoryController:
 
     # -- the arm ------------------------------------------------------------------------------------------------
     def joint_state(self, now: float) -> JointSample:
-        """The simulated arm at ``now`` (the last command, or on its way there with the first-order lag).
+        """The simulated arm at ``now`` (the last command, or on its way there with the first-order lag; a joint
+        bounded by ``max_velocity`` moves at most that fast from where the last command found it).
 
         Returns
         -------
@@ -656,11 +666,22 @@ class SimulatedJointTrajectoryController:
             Positions and velocities (n,) (accelerations: the command's).
         """
         tau, cmd, arm = self.settings.lag, self._command, self._arm
-        if tau <= 0.0 or self._write_time is None:
+        if self._write_time is None:
             return JointSample(cmd.positions.copy(), cmd.velocities.copy(), cmd.accelerations.copy())
-        decay = math.exp(-max(now - self._write_time, 0.0) / tau)
-        return JointSample(cmd.positions + (arm.positions - cmd.positions) * decay,
-                           cmd.velocities + (arm.velocities - cmd.velocities) * decay, cmd.accelerations.copy())
+        dt = max(now - self._write_time, 0.0)
+        if tau <= 0.0:
+            pos, vel = cmd.positions.copy(), cmd.velocities.copy()
+        else:
+            decay = math.exp(-dt / tau)
+            pos = cmd.positions + (arm.positions - cmd.positions) * decay
+            vel = cmd.velocities + (arm.velocities - cmd.velocities) * decay
+        reach = np.where(np.isfinite(self._vmax), self._vmax * dt, np.inf)
+        moved = pos - arm.positions
+        slow = np.abs(moved) > reach
+        if slow.any():
+            pos = np.where(slow, arm.positions + np.sign(moved) * np.where(slow, reach, 0.0), pos)
+            vel = np.where(slow, np.sign(moved) * np.where(slow, self._vmax, 0.0), vel)
+        return JointSample(pos, vel, cmd.accelerations.copy())
 
     def _read(self, now: float) -> _Point:
         """The state interfaces: positions always, velocities and accelerations as configured."""

@@ -52,6 +52,9 @@
     interpolation_method: splines
     # the simulated arm's first-order time constant (s), [0, 10]; 0 = it is exactly where it was commanded
     lag: 0.0
+    # the fastest the simulated arm moves each joint of joint_names (rad/s, one per joint), 0 = no bound: a slower
+    # joint falls behind its command (PATH_TOLERANCE_VIOLATED / GOAL_TOLERANCE_VIOLATED with tight tolerances)
+    max_joint_velocity: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     constraints:
       # default goal velocity tolerance (rad/s, checked only with a velocity command interface), [0, 100]
       stopped_velocity_tolerance: 0.01

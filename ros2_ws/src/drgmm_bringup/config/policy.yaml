@@ -4,10 +4,14 @@
 # activates itself. Changeable at run time (ros2 param set /policy_node NAME VALUE): model_path,
 # follow_model_updates, mode, seed, duration, n_waypoints, the ik_* settings, max_speed_ratio, max_acceleration,
 # max_duration, ramp, exploration, max_draws, act_on_context, max_context_age, max_joint_state_age, controller_timeout,
-# controller_wait. Read-only: autostart, controller_action, trajectory_topic, q_home, qos_depth and the robot.
-# Override on the command line, e.g. for a real arm driven by ros2_control:
+# controller_wait, the path_tolerance.* / goal_tolerance.* / goal_time_tolerance of the controller goals,
+# rest_velocity, rest_position_tolerance. Read-only: autostart, controller_action, trajectory_topic, q_home,
+# qos_depth, model_cache_dir and the robot.
+# Safe by default: a context message only plans (act_on_context plan); the arm moves for an ~/act goal with
+# execute true, or for every context with act_on_context execute. A real arm driven by ros2_control, through its
+# controller's action:
 #   ros2 run drgmm_ros policy_node --ros-args --params-file robot.yaml --params-file policy.yaml \
-#     -p controller_action:=/panda_arm_controller/follow_joint_trajectory -p act_on_context:=false
+#     -p controller_action:=/panda_arm_controller/follow_joint_trajectory -p act_on_context:=off
 /**/policy_node:
   ros__parameters:
     # model file (.npz of DrGmmModel.save); "" = the shipped feeding model (models/feeding.npz of the source
@@ -57,9 +61,12 @@
     # configure and activate at start-up (false: wait for the lifecycle transitions, e.g. from a lifecycle manager)
     # (read-only)
     autostart: true
-    # each drgmm/context message is one request, executed (today's `drgmm context pub` use); false: contexts only
-    # update the latest context and actions come from ~/act goals (a camera-rate perception_node on a real arm)
-    act_on_context: true
+    # what a drgmm/context message does beside becoming the latest context (the one an ~/act goal without values
+    # uses): plan = one plan-only request, its plan published on ~/planned_trajectory and ~/planned_path, nothing
+    # sent to the arm; execute = one executing request, sent to the arm (a `ros2 topic pub` or a bag replay then
+    # moves it: ask for it explicitly); off = nothing more (a camera-rate perception_node beside a real arm; an
+    # unquoted off or false, which ROS reads as the boolean false, is off)
+    act_on_context: "plan"
     # FollowJointTrajectory action of the arm's controller, e.g. /panda_arm_controller/follow_joint_trajectory;
     # "" = publish the trajectories on trajectory_topic (the simulated arm's topic interface) (read-only)
     controller_action: ""
@@ -76,6 +83,25 @@
     # seconds to wait for the controller's action server when a goal is sent (then controller_unavailable), and
     # for the arm's joint state of an executing request (then no_joint_state), [0, 3600]
     controller_wait: 2.0
+    # the tolerances every FollowJointTrajectory goal carries for each joint (control_msgs/JointTolerance): > 0 a
+    # bound, 0 the controller's own default (constraints.*), -1 no bound; [-1, 100]. path_tolerance: |desired -
+    # actual| while the motion runs (the controller aborts with PATH_TOLERANCE_VIOLATED); goal_tolerance: at the
+    # end, within goal_time_tolerance s of the last point's time (else GOAL_TOLERANCE_VIOLATED), [-1, 3600].
+    # Velocity and acceleration errors count only where the controller measures them (its interfaces).
+    path_tolerance:
+      position: 0.05
+      velocity: 0.5
+      acceleration: 0.0
+    goal_tolerance:
+      position: 0.01
+      velocity: 0.05
+      acceleration: 0.0
+    goal_time_tolerance: 1.0
+    # controller_action "": after its duration a motion on trajectory_topic has ended once a joint state shows
+    # every joint velocity at most rest_velocity (rad/s), or every joint within rest_position_tolerance (rad) of
+    # the last point; at rest farther than rest_position_tolerance -> controller_failed; [0, 100]
+    rest_velocity: 0.02
+    rest_position_tolerance: 0.01
     # home configuration (IK seed) of robot.yaml's joint_names (read-only)
     q_home: [0.0, -0.785398, 0.0, -2.35619, 0.0, 1.5707, 0.785398]
     # keep-last depth of the RELIABLE context subscription and the publishers (read-only), [1, 100000]
