@@ -216,6 +216,10 @@ class ExecutorSimNode(Node):
             "arm from robot_description / urdf_path (both empty: the Panda of example-robot-data) and publish its "
             "URDF on robot_description (latched). false: take the URDF as every other node does (the parameters, "
             "else the robot_description topic).", read_only=True)
+        own = None  # the arm's own URDF, built first: a bad one stops the node (one line, exit code 2)
+        if self.publish_description:
+            source = params_source(self)
+            own = (source, *build_robot_from(self, source))
         declare_parameters(self)
         joints = tuple(self._param("joint_names"))
         declare_controller_parameters(self, joints)
@@ -238,9 +242,8 @@ class ExecutorSimNode(Node):
         self.get_logger().info(f"simulated arm {list(joints)} at {self.rate:g} Hz, FollowJointTrajectory server "
                                f"{self._param('controller_action')!r}")
         self.description = None
-        if self.publish_description:  # the arm's own URDF: a bad one stops the node (one line, exit code 2)
-            source = params_source(self)
-            robot, summary = build_robot_from(self, source)
+        if own is not None:
+            source, robot, summary = own
             self.description_pub = publish_description(self, source.text())
             self._use_robot(source, summary, robot)
         else:

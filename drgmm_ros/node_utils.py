@@ -168,8 +168,8 @@ def build_robot_from(node: Node, source, q_home: Sequence[float] | None = None):
         summary = source.summary()
         missing = [j for j in value["joint_names"] if j not in summary.movable]
         if missing:
-            raise DrgmmInputError(f"joint_names {missing} are not movable joints of robot {summary.name!r} (its "
-                                  f"joints: {', '.join(summary.movable) or 'none'})")
+            raise DrgmmInputError(f"joint_names {missing}: joints not in the movable joints of robot "
+                                  f"{summary.name!r} ({', '.join(summary.movable) or 'none'})")
         if not summary.has_frame(value["tip_frame"]):
             raise DrgmmInputError(f"tip_frame {value['tip_frame']!r} is not a link or joint of robot "
                                   f"{summary.name!r}")
