@@ -26,7 +26,10 @@ and for every frame (the tags seen, possibly none):
   frame, at the image's stamp, as ROS tag detectors publish them.
 
 The base frame: ``base_frame``, or when it is empty the root link of the robot's URDF, taken from the latched
-``robot_description`` topic (``std_msgs/String``, as robot_state_publisher publishes it). The camera's pose: the
+``robot_description`` topic (``std_msgs/String``, as robot_state_publisher publishes it), or, as the other nodes
+do when no URDF came within ``robot_description_timeout`` s, the root link of the Panda of example-robot-data
+(``panda_link0``, the simulated arm's; logged as a warning, ``base_frame_source`` panda_default in the status)
+until a URDF comes. The camera's pose: the
 transform from the image's ``header.frame_id`` to the base frame, looked up in TF (``/tf`` and ``/tf_static``;
 :class:`drgmm_ros.tf.TfBuffer`: tf2_ros where it is installed) at the image's stamp (a static transform holds at
 every time); where TF has none, the fallback ``T_table_cam`` when it is set. With no base frame, or no pose from
@@ -75,8 +78,9 @@ from drgmm_core.tasks.feeding import CONTEXT_NAMES, FOOD_CODES
 from drgmm_core.tasks.feeding import tags as feeding_tags
 
 from . import conversions as conv
-from .node_utils import StatusPublisher, ThrottledLog, choices_guard, declare, run, sensor_qos
-from .robot_description import DescriptionWatcher
+from .node_utils import (ROBOT_DESCRIPTION_TIMEOUT, StatusPublisher, ThrottledLog, choices_guard, declare,
+                         default_urdf_path, run, sensor_qos)
+from .robot_description import DescriptionWatcher, RobotSource
 from .tf import Broadcaster, TfBuffer
 
 NODE_NAME = "perception_node"
@@ -168,7 +172,12 @@ class PerceptionNode(Node):
         self.pose_source = "none"  # where the last frame's camera pose came from (POSE_SOURCES)
         self.tf = TfBuffer(self)
         self.tf_out = Broadcaster(self)
-        self.description = DescriptionWatcher(self, float("inf"), on_description=self._on_description)
+        timeout = declare(self, "robot_description_timeout", ROBOT_DESCRIPTION_TIMEOUT, "Seconds from start to wait "
+                          "for the latched robot_description topic when base_frame is empty; then the base frame is "
+                          "the root link of the Panda of example-robot-data (a warning) until a URDF comes.",
+                          lo=0.0, hi=3600.0, read_only=True)
+        self._default_root: str | None = None  # the Panda's root link, read once the timeout passed
+        self.description = DescriptionWatcher(self, float(timeout), on_description=self._on_description)
 
         self.pub_context = self.create_publisher(conv.Context, "drgmm/context", 10)
         self.pub_dets = self.create_publisher(PoseArray, "~/detections", 10)
@@ -236,8 +245,31 @@ class PerceptionNode(Node):
 
     @property
     def base_frame(self) -> str | None:
-        """``base_frame``, else the root link of the last robot_description (None: neither)."""
-        return self.base_frame_param or self.description.root()
+        """``base_frame``, else the root link of the last robot_description, else (robot_description_timeout
+        passed) the Panda's root link; None: none yet."""
+        return self._base_frame()[0]
+
+    def _base_frame(self) -> tuple[str | None, str]:
+        """(the base frame, where it came from: parameter, topic, panda_default or "")."""
+        if self.base_frame_param:
+            return self.base_frame_param, "parameter"
+        root = self.description.root()
+        if root is not None:
+            return root, "topic"
+        if not self.description.expired:
+            return None, ""
+        if self._default_root is None:
+            try:
+                self._default_root = RobotSource("panda_default", path=default_urdf_path()).summary().root or ""
+            except DrgmmInputError as exc:
+                self._default_root = ""
+                self.get_logger().error(f"no base frame: {exc}")
+            if self._default_root:
+                self.get_logger().warning(
+                    f"no URDF on {self.description.sub.topic_name} within {self.description.timeout:g} s and "
+                    f"base_frame is empty: base frame {self._default_root}, the root link of the Panda of "
+                    "example-robot-data")
+        return (self._default_root or None), ("panda_default" if self._default_root else "")
 
     def _on_food(self, msg: String) -> None:
         food = conv.string_from_msg(msg).strip()
@@ -258,7 +290,8 @@ class PerceptionNode(Node):
         return {**self.counts, "food": self.food, "missing_tags": ",".join(self._missing),
                 "unknown_payloads": ",".join(sorted(self._logged_unknown)),
                 "camera_info": self.camera is not None,
-                "base_frame": self.base_frame or "", "camera_frame": self.camera_frame,
+                "base_frame": self.base_frame or "", "base_frame_source": self._base_frame()[1],
+                "camera_frame": self.camera_frame,
                 "camera_pose": self.pose_source, "tf_backend": self.tf.backend,
                 "processing_ms_p50": f"{1e3 * np.median(proc):.1f}" if proc.size else "",
                 "max_fps": f"{1.0 / np.median(proc):.0f}" if proc.size else ""}
@@ -327,7 +360,8 @@ class PerceptionNode(Node):
         base, frame = self.base_frame, msg.header.frame_id
         if base is None:
             return None, "none", (f"no base frame: base_frame is empty and no URDF has come on "
-                                  f"{self.description.sub.topic_name}")
+                                  f"{self.description.sub.topic_name} (robot_description_timeout "
+                                  f"{self.description.timeout:g} s)")
         if frame:
             try:
                 return self.tf.lookup(base, frame, msg.header.stamp), "tf", ""

@@ -366,6 +366,7 @@ def test_bag_replay_gives_the_context_within_5mm(sim_bag, probe, tmp_path):
         probe.until(lambda: any(s[1] == "ok" and s[2] == "all tags seen" for s in probe.statuses()), "an ok status")
         ok = next(s[3] for s in probe.statuses() if s[1] == "ok" and s[2] == "all tags seen")
         assert (ok["camera_pose"], ok["base_frame"], ok["camera_frame"]) == ("tf", SIM_BASE_FRAME, SIM_CAMERA_FRAME)
+        assert ok["base_frame_source"] == "topic"
         assert proc.poll() is None
     finally:
         assert stop_node(proc) == 0
@@ -517,7 +518,8 @@ def test_without_tf_or_fallback_there_is_no_context_and_the_status_says_why(prob
     cam = FT.feeding_camera()
     scene = _visible_scene(rng, cam)
     stamp = iter(np.arange(800.0, 900.0))
-    proc = _perception(tmp_path, "-p", "warn_period:=0.0", "-p", "status_period:=0.2")
+    proc = _perception(tmp_path, "-p", "warn_period:=0.0", "-p", "status_period:=0.2",
+                       "-p", "robot_description_timeout:=3600.0")
 
     def no_context(expect: list[str]) -> None:
         n_st, n_ctx = len(probe.status), len(probe.contexts)
@@ -554,6 +556,25 @@ def test_without_tf_or_fallback_there_is_no_context_and_the_status_says_why(prob
         set_param("T_table_cam", [])
         no_context(["no context", "T_table_cam (the fallback) is empty"])
         assert proc.poll() is None
+    finally:
+        assert stop_node(proc) == 0
+
+
+def test_without_a_urdf_the_base_frame_is_the_pandas_root_after_the_timeout(probe, tmp_path):
+    """As the other nodes: no URDF within robot_description_timeout -> the Panda of example-robot-data (its root
+    link, with a warning); a URDF that comes later gives its own root."""
+    proc = _perception(tmp_path, "-p", "robot_description_timeout:=0.0", "-p", "status_period:=0.1")
+    try:
+        probe.connected(proc)
+        probe.until(lambda: any(v.get("base_frame_source") == "panda_default" and v.get("base_frame") == "panda_link0"
+                                for v in probe.status_values()), "the Panda's root as the base frame")
+        assert "the root link of the Panda of example-robot-data" in (tmp_path / "perception.log").read_text()
+        urdf = '<robot name="r"><link name="world_base"/><link name="l1"/><joint name="j" type="fixed">' \
+               '<parent link="world_base"/><child link="l1"/></joint></robot>'
+        n0 = len(probe.status)
+        probe.description_pub.publish(String(data=urdf))
+        probe.until(lambda: any(v.get("base_frame_source") == "topic" and v.get("base_frame") == "world_base"
+                                for v in probe.status_values(n0)), "the URDF's root as the base frame")
     finally:
         assert stop_node(proc) == 0
 

@@ -29,8 +29,10 @@
     # the robot base frame: frame_id of the contexts on drgmm/context (drgmm_interfaces/Context, stamped with the
     # image's stamp), of ~/detections and ~/markers (/perception_node/detections, .../markers), and the frame the
     # camera's pose is looked up in. "" = the root link of the URDF on robot_description (latched, as
-    # robot_state_publisher publishes it; the simulated arm publishes the Panda's, root panda_link0)
+    # robot_state_publisher publishes it; the simulated arm publishes the Panda's, root panda_link0); with no URDF
+    # within robot_description_timeout s (read-only, [0, 3600]), the Panda's root link panda_link0, with a warning
     base_frame: ""
+    robot_description_timeout: 5.0
     # each tag seen as a TF frame on /tf (child of the image's frame, at its stamp): tag_frame_prefix + payload
     publish_tag_frames: true
     tag_frame_prefix: "tag_"
