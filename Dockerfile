@@ -58,7 +58,6 @@ RUN python3 -c 'import numpy; print(f"numpy=={numpy.__version__}")' > /tmp/syste
        example-robot-data==6.0.0 \
        cmeel==0.62.0 \
        jrl-cmakemodules==2.1.0 \
-       gudhi==3.13.0 \
        opencv-python-headless==4.11.0.86 \
        zxing-cpp==3.1.1 \
        threadpoolctl==3.8.0 \

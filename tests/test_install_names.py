@@ -223,6 +223,31 @@ def pip_problems(imports: dict[str, bool], pip: list[str], declared: list[str], 
     return out
 
 
+def superfluous_pip(pip: list[str], imports: dict[str, bool], dists: dict[str, list[str]],
+                    requires=None) -> list[str]:
+    """Pip names that no import of the code needs: neither the distribution of an imported module, nor a
+    :data:`DATA_PACKAGES` one, nor a requirement (transitively, as this venv's metadata states it) of those."""
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import requires as metadata_requires
+
+    requires = requires or metadata_requires
+    needed = {canonical(d) for top in imports for d in dists.get(top, [])} | {canonical(d) for d in DATA_PACKAGES}
+    todo = list(needed)
+    while todo:
+        try:
+            reqs = requires(todo.pop()) or []
+        except PackageNotFoundError:
+            continue
+        for r in reqs:
+            if "extra ==" in r:
+                continue
+            n = pip_name(r)
+            if n not in needed:
+                needed.add(n)
+                todo.append(n)
+    return [f"{pip_name(s)}: no import of the code needs it" for s in pip if pip_name(s) not in needed]
+
+
 # ----------------------------------------------------------------------------------------------- the tests
 def test_the_names_file_is_a_jazzy_noble_snapshot():
     f = facts()
@@ -307,9 +332,18 @@ def test_the_pip_lines_cover_every_other_third_party_import():
         declared = manifest_deps(WS_SRC / pkg / "package.xml")
         for where, pip in specs.items():
             assert pip_problems(code_imports(paths), pip, declared, OWN[pkg], dists) == [], (pkg, where)
+    imports = {k: v for paths in INSTALLED_CODE.values() for k, v in code_imports(paths).items()}
     for where, pip in specs.items():
         assert set(DATA_PACKAGES) <= {pip_name(s) for s in pip}, where
         assert "numpy" not in {pip_name(s) for s in pip}, where  # the system numpy of rclpy's messages stays
+        assert superfluous_pip(pip, imports, dists) == [], where
+
+
+def test_the_superfluous_pip_check_refuses_a_name_nothing_needs():
+    reqs = {"rosbags": ["lz4", "numpy", "ruamel.yaml; extra == 'x'"], "lz4": []}
+    pip = ["rosbags==1", "lz4==2", "gudhi==3", "ruamel.yaml==4"]
+    assert superfluous_pip(pip, {"rosbags": False}, {"rosbags": ["rosbags"]}, lambda d: reqs.get(d, [])) == [
+        "gudhi: no import of the code needs it", "ruamel-yaml: no import of the code needs it"]
 
 
 def test_the_pip_check_refuses_an_uncovered_import():
