@@ -522,9 +522,13 @@ class Bag:
     the storage of bags that rosbag2 recorded do not always agree on, and then reads none of that topic's messages).
     A topic only the storage has is read too. Nothing in the bag is changed.
 
-    Attributes: ``path``, ``version``, ``storage``, ``compression`` (``''``, ``'file'``, ``'message'``),
-    ``topics`` (name -> :class:`BagTopic`), ``message_count`` (what the storage holds), ``metadata_message_count``
-    (what metadata.yaml says). Use as a context manager.
+    ``path`` may also be one storage file, or a directory of storage files without metadata.yaml (a recording
+    that ended before rosbag2 wrote it): the topics and QoS are then the storage's, in the order of the files' split
+    indexes.
+
+    Attributes: ``path``, ``version`` (0: no metadata.yaml), ``storage``, ``compression`` (``''``, ``'file'``,
+    ``'message'``), ``topics`` (name -> :class:`BagTopic`), ``message_count`` (what the storage holds),
+    ``metadata_message_count`` (what metadata.yaml says; None without one). Use as a context manager.
     """
 
     def __init__(self, path: str | Path) -> None:
@@ -533,9 +537,15 @@ class Bag:
         self.path = p = Path(path)
         if not p.exists():
             raise BagError(f"no bag at {p}")
-        if not (p / "metadata.yaml").is_file():
-            raise BagError(f"{p} is not a rosbag2 bag (no metadata.yaml)")
-        meta = _read_metadata(p)
+        if p.is_file():  # one storage file, as ros2 bag play takes an mcap file
+            meta, p = _storage_only(p.parent, [p]), p.parent
+        elif (p / "metadata.yaml").is_file():
+            meta = _read_metadata(p)
+        else:  # a recording that ended before rosbag2 wrote its metadata.yaml: its storage files
+            files = sorted((f for f in p.iterdir() if f.suffix in _SUFFIXES and f.is_file()), key=_split_index)
+            if not files:
+                raise BagError(f"{p} is not a rosbag2 bag (no metadata.yaml and no .mcap or .db3 file)")
+            meta = _storage_only(p, files)
         self.version = meta["version"]
         names = [PurePath(str(f)).name for f in meta["relative_file_paths"]]
         self.storage = meta["storage"] or next((_SUFFIXES[s] for n in names for s in _SUFFIXES if s in n), "")
@@ -647,6 +657,21 @@ class Bag:
 
     def __exit__(self, *_: Any) -> None:
         self.close()
+
+
+def _split_index(f: Path) -> tuple[int, str]:
+    """The split index of ``<bag>_<index>.<ext>`` (rosbag2's file names) for ordering a bag's files."""
+    tail = f.stem.rsplit("_", 1)[-1]
+    return (int(tail) if tail.isdigit() else -1, f.name)
+
+
+def _storage_only(root: Path, files: Sequence[Path]) -> dict[str, Any]:
+    """What :func:`_read_metadata` gives, for storage files without metadata.yaml."""
+    kinds = {_SUFFIXES.get(f.suffix, "") for f in files}
+    if len(kinds) != 1 or "" in kinds:
+        raise BagError(f"{root}: the storage files must be all .mcap or all .db3 ({', '.join(f.name for f in files)})")
+    return {"version": 0, "storage": kinds.pop(), "relative_file_paths": [f.name for f in files],
+            "compression_mode": "", "compression_format": "", "message_count": None, "topics": []}
 
 
 def _read_metadata(p: Path) -> dict[str, Any]:
