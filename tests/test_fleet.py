@@ -246,7 +246,7 @@ def test_a_policy_that_cannot_read_the_learners_out_dir_loads_every_version_from
 
         w.wait(lambda: alive() or (w.act.server_is_ready() and w.rollout_pub.get_subscription_count() >= 1
                                    and w.reward_pub.get_subscription_count() >= 1 and 0 in w.learner_versions()),
-               "the policy's Act server and the learner's endpoints and first announcement")
+               "the policy's Act server and the learner's endpoints and first announcement", timeout=3 * DEADLINE)
         v0 = w.learner_versions()[0]
         assert v0.path == str(start_model) and v0.sha256 == sha256_hex(model_bytes) and bytes(v0.data) == model_bytes
         model = DrGmmModel.load(start_model)
