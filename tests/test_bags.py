@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import sqlite3
 import subprocess
 from concurrent.futures import ThreadPoolExecutor
@@ -289,10 +288,10 @@ def test_reads_a_bag_whose_metadata_and_storage_disagree_on_qos(tmp_path, storag
     topics = [{"name": "/chatter", "type": STRING, "qos": [profile(), profile("best_effort")],
                "storage_qos": [profile(history="keep_last", depth=7)]}]
     bag = write_rosbag2_bag(tmp_path / "mismatch", 9, storage, topics, [[(0, T0 + i, i) for i in range(5)]])
-    db_or_mcap = next(p for p in bag.iterdir() if p.name != "metadata.yaml")
-    assert db_or_mcap.stat().st_size > 0
     assert read_ids(bag) == [("/chatter", i) for i in range(5)]
     with bags.Bag(bag) as b:
+        ((name, _, _, stored),) = b.files[0].topics.values()  # what the storage file holds: one keep-last 7
+        assert (name, [(q.history.name, q.depth) for q in stored]) == ("/chatter", [("KEEP_LAST", 7)])
         assert [q.reliability.name for q in b.topics["/chatter"].qos] == ["RELIABLE", "BEST_EFFORT"]
         assert bags.qos_from_rosbags(b.topics["/chatter"].qos).reliability.name == "BEST_EFFORT"
 
