@@ -537,6 +537,8 @@ class Bag:
         self.path = p = Path(path)
         if not p.exists():
             raise BagError(f"no bag at {p}")
+        if p.is_file() and p.name == "metadata.yaml":
+            p = p.parent
         if p.is_file():  # one storage file, as ros2 bag play takes an mcap file
             meta, p = _storage_only(p.parent, [p]), p.parent
         elif (p / "metadata.yaml").is_file():

@@ -278,6 +278,7 @@ def test_reads_every_message_of_each_metadata_version(tmp_path, version, storage
             played["/drgmm/context"].history.name) == ("BEST_EFFORT", "TRANSIENT_LOCAL", "KEEP_LAST")
     info = bags.bag_info(bag)
     assert (info["message_count"], info["files"], info["duration_ns"]) == (12, 2, 110_000_000)
+    assert bags.bag_info(bag / "metadata.yaml") == {**info, "path": str(bag / "metadata.yaml")}
     assert read_ids(bag, ["/drgmm/context"]) == [("/drgmm/context", i) for i in ids["/drgmm/context"]]
 
 
@@ -310,6 +311,9 @@ def test_reads_storage_files_without_metadata(tmp_path, storage):
     suffix = ".db3" if storage == "sqlite3" else ".mcap"
     assert read_ids(bag / f"crashed_1{suffix}") == expected[7:]
     assert bags.bag_info(bag / f"crashed_0{suffix}")["message_count"] == 7
+    (bag / "notes.txt").write_text("x")
+    with pytest.raises(bags.BagError, match="all .mcap or all .db3"):
+        bags.Bag(bag / "notes.txt")
 
 
 @pytest.mark.parametrize("compression", ["file", "message"])
