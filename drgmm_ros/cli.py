@@ -983,7 +983,9 @@ def cmd_bag_play(a: argparse.Namespace) -> None:
         if unacked:
             raise CliError(f"played {played(n)}, but the subscribers of {', '.join(unacked)} did not "
                            f"acknowledge them all within {a.ack_timeout:g} s")
-        print(f"played {n} messages from {a.bag}", flush=True)
+        held = bag.message_count
+        print(f"played {n} messages from {a.bag}" + (f" ({n} of its {held}: --topics)" if n < held else ""),
+              flush=True)
 
 
 def _wait_matched(ros: _Ros, publishers: Sequence[Any], wait: float, need_one: bool) -> list[str]:

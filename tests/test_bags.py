@@ -390,11 +390,11 @@ def test_play_delivers_every_message_of_a_bag_whose_qos_strings_disagree(tmp_pat
     try:
         rc, out, err = run("bag", "play", bag, "--wait-for-subscribers", "--rate", "4")
         assert rc == 0, err
-        assert "played 12 messages" in out, out
+        assert f"played 12 messages from {bag}\n" == out, out
         wait_for(lambda: listener.got == ids, what="every message of both topics")
         rc, out, err = run("bag", "play", bag, "--topics", f"{prefix}/chatter", "--rate", "4")
         assert rc == 0, err
-        assert "played 6 messages" in out, out
+        assert f"played 6 messages from {bag} (6 of its 12: --topics)" in out, out
         want = ids[f"{prefix}/chatter"] * 2
         wait_for(lambda: listener.got[f"{prefix}/chatter"] == want, what="the chatter messages played again")
         assert listener.got[f"{prefix}/drgmm/context"] == ids[f"{prefix}/drgmm/context"]
