@@ -348,3 +348,61 @@ def test_camera_sim_publishes_its_frames_on_tf_static_and_reliable_images(ros, t
         ros.until(lambda: late.tree.can_transform(SIM_BASE_FRAME, SIM_CAMERA_FRAME)[0], "the frames, late")
     finally:
         assert stop_node(sim) == 0
+
+
+def test_where_tf2_ros_is_importable_the_buffer_is_tf2_ros(ros, monkeypatch):
+    """The Jazzy path, with a stand-in tf2_ros module (the venv has none): TfBuffer('auto') takes tf2_ros's Buffer
+    and TransformListener on the node, looks up (target, source) at the image's stamp, converts the
+    TransformStamped, and turns tf2's exceptions into the tree's (same meaning, one line)."""
+    import sys
+    import types
+
+    from rclpy.time import Time
+
+    from drgmm_ros import conversions as conv
+    from drgmm_ros.tf import TfBuffer
+
+    tf2 = types.ModuleType("tf2_ros")
+    made = {}
+
+    class TransformException(Exception):
+        pass
+
+    for name in ("LookupException", "ConnectivityException", "ExtrapolationException", "InvalidArgumentException"):
+        setattr(tf2, name, type(name, (TransformException,), {}))
+    tf2.TransformException = TransformException
+    T = pose([0.1, 0.2, 0.3], "y", 0.7)
+
+    class Buffer:
+        def __init__(self, cache_time=None, node=None):
+            made["buffer"] = (cache_time.nanoseconds, node)
+            self.calls = []
+            self.raise_next = None
+
+        def lookup_transform(self, target_frame, source_frame, time, timeout=None):
+            self.calls.append((target_frame, source_frame, time))
+            if self.raise_next is not None:
+                raise self.raise_next
+            return conv.transform_to_msg(T, target_frame, source_frame, time.to_msg())
+
+    def TransformListener(buffer, node, **kwargs):  # noqa: N802 - tf2_ros's class name
+        made["listener"] = (buffer, node)
+        return object()
+
+    tf2.Buffer, tf2.TransformListener = Buffer, TransformListener
+    monkeypatch.setitem(sys.modules, "tf2_ros", tf2)
+    buf = TfBuffer(ros.node)
+    assert buf.backend == "tf2_ros"
+    assert made["buffer"] == (10 * S, ros.node) and made["listener"] == (buf._buffer, ros.node)
+    stamp = conv.time_to_msg(42.5)
+    np.testing.assert_allclose(buf.lookup("panda_link0", "camera_color_optical_frame", stamp), T, atol=1e-12)
+    target, source, when = buf._buffer.calls[-1]
+    assert (target, source, when) == ("panda_link0", "camera_color_optical_frame", Time.from_msg(stamp))
+    buf.lookup("a", "b")
+    assert buf._buffer.calls[-1][2] == Time()  # no stamp: the latest (time 0)
+    for exc, ours in ((tf2.LookupException, F.UnknownFrameError), (tf2.ConnectivityException, F.ConnectivityError),
+                      (tf2.ExtrapolationException, F.ExtrapolationError),
+                      (tf2.InvalidArgumentException, F.InvalidFrameError), (TransformException, F.TransformError)):
+        buf._buffer.raise_next = exc("why")
+        with pytest.raises(ours, match="why"):
+            buf.lookup("a", "b", stamp)
