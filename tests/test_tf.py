@@ -149,6 +149,20 @@ def test_the_latest_common_time_is_the_oldest_newest_stamp_of_the_dynamic_links(
         tree.lookup("tool", "tag", 3 * S)
 
 
+def test_a_frames_first_transform_makes_it_static_or_dynamic_for_good():
+    """As tf2 (a frame's cache is allocated once): dynamic data for a static frame replaces its transform, valid at
+    every time; static data for a dynamic frame is one more stamped sample."""
+    tree = F.TransformTree()
+    put(tree, "base", "cam", pose([1, 0, 0]), static=True)
+    put(tree, "base", "cam", pose([2, 0, 0]), stamp=5 * S)
+    np.testing.assert_allclose(tree.lookup("base", "cam", 1 * S)[:3, 3], [2, 0, 0])
+    put(tree, "base", "tool", pose([1, 0, 0]), stamp=5 * S)
+    put(tree, "base", "tool", pose([3, 0, 0]), stamp=7 * S, static=True)
+    np.testing.assert_allclose(tree.lookup("base", "tool", 6 * S)[:3, 3], [2, 0, 0])
+    with pytest.raises(F.ExtrapolationError):
+        tree.lookup("base", "tool", 8 * S)
+
+
 def test_the_cache_keeps_cache_time_behind_the_newest_and_ignores_older_data():
     tree = F.TransformTree(cache_time=10.0)
     put(tree, "base", "tool", pose([0, 0, 0]), stamp=100 * S)

@@ -3,7 +3,9 @@ at a time, with the rules of tf2's buffer (``tf2::BufferCore``, ROS 2 Jazzy) tha
 
 * Each frame has at most one parent at a time; a transform gives the pose of ``child`` in ``parent`` (it maps child
   coordinates to parent coordinates), as ``geometry_msgs/TransformStamped`` does.
-* A *static* transform holds at every time. A dynamic one is kept for ``cache_time`` seconds (default 10, tf2's)
+* A *static* transform holds at every time. A frame's first transform makes it static or dynamic for good (tf2
+  allocates a frame's cache once): a later static one goes into a dynamic frame's cache at its stamp, a later
+  dynamic one replaces a static frame's transform. A dynamic one is kept for ``cache_time`` seconds (default 10, tf2's)
   behind the newest of its frame; between two stamps it is interpolated (translation linearly, rotation by slerp),
   at a stamp it is exact, outside the stamps it kept it is an :class:`ExtrapolationError` (one stamp: only that
   stamp).
@@ -246,7 +248,7 @@ class TransformTree:
             raise TransformError(f"TF_DENORMALIZED_QUATERNION: the rotation of {child!r} is not a unit quaternion "
                                  f"({', '.join(f'{v:g}' for v in q)})")
         cache = self._caches.get(child)
-        if cache is None or cache.static != bool(static):
+        if cache is None:  # a frame's kind is set by its first transform, as tf2 allocates a frame's cache once
             cache = self._caches[child] = _StaticCache() if static else _TimeCache(self.cache_ns)
         self._known.update((parent, child))
         return cache.insert(_Sample(int(stamp), parent, t, q / np.linalg.norm(q)))
