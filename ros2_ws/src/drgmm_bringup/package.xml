@@ -16,8 +16,6 @@
   <exec_depend>drgmm_interfaces</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
-  <!-- rviz:=true opens rviz2 with rviz/drgmm.rviz -->
-  <exec_depend>rviz2</exec_depend>
   <!-- the launch file finds the params files with ament_index_python; ros2launch is the `ros2 launch` command -->
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>ros2launch</exec_depend>
