@@ -72,7 +72,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from drgmm_core import cli as core
-from drgmm_core.errors import DrgmmError
+from drgmm_core.errors import DrgmmError, DrgmmInputError
 
 ROS_COMMANDS = ("context", "act", "reward", "bag")
 DEFAULT_CONTEXT_TOPIC = "drgmm/context"
