@@ -277,6 +277,10 @@ def test_every_package_xml_dependency_resolves():
         deps = manifest_deps(xml)
         assert deps, xml
         assert manifest_problems(deps) == [], xml
+        root = ET.parse(xml).getroot()
+        for tag in DEP_TAGS:  # one declaration per name and kind
+            names = [e.text.strip() for e in root.findall(tag)]
+            assert len(names) == len(set(names)), (xml, tag, sorted({n for n in names if names.count(n) > 1}))
 
 
 def test_the_manifest_check_refuses_a_name_that_does_not_resolve():
