@@ -121,6 +121,24 @@ def _check_installed_packages(prefix: Path) -> None:
 
 
 # ----------------------------------------------------------------------------------------------- running the install
+def test_this_venv_holds_what_the_readme_installs_by_pip():
+    """The libraries of ros2_ws/README.md's pip line are installed here (the venv stands for the Jazzy machine's
+    site-packages in the tests below; its versions are the venv's, the README pins those for the system numpy)."""
+    from importlib.metadata import PackageNotFoundError, distribution
+
+    from test_install_names import pip_name, pip_specs
+
+    names = [pip_name(s) for s in pip_specs()["ros2_ws/README.md"]]
+    assert "zxing-cpp" in names and "example-robot-data" in names
+    missing = []
+    for n in names:
+        try:
+            distribution(n)
+        except PackageNotFoundError:
+            missing.append(n)
+    assert not missing, f"not installed in this venv: {missing}"
+
+
 def test_the_installed_executables_change_no_dds_variable(install, tmp_path):
     """Each executable of the install (its console-script file, which finds its entry point in the install's
     metadata) reaches rclpy.init with the DDS variables as the user left them: unset here (the harness of

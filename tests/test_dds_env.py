@@ -1,6 +1,7 @@
 """Who sets the DDS environment: the plain entry points (what colcon installs, ``ros2 run drgmm_ros X``) change no
-DDS variable; the venv's console scripts (drgmm_ros.venv_entry) fill in the loopback default where the user set
-nothing and keep what the user set; a running node uses the profile and discovery range it is given.
+DDS variable; the venv's console scripts (drgmm_ros.venv_entry), make, and the simulated worlds of ``drgmm demo`` and
+``drgmm teach-sim`` (on every install) fill in the loopback default where the user set nothing and keep what the
+user set; a running node uses the profile and discovery range it is given.
 
 No traffic beyond loopback: a process whose DDS variables are unset never initialises rclpy here (its ``rclpy.init``
 is replaced by one that reports the environment and exits); every node that really starts has
@@ -100,6 +101,28 @@ def test_a_venv_console_script_fills_in_loopback_where_unset_and_keeps_the_rest(
              "FASTDDS_DEFAULT_PROFILES_FILE": "/nonexistent/own.xml"}
     seen = env_at_init(run, unset_env(**given), ARGV[name])
     assert seen == {**dict.fromkeys(DDS_VARS), **given, "FASTRTPS_DEFAULT_PROFILES_FILE": "/nonexistent/own.xml"}
+
+
+@pytest.mark.parametrize("command, module, func", [("demo", "drgmm_ros.demo", "run_demo"),
+                                                   ("teach-sim", "drgmm_ros.teach_sim", "run_teach_sim")])
+def test_the_simulated_worlds_of_the_drgmm_tool_stay_on_loopback_on_every_install(command, module, func, tmp_path):
+    """The plain ``drgmm demo`` / ``drgmm teach-sim`` (what colcon installs) fill in loopback for the world they start
+    where the user set nothing, and keep what the user set (the world's start is replaced: nothing starts)."""
+    code = (f"import json, os, {module} as w\n"
+            f"def start(*a, **k):\n"
+            f"    print('AT_INIT ' + json.dumps({{v: os.environ.get(v) for v in {DDS_VARS!r}}}), flush=True)\n"
+            f"    os._exit(0)\n"
+            f"w.{func} = start\n"
+            "from drgmm_ros import cli\ncli.main(sys.argv[1:])\n")
+    argv = ["drgmm", command, "--out", str(tmp_path / "out")]
+    profile = str(ros_env_mod.PROFILE)
+    assert env_at_init(code, unset_env(), argv) == {
+        **dict.fromkeys(DDS_VARS), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+        "FASTRTPS_DEFAULT_PROFILES_FILE": profile, "FASTDDS_DEFAULT_PROFILES_FILE": profile}
+    given = {"ROS_DOMAIN_ID": rosutil.DOMAIN, "ROS_AUTOMATIC_DISCOVERY_RANGE": "OFF",
+             "FASTRTPS_DEFAULT_PROFILES_FILE": "/nonexistent/own.xml"}
+    assert env_at_init(code, unset_env(**given), argv) == {
+        **dict.fromkeys(DDS_VARS), **given, "FASTDDS_DEFAULT_PROFILES_FILE": "/nonexistent/own.xml"}
 
 
 def test_the_venv_console_scripts_are_the_venv_entry_points():
