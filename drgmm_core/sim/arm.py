@@ -642,7 +642,8 @@ class SimulatedJointTrajectoryController:
         self.period = 1.0 / self.settings.update_rate
         self._period_ns = _ns(self.period)
         vmax = np.array([self.settings.max_velocity.get(j, 0.0) for j in self.joint_names])
-        self._vmax = np.where(vmax > 0.0, vmax, np.inf)  # rad/s each joint moves at most
+        self._bounded = vmax > 0.0  # the joints that move at most self._vmax rad/s
+        self._vmax = np.where(self._bounded, vmax, np.inf)
         self._defaults = default_tolerances(self.joint_names, self.settings)
         self.tolerances = self._defaults
         self._command = JointSample(q.copy(), zero, zero.copy())  # last written command
@@ -675,11 +676,11 @@ class SimulatedJointTrajectoryController:
             decay = math.exp(-dt / tau)
             pos = cmd.positions + (arm.positions - cmd.positions) * decay
             vel = cmd.velocities + (arm.velocities - cmd.velocities) * decay
-        reach = np.where(np.isfinite(self._vmax), self._vmax * dt, np.inf)
-        moved = pos - arm.positions
-        slow = np.abs(moved) > reach
-        if slow.any():
-            pos = np.where(slow, arm.positions + np.sign(moved) * np.where(slow, reach, 0.0), pos)
+        if self._bounded.any():
+            moved = pos - arm.positions
+            reach = np.where(self._bounded, self._vmax, 0.0) * dt
+            slow = self._bounded & (np.abs(moved) > reach)
+            pos = np.where(slow, arm.positions + np.sign(moved) * reach, pos)
             vel = np.where(slow, np.sign(moved) * np.where(slow, self._vmax, 0.0), vel)
         return JointSample(pos, vel, cmd.accelerations.copy())
 
