@@ -24,6 +24,10 @@ ARMS = ("/arm1", "/arm2")
 BATCH = 3
 VERSIONS = 2  # updates to see (v1, v2): each arm's rollouts in both batches
 RUN_DEADLINE = 6 * DEADLINE
+# the oldest context a goal acts on (s): on a loaded machine perception lags the camera by seconds, and goals on
+# contexts older than the policy's default (1 s) are answered stale_context (freshness: test_acting,
+# test_policy_node)
+CONTEXT_AGE = 5.0
 
 
 def params(*names: str) -> list[str]:
@@ -94,13 +98,14 @@ def system(tmp_path_factory):
         start(f"{ns}/policy", "policy_node", "-r", f"__ns:={ns}", *params("robot", "policy"),
               "-r", "drgmm/model:=/drgmm/model", "-p", f"model_path:={model}", "-p", "act_on_context:=off",
               "-p", f"controller_action:={arm_action(ns)}", "-p", "mode:=sample", "-p", "exploration:=0.3",
-              "-p", f"seed:={k}")
+              "-p", f"seed:={k}", "-p", f"max_context_age:={CONTEXT_AGE}")
         start(f"{ns}/arm", "executor_sim_node", "-r", f"__ns:={ns}", *params("robot", "executor_sim"),
               "-p", f"controller_action:={arm_action(ns)}", "-p", "real_time_factor:=20.0")
     watcher = Watcher()
     try:
         for ns in ARMS:
-            watcher.wait(lambda: watcher.act[ns].server_is_ready() or _dead(procs), f"{ns}'s Act server")
+            watcher.wait(lambda: watcher.act[ns].server_is_ready() or _dead(procs), f"{ns}'s Act server",
+                         timeout=3 * DEADLINE)  # ten nodes starting on a loaded machine
         assert not _dead(procs), _logs(procs, logs)
         yield {"procs": procs, "watcher": watcher, "logs": logs}
     finally:
