@@ -70,8 +70,8 @@ class Watcher(Participant):
         self.rollouts[ns][r.id] = r
 
     def _reward(self, ns: str, msg) -> None:
-        rid, value = conv.reward_from_msg(msg)[:2]
-        self.rewards[ns][rid] = value
+        r = conv.reward_from_msg(msg)
+        self.rewards[ns][r.rollout_id] = r
 
     def loaded(self, ns: str) -> list[int]:
         """The model versions the policy of arm ``ns`` said it loaded (its statuses on /diagnostics)."""
@@ -160,6 +160,8 @@ def test_one_learner_learns_from_both_arms_and_both_policies_follow_every_versio
         assert ids <= set(w.rollouts[ns]) and not ids & set(w.rollouts[other[ns]])
         w.wait(lambda: ids <= set(w.rewards[ns]), f"{ns}'s rewards")
         assert not ids & set(w.rewards[other[ns]])
+        # stamped by their publishers (the policy when it sent the motion, the arm when it scored it)
+        assert all(0 < w.rollouts[ns][i].stamp <= w.rewards[ns][i].stamp for i in ids), ns
         # the learner journaled both arms' rollouts and rewards
         w.wait(lambda: all(f"rollout {i}" in w.acks and f"reward {i}" in w.acks for i in ids),
                f"the learner's acks of {ns}'s rollouts and rewards")
@@ -170,7 +172,12 @@ def test_one_learner_learns_from_both_arms_and_both_policies_follow_every_versio
     journal = [json.loads(line) for line in (system["logs"] / "learn" / "journal.jsonl").read_text().splitlines()]
     journaled = {rec["id"] for rec in journal if rec["type"] == "rollout"}
     rewarded = {rec["rollout_id"] for rec in journal if rec["type"] == "reward"}
+    stamps = {(rec["type"], rec.get("id") or rec["rollout_id"]): rec.get("stamp") for rec in journal
+              if rec["type"] in ("rollout", "reward")}
     for ns in ARMS:
         ids = {r.rollout_id for r in results[ns] if r.acted}
         assert ids <= journaled and ids <= rewarded
+        for i in ids:  # the learner journals the stamps
+            assert stamps["rollout", i] == pytest.approx(w.rollouts[ns][i].stamp, abs=1e-6)
+            assert stamps["reward", i] == pytest.approx(w.rewards[ns][i].stamp, abs=1e-6)
     assert all(p.poll() is None for p in procs.values())
