@@ -1,5 +1,6 @@
 # The controlled robot and its tool, ONE definition for every node that plans or scores the tool: policy_node
-# plans the tool path with it, executor_sim_node scores the same tool (drgmm_ros/node_utils.py, declare_robot).
+# plans the tool path with it, executor_sim_node scores the same tool, teach_node records it
+# (drgmm_ros/node_utils.py, declare_robot_params).
 # feeding.launch.py and `drgmm demo` load this file for both nodes before their own params file; all read-only.
 # Change the tool here and both follow, e.g.
 #   ros2 run drgmm_ros policy_node --ros-args --params-file robot.yaml --params-file policy.yaml
