@@ -389,6 +389,95 @@ def test_the_script_regenerates_the_committed_file(tmp_path):
     assert out.read_text() == NAMES.read_text()
 
 
+ROSDISTRO_FIXTURE = {
+    "jazzy/distribution.yaml": """\
+%YAML 1.1
+---
+release_platforms:
+  ubuntu: [noble]
+repositories:
+  geometry2:
+    release:
+      packages: [tf2, tf2_ros_py]
+      version: 0.36.0-1
+  rclpy:
+    release:
+      version: 7.1.6-1
+  only_source:
+    source: {type: git, url: https://example.invalid/x.git, version: main}
+  no_version:
+    release: {packages: [ghost]}
+type: distribution
+version: 2
+""",
+    "rosdep/base.yaml": """\
+cmake:
+  ubuntu: [cmake]
+python3-numpy:
+  debian: [python3-numpy]
+  ubuntu: [python3-numpy]
+""",
+    "rosdep/python.yaml": """\
+python3-numpy:
+  ubuntu: [not-the-first-definition]
+python3-by-codename:
+  ubuntu:
+    jammy: [python3-old]
+    noble: [python3-new, python3-new-extra]
+python3-wildcard:
+  ubuntu:
+    '*': [python3-any]
+    focal: null
+python3-gone-on-noble:
+  ubuntu:
+    jammy: [python3-x]
+    noble: null
+python3-pip-only:
+  ubuntu:
+    pip:
+      packages: [some-wheel]
+python3-codename-pip:
+  ubuntu:
+    noble:
+      pip:
+        packages: [wheel-a, wheel-b]
+python3-debian-only:
+  debian: [python3-d]
+""",
+    "rosdep/ruby.yaml": "ruby:\n  ubuntu: [ruby]\n",
+}
+
+
+def test_the_script_reads_a_rosdistro_snapshot_as_rosdep_resolves_it(tmp_path):
+    """tools/rosdistro_names.py on a small rosdistro of the test's own (a git repository), from its checkout and
+    from a bare clone: released packages only; rosdep keys resolved for noble (a list, a codename, the wildcard, an
+    installer key, null = unavailable; the first rule file defining a key wins)."""
+    repo = tmp_path / "rosdistro"
+    for rel, text in ROSDISTRO_FIXTURE.items():
+        (repo / rel).parent.mkdir(parents=True, exist_ok=True)
+        (repo / rel).write_text(text)
+    git = ["git", "-c", "user.name=t", "-c", "user.email=t@t", "-c", "init.defaultBranch=main"]
+    for cmd in (["init", "-q", str(repo)], ["-C", str(repo), "add", "-A"], ["-C", str(repo), "commit", "-qm", "s"],
+                ["clone", "-q", "--bare", str(repo), str(tmp_path / "bare.git")]):
+        subprocess.run([*git, *cmd], check=True, capture_output=True, timeout=60)
+    commit = subprocess.run(["git", "-C", str(repo), "rev-parse", "HEAD"], capture_output=True, text=True,
+                            check=True).stdout.strip()
+    expected = {"distribution": "jazzy", "platform": "ubuntu:noble", "rosdistro_commit": commit,
+                "jazzy_packages": ["rclpy", "tf2", "tf2_ros_py"],
+                "noble_rosdep": {"cmake": ["apt", "cmake"], "python3-by-codename": ["apt", "python3-new",
+                                                                                    "python3-new-extra"],
+                                 "python3-codename-pip": ["pip", "wheel-a", "wheel-b"],
+                                 "python3-numpy": ["apt", "python3-numpy"],
+                                 "python3-pip-only": ["pip", "some-wheel"], "python3-wildcard": ["apt", "python3-any"],
+                                 "ruby": ["apt", "ruby"]}}
+    for src in (repo, tmp_path / "bare.git"):
+        out = tmp_path / f"{src.name}.json"
+        p = subprocess.run([sys.executable, str(REPO / "tools" / "rosdistro_names.py"), str(src), "-o", str(out)],
+                           capture_output=True, text=True, timeout=60)
+        assert p.returncode == 0, p.stderr
+        assert json.loads(out.read_text()) == expected, src
+
+
 def test_the_script_refuses_a_directory_that_is_no_rosdistro_clone(tmp_path):
     p = subprocess.run([sys.executable, str(REPO / "tools" / "rosdistro_names.py"), str(tmp_path), "-o",
                         str(tmp_path / "x.json")], capture_output=True, text=True, timeout=60)
