@@ -458,6 +458,10 @@ def test_startup_failures_exit_with_one_line(model_file, tmp_path):
         "out of range": (["-p", f"model_path:={model_file}", "-p", "n_waypoints:=1"], "n_waypoints"),
         "wrong type": (["-p", f"model_path:={model_file}", "-p", "duration:=fast"], "duration"),
         "missing urdf": (["-p", f"model_path:={model_file}", "-p", "urdf_path:=/no/robot.urdf"], "no such file"),
+        "old boolean": (["-p", f"model_path:={model_file}", "-p", "act_on_context:=true"], "write execute"),
+        "bad choice": (["-p", f"model_path:={model_file}", "-p", "act_on_context:=always"], "act_on_context must"),
+        "bad tolerance": (["-p", f"model_path:={model_file}", "-p", "goal_tolerance.position:=-0.5"],
+                          "goal_tolerance.position must be > 0"),
     }
     exe = Path(sys.executable).parent / "policy_node"
     procs = {k: subprocess.Popen([str(exe), "--ros-args", *args], env=ros_env(), stdout=subprocess.PIPE,
