@@ -717,6 +717,8 @@ def _start_fails(executable: str, *ros_args: str) -> subprocess.CompletedProcess
     ("perception_node", "T_table_cam:=[1.0,0.0,0.0]", "T_table_cam must be 16"),
     ("camera_sim_node", "encoding:=yuv422", "encoding"),
     ("camera_sim_node", "rate:=0.0", "rate"),
+    ("camera_sim_node", "frame_id:=camera_link", "three different non-empty frames"),
+    ("perception_node", "robot_description_timeout:=-1.0", "robot_description_timeout"),
 ])
 def test_a_bad_parameter_at_start_exits_with_one_clear_line(executable, arg, expect):
     r = _start_fails(executable, "-p", arg)
