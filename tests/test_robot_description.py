@@ -221,14 +221,13 @@ def test_robot_the_simulated_arm_publishes_its_urdf_for_a_policy_without_robot_p
                      str(CONFIG / "executor_sim.yaml"), log=logs[0])
     pol = None
     try:
-        sim_ready = peer.wait_status("executor_sim_node", lambda lv, t, v: v.get("event") == "ready",
-                                     "the simulated arm's ready status")
-        assert sim_ready[1] == "ok" and sim_ready[3]["robot_name"] == "panda"
-        assert f"published on {peer.ns}/robot_description" in sim_ready[2]
         got: list = []
         peer.node.create_subscription(String, f"{peer.ns}/robot_description", got.append, description_qos())
         peer.wait(lambda: bool(got), "the latched description")
         assert got[0].data == PANDA.read_text()
+        # its ready status went out at start, before this test's reader may have matched: its log line says it
+        said = [ln for ln in logs[0].read_text().splitlines() if "scoring on simulating robot panda" in ln]
+        assert said and f"published on {peer.ns}/robot_description" in said[0], logs[0].read_text()[-2000:]
         pol = _policy(peer.ns, logs[1], "-p", "robot_description_timeout:=600.0")
         level, text, values = peer.wait_status("policy_node", lambda lv, t, v: v.get("event") == "configured",
                                                "the policy's configured status")[1:]

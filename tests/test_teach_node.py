@@ -101,7 +101,7 @@ class Arm(Participant):
         self.wait(lambda: self.js_pub.get_subscription_count() >= 1 and self.ctx_pub.get_subscription_count() >= 1
                   and self.path_sub.get_publisher_count() >= 1 and self.status_sub.get_publisher_count() >= 1,
                   "the teach node's endpoints")
-        self.wait(lambda: any(st[3].get("event") == "ready" for st in self.status),
+        self.wait(lambda: any(st[3].get("robot_source") for st in self.status),
                   "the teach node's robot (the URDF this arm publishes on robot_description)")
 
     # ------------------------------------------------------------------ services and parameters
@@ -254,14 +254,18 @@ def test_refusals_before_any_input(arm, node):
 def test_robot_from_the_latched_topic_named_in_the_status(arm):
     """robot.yaml gives no URDF: the node's robot is the one the arm offers on robot_description, and its statuses
     say so (source, name, root, tip, tool, joints)."""
-    level, text, values = next(st[1:] for st in arm.status if st[3].get("event") == "ready")
-    assert level == "ok", text
+    def periodic():
+        return [st[1:] for st in arm.status if st[2].startswith("idle:")]
+
+    arm.wait(lambda: bool(periodic()), "a periodic status")
+    level, text, values = periodic()[-1]
+    assert level == "ok", text  # the robot of the topic: no Panda-default warning
     assert {k: values[k] for k in ("robot_source", "robot_name", "robot_root", "robot_tip", "robot_tool")} == {
         "robot_source": "topic", "robot_name": "panda", "robot_root": "panda_link0", "robot_tip": TIP,
         "robot_tool": ROBOT.frame}
-    assert values["robot_joints"] == ",".join(JOINTS) and "from the robot_description topic" in text
-    arm.wait(lambda: any(st[3].get("event") != "ready" and st[3].get("robot_name") == "panda" for st in arm.status),
-             "a periodic status naming the robot")
+    assert values["robot_joints"] == ",".join(JOINTS) and values["robot_error"] == ""
+    ready = [st for st in arm.status if st[3].get("event") == "ready"]  # sent once: seen when matched by then
+    assert all("robot panda from the robot_description topic" in st[2] for st in ready), ready
 
 
 def test_round_trip_poses_are_the_fk_of_the_published_joint_states(arm, paths):
