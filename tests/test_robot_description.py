@@ -11,7 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from rosutil import CONFIG, Participant, start_node, stop_node, subscribe_statuses  # noqa: I001  (before rclpy)
+import rosutil  # noqa: I001  (before rclpy)
+from rosutil import CONFIG, Participant, start_node, stop_node, subscribe_statuses
 
 from drgmm_core.errors import DrgmmInputError  # noqa: E402
 from drgmm_core.robot.kinematics import PANDA_ARM_JOINTS, panda_urdf_path  # noqa: E402
@@ -296,3 +297,17 @@ def test_robot_executor_sim_node_as_a_consumer_of_the_topic(peer, tmp_path):
         assert level == "ok" and (values["robot_source"], values["robot_name"]) == ("topic", "panda"), text
     finally:
         _stopped(proc, log)
+
+
+def test_robot_a_parameter_urdf_without_the_joint_names_stops_the_policy_with_one_line(tmp_path):
+    """The override is the user's explicit choice: a urdf_path without joint_names is a start-up error (exit 2, one
+    line naming the source and the missing joints), not a wait for the topic nor the Panda."""
+    log = tmp_path / "policy_node.log"
+    proc = _policy("/rd_param", log, "-p", f"urdf_path:={UR5}")
+    try:
+        proc.wait(timeout=rosutil.DEADLINE)
+    finally:
+        stop_node(proc)
+    lines = [ln for ln in log.read_text().splitlines() if ln.strip()]
+    assert proc.returncode == 2, lines
+    assert len(lines) == 1 and f"robot from urdf_path {UR5}: joint_names" in lines[0] and "'ur5'" in lines[0], lines
