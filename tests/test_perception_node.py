@@ -260,12 +260,21 @@ class Probe(Ros):
         """(detections, context) of a frame, sent again until its context comes: /tf_static is latched but may
         reach the node after the first frames (those give no context: no camera pose)."""
         img = deserialize_message(image, Image) if isinstance(image, bytes) else image
+        key = (img.header.stamp.sec, img.header.stamp.nanosec)
         for _ in range(tries):
-            dets = self.frame(image, info)
+            self.frame(image, info)
             try:
-                return dets, self.context_of(img.header.stamp, 2.0)
+                c = self.context_of(img.header.stamp, 2.0)
             except AssertionError:
                 self.resent += 1
+                continue
+
+            def dets():  # those of the frame that gave the context: in its frame (earlier ones: the camera's)
+                return [d for d in self.detections if (d.header.stamp.sec, d.header.stamp.nanosec) == key
+                        and d.header.frame_id == c.frame_id]
+
+            self.until(lambda: bool(dets()), "the detections of the context's frame")
+            return dets()[-1], c
         raise AssertionError(f"no context for the frame stamped {conv.time_from_msg(img.header.stamp)}")
 
     def status_values(self, since: int = 0) -> list[dict]:
