@@ -1,16 +1,29 @@
 """What a URDF describes, read from its text (ROS-free, :mod:`xml.etree`): the robot's name, its root link, its
-links and joints. The one reader of a URDF's structure (the kinematics are Pinocchio's:
-:mod:`drgmm_core.robot.kinematics`)."""
+links and joints. The one reader of a URDF's structure (the kinematics of the controlled chain are Pinocchio's:
+:mod:`drgmm_core.robot.kinematics`).
+
+:class:`LinkTransforms` is robot_state_publisher's computation: the pose of each joint's child link in its parent
+link, the joint's origin composed with its motion (a rotation about the axis for ``revolute`` and ``continuous``,
+a translation along it for ``prismatic``). ``fixed`` and ``planar`` joints are static (their origin, as
+robot_state_publisher sends them on ``/tf_static``); ``floating`` joints are left out (their pose does not follow
+from joint states). A ``<mimic>`` joint without a position of its own takes ``multiplier * position + offset`` of
+the joint it mimics.
+"""
 
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
+from typing import Mapping
+
+import numpy as np
 
 from ..errors import DrgmmInputError
 
 #: URDF joint types that move (``fixed`` does not; ``floating`` and ``planar`` are not arm joints)
 MOVABLE_TYPES = ("revolute", "continuous", "prismatic")
+#: joint types whose child link is published once, at the joint's origin (robot_state_publisher's fixed segments)
+STATIC_TYPES = ("fixed", "planar")
 
 
 @dataclass(frozen=True)
@@ -94,3 +107,197 @@ def urdf_summary(xml: str) -> UrdfSummary:
 def root_link(xml: str) -> str:
     """The root link of a URDF's text (:func:`urdf_summary`); DrgmmInputError when it has none or several."""
     return urdf_summary(xml).root
+
+
+# ============================================================================ link transforms
+@dataclass(frozen=True)
+class UrdfJoint:
+    """One joint of a URDF, as it places its child link in its parent link.
+
+    Attributes
+    ----------
+    name, type, parent, child : str
+        The joint's name and type, its parent and child links.
+    origin : ndarray, shape (4, 4)
+        The ``<origin xyz rpy>``: the joint frame in the parent link (R = Rz(yaw) Ry(pitch) Rx(roll)).
+    axis : ndarray, shape (3,)
+        The unit ``<axis xyz>`` in the joint frame (default x).
+    mimic : tuple (str, float, float) or None
+        ``<mimic joint multiplier offset>``: (joint, multiplier, offset).
+    """
+
+    name: str
+    type: str
+    parent: str
+    child: str
+    origin: np.ndarray
+    axis: np.ndarray
+    mimic: tuple[str, float, float] | None = None
+
+    def motion(self, position: float) -> np.ndarray:
+        """The pose (4 x 4) of the child link in the joint frame at ``position`` (rad or m; static joints: I)."""
+        M = np.eye(4)
+        if self.type in ("revolute", "continuous"):
+            M[:3, :3] = _axis_angle(self.axis, float(position))
+        elif self.type == "prismatic":
+            M[:3, 3] = self.axis * float(position)
+        return M
+
+    def transform(self, position: float = 0.0) -> np.ndarray:
+        """The pose (4 x 4) of the child link in the parent link: the origin composed with the motion."""
+        return self.origin @ self.motion(position)
+
+
+def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
+    x, y, z = axis
+    c, s = np.cos(angle), np.sin(angle)
+    C = 1.0 - c
+    return np.array([[c + x * x * C, x * y * C - z * s, x * z * C + y * s],
+                     [y * x * C + z * s, c + y * y * C, y * z * C - x * s],
+                     [z * x * C - y * s, z * y * C + x * s, c + z * z * C]])
+
+
+def _floats(text: str | None, n: int, default: tuple[float, ...], what: str) -> np.ndarray:
+    if text is None or not text.strip():
+        return np.array(default, float)
+    try:
+        v = np.array([float(t) for t in text.split()], float)
+    except ValueError:
+        v = np.array([])
+    if v.shape != (n,) or not np.all(np.isfinite(v)):
+        raise DrgmmInputError(f"the URDF's {what} {text!r} is not {n} finite numbers")
+    return v
+
+
+def _origin(el, joint: str) -> np.ndarray:
+    xyz = _floats(None if el is None else el.get("xyz"), 3, (0.0, 0.0, 0.0), f"joint {joint} origin xyz")
+    roll, pitch, yaw = _floats(None if el is None else el.get("rpy"), 3, (0.0, 0.0, 0.0),
+                               f"joint {joint} origin rpy")
+    X = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(roll), -np.sin(roll)], [0.0, np.sin(roll), np.cos(roll)]])
+    Y = np.array([[np.cos(pitch), 0.0, np.sin(pitch)], [0.0, 1.0, 0.0], [-np.sin(pitch), 0.0, np.cos(pitch)]])
+    Z = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
+    T = np.eye(4)
+    T[:3, :3] = Z @ Y @ X
+    T[:3, 3] = xyz
+    return T
+
+
+def urdf_joints(xml: str) -> tuple[UrdfJoint, ...]:
+    """Every joint of a URDF with its origin, axis and mimic, in file order.
+
+    Parameters
+    ----------
+    xml : str
+        The URDF's text.
+
+    Returns
+    -------
+    tuple of UrdfJoint
+
+    Raises
+    ------
+    DrgmmInputError
+        What :func:`urdf_summary` refuses; an unknown joint type, an origin or axis that is not 3 finite numbers,
+        a zero axis, a mimic of a joint the URDF does not have.
+    """
+    urdf_summary(xml)  # the structure's checks
+    out = []
+    for el in ET.fromstring(xml).findall("joint"):
+        name, kind = el.get("name"), el.get("type", "")
+        if kind not in MOVABLE_TYPES + STATIC_TYPES + ("floating",):
+            raise DrgmmInputError(f"the URDF's joint {name} has the unknown type {kind!r}")
+        axis_el = el.find("axis")
+        axis = _floats(None if axis_el is None else axis_el.get("xyz"), 3, (1.0, 0.0, 0.0), f"joint {name} axis")
+        norm = float(np.linalg.norm(axis))
+        if kind in MOVABLE_TYPES and norm < 1e-12:
+            raise DrgmmInputError(f"the URDF's joint {name} has a zero axis")
+        mimic_el = el.find("mimic")
+        mimic = None
+        if mimic_el is not None and kind in MOVABLE_TYPES:
+            mult = _floats(mimic_el.get("multiplier"), 1, (1.0,), f"joint {name} mimic multiplier")[0]
+            off = _floats(mimic_el.get("offset"), 1, (0.0,), f"joint {name} mimic offset")[0]
+            mimic = (str(mimic_el.get("joint", "")), float(mult), float(off))
+        out.append(UrdfJoint(name, kind, el.find("parent").get("link"), el.find("child").get("link"),
+                             _origin(el.find("origin"), name), axis / norm if norm > 0 else axis, mimic))
+    names = {j.name for j in out}
+    for j in out:
+        if j.mimic is not None and j.mimic[0] not in names:
+            raise DrgmmInputError(f"the URDF's joint {j.name} mimics {j.mimic[0]!r}, which it does not have")
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class LinkTransform:
+    """The pose ``matrix`` (4 x 4) of link ``child`` in link ``parent``, given by joint ``joint``."""
+
+    parent: str
+    child: str
+    matrix: np.ndarray
+    joint: str
+
+
+class LinkTransforms:
+    """The transforms robot_state_publisher publishes for a URDF (module docstring).
+
+    Parameters
+    ----------
+    xml : str
+        The URDF's text.
+
+    Attributes
+    ----------
+    root : str
+        The root link.
+    static : tuple of UrdfJoint
+        The ``fixed`` and ``planar`` joints (:meth:`static_transforms`).
+    moving : tuple of UrdfJoint
+        The ``revolute``, ``continuous`` and ``prismatic`` joints (:meth:`moving_transforms`).
+    skipped : tuple of str
+        The ``floating`` joints (no transform).
+    """
+
+    def __init__(self, xml: str) -> None:
+        joints = urdf_joints(xml)
+        self.root = urdf_summary(xml).root
+        self.static = tuple(j for j in joints if j.type in STATIC_TYPES)
+        self.moving = tuple(j for j in joints if j.type in MOVABLE_TYPES)
+        self.skipped = tuple(j.name for j in joints if j.type == "floating")
+
+    def static_transforms(self) -> list[LinkTransform]:
+        """The child link of every static joint in its parent, at the joint's origin."""
+        return [LinkTransform(j.parent, j.child, j.origin.copy(), j.name) for j in self.static]
+
+    def positions(self, positions: Mapping[str, float], default: float | None = None) -> dict[str, float]:
+        """The position of every moving joint that has one: given, else its mimic's (``multiplier * position +
+        offset`` of the joint it mimics, when that one has a position), else ``default`` (None: none)."""
+        given = {str(k): float(v) for k, v in positions.items()}
+        out = {j.name: given[j.name] for j in self.moving if j.name in given}
+        if default is not None:
+            out.update({j.name: float(default) for j in self.moving if j.name not in out and j.mimic is None})
+        for j in self.moving:
+            if j.name not in out and j.mimic is not None:
+                src, mult, off = j.mimic
+                base = given.get(src, out.get(src, default))
+                if base is not None:
+                    out[j.name] = mult * float(base) + off
+                elif default is not None:
+                    out[j.name] = float(default)
+        return out
+
+    def moving_transforms(self, positions: Mapping[str, float], default: float | None = None
+                          ) -> list[LinkTransform]:
+        """The child link of every moving joint in its parent at its position (:meth:`positions`); a joint
+        without one is left out (robot_state_publisher's rule for joints its joint states do not name), unless
+        ``default`` gives it a position (a joint locked there).
+
+        Raises
+        ------
+        DrgmmInputError
+            A position that is not finite.
+        """
+        q = self.positions(positions, default)
+        bad = [n for n, v in q.items() if not np.isfinite(v)]
+        if bad:
+            raise DrgmmInputError(f"joint positions of {', '.join(bad)} are not finite")
+        return [LinkTransform(j.parent, j.child, j.transform(q[j.name]), j.name) for j in self.moving
+                if j.name in q]
