@@ -72,7 +72,7 @@ RUN python3 -c 'import numpy; print(f"numpy=={numpy.__version__}")' > /tmp/syste
 COPY . /opt/drgmm/src
 
 # The same three packages as the venv build (tools/build_interfaces.sh builds drgmm_interfaces; drgmm_ros and
-# drgmm_bringup are plain Python and data): tests/test_dockerfile.py keeps this list equal to ros2_ws/src.
+# drgmm_bringup are plain Python and data): tests/install/test_dockerfile.py keeps this list equal to ros2_ws/src.
 # control_msgs (FollowJointTrajectory, the action of ros2_control's trajectory controllers) is the real
 # ros-jazzy-control-msgs that rosdep installed above (drgmm_ros/package.xml); tools/venv_interfaces/control_msgs is
 # only the venv's stand-in for it.

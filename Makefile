@@ -29,7 +29,7 @@ IFACE_DEPS  := requirements-ros-build.txt tools/build_interfaces.sh tools/cmake/
                $(wildcard tools/venv_interfaces/tf2_msgs/*.txt tools/venv_interfaces/tf2_msgs/*.xml) \
                $(wildcard tools/venv_interfaces/tf2_msgs/msg/*.msg)
 
-.PHONY: venv test demo bench models clean dds-env
+.PHONY: venv test test-fast demo bench models clean dds-env
 
 venv: $(STAMP) $(IFACE_STAMP)
 
@@ -48,6 +48,10 @@ $(IFACE_STAMP): $(STAMP) $(IFACE_DEPS)
 test: venv
 	$(PY) -m pytest -q tests
 
+# the pure tests (no node, no DDS, no install, nothing slow: tests/conftest.py's tiers) on both cores
+test-fast: venv
+	$(PY) -m pytest -q -n 2 -m "not ros and not install and not slow" tests
+
 demo: venv
 	$(PY) -m drgmm_ros.cli demo --out build/demo
 
@@ -63,7 +67,7 @@ bench: venv
 clean:
 	rm -rf build .pytest_cache
 
-# what DDS set-up make gives the processes it starts (tests/test_dds_env.py runs it)
+# what DDS set-up make gives the processes it starts (tests/ros/test_dds_env.py runs it)
 dds-env:
 	@echo ROS_AUTOMATIC_DISCOVERY_RANGE=$$ROS_AUTOMATIC_DISCOVERY_RANGE
 	@echo FASTRTPS_DEFAULT_PROFILES_FILE=$$FASTRTPS_DEFAULT_PROFILES_FILE

@@ -64,7 +64,7 @@ TREMOR = 5e-4  # rad: standard deviation of the tremor of each joint
 # 0.95 with (0.02, 0.10), 0.92 with (0.05, 0.15), 0.87 with (0.05, 0.25) -- the ProMP of phase-normalised
 # demonstrations has no time alignment, so timing variability blurs the conditional mean's scoop or stab (these are
 # unaligned fits: with `drgmm fit`'s default --align dtw, drgmm_core.model.alignment, the model taught at seed 0
-# reaches the plate in 1.00 of new scenes, tests/test_teach_sim.py)
+# reaches the plate in 1.00 of new scenes, tests/ros/test_teach_sim.py)
 SPEED_VARIATION = (0.02, 0.10)
 RETURN_DURATION = 2.0  # s to bring the arm back home between demonstrations (not recorded)
 #: a person arranging the plates and the head for each new demonstration looks for a layout unlike those already

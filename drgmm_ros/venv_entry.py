@@ -12,7 +12,7 @@ from typing import Callable
 
 from . import env
 
-#: console script -> its plain entry point (what setup.py installs for colcon; tests/test_dockerfile.py keeps the
+#: console script -> its plain entry point (what setup.py installs for colcon; tests/install/test_dockerfile.py keeps the
 #: two lists equal)
 ENTRY_POINTS = {name: f"drgmm_ros.{name}:main" for name in (
     "perception_node", "policy_node", "learner_node", "camera_sim_node", "executor_sim_node", "teach_node")}

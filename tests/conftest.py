@@ -1,11 +1,42 @@
-"""Set-up of the test process: this run's DDS domain and loopback DDS for the participants the tests create
-in-process (rosutil.configure_test_process), before any test module is imported. Child processes get the same from
-rosutil.ros_env."""
+"""Set-up of the test process and the suite's tiers.
+
+Set-up: this run's DDS domain and loopback DDS for the participants the tests create in-process
+(rosutil.configure_test_process), before any test module is imported; child processes get the same from
+rosutil.ros_env.
+
+Tiers, by the directory a test lives in (``tests/<package>/``): ``tests/ros`` holds the tests that start nodes or
+talk over DDS (marked ``ros``), ``tests/install`` those that build or install the packages (``install``); a test
+marked ``slow`` in its module takes minutes of one core. The pure tests are everything else:
+``make test-fast`` (``-m "not ros and not install and not slow"``).
+"""
 
 from __future__ import annotations
 
+import os
+import random
+import time
+from pathlib import Path
+
+import pytest
+
+HERE = Path(__file__).resolve().parent
+#: directory under tests/ -> the marker of every test in it
+TIERS = {"ros": "ros", "install": "install"}
+
 
 def pytest_configure(config) -> None:
+    if "PYTEST_XDIST_WORKER" not in os.environ:  # the run's own process: one base domain that the workers share out
+        os.environ.setdefault("DRGMM_TEST_DOMAIN", str(random.Random(os.getpid() ^ time.time_ns()).randrange(1, 102)))
     import rosutil
 
     rosutil.configure_test_process()
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    for item in items:
+        try:
+            tier = Path(item.fspath).resolve().relative_to(HERE).parts[0]
+        except ValueError:
+            continue
+        if tier in TIERS:
+            item.add_marker(getattr(pytest.mark, TIERS[tier]))

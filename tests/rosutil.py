@@ -22,8 +22,19 @@ from drgmm_ros import env as ros_env_mod
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / "ros2_ws" / "src" / "drgmm_bringup" / "config"
 
-# One domain per test run (1..101 keeps the ports out of the Linux ephemeral range); DRGMM_TEST_DOMAIN overrides.
-DOMAIN = os.environ.get("DRGMM_TEST_DOMAIN") or str(random.Random(os.getpid() ^ int(time.time())).randrange(1, 102))
+
+
+def _domain() -> str:
+    """One DDS domain per test process (1..101 keeps the ports out of the Linux ephemeral range): DRGMM_TEST_DOMAIN,
+    else a random one; each pytest-xdist worker (gw0, gw1, ...) takes the next one after it, so that parallel
+    workers never see each other's nodes."""
+    base = int(os.environ.get("DRGMM_TEST_DOMAIN") or random.Random(os.getpid() ^ int(time.time())).randrange(1, 102))
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "")
+    offset = int(worker[2:]) if worker.startswith("gw") and worker[2:].isdigit() else 0
+    return str((base - 1 + offset) % 101 + 1)
+
+
+DOMAIN = _domain()
 
 DEADLINE = float(os.environ.get("DRGMM_TEST_DEADLINE", "60"))  # generous for a loaded 2-core machine
 

@@ -15,7 +15,7 @@ snapshot shows as a small diff) holds facts only:
   (``"python3-numpy": ["apt", "python3-numpy"]``). The resolution follows REP 111: an installer key first, else
   the codename (``noble``) or the wildcard ``*``; a ``null`` rule is "not available".
 
-tests/test_install_names.py checks the Dockerfile, ros2_ws/README.md and every package.xml against the file.
+tests/install/test_install_names.py checks the Dockerfile, ros2_ws/README.md and every package.xml against the file.
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ The rule (documented with its measurements in docs/homology.md):
    Every H0 bar is born at 0 and dies at a single-linkage merge height, i.e. at an edge of the Euclidean minimum
    spanning tree, so the barcode is computed from that tree (scipy's single linkage, O(N_d^2) time and no
    simplex tree); the bound keeps the merges of height <= L_max. gudhi's Rips persistence gives the same deaths
-   (tests/test_homology.py checks them to 1e-12); the weights of the scan (step 5) share the latent block's
+   (tests/model/test_homology.py checks them to 1e-12); the weights of the scan (step 5) share the latent block's
    pairwise distances.
 3. Size-filtered persistence: replay the H0 merges (the tree's edges by height) with a union-find. A cluster is
    *born* when it first holds ``min_cluster_size`` demonstrations and *dies* when it merges with an older

@@ -39,7 +39,7 @@
   <exec_depend>pinocchio</exec_depend>
   <!-- Python libraries with rosdep keys. From pip instead (no rosdep key on noble, or Ubuntu's is too old):
        opencv-python-headless >= 4.8 (QRCodeDetectorAruco), zxing-cpp >= 2.3, rosbags, ruamel.yaml, threadpoolctl,
-       example-robot-data; see ros2_ws/README.md and the Dockerfile (tests/test_install_names.py) -->
+       example-robot-data; see ros2_ws/README.md and the Dockerfile (tests/install/test_install_names.py) -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>

@@ -2,7 +2,7 @@
 directory), the node executables in lib/drgmm_ros, the Fast DDS profile and the shipped models in
 share/drgmm_ros.
 
-The package data are those of the repository's pyproject.toml (tests/test_dockerfile.py keeps them equal): the Fast
+The package data are those of the repository's pyproject.toml (tests/install/test_dockerfile.py keeps them equal): the Fast
 DDS profile and the params files in drgmm_ros/config, the shipped models in drgmm_core/experiments/models (what
 drgmm_core finds with importlib.resources); share/drgmm_ros/models holds the models again for the launch file.
 """
@@ -14,7 +14,7 @@ from setuptools import find_packages, setup
 PACKAGE = "drgmm_ros"
 # the plain entry points, which take the user's ROS environment as it is (the venv's console scripts of
 # pyproject.toml wrap the same functions with the loopback default: drgmm_ros.venv_entry.ENTRY_POINTS, which
-# tests/test_dockerfile.py keeps equal to this list)
+# tests/install/test_dockerfile.py keeps equal to this list)
 NODES = ("perception_node", "policy_node", "learner_node", "camera_sim_node", "executor_sim_node", "teach_node")
 SCRIPTS = [f"{name} = drgmm_ros.{name}:main" for name in NODES] + ["drgmm = drgmm_ros.cli:main"]
 # [tool.setuptools.package-data] of pyproject.toml

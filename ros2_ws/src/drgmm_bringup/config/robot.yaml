@@ -6,7 +6,7 @@
 #   ros2 run drgmm_ros policy_node --ros-args --params-file robot.yaml --params-file policy.yaml
 # Keyed /**/* (every node, any namespace), not /**: rcl files a `-p name:=value` override under /**, and rclpy
 # applies the node keys in the order they first appeared, so a robot.yaml keyed /** loaded first would make every
-# later `-p` override of a value in the node's own file silently lose to that file (tests/test_node_utils.py).
+# later `-p` override of a value in the node's own file silently lose to that file (tests/ros/test_node_utils.py).
 /**/*:
   ros__parameters:
     # the robot's URDF. Both empty (the default): the latched robot_description topic, as robot_state_publisher

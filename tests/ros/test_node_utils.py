@@ -1,5 +1,5 @@
 """What the nodes share (drgmm_ros.node_utils, .env, .resources): importing changes nothing, the entry points
-set one BLAS thread and keep the DDS set-up they are given (tests/test_dds_env.py: the venv's console scripts and
+set one BLAS thread and keep the DDS set-up they are given (tests/ros/test_dds_env.py: the venv's console scripts and
 the loopback default); throttled logging; the params files found with a clear error; one tool definition that the
 policy and the executor both read."""
 

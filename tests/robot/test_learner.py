@@ -381,7 +381,7 @@ def test_memory_holds_the_pending_data_not_the_run(model_file, tmp_path):
 
 def test_replay_of_a_long_run_keeps_every_reward(model_file, tmp_path):
     # the records of a 20 000-reward run (benchmarks/bench_growth.py:write_run; the benchmark times 100 000)
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
     from bench_growth import write_run
 
     ids = write_run(tmp_path, model_file, 20_000, batch_size=10)

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 FASTDDS_PROFILE = REPO / "drgmm_ros" / "config" / "fastdds_localhost.xml"
 
 # The run's DDS domain and the loopback environment come from tests/rosutil.py, shared with every other ROS test

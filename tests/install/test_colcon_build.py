@@ -23,7 +23,7 @@ import pytest
 import rosutil
 from rosutil import DEADLINE, Participant, stop_node
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 VENV = Path(sys.prefix)
 COLCON = VENV / "bin" / "colcon"
 NODES = ["perception_node", "policy_node", "learner_node", "camera_sim_node", "executor_sim_node", "teach_node"]
@@ -142,7 +142,7 @@ def test_this_venv_holds_what_the_readme_installs_by_pip():
 def test_the_installed_executables_change_no_dds_variable(install, tmp_path):
     """Each executable of the install (its console-script file, which finds its entry point in the install's
     metadata) reaches rclpy.init with the DDS variables as the user left them: unset here (the harness of
-    tests/test_dds_env.py: rclpy.init reports and exits, no participant), and the code comes from the install."""
+    tests/ros/test_dds_env.py: rclpy.init reports and exits, no participant), and the code comes from the install."""
     from test_dds_env import AT_INIT, DDS_VARS, unset_env
 
     inst, env = install

@@ -106,7 +106,7 @@ def test_models_are_package_data_and_the_top_level_folder():
     from pathlib import Path
 
     assert shipped.MODELS_DIR == resources.files("drgmm_core.experiments") / "models"
-    repo = Path(__file__).resolve().parents[1]
+    repo = Path(__file__).resolve().parents[2]
     link = repo / "drgmm_core" / "experiments" / "models"
     assert link.is_symlink() and not Path(link.readlink()).is_absolute()
     assert link.resolve() == (repo / "models").resolve()

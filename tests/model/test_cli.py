@@ -380,7 +380,7 @@ def test_error_is_one_line_without_traceback(name, argv, needles, error_runs):
 
 
 # ----------------------------------------------------------------------------------------------- parser
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 DOCS = [REPO / "README.md", REPO / "ros2_ws" / "README.md", REPO / "docs" / "results.md"]
 
 

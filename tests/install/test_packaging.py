@@ -2,7 +2,7 @@
 profile, params files, shipped models), the installed package finding them, the entry point choosing the BLAS
 threads, and importing the library changing nothing (environment, BLAS threads, no rclpy, no pyplot).
 
-The colcon install is checked by tests/test_colcon_build.py, its setup.py by tests/test_dockerfile.py."""
+The colcon install is checked by tests/install/test_colcon_build.py, its setup.py by tests/install/test_dockerfile.py."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 BRINGUP_CONFIG = REPO / "ros2_ws" / "src" / "drgmm_bringup" / "config"
 MODELS = ("letters", "feeding", "feeding_mistaught", "peg")
 NODES = ("perception_node", "policy_node", "learner_node", "camera_sim_node", "executor_sim_node", "teach_node")

@@ -89,6 +89,7 @@ def test_the_demos_settings_remove_part_of_the_shipped_mistaught_models_error():
     assert np.mean([h["reward_mean"][1] for h in runs]) > runs[0]["reward_mean"][0] + runs[0]["reward_ci95"][0]
 
 
+@pytest.mark.slow
 def test_credit_by_terms_halves_the_error_within_100_episodes_on_average_and_beats_credit_by_episode():
     """Seeds 0-15 of the demo's loop in one process (docs/learning.md; one seed's final error varies by ~4 mm from
     seed to seed, so a mean over 16 is known to ~1 mm): with credit by terms (the demo's settings) every seed's

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 DOCKERFILE = REPO / "Dockerfile"
 WS_SRC = REPO / "ros2_ws" / "src"
 BRINGUP = WS_SRC / "drgmm_bringup"

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 NAMES = REPO / "tools" / "jazzy_names.json"
 WS_SRC = REPO / "ros2_ws" / "src"
 DOCKERFILE = REPO / "Dockerfile"
