@@ -40,6 +40,7 @@ from drgmm_core.robot import context as ctxcore
 from drgmm_core.robot import learner as core
 from drgmm_core.robot.trajectory import JointState, Trajectory
 from drgmm_core.sim import arm
+from drgmm_core.sim.camera import SIM_BASE_FRAME, SIM_CAMERA_FRAME
 from drgmm_core.robot.vision import Camera
 
 try:  # the project's own interfaces (built into the venv by `make venv`, or by colcon on a full install)
@@ -557,7 +558,9 @@ _CHANNELS = {"mono8": (1, np.uint8), "8UC1": (1, np.uint8), "rgb8": (3, np.uint8
 
 
 def image_to_msg(img: np.ndarray, encoding: str = "mono8", stamp: Time | None = None,
-                 frame_id: str = "camera") -> Image:
+                 frame_id: str = SIM_CAMERA_FRAME) -> Image:
+    """A ``sensor_msgs/Image`` of an array in ``encoding``; ``frame_id`` the camera's optical frame (default the
+    simulated camera's, which camera_sim_node puts on TF)."""
     img = np.ascontiguousarray(img)
     ch, dt = _CHANNELS[encoding]
     if img.dtype != dt or (img.ndim == 2 and ch != 1) or (img.ndim == 3 and img.shape[2] != ch):
@@ -598,8 +601,9 @@ def image_from_msg(msg: Image) -> np.ndarray:
     return np.ascontiguousarray(arr)
 
 
-def camera_info_to_msg(camera: Camera, stamp: Time | None = None, frame_id: str = "camera") -> CameraInfo:
-    """The CameraInfo of ``camera``: its K, distortion model and D, R = I, P = [K | 0] (a monocular camera)."""
+def camera_info_to_msg(camera: Camera, stamp: Time | None = None, frame_id: str = SIM_CAMERA_FRAME) -> CameraInfo:
+    """The CameraInfo of ``camera``: its K, distortion model and D, R = I, P = [K | 0] (a monocular camera);
+    ``frame_id`` as :func:`image_to_msg`'s."""
     msg = CameraInfo()
     if stamp is not None:
         msg.header.stamp = stamp
@@ -644,7 +648,9 @@ def pose_from_msg(msg: Pose) -> np.ndarray:
     return T
 
 
-def poses_to_msg(transforms: Sequence[np.ndarray], frame_id: str = "table", stamp: Time | None = None) -> PoseArray:
+def poses_to_msg(transforms: Sequence[np.ndarray], frame_id: str = SIM_BASE_FRAME,
+                 stamp: Time | None = None) -> PoseArray:
+    """A ``geometry_msgs/PoseArray`` of 4 x 4 poses in ``frame_id`` (default the simulated arm's root link)."""
     msg = PoseArray()
     msg.header.frame_id = frame_id
     if stamp is not None:
@@ -763,7 +769,7 @@ def string_from_msg(msg: String) -> str:
 
 
 # ------------------------------------------------------------------ RViz markers of the detected tags
-def tag_markers_to_msg(tags: Sequence[tuple[str, np.ndarray, float]], frame_id: str = "table",
+def tag_markers_to_msg(tags: Sequence[tuple[str, np.ndarray, float]], frame_id: str = SIM_BASE_FRAME,
                        stamp: Time | None = None, lifetime: float = 0.5) -> MarkerArray:
     """One thin white CUBE (namespace = payload, the tag's pose and side) and one TEXT_VIEW_FACING label
     (namespace ``<payload>/label``) per tag; ``tags`` = (payload, T_frame_tag (4 x 4), side in m). The markers
@@ -865,7 +871,7 @@ def act_feedback_from_msg(msg):
 
 
 # ------------------------------------------------------------------ pose paths (RViz: a taught demonstration)
-def pose_path_to_msg(poses: np.ndarray, times: Sequence[float] | None = None, frame_id: str = "table",
+def pose_path_to_msg(poses: np.ndarray, times: Sequence[float] | None = None, frame_id: str = SIM_BASE_FRAME,
                      stamp: Time | None = None, reference: np.ndarray | None = None):
     """A path of 6-D pose vectors as a ``nav_msgs/Path`` (what RViz draws): one ``PoseStamped`` per pose.
 
@@ -877,7 +883,8 @@ def pose_path_to_msg(poses: np.ndarray, times: Sequence[float] | None = None, fr
     times : sequence of float (T,), optional
         Each pose's time (s, on the ROS clock): its ``PoseStamped`` stamp; None = unstamped poses.
     frame_id : str
-        The frame of the poses (the robot base frame), in the path's and every pose's header.
+        The frame of the poses (the robot base frame; default the simulated arm's root link), in the path's and
+        every pose's header.
     stamp : builtin_interfaces/Time, optional
         The path's header stamp; default the first pose's time (zero without times).
     reference : ndarray (3, 3), optional

@@ -19,6 +19,14 @@ rejected and trajectories and rollouts refused (ERROR status with the reason); a
 kept out (WARN status). The ready status names the robot (``robot_source``, ``robot_name``, ``robot_root``,
 ``robot_tip``, ``robot_joints``).
 
+TF (``publish_tf``, default true; false when a real robot_state_publisher runs beside it): robot_state_publisher's
+other job, from the simulated joint states and the URDF the arm was built from
+(:class:`drgmm_core.robot.urdf.LinkTransforms`): each moving joint's child link in its parent link on ``/tf`` with
+every joint state, stamped with the joint state's stamp (the URDF's joints that ``joint_names`` does not name, the
+Panda's fingers, at position 0, where the arm's model locks them); each fixed joint's child link once on
+``/tf_static`` (latched), and the tool frame ``tool_frame`` in ``tip_frame`` at ``tool_offset`` (the frame the
+policy plans and this node scores). Parent and child names are the URDF's links: every link connects to its root.
+
 The arm
 -------
 * action server ``controller_action`` (``control_msgs/action/FollowJointTrajectory``, default
@@ -100,7 +108,8 @@ from trajectory_msgs.msg import JointTrajectory
 
 from drgmm_core.errors import DrgmmInputError
 from drgmm_core.robot import learner as core
-from drgmm_core.robot.kinematics import PANDA_HOME
+from drgmm_core.robot.kinematics import PANDA_HOME, tool_offset_se3
+from drgmm_core.robot.urdf import LinkTransforms
 from drgmm_core.sim.arm import ControllerSettings, ErrorCode, SimulatedJointTrajectoryController, TrajectoryGoal
 from drgmm_core.sim.executor import ExecutorSettings, Outcome, SimExecutor
 from drgmm_core.sim.pacing import Pacer
@@ -111,6 +120,7 @@ from . import conversions as conv
 from .node_utils import (StatusPublisher, build_robot_from, declare, declare_robot_params, latched_qos, params_source,
                          reliable_qos, robot_status, run)
 from .robot_description import DescriptionWatcher, publish_description
+from .tf import Broadcaster, StaticBroadcaster
 
 NODE_NAME = "executor_sim_node"
 WEIGHTS = ("food", "mouth", "smooth", "collision", "limits")
@@ -216,6 +226,12 @@ class ExecutorSimNode(Node):
             "arm from robot_description / urdf_path (both empty: the Panda of example-robot-data) and publish its "
             "URDF on robot_description (latched). false: take the URDF as every other node does (the parameters, "
             "else the robot_description topic).", read_only=True)
+        self.publish_tf = declare(
+            self, "publish_tf", True, "Stand for robot_state_publisher's TF too: every link of the URDF on /tf "
+            "(moving joints, with each joint state and its stamp) and /tf_static (fixed joints, and tool_frame in "
+            "tip_frame). false: a real robot_state_publisher publishes them.", read_only=True)
+        self.links = None  # the URDF's link transforms (drgmm_core.robot.urdf.LinkTransforms), with publish_tf
+        self.tf_pub = self.tf_static_pub = None
         own = None  # the arm's own URDF, built first: a bad one stops the node (one line, exit code 2)
         if self.publish_description:
             source = params_source(self)
@@ -269,6 +285,8 @@ class ExecutorSimNode(Node):
         self.robot_error = ""
         level, text, self.robot_values = robot_status(self, source, summary, robot)
         self.robot_source = source
+        if self.publish_tf:
+            self._start_tf(source, summary, robot)
         if self.publish_description:
             level, text = "ok", f"simulating {text}; published on {self.description_pub.topic_name}"
         if level == "warn":  # the Panda default of a consumer: loudly
@@ -279,6 +297,36 @@ class ExecutorSimNode(Node):
         for values, t in self._truths:
             self._publish(self.core.add_truth(values, t))
         self._truths.clear()
+
+    def _start_tf(self, source, summary, robot) -> None:
+        """The links' transforms of the arm's URDF: the static ones now (latched), the moving ones with every joint
+        state (:meth:`_cycle`). A URDF whose joints cannot be read leaves TF out (ERROR log and status)."""
+        try:
+            links = LinkTransforms(source.text())
+        except DrgmmInputError as exc:
+            text = f"no TF of the robot's links: {exc}"
+            self.get_logger().error(text)
+            self.status.publish("error", text, {"event": "no_tf"})
+            return
+        stamp = self.get_clock().now().to_msg()
+        static = [conv.transform_to_msg(t.matrix, t.parent, t.child, stamp) for t in links.static_transforms()]
+        tip, tool = str(self._param("tip_frame")), str(self._param("tool_frame"))
+        if robot.frame != tip and tip in summary.links and tool not in summary.links:
+            static.append(conv.transform_to_msg(tool_offset_se3(self._param("tool_offset")).homogeneous, tip, tool,
+                                                stamp))
+        if self.tf_pub is None:
+            self.tf_pub, self.tf_static_pub = Broadcaster(self), StaticBroadcaster(self)
+        self.links = links
+        if static:
+            self.tf_static_pub.send(static)
+        self.get_logger().info(f"TF of robot {summary.name}: {len(links.moving)} moving joints on /tf, "
+                               f"{len(static)} static frames on /tf_static, root {links.root}")
+
+    def _send_tf(self, msg) -> None:
+        """The moving links at the positions of joint state ``msg``, stamped with its stamp."""
+        positions = dict(zip(msg.name, msg.position))
+        self.tf_pub.send([conv.transform_to_msg(t.matrix, t.parent, t.child, msg.header.stamp)
+                          for t in self.links.moving_transforms(positions, default=0.0)])
 
     def _on_description(self, text: str) -> None:
         """A new URDF on robot_description: tried while the node has no robot, else kept out (WARN status)."""
@@ -408,7 +456,8 @@ class ExecutorSimNode(Node):
         """One timer period: the control cycles the wall clock owes at ``real_time_factor``
         (:class:`~drgmm_core.sim.pacing.Pacer`: ``real_time_factor`` per period on average, more after a late call),
         then the latest cycle's feedback of the goal still executing (one per period, the rate a real arm's
-        controller publishes it at on the wall clock, however fast the simulated clock runs) and joint_states."""
+        controller publishes it at on the wall clock, however fast the simulated clock runs), joint_states and the
+        links' TF."""
         try:
             n = self.pacer.due(time.monotonic())
             ros = self.get_clock().now()
@@ -419,7 +468,10 @@ class ExecutorSimNode(Node):
             if feedback is not None and active is not None and active.result is None:
                 active.handle.publish_feedback(conv.fjt_feedback_to_msg(feedback, stamp=ros.to_msg()))
             state = dataclasses.replace(self.arm.joint_state(self.arm_now), stamp=ros.nanoseconds * 1e-9)
-            self.joint_state_pub.publish(conv.joint_state_to_msg(state))
+            msg = conv.joint_state_to_msg(state)
+            self.joint_state_pub.publish(msg)
+            if self.links is not None:
+                self._send_tf(msg)
         except Exception as exc:  # pragma: no cover - never let the timer take the node down
             self.get_logger().error(f"control cycle: {type(exc).__name__}: {exc}")
 

@@ -30,8 +30,9 @@ Interfaces (names relative: ``__ns:=/arm1`` moves them all)
     ``append`` true the ones not saved yet are appended to the file's. Refused: nothing to save, a file that
     cannot be read or does not match (other DoFs or context names), a write error. The demonstrations stay in
     memory (a ``~/discard`` after a save is said to leave the file as it is);
-* publishes ``~/demonstration`` (``nav_msgs/Path``, RELIABLE TRANSIENT_LOCAL depth 1, frame ``base_frame``): the
-  pose path of each kept demonstration, for RViz;
+* publishes ``~/demonstration`` (``nav_msgs/Path``, RELIABLE TRANSIENT_LOCAL depth 1): the pose path of each kept
+  demonstration, for RViz, in ``base_frame``, or when it is empty (the default) in the root link of the robot's
+  URDF: the frame the forward kinematics gives the poses in (the frame robot_state_publisher's TF tree starts at);
 * publishes ``/diagnostics`` (name = the node's fully qualified name): after every service call (ok, or warn with
   the refusal) and every ``status_period`` s (recording, samples, kept, unsaved, the last refusal...).
 
@@ -198,8 +199,9 @@ class TeachNode(Node):
         declare(self, "out_path", DEFAULT_OUT_PATH, "Demo set file (.npz) ~/save writes (~ expanded).")
         declare(self, "append", False, "~/save appends the demonstrations not saved yet to an existing out_path "
                 "(false: the file is replaced by every demonstration kept since the start).")
-        self.base_frame = declare(self, "base_frame", "table", "frame_id of the ~/demonstration paths: the robot "
-                                  "base frame the poses are in.", read_only=True)
+        self.base_frame = declare(self, "base_frame", "", "frame_id of the ~/demonstration paths: the robot "
+                                  "base frame the poses are in; empty = the root link of the robot's URDF.",
+                                  read_only=True)
         self.depth = declare(self, "qos_depth", 100, "Keep-last depth of the RELIABLE context subscription.",
                              lo=1, hi=100000, read_only=True)
         self.status_period = declare(self, "status_period", 1.0, "Seconds between two periodic status messages "
@@ -389,7 +391,8 @@ class TeachNode(Node):
         """The demonstration's poses as a Path, each pose stamped with its time on the joint states' clock (the
         recorded stamps themselves when the samples are kept)."""
         try:
-            self.path_pub.publish(conv.pose_path_to_msg(demo.poses, start + demo.times, self.base_frame))
+            frame = self.base_frame or self.robot_values.get("robot_root", "")
+            self.path_pub.publish(conv.pose_path_to_msg(demo.poses, start + demo.times, frame))
         except Exception as exc:  # pragma: no cover - a path that cannot be drawn must not lose the demonstration
             self.get_logger().error(f"~/demonstration not published: {_why(exc)}")
 

@@ -277,7 +277,8 @@ def test_round_trip_poses_are_the_fk_of_the_published_joint_states(arm, paths):
     assert msg.startswith("demo 1: ") and "samples" in msg and "label 1" in msg, msg
     arm.wait(lambda: len(arm.paths) > n_paths, "the ~/demonstration path")
     times, poses = conv.pose_path_from_msg(arm.paths[-1])
-    assert arm.paths[-1].header.frame_id == "table"
+    # base_frame "" (teach.yaml): the root link of the URDF the robot came from, the frame FK gives the poses in
+    assert arm.paths[-1].header.frame_id == "panda_link0" == ROBOT.model.frames[1].name
     assert f"{len(poses)} samples" in msg
     assert len(poses) > 0.5 * 6.0 * RATE  # at most the motion, most of it received
     # every pose is the FK of the joint state published with its stamp

@@ -12,13 +12,17 @@ while the arm moves.
 
 from __future__ import annotations
 
+import rosutil  # noqa: F401,I001  (before rclpy: loopback DDS, this run's domain)
+from rosutil import CONFIG, Participant, start_node, stop_node
+
 import numpy as np
 import pinocchio as pin
 import pytest
+import yaml
 
 from drgmm_core.errors import DrgmmInputError
 from drgmm_core.robot import frames
-from drgmm_core.robot.kinematics import panda_urdf_path
+from drgmm_core.robot.kinematics import build_robot, panda_urdf_path
 from drgmm_core.robot.urdf import LinkTransforms, urdf_joints
 
 pytestmark = pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")
@@ -174,3 +178,224 @@ def test_the_transforms_fill_a_tree_whose_lookups_are_the_forward_kinematics():
     theirs = pinocchio_link_poses(model, np.array([*q.values(), 0.0, 0.0]))
     for link in links_of(PANDA):
         np.testing.assert_allclose(tree.lookup("panda_link0", link, 5_000_000_000), theirs[link], atol=1e-9)
+
+
+# ============================================================================ the simulated set-up over DDS
+ROOT = "panda_link0"
+ROBOT_PARAMS = yaml.safe_load((CONFIG / "robot.yaml").read_text())["/**/*"]["ros__parameters"]
+TOOL = ROBOT_PARAMS["tool_frame"]
+#: as feeding.launch.py starts the simulated set-up: robot.yaml first for the nodes that use the robot
+NODES = {
+    "executor_sim_node": ["robot.yaml", "executor_sim.yaml"],
+    "camera_sim_node": ["camera_sim.yaml"],
+    "perception_node": ["perception.yaml"],
+    "policy_node": ["robot.yaml", "policy.yaml"],  # act_on_context plan: each context's plan, nothing executed
+}
+#: topic -> message type name, of the messages whose frame_id must be a frame of the tree
+FRAMED = {
+    "/camera/image_raw": "Image", "/camera/camera_info": "CameraInfo", "/sim/context_truth": "Context",
+    "/drgmm/context": "Context", "/perception_node/detections": "PoseArray",
+    "/perception_node/markers": "MarkerArray", "/policy_node/planned_path": "Path",
+}
+
+
+class TfPeer(Participant):
+    """/tf and /tf_static into a TransformTree (as the drgmm backend of drgmm_ros.tf does), the joint states by
+    stamp, and the header of every message on :data:`FRAMED`."""
+
+    def __init__(self) -> None:
+        from geometry_msgs.msg import PoseArray
+        from nav_msgs.msg import Path as PathMsg
+        from sensor_msgs.msg import CameraInfo, Image
+        from trajectory_msgs.msg import JointTrajectory
+        from visualization_msgs.msg import MarkerArray
+
+        from drgmm_ros import conversions as conv
+        from drgmm_ros import tf as drgmm_tf
+        from drgmm_ros.node_utils import latched_qos, reliable_qos, sensor_qos
+
+        super().__init__("tf_tree_test")
+        self.conv = conv
+        self.tree = frames.TransformTree()
+        self.static_children: set[str] = set()
+        self.dynamic: dict[str, set[int]] = {}  # child -> the stamps (ns) of its /tf transforms
+        self.joint_states: dict[int, dict[str, float]] = {}  # stamp (ns) -> positions by joint
+        self.framed: list[tuple[str, object]] = []  # (topic, message)
+        n = self.node
+        n.create_subscription(conv.TFMessage, "/tf", lambda m: self._on_tf(m, False), drgmm_tf.tf_qos())
+        n.create_subscription(conv.TFMessage, "/tf_static", lambda m: self._on_tf(m, True),
+                              drgmm_tf.static_listener_qos())
+        n.create_subscription(conv.JointStateMsg, "/joint_states", self._on_joint_state, reliable_qos(100))
+        types = {"Image": Image, "CameraInfo": CameraInfo, "Context": conv.Context, "PoseArray": PoseArray,
+                 "MarkerArray": MarkerArray, "Path": PathMsg}
+        for topic, kind in FRAMED.items():
+            qos = (sensor_qos() if kind in ("Image", "CameraInfo") else latched_qos() if topic == "/sim/context_truth"
+                   else reliable_qos(10))
+            n.create_subscription(types[kind], topic, lambda m, t=topic: self.framed.append((t, m)), qos)
+        self.traj_pub = n.create_publisher(JointTrajectory, "/drgmm/joint_trajectory", 10)
+
+    def _on_tf(self, msg, static: bool) -> None:
+        for t in self.conv.tf_message_from_msg(msg):
+            parent, child, stamp, trans, quat = self.conv.transform_from_msg(t)
+            self.tree.set_transform(parent, child, trans, quat, stamp, static=static)
+            if static:
+                self.static_children.add(child)
+            else:
+                self.dynamic.setdefault(child, set()).add(stamp)
+
+    def _on_joint_state(self, msg) -> None:
+        self.joint_states[self.conv.stamp_to_ns(msg.header.stamp)] = dict(zip(msg.name, msg.position))
+
+    def headers(self, topic: str) -> list:
+        """(frame_id, stamp ns) of each message received on ``topic`` (a MarkerArray: of each marker)."""
+        out = []
+        for t, m in self.framed:
+            if t != topic:
+                continue
+            for h in ([mk.header for mk in m.markers] if FRAMED[topic] == "MarkerArray" else [m.header]):
+                out.append((h.frame_id, self.conv.stamp_to_ns(h.stamp)))
+        return out
+
+
+@pytest.fixture(scope="module")
+def simulated(tmp_path_factory):
+    logs = tmp_path_factory.mktemp("tf_tree_logs")
+    procs = {}
+    for exe, files in NODES.items():
+        args = [a for f in files for a in ("--params-file", str(CONFIG / f))]
+        if exe == "camera_sim_node":
+            args += ["-p", "rate:=5.0"]
+        procs[exe] = start_node(exe, *args, log=logs / f"{exe}.log")
+    peer = TfPeer()
+    try:
+        yield peer, procs, logs
+    finally:
+        peer.close()
+        codes = {exe: stop_node(p) for exe, p in procs.items()}
+        assert set(codes.values()) == {0}, {e: (c, (logs / f"{e}.log").read_text()[-2000:])
+                                             for e, c in codes.items() if c != 0}
+
+
+def _alive(procs, logs) -> None:
+    dead = {e: (logs / f"{e}.log").read_text()[-2000:] for e, p in procs.items() if p.poll() is not None}
+    assert not dead, dead
+
+
+def test_publish_tf_false_leaves_the_links_to_a_real_robot_state_publisher(tmp_path):
+    """Run before the simulated set-up starts (file order): nothing else publishes TF then."""
+    from std_msgs.msg import String
+
+    from drgmm_ros.robot_description import description_qos
+
+    log = tmp_path / "executor.log"
+    proc = start_node("executor_sim_node", "--params-file", str(CONFIG / "robot.yaml"), "--params-file",
+                      str(CONFIG / "executor_sim.yaml"), "-p", "publish_tf:=false", log=log)
+    peer = TfPeer()
+    try:
+        descriptions: list = []
+        peer.node.create_subscription(String, "/robot_description", descriptions.append, description_qos())
+
+        def enough() -> bool:
+            assert proc.poll() is None, log.read_text()[-2000:]
+            return bool(descriptions) and len(peer.joint_states) >= 50
+
+        peer.wait(enough, "the arm's latched URDF and 50 joint states")
+        assert not peer.tree.frames() and not peer.dynamic and not peer.static_children
+    finally:
+        peer.close()
+        assert stop_node(proc) == 0, log.read_text()[-2000:]
+
+
+def test_every_published_frame_is_connected_to_the_robot_root(simulated):
+    peer, procs, logs = simulated
+    links = links_of(PANDA)
+    tags = [f"tag_{t}" for t in ("soup_plate", "apple_plate", "head")]
+
+    def ready() -> bool:
+        _alive(procs, logs)
+        return (all(peer.headers(t) for t in FRAMED) and set(links + tags + [TOOL]) <= set(peer.tree.frames())
+                and any(f == ROOT for f, _ in peer.headers("/perception_node/markers")))
+
+    peer.wait(ready, "a message on every framed topic (a context, its plan, detections in the base frame), every "
+              "link, the tool and the tags in TF")
+    tree = peer.tree
+    # robot_state_publisher's split: fixed joints' links (and the tool) latched, moving joints' links on /tf
+    moving = {f"panda_link{i}" for i in range(1, 8)} | {"panda_leftfinger", "panda_rightfinger"}
+    assert {"panda_link8", "panda_hand", "panda_hand_tcp", TOOL, "camera_link",
+            "camera_color_optical_frame"} <= peer.static_children
+    assert moving <= set(peer.dynamic) and not moving & peer.static_children
+    assert tree.parent("panda_link1") == ROOT and tree.parent(TOOL) == ROBOT_PARAMS["tip_frame"]
+    # every frame of the tree has the robot's root as its root (REP 105: one tree)
+    for f in tree.frames():
+        ok, why = tree.can_transform(ROOT, f)
+        assert ok, f"{f}: {why}"
+    # every frame_id the nodes publish is a frame of that tree, at the message's stamp
+    for topic in FRAMED:
+        for frame_id, stamp in peer.headers(topic):
+            assert frame_id, f"{topic}: a message without frame_id"
+            ok, why = tree.can_transform(ROOT, frame_id, stamp)
+            assert ok, f"{topic}: frame {frame_id!r} at {stamp * 1e-9:.3f} s: {why}"
+    assert {f for f, _ in peer.headers("/drgmm/context")} == {ROOT}
+    assert {f for f, _ in peer.headers("/policy_node/planned_path")} == {ROOT}
+    assert {f for f, _ in peer.headers("/camera/image_raw")} == {"camera_color_optical_frame"}
+    # each tag's TF frame at the image's stamp is where the detections put it (the markers, in the base frame)
+    n_checked = 0
+    for topic, msg in peer.framed:
+        if topic != "/perception_node/markers" or not msg.markers or msg.markers[0].header.frame_id != ROOT:
+            continue
+        stamp = peer.conv.stamp_to_ns(msg.markers[0].header.stamp)
+        for payload, pose, _side in peer.conv.tag_markers_from_msg(msg):
+            np.testing.assert_allclose(tree.lookup(ROOT, f"tag_{payload}", stamp), pose, atol=1e-6)
+            n_checked += 1
+    assert n_checked >= 3
+
+
+def test_the_tool_frame_in_tf_is_the_forward_kinematics_of_the_joint_state_with_its_stamp(simulated):
+    from drgmm_core.robot.trajectory import Trajectory
+
+    peer, procs, logs = simulated
+    robot = build_robot(ROBOT_PARAMS["urdf_path"] or None, ROBOT_PARAMS["tip_frame"], ROBOT_PARAMS["joint_names"],
+                        ROBOT_PARAMS["tool_offset"], TOOL)
+    joints = list(ROBOT_PARAMS["joint_names"])
+    peer.wait(lambda: bool(peer.joint_states), "a joint state")
+    start = np.array([peer.joint_states[max(peer.joint_states)][j] for j in joints])
+    goal = start + np.array([0.3, -0.2, 0.25, 0.2, -0.3, 0.25, 0.3])
+    t = np.linspace(0.0, 2.0, 30)
+    u = t / 2.0  # a smooth start and stop: the controller takes no non-zero velocity at the end
+    Q = start + (3 * u ** 2 - 2 * u ** 3)[:, None] * (goal - start)
+    V = (6 * u * (1 - u) / 2.0)[:, None] * (goal - start)
+    peer.wait(lambda: peer.traj_pub.get_subscription_count() > 0, "the arm's trajectory subscription")
+    peer.traj_pub.publish(peer.conv.trajectory_to_msg(Trajectory(tuple(joints), t, Q, V)))
+
+    def moved() -> list[int]:
+        """Stamps of joint states away from the start whose moving links' TF came with that stamp."""
+        return [ns for ns, q in list(peer.joint_states.items())
+                if np.max(np.abs(np.array([q[j] for j in joints]) - start)) > 0.05
+                and all(ns in peer.dynamic.get(f"panda_link{i}", ()) for i in range(1, 8))]
+
+    def enough() -> bool:
+        _alive(procs, logs)
+        return len(moved()) >= 20
+
+    peer.wait(enough, "20 joint states of the motion with their links' TF")
+    stamps = sorted(moved())[-20:]
+    worst = 0.0
+    for ns in stamps:
+        q = np.array([peer.joint_states[ns][j] for j in joints])
+        T_fk = robot.fk_matrix(q)
+        for frame, T in ((TOOL, T_fk), (ROBOT_PARAMS["tip_frame"], robot.fk_matrix(q) @ np.linalg.inv(
+                np.asarray(tool_offset(ROBOT_PARAMS["tool_offset"]))))):
+            T_tf = peer.tree.lookup(ROOT, frame, ns)
+            worst = max(worst, float(np.max(np.abs(T_tf - T))))
+    assert worst < 1e-6, worst
+    # every moving link's /tf stamp is a joint state's stamp: TF at the joint states, never at another time
+    first, late = min(peer.joint_states), max(peer.joint_states)
+    for i in range(1, 8):
+        extra = {s for s in peer.dynamic[f"panda_link{i}"] if first <= s <= late} - set(peer.joint_states)
+        assert not extra, f"panda_link{i}: TF at {len(extra)} stamps of no joint state"
+
+
+def tool_offset(xyzrpy) -> np.ndarray:
+    from drgmm_core.robot.kinematics import tool_offset_se3
+
+    return tool_offset_se3(xyzrpy).homogeneous

@@ -33,6 +33,13 @@
     scene_history: 50
     # keep-last depth of the RELIABLE rollout subscription and reward publisher, [1, 1000000] (read-only)
     qos_depth: 100
+    # stand for robot_state_publisher (read-only): publish_robot_description true = the arm's URDF (robot.yaml's
+    # robot_description / urdf_path, both empty: the Panda) on robot_description, latched; false = take it as the
+    # other nodes do. publish_tf true = every link of that URDF on TF: the moving joints' child links on /tf with
+    # each joint state (its stamp), the fixed joints' and the tool frame (tool_frame in tip_frame) on /tf_static;
+    # set it false when a real robot_state_publisher publishes them
+    publish_robot_description: true
+    publish_tf: true
     # ---- the simulated arm: a joint_trajectory_controller (Jazzy's rules) on a position-controlled arm
     # the FollowJointTrajectory action server (a relative name resolves in the node's namespace)
     controller_action: /panda_arm_controller/follow_joint_trajectory

@@ -29,8 +29,9 @@
     # true: ~/save appends the demonstrations not saved yet to an existing out_path; false: replaces the file with
     # every demonstration kept since the node started
     append: false
-    # frame_id of the ~/demonstration paths (nav_msgs/Path for RViz): the robot base frame (read-only)
-    base_frame: "table"
+    # frame_id of the ~/demonstration paths (nav_msgs/Path for RViz): the robot base frame the poses are in;
+    # "" = the root link of the robot's URDF (robot_state_publisher's TF root, e.g. panda_link0) (read-only)
+    base_frame: ""
     # keep-last depth of the RELIABLE context subscription (read-only), [1, 100000]
     qos_depth: 100
     # seconds between periodic status messages on /diagnostics (read-only), [0.05, 3600]
