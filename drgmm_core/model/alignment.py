@@ -215,7 +215,20 @@ def recentre(tau: np.ndarray) -> np.ndarray:
 
 
 def context_design(contexts: np.ndarray, offset: np.ndarray, scale: np.ndarray) -> np.ndarray:
-    """[1, standardised context] rows: (N, 1 + n_s)."""
+    """[1, standardised context] rows: (N, 1 + n_s).
+
+    Parameters
+    ----------
+    contexts : (N, n_s) array
+        The contexts s.
+    offset, scale : (n_s,) array
+        What is subtracted from each context coordinate and what it is then divided by.
+
+    Returns
+    -------
+    (N, 1 + n_s) array
+        A column of ones, then the standardised contexts.
+    """
     return np.column_stack([np.ones(len(contexts)), (contexts - offset) / scale])
 
 
@@ -324,7 +337,13 @@ class TimeAlignment:
                                   f"got {self.tol}, {self.slope_penalty}, {self.velocity_share}, {self.ridge}")
 
     def get_params(self) -> dict:
-        """The settings (what a model file records)."""
+        """The settings (what a model file records).
+
+        Returns
+        -------
+        dict
+            The constructor's keyword arguments.
+        """
         return {"n_steps": self.n_steps, "max_iter": self.max_iter, "tol": self.tol, "max_step": self.max_step,
                 "slope_penalty": self.slope_penalty, "velocity_share": self.velocity_share,
                 "n_knots": self.n_knots, "ridge": self.ridge, "dtw_steps": self.dtw_steps}
@@ -370,6 +389,11 @@ class TimeAlignment:
         trajectories : sequence of ndarray, each of shape (N_t_j, d)
         contexts : ndarray, shape (N_d, n_s), optional
             Their contexts (the references are conditioned on them); none: the mean of the others.
+
+        Returns
+        -------
+        TimeAlignment
+            self, fitted.
         """
         trajs = check_trajectories(trajectories)
         if contexts is not None and len(np.asarray(contexts)) != len(trajs):
@@ -422,7 +446,13 @@ class TimeAlignment:
 
     def summary(self) -> dict:
         """What a model file records of the alignment: ``method`` "dtw", the settings, the rounds run and the
-        largest shift of a time map from the identity (phase)."""
+        largest shift of a time map from the identity (phase).
+
+        Returns
+        -------
+        dict
+            JSON-ready settings and, once fitted, ``n_iter`` and ``max_shift``.
+        """
         out = {"method": "dtw", **self.get_params()}
         if hasattr(self, "time_maps_"):
             shift = np.abs(self.time_maps_ - phase(self.n_steps_)).max()
@@ -430,7 +460,20 @@ class TimeAlignment:
         return out
 
     def fit_transform(self, trajectories, contexts=None) -> list[np.ndarray]:
-        """:meth:`fit`, then the aligned demonstrations: list of (n_steps_, d) arrays."""
+        """:meth:`fit`, then the aligned demonstrations: list of (n_steps_, d) arrays.
+
+        Parameters
+        ----------
+        trajectories : sequence of (N_t_j, d) arrays
+            The demonstrations.
+        contexts : (N_d, n_s) array, optional
+            Their contexts, as in :meth:`fit`.
+
+        Returns
+        -------
+        list of (n_steps_, d) arrays
+            The aligned demonstrations.
+        """
         return list(self.fit(trajectories, contexts).aligned_)
 
 

@@ -78,18 +78,47 @@ class RewardTerm:
                                   f"{self.feature!r}")
 
     def as_list(self) -> list:
-        """[name, value, start, end (None for inf), feature]: the journal's form."""
+        """[name, value, start, end (None for inf), feature]: the journal's form.
+
+        Returns
+        -------
+        list
+            ``[name, value, start, end, feature]``.
+        """
         return [self.name, float(self.value), float(self.start), None if math.isinf(self.end) else float(self.end),
                 self.feature]
 
     @classmethod
     def from_list(cls, row: Sequence) -> "RewardTerm":
+        """A term from its journal form (:meth:`as_list`).
+
+        Parameters
+        ----------
+        row : sequence
+            ``[name, value, start, end, feature]``; an ``end`` of None is inf.
+
+        Returns
+        -------
+        RewardTerm
+        """
         name, value, start, end, feature = row
         return cls(str(name), float(value), float(start), math.inf if end is None else float(end), str(feature))
 
 
 def check_terms(terms: Sequence[RewardTerm], reward: float) -> tuple[RewardTerm, ...]:
     """The terms of one reward, checked: distinct names, and they sum to ``reward`` (relative 1e-9).
+
+    Parameters
+    ----------
+    terms : sequence of RewardTerm
+        The terms a reward is made of.
+    reward : float
+        The reward they must sum to.
+
+    Returns
+    -------
+    tuple of RewardTerm
+        The terms, unchanged.
 
     Raises
     ------
@@ -208,7 +237,20 @@ def credited_terms(terms: Sequence[Sequence[RewardTerm]], motion_times: Sequence
 
 
 def feature_rows(feature: str, dof_names: Sequence[str]) -> np.ndarray:
-    """The DoF indices a feature depends on (``"position"``: the DoFs named x, y, z; ``"pose"``: all)."""
+    """The DoF indices a feature depends on (``"position"``: the DoFs named x, y, z; ``"pose"``: all).
+
+    Parameters
+    ----------
+    feature : {"position", "pose"}
+        What the term depends on.
+    dof_names : sequence of str
+        The model's DoF names.
+
+    Returns
+    -------
+    (n,) int array
+        Indices into the DoFs.
+    """
     if feature == "pose":
         return np.arange(len(dof_names))
     idx = [i for i, n in enumerate(dof_names) if n in POSITION_DOFS]

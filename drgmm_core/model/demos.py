@@ -79,17 +79,27 @@ class DemoSet:
 
     @property
     def n_demos(self) -> int:
+        """Number of demonstrations N_d."""
         return len(self.trajectories)
 
     @property
     def n_dofs(self) -> int:
+        """Number of DoFs d of each trajectory."""
         return self.trajectories[0].shape[1]
 
     @property
     def n_context(self) -> int:
+        """Number of context coordinates n_s."""
         return self.contexts.shape[1]
 
     def save(self, path: str | os.PathLike) -> None:
+        """Write the set to ``path`` as a safe ``.npz`` (atomically); :meth:`load` reads it back.
+
+        Parameters
+        ----------
+        path : str or PathLike
+            The file to write.
+        """
         lengths = np.array([len(t) for t in self.trajectories])
         arrays: dict[str, np.ndarray] = {"contexts": self.contexts, "dof_names": np.array(self.dof_names),
                                          "context_names": np.array(self.context_names)}
@@ -104,6 +114,17 @@ class DemoSet:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "DemoSet":
+        """Read a set written by :meth:`save`; a malformed file raises :class:`~drgmm_core.errors.ModelFormatError`.
+
+        Parameters
+        ----------
+        path : str or PathLike
+            The ``.npz`` file.
+
+        Returns
+        -------
+        DemoSet
+        """
         arrays, _ = read_npz(path, "demo set")
         where = f"demo set {path}"
         if "contexts" not in arrays:

@@ -72,7 +72,17 @@ class ConditionResult:
 
 @dataclass
 class Sample:
-    """One draw nu ~ p(nu | s): its component k, the latent (M_f,) and its trajectory (T, d)."""
+    """One draw nu ~ p(nu | s): its component k, the latent (M_f,) and its trajectory (T, d).
+
+    Attributes
+    ----------
+    component : int
+        The GMM component k the draw came from.
+    latent : (M_f,) array
+        The latent weights nu.
+    trajectory : (T, d) array
+        The decoded trajectory.
+    """
 
     component: int
     latent: np.ndarray
@@ -159,7 +169,18 @@ class DrGmmModel:
 
     # ================================================================= Algorithm 2
     def fit(self, demos: DemoSet) -> "DrGmmModel":
-        """Algorithm 2: PCA -> EM for Omega -> nu_j (eq. 31) -> persistent homology -> GMM on [s; nu]."""
+        """Algorithm 2: PCA -> EM for Omega -> nu_j (eq. 31) -> persistent homology -> GMM on [s; nu].
+
+        Parameters
+        ----------
+        demos : DemoSet
+            The demonstrations and their contexts.
+
+        Returns
+        -------
+        DrGmmModel
+            self, fitted.
+        """
         if not isinstance(demos, DemoSet):
             raise DrgmmInputError("fit expects a DemoSet")
         self.basis_ = BasisSettings(self.n_basis, self.width_factor)
@@ -206,12 +227,14 @@ class DrGmmModel:
     # ============================================================ using the model
     @property
     def policy(self) -> GMRPolicy:
+        """The GMR policy p(nu | s) of the fitted mixture (built once, then cached)."""
         if getattr(self, "_policy", None) is None:
             self._policy = GMRPolicy(self.gmm_, self.n_context_, self.support_level)
         return self._policy
 
     @property
     def n_latent_(self) -> int:
+        """Latent dimension M_f (columns of Omega)."""
         return self.dr_.omega_.shape[1]
 
     def _check_context(self, context: np.ndarray) -> np.ndarray:
@@ -329,7 +352,18 @@ class DrGmmModel:
         return decode(self.decoder(n_steps), nu)
 
     def latents(self, trajectories: list[np.ndarray]) -> np.ndarray:
-        """Latent weights of trajectories by eq. (31): (N, M_f)."""
+        """Latent weights of trajectories by eq. (31): (N, M_f).
+
+        Parameters
+        ----------
+        trajectories : list of (N_j, d) arrays
+            The trajectories.
+
+        Returns
+        -------
+        (N, M_f) array
+            Their latent weights nu.
+        """
         return self.dr_.latents(trajectories)
 
     # ============================================================ Algorithm 1 step
@@ -495,7 +529,13 @@ class DrGmmModel:
 
     # ============================================================ file format
     def save(self, path: str | os.PathLike) -> None:
-        """One ``.npz`` of arrays plus a JSON metadata entry, written atomically."""
+        """One ``.npz`` of arrays plus a JSON metadata entry, written atomically.
+
+        Parameters
+        ----------
+        path : str or PathLike
+            The model file to write.
+        """
         self._require_fitted()
         arrays = {
             "omega": self.dr_.omega_, "mu_nu": self.dr_.mu_nu_, "sigma_nu": self.dr_.sigma_nu_,
@@ -528,6 +568,18 @@ class DrGmmModel:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "DrGmmModel":
+        """Read a model file written by :meth:`save`, checking its kind, format version and arrays.
+
+        Parameters
+        ----------
+        path : str or PathLike
+            The model file.
+
+        Returns
+        -------
+        DrGmmModel
+            The fitted model.
+        """
         arrays, meta = read_npz(path, "model")
         where = f"model {path}"
         kind = meta.get("kind")
@@ -580,6 +632,12 @@ class DrGmmModel:
 
     # ============================================================ misc
     def get_params(self) -> dict[str, Any]:
+        """The constructor's settings (what a model file records).
+
+        Returns
+        -------
+        dict
+        """
         return {"n_basis": self.n_basis, "rho": self.rho, "n_latent": self.n_latent,
                 "n_components": self.n_components, "seed": self.seed, "reg_covar": self.reg_covar,
                 "support_level": self.support_level, "min_cluster_size": self.min_cluster_size,
@@ -591,7 +649,13 @@ class DrGmmModel:
             raise DrgmmInputError("the model is not fitted")
 
     def summary(self) -> dict[str, Any]:
-        """The fields of ``drgmm inspect``."""
+        """The fields of ``drgmm inspect``.
+
+        Returns
+        -------
+        dict
+            JSON-ready fields: sizes, names, context range, explained variance, component rule, weights, counts.
+        """
         self._require_fitted()
         return {
             "format_version": FORMAT_VERSION, "version": int(self.version_), "n_dofs": self.n_dofs_,

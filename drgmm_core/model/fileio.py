@@ -18,7 +18,17 @@ META_KEY = "__metadata__"
 
 def atomic_write_npz(path: str | os.PathLike, arrays: dict[str, np.ndarray], metadata: dict[str, Any]) -> None:
     """Write arrays and a JSON metadata entry to ``path`` atomically: readers see the old file or the new one,
-    never a partial one, even if the process is killed mid-write."""
+    never a partial one, even if the process is killed mid-write.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The file to write.
+    arrays : dict of str to array
+        Plain arrays (no object dtype).
+    metadata : dict
+        JSON-serialisable metadata.
+    """
     payload = {k: np.asarray(v) for k, v in arrays.items()}
     for k, v in payload.items():
         if v.dtype == object:
@@ -28,13 +38,29 @@ def atomic_write_npz(path: str | os.PathLike, arrays: dict[str, np.ndarray], met
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` (UTF-8) to ``path`` atomically, as :func:`atomic_write_npz` writes a model file."""
+    """Write ``text`` (UTF-8) to ``path`` atomically, as :func:`atomic_write_npz` writes a model file.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The file to write.
+    text : str
+        Its content.
+    """
     data = text.encode("utf-8")
     _atomic_write(Path(path), lambda fh: fh.write(data))
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically, as :func:`atomic_write_npz` writes a model file."""
+    """Write ``data`` to ``path`` atomically, as :func:`atomic_write_npz` writes a model file.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The file to write.
+    data : bytes
+        Its content.
+    """
     _atomic_write(Path(path), lambda fh: fh.write(data))
 
 
@@ -78,7 +104,20 @@ def _target_mode(path: Path) -> int:
 
 
 def read_npz(path: str | os.PathLike, what: str = "file") -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """Read every array of an ``.npz`` (allow_pickle=False) and its JSON metadata (empty if absent)."""
+    """Read every array of an ``.npz`` (allow_pickle=False) and its JSON metadata (empty if absent).
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The ``.npz`` file.
+    what : str
+        What the file is, for the error messages.
+
+    Returns
+    -------
+    arrays : dict of str to array
+    metadata : dict
+    """
     path = Path(path)
     if not path.exists():
         raise ModelFormatError(f"{what} {path}: no such file")

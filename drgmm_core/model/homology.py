@@ -44,13 +44,25 @@ from ..errors import DrgmmInputError
 class HomologyResult:
     """Result of the persistence analysis.
 
-    barcode : (N_d, 2) H0 bars (birth, death) of the scaled x, longest first; the immortal bar has death inf.
-    clusters : (n, 2) size-filtered bars (birth, death), longest first, death inf for the oldest cluster.
-    n_components : K.
-    threshold : a persistence value inside the chosen gap (bars above it count).
-    labels : (N_d,) cluster of every demonstration at the chosen filtration scale, 0..K-1.
-    settings : the rule's settings; ``scan`` holds (w, K, decisiveness, noise floor) of every context weight
+    Attributes
+    ----------
+    barcode : (N_d, 2) array
+        H0 bars (birth, death) of the scaled x, longest first; the immortal bar has death inf.
+    clusters : (n, 2) array
+        Size-filtered bars (birth, death), longest first, death inf for the oldest cluster.
+    n_components : int
+        K.
+    threshold : float
+        A persistence value inside the chosen gap (bars above it count).
+    labels : (N_d,) int array
+        Cluster of every demonstration at the chosen filtration scale, 0..K-1.
+    settings : dict
+        The rule's settings; ``scan`` holds (w, K, decisiveness, noise floor) of every context weight
         analysed, in order: the scan's, then the balancing steps' (``context_weight`` is the one kept).
+    filtration_scale : float
+        The filtration value at which ``labels`` are cut.
+    l_max : float
+        The bound of the filtration (the paper's L_max, or inf).
     """
 
     barcode: np.ndarray
@@ -63,6 +75,12 @@ class HomologyResult:
     settings: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
+        """The JSON-ready summary a model file records (the rule, K, threshold, scales and settings).
+
+        Returns
+        -------
+        dict
+        """
         return {
             "rule": "size-filtered H0 persistence, largest gap",
             "n_components": int(self.n_components),
@@ -75,7 +93,22 @@ class HomologyResult:
 
 def scale_blocks(x: np.ndarray, n_context: int, context_weight: float = 10.0) -> np.ndarray:
     """Centre x (N, n_s + M) and scale its context and latent blocks to unit total variance, then weight the
-    context block by ``context_weight``."""
+    context block by ``context_weight``.
+
+    Parameters
+    ----------
+    x : (N, n_s + M) array
+        Contexts then latents of each demonstration.
+    n_context : int
+        Number of context columns n_s.
+    context_weight : float
+        Weight of the context block after scaling.
+
+    Returns
+    -------
+    (N, n_s + M) array
+        The scaled points.
+    """
     x = np.asarray(x, float)
     out = x - x.mean(axis=0)
     for sl, w in ((slice(0, n_context), context_weight), (slice(n_context, None), 1.0)):
@@ -88,7 +121,17 @@ def scale_blocks(x: np.ndarray, n_context: int, context_weight: float = 10.0) ->
 
 
 def paper_l_max(x: np.ndarray) -> float:
-    """The paper's L_max = 1/2 sqrt(N_d max_i lambda_i) of the points x (N, D)."""
+    """The paper's L_max = 1/2 sqrt(N_d max_i lambda_i) of the points x (N, D).
+
+    Parameters
+    ----------
+    x : (N, D) array
+        The points.
+
+    Returns
+    -------
+    float
+    """
     lam = np.linalg.eigvalsh(np.atleast_2d(np.cov(np.asarray(x, float).T)))
     return 0.5 * float(np.sqrt(len(x) * max(lam.max(), 0.0)))
 
@@ -228,7 +271,17 @@ MAX_BALANCE_STEPS = 5  # re-weightings of step 5 (measured: at most 3 on the stu
 
 def noise_floor(edges: np.ndarray) -> float:
     """The persistence below which a cluster is noise: the median H0 death of the merges ``edges`` (n, 3), i.e.
-    the typical distance between neighbouring demonstrations (0 without merges)."""
+    the typical distance between neighbouring demonstrations (0 without merges).
+
+    Parameters
+    ----------
+    edges : (n, 3) array
+        The merges (i, j, death) of the H0 filtration.
+
+    Returns
+    -------
+    float
+    """
     return float(np.median(edges[:, 2])) if len(edges) else 0.0
 
 
@@ -320,7 +373,17 @@ class PersistentHomologyCounter:
         self.balance = bool(balance)
 
     def bound(self, z: np.ndarray) -> float:
-        """The bound of the filtration of the scaled points z (N, D): L_max, or inf with ``bound_by_l_max=False``."""
+        """The bound of the filtration of the scaled points z (N, D): L_max, or inf with ``bound_by_l_max=False``.
+
+        Parameters
+        ----------
+        z : (N, D) array
+            The scaled points.
+
+        Returns
+        -------
+        float
+        """
         return paper_l_max(z) if self.bound_by_l_max else np.inf
 
     def _analyse(self, z: np.ndarray, weight: float, m: int, edges: np.ndarray) -> dict:

@@ -19,7 +19,19 @@ LOG2PI = np.log(2.0 * np.pi)
 
 
 def regularisation_vector(reg: float | np.ndarray, dim: int) -> np.ndarray:
-    """``reg_covar`` as the (D,) vector added to the diagonal of a covariance; finite and non-negative."""
+    """``reg_covar`` as the (D,) vector added to the diagonal of a covariance; finite and non-negative.
+
+    Parameters
+    ----------
+    reg : float or (D,) array
+        The ``reg_covar`` setting.
+    dim : int
+        Dimension D.
+
+    Returns
+    -------
+    (D,) array
+    """
     r = np.broadcast_to(np.asarray(reg, float), (dim,)).copy()
     if np.any(r < 0) or not np.all(np.isfinite(r)):
         raise DrgmmInputError("reg_covar must be finite and non-negative")
@@ -41,7 +53,18 @@ def _logsumexp_rows(a: np.ndarray) -> np.ndarray:
 
 
 def cholesky_batch(covs: np.ndarray) -> np.ndarray:
-    """Lower Cholesky factors of (K, D, D) SPD matrices, with a clear error if one is not SPD."""
+    """Lower Cholesky factors of (K, D, D) SPD matrices, with a clear error if one is not SPD.
+
+    Parameters
+    ----------
+    covs : (K, D, D) array
+        Symmetric positive definite matrices.
+
+    Returns
+    -------
+    (K, D, D) array
+        Lower-triangular factors L_k with L_k L_k^T = covs[k].
+    """
     try:
         return np.linalg.cholesky(covs)
     except np.linalg.LinAlgError as exc:
@@ -57,20 +80,59 @@ def _whiten(X: np.ndarray, means: np.ndarray, chols: np.ndarray) -> np.ndarray:
 
 
 def gaussian_log_pdf(X: np.ndarray, means: np.ndarray, chols: np.ndarray) -> np.ndarray:
-    """log N(x_i | mu_k, L_k L_k^T) for every sample and component: X (N, D) -> (N, K)."""
+    """log N(x_i | mu_k, L_k L_k^T) for every sample and component: X (N, D) -> (N, K).
+
+    Parameters
+    ----------
+    X : (N, D) array
+        Samples.
+    means : (K, D) array
+        Component means.
+    chols : (K, D, D) array
+        Lower Cholesky factors of the covariances.
+
+    Returns
+    -------
+    (N, K) array
+    """
     m2 = mahalanobis2(X, means, chols).T
     logdet = 2.0 * np.sum(np.log(np.diagonal(chols, axis1=1, axis2=2)), axis=1)
     return (-0.5 * (X.shape[1] * LOG2PI + logdet[:, None] + m2)).T
 
 
 def mahalanobis2(X: np.ndarray, means: np.ndarray, chols: np.ndarray) -> np.ndarray:
-    """Squared Mahalanobis distance of every sample to every component: (N, K)."""
+    """Squared Mahalanobis distance of every sample to every component: (N, K).
+
+    Parameters
+    ----------
+    X : (N, D) array
+        Samples.
+    means : (K, D) array
+        Component means.
+    chols : (K, D, D) array
+        Lower Cholesky factors of the covariances.
+
+    Returns
+    -------
+    (N, K) array
+    """
     sol = _whiten(X, means, chols)
     return np.einsum("knd,knd->kn", sol, sol).T
 
 
 def safe_cholesky(covs: np.ndarray) -> np.ndarray:
-    """Cholesky factors of (K, D, D) matrices that are SPD up to round-off (jitter added only if needed)."""
+    """Cholesky factors of (K, D, D) matrices that are SPD up to round-off (jitter added only if needed).
+
+    Parameters
+    ----------
+    covs : (K, D, D) array
+        Matrices that are SPD up to round-off.
+
+    Returns
+    -------
+    (K, D, D) array
+        Lower-triangular factors.
+    """
     try:
         return np.linalg.cholesky(covs)
     except np.linalg.LinAlgError:
@@ -83,6 +145,19 @@ def weighted_statistics(X: np.ndarray, resp: np.ndarray) -> tuple[np.ndarray, np
 
     resp (N, K), e.g. d_j * gamma_jk (eq. 19). Returns N_k (K,), mu_k (K, D), S_k (K, D, D) with
     S_k = sum_j resp_jk (x_j - mu_k)(x_j - mu_k)^T / N_k (eqs. 9, 10, 12; 20, 21, 23).
+
+    Parameters
+    ----------
+    X : (N, D) array
+        Samples.
+    resp : (N, K) array
+        Weighted responsibilities.
+
+    Returns
+    -------
+    nk : (K,) array
+    means : (K, D) array
+    covs : (K, D, D) array
     """
     nk = resp.sum(axis=0)
     safe = np.where(nk > 0, nk, 1.0)
@@ -151,7 +226,19 @@ class GMM:
     def set_parameters(self, weights: np.ndarray, means: np.ndarray, covariances: np.ndarray,
                        normalize: bool = True) -> None:
         """Replace the parameters (shapes as in the class docstring); ``normalize=False`` keeps ``weights``
-        bit-exact and requires them to sum to 1 within 1e-9. Invalidates the cached factors."""
+        bit-exact and requires them to sum to 1 within 1e-9. Invalidates the cached factors.
+
+        Parameters
+        ----------
+        weights : (K,) array
+            Mixture weights pi_k.
+        means : (K, D) array
+            Component means mu_k.
+        covariances : (K, D, D) array
+            Component covariances Sigma_k.
+        normalize : bool
+            Scale ``weights`` to sum to one.
+        """
         means = np.atleast_2d(np.asarray(means, float))
         k, dim = means.shape
         weights = np.asarray(weights, float).reshape(-1)
@@ -174,10 +261,12 @@ class GMM:
 
     @property
     def n_dims(self) -> int:
+        """Dimension D of the samples."""
         return self.means.shape[1]
 
     @property
     def chols(self) -> np.ndarray:
+        """Lower Cholesky factors of the covariances, (K, D, D), computed once per parameter set."""
         if self._chols is None:
             self._chols = cholesky_batch(self.covariances)
         return self._chols
@@ -192,30 +281,97 @@ class GMM:
         return X
 
     def log_joint(self, X: np.ndarray) -> np.ndarray:
-        """log pi_k + log N(x_i | mu_k, Sigma_k): (N, K)."""
+        """log pi_k + log N(x_i | mu_k, Sigma_k): (N, K).
+
+        Parameters
+        ----------
+        X : (N, D) array
+            Samples.
+
+        Returns
+        -------
+        (N, K) array
+        """
         X = self._check_X(X)
         with np.errstate(divide="ignore"):
             return np.log(self.weights)[None, :] + gaussian_log_pdf(X, self.means, self.chols)
 
     def score_samples(self, X: np.ndarray) -> np.ndarray:
-        """log p(x_i), eq. (6): (N,)."""
+        """log p(x_i), eq. (6): (N,).
+
+        Parameters
+        ----------
+        X : (N, D) array
+            Samples.
+
+        Returns
+        -------
+        (N,) array
+        """
         return logsumexp(self.log_joint(X), axis=1)
 
     def responsibilities(self, X: np.ndarray) -> np.ndarray:
-        """gamma(z_ik), eq. (8), by log-sum-exp: (N, K)."""
+        """gamma(z_ik), eq. (8), by log-sum-exp: (N, K).
+
+        Parameters
+        ----------
+        X : (N, D) array
+            Samples.
+
+        Returns
+        -------
+        (N, K) array
+            Rows sum to one.
+        """
         lj = self.log_joint(X)
         return np.exp(lj - logsumexp(lj, axis=1, keepdims=True))
 
     def log_likelihood(self, X: np.ndarray, sample_weight: np.ndarray | None = None) -> float:
-        """Eq. (13), weighted: sum_i d_i log p(x_i)."""
+        """Eq. (13), weighted: sum_i d_i log p(x_i).
+
+        Parameters
+        ----------
+        X : (N, D) array
+            Samples.
+        sample_weight : (N,) array, optional
+            The weights d_i (default all one).
+
+        Returns
+        -------
+        float
+        """
         ll = self.score_samples(X)
         return float(ll.sum() if sample_weight is None else np.asarray(sample_weight, float) @ ll)
 
     def predict(self, X: np.ndarray) -> np.ndarray:
+        """Most probable component of each sample (argmax of :meth:`log_joint`).
+
+        Parameters
+        ----------
+        X : (N, D) array
+            Samples.
+
+        Returns
+        -------
+        (N,) int array
+        """
         return np.argmax(self.log_joint(X), axis=1)
 
     def sample(self, n: int, rng: np.random.Generator | int | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """n samples and their component labels: (n, D), (n,)."""
+        """n samples and their component labels: (n, D), (n,).
+
+        Parameters
+        ----------
+        n : int
+            Number of samples.
+        rng : Generator, int or None
+            Random source or seed.
+
+        Returns
+        -------
+        X : (n, D) array
+        labels : (n,) int array
+        """
         rng = np.random.default_rng(rng)
         labels = rng.choice(self.n_components, size=n, p=self.weights)
         z = rng.standard_normal((n, self.n_dims))
@@ -234,7 +390,22 @@ class GMM:
 
     def init_from_labels(self, X: np.ndarray, labels: np.ndarray, sample_weight: np.ndarray | None = None
                          ) -> "GMM":
-        """Initial parameters from a hard partition (labels 0..K-1)."""
+        """Initial parameters from a hard partition (labels 0..K-1).
+
+        Parameters
+        ----------
+        X : (N, D) array
+            Samples.
+        labels : (N,) int array
+            Cluster of each sample, 0..K-1, none empty.
+        sample_weight : (N,) array, optional
+            Sample weights (default all one).
+
+        Returns
+        -------
+        GMM
+            self.
+        """
         X = np.atleast_2d(np.asarray(X, float))
         labels = np.asarray(labels, int)
         k = int(labels.max()) + 1
@@ -252,9 +423,22 @@ class GMM:
             ) -> "GMM":
         """Weighted EM (eqs. 8-13 with d_i multiplying the responsibilities, eq. 19).
 
-        init: ``"kmeans++"`` (seeded), ``"given"`` (start from the current parameters) or an array of labels.
         After fitting: ``log_likelihood_`` (list, weighted LL before each M-step and at the end),
         ``n_iter_``, ``converged_``.
+
+        Parameters
+        ----------
+        X : (N, D) array
+            Samples.
+        sample_weight : (N,) array, optional
+            The weights d_i (default all one).
+        init : {"kmeans++", "given"} or (N,) int array
+            ``"kmeans++"`` (seeded), ``"given"`` (start from the current parameters) or the labels of a partition.
+
+        Returns
+        -------
+        GMM
+            self, fitted.
         """
         X = np.atleast_2d(np.asarray(X, float))
         if not np.all(np.isfinite(X)):
@@ -383,7 +567,20 @@ class GMM:
                 "chols": c["cond_chol"], "out": c["out"], "log_joint": log_joint}
 
     def condition(self, indices: np.ndarray, values: np.ndarray) -> "GMM":
-        """The conditional mixture p(x_out | x_in = values), every mode kept (eq. 15)."""
+        """The conditional mixture p(x_out | x_in = values), every mode kept (eq. 15).
+
+        Parameters
+        ----------
+        indices : (D_in,) int array
+            The conditioning coordinates.
+        values : (D_in,) array
+            Their values.
+
+        Returns
+        -------
+        GMM
+            The conditional mixture over the other coordinates.
+        """
         r = self.condition_batch(indices, np.asarray(values, float).reshape(1, -1))
         out = GMM(reg_covar=self.reg_covar, max_iter=self.max_iter, tol=self.tol, random_state=self.random_state)
         # the conditional parameters come checked and factored from the cached conditioner: no second validation
@@ -397,7 +594,25 @@ class GMM:
 
 def kmeans_labels(X: np.ndarray, k: int, sample_weight: np.ndarray | None = None,
                   random_state: int | None = 0, n_iter: int = 50) -> np.ndarray:
-    """Weighted k-means++ seeding followed by Lloyd iterations; returns labels (N,) in 0..k-1, none empty."""
+    """Weighted k-means++ seeding followed by Lloyd iterations; returns labels (N,) in 0..k-1, none empty.
+
+    Parameters
+    ----------
+    X : (N, D) array
+        Samples.
+    k : int
+        Number of clusters.
+    sample_weight : (N,) array, optional
+        Sample weights (default all one).
+    random_state : int or None
+        Seed of the seeding.
+    n_iter : int
+        Maximum number of Lloyd iterations.
+
+    Returns
+    -------
+    (N,) int array
+    """
     rng = np.random.default_rng(random_state)
     n = len(X)
     w = np.ones(n) if sample_weight is None else np.asarray(sample_weight, float)

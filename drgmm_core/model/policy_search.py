@@ -338,7 +338,25 @@ def _prior_term(gmm: GMM, prior: GMM, prior_counts: np.ndarray) -> float:
 def prior_objective(gmm: GMM, prior: GMM, prior_counts: np.ndarray, X: np.ndarray, d: np.ndarray) -> float:
     """The objective the iterative RWR-GMM increases: the d-weighted log-likelihood of the new samples plus
     the log-density of the old model's sufficient statistics treated as N_k^0 pseudo-samples
-    (sum_k N_k^0 [log pi_k + log N(mu_k^0 | mu_k, Sigma_k) - 1/2 tr(Sigma_k^-1 Sigma_k^0)])."""
+    (sum_k N_k^0 [log pi_k + log N(mu_k^0 | mu_k, Sigma_k) - 1/2 tr(Sigma_k^-1 Sigma_k^0)]).
+
+    Parameters
+    ----------
+    gmm : GMM
+        The candidate model.
+    prior : GMM
+        The old model GMM^0.
+    prior_counts : (K,) array
+        Its counts N_k^0.
+    X : (N, D) array
+        New samples.
+    d : (N,) array
+        Their weights.
+
+    Returns
+    -------
+    float
+    """
     val = gmm.log_likelihood(X, d) if len(X) else 0.0
     return float(val + _prior_term(gmm, prior, prior_counts))
 
@@ -355,11 +373,35 @@ def rwr_gmm_update(gmm: GMM, prior_counts: np.ndarray, X: np.ndarray, d: np.ndar
                    reg_covar: float | np.ndarray = 0.0) -> tuple[GMM, np.ndarray, dict]:
     """Iterative RWR-GMM (eqs. 24-28, Algorithm 1 lines 8-10) with the forgetting factor of eq. (29).
 
-    gmm : the old model GMM^0 (also the starting point); prior_counts : N_k^0 (K,);
-    X : (N, D) new samples x_j = [s_j; nu_j]; d : (N,) their weights (REPS).
-    Returns the new GMM, the new counts N_k and a report (iterations, objective trace).
     The old counts are multiplied by ``forgetting`` (lambda) before they act as pseudo-counts.
-    ``reg_covar`` is added to the new samples' share of each covariance (so a pooled update adds it once).
+
+    Parameters
+    ----------
+    gmm : GMM
+        The old model GMM^0 (also the starting point).
+    prior_counts : (K,) array
+        Its counts N_k^0.
+    X : (N, D) array
+        New samples x_j = [s_j; nu_j].
+    d : (N,) array
+        Their weights (REPS).
+    forgetting : float
+        lambda of eq. (29).
+    max_iter : int
+        Maximum number of iterations.
+    tol : float
+        Stop when the objective rises by less.
+    reg_covar : float or (D,) array
+        Added to the new samples' share of each covariance (so a pooled update adds it once).
+
+    Returns
+    -------
+    gmm : GMM
+        The new model.
+    counts : (K,) array
+        The new counts N_k.
+    report : dict
+        Iterations and the objective trace.
     """
     X = np.atleast_2d(np.asarray(X, float))
     d = np.asarray(d, float).reshape(-1)

@@ -22,6 +22,15 @@ class BasisSettings:
 
     ``n_basis`` centres are spread uniformly over ``[-margin, 1 + margin]``; every kernel has the width
     ``width_factor`` times the centre spacing (standard deviation).
+
+    Attributes
+    ----------
+    n_basis : int
+        Number of basis functions N_f.
+    width_factor : float
+        Kernel width over centre spacing.
+    margin : float
+        How far the centres reach beyond [0, 1].
     """
 
     n_basis: int = 10
@@ -36,10 +45,12 @@ class BasisSettings:
 
     @property
     def centres(self) -> np.ndarray:
+        """The (n_basis,) kernel centres."""
         return np.linspace(-self.margin, 1.0 + self.margin, self.n_basis)
 
     @property
     def width(self) -> float:
+        """The kernels' standard deviation."""
         span = 1.0 + 2.0 * self.margin
         spacing = span / max(self.n_basis - 1, 1)
         return self.width_factor * spacing
@@ -54,14 +65,36 @@ class BasisSettings:
 
 
 def phase(n_steps: int) -> np.ndarray:
-    """Phase grid of a trajectory of n_steps samples: z_t = t / (n_steps - 1)."""
+    """Phase grid of a trajectory of n_steps samples: z_t = t / (n_steps - 1).
+
+    Parameters
+    ----------
+    n_steps : int
+        Number of samples (>= 2).
+
+    Returns
+    -------
+    (n_steps,) array
+    """
     if n_steps < 2:
         raise DrgmmInputError(f"a trajectory needs at least 2 samples, got {n_steps}")
     return np.linspace(0.0, 1.0, n_steps)
 
 
 def omega_to_matrix(omega: np.ndarray, n_dofs: int) -> np.ndarray:
-    """(..., d*N_f) -> (..., N_f, d)."""
+    """(..., d*N_f) -> (..., N_f, d).
+
+    Parameters
+    ----------
+    omega : (..., d*N_f) array
+        Stacked weights, DoF-major.
+    n_dofs : int
+        d.
+
+    Returns
+    -------
+    (..., N_f, d) array
+    """
     omega = np.asarray(omega)
     n_basis = omega.shape[-1] // n_dofs
     return np.swapaxes(omega.reshape(omega.shape[:-1] + (n_dofs, n_basis)), -1, -2)
@@ -160,7 +193,17 @@ def decode(D: np.ndarray, coefficients: np.ndarray) -> np.ndarray:
 
 
 def matrix_to_omega(w: np.ndarray) -> np.ndarray:
-    """(..., N_f, d) -> (..., d*N_f)."""
+    """(..., N_f, d) -> (..., d*N_f).
+
+    Parameters
+    ----------
+    w : (..., N_f, d) array
+        Weights, one column per DoF.
+
+    Returns
+    -------
+    (..., d*N_f) array
+    """
     w = np.asarray(w)
     return np.swapaxes(w, -1, -2).reshape(w.shape[:-2] + (-1,))
 
@@ -170,6 +213,17 @@ def segment_statistics(basis: BasisSettings, trajectories: list[np.ndarray]) -> 
 
     Returns ``G`` (N_d, N_f, N_f) = Phi_j^T Phi_j, ``PhiTY`` (N_d, N_f, d), ``YTY`` (N_d, d, d) and
     ``n_steps`` (N_d,). Every demo is mapped to the phase [0, 1] by its own length.
+
+    Parameters
+    ----------
+    basis : BasisSettings
+        The basis.
+    trajectories : list of (N_t_j, d) arrays
+        The demonstrations.
+
+    Returns
+    -------
+    dict of str to array
     """
     n_demos = len(trajectories)
     n_f = basis.n_basis
@@ -223,17 +277,43 @@ class ProMP:
 
     @property
     def n_basis(self) -> int:
+        """Number of basis functions N_f."""
         return self.basis.n_basis
 
     def weights_from_stats(self, G: np.ndarray, PhiTY: np.ndarray) -> np.ndarray:
-        """Ridge LS weights of every demo in one batched solve: (N_d, d*N_f)."""
+        """Ridge LS weights of every demo in one batched solve: (N_d, d*N_f).
+
+        Parameters
+        ----------
+        G : (N_d, N_f, N_f) array
+            Phi_j^T Phi_j of each demonstration.
+        PhiTY : (N_d, N_f, d) array
+            Phi_j^T Y_j of each demonstration.
+
+        Returns
+        -------
+        (N_d, d*N_f) array
+        """
         n_f = G.shape[-1]
         A = G + self.ridge * np.eye(n_f)
         W = np.linalg.solve(A, PhiTY)  # batched over demos, all DoFs at once
         return matrix_to_omega(W)
 
     def fit(self, trajectories: list[np.ndarray], sample_weight: np.ndarray | None = None) -> "ProMP":
-        """Fit the weights of each demo (list of (N_t_j, d) arrays) and their (weighted) Gaussian."""
+        """Fit the weights of each demo (list of (N_t_j, d) arrays) and their (weighted) Gaussian.
+
+        Parameters
+        ----------
+        trajectories : list of (N_t_j, d) arrays
+            The demonstrations.
+        sample_weight : (N_d,) array, optional
+            Weights of the Gaussian (default all one).
+
+        Returns
+        -------
+        ProMP
+            self, fitted.
+        """
         stats = segment_statistics(self.basis, trajectories)
         self.n_dofs_ = trajectories[0].shape[1]
         self.weights_ = self.weights_from_stats(stats["G"], stats["PhiTY"])
@@ -245,7 +325,19 @@ class ProMP:
         return self
 
     def design(self, z: np.ndarray, n_dofs: int | None = None) -> np.ndarray:
-        """Stacked Psi^T for the phases z: (len(z)*d, d*N_f), rows ordered (t, dof)."""
+        """Stacked Psi^T for the phases z: (len(z)*d, d*N_f), rows ordered (t, dof).
+
+        Parameters
+        ----------
+        z : (T,) array
+            Phases.
+        n_dofs : int, optional
+            d (default the fitted one).
+
+        Returns
+        -------
+        (T*d, d*N_f) array
+        """
         d = self.n_dofs_ if n_dofs is None else n_dofs
         z = np.asarray(z, float).reshape(-1)
         return observation_matrices(self.basis, d, z).reshape(len(z) * d, d * self.n_basis)
@@ -267,7 +359,22 @@ class ProMP:
     def trajectory_distribution(self, n_steps: int = 100, sigma_y: np.ndarray | None = None,
                                 mean: np.ndarray | None = None, cov: np.ndarray | None = None
                                 ) -> tuple[np.ndarray, np.ndarray]:
-        """Eq. (3): mean (n_steps, d) and covariance (n_steps, d, d) of y_t = Psi_t^T omega + eps_y."""
+        """Eq. (3): mean (n_steps, d) and covariance (n_steps, d, d) of y_t = Psi_t^T omega + eps_y.
+
+        Parameters
+        ----------
+        n_steps : int
+            Samples T of the phase grid.
+        sigma_y : (d, d) array, optional
+            Observation noise added to every step.
+        mean, cov : array, optional
+            A weight distribution other than the fitted one.
+
+        Returns
+        -------
+        mean : (T, d) array
+        covs : (T, d, d) array
+        """
         mean = self.mean_ if mean is None else mean
         cov = self.cov_ if cov is None else cov
         d = self.n_dofs_
@@ -284,8 +391,24 @@ class ProMP:
                   cov: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Condition the weight distribution on via-points (standard ProMP operation).
 
-        z : (n,) phases; y : (n, k) desired values of the DoFs ``dofs`` (default all d); sigma_obs: scalar or
-        (n*k, n*k) observation covariance. Returns the conditioned (mean, cov) of omega.
+        Parameters
+        ----------
+        z : (n,) array
+            Phases of the via-points.
+        y : (n, k) array
+            Desired values of the DoFs ``dofs``.
+        sigma_obs : float or (n*k, n*k) array
+            Observation covariance.
+        dofs : (k,) int array, optional
+            The DoFs observed (default all d).
+        mean, cov : array, optional
+            A weight distribution other than the fitted one.
+
+        Returns
+        -------
+        mean : (d*N_f,) array
+        cov : (d*N_f, d*N_f) array
+            The conditioned distribution of omega.
         """
         mean = self.mean_ if mean is None else mean
         cov = self.cov_ if cov is None else cov

@@ -21,7 +21,19 @@ LOG2PI = np.log(2.0 * np.pi)
 
 
 def n_latent_for_variance(singular_values: np.ndarray, rho: float) -> int:
-    """Eq. (30): the smallest M_f whose first singular values hold a fraction rho of sum(sigma^2)."""
+    """Eq. (30): the smallest M_f whose first singular values hold a fraction rho of sum(sigma^2).
+
+    Parameters
+    ----------
+    singular_values : (n,) array
+        Singular values, largest first.
+    rho : float
+        Fraction of variance to keep, in (0, 1].
+
+    Returns
+    -------
+    int
+    """
     if not 0.0 < rho <= 1.0:
         raise DrgmmInputError(f"rho must be in (0, 1], got {rho}")
     energy = np.cumsum(np.asarray(singular_values, float) ** 2)
@@ -95,7 +107,22 @@ class DRProMP:
     # ------------------------------------------------------------------ fitting
     def fit(self, trajectories: list[np.ndarray], sample_weight: np.ndarray | None = None,
             stats: dict[str, np.ndarray] | None = None) -> "DRProMP":
-        """trajectories: list of (N_j, d) arrays; sample_weight: (N_d,) the d_j of the weighted EM."""
+        """trajectories: list of (N_j, d) arrays; sample_weight: (N_d,) the d_j of the weighted EM.
+
+        Parameters
+        ----------
+        trajectories : list of (N_j, d) arrays
+            The demonstrations.
+        sample_weight : (N_d,) array, optional
+            The d_j (default all one).
+        stats : dict, optional
+            Their :func:`~drgmm_core.model.promp.segment_statistics`, if already computed.
+
+        Returns
+        -------
+        DRProMP
+            self, fitted.
+        """
         stats = segment_statistics(self.basis, trajectories) if stats is None else stats
         n_demos = len(stats["n_steps"])
         self.n_dofs_ = stats["PhiTY"].shape[-1]
@@ -244,7 +271,17 @@ class DRProMP:
 
     # --------------------------------------------------------------- using it
     def latents_from_stats(self, stats: dict[str, np.ndarray]) -> np.ndarray:
-        """Eq. (31): least-squares nu_j with Y^j = H_j Omega nu_j: (N_d, M_f)."""
+        """Eq. (31): least-squares nu_j with Y^j = H_j Omega nu_j: (N_d, M_f).
+
+        Parameters
+        ----------
+        stats : dict
+            :func:`~drgmm_core.model.promp.segment_statistics` of the trajectories.
+
+        Returns
+        -------
+        (N_d, M_f) array
+        """
         d = self.n_dofs_
         out = np.empty((len(stats["n_steps"]), self.omega_.shape[1]))
         for idx, G in zip(_Groups(stats).index, _Groups(stats).G):
@@ -254,15 +291,47 @@ class DRProMP:
         return out
 
     def latents(self, trajectories: list[np.ndarray]) -> np.ndarray:
-        """Eq. (31) for new trajectories (list of (N_j, d)): (N, M_f)."""
+        """Eq. (31) for new trajectories (list of (N_j, d)): (N, M_f).
+
+        Parameters
+        ----------
+        trajectories : list of (N_j, d) arrays
+            The trajectories.
+
+        Returns
+        -------
+        (N, M_f) array
+        """
         return self.latents_from_stats(segment_statistics(self.basis, trajectories))
 
     def omega_from_latent(self, nu: np.ndarray) -> np.ndarray:
-        """omega = Omega nu: (..., d*N_f)."""
+        """omega = Omega nu: (..., d*N_f).
+
+        Parameters
+        ----------
+        nu : (..., M_f) array
+            Latent weights.
+
+        Returns
+        -------
+        (..., d*N_f) array
+        """
         return np.asarray(nu) @ self.omega_.T
 
     def log_likelihood(self, trajectories: list[np.ndarray], sample_weight: np.ndarray | None = None) -> float:
-        """Weighted marginal log-likelihood sum_j d_j log p(Y^j | theta)."""
+        """Weighted marginal log-likelihood sum_j d_j log p(Y^j | theta).
+
+        Parameters
+        ----------
+        trajectories : list of (N_j, d) arrays
+            The trajectories.
+        sample_weight : (N,) array, optional
+            The d_j (default all one).
+
+        Returns
+        -------
+        float
+        """
         stats = segment_statistics(self.basis, trajectories)
         d_j = np.ones(len(trajectories)) if sample_weight is None else np.asarray(sample_weight, float)
         return float(d_j @ self._e_step(stats, _Groups(stats))["loglik"])

@@ -205,7 +205,21 @@ class GMRPolicy:
     def select(self, contexts: np.ndarray, mode: str = "max", rng: np.random.Generator | int | None = None
                ) -> np.ndarray:
         """Component per context (B,): ``max`` (most responsible supporting one) or ``sample`` (drawn from h_k(s)
-        restricted to the supporting components); -1 where there is no action."""
+        restricted to the supporting components); -1 where there is no action.
+
+        Parameters
+        ----------
+        contexts : (B, n_s) array
+            Contexts.
+        mode : {"max", "sample"}
+            How the component is chosen.
+        rng : Generator, int or None
+            Random source for ``sample``.
+
+        Returns
+        -------
+        (B,) int array
+        """
         return self.condition(contexts).choose(np.random.default_rng(rng), 1, mode)[:, 0]
 
     def sample(self, contexts: np.ndarray, n: int = 1, rng: np.random.Generator | int | None = None,
