@@ -58,6 +58,16 @@ def act_on_context_choice(value: Any) -> str:
     """The :data:`ACT_ON_CONTEXT` choice a parameter value means. ROS reads an unquoted ``off`` (and ``false``) in
     a params file or a ``-p`` as the boolean false: that is ``off``.
 
+    Parameters
+    ----------
+    value : Any
+        The parameter's value (a string or a boolean).
+
+    Returns
+    -------
+    str
+        One of :data:`ACT_ON_CONTEXT`.
+
     Raises
     ------
     DrgmmInputError
@@ -99,7 +109,27 @@ class ActResult:
     :data:`drgmm_core.robot.policy.REASONS`, "" when acted), ``message`` (one line), ``rollout_id`` ("" when
     nothing was sent), ``component``, ``trajectory`` (a :class:`~drgmm_core.robot.trajectory.Trajectory` or an
     :class:`~drgmm_core.robot.policy.Action`; None when none was planned) and the controller's
-    ``controller_error_code`` / ``controller_error_string`` (0 / "" when nothing was sent to it)."""
+    ``controller_error_code`` / ``controller_error_string`` (0 / "" when nothing was sent to it).
+
+    Attributes
+    ----------
+    acted : bool
+        A trajectory was produced and, when executing, carried out.
+    reason : str
+        A key of :data:`drgmm_core.robot.policy.REASONS`; "" when acted.
+    message : str
+        One line.
+    rollout_id : str
+        "" when nothing was sent.
+    component : int
+        The GMM component of the trajectory (-1: none).
+    trajectory : Trajectory, Action or None
+        What was planned (None: nothing).
+    controller_error_code : int
+        The controller's error code (0 when nothing was sent to it).
+    controller_error_string : str
+        The controller's error string ("" when nothing was sent to it).
+    """
 
     acted: bool
     reason: str = ""
@@ -113,7 +143,15 @@ class ActResult:
 
 @dataclass(frozen=True)
 class ActFeedback:
-    """One Act feedback: ``stage`` (one of :data:`STAGES`) and ``progress`` 0..1 of the motion's duration."""
+    """One Act feedback: ``stage`` (one of :data:`STAGES`) and ``progress`` 0..1 of the motion's duration.
+
+    Attributes
+    ----------
+    stage : str
+        One of :data:`STAGES`.
+    progress : float
+        Fraction 0..1 of the motion's duration.
+    """
 
     stage: str
     progress: float = 0.0
@@ -132,14 +170,39 @@ class RequestGate:
 
     @property
     def busy(self) -> bool:
+        """Whether a request holds the gate."""
         return self.holder is not None
 
     def busy_at(self, now: float) -> bool:
-        """Whether a request would be refused ``busy`` at ``now``."""
+        """Whether a request would be refused ``busy`` at ``now``.
+
+        Parameters
+        ----------
+        now : float
+            The clock's time (s).
+
+        Returns
+        -------
+        bool
+        """
         return self.holder is not None and (self.until is None or now < self.until)
 
     def enter(self, token: Any, index: int, now: float) -> NoAction | None:
-        """Admit request ``index`` (``token`` identifies it, e.g. its goal id): None, or the NoAction ``busy``."""
+        """Admit request ``index`` (``token`` identifies it, e.g. its goal id): None, or the NoAction ``busy``.
+
+        Parameters
+        ----------
+        token : Any
+            Identifies the request.
+        index : int
+            Request index of the NoAction.
+        now : float
+            The clock's time (s).
+
+        Returns
+        -------
+        NoAction or None
+        """
         if self.busy_at(now):
             left = "" if self.until is None else f" (its motion ends in {self.until - now:.2f} s)"
             return NoAction(index, "busy", f"another request ({self.holder}) is executing since "
@@ -150,7 +213,15 @@ class RequestGate:
 
     def leave(self, token: Any, until: float | None = None) -> None:
         """Free the gate if ``token`` holds it (a token that does not hold it changes nothing); ``until``: only at
-        that time (the request ended, the motion it sent runs on: a trajectory topic cannot stop it)."""
+        that time (the request ended, the motion it sent runs on: a trajectory topic cannot stop it).
+
+        Parameters
+        ----------
+        token : Any
+            The request leaving.
+        until : float, optional
+            The time (s) the gate opens (default now).
+        """
         if self.holder == token and self.until is None:
             if until is None:
                 self.holder = None
@@ -161,7 +232,22 @@ class RequestGate:
 # ============================================================================ the context
 def age(stamp: float, received: float, now: float) -> float:
     """Seconds since ``stamp`` (> 0), else since ``received``; never negative (a stamp ahead of the clock is
-    fresh)."""
+    fresh).
+
+    Parameters
+    ----------
+    stamp : float
+        The message's stamp (s; 0: not stamped).
+    received : float
+        When it was received (s).
+    now : float
+        The clock's time (s).
+
+    Returns
+    -------
+    float
+        Seconds.
+    """
     return max(0.0, float(now) - (float(stamp) if stamp > 0 else float(received)))
 
 
@@ -203,7 +289,20 @@ def pick_context(requested: Context | None, latest: tuple[Context, float] | None
 def in_model_order(ctx: Context, model_names: Sequence[str]) -> tuple[np.ndarray, list[str]]:
     """The context's (values (n,), names) in the model's order when its names are a permutation of
     ``model_names`` (the Context message's contract: the receiver reorders by name), else as they are (the
-    policy's check then answers ``wrong_names``, ``wrong_length``...)."""
+    policy's check then answers ``wrong_names``, ``wrong_length``...).
+
+    Parameters
+    ----------
+    ctx : Context
+        The received context.
+    model_names : sequence of str
+        The model's context names.
+
+    Returns
+    -------
+    values : (n,) array
+    names : list of str
+    """
     names = list(ctx.names)
     expected = list(model_names)
     if names and names != expected and len(set(names)) == len(names) == len(expected) == len(ctx.values) \
@@ -227,7 +326,15 @@ class JointStates:
 
     def update(self, state: JointState, received: float) -> None:
         """Store one valid state; its joints' time is its stamp, or ``received`` (s) when it is not stamped. A
-        message without velocities stores 0 (the approach starts at rest) and :meth:`at_rest` does not trust it."""
+        message without velocities stores 0 (the approach starts at rest) and :meth:`at_rest` does not trust it.
+
+        Parameters
+        ----------
+        state : JointState
+            A valid joint state.
+        received : float
+            When it was received (the node's clock, s).
+        """
         t = float(state.stamp) if state.stamp > 0 else float(received)
         measured = state.velocities is not None and len(state.velocities) > 0
         vel = state.velocities if measured else [0.0] * len(state.names)
@@ -237,7 +344,17 @@ class JointStates:
             self._measured[str(n)] = measured
 
     def seen(self, joints: Sequence[str]) -> bool:
-        """Whether a state of every one of ``joints`` was ever received (the robot publishes its joint states)."""
+        """Whether a state of every one of ``joints`` was ever received (the robot publishes its joint states).
+
+        Parameters
+        ----------
+        joints : sequence of str
+            Joint names.
+
+        Returns
+        -------
+        bool
+        """
         return all(j in self._joints for j in joints)
 
     def at_rest(self, joints: Sequence[str], target, max_velocity: float, max_distance: float,
@@ -245,6 +362,19 @@ class JointStates:
         """Whether the arm is at rest by the states of ``joints`` received after ``after`` (the node's clock):
         every joint's measured velocity at most ``max_velocity``, or every position within ``max_distance`` of
         ``target`` (n,) (the last point of the motion).
+
+        Parameters
+        ----------
+        joints : sequence of str
+            Joint names.
+        target : (n,) array_like
+            The last point of the motion.
+        max_velocity : float
+            Velocity bound (rad/s or m/s).
+        max_distance : float
+            Distance bound to ``target``.
+        after : float
+            Only states received after this time count (s).
 
         Returns
         -------
@@ -259,22 +389,66 @@ class JointStates:
         return still or there
 
     def distance(self, joints: Sequence[str], target) -> float:
-        """Largest |position - target| over ``joints`` (inf when one has no state)."""
+        """Largest |position - target| over ``joints`` (inf when one has no state).
+
+        Parameters
+        ----------
+        joints : sequence of str
+            Joint names.
+        target : (n,) array_like
+            Target positions.
+
+        Returns
+        -------
+        float
+        """
         if not self.seen(joints):
             return math.inf
         return max(abs(self._joints[j][0] - float(g)) for j, g in zip(joints, target))
 
     def received_since(self, joints: Sequence[str], t: float) -> bool:
-        """Whether every one of ``joints`` came in a message received after ``t`` (the node's clock, s)."""
+        """Whether every one of ``joints`` came in a message received after ``t`` (the node's clock, s).
+
+        Parameters
+        ----------
+        joints : sequence of str
+            Joint names.
+        t : float
+            The node's clock (s).
+
+        Returns
+        -------
+        bool
+        """
         return all(self._received.get(j, -math.inf) > t for j in joints)
 
     def refuse(self, why: str) -> None:
-        """Record why a message was not stored."""
+        """Record why a message was not stored.
+
+        Parameters
+        ----------
+        why : str
+            One line.
+        """
         self.refused = str(why)
 
     def state(self, joints: Sequence[str], now: float) -> tuple[JointState | None, float, list[str]]:
         """The state of ``joints``: (JointState of those received, stamped with the oldest one's time; its age (s),
-        inf when none; the joints never received)."""
+        inf when none; the joints never received).
+
+        Parameters
+        ----------
+        joints : sequence of str
+            Joint names.
+        now : float
+            The node's clock (s).
+
+        Returns
+        -------
+        state : JointState or None
+        age : float
+        missing : list of str
+        """
         have = [j for j in joints if j in self._joints]
         missing = [j for j in joints if j not in self._joints]
         if not have:
@@ -329,7 +503,17 @@ def pick_joint_state(states: JointStates, joints: Sequence[str], now: float, max
 @dataclass(frozen=True)
 class ExecutionOutcome:
     """The end of a request sent to a controller: ``acted`` (the motion was carried out), the no-action
-    ``reason`` ("" when acted) and a one-line ``message``."""
+    ``reason`` ("" when acted) and a one-line ``message``.
+
+    Attributes
+    ----------
+    acted : bool
+        The motion was carried out.
+    reason : str
+        The no-action reason ("" when acted).
+    message : str
+        One line.
+    """
 
     acted: bool
     reason: str
@@ -384,6 +568,17 @@ def check_tolerance(name: str, value: float) -> float:
     """A ``control_msgs/JointTolerance`` value (or a goal time tolerance, s) as a controller reads it: > 0 a bound,
     0 the controller's own default, -1 no bound.
 
+    Parameters
+    ----------
+    name : str
+        The tolerance's name, for the message.
+    value : float
+        Its value.
+
+    Returns
+    -------
+    float
+
     Raises
     ------
     DrgmmInputError
@@ -397,5 +592,17 @@ def check_tolerance(name: str, value: float) -> float:
 
 
 def progress(elapsed: float, duration: float) -> float:
-    """Fraction 0..1 of a motion of ``duration`` s after ``elapsed`` s."""
+    """Fraction 0..1 of a motion of ``duration`` s after ``elapsed`` s.
+
+    Parameters
+    ----------
+    elapsed : float
+        Seconds since the motion started.
+    duration : float
+        The motion's duration (s).
+
+    Returns
+    -------
+    float
+    """
     return 1.0 if duration <= 0 else float(min(1.0, max(0.0, elapsed / duration)))

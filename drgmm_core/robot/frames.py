@@ -68,7 +68,19 @@ OPTICAL_IN_BODY = np.array([[0.0, 0.0, 1.0, 0.0],
 
 
 def matrix_from_tq(translation, quaternion) -> np.ndarray:
-    """The 4 x 4 homogeneous matrix of a translation (3,) and a unit quaternion (x, y, z, w)."""
+    """The 4 x 4 homogeneous matrix of a translation (3,) and a unit quaternion (x, y, z, w).
+
+    Parameters
+    ----------
+    translation : (3,) array_like
+        Translation.
+    quaternion : (4,) array_like
+        Unit quaternion (x, y, z, w).
+
+    Returns
+    -------
+    (4, 4) array
+    """
     x, y, z, w = (float(v) for v in quaternion)
     T = np.eye(4)
     T[:3, :3] = [[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
@@ -79,7 +91,18 @@ def matrix_from_tq(translation, quaternion) -> np.ndarray:
 
 
 def tq_from_matrix(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(translation (3,), unit quaternion (x, y, z, w) with w >= 0) of a rigid 4 x 4 matrix."""
+    """(translation (3,), unit quaternion (x, y, z, w) with w >= 0) of a rigid 4 x 4 matrix.
+
+    Parameters
+    ----------
+    T : (4, 4) array
+        A rigid transform.
+
+    Returns
+    -------
+    translation : (3,) array
+    quaternion : (4,) array
+    """
     from scipy.spatial.transform import Rotation
 
     T = np.asarray(T, float)
@@ -88,7 +111,17 @@ def tq_from_matrix(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def inverse(T: np.ndarray) -> np.ndarray:
-    """The inverse of a rigid 4 x 4 matrix."""
+    """The inverse of a rigid 4 x 4 matrix.
+
+    Parameters
+    ----------
+    T : (4, 4) array
+        A rigid transform.
+
+    Returns
+    -------
+    (4, 4) array
+    """
     R, t = T[:3, :3], T[:3, 3]
     out = np.eye(4)
     out[:3, :3] = R.T
@@ -97,7 +130,19 @@ def inverse(T: np.ndarray) -> np.ndarray:
 
 
 def slerp(q0: np.ndarray, q1: np.ndarray, ratio: float) -> np.ndarray:
-    """Spherical linear interpolation of unit quaternions (x, y, z, w), along the shorter arc."""
+    """Spherical linear interpolation of unit quaternions (x, y, z, w), along the shorter arc.
+
+    Parameters
+    ----------
+    q0, q1 : (4,) array
+        Unit quaternions (x, y, z, w).
+    ratio : float
+        0 gives q0, 1 gives q1.
+
+    Returns
+    -------
+    (4,) array
+    """
     q0, q1 = np.asarray(q0, float), np.asarray(q1, float)
     dot = float(q0 @ q1)
     if dot < 0:
@@ -222,6 +267,19 @@ class TransformTree:
                       static: bool = False) -> bool:
         """Store the pose of ``child`` in ``parent`` at ``stamp`` (ns); ``static``: at every time.
 
+        Parameters
+        ----------
+        parent, child : str
+            Frame ids.
+        translation : (3,) array_like
+            Position of ``child`` in ``parent``.
+        quaternion : (4,) array_like
+            Its orientation (x, y, z, w).
+        stamp : int
+            Time (ns).
+        static : bool
+            Valid at every time.
+
         Returns
         -------
         bool
@@ -254,11 +312,26 @@ class TransformTree:
         return cache.insert(_Sample(int(stamp), parent, t, q / np.linalg.norm(q)))
 
     def frames(self) -> list[str]:
-        """Every frame the tree knows, sorted."""
+        """Every frame the tree knows, sorted.
+
+        Returns
+        -------
+        list of str
+        """
         return sorted(self._known)
 
     def parent(self, frame: str) -> str | None:
-        """The latest parent of ``frame`` (None: a root or unknown)."""
+        """The latest parent of ``frame`` (None: a root or unknown).
+
+        Parameters
+        ----------
+        frame : str
+            A frame id.
+
+        Returns
+        -------
+        str or None
+        """
         cache = self._caches.get(frame)
         return None if cache is None else cache.latest()[1]
 
@@ -313,7 +386,18 @@ class TransformTree:
 
     def latest_common_time(self, target: str, source: str) -> int:
         """The latest time (ns) at which ``source`` can be expressed in ``target``: the oldest of the newest stamps of
-        the dynamic links between them; 0 when every link is static (any time)."""
+        the dynamic links between them; 0 when every link is static (any time).
+
+        Parameters
+        ----------
+        target, source : str
+            Frame ids.
+
+        Returns
+        -------
+        int
+            Time (ns).
+        """
         self._check(target, "target")
         self._check(source, "source")
         if target == source:
@@ -333,6 +417,17 @@ class TransformTree:
         """The pose (4 x 4) of ``source`` in ``target`` at ``time`` (ns; 0: the latest common time): it maps
         ``source`` coordinates to ``target`` coordinates, as tf2's ``lookup_transform(target, source, time)``.
 
+        Parameters
+        ----------
+        target, source : str
+            Frame ids.
+        time : int
+            Time (ns); 0: the latest common time.
+
+        Returns
+        -------
+        (4, 4) array
+
         Raises
         ------
         InvalidFrameError, UnknownFrameError, ConnectivityError, ExtrapolationError
@@ -351,7 +446,20 @@ class TransformTree:
         return inverse(dict(tgt)[common]) @ dict(src)[common]
 
     def can_transform(self, target: str, source: str, time: int = 0) -> tuple[bool, str]:
-        """(whether :meth:`lookup` would succeed, why not: "" when it would)."""
+        """(whether :meth:`lookup` would succeed, why not: "" when it would).
+
+        Parameters
+        ----------
+        target, source : str
+            Frame ids.
+        time : int
+            Time (ns); 0: the latest common time.
+
+        Returns
+        -------
+        ok : bool
+        why : str
+        """
         try:
             self.lookup(target, source, time)
         except TransformError as exc:

@@ -226,6 +226,17 @@ class IKSettings:
         object.__setattr__(self, "extrapolate", bool(self.extrapolate))
 
     def replace(self, **changes: Any) -> "IKSettings":
+        """A copy with ``changes`` applied (:func:`dataclasses.replace`).
+
+        Parameters
+        ----------
+        **changes : Any
+            Fields and their new values.
+
+        Returns
+        -------
+        IKSettings
+        """
         return replace(self, **changes)
 
 
@@ -265,10 +276,12 @@ class IKResult:
 
     @property
     def max_position_error(self) -> float:
+        """Largest position error over the path (m)."""
         return float(np.max(self.position_error))
 
     @property
     def max_orientation_error_deg(self) -> float:
+        """Largest orientation error over the path (degrees)."""
         return float(np.rad2deg(np.max(self.orientation_error)))
 
     @property
@@ -543,7 +556,19 @@ class Clik:
     @staticmethod
     def path_cost(Q: np.ndarray, wa: np.ndarray, wv: np.ndarray) -> float:
         """sum_t,i (wa_i q''_i(s_t))^2 + (wv_i q'_i(s_t))^2 of a path at uniform phase s (derivatives by
-        differences, :func:`_differences`)."""
+        differences, :func:`_differences`).
+
+        Parameters
+        ----------
+        Q : (T, n) array
+            Joint path.
+        wa, wv : (n,) array
+            Acceleration and velocity weights.
+
+        Returns
+        -------
+        float
+        """
         a, v = _differences(Q)
         a, v = a * wa, v * wv
         return float(np.sum(a * a) + np.sum(v * v))

@@ -52,7 +52,12 @@ PANDA_HOME.flags.writeable = False  # a constant: copy it to change it
 # ============================================================================ URDF location
 def example_robot_data_dir() -> Path:
     """The ``robots`` folder of example-robot-data: from its Python module when it has one (older releases),
-    else the cmeel prefix of any ``site-packages`` on sys.path (the pip wheel), else /opt/openrobots."""
+    else the cmeel prefix of any ``site-packages`` on sys.path (the pip wheel), else /opt/openrobots.
+
+    Returns
+    -------
+    Path
+    """
     try:  # example-robot-data < 5 ships a Python module
         import example_robot_data  # type: ignore
 
@@ -76,6 +81,12 @@ def example_robot_data_dir() -> Path:
 
 
 def panda_urdf_path() -> Path:
+    """The Panda URDF of example-robot-data.
+
+    Returns
+    -------
+    Path
+    """
     return example_robot_data_dir() / "panda_description" / "urdf" / "panda.urdf"
 
 
@@ -139,14 +150,40 @@ def split_pose_vectors(Y: np.ndarray, reference: np.ndarray | None = None) -> tu
 
 
 def pose_to_vector(pose, reference: np.ndarray | None = None) -> np.ndarray:
-    """(p, R) tuple, pin.SE3 or 4x4 matrix -> y = [p; log3(R_ref^T R)] (6,)."""
+    """(p, R) tuple, pin.SE3 or 4x4 matrix -> y = [p; log3(R_ref^T R)] (6,).
+
+    Parameters
+    ----------
+    pose : SE3, (4, 4) array or (p, R)
+        The pose.
+    reference : (3, 3) array, optional
+        R_ref (default identity).
+
+    Returns
+    -------
+    (6,) array
+    """
     p, R = split_pose(pose)
     Rr = np.eye(3) if reference is None else _as_rotation(reference)
     return np.concatenate([p, pin.log3(Rr.T @ R)])
 
 
 def vector_to_pose(y: np.ndarray, reference: np.ndarray | None = None, as_se3: bool = False):
-    """y = [p; r] (6,) -> (p, R) with R = R_ref exp(r), or a pin.SE3 with ``as_se3``."""
+    """y = [p; r] (6,) -> (p, R) with R = R_ref exp(r), or a pin.SE3 with ``as_se3``.
+
+    Parameters
+    ----------
+    y : (6,) array
+        Pose vector [p; r].
+    reference : (3, 3) array, optional
+        R_ref (default identity).
+    as_se3 : bool
+        Return a pin.SE3.
+
+    Returns
+    -------
+    (p, R) or SE3
+    """
     P, R = split_pose_vectors(np.asarray(y, float).reshape(6), reference)
     if as_se3:
         return pin.SE3(R[0], P[0])
@@ -154,7 +191,17 @@ def vector_to_pose(y: np.ndarray, reference: np.ndarray | None = None, as_se3: b
 
 
 def unwrap_rotation_vectors(r: np.ndarray) -> np.ndarray:
-    """(T, 3) rotation vectors -> the equivalent vectors (|r_t| + 2 pi k) r_t/|r_t| nearest to the previous one."""
+    """(T, 3) rotation vectors -> the equivalent vectors (|r_t| + 2 pi k) r_t/|r_t| nearest to the previous one.
+
+    Parameters
+    ----------
+    r : (T, 3) array
+        Rotation vectors.
+
+    Returns
+    -------
+    (T, 3) array
+    """
     r = np.array(r, float).reshape(-1, 3)
     out = r.copy()
     for t in range(1, len(r)):
@@ -175,7 +222,21 @@ def unwrap_rotation_vectors(r: np.ndarray) -> np.ndarray:
 
 
 def poses_to_vectors(poses, reference: np.ndarray | None = None, unwrap: bool = True) -> np.ndarray:
-    """A trajectory of poses (sequence of SE3 / (p, R) / 4x4, or an array (T, 4, 4)) -> (T, 6), continuous."""
+    """A trajectory of poses (sequence of SE3 / (p, R) / 4x4, or an array (T, 4, 4)) -> (T, 6), continuous.
+
+    Parameters
+    ----------
+    poses : sequence of poses or (T, 4, 4) array
+        The trajectory.
+    reference : (3, 3) array, optional
+        R_ref (default identity).
+    unwrap : bool
+        Make the rotation vectors continuous (:func:`unwrap_rotation_vectors`).
+
+    Returns
+    -------
+    (T, 6) array
+    """
     Y = np.stack([pose_to_vector(p, reference) for p in _iter_poses(poses)])
     if unwrap:
         Y[:, 3:] = unwrap_rotation_vectors(Y[:, 3:])
@@ -183,13 +244,36 @@ def poses_to_vectors(poses, reference: np.ndarray | None = None, unwrap: bool = 
 
 
 def vectors_to_poses(Y: np.ndarray, reference: np.ndarray | None = None) -> list[pin.SE3]:
-    """Pose vectors (T, 6) -> T pin.SE3."""
+    """Pose vectors (T, 6) -> T pin.SE3.
+
+    Parameters
+    ----------
+    Y : (T, 6) array
+        Pose vectors.
+    reference : (3, 3) array, optional
+        R_ref (default identity).
+
+    Returns
+    -------
+    list of SE3
+    """
     P, R = split_pose_vectors(Y, reference)
     return [pin.SE3(Rt, p) for p, Rt in zip(P, R)]
 
 
 def split_pose(pose) -> tuple[np.ndarray, np.ndarray]:
-    """(p, R) from a pin.SE3, a 4x4 matrix or a (p, R) pair."""
+    """(p, R) from a pin.SE3, a 4x4 matrix or a (p, R) pair.
+
+    Parameters
+    ----------
+    pose : SE3, (4, 4) array or (p, R)
+        The pose.
+
+    Returns
+    -------
+    p : (3,) array
+    R : (3, 3) array
+    """
     if isinstance(pose, pin.SE3):
         return np.array(pose.translation, float), np.array(pose.rotation, float)
     if isinstance(pose, (tuple, list)) and len(pose) == 2:
@@ -207,7 +291,17 @@ def _iter_poses(poses) -> Iterable:
 
 
 def rotation_angle(R: np.ndarray) -> float:
-    """Angle (rad) of a rotation matrix, robust near 0 and pi."""
+    """Angle (rad) of a rotation matrix, robust near 0 and pi.
+
+    Parameters
+    ----------
+    R : (3, 3) array
+        Rotation matrix.
+
+    Returns
+    -------
+    float
+    """
     return float(np.linalg.norm(pin.log3(_as_rotation(R))))
 
 
@@ -266,7 +360,29 @@ class RobotModel:
         neutral configuration; control ``frame`` or, with ``tool_offset`` (SE3 or 4x4 of the tool in ``frame``),
         a new frame ``tool_frame`` rigidly attached to it. ``urdf_xml``: the URDF's text itself (what
         robot_state_publisher's ``robot_description`` holds), read instead of the file; ``urdf_path`` then only
-        names it in messages."""
+        names it in messages.
+
+        Parameters
+        ----------
+        urdf_path : str or Path
+            The URDF file (or only its name, with ``urdf_xml``).
+        frame : str
+            The controlled frame.
+        joint_names : sequence of str, optional
+            Joints kept (default every non-fixed one).
+        tool_offset : SE3 or (4, 4) array, optional
+            Tool in ``frame``.
+        tool_frame : str
+            Name of the tool's frame.
+        q_home : (n,) array, optional
+            Home configuration.
+        urdf_xml : str, optional
+            The URDF's text.
+
+        Returns
+        -------
+        RobotModel
+        """
         full = pin.buildModelFromXML(urdf_xml) if urdf_xml else pin.buildModelFromUrdf(str(urdf_path))
         if joint_names is not None:
             missing = [j for j in joint_names if not full.existJointName(j)]
@@ -291,16 +407,38 @@ class RobotModel:
     # ------------------------------------------------------------------ kinematics
     @property
     def nq(self) -> int:
+        """Number of joints n kept."""
         return self.model.nq
 
     def check_q(self, q: np.ndarray) -> np.ndarray:
-        """q as a float vector (n,); DrgmmInputError for another length."""
+        """q as a float vector (n,); DrgmmInputError for another length.
+
+        Parameters
+        ----------
+        q : (n,) array_like
+            Joint positions.
+
+        Returns
+        -------
+        (n,) array
+        """
         q = np.asarray(q, float).reshape(-1)
         if q.shape != (self.nq,):
             raise DrgmmInputError(f"q must have {self.nq} values, got {q.shape}")
         return q
 
     def fk_se3(self, q: np.ndarray) -> pin.SE3:
+        """Pose of the controlled frame in the base frame, as a pin.SE3 (a copy).
+
+        Parameters
+        ----------
+        q : (n,) array
+            Joint positions.
+
+        Returns
+        -------
+        SE3
+        """
         q = self.check_q(q)
         pin.forwardKinematics(self.model, self.data, q)
         pin.updateFramePlacement(self.model, self.data, self.frame_id)
@@ -308,24 +446,83 @@ class RobotModel:
         return pin.SE3(np.array(M.rotation), np.array(M.translation))  # a copy, not a view into data
 
     def fk(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Position (3,) and rotation (3, 3) of the controlled frame in the base frame."""
+        """Position (3,) and rotation (3, 3) of the controlled frame in the base frame.
+
+        Parameters
+        ----------
+        q : (n,) array
+            Joint positions.
+
+        Returns
+        -------
+        p : (3,) array
+        R : (3, 3) array
+        """
         M = self.fk_se3(q)
         return np.array(M.translation), np.array(M.rotation)
 
     def fk_matrix(self, q: np.ndarray) -> np.ndarray:
-        """Homogeneous 4x4 of the controlled frame."""
+        """Homogeneous 4x4 of the controlled frame.
+
+        Parameters
+        ----------
+        q : (n,) array
+            Joint positions.
+
+        Returns
+        -------
+        (4, 4) array
+        """
         return self.fk_se3(q).homogeneous
 
     def fk_vector(self, q: np.ndarray, reference: np.ndarray | None = None) -> np.ndarray:
+        """Pose vector (:func:`pose_to_vector`) of the controlled frame.
+
+        Parameters
+        ----------
+        q : (n,) array
+            Joint positions.
+        reference : (3, 3) array, optional
+            R_ref (default identity).
+
+        Returns
+        -------
+        (6,) array
+        """
         return pose_to_vector(self.fk_se3(q), reference)
 
     def within_limits(self, q: np.ndarray, tol: float = 1e-9) -> bool:
+        """Whether ``q`` is within the joint position limits.
+
+        Parameters
+        ----------
+        q : (n,) array
+            Joint positions.
+        tol : float
+            Slack on each limit.
+
+        Returns
+        -------
+        bool
+        """
         q = np.asarray(q, float)
         return bool(np.all(q >= self.lower - tol) and np.all(q <= self.upper + tol))
 
     def speed_ratio(self, Q: np.ndarray, duration: float) -> float:
         """Largest |dq/dt| / velocity limit of a joint path Q (T, nq) sampled uniformly over ``duration`` s
-        (> 1: the path is too fast for the robot, or it jumps between IK branches)."""
+        (> 1: the path is too fast for the robot, or it jumps between IK branches).
+
+        Parameters
+        ----------
+        Q : (T, n) array
+            Joint path.
+        duration : float
+            Its duration (s).
+
+        Returns
+        -------
+        float
+        """
         Q = np.asarray(Q, float)
         if len(Q) < 2:
             return 0.0
@@ -355,7 +552,21 @@ class RobotModel:
 def load_panda(tool: pin.SE3 | np.ndarray | None = None, urdf_path: str | Path | None = None,
                tool_frame: str = "tool") -> RobotModel:
     """The Panda arm (7 joints, fingers locked) controlling the ``panda_hand_tcp`` frame, or with ``tool`` (the
-    placement of a tool in the TCP frame, SE3 or 4x4) a new frame ``tool_frame`` rigidly attached to it."""
+    placement of a tool in the TCP frame, SE3 or 4x4) a new frame ``tool_frame`` rigidly attached to it.
+
+    Parameters
+    ----------
+    tool : SE3 or (4, 4) array, optional
+        Tool placement in the TCP frame.
+    urdf_path : str or Path, optional
+        Another Panda URDF (default :func:`panda_urdf_path`).
+    tool_frame : str
+        Name of the tool's frame.
+
+    Returns
+    -------
+    RobotModel
+    """
     path = panda_urdf_path() if urdf_path is None else Path(urdf_path)
     return RobotModel.from_urdf(path, PANDA_TCP_FRAME, PANDA_ARM_JOINTS, tool_offset=tool, tool_frame=tool_frame,
                                 q_home=PANDA_HOME)

@@ -49,6 +49,11 @@ class Journal:
 
     The journal is not held in memory: :meth:`replay` streams its records from the file (one line at a time),
     so opening and replaying a journal of any length needs the memory of one record.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The journal file (created with its folder if missing; a torn last line is cut).
     """
 
     def __init__(self, path: str | os.PathLike) -> None:
@@ -80,7 +85,13 @@ class Journal:
 
     def replay(self) -> Iterator[dict[str, Any]]:
         """The records in the order they were appended, read from the file as they are consumed (a damaged line,
-        which fsync'ed appends should never leave, is skipped)."""
+        which fsync'ed appends should never leave, is skipped).
+
+        Yields
+        ------
+        dict
+            One record.
+        """
         with open(self.path, "rb") as fh:
             for line in fh:
                 if not line.strip():
@@ -98,11 +109,19 @@ class Journal:
         return list(self.replay())
 
     def append(self, record: dict[str, Any]) -> None:
+        """Append one record and fsync it.
+
+        Parameters
+        ----------
+        record : dict
+            JSON-serialisable (no NaN).
+        """
         self._fh.write(json.dumps(record, allow_nan=False, separators=(",", ":")) + "\n")
         self._fh.flush()
         os.fsync(self._fh.fileno())
 
     def close(self) -> None:
+        """Close the file."""
         self._fh.close()
 
 
@@ -149,7 +168,19 @@ class Rollout:
 
 class Reward(NamedTuple):
     """The reward of one rollout (higher is better), optionally its terms (summing to it), and when it was made
-    (``stamp``, s; 0: not stamped)."""
+    (``stamp``, s; 0: not stamped).
+
+    Attributes
+    ----------
+    rollout_id : str
+        The rollout rewarded.
+    reward : float
+        Its reward.
+    terms : tuple of RewardTerm
+        Its terms.
+    stamp : float
+        When it was made (s).
+    """
 
     rollout_id: str
     reward: float
@@ -162,7 +193,20 @@ class UpdateResult:
     """A model version: ``version``, its file ``path`` (None: announced without one), the ``n_rollouts`` and their
     ``mean_reward`` that made it (0 and 0.0 for a start model), the ``model`` itself when it is at hand (None when
     read from a message), the file's ``sha256`` (hex) and ``size`` (bytes; "" and 0: not known), its bytes ``data``
-    (b"": not at hand) and when it was announced (``stamp``, s; 0: not stamped)."""
+    (b"": not at hand) and when it was announced (``stamp``, s; 0: not stamped).
+
+    Attributes
+    ----------
+    version : int
+    path : Path or None
+    n_rollouts : int
+    mean_reward : float
+    model : DrGmmModel or None
+    sha256 : str
+    size : int
+    data : bytes
+    stamp : float
+    """
 
     version: int
     path: Path | None
@@ -310,20 +354,32 @@ class Learner:
 
     @property
     def version(self) -> int:
+        """Version of the current model."""
         return int(self.model.version_)
 
     def ready(self) -> list[str]:
-        """Ids of rewarded rollouts not yet used by an update, in arrival order."""
+        """Ids of rewarded rollouts not yet used by an update, in arrival order.
+
+        Returns
+        -------
+        list of str
+        """
         return [rid for rid in self.rollouts if rid in self.rewards and rid not in self.consumed]
 
     @property
     def pending(self) -> int:
+        """Number of rewarded rollouts waiting for an update."""
         return len(self.ready())
 
     def current(self) -> UpdateResult:
         """The current model as an announcement: version, resolved path, the file's bytes and sha256 (read now)
         and, for an updated model, the rollouts and the mean reward of its last update (what its file says); 0 and
-        0.0 for version 0."""
+        0.0 for version 0.
+
+        Returns
+        -------
+        UpdateResult
+        """
         m = self.model
         n, mean = 0, 0.0
         if self.version > 0:
@@ -335,7 +391,12 @@ class Learner:
                             len(data), data)
 
     def counts(self) -> dict[str, int]:
-        """Bookkeeping for a status: rollouts, rewards, unpaired of each, consumed, pending."""
+        """Bookkeeping for a status: rollouts, rewards, unpaired of each, consumed, pending.
+
+        Returns
+        -------
+        dict of str to int
+        """
         return {"pending": self.pending, "rollouts": self._n_rollouts, "rewards": self._n_rewards,
                 "unpaired_rollouts": sum(1 for r in self.rollouts if r not in self.rewards),
                 "unpaired_rewards": sum(1 for r in self.rewards if r not in self.rollouts),
@@ -392,6 +453,11 @@ class Learner:
     def add_rollout(self, rollout: Rollout) -> bool:
         """Validate (:meth:`check_rollout`) and journal a rollout (then it counts).
 
+        Parameters
+        ----------
+        rollout : Rollout
+            The rollout.
+
         Returns
         -------
         bool
@@ -423,6 +489,17 @@ class Learner:
 
         The terms (:class:`~drgmm_core.model.credit.RewardTerm`, optional) must sum to the reward; ``stamp`` (s,
         when the reward was made; 0 = not stamped) is journaled only.
+
+        Parameters
+        ----------
+        rollout_id : str
+            The rollout rewarded.
+        reward : float
+            Its reward (higher is better).
+        terms : sequence of RewardTerm
+            Its terms.
+        stamp : float
+            When it was made (s).
 
         Returns
         -------
@@ -461,6 +538,8 @@ class Learner:
         rollout_id : str
         reward : float
         terms : sequence of RewardTerm, optional
+        stamp : float
+            When it was made (s; 0: not stamped).
 
         Returns
         -------
@@ -516,13 +595,32 @@ class Learner:
 
     # ------------------------------------------------------------------ update
     def maybe_update(self) -> UpdateResult | None:
-        """Run one policy update when ``batch_size`` rewarded rollouts are waiting."""
+        """Run one policy update when ``batch_size`` rewarded rollouts are waiting.
+
+        Returns
+        -------
+        UpdateResult or None
+            The new version, or None while fewer are waiting.
+        """
         ids = self.ready()
         if len(ids) < self.batch_size:
             return None
         return self.update(ids[: self.batch_size])
 
     def update(self, ids: list[str]) -> UpdateResult:
+        """One policy update on the rollouts ``ids`` (Algorithm 1): the new model is written atomically, journaled, and
+        becomes the current one; the rollouts are consumed.
+
+        Parameters
+        ----------
+        ids : list of str
+            Rewarded rollouts not yet used.
+
+        Returns
+        -------
+        UpdateResult
+            The new version, with its file's bytes and checksum.
+        """
         S = np.stack([self.rollouts[i].context for i in ids])
         V = np.stack([self.rollouts[i].latent for i in ids])
         R = np.array([self.rewards[i] for i in ids])
@@ -547,17 +645,38 @@ class Learner:
         return UpdateResult(int(new.version_), path, len(ids), float(R.mean()), new, digest, len(data), data)
 
     def close(self) -> None:
+        """Close the journal."""
         self.journal.close()
 
 
 def sha256_hex(data: bytes) -> str:
-    """The SHA-256 of ``data``, 64 lowercase hex digits."""
+    """The SHA-256 of ``data``, 64 lowercase hex digits.
+
+    Parameters
+    ----------
+    data : bytes
+        The bytes.
+
+    Returns
+    -------
+    str
+    """
     return hashlib.sha256(data).hexdigest()
 
 
 def file_sha256(path: str | os.PathLike) -> str | None:
     """The SHA-256 (hex) of the file at ``path``; None when it cannot be read (missing, a directory, no
-    permission)."""
+    permission).
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The file.
+
+    Returns
+    -------
+    str or None
+    """
     try:
         return sha256_hex(Path(path).read_bytes())
     except OSError:

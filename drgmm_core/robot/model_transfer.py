@@ -28,7 +28,17 @@ SHA256_PATTERN = re.compile(r"^[0-9a-f]{64}$")
 class PlacedModel:
     """Where a received version is to be loaded from: ``path``; ``source`` "path" (the announced file, its checksum
     verified, or unchecked when the announcement had none) or "message" (the announcement's bytes, written to the
-    cache); ``checked`` whether a checksum was verified."""
+    cache); ``checked`` whether a checksum was verified.
+
+    Attributes
+    ----------
+    path : Path
+        The file to load.
+    source : {"path", "message"}
+        Where it came from.
+    checked : bool
+        A checksum was verified.
+    """
 
     path: Path
     source: str
@@ -37,7 +47,13 @@ class PlacedModel:
 
 def check_announcement(update: UpdateResult) -> None:
     """The structural checks of an announcement: a path or bytes; a sha256 of 64 lowercase hex digits when given
-    (required with bytes); bytes of the announced size. DrgmmInputError (one line) otherwise."""
+    (required with bytes); bytes of the announced size. DrgmmInputError (one line) otherwise.
+
+    Parameters
+    ----------
+    update : UpdateResult
+        The announcement.
+    """
     v = f"model v{update.version}"
     if not str(update.path or "") and not update.data:
         raise DrgmmInputError(f"{v}: the announcement has neither a path nor the model's bytes")
@@ -51,7 +67,21 @@ def check_announcement(update: UpdateResult) -> None:
 
 
 def cache_path(cache_dir: str | os.PathLike, version: int, sha256: str) -> Path:
-    """The file of version ``version`` with checksum ``sha256`` in ``cache_dir``."""
+    """The file of version ``version`` with checksum ``sha256`` in ``cache_dir``.
+
+    Parameters
+    ----------
+    cache_dir : str or PathLike
+        The cache folder.
+    version : int
+        Model version.
+    sha256 : str
+        The file's checksum (hex).
+
+    Returns
+    -------
+    Path
+    """
     return Path(cache_dir) / f"model_v{int(version)}_{sha256[:16]}.npz"
 
 
@@ -97,7 +127,19 @@ def place_model(update: UpdateResult, cache_dir: str | os.PathLike) -> PlacedMod
 
 def prune_cache(cache_dir: str | os.PathLike, keep: str | os.PathLike | None) -> list[Path]:
     """Remove the received models (files named as :func:`cache_path` names them) of ``cache_dir`` other than
-    ``keep``; nothing else is touched. Returns the files removed (a file that cannot be removed is left)."""
+    ``keep``; nothing else is touched. Returns the files removed (a file that cannot be removed is left).
+
+    Parameters
+    ----------
+    cache_dir : str or PathLike
+        The cache folder.
+    keep : str or PathLike or None
+        The file to keep.
+
+    Returns
+    -------
+    list of Path
+    """
     directory = Path(cache_dir)
     keep_path = Path(keep).resolve() if keep is not None else None
     removed = []

@@ -191,6 +191,17 @@ class PolicySettings:
         object.__setattr__(self, "ik", IKSettings(**{name: getattr(self, name) for name in _IK_FIELDS}))
 
     def replace(self, **changes: Any) -> "PolicySettings":
+        """A copy with ``changes`` applied (:func:`dataclasses.replace`).
+
+        Parameters
+        ----------
+        **changes : Any
+            Fields and their new values.
+
+        Returns
+        -------
+        PolicySettings
+        """
         return replace(self, **changes)
 
 
@@ -222,7 +233,31 @@ class Action:
     (none without one). Also the GMR facts that produced it (``component``, ``responsibilities`` h_k(s), ``latent``
     nu); IK quality (largest position / orientation error, total iterations); ``speed_ratio`` (largest joint speed /
     URDF velocity limit) and ``acceleration_ratio`` (largest joint acceleration / ``max_acceleration``, 0 without a
-    limit) on the controller's curve; ``timings`` (ms)."""
+    limit) on the controller's curve; ``timings`` (ms).
+
+    Attributes
+    ----------
+    index : int
+        Request index.
+    context : (n_s,) array
+    component : int
+    responsibilities : (K,) array
+    latent : (M_f,) array
+    poses : (T, 6) array
+    times : (T',) array
+    positions, velocities, accelerations : (T', n) array
+    joint_names : list of str
+    model_version : int
+    mode : str
+        How the component was chosen.
+    max_position_error, max_orientation_error : float
+    ik_iterations : int
+    speed_ratio, acceleration_ratio : float
+    motion_start : int
+    timings : dict of str to float
+    ok : bool
+        True.
+    """
 
     index: int
     context: np.ndarray
@@ -259,7 +294,22 @@ class Action:
 
 @dataclass
 class NoAction:
-    """No trajectory: ``reason`` (a key of :data:`REASONS`), a one-line ``message`` and ``details``."""
+    """No trajectory: ``reason`` (a key of :data:`REASONS`), a one-line ``message`` and ``details``.
+
+    Attributes
+    ----------
+    index : int
+        Request index.
+    reason : str
+    message : str
+    details : dict
+    context : array or None
+        The context, when it could be read.
+    timings : dict of str to float
+        Milliseconds per stage.
+    ok : bool
+        False.
+    """
 
     index: int
     reason: str
@@ -355,7 +405,22 @@ class Policy:
     # ------------------------------------------------------------------ checks
     def check_context(self, context, names: Sequence[str] | None = None, index: int = -1
                       ) -> tuple[np.ndarray | None, NoAction | None]:
-        """The context as (n_s,) floats, or a NoAction saying what is wrong with it."""
+        """The context as (n_s,) floats, or a NoAction saying what is wrong with it.
+
+        Parameters
+        ----------
+        context : array_like
+            The context values.
+        names : sequence of str, optional
+            Their names (checked against the model's when given).
+        index : int
+            Request index of the NoAction.
+
+        Returns
+        -------
+        context : (n_s,) array or None
+        no_action : NoAction or None
+        """
         try:
             s = np.asarray(context, dtype=float).reshape(-1)
         except (TypeError, ValueError) as exc:
@@ -385,6 +450,11 @@ class Policy:
         current : JointState or an object with ``names``, ``positions`` and optional ``velocities``
         index : int
             Request index of the NoAction.
+
+        Returns
+        -------
+        state : (positions, velocities) or None
+        no_action : NoAction or None
         """
         def refuse(why: str, details: dict | None = None):
             return None, NoAction(index, "no_joint_state", f"current joint state {why}", details or {})
@@ -655,5 +725,19 @@ class Policy:
 
 
 def load_policy(model_path, robot: RobotModel, settings: PolicySettings | None = None) -> Policy:
-    """DrGmmModel.load + Policy (raises ModelFormatError / DrgmmInputError with one line)."""
+    """DrGmmModel.load + Policy (raises ModelFormatError / DrgmmInputError with one line).
+
+    Parameters
+    ----------
+    model_path : str or PathLike
+        The model file.
+    robot : RobotModel
+        The robot.
+    settings : PolicySettings, optional
+        Default settings when None.
+
+    Returns
+    -------
+    Policy
+    """
     return Policy(DrGmmModel.load(model_path), robot, settings)

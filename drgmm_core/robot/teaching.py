@@ -128,10 +128,12 @@ class JointRecorder:
 
     @property
     def times(self) -> np.ndarray:
+        """Sample times (N,), s."""
         return np.array(self._times, float)
 
     @property
     def positions(self) -> np.ndarray:
+        """Joint positions (N, n) in ``joint_names`` order."""
         if not self._rows:
             return np.empty((0, len(self.joint_names)))
         return np.stack(self._rows)
@@ -436,14 +438,21 @@ class Demonstration:
 
     @property
     def duration(self) -> float:
+        """Seconds from the first to the last sample."""
         return float(self.times[-1] - self.times[0]) if len(self.times) else 0.0
 
     @property
     def n_samples(self) -> int:
+        """Number of samples."""
         return int(len(self.times))
 
     def summary(self) -> str:
-        """One line: samples, duration, context."""
+        """One line: samples, duration, context.
+
+        Returns
+        -------
+        str
+        """
         ctx = ", ".join(f"{v:.3g}" for v in self.context)
         return f"{self.n_samples} samples, {self.duration:.1f} s, context [{ctx}]"
 

@@ -121,6 +121,15 @@ def quintic_segment(duration: float, start, end, elapsed: float) -> tuple[np.nda
     :func:`quintic_at` of :func:`quintic_coefficients` (their parameters), ``elapsed`` s after ``start``
     (clamped to [0, duration]).
 
+    Parameters
+    ----------
+    duration : float
+        The segment's duration (s).
+    start, end : tuple of (n,) arrays
+        Position, velocity and acceleration at its ends.
+    elapsed : float
+        Seconds after ``start``.
+
     Returns
     -------
     q, qdot, qddot : ndarray, shape (n,)
@@ -151,7 +160,21 @@ def quintic_coefficients(duration: float, start, end) -> np.ndarray:
 
 def quintic_at(coefficients: np.ndarray, duration: float, elapsed: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Position, velocity and acceleration of a segment's quintic (:func:`quintic_coefficients`, shape (6, n))
-    ``elapsed`` s after its start (clamped to [0, duration]); each of shape (n,)."""
+    ``elapsed`` s after its start (clamped to [0, duration]); each of shape (n,).
+
+    Parameters
+    ----------
+    coefficients : (6, n) array
+        The segment's quintic.
+    duration : float
+        Its duration (s).
+    elapsed : float
+        Seconds after its start.
+
+    Returns
+    -------
+    q, qdot, qddot : (n,) array
+    """
     h = float(duration)
     x = min(max(float(elapsed) / h, 0.0), 1.0)
     x2, x3 = x * x, x * x * x
@@ -234,7 +257,17 @@ class RampProfile:
         return np.where(end, 1.0 - s, s), ds, np.where(end, -dds, dds)
 
     def inverse(self, s) -> np.ndarray:
-        """u with sigma(u) = s, for s (M,) in [0, 1] (closed form in the middle, Newton on the ramps)."""
+        """u with sigma(u) = s, for s (M,) in [0, 1] (closed form in the middle, Newton on the ramps).
+
+        Parameters
+        ----------
+        s : (M,) array
+            Values of sigma.
+
+        Returns
+        -------
+        (M,) array
+        """
         r, c = self.ramp, self.rate
         s = np.clip(np.asarray(s, float), 0.0, 1.0)
         end = s > 0.5
@@ -276,6 +309,7 @@ class TimedPath:
 
     @property
     def duration(self) -> float:
+        """Seconds from the first point to the last."""
         return float(self.times[-1])
 
 

@@ -76,7 +76,25 @@ class Camera:
     def looking_at(cls, eye: np.ndarray, target: np.ndarray, width: int = 1280, height: int = 720,
                    fov_x_deg: float = 70.0, dist=None, model: str = "plumb_bob") -> "Camera":
         """A camera at ``eye`` (table frame) looking at ``target``, horizontal field of view ``fov_x_deg``
-        (of its pinhole K), with distortion ``dist`` of ``model`` (default none)."""
+        (of its pinhole K), with distortion ``dist`` of ``model`` (default none).
+
+        Parameters
+        ----------
+        eye, target : (3,) array
+            Camera position and the point it looks at (table frame).
+        width, height : int
+            Image size (px).
+        fov_x_deg : float
+            Horizontal field of view (degrees).
+        dist : array_like, optional
+            Distortion coefficients.
+        model : str
+            Distortion model.
+
+        Returns
+        -------
+        Camera
+        """
         eye, target = np.asarray(eye, float), np.asarray(target, float)
         z = target - eye
         z /= np.linalg.norm(z)
@@ -110,6 +128,10 @@ class Camera:
         rectified : bool
             The images are the rectified ones (``image_rect``): the camera of P, without distortion.
 
+        Returns
+        -------
+        Camera
+
         Raises
         ------
         DrgmmInputError
@@ -132,6 +154,7 @@ class Camera:
     # ------------------------------------------------------------------ geometry
     @property
     def distorted(self) -> bool:
+        """Whether the lens has any distortion."""
         return bool(np.any(self.dist))
 
     @property
@@ -140,7 +163,17 @@ class Camera:
         return Camera(self.K.copy(), self.width, self.height, self.T_table_cam.copy(), np.zeros(5), "plumb_bob")
 
     def project_camera(self, pc: np.ndarray) -> np.ndarray:
-        """Pixels (N, 2) of points (N, 3) in the camera frame (z > 0), through the lens."""
+        """Pixels (N, 2) of points (N, 3) in the camera frame (z > 0), through the lens.
+
+        Parameters
+        ----------
+        pc : (N, 3) array
+            Points in the camera frame.
+
+        Returns
+        -------
+        (N, 2) array
+        """
         pc = np.asarray(pc, float).reshape(-1, 1, 3)
         if self.model == "equidistant" and self.distorted:
             px, _ = cv2.fisheye.projectPoints(pc, np.zeros(3), np.zeros(3), self.K, self.dist[:4])
@@ -149,13 +182,34 @@ class Camera:
         return px.reshape(-1, 2)
 
     def project(self, pts_table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Pixels (N, 2) of table-frame points (N, 3) and their depth (N,)."""
+        """Pixels (N, 2) of table-frame points (N, 3) and their depth (N,).
+
+        Parameters
+        ----------
+        pts_table : (N, 3) array
+            Points in the table frame.
+
+        Returns
+        -------
+        pixels : (N, 2) array
+        depth : (N,) array
+        """
         T_cam_table = np.linalg.inv(self.T_table_cam)
         pc = np.asarray(pts_table, float) @ T_cam_table[:3, :3].T + T_cam_table[:3, 3]
         return self.project_camera(pc), pc[:, 2]
 
     def undistort(self, px: np.ndarray) -> np.ndarray:
-        """Ideal pixels (N, 2) of image pixels (N, 2): where the pinhole camera of K sees the same rays."""
+        """Ideal pixels (N, 2) of image pixels (N, 2): where the pinhole camera of K sees the same rays.
+
+        Parameters
+        ----------
+        px : (N, 2) array
+            Image pixels.
+
+        Returns
+        -------
+        (N, 2) array
+        """
         px = np.asarray(px, np.float64).reshape(-1, 1, 2)
         if not self.distorted:
             return px.reshape(-1, 2).copy()

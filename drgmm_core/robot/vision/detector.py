@@ -57,7 +57,16 @@ ROI_UPSCALE = 3.0
 class Detection:
     """One tag found in a frame: its payload, code corners (image pixels, TL, TR, BR, BL of the printed code),
     pose in the camera and table frames, the RMS reprojection error of its corners (ideal px), and whether it was
-    read in a search of the whole frame (False: in the region of interest where it was in the last frame)."""
+    read in a search of the whole frame (False: in the region of interest where it was in the last frame).
+
+    Attributes
+    ----------
+    payload : str
+    corners : (4, 2) array
+    T_cam_tag, T_table_tag : (4, 4) array
+    reprojection_error : float
+    decoded : bool
+    """
 
     payload: str
     corners: np.ndarray  # (4, 2)
@@ -70,7 +79,14 @@ class Detection:
 @dataclass(frozen=True)
 class Reading:
     """A QR code the reader decoded: payload, corners (4, 2) in image pixels in the code's own order (TL, TR, BR, BL
-    of the printed code: TL, TR and BL carry the finder patterns), and its size in modules (21 for version 1)."""
+    of the printed code: TL, TR and BL carry the finder patterns), and its size in modules (21 for version 1).
+
+    Attributes
+    ----------
+    payload : str
+    corners : (4, 2) array
+    modules : int
+    """
 
     payload: str
     corners: np.ndarray
@@ -80,7 +96,21 @@ class Reading:
 def read_codes(grey: np.ndarray, offset: tuple[int, int] = (0, 0), upscale: float = 1.0) -> list[Reading]:
     """Every QR code zxing-cpp decodes in ``grey`` (H, W) uint8, read ``upscale`` times larger (bicubic: small
     codes of 2-3 px per module are read better so); corners in ``grey``'s pixels shifted by ``offset`` (x, y) (a
-    region of interest's origin in the frame)."""
+    region of interest's origin in the frame).
+
+    Parameters
+    ----------
+    grey : (H, W) uint8 array
+        The image.
+    offset : (int, int)
+        Added to the corners (x, y).
+    upscale : float
+        Resize factor before reading.
+
+    Returns
+    -------
+    list of Reading
+    """
     import zxingcpp
 
     img = np.ascontiguousarray(grey)
@@ -357,6 +387,17 @@ class TagDetector:
         self._frames = 0
 
     def size_of(self, payload: str) -> float:
+        """Side (m) of the tag with ``payload``.
+
+        Parameters
+        ----------
+        payload : str
+            The tag's payload.
+
+        Returns
+        -------
+        float
+        """
         return float(self.tag_size[payload] if isinstance(self.tag_size, dict) else self.tag_size)
 
     def detect(self, image: np.ndarray, camera: Camera) -> dict[str, Detection]:

@@ -44,7 +44,15 @@ PATTERNS = ("stripes", "checks")
 
 @dataclass
 class TagPlacement:
-    """A tag in the scene: payload, centre (table frame), rotation (3 x 3, columns = tag x, y, z axes), side (m)."""
+    """A tag in the scene: payload, centre (table frame), rotation (3 x 3, columns = tag x, y, z axes), side (m).
+
+    Attributes
+    ----------
+    payload : str
+    centre : (3,) array
+    R : (3, 3) array
+    size : float
+    """
 
     payload: str
     centre: np.ndarray
@@ -52,21 +60,65 @@ class TagPlacement:
     size: float
 
     def corners(self, margin: float = 0.0) -> np.ndarray:
-        """Corners (4, 3) of the tag (TL, TR, BR, BL in the tag image), ``margin`` = extra side fraction."""
+        """Corners (4, 3) of the tag (TL, TR, BR, BL in the tag image), ``margin`` = extra side fraction.
+
+        Parameters
+        ----------
+        margin : float
+            Extra side fraction.
+
+        Returns
+        -------
+        (4, 3) array
+        """
         h = 0.5 * self.size * (1 + margin)
         local = np.array([[-h, h, 0], [h, h, 0], [h, -h, 0], [-h, -h, 0]])
         return self.centre + local @ self.R.T
 
 
 def flat_tag(payload: str, xy: np.ndarray, z: float, size: float, yaw: float = 0.0) -> TagPlacement:
-    """A tag lying face-up on the table (or on an object on it) at height z."""
+    """A tag lying face-up on the table (or on an object on it) at height z.
+
+    Parameters
+    ----------
+    payload : str
+        The tag's payload.
+    xy : (2,) array
+        Centre on the table (m).
+    z : float
+        Height (m).
+    size : float
+        Side (m).
+    yaw : float
+        Rotation about z (rad).
+
+    Returns
+    -------
+    TagPlacement
+    """
     c, s = np.cos(yaw), np.sin(yaw)
     R = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
     return TagPlacement(payload, np.array([xy[0], xy[1], z], float), R, size)
 
 
 def facing_tag(payload: str, centre: np.ndarray, facing: np.ndarray, size: float) -> TagPlacement:
-    """A vertical tag at ``centre`` whose face points along the horizontal direction ``facing``."""
+    """A vertical tag at ``centre`` whose face points along the horizontal direction ``facing``.
+
+    Parameters
+    ----------
+    payload : str
+        The tag's payload.
+    centre : (3,) array
+        Centre (table frame).
+    facing : (3,) array
+        Direction its face points to (only the horizontal part counts).
+    size : float
+        Side (m).
+
+    Returns
+    -------
+    TagPlacement
+    """
     zc = np.asarray(facing, float).copy()
     zc[2] = 0.0
     zc /= np.linalg.norm(zc)
@@ -137,6 +189,17 @@ def tag_image(payload: str, pixels_per_module: int = 8, generator: str = "opencv
               quiet_zone: int = 2) -> np.ndarray:
     """The printed QR code of ``payload``: its modules (:func:`qr_modules`) black on white with a white quiet
     zone of ``quiet_zone`` modules, each module ``pixels_per_module`` pixels.
+
+    Parameters
+    ----------
+    payload : str
+        The text encoded.
+    pixels_per_module : int
+        Pixels per module.
+    generator : str
+        The QR generator (:func:`qr_modules`).
+    quiet_zone : int
+        Modules of white border.
 
     Returns
     -------
@@ -222,7 +285,21 @@ def table_texture(kind: str, height: int, width: int, seed: int = 0) -> np.ndarr
 def light_field(height: int, width: int, strength: float, angle: float = 0.0) -> np.ndarray:
     """A linear light gradient: the factor (H, W) float32 by which the lit scene is multiplied, 1 at the image
     centre, 1 - strength and 1 + strength at the two extreme corners, rising along direction ``angle`` (rad, image
-    x toward image y)."""
+    x toward image y).
+
+    Parameters
+    ----------
+    height, width : int
+        Image size (px).
+    strength : float
+        Relative change at the extreme corners.
+    angle : float
+        Direction of the gradient (rad).
+
+    Returns
+    -------
+    (H, W) float32 array
+    """
     c, s = np.cos(angle), np.sin(angle)
     x = (np.arange(width, dtype=np.float32) - (width - 1) / 2) * np.float32(c)
     y = (np.arange(height, dtype=np.float32) - (height - 1) / 2) * np.float32(s)
@@ -234,6 +311,13 @@ def lens_maps(camera: Camera, step: int = 16) -> tuple[np.ndarray, np.ndarray]:
     """``camera.ideal_pixel_maps`` (the ideal pixel of every image pixel), computed on a grid every ``step``
     pixels (undistorted exactly) and interpolated by a bicubic spline: within 1e-3 px of the exact maps for the
     mild distortions of real lenses, in about a tenth of the time.
+
+    Parameters
+    ----------
+    camera : Camera
+        The camera.
+    step : int
+        Grid spacing (px).
 
     Returns
     -------
@@ -276,7 +360,19 @@ def _lens_canvas(camera: Camera) -> tuple[Camera, tuple[np.ndarray, np.ndarray] 
 
 
 def jpeg(img: np.ndarray, quality: int) -> np.ndarray:
-    """``img`` (H, W) uint8 after JPEG compression at ``quality`` (1-100): encoded and decoded with OpenCV."""
+    """``img`` (H, W) uint8 after JPEG compression at ``quality`` (1-100): encoded and decoded with OpenCV.
+
+    Parameters
+    ----------
+    img : (H, W) uint8 array
+        The image.
+    quality : int
+        JPEG quality, 1-100.
+
+    Returns
+    -------
+    (H, W) uint8 array
+    """
     q = int(quality)
     if not 1 <= q <= 100:
         raise DrgmmInputError(f"JPEG quality must be in [1, 100], got {quality}")
@@ -297,6 +393,15 @@ class Shape:
     With ``pattern`` (``stripes`` or ``checks``, :data:`PATTERNS`) it is filled with bands of ``grey`` and
     ``pattern_grey``, each ``period`` / 2 wide (m) in the polygon's plane, the stripes along ``angle`` (rad, from
     the direction of its first edge), centred on the polygon's centroid; edges anti-aliased.
+
+    Attributes
+    ----------
+    vertices : (N, 3) array
+    grey : float
+    pattern : str or None
+    pattern_grey : float
+    period : float
+    angle : float
     """
 
     vertices: np.ndarray
