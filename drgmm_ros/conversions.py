@@ -676,14 +676,21 @@ def transform_to_msg(T: np.ndarray, parent: str, child: str, stamp: Time | None 
     T = np.asarray(T, float)
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
         raise DrgmmInputError(f"transform {parent} -> {child}: needs a finite 4 x 4 pose")
-    t, q = tq_from_matrix(T)
+    return transform_tq_to_msg(*tq_from_matrix(T), parent, child, stamp)
+
+
+def transform_tq_to_msg(translation, quaternion, parent: str, child: str, stamp: Time | None = None
+                        ) -> TransformStamped:
+    """The ``TransformStamped`` of ``child`` in ``parent`` from a translation (3) and a unit quaternion (x, y, z, w)
+    (the fields of :func:`transform_from_msg`), unchecked."""
     msg = TransformStamped(child_frame_id=str(child))
     msg.header.frame_id = str(parent)
     if stamp is not None:
         msg.header.stamp = stamp
-    msg.transform.translation.x, msg.transform.translation.y, msg.transform.translation.z = (float(v) for v in t)
+    msg.transform.translation.x, msg.transform.translation.y, msg.transform.translation.z = (
+        float(v) for v in translation)
     r = msg.transform.rotation
-    r.x, r.y, r.z, r.w = (float(v) for v in q)
+    r.x, r.y, r.z, r.w = (float(v) for v in quaternion)
     return msg
 
 

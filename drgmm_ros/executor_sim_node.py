@@ -309,7 +309,8 @@ class ExecutorSimNode(Node):
             self.status.publish("error", text, {"event": "no_tf"})
             return
         stamp = self.get_clock().now().to_msg()
-        static = [conv.transform_to_msg(t.matrix, t.parent, t.child, stamp) for t in links.static_transforms()]
+        static = [conv.transform_tq_to_msg(t.translation, t.quaternion, t.parent, t.child, stamp)
+                  for t in links.static_transforms()]
         tip, tool = str(self._param("tip_frame")), str(self._param("tool_frame"))
         if robot.frame != tip and tip in summary.links and tool not in summary.links:
             static.append(conv.transform_to_msg(tool_offset_se3(self._param("tool_offset")).homogeneous, tip, tool,
@@ -325,7 +326,7 @@ class ExecutorSimNode(Node):
     def _send_tf(self, msg) -> None:
         """The moving links at the positions of joint state ``msg``, stamped with its stamp."""
         positions = dict(zip(msg.name, msg.position))
-        self.tf_pub.send([conv.transform_to_msg(t.matrix, t.parent, t.child, msg.header.stamp)
+        self.tf_pub.send([conv.transform_tq_to_msg(t.translation, t.quaternion, t.parent, t.child, msg.header.stamp)
                           for t in self.links.moving_transforms(positions, default=0.0)])
 
     def _on_description(self, text: str) -> None:

@@ -399,3 +399,21 @@ def tool_offset(xyzrpy) -> np.ndarray:
     from drgmm_core.robot.kinematics import tool_offset_se3
 
     return tool_offset_se3(xyzrpy).homogeneous
+
+
+def test_the_quaternion_path_is_the_matrix_path_and_round_trips_through_a_transform_message():
+    """What the node sends (translation and quaternion of each joint, no matrix) is the joint's origin composed
+    with its motion, and a TransformStamped carries it as given."""
+    from drgmm_ros import conversions as conv
+
+    rng = np.random.default_rng(11)
+    for joint in urdf_joints(ALL_TYPES) + urdf_joints(PANDA):
+        for x in rng.uniform(-3, 3, 4):
+            t, q = joint.transform_tq(x)
+            np.testing.assert_allclose(frames.matrix_from_tq(t, q), joint.transform(x), atol=1e-12,
+                                       err_msg=joint.name)
+            assert abs(float(np.dot(q, q)) - 1.0) < 1e-12
+            msg = conv.transform_tq_to_msg(t, q, "a", "b", conv.time_to_msg(3.5))
+            parent, child, stamp, t2, q2 = conv.transform_from_msg(msg)
+            assert (parent, child, stamp) == ("a", "b", 3_500_000_000)
+            assert tuple(t2) == tuple(t) and tuple(q2) == tuple(q)

@@ -12,6 +12,7 @@ the joint it mimics.
 
 from __future__ import annotations
 
+import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from typing import Mapping
@@ -124,6 +125,8 @@ class UrdfJoint:
         The unit ``<axis xyz>`` in the joint frame (default x).
     mimic : tuple (str, float, float) or None
         ``<mimic joint multiplier offset>``: (joint, multiplier, offset).
+    origin_tq : tuple
+        The origin as (translation (x, y, z), unit quaternion (x, y, z, w)), plain floats.
     """
 
     name: str
@@ -133,6 +136,22 @@ class UrdfJoint:
     origin: np.ndarray
     axis: np.ndarray
     mimic: tuple[str, float, float] | None = None
+    origin_tq: tuple = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
+
+    def transform_tq(self, position: float = 0.0) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """:meth:`transform` as (translation, unit quaternion (x, y, z, w)), in plain floats: what a
+        ``TransformStamped`` carries, computed without a matrix (every joint state of a robot)."""
+        t, q = self.origin_tq
+        if self.type in ("revolute", "continuous"):
+            half = 0.5 * float(position)
+            s = math.sin(half)
+            ax, ay, az = self.axis
+            return t, _qmul(q, (ax * s, ay * s, az * s, math.cos(half)))
+        if self.type == "prismatic":
+            d = self.axis * float(position)
+            R = self.origin[:3, :3]
+            return (t[0] + float(R[0] @ d), t[1] + float(R[1] @ d), t[2] + float(R[2] @ d)), q
+        return t, q
 
     def motion(self, position: float) -> np.ndarray:
         """The pose (4 x 4) of the child link in the joint frame at ``position`` (rad or m; static joints: I)."""
@@ -146,6 +165,23 @@ class UrdfJoint:
     def transform(self, position: float = 0.0) -> np.ndarray:
         """The pose (4 x 4) of the child link in the parent link: the origin composed with the motion."""
         return self.origin @ self.motion(position)
+
+
+def _qmul(a, b) -> tuple[float, float, float, float]:
+    """The Hamilton product a b of quaternions (x, y, z, w)."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return (aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz)
+
+
+def _quaternion_rpy(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
+    """The unit quaternion (x, y, z, w) of R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
+    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
+    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+    return (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy,
+            cr * cp * cy + sr * sp * sy)
 
 
 def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
@@ -169,17 +205,18 @@ def _floats(text: str | None, n: int, default: tuple[float, ...], what: str) -> 
     return v
 
 
-def _origin(el, joint: str) -> np.ndarray:
+def _origin(el, joint: str) -> tuple[np.ndarray, tuple]:
+    """(the 4 x 4 origin, (translation, quaternion)) of a joint's ``<origin>``."""
     xyz = _floats(None if el is None else el.get("xyz"), 3, (0.0, 0.0, 0.0), f"joint {joint} origin xyz")
-    roll, pitch, yaw = _floats(None if el is None else el.get("rpy"), 3, (0.0, 0.0, 0.0),
-                               f"joint {joint} origin rpy")
+    roll, pitch, yaw = (float(v) for v in _floats(None if el is None else el.get("rpy"), 3, (0.0, 0.0, 0.0),
+                                                  f"joint {joint} origin rpy"))
     X = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(roll), -np.sin(roll)], [0.0, np.sin(roll), np.cos(roll)]])
     Y = np.array([[np.cos(pitch), 0.0, np.sin(pitch)], [0.0, 1.0, 0.0], [-np.sin(pitch), 0.0, np.cos(pitch)]])
     Z = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
     T = np.eye(4)
     T[:3, :3] = Z @ Y @ X
     T[:3, 3] = xyz
-    return T
+    return T, (tuple(float(v) for v in xyz), _quaternion_rpy(roll, pitch, yaw))
 
 
 def urdf_joints(xml: str) -> tuple[UrdfJoint, ...]:
@@ -217,8 +254,9 @@ def urdf_joints(xml: str) -> tuple[UrdfJoint, ...]:
             mult = _floats(mimic_el.get("multiplier"), 1, (1.0,), f"joint {name} mimic multiplier")[0]
             off = _floats(mimic_el.get("offset"), 1, (0.0,), f"joint {name} mimic offset")[0]
             mimic = (str(mimic_el.get("joint", "")), float(mult), float(off))
-        out.append(UrdfJoint(name, kind, el.find("parent").get("link"), el.find("child").get("link"),
-                             _origin(el.find("origin"), name), axis / norm if norm > 0 else axis, mimic))
+        origin, origin_tq = _origin(el.find("origin"), name)
+        out.append(UrdfJoint(name, kind, el.find("parent").get("link"), el.find("child").get("link"), origin,
+                             axis / norm if norm > 0 else axis, mimic, origin_tq))
     names = {j.name for j in out}
     for j in out:
         if j.mimic is not None and j.mimic[0] not in names:
@@ -228,12 +266,21 @@ def urdf_joints(xml: str) -> tuple[UrdfJoint, ...]:
 
 @dataclass(frozen=True)
 class LinkTransform:
-    """The pose ``matrix`` (4 x 4) of link ``child`` in link ``parent``, given by joint ``joint``."""
+    """The pose of link ``child`` in link ``parent``, given by joint ``joint``: ``translation`` (x, y, z) and unit
+    ``quaternion`` (x, y, z, w), as a ``TransformStamped`` carries it."""
 
     parent: str
     child: str
-    matrix: np.ndarray
+    translation: tuple[float, float, float]
+    quaternion: tuple[float, float, float, float]
     joint: str
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """The pose as a 4 x 4 matrix."""
+        from .frames import matrix_from_tq
+
+        return matrix_from_tq(self.translation, self.quaternion)
 
 
 class LinkTransforms:
@@ -265,7 +312,7 @@ class LinkTransforms:
 
     def static_transforms(self) -> list[LinkTransform]:
         """The child link of every static joint in its parent, at the joint's origin."""
-        return [LinkTransform(j.parent, j.child, j.origin.copy(), j.name) for j in self.static]
+        return [LinkTransform(j.parent, j.child, *j.origin_tq, j.name) for j in self.static]
 
     def positions(self, positions: Mapping[str, float], default: float | None = None) -> dict[str, float]:
         """The position of every moving joint that has one: given, else its mimic's (``multiplier * position +
@@ -299,5 +346,5 @@ class LinkTransforms:
         bad = [n for n, v in q.items() if not np.isfinite(v)]
         if bad:
             raise DrgmmInputError(f"joint positions of {', '.join(bad)} are not finite")
-        return [LinkTransform(j.parent, j.child, j.transform(q[j.name]), j.name) for j in self.moving
+        return [LinkTransform(j.parent, j.child, *j.transform_tq(q[j.name]), j.name) for j in self.moving
                 if j.name in q]
