@@ -83,7 +83,17 @@ def worker_init() -> None:
 def worker_pool(n_workers: int):
     """A ``concurrent.futures.ProcessPoolExecutor`` of ``n_workers`` processes, each on one BLAS thread
     (:func:`worker_init`); forked where the platform can fork (the jobs' models need not be pickled back in),
-    spawned elsewhere. The experiments' trials and the learning study's seeds run on it."""
+    spawned elsewhere. The experiments' trials and the learning study's seeds run on it.
+
+    Parameters
+    ----------
+    n_workers : int
+        Number of processes.
+
+    Returns
+    -------
+    ProcessPoolExecutor
+    """
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 

@@ -87,7 +87,15 @@ class TrajectoryPoint:
 
 @dataclass(frozen=True)
 class JointTolerance:
-    """``control_msgs/JointTolerance``: > 0 a bound, 0 the controller's default, -1 no bound."""
+    """``control_msgs/JointTolerance``: > 0 a bound, 0 the controller's default, -1 no bound.
+
+    Attributes
+    ----------
+    name : str
+        The joint.
+    position, velocity, acceleration : float
+        The bounds.
+    """
 
     name: str
     position: float = 0.0
@@ -219,7 +227,17 @@ class ControllerSettings:
             raise DrgmmInputError(f"max_velocity must be >= 0 rad/s (0 = no bound), got {self.max_velocity}")
 
     def measures(self, interface: str) -> bool:
-        """Whether errors of ``interface`` (velocity, acceleration) are measured, hence their tolerances checked."""
+        """Whether errors of ``interface`` (velocity, acceleration) are measured, hence their tolerances checked.
+
+        Parameters
+        ----------
+        interface : {"velocity", "acceleration"}
+            The interface.
+
+        Returns
+        -------
+        bool
+        """
         if interface == "velocity":
             return "velocity" in self.state_interfaces and "velocity" in self.command_interfaces
         return ("acceleration" in self.state_interfaces and "velocity" in self.state_interfaces
@@ -227,7 +245,15 @@ class ControllerSettings:
 
 
 class Verdict(NamedTuple):
-    """Whether a goal is accepted; ``error_code`` classifies a rejection, ``reason`` says it in words."""
+    """Whether a goal is accepted; ``error_code`` classifies a rejection, ``reason`` says it in words.
+
+    Attributes
+    ----------
+    ok : bool
+    error_code : int
+        ``FollowJointTrajectory`` error code (0 when accepted).
+    reason : str
+    """
 
     ok: bool
     error_code: int
@@ -236,7 +262,12 @@ class Verdict(NamedTuple):
 
 @dataclass(frozen=True)
 class JointSample:
-    """Positions, velocities, accelerations (n,) of the controller's joints, in its joint order."""
+    """Positions, velocities, accelerations (n,) of the controller's joints, in its joint order.
+
+    Attributes
+    ----------
+    positions, velocities, accelerations : (n,) array
+    """
 
     positions: np.ndarray
     velocities: np.ndarray
@@ -245,7 +276,17 @@ class JointSample:
 
 @dataclass(frozen=True)
 class Feedback:
-    """One cycle's ``FollowJointTrajectory`` feedback: ``error`` = desired - actual."""
+    """One cycle's ``FollowJointTrajectory`` feedback: ``error`` = desired - actual.
+
+    Attributes
+    ----------
+    time : float
+        The cycle's time (s).
+    joint_names : tuple of str
+    desired, actual, error : JointSample
+    time_from_start : float
+        Seconds since the trajectory started.
+    """
 
     time: float
     joint_names: tuple[str, ...]
@@ -257,7 +298,16 @@ class Feedback:
 
 @dataclass(frozen=True)
 class Result:
-    """How a goal ended: ``status`` "succeeded", "aborted" or "canceled", with the action's error code/string."""
+    """How a goal ended: ``status`` "succeeded", "aborted" or "canceled", with the action's error code/string.
+
+    Attributes
+    ----------
+    status : {"succeeded", "aborted", "canceled"}
+    error_code : int
+    error_string : str
+    time : float
+        When the goal ended (s).
+    """
 
     status: str
     error_code: int
@@ -267,7 +317,15 @@ class Result:
 
 class StartOutcome(NamedTuple):
     """What :meth:`SimulatedJointTrajectoryController.start` did: the verdict, the goal it preempted (aborted),
-    and a warning when the goal's tolerances were unusable and the defaults apply."""
+    and a warning when the goal's tolerances were unusable and the defaults apply.
+
+    Attributes
+    ----------
+    verdict : Verdict
+    preempted : Result or None
+    tolerance_warning : str
+        "" when the goal's tolerances apply.
+    """
 
     verdict: Verdict
     preempted: Result | None
@@ -276,7 +334,15 @@ class StartOutcome(NamedTuple):
 
 @dataclass(frozen=True)
 class SegmentTolerances:
-    """Per-joint bounds (n, 3) on |error| of position, velocity, acceleration (0 = none), and the goal time."""
+    """Per-joint bounds (n, 3) on |error| of position, velocity, acceleration (0 = none), and the goal time.
+
+    Attributes
+    ----------
+    path, goal : (n, 3) array
+        Bounds along the path and at its end.
+    goal_time : float
+        Seconds allowed after the end time to reach the goal tolerances (0: no limit).
+    """
 
     path: np.ndarray
     goal: np.ndarray
@@ -381,6 +447,17 @@ def validate_goal(goal: TrajectoryGoal, joints: Sequence[str], settings: Control
 def resolve_tolerance(default: float, requested: float) -> float:
     """A goal's tolerance over the controller's: > 0 wins, -1 erases (0 = no bound), 0 keeps the default.
 
+    Parameters
+    ----------
+    default : float
+        The controller's tolerance.
+    requested : float
+        The goal's.
+
+    Returns
+    -------
+    float
+
     Raises
     ------
     DrgmmInputError
@@ -398,6 +475,13 @@ def resolve_tolerance(default: float, requested: float) -> float:
 def default_tolerances(joints: Sequence[str], settings: ControllerSettings) -> SegmentTolerances:
     """The controller's own tolerances: ``constraints.<joint>.trajectory`` / ``.goal`` on position, the
     ``stopped_velocity_tolerance`` on the goal velocity, ``goal_time``.
+
+    Parameters
+    ----------
+    joints : sequence of str
+        The controller's joints.
+    settings : ControllerSettings
+        Its settings.
 
     Returns
     -------
@@ -417,6 +501,15 @@ def merge_tolerances(defaults: SegmentTolerances, goal: TrajectoryGoal,
     """The tolerances a goal runs with: its ``path_tolerance`` / ``goal_tolerance`` / ``goal_time_tolerance``
     resolved over ``defaults`` (:func:`resolve_tolerance`); an unknown joint or an illegal value anywhere makes
     the whole goal's tolerances ignored, as the real controller does.
+
+    Parameters
+    ----------
+    defaults : SegmentTolerances
+        The controller's tolerances.
+    goal : TrajectoryGoal
+        The goal.
+    joints : sequence of str
+        The controller's joints.
 
     Returns
     -------
@@ -446,7 +539,19 @@ def merge_tolerances(defaults: SegmentTolerances, goal: TrajectoryGoal,
 
 
 def within(error: JointSample, bounds: np.ndarray) -> np.ndarray:
-    """Per joint (n,) bool: every |error| component is within its bound (bound 0 = unchecked)."""
+    """Per joint (n,) bool: every |error| component is within its bound (bound 0 = unchecked).
+
+    Parameters
+    ----------
+    error : JointSample
+        Desired - actual.
+    bounds : (n, 3) array
+        Bounds on position, velocity, acceleration.
+
+    Returns
+    -------
+    (n,) bool array
+    """
     E = np.abs(np.stack([error.positions, error.velocities, error.accelerations], axis=1))
     return ~np.any((bounds > 0.0) & (E > bounds), axis=1)
 
@@ -661,6 +766,11 @@ class SimulatedJointTrajectoryController:
         """The simulated arm at ``now`` (the last command, or on its way there with the first-order lag; a joint
         bounded by ``max_velocity`` moves at most that fast from where the last command found it).
 
+        Parameters
+        ----------
+        now : float
+            The clock's time (s).
+
         Returns
         -------
         JointSample
@@ -710,7 +820,19 @@ class SimulatedJointTrajectoryController:
         return not upcoming.holding
 
     def validate(self, goal: TrajectoryGoal, now: float) -> Verdict:
-        """:func:`validate_goal` with this controller's joints and settings."""
+        """:func:`validate_goal` with this controller's joints and settings.
+
+        Parameters
+        ----------
+        goal : TrajectoryGoal
+            The goal.
+        now : float
+            The clock's time (s).
+
+        Returns
+        -------
+        Verdict
+        """
         return validate_goal(goal, self.joint_names, self.settings, now)
 
     def start(self, goal: TrajectoryGoal, now: float, action: bool = True) -> StartOutcome:
@@ -766,6 +888,11 @@ class SimulatedJointTrajectoryController:
     def cancel(self, now: float) -> Result | None:
         """Cancel the active goal: it ends "canceled" (code 0) and the arm holds the position it was last read at.
 
+        Parameters
+        ----------
+        now : float
+            The clock's time (s).
+
         Returns
         -------
         Result or None
@@ -780,6 +907,11 @@ class SimulatedJointTrajectoryController:
     # -- the control cycle --------------------------------------------------------------------------------------
     def step(self, now: float) -> Feedback | Result | None:
         """One control cycle at ``now`` (the real ``update``; call it at ``update_rate``).
+
+        Parameters
+        ----------
+        now : float
+            The clock's time (s).
 
         Returns
         -------

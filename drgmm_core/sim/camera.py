@@ -135,7 +135,12 @@ class SceneLook:
 
     def render_settings(self) -> dict:
         """The keyword arguments of :func:`~drgmm_core.tasks.feeding.tags.render_feeding_scene` for the clean
-        rendering of this look (geometry, codes, plates, table, light, blur; no noise, no JPEG)."""
+        rendering of this look (geometry, codes, plates, table, light, blur; no noise, no JPEG).
+
+        Returns
+        -------
+        dict
+        """
         return dict(blur=float(self.blur), tag_size=float(self.tag_size), plate_height=float(self.plate_height),
                     head_tag_above_mouth=float(self.head_tag_above_mouth), generator=self.generator,
                     quiet_zone=int(self.quiet_zone), plate=self.plate, plate_colour=self.plate_colour,
@@ -189,7 +194,19 @@ def varied_look(rng: np.random.Generator | int | None = None, base: SceneLook | 
 def mild_distortion(rng: np.random.Generator, model: str) -> np.ndarray:
     """Distortion coefficients (k,) of ``model`` like a real lens's: a corner pixel of a 70 deg camera moves by at
     most ~7 % of the image diagonal. plumb_bob (k1, k2, p1, p2, k3), rational_polynomial (k1, k2, p1, p2, k3, k4,
-    k5, k6), equidistant (k1..k4 near the Taylor series of tan, i.e. a pinhole-like lens, plus a few percent)."""
+    k5, k6), equidistant (k1..k4 near the Taylor series of tan, i.e. a pinhole-like lens, plus a few percent).
+
+    Parameters
+    ----------
+    rng : Generator
+        Random source.
+    model : {"plumb_bob", "rational_polynomial", "equidistant"}
+        Distortion model.
+
+    Returns
+    -------
+    (k,) array
+    """
     if model == "plumb_bob":
         return np.array([rng.uniform(-0.1, 0.05), rng.uniform(-0.02, 0.02), rng.uniform(-1e-3, 1e-3),
                          rng.uniform(-1e-3, 1e-3), 0.0])
@@ -236,7 +253,15 @@ def varied_camera(rng: np.random.Generator | int | None = None, eye: Sequence[fl
 @dataclass(frozen=True)
 class Episode:
     """One episode: its index (0, 1, ...), the scene, the plate tags' yaws (rad) and the food the simulator drew
-    for it (None unless it plays the user)."""
+    for it (None unless it plays the user).
+
+    Attributes
+    ----------
+    index : int
+    scene : Scene
+    yaws : (float, float)
+    food : str or None
+    """
 
     index: int
     scene: Scene
@@ -263,7 +288,19 @@ class NoiseBank:
         self.field = rng.standard_normal((self.height + self.margin, self.width + self.margin), dtype=np.float32)
 
     def apply(self, clean: np.ndarray, sigma: float) -> np.ndarray:
-        """``clean`` (H, W) float32 plus ``sigma`` times a random window of the field, clipped -> uint8 (H, W)."""
+        """``clean`` (H, W) float32 plus ``sigma`` times a random window of the field, clipped -> uint8 (H, W).
+
+        Parameters
+        ----------
+        clean : (H, W) float32 array
+            The clean rendering.
+        sigma : float
+            Noise standard deviation (grey levels).
+
+        Returns
+        -------
+        (H, W) uint8 array
+        """
         if sigma <= 0:
             return clean.astype(np.uint8)
         dy, dx = self.rng.integers(0, self.margin, 2)
@@ -313,7 +350,19 @@ class CameraSimulator:
 
     def new_episode(self, draw_food: bool = False, scene: Scene | None = None) -> Episode:
         """The next scene of the sequence (and a food from :data:`FOOD_CHOICES` when ``draw_food``); ``scene``: this
-        layout instead (someone arranged the plates and the head: the sequence does not advance)."""
+        layout instead (someone arranged the plates and the head: the sequence does not advance).
+
+        Parameters
+        ----------
+        draw_food : bool
+            Also draw a food.
+        scene : Scene, optional
+            A layout to use.
+
+        Returns
+        -------
+        Episode
+        """
         scene = random_scene(self._scene_rng, table_z=self.table_z) if scene is None else \
             Scene(scene.soup_xy, scene.apple_xy, scene.head_xy, self.table_z)
         yaw = self._extra_rng.uniform(-np.pi, np.pi, 2)
@@ -335,7 +384,13 @@ class CameraSimulator:
 
     def set_look(self, **changes) -> None:
         """Change how the scene is drawn (e.g. ``blur=1.0``; fields of :class:`SceneLook`); the next frame is
-        rendered again unless only :data:`FRAME_SETTINGS` changed."""
+        rendered again unless only :data:`FRAME_SETTINGS` changed.
+
+        Parameters
+        ----------
+        **changes : Any
+            Fields of :class:`SceneLook` and their new values.
+        """
         unknown = set(changes) - {f.name for f in fields(SceneLook)}
         if unknown:
             raise DrgmmInputError(f"SceneLook has no setting {', '.join(sorted(unknown))}")
@@ -345,7 +400,12 @@ class CameraSimulator:
         self.look = new
 
     def clean(self) -> np.ndarray:
-        """The current episode's rendering without sensor noise, float32 (H, W) (rendered once per episode)."""
+        """The current episode's rendering without sensor noise, float32 (H, W) (rendered once per episode).
+
+        Returns
+        -------
+        (H, W) float32 array
+        """
         if self.episode is None:
             raise RuntimeError("no episode yet: call new_episode() first")
         if self._clean is None:
@@ -356,12 +416,27 @@ class CameraSimulator:
 
     def frame(self) -> np.ndarray:
         """The current episode's image with fresh sensor noise (then JPEG compression if the look has it), grey
-        uint8 (H, W)."""
+        uint8 (H, W).
+
+        Returns
+        -------
+        (H, W) uint8 array
+        """
         img = self.noise_bank.apply(self.clean(), self.noise)
         return jpeg(img, self.look.jpeg_quality) if self.look.jpeg_quality else img
 
     def truth(self, food: str) -> np.ndarray:
-        """The true context (7,) of the current scene for ``food`` (the layout of ``/drgmm/context``)."""
+        """The true context (7,) of the current scene for ``food`` (the layout of ``/drgmm/context``).
+
+        Parameters
+        ----------
+        food : str
+            The food requested.
+
+        Returns
+        -------
+        (7,) array
+        """
         if self.episode is None:
             raise RuntimeError("no episode yet: call new_episode() first")
         return self.episode.scene.context(food)
@@ -370,7 +445,18 @@ class CameraSimulator:
 def camera_frames(T_base_optical: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The poses a camera driver publishes for an optical frame whose pose in the base frame is ``T_base_optical``
     (4 x 4): (the body frame in the base frame, the optical frame in the body frame,
-    :data:`drgmm_core.robot.frames.OPTICAL_IN_BODY`); their product is ``T_base_optical``."""
+    :data:`drgmm_core.robot.frames.OPTICAL_IN_BODY`); their product is ``T_base_optical``.
+
+    Parameters
+    ----------
+    T_base_optical : (4, 4) array
+        The optical frame in the base frame.
+
+    Returns
+    -------
+    T_base_body : (4, 4) array
+    T_body_optical : (4, 4) array
+    """
     from ..robot.frames import OPTICAL_IN_BODY, inverse
 
     T = np.asarray(T_base_optical, float)
@@ -378,12 +464,36 @@ def camera_frames(T_base_optical: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def as_encoding(img: np.ndarray, encoding: str) -> np.ndarray:
-    """A grey frame (H, W) in ``mono8`` (itself) or ``bgr8`` (the grey image in 3 channels, (H, W, 3))."""
+    """A grey frame (H, W) in ``mono8`` (itself) or ``bgr8`` (the grey image in 3 channels, (H, W, 3)).
+
+    Parameters
+    ----------
+    img : (H, W) uint8 array
+        Grey frame.
+    encoding : {"mono8", "bgr8"}
+        The image encoding.
+
+    Returns
+    -------
+    (H, W) or (H, W, 3) uint8 array
+    """
     return np.repeat(img[:, :, None], 3, axis=2) if encoding == "bgr8" else img
 
 
 def vec3(name: str, value: Sequence[float]) -> np.ndarray:
-    """Three finite numbers [x, y, z] (a position parameter); DrgmmInputError naming ``name`` otherwise."""
+    """Three finite numbers [x, y, z] (a position parameter); DrgmmInputError naming ``name`` otherwise.
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name.
+    value : sequence of float
+        Its value.
+
+    Returns
+    -------
+    (3,) array
+    """
     v = np.asarray(list(value), float)
     if v.shape != (3,) or not np.all(np.isfinite(v)):
         raise DrgmmInputError(f"parameter {name} must be 3 finite numbers [x, y, z], got {list(value)}")

@@ -49,7 +49,25 @@ SCORED_STATUSES = ("succeeded", "completed", "aborted", "stopped")
 
 @dataclass(frozen=True)
 class ExecutorSettings:
-    """The run-time settings of the simulated arm's scoring (the node's parameters; module docstring)."""
+    """The run-time settings of the simulated arm's scoring (the node's parameters; module docstring).
+
+    Attributes
+    ----------
+    weights : RewardWeights
+        The reward's weights.
+    table_z : float
+        Height of the table (m).
+    scene_match_tolerance : float
+        Largest object distance (m) between a rollout's context and its scene (0: the newest scene).
+    scene_timeout : float
+        Seconds a rollout waits for a matching scene.
+    pair_timeout : float
+        Seconds an execution and its rollout wait for each other.
+    score_bare_trajectories : bool
+        Score executions without a rollout.
+    score_unexecuted_rollouts : bool
+        Score a rollout whose trajectory never reached the arm on its planned trajectory.
+    """
 
     weights: RewardWeights = field(default_factory=RewardWeights)
     table_z: float = 0.0
@@ -62,7 +80,16 @@ class ExecutorSettings:
 
 @dataclass(frozen=True)
 class Truth:
-    """One ground-truth scene: its context ``values`` (7,), the :class:`Scene`, the food asked for, arrival time."""
+    """One ground-truth scene: its context ``values`` (7,), the :class:`Scene`, the food asked for, arrival time.
+
+    Attributes
+    ----------
+    values : (7,) array
+    scene : Scene
+    food : str
+    received : float
+        Arrival time (s).
+    """
 
     values: np.ndarray
     scene: Scene
@@ -80,6 +107,23 @@ class Outcome:
     a rollout and no ground truth yet). ``execution``: the executed motion scored (None: the planned trajectory
     was, or nothing). ``episode``: whether the episode ended (the node asks for the next scene: always after
     ``executed``, after a failed rollout when it is configured to).
+
+    Attributes
+    ----------
+    kind : str
+    message : str
+        One line.
+    rollout_id : str or None
+    result : ExecutionResult or None
+        The score, when something was scored.
+    truth : Truth or None
+        The scene it was scored in.
+    planned_food : str or None
+        The food the rollout's context asked for.
+    context_error : float
+        Distance (m) of the rollout's context to its scene (nan: none).
+    episode : bool
+    execution : Execution or None
     """
 
     kind: str
@@ -94,6 +138,7 @@ class Outcome:
 
     @property
     def failed(self) -> bool:
+        """Whether the input was refused or dropped."""
         return self.kind in ("refused", "dropped")
 
 
@@ -115,12 +160,28 @@ def _key(traj: Trajectory) -> str:
 
 
 def context_distance(a: np.ndarray, b: np.ndarray) -> float:
-    """Largest |difference| over the object coordinates of two feeding contexts (m)."""
+    """Largest |difference| over the object coordinates of two feeding contexts (m).
+
+    Parameters
+    ----------
+    a, b : (7,) array
+        Feeding contexts.
+
+    Returns
+    -------
+    float
+    """
     return float(np.max(np.abs(np.asarray(a)[:N_OBJECT_COORDS] - np.asarray(b)[:N_OBJECT_COORDS])))
 
 
 class SceneHistory:
-    """The last ``maxlen`` distinct ground-truth scenes, newest last."""
+    """The last ``maxlen`` distinct ground-truth scenes, newest last.
+
+    Parameters
+    ----------
+    maxlen : int
+        Scenes kept.
+    """
 
     def __init__(self, maxlen: int = 50) -> None:
         self.truths: deque[Truth] = deque(maxlen=int(maxlen))
@@ -130,10 +191,21 @@ class SceneHistory:
 
     @property
     def newest(self) -> Truth | None:
+        """The newest scene (None: none yet)."""
         return self.truths[-1] if self.truths else None
 
     def add(self, truth: Truth) -> bool:
-        """Keep ``truth`` unless it repeats the newest scene; returns whether it was added."""
+        """Keep ``truth`` unless it repeats the newest scene; returns whether it was added.
+
+        Parameters
+        ----------
+        truth : Truth
+            A ground-truth scene.
+
+        Returns
+        -------
+        bool
+        """
         if self.truths and np.array_equal(self.truths[-1].values, truth.values):
             return False
         self.truths.append(truth)
@@ -141,7 +213,19 @@ class SceneHistory:
 
     def match(self, context: np.ndarray, tolerance: float) -> Truth | None:
         """The newest scene within ``tolerance`` of ``context`` with the same choice (tolerance <= 0, or a context
-        without the object coordinates: the newest scene); None when there is none."""
+        without the object coordinates: the newest scene); None when there is none.
+
+        Parameters
+        ----------
+        context : (7,) array
+            A rollout's context.
+        tolerance : float
+            Largest object distance (m).
+
+        Returns
+        -------
+        Truth or None
+        """
         if not self.truths:
             return None
         if tolerance <= 0.0 or len(context) < N_OBJECT_COORDS:
@@ -154,14 +238,34 @@ class SceneHistory:
         return None
 
     def nearest_distance(self, context: np.ndarray) -> float | None:
-        """Distance of ``context`` to the nearest kept scene (None without scenes or object coordinates)."""
+        """Distance of ``context`` to the nearest kept scene (None without scenes or object coordinates).
+
+        Parameters
+        ----------
+        context : (7,) array
+            A rollout's context.
+
+        Returns
+        -------
+        float or None
+        """
         if not self.truths or len(context) < N_OBJECT_COORDS:
             return None
         return min(context_distance(tr.values, context) for tr in self.truths)
 
 
 def planned_food(context: np.ndarray) -> str | None:
-    """The food a feeding context asks for (None when the context has no valid choice)."""
+    """The food a feeding context asks for (None when the context has no valid choice).
+
+    Parameters
+    ----------
+    context : (7,) array
+        A feeding context.
+
+    Returns
+    -------
+    str or None
+    """
     if len(context) != len(CONTEXT_NAMES):
         return None
     return FOODS.get(int(round(float(context[-1]))))
@@ -173,7 +277,17 @@ def _arrays(traj: Trajectory) -> tuple:
 
 
 def describe(execution: Execution) -> str:
-    """One line on an execution: source, how it ended, how many cycles over how long."""
+    """One line on an execution: source, how it ended, how many cycles over how long.
+
+    Parameters
+    ----------
+    execution : Execution
+        An ended execution.
+
+    Returns
+    -------
+    str
+    """
     m = execution.motion
     span = f"{len(m.times)} samples over {m.duration:.2f} s" if m is not None else "no samples"
     code = f", error {execution.error_code}" if execution.error_code else ""
@@ -223,12 +337,38 @@ class SimExecutor:
 
     # ------------------------------------------------------------------ inputs
     def refuse(self, message: str, episode: bool = False, kind: str = "refused") -> Outcome:
-        """Count a refused input and say so."""
+        """Count a refused input and say so.
+
+        Parameters
+        ----------
+        message : str
+            One line.
+        episode : bool
+            Whether the episode ends.
+        kind : str
+            The outcome's kind.
+
+        Returns
+        -------
+        Outcome
+        """
         self.n_refused += 1
         return Outcome(kind, message, episode=episode)
 
     def add_truth(self, values: np.ndarray, now: float) -> list[Outcome]:
-        """A ground-truth context (7,) of the simulator; then every waiting rollout it completes is scored."""
+        """A ground-truth context (7,) of the simulator; then every waiting rollout it completes is scored.
+
+        Parameters
+        ----------
+        values : (7,) array
+            The ground-truth context.
+        now : float
+            The clock's time (s).
+
+        Returns
+        -------
+        list of Outcome
+        """
         values = np.asarray(values, float).reshape(-1)
         try:
             scene, food = scene_from_context(values, float(self.settings.table_z))
@@ -238,7 +378,19 @@ class SimExecutor:
         return self._run_waiting(now)
 
     def add_rollout(self, rollout: Rollout, now: float) -> list[Outcome]:
-        """A rollout to score (once per id) on its trajectory's execution, in the scene it was planned for."""
+        """A rollout to score (once per id) on its trajectory's execution, in the scene it was planned for.
+
+        Parameters
+        ----------
+        rollout : Rollout
+            The rollout.
+        now : float
+            The clock's time (s).
+
+        Returns
+        -------
+        list of Outcome
+        """
         rid = rollout.id
         if rid in self.done_ids:
             return [Outcome("repeated", f"rollout {rid} repeated: scored once already, ignored", rid)]
@@ -256,13 +408,33 @@ class SimExecutor:
         return self._run_waiting(now)
 
     def started(self, key: str | None, now: float) -> None:
-        """The arm started executing a trajectory of content ``key`` (a rollout of that key waits for its end)."""
+        """The arm started executing a trajectory of content ``key`` (a rollout of that key waits for its end).
+
+        Parameters
+        ----------
+        key : str or None
+            :func:`~drgmm_core.sim.recording.trajectory_key` of the trajectory.
+        now : float
+            The clock's time (s).
+        """
         if key is not None:
             self.running[key] = now
             _trim(self.running, MAX_KEYS)
 
     def add_execution(self, execution: Execution, now: float) -> list[Outcome]:
-        """An execution ended: it goes to its rollout (waiting or still to come), or is scored bare later."""
+        """An execution ended: it goes to its rollout (waiting or still to come), or is scored bare later.
+
+        Parameters
+        ----------
+        execution : Execution
+            The ended execution.
+        now : float
+            The clock's time (s).
+
+        Returns
+        -------
+        list of Outcome
+        """
         key = execution.key
         if key is not None:
             self.running.pop(key, None)
@@ -274,7 +446,17 @@ class SimExecutor:
         return self._run_waiting(now)
 
     def tick(self, now: float) -> list[Outcome]:
-        """Deadlines, executions without a rollout, rollouts whose trajectory never reached the arm."""
+        """Deadlines, executions without a rollout, rollouts whose trajectory never reached the arm.
+
+        Parameters
+        ----------
+        now : float
+            The clock's time (s).
+
+        Returns
+        -------
+        list of Outcome
+        """
         return self._run_waiting(now) + self._score_bare(now)
 
     # ------------------------------------------------------------------ pairing and scoring

@@ -53,7 +53,17 @@ class Pacer:
     def due(self, wall: float) -> int:
         """Steps to run now, at wall-clock time ``wall`` (s, non-decreasing over calls; the first call starts the
         clock and is owed one step's worth, as a timer's first period): every step the wall clock owes since the
-        start, less those handed out and forgiven; at most ``max_lag`` worth (at least one step)."""
+        start, less those handed out and forgiven; at most ``max_lag`` worth (at least one step).
+
+        Parameters
+        ----------
+        wall : float
+            Wall-clock time (s).
+
+        Returns
+        -------
+        int
+        """
         if self._start is None:
             self._start = float(wall) - 1.0 / self.steps_per_second
         owed = int(math.floor((float(wall) - self._start) * self.steps_per_second + 1e-9))

@@ -22,7 +22,22 @@ from .arm import Feedback, Result, SimulatedJointTrajectoryController, StartOutc
 
 
 def trajectory_key(names: Sequence[str], times: np.ndarray, positions: np.ndarray) -> str:
-    """Content key of a trajectory (joint names, times (T,), positions (T, n)), to recognise a rollout's."""
+    """Content key of a trajectory (joint names, times (T,), positions (T, n)), to recognise a rollout's.
+
+    Parameters
+    ----------
+    names : sequence of str
+        Joint names.
+    times : (T,) array
+        Times from start (s).
+    positions : (T, n) array
+        Joint positions.
+
+    Returns
+    -------
+    str
+        Hex digest.
+    """
     h = hashlib.sha1()
     h.update("\0".join(names).encode())
     h.update(np.ascontiguousarray(times, float).tobytes())
@@ -32,7 +47,17 @@ def trajectory_key(names: Sequence[str], times: np.ndarray, positions: np.ndarra
 
 def goal_key(goal: TrajectoryGoal) -> str | None:
     """:func:`trajectory_key` of a goal's joint names, times and positions; None when a point has no positions or
-    not one per joint (such a goal pairs with no rollout)."""
+    not one per joint (such a goal pairs with no rollout).
+
+    Parameters
+    ----------
+    goal : TrajectoryGoal
+        The goal.
+
+    Returns
+    -------
+    str or None
+    """
     n = len(goal.joint_names)
     if not goal.points or any(p.positions.size != n for p in goal.points):
         return None
@@ -76,7 +101,14 @@ class Execution:
 @dataclass(frozen=True)
 class ArmStep:
     """One control cycle: the action goal's feedback and result (:meth:`SimulatedJointTrajectoryController.step`)
-    and the executions that ended."""
+    and the executions that ended.
+
+    Attributes
+    ----------
+    feedback : Feedback or None
+    result : Result or None
+    ended : tuple of Execution
+    """
 
     feedback: Feedback | None
     result: Result | None
@@ -122,20 +154,52 @@ class RecordingArm:
 
     @property
     def joint_names(self) -> tuple[str, ...]:
+        """The controller's joints, in its order."""
         return self.controller.joint_names
 
     def joint_state(self, now: float) -> JointState:
-        """Where the arm is at ``now``: names, positions and velocities (n,), stamp ``now``."""
+        """Where the arm is at ``now``: names, positions and velocities (n,), stamp ``now``.
+
+        Parameters
+        ----------
+        now : float
+            The clock's time (s).
+
+        Returns
+        -------
+        JointState
+        """
         s = self.controller.joint_state(now)
         return JointState(self.joint_names, s.positions, s.velocities, float(now))
 
     def validate(self, goal: TrajectoryGoal, now: float) -> Verdict:
-        """The controller's verdict on ``goal`` (:func:`~drgmm_core.sim.arm.validate_goal`)."""
+        """The controller's verdict on ``goal`` (:func:`~drgmm_core.sim.arm.validate_goal`).
+
+        Parameters
+        ----------
+        goal : TrajectoryGoal
+            The goal.
+        now : float
+            The clock's time (s).
+
+        Returns
+        -------
+        Verdict
+        """
         return self.controller.validate(goal, now)
 
     def start(self, goal: TrajectoryGoal, now: float, action: bool = True
               ) -> tuple[StartOutcome, tuple[Execution, ...]]:
         """Start ``goal`` (:meth:`SimulatedJointTrajectoryController.start`) and record it.
+
+        Parameters
+        ----------
+        goal : TrajectoryGoal
+            The goal.
+        now : float
+            The clock's time (s).
+        action : bool
+            Sent as an action goal (False: a topic message).
 
         Returns
         -------
@@ -156,7 +220,18 @@ class RecordingArm:
         return outcome, ended
 
     def cancel(self, now: float) -> tuple[Result | None, tuple[Execution, ...]]:
-        """Cancel the active action goal (the arm holds); returns its result (None without one) and its execution."""
+        """Cancel the active action goal (the arm holds); returns its result (None without one) and its execution.
+
+        Parameters
+        ----------
+        now : float
+            The clock's time (s).
+
+        Returns
+        -------
+        result : Result or None
+        ended : tuple of Execution
+        """
         result = self.controller.cancel(now)
         if result is None or self._current is None or self._current.source != "action":
             return result, ()
@@ -166,7 +241,17 @@ class RecordingArm:
 
     def step(self, now: float) -> ArmStep:
         """One control cycle at ``now``: records the position read, ends the execution whose goal got its result
-        (or whose topic trajectory the arm no longer follows)."""
+        (or whose topic trajectory the arm no longer follows).
+
+        Parameters
+        ----------
+        now : float
+            The clock's time (s).
+
+        Returns
+        -------
+        ArmStep
+        """
         ctl, rec = self.controller, self._current
         state = ctl.joint_state(now)
         cycle_ran = self._last_cycle is None or now > self._last_cycle  # the controller skips the others

@@ -67,6 +67,29 @@ class PegTask:
     A value object: its fields never change, and the two derived quantities (the context mixture and the weight
     decoder) are computed once per task on first use (``functools.cached_property``; they are not fields, so they
     take no part in equality, hashing or ``repr``).
+
+    Attributes
+    ----------
+    mu_s2 : tuple of float
+        Mean arrival orientation of each context component.
+    mu_s1 : tuple of float
+        Mean goal angle of each context component.
+    context_var : float
+        Variance of each context component.
+    radius : float
+        R of the goal semicircle.
+    n_steps : int
+        Samples per trajectory.
+    n_basis : int
+        N_f per DoF.
+    via_offsets : tuple of float
+        Via-point offset of each component's demonstrations.
+    via_offset_std, end_std, obs_noise, weight_jitter : float
+        The demonstrations' noise (module docstring).
+    w_goal, w_angle, w_acc : float
+        The reward's weights.
+    arrival_window : float
+        Phase span of the arrival direction v_end.
     """
 
     mu_s2: tuple[float, ...]
@@ -96,7 +119,12 @@ class PegTask:
         return np.column_stack([self.mu_s1, self.mu_s2])
 
     def context_gmm(self) -> GMM:
-        """A new GMM of the context distribution (equal weights, covariances ``context_var`` I)."""
+        """A new GMM of the context distribution (equal weights, covariances ``context_var`` I).
+
+        Returns
+        -------
+        GMM
+        """
         k = self.n_components
         return GMM(np.full(k, 1.0 / k), self.context_means, np.tile(self.context_var * np.eye(2), (k, 1, 1)))
 
@@ -107,6 +135,13 @@ class PegTask:
     def sample_contexts(self, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         """n contexts from the context GMM and their components.
 
+        Parameters
+        ----------
+        n : int
+            Number of contexts.
+        rng : Generator
+            Random source.
+
         Returns
         -------
         S : ndarray, shape (n, 2)
@@ -115,7 +150,17 @@ class PegTask:
         return self._context_mixture.sample(int(n), rng)
 
     def goal(self, s1: np.ndarray) -> np.ndarray:
-        """g(s1) = R [cos s1, sin s1]: (..., 2) for s1 of shape (...)."""
+        """g(s1) = R [cos s1, sin s1]: (..., 2) for s1 of shape (...).
+
+        Parameters
+        ----------
+        s1 : array_like
+            Goal angles.
+
+        Returns
+        -------
+        (..., 2) array
+        """
         s1 = np.asarray(s1, float)
         return self.radius * np.stack([np.cos(s1), np.sin(s1)], axis=-1)
 
@@ -137,7 +182,17 @@ class PegTask:
 
 
 def make_task(seed: int = 0) -> PegTask:
-    """The task of a seed: mu_s2 = mu_s1 + eps, eps ~ N(0, 0.1) per component (generator ``[seed, 7]``)."""
+    """The task of a seed: mu_s2 = mu_s1 + eps, eps ~ N(0, 0.1) per component (generator ``[seed, 7]``).
+
+    Parameters
+    ----------
+    seed : int
+        The task's seed.
+
+    Returns
+    -------
+    PegTask
+    """
     rng = np.random.default_rng([int(seed), 7])
     mu_s1 = np.array(MU_S1)
     eps = rng.normal(0.0, np.sqrt(0.1), len(mu_s1))
@@ -146,6 +201,15 @@ def make_task(seed: int = 0) -> PegTask:
 
 def make_demos(task: PegTask, n_per_component: int = 20, rng: np.random.Generator | int | None = 0) -> DemoSet:
     """The initial demonstrations (module docstring).
+
+    Parameters
+    ----------
+    task : PegTask
+        The task.
+    n_per_component : int
+        Demonstrations per context component.
+    rng : Generator, int or None
+        Random source or seed.
 
     Returns
     -------
@@ -254,13 +318,41 @@ def reward_terms(Y: np.ndarray, S: np.ndarray, task: PegTask) -> dict[str, np.nd
 
 
 def peg_rewards(Y: np.ndarray, S: np.ndarray, task: PegTask) -> np.ndarray:
-    """r (N,) of N trajectories Y (N, T, 2) for contexts S (N, 2) (module docstring)."""
+    """r (N,) of N trajectories Y (N, T, 2) for contexts S (N, 2) (module docstring).
+
+    Parameters
+    ----------
+    Y : (N, T, 2) array
+        Trajectories.
+    S : (N, 2) array
+        Their contexts.
+    task : PegTask
+        The task.
+
+    Returns
+    -------
+    (N,) array
+    """
     t = reward_terms(Y, S, task)
     return -(task.w_goal * t["goal_error"] + task.w_angle * t["angle_error"] + task.w_acc * t["acceleration"])
 
 
 def peg_reward_single(y: np.ndarray, s: np.ndarray, task: PegTask) -> float:
-    """The reward of one trajectory (T, 2), written as a plain loop: the reference for ``peg_rewards``."""
+    """The reward of one trajectory (T, 2), written as a plain loop: the reference for ``peg_rewards``.
+
+    Parameters
+    ----------
+    y : (T, 2) array
+        A trajectory.
+    s : (2,) array
+        Its context.
+    task : PegTask
+        The task.
+
+    Returns
+    -------
+    float
+    """
     g = task.goal(float(s[0]))
     goal_err = float(np.hypot(y[-1, 0] - g[0], y[-1, 1] - g[1]))
     vx, vy = y[-1, 0] - y[-1 - task.n_back, 0], y[-1, 1] - y[-1 - task.n_back, 1]

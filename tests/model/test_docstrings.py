@@ -34,16 +34,6 @@ PENDING: set[str] = {
     "drgmm_core.experiments.peg",
     "drgmm_core.experiments.shipped",
     "drgmm_core.robot.urdf",
-    "drgmm_core.sim.arm",
-    "drgmm_core.sim.camera",
-    "drgmm_core.sim.executor",
-    "drgmm_core.sim.pacing",
-    "drgmm_core.sim.recording",
-    "drgmm_core.tasks.feeding.reward",
-    "drgmm_core.tasks.feeding.tags",
-    "drgmm_core.tasks.feeding.world",
-    "drgmm_core.tasks.peg",
-    "drgmm_core.threads",
 }
 
 

@@ -81,6 +81,13 @@ class FeedingChecks:
     whole path; ``plate_hit`` = food distance <= ``PLATE_HIT_TOL``, ``mouth_hit`` = mouth distance <=
     ``MOUTH_HIT_TOL``, ``other_plate_clear`` = other-plate distance >= ``OTHER_PLATE_CLEARANCE``; ``food_index``:
     the path point of the closest approach to the food.
+
+    Attributes
+    ----------
+    food : str
+    food_distance, mouth_distance, other_plate_distance : float
+    plate_hit, mouth_hit, other_plate_clear : bool
+    food_index : int
     """
 
     food: str
@@ -135,7 +142,13 @@ def feeding_checks(scene: Scene, food: str | int, spoon_path: np.ndarray,
 
 @dataclass(frozen=True)
 class RewardWeights:
-    """Weights of the reward terms (see the module docstring for units)."""
+    """Weights of the reward terms (see the module docstring for units).
+
+    Attributes
+    ----------
+    food, mouth, smooth, collision, limits : float
+        Finite, >= 0.
+    """
 
     food: float = 10.0
     mouth: float = 10.0
@@ -156,7 +169,21 @@ class ExecutionResult:
     ``term_times`` says when each term was measured (s from the trajectory's first point, (start, end)): the food
     term at the closest approach to the food, the mouth term at the last point; the collision term (the deepest
     penetration anywhere), smoothness and limits over the whole trajectory; :meth:`reward_terms` gives them as the
-    learner takes them."""
+    learner takes them.
+
+    Attributes
+    ----------
+    reward : float
+    terms : dict of str to float
+    food : str
+    food_distance, mouth_distance, other_plate_distance : float
+    smoothness, rms_acceleration, rms_jerk : float
+    collision_depth, limit_violation : float
+    plate_hit, mouth_hit, other_plate_clear, collision : bool
+    spoon_path : (T, 3) array
+    term_times : dict of str to (float, float)
+    food_index : int
+    """
 
     reward: float
     terms: dict[str, float]
@@ -179,7 +206,12 @@ class ExecutionResult:
 
     def reward_terms(self) -> tuple[RewardTerm, ...]:
         """The terms with the interval each was measured on and what it depends on (the spoon's position for
-        food and mouth, the arm's pose otherwise), for credit by terms (:mod:`drgmm_core.model.credit`)."""
+        food and mouth, the arm's pose otherwise), for credit by terms (:mod:`drgmm_core.model.credit`).
+
+        Returns
+        -------
+        tuple of RewardTerm
+        """
         out = []
         for name, value in self.terms.items():
             start, end = self.term_times.get(name, (0.0, math.inf))
@@ -187,7 +219,12 @@ class ExecutionResult:
         return tuple(out)
 
     def summary(self) -> dict[str, Any]:
-        """Everything but the path, as plain Python values (for logs and status messages)."""
+        """Everything but the path, as plain Python values (for logs and status messages).
+
+        Returns
+        -------
+        dict
+        """
         out = {k: v for k, v in asdict(self).items() if k not in ("spoon_path", "terms", "term_times")}
         out.update({f"term_{k}": v for k, v in self.terms.items()})
         return {k: (bool(v) if isinstance(v, (bool, np.bool_)) else v) for k, v in out.items()}
@@ -215,10 +252,23 @@ class FeedingExecutor:
 
     @property
     def joint_names(self) -> list[str]:
+        """The robot's joints, in the model's order."""
         return list(self.robot.joint_names)
 
     def joint_matrix(self, joint_names: Sequence[str], positions: np.ndarray) -> np.ndarray:
-        """positions (T, len(joint_names)) in any joint order -> (T, nq) in the model's order (validated)."""
+        """positions (T, len(joint_names)) in any joint order -> (T, nq) in the model's order (validated).
+
+        Parameters
+        ----------
+        joint_names : sequence of str
+            The columns' joints.
+        positions : (T, n) array
+            Joint positions.
+
+        Returns
+        -------
+        (T, nq) array
+        """
         names = list(joint_names)
         P = np.asarray(positions, float)
         if len(set(names)) != len(names):
@@ -319,7 +369,25 @@ class FeedingExecutor:
 
     def execute_context(self, context: np.ndarray, joint_names: Sequence[str], times: np.ndarray,
                         positions: np.ndarray, table_z: float = 0.0) -> ExecutionResult:
-        """:meth:`execute` in the scene and for the food of a feeding context (the ground truth layout)."""
+        """:meth:`execute` in the scene and for the food of a feeding context (the ground truth layout).
+
+        Parameters
+        ----------
+        context : (7,) array
+            The feeding context.
+        joint_names : sequence of str
+            The trajectory's joints.
+        times : (T,) array
+            Times from start (s).
+        positions : (T, n) array
+            Joint positions.
+        table_z : float
+            Height of the table (m).
+
+        Returns
+        -------
+        ExecutionResult
+        """
         scene, food = scene_from_context(context, table_z)
         return self.execute(scene, food, joint_names, times, positions)
 

@@ -54,7 +54,17 @@ PLATE_COLOUR = (200, 40, 40)
 
 
 def colour_grey(rgb: Sequence[float]) -> float:
-    """The grey level (ITU-R BT.601 luma, OpenCV's ``COLOR_RGB2GRAY`` weights) of a colour (R, G, B), 0-255."""
+    """The grey level (ITU-R BT.601 luma, OpenCV's ``COLOR_RGB2GRAY`` weights) of a colour (R, G, B), 0-255.
+
+    Parameters
+    ----------
+    rgb : sequence of float
+        (R, G, B), 0-255.
+
+    Returns
+    -------
+    float
+    """
     r, g, b = (float(v) for v in rgb)
     return 0.299 * r + 0.587 * g + 0.114 * b
 
@@ -80,7 +90,19 @@ def feeding_camera(eye=SIM_CAMERA_EYE, target=SIM_CAMERA_TARGET, width: int = 12
 
 
 def feeding_detector(tag_size: float = SIM_TAG_SIZE, **kw) -> TagDetector:
-    """A :class:`TagDetector` of the feeding scene's tags (``TAGS``); ``kw`` go to the detector."""
+    """A :class:`TagDetector` of the feeding scene's tags (``TAGS``); ``kw`` go to the detector.
+
+    Parameters
+    ----------
+    tag_size : float
+        Side of the tags (m).
+    **kw : Any
+        Keyword arguments of :class:`TagDetector`.
+
+    Returns
+    -------
+    TagDetector
+    """
     return TagDetector(TAGS, tag_size, **kw)
 
 

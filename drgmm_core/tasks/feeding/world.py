@@ -97,32 +97,82 @@ class Scene:
         return -h / np.linalg.norm(h)
 
     def plate_xy(self, food: str | int) -> np.ndarray:
-        """Centre (2,) of the plate of ``food`` (name or code)."""
+        """Centre (2,) of the plate of ``food`` (name or code).
+
+        Parameters
+        ----------
+        food : str or int
+            Food name or code.
+
+        Returns
+        -------
+        (2,) array
+        """
         f = food_name(food)
         return np.array(self.soup_xy if f == "soup" else self.apple_xy, float)
 
     def food_point(self, food: str | int) -> np.ndarray:
-        """The food (3,): the plate centre at the food's height."""
+        """The food (3,): the plate centre at the food's height.
+
+        Parameters
+        ----------
+        food : str or int
+            Food name or code.
+
+        Returns
+        -------
+        (3,) array
+        """
         f = food_name(food)
         xy = self.plate_xy(f)
         return np.array([xy[0], xy[1], self.table_z + FOOD_HEIGHT[f]])
 
     def context(self, food: str | int) -> np.ndarray:
-        """The feeding context (7,) of this scene with ``food`` requested (layout ``CONTEXT_NAMES``)."""
+        """The feeding context (7,) of this scene with ``food`` requested (layout ``CONTEXT_NAMES``).
+
+        Parameters
+        ----------
+        food : str or int
+            Food name or code.
+
+        Returns
+        -------
+        (7,) array
+        """
         return np.array([*self.soup_xy, *self.apple_xy, *self.head_xy, float(FOOD_CODES[food_name(food)])])
 
     def in_ranges(self) -> bool:
-        """Every object inside its range box."""
+        """Every object inside its range box.
+
+        Returns
+        -------
+        bool
+        """
         return all(_inside(getattr(self, f"{k}_xy"), r) for k, r in RANGES.items())
 
     def distance_outside(self) -> float:
-        """Largest distance (m) by which an object lies outside its range box (0 inside)."""
+        """Largest distance (m) by which an object lies outside its range box (0 inside).
+
+        Returns
+        -------
+        float
+        """
         return max(_outside_distance(getattr(self, f"{k}_xy"), r) for k, r in RANGES.items())
 
 
 def food_name(food: str | int) -> str:
     """'soup' or 'apple' from a food name or code (1, 2, or a float within rounding of one); DrgmmInputError
-    otherwise."""
+    otherwise.
+
+    Parameters
+    ----------
+    food : str or int or float
+        Food name or code.
+
+    Returns
+    -------
+    str
+    """
     if isinstance(food, str) and food in FOOD_CODES:
         return food
     try:
@@ -135,7 +185,17 @@ def food_name(food: str | int) -> str:
 
 
 def other_food(food: str | int) -> str:
-    """The food that was not requested."""
+    """The food that was not requested.
+
+    Parameters
+    ----------
+    food : str or int
+        The requested food.
+
+    Returns
+    -------
+    str
+    """
     return "apple" if food_name(food) == "soup" else "soup"
 
 
@@ -153,7 +213,17 @@ def _outside_distance(xy, rng_box) -> float:
 
 def layout_ok(soup, apple, head) -> bool:
     """Whether a layout keeps the scene's constraints: the plates at least ``MIN_PLATE_SEPARATION`` apart, the
-    head at least ``MIN_HEAD_CLEARANCE`` from each (xy, m)."""
+    head at least ``MIN_HEAD_CLEARANCE`` from each (xy, m).
+
+    Parameters
+    ----------
+    soup, apple, head : (2,) array_like
+        Positions on the table (m).
+
+    Returns
+    -------
+    bool
+    """
     soup, apple, head = (np.asarray(v, float) for v in (soup, apple, head))
     return (np.linalg.norm(soup - apple) >= MIN_PLATE_SEPARATION
             and np.linalg.norm(head - soup) >= MIN_HEAD_CLEARANCE
@@ -166,7 +236,19 @@ def _uniform(rng: np.random.Generator, box, grow: float = 0.0) -> tuple[float, f
 
 
 def random_scene(rng: np.random.Generator, table_z: float = 0.0) -> Scene:
-    """Plates and head uniform in their ranges, redrawn until the layout constraints hold."""
+    """Plates and head uniform in their ranges, redrawn until the layout constraints hold.
+
+    Parameters
+    ----------
+    rng : Generator
+        Random source.
+    table_z : float
+        Height of the table (m).
+
+    Returns
+    -------
+    Scene
+    """
     for _ in range(10000):
         soup, apple, head = (_uniform(rng, RANGES[k]) for k in ("soup", "apple", "head"))
         if layout_ok(soup, apple, head):
@@ -177,7 +259,21 @@ def random_scene(rng: np.random.Generator, table_z: float = 0.0) -> Scene:
 def out_of_range_scene(rng: np.random.Generator, margin: tuple[float, float] = (0.10, 0.40),
                        table_z: float = 0.0) -> Scene:
     """A valid layout with at least one object outside its range box by a distance drawn in ``margin``:
-    one object (chosen at random) is moved out along x or y, the others stay inside."""
+    one object (chosen at random) is moved out along x or y, the others stay inside.
+
+    Parameters
+    ----------
+    rng : Generator
+        Random source.
+    margin : (float, float)
+        Range of the distance outside (m).
+    table_z : float
+        Height of the table (m).
+
+    Returns
+    -------
+    Scene
+    """
     for _ in range(10000):
         s = random_scene(rng, table_z)
         objs = {"soup": s.soup_xy, "apple": s.apple_xy, "head": s.head_xy}
