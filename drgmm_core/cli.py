@@ -31,6 +31,13 @@ class OneLineParser(argparse.ArgumentParser):
     documented :meth:`argparse.ArgumentParser.error`)."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
+        """Exit 2 with the usage error on one line.
+
+        Parameters
+        ----------
+        message : str
+            The error.
+        """
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
@@ -104,6 +111,13 @@ def _load_model(path: str):
 
 # ----------------------------------------------------------------- commands
 def cmd_fit(a: argparse.Namespace) -> None:
+    """``drgmm fit``: fit a model to a demonstration set and write it.
+
+    Parameters
+    ----------
+    a : Namespace
+        The parsed arguments.
+    """
     from .model.demos import DemoSet
     from .model.drgmm import DrGmmModel
 
@@ -141,6 +155,13 @@ def cmd_fit(a: argparse.Namespace) -> None:
 
 
 def cmd_condition(a: argparse.Namespace) -> None:
+    """``drgmm condition``: the responsibilities and the mean trajectory of a context.
+
+    Parameters
+    ----------
+    a : Namespace
+        The parsed arguments.
+    """
     model = _load_model(a.model)
     r = model.condition(_floats(a.context))
     traj = model.trajectory(r.latent_mean, a.n_steps).tolist() if r.in_support else None
@@ -153,6 +174,13 @@ def cmd_condition(a: argparse.Namespace) -> None:
 
 
 def cmd_sample(a: argparse.Namespace) -> None:
+    """``drgmm sample``: trajectories drawn from p(nu | s).
+
+    Parameters
+    ----------
+    a : Namespace
+        The parsed arguments.
+    """
     model = _load_model(a.model)
     if a.n < 1:
         raise DrgmmInputError("--n must be >= 1")
@@ -163,6 +191,13 @@ def cmd_sample(a: argparse.Namespace) -> None:
 
 
 def cmd_update(a: argparse.Namespace) -> None:
+    """``drgmm update``: one policy update (Algorithm 1) from a rollouts file; the new version is written to ``--output``.
+
+    Parameters
+    ----------
+    a : Namespace
+        The parsed arguments.
+    """
     from .model.fileio import read_npz
 
     model = _load_model(a.model)
@@ -180,12 +215,26 @@ def cmd_update(a: argparse.Namespace) -> None:
 
 
 def cmd_inspect(a: argparse.Namespace) -> None:
+    """``drgmm inspect``: a model's summary.
+
+    Parameters
+    ----------
+    a : Namespace
+        The parsed arguments.
+    """
     model = _load_model(a.model)
     s = model.summary()
     _emit(s, a.json, "\n".join(f"{k}: {v}" for k, v in s.items()))
 
 
 def cmd_experiment(a: argparse.Namespace) -> None:
+    """``drgmm experiment``: run one of the paper's experiments.
+
+    Parameters
+    ----------
+    a : Namespace
+        The parsed arguments.
+    """
     out = Path(a.out)
     if a.study is not None and a.name != "peg":
         raise DrgmmInputError(f"--study is a peg option (experiment {a.name} has no study)")
@@ -224,7 +273,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 def add_commands(sub: Any) -> None:
     """Add the model commands (:data:`COMMANDS`) to ``sub``, the object ``ArgumentParser.add_subparsers``
-    returned; ``drgmm_ros.cli`` adds them to its parser with the ROS tools."""
+    returned; ``drgmm_ros.cli`` adds them to its parser with the ROS tools.
+
+    Parameters
+    ----------
+    sub : Any
+        The subparsers action.
+    """
     _add_fit(sub)
     _add_condition_and_sample(sub)
     _add_update_and_inspect(sub)

@@ -46,13 +46,30 @@ def letters_dir_candidates() -> list[Path]:
 
 def default_letters_dir() -> Path:
     """The 2Dletters folder: the first of :func:`letters_dir_candidates` that holds ``A.mat``, else the first
-    candidate (so that an error names where the data are expected)."""
+    candidate (so that an error names where the data are expected).
+
+    Returns
+    -------
+    Path
+    """
     candidates = letters_dir_candidates()
     return next((d for d in candidates if (d / "A.mat").is_file()), candidates[0])
 
 
 def load_letters(directory: str | os.PathLike | None = None, letters: str = LETTERS) -> DemoSet:
-    """Letters as a DemoSet: context s = index of the letter in ``letters`` (1-based), label = index - 1."""
+    """Letters as a DemoSet: context s = index of the letter in ``letters`` (1-based), label = index - 1.
+
+    Parameters
+    ----------
+    directory : str or PathLike, optional
+        The 2Dletters folder (default :func:`default_letters_dir`).
+    letters : str
+        The letters to load, one ``<letter>.mat`` each.
+
+    Returns
+    -------
+    DemoSet
+    """
     from scipy.io import loadmat
 
     directory = Path(directory) if directory is not None else default_letters_dir()
@@ -86,6 +103,27 @@ def make_shapes(n_classes: int = 5, demos_per_class: int | tuple[int, int] = (8,
     Every class is a random smooth closed-or-open curve (a few random Fourier terms); demos of a class differ by a
     monotone time warp, scale (±8 %), offset, rotation (±5°) and smooth noise; a fraction ``outlier_rate`` of the
     demos is drawn with triple variability (sloppy demonstrations).
+
+    Parameters
+    ----------
+    n_classes : int
+        Number of stroke classes.
+    demos_per_class : int or (int, int)
+        Demonstrations per class, or the range they are drawn from.
+    n_steps : int
+        Samples per demonstration (the mean length with ``variable_length``).
+    seed : int
+        Random seed.
+    outlier_rate : float
+        Fraction of sloppy demonstrations.
+    variable_length : bool
+        Demonstrations of different lengths.
+    context : {"class", "position"}
+        What s is: the class index, or a start position the stroke is translated by.
+
+    Returns
+    -------
+    DemoSet
     """
     if n_classes < 1:
         raise DrgmmInputError("n_classes must be >= 1")

@@ -160,7 +160,31 @@ def demonstration(scene: Scene, food: str | int, rng: np.random.Generator, n_ste
     """One demonstration (n_steps, 6) of feeding ``food`` in ``scene``, feasible on the Panda: IK within 1 mm /
     1 deg and the joint limits at every sample, joint speeds within the velocity limits over ``DEMO_DURATION``
     (redrawn up to ``max_tries`` times; RuntimeError if never feasible). With ``return_ik`` also the IKResult.
-    ``robot``: the feeding robot (built by ``feeding_robot()`` when not given: pass one to draw many)."""
+    ``robot``: the feeding robot (built by ``feeding_robot()`` when not given: pass one to draw many).
+
+    Parameters
+    ----------
+    scene : Scene
+        The scene.
+    food : str or int
+        The food to feed.
+    rng : Generator
+        Random source.
+    n_steps : int
+        Samples of the demonstration.
+    robot : RobotModel, optional
+        The feeding robot.
+    max_tries : int
+        Draws before giving up.
+    return_ik : bool
+        Also return the IK result.
+
+    Returns
+    -------
+    y : (n_steps, 6) array
+    ik : IKResult
+        Only with ``return_ik``.
+    """
     f = food_name(food)
     robot = feeding_robot() if robot is None else robot
     clik = Clik(robot, IKSettings(extrapolate=False))  # judge the demonstration, not the warm start
@@ -241,7 +265,17 @@ def make_feeding_demos(n_per_food: int = 20, seed: int = 0, n_steps: int = N_STE
 
 # ============================================================================ evaluation
 def component_foods(model) -> dict[int, str]:
-    """Food of each component learned from the data: its mean choice value rounded to the nearest food code."""
+    """Food of each component learned from the data: its mean choice value rounded to the nearest food code.
+
+    Parameters
+    ----------
+    model : DrGmmModel
+        A fitted feeding model.
+
+    Returns
+    -------
+    dict of int to str
+    """
     ci = model.context_names_.index("choice") if "choice" in model.context_names_ else model.n_context_ - 1
     out = {}
     for k, mu in enumerate(model.gmm_.means[:, ci]):
@@ -252,7 +286,23 @@ def component_foods(model) -> dict[int, str]:
 
 def trial_metrics(scene: Scene, food: str, y: np.ndarray, robot: RobotModel) -> dict[str, Any]:
     """The checks of one decoded trajectory y (T, 6) for ``food`` in ``scene``: the feeding checks of its spoon
-    path (``plate_distance`` is their food distance) and the Panda IK's."""
+    path (``plate_distance`` is their food distance) and the Panda IK's.
+
+    Parameters
+    ----------
+    scene : Scene
+        The scene.
+    food : str
+        The food requested.
+    y : (T, 6) array
+        Decoded pose trajectory.
+    robot : RobotModel
+        The feeding robot.
+
+    Returns
+    -------
+    dict
+    """
     checks = feeding_checks(scene, food, y[:, :3])
     ik = Clik(robot).solve_path(*split_pose_vectors(y), stop_on_failure=False)
     return {"ik_speed_ratio": robot.speed_ratio(ik.q, DEMO_DURATION), "plate_distance": checks.food_distance,
@@ -391,7 +441,29 @@ def plot_scene(model, scene: Scene, demos: DemoSet | None, path: str | Path, n_s
                n_steps: int = N_STEPS) -> Path:
     """Fig. 5: (a) top view of a scene — plates, head and face direction, the conditioned mean spoon path of
     each food with a few samples of p(nu | s), and the training demonstrations (each from its own scene) in
-    light colours; (b) spoon height over the phase; units are metres. Returns the written PNG's path."""
+    light colours; (b) spoon height over the phase; units are metres. Returns the written PNG's path.
+
+    Parameters
+    ----------
+    model : DrGmmModel
+        The fitted model.
+    scene : Scene
+        The scene drawn.
+    demos : DemoSet or None
+        The training demonstrations.
+    path : str or Path
+        The PNG to write.
+    n_samples : int
+        Samples per food.
+    seed : int
+        Seed of the samples.
+    n_steps : int
+        Samples per trajectory.
+
+    Returns
+    -------
+    Path
+    """
     from . import figures
 
     fig = figures.new_figure(figsize=(14, 6))
@@ -497,7 +569,26 @@ RHO = 0.998
 def run(out_dir: str | Path, quick: bool = False, seed: int = 0, eval_seed: int = 1234,
         rho: float = RHO) -> dict[str, Any]:
     """Demos (seed) -> DrGmmModel(n_basis=15, rho) -> evaluation on new scenes (eval_seed) -> fig5, results.json,
-    summary.md in out_dir."""
+    summary.md in out_dir.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        Output folder.
+    quick : bool
+        A smaller run.
+    seed : int
+        Seed of the demonstrations.
+    eval_seed : int
+        Seed of the evaluation scenes.
+    rho : float
+        Variance kept by the reduction (eq. 30).
+
+    Returns
+    -------
+    dict
+        What results.json holds.
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     from ..model.drgmm import DrGmmModel
@@ -583,6 +674,18 @@ figure {t['plot_s']:.1f} s. Figure: {r['figure']}.
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Command line: run the feeding experiment and print its summary.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Arguments (default sys.argv).
+
+    Returns
+    -------
+    int
+        Exit status.
+    """
     p = argparse.ArgumentParser(prog="python -m drgmm_core.experiments.feeding", description=__doc__.splitlines()[0])
     p.add_argument("--out", default="build/feeding")
     p.add_argument("--quick", action="store_true")

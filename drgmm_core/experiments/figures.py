@@ -19,19 +19,57 @@ from ..model.homology import HomologyResult
 
 
 def new_figure(**kwargs: Any) -> Figure:
-    """A figure not registered with pyplot (``kwargs`` as for :class:`matplotlib.figure.Figure`, e.g. figsize)."""
+    """A figure not registered with pyplot (``kwargs`` as for :class:`matplotlib.figure.Figure`, e.g. figsize).
+
+    Parameters
+    ----------
+    **kwargs : Any
+        Figure keyword arguments.
+
+    Returns
+    -------
+    Figure
+    """
     return Figure(**kwargs)
 
 
 def save(fig: Figure, path: Path, dpi: int = 110) -> Path:
-    """Lay out ``fig`` (tight layout) and write it to ``path`` (format from the suffix); returns ``path``."""
+    """Lay out ``fig`` (tight layout) and write it to ``path`` (format from the suffix); returns ``path``.
+
+    Parameters
+    ----------
+    fig : Figure
+        The figure.
+    path : Path
+        The file to write.
+    dpi : int
+        Resolution.
+
+    Returns
+    -------
+    Path
+    """
     fig.tight_layout()
     fig.savefig(path, dpi=dpi)
     return Path(path)
 
 
 def barcode(h: HomologyResult, path: Path, n_bars: int = 30) -> Path:
-    """The n_bars longest H0 bars and the size-filtered clusters with the chosen cut."""
+    """The n_bars longest H0 bars and the size-filtered clusters with the chosen cut.
+
+    Parameters
+    ----------
+    h : HomologyResult
+        The persistence analysis.
+    path : Path
+        The PNG to write.
+    n_bars : int
+        Bars drawn.
+
+    Returns
+    -------
+    Path
+    """
     fig = new_figure(figsize=(11, 5))
     ax, ax2 = fig.subplots(1, 2)
     bars = h.barcode[:n_bars]
@@ -64,7 +102,27 @@ def barcode(h: HomologyResult, path: Path, n_bars: int = 30) -> Path:
 
 
 def letters(model, demos: DemoSet, names: list[str], path: Path, n_samples: int = 5, seed: int = 0) -> Path:
-    """One panel per class: the demos in red, samples conditioned on s = k in dashed black."""
+    """One panel per class: the demos in red, samples conditioned on s = k in dashed black.
+
+    Parameters
+    ----------
+    model : DrGmmModel
+        The fitted model.
+    demos : DemoSet
+        The demonstrations.
+    names : list of str
+        Name of each class.
+    path : Path
+        The PNG to write.
+    n_samples : int
+        Samples per class.
+    seed : int
+        Seed of the samples.
+
+    Returns
+    -------
+    Path
+    """
     classes = np.unique(demos.contexts[:, 0])
     ncol = 4 if len(classes) > 6 else 3
     nrow = int(np.ceil(len(classes) / ncol))

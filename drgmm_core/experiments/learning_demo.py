@@ -47,7 +47,19 @@ def alternating_food(i: int) -> str:
 
 def heldout_contexts(n_scenes: int = HELDOUT_SCENES, seed: int = HELDOUT_SEED) -> np.ndarray:
     """The held-out contexts (n_scenes, 7): ``random_scene`` draws of ``default_rng(seed)``, the food alternating
-    (:func:`alternating_food`). The demo's episodes draw their scenes from another seed (the camera simulator's)."""
+    (:func:`alternating_food`). The demo's episodes draw their scenes from another seed (the camera simulator's).
+
+    Parameters
+    ----------
+    n_scenes : int
+        Number of scenes.
+    seed : int
+        Their seed.
+
+    Returns
+    -------
+    (n_scenes, 7) array
+    """
     from ..tasks.feeding import random_scene
 
     rng = np.random.default_rng(seed)
@@ -56,7 +68,17 @@ def heldout_contexts(n_scenes: int = HELDOUT_SCENES, seed: int = HELDOUT_SEED) -
 
 def finite_ci95(values: np.ndarray) -> float:
     """The 95 % Student-t half-width of the mean of the finite ``values`` (:func:`drgmm_core.experiments.peg.ci95`;
-    NaN with fewer than two)."""
+    NaN with fewer than two).
+
+    Parameters
+    ----------
+    values : array_like
+        The values.
+
+    Returns
+    -------
+    float
+    """
     from .peg import ci95
 
     v = np.asarray(values, float)
@@ -122,7 +144,29 @@ class LearningSettings:
     [context; latent], so an update moves the components' conditional means only and may take a large share of
     the new rollouts (forgetting 0.25: the share tends to 1 - lambda); the exploration is the model's own width (an
     update's step is proportional to it); epsilon 1 as in the peg experiment; each reward term moves the part of
-    the motion it measured (the food term's noise does not move the end point)."""
+    the motion it measured (the food term's noise does not move the end point).
+
+    Attributes
+    ----------
+    exploration : float
+        The policy's exploration (a multiple of the model's width).
+    batch_size : int
+        Rollouts per update.
+    forgetting : float
+        lambda of eq. (29).
+    epsilon : float
+        REPS's KL bound.
+    reps : {"global", "per_component"}
+        DrGmmModel.update's REPS.
+    scope : {"joint", "conditional_mean"}
+        DrGmmModel.update's scope.
+    max_draws : int
+        The policy's draws per request.
+    credit : {"episode", "terms"}
+        DrGmmModel.update's credit.
+    smooth_iterations : int
+        The policy's self-motion smoothing (0: none).
+    """
 
     exploration: float = 1.0
     batch_size: int = 10
@@ -241,7 +285,17 @@ def controller_error(row: dict) -> bool:
 
 
 def update_episodes(ok: list[dict]) -> list[tuple[int, int]]:
-    """(version, episode) of each episode whose model version differs from the previous acted episode's."""
+    """(version, episode) of each episode whose model version differs from the previous acted episode's.
+
+    Parameters
+    ----------
+    ok : list of dict
+        The acted episodes' rows, in order.
+
+    Returns
+    -------
+    list of (int, int)
+    """
     out, last = [], None
     for r in ok:
         v = r.get("model_version")
@@ -269,6 +323,10 @@ def summarize(rows: list[dict], versions: list[int], codes: dict[str, int], wall
         Rollouts per update (the reward is reported per batch).
     heldout : dict, optional
         :func:`heldout_evaluation` of every model version.
+
+    Returns
+    -------
+    dict
     """
     ok = [r for r in rows if r["status"] == "ok"]
     rewards = np.array([r["reward"] for r in ok])
@@ -288,7 +346,21 @@ def summarize(rows: list[dict], versions: list[int], codes: dict[str, int], wall
 
 
 def summary_text(s: dict[str, Any], batch_size: int, paths: tuple[Path, Path]) -> str:
-    """The summary as the few lines the demo prints; ``paths`` = (figure, summary JSON)."""
+    """The summary as the few lines the demo prints; ``paths`` = (figure, summary JSON).
+
+    Parameters
+    ----------
+    s : dict
+        :func:`summarize`'s summary.
+    batch_size : int
+        Rollouts per update.
+    paths : (Path, Path)
+        The figure and the summary JSON.
+
+    Returns
+    -------
+    str
+    """
     h, cem = s["heldout"], s["context_error_mm"]
     lines = [f"drgmm demo: {s['episodes']} episodes, {s['acted']} acted, right food {s['food_correct_rate']:.0%}, "
              f"{s['controller_errors']} controller error(s)",
@@ -304,7 +376,17 @@ def summary_text(s: dict[str, Any], batch_size: int, paths: tuple[Path, Path]) -
 
 
 def heldout_line(h: dict[str, Any]) -> str:
-    """The summary's line of the held-out evaluation: first and last version's reward (95 % CI) and mouth error."""
+    """The summary's line of the held-out evaluation: first and last version's reward (95 % CI) and mouth error.
+
+    Parameters
+    ----------
+    h : dict
+        The summary's held-out evaluation.
+
+    Returns
+    -------
+    str
+    """
     def at(i: int) -> str:
         return (f"{h['reward_mean'][i]:.3f} +- {h['reward_ci95'][i]:.3f} (v{h['versions'][i]}, mouth "
                 f"{h['mouth_error_mm'][i]:.1f} mm)")
@@ -317,7 +399,23 @@ def plot_learning_curve(rows: list[dict], batch_size: int, path: Path,
                         heldout: dict[str, Any] | None = None) -> Path:
     """The rewards of the acted episodes, their running mean over a batch and the model versions in use; below,
     with ``heldout``, the mean policy's held-out reward of each version with its 95 % band and the mouth error
-    (mm) on a second axis (PNG at ``path``)."""
+    (mm) on a second axis (PNG at ``path``).
+
+    Parameters
+    ----------
+    rows : list of dict
+        The episode rows.
+    batch_size : int
+        Rollouts per update.
+    path : Path
+        The PNG to write.
+    heldout : dict, optional
+        The held-out evaluation.
+
+    Returns
+    -------
+    Path
+    """
     from . import figures
 
     ok = [r for r in rows if r["status"] == "ok"]
@@ -360,7 +458,29 @@ def _plot_heldout(ax, h: dict[str, Any]) -> None:
 def write_report(rows: list[dict], versions: list[int], codes: dict[str, int], wall: float, out_dir: Path,
                  batch_size: int, heldout: dict[str, Any] | None = None) -> dict[str, Any]:
     """Figure (``learning_curve.png``), ``demo_summary.json`` and ``demo_summary.md`` in ``out_dir``; returns the
-    summary with ``figure`` and ``text`` (the printed lines)."""
+    summary with ``figure`` and ``text`` (the printed lines).
+
+    Parameters
+    ----------
+    rows : list of dict
+        The episode rows.
+    versions : list of int
+        Model versions announced.
+    codes : dict of str to int
+        Exit codes of the node processes.
+    wall : float
+        Seconds the demo took.
+    out_dir : Path
+        Output folder.
+    batch_size : int
+        Rollouts per update.
+    heldout : dict, optional
+        The held-out evaluation.
+
+    Returns
+    -------
+    dict
+    """
     out_dir = Path(out_dir)
     png = plot_learning_curve(rows, batch_size, out_dir / "learning_curve.png", heldout)
     summary = summarize(rows, versions, codes, wall, batch_size, heldout)

@@ -20,7 +20,20 @@ from ..model.drgmm import DrGmmModel
 
 def letter_rmse(model: DrGmmModel, demos: DemoSet) -> tuple[np.ndarray, list[int | None]]:
     """Per class k: RMSE of the conditioned mean (s = k) against the class's mean demo, relative to the
-    bounding-box diagonal of that mean demo; and the component selected for each class."""
+    bounding-box diagonal of that mean demo; and the component selected for each class.
+
+    Parameters
+    ----------
+    model : DrGmmModel
+        The fitted model.
+    demos : DemoSet
+        The letters.
+
+    Returns
+    -------
+    rmse : (n_classes,) array
+    components : list of int or None
+    """
     classes = np.unique(demos.contexts[:, 0])
     rmse, comps = [], []
     for s in classes:

@@ -134,7 +134,19 @@ def gmr_sample(model: DrGmmModel, S: np.ndarray, rng: np.random.Generator, unsup
 # ================================================================================================ C-REPS + CMA
 def quadratic_features(S: np.ndarray, centre: np.ndarray | None = None, scale: np.ndarray | None = None
                        ) -> np.ndarray:
-    """[1, z1, z2, z1^2, z1 z2, z2^2] of the standardised contexts z = (s - centre) / scale: (N, 6)."""
+    """[1, z1, z2, z1^2, z1 z2, z2^2] of the standardised contexts z = (s - centre) / scale: (N, 6).
+
+    Parameters
+    ----------
+    S : (N, 2) array
+        Contexts.
+    centre, scale : (2,) array, optional
+        Standardisation (default the contexts' mean and std).
+
+    Returns
+    -------
+    (N, 6) array
+    """
     S = np.atleast_2d(np.asarray(S, float))
     centre = S.mean(axis=0) if centre is None else centre
     scale = np.maximum(S.std(axis=0), 1e-12) if scale is None else scale
@@ -157,6 +169,17 @@ class CRepsCma:
        paths p_sigma (through C^-1/2) and p_c; sigma <- sigma exp(c_sigma / d_sigma (|p_sigma| / E|N(0, I)| - 1));
     4. C <- (1 - c_1 - c_mu) C + c_1 (p_c p_c^T + (1 - h_sigma) c_c (2 - c_c) C) + c_mu sum_i p_i y_i y_i^T with
        y_i = (omega_i - m_old(s_i)) / sigma (rank-mu around the old mean), the CMA-ES default rates for n and mu_eff.
+
+    Parameters
+    ----------
+    M : (n_feat, n) array
+        Initial mean map.
+    cov : (n, n) array
+        Initial covariance sigma^2 C.
+    epsilon : float
+        KL bound of C-REPS.
+    ridge : float
+        Ridge of the mean's least squares.
     """
 
     def __init__(self, M: np.ndarray, cov: np.ndarray, epsilon: float = EPSILON, ridge: float = 1e-8) -> None:
@@ -175,6 +198,17 @@ class CRepsCma:
 
     @staticmethod
     def features(S: np.ndarray) -> np.ndarray:
+        """phi(s) = [1, s] of each context.
+
+        Parameters
+        ----------
+        S : (N, n_s) array
+            Contexts.
+
+        Returns
+        -------
+        (N, 1 + n_s) array
+        """
         S = np.atleast_2d(np.asarray(S, float))
         return np.hstack([np.ones((len(S), 1)), S])
 
@@ -182,7 +216,23 @@ class CRepsCma:
     def from_demos(cls, contexts: np.ndarray, weights: np.ndarray, epsilon: float = EPSILON,
                    reg_covar: float = 1e-3) -> "CRepsCma":
         """Least-squares linear-Gaussian fit of the demonstrations' ProMP weights on phi(s); the residual covariance
-        regularised like the DR-GMM (reg_covar times each dimension's variance on the diagonal)."""
+        regularised like the DR-GMM (reg_covar times each dimension's variance on the diagonal).
+
+        Parameters
+        ----------
+        contexts : (N, n_s) array
+            The demonstrations' contexts.
+        weights : (N, n) array
+            Their ProMP weights.
+        epsilon : float
+            KL bound of C-REPS.
+        reg_covar : float
+            Relative diagonal regularisation.
+
+        Returns
+        -------
+        CRepsCma
+        """
         F = cls.features(contexts)
         M = np.linalg.lstsq(F, weights, rcond=None)[0]
         res = weights - F @ M
@@ -191,16 +241,57 @@ class CRepsCma:
 
     @property
     def cov(self) -> np.ndarray:
+        """The policy covariance sigma^2 C, (n, n)."""
         return self.sigma ** 2 * self.C
 
     def mean(self, S: np.ndarray) -> np.ndarray:
+        """The policy mean M^T phi(s) of each context.
+
+        Parameters
+        ----------
+        S : (N, n_s) array
+            Contexts.
+
+        Returns
+        -------
+        (N, n) array
+        """
         return self.features(S) @ self.M
 
     def sample(self, S: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """One omega ~ N(M^T phi(s), sigma^2 C) per context.
+
+        Parameters
+        ----------
+        S : (N, n_s) array
+            Contexts.
+        rng : Generator
+            Random source.
+
+        Returns
+        -------
+        (N, n) array
+        """
         L = np.linalg.cholesky(self.cov + 1e-12 * np.eye(self.n))
         return self.mean(S) + rng.standard_normal((len(S), self.n)) @ L.T
 
     def update(self, S: np.ndarray, W: np.ndarray, R: np.ndarray) -> dict[str, Any]:
+        """One policy update from N rollouts (steps 1-4 above).
+
+        Parameters
+        ----------
+        S : (N, n_s) array
+            Contexts.
+        W : (N, n) array
+            The sampled weights omega_i.
+        R : (N,) array
+            Their rewards.
+
+        Returns
+        -------
+        dict
+            The update's report (eta, KL, mu_eff, sigma, ...).
+        """
         S, W, R = np.atleast_2d(S), np.atleast_2d(W), np.asarray(R, float).reshape(-1)
         n = self.n
         rep = creps_weights(R, quadratic_features(S), self.epsilon)
@@ -300,7 +391,25 @@ def run_rwr_trial(model: DrGmmModel, task: PegTask, n_updates: int, n_samples: i
 def run_creps_trial(policy: CRepsCma, task: PegTask, n_updates: int, n_samples: int,
                     ctx_rng: np.random.Generator, pol_rng: np.random.Generator) -> dict[str, Any]:
     """Algorithm 1's loop with the C-REPS + CMA policy (updated in place): ``curve``, ``model``, ``terms``, ``kl``
-    as in :func:`run_rwr_trial`."""
+    as in :func:`run_rwr_trial`.
+
+    Parameters
+    ----------
+    policy : CRepsCma
+        The starting policy.
+    task : PegTask
+        The task.
+    n_updates : int
+        Policy updates.
+    n_samples : int
+        Rollouts per update.
+    ctx_rng, pol_rng : Generator
+        Random sources of the contexts and of the policy.
+
+    Returns
+    -------
+    dict
+    """
     curve = np.empty(n_updates + 1)
     kls = []
     for u in range(n_updates + 1):
@@ -333,7 +442,19 @@ def _run_one(job: tuple) -> tuple[Any, int, dict[str, Any], float]:
 
 # ================================================================================================ statistics
 def ci95(values: np.ndarray, axis: int = 0) -> np.ndarray:
-    """Half-width of the 95 % Student-t confidence interval of the mean over ``axis``."""
+    """Half-width of the 95 % Student-t confidence interval of the mean over ``axis``.
+
+    Parameters
+    ----------
+    values : array_like
+        The values.
+    axis : int
+        The trials' axis.
+
+    Returns
+    -------
+    array
+    """
     v = np.asarray(values, float)
     n = v.shape[axis]
     if n < 2:
@@ -343,7 +464,19 @@ def ci95(values: np.ndarray, axis: int = 0) -> np.ndarray:
 
 def updates_to_90(ours: np.ndarray, curve: np.ndarray) -> int | None:
     """First update index u with curve[u] >= r0 + 0.9 (rF - r0), r0 / rF the first / last value of ``ours``
-    (trial-mean curves); None if never reached or if ours did not improve."""
+    (trial-mean curves); None if never reached or if ours did not improve.
+
+    Parameters
+    ----------
+    ours : (n_updates + 1,) array
+        Trial-mean curve of ours.
+    curve : (n_updates + 1,) array
+        Trial-mean curve of a method.
+
+    Returns
+    -------
+    int or None
+    """
     r0, rf = float(ours[0]), float(ours[-1])
     if not rf > r0:
         return None
@@ -353,7 +486,19 @@ def updates_to_90(ours: np.ndarray, curve: np.ndarray) -> int | None:
 
 
 def ph_seed_study(n_seeds: int = 10, n_per_component: int = 20) -> list[dict[str, int]]:
-    """M_f and K found by Algorithm 2 on the demonstrations of task seeds 0..n_seeds-1 (for the summary)."""
+    """M_f and K found by Algorithm 2 on the demonstrations of task seeds 0..n_seeds-1 (for the summary).
+
+    Parameters
+    ----------
+    n_seeds : int
+        Task seeds.
+    n_per_component : int
+        Demonstrations per context component.
+
+    Returns
+    -------
+    list of dict
+    """
     out = []
     for sd in range(n_seeds):
         task = make_task(sd)
@@ -374,7 +519,25 @@ MODEL_SETTINGS = {"rwr_gmm_dr": {"rho": 0.98}, "rwr_dr": {"rho": 0.98, "n_compon
 
 def fit_model(name: str, task: PegTask, demos: DemoSet, seed: int = 0, **override: Any) -> DrGmmModel:
     """Algorithm 2 with the settings :data:`MODEL_SETTINGS` of ``name`` (``"all"`` latents = d N_f), updated by
-    ``override`` (e.g. n_components)."""
+    ``override`` (e.g. n_components).
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`MODEL_SETTINGS`.
+    task : PegTask
+        The task.
+    demos : DemoSet
+        The demonstrations.
+    seed : int
+        The model's seed.
+    **override : Any
+        Settings that replace the method's.
+
+    Returns
+    -------
+    DrGmmModel
+    """
     kw = dict(MODEL_SETTINGS[name], **override)
     if kw.get("n_latent") == "all":
         kw["n_latent"] = N_DOFS * task.n_basis
@@ -383,7 +546,22 @@ def fit_model(name: str, task: PegTask, demos: DemoSet, seed: int = 0, **overrid
 
 def build_initial_models(task: PegTask, demos: DemoSet, seed: int = 0) -> dict[str, Any]:
     """Algorithm 2 for the RWR methods and the least-squares initialisation of C-REPS (rwr_gmm_dr_pc starts from
-    ours, the same model)."""
+    ours, the same model).
+
+    Parameters
+    ----------
+    task : PegTask
+        The task.
+    demos : DemoSet
+        The demonstrations.
+    seed : int
+        The models' seed.
+
+    Returns
+    -------
+    dict
+        Method -> initial model.
+    """
     ours, unimodal, full = (fit_model(m, task, demos, seed) for m in ("rwr_gmm_dr", "rwr_dr", "rwr_gmm"))
     W = ProMP(n_basis=task.n_basis).fit(demos.trajectories).weights_
     creps = CRepsCma.from_demos(demos.contexts, W)
@@ -394,7 +572,29 @@ def run(out_dir: str | os.PathLike, quick: bool = False, seed: int = 0, n_worker
         epsilon: float = EPSILON, progress: bool = True, study: str | None = None) -> dict[str, Any]:
     """The whole experiment; writes fig6_learning_curves.png, fig7_final_trajectories.png, results.json,
     curves.npz (per-trial curves) and summary.md into ``out_dir``; returns the results.json dict.
-    ``study``: None, or ``"dr"`` to run the DR study too (results.json key ``dr_study``)."""
+    ``study``: None, or ``"dr"`` to run the DR study too (results.json key ``dr_study``).
+
+    Parameters
+    ----------
+    out_dir : str or PathLike
+        Output folder.
+    quick : bool
+        A smaller run.
+    seed : int
+        The task's and the trials' seed.
+    n_workers : int
+        Worker processes.
+    epsilon : float
+        REPS's KL bound.
+    progress : bool
+        Print progress.
+    study : {None, "dr"}
+        Also run the DR study.
+
+    Returns
+    -------
+    dict
+    """
     if study not in (None, "dr"):
         raise DrgmmInputError(f"unknown peg study {study!r} (the one study is 'dr')")
     t_start = time.perf_counter()
@@ -437,6 +637,15 @@ def run_jobs(jobs: list[tuple], n_workers: int, progress: bool = True
     """Every (key, method, trial, ...) job (:func:`_run_one`), on ``n_workers`` processes (one BLAS thread each) or
     in this process.
 
+    Parameters
+    ----------
+    jobs : list of tuple
+        The jobs.
+    n_workers : int
+        Worker processes (<= 1: this process).
+    progress : bool
+        Print progress.
+
     Returns
     -------
     results : dict
@@ -471,7 +680,19 @@ def run_jobs(jobs: list[tuple], n_workers: int, progress: bool = True
 def method_statistics(curves: dict[str, np.ndarray], results: dict[str, dict[int, dict]]
                       ) -> dict[str, dict[str, Any]]:
     """results.json's ``methods``: per method the final mean and CI, updates_to_90, the trial-mean curve (from the
-    per-trial curves, method -> (n_trials, n_updates + 1)) and ``starved_components`` (from the trial results)."""
+    per-trial curves, method -> (n_trials, n_updates + 1)) and ``starved_components`` (from the trial results).
+
+    Parameters
+    ----------
+    curves : dict of str to array
+        Per-trial curves.
+    results : dict
+        Per-trial results.
+
+    Returns
+    -------
+    dict
+    """
     mean_curves = {m: curves[m].mean(axis=0) for m in METHODS}
     return {m: {"final_mean": float(mean_curves[m][-1]),
                 "final_ci": float(ci95(curves[m][:, -1])),
@@ -482,7 +703,17 @@ def method_statistics(curves: dict[str, np.ndarray], results: dict[str, dict[int
 
 def starved_components(trials: dict[int, dict]) -> dict[str, Any] | None:
     """Components whose final mixing weight is below :data:`STARVED`: ``per_trial`` counts, their ``total`` and
-    ``mean``, and ``n_components`` (K of each trial's model); None for a method without a mixture (C-REPS)."""
+    ``mean``, and ``n_components`` (K of each trial's model); None for a method without a mixture (C-REPS).
+
+    Parameters
+    ----------
+    trials : dict of int to dict
+        One method's trial results.
+
+    Returns
+    -------
+    dict or None
+    """
     if any("final_weights" not in r for r in trials.values()):
         return None
     w = [np.asarray(trials[tr]["final_weights"]) for tr in sorted(trials)]
@@ -511,6 +742,21 @@ def run_dr_study(task: PegTask, seed: int, cfg: dict, levels: tuple = STUDY_LEVE
     demonstrations drawn as in the experiment (generator ``[seed, 0]``), the three arms :data:`STUDY_ARMS` fitted
     by Algorithm 2 with K = :data:`STUDY_K` and run by Algorithm 1 with the experiment's ``cfg``, contexts and
     seeds.
+
+    Parameters
+    ----------
+    task : PegTask
+        The task.
+    seed : int
+        The seed.
+    cfg : dict
+        The experiment's settings.
+    levels : tuple of float
+        Out-of-subspace variance levels.
+    n_workers : int
+        Worker processes.
+    progress : bool
+        Print progress.
 
     Returns
     -------
@@ -551,7 +797,19 @@ def _outside_span(W: np.ndarray, omega: np.ndarray) -> float:
 
 def own_updates_to_90(curve: np.ndarray, tail: int = 5) -> int | None:
     """First u with curve[u] >= c0 + 0.9 (cF - c0), c0 = curve[0], cF = the mean of the last ``tail`` points (one
-    trial's own gain); None when the curve did not improve."""
+    trial's own gain); None when the curve did not improve.
+
+    Parameters
+    ----------
+    curve : (n_updates + 1,) array
+        One trial's curve.
+    tail : int
+        Points averaged for the final value.
+
+    Returns
+    -------
+    int or None
+    """
     c = np.asarray(curve, float)
     c0, cf = c[0], c[-min(tail, len(c) - 1):].mean()
     if not cf > c0:
@@ -568,7 +826,19 @@ def _mean_ci(v: list | np.ndarray) -> dict[str, Any]:
 def study_statistics(curves: dict[str, np.ndarray], results: dict[str, dict[int, dict]]) -> dict[str, Any]:
     """One level of the DR study: per arm the initial and final reward, the per-trial updates to 90 % of its own
     gain and the mean reward over updates 1..n (mean, 95 % CI, n), and starved components; per DR arm the paired
-    (by trial) differences to no DR and a verdict on "DR learns faster" (fewer updates to 90 %, CI excluding 0)."""
+    (by trial) differences to no DR and a verdict on "DR learns faster" (fewer updates to 90 %, CI excluding 0).
+
+    Parameters
+    ----------
+    curves : dict of str to array
+        Per-trial curves of each arm.
+    results : dict
+        Per-trial results of each arm.
+
+    Returns
+    -------
+    dict
+    """
     arms = {}
     u90 = {a: [own_updates_to_90(c) for c in curves[a]] for a in curves}
     for a, c in curves.items():
@@ -599,7 +869,21 @@ def _verdict(d: dict[str, Any], negative_is_better: bool = False) -> str:
 def plot_learning_curves(curves: dict[str, np.ndarray], path: Path, cfg: dict) -> Path:
     """Fig. 6: per method the trial-mean reward over the policy updates with its 95 % CI band (``curves``: method
     -> (n_trials, n_updates + 1); ``cfg``: the run's settings, for ``n_samples`` and ``n_trials``). Returns the
-    written PNG's path."""
+    written PNG's path.
+
+    Parameters
+    ----------
+    curves : dict of str to array
+        Per-trial curves.
+    path : Path
+        The PNG to write.
+    cfg : dict
+        The run's settings.
+
+    Returns
+    -------
+    Path
+    """
     from . import figures
 
     fig = figures.new_figure(figsize=(8, 5))
@@ -622,7 +906,21 @@ def plot_learning_curves(curves: dict[str, np.ndarray], path: Path, cfg: dict) -
 def plot_dr_study(st: dict, curves: dict, path: Path) -> Path:
     """The DR study: final reward, updates to 90 % of the own gain and the paired mean difference to no DR over
     all updates, each against the measured out-of-subspace variance (mean and 95 % CI per arm), and the learning
-    curves at the largest level. Returns the written PNG's path."""
+    curves at the largest level. Returns the written PNG's path.
+
+    Parameters
+    ----------
+    st : dict
+        The study's statistics.
+    curves : dict
+        Per-level, per-arm curves.
+    path : Path
+        The PNG to write.
+
+    Returns
+    -------
+    Path
+    """
     from . import figures
 
     fig = figures.new_figure(figsize=(15, 4.2))
@@ -663,7 +961,27 @@ def plot_final_trajectories(model: DrGmmModel, task: PegTask, path: Path, seed: 
     """Conditioned-mean trajectories of the final model of ours (trial 0) for contexts drawn from each context
     component, coloured by the GMM component selected (largest h_k(s)); the peg (thick segment) along the arrival
     direction at the end point, the hole axis u(s2) (thin black) at the goal, the goal semicircle dashed (Fig. 7).
-    Returns the written PNG's path."""
+    Returns the written PNG's path.
+
+    Parameters
+    ----------
+    model : DrGmmModel
+        The final model.
+    task : PegTask
+        The task.
+    path : Path
+        The PNG to write.
+    seed : int
+        Seed of the contexts.
+    per_component : int
+        Contexts per context component.
+    peg_length : float
+        Length of the drawn peg.
+
+    Returns
+    -------
+    Path
+    """
     from matplotlib import colormaps
 
     from . import figures
@@ -724,7 +1042,19 @@ class RunRecord:
     """What ``summary.md`` is written from: the results.json dict ``res``, the per-trial ``curves`` (method ->
     (n_trials, n_updates + 1)), the per-trial ``results`` (method -> trial -> dict of the trial runner), the initial
     models ``starts``, the demonstrations, the task, the PH ``study`` over task seeds, the configuration, the
-    per-trial seconds, the number of worker processes and the figure paths."""
+    per-trial seconds, the number of worker processes and the figure paths.
+
+    Attributes
+    ----------
+    res, curves, results, starts : dict
+    demos : DemoSet
+    task : PegTask
+    study : list
+    cfg : dict
+    job_seconds : list of float
+    n_workers : int
+    figs : list of Path
+    """
 
     res: dict
     curves: dict
@@ -740,7 +1070,19 @@ class RunRecord:
 
 
 def write_summary(path: Path, rec: RunRecord) -> Path:
-    """summary.md: the model, the settings, the results table (Fig. 6), the mixture health and the paper's claims."""
+    """summary.md: the model, the settings, the results table (Fig. 6), the mixture health and the paper's claims.
+
+    Parameters
+    ----------
+    path : Path
+        The file to write.
+    rec : RunRecord
+        The run.
+
+    Returns
+    -------
+    Path
+    """
     outside = _variance_outside(rec)
     lines = ["# Peg insertion in a movable hole (paper Sec. V-C, Figs. 6-7)", "", _run_line(rec), ""]
     lines += _model_section(rec, outside) + _settings_section(rec) + _results_table(rec) + _mixture_health(rec)
@@ -950,6 +1292,18 @@ def _claims(ms: dict, curves: dict, outside: float, m_dr: int, m_full: int, n_s:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Command line: run the peg experiment.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Arguments (default sys.argv).
+
+    Returns
+    -------
+    int
+        Exit status.
+    """
     ap = argparse.ArgumentParser(description="peg-insertion experiment (paper Sec. V-C, Figs. 6-7)")
     ap.add_argument("--out", default="build/peg")
     ap.add_argument("--quick", action="store_true", help="2 trials x 15 updates x 50 samples")

@@ -44,24 +44,55 @@ MISTAUGHT_OFFSET = (0.04, 0.0, 0.0)
 
 
 def build_letters() -> DrGmmModel:
+    """The shipped letters model: Algorithm 2 on the 2Dletters data.
+
+    Returns
+    -------
+    DrGmmModel
+    """
     from .datasets import load_letters
 
     return DrGmmModel(n_basis=10, rho=0.98, seed=0).fit(load_letters())
 
 
 def build_feeding() -> DrGmmModel:
+    """The shipped feeding model: Algorithm 2 on 20 simulated demonstrations (seed 0).
+
+    Returns
+    -------
+    DrGmmModel
+    """
     from .feeding import RHO, make_feeding_demos
 
     return DrGmmModel(n_basis=15, rho=RHO, seed=0).fit(make_feeding_demos(20, seed=0))
 
 
 def build_feeding_mistaught() -> DrGmmModel:
+    """The feeding model of a teacher whose mouth point is off by :data:`MISTAUGHT_OFFSET` (what learning corrects).
+
+    Returns
+    -------
+    DrGmmModel
+    """
     from .feeding import RHO, make_feeding_demos
 
     return DrGmmModel(n_basis=15, rho=RHO, seed=0).fit(make_feeding_demos(20, seed=0, mouth_offset=MISTAUGHT_OFFSET))
 
 
 def build_peg(n_updates: int = 100, n_samples: int = 100) -> DrGmmModel:
+    """The shipped peg model: trial 0 of ours in the peg experiment, after ``n_updates`` updates.
+
+    Parameters
+    ----------
+    n_updates : int
+        Policy updates.
+    n_samples : int
+        Rollouts per update.
+
+    Returns
+    -------
+    DrGmmModel
+    """
     import numpy as np
 
     from . import peg
@@ -79,6 +110,13 @@ BUILDERS: dict[str, Callable[[], DrGmmModel]] = {"letters": build_letters, "feed
 
 def path_of(name: str, directory: Path = MODELS_DIR) -> Path:
     """The file of shipped model ``name`` (one of :data:`NAMES`) in ``directory`` (default :data:`MODELS_DIR`).
+
+    Parameters
+    ----------
+    name : str
+        The model's name.
+    directory : Path
+        The models' folder.
 
     Returns
     -------

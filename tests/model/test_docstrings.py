@@ -25,14 +25,6 @@ import drgmm_core  # noqa: E402
 
 #: to do: modules whose docstrings are not written yet (each leaves this list when it passes)
 PENDING: set[str] = {
-    "drgmm_core.cli",
-    "drgmm_core.experiments.datasets",
-    "drgmm_core.experiments.feeding",
-    "drgmm_core.experiments.figures",
-    "drgmm_core.experiments.learning_demo",
-    "drgmm_core.experiments.letters",
-    "drgmm_core.experiments.peg",
-    "drgmm_core.experiments.shipped",
     "drgmm_core.robot.urdf",
 }
 
