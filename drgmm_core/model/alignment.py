@@ -310,14 +310,11 @@ class TimeAlignment:
 
     Notes
     -----
-    The defaults were measured on the feeding demonstrations (taught by ``drgmm teach-sim`` at seed 0, by its
-    teacher's timing and ``drgmm_core.robot.teaching.demonstration`` without ROS at seeds 1 and 2, and the
-    experiment's generated ones; ``drgmm fit --n-basis 15 --rho 0.998``, plate hits of 50 new scenes x 2 foods):
-    ``velocity_share`` 0.5 and ``slope_penalty`` 1 reached the plate in 0.99-1.00 of them on every set (0.92-1.00
-    without alignment); pose features alone (``velocity_share`` 0) chased the places of other scenes (0.80-0.96),
-    a penalty of 0.05 let the maps change by up to 0.3 in phase from round to round. For exact time-warped copies
-    of one motion, pose features and no penalty recover the warps to within a sample of the DTW grid (the phase
-    velocity of a warped copy scales with the warp's slope).
+    The defaults (``velocity_share`` 0.5, ``slope_penalty`` 1) were chosen on the feeding demonstrations; the
+    measurements behind them are in docs/core_figures.md. Pose features alone (``velocity_share`` 0) chase the
+    places of other scenes; with no penalty the maps can change much from round to round. For exact time-warped
+    copies of one motion, pose features and no penalty recover the warps (the phase velocity of a warped copy
+    scales with the warp's slope).
     """
 
     def __init__(self, n_steps: int | None = None, max_iter: int = 10, tol: float = 5e-3, max_step: int = 2,

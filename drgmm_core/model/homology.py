@@ -266,7 +266,7 @@ def _replay(n_points: int, edges: np.ndarray, min_cluster_size: int, end: float,
 
 
 CONTEXT_WEIGHTS = (1.0, 3.0, 10.0, 30.0)
-MAX_BALANCE_STEPS = 5  # re-weightings of step 5 (measured: at most 3 on the study sets, docs/homology.md)
+MAX_BALANCE_STEPS = 5  # re-weightings of step 5 (docs/homology.md: how many the study sets needed)
 
 
 def noise_floor(edges: np.ndarray) -> float:

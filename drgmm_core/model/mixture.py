@@ -39,9 +39,9 @@ def regularisation_vector(reg: float | np.ndarray, dim: int) -> np.ndarray:
 
 
 def _logsumexp_rows(a: np.ndarray) -> np.ndarray:
-    """log sum_k exp(a_ik) of every row, keepdims; plain numpy (scipy's logsumexp costs ~80 us per call,
-    most of a cached GMR call; see docs/performance.md). A row of only -inf gives -inf, as scipy does."""
-    if len(a) <= 16:  # few rows: one ufunc reduction has the least overhead (~1 us)
+    """log sum_k exp(a_ik) of every row, keepdims; plain numpy (scipy's logsumexp has a per-call overhead that
+    dominates a cached GMR call: docs/core_figures.md). A row of only -inf gives -inf, as scipy does."""
+    if len(a) <= 16:  # few rows: one ufunc reduction has the least overhead
         return np.logaddexp.reduce(a, axis=1, keepdims=True)
     m = a.max(axis=1, keepdims=True)  # many rows: shift by the max, 3x cheaper per element than logaddexp
     finite = np.isfinite(m)
@@ -584,7 +584,7 @@ class GMM:
         r = self.condition_batch(indices, np.asarray(values, float).reshape(1, -1))
         out = GMM(reg_covar=self.reg_covar, max_iter=self.max_iter, tol=self.tol, random_state=self.random_state)
         # the conditional parameters come checked and factored from the cached conditioner: no second validation
-        # and Cholesky (two thirds of a call's time)
+        # and Cholesky (most of a call's time otherwise)
         out.weights, out.means = np.exp(r["log_h"][0]), r["means"][0]
         out.covariances, out._chols = r["covariances"].view(), r["chols"].view()
         out.covariances.flags.writeable = out._chols.flags.writeable = False  # views of the cache: read only

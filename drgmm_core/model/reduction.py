@@ -178,7 +178,7 @@ class DRProMP:
     def _residual_scatter(stats: dict[str, np.ndarray], Wm: np.ndarray, d_j: np.ndarray) -> np.ndarray:
         """sum_j d_j sum_t (y_t - Phi_t^T W_j)(y_t - Phi_t^T W_j)^T from the statistics; Wm (N_d, N_f, d)."""
         YtPW = np.einsum("nfa,nfb->nab", stats["PhiTY"], Wm)
-        WGW = np.swapaxes(Wm, 1, 2) @ (stats["G"] @ Wm)  # W^T G W (matmul: 3-operand einsum is ~15x slower)
+        WGW = np.swapaxes(Wm, 1, 2) @ (stats["G"] @ Wm)  # W^T G W (matmul: a 3-operand einsum is much slower)
         E = stats["YTY"] - YtPW - np.swapaxes(YtPW, 1, 2) + WGW
         return np.einsum("n,nab->ab", d_j, E)
 

@@ -117,7 +117,7 @@ def sample_interpolant(times, positions, velocities, accelerations, t) -> tuple[
 
 def quintic_segment(duration: float, start, end, elapsed: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`sample_interpolant` on one segment at one time, for a control loop: the same quintic (the same
-    Hermite data and basis), without the general path's checks and batching (about a tenth of its time):
+    Hermite data and basis), without the general path's checks and batching (cheaper: docs/core_figures.md):
     :func:`quintic_at` of :func:`quintic_coefficients` (their parameters), ``elapsed`` s after ``start``
     (clamped to [0, duration]).
 

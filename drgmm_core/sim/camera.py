@@ -7,8 +7,9 @@ sequence. The plate tags' yaws (and, when the simulator plays the user, the food
 generator ``default_rng([seed, 2])``; the sensor noise from a third, ``default_rng([seed, 1])``.
 
 Noise: one standard normal field a little larger than the image (:class:`NoiseBank`) is drawn once; each frame adds
-a random window of it, with a random sign, times the noise level, to the clean rendering (blur included). Rendering
-the scene costs ~100 ms; a frame ~3 ms (plus ~5 ms with JPEG compression, applied to each frame after the noise).
+a random window of it, with a random sign, times the noise level, to the clean rendering (blur included), so a frame
+costs far less than rendering the scene (docs/core_figures.md); JPEG compression is applied to each frame after the
+noise.
 
 Frames: the scene is laid out in the simulated arm's base frame (:data:`SIM_BASE_FRAME`, the Panda's root link);
 the camera's pose ``Camera.T_table_cam`` is that of its optical frame (:data:`SIM_CAMERA_FRAME`, REP 103's optical

@@ -18,11 +18,11 @@ smooth jitter Phi N(0, 0.01^2 I) of the 20 ProMP weights (demonstrator variabili
 the full weight space is not degenerate for the no-DR baselines) and N(0, 0.003^2) observation noise per sample. The
 offsets alternate in sign, (-0.25, +0.25, -0.25, +0.25): neighbouring actions bulge to opposite sides, so the four
 actions differ in shape as well as in goal region. The demonstrations are deliberately imperfect: their ProMP
-reconstructions miss the goal by 0.066 on average and arrive 0.70 rad (40 deg) off the hole axis (reward -1.41).
+reconstructions miss the goal and arrive off the hole axis (docs/core_figures.md gives by how much).
 
 Variance outside the demonstrated family. The quadratic family (a via and an end point, 2-D each) spans a
-``FAMILY_DIM`` = 4-D subspace of the 20 ProMP weights; the default jitter leaves 0.29 % of the weights' centred
-variance outside their dominant 4-D principal subspace (``variance_outside``). Noisy kinesthetic data have far more:
+``FAMILY_DIM`` = 4-D subspace of the 20 ProMP weights; the default jitter leaves a small fraction of the weights'
+centred variance outside their dominant 4-D principal subspace (``variance_outside``; docs/core_figures.md). Noisy kinesthetic data have far more:
 ``with_outside_variance(task, fraction)`` returns the task whose jitter std gives about that fraction (the
 DR study of :mod:`drgmm_core.experiments.peg`; the fraction reached is measured on the demonstrations drawn).
 
@@ -35,7 +35,7 @@ Reward (``peg_rewards``; all terms >= 0, reward = minus their weighted sum, larg
 with W_GOAL = 10, W_ANGLE = 1, W_ACC = 0.01, and v_end = y(1) - y(1 - 0.05) the mean velocity over the last 5 % of
 the phase (the last 5 samples), the peg's arrival direction. With these weights a 0.1 end-point error costs as
 much as a 1 rad (57 deg) arrival error; a straight constant-speed path (y'' = 0) pays nothing for acceleration, a
-demonstration (mean ||y''||^2 = 5.2) pays 0.05: the term only keeps the paths smooth.
+demonstration little (docs/core_figures.md): the term only keeps the paths smooth.
 """
 
 from __future__ import annotations

@@ -2,7 +2,8 @@
 
 Rendering (:func:`render`): tags (:class:`TagPlacement`, e.g. ``flat_tag``, ``facing_tag``) and flat shapes
 (:class:`Shape`) seen by a :class:`~drgmm_core.robot.vision.camera.Camera`. Rendering samples every tag's area (no
-aliased edges), so the corners a detector finds are the projected ones to ~0.05 px. What a scene looks like (which
+aliased edges), so the corners a detector finds are the projected ones (to a small fraction of a pixel:
+docs/core_figures.md). What a scene looks like (which
 tags, where, which shapes) belongs to the task that renders it (the feeding world:
 :mod:`drgmm_core.tasks.feeding.tags`).
 
@@ -309,8 +310,8 @@ def light_field(height: int, width: int, strength: float, angle: float = 0.0) ->
 
 def lens_maps(camera: Camera, step: int = 16) -> tuple[np.ndarray, np.ndarray]:
     """``camera.ideal_pixel_maps`` (the ideal pixel of every image pixel), computed on a grid every ``step``
-    pixels (undistorted exactly) and interpolated by a bicubic spline: within 1e-3 px of the exact maps for the
-    mild distortions of real lenses, in about a tenth of the time.
+    pixels (undistorted exactly) and interpolated by a bicubic spline: close to the exact maps for the mild
+    distortions of real lenses, and cheaper (docs/core_figures.md gives both).
 
     Parameters
     ----------

@@ -11,9 +11,9 @@ Panda IK, see the tests):
 * plates: x in [0.35, 0.60], y in [-0.30, 0.30], centres at least ``MIN_PLATE_SEPARATION`` = 0.22 m apart;
 * head (mouth): x in [0.70, 0.85], y in [-0.30, 0.30], at least ``MIN_HEAD_CLEARANCE`` = 0.20 m from each plate.
 
-(Measured with the IK on the box corners: at |y| = 0.35 and x = 0.6 the apple stab is at the edge of the Panda's
-reach, and a plate at x < 0.35 brings the spoon over the robot's own base; about 2 % of random draws inside these
-ranges still need a redraw of the variability, and a layout without any feasible demonstration is redrawn.)
+(The ranges keep the demonstrations within the Panda's reach and the spoon off the robot's own base; how they were
+chosen is in docs/core_figures.md. A draw that still needs it redraws the variability, and a layout without any
+feasible demonstration is redrawn.)
 
 The food lies at ``FOOD_HEIGHT`` above the table at the plate centre: 0.02 m (soup), 0.03 m (apple pieces).
 
