@@ -436,15 +436,17 @@ def test_negative_numbers_are_read_as_values():
 
 
 def test_no_private_argparse_api():
-    for path in (REPO / "drgmm_core" / "cli.py", REPO / "drgmm_ros" / "cli.py"):
+    paths = [REPO / "drgmm_core" / "cli.py", *sorted((REPO / "drgmm_ros" / "cli").glob("*.py"))]
+    assert REPO / "drgmm_ros" / "cli" / "bag.py" in paths  # the ROS tools' modules are read
+    for path in paths:
         text = path.read_text()
         assert not re.search(r"argparse\._|\._actions\b|\._option_string_actions|\._get_", text), path
 
 
 def test_cli_error_is_a_drgmm_error():
     from drgmm_core.errors import DrgmmError
-    from drgmm_ros.cli import CliError, _error_line
+    from drgmm_ros.cli import CliError, error_line
 
     assert issubclass(CliError, DrgmmError)
-    assert _error_line(CliError("no subscriber on /x within 1 s\nmore")) == "no subscriber on /x within 1 s"
-    assert _error_line(RuntimeError("rcl failed")) == "RuntimeError: rcl failed"
+    assert error_line(CliError("no subscriber on /x within 1 s\nmore")) == "no subscriber on /x within 1 s"
+    assert error_line(RuntimeError("rcl failed")) == "RuntimeError: rcl failed"

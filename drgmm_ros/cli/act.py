@@ -1,0 +1,186 @@
+"""``drgmm act``: one ``drgmm_interfaces/action/Act`` goal to a policy node, its feedback and result printed."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from typing import Any, Sequence
+
+from drgmm_core.errors import DrgmmError
+
+from .common import ACTED, DEFAULT_POLICY_NODE, NO_ACTION, CliError, Ros, add_namespace, context_values
+
+
+def add_parser(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--context", default="", metavar="V,...",
+                   help="the context values, comma-separated (default none: the policy's latest context)")
+    p.add_argument("--names", default="", metavar="N,...", help="comma-separated names of the values (default "
+                   "none: the model's order)")
+    p.add_argument("--mode", choices=("mean", "sample"), default="", help="default: the node's mode parameter")
+    p.add_argument("--dry-run", action="store_true", help="plan only: nothing is sent to the arm")
+    p.add_argument("--node", default=DEFAULT_POLICY_NODE,
+                   help="the policy node; its action is <node>/act, resolved in the namespace (default "
+                        f"{DEFAULT_POLICY_NODE})")
+    p.add_argument("--wait", type=float, default=10.0, help="deadline in seconds for the action server to appear, "
+                   "and then for it to accept or reject the goal (unanswered: the goal is canceled by its id)")
+    p.add_argument("--timeout", type=float, default=None,
+                   help="give up (and cancel the goal) after S seconds without a result (default: wait)")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object: the result, its trajectory and the feedback received")
+    add_namespace(p)
+    p.set_defaults(func=cmd_act)
+
+
+def _act_context(a: argparse.Namespace) -> tuple[list[float], list[str]]:
+    """The goal's context values and names from ``--context`` / ``--names`` (both empty: the latest context)."""
+    values = context_values([a.context]) if a.context.strip() else []
+    names = [n.strip() for n in a.names.split(",")] if a.names.strip() else []
+    if names and len(names) != len(values):
+        raise CliError(f"--names has {len(names)} names for {len(values)} values" if values else
+                       "--names needs --context (the values they name)")
+    if not (math.isfinite(a.wait) and a.wait > 0):
+        raise CliError(f"--wait must be > 0 s, got {a.wait}")
+    if a.timeout is not None and not (math.isfinite(a.timeout) and a.timeout > 0):
+        raise CliError(f"--timeout must be > 0 s, got {a.timeout}")
+    return values, names
+
+
+def _act_interface() -> Any:
+    try:
+        from drgmm_interfaces.action import Act
+    except ImportError:
+        from ..conversions import INTERFACES_MISSING
+
+        raise CliError(INTERFACES_MISSING) from None
+    return Act
+
+
+def cmd_act(a: argparse.Namespace) -> int:
+    """``drgmm act``: one Act goal to ``<node>/act``; prints the feedback and the result.
+
+    Returns
+    -------
+    int
+        :data:`ACTED` (0) when the policy acted, :data:`NO_ACTION` (1) when it answered with no action or refused
+        the goal; a CliError (exit 2) when no server answers in time.
+    """
+    values, names = _act_context(a)
+    Act = _act_interface()
+    with Ros(a.ros_args, "act", a.namespace) as ros:
+        from rclpy.action import ActionClient
+
+        from drgmm_core.robot.acting import ActGoal
+        from drgmm_core.robot.context import Context
+
+        from .. import conversions as conv
+        from .. import goal_ids
+
+        name = ros.resolve(f"{a.node.strip().rstrip('/') or DEFAULT_POLICY_NODE}/act")
+        client = ActionClient(ros.node, Act, name)
+        canceller = goal_ids.cancel_client(ros.node, name)
+        ros.wait_for(client.server_is_ready, a.wait, f"no Act server at {name} (is the policy node running and "
+                     "active?)")
+        now = ros.node.get_clock().now().nanoseconds * 1e-9 if values else 0.0  # given now, on the command line
+        goal = conv.act_goal_to_msg(ActGoal(Context(values, tuple(names), now), a.mode, not a.dry_run))
+        feedback: list[tuple[str, float]] = []
+
+        def on_feedback(msg: Any) -> None:
+            try:
+                fb = conv.act_feedback_from_msg(msg.feedback)
+            except DrgmmError as exc:  # a server that is not ours: say it, keep waiting for the result
+                print(f"drgmm: warning: {exc}", file=sys.stderr, flush=True)
+                return
+            feedback.append((fb.stage, fb.progress))
+            if not a.json:
+                print(f"feedback: {fb.stage} {100 * fb.progress:.0f} %", flush=True)
+
+        goal_id = goal_ids.new_goal_id()
+        sent = client.send_goal_async(goal, feedback_callback=on_feedback, goal_uuid=goal_id)
+        end = time.monotonic() + a.wait
+        while not sent.done():  # even after a Ctrl-C: an accepted goal must be known, to be canceled
+            if time.monotonic() >= end:  # its acceptance may have been lost: cancel it by its id
+                answer = goal_ids.cancel_by_id(canceller, goal_id)
+                stop = time.monotonic() + 2.0
+                while not answer.done() and time.monotonic() < stop:
+                    ros.spin(0.05)
+                raise CliError(f"no answer to the goal from {name} within {a.wait:g} s; asked it to cancel that "
+                               f"goal ({goal_ids.goal_id_hex(goal_id)}) in case it was accepted")
+            ros.spin(0.05)
+        handle = sent.result()
+        if not handle.accepted:
+            _print_act(None, "rejected", feedback, a.json, f"goal rejected by {name} (another goal is running, or "
+                       "the node is not active)")
+            return NO_ACTION
+        if not a.json:
+            print(f"goal accepted by {name}" + (" (plan only)" if a.dry_run else ""), flush=True)
+        wrapped = _act_result(ros, handle, a.timeout, name)
+        result = conv.act_result_from_msg(wrapped.result)
+        _print_act(result, _GOAL_STATUS.get(wrapped.status, str(wrapped.status)), feedback, a.json)
+        return ACTED if result.acted else NO_ACTION
+
+
+#: seconds ``drgmm act`` keeps taking feedback after the result arrived (the feedback sent before it)
+FEEDBACK_DRAIN = 0.2
+#: action_msgs/GoalStatus codes of a finished goal
+_GOAL_STATUS = {4: "succeeded", 5: "canceled", 6: "aborted"}
+
+
+def _act_result(ros: Ros, handle: Any, timeout: float | None, name: str) -> Any:
+    """Wait for the goal's result; on Ctrl-C or after ``timeout`` s cancel the goal first (bounded wait)."""
+    future = handle.get_result_async()
+    end = None if timeout is None else time.monotonic() + timeout
+    while not future.done():
+        if ros.stopped or (end is not None and time.monotonic() >= end):
+            cancel = handle.cancel_goal_async()
+            stop = time.monotonic() + 5.0
+            while not (cancel.done() and future.done()) and time.monotonic() < stop:
+                ros.spin(0.05)
+            if ros.stopped:
+                raise KeyboardInterrupt
+            raise CliError(f"no result from {name} within {timeout:g} s: the goal was canceled")
+        ros.spin(0.05)
+    # the result comes by a service response, the feedback on a topic: feedback the server sent before its result
+    # may still be in flight (or unprocessed) when the result is taken; it is taken too before the goal is printed
+    ros.sleep_until(time.monotonic() + FEEDBACK_DRAIN, spin=True)
+    return future.result()
+
+
+def _trajectory_json(traj: Any) -> dict[str, Any] | None:
+    """A :class:`drgmm_core.robot.trajectory.Trajectory` as JSON lists (None for none)."""
+    if traj is None:
+        return None
+    return {"joint_names": list(traj.joint_names), "times": [float(t) for t in traj.times],
+            "positions": traj.positions.tolist(), "velocities": traj.velocities.tolist()}
+
+
+def _print_act(result: Any, status: str, feedback: Sequence[tuple[str, float]], as_json: bool,
+               text: str = "") -> None:
+    """The outcome of a goal (a :class:`drgmm_core.robot.acting.ActResult`, None when the goal was rejected): one
+    JSON object, or lines for a person."""
+    if as_json:
+        out: dict[str, Any] = {"accepted": result is not None, "status": status, "acted": False,
+                               "reason": "rejected" if result is None else result.reason, "message": text}
+        if result is not None:
+            out.update({k: getattr(result, k) for k in ("acted", "message", "rollout_id", "component",
+                                                        "controller_error_code", "controller_error_string")})
+            out["trajectory"] = _trajectory_json(result.trajectory)
+        out["feedback"] = [{"stage": s, "progress": p} for s, p in feedback]
+        print(json.dumps(out), flush=True)
+        return
+    if result is None:
+        print(text, flush=True)
+        return
+    traj = result.trajectory
+    if result.acted:
+        points, span = (0, 0.0) if traj is None else (len(traj.times), float(traj.times[-1]))
+        print(f"acted: rollout {result.rollout_id}, component {result.component}, {points} points over "
+              f"{span:.3g} s" + (f"; {result.message}" if result.message else ""), flush=True)
+    else:
+        print(f"no action ({result.reason or status}): {result.message}", flush=True)
+    if result.controller_error_code or result.controller_error_string:
+        print(f"controller: {result.controller_error_code} {result.controller_error_string}".rstrip(), flush=True)
+    if status != "succeeded":
+        print(f"goal {status}", flush=True)

@@ -1,0 +1,171 @@
+"""What the ROS tools of ``drgmm`` share: the error type, the default names, the ROS participant (rclpy, one node,
+signals turned into a stop request, a bounded teardown) and the argument helpers."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import signal
+import threading
+import time
+from typing import Any, Callable, Sequence
+
+from drgmm_core.errors import DrgmmError
+
+DEFAULT_CONTEXT_TOPIC = "drgmm/context"
+DEFAULT_POLICY_NODE = "policy_node"
+#: exit statuses of ``drgmm act``: the policy acted; it answered with no action (or refused the goal); errors are 2
+ACTED, NO_ACTION = 0, 1
+
+
+class CliError(DrgmmError):
+    """An error of a ROS tool (a bad argument, nothing received within a deadline): one line, exit status 2."""
+
+
+def add_namespace(p: argparse.ArgumentParser) -> None:
+    p.add_argument("-n", "--namespace", default="",
+                   help="namespace the relative topic names resolve in (default: the root, or --ros-args -r "
+                        "__ns:=NS)")
+
+
+# ----------------------------------------------------------------- ROS session
+#: set when a command's DDS teardown did not finish in time (see :mod:`drgmm_ros.teardown`)
+TEARDOWN_HUNG = threading.Event()
+
+
+class Ros:
+    """rclpy initialised in the DDS environment as given, one node, and SIGINT/SIGTERM turned into ``stopped``."""
+
+    def __init__(self, ros_args: Sequence[str], name: str, namespace: str = "") -> None:
+        try:
+            import rclpy
+            from rclpy.signals import SignalHandlerOptions
+        except ImportError as exc:
+            raise CliError(f"ROS 2 (rclpy) is not available ({exc}): run `make venv`, or source a ROS 2 Jazzy "
+                           "install") from None
+        self.rclpy = rclpy
+        self.stopped = False
+        self._old = {s: signal.signal(s, self._stop) for s in (signal.SIGINT, signal.SIGTERM)}
+        rclpy.init(args=["drgmm", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            self.node = rclpy.create_node(f"drgmm_{name}_{os.getpid()}", namespace=namespace.strip() or None)
+        except Exception:
+            rclpy.try_shutdown()
+            raise
+
+    def _stop(self, *_: Any) -> None:
+        self.stopped = True
+
+    def resolve(self, name: str) -> str:
+        """The fully qualified name of topic ``name`` as this tool's node resolves it (its namespace, the
+        ``--ros-args`` remaps); a CliError for an empty or invalid name."""
+        if not name.strip():
+            raise CliError("empty topic name")
+        try:
+            return self.node.resolve_topic_name(name.strip())
+        except Exception as exc:  # rclpy's InvalidTopicNameException and friends: one line
+            why = str(exc).splitlines()[0].split(", at /")[0]  # rcl appends its source file
+            raise CliError(f"invalid topic name {name!r}: {why}") from None
+
+    def spin(self, timeout: float = 0.05) -> None:
+        self.rclpy.spin_once(self.node, timeout_sec=max(0.0, timeout))
+
+    def sleep_until(self, t: float, spin: bool = False) -> None:
+        """Sleep (or spin) until monotonic time ``t``, waking for a stop request."""
+        while not self.stopped:
+            left = t - time.monotonic()
+            if left <= 0:
+                return
+            if spin:
+                self.spin(min(left, 0.1))
+            else:
+                time.sleep(min(left, 0.1))
+
+    def wait_for(self, cond: Callable[[], bool], timeout: float, what: str) -> None:
+        end = time.monotonic() + timeout
+        while not cond():
+            if self.stopped:
+                raise KeyboardInterrupt
+            if time.monotonic() >= end:
+                raise CliError(f"{what} within {timeout:g} s")
+            self.spin(0.05)
+
+    def close(self) -> None:
+        """Destroy the node and shut rclpy down, within :data:`drgmm_ros.teardown.TEARDOWN_TIMEOUT_S`: when the DDS
+        teardown deadlocks, :func:`main` leaves with the command's exit status without it."""
+        from ..teardown import run_bounded
+
+        def steps() -> None:
+            try:
+                self.node.destroy_node()
+            finally:
+                self.rclpy.try_shutdown()
+
+        try:
+            if not run_bounded(steps, "drgmm"):
+                TEARDOWN_HUNG.set()
+        finally:
+            for s, h in self._old.items():
+                signal.signal(s, h)
+
+    def __enter__(self) -> "Ros":
+        return self
+
+    def __exit__(self, *_: Any) -> None:
+        self.close()
+
+
+def sub_qos(node: Any, topic: str, depth: int = 10) -> Any:
+    """A subscription QoS that matches every current publisher of ``topic`` (best effort if any of them is,
+    transient local if all of them are), reliable and volatile when there is none yet."""
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+
+    from ..node_utils import matching_qos
+
+    infos = node.get_publishers_info_by_topic(topic)
+    best_effort = any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in infos)
+    latched = bool(infos) and all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
+    return matching_qos(best_effort, latched, depth)
+
+
+def wait_acked(publishers: Sequence[Any], timeout: float) -> None:
+    from rclpy.duration import Duration
+    from rclpy.qos import ReliabilityPolicy
+
+    end = time.monotonic() + timeout
+    for p in publishers:
+        if p.qos_profile.reliability == ReliabilityPolicy.RELIABLE and p.get_subscription_count() > 0:
+            p.wait_for_all_acked(Duration(seconds=max(0.0, end - time.monotonic())))
+
+
+def context_values(tokens: Sequence[str]) -> list[float]:
+    values = []
+    for tok in tokens:
+        for part in (x for x in tok.strip().split(",") if x != ""):
+            try:
+                v = float(part)
+            except ValueError:
+                raise CliError(f"context value {part!r} is not a number") from None
+            if not math.isfinite(v):
+                raise CliError(f"context value {part!r} is not finite")
+            values.append(v)
+    if not values:
+        raise CliError("no context values given")
+    return values
+
+
+def fmt_values(values: Sequence[float], names: Sequence[str]) -> str:
+    if names and len(names) == len(values):
+        return " ".join(f"{n}={v:.6g}" for n, v in zip(names, values))
+    return "[" + ", ".join(f"{v:.6g}" for v in values) + "]"
+
+
+def error_line(exc: Exception) -> str:
+    """One line for ``exc``: its message; prefixed with its type when it is not one of ours (e.g. rclpy's
+    ``UnknownROSArgsError: ['--bogus']``)."""
+    text = str(exc).strip().splitlines()
+    line = text[0] if text else type(exc).__name__
+    if text and not isinstance(exc, (DrgmmError, OSError)):
+        line = f"{type(exc).__name__}: {line}"
+    return line
