@@ -15,8 +15,8 @@ Pipeline of :meth:`Policy.act` for one context s (n_s,):
    [p; r] of the controlled frame (:mod:`drgmm_core.robot.kinematics`: position and rotation vector relative to a
    reference orientation), turned into rotation matrices by the one vectorised Rodrigues formula
    (:func:`~drgmm_core.robot.kinematics.split_pose_vectors`);
-5. **IK** (:class:`drgmm_core.robot.ik.Clik`, the one CLIK of drgmm_core; its own pinocchio Data, about 1 step
-   per waypoint on the feeding model) through the waypoints in order, each warm-started from the
+5. **IK** (:class:`drgmm_core.robot.ik.Clik`, the one CLIK of drgmm_core; its own pinocchio Data; a warm-started
+   waypoint needs few steps, docs/core_figures.md) through the waypoints in order, each warm-started from the
    *extrapolation* of the two previous solutions. The first waypoint starts from the arm's current configuration
    when the request gives one (``current``), else from a seed cached when the policy is built: the IK solution of
    the start pose of each component's mean trajectory; then from that cached seed, ``q_home`` and seeded random
