@@ -306,6 +306,37 @@ def test_publish_tf_false_leaves_the_links_to_a_real_robot_state_publisher(tmp_p
         assert stop_node(proc) == 0, log.read_text()[-2000:]
 
 
+def test_the_arm_of_a_urdf_on_the_topic_publishes_that_urdfs_links(tmp_path):
+    """publish_robot_description false: the arm takes its URDF from the latched topic (here the Panda with its root
+    renamed), and its TF is that URDF's: every link under the topic's root. Run before the simulated set-up."""
+    from std_msgs.msg import String
+
+    from drgmm_ros.robot_description import description_qos
+
+    urdf = PANDA.replace("panda_link0", "world_base")
+    log = tmp_path / "executor.log"
+    proc = start_node("executor_sim_node", "--params-file", str(CONFIG / "robot.yaml"), "--params-file",
+                      str(CONFIG / "executor_sim.yaml"), "-p", "publish_robot_description:=false", log=log)
+    peer = TfPeer()
+    try:
+        pub = peer.node.create_publisher(String, "/robot_description", description_qos())
+        pub.publish(String(data=urdf))
+        wanted = set(links_of(urdf)) | {TOOL}
+
+        def ready() -> bool:
+            assert proc.poll() is None, log.read_text()[-2000:]
+            return wanted <= set(peer.tree.frames()) and bool(peer.joint_states)
+
+        peer.wait(ready, "every link of the topic's URDF in TF")
+        assert "panda_link0" not in peer.tree.frames() and peer.tree.parent("panda_link1") == "world_base"
+        for f in wanted:
+            ok, why = peer.tree.can_transform("world_base", f)
+            assert ok, f"{f}: {why}"
+    finally:
+        peer.close()
+        assert stop_node(proc) == 0, log.read_text()[-2000:]
+
+
 def test_every_published_frame_is_connected_to_the_robot_root(simulated):
     peer, procs, logs = simulated
     links = links_of(PANDA)
