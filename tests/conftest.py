@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 import random
+import sys
 import time
 from pathlib import Path
 
@@ -25,6 +26,11 @@ TIERS = {"ros": "ros", "install": "install"}
 
 
 def pytest_configure(config) -> None:
+    # a test module may import another tier's (tests/ros/test_policy_node uses tests/robot/test_policy_core): every
+    # tier's directory is importable, whichever tiers the run collects
+    for tier in sorted(p for p in HERE.iterdir() if p.is_dir() and p.name.isidentifier() and p.name != "__pycache__"):
+        if str(tier) not in sys.path:
+            sys.path.append(str(tier))
     if "PYTEST_XDIST_WORKER" not in os.environ:  # the run's own process: one base domain that the workers share out
         os.environ.setdefault("DRGMM_TEST_DOMAIN", str(random.Random(os.getpid() ^ time.time_ns()).randrange(1, 102)))
     import rosutil

@@ -67,6 +67,46 @@ def wait_for(predicate: Callable[[], bool], timeout: float = DEADLINE, spin: Cal
     raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
 
 
+def call(client, request=None, *, spin: Callable[[], None] | None = None, what: str | None = None,
+         timeout: float = DEADLINE, resend_every: float | None = 5.0):
+    """The answer to an idempotent service call, the request sent again after ``resend_every`` seconds without
+    one (a server can answer before its reply writer has matched this client, and DDS drops that reply); fail
+    after ``timeout`` seconds. The first answer to any of the copies is returned.
+
+    ``client``: an rclpy ``Client`` and its ``request`` (the service is waited for first, within the same
+    deadline), or a function that sends the request and returns its future (``lambda:
+    param_client.set_parameters([...])``). ``resend_every`` None: sent once (a call that is not idempotent).
+    ``spin``: what to run between polls (a participant's ``spin``), else a short sleep.
+    """
+    end = time.monotonic() + timeout
+    if request is not None:
+        what = what or f"the answer of {client.srv_name}"
+        wait_for(client.service_is_ready, timeout, spin, f"the service {client.srv_name}")
+
+        def send():
+            return client.call_async(request)
+    else:
+        what, send = what or "the answer of a service call", client
+    futures = []
+    try:
+        while True:
+            futures.append(send())
+            step = end - time.monotonic() if resend_every is None else min(resend_every, end - time.monotonic())
+            try:
+                wait_for(lambda: any(f.done() for f in futures), max(0.0, step), spin, what)
+            except AssertionError:
+                if time.monotonic() >= end or resend_every is None:
+                    raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what} "
+                                         f"({len(futures)} request(s) sent)") from None
+                continue
+            return next(f for f in futures if f.done()).result()
+    finally:
+        if request is not None and hasattr(client, "remove_pending_request"):
+            for f in futures:
+                if not f.done():
+                    client.remove_pending_request(f)
+
+
 def drgmm_cmd(*args: str | os.PathLike) -> list[str]:
     """The command line of the venv's ``drgmm`` console script (``python -m drgmm_ros.cli`` without it)."""
     exe = Path(sys.executable).parent / "drgmm"

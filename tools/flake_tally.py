@@ -150,7 +150,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--select", default=DEFAULT_SELECT, help=f"pytest arguments selecting the tests "
                                                              f"(default {DEFAULT_SELECT!r})")
     ap.add_argument("--domain", default=None, help="base DDS domain (DRGMM_TEST_DOMAIN; the workers take the next)")
-    ap.add_argument("--keep", type=Path, default=None, help="directory for the reports and logs (default: a temporary one)")
+    ap.add_argument("--keep", type=Path, default=None,
+                    help="directory for the reports and logs (default: a temporary one)")
     args = ap.parse_args(argv)
     if args.runs < 1:
         ap.error("--runs must be at least 1")

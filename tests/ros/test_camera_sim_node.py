@@ -53,12 +53,12 @@ def test_camera_sim_node_publishes_the_distortion_and_look_it_renders(tmp_path):
         assert client.wait_for_services(timeout_sec=rosutil.DEADLINE)
         for name, value in (("plate_colour", [300, 0, 0]), ("generator", "zint"), ("quiet_zone", 40),
                             ("distortion_model", "plumb_bob")):
-            future = client.set_parameters([Parameter(name, value=value)])
-            ros.until(future.done, f"set {name}")
-            assert not future.result().results[0].successful, name
-        future = client.set_parameters([Parameter("jpeg_quality", value=55)])
-        ros.until(future.done, "set jpeg_quality")
-        assert future.result().results[0].successful
+            result = rosutil.call(lambda n=name, v=value: client.set_parameters([Parameter(n, value=v)]), spin=ros.spin,
+                                  what=f"set {name}")
+            assert not result.results[0].successful, name
+        result = rosutil.call(lambda: client.set_parameters([Parameter("jpeg_quality", value=55)]), spin=ros.spin,
+                              what="set jpeg_quality")
+        assert result.results[0].successful
         core.set_look(jpeg_quality=55)
         expected = core.frame()
         ros.until(lambda: np.array_equal(conv.image_from_msg(images[-1]), expected), "a JPEG-compressed frame")

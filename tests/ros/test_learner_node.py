@@ -325,9 +325,9 @@ def test_bad_input_matrix_is_refused_and_the_node_lives(start_model, peer, tmp_p
 
         client = AsyncParameterClient(peer.node, "learner_node")
         peer.wait(lambda: client.services_are_ready(), "the parameter services")
-        fut = client.set_parameters([Parameter("batch_size", Parameter.Type.INTEGER, 5)])
-        peer.wait(fut.done, "the set_parameters answer")
-        assert not fut.result().results[0].successful
+        result = rosutil.call(lambda: client.set_parameters([Parameter("batch_size", Parameter.Type.INTEGER, 5)]),
+                              spin=peer.spin, what="the set_parameters answer")  # a refused set is idempotent
+        assert not result.results[0].successful
     finally:
         assert stop_node(proc) == 0
     log = (tmp_path / "learner.log").read_text()

@@ -30,6 +30,7 @@ import numpy as np
 import pytest
 
 from rosutil import CONFIG, DEADLINE, Participant, ros_env, start_node, stop_node, subscribe_statuses  # noqa: I001
+import rosutil  # noqa: E402,I001
 
 from geometry_msgs.msg import PoseArray  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
@@ -450,10 +451,10 @@ def test_a_moved_camera_gives_the_right_context_from_tf_static_and_each_tag_is_a
         stamps = []
         for k in range(3):
             if k == 1:  # the fallback: the old pose; TF has the image's frame, so it is not used
-                future = client.set_parameters([Parameter(
-                    "T_table_cam", value=[float(v) for v in FT.feeding_camera().T_table_cam.reshape(-1)])])
-                probe.until(future.done, "set T_table_cam")
-                assert future.result().results[0].successful
+                result = rosutil.call(lambda: client.set_parameters([Parameter(
+                    "T_table_cam", value=[float(v) for v in FT.feeding_camera().T_table_cam.reshape(-1)])]),
+                    spin=probe.spin, what="set T_table_cam")
+                assert result.results[0].successful
             image, info = _camera_frame(moved, scene, rng, 500.0 + k)
             stamps.append(image.header.stamp)
             dets, c = probe.frame_context(image, info)
@@ -547,9 +548,9 @@ def test_without_tf_or_fallback_there_is_no_context_and_the_status_says_why(prob
         assert client.wait_for_services(timeout_sec=DEADLINE)
 
         def set_param(name, value) -> None:
-            future = client.set_parameters([Parameter(name, value=value)])
-            probe.until(future.done, f"set {name}")
-            assert future.result().results[0].successful, future.result().results[0].reason
+            result = rosutil.call(lambda n=name, v=value: client.set_parameters([Parameter(n, value=v)]),
+                                  spin=probe.spin, what=f"set {name}")
+            assert result.results[0].successful, result.results[0].reason
 
         set_param("base_frame", SIM_BASE_FRAME)
         no_context(["no context", f"no transform from {SIM_CAMERA_FRAME!r}", repr(SIM_BASE_FRAME),
@@ -625,12 +626,11 @@ def test_bad_inputs_are_skipped_with_a_status_and_the_node_stays_up(probe, tmp_p
                 continue
         else:
             raise AssertionError(f"no error status containing {expect!r}")
-        if not keeps_camera:  # nothing for the bad frame; what came since is a late answer to a re-sent good frame
-            answered = {c.stamp for c in probe.contexts[:n_ctx]}
-            assert all(c.stamp in answered for c in probe.contexts[n_ctx:]), probe.contexts[n_ctx:]
-            answered_det = {(d.header.stamp.sec, d.header.stamp.nanosec) for d in probe.detections[:n_det]}
-            assert all((d.header.stamp.sec, d.header.stamp.nanosec) in answered_det
-                       for d in probe.detections[n_det:]), probe.detections[n_det:]
+        if not keeps_camera:  # nothing for the bad frame, by its stamp (others may be late answers to good frames)
+            key, t = (msg.header.stamp.sec, msg.header.stamp.nanosec), conv.time_from_msg(msg.header.stamp)
+            assert not [c for c in probe.contexts[n_ctx:] if c.stamp == t], probe.contexts[n_ctx:]
+            assert not [d for d in probe.detections[n_det:]
+                        if (d.header.stamp.sec, d.header.stamp.nanosec) == key], probe.detections[n_det:]
         assert proc.poll() is None
 
     def good(scene, msg: Image) -> np.ndarray:
@@ -658,17 +658,18 @@ def test_bad_inputs_are_skipped_with_a_status_and_the_node_stays_up(probe, tmp_p
         ragged.distortion_model, ragged.d = "equidistant", [0.1, 0.0, 0.0, 0.0, 0.0]
         bad(msg, "distortion model equidistant takes 4 coefficients, got 5", info=ragged, keeps_camera=True)
         ctx = good(scene, _scene_frame(rng, scene, stamp_s=next(stamp))[1])
-        # 3. unsupported encoding, empty image, truncated data, a size that does not match camera_info
-        wrong = conv.image_to_msg(np.zeros((720, 1280), np.uint8), "mono8", conv.time_to_msg(1.0))
+        # 3. unsupported encoding, empty image, truncated data, a size that does not match camera_info (stamps of
+        # their own: no good frame has them)
+        wrong = conv.image_to_msg(np.zeros((720, 1280), np.uint8), "mono8", conv.time_to_msg(101.0))
         wrong.encoding = "yuv422"
         bad(wrong, "unsupported image encoding 'yuv422'")
         bad(Image(encoding="mono8"), "empty image")
-        short = conv.image_to_msg(np.zeros((720, 1280), np.uint8), "mono8", conv.time_to_msg(2.0))
+        short = conv.image_to_msg(np.zeros((720, 1280), np.uint8), "mono8", conv.time_to_msg(102.0))
         short.data = bytes(short.data)[: 1280 * 300]
         bad(short, "image data too short")
-        bad(conv.image_to_msg(np.zeros((480, 640), np.uint8), "mono8", conv.time_to_msg(3.0)),
+        bad(conv.image_to_msg(np.zeros((480, 640), np.uint8), "mono8", conv.time_to_msg(103.0)),
             "but camera_info says 1280x720")
-        float_img = conv.image_to_msg(np.zeros((720, 1280), np.uint8), "mono8", conv.time_to_msg(4.0))
+        float_img = conv.image_to_msg(np.zeros((720, 1280), np.uint8), "mono8", conv.time_to_msg(104.0))
         float_img.encoding, float_img.step = "32FC1", 1280 * 4
         bad(float_img, "unsupported image encoding '32FC1'")
         # 4. an image without tags: empty detections, no context, a warning that names the missing tags
@@ -678,7 +679,8 @@ def test_bad_inputs_are_skipped_with_a_status_and_the_node_stays_up(probe, tmp_p
         assert len(probe.frame(noise, info).poses) == 0
         probe.until(lambda: any("soup_plate, apple_plate, head not seen" in s[2] for s in probe.statuses(n_st, "warn")),
                     "a missing-tags warning")
-        assert len(probe.contexts) == n_ctx
+        noise_t = conv.time_from_msg(noise.header.stamp)
+        assert not [c for c in probe.contexts[n_ctx:] if c.stamp == noise_t], probe.contexts[n_ctx:]
         # 5. an unknown payload in view: ignored, logged once, the context is still right (bgr8 this time)
         cam = FT.feeding_camera()
         scene2 = random_scene(rng)
@@ -701,12 +703,12 @@ def test_bad_inputs_are_skipped_with_a_status_and_the_node_stays_up(probe, tmp_p
                             ("T_table_cam", [2.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0,
                                              0.0, 0.0, 0.0, 1.0]),
                             ("head_offset", [0.0, 5.0, 0.0]), ("status_period", 3.0)]:
-            future = client.set_parameters([Parameter(name, value=value)])
-            probe.until(future.done, f"set {name}")
-            assert not future.result().results[0].successful, name
-        future = client.set_parameters([Parameter("food", value="apple")])
-        probe.until(future.done, "set food")
-        assert future.result().results[0].successful
+            result = rosutil.call(lambda n=name, v=value: client.set_parameters([Parameter(n, value=v)]),
+                                  spin=probe.spin, what=f"set {name}")
+            assert not result.results[0].successful, name
+        result = rosutil.call(lambda: client.set_parameters([Parameter("food", value="apple")]), spin=probe.spin,
+                              what="set food")
+        assert result.results[0].successful
         ctx = good(scene2, _scene_frame(rng, scene2, stamp_s=next(stamp))[1])
         assert ctx[6] == 2.0  # apple now; the rejected values changed nothing (the context is still right)
         assert proc.poll() is None

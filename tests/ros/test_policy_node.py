@@ -23,6 +23,7 @@ import pytest
 
 from rosutil import (CONFIG, DEADLINE, Participant, SilentActionServer, ros_env, start_node, stop_node,  # noqa: I001
                      subscribe_statuses, wait_for)  # (before rclpy)
+import rosutil  # noqa: E402,I001
 
 import rclpy  # noqa: E402
 from action_msgs.msg import GoalStatus  # noqa: E402
@@ -510,17 +511,7 @@ class ActPeer(Participant):
         """The service's answer; ``resend_every`` (idempotent requests only): send again after that many seconds
         without an answer (on a loaded machine a server can answer before its response writer has matched this
         client, and DDS drops that answer)."""
-        self.wait(client.service_is_ready, f"the service {client.srv_name}")
-        end = time.monotonic() + DEADLINE
-        while True:
-            f = client.call_async(request)
-            step = DEADLINE if resend_every is None else resend_every
-            try:
-                self.wait(f.done, f"the answer of {client.srv_name}", timeout=min(step, end - time.monotonic()))
-                return f.result()
-            except AssertionError:
-                if resend_every is None or time.monotonic() >= end:
-                    raise
+        return rosutil.call(client, request, spin=self.spin, resend_every=resend_every)
 
     def state(self) -> str:
         from lifecycle_msgs.srv import GetState
@@ -586,9 +577,9 @@ class ActPeer(Participant):
     def set_params(self, **values) -> list[bool]:
         client = AsyncParameterClient(self.node, self.fqn)
         self.wait(lambda: client.services_are_ready(), "the parameter services")
-        f = client.set_parameters([Parameter(k, value=v) for k, v in values.items()])
-        self.wait(f.done, "the parameter change")
-        return [r.successful for r in f.result().results]
+        result = rosutil.call(lambda: client.set_parameters([Parameter(k, value=v) for k, v in values.items()]),
+                              spin=self.spin, what="the parameter change")  # a set is idempotent
+        return [r.successful for r in result.results]
 
     def publish_joint_state(self, names, positions, velocities=()) -> None:
         from sensor_msgs.msg import JointState as JointStateMsg
@@ -1260,7 +1251,7 @@ def test_lifecycle_sequence_and_requests_without_an_arm(managed, core):
     assert not peer.rollouts and not peer.traj  # nothing published for any refused goal
     from std_srvs.srv import Trigger
 
-    answer = peer.call(peer.reload, Trigger.Request())
+    answer = peer.call(peer.reload, Trigger.Request(), resend_every=5.0)  # reloading the same file is idempotent
     assert answer.success and "model v0 loaded" in answer.message, answer.message
     assert peer.transition("deactivate") and peer.state() == "inactive"
     handle, _ = peer.send(SOUP)

@@ -255,11 +255,8 @@ def test_robot_teach_node_refuses_a_urdf_without_its_joints_then_takes_the_next(
         assert level == "error" and values["robot_source"] == "topic", text
         assert "joint_names" in text and "'ur5'" in text
         client = peer.node.create_client(Trigger, f"{peer.ns}/teach_node/start")
-        peer.wait(client.service_is_ready, "teach_node's ~/start")
-        future = client.call_async(Trigger.Request())
-        peer.wait(future.done, "the answer of ~/start")
-        assert not future.result().success and "refused: no robot: robot from the robot_description topic" in \
-            future.result().message
+        answer = rosutil.call(client, Trigger.Request(), spin=peer.spin)  # refused: asking again changes nothing
+        assert not answer.success and "refused: no robot: robot from the robot_description topic" in answer.message
         peer.publish(PANDA.read_text())
         level, text, values = peer.wait_status("teach_node", lambda lv, t, v: v.get("event") == "ready",
                                                "the ready status")[1:]

@@ -187,7 +187,12 @@ class FakeActServer(ThreadedParticipant):
     """A stand-in policy node: an Act server at ``name`` on a participant of its own (two threads: a goal that runs
     until canceled does not block the cancel request). The goal decides the answer: no values ->
     ``no_context``; a first value < 0 -> a motion that runs until canceled; else acted, with feedback and a
-    three-point trajectory. ``reject`` refuses every goal (a busy policy)."""
+    three-point trajectory. ``reject`` refuses every goal (a busy policy).
+
+    The feedback goes out on a writer of the test's own on the action's feedback topic (the client takes it as the
+    server's): a goal's first feedback waits until that writer has matched the client's reader (a volatile topic
+    loses what is sent before), and the result waits until the client's reader has acknowledged every feedback
+    sent (feedback and result travel on different writers, so a result can otherwise overtake them)."""
 
     def __init__(self, name: str, reject: bool = False) -> None:
         from rclpy.action import ActionServer, CancelResponse, GoalResponse
@@ -202,7 +207,20 @@ class FakeActServer(ThreadedParticipant):
             goal_callback=lambda goal: GoalResponse.REJECT if reject else GoalResponse.ACCEPT,
             cancel_callback=lambda handle: CancelResponse.ACCEPT)
         self.owned.append(self.server)
+        self.feedback_pub = self.node.create_publisher(Act.Impl.FeedbackMessage, f"{name}/_action/feedback", 10)
         self.start()
+
+    def _feedback(self, handle, stage: str, progress: float) -> None:
+        """One feedback of ``handle``'s goal, once a client's feedback reader has matched."""
+        wait_for(lambda: self.feedback_pub.get_subscription_count() > 0, what="the client's feedback reader")
+        self.feedback_pub.publish(self.Act.Impl.FeedbackMessage(
+            goal_id=handle.goal_id, feedback=self.Act.Feedback(stage=stage, progress=progress)))
+
+    def _delivered(self) -> None:
+        """Wait until the client's reader has acknowledged every feedback sent."""
+        from rclpy.duration import Duration
+
+        assert self.feedback_pub.wait_for_all_acked(Duration(seconds=DEADLINE)), "feedback not acknowledged"
 
     def _execute(self, handle):
         g = handle.request
@@ -212,19 +230,21 @@ class FakeActServer(ThreadedParticipant):
         if len(g.context.values) == 0:
             handle.succeed()
             return Act.Result(acted=False, reason="no_context", message="no context received yet")
-        handle.publish_feedback(Act.Feedback(stage="planning", progress=0.0))
+        self._feedback(handle, "planning", 0.0)
         if g.context.values[0] < 0:
-            handle.publish_feedback(Act.Feedback(stage="executing", progress=0.0))
+            self._feedback(handle, "executing", 0.0)
             end = time.monotonic() + DEADLINE
             while not handle.is_cancel_requested and time.monotonic() < end:
                 time.sleep(0.01)
             self.canceled.append(handle.is_cancel_requested)
+            self._delivered()
             handle.canceled()
             return Act.Result(acted=False, reason="canceled", message="canceled during execution",
                               controller_error_code=-5, controller_error_string="canceled")
         for progress in (0.0, 0.5, 1.0) if g.execute else ():
-            handle.publish_feedback(Act.Feedback(stage="executing", progress=progress))
+            self._feedback(handle, "executing", progress)
         traj = Trajectory.uniform(["j1", "j2"], [[0.0, 0.1], [0.2, 0.3], [0.4, 0.5]], 1.0)
+        self._delivered()
         handle.succeed()
         from drgmm_ros.conversions import trajectory_to_msg
 
