@@ -55,7 +55,16 @@ class UrdfSummary:
         return tuple(n for n, t in self.joints if t in MOVABLE_TYPES)
 
     def has_frame(self, name: str) -> bool:
-        """Whether ``name`` is a link or a joint of the URDF (Pinocchio makes a frame of each)."""
+        """Whether ``name`` is a link or a joint of the URDF (Pinocchio makes a frame of each).
+
+        Parameters
+        ----------
+        name : str
+
+        Returns
+        -------
+        bool
+        """
         return name in self.links or any(n == name for n, _ in self.joints)
 
 
@@ -106,7 +115,17 @@ def urdf_summary(xml: str) -> UrdfSummary:
 
 
 def root_link(xml: str) -> str:
-    """The root link of a URDF's text (:func:`urdf_summary`); DrgmmInputError when it has none or several."""
+    """The root link of a URDF's text (:func:`urdf_summary`); DrgmmInputError when it has none or several.
+
+    Parameters
+    ----------
+    xml : str
+        The URDF's text.
+
+    Returns
+    -------
+    str
+    """
     return urdf_summary(xml).root
 
 
@@ -140,7 +159,18 @@ class UrdfJoint:
 
     def transform_tq(self, position: float = 0.0) -> tuple[tuple[float, ...], tuple[float, ...]]:
         """:meth:`transform` as (translation, unit quaternion (x, y, z, w)), in plain floats: what a
-        ``TransformStamped`` carries, computed without a matrix (every joint state of a robot)."""
+        ``TransformStamped`` carries, computed without a matrix (every joint state of a robot).
+
+        Parameters
+        ----------
+        position : float
+            The joint's position (rad or m; ignored by static joints).
+
+        Returns
+        -------
+        translation : tuple of 3 floats
+        quaternion : tuple of 4 floats
+        """
         t, q = self.origin_tq
         if self.type in ("revolute", "continuous"):
             half = 0.5 * float(position)
@@ -154,7 +184,17 @@ class UrdfJoint:
         return t, q
 
     def motion(self, position: float) -> np.ndarray:
-        """The pose (4 x 4) of the child link in the joint frame at ``position`` (rad or m; static joints: I)."""
+        """The pose of the child link in the joint frame at ``position``.
+
+        Parameters
+        ----------
+        position : float
+            Rad or m (static joints: ignored, the identity).
+
+        Returns
+        -------
+        ndarray, shape (4, 4)
+        """
         M = np.eye(4)
         if self.type in ("revolute", "continuous"):
             M[:3, :3] = _axis_angle(self.axis, float(position))
@@ -163,7 +203,17 @@ class UrdfJoint:
         return M
 
     def transform(self, position: float = 0.0) -> np.ndarray:
-        """The pose (4 x 4) of the child link in the parent link: the origin composed with the motion."""
+        """The pose of the child link in the parent link: the origin composed with the motion.
+
+        Parameters
+        ----------
+        position : float
+            Rad or m.
+
+        Returns
+        -------
+        ndarray, shape (4, 4)
+        """
         return self.origin @ self.motion(position)
 
 
@@ -266,8 +316,19 @@ def urdf_joints(xml: str) -> tuple[UrdfJoint, ...]:
 
 @dataclass(frozen=True)
 class LinkTransform:
-    """The pose of link ``child`` in link ``parent``, given by joint ``joint``: ``translation`` (x, y, z) and unit
-    ``quaternion`` (x, y, z, w), as a ``TransformStamped`` carries it."""
+    """The pose of one link in its parent link, as a ``TransformStamped`` carries it.
+
+    Attributes
+    ----------
+    parent, child : str
+        The links.
+    translation : tuple of 3 floats
+        (x, y, z) of ``child`` in ``parent``.
+    quaternion : tuple of 4 floats
+        The unit quaternion (x, y, z, w) of its rotation.
+    joint : str
+        The joint that places it.
+    """
 
     parent: str
     child: str
@@ -311,12 +372,30 @@ class LinkTransforms:
         self.skipped = tuple(j.name for j in joints if j.type == "floating")
 
     def static_transforms(self) -> list[LinkTransform]:
-        """The child link of every static joint in its parent, at the joint's origin."""
+        """The child link of every static joint in its parent, at the joint's origin.
+
+        Returns
+        -------
+        list of LinkTransform
+        """
         return [LinkTransform(j.parent, j.child, *j.origin_tq, j.name) for j in self.static]
 
     def positions(self, positions: Mapping[str, float], default: float | None = None) -> dict[str, float]:
-        """The position of every moving joint that has one: given, else its mimic's (``multiplier * position +
-        offset`` of the joint it mimics, when that one has a position), else ``default`` (None: none)."""
+        """The position of every moving joint that has one.
+
+        Parameters
+        ----------
+        positions : mapping of str to float
+            Positions by joint name (a joint state's).
+        default : float, optional
+            The position of a joint that has none (None: it has none).
+
+        Returns
+        -------
+        dict of str to float
+            Given, else the mimic's (``multiplier * position + offset`` of the joint it mimics, when that one has
+            a position), else ``default``.
+        """
         given = {str(k): float(v) for k, v in positions.items()}
         out = {j.name: given[j.name] for j in self.moving if j.name in given}
         if default is not None:
@@ -333,9 +412,19 @@ class LinkTransforms:
 
     def moving_transforms(self, positions: Mapping[str, float], default: float | None = None
                           ) -> list[LinkTransform]:
-        """The child link of every moving joint in its parent at its position (:meth:`positions`); a joint
-        without one is left out (robot_state_publisher's rule for joints its joint states do not name), unless
-        ``default`` gives it a position (a joint locked there).
+        """The child link of every moving joint in its parent at its position (:meth:`positions`).
+
+        Parameters
+        ----------
+        positions : mapping of str to float
+            Positions by joint name.
+        default : float, optional
+            The position of a joint without one (a joint locked there); None: such a joint is left out
+            (robot_state_publisher's rule for joints its joint states do not name).
+
+        Returns
+        -------
+        list of LinkTransform
 
         Raises
         ------
