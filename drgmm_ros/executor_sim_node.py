@@ -26,6 +26,8 @@ every joint state, stamped with the joint state's stamp (the URDF's joints that 
 Panda's fingers, at position 0, where the arm's model locks them); each fixed joint's child link once on
 ``/tf_static`` (latched), and the tool frame ``tool_frame`` in ``tip_frame`` at ``tool_offset`` (the frame the
 policy plans and this node scores). Parent and child names are the URDF's links: every link connects to its root.
+``/tf`` and ``/tf_static`` are absolute, as tf2_ros's: arms in namespaces of one domain remap them
+(``-r /tf:=tf -r /tf_static:=tf_static``) to keep one tree per arm.
 
 The arm
 -------
