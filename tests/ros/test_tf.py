@@ -306,7 +306,7 @@ def test_the_rviz_config_shows_what_the_nodes_publish():
     # the topics exist in the code under those names
     from pathlib import Path
 
-    src = {n: (Path(__file__).parents[1] / "drgmm_ros" / f"{n}.py").read_text()
+    src = {n: (Path(__file__).resolve().parents[2] / "drgmm_ros" / f"{n}.py").read_text()
            for n in ("camera_sim_node", "perception_node", "policy_node")}
     assert '"camera/image_raw"' in src["camera_sim_node"] and '"~/detections"' in src["perception_node"]
     assert '"~/markers"' in src["perception_node"] and '"~/planned_path"' in src["policy_node"]
