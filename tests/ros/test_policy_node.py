@@ -127,7 +127,8 @@ class Probe:
         self.ctx_pub.publish(conv.context_to_msg(Context(np.asarray(values, float), tuple(names), stamp)))
 
     def wait_requests(self, first: int, n: int, what: str = "request statuses") -> dict[int, tuple[str, dict]]:
-        wait_for(lambda: len(self.requests(first)) >= n, spin=self.spin, what=what)
+        """The statuses of requests first .. first + n - 1, each waited for by its index."""
+        wait_for(lambda: set(range(first, first + n)) <= set(self.requests(first)), spin=self.spin, what=what)
         return self.requests(first)
 
     def handshake(self, context, acts: bool = True, last=None) -> None:
