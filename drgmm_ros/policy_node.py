@@ -100,7 +100,9 @@ reason) with the count of lines suppressed. The node never dies of a message or 
 
 Model reload: an announcement, setting ``model_path`` or ``~/reload_model`` loads the model in a background thread
 and builds its policy there; the swap is one assignment, each request uses one model from start to end. A model
-that cannot be read or does not fit the robot is refused and the old one stays.
+that cannot be read or does not fit the robot is refused and the old one stays
+(:class:`drgmm_ros.model_reloader.ModelReloader`). The controller's goals are sent, canceled and awaited by
+:class:`drgmm_ros.controller_client.ControllerClient`.
 
 Parameters (``ros2_ws/src/drgmm_bringup/config/policy.yaml``)
 --------------------------------------------------------------
@@ -118,15 +120,13 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import threading
 import time
 import uuid
-from collections import deque
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
@@ -137,20 +137,20 @@ from sensor_msgs.msg import JointState as JointStateMsg
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from drgmm_core.errors import DrgmmError, DrgmmInputError
+from drgmm_core.errors import DrgmmInputError
 from drgmm_core.model import DrGmmModel
 from drgmm_core.robot.acting import (GOAL_MODES, ActFeedback, ActGoal, ActResult, JointStates, RequestGate,
                                      act_on_context_choice, check_tolerance, controller_outcome, in_model_order,
                                      pick_context, pick_joint_state, progress)
 from drgmm_core.robot.kinematics import PANDA_HOME, BatchForwardKinematics
-from drgmm_core.robot.learner import Rollout, UpdateResult, file_sha256
-from drgmm_core.robot.model_transfer import place_model, prune_cache
+from drgmm_core.robot.learner import Rollout
 from drgmm_core.robot.urdf import urdf_summary
 from drgmm_core.robot.policy import MODES, SETTING_RANGES, Action, NoAction, Policy, PolicySettings
 from drgmm_core.sim.arm import JointTolerance, TrajectoryGoal
 
 from . import conversions as conv
-from . import goal_ids
+from .controller_client import FEEDBACK_PERIOD, POLL_PERIOD, ControllerClient, wait_for_future
+from .model_reloader import ModelReloader, error_text
 from .node_utils import (StatusPublisher, ThrottledLog, build_robot_from, declare, declare_robot_params, latched_qos,
                          reliable_qos, robot_status, run, sensor_qos)
 from .robot_description import DescriptionWatcher, RobotSource
@@ -159,8 +159,6 @@ from .resources import share_dir
 NODE_NAME = "policy_node"
 MODEL_FILE = Path("models") / "feeding.npz"
 SHARE_PACKAGES = ("drgmm_ros", "drgmm_bringup")
-FEEDBACK_PERIOD = 0.1  # s between two "executing" feedback messages
-POLL_PERIOD = 0.05  # s between two checks for the controller's server
 
 # ROS parameter -> PolicySettings field (the run-time changeable part)
 SETTING_PARAMS = {
@@ -262,10 +260,6 @@ def base_frame(robot) -> str:
     return next((f.name for f in list(robot.model.frames)[1:] if f.parentJoint == 0), "")
 
 
-def _why(exc: BaseException) -> str:
-    return str(exc) if isinstance(exc, (DrgmmError, OSError)) else f"{type(exc).__name__}: {exc}"
-
-
 # ============================================================================ node
 class PolicyNode(LifecycleNode):
     """The managed policy node (module docstring); ``autostart`` is done by :func:`make_node`, not here."""
@@ -295,12 +289,9 @@ class PolicyNode(LifecycleNode):
         self.latest = None  # (Context, received time) of the last context message
         self._running: tuple[Any, Future] | None = None  # the executing request's token and cancel signal
         self._entities: list[tuple[str, Any]] = []
-        self._lock = threading.Lock()
-        self._pending: tuple[str, int | None, UpdateResult | None] | None = None
-        self._waiters: list[Future] = []
-        self._seen: deque[tuple[str, int | None, str]] = deque(maxlen=64)  # announcements already handled
-        self._current_sha: tuple[tuple, str | None] = ((), None)  # (file identity, sha256) of the policy's file
-        self._loader: threading.Thread | None = None
+        self.controller: ControllerClient | None = None  # the controller's action client (controller_action set)
+        # model files announced, asked for by ~/reload_model or set as model_path: loaded and swapped in the background
+        self.reloader = ModelReloader(self, self.model_cache, self._resolve, self._status)
         self.add_on_set_parameters_callback(self._check_params)
         self.add_post_set_parameters_callback(self._apply_params)
         self.robot_source: RobotSource | None = None  # where the configured robot's URDF came from
@@ -459,7 +450,7 @@ class PolicyNode(LifecycleNode):
             model = preloaded[1] if preloaded is not None and preloaded[0] == str(path) else DrGmmModel.load(path)
             policy = Policy(model, robot, self.settings)
         except Exception as exc:  # a bad URDF, robot or model: the node stays unconfigured and says why
-            self.configure_error = _why(exc)
+            self.configure_error = error_text(exc)
             if not self.autostart:  # an autostart failure is the one line of the exit, not a log line too
                 self.get_logger().error(f"configure failed: {self.configure_error}")
             self._status("error", f"configure failed: {self.configure_error}",
@@ -536,7 +527,7 @@ class PolicyNode(LifecycleNode):
         self.rollout_pub = self.create_lifecycle_publisher(conv.Rollout, "drgmm/rollout", reliable)
         self.plan_pub = self.create_lifecycle_publisher(JointTrajectory, "~/planned_trajectory", reliable)
         self.path_pub = self.create_lifecycle_publisher(PathMsg, "~/planned_path", reliable)
-        self.controller = (ActionClient(self, conv.FollowJointTrajectory, self.controller_action)
+        self.controller = (ControllerClient(self, self.controller_action, self._steady)
                            if self.controller_action else None)
         self._entities = [
             ("publisher", self.traj_pub), ("publisher", self.rollout_pub), ("publisher", self.plan_pub),
@@ -544,23 +535,22 @@ class PolicyNode(LifecycleNode):
             ("subscription", self.create_subscription(conv.Context, "drgmm/context", self._on_context, reliable)),
             ("subscription", self.create_subscription(JointStateMsg, "joint_states", self._on_joint_state,
                                                       sensor_qos())),
-            ("subscription", self.create_subscription(conv.ModelUpdate, "drgmm/model", self._on_model, reliable)),
-            ("subscription", self.create_subscription(conv.ModelUpdate, "drgmm/model", self._on_model,
+            ("subscription", self.create_subscription(conv.ModelUpdate, "drgmm/model", self.reloader.on_model,
+                                                      reliable)),
+            ("subscription", self.create_subscription(conv.ModelUpdate, "drgmm/model", self.reloader.on_model,
                                                       latched_qos())),
-            ("service", self.create_service(Trigger, "~/reload_model", self._on_reload,
+            ("service", self.create_service(Trigger, "~/reload_model", self.reloader.on_reload,
                                             callback_group=MutuallyExclusiveCallbackGroup())),
             ("action", ActionServer(self, conv.Act, "~/act", self._execute_goal, goal_callback=self._on_goal,
                                     cancel_callback=self._on_cancel)),
         ]
         if self.controller is not None:
-            self._entities.append(("action", self.controller))
-            # the controller's cancel service, for a goal whose answer never came (_cancel_unanswered)
-            self.controller_cancel = goal_ids.cancel_client(self, self.controller_action)
-            self._entities.append(("client", self.controller_cancel))
+            self._entities.append(("controller", self.controller))
 
     def _release(self) -> None:
         destroy = {"publisher": self.destroy_lifecycle_publisher, "subscription": self.destroy_subscription,
-                   "service": self.destroy_service, "client": self.destroy_client, "action": lambda e: e.destroy()}
+                   "service": self.destroy_service, "client": self.destroy_client, "action": lambda e: e.destroy(),
+                   "controller": lambda e: e.destroy()}
         for kind, entity in reversed(self._entities):
             destroy[kind](entity)
         self._entities = []
@@ -791,54 +781,17 @@ class PolicyNode(LifecycleNode):
         cancel = Future(executor=self.executor)
         self._running = (token, cancel)
         try:
-            outcome, code, text, rid = await self._follow(a, policy, traj_msg, cancel, handle)
+            outcome, code, text, rid = await self.controller.follow(
+                self._controller_goal(a), a.duration, cancel, wait=self.controller_wait,
+                timeout=self.controller_timeout, on_accepted=lambda: self._rollout(a, policy, traj_msg),
+                on_progress=None if handle is None else
+                lambda fraction: self._feedback(handle, conv.Act.Feedback.STAGE_EXECUTING, fraction))
         finally:
             self._running = None
             self.motion_end = self._now()
         ex = controller_outcome(outcome, self.controller_action, code, text, self.controller_timeout)
         message = ex.message if outcome != "canceled" else f"{cancel.result()}: {ex.message}"
         return ActResult(ex.acted, ex.reason, message, rid, a.component, a, code, text)
-
-    async def _follow(self, a: Action, policy: Policy, traj_msg: JointTrajectory, cancel: Future,
-                      handle) -> tuple[str, int, str, str]:
-        """Send the goal and wait for its end: (outcome, error code, error string, rollout id)."""
-        if not await self._server_ready(cancel):
-            return ("canceled" if cancel.done() else "unavailable"), 0, "", ""
-        self._feedback(handle, conv.Act.Feedback.STAGE_EXECUTING)
-        goal_id = goal_ids.new_goal_id()  # ours, so that an unanswered goal can still be canceled
-        sent = self.controller.send_goal_async(conv.fjt_goal_to_msg(self._controller_goal(a)), goal_uuid=goal_id)
-        if not await self._wait(sent, self.controller_timeout, cancel):
-            sent.add_done_callback(self._cancel_late)  # accepted after all: stop it
-            self._cancel_unanswered(goal_id)
-            return ("canceled" if cancel.done() else "no_response"), 0, "", ""
-        goal = sent.result()
-        if not goal.accepted:
-            return "rejected", 0, "", ""
-        rid = self._rollout(a, policy, traj_msg)
-        started = time.monotonic()
-        timer = None if handle is None else self.create_timer(
-            FEEDBACK_PERIOD, lambda: self._feedback(handle, conv.Act.Feedback.STAGE_EXECUTING,
-                                                    progress(time.monotonic() - started, a.duration)),
-            clock=self._steady)
-        try:
-            done = goal.get_result_async()
-            if await self._wait(done, a.duration + self.controller_timeout, cancel):
-                r = conv.fjt_result_from_msg(done.result().result, done.result().status)
-                self._feedback(handle, conv.Act.Feedback.STAGE_EXECUTING,
-                               1.0 if r.status == "succeeded" else progress(time.monotonic() - started, a.duration))
-                return r.status, r.error_code, r.error_string, rid
-            outcome = "canceled" if cancel.done() else "timeout"
-            await self._wait(goal.cancel_goal_async(), self.controller_timeout)
-            if await self._wait(done, self.controller_timeout) and outcome == "canceled":
-                r = conv.fjt_result_from_msg(done.result().result, done.result().status)
-                return ("succeeded" if r.status == "succeeded" else "canceled"), r.error_code, r.error_string, rid
-            if outcome == "canceled":  # the controller did not end the goal: say so, the arm may still move
-                return outcome, 0, (f"no result from the controller within {self.controller_timeout:g} s of the "
-                                    "cancel: its goal may still be executing"), rid
-            return outcome, 0, "", rid
-        finally:
-            if timer is not None:
-                self.destroy_timer(timer)
 
     async def _arm_state(self, joints: Sequence[str]) -> None:
         """Wait (at most ``controller_wait``) for the state an executing request starts from: every joint fresher
@@ -852,47 +805,10 @@ class PolicyNode(LifecycleNode):
                 return
             await self._wait(Future(), min(POLL_PERIOD, max(1e-3, deadline - time.monotonic())))
 
-    def _cancel_unanswered(self, goal_id) -> None:
-        """Ask the controller to cancel a goal it never answered: it may have accepted it, its reply lost
-        (:mod:`drgmm_ros.goal_ids`), and be moving the arm."""
-        self.get_logger().warning(
-            f"no answer from {self.controller_action} to goal {goal_ids.goal_id_hex(goal_id)} within "
-            f"{self.controller_timeout:g} s: asking it to cancel that goal in case it was accepted")
-        goal_ids.cancel_by_id(self.controller_cancel, goal_id)
-
-    @staticmethod
-    def _cancel_late(sent: Future) -> None:
-        goal = sent.result()
-        if goal is not None and goal.accepted:
-            goal.cancel_goal_async()
-
-    async def _server_ready(self, cancel: Future) -> bool:
-        deadline = time.monotonic() + self.controller_wait
-        while not self.controller.server_is_ready():
-            if time.monotonic() >= deadline or cancel.done():
-                return False
-            await self._wait(Future(), min(POLL_PERIOD, max(1e-3, deadline - time.monotonic())), cancel)
-        return True
-
     async def _wait(self, future: Future, timeout: float, *also: Future) -> bool:
         """Wait until ``future`` is done, one of ``also`` is, or ``timeout`` s (steady clock) passed; returns
         whether ``future`` is done."""
-        if future.done():
-            return True
-        woken = Future(executor=self.executor)
-
-        def wake(*_: Any) -> None:
-            if not woken.done():
-                woken.set_result(None)
-
-        for f in (future, *also):
-            f.add_done_callback(wake)
-        timer = self.create_timer(timeout, wake, clock=self._steady)
-        try:
-            await woken
-        finally:
-            self.destroy_timer(timer)
-        return future.done()
+        return await wait_for_future(self, self._steady, future, timeout, *also)
 
     # ------------------------------------------------------------------ reporting
     def _report(self, index: int, goal: ActGoal, result: ActResult, planned, policy: Policy | None,
@@ -920,117 +836,6 @@ class PolicyNode(LifecycleNode):
             "context_stamp": stamp, "model_version": a.model_version, "latency_ms": f"{latency:.3f}",
             "ik_ms": f"{a.timings.get('ik_ms', 0.0):.3f}", "max_position_error": f"{a.max_position_error:.3g}",
             "max_orientation_error": f"{a.max_orientation_error:.3g}", "speed_ratio": f"{a.speed_ratio:.3f}"})
-
-    # ------------------------------------------------------------------ model reload
-    def _on_model(self, msg) -> None:
-        try:
-            update = conv.model_update_from_msg(msg)
-            version, path = update.version, str(update.path or "")
-            if not self.follow_updates:
-                self.get_logger().info(f"model update v{version} ({path or 'no path'}) ignored: follow_model_updates "
-                                       "is false")
-                return
-            self.request_reload(path, version, update=update)
-        except DrgmmInputError as exc:
-            self.get_logger().warn(f"model update refused: {exc}")
-            self._status("warn", f"model update refused: {exc}", {"event": "model_refused"})
-        except Exception as exc:  # pragma: no cover
-            self.get_logger().error(f"model update failed: {type(exc).__name__}: {exc}")
-
-    async def _on_reload(self, request, response):
-        if self.policy is None:
-            response.success, response.message = False, "not configured"
-            return response
-        done = Future(executor=self.executor)
-        done.add_done_callback(lambda _: None)  # a done callback wakes the executor when the loader sets it
-        self.request_reload(self.model_path, None, done)
-        response.success, response.message = await done
-        return response
-
-    def request_reload(self, path: str, version: int | None = None, done: Future | None = None,
-                       update: UpdateResult | None = None) -> None:
-        """Load ``path`` in the background (the latest request wins if several arrive during a load); ``update``:
-        the announcement it came with (its bytes and checksum, :func:`~drgmm_core.robot.model_transfer.place_model`);
-        ``done`` gets (success, message) when the load that serves this request ends."""
-        sha = update.sha256 if update is not None else ""
-        job = (str(self._resolve(path)) if path or not sha else "", version, update)
-        with self._lock:
-            if version is not None:
-                key = (job[0], version, sha)
-                if key in self._seen or (not sha and job[:2] == (self.policy_path,
-                                                                  getattr(self.policy, "model_version", None))):
-                    return  # the same announcement again (both subscriptions, or a repeated latched message)
-                self._seen.append(key)
-            self._pending = job
-            if done is not None:
-                self._waiters.append(done)
-            if self._loader is None or not self._loader.is_alive():
-                self._loader = threading.Thread(target=self._load_loop, name="policy_model_loader", daemon=True)
-                self._loader.start()
-
-    def _load_loop(self) -> None:
-        while True:
-            with self._lock:
-                job, self._pending = self._pending, None
-                waiters, self._waiters = self._waiters, []
-                if job is None:
-                    return
-            answer = self._load(*job)
-            for w in waiters:
-                w.set_result(answer)
-
-    def _policy_sha(self) -> str | None:
-        """The sha256 of the file the current model was loaded from (None: unreadable), kept while the file is
-        unchanged."""
-        path = self.policy_path
-        try:
-            st = os.stat(path)
-            ident = (path, st.st_mtime_ns, st.st_size)
-        except OSError:
-            return None
-        if self._current_sha[0] != ident:
-            self._current_sha = (ident, file_sha256(path))
-        return self._current_sha[1]
-
-    def _load(self, path: str, version: int | None, update: UpdateResult | None = None) -> tuple[bool, str]:
-        old = self.policy
-        if old is None:
-            return False, "not configured"
-        announced, source, checked = path, "path", False
-        try:
-            if update is not None and update.sha256:
-                if version == old.model_version and update.sha256 == self._policy_sha():
-                    return True, f"model v{version} (sha256 {update.sha256[:12]}...) is loaded already"
-                placed = place_model(update, self.model_cache)
-                path, source, checked = str(placed.path), placed.source, placed.checked
-            model = DrGmmModel.load(path)
-            new = Policy(model, self.robot, self.settings)
-        except Exception as exc:  # a bad file or checksum, or anything else: the same answer, never a dead thread
-            text = (f"model {'v' + str(version) + ' ' if version is not None else ''}from "
-                    f"{path or 'the announcement'} refused, keeping model v{old.model_version} ({self.policy_path}): "
-                    f"{_why(exc)}")
-            self.get_logger().error(text)
-            self._status("error", text, {"event": "model_refused", "path": path, "model_version": old.model_version})
-            return False, text
-        new.settings = self.settings
-        with self._lock:
-            self.policy, self.policy_path = new, path  # the swap: one assignment, seen by the next request
-        try:  # before the status: a load's status finds the cache holding the loaded version's file only
-            prune_cache(self.model_cache, path)  # the received files of older versions
-        except Exception as exc:  # pragma: no cover - a cache that cannot be listed: the model is loaded anyway
-            self.get_logger().warn(f"model cache {self.model_cache} not pruned: {_why(exc)}")
-        if version is not None and version != new.model_version:
-            self.get_logger().warn(f"model {path} announced as v{version} holds v{new.model_version}")
-        sha = update.sha256 if checked else ""
-        how = {("path", True): f", the announced file, sha256 {sha[:12]}... checked",
-               ("message", True): f", received over ROS ({update.size if update else 0} bytes, sha256 {sha[:12]}... "
-                                  f"checked; announced at {announced or 'no path'})"}.get((source, checked), "")
-        text = (f"model v{new.model_version} loaded from {path}{how} ({model.gmm_.n_components} components); "
-                f"was v{old.model_version}")
-        self.get_logger().info(text)
-        self._status("ok", text, {"event": "model_loaded", "model_version": new.model_version, "path": path,
-                                  "source": source, "sha256": sha, "announced_path": announced})
-        return True, text
 
     # ------------------------------------------------------------------ parameters
     def _settings_with(self, params: list) -> PolicySettings:
@@ -1071,7 +876,7 @@ class PolicyNode(LifecycleNode):
             elif p.name == "model_path":
                 self.model_path = p.value
                 if self.policy is not None:
-                    self.request_reload(p.value)
+                    self.reloader.request_reload(p.value)
 
 
 def make_node() -> PolicyNode:
