@@ -6,7 +6,8 @@ Each run is one ``pytest`` process (``-n WORKERS`` through pytest-xdist when WOR
 (``--junitxml``); the reports are parsed, never the console output. The tally prints, per run, the tests passed,
 failed (failures and errors), skipped and the run's seconds, then every test that failed with the runs it failed in
 and the first line of its first error. A failed assertion is never retried. Exit status 1 when any run had a
-failure or did not produce its report, else 0.
+failure or did not produce its report, else 0. Ctrl-C (SIGINT, or SIGTERM) stops the current run, prints the tally of what
+ran (the interrupted run with the tests it finished) and exits 130.
 
 The child pytest gets loopback DDS (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and drgmm's Fast DDS localhost
 profile, where the caller set none) and one BLAS thread; DRGMM_TEST_DOMAIN is passed through (``--domain`` sets it):
@@ -18,6 +19,7 @@ from __future__ import annotations
 import argparse
 import os
 import shlex
+import signal
 import subprocess
 import sys
 import tempfile
@@ -42,6 +44,7 @@ class RunResult:
     failed: int = 0
     skipped: int = 0
     reported: bool = True
+    interrupted: bool = False
     failures: dict[str, str] = field(default_factory=dict)  # test id -> first error line
 
 
@@ -69,6 +72,8 @@ def parse_report(xml_path: Path, run: RunResult, root: Path = REPO) -> None:
     """Fill ``run``'s counts and failures from the JUnit XML report at ``xml_path`` (pytest's ``--junitxml``)."""
     tree = ET.parse(xml_path)
     for case in tree.iter("testcase"):
+        if not case.get("name"):  # the placeholder an interrupted run leaves
+            continue
         tid = test_id(case.get("classname", ""), case.get("name", ""), root)
         bad = [c for c in case if c.tag in ("failure", "error")]
         if bad:
@@ -100,9 +105,23 @@ def run_once(index: int, pytest_args: list[str], workers: int, out_dir: Path, do
     cmd += pytest_args
     log = out_dir / f"run{index}.log"
     t0 = time.monotonic()
+    interrupted = False
     with open(log, "w") as out:
-        rc = subprocess.run(cmd, cwd=REPO, env=child_env(domain), stdout=out, stderr=subprocess.STDOUT).returncode
-    run = RunResult(index, time.monotonic() - t0, rc)
+        p = subprocess.Popen(cmd, cwd=REPO, env=child_env(domain), stdout=out, stderr=subprocess.STDOUT)
+        try:
+            rc = p.wait()
+        except KeyboardInterrupt:  # stop the run as Ctrl-C stops pytest: it still writes what it has
+            interrupted = True
+            try:  # a Ctrl-C at the terminal reached pytest too; a SIGINT sent to this process alone did not
+                rc = p.wait(2)
+            except subprocess.TimeoutExpired:
+                p.send_signal(signal.SIGINT)
+            try:
+                rc = p.wait(60)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                rc = p.wait()
+    run = RunResult(index, time.monotonic() - t0, rc, interrupted=interrupted)
     if xml_path.is_file():
         parse_report(xml_path, run)
     else:
@@ -114,7 +133,8 @@ def tally(runs: list[RunResult]) -> str:
     """The printed tally: one line per run, then each failing test with the runs it failed in."""
     lines = ["run  passed  failed  skipped  seconds  exit"]
     for r in runs:
-        note = "" if r.reported else "  (no report: pytest did not finish)"
+        note = ("  (interrupted: the tests it finished)" if r.interrupted
+                else "" if r.reported else "  (no report: pytest did not finish)")
         lines.append(f"{r.index:>3}  {r.passed:>6}  {r.failed:>6}  {r.skipped:>7}  {r.seconds:>7.0f}  {r.returncode:>4}"
                      f"{note}")
     failing: dict[str, list[tuple[int, str]]] = {}
@@ -158,19 +178,30 @@ def main(argv: list[str] | None = None) -> int:
     if args.workers < 0:
         ap.error("--workers must be 0 or more")
     pytest_args = shlex.split(args.select) + extra
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, interrupt)  # also when started in the background (SIGINT ignored there)
+    signal.signal(signal.SIGTERM, interrupt)
     with tempfile.TemporaryDirectory(prefix="flake_tally_") as tmp:
         out_dir = args.keep if args.keep is not None else Path(tmp)
         out_dir.mkdir(parents=True, exist_ok=True)
-        runs = []
+        runs: list[RunResult] = []
         for i in range(1, args.runs + 1):
             r = run_once(i, pytest_args, args.workers, out_dir, args.domain)
             runs.append(r)
+            if r.interrupted:
+                print(f"run {i}: interrupted")
+                break
             print(f"run {i}: {r.passed} passed, {r.failed} failed, {r.skipped} skipped, {r.seconds:.0f} s"
                   + ("" if r.reported else f" (no report, exit {r.returncode}; log {out_dir / f'run{i}.log'})"),
                   flush=True)
             if not r.reported:
                 print("\n".join("    " + ln for ln in (out_dir / f"run{i}.log").read_text().splitlines()[-5:]))
         print(tally(runs))
+    if any(r.interrupted for r in runs):
+        return 130
     return 0 if clean(runs) else 1
 
 

@@ -51,3 +51,36 @@ def test_all_passing_runs_exit_zero_and_a_run_without_a_report_counts_as_failed(
     res = subprocess.run([sys.executable, str(TOOL), "--runs", "1", "--select", f"{tmp_path}", "--",
                           "--no-such-option"], cwd=REPO, capture_output=True, text=True, timeout=300)
     assert res.returncode == 1 and "no report" in res.stdout, res.stdout
+
+
+def test_an_interrupted_tally_prints_what_ran_and_exits_130(tmp_path: Path) -> None:
+    import signal
+    import time
+
+    started = tmp_path / "started"
+    (tmp_path / "test_sample.py").write_text(textwrap.dedent(f"""
+        import time
+        from pathlib import Path
+
+        def test_fine():
+            pass
+
+        def test_slow():
+            Path({str(started)!r}).touch()
+            time.sleep(120)
+
+        def test_never_reached():
+            pass
+        """))
+    p = subprocess.Popen([sys.executable, str(TOOL), "--runs", "3", "--select", str(tmp_path)], cwd=REPO,
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    end = time.monotonic() + 120
+    while not started.exists() and time.monotonic() < end and p.poll() is None:
+        time.sleep(0.05)
+    assert started.exists()
+    p.send_signal(signal.SIGINT)
+    out, _ = p.communicate(timeout=120)
+    assert p.returncode == 130, out
+    row = next(ln.split() for ln in out.splitlines() if ln.startswith("  1 "))
+    assert row[:4] == ["1", "1", "0", "0"] and "interrupted" in out, out
+    assert "1 runs, 0 failures, 0 failing tests" in out
