@@ -417,7 +417,7 @@ def test_play_burst_of_a_split_bag_reaches_every_reliable_subscriber(tmp_path, s
         assert rc == 0, err
         assert f"played {n} messages" in out, out
         for ls in listeners:  # the player exits after every matched reader acknowledged every message
-            wait_for(lambda ls=ls: len(ls.got[topic]) >= n, timeout=10, what="the burst")
+            wait_for(lambda ls=ls: len(ls.got[topic]) >= n, what="the burst")
             assert ls.got[topic] == list(range(n))
     finally:
         for ls in listeners:
