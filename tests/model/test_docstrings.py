@@ -23,18 +23,12 @@ numpydoc_docscrape = pytest.importorskip("numpydoc.docscrape")
 
 import drgmm_core  # noqa: E402
 
-#: to do: modules whose docstrings are not written yet (each leaves this list when it passes)
-PENDING: set[str] = {
-    "drgmm_core.robot.urdf",
-}
-
-
 def core_modules() -> list[str]:
     """Every module of drgmm_core, the package itself included."""
     names = [drgmm_core.__name__]
     for info in pkgutil.walk_packages(drgmm_core.__path__, prefix=drgmm_core.__name__ + "."):
         names.append(info.name)
-    return sorted(n for n in names if n not in PENDING)
+    return sorted(names)
 
 
 def parse(doc: str):
