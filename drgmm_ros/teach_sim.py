@@ -208,6 +208,13 @@ class Teacher:
         self.stream_wall = time.monotonic()
         self.n_stream += 1
 
+    def stream_age(self) -> float:
+        """Age (s) of the last perceived context: from its stamp (the image it was measured in), else its
+        arrival."""
+        if self.stream is not None and self.stream.stamp > 0:
+            return time.time() - self.stream.stamp
+        return time.monotonic() - self.stream_wall
+
     def _on_status(self, msg) -> None:
         for name, level, text, values in self.conv.statuses_from_msg(msg):
             if name == TEACH_NODE and "robot_source" in values:
@@ -335,8 +342,9 @@ def teach_one(teacher: Teacher, index: int, food: str, robot, rng: np.random.Gen
             teacher.publish(return_path(teacher.q, Q[0]), names)
         split = int(round(0.3 * RATE))  # ~/start 0.3 s into the pause before the motion
         teacher.publish(np.repeat(Q[:1], split, axis=0), names)
-        # a context perceived in the last second (the node takes the latest one, max_context_age old at most)
-        teacher.spin_until(lambda: time.monotonic() - teacher.stream_wall < 0.5, timeout, "a fresh perception")
+        # a context observed in the last half second, by its stamp as teach_node measures it (the node takes the
+        # latest one, max_context_age old at most): a context that arrives late on a loaded machine is not fresh
+        teacher.spin_until(lambda: teacher.stream_age() < 0.5, timeout, "a fresh perception")
         perceived = np.array(teacher.stream.values)
         ok, msg = teacher.call("start")
         if ok:

@@ -35,7 +35,12 @@ def teach_sim(out, n: int, seed: int | None = None, timeout: float = 900.0) -> d
     if seed is not None:
         cmd += ["--seed", str(seed)]
     p = subprocess.run(cmd, capture_output=True, text=True, env=ros_env(), timeout=timeout)
-    assert p.returncode == 0, (p.stdout[-2000:], p.stderr[-3000:])
+    if p.returncode != 0:  # the demonstrations that were not kept, and why, rather than the summary's tail
+        try:
+            rows = [r for r in json.loads(p.stdout).get("rows", []) if not r.get("ok")]
+        except ValueError:
+            rows = p.stdout[-2000:]
+        pytest.fail(f"teach-sim exited {p.returncode}; not kept: {rows}; stderr: {p.stderr[-3000:]}")
     return json.loads(p.stdout)
 
 
