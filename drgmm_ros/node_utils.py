@@ -236,14 +236,16 @@ class StatusPublisher:
     hardware_id : str
         The status's ``hardware_id`` (default ``drgmm``: the software; a camera driver would name the camera).
     depth : int
-        Keep-last depth of the RELIABLE publisher.
+        Keep-last depth of the RELIABLE TRANSIENT_LOCAL publisher: a node's status is latched state, so a monitor
+        that subscribes transient local after an event (a node that configured before it was discovered) still
+        gets the last ``depth`` statuses; volatile subscribers (diagnostic_aggregator's) match as before.
     """
 
     def __init__(self, node: Node, hardware_id: str = "drgmm", depth: int = 10) -> None:
         self.node = node
         self.name = node.get_fully_qualified_name()
         self.hardware_id = str(hardware_id)
-        self.pub = node.create_publisher(DiagnosticArray, STATUS_TOPIC, reliable_qos(depth))
+        self.pub = node.create_publisher(DiagnosticArray, STATUS_TOPIC, latched_qos(depth))
 
     def publish(self, level: str, message: str, values: dict | None = None) -> None:
         """Publish one status: ``level`` ok | warn | error | stale (:data:`drgmm_ros.conversions.LEVELS`), a

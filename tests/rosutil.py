@@ -232,10 +232,11 @@ def _dotted(params: dict, prefix: str = "") -> dict:
     return out
 
 
-def subscribe_statuses(node, into: list, name: str | None = None, depth: int = 100):
+def subscribe_statuses(node, into: list, name: str | None = None, depth: int = 100, latched: bool = False):
     """Subscribe ``node`` to ``/diagnostics`` and append to ``into`` every status (name, level, message, values)
-    it carries, only those named ``name`` (a node's fully qualified name, ``/policy_node``) when given. Returns the
-    subscription."""
+    it carries, only those named ``name`` (a node's fully qualified name, ``/policy_node``) when given; ``latched``:
+    transient local, so that the statuses a node published before this subscription matched it arrive too (its
+    publisher keeps its last 10). Returns the subscription."""
     from diagnostic_msgs.msg import DiagnosticArray
 
     from drgmm_ros.conversions import statuses_from_msg
@@ -244,7 +245,10 @@ def subscribe_statuses(node, into: list, name: str | None = None, depth: int = 1
     def on_msg(msg) -> None:
         into.extend(st for st in statuses_from_msg(msg) if name is None or st[0] == name)
 
-    return node.create_subscription(DiagnosticArray, STATUS_TOPIC, on_msg, depth)
+    from drgmm_ros.node_utils import latched_qos, reliable_qos
+
+    return node.create_subscription(DiagnosticArray, STATUS_TOPIC, on_msg,
+                                    latched_qos(depth) if latched else reliable_qos(depth))
 
 
 

@@ -97,7 +97,9 @@ class Peer(Participant):
         super().__init__(f"robot_description_test{ns.replace('/', '_')}")
         self.ns = ns
         self.status: list = []
-        self.sub = subscribe_statuses(self.node, self.status)
+        # latched: a node that configures before this peer discovered it still shows its status (a fresh-clone
+        # run missed the Panda default's 'configured', published 1.5 s after the node started)
+        self.sub = subscribe_statuses(self.node, self.status, latched=True)
         self.pub = None
 
     def publish(self, xml: str) -> None:
