@@ -21,7 +21,7 @@ from rclpy.node import Node
 from rclpy.task import Future
 
 from drgmm_core.robot.acting import progress
-from drgmm_core.sim.arm import TrajectoryGoal
+from drgmm_core.robot.joint_trajectory import TrajectoryGoal
 
 from . import conversions as conv
 from . import goal_ids

@@ -112,7 +112,8 @@ from drgmm_core.errors import DrgmmInputError
 from drgmm_core.robot import learner as core
 from drgmm_core.robot.kinematics import PANDA_HOME, tool_offset_se3
 from drgmm_core.robot.urdf import LinkTransforms
-from drgmm_core.sim.arm import ControllerSettings, ErrorCode, SimulatedJointTrajectoryController, TrajectoryGoal
+from drgmm_core.robot.joint_trajectory import ErrorCode, TrajectoryGoal
+from drgmm_core.sim.arm import ControllerSettings, SimulatedJointTrajectoryController
 from drgmm_core.sim.executor import ExecutorSettings, Outcome, SimExecutor
 from drgmm_core.sim.pacing import Pacer
 from drgmm_core.sim.recording import Execution, RecordingArm, goal_key

@@ -146,7 +146,7 @@ from drgmm_core.robot.kinematics import PANDA_HOME, BatchForwardKinematics
 from drgmm_core.robot.learner import Rollout
 from drgmm_core.robot.urdf import urdf_summary
 from drgmm_core.robot.policy import MODES, SETTING_RANGES, Action, NoAction, Policy, PolicySettings
-from drgmm_core.sim.arm import JointTolerance, TrajectoryGoal
+from drgmm_core.robot.joint_trajectory import JointTolerance, TrajectoryGoal
 
 from . import conversions as conv
 from .controller_client import FEEDBACK_PERIOD, POLL_PERIOD, ControllerClient, wait_for_future

@@ -15,8 +15,7 @@ _EXPORTS = {
     "varied_camera": "camera", "varied_look": "camera",
     "ExecutorSettings": "executor", "Outcome": "executor", "SceneHistory": "executor", "SimExecutor": "executor",
     "Truth": "executor", "trajectory_key": "executor",
-    "ControllerSettings": "arm", "SimulatedJointTrajectoryController": "arm", "TrajectoryGoal": "arm",
-    "TrajectoryPoint": "arm",
+    "ControllerSettings": "arm", "SimulatedJointTrajectoryController": "arm",
     "Execution": "recording", "RecordingArm": "recording", "Pacer": "pacing",
 }
 

@@ -37,7 +37,7 @@ from ..robot.learner import Rollout
 from ..robot.trajectory import Trajectory
 from ..tasks.feeding import (CONTEXT_NAMES, FOODS, ExecutionResult, FeedingExecutor, RewardWeights,
                              Scene, scene_from_context)
-from .arm import ErrorCode
+from ..robot.joint_trajectory import ErrorCode
 from .recording import Execution, trajectory_key
 
 N_OBJECT_COORDS = 6  # soup x, y, apple x, y, head x, y: the part of the context a scene is matched on

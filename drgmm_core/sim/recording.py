@@ -18,7 +18,8 @@ from typing import Sequence
 import numpy as np
 
 from ..robot.trajectory import JointState, Trajectory
-from .arm import Feedback, Result, SimulatedJointTrajectoryController, StartOutcome, TrajectoryGoal, Verdict
+from ..robot.joint_trajectory import Feedback, Result, TrajectoryGoal
+from .arm import SimulatedJointTrajectoryController, StartOutcome, Verdict
 
 
 def trajectory_key(names: Sequence[str], times: np.ndarray, positions: np.ndarray) -> str:

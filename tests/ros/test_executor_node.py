@@ -29,8 +29,9 @@ from drgmm_core.errors import DrgmmInputError
 from drgmm_core.tasks import feeding as W
 from drgmm_core.robot.learner import Rollout
 from drgmm_core.robot.trajectory import JointState, Trajectory
-from drgmm_core.sim.arm import (ControllerSettings, ErrorCode, Feedback, JointSample, JointTolerance, Result,
-                                SimulatedJointTrajectoryController, TrajectoryGoal)
+from drgmm_core.robot.joint_trajectory import (ErrorCode, Feedback, JointSample, JointTolerance, Result,
+                                              TrajectoryGoal)
+from drgmm_core.sim.arm import ControllerSettings, SimulatedJointTrajectoryController
 from drgmm_core.sim.recording import RecordingArm
 from drgmm_core.tasks.feeding import FeedingExecutor
 from drgmm_ros import conversions as conv

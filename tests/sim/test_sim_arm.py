@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 
 from drgmm_core.errors import DrgmmInputError
-from drgmm_core.sim.arm import (ControllerSettings, ErrorCode, Feedback, JointTolerance, Result,
-                                SimulatedJointTrajectoryController, TrajectoryGoal, TrajectoryPoint,
-                                default_tolerances, interpolate, merge_tolerances, resolve_tolerance)
+from drgmm_core.robot.joint_trajectory import (ErrorCode, Feedback, JointTolerance, Result, TrajectoryGoal,
+                                              TrajectoryPoint)
+from drgmm_core.sim.arm import (ControllerSettings, SimulatedJointTrajectoryController, default_tolerances, interpolate,
+                                merge_tolerances, resolve_tolerance)
 
 J = ("a", "b", "c")
 Q0 = np.array([0.1, -0.2, 0.3])
