@@ -112,7 +112,7 @@ def diagnose(offset: float, rho: float | None = None, n_scenes: int = 60, seed: 
 
 
 def report(res: dict) -> None:
-    from drgmm_core.experiments.peg import ci95
+    from drgmm_core.experiments.confidence import ci95
 
     runs = res["runs"]
     n = min(len(r["versions"]) for r in runs)

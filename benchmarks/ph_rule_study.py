@@ -1,7 +1,7 @@
 """How component-count rules behave on the real letters, random letter subsets, generated shape sets and the peg task.
 
 Prints, for each rule, the K found on A-L and the fraction of held-out sets where K is right; the peg columns are
-the demonstrations of task seeds 0-9 (the issue's measurement, ``experiments.peg.ph_seed_study``) and 10-19
+the demonstrations of task seeds 0-9 (the issue's measurement, ``experiments.peg.runner.ph_seed_study``) and 10-19
 (4 actions each). Run:
     .venv/bin/python benchmarks/ph_rule_study.py [--letters DIR] [--quick]
 The numbers in docs/homology.md come from this script.
@@ -34,7 +34,7 @@ def joint(demos: DemoSet) -> np.ndarray:
 
 
 def peg_joint(seed: int) -> np.ndarray:
-    """x = [s; nu] of the peg demonstrations of a task seed, fitted as ``experiments.peg.ph_seed_study`` does."""
+    """x = [s; nu] of the peg demonstrations of a task seed, fitted as ``experiments.peg.runner.ph_seed_study`` does."""
     task = make_task(seed)
     demos = make_demos(task, 20, np.random.default_rng([seed, 0]))
     return DrGmmModel(n_basis=task.n_basis, rho=0.98, seed=seed).fit(demos).training_x_

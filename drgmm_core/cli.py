@@ -249,7 +249,7 @@ def cmd_experiment(a: argparse.Namespace) -> None:
         res = run(out, quick=a.quick, seed=a.seed)
         text = (out / "summary.md").read_text() if (out / "summary.md").exists() else json.dumps(res)
     else:
-        from .experiments.peg import run
+        from .experiments.peg.runner import run
 
         res = run(out, quick=a.quick, seed=a.seed, study=a.study)
         text = (out / "summary.md").read_text() if (out / "summary.md").exists() else json.dumps(res)

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from ..tasks.feeding import FOODS
+from .confidence import ci95
 
 #: held-out scenes of the demo's evaluation and their seed
 HELDOUT_SCENES = 30
@@ -67,8 +68,8 @@ def heldout_contexts(n_scenes: int = HELDOUT_SCENES, seed: int = HELDOUT_SEED) -
 
 
 def finite_ci95(values: np.ndarray) -> float:
-    """The 95 % Student-t half-width of the mean of the finite ``values`` (:func:`drgmm_core.experiments.peg.ci95`;
-    NaN with fewer than two).
+    """The 95 % Student-t half-width of the mean of the finite ``values`` (:func:`.confidence.ci95`; NaN with fewer
+    than two).
 
     Parameters
     ----------
@@ -79,8 +80,6 @@ def finite_ci95(values: np.ndarray) -> float:
     -------
     float
     """
-    from .peg import ci95
-
     v = np.asarray(values, float)
     v = v[np.isfinite(v)]
     return float(ci95(v)) if len(v) >= 2 else float("nan")

@@ -95,13 +95,14 @@ def build_peg(n_updates: int = 100, n_samples: int = 100) -> DrGmmModel:
     """
     import numpy as np
 
-    from . import peg
+    from ..tasks.peg import make_demos, make_task
+    from .peg import runner
 
-    task = peg.make_task(0)
-    demos = peg.make_demos(task, 20, np.random.default_rng([0, 0]))
-    start = peg.build_initial_models(task, demos, 0)["rwr_gmm_dr"]
-    ctx_rng, pol_rng = peg._trial_rngs(0, 0, "rwr_gmm_dr")
-    return peg.run_rwr_trial(start, task, n_updates, n_samples, ctx_rng, pol_rng)["model"]
+    task = make_task(0)
+    demos = make_demos(task, 20, np.random.default_rng([0, 0]))
+    start = runner.build_initial_models(task, demos, 0)["rwr_gmm_dr"]
+    ctx_rng, pol_rng = runner._trial_rngs(0, 0, "rwr_gmm_dr")
+    return runner.run_rwr_trial(start, task, n_updates, n_samples, ctx_rng, pol_rng)["model"]
 
 
 BUILDERS: dict[str, Callable[[], DrGmmModel]] = {"letters": build_letters, "feeding": build_feeding,

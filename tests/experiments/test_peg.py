@@ -10,9 +10,12 @@ import numpy as np
 import pytest
 
 from drgmm_core import reps_weights
-from drgmm_core.experiments import peg
+from drgmm_core.errors import DrgmmInputError
+from drgmm_core.experiments import confidence
+from drgmm_core.experiments.peg import baseline, runner, settings
+from drgmm_core.experiments.peg import statistics as peg_stats
 from drgmm_core.model.policy_search import creps_weights
-from drgmm_core.model.promp import BasisSettings, decode, phase
+from drgmm_core.model.promp import BasisSettings, ProMP, decode, phase
 from drgmm_core.tasks import peg as peg_task
 
 
@@ -20,7 +23,7 @@ from drgmm_core.tasks import peg as peg_task
 def quick_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("peg_quick")
     t0 = time.perf_counter()
-    res = peg.run(out, quick=True, seed=0, n_workers=2, progress=False)
+    res = runner.run(out, quick=True, seed=0, n_workers=2, progress=False)
     return out, res, time.perf_counter() - t0
 
 
@@ -28,7 +31,7 @@ def quick_run(tmp_path_factory):
 def task_and_models():
     task = peg_task.make_task(0)
     demos = peg_task.make_demos(task, 20, np.random.default_rng([0, 0]))
-    return task, demos, peg.build_initial_models(task, demos, 0)
+    return task, demos, runner.build_initial_models(task, demos, 0)
 
 
 # ------------------------------------------------------------------------------------------- the quick run
@@ -73,8 +76,8 @@ def test_starved_components_are_counted_per_trial_for_the_mixtures(quick_run):
 
 def test_starved_components_counts_weights_below_the_threshold():
     trials = {0: {"final_weights": np.array([0.5, 0.019, 0.481])}, 1: {"final_weights": np.array([0.3, 0.3, 0.4])}}
-    assert peg.starved_components(trials) == {"per_trial": [1, 0], "total": 1, "mean": 0.5, "n_components": 3}
-    assert peg.starved_components({0: {"curve": np.zeros(3)}}) is None
+    assert peg_stats.starved_components(trials) == {"per_trial": [1, 0], "total": 1, "mean": 0.5, "n_components": 3}
+    assert peg_stats.starved_components({0: {"curve": np.zeros(3)}}) is None
 
 
 def test_per_component_method_starts_from_ours_with_the_same_random_numbers(quick_run):
@@ -82,24 +85,24 @@ def test_per_component_method_starts_from_ours_with_the_same_random_numbers(quic
     _, res, _ = quick_run
     a, b = res["methods"]["rwr_gmm_dr_pc"]["curve"], res["methods"]["rwr_gmm_dr"]["curve"]
     assert a[0] == b[0] and a[1:] != b[1:]
-    ctx, pol = peg._trial_rngs(0, 1, "rwr_gmm_dr_pc")
-    ctx0, pol0 = peg._trial_rngs(0, 1, "rwr_gmm_dr")
+    ctx, pol = runner._trial_rngs(0, 1, "rwr_gmm_dr_pc")
+    ctx0, pol0 = runner._trial_rngs(0, 1, "rwr_gmm_dr")
     assert np.array_equal(pol.random(5), pol0.random(5)) and np.array_equal(ctx.random(5), ctx0.random(5))
-    assert not np.array_equal(peg._trial_rngs(0, 1, "rwr_gmm")[1].random(5), pol0.random(5))
+    assert not np.array_equal(runner._trial_rngs(0, 1, "rwr_gmm")[1].random(5), pol0.random(5))
 
 
 def test_per_component_trial_credits_each_rollout_to_its_component(task_and_models, monkeypatch):
     task, _, models = task_and_models
     seen = []
-    update = peg.DrGmmModel.update
+    update = runner.DrGmmModel.update
 
     def spy(self, S, V, R, **kw):
         seen.append(kw)
         return update(self, S, V, R, **kw)
 
-    monkeypatch.setattr(peg.DrGmmModel, "update", spy)
-    rngs = peg._trial_rngs(0, 0, "rwr_gmm_dr_pc")
-    out = peg.run_rwr_trial(models["rwr_gmm_dr"], task, 2, 40, *rngs, reps="per_component")
+    monkeypatch.setattr(runner.DrGmmModel, "update", spy)
+    rngs = runner._trial_rngs(0, 0, "rwr_gmm_dr_pc")
+    out = runner.run_rwr_trial(models["rwr_gmm_dr"], task, 2, 40, *rngs, reps="per_component")
     assert [kw["reps"] for kw in seen] == ["per_component"] * 2
     assert all(len(kw["components"]) == 40 and kw["components"].min() >= 0 for kw in seen)
     assert out["model"].last_update_["reps"] == "per_component"
@@ -213,7 +216,7 @@ def test_gmr_sampling_draws_the_component_from_h_and_nu_from_its_conditional(tas
     task, _, models = task_and_models
     ours = models["rwr_gmm_dr"]
     s = np.tile(task.context_means[2], (4000, 1))
-    nu, comp, sup = peg.gmr_sample(ours, s, np.random.default_rng(3))
+    nu, comp, sup = runner.gmr_sample(ours, s, np.random.default_rng(3))
     c = ours.condition_batch(s[:1])
     h = np.where(c.in_support[0], c.responsibilities[0], 0.0)  # h_k(s) restricted to the supporting components
     assert c.in_support[0].sum() >= 2
@@ -236,7 +239,7 @@ def test_gmr_sampling_applies_the_support_test(task_and_models):
     S, _ = task.sample_contexts(4000, np.random.default_rng(5))
     S[:20] += np.array([3.0, -3.0])  # far outside every component
     c = ours.condition_batch(S)
-    nu, comp, sup = peg.gmr_sample(ours, S, np.random.default_rng(6))
+    nu, comp, sup = runner.gmr_sample(ours, S, np.random.default_rng(6))
     np.testing.assert_array_equal(sup, c.any_support)
     assert not sup[:20].any() and sup.mean() > 0.9
     rows = np.arange(len(S))
@@ -244,11 +247,11 @@ def test_gmr_sampling_applies_the_support_test(task_and_models):
     np.testing.assert_array_equal(comp[~sup], c.most_responsible[~sup])
     assert np.all(np.isfinite(nu))
     # the same random numbers: every supported row draws the same latent whatever is done with the others
-    nu_d, comp_d, _ = peg.gmr_sample(ours, S, np.random.default_rng(6), unsupported="drop")
+    nu_d, comp_d, _ = runner.gmr_sample(ours, S, np.random.default_rng(6), unsupported="drop")
     assert np.all(comp_d[~sup] == -1) and np.all(nu_d[~sup] == 0.0)
     np.testing.assert_array_equal(nu_d[sup], nu[sup])
-    with pytest.raises(peg.DrgmmInputError):
-        peg.gmr_sample(ours, S, np.random.default_rng(6), unsupported="ignore")
+    with pytest.raises(DrgmmInputError):
+        runner.gmr_sample(ours, S, np.random.default_rng(6), unsupported="ignore")
 
 
 def test_dropping_unsupported_rollouts_scores_fewer_contexts(task_and_models):
@@ -256,10 +259,10 @@ def test_dropping_unsupported_rollouts_scores_fewer_contexts(task_and_models):
     start = models["rwr_dr"]  # one component: the choice only matters through the support test
     task = dataclasses.replace(task, context_var=0.3)  # wider contexts: some fall outside the support
     kw = dict(n_updates=2, n_samples=60)
-    rngs = peg._trial_rngs(0, 0, "rwr_dr")
-    acted = peg.run_rwr_trial(start, task, ctx_rng=rngs[0], pol_rng=rngs[1], **kw)
-    rngs = peg._trial_rngs(0, 0, "rwr_dr")
-    dropped = peg.run_rwr_trial(start, task, ctx_rng=rngs[0], pol_rng=rngs[1], unsupported="drop", **kw)
+    rngs = runner._trial_rngs(0, 0, "rwr_dr")
+    acted = runner.run_rwr_trial(start, task, ctx_rng=rngs[0], pol_rng=rngs[1], **kw)
+    rngs = runner._trial_rngs(0, 0, "rwr_dr")
+    dropped = runner.run_rwr_trial(start, task, ctx_rng=rngs[0], pol_rng=rngs[1], unsupported="drop", **kw)
     assert acted["unsupported"] > 0  # the task draws contexts outside the single component's support
     assert acted["curve"][0] != dropped["curve"][0]  # the first batch scores different rollouts
     assert acted["model"].version_ == dropped["model"].version_ == 2
@@ -284,15 +287,15 @@ def test_a_failing_worker_initialisation_is_not_silenced(monkeypatch):
 # ------------------------------------------------------------------------------------------- statistics
 def test_updates_to_90_for_negative_rewards():
     ours = np.array([-2.0, -1.5, -1.1, -1.0])  # improvement 1.0, 90 % level -1.1
-    assert peg.updates_to_90(ours, ours) == 2
-    assert peg.updates_to_90(ours, np.array([-3.0, -1.05, -2.0, -2.0])) == 1
-    assert peg.updates_to_90(ours, np.array([-3.0, -2.0, -1.2, -1.15])) is None
-    assert peg.updates_to_90(np.array([-1.0, -1.5]), np.array([-1.0, -1.5])) is None  # no improvement
+    assert peg_stats.updates_to_90(ours, ours) == 2
+    assert peg_stats.updates_to_90(ours, np.array([-3.0, -1.05, -2.0, -2.0])) == 1
+    assert peg_stats.updates_to_90(ours, np.array([-3.0, -2.0, -1.2, -1.15])) is None
+    assert peg_stats.updates_to_90(np.array([-1.0, -1.5]), np.array([-1.0, -1.5])) is None  # no improvement
 
 
 def test_ci95_is_the_student_t_half_width():
     v = np.array([1.0, 2.0, 3.0, 4.0])
-    assert peg.ci95(v) == pytest.approx(3.182446305 * np.std(v, ddof=1) / 2, rel=1e-6)
+    assert confidence.ci95(v) == pytest.approx(3.182446305 * np.std(v, ddof=1) / 2, rel=1e-6)
 
 
 # ------------------------------------------------------------------------------------------- C-REPS + CMA
@@ -306,7 +309,7 @@ def _context_rewards(rng, n=100):
 def test_creps_weights_satisfy_the_kl_bound_and_match_the_context_features(epsilon):
     rng = np.random.default_rng(4)
     S, R = _context_rewards(rng)
-    F = peg.quadratic_features(S)
+    F = baseline.quadratic_features(S)
     w = creps_weights(R, F, epsilon)
     assert np.all(w.probabilities >= 0) and w.probabilities.sum() == pytest.approx(1.0)
     kl = float(np.sum(w.probabilities * np.log(len(R) * w.probabilities)))
@@ -320,7 +323,7 @@ def test_creps_weights_satisfy_the_kl_bound_and_match_the_context_features(epsil
 def test_creps_baseline_removes_the_context_dependent_part_of_the_reward():
     rng = np.random.default_rng(5)
     S, _ = _context_rewards(rng)
-    F = peg.quadratic_features(S)
+    F = baseline.quadratic_features(S)
     R = 10.0 * F @ rng.normal(size=F.shape[1])  # purely context-dependent: no action is better than another
     w = creps_weights(R, F, 0.5)
     np.testing.assert_allclose(w.probabilities, 1.0 / len(R), atol=1e-3)
@@ -333,12 +336,12 @@ def test_creps_cma_update_moves_the_mean_toward_high_reward_samples():
     n = 20
     S = rng.uniform(0.3, 2.7, (100, 2))
     A_true = rng.normal(size=(3, n))
-    target = peg.CRepsCma.features(S) @ A_true  # the best omega for each context
+    target = baseline.CRepsCma.features(S) @ A_true  # the best omega for each context
 
     def reward(W):
         return -np.sum((W - target) ** 2, axis=1)
 
-    pol = peg.CRepsCma(np.zeros((3, n)), np.eye(n), epsilon=1.0)
+    pol = baseline.CRepsCma(np.zeros((3, n)), np.eye(n), epsilon=1.0)
     W = pol.sample(S, rng)
     R = reward(W)
     before = np.mean(np.sum((pol.mean(S) - target) ** 2, axis=1))
@@ -347,8 +350,8 @@ def test_creps_cma_update_moves_the_mean_toward_high_reward_samples():
     assert after < before
     assert info["kl"] <= 1.0 + 1e-4
     # the new mean is the weighted least-squares fit: the weighted residuals are orthogonal to the features
-    p = creps_weights(R, peg.quadratic_features(S), 1.0).probabilities
-    F = peg.CRepsCma.features(S)
+    p = creps_weights(R, baseline.quadratic_features(S), 1.0).probabilities
+    F = baseline.CRepsCma.features(S)
     np.testing.assert_allclose(F.T @ (p[:, None] * (W - pol.mean(S))), 0.0, atol=1e-6)
     # repeated updates converge toward the target and keep a symmetric positive definite covariance
     for _ in range(60):
@@ -389,18 +392,18 @@ def test_the_generator_sets_the_variance_outside_the_family(task_and_models):
         t = peg_task.with_outside_variance(task, f)
         assert t.weight_jitter > task.weight_jitter and dataclasses.replace(t, weight_jitter=0.01) == task
         d = peg_task.make_demos(t, 20, np.random.default_rng([0, 0]))
-        measured.append(peg_task.variance_outside(peg.ProMP(n_basis=10).fit(d.trajectories).weights_))
+        measured.append(peg_task.variance_outside(ProMP(n_basis=10).fit(d.trajectories).weights_))
         assert 0.6 * f < measured[-1] < 1.2 * f  # the closed-form calibration is approximate; the study measures
     assert measured == sorted(measured)
-    with pytest.raises(peg.DrgmmInputError):
+    with pytest.raises(DrgmmInputError):
         peg_task.with_outside_variance(task, 0.9)
 
 
 def test_dr_study_quick_levels_arms_and_paired_statistics(task_and_models):
     task = task_and_models[0]
-    cfg = {"n_trials": 2, "n_updates": 4, "n_samples": 20, "epsilon": peg.EPSILON}
+    cfg = {"n_trials": 2, "n_updates": 4, "n_samples": 20, "epsilon": settings.EPSILON}
     t0 = time.perf_counter()
-    st, curves = peg.run_dr_study(task, 0, cfg, (None, 0.1), n_workers=1, progress=False)
+    st, curves = runner.run_dr_study(task, 0, cfg, (None, 0.1), n_workers=1, progress=False)
     assert time.perf_counter() - t0 < 60
     assert json.loads(json.dumps(st)) == st  # results.json material
     lv0, lv1 = st["levels"]
@@ -408,7 +411,8 @@ def test_dr_study_quick_levels_arms_and_paired_statistics(task_and_models):
     assert lv0["measured"] == pytest.approx(0.0029, abs=5e-4) and lv1["measured"] > 10 * lv0["measured"]
     assert lv0["models"]["rwr_gmm"]["n_latent"] == 20 and lv0["models"]["rwr_gmm_dr_mf4"]["n_latent"] == 4
     for lv in st["levels"]:
-        assert set(lv["arms"]) == set(peg.STUDY_ARMS) and set(lv["paired_vs_no_dr"]) == {"rwr_gmm_dr", "rwr_gmm_dr_mf4"}
+        assert set(lv["arms"]) == set(settings.STUDY_ARMS)
+        assert set(lv["paired_vs_no_dr"]) == {"rwr_gmm_dr", "rwr_gmm_dr_mf4"}
         for a, v in lv["arms"].items():
             c = curves[(st["levels"].index(lv), a)]
             assert c.shape == (2, 5)
@@ -418,17 +422,17 @@ def test_dr_study_quick_levels_arms_and_paired_statistics(task_and_models):
         diff = (curves[(st["levels"].index(lv), "rwr_gmm_dr")][:, 1:]
                 - curves[(st["levels"].index(lv), "rwr_gmm")][:, 1:]).mean(axis=1)
         assert p["mean_over_updates"]["mean"] == pytest.approx(diff.mean())
-    assert all(m["n_components"] == peg.STUDY_K for lv in st["levels"] for m in lv["models"].values())
+    assert all(m["n_components"] == settings.STUDY_K for lv in st["levels"] for m in lv["models"].values())
     # the level None: the experiment's demonstrations, contexts and seeds, the arm's model with K = 4
-    start = peg.fit_model("rwr_gmm_dr", task, task_and_models[1], 0, n_components=peg.STUDY_K)
-    ref = peg.run_rwr_trial(start, task, 4, 20, *peg._trial_rngs(0, 1, "rwr_gmm_dr"))["curve"]
+    start = runner.fit_model("rwr_gmm_dr", task, task_and_models[1], 0, n_components=settings.STUDY_K)
+    ref = runner.run_rwr_trial(start, task, 4, 20, *runner._trial_rngs(0, 1, "rwr_gmm_dr"))["curve"]
     np.testing.assert_array_equal(curves[(0, "rwr_gmm_dr")][1], ref)
 
 
 def test_own_updates_to_90_and_verdicts():
-    assert peg.own_updates_to_90(np.array([-2.0, -1.5, -1.05, -1.0, -1.0, -1.0, -1.0, -1.0])) == 2
-    assert peg.own_updates_to_90(np.array([-1.0, -1.2, -1.5])) is None
-    assert peg._verdict({"mean": -5.0, "ci": 2.0, "n": 10}, negative_is_better=True) == "yes"
-    assert peg._verdict({"mean": 5.0, "ci": 2.0, "n": 10}, negative_is_better=True) == "no"
-    assert peg._verdict({"mean": 1.0, "ci": 2.0, "n": 10}) == "tie"
-    assert peg._verdict({"mean": None, "ci": None, "n": 0}) == "tie"
+    assert peg_stats.own_updates_to_90(np.array([-2.0, -1.5, -1.05, -1.0, -1.0, -1.0, -1.0, -1.0])) == 2
+    assert peg_stats.own_updates_to_90(np.array([-1.0, -1.2, -1.5])) is None
+    assert peg_stats._verdict({"mean": -5.0, "ci": 2.0, "n": 10}, negative_is_better=True) == "yes"
+    assert peg_stats._verdict({"mean": 5.0, "ci": 2.0, "n": 10}, negative_is_better=True) == "no"
+    assert peg_stats._verdict({"mean": 1.0, "ci": 2.0, "n": 10}) == "tie"
+    assert peg_stats._verdict({"mean": None, "ci": None, "n": 0}) == "tie"

@@ -6,7 +6,7 @@ import functools
 import numpy as np
 import pytest
 
-from drgmm_core.experiments import peg
+from drgmm_core.experiments.peg import runner as peg_runner
 from drgmm_core.model import DrGmmModel
 from drgmm_core.model.homology import PersistentHomologyCounter, _choose, balance_weight
 from drgmm_core.tasks import peg as peg_task
@@ -55,7 +55,7 @@ def test_peg_task_seeds_find_the_four_actions():
     """The issue's measurement: K of Algorithm 2 on the peg demonstrations (20 per action) of task seeds 0-9; the
     truth is the 4 actions. The old rule found 4 on 3 seeds: its scan kept a context-led weight, under which the
     context blobs of two actions overlap (docs/homology.md, 'Balancing the blocks')."""
-    found = [r["n_components"] for r in peg.ph_seed_study(10)]
+    found = [r["n_components"] for r in peg_runner.ph_seed_study(10)]
     assert sum(k == 4 for k in found) >= 8, found
 
 
