@@ -29,7 +29,7 @@ IFACE_DEPS  := requirements-ros-build.txt tools/build_interfaces.sh tools/cmake/
                $(wildcard tools/venv_interfaces/tf2_msgs/*.txt tools/venv_interfaces/tf2_msgs/*.xml) \
                $(wildcard tools/venv_interfaces/tf2_msgs/msg/*.msg)
 
-.PHONY: venv test test-fast demo bench models clean dds-env
+.PHONY: venv test test-fast demo bench models node-docs clean dds-env
 
 venv: $(STAMP) $(IFACE_STAMP)
 
@@ -59,6 +59,10 @@ demo: venv
 # data (../shared/data/2Dletters or $$DRGMM_LETTERS_DIR): fails, naming the model, when one is not rebuilt
 models: venv
 	$(PY) -m drgmm_core.experiments.shipped --out models
+
+# docs/nodes.md from docs/nodes.md.in and the nodes' settings tables (tests/install/test_node_docs.py checks it)
+node-docs: venv
+	$(PY) tools/node_docs.py
 
 bench: venv
 	$(PY) benchmarks/bench_core.py

@@ -1,58 +1,9 @@
-"""camera_sim_node: the simulated camera of the feeding scene (embedded default, tests, ``drgmm demo``).
+"""camera_sim_node: the simulated camera of the feeding scene (the embedded default, the tests, ``drgmm demo``).
 
-A thin ROS shell on :class:`drgmm_core.sim.camera.CameraSimulator`. Renders the scene of the current episode with
-:func:`drgmm_core.tasks.feeding.tags.render_feeding_scene` — the table, the
-soup plate and the apple plate with a QR tag at each centre (payloads ``soup_plate``, ``apple_plate``), the
-mannequin's head on its stand with the ``head`` tag on the forehead, ``head_tag_above_mouth`` above the mouth —
-through a camera (intrinsics from ``fov_x_deg`` and the image size, lens distortion ``distortion_model`` /
-``distortion_coefficients``, none by default, pose from ``camera_eye`` / ``camera_target``), with blur and sensor
-noise, and publishes at ``rate`` Hz:
+A thin ROS shell on :class:`drgmm_core.sim.camera.CameraSimulator`: images, camera_info, the camera's frames and the
+true context of the current episode's scene; the scene changes with each episode.
 
-* ``camera/image_raw`` (``sensor_msgs/Image``, RELIABLE keep-last 5, as camera drivers publish: a reliable
-  subscriber such as RViz's image display and a sensor-data one both match): ``mono8`` by default (the detector
-  works on grey images; a mono camera is what a real setup would use too), or ``bgr8`` (the grey image in 3
-  channels); header.frame_id = ``frame_id``, the camera's optical frame;
-* ``camera/camera_info`` (``sensor_msgs/CameraInfo``, the same QoS and stamp): K, the distortion model and the D
-  the image is rendered with;
-* ``sim/context_truth`` (``drgmm_interfaces/Context``, reliable, transient local): the true context of the
-  scene, named as on ``drgmm/context`` (``drgmm_core.tasks.feeding.CONTEXT_NAMES``), with the current food,
-  once per frame right after the image, and at once when the food changes; frame_id = ``base_frame``;
-* on ``/tf_static`` (``tf2_msgs/TFMessage``, latched as tf2_ros's static broadcaster), with ``publish_tf``: the
-  camera's body frame ``camera_frame`` (``camera_link``, REP 103 axes: x forward, y left, z up) in ``base_frame``
-  (the simulated arm's root link, ``panda_link0``), and its optical frame ``frame_id``
-  (``camera_color_optical_frame``: z forward, x right, y down) in the body frame, as a camera driver and its
-  calibration publish them; their product is the pose ``camera_eye`` / ``camera_target`` give.
-
-Episodes. Scene k of a run is the k-th draw of :func:`drgmm_core.tasks.feeding.random_scene` from
-``numpy.random.default_rng(seed)`` (the table frame is the robot base frame), so a seed replays the same scene
-sequence. The scene advances (the next frame shows the new one) when
-
-* a message arrives on ``sim/next_episode`` (``std_msgs/Empty``): ``executor_sim_node`` publishes one after
-  each executed trajectory (right after its reward), so the demo loop gets one scene per episode and a new scene
-  after each executed trajectory, with nothing else to coordinate; or
-* a reward arrives on ``drgmm/reward`` (``drgmm_interfaces/Reward``) and ``advance_on_reward`` is true (for a
-  setup whose executor does not announce episodes; off by default, or each episode would advance twice); or
-* ``episode_period`` > 0 seconds have passed since the last change (a stand-alone camera, e.g. for RViz); or
-* a layout arrives on ``sim/arrange`` (``drgmm_interfaces/Context``, the six object coordinates named as the truth's,
-  the choice ignored): someone (a simulated teacher) arranged the plates and the head; the next frame shows that
-  scene and the sequence does not advance. A layout that breaks the scene's constraints is refused (a warning).
-
-Triggers that arrive between two frames count once: the next frame shows the next scene. The truth is published
-with every frame, so the first truth after a trigger is the new scene's.
-
-Food. The truth's ``choice`` is the food the user asked for: the ``food`` parameter (soup|apple), which follows
-``drgmm/food`` (``std_msgs/String``, the topic the perception node listens to as well). With ``random_food`` the
-simulator itself plays the user: it draws the food of each episode and publishes it on ``drgmm/food``.
-
-Look. The codes' generator (``generator``: opencv, segno, qrcode) and ``quiet_zone``, the plates (``plate``: grey,
-white, colour, pattern; ``plate_colour``, ``plate_pattern``, ``pattern_period``), the table ``texture``, a
-``light_gradient`` and JPEG compression of every frame (``jpeg_quality``) are parameters of
-:class:`drgmm_core.sim.camera.SceneLook`; their defaults are the original look. They, ``noise`` and ``blur`` can be
-changed at run time (the scene is rendered again); the image size and the lens cannot.
-
-Each new episode is announced on ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``: episode, scene, food).
-Every other topic name is relative but ``/tf_static`` (tf2_ros's): under ``__ns:=/arm1`` the camera publishes
-``/arm1/camera/image_raw``.
+Topics, services, actions, parameters: ``docs/nodes.md``.
 """
 
 from __future__ import annotations

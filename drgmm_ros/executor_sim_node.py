@@ -1,99 +1,10 @@
-"""executor_sim_node: the simulated ros2_control arm — a ``FollowJointTrajectory`` action server that accepts,
-executes and answers goals as Jazzy's joint_trajectory_controller does, publishes ``joint_states``, and scores each
-executed motion in the simulated feeding scene its rollout was planned for. A thin ROS shell on
-:class:`drgmm_core.sim.recording.RecordingArm` (the controller core
-:class:`drgmm_core.sim.arm.SimulatedJointTrajectoryController`, ``docs/controller.md``, recording what the arm did)
-and :class:`drgmm_core.sim.executor.SimExecutor` (scene matching, pairing, the reward of
-:class:`drgmm_core.tasks.feeding.FeedingExecutor`).
+"""executor_sim_node: the simulated ros2_control arm, scoring each executed motion in the simulated feeding scene.
 
-The robot and its tool come from the shared robot parameters (:func:`drgmm_ros.node_utils.declare_robot_params`:
-robot_description / urdf_path, tip_frame, tool_frame, tool_offset, joint_names; drgmm_bringup's ``config/robot.yaml``),
-the same the policy node plans with; the controller's ``joints`` are ``joint_names``. The simulated arm stands for
-robot_state_publisher too (``publish_robot_description``, default true): its URDF — the ``robot_description``
-parameter, else ``urdf_path``, else the Panda of example-robot-data — is published on ``robot_description``
-(latched, :func:`drgmm_ros.robot_description.description_qos`), so that the policy beside it takes the robot from
-the topic as beside a real arm; a URDF that does not fit stops the node at start (one line, exit code 2). With
-``publish_robot_description`` false the node takes the URDF as the policy does (the parameters, else the topic,
-else the Panda default after ``robot_description_timeout`` s, WARN); until it has a robot that fits, goals are
-rejected and trajectories and rollouts refused (ERROR status with the reason); a later different description is
-kept out (WARN status). The ready status names the robot (``robot_source``, ``robot_name``, ``robot_root``,
-``robot_tip``, ``robot_joints``).
+A thin ROS shell on :class:`drgmm_core.sim.recording.RecordingArm` (a ``FollowJointTrajectory`` server that acts as
+Jazzy's joint_trajectory_controller does, ``docs/controller.md``) and :class:`drgmm_core.sim.executor.SimExecutor`
+(the reward of each rollout in its scene).
 
-TF (``publish_tf``, default true; false when a real robot_state_publisher runs beside it): robot_state_publisher's
-other job, from the simulated joint states and the URDF the arm was built from
-(:class:`drgmm_core.robot.urdf.LinkTransforms`): each moving joint's child link in its parent link on ``/tf`` with
-every joint state, stamped with the joint state's stamp (the URDF's joints that ``joint_names`` does not name, the
-Panda's fingers, at position 0, where the arm's model locks them); each fixed joint's child link once on
-``/tf_static`` (latched), and the tool frame ``tool_frame`` in ``tip_frame`` at ``tool_offset`` (the frame the
-policy plans and this node scores). Parent and child names are the URDF's links: every link connects to its root.
-``/tf`` and ``/tf_static`` are absolute, as tf2_ros's: arms in namespaces of one domain remap them
-(``-r /tf:=tf -r /tf_static:=tf_static``) to keep one tree per arm.
-
-The arm
--------
-* action server ``controller_action`` (``control_msgs/action/FollowJointTrajectory``, default
-  ``/panda_arm_controller/follow_joint_trajectory``; a relative name resolves in the node's namespace): a goal the
-  controller's rules reject (joints other than its own, times not strictly increasing, a non-zero last velocity
-  unless ``allow_nonzero_velocity_at_trajectory_end``, efforts, ragged points, ...) is rejected by the goal callback
-  (no result, as the real controller does), with its reason in the log and on ``/diagnostics``. An accepted goal
-  preempts the running one (aborted, INVALID_GOAL), is executed at ``update_rate`` with feedback every timer
-  period (every cycle in real time; the last cycle's when ``real_time_factor`` runs several per period), and ends
-  with the controller's error code and string: SUCCESSFUL, PATH_TOLERANCE_VIOLATED (a first point at t = 0 farther
-  than the path tolerance from the arm aborts at once), GOAL_TOLERANCE_VIOLATED; a cancel holds the arm where it is
-  and answers canceled. The tolerances are the goal's ``path_tolerance``, ``goal_tolerance`` and
-  ``goal_time_tolerance`` over the ``constraints`` parameters, as Jazzy resolves them (> 0 a bound, 0 the
-  parameter's, -1 none; an unknown joint or an illegal value anywhere: the goal runs with the parameters' and a
-  warning says why).
-* subscribes ``drgmm/joint_trajectory`` (``trajectory_msgs/JointTrajectory``, RELIABLE): the controller's topic
-  interface (what policy_node sends with ``controller_action`` ""): executed the same way, without result or
-  tolerances of its own; a rejected one is logged and put on ``/diagnostics``.
-* publishes ``joint_states`` (``sensor_msgs/JointState``, RELIABLE keep-last 10, stamped with the node's clock) every
-  timer period of 1 / ``update_rate`` (every control cycle in real time), also when idle. The arm starts at
-  ``initial_positions`` (default the Panda home).
-* Time: the simulated arm's clock advances exactly one period (1 / ``update_rate``) per control cycle, so the motion
-  it records has no timer jitter. The cycles run are those the wall clock owes at ``real_time_factor``
-  (:class:`drgmm_core.sim.pacing.Pacer`): a late timer call runs the cycles it missed, up to 0.1 s of them; only a
-  machine too loaded for longer slows the simulation (as a simulator's real-time factor below 1), and it never makes
-  it jerk. Header stamps (goals, feedback, joint states) are the node's ROS clock.
-* The controller's parameters (read-only, as a configured controller's): ``update_rate``,
-  ``allow_partial_joints_goal``, ``allow_nonzero_velocity_at_trajectory_end``,
-  ``allow_integration_in_goal_trajectories``, ``interpolate_from_desired_state``, ``interpolation_method``,
-  ``constraints.stopped_velocity_tolerance``, ``constraints.goal_time``, ``constraints.<joint>.trajectory`` /
-  ``.goal`` for every joint, the arm's ``lag`` (first-order time constant, s; 0 = it is where it was commanded) and
-  ``max_joint_velocity`` (per joint, rad/s, 0 = no bound: a slow joint, which falls behind and trips the
-  tolerances).
-
-The reward
-----------
-* subscribes ``drgmm/rollout`` (``drgmm_interfaces/Rollout``, RELIABLE keep-last ``qos_depth``): the rollout a
-  trajectory belongs to. The execution whose trajectory (an action goal's or a topic message's) has the content of
-  the rollout's (joint names, times, positions) is that rollout's, in either order (an execution that ended waits
-  ``pair_timeout`` s for its rollout; a rollout waits while its trajectory executes). The reward is computed on the
-  **executed** motion (the joint positions the arm went through, with their times); a canceled or preempted
-  execution gets none. A rollout whose trajectory does not reach the arm within ``pair_timeout`` s is scored on its
-  planned trajectory when ``score_unexecuted_rollouts`` (the status says so), else dropped. An execution without a
-  rollout is scored on the status only (``score_bare_trajectories``: there is no rollout id to reward).
-* subscribes ``sim/context_truth`` (``drgmm_interfaces/Context``, the feeding context: soup x, y, apple x, y, head x,
-  y, choice; RELIABLE, once VOLATILE and once TRANSIENT_LOCAL so that the latched last scene of ``camera_sim_node``
-  reaches an executor started later): the ground-truth scene (the table height is this node's ``table_z``
-  parameter: keep it equal to the camera simulator's). The last ``scene_history`` distinct scenes are kept; a
-  rollout is scored in the newest one whose object positions are within ``scene_match_tolerance`` (m, max over the
-  6 coordinates) of the rollout's context and whose choice equals the rollout's (0 = always the newest scene). A
-  rollout without a matching scene waits up to ``scene_timeout`` s, then is dropped.
-* publishes ``drgmm/reward`` (``drgmm_interfaces/Reward``: rollout id, reward and its terms, each with when it was
-  measured, seconds from the executed motion's first sample; RELIABLE keep-last ``qos_depth``) and
-  ``sim/next_episode`` (``std_msgs/Empty``) after each scored rollout — and, when ``next_episode_on_failure``, after
-  a rollout that was refused or dropped — so that the camera simulator draws a new scene.
-* publishes ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``, name = the node's fully qualified name): after
-  every scored rollout (ok; rollout_id, reward, its terms and distances, context_error, food, planned_food, the
-  execution's status and samples), every refusal and every rejected goal (warn, with the reason).
-
-The reward (``drgmm_core.tasks.feeding``): -(w_food * food distance in the food phase + w_mouth * final mouth distance
-+ w_smooth * joint acceleration/jerk + w_collision * penetration into the other plate or the table + w_limits *
-joint limit excess); the weights are parameters, changeable at run time. Bad rollouts (empty id, NaN/inf, joint
-names other than the robot's, ragged points, fewer than 4 points, times not strictly increasing) and bad
-ground-truth messages are refused with one log line and a warn status; no reward is published for them and the node
-stays up.
+Topics, services, actions, parameters: ``docs/nodes.md``.
 """
 
 from __future__ import annotations

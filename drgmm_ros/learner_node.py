@@ -1,59 +1,9 @@
-"""learner_node: learns from experience (Algorithm 1) — a thin ROS shell on :class:`drgmm_core.robot.learner.Learner`.
+"""learner_node: learns from experience (the paper's Algorithm 1), journaling every rollout and reward.
 
-Topics
-------
-Relative names, resolved in the node's namespace (``drgmm/rollout`` is ``/arm1/drgmm/rollout`` under
-``__ns:=/arm1``); the status goes to the global ``/diagnostics``.
+A thin ROS shell on :class:`drgmm_core.robot.learner.Learner`: rollouts and rewards paired by id, a policy update
+every ``batch_size`` rewarded rollouts, each new model written and announced.
 
-* subscribes ``drgmm/rollout`` (``drgmm_interfaces/Rollout``) and ``drgmm/reward`` (``drgmm_interfaces/Reward``),
-  RELIABLE, keep-last ``qos_depth`` (1000: nothing is dropped while an update runs; the publishers must be RELIABLE
-  too). Rollouts and rewards are paired by id and may arrive in any order. One learner serving several robots
-  subscribes each one's topics instead: ``rollout_topics`` and ``reward_topics`` (string arrays, default the two
-  names above).
-* publishes ``drgmm/model`` (``drgmm_interfaces/ModelUpdate``: version, path, n_rollouts, mean_reward, and the
-  model file itself: its bytes, sha256 and size), RELIABLE + TRANSIENT_LOCAL depth 1: the current model is
-  announced at start (after the journal replay) and after every update; a late subscriber with transient-local
-  durability still gets the latest announcement. A policy on another computer loads the version from the bytes
-  (:mod:`drgmm_core.robot.model_transfer`); the path is a hint for policies that share this filesystem.
-* publishes ``~/ack`` (``/learner_node/ack`` in the root namespace; ``std_msgs/String`` "rollout <id>" / "reward
-  <id>", ``conversions.learner_ack_to_msg``), RELIABLE + TRANSIENT_LOCAL keep-last ``qos_depth``.
-  **Acknowledgement**: an ack is published only after the record is in the journal and fsync'ed (or was already
-  there: a repeated id is acknowledged again). A reward that was acknowledged survives a SIGKILL of the node at any
-  later moment.
-* publishes ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``, status name = the node's fully qualified name,
-  ``/learner_node``) every ``status_period`` s and after every update or refused message; values: version, pending
-  (rewarded rollouts not yet used), rollouts, rewards, unpaired_rollouts, unpaired_rewards, consumed, batch_size,
-  model_path, announced_version, model_sha256, model_bytes (of the last announcement), journal, bad_inputs,
-  last_bad_input, updating.
-
-Every ``batch_size`` rewarded rollouts the node runs one policy update (REPS weights with KL bound ``epsilon`` —
-one REPS over the batch, or with ``reps`` = per_component one per mixture component over the rollouts it produced
-(the Rollout's component; -1 = the model's most probable one) — + iterative RWR-GMM with ``forgetting``:
-``DrGmmModel.update``; with ``scope`` conditional_mean only the components' intercepts move, and with ``credit``
-terms each reward term (the Reward's ``terms``, the Rollout's ``motion_start``) only the part of the motion it
-measured), writes ``out_dir/model_v{version}.npz`` atomically,
-journals the update and announces it. On restart with the same ``out_dir`` the journal is replayed: pending data
-come back, the latest model is loaded, and a batch that was complete but not yet used is updated at once.
-
-Services (in the node's own namespace: ``/learner_node/...``, ``/arm1/learner_node/...`` under ``__ns:=/arm1``):
-
-* ``~/submit_reward`` (``drgmm_interfaces/srv/SubmitReward``: rollout_id, reward, terms -> accepted, message): the
-  reward topic with an answer. The same checks and journaling (and the same ack on ``~/ack``); in addition the
-  rollout must have been received and not be rewarded yet (a reward topic message may come before its rollout; a
-  service caller gets told). ``accepted`` true = the reward is in the journal, fsync'ed: a SIGKILL after the answer loses nothing.
-* ``~/save`` (``std_srvs/Trigger``): writes the current model to ``out_dir/model_current.npz`` (a stable path to the
-  latest version) and ``out_dir/learner_state.json`` (version, model file, settings, counts, the ids pending an
-  update or waiting for their rollout / reward), each atomically (temporary file, fsync, rename); the message names
-  both files. The journal needs no saving (every record is fsync'ed as it arrives) and stays what a restart replays.
-
-Bad messages (empty id, NaN/inf, context or latent sizes that do not match the model, context names other than the
-model's, a component or weights size that does not fit the model, non-finite rewards) are refused: one log line,
-a ``warn`` status naming the problem, nothing journaled, no ack; the node stays up.
-
-Parameters (``ros2_ws/src/drgmm_bringup/config/learner.yaml``): model_path, out_dir, batch_size, forgetting,
-epsilon, reps, scope, credit, qos_depth, status_period, update_delay. All are read-only at run time (the journal replay
-recomputes an interrupted update with the settings it was started with); a value outside its range stops the node
-at start with one line on stderr and exit code 2, as does an unreadable model file.
+Topics, services, actions, parameters: ``docs/nodes.md``.
 """
 
 from __future__ import annotations

@@ -1,61 +1,9 @@
 """perception_node: QR tags in the camera image -> the feeding context.
 
-Subscribes ``camera/image_raw`` (``sensor_msgs/Image``, sensor-data QoS; mono8, bgr8, rgb8, bgra8, rgba8, 8UC1,
-mono16, 16UC1) and ``camera/camera_info`` (sensor-data QoS: compatible with reliable and best-effort cameras),
-finds the tags ``soup_plate``, ``apple_plate`` and ``head`` with :class:`drgmm_core.robot.vision.TagDetector` (any
-standard printed QR code, decoded by zxing-cpp in the whole frame, then in a region of interest around each tag's
-last place; corners refined to sub-pixel from the finder patterns), estimates each tag's pose in the camera with
-solvePnP (camera_info's K, D and ``distortion_model`` — plumb_bob, rational_polynomial, equidistant — or, with
-``rectified``, its P; ``tag_size``), maps it to the base frame with the camera's pose and publishes, for every
-frame in which all three tags are seen and the camera's pose is known:
+A thin ROS shell on :class:`drgmm_core.robot.vision.TagDetector` and :mod:`drgmm_core.tasks.feeding.tags`: each
+tag's pose from the image and camera_info, mapped to the robot's base frame with the camera's pose from TF.
 
-* ``drgmm/context`` (``drgmm_interfaces/Context``, reliable keep-last 10): values [soup_x, soup_y, apple_x, apple_y,
-  head_x, head_y, choice] named ``drgmm_core.tasks.feeding.CONTEXT_NAMES`` (head = the mouth: the head tag's pose
-  moved by ``head_offset``; choice 1 = soup, 2 = apple, from ``food``); header stamp = the image's (so that a
-  policy can tell a stale context from a fresh one), frame_id = the base frame;
-
-and for every frame (the tags seen, possibly none):
-
-* ``~/detections`` (``geometry_msgs/PoseArray``, the image's stamp): the poses of the tags seen, in the order
-  soup_plate, apple_plate, head (missing ones skipped; the markers name them), in the base frame, or in the
-  image's frame while the camera's pose is unknown;
-* ``~/markers`` (``visualization_msgs/MarkerArray``, the same frame): a square and a label per tag seen (0.5 s
-  lifetime);
-* on ``/tf`` (``tf2_msgs/TFMessage``), with ``publish_tag_frames``: each tag seen as the frame
-  ``<tag_frame_prefix><payload>`` (``tag_soup_plate``, ``tag_apple_plate``, ``tag_head``), child of the image's
-  frame, at the image's stamp, as ROS tag detectors publish them.
-
-The base frame: ``base_frame``, or when it is empty the root link of the robot's URDF, taken from the latched
-``robot_description`` topic (``std_msgs/String``, as robot_state_publisher publishes it), or, as the other nodes
-do when no URDF came within ``robot_description_timeout`` s, the root link of the Panda of example-robot-data
-(``panda_link0``, the simulated arm's; logged as a warning, ``base_frame_source`` panda_default in the status)
-until a URDF comes. The camera's pose: the
-transform from the image's ``header.frame_id`` to the base frame, looked up in TF (``/tf`` and ``/tf_static``;
-:class:`drgmm_ros.tf.TfBuffer`: tf2_ros where it is installed) at the image's stamp (a static transform holds at
-every time); where TF has none, the fallback ``T_table_cam`` when it is set. With no base frame, or no pose from
-either, the node publishes no context, says why in an error status (the frames it looked up and TF's answer) and
-logs it at most every ``warn_period`` s.
-
-``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``) every ``status_period`` s: ok / warn (tags missing) / error
-(no camera_info yet, no base frame or camera pose, bad messages) / stale (no image for ``stale_after`` s), with
-counters, the base frame, the camera frame and where its pose came from (``camera_pose``: tf, parameter, none). A
-missing tag gives no context, a warning at most every ``warn_period`` s and a warn status. A QR code with another
-payload is ignored and logged once. A bad message (unsupported encoding, empty image, truncated data, an image that
-does not match camera_info, invalid camera_info or an unsupported distortion model, an image before any
-camera_info) is skipped with one log line (throttled per kind) and an error status; the node goes on.
-
-The food: parameter ``food`` (soup|apple, settable at run time: ``ros2 param set /perception_node food apple``;
-anything else is rejected) and topic ``drgmm/food`` (``std_msgs/String``: a bad value is logged and ignored).
-
-``T_table_cam``: the fallback camera pose in the base frame, used only when TF has no transform for the image's
-frame: empty (the default: no fallback), or 16 numbers of the 4 x 4 homogeneous matrix, row major (it maps camera
-coordinates, OpenCV convention x right / y down / z forward, to the base frame). It must be a rigid transform
-(orthonormal rotation, det +1, last row 0 0 0 1). A calibrated camera is better given to TF, e.g. with
-``ros2 run tf2_ros static_transform_publisher`` (README).
-
-Names: the topics are relative (``camera/image_raw`` is ``/arm1/camera/image_raw`` under ``__ns:=/arm1``),
-``~/detections`` and ``~/markers`` the node's own; the status goes to the global ``/diagnostics``, TF to the global
-``/tf`` and ``/tf_static``.
+Topics, services, actions, parameters: ``docs/nodes.md``.
 """
 
 from __future__ import annotations

@@ -1,119 +1,11 @@
-"""policy_node: contexts in, joint trajectories out, executed through the arm's controller — a managed (lifecycle)
-ROS node, a thin shell on :mod:`drgmm_core.robot.policy` (the policy) and :mod:`drgmm_core.robot.acting` (the rules
-of a request: one at a time, the context and its age, the joint state, the controller's answer).
+"""policy_node: contexts in, joint trajectories out, executed through the arm's controller.
 
-Lifecycle (``lifecycle_msgs`` services ``~/change_state``, ``~/get_state``...)
-------------------------------------------------------------------------------
-* **configure** builds the robot and loads the model, then creates the publishers, subscriptions, the
-  ``~/act`` action server, the ``~/reload_model`` service and the controller's action client; a robot or model
-  that cannot be loaded fails the transition (the node stays unconfigured, an error line and status say why).
-  The URDF: the ``robot_description`` parameter, else ``urdf_path``, else the last message on the latched
-  ``robot_description`` topic (robot_state_publisher's), else — once ``robot_description_timeout`` s passed since
-  start — the Panda of example-robot-data, with a WARN status and log line
-  (:mod:`drgmm_ros.robot_description`). ``joint_names`` must be movable joints of it and ``tip_frame`` one of its
-  links (else an ERROR status with the reason, never a fallback); ``tool_offset`` places the tool. The configured
-  and active statuses name the robot (``robot_source``, ``robot_name``, ``robot_root``, ``robot_tip``,
-  ``robot_joints``). A configure before the topic's URDF came and before the timeout fails, saying so. A
-  different description arriving later is used by the next configure (cleanup, then configure); until then the
-  node keeps its robot and says so in a WARN status;
-* **activate** starts answering: goals are accepted, context messages are planned or executed (``act_on_context``),
-  the trajectory, plan and rollout publishers (lifecycle publishers) publish;
-* **deactivate** cancels the executing request (its controller goal is canceled, its result says ``canceled``),
-  refuses new goals and stops publishing; contexts and joint states are still recorded;
-* **cleanup** / **shutdown** destroy what configure created. ``autostart`` (default true) configures and
-  activates at start-up, so ``ros2 run drgmm_ros policy_node`` is one command; a failure there exits with one line
-  and code 2. When neither parameter gives the URDF, autostart reads the model file at start (a bad one exits the
-  same way), then configures once the topic's URDF came or the timeout passed, without blocking the executor; a
-  failure then (a URDF without ``joint_names``) leaves the node up and unconfigured, its ERROR status saying why,
-  and the next description on the topic is tried again.
+A managed (lifecycle) node, a thin shell on :mod:`drgmm_core.robot.policy` (the policy) and
+:mod:`drgmm_core.robot.acting` (the rules of a request); the controller's goals go through
+:class:`drgmm_ros.controller_client.ControllerClient`, new models through
+:class:`drgmm_ros.model_reloader.ModelReloader`.
 
-Interfaces (names relative: ``__ns:=/arm1`` moves them all)
------------------------------------------------------------
-* action server ``~/act`` (``drgmm_interfaces/action/Act``): a goal's context (no values = the latest one received
-  on ``drgmm/context``, at most ``max_context_age`` old), mode ("" = the ``mode`` parameter, "mean", "sample") and
-  ``execute`` (false = plan only: the result carries the trajectory, nothing is sent to the arm). Feedback:
-  stage ``planning``, then ``executing`` with the progress 0..1 of the motion's duration. Result: ``acted``, a
-  no-action ``reason`` (:data:`drgmm_core.robot.policy.REASONS`), ``message``, ``rollout_id``, ``component``, the
-  ``trajectory`` and the controller's error code and string. One request executes at a time: a goal that arrives
-  meanwhile is accepted and answered at once with ``acted: false, reason: busy`` (a reason code says more than a
-  rejected goal). Goal status: succeeded when acted, canceled when canceled on request, aborted otherwise. A goal
-  sent while the node is inactive is rejected.
-* subscribes ``drgmm/context`` (``drgmm_interfaces/Context``, RELIABLE keep-last ``qos_depth``): every message
-  becomes the latest context; ``act_on_context`` says what else it does: ``plan`` (the default) makes it one
-  plan-only request (its plan is published on ``~/planned_trajectory`` and ``~/planned_path``, nothing goes to the
-  arm, no rollout), ``execute`` one executing request (sent to the arm, with its own context as given: a replayed
-  bag moves the arm — ask for it explicitly), ``off`` nothing (an unquoted ``off`` or ``false``, which ROS reads as
-  the boolean false, is ``off``; true is refused). Names that are a permutation of the model's are put in its
-  order; other names -> ``wrong_names``.
-* publishes every plan (context messages, Act goals, executing or not): ``~/planned_trajectory``
-  (``trajectory_msgs/JointTrajectory``, the message an execution sends) and ``~/planned_path`` (``nav_msgs/Path``:
-  the tool frame's poses along it by forward kinematics, in the robot's root frame, stamped with the context's
-  stamp, else the planning time), RELIABLE.
-* subscribes ``joint_states`` (``sensor_msgs/JointState``, sensor-data QoS: matches any publisher), merged by joint
-  name. An executing request needs every robot joint no older than ``max_joint_state_age`` (``no_joint_state``)
-  when it goes to the controller's action, is an Act goal, or the node has seen joint states of every robot joint
-  (so on the trajectory topic too, once the arm publishes them); its trajectory then starts where the arm is (the
-  approach of :meth:`~drgmm_core.robot.policy.Policy.act`). After a motion, the next one needs a state of every
-  joint received after that motion ended (else it would start where the arm was). An executing request waits up to
-  ``controller_wait`` for such a state (a node just started has none yet) before it answers ``no_joint_state``.
-  Other requests use a fresh complete state when there is one, else the policy's cached IK seeds. A joint state
-  with NaN or ragged fields is refused (a warning, throttled) and the next ``no_joint_state`` says so.
-* executing: with ``controller_action`` "" the trajectory is published on ``trajectory_topic``
-  (``trajectory_msgs/JointTrajectory``, RELIABLE; positions, velocities, accelerations; stamp zero = start now) and
-  the rollout right after; the request then holds the one-request gate until its motion has ended: its duration,
-  then — when the node has seen joint states of the robot — a joint state received after it showing the arm at
-  rest (every velocity at most ``rest_velocity``, or every joint within ``rest_position_tolerance`` of the last
-  point) within ``controller_timeout`` s (else ``controller_failed``; at rest farther than
-  ``rest_position_tolerance`` from the last point: ``controller_failed`` too). A topic cannot stop the arm: a
-  canceled request ends ``canceled`` at once, but the gate stays held until the motion's duration is over. With
-  ``controller_action`` (e.g. ``/panda_arm_controller/follow_joint_trajectory``) the node is a
-  ``control_msgs/action/FollowJointTrajectory`` client; each goal carries, for every joint, the ``path_tolerance``
-  and ``goal_tolerance`` (``path_tolerance.position`` / ``.velocity`` / ``.acceleration``, ``goal_tolerance.*``) and
-  the ``goal_time_tolerance`` parameters (> 0 a bound, 0 the controller's own default, -1 no bound; the controller
-  aborts with PATH_TOLERANCE_VIOLATED / GOAL_TOLERANCE_VIOLATED). No server within ``controller_wait`` s ->
-  ``controller_unavailable``; no accept/reject within ``controller_timeout`` s -> ``controller_failed``, and the
-  goal (sent with the node's own goal id) is canceled by id on the controller's ``_action/cancel_goal`` service
-  and again if it is accepted late (a reply lost in DDS discovery must not leave the arm moving); rejected
-  -> ``controller_rejected``; once accepted the rollout is published and the result awaited up to the motion's
-  duration + ``controller_timeout`` (then the controller goal is canceled: ``controller_failed``); aborted or a
-  non-zero error code -> ``controller_failed``; the Act result reports the controller's code and string.
-* publishes ``drgmm/rollout`` (``drgmm_interfaces/Rollout``, RELIABLE): a unique id (uuid4), the context and its
-  names, the component, h_k(s), the latent sample, the trajectory and the model version — what the learner learns
-  from, with the reward of that id.
-* subscribes ``drgmm/model`` (``drgmm_interfaces/ModelUpdate``) twice, RELIABLE VOLATILE and RELIABLE
-  TRANSIENT_LOCAL (any reliable publisher, and a latched learner's last announcement); a repeated announcement
-  (one of the last 64, or the current model) is ignored; loads coalesce (only the newest pending one is loaded).
-  An announcement carries the model file (bytes, sha256, size): the node loads the announced path when it can read
-  a file there with that checksum (a shared filesystem), else writes the bytes, checked, atomically into
-  ``model_cache_dir`` and loads them from there (a learner on another computer); bytes that do not match the
-  checksum are refused. The status of a load names the version, the file, its source (path / message) and sha256.
-* service ``~/reload_model`` (``std_srvs/Trigger``): reload ``model_path`` now; answers when the load is done
-  (success, and the version loaded or why it was refused).
-* publishes ``/diagnostics`` (name = the node's fully qualified name) after every request (ok with the rollout id,
-  points, duration and latency, or warn with the reason code; both with ``context_stamp``, the stamp of the
-  request's own context, by which ``drgmm context pub --plan`` finds the answer to its message), every model
-  (re)load and lifecycle transition.
-
-Logging: one INFO line per request (its index, whether planned, published or executed, rollout id, component,
-points and duration; or the no-action reason and why), at most one line per second per kind (an action, each
-reason) with the count of lines suppressed. The node never dies of a message or a goal.
-
-Model reload: an announcement, setting ``model_path`` or ``~/reload_model`` loads the model in a background thread
-and builds its policy there; the swap is one assignment, each request uses one model from start to end. A model
-that cannot be read or does not fit the robot is refused and the old one stays
-(:class:`drgmm_ros.model_reloader.ModelReloader`). The controller's goals are sent, canceled and awaited by
-:class:`drgmm_ros.controller_client.ControllerClient`.
-
-Parameters (``ros2_ws/src/drgmm_bringup/config/policy.yaml``)
---------------------------------------------------------------
-Changeable at run time: model_path, follow_model_updates, mode, seed, duration, n_waypoints, the IK settings ik_*,
-max_speed_ratio, max_acceleration, max_duration, ramp, exploration, max_draws, act_on_context, max_context_age,
-max_joint_state_age, controller_timeout, controller_wait, path_tolerance.*, goal_tolerance.*, goal_time_tolerance,
-rest_velocity, rest_position_tolerance. Read-only: autostart, controller_action,
-trajectory_topic, q_home, qos_depth, model_cache_dir and the robot (robot_description, urdf_path,
-robot_description_timeout, tip_frame, tool_frame, tool_offset, joint_names:
-:func:`drgmm_ros.node_utils.declare_robot_params`, drgmm_bringup's ``robot.yaml``). A bad
-value at start-up -> one line on stderr and exit code 2; at run time -> the change is refused.
+Topics, services, actions, parameters: ``docs/nodes.md``.
 """
 
 from __future__ import annotations
@@ -262,7 +154,7 @@ def base_frame(robot) -> str:
 
 # ============================================================================ node
 class PolicyNode(LifecycleNode):
-    """The managed policy node (module docstring); ``autostart`` is done by :func:`make_node`, not here."""
+    """The managed policy node (docs/nodes.md); ``autostart`` is done by :func:`make_node`, not here."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
@@ -710,7 +602,7 @@ class PolicyNode(LifecycleNode):
     # ------------------------------------------------------------------ executing on the trajectory topic
     async def _execute_topic(self, a: Action, policy: Policy, traj_msg: JointTrajectory, token: Any,
                              handle) -> ActResult:
-        """Publish on ``trajectory_topic``, then hold the gate until the motion has ended (module docstring)."""
+        """Publish on ``trajectory_topic``, then hold the gate until the motion has ended (docs/nodes.md)."""
         cancel = Future(executor=self.executor)
         self._running = (token, cancel)
         where = self.traj_pub.topic_name

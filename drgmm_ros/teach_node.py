@@ -1,58 +1,9 @@
-"""teach_node: kinesthetic teaching on the arm — joint states recorded into demonstrations, saved as a demo set.
+"""teach_node: kinesthetic teaching on the arm, joint states recorded into demonstrations and saved as a demo set.
 
-A thin ROS shell on :mod:`drgmm_core.robot.teaching` (the checks of the joint states, the trimming, resampling and
-forward kinematics of a demonstration, the demo-set file). The person guides the arm by hand (gravity compensation
-is the robot's business; this node only records) and calls the services around each demonstration.
+A thin ROS shell on :mod:`drgmm_core.robot.teaching`: the person guides the arm by hand and calls ``~/start``,
+``~/stop`` (``~/discard``) around each demonstration, then ``~/save``.
 
-Interfaces (names relative: ``__ns:=/arm1`` moves them all)
------------------------------------------------------------
-* subscribes ``joint_states`` (``sensor_msgs/JointState``, sensor-data QoS: matches any publisher), merged by
-  joint name (an arm and its gripper may publish apart);
-* subscribes ``drgmm/context`` (``drgmm_interfaces/Context``, RELIABLE keep-last ``qos_depth``): the latest one
-  is what ``~/start`` snapshots;
-* services (``std_srvs/Trigger``; every answer is one line, a refusal has ``success: false`` and its reason):
-
-  - ``~/start``: snapshot the latest context (at most ``max_context_age`` old, from its stamp, else its arrival;
-    with the same names as the demonstrations kept so far) and start recording. Refused: no context, a stale
-    one, no joint state of every robot joint in the last ``max_joint_state_age`` s, a recording already running;
-  - ``~/stop``: end the recording and make it a demonstration: the still parts at both ends trimmed (joint speed
-    below ``rest_velocity``), at least ``min_duration`` s of motion, resampled to ``n_steps`` points (0 = the
-    samples as recorded), converted by forward kinematics to the 6-D pose vector of the controlled frame
-    (``tip_frame`` + ``tool_offset``, the policy's convention: a model taught here drives the policy as it is);
-    kept with its context and ``label``. Refused (nothing kept, the recording is over): stop without start, no
-    joint state recorded, joint states with a missing joint, NaN / inf or stamps going backwards during the
-    recording, a demonstration shorter than ``min_duration``;
-  - ``~/discard``: drop the last kept demonstration (refused when there is none);
-  - ``~/save``: write the demonstrations to ``out_path`` as a demo set (``.npz`` of
-    :class:`drgmm_core.model.demos.DemoSet`: the pose trajectories, ``dof_names`` x y z rx ry rz,
-    ``context_names`` of the Context messages, ``labels``), atomically (a failed save leaves the previous file as
-    it was). With ``append`` false the file holds every demonstration kept since the node started; with
-    ``append`` true the ones not saved yet are appended to the file's. Refused: nothing to save, a file that
-    cannot be read or does not match (other DoFs or context names), a write error. The demonstrations stay in
-    memory (a ``~/discard`` after a save is said to leave the file as it is);
-* publishes ``~/demonstration`` (``nav_msgs/Path``, RELIABLE TRANSIENT_LOCAL depth 1): the pose path of each kept
-  demonstration, for RViz, in ``base_frame``, or when it is empty (the default) in the root link of the robot's
-  URDF: the frame the forward kinematics gives the poses in (the frame robot_state_publisher's TF tree starts at);
-* publishes ``/diagnostics`` (name = the node's fully qualified name): after every service call (ok, or warn with
-  the refusal) and every ``status_period`` s (recording, samples, kept, unsaved, the last refusal...).
-
-A joint-state message that cannot be read (NaN, ragged fields) is refused: a throttled warning, and a recording
-running then ends refused at ``~/stop``. The node never dies of a message or a request.
-
-Parameters (``ros2_ws/src/drgmm_bringup/config/teach.yaml``)
-------------------------------------------------------------
-Changeable at run time (``ros2 param set /teach_node label 2``; read at each service call): max_context_age,
-max_joint_state_age, rest_velocity, min_duration, n_steps, label, out_path, append. Read-only: base_frame,
-qos_depth, status_period, max_samples and the robot (robot_description, urdf_path, robot_description_timeout,
-tip_frame, tool_frame, tool_offset, joint_names: drgmm_bringup's ``robot.yaml``, loaded before this node's file, as
-for the policy). A bad value at start-up -> one line on stderr and exit code 2.
-
-The robot: the URDF of the ``robot_description`` parameter, else ``urdf_path`` (one that does not fit stops the
-node at start), else the latched ``robot_description`` topic (robot_state_publisher's), else the Panda of
-example-robot-data once ``robot_description_timeout`` s passed (WARN statuses and log line). A topic URDF without
-``joint_names`` or ``tip_frame`` -> ERROR status with the reason, ``~/start`` refused, the next description tried;
-a different description after the robot was built is kept out (WARN status: restart to use it). The statuses name
-the robot (``robot_source``, ``robot_name``, ``robot_root``, ``robot_tip``, ``robot_joints``).
+Topics, services, actions, parameters: ``docs/nodes.md``.
 """
 
 from __future__ import annotations
@@ -93,7 +44,7 @@ def _fmt(values) -> str:
 
 
 class TeachNode(Node):
-    """The teaching node (module docstring)."""
+    """The teaching node (docs/nodes.md)."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
