@@ -17,7 +17,7 @@ from typing import Any, Collection, Sequence
 
 import numpy as np
 
-from .errors import DrgmmError, DrgmmInputError, ModelFormatError
+from .errors import DrgmmError, DrgmmInputError, ModelFormatError, error_line
 
 #: the model commands (what :func:`add_commands` adds)
 COMMANDS = ("fit", "condition", "sample", "update", "inspect", "experiment")
@@ -374,8 +374,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stderr.close()
         return 0
     except (DrgmmError, OSError) as exc:
-        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        print(f"drgmm: error: {msg}", file=sys.stderr)
+        print(f"drgmm: error: {error_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return 130

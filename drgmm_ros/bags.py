@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Iterator, Sequence
 
-from drgmm_core.errors import DrgmmError
+from drgmm_core.errors import DrgmmError, error_line
 
 STORAGES = ("mcap", "sqlite3")
 BAG_VERSION = 9  # the rosbag2 metadata version Jazzy writes
@@ -476,7 +476,7 @@ class _McapFile:
         try:
             self.reader.open()
         except (ReaderError, OSError, ValueError, KeyError, IndexError, struct.error) as exc:
-            raise BagError(f"cannot read {path}: {_first_line(exc)}") from None
+            raise BagError(f"cannot read {path}: {error_line(exc)}") from None
         self.conns = {c.id: c for c in self.reader.connections}
         self.topics = {c.id: (c.topic, c.msgtype, c.ext.serialization_format,
                               _normalized_qos(c.ext.offered_qos_profiles)) for c in self.conns.values()}
@@ -500,11 +500,6 @@ class _McapFile:
 
 _STORAGE_FILES = {"sqlite3": _Sqlite3File, "mcap": _McapFile}
 _SUFFIXES = {".db3": "sqlite3", ".mcap": "mcap"}
-
-
-def _first_line(exc: BaseException) -> str:
-    text = str(exc).strip().splitlines()
-    return text[0] if text else type(exc).__name__
 
 
 def _zstd() -> Any:
@@ -587,7 +582,7 @@ class Bag:
             with path.open("rb") as src, _zstd().open(src, "rb") as z, out.open("wb") as dst:
                 shutil.copyfileobj(z, dst)
         except Exception as exc:  # noqa: BLE001 - zstd's errors: one line
-            raise BagError(f"cannot decompress {path}: {_first_line(exc)}") from None
+            raise BagError(f"cannot decompress {path}: {error_line(exc)}") from None
         return out
 
     def _merge_topics(self) -> None:
@@ -640,11 +635,11 @@ class Bag:
             for t_ns, _, _, name, data in heapq.merge(*streams):
                 yield BagMessage(name, self.topics[name].type, t_ns, unzip(data) if unzip else data)
         except (ReaderError, OSError, ValueError, KeyError, IndexError, struct.error) as exc:
-            raise BagError(f"cannot read bag {self.path}: {_first_line(exc)}") from None
+            raise BagError(f"cannot read bag {self.path}: {error_line(exc)}") from None
         except Exception as exc:  # sqlite3.Error, zstd's errors
             if isinstance(exc, BagError):
                 raise
-            raise BagError(f"cannot read bag {self.path}: {_first_line(exc)}") from None
+            raise BagError(f"cannot read bag {self.path}: {error_line(exc)}") from None
 
     def close(self) -> None:
         for f in self.files:
@@ -687,7 +682,7 @@ def _read_metadata(p: Path) -> dict[str, Any]:
     try:
         doc = YAML(typ="safe").load(f.read_text(encoding="utf-8"))
     except (YAMLError, OSError, UnicodeDecodeError) as exc:
-        raise BagError(f"cannot read {f}: {_first_line(exc)}") from None
+        raise BagError(f"cannot read {f}: {error_line(exc)}") from None
     info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
     if not isinstance(info, dict):
         raise BagError(f"{f} has no rosbag2_bagfile_information")
@@ -708,7 +703,7 @@ def _read_metadata(p: Path) -> dict[str, Any]:
                 "compression_format": str(info.get("compression_format") or "").strip().lower(),
                 "message_count": int(info.get("message_count") or 0), "topics": topics}
     except (KeyError, TypeError, ValueError, AttributeError) as exc:
-        raise BagError(f"{f} is not rosbag2 metadata: {_first_line(exc)}") from None
+        raise BagError(f"{f} is not rosbag2 metadata: {error_line(exc)}") from None
 
 
 def iter_raw(path: str | Path, topics: Sequence[str] | None = None) -> Iterator[BagMessage]:

@@ -20,7 +20,7 @@ from typing import Any, Callable
 
 from rclpy.task import Future
 
-from drgmm_core.errors import DrgmmError, DrgmmInputError
+from drgmm_core.errors import DrgmmInputError, error_line
 from drgmm_core.model import DrGmmModel
 from drgmm_core.robot.learner import UpdateResult, file_sha256
 from drgmm_core.robot.model_transfer import place_model, prune_cache
@@ -30,11 +30,6 @@ from . import conversions as conv
 
 #: announcements remembered, to ignore one that comes again (both subscriptions, a repeated latched message)
 SEEN = 64
-
-
-def error_text(exc: BaseException) -> str:
-    """One line for a refused load or configure: the message of our errors and OS errors, else with its type."""
-    return str(exc) if isinstance(exc, (DrgmmError, OSError)) else f"{type(exc).__name__}: {exc}"
 
 
 class ModelReloader:
@@ -68,7 +63,7 @@ class ModelReloader:
             log.warn(f"model update refused: {exc}")
             self.status("warn", f"model update refused: {exc}", {"event": "model_refused"})
         except Exception as exc:  # pragma: no cover
-            log.error(f"model update failed: {type(exc).__name__}: {exc}")
+            log.error(f"model update failed: {error_line(exc)}")
 
     async def on_reload(self, request, response):
         """``~/reload_model`` (``std_srvs/Trigger``): reload ``model_path``; answers when that load is done."""
@@ -145,7 +140,7 @@ class ModelReloader:
         except Exception as exc:  # a bad file or checksum, or anything else: the same answer, never a dead thread
             text = (f"model {'v' + str(version) + ' ' if version is not None else ''}from "
                     f"{path or 'the announcement'} refused, keeping model v{old.model_version} ({node.policy_path}): "
-                    f"{error_text(exc)}")
+                    f"{error_line(exc)}")
             log.error(text)
             self.status("error", text, {"event": "model_refused", "path": path, "model_version": old.model_version})
             return False, text
@@ -155,7 +150,7 @@ class ModelReloader:
         try:  # before the status: a load's status finds the cache holding the loaded version's file only
             prune_cache(self.cache_dir, path)  # the received files of older versions
         except Exception as exc:  # pragma: no cover - a cache that cannot be listed: the model is loaded anyway
-            log.warn(f"model cache {self.cache_dir} not pruned: {error_text(exc)}")
+            log.warn(f"model cache {self.cache_dir} not pruned: {error_line(exc)}")
         if version is not None and version != new.model_version:
             log.warn(f"model {path} announced as v{version} holds v{new.model_version}")
         sha = update.sha256 if checked else ""

@@ -29,7 +29,7 @@ from sensor_msgs.msg import JointState as JointStateMsg
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from drgmm_core.errors import DrgmmInputError
+from drgmm_core.errors import DrgmmInputError, error_line
 from drgmm_core.model import DrGmmModel
 from drgmm_core.robot.acting import (GOAL_MODES, ActFeedback, ActGoal, ActResult, JointStates, RequestGate,
                                      act_on_context_choice, check_tolerance, controller_outcome, in_model_order,
@@ -42,7 +42,7 @@ from drgmm_core.robot.joint_trajectory import JointTolerance, TrajectoryGoal
 
 from . import conversions as conv
 from .controller_client import FEEDBACK_PERIOD, POLL_PERIOD, ControllerClient, wait_for_future
-from .model_reloader import ModelReloader, error_text
+from .model_reloader import ModelReloader
 from .node_utils import (StatusPublisher, ThrottledLog, build_robot_from, declare, declare_robot_params, latched_qos,
                          reliable_qos, robot_status, run, sensor_qos)
 from .robot_description import DescriptionWatcher, RobotSource
@@ -342,7 +342,7 @@ class PolicyNode(LifecycleNode):
             model = preloaded[1] if preloaded is not None and preloaded[0] == str(path) else DrGmmModel.load(path)
             policy = Policy(model, robot, self.settings)
         except Exception as exc:  # a bad URDF, robot or model: the node stays unconfigured and says why
-            self.configure_error = error_text(exc)
+            self.configure_error = error_line(exc)
             if not self.autostart:  # an autostart failure is the one line of the exit, not a log line too
                 self.get_logger().error(f"configure failed: {self.configure_error}")
             self._status("error", f"configure failed: {self.configure_error}",
@@ -519,8 +519,8 @@ class PolicyNode(LifecycleNode):
                 else:
                     result = await self._execute(planned, policy, traj_msg, token, handle)
         except Exception as exc:  # never let a request take the node down
-            self._log("exception", "error", f"request {index} failed: {type(exc).__name__}: {exc}")
-            result = ActResult(False, conv.Act.Result.REASON_INTERNAL_ERROR, f"{type(exc).__name__}: {exc}")
+            self._log("exception", "error", f"request {index} failed: {error_line(exc)}")
+            result = ActResult(False, conv.Act.Result.REASON_INTERNAL_ERROR, error_line(exc))
         finally:
             self.gate.leave(token, self._motion_until.pop(token, None))
         self._report(index, goal, result, planned, policy, t0)

@@ -19,7 +19,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState as JointStateMsg
 from std_srvs.srv import Trigger
 
-from drgmm_core.errors import DrgmmError, DrgmmInputError
+from drgmm_core.errors import DrgmmError, DrgmmInputError, error_line
 from drgmm_core.robot import teaching
 from drgmm_core.robot.acting import JointStates, NoAction, age, pick_context
 
@@ -33,10 +33,6 @@ DEFAULT_OUT_PATH = "~/.ros/drgmm_teach/demos.npz"
 #: the run-time changeable parameters (read at each service call)
 RUNTIME = ("max_context_age", "max_joint_state_age", "rest_velocity", "min_duration", "n_steps", "label",
            "out_path", "append")
-
-
-def _why(exc: BaseException) -> str:
-    return str(exc) if isinstance(exc, (DrgmmError, OSError)) else f"{type(exc).__name__}: {exc}"
 
 
 def _fmt(values) -> str:
@@ -194,7 +190,7 @@ class TeachNode(Node):
             self._bad_joint_state(str(exc))
             return
         except Exception as exc:  # never let a message take the node down
-            self._bad_joint_state(_why(exc))
+            self._bad_joint_state(error_line(exc))
             return
         self.joints.update(state, now)
         if self.recorder is None or self.recording_error:
@@ -206,7 +202,7 @@ class TeachNode(Node):
         except DrgmmInputError as exc:
             self._recording_failed(str(exc))
         except Exception as exc:
-            self._recording_failed(_why(exc))
+            self._recording_failed(error_line(exc))
 
     def _bad_joint_state(self, why: str) -> None:
         self.bad_joint_states += 1
@@ -226,7 +222,7 @@ class TeachNode(Node):
             ctx = conv.context_from_msg(msg)  # non-empty, finite, one name per value
         except Exception as exc:
             self.bad_contexts += 1
-            self._log("context", "warn", f"context refused: {_why(exc)}")
+            self._log("context", "warn", f"context refused: {error_line(exc)}")
             return
         self.latest = (ctx, self._now())
 
@@ -239,7 +235,7 @@ class TeachNode(Node):
             try:
                 ok, message = handler()
             except Exception as exc:  # pragma: no cover - a bug: answer it, stay up
-                ok, message = False, f"internal error: {_why(exc)}"
+                ok, message = False, f"internal error: {error_line(exc)}"
             message = " ".join(str(message).split())  # one line
             response.success, response.message = bool(ok), message
             if ok:
@@ -332,7 +328,7 @@ class TeachNode(Node):
         try:
             ds = teaching.save_demos(path, list(new), append=append)
         except (DrgmmError, OSError, ValueError) as exc:
-            return False, f"refused: not saved to {path} (the file is as it was): {_why(exc)}"
+            return False, f"refused: not saved to {path} (the file is as it was): {error_line(exc)}"
         self.saved, self.saved_path = len(self.demos), str(path)
         how = f"appended to {path}" if append and ds.n_demos > len(new) else f"written to {path}"
         return True, f"{len(new)} demonstrations {how}: {ds.n_demos} in the file"
@@ -345,7 +341,7 @@ class TeachNode(Node):
             frame = self.base_frame or self.robot_values.get("robot_root", "")
             self.path_pub.publish(conv.pose_path_to_msg(demo.poses, start + demo.times, frame))
         except Exception as exc:  # pragma: no cover - a path that cannot be drawn must not lose the demonstration
-            self.get_logger().error(f"~/demonstration not published: {_why(exc)}")
+            self.get_logger().error(f"~/demonstration not published: {error_line(exc)}")
 
     def _values(self) -> dict:
         return {"recording": self.recorder is not None, "samples": len(self.recorder) if self.recorder else 0,

@@ -11,7 +11,7 @@ import threading
 import time
 from typing import Any, Callable, Sequence
 
-from drgmm_core.errors import DrgmmError
+from drgmm_core.errors import DrgmmError, error_line  # noqa: F401  (error_line: the tools' one line)
 
 DEFAULT_CONTEXT_TOPIC = "drgmm/context"
 DEFAULT_POLICY_NODE = "policy_node"
@@ -159,13 +159,3 @@ def fmt_values(values: Sequence[float], names: Sequence[str]) -> str:
     if names and len(names) == len(values):
         return " ".join(f"{n}={v:.6g}" for n, v in zip(names, values))
     return "[" + ", ".join(f"{v:.6g}" for v in values) + "]"
-
-
-def error_line(exc: Exception) -> str:
-    """One line for ``exc``: its message; prefixed with its type when it is not one of ours (e.g. rclpy's
-    ``UnknownROSArgsError: ['--bogus']``)."""
-    text = str(exc).strip().splitlines()
-    line = text[0] if text else type(exc).__name__
-    if text and not isinstance(exc, (DrgmmError, OSError)):
-        line = f"{type(exc).__name__}: {line}"
-    return line
