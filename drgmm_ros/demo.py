@@ -121,7 +121,7 @@ def start_nodes(procs: Processes, model_path: Path, learn_dir: Path, batch_size:
     procs.start("policy", "policy_node", [*_params("policy"), "-p", f"model_path:={model_path}",
                                           "-p", "mode:=sample", "-p", f"exploration:={st.exploration!r}",
                                           "-p", f"max_draws:={st.max_draws}",
-                                          "-p", f"ik_smooth_iterations:={st.smooth_iterations}",
+                                          "-p", f"smooth_iterations:={st.smooth_iterations}",
                                           "-p", f"seed:={seed}", "-p", "act_on_context:=off",
                                           "-p", f"controller_action:={ARM_ACTION}"])
     procs.start("executor", "executor_sim_node", [*_params("executor_sim"), "-p", f"controller_action:={ARM_ACTION}",

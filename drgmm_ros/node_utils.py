@@ -14,7 +14,7 @@ import signal
 import sys
 import time
 from collections import OrderedDict
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
@@ -23,6 +23,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
 from drgmm_core.errors import DrgmmInputError
+from drgmm_core.settings import Setting, SettingsTable
 
 from . import conversions as conv
 from . import env
@@ -51,6 +52,64 @@ def declare(node: Node, name: str, default: Any, description: str, *, lo: float 
     if choices is not None and value not in choices:
         raise ValueError(f"parameter {name}={value!r} must be one of {list(choices)}")
     return value
+
+
+_ARRAY_TYPES = {bool: "BOOL_ARRAY", int: "INTEGER_ARRAY", float: "DOUBLE_ARRAY", str: "STRING_ARRAY"}
+
+
+def setting_descriptor(s: Setting) -> ParameterDescriptor:
+    """The ROS descriptor of a setting: its summary (description, unit, allowed values), read-only, dynamic typing,
+    and its range (inclusive: an open end is refused by the table's check)."""
+    d = ParameterDescriptor(description=s.summary(), read_only=s.read_only, dynamic_typing=s.dynamic_typing)
+    if s.range is not None and not s.array and not s.dynamic_typing:
+        lo, hi = s.range
+        if s.type is int:
+            d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=0)]
+        elif s.type is float:
+            d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+    return d
+
+
+def declare_table(node: Node, table: SettingsTable, names: Sequence[str] | None = None) -> dict[str, Any]:
+    """Declare a table's settings (or the ``names`` of them) as ROS parameters, each with its descriptor
+    (:func:`setting_descriptor`) and default; returns their values, checked by the table (its rules too when
+    every setting is declared).
+
+    Raises
+    ------
+    DrgmmInputError
+        A value the table does not allow (one line naming the parameter).
+    """
+    from rclpy.parameter import Parameter
+
+    chosen = table if names is None else table.select(names)
+    values = {}
+    for s in chosen:
+        default = list(s.default) if s.array else s.default
+        if s.array and not default:
+            default = getattr(Parameter.Type, _ARRAY_TYPES[s.type])
+        node.declare_parameter(s.name, default, setting_descriptor(s))
+        values[s.name] = node.get_parameter(s.name).value
+    return table.check(values, partial=names is not None)
+
+
+def table_changes(table: SettingsTable, current: Mapping[str, Any], params: list) -> dict[str, Any]:
+    """The run-time parameter changes ``params`` that are a table's settings, checked through the same table as
+    at start-up (each value, then the rules on ``current`` with the changes): name -> checked value.
+
+    Raises
+    ------
+    DrgmmInputError
+        A value not allowed or a rule broken (one line).
+    """
+    changes = {p.name: p.value for p in params if p.name in table}
+    if not changes:
+        return {}
+    checked = table.check(changes, partial=True)
+    merged = {**current, **checked}
+    if all(name in merged for name in table.names):
+        table.check_rules(merged)
+    return checked
 
 
 def choices_guard(node: Node, allowed: dict[str, Sequence[str]],

@@ -37,57 +37,20 @@ from drgmm_core.robot.acting import (GOAL_MODES, ActFeedback, ActGoal, ActResult
 from drgmm_core.robot.kinematics import PANDA_HOME, BatchForwardKinematics
 from drgmm_core.robot.learner import Rollout
 from drgmm_core.robot.urdf import urdf_summary
-from drgmm_core.robot.policy import MODES, SETTING_RANGES, Action, NoAction, Policy, PolicySettings
+from drgmm_core.robot.policy import MODES, Action, NoAction, Policy, PolicySettings
 from drgmm_core.robot.joint_trajectory import JointTolerance, TrajectoryGoal
 
 from . import conversions as conv
 from .controller_client import FEEDBACK_PERIOD, POLL_PERIOD, ControllerClient, wait_for_future
 from .model_reloader import ModelReloader
-from .node_utils import (StatusPublisher, ThrottledLog, build_robot_from, declare, declare_robot_params, latched_qos,
-                         reliable_qos, robot_status, run, sensor_qos)
+from .node_utils import (StatusPublisher, ThrottledLog, build_robot_from, declare, declare_robot_params,
+                         declare_table, latched_qos, reliable_qos, robot_status, run, sensor_qos, table_changes)
 from .robot_description import DescriptionWatcher, RobotSource
 from .resources import share_dir
 
 NODE_NAME = "policy_node"
 MODEL_FILE = Path("models") / "feeding.npz"
 SHARE_PACKAGES = ("drgmm_ros", "drgmm_bringup")
-
-# ROS parameter -> PolicySettings field (the run-time changeable part)
-SETTING_PARAMS = {
-    "mode": "mode", "seed": "seed", "duration": "duration", "n_waypoints": "n_waypoints",
-    "ik_pos_tol": "pos_tol", "ik_rot_tol": "rot_tol", "ik_max_iter": "max_iter",
-    "ik_max_iter_first": "max_iter_first", "ik_restarts": "n_restarts", "ik_damping": "damping",
-    "ik_max_step": "max_step", "ik_null_gain": "null_gain", "max_speed_ratio": "max_speed_ratio",
-    "max_acceleration": "max_acceleration", "max_duration": "max_duration", "ramp": "ramp",
-    "exploration": "exploration", "max_draws": "max_draws", "ik_smooth_iterations": "smooth_iterations",
-}
-SETTING_HELP = {
-    "mode": "Action selection: the conditional mean of the selected component, or one sample of it.",
-    "seed": "Seed of the sample-mode draws (request i uses default_rng([seed, i])) and of the IK restarts.",
-    "duration": "Seconds from the first to the last point of the decoded motion when the limits allow it.",
-    "n_waypoints": "Points of the decoded motion (phase grid of the movement primitive).",
-    "ik_pos_tol": "IK acceptance: largest position error of a waypoint (m).",
-    "ik_rot_tol": "IK acceptance: largest orientation error of a waypoint (rad).",
-    "ik_max_iter": "IK iterations per waypoint (each warm-started from the previous solutions).",
-    "ik_max_iter_first": "IK iterations of the first waypoint and of a retried waypoint.",
-    "ik_restarts": "Random restarts of the first waypoint when the cached seeds do not reach it.",
-    "ik_damping": "Levenberg-Marquardt damping lambda^2 of the IK (its lower bound).",
-    "ik_max_step": "Largest joint change of one IK step (rad).",
-    "ik_null_gain": "Gain of the joint-limit avoidance in the null space of the pose task (0 = none).",
-    "max_speed_ratio": "Largest joint speed allowed, as a fraction of the URDF velocity limits (0 = no check).",
-    "max_acceleration": "Largest joint acceleration (rad/s^2) on the curve the controller interpolates (0 = no "
-                        "limit).",
-    "max_duration": "Longest duration (s) a motion is stretched to when the limits need more than duration; "
-                    "beyond it the request is refused (velocity_limits / acceleration_limits).",
-    "ramp": "Fraction of the motion's duration spent accelerating, and again decelerating.",
-    "exploration": "Sample mode: scale of the conditional standard deviation of the draws (1 = the model's own "
-                   "distribution, as in the paper; smaller = less exploration noise).",
-    "max_draws": "Sample mode: draws tried per request; a draw the robot cannot run (IK, joint, velocity or "
-                 "acceleration limits) is followed by the next one (1 = answer the first draw).",
-    "ik_smooth_iterations": "Linearisations of the self-motion smoothing of a joint path that the limits would "
-                            "stretch past duration (every waypoint moved along the arm's null space, the pose "
-                            "kept; 0 = never smooth).",
-}
 
 
 #: the FollowJointTrajectory tolerances every goal carries for each joint: parameter -> (default, what it bounds).
@@ -131,20 +94,8 @@ def default_model_cache(node_name: str) -> Path:
 
 
 def declare_settings(node: Node) -> PolicySettings:
-    """Declare the run-time changeable policy settings (:data:`SETTING_PARAMS`, ranges of
-    :data:`drgmm_core.robot.policy.SETTING_RANGES`); returns them."""
-    d = PolicySettings()
-    values: dict[str, Any] = {}
-    for name, field_name in SETTING_PARAMS.items():
-        default = getattr(d, field_name)
-        if name == "mode":
-            values[field_name] = declare(node, name, default, SETTING_HELP[name], choices=MODES)
-            continue
-        lo, hi = SETTING_RANGES[field_name]
-        if isinstance(default, int):
-            lo, hi = int(lo), int(hi)
-        values[field_name] = declare(node, name, default, SETTING_HELP[name], lo=lo, hi=hi)
-    return PolicySettings(**values)
+    """Declare the policy's settings (``PolicySettings.TABLE``: the ROS parameters have its names); returns them."""
+    return PolicySettings(**declare_table(node, PolicySettings.TABLE))
 
 
 def base_frame(robot) -> str:
@@ -731,7 +682,8 @@ class PolicyNode(LifecycleNode):
 
     # ------------------------------------------------------------------ parameters
     def _settings_with(self, params: list) -> PolicySettings:
-        changes = {SETTING_PARAMS[p.name]: p.value for p in params if p.name in SETTING_PARAMS}
+        current = {name: getattr(self.settings, name) for name in PolicySettings.TABLE.names}
+        changes = table_changes(PolicySettings.TABLE, current, params)
         return self.settings.replace(**changes) if changes else self.settings
 
     def _check_params(self, params: list) -> SetParametersResult:

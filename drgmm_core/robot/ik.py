@@ -51,8 +51,8 @@ joint limits (``limited``).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields, replace
-from typing import Any, Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
+from typing import Any, Callable, Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -62,6 +62,7 @@ from scipy.sparse import dia_matrix
 from scipy.sparse.linalg import spsolve_triangular
 
 from ..errors import DrgmmInputError
+from ..settings import setting, settings_class
 from .kinematics import RobotModel
 
 #: acceptance of a waypoint: position (m) and orientation (rad) error
@@ -69,19 +70,6 @@ POS_TOL = 1e-3
 ROT_TOL = float(np.deg2rad(1.0))
 #: random restarts are drawn this far (rad) inside the joint limits
 RESTART_MARGIN = 0.2
-
-#: the numeric IK settings and their ranges
-IK_RANGES: dict[str, tuple[float, float]] = {
-    "pos_tol": (1e-6, 0.1),
-    "rot_tol": (1e-6, 0.5),
-    "max_iter": (1, 1000),
-    "max_iter_first": (1, 10000),
-    "n_restarts": (0, 100),
-    "damping": (0.0, 1.0),
-    "max_step": (1e-3, 3.2),
-    "null_gain": (0.0, 1.0),
-    "seed": (0, 2**31 - 1),
-}
 
 _FRAMES = {"local": pin.LOCAL, "world": pin.WORLD, "aligned": pin.LOCAL_WORLD_ALIGNED}
 
@@ -150,80 +138,26 @@ def _move_problem(Q: np.ndarray, N: np.ndarray, wa: np.ndarray, wv: np.ndarray, 
     return H, g
 
 
-def check_ranges(settings: Any, ranges: Mapping[str, tuple[float, float]]) -> None:
-    """Validate the numeric fields of a frozen settings dataclass and coerce them to ``int`` / ``float``.
-
-    Parameters
-    ----------
-    settings : dataclass instance
-        Its fields named in ``ranges`` are checked; an ``int`` field must hold an integral value.
-    ranges : mapping of str to (float, float)
-        Inclusive bounds per field name.
-
-    Raises
-    ------
-    DrgmmInputError
-        A value that is not a number, not finite, outside its range, or not integral for an ``int`` field.
-    """
-    for f in fields(settings):
-        if f.name not in ranges:
-            continue
-        v = getattr(settings, f.name)
-        lo, hi = ranges[f.name]
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-            raise DrgmmInputError(f"{f.name} must be a number, got {v!r}")
-        if not math.isfinite(float(v)) or not (lo <= v <= hi):
-            raise DrgmmInputError(f"{f.name}={v!r} is outside [{lo:g}, {hi:g}]")
-        if f.type in ("int", int):
-            if int(v) != v:
-                raise DrgmmInputError(f"{f.name} must be an integer, got {v!r}")
-            object.__setattr__(settings, f.name, int(v))
-        else:
-            object.__setattr__(settings, f.name, float(v))
-
-
-@dataclass(frozen=True)
+@settings_class
 class IKSettings:
-    """Settings of :class:`Clik` (validated against :data:`IK_RANGES`).
+    """Settings of :class:`Clik` (one :class:`~drgmm_core.settings.SettingsTable`, ``IKSettings.TABLE``)."""
 
-    Parameters
-    ----------
-    pos_tol, rot_tol : float
-        Acceptance of a waypoint: position error (m) and orientation error (rad); the iteration aims at a tenth.
-    max_iter : int
-        Iterations of a warm-started waypoint.
-    max_iter_first : int
-        Iterations of the first waypoint, of each of its restarts and of a retried waypoint.
-    n_restarts : int
-        Random restarts of the first waypoint.
-    damping : float
-        Levenberg-Marquardt lambda^2 (its floor).
-    max_step : float
-        Largest joint change of one step (rad).
-    null_gain : float
-        Gain of the joint-limit avoidance in the null space of the pose task (0: none).
-    seed : int
-        Seed of the random restarts.
-    extrapolate : bool
-        Warm-start waypoint t from 2 q_{t-1} - q_{t-2} (True) or from q_{t-1} (False).
-    """
-
-    pos_tol: float = POS_TOL
-    rot_tol: float = ROT_TOL
-    max_iter: int = 20
-    max_iter_first: int = 200
-    n_restarts: int = 8
-    damping: float = 1e-6
-    max_step: float = 0.25
-    null_gain: float = 0.05
-    seed: int = 0
-    extrapolate: bool = True
-
-    def __post_init__(self) -> None:
-        check_ranges(self, IK_RANGES)
-        if not isinstance(self.extrapolate, (bool, np.bool_)):
-            raise DrgmmInputError(f"extrapolate must be True or False, got {self.extrapolate!r}")
-        object.__setattr__(self, "extrapolate", bool(self.extrapolate))
+    pos_tol: float = setting(POS_TOL, "IK acceptance: largest position error of a waypoint (the iteration aims "
+                             "at a tenth).", range=(1e-6, 0.1), unit="m")
+    rot_tol: float = setting(ROT_TOL, "IK acceptance: largest orientation error of a waypoint (the iteration "
+                             "aims at a tenth).", range=(1e-6, 0.5), unit="rad")
+    max_iter: int = setting(20, "IK iterations of a warm-started waypoint.", range=(1, 1000))
+    max_iter_first: int = setting(200, "IK iterations of the first waypoint, of each of its restarts and of a "
+                                  "retried waypoint.", range=(1, 10000))
+    n_restarts: int = setting(8, "Random restarts of the first waypoint when its starts do not reach it.",
+                              range=(0, 100))
+    damping: float = setting(1e-6, "Levenberg-Marquardt damping lambda^2 of the IK (its floor).", range=(0.0, 1.0))
+    max_step: float = setting(0.25, "Largest joint change of one IK step.", range=(1e-3, 3.2), unit="rad")
+    null_gain: float = setting(0.05, "Gain of the joint-limit avoidance in the null space of the pose task "
+                               "(0: none).", range=(0.0, 1.0))
+    seed: int = setting(0, "Seed of the random restarts.", range=(0, 2**31 - 1))
+    extrapolate: bool = setting(True, "Warm-start waypoint t from 2 q_{t-1} - q_{t-2} (true) or from q_{t-1} "
+                                "(false).")
 
     def replace(self, **changes: Any) -> "IKSettings":
         """A copy with ``changes`` applied (:func:`dataclasses.replace`).

@@ -54,14 +54,15 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 from typing import Any, Sequence
 
 import numpy as np
 
 from ..errors import DrgmmInputError
 from ..model.drgmm import DrGmmModel
-from .ik import IK_RANGES, Clik, IKResult, IKSettings, check_ranges
+from ..settings import setting, settings_class, shared
+from .ik import Clik, IKResult, IKSettings
 from .kinematics import RobotModel, split_pose_vectors
 from .timing import TimedPath, TimingFailure, approach, join, time_path
 from .trajectory import JointState  # noqa: F401  (the arm state Policy.act starts from; re-exported)
@@ -96,63 +97,14 @@ REASONS = {
     "internal_error": "the node failed while serving the request (a bug: its log says where)",
 }
 
-#: the numeric settings and their ranges (the ROS node declares its parameters with these)
-SETTING_RANGES: dict[str, tuple[float, float]] = {
-    **IK_RANGES,
-    "duration": (0.01, 3600.0),
-    "n_waypoints": (2, 10000),
-    "max_speed_ratio": (0.0, 100.0),
-    "max_acceleration": (0.0, 1000.0),
-    "max_duration": (0.0, 3600.0),
-    "ramp": (0.01, 0.5),
-    "exploration": (0.0, 10.0),
-    "max_draws": (1, 100),
-    "smooth_iterations": (0, 100),
-}
-
-_IK = IKSettings()  # the IK defaults (frozen); the policy extrapolates the warm starts (the default)
+#: the IK settings a PolicySettings sets (its ``seed`` is the policy's; ``extrapolate`` stays on)
+IK_SETTINGS = ("pos_tol", "rot_tol", "max_iter", "max_iter_first", "n_restarts", "damping", "max_step", "null_gain")
 
 
-@dataclass(frozen=True)
+@settings_class
 class PolicySettings:
-    """Settings of :class:`Policy` (validated against :data:`SETTING_RANGES`).
-
-    Parameters
-    ----------
-    mode : {"mean", "sample"}
-        The conditional mean of the selected component, or one draw from it.
-    seed : int
-        Sample-mode seed (draw ``index`` uses ``default_rng([seed, index])``) and the IK restarts' seed.
-    duration : float
-        Seconds from the first to the last waypoint when the limits allow it (the nominal duration of the motion,
-        the approach not included).
-    n_waypoints : int
-        Points of the trajectory.
-    pos_tol, rot_tol, max_iter, max_iter_first, n_restarts, damping, max_step, null_gain : float or int
-        The IK settings (:class:`drgmm_core.robot.ik.IKSettings`, same names and defaults).
-    max_speed_ratio : float
-        Largest allowed joint speed as a fraction of the URDF velocity limits (0: no velocity limit).
-    max_acceleration : float or tuple of float
-        Largest joint acceleration (rad/s^2), one value for every joint or one per joint of the robot (0: no
-        acceleration limit). URDFs carry no acceleration limits; the default, 5, is two thirds of the smallest of
-        the Panda's (7.5 to 20 rad/s^2 per joint).
-    max_duration : float
-        Longest duration (s) a motion is stretched to when the limits need more than ``duration`` (a value at or
-        below ``duration``: never stretched, refused instead).
-    ramp : float
-        Fraction of the motion's duration spent accelerating, and again decelerating (timing profile; short ramps
-        suit the feeding paths, whose largest accelerations come mid-motion).
-    exploration : float
-        Sample mode draws nu = mean + exploration * L z, L the Cholesky factor of the selected component's
-        conditional covariance (1: the model's own distribution, as in the paper; smaller: less noise).
-    max_draws : int
-        Sample mode: draws tried per request. A draw the robot cannot run (IK unreachable, joint limits, velocity
-        or acceleration limits, a non-finite path) is followed by the next one (``default_rng([seed, index,
-        k])`` for draw k >= 1; draw 0 is ``default_rng([seed, index])``), up to ``max_draws``; the refusal of the
-        last draw is the answer when none can run (1: the first draw's answer, as before).
-    smooth_iterations : int
-        Linearisations of the self-motion smoothing of a joint path the limits would stretch past ``duration``
-        (:meth:`drgmm_core.robot.ik.Clik.smooth_path`; 0: never smoothed).
+    """Settings of :class:`Policy` (one :class:`~drgmm_core.settings.SettingsTable`, ``PolicySettings.TABLE``;
+    the IK knobs are :class:`~drgmm_core.robot.ik.IKSettings`' own declarations).
 
     Attributes
     ----------
@@ -160,35 +112,48 @@ class PolicySettings:
         The IK part of these settings (``seed`` included), what :class:`Policy` passes to its :class:`Clik`.
     """
 
-    mode: str = "mean"
-    seed: int = _IK.seed
-    duration: float = 10.0
-    n_waypoints: int = 100
-    pos_tol: float = _IK.pos_tol
-    rot_tol: float = _IK.rot_tol
-    max_iter: int = _IK.max_iter
-    max_iter_first: int = _IK.max_iter_first
-    n_restarts: int = _IK.n_restarts
-    damping: float = _IK.damping
-    max_step: float = _IK.max_step
-    null_gain: float = _IK.null_gain
-    max_speed_ratio: float = 1.0
-    max_acceleration: float | tuple[float, ...] = 5.0
-    max_duration: float = 30.0
-    ramp: float = 0.1
-    exploration: float = 1.0
-    max_draws: int = 1
-    smooth_iterations: int = 8
+    mode: str = setting("mean", "Action selection: the conditional mean of the selected component, or one draw "
+                        "from it.", choices=MODES)
+    seed: int = setting(0, "Seed of the sample-mode draws (request i uses default_rng([seed, i])) and of the IK "
+                        "restarts.", range=(0, 2**31 - 1))
+    duration: float = setting(10.0, "Seconds from the first to the last point of the decoded motion when the "
+                              "limits allow it (the approach not included).", range=(0.01, 3600.0), unit="s")
+    n_waypoints: int = setting(100, "Points of the decoded motion (phase grid of the movement primitive).",
+                               range=(2, 10000))
+    pos_tol: float = shared(IKSettings, "pos_tol")
+    rot_tol: float = shared(IKSettings, "rot_tol")
+    max_iter: int = shared(IKSettings, "max_iter")
+    max_iter_first: int = shared(IKSettings, "max_iter_first")
+    n_restarts: int = shared(IKSettings, "n_restarts")
+    damping: float = shared(IKSettings, "damping")
+    max_step: float = shared(IKSettings, "max_step")
+    null_gain: float = shared(IKSettings, "null_gain")
+    max_speed_ratio: float = setting(1.0, "Largest joint speed as a fraction of the URDF velocity limits (0: no "
+                                     "velocity limit).", range=(0.0, 100.0))
+    max_acceleration: float | tuple[float, ...] = setting(
+        5.0, "Largest joint acceleration on the curve the controller interpolates, one value for every joint or "
+        "one per joint of the robot (0: no limit). URDFs carry no acceleration limits; the default is two thirds "
+        "of the smallest of the Panda's.", range=(0.0, 1000.0), unit="rad/s^2", per_joint=True)
+    max_duration: float = setting(30.0, "Longest duration a motion is stretched to when the limits need more "
+                                  "than duration; beyond it the request is refused (velocity_limits / "
+                                  "acceleration_limits; at or below duration: never stretched).",
+                                  range=(0.0, 3600.0), unit="s")
+    ramp: float = setting(0.1, "Fraction of the motion's duration spent accelerating, and again decelerating.",
+                          range=(0.01, 0.5))
+    exploration: float = setting(1.0, "Sample mode: scale of the conditional standard deviation of the draws "
+                                 "(1: the model's own distribution, as in the paper; smaller: less noise).",
+                                 range=(0.0, 10.0))
+    max_draws: int = setting(1, "Sample mode: draws tried per request; a draw the robot cannot run (IK, joint, "
+                             "velocity or acceleration limits) is followed by the next one, default_rng([seed, "
+                             "index, k]) for draw k >= 1 (1: answer the first draw).", range=(1, 100))
+    smooth_iterations: int = setting(8, "Linearisations of the self-motion smoothing of a joint path that the "
+                                     "limits would stretch past duration (every waypoint moved along the arm's "
+                                     "null space, the pose kept; 0: never smoothed).", range=(0, 100))
     ik: IKSettings = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        if self.mode not in MODES:
-            raise DrgmmInputError(f"mode must be one of {list(MODES)}, got {self.mode!r}")
-        per_joint = np.ndim(self.max_acceleration) > 0 and not isinstance(self.max_acceleration, str)
-        check_ranges(self, {k: v for k, v in SETTING_RANGES.items() if not (per_joint and k == "max_acceleration")})
-        if per_joint:
-            object.__setattr__(self, "max_acceleration", _per_joint(self.max_acceleration, "max_acceleration"))
-        object.__setattr__(self, "ik", IKSettings(**{name: getattr(self, name) for name in _IK_FIELDS}))
+        object.__setattr__(self, "ik", IKSettings(seed=self.seed, **{name: getattr(self, name)
+                                                                     for name in IK_SETTINGS}))
 
     def replace(self, **changes: Any) -> "PolicySettings":
         """A copy with ``changes`` applied (:func:`dataclasses.replace`).
@@ -203,25 +168,6 @@ class PolicySettings:
         PolicySettings
         """
         return replace(self, **changes)
-
-
-def _per_joint(values, name: str) -> tuple[float, ...]:
-    """A per-joint setting as a tuple of floats, each within the setting's range."""
-    lo, hi = SETTING_RANGES[name]
-    out = []
-    for v in values:
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-            raise DrgmmInputError(f"{name} must be numbers, got {v!r}")
-        if not (np.isfinite(v) and lo <= v <= hi):
-            raise DrgmmInputError(f"{name} value {v!r} is outside [{lo:g}, {hi:g}]")
-        out.append(float(v))
-    if not out:
-        raise DrgmmInputError(f"{name} needs one value or one per joint, got none")
-    return tuple(out)
-
-
-#: the IK settings a PolicySettings sets (all but ``extrapolate``)
-_IK_FIELDS = tuple(f.name for f in fields(IKSettings) if f.name in {g.name for g in fields(PolicySettings)})
 
 
 @dataclass

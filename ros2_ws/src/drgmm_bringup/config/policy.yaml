@@ -28,21 +28,21 @@
     # points of the trajectory, [2, 10000]
     n_waypoints: 100
     # IK acceptance per waypoint: position (m) [1e-6, 0.1] and orientation (rad) [1e-6, 0.5] errors
-    ik_pos_tol: 0.001
-    ik_rot_tol: 0.017453292519943295
+    pos_tol: 0.001
+    rot_tol: 0.017453292519943295
     # IK iterations per warm-started waypoint [1, 1000], for the first / a retried waypoint [1, 10000]
-    ik_max_iter: 20
-    ik_max_iter_first: 200
+    max_iter: 20
+    max_iter_first: 200
     # random restarts of the first waypoint [0, 100]
-    ik_restarts: 8
+    n_restarts: 8
     # Levenberg-Marquardt damping lambda^2 [0, 1], largest joint step (rad) [0.001, 3.2],
     # joint-limit avoidance gain in the task's null space [0, 1]
-    ik_damping: 0.000001
-    ik_max_step: 0.25
-    ik_null_gain: 0.05
+    damping: 0.000001
+    max_step: 0.25
+    null_gain: 0.05
     # a joint path the limits would stretch past `duration` is first smoothed in the arm's self-motion (each
     # waypoint moved along the null space, its pose kept): linearisations at most, 0 = never, [0, 100]
-    ik_smooth_iterations: 8
+    smooth_iterations: 8
     # largest joint speed as a fraction of the URDF velocity limits, 0 = no check, [0, 100]
     max_speed_ratio: 1.0
     # largest joint acceleration (rad/s^2) on the curve the controller interpolates, 0 = no limit, [0, 1000]
