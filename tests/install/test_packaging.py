@@ -19,6 +19,7 @@ import pytest
 REPO = Path(__file__).resolve().parents[2]
 BRINGUP_CONFIG = REPO / "ros2_ws" / "src" / "drgmm_bringup" / "config"
 MODELS = ("letters", "feeding", "feeding_mistaught", "peg")
+TASKS = ("feeding", "peg")  # the shipped task files (drgmm_core.tasks.task_file.shipped_tasks)
 NODES = ("perception_node", "policy_node", "learner_node", "camera_sim_node", "executor_sim_node", "teach_node")
 
 
@@ -35,6 +36,9 @@ def package_data() -> dict[str, Path]:
         out[f"drgmm_ros/config/{f.name}"] = f
     for name in MODELS:
         out[f"drgmm_core/experiments/models/{name}.npz"] = REPO / "models" / f"{name}.npz"
+    for name in TASKS:
+        (f,) = [f for f in (REPO / "drgmm_core" / "tasks").glob(f"**/{name}.task.yaml")]
+        out[f.relative_to(REPO).as_posix()] = f
     return out
 
 

@@ -6,9 +6,10 @@ Tags: one flat at each plate centre (payloads ``soup_plate``, ``apple_plate``), 
 (:func:`feeding_camera`) stands above and behind the robot base, looking down at the workspace; its pose is the
 perception node's default extrinsics.
 
-The context (:func:`context_from_detections`): the plate tags' centres are the plates, the head tag's pose moved
-by ``head_offset`` (in the tag frame) is the mouth — (0, -``SIM_HEAD_TAG_ABOVE_MOUTH``, 0) for the simulated
-head (``HEAD_OFFSET``), the tag's y axis pointing up —, the choice the requested food's code.
+The context is the feeding task file's (``feeding.task.yaml``, :func:`feeding_task`;
+:func:`context_from_detections`): the plate tags' centres are the plates, the head tag's pose moved by
+``HEAD_OFFSET`` = (0, -``SIM_HEAD_TAG_ABOVE_MOUTH``, 0) in the tag frame (its y axis pointing up) is the mouth, the
+choice the requested food's code.
 
 The look (:func:`render_feeding_scene`): every setting defaults to the original look (OpenCV codes with a 2-module
 quiet zone on grey plates, the faint sinusoid table); the codes' generator and quiet zone, the plates (``PLATES``:
@@ -18,6 +19,8 @@ grey, white, colour, pattern), the table texture, a light gradient, JPEG and the
 
 from __future__ import annotations
 
+import dataclasses
+from functools import lru_cache
 from types import MappingProxyType
 from typing import Sequence
 
@@ -25,6 +28,7 @@ import numpy as np
 
 from ...errors import DrgmmInputError
 from ...robot.vision import Camera, Detection, Shape, TagDetector, TagPlacement, facing_tag, flat_tag, render
+from ..task_file import MissingTags, Task, load_task
 from .world import FOOD_CODES, PLATE_RADIUS, Scene, food_name
 
 #: payload of the tag that marks each object of the scene
@@ -243,9 +247,24 @@ def render_feeding_scene(camera: Camera, scene: Scene, rng: np.random.Generator 
                   light_gradient=light_gradient, light_angle=light_angle, jpeg_quality=jpeg_quality)
 
 
+def feeding_task() -> Task:
+    """The feeding task file (``feeding.task.yaml``: its tags, the context entries, the food choice), read once.
+
+    Returns
+    -------
+    Task
+    """
+    return _feeding_task()
+
+
+@lru_cache(maxsize=1)
+def _feeding_task() -> Task:
+    return load_task("feeding")
+
+
 def context_from_detections(dets: dict[str, Detection], food: str | int,
                             head_offset: np.ndarray | Sequence[float] | None = None) -> np.ndarray | None:
-    """The feeding context of a frame's tag detections.
+    """The feeding context of a frame's tag detections, as the feeding task file defines it.
 
     Parameters
     ----------
@@ -254,18 +273,20 @@ def context_from_detections(dets: dict[str, Detection], food: str | int,
     food : str or int
         The requested food (DrgmmInputError when it is none).
     head_offset : array_like, shape (3,), optional
-        The mouth relative to the head tag, in the tag frame (default: the tag marks the mouth; the simulated
-        head's is ``HEAD_OFFSET``).
+        The mouth relative to the head tag, in the tag frame (default: the task file's, ``HEAD_OFFSET``).
 
     Returns
     -------
     ndarray, shape (7,), or None
         [soup_x, soup_y, apple_x, apple_y, head_x, head_y, choice] in the table frame; None when a tag is missing.
     """
+    task = feeding_task()
+    if head_offset is not None:
+        offset = tuple(float(v) for v in np.asarray(head_offset, float).reshape(3))
+        task = dataclasses.replace(task, entries=tuple(
+            dataclasses.replace(e, offset=offset) if e.tag == TAG_OF["head"] else e for e in task.entries))
     code = float(FOOD_CODES[food_name(food)])
-    if not all(t in dets for t in TAGS):
+    try:
+        return task.context_values({p: d.T_table_tag for p, d in dets.items()}, {"food": code})
+    except MissingTags:
         return None
-    head = dets[TAG_OF["head"]].T_table_tag
-    mouth = head[:3, 3] + (head[:3, :3] @ np.asarray(head_offset, float) if head_offset is not None else 0.0)
-    soup, apple = dets[TAG_OF["soup"]].T_table_tag[:3, 3], dets[TAG_OF["apple"]].T_table_tag[:3, 3]
-    return np.array([soup[0], soup[1], apple[0], apple[1], mouth[0], mouth[1], code])

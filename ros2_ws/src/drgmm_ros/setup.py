@@ -18,7 +18,8 @@ PACKAGE = "drgmm_ros"
 NODES = ("perception_node", "policy_node", "learner_node", "camera_sim_node", "executor_sim_node", "teach_node")
 SCRIPTS = [f"{name} = drgmm_ros.{name}:main" for name in NODES] + ["drgmm = drgmm_ros.cli:main"]
 # [tool.setuptools.package-data] of pyproject.toml
-PACKAGE_DATA = {"drgmm_ros": ["config/*.xml", "config/*.yaml"], "drgmm_core.experiments": ["models/*.npz"]}
+PACKAGE_DATA = {"drgmm_ros": ["config/*.xml", "config/*.yaml"], "drgmm_core.experiments": ["models/*.npz"],
+                "drgmm_core.tasks": ["*.task.yaml", "*/*.task.yaml"]}
 
 setup(
     name=PACKAGE,

@@ -1,0 +1,313 @@
+"""The task file (drgmm_core/tasks/task_file.py): the shipped feeding file gives the feeding context exactly as the
+fixed function did, every quantity measures what it says, every schema mistake is one line naming its key path."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from drgmm_core.errors import DrgmmInputError
+from drgmm_core.tasks import task_file as TF
+from drgmm_core.tasks.feeding import CONTEXT_NAMES, FOOD_CODES, random_scene
+from drgmm_core.tasks.feeding import tags as FT
+
+ONE_TAG = """
+task: one_tag
+tags:
+  box: {size: 0.05}
+context:
+  - {name: box_x, tag: box, quantity: x}
+  - {name: box_y, tag: box, quantity: y}
+  - {name: box_z, tag: box, quantity: z}
+  - {name: box_yaw, tag: box, quantity: yaw}
+"""
+
+
+def pose(R: np.ndarray | None = None, t=(0.0, 0.0, 0.0)) -> np.ndarray:
+    T = np.eye(4)
+    if R is not None:
+        T[:3, :3] = R
+    T[:3, 3] = t
+    return T
+
+
+def reference_context(poses: dict, food: str, head_offset) -> np.ndarray:
+    """The feeding context as drgmm_core.tasks.feeding.tags.context_from_detections computed it before the task
+    file (kept here verbatim as the reference the file must reproduce)."""
+    code = float(FOOD_CODES[food])
+    head = poses["head"]
+    mouth = head[:3, 3] + head[:3, :3] @ np.asarray(head_offset, float)
+    soup, apple = poses["soup_plate"][:3, 3], poses["apple_plate"][:3, 3]
+    return np.array([soup[0], soup[1], apple[0], apple[1], mouth[0], mouth[1], code])
+
+
+def random_feeding_poses(rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """Tag poses of a random feeding scene (plates flat with random yaws, the head tag facing the robot), each
+    disturbed by a random small rotation as a detector's estimate would be."""
+    scene = random_scene(rng)
+    tags = FT.feeding_tags(scene, yaws=tuple(rng.uniform(-np.pi, np.pi, 2)))
+    out = {}
+    for t in tags:
+        noise = Rotation.from_rotvec(rng.normal(0, 0.05, 3)).as_matrix()
+        out[t.payload] = pose(t.R @ noise, t.centre + rng.normal(0, 0.003, 3))
+    return out
+
+
+# ------------------------------------------------------------------------------------------------ feeding
+def test_the_feeding_file_declares_the_feeding_scene():
+    task = TF.load_task("feeding")
+    assert task.name == "feeding" and task.context_names == CONTEXT_NAMES
+    assert task.payloads == FT.TAGS and task.tag_sizes(0.5) == {p: FT.SIM_TAG_SIZE for p in FT.TAGS}
+    assert dict(task.choices["food"].codes) == {k: float(v) for k, v in FOOD_CODES.items()}
+    assert task.choices["food"].default == "soup" and task.choices["food"].topic == "drgmm/food"
+    heads = [e for e in task.entries if e.tag == FT.TAG_OF["head"]]
+    assert [e.offset for e in heads] == [FT.HEAD_OFFSET] * 2
+    assert task.model == "feeding" and task.robot.tool_frame == "spoon" and task.reward is not None
+
+
+def test_the_feeding_file_gives_todays_contexts_bitwise_on_random_scenes():
+    task = TF.load_task("feeding")
+    rng = np.random.default_rng(20)
+    for k in range(300):
+        poses = random_feeding_poses(rng)
+        food = ("soup", "apple")[k % 2]
+        expected = reference_context(poses, food, FT.HEAD_OFFSET)
+        names, values = task.context(poses, {"food": food})
+        assert names == CONTEXT_NAMES
+        assert values.tobytes() == expected.tobytes(), (k, values - expected)
+        # the feeding module's function is the file's, with the head offset it is given
+        assert FT.context_from_detections(_dets(poses), food).tobytes() == expected.tobytes()
+        offset = rng.normal(0, 0.1, 3)
+        assert (FT.context_from_detections(_dets(poses), FOOD_CODES[food], offset).tobytes()
+                == reference_context(poses, food, offset).tobytes())
+
+
+def _dets(poses: dict) -> dict:
+    from drgmm_core.robot.vision import Detection
+
+    return {p: Detection(p, np.zeros((4, 2)), np.eye(4), T, 0.0, True) for p, T in poses.items()}
+
+
+def test_feeding_contexts_from_rendered_frames_match_the_reference():
+    from drgmm_core.robot.vision import TagDetector
+
+    task = TF.load_task("feeding")
+    camera = FT.feeding_camera()
+    rng = np.random.default_rng(3)
+    seen = 0
+    for _ in range(4):
+        scene = random_scene(rng)
+        dets = TagDetector(task.payloads, task.tag_sizes(0.1)).detect(FT.render_feeding_scene(camera, scene, rng),
+                                                                         camera)
+        poses = {p: d.T_table_tag for p, d in dets.items()}
+        if task.missing_tags(poses):
+            continue
+        seen += 1
+        assert (task.context_values(poses, {"food": "apple"}).tobytes()
+                == reference_context(poses, "apple", FT.HEAD_OFFSET).tobytes())
+        assert np.allclose(task.context_values(poses, {"food": "apple"}), scene.context("apple"), atol=0.01)
+    assert seen >= 3
+
+
+def test_missing_tags_are_named_in_the_tasks_order():
+    task = TF.load_task("feeding")
+    poses = random_feeding_poses(np.random.default_rng(0))
+    del poses["head"], poses["soup_plate"]
+    assert task.missing_tags(poses) == ["soup_plate", "head"]
+    with pytest.raises(TF.MissingTags, match="soup_plate, head not seen") as info:
+        task.context(poses, {"food": "soup"})
+    assert info.value.missing == ("soup_plate", "head")
+    poses = random_feeding_poses(np.random.default_rng(0))
+    poses["spoon"] = np.eye(4)  # a tag the task does not know changes nothing
+    assert task.missing_tags(poses) == []
+
+
+def test_the_choice_takes_its_default_a_name_or_a_code_and_refuses_others():
+    task = TF.load_task("feeding")
+    poses = random_feeding_poses(np.random.default_rng(1))
+    assert task.context_values(poses)[-1] == 1.0
+    assert task.context_values(poses, {"food": "apple"})[-1] == 2.0
+    assert task.context_values(poses, {"food": 2})[-1] == 2.0
+    with pytest.raises(DrgmmInputError, match="food: 'banana' is not one of soup, apple"):
+        task.context_values(poses, {"food": "banana"})
+    with pytest.raises(DrgmmInputError, match="food: 3 is not one of"):
+        task.context_values(poses, {"food": 3})
+    with pytest.raises(DrgmmInputError, match="no choice 'drink'"):
+        task.context_values(poses, {"drink": "water"})
+
+
+# ------------------------------------------------------------------------------------------------ quantities
+def test_each_quantity_measures_what_it_says():
+    task = TF.task_from_yaml("""
+task: quantities
+tags:
+  a: {size: 0.05}
+  b:
+context:
+  - {name: ax, tag: a, quantity: x}
+  - {name: ay, tag: a, quantity: y}
+  - {name: az, tag: a, quantity: z}
+  - {name: ayaw, tag: a, quantity: yaw}
+  - {name: apitch, tag: a, quantity: pitch}
+  - {name: aroll, tag: a, quantity: roll}
+  - {name: tip_z, tag: a, quantity: z, offset: [0.0, 0.0, 0.2]}
+  - {name: angle, tag: a, quantity: angle_about, about: [1.0, 1.0]}
+  - {name: dist, tag: a, quantity: distance, to: b}
+  - {name: tip_dist, tag: a, quantity: distance, to: b, offset: [0.1, 0.0, 0.0]}
+  - {name: a_in_b_x, tag: a, quantity: x, frame: b}
+  - {name: a_in_b_y, tag: a, quantity: y, frame: b}
+  - {name: a_in_b_yaw, tag: a, quantity: yaw, frame: b}
+  - {name: a_about_b, tag: a, quantity: angle_about, about: [0.0, 0.0], frame: b}
+""")
+    assert task.tag_sizes(0.1) == {"a": 0.05, "b": 0.1}
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        yaw, pitch, roll = rng.uniform(-3.0, 3.0), rng.uniform(-1.4, 1.4), rng.uniform(-3.0, 3.0)
+        Ra = Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_matrix()
+        ta = rng.uniform(-1, 1, 3)
+        byaw = rng.uniform(-3.0, 3.0)
+        Rb = Rotation.from_euler("z", byaw).as_matrix()
+        tb = rng.uniform(-1, 1, 3)
+        Ta, Tb = pose(Ra, ta), pose(Rb, tb)
+        v = dict(zip(task.context_names, task.context_values({"a": Ta, "b": Tb})))
+        assert (v["ax"], v["ay"], v["az"]) == tuple(ta)
+        assert np.allclose([v["ayaw"], v["apitch"], v["aroll"]], [yaw, pitch, roll], atol=1e-9)
+        assert v["tip_z"] == pytest.approx(ta[2] + 0.2 * Ra[2, 2], abs=1e-12)
+        assert v["angle"] == pytest.approx(math.atan2(ta[1] - 1.0, ta[0] - 1.0), abs=1e-12)
+        assert v["dist"] == pytest.approx(np.linalg.norm(ta - tb), abs=1e-12)
+        assert v["tip_dist"] == pytest.approx(np.linalg.norm(ta + 0.1 * Ra[:, 0] - tb), abs=1e-12)
+        local = Rb.T @ (ta - tb)
+        assert (v["a_in_b_x"], v["a_in_b_y"]) == pytest.approx((local[0], local[1]), abs=1e-12)
+        assert v["a_about_b"] == pytest.approx(math.atan2(local[1], local[0]), abs=1e-12)
+        rel_yaw = Rotation.from_matrix(Rb.T @ Ra).as_euler("ZYX")[0]
+        assert v["a_in_b_yaw"] == pytest.approx(rel_yaw, abs=1e-9)
+        if abs(pitch) < 1e-3 and abs(roll) < 1e-3:  # pragma: no cover - not drawn
+            assert v["a_in_b_yaw"] == pytest.approx(yaw - byaw)
+
+
+def test_the_peg_file_measures_the_holes_angle_and_approach_on_the_board():
+    task = TF.load_task("peg")
+    assert task.context_names == ("s1", "s2") and task.model == "peg"
+    rng = np.random.default_rng(5)
+    for _ in range(30):
+        s1, s2 = rng.uniform(0.1, np.pi - 0.1), rng.uniform(-np.pi + 0.1, np.pi - 0.1)
+        board = pose(Rotation.from_euler("z", rng.uniform(-np.pi, np.pi)).as_matrix(), rng.uniform(-1, 1, 3))
+        radius = rng.uniform(0.1, 0.3)
+        hole_local = pose(Rotation.from_euler("z", s2).as_matrix(), (radius * np.cos(s1), radius * np.sin(s1), 0.0))
+        values = task.context_values({"board": board, "hole": board @ hole_local})
+        assert values == pytest.approx([s1, s2], abs=1e-9)
+
+
+def test_a_one_tag_file_and_shipped_names():
+    task = TF.task_from_yaml(ONE_TAG)
+    R = Rotation.from_euler("z", 0.3).as_matrix()
+    assert task.context_values({"box": pose(R, (0.5, -0.1, 0.02))}) == pytest.approx([0.5, -0.1, 0.02, 0.3])
+    assert task.source == "<string>" and not task.choices and task.robot == TF.Robot()
+    shipped = TF.shipped_tasks()
+    assert {"feeding", "peg"} <= set(shipped)
+    assert TF.load_task(shipped["feeding"]) == TF.load_task("feeding")  # a path or the name: the same task
+    assert TF.load_task(str(shipped["peg"])).entries == TF.load_task("peg").entries
+
+
+def test_a_task_file_on_disk(tmp_path):
+    p = tmp_path / "mine.task.yaml"
+    p.write_text(ONE_TAG)
+    assert TF.load_task(str(p)).context_names == ("box_x", "box_y", "box_z", "box_yaw")
+    assert TF.load_task(str(p)).source == str(p)
+    with pytest.raises(TF.TaskFileError, match=r"task 'nosuch': no such file and no shipped task of that name "
+                                               r"\(shipped: .*feeding"):
+        TF.load_task("nosuch")
+    with pytest.raises(TF.TaskFileError, match="no such file"):
+        TF.load_task(str(tmp_path / "absent.yaml"))
+    with pytest.raises(TF.TaskFileError, match="task: empty"):
+        TF.load_task(" ")
+
+
+# ------------------------------------------------------------------------------------------------ validation
+#: (a change to ONE_TAG's text: old -> new, the one-line error expected after "<string>: ")
+MISTAKES = [
+    ("quantity: yaw}", "quantity: yawn}",
+     "context[3].quantity: 'yawn' is not one of x, y, z, yaw, roll, pitch, angle_about, distance"),
+    ("task: one_tag", "task: 1tag", "task: '1tag' is not a name"),
+    ("task: one_tag", "name: one_tag", "name: unknown key (known: task, description, tags, choices"),
+    ("task: one_tag", "", "missing key 'task'"),
+    ("{size: 0.05}", "{size: -0.05}", "tags.box.size: -0.05 m is outside (0, 1]"),
+    ("{size: 0.05}", "{size: five}", "tags.box.size: must be a finite number, got str 'five'"),
+    ("{size: 0.05}", "{size: 0.05, colour: red}", "tags.box.colour: unknown key (known: size)"),
+    ("{name: box_y, tag: box, quantity: y}", "{name: box_x, tag: box, quantity: y}",
+     "context[1].name: 'box_x' is given twice"),
+    ("{name: box_y, tag: box, quantity: y}", "{name: box_y, tag: crate, quantity: y}",
+     "context[1].tag: 'crate' is not one of the tags (box)"),
+    ("{name: box_y, tag: box, quantity: y}", "{name: box_y, tag: box}", "context[1]: missing key 'quantity'"),
+    ("{name: box_y, tag: box, quantity: y}", "{name: box_y, quantity: y}",
+     "context[1]: needs exactly one source: 'tag' (with a quantity) or 'choice'"),
+    ("{name: box_y, tag: box, quantity: y}", "{name: box_y, tag: box, quantity: y, offset: [1, 2]}",
+     "context[1].offset: must be a list of 3 numbers, got a list of 2"),
+    ("{name: box_y, tag: box, quantity: y}", "{name: box_y, tag: box, quantity: y, offset: [1, 2, x]}",
+     "context[1].offset[2]: must be a finite number, got str 'x'"),
+    ("{name: box_y, tag: box, quantity: y}", "{name: box_y, tag: box, quantity: angle_about}",
+     "context[1]: missing key 'about' (the point [x, y] the angle turns about) for angle_about"),
+    ("{name: box_y, tag: box, quantity: y}", "{name: box_y, tag: box, quantity: y, about: [0, 0]}",
+     "context[1].about: only for angle_about, not y"),
+    ("{name: box_y, tag: box, quantity: y}", "{name: box_y, tag: box, quantity: distance}",
+     "context[1]: missing key 'to' (the other tag) for distance"),
+    ("{name: box_y, tag: box, quantity: y}", "{name: box_y, tag: box, quantity: distance, to: box}",
+     "context[1].to: 'box' is the entry's own tag"),
+    ("{name: box_y, tag: box, quantity: y}", "{name: box_y, tag: box, quantity: y, frame: box}",
+     "context[1].frame: 'box' is the entry's own tag"),
+    ("{name: box_y, tag: box, quantity: y}", "{name: box_y, tag: box, quantity: y, frame: table}",
+     "context[1].frame: 'table' is neither 'base' nor one of the tags (box)"),
+    ("{name: box_yaw, tag: box, quantity: yaw}", "{name: box_yaw, tag: box, quantity: yaw, offset: [0, 0, 1]}",
+     "context[3].offset: an offset moves a point; yaw is the tag's orientation"),
+    ("{name: box_yaw, tag: box, quantity: yaw}", "{name: box_yaw, choice: food}",
+     "context[3].choice: 'food' is not one of the choices (none declared)"),
+    ("{name: box_yaw, tag: box, quantity: yaw}", "{tag: box, quantity: yaw}", "context[3]: missing key 'name'"),
+    ("{name: box_yaw, tag: box, quantity: yaw}", "{name: box yaw, tag: box, quantity: yaw}",
+     "context[3].name: 'box yaw' is not a name"),
+    ("  - {name: box_yaw, tag: box, quantity: yaw}", "  - box_yaw", "context[3]: must be a mapping, got str 'box_yaw'"),
+    ("task: one_tag", "task: one_tag\nreward: feeding.reward", "reward: 'feeding.reward' is not module:function"),
+    ("task: one_tag", "task: one_tag\nreward: a.b:c.d:e", "reward: 'a.b:c.d:e' is not module:function"),
+    ("task: one_tag", "task: one_tag\nrobot: {tool: spoon}", "robot.tool: unknown key (known: params, urdf, "
+     "tip_frame, tool_frame)"),
+    ("task: one_tag", "task: one_tag\nmodel: 3", "model: must be a non-empty string, got int 3"),
+    ("task: one_tag", "task: one_tag\nchoices: {food: {codes: {soup: 1, apple: 1}}}",
+     "choices.food.codes: two values have the same code"),
+    ("task: one_tag", "task: one_tag\nchoices: {food: {codes: {soup: 1}, default: apple}}",
+     "choices.food.default: 'apple' is not one of soup"),
+    ("task: one_tag", "task: one_tag\nchoices: {food: {codes: {soup: 1}, topic: 'drgmm food'}}",
+     "choices.food.topic: 'drgmm food' is not a ROS topic name"),
+    ("task: one_tag", "task: one_tag\nchoices: {food: {codes: []}}",
+     "choices.food.codes: must be a non-empty mapping of value -> number, got a list of 0"),
+]
+
+
+@pytest.mark.parametrize("old, new, expect", MISTAKES, ids=[m[2][:40] for m in MISTAKES])
+def test_each_mistake_is_one_line_naming_its_key(old, new, expect):
+    assert old in ONE_TAG
+    with pytest.raises(TF.TaskFileError) as info:
+        TF.task_from_yaml(ONE_TAG.replace(old, new, 1))
+    text = str(info.value)
+    assert "\n" not in text and text.startswith("<string>: ") and expect in text, text
+    assert isinstance(info.value, DrgmmInputError)
+
+
+def test_yaml_errors_and_wrong_shapes_are_one_line():
+    for text, expect in [("task: [one\n", "<string>: not YAML (line 2, column 1)"),
+                         ("task: a\ntask: b\n", "<string>: not YAML (line 2, column 1)"),
+                         ("- 1\n- 2\n", "<string>: must be a mapping, got a list of 2"),
+                         ("", "<string>: must be a mapping, got nothing"),
+                         ("task: a\ncontext: []\n", "<string>: context: must be a non-empty list of entries")]:
+        with pytest.raises(TF.TaskFileError) as info:
+            TF.task_from_yaml(text)
+        assert "\n" not in str(info.value) and str(info.value).startswith(expect), str(info.value)
+
+
+def test_the_shipped_files_are_valid_and_name_their_tags_once():
+    for name, path in TF.shipped_tasks().items():
+        task = TF.load_task(name)
+        assert task.name == name and task.source == str(path)
+        assert all(t in task.payloads for e in task.entries for t in e.tags)
+        assert all(s is not None for s in task.tags.values())  # a shipped file gives every tag's printed size
