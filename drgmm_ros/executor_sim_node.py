@@ -24,7 +24,8 @@ from drgmm_core.robot import learner as core
 from drgmm_core.robot.kinematics import PANDA_HOME, tool_offset_se3
 from drgmm_core.robot.urdf import LinkTransforms
 from drgmm_core.robot.joint_trajectory import ErrorCode, TrajectoryGoal
-from drgmm_core.sim.arm import ControllerSettings, SimulatedJointTrajectoryController
+from drgmm_core.sim.jtc.controller import SimulatedJointTrajectoryController
+from drgmm_core.sim.jtc.parameters import ControllerSettings
 from drgmm_core.sim.executor import ExecutorSettings, Outcome, SimExecutor
 from drgmm_core.sim.pacing import Pacer
 from drgmm_core.sim.recording import Execution, RecordingArm, goal_key

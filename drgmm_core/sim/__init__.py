@@ -1,10 +1,10 @@
-"""The simulators behind the sim nodes, ROS-free: :mod:`.arm` (the simulated ros2_control arm: Jazzy's
+"""The simulators behind the sim nodes, ROS-free: :mod:`.jtc` (the simulated ros2_control arm: Jazzy's
 joint_trajectory_controller on a position-controlled arm), :mod:`.recording` (that arm recording the motions it
 executes), :mod:`.pacing` (the steps the wall clock owes a simulation at a real-time factor), :mod:`.executor`
 (scores each executed motion in the ground-truth scene its rollout was planned for) and :mod:`.camera` (the
 simulated camera's episodes and frames).
 
-The names below are imported on first use, so that ``drgmm_core.sim.arm`` (numpy only) can be imported without the
+The names below are imported on first use, so that ``drgmm_core.sim.jtc`` (numpy only) can be imported without the
 robot model and the feeding world the executor needs.
 """
 
@@ -15,7 +15,7 @@ _EXPORTS = {
     "varied_camera": "camera", "varied_look": "camera",
     "ExecutorSettings": "executor", "Outcome": "executor", "SceneHistory": "executor", "SimExecutor": "executor",
     "Truth": "executor", "trajectory_key": "executor",
-    "ControllerSettings": "arm", "SimulatedJointTrajectoryController": "arm",
+    "ControllerSettings": "jtc.parameters", "SimulatedJointTrajectoryController": "jtc.controller",
     "Execution": "recording", "RecordingArm": "recording", "Pacer": "pacing",
 }
 

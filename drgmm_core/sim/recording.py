@@ -1,7 +1,8 @@
 """The simulated arm recording what it executes: :class:`RecordingArm` drives a
-:class:`~drgmm_core.sim.arm.SimulatedJointTrajectoryController` and keeps, for every trajectory it runs (an action
-goal's or a topic message's), the motion the arm actually made — the joint positions read at each control cycle,
-with their times — as an :class:`Execution`. The executor (:mod:`.executor`) scores that motion, not the plan.
+:class:`~drgmm_core.sim.jtc.controller.SimulatedJointTrajectoryController` and keeps, for every trajectory it runs
+(an action goal's or a topic message's), the motion the arm actually made — the joint positions read at each
+control cycle, with their times — as an :class:`Execution`. The executor (:mod:`.executor`) scores that motion,
+not the plan.
 
 Each execution carries the content key of the trajectory as it was sent (:func:`trajectory_key` of its joint names,
 times and positions), so that it pairs with the rollout that carried the same trajectory.
@@ -19,7 +20,8 @@ import numpy as np
 
 from ..robot.trajectory import JointState, Trajectory
 from ..robot.joint_trajectory import Feedback, Result, TrajectoryGoal
-from .arm import SimulatedJointTrajectoryController, StartOutcome, Verdict
+from .jtc.controller import SimulatedJointTrajectoryController, StartOutcome
+from .jtc.validation import Verdict
 
 
 def trajectory_key(names: Sequence[str], times: np.ndarray, positions: np.ndarray) -> str:
@@ -174,7 +176,7 @@ class RecordingArm:
         return JointState(self.joint_names, s.positions, s.velocities, float(now))
 
     def validate(self, goal: TrajectoryGoal, now: float) -> Verdict:
-        """The controller's verdict on ``goal`` (:func:`~drgmm_core.sim.arm.validate_goal`).
+        """The controller's verdict on ``goal`` (:func:`~drgmm_core.sim.jtc.validation.validate_goal`).
 
         Parameters
         ----------

@@ -258,9 +258,9 @@ def test_join_runs_one_after_the_other():
 
 def test_the_policy_checks_the_curve_the_simulated_arm_runs():
     """The timing's interpolant (which the limits are checked on) equals the simulated controller's spline
-    (drgmm_core.sim.arm.interpolate) on every segment of a timed trajectory with an approach."""
+    (drgmm_core.sim.jtc.trajectory.interpolate) on every segment of a timed trajectory with an approach."""
     from drgmm_core.robot.joint_trajectory import TrajectoryPoint
-    from drgmm_core.sim.arm import interpolate
+    from drgmm_core.sim.jtc.trajectory import interpolate
 
     Q = wavy_path(T=25, n=3)
     tp = join(approach(Q[0] + 0.4, Q[0], 1.0, 2.0, spacing=0.2), time_path(Q, 1.0, 2.0, 4.0, 100.0))

@@ -31,7 +31,8 @@ from drgmm_core.robot.learner import Rollout
 from drgmm_core.robot.trajectory import JointState, Trajectory
 from drgmm_core.robot.joint_trajectory import (ErrorCode, Feedback, JointSample, JointTolerance, Result,
                                               TrajectoryGoal)
-from drgmm_core.sim.arm import ControllerSettings, SimulatedJointTrajectoryController
+from drgmm_core.sim.jtc.controller import SimulatedJointTrajectoryController
+from drgmm_core.sim.jtc.parameters import ControllerSettings
 from drgmm_core.sim.recording import RecordingArm
 from drgmm_core.tasks.feeding import FeedingExecutor
 from drgmm_ros import conversions as conv

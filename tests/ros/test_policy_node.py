@@ -591,7 +591,7 @@ class ActPeer(Participant):
 
 class FakeController:
     """A strict FollowJointTrajectory server in the test process, on the peer's node: goals are judged by the
-    simulated controller's goal rules (drgmm_core.sim.arm.validate_goal: joint names, point sizes, increasing
+    simulated controller's goal rules (drgmm_core.sim.jtc.validation.validate_goal: joint names, point sizes, increasing
     times, zero final velocity) and their first point must be the arm's state; the arm's state goes out on
     ``joint_states`` at 20 Hz. ``mode``: succeed (the arm then is at the last point), abort (error
     code -4 at once), reject, hold (never finishes; a cancel ends it). Succeeding takes at most 1 s, not the
@@ -626,7 +626,8 @@ class FakeController:
         self.peer.node.destroy_timer(timer)
 
     async def _execute(self, handle):
-        from drgmm_core.sim.arm import ControllerSettings, validate_goal
+        from drgmm_core.sim.jtc.parameters import ControllerSettings
+        from drgmm_core.sim.jtc.validation import validate_goal
 
         goal = conv.fjt_goal_from_msg(handle.request)
         self.goals.append(goal)

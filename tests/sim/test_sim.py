@@ -14,7 +14,7 @@ from drgmm_core.robot.learner import Rollout
 from drgmm_core.robot.trajectory import Trajectory
 from drgmm_core.sim import CameraSimulator, ExecutorSettings, NoiseBank, SceneHistory, SimExecutor, Truth
 from drgmm_core.robot.joint_trajectory import ErrorCode, TrajectoryGoal, TrajectoryPoint
-from drgmm_core.sim.arm import SimulatedJointTrajectoryController
+from drgmm_core.sim.jtc.controller import SimulatedJointTrajectoryController
 from drgmm_core.sim.executor import trajectory_key
 from drgmm_core.sim.recording import Execution, RecordingArm, goal_key
 from drgmm_core.tasks import feeding as W

@@ -1,4 +1,4 @@
-"""The simulated ros2_control arm (drgmm_core.sim.arm): Jazzy joint_trajectory_controller's goal rules, its
+"""The simulated ros2_control arm (drgmm_core.sim.jtc): Jazzy joint_trajectory_controller's goal rules, its
 spline, path / goal tolerances, results, cancel and preemption (docs/controller.md)."""
 
 from __future__ import annotations
@@ -9,8 +9,10 @@ import pytest
 from drgmm_core.errors import DrgmmInputError
 from drgmm_core.robot.joint_trajectory import (ErrorCode, Feedback, JointTolerance, Result, TrajectoryGoal,
                                               TrajectoryPoint)
-from drgmm_core.sim.arm import (ControllerSettings, SimulatedJointTrajectoryController, default_tolerances, interpolate,
-                                merge_tolerances, resolve_tolerance)
+from drgmm_core.sim.jtc.controller import SimulatedJointTrajectoryController
+from drgmm_core.sim.jtc.parameters import ControllerSettings
+from drgmm_core.sim.jtc.tolerances import default_tolerances, merge_tolerances, resolve_tolerance
+from drgmm_core.sim.jtc.trajectory import interpolate
 
 J = ("a", "b", "c")
 Q0 = np.array([0.1, -0.2, 0.3])
