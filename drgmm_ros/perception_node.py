@@ -1,6 +1,6 @@
-"""perception_node: QR tags in the camera image -> the feeding context.
+"""perception_node: QR tags in the camera image -> the context of a task file (``task``: feeding by default).
 
-A thin ROS shell on :class:`drgmm_core.robot.vision.TagDetector` and :mod:`drgmm_core.tasks.feeding.tags`: each
+A thin ROS shell on :class:`drgmm_core.robot.vision.TagDetector` and :mod:`drgmm_core.tasks.task_file`: each
 tag's pose from the image and camera_info, mapped to the robot's base frame with the camera's pose from TF.
 
 Topics, services, actions, parameters: ``docs/nodes.md``.
@@ -22,8 +22,7 @@ from visualization_msgs.msg import MarkerArray
 
 from drgmm_core.errors import DrgmmInputError
 from drgmm_core.robot import frames, vision
-from drgmm_core.tasks.feeding import CONTEXT_NAMES, FOOD_CODES
-from drgmm_core.tasks.feeding import tags as feeding_tags
+from drgmm_core.tasks.task_file import Task, load_task
 
 from . import conversions as conv
 from .node_utils import (ROBOT_DESCRIPTION_TIMEOUT, StatusPublisher, ThrottledLog, choices_guard, declare,
@@ -32,7 +31,6 @@ from .robot_description import DescriptionWatcher, RobotSource
 from .tf import Broadcaster, TfBuffer
 
 NODE_NAME = "perception_node"
-FOOD_CHOICES = tuple(FOOD_CODES)
 #: where the camera pose of a frame came from
 POSE_SOURCES = ("tf", "parameter", "none")
 
@@ -60,31 +58,39 @@ def parse_T_table_cam(values: Any) -> np.ndarray | None:
     return T
 
 
-def parse_head_offset(values: Any) -> np.ndarray:
-    v = np.asarray(list(values), float)
-    if v.shape != (3,) or not np.all(np.isfinite(v)) or np.linalg.norm(v) > 1.0:
-        raise DrgmmInputError(f"head_offset must be 3 finite numbers (m, |offset| <= 1), got {list(values)}")
-    return v
+def tag_sizes(task: Task, tag_size: float) -> dict[str, float]:
+    """Payload -> printed size of the task's tags: ``tag_size`` for all when > 0, else the task file's (each tag
+    must have one)."""
+    if tag_size > 0:
+        return {p: float(tag_size) for p in task.payloads}
+    unsized = [p for p, size in task.tags.items() if size is None]
+    if unsized:
+        raise DrgmmInputError(f"tag_size is 0 (the task file's sizes) but task {task.name} gives no size for "
+                              f"{', '.join(unsized)}")
+    return task.tag_sizes(0.0)
 
 
 class PerceptionNode(Node):
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
         conv.require_interfaces()
-        self.tag_size = declare(self, "tag_size", float(feeding_tags.SIM_TAG_SIZE),
-                                "Printed side of each QR code without its quiet zone (m).", lo=0.005, hi=1.0)
+        self.task = load_task(declare(self, "task", "feeding", "The task whose context is published: a shipped "
+                                      "task's name or a task file's path (docs/tasks.md).", read_only=True))
+        self.tag_size = declare(self, "tag_size", 0.0, "Printed side of every QR code without its quiet zone (m); "
+                                "0 = each tag's size in the task file.", lo=0.0, hi=1.0)
         # any array type (an empty default has no element type): the values are checked by parse_T_table_cam
         self.declare_parameter("T_table_cam", [], ParameterDescriptor(
             description="Fallback camera pose in the base frame, used when TF has no transform from the image's "
             "frame to the base frame: empty = none, or the 4 x 4 homogeneous matrix, 16 numbers row major, mapping "
             "camera coordinates (OpenCV: x right, y down, z forward) to the base frame.", dynamic_typing=True))
         self.T_table_cam = parse_T_table_cam(self.get_parameter("T_table_cam").value)
-        self.head_offset = parse_head_offset(declare(
-            self, "head_offset", [float(v) for v in feeding_tags.HEAD_OFFSET],
-            "Mouth position relative to the head tag, in the tag frame (x right, y up along the printed code, "
-            "z out of its face), m."))
-        declare(self, "food", "soup", "Food to bring (the context's choice: soup = 1, apple = 2); also set by "
-                "drgmm/food.", choices=FOOD_CHOICES)
+        for choice in self.task.choices.values():  # the task's discrete choices (feeding: food), by parameter
+            if self.has_parameter(choice.name):
+                raise DrgmmInputError(f"task {self.task.name}: its choice {choice.name!r} is a parameter of "
+                                      f"{NODE_NAME}")
+            declare(self, choice.name, choice.default, f"The task's choice {choice.name} (its context value: "
+                    + ", ".join(f"{k} = {v:g}" for k, v in choice.codes.items()) + ")"
+                    + (f"; also set by {choice.topic}." if choice.topic else "."), choices=tuple(choice.codes))
         full_every = declare(self, "full_search_every", 30, "A full-frame search every N frames even when every "
                              "tag is tracked (catches moved or swapped tags; 0: never).", lo=0, hi=100000)
         self.warn_period = declare(self, "warn_period", 2.0, "Minimum seconds between two warnings of the same "
@@ -103,10 +109,11 @@ class PerceptionNode(Node):
         self.rectified = declare(self, "rectified", False, "The images are rectified (an image_rect topic): use "
                                  "camera_info's projection matrix P and no distortion; false: K, D and "
                                  "distortion_model (plumb_bob, rational_polynomial, equidistant).", read_only=True)
-        choices_guard(self, {"food": FOOD_CHOICES}, extra=self._check_params)
+        choices_guard(self, {c.name: tuple(c.codes) for c in self.task.choices.values()}, extra=self._check_params)
         self.add_post_set_parameters_callback(self._on_params)
 
-        self.detector = feeding_tags.feeding_detector(self.tag_size, full_search_every=int(full_every))
+        self.detector = vision.TagDetector(self.task.payloads, tag_sizes(self.task, self.tag_size),
+                                           full_search_every=int(full_every))
         self.camera: vision.Camera | None = None
         self._camera_info_key: tuple | None = None
         self._log = ThrottledLog(self.get_logger(), self.warn_period)
@@ -135,25 +142,29 @@ class PerceptionNode(Node):
                                                     sensor_qos()).topic_name
         self.info_topic = self.create_subscription(CameraInfo, "camera/camera_info", self._on_camera_info,
                                                    sensor_qos()).topic_name
-        self.create_subscription(String, "drgmm/food", self._on_food, 10)
+        for choice in self.task.choices.values():
+            if choice.topic:
+                self.create_subscription(String, choice.topic, lambda msg, c=choice.name: self._on_choice(c, msg), 10)
         self.create_timer(float(self.status_period), self._publish_status)
-        self.get_logger().info(f"waiting for {self.image_topic} and {self.info_topic}; tag size "
-                               f"{self.tag_size:g} m, food {self.food}, base frame "
+        self.get_logger().info(f"waiting for {self.image_topic} and {self.info_topic}; task {self.task.name} "
+                               f"({self.task.source}): context {', '.join(self.task.context_names)}, tags "
+                               + ", ".join(f"{p} {m:g} m" for p, m in tag_sizes(self.task, self.tag_size).items())
+                               + "".join(f", {c} {v}" for c, v in self.choice_values().items()) + ", base frame "
                                f"{self.base_frame_param or 'the root link of ' + self.description.sub.topic_name}"
                                f", TF by {self.tf.backend}")
 
     # ------------------------------------------------------------------ parameters
-    @property
-    def food(self) -> str:
-        return self.get_parameter("food").value
+    def choice_values(self) -> dict[str, str]:
+        """The task's choices as set now (name -> value)."""
+        return {c: self.get_parameter(c).value for c in self.task.choices}
 
     def _check_params(self, params: list) -> SetParametersResult | None:
         for p in params:
             try:
                 if p.name == "T_table_cam":
                     parse_T_table_cam(p.value)
-                elif p.name == "head_offset":
-                    parse_head_offset(p.value)
+                elif p.name == "tag_size":
+                    tag_sizes(self.task, float(p.value))
             except (DrgmmInputError, TypeError) as exc:
                 return SetParametersResult(successful=False, reason=str(exc))
         return None
@@ -162,11 +173,9 @@ class PerceptionNode(Node):
         for p in params:
             if p.name == "T_table_cam":
                 self.T_table_cam = parse_T_table_cam(p.value)
-            elif p.name == "head_offset":
-                self.head_offset = parse_head_offset(p.value)
             elif p.name == "tag_size":
                 self.tag_size = float(p.value)
-                self.detector.tag_size = self.tag_size
+                self.detector.tag_size = tag_sizes(self.task, self.tag_size)
             elif p.name == "full_search_every":
                 self.detector.full_search_every = int(p.value)
             elif p.name == "warn_period":
@@ -179,9 +188,9 @@ class PerceptionNode(Node):
                 self.tag_frame_prefix = str(p.value)
             elif p.name == "stale_after":
                 self.stale_after = float(p.value)
-            elif p.name == "food":
-                self.get_logger().info(f"food: {p.value}")
-                self.status.publish("ok", f"food: {p.value}", {"food": p.value})
+            elif p.name in self.task.choices:
+                self.get_logger().info(f"{p.name}: {p.value}")
+                self.status.publish("ok", f"{p.name}: {p.value}", {p.name: p.value})
 
     def _on_description(self, xml: str) -> None:
         root = self.description.root()
@@ -219,13 +228,14 @@ class PerceptionNode(Node):
                     "example-robot-data")
         return (self._default_root or None), ("panda_default" if self._default_root else "")
 
-    def _on_food(self, msg: String) -> None:
-        food = conv.string_from_msg(msg).strip()
-        if food == self.food:
+    def _on_choice(self, name: str, msg: String) -> None:
+        value = conv.string_from_msg(msg).strip()
+        if value == self.get_parameter(name).value:
             return
-        result = self.set_parameters([Parameter("food", value=food)])[0]
+        result = self.set_parameters([Parameter(name, value=value)])[0]
         if not result.successful:
-            self._problem("food", "warn", f"drgmm/food: {food!r} ignored: {result.reason}", throttle=False)
+            self._problem(name, "warn", f"{self.task.choices[name].topic}: {value!r} ignored: {result.reason}",
+                          throttle=False)
 
     # ------------------------------------------------------------------ logging and status
     def _problem(self, kind: str, level: str, message: str, throttle: bool = True) -> None:
@@ -235,7 +245,8 @@ class PerceptionNode(Node):
 
     def _status_values(self) -> dict:
         proc = np.asarray(self._proc_s[-100:])
-        return {**self.counts, "food": self.food, "missing_tags": ",".join(self._missing),
+        return {**self.counts, "task": self.task.name, **self.choice_values(),
+                "missing_tags": ",".join(self._missing),
                 "unknown_payloads": ",".join(sorted(self._logged_unknown)),
                 "camera_info": self.camera is not None,
                 "base_frame": self.base_frame or "", "base_frame_source": self._base_frame()[1],
@@ -335,8 +346,8 @@ class PerceptionNode(Node):
         for payload in sorted(self.detector.unknown_payloads - self._logged_unknown):
             self._logged_unknown.add(payload)
             self.get_logger().warning(f"ignoring a QR code with the unknown payload {payload!r} "
-                                      f"(known: {', '.join(feeding_tags.TAGS)})")
-        seen = [t for t in feeding_tags.TAGS if t in dets]
+                                      f"(known: {', '.join(self.task.payloads)})")
+        seen = [t for t in self.task.payloads if t in dets]
         stamp = msg.header.stamp
         if self.publish_tag_frames and msg.header.frame_id:
             self.tf_out.send([conv.transform_to_msg(dets[t].T_cam_tag, msg.header.frame_id,
@@ -345,7 +356,8 @@ class PerceptionNode(Node):
         self.pub_dets.publish(conv.poses_to_msg([dets[t].T_table_tag for t in seen], out_frame, stamp))
         self.pub_markers.publish(conv.tag_markers_to_msg(
             [(t, dets[t].T_table_tag, self.detector.size_of(t)) for t in seen], out_frame, stamp))
-        self._missing = [t for t in feeding_tags.TAGS if t not in dets]
+        poses = {t: dets[t].T_table_tag for t in seen}
+        self._missing = self.task.missing_tags(poses)
         if T_base_cam is None:
             text = f"no context: {why}"
             self._last_problem = ("error", text)
@@ -357,10 +369,10 @@ class PerceptionNode(Node):
             self._last_problem = ("warn", text)
             self._problem("missing", "warn", text)
             return
-        ctx = feeding_tags.context_from_detections(dets, self.food, self.head_offset)
-        if ctx is None or not np.all(np.isfinite(ctx)):  # pragma: no cover - all tags are there
+        names, ctx = self.task.context(poses, self.choice_values())
+        if not np.all(np.isfinite(ctx)):  # pragma: no cover - finite poses give finite quantities
             return
-        self.pub_context.publish(conv.context_to_msg(ctx, CONTEXT_NAMES, stamp, self.base_frame))
+        self.pub_context.publish(conv.context_to_msg(ctx, names, stamp, self.base_frame))
         self.counts["contexts"] += 1
         self._last_problem = None
 

@@ -785,3 +785,73 @@ def test_camera_sim_episodes_food_and_encoding(tmp_path):
     finally:
         ros.close()
         assert stop_node(sim) == 0
+
+
+# ============================================================================ a task file of one's own
+ONE_TAG_TASK = """
+task: one_box
+tags:
+  box: {size: 0.06}
+context:
+  - {name: box_x, tag: box, quantity: x}
+  - {name: box_y, tag: box, quantity: y}
+  - {name: box_z, tag: box, quantity: z}
+  - {name: box_yaw, tag: box, quantity: yaw}
+"""
+
+
+def test_a_task_file_of_one_tag_gives_its_own_context(probe, tmp_path):
+    """``task:=<file>``: the detector knows the file's tag at its printed size, the context is the file's entries
+    (x, y, z and yaw of one tag, named as the file names them); the feeding tags are unknown payloads."""
+    path = tmp_path / "one_box.task.yaml"
+    path.write_text(ONE_TAG_TASK)
+    cam = FT.feeding_camera()
+    rng = np.random.default_rng(11)
+    proc = _perception(tmp_path, *FALLBACK, "-p", f"task:={path}")
+    try:
+        probe.until(lambda: proc.poll() is None and probe.image_pub.get_subscription_count() > 0
+                    and probe.info_pub.get_subscription_count() > 0
+                    and probe.node.count_publishers("/drgmm/context") > 0
+                    and probe.node.count_publishers("/perception_node/detections") > 0, "perception_node's topics")
+        for k in range(3):
+            xy, z, yaw = np.array([rng.uniform(0.4, 0.6), rng.uniform(-0.2, 0.2)]), rng.uniform(0.0, 0.1), \
+                rng.uniform(-np.pi, np.pi)
+            head = V.flat_tag("head", np.array([0.45, -0.25 if xy[1] > 0 else 0.25]), 0.0, 0.06)
+            img = V.render(cam, [V.flat_tag("box", xy, z, 0.06, yaw), head], rng)
+            stamp = conv.time_to_msg(500.0 + k)
+            _, ctx = probe.frame_context(conv.image_to_msg(img, "mono8", stamp, "camera"),
+                                         conv.camera_info_to_msg(cam, stamp, "camera"))
+            assert ctx.names == ("box_x", "box_y", "box_z", "box_yaw") and ctx.frame_id == SIM_BASE_FRAME
+            assert np.max(np.abs(ctx.values[:3] - [xy[0], xy[1], z])) < 0.005, (ctx.values, xy, z)
+            assert abs(np.angle(np.exp(1j * (ctx.values[3] - yaw)))) < np.radians(2.0), (ctx.values[3], yaw)
+        # a frame without the box: no context, the status names the missing tag and the task
+        n_st = len(probe.status)
+        stamp = conv.time_to_msg(600.0)
+        probe.frame(conv.image_to_msg(V.render(cam, [head], rng), "mono8", stamp, "camera"),
+                    conv.camera_info_to_msg(cam, frame_id="camera"))
+        probe.until(lambda: any(s[3].get("missing_tags") == "box" and s[3].get("task") == "one_box"
+                                for s in probe.statuses(n_st, "warn")), "the missing tag's status")
+        assert not any(c.stamp == 600.0 for c in probe.contexts)
+        log = tmp_path / "perception.log"
+        probe.until(lambda: _log_count(log, "unknown payload 'head'") >= 1, "the unknown-payload log line")
+        assert proc.poll() is None
+    finally:
+        assert stop_node(proc) == 0
+
+
+@pytest.mark.parametrize("task, expect", [("nosuch", "task 'nosuch': no such file and no shipped task"),
+                                          ("/tmp/no/such.task.yaml", "no such file")])
+def test_an_unknown_task_at_start_exits_with_one_clear_line(task, expect):
+    r = _start_fails("perception_node", "-p", f"task:={task}")
+    assert r.returncode == 2
+    lines = [ln for ln in (r.stdout + r.stderr).splitlines() if ln.strip()]
+    assert len(lines) == 1 and "error" in lines[0] and expect in lines[0], lines
+
+
+def test_a_task_file_with_a_mistake_exits_naming_the_key(tmp_path):
+    path = tmp_path / "bad.task.yaml"
+    path.write_text(ONE_TAG_TASK.replace("quantity: yaw", "quantity: yawn"))
+    r = _start_fails("perception_node", "-p", f"task:={path}")
+    lines = [ln for ln in (r.stdout + r.stderr).splitlines() if ln.strip()]
+    assert r.returncode == 2 and len(lines) == 1
+    assert f"{path}: context[3].quantity: 'yawn' is not one of x, y, z, yaw" in lines[0], lines

@@ -1,13 +1,17 @@
-# perception_node parameters (drgmm_ros/perception_node.py; detection in drgmm_core/robot/vision.py, the feeding tags in drgmm_core/tasks/feeding/tags.py).
-# Run-time changeable (ros2 param set /perception_node NAME VALUE, validated): food, tag_size, T_table_cam,
-# head_offset, full_search_every, warn_period, base_frame, publish_tag_frames, tag_frame_prefix, stale_after.
-# status_period is read-only.
+# perception_node parameters (drgmm_ros/perception_node.py; detection in drgmm_core/robot/vision.py, the task file in drgmm_core/tasks/task_file.py).
+# Run-time changeable (ros2 param set /perception_node NAME VALUE, validated): the task's choices (feeding: food),
+# tag_size, T_table_cam, full_search_every, warn_period, base_frame, publish_tag_frames, tag_frame_prefix,
+# stale_after. task and status_period are read-only.
 # Override on the command line, e.g.
 #   ros2 run drgmm_ros perception_node --ros-args --params-file perception.yaml -p food:=apple
 /**/perception_node:
   ros__parameters:
-    # printed side of each QR code without its quiet zone (the white border) in m, [0.005, 1.0]
-    tag_size: 0.08
+    # the task whose context is published on drgmm/context: a shipped task's name (feeding, peg) or a task file's
+    # path (docs/tasks.md: its tags and their printed sizes, the context entries, the choices); read-only
+    task: "feeding"
+    # printed side of every QR code without its quiet zone (the white border) in m, [0, 1.0]; 0 = each tag's size
+    # in the task file
+    tag_size: 0.0
     # the camera's pose comes from TF: the transform from the image's header.frame_id to base_frame (/tf_static,
     # /tf), e.g. a camera driver's frames plus `ros2 run tf2_ros static_transform_publisher` for the calibrated
     # camera_link. T_table_cam is the fallback used only when TF has none: [] (none) or the pose of the image's frame
@@ -15,10 +19,8 @@
     # y down, z forward) to base_frame; rigid (orthonormal rotation, det +1, last row 0 0 0 1); write floats (1.0).
     # With neither, no context: the status says which frames were looked up.
     T_table_cam: []
-    # mouth position relative to the head tag, in the tag frame (x right, y up along the printed code, z out of
-    # its face), m, |offset| <= 1. The simulator puts the tag 0.1 m above the mouth.
-    head_offset: [0.0, -0.1, 0.0]
-    # food to bring: soup (choice 1) or apple (choice 2); also set by drgmm/food (std_msgs/String)
+    # the feeding task's choice: food to bring, soup (choice 1) or apple (choice 2); also set by drgmm/food
+    # (std_msgs/String). (The mouth's offset from the head tag is the task file's.)
     food: "soup"
     # a full-frame search every N frames even when all tags are tracked (moved/swapped tags), [0, 100000]; 0 never
     full_search_every: 30
