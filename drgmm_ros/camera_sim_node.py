@@ -21,118 +21,80 @@ from std_msgs.msg import Empty, String
 from drgmm_core.errors import DrgmmInputError
 from drgmm_core.robot.vision import Camera
 from drgmm_core.robot.vision.camera import DISTORTION_MODELS
-from drgmm_core.robot.vision.rendering import GENERATORS, PATTERNS, TEXTURES
-from drgmm_core.sim.camera import (FOOD_CHOICES, QUIET_ZONE_RANGE, SIM_BASE_FRAME, SIM_CAMERA_BODY_FRAME,
+from drgmm_core.sim.camera import (FOOD_CHOICES, SIM_BASE_FRAME, SIM_CAMERA_BODY_FRAME,
                                    SIM_CAMERA_FRAME, CameraSimulator, SceneLook, as_encoding, camera_frames, vec3)
+from drgmm_core.settings import Setting, SettingsTable
 from drgmm_core.tasks.feeding import CONTEXT_NAMES, layout_ok, scene_from_context
 from drgmm_core.tasks.feeding import tags as look
 
 from . import conversions as conv
-from .node_utils import StatusPublisher, choices_guard, declare, latched_qos, reliable_qos, run
+from .node_utils import (StatusPublisher, declare_table, latched_qos, reliable_qos, run,
+                         table_changes)
 
 NODE_NAME = "camera_sim_node"
 ENCODINGS = ("mono8", "bgr8")
 #: depth of the images' and camera_info's reliable keep-last queue
 IMAGE_QOS_DEPTH = 5
-#: the parameters of the look (SceneLook fields of the same names), changeable at run time
-LOOK = ("noise", "blur", "generator", "quiet_zone", "plate", "plate_colour", "plate_pattern", "pattern_period",
-        "texture", "texture_seed", "light_gradient", "light_angle", "jpeg_quality")
-RUNTIME = LOOK + ("food",)  # the parameters changeable at run time
+#: camera_sim_node's parameters: its own, then the look's (:class:`drgmm_core.sim.camera.SceneLook`)
+PARAMETERS = SettingsTable(NODE_NAME, [
+    Setting("rate", float, 15.0, "Frames per second published on camera/image_raw and camera/camera_info (and "
+            "sim/context_truth).", range=(0.1, 120.0), unit="Hz", read_only=True),
+    Setting("seed", int, 0, "Seed of the scene sequence (scene k = the k-th drgmm_core.tasks.feeding.random_scene "
+            "draw) and of the sensor noise.", range=(0, 2**31 - 1), read_only=True),
+    Setting("width", int, 1280, "Image width.", range=(64, 4096), unit="px", read_only=True),
+    Setting("height", int, 720, "Image height.", range=(48, 4096), unit="px", read_only=True),
+    Setting("fov_x_deg", float, float(look.SIM_CAMERA_FOV_X), "Horizontal field of view: fx = fy = width / 2 / "
+            "tan(fov / 2), principal point at the centre.", range=(10.0, 150.0), unit="deg", read_only=True),
+    Setting("camera_eye", float, tuple(float(v) for v in look.SIM_CAMERA_EYE), "Camera position [x, y, z] in "
+            "base_frame (the robot base); published on /tf_static, where the perception node finds it.", unit="m",
+            array=True, read_only=True),
+    Setting("camera_target", float, tuple(float(v) for v in look.SIM_CAMERA_TARGET), "Point [x, y, z] the camera "
+            "looks at, in base_frame; the image x axis stays horizontal.", unit="m", array=True, read_only=True),
+    Setting("table_z", float, 0.0, "Height of the table top in the robot base frame (executor_sim_node's table_z "
+            "must be the same).", range=(-1.0, 1.0), unit="m", read_only=True),
+    Setting("encoding", str, "mono8", "Image encoding: mono8 (grey), or bgr8 (the grey image in 3 channels).",
+            choices=ENCODINGS, read_only=True),
+    Setting("random_yaw", bool, True, "Rotate the plate tags at random in each episode.", read_only=True),
+    Setting("episode_period", float, 0.0, "Seconds between scene changes (0: only on sim/next_episode, a layout "
+            "on sim/arrange or, with advance_on_reward, a reward).", range=(0.0, 86400.0), unit="s",
+            read_only=True),
+    Setting("advance_on_reward", bool, False, "Also a new scene after each reward on drgmm/reward (leave it off "
+            "when the executor publishes sim/next_episode).", read_only=True),
+    Setting("food", str, "soup", "Food the user asks for (the truth's choice); follows drgmm/food.",
+            choices=FOOD_CHOICES),
+    Setting("random_food", bool, False, "Draw the food of each episode and publish it on drgmm/food (the simulator "
+            "plays the user).", read_only=True),
+    Setting("frame_id", str, SIM_CAMERA_FRAME, "frame_id of the image and camera_info headers: the camera's "
+            "optical frame (z forward, x right, y down).", read_only=True),
+    Setting("camera_frame", str, SIM_CAMERA_BODY_FRAME, "The camera's body frame (x forward, y left, z up), parent "
+            "of frame_id on /tf_static.", read_only=True),
+    Setting("base_frame", str, SIM_BASE_FRAME, "The frame the scene is laid out in (the robot base: the simulated "
+            "arm's root link): parent of camera_frame on /tf_static, frame_id of sim/context_truth.",
+            read_only=True),
+    Setting("publish_tf", bool, True, "Publish camera_frame in base_frame and frame_id in camera_frame on "
+            "/tf_static (latched).", read_only=True),
+    Setting("distortion_model", str, "plumb_bob", "Lens distortion model (the CameraInfo distortion_model).",
+            choices=tuple(DISTORTION_MODELS), read_only=True),
+    Setting("distortion_coefficients", float, (0.0,) * 5, "Lens distortion D of distortion_model (plumb_bob: k1 k2 "
+            "p1 p2 [k3]; rational_polynomial: k1 k2 p1 p2 k3 k4 k5 k6; equidistant: k1 k2 k3 k4); all zeros = no "
+            "distortion. Published on camera_info.", array=True, read_only=True),
+    *SceneLook.TABLE,
+], SceneLook.TABLE.rules)
+#: the look's parameters changeable at run time (the scene is rendered again), and every run-time parameter
+LOOK = tuple(s.name for s in SceneLook.TABLE if not s.read_only)
+RUNTIME = tuple(s.name for s in PARAMETERS if not s.read_only)
 
 
 def declare_parameters(node: Node) -> dict[str, Any]:
-    """Declare every parameter of the camera simulator (``config/camera_sim.yaml``); returns their values."""
-    ro = {"read_only": True}
-    P = {"rate": declare(node, "rate", 15.0, "Frames per second published on camera/image_raw.", lo=0.1,
-                         hi=120.0, **ro),
-         "seed": declare(node, "seed", 0, "Seed of the scene sequence (scene k = k-th random_scene draw) and of the "
-                         "sensor noise.", lo=0, hi=2**31 - 1, **ro),
-         "width": declare(node, "width", 1280, "Image width (px).", lo=64, hi=4096, **ro),
-         "height": declare(node, "height", 720, "Image height (px).", lo=48, hi=4096, **ro),
-         "fov_x_deg": declare(node, "fov_x_deg", float(look.SIM_CAMERA_FOV_X), "Horizontal field of view (deg): "
-                              "fx = width / 2 / tan(fov / 2).", lo=10.0, hi=150.0, **ro),
-         "camera_eye": declare(node, "camera_eye", [float(v) for v in look.SIM_CAMERA_EYE], "Camera position "
-                               "[x, y, z] in the table (robot base) frame (m).", **ro),
-         "camera_target": declare(node, "camera_target", [float(v) for v in look.SIM_CAMERA_TARGET], "Point "
-                                  "[x, y, z] the camera looks at, table frame (m); the image x axis stays "
-                                  "horizontal.", **ro),
-         "tag_size": declare(node, "tag_size", float(look.SIM_TAG_SIZE), "Printed side of each QR code without "
-                             "its quiet zone (m).", lo=0.01, hi=0.5, **ro),
-         "plate_height": declare(node, "plate_height", float(look.SIM_PLATE_HEIGHT), "Height of the plate tags "
-                                 "above the table (m).", lo=0.0, hi=0.2, **ro),
-         "head_tag_above_mouth": declare(node, "head_tag_above_mouth", float(look.SIM_HEAD_TAG_ABOVE_MOUTH),
-                                         "Height of the head tag's centre above the mouth (m); the perception "
-                                         "node's head_offset must be [0, -this, 0].", lo=0.0, hi=0.3, **ro),
-         "table_z": declare(node, "table_z", 0.0, "Height of the table top in the robot base frame (m).", lo=-1.0,
-                            hi=1.0, **ro),
-         "noise": declare(node, "noise", 2.0, "Sensor noise standard deviation (grey levels).", lo=0.0, hi=50.0),
-         "blur": declare(node, "blur", 0.6, "Optical blur, Gaussian sigma (px).", lo=0.0, hi=10.0),
-         "encoding": declare(node, "encoding", "mono8", "Image encoding.", choices=ENCODINGS, **ro),
-         "random_yaw": declare(node, "random_yaw", True, "Rotate the plate tags at random in each episode.", **ro),
-         "episode_period": declare(node, "episode_period", 0.0, "Seconds between scene changes (0: only on "
-                                   "sim/next_episode or a reward).", lo=0.0, hi=86400.0, **ro),
-         "advance_on_reward": declare(node, "advance_on_reward", False, "Also a new scene after each reward on "
-                                      "drgmm/reward (off when the executor publishes sim/next_episode).", **ro),
-         "food": declare(node, "food", "soup", "Food the user asks for (the truth's choice); follows drgmm/food.",
-                         choices=FOOD_CHOICES),
-         "random_food": declare(node, "random_food", False, "Draw the food of each episode and publish it on "
-                                "drgmm/food (the simulator plays the user).", **ro),
-         "frame_id": declare(node, "frame_id", SIM_CAMERA_FRAME, "frame_id of the image and camera_info headers: "
-                             "the camera's optical frame (z forward, x right, y down).", **ro),
-         "camera_frame": declare(node, "camera_frame", SIM_CAMERA_BODY_FRAME, "The camera's body frame (x forward, "
-                                 "y left, z up), parent of frame_id on /tf_static.", **ro),
-         "base_frame": declare(node, "base_frame", SIM_BASE_FRAME, "The frame the scene is laid out in (the robot "
-                               "base: the simulated arm's root link): parent of camera_frame on /tf_static, "
-                               "frame_id of sim/context_truth.", **ro),
-         "publish_tf": declare(node, "publish_tf", True, "Publish camera_frame in base_frame and frame_id in "
-                               "camera_frame on /tf_static.", **ro),
-         "distortion_model": declare(node, "distortion_model", "plumb_bob", "Lens distortion model (the "
-                                     "CameraInfo distortion_model).", choices=tuple(DISTORTION_MODELS), **ro),
-         "distortion_coefficients": declare(node, "distortion_coefficients", [0.0] * 5, "Lens distortion D of "
-                                            "distortion_model (plumb_bob: k1 k2 p1 p2 [k3]; rational_polynomial: "
-                                            "k1 k2 p1 p2 k3 k4 k5 k6; equidistant: k1 k2 k3 k4); all zeros = no "
-                                            "distortion. Published on camera_info.", **ro)}
-    P.update(_declare_look(node))
-    return P
-
-
-def _declare_look(node: Node) -> dict[str, Any]:
-    """Declare the printed codes' and the scene's look parameters (:class:`SceneLook`'s defaults)."""
-    d = SceneLook()
-    return {
-        "generator": declare(node, "generator", d.generator, "QR code generator of the printed codes, each with its "
-                             "own defaults (segno and qrcode are Python packages of the test extra).",
-                             choices=GENERATORS),
-        "quiet_zone": declare(node, "quiet_zone", d.quiet_zone, "White margin around each code (modules), outside "
-                              "tag_size.", lo=QUIET_ZONE_RANGE[0], hi=QUIET_ZONE_RANGE[1]),
-        "plate": declare(node, "plate", d.plate, "Look of the plates under the tags.", choices=look.PLATES),
-        "plate_colour": declare(node, "plate_colour", list(d.plate_colour), "RGB [0-255] x 3 of colour plates and "
-                                "of the pattern plates' bands (drawn as its grey level)."),
-        "plate_pattern": declare(node, "plate_pattern", d.plate_pattern, "Pattern of pattern plates.",
-                                 choices=PATTERNS),
-        "pattern_period": declare(node, "pattern_period", d.pattern_period, "Period of the plates' pattern (m).",
-                                  lo=0.001, hi=0.1),
-        "texture": declare(node, "texture", d.texture, "Table texture.", choices=TEXTURES),
-        "texture_seed": declare(node, "texture_seed", d.texture_seed, "Seed of the table texture's random "
-                                "features (0 = the original sinusoid's phase).", lo=0, hi=2**31 - 1),
-        "light_gradient": declare(node, "light_gradient", d.light_gradient, "Strength of a linear light gradient "
-                                  "across the image (0 = even light, 0.4 = +-40 %).", lo=0.0, hi=0.9),
-        "light_angle": declare(node, "light_angle", d.light_angle, "Direction of the light gradient (rad, image x "
-                               "toward image y).", lo=-3.15, hi=3.15),
-        "jpeg_quality": declare(node, "jpeg_quality", d.jpeg_quality, "JPEG quality each frame is compressed with "
-                                "(0 = none).", lo=0, hi=100)}
+    """Declare every parameter of the camera simulator (:data:`PARAMETERS`); returns their values, checked."""
+    return declare_table(node, PARAMETERS)
 
 
 def look_from(P: dict[str, Any], base: SceneLook | None = None) -> SceneLook:
-    """The :class:`SceneLook` of the parameter values ``P`` (the :data:`LOOK` ones and the tag geometry); a
+    """The :class:`SceneLook` of the parameter values ``P`` (its settings among them) over ``base``; a
     DrgmmInputError says which value is bad."""
     base = SceneLook() if base is None else base
-    geometry = {k: float(P[k]) for k in ("tag_size", "plate_height", "head_tag_above_mouth") if k in P}
-    values = {k: (tuple(int(v) for v in P[k]) if k == "plate_colour" else P[k]) for k in LOOK if k in P}
-    try:
-        return replace(base, **geometry, **values)
-    except (TypeError, ValueError) as exc:
-        raise DrgmmInputError(str(exc)) from None
+    return replace(base, **{k: v for k, v in P.items() if k in SceneLook.TABLE})
 
 
 def simulator_from(P: dict[str, Any]) -> CameraSimulator:
@@ -173,8 +135,7 @@ class CameraSimNode(Node):
                 self.create_subscription(conv.Reward, "drgmm/reward", self._on_next_episode, 10)
             else:
                 self.get_logger().warning(f"{conv.INTERFACES_MISSING}: advance_on_reward disabled")
-        choices_guard(self, {"food": FOOD_CHOICES, "generator": GENERATORS, "plate": look.PLATES,
-                             "plate_pattern": PATTERNS, "texture": TEXTURES}, self._check_look)
+        self.add_on_set_parameters_callback(self._check_params)
         self.add_post_set_parameters_callback(self._on_params)
         self.create_timer(1.0 / float(P["rate"]), self._tick)
         self.get_logger().info(
@@ -211,15 +172,13 @@ class CameraSimNode(Node):
         return -1 if self.sim.episode is None else self.sim.episode.index
 
     # ------------------------------------------------------------------ parameters and triggers
-    def _check_look(self, params: list) -> SetParametersResult | None:
-        """Refuse a look change SceneLook refuses (e.g. a plate_colour that is not 3 values in [0, 255])."""
-        changes = {p.name: p.value for p in params if p.name in LOOK}
-        if changes:
-            try:
-                look_from(changes, self.sim.look)
-            except DrgmmInputError as exc:
-                return SetParametersResult(successful=False, reason=str(exc))
-        return None
+    def _check_params(self, params: list) -> SetParametersResult:
+        """Refuse a change the table refuses (e.g. a plate_colour that is not 3 values in [0, 255])."""
+        try:
+            table_changes(PARAMETERS, self._params, params)
+        except DrgmmInputError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
 
     def _on_params(self, params: list) -> None:
         for p in params:

@@ -14,6 +14,7 @@ import time
 from collections import deque
 from typing import Any
 
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.node import Node
 from std_msgs.msg import Empty
@@ -29,11 +30,12 @@ from drgmm_core.sim.jtc.parameters import ControllerSettings
 from drgmm_core.sim.executor import ExecutorSettings, Outcome, SimExecutor
 from drgmm_core.sim.pacing import Pacer
 from drgmm_core.sim.recording import Execution, RecordingArm, goal_key
+from drgmm_core.settings import Setting, SettingsTable
 from drgmm_core.tasks.feeding import CONTEXT_NAMES, FeedingExecutor, RewardWeights
 
 from . import conversions as conv
-from .node_utils import (StatusPublisher, build_robot_from, declare, declare_robot_params, latched_qos, params_source,
-                         reliable_qos, robot_status, run)
+from .node_utils import (StatusPublisher, build_robot_from, declare_robot_params, declare_table, latched_qos,
+                         params_source, reliable_qos, robot_status, run, table_changes)
 from .robot_description import DescriptionWatcher, publish_description
 from .tf import Broadcaster, StaticBroadcaster
 
@@ -46,61 +48,76 @@ SWITCHES = ("allow_partial_joints_goal", "allow_nonzero_velocity_at_trajectory_e
             "allow_integration_in_goal_trajectories", "interpolate_from_desired_state")
 
 
-def declare_parameters(node: Node) -> None:
-    """Declare the scoring parameters (``config/executor_sim.yaml``; the robot's are
-    :func:`~drgmm_ros.node_utils.declare_robot_params`', the controller's :func:`declare_controller_parameters`')."""
-    declare(node, "table_z", 0.0, "Height (m) of the table top in the robot base frame.", lo=-2.0, hi=2.0)
-    for w in WEIGHTS:
-        declare(node, f"w_{w}", float(getattr(_DEFAULT_W, w)), f"Weight of the {w} term of the reward "
-                "(drgmm_core.tasks.feeding).", lo=0.0, hi=1e6)
-    declare(node, "scene_match_tolerance", 0.03, "Max distance (m) between a rollout's context and a ground-truth "
-            "scene to score it there; 0 = always the newest scene.", lo=0.0, hi=10.0)
-    declare(node, "scene_timeout", 5.0, "Seconds a rollout waits for a matching ground-truth scene.", lo=0.0,
-            hi=3600.0)
-    declare(node, "pair_timeout", 1.0, "Seconds an execution waits for its rollout after it ended, and a rollout "
-            "for its trajectory to reach the arm.", lo=0.0, hi=3600.0)
-    declare(node, "score_bare_trajectories", True, "Score executions that come without a rollout (status and log "
-            "only).")
-    declare(node, "score_unexecuted_rollouts", True, "Score a rollout whose trajectory never reached the arm on its "
-            "planned trajectory (else it is dropped).")
-    declare(node, "next_episode_on_failure", True, "Publish sim/next_episode also after a refused or dropped "
-            "rollout.")
-    declare(node, "scene_history", 50, "Ground-truth scenes kept for matching.", lo=1, hi=100000, read_only=True)
-    declare(node, "qos_depth", 100, "Keep-last depth of the rollout subscription and the reward publisher "
-            "(RELIABLE).", lo=1, hi=1000000, read_only=True)
+#: executor_sim_node's parameters but the controller's (:func:`controller_parameters`) and the robot's (robot.yaml)
+PARAMETERS = SettingsTable(NODE_NAME, [
+    Setting("publish_robot_description", bool, True, "Stand for robot_state_publisher: build the simulated arm from "
+            "robot_description / urdf_path (both empty: the Panda of example-robot-data) and publish its URDF on "
+            "robot_description (latched). false: take the URDF as every other node does (the parameters, else the "
+            "robot_description topic).", read_only=True),
+    Setting("publish_tf", bool, True, "Stand for robot_state_publisher's TF too: every link of the URDF on /tf "
+            "(moving joints, with each joint state and its stamp) and /tf_static (fixed joints, and tool_frame in "
+            "tip_frame). false: a real robot_state_publisher publishes them.", read_only=True),
+    Setting("table_z", float, 0.0, "Height of the table top in the robot base frame (camera_sim_node's table_z "
+            "must be the same).", range=(-2.0, 2.0), unit="m"),
+    *(Setting(f"w_{w}", float, float(getattr(_DEFAULT_W, w)), f"Weight of the {w} term of the reward "
+              "(drgmm_core.tasks.feeding): reward = -(w_food * food distance + w_mouth * mouth distance + w_smooth "
+              "* smoothness + w_collision * penetration depth + w_limits * joint limit excess).", range=(0.0, 1e6))
+      for w in WEIGHTS),
+    Setting("scene_match_tolerance", float, 0.03, "Largest distance between a rollout's context and a "
+            "ground-truth scene to score it there (max over the object coordinates); 0 = always the newest scene.",
+            range=(0.0, 10.0), unit="m"),
+    Setting("scene_timeout", float, 5.0, "Seconds a rollout waits for a matching ground-truth scene before it is "
+            "dropped.", range=(0.0, 3600.0), unit="s"),
+    Setting("pair_timeout", float, 1.0, "Seconds an execution that ended waits for its rollout, and a rollout for "
+            "its trajectory to reach the arm.", range=(0.0, 3600.0), unit="s"),
+    Setting("score_bare_trajectories", bool, True, "Score executions that come without a rollout (status and log "
+            "only: there is no rollout id to reward)."),
+    Setting("score_unexecuted_rollouts", bool, True, "Score a rollout whose trajectory never reached the arm on its "
+            "planned trajectory (false: it is dropped)."),
+    Setting("next_episode_on_failure", bool, True, "Publish sim/next_episode also after a refused or dropped "
+            "rollout."),
+    Setting("scene_history", int, 50, "Ground-truth scenes kept for matching.", range=(1, 100000), read_only=True),
+    Setting("qos_depth", int, 100, "Keep-last depth of the RELIABLE rollout subscription and reward publisher.",
+            range=(1, 1000000), read_only=True),
+])
 
 
-def declare_controller_parameters(node: Node, joints) -> None:
-    """Declare the simulated controller's parameters (read-only; joint_trajectory_controller's names)."""
-    declare(node, "controller_action", CONTROLLER_ACTION, "Name of the FollowJointTrajectory action server "
-            "(relative names resolve in the node's namespace).", read_only=True)
-    declare(node, "update_rate", _DEFAULT_C.update_rate, "Control cycles per second (Hz); joint_states are "
-            "published every 1 / update_rate wall seconds.", lo=1.0, hi=2000.0, read_only=True)
-    declare(node, "real_time_factor", 1.0, "Simulated seconds per wall-clock second: the arm runs the control cycles "
-            "the wall clock owes at this factor, this many per timer period of 1 / update_rate on average (a late "
-            "timer call catches up on up to 0.1 s of them; 1: real time, as a real arm; the demo runs faster). "
-            "Header stamps of goals are honoured at 1 only.", lo=0.1, hi=100.0, read_only=True)
-    declare(node, "initial_positions", [float(q) for q in PANDA_HOME], "Where the arm starts, one position per "
-            "joint of joint_names (default the Panda home).", read_only=True)
-    for name in SWITCHES:
-        declare(node, name, bool(getattr(_DEFAULT_C, name)), f"joint_trajectory_controller's {name}.",
-                read_only=True)
-    declare(node, "interpolation_method", _DEFAULT_C.interpolation_method, "How the controller samples between "
-            "points.", choices=("splines", "none"), read_only=True)
-    declare(node, "constraints.stopped_velocity_tolerance", _DEFAULT_C.stopped_velocity_tolerance, "Default goal "
-            "velocity tolerance of every joint (rad/s; checked only with a velocity command interface).", lo=0.0,
-            hi=100.0, read_only=True)
-    declare(node, "constraints.goal_time", _DEFAULT_C.goal_time, "Default seconds after the last point to reach the "
-            "goal tolerances; 0 = wait without limit.", lo=0.0, hi=3600.0, read_only=True)
-    for j in joints:
-        for kind, what in (("trajectory", "path"), ("goal", "goal")):
-            declare(node, f"constraints.{j}.{kind}", 0.0, f"Default {what} position tolerance of {j} (rad or m); "
-                    "0 = not enforced.", lo=0.0, hi=100.0, read_only=True)
-    declare(node, "lag", _DEFAULT_C.lag, "The simulated arm's first-order time constant (s); 0 = the arm is where "
-            "it was commanded.", lo=0.0, hi=10.0, read_only=True)
-    declare(node, "max_joint_velocity", [0.0] * len(joints), "The fastest the simulated arm moves each joint of "
-            "joint_names (rad/s, one per joint; 0 = no bound): a slower joint falls behind its command, and the "
-            "path and goal tolerances see it (a disturbance to try them on).", read_only=True)
+def controller_parameters(joints) -> SettingsTable:
+    """The simulated controller's parameters for ``joints`` (read-only, as a configured controller's; Jazzy
+    joint_trajectory_controller's names, :class:`~drgmm_core.sim.jtc.parameters.ControllerSettings`' defaults)."""
+    joints = tuple(joints)
+    return SettingsTable("controller", [
+        Setting("controller_action", str, CONTROLLER_ACTION, "Name of the FollowJointTrajectory action server "
+                "(a relative name resolves in the node's namespace).", read_only=True),
+        Setting("update_rate", float, float(_DEFAULT_C.update_rate), "Control cycles per second; joint_states are "
+                "published every 1 / update_rate wall seconds.", range=(1.0, 2000.0), unit="Hz", read_only=True),
+        Setting("real_time_factor", float, 1.0, "Simulated seconds per wall-clock second: the arm runs the control "
+                "cycles the wall clock owes at this factor (a late timer call catches up on up to 0.1 s of them; 1 "
+                "= real time, as a real arm). Header stamps of goals are honoured at 1 only.", range=(0.1, 100.0),
+                read_only=True),
+        Setting("initial_positions", float, tuple(float(q) for q in PANDA_HOME), "Where the arm starts, one position "
+                "per joint of joint_names (default the Panda home).", array=True, read_only=True),
+        *(Setting(name, bool, bool(getattr(_DEFAULT_C, name)), f"joint_trajectory_controller's {name}" + (
+            " (false: a goal whose last point has a non-zero velocity is rejected)."
+            if name == "allow_nonzero_velocity_at_trajectory_end" else "."), read_only=True) for name in SWITCHES),
+        Setting("interpolation_method", str, _DEFAULT_C.interpolation_method, "How the controller samples between "
+                "points.", choices=("splines", "none"), read_only=True),
+        Setting("lag", float, float(_DEFAULT_C.lag), "The simulated arm's first-order time constant; 0 = the arm is "
+                "where it was commanded.", range=(0.0, 10.0), unit="s", read_only=True),
+        Setting("max_joint_velocity", float, (0.0,) * len(joints), "The fastest the simulated arm moves each joint "
+                "of joint_names, one per joint (0 = no bound): a slower joint falls behind its command, and the "
+                "path and goal tolerances see it (a disturbance to try them on).", unit="rad/s", array=True,
+                read_only=True),
+        Setting("constraints.stopped_velocity_tolerance", float, float(_DEFAULT_C.stopped_velocity_tolerance),
+                "Default goal velocity tolerance of every joint (checked only with a velocity command interface).",
+                range=(0.0, 100.0), unit="rad/s", read_only=True),
+        Setting("constraints.goal_time", float, float(_DEFAULT_C.goal_time), "Default seconds after the last point "
+                "to reach the goal tolerances; 0 = wait without limit.", range=(0.0, 3600.0), unit="s",
+                read_only=True),
+        *(Setting(f"constraints.{j}.{kind}", float, 0.0, f"Default {what} position tolerance of {j} (rad, or m for "
+                  "a prismatic joint); 0 = not enforced.", range=(0.0, 100.0), read_only=True)
+          for j in joints for kind, what in (("trajectory", "path"), ("goal", "goal"))),
+    ])
 
 
 def controller_settings(get, joints) -> ControllerSettings:
@@ -136,24 +153,18 @@ class ExecutorSimNode(Node):
         if conv.FollowJointTrajectory is None:
             raise ImportError("control_msgs is not built: run `make venv` (or source a ROS install that has it)")
         declare_robot_params(self)
-        self.publish_description = declare(
-            self, "publish_robot_description", True, "Stand for robot_state_publisher too: build the simulated "
-            "arm from robot_description / urdf_path (both empty: the Panda of example-robot-data) and publish its "
-            "URDF on robot_description (latched). false: take the URDF as every other node does (the parameters, "
-            "else the robot_description topic).", read_only=True)
-        self.publish_tf = declare(
-            self, "publish_tf", True, "Stand for robot_state_publisher's TF too: every link of the URDF on /tf "
-            "(moving joints, with each joint state and its stamp) and /tf_static (fixed joints, and tool_frame in "
-            "tip_frame). false: a real robot_state_publisher publishes them.", read_only=True)
+        values = declare_table(self, PARAMETERS)
+        self.publish_description, self.publish_tf = values["publish_robot_description"], values["publish_tf"]
         self.links = None  # the URDF's link transforms (drgmm_core.robot.urdf.LinkTransforms), with publish_tf
         self.tf_pub = self.tf_static_pub = None
         own = None  # the arm's own URDF, built first: a bad one stops the node (one line, exit code 2)
         if self.publish_description:
             source = params_source(self)
             own = (source, *build_robot_from(self, source))
-        declare_parameters(self)
         joints = tuple(self._param("joint_names"))
-        declare_controller_parameters(self, joints)
+        self.controller_table = controller_parameters(joints)
+        declare_table(self, self.controller_table)
+        self.add_on_set_parameters_callback(self._check_params)
         self.core: SimExecutor | None = None  # built with the robot (_use_robot)
         self.robot_error = "waiting for the robot's URDF"  # why there is no core ("" once there is one)
         self.robot_values: dict = {}
@@ -283,6 +294,14 @@ class ExecutorSimNode(Node):
     # ------------------------------------------------------------------ parameters, clocks
     def _param(self, name):
         return self.get_parameter(name).value
+
+    def _check_params(self, params: list) -> SetParametersResult:
+        """A change :data:`PARAMETERS` refuses is refused (the controller's are read-only)."""
+        try:
+            table_changes(PARAMETERS, {name: self._param(name) for name in PARAMETERS.names}, params)
+        except DrgmmInputError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
 
     def _settings(self) -> ExecutorSettings:
         return ExecutorSettings(RewardWeights(**{w: float(self._param(f"w_{w}")) for w in WEIGHTS}),

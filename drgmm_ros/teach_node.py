@@ -22,17 +22,36 @@ from std_srvs.srv import Trigger
 from drgmm_core.errors import DrgmmError, DrgmmInputError, error_line
 from drgmm_core.robot import teaching
 from drgmm_core.robot.acting import JointStates, NoAction, age, pick_context
+from drgmm_core.settings import Setting, SettingsTable
 
 from . import conversions as conv
-from .node_utils import (StatusPublisher, ThrottledLog, build_robot_from, declare, declare_robot_params, latched_qos,
-                         reliable_qos, robot_status, run, sensor_qos)
+from .node_utils import (StatusPublisher, ThrottledLog, build_robot_from, declare_robot_params, declare_table,
+                         latched_qos, reliable_qos, robot_status, run, sensor_qos, table_changes)
 from .robot_description import DescriptionWatcher
 
 NODE_NAME = "teach_node"
 DEFAULT_OUT_PATH = "~/.ros/drgmm_teach/demos.npz"
-#: the run-time changeable parameters (read at each service call)
-RUNTIME = ("max_context_age", "max_joint_state_age", "rest_velocity", "min_duration", "n_steps", "label",
-           "out_path", "append")
+#: teach_node's parameters: :class:`drgmm_core.robot.teaching.TeachSettings`' and the node's own (the robot's are
+#: robot.yaml's, :func:`drgmm_ros.node_utils.declare_robot_params`); the run-time changeable ones are read at each
+#: service call
+PARAMETERS = SettingsTable(NODE_NAME, [
+    *teaching.TeachSettings.TABLE,
+    Setting("max_joint_state_age", float, 0.5, "~/start needs a joint state of every robot joint received within "
+            "this many seconds; 0 = any age.", range=(0.0, 1e6), unit="s"),
+    Setting("label", int, teaching.NO_LABEL, "Label of the next demonstrations (e.g. the food code: 1 soup, 2 "
+            "apple), saved in the demo set's labels; -1 = none.", range=(-1, 2**31 - 1)),
+    Setting("out_path", str, DEFAULT_OUT_PATH, "Demo set file (.npz) ~/save writes, atomically (~ expanded)."),
+    Setting("append", bool, False, "~/save appends the demonstrations not saved yet to an existing out_path "
+            "(false: the file is replaced by every demonstration kept since the node started)."),
+    Setting("base_frame", str, "", "frame_id of the ~/demonstration paths: the robot base frame the poses are in; "
+            "empty = the root link of the robot's URDF.", read_only=True),
+    Setting("qos_depth", int, 100, "Keep-last depth of the RELIABLE context subscription.", range=(1, 100000),
+            read_only=True),
+    Setting("status_period", float, 1.0, "Seconds between two periodic status messages on /diagnostics.",
+            range=(0.05, 3600.0), unit="s", read_only=True),
+    Setting("max_samples", int, 1000000, "Largest number of joint states one recording holds; beyond it the "
+            "recording is refused at ~/stop.", range=(10, 100000000), read_only=True),
+], teaching.TeachSettings.TABLE.rules)
 
 
 def _fmt(values) -> str:
@@ -126,52 +145,28 @@ class TeachNode(Node):
 
     # ------------------------------------------------------------------ parameters
     def _declare_parameters(self) -> None:
-        s = teaching.TeachSettings()
-        declare(self, "max_context_age", float(s.max_context_age), "Largest age (s, from its stamp, else its "
-                "arrival) of the latest context ~/start snapshots; 0 = any age.", lo=0.0, hi=1e6)
-        declare(self, "max_joint_state_age", 0.5, "~/start needs a joint state of every robot joint received "
-                "within this many seconds; 0 = any age.", lo=0.0, hi=1e6)
-        declare(self, "rest_velocity", float(s.rest_velocity), "Joint speed (norm over the joints, rad/s) below "
-                "which the arm is at rest: the still parts at both ends of a demonstration are trimmed.",
-                lo=1e-6, hi=100.0)
-        declare(self, "min_duration", float(s.min_duration), "Shortest demonstration kept (s of motion, after "
-                "the trimming).", lo=0.0, hi=3600.0)
-        n_steps = declare(self, "n_steps", int(s.n_steps), "Points each demonstration is resampled to (uniform "
-                          "in time), 0 or >= 2; 0 = keep the samples as recorded.", lo=0, hi=1000000)
-        if n_steps == 1:
-            raise DrgmmInputError("parameter n_steps must be 0 (keep the samples) or >= 2, got 1")
+        """Declare :data:`PARAMETERS`; each value is checked by the table, at start-up and at every change."""
+        values = declare_table(self, PARAMETERS)
+        self.base_frame, self.depth = values["base_frame"], values["qos_depth"]
+        self.status_period, self.max_samples = values["status_period"], values["max_samples"]
         self.add_on_set_parameters_callback(self._check_params)
-        declare(self, "label", -1, "Label of the next demonstrations (e.g. the food code: 1 soup, 2 apple), saved "
-                "in the demo set's labels; -1 = none.", lo=-1, hi=2**31 - 1)
-        declare(self, "out_path", DEFAULT_OUT_PATH, "Demo set file (.npz) ~/save writes (~ expanded).")
-        declare(self, "append", False, "~/save appends the demonstrations not saved yet to an existing out_path "
-                "(false: the file is replaced by every demonstration kept since the start).")
-        self.base_frame = declare(self, "base_frame", "", "frame_id of the ~/demonstration paths: the robot "
-                                  "base frame the poses are in; empty = the root link of the robot's URDF.",
-                                  read_only=True)
-        self.depth = declare(self, "qos_depth", 100, "Keep-last depth of the RELIABLE context subscription.",
-                             lo=1, hi=100000, read_only=True)
-        self.status_period = declare(self, "status_period", 1.0, "Seconds between two periodic status messages "
-                                     "on /diagnostics.", lo=0.05, hi=3600.0, read_only=True)
-        self.max_samples = declare(self, "max_samples", 1000000, "Largest number of joint states one recording "
-                                   "holds; beyond it the recording is refused at ~/stop.", lo=10, hi=100000000,
-                                   read_only=True)
 
-    @staticmethod
-    def _check_params(params: list) -> SetParametersResult:
-        for p in params:
-            if p.name == "n_steps" and p.value == 1:
-                return SetParametersResult(successful=False, reason="n_steps must be 0 (keep the samples) or >= 2")
+    def _check_params(self, params: list) -> SetParametersResult:
+        try:
+            table_changes(PARAMETERS, self._values_of(PARAMETERS), params)
+        except DrgmmInputError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
+
+    def _values_of(self, table) -> dict:
+        return {name: self._p(name) for name in table.names}
 
     def _p(self, name: str) -> Any:
         return self.get_parameter(name).value
 
     def _settings(self) -> teaching.TeachSettings:
-        # max_context_age 0 (any age, the node's check) is no TeachSettings value: the default stands in for it
-        return teaching.TeachSettings(rest_velocity=float(self._p("rest_velocity")),
-                                      min_duration=float(self._p("min_duration")), n_steps=int(self._p("n_steps")),
-                                      max_context_age=float(self._p("max_context_age")) or 1.0)
+        """The teaching settings as the parameters are now (read at each service call)."""
+        return teaching.TeachSettings(**self._values_of(teaching.TeachSettings.TABLE))
 
     def _out_path(self) -> Path:
         return Path(os.path.expanduser(str(self._p("out_path"))))
@@ -255,7 +250,7 @@ class TeachNode(Node):
             return False, (f"refused: recording {self.n_started} is already running ({len(self.recorder)} joint "
                            "states); call ~/stop first")
         now = self._now()
-        ctx = pick_context(None, self.latest, now, float(self._p("max_context_age")), self.n_started + 1)
+        ctx = pick_context(None, self.latest, now, self._settings().max_context_age, self.n_started + 1)
         if isinstance(ctx, NoAction):
             what = "no context was received on drgmm/context" if ctx.reason == "no_context" else \
                 f"no fresh context: {ctx.message}"

@@ -37,6 +37,7 @@ from scipy.spatial.transform import Rotation
 
 from ..errors import DrgmmInputError
 from ..model.demos import DemoSet
+from ..settings import setting, settings_class
 from .kinematics import BatchForwardKinematics, RobotModel, unwrap_rotation_vectors
 from .trajectory import JointState
 
@@ -49,42 +50,32 @@ NO_LABEL = -1
 
 
 # ============================================================================ settings
-@dataclass(frozen=True)
-class TeachSettings:
-    """How joint states become a demonstration.
+def _n_steps_not_one(values) -> str | None:
+    """n_steps is 0 (keep the samples) or >= 2: one point is no motion."""
+    if values.get("n_steps") == 1:
+        return "n_steps=1 must be 0 (keep the samples) or >= 2"
+    return None
 
-    Parameters
-    ----------
-    rest_velocity : float
-        Norm of the joint speed (rad/s) below which the arm is at rest (> 0).
-    min_duration : float
-        Shortest demonstration kept, seconds of motion after trimming (>= 0).
-    n_steps : int
-        Points of the resampled demonstration (0 = keep the samples, else >= 2).
-    max_context_age : float
-        Oldest context (seconds) a demonstration may start with (> 0; the node checks it).
+
+@settings_class(rules=(_n_steps_not_one,))
+class TeachSettings:
+    """How joint states become a demonstration (teach_node's ``~/start`` and ``~/stop``, ``drgmm demos from-bag``).
 
     Raises
     ------
     DrgmmInputError
-        A value out of its range.
+        A value out of its range, or n_steps 1.
     """
 
-    rest_velocity: float = 0.05
-    min_duration: float = 1.0
-    n_steps: int = 0
-    max_context_age: float = 1.0
-
-    def __post_init__(self) -> None:
-        if not (np.isfinite(self.rest_velocity) and self.rest_velocity > 0):
-            raise DrgmmInputError(f"rest_velocity must be > 0 rad/s, got {self.rest_velocity}")
-        if not (np.isfinite(self.min_duration) and self.min_duration >= 0):
-            raise DrgmmInputError(f"min_duration must be >= 0 s, got {self.min_duration}")
-        if int(self.n_steps) != self.n_steps or self.n_steps < 0 or self.n_steps == 1:
-            raise DrgmmInputError(f"n_steps must be 0 (keep the samples) or >= 2, got {self.n_steps}")
-        if not (np.isfinite(self.max_context_age) and self.max_context_age > 0):
-            raise DrgmmInputError(f"max_context_age must be > 0 s, got {self.max_context_age}")
-        object.__setattr__(self, "n_steps", int(self.n_steps))
+    rest_velocity: float = setting(0.05, "Joint speed (norm over the joints) below which the arm is at rest: the "
+                                   "still parts at both ends of a demonstration are trimmed.", range=(0.0, 100.0),
+                                   closed="right", unit="rad/s")
+    min_duration: float = setting(1.0, "Shortest demonstration kept (seconds of motion, after the trimming).",
+                                  range=(0.0, 3600.0), unit="s")
+    n_steps: int = setting(0, "Points each demonstration is resampled to (uniform in time), 0 or >= 2; 0 = keep "
+                           "the samples as recorded.", range=(0, 1000000))
+    max_context_age: float = setting(1.0, "Largest age of the latest context ~/start snapshots (from its stamp, "
+                                     "else its arrival); 0 = any age.", range=(0.0, 1e6), unit="s")
 
 
 # ============================================================================ recording

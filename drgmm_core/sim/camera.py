@@ -34,6 +34,7 @@ import numpy as np
 from ..errors import DrgmmInputError
 from ..robot.vision import Camera
 from ..robot.vision.rendering import GENERATORS, PATTERNS, TEXTURES, jpeg
+from ..settings import setting, settings_class
 from ..tasks.feeding import FOODS, Scene, random_scene
 from ..tasks.feeding.tags import (PLATE_COLOUR, PLATES, SIM_CAMERA_EYE, SIM_CAMERA_FOV_X, SIM_CAMERA_TARGET,
                                   SIM_HEAD_TAG_ABOVE_MOUTH, SIM_PLATE_HEIGHT, SIM_TAG_SIZE, render_feeding_scene)
@@ -57,82 +58,48 @@ RESOLUTIONS = ((640, 480), (1280, 720))
 FRAME_SETTINGS = ("noise", "jpeg_quality")
 
 
-@dataclass(frozen=True)
-class SceneLook:
-    """How the scene is drawn; the defaults are the original look.
+def _one_colour(values) -> str | None:
+    """plate_colour is one RGB colour: three values."""
+    colour = values.get("plate_colour", PLATE_COLOUR)
+    if len(colour) != 3:
+        return f"plate_colour={list(colour)} must be 3 integers in [0, 255] (RGB)"
+    return None
 
-    Attributes
-    ----------
-    tag_size : float
-        Printed side of each code without its quiet zone (m).
-    plate_height : float
-        Height of the plate tags above the table (m).
-    head_tag_above_mouth : float
-        Height of the head tag's centre above the mouth (m).
-    blur : float
-        Optical blur, Gaussian sigma (px).
-    noise : float
-        Sensor noise standard deviation (grey levels).
-    generator : str
-        QR code generator (:data:`drgmm_core.robot.vision.rendering.GENERATORS`).
-    quiet_zone : int
-        White margin around each code (modules), :data:`QUIET_ZONE_RANGE`.
-    plate : str
-        Plates' look (:data:`drgmm_core.tasks.feeding.tags.PLATES`: grey, white, colour, pattern).
-    plate_colour : (int, int, int)
-        RGB (0-255) of colour plates and of the pattern plates' bands.
-    plate_pattern : str
-        ``stripes`` or ``checks`` (pattern plates).
-    pattern_period : float
-        Period of the plates' pattern (m).
-    texture : str
-        Table texture (:data:`drgmm_core.robot.vision.rendering.TEXTURES`).
-    texture_seed : int
-        Seed of the texture's random features.
-    light_gradient : float
-        Strength of the linear light gradient (0 = even light, 0.4 = +-40 %), in [0, 0.9].
-    light_angle : float
-        Direction of the gradient (rad, image x toward image y).
-    jpeg_quality : int
-        0 = raw frames, else the JPEG quality (1-100) each frame is compressed with.
+
+@settings_class(rules=(_one_colour,))
+class SceneLook:
+    """How the scene is drawn: the printed codes, the plates, the table, the light, the camera's blur and noise.
+
+    Its settings are camera_sim_node's look parameters, run-time changeable but the tag geometry.
     """
 
-    tag_size: float = SIM_TAG_SIZE
-    plate_height: float = SIM_PLATE_HEIGHT
-    head_tag_above_mouth: float = SIM_HEAD_TAG_ABOVE_MOUTH
-    blur: float = 0.6
-    noise: float = 2.0
-    generator: str = "opencv"
-    quiet_zone: int = 2
-    plate: str = "grey"
-    plate_colour: tuple[int, int, int] = PLATE_COLOUR
-    plate_pattern: str = "stripes"
-    pattern_period: float = 0.012
-    texture: str = "sinusoid"
-    texture_seed: int = 0
-    light_gradient: float = 0.0
-    light_angle: float = 0.0
-    jpeg_quality: int = 0
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "plate_colour", tuple(int(v) for v in self.plate_colour))
-        for name, allowed in (("generator", GENERATORS), ("plate", PLATES), ("plate_pattern", PATTERNS),
-                              ("texture", TEXTURES)):
-            if getattr(self, name) not in allowed:
-                raise DrgmmInputError(f"look {name} {getattr(self, name)!r} is not one of {', '.join(allowed)}")
-        lo, hi = QUIET_ZONE_RANGE
-        checks = (("quiet_zone", lo <= int(self.quiet_zone) <= hi and int(self.quiet_zone) == self.quiet_zone,
-                   f"an integer in [{lo}, {hi}]"),
-                  ("plate_colour", len(self.plate_colour) == 3 and all(0 <= v <= 255 for v in self.plate_colour),
-                   "3 integers in [0, 255]"),
-                  ("jpeg_quality", int(self.jpeg_quality) == self.jpeg_quality and 0 <= self.jpeg_quality <= 100,
-                   "0 (none) or an integer in [1, 100]"),
-                  ("light_gradient", 0.0 <= self.light_gradient <= 0.9, "in [0, 0.9]"),
-                  ("blur", self.blur >= 0, ">= 0"), ("noise", self.noise >= 0, ">= 0"),
-                  ("pattern_period", self.pattern_period > 0, "> 0"), ("tag_size", self.tag_size > 0, "> 0"))
-        for name, ok, what in checks:
-            if not ok:
-                raise DrgmmInputError(f"look {name} must be {what}, got {getattr(self, name)!r}")
+    tag_size: float = setting(SIM_TAG_SIZE, "Printed side of each QR code without its quiet zone (perception_node's "
+                              "tag_size must be the same).", range=(0.01, 0.5), unit="m", read_only=True)
+    plate_height: float = setting(SIM_PLATE_HEIGHT, "Height of the plate tags above the table.", range=(0.0, 0.2),
+                                  unit="m", read_only=True)
+    head_tag_above_mouth: float = setting(SIM_HEAD_TAG_ABOVE_MOUTH, "Height of the head tag's centre above the mouth "
+                                          "(perception_node's head_offset must be [0, -this, 0]).", range=(0.0, 0.3),
+                                          unit="m", read_only=True)
+    blur: float = setting(0.6, "Optical blur, Gaussian sigma.", range=(0.0, 10.0), unit="px")
+    noise: float = setting(2.0, "Sensor noise standard deviation, in grey levels.", range=(0.0, 50.0))
+    generator: str = setting("opencv", "QR code generator of the printed codes, each with its own defaults (segno and "
+                             "qrcode are Python packages of the test extra).", choices=GENERATORS)
+    quiet_zone: int = setting(2, "White margin around each code, in modules, outside tag_size.",
+                              range=QUIET_ZONE_RANGE)
+    plate: str = setting("grey", "Look of the plates under the tags.", choices=PLATES)
+    plate_colour: tuple[int, int, int] = setting(PLATE_COLOUR, "RGB (3 integers) of colour plates and of the "
+                                                 "pattern plates' bands (drawn as its grey level).", range=(0, 255),
+                                                 array=True, type=int)
+    plate_pattern: str = setting("stripes", "Pattern of pattern plates.", choices=PATTERNS)
+    pattern_period: float = setting(0.012, "Period of the plates' pattern.", range=(0.001, 0.1), unit="m")
+    texture: str = setting("sinusoid", "Table texture.", choices=TEXTURES)
+    texture_seed: int = setting(0, "Seed of the table texture's random features (0 = the sinusoid's own phase).",
+                                range=(0, 2**31 - 1))
+    light_gradient: float = setting(0.0, "Strength of a linear light gradient across the image (0 = even light, "
+                                    "0.4 = +-40 %).", range=(0.0, 0.9))
+    light_angle: float = setting(0.0, "Direction of the light gradient, from image x toward image y.",
+                                 range=(-3.15, 3.15), unit="rad")
+    jpeg_quality: int = setting(0, "JPEG quality each frame is compressed with (0 = raw frames).", range=(0, 100))
 
     def render_settings(self) -> dict:
         """The keyword arguments of :func:`~drgmm_core.tasks.feeding.tags.render_feeding_scene` for the clean

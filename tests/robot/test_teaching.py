@@ -69,9 +69,10 @@ def rest_move_rest(rest0=1.0, move=3.0, rest1=1.5, rate=100.0, n=7, pause=None):
 def test_settings_ranges():
     assert TeachSettings() == TeachSettings(0.05, 1.0, 0, 1.0)
     for bad in ({"rest_velocity": 0.0}, {"rest_velocity": float("nan")}, {"min_duration": -1.0},
-                {"n_steps": 1}, {"n_steps": -3}, {"n_steps": 2.5}, {"max_context_age": 0.0}):
+                {"n_steps": 1}, {"n_steps": -3}, {"n_steps": 2.5}, {"max_context_age": -1.0}):
         with pytest.raises(DrgmmInputError):
             TeachSettings(**bad)
+    assert TeachSettings(max_context_age=0.0).max_context_age == 0.0  # 0 = any age, as teach_node's parameter
 
 
 # ------------------------------------------------------------------------------------------ recorder
