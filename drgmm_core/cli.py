@@ -297,8 +297,9 @@ def _add_fit(sub: Any) -> None:
     f.add_argument("--n-components", default="auto")
     f.add_argument("--seed", type=int, default=0)
     f.add_argument("--align", choices=("dtw", "none"), default="dtw",
-                   help="time alignment of the demonstrations before the fit (default dtw; none: each demo's "
-                        "phase linear in its samples)")
+                   help="time alignment of the demonstrations before the fit (default dtw: each one warped to "
+                        "the others of its kind of scene, those of its label or the prediction of its continuous "
+                        "context; none: each demo's phase linear in its samples)")
     f.add_argument("--json", action="store_true")
     f.set_defaults(func=cmd_fit)
 

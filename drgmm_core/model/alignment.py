@@ -15,9 +15,12 @@ Algorithm (one :meth:`TimeAlignment.fit`)
    features: each DoF standardised over the set (weight 1 - ``velocity_share``) and its standardised phase
    velocity (weight ``velocity_share``);
 2. the references: demonstrations of other contexts reach other places, so demonstration j is compared with the
-   prediction of its features from its context s_j by a ridge regression on [1, s] of the *other* demonstrations
-   (leave-one-out, so that it is not aligned to itself; with fewer than n_s + 4 demonstrations, or no contexts,
-   the mean of the others);
+   prediction of its features from its context s_j by a ridge regression of the *other* demonstrations
+   (leave-one-out, so that it is not aligned to itself) on [1, encoded s]: a continuous context entry enters
+   linearly, a label (a context entry that names a kind of scene: a letter, a food; :func:`label_columns`) by
+   one indicator per value but the first, so that a demonstration is compared with those of its own label and
+   never with a blend of neighbouring labels (docs/derivations.md, section 9); with fewer demonstrations than
+   the design's columns + 3, or no contexts, the mean of the others;
 3. DTW of every demonstration to its reference, all at once (vectorised over demonstrations and samples, one
    loop over the reference's samples): the path j(i) advances the demonstration by 0 .. ``max_step`` samples per
    reference sample, each step other than 1 costing ``slope_penalty``, which keeps the path on the diagonal where
@@ -29,6 +32,11 @@ Algorithm (one :meth:`TimeAlignment.fit`)
 5. the maps re-centred so that their mean is the identity (the model keeps the demonstrations' average timing);
    the references again from the warped demonstrations; back to 3 until no map moves more than ``tol`` in phase
    or ``max_iter`` rounds.
+
+A large set (more than ``max_reference_demos``) runs the rounds on an evenly spread subset of that many (spread
+over the labels), whose regression then gives the reference of every demonstration, each aligned to it once and
+re-centred with the others: the references are means over many demonstrations and hardly change with more, while
+the rounds' cost grows with the set.
 
 The alignment changes only *when* along the phase each pose comes. A demo set carries no time (the poses are
 resampled uniformly in time, :mod:`drgmm_core.robot.teaching`), so the execution duration is the policy's own
@@ -49,6 +57,8 @@ from .promp import phase
 
 #: fewest samples a demonstration needs to be aligned (a velocity and a path that can bend)
 MIN_STEPS = 4
+#: demonstrations per DTW call (the cost array is DTW_CHUNK x dtw_steps^2 floats)
+DTW_CHUNK = 256
 
 
 def check_trajectories(trajectories) -> list[np.ndarray]:
@@ -96,10 +106,34 @@ def warp(y: np.ndarray, tau: np.ndarray) -> np.ndarray:
     -------
     ndarray, shape (T, d)
     """
-    x = np.clip(np.asarray(tau, float), 0.0, 1.0) * (len(y) - 1)
-    k = np.minimum(x.astype(int), len(y) - 2)
-    w = (x - k)[:, None]
-    return y[k] * (1.0 - w) + y[k + 1] * w
+    return warp_batch([y], np.asarray(tau, float)[None])[0]
+
+
+def warp_batch(trajectories: list[np.ndarray], tau: np.ndarray) -> np.ndarray:
+    """:func:`warp` of every demonstration at its own phases, those of one length at once.
+
+    Parameters
+    ----------
+    trajectories : list of ndarray, each of shape (N_t_j, d)
+        Samples at ``phase(N_t_j)``.
+    tau : ndarray, shape (N, T)
+        Phases in [0, 1], one row per demonstration.
+
+    Returns
+    -------
+    ndarray, shape (N, T, d)
+    """
+    lengths = np.array([len(y) for y in trajectories])
+    out = np.empty(tau.shape + (trajectories[0].shape[1],))
+    for n in np.unique(lengths):
+        idx = np.flatnonzero(lengths == n)
+        Y = np.stack([trajectories[j] for j in idx])
+        x = np.clip(tau[idx], 0.0, 1.0) * (n - 1)
+        k = np.minimum(x.astype(int), n - 2)
+        w = (x - k)[..., None]
+        rows = np.arange(len(idx))[:, None]
+        out[idx] = Y[rows, k] * (1.0 - w) + Y[rows, k + 1] * w
+    return out
 
 
 def dtw_paths(reference: np.ndarray, features: np.ndarray, max_step: int = 2,
@@ -148,15 +182,25 @@ def dtw_paths(reference: np.ndarray, features: np.ndarray, max_step: int = 2,
     acc = np.full((n, t_demo), np.inf)
     acc[:, 0] = cost[:, 0, 0]
     best, shifted, better = np.empty_like(acc), np.empty_like(acc), np.empty(acc.shape, bool)
+    lo = 0
     for i in range(1, t_ref):
-        best[:] = acc + penalty[0]  # step 0
-        for s in range(1, max_step + 1):
-            shifted[:, :s] = np.inf
-            np.add(acc[:, :t_demo - s], penalty[s], out=shifted[:, s:])
-            np.less(shifted, best, out=better)
-            np.copyto(best, shifted, where=better)
-            np.copyto(back[:, i], s, where=better)
-        np.add(cost[:, i], best, out=acc)
+        # the band of samples reachable from the start that can still reach the end: outside it no path passes
+        # (a cell that cannot reach the end leads only to such cells), so only the band is computed
+        old_lo, lo = lo, max(0, t_demo - 1 - max_step * (t_ref - 1 - i))
+        hi = min(t_demo - 1, max_step * i) + 1
+        np.add(acc[:, lo:hi], penalty[0], out=best[:, lo:hi])  # step 0
+        for s in range(1, max_step + 1):  # step s reaches sample j from j - s
+            a = max(lo, s)
+            if a >= hi:
+                continue
+            came = acc[:, a - s:hi - s]
+            if penalty[s]:
+                came = np.add(came, penalty[s], out=shifted[:, a:hi])
+            np.less(came, best[:, a:hi], out=better[:, a:hi])
+            np.copyto(best[:, a:hi], came, where=better[:, a:hi])
+            np.copyto(back[:, i, a:hi], s, where=better[:, a:hi])
+        acc[:, old_lo:lo] = np.inf
+        np.add(cost[:, i, lo:hi], best[:, lo:hi], out=acc[:, lo:hi])
     paths = np.empty((n, t_ref), int)
     paths[:, -1] = t_demo - 1
     rows = np.arange(n)
@@ -212,6 +256,62 @@ def recentre(tau: np.ndarray) -> np.ndarray:
     z = phase(tau.shape[1])
     m_inv = np.interp(z, tau.mean(axis=0), z)
     return np.stack([np.interp(m_inv, z, t) for t in tau])
+
+
+def label_columns(contexts: np.ndarray) -> np.ndarray:
+    """Which context entries are labels: integer values only, each value shared by at least two demonstrations,
+    and at least two values (a letter's index, a food's number; a measured place is never repeated exactly).
+
+    Parameters
+    ----------
+    contexts : ndarray, shape (N, n_s)
+        The demonstrations' contexts.
+
+    Returns
+    -------
+    bool ndarray, shape (n_s,)
+    """
+    c = np.asarray(contexts, float).reshape(len(contexts), -1)
+    out = np.zeros(c.shape[1], bool)
+    for i, col in enumerate(c.T):
+        values, counts = np.unique(col, return_counts=True)
+        out[i] = bool(np.all(col == np.round(col)) and len(values) >= 2 and counts.min() >= 2)
+    return out
+
+
+def encode_contexts(contexts: np.ndarray, levels: list) -> np.ndarray:
+    """Contexts as regression inputs: a continuous entry as it is, a label by one 0/1 indicator per value but its
+    first (for a label of two values, an affine copy of the entry: the linear design it replaces).
+
+    Parameters
+    ----------
+    contexts : ndarray, shape (N, n_s)
+        The contexts.
+    levels : list of (None or ndarray)
+        Per entry, None for a continuous one, else the label's values (sorted, as fitted).
+
+    Returns
+    -------
+    ndarray, shape (N, q)
+        q = the continuous entries + sum over labels of (values - 1).
+
+    Raises
+    ------
+    DrgmmInputError
+        A label value that the fit did not see.
+    """
+    c = np.asarray(contexts, float).reshape(len(contexts), -1)
+    cols = []
+    for i, lv in enumerate(levels):
+        if lv is None:
+            cols.append(c[:, i:i + 1])
+            continue
+        unseen = ~np.isin(c[:, i], lv)
+        if np.any(unseen):
+            raise DrgmmInputError(f"context entry {i} is a label of values {lv.tolist()}; got "
+                                  f"{c[unseen, i][0]:g}")
+        cols.append((c[:, i:i + 1] == lv[None, 1:]).astype(float))
+    return np.concatenate(cols, axis=1) if cols else np.zeros((len(c), 0))
 
 
 def context_design(contexts: np.ndarray, offset: np.ndarray, scale: np.ndarray) -> np.ndarray:
@@ -293,6 +393,12 @@ class TimeAlignment:
     dtw_steps : int
         Samples of the grid the DTW runs on (>= :data:`MIN_STEPS`; at most ``n_steps``): the time maps are smooth,
         so a coarser grid than the output's loses nothing and costs (dtw_steps)^2 instead of (n_steps)^2.
+    labels : "auto" or sequence of int
+        The context entries that are labels (module docstring, step 2): ``"auto"`` finds them
+        (:func:`label_columns`); a sequence names them (empty: every entry continuous).
+    max_reference_demos : int
+        Most demonstrations the rounds run on (>= 2); a larger set is aligned once to their references (module
+        docstring).
 
     Attributes
     ----------
@@ -307,6 +413,8 @@ class TimeAlignment:
         The DTW path costs of the last round.
     n_iter_ : int
         Rounds run.
+    label_columns_ : bool ndarray, shape (n_s,)
+        Which context entries were taken as labels.
 
     Notes
     -----
@@ -319,11 +427,18 @@ class TimeAlignment:
 
     def __init__(self, n_steps: int | None = None, max_iter: int = 10, tol: float = 5e-3, max_step: int = 2,
                  slope_penalty: float = 1.0, velocity_share: float = 0.5, n_knots: int = 12,
-                 ridge: float = 1e-2, dtw_steps: int = 100) -> None:
+                 ridge: float = 1e-2, dtw_steps: int = 100, labels: str | tuple = "auto",
+                 max_reference_demos: int = 500) -> None:
         self.n_steps = None if n_steps is None else int(n_steps)
         self.max_iter, self.tol, self.max_step = int(max_iter), float(tol), int(max_step)
         self.slope_penalty, self.velocity_share = float(slope_penalty), float(velocity_share)
         self.n_knots, self.ridge, self.dtw_steps = int(n_knots), float(ridge), int(dtw_steps)
+        self.labels = labels if isinstance(labels, str) else tuple(int(i) for i in labels)
+        self.max_reference_demos = int(max_reference_demos)
+        if self.labels != "auto" and isinstance(self.labels, str):
+            raise DrgmmInputError(f"labels must be 'auto' or a sequence of context entries, got {labels!r}")
+        if self.max_reference_demos < 2:
+            raise DrgmmInputError(f"max_reference_demos must be >= 2, got {max_reference_demos}")
         if min(self.n_steps or MIN_STEPS, self.dtw_steps) < MIN_STEPS:
             raise DrgmmInputError(f"n_steps and dtw_steps must be >= {MIN_STEPS}, got {n_steps}, {dtw_steps}")
         if self.max_iter < 1 or not 2 <= self.max_step <= 127 or self.n_knots < 3:
@@ -343,7 +458,9 @@ class TimeAlignment:
         """
         return {"n_steps": self.n_steps, "max_iter": self.max_iter, "tol": self.tol, "max_step": self.max_step,
                 "slope_penalty": self.slope_penalty, "velocity_share": self.velocity_share,
-                "n_knots": self.n_knots, "ridge": self.ridge, "dtw_steps": self.dtw_steps}
+                "n_knots": self.n_knots, "ridge": self.ridge, "dtw_steps": self.dtw_steps,
+                "labels": self.labels if isinstance(self.labels, str) else list(self.labels),
+                "max_reference_demos": self.max_reference_demos}
 
     def _features(self, Y: np.ndarray) -> np.ndarray:
         """(N, T, d) -> (N, T, 2 d): standardised poses and standardised phase velocities, weighted."""
@@ -353,30 +470,65 @@ class TimeAlignment:
                                w * (vel - self._voffset) / self._vscale], axis=2)
 
     def _maps(self, references: np.ndarray, trajs: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-        """Smooth DTW time maps of ``trajs`` to the reference features, on the DTW grid: (N, G), costs (N,)."""
+        """Smooth DTW time maps of ``trajs`` to the reference features, on the DTW grid: (N, G), costs (N,); the
+        DTW in chunks of :data:`DTW_CHUNK` demonstrations (each path is its own: the chunks bound the memory)."""
         g = len(self._grid)
-        Y = np.stack([warp(y, self._grid) for y in trajs])
-        paths, costs = dtw_paths(references, self._features(Y), self.max_step, self.slope_penalty)
-        return smooth_time_maps(paths, g, self.n_knots), costs
+        features = self._features(warp_batch(trajs, np.broadcast_to(self._grid, (len(trajs), g))))
+        taus, costs = [], []
+        for a in range(0, len(trajs), DTW_CHUNK):
+            ref = references if references.ndim == 2 else references[a:a + DTW_CHUNK]
+            paths, c = dtw_paths(ref, features[a:a + DTW_CHUNK], self.max_step, self.slope_penalty)
+            taus.append(smooth_time_maps(paths, g, self.n_knots))
+            costs.append(c)
+        return np.concatenate(taus), np.concatenate(costs)
 
     def _warp_all(self, trajs: list[np.ndarray], tau: np.ndarray, n_steps: int) -> np.ndarray:
         """Y_j(tau_j(z)) on ``n_steps`` phase points, tau on the DTW grid: (N, n_steps, d)."""
         z = phase(n_steps)
-        return np.stack([warp(y, np.interp(z, self._grid, t)) for y, t in zip(trajs, tau)])
+        return warp_batch(trajs, np.stack([np.interp(z, self._grid, t) for t in tau]))
 
     def _prepare(self, trajs: list[np.ndarray], contexts) -> tuple[np.ndarray, np.ndarray]:
-        """Scales of the features and the context design; returns the linearly resampled demos and X."""
+        """Scales of the features, the labels and the context design; returns the linearly resampled demos and
+        X."""
         n = len(trajs)
         c = np.zeros((n, 0)) if contexts is None else np.asarray(contexts, float).reshape(n, -1)
         if not np.all(np.isfinite(c)):
             raise DrgmmInputError("contexts contain NaN or infinite values")
-        Y = np.stack([warp(y, self._grid) for y in trajs])
+        if self.labels == "auto":
+            self.label_columns_ = label_columns(c)
+        else:
+            if any(not 0 <= i < c.shape[1] for i in self.labels):
+                raise DrgmmInputError(f"labels {list(self.labels)} name context entries the {c.shape[1]} of the "
+                                      "contexts do not have")
+            self.label_columns_ = np.isin(np.arange(c.shape[1]), self.labels)
+        self._n_context = c.shape[1]
+        self._levels = [np.unique(c[:, i]) if self.label_columns_[i] else None for i in range(c.shape[1])]
+        e = encode_contexts(c, self._levels)
+        Y = warp_batch(trajs, np.broadcast_to(self._grid, (n, len(self._grid))))
         self._offset, self._scale = _standardisation(Y)
         self._voffset, self._vscale = _standardisation(np.gradient(Y, axis=1) * (len(self._grid) - 1))
         # fewer demonstrations than the regression needs: the mean of the others is every reference
-        c = c if n >= c.shape[1] + 4 else c[:, :0]
-        self._c_offset, self._c_scale = c.mean(axis=0), np.maximum(c.std(axis=0), 1e-9)
-        return Y, context_design(c, self._c_offset, self._c_scale)
+        self._use_contexts = n >= e.shape[1] + 4
+        e = e if self._use_contexts else e[:, :0]
+        self._c_offset, self._c_scale = e.mean(axis=0), np.maximum(e.std(axis=0), 1e-9)
+        return Y, context_design(e, self._c_offset, self._c_scale)
+
+    def _design(self, contexts, n: int) -> np.ndarray:
+        """The fitted context design of ``n`` new contexts."""
+        c = np.zeros((n, 0)) if self._n_context == 0 else np.asarray(contexts, float).reshape(n, self._n_context)
+        e = encode_contexts(c, self._levels) if self._use_contexts else np.zeros((n, 0))
+        return context_design(e, self._c_offset, self._c_scale)
+
+    def _reference_set(self, contexts, n: int) -> np.ndarray:
+        """The demonstrations the rounds run on: all, or ``max_reference_demos`` evenly spread over the set ordered
+        by label (each label keeps its share)."""
+        m = self.max_reference_demos
+        if n <= m:
+            return np.arange(n)
+        c = np.zeros((n, 0)) if contexts is None else np.asarray(contexts, float).reshape(n, -1)
+        keys = c[:, self.label_columns_]
+        order = np.lexsort(keys.T[::-1]) if keys.shape[1] else np.arange(n)
+        return np.sort(order[np.floor(np.arange(m) * (n / m)).astype(int)])
 
     def fit(self, trajectories, contexts=None) -> "TimeAlignment":
         """Align the demonstrations.
@@ -398,18 +550,23 @@ class TimeAlignment:
         self.n_steps_ = self.n_steps or max(len(t) for t in trajs)
         self.n_dofs_ = trajs[0].shape[1]
         self._grid = phase(min(self.n_steps_, self.dtw_steps))
-        aligned, X = self._prepare(trajs, contexts)
-        tau = np.tile(self._grid, (len(trajs), 1))
-        self.costs_, self.n_iter_ = np.zeros(len(trajs)), 0
-        for self.n_iter_ in range(1, self.max_iter + 1) if len(trajs) > 1 else ():
-            references, _ = ridge_references(X, self._features(aligned), self.ridge * len(trajs))
-            new, self.costs_ = self._maps(references, trajs)
+        aligned, X_all = self._prepare(trajs, contexts)
+        ref = self._reference_set(contexts, len(trajs))
+        sub, X, aligned = [trajs[j] for j in ref], X_all[ref], aligned[ref]
+        tau = np.tile(self._grid, (len(sub), 1))
+        self.costs_, self.n_iter_ = np.zeros(len(sub)), 0
+        for self.n_iter_ in range(1, self.max_iter + 1) if len(sub) > 1 else ():
+            references, _ = ridge_references(X, self._features(aligned), self.ridge * len(sub))
+            new, self.costs_ = self._maps(references, sub)
             new = recentre(new)
-            aligned = self._warp_all(trajs, new, len(self._grid))
+            aligned = self._warp_all(sub, new, len(self._grid))
             moved, tau = np.abs(new - tau).max(), new
             if moved < self.tol:
                 break
-        _, self._coef = ridge_references(X, self._features(aligned), self.ridge * len(trajs))
+        _, self._coef = ridge_references(X, self._features(aligned), self.ridge * len(sub))
+        if len(sub) < len(trajs):  # every demonstration to the references of the rounds, once
+            tau, self.costs_ = self._maps(np.einsum("np,ptf->ntf", X_all, self._coef), trajs)
+            tau = recentre(tau)
         z = phase(self.n_steps_)
         self.time_maps_ = np.stack([np.interp(z, self._grid, t) for t in tau])
         self.aligned_ = self._warp_all(trajs, tau, self.n_steps_)
@@ -423,7 +580,7 @@ class TimeAlignment:
         ----------
         trajectories : sequence of ndarray, each of shape (N_t_j, d_fit)
         contexts : ndarray, shape (N, n_s), optional
-            Needed when the fit used contexts.
+            Needed when the fit used contexts; a label's value must be one the fit saw.
 
         Returns
         -------
@@ -435,9 +592,7 @@ class TimeAlignment:
         if trajs[0].shape[1] != self.n_dofs_:
             raise DrgmmInputError(f"demonstrations of {trajs[0].shape[1]} DoFs for an alignment fitted on "
                                   f"{self.n_dofs_}")
-        n_s = len(self._c_offset)
-        c = np.zeros((len(trajs), 0)) if n_s == 0 else np.asarray(contexts, float).reshape(len(trajs), n_s)
-        references = np.einsum("np,ptf->ntf", context_design(c, self._c_offset, self._c_scale), self._coef)
+        references = np.einsum("np,ptf->ntf", self._design(contexts, len(trajs)), self._coef)
         tau, _ = self._maps(references, trajs)
         return list(self._warp_all(trajs, tau, self.n_steps_))
 
@@ -448,12 +603,14 @@ class TimeAlignment:
         Returns
         -------
         dict
-            JSON-ready settings and, once fitted, ``n_iter`` and ``max_shift``.
+            JSON-ready settings and, once fitted, ``n_iter``, ``max_shift`` and ``label_entries`` (the context
+            entries taken as labels).
         """
         out = {"method": "dtw", **self.get_params()}
         if hasattr(self, "time_maps_"):
             shift = np.abs(self.time_maps_ - phase(self.n_steps_)).max()
-            out.update({"n_iter": int(self.n_iter_), "max_shift": float(shift)})
+            out.update({"n_iter": int(self.n_iter_), "max_shift": float(shift),
+                        "label_entries": [int(i) for i in np.flatnonzero(self.label_columns_)]})
         return out
 
     def fit_transform(self, trajectories, contexts=None) -> list[np.ndarray]:

@@ -110,6 +110,24 @@ def test_conditioning_regenerates_every_letter(model, demos):
         assert r < 0.10, f"letter {letter}: RMSE {r:.3f} of the bounding-box diagonal"
 
 
+def test_the_cli_defaults_keep_every_letters_timing(demos, tmp_path, capsys):
+    """``drgmm fit`` with its defaults aligns the demonstrations in time (DTW); the letter index is a label, so
+    each letter is aligned within its own demonstrations and its conditioned mean stays within 10 % of their mean
+    motion, time-indexed (issue 20 item 8; a ridge on the index as a number warped 4 letters beyond it)."""
+    from drgmm_core import cli
+
+    demos.save(tmp_path / "letters.npz")
+    assert cli.main(["fit", str(tmp_path / "letters.npz"), "-o", str(tmp_path / "model.npz"), "--json"]) == 0
+    capsys.readouterr()
+    model = DrGmmModel.load(tmp_path / "model.npz")
+    assert model.provenance_["time_alignment"]["method"] == "dtw"
+    assert model.provenance_["time_alignment"]["label_entries"] == [0]
+    rmse, comps = letter_rmse(model, demos)
+    assert None not in comps
+    for letter, r in zip(LETTERS, rmse):
+        assert r < 0.10, f"letter {letter}: RMSE {r:.3f} of the bounding-box diagonal"
+
+
 def test_conditioned_component_is_the_letters_cluster(model, demos):
     """The GMM was initialised from the PH labels: s = k must select the component of letter k's cluster."""
     resp = model.gmm_.responsibilities(model.training_x_)

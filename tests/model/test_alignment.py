@@ -6,6 +6,11 @@ smooth monotone time maps.
 * demonstrations that are already aligned are left as they are (the identity maps);
 * the time maps are strictly increasing and keep the end points; the DTW paths are monotone staircases;
 * the references follow the contexts: demonstrations of different places, one timing each, aligned by context;
+* a label context (a class index) is a kind of scene, not a place: each demonstration is aligned within its label,
+  so every class keeps its own mean motion (a ridge on the label's number blends classes and warps them); a label
+  of two values (feeding's food) gives the linear design it replaces, so such sets align exactly as before;
+* a set larger than ``max_reference_demos`` runs the rounds on an evenly spread subset and aligns every
+  demonstration once to its references: a bounded number of DTWs, maps close to the full rounds';
 * bad input (NaN, too few samples, mismatched DoFs, bad settings) gives DrgmmInputError with the reason;
 * a DemoSet keeps its contexts, names and labels; the alignment of 40 demos x 200 steps x 6 DoFs is fast.
 """
@@ -18,7 +23,9 @@ import numpy as np
 import pytest
 
 from drgmm_core.errors import DrgmmInputError
-from drgmm_core.model.alignment import MIN_STEPS, TimeAlignment, align_demos, dtw_paths, warp
+from drgmm_core.experiments.datasets import make_shapes
+from drgmm_core.model import alignment
+from drgmm_core.model.alignment import MIN_STEPS, TimeAlignment, align_demos, dtw_paths, label_columns, warp
 from drgmm_core.model.demos import DemoSet
 from drgmm_core.model.promp import phase
 
@@ -137,6 +144,88 @@ def test_references_follow_the_contexts():
     assert spread(np.stack(back)) < 0.5 * unaligned
 
 
+def class_mean_errors(ds: DemoSet, aligned: np.ndarray) -> np.ndarray:
+    """Per class: the time-indexed RMS distance of the aligned demonstrations' mean to the demonstrations' own
+    mean, relative to the size (bounding-box diagonal) of that mean."""
+    out = []
+    for c in np.unique(ds.contexts[:, 0]):
+        idx = np.flatnonzero(ds.contexts[:, 0] == c)
+        ref = np.mean([ds.trajectories[i] for i in idx], axis=0)
+        diag = np.linalg.norm(ref.max(axis=0) - ref.min(axis=0))
+        out.append(np.sqrt(np.mean(np.sum((aligned[idx].mean(axis=0) - ref) ** 2, axis=1))) / diag)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("seed", [0, 2])
+def test_label_contexts_align_within_their_label(seed):
+    """Stroke classes with the class index as context: aligned within its class, every class keeps its mean
+    motion (within 10 % of its size); the ridge on the index as a number (labels=()) predicts blends of
+    neighbouring classes and warps them."""
+    ds = make_shapes(n_classes=8, demos_per_class=(8, 12), seed=seed)
+    al = TimeAlignment().fit(ds.trajectories, ds.contexts)
+    assert al.label_columns_.tolist() == [True] and al.summary()["label_entries"] == [0]
+    own = class_mean_errors(ds, al.aligned_)
+    blended = class_mean_errors(ds, TimeAlignment(labels=()).fit(ds.trajectories, ds.contexts).aligned_)
+    assert own.max() < 0.10, own
+    assert blended.max() > 1.5 * own.max(), (blended, own)
+    # the two most warped demonstrations, aligned afterwards to the references of their classes, are warped as
+    # in the fit; an unseen label is refused
+    idx = np.argsort(np.abs(al.time_maps_ - phase(al.n_steps_)).max(axis=1))[-2:]
+    raw = np.stack([ds.trajectories[i] for i in idx])
+    back = np.stack(al.transform(list(raw), ds.contexts[idx]))
+    assert np.abs(back - al.aligned_[idx]).max() < 0.3 * np.abs(raw - al.aligned_[idx]).max()
+    with pytest.raises(DrgmmInputError, match="label of values"):
+        al.transform(ds.trajectories[:1], np.array([[9.0]]))
+
+
+def test_label_columns_are_repeated_integer_values():
+    rng = np.random.default_rng(0)
+    contexts = np.column_stack([rng.uniform(-1, 1, 12),  # a place
+                                np.repeat([1, 2], 6),  # a choice of two (feeding's food)
+                                np.repeat(np.arange(1, 5), 3),  # a class index
+                                np.arange(12),  # integers, none repeated: a count, not a label
+                                np.ones(12),  # one value: nothing to tell apart
+                                np.repeat([0.5, 1.5], 6)])  # repeated, not integers
+    assert label_columns(contexts).tolist() == [False, True, True, False, False, False]
+    assert label_columns(np.zeros((5, 0))).tolist() == []
+
+
+def test_a_two_valued_label_aligns_as_the_linear_design():
+    """Feeding's context: places and a food of two values. The food's indicator is an affine copy of it, so the
+    alignment is the one of the design that took the food as a number (what the taught feeding gains were
+    measured with)."""
+    z = phase(T)
+    rng = np.random.default_rng(8)
+    places = rng.uniform(-1, 1, (24, 2))
+    food = np.repeat([1.0, 2.0], 12)
+    contexts = np.column_stack([places, food])
+    demos = [motion(w) * (1 + 0.3 * s[0]) + s[1] + (f - 1) * np.sin(np.pi * w)[:, None]
+             for w, s, f in zip(random_warps(rng, 24, 0.05, z), places, food)]
+    auto = TimeAlignment().fit(demos, contexts)
+    linear = TimeAlignment(labels=()).fit(demos, contexts)
+    assert auto.label_columns_.tolist() == [False, False, True] and not linear.label_columns_.any()
+    np.testing.assert_allclose(auto.aligned_, linear.aligned_, atol=1e-9)
+    assert np.abs(auto.time_maps_ - z).max() > 0.01  # it did align
+
+
+def test_large_sets_align_once_to_the_references_of_a_subset(monkeypatch):
+    ds = make_shapes(n_classes=4, demos_per_class=60, seed=1)
+    full = TimeAlignment().fit(ds.trajectories, ds.contexts)
+    counted = []
+    real = alignment.dtw_paths
+
+    def counting(reference, features, *args):
+        counted.append(len(features))
+        return real(reference, features, *args)
+
+    monkeypatch.setattr(alignment, "dtw_paths", counting)
+    part = TimeAlignment(max_reference_demos=60).fit(ds.trajectories, ds.contexts)
+    assert part.aligned_.shape == full.aligned_.shape and part.costs_.shape == (240,)
+    assert sum(counted) <= part.n_iter_ * 60 + 240  # the rounds on 60, then every demonstration once
+    assert np.abs(part.time_maps_ - full.time_maps_).max() < 0.05
+    assert class_mean_errors(ds, part.aligned_).max() < 0.10
+
+
 def test_demo_sets_keep_their_contexts_names_and_labels():
     z = phase(80)
     rng = np.random.default_rng(5)
@@ -183,7 +272,8 @@ def test_bad_demonstrations_are_refused_with_the_reason(case, make, needle):
 @pytest.mark.parametrize("kwargs, needle", [
     ({"n_steps": 2}, "n_steps"), ({"dtw_steps": 3}, "dtw_steps"), ({"max_step": 1}, "max_step"),
     ({"max_iter": 0}, "max_iter"), ({"n_knots": 2}, "n_knots"), ({"velocity_share": 1.5}, "velocity_share"),
-    ({"slope_penalty": -1.0}, "slope_penalty"), ({"ridge": 0.0}, "ridge"),
+    ({"slope_penalty": -1.0}, "slope_penalty"), ({"ridge": 0.0}, "ridge"), ({"labels": "all"}, "labels"),
+    ({"max_reference_demos": 1}, "max_reference_demos"),
 ])
 def test_bad_settings_are_refused(kwargs, needle):
     with pytest.raises(DrgmmInputError) as err:
@@ -203,3 +293,5 @@ def test_bad_contexts_and_transform_input_are_refused():
     al = TimeAlignment().fit(demos)
     with pytest.raises(DrgmmInputError, match="DoFs"):
         al.transform([y[:, :2]])
+    with pytest.raises(DrgmmInputError, match="context entries"):
+        TimeAlignment(labels=(1,)).fit(demos, np.zeros((5, 1)))

@@ -162,6 +162,7 @@ def test_condition_in_support(model_file):
     assert isinstance(out["component"], int) and 0 <= out["component"] < N_CLASSES
     traj = np.array(out["mean_trajectory"])
     assert traj.shape == (100, 2)
+    assert rec["label_entries"] == [0]  # the class index: each demonstration aligned within its class
     m = DrGmmModel.load(model_file)
     r = m.condition(np.array([2.0]))
     assert r.component == out["component"]

@@ -45,10 +45,17 @@ from launch.actions import DeclareLaunchArgument, LogInfo, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-# the nodes, the params files each reads (robot.yaml first for the robot's users) and which are simulators: the
-# list drgmm demo starts its nodes from too
-from drgmm_ros.bringup import NODES
-
+# (executable of drgmm_ros, params file in config_dir, simulator?)
+NODES = (
+    ("perception_node", "perception.yaml", False),
+    ("policy_node", "policy.yaml", False),
+    ("learner_node", "learner.yaml", False),
+    ("camera_sim_node", "camera_sim.yaml", True),
+    ("executor_sim_node", "executor_sim.yaml", True),
+)
+USES_MODEL = ("policy_node", "learner_node")
+ROBOT_FILE = "robot.yaml"  # the robot and its tool, shared by the nodes that plan or score it
+USES_ROBOT = ("policy_node", "executor_sim_node")
 RVIZ_FILE = "drgmm.rviz"  # in share/drgmm_bringup/rviz
 TOPIC_ARGS = (  # launch argument, topic name inside the nodes, description
     ("image_topic", "camera/image_raw", "camera image (sensor_msgs/Image)"),
@@ -83,18 +90,18 @@ def _nodes(context):
                                                    "feeding.npz")
     remappings = [(inner, arg(name)) for name, inner, _ in TOPIC_ARGS if arg(name) and arg(name) != inner]
     actions = []
-    for spec in NODES:
-        executable = spec.executable
-        if spec.simulator and not use_sim:
+    for executable, params_file, simulator in NODES:
+        if simulator and not use_sim:
             continue
         parameters = []
-        for name in spec.params_files:
+        files = ([ROBOT_FILE] if executable in USES_ROBOT else []) + [params_file]
+        for name in files:
             path = os.path.join(config_dir, name)
             if os.path.isfile(path):
                 parameters.append(path)
             else:
                 actions.append(LogInfo(msg=f"feeding.launch.py: no {path}; {executable} uses its defaults for it"))
-        if spec.uses_model:
+        if executable in USES_MODEL:
             parameters.append({"model_path": model_path})
         if executable == "policy_node":
             parameters += _policy_overrides(use_sim, arg("controller_action"))
