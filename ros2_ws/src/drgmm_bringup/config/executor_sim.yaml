@@ -1,5 +1,5 @@
 # executor_sim_node parameters (drgmm_ros/executor_sim_node.py): the simulated ros2_control arm (its controller:
-# drgmm_core/sim/arm.py, docs/controller.md) and the scoring of what it executed (drgmm_core/sim/executor.py, reward
+# drgmm_core/sim/jtc/, docs/controller.md) and the scoring of what it executed (drgmm_core/sim/executor.py, reward
 # of drgmm_core/tasks/feeding). The robot, its joints and tool are robot.yaml's (the same as policy_node's): load it
 # first,
 #   ros2 run drgmm_ros executor_sim_node --ros-args --params-file robot.yaml --params-file executor_sim.yaml
