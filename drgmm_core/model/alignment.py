@@ -21,11 +21,11 @@ Algorithm (one :meth:`TimeAlignment.fit`)
    one indicator per value but the first, so that a demonstration is compared with those of its own label and
    never with a blend of neighbouring labels (docs/derivations.md, section 9); with fewer demonstrations than
    the design's columns + 3, or no contexts, the mean of the others;
-3. DTW of every demonstration to its reference, all at once (vectorised over demonstrations and samples, one
-   loop over the reference's samples): the path j(i) advances the demonstration by 0 .. ``max_step`` samples per
-   reference sample, each step other than 1 costing ``slope_penalty``, which keeps the path on the diagonal where
-   the features do not tell (without it the paths chase the part of the trajectories the references cannot
-   predict, and move from round to round);
+3. DTW of every demonstration to its reference, :data:`DTW_CHUNK` at a time (vectorised over demonstrations and
+   samples, one loop over the reference's samples): the path j(i) advances the demonstration by 0 .. ``max_step``
+   samples per reference sample, each step other than 1 costing ``slope_penalty``, which keeps the path on the
+   diagonal where the features do not tell (without it the paths chase the part of the trajectories the
+   references cannot predict, and move from round to round);
 4. the staircase path -> a smooth monotone map: its phase averaged over ``n_knots`` - 2 windows, end points
    pinned, a small share of the identity added (strictly increasing), a monotone cubic (PCHIP, scipy) through the
    knots;
