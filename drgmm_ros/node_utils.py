@@ -86,7 +86,7 @@ def declare_table(node: Node, table: SettingsTable, names: Sequence[str] | None 
     values = {}
     for s in chosen:
         default = list(s.default) if s.array else s.default
-        if s.array and not default:
+        if s.array and not default and not s.dynamic_typing:  # an empty list has no type of its own
             default = getattr(Parameter.Type, _ARRAY_TYPES[s.type])
         node.declare_parameter(s.name, default, setting_descriptor(s))
         values[s.name] = node.get_parameter(s.name).value

@@ -1,6 +1,6 @@
-"""perception_node: QR tags in the camera image -> the context of a task file (``task``: feeding by default).
+"""perception_node: QR tags in the camera image -> the feeding context.
 
-A thin ROS shell on :class:`drgmm_core.robot.vision.TagDetector` and :mod:`drgmm_core.tasks.task_file`: each
+A thin ROS shell on :class:`drgmm_core.robot.vision.TagDetector` and :mod:`drgmm_core.tasks.feeding.tags`: each
 tag's pose from the image and camera_info, mapped to the robot's base frame with the camera's pose from TF.
 
 Topics, services, actions, parameters: ``docs/nodes.md``.
@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import PoseArray
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import CameraInfo, Image
@@ -22,11 +22,12 @@ from visualization_msgs.msg import MarkerArray
 
 from drgmm_core.errors import DrgmmInputError
 from drgmm_core.robot import frames, vision
+from drgmm_core.settings import Setting, SettingsTable
 from drgmm_core.tasks.task_file import Task, load_task
 
 from . import conversions as conv
 from .node_utils import (ROBOT_DESCRIPTION_TIMEOUT, StatusPublisher, ThrottledLog, choices_guard, declare,
-                         default_urdf_path, run, sensor_qos)
+                         declare_table, default_urdf_path, run, sensor_qos, table_changes)
 from .robot_description import DescriptionWatcher, RobotSource
 from .tf import Broadcaster, TfBuffer
 
@@ -70,20 +71,58 @@ def tag_sizes(task: Task, tag_size: float) -> dict[str, float]:
     return task.tag_sizes(0.0)
 
 
+def _T_table_cam_values(values: Any) -> list:
+    """T_table_cam as given (None, an empty list in a params file: none), once :func:`parse_T_table_cam` accepts
+    it (the table's check of it)."""
+    return [] if parse_T_table_cam(values) is None else list(values)
+
+
+#: perception_node's parameters (a task's choices come on top, from its task file: :class:`~drgmm_ros.task_choices.
+#: TaskChoices`)
+PARAMETERS = SettingsTable(NODE_NAME, [
+    Setting("task", str, "feeding", "The task whose context is published on drgmm/context: a shipped task's name "
+            "(feeding, peg) or a task file's path (docs/tasks.md: its tags and their printed sizes, the context "
+            "entries, the choices).", read_only=True),
+    Setting("tag_size", float, 0.0, "Printed side of every QR code without its quiet zone (the white border); 0 = "
+            "each tag's size in the task file.", range=(0.0, 1.0), unit="m"),
+    Setting("T_table_cam", float, (), "Fallback camera pose, used only when TF has no transform from the image's "
+            "header.frame_id to the base frame: empty (none), or the pose of the image's frame in the base frame, "
+            "the 4 x 4 homogeneous matrix as 16 numbers row major, mapping camera coordinates (OpenCV: x right, y "
+            "down, z forward) to the base frame; rigid (orthonormal rotation, det +1, last row 0 0 0 1). A "
+            "calibrated camera is better given to TF (a static_transform_publisher of its camera_link).",
+            array=True, dynamic_typing=True, convert=_T_table_cam_values),
+    Setting("full_search_every", int, 30, "A full-frame search every N frames even when every tag is tracked "
+            "(catches moved or swapped tags); 0 = never.", range=(0, 100000)),
+    Setting("warn_period", float, 2.0, "Minimum seconds between two warnings of the same kind (missing tags, bad "
+            "messages).", range=(0.0, 3600.0), unit="s"),
+    Setting("status_period", float, 1.0, "Seconds between two status messages on /diagnostics.",
+            range=(0.05, 3600.0), unit="s", read_only=True),
+    Setting("base_frame", str, "", "The robot's base frame: frame_id of the contexts, detections and markers, and "
+            "the frame the camera's pose is looked up in; empty = the root link of the URDF on robot_description "
+            "(latched, as robot_state_publisher publishes it)."),
+    Setting("robot_description_timeout", float, ROBOT_DESCRIPTION_TIMEOUT, "Seconds from start to wait for the "
+            "latched robot_description topic when base_frame is empty; then the base frame is the root link of the "
+            "Panda of example-robot-data (panda_link0, a warning) until a URDF comes.", range=(0.0, 3600.0),
+            unit="s", read_only=True),
+    Setting("publish_tag_frames", bool, True, "Publish each tag seen as a TF frame tag_frame_prefix + payload "
+            "(child of the image's frame, on /tf at the image's stamp)."),
+    Setting("tag_frame_prefix", str, "tag_", "Prefix of the tags' TF frames (tag_ -> tag_soup_plate)."),
+    Setting("stale_after", float, 5.0, "Seconds without an image after which the status turns STALE (the contexts "
+            "it reported are out of date).", range=(0.05, 3600.0), unit="s"),
+    Setting("rectified", bool, False, "The images are rectified (an image_rect topic): camera_info's projection "
+            "matrix P is the camera, no distortion; false: K, D and distortion_model (plumb_bob, "
+            "rational_polynomial or equidistant; another model is an error status).", read_only=True),
+])
+
+
 class PerceptionNode(Node):
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
         conv.require_interfaces()
-        self.task = load_task(declare(self, "task", "feeding", "The task whose context is published: a shipped "
-                                      "task's name or a task file's path (docs/tasks.md).", read_only=True))
-        self.tag_size = declare(self, "tag_size", 0.0, "Printed side of every QR code without its quiet zone (m); "
-                                "0 = each tag's size in the task file.", lo=0.0, hi=1.0)
-        # any array type (an empty default has no element type): the values are checked by parse_T_table_cam
-        self.declare_parameter("T_table_cam", [], ParameterDescriptor(
-            description="Fallback camera pose in the base frame, used when TF has no transform from the image's "
-            "frame to the base frame: empty = none, or the 4 x 4 homogeneous matrix, 16 numbers row major, mapping "
-            "camera coordinates (OpenCV: x right, y down, z forward) to the base frame.", dynamic_typing=True))
-        self.T_table_cam = parse_T_table_cam(self.get_parameter("T_table_cam").value)
+        values = declare_table(self, PARAMETERS)
+        self.task = load_task(values["task"])
+        self.tag_size = values["tag_size"]
+        self.T_table_cam = parse_T_table_cam(values["T_table_cam"])
         for choice in self.task.choices.values():  # the task's discrete choices (feeding: food), by parameter
             if self.has_parameter(choice.name):
                 raise DrgmmInputError(f"task {self.task.name}: its choice {choice.name!r} is a parameter of "
@@ -91,24 +130,11 @@ class PerceptionNode(Node):
             declare(self, choice.name, choice.default, f"The task's choice {choice.name} (its context value: "
                     + ", ".join(f"{k} = {v:g}" for k, v in choice.codes.items()) + ")"
                     + (f"; also set by {choice.topic}." if choice.topic else "."), choices=tuple(choice.codes))
-        full_every = declare(self, "full_search_every", 30, "A full-frame search every N frames even when every "
-                             "tag is tracked (catches moved or swapped tags; 0: never).", lo=0, hi=100000)
-        self.warn_period = declare(self, "warn_period", 2.0, "Minimum seconds between two warnings of the same "
-                                   "kind (missing tags, bad messages).", lo=0.0, hi=3600.0)
-        self.status_period = declare(self, "status_period", 1.0, "Seconds between two status messages on "
-                                     "/diagnostics.", lo=0.05, hi=3600.0, read_only=True)
-        self.base_frame_param = declare(self, "base_frame", "", "The robot's base frame: frame_id of the contexts, "
-                                        "detections and markers, and the frame the camera's pose is looked up in; "
-                                        "empty = the root link of the URDF on robot_description.")
-        self.publish_tag_frames = declare(self, "publish_tag_frames", True, "Publish each tag seen as a TF frame "
-                                          "(child of the image's frame, on /tf at the image's stamp).")
-        self.tag_frame_prefix = declare(self, "tag_frame_prefix", "tag_", "Prefix of the tags' TF frames "
-                                        "(tag_ -> tag_soup_plate).")
-        self.stale_after = declare(self, "stale_after", 5.0, "Seconds without an image after which the status "
-                                   "turns STALE (the contexts it reported are out of date).", lo=0.05, hi=3600.0)
-        self.rectified = declare(self, "rectified", False, "The images are rectified (an image_rect topic): use "
-                                 "camera_info's projection matrix P and no distortion; false: K, D and "
-                                 "distortion_model (plumb_bob, rational_polynomial, equidistant).", read_only=True)
+        full_every = values["full_search_every"]
+        self.warn_period, self.status_period = values["warn_period"], values["status_period"]
+        self.base_frame_param = values["base_frame"]
+        self.publish_tag_frames, self.tag_frame_prefix = values["publish_tag_frames"], values["tag_frame_prefix"]
+        self.stale_after, self.rectified = values["stale_after"], values["rectified"]
         choices_guard(self, {c.name: tuple(c.codes) for c in self.task.choices.values()}, extra=self._check_params)
         self.add_post_set_parameters_callback(self._on_params)
 
@@ -127,10 +153,7 @@ class PerceptionNode(Node):
         self.pose_source = "none"  # where the last frame's camera pose came from (POSE_SOURCES)
         self.tf = TfBuffer(self)
         self.tf_out = Broadcaster(self)
-        timeout = declare(self, "robot_description_timeout", ROBOT_DESCRIPTION_TIMEOUT, "Seconds from start to wait "
-                          "for the latched robot_description topic when base_frame is empty; then the base frame is "
-                          "the root link of the Panda of example-robot-data (a warning) until a URDF comes.",
-                          lo=0.0, hi=3600.0, read_only=True)
+        timeout = values["robot_description_timeout"]
         self._default_root: str | None = None  # the Panda's root link, read once the timeout passed
         self.description = DescriptionWatcher(self, float(timeout), on_description=self._on_description)
 
@@ -159,11 +182,13 @@ class PerceptionNode(Node):
         return {c: self.get_parameter(c).value for c in self.task.choices}
 
     def _check_params(self, params: list) -> SetParametersResult | None:
+        try:
+            table_changes(PARAMETERS, {n: self.get_parameter(n).value for n in PARAMETERS.names}, params)
+        except DrgmmInputError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
         for p in params:
             try:
-                if p.name == "T_table_cam":
-                    parse_T_table_cam(p.value)
-                elif p.name == "tag_size":
+                if p.name == "tag_size":
                     tag_sizes(self.task, float(p.value))
             except (DrgmmInputError, TypeError) as exc:
                 return SetParametersResult(successful=False, reason=str(exc))
