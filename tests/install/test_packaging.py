@@ -182,7 +182,8 @@ from pathlib import Path
 import numpy as np
 import matplotlib
 from drgmm_core import DrGmmModel
-from drgmm_core.experiments import feeding, learning_demo, peg, shipped
+from drgmm_core.experiments import feeding, learning_demo, shipped
+from drgmm_core.experiments.peg import report as peg_report, settings as peg_settings
 from drgmm_core.tasks import peg as peg_task
 from drgmm_core.tasks.feeding import random_scene
 out = Path(sys.argv[1])
@@ -190,10 +191,10 @@ rows = [{"episode": i, "status": "ok", "reward": -1.0 + 0.1 * i, "model_version"
 written = [learning_demo.plot_learning_curve(rows, 2, out / "demo.png"),
            feeding.plot_scene(DrGmmModel.load(shipped.path_of("feeding")), random_scene(np.random.default_rng(0)),
                               None, out / "feeding.png", n_samples=1),
-           peg.plot_learning_curves({m: np.zeros((2, 3)) for m in peg.METHODS}, out / "curves.png",
-                                    {"n_samples": 4, "n_trials": 2}),
-           peg.plot_final_trajectories(DrGmmModel.load(shipped.path_of("peg")), peg_task.make_task(0),
-                                       out / "final.png", per_component=1)]
+           peg_report.plot_learning_curves({m: np.zeros((2, 3)) for m in peg_settings.METHODS}, out / "curves.png",
+                                           {"n_samples": 4, "n_trials": 2}),
+           peg_report.plot_final_trajectories(DrGmmModel.load(shipped.path_of("peg")), peg_task.make_task(0),
+                                              out / "final.png", per_component=1)]
 print(json.dumps({"written": [Path(p).stat().st_size for p in written], "pyplot": "matplotlib.pyplot" in sys.modules,
                   "backend": matplotlib.rcParams["backend"]}))
 """
