@@ -96,7 +96,7 @@ def send_goal(probe, client, goal_msg, failed: Callable[[], str | None]) -> tupl
     """Send one Act goal and wait for its result; returns the time from the send to the result's arrival (s) and
     the result (:class:`drgmm_core.robot.acting.ActResult`). RuntimeError when the goal is rejected or no answer
     comes within 30 s."""
-    from drgmm_ros import conversions as conv
+    from drgmm_ros.conversions import act as act_conv
 
     done: list[float] = []
     t = time.perf_counter()
@@ -108,7 +108,7 @@ def send_goal(probe, client, goal_msg, failed: Callable[[], str | None]) -> tupl
     future = handle.get_result_async()
     future.add_done_callback(lambda f: done.append(time.perf_counter()))
     spin_until(probe, lambda: bool(done), 30.0, failed, "no result")
-    return done[0] - t, conv.act_result_from_msg(future.result().result)
+    return done[0] - t, act_conv.act_result_from_msg(future.result().result)
 
 
 def publish_context(probe, pub, msg, arrivals: list[float], failed: Callable[[], str | None]) -> float:
@@ -126,10 +126,10 @@ def goal_of(probe, c: np.ndarray):
     from drgmm_core.robot.context import Context
     from drgmm_core.tasks.feeding import CONTEXT_NAMES
 
-    from drgmm_ros import conversions as conv
+    from drgmm_ros.conversions import act as act_conv
 
     stamp = probe.get_clock().now().nanoseconds * 1e-9
-    return conv.act_goal_to_msg(ActGoal(Context(c, tuple(CONTEXT_NAMES), stamp), "", False))
+    return act_conv.act_goal_to_msg(ActGoal(Context(c, tuple(CONTEXT_NAMES), stamp), "", False))
 
 
 def first_acted(probe, client, contexts: list[np.ndarray], failed: Callable[[], str | None]) -> np.ndarray:
@@ -146,7 +146,7 @@ def run_pairs(probe, client, pub, contexts: list[np.ndarray], arrivals: list[flo
     pairs whose goal was acted on (``act``, ``ctx``, s), the number of goals timed and the no-action reasons."""
     from drgmm_core.tasks.feeding import CONTEXT_NAMES
 
-    from drgmm_ros import conversions as conv
+    from drgmm_ros.conversions import context as context_conv
 
     names = list(CONTEXT_NAMES)
     out: dict[str, Any] = {"act": [], "ctx": [], "goals": 0, "reasons": {}}
@@ -157,7 +157,7 @@ def run_pairs(probe, client, pub, contexts: list[np.ndarray], arrivals: list[flo
                 out["goals"] += 1
                 out["reasons"][result.reason] = out["reasons"].get(result.reason, 0) + 1
             continue
-        dt_ctx = publish_context(probe, pub, conv.context_to_msg(c, names), arrivals, failed)
+        dt_ctx = publish_context(probe, pub, context_conv.context_to_msg(c, names), arrivals, failed)
         if k >= WARMUP:
             out["goals"] += 1
             out["act"].append(dt_act)
@@ -185,18 +185,18 @@ def bench(model_path: Path, contexts: list[np.ndarray], domain: int, tmp: Path) 
     from rclpy.action import ActionClient
     from trajectory_msgs.msg import JointTrajectory
 
-    from drgmm_ros import conversions as conv
+    from drgmm_ros.conversions import act as act_conv, context as context_conv
     from drgmm_ros.node_utils import reliable_qos
 
     logs = {ns: open(tmp / f"policy_node{ns.replace('/', '_')}.log", "w") for ns in (ACT_NS, CTX_NS)}
     procs = {ACT_NS: start_node(ACT_NS, model_path, False, domain, logs[ACT_NS]),
              CTX_NS: start_node(CTX_NS, model_path, True, domain, logs[CTX_NS])}
     probe = rclpy.create_node("bench_act_probe")
-    client = ActionClient(probe, conv.Act, f"{ACT_NS}/policy_node/act")
+    client = ActionClient(probe, act_conv.Act, f"{ACT_NS}/policy_node/act")
     arrivals: list[float] = []
     sub = probe.create_subscription(JointTrajectory, f"{CTX_NS}/policy_node/planned_trajectory",
                                     lambda m: arrivals.append(time.perf_counter()), reliable_qos())
-    pub = probe.create_publisher(conv.Context, f"{CTX_NS}/drgmm/context", reliable_qos())
+    pub = probe.create_publisher(context_conv.Context, f"{CTX_NS}/drgmm/context", reliable_qos())
 
     def failed() -> str | None:
         dead = [ns for ns, p in procs.items() if p.poll() is not None]
@@ -207,7 +207,7 @@ def bench(model_path: Path, contexts: list[np.ndarray], domain: int, tmp: Path) 
                                                                      and sub.get_publisher_count()),
                    90.0, failed, "the policy nodes did not come up")
         first = first_acted(probe, client, contexts, failed)
-        first_trajectory(probe, pub, conv.context_to_msg(first, []), arrivals, failed)
+        first_trajectory(probe, pub, context_conv.context_to_msg(first, []), arrivals, failed)
         report(run_pairs(probe, client, pub, contexts, arrivals, failed))
     except RuntimeError as exc:
         print(f"FAILED: {exc} (logs in {tmp})")

@@ -151,9 +151,9 @@ def serve_now(node, msg):
     on ``~/planned_trajectory`` with the planned path, status, log line). A plan-only request never waits, so one
     ``send`` completes it."""
     from drgmm_core.robot.acting import ActGoal
-    from drgmm_ros import conversions as conv
+    from drgmm_ros.conversions import context as context_conv
 
-    coro = node._serve(ActGoal(conv.context_from_msg(msg, check=False), "", False), "bench", None)
+    coro = node._serve(ActGoal(context_conv.context_from_msg(msg, check=False), "", False), "bench", None)
     try:
         coro.send(None)
     except StopIteration as done:
@@ -264,7 +264,7 @@ def bench_across(model_path: Path, msgs: list, domain: int, log_path: Path) -> l
     import rclpy
     from trajectory_msgs.msg import JointTrajectory
 
-    from drgmm_ros import conversions as conv
+    from drgmm_ros.conversions import context as context_conv
     from drgmm_ros.node_utils import reliable_qos
 
     log = open(log_path, "w")
@@ -273,7 +273,7 @@ def bench_across(model_path: Path, msgs: list, domain: int, log_path: Path) -> l
     arrivals: list[float] = []
     sub = probe.create_subscription(JointTrajectory, "/policy_node/planned_trajectory",
                                     lambda m: arrivals.append(time.perf_counter()), reliable_qos())
-    pub = probe.create_publisher(conv.Context, "/drgmm/context", reliable_qos())
+    pub = probe.create_publisher(context_conv.Context, "/drgmm/context", reliable_qos())
 
     def failed() -> str | None:
         return None if proc.poll() is None else f"policy_node exited: {log_path.read_text()}"
@@ -317,7 +317,7 @@ def main(argv: list[str] | None = None) -> int:
     rclpy = configure_process(a.domain)
 
     from drgmm_core.tasks.feeding import CONTEXT_NAMES
-    from drgmm_ros import conversions as conv
+    from drgmm_ros.conversions import context as context_conv
 
     tmp = Path(tempfile.mkdtemp(prefix="bench_policy_"))
     model_path = get_model(a.model, tmp)
@@ -328,7 +328,7 @@ def main(argv: list[str] | None = None) -> int:
           + f"; python {sys.version.split()[0]}, {os.cpu_count()} CPUs; ROS_DOMAIN_ID={a.domain}")
     results: dict[str, Any] = {}
     results["core"], ok_contexts = bench_core(model_path, feeding_contexts(a.n), names)
-    msgs = [conv.context_to_msg(c, names) for c in ok_contexts]
+    msgs = [context_conv.context_to_msg(c, names) for c in ok_contexts]
     rclpy.init(args=["bench_policy", "--ros-args", "-p", f"model_path:={model_path}"])
     try:
         results["in_process"] = bench_in_process(msgs)

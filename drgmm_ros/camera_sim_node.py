@@ -27,7 +27,8 @@ from drgmm_core.settings import Setting, SettingsTable
 from drgmm_core.tasks.feeding import CONTEXT_NAMES, layout_ok, scene_from_context
 from drgmm_core.tasks.feeding import tags as look
 
-from . import conversions as conv
+from .conversions import (context as context_conv, geometry as geometry_conv, interfaces as interfaces_conv,
+                          learning as learning_conv, std as std_conv, vision as vision_conv)
 from .node_utils import (StatusPublisher, declare_table, latched_qos, reliable_qos, run,
                          table_changes)
 
@@ -110,7 +111,7 @@ def simulator_from(P: dict[str, Any]) -> CameraSimulator:
 class CameraSimNode(Node):
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        conv.require_interfaces()  # the truth is a drgmm_interfaces/Context
+        interfaces_conv.require_interfaces()  # the truth is a drgmm_interfaces/Context
         P = self._params = declare_parameters(self)
         self.sim = simulator_from(P)
         self.camera = self.sim.camera
@@ -122,19 +123,19 @@ class CameraSimNode(Node):
         self.tf_static = None
         if P["publish_tf"]:
             self._publish_frames()
-        self.pub_truth = self.create_publisher(conv.Context, "sim/context_truth", latched_qos())
+        self.pub_truth = self.create_publisher(context_conv.Context, "sim/context_truth", latched_qos())
         self.status = StatusPublisher(self)
         self.pub_food = self.create_publisher(String, "drgmm/food", 10)
         self.create_subscription(Empty, "sim/next_episode", self._on_next_episode, 10)
         self._arranged: Any = None
-        if conv.interfaces_available():
-            self.create_subscription(conv.Context, "sim/arrange", self._on_arrange, 10)
+        if interfaces_conv.interfaces_available():
+            self.create_subscription(context_conv.Context, "sim/arrange", self._on_arrange, 10)
         self.create_subscription(String, "drgmm/food", self._on_food, 10)
         if P["advance_on_reward"]:
-            if conv.interfaces_available():
-                self.create_subscription(conv.Reward, "drgmm/reward", self._on_next_episode, 10)
+            if interfaces_conv.interfaces_available():
+                self.create_subscription(learning_conv.Reward, "drgmm/reward", self._on_next_episode, 10)
             else:
-                self.get_logger().warning(f"{conv.INTERFACES_MISSING}: advance_on_reward disabled")
+                self.get_logger().warning(f"{interfaces_conv.INTERFACES_MISSING}: advance_on_reward disabled")
         self.add_on_set_parameters_callback(self._check_params)
         self.add_post_set_parameters_callback(self._on_params)
         self.create_timer(1.0 / float(P["rate"]), self._tick)
@@ -151,16 +152,16 @@ class CameraSimNode(Node):
         if len(set(names)) != 3 or not all(names):
             raise DrgmmInputError(f"base_frame, camera_frame and frame_id must be three different non-empty frames, "
                                   f"got {names}")
-        if conv.TFMessage is None:
-            self.get_logger().warning(f"{conv.TF2_MSGS_MISSING}: the camera's frames are not published")
+        if geometry_conv.TFMessage is None:
+            self.get_logger().warning(f"{geometry_conv.TF2_MSGS_MISSING}: the camera's frames are not published")
             return
         from .tf import StaticBroadcaster
 
         T_base_body, T_body_optical = camera_frames(self.camera.T_table_cam)
         stamp = self.get_clock().now().to_msg()
         self.tf_static = StaticBroadcaster(self)
-        self.tf_static.send([conv.transform_to_msg(T_base_body, names[0], names[1], stamp),
-                             conv.transform_to_msg(T_body_optical, names[1], names[2], stamp)])
+        self.tf_static.send([geometry_conv.transform_to_msg(T_base_body, names[0], names[1], stamp),
+                             geometry_conv.transform_to_msg(T_body_optical, names[1], names[2], stamp)])
         self.get_logger().info(f"/tf_static: {names[0]} -> {names[1]} -> {names[2]}")
 
     @property
@@ -195,16 +196,16 @@ class CameraSimNode(Node):
                 self._publish_truth()
 
     def _publish_truth(self) -> None:
-        self.pub_truth.publish(conv.context_to_msg(self.sim.truth(self._params["food"]), CONTEXT_NAMES,
-                                                   self.get_clock().now().to_msg(),
-                                                   str(self._params["base_frame"])))
+        self.pub_truth.publish(context_conv.context_to_msg(self.sim.truth(self._params["food"]), CONTEXT_NAMES,
+                                                           self.get_clock().now().to_msg(),
+                                                           str(self._params["base_frame"])))
 
     def _on_next_episode(self, msg: Any) -> None:
         self._advance_pending = True
 
     def _on_arrange(self, msg: Any) -> None:
         try:
-            values = conv.context_from_msg(msg, CONTEXT_NAMES).values
+            values = context_conv.context_from_msg(msg, CONTEXT_NAMES).values
             scene, _ = scene_from_context(values, self.sim.table_z)
             if not layout_ok(scene.soup_xy, scene.apple_xy, scene.head_xy):
                 raise DrgmmInputError("the plates are too close together or the head too close to a plate")
@@ -214,7 +215,7 @@ class CameraSimNode(Node):
         self._arranged = scene
 
     def _on_food(self, msg: String) -> None:
-        food = conv.string_from_msg(msg).strip()
+        food = std_conv.string_from_msg(msg).strip()
         if food == self._params["food"]:
             return
         if food not in FOOD_CHOICES:
@@ -228,7 +229,7 @@ class CameraSimNode(Node):
         self._last_change = self.get_clock().now()
         if ep.food is not None:
             self.set_parameters([Parameter("food", value=ep.food)])
-            self.pub_food.publish(conv.string_to_msg(ep.food))
+            self.pub_food.publish(std_conv.string_to_msg(ep.food))
         s = ep.scene
         self.get_logger().info(f"episode {ep.index}: soup {np.round(s.soup_xy, 3).tolist()}, apple "
                                f"{np.round(s.apple_xy, 3).tolist()}, head {np.round(s.head_xy, 3).tolist()}, "
@@ -256,8 +257,8 @@ class CameraSimNode(Node):
             img = as_encoding(self.sim.frame(), encoding)
             stamp = self.get_clock().now().to_msg()
             frame_id = self._params["frame_id"]
-            self.pub_info.publish(conv.camera_info_to_msg(self.camera, stamp, frame_id))
-            self.pub_image.publish(conv.image_to_msg(img, encoding, stamp, frame_id))
+            self.pub_info.publish(vision_conv.camera_info_to_msg(self.camera, stamp, frame_id))
+            self.pub_image.publish(vision_conv.image_to_msg(img, encoding, stamp, frame_id))
             self._publish_truth()
         except Exception as exc:  # never die in the timer: say what happened and go on
             self.get_logger().error(f"frame not published: {type(exc).__name__}: {exc}")

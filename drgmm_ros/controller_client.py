@@ -23,7 +23,7 @@ from rclpy.task import Future
 from drgmm_core.robot.acting import progress
 from drgmm_core.robot.joint_trajectory import TrajectoryGoal
 
-from . import conversions as conv
+from .conversions import trajectory as trajectory_conv
 from . import goal_ids
 
 FEEDBACK_PERIOD = 0.1  # s between two progress reports of a motion
@@ -57,7 +57,7 @@ class ControllerClient:
 
     def __init__(self, node: Node, action: str, clock: Clock) -> None:
         self.node, self.action, self.clock = node, action, clock
-        self.client = ActionClient(node, conv.FollowJointTrajectory, action)
+        self.client = ActionClient(node, trajectory_conv.FollowJointTrajectory, action)
         # the controller's cancel service, for a goal whose answer never came (_cancel_unanswered); created with
         # the action client, so that it is discovered by the time it is needed
         self.cancel_client = goal_ids.cancel_client(node, action)
@@ -86,7 +86,7 @@ class ControllerClient:
             return ("canceled" if cancel.done() else "unavailable"), 0, "", ""
         report(0.0)
         goal_id = goal_ids.new_goal_id()  # ours, so that an unanswered goal can still be canceled
-        sent = self.client.send_goal_async(conv.fjt_goal_to_msg(goal), goal_uuid=goal_id)
+        sent = self.client.send_goal_async(trajectory_conv.fjt_goal_to_msg(goal), goal_uuid=goal_id)
         if not await self._wait(sent, timeout, cancel):
             sent.add_done_callback(self._cancel_late)  # accepted after all: stop it
             self._cancel_unanswered(goal_id, timeout)
@@ -101,13 +101,13 @@ class ControllerClient:
         try:
             done = handle.get_result_async()
             if await self._wait(done, duration + timeout, cancel):
-                r = conv.fjt_result_from_msg(done.result().result, done.result().status)
+                r = trajectory_conv.fjt_result_from_msg(done.result().result, done.result().status)
                 report(1.0 if r.status == "succeeded" else progress(time.monotonic() - started, duration))
                 return r.status, r.error_code, r.error_string, rid
             outcome = "canceled" if cancel.done() else "timeout"
             await self._wait(handle.cancel_goal_async(), timeout)
             if await self._wait(done, timeout) and outcome == "canceled":
-                r = conv.fjt_result_from_msg(done.result().result, done.result().status)
+                r = trajectory_conv.fjt_result_from_msg(done.result().result, done.result().status)
                 return ("succeeded" if r.status == "succeeded" else "canceled"), r.error_code, r.error_string, rid
             if outcome == "canceled":  # the controller did not end the goal: say so, the arm may still move
                 return outcome, 0, (f"no result from the controller within {timeout:g} s of the cancel: its goal "

@@ -142,11 +142,13 @@ class Coordinator:
         from rclpy.action import ActionClient
         from std_msgs.msg import Empty, String
 
-        from . import conversions as conv
+        from .conversions import act as act_conv, context as context_conv, learning as learning_conv, std as std_conv
         from . import goal_ids
         from .node_utils import latched_qos, reliable_qos
 
-        self.rclpy, self.conv, self.goal_ids, self.procs = rclpy, conv, goal_ids, procs
+        self.rclpy, self.goal_ids, self.procs = rclpy, goal_ids, procs
+        self.act_conv, self.context_conv = act_conv, context_conv
+        self.learning_conv, self.std_conv = learning_conv, std_conv
         rclpy.init()
         self.node = n = rclpy.create_node("drgmm_demo")
         self.stream = None  # the last perceived context (drgmm_core.robot.context.Context: values, stamp, ...)
@@ -157,14 +159,14 @@ class Coordinator:
         self.rewards: dict[str, float] = {}
         self.versions: list[int] = []
         reliable = reliable_qos(100)
-        self._subscribe(conv.Context, "demo/context_stream", self._on_stream, 10)
-        self._subscribe(conv.Context, "sim/context_truth", self._on_truth, 10)
-        self._subscribe(conv.Rollout, "drgmm/rollout", self._on_rollout, reliable)
-        self._subscribe(conv.Reward, "drgmm/reward", self._on_reward, reliable)
+        self._subscribe(context_conv.Context, "demo/context_stream", self._on_stream, 10)
+        self._subscribe(context_conv.Context, "sim/context_truth", self._on_truth, 10)
+        self._subscribe(learning_conv.Rollout, "drgmm/rollout", self._on_rollout, reliable)
+        self._subscribe(learning_conv.Reward, "drgmm/reward", self._on_reward, reliable)
         # latched like the learner's publisher: the start model's announcement comes before the first episode, and a
         # volatile subscription that matched after it missed it (the summary then listed no v0)
-        self._subscribe(conv.ModelUpdate, "drgmm/model", self._on_model, latched_qos(10))
-        self.act = ActionClient(n, conv.Act, ACT_ACTION)
+        self._subscribe(learning_conv.ModelUpdate, "drgmm/model", self._on_model, latched_qos(10))
+        self.act = ActionClient(n, act_conv.Act, ACT_ACTION)
         self.act_cancel = goal_ids.cancel_client(n, ACT_ACTION)  # for a goal whose acceptance never arrives
         self.next_pub = n.create_publisher(Empty, "sim/next_episode", 10)
         self.food_pub = n.create_publisher(String, "drgmm/food", reliable)
@@ -180,11 +182,11 @@ class Coordinator:
 
     # ------------------------------------------------------------------ inputs
     def _on_stream(self, msg) -> None:
-        self.stream = self.conv.context_from_msg(msg)
+        self.stream = self.context_conv.context_from_msg(msg)
         self.n_stream += 1
 
     def _on_truth(self, msg) -> None:
-        truth = self.conv.context_from_msg(msg)
+        truth = self.context_conv.context_from_msg(msg)
         new = truth.values
         if self.truth is None or np.max(np.abs(new[:6] - self.truth[:6])) > 1e-9:
             self.scene += 1
@@ -195,15 +197,15 @@ class Coordinator:
         self.truth = new
 
     def _on_rollout(self, msg) -> None:
-        r = self.conv.rollout_from_msg(msg)
+        r = self.learning_conv.rollout_from_msg(msg)
         self.rollouts[r.id] = r
 
     def _on_reward(self, msg) -> None:
-        rid, value = self.conv.reward_from_msg(msg)[:2]
+        rid, value = self.learning_conv.reward_from_msg(msg)[:2]
         self.rewards[rid] = value
 
     def _on_model(self, msg) -> None:
-        self.versions.append(int(self.conv.model_update_from_msg(msg).version))
+        self.versions.append(int(self.learning_conv.model_update_from_msg(msg).version))
 
     # ------------------------------------------------------------------ the loop
     def spin_until(self, pred: Callable[[], bool], timeout: float) -> bool:
@@ -229,7 +231,7 @@ class Coordinator:
         from drgmm_core.tasks.feeding import FOOD_CODES
 
         food = alternating_food(ep)
-        self.food_pub.publish(self.conv.string_to_msg(food))
+        self.food_pub.publish(self.std_conv.string_to_msg(food))
         n0 = max(self.n_stream, self.n_stream_at_scene)
         # a context of this scene, with this food: measured in a frame of this scene (stamped after its first
         # truth) and at least the third perception after the food was set (frames in flight from before belong
@@ -247,7 +249,7 @@ class Coordinator:
         # coordinator does
         if self.scene == scene:
             if row["status"] != "ok":
-                self.next_pub.publish(self.conv.empty_to_msg())
+                self.next_pub.publish(self.std_conv.empty_to_msg())
             self.spin_until(lambda: self.scene > scene, timeout)
         return row
 
@@ -258,7 +260,7 @@ class Coordinator:
         from drgmm_core.robot.acting import ActGoal
 
         goal_id = self.goal_ids.new_goal_id()
-        sent = self.act.send_goal_async(self.conv.act_goal_to_msg(ActGoal(context, "", True)), goal_uuid=goal_id)
+        sent = self.act.send_goal_async(self.act_conv.act_goal_to_msg(ActGoal(context, "", True)), goal_uuid=goal_id)
         if not self.spin_until(sent.done, timeout):
             self.goal_ids.cancel_by_id(self.act_cancel, goal_id)  # it may be executing: stop it before the next episode
             return {"status": "no answer to the goal"}
@@ -269,7 +271,7 @@ class Coordinator:
             cancel = sent.result().cancel_goal_async()
             self.spin_until(lambda: cancel.done() and done.done(), 5.0)
             return {"status": "no result"}
-        res = self.conv.act_result_from_msg(done.result().result)
+        res = self.act_conv.act_result_from_msg(done.result().result)
         out: dict[str, Any] = {"rollout_id": res.rollout_id, "controller_error_code": res.controller_error_code,
                                "controller_error_string": res.controller_error_string}
         if not res.acted:

@@ -33,7 +33,8 @@ from drgmm_core.sim.recording import Execution, RecordingArm, goal_key
 from drgmm_core.settings import Setting, SettingsTable
 from drgmm_core.tasks.feeding import CONTEXT_NAMES, FeedingExecutor, RewardWeights
 
-from . import conversions as conv
+from .conversions import (context as context_conv, geometry as geometry_conv, interfaces as interfaces_conv,
+                          learning as learning_conv, std as std_conv, trajectory as trajectory_conv)
 from .node_utils import (StatusPublisher, build_robot_from, declare_robot_params, declare_table, latched_qos,
                          params_source, reliable_qos, robot_status, run, table_changes)
 from .robot_description import DescriptionWatcher, publish_description
@@ -149,8 +150,8 @@ class _ActiveGoal:
 class ExecutorSimNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        conv.require_interfaces()
-        if conv.FollowJointTrajectory is None:
+        interfaces_conv.require_interfaces()
+        if trajectory_conv.FollowJointTrajectory is None:
             raise ImportError("control_msgs is not built: run `make venv` (or source a ROS install that has it)")
         declare_robot_params(self)
         values = declare_table(self, PARAMETERS)
@@ -235,12 +236,12 @@ class ExecutorSimNode(Node):
             self.status.publish("error", text, {"event": "no_tf"})
             return
         stamp = self.get_clock().now().to_msg()
-        static = [conv.transform_tq_to_msg(t.translation, t.quaternion, t.parent, t.child, stamp)
+        static = [geometry_conv.transform_tq_to_msg(t.translation, t.quaternion, t.parent, t.child, stamp)
                   for t in links.static_transforms()]
         tip, tool = str(self._param("tip_frame")), str(self._param("tool_frame"))
         if robot.frame != tip and tip in summary.links and tool not in summary.links:
-            static.append(conv.transform_to_msg(tool_offset_se3(self._param("tool_offset")).homogeneous, tip, tool,
-                                                stamp))
+            static.append(geometry_conv.transform_to_msg(tool_offset_se3(self._param("tool_offset")).homogeneous,
+                                                         tip, tool, stamp))
         if self.tf_pub is None:
             self.tf_pub, self.tf_static_pub = Broadcaster(self), StaticBroadcaster(self)
         self.links = links
@@ -252,7 +253,8 @@ class ExecutorSimNode(Node):
     def _send_tf(self, msg) -> None:
         """The moving links at the positions of joint state ``msg``, stamped with its stamp."""
         positions = dict(zip(msg.name, msg.position))
-        self.tf_pub.send([conv.transform_tq_to_msg(t.translation, t.quaternion, t.parent, t.child, msg.header.stamp)
+        self.tf_pub.send([geometry_conv.transform_tq_to_msg(t.translation, t.quaternion, t.parent, t.child,
+                                                            msg.header.stamp)
                           for t in self.links.moving_transforms(positions, default=0.0)])
 
     def _on_description(self, text: str) -> None:
@@ -275,17 +277,17 @@ class ExecutorSimNode(Node):
 
     def _make_interfaces(self) -> None:
         reliable = reliable_qos(int(self._param("qos_depth")))
-        self.reward_pub = self.create_publisher(conv.Reward, "drgmm/reward", reliable)
+        self.reward_pub = self.create_publisher(learning_conv.Reward, "drgmm/reward", reliable)
         self.episode_pub = self.create_publisher(Empty, "sim/next_episode", 10)
-        self.joint_state_pub = self.create_publisher(conv.JointStateMsg, "joint_states", reliable_qos(10))
+        self.joint_state_pub = self.create_publisher(trajectory_conv.JointStateMsg, "joint_states", reliable_qos(10))
         self.status = StatusPublisher(self)
-        self.create_subscription(conv.Rollout, "drgmm/rollout", self._on_rollout, reliable)
+        self.create_subscription(learning_conv.Rollout, "drgmm/rollout", self._on_rollout, reliable)
         self.create_subscription(JointTrajectory, "drgmm/joint_trajectory", self._on_trajectory, 10)
         # ground truth twice: VOLATILE matches every reliable publisher (``ros2 topic pub`` too), TRANSIENT_LOCAL
         # also gets camera_sim_node's latched last scene when this node starts later; repeats are merged
-        self.create_subscription(conv.Context, "sim/context_truth", self._on_truth, 20)
-        self.create_subscription(conv.Context, "sim/context_truth", self._on_truth, latched_qos())
-        self.action = ActionServer(self, conv.FollowJointTrajectory, str(self._param("controller_action")),
+        self.create_subscription(context_conv.Context, "sim/context_truth", self._on_truth, 20)
+        self.create_subscription(context_conv.Context, "sim/context_truth", self._on_truth, latched_qos())
+        self.action = ActionServer(self, trajectory_conv.FollowJointTrajectory, str(self._param("controller_action")),
                                    execute_callback=self._execute, goal_callback=self._on_goal,
                                    cancel_callback=lambda _handle: CancelResponse.ACCEPT)
         self.create_timer(1.0 / self.rate, self._cycle)
@@ -327,7 +329,7 @@ class ExecutorSimNode(Node):
         if self.core is None:
             self._refuse_without_robot("goal")
             return GoalResponse.REJECT
-        goal = self._arm_goal(conv.fjt_goal_from_msg(request))
+        goal = self._arm_goal(trajectory_conv.fjt_goal_from_msg(request))
         verdict = self.arm.validate(goal, self.arm_now)
         if verdict.ok:
             return GoalResponse.ACCEPT
@@ -341,13 +343,13 @@ class ExecutorSimNode(Node):
         self.status.publish("warn", text, {"error_code": int(verdict.error_code), **self._counts()})
 
     async def _execute(self, handle):
-        goal = self._arm_goal(conv.fjt_goal_from_msg(handle.request))
+        goal = self._arm_goal(trajectory_conv.fjt_goal_from_msg(handle.request))
         outcome, ended = self.arm.start(goal, self.arm_now, action=True)
         if not outcome.verdict.ok:  # the arm moved on since the goal callback accepted it
             self._rejected("goal", outcome.verdict)
             handle.abort()
-            return conv.FollowJointTrajectory.Result(error_code=int(outcome.verdict.error_code),
-                                                     error_string=outcome.verdict.reason)
+            return trajectory_conv.FollowJointTrajectory.Result(error_code=int(outcome.verdict.error_code),
+                                                                error_string=outcome.verdict.reason)
         if outcome.tolerance_warning:
             self.get_logger().warning(outcome.tolerance_warning)
         mine, previous = _ActiveGoal(handle), self._goal
@@ -367,13 +369,13 @@ class ExecutorSimNode(Node):
             self._goal = None
         self.get_logger().info(f"goal {result.status} (error code {int(result.error_code)}"
                                f"{': ' + result.error_string if result.error_string else ''})")
-        return conv.fjt_result_to_msg(result)
+        return trajectory_conv.fjt_result_to_msg(result)
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
         if self.core is None:
             self._refuse_without_robot("trajectory")
             return
-        goal = self._arm_goal(conv.trajectory_goal_from_msg(msg))
+        goal = self._arm_goal(trajectory_conv.trajectory_goal_from_msg(msg))
         outcome, ended = self.arm.start(goal, self.arm_now, action=False)
         if not outcome.verdict.ok:
             self._rejected("trajectory", outcome.verdict)
@@ -401,9 +403,9 @@ class ExecutorSimNode(Node):
                 feedback = self._control_cycle(ros) or feedback
             active = self._goal
             if feedback is not None and active is not None and active.result is None:
-                active.handle.publish_feedback(conv.fjt_feedback_to_msg(feedback, stamp=ros.to_msg()))
+                active.handle.publish_feedback(trajectory_conv.fjt_feedback_to_msg(feedback, stamp=ros.to_msg()))
             state = dataclasses.replace(self.arm.joint_state(self.arm_now), stamp=ros.nanoseconds * 1e-9)
-            msg = conv.joint_state_to_msg(state)
+            msg = trajectory_conv.joint_state_to_msg(state)
             self.joint_state_pub.publish(msg)
             if self.links is not None:
                 self._send_tf(msg)
@@ -437,7 +439,7 @@ class ExecutorSimNode(Node):
     # ------------------------------------------------------------------ scoring inputs: convert, call the core
     def _on_truth(self, msg) -> None:
         try:
-            values = conv.context_from_msg(msg, CONTEXT_NAMES).values
+            values = context_conv.context_from_msg(msg, CONTEXT_NAMES).values
         except DrgmmInputError as exc:
             if self.core is not None:
                 self._publish([self.core.refuse(f"ground truth refused: {exc}")])
@@ -454,7 +456,7 @@ class ExecutorSimNode(Node):
             self._refuse_without_robot(f"rollout {msg.id or '<no id>'}")
             return
         try:
-            rollout = conv.rollout_from_msg(msg)
+            rollout = learning_conv.rollout_from_msg(msg)
         except DrgmmInputError as exc:
             self._publish([self.core.refuse(f"rollout {msg.id or '<no id>'} refused: {exc}", episode=True)])
             return
@@ -484,12 +486,12 @@ class ExecutorSimNode(Node):
                 self.get_logger().warning(o.message)
                 self.status.publish("warn", o.message, self._counts())
                 if o.episode and self._param("next_episode_on_failure"):
-                    self.episode_pub.publish(conv.empty_to_msg())
+                    self.episode_pub.publish(std_conv.empty_to_msg())
 
     def _executed(self, o: Outcome) -> None:
         res, truth, exe = o.result, o.truth, o.execution
-        self.reward_pub.publish(conv.reward_to_msg(core.Reward(o.rollout_id, res.reward, res.reward_terms()),
-                                                   stamp=self.get_clock().now().to_msg()))
+        self.reward_pub.publish(learning_conv.reward_to_msg(core.Reward(o.rollout_id, res.reward, res.reward_terms()),
+                                                            stamp=self.get_clock().now().to_msg()))
         motion = {"execution": exe.status if exe is not None else "planned (not executed)",
                   "samples": len(exe.motion.times) if exe is not None else 0}
         values = {"rollout_id": o.rollout_id, "planned_food": o.planned_food or "", "context_error": o.context_error,
@@ -501,7 +503,7 @@ class ExecutorSimNode(Node):
             f"{o.message} ({truth.food}: food {100 * res.food_distance:.1f} cm, mouth {100 * res.mouth_distance:.1f}"
             f" cm, smoothness {res.smoothness:.2f}, collision {100 * res.collision_depth:.1f} cm)")
         self.status.publish("ok", o.message, values)
-        self.episode_pub.publish(conv.empty_to_msg())
+        self.episode_pub.publish(std_conv.empty_to_msg())
 
     def _counts(self) -> dict:
         if self.core is None:

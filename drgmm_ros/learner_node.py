@@ -23,7 +23,7 @@ from drgmm_core.model.credit import CREDIT_MODES
 from drgmm_core.model.drgmm import REPS_MODES, UPDATE_SCOPES
 from drgmm_core.robot.learner import Learner
 
-from . import conversions as conv
+from .conversions import interfaces as interfaces_conv, learning as learning_conv
 from .node_utils import StatusPublisher, declare, latched_qos, reliable_qos, run
 
 NODE_NAME = "learner_node"
@@ -33,7 +33,7 @@ DEFAULT_OUT_DIR = "~/.ros/drgmm_learner"
 class LearnerNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        conv.require_interfaces()
+        interfaces_conv.require_interfaces()
         model_path = declare(self, "model_path", "", "Start model (.npz written by `drgmm fit` / DrGmmModel.save); "
                              "used when out_dir holds no newer model.", read_only=True)
         out_dir = declare(self, "out_dir", DEFAULT_OUT_DIR, "Directory of the journal (journal.jsonl) and of the "
@@ -65,13 +65,13 @@ class LearnerNode(Node):
         self.announced: tuple[int, str, int] = (-1, "", 0)  # the last announcement's version, sha256, size
 
         reliable = reliable_qos(int(depth))
-        self.model_pub = self.create_publisher(conv.ModelUpdate, "drgmm/model", latched_qos())
+        self.model_pub = self.create_publisher(learning_conv.ModelUpdate, "drgmm/model", latched_qos())
         self.ack_pub = self.create_publisher(String, "~/ack", latched_qos(int(depth)))
         self.status = StatusPublisher(self)
         for topic in rollout_topics:
-            self.create_subscription(conv.Rollout, topic, self._on_rollout, reliable)
+            self.create_subscription(learning_conv.Rollout, topic, self._on_rollout, reliable)
         for topic in reward_topics:
-            self.create_subscription(conv.Reward, topic, self._on_reward, reliable)
+            self.create_subscription(learning_conv.Reward, topic, self._on_reward, reliable)
         from drgmm_interfaces.srv import SubmitReward
 
         self.create_service(SubmitReward, "~/submit_reward", self._on_submit_reward)
@@ -90,7 +90,7 @@ class LearnerNode(Node):
     # ------------------------------------------------------------------ inputs
     def _on_rollout(self, msg) -> None:
         try:
-            rollout = conv.rollout_from_msg(msg)
+            rollout = learning_conv.rollout_from_msg(msg)
             rid = rollout.id
             known = self.learner.rollouts.get(rid)
             if not self.learner.add_rollout(rollout):  # every check is the Learner's
@@ -113,7 +113,7 @@ class LearnerNode(Node):
 
     def _on_reward(self, msg) -> None:
         try:
-            rid, value, terms, stamp = conv.reward_from_msg(msg)
+            rid, value, terms, stamp = learning_conv.reward_from_msg(msg)
             old = self.learner.rewards.get(rid)
             if not self.learner.add_reward(rid, value, terms, stamp):
                 first = "one used by an update already" if old is None else old
@@ -128,10 +128,10 @@ class LearnerNode(Node):
         self._schedule_update()
 
     def _on_submit_reward(self, request, response):
-        """``~/submit_reward``: the reward topic's checks (:func:`conversions.reward_from_msg`) and journaling, plus
-        a known, not yet rewarded rollout; accepted = journaled and fsync'ed."""
+        """``~/submit_reward``: the reward topic's checks (:func:`conversions.learning.reward_from_msg`) and
+        journaling, plus a known, not yet rewarded rollout; accepted = journaled and fsync'ed."""
         try:
-            rid, value, terms, _ = conv.reward_from_msg(request)  # a request has no header: stamped on arrival
+            rid, value, terms, _ = learning_conv.reward_from_msg(request)  # a request has no header: stamped on arrival
             response.message = self.learner.submit_reward(rid, value, terms, self._now())
         except DrgmmInputError as exc:
             self._refuse("reward", exc)
@@ -165,7 +165,7 @@ class LearnerNode(Node):
         return response
 
     def _ack(self, kind: str, rid: str) -> None:
-        self.ack_pub.publish(conv.learner_ack_to_msg(kind, rid))
+        self.ack_pub.publish(learning_conv.learner_ack_to_msg(kind, rid))
 
     def _refuse(self, kind: str, exc: Exception, level: str = "warn") -> None:
         self.bad_inputs += 1
@@ -213,7 +213,7 @@ class LearnerNode(Node):
         """Announce ``update`` (default: the current model, as its file describes its last update), the model
         file's bytes and checksum with it."""
         update = update or self.learner.current()
-        self.model_pub.publish(conv.model_update_to_msg(update, stamp=self.get_clock().now().to_msg()))
+        self.model_pub.publish(learning_conv.model_update_to_msg(update, stamp=self.get_clock().now().to_msg()))
         self.announced = (update.version, update.sha256, update.size)
 
     def _now(self) -> float:

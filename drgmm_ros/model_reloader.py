@@ -26,7 +26,7 @@ from drgmm_core.robot.learner import UpdateResult, file_sha256
 from drgmm_core.robot.model_transfer import place_model, prune_cache
 from drgmm_core.robot.policy import Policy
 
-from . import conversions as conv
+from .conversions import learning as learning_conv
 
 #: announcements remembered, to ignore one that comes again (both subscriptions, a repeated latched message)
 SEEN = 64
@@ -53,7 +53,7 @@ class ModelReloader:
         """A ``drgmm_interfaces/ModelUpdate`` announcement: loaded when ``follow_model_updates`` is true."""
         log = self.node.get_logger()
         try:
-            update = conv.model_update_from_msg(msg)
+            update = learning_conv.model_update_from_msg(msg)
             version, path = update.version, str(update.path or "")
             if not self.node.follow_updates:
                 log.info(f"model update v{version} ({path or 'no path'}) ignored: follow_model_updates is false")

@@ -25,7 +25,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from drgmm_core.errors import DrgmmInputError
 from drgmm_core.settings import Setting, SettingsTable
 
-from . import conversions as conv
+from .conversions import diagnostics as diagnostics_conv
 from . import env
 from .teardown import exit_now, run_bounded
 
@@ -307,12 +307,12 @@ class StatusPublisher:
         self.pub = node.create_publisher(DiagnosticArray, STATUS_TOPIC, latched_qos(depth))
 
     def publish(self, level: str, message: str, values: dict | None = None) -> None:
-        """Publish one status: ``level`` ok | warn | error | stale (:data:`drgmm_ros.conversions.LEVELS`), a
-        one-line ``message`` and key/value pairs (stringified)."""
+        """Publish one status: ``level`` ok | warn | error | stale
+        (:data:`drgmm_ros.conversions.diagnostics.LEVELS`), a one-line ``message`` and key/value pairs (stringified)."""
         try:
-            self.pub.publish(conv.status_to_msg(self.name, level, message, values,
-                                                stamp=self.node.get_clock().now().to_msg(),
-                                                hardware_id=self.hardware_id))
+            self.pub.publish(diagnostics_conv.status_to_msg(self.name, level, message, values,
+                                                            stamp=self.node.get_clock().now().to_msg(),
+                                                            hardware_id=self.hardware_id))
         except Exception as exc:  # pragma: no cover - rclpy errors at shutdown; logged, the caller goes on
             self.node.get_logger().error(f"status not published: {type(exc).__name__}: {exc}")
 

@@ -25,7 +25,8 @@ from drgmm_core.robot import frames, vision
 from drgmm_core.settings import Setting, SettingsTable
 from drgmm_core.tasks.task_file import Task, load_task
 
-from . import conversions as conv
+from .conversions import (context as context_conv, geometry as geometry_conv, interfaces as interfaces_conv,
+                          std as std_conv, time as time_conv, vision as vision_conv)
 from .node_utils import (ROBOT_DESCRIPTION_TIMEOUT, StatusPublisher, ThrottledLog, choices_guard, declare,
                          declare_table, default_urdf_path, run, sensor_qos, table_changes)
 from .robot_description import DescriptionWatcher, RobotSource
@@ -118,7 +119,7 @@ PARAMETERS = SettingsTable(NODE_NAME, [
 class PerceptionNode(Node):
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        conv.require_interfaces()
+        interfaces_conv.require_interfaces()
         values = declare_table(self, PARAMETERS)
         self.task = load_task(values["task"])
         self.tag_size = values["tag_size"]
@@ -157,7 +158,7 @@ class PerceptionNode(Node):
         self._default_root: str | None = None  # the Panda's root link, read once the timeout passed
         self.description = DescriptionWatcher(self, float(timeout), on_description=self._on_description)
 
-        self.pub_context = self.create_publisher(conv.Context, "drgmm/context", 10)
+        self.pub_context = self.create_publisher(context_conv.Context, "drgmm/context", 10)
         self.pub_dets = self.create_publisher(PoseArray, "~/detections", 10)
         self.pub_markers = self.create_publisher(MarkerArray, "~/markers", 10)
         self.status = StatusPublisher(self)
@@ -254,7 +255,7 @@ class PerceptionNode(Node):
         return (self._default_root or None), ("panda_default" if self._default_root else "")
 
     def _on_choice(self, name: str, msg: String) -> None:
-        value = conv.string_from_msg(msg).strip()
+        value = std_conv.string_from_msg(msg).strip()
         if value == self.get_parameter(name).value:
             return
         result = self.set_parameters([Parameter(name, value=value)])[0]
@@ -300,7 +301,7 @@ class PerceptionNode(Node):
             key = (msg.width, msg.height, msg.distortion_model, tuple(msg.k), tuple(msg.d), tuple(msg.p))
             if key == self._camera_info_key:
                 return
-            cam = conv.camera_from_msg(msg, np.eye(4), rectified=self.rectified)
+            cam = vision_conv.camera_from_msg(msg, np.eye(4), rectified=self.rectified)
         except Exception as exc:
             self.counts["bad_messages"] += 1
             self._last_problem = ("error", f"camera_info ignored: {exc}")
@@ -319,7 +320,7 @@ class PerceptionNode(Node):
                 self._problem("no_camera_info", "error", "image skipped: no camera_info received yet on "
                               f"{self.info_topic}")
                 return
-            img = conv.image_from_msg(msg)
+            img = vision_conv.image_from_msg(msg)
             if (img.shape[1], img.shape[0]) != (self.camera.width, self.camera.height):
                 raise DrgmmInputError(f"image is {img.shape[1]}x{img.shape[0]} but camera_info says "
                                       f"{self.camera.width}x{self.camera.height}")
@@ -351,7 +352,7 @@ class PerceptionNode(Node):
                 return self.tf.lookup(base, frame, msg.header.stamp), "tf", ""
             except frames.TransformError as exc:
                 why = (f"no transform from {frame!r} (the image's frame) to {base!r} at "
-                       f"{conv.time_from_msg(msg.header.stamp):.3f} s in TF: {exc}")
+                       f"{time_conv.time_from_msg(msg.header.stamp):.3f} s in TF: {exc}")
         else:
             why = "the image has no header.frame_id to look its camera pose up in TF"
         if self.T_table_cam is not None:
@@ -375,11 +376,11 @@ class PerceptionNode(Node):
         seen = [t for t in self.task.payloads if t in dets]
         stamp = msg.header.stamp
         if self.publish_tag_frames and msg.header.frame_id:
-            self.tf_out.send([conv.transform_to_msg(dets[t].T_cam_tag, msg.header.frame_id,
-                                                    self.tag_frame_prefix + t, stamp) for t in seen])
+            self.tf_out.send([geometry_conv.transform_to_msg(dets[t].T_cam_tag, msg.header.frame_id,
+                                                             self.tag_frame_prefix + t, stamp) for t in seen])
         out_frame = msg.header.frame_id if T_base_cam is None else self.base_frame
-        self.pub_dets.publish(conv.poses_to_msg([dets[t].T_table_tag for t in seen], out_frame, stamp))
-        self.pub_markers.publish(conv.tag_markers_to_msg(
+        self.pub_dets.publish(geometry_conv.poses_to_msg([dets[t].T_table_tag for t in seen], out_frame, stamp))
+        self.pub_markers.publish(vision_conv.tag_markers_to_msg(
             [(t, dets[t].T_table_tag, self.detector.size_of(t)) for t in seen], out_frame, stamp))
         poses = {t: dets[t].T_table_tag for t in seen}
         self._missing = self.task.missing_tags(poses)
@@ -397,7 +398,7 @@ class PerceptionNode(Node):
         names, ctx = self.task.context(poses, self.choice_values())
         if not np.all(np.isfinite(ctx)):  # pragma: no cover - finite poses give finite quantities
             return
-        self.pub_context.publish(conv.context_to_msg(ctx, names, stamp, self.base_frame))
+        self.pub_context.publish(context_conv.context_to_msg(ctx, names, stamp, self.base_frame))
         self.counts["contexts"] += 1
         self._last_problem = None
 

@@ -40,7 +40,9 @@ from drgmm_core.robot.urdf import urdf_summary
 from drgmm_core.robot.policy import MODES, Action, NoAction, Policy, PolicySettings
 from drgmm_core.robot.joint_trajectory import JointTolerance, TrajectoryGoal
 
-from . import conversions as conv
+from .conversions import (act as act_conv, context as context_conv, geometry as geometry_conv,
+                          interfaces as interfaces_conv, learning as learning_conv, time as time_conv,
+                          trajectory as trajectory_conv)
 from .controller_client import FEEDBACK_PERIOD, POLL_PERIOD, ControllerClient, wait_for_future
 from .model_reloader import ModelReloader
 from .node_utils import (StatusPublisher, ThrottledLog, build_robot_from, declare, declare_robot_params,
@@ -109,8 +111,8 @@ class PolicyNode(LifecycleNode):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        conv.require_interfaces()
-        if conv.FollowJointTrajectory is None:
+        interfaces_conv.require_interfaces()
+        if trajectory_conv.FollowJointTrajectory is None:
             raise ImportError("control_msgs is not available: run `make venv` (or source a ROS 2 Jazzy install)")
         self._declare_parameters()
         self.status = StatusPublisher(self, depth=self.depth)
@@ -367,7 +369,7 @@ class PolicyNode(LifecycleNode):
     def _create_entities(self) -> None:
         reliable = reliable_qos(self.depth)
         self.traj_pub = self.create_lifecycle_publisher(JointTrajectory, self.trajectory_topic, reliable)
-        self.rollout_pub = self.create_lifecycle_publisher(conv.Rollout, "drgmm/rollout", reliable)
+        self.rollout_pub = self.create_lifecycle_publisher(learning_conv.Rollout, "drgmm/rollout", reliable)
         self.plan_pub = self.create_lifecycle_publisher(JointTrajectory, "~/planned_trajectory", reliable)
         self.path_pub = self.create_lifecycle_publisher(PathMsg, "~/planned_path", reliable)
         self.controller = (ControllerClient(self, self.controller_action, self._steady)
@@ -375,16 +377,17 @@ class PolicyNode(LifecycleNode):
         self._entities = [
             ("publisher", self.traj_pub), ("publisher", self.rollout_pub), ("publisher", self.plan_pub),
             ("publisher", self.path_pub),
-            ("subscription", self.create_subscription(conv.Context, "drgmm/context", self._on_context, reliable)),
+            ("subscription", self.create_subscription(context_conv.Context, "drgmm/context", self._on_context,
+                                                      reliable)),
             ("subscription", self.create_subscription(JointStateMsg, "joint_states", self._on_joint_state,
                                                       sensor_qos())),
-            ("subscription", self.create_subscription(conv.ModelUpdate, "drgmm/model", self.reloader.on_model,
+            ("subscription", self.create_subscription(learning_conv.ModelUpdate, "drgmm/model", self.reloader.on_model,
                                                       reliable)),
-            ("subscription", self.create_subscription(conv.ModelUpdate, "drgmm/model", self.reloader.on_model,
+            ("subscription", self.create_subscription(learning_conv.ModelUpdate, "drgmm/model", self.reloader.on_model,
                                                       latched_qos())),
             ("service", self.create_service(Trigger, "~/reload_model", self.reloader.on_reload,
                                             callback_group=MutuallyExclusiveCallbackGroup())),
-            ("action", ActionServer(self, conv.Act, "~/act", self._execute_goal, goal_callback=self._on_goal,
+            ("action", ActionServer(self, act_conv.Act, "~/act", self._execute_goal, goal_callback=self._on_goal,
                                     cancel_callback=self._on_cancel)),
         ]
         if self.controller is not None:
@@ -402,7 +405,7 @@ class PolicyNode(LifecycleNode):
 
     # ------------------------------------------------------------------ inputs
     def _on_context(self, msg) -> None:
-        ctx = conv.context_from_msg(msg, check=False)  # the policy checks it, with a reason code
+        ctx = context_conv.context_from_msg(msg, check=False)  # the policy checks it, with a reason code
         self.latest = (ctx, self._now())
         if self.active and self.act_on_context != "off" and self.policy is not None:
             token = f"context message {uuid.uuid4().hex[:8]}"
@@ -411,7 +414,7 @@ class PolicyNode(LifecycleNode):
 
     def _on_joint_state(self, msg) -> None:
         try:
-            self.joints.update(conv.joint_state_from_msg(msg), self._now())
+            self.joints.update(trajectory_conv.joint_state_from_msg(msg), self._now())
         except DrgmmInputError as exc:
             self.joints.refuse(str(exc))
             self._log("joint_state", "warn", f"joint state refused: {exc}")
@@ -432,19 +435,19 @@ class PolicyNode(LifecycleNode):
 
     async def _execute_goal(self, handle):
         token = bytes(handle.goal_id.uuid).hex()
-        result, traj_msg = await self._serve(conv.act_goal_from_msg(handle.request), token, handle)
+        result, traj_msg = await self._serve(act_conv.act_goal_from_msg(handle.request), token, handle)
         if result.acted:
             handle.succeed()
-        elif result.reason == conv.Act.Result.REASON_CANCELED and handle.is_cancel_requested:
+        elif result.reason == act_conv.Act.Result.REASON_CANCELED and handle.is_cancel_requested:
             handle.canceled()
         else:
             handle.abort()
-        return conv.act_result_to_msg(result, trajectory_msg=traj_msg)
+        return act_conv.act_result_to_msg(result, trajectory_msg=traj_msg)
 
     @staticmethod
     def _feedback(handle, stage: str, fraction: float = 0.0) -> None:
         if handle is not None:
-            handle.publish_feedback(conv.act_feedback_to_msg(ActFeedback(stage, fraction)))
+            handle.publish_feedback(act_conv.act_feedback_to_msg(ActFeedback(stage, fraction)))
 
     # ------------------------------------------------------------------ requests
     async def _serve(self, goal: ActGoal, token: Any, handle) -> tuple[ActResult, JointTrajectory | None]:
@@ -461,7 +464,7 @@ class PolicyNode(LifecycleNode):
             if isinstance(planned, NoAction):
                 result = ActResult(False, planned.reason, planned.message)
             else:
-                traj_msg = conv.trajectory_goal_to_msg(self._trajectory_goal(planned))
+                traj_msg = trajectory_conv.trajectory_goal_to_msg(self._trajectory_goal(planned))
                 self._publish_plan(planned, traj_msg, stamp)
                 if not goal.execute:
                     result = ActResult(True, "", "planned, not executed", "", planned.component, planned)
@@ -471,7 +474,7 @@ class PolicyNode(LifecycleNode):
                     result = await self._execute(planned, policy, traj_msg, token, handle)
         except Exception as exc:  # never let a request take the node down
             self._log("exception", "error", f"request {index} failed: {error_line(exc)}")
-            result = ActResult(False, conv.Act.Result.REASON_INTERNAL_ERROR, error_line(exc))
+            result = ActResult(False, act_conv.Act.Result.REASON_INTERNAL_ERROR, error_line(exc))
         finally:
             self.gate.leave(token, self._motion_until.pop(token, None))
         self._report(index, goal, result, planned, policy, t0)
@@ -488,7 +491,7 @@ class PolicyNode(LifecycleNode):
         stamp, 0 when none); an executing request holds the gate from here on."""
         now = self._now()
         if goal.mode not in GOAL_MODES:
-            return NoAction(index, conv.Act.Result.REASON_BAD_GOAL,
+            return NoAction(index, act_conv.Act.Result.REASON_BAD_GOAL,
                             f"mode {goal.mode!r} is not one of {list(GOAL_MODES)}"), 0.0
         busy = self.gate.enter(token, index, now)
         if busy is not None:
@@ -504,7 +507,7 @@ class PolicyNode(LifecycleNode):
                                    after=self.motion_end)
         if isinstance(current, NoAction):
             return current, ctx.stamp
-        self._feedback(handle, conv.Act.Feedback.STAGE_PLANNING)
+        self._feedback(handle, act_conv.Act.Feedback.STAGE_PLANNING)
         values, names = in_model_order(ctx, policy.context_names)
         settings = self.settings if goal.mode in ("", self.settings.mode) else self.settings.replace(mode=goal.mode)
         policy.settings = settings  # this request's mode; the executor runs one request's planning at a time
@@ -534,8 +537,8 @@ class PolicyNode(LifecycleNode):
         rid = str(uuid.uuid4())
         rollout = Rollout(rid, a.context, a.latent, a.component, a.model_version, tuple(policy.context_names),
                           a.responsibilities, motion_times=a.times[a.motion_start:])
-        self.rollout_pub.publish(conv.rollout_to_msg(rollout, stamp=self.get_clock().now().to_msg(),
-                                                     trajectory_msg=traj_msg))
+        self.rollout_pub.publish(learning_conv.rollout_to_msg(rollout, stamp=self.get_clock().now().to_msg(),
+                                                              trajectory_msg=traj_msg))
         self.published += 1
         return rid
 
@@ -547,8 +550,8 @@ class PolicyNode(LifecycleNode):
         if self._fk is None or self._fk[0] is not robot:
             self._fk = (robot, BatchForwardKinematics(robot), base_frame(robot))
         _, tool = self._fk[1](a.positions)
-        when = conv.time_to_msg(stamp) if stamp > 0 else self.get_clock().now().to_msg()
-        self.path_pub.publish(conv.tool_path_to_msg(tool, self._fk[2], when))
+        when = time_conv.time_to_msg(stamp) if stamp > 0 else self.get_clock().now().to_msg()
+        self.path_pub.publish(geometry_conv.tool_path_to_msg(tool, self._fk[2], when))
 
     # ------------------------------------------------------------------ executing on the trajectory topic
     async def _execute_topic(self, a: Action, policy: Policy, traj_msg: JointTrajectory, token: Any,
@@ -577,7 +580,7 @@ class PolicyNode(LifecycleNode):
                              "requests are answered busy until then)", rid, a.component, a)
         if outcome == "failed":
             return ActResult(False, "controller_failed", f"published on {where}, but {why}", rid, a.component, a)
-        self._feedback(handle, conv.Act.Feedback.STAGE_EXECUTING, 1.0)
+        self._feedback(handle, act_conv.Act.Feedback.STAGE_EXECUTING, 1.0)
         return ActResult(True, "", f"published on {where}; {why}", rid, a.component, a)
 
     async def _motion_ended(self, a: Action, cancel: Future) -> tuple[str, str]:
@@ -610,12 +613,12 @@ class PolicyNode(LifecycleNode):
     def _progress(self, handle, a: Action):
         """Feedback ``executing`` with the motion's progress every FEEDBACK_PERIOD (None without a goal handle): the
         timer, to destroy when the motion ends."""
-        self._feedback(handle, conv.Act.Feedback.STAGE_EXECUTING)
+        self._feedback(handle, act_conv.Act.Feedback.STAGE_EXECUTING)
         if handle is None:
             return None
         started = time.monotonic()
         return self.create_timer(FEEDBACK_PERIOD, lambda: self._feedback(
-            handle, conv.Act.Feedback.STAGE_EXECUTING, progress(time.monotonic() - started, a.duration)),
+            handle, act_conv.Act.Feedback.STAGE_EXECUTING, progress(time.monotonic() - started, a.duration)),
             clock=self._steady)
 
     # ------------------------------------------------------------------ executing through the controller
@@ -628,7 +631,7 @@ class PolicyNode(LifecycleNode):
                 self._controller_goal(a), a.duration, cancel, wait=self.controller_wait,
                 timeout=self.controller_timeout, on_accepted=lambda: self._rollout(a, policy, traj_msg),
                 on_progress=None if handle is None else
-                lambda fraction: self._feedback(handle, conv.Act.Feedback.STAGE_EXECUTING, fraction))
+                lambda fraction: self._feedback(handle, act_conv.Act.Feedback.STAGE_EXECUTING, fraction))
         finally:
             self._running = None
             self.motion_end = self._now()

@@ -24,7 +24,8 @@ from drgmm_core.robot import teaching
 from drgmm_core.robot.acting import JointStates, NoAction, age, pick_context
 from drgmm_core.settings import Setting, SettingsTable
 
-from . import conversions as conv
+from .conversions import (context as context_conv, geometry as geometry_conv, interfaces as interfaces_conv,
+                          trajectory as trajectory_conv)
 from .node_utils import (StatusPublisher, ThrottledLog, build_robot_from, declare_robot_params, declare_table,
                          latched_qos, reliable_qos, robot_status, run, sensor_qos, table_changes)
 from .robot_description import DescriptionWatcher
@@ -63,7 +64,7 @@ class TeachNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        conv.require_interfaces()
+        interfaces_conv.require_interfaces()
         self._declare_parameters()
         declare_robot_params(self)
         self.robot = None  # built when the URDF's source is known (_use_robot)
@@ -88,7 +89,7 @@ class TeachNode(Node):
 
         reliable = reliable_qos(self.depth)
         self.create_subscription(JointStateMsg, "joint_states", self._on_joint_state, sensor_qos())
-        self.create_subscription(conv.Context, "drgmm/context", self._on_context, reliable)
+        self.create_subscription(context_conv.Context, "drgmm/context", self._on_context, reliable)
         self.path_pub = self.create_publisher(PathMsg, "~/demonstration", latched_qos(1))
         self.create_service(Trigger, "~/start", self._guarded(self._start))
         self.create_service(Trigger, "~/stop", self._guarded(self._stop))
@@ -179,8 +180,8 @@ class TeachNode(Node):
         now = self._now()
         try:
             # the positions only: teaching does not use the velocities (a driver's NaN velocities must not refuse)
-            state = conv.joint_state_from_msg(JointStateMsg(header=msg.header, name=list(msg.name),
-                                                            position=list(msg.position)))
+            state = trajectory_conv.joint_state_from_msg(JointStateMsg(header=msg.header, name=list(msg.name),
+                                                                       position=list(msg.position)))
         except DrgmmInputError as exc:
             self._bad_joint_state(str(exc))
             return
@@ -214,7 +215,7 @@ class TeachNode(Node):
 
     def _on_context(self, msg) -> None:
         try:
-            ctx = conv.context_from_msg(msg)  # non-empty, finite, one name per value
+            ctx = context_conv.context_from_msg(msg)  # non-empty, finite, one name per value
         except Exception as exc:
             self.bad_contexts += 1
             self._log("context", "warn", f"context refused: {error_line(exc)}")
@@ -334,7 +335,7 @@ class TeachNode(Node):
         recorded stamps themselves when the samples are kept)."""
         try:
             frame = self.base_frame or self.robot_values.get("robot_root", "")
-            self.path_pub.publish(conv.pose_path_to_msg(demo.poses, start + demo.times, frame))
+            self.path_pub.publish(geometry_conv.pose_path_to_msg(demo.poses, start + demo.times, frame))
         except Exception as exc:  # pragma: no cover - a path that cannot be drawn must not lose the demonstration
             self.get_logger().error(f"~/demonstration not published: {error_line(exc)}")
 

@@ -169,11 +169,14 @@ class Teacher:
         from std_msgs.msg import Empty, String
         from std_srvs.srv import Trigger
 
-        from . import conversions as conv
+        from .conversions import (context as context_conv, diagnostics as diagnostics_conv, std as std_conv,
+                                  time as time_conv)
         from .node_utils import STATUS_TOPIC, reliable_qos
         from .robot_description import publish_description
 
-        self.rclpy, self.conv, self.procs, self.log_dir = rclpy, conv, procs, log_dir
+        self.rclpy, self.procs, self.log_dir = rclpy, procs, log_dir
+        self.context_conv, self.diagnostics_conv = context_conv, diagnostics_conv
+        self.std_conv, self.time_conv = std_conv, time_conv
         self.JointState, self.Trigger = JointState, Trigger
         rclpy.init()
         self.node = n = rclpy.create_node("drgmm_teacher")
@@ -181,11 +184,11 @@ class Teacher:
         self.stream_wall = 0.0
         self.truth: np.ndarray | None = None
         self.n_stream = self.n_stream_at_scene = self.scene = 0
-        n.create_subscription(conv.Context, "drgmm/context", self._on_stream, 10)
-        n.create_subscription(conv.Context, "sim/context_truth", self._on_truth, 10)
+        n.create_subscription(context_conv.Context, "drgmm/context", self._on_stream, 10)
+        n.create_subscription(context_conv.Context, "sim/context_truth", self._on_truth, 10)
         self.js_pub = n.create_publisher(JointState, "joint_states", 50)
         self.next_pub = n.create_publisher(Empty, "sim/next_episode", 10)
-        self.arrange_pub = n.create_publisher(conv.Context, "sim/arrange", 10)
+        self.arrange_pub = n.create_publisher(context_conv.Context, "sim/arrange", 10)
         self.food_pub = n.create_publisher(String, "drgmm/food", reliable_qos(10))
         self.clients = {s: n.create_client(Trigger, f"{TEACH_NODE}/{s}") for s in ("start", "stop", "save")}
         from rcl_interfaces.srv import SetParameters
@@ -202,7 +205,7 @@ class Teacher:
     # ------------------------------------------------------------------ inputs
     def _on_stream(self, msg) -> None:
         try:
-            self.stream = self.conv.context_from_msg(msg)
+            self.stream = self.context_conv.context_from_msg(msg)
         except DrgmmInputError:
             return
         self.stream_wall = time.monotonic()
@@ -216,13 +219,13 @@ class Teacher:
         return time.monotonic() - self.stream_wall
 
     def _on_status(self, msg) -> None:
-        for name, level, text, values in self.conv.statuses_from_msg(msg):
+        for name, level, text, values in self.diagnostics_conv.statuses_from_msg(msg):
             if name == TEACH_NODE and "robot_source" in values:
                 self.teach_robot = values
 
     def _on_truth(self, msg) -> None:
         try:
-            new = self.conv.context_from_msg(msg).values
+            new = self.context_conv.context_from_msg(msg).values
         except DrgmmInputError:
             return
         if self.truth is None or np.max(np.abs(new[:6] - self.truth[:6])) > 1e-9:
@@ -275,7 +278,7 @@ class Teacher:
         for k, q in enumerate(positions):
             self.stamp += 1.0 / RATE
             msg = self.JointState(name=names, position=[float(v) for v in q])
-            msg.header.stamp = self.conv.time_to_msg(self.stamp)
+            msg.header.stamp = self.time_conv.time_to_msg(self.stamp)
             self.js_pub.publish(msg)
             self.q = np.asarray(q, float)
             if k % spin_every == 0:
@@ -326,7 +329,7 @@ def teach_one(teacher: Teacher, index: int, food: str, robot, rng: np.random.Gen
 
     names = list(robot.joint_names)
     code = FOOD_CODES[food]
-    teacher.food_pub.publish(teacher.conv.string_to_msg(food))
+    teacher.food_pub.publish(teacher.std_conv.string_to_msg(food))
     teacher.set_label(code)
     n0 = max(teacher.n_stream, teacher.n_stream_at_scene)
     teacher.spin_until(lambda: teacher.n_stream >= n0 + 3 and abs(teacher.stream.values[6] - code) < 1e-9
@@ -394,7 +397,7 @@ def run_teach_sim(n_demos: int = 40, out: Path = Path("build/teach/demos.npz"), 
                 taught = [scene_from_context(np.asarray(r["truth"]))[0] for r in rows if r["ok"]]
                 layout = next_layout(taught, layout_rng)
                 scene = teacher.scene
-                teacher.arrange_pub.publish(teacher.conv.context_to_msg(layout.context(1), CONTEXT_NAMES))
+                teacher.arrange_pub.publish(teacher.context_conv.context_to_msg(layout.context(1), CONTEXT_NAMES))
                 teacher.spin_until(lambda: teacher.scene > scene, timeout, "the arranged scene")
         saved = teacher.call("save")
     finally:

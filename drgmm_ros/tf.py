@@ -29,7 +29,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from drgmm_core.errors import DrgmmInputError
 from drgmm_core.robot import frames
 
-from . import conversions as conv
+from .conversions import geometry as geometry_conv, time as time_conv
 from .node_utils import ThrottledLog
 
 TF_TOPIC = "/tf"
@@ -67,7 +67,7 @@ def tf2_ros_available() -> bool:
 
 def matrix_of(msg: TransformStamped) -> np.ndarray:
     """The 4 x 4 pose a ``TransformStamped`` gives (of its child in its parent)."""
-    _parent, _child, _stamp, t, q = conv.transform_from_msg(msg)
+    _parent, _child, _stamp, t, q = geometry_conv.transform_from_msg(msg)
     return frames.matrix_from_tq(t, q / np.linalg.norm(q))
 
 
@@ -103,17 +103,18 @@ class TfBuffer:
             self._buffer = tf2_ros.Buffer(cache_time=Duration(seconds=float(cache_time)), node=node)
             self._listener = tf2_ros.TransformListener(self._buffer, node)
             return
-        if conv.TFMessage is None:
-            raise ImportError(conv.TF2_MSGS_MISSING)
+        if geometry_conv.TFMessage is None:
+            raise ImportError(geometry_conv.TF2_MSGS_MISSING)
         self.tree = frames.TransformTree(cache_time)
-        self._subs = [node.create_subscription(conv.TFMessage, TF_TOPIC, lambda m: self._on_tf(m, False), tf_qos()),
-                      node.create_subscription(conv.TFMessage, TF_STATIC_TOPIC, lambda m: self._on_tf(m, True),
+        self._subs = [node.create_subscription(geometry_conv.TFMessage, TF_TOPIC, lambda m: self._on_tf(m, False),
+                                               tf_qos()),
+                      node.create_subscription(geometry_conv.TFMessage, TF_STATIC_TOPIC, lambda m: self._on_tf(m, True),
                                                static_listener_qos())]
 
     def _on_tf(self, msg, static: bool) -> None:
-        for t in conv.tf_message_from_msg(msg):
+        for t in geometry_conv.tf_message_from_msg(msg):
             try:
-                parent, child, stamp, trans, quat = conv.transform_from_msg(t)
+                parent, child, stamp, trans, quat = geometry_conv.transform_from_msg(t)
                 if not self.tree.set_transform(parent, child, trans, quat, stamp, static=static):
                     self._log(f"old:{child}", "warn", f"TF_OLD_DATA or TF_REPEATED_DATA: ignoring data for frame "
                               f"{child} (parent {parent}) at {stamp * 1e-9:.6f} s: older than the cache or a stamp "
@@ -130,7 +131,7 @@ class TfBuffer:
             Why not (an unknown or empty frame, two trees, a time the buffer does not cover), in one line.
         """
         if self.backend == "drgmm":
-            return self.tree.lookup(target, source, 0 if stamp is None else conv.stamp_to_ns(stamp))
+            return self.tree.lookup(target, source, 0 if stamp is None else time_conv.stamp_to_ns(stamp))
         from rclpy.time import Time as RclpyTime
 
         when = RclpyTime() if stamp is None else RclpyTime.from_msg(stamp)
@@ -158,25 +159,25 @@ class StaticBroadcaster:
     per child frame (a late subscriber gets the whole set)."""
 
     def __init__(self, node: Node) -> None:
-        if conv.TFMessage is None:
-            raise ImportError(conv.TF2_MSGS_MISSING)
-        self.pub = node.create_publisher(conv.TFMessage, TF_STATIC_TOPIC, static_broadcaster_qos())
+        if geometry_conv.TFMessage is None:
+            raise ImportError(geometry_conv.TF2_MSGS_MISSING)
+        self.pub = node.create_publisher(geometry_conv.TFMessage, TF_STATIC_TOPIC, static_broadcaster_qos())
         self._by_child: dict[str, TransformStamped] = {}
 
     def send(self, transforms: Sequence[TransformStamped]) -> None:
         for t in transforms:
             self._by_child[t.child_frame_id] = t
-        self.pub.publish(conv.tf_message_to_msg(list(self._by_child.values())))
+        self.pub.publish(geometry_conv.tf_message_to_msg(list(self._by_child.values())))
 
 
 class Broadcaster:
     """Publishes transforms on ``/tf`` (one message per :meth:`send`)."""
 
     def __init__(self, node: Node) -> None:
-        if conv.TFMessage is None:
-            raise ImportError(conv.TF2_MSGS_MISSING)
-        self.pub = node.create_publisher(conv.TFMessage, TF_TOPIC, tf_qos())
+        if geometry_conv.TFMessage is None:
+            raise ImportError(geometry_conv.TF2_MSGS_MISSING)
+        self.pub = node.create_publisher(geometry_conv.TFMessage, TF_TOPIC, tf_qos())
 
     def send(self, transforms: Sequence[TransformStamped]) -> None:
         if transforms:
-            self.pub.publish(conv.tf_message_to_msg(list(transforms)))
+            self.pub.publish(geometry_conv.tf_message_to_msg(list(transforms)))

@@ -239,7 +239,7 @@ def subscribe_statuses(node, into: list, name: str | None = None, depth: int = 1
     publisher keeps its last 10). Returns the subscription."""
     from diagnostic_msgs.msg import DiagnosticArray
 
-    from drgmm_ros.conversions import statuses_from_msg
+    from drgmm_ros.conversions.diagnostics import statuses_from_msg
     from drgmm_ros.node_utils import STATUS_TOPIC
 
     def on_msg(msg) -> None:

@@ -1,6 +1,6 @@
 """The task context s of a request, as a robot observes it: the values, their names, when and in which frame.
 
-:class:`Context` is what ``drgmm_interfaces/msg/Context`` carries (``drgmm_ros.conversions.context_to_msg`` /
+:class:`Context` is what ``drgmm_interfaces/msg/Context`` carries (``drgmm_ros.conversions.context.context_to_msg`` /
 ``context_from_msg``): ``values`` (n,), ``names`` (empty = the model's own order), ``stamp`` (seconds on the
 observer's clock, e.g. the camera image the context was measured in; 0 = not stamped) and ``frame_id`` (the frame
 positions are expressed in, the robot's base frame). :meth:`Context.checked` is the one validation of a context

@@ -1,9 +1,9 @@
 """A joint trajectory: what the policy sends to the arm and the executor runs (ROS-free).
 
-The nodes convert it to and from ``trajectory_msgs/JointTrajectory`` (:mod:`drgmm_ros.conversions`); the policy's
-:class:`drgmm_core.robot.policy.Action` carries the same four fields, so it converts the same way. :class:`JointState`
-is where the arm is (``sensor_msgs/JointState``): what the policy starts a trajectory from and the simulated arm
-publishes.
+The nodes convert it to and from ``trajectory_msgs/JointTrajectory`` (:mod:`drgmm_ros.conversions.trajectory`); the
+policy's :class:`drgmm_core.robot.policy.Action` carries the same four fields, so it converts the same way.
+:class:`JointState` is where the arm is (``sensor_msgs/JointState``): what the policy starts a trajectory from and the
+simulated arm publishes.
 """
 
 from __future__ import annotations
@@ -106,7 +106,7 @@ class JointState:
     -----
     Not validated here: :meth:`drgmm_core.robot.policy.Policy.act` answers a state that lacks a joint of the robot,
     has the wrong lengths or values that are not finite with the no-action reason ``no_joint_state``;
-    ``drgmm_ros.conversions.joint_state_from_msg`` checks a message's lengths and values.
+    ``drgmm_ros.conversions.trajectory.joint_state_from_msg`` checks a message's lengths and values.
     """
 
     names: Sequence[str]

@@ -52,7 +52,7 @@ def _act_interface() -> Any:
     try:
         from drgmm_interfaces.action import Act
     except ImportError:
-        from ..conversions import INTERFACES_MISSING
+        from ..conversions.interfaces import INTERFACES_MISSING
 
         raise CliError(INTERFACES_MISSING) from None
     return Act
@@ -75,7 +75,7 @@ def cmd_act(a: argparse.Namespace) -> int:
         from drgmm_core.robot.acting import ActGoal
         from drgmm_core.robot.context import Context
 
-        from .. import conversions as conv
+        from ..conversions import act as act_conv
         from .. import goal_ids
 
         name = ros.resolve(f"{a.node.strip().rstrip('/') or DEFAULT_POLICY_NODE}/act")
@@ -84,12 +84,12 @@ def cmd_act(a: argparse.Namespace) -> int:
         ros.wait_for(client.server_is_ready, a.wait, f"no Act server at {name} (is the policy node running and "
                      "active?)")
         now = ros.node.get_clock().now().nanoseconds * 1e-9 if values else 0.0  # given now, on the command line
-        goal = conv.act_goal_to_msg(ActGoal(Context(values, tuple(names), now), a.mode, not a.dry_run))
+        goal = act_conv.act_goal_to_msg(ActGoal(Context(values, tuple(names), now), a.mode, not a.dry_run))
         feedback: list[tuple[str, float]] = []
 
         def on_feedback(msg: Any) -> None:
             try:
-                fb = conv.act_feedback_from_msg(msg.feedback)
+                fb = act_conv.act_feedback_from_msg(msg.feedback)
             except DrgmmError as exc:  # a server that is not ours: say it, keep waiting for the result
                 print(f"drgmm: warning: {exc}", file=sys.stderr, flush=True)
                 return
@@ -117,7 +117,7 @@ def cmd_act(a: argparse.Namespace) -> int:
         if not a.json:
             print(f"goal accepted by {name}" + (" (plan only)" if a.dry_run else ""), flush=True)
         wrapped = _act_result(ros, handle, a.timeout, name)
-        result = conv.act_result_from_msg(wrapped.result)
+        result = act_conv.act_result_from_msg(wrapped.result)
         _print_act(result, _GOAL_STATUS.get(wrapped.status, str(wrapped.status)), feedback, a.json)
         return ACTED if result.acted else NO_ACTION
 

@@ -64,11 +64,11 @@ def cmd_context_pub(a: argparse.Namespace) -> int:
     if a.plan and not a.once:
         raise CliError("--plan goes with --once (one context, one answer)")
     with Ros(a.ros_args, "context_pub", a.namespace) as ros:
-        from .. import conversions as conv
+        from ..conversions import context as context_conv, interfaces as interfaces_conv, time as time_conv
 
-        conv.require_interfaces()
+        interfaces_conv.require_interfaces()
         topic = ros.resolve(a.topic)
-        pub = ros.node.create_publisher(conv.Context, topic, 10)
+        pub = ros.node.create_publisher(context_conv.Context, topic, 10)
         answers = _PlanListener(ros, a.node) if a.plan else None
         if a.once or a.times:
             ros.wait_for(lambda: pub.get_subscription_count() > 0, a.wait, f"no subscriber on {topic}")
@@ -82,14 +82,14 @@ def cmd_context_pub(a: argparse.Namespace) -> int:
             if ros.stopped:
                 break
             stamp = ros.node.get_clock().now().to_msg()
-            pub.publish(conv.context_to_msg(values, names, stamp, a.frame_id))
+            pub.publish(context_conv.context_to_msg(values, names, stamp, a.frame_id))
             n += 1
             print(f"published on {topic}: {fmt_values(values, names)}" if a.once else
                   f"publishing #{n} on {topic}: {fmt_values(values, names)}", flush=True)
         wait_acked([pub], a.wait if a.once else 2.0)
         if answers is None or stamp is None:
             return ACTED
-        return answers.report(conv.time_from_msg(stamp), a.wait)
+        return answers.report(time_conv.time_from_msg(stamp), a.wait)
 
 
 class _PlanListener:
@@ -100,7 +100,7 @@ class _PlanListener:
         from diagnostic_msgs.msg import DiagnosticArray
         from nav_msgs.msg import Path as PathMsg
 
-        from .. import conversions as conv
+        from ..conversions import diagnostics as diagnostics_conv
         from ..node_utils import STATUS_TOPIC, reliable_qos
 
         self.ros = ros
@@ -109,7 +109,8 @@ class _PlanListener:
         self.paths: list = []
         self.subs = [
             ros.node.create_subscription(DiagnosticArray, STATUS_TOPIC, lambda m: self.statuses.extend(
-                {**v, "message": text} for name, _, text, v in conv.statuses_from_msg(m) if name == self.node),
+                {**v, "message": text} for name, _, text, v in diagnostics_conv.statuses_from_msg(m)
+                if name == self.node),
                 reliable_qos(100)),
             ros.node.create_subscription(PathMsg, f"{self.node}/planned_path", self.paths.append, reliable_qos(100))]
 
@@ -121,7 +122,7 @@ class _PlanListener:
     def report(self, stamp: float, wait: float) -> int:
         """Wait up to ``wait`` s for the answer to the context stamped ``stamp`` (s); print it. Returns ACTED or
         NO_ACTION; a CliError when none came."""
-        from .. import conversions as conv
+        from ..conversions import time as time_conv
 
         def answer() -> dict | None:
             return next((v for v in self.statuses if v.get("event") in ("action", "no_action")
@@ -134,10 +135,10 @@ class _PlanListener:
             print(f"{self.node}: {v['message']}", flush=True)
             return NO_ACTION
         executed = v.get("executed") == "True"
-        path = next((m for m in self.paths if abs(conv.time_from_msg(m.header.stamp) - stamp) < 1e-6), None)
+        path = next((m for m in self.paths if abs(time_conv.time_from_msg(m.header.stamp) - stamp) < 1e-6), None)
         if path is None:  # published before the status: it may still be in this tool's queue
             self.ros.sleep_until(time.monotonic() + 0.5, spin=True)
-            path = next((m for m in self.paths if abs(conv.time_from_msg(m.header.stamp) - stamp) < 1e-6), None)
+            path = next((m for m in self.paths if abs(time_conv.time_from_msg(m.header.stamp) - stamp) < 1e-6), None)
         end = ""
         if path is not None and path.poses:
             q = path.poses[-1].pose.position
@@ -155,9 +156,9 @@ def cmd_context_echo(a: argparse.Namespace) -> None:
     if a.timeout is not None and not a.timeout > 0:
         raise CliError("--timeout must be > 0")
     with Ros(a.ros_args, "context_echo", a.namespace) as ros:
-        from .. import conversions as conv
+        from ..conversions import context as context_conv, interfaces as interfaces_conv
 
-        conv.require_interfaces()
+        interfaces_conv.require_interfaces()
         topic = ros.resolve(a.topic)
         got = [0]
 
@@ -165,7 +166,7 @@ def cmd_context_echo(a: argparse.Namespace) -> None:
             if a.count is not None and got[0] >= a.count:
                 return
             got[0] += 1
-            c = conv.context_from_msg(msg, check=False)  # print what came, NaN and all
+            c = context_conv.context_from_msg(msg, check=False)  # print what came, NaN and all
             values = [float(v) for v in c.values]
             if a.json:
                 print(json.dumps({"values": [v if math.isfinite(v) else None for v in values],
@@ -173,7 +174,7 @@ def cmd_context_echo(a: argparse.Namespace) -> None:
             else:
                 print(fmt_values(values, c.names), flush=True)
 
-        ros.node.create_subscription(conv.Context, topic, on_msg, sub_qos(ros.node, topic))
+        ros.node.create_subscription(context_conv.Context, topic, on_msg, sub_qos(ros.node, topic))
         end = None if a.timeout is None else time.monotonic() + a.timeout
         while not ros.stopped and (a.count is None or got[0] < a.count):
             if end is not None and time.monotonic() >= end:

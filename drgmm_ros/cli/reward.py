@@ -103,14 +103,14 @@ def cmd_reward(a: argparse.Namespace) -> int:
             from None
     from drgmm_core.robot.learner import Reward
 
-    from .. import conversions as conv
+    from ..conversions import learning as learning_conv
 
     with Ros(a.ros_args, "reward", a.namespace) as ros:
         name = ros.resolve(f"{a.node.strip().rstrip('/') or DEFAULT_LEARNER_NODE}/submit_reward")
         client = ros.node.create_client(SubmitReward, name)
         ros.wait_for(client.service_is_ready, a.wait, f"no SubmitReward service at {name} (is the learner node "
                      "running?)")
-        msg = conv.reward_to_msg(Reward(a.rollout_id.strip(), value, tuple(terms)))
+        msg = learning_conv.reward_to_msg(Reward(a.rollout_id.strip(), value, tuple(terms)))
         request = SubmitReward.Request(rollout_id=msg.rollout_id, reward=msg.reward, terms=msg.terms)
         future = client.call_async(request)
         ros.wait_for(future.done, a.wait, f"no answer from {name}")

@@ -128,7 +128,8 @@ def _read_teaching_bag(a: argparse.Namespace, robot, js_topic: str, ctx_topic: s
     from drgmm_core.robot.teaching import JointRecorder
 
     from ..bags import deserialize, iter_raw
-    from ..conversions import context_from_msg, joint_state_from_msg
+    from ..conversions.context import context_from_msg
+    from ..conversions.trajectory import joint_state_from_msg
 
     rec = JointRecorder(robot.joint_names)
     order: list[float] = []  # the bag's time of every recorded sample

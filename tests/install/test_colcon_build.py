@@ -168,9 +168,10 @@ def test_the_installed_perception_node_gives_a_context_from_a_frame(install, tmp
     """``ros2 run drgmm_ros perception_node`` with the installed params file (the camera pose from the
     T_table_cam fallback, base frame given: no TF, no robot here), given loopback DDS explicitly: a rendered frame
     of a QR-tagged scene comes back as the context of that scene, matched by the frame's stamp."""
+    from drgmm_core.sim.camera import SIM_CAMERA_FRAME
     from drgmm_core.tasks.feeding import random_scene
     from drgmm_core.tasks.feeding import tags as FT
-    from drgmm_ros import conversions as conv
+    from drgmm_ros.conversions import context as context_conv, time as time_conv, vision as vision_conv
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
     from sensor_msgs.msg import CameraInfo, Image
 
@@ -178,8 +179,9 @@ def test_the_installed_perception_node_gives_a_context_from_a_frame(install, tmp
     cam = FT.feeding_camera()
     rng = np.random.default_rng(18)
     scene = random_scene(rng)
-    image = conv.image_to_msg(FT.render_feeding_scene(cam, scene, rng), "mono8", conv.time_to_msg(418.25))
-    info = conv.camera_info_to_msg(cam)
+    image = vision_conv.image_to_msg(FT.render_feeding_scene(cam, scene, rng), "mono8", time_conv.time_to_msg(418.25),
+                                     SIM_CAMERA_FRAME)
+    info = vision_conv.camera_info_to_msg(cam, frame_id=SIM_CAMERA_FRAME)
     params = inst / "drgmm_bringup" / "share" / "drgmm_bringup" / "config" / "perception.yaml"
     T = ", ".join(repr(float(v)) for v in np.asarray(cam.T_table_cam, float).ravel())
     run_env = dict(rosutil.ros_env(), AMENT_PREFIX_PATH=str(VENV), PATH=env["PATH"])
@@ -194,8 +196,8 @@ def test_the_installed_perception_node_gives_a_context_from_a_frame(install, tmp
     try:
         reliable = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
                               history=HistoryPolicy.KEEP_LAST, depth=10)
-        ros.node.create_subscription(conv.Context, "/drgmm/context", lambda m: contexts.append(conv.context_from_msg(m)),
-                                     reliable)
+        ros.node.create_subscription(context_conv.Context, "/drgmm/context",
+                                     lambda m: contexts.append(context_conv.context_from_msg(m)), reliable)
         image_pub = ros.node.create_publisher(Image, "/camera/image_raw", qos_profile_sensor_data)
         info_pub = ros.node.create_publisher(CameraInfo, "/camera/camera_info", qos_profile_sensor_data)
         ros.until(lambda: proc.poll() is not None or (image_pub.get_subscription_count() > 0
@@ -203,7 +205,7 @@ def test_the_installed_perception_node_gives_a_context_from_a_frame(install, tmp
                                                       and ros.node.count_publishers("/drgmm/context") > 0),
                   "the installed perception_node's topics")
         assert proc.poll() is None, log.read_text()[-3000:]
-        stamp = conv.time_from_msg(image.header.stamp)
+        stamp = time_conv.time_from_msg(image.header.stamp)
 
         def arrived() -> bool:
             return any(c.stamp == stamp for c in contexts)

@@ -21,7 +21,7 @@ def test_camera_sim_node_publishes_the_distortion_and_look_it_renders(tmp_path):
 
     from drgmm_core.robot.vision import Camera
     from drgmm_core.sim import SceneLook
-    from drgmm_ros import conversions as conv
+    from drgmm_ros.conversions import vision as vision_conv
 
     D = [-0.1, 0.02, 5e-4, -5e-4, 0.0, 0.05, 0.01, 0.0]
     sim = rosutil.start_node("camera_sim_node", "--params-file", str(rosutil.CONFIG / "camera_sim.yaml"),
@@ -41,11 +41,11 @@ def test_camera_sim_node_publishes_the_distortion_and_look_it_renders(tmp_path):
         assert (info.width, info.height) == (640, 480)
         cam = Camera.looking_at(feeding_camera().T_table_cam[:3, 3], (0.6, 0.0, 0.1), 640, 480, 70.0, D,
                                 "rational_polynomial")
-        np.testing.assert_allclose(conv.camera_from_msg(info, cam.T_table_cam).K, cam.K)
+        np.testing.assert_allclose(vision_conv.camera_from_msg(info, cam.T_table_cam).K, cam.K)
         core = CameraSimulator(cam, seed=3, look=SceneLook(noise=0.0, generator="qrcode", quiet_zone=4,
                                                            plate="white", texture="cloth"))
         core.new_episode()
-        np.testing.assert_array_equal(conv.image_from_msg(images[-1]), core.frame())
+        np.testing.assert_array_equal(vision_conv.image_from_msg(images[-1]), core.frame())
         pinhole = CameraSimulator(cam.pinhole, seed=3, look=core.look)
         pinhole.new_episode()
         assert np.mean(np.abs(pinhole.frame().astype(float) - core.frame()) > 3) > 0.02  # the lens shows
@@ -61,7 +61,7 @@ def test_camera_sim_node_publishes_the_distortion_and_look_it_renders(tmp_path):
         assert result.results[0].successful
         core.set_look(jpeg_quality=55)
         expected = core.frame()
-        ros.until(lambda: np.array_equal(conv.image_from_msg(images[-1]), expected), "a JPEG-compressed frame")
+        ros.until(lambda: np.array_equal(vision_conv.image_from_msg(images[-1]), expected), "a JPEG-compressed frame")
         assert sim.poll() is None
     finally:
         ros.close()

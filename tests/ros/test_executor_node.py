@@ -35,7 +35,8 @@ from drgmm_core.sim.jtc.controller import SimulatedJointTrajectoryController
 from drgmm_core.sim.jtc.parameters import ControllerSettings
 from drgmm_core.sim.recording import RecordingArm
 from drgmm_core.tasks.feeding import FeedingExecutor
-from drgmm_ros import conversions as conv
+from drgmm_ros.conversions import (context as context_conv, learning as learning_conv, std as std_conv,
+                                   time as time_conv, trajectory as trajectory_conv)
 from feedingutil import feasible_joint_paths
 
 pytestmark = pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")
@@ -67,26 +68,26 @@ class Peer(Participant):
         super().__init__(name)
         n = self.node
         # like camera_sim_node: reliable, transient local (depth 20: the refusal test sends a quick burst)
-        self.truth_pub = n.create_publisher(conv.Context, f"{ns}/sim/context_truth", QoSProfile(
+        self.truth_pub = n.create_publisher(context_conv.Context, f"{ns}/sim/context_truth", QoSProfile(
             reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=20,
             durability=DurabilityPolicy.TRANSIENT_LOCAL))
-        self.rollout_pub = n.create_publisher(conv.Rollout, f"{ns}/drgmm/rollout", RELIABLE)
+        self.rollout_pub = n.create_publisher(learning_conv.Rollout, f"{ns}/drgmm/rollout", RELIABLE)
         self.traj_pub = n.create_publisher(JointTrajectory, f"{ns}/drgmm/joint_trajectory", 10)
         self.rewards: list[tuple[str, float]] = []
         self.status: list[tuple[str, str, str, dict]] = []
         self.episodes = 0
         self.subs = [
-            n.create_subscription(conv.Reward, f"{ns}/drgmm/reward",
-                                  lambda m: self.rewards.append(conv.reward_from_msg(m)[:2]), RELIABLE),
+            n.create_subscription(learning_conv.Reward, f"{ns}/drgmm/reward",
+                                  lambda m: self.rewards.append(learning_conv.reward_from_msg(m)[:2]), RELIABLE),
             n.create_subscription(Empty, f"{ns}/sim/next_episode", self._on_episode, 10),
             subscribe_statuses(n, self.status, f"{ns}/executor_sim_node"),
-            n.create_subscription(conv.JointStateMsg, f"{ns}/joint_states", self._on_joint_state, 10),
+            n.create_subscription(trajectory_conv.JointStateMsg, f"{ns}/joint_states", self._on_joint_state, 10),
         ]
         self.joint_states: list[JointState] = []
-        self.arm = ActionClient(n, conv.FollowJointTrajectory, f"{ns}{ACTION}")
+        self.arm = ActionClient(n, trajectory_conv.FollowJointTrajectory, f"{ns}{ACTION}")
 
     def _on_joint_state(self, msg) -> None:
-        self.joint_states.append(conv.joint_state_from_msg(msg))
+        self.joint_states.append(trajectory_conv.joint_state_from_msg(msg))
 
     def here(self) -> np.ndarray:
         """The arm's position: the first joint state stamped after now (not one queued before)."""
@@ -96,18 +97,19 @@ class Peer(Participant):
 
     def send(self, goal: TrajectoryGoal, feedback: list | None = None):
         """Send a FollowJointTrajectory goal; (accepted, goal handle)."""
-        fut = self.arm.send_goal_async(conv.fjt_goal_to_msg(goal), feedback_callback=(
-            (lambda f: feedback.append(conv.fjt_feedback_from_msg(f.feedback))) if feedback is not None else None))
+        fut = self.arm.send_goal_async(trajectory_conv.fjt_goal_to_msg(goal), feedback_callback=(
+            (lambda f: feedback.append(trajectory_conv.fjt_feedback_from_msg(f.feedback))) if feedback is not None
+            else None))
         self.wait(fut.done, "the goal's acceptance")
         return fut.result().accepted, fut.result()
 
     def result(self, handle) -> Result:
         fut = handle.get_result_async()
         self.wait(fut.done, "the goal's result")
-        return conv.fjt_result_from_msg(fut.result().result, fut.result().status)
+        return trajectory_conv.fjt_result_from_msg(fut.result().result, fut.result().status)
 
     def _on_episode(self, msg) -> None:
-        conv.empty_from_msg(msg)
+        std_conv.empty_from_msg(msg)
         self.episodes += 1
 
     def reward(self, rid: str) -> float:
@@ -117,16 +119,17 @@ class Peer(Participant):
 
 
 def traj_msg(Q: np.ndarray, names=None) -> JointTrajectory:
-    return conv.trajectory_to_msg(Trajectory.uniform(names or [f"panda_joint{i}" for i in range(1, 8)], Q, DURATION))
+    names = names or [f"panda_joint{i}" for i in range(1, 8)]
+    return trajectory_conv.trajectory_to_msg(Trajectory.uniform(names, Q, DURATION))
 
 
 def rollout_msg(rid: str, context: np.ndarray, traj: JointTrajectory):
     rollout = Rollout(rid, context, np.zeros(3), 0, 0, tuple(W.CONTEXT_NAMES), np.array([1.0, 0.0]))
-    return conv.rollout_to_msg(rollout, trajectory_msg=traj)
+    return learning_conv.rollout_to_msg(rollout, trajectory_msg=traj)
 
 
 def expected(core: FeedingExecutor, scene, food, traj: JointTrajectory) -> float:
-    tr = conv.trajectory_from_msg(traj)  # the times exactly as the node reads them
+    tr = trajectory_conv.trajectory_from_msg(traj)  # the times exactly as the node reads them
     return core.execute(scene, food, tr.joint_names, tr.times, tr.positions).reward
 
 
@@ -150,7 +153,7 @@ def node(tmp_path_factory, scenes):
             nonlocal k
             if peer.rewards:
                 return True
-            peer.truth_pub.publish(conv.context_to_msg(scene.context("soup"), W.CONTEXT_NAMES))
+            peer.truth_pub.publish(context_conv.context_to_msg(scene.context("soup"), W.CONTEXT_NAMES))
             peer.rollout_pub.publish(rollout_msg(f"warmup-{k}", scene.context("soup"), traj_msg(q["soup"])))
             k += 1
             for _ in range(25):
@@ -171,7 +174,7 @@ def test_reaching_food_and_mouth_beats_missing(node, core, scenes):
     proc, peer, _ = node
     (scene, q), (other_scene, q2) = scenes
     ctx = scene.context("soup")
-    peer.truth_pub.publish(conv.context_to_msg(ctx, W.CONTEXT_NAMES))
+    peer.truth_pub.publish(context_conv.context_to_msg(ctx, W.CONTEXT_NAMES))
     good, other_food, other_scene_traj = traj_msg(q["soup"]), traj_msg(q["apple"]), traj_msg(q2["soup"])
     episodes = peer.episodes
     for rid, tr in (("hit", good), ("wrong-food", other_food), ("wrong-scene", other_scene_traj)):
@@ -192,8 +195,8 @@ def test_reaching_food_and_mouth_beats_missing(node, core, scenes):
 def test_rollouts_run_in_the_scene_they_were_planned_for(node, core, scenes):
     proc, peer, _ = node
     (scene, q), (scene2, q2) = scenes
-    peer.truth_pub.publish(conv.context_to_msg(scene.context("apple"), W.CONTEXT_NAMES))
-    peer.truth_pub.publish(conv.context_to_msg(scene2.context("apple"), W.CONTEXT_NAMES))  # the sim moved on
+    peer.truth_pub.publish(context_conv.context_to_msg(scene.context("apple"), W.CONTEXT_NAMES))
+    peer.truth_pub.publish(context_conv.context_to_msg(scene2.context("apple"), W.CONTEXT_NAMES))  # the sim moved on
     tr = traj_msg(q["apple"])
     noisy = scene.context("apple") + np.r_[0.004, -0.003, 0.002, 0.0, -0.004, 0.001, 0.0]  # perception error
     peer.rollout_pub.publish(rollout_msg("planned-in-1", noisy, tr))
@@ -201,7 +204,7 @@ def test_rollouts_run_in_the_scene_they_were_planned_for(node, core, scenes):
     # a rollout that arrives before its scene's ground truth waits for it
     later = dataclasses.replace(scene, apple_xy=(scene.apple_xy[0], scene.apple_xy[1] + 0.05))  # > tolerance
     peer.rollout_pub.publish(rollout_msg("before-truth", later.context("apple"), tr))
-    peer.truth_pub.publish(conv.context_to_msg(later.context("apple"), W.CONTEXT_NAMES))
+    peer.truth_pub.publish(context_conv.context_to_msg(later.context("apple"), W.CONTEXT_NAMES))
     assert peer.reward("before-truth") == pytest.approx(expected(core, later, "apple", tr), abs=1e-12)
     # a context that matches no scene waits scene_timeout, then is dropped without a reward
     far = dataclasses.replace(scene, soup_xy=(scene.soup_xy[0] + 0.2, scene.soup_xy[1]))
@@ -223,7 +226,7 @@ def _bad_trajectories(q: np.ndarray) -> dict[str, JointTrajectory]:
     out["too few points"] = traj_msg(q[:3])
     same_t = traj_msg(q)
     for p in same_t.points:
-        p.time_from_start = conv.duration_to_msg(0.0)
+        p.time_from_start = time_conv.duration_to_msg(0.0)
     out["times not increasing"] = same_t
     empty = JointTrajectory(joint_names=[f"panda_joint{i}" for i in range(1, 8)])
     out["no points"] = empty
@@ -238,7 +241,7 @@ def test_bad_trajectories_and_ground_truth_are_refused_and_the_node_lives(node, 
     proc, peer, log = node
     scene, q = scenes[0]
     ctx = scene.context("soup")
-    peer.truth_pub.publish(conv.context_to_msg(ctx, W.CONTEXT_NAMES))
+    peer.truth_pub.publish(context_conv.context_to_msg(ctx, W.CONTEXT_NAMES))
     n0 = len(peer.status)
     bad = _bad_trajectories(q["soup"])
     for label, tr in bad.items():
@@ -253,7 +256,7 @@ def test_bad_trajectories_and_ground_truth_are_refused_and_the_node_lives(node, 
     # bad ground truth: wrong size, NaN, a choice that is no food, wrong layout names
     for values, names in ((ctx[:6], W.CONTEXT_NAMES[:6]), (np.r_[np.nan, ctx[1:]], W.CONTEXT_NAMES),
                           (np.r_[ctx[:6], 3.0], W.CONTEXT_NAMES), (ctx, [*W.CONTEXT_NAMES[:6], "food"])):
-        peer.truth_pub.publish(conv.context_to_msg(values, names))
+        peer.truth_pub.publish(context_conv.context_to_msg(values, names))
     peer.wait(lambda: sum(1 for s in peer.status[n0:] if "ground truth refused" in s[2]) >= 4,
               "4 ground-truth refusals")
     # alive, and the last good scene still holds
@@ -289,7 +292,7 @@ def move_from(q0: np.ndarray, dq: np.ndarray, duration: float, n: int = 21) -> T
 
 
 def as_received(goal: TrajectoryGoal) -> TrajectoryGoal:
-    return conv.fjt_goal_from_msg(conv.fjt_goal_to_msg(goal))
+    return trajectory_conv.fjt_goal_from_msg(trajectory_conv.fjt_goal_to_msg(goal))
 
 
 def test_a_good_goal_executes_with_feedback_and_its_rollout_gets_the_reward_of_the_executed_motion(node, core,
@@ -297,7 +300,7 @@ def test_a_good_goal_executes_with_feedback_and_its_rollout_gets_the_reward_of_t
     proc, peer, _ = node
     scene, _ = scenes[0]
     ctx = scene.context("soup")
-    peer.truth_pub.publish(conv.context_to_msg(ctx, W.CONTEXT_NAMES))
+    peer.truth_pub.publish(context_conv.context_to_msg(ctx, W.CONTEXT_NAMES))
     q0 = peer.here()
     goal = move_from(q0, np.array([0.3, 0.2, -0.2, 0.3, 0.1, -0.2, 0.3]), 1.5)
     feedback: list[Feedback] = []
@@ -306,7 +309,8 @@ def test_a_good_goal_executes_with_feedback_and_its_rollout_gets_the_reward_of_t
     rx = as_received(goal)
     plan = Trajectory(JOINTS, [p.time_from_start for p in rx.points], [p.positions for p in rx.points],
                       [p.velocities for p in rx.points])
-    peer.rollout_pub.publish(rollout_msg("by-goal", ctx, conv.trajectory_to_msg(plan)))  # once accepted, as the policy
+    # once accepted, as the policy
+    peer.rollout_pub.publish(rollout_msg("by-goal", ctx, trajectory_conv.trajectory_to_msg(plan)))
     result = peer.result(handle)
     assert (result.status, result.error_code) == ("succeeded", ErrorCode.SUCCESSFUL)
     assert len(feedback) > 10 and feedback[-1].joint_names == tuple(JOINTS)
@@ -415,25 +419,25 @@ def test_a_rollouts_topic_trajectory_runs_once_and_a_bare_one_is_only_scored(nod
     proc, peer, _ = node
     scene, q = scenes[1]
     ctx = scene.context("apple")
-    peer.truth_pub.publish(conv.context_to_msg(ctx, W.CONTEXT_NAMES))
+    peer.truth_pub.publish(context_conv.context_to_msg(ctx, W.CONTEXT_NAMES))
     q0 = peer.here()
-    tr = conv.trajectory_to_msg(Trajectory.uniform(JOINTS, q["apple"], 2.0))
+    tr = trajectory_conv.trajectory_to_msg(Trajectory.uniform(JOINTS, q["apple"], 2.0))
     n0 = len(peer.status)
     peer.traj_pub.publish(tr)  # the policy sends the trajectory to the arm and the rollout to the learners
     peer.rollout_pub.publish(rollout_msg("paired", ctx, tr))
-    motion = executed_offline(q0, conv.trajectory_goal_from_msg(tr), action=False)
+    motion = executed_offline(q0, trajectory_conv.trajectory_goal_from_msg(tr), action=False)
     assert peer.reward("paired") == pytest.approx(
         core.execute(scene, "apple", JOINTS, motion.times, motion.positions).reward, abs=2e-3)
     peer.rollout_pub.publish(rollout_msg("paired", ctx, tr))  # a repeated rollout id is not executed again
     q1 = peer.here()
-    bare = conv.trajectory_to_msg(Trajectory.uniform(JOINTS, q["soup"] + 1e-3, 2.0))  # no rollout carried it
+    bare = trajectory_conv.trajectory_to_msg(Trajectory.uniform(JOINTS, q["soup"] + 1e-3, 2.0))  # no rollout carried it
     peer.traj_pub.publish(bare)
     def bare_scores():
         return [x for x in peer.status[n0:] if "topic trajectory" in x[2] and "without a rollout" in x[2]]
     peer.wait(lambda: bare_scores(), "the bare trajectory's score")
     scored = bare_scores()
     assert len(scored) == 1  # the paired trajectory was not scored as a bare one
-    m = executed_offline(q1, conv.trajectory_goal_from_msg(bare), action=False)
+    m = executed_offline(q1, trajectory_conv.trajectory_goal_from_msg(bare), action=False)
     assert float(scored[0][3]["reward"]) == pytest.approx(
         core.execute(scene, "apple", JOINTS, m.times, m.positions).reward, abs=2e-3)
     assert [i for i, _ in peer.rewards].count("paired") == 1
@@ -445,36 +449,37 @@ def test_the_arm_conversions_round_trip():
                                       [[0.3, 0.4], [0.0, 0.0]], stamp=12.5, goal_time_tolerance=-1.0,
                                       path_tolerance=[JointTolerance(JOINTS[0], 0.1, -1.0, 0.0)],
                                       goal_tolerance=[JointTolerance(JOINTS[1], 0.02)])
-    back = conv.fjt_goal_from_msg(conv.fjt_goal_to_msg(goal))
+    back = trajectory_conv.fjt_goal_from_msg(trajectory_conv.fjt_goal_to_msg(goal))
     assert (back.joint_names, back.stamp, back.goal_time_tolerance) == (goal.joint_names, 12.5, -1.0)
     assert back.path_tolerance == goal.path_tolerance and back.goal_tolerance == goal.goal_tolerance
     for a, b in zip(goal.points, back.points):
         assert a.time_from_start == b.time_from_start
         for f in ("positions", "velocities", "accelerations", "effort"):
             np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
-    ragged = conv.trajectory_goal_from_msg(JointTrajectory(joint_names=["a"], points=[JointTrajectoryPoint(
+    ragged = trajectory_conv.trajectory_goal_from_msg(JointTrajectory(joint_names=["a"], points=[JointTrajectoryPoint(
         positions=[1.0, float("nan")])]))
     assert ragged.points[0].positions.size == 2  # kept as sent: the controller judges it
     z = np.zeros(2)
     fb = Feedback(3.5, ("a", "b"), JointSample(np.ones(2), z, z), JointSample(z, z, z), JointSample(np.ones(2), z, z),
                   0.75)
-    fb2 = conv.fjt_feedback_from_msg(conv.fjt_feedback_to_msg(fb))
+    fb2 = trajectory_conv.fjt_feedback_from_msg(trajectory_conv.fjt_feedback_to_msg(fb))
     assert (fb2.time, fb2.joint_names, fb2.time_from_start) == (3.5, ("a", "b"), 0.75)
     np.testing.assert_array_equal(fb2.error.positions, np.ones(2))
     res = Result("aborted", ErrorCode.PATH_TOLERANCE_VIOLATED, "path", 0.0)
-    assert conv.fjt_result_from_msg(conv.fjt_result_to_msg(res), GoalStatus.STATUS_ABORTED) == res
+    assert trajectory_conv.fjt_result_from_msg(trajectory_conv.fjt_result_to_msg(res), GoalStatus.STATUS_ABORTED) == res
     with pytest.raises(DrgmmInputError, match="terminal"):
-        conv.fjt_result_from_msg(conv.fjt_result_to_msg(res), GoalStatus.STATUS_EXECUTING)
+        trajectory_conv.fjt_result_from_msg(trajectory_conv.fjt_result_to_msg(res), GoalStatus.STATUS_EXECUTING)
     js = JointState(("a", "b"), np.array([0.5, -1.0]), np.array([0.0, 0.25]), 7.25)
-    js2 = conv.joint_state_from_msg(conv.joint_state_to_msg(js))
+    js2 = trajectory_conv.joint_state_from_msg(trajectory_conv.joint_state_to_msg(js))
     assert js2.names == ("a", "b") and js2.stamp == 7.25
     np.testing.assert_array_equal(js2.positions, js.positions)
     np.testing.assert_array_equal(js2.velocities, js.velocities)
-    assert conv.joint_state_from_msg(conv.joint_state_to_msg(JointState(["a"], [1.0]))).velocities is None
+    no_velocities = trajectory_conv.joint_state_to_msg(JointState(["a"], [1.0]))
+    assert trajectory_conv.joint_state_from_msg(no_velocities).velocities is None
     for bad, why in ((JointState(["a", "a"], [1.0, 2.0]), "twice"), (JointState(["a", "b"], [1.0]), "positions"),
                      (JointState(["a"], [float("nan")]), "NaN"), (JointState([], []), "no joints")):
         with pytest.raises(DrgmmInputError, match=why):
-            conv.joint_state_from_msg(conv.joint_state_to_msg(bad))
+            trajectory_conv.joint_state_from_msg(trajectory_conv.joint_state_to_msg(bad))
 
 
 def test_yaml_declares_every_parameter_with_a_description_and_range():

@@ -148,21 +148,21 @@ class Robot(Participant):
     def __init__(self) -> None:
         from rclpy.action import ActionClient
 
-        from drgmm_ros import conversions as conv
+        from drgmm_ros.conversions import act as act_conv, learning as learning_conv
         from drgmm_ros.node_utils import latched_qos, reliable_qos
 
         super().__init__(f"fleet_test_{os.getpid()}")
         n = self.node
-        self.conv = conv
-        self.rollout_pub = n.create_publisher(conv.Rollout, "/drgmm/rollout", reliable_qos(1000))
-        self.reward_pub = n.create_publisher(conv.Reward, "/drgmm/reward", reliable_qos(1000))
-        self.model_pub = n.create_publisher(conv.ModelUpdate, "/drgmm/model", reliable_qos(10))
+        self.act_conv, self.learning_conv = act_conv, learning_conv
+        self.rollout_pub = n.create_publisher(learning_conv.Rollout, "/drgmm/rollout", reliable_qos(1000))
+        self.reward_pub = n.create_publisher(learning_conv.Reward, "/drgmm/reward", reliable_qos(1000))
+        self.model_pub = n.create_publisher(learning_conv.ModelUpdate, "/drgmm/model", reliable_qos(10))
         self.announced: list = []  # the learner's ModelUpdate messages as received
-        self.model_sub = n.create_subscription(conv.ModelUpdate, "/drgmm/model", self.announced.append,
+        self.model_sub = n.create_subscription(learning_conv.ModelUpdate, "/drgmm/model", self.announced.append,
                                                latched_qos(100))
         self.status: list = []
         self.status_sub = subscribe_statuses(n, self.status, "/policy_node")
-        self.act = ActionClient(n, conv.Act, "/policy_node/act")
+        self.act = ActionClient(n, act_conv.Act, "/policy_node/act")
 
     def events(self, event: str) -> list[dict]:
         return [v for _, _, _, v in self.status if v.get("event") == event]
@@ -177,19 +177,20 @@ class Robot(Participant):
         from drgmm_core.robot.context import Context
         from drgmm_core.tasks.feeding.world import CONTEXT_NAMES
 
-        goal = self.conv.act_goal_to_msg(ActGoal(Context(context, tuple(CONTEXT_NAMES)), "", False))
+        goal = self.act_conv.act_goal_to_msg(ActGoal(Context(context, tuple(CONTEXT_NAMES)), "", False))
         sent = self.act.send_goal_async(goal)
         self.wait(sent.done, "the plan goal's acceptance")
         assert sent.result().accepted
         got = sent.result().get_result_async()
         self.wait(got.done, "the plan goal's result")
-        return self.conv.act_result_from_msg(got.result().result)
+        return self.act_conv.act_result_from_msg(got.result().result)
 
 
-def _batch(model: DrGmmModel, n: int, seed: int, version: int, conv) -> list[tuple]:
+def _batch(model: DrGmmModel, n: int, seed: int, version: int) -> list[tuple]:
     """n (Rollout msg, Reward msg) of ``model`` in random feeding scenes, rewards from the latent."""
     from drgmm_core.robot.learner import Reward, Rollout
     from drgmm_core.tasks.feeding.world import CONTEXT_NAMES, random_scene
+    from drgmm_ros.conversions import learning as learning_conv
 
     rng = np.random.default_rng(seed)
     out = []
@@ -199,9 +200,9 @@ def _batch(model: DrGmmModel, n: int, seed: int, version: int, conv) -> list[tup
         if not smp:
             continue
         rid = f"fleet-{seed}-{len(out)}"
-        out.append((conv.rollout_to_msg(Rollout(rid, ctx, smp[0].latent, smp[0].component, version,
-                                                tuple(CONTEXT_NAMES))),
-                    conv.reward_to_msg(Reward(rid, float(-np.sum(smp[0].latent ** 2))))))
+        out.append((learning_conv.rollout_to_msg(Rollout(rid, ctx, smp[0].latent, smp[0].component, version,
+                                                         tuple(CONTEXT_NAMES))),
+                    learning_conv.reward_to_msg(Reward(rid, float(-np.sum(smp[0].latent ** 2))))))
     return out
 
 
@@ -251,7 +252,7 @@ def test_a_policy_that_cannot_read_the_learners_out_dir_loads_every_version_from
         assert v0.path == str(start_model) and v0.sha256 == sha256_hex(model_bytes) and bytes(v0.data) == model_bytes
         model = DrGmmModel.load(start_model)
         for v in range(1, VERSIONS + 1):
-            for rollout, reward in _batch(model, BATCH, seed=v, version=v - 1, conv=w.conv):
+            for rollout, reward in _batch(model, BATCH, seed=v, version=v - 1):
                 w.rollout_pub.publish(rollout)
                 w.reward_pub.publish(reward)
             # the next batch only once this version is loaded: every version is then loaded, none coalesced away
@@ -285,7 +286,7 @@ def test_a_policy_that_cannot_read_the_learners_out_dir_loads_every_version_from
         assert int(w.events("action")[-1]["model_version"]) == VERSIONS
 
         # a tampered announcement (the bytes of the last version with one byte changed, its sha256) is refused
-        tampered = w.conv.model_update_to_msg(UpdateResult(
+        tampered = w.learning_conv.model_update_to_msg(UpdateResult(
             VERSIONS + 1, None, 1, 0.0, None, journaled[VERSIONS], current.stat().st_size,
             bytes(b ^ 1 if i == 100 else b for i, b in enumerate(current.read_bytes()))))
         w.wait(lambda: w.model_pub.get_subscription_count() >= 1, "the policy's model subscription")

@@ -161,26 +161,26 @@ def test_context_conversion_round_trip_checks_and_order():
     the frame survive; the checks refuse what a model cannot take; named values are put in the expected order."""
     from drgmm_core.errors import DrgmmInputError
     from drgmm_core.robot.context import Context
-    from drgmm_ros import conversions as conv
+    from drgmm_ros.conversions import context as context_conv
 
     c = Context([0.25, -1.5, 3.0], ("x", "y", "r"), stamp=1_700_000_000.25, frame_id="panda_link0")
-    msg = deserialize_message(serialize_message(conv.context_to_msg(c)), dmsg.Context)
+    msg = deserialize_message(serialize_message(context_conv.context_to_msg(c)), dmsg.Context)
     assert (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id) == (1_700_000_000, 250_000_000,
                                                                                     "panda_link0")
-    back = conv.context_from_msg(msg)
+    back = context_conv.context_from_msg(msg)
     assert back.values.tolist() == [0.25, -1.5, 3.0] and back.names == ("x", "y", "r")
     assert (back.stamp, back.frame_id) == (1_700_000_000.25, "panda_link0")
     stamp = Time(sec=1_700_000_123, nanosec=456_789_001)  # an image's stamp, kept to the nanosecond
-    exact = conv.context_to_msg(c, stamp=stamp, frame_id="table")
+    exact = context_conv.context_to_msg(c, stamp=stamp, frame_id="table")
     assert exact.header.stamp == stamp and exact.header.frame_id == "table"
-    bare = conv.context_to_msg([1.0, 2.0])
+    bare = context_conv.context_to_msg([1.0, 2.0])
     assert (list(bare.names), bare.header.stamp.sec, bare.header.frame_id) == ([], 0, "")
 
     # expected names: the model's order; a permutation is reordered, unnamed values are taken as they are
-    shuffled = conv.context_to_msg([3.0, 0.25, -1.5], ["r", "x", "y"])
-    ordered = conv.context_from_msg(shuffled, ["x", "y", "r"])
+    shuffled = context_conv.context_to_msg([3.0, 0.25, -1.5], ["r", "x", "y"])
+    ordered = context_conv.context_from_msg(shuffled, ["x", "y", "r"])
     assert ordered.values.tolist() == [0.25, -1.5, 3.0] and ordered.names == ("x", "y", "r")
-    unnamed = conv.context_from_msg(conv.context_to_msg([3.0, 0.25, -1.5]), ["x", "y", "r"])
+    unnamed = context_conv.context_from_msg(context_conv.context_to_msg([3.0, 0.25, -1.5]), ["x", "y", "r"])
     assert unnamed.values.tolist() == [3.0, 0.25, -1.5] and unnamed.names == ("x", "y", "r")
     bad = {"no values": ([], [], None), "NaN or infinite values (y)": ([1.0, np.nan], ["x", "y"], None),
            "1 names for 2 values": ([1.0, 2.0], ["x"], None), "names repeat": ([1.0, 2.0], ["x", "x"], None),
@@ -188,8 +188,9 @@ def test_context_conversion_round_trip_checks_and_order():
            "differ from the expected": ([1.0, 2.0, 3.0], ["x", "y", "z"], ["x", "y", "r"])}
     for needle, (values, names, expected) in bad.items():
         with pytest.raises(DrgmmInputError, match=re.escape(needle)):
-            conv.context_from_msg(conv.context_to_msg(values, names), expected)
-    raw = conv.context_from_msg(conv.context_to_msg([np.inf], ["a", "b"]), ["x"], check=False)  # only converted
+            context_conv.context_from_msg(context_conv.context_to_msg(values, names), expected)
+    # only converted
+    raw = context_conv.context_from_msg(context_conv.context_to_msg([np.inf], ["a", "b"]), ["x"], check=False)
     assert raw.values.tolist() == [np.inf] and raw.names == ("a", "b")
     assert not raw.values.flags.writeable  # a Context is a value: its array cannot be changed under a reader
 
@@ -358,9 +359,10 @@ def test_reward_pub_sub_between_two_processes():
 
 # ----------------------------------------------------------------------------------------------- conversions
 def test_times_carry_a_fraction_that_rounds_to_a_whole_second():
-    from drgmm_ros import conversions as conv
+    from drgmm_ros.conversions import time as time_conv
 
-    for to_msg, from_msg in ((conv.duration_to_msg, conv.duration_from_msg), (conv.time_to_msg, conv.time_from_msg)):
+    for to_msg, from_msg in ((time_conv.duration_to_msg, time_conv.duration_from_msg),
+                             (time_conv.time_to_msg, time_conv.time_from_msg)):
         m = to_msg(0.9999999999999999)
         assert (m.sec, m.nanosec) == (1, 0)  # was (0, 0): the second was dropped
         m = to_msg(2.0 - 1e-10)
@@ -374,13 +376,13 @@ def test_times_carry_a_fraction_that_rounds_to_a_whole_second():
 
 def test_trajectory_times_of_95_points_over_12_s_are_strictly_increasing():
     from drgmm_core.robot.trajectory import Trajectory
-    from drgmm_ros import conversions as conv
+    from drgmm_ros.conversions import trajectory as trajectory_conv
 
     traj = Trajectory.uniform(["j1", "j2"], np.zeros((95, 2)), 12.0)
-    msg = conv.trajectory_to_msg(traj)
+    msg = trajectory_conv.trajectory_to_msg(traj)
     t = [p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec for p in msg.points]
     assert all(b > a for a, b in zip(t, t[1:]))  # controllers reject a trajectory whose times go back
-    back = conv.trajectory_from_msg(msg)
+    back = trajectory_conv.trajectory_from_msg(msg)
     np.testing.assert_allclose(back.times, traj.times, rtol=0, atol=1e-9)
 
 
@@ -389,39 +391,43 @@ def test_core_dataclasses_round_trip():
     from drgmm_core.model.credit import RewardTerm
     from drgmm_core.robot.learner import Reward, Rollout, UpdateResult
     from drgmm_core.robot.trajectory import Trajectory
-    from drgmm_ros import conversions as conv
+    from drgmm_ros.conversions import learning as learning_conv
 
     traj = Trajectory.uniform(["a", "b"], np.arange(8.0).reshape(4, 2), 1.5)
     r = Rollout("id-1", np.array([0.1, 0.2]), np.array([1.0, -1.0, 0.5]), 2, 7, ("x", "y"), np.array([0.3, 0.7]),
                 traj)
-    back = conv.rollout_from_msg(deserialize_message(serialize_message(conv.rollout_to_msg(r)), dmsg.Rollout))
+    back = learning_conv.rollout_from_msg(deserialize_message(serialize_message(learning_conv.rollout_to_msg(r)),
+                                                              dmsg.Rollout))
     assert (back.id, back.component, back.model_version, back.context_names) == ("id-1", 2, 7, ("x", "y"))
     for f in ("context", "latent", "responsibilities"):
         np.testing.assert_array_equal(getattr(back, f), getattr(r, f))
     assert back.trajectory.joint_names == ("a", "b")
     np.testing.assert_array_equal(back.trajectory.positions, traj.positions)
-    assert conv.reward_from_msg(conv.reward_to_msg(Reward("id-1", -0.25))) == Reward("id-1", -0.25)
-    u = conv.model_update_from_msg(conv.model_update_to_msg(UpdateResult(3, Path("/m/v3.npz"), 10, -1.5)))
+    assert learning_conv.reward_from_msg(learning_conv.reward_to_msg(Reward("id-1", -0.25))) == Reward("id-1", -0.25)
+    u = learning_conv.model_update_from_msg(learning_conv.model_update_to_msg(
+        UpdateResult(3, Path("/m/v3.npz"), 10, -1.5)))
     assert (u.version, u.path, u.n_rollouts, u.mean_reward, u.model) == (3, Path("/m/v3.npz"), 10, -1.5, None)
     empty = dmsg.Rollout(id="no-traj", context=[1.0], latent=[2.0])
-    assert conv.rollout_from_msg(empty).trajectory is None and len(conv.rollout_from_msg(empty).motion_times) == 0
+    assert (learning_conv.rollout_from_msg(empty).trajectory is None
+            and len(learning_conv.rollout_from_msg(empty).motion_times) == 0)
     # the motion is the trajectory's tail: its times travel as the index of its first point
     with_motion = Rollout("id-2", r.context, r.latent, 0, 1, trajectory=traj, motion_times=traj.times[1:])
-    msg = conv.rollout_to_msg(with_motion)
+    msg = learning_conv.rollout_to_msg(with_motion)
     assert msg.motion_start == 1
-    np.testing.assert_array_equal(conv.rollout_from_msg(msg).motion_times, traj.times[1:])
+    np.testing.assert_array_equal(learning_conv.rollout_from_msg(msg).motion_times, traj.times[1:])
     msg.motion_start = 4
     with pytest.raises(DrgmmInputError, match="motion start"):
-        conv.rollout_from_msg(msg)
+        learning_conv.rollout_from_msg(msg)
     with pytest.raises(DrgmmInputError, match="motion times"):
-        conv.rollout_to_msg(Rollout("id-3", r.context, r.latent, trajectory=traj, motion_times=np.arange(5.0)))
+        learning_conv.rollout_to_msg(Rollout("id-3", r.context, r.latent, trajectory=traj, motion_times=np.arange(5.0)))
     # a reward's terms, infinite ends included; bad terms are refused with the reward's id
     terms = (RewardTerm("mouth", -0.2, 9.5, 9.5, "position"), RewardTerm("smooth", -0.05))
-    wire = deserialize_message(serialize_message(conv.reward_to_msg(Reward("id-1", -0.25, terms))), dmsg.Reward)
-    assert conv.reward_from_msg(wire) == Reward("id-1", -0.25, terms)
+    wire = deserialize_message(serialize_message(learning_conv.reward_to_msg(Reward("id-1", -0.25, terms))),
+                               dmsg.Reward)
+    assert learning_conv.reward_from_msg(wire) == Reward("id-1", -0.25, terms)
     wire.terms[0].feature = "speed"
     with pytest.raises(DrgmmInputError, match="id-1"):
-        conv.reward_from_msg(wire)
+        learning_conv.reward_from_msg(wire)
 
 
 def test_rollouts_rewards_and_model_updates_carry_their_stamp_in_a_header():
@@ -431,38 +437,39 @@ def test_rollouts_rewards_and_model_updates_carry_their_stamp_in_a_header():
     from drgmm_core.errors import DrgmmInputError
     from drgmm_core.model.credit import RewardTerm
     from drgmm_core.robot.learner import Reward, Rollout, UpdateResult, sha256_hex
-    from drgmm_ros import conversions as conv
+    from drgmm_ros.conversions import learning as learning_conv
 
     when, other = 1_700_000_000.25, Time(sec=1_700_000_001, nanosec=500)
     r = Rollout("id-1", np.array([0.1, 0.2]), np.array([1.0, -1.0]), 1, 2, stamp=when)
-    msg = deserialize_message(serialize_message(conv.rollout_to_msg(r)), dmsg.Rollout)
+    msg = deserialize_message(serialize_message(learning_conv.rollout_to_msg(r)), dmsg.Rollout)
     assert (msg.header.stamp, msg.header.frame_id) == (Time(sec=1_700_000_000, nanosec=250_000_000), "")
-    assert conv.rollout_from_msg(msg).stamp == when
-    assert conv.rollout_to_msg(r, stamp=other).header.stamp == other
-    assert conv.rollout_to_msg(Rollout("id-2", r.context, r.latent)).header.stamp == Time()
-    assert conv.rollout_from_msg(conv.rollout_to_msg(Rollout("id-2", r.context, r.latent))).stamp == 0.0
+    assert learning_conv.rollout_from_msg(msg).stamp == when
+    assert learning_conv.rollout_to_msg(r, stamp=other).header.stamp == other
+    assert learning_conv.rollout_to_msg(Rollout("id-2", r.context, r.latent)).header.stamp == Time()
+    unstamped = learning_conv.rollout_to_msg(Rollout("id-2", r.context, r.latent))
+    assert learning_conv.rollout_from_msg(unstamped).stamp == 0.0
 
     reward = Reward("id-1", -0.25, (RewardTerm("mouth", -0.25),), when)
-    wire = deserialize_message(serialize_message(conv.reward_to_msg(reward)), dmsg.Reward)
+    wire = deserialize_message(serialize_message(learning_conv.reward_to_msg(reward)), dmsg.Reward)
     assert (wire.header.stamp.sec, wire.header.stamp.nanosec, wire.header.frame_id) == (1_700_000_000,
                                                                                        250_000_000, "")
-    assert conv.reward_from_msg(wire) == reward
-    assert conv.reward_to_msg(reward, stamp=other).header.stamp == other
+    assert learning_conv.reward_from_msg(wire) == reward
+    assert learning_conv.reward_to_msg(reward, stamp=other).header.stamp == other
     import drgmm_interfaces.srv as srv  # a SubmitReward request has no header: not stamped
-    assert conv.reward_from_msg(srv.SubmitReward.Request(rollout_id="id-1", reward=-0.5)).stamp == 0.0
+    assert learning_conv.reward_from_msg(srv.SubmitReward.Request(rollout_id="id-1", reward=-0.5)).stamp == 0.0
 
     data = bytes(range(256)) * 40
     update = UpdateResult(4, Path("/srv/learn/model_v4.npz"), 10, -1.5, None, sha256_hex(data), len(data), data,
                           when)
-    wire = deserialize_message(serialize_message(conv.model_update_to_msg(update)), dmsg.ModelUpdate)
+    wire = deserialize_message(serialize_message(learning_conv.model_update_to_msg(update)), dmsg.ModelUpdate)
     assert (wire.header.stamp.sec, wire.header.stamp.nanosec, wire.header.frame_id) == (1_700_000_000,
                                                                                        250_000_000, "")
-    back = conv.model_update_from_msg(wire)
+    back = learning_conv.model_update_from_msg(wire)
     assert (back.version, back.path, back.n_rollouts, back.mean_reward, back.sha256, back.size, back.data,
             back.stamp) == (4, update.path, 10, -1.5, update.sha256, len(data), data, when)
-    assert conv.model_update_to_msg(update, stamp=other).header.stamp == other
-    bytes_only = conv.model_update_from_msg(conv.model_update_to_msg(UpdateResult(4, None, 0, 0.0, None,
-                                                                                  update.sha256, len(data), data)))
+    assert learning_conv.model_update_to_msg(update, stamp=other).header.stamp == other
+    bytes_only = learning_conv.model_update_from_msg(learning_conv.model_update_to_msg(
+        UpdateResult(4, None, 0, 0.0, None, update.sha256, len(data), data)))
     assert bytes_only.path is None and bytes_only.data == data
     bad = {"neither a path nor the model's bytes": dmsg.ModelUpdate(version=4),
            "without a sha256": dmsg.ModelUpdate(version=4, size=3, data=b"abc"),
@@ -471,7 +478,7 @@ def test_rollouts_rewards_and_model_updates_carry_their_stamp_in_a_header():
            "not 64 lowercase hex digits": dmsg.ModelUpdate(version=4, path="/m.npz", sha256="xyz")}
     for needle, m in bad.items():
         with pytest.raises(DrgmmInputError, match=needle):
-            conv.model_update_from_msg(m)
+            learning_conv.model_update_from_msg(m)
 
 
 def test_act_codes_are_constants_of_the_interface():

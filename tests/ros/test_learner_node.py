@@ -30,7 +30,7 @@ from drgmm_core.tasks.feeding import CONTEXT_NAMES, random_scene
 from drgmm_core.robot.learner import Journal, Reward, Rollout
 from drgmm_core.robot.trajectory import Trajectory
 from drgmm_core.model import DrGmmModel
-from drgmm_ros import conversions as conv
+from drgmm_ros.conversions import learning as learning_conv
 
 pytestmark = pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")
 
@@ -64,10 +64,10 @@ def make_rollouts(model: DrGmmModel, n: int, seed: int, prefix: str):
         if not smp:
             continue
         rid = f"{prefix}-{len(out)}"
-        r = conv.rollout_to_msg(Rollout(rid, ctx, smp[0].latent, smp[0].component, model.version_,
-                                        tuple(CONTEXT_NAMES), c.responsibilities, traj))
+        r = learning_conv.rollout_to_msg(Rollout(rid, ctx, smp[0].latent, smp[0].component, model.version_,
+                                                 tuple(CONTEXT_NAMES), c.responsibilities, traj))
         reward = float(-np.sum((smp[0].latent - c.latent_mean) ** 2)) if c.latent_mean is not None else -1.0
-        out.append((r, conv.reward_to_msg(Reward(rid, reward))))
+        out.append((r, learning_conv.reward_to_msg(Reward(rid, reward))))
     return out
 
 
@@ -93,15 +93,15 @@ class Peer(Participant):
 
     def __init__(self, name: str) -> None:
         super().__init__(name)
-        self.rollout_pub = self.node.create_publisher(conv.Rollout, "/drgmm/rollout", RELIABLE)
-        self.reward_pub = self.node.create_publisher(conv.Reward, "/drgmm/reward", RELIABLE)
+        self.rollout_pub = self.node.create_publisher(learning_conv.Rollout, "/drgmm/rollout", RELIABLE)
+        self.reward_pub = self.node.create_publisher(learning_conv.Reward, "/drgmm/reward", RELIABLE)
         self.acks: list[tuple[str, str]] = []
         self.models: list = []
         self.status: list[tuple[str, str, str, dict]] = []
         self.ack_sub = self.node.create_subscription(String, "/learner_node/ack",
-                                                     lambda m: self.acks.append(conv.learner_ack_from_msg(m)),
+                                                     lambda m: self.acks.append(learning_conv.learner_ack_from_msg(m)),
                                                      LATCHED)
-        self.model_sub = self.node.create_subscription(conv.ModelUpdate, "/drgmm/model", self.models.append,
+        self.model_sub = self.node.create_subscription(learning_conv.ModelUpdate, "/drgmm/model", self.models.append,
                                                        LATCHED)
         self.status_sub = subscribe_statuses(self.node, self.status, "/learner_node")
         self.clients: dict = {}
@@ -289,9 +289,10 @@ def test_bad_input_matrix_is_refused_and_the_node_lives(start_model, peer, tmp_p
             ctx = spec.get("ctx", lambda c: c)(ctx)
             lat = spec.get("lat", lambda v: v)(np.asarray(good.latent))
             w = spec.get("w", lambda v: v)(np.asarray(good.weights))
-            msg = conv.rollout_to_msg(Rollout(spec.get("rid", f"bad-{label}"), ctx, lat, spec.get("comp", good.component),
-                                              0, tuple(spec.get("names", CONTEXT_NAMES)), w),
-                                      trajectory_msg=good.trajectory)
+            msg = learning_conv.rollout_to_msg(Rollout(spec.get("rid", f"bad-{label}"), ctx, lat,
+                                                       spec.get("comp", good.component), 0,
+                                                       tuple(spec.get("names", CONTEXT_NAMES)), w),
+                                               trajectory_msg=good.trajectory)
             peer.rollout_pub.publish(msg)
             n_bad += 1
             peer.wait(lambda: any(s[3].get("bad_inputs") == str(n_bad) for s in peer.status),
@@ -299,7 +300,7 @@ def test_bad_input_matrix_is_refused_and_the_node_lives(start_model, peer, tmp_p
             st = [s for s in peer.status if s[3].get("bad_inputs") == str(n_bad)][0]
             assert st[1] == "warn" and st[2].startswith("rollout refused:"), (label, st)
         for label, (rid, value) in BAD_REWARDS.items():
-            peer.reward_pub.publish(conv.reward_to_msg(Reward(rid, value)))
+            peer.reward_pub.publish(learning_conv.reward_to_msg(Reward(rid, value)))
             n_bad += 1
             peer.wait(lambda: any(s[3].get("bad_inputs") == str(n_bad) for s in peer.status),
                       f"the refusal of a reward with {label}")
@@ -313,7 +314,7 @@ def test_bad_input_matrix_is_refused_and_the_node_lives(start_model, peer, tmp_p
             sorted(peer.acks) == sorted([("rollout", good.id), ("reward", good.id)])
         peer.wait(lambda: peer.status[-1][3]["pending"] == "1", "pending = 1")
         # a repeated id is acknowledged again but counted once
-        peer.reward_pub.publish(conv.reward_to_msg(Reward(good.id, 123.0)))
+        peer.reward_pub.publish(learning_conv.reward_to_msg(Reward(good.id, 123.0)))
         peer.wait(lambda: peer.acks.count(("reward", good.id)) == 2, "the repeated reward's ack")
         roll_ids, rew_ids = journal_ids(out)
         assert roll_ids == {good.id} and rew_ids == {good.id}  # nothing bad was journaled

@@ -21,7 +21,9 @@ from drgmm_core.errors import DrgmmInputError
 
 pytestmark = pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")
 
-MODULES = ["drgmm_ros.node_utils", "drgmm_ros.conversions", "drgmm_ros.env", "drgmm_ros.resources",
+MODULES = ["drgmm_ros.node_utils", "drgmm_ros.conversions.act", "drgmm_ros.conversions.learning",
+           "drgmm_ros.conversions.geometry", "drgmm_ros.conversions.vision", "drgmm_ros.conversions.diagnostics",
+           "drgmm_ros.conversions.std", "drgmm_ros.env", "drgmm_ros.resources",
            "drgmm_ros.demo", "drgmm_ros.perception_node", "drgmm_ros.policy_node", "drgmm_ros.learner_node",
            "drgmm_ros.camera_sim_node", "drgmm_ros.executor_sim_node", "drgmm_core.sim",
            "drgmm_core.experiments.learning_demo", "drgmm_ros.venv_entry", "drgmm_ros.cli"]
@@ -291,20 +293,20 @@ def test_a_namespaced_node_reads_its_params_file(tmp_path):
 def test_status_messages_name_the_node_and_carry_every_level():
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
-    from drgmm_ros import conversions as conv
+    from drgmm_ros.conversions import diagnostics as diagnostics_conv
 
     for level, code in (("ok", DiagnosticStatus.OK), ("warn", DiagnosticStatus.WARN),
                         ("error", DiagnosticStatus.ERROR), ("stale", DiagnosticStatus.STALE)):
-        msg = conv.status_to_msg("/arm1/policy_node", level, "m", {"k": 1}, hardware_id="panda")
+        msg = diagnostics_conv.status_to_msg("/arm1/policy_node", level, "m", {"k": 1}, hardware_id="panda")
         (st,) = msg.status
         assert (st.level, st.name, st.hardware_id) == (code, "/arm1/policy_node", "panda")
-        assert conv.statuses_from_msg(msg) == [("/arm1/policy_node", level, "m", {"k": "1"})]
+        assert diagnostics_conv.statuses_from_msg(msg) == [("/arm1/policy_node", level, "m", {"k": "1"})]
     with pytest.raises(DrgmmInputError, match="level"):
-        conv.status_to_msg("/n", "fine", "m")
+        diagnostics_conv.status_to_msg("/n", "fine", "m")
     two = DiagnosticArray(status=[DiagnosticStatus(name="/a", level=DiagnosticStatus.OK),
                                   DiagnosticStatus(name="/b", level=b"\x07")])
-    assert [(n, lv) for n, lv, _, _ in conv.statuses_from_msg(two)] == [("/a", "ok"), ("/b", "error")]
-    assert conv.statuses_from_msg(DiagnosticArray()) == []
+    assert [(n, lv) for n, lv, _, _ in diagnostics_conv.statuses_from_msg(two)] == [("/a", "ok"), ("/b", "error")]
+    assert diagnostics_conv.statuses_from_msg(DiagnosticArray()) == []
 
 
 SIGNAL_WHILE_STARTING = """

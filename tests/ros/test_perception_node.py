@@ -48,7 +48,8 @@ from drgmm_core.sim.camera import SIM_BASE_FRAME, SIM_CAMERA_BODY_FRAME, SIM_CAM
 from drgmm_core.tasks.feeding import CONTEXT_NAMES, random_scene  # noqa: E402
 from drgmm_core.tasks.feeding import tags as FT  # noqa: E402
 from drgmm_ros import bags  # noqa: E402
-from drgmm_ros import conversions as conv  # noqa: E402
+from drgmm_ros.conversions import (context as context_conv, geometry as geometry_conv, std as std_conv,  # noqa: E402
+                                   time as time_conv, vision as vision_conv)
 from drgmm_ros.tf import static_broadcaster_qos, static_listener_qos, tf_qos  # noqa: E402
 
 pytestmark = pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")
@@ -111,8 +112,8 @@ def sim_bag(tmp_path_factory) -> Path:
     n.create_subscription(Image, "/camera/image_raw", keep("/camera/image_raw"), qos_profile_sensor_data, raw=True)
     n.create_subscription(CameraInfo, "/camera/camera_info", keep("/camera/camera_info"), qos_profile_sensor_data,
                           raw=True)
-    n.create_subscription(conv.Context, "/sim/context_truth", keep("/sim/context_truth"), LATCHED, raw=True)
-    n.create_subscription(conv.TFMessage, "/tf_static", keep("/tf_static"), static_listener_qos(), raw=True)
+    n.create_subscription(context_conv.Context, "/sim/context_truth", keep("/sim/context_truth"), LATCHED, raw=True)
+    n.create_subscription(geometry_conv.TFMessage, "/tf_static", keep("/tf_static"), static_listener_qos(), raw=True)
     next_pub = n.create_publisher(Empty, "/sim/next_episode", RELIABLE)
     food_pub = n.create_publisher(String, "/drgmm/food", RELIABLE)
     segments = []  # (food, truth values, truth raw, [(info raw, image raw)])
@@ -126,7 +127,7 @@ def sim_bag(tmp_path_factory) -> Path:
             start = len(events)
             if k > 0:
                 next_pub.publish(Empty())
-            food_pub.publish(conv.string_to_msg(food))
+            food_pub.publish(std_conv.string_to_msg(food))
 
             def target():
                 truths = [e[2] for e in events[start:] if e[0] == "/sim/context_truth"]
@@ -158,7 +159,7 @@ def sim_bag(tmp_path_factory) -> Path:
         t_ns = 1_000_000_000
         w.write(conns["/tf_static"], t_ns - 1_000_000, tf_static)
         for food, _truth, truth_raw, frames in segments:
-            for topic, raw in (("/drgmm/food", bytes(serialize_message(conv.string_to_msg(food)))),
+            for topic, raw in (("/drgmm/food", bytes(serialize_message(std_conv.string_to_msg(food)))),
                                ("/sim/context_truth", truth_raw)):
                 w.write(conns[topic], t_ns, raw)
                 t_ns += 1_000_000
@@ -171,7 +172,7 @@ def sim_bag(tmp_path_factory) -> Path:
 
 def truth_values(raw: bytes) -> np.ndarray:
     """The values of a raw sim/context_truth message."""
-    return conv.context_from_msg(deserialize_message(raw, conv.Context)).values
+    return context_conv.context_from_msg(deserialize_message(raw, context_conv.Context)).values
 
 
 def read_bag(bag: Path) -> list[tuple[str, bytes]]:
@@ -201,14 +202,14 @@ def test_the_bag_holds_the_recorded_episodes(sim_bag):
     img = deserialize_message(next(raw for t, raw in records if t == "/camera/image_raw"), Image)
     assert (img.width, img.height, img.encoding) == (1280, 720, "mono8")
     info = deserialize_message(next(raw for t, raw in records if t == "/camera/camera_info"), CameraInfo)
-    cam = conv.camera_from_msg(info, np.eye(4))
+    cam = vision_conv.camera_from_msg(info, np.eye(4))
     np.testing.assert_allclose(cam.K, FT.feeding_camera().K)
     # the camera's frames: the image's frame in camera_link in panda_link0, the simulated camera's pose
     assert img.header.frame_id == info.header.frame_id == SIM_CAMERA_FRAME
-    tf = deserialize_message(next(raw for t, raw in records if t == "/tf_static"), conv.TFMessage)
+    tf = deserialize_message(next(raw for t, raw in records if t == "/tf_static"), geometry_conv.TFMessage)
     tree = F.TransformTree()
     for t in tf.transforms:
-        parent, child, stamp, trans, quat = conv.transform_from_msg(t)
+        parent, child, stamp, trans, quat = geometry_conv.transform_from_msg(t)
         tree.set_transform(parent, child, trans, quat, stamp, static=True)
     assert tree.parent(SIM_CAMERA_FRAME) == SIM_CAMERA_BODY_FRAME and tree.parent(SIM_CAMERA_BODY_FRAME) == SIM_BASE_FRAME
     np.testing.assert_allclose(tree.lookup(SIM_BASE_FRAME, SIM_CAMERA_FRAME), FT.feeding_camera().T_table_cam,
@@ -226,8 +227,8 @@ class Probe(Ros):
         self.detections: list[PoseArray] = []
         self.markers: list[MarkerArray] = []
         self.status: list[tuple[str, str, str, dict]] = []
-        n.create_subscription(conv.Context, "/drgmm/context",
-                              lambda m: self.contexts.append(conv.context_from_msg(m)), RELIABLE)
+        n.create_subscription(context_conv.Context, "/drgmm/context",
+                              lambda m: self.contexts.append(context_conv.context_from_msg(m)), RELIABLE)
         n.create_subscription(PoseArray, "/perception_node/detections", self.detections.append, RELIABLE)
         n.create_subscription(MarkerArray, "/perception_node/markers", self.markers.append, RELIABLE)
         subscribe_statuses(n, self.status, "/perception_node")
@@ -235,10 +236,10 @@ class Probe(Ros):
         self.info_pub = n.create_publisher(CameraInfo, "/camera/camera_info", qos_profile_sensor_data)
         self.food_pub = n.create_publisher(String, "/drgmm/food", RELIABLE)
         # TF as a static broadcaster and a robot_state_publisher publish it
-        self.tf_static_pub = n.create_publisher(conv.TFMessage, "/tf_static", static_broadcaster_qos())
-        self.tf_pub = n.create_publisher(conv.TFMessage, "/tf", tf_qos())
+        self.tf_static_pub = n.create_publisher(geometry_conv.TFMessage, "/tf_static", static_broadcaster_qos())
+        self.tf_pub = n.create_publisher(geometry_conv.TFMessage, "/tf", tf_qos())
         self.tf: list = []  # every TransformStamped on /tf
-        n.create_subscription(conv.TFMessage, "/tf", lambda m: self.tf.extend(m.transforms), tf_qos())
+        n.create_subscription(geometry_conv.TFMessage, "/tf", lambda m: self.tf.extend(m.transforms), tf_qos())
         self.description_pub = n.create_publisher(String, "/robot_description", LATCHED)
         self.resent = 0  # frames published again (best effort: lost on the way)
 
@@ -253,7 +254,7 @@ class Probe(Ros):
 
     def context_of(self, stamp, timeout: float = 5.0):
         """The context stamped ``stamp`` (the image's), waited for."""
-        t = conv.time_from_msg(stamp)
+        t = time_conv.time_from_msg(stamp)
         self.until(lambda: any(c.stamp == t for c in self.contexts), f"the context stamped {t}", timeout)
         return next(c for c in self.contexts if c.stamp == t)
 
@@ -276,7 +277,7 @@ class Probe(Ros):
 
             self.until(lambda: bool(dets()), "the detections of the context's frame")
             return dets()[-1], c
-        raise AssertionError(f"no context for the frame stamped {conv.time_from_msg(img.header.stamp)}")
+        raise AssertionError(f"no context for the frame stamped {time_conv.time_from_msg(img.header.stamp)}")
 
     def status_values(self, since: int = 0) -> list[dict]:
         return [s[3] for s in self.status[since:]]
@@ -356,7 +357,7 @@ def test_bag_replay_gives_the_context_within_5mm(sim_bag, probe, tmp_path):
                 dets, c = probe.frame_context(raw, info)
                 ctx = c.values
                 assert c.names == CONTEXT_NAMES
-                assert c.stamp == conv.time_from_msg(img.header.stamp) > 0  # the image's: a stale one can be told
+                assert c.stamp == time_conv.time_from_msg(img.header.stamp) > 0  # the image's: a stale one can be told
                 assert c.frame_id == SIM_BASE_FRAME  # the base frame: the URDF's root link
                 assert ctx[6] == truth[6] == FOOD_CODE[food]
                 err = float(np.max(np.abs(ctx[:6] - truth[:6])))
@@ -364,14 +365,14 @@ def test_bag_replay_gives_the_context_within_5mm(sim_bag, probe, tmp_path):
                 worst = max(worst, err)
                 # the detections: the three tags, table frame, soup and apple plates at their truth
                 assert dets.header.frame_id == SIM_BASE_FRAME and len(dets.poses) == 3
-                poses = conv.poses_from_msg(dets)
+                poses = geometry_conv.poses_from_msg(dets)
                 np.testing.assert_allclose([poses[0][0, 3], poses[0][1, 3], poses[1][0, 3], poses[1][1, 3]],
                                            truth[:4], atol=TOL)
         assert len({c.stamp for c in probe.contexts}) == sum(f for _, f in EPISODES)
         print(f"\nbag replay: {len(probe.contexts)} frames, worst context error {worst * 1000:.2f} mm, "
               f"{probe.resent} frames sent again")
         probe.until(lambda: bool(probe.markers), "markers")
-        tags = conv.tag_markers_from_msg(probe.markers[-1])
+        tags = vision_conv.tag_markers_from_msg(probe.markers[-1])
         assert [t[0] for t in tags] == list(FT.TAGS) and all(abs(t[2] - FT.SIM_TAG_SIZE) < 1e-12 for t in tags)
         probe.until(lambda: any(s[1] == "ok" and s[2] == "all tags seen" for s in probe.statuses()), "an ok status")
         ok = next(s[3] for s in probe.statuses() if s[1] == "ok" and s[2] == "all tags seen")
@@ -415,14 +416,14 @@ def _visible_scene(rng, *cameras):
 def _static_camera(stamp, T_base_optical, base=SIM_BASE_FRAME, body=SIM_CAMERA_BODY_FRAME, optical=SIM_CAMERA_FRAME):
     """The /tf_static message of a camera driver plus its calibration: body in base, optical in body."""
     T_body, T_optical = camera_frames(T_base_optical)
-    return conv.tf_message_to_msg([conv.transform_to_msg(T_body, base, body, stamp),
-                                   conv.transform_to_msg(T_optical, body, optical, stamp)])
+    return geometry_conv.tf_message_to_msg([geometry_conv.transform_to_msg(T_body, base, body, stamp),
+                                            geometry_conv.transform_to_msg(T_optical, body, optical, stamp)])
 
 
 def _camera_frame(cam, scene, rng, stamp_s: float, frame_id: str = SIM_CAMERA_FRAME):
     img = FT.render_feeding_scene(cam, scene, rng)
-    return (conv.image_to_msg(img, "mono8", conv.time_to_msg(stamp_s), frame_id),
-            conv.camera_info_to_msg(cam, conv.time_to_msg(stamp_s), frame_id))
+    return (vision_conv.image_to_msg(img, "mono8", time_conv.time_to_msg(stamp_s), frame_id),
+            vision_conv.camera_info_to_msg(cam, time_conv.time_to_msg(stamp_s), frame_id))
 
 
 def _context_error(ctx, scene) -> float:
@@ -437,7 +438,7 @@ def test_a_moved_camera_gives_the_right_context_from_tf_static_and_each_tag_is_a
     moved = V.Camera.looking_at([0.1, 0.25, 1.05], FT.SIM_CAMERA_TARGET, 1280, 720, FT.SIM_CAMERA_FOV_X)
     assert np.linalg.norm(moved.T_table_cam[:3, 3] - FT.feeding_camera().T_table_cam[:3, 3]) > 0.25
     scene = _visible_scene(rng, moved, FT.feeding_camera())
-    probe.tf_static_pub.publish(_static_camera(conv.time_to_msg(1.0), moved.T_table_cam))
+    probe.tf_static_pub.publish(_static_camera(time_conv.time_to_msg(1.0), moved.T_table_cam))
     proc = _perception(tmp_path, "-p", f"base_frame:={SIM_BASE_FRAME}", "-p", "status_period:=0.2")
     try:
         probe.connected(proc)
@@ -470,10 +471,10 @@ def test_a_moved_camera_gives_the_right_context_from_tf_static_and_each_tag_is_a
             return {t.child_frame_id: t for t in probe.tf if t.header.stamp == stamp and t.child_frame_id in names}
 
         probe.until(lambda: len(tags_at(last)) == 3, "the three tag frames on /tf")
-        poses = dict(zip(FT.TAGS, conv.poses_from_msg(dets)))
+        poses = dict(zip(FT.TAGS, geometry_conv.poses_from_msg(dets)))
         for tag, t in tags_at(last).items():
             assert t.header.frame_id == SIM_CAMERA_FRAME
-            _, _, _, trans, quat = conv.transform_from_msg(t)
+            _, _, _, trans, quat = geometry_conv.transform_from_msg(t)
             T_base_tag = moved.T_table_cam @ F.matrix_from_tq(trans, quat)
             np.testing.assert_allclose(T_base_tag, poses[tag.removeprefix("tag_")], atol=1e-6)
         np.testing.assert_allclose([poses["soup_plate"][0, 3], poses["soup_plate"][1, 3]], scene.soup_xy, atol=TOL)
@@ -492,8 +493,8 @@ def test_a_camera_on_a_moving_link_is_looked_up_at_each_frames_stamp(probe, tmp_
             for eye in ([0.0, 0.0, 1.1], [-0.05, 0.15, 1.15])]
     scene = _visible_scene(rng, *cams)
     body, optical = "wrist_camera_link", "wrist_camera_optical_frame"
-    probe.tf_static_pub.publish(conv.tf_message_to_msg(
-        [conv.transform_to_msg(F.OPTICAL_IN_BODY, body, optical, conv.time_to_msg(1.0))]))
+    probe.tf_static_pub.publish(geometry_conv.tf_message_to_msg(
+        [geometry_conv.transform_to_msg(F.OPTICAL_IN_BODY, body, optical, time_conv.time_to_msg(1.0))]))
     proc = _perception(tmp_path, "-p", f"base_frame:={SIM_BASE_FRAME}", "-p", "warn_period:=0.0")
     try:
         probe.connected(proc)
@@ -501,8 +502,8 @@ def test_a_camera_on_a_moving_link_is_looked_up_at_each_frames_stamp(probe, tmp_
         stamps = (700.0, 700.5)
         for cam, t in zip(cams, stamps):
             T_body = camera_frames(cam.T_table_cam)[0]
-            probe.tf_pub.publish(conv.tf_message_to_msg(
-                [conv.transform_to_msg(T_body, SIM_BASE_FRAME, body, conv.time_to_msg(t))]))
+            probe.tf_pub.publish(geometry_conv.tf_message_to_msg(
+                [geometry_conv.transform_to_msg(T_body, SIM_BASE_FRAME, body, time_conv.time_to_msg(t))]))
         for cam, t in zip(cams, stamps):
             image, info = _camera_frame(cam, scene, rng, t, optical)
             _, c = probe.frame_context(image, info)  # sent again while /tf has not reached the node
@@ -594,7 +595,9 @@ def _scene_frame(rng, scene=None, extra=(), stamp_s: int = 0):
     cam = FT.feeding_camera()
     scene = scene or random_scene(rng)
     img = FT.render_feeding_scene(cam, scene, rng, extra_tags=extra)
-    return scene, conv.image_to_msg(img, "mono8", conv.time_to_msg(100.0 + stamp_s)), conv.camera_info_to_msg(cam)
+    stamp = time_conv.time_to_msg(100.0 + stamp_s)
+    return (scene, vision_conv.image_to_msg(img, "mono8", stamp, SIM_CAMERA_FRAME),
+            vision_conv.camera_info_to_msg(cam, frame_id=SIM_CAMERA_FRAME))
 
 
 def _log_count(path: Path, text: str) -> int:
@@ -627,7 +630,7 @@ def test_bad_inputs_are_skipped_with_a_status_and_the_node_stays_up(probe, tmp_p
         else:
             raise AssertionError(f"no error status containing {expect!r}")
         if not keeps_camera:  # nothing for the bad frame, by its stamp (others may be late answers to good frames)
-            key, t = (msg.header.stamp.sec, msg.header.stamp.nanosec), conv.time_from_msg(msg.header.stamp)
+            key, t = (msg.header.stamp.sec, msg.header.stamp.nanosec), time_conv.time_from_msg(msg.header.stamp)
             assert not [c for c in probe.contexts[n_ctx:] if c.stamp == t], probe.contexts[n_ctx:]
             assert not [d for d in probe.detections[n_det:]
                         if (d.header.stamp.sec, d.header.stamp.nanosec) == key], probe.detections[n_det:]
@@ -651,35 +654,35 @@ def test_bad_inputs_are_skipped_with_a_status_and_the_node_stays_up(probe, tmp_p
         ctx = good(scene, _scene_frame(rng, scene, stamp_s=next(stamp))[1])
         assert ctx[6] == 1.0
         # 2b. an unsupported distortion model, and D of the wrong size: a clear error, the last good camera kept
-        fov = conv.camera_info_to_msg(FT.feeding_camera())
+        fov = vision_conv.camera_info_to_msg(FT.feeding_camera())
         fov.distortion_model, fov.d = "fov", [0.1]
         bad(msg, "distortion model 'fov' is not supported", info=fov, keeps_camera=True)
-        ragged = conv.camera_info_to_msg(FT.feeding_camera())
+        ragged = vision_conv.camera_info_to_msg(FT.feeding_camera())
         ragged.distortion_model, ragged.d = "equidistant", [0.1, 0.0, 0.0, 0.0, 0.0]
         bad(msg, "distortion model equidistant takes 4 coefficients, got 5", info=ragged, keeps_camera=True)
         ctx = good(scene, _scene_frame(rng, scene, stamp_s=next(stamp))[1])
         # 3. unsupported encoding, empty image, truncated data, a size that does not match camera_info (stamps of
         # their own: no good frame has them)
-        wrong = conv.image_to_msg(np.zeros((720, 1280), np.uint8), "mono8", conv.time_to_msg(101.0))
+        wrong = vision_conv.image_to_msg(np.zeros((720, 1280), np.uint8), "mono8", time_conv.time_to_msg(101.0))
         wrong.encoding = "yuv422"
         bad(wrong, "unsupported image encoding 'yuv422'")
         bad(Image(encoding="mono8"), "empty image")
-        short = conv.image_to_msg(np.zeros((720, 1280), np.uint8), "mono8", conv.time_to_msg(102.0))
+        short = vision_conv.image_to_msg(np.zeros((720, 1280), np.uint8), "mono8", time_conv.time_to_msg(102.0))
         short.data = bytes(short.data)[: 1280 * 300]
         bad(short, "image data too short")
-        bad(conv.image_to_msg(np.zeros((480, 640), np.uint8), "mono8", conv.time_to_msg(103.0)),
+        bad(vision_conv.image_to_msg(np.zeros((480, 640), np.uint8), "mono8", time_conv.time_to_msg(103.0)),
             "but camera_info says 1280x720")
-        float_img = conv.image_to_msg(np.zeros((720, 1280), np.uint8), "mono8", conv.time_to_msg(104.0))
+        float_img = vision_conv.image_to_msg(np.zeros((720, 1280), np.uint8), "mono8", time_conv.time_to_msg(104.0))
         float_img.encoding, float_img.step = "32FC1", 1280 * 4
         bad(float_img, "unsupported image encoding '32FC1'")
         # 4. an image without tags: empty detections, no context, a warning that names the missing tags
         n_st, n_ctx = len(probe.status), len(probe.contexts)
-        noise = conv.image_to_msg(rng.integers(0, 256, (720, 1280), dtype=np.uint8), "mono8",
-                                  conv.time_to_msg(200.0 + next(stamp)))
+        noise = vision_conv.image_to_msg(rng.integers(0, 256, (720, 1280), dtype=np.uint8), "mono8",
+                                         time_conv.time_to_msg(200.0 + next(stamp)), SIM_CAMERA_FRAME)
         assert len(probe.frame(noise, info).poses) == 0
         probe.until(lambda: any("soup_plate, apple_plate, head not seen" in s[2] for s in probe.statuses(n_st, "warn")),
                     "a missing-tags warning")
-        noise_t = conv.time_from_msg(noise.header.stamp)
+        noise_t = time_conv.time_from_msg(noise.header.stamp)
         assert not [c for c in probe.contexts[n_ctx:] if c.stamp == noise_t], probe.contexts[n_ctx:]
         # 5. an unknown payload in view: ignored, logged once, the context is still right (bgr8 this time)
         cam = FT.feeding_camera()
@@ -687,8 +690,8 @@ def test_bad_inputs_are_skipped_with_a_status_and_the_node_stays_up(probe, tmp_p
         spoon = [V.flat_tag("spoon", free_spot(scene2, cam), 0.0, FT.SIM_TAG_SIZE, 0.3)]
         for _ in range(3):
             img = FT.render_feeding_scene(cam, scene2, rng, extra_tags=spoon)
-            good(scene2, conv.image_to_msg(np.repeat(img[:, :, None], 3, axis=2), "bgr8",
-                                           conv.time_to_msg(300.0 + next(stamp))))
+            good(scene2, vision_conv.image_to_msg(np.repeat(img[:, :, None], 3, axis=2), "bgr8",
+                                                  time_conv.time_to_msg(300.0 + next(stamp)), SIM_CAMERA_FRAME))
         probe.until(lambda: _log_count(log, "unknown payload 'spoon'") >= 1, "the unknown-payload log line")
         assert _log_count(log, "unknown payload 'spoon'") == 1
         # 6. the food: a bad value on /drgmm/food is ignored (warning), a good one is taken
@@ -748,7 +751,7 @@ def test_camera_sim_episodes_food_and_encoding(tmp_path):
     ros = Ros("camera_sim_test")
     truths, foods, images, infos, status = [], [], [], [], []
     n = ros.node
-    n.create_subscription(conv.Context, "/sim/context_truth", lambda m: truths.append(np.asarray(m.values)),
+    n.create_subscription(context_conv.Context, "/sim/context_truth", lambda m: truths.append(np.asarray(m.values)),
                           RELIABLE)
     n.create_subscription(String, "/drgmm/food", lambda m: foods.append(m.data), RELIABLE)
     n.create_subscription(Image, "/camera/image_raw", images.append, qos_profile_sensor_data)
@@ -774,10 +777,10 @@ def test_camera_sim_episodes_food_and_encoding(tmp_path):
         assert set(foods) <= {"soup", "apple"} and all(t[6] in (1.0, 2.0) for t in truths)
         # the truth follows the food the simulator announced (checked between two announcements)
         ros.until(lambda: truths[-1][6] == FOOD_CODE[foods[-1]], "a truth with the announced food")
-        img = conv.image_from_msg(images[-1])
+        img = vision_conv.image_from_msg(images[-1])
         assert img.shape == (720, 1280, 3) and images[-1].encoding == "bgr8"
         assert np.array_equal(img[:, :, 0], img[:, :, 2])  # grey in three channels
-        cam = conv.camera_from_msg(infos[-1], np.eye(4))
+        cam = vision_conv.camera_from_msg(infos[-1], np.eye(4))
         assert (cam.width, cam.height) == (1280, 720) and infos[-1].header.frame_id == SIM_CAMERA_FRAME
         eps = [int(v["episode"]) for _name, _lvl, _msg, v in status]
         assert eps == sorted(eps) and len(eps) >= 2
@@ -818,17 +821,17 @@ def test_a_task_file_of_one_tag_gives_its_own_context(probe, tmp_path):
                 rng.uniform(-np.pi, np.pi)
             head = V.flat_tag("head", np.array([0.45, -0.25 if xy[1] > 0 else 0.25]), 0.0, 0.06)
             img = V.render(cam, [V.flat_tag("box", xy, z, 0.06, yaw), head], rng)
-            stamp = conv.time_to_msg(500.0 + k)
-            _, ctx = probe.frame_context(conv.image_to_msg(img, "mono8", stamp, "camera"),
-                                         conv.camera_info_to_msg(cam, stamp, "camera"))
+            stamp = time_conv.time_to_msg(500.0 + k)
+            _, ctx = probe.frame_context(vision_conv.image_to_msg(img, "mono8", stamp, "camera"),
+                                         vision_conv.camera_info_to_msg(cam, stamp, "camera"))
             assert ctx.names == ("box_x", "box_y", "box_z", "box_yaw") and ctx.frame_id == SIM_BASE_FRAME
             assert np.max(np.abs(ctx.values[:3] - [xy[0], xy[1], z])) < 0.005, (ctx.values, xy, z)
             assert abs(np.angle(np.exp(1j * (ctx.values[3] - yaw)))) < np.radians(2.0), (ctx.values[3], yaw)
         # a frame without the box: no context, the status names the missing tag and the task
         n_st = len(probe.status)
-        stamp = conv.time_to_msg(600.0)
-        probe.frame(conv.image_to_msg(V.render(cam, [head], rng), "mono8", stamp, "camera"),
-                    conv.camera_info_to_msg(cam, frame_id="camera"))
+        stamp = time_conv.time_to_msg(600.0)
+        probe.frame(vision_conv.image_to_msg(V.render(cam, [head], rng), "mono8", stamp, "camera"),
+                    vision_conv.camera_info_to_msg(cam, frame_id="camera"))
         probe.until(lambda: any(s[3].get("missing_tags") == "box" and s[3].get("task") == "one_box"
                                 for s in probe.statuses(n_st, "warn")), "the missing tag's status")
         assert not any(c.stamp == 600.0 for c in probe.contexts)

@@ -40,7 +40,8 @@ from drgmm_core.robot.learner import UpdateResult  # noqa: E402
 from drgmm_core.robot.policy import JointState, Policy, PolicySettings  # noqa: E402
 from drgmm_core.tasks import feeding as W  # noqa: E402
 from drgmm_core.tasks.feeding import feeding_robot  # noqa: E402
-from drgmm_ros import conversions as conv  # noqa: E402
+from drgmm_ros.conversions import (act as act_conv, context as context_conv, learning as learning_conv,  # noqa: E402
+                                   time as time_conv, trajectory as trajectory_conv)
 from drgmm_ros.policy_node import default_model_path  # noqa: E402
 from drgmm_ros.teardown import run_bounded  # noqa: E402
 from test_policy_core import feeding_model_file  # noqa: E402
@@ -87,13 +88,13 @@ class Probe:
         self.paths: list = []
         self.rollouts: list = []
         self.status: list[tuple[str, str, str, dict]] = []
-        self.ctx_pub = node.create_publisher(conv.Context, f"{prefix}/context", RELIABLE)
-        self.model_pub = node.create_publisher(conv.ModelUpdate, f"{prefix}/model", LATCHED)
+        self.ctx_pub = node.create_publisher(context_conv.Context, f"{prefix}/context", RELIABLE)
+        self.model_pub = node.create_publisher(learning_conv.ModelUpdate, f"{prefix}/model", LATCHED)
         self.subs = [
             node.create_subscription(JointTrajectory, f"{name}/planned_trajectory", self.plans.append, RELIABLE),
             node.create_subscription(PathMsg, f"{name}/planned_path", self.paths.append, RELIABLE),
             node.create_subscription(JointTrajectory, f"{prefix}/joint_trajectory", self.traj.append, RELIABLE),
-            node.create_subscription(conv.Rollout, f"{prefix}/rollout", self.rollouts.append, RELIABLE),
+            node.create_subscription(learning_conv.Rollout, f"{prefix}/rollout", self.rollouts.append, RELIABLE),
             subscribe_statuses(node, self.status, name),
         ]
 
@@ -105,7 +106,7 @@ class Probe:
             s.get_publisher_count() > 0 for s in self.subs)
 
     def path_stamps(self) -> set[float]:
-        return {conv.time_from_msg(p.header.stamp) for p in self.paths}
+        return {time_conv.time_from_msg(p.header.stamp) for p in self.paths}
 
     def requests(self, first: int = 0) -> dict[int, tuple[str, dict]]:
         """index -> (level, values) of the request statuses with index >= first."""
@@ -124,7 +125,7 @@ class Probe:
         return max(r) + 1 if r else 0
 
     def send(self, values, names=NAMES, stamp: float = 0.0) -> None:
-        self.ctx_pub.publish(conv.context_to_msg(Context(np.asarray(values, float), tuple(names), stamp)))
+        self.ctx_pub.publish(context_conv.context_to_msg(Context(np.asarray(values, float), tuple(names), stamp)))
 
     def wait_requests(self, first: int, n: int, what: str = "request statuses") -> dict[int, tuple[str, dict]]:
         """The statuses of requests first .. first + n - 1, each waited for by its index."""
@@ -209,7 +210,7 @@ def context_bag(tmp_path_factory, contexts) -> Path:
     items.append((contexts[3], []))
     path = tmp_path_factory.mktemp("policy_bag") / "contexts"
     t0 = 1_700_000_000_000_000_000
-    return bags.write_bag(path, [("/drgmm/context", conv.context_to_msg(values, names), t0 + i * 100_000_000)
+    return bags.write_bag(path, [("/drgmm/context", context_conv.context_to_msg(values, names), t0 + i * 100_000_000)
                                  for i, (values, names) in enumerate(items)], storage="sqlite3")
 
 
@@ -218,14 +219,14 @@ def read_bag(path: Path) -> list[tuple[bytes, np.ndarray, list[str]]]:
 
     out = []
     for m in bags.iter_raw(path):
-        c = conv.context_from_msg(bags.deserialize(m.data, m.msgtype), check=False)
+        c = context_conv.context_from_msg(bags.deserialize(m.data, m.msgtype), check=False)
         out.append((m.data, c.values, list(c.names)))
     return out
 
 
 # ============================================================================ helpers
 def assert_trajectory_equals(msg: JointTrajectory, a) -> None:
-    tr = conv.trajectory_from_msg(msg)
+    tr = trajectory_conv.trajectory_from_msg(msg)
     assert list(tr.joint_names) == list(a.joint_names)
     np.testing.assert_allclose(tr.positions, a.positions, rtol=0, atol=1e-12)
     np.testing.assert_allclose(tr.velocities, a.velocities, rtol=0, atol=1e-12)
@@ -233,7 +234,7 @@ def assert_trajectory_equals(msg: JointTrajectory, a) -> None:
 
 
 def assert_rollout_equals(r, a, rollout_id: str) -> None:
-    d = conv.rollout_from_msg(r)
+    d = learning_conv.rollout_from_msg(r)
     assert d.id == rollout_id
     np.testing.assert_array_equal(d.context, a.context)
     assert list(d.context_names) == list(NAMES)
@@ -344,9 +345,9 @@ def test_bad_input_matrix(nodes, probe, core, contexts):
     }
     for values, names in bad.values():
         probe.send(values, names)
-    probe.ctx_pub.publish(conv.Context(values=[float("inf")] * 7))
-    probe.ctx_pub.publish(conv.Context(names=["a", "b"], values=[float(v) for v in s]))  # 2 names for 7 values
-    probe.model_pub.publish(conv.ModelUpdate(version=3, path=""))  # an announcement without a path
+    probe.ctx_pub.publish(context_conv.Context(values=[float("inf")] * 7))
+    probe.ctx_pub.publish(context_conv.Context(names=["a", "b"], values=[float(v) for v in s]))  # 2 names for 7 values
+    probe.model_pub.publish(learning_conv.ModelUpdate(version=3, path=""))  # an announcement without a path
     probe.send(s)  # and a good one after all that
     got = probe.wait_requests(first, len(bad) + 3)
     assert [got[first + i][1]["reason"] for i in range(len(bad) + 2)] == [*bad, "nan_context", "wrong_names"]
@@ -390,7 +391,7 @@ def test_corrupt_model_announced_keeps_the_old_model(nodes, probe, core, context
     bad.write_bytes(b"PK\x03\x04 not really a zip")
     n_refused = len(probe.events("model_refused"))
     for version, path in ((9, bad), (10, tmp_path / "missing.npz")):  # one at a time: a newer one would win
-        probe.model_pub.publish(conv.model_update_to_msg(UpdateResult(version, path, 10, -1.0)))
+        probe.model_pub.publish(learning_conv.model_update_to_msg(UpdateResult(version, path, 10, -1.0)))
         wait_for(lambda p=str(path): any(v["path"] == p for _, _, v in probe.events("model_refused")[n_refused:]),
                  spin=probe.spin, what=f"the refusal of {path.name}")
     # a request after both: still answered by the old model, and each announcement was refused once although
@@ -425,7 +426,7 @@ def test_reload_without_dropping_a_request(nodes, probe, core, model_file, conte
     for i, c in enumerate(burst):
         probe.send(c)
         if i == 5:
-            probe.model_pub.publish(conv.model_update_to_msg(UpdateResult(1, path, len(S), float(R.mean()))))
+            probe.model_pub.publish(learning_conv.model_update_to_msg(UpdateResult(1, path, len(S), float(R.mean()))))
     got = probe.wait_requests(first, len(burst), "an answer to every request of the burst")
     wait_for(lambda: len(probe.events("model_loaded")) > n_loaded, spin=probe.spin, what="the reload")
     assert probe.events("model_loaded")[-1][2]["model_version"] == "1"
@@ -442,7 +443,7 @@ def test_reload_without_dropping_a_request(nodes, probe, core, model_file, conte
     assert probe.requests(first)[first][1]["model_version"] == "1"
     # the same announcement again (e.g. a latched repeat) is ignored
     n_loaded = len(probe.events("model_loaded"))
-    probe.model_pub.publish(conv.model_update_to_msg(UpdateResult(1, path, len(S), float(R.mean()))))
+    probe.model_pub.publish(learning_conv.model_update_to_msg(UpdateResult(1, path, len(S), float(R.mean()))))
     first = probe.next_index()
     probe.send(contexts[1])
     probe.wait_requests(first, 1)
@@ -494,15 +495,16 @@ class ActPeer(Participant):
 
         super().__init__(f"act_peer_{ns.strip('/')}_{node}_{os.getpid()}")
         n, self.ns, self.fqn = self.node, ns, f"{ns}/{node}"
-        self.client = ActionClient(n, conv.Act, f"{self.fqn}/act")
-        self.ctx_pub = n.create_publisher(conv.Context, f"{ns}/drgmm/context", RELIABLE)
+        self.client = ActionClient(n, act_conv.Act, f"{self.fqn}/act")
+        self.ctx_pub = n.create_publisher(context_conv.Context, f"{ns}/drgmm/context", RELIABLE)
         self.js_pub = n.create_publisher(JointStateMsg, f"{ns}/joint_states", RELIABLE)
         self.traj: list[JointTrajectory] = []
         self.rollouts: list = []
         self.status: list[tuple[str, str, str, dict]] = []
         self.subs = [n.create_subscription(JointTrajectory, f"{ns}/drgmm/joint_trajectory", self.traj.append,
                                            RELIABLE),
-                     n.create_subscription(conv.Rollout, f"{ns}/drgmm/rollout", self.rollouts.append, RELIABLE),
+                     n.create_subscription(learning_conv.Rollout, f"{ns}/drgmm/rollout", self.rollouts.append,
+                                           RELIABLE),
                      subscribe_statuses(n, self.status, self.fqn)]
         self.change = n.create_client(ChangeState, f"{self.fqn}/change_state")
         self.get = n.create_client(GetState, f"{self.fqn}/get_state")
@@ -530,12 +532,12 @@ class ActPeer(Participant):
         again after 10 s without a goal response: on a loaded machine the server can answer before its response
         writer has matched this client, and DDS drops that answer (the service race of ``call``)."""
         feedback: list = []
-        goal = conv.act_goal_to_msg(ActGoal(Context(values, tuple(names) if len(values) else (), stamp), mode,
-                                            execute))
+        goal = act_conv.act_goal_to_msg(ActGoal(Context(values, tuple(names) if len(values) else (), stamp), mode,
+                                                execute))
         self.wait(self.client.server_is_ready, "the Act server")
         end = time.monotonic() + DEADLINE
         while True:
-            f = self.client.send_goal_async(goal, lambda m: feedback.append(conv.act_feedback_from_msg(m.feedback)))
+            f = self.client.send_goal_async(goal, lambda m: feedback.append(act_conv.act_feedback_from_msg(m.feedback)))
             step = DEADLINE if execute else 10.0
             try:
                 self.wait(f.done, "the goal response", timeout=max(0.0, min(step, end - time.monotonic())))
@@ -559,7 +561,7 @@ class ActPeer(Participant):
                     raise
                 asked.append(handle.get_result_async())
         r = next(f for f in asked if f.done()).result()
-        return r.status, conv.act_result_from_msg(r.result), r.result
+        return r.status, act_conv.act_result_from_msg(r.result), r.result
 
     def handshake(self) -> None:
         """A plan-only goal without values (sent again while its reply is lost, see ``send``) and its result: once
@@ -629,7 +631,7 @@ class FakeController:
         from drgmm_core.sim.jtc.parameters import ControllerSettings
         from drgmm_core.sim.jtc.validation import validate_goal
 
-        goal = conv.fjt_goal_from_msg(handle.request)
+        goal = trajectory_conv.fjt_goal_from_msg(handle.request)
         self.goals.append(goal)
         verdict = validate_goal(goal, self.joints, ControllerSettings(), 0.0)
         start = np.array([goal.points[0].positions[goal.joint_names.index(j)] for j in self.joints])
@@ -934,17 +936,18 @@ def test_act_on_the_simulated_arm(model_file, tmp_path):
                      log=tmp_path / "policy.log")
     peer = ActPeer("/sim")
     rewards: list = []
-    truth = peer.node.create_publisher(conv.Context, "/sim/sim/context_truth", LATCHED)
-    peer.node.create_subscription(conv.Reward, "/sim/drgmm/reward", rewards.append, RELIABLE)
+    truth = peer.node.create_publisher(context_conv.Context, "/sim/sim/context_truth", LATCHED)
+    peer.node.create_subscription(learning_conv.Reward, "/sim/drgmm/reward", rewards.append, RELIABLE)
     states: list = []
     from sensor_msgs.msg import JointState as JointStateMsg
 
     peer.node.create_subscription(JointStateMsg, "/sim/joint_states", states.append, 10)
     from rclpy.action import ActionClient
 
-    arm_client = ActionClient(peer.node, conv.FollowJointTrajectory, "/panda_arm_controller/follow_joint_trajectory")
+    arm_client = ActionClient(peer.node, trajectory_conv.FollowJointTrajectory,
+                              "/panda_arm_controller/follow_joint_trajectory")
     try:
-        truth.publish(conv.context_to_msg(Context(SOUP, tuple(NAMES))))
+        truth.publish(context_conv.context_to_msg(Context(SOUP, tuple(NAMES))))
         peer.wait(lambda: peer.client.server_is_ready() and arm_client.server_is_ready() and states
                   or sim.poll() is not None or pol.poll() is not None, "the simulated arm and the policy")
         assert sim.poll() is None and pol.poll() is None, (tmp_path / "executor.log").read_text()
@@ -969,9 +972,9 @@ def test_act_on_the_simulated_arm(model_file, tmp_path):
 # ============================================================================ safe motion: tolerances, the topic's gate
 def send_context(peer: ActPeer, values, stamp: float) -> float:
     """Publish a context stamped ``stamp`` (s); returns the stamp as the node reads it (the message's)."""
-    msg = conv.context_to_msg(Context(np.asarray(values, float), tuple(NAMES), stamp))
+    msg = context_conv.context_to_msg(Context(np.asarray(values, float), tuple(NAMES), stamp))
     peer.ctx_pub.publish(msg)
-    return conv.time_from_msg(msg.header.stamp)
+    return time_conv.time_from_msg(msg.header.stamp)
 
 
 def answer_to(peer: ActPeer, stamp: float) -> tuple[str, str, dict] | None:
@@ -1155,7 +1158,7 @@ def test_on_the_trajectory_topic_executing_needs_a_fresh_joint_state_once_the_ar
         level, text, v = answer()
         assert level == "ok" and v["executed"] == "True" and "no joint states of the arm" in text, text
         old = JointStateMsg(name=list(PANDA_ARM_JOINTS), position=[float(q) for q in PANDA_HOME])
-        old.header.stamp = conv.time_to_msg(time.time() - 30.0)
+        old.header.stamp = time_conv.time_to_msg(time.time() - 30.0)
 
         def stale_refused() -> bool:
             peer.js_pub.publish(old)
@@ -1221,7 +1224,7 @@ def test_lifecycle_sequence_and_requests_without_an_arm(managed, core):
     assert res.reason == "no_context"
     peer.wait(lambda: peer.ctx_pub.get_subscription_count() > 0, "the context subscription")
     n_status = len(peer.status)
-    peer.ctx_pub.publish(conv.context_to_msg(Context(SOUP, tuple(NAMES))))  # act_on_context off: stored only
+    peer.ctx_pub.publish(context_conv.context_to_msg(Context(SOUP, tuple(NAMES))))  # act_on_context off: stored only
 
     peer.wait(lambda: peer.act()[1].acted, "a goal acting on the latest context")  # once it has arrived
     _, res, _, raw = peer.act()
@@ -1229,7 +1232,7 @@ def test_lifecycle_sequence_and_requests_without_an_arm(managed, core):
     assert_trajectory_equals(raw.trajectory, core.act(SOUP, NAMES))
     assert not statuses_since(peer, n_status, "no_action") or all(
         v["reason"] == "no_context" for v in statuses_since(peer, n_status, "no_action"))
-    old = conv.context_to_msg(Context(SOUP, tuple(NAMES), stamp=time.time() - 300.0))
+    old = context_conv.context_to_msg(Context(SOUP, tuple(NAMES), stamp=time.time() - 300.0))
     peer.ctx_pub.publish(old)
     peer.wait(lambda: peer.act()[1].reason == "stale_context", "the stale context's answer")
     _, res, _, _ = peer.act(SOUP, stamp=time.time() - 300.0)  # a goal's own context is used as given

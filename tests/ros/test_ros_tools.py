@@ -31,8 +31,9 @@ from drgmm_ros import bags  # noqa: E402
 from drgmm_ros.teardown import run_bounded  # noqa: E402
 from drgmm_core.robot.learner import Rollout  # noqa: E402
 from drgmm_core.robot.trajectory import Trajectory  # noqa: E402
-from drgmm_ros.conversions import (Context, context_from_msg, context_to_msg, duration_to_msg,  # noqa: E402
-                                   rollout_to_msg, time_to_msg)
+from drgmm_ros.conversions.context import Context, context_from_msg, context_to_msg  # noqa: E402
+from drgmm_ros.conversions.learning import rollout_to_msg  # noqa: E402
+from drgmm_ros.conversions.time import duration_to_msg, time_to_msg  # noqa: E402
 
 pytestmark = pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")
 
@@ -246,7 +247,7 @@ class FakeActServer(ThreadedParticipant):
         traj = Trajectory.uniform(["j1", "j2"], [[0.0, 0.1], [0.2, 0.3], [0.4, 0.5]], 1.0)
         self._delivered()
         handle.succeed()
-        from drgmm_ros.conversions import trajectory_to_msg
+        from drgmm_ros.conversions.trajectory import trajectory_to_msg
 
         return Act.Result(acted=True, rollout_id="r-1", component=2, message="planned" if not g.execute else "",
                           trajectory=trajectory_to_msg(traj))

@@ -31,7 +31,7 @@ from scipy.interpolate import CubicSpline
 from drgmm_core.model.demos import DemoSet
 from drgmm_core.robot.kinematics import build_robot, panda_urdf_path, split_pose_vectors
 from drgmm_core.tasks.feeding import CONTEXT_NAMES, random_scene
-from drgmm_ros import conversions as conv
+from drgmm_ros.conversions import context as context_conv, geometry as geometry_conv, time as time_conv
 
 pytestmark = pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")
 
@@ -86,7 +86,7 @@ class Arm(Participant):
 
         self.JointState = JointState
         self.js_pub = self.node.create_publisher(JointState, "/joint_states", 50)
-        self.ctx_pub = self.node.create_publisher(conv.Context, "/drgmm/context", RELIABLE)
+        self.ctx_pub = self.node.create_publisher(context_conv.Context, "/drgmm/context", RELIABLE)
         self.paths: list = []
         self.path_sub = self.node.create_subscription(PathMsg, f"{NODE}/demonstration", self.paths.append, LATCHED)
         self.status: list = []
@@ -137,7 +137,7 @@ class Arm(Participant):
             self.t += 1.0 / RATE
             stamp = self.t
         msg = self.JointState(name=list(names or JOINTS), position=[float(v) for v in q])
-        msg.header.stamp = conv.time_to_msg(stamp)
+        msg.header.stamp = time_conv.time_to_msg(stamp)
         self.js_pub.publish(msg)
         ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         if names is None:
@@ -167,8 +167,8 @@ class Arm(Participant):
             time.sleep(1.0 / (RATE * SPEEDUP))
 
     def context(self, values, stamp: float | None = None, names=CONTEXT_NAMES) -> None:
-        msg = conv.context_to_msg(np.asarray(values, float), names)
-        msg.header.stamp = conv.time_to_msg(time.time() if stamp is None else stamp)
+        msg = context_conv.context_to_msg(np.asarray(values, float), names)
+        msg.header.stamp = time_conv.time_to_msg(time.time() if stamp is None else stamp)
         self.ctx_pub.publish(msg)
 
     def start(self, values, q) -> str:
@@ -276,7 +276,7 @@ def test_round_trip_poses_are_the_fk_of_the_published_joint_states(arm, paths):
     assert ok, msg
     assert msg.startswith("demo 1: ") and "samples" in msg and "label 1" in msg, msg
     arm.wait(lambda: len(arm.paths) > n_paths, "the ~/demonstration path")
-    times, poses = conv.pose_path_from_msg(arm.paths[-1])
+    times, poses = geometry_conv.pose_path_from_msg(arm.paths[-1])
     # base_frame "" (teach.yaml): the root link of the URDF the robot came from, the frame FK gives the poses in
     assert arm.paths[-1].header.frame_id == "panda_link0" == ROBOT.model.frames[1].name
     assert f"{len(poses)} samples" in msg
@@ -309,7 +309,7 @@ def test_resampled_to_n_steps_points_uniform_in_time(arm, paths):
         assert ok, msg
         assert msg.startswith("demo 2: 50 samples"), msg
         arm.wait(lambda: len(arm.paths) > n_paths, "the ~/demonstration path")
-        times, poses = conv.pose_path_from_msg(arm.paths[-1])
+        times, poses = geometry_conv.pose_path_from_msg(arm.paths[-1])
         assert len(poses) == 50
         np.testing.assert_allclose(np.diff(times), (times[-1] - times[0]) / 49, atol=1e-6)
         errors = np.array([fk_errors(path(np.clip(t - span["start"], 0.0, 6.0)), y) for t, y in zip(times, poses)])
@@ -364,7 +364,7 @@ def test_every_refusal_while_teaching(arm, paths):
 
     n_js, n_ctx = count("bad_joint_states"), count("bad_contexts")
     arm.js_pub.publish(arm.JointState(name=JOINTS, position=[0.0] * 3))
-    arm.ctx_pub.publish(conv.context_to_msg(np.full(7, np.nan), CONTEXT_NAMES))
+    arm.ctx_pub.publish(context_conv.context_to_msg(np.full(7, np.nan), CONTEXT_NAMES))
     arm.wait(lambda: count("bad_joint_states") > n_js and count("bad_contexts") > n_ctx,
              "the refused messages counted in the status")
     refused(arm.call("stop"), "stop without start")
@@ -384,7 +384,7 @@ def test_save_atomic_append_and_discard(arm, node, paths):
     assert ds.context_names == list(CONTEXT_NAMES)
     np.testing.assert_array_equal(ds.contexts, np.stack([paths[0][1], paths[1][1]]))  # the published contexts
     assert ds.labels.tolist() == [1, -1]
-    _, last_poses = conv.pose_path_from_msg(arm.paths[-1])
+    _, last_poses = geometry_conv.pose_path_from_msg(arm.paths[-1])
     np.testing.assert_allclose(ds.trajectories[1], last_poses, atol=1e-8)
     # nothing new: with append there is nothing to add
     arm.set_params(append=True)

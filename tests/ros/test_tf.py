@@ -14,18 +14,18 @@ from test_frames import S, pose  # tests/robot: the pure tree's helpers
 
 # ============================================================================ conversions
 def test_transform_messages_round_trip():
-    from drgmm_ros import conversions as conv
+    from drgmm_ros.conversions import geometry as geometry_conv, time as time_conv
 
     T = pose([0.1, -0.2, 1.1], "x", 2.5)
-    msg = conv.transform_to_msg(T, "panda_link0", "camera_link", conv.time_to_msg(12.25))
+    msg = geometry_conv.transform_to_msg(T, "panda_link0", "camera_link", time_conv.time_to_msg(12.25))
     assert (msg.header.frame_id, msg.child_frame_id) == ("panda_link0", "camera_link")
-    parent, child, stamp, t, q = conv.transform_from_msg(msg)
+    parent, child, stamp, t, q = geometry_conv.transform_from_msg(msg)
     assert (parent, child, stamp) == ("panda_link0", "camera_link", 12 * S + S // 4)
     np.testing.assert_allclose(F.matrix_from_tq(t, q), T, atol=1e-12)
-    tf = conv.tf_message_to_msg([msg])
-    assert conv.tf_message_from_msg(tf) == [msg]
+    tf = geometry_conv.tf_message_to_msg([msg])
+    assert geometry_conv.tf_message_from_msg(tf) == [msg]
     with pytest.raises(DrgmmInputError, match="finite 4 x 4"):
-        conv.transform_to_msg(np.full((4, 4), np.nan), "a", "b")
+        geometry_conv.transform_to_msg(np.full((4, 4), np.nan), "a", "b")
 
 
 # ============================================================================ the launch file and RViz
@@ -137,7 +137,7 @@ def test_where_tf2_ros_is_importable_the_buffer_is_tf2_ros(ros, monkeypatch):
 
     from rclpy.time import Time
 
-    from drgmm_ros import conversions as conv
+    from drgmm_ros.conversions import geometry as geometry_conv, time as time_conv
     from drgmm_ros.tf import TfBuffer
 
     tf2 = types.ModuleType("tf2_ros")
@@ -161,7 +161,7 @@ def test_where_tf2_ros_is_importable_the_buffer_is_tf2_ros(ros, monkeypatch):
             self.calls.append((target_frame, source_frame, time))
             if self.raise_next is not None:
                 raise self.raise_next
-            return conv.transform_to_msg(T, target_frame, source_frame, time.to_msg())
+            return geometry_conv.transform_to_msg(T, target_frame, source_frame, time.to_msg())
 
     def TransformListener(buffer, node, **kwargs):  # noqa: N802 - tf2_ros's class name
         made["listener"] = (buffer, node)
@@ -172,7 +172,7 @@ def test_where_tf2_ros_is_importable_the_buffer_is_tf2_ros(ros, monkeypatch):
     buf = TfBuffer(ros.node)
     assert buf.backend == "tf2_ros"
     assert made["buffer"] == (10 * S, ros.node) and made["listener"] == (buf._buffer, ros.node)
-    stamp = conv.time_to_msg(42.5)
+    stamp = time_conv.time_to_msg(42.5)
     np.testing.assert_allclose(buf.lookup("panda_link0", "camera_color_optical_frame", stamp), T, atol=1e-12)
     target, source, when = buf._buffer.calls[-1]
     assert (target, source, when) == ("panda_link0", "camera_color_optical_frame", Time.from_msg(stamp))

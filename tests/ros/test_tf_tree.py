@@ -210,23 +210,25 @@ class TfPeer(Participant):
         from trajectory_msgs.msg import JointTrajectory
         from visualization_msgs.msg import MarkerArray
 
-        from drgmm_ros import conversions as conv
+        from drgmm_ros.conversions import (context as context_conv, geometry as geometry_conv, time as time_conv,
+                                           trajectory as trajectory_conv, vision as vision_conv)
         from drgmm_ros import tf as drgmm_tf
         from drgmm_ros.node_utils import latched_qos, reliable_qos, sensor_qos
 
         super().__init__("tf_tree_test")
-        self.conv = conv
+        self.context_conv, self.geometry_conv, self.time_conv = context_conv, geometry_conv, time_conv
+        self.trajectory_conv, self.vision_conv = trajectory_conv, vision_conv
         self.tree = frames.TransformTree(cache_time=3600.0)  # every transform of the test kept: lookups at any stamp
         self.static_children: set[str] = set()
         self.dynamic: dict[str, set[int]] = {}  # child -> the stamps (ns) of its /tf transforms
         self.joint_states: dict[int, dict[str, float]] = {}  # stamp (ns) -> positions by joint
         self.framed: list[tuple[str, object]] = []  # (topic, message)
         n = self.node
-        n.create_subscription(conv.TFMessage, "/tf", lambda m: self._on_tf(m, False), drgmm_tf.tf_qos())
-        n.create_subscription(conv.TFMessage, "/tf_static", lambda m: self._on_tf(m, True),
+        n.create_subscription(geometry_conv.TFMessage, "/tf", lambda m: self._on_tf(m, False), drgmm_tf.tf_qos())
+        n.create_subscription(geometry_conv.TFMessage, "/tf_static", lambda m: self._on_tf(m, True),
                               drgmm_tf.static_listener_qos())
-        n.create_subscription(conv.JointStateMsg, "/joint_states", self._on_joint_state, reliable_qos(100))
-        types = {"Image": Image, "CameraInfo": CameraInfo, "Context": conv.Context, "PoseArray": PoseArray,
+        n.create_subscription(trajectory_conv.JointStateMsg, "/joint_states", self._on_joint_state, reliable_qos(100))
+        types = {"Image": Image, "CameraInfo": CameraInfo, "Context": context_conv.Context, "PoseArray": PoseArray,
                  "MarkerArray": MarkerArray, "Path": PathMsg}
         for topic, kind in FRAMED.items():
             qos = (sensor_qos() if kind in ("Image", "CameraInfo") else latched_qos() if topic == "/sim/context_truth"
@@ -235,8 +237,8 @@ class TfPeer(Participant):
         self.traj_pub = n.create_publisher(JointTrajectory, "/drgmm/joint_trajectory", 10)
 
     def _on_tf(self, msg, static: bool) -> None:
-        for t in self.conv.tf_message_from_msg(msg):
-            parent, child, stamp, trans, quat = self.conv.transform_from_msg(t)
+        for t in self.geometry_conv.tf_message_from_msg(msg):
+            parent, child, stamp, trans, quat = self.geometry_conv.transform_from_msg(t)
             self.tree.set_transform(parent, child, trans, quat, stamp, static=static)
             if static:
                 self.static_children.add(child)
@@ -244,7 +246,7 @@ class TfPeer(Participant):
                 self.dynamic.setdefault(child, set()).add(stamp)
 
     def _on_joint_state(self, msg) -> None:
-        self.joint_states[self.conv.stamp_to_ns(msg.header.stamp)] = dict(zip(msg.name, msg.position))
+        self.joint_states[self.time_conv.stamp_to_ns(msg.header.stamp)] = dict(zip(msg.name, msg.position))
 
     def headers(self, topic: str) -> list:
         """(frame_id, stamp ns) of each message received on ``topic`` (a MarkerArray: of each marker)."""
@@ -253,7 +255,7 @@ class TfPeer(Participant):
             if t != topic:
                 continue
             for h in ([mk.header for mk in m.markers] if FRAMED[topic] == "MarkerArray" else [m.header]):
-                out.append((h.frame_id, self.conv.stamp_to_ns(h.stamp)))
+                out.append((h.frame_id, self.time_conv.stamp_to_ns(h.stamp)))
         return out
 
 
@@ -374,8 +376,8 @@ def test_every_published_frame_is_connected_to_the_robot_root(simulated):
     for topic, msg in peer.framed:
         if topic != "/perception_node/markers" or not msg.markers or msg.markers[0].header.frame_id != ROOT:
             continue
-        stamp = peer.conv.stamp_to_ns(msg.markers[0].header.stamp)
-        seen = peer.conv.tag_markers_from_msg(msg)
+        stamp = peer.time_conv.stamp_to_ns(msg.markers[0].header.stamp)
+        seen = peer.vision_conv.tag_markers_from_msg(msg)
         if not all(stamp in peer.dynamic.get(f"tag_{payload}", ()) for payload, _, _ in seen):
             continue  # its tags' /tf message is still on its way (another topic)
         for payload, pose, _side in seen:
@@ -399,7 +401,7 @@ def test_the_tool_frame_in_tf_is_the_forward_kinematics_of_the_joint_state_with_
     Q = start + (3 * u ** 2 - 2 * u ** 3)[:, None] * (goal - start)
     V = (6 * u * (1 - u) / 2.0)[:, None] * (goal - start)
     peer.wait(lambda: peer.traj_pub.get_subscription_count() > 0, "the arm's trajectory subscription")
-    peer.traj_pub.publish(peer.conv.trajectory_to_msg(Trajectory(tuple(joints), t, Q, V)))
+    peer.traj_pub.publish(peer.trajectory_conv.trajectory_to_msg(Trajectory(tuple(joints), t, Q, V)))
 
     def moved() -> list[int]:
         """Stamps of joint states away from the start whose moving links' TF came with that stamp."""
@@ -433,7 +435,7 @@ def tool_offset(xyzrpy) -> np.ndarray:
 def test_the_quaternion_path_is_the_matrix_path_and_round_trips_through_a_transform_message():
     """What the node sends (translation and quaternion of each joint, no matrix) is the joint's origin composed
     with its motion, and a TransformStamped carries it as given."""
-    from drgmm_ros import conversions as conv
+    from drgmm_ros.conversions import geometry as geometry_conv, time as time_conv
 
     rng = np.random.default_rng(11)
     for joint in urdf_joints(ALL_TYPES) + urdf_joints(PANDA):
@@ -442,7 +444,7 @@ def test_the_quaternion_path_is_the_matrix_path_and_round_trips_through_a_transf
             np.testing.assert_allclose(frames.matrix_from_tq(t, q), joint.transform(x), atol=1e-12,
                                        err_msg=joint.name)
             assert abs(float(np.dot(q, q)) - 1.0) < 1e-12
-            msg = conv.transform_tq_to_msg(t, q, "a", "b", conv.time_to_msg(3.5))
-            parent, child, stamp, t2, q2 = conv.transform_from_msg(msg)
+            msg = geometry_conv.transform_tq_to_msg(t, q, "a", "b", time_conv.time_to_msg(3.5))
+            parent, child, stamp, t2, q2 = geometry_conv.transform_from_msg(msg)
             assert (parent, child, stamp) == ("a", "b", 3_500_000_000)
             assert tuple(t2) == tuple(t) and tuple(q2) == tuple(q)

@@ -17,7 +17,7 @@ import pytest
 from rclpy.action import ActionClient
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from drgmm_ros import conversions as conv
+from drgmm_ros.conversions import act as act_conv, learning as learning_conv
 from drgmm_ros.policy_node import default_model_path
 
 ARMS = ("/arm1", "/arm2")
@@ -50,27 +50,29 @@ class Watcher(Participant):
         reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.act = {ns: ActionClient(n, conv.Act, f"{ns}/policy_node/act") for ns in ARMS}
+        self.act = {ns: ActionClient(n, act_conv.Act, f"{ns}/policy_node/act") for ns in ARMS}
         self.rollouts: dict[str, dict] = {ns: {} for ns in ARMS}
         self.rewards: dict[str, dict] = {ns: {} for ns in ARMS}
         for ns in ARMS:
-            n.create_subscription(conv.Rollout, f"{ns}/drgmm/rollout",
+            n.create_subscription(learning_conv.Rollout, f"{ns}/drgmm/rollout",
                                   lambda m, ns=ns: self._rollout(ns, m), reliable)
-            n.create_subscription(conv.Reward, f"{ns}/drgmm/reward", lambda m, ns=ns: self._reward(ns, m), reliable)
+            n.create_subscription(learning_conv.Reward, f"{ns}/drgmm/reward", lambda m, ns=ns: self._reward(ns, m),
+                                  reliable)
         self.versions: list[int] = []
-        n.create_subscription(conv.ModelUpdate, "/drgmm/model",
-                              lambda m: self.versions.append(int(conv.model_update_from_msg(m).version)), latched)
+        n.create_subscription(learning_conv.ModelUpdate, "/drgmm/model",
+                              lambda m: self.versions.append(int(learning_conv.model_update_from_msg(m).version)),
+                              latched)
         self.acks: list[str] = []
         n.create_subscription(String, "/learner_node/ack", lambda m: self.acks.append(m.data), latched)
         self.status: list = []
         subscribe_statuses(n, self.status)
 
     def _rollout(self, ns: str, msg) -> None:
-        r = conv.rollout_from_msg(msg)
+        r = learning_conv.rollout_from_msg(msg)
         self.rollouts[ns][r.id] = r
 
     def _reward(self, ns: str, msg) -> None:
-        r = conv.reward_from_msg(msg)
+        r = learning_conv.reward_from_msg(msg)
         self.rewards[ns][r.rollout_id] = r
 
     def loaded(self, ns: str) -> list[int]:
@@ -137,7 +139,7 @@ def test_one_learner_learns_from_both_arms_and_both_policies_follow_every_versio
         assert not _dead(procs), _logs(procs, system["logs"])
         for ns in ARMS:  # both arms at once: one executing goal each
             if ns not in pending:
-                goal = conv.Act.Goal(execute=True)  # the context: the latest the arm's perception published
+                goal = act_conv.Act.Goal(execute=True)  # the context: the latest the arm's perception published
                 pending[ns] = ("sent", w.act[ns].send_goal_async(goal))
             stage, fut = pending[ns]
             if stage == "sent" and fut.done():
@@ -145,7 +147,7 @@ def test_one_learner_learns_from_both_arms_and_both_policies_follow_every_versio
                 assert handle.accepted
                 pending[ns] = ("accepted", handle.get_result_async())
             elif stage == "accepted" and fut.done():
-                results[ns].append(conv.act_result_from_msg(fut.result().result))
+                results[ns].append(act_conv.act_result_from_msg(fut.result().result))
                 del pending[ns]
         w.spin()
     for ns in ARMS:
