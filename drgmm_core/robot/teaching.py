@@ -53,7 +53,7 @@ NO_LABEL = -1
 def _n_steps_not_one(values) -> str | None:
     """n_steps is 0 (keep the samples) or >= 2: one point is no motion."""
     if values.get("n_steps") == 1:
-        return "n_steps=1 must be 0 (keep the samples) or >= 2"
+        return "n_steps must be 0 (keep the samples) or >= 2, got 1"
     return None
 
 

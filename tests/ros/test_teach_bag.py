@@ -269,7 +269,7 @@ def test_from_bag_errors(tmp_path, taught):
                                                        "sensor_msgs/msg/JointState")),
         ((no_ctx, "--context", "joint_states"), ("topic /joint_states", "sensor_msgs/msg/JointState, not "
                                                  "drgmm_interfaces/msg/Context")),
-        ((no_ctx, "--rest-velocity", "0"), ("rest_velocity must be > 0",)),
+        ((no_ctx, "--rest-velocity", "0"), ("rest_velocity=0.0 is outside (0, 100]",)),
         ((no_ctx, "--n-steps", "1"), ("n_steps must be 0",)),
     ]
     for args, needles in cases:
