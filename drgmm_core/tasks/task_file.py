@@ -30,7 +30,10 @@ BASE = "base"
 #: the file name ending of task files
 SUFFIX = ".task.yaml"
 _TOP_KEYS = ("task", "description", "tags", "choices", "context", "model", "robot", "reward")
-_TAG_KEYS = ("size",)
+_TAG_KEYS = ("size", "tf", "pose_topic")
+#: where a tag's pose comes from: a QR code in the camera image, a TF frame, a geometry_msgs/PoseStamped topic
+TAG_KINDS = ("qr", "tf", "pose_topic")
+_FRAME = re.compile(r"[A-Za-z_][A-Za-z0-9_/.-]*\Z")
 _CHOICE_KEYS = ("codes", "default", "topic")
 _ENTRY_KEYS = ("name", "tag", "quantity", "frame", "offset", "about", "to", "choice")
 _ROBOT_KEYS = ("params", "urdf", "tip_frame", "tool_frame")
@@ -57,6 +60,34 @@ class MissingTags(DrgmmInputError):
     def __init__(self, missing: Sequence[str]) -> None:
         self.missing = tuple(missing)
         super().__init__(f"tag(s) {', '.join(self.missing)} not seen")
+
+
+@dataclass(frozen=True)
+class Tag:
+    """A tracked object of the task: a printed QR code (its payload and size), or a pose another detector gives, as
+    a TF frame or a ``geometry_msgs/PoseStamped`` topic.
+
+    Attributes
+    ----------
+    name : str
+        The name entries use (a QR code's payload).
+    size : float or None
+        A QR code's printed side without its quiet zone (m); None: not given (the detector's default).
+    tf : str or None
+        The TF frame whose pose is the object's.
+    pose_topic : str or None
+        The ``geometry_msgs/PoseStamped`` topic of the object's pose (relative names).
+    """
+
+    name: str
+    size: float | None = None
+    tf: str | None = None
+    pose_topic: str | None = None
+
+    @property
+    def kind(self) -> str:
+        """One of :data:`TAG_KINDS`."""
+        return "tf" if self.tf is not None else "pose_topic" if self.pose_topic is not None else "qr"
 
 
 @dataclass(frozen=True)
@@ -171,8 +202,8 @@ class Task:
     name : str
     entries : tuple of Entry
         The context entries, in the context's order.
-    tags : mapping of str to float or None
-        Payload -> printed side of the code without its quiet zone (m; None: not given, the detector's default).
+    tags : mapping of str to Tag
+        The tracked objects by name, in the file's order.
     choices : mapping of str to Choice
     description : str
     model : str or None
@@ -186,7 +217,7 @@ class Task:
 
     name: str
     entries: tuple[Entry, ...]
-    tags: Mapping[str, float | None]
+    tags: Mapping[str, Tag]
     choices: Mapping[str, Choice] = field(default_factory=dict)
     description: str = ""
     model: str | None = None
@@ -201,11 +232,24 @@ class Task:
 
     @property
     def payloads(self) -> tuple[str, ...]:
-        """The payloads of the task's tags, in the file's order."""
+        """The names of the task's tags, in the file's order."""
         return tuple(self.tags)
 
+    def of_kind(self, *kinds: str) -> tuple[str, ...]:
+        """The names of the tags of these kinds (:data:`TAG_KINDS`), in the file's order.
+
+        Parameters
+        ----------
+        *kinds : str
+
+        Returns
+        -------
+        tuple of str
+        """
+        return tuple(n for n, t in self.tags.items() if t.kind in kinds)
+
     def tag_sizes(self, default: float) -> dict[str, float]:
-        """Payload -> printed size (m), ``default`` where the file gives none.
+        """Payload -> printed size (m) of the QR tags, ``default`` where the file gives none.
 
         Parameters
         ----------
@@ -215,7 +259,7 @@ class Task:
         -------
         dict of str to float
         """
-        return {p: float(default if s is None else s) for p, s in self.tags.items()}
+        return {p: float(default if t.size is None else t.size) for p, t in self.tags.items() if t.kind == "qr"}
 
     def missing_tags(self, poses: Mapping[str, Any]) -> list[str]:
         """The payloads the context needs that ``poses`` lacks, in the task's order.
@@ -469,23 +513,29 @@ class _Parser:
         return Task(name, context, MappingProxyType(tags), MappingProxyType(choices), description, model, robot,
                     reward, self.source)
 
-    def tags(self, value: Any) -> dict[str, float | None]:
+    def tags(self, value: Any) -> dict[str, Tag]:
         if value is None:
             return {}
         if not isinstance(value, dict):
-            self.fail("tags", f"must be a mapping of payload -> {{size: m}}, got {_kind(value)}")
-        out: dict[str, float | None] = {}
-        for payload, spec in value.items():
-            path = f"tags.{payload}"
-            self.string(payload, path)
+            self.fail("tags", f"must be a mapping of name -> {{size: m}} | {{tf: frame}} | {{pose_topic: topic}}, got "
+                      f"{_kind(value)}")
+        out: dict[str, Tag] = {}
+        for name, spec in value.items():
+            path = f"tags.{name}"
+            self.string(name, path)
             if spec is None:
-                out[payload] = None
+                out[name] = Tag(name)
                 continue
             spec = self.mapping(spec, path, _TAG_KEYS)
+            if len(spec) > 1:
+                self.fail(path, f"one of size (a QR code), tf or pose_topic, not {' and '.join(spec)}")
             size = None if spec.get("size") is None else self.number(spec["size"], f"{path}.size")
             if size is not None and not 0.0 < size <= _MAX_SIZE:
                 self.fail(f"{path}.size", f"{size:g} m is outside (0, {_MAX_SIZE:g}]")
-            out[payload] = size
+            tf = None if "tf" not in spec else self.string(spec["tf"], f"{path}.tf", _FRAME, "a TF frame name")
+            topic = None if "pose_topic" not in spec else self.string(spec["pose_topic"], f"{path}.pose_topic",
+                                                                       _TOPIC, "a ROS topic name")
+            out[name] = Tag(name, size, tf, topic)
         return out
 
     def choices(self, value: Any) -> dict[str, Choice]:

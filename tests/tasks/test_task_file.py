@@ -236,7 +236,11 @@ MISTAKES = [
     ("task: one_tag", "", "missing key 'task'"),
     ("{size: 0.05}", "{size: -0.05}", "tags.box.size: -0.05 m is outside (0, 1]"),
     ("{size: 0.05}", "{size: five}", "tags.box.size: must be a finite number, got str 'five'"),
-    ("{size: 0.05}", "{size: 0.05, colour: red}", "tags.box.colour: unknown key (known: size)"),
+    ("{size: 0.05}", "{size: 0.05, colour: red}", "tags.box.colour: unknown key (known: size, tf, pose_topic)"),
+    ("{size: 0.05}", "{size: 0.05, tf: box_link}",
+     "tags.box: one of size (a QR code), tf or pose_topic, not size and tf"),
+    ("{size: 0.05}", "{tf: 'box link'}", "tags.box.tf: 'box link' is not a TF frame name"),
+    ("{size: 0.05}", "{pose_topic: 'box pose'}", "tags.box.pose_topic: 'box pose' is not a ROS topic name"),
     ("{name: box_y, tag: box, quantity: y}", "{name: box_x, tag: box, quantity: y}",
      "context[1].name: 'box_x' is given twice"),
     ("{name: box_y, tag: box, quantity: y}", "{name: box_y, tag: crate, quantity: y}",
@@ -310,4 +314,19 @@ def test_the_shipped_files_are_valid_and_name_their_tags_once():
         task = TF.load_task(name)
         assert task.name == name and task.source == str(path)
         assert all(t in task.payloads for e in task.entries for t in e.tags)
-        assert all(s is not None for s in task.tags.values())  # a shipped file gives every tag's printed size
+        # a shipped file's tags are QR codes and give their printed sizes
+        assert all(t.kind == "qr" and t.size is not None for t in task.tags.values())
+
+
+def test_tags_from_tf_frames_and_pose_topics_give_the_same_entries():
+    qr = TF.task_from_yaml(ONE_TAG)
+    other = TF.task_from_yaml(ONE_TAG.replace("box: {size: 0.05}", "box: {tf: box_link}\n  lid: {pose_topic: lid/pose}")
+                              + "  - {name: lid_z, tag: lid, quantity: z, frame: box}\n")
+    assert [t.kind for t in other.tags.values()] == ["tf", "pose_topic"]
+    assert other.tags["box"].tf == "box_link" and other.tags["lid"].pose_topic == "lid/pose"
+    assert other.of_kind("tf") == ("box",) and other.of_kind("qr") == () and other.tag_sizes(0.1) == {}
+    assert qr.of_kind("qr") == ("box",) and qr.tags["box"] == TF.Tag("box", 0.05)
+    box, lid = pose(Rotation.from_euler("z", 0.4).as_matrix(), (0.5, 0.1, 0.2)), pose(t=(0.5, 0.1, 0.35))
+    assert other.context_values({"box": box, "lid": lid})[:4].tobytes() == qr.context_values({"box": box}).tobytes()
+    assert other.context_values({"box": box, "lid": lid})[4] == pytest.approx(0.15)
+    assert other.missing_tags({"box": box}) == ["lid"]
