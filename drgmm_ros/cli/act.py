@@ -6,7 +6,6 @@ import argparse
 import json
 import math
 import sys
-import time
 from typing import Any, Sequence
 
 from drgmm_core.errors import DrgmmError
@@ -70,18 +69,19 @@ def cmd_act(a: argparse.Namespace) -> int:
     values, names = _act_context(a)
     Act = _act_interface()
     with Ros(a.ros_args, "act", a.namespace) as ros:
-        from rclpy.action import ActionClient
+        from rclpy.task import Future
 
         from drgmm_core.robot.acting import ActGoal
         from drgmm_core.robot.context import Context
 
-        from ..conversions import act as act_conv
         from .. import goal_ids
+        from ..action_call import ActionCall
+        from ..conversions import act as act_conv
 
         name = ros.resolve(f"{a.node.strip().rstrip('/') or DEFAULT_POLICY_NODE}/act")
-        client = ActionClient(ros.node, Act, name)
-        canceller = goal_ids.cancel_client(ros.node, name)
-        ros.wait_for(client.server_is_ready, a.wait, f"no Act server at {name} (is the policy node running and "
+        call = ActionCall(ros.node, Act, name, log=False)  # the unanswered goal is this tool's one error line
+        ros.owned.append(call)
+        ros.wait_for(call.server_is_ready, a.wait, f"no Act server at {name} (is the policy node running and "
                      "active?)")
         now = ros.node.get_clock().now().nanoseconds * 1e-9 if values else 0.0  # given now, on the command line
         goal = act_conv.act_goal_to_msg(ActGoal(Context(values, tuple(names), now), a.mode, not a.dry_run))
@@ -89,7 +89,7 @@ def cmd_act(a: argparse.Namespace) -> int:
 
         def on_feedback(msg: Any) -> None:
             try:
-                fb = act_conv.act_feedback_from_msg(msg.feedback)
+                fb = act_conv.act_feedback_from_msg(msg)
             except DrgmmError as exc:  # a server that is not ours: say it, keep waiting for the result
                 print(f"drgmm: warning: {exc}", file=sys.stderr, flush=True)
                 return
@@ -97,55 +97,43 @@ def cmd_act(a: argparse.Namespace) -> int:
             if not a.json:
                 print(f"feedback: {fb.stage} {100 * fb.progress:.0f} %", flush=True)
 
-        goal_id = goal_ids.new_goal_id()
-        sent = client.send_goal_async(goal, feedback_callback=on_feedback, goal_uuid=goal_id)
-        end = time.monotonic() + a.wait
-        while not sent.done():  # even after a Ctrl-C: an accepted goal must be known, to be canceled
-            if time.monotonic() >= end:  # its acceptance may have been lost: cancel it by its id
-                answer = goal_ids.cancel_by_id(canceller, goal_id)
-                stop = time.monotonic() + 2.0
-                while not answer.done() and time.monotonic() < stop:
-                    ros.spin(0.05)
-                raise CliError(f"no answer to the goal from {name} within {a.wait:g} s; asked it to cancel that "
-                               f"goal ({goal_ids.goal_id_hex(goal_id)}) in case it was accepted")
-            ros.spin(0.05)
-        handle = sent.result()
-        if not handle.accepted:
+        accepted = []
+
+        def on_accepted(_handle: Any) -> None:
+            accepted.append(True)
+            if not a.json:
+                print(f"goal accepted by {name}" + (" (plan only)" if a.dry_run else ""), flush=True)
+
+        stop = Future()  # a Ctrl-C cancels an accepted goal; before its acceptance the goal must be known first
+        task = ros.executor.create_task(call.call(
+            goal, server_timeout=a.wait, accept_timeout=a.wait, result_timeout=a.timeout, cancel=stop,
+            cancel_timeout=5.0, cancel_wait=2.0, on_accepted=on_accepted, on_feedback=on_feedback,
+            feedback_grace=FEEDBACK_DRAIN))
+        while not task.done():
+            if ros.stopped and accepted and not stop.done():
+                stop.set_result(None)
+            ros.spin()
+        out = task.result()
+        if out.outcome == "no_response":
+            raise CliError(f"no answer to the goal from {name} within {a.wait:g} s; asked it to cancel that "
+                           f"goal ({goal_ids.goal_id_hex(out.goal_id)}) in case it was accepted")
+        if out.outcome == "unavailable":
+            raise CliError(f"no Act server at {name} within {a.wait:g} s")
+        if out.outcome == "rejected":
             _print_act(None, "rejected", feedback, a.json, f"goal rejected by {name} (another goal is running, or "
                        "the node is not active)")
             return NO_ACTION
-        if not a.json:
-            print(f"goal accepted by {name}" + (" (plan only)" if a.dry_run else ""), flush=True)
-        wrapped = _act_result(ros, handle, a.timeout, name)
-        result = act_conv.act_result_from_msg(wrapped.result)
-        _print_act(result, _GOAL_STATUS.get(wrapped.status, str(wrapped.status)), feedback, a.json)
+        if ros.stopped:
+            raise KeyboardInterrupt
+        if out.outcome == "timeout":
+            raise CliError(f"no result from {name} within {a.timeout:g} s: the goal was canceled")
+        result = act_conv.act_result_from_msg(out.result)
+        _print_act(result, out.status_name, feedback, a.json)
         return ACTED if result.acted else NO_ACTION
 
 
 #: seconds ``drgmm act`` keeps taking feedback after the result arrived (the feedback sent before it)
 FEEDBACK_DRAIN = 0.2
-#: action_msgs/GoalStatus codes of a finished goal
-_GOAL_STATUS = {4: "succeeded", 5: "canceled", 6: "aborted"}
-
-
-def _act_result(ros: Ros, handle: Any, timeout: float | None, name: str) -> Any:
-    """Wait for the goal's result; on Ctrl-C or after ``timeout`` s cancel the goal first (bounded wait)."""
-    future = handle.get_result_async()
-    end = None if timeout is None else time.monotonic() + timeout
-    while not future.done():
-        if ros.stopped or (end is not None and time.monotonic() >= end):
-            cancel = handle.cancel_goal_async()
-            stop = time.monotonic() + 5.0
-            while not (cancel.done() and future.done()) and time.monotonic() < stop:
-                ros.spin(0.05)
-            if ros.stopped:
-                raise KeyboardInterrupt
-            raise CliError(f"no result from {name} within {timeout:g} s: the goal was canceled")
-        ros.spin(0.05)
-    # the result comes by a service response, the feedback on a topic: feedback the server sent before its result
-    # may still be in flight (or unprocessed) when the result is taken; it is taken too before the goal is printed
-    ros.sleep_until(time.monotonic() + FEEDBACK_DRAIN, spin=True)
-    return future.result()
 
 
 def _trajectory_json(traj: Any) -> dict[str, Any] | None:
