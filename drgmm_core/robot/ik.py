@@ -40,7 +40,11 @@ joint accelerations and velocities of the whole path, each scaled by its joint's
 least-squares problem in s (second and first differences of Q + s n) whose joint-limit constraints are bounds on
 each s_t alone (scipy's ``lsq_linear``), inside a trust region; then every waypoint goes back onto its pose with
 the CLIK (the null-space move is exact only to first order). A step is kept when every waypoint is still reached
-and the cost fell (otherwise the trust region halves). docs/derivations.md section 8 derives it.
+and the cost fell (otherwise the trust region halves). docs/derivations.md section 8 derives it. With k = n - 6 >= 2
+redundant degrees each waypoint moves by N_t x_t over an orthonormal null-space basis N_t (n, k): the same cost,
+a sparse bounded least-squares problem in the T k coefficients, |x_tj| within the trust region and the joint
+limits kept by clamping before the CLIK pass (section 10). A 6-joint arm has no self-motion: its path is returned
+as it is.
 
 A waypoint is *reached* when its position error is within ``pos_tol`` (1 mm) and its orientation error within
 ``rot_tol`` (1 degree); joints never leave their limits. An unreachable pose is reported (:class:`IKResult`),
@@ -136,6 +140,46 @@ def _move_problem(Q: np.ndarray, N: np.ndarray, wa: np.ndarray, wv: np.ndarray, 
     g = np.sum(N * GQ, axis=1)
     H[2] += 1e-9 * (np.mean(H[2]) + 1.0)
     return H, g
+
+
+def _null_space_move(Q: np.ndarray, N: np.ndarray, wa: np.ndarray, wv: np.ndarray, rho: float) -> np.ndarray:
+    """The move Q + N_t x_t (x_t in R^k per waypoint, |x_tj| <= rho) minimising the weighted second and first
+    differences of the path, cost = sum_i wa_i^2 |Delta2 (q_i + m_i)|^2 + wv_i^2 |Delta (q_i + m_i)|^2 with
+    m_ti = N_ti x_t: a sparse bounded linear least-squares problem in the T k unknowns (scipy's lsq_linear).
+
+    Parameters
+    ----------
+    Q : ndarray, shape (T, n)
+    N : ndarray, shape (T, n, k)
+        Null-space bases.
+    wa, wv : ndarray, shape (n,)
+    rho : float
+        Trust region: the largest coefficient of a move.
+
+    Returns
+    -------
+    ndarray, shape (T, n)
+        The joint moves m_t = N_t x_t.
+    """
+    from scipy.sparse import csr_matrix, diags, vstack
+
+    T, n, k = N.shape
+    m = T - 1
+    D2 = diags([1.0, -2.0, 1.0], [0, 1, 2], shape=(T - 2, T)) * float(m * m)
+    D1 = diags([-1.0, 1.0], [0, 1], shape=(T - 1, T)) * float(m)
+    rows, cols = np.repeat(np.arange(T), k), np.arange(T * k)
+    blocks, rhs = [], []
+    for i in range(n):
+        S = csr_matrix((N[:, i, :].reshape(-1), (rows, cols)), shape=(T, T * k))  # x -> m_i (T,)
+        for w, D in ((wa[i], D2), (wv[i], D1)):
+            if w > 0:
+                blocks.append((w * D) @ S)
+                rhs.append(w * (D @ Q[:, i]))
+    if not blocks:
+        return np.zeros_like(Q)
+    A, b = vstack(blocks).tocsr(), np.concatenate(rhs)
+    x = lsq_linear(A, -b, bounds=(-rho, rho), method="trf", lsq_solver="lsmr").x.reshape(T, k)
+    return np.einsum("tik,tk->ti", N, x)
 
 
 @settings_class
@@ -251,7 +295,8 @@ class Clik:
         span = self.upper - self.lower
         finite = np.isfinite(span) & (span > 0)
         mean2 = float(np.mean(span[finite] ** 2)) if finite.any() else 1.0
-        self._mid = np.where(finite, 0.5 * (self.lower + self.upper), 0.0)
+        self._mid = np.where(finite, 0.5 * (np.where(finite, self.lower, 0.0) + np.where(finite, self.upper, 0.0)),
+                             0.0)
         self._null_unit = np.where(finite, -mean2 / np.where(finite, span, 1.0) ** 2, 0.0)
         self._gscale: dict[float, np.ndarray] = {}  # null_gain * _null_unit per gain (settings may change)
         inf = np.full(self.nq, np.inf)
@@ -484,8 +529,23 @@ class Clik:
         ndarray, shape (T, n)
             n_t with J(q_t) n_t = 0, |n_t| = 1 (its sign is arbitrary).
         """
+        return self.null_basis(Q)[:, :, -1]
+
+    def null_basis(self, Q: np.ndarray) -> np.ndarray:
+        """An orthonormal basis of the frame Jacobian's null space at each configuration (n - 6 directions).
+
+        Parameters
+        ----------
+        Q : ndarray, shape (T, n), n > 6
+
+        Returns
+        -------
+        ndarray, shape (T, n, n - 6)
+            Columns N_t with J(q_t) N_t = 0, N_t^T N_t = I: the last n - 6 right singular vectors of J(q_t) (a
+            full-rank Jacobian; the basis is arbitrary up to a rotation).
+        """
         J = np.stack([self.jacobian(q) for q in Q])  # (T, 6, n)
-        return np.linalg.svd(J)[2][:, -1, :]
+        return np.transpose(np.linalg.svd(J)[2][:, 6:, :], (0, 2, 1))
 
     @staticmethod
     def path_cost(Q: np.ndarray, wa: np.ndarray, wv: np.ndarray) -> float:
@@ -535,13 +595,14 @@ class Clik:
         -------
         IKResult
             The smoothed path (every waypoint reached, inside the limits; ``iterations`` adds the CLIK steps), or
-            ``path`` itself when it is not one of a 7-joint arm, not fully reached, or could not be improved.
+            ``path`` itself when the arm has no redundancy (n <= 6 joints), the path is not fully reached, or it
+            could not be improved.
         """
         s = (self.settings if settings is None else settings).replace(null_gain=0.0)
         P, R = self._check_targets(P, R)
         Q = np.array(path.q, float)
         T, n = Q.shape
-        if not path.success or T < 3 or n != 7 or len(P) != T:
+        if not path.success or T < 3 or n <= 6 or len(P) != T:
             return path
         wa = np.broadcast_to(np.asarray(wa, float), (n,))
         wv = np.broadcast_to(np.asarray(wv, float), (n,))
@@ -551,13 +612,17 @@ class Clik:
         pe, re, its = path.position_error.copy(), path.orientation_error.copy(), path.iterations.copy()
         rho = float(trust)
         for _ in range(int(iterations)):
-            N = self.null_directions(Q)  # (T, n)
-            H, g = _move_problem(Q, N, wa, wv, B)
-            lo, hi = self._move_bounds(Q, N, rho)
-            x = solveh_banded(H, -g)  # the unconstrained minimiser (H is banded: O(T))
-            if np.any(x < lo) or np.any(x > hi):  # a bound binds (a third of the steps on feeding paths)
-                x = _bounded_move(H, g, lo, hi)
-            Qn = np.minimum(np.maximum(Q + x[:, None] * N, self.lower), self.upper)
+            if n == 7:  # one redundant degree: a scalar per waypoint, the joint limits exact bounds on it
+                N = self.null_directions(Q)  # (T, n)
+                H, g = _move_problem(Q, N, wa, wv, B)
+                lo, hi = self._move_bounds(Q, N, rho)
+                x = solveh_banded(H, -g)  # the unconstrained minimiser (H is banded: O(T))
+                if np.any(x < lo) or np.any(x > hi):  # a bound binds (a third of the steps on feeding paths)
+                    x = _bounded_move(H, g, lo, hi)
+                move = x[:, None] * N
+            else:  # n - 6 >= 2 redundant degrees: a vector per waypoint (derivations, the null space)
+                move = _null_space_move(Q, self.null_basis(Q), wa, wv, rho)
+            Qn = np.minimum(np.maximum(Q + move, self.lower), self.upper)
             out = [self.solve_point(targets[t], Qn[t], s.max_iter_first, s) for t in range(T)]
             ok = all(ep <= s.pos_tol and er <= s.rot_tol for _, ep, er, _ in out)
             Qn = np.stack([o[0] for o in out])

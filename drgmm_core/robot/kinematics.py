@@ -305,6 +305,63 @@ def rotation_angle(R: np.ndarray) -> float:
     return float(np.linalg.norm(pin.log3(_as_rotation(R))))
 
 
+# ============================================================================ continuous joints
+#: Pinocchio's continuous (revolute unbounded) joints, stored as (cos, sin), and the revolute joint of the same axis
+_UNBOUNDED = {"JointModelRUBX": "JointModelRX", "JointModelRUBY": "JointModelRY", "JointModelRUBZ": "JointModelRZ",
+              "JointModelRevoluteUnboundedUnaligned": "JointModelRevoluteUnaligned"}
+
+
+def _joint_axis(model: pin.Model, joint: int) -> np.ndarray:
+    """The unit rotation axis of a 1-DoF revolute joint in its own frame (its local Jacobian's angular column)."""
+    data = model.createData()
+    J = pin.computeJointJacobian(model, data, pin.neutral(model), joint)
+    axis = np.array(J[3:, model.joints[joint].idx_v], float)
+    return axis / np.linalg.norm(axis)
+
+
+def angle_model(model: pin.Model) -> pin.Model:
+    """The same kinematic tree with every continuous joint made an unlimited revolute joint of the same axis.
+
+    Pinocchio stores a continuous joint's configuration as (cos, sin) (nq = 2, nv = 1); the revolute joint with
+    infinite position limits has the same motion and takes the angle itself, so every configuration of the
+    returned model is a vector of nv angles (the public API of :class:`RobotModel`). Inertias, velocity and effort
+    limits and frames (same ids) are kept.
+
+    Parameters
+    ----------
+    model : pinocchio.Model
+        A model whose joints are revolute, prismatic or continuous.
+
+    Returns
+    -------
+    pinocchio.Model
+        nq == nv; ``model`` itself when it has no continuous joint.
+    """
+    kinds = [model.joints[i].shortname() for i in range(1, model.njoints)]
+    if not any(k in _UNBOUNDED for k in kinds):
+        return model
+    out = pin.Model()
+    out.name = model.name
+    for i, kind in enumerate(kinds, start=1):
+        j = model.joints[i]
+        qs, vs = slice(j.idx_q, j.idx_q + j.nq), slice(j.idx_v, j.idx_v + j.nv)
+        lo, hi = np.array(model.lowerPositionLimit[qs]), np.array(model.upperPositionLimit[qs])
+        if kind in _UNBOUNDED:
+            if kind == "JointModelRevoluteUnboundedUnaligned":
+                jm = pin.JointModelRevoluteUnaligned(_joint_axis(model, i))
+            else:
+                jm = getattr(pin, _UNBOUNDED[kind])()
+            lo, hi = np.array([-np.inf]), np.array([np.inf])
+        else:
+            jm = j
+        jid = out.addJoint(int(model.parents[i]), jm, model.jointPlacements[i], model.names[i],
+                           np.array(model.effortLimit[vs]), np.array(model.velocityLimit[vs]), lo, hi)
+        out.appendBodyToJoint(jid, model.inertias[i], pin.SE3.Identity())
+    for f in list(model.frames)[1:]:  # frame 0 is the universe in both
+        out.addFrame(pin.Frame(f), False)
+    return out
+
+
 # ============================================================================ robot model
 class RobotModel:
     """Kinematics of a serial arm for one controlled frame (the IK is :class:`drgmm_core.robot.ik.Clik`).
@@ -312,7 +369,9 @@ class RobotModel:
     Parameters
     ----------
     model : pinocchio.Model
-        Only the controlled joints, revolute or prismatic (nq == nv); ``from_urdf`` reduces a full URDF.
+        Only the controlled joints, revolute, prismatic or continuous; ``from_urdf`` reduces a full URDF. A
+        continuous joint is made a revolute joint without position limits (:func:`angle_model`): every joint
+        vector holds one value per joint, a continuous joint's angle unbounded.
     frame : str
         Name of the controlled frame (already in the model).
     q_home : ndarray, shape (n,), optional
@@ -325,7 +384,9 @@ class RobotModel:
     nq : int
         n, the number of joints.
     lower, upper, velocity_limit : ndarray, shape (n,)
-        The URDF's joint position limits (rad or m) and velocity limits.
+        The URDF's joint position limits (rad or m; -inf and inf for a continuous joint) and velocity limits.
+    unbounded : ndarray of bool, shape (n,)
+        The joints without position limits (continuous).
     q_home : ndarray, shape (n,)
     frame_id : int
         Pinocchio id of the controlled frame.
@@ -337,6 +398,9 @@ class RobotModel:
                  joint_names: Sequence[str] | None = None) -> None:
         if not model.existFrame(frame):
             raise DrgmmInputError(f"frame {frame!r} is not in the model")
+        model = angle_model(model)
+        if model.nq != model.nv or any(model.joints[i].nv != 1 for i in range(1, model.njoints)):
+            raise DrgmmInputError("RobotModel handles revolute, continuous and prismatic joints only")
         self.model = model
         self.data = model.createData()
         self.frame = frame
@@ -344,8 +408,7 @@ class RobotModel:
         self.lower = np.array(model.lowerPositionLimit, float)
         self.upper = np.array(model.upperPositionLimit, float)
         self.velocity_limit = np.array(model.velocityLimit, float)
-        if model.nq != model.nv:
-            raise DrgmmInputError("RobotModel handles revolute/prismatic joints only (nq == nv)")
+        self.unbounded = ~(np.isfinite(self.lower) & np.isfinite(self.upper))
         self.joint_names = list(joint_names) if joint_names is not None else [
             model.names[i] for i in range(1, model.njoints)]
         q = pin.neutral(model) if q_home is None else np.asarray(q_home, float)
@@ -538,14 +601,17 @@ class RobotModel:
         rng : numpy.random.Generator
             Draws ``rng.random(n)``.
         margin : float
-            Distance (rad or m) kept from each limit, at most half the joint's range.
+            Distance (rad or m) kept from each limit, at most half the joint's range; a joint without limits is
+            drawn in [-pi, pi].
 
         Returns
         -------
         ndarray, shape (n,)
         """
-        m = np.minimum(float(margin), 0.5 * (self.upper - self.lower))
-        lo, hi = self.lower + m, self.upper - m
+        lower = np.where(self.unbounded, -np.pi, self.lower)
+        upper = np.where(self.unbounded, np.pi, self.upper)
+        m = np.where(self.unbounded, 0.0, np.minimum(float(margin), 0.5 * (upper - lower)))
+        lo, hi = lower + m, upper - m
         return lo + rng.random(self.nq) * (hi - lo)
 
 

@@ -1,0 +1,194 @@
+"""Any serial arm from its URDF (issue 20 item 3, the core): continuous joints (the UR5 of example-robot-data with
+two of its joints made continuous), a 6-DoF arm without redundancy and an 8-joint arm with two redundant degrees
+(the Panda on a prismatic rail) in the self-motion smoothing."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from drgmm_core.robot.ik import POS_TOL, ROT_TOL, Clik, IKResult, IKSettings
+from drgmm_core.robot.kinematics import (PANDA_ARM_JOINTS, PANDA_HOME, PANDA_TCP_FRAME, BatchForwardKinematics,
+                                         RobotModel, example_robot_data_dir, panda_urdf_path, rotation_angle,
+                                         split_pose_vectors)
+from drgmm_core.robot.timing import time_path
+
+UR5_URDF = example_robot_data_dir() / "ur_description" / "urdf" / "ur5_robot.urdf"
+UR5_JOINTS = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint",
+              "wrist_3_joint")
+CONTINUOUS = ("shoulder_pan_joint", "wrist_3_joint")
+#: a UR5 posture with the tool pointing down in front of the robot
+UR5_HOME = np.array([0.0, -1.2, 1.6, -1.97, -1.5708, 0.0])
+
+
+def ur5_continuous_xml() -> str:
+    """The UR5's URDF with ``CONTINUOUS`` made continuous (their +-2 pi limits dropped)."""
+    xml = UR5_URDF.read_text()
+    for name in CONTINUOUS:
+        xml, n = re.subn(rf'(<joint name="{name}" type=")revolute(")', r"\1continuous\2", xml)
+        assert n == 1
+    return xml
+
+
+@pytest.fixture(scope="module")
+def ur5() -> RobotModel:
+    return RobotModel.from_urdf(UR5_URDF, "tool0", UR5_JOINTS, q_home=UR5_HOME)
+
+
+@pytest.fixture(scope="module")
+def ur5c() -> RobotModel:
+    return RobotModel.from_urdf("ur5_continuous", "tool0", UR5_JOINTS, q_home=UR5_HOME,
+                                urdf_xml=ur5_continuous_xml())
+
+
+# ------------------------------------------------------------------------------------------ continuous joints
+def test_the_ur5_of_example_robot_data_has_revolute_joints_with_two_pi_limits(ur5):
+    assert ur5.nq == 6 and not ur5.unbounded.any()
+    np.testing.assert_allclose(ur5.upper[[0, 1, 3, 4, 5]], 2 * np.pi)
+    assert pin.buildModelFromXML(ur5_continuous_xml()).nq == 8  # pinocchio: (cos, sin) per continuous joint
+
+
+def test_a_continuous_joint_is_one_unbounded_angle(ur5, ur5c):
+    assert ur5c.nq == 6 and ur5c.model.nv == 6 and ur5c.joint_names == list(UR5_JOINTS)
+    assert ur5c.unbounded.tolist() == [j in CONTINUOUS for j in UR5_JOINTS]
+    assert np.all(np.isneginf(ur5c.lower[ur5c.unbounded])) and np.all(np.isposinf(ur5c.upper[ur5c.unbounded]))
+    np.testing.assert_array_equal(ur5c.lower[~ur5c.unbounded], ur5.lower[~ur5c.unbounded])
+    np.testing.assert_array_equal(ur5c.velocity_limit, ur5.velocity_limit)
+    np.testing.assert_array_equal(ur5c.q_home, UR5_HOME)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q = ur5.random_configuration(rng, 0.1)
+        np.testing.assert_allclose(ur5c.fk_matrix(q), ur5.fk_matrix(q), atol=1e-12)
+        far = q.copy()
+        far[ur5c.unbounded] += np.array([6 * np.pi, -10 * np.pi])  # beyond the revolute joints' +-2 pi
+        np.testing.assert_allclose(ur5c.fk_matrix(far), ur5.fk_matrix(q), atol=1e-9)
+        assert ur5c.within_limits(far) and not ur5.within_limits(far)
+    # random configurations are finite, the unbounded angles in [-pi, pi]
+    Q = np.stack([ur5c.random_configuration(rng, 0.2) for _ in range(50)])
+    assert np.all(np.isfinite(Q)) and np.all(np.abs(Q[:, ur5c.unbounded]) <= np.pi)
+    assert ur5c.within_limits(Q[0])
+
+
+def test_batch_fk_jacobian_and_ik_with_continuous_joints(ur5, ur5c):
+    rng = np.random.default_rng(4)
+    Q = np.stack([ur5.random_configuration(rng, 0.1) for _ in range(6)])
+    Q[:, 5] += 8 * np.pi
+    fk = BatchForwardKinematics(ur5c)
+    assert fk.vectorised
+    _, F = fk(Q)
+    for q, M in zip(Q, F):
+        np.testing.assert_allclose(M, ur5c.fk_matrix(q), atol=1e-9)
+        np.testing.assert_allclose(Clik(ur5c).jacobian(q), Clik(ur5).jacobian(q - [0, 0, 0, 0, 0, 8 * np.pi]),
+                                   atol=1e-9)
+    ik = Clik(ur5c)
+    for q in Q:
+        p, R = ur5c.fk(q)
+        res = ik.solve_path(p[None], R[None])
+        assert res.success and np.all(np.isfinite(res.q))
+        M = ur5c.fk_se3(res.q[0])
+        assert np.linalg.norm(M.translation - p) <= POS_TOL and rotation_angle(M.rotation.T @ R) <= ROT_TOL
+
+
+def test_a_path_of_a_continuous_joint_runs_past_two_pi_and_its_speed_is_checked(ur5c):
+    """A tool turning 3 full turns about its axis: the continuous wrist's angle runs through 6 pi (a revolute joint
+    with +-2 pi limits could not), the path is continuous, and its speed is checked against the URDF's limit."""
+    p0, R0 = ur5c.fk(UR5_HOME)
+    T = 200
+    turn = np.linspace(0.0, 6 * np.pi, T)
+    R = np.stack([R0 @ pin.exp3(np.array([0.0, 0.0, a])) for a in turn])
+    P = np.tile(p0, (T, 1))
+    path = Clik(ur5c).solve_path(P, R, UR5_HOME)
+    assert path.success
+    assert path.max_joint_step < 0.2  # one branch, no wrap
+    assert abs(path.q[-1, 5] - path.q[0, 5]) == pytest.approx(6 * np.pi, abs=1e-2)
+    assert ur5c.speed_ratio(path.q, 1.0) > 1.0 > ur5c.speed_ratio(path.q, 10.0)  # 6 pi in 1 s is too fast
+    timed = time_path(path.q, ur5c.velocity_limit, 5.0, 10.0, 100.0)
+    assert np.all(timed.peak_velocity <= ur5c.velocity_limit * (1 + 1e-6))
+
+
+def test_a_joint_pinocchio_cannot_treat_as_one_angle_is_refused():
+    xml = ('<robot name="s"><link name="a"/><link name="b"/><joint name="j" type="floating"><parent link="a"/>'
+           '<child link="b"/></joint></robot>')
+    with pytest.raises(Exception, match="revolute, continuous and prismatic joints only"):
+        RobotModel(pin.buildModelFromXML(xml), "b")
+
+
+# ------------------------------------------------------------------------------------------ smoothing, any redundancy
+def _path(robot: RobotModel, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray, IKResult]:
+    P, R = split_pose_vectors(Y)
+    path = Clik(robot).solve_path(P, R)
+    assert path.success
+    return P, R, path
+
+
+def test_a_six_joint_arm_is_not_smoothed(ur5c):
+    p0, _ = ur5c.fk(UR5_HOME)
+    z = np.linspace(0, 1, 50)
+    Y = np.column_stack([p0[0] + 0.1 * z, p0[1] + 0.1 * z, p0[2] + 0 * z, np.pi + 0 * z, 0 * z, 0.3 * z])
+    P, R, path = _path(ur5c, Y)
+    assert Clik(ur5c).smooth_path(path, P, R, 1e-3, 1e-2) is path
+
+
+def panda_on_a_rail() -> RobotModel:
+    """The Panda on a prismatic rail along x (+-0.5 m) under its base: 8 joints, two redundant degrees."""
+    xml = panda_urdf_path().read_text()
+    rail = ('<link name="rail"/><joint name="rail_joint" type="prismatic"><parent link="rail"/>'
+            '<child link="panda_link0"/><axis xyz="1 0 0"/>'
+            '<limit lower="-0.5" upper="0.5" velocity="0.5" effort="100"/></joint>')
+    xml = re.sub(r"(<robot [^>]*>)", r"\1" + rail, xml, count=1)
+    return RobotModel.from_urdf("panda_rail", PANDA_TCP_FRAME, ("rail_joint",) + PANDA_ARM_JOINTS,
+                                q_home=np.concatenate([[0.0], PANDA_HOME]), urdf_xml=xml)
+
+
+@pytest.fixture(scope="module")
+def rail() -> RobotModel:
+    return panda_on_a_rail()
+
+
+def test_the_null_basis_of_two_redundant_degrees(rail):
+    clik = Clik(rail)
+    rng = np.random.default_rng(5)
+    Q = np.stack([rail.random_configuration(rng, 0.3) for _ in range(4)])
+    N = clik.null_basis(Q)
+    assert N.shape == (4, 8, 2)
+    for q, B in zip(Q, N):
+        np.testing.assert_allclose(B.T @ B, np.eye(2), atol=1e-10)
+        assert np.abs(clik.jacobian(q) @ B).max() < 1e-10
+
+
+def test_smoothing_over_a_two_dimensional_null_space_keeps_every_pose_and_lowers_the_cost(rail):
+    """A burst of self-motion (the rail and the arm jerking together, every pose still reached) on an 8-joint
+    path: the smoothing spreads it, every pose is kept to tolerance, the joints stay in their limits and the
+    weighted cost of the accelerations and velocities is lower."""
+    z = np.linspace(0, 1, 80)
+    Y = np.stack([0.45 + 0.1 * z, 0.2 * z, 0.3 + 0.0 * z, np.pi + 0 * z, 0.3 * z, 0.4 * z], axis=1)
+    P, R, path = _path(rail, Y)
+    clik = Clik(rail)
+    Q = path.q.copy()
+    ramp = np.clip((np.arange(80) - 40) / 3, 0.0, 1.0)
+    N = clik.null_basis(Q)
+    s = IKSettings(null_gain=0.0)
+    B = N[0]
+    for t in range(80):
+        U, _, Vt = np.linalg.svd(N[t].T @ B)
+        B = N[t] @ U @ Vt  # the basis at t nearest the previous one (bases are arbitrary up to a rotation)
+        q, ep, er, _ = clik.solve_point(pin.SE3(R[t], P[t]), Q[t] + 0.4 * ramp[t] * B @ [1.0, 1.0], 200, s)
+        assert ep < POS_TOL and er < ROT_TOL
+        Q[t] = np.clip(q, rail.lower, rail.upper)
+    burst = IKResult(Q, path.position_error, path.orientation_error, path.iterations, path.reached, None)
+    vmax, amax, tau = rail.velocity_limit, 5.0, 10.0
+    wa, wv = 1.0 / (amax * tau**2), 1.0 / (vmax * tau)
+    out = clik.smooth_path(burst, P, R, wa, wv)
+    assert out is not burst and out.success and out.reached.all()
+    for t in range(80):
+        M = rail.fk_se3(out.q[t])
+        assert np.linalg.norm(M.translation - P[t]) <= POS_TOL
+        assert rotation_angle(M.rotation.T @ R[t]) <= ROT_TOL
+    assert np.all(out.q >= rail.lower) and np.all(out.q <= rail.upper)
+    assert clik.path_cost(out.q, wa, wv) < 0.5 * clik.path_cost(burst.q, wa, wv)
+    # never higher: a path already smooth is returned as it is or with a cost no higher
+    again = clik.smooth_path(out, P, R, wa, wv)
+    assert clik.path_cost(again.q, wa, wv) <= clik.path_cost(out.q, wa, wv)
