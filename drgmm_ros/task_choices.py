@@ -11,10 +11,21 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import String
 
 from drgmm_core.errors import DrgmmInputError
+from drgmm_core.settings import Setting, SettingsTable
 from drgmm_core.tasks.task_file import Task
 
 from .conversions import std as std_conv
-from .node_utils import declare
+from .node_utils import declare_table
+
+
+def choice_settings(task: Task) -> SettingsTable:
+    """A task's choices as settings: one per choice, its values the allowed ones (the parameters
+    :class:`TaskChoices` declares, and the rows the params file of a node that publishes the task's context has)."""
+    return SettingsTable(f"{task.name} choices", [
+        Setting(c.name, str, c.default, f"The task's choice {c.name} (its context value: "
+                + ", ".join(f"{k} = {v:g}" for k, v in c.codes.items()) + ")"
+                + (f"; also set by {c.topic}." if c.topic else "."), choices=tuple(c.codes))
+        for c in task.choices.values()])
 
 
 class TaskChoices:
@@ -40,9 +51,7 @@ class TaskChoices:
             if node.has_parameter(c.name):
                 raise DrgmmInputError(f"task {task.name}: its choice {c.name!r} is a parameter of "
                                       f"{node.get_name()}")
-            declare(node, c.name, c.default, f"The task's choice {c.name} (its context value: "
-                    + ", ".join(f"{k} = {v:g}" for k, v in c.codes.items()) + ")"
-                    + (f"; also set by {c.topic}." if c.topic else "."), choices=tuple(c.codes))
+        declare_table(node, choice_settings(task))
         self.allowed = {c.name: tuple(c.codes) for c in task.choices.values()}
         for c in task.choices.values():
             if c.topic:
