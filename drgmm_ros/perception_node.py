@@ -1,6 +1,6 @@
-"""perception_node: QR tags in the camera image -> the feeding context.
+"""perception_node: QR tags in the camera image -> the context of a task file (``task``: feeding by default).
 
-A thin ROS shell on :class:`drgmm_core.robot.vision.TagDetector` and :mod:`drgmm_core.tasks.feeding.tags`: each
+A thin ROS shell on :class:`drgmm_core.robot.vision.TagDetector` and :mod:`drgmm_core.tasks.task_file`: each
 tag's pose from the image and camera_info, mapped to the robot's base frame with the camera's pose from TF.
 
 Topics, services, actions, parameters: ``docs/nodes.md``.
@@ -15,9 +15,7 @@ import numpy as np
 from geometry_msgs.msg import PoseArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from sensor_msgs.msg import CameraInfo, Image
-from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from drgmm_core.errors import DrgmmInputError
@@ -26,10 +24,11 @@ from drgmm_core.settings import Setting, SettingsTable
 from drgmm_core.tasks.task_file import Task, load_task
 
 from .conversions import (context as context_conv, geometry as geometry_conv, interfaces as interfaces_conv,
-                          std as std_conv, time as time_conv, vision as vision_conv)
-from .node_utils import (ROBOT_DESCRIPTION_TIMEOUT, StatusPublisher, ThrottledLog, choices_guard, declare,
-                         declare_table, default_urdf_path, run, sensor_qos, table_changes)
+                          time as time_conv, vision as vision_conv)
+from .node_utils import (ROBOT_DESCRIPTION_TIMEOUT, StatusPublisher, ThrottledLog, choices_guard, declare_table,
+                         default_urdf_path, run, sensor_qos, table_changes)
 from .robot_description import DescriptionWatcher, RobotSource
+from .task_choices import TaskChoices
 from .tf import Broadcaster, TfBuffer
 
 NODE_NAME = "perception_node"
@@ -64,8 +63,8 @@ def tag_sizes(task: Task, tag_size: float) -> dict[str, float]:
     """Payload -> printed size of the task's tags: ``tag_size`` for all when > 0, else the task file's (each tag
     must have one)."""
     if tag_size > 0:
-        return {p: float(tag_size) for p in task.payloads}
-    unsized = [p for p, size in task.tags.items() if size is None]
+        return {p: float(tag_size) for p in task.of_kind("qr")}
+    unsized = [p for p in task.of_kind("qr") if task.tags[p].size is None]
     if unsized:
         raise DrgmmInputError(f"tag_size is 0 (the task file's sizes) but task {task.name} gives no size for "
                               f"{', '.join(unsized)}")
@@ -122,24 +121,24 @@ class PerceptionNode(Node):
         interfaces_conv.require_interfaces()
         values = declare_table(self, PARAMETERS)
         self.task = load_task(values["task"])
+        not_qr = [f"{n} ({self.task.tags[n].kind})" for n in self.task.of_kind("tf", "pose_topic")]
+        if not_qr:
+            raise DrgmmInputError(f"task {self.task.name}: tag(s) {', '.join(not_qr)} are no QR codes (context_node "
+                                  "reads TF frames and pose topics)")
         self.tag_size = values["tag_size"]
         self.T_table_cam = parse_T_table_cam(values["T_table_cam"])
-        for choice in self.task.choices.values():  # the task's discrete choices (feeding: food), by parameter
-            if self.has_parameter(choice.name):
-                raise DrgmmInputError(f"task {self.task.name}: its choice {choice.name!r} is a parameter of "
-                                      f"{NODE_NAME}")
-            declare(self, choice.name, choice.default, f"The task's choice {choice.name} (its context value: "
-                    + ", ".join(f"{k} = {v:g}" for k, v in choice.codes.items()) + ")"
-                    + (f"; also set by {choice.topic}." if choice.topic else "."), choices=tuple(choice.codes))
         full_every = values["full_search_every"]
         self.warn_period, self.status_period = values["warn_period"], values["status_period"]
         self.base_frame_param = values["base_frame"]
         self.publish_tag_frames, self.tag_frame_prefix = values["publish_tag_frames"], values["tag_frame_prefix"]
         self.stale_after, self.rectified = values["stale_after"], values["rectified"]
-        choices_guard(self, {c.name: tuple(c.codes) for c in self.task.choices.values()}, extra=self._check_params)
+        # the task's discrete choices (feeding: food), each a parameter, set by its topic too
+        self.choices = TaskChoices(self, self.task, lambda kind, text: self._problem(kind, "warn", text,
+                                                                                     throttle=False))
+        choices_guard(self, self.choices.allowed, extra=self._check_params)
         self.add_post_set_parameters_callback(self._on_params)
 
-        self.detector = vision.TagDetector(self.task.payloads, tag_sizes(self.task, self.tag_size),
+        self.detector = vision.TagDetector(self.task.of_kind("qr"), tag_sizes(self.task, self.tag_size),
                                            full_search_every=int(full_every))
         self.camera: vision.Camera | None = None
         self._camera_info_key: tuple | None = None
@@ -166,22 +165,15 @@ class PerceptionNode(Node):
                                                     sensor_qos()).topic_name
         self.info_topic = self.create_subscription(CameraInfo, "camera/camera_info", self._on_camera_info,
                                                    sensor_qos()).topic_name
-        for choice in self.task.choices.values():
-            if choice.topic:
-                self.create_subscription(String, choice.topic, lambda msg, c=choice.name: self._on_choice(c, msg), 10)
         self.create_timer(float(self.status_period), self._publish_status)
         self.get_logger().info(f"waiting for {self.image_topic} and {self.info_topic}; task {self.task.name} "
                                f"({self.task.source}): context {', '.join(self.task.context_names)}, tags "
                                + ", ".join(f"{p} {m:g} m" for p, m in tag_sizes(self.task, self.tag_size).items())
-                               + "".join(f", {c} {v}" for c, v in self.choice_values().items()) + ", base frame "
+                               + "".join(f", {c} {v}" for c, v in self.choices.values().items()) + ", base frame "
                                f"{self.base_frame_param or 'the root link of ' + self.description.sub.topic_name}"
                                f", TF by {self.tf.backend}")
 
     # ------------------------------------------------------------------ parameters
-    def choice_values(self) -> dict[str, str]:
-        """The task's choices as set now (name -> value)."""
-        return {c: self.get_parameter(c).value for c in self.task.choices}
-
     def _check_params(self, params: list) -> SetParametersResult | None:
         try:
             table_changes(PARAMETERS, {n: self.get_parameter(n).value for n in PARAMETERS.names}, params)
@@ -254,15 +246,6 @@ class PerceptionNode(Node):
                     "example-robot-data")
         return (self._default_root or None), ("panda_default" if self._default_root else "")
 
-    def _on_choice(self, name: str, msg: String) -> None:
-        value = std_conv.string_from_msg(msg).strip()
-        if value == self.get_parameter(name).value:
-            return
-        result = self.set_parameters([Parameter(name, value=value)])[0]
-        if not result.successful:
-            self._problem(name, "warn", f"{self.task.choices[name].topic}: {value!r} ignored: {result.reason}",
-                          throttle=False)
-
     # ------------------------------------------------------------------ logging and status
     def _problem(self, kind: str, level: str, message: str, throttle: bool = True) -> None:
         """Log a problem (at most every warn_period per kind) and publish a status right away when logged."""
@@ -271,7 +254,7 @@ class PerceptionNode(Node):
 
     def _status_values(self) -> dict:
         proc = np.asarray(self._proc_s[-100:])
-        return {**self.counts, "task": self.task.name, **self.choice_values(),
+        return {**self.counts, "task": self.task.name, **self.choices.values(),
                 "missing_tags": ",".join(self._missing),
                 "unknown_payloads": ",".join(sorted(self._logged_unknown)),
                 "camera_info": self.camera is not None,
@@ -395,7 +378,7 @@ class PerceptionNode(Node):
             self._last_problem = ("warn", text)
             self._problem("missing", "warn", text)
             return
-        names, ctx = self.task.context(poses, self.choice_values())
+        names, ctx = self.task.context(poses, self.choices.values())
         if not np.all(np.isfinite(ctx)):  # pragma: no cover - finite poses give finite quantities
             return
         self.pub_context.publish(context_conv.context_to_msg(ctx, names, stamp, self.base_frame))
