@@ -45,8 +45,11 @@ $(STAMP): requirements.txt requirements-test.txt pyproject.toml
 $(IFACE_STAMP): $(STAMP) $(IFACE_DEPS)
 	bash tools/build_interfaces.sh $(VENV)
 
+# everything on TEST_WORKERS processes (pytest-xdist), each on a DDS domain of its own; a ros or install module's
+# tests stay on one worker, its fixtures built once (tests/conftest.py)
+TEST_WORKERS ?= 2
 test: venv
-	$(PY) -m pytest -q tests
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadgroup tests
 
 # the pure tests (no node, no DDS, no install, nothing slow: tests/conftest.py's tiers) on both cores
 test-fast: venv

@@ -5,9 +5,14 @@ Set-up: this run's DDS domain and loopback DDS for the participants the tests cr
 rosutil.ros_env.
 
 Tiers, by the directory a test lives in (``tests/<package>/``): ``tests/ros`` holds the tests that start nodes or
-talk over DDS (marked ``ros``), ``tests/install`` those that build or install the packages (``install``); a test
+other processes or talk over DDS (marked ``ros``), ``tests/install`` those that build or install the packages (``install``); a test
 marked ``slow`` in its module takes minutes of one core. The pure tests are everything else:
 ``make test-fast`` (``-m "not ros and not install and not slow"``).
+
+Parallel runs (pytest-xdist, ``make test``): each worker takes its own DDS domain (rosutil). With ``--dist loadgroup``
+the tests of one ``ros`` or ``install`` module stay together on one worker (``xdist_group`` named for the module), so
+that a module's expensive fixture (a node, a colcon build, a wheel, a set of taught demonstrations) is built once per
+run, not once per worker; the pure tests are shared out one by one.
 """
 
 from __future__ import annotations
@@ -41,8 +46,10 @@ def pytest_configure(config) -> None:
 def pytest_collection_modifyitems(config, items) -> None:
     for item in items:
         try:
-            tier = Path(item.fspath).resolve().relative_to(HERE).parts[0]
+            parts = Path(item.fspath).resolve().relative_to(HERE).parts
         except ValueError:
             continue
-        if tier in TIERS:
-            item.add_marker(getattr(pytest.mark, TIERS[tier]))
+        if parts[0] in TIERS:
+            item.add_marker(getattr(pytest.mark, TIERS[parts[0]]))
+            if item.get_closest_marker("xdist_group") is None:
+                item.add_marker(pytest.mark.xdist_group("/".join(parts)))

@@ -85,20 +85,6 @@ def test_a_builder_bug_keeps_its_traceback(tmp_path, monkeypatch):
         shipped.main(["--out", str(tmp_path), "--only", "feeding"])
 
 
-def test_make_models_command_exits_non_zero_without_the_letters(tmp_path):
-    """What `make models` runs, as a process, with the letters data pointed at an empty folder."""
-    import os
-    import subprocess
-    import sys
-
-    env = dict(os.environ, DRGMM_LETTERS_DIR=str(tmp_path / "no_letters"))
-    p = subprocess.run([sys.executable, "-m", "drgmm_core.experiments.shipped", "--out", str(tmp_path),
-                        "--only", "letters"], capture_output=True, text=True, env=env, timeout=120)
-    assert p.returncode == 1, (p.stdout, p.stderr)
-    assert "letters: not rebuilt" in p.stderr and "DRGMM_LETTERS_DIR" in p.stderr
-    assert not (tmp_path / "letters.npz").exists()
-
-
 def test_models_are_package_data_and_the_top_level_folder():
     """The shipped models are found through importlib.resources (as in a wheel or a colcon install); in the
     checkout the package folder is a relative symlink to models/, which `make models` writes."""

@@ -1,13 +1,16 @@
-"""The ``drgmm`` command line, run as a subprocess: JSON outputs and one-line errors without tracebacks."""
+"""The ``drgmm`` command line: JSON outputs and one-line errors without tracebacks.
+
+The commands run in this process (:func:`drgmm_core.cli.main` with its output captured: an interpreter's start is
+most of a command's time); tests/ros/test_cli_process.py runs the console script and the error path as processes."""
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import os
 import re
 import subprocess
-import sys
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -22,9 +25,28 @@ FIT_KEYS = {"n_demos", "n_dofs", "n_basis", "n_params", "n_latent", "explained_v
 N_CLASSES = 3
 
 
-def run(*args: str | os.PathLike, cwd: Path | None = None, timeout: float = 120) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "drgmm_core.cli", *map(str, args)], capture_output=True,
-                          text=True, env=ENV, cwd=cwd, timeout=timeout, stdin=subprocess.DEVNULL)
+def run(*args: str | os.PathLike) -> subprocess.CompletedProcess:
+    """``drgmm_core.cli.main(ARGS)`` in this process, as a process's result: its exit status (``main``'s return or
+    ``SystemExit``'s code) and what it wrote on stdout and stderr. Any other exception propagates (a traceback).
+    The BLAS variables ``main`` sets for its process are restored after it."""
+    from drgmm_core.cli import main
+    from drgmm_core.threads import BLAS_ENV_VARS
+
+    saved = {var: os.environ.get(var) for var in BLAS_ENV_VARS}
+    out, err = io.StringIO(), io.StringIO()
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                code = main([str(a) for a in args])
+            except SystemExit as exc:
+                code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+    finally:
+        for var, value in saved.items():
+            if value is None:
+                os.environ.pop(var, None)
+            else:
+                os.environ[var] = value
+    return subprocess.CompletedProcess(["drgmm", *map(str, args)], code, out.getvalue(), err.getvalue())
 
 
 def ok_json(*args) -> dict:
@@ -140,6 +162,7 @@ def test_fit_aligns_the_demonstrations_in_time_by_default_and_records_it(work, d
     dtw = DrGmmModel.load(fitted[0])
     rec = dtw.provenance_["time_alignment"]
     assert rec["method"] == "dtw" and rec["n_iter"] >= 1 and 0 < rec["max_shift"] < 0.5
+    assert rec["label_entries"] == [0]  # the class index: each demonstration aligned within its class
     none_path = work / "unaligned.npz"
     ok_json("fit", demos_file, "-o", none_path, "--align", "none", "--json")
     unaligned = DrGmmModel.load(none_path)
@@ -162,7 +185,6 @@ def test_condition_in_support(model_file):
     assert isinstance(out["component"], int) and 0 <= out["component"] < N_CLASSES
     traj = np.array(out["mean_trajectory"])
     assert traj.shape == (100, 2)
-    assert rec["label_entries"] == [0]  # the class index: each demonstration aligned within its class
     m = DrGmmModel.load(model_file)
     r = m.condition(np.array([2.0]))
     assert r.component == out["component"]
@@ -267,16 +289,6 @@ def test_update_writes_version_1(work, model_file, rollouts):
     assert out2["version"] == 2
 
 
-def test_console_script_exists_and_runs(model_file):
-    script = Path(sys.executable).parent / "drgmm"
-    if not script.exists():
-        pytest.skip(f"console script {script} not installed")
-    p = subprocess.run([str(script), "inspect", str(model_file), "--json"], capture_output=True, text=True,
-                       env=ENV, timeout=120)
-    assert p.returncode == 0, p.stderr
-    assert json.loads(p.stdout)["n_components"] == N_CLASSES
-
-
 # ----------------------------------------------------------------------------------------------- errors
 @pytest.fixture(scope="module")
 def bad_files(work, model_file, rollouts) -> dict[str, Path]:
@@ -327,6 +339,11 @@ ERROR_CASES = [
     ("rollouts wrong latent columns", ["update", "{M}", "{X:bad_cols}", "-o", "{O}"], ["latents", "columns"]),
     ("rollouts disagree in length", ["update", "{M}", "{X:short}", "-o", "{O}"], ["disagree"]),
     ("corrupt rollouts", ["update", "{M}", "{X:corrupt}", "-o", "{O}"], ["truncated or corrupt"]),
+    ("update credit without scope", ["update", "{M}", "{R}", "-o", "{O}", "--credit", "terms"],
+     ["credit='terms' needs scope='conditional_mean'"]),
+    ("update forgetting out of range", ["update", "{M}", "{R}", "-o", "{O}", "--forgetting", "1.5"],
+     ["forgetting=1.5 is outside (0, 1]"]),
+    ("update unknown reps", ["update", "{M}", "{R}", "-o", "{O}", "--reps", "local"], ["--reps", "invalid choice"]),
     ("n-components word", ["fit", "{D}", "-o", "{O}", "--n-components", "many"], ["--n-components"]),
     ("n-components zero", ["fit", "{D}", "-o", "{O}", "--n-components", "0"], ["n_components"]),
     ("n-components negative", ["fit", "{D}", "-o", "{O}", "--n-components", "-2"], ["n_components"]),
@@ -355,29 +372,23 @@ def _expand(argv: list[str], subst: dict[str, str], bad_files: dict[str, Path]) 
     return args
 
 
-@pytest.fixture(scope="module")
-def error_runs(work, model_file, demos_file, rollouts, bad_files):
-    """Run the whole error matrix at once, in parallel (each run is a fresh interpreter, ~1 s of imports)."""
+def _error_job(i: int, argv: list[str], work, model_file, demos_file, rollouts, bad_files) -> tuple[Path, list]:
+    out = work / f"err_out_{i}.npz"
+    subst = {"{M}": str(model_file), "{D}": str(demos_file), "{R}": str(rollouts[0]), "{O}": str(out),
+             "{W}": str(work)}
+    return out, _expand(argv, subst, bad_files)
+
+
+@pytest.mark.parametrize("i,name,argv,needles", [(i, *c) for i, c in enumerate(ERROR_CASES)],
+                         ids=[c[0] for c in ERROR_CASES])
+def test_error_is_one_line_without_traceback(i, name, argv, needles, work, model_file, demos_file, rollouts,
+                                             bad_files):
     before = model_file.read_bytes()
-    jobs = {}
-    for i, (name, argv, _) in enumerate(ERROR_CASES):
-        out = work / f"err_out_{i}.npz"
-        subst = {"{M}": str(model_file), "{D}": str(demos_file), "{R}": str(rollouts[0]), "{O}": str(out),
-                 "{W}": str(work)}
-        jobs[name] = (out, _expand(argv, subst, bad_files))
-    with ThreadPoolExecutor(max_workers=max(2, os.cpu_count() or 2)) as pool:
-        futures = {name: pool.submit(run, *args) for name, (_, args) in jobs.items()}
-        results = {name: (f.result(), jobs[name][0]) for name, f in futures.items()}
-    assert model_file.read_bytes() == before, "a failing command changed the model file"
-    return results
-
-
-@pytest.mark.parametrize("name,argv,needles", ERROR_CASES, ids=[c[0] for c in ERROR_CASES])
-def test_error_is_one_line_without_traceback(name, argv, needles, error_runs):
-    p, out = error_runs[name]
-    line = assert_one_line_error(p, *needles)
+    out, args = _error_job(i, argv, work, model_file, demos_file, rollouts, bad_files)
+    line = assert_one_line_error(run(*args), *needles)
     assert line.startswith("drgmm")
     assert not out.exists(), "a failed command must not write its output"
+    assert model_file.read_bytes() == before, "a failing command changed the model file"
 
 
 # ----------------------------------------------------------------------------------------------- parser

@@ -30,14 +30,16 @@ def _fit_k(demos: DemoSet) -> DrGmmModel:
     return DrGmmModel(n_basis=10, rho=0.98).fit(demos)
 
 
-def _cases(known: dict[tuple[int, int], int], seeds=SEEDS):
+def _cases(known: dict[tuple[int, int], int], seeds=SEEDS, slow_seeds=()):
+    """(seed, n_classes) for every seed and class count; the sets of ``slow_seeds`` marked slow (make test runs
+    them, make test-fast does not)."""
     out = []
     for seed in seeds:
         for n in N_CLASSES:
-            marks = []
+            marks = [pytest.mark.slow] if seed in slow_seeds else []
             if (seed, n) in known:
-                marks = [pytest.mark.xfail(strict=True, reason=f"measured: the PH rule finds K={known[seed, n]} "
-                                                               f"for {n} classes (seed {seed})")]
+                marks.append(pytest.mark.xfail(strict=True, reason=f"measured: the PH rule finds K={known[seed, n]} "
+                                                                   f"for {n} classes (seed {seed})"))
             out.append(pytest.param(seed, n, marks=marks, id=f"seed{seed}-{n}classes"))
     return out
 
@@ -51,7 +53,10 @@ def test_ph_rule_counts_generated_classes(seed, n_classes):
     assert m.gmm_.n_components == n_classes, f"seed {seed}: found K={m.gmm_.n_components}, true {n_classes}"
 
 
-@pytest.mark.parametrize("seed,n_classes", _cases(KNOWN_MISSES_VARIABLE_LENGTH, seeds=range(100, 104)))
+# a variable-length fit is several times a fixed-length one (a posterior per distinct length): the fast tier fits the
+# sets of the first seed, make test those of all four
+@pytest.mark.parametrize("seed,n_classes", _cases(KNOWN_MISSES_VARIABLE_LENGTH, seeds=range(100, 104),
+                                                  slow_seeds=range(101, 104)))
 def test_ph_rule_counts_generated_classes_of_variable_length(seed, n_classes):
     demos = make_shapes(n_classes=n_classes, demos_per_class=DEMOS_PER_CLASS, seed=seed, outlier_rate=0.05,
                         variable_length=True)

@@ -425,6 +425,8 @@ def test_save_atomic_append_and_discard(arm, node, paths):
 
 def test_start_refused_when_the_joint_states_stopped(arm, paths):
     """max_joint_state_age (the tests run with 0, any age): the joint states stopped coming -> refused."""
+    q0 = paths[0][2](0.0)
+    arm.hold(q0)  # the node has joint states of every joint (the module's other tests need not run first)
     arm.context(paths[0][1])
     arm.set_params(max_joint_state_age=0.5)
     try:
@@ -433,6 +435,8 @@ def test_start_refused_when_the_joint_states_stopped(arm, paths):
             ok, msg = arm.call("start")
             if ok:  # the last joint states were still fresh: end that recording (refused: it did not move)
                 arm.call("stop")
+            elif "no joint states of panda_joint" in msg:  # the held joint states have not reached the node yet
+                arm.hold(q0)
             return not ok and "no joint states of every robot joint in the last 0.5 s" in msg
 
         arm.wait(refused_as_stale, "the refusal of stale joint states")
