@@ -205,8 +205,11 @@ def cmd_update(a: argparse.Namespace) -> None:
     missing = [k for k in ("contexts", "latents", "rewards") if k not in arrays]
     if missing:
         raise ModelFormatError(f"rollouts {a.rollouts}: missing arrays {', '.join(missing)}")
-    new = model.update(arrays["contexts"], arrays["latents"], arrays["rewards"], forgetting=a.forgetting,
-                       epsilon=a.epsilon)
+    from .model.drgmm import UpdateSettings
+
+    opts = {name: getattr(a, name) for name in UpdateSettings.TABLE.names}
+    new = model.update(arrays["contexts"], arrays["latents"], arrays["rewards"],
+                       components=arrays.get("components"), **opts)
     new.save(a.output)
     out = {"version": new.version_, "n_rollouts": int(len(arrays["rewards"])),
            "weights": new.gmm_.weights.tolist(), "counts": new.counts_.tolist(), **new.last_update_,
@@ -323,12 +326,14 @@ def _add_condition_and_sample(sub: Any) -> None:
 
 
 def _add_update_and_inspect(sub: Any) -> None:
+    from .model.drgmm import UpdateSettings
+    from .settings import add_arguments
+
     u = sub.add_parser("update", help="Algorithm 1 step: REPS + iterative RWR-GMM from rollouts (.npz)")
     u.add_argument("model")
     u.add_argument("rollouts")
     u.add_argument("-o", "--output", required=True)
-    u.add_argument("--forgetting", type=float, default=0.8)
-    u.add_argument("--epsilon", type=float, default=0.5)
+    add_arguments(u, UpdateSettings.TABLE)
     u.add_argument("--json", action="store_true")
     u.set_defaults(func=cmd_update)
 

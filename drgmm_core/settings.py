@@ -127,14 +127,22 @@ class Setting:
         -------
         str
         """
-        extra = [x for x in (self.unit, self.allowed(),
-                             "per joint or one for all" if self.per_joint else "",
-                             "read-only" if self.read_only else "") if x]
-        return self.description + (f" ({'; '.join(extra)})" if extra else "")
+        text = self.description
+        if self.choices is not None:
+            text += f" One of: {', '.join(str(c) for c in self.choices)}."
+        elif self.range is not None:
+            text += f" Range {self.allowed()}{' ' + self.unit if self.unit else ''}."
+        elif self.unit:
+            text += f" Unit: {self.unit}."
+        if self.per_joint:
+            text += " One value, or one per joint."
+        return text + (" Read-only." if self.read_only else "")
 
     # ------------------------------------------------------------------ the check
     def _fail(self, value: Any, why: str) -> DrgmmInputError:
-        return DrgmmInputError(f"{self.name}={value!r} {why}")
+        if why.startswith("is "):
+            return DrgmmInputError(f"{self.name}={value!r} {why}")
+        return DrgmmInputError(f"{self.name} {why}, got {value!r}")
 
     def _in_range(self, v: float) -> bool:
         lo, hi = self.range
@@ -189,13 +197,15 @@ class Setting:
             try:
                 value = self.convert(value)
             except (DrgmmInputError, ValueError, TypeError) as exc:
+                if str(exc).startswith(self.name):  # it names the setting already
+                    raise DrgmmInputError(str(exc)) from None
                 raise self._fail(shown, f"is refused: {exc}") from None
         is_list = isinstance(value, (list, tuple, np.ndarray))
         if self.array or (self.per_joint and is_list):
             if not is_list:
                 raise self._fail(shown, "must be a list")
             if self.per_joint and len(value) == 0:
-                raise self._fail(shown, "needs one value or one per joint, got none")
+                raise DrgmmInputError(f"{self.name} needs one value or one per joint, got none")
             return tuple(self._scalar(v, shown) for v in value)
         return self._scalar(value, shown)
 
@@ -289,6 +299,15 @@ class SettingsTable:
         if missing:
             raise KeyError(f"{self.concept} has no settings {missing}")
         return SettingsTable(concept or self.concept, [self[n] for n in names], self.rules)
+
+    def read_only(self) -> "SettingsTable":
+        """The same settings, each read-only (a node that fixes them at start-up).
+
+        Returns
+        -------
+        SettingsTable
+        """
+        return SettingsTable(self.concept, [dataclasses.replace(s, read_only=True) for s in self], self.rules)
 
     def __add__(self, other: "SettingsTable") -> "SettingsTable":
         return SettingsTable(self.concept, [*self, *other], self.rules + other.rules)
@@ -496,6 +515,45 @@ def settings_class(cls: type | None = None, *, rules: Sequence[Rule] = ()) -> An
     return wrap if cls is None else wrap(cls)
 
 
+# ============================================================================ command-line options
+def _parse_bool(text: str) -> bool:
+    low = str(text).strip().lower()
+    if low in ("true", "1", "yes", "on"):
+        return True
+    if low in ("false", "0", "no", "off"):
+        return False
+    raise ValueError(f"not true or false: {text!r}")
+
+
+def add_arguments(parser: Any, table: SettingsTable, names: Sequence[str] | None = None,
+                  defaults: Mapping[str, Any] | None = None) -> None:
+    """Options ``--<name>`` of an argparse parser for a table's settings (or the ``names`` of them): type,
+    choices, help and default from the table (``defaults`` overrides a default; None there: the option is left
+    out of the namespace unless given). The parser checks types and choices; :meth:`SettingsTable.check` the rest.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+    table : SettingsTable
+    names : sequence of str, optional
+    defaults : mapping of str to Any, optional
+    """
+    import argparse
+
+    for s in (table if names is None else table.select(names)):
+        kw: dict[str, Any] = {"help": s.summary().replace("%", "%%")}
+        kw["type"] = _parse_bool if s.type is bool else s.type
+        if s.choices is not None:
+            kw["choices"] = s.choices
+        if s.array or s.per_joint:
+            kw["nargs"] = "+"
+        default = (defaults or {}).get(s.name, s.default)
+        kw["default"] = argparse.SUPPRESS if default is None else default
+        if default is not None:
+            kw["help"] += " Default: %(default)s."
+        parser.add_argument(f"--{s.name}", **kw)
+
+
 # ============================================================================ derived text
 def yaml_value(value: Any) -> str:
     """A value as a params yaml file writes it (floats in plain decimal: YAML 1.1 reads ``1e-06`` as a string).
@@ -515,7 +573,7 @@ def yaml_value(value: Any) -> str:
     if isinstance(value, str):
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(value, float):
-        text = repr(value)
+        text = repr(value + 0.0)  # + 0.0: no -0.0
         if "e" in text or "E" in text:
             text = np.format_float_positional(value, trim="0")
         return text if ("." in text or "inf" in text or "nan" in text) else text + ".0"
@@ -555,7 +613,14 @@ def params_yaml(node: str, tables: Sequence[SettingsTable], header: str = "", wi
             opened.append(part)
         indent = "    " + "  " * len(opened)
         out += textwrap.wrap(s.summary(), width, initial_indent=indent + "# ", subsequent_indent=indent + "# ")
-        out.append(f"{indent}{leaf}: {yaml_value(s.default)}")
+        line = f"{indent}{leaf}: {yaml_value(s.default)}"
+        if len(line) > width and isinstance(s.default, tuple):  # a long list: one flow sequence over lines
+            lead = f"{indent}{leaf}: ["
+            items = [yaml_value(v) for v in s.default]
+            line = "\n".join(textwrap.wrap(", ".join(items) + "]", width, initial_indent=lead,
+                                            subsequent_indent=" " * len(lead), break_long_words=False,
+                                            break_on_hyphens=False))
+        out.append(line)
     return "\n".join(out) + "\n"
 
 

@@ -8,7 +8,6 @@ Topics, services, actions, parameters: ``docs/nodes.md``.
 
 from __future__ import annotations
 
-import inspect
 import os
 from typing import Sequence
 from pathlib import Path
@@ -19,39 +18,49 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from drgmm_core.errors import DrgmmInputError
-from drgmm_core.model.credit import CREDIT_MODES
-from drgmm_core.model.drgmm import REPS_MODES, UPDATE_SCOPES
-from drgmm_core.robot.learner import Learner
+from drgmm_core.settings import Setting, SettingsTable
+from drgmm_core.robot.learner import Learner, LearnerSettings
 
 from .conversions import interfaces as interfaces_conv, learning as learning_conv
-from .node_utils import StatusPublisher, declare, latched_qos, reliable_qos, run
+from .node_utils import StatusPublisher, declare_table, latched_qos, reliable_qos, run
 
 NODE_NAME = "learner_node"
 DEFAULT_OUT_DIR = "~/.ros/drgmm_learner"
+
+#: the node's parameters (all read-only: edit and restart), the Learner's settings among them
+PARAMETERS = SettingsTable(NODE_NAME, [
+    Setting("model_path", str, "", "Start model (.npz written by `drgmm fit` / DrGmmModel.save); required. A newer "
+            "model in out_dir wins on restart.", read_only=True),
+    Setting("out_dir", str, DEFAULT_OUT_DIR, "Directory of the journal (journal.jsonl) and of the versioned models "
+            "model_v{N}.npz; reuse it to resume after a restart. Policies need not see it: each version is "
+            "announced on drgmm/model with the file's bytes and sha256 (and this path, for policies that share "
+            "this filesystem).", read_only=True),
+    *LearnerSettings.TABLE.read_only(),
+    Setting("qos_depth", int, 1000, "Keep-last depth of the RELIABLE rollout/reward subscriptions and of the ack "
+            "publisher.", range=(1, 1000000), read_only=True),
+    Setting("status_period", float, 1.0, "Seconds between periodic status messages on /diagnostics.",
+            range=(0.05, 3600.0), unit="s", read_only=True),
+    Setting("update_delay", float, 0.0, "Seconds between a batch becoming complete and its update (0 in normal "
+            "use; fault-injection tests use it to kill the node with a complete, acknowledged, unused batch).",
+            range=(0.0, 3600.0), unit="s", read_only=True),
+    Setting("rollout_topics", str, ("drgmm/rollout",), "Topics of the rollouts to learn from (relative: in the "
+            "node's namespace); one learner serving several robots lists each one's, e.g. /arm1/drgmm/rollout.",
+            array=True, read_only=True),
+    Setting("reward_topics", str, ("drgmm/reward",), "Topics of the rewards of those rollouts (one per robot, "
+            "beside the ~/submit_reward service).", array=True, read_only=True),
+], LearnerSettings.TABLE.rules)
 
 
 class LearnerNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
         interfaces_conv.require_interfaces()
-        model_path = declare(self, "model_path", "", "Start model (.npz written by `drgmm fit` / DrGmmModel.save); "
-                             "used when out_dir holds no newer model.", read_only=True)
-        out_dir = declare(self, "out_dir", DEFAULT_OUT_DIR, "Directory of the journal (journal.jsonl) and of the "
-                          "versioned models model_v{N}.npz; reuse it to resume after a restart.", read_only=True)
-        learning = declare_learning_parameters(self)
-        depth = declare(self, "qos_depth", 1000, "Keep-last depth of the rollout/reward subscriptions and of the "
-                        "ack publisher (RELIABLE).", lo=1, hi=1000000, read_only=True)
-        period = declare(self, "status_period", 1.0, "Seconds between periodic status messages.", lo=0.05,
-                         hi=3600.0, read_only=True)
-        self.update_delay = float(declare(
-            self, "update_delay", 0.0, "Seconds between a batch becoming complete and its update (0 in normal use; "
-            "fault-injection tests use it to kill the node with a complete, acknowledged, unused batch).",
-            lo=0.0, hi=3600.0, read_only=True))
-        rollout_topics = declare(self, "rollout_topics", ["drgmm/rollout"], "Topics of the rollouts to learn from "
-                                 "(one per robot when one learner serves several, e.g. /arm1/drgmm/rollout).",
-                                 read_only=True)
-        reward_topics = declare(self, "reward_topics", ["drgmm/reward"], "Topics of the rewards of those rollouts "
-                                "(one per robot, beside the ~/submit_reward service).", read_only=True)
+        values = declare_table(self, PARAMETERS)
+        model_path, out_dir, depth = values["model_path"], values["out_dir"], values["qos_depth"]
+        period, rollout_topics, reward_topics = (values["status_period"], values["rollout_topics"],
+                                                 values["reward_topics"])
+        self.update_delay = values["update_delay"]
+        learning = {name: values[name] for name in LearnerSettings.TABLE.names}
         if not model_path:
             raise DrgmmInputError("parameter model_path is required (the start model .npz)")
         rollout_topics, reward_topics = _topics("rollout_topics", rollout_topics), _topics("reward_topics",
@@ -252,32 +261,6 @@ def _topics(name: str, values: Sequence[str]) -> list[str]:
     if not out:
         raise DrgmmInputError(f"parameter {name} needs at least one topic name")
     return out
-
-
-def declare_learning_parameters(node: Node) -> dict:
-    """Declare the update's parameters (batch_size, forgetting, epsilon, reps, scope, credit; read-only; defaults:
-    :class:`~drgmm_core.robot.learner.Learner`'s) and return them as its keyword arguments."""
-    default = {k: p.default for k, p in inspect.signature(Learner).parameters.items()}
-    batch_size = declare(node, "batch_size", default["batch_size"], "Rewarded rollouts per policy update.", lo=1,
-                         hi=100000, read_only=True)
-    forgetting = declare(node, "forgetting", default["forgetting"], "Factor (0, 1] on the old model's counts in "
-                         "the RWR-GMM update (1 = never forget the demonstrations).", lo=0.0, hi=1.0, read_only=True)
-    epsilon = declare(node, "epsilon", default["epsilon"], "KL bound of the REPS weights (larger = greedier "
-                      "updates).", lo=1e-6, hi=100.0, read_only=True)
-    reps = declare(node, "reps", default["reps"], "REPS of the update: global = one over the batch (Algorithm 1), "
-                   "per_component = one per mixture component over the rollouts it produced (a component's "
-                   "rollouts are compared among themselves; its mixing weight is not driven down by another's "
-                   "better rewards).", choices=REPS_MODES, read_only=True)
-    scope = declare(node, "scope", default["scope"], "What an update re-estimates: joint = every component's weight, "
-                    "mean and covariance over [context; latent] (Algorithm 1), conditional_mean = only the "
-                    "components' latent intercepts (for batches smaller than the joint dimension).",
-                    choices=UPDATE_SCOPES, read_only=True)
-    credit = declare(node, "credit", default["credit"], "How rewards are credited: episode = each rollout by its "
-                     "whole reward (Algorithm 1), terms = each reward term to the part of the motion it measured "
-                     "(needs scope conditional_mean and rewards with terms; a batch with a bare reward is credited "
-                     "by episode).", choices=CREDIT_MODES, read_only=True)
-    return {"batch_size": batch_size, "forgetting": forgetting, "epsilon": epsilon, "reps": reps, "scope": scope,
-            "credit": credit}
 
 
 def main(argv=None) -> int:

@@ -156,6 +156,32 @@ def default_urdf_path() -> str:
                           "the urdf_path parameter")
 
 
+def robot_settings() -> SettingsTable:
+    """The robot parameters (:data:`ROBOT_PARAMS`, all read-only), one table for every node that needs the robot
+    (drgmm_bringup's ``robot.yaml`` is written from it)."""
+    from drgmm_core.robot.kinematics import PANDA_ARM_JOINTS, PANDA_TCP_FRAME
+    from drgmm_core.tasks.feeding import SPOON_FRAME, SPOON_TOOL_OFFSET
+
+    return SettingsTable("robot", [
+        Setting("robot_description", str, "", "The robot's URDF as text; overrides urdf_path and the "
+                "robot_description topic. Both empty (the default): the latched robot_description topic, as "
+                "robot_state_publisher (ros2_control, MoveIt) publishes it; in the simulated set-ups "
+                "executor_sim_node and the teach-sim teacher publish it.", read_only=True),
+        Setting("urdf_path", str, "", "URDF file of the robot, read when the robot_description parameter is empty; "
+                "overrides the robot_description topic.", read_only=True),
+        Setting("robot_description_timeout", float, ROBOT_DESCRIPTION_TIMEOUT, "Seconds from start to wait for the "
+                "latched robot_description topic when neither parameter gives the URDF; then the Panda of "
+                "example-robot-data, with a WARN status.", range=(0.0, 3600.0), unit="s", read_only=True),
+        Setting("tip_frame", str, PANDA_TCP_FRAME, "Frame of the URDF the tool is attached to.", read_only=True),
+        Setting("tool_frame", str, SPOON_FRAME, "Name of the controlled tool frame.", read_only=True),
+        Setting("tool_offset", float, tuple(SPOON_TOOL_OFFSET), "Tool placement in tip_frame, [x, y, z, roll, "
+                "pitch, yaw] (m, rad); all zeros = control tip_frame itself. The default is the feeding spoon "
+                "(drgmm_core.tasks.feeding.SPOON_TOOL_OFFSET).", array=True, read_only=True),
+        Setting("joint_names", str, tuple(PANDA_ARM_JOINTS), "Controlled joints (the URDF's other joints are "
+                "locked at neutral); trajectories name exactly these.", array=True, read_only=True),
+    ])
+
+
 def declare_robot_params(node: Node) -> None:
     """Declare the robot parameters (:data:`ROBOT_PARAMS`, read-only), without building the robot (a managed node
     builds it when it is configured: :func:`build_robot_from`).
@@ -168,24 +194,7 @@ def declare_robot_params(node: Node) -> None:
     ``tool_offset`` [x, y, z, roll, pitch, yaw] in ``tip_frame``, default the feeding spoon
     (:data:`drgmm_core.tasks.feeding.SPOON_TOOL_OFFSET`, frame :data:`~drgmm_core.tasks.feeding.SPOON_FRAME`).
     """
-    from drgmm_core.robot.kinematics import PANDA_ARM_JOINTS, PANDA_TCP_FRAME
-    from drgmm_core.tasks.feeding import SPOON_FRAME, SPOON_TOOL_OFFSET
-
-    declare(node, "robot_description", "", "The robot's URDF as text; overrides urdf_path and the "
-            "robot_description topic. Empty = urdf_path, else the topic.", read_only=True)
-    declare(node, "urdf_path", "", "URDF file of the robot, read when the robot_description parameter is empty; "
-            "overrides the robot_description topic.", read_only=True)
-    declare(node, "robot_description_timeout", ROBOT_DESCRIPTION_TIMEOUT, "Seconds from start to wait for the "
-            "latched robot_description topic when neither parameter gives the URDF; then the Panda of "
-            "example-robot-data, with a WARN status.", lo=0.0, hi=3600.0, read_only=True)
-    declare(node, "tip_frame", PANDA_TCP_FRAME, "Frame of the URDF the tool is attached to.", read_only=True)
-    declare(node, "tool_frame", SPOON_FRAME, "Name of the controlled tool frame.", read_only=True)
-    declare(node, "tool_offset", list(SPOON_TOOL_OFFSET),
-            "Tool placement in tip_frame, [x, y, z, roll, pitch, yaw] (m, rad); all zeros = control tip_frame "
-            "itself. The default is the feeding spoon.", read_only=True)
-    declare(node, "joint_names", list(PANDA_ARM_JOINTS),
-            "Controlled joints (the URDF's other joints are locked at neutral); trajectories name exactly these.",
-            read_only=True)
+    declare_table(node, robot_settings())
 
 
 def params_source(node: Node):

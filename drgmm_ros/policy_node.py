@@ -11,6 +11,7 @@ Topics, services, actions, parameters: ``docs/nodes.md``.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import os
 import time
 import uuid
@@ -22,7 +23,6 @@ from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
-from rclpy.node import Node
 from rclpy.task import Future
 from nav_msgs.msg import Path as PathMsg
 from sensor_msgs.msg import JointState as JointStateMsg
@@ -31,13 +31,14 @@ from trajectory_msgs.msg import JointTrajectory
 
 from drgmm_core.errors import DrgmmInputError, error_line
 from drgmm_core.model import DrGmmModel
-from drgmm_core.robot.acting import (GOAL_MODES, ActFeedback, ActGoal, ActResult, JointStates, RequestGate,
-                                     act_on_context_choice, check_tolerance, controller_outcome, in_model_order,
-                                     pick_context, pick_joint_state, progress)
+from drgmm_core.robot.acting import (ACT_ON_CONTEXT, GOAL_MODES, ActFeedback, ActGoal, ActResult, JointStates,
+                                     RequestGate, act_on_context_choice, check_tolerance, controller_outcome,
+                                     in_model_order, pick_context, pick_joint_state, progress)
 from drgmm_core.robot.kinematics import PANDA_HOME, BatchForwardKinematics
 from drgmm_core.robot.learner import Rollout
 from drgmm_core.robot.urdf import urdf_summary
-from drgmm_core.robot.policy import MODES, Action, NoAction, Policy, PolicySettings
+from drgmm_core.robot.policy import Action, NoAction, Policy, PolicySettings
+from drgmm_core.settings import Setting, SettingsTable
 from drgmm_core.robot.joint_trajectory import JointTolerance, TrajectoryGoal
 
 from .conversions import (act as act_conv, context as context_conv, geometry as geometry_conv,
@@ -45,7 +46,7 @@ from .conversions import (act as act_conv, context as context_conv, geometry as 
                           trajectory as trajectory_conv)
 from .controller_client import FEEDBACK_PERIOD, POLL_PERIOD, ControllerClient, wait_for_future
 from .model_reloader import ModelReloader
-from .node_utils import (StatusPublisher, ThrottledLog, build_robot_from, declare, declare_robot_params,
+from .node_utils import (StatusPublisher, ThrottledLog, build_robot_from, declare_robot_params,
                          declare_table, latched_qos, reliable_qos, robot_status, run, sensor_qos, table_changes)
 from .robot_description import DescriptionWatcher, RobotSource
 from .resources import share_dir
@@ -55,20 +56,79 @@ MODEL_FILE = Path("models") / "feeding.npz"
 SHARE_PACKAGES = ("drgmm_ros", "drgmm_bringup")
 
 
-#: the FollowJointTrajectory tolerances every goal carries for each joint: parameter -> (default, what it bounds).
-#: The message's conventions: > 0 a bound, 0 the controller's own default, -1 no bound.
+
+
+#: the FollowJointTrajectory tolerances every goal carries for each joint: parameter -> (default, what it bounds)
 TOLERANCES = {
     "path_tolerance.position": (0.05, "|desired - actual| position (rad; m for a prismatic joint) while the motion "
                                       "runs, and at its first point"),
     "path_tolerance.velocity": (0.5, "|desired - actual| velocity (rad/s) while the motion runs (measured by "
                                      "controllers with velocity state and command interfaces)"),
     "path_tolerance.acceleration": (0.0, "|desired - actual| acceleration (rad/s^2) while the motion runs (measured "
-                                         "only with acceleration state and command interfaces; 0: the controller's)"),
+                                         "only with acceleration state and command interfaces)"),
     "goal_tolerance.position": (0.01, "|last point - actual| position (rad) at the end"),
     "goal_tolerance.velocity": (0.05, "|actual| velocity (rad/s) at the end (measured as path_tolerance.velocity)"),
-    "goal_tolerance.acceleration": (0.0, "|actual| acceleration (rad/s^2) at the end (0: the controller's)"),
+    "goal_tolerance.acceleration": (0.0, "|actual| acceleration (rad/s^2) at the end"),
 }
-GOAL_TIME_TOLERANCE = 1.0  # s after the last point's time allowed to reach the goal tolerances
+_CONVENTIONS = " > 0 a bound, 0 the controller's own default, -1 no bound."
+
+
+#: the node's parameters: the policy's settings (PolicySettings.TABLE) and the node's own; written once here,
+#: declared by declare_table and written into drgmm_bringup's policy.yaml (drgmm_ros.params_yaml)
+PARAMETERS = SettingsTable(NODE_NAME, [
+    Setting("model_path", str, "", "Model file (.npz of DrGmmModel.save); empty = the shipped feeding model "
+            "(models/feeding.npz of the source tree, or share/drgmm_ros/models/feeding.npz of an installed "
+            "package). Setting it at run time loads that model in the background."),
+    Setting("follow_model_updates", bool, True, "Reload the model the learner announces on drgmm/model."),
+    *PolicySettings.TABLE,
+    Setting("autostart", bool, True, "Configure and activate at start-up (false: wait for the lifecycle "
+            "transitions, e.g. from a lifecycle manager).", read_only=True),
+    Setting("act_on_context", str, "plan", "What a drgmm/context message does beside becoming the latest context: "
+            "plan = one plan-only request, its plan published on ~/planned_trajectory and ~/planned_path, nothing "
+            "sent to the arm; execute = one executing request, sent to the arm (a topic pub or a bag replay moves "
+            "it: ask for it explicitly); off = nothing more (an unquoted off or false, which ROS reads as the "
+            "boolean false, is off).", choices=ACT_ON_CONTEXT, convert=act_on_context_choice, dynamic_typing=True),
+    Setting("controller_action", str, "", "FollowJointTrajectory action of the arm's controller, e.g. "
+            "/panda_arm_controller/follow_joint_trajectory; empty = publish the trajectories on trajectory_topic "
+            "(the simulated arm's topic interface).", read_only=True),
+    Setting("trajectory_topic", str, "drgmm/joint_trajectory", "JointTrajectory topic the trajectories go to "
+            "when controller_action is empty.", read_only=True),
+    Setting("max_context_age", float, 1.0, "Largest age of the latest context an ~/act goal without values uses "
+            "(from its header stamp, else its arrival); 0 = any age.", range=(0.0, 1e6), unit="s"),
+    Setting("max_joint_state_age", float, 0.5, "Largest age of the joint state an executing request starts "
+            "from; 0 = any age.", range=(0.0, 1e6), unit="s"),
+    Setting("controller_timeout", float, 5.0, "Seconds the controller has to accept or reject a goal, and beyond "
+            "the motion's duration to send its result (then its goal is canceled: controller_failed).",
+            range=(0.01, 3600.0), unit="s"),
+    Setting("controller_wait", float, 2.0, "Seconds to wait for the controller's action server when a goal is "
+            "sent (then controller_unavailable), and for the arm's joint state of an executing request (then "
+            "no_joint_state).", range=(0.0, 3600.0), unit="s"),
+    *(Setting(name, float, default, f"FollowJointTrajectory {name.split('.')[0]} of every joint: {what}."
+              + _CONVENTIONS, range=(-1.0, 100.0), convert=functools.partial(check_tolerance, name))
+      for name, (default, what) in TOLERANCES.items()),
+    Setting("goal_time_tolerance", float, 1.0, "Seconds after the trajectory's last point the controller allows "
+            "to reach the goal tolerances, then GOAL_TOLERANCE_VIOLATED;" + _CONVENTIONS, range=(-1.0, 3600.0),
+            convert=functools.partial(check_tolerance, "goal_time_tolerance")),
+    Setting("rest_velocity", float, 0.02, "Trajectory topic (controller_action empty): after its duration a "
+            "motion has ended once a joint state shows every joint velocity at most this, or every joint within "
+            "rest_position_tolerance of the last point.", range=(0.0, 100.0), unit="rad/s"),
+    Setting("rest_position_tolerance", float, 0.01, "Trajectory topic: how close to the last point the arm must "
+            "end; at rest farther away -> controller_failed.", range=(0.0, 100.0), unit="rad"),
+    Setting("q_home", float, tuple(float(v) for v in PANDA_HOME), "Home configuration (IK seed) of robot.yaml's "
+            "joint_names; the Panda default is ignored for other robots (neutral configuration).", array=True,
+            read_only=True),
+    Setting("qos_depth", int, 100, "Keep-last depth of the RELIABLE context subscription and of the publishers.",
+            range=(1, 100000), read_only=True),
+    Setting("model_cache_dir", str, "", "Where the model versions received over ROS are written: a learner on "
+            "another computer announces each version with its file's bytes and sha256; the policy uses the "
+            "announced path when it can read that file there, else writes the checked bytes into this directory "
+            "(its own: older received files are removed). Empty = $ROS_HOME/drgmm_model_cache/<namespace>/<node "
+            "name> ($ROS_HOME: ~/.ros).", read_only=True),
+])
+#: the node's parameters that are not the policy's settings
+NODE_PARAMETERS = tuple(n for n in PARAMETERS.names if n not in PolicySettings.TABLE)
+#: node parameter -> the attribute that holds its value
+_ATTRIBUTES = {"follow_model_updates": "follow_updates", "qos_depth": "depth"}
 
 
 # ============================================================================ defaults
@@ -93,11 +153,6 @@ def default_model_cache(node_name: str) -> Path:
     fully qualified name (``/arm1/policy_node`` -> ``.../arm1/policy_node``)."""
     home = os.environ.get("ROS_HOME") or os.path.join("~", ".ros")
     return Path(os.path.expanduser(home)) / "drgmm_model_cache" / node_name.strip("/")
-
-
-def declare_settings(node: Node) -> PolicySettings:
-    """Declare the policy's settings (``PolicySettings.TABLE``: the ROS parameters have its names); returns them."""
-    return PolicySettings(**declare_table(node, PolicySettings.TABLE))
 
 
 def base_frame(robot) -> str:
@@ -148,75 +203,18 @@ class PolicyNode(LifecycleNode):
         self.description = DescriptionWatcher(self, float(self.get_parameter("robot_description_timeout").value),
                                               on_description=self._on_description)
 
-    def _declare_act_on_context(self) -> str:
-        """``act_on_context`` (one of :data:`~drgmm_core.robot.acting.ACT_ON_CONTEXT`; dynamically typed, since ROS
-        reads an unquoted ``off`` as the boolean false: :func:`~drgmm_core.robot.acting.act_on_context_choice`)."""
-        from rcl_interfaces.msg import ParameterDescriptor
-
-        self.declare_parameter("act_on_context", "plan", ParameterDescriptor(
-            description="What a drgmm/context message does beside becoming the latest context: plan = one "
-            "plan-only request, its plan published on ~/planned_trajectory and ~/planned_path, nothing sent to the "
-            "arm; execute = one executing request, sent to the arm (a topic pub or a bag replay moves it); off "
-            "(or false) = nothing (Act goals act). One of: plan, execute, off.", dynamic_typing=True))
-        return act_on_context_choice(self.get_parameter("act_on_context").value)
-
-    def _declare_motion_parameters(self) -> None:
-        """The tolerances each FollowJointTrajectory goal carries (:data:`TOLERANCES`, ``goal_time_tolerance``) and
-        when a motion sent on the trajectory topic has ended (``rest_velocity``, ``rest_position_tolerance``)."""
-        conventions = " > 0 a bound, 0 the controller's default, -1 no bound."
-        self.tolerances = {name: check_tolerance(name, declare(self, name, default, f"FollowJointTrajectory "
-                                                               f"{name.split('.')[0]} of every joint: {what}.{conventions}",
-                                                               lo=-1.0, hi=100.0))
-                           for name, (default, what) in TOLERANCES.items()}
-        self.tolerances["goal_time_tolerance"] = check_tolerance("goal_time_tolerance", declare(
-            self, "goal_time_tolerance", GOAL_TIME_TOLERANCE, "Seconds after the trajectory's last point the "
-            f"controller allows to reach the goal tolerances, then GOAL_TOLERANCE_VIOLATED;{conventions}",
-            lo=-1.0, hi=3600.0))
-        self.rest_velocity = declare(self, "rest_velocity", 0.02, "Trajectory topic (controller_action empty): "
-                                     "after its duration a motion has ended once a joint state shows every joint "
-                                     "velocity at most this (rad/s), or every joint within rest_position_tolerance "
-                                     "of the last point.", lo=0.0, hi=100.0)
-        self.rest_position_tolerance = declare(self, "rest_position_tolerance", 0.01, "Trajectory topic: how close "
-                                               "(rad) to the last point the arm must end; at rest farther away -> "
-                                               "controller_failed.", lo=0.0, hi=100.0)
-
     def _declare_parameters(self) -> None:
-        self.autostart = declare(self, "autostart", True, "Configure and activate at start-up (false: wait for "
-                                 "the lifecycle transitions).", read_only=True)
-        self.model_path = declare(self, "model_path", str(default_model_path()),
-                                  "Model file (.npz of DrGmmModel.save); empty = the shipped feeding model. Setting "
-                                  "it at run time loads that model in the background.")
-        self.follow_updates = declare(self, "follow_model_updates", True,
-                                      "Reload the model announced on drgmm/model (the learner's new versions).")
-        cache = declare(self, "model_cache_dir", "", "Directory of the announced models received over ROS (this "
-                        "node's own: older files in it are removed); empty = $ROS_HOME/drgmm_model_cache/<the node's "
-                        "namespace and name> ($ROS_HOME: ~/.ros).", read_only=True)
+        """Every parameter of :data:`PARAMETERS`, checked by its table: the policy's settings and the node's own
+        (attributes of the same names, :data:`_ATTRIBUTES` aside; the tolerances in ``tolerances``)."""
+        values = declare_table(self, PARAMETERS)
+        self.settings = PolicySettings(**{name: values[name] for name in PolicySettings.TABLE.names})
+        self.tolerances = {name: values[name] for name in [*TOLERANCES, "goal_time_tolerance"]}
+        for name in NODE_PARAMETERS:
+            if name not in self.tolerances:
+                setattr(self, _ATTRIBUTES.get(name, name), values[name])
+        cache = values["model_cache_dir"]
         self.model_cache = default_model_cache(self.get_fully_qualified_name()) if not cache else \
             Path(os.path.expanduser(cache))
-        self.settings = declare_settings(self)
-        self.act_on_context = self._declare_act_on_context()
-        self.controller_action = declare(self, "controller_action", "", "FollowJointTrajectory action of the "
-                                         "arm's controller; empty = publish on trajectory_topic.", read_only=True)
-        self.trajectory_topic = declare(self, "trajectory_topic", "drgmm/joint_trajectory", "JointTrajectory topic "
-                                        "the trajectories go to when controller_action is empty.", read_only=True)
-        self.max_context_age = declare(self, "max_context_age", 1.0, "Largest age (s, from its stamp, else its "
-                                       "arrival) of the latest context a goal without values uses; 0 = any age.",
-                                       lo=0.0, hi=1e6)
-        self.max_joint_state_age = declare(self, "max_joint_state_age", 0.5, "Largest age (s) of the joint state "
-                                           "an executing request starts from; 0 = any age.", lo=0.0, hi=1e6)
-        self.controller_timeout = declare(self, "controller_timeout", 5.0, "Seconds the controller has to accept "
-                                          "or reject a goal, and beyond the motion's duration to send its result.",
-                                          lo=0.01, hi=3600.0)
-        self._declare_motion_parameters()
-        self.controller_wait = declare(self, "controller_wait", 2.0, "Seconds to wait for the controller's action "
-                                       "server when a goal is sent (then controller_unavailable), and for the arm's "
-                                       "joint state of an executing request (then no_joint_state).", lo=0.0,
-                                       hi=3600.0)
-        self.q_home = declare(self, "q_home", [float(v) for v in PANDA_HOME],
-                              "Home configuration (IK seed) of joint_names; the Panda default is ignored for other "
-                              "robots (neutral configuration).", read_only=True)
-        self.depth = int(declare(self, "qos_depth", 100, "Keep-last depth of the RELIABLE context subscription and "
-                                 "of the publishers.", lo=1, hi=100000, read_only=True))
         declare_robot_params(self)  # the robot and tool parameters every node shares; built when configured
 
     # ------------------------------------------------------------------ helpers
@@ -691,15 +689,7 @@ class PolicyNode(LifecycleNode):
 
     def _check_params(self, params: list) -> SetParametersResult:
         try:
-            for p in params:
-                if p.name == "mode" and p.value not in MODES:
-                    raise DrgmmInputError(f"mode must be one of {list(MODES)}, got {p.value!r}")
-                if p.name == "model_path" and not isinstance(p.value, str):
-                    raise DrgmmInputError("model_path must be a string")
-                if p.name == "act_on_context":
-                    act_on_context_choice(p.value)
-                if p.name in self.tolerances:
-                    check_tolerance(p.name, p.value)
+            table_changes(PARAMETERS, {}, params)
             self._settings_with(params)
         except (DrgmmInputError, TypeError) as exc:
             self.get_logger().warn(f"parameter change refused: {exc}")
@@ -710,20 +700,13 @@ class PolicyNode(LifecycleNode):
         self.settings = self._settings_with(params)
         if self.policy is not None:
             self.policy.settings = self.settings
-        plain = {"follow_model_updates": "follow_updates", "max_context_age": "max_context_age", "max_joint_state_age": "max_joint_state_age",
-                 "controller_timeout": "controller_timeout", "controller_wait": "controller_wait",
-                 "rest_velocity": "rest_velocity", "rest_position_tolerance": "rest_position_tolerance"}
-        for p in params:
-            if p.name in plain:
-                setattr(self, plain[p.name], p.value)
-            elif p.name in self.tolerances:
-                self.tolerances[p.name] = float(p.value)
-            elif p.name == "act_on_context":
-                self.act_on_context = act_on_context_choice(p.value)
-            elif p.name == "model_path":
-                self.model_path = p.value
-                if self.policy is not None:
-                    self.reloader.request_reload(p.value)
+        for name, value in table_changes(PARAMETERS, {}, params).items():
+            if name in self.tolerances:
+                self.tolerances[name] = value
+            elif name in NODE_PARAMETERS:
+                setattr(self, _ATTRIBUTES.get(name, name), value)
+                if name == "model_path" and self.policy is not None:
+                    self.reloader.request_reload(value)
 
 
 def make_node() -> PolicyNode:

@@ -14,12 +14,14 @@ result, ``rollout_id`` ("" when nothing was sent to the arm) and the arm control
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ..robot.learner import LearnerSettings
+from ..robot.policy import PolicySettings
+from ..settings import settings_class, shared
 from ..tasks.feeding import FOODS
 from .confidence import ci95
 
@@ -135,47 +137,26 @@ def _mean(v: np.ndarray) -> float:
     return float(v.mean()) if len(v) else float("nan")
 
 
-@dataclass(frozen=True)
+@settings_class(rules=LearnerSettings.TABLE.rules)
 class LearningSettings:
-    """The learning loop's settings; the defaults are ``drgmm demo``'s (its nodes get them: policy
-    ``exploration``, learner ``batch_size``, ``forgetting``, ``epsilon``, ``reps``, ``scope``, ``credit``).
-    docs/learning.md derives them: a batch of 10 holds ~5 rollouts per component, fewer than the 34 dimensions of
-    [context; latent], so an update moves the components' conditional means only and may take a large share of
-    the new rollouts (forgetting 0.25: the share tends to 1 - lambda); the exploration is the model's own width (an
+    """The learning loop's settings (``LearningSettings.TABLE``: the policy's and the learner's own declarations,
+    with the demo's defaults; ``drgmm demo`` passes them to its nodes by these names). docs/learning.md derives
+    the defaults: a batch of 10 holds ~5 rollouts per component, fewer than the 34 dimensions of [context;
+    latent], so an update moves the components' conditional means only and may take a large share of the new
+    rollouts (forgetting 0.25: the share tends to 1 - lambda); the exploration is the model's own width (an
     update's step is proportional to it); epsilon 1 as in the peg experiment; each reward term moves the part of
     the motion it measured (the food term's noise does not move the end point).
-
-    Attributes
-    ----------
-    exploration : float
-        The policy's exploration (a multiple of the model's width).
-    batch_size : int
-        Rollouts per update.
-    forgetting : float
-        lambda of eq. (29).
-    epsilon : float
-        REPS's KL bound.
-    reps : {"global", "per_component"}
-        DrGmmModel.update's REPS.
-    scope : {"joint", "conditional_mean"}
-        DrGmmModel.update's scope.
-    max_draws : int
-        The policy's draws per request.
-    credit : {"episode", "terms"}
-        DrGmmModel.update's credit.
-    smooth_iterations : int
-        The policy's self-motion smoothing (0: none).
     """
 
-    exploration: float = 1.0
-    batch_size: int = 10
-    forgetting: float = 0.25
-    epsilon: float = 1.0
-    reps: str = "global"  # DrGmmModel.update's REPS: "global" (Algorithm 1) or "per_component"
-    scope: str = "conditional_mean"  # DrGmmModel.update's scope: "joint" (Algorithm 1) or "conditional_mean"
-    max_draws: int = 1  # the policy's draws per request (a draw the robot cannot run is followed by the next)
-    credit: str = "terms"  # DrGmmModel.update's credit: "episode" (Algorithm 1) or "terms" (each term to its part)
-    smooth_iterations: int = 8  # the policy's self-motion smoothing of stretched paths (PolicySettings; 0: none)
+    exploration: float = shared(PolicySettings, "exploration")
+    batch_size: int = shared(LearnerSettings, "batch_size")
+    forgetting: float = shared(LearnerSettings, "forgetting", default=0.25)
+    epsilon: float = shared(LearnerSettings, "epsilon", default=1.0)
+    reps: str = shared(LearnerSettings, "reps")
+    scope: str = shared(LearnerSettings, "scope", default="conditional_mean")
+    max_draws: int = shared(PolicySettings, "max_draws")
+    credit: str = shared(LearnerSettings, "credit", default="terms")
+    smooth_iterations: int = shared(PolicySettings, "smooth_iterations")
 
 
 def simulate_learning(model, n_episodes: int, settings: LearningSettings = LearningSettings(), seed: int = 0,

@@ -17,6 +17,7 @@ import numpy as np
 from .. import __version__
 from .demos import DemoSet
 from ..errors import DrgmmInputError, ModelFormatError
+from ..settings import requires, setting, settings_class
 from .fileio import atomic_write_npz, read_npz
 from .homology import HomologyResult, PersistentHomologyCounter
 from .mixture import GMM
@@ -34,6 +35,31 @@ REPS_MODES = ("global", "per_component")
 #: what DrGmmModel.update re-estimates: the whole joint GMM (Algorithm 1) or the conditional means only
 UPDATE_SCOPES = ("joint", "conditional_mean")
 FORMAT_VERSION = 1
+
+
+@settings_class(rules=[requires("credit", "terms", "scope", "conditional_mean")])
+class UpdateSettings:
+    """The options of one policy update, :meth:`DrGmmModel.update` (``UpdateSettings.TABLE``; the learner's and the
+    ``drgmm update`` options are these)."""
+
+    forgetting: float = setting(0.8, "Factor on the old model's counts in the RWR-GMM update, lambda of eq. (29) "
+                                "(1: never forget the demonstrations).", range=(0.0, 1.0), closed="right")
+    epsilon: float = setting(0.5, "KL bound of the REPS weights (larger: greedier updates).", range=(0.0, 100.0),
+                             closed="right")
+    max_iter: int = setting(100, "Iterations of the iterative RWR-GMM.", range=(1, 10000))
+    reps: str = setting("global", "REPS of the update: global = one over the batch (Algorithm 1), per_component = "
+                        "one per mixture component over the rollouts it produced (a component's rollouts are "
+                        "compared among themselves; docs/derivations.md 6b).", choices=REPS_MODES)
+    min_rollouts: int = setting(2, "per_component only: a component with fewer rollouts is not compared (its "
+                                "rollouts keep weight 1).", range=(1, 1000000))
+    scope: str = setting("joint", "What an update re-estimates: joint = every component's weight, mean and "
+                         "covariance over [context; latent] (Algorithm 1), conditional_mean = only the components' "
+                         "latent intercepts (batches smaller than the joint dimension; docs/learning.md).",
+                         choices=UPDATE_SCOPES)
+    credit: str = setting("episode", "How rewards are credited: episode = each rollout by its whole reward "
+                          "(Algorithm 1), terms = each reward term to the part of the motion it measured (needs "
+                          "scope conditional_mean and rewards that carry their terms; docs/learning.md).",
+                          choices=CREDIT_MODES)
 
 
 @dataclass
@@ -381,33 +407,15 @@ class DrGmmModel:
         latents : ndarray, shape (N, M_f)
             The nu_j of the rollouts.
         rewards : ndarray, shape (N,)
-        forgetting : float
-            lambda of eq. (29), in (0, 1].
-        epsilon : float
-            REPS KL bound.
-        max_iter : int
-            Iterations of the iterative RWR-GMM.
-        reps : {"global", "per_component"}
-            ``"global"``: one REPS over all rollouts (Algorithm 1 as published). ``"per_component"``: one REPS per
-            mixture component over the rollouts credited to it (:func:`per_component_reps_weights`,
-            docs/derivations.md section 6b).
+        forgetting, epsilon, max_iter, reps, min_rollouts, scope, credit
+            The update's options, declared and checked by :class:`UpdateSettings`. per_component REPS:
+            :func:`per_component_reps_weights`; scope conditional_mean:
+            :func:`~drgmm_core.model.policy_search.rwr_intercept_update`; credit by terms:
+            :func:`~drgmm_core.model.policy_search.rwr_credit_intercept_update` at the REPS temperature of the
+            whole reward, the counts growing as with the episode's weights (docs/derivations.md 6b, 6d).
         components : int ndarray, shape (N,), optional
-            per_component only: the component each rollout was drawn from; -1 (or None for all) = unknown, then
-            the old model's most probable component given x_j = [s_j; nu_j].
-        min_rollouts : int
-            per_component only: a component with fewer rollouts is not compared (its rollouts keep d_j = 1).
-        scope : {"joint", "conditional_mean"}
-            ``"joint"``: the iterative RWR-GMM re-estimates every component's weight, mean and covariance over
-            [s; nu] (Algorithm 1 as published). ``"conditional_mean"``: only the components' latent intercepts
-            move (:func:`~drgmm_core.model.policy_search.rwr_intercept_update`, each rollout credited to
-            ``components``, unknown ones to the most probable component given x_j), for batches too small to
-            re-estimate a joint covariance (docs/learning.md).
-        credit : {"episode", "terms"}
-            ``"episode"``: each rollout is weighted by its whole reward (Algorithm 1). ``"terms"``
-            (conditional_mean only): each reward term moves the part of the trajectory it measured
-            (:mod:`~drgmm_core.model.credit`, :func:`~drgmm_core.model.policy_search.rwr_credit_intercept_update`,
-            docs/derivations.md section 6d), weighted at the REPS temperature of the whole reward (``reps``,
-            ``epsilon``); the counts grow as with the episode's weights.
+            per_component or conditional_mean: the component each rollout was drawn from; -1 (or None for all) =
+            unknown, then the old model's most probable component given x_j = [s_j; nu_j].
         terms : list of N lists of RewardTerm, optional
             terms only: every rollout's reward terms (summing to its reward, the same names in each).
         motion_times : list of N arrays, optional
@@ -420,15 +428,10 @@ class DrGmmModel:
         DrGmmModel
             A new model with version + 1 and ``last_update_``; this one is left untouched.
         """
-        if reps not in REPS_MODES:
-            raise DrgmmInputError(f"reps must be one of {REPS_MODES}, got {reps!r}")
-        if scope not in UPDATE_SCOPES:
-            raise DrgmmInputError(f"scope must be one of {UPDATE_SCOPES}, got {scope!r}")
-        if credit not in CREDIT_MODES:
-            raise DrgmmInputError(f"credit must be one of {CREDIT_MODES}, got {credit!r}")
-        if credit == "terms" and scope != "conditional_mean":
-            raise DrgmmInputError("credit by terms moves the conditional means only: it needs scope "
-                                  "'conditional_mean'")
+        opts = UpdateSettings(forgetting=forgetting, epsilon=epsilon, max_iter=max_iter, reps=reps,
+                              min_rollouts=min_rollouts, scope=scope, credit=credit)
+        forgetting, epsilon, max_iter, reps = opts.forgetting, opts.epsilon, opts.max_iter, opts.reps
+        min_rollouts, scope, credit = opts.min_rollouts, opts.scope, opts.credit
         S, V, R = self._check_rollouts(contexts, latents, rewards)
         x = np.hstack([S, V])
         # the rollouts' components, once, where an option credits them (the posterior fills in the unknown ones)

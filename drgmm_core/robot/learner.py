@@ -35,8 +35,9 @@ from typing import Any, Iterator, NamedTuple
 import numpy as np
 
 from ..errors import DrgmmInputError, ModelFormatError
-from ..model.credit import CREDIT_MODES, RewardTerm, check_terms
-from ..model.drgmm import REPS_MODES, UPDATE_SCOPES, DrGmmModel
+from ..model.credit import RewardTerm, check_terms
+from ..model.drgmm import DrGmmModel, UpdateSettings
+from ..settings import setting, settings_class, shared
 from ..model.fileio import atomic_write_text
 from .trajectory import Trajectory
 
@@ -219,6 +220,22 @@ class UpdateResult:
     stamp: float = 0.0
 
 
+@settings_class(rules=UpdateSettings.TABLE.rules)
+class LearnerSettings:
+    """Settings of :class:`Learner` (``LearnerSettings.TABLE``): the batch size and the update's options
+    (:class:`~drgmm_core.model.drgmm.UpdateSettings`' own declarations)."""
+
+    batch_size: int = setting(10, "Rewarded rollouts per policy update.", range=(1, 100000))
+    forgetting: float = shared(UpdateSettings, "forgetting")
+    epsilon: float = shared(UpdateSettings, "epsilon")
+    reps: str = shared(UpdateSettings, "reps")
+    scope: str = shared(UpdateSettings, "scope")
+    credit: str = shared(UpdateSettings, "credit")
+
+
+_DEFAULTS = LearnerSettings()
+
+
 class Learner:
     """Pairs rollouts with rewards and updates the model every ``batch_size`` rewarded rollouts.
 
@@ -229,21 +246,8 @@ class Learner:
     out_dir : path
         Where the journal (``journal.jsonl``) and the versioned models ``model_v{N}.npz`` live; reusing it
         resumes after a restart.
-    batch_size : int >= 1
-        Rewarded rollouts per policy update.
-    forgetting : float in (0, 1]
-        Factor on the old model's counts in the RWR-GMM update.
-    epsilon : float > 0
-        KL bound of the REPS weights.
-    reps : {"global", "per_component"}
-        One REPS over the batch (Algorithm 1) or one per mixture component over the rollouts it produced
-        (``DrGmmModel.update``).
-    scope : {"joint", "conditional_mean"}
-        What an update re-estimates (``DrGmmModel.update``): the whole joint GMM (Algorithm 1) or the components'
-        conditional means only (batches smaller than the joint dimension, docs/learning.md).
-    credit : {"episode", "terms"}
-        Whole rewards to whole rollouts (Algorithm 1), or each reward term to the part of the motion it measured
-        (needs scope conditional_mean; batches whose rewards all carry terms).
+    batch_size, forgetting, epsilon, reps, scope, credit
+        :class:`LearnerSettings` (checked there): rewarded rollouts per update and the update's options.
 
     Attributes
     ----------
@@ -266,29 +270,18 @@ class Learner:
     and rewards it consumed.
     """
 
-    def __init__(self, model_path: str | os.PathLike, out_dir: str | os.PathLike, batch_size: int = 10,
-                 forgetting: float = 0.8, epsilon: float = 0.5, reps: str = "global", scope: str = "joint",
-                 credit: str = "episode") -> None:
-        if int(batch_size) < 1:
-            raise DrgmmInputError("batch_size must be >= 1")
-        if not 0.0 < forgetting <= 1.0:
-            raise DrgmmInputError("forgetting must be in (0, 1]")
-        if not epsilon > 0.0:
-            raise DrgmmInputError("epsilon must be > 0")
-        if reps not in REPS_MODES:
-            raise DrgmmInputError(f"reps must be one of {', '.join(REPS_MODES)}, got {reps!r}")
-        if scope not in UPDATE_SCOPES:
-            raise DrgmmInputError(f"scope must be one of {', '.join(UPDATE_SCOPES)}, got {scope!r}")
-        if credit not in CREDIT_MODES:
-            raise DrgmmInputError(f"credit must be one of {', '.join(CREDIT_MODES)}, got {credit!r}")
-        if credit == "terms" and scope != "conditional_mean":
-            raise DrgmmInputError("credit by terms needs scope conditional_mean")
-        self.reps = reps
-        self.scope = scope
-        self.credit = credit
-        self.batch_size = int(batch_size)
-        self.forgetting = float(forgetting)
-        self.epsilon = float(epsilon)
+    def __init__(self, model_path: str | os.PathLike, out_dir: str | os.PathLike,
+                 batch_size: int = _DEFAULTS.batch_size, forgetting: float = _DEFAULTS.forgetting,
+                 epsilon: float = _DEFAULTS.epsilon, reps: str = _DEFAULTS.reps, scope: str = _DEFAULTS.scope,
+                 credit: str = _DEFAULTS.credit) -> None:
+        self.settings = LearnerSettings(batch_size=batch_size, forgetting=forgetting, epsilon=epsilon, reps=reps,
+                                        scope=scope, credit=credit)
+        self.reps = self.settings.reps
+        self.scope = self.settings.scope
+        self.credit = self.settings.credit
+        self.batch_size = self.settings.batch_size
+        self.forgetting = self.settings.forgetting
+        self.epsilon = self.settings.epsilon
         self.out_dir = Path(out_dir)
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.journal = Journal(self.out_dir / "journal.jsonl")

@@ -1,0 +1,52 @@
+"""The ROS side of the settings tables: the shipped params files are the tables' output (comments included), and
+every parameter a node declares is a row of its table, with the table's description, range and read-only flag."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+import rosutil
+from drgmm_core.settings import SettingsTable
+
+CONFIG = Path(__file__).resolve().parents[2] / "ros2_ws" / "src" / "drgmm_bringup" / "config"
+
+
+def test_the_shipped_params_files_are_generated_from_the_tables():
+    from drgmm_ros import params_yaml
+
+    assert params_yaml.differences() == {}, "run tools/params_yaml.py --write"
+    for name in params_yaml.FILES:  # and ROS reads them back as the tables' defaults
+        f = params_yaml.FILES[name]
+        (key,) = yaml.safe_load((CONFIG / name).read_text())
+        values = rosutil._dotted(yaml.safe_load((CONFIG / name).read_text())[key]["ros__parameters"])
+        table = SettingsTable(name, [s for t in f.tables() for s in t])
+        assert list(values) == list(table.names)
+        assert {k: table.check_value(k, v) for k, v in values.items()} == table.defaults()
+
+
+@pytest.mark.parametrize("module, cls, files", [
+    ("policy_node", "PolicyNode", ("robot.yaml", "policy.yaml")),
+    ("learner_node", "LearnerNode", ("learner.yaml",)),
+])
+def test_every_declared_parameter_is_a_row_of_the_nodes_tables(module, cls, files, tmp_path):
+    from drgmm_core.experiments.shipped import path_of
+    from drgmm_ros import params_yaml
+
+    tables = [t for name in files for t in params_yaml.FILES[name].tables()]
+    rows = {s.name: s for t in tables for s in t}
+    extra = ["-p", f"model_path:={path_of('feeding')}", "-p", f"out_dir:={tmp_path / 'learner'}"] \
+        if module == "learner_node" else ["-p", "autostart:=false"]
+    first, *rest = files
+    more = [a for f in rest for a in ("--params-file", str(CONFIG / f))]
+    key = yaml.safe_load((CONFIG / first).read_text())
+    _, desc = rosutil.describe_parameters(module, cls, CONFIG / first, next(iter(key)), *more, *extra)
+    assert set(desc) == set(rows)
+    for name, d in desc.items():
+        s = rows[name]
+        assert d["description"] == s.summary(), name
+        assert d["read_only"] == s.read_only, name
+        numeric = s.type in (int, float) and not s.array and not s.dynamic_typing
+        assert d["n_ranges"] == (1 if numeric and s.range is not None else 0), name
