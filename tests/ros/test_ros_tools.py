@@ -203,6 +203,8 @@ class FakeActServer(ThreadedParticipant):
 
         super().__init__("fake_act")
         self.Act, self.goals, self.canceled = Act, [], []
+        self.goal_ids: list[bytes] = []  # the uuid of every goal executed, in order
+        self.ended: dict[bytes, bool] = {}  # goal uuid -> whether its cancel was requested, for the goals run to cancel
         self.server = ActionServer(
             self.node, Act, name, self._execute, callback_group=ReentrantCallbackGroup(),
             goal_callback=lambda goal: GoalResponse.REJECT if reject else GoalResponse.ACCEPT,
@@ -225,6 +227,7 @@ class FakeActServer(ThreadedParticipant):
 
     def _execute(self, handle):
         g = handle.request
+        self.goal_ids.append(bytes(handle.goal_id.uuid))
         self.goals.append((list(g.context.values), list(g.context.names), g.context.header.stamp.sec, g.mode,
                            g.execute))
         Act = self.Act
@@ -238,6 +241,7 @@ class FakeActServer(ThreadedParticipant):
             while not handle.is_cancel_requested and time.monotonic() < end:
                 time.sleep(0.01)
             self.canceled.append(handle.is_cancel_requested)
+            self.ended[bytes(handle.goal_id.uuid)] = handle.is_cancel_requested
             self._delivered()
             handle.canceled()
             return Act.Result(acted=False, reason="canceled", message="canceled during execution",
@@ -324,16 +328,19 @@ def test_act_cancels_its_goal_on_ctrl_c_and_on_timeout(act_server):
     reader.start()
     wait_for(lambda: any("feedback: executing" in line for line in lines) or p.poll() is not None,
              what="the CLI waiting for the result of an executing goal")
+    first = server.goal_ids[-1]  # the goal executing
     p.send_signal(2)
     p.wait(DEADLINE)
     reader.join(DEADLINE)
     assert p.returncode == 130, (lines, p.stderr.read())
-    wait_for(lambda: len(server.canceled) == 1, what="the cancel request at the server")
-    assert server.canceled == [True]
+    wait_for(lambda: first in server.ended, what="the cancel request of the goal at the server")
+    assert server.ended[first] is True
     rc, out, err = run("act", "--context", "-1", "-n", ns, "--timeout", "0.5")
     assert_one_line_error(rc, out, err, "no result from", "within 0.5 s: the goal was canceled")
-    wait_for(lambda: len(server.canceled) == 2, what="the second cancel request")
-    assert server.canceled == [True, True]
+    wait_for(lambda: server.goal_ids[-1] != first, what="the second goal at the server")
+    second = server.goal_ids[-1]
+    wait_for(lambda: second in server.ended, what="the cancel request of the second goal")
+    assert server.ended[second] is True and server.goal_ids == [first, second]
 
 
 def test_act_cancels_a_goal_whose_acceptance_never_arrives():
