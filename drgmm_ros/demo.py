@@ -33,7 +33,6 @@ loopback DDS (:func:`drgmm_ros.env.configure`) and one BLAS thread.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import signal
 import subprocess
 import sys
@@ -41,24 +40,21 @@ import tempfile
 import threading
 import time
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
 from drgmm_core.errors import DrgmmInputError
 from drgmm_core.experiments.learning_demo import (LearningSettings, alternating_food, controller_error,
                                                   heldout_contexts, heldout_evaluation, write_report)
-from drgmm_core.robot.learner import LearnerSettings
-from drgmm_core.robot.policy import PolicySettings
-from drgmm_core.settings import yaml_value
 
-from . import env
+from . import bringup, env
+from .participant import Participant
 from .resources import params_file
 
 #: the start model: taught with a 4 cm error (drgmm_core.experiments.shipped.MISTAUGHT_OFFSET) that the learner
 #: removes with the settings of drgmm_core.experiments.learning_demo.LearningSettings (docs/learning.md)
 START_MODEL = "feeding_mistaught"
-USES_ROBOT = ("policy", "executor_sim")  # the nodes that read robot.yaml (the tool they plan / score)
 #: the simulated arm runs this many times faster than real time in the demo (a 10 s motion in a third of a second)
 SIM_SPEED = 30.0
 #: set when the coordinator's DDS teardown did not finish in time (see :mod:`drgmm_ros.teardown`)
@@ -74,10 +70,10 @@ def _node_cmd(executable: str) -> list[str]:
     return [str(exe)] if exe.exists() else [sys.executable, "-m", f"drgmm_ros.{executable}"]
 
 
-def _params(name: str) -> list[str]:
-    """``--params-file`` arguments of node ``name``: robot.yaml first for the robot's users, then its own file."""
-    files = (["robot"] if name in USES_ROBOT else []) + [name]
-    return [a for f in files for a in ("--params-file", str(params_file(f)))]
+def _params(executable: str) -> list[str]:
+    """``--params-file`` arguments of a bringup node (:data:`drgmm_ros.bringup.NODES`: robot.yaml first for the
+    robot's users, then its own file)."""
+    return [a for f in bringup.node(executable).params_names for a in ("--params-file", str(params_file(f)))]
 
 
 class Processes:
@@ -113,49 +109,53 @@ class Processes:
         return codes
 
 
-def _overrides(**values: Any) -> list[str]:
-    """``-p name:=value`` arguments, each value as a params file writes it (ROS reads ``-p`` values as YAML)."""
-    return [a for name, value in values.items() for a in ("-p", f"{name}:={yaml_value(value)}")]
-
-
 def start_nodes(procs: Processes, model_path: Path, learn_dir: Path, batch_size: int, seed: int,
                 learning: LearningSettings = LearningSettings()) -> None:
     """The five nodes, with the demo's learning settings (``batch_size`` replaces ``learning``'s), the
     perception's context stream remapped and the policy acting on Act goals only, through the simulated arm's
     action."""
-    st = dataclasses.replace(learning, batch_size=batch_size)
-    policy = {name: getattr(st, name) for name in LearningSettings.TABLE.names if name in PolicySettings.TABLE}
-    learner = {name: getattr(st, name) for name in LearningSettings.TABLE.names if name in LearnerSettings.TABLE}
-    procs.start("camera_sim", "camera_sim_node", [*_params("camera_sim"), "-p", f"seed:={seed}"])
-    procs.start("perception", "perception_node", [*_params("perception"),
-                                                  "-r", "drgmm/context:=demo/context_stream"])
-    procs.start("policy", "policy_node", [*_params("policy"), *_overrides(
-        model_path=str(model_path), mode="sample", seed=seed, act_on_context="off", controller_action=ARM_ACTION,
-        **policy)])
-    procs.start("executor", "executor_sim_node", [*_params("executor_sim"), "-p", f"controller_action:={ARM_ACTION}",
-                                                  "-p", f"real_time_factor:={SIM_SPEED!r}"])
-    procs.start("learner", "learner_node", [*_params("learner"), *_overrides(
-        model_path=str(model_path), out_dir=str(learn_dir), **learner)])
+    st = learning
+    overrides = {  # beside each node's params files (drgmm_ros.bringup.NODES)
+        "perception_node": ["-r", "drgmm/context:=demo/context_stream"],
+        "policy_node": ["-p", f"model_path:={model_path}",
+                        "-p", "mode:=sample", "-p", f"exploration:={st.exploration!r}",
+                        "-p", f"max_draws:={st.max_draws}",
+                        "-p", f"smooth_iterations:={st.smooth_iterations}",
+                        "-p", f"seed:={seed}", "-p", "act_on_context:=off",
+                        "-p", f"controller_action:={ARM_ACTION}"],
+        "learner_node": ["-p", f"model_path:={model_path}",
+                         "-p", f"out_dir:={learn_dir}", "-p", f"batch_size:={batch_size}",
+                         "-p", f"forgetting:={st.forgetting!r}", "-p", f"epsilon:={st.epsilon!r}",
+                         "-p", f"reps:={st.reps}", "-p", f"scope:={st.scope}",
+                         "-p", f"credit:={st.credit}"],
+        "camera_sim_node": ["-p", f"seed:={seed}"],
+        "executor_sim_node": ["-p", f"controller_action:={ARM_ACTION}", "-p", f"real_time_factor:={SIM_SPEED!r}"],
+    }
+    for spec in bringup.NODES:
+        procs.start(spec.name, spec.executable, [*_params(spec.executable), *overrides[spec.executable]])
 
 
-class Coordinator:
+class Coordinator(Participant):
     """The demo's own ROS participant: watches the perceived contexts, the ground truth, rollouts, rewards and
-    model announcements, and sends one Act goal per episode to the policy."""
+    model announcements, and sends one Act goal per episode to the policy; every wait checks that the node
+    processes are alive."""
+
+    spin_period = 0.05
 
     def __init__(self, procs: Processes) -> None:
-        import rclpy
-        from rclpy.action import ActionClient
         from std_msgs.msg import Empty, String
 
+        from .action_call import ActionCall
+
         from .conversions import act as act_conv, context as context_conv, learning as learning_conv, std as std_conv
-        from . import goal_ids
         from .node_utils import latched_qos, reliable_qos
 
-        self.rclpy, self.goal_ids, self.procs = rclpy, goal_ids, procs
+        super().__init__("drgmm_demo")
+        self.label = "drgmm demo"
+        self.procs = procs
         self.act_conv, self.context_conv = act_conv, context_conv
         self.learning_conv, self.std_conv = learning_conv, std_conv
-        rclpy.init()
-        self.node = n = rclpy.create_node("drgmm_demo")
+        n = self.node
         self.stream = None  # the last perceived context (drgmm_core.robot.context.Context: values, stamp, ...)
         self.truth: np.ndarray | None = None
         self.n_stream = self.n_stream_at_scene = self.scene = 0  # scene: scene changes seen in the ground truth
@@ -164,26 +164,18 @@ class Coordinator:
         self.rewards: dict[str, float] = {}
         self.versions: list[int] = []
         reliable = reliable_qos(100)
-        self._subscribe(context_conv.Context, "demo/context_stream", self._on_stream, 10)
-        self._subscribe(context_conv.Context, "sim/context_truth", self._on_truth, 10)
-        self._subscribe(learning_conv.Rollout, "drgmm/rollout", self._on_rollout, reliable)
-        self._subscribe(learning_conv.Reward, "drgmm/reward", self._on_reward, reliable)
+        # a malformed message of another participant is skipped: not an episode's
+        self.subscribe(context_conv.Context, "demo/context_stream", self._on_stream, 10)
+        self.subscribe(context_conv.Context, "sim/context_truth", self._on_truth, 10)
+        self.subscribe(learning_conv.Rollout, "drgmm/rollout", self._on_rollout, reliable)
+        self.subscribe(learning_conv.Reward, "drgmm/reward", self._on_reward, reliable)
         # latched like the learner's publisher: the start model's announcement comes before the first episode, and a
         # volatile subscription that matched after it missed it (the summary then listed no v0)
-        self._subscribe(learning_conv.ModelUpdate, "drgmm/model", self._on_model, latched_qos(10))
-        self.act = ActionClient(n, act_conv.Act, ACT_ACTION)
-        self.act_cancel = goal_ids.cancel_client(n, ACT_ACTION)  # for a goal whose acceptance never arrives
+        self.subscribe(learning_conv.ModelUpdate, "drgmm/model", self._on_model, latched_qos(10))
+        self.act = ActionCall(n, act_conv.Act, ACT_ACTION)
+        self.owned.append(self.act)
         self.next_pub = n.create_publisher(Empty, "sim/next_episode", 10)
         self.food_pub = n.create_publisher(String, "drgmm/food", reliable)
-
-    def _subscribe(self, msg_type, topic: str, callback: Callable, qos) -> None:
-        def convert_or_skip(msg) -> None:
-            try:
-                callback(msg)
-            except DrgmmInputError:
-                pass  # a malformed message of another participant: not an episode's
-
-        self.node.create_subscription(msg_type, topic, convert_or_skip, qos)
 
     # ------------------------------------------------------------------ inputs
     def _on_stream(self, msg) -> None:
@@ -213,14 +205,9 @@ class Coordinator:
         self.versions.append(int(self.learning_conv.model_update_from_msg(msg).version))
 
     # ------------------------------------------------------------------ the loop
-    def spin_until(self, pred: Callable[[], bool], timeout: float) -> bool:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            self.rclpy.spin_once(self.node, timeout_sec=0.05)
-            if pred():
-                return True
-            self.procs.check_alive()
-        return False
+    def check(self) -> None:
+        """A node process that exited ends the demo (RuntimeError naming it)."""
+        self.procs.check_alive()
 
     def wait_ready(self, log_dir: Path) -> None:
         if not self.spin_until(lambda: self.stream is not None and self.truth is not None, 90.0):
@@ -264,19 +251,14 @@ class Coordinator:
         rollout, the component, the food it chose and the model version."""
         from drgmm_core.robot.acting import ActGoal
 
-        goal_id = self.goal_ids.new_goal_id()
-        sent = self.act.send_goal_async(self.act_conv.act_goal_to_msg(ActGoal(context, "", True)), goal_uuid=goal_id)
-        if not self.spin_until(sent.done, timeout):
-            self.goal_ids.cancel_by_id(self.act_cancel, goal_id)  # it may be executing: stop it before the next episode
-            return {"status": "no answer to the goal"}
-        if not sent.result().accepted:
-            return {"status": "goal rejected"}
-        done = sent.result().get_result_async()
-        if not self.spin_until(done.done, timeout):
-            cancel = sent.result().cancel_goal_async()
-            self.spin_until(lambda: cancel.done() and done.done(), 5.0)
-            return {"status": "no result"}
-        res = self.act_conv.act_result_from_msg(done.result().result)
+        # unanswered (it may be executing) or late: the goal is canceled before the next episode
+        call = self.act.call(self.act_conv.act_goal_to_msg(ActGoal(context, "", True)), server_timeout=timeout,
+                             accept_timeout=timeout, result_timeout=timeout, cancel_timeout=5.0)
+        outcome = self.run(call)
+        if outcome.outcome != outcome.status_name:  # no result
+            return {"status": {"unavailable": "no Act server", "no_response": "no answer to the goal",
+                               "rejected": "goal rejected"}.get(outcome.outcome, "no result")}
+        res = self.act_conv.act_result_from_msg(outcome.result)
         out: dict[str, Any] = {"rollout_id": res.rollout_id, "controller_error_code": res.controller_error_code,
                                "controller_error_string": res.controller_error_string}
         if not res.acted:
@@ -289,16 +271,13 @@ class Coordinator:
                 "reward": float(self.rewards[rid]), "model_version": int(ro.model_version) if ro is not None
                 else None, "status": "ok"}
 
-    def close(self) -> None:
-        """Destroy the node and shut rclpy down within a deadline (:mod:`drgmm_ros.teardown`)."""
-        from .teardown import run_bounded
-
-        def steps() -> None:
-            self.node.destroy_node()
-            self.rclpy.try_shutdown()
-
-        if not run_bounded(steps, "drgmm demo"):
+    def close(self) -> bool:
+        """Close the participant within a deadline (:mod:`drgmm_ros.teardown`); a hung teardown sets
+        :data:`TEARDOWN_HUNG`."""
+        done = super().close()
+        if not done:
             TEARDOWN_HUNG.set()
+        return done
 
 
 def run_demo(episodes: int = 30, out_dir: Path = Path("build/demo"), batch_size: int = 10, seed: int = 0,
@@ -317,7 +296,8 @@ def run_demo(episodes: int = 30, out_dir: Path = Path("build/demo"), batch_size:
     learn_dir = Path(tempfile.mkdtemp(prefix="learner_", dir=out_dir))
     model_path = start_model_path(model)
     foods_of = component_foods(DrGmmModel.load(model_path))
-    _params("robot")  # every params file is found before a process starts, or a clear error
+    for spec in bringup.NODES:  # every params file is found before a process starts, or a clear error
+        _params(spec.executable)
     procs = Processes(log_dir)
     coord = Coordinator(procs)
     rows: list[dict[str, Any]] = []

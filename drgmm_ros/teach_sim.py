@@ -47,6 +47,8 @@ import numpy as np
 
 from drgmm_core.errors import DrgmmInputError
 
+from .participant import Participant
+
 #: Hz of the simulated arm's joint states (their stamps)
 RATE = 100.0
 #: the teacher publishes this many times faster than its stamps advance (40 demonstrations in a few minutes)
@@ -158,12 +160,12 @@ def return_path(q_from: np.ndarray, q_to: np.ndarray, rate: float = RATE,
 
 
 # ============================================================================ over ROS
-class Teacher:
+class Teacher(Participant):
     """The teacher's ROS participant: perceived contexts and the scene's truth in; joint states, the food, the
-    next-episode trigger and the teach node's services out."""
+    next-episode trigger and the teach node's services out. Every wait checks that the node processes are alive
+    and fails with a RuntimeError that points to their logs."""
 
     def __init__(self, procs, log_dir: Path, urdf_xml: str) -> None:
-        import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Empty, String
@@ -174,12 +176,13 @@ class Teacher:
         from .node_utils import STATUS_TOPIC, reliable_qos
         from .robot_description import publish_description
 
-        self.rclpy, self.procs, self.log_dir = rclpy, procs, log_dir
+        super().__init__("drgmm_teacher")
+        self.label = "drgmm teach-sim"
+        self.procs, self.log_dir = procs, log_dir
         self.context_conv, self.diagnostics_conv = context_conv, diagnostics_conv
         self.std_conv, self.time_conv = std_conv, time_conv
         self.JointState, self.Trigger = JointState, Trigger
-        rclpy.init()
-        self.node = n = rclpy.create_node("drgmm_teacher")
+        n = self.node
         self.stream = None  # the last perceived context (drgmm_core.robot.context.Context)
         self.stream_wall = 0.0
         self.truth: np.ndarray | None = None
@@ -234,40 +237,37 @@ class Teacher:
         self.truth = np.array(new)
 
     # ------------------------------------------------------------------ waiting, calling
-    def spin_until(self, pred: Callable[[], bool], timeout: float, what: str) -> None:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            self.rclpy.spin_once(self.node, timeout_sec=0.02)
-            if pred():
-                return
-            self.procs.check_alive()
-        raise RuntimeError(f"timed out after {timeout:.0f} s waiting for {what}; logs in {self.log_dir}")
+    def check(self) -> None:
+        self.procs.check_alive()
 
-    def call(self, service: str, timeout: float = 60.0) -> tuple[bool, str]:
-        client = self.clients[service]
-        self.spin_until(client.service_is_ready, timeout, f"the service {TEACH_NODE}/{service}")
-        future = client.call_async(self.Trigger.Request())
-        self.spin_until(future.done, timeout, f"the answer of {TEACH_NODE}/{service}")
-        res = future.result()
+    def timed_out(self, what: str, timeout: float) -> Exception:
+        return RuntimeError(f"timed out after {timeout:.0f} s waiting for {what}; logs in {self.log_dir}")
+
+    def wait_for(self, pred: Callable[[], bool], timeout: float, what: str) -> None:
+        """Spin until ``pred`` holds; a RuntimeError after ``timeout`` s."""
+        self.wait(pred, what, timeout)
+
+    def trigger(self, service: str, timeout: float = 60.0) -> tuple[bool, str]:
+        """Call teach_node's ``~/<service>`` (start, stop, save) once: (success, message)."""
+        res = self.call(self.clients[service], self.Trigger.Request(), timeout=timeout, resend_every=None,
+                        what=f"the answer of {TEACH_NODE}/{service}")
         return bool(res.success), str(res.message)
 
     def set_label(self, label: int, timeout: float = 60.0) -> None:
         from rclpy.parameter import Parameter
 
-        self.spin_until(self.param_client.service_is_ready, timeout, f"{TEACH_NODE}/set_parameters")
         req = self.SetParameters.Request(parameters=[Parameter("label", value=int(label)).to_parameter_msg()])
-        future = self.param_client.call_async(req)
-        self.spin_until(future.done, timeout, f"the answer of {TEACH_NODE}/set_parameters")
-        if not all(r.successful for r in future.result().results):
-            raise RuntimeError(f"teach_node refused label {label}: {future.result().results}")
+        res = self.call(self.param_client, req, timeout=timeout, what=f"the answer of {TEACH_NODE}/set_parameters")
+        if not all(r.successful for r in res.results):
+            raise RuntimeError(f"teach_node refused label {label}: {res.results}")
 
     def wait_ready(self, timeout: float = 120.0) -> None:
-        self.spin_until(lambda: self.stream is not None and self.truth is not None, timeout,
+        self.wait_for(lambda: self.stream is not None and self.truth is not None, timeout,
                         "a context from perception_node and the camera's truth")
-        self.spin_until(lambda: self.js_pub.get_subscription_count() > 0 and all(
+        self.wait_for(lambda: self.js_pub.get_subscription_count() > 0 and all(
             c.service_is_ready() for c in self.clients.values()) and self.food_pub.get_subscription_count() >= 2,
             timeout, "teach_node, camera_sim_node and perception_node to connect")
-        self.spin_until(lambda: self.teach_robot is not None, timeout,
+        self.wait_for(lambda: self.teach_robot is not None, timeout,
                         "teach_node's robot (from the URDF this teacher publishes on robot_description)")
 
     # ------------------------------------------------------------------ the arm
@@ -282,25 +282,18 @@ class Teacher:
             self.js_pub.publish(msg)
             self.q = np.asarray(q, float)
             if k % spin_every == 0:
-                self.rclpy.spin_once(self.node, timeout_sec=0.0)
+                self.spin(0.0)
             lag = wall0 + (k + 1) / (RATE * SPEEDUP) - time.monotonic()
             if lag > 0:
                 time.sleep(lag)
 
-    def close(self) -> None:
-        from .teardown import run_bounded
 
-        def steps() -> None:
-            self.node.destroy_node()
-            self.rclpy.try_shutdown()
-
-        run_bounded(steps, "drgmm teach-sim")
-
-
-def _params(*names: str) -> list[str]:
+def _params(executable: str) -> list[str]:
+    """``--params-file`` arguments of a teaching node (:data:`drgmm_ros.bringup.TEACH_NODES`)."""
+    from . import bringup
     from .resources import params_file
 
-    return [a for f in names for a in ("--params-file", str(params_file(f)))]
+    return [a for f in bringup.node(executable).params_names for a in ("--params-file", str(params_file(f)))]
 
 
 def robot_urdf_text() -> str:
@@ -314,11 +307,12 @@ def robot_urdf_text() -> str:
 def start_nodes(procs, out: Path, seed: int) -> None:
     """camera_sim_node (scene sequence of ``seed``, :data:`CAMERA_RATE` fps), perception_node, teach_node (robot.yaml
     + teach.yaml, ``out_path`` = ``out`` replaced, :data:`N_STEPS` points)."""
-    procs.start("camera_sim", "camera_sim_node", [*_params("camera_sim"), "-p", f"seed:={seed}",
-                                                  "-p", f"rate:={CAMERA_RATE!r}"])
-    procs.start("perception", "perception_node", _params("perception"))
-    procs.start("teach", "teach_node", [*_params("robot", "teach"), "-p", f"out_path:={out}",
-                                        "-p", "append:=false", "-p", f"n_steps:={N_STEPS}"])
+    from . import bringup
+
+    overrides = {"camera_sim_node": ["-p", f"seed:={seed}", "-p", f"rate:={CAMERA_RATE!r}"], "perception_node": [],
+                 "teach_node": ["-p", f"out_path:={out}", "-p", "append:=false", "-p", f"n_steps:={N_STEPS}"]}
+    for spec in bringup.TEACH_NODES:
+        procs.start(spec.name, spec.executable, [*_params(spec.executable), *overrides[spec.executable]])
 
 
 def teach_one(teacher: Teacher, index: int, food: str, robot, rng: np.random.Generator, timeout: float,
@@ -332,7 +326,7 @@ def teach_one(teacher: Teacher, index: int, food: str, robot, rng: np.random.Gen
     teacher.food_pub.publish(teacher.std_conv.string_to_msg(food))
     teacher.set_label(code)
     n0 = max(teacher.n_stream, teacher.n_stream_at_scene)
-    teacher.spin_until(lambda: teacher.n_stream >= n0 + 3 and abs(teacher.stream.values[6] - code) < 1e-9
+    teacher.wait_for(lambda: teacher.n_stream >= n0 + 3 and abs(teacher.stream.values[6] - code) < 1e-9
                        and teacher.truth is not None and abs(teacher.truth[6] - code) < 1e-9, timeout,
                        f"a perceived context with {food} (demonstration {index + 1})")
     truth = teacher.truth.copy()
@@ -347,12 +341,12 @@ def teach_one(teacher: Teacher, index: int, food: str, robot, rng: np.random.Gen
         teacher.publish(np.repeat(Q[:1], split, axis=0), names)
         # a context observed in the last half second, by its stamp as teach_node measures it (the node takes the
         # latest one, max_context_age old at most): a context that arrives late on a loaded machine is not fresh
-        teacher.spin_until(lambda: teacher.stream_age() < 0.5, timeout, "a fresh perception")
+        teacher.wait_for(lambda: teacher.stream_age() < 0.5, timeout, "a fresh perception")
         perceived = np.array(teacher.stream.values)
-        ok, msg = teacher.call("start")
+        ok, msg = teacher.trigger("start")
         if ok:
             teacher.publish(Q, names)
-            ok, msg = teacher.call("stop")
+            ok, msg = teacher.trigger("stop")
         row.update({"attempts": attempt + 1, "ok": ok, "message": msg, "context": perceived.tolist(),
                     "context_error_m": float(np.max(np.abs(perceived[:6] - truth[:6]))),
                     "duration_s": float(m1 - m0), "pauses_s": [float(m0), float(times[-1] - m1)]})
@@ -375,7 +369,10 @@ def run_teach_sim(n_demos: int = 40, out: Path = Path("build/teach/demos.npz"), 
     out = Path(out).resolve()
     log_dir = out.parent / "logs"
     log_dir.mkdir(parents=True, exist_ok=True)
-    _params("robot", "teach", "camera_sim", "perception")  # every params file found before a process starts
+    from .bringup import TEACH_NODES
+
+    for spec in TEACH_NODES:  # every params file found before a process starts
+        _params(spec.executable)
     robot = feeding_robot()
     rng = np.random.default_rng([seed, 10])
     layout_rng = np.random.default_rng([seed, 11])  # the layouts the teacher arranges
@@ -398,8 +395,8 @@ def run_teach_sim(n_demos: int = 40, out: Path = Path("build/teach/demos.npz"), 
                 layout = next_layout(taught, layout_rng)
                 scene = teacher.scene
                 teacher.arrange_pub.publish(teacher.context_conv.context_to_msg(layout.context(1), CONTEXT_NAMES))
-                teacher.spin_until(lambda: teacher.scene > scene, timeout, "the arranged scene")
-        saved = teacher.call("save")
+                teacher.wait_for(lambda: teacher.scene > scene, timeout, "the arranged scene")
+        saved = teacher.trigger("save")
     finally:
         codes = procs.stop()
         teacher.close()
