@@ -18,6 +18,8 @@ from pathlib import Path
 from typing import Callable
 
 from drgmm_ros import env as ros_env_mod
+from drgmm_ros import participant
+from drgmm_ros.participant import RESEND_EVERY, call_service, wait_until
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / "ros2_ws" / "src" / "drgmm_bringup" / "config"
@@ -56,55 +58,18 @@ def ros_env(**extra: str) -> dict[str, str]:
 def wait_for(predicate: Callable[[], bool], timeout: float = DEADLINE, spin: Callable[[], None] | None = None,
              what: str = "condition") -> None:
     """Poll ``predicate`` (spinning ``spin`` between polls) until it holds; fail after ``timeout`` seconds."""
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return
-        if spin is not None:
-            spin()
-        else:
-            time.sleep(0.01)
-    raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
+    if not wait_until(predicate, timeout, spin):
+        raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
 
 
 def call(client, request=None, *, spin: Callable[[], None] | None = None, what: str | None = None,
-         timeout: float = DEADLINE, resend_every: float | None = 5.0):
-    """The answer to an idempotent service call, the request sent again after ``resend_every`` seconds without
-    one (a server can answer before its reply writer has matched this client, and DDS drops that reply); fail
-    after ``timeout`` seconds. The first answer to any of the copies is returned.
-
-    ``client``: an rclpy ``Client`` and its ``request`` (the service is waited for first, within the same
-    deadline), or a function that sends the request and returns its future (``lambda:
-    param_client.set_parameters([...])``). ``resend_every`` None: sent once (a call that is not idempotent).
-    ``spin``: what to run between polls (a participant's ``spin``), else a short sleep.
-    """
-    end = time.monotonic() + timeout
-    if request is not None:
-        what = what or f"the answer of {client.srv_name}"
-        wait_for(client.service_is_ready, timeout, spin, f"the service {client.srv_name}")
-
-        def send():
-            return client.call_async(request)
-    else:
-        what, send = what or "the answer of a service call", client
-    futures = []
+         timeout: float = DEADLINE, resend_every: float | None = RESEND_EVERY):
+    """:func:`drgmm_ros.participant.call_service` (an idempotent call sent again after ``resend_every`` s without an
+    answer; None: sent once), its timeout a test failure."""
     try:
-        while True:
-            futures.append(send())
-            step = end - time.monotonic() if resend_every is None else min(resend_every, end - time.monotonic())
-            try:
-                wait_for(lambda: any(f.done() for f in futures), max(0.0, step), spin, what)
-            except AssertionError:
-                if time.monotonic() >= end or resend_every is None:
-                    raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what} "
-                                         f"({len(futures)} request(s) sent)") from None
-                continue
-            return next(f for f in futures if f.done()).result()
-    finally:
-        if request is not None and hasattr(client, "remove_pending_request"):
-            for f in futures:
-                if not f.done():
-                    client.remove_pending_request(f)
+        return call_service(client, request, timeout=timeout, spin=spin, what=what, resend_every=resend_every)
+    except TimeoutError as exc:
+        raise AssertionError(str(exc)) from None
 
 
 def drgmm_cmd(*args: str | os.PathLike) -> list[str]:
@@ -135,51 +100,23 @@ def stop_node(p: subprocess.Popen, timeout: float = 15.0) -> int:
     return p.returncode
 
 
-class Participant:
-    """A test's own ROS participant: a private rclpy context, one node and its executor (independent of other test
-    modules' rclpy use; ``threads`` > 1: a multi-threaded one). Subclasses add their publishers and subscriptions
-    to ``self.node``, and entities with a ``destroy`` of their own (an ActionServer) to ``self.owned``."""
+class Participant(participant.Participant):
+    """A test's own ROS participant (:class:`drgmm_ros.participant.Participant`: a private rclpy context, one node
+    and its executor; ``threads`` > 1: a multi-threaded one) whose waits fail the test. Subclasses add their
+    publishers and subscriptions to ``self.node``, and entities with a ``destroy`` of their own (an ActionServer) to
+    ``self.owned``."""
 
     def __init__(self, name: str, threads: int = 1) -> None:
-        import rclpy
-        from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
+        super().__init__(name, threads=threads)
+        self.label = f"test participant {name}"
 
-        self._rclpy = rclpy
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx)
-        self.node = rclpy.create_node(name, context=self.ctx)
-        self.executor = (SingleThreadedExecutor(context=self.ctx) if threads == 1
-                         else MultiThreadedExecutor(num_threads=threads, context=self.ctx))
-        self.executor.add_node(self.node)
-        self.owned: list = []
-
-    def spin(self) -> None:
-        self.executor.spin_once(timeout_sec=0.02)
+    def timed_out(self, what: str, timeout: float) -> Exception:
+        return AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
 
     def wait(self, pred: Callable[[], bool], what: str, timeout: float = DEADLINE) -> None:
-        wait_for(pred, timeout, self.spin, what)
+        super().wait(pred, what, timeout)
 
     until = wait
-
-    def _release(self) -> None:
-        """What to let go of before the executor stops (subclasses: e.g. callbacks that wait)."""
-
-    def close(self) -> None:
-        """Release what waits, shut the executor down, destroy the owned entities, the node and the context; a DDS
-        teardown that deadlocks (see drgmm_ros.teardown) is left behind on its thread after a warning, so one stuck
-        participant does not hang the test run."""
-        from drgmm_ros.teardown import run_bounded
-
-        self._release()
-
-        def steps() -> None:
-            self.executor.shutdown()
-            for entity in self.owned:
-                entity.destroy()
-            self.node.destroy_node()
-            self._rclpy.try_shutdown(context=self.ctx)
-
-        run_bounded(steps, f"test participant {self.node.get_name()}")
 
 
 #: parameters rclpy itself declares on every node (not ours to describe)

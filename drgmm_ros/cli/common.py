@@ -13,6 +13,8 @@ from typing import Any, Callable, Sequence
 
 from drgmm_core.errors import DrgmmError, error_line  # noqa: F401  (error_line: the tools' one line)
 
+from ..participant import Participant
+
 DEFAULT_CONTEXT_TOPIC = "drgmm/context"
 DEFAULT_POLICY_NODE = "policy_node"
 #: exit statuses of ``drgmm act``: the policy acted; it answered with no action (or refused the goal); errors are 2
@@ -34,28 +36,34 @@ def add_namespace(p: argparse.ArgumentParser) -> None:
 TEARDOWN_HUNG = threading.Event()
 
 
-class Ros:
-    """rclpy initialised in the DDS environment as given, one node, and SIGINT/SIGTERM turned into ``stopped``."""
+class Ros(Participant):
+    """The tool's participant (:class:`drgmm_ros.participant.Participant`, in the DDS environment as given): one
+    node ``drgmm_<name>_<pid>``, SIGINT/SIGTERM turned into ``stopped``, waits that raise a CliError."""
+
+    spin_period = 0.05
 
     def __init__(self, ros_args: Sequence[str], name: str, namespace: str = "") -> None:
         try:
-            import rclpy
-            from rclpy.signals import SignalHandlerOptions
+            import rclpy  # noqa: F401
         except ImportError as exc:
             raise CliError(f"ROS 2 (rclpy) is not available ({exc}): run `make venv`, or source a ROS 2 Jazzy "
                            "install") from None
-        self.rclpy = rclpy
         self.stopped = False
         self._old = {s: signal.signal(s, self._stop) for s in (signal.SIGINT, signal.SIGTERM)}
-        rclpy.init(args=["drgmm", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
         try:
-            self.node = rclpy.create_node(f"drgmm_{name}_{os.getpid()}", namespace=namespace.strip() or None)
-        except Exception:
-            rclpy.try_shutdown()
+            super().__init__(f"drgmm_{name}_{os.getpid()}", namespace=namespace.strip() or None,
+                             args=["drgmm", *ros_args])
+        except BaseException:
+            self._restore_signals()
             raise
+        self.label = "drgmm"
 
     def _stop(self, *_: Any) -> None:
         self.stopped = True
+
+    def _restore_signals(self) -> None:
+        for s, h in self._old.items():
+            signal.signal(s, h)
 
     def resolve(self, name: str) -> str:
         """The fully qualified name of topic ``name`` as this tool's node resolves it (its namespace, the
@@ -68,8 +76,13 @@ class Ros:
             why = str(exc).splitlines()[0].split(", at /")[0]  # rcl appends its source file
             raise CliError(f"invalid topic name {name!r}: {why}") from None
 
-    def spin(self, timeout: float = 0.05) -> None:
-        self.rclpy.spin_once(self.node, timeout_sec=max(0.0, timeout))
+    def check(self) -> None:
+        """A stop request ends every wait (KeyboardInterrupt: exit status 130)."""
+        if self.stopped:
+            raise KeyboardInterrupt
+
+    def timed_out(self, what: str, timeout: float) -> Exception:
+        return CliError(f"{what} within {timeout:g} s")
 
     def sleep_until(self, t: float, spin: bool = False) -> None:
         """Sleep (or spin) until monotonic time ``t``, waking for a stop request."""
@@ -83,37 +96,22 @@ class Ros:
                 time.sleep(min(left, 0.1))
 
     def wait_for(self, cond: Callable[[], bool], timeout: float, what: str) -> None:
-        end = time.monotonic() + timeout
-        while not cond():
-            if self.stopped:
-                raise KeyboardInterrupt
-            if time.monotonic() >= end:
-                raise CliError(f"{what} within {timeout:g} s")
-            self.spin(0.05)
+        """Spin until ``cond`` holds; a CliError ``"<what> within <timeout> s"`` after ``timeout`` s."""
+        self.wait(cond, what, timeout)
 
-    def close(self) -> None:
-        """Destroy the node and shut rclpy down, within :data:`drgmm_ros.teardown.TEARDOWN_TIMEOUT_S`: when the DDS
-        teardown deadlocks, :func:`main` leaves with the command's exit status without it."""
-        from ..teardown import run_bounded
-
-        def steps() -> None:
-            try:
-                self.node.destroy_node()
-            finally:
-                self.rclpy.try_shutdown()
-
+    def close(self) -> bool:
+        """Close the participant within :data:`drgmm_ros.teardown.TEARDOWN_TIMEOUT_S`: when the DDS teardown
+        deadlocks, :func:`main` leaves with the command's exit status without it."""
         try:
-            if not run_bounded(steps, "drgmm"):
+            done = super().close()
+            if not done:
                 TEARDOWN_HUNG.set()
+            return done
         finally:
-            for s, h in self._old.items():
-                signal.signal(s, h)
+            self._restore_signals()
 
     def __enter__(self) -> "Ros":
         return self
-
-    def __exit__(self, *_: Any) -> None:
-        self.close()
 
 
 def sub_qos(node: Any, topic: str, depth: int = 10) -> Any:

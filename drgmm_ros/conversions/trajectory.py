@@ -18,6 +18,7 @@ from drgmm_core.errors import DrgmmInputError
 from drgmm_core.robot import joint_trajectory as jt
 from drgmm_core.robot.trajectory import JointState, Trajectory
 
+from ..goal_status import TERMINAL, terminal_name
 from .time import duration_from_msg, duration_to_msg, seconds_to_sec_nanosec, time_from_msg, time_to_msg
 
 try:  # control_msgs: the Jazzy package on a full install, the venv's build of it otherwise (`make venv`)
@@ -62,10 +63,6 @@ def trajectory_from_msg(msg: JointTrajectory) -> Trajectory:
     V = np.array([p.velocities if len(p.velocities) else np.zeros(n) for p in msg.points], float).reshape(Q.shape)
     t = np.array([duration_from_msg(p.time_from_start) for p in msg.points])
     return Trajectory(tuple(names), t, Q, V)
-
-
-#: action_msgs/GoalStatus codes of the terminal states a FollowJointTrajectory goal ends in (Result.status names)
-GOAL_STATUS = {"succeeded": 4, "canceled": 5, "aborted": 6}
 
 
 def joint_state_to_msg(state: JointState, frame_id: str = "") -> JointStateMsg:
@@ -204,17 +201,17 @@ def fjt_feedback_from_msg(msg) -> jt.Feedback:
 
 def fjt_result_to_msg(result: jt.Result):
     """``FollowJointTrajectory.Result`` (error_code, error_string) of a
-    :class:`~drgmm_core.robot.joint_trajectory.Result`; its ``status`` is the goal's terminal state (``GOAL_STATUS``),
-    set on the goal handle, not in the message."""
+    :class:`~drgmm_core.robot.joint_trajectory.Result`; its ``status`` is the goal's terminal state
+    (:data:`drgmm_ros.goal_status.TERMINAL`), set on the goal handle, not in the message."""
     return FollowJointTrajectory.Result(error_code=int(result.error_code), error_string=str(result.error_string))
 
 
 def fjt_result_from_msg(msg, status: int | str) -> jt.Result:
     """The :class:`~drgmm_core.robot.joint_trajectory.Result` of a result message and the goal's terminal status (an
-    ``action_msgs/GoalStatus`` code, as ``get_result_async`` answers it, or a :data:`GOAL_STATUS` name); ``time`` is
-    not carried by the message (0). DrgmmInputError on a status that is not terminal."""
-    names = {v: k for k, v in GOAL_STATUS.items()}
-    name = status if status in GOAL_STATUS else names.get(status)
+    ``action_msgs/GoalStatus`` code, as ``get_result_async`` answers it, or a
+    :data:`drgmm_ros.goal_status.TERMINAL` name); ``time`` is not carried by the message (0). DrgmmInputError on a
+    status that is not terminal."""
+    name = terminal_name(status)
     if name is None:
-        raise DrgmmInputError(f"goal status {status!r} is not a terminal one ({', '.join(GOAL_STATUS)})")
+        raise DrgmmInputError(f"goal status {status!r} is not a terminal one ({', '.join(TERMINAL)})")
     return jt.Result(name, int(msg.error_code), str(msg.error_string), 0.0)

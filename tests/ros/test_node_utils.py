@@ -18,6 +18,7 @@ import pytest
 import yaml
 
 from drgmm_core.errors import DrgmmInputError
+from drgmm_ros import bringup
 
 pytestmark = pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")
 
@@ -26,7 +27,8 @@ MODULES = ["drgmm_ros.node_utils", "drgmm_ros.conversions.act", "drgmm_ros.conve
            "drgmm_ros.conversions.std", "drgmm_ros.env", "drgmm_ros.resources",
            "drgmm_ros.demo", "drgmm_ros.perception_node", "drgmm_ros.policy_node", "drgmm_ros.learner_node",
            "drgmm_ros.camera_sim_node", "drgmm_ros.executor_sim_node", "drgmm_core.sim",
-           "drgmm_core.experiments.learning_demo", "drgmm_ros.venv_entry", "drgmm_ros.cli"]
+           "drgmm_core.experiments.learning_demo", "drgmm_ros.venv_entry", "drgmm_ros.cli",
+           "drgmm_ros.participant", "drgmm_ros.action_call", "drgmm_ros.bringup", "drgmm_ros.goal_status"]
 WATCHED = ("ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE",
            "RMW_IMPLEMENTATION", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
@@ -239,7 +241,9 @@ def test_one_tool_definition_the_policy_plans_and_the_executor_scores(tmp_path):
 PARAMS_FILES = {"perception": ("perception_node", "PerceptionNode"), "policy": ("policy_node", "PolicyNode"),
                 "learner": ("learner_node", "LearnerNode"), "camera_sim": ("camera_sim_node", "CameraSimNode"),
                 "executor_sim": ("executor_sim_node", "ExecutorSimNode"), "teach": ("teach_node", "TeachNode")}
-USES_ROBOT = ("policy", "executor_sim", "teach")
+#: the params files of the nodes that also read robot.yaml (drgmm_ros.bringup, the launch file's and the demo's list)
+USES_ROBOT = tuple(n.params_names[-1] for n in {*bringup.NODES, *bringup.TEACH_NODES}
+                   if bringup.ROBOT_FILE in n.params_files)
 
 
 @pytest.mark.parametrize("name", sorted(PARAMS_FILES))

@@ -45,17 +45,10 @@ from launch.actions import DeclareLaunchArgument, LogInfo, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-# (executable of drgmm_ros, params file in config_dir, simulator?)
-NODES = (
-    ("perception_node", "perception.yaml", False),
-    ("policy_node", "policy.yaml", False),
-    ("learner_node", "learner.yaml", False),
-    ("camera_sim_node", "camera_sim.yaml", True),
-    ("executor_sim_node", "executor_sim.yaml", True),
-)
-USES_MODEL = ("policy_node", "learner_node")
-ROBOT_FILE = "robot.yaml"  # the robot and its tool, shared by the nodes that plan or score it
-USES_ROBOT = ("policy_node", "executor_sim_node")
+# the nodes, the params files each reads (robot.yaml first for the robot's users) and which are simulators: the
+# list drgmm demo starts its nodes from too
+from drgmm_ros.bringup import NODES
+
 RVIZ_FILE = "drgmm.rviz"  # in share/drgmm_bringup/rviz
 TOPIC_ARGS = (  # launch argument, topic name inside the nodes, description
     ("image_topic", "camera/image_raw", "camera image (sensor_msgs/Image)"),
@@ -90,18 +83,18 @@ def _nodes(context):
                                                    "feeding.npz")
     remappings = [(inner, arg(name)) for name, inner, _ in TOPIC_ARGS if arg(name) and arg(name) != inner]
     actions = []
-    for executable, params_file, simulator in NODES:
-        if simulator and not use_sim:
+    for spec in NODES:
+        executable = spec.executable
+        if spec.simulator and not use_sim:
             continue
         parameters = []
-        files = ([ROBOT_FILE] if executable in USES_ROBOT else []) + [params_file]
-        for name in files:
+        for name in spec.params_files:
             path = os.path.join(config_dir, name)
             if os.path.isfile(path):
                 parameters.append(path)
             else:
                 actions.append(LogInfo(msg=f"feeding.launch.py: no {path}; {executable} uses its defaults for it"))
-        if executable in USES_MODEL:
+        if spec.uses_model:
             parameters.append({"model_path": model_path})
         if executable == "policy_node":
             parameters += _policy_overrides(use_sim, arg("controller_action"))

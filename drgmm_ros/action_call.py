@@ -1,0 +1,208 @@
+"""One action goal from a client, sent so that it can always be stopped: the policy's goals to the arm controller,
+``drgmm act``'s and the demo's goals to the policy.
+
+:meth:`ActionCall.call` waits for the server, sends the goal with an id of the caller's own
+(:mod:`drgmm_ros.goal_ids`), and when no acceptance comes in time cancels that id on the action's cancel service,
+and cancels the goal again if the acceptance arrives late (a reply lost in DDS discovery must not leave a motion
+running); once accepted it waits for the result up to a timeout, canceling the goal on timeout or on the caller's
+cancel request. The feedback of the goal (by its id) is collected; feedback sent before the result travels on a topic
+while the result comes as a service reply, so after the result the call waits a short grace for the feedback still
+in flight, or, when the result says how many were sent, until it has them all.
+
+Every wait is a coroutine of the node's executor (:func:`wait_for_future`: futures, done-callbacks and a timer of a
+steady clock, never a spin inside a callback), so a call runs in a lifecycle node's multi-threaded executor as well
+as in a :class:`drgmm_ros.participant.Participant` (:meth:`~drgmm_ros.participant.Participant.run`).
+
+Importing this module changes nothing global.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+from action_msgs.msg import GoalStatus
+from rclpy.action import ActionClient
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.task import Future
+
+from . import goal_ids
+from .goal_status import status_name
+
+POLL_PERIOD = 0.05  # s between two checks for the action server
+
+
+async def wait_for_future(node: Node, clock: Clock, future: Future, timeout: float | None, *also: Future) -> bool:
+    """Wait, in a coroutine of ``node``'s executor, until ``future`` is done, one of ``also`` is, or ``timeout`` s
+    of ``clock`` passed (None: no deadline); returns whether ``future`` is done."""
+    if future.done():
+        return True
+    woken = Future(executor=node.executor)
+
+    def wake(*_: Any) -> None:
+        if not woken.done():
+            woken.set_result(None)
+
+    for f in (future, *also):
+        f.add_done_callback(wake)
+    timer = None if timeout is None else node.create_timer(max(timeout, 1e-6), wake, clock=clock)
+    try:
+        await woken
+    finally:
+        if timer is not None:
+            node.destroy_timer(timer)
+    return future.done()
+
+
+@dataclass
+class GoalOutcome:
+    """How one goal ended.
+
+    ``outcome``: the goal's terminal state (``succeeded``, ``aborted``, ``canceled``) when its result came, else
+    ``unavailable`` (no server in time), ``no_response`` (no acceptance in time: canceled by its id), ``rejected``,
+    ``timeout`` (no result in time: canceled), ``canceled`` (the caller's cancel request, before a result).
+    ``status`` the result's ``action_msgs/GoalStatus`` code (STATUS_UNKNOWN without a result); ``result`` the
+    result message (None without one, also after a cancel whose result did not come); ``feedback`` the goal's
+    feedback messages in arrival order; ``accepted`` whether the server accepted it; ``cancel_requested`` whether
+    this call asked the server to cancel it; ``note`` a sentence on a cancel left unanswered.
+    """
+
+    outcome: str
+    goal_id: Any
+    status: int = GoalStatus.STATUS_UNKNOWN
+    result: Any = None
+    feedback: list = field(default_factory=list)
+    accepted: bool = False
+    cancel_requested: bool = False
+    note: str = ""
+
+    @property
+    def status_name(self) -> str:
+        """The name of :attr:`status` (:mod:`drgmm_ros.goal_status`)."""
+        return status_name(self.status)
+
+
+class ActionCall:
+    """A client of ``node`` on action ``name`` (resolved as the node resolves it) of type ``action_type``, with
+    the client of the action's cancel service; ``clock`` times every wait (default a steady clock); ``log``: warn
+    in the node's log when a goal is canceled unanswered (a tool that prints one error line says it itself)."""
+
+    def __init__(self, node: Node, action_type: Any, name: str, clock: Clock | None = None, *,
+                 log: bool = True) -> None:
+        self.node, self.name, self.log = node, name, log
+        self.clock = clock if clock is not None else Clock(clock_type=ClockType.STEADY_TIME)
+        self.client = ActionClient(node, action_type, name)
+        # created with the action client, so that it is discovered by the time an unanswered goal needs it
+        self.cancel_client = goal_ids.cancel_client(node, name)
+
+    def destroy(self) -> None:
+        """Destroy the cancel service's client, then the action client."""
+        self.node.destroy_client(self.cancel_client)
+        self.client.destroy()
+
+    def server_is_ready(self) -> bool:
+        return self.client.server_is_ready()
+
+    async def wait(self, future: Future, timeout: float | None, *also: Future) -> bool:
+        """:func:`wait_for_future` on this call's node and clock."""
+        return await wait_for_future(self.node, self.clock, future, timeout, *also)
+
+    async def wait_server(self, timeout: float, cancel: Future | None = None) -> bool:
+        """Whether the server appeared within ``timeout`` s (False at once on ``cancel``)."""
+        deadline = time.monotonic() + timeout
+        stop = () if cancel is None else (cancel,)
+        while not self.client.server_is_ready():
+            if time.monotonic() >= deadline or (cancel is not None and cancel.done()):
+                return False
+            await self.wait(Future(), min(POLL_PERIOD, max(1e-3, deadline - time.monotonic())), *stop)
+        return True
+
+    async def call(self, goal: Any, *, server_timeout: float, accept_timeout: float, result_timeout: float | None,
+                   cancel: Future | None = None, cancel_timeout: float = 5.0, cancel_wait: float = 0.0,
+                   on_accepted: Callable[[Any], None] | None = None,
+                   on_feedback: Callable[[Any], None] | None = None,
+                   feedback_grace: float = 0.0,
+                   feedback_count: Callable[[Any], int | None] | None = None) -> GoalOutcome:
+        """Send ``goal`` (the action's Goal message) and wait for its end.
+
+        ``server_timeout``: s for the server to appear; ``accept_timeout``: s for the acceptance (unanswered: the
+        goal is canceled by its id, and again if accepted late; ``cancel_wait`` s are spent waiting for that cancel's
+        answer); ``result_timeout``: s from the acceptance for the result (None: no deadline; late: the goal is
+        canceled); ``cancel`` done = stop the goal (before its acceptance: as an unanswered one); ``cancel_timeout``:
+        s for the answer to a cancel and then for the result of the canceled goal. ``on_accepted(handle)`` runs once
+        the goal is accepted, ``on_feedback(msg)`` on each feedback message of this goal. After the result the call
+        takes the feedback still in flight: until there are ``feedback_count(result)`` messages (when that says),
+        at most ``feedback_grace`` s.
+        """
+        stop = () if cancel is None else (cancel,)
+
+        def canceled() -> bool:
+            return cancel is not None and cancel.done()
+
+        goal_id = goal_ids.new_goal_id()  # ours, so that an unanswered goal can still be canceled
+        out = GoalOutcome("unavailable", goal_id)
+        if not await self.wait_server(server_timeout, cancel):
+            out.outcome = "canceled" if canceled() else "unavailable"
+            return out
+        arrived = Future(executor=self.node.executor)  # done when the feedback expected is all there
+
+        def feedback(msg: Any) -> None:
+            out.feedback.append(msg.feedback)
+            if on_feedback is not None:
+                on_feedback(msg.feedback)
+            if expected is not None and len(out.feedback) >= expected and not arrived.done():
+                arrived.set_result(None)
+
+        expected: int | None = None
+        sent = self.client.send_goal_async(goal, feedback_callback=feedback, goal_uuid=goal_id)
+        if not await self.wait(sent, accept_timeout, *stop):
+            sent.add_done_callback(self._cancel_late)  # accepted after all: stop it
+            answer = self._cancel_unanswered(goal_id, accept_timeout)
+            out.cancel_requested = True
+            if cancel_wait > 0:
+                await self.wait(answer, cancel_wait)
+            out.outcome = "canceled" if canceled() else "no_response"
+            return out
+        handle = sent.result()
+        if not handle.accepted:
+            out.outcome = "rejected"
+            return out
+        out.accepted = True
+        if on_accepted is not None:
+            on_accepted(handle)
+        done = handle.get_result_async()
+        if not await self.wait(done, result_timeout, *stop):
+            out.outcome = "canceled" if canceled() else "timeout"
+            out.cancel_requested = True
+            await self.wait(handle.cancel_goal_async(), cancel_timeout)
+            if not await self.wait(done, cancel_timeout):
+                out.note = (f"no result from {self.name} within {cancel_timeout:g} s of the cancel: its goal may "
+                            "still be executing")
+                return out
+            out.status, out.result = done.result().status, done.result().result
+            return out
+        out.status, out.result = done.result().status, done.result().result
+        out.outcome = status_name(out.status)
+        expected = None if feedback_count is None else feedback_count(out.result)
+        if expected is None and feedback_grace > 0:
+            await self.wait(Future(), feedback_grace)
+        elif expected is not None and len(out.feedback) < expected:
+            await self.wait(arrived, feedback_grace)
+        return out
+
+    def _cancel_unanswered(self, goal_id: Any, timeout: float) -> Future:
+        """Ask the server to cancel a goal it never answered: it may have accepted it, its reply lost, and be
+        executing it."""
+        if self.log:
+            self.node.get_logger().warning(
+                f"no answer from {self.name} to goal {goal_ids.goal_id_hex(goal_id)} within {timeout:g} s: asking it "
+                "to cancel that goal in case it was accepted")
+        return goal_ids.cancel_by_id(self.cancel_client, goal_id)
+
+    @staticmethod
+    def _cancel_late(sent: Future) -> None:
+        goal = sent.result()
+        if goal is not None and goal.accepted:
+            goal.cancel_goal_async()
