@@ -330,3 +330,15 @@ def test_tags_from_tf_frames_and_pose_topics_give_the_same_entries():
     assert other.context_values({"box": box, "lid": lid})[:4].tobytes() == qr.context_values({"box": box}).tobytes()
     assert other.context_values({"box": box, "lid": lid})[4] == pytest.approx(0.15)
     assert other.missing_tags({"box": box}) == ["lid"]
+
+
+def test_the_documented_example_is_a_valid_task_file():
+    """docs/tasks.md's example parses, and the documentation names every quantity and tag kind the schema has."""
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "tasks.md").read_text()
+    example = doc.split("```yaml\n", 1)[1].split("```", 1)[0]
+    task = TF.task_from_yaml(example, "docs/tasks.md")
+    assert task.name == "reach_box" and len(task.entries) == 8 and task.reward == "my_package.rewards:reach"
+    assert task.choices["speed"].topic == "drgmm/speed" and task.robot.tool_frame == "gripper"
+    assert all(f"`{q}`" in doc for q in TF.QUANTITIES) and all(f"`{k}`" in doc for k in ("size", "tf", "pose_topic"))
