@@ -29,6 +29,17 @@ matrix map of drgmm_core (pose vectors, the policy, the batch forward kinematics
 the equivalent one ``(|r| + 2 pi k) r/|r|`` (k integer) nearest to the previous sample, so consecutive vectors
 differ by about the true rotation step and the 6 DoFs are continuous (the ProMP basis can fit them). Any vector,
 unwrapped or not, maps back to the same pose (exp is 2 pi periodic along the axis).
+
+The reference orientation
+-------------------------
+The wrap at |r| = pi is harmless along one path (unwrapped) but not across demonstrations: two demonstrations of
+the same pose near pi from ``R_ref`` get vectors of opposite signs, and their mean is no pose of either (a 6-DoF
+arm's tool pointing down is at pi from the identity). :class:`PoseReference` chooses ``R_ref``: ``home``, the
+controlled frame's orientation at ``q_home`` (demonstrations start there, so taught orientations stay far from
+pi; known before the first demonstration, so a demo set appended demonstration by demonstration keeps one
+reference), or ``identity`` (the shipped feeding models'). A model stores the reference it was taught with in its
+provenance (:func:`store_orientation_reference`), and the policy decodes with it
+(:func:`stored_orientation_reference`; a model without one: identity), so teaching and acting use the same one.
 """
 
 from __future__ import annotations
@@ -41,12 +52,19 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import DrgmmInputError
+from ..settings import setting, settings_class
 
 PANDA_ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 PANDA_TCP_FRAME = "panda_hand_tcp"
 #: the SRDF ``default`` posture (hand pointing down in front of the robot)
 PANDA_HOME = np.array([0.0, -0.785398, 0.0, -2.35619, 0.0, 1.5707, 0.785398])
 PANDA_HOME.flags.writeable = False  # a constant: copy it to change it
+
+
+#: how the reference orientation of the pose vectors is chosen (:class:`PoseReference`)
+REFERENCE_MODES = ("home", "identity")
+#: the key of a model's ``provenance_`` that holds its reference orientation (9 floats, row-major)
+REFERENCE_KEY = "orientation_reference"
 
 
 # ============================================================================ URDF location
@@ -360,6 +378,101 @@ def angle_model(model: pin.Model) -> pin.Model:
     for f in list(model.frames)[1:]:  # frame 0 is the universe in both
         out.addFrame(pin.Frame(f), False)
     return out
+
+
+# ============================================================================ the reference orientation
+@settings_class
+class PoseReference:
+    """The reference orientation R_ref of the pose vectors (module docstring; ``PoseReference.TABLE``)."""
+
+    orientation_reference: str = setting("home", "Reference orientation R_ref of the taught pose vectors: home = "
+                                         "the controlled frame's orientation at q_home (keeps taught tools away "
+                                         "from the rotation vector's wrap at pi), identity = the base frame's "
+                                         "(the shipped feeding models').", choices=REFERENCE_MODES)
+
+    def matrix(self, robot: "RobotModel") -> np.ndarray:
+        """R_ref for ``robot``.
+
+        Parameters
+        ----------
+        robot : RobotModel
+            Its controlled frame and ``q_home``.
+
+        Returns
+        -------
+        ndarray, shape (3, 3)
+        """
+        if self.orientation_reference == "identity":
+            return np.eye(3)
+        return robot.fk(robot.q_home)[1]
+
+
+def mean_orientation(R: np.ndarray) -> np.ndarray:
+    """The mean of rotations (scipy's chordal L2 mean): a reference for a fixed set of demonstrations.
+
+    Parameters
+    ----------
+    R : ndarray, shape (N, 3, 3)
+
+    Returns
+    -------
+    ndarray, shape (3, 3)
+    """
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_matrix(np.asarray(R, float).reshape(-1, 3, 3)).mean().as_matrix()
+
+
+def store_orientation_reference(provenance: dict, reference: np.ndarray) -> dict:
+    """A model's provenance with the reference orientation it was taught with (:data:`REFERENCE_KEY`).
+
+    Parameters
+    ----------
+    provenance : dict
+        A model's ``provenance_`` (not changed).
+    reference : ndarray, shape (3, 3)
+        A rotation matrix.
+
+    Returns
+    -------
+    dict
+        A copy with the 9 floats, row-major.
+    """
+    R = _checked_reference(reference, "the reference orientation")
+    return dict(provenance, **{REFERENCE_KEY: [float(v) for v in R.reshape(-1)]})
+
+
+def stored_orientation_reference(provenance: dict) -> np.ndarray:
+    """The reference orientation a model's provenance holds; the identity when it holds none.
+
+    Parameters
+    ----------
+    provenance : dict
+        A model's ``provenance_``.
+
+    Returns
+    -------
+    ndarray, shape (3, 3)
+
+    Raises
+    ------
+    DrgmmInputError
+        A stored value that is not 9 numbers of a rotation matrix.
+    """
+    value = provenance.get(REFERENCE_KEY) if isinstance(provenance, dict) else None
+    if value is None:
+        return np.eye(3)
+    return _checked_reference(value, f"the model's {REFERENCE_KEY}")
+
+
+def _checked_reference(value, what: str) -> np.ndarray:
+    try:
+        R = np.asarray(value, float).reshape(3, 3)
+    except (TypeError, ValueError):
+        raise DrgmmInputError(f"{what} is not 9 numbers of a rotation matrix") from None
+    if not np.all(np.isfinite(R)) or not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+        raise DrgmmInputError(f"{what} is not a rotation matrix")
+    return R
 
 
 # ============================================================================ robot model

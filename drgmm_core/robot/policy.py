@@ -11,10 +11,14 @@ Pipeline of :meth:`Policy.act` for one context s (n_s,):
    nu ~ N(mu_k(s), Sigma_k(s)) (``mode="sample"``) from ``numpy.random.default_rng([seed, index])``, where
    ``index`` counts the requests (so a replay of the same contexts with the same seed gives the same samples);
 4. **decode** the end-effector trajectory on ``n_waypoints`` phase points with the model's one decoder,
-   y_t = D[t] nu (eq. 4; ``DrGmmModel.decoder``, cached per ``n_waypoints``); the model's 6 DoFs are a pose vector
-   [p; r] of the controlled frame (:mod:`drgmm_core.robot.kinematics`: position and rotation vector relative to a
-   reference orientation), turned into rotation matrices by the one vectorised Rodrigues formula
-   (:func:`~drgmm_core.robot.kinematics.split_pose_vectors`);
+   y_t = D[t] nu (eq. 4; ``DrGmmModel.decoder``, cached per ``n_waypoints``). The model's ``dof_names`` say what
+   it decodes: a *pose model* (``x, y, z, rx, ry, rz``) a pose vector [p; r] of the controlled frame
+   (:mod:`drgmm_core.robot.kinematics`: position and rotation vector relative to the reference orientation the
+   model was taught with, stored in its provenance, identity when none), turned into rotation matrices by the one
+   vectorised Rodrigues formula (:func:`~drgmm_core.robot.kinematics.split_pose_vectors`); a *joint-space model*
+   (DoFs named by the robot's joints, in its order) the joint path itself: no IK (step 5), every waypoint inside
+   the joint limits (else ``joint_limits``), then timed as a pose model's path (without the self-motion
+   smoothing). Any other names are refused when the policy is built;
 5. **IK** (:class:`drgmm_core.robot.ik.Clik`, the one CLIK of drgmm_core; its own pinocchio Data; a warm-started
    waypoint needs few steps, docs/core_figures.md) through the waypoints in order, each warm-started from the
    *extrapolation* of the two previous solutions. The first waypoint starts from the arm's current configuration
@@ -63,8 +67,9 @@ from ..errors import DrgmmInputError
 from ..model.drgmm import DrGmmModel
 from ..settings import setting, settings_class, shared
 from .ik import Clik, IKResult, IKSettings
-from .kinematics import RobotModel, split_pose_vectors
+from .kinematics import RobotModel, split_pose_vectors, stored_orientation_reference
 from .timing import TimedPath, TimingFailure, approach, join, time_path
+from .teaching import POSE_DOF_NAMES
 from .trajectory import JointState  # noqa: F401  (the arm state Policy.act starts from; re-exported)
 
 MODES = ("mean", "sample")
@@ -273,13 +278,15 @@ class Policy:
     Parameters
     ----------
     model : DrGmmModel
-        Fitted, with 6 DoFs: a pose vector [x, y, z, rx, ry, rz] of the robot's controlled frame.
+        Fitted; its DoFs a pose vector [x, y, z, rx, ry, rz] of the robot's controlled frame, or the robot's joints
+        (``robot.joint_names``, in order: a joint-space model).
     robot : RobotModel
         The robot whose controlled frame the trajectories are for.
     settings : PolicySettings, optional
         May be replaced later (``policy.settings = ...``); the next request uses them.
     reference : ndarray, shape (3, 3), optional
-        Reference orientation R_ref of the pose vectors (default identity).
+        Reference orientation R_ref of the pose vectors (default: the model's stored one,
+        :func:`~drgmm_core.robot.kinematics.stored_orientation_reference`, identity when it has none).
 
     Attributes
     ----------
@@ -291,6 +298,8 @@ class Policy:
         The model's context names, in order (n_s of them).
     joint_names : list of str
         The robot's n joints, the columns of :attr:`Action.positions`.
+    joint_space : bool
+        The model's DoFs are the robot's joints.
 
     Notes
     -----
@@ -302,13 +311,16 @@ class Policy:
                  reference: np.ndarray | None = None) -> None:
         if not hasattr(model, "gmm_"):
             raise DrgmmInputError("the model is not fitted")
-        if model.n_dofs_ != 6:
-            raise DrgmmInputError(f"the policy needs a model of 6-DoF pose vectors (x, y, z, rx, ry, rz); this "
-                                  f"model has {model.n_dofs_} DoFs ({', '.join(model.dof_names_)})")
+        if len(model.dof_names_) != model.n_dofs_:
+            raise DrgmmInputError(f"the policy needs a 6-DoF pose model or a joint-space model; this model has "
+                                  f"{model.n_dofs_} DoFs and {len(model.dof_names_)} DoF names "
+                                  f"({', '.join(model.dof_names_)})")
+        self.joint_space = check_dof_names(model.dof_names_, robot.joint_names)
         self.model = model
         self.robot = robot
         self.settings = settings if settings is not None else PolicySettings()
-        self.reference = None if reference is None else np.asarray(reference, float).reshape(3, 3)
+        R = stored_orientation_reference(model.provenance_) if reference is None else reference
+        self.reference = None if np.array_equal(R, np.eye(3)) else np.asarray(R, float).reshape(3, 3)
         self.ik = Clik(robot)
         self.context_names = list(model.context_names_)
         self.n_context = int(model.n_context_)
@@ -336,7 +348,9 @@ class Policy:
         """IK of the start pose of every component's mean trajectory (K, n), from ``q_home`` with restarts;
         ``q_home`` where it fails. These warm-start the first waypoint of every request."""
         nu = self.model.gmm_.means[:, self.n_context:]
-        Y0 = nu @ self.model.decoder(2)[0].T  # (K, 6): phase 0
+        Y0 = nu @ self.model.decoder(2)[0].T  # (K, 6) or (K, n): phase 0
+        if self.joint_space:  # the decoded start itself
+            return np.clip(np.where(np.isfinite(Y0), Y0, self.robot.q_home), self.robot.lower, self.robot.upper)
         P0, R0 = split_pose_vectors(Y0, self.reference)
         ik = self.settings.ik.replace(n_restarts=max(self.settings.n_restarts, 16))
         seeds = np.tile(self.robot.q_home, (len(Y0), 1))
@@ -603,7 +617,7 @@ class Policy:
         t1 = time.perf_counter()
         timed, what, needed = self._trajectory(path.q, start)
         timings["timing_ms"] = 1e3 * (time.perf_counter() - t1)
-        if st.smooth_iterations > 0 and needed > st.duration * (1.0 + 1e-9):
+        if st.smooth_iterations > 0 and not self.joint_space and needed > st.duration * (1.0 + 1e-9):
             t2 = time.perf_counter()
             smooth = self._smoothed(path, Y)
             if smooth is not path:
@@ -656,6 +670,8 @@ class Policy:
         if not np.all(np.isfinite(Y)):
             return NoAction(index, "bad_trajectory", "the decoded end-effector trajectory is not finite",
                             context=s)
+        if self.joint_space:
+            return self._joint_path(s, cond, row, comp, latent, Y, index, draw, t0, t1, start)
         P, R = split_pose_vectors(Y, self.reference)
         t2 = time.perf_counter()
         if start is None:
@@ -668,6 +684,56 @@ class Policy:
         if not path.success:
             return self._ik_failure(s, Y, path, comp, index, timings)
         return self._timed(s, cond, row, comp, latent, Y, path, index, timings, t0, start)
+
+
+    def _joint_path(self, s: np.ndarray, cond, row: int, comp: int, latent: np.ndarray, Y: np.ndarray, index: int,
+                    draw: int, t0: float, t1: float, start: tuple[np.ndarray, np.ndarray] | None
+                    ) -> Action | NoAction:
+        """Steps 5-7 of a joint-space model: the decoded path Y (T, n) is the joint path; inside the limits, then
+        timed."""
+        timings = {"condition_ms": 1e3 * (t1 - t0) if draw == 0 else 0.0,
+                   "decode_ms": 1e3 * (time.perf_counter() - t1), "ik_ms": 0.0}
+        out = (Y < self.robot.lower - 1e-9) | (Y > self.robot.upper + 1e-9)
+        if out.any():
+            t, j = (int(v) for v in np.argwhere(out)[0])
+            z = t / (len(Y) - 1)
+            return NoAction(index, "joint_limits", f"waypoint {t + 1}/{len(Y)} (phase {z:.2f}): "
+                            f"{self.joint_names[j]} at {Y[t, j]:.3f} is outside its limits "
+                            f"[{self.robot.lower[j]:.3f}, {self.robot.upper[j]:.3f}]",
+                            {"waypoint": t, "phase": z, "joint": self.joint_names[j], "component": comp},
+                            context=s, timings=timings)
+        T = len(Y)
+        path = IKResult(np.array(Y, float), np.zeros(T), np.zeros(T), np.zeros(T, int), np.ones(T, bool), None)
+        return self._timed(s, cond, row, comp, latent, Y, path, index, timings, t0, start)
+
+
+def check_dof_names(dof_names: Sequence[str], joint_names: Sequence[str]) -> bool:
+    """Whether a model's DoFs are the robot's joints (a joint-space model) rather than the pose vector.
+
+    Parameters
+    ----------
+    dof_names : sequence of str
+        The model's ``dof_names_``.
+    joint_names : sequence of str
+        The robot's joints, in order.
+
+    Returns
+    -------
+    bool
+        True: joint space; False: the pose vector ``x, y, z, rx, ry, rz``.
+
+    Raises
+    ------
+    DrgmmInputError
+        Names that are neither, in one line naming both.
+    """
+    names = [str(n) for n in dof_names]
+    if names == list(POSE_DOF_NAMES):
+        return False
+    if names == [str(n) for n in joint_names]:
+        return True
+    raise DrgmmInputError(f"the model's DoFs ({', '.join(names)}) are neither the 6-DoF pose vector "
+                          f"({', '.join(POSE_DOF_NAMES)}) nor the robot's joints ({', '.join(joint_names)})")
 
 
 def load_policy(model_path, robot: RobotModel, settings: PolicySettings | None = None) -> Policy:

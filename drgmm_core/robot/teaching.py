@@ -16,9 +16,12 @@ Pipeline of one demonstration
 5. **forward kinematics** (Pinocchio's model, :class:`drgmm_core.robot.kinematics.BatchForwardKinematics`): the
    6-D pose vector [x, y, z, rx, ry, rz] of the robot's controlled frame (``tip_frame`` + ``tool_offset``, built by
    :func:`drgmm_core.robot.kinematics.build_robot` from the same parameters as the policy's), relative to the
-   reference orientation the policy decodes with (identity by default), rotation vectors unwrapped along the path
-   (:mod:`drgmm_core.robot.kinematics`). ``split_pose_vectors(poses, policy.reference)`` gives back the frames, so a
-   model fitted on taught demonstrations drives the policy without conversion.
+   reference orientation the policy decodes with (``reference``: identity when None, the shipped feeding models';
+   :class:`drgmm_core.robot.kinematics.PoseReference` chooses the home pose's, away from the rotation vector's
+   wrap, and the fitted model stores it, :func:`~drgmm_core.robot.kinematics.store_orientation_reference`, for the
+   policy to decode with), rotation vectors unwrapped along the path (:mod:`drgmm_core.robot.kinematics`).
+   ``split_pose_vectors(poses, policy.reference)`` gives back the frames, so a model fitted on taught
+   demonstrations drives the policy without conversion.
 
 A bag holds many demonstrations: :func:`split_motions` finds each motion between rests. :func:`demo_set` and
 :func:`save_demos` make the demo-set ``.npz`` of :class:`drgmm_core.model.demos.DemoSet` (``dof_names`` =

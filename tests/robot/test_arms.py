@@ -1,6 +1,7 @@
 """Any serial arm from its URDF (issue 20 item 3, the core): continuous joints (the UR5 of example-robot-data with
 two of its joints made continuous), a 6-DoF arm without redundancy and an 8-joint arm with two redundant degrees
-(the Panda on a prismatic rail) in the self-motion smoothing."""
+(the Panda on a prismatic rail) in the self-motion smoothing; the orientation reference of the pose vectors (the
+UR5's tool pointing down), the model's DoF names against what the policy executes, and joint-space models."""
 
 from __future__ import annotations
 
@@ -10,10 +11,13 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from drgmm_core.errors import DrgmmInputError
 from drgmm_core.robot.ik import POS_TOL, ROT_TOL, Clik, IKResult, IKSettings
-from drgmm_core.robot.kinematics import (PANDA_ARM_JOINTS, PANDA_HOME, PANDA_TCP_FRAME, BatchForwardKinematics,
-                                         RobotModel, example_robot_data_dir, panda_urdf_path, rotation_angle,
-                                         split_pose_vectors)
+from drgmm_core.robot.kinematics import (PANDA_ARM_JOINTS, PANDA_HOME, PANDA_TCP_FRAME, REFERENCE_KEY,
+                                         BatchForwardKinematics, PoseReference, RobotModel, example_robot_data_dir,
+                                         mean_orientation, panda_urdf_path, pose_to_vector, rotation_angle,
+                                         split_pose_vectors, store_orientation_reference,
+                                         stored_orientation_reference)
 from drgmm_core.robot.timing import time_path
 
 UR5_URDF = example_robot_data_dir() / "ur_description" / "urdf" / "ur5_robot.urdf"
@@ -192,3 +196,150 @@ def test_smoothing_over_a_two_dimensional_null_space_keeps_every_pose_and_lowers
     # never higher: a path already smooth is returned as it is or with a cost no higher
     again = clik.smooth_path(out, P, R, wa, wv)
     assert clik.path_cost(again.q, wa, wv) <= clik.path_cost(out.q, wa, wv)
+
+
+# ------------------------------------------------------------------------------------------ the orientation reference
+def test_demonstrations_of_one_pose_pointing_down_get_one_vector_with_the_home_reference(ur5):
+    """The UR5's tool pointing down is at pi from the identity: the same pose taught a few times (a little noise)
+    gets rotation vectors of opposite signs about the identity, one vector about the home reference; each decodes
+    back to its pose."""
+    p0, R0 = ur5.fk(UR5_HOME)
+    assert rotation_angle(R0) == pytest.approx(np.pi, abs=1e-3)
+    rng = np.random.default_rng(6)
+    poses = [(p0, R0 @ pin.exp3(rng.normal(scale=0.01, size=3))) for _ in range(12)]
+    about_identity = np.stack([pose_to_vector(P) for P in poses])
+    assert np.max(np.linalg.norm(about_identity[:, None, 3:] - about_identity[None, :, 3:], axis=2)) > 5.0
+    ref = PoseReference().matrix(ur5)
+    assert PoseReference().orientation_reference == "home"
+    np.testing.assert_allclose(ref, R0)
+    about_home = np.stack([pose_to_vector(P, ref) for P in poses])
+    assert np.max(np.linalg.norm(about_home[:, 3:], axis=1)) < 0.1  # all near 0, far from the wrap
+    assert np.max(np.linalg.norm(about_home[:, None, 3:] - about_home[None, :, 3:], axis=2)) < 0.2
+    P, R = split_pose_vectors(about_home, ref)
+    for (p, Rt), pb, Rb in zip(poses, P, R):
+        np.testing.assert_allclose(pb, p)
+        assert rotation_angle(Rt.T @ Rb) < 1e-9
+    # the identity choice is the base frame's (the shipped feeding models'); the mean of a set is offered too
+    np.testing.assert_array_equal(PoseReference(orientation_reference="identity").matrix(ur5), np.eye(3))
+    assert rotation_angle(mean_orientation(np.stack([Rt for _, Rt in poses])).T @ R0) < 0.01
+    with pytest.raises(DrgmmInputError, match="orientation_reference"):
+        PoseReference(orientation_reference="mean")
+
+
+def test_a_model_stores_its_reference_in_its_provenance(ur5):
+    assert np.array_equal(stored_orientation_reference({}), np.eye(3))
+    R0 = ur5.fk(UR5_HOME)[1]
+    prov = store_orientation_reference({"source": "fit"}, R0)
+    np.testing.assert_allclose(stored_orientation_reference(prov), R0)
+    with pytest.raises(DrgmmInputError, match="not a rotation matrix"):
+        stored_orientation_reference({REFERENCE_KEY: [1.0] * 9})
+    with pytest.raises(DrgmmInputError, match="not 9 numbers"):
+        stored_orientation_reference({REFERENCE_KEY: [1.0, 2.0]})
+
+
+def test_the_shipped_feeding_models_keep_the_identity_reference():
+    from drgmm_core.model import DrGmmModel
+    from drgmm_core.robot.policy import Policy
+    from drgmm_core.tasks.feeding import feeding_robot
+
+    from pathlib import Path
+
+    import drgmm_core.experiments
+
+    model = DrGmmModel.load(Path(drgmm_core.experiments.__file__).parent / "models" / "feeding.npz")
+    assert REFERENCE_KEY not in model.provenance_
+    assert Policy(model, feeding_robot()).reference is None  # identity: decoded as before
+
+
+# ------------------------------------------------------------------------------------------ UR5 models
+def _ur5_joint_demos(n: int = 12, T: int = 120, duration: float = 3.0):
+    """Joint paths of the UR5 from UR5_HOME (tool down) to a goal set by a 1-D context s: the pan and the wrist
+    turn by s, the arm reaches out and down (minimum jerk), each goal with a little noise (a teacher's)."""
+    t = np.linspace(0.0, duration, T)
+    z = t / duration
+    mj = 10 * z**3 - 15 * z**4 + 6 * z**5
+    S = np.linspace(-0.3, 0.3, n)
+    rng = np.random.default_rng(7)
+    paths = [UR5_HOME + mj[:, None] * (_ur5_goal(s) - UR5_HOME + rng.normal(scale=0.01, size=6)) for s in S]
+    return t, S, paths
+
+
+def _ur5_goal(s: float) -> np.ndarray:
+    return UR5_HOME + np.array([s, -0.2, 0.3, -0.1, 0.1 * s, 0.5 * s])
+
+
+def test_a_joint_space_model_runs_without_ik_and_its_limits_are_checked(ur5c):
+    from drgmm_core.model import DemoSet, DrGmmModel
+    from drgmm_core.robot.policy import Policy
+
+    t, S, paths = _ur5_joint_demos()
+    model = DrGmmModel(n_basis=8, rho=0.999, seed=0).fit(DemoSet(paths, S[:, None], list(UR5_JOINTS), ["s"]))
+    policy = Policy(model, ur5c)
+    assert policy.joint_space
+    for s in (-0.2, 0.1):
+        a = policy.act([s])
+        assert a.ok, a.message
+        np.testing.assert_allclose(a.positions[-1], _ur5_goal(s), atol=0.03)
+        np.testing.assert_allclose(a.positions[0], UR5_HOME, atol=0.02)
+        assert a.ik_iterations == 0 and a.joint_names == list(UR5_JOINTS)
+        assert np.all(np.abs(a.velocities[[0, -1]]) < 1e-9)  # rest to rest, as a pose model's
+        assert a.speed_ratio <= policy.settings.max_speed_ratio + 1e-9
+    # the same model on a UR5 whose elbow cannot bend as far: refused with the joint named
+    xml = re.sub(r'(<joint name="elbow_joint" type="revolute">.*?<limit[^>]*?)upper="[^"]*"',
+                 r'\1upper="1.7"', UR5_URDF.read_text(), flags=re.S)
+    tight = RobotModel.from_urdf("ur5_tight", "tool0", UR5_JOINTS, q_home=UR5_HOME, urdf_xml=xml)
+    assert tight.upper[2] == pytest.approx(1.7)
+    out = Policy(model, tight).act([0.2])
+    assert not out.ok and out.reason == "joint_limits" and "elbow_joint" in out.message
+
+
+def test_a_pose_model_taught_on_the_ur5_with_the_home_reference_reaches_the_taught_poses(tmp_path, ur5c):
+    """Teach (joint paths -> pose vectors about the home reference), fit, store the reference, save and load,
+    act: the policy decodes with the stored reference and the IK reaches the taught end pose."""
+    from drgmm_core.model import DrGmmModel
+    from drgmm_core.robot.policy import Policy
+    from drgmm_core.robot.teaching import demo_set, demonstration
+
+    ref = PoseReference().matrix(ur5c)
+    t, S, paths = _ur5_joint_demos()
+    demos = [demonstration(ur5c, t, Q, [s], ("s",), reference=ref) for s, Q in zip(S, paths)]
+    assert max(np.abs(d.poses[:, 3:]).max() for d in demos) < 1.0  # far from the wrap at pi
+    model = DrGmmModel(n_basis=8, rho=0.999, seed=0).fit(demo_set(demos))
+    model.provenance_ = store_orientation_reference(model.provenance_, ref)
+    model.save(tmp_path / "ur5.npz")
+    policy = Policy(DrGmmModel.load(tmp_path / "ur5.npz"), ur5c)
+    assert not policy.joint_space
+    np.testing.assert_allclose(policy.reference, ref)
+    for s in (-0.25, 0.15):
+        a = policy.act([s])
+        assert a.ok, a.message
+        p_goal, R_goal = ur5c.fk(_ur5_goal(s))
+        p, R = ur5c.fk(a.positions[-1])  # within the teacher's noise (0.01 rad per joint at the goal)
+        assert np.linalg.norm(p - p_goal) < 0.025 and rotation_angle(R.T @ R_goal) < np.deg2rad(3.0)
+    # decoded about the identity instead, the same model points the tool elsewhere (or cannot)
+    wrong = Policy(policy.model, ur5c, reference=np.eye(3)).act([0.15])
+    if wrong.ok:
+        R = ur5c.fk(wrong.positions[-1])[1]
+        assert rotation_angle(R.T @ ur5c.fk(_ur5_goal(0.15))[1]) > np.deg2rad(90.0)
+
+
+def test_the_model_dof_names_must_be_the_pose_vector_or_the_robot_joints(ur5c):
+    from drgmm_core.model import DemoSet, DrGmmModel
+    from drgmm_core.robot.policy import Policy, check_dof_names
+
+    assert check_dof_names(("x", "y", "z", "rx", "ry", "rz"), UR5_JOINTS) is False
+    assert check_dof_names(UR5_JOINTS, UR5_JOINTS) is True
+    with pytest.raises(DrgmmInputError, match=r"^the model's DoFs \(y0, y1.*neither the 6-DoF pose vector .* nor the "
+                                              r"robot's joints \(shoulder_pan_joint"):
+        check_dof_names([f"y{i}" for i in range(6)], UR5_JOINTS)
+    swapped = list(UR5_JOINTS)
+    swapped[0], swapped[1] = swapped[1], swapped[0]
+    with pytest.raises(DrgmmInputError, match="shoulder_lift_joint, shoulder_pan_joint"):
+        check_dof_names(swapped, UR5_JOINTS)
+    # a joint-space model of the UR5 on the Panda: refused when the policy is built
+    t, S, paths = _ur5_joint_demos(n=6)
+    model = DrGmmModel(n_basis=6, rho=0.999, seed=0).fit(DemoSet(paths, S[:, None], list(UR5_JOINTS), ["s"]))
+    from drgmm_core.robot.kinematics import load_panda
+
+    with pytest.raises(DrgmmInputError, match="neither the 6-DoF pose vector"):
+        Policy(model, load_panda())
