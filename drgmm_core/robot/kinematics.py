@@ -333,7 +333,7 @@ def _joint_axis(model: pin.Model, joint: int) -> np.ndarray:
     """The unit rotation axis of a 1-DoF revolute joint in its own frame (its local Jacobian's angular column)."""
     data = model.createData()
     J = pin.computeJointJacobian(model, data, pin.neutral(model), joint)
-    axis = np.array(J[3:, model.joints[joint].idx_v], float)
+    axis = np.array(np.asarray(J, float).reshape(6, model.nv)[3:, model.joints[joint].idx_v])
     return axis / np.linalg.norm(axis)
 
 

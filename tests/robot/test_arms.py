@@ -343,3 +343,23 @@ def test_the_model_dof_names_must_be_the_pose_vector_or_the_robot_joints(ur5c):
 
     with pytest.raises(DrgmmInputError, match="neither the 6-DoF pose vector"):
         Policy(model, load_panda())
+
+
+def test_a_continuous_joint_about_an_unaligned_axis():
+    """A two-link chain whose continuous joint turns about (0, 0.6, 0.8): the same FK as the revolute joint of
+    that axis, at any angle, batched and one by one."""
+    def chain(kind: str, limit: str = "") -> str:
+        return ('<robot name="c"><link name="a"/><link name="b"/><link name="tip"/>'
+                f'<joint name="j1" type="{kind}"><parent link="a"/><child link="b"/><axis xyz="0 0.6 0.8"/>{limit}'
+                '<origin xyz="0.1 0 0.2" rpy="0.1 0.2 0.3"/></joint>'
+                '<joint name="j2" type="fixed"><parent link="b"/><child link="tip"/><origin xyz="0.3 0.1 0"/>'
+                '</joint></robot>')
+    cont = RobotModel(pin.buildModelFromXML(chain("continuous")), "tip")
+    rev = RobotModel(pin.buildModelFromXML(chain("revolute", '<limit lower="-100" upper="100" effort="1" '
+                                                            'velocity="1"/>')), "tip")
+    assert cont.nq == 1 and cont.unbounded.tolist() == [True]
+    Q = np.array([[-7.0], [0.0], [0.4], [12.0]])
+    _, F = BatchForwardKinematics(cont)(Q)
+    for q, M in zip(Q, F):
+        np.testing.assert_allclose(cont.fk_matrix(q), rev.fk_matrix(q), atol=1e-12)
+        np.testing.assert_allclose(M, rev.fk_matrix(q), atol=1e-12)
