@@ -33,6 +33,7 @@ loopback DDS (:func:`drgmm_ros.env.configure`) and one BLAS thread.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import signal
 import subprocess
 import sys
@@ -47,6 +48,9 @@ import numpy as np
 from drgmm_core.errors import DrgmmInputError
 from drgmm_core.experiments.learning_demo import (LearningSettings, alternating_food, controller_error,
                                                   heldout_contexts, heldout_evaluation, write_report)
+from drgmm_core.robot.learner import LearnerSettings
+from drgmm_core.robot.policy_settings import PolicySettings
+from drgmm_core.settings import yaml_value
 
 from . import bringup, env
 from .participant import Participant
@@ -109,25 +113,24 @@ class Processes:
         return codes
 
 
+def _overrides(**values: Any) -> list[str]:
+    """``-p name:=value`` arguments, each value as a params file writes it (ROS reads ``-p`` values as YAML)."""
+    return [a for name, value in values.items() for a in ("-p", f"{name}:={yaml_value(value)}")]
+
+
 def start_nodes(procs: Processes, model_path: Path, learn_dir: Path, batch_size: int, seed: int,
                 learning: LearningSettings = LearningSettings()) -> None:
     """The five nodes, with the demo's learning settings (``batch_size`` replaces ``learning``'s), the
     perception's context stream remapped and the policy acting on Act goals only, through the simulated arm's
     action."""
-    st = learning
+    st = dataclasses.replace(learning, batch_size=batch_size)
+    policy = {name: getattr(st, name) for name in LearningSettings.TABLE.names if name in PolicySettings.TABLE}
+    learner = {name: getattr(st, name) for name in LearningSettings.TABLE.names if name in LearnerSettings.TABLE}
     overrides = {  # beside each node's params files (drgmm_ros.bringup.NODES)
         "perception_node": ["-r", "drgmm/context:=demo/context_stream"],
-        "policy_node": ["-p", f"model_path:={model_path}",
-                        "-p", "mode:=sample", "-p", f"exploration:={st.exploration!r}",
-                        "-p", f"max_draws:={st.max_draws}",
-                        "-p", f"smooth_iterations:={st.smooth_iterations}",
-                        "-p", f"seed:={seed}", "-p", "act_on_context:=off",
-                        "-p", f"controller_action:={ARM_ACTION}"],
-        "learner_node": ["-p", f"model_path:={model_path}",
-                         "-p", f"out_dir:={learn_dir}", "-p", f"batch_size:={batch_size}",
-                         "-p", f"forgetting:={st.forgetting!r}", "-p", f"epsilon:={st.epsilon!r}",
-                         "-p", f"reps:={st.reps}", "-p", f"scope:={st.scope}",
-                         "-p", f"credit:={st.credit}"],
+        "policy_node": _overrides(model_path=str(model_path), mode="sample", seed=seed, act_on_context="off",
+                                  controller_action=ARM_ACTION, **policy),
+        "learner_node": _overrides(model_path=str(model_path), out_dir=str(learn_dir), **learner),
         "camera_sim_node": ["-p", f"seed:={seed}"],
         "executor_sim_node": ["-p", f"controller_action:={ARM_ACTION}", "-p", f"real_time_factor:={SIM_SPEED!r}"],
     }

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from ..robot.learner import LearnerSettings
-from ..robot.policy import PolicySettings
+from ..robot.policy_settings import PolicySettings
 from ..settings import settings_class, shared
 from ..tasks.feeding import FOODS
 from .confidence import ci95

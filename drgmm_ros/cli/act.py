@@ -9,6 +9,7 @@ import sys
 from typing import Any, Sequence
 
 from drgmm_core.errors import DrgmmError
+from drgmm_core.robot.policy_settings import PolicySettings
 
 from .common import ACTED, DEFAULT_POLICY_NODE, NO_ACTION, CliError, Ros, add_namespace, context_values
 
@@ -18,7 +19,9 @@ def add_parser(p: argparse.ArgumentParser) -> None:
                    help="the context values, comma-separated (default none: the policy's latest context)")
     p.add_argument("--names", default="", metavar="N,...", help="comma-separated names of the values (default "
                    "none: the model's order)")
-    p.add_argument("--mode", choices=("mean", "sample"), default="", help="default: the node's mode parameter")
+    mode = PolicySettings.TABLE["mode"]
+    p.add_argument("--mode", choices=mode.choices, default="", help=f"{mode.summary()} Default: the node's mode "
+                   "parameter.")
     p.add_argument("--dry-run", action="store_true", help="plan only: nothing is sent to the arm")
     p.add_argument("--node", default=DEFAULT_POLICY_NODE,
                    help="the policy node; its action is <node>/act, resolved in the namespace (default "
