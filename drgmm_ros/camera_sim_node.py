@@ -18,7 +18,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Empty, String
 
-from drgmm_core.errors import DrgmmInputError
+from drgmm_core.errors import DrgmmInputError, error_line
 from drgmm_core.robot.vision import Camera
 from drgmm_core.robot.vision.camera import DISTORTION_MODELS
 from drgmm_core.sim.camera import (FOOD_CHOICES, SIM_BASE_FRAME, SIM_CAMERA_BODY_FRAME,
@@ -261,7 +261,7 @@ class CameraSimNode(Node):
             self.pub_image.publish(vision_conv.image_to_msg(img, encoding, stamp, frame_id))
             self._publish_truth()
         except Exception as exc:  # never die in the timer: say what happened and go on
-            self.get_logger().error(f"frame not published: {type(exc).__name__}: {exc}")
+            self.get_logger().error(f"frame not published: {error_line(exc)}")
             self.status.publish("error", f"frame not published: {exc}")
 
 

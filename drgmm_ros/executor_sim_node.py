@@ -20,7 +20,7 @@ from rclpy.node import Node
 from std_msgs.msg import Empty
 from trajectory_msgs.msg import JointTrajectory
 
-from drgmm_core.errors import DrgmmInputError
+from drgmm_core.errors import DrgmmInputError, error_line
 from drgmm_core.robot import learner as core
 from drgmm_core.robot.kinematics import PANDA_HOME, tool_offset_se3
 from drgmm_core.robot.urdf import LinkTransforms
@@ -410,7 +410,7 @@ class ExecutorSimNode(Node):
             if self.links is not None:
                 self._send_tf(msg)
         except Exception as exc:  # pragma: no cover - never let the timer take the node down
-            self.get_logger().error(f"control cycle: {type(exc).__name__}: {exc}")
+            self.get_logger().error(f"control cycle: {error_line(exc)}")
 
     def _control_cycle(self, ros) -> Any:
         """One control cycle of the arm's clock: cancel requests, the controller's step and results; returns the
@@ -468,7 +468,7 @@ class ExecutorSimNode(Node):
         try:
             self._publish(self.core.tick(time.monotonic()))
         except Exception as exc:  # pragma: no cover - never let the timer take the node down
-            self.get_logger().error(f"{type(exc).__name__}: {exc}")
+            self.get_logger().error(error_line(exc))
 
     # ------------------------------------------------------------------ outputs
     def _publish(self, outcomes: list[Outcome]) -> None:

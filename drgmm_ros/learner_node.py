@@ -17,7 +17,7 @@ from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from drgmm_core.errors import DrgmmInputError
+from drgmm_core.errors import DrgmmInputError, error_line
 from drgmm_core.settings import Setting, SettingsTable
 from drgmm_core.robot.learner import Learner, LearnerSettings
 
@@ -148,7 +148,7 @@ class LearnerNode(Node):
             return response
         except Exception as exc:  # never let a request take the node down
             self._refuse("reward", exc, level="error")
-            response.accepted, response.message = False, f"{type(exc).__name__}: {exc}"
+            response.accepted, response.message = False, error_line(exc)
             return response
         response.accepted = True
         self.get_logger().info(f"~/submit_reward: {response.message}")
@@ -161,7 +161,7 @@ class LearnerNode(Node):
         try:
             model_file, state_file = self.learner.save_snapshot()
         except Exception as exc:  # a full disk, a removed out_dir: say it, stay up
-            response.success, response.message = False, f"save failed: {type(exc).__name__}: {exc}"
+            response.success, response.message = False, f"save failed: {error_line(exc)}"
             self.get_logger().error(response.message)
             return response
         lr = self.learner
@@ -179,7 +179,7 @@ class LearnerNode(Node):
     def _refuse(self, kind: str, exc: Exception, level: str = "warn") -> None:
         self.bad_inputs += 1
         text = f"{kind} refused: {exc}" if isinstance(exc, DrgmmInputError) else \
-            f"{kind} refused: {type(exc).__name__}: {exc}"
+            f"{kind} refused: {error_line(exc)}"
         self.last_bad_input = text
         (self.get_logger().warning if level == "warn" else self.get_logger().error)(text)
         self._publish_status(level, text)
@@ -206,7 +206,7 @@ class LearnerNode(Node):
             try:
                 res = self.learner.maybe_update()
             except Exception as exc:  # a numerical failure: keep the data, report, retry with the next input
-                self.last_update_error = f"update failed: {type(exc).__name__}: {exc}"
+                self.last_update_error = f"update failed: {error_line(exc)}"
                 self.get_logger().error(self.last_update_error)
                 self._publish_status("error", self.last_update_error)
                 return

@@ -22,7 +22,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
-from drgmm_core.errors import DrgmmInputError
+from drgmm_core.errors import DrgmmInputError, error_line
 from drgmm_core.settings import Setting, SettingsTable
 
 from .conversions import diagnostics as diagnostics_conv
@@ -323,7 +323,7 @@ class StatusPublisher:
                                                             stamp=self.node.get_clock().now().to_msg(),
                                                             hardware_id=self.hardware_id))
         except Exception as exc:  # pragma: no cover - rclpy errors at shutdown; logged, the caller goes on
-            self.node.get_logger().error(f"status not published: {type(exc).__name__}: {exc}")
+            self.node.get_logger().error(f"status not published: {error_line(exc)}")
 
 
 class ThrottledLog:
@@ -442,4 +442,4 @@ def _destroy(node: Node) -> None:
     try:
         node.destroy_node()
     except (RuntimeError, OSError, rclpy.exceptions.InvalidHandle) as exc:
-        print(f"{node.get_name()}: error while shutting down: {type(exc).__name__}: {exc}", file=sys.stderr)
+        print(f"{node.get_name()}: error while shutting down: {error_line(exc)}", file=sys.stderr)

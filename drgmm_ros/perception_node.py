@@ -18,7 +18,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 from visualization_msgs.msg import MarkerArray
 
-from drgmm_core.errors import DrgmmInputError
+from drgmm_core.errors import DrgmmInputError, error_line
 from drgmm_core.robot import frames, vision
 from drgmm_core.settings import Setting, SettingsTable
 from drgmm_core.tasks.task_file import Task, load_task
@@ -317,7 +317,7 @@ class PerceptionNode(Node):
             self._process(img, msg)
         except Exception as exc:  # a detector failure on a strange image: skip the frame, keep running
             self.counts["bad_messages"] += 1
-            text = f"image skipped: {type(exc).__name__}: {exc}"
+            text = f"image skipped: {error_line(exc)}"
             self._last_problem = ("error", text)
             self._problem(f"process:{type(exc).__name__}", "error", text)
         finally:

@@ -27,7 +27,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
-from drgmm_core.errors import DrgmmInputError
+from drgmm_core.errors import DrgmmInputError, error_line
 from drgmm_core.robot.urdf import UrdfSummary, urdf_summary
 
 #: the topic, relative as robot_state_publisher's
@@ -172,7 +172,7 @@ class DescriptionWatcher:
             try:
                 self.on_description(text)
             except Exception as exc:  # the node's reaction must not take the subscription down
-                self.node.get_logger().error(f"{TOPIC} handling failed: {type(exc).__name__}: {exc}")
+                self.node.get_logger().error(f"{TOPIC} handling failed: {error_line(exc)}")
 
     @property
     def expired(self) -> bool:

@@ -25,7 +25,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Callable
 
-from ..errors import DrgmmError
+from ..errors import DrgmmError, error_line
 from ..model.drgmm import DrGmmModel
 
 
@@ -154,7 +154,7 @@ def main(argv: list[str] | None = None) -> int:
         try:
             model = BUILDERS[name]()
         except (DrgmmError, OSError) as exc:  # e.g. the letters data are absent; a bug keeps its traceback
-            print(f"{name}: not rebuilt: {type(exc).__name__}: {exc}", file=sys.stderr)
+            print(f"{name}: not rebuilt: {error_line(exc)}", file=sys.stderr)
             failed.append(name)
             continue
         model.provenance_ = dict(model.provenance_, shipped=name,
