@@ -41,17 +41,19 @@ def test_the_check_fails_on_a_stale_file(node_docs, tmp_path: Path, monkeypatch)
 
 
 def test_every_node_has_one_section_and_one_parameters_placeholder(node_docs) -> None:
+    """One section per node, each with its params file's tables, and the robot's once."""
     template = node_docs.TEMPLATE.read_text(encoding="utf-8")
-    assert re.findall(r"^## (\w+)$", template, re.M) == list(NODES)
-    assert node_docs.PLACEHOLDER.findall(template) == list(NODES)
-    assert set(node_docs.TABLES) == set(NODES)
+    sections = re.findall(r"^## (\w+)$", template, re.M)
+    assert [s for s in sections if s != "context_node"] == list(NODES) and "context_node" in sections
+    files = [node.removesuffix("_node") + ".yaml" for node in NODES]
+    assert node_docs.PLACEHOLDER.findall(template) == ["robot.yaml", *files]
     text = node_docs.render()
-    assert "{{" not in text and text.count("### Parameters") == len(NODES)
+    assert "{{" not in text and text.count("### Parameters") == len(NODES) + 2  # robot.yaml's, context_node's
 
 
 def test_an_unknown_node_in_the_template_is_an_error_naming_it(node_docs) -> None:
-    with pytest.raises(KeyError, match="camera_node"):
-        node_docs.render("{{parameters:camera_node}}\n")
+    with pytest.raises(KeyError, match="camera.yaml"):
+        node_docs.render("{{parameters:camera.yaml}}\n")
 
 
 @pytest.mark.parametrize("node", NODES)

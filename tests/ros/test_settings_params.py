@@ -30,6 +30,10 @@ def test_the_shipped_params_files_are_generated_from_the_tables():
 @pytest.mark.parametrize("module, cls, files", [
     ("policy_node", "PolicyNode", ("robot.yaml", "policy.yaml")),
     ("learner_node", "LearnerNode", ("learner.yaml",)),
+    ("teach_node", "TeachNode", ("robot.yaml", "teach.yaml")),
+    ("perception_node", "PerceptionNode", ("perception.yaml",)),
+    ("camera_sim_node", "CameraSimNode", ("camera_sim.yaml",)),
+    ("executor_sim_node", "ExecutorSimNode", ("robot.yaml", "executor_sim.yaml")),
 ])
 def test_every_declared_parameter_is_a_row_of_the_nodes_tables(module, cls, files, tmp_path):
     from drgmm_core.experiments.shipped import path_of
