@@ -527,9 +527,10 @@ def _parse_bool(text: str) -> bool:
 
 def add_arguments(parser: Any, table: SettingsTable, names: Sequence[str] | None = None,
                   defaults: Mapping[str, Any] | None = None) -> None:
-    """Options ``--<name>`` of an argparse parser for a table's settings (or the ``names`` of them): type,
-    choices, help and default from the table (``defaults`` overrides a default; None there: the option is left
-    out of the namespace unless given). The parser checks types and choices; :meth:`SettingsTable.check` the rest.
+    """Options ``--<name>`` of an argparse parser for a table's settings (or the ``names`` of them; the shell's
+    spelling ``--max-iter`` of ``--max_iter`` is accepted too): type, choices, help and default from the table
+    (``defaults`` overrides a default; None there: the option is left out of the namespace unless given). The
+    parser checks types and choices; :meth:`SettingsTable.check` the rest.
 
     Parameters
     ----------
@@ -551,7 +552,8 @@ def add_arguments(parser: Any, table: SettingsTable, names: Sequence[str] | None
         kw["default"] = argparse.SUPPRESS if default is None else default
         if default is not None:
             kw["help"] += " Default: %(default)s."
-        parser.add_argument(f"--{s.name}", **kw)
+        spellings = [f"--{s.name}"] + ([f"--{s.name.replace('_', '-')}"] if "_" in s.name else [])
+        parser.add_argument(*spellings, dest=s.name, **kw)
 
 
 # ============================================================================ derived text

@@ -105,6 +105,12 @@ def test_command_line_options_come_from_the_table():
     a = p.parse_args(["--rate", "0.25", "--scope", "conditional_mean", "--flag", "false", "--per", "1", "2"])
     assert (a.rate, a.scope, a.flag, a.per, a.names) == (0.25, "conditional_mean", False, [1.0, 2.0], ("a", "b"))
     assert not hasattr(a, "count")
+    assert p.parse_args(["--count", "2"]).count == 2
+    from drgmm_core.model.drgmm import UpdateSettings
+
+    u = argparse.ArgumentParser()
+    add_arguments(u, UpdateSettings.TABLE)
+    assert u.parse_args(["--max-iter", "5"]).max_iter == u.parse_args(["--max_iter", "5"]).max_iter == 5
     assert Example.TABLE.check(vars(a))["per"] == (1.0, 2.0)
     with pytest.raises(SystemExit):
         p.parse_args(["--scope", "all"])
