@@ -58,23 +58,11 @@ PARAMETERS = SettingsTable(NODE_NAME, [
     Setting("publish_tf", bool, True, "Stand for robot_state_publisher's TF too: every link of the URDF on /tf "
             "(moving joints, with each joint state and its stamp) and /tf_static (fixed joints, and tool_frame in "
             "tip_frame). false: a real robot_state_publisher publishes them.", read_only=True),
-    Setting("table_z", float, 0.0, "Height of the table top in the robot base frame (camera_sim_node's table_z "
-            "must be the same).", range=(-2.0, 2.0), unit="m"),
     *(Setting(f"w_{w}", float, float(getattr(_DEFAULT_W, w)), f"Weight of the {w} term of the reward "
               "(drgmm_core.tasks.feeding): reward = -(w_food * food distance + w_mouth * mouth distance + w_smooth "
               "* smoothness + w_collision * penetration depth + w_limits * joint limit excess).", range=(0.0, 1e6))
       for w in WEIGHTS),
-    Setting("scene_match_tolerance", float, 0.03, "Largest distance between a rollout's context and a "
-            "ground-truth scene to score it there (max over the object coordinates); 0 = always the newest scene.",
-            range=(0.0, 10.0), unit="m"),
-    Setting("scene_timeout", float, 5.0, "Seconds a rollout waits for a matching ground-truth scene before it is "
-            "dropped.", range=(0.0, 3600.0), unit="s"),
-    Setting("pair_timeout", float, 1.0, "Seconds an execution that ended waits for its rollout, and a rollout for "
-            "its trajectory to reach the arm.", range=(0.0, 3600.0), unit="s"),
-    Setting("score_bare_trajectories", bool, True, "Score executions that come without a rollout (status and log "
-            "only: there is no rollout id to reward)."),
-    Setting("score_unexecuted_rollouts", bool, True, "Score a rollout whose trajectory never reached the arm on its "
-            "planned trajectory (false: it is dropped)."),
+    *ExecutorSettings.TABLE,
     Setting("next_episode_on_failure", bool, True, "Publish sim/next_episode also after a refused or dropped "
             "rollout."),
     Setting("scene_history", int, 50, "Ground-truth scenes kept for matching.", range=(1, 100000), read_only=True),
@@ -307,10 +295,7 @@ class ExecutorSimNode(Node):
 
     def _settings(self) -> ExecutorSettings:
         return ExecutorSettings(RewardWeights(**{w: float(self._param(f"w_{w}")) for w in WEIGHTS}),
-                                float(self._param("table_z")), float(self._param("scene_match_tolerance")),
-                                float(self._param("scene_timeout")), float(self._param("pair_timeout")),
-                                bool(self._param("score_bare_trajectories")),
-                                bool(self._param("score_unexecuted_rollouts")))
+                                **{name: self._param(name) for name in ExecutorSettings.TABLE.names})
 
     def _ros_seconds(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9

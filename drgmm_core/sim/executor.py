@@ -35,6 +35,7 @@ import numpy as np
 from ..errors import DrgmmInputError
 from ..robot.learner import Rollout
 from ..robot.trajectory import Trajectory
+from ..settings import setting, settings_class
 from ..tasks.feeding import (CONTEXT_NAMES, FOODS, ExecutionResult, FeedingExecutor, RewardWeights,
                              Scene, scene_from_context)
 from ..robot.joint_trajectory import ErrorCode
@@ -47,35 +48,30 @@ MAX_KEYS = 10_000
 SCORED_STATUSES = ("succeeded", "completed", "aborted", "stopped")
 
 
-@dataclass(frozen=True)
+@settings_class
 class ExecutorSettings:
-    """The run-time settings of the simulated arm's scoring (the node's parameters; module docstring).
+    """The run-time settings of the simulated arm's scoring: executor_sim_node's parameters of the same names.
 
     Attributes
     ----------
     weights : RewardWeights
-        The reward's weights.
-    table_z : float
-        Height of the table (m).
-    scene_match_tolerance : float
-        Largest object distance (m) between a rollout's context and its scene (0: the newest scene).
-    scene_timeout : float
-        Seconds a rollout waits for a matching scene.
-    pair_timeout : float
-        Seconds an execution and its rollout wait for each other.
-    score_bare_trajectories : bool
-        Score executions without a rollout.
-    score_unexecuted_rollouts : bool
-        Score a rollout whose trajectory never reached the arm on its planned trajectory.
+        The reward's weights (the node's ``w_<term>`` parameters).
     """
 
     weights: RewardWeights = field(default_factory=RewardWeights)
-    table_z: float = 0.0
-    scene_match_tolerance: float = 0.03
-    scene_timeout: float = 5.0
-    pair_timeout: float = 1.0
-    score_bare_trajectories: bool = True
-    score_unexecuted_rollouts: bool = True
+    table_z: float = setting(0.0, "Height of the table top in the robot base frame (camera_sim_node's table_z must "
+                             "be the same).", range=(-2.0, 2.0), unit="m")
+    scene_match_tolerance: float = setting(0.03, "Largest distance between a rollout's context and a ground-truth "
+                                           "scene to score it there (max over the object coordinates); 0 = always "
+                                           "the newest scene.", range=(0.0, 10.0), unit="m")
+    scene_timeout: float = setting(5.0, "Seconds a rollout waits for a matching ground-truth scene before it is "
+                                   "dropped.", range=(0.0, 3600.0), unit="s")
+    pair_timeout: float = setting(1.0, "Seconds an execution that ended waits for its rollout, and a rollout for its "
+                                  "trajectory to reach the arm.", range=(0.0, 3600.0), unit="s")
+    score_bare_trajectories: bool = setting(True, "Score executions that come without a rollout (status and log "
+                                            "only: there is no rollout id to reward).")
+    score_unexecuted_rollouts: bool = setting(True, "Score a rollout whose trajectory never reached the arm on its "
+                                              "planned trajectory (false: it is dropped).")
 
 
 @dataclass(frozen=True)

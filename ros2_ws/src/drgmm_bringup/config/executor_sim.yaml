@@ -17,8 +17,6 @@
     # and its stamp) and /tf_static (fixed joints, and tool_frame in tip_frame). false: a real robot_state_publisher
     # publishes them. Read-only.
     publish_tf: true
-    # Height of the table top in the robot base frame (camera_sim_node's table_z must be the same). Range [-2, 2] m.
-    table_z: 0.0
     # Weight of the food term of the reward (drgmm_core.tasks.feeding): reward = -(w_food * food distance + w_mouth *
     # mouth distance + w_smooth * smoothness + w_collision * penetration depth + w_limits * joint limit excess). Range
     # [0, 1e+06].
@@ -39,6 +37,8 @@
     # * mouth distance + w_smooth * smoothness + w_collision * penetration depth + w_limits * joint limit excess).
     # Range [0, 1e+06].
     w_limits: 10.0
+    # Height of the table top in the robot base frame (camera_sim_node's table_z must be the same). Range [-2, 2] m.
+    table_z: 0.0
     # Largest distance between a rollout's context and a ground-truth scene to score it there (max over the object
     # coordinates); 0 = always the newest scene. Range [0, 10] m.
     scene_match_tolerance: 0.03
