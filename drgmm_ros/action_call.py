@@ -5,9 +5,10 @@
 (:mod:`drgmm_ros.goal_ids`), and when no acceptance comes in time cancels that id on the action's cancel service,
 and cancels the goal again if the acceptance arrives late (a reply lost in DDS discovery must not leave a motion
 running); once accepted it waits for the result up to a timeout, canceling the goal on timeout or on the caller's
-cancel request. The feedback of the goal (by its id) is collected; feedback sent before the result travels on a topic
-while the result comes as a service reply, so after the result the call waits a short grace for the feedback still
-in flight, or, when the result says how many were sent, until it has them all.
+cancel request. The feedback of the goal is collected by its id from the action's feedback topic; feedback sent
+before the result travels on that topic while the result comes as a service reply, so after the result the call
+waits for the feedback still in flight: until it has them all when the result says how many were sent (Act's
+``feedback_count``), else a short grace.
 
 Every wait is a coroutine of the node's executor (:func:`wait_for_future`: futures, done-callbacks and a timer of a
 steady clock, never a spin inside a callback), so a call runs in a lifecycle node's multi-threaded executor as well
@@ -26,6 +27,7 @@ from action_msgs.msg import GoalStatus
 from rclpy.action import ActionClient
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
 from rclpy.task import Future
 
 from . import goal_ids
@@ -90,17 +92,29 @@ class ActionCall:
     in the node's log when a goal is canceled unanswered (a tool that prints one error line says it itself)."""
 
     def __init__(self, node: Node, action_type: Any, name: str, clock: Clock | None = None, *,
-                 log: bool = True) -> None:
+                 log: bool = True, feedback: bool = True) -> None:
         self.node, self.name, self.log = node, name, log
         self.clock = clock if clock is not None else Clock(clock_type=ClockType.STEADY_TIME)
         self.client = ActionClient(node, action_type, name)
         # created with the action client, so that it is discovered by the time an unanswered goal needs it
         self.cancel_client = goal_ids.cancel_client(node, name)
+        # the feedback topic read here, by goal id (``feedback`` False: not read): rclpy's client drops a goal's
+        # feedback callback once its result is in, and the feedback sent before the result may come after it
+        self._collectors: dict[bytes, Callable[[Any], None]] = {}
+        self.feedback_sub = None if not feedback else node.create_subscription(
+            action_type.Impl.FeedbackMessage, f"{name}/_action/feedback", self._on_feedback, QoSProfile(depth=100))
 
     def destroy(self) -> None:
-        """Destroy the cancel service's client, then the action client."""
+        """Destroy the feedback subscription, the cancel service's client, then the action client."""
+        if self.feedback_sub is not None:
+            self.node.destroy_subscription(self.feedback_sub)
         self.node.destroy_client(self.cancel_client)
         self.client.destroy()
+
+    def _on_feedback(self, msg: Any) -> None:
+        collect = self._collectors.get(bytes(msg.goal_id.uuid))
+        if collect is not None:
+            collect(msg.feedback)
 
     def server_is_ready(self) -> bool:
         return self.client.server_is_ready()
@@ -123,8 +137,8 @@ class ActionCall:
                    cancel: Future | None = None, cancel_timeout: float = 5.0, cancel_wait: float = 0.0,
                    on_accepted: Callable[[Any], None] | None = None,
                    on_feedback: Callable[[Any], None] | None = None,
-                   feedback_grace: float = 0.0,
-                   feedback_count: Callable[[Any], int | None] | None = None) -> GoalOutcome:
+                   feedback_grace: float = 0.0, feedback_count: Callable[[Any], int | None] | None = None,
+                   feedback_timeout: float = 2.0) -> GoalOutcome:
         """Send ``goal`` (the action's Goal message) and wait for its end.
 
         ``server_timeout``: s for the server to appear; ``accept_timeout``: s for the acceptance (unanswered: the
@@ -133,8 +147,8 @@ class ActionCall:
         canceled); ``cancel`` done = stop the goal (before its acceptance: as an unanswered one); ``cancel_timeout``:
         s for the answer to a cancel and then for the result of the canceled goal. ``on_accepted(handle)`` runs once
         the goal is accepted, ``on_feedback(msg)`` on each feedback message of this goal. After the result the call
-        takes the feedback still in flight: until there are ``feedback_count(result)`` messages (when that says),
-        at most ``feedback_grace`` s.
+        takes the feedback still in flight: until there are ``feedback_count(result)`` messages, at most
+        ``feedback_timeout`` s, when the result says how many were sent; else for ``feedback_grace`` s.
         """
         stop = () if cancel is None else (cancel,)
 
@@ -149,48 +163,53 @@ class ActionCall:
         arrived = Future(executor=self.node.executor)  # done when the feedback expected is all there
 
         def feedback(msg: Any) -> None:
-            out.feedback.append(msg.feedback)
+            out.feedback.append(msg)
             if on_feedback is not None:
-                on_feedback(msg.feedback)
+                on_feedback(msg)
             if expected is not None and len(out.feedback) >= expected and not arrived.done():
                 arrived.set_result(None)
 
         expected: int | None = None
-        sent = self.client.send_goal_async(goal, feedback_callback=feedback, goal_uuid=goal_id)
-        if not await self.wait(sent, accept_timeout, *stop):
-            sent.add_done_callback(self._cancel_late)  # accepted after all: stop it
-            answer = self._cancel_unanswered(goal_id, accept_timeout)
-            out.cancel_requested = True
-            if cancel_wait > 0:
-                await self.wait(answer, cancel_wait)
-            out.outcome = "canceled" if canceled() else "no_response"
-            return out
-        handle = sent.result()
-        if not handle.accepted:
-            out.outcome = "rejected"
-            return out
-        out.accepted = True
-        if on_accepted is not None:
-            on_accepted(handle)
-        done = handle.get_result_async()
-        if not await self.wait(done, result_timeout, *stop):
-            out.outcome = "canceled" if canceled() else "timeout"
-            out.cancel_requested = True
-            await self.wait(handle.cancel_goal_async(), cancel_timeout)
-            if not await self.wait(done, cancel_timeout):
-                out.note = (f"no result from {self.name} within {cancel_timeout:g} s of the cancel: its goal may "
-                            "still be executing")
+        key = bytes(goal_id.uuid)
+        self._collectors[key] = feedback
+        try:
+            sent = self.client.send_goal_async(goal, goal_uuid=goal_id)
+            if not await self.wait(sent, accept_timeout, *stop):
+                sent.add_done_callback(self._cancel_late)  # accepted after all: stop it
+                answer = self._cancel_unanswered(goal_id, accept_timeout)
+                out.cancel_requested = True
+                if cancel_wait > 0:
+                    await self.wait(answer, cancel_wait)
+                out.outcome = "canceled" if canceled() else "no_response"
+                return out
+            handle = sent.result()
+            if not handle.accepted:
+                out.outcome = "rejected"
+                return out
+            out.accepted = True
+            if on_accepted is not None:
+                on_accepted(handle)
+            done = handle.get_result_async()
+            if not await self.wait(done, result_timeout, *stop):
+                out.outcome = "canceled" if canceled() else "timeout"
+                out.cancel_requested = True
+                await self.wait(handle.cancel_goal_async(), cancel_timeout)
+                if not await self.wait(done, cancel_timeout):
+                    out.note = (f"no result from {self.name} within {cancel_timeout:g} s of the cancel: its goal "
+                                "may still be executing")
+                    return out
+                out.status, out.result = done.result().status, done.result().result
                 return out
             out.status, out.result = done.result().status, done.result().result
+            out.outcome = status_name(out.status)
+            expected = None if feedback_count is None else feedback_count(out.result)
+            if expected is None and feedback_grace > 0:
+                await self.wait(Future(), feedback_grace)
+            elif expected is not None and len(out.feedback) < expected:
+                await self.wait(arrived, feedback_timeout)
             return out
-        out.status, out.result = done.result().status, done.result().result
-        out.outcome = status_name(out.status)
-        expected = None if feedback_count is None else feedback_count(out.result)
-        if expected is None and feedback_grace > 0:
-            await self.wait(Future(), feedback_grace)
-        elif expected is not None and len(out.feedback) < expected:
-            await self.wait(arrived, feedback_grace)
-        return out
+        finally:
+            del self._collectors[key]
 
     def _cancel_unanswered(self, goal_id: Any, timeout: float) -> Future:
         """Ask the server to cancel a goal it never answered: it may have accepted it, its reply lost, and be

@@ -33,7 +33,7 @@ class ControllerClient:
 
     def __init__(self, node: Node, action: str, clock: Clock) -> None:
         self.node, self.action, self.clock = node, action, clock
-        self.call = ActionCall(node, trajectory_conv.FollowJointTrajectory, action, clock)
+        self.call = ActionCall(node, trajectory_conv.FollowJointTrajectory, action, clock, feedback=False)
         self.client = self.call.client
 
     def destroy(self) -> None:

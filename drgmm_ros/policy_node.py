@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import itertools
 import os
 import time
 import uuid
@@ -188,6 +189,7 @@ class PolicyNode(LifecycleNode):
         self._fk: tuple | None = None  # (robot, its BatchForwardKinematics, its root frame) of the planned paths
         self.latest = None  # (Context, received time) of the last context message
         self._running: tuple[Any, Future] | None = None  # the executing request's token and cancel signal
+        self._feedback_seq: dict[int, Any] = {}  # goal handle -> the numbers of its feedback (itertools.count)
         self._entities: list[tuple[str, Any]] = []
         self.controller: ControllerClient | None = None  # the controller's action client (controller_action set)
         # model files announced, asked for by ~/reload_model or set as model_path: loaded and swapped in the background
@@ -433,19 +435,24 @@ class PolicyNode(LifecycleNode):
 
     async def _execute_goal(self, handle):
         token = bytes(handle.goal_id.uuid).hex()
-        result, traj_msg = await self._serve(act_conv.act_goal_from_msg(handle.request), token, handle)
+        self._feedback_seq[id(handle)] = itertools.count(1)
+        try:
+            result, traj_msg = await self._serve(act_conv.act_goal_from_msg(handle.request), token, handle)
+        finally:
+            sent = next(self._feedback_seq.pop(id(handle))) - 1  # the feedback published before the result
         if result.acted:
             handle.succeed()
         elif result.reason == act_conv.Act.Result.REASON_CANCELED and handle.is_cancel_requested:
             handle.canceled()
         else:
             handle.abort()
-        return act_conv.act_result_to_msg(result, trajectory_msg=traj_msg)
+        return act_conv.act_result_to_msg(result, trajectory_msg=traj_msg, feedback_count=sent)
 
-    @staticmethod
-    def _feedback(handle, stage: str, fraction: float = 0.0) -> None:
-        if handle is not None:
-            handle.publish_feedback(act_conv.act_feedback_to_msg(ActFeedback(stage, fraction)))
+    def _feedback(self, handle, stage: str, fraction: float = 0.0) -> None:
+        """Publish one numbered feedback message of goal ``handle`` (none without a handle)."""
+        numbers = None if handle is None else self._feedback_seq.get(id(handle))
+        if numbers is not None:
+            handle.publish_feedback(act_conv.act_feedback_to_msg(ActFeedback(stage, fraction), next(numbers)))
 
     # ------------------------------------------------------------------ requests
     async def _serve(self, goal: ActGoal, token: Any, handle) -> tuple[ActResult, JointTrajectory | None]:

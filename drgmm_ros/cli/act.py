@@ -111,6 +111,7 @@ def cmd_act(a: argparse.Namespace) -> int:
         task = ros.executor.create_task(call.call(
             goal, server_timeout=a.wait, accept_timeout=a.wait, result_timeout=a.timeout, cancel=stop,
             cancel_timeout=5.0, cancel_wait=2.0, on_accepted=on_accepted, on_feedback=on_feedback,
+            feedback_count=lambda result: result.feedback_count or None, feedback_timeout=FEEDBACK_DEADLINE,
             feedback_grace=FEEDBACK_DRAIN))
         while not task.done():
             if ros.stopped and accepted and not stop.done():
@@ -135,7 +136,9 @@ def cmd_act(a: argparse.Namespace) -> int:
         return ACTED if result.acted else NO_ACTION
 
 
-#: seconds ``drgmm act`` keeps taking feedback after the result arrived (the feedback sent before it)
+#: seconds ``drgmm act`` waits after the result for the feedback sent before it, when the result says how many
+FEEDBACK_DEADLINE = 2.0
+#: seconds it keeps taking feedback after the result of a server that does not count its feedback
 FEEDBACK_DRAIN = 0.2
 
 

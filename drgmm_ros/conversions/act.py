@@ -27,14 +27,17 @@ def act_goal_from_msg(msg):
     return ActGoal(context_from_msg(msg.context, check=False), str(msg.mode), bool(msg.execute))
 
 
-def act_result_to_msg(result, trajectory_msg: JointTrajectory | None = None) -> "Act.Result":
+def act_result_to_msg(result, trajectory_msg: JointTrajectory | None = None, feedback_count: int = 0) -> "Act.Result":
     """The Act result of a :class:`drgmm_core.robot.acting.ActResult`; ``trajectory_msg``: its trajectory already
-    converted (what was sent to the arm), used instead of converting ``result.trajectory`` (empty when None)."""
+    converted (what was sent to the arm), used instead of converting ``result.trajectory`` (empty when None);
+    ``feedback_count``: the feedback messages published for the goal before it (a transport detail, not the
+    core's)."""
     require_interfaces()
     msg = Act.Result(acted=bool(result.acted), reason=str(result.reason), message=str(result.message),
                      rollout_id=str(result.rollout_id), component=int(result.component),
                      controller_error_code=int(result.controller_error_code),
-                     controller_error_string=str(result.controller_error_string))
+                     controller_error_string=str(result.controller_error_string),
+                     feedback_count=int(feedback_count))
     if trajectory_msg is not None:
         msg.trajectory = trajectory_msg
     elif result.trajectory is not None:
@@ -53,10 +56,11 @@ def act_result_from_msg(msg):
                      traj, int(msg.controller_error_code), str(msg.controller_error_string))
 
 
-def act_feedback_to_msg(feedback) -> "Act.Feedback":
-    """The Act feedback of a :class:`drgmm_core.robot.acting.ActFeedback` (stage, progress 0..1)."""
+def act_feedback_to_msg(feedback, sequence: int = 0) -> "Act.Feedback":
+    """The Act feedback of a :class:`drgmm_core.robot.acting.ActFeedback` (stage, progress 0..1), numbered
+    ``sequence`` (1, 2, ... per goal; the result's ``feedback_count`` is the last one)."""
     require_interfaces()
-    return Act.Feedback(stage=str(feedback.stage), progress=float(feedback.progress))
+    return Act.Feedback(stage=str(feedback.stage), progress=float(feedback.progress), sequence=int(sequence))
 
 
 def act_feedback_from_msg(msg):

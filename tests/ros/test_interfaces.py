@@ -214,15 +214,17 @@ def test_act_action_layout_and_round_trip():
     assert Act.Result.get_fields_and_field_types() == {
         "acted": "boolean", "reason": "string", "message": "string", "rollout_id": "string", "component": "int32",
         "trajectory": "trajectory_msgs/JointTrajectory", "controller_error_code": "int32",
-        "controller_error_string": "string"}
-    assert Act.Feedback.get_fields_and_field_types() == {"stage": "string", "progress": "double"}
+        "controller_error_string": "string", "feedback_count": "uint32"}
+    assert Act.Feedback.get_fields_and_field_types() == {"stage": "string", "progress": "double",
+                                                         "sequence": "uint32"}
     goal = Act.Goal(context=dmsg.Context(names=["x"], values=[1.0]), mode="sample", execute=True)
     assert deserialize_message(serialize_message(goal), Act.Goal) == goal
     result = Act.Result(acted=True, rollout_id="r-1", component=3, trajectory=make_rollout().trajectory,
-                        controller_error_code=-4, controller_error_string="path tolerance violated")
+                        controller_error_code=-4, controller_error_string="path tolerance violated",
+                        feedback_count=7)
     back = deserialize_message(serialize_message(result), Act.Result)
-    assert back == result and len(back.trajectory.points) == 4
-    fb = Act.Feedback(stage="executing", progress=0.5)
+    assert back == result and len(back.trajectory.points) == 4 and back.feedback_count == 7
+    fb = Act.Feedback(stage="executing", progress=0.5, sequence=3)
     assert deserialize_message(serialize_message(fb), Act.Feedback) == fb
     # the wrapped messages rclpy.action sends: a goal request carries a UUID beside the goal
     assert set(Act.Impl.SendGoalService.Request.get_fields_and_field_types()) == {"goal_id", "goal"}
@@ -260,6 +262,40 @@ def test_act_goal_feedback_and_result_through_rclpy_action():
         assert seen == [([0.5, 0.25], "mean", False)]
         p.wait(lambda: bool(feedback), "the feedback")
         assert (feedback[0].stage, feedback[0].progress) == ("planning", 0.0)
+    finally:
+        p.close()
+
+
+def test_an_action_call_takes_every_feedback_the_result_counts():
+    """drgmm_ros.action_call: the goal goes with the caller's own id; after the result the call waits for the
+    feedback the result counts (published just before it), in the participant's executor."""
+    from rclpy.action import ActionServer
+    from rosutil import Participant
+
+    from drgmm_interfaces.action import Act
+    from drgmm_ros.action_call import ActionCall
+
+    ids = []
+
+    def execute(handle):
+        ids.append(bytes(handle.goal_id.uuid))
+        for k in range(1, 6):
+            handle.publish_feedback(Act.Feedback(stage="executing", progress=k / 5, sequence=k))
+        handle.succeed()
+        return Act.Result(acted=True, rollout_id="r-5", feedback_count=5)
+
+    p = Participant(f"test_act_call_{os.getpid()}")
+    try:
+        p.owned.append(ActionServer(p.node, Act, "act_call", execute))
+        call = ActionCall(p.node, Act, "act_call")
+        p.owned.append(call)
+        out = p.run(call.call(Act.Goal(context=dmsg.Context(values=[0.5])), server_timeout=DEADLINE_S,
+                              accept_timeout=DEADLINE_S, result_timeout=DEADLINE_S,
+                              feedback_count=lambda r: r.feedback_count, feedback_timeout=DEADLINE_S))
+        assert (out.outcome, out.status_name, out.accepted, out.result.rollout_id) == (
+            "succeeded", "succeeded", True, "r-5")
+        assert ids == [bytes(out.goal_id.uuid)]  # the caller's own id
+        assert sorted(f.sequence for f in out.feedback) == [1, 2, 3, 4, 5]
     finally:
         p.close()
 
