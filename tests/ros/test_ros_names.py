@@ -12,16 +12,16 @@ from rosutil import CONFIG, Participant, start_node, stop_node, subscribe_status
 from std_msgs.msg import Empty  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
+from drgmm_ros import bringup  # noqa: E402
+
 pytestmark = pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")
 
 NS = "/arm1"
 #: the global names a node may use outside its namespace
 GLOBAL = {"/diagnostics", "/rosout", "/parameter_events", "/clock", "/tf", "/tf_static"}
-NODES = {  # executable -> params files
-    "camera_sim_node": ["camera_sim.yaml"],
-    "perception_node": ["perception.yaml"],
-    "policy_node": ["robot.yaml", "policy.yaml"],
-}
+#: executable -> params files, as the launch file and the demo start them (drgmm_ros.bringup)
+NODES = {n.executable: list(n.params_files) for n in bringup.NODES
+         if n.executable in ("camera_sim_node", "perception_node", "policy_node")}
 
 
 def _endpoints(node, name: str) -> set[str]:
