@@ -611,14 +611,18 @@ class Policy:
             return self._ik_failure(s, Y, path, comp, index, timings)
         return self._timed(s, cond, row, comp, latent, Y, path, index, timings, t0, start)
 
-
     def _joint_path(self, s: np.ndarray, cond, row: int, comp: int, latent: np.ndarray, Y: np.ndarray, index: int,
                     draw: int, t0: float, t1: float, start: tuple[np.ndarray, np.ndarray] | None
                     ) -> Action | NoAction:
-        """Steps 5-7 of a joint-space model: the decoded path Y (T, n) is the joint path; inside the limits, then
-        timed."""
+        """Steps 5-7 of a joint-space model: the decoded path Y (T, n) is the joint path (a continuous joint's
+        angles shifted by the whole turns that bring its start nearest the current state: the same poses, no full
+        turn in the approach); inside the limits, then timed."""
         timings = {"condition_ms": 1e3 * (t1 - t0) if draw == 0 else 0.0,
                    "decode_ms": 1e3 * (time.perf_counter() - t1), "ik_ms": 0.0}
+        unbounded = self.robot.unbounded
+        if start is not None and unbounded.any():
+            turns = np.round((start[0] - Y[0]) / (2.0 * np.pi))
+            Y = Y + np.where(unbounded, 2.0 * np.pi * turns, 0.0)
         out = (Y < self.robot.lower - 1e-9) | (Y > self.robot.upper + 1e-9)
         if out.any():
             t, j = (int(v) for v in np.argwhere(out)[0])

@@ -363,3 +363,22 @@ def test_a_continuous_joint_about_an_unaligned_axis():
     for q, M in zip(Q, F):
         np.testing.assert_allclose(cont.fk_matrix(q), rev.fk_matrix(q), atol=1e-12)
         np.testing.assert_allclose(M, rev.fk_matrix(q), atol=1e-12)
+
+
+def test_a_joint_space_path_of_a_continuous_joint_starts_at_the_current_turn(ur5c):
+    """The arm's continuous pan joint one full turn away from the demonstrations (same poses): the decoded path is
+    shifted by that turn, so the approach is short and the motion ends at the goal plus the turn."""
+    from drgmm_core.model import DemoSet, DrGmmModel
+    from drgmm_core.robot.policy import JointState, Policy
+
+    t, S, paths = _ur5_joint_demos()
+    policy = Policy(DrGmmModel(n_basis=8, rho=0.999, seed=0).fit(DemoSet(paths, S[:, None], list(UR5_JOINTS),
+                                                                          ["s"])), ur5c)
+    here = UR5_HOME + np.array([2 * np.pi, 0, 0, 0, 0, -4 * np.pi])
+    a = policy.act([0.1], current=JointState(list(UR5_JOINTS), here, np.zeros(6)))
+    assert a.ok, a.message
+    shift = np.array([2 * np.pi, 0, 0, 0, 0, -4 * np.pi])
+    np.testing.assert_allclose(a.positions[-1], _ur5_goal(0.1) + shift, atol=0.03)
+    assert a.approach_duration < 2.0  # no full turn to approach
+    np.testing.assert_allclose(ur5c.fk_matrix(a.positions[-1]), ur5c.fk_matrix(a.positions[-1] - shift),
+                               atol=1e-9)
