@@ -9,6 +9,8 @@ import sys
 from typing import Any
 
 from drgmm_core import cli as core
+from drgmm_core.robot.teaching import TeachSettings
+from drgmm_core.settings import add_arguments
 
 from .common import DEFAULT_CONTEXT_TOPIC, CliError, error_line
 
@@ -25,14 +27,10 @@ def add_demos_parser(d: argparse.ArgumentParser) -> None:
                     help=f"sensor_msgs/JointState topic (default {DEFAULT_JOINT_STATES_TOPIC}; relative = under /)")
     fb.add_argument("--context", default=DEFAULT_CONTEXT_TOPIC, metavar="TOPIC",
                     help=f"drgmm_interfaces/Context topic (default {DEFAULT_CONTEXT_TOPIC})")
-    fb.add_argument("--rest-velocity", type=float, default=None, metavar="V",
-                    help="joint speed norm (rad/s) below which the arm is at rest (default 0.05)")
-    fb.add_argument("--min-duration", type=float, default=None, metavar="S",
-                    help="shortest motion kept, s (default 1.0)")
+    # --rest-velocity, --min-duration, --n-steps (also spelled --rest_velocity ...): TeachSettings' own settings
+    add_arguments(fb, TeachSettings.TABLE, ("rest_velocity", "min_duration", "n_steps"))
     fb.add_argument("--min-rest", type=float, default=0.5, metavar="S",
                     help="a rest shorter than S s inside a motion does not end it (default 0.5)")
-    fb.add_argument("--n-steps", type=int, default=None, metavar="N",
-                    help="resample every demonstration to N points uniform in time (default 0: keep the samples)")
     fb.add_argument("--skip-returns", type=float, nargs="?", const=0.1, default=None, metavar="RAD",
                     help="skip the motions that end within RAD (joint-space norm, default 0.1) of where the first "
                          "motion started: the teacher bringing the arm back between demonstrations")
@@ -87,13 +85,8 @@ def _bag_topic(name: str) -> str:
 
 
 def _teach_settings(a: argparse.Namespace):
-    """The trimming / resampling settings of ``demos from-bag`` (TeachSettings' defaults where not given)."""
-    from drgmm_core.robot.teaching import TeachSettings
-
-    base = TeachSettings()
-    settings = TeachSettings(base.rest_velocity if a.rest_velocity is None else a.rest_velocity,
-                             base.min_duration if a.min_duration is None else a.min_duration,
-                             base.n_steps if a.n_steps is None else a.n_steps)
+    """The trimming / resampling settings of ``demos from-bag`` (checked by TeachSettings' table)."""
+    settings = TeachSettings(rest_velocity=a.rest_velocity, min_duration=a.min_duration, n_steps=a.n_steps)
     if not (math.isfinite(a.min_rest) and a.min_rest >= 0):
         raise CliError(f"--min-rest must be >= 0 s, got {a.min_rest}")
     if a.skip_returns is not None and not (math.isfinite(a.skip_returns) and a.skip_returns > 0):
