@@ -229,7 +229,12 @@ def test_robot_the_simulated_arm_publishes_its_urdf_for_a_policy_without_robot_p
         peer.wait(lambda: bool(got), "the latched description")
         assert got[0].data == PANDA.read_text()
         # its ready status went out at start, before this test's reader may have matched: its log line says it
-        said = [ln for ln in logs[0].read_text().splitlines() if "scoring on simulating robot panda" in ln]
+        # (written once the robot is built, which may come after the description's publication: waited for)
+        def said_lines() -> list[str]:
+            return [ln for ln in logs[0].read_text().splitlines() if "scoring on simulating robot panda" in ln]
+
+        peer.wait(lambda: bool(said_lines()), "the simulated arm's 'scoring on' log line")
+        said = said_lines()
         assert said and f"published on {peer.ns}/robot_description" in said[0], logs[0].read_text()[-2000:]
         pol = _policy(peer.ns, logs[1], "-p", "robot_description_timeout:=600.0")
         level, text, values = peer.wait_status("policy_node", lambda lv, t, v: v.get("event") == "configured",
