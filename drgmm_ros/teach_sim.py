@@ -247,6 +247,17 @@ class Teacher(Participant):
         """Spin until ``pred`` holds; a RuntimeError after ``timeout`` s."""
         self.wait(pred, what, timeout)
 
+    def hold_until(self, pred: Callable[[], bool], q: np.ndarray, names: list[str], timeout: float,
+                   what: str) -> None:
+        """:meth:`wait_for` ``pred`` with the arm held still at ``q``: a tenth of a second of joint states between
+        spins of at most a tenth of a second."""
+        end = time.monotonic() + timeout
+        hold = np.repeat(np.asarray(q, float)[None, :], max(1, int(round(0.1 * RATE))), axis=0)
+        while not self.spin_until(pred, min(0.1, max(0.0, end - time.monotonic()))):
+            if time.monotonic() >= end:
+                raise self.timed_out(what, timeout)
+            self.publish(hold, names)
+
     def trigger(self, service: str, timeout: float = 60.0) -> tuple[bool, str]:
         """Call teach_node's ``~/<service>`` (start, stop, save) once: (success, message)."""
         res = self.call(self.clients[service], self.Trigger.Request(), timeout=timeout, resend_every=None,
@@ -340,8 +351,10 @@ def teach_one(teacher: Teacher, index: int, food: str, robot, rng: np.random.Gen
         split = int(round(0.3 * RATE))  # ~/start 0.3 s into the pause before the motion
         teacher.publish(np.repeat(Q[:1], split, axis=0), names)
         # a context observed in the last half second, by its stamp as teach_node measures it (the node takes the
-        # latest one, max_context_age old at most): a context that arrives late on a loaded machine is not fresh
-        teacher.wait_for(lambda: teacher.stream_age() < 0.5, timeout, "a fresh perception")
+        # latest one, max_context_age old at most): a context that arrives late on a loaded machine is not fresh;
+        # meanwhile the arm is held still and its joint states keep coming, as a real arm's do (teach_node's
+        # ~/start wants one within max_joint_state_age)
+        teacher.hold_until(lambda: teacher.stream_age() < 0.5, Q[0], names, timeout, "a fresh perception")
         perceived = np.array(teacher.stream.values)
         ok, msg = teacher.trigger("start")
         if ok:
