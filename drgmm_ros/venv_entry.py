@@ -15,7 +15,8 @@ from . import env
 #: console script -> its plain entry point (what setup.py installs for colcon; tests/install/test_dockerfile.py keeps the
 #: two lists equal)
 ENTRY_POINTS = {name: f"drgmm_ros.{name}:main" for name in (
-    "perception_node", "policy_node", "learner_node", "camera_sim_node", "executor_sim_node", "teach_node")}
+    "perception_node", "context_node", "policy_node", "learner_node", "camera_sim_node", "executor_sim_node",
+    "teach_node")}
 ENTRY_POINTS["drgmm"] = "drgmm_ros.cli:main"
 
 
@@ -32,6 +33,7 @@ def _venv(name: str) -> Callable[[], int]:
 
 
 perception_node = _venv("perception_node")
+context_node = _venv("context_node")
 policy_node = _venv("policy_node")
 learner_node = _venv("learner_node")
 camera_sim_node = _venv("camera_sim_node")

@@ -26,7 +26,8 @@ from rosutil import DEADLINE, Participant, stop_node
 REPO = Path(__file__).resolve().parents[2]
 VENV = Path(sys.prefix)
 COLCON = VENV / "bin" / "colcon"
-NODES = ["perception_node", "policy_node", "learner_node", "camera_sim_node", "executor_sim_node", "teach_node"]
+NODES = ["perception_node", "context_node", "policy_node", "learner_node", "camera_sim_node", "executor_sim_node",
+         "teach_node"]
 
 
 def _docker_packages() -> list[str]:

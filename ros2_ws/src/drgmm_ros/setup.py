@@ -15,7 +15,8 @@ PACKAGE = "drgmm_ros"
 # the plain entry points, which take the user's ROS environment as it is (the venv's console scripts of
 # pyproject.toml wrap the same functions with the loopback default: drgmm_ros.venv_entry.ENTRY_POINTS, which
 # tests/install/test_dockerfile.py keeps equal to this list)
-NODES = ("perception_node", "policy_node", "learner_node", "camera_sim_node", "executor_sim_node", "teach_node")
+NODES = ("perception_node", "context_node", "policy_node", "learner_node", "camera_sim_node", "executor_sim_node",
+         "teach_node")
 SCRIPTS = [f"{name} = drgmm_ros.{name}:main" for name in NODES] + ["drgmm = drgmm_ros.cli:main"]
 # [tool.setuptools.package-data] of pyproject.toml
 PACKAGE_DATA = {"drgmm_ros": ["config/*.xml", "config/*.yaml"], "drgmm_core.experiments": ["models/*.npz"],
