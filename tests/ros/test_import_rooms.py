@@ -1,4 +1,5 @@
-"""What importing a real robot's nodes and their conversions loads (issue 19 item 5, issue 20 item 9).
+"""What importing a real robot's nodes, their plumbing and their conversions loads (issue 19 item 5, issue 20
+item 9).
 
 Each module is imported in a fresh interpreter and the test reads what that put in ``sys.modules``. A real robot's
 nodes (policy, learner, teach, perception) and their plumbing load neither the simulator (``drgmm_core.sim``) nor a
@@ -25,8 +26,11 @@ TASKS = tuple(f"drgmm_core.tasks.{name}" for name in sorted(shipped_tasks()))
 #: the conversion families a node that does not see imports
 BLIND_CONVERSIONS = ["drgmm_ros.conversions"] + [f"drgmm_ros.conversions.{family}" for family in (
     "interfaces", "time", "std", "context", "trajectory", "act", "learning", "geometry", "diagnostics")]
-#: a real robot's nodes that do not see (with their plumbing: node_utils, controller_client, model_reloader, ...)
-BLIND_NODES = ["drgmm_ros.policy_node", "drgmm_ros.learner_node", "drgmm_ros.teach_node"]
+#: a real robot's nodes that do not see, and their plumbing (each also imported alone: what a node imports lazily
+#: later is covered too)
+BLIND_NODES = ["drgmm_ros.policy_node", "drgmm_ros.learner_node", "drgmm_ros.teach_node", "drgmm_ros.context_node",
+               "drgmm_ros.controller_client", "drgmm_ros.model_reloader", "drgmm_ros.node_utils",
+               "drgmm_ros.action_call", "drgmm_ros.participant", "drgmm_ros.tf", "drgmm_ros.robot_description"]
 
 
 def loaded(module: str) -> set[str]:
@@ -46,6 +50,7 @@ def among(modules: set[str], packages: tuple[str, ...]) -> list[str]:
 @pytest.mark.parametrize("module", BLIND_CONVERSIONS + BLIND_NODES)
 def test_what_does_not_see_loads_no_opencv_simulator_or_task(module):
     mods = loaded(module)
+    assert module in mods
     assert not among(mods, OPENCV + SIMULATOR + TASKS), f"{module} loads {among(mods, OPENCV + SIMULATOR + TASKS)}"
 
 
@@ -60,3 +65,4 @@ def test_the_simulated_nodes_load_the_simulator_and_a_task():
     """The names this test looks for are the ones the simulator's and the tasks' modules have."""
     mods = loaded("drgmm_ros.camera_sim_node")
     assert among(mods, SIMULATOR) and among(mods, TASKS) and among(mods, OPENCV)
+    assert "drgmm_core.sim.jtc.controller" in loaded("drgmm_ros.executor_sim_node")
