@@ -2,8 +2,8 @@
 
     python tools/flake_tally.py [--runs 5] [--workers 2] [--select "-m ros tests/ros"] [--keep DIR] [-- PYTEST_ARGS]
 
-Each run is one ``pytest`` process (``-n WORKERS`` through pytest-xdist when WORKERS > 0) writing a JUnit XML report
-(``--junitxml``); the reports are parsed, never the console output. The tally prints, per run, the tests passed,
+Each run is one ``pytest`` process (``-n WORKERS --dist loadgroup`` through pytest-xdist when WORKERS > 0, as
+``make test``) writing a JUnit XML report (``--junitxml``); the reports are parsed, never the console output. The tally prints, per run, the tests passed,
 failed (failures and errors), skipped and the run's seconds, then every test that failed with the runs it failed in
 and the first line of its first error. A failed assertion is never retried. Exit status 1 when any run had a
 failure or did not produce its report, else 0. Ctrl-C (SIGINT, or SIGTERM) stops the current run, prints the tally of what
@@ -101,7 +101,8 @@ def run_once(index: int, pytest_args: list[str], workers: int, out_dir: Path, do
     """One pytest process over ``pytest_args``; its report goes to ``out_dir/run<index>.xml``."""
     xml_path = out_dir / f"run{index}.xml"
     cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", f"--junitxml={xml_path}"]
-    cmd += ["-n", str(workers)] if workers > 0 else []
+    # as make test runs them: a module's tests on one worker (tests/conftest.py's xdist groups)
+    cmd += ["-n", str(workers), "--dist", "loadgroup"] if workers > 0 else []
     cmd += pytest_args
     log = out_dir / f"run{index}.log"
     t0 = time.monotonic()
