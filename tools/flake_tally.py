@@ -3,9 +3,9 @@
     python tools/flake_tally.py [--runs 5] [--workers 2] [--select "-m ros tests/ros"] [--keep DIR] [-- PYTEST_ARGS]
 
 Each run is one ``pytest`` process (``-n WORKERS --dist loadgroup`` through pytest-xdist when WORKERS > 0, as
-``make test``) writing a JUnit XML report (``--junitxml``); the reports are parsed, never the console output. The tally prints, per run, the tests passed,
-failed (failures and errors), skipped and the run's seconds, then every test that failed with the runs it failed in
-and the first line of its first error. A failed assertion is never retried. Exit status 1 when any run had a
+``make test``) writing a JUnit XML report (``--junitxml``); the reports are parsed, never the console output. The
+tally prints, per run, the tests passed, failed (failures and errors), skipped and the run's seconds, then every test
+that failed with the runs it failed in and the first line of its first error. A failed assertion is never retried. Exit status 1 when any run had a
 failure or did not produce its report, else 0. Ctrl-C (SIGINT, or SIGTERM) stops the current run, prints the tally of what
 ran (the interrupted run with the tests it finished) and exits 130.
 
