@@ -299,3 +299,24 @@ def test_launch_file_pushes_the_namespace_onto_every_node(tmp_path, monkeypatch)
     assert set(nodes) == set(NODES) and {kw["namespace"] for kw in nodes.values()} == {"arm1"}
     # a relative remap target resolves in the namespace too: /arm1/image
     assert ("camera/image_raw", "image") in nodes["perception_node"]["remappings"]
+
+
+def test_launch_file_takes_the_task_and_where_the_contexts_come_from(tmp_path, monkeypatch):
+    """task:= goes to the node making the contexts; context_source:= poses starts context_node (a user's own
+    detector's TF frames and pose topics) instead of perception_node and the simulated camera, none starts neither."""
+    _, nodes = run_launch(tmp_path, monkeypatch, task="peg")
+    assert {"task": "peg"} in nodes["perception_node"]["parameters"] and "context_node" not in nodes
+    task_file = str(tmp_path / "box.task.yaml")
+    _, nodes = run_launch(tmp_path, monkeypatch, use_sim="false", context_source="poses", task=task_file,
+                          namespace="arm1")
+    assert set(nodes) == (set(NODES) - set(SIMULATORS) - {"perception_node"}) | {"context_node"}
+    ctx = nodes["context_node"]
+    assert ctx["parameters"] == [{"task": task_file}] and ctx["namespace"] == "arm1" and ctx["name"] == "context_node"
+    _, nodes = run_launch(tmp_path, monkeypatch, context_source="poses", task=task_file)  # simulated arm, no camera
+    assert "camera_sim_node" not in nodes and {"context_node", "executor_sim_node"} <= set(nodes)
+    _, nodes = run_launch(tmp_path, monkeypatch, use_sim="false", context_source="none")
+    assert set(nodes) == set(NODES) - set(SIMULATORS) - {"perception_node"}
+    with pytest.raises(ValueError, match="context_source must be one of camera, poses, none"):
+        run_launch(tmp_path, monkeypatch, context_source="lidar")
+    with pytest.raises(ValueError, match="needs task"):
+        run_launch(tmp_path, monkeypatch, context_source="poses")

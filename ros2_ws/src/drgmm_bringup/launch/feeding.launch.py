@@ -3,6 +3,8 @@
     ros2 launch drgmm_bringup feeding.launch.py                      # simulated scene and arm (use_sim:=true)
     ros2 launch drgmm_bringup feeding.launch.py namespace:=arm1      # the same, every node under /arm1
     ros2 launch drgmm_bringup feeding.launch.py rviz:=true           # and RViz (rviz/drgmm.rviz)
+    ros2 launch drgmm_bringup feeding.launch.py use_sim:=false context_source:=poses task:=/path/my.task.yaml \
+        controller_action:=/arm_controller/follow_joint_trajectory   # your own detector's TF frames / poses
     ros2 launch drgmm_bringup feeding.launch.py use_sim:=false \\
         image_topic:=/camera/color/image_raw camera_info_topic:=/camera/color/camera_info \\
         controller_action:=/panda_arm_controller/follow_joint_trajectory   # a real camera and arm
@@ -22,6 +24,12 @@ Arguments:
                      executor_sim.yaml and robot.yaml (default: share/drgmm_bringup/config); copy it to edit the
                      parameters. robot.yaml (the robot and its tool) is loaded by policy_node and
                      executor_sim_node, before their own file: one tool definition for the planner and the scorer
+  task               the task (a shipped name, e.g. feeding, or a task file: docs/tasks.md) of the node that makes
+                     the contexts (default: empty, its params file's; perception.yaml: feeding)
+  context_source     what makes the contexts: camera (perception_node: the task's QR tags in the camera image;
+                     the default), poses (context_node: the task's TF frames and PoseStamped topics, from your own
+                     detector; needs task) or none (your own node publishes drgmm/context). The simulated camera
+                     (camera_sim_node) runs only with camera
   image_topic        camera image topic (default camera/image_raw: relative, in the namespace)
   camera_info_topic  camera intrinsics topic (default camera/camera_info)
   trajectory_topic   where the JointTrajectory goes (default drgmm/joint_trajectory)
@@ -66,6 +74,20 @@ def _true(text, name="use_sim"):
     raise ValueError(f"{name} must be true or false, got {text!r}")
 
 
+#: context_source -> the node that makes the contexts (None: the user's own)
+CONTEXT_SOURCES = {"camera": "perception_node", "poses": "context_node", "none": None}
+
+
+def _context_source(text, task):
+    """The executable making the contexts for the ``context_source`` argument; ValueError for a bad value."""
+    source = text.strip().lower()
+    if source not in CONTEXT_SOURCES:
+        raise ValueError(f"context_source must be one of {', '.join(CONTEXT_SOURCES)}, got {text!r}")
+    if source == "poses" and not task:
+        raise ValueError("context_source:=poses needs task:= (a task file whose tags are TF frames or pose topics)")
+    return CONTEXT_SOURCES[source]
+
+
 def _policy_overrides(use_sim, controller_action):
     """What the launch arguments set on policy_node beside its params file."""
     out = [{"act_on_context": "execute" if use_sim and not controller_action else "off"}]
@@ -82,11 +104,23 @@ def _nodes(context):
     model_path = arg("model_path") or os.path.join(get_package_share_directory("drgmm_ros"), "models",
                                                    "feeding.npz")
     remappings = [(inner, arg(name)) for name, inner, _ in TOPIC_ARGS if arg(name) and arg(name) != inner]
+    task = arg("task").strip()
+    context_node = _context_source(arg("context_source"), task)
     actions = []
     for spec in NODES:
         executable = spec.executable
         if spec.simulator and not use_sim:
             continue
+        if executable == "camera_sim_node" and context_node != "perception_node":
+            continue  # the simulated camera serves perception_node only
+        if executable == "perception_node":
+            if context_node is None:
+                continue
+            if context_node == "context_node":  # no params file: its parameters are the task's and defaults
+                actions.append(Node(package="drgmm_ros", executable="context_node", name="context_node",
+                                    namespace=namespace, output="screen", parameters=[{"task": task}],
+                                    remappings=remappings, ros_arguments=["--log-level", arg("log_level")]))
+                continue
         parameters = []
         for name in spec.params_files:
             path = os.path.join(config_dir, name)
@@ -98,6 +132,8 @@ def _nodes(context):
             parameters.append({"model_path": model_path})
         if executable == "policy_node":
             parameters += _policy_overrides(use_sim, arg("controller_action"))
+        if executable == "perception_node" and task:
+            parameters.append({"task": task})
         actions.append(Node(package="drgmm_ros", executable=executable, name=executable, namespace=namespace,
                             output="screen", parameters=parameters, remappings=remappings,
                             ros_arguments=["--log-level", arg("log_level")]))
@@ -121,6 +157,12 @@ def generate_launch_description():
         DeclareLaunchArgument("config_dir", default_value="",
                               description="folder of the params files (empty: share/drgmm_bringup/config)"),
         DeclareLaunchArgument("log_level", default_value="info", description="log level of every node"),
+        DeclareLaunchArgument("task", default_value="",
+                              description="task of the context node: a shipped name (feeding) or a task file "
+                                          "(empty: perception.yaml's)"),
+        DeclareLaunchArgument("context_source", default_value="camera",
+                              description="camera (perception_node, QR tags), poses (context_node: TF frames and "
+                                          "PoseStamped topics of your detector; needs task) or none (your node)"),
         DeclareLaunchArgument("rviz", default_value="false",
                               description="also open rviz2 with rviz_config (robot, TF, camera, detections, plan)"),
         DeclareLaunchArgument("rviz_config", default_value="",
