@@ -17,7 +17,6 @@ smooth monotone time maps.
 
 from __future__ import annotations
 
-import time
 
 import numpy as np
 import pytest
@@ -240,17 +239,14 @@ def test_demo_sets_keep_their_contexts_names_and_labels():
     assert len(ds.trajectories[0]) == 80  # the input set is not changed
 
 
-def test_forty_demos_of_200_steps_align_fast():
+def test_forty_demos_of_200_steps_align_within_the_rounds_allowed():
+    """Its cost is benchmarks/alignment_study.py's (a ratio against --align none): here, that the rounds stop."""
     z = phase(200)
     rng = np.random.default_rng(6)
     demos = [motion(w) + rng.normal(0, 0.01, (200, 6)) for w in random_warps(rng, 40, 0.05, z)]
     contexts = rng.uniform(0, 1, (40, 7))
-    TimeAlignment(max_iter=1).fit(demos[:5], contexts[:5])  # imports, caches
-    t0 = time.perf_counter()
     al = TimeAlignment().fit(demos, contexts)
-    elapsed = time.perf_counter() - t0
-    # measured 0.2-0.5 s (10 rounds) on a loaded 2-core machine
-    assert elapsed < 2.0, (elapsed, al.n_iter_)
+    assert 1 <= al.n_iter_ <= TimeAlignment().max_iter
     assert al.aligned_.shape == (40, 200, 6)
 
 

@@ -324,9 +324,8 @@ def test_varied_camera_draws_resolutions_and_mild_lenses_at_the_feeding_pose():
     assert varied_camera(4).dist.tolist() == varied_camera(4).dist.tolist()
 
 
-def test_a_varied_look_renders_in_time_and_frames_get_jpeg_after_the_noise():
-    import time
-
+def test_a_varied_look_renders_and_frames_get_jpeg_after_the_noise():
+    """(What a render costs: benchmarks/bench_sim.py.)"""
     from drgmm_core.sim import SceneLook
 
     cam = feeding_camera()
@@ -334,10 +333,7 @@ def test_a_varied_look_renders_in_time_and_frames_get_jpeg_after_the_noise():
                      light_gradient=0.3, jpeg_quality=60, noise=3.0)
     sim = CameraSimulator(cam, seed=1, look=look)
     sim.new_episode()
-    t = time.perf_counter()
     clean = sim.clean()
-    took = time.perf_counter() - t
-    assert took < 1.5  # ~0.1 s; a generous bound for a loaded machine
     f1, f2 = sim.frame(), sim.frame()
     assert f1.shape == (720, 1280) and not np.array_equal(f1, f2)
     raw = sim.noise_bank.apply(clean, 0.0)

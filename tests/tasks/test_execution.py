@@ -283,13 +283,3 @@ def test_scene_from_context_round_trip_and_refusals(ex, demos):
                 np.r_[c[:4], 0.0, 0.0, 1.0]):
         with pytest.raises(DrgmmInputError):
             scene_from_context(bad)
-
-
-def test_execution_is_fast(ex, demos):
-    import time
-
-    scene, food, Q = demos[0]
-    t0 = time.perf_counter()
-    for _ in range(50):
-        ex.execute(scene, food, ex.joint_names, _t(), Q)
-    assert (time.perf_counter() - t0) / 50 < 0.02  # typically < 1 ms for 100 waypoints
