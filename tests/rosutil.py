@@ -79,13 +79,29 @@ def drgmm_cmd(*args: str | os.PathLike) -> list[str]:
     return head + [str(a) for a in args]
 
 
+def _die_with_the_test() -> None:
+    """In the child, before exec: SIGKILL when the process that started it (the pytest worker) dies."""
+    import ctypes
+    import signal
+
+    PR_SET_PDEATHSIG = 1
+    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+
+
+def popen(cmd, **kwargs) -> subprocess.Popen:
+    """:class:`subprocess.Popen` for every process a test starts: it dies with the test's process (Linux's
+    parent-death signal), so a run that is interrupted or crashes leaves no node behind on its DDS domain to
+    answer the next run's tests."""
+    return subprocess.Popen(cmd, preexec_fn=_die_with_the_test, **kwargs)
+
+
 def start_node(executable: str, *ros_args: str, log: Path | None = None, **extra_env: str) -> subprocess.Popen:
     """Start a console-script node (``perception_node`` ...) from the venv as its own process."""
     exe = Path(sys.executable).parent / executable
     cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", f"drgmm_ros.{executable}"]
     cmd += ["--ros-args", *ros_args] if ros_args else []
     out = open(log, "w") if log is not None else subprocess.DEVNULL
-    return subprocess.Popen(cmd, env=ros_env(**extra_env), stdout=out, stderr=subprocess.STDOUT)
+    return popen(cmd, env=ros_env(**extra_env), stdout=out, stderr=subprocess.STDOUT)
 
 
 def stop_node(p: subprocess.Popen, timeout: float = 15.0) -> int:

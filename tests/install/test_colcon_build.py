@@ -188,7 +188,7 @@ def test_the_installed_perception_node_gives_a_context_from_a_frame(install, tmp
     run_env = dict(rosutil.ros_env(), AMENT_PREFIX_PATH=str(VENV), PATH=env["PATH"])
     log = tmp_path / "perception.log"
     with open(log, "w") as out:
-        proc = subprocess.Popen(sourced(inst, env, str(executable(inst, "perception_node")), "--ros-args",
+        proc = rosutil.popen(sourced(inst, env, str(executable(inst, "perception_node")), "--ros-args",
                                         "--params-file", str(params), "-p", "base_frame:=table",
                                         "-p", f"T_table_cam:=[{T}]", "-p", "food:=apple"),
                                 env=run_env, stdout=out, stderr=subprocess.STDOUT, cwd=tmp_path)

@@ -209,7 +209,7 @@ def test_a_running_node_uses_the_dds_set_up_it_is_given(how, tmp_path):
     cmd = [sys.executable, "-m", "drgmm_ros.perception_node"] if how == "plain" else [str(VENV_BIN / "perception_node")]
     log = tmp_path / "node.log"
     with open(log, "w") as out:
-        proc = subprocess.Popen([*cmd, "--ros-args", "-r", "__node:=dds_env_probe"], env=env, stdout=out,
+        proc = rosutil.popen([*cmd, "--ros-args", "-r", "__node:=dds_env_probe"], env=env, stdout=out,
                                 stderr=subprocess.STDOUT)
     try:
         wait_for(lambda: "DDS set-up:" in log.read_text() or proc.poll() is not None, what="the start-up line")

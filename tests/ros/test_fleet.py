@@ -137,7 +137,7 @@ def _start(executable: str, *ros_args: str, log: Path, prefix: list[str] = ()) -
     exe = Path(sys.executable).parent / executable
     cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", f"drgmm_ros.{executable}"]
     out = open(log, "w")
-    return subprocess.Popen([*prefix, *cmd, "--ros-args", *ros_args], env=ros_env(), stdout=out,
+    return rosutil.popen([*prefix, *cmd, "--ros-args", *ros_args], env=ros_env(), stdout=out,
                             stderr=subprocess.STDOUT)
 
 

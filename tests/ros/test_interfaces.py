@@ -27,6 +27,7 @@ FASTDDS_PROFILE = REPO / "drgmm_ros" / "config" / "fastdds_localhost.xml"
 
 # The run's DDS domain and the loopback environment come from tests/rosutil.py, shared with every other ROS test
 # (a second choice of domain here would split the pytest process from the nodes the other modules start).
+import rosutil
 from rosutil import ros_env  # noqa: E402
 
 ROS_ENV = {k: v for k, v in ros_env().items() if k in (
@@ -367,7 +368,7 @@ PUBLISHER = _COMMON + textwrap.dedent(
 
 def _spawn(code: str, topic: str, name: str) -> subprocess.Popen:
     env = dict(os.environ, **ROS_ENV)
-    return subprocess.Popen(
+    return rosutil.popen(
         [sys.executable, "-c", code, str(N_REWARDS), str(DEADLINE_S), topic, name],
         stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
     )

@@ -12,6 +12,7 @@ import time
 
 from drgmm_core.robot.learner import Learner
 
+import rosutil
 from test_learner import model_file  # noqa: F401  (the fixture)
 
 
@@ -39,7 +40,7 @@ def test_sigkill_at_any_moment_loses_no_acknowledged_reward(model_file, tmp_path
     acked: set[str] = set()
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
     for round_, kill_at in enumerate([7, 13, 21, 9]):
-        p = subprocess.Popen([sys.executable, "-c", WORKER, str(model_file), str(tmp_path), str(round_)],
+        p = rosutil.popen([sys.executable, "-c", WORKER, str(model_file), str(tmp_path), str(round_)],
                              stdout=subprocess.PIPE, text=True, env=env)
         deadline = time.monotonic() + 60
         # kill right after the kill_at-th acknowledgement: the worker is then about to update (batch of 5), is in

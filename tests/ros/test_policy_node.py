@@ -467,7 +467,7 @@ def test_startup_failures_exit_with_one_line(model_file, tmp_path):
                           "goal_tolerance.position must be > 0"),
     }
     exe = Path(sys.executable).parent / "policy_node"
-    procs = {k: subprocess.Popen([str(exe), "--ros-args", *args], env=ros_env(), stdout=subprocess.PIPE,
+    procs = {k: rosutil.popen([str(exe), "--ros-args", *args], env=ros_env(), stdout=subprocess.PIPE,
                                  stderr=subprocess.STDOUT, text=True, stdin=subprocess.DEVNULL)
              for k, (args, _) in cases.items()}
     for k, p in procs.items():

@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 # before rclpy: the loopback environment
+import rosutil
 from rosutil import (DEADLINE, REPO, SilentActionServer, ThreadedParticipant, drgmm_cmd, ros_env,  # noqa: I001
                      wait_for)
 
@@ -41,7 +42,7 @@ TOPIC_PREFIX = f"/drgmm_test_tools_{os.getpid()}"
 
 
 def start(*args: str | os.PathLike) -> subprocess.Popen:
-    return subprocess.Popen(drgmm_cmd(*args), env=ros_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    return rosutil.popen(drgmm_cmd(*args), env=ros_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, stdin=subprocess.DEVNULL)
 
 
