@@ -6,7 +6,7 @@
 #   - ros2_ws/src/drgmm_interfaces (our messages, the Act action, the
 #     SubmitReward service), also built by colcon in the workspace;
 #   - tools/venv_interfaces/control_msgs (FollowJointTrajectory and its
-#     tolerances, as control_msgs 5.x for Jazzy defines them): venv only, since
+#     tolerances, GripperCommand, as control_msgs 5.x for Jazzy defines them): venv only, since
 #     no control_msgs wheel exists; a full Jazzy install has the real package.
 #   - tools/venv_interfaces/tf2_msgs (TFMessage, the type of /tf and /tf_static,
 #     as tf2_msgs 0.36 for Jazzy defines it): venv only, as control_msgs.
@@ -137,6 +137,7 @@ done
 m.Rollout(); m.Reward(); m.ModelUpdate(); m.Context(); s.SubmitReward.Request(); a.Act.Goal(); a.Act.Result()
 import control_msgs.action as ca, control_msgs.msg as cm
 ca.FollowJointTrajectory.Goal(); ca.FollowJointTrajectory.Result(); cm.JointTolerance(); cm.JointComponentTolerance()
+ca.GripperCommand.Goal(); ca.GripperCommand.Result(); cm.GripperCommand()
 import tf2_msgs.msg as tm
 tm.TFMessage()"
 

@@ -4,7 +4,7 @@
   <name>control_msgs</name>
   <!-- the control_msgs release (Jazzy) whose definitions these are -->
   <version>5.8.0</version>
-  <description>The part of control_msgs that drgmm uses (the FollowJointTrajectory action and its two tolerance messages), for the Python venv only, where no control_msgs wheel exists. A full ROS 2 Jazzy install uses ros-jazzy-control-msgs instead.</description>
+  <description>The part of control_msgs that drgmm uses (the FollowJointTrajectory action and its two tolerance messages, the GripperCommand action and message), for the Python venv only, where no control_msgs wheel exists. A full ROS 2 Jazzy install uses ros-jazzy-control-msgs instead.</description>
   <maintainer email="drgmm@example.com">drgmm</maintainer>
   <license>Apache-2.0</license>
 
