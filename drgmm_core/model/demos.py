@@ -1,8 +1,10 @@
 """Demonstration sets: trajectories with their contexts, and the demo-set ``.npz`` file format.
 
 File format (fixed public surface): ``trajectories`` float (N_d, N_t, d) **or** ``points`` (sum N_t, d) +
-``lengths`` (N_d,); ``contexts`` float (N_d, n_s); optional ``dof_names``, ``context_names`` (string arrays) and
-``labels`` (N_d,) ints.
+``lengths`` (N_d,); ``contexts`` float (N_d, n_s); optional ``dof_names``, ``context_names`` (string arrays), ``labels`` (N_d,) ints
+and ``orientation_reference`` (9 floats, row-major: the rotation R_ref the pose vectors of a taught set are relative
+to, :mod:`drgmm_core.robot.kinematics`; a fitted model stores it in its provenance under the same key, for the
+policy to decode with and check against its own).
 """
 
 from __future__ import annotations
@@ -14,6 +16,9 @@ import numpy as np
 
 from ..errors import DrgmmInputError, ModelFormatError
 from .fileio import atomic_write_npz, read_npz
+
+#: the demo set's array and the model's provenance key that hold the reference orientation (9 floats, row-major)
+REFERENCE_KEY = "orientation_reference"
 
 
 @dataclass
@@ -32,6 +37,9 @@ class DemoSet:
         n_s names (default ``s0, s1, ...``).
     labels : int ndarray, shape (N_d,), optional
         A known grouping (e.g. the demonstrated action), for reports; never used for fitting.
+    orientation_reference : ndarray, shape (3, 3), optional
+        The rotation R_ref the rotation vectors of a set of pose vectors are relative to (a taught set's); None:
+        not recorded (a joint-space set, or a set made without teaching).
 
     Attributes
     ----------
@@ -44,6 +52,7 @@ class DemoSet:
     dof_names: list[str] = field(default_factory=list)
     context_names: list[str] = field(default_factory=list)
     labels: np.ndarray | None = None
+    orientation_reference: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if len(self.trajectories) == 0:
@@ -76,6 +85,8 @@ class DemoSet:
             self.labels = np.asarray(self.labels, int).reshape(-1)
             if len(self.labels) != len(trajs):
                 raise DrgmmInputError("labels must have one entry per demonstration")
+        if self.orientation_reference is not None:
+            self.orientation_reference = checked_rotation(self.orientation_reference, "orientation_reference")
 
     @property
     def n_demos(self) -> int:
@@ -110,6 +121,8 @@ class DemoSet:
             arrays["lengths"] = lengths
         if self.labels is not None:
             arrays["labels"] = self.labels
+        if self.orientation_reference is not None:
+            arrays[REFERENCE_KEY] = self.orientation_reference.reshape(-1)
         atomic_write_npz(path, arrays, {"kind": "drgmm-demos", "format_version": 1})
 
     @classmethod
@@ -148,6 +161,33 @@ class DemoSet:
             return cls(trajs, arrays["contexts"],
                        [str(x) for x in arrays.get("dof_names", [])],
                        [str(x) for x in arrays.get("context_names", [])],
-                       arrays.get("labels"))
+                       arrays.get("labels"), arrays.get(REFERENCE_KEY))
         except DrgmmInputError as exc:
             raise DrgmmInputError(f"{where}: {exc}") from None
+
+
+def checked_rotation(value, what: str) -> np.ndarray:
+    """``value`` as a rotation matrix, else a one-line error naming ``what``.
+
+    Parameters
+    ----------
+    value : array-like, 9 numbers
+    what : str
+        What the value is, for the message.
+
+    Returns
+    -------
+    ndarray, shape (3, 3)
+
+    Raises
+    ------
+    DrgmmInputError
+        Not 9 finite numbers of a proper rotation matrix.
+    """
+    try:
+        R = np.asarray(value, float).reshape(3, 3)
+    except (TypeError, ValueError):
+        raise DrgmmInputError(f"{what} is not 9 numbers of a rotation matrix") from None
+    if not np.all(np.isfinite(R)) or not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+        raise DrgmmInputError(f"{what} is not a rotation matrix")
+    return R

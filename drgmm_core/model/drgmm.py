@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from .. import __version__
-from .demos import DemoSet
+from .demos import REFERENCE_KEY, DemoSet
 from ..errors import DrgmmInputError, ModelFormatError
 from ..settings import requires, setting, settings_class
 from .fileio import atomic_write_npz, read_npz
@@ -246,6 +246,8 @@ class DrGmmModel:
         self.training_x_ = x
         self.provenance_ = {"created": _now(), "drgmm_version": __version__, "source": "fit",
                             "n_demos": demos.n_demos}
+        if demos.orientation_reference is not None:  # what the policy decodes the pose vectors with
+            self.provenance_[REFERENCE_KEY] = [float(v) for v in demos.orientation_reference.reshape(-1)]
         self.version_ = 0
         self._policy = None
         return self

@@ -37,9 +37,10 @@ the same pose near pi from ``R_ref`` get vectors of opposite signs, and their me
 arm's tool pointing down is at pi from the identity). :class:`PoseReference` chooses ``R_ref``: ``home``, the
 controlled frame's orientation at ``q_home`` (demonstrations start there, so taught orientations stay far from
 pi; known before the first demonstration, so a demo set appended demonstration by demonstration keeps one
-reference), or ``identity`` (the shipped feeding models'). A model stores the reference it was taught with in its
-provenance (:func:`store_orientation_reference`), and the policy decodes with it
-(:func:`stored_orientation_reference`; a model without one: identity), so teaching and acting use the same one.
+reference), or ``identity`` (the shipped feeding models'). Teaching records the reference in the demo set, the
+fit copies it into the model's provenance (:func:`store_orientation_reference`), and the policy decodes with it
+(:func:`stored_orientation_reference`; a model without one: identity) and refuses a model whose reference is not
+its own ``orientation_reference``'s, so teaching and acting use the same one.
 """
 
 from __future__ import annotations
@@ -52,19 +53,24 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import DrgmmInputError
-from ..settings import setting, settings_class
+from ..model.demos import REFERENCE_KEY, checked_rotation
+from ..settings import Setting, setting, settings_class
 
 PANDA_ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 PANDA_TCP_FRAME = "panda_hand_tcp"
 #: the SRDF ``default`` posture (hand pointing down in front of the robot)
 PANDA_HOME = np.array([0.0, -0.785398, 0.0, -2.35619, 0.0, 1.5707, 0.785398])
 PANDA_HOME.flags.writeable = False  # a constant: copy it to change it
+#: the home configuration of the nodes that build the robot (policy_node's IK seed, the ``home`` reference of
+#: policy_node and teach_node): declared once
+Q_HOME = Setting("q_home", float, tuple(float(v) for v in PANDA_HOME), "Home configuration of robot.yaml's "
+                 "joint_names (the IK seed; R_ref of orientation_reference home); the Panda default is ignored for "
+                 "other robots (neutral configuration).", array=True, read_only=True)
 
 
 #: how the reference orientation of the pose vectors is chosen (:class:`PoseReference`)
 REFERENCE_MODES = ("home", "identity")
-#: the key of a model's ``provenance_`` that holds its reference orientation (9 floats, row-major)
-REFERENCE_KEY = "orientation_reference"
+# REFERENCE_KEY (drgmm_core.model.demos): the demo set's array and the model's provenance key of the reference
 
 
 # ============================================================================ URDF location
@@ -388,7 +394,9 @@ class PoseReference:
     orientation_reference: str = setting("home", "Reference orientation R_ref of the taught pose vectors: home = "
                                          "the controlled frame's orientation at q_home (keeps taught tools away "
                                          "from the rotation vector's wrap at pi), identity = the base frame's "
-                                         "(the shipped feeding models').", choices=REFERENCE_MODES)
+                                         "(the shipped feeding models'). Teaching and acting must use the same: "
+                                         "the policy refuses a model taught with another.",
+                                         choices=REFERENCE_MODES, read_only=True)
 
     def matrix(self, robot: "RobotModel") -> np.ndarray:
         """R_ref for ``robot``.
@@ -438,7 +446,7 @@ def store_orientation_reference(provenance: dict, reference: np.ndarray) -> dict
     dict
         A copy with the 9 floats, row-major.
     """
-    R = _checked_reference(reference, "the reference orientation")
+    R = checked_rotation(reference, "the reference orientation")
     return dict(provenance, **{REFERENCE_KEY: [float(v) for v in R.reshape(-1)]})
 
 
@@ -462,17 +470,7 @@ def stored_orientation_reference(provenance: dict) -> np.ndarray:
     value = provenance.get(REFERENCE_KEY) if isinstance(provenance, dict) else None
     if value is None:
         return np.eye(3)
-    return _checked_reference(value, f"the model's {REFERENCE_KEY}")
-
-
-def _checked_reference(value, what: str) -> np.ndarray:
-    try:
-        R = np.asarray(value, float).reshape(3, 3)
-    except (TypeError, ValueError):
-        raise DrgmmInputError(f"{what} is not 9 numbers of a rotation matrix") from None
-    if not np.all(np.isfinite(R)) or not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
-        raise DrgmmInputError(f"{what} is not a rotation matrix")
-    return R
+    return checked_rotation(value, f"the model's {REFERENCE_KEY}")
 
 
 # ============================================================================ robot model

@@ -66,7 +66,7 @@ import numpy as np
 from ..errors import DrgmmInputError
 from ..model.drgmm import DrGmmModel
 from .ik import Clik, IKResult
-from .kinematics import RobotModel, split_pose_vectors, stored_orientation_reference
+from .kinematics import REFERENCE_KEY, RobotModel, rotation_angle, split_pose_vectors, stored_orientation_reference
 from .policy_settings import IK_SETTINGS, MODES, PolicySettings  # noqa: F401  (re-exported)
 from .timing import TimedPath, TimingFailure, approach, join, time_path
 from .teaching import POSE_DOF_NAMES
@@ -197,6 +197,23 @@ class NoAction:
     ok: bool = False
 
 
+def check_reference(model_reference: np.ndarray, policy_reference: np.ndarray, atol: float = 1e-6) -> None:
+    """DrgmmInputError (one line) when a model's reference orientation is not the policy's.
+
+    Parameters
+    ----------
+    model_reference, policy_reference : ndarray, shape (3, 3)
+        Rotation matrices.
+    atol : float
+        Largest element-wise difference taken as the same reference.
+    """
+    A, B = np.asarray(model_reference, float).reshape(3, 3), np.asarray(policy_reference, float).reshape(3, 3)
+    if not np.allclose(A, B, atol=atol):
+        raise DrgmmInputError(f"the model was taught with another orientation reference, "
+                              f"{np.degrees(rotation_angle(A.T @ B)):.1f} deg from the policy's: teach and act "
+                              "with the same orientation_reference and q_home")
+
+
 # ============================================================================ policy
 class Policy:
     """A DR-GMM policy on a robot: context -> GMR -> latent -> pose trajectory -> joint trajectory (module docstring).
@@ -211,8 +228,10 @@ class Policy:
     settings : PolicySettings, optional
         May be replaced later (``policy.settings = ...``); the next request uses them.
     reference : ndarray, shape (3, 3), optional
-        Reference orientation R_ref of the pose vectors (default: the model's stored one,
-        :func:`~drgmm_core.robot.kinematics.stored_orientation_reference`, identity when it has none).
+        The policy's reference orientation R_ref (:class:`~drgmm_core.robot.kinematics.PoseReference` of the
+        node's ``orientation_reference``): a pose model that stores another is refused. The pose vectors are
+        decoded with the model's stored one (:func:`~drgmm_core.robot.kinematics.stored_orientation_reference`;
+        a model that stores none, fitted before teaching stored it, with the identity it was taught with).
 
     Attributes
     ----------
@@ -245,8 +264,10 @@ class Policy:
         self.model = model
         self.robot = robot
         self.settings = settings if settings is not None else PolicySettings()
-        R = stored_orientation_reference(model.provenance_) if reference is None else reference
-        self.reference = None if np.array_equal(R, np.eye(3)) else np.asarray(R, float).reshape(3, 3)
+        R = stored_orientation_reference(model.provenance_)
+        if reference is not None and not self.joint_space and REFERENCE_KEY in model.provenance_:
+            check_reference(R, reference)
+        self.reference = None if np.array_equal(R, np.eye(3)) else R
         self.ik = Clik(robot)
         self.context_names = list(model.context_names_)
         self.n_context = int(model.n_context_)

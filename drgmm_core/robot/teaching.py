@@ -21,11 +21,13 @@ Pipeline of one demonstration
    wrap, and the fitted model stores it, :func:`~drgmm_core.robot.kinematics.store_orientation_reference`, for the
    policy to decode with), rotation vectors unwrapped along the path (:mod:`drgmm_core.robot.kinematics`).
    ``split_pose_vectors(poses, policy.reference)`` gives back the frames, so a model fitted on taught
-   demonstrations drives the policy without conversion.
+   demonstrations drives the policy without conversion. With ``dof_space`` ``joints`` the model's DoFs are the
+   joint positions themselves (named by the joints): the policy acts such a model without IK.
 
 A bag holds many demonstrations: :func:`split_motions` finds each motion between rests. :func:`demo_set` and
 :func:`save_demos` make the demo-set ``.npz`` of :class:`drgmm_core.model.demos.DemoSet` (``dof_names`` =
-:data:`POSE_DOF_NAMES`, ``context_names``, ``labels``), written atomically, optionally appended to an existing set.
+:data:`POSE_DOF_NAMES` or the joints, ``context_names``, ``labels``, the pose sets' ``orientation_reference``),
+written atomically, optionally appended to an existing set of the same DoFs and reference.
 """
 
 from __future__ import annotations
@@ -50,6 +52,8 @@ POSE_DOF_NAMES = ("x", "y", "z", "rx", "ry", "rz")
 SPEED_WINDOW = 0.1
 #: no label (``Demonstration.label``, the demo set's ``labels``)
 NO_LABEL = -1
+#: what a demonstration records as the model's DoFs (``TeachSettings.dof_space``)
+DOF_SPACES = ("pose", "joints")
 
 
 # ============================================================================ settings
@@ -79,6 +83,10 @@ class TeachSettings:
                            "the samples as recorded.", range=(0, 1000000))
     max_context_age: float = setting(1.0, "Largest age of the latest context ~/start snapshots (from its stamp, "
                                      "else its arrival); 0 = any age.", range=(0.0, 1e6), unit="s")
+    dof_space: str = setting("pose", "The model's DoFs a demonstration records: pose = the controlled frame's pose "
+                             "vector x, y, z, rx, ry, rz (rotation relative to orientation_reference), joints = "
+                             "the robot's joint positions, named by the joints (the policy acts such a model "
+                             "without IK).", choices=DOF_SPACES)
 
 
 # ============================================================================ recording
@@ -411,7 +419,8 @@ class Demonstration:
     joint_positions : ndarray, shape (T, n)
         The robot's joints.
     poses : ndarray, shape (T, 6)
-        The pose vectors of the controlled frame (:func:`pose_vectors`), the model's DoFs.
+        The pose vectors of the controlled frame (:func:`pose_vectors`), the model's DoFs when ``dof_space`` is
+        ``pose``.
     context : ndarray, shape (n_s,)
     context_names : tuple of str, length n_s or 0 (the model's order)
     label : int
@@ -419,6 +428,10 @@ class Demonstration:
     joint_names : tuple of str, length n or 0
     start : float
         The time of its first sample on the recording's clock (s; ``times`` count from there).
+    dof_space : {"pose", "joints"}
+        What :attr:`dofs` are: ``poses`` or ``joint_positions``.
+    reference : ndarray, shape (3, 3), optional
+        R_ref of ``poses`` (None: identity).
     """
 
     times: np.ndarray
@@ -429,6 +442,18 @@ class Demonstration:
     label: int = NO_LABEL
     joint_names: tuple[str, ...] = field(default=())
     start: float = 0.0
+    dof_space: str = "pose"
+    reference: np.ndarray | None = None
+
+    @property
+    def dofs(self) -> np.ndarray:
+        """The model's DoFs (T, d): ``poses`` (d = 6) or ``joint_positions`` (d = n), as ``dof_space`` says."""
+        return self.joint_positions if self.dof_space == "joints" else self.poses
+
+    @property
+    def dof_names(self) -> tuple[str, ...]:
+        """The names of :attr:`dofs`: :data:`POSE_DOF_NAMES` or the joints."""
+        return tuple(self.joint_names) if self.dof_space == "joints" else POSE_DOF_NAMES
 
     @property
     def duration(self) -> float:
@@ -486,14 +511,15 @@ def demonstration(robot: RobotModel, times, positions, context, context_names: S
     label : int
         :data:`NO_LABEL` = none.
     settings : TeachSettings
-        ``rest_velocity``, ``min_duration``, ``n_steps``.
+        ``rest_velocity``, ``min_duration``, ``n_steps``, ``dof_space``.
     reference : ndarray, shape (3, 3), optional
-        The policy's reference orientation (default identity, as the nodes use).
+        The policy's reference orientation (:class:`~drgmm_core.robot.kinematics.PoseReference`; default
+        identity).
 
     Returns
     -------
     Demonstration
-        Times from 0; poses (T', 6) with T' = ``n_steps`` (or the trimmed samples).
+        Times from 0; poses (T', 6) and joint positions (T', n) with T' = ``n_steps`` (or the trimmed samples).
 
     Raises
     ------
@@ -516,29 +542,31 @@ def demonstration(robot: RobotModel, times, positions, context, context_names: S
         raise DrgmmInputError(f"demonstration of {dur:.2f} s is shorter than min_duration "
                               f"{settings.min_duration:g} s")
     t, Q = resample(t, Q, settings.n_steps)
-    Y = pose_vectors(robot, Q, reference)
-    return Demonstration(t - t[0], Q, Y, s, names, int(label), tuple(robot.joint_names), float(t[0]))
+    R = np.eye(3) if reference is None else np.asarray(reference, float).reshape(3, 3)
+    Y = pose_vectors(robot, Q, R)
+    return Demonstration(t - t[0], Q, Y, s, names, int(label), tuple(robot.joint_names), float(t[0]),
+                         settings.dof_space, R)
 
 
-def demo_set(demos: Sequence[Demonstration], dof_names: Sequence[str] = POSE_DOF_NAMES) -> DemoSet:
-    """The demo set of demonstrations (their poses, contexts, context names and labels).
+def demo_set(demos: Sequence[Demonstration]) -> DemoSet:
+    """The demo set of demonstrations (their DoFs, contexts, context names, labels and reference orientation).
 
     Parameters
     ----------
     demos : sequence of Demonstration, at least one
-        All with the same context length and names.
-    dof_names : sequence of 6 str
-        Default :data:`POSE_DOF_NAMES`.
+        All with the same context length and names, DoFs and reference.
 
     Returns
     -------
     DemoSet
-        ``labels`` (N_d,) ints, :data:`NO_LABEL` where none.
+        ``labels`` (N_d,) ints, :data:`NO_LABEL` where none; ``orientation_reference`` the poses' R_ref for a
+        pose set, None for a joint-space set.
 
     Raises
     ------
     DrgmmInputError
-        No demonstration ("nothing to save"), contexts of different lengths or names.
+        No demonstration ("nothing to save"), contexts of different lengths or names, different DoFs or
+        references.
     """
     demos = list(demos)
     if not demos:
@@ -550,8 +578,19 @@ def demo_set(demos: Sequence[Demonstration], dof_names: Sequence[str] = POSE_DOF
         if tuple(d.context_names) != names:
             raise DrgmmInputError(f"demonstration {j} has context names {list(d.context_names)}, the first "
                                   f"{list(names)}")
-    return DemoSet([d.poses for d in demos], np.stack([np.asarray(d.context, float) for d in demos]),
-                   list(dof_names), list(names), np.array([int(d.label) for d in demos], int))
+        if d.dof_names != demos[0].dof_names:
+            raise DrgmmInputError(f"demonstration {j} has DoFs {', '.join(d.dof_names)}, the first "
+                                  f"{', '.join(demos[0].dof_names)}")
+    joints = demos[0].dof_space == "joints"
+    ref = None if joints else _reference(demos[0])
+    if not joints and any(not np.allclose(_reference(d), ref, atol=1e-9) for d in demos):
+        raise DrgmmInputError("the demonstrations' poses are relative to different orientation references")
+    return DemoSet([d.dofs for d in demos], np.stack([np.asarray(d.context, float) for d in demos]),
+                   list(demos[0].dof_names), list(names), np.array([int(d.label) for d in demos], int), ref)
+
+
+def _reference(demo: Demonstration) -> np.ndarray:
+    return np.eye(3) if demo.reference is None else np.asarray(demo.reference, float).reshape(3, 3)
 
 
 def demonstrations_from_stream(robot: RobotModel, times, positions, contexts: Sequence[tuple[float, object]],
@@ -625,7 +664,7 @@ def save_demos(path: str | os.PathLike, demos: Sequence[Demonstration], append: 
     demos : sequence of Demonstration, at least one
     append : bool
         True and ``path`` exists: the file's demonstrations first, then these (the file must be a compatible
-        demo set: the same DoF names and context names); else the file is replaced.
+        demo set: the same DoF names, context names and orientation reference); else the file is replaced.
 
     Returns
     -------
@@ -650,9 +689,16 @@ def save_demos(path: str | os.PathLike, demos: Sequence[Demonstration], append: 
             raise DrgmmInputError(f"cannot append to {p}: its contexts are {', '.join(old.context_names)} "
                                   f"({old.n_context} values), not {', '.join(new.context_names)} "
                                   f"({new.n_context} values)")
+        old_ref = old.orientation_reference  # a pose set saved before sets recorded it: the identity
+        if old_ref is None and tuple(old.dof_names) == POSE_DOF_NAMES:
+            old_ref = np.eye(3)
+        if (old_ref is None) != (new.orientation_reference is None) or (
+                old_ref is not None and not np.allclose(old_ref, new.orientation_reference, atol=1e-9)):
+            raise DrgmmInputError(f"cannot append to {p}: its poses are relative to another orientation reference "
+                                  "(orientation_reference, q_home)")
         labels_old = old.labels if old.labels is not None else np.full(old.n_demos, NO_LABEL)
         new = DemoSet(old.trajectories + new.trajectories, np.concatenate([old.contexts, new.contexts]),
                       list(new.dof_names), list(new.context_names),
-                      np.concatenate([labels_old, new.labels]))
+                      np.concatenate([labels_old, new.labels]), new.orientation_reference)
     new.save(p)
     return new

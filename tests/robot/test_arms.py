@@ -296,7 +296,7 @@ def test_a_joint_space_model_runs_without_ik_and_its_limits_are_checked(ur5c):
 def test_a_pose_model_taught_on_the_ur5_with_the_home_reference_reaches_the_taught_poses(tmp_path, ur5c):
     """Teach (joint paths -> pose vectors about the home reference), fit, store the reference, save and load,
     act: the policy decodes with the stored reference and the IK reaches the taught end pose."""
-    from drgmm_core.model import DrGmmModel
+    from drgmm_core.model import DemoSet, DrGmmModel
     from drgmm_core.robot.policy import Policy
     from drgmm_core.robot.teaching import demo_set, demonstration
 
@@ -304,10 +304,13 @@ def test_a_pose_model_taught_on_the_ur5_with_the_home_reference_reaches_the_taug
     t, S, paths = _ur5_joint_demos()
     demos = [demonstration(ur5c, t, Q, [s], ("s",), reference=ref) for s, Q in zip(S, paths)]
     assert max(np.abs(d.poses[:, 3:]).max() for d in demos) < 1.0  # far from the wrap at pi
-    model = DrGmmModel(n_basis=8, rho=0.999, seed=0).fit(demo_set(demos))
-    model.provenance_ = store_orientation_reference(model.provenance_, ref)
+    ds = demo_set(demos)
+    np.testing.assert_allclose(ds.orientation_reference, ref)  # the demo set records it, the fit stores it
+    ds.save(tmp_path / "ur5_demos.npz")
+    model = DrGmmModel(n_basis=8, rho=0.999, seed=0).fit(DemoSet.load(tmp_path / "ur5_demos.npz"))
+    np.testing.assert_allclose(stored_orientation_reference(model.provenance_), ref)
     model.save(tmp_path / "ur5.npz")
-    policy = Policy(DrGmmModel.load(tmp_path / "ur5.npz"), ur5c)
+    policy = Policy(DrGmmModel.load(tmp_path / "ur5.npz"), ur5c, reference=PoseReference().matrix(ur5c))
     assert not policy.joint_space
     np.testing.assert_allclose(policy.reference, ref)
     for s in (-0.25, 0.15):
@@ -316,11 +319,89 @@ def test_a_pose_model_taught_on_the_ur5_with_the_home_reference_reaches_the_taug
         p_goal, R_goal = ur5c.fk(_ur5_goal(s))
         p, R = ur5c.fk(a.positions[-1])  # within the teacher's noise (0.01 rad per joint at the goal)
         assert np.linalg.norm(p - p_goal) < 0.025 and rotation_angle(R.T @ R_goal) < np.deg2rad(3.0)
-    # decoded about the identity instead, the same model points the tool elsewhere (or cannot)
-    wrong = Policy(policy.model, ur5c, reference=np.eye(3)).act([0.15])
+    # a policy whose orientation_reference is another refuses the model, in one line
+    with pytest.raises(DrgmmInputError, match=r"^the model was taught with another orientation reference, 180.0 deg"
+                                              r" from the policy's: teach and act with the same orientation_referen"):
+        Policy(policy.model, ur5c, reference=PoseReference(orientation_reference="identity").matrix(ur5c))
+    # decoded about the identity instead (a model that stores no reference), the tool points elsewhere (or cannot)
+    legacy = DrGmmModel.load(tmp_path / "ur5.npz")
+    legacy.provenance_ = {k: v for k, v in legacy.provenance_.items() if k != REFERENCE_KEY}
+    wrong = Policy(legacy, ur5c, reference=ref).act([0.15])
     if wrong.ok:
         R = ur5c.fk(wrong.positions[-1])[1]
         assert rotation_angle(R.T @ ur5c.fk(_ur5_goal(0.15))[1]) > np.deg2rad(90.0)
+
+
+def test_taught_demonstrations_of_nearby_poses_pointing_down_get_nearby_vectors(ur5):
+    """Teaching (joint paths -> demonstrations) with the default reference, home: short motions about the UR5's
+    tool-down home posture get rotation vectors near each other and near 0; about the identity the same motions
+    wrap (vectors of opposite signs, |r| near pi)."""
+    from drgmm_core.robot.teaching import TeachSettings, demo_set, demonstration
+
+    t = np.linspace(0.0, 2.0, 60)
+    rng = np.random.default_rng(3)
+    paths = [UR5_HOME + np.outer(np.sin(np.pi * t / 2.0), rng.normal(scale=0.02, size=6)) + rng.normal(
+        scale=0.005, size=6) for _ in range(10)]
+    settings = TeachSettings(rest_velocity=0.001, min_duration=0.5)
+    assert settings.dof_space == "pose"
+    home = [demonstration(ur5, t, Q, [0.0], ("s",), settings=settings, reference=PoseReference().matrix(ur5))
+            for Q in paths]
+    identity = [demonstration(ur5, t, Q, [0.0], ("s",), settings=settings) for Q in paths]
+    r_home = np.concatenate([d.poses[:, 3:] for d in home])
+    r_id = np.concatenate([d.poses[:, 3:] for d in identity])
+    assert np.max(np.linalg.norm(r_home, axis=1)) < 0.2
+    assert np.max(np.linalg.norm(r_home[:, None] - r_home[None], axis=2)) < 0.3  # nearby poses, nearby vectors
+    assert np.max(np.linalg.norm(r_id[:, None] - r_id[None], axis=2)) > 5.0  # the wrap the reference avoids
+    np.testing.assert_allclose(demo_set(home).orientation_reference, ur5.fk(UR5_HOME)[1])
+    np.testing.assert_array_equal(demo_set(identity).orientation_reference, np.eye(3))
+
+
+def test_a_demo_set_keeps_its_reference_and_appends_only_to_a_set_of_the_same(tmp_path, ur5):
+    from drgmm_core.model import DemoSet
+    from drgmm_core.robot.teaching import demonstration, save_demos
+
+    t, S, paths = _ur5_joint_demos(n=3)
+    ref = PoseReference().matrix(ur5)
+    demos = [demonstration(ur5, t, Q, [s], ("s",), reference=ref) for s, Q in zip(S, paths)]
+    out = tmp_path / "demos.npz"
+    save_demos(out, demos[:2])
+    np.testing.assert_allclose(DemoSet.load(out).orientation_reference, ref)
+    assert save_demos(out, demos[2:], append=True).n_demos == 3
+    other = [demonstration(ur5, t, paths[0], [0.0], ("s",))]  # about the identity
+    with pytest.raises(DrgmmInputError, match="another orientation reference"):
+        save_demos(out, other, append=True)
+    assert DemoSet.load(out).n_demos == 3
+    with pytest.raises(DrgmmInputError, match="different orientation references"):
+        save_demos(out, demos[:1] + other)
+    with pytest.raises(DrgmmInputError, match="orientation_reference is not a rotation matrix"):
+        DemoSet([paths[0]], [[0.0]], list(UR5_JOINTS), ["s"], orientation_reference=2 * np.eye(3))
+
+
+def test_joint_space_teaching_records_the_joints_and_the_policy_acts_it_without_ik(tmp_path, ur5c):
+    """dof_space joints: the demonstrations' DoFs are the joint positions named by the joints, no reference; the
+    model fitted on them is a joint-space model the policy runs without IK, whatever its orientation_reference."""
+    from drgmm_core.model import DemoSet, DrGmmModel
+    from drgmm_core.robot.policy import Policy
+    from drgmm_core.robot.teaching import TeachSettings, demonstration, save_demos
+
+    t, S, paths = _ur5_joint_demos()
+    settings = TeachSettings(dof_space="joints", n_steps=60)
+    demos = [demonstration(ur5c, t, Q, [s], ("s",), settings=settings, reference=PoseReference().matrix(ur5c))
+             for s, Q in zip(S, paths)]
+    assert demos[0].dofs.shape == (60, 6) and demos[0].dof_names == UR5_JOINTS
+    ds = save_demos(tmp_path / "joints.npz", demos)
+    ds = DemoSet.load(tmp_path / "joints.npz")
+    assert ds.dof_names == list(UR5_JOINTS) and ds.orientation_reference is None
+    np.testing.assert_allclose(ds.trajectories[0], demos[0].joint_positions)
+    model = DrGmmModel(n_basis=8, rho=0.999, seed=0).fit(ds)
+    assert REFERENCE_KEY not in model.provenance_
+    policy = Policy(model, ur5c, reference=np.eye(3))
+    assert policy.joint_space
+    a = policy.act([0.1])
+    assert a.ok and a.ik_iterations == 0, getattr(a, "message", "")
+    np.testing.assert_allclose(a.positions[-1], _ur5_goal(0.1), atol=0.03)
+    with pytest.raises(DrgmmInputError, match="dof_space"):
+        TeachSettings(dof_space="cartesian")
 
 
 def test_the_model_dof_names_must_be_the_pose_vector_or_the_robot_joints(ur5c):
