@@ -14,11 +14,13 @@ Both ends of the action speak it: the policy's gripper client and the simulated 
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
 
+from ..errors import DrgmmInputError
 from ..settings import setting, settings_class
 
 #: the model DoF of the hand's opening (the finger joint's position)
@@ -159,3 +161,66 @@ def gripper_switches(times, opening, settings: GripperSettings | None = None) ->
         out.append(GripperSwitch(float(t[k]), int(k), closing,
                                  st.gripper_closed_position if closing else st.gripper_open_position))
     return out
+
+
+@dataclass(frozen=True)
+class FingerJoint:
+    """A URDF's finger joint: its name and ``<limit>``.
+
+    Attributes
+    ----------
+    name : str
+    lower, upper : float
+        Its position limits.
+    velocity : float
+        Its velocity limit (0: none given).
+    """
+
+    name: str
+    lower: float
+    upper: float
+    velocity: float
+
+
+def finger_joint(urdf: str, name: str) -> FingerJoint:
+    """The finger joint ``name`` of a URDF (a prismatic or revolute joint with limits).
+
+    Parameters
+    ----------
+    urdf : str
+        The URDF's XML.
+    name : str
+        The finger joint.
+
+    Returns
+    -------
+    FingerJoint
+
+    Raises
+    ------
+    DrgmmInputError
+        The URDF has no such joint (one line naming its movable joints), or it is not a prismatic / revolute joint
+        with lower < upper limits: no gripper.
+    """
+    try:
+        root = ET.fromstring(urdf)
+    except ET.ParseError as exc:
+        raise DrgmmInputError(f"the URDF is not XML ({exc}): no gripper") from None
+    joints = {el.get("name"): el for el in root.iter("joint")}
+    el = joints.get(name)
+    if el is None:
+        movable = [n for n, j in joints.items() if j.get("type") in ("prismatic", "revolute")]
+        raise DrgmmInputError(f"robot {root.get('name', '?')!r} has no finger joint {name!r} (its prismatic and "
+                              f"revolute joints: {', '.join(movable) or 'none'}): no gripper")
+    limit = el.find("limit")
+    if el.get("type") not in ("prismatic", "revolute") or limit is None:
+        raise DrgmmInputError(f"finger joint {name!r} is a {el.get('type')} joint without limits; a gripper needs "
+                              "a prismatic or revolute joint with <limit>")
+    try:
+        lower, upper = float(limit.get("lower", "0")), float(limit.get("upper", "0"))
+        velocity = float(limit.get("velocity", "0"))
+    except ValueError:
+        raise DrgmmInputError(f"finger joint {name!r} has unreadable limits") from None
+    if not lower < upper:
+        raise DrgmmInputError(f"finger joint {name!r} needs lower < upper limits, got [{lower}, {upper}]")
+    return FingerJoint(name, lower, upper, velocity)

@@ -18,7 +18,9 @@ Pipeline of :meth:`Policy.act` for one context s (n_s,):
    vectorised Rodrigues formula (:func:`~drgmm_core.robot.kinematics.split_pose_vectors`); a *joint-space model*
    (DoFs named by the robot's joints, in its order) the joint path itself: no IK (step 5), every waypoint inside
    the joint limits (else ``joint_limits``), then timed as a pose model's path (without the self-motion
-   smoothing). Any other names are refused when the policy is built;
+   smoothing). Either may carry one more DoF, ``gripper``: the hand's opening, decoded beside the arm's and
+   returned as ``Action.gripper`` (:mod:`drgmm_core.robot.gripper`). Any other names are refused when the
+   policy is built;
 5. **IK** (:class:`drgmm_core.robot.ik.Clik`, the one CLIK of drgmm_core; its own pinocchio Data; a warm-started
    waypoint needs few steps, docs/core_figures.md) through the waypoints in order, each warm-started from the
    *extrapolation* of the two previous solutions. The first waypoint starts from the arm's current configuration
@@ -66,6 +68,7 @@ import numpy as np
 from ..errors import DrgmmInputError
 from ..model.drgmm import DrGmmModel
 from .ik import Clik, IKResult
+from .gripper import split_gripper
 from .kinematics import REFERENCE_KEY, RobotModel, rotation_angle, split_pose_vectors, stored_orientation_reference
 from .policy_settings import IK_SETTINGS, MODES, PolicySettings  # noqa: F401  (re-exported)
 from .timing import TimedPath, TimingFailure, approach, join, time_path
@@ -134,6 +137,9 @@ class Action:
     timings : dict of str to float
     ok : bool
         True.
+    gripper : (T,) array or None
+        The decoded opening of the hand at the motion's points (a model with the
+        :data:`~drgmm_core.robot.gripper.GRIPPER_DOF` DoF), None without one.
     """
 
     index: int
@@ -157,6 +163,7 @@ class Action:
     motion_start: int = 0
     timings: dict[str, float] = field(default_factory=dict)
     ok: bool = True
+    gripper: np.ndarray | None = None
 
     @property
     def duration(self) -> float:
@@ -245,6 +252,8 @@ class Policy:
         The robot's n joints, the columns of :attr:`Action.positions`.
     joint_space : bool
         The model's DoFs are the robot's joints.
+    gripper_index : int or None
+        The model's column of the gripper DoF, None without one.
 
     Notes
     -----
@@ -260,7 +269,9 @@ class Policy:
             raise DrgmmInputError(f"the policy needs a 6-DoF pose model or a joint-space model; this model has "
                                   f"{model.n_dofs_} DoFs and {len(model.dof_names_)} DoF names "
                                   f"({', '.join(model.dof_names_)})")
-        self.joint_space = check_dof_names(model.dof_names_, robot.joint_names)
+        # the hand's opening (a DoF of its own, drgmm_core.robot.gripper) is not the arm's
+        arm_dofs, self.gripper_index = split_gripper(model.dof_names_)
+        self.joint_space = check_dof_names(arm_dofs, robot.joint_names)
         self.model = model
         self.robot = robot
         self.settings = settings if settings is not None else PolicySettings()
@@ -296,6 +307,8 @@ class Policy:
         ``q_home`` where it fails. These warm-start the first waypoint of every request."""
         nu = self.model.gmm_.means[:, self.n_context:]
         Y0 = nu @ self.model.decoder(2)[0].T  # (K, 6) or (K, n): phase 0
+        if self.gripper_index is not None:
+            Y0 = np.delete(Y0, self.gripper_index, axis=1)
         if self.joint_space:  # the decoded start itself
             return np.clip(np.where(np.isfinite(Y0), Y0, self.robot.q_home), self.robot.lower, self.robot.upper)
         P0, R0 = split_pose_vectors(Y0, self.reference)
@@ -613,10 +626,23 @@ class Policy:
         st = self.settings
         t1 = time.perf_counter()
         latent = self._latent(cond, row, comp, index, draw)
-        Y = self.model.decoder(st.n_waypoints) @ latent  # (T, 6)
+        Y = self.model.decoder(st.n_waypoints) @ latent  # (T, 6), and the hand's opening (T,) of a gripper DoF
         if not np.all(np.isfinite(Y)):
             return NoAction(index, "bad_trajectory", "the decoded end-effector trajectory is not finite",
                             context=s)
+        opening = None
+        if self.gripper_index is not None:  # the hand's opening, apart from the arm's DoFs
+            opening, Y = Y[:, self.gripper_index].copy(), np.delete(Y, self.gripper_index, axis=1)
+        out = self._arm_draw(s, cond, row, comp, index, draw, t0, t1, start, latent, Y)
+        if out.ok:
+            out.gripper = opening
+        return out
+
+    def _arm_draw(self, s: np.ndarray, cond, row: int, comp: int, index: int, draw: int, t0: float, t1: float,
+                  start: tuple[np.ndarray, np.ndarray] | None, latent: np.ndarray, Y: np.ndarray
+                  ) -> Action | NoAction:
+        """Steps 5-7 of a draw whose arm DoFs decode to ``Y``: the joint path (joint-space model) or IK, timing."""
+        st = self.settings
         if self.joint_space:
             return self._joint_path(s, cond, row, comp, latent, Y, index, draw, t0, t1, start)
         P, R = split_pose_vectors(Y, self.reference)
