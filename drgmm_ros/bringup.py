@@ -52,12 +52,15 @@ TEACH_NODES = (
     NODES[0],
     BringupNode("teach_node", (ROBOT_FILE, "teach.yaml")),
 )
+#: the node that makes the contexts from a task's TF frames and pose topics, in perception_node's place
+#: (feeding.launch.py's ``context_source:=poses``)
+CONTEXT_NODE = BringupNode("context_node", ("context.yaml",))
 
 
 def node(executable: str) -> BringupNode:
     """The bringup entry of ``executable`` (``policy_node``); KeyError naming the known ones."""
-    for n in (*NODES, *TEACH_NODES):
+    for n in (*NODES, *TEACH_NODES, CONTEXT_NODE):
         if n.executable == executable:
             return n
-    known = ", ".join(n.executable for n in (*NODES, TEACH_NODES[-1]))
+    known = ", ".join(n.executable for n in (*NODES, TEACH_NODES[-1], CONTEXT_NODE))
     raise KeyError(f"{executable!r} is not a bringup node ({known})")

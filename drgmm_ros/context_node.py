@@ -8,47 +8,57 @@ from __future__ import annotations
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
 from drgmm_core.errors import DrgmmInputError
 from drgmm_core.robot import frames
+from drgmm_core.settings import Setting, SettingsTable
 from drgmm_core.tasks.task_file import MissingTags, load_task
 
 from .conversions import (context as context_conv, geometry as geometry_conv, interfaces as interfaces_conv,
                           time as time_conv)
-from .node_utils import StatusPublisher, ThrottledLog, choices_guard, declare, run
+from .node_utils import StatusPublisher, ThrottledLog, choices_guard, declare_table, run, table_changes
 from .robot_description import DescriptionWatcher
 from .task_choices import TaskChoices
 from .tf import TfBuffer
 
 NODE_NAME = "context_node"
 
+#: context_node's parameters (its task's choices are declared from the task file, drgmm_ros.task_choices)
+PARAMETERS = SettingsTable(NODE_NAME, [
+    Setting("task", str, "", "The task whose context is published: a shipped task's name or a task file's path "
+            "(docs/tasks.md); its tags must be tf or pose_topic ones. Empty: none (the node does not start).",
+            read_only=True),
+    Setting("base_frame", str, "", "The frame of the contexts (the robot's base frame), where every pose is looked "
+            "up; empty = the root link of the URDF on robot_description."),
+    Setting("rate", float, 10.0, "Contexts per second when the task has TF tags (looked up at the latest time TF "
+            "has); with pose topics only, one context per pose message.", range=(0.1, 1000.0), unit="Hz",
+            read_only=True),
+    Setting("max_age", float, 0.0, "A pose message older than this (by its stamp) counts as missing; 0 = any age.",
+            range=(0.0, 3600.0), unit="s"),
+    Setting("warn_period", float, 2.0, "Minimum seconds between two warnings of the same kind.",
+            range=(0.0, 3600.0), unit="s"),
+    Setting("status_period", float, 1.0, "Seconds between two status messages on /diagnostics.",
+            range=(0.05, 3600.0), unit="s", read_only=True),
+])
+
 
 class ContextNode(Node):
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
         interfaces_conv.require_interfaces()
-        self.task = load_task(declare(self, "task", "", "The task whose context is published: a shipped task's name "
-                                      "or a task file's path (docs/tasks.md); its tags must be tf or pose_topic "
-                                      "ones.", read_only=True))
+        values = declare_table(self, PARAMETERS)
+        self.task = load_task(values["task"])
         qr = self.task.of_kind("qr")
         if qr:
             raise DrgmmInputError(f"task {self.task.name}: tag(s) {', '.join(qr)} are QR codes (perception_node "
                                   "finds them); context_node reads tf and pose_topic tags")
-        self.base_frame_param = declare(self, "base_frame", "", "The frame of the contexts (the robot's base "
-                                        "frame), where every pose is looked up; empty = the root link of the URDF "
-                                        "on robot_description.")
-        self.rate = declare(self, "rate", 10.0, "Contexts per second when the task has TF tags (looked up at the "
-                            "latest time TF has); with pose topics only, one context per pose message.",
-                            lo=0.1, hi=1000.0, read_only=True)
-        self.max_age = declare(self, "max_age", 0.0, "A pose message older than this (s, by its stamp) counts as "
-                               "missing; 0 = any age.", lo=0.0, hi=3600.0)
-        self.warn_period = declare(self, "warn_period", 2.0, "Minimum seconds between two warnings of the same "
-                                   "kind.", lo=0.0, hi=3600.0)
-        status_period = declare(self, "status_period", 1.0, "Seconds between two status messages on /diagnostics.",
-                                lo=0.05, hi=3600.0, read_only=True)
+        self.base_frame_param, self.rate = values["base_frame"], values["rate"]
+        self.max_age, self.warn_period = values["max_age"], values["warn_period"]
+        status_period = values["status_period"]
         self.choices = TaskChoices(self, self.task, lambda kind, text: self._problem(kind, "warn", text))
-        choices_guard(self, self.choices.allowed)
+        choices_guard(self, self.choices.allowed, self._check_params)
         self.add_post_set_parameters_callback(self._on_params)
 
         self._log = ThrottledLog(self.get_logger(), self.warn_period)
@@ -70,6 +80,14 @@ class ContextNode(Node):
             f"task {self.task.name} ({self.task.source}): context {', '.join(self.task.context_names)} from "
             + ", ".join(f"{n} ({t.tf or t.pose_topic})" for n, t in self.task.tags.items())
             + f"; base frame {self.base_frame_param or 'the root link of ' + self.description.sub.topic_name}")
+
+    def _check_params(self, params: list) -> SetParametersResult | None:
+        """A run-time change :data:`PARAMETERS` refuses is refused (one line naming the parameter)."""
+        try:
+            table_changes(PARAMETERS, {n: self.get_parameter(n).value for n in PARAMETERS.names}, params)
+        except DrgmmInputError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return None
 
     def _on_params(self, params: list) -> None:
         for p in params:

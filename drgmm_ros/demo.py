@@ -26,13 +26,12 @@ The nodes get the params files of drgmm_bringup (:func:`drgmm_ros.resources.para
 the installed share directory, else the package data; an error naming them when none has one): ``robot.yaml``
 for the policy and the executor (the one tool definition), then each node's own file.
 
-Importing this module changes nothing; :func:`main` (and the ``drgmm demo`` command) configures the process:
-loopback DDS (:func:`drgmm_ros.env.configure`) and one BLAS thread.
+Importing this module changes nothing; its command, ``drgmm demo`` (:mod:`drgmm_ros.cli.demo`), configures the
+process: loopback DDS (:func:`drgmm_ros.env.configure`) and one BLAS thread.
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import signal
 import subprocess
@@ -287,7 +286,7 @@ def run_demo(episodes: int = 30, out_dir: Path = Path("build/demo"), batch_size:
              episode_timeout: float = 30.0, progress: bool = True, model: str = START_MODEL) -> dict[str, Any]:
     """Run the demo (module docstring); returns the summary (:func:`drgmm_core.experiments.learning_demo.
     write_report`). ``model``: the start model, a shipped model's name or a model file. The caller configures the
-    process (:func:`main` does)."""
+    process (``drgmm demo`` does)."""
     from tqdm import tqdm
 
     from drgmm_core.experiments.feeding import component_foods
@@ -342,30 +341,3 @@ def evaluate_versions(start: Path, learn_dir: Path, announced: list[int]) -> dic
     paths = [learn_dir / f"model_v{v}.npz" for v in sorted(set(announced)) if v > 0]
     paths = [p for p in paths if p.exists()]
     return heldout_evaluation([start, *paths], heldout_contexts()) if paths else None
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m drgmm_ros.demo``: configures the process (loopback DDS, one BLAS thread), then runs the demo."""
-    from drgmm_core.threads import configure_blas
-
-    ap = argparse.ArgumentParser(prog="drgmm demo", description="the feeding loop with learning, over DDS")
-    ap.add_argument("--episodes", type=int, default=30)
-    ap.add_argument("--out", default="build/demo")
-    ap.add_argument("--batch-size", type=int, default=10)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--model", default=START_MODEL, help="start model: a shipped model's name or a model file "
-                    f"(default {START_MODEL}: taught with a 4 cm error the learner removes)")
-    a = ap.parse_args(argv)
-    env.configure()
-    configure_blas(1)
-    res = run_demo(a.episodes, Path(a.out), a.batch_size, a.seed, model=a.model)
-    print(res["text"])
-    if TEARDOWN_HUNG.is_set():  # the report is written; the stuck DDS teardown is not waited for
-        from .teardown import exit_now
-
-        exit_now(0)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

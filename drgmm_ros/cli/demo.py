@@ -1,4 +1,5 @@
-"""``drgmm demo``: the feeding loop with learning, every node its own process (:mod:`drgmm_ros.demo`)."""
+"""``drgmm demo``: the feeding loop with learning, every node its own process (:mod:`drgmm_ros.demo`); its one
+entry point. ``--batch-size`` is the learner's setting (declared in its table), the others are the demo's own."""
 
 from __future__ import annotations
 
@@ -6,14 +7,16 @@ import argparse
 from pathlib import Path
 
 from drgmm_core.errors import DrgmmInputError
+from drgmm_core.experiments.learning_demo import LearningSettings
+from drgmm_core.settings import add_arguments
 
-from .common import CliError
+from .common import TEARDOWN_HUNG, CliError
 
 
 def add_parser(d: argparse.ArgumentParser) -> None:
     d.add_argument("--episodes", type=int, default=30, help="feeding episodes (one context each)")
     d.add_argument("--out", default="build/demo", help="folder of the learning curve, summary and node logs")
-    d.add_argument("--batch-size", type=int, default=10, help="rewarded rollouts per model update")
+    add_arguments(d, LearningSettings.TABLE, ("batch_size",))
     d.add_argument("--seed", type=int, default=0, help="seed of the scenes and of the policy's samples")
     d.add_argument("--model", default=None, help="start model: a shipped model's name or a model file (default: "
                    "drgmm_ros.demo.START_MODEL, feeding_mistaught, taught with a 4 cm error that the learner "
@@ -22,14 +25,20 @@ def add_parser(d: argparse.ArgumentParser) -> None:
 
 
 def cmd_demo(a: argparse.Namespace) -> None:
-    from .. import env
-    from ..demo import START_MODEL, run_demo
+    from .. import demo, env
 
     if a.episodes < 1:
         raise CliError("--episodes must be >= 1")
+    try:
+        batch_size = LearningSettings.TABLE.check_value("batch_size", a.batch_size)
+    except DrgmmInputError as exc:
+        raise CliError(f"--batch-size: {exc}") from None
     env.configure()  # the demo's own simulated world: loopback where the user set nothing, on every install
     try:
-        res = run_demo(a.episodes, Path(a.out), a.batch_size, a.seed, model=a.model or START_MODEL)
+        res = demo.run_demo(a.episodes, Path(a.out), batch_size, a.seed, model=a.model or demo.START_MODEL)
     except DrgmmInputError as exc:
         raise CliError(str(exc)) from None
+    finally:
+        if demo.TEARDOWN_HUNG.is_set():  # the coordinator's DDS teardown hung: drgmm leaves without waiting for it
+            TEARDOWN_HUNG.set()
     print(res["text"])

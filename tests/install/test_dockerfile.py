@@ -264,11 +264,11 @@ def test_launch_file_starts_the_five_nodes_with_their_params(tmp_path, monkeypat
             [{"act_on_context": "execute"}] if exe == "policy_node" else [])  # the simulated arm moves, asked here
         assert kw["remappings"] == [] and kw["namespace"] is None  # the root namespace by default
     # every params file in config/ is used, and names its node (but teach.yaml: teach_node is the teaching
-    # workflow's, run on its own, README "Teach your own model")
+    # workflow's, run on its own, README "Teach your own model"; context.yaml: context_node's, context_source:=poses)
     import yaml
 
     used = {Path(f).name: exe for exe, kw in nodes.items() for f in kw["parameters"] if isinstance(f, str)}
-    assert used.keys() == {p.name for p in (BRINGUP / "config").glob("*.yaml")} - {"teach.yaml"}
+    assert used.keys() == {p.name for p in (BRINGUP / "config").glob("*.yaml")} - {"teach.yaml", "context.yaml"}
     assert set(yaml.safe_load((BRINGUP / "config" / "teach.yaml").read_text())) == {"/**/teach_node"}
     for fname, exe in used.items():
         # keyed /**/<node> (issue 8): the file applies to the node under any namespace
@@ -303,7 +303,10 @@ def test_launch_file_pushes_the_namespace_onto_every_node(tmp_path, monkeypatch)
 
 def test_launch_file_takes_the_task_and_where_the_contexts_come_from(tmp_path, monkeypatch):
     """task:= goes to the node making the contexts; context_source:= poses starts context_node (a user's own
-    detector's TF frames and pose topics) instead of perception_node and the simulated camera, none starts neither."""
+    detector's TF frames and pose topics, with its params file) instead of perception_node and the simulated camera,
+    none starts neither."""
+    import yaml
+
     _, nodes = run_launch(tmp_path, monkeypatch, task="peg")
     assert {"task": "peg"} in nodes["perception_node"]["parameters"] and "context_node" not in nodes
     task_file = str(tmp_path / "box.task.yaml")
@@ -311,7 +314,9 @@ def test_launch_file_takes_the_task_and_where_the_contexts_come_from(tmp_path, m
                           namespace="arm1")
     assert set(nodes) == (set(NODES) - set(SIMULATORS) - {"perception_node"}) | {"context_node"}
     ctx = nodes["context_node"]
-    assert ctx["parameters"] == [{"task": task_file}] and ctx["namespace"] == "arm1" and ctx["name"] == "context_node"
+    assert ctx["parameters"] == [str(BRINGUP / "config" / "context.yaml"), {"task": task_file}]
+    assert ctx["namespace"] == "arm1" and ctx["name"] == "context_node"
+    assert set(yaml.safe_load((BRINGUP / "config" / "context.yaml").read_text())) == {"/**/context_node"}
     _, nodes = run_launch(tmp_path, monkeypatch, context_source="poses", task=task_file)  # simulated arm, no camera
     assert "camera_sim_node" not in nodes and {"context_node", "executor_sim_node"} <= set(nodes)
     _, nodes = run_launch(tmp_path, monkeypatch, use_sim="false", context_source="none")

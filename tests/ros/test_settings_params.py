@@ -34,6 +34,7 @@ def test_the_shipped_params_files_are_generated_from_the_tables():
     ("perception_node", "PerceptionNode", ("perception.yaml",)),
     ("camera_sim_node", "CameraSimNode", ("camera_sim.yaml",)),
     ("executor_sim_node", "ExecutorSimNode", ("robot.yaml", "executor_sim.yaml")),
+    ("context_node", "ContextNode", ("context.yaml",)),
 ])
 def test_every_declared_parameter_is_a_row_of_the_nodes_tables(module, cls, files, tmp_path):
     from drgmm_core.experiments.shipped import path_of
@@ -43,6 +44,10 @@ def test_every_declared_parameter_is_a_row_of_the_nodes_tables(module, cls, file
     rows = {s.name: s for t in tables for s in t}
     extra = ["-p", f"model_path:={path_of('feeding')}", "-p", f"out_dir:={tmp_path / 'learner'}"] \
         if module == "learner_node" else ["-p", "autostart:=false"]
+    if module == "context_node":  # a task it serves, without choices (those are declared from the task file)
+        task = tmp_path / "cup.task.yaml"
+        task.write_text("task: cup\ntags:\n  cup: {tf: cup_link}\ncontext:\n  - {name: cup_x, tag: cup, quantity: x}\n")
+        extra = ["-p", f"task:={task}"]
     first, *rest = files
     more = [a for f in rest for a in ("--params-file", str(CONFIG / f))]
     key = yaml.safe_load((CONFIG / first).read_text())
@@ -54,3 +59,23 @@ def test_every_declared_parameter_is_a_row_of_the_nodes_tables(module, cls, file
         assert d["read_only"] == s.read_only, name
         numeric = s.type in (int, float) and not s.array and not s.dynamic_typing
         assert d["n_ranges"] == (1 if numeric and s.range is not None else 0), name
+
+
+def test_drgmm_demo_takes_the_learners_batch_size_from_its_table(capsys):
+    """drgmm demo's --batch-size is LearningSettings' batch_size (the learner's row): its help, default and check."""
+    import argparse
+
+    from drgmm_core.experiments.learning_demo import LearningSettings
+    from drgmm_ros.cli import build_parser
+    from drgmm_ros.cli.common import CliError
+    from drgmm_ros.cli.demo import cmd_demo
+
+    row = LearningSettings.TABLE["batch_size"]
+    parser = build_parser()
+    (sub,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    (opt,) = [a for a in sub.choices["demo"]._actions if a.dest == "batch_size"]
+    assert opt.default == row.default and opt.type is int and row.summary().replace("%", "%%") in opt.help
+    assert set(opt.option_strings) == {"--batch_size", "--batch-size"}
+    assert parser.parse_args(["demo", "--batch-size", "4"]).batch_size == 4
+    with pytest.raises(CliError, match="--batch-size: batch_size=0 is outside"):
+        cmd_demo(parser.parse_args(["demo", "--batch-size", "0"]))

@@ -21,8 +21,8 @@ Arguments:
                      /diagnostics stays global
   model_path         start model of policy_node and learner_node (default: share/drgmm_ros/models/feeding.npz)
   config_dir         folder of the params files perception.yaml, policy.yaml, learner.yaml, camera_sim.yaml,
-                     executor_sim.yaml and robot.yaml (default: share/drgmm_bringup/config); copy it to edit the
-                     parameters. robot.yaml (the robot and its tool) is loaded by policy_node and
+                     executor_sim.yaml, context.yaml and robot.yaml (default: share/drgmm_bringup/config); copy it
+                     to edit the parameters. robot.yaml (the robot and its tool) is loaded by policy_node and
                      executor_sim_node, before their own file: one tool definition for the planner and the scorer
   task               the task (a shipped name, e.g. feeding, or a task file: docs/tasks.md) of the node that makes
                      the contexts (default: empty, its params file's; perception.yaml: feeding)
@@ -55,7 +55,7 @@ from launch_ros.actions import Node
 
 # the nodes, the params files each reads (robot.yaml first for the robot's users) and which are simulators: the
 # list drgmm demo starts its nodes from too
-from drgmm_ros.bringup import NODES
+from drgmm_ros.bringup import CONTEXT_NODE, NODES
 
 RVIZ_FILE = "drgmm.rviz"  # in share/drgmm_bringup/rviz
 TOPIC_ARGS = (  # launch argument, topic name inside the nodes, description
@@ -116,11 +116,9 @@ def _nodes(context):
         if executable == "perception_node":
             if context_node is None:
                 continue
-            if context_node == "context_node":  # no params file: its parameters are the task's and defaults
-                actions.append(Node(package="drgmm_ros", executable="context_node", name="context_node",
-                                    namespace=namespace, output="screen", parameters=[{"task": task}],
-                                    remappings=remappings, ros_arguments=["--log-level", arg("log_level")]))
-                continue
+            if context_node == CONTEXT_NODE.executable:  # in perception_node's place, with its own params file
+                spec = CONTEXT_NODE
+                executable = spec.executable
         parameters = []
         for name in spec.params_files:
             path = os.path.join(config_dir, name)
@@ -132,7 +130,7 @@ def _nodes(context):
             parameters.append({"model_path": model_path})
         if executable == "policy_node":
             parameters += _policy_overrides(use_sim, arg("controller_action"))
-        if executable == "perception_node" and task:
+        if executable in ("perception_node", CONTEXT_NODE.executable) and task:
             parameters.append({"task": task})
         actions.append(Node(package="drgmm_ros", executable=executable, name=executable, namespace=namespace,
                             output="screen", parameters=parameters, remappings=remappings,

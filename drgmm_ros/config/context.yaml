@@ -1,0 +1,1 @@
+../../ros2_ws/src/drgmm_bringup/config/context.yaml
