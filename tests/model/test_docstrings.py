@@ -159,6 +159,17 @@ def module_problems(name: str) -> list[str]:
     return out
 
 
+def test_every_module_file_of_drgmm_core_is_checked():
+    """No module is left out: every .py file under drgmm_core is one of the parametrized modules (a folder without
+    __init__.py would be skipped by pkgutil)."""
+    from pathlib import Path
+
+    root = Path(drgmm_core.__file__).parent
+    files = {".".join(("drgmm_core", *p.relative_to(root).with_suffix("").parts)).removesuffix(".__init__")
+             for p in root.rglob("*.py")}
+    assert files - set(core_modules()) == set()
+
+
 @pytest.mark.parametrize("name", core_modules())
 def test_public_api_has_numpydoc(name):
     problems = module_problems(name)
