@@ -46,7 +46,8 @@ def test_every_declared_parameter_is_a_row_of_the_nodes_tables(module, cls, file
         if module == "learner_node" else ["-p", "autostart:=false"]
     if module == "context_node":  # a task it serves, without choices (those are declared from the task file)
         task = tmp_path / "cup.task.yaml"
-        task.write_text("task: cup\ntags:\n  cup: {tf: cup_link}\ncontext:\n  - {name: cup_x, tag: cup, quantity: x}\n")
+        task.write_text("task: cup\ntags:\n  cup: {tf: cup_link}\n"
+                        "context:\n  - {name: cup_x, tag: cup, quantity: x}\n")
         extra = ["-p", f"task:={task}"]
     first, *rest = files
     more = [a for f in rest for a in ("--params-file", str(CONFIG / f))]
