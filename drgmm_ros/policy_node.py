@@ -35,7 +35,8 @@ from drgmm_core.model import DrGmmModel
 from drgmm_core.robot.acting import (ACT_ON_CONTEXT, GOAL_MODES, ActFeedback, ActGoal, ActResult, JointStates,
                                      RequestGate, act_on_context_choice, check_tolerance, controller_outcome,
                                      in_model_order, pick_context, pick_joint_state, progress)
-from drgmm_core.robot.kinematics import PANDA_HOME, BatchForwardKinematics
+from drgmm_core.robot.kinematics import Q_HOME, BatchForwardKinematics, PoseReference
+from drgmm_core.robot.gripper import GripperSettings, gripper_switches
 from drgmm_core.robot.learner import Rollout
 from drgmm_core.robot.urdf import urdf_summary
 from drgmm_core.robot.policy import Action, NoAction, Policy, PolicySettings
@@ -115,9 +116,8 @@ PARAMETERS = SettingsTable(NODE_NAME, [
             "rest_position_tolerance of the last point.", range=(0.0, 100.0), unit="rad/s"),
     Setting("rest_position_tolerance", float, 0.01, "Trajectory topic: how close to the last point the arm must "
             "end; at rest farther away -> controller_failed.", range=(0.0, 100.0), unit="rad"),
-    Setting("q_home", float, tuple(float(v) for v in PANDA_HOME), "Home configuration (IK seed) of robot.yaml's "
-            "joint_names; the Panda default is ignored for other robots (neutral configuration).", array=True,
-            read_only=True),
+    Q_HOME,
+    *PoseReference.TABLE,
     Setting("qos_depth", int, 100, "Keep-last depth of the RELIABLE context subscription and of the publishers.",
             range=(1, 100000), read_only=True),
     Setting("model_cache_dir", str, "", "Where the model versions received over ROS are written: a learner on "
@@ -175,6 +175,7 @@ class PolicyNode(LifecycleNode):
         self._log = ThrottledLog(self.get_logger(), period=1.0)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.robot = None
+        self.reference = None  # R_ref of orientation_reference for the robot (configure)
         self.policy: Policy | None = None
         self.policy_path = ""
         self.configure_error = ""
@@ -293,7 +294,8 @@ class PolicyNode(LifecycleNode):
             path = self._resolve(self.model_path)
             preloaded, self._preloaded = self._preloaded, None
             model = preloaded[1] if preloaded is not None and preloaded[0] == str(path) else DrGmmModel.load(path)
-            policy = Policy(model, robot, self.settings)
+            self.reference = PoseReference(orientation_reference=self.orientation_reference).matrix(robot)
+            policy = Policy(model, robot, self.settings, self.reference)
         except Exception as exc:  # a bad URDF, robot or model: the node stays unconfigured and says why
             self.configure_error = error_line(exc)
             if not self.autostart:  # an autostart failure is the one line of the exit, not a log line too

@@ -22,6 +22,7 @@ from std_srvs.srv import Trigger
 from drgmm_core.errors import DrgmmError, DrgmmInputError, error_line
 from drgmm_core.robot import teaching
 from drgmm_core.robot.acting import JointStates, NoAction, age, pick_context
+from drgmm_core.robot.kinematics import Q_HOME, PoseReference
 from drgmm_core.settings import Setting, SettingsTable
 
 from .conversions import (context as context_conv, geometry as geometry_conv, interfaces as interfaces_conv,
@@ -32,11 +33,13 @@ from .robot_description import DescriptionWatcher
 
 NODE_NAME = "teach_node"
 DEFAULT_OUT_PATH = "~/.ros/drgmm_teach/demos.npz"
-#: teach_node's parameters: :class:`drgmm_core.robot.teaching.TeachSettings`' and the node's own (the robot's are
-#: robot.yaml's, :func:`drgmm_ros.node_utils.declare_robot_params`); the run-time changeable ones are read at each
-#: service call
+#: teach_node's parameters: :class:`drgmm_core.robot.teaching.TeachSettings`', the policy's orientation reference
+#: and home (the same declarations as policy_node's) and the node's own (the robot's are robot.yaml's,
+#: :func:`drgmm_ros.node_utils.declare_robot_params`); the run-time changeable ones are read at each service call
 PARAMETERS = SettingsTable(NODE_NAME, [
     *teaching.TeachSettings.TABLE,
+    *PoseReference.TABLE,
+    Q_HOME,
     Setting("max_joint_state_age", float, 0.5, "~/start needs a joint state of every robot joint received within "
             "this many seconds; 0 = any age.", range=(0.0, 1e6), unit="s"),
     Setting("label", int, teaching.NO_LABEL, "Label of the next demonstrations (e.g. the food code: 1 soup, 2 "
@@ -68,6 +71,7 @@ class TeachNode(Node):
         self._declare_parameters()
         declare_robot_params(self)
         self.robot = None  # built when the URDF's source is known (_use_robot)
+        self.reference = None  # R_ref of the pose vectors, the policy's (orientation_reference, q_home)
         self.robot_error = ""  # why the URDF that came does not fit ("" = none refused)
         self.robot_level, self.robot_values, self.robot_source = "warn", {}, None
         self.joint_names = [str(j) for j in self._p("joint_names")]
@@ -100,7 +104,7 @@ class TeachNode(Node):
                                               on_description=self._on_description)
         source = self.description.override()
         if source is not None:  # a URDF of the parameters that does not fit: the node does not start
-            self._use_robot(source, *build_robot_from(self, source))
+            self._use_robot(source, *build_robot_from(self, source, self._p("q_home")))
         else:
             self.get_logger().info(f"waiting up to {self.description.timeout:g} s for the robot's URDF on "
                                    f"{self.description.sub.topic_name}")
@@ -111,7 +115,7 @@ class TeachNode(Node):
         """Build the robot of ``source``; one that does not fit -> ERROR status, ~/start refused, and the next
         description on the topic is tried."""
         try:
-            robot, summary = build_robot_from(self, source)
+            robot, summary = build_robot_from(self, source, self._p("q_home"))
         except DrgmmInputError as exc:
             self.robot_error = str(exc)
             self.get_logger().error(f"no robot: {exc}")
@@ -122,6 +126,7 @@ class TeachNode(Node):
 
     def _use_robot(self, source, robot, summary) -> None:
         self.robot, self.robot_error, self.robot_source = robot, "", source
+        self.reference = PoseReference(orientation_reference=self._p("orientation_reference")).matrix(robot)
         self.robot_level, text, self.robot_values = robot_status(self, source, summary, robot)
         msg = (f"ready: {text}; demonstrations to {self._out_path()} (append={self._p('append')}); services "
                "~/start ~/stop ~/discard ~/save")
@@ -292,7 +297,8 @@ class TeachNode(Node):
         try:
             settings = self._settings()
             times, positions = rec.times, rec.positions
-            demo = teaching.demonstration(self.robot, times, positions, ctx.values, ctx.names, label, settings)
+            demo = teaching.demonstration(self.robot, times, positions, ctx.values, ctx.names, label, settings,
+                                          self.reference)
             # the trimmed start on the joint states' clock: the path's poses are stamped with their times
             start = float(teaching.trim_rests(times, positions, settings.rest_velocity)[0][0])
         except DrgmmInputError as exc:
@@ -335,7 +341,8 @@ class TeachNode(Node):
         recorded stamps themselves when the samples are kept)."""
         try:
             frame = self.base_frame or self.robot_values.get("robot_root", "")
-            self.path_pub.publish(geometry_conv.pose_path_to_msg(demo.poses, start + demo.times, frame))
+            self.path_pub.publish(geometry_conv.pose_path_to_msg(demo.poses, start + demo.times, frame,
+                                                                 reference=demo.reference))
         except Exception as exc:  # pragma: no cover - a path that cannot be drawn must not lose the demonstration
             self.get_logger().error(f"~/demonstration not published: {error_line(exc)}")
 

@@ -9,8 +9,9 @@ import sys
 from typing import Any
 
 from drgmm_core import cli as core
+from drgmm_core.robot.kinematics import Q_HOME, PoseReference
 from drgmm_core.robot.teaching import TeachSettings
-from drgmm_core.settings import add_arguments
+from drgmm_core.settings import SettingsTable, add_arguments
 
 from .common import DEFAULT_CONTEXT_TOPIC, CliError, error_line
 
@@ -27,8 +28,11 @@ def add_demos_parser(d: argparse.ArgumentParser) -> None:
                     help=f"sensor_msgs/JointState topic (default {DEFAULT_JOINT_STATES_TOPIC}; relative = under /)")
     fb.add_argument("--context", default=DEFAULT_CONTEXT_TOPIC, metavar="TOPIC",
                     help=f"drgmm_interfaces/Context topic (default {DEFAULT_CONTEXT_TOPIC})")
-    # --rest-velocity, --min-duration, --n-steps (also spelled --rest_velocity ...): TeachSettings' own settings
-    add_arguments(fb, TeachSettings.TABLE, ("rest_velocity", "min_duration", "n_steps"))
+    # --rest-velocity, --min-duration, --n-steps, --dof-space (also spelled --rest_velocity ...): TeachSettings'
+    # own settings; --orientation-reference and --q-home: the policy's (teach_node's parameters of those names)
+    add_arguments(fb, TeachSettings.TABLE, ("rest_velocity", "min_duration", "n_steps", "dof_space"))
+    add_arguments(fb, PoseReference.TABLE)
+    add_arguments(fb, SettingsTable("q_home", [Q_HOME]), defaults={"q_home": None})
     fb.add_argument("--min-rest", type=float, default=0.5, metavar="S",
                     help="a rest shorter than S s inside a motion does not end it (default 0.5)")
     fb.add_argument("--skip-returns", type=float, nargs="?", const=0.1, default=None, metavar="RAD",
@@ -86,7 +90,8 @@ def _bag_topic(name: str) -> str:
 
 def _teach_settings(a: argparse.Namespace):
     """The trimming / resampling settings of ``demos from-bag`` (checked by TeachSettings' table)."""
-    settings = TeachSettings(rest_velocity=a.rest_velocity, min_duration=a.min_duration, n_steps=a.n_steps)
+    settings = TeachSettings(rest_velocity=a.rest_velocity, min_duration=a.min_duration, n_steps=a.n_steps,
+                             dof_space=a.dof_space)
     if not (math.isfinite(a.min_rest) and a.min_rest >= 0):
         raise CliError(f"--min-rest must be >= 0 s, got {a.min_rest}")
     if a.skip_returns is not None and not (math.isfinite(a.skip_returns) and a.skip_returns > 0):
@@ -105,14 +110,16 @@ def _check_bag_topics(bag: str, info: dict, wanted: tuple[tuple[str, str], ...])
 
 
 def _bag_robot(a: argparse.Namespace):
-    """The robot of ``demos from-bag``: the options, else robot.yaml's defaults (the policy's convention)."""
+    """The robot of ``demos from-bag``: the options, else robot.yaml's defaults (the policy's convention); its
+    ``q_home`` --q-home, else the policy's default (the Panda's home, the neutral configuration of another arm)."""
     from drgmm_core.robot.kinematics import build_robot
 
     d = robot_defaults()
     joints = [j.strip() for j in a.joint_names.split(",") if j.strip()] if a.joint_names else d["joint_names"]
+    q_home = getattr(a, "q_home", None)
     return build_robot(a.urdf if a.urdf is not None else d.get("urdf_path", ""), a.tip_frame or d["tip_frame"],
                        joints, a.tool_offset if a.tool_offset is not None else d["tool_offset"],
-                       d.get("tool_frame", "tool"), None)
+                       d.get("tool_frame", "tool"), Q_HOME.default if q_home is None else q_home)
 
 
 def _read_teaching_bag(a: argparse.Namespace, robot, js_topic: str, ctx_topic: str, info: dict):
@@ -195,8 +202,9 @@ def cmd_demos_from_bag(a: argparse.Namespace) -> None:
     _check_bag_topics(a.bag, info, ((js_topic, JOINT_STATE_TYPE), (ctx_topic, CONTEXT_TYPE)))
     robot = _bag_robot(a)
     rec, order, contexts, bad = _read_teaching_bag(a, robot, js_topic, ctx_topic, info)
+    reference = PoseReference(orientation_reference=a.orientation_reference).matrix(robot)
     demos, skipped = demonstrations_from_stream(robot, rec.times, rec.positions, contexts, settings,
-                                                np.array(order), a.label, a.min_rest,
+                                                np.array(order), a.label, a.min_rest, reference=reference,
                                                 return_tolerance=a.skip_returns)
     if not demos:
         why = f": {skipped[0]}" if skipped else ""

@@ -17,7 +17,7 @@ from test_ros_tools import assert_one_line_error  # noqa: E402  (the CLI's one-l
 
 from drgmm_core.experiments.feeding import demonstration as feeding_demonstration
 from drgmm_core.model.demos import DemoSet
-from drgmm_core.robot.kinematics import PANDA_ARM_JOINTS, build_robot, split_pose_vectors
+from drgmm_core.robot.kinematics import PANDA_ARM_JOINTS, PoseReference, build_robot, split_pose_vectors
 from drgmm_core.robot.teaching import POSE_DOF_NAMES, pose_vectors
 from drgmm_core.tasks.feeding import (CONTEXT_NAMES, DEMO_DURATION, SPOON_FRAME, SPOON_TOOL_OFFSET, feeding_robot,
                                       random_scene)
@@ -158,6 +158,8 @@ def test_from_bag_one_demo_per_motion(tmp_path, taught, robot, storage):
     assert res["n_demos"] == ds.n_demos == len(taught["motions"]) == 3
     assert ds.dof_names == list(POSE_DOF_NAMES) and ds.context_names == list(CONTEXT_NAMES)
     np.testing.assert_array_equal(ds.labels, [-1, -1, -1])
+    ref = PoseReference().matrix(robot)  # the policy's default reference, home: recorded in the set
+    np.testing.assert_allclose(ds.orientation_reference, ref, atol=1e-12)
     for j, ((t_move, t_end, Q), c, traj, rep) in enumerate(zip(taught["motions"], taught["contexts"],
                                                                  ds.trajectories, res["demos"])):
         # the context published before the motion, not the glitch during it
@@ -167,12 +169,12 @@ def test_from_bag_one_demo_per_motion(tmp_path, taught, robot, storage):
         frames = fk_frames(robot, Q)
         o = motion_offset(rep, t_move)
         assert 0 <= o and o + len(traj) <= len(Q)
-        P, R = split_pose_vectors(traj)
+        P, R = split_pose_vectors(traj, ref)
         np.testing.assert_allclose(P, frames[o:o + len(traj), :3, 3], atol=1e-3)
         dR = np.einsum("tji,tjk->tik", R, frames[o:o + len(traj), :3, :3])
         angle = np.arccos(np.clip((np.trace(dR, axis1=1, axis2=2) - 1) / 2, -1, 1))
         assert angle.max() < 1e-3
-        np.testing.assert_allclose(traj, pose_vectors(robot, Q[o:o + len(traj)]), atol=1e-9)
+        np.testing.assert_allclose(traj, pose_vectors(robot, Q[o:o + len(traj)], ref), atol=1e-9)
         # the still ends trimmed: the demonstration covers the motion (within the speed window), not the rests
         assert rep["samples"] == len(traj) and len(traj) < len(Q) + 10
         assert abs(rep["duration"] - (len(traj) - 1) / RATE) < 1e-6
@@ -223,7 +225,9 @@ def test_from_bag_skip_returns(tmp_path, taught_with_returns):
 
 
 def test_from_bag_robot_options(tmp_path, taught, robot):
-    """--tool-offset all zeros: the poses of the TCP (tip_frame itself), not the spoon's."""
+    """--tool-offset all zeros: the poses of the TCP (tip_frame itself), not the spoon's, relative to its
+    orientation at q_home (pointing down: at pi from the identity, where the rotation vector wraps) or, with
+    --orientation-reference identity, to the base frame; --dof-space joints: the joint positions."""
     bag = write_taught_bag(tmp_path / "teach", taught, "sqlite3")
     out = tmp_path / "tcp.npz"
     rc, stdout, err = run("demos", "from-bag", bag, "-o", out, "--tool-offset", "0", "0", "0", "0", "0", "0",
@@ -233,7 +237,22 @@ def test_from_bag_robot_options(tmp_path, taught, robot):
     traj = DemoSet.load(out).trajectories[0]
     t_move, _, Q = taught["motions"][0]
     o = motion_offset(json.loads(stdout)["demos"][0], t_move)
-    np.testing.assert_allclose(traj, pose_vectors(tcp, Q[o:o + len(traj)]), atol=1e-9)
+    ref = PoseReference().matrix(tcp)
+    np.testing.assert_allclose(traj, pose_vectors(tcp, Q[o:o + len(traj)], ref), atol=1e-9)
+    assert np.abs(traj[:, 3:]).max() < 1.0  # far from the wrap
+    rc, _, err = run("demos", "from-bag", bag, "-o", out, "--tool-offset", "0", "0", "0", "0", "0", "0",
+                     "--tip-frame", "panda_hand_tcp", "--orientation-reference", "identity")
+    assert rc == 0, err
+    ds = DemoSet.load(out)
+    np.testing.assert_array_equal(ds.orientation_reference, np.eye(3))
+    np.testing.assert_allclose(ds.trajectories[0], pose_vectors(tcp, Q[o:o + len(traj)]), atol=1e-9)
+    rc, _, err = run("demos", "from-bag", bag, "-o", out, "--dof-space", "joints")
+    assert rc == 0, err
+    ds = DemoSet.load(out)
+    assert ds.dof_names == list(PANDA_ARM_JOINTS) and ds.orientation_reference is None
+    np.testing.assert_allclose(ds.trajectories[0], Q[o:o + len(traj)], atol=1e-9)
+    rc, _, err = run("demos", "from-bag", bag, "-o", out, "--orientation-reference", "mean")  # argparse's usage error
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and "invalid choice: 'mean'" in err, err
     rc, out_, err = run("demos", "from-bag", bag, "-o", out, "--tip-frame", "no_such_frame")
     assert_one_line_error(rc, out_, err, "no_such_frame")
 

@@ -29,7 +29,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from scipy.interpolate import CubicSpline
 
 from drgmm_core.model.demos import DemoSet
-from drgmm_core.robot.kinematics import build_robot, panda_urdf_path, split_pose_vectors
+from drgmm_core.robot.kinematics import PoseReference, build_robot, panda_urdf_path, split_pose_vectors
 from drgmm_core.tasks.feeding import CONTEXT_NAMES, random_scene
 from drgmm_ros.conversions import context as context_conv, geometry as geometry_conv, time as time_conv
 
@@ -384,7 +384,9 @@ def test_save_atomic_append_and_discard(arm, node, paths):
     assert ds.context_names == list(CONTEXT_NAMES)
     np.testing.assert_array_equal(ds.contexts, np.stack([paths[0][1], paths[1][1]]))  # the published contexts
     assert ds.labels.tolist() == [1, -1]
-    _, last_poses = geometry_conv.pose_path_from_msg(arm.paths[-1])
+    # the poses are relative to the policy's default reference (orientation_reference home: the spoon at q_home)
+    np.testing.assert_allclose(ds.orientation_reference, PoseReference().matrix(ROBOT), atol=1e-12)
+    _, last_poses = geometry_conv.pose_path_from_msg(arm.paths[-1], ds.orientation_reference)
     np.testing.assert_allclose(ds.trajectories[1], last_poses, atol=1e-8)
     # nothing new: with append there is nothing to add
     arm.set_params(append=True)
@@ -396,14 +398,16 @@ def test_save_atomic_append_and_discard(arm, node, paths):
     ok, msg = arm.call("save")
     assert ok and "1 in the file" in msg, msg
     assert DemoSet.load(out).n_demos == 1
-    # a refused save leaves the file byte for byte: appending to a set with other context names, or to a file
-    # that is no demo set
+    # a refused save leaves the file byte for byte: appending to a set with other context names, to a file that is
+    # no demo set, or to a set of poses about another orientation reference
     other = node["tmp"] / "other.npz"
     DemoSet([np.zeros((5, 6))], np.zeros((1, 2)), ["x", "y", "z", "rx", "ry", "rz"], ["a", "b"]).save(other)
     junk = node["tmp"] / "junk.npz"
     junk.write_bytes(b"not a zip file")
     arm.set_params(append=True)
-    for target, word in ((other, "cannot append"), (junk, str(junk))):
+    legacy = node["tmp"] / "legacy.npz"  # poses about the identity, saved before sets recorded their reference
+    DemoSet([np.ones((7, 6))], np.zeros((1, 7)), ["x", "y", "z", "rx", "ry", "rz"], list(CONTEXT_NAMES)).save(legacy)
+    for target, word in ((other, "cannot append"), (junk, str(junk)), (legacy, "another orientation reference")):
         before = target.read_bytes()
         arm.set_params(out_path=str(target))
         refused(arm.call("save"), "not saved", word)
@@ -411,7 +415,7 @@ def test_save_atomic_append_and_discard(arm, node, paths):
     # appending to a compatible set: its demonstrations first, then the node's
     base = node["tmp"] / "base.npz"
     DemoSet([np.ones((7, 6)), 2 * np.ones((9, 6))], np.zeros((2, 7)), ["x", "y", "z", "rx", "ry", "rz"],
-            list(CONTEXT_NAMES), np.array([5, 6])).save(base)
+            list(CONTEXT_NAMES), np.array([5, 6]), PoseReference().matrix(ROBOT)).save(base)
     arm.set_params(out_path=str(base))
     ok, msg = arm.call("save")
     assert ok and "appended" in msg and "3 in the file" in msg, msg

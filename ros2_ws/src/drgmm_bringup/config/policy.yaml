@@ -121,9 +121,14 @@
     # Trajectory topic: how close to the last point the arm must end; at rest farther away -> controller_failed. Range
     # [0, 100] rad.
     rest_position_tolerance: 0.01
-    # Home configuration (IK seed) of robot.yaml's joint_names; the Panda default is ignored for other robots (neutral
-    # configuration). Read-only.
+    # Home configuration of robot.yaml's joint_names (the IK seed; R_ref of orientation_reference home); the Panda
+    # default is ignored for other robots (neutral configuration). Read-only.
     q_home: [0.0, -0.785398, 0.0, -2.35619, 0.0, 1.5707, 0.785398]
+    # Reference orientation R_ref of the taught pose vectors: home = the controlled frame's orientation at q_home
+    # (keeps taught tools away from the rotation vector's wrap at pi), identity = the base frame's (the shipped
+    # feeding models'). Teaching and acting must use the same: the policy refuses a model taught with another. One of:
+    # home, identity. Read-only.
+    orientation_reference: "home"
     # Keep-last depth of the RELIABLE context subscription and of the publishers. Range [1, 100000]. Read-only.
     qos_depth: 100
     # Where the model versions received over ROS are written: a learner on another computer announces each version

@@ -20,6 +20,18 @@
     # Largest age of the latest context ~/start snapshots (from its stamp, else its arrival); 0 = any age. Range [0,
     # 1e+06] s.
     max_context_age: 1.0
+    # The model's DoFs a demonstration records: pose = the controlled frame's pose vector x, y, z, rx, ry, rz
+    # (rotation relative to orientation_reference), joints = the robot's joint positions, named by the joints (the
+    # policy acts such a model without IK). One of: pose, joints.
+    dof_space: "pose"
+    # Reference orientation R_ref of the taught pose vectors: home = the controlled frame's orientation at q_home
+    # (keeps taught tools away from the rotation vector's wrap at pi), identity = the base frame's (the shipped
+    # feeding models'). Teaching and acting must use the same: the policy refuses a model taught with another. One of:
+    # home, identity. Read-only.
+    orientation_reference: "home"
+    # Home configuration of robot.yaml's joint_names (the IK seed; R_ref of orientation_reference home); the Panda
+    # default is ignored for other robots (neutral configuration). Read-only.
+    q_home: [0.0, -0.785398, 0.0, -2.35619, 0.0, 1.5707, 0.785398]
     # ~/start needs a joint state of every robot joint received within this many seconds; 0 = any age. Range [0,
     # 1e+06] s.
     max_joint_state_age: 0.5
