@@ -129,13 +129,10 @@ def sim_bag(tmp_path_factory) -> Path:
                 next_pub.publish(Empty())
             food_pub.publish(std_conv.string_to_msg(food))
 
-            def target():
-                truths = [e[2] for e in events[start:] if e[0] == "/sim/context_truth"]
-                if not truths:
-                    return None
-                t = truths[-1]
-                new_scene = previous is None or not np.array_equal(t[:6], previous[:6])
-                return t if new_scene and t[6] == FOOD_CODE[food] else None
+            def target():  # the episode's truth: the first of a new scene with its food
+                return next((e[2] for e in events[start:] if e[0] == "/sim/context_truth"
+                             and (previous is None or not np.array_equal(e[2][:6], previous[:6]))
+                             and e[2][6] == FOOD_CODE[food]), None)
 
             ros.until(lambda: target() is not None and len(_settled(events[start:], target())) >= frames,
                       f"{frames} frames of episode {k}")
@@ -339,7 +336,7 @@ def test_bag_replay_gives_the_context_within_5mm(sim_bag, probe, tmp_path):
         probe.until(lambda: any(v.get("base_frame") == SIM_BASE_FRAME for v in probe.status_values(n_st)),
                     "the base frame from /robot_description")
         truth, food, worst = None, "soup", 0.0
-        info = None
+        info = last = None
         for topic, raw in records[1:]:
             if topic == "/sim/context_truth":
                 truth = truth_values(raw)
@@ -353,7 +350,7 @@ def test_bag_replay_gives_the_context_within_5mm(sim_bag, probe, tmp_path):
             elif topic == "/camera/camera_info":
                 info = raw
             elif topic == "/camera/image_raw":
-                img = deserialize_message(raw, Image)
+                img = last = deserialize_message(raw, Image)
                 dets, c = probe.frame_context(raw, info)
                 ctx = c.values
                 assert c.names == CONTEXT_NAMES
@@ -371,8 +368,11 @@ def test_bag_replay_gives_the_context_within_5mm(sim_bag, probe, tmp_path):
         assert len({c.stamp for c in probe.contexts}) == sum(f for _, f in EPISODES)
         print(f"\nbag replay: {len(probe.contexts)} frames, worst context error {worst * 1000:.2f} mm, "
               f"{probe.resent} frames sent again")
-        probe.until(lambda: bool(probe.markers), "markers")
-        tags = vision_conv.tag_markers_from_msg(probe.markers[-1])
+        def markers_of_last():  # the markers of the last frame, by its stamp
+            return next((m for m in probe.markers if m.markers and m.markers[0].header.stamp == last.header.stamp),
+                        None)
+        probe.until(lambda: markers_of_last() is not None, "the markers of the last frame")
+        tags = vision_conv.tag_markers_from_msg(markers_of_last())
         assert [t[0] for t in tags] == list(FT.TAGS) and all(abs(t[2] - FT.SIM_TAG_SIZE) < 1e-12 for t in tags)
         probe.until(lambda: any(s[1] == "ok" and s[2] == "all tags seen" for s in probe.statuses()), "an ok status")
         ok = next(s[3] for s in probe.statuses() if s[1] == "ok" and s[2] == "all tags seen")
@@ -775,13 +775,26 @@ def test_camera_sim_episodes_food_and_encoding(tmp_path):
         idx = [next(i for i, e in enumerate(expected) if np.allclose(t[:6], e)) for t in got]
         assert idx == list(range(idx[0], idx[0] + 3))  # consecutive draws: one per episode
         assert set(foods) <= {"soup", "apple"} and all(t[6] in (1.0, 2.0) for t in truths)
-        # the truth follows the food the simulator announced (checked between two announcements)
-        ros.until(lambda: truths[-1][6] == FOOD_CODE[foods[-1]], "a truth with the announced food")
-        img = vision_conv.image_from_msg(images[-1])
-        assert img.shape == (720, 1280, 3) and images[-1].encoding == "bgr8"
+        # the truth follows the food the simulator announced: every truth of an episode's scene carries that
+        # episode's food, and the episodes' foods are the announcements', in order
+        for t in got:
+            assert {u[6] for u in truths if np.array_equal(u[:6], t[:6])} == {t[6]}, t
+
+        def announced() -> bool:
+            codes, said = [t[6] for t in got], [FOOD_CODE[f] for f in foods]
+            return any(said[i:i + len(codes)] == codes for i in range(len(said)))
+        ros.until(announced, "the announcements of the three episodes' foods")
+        def frame():  # an image and the camera_info of the same frame (by stamp; best effort: either can be lost)
+            by_stamp = {(i.header.stamp.sec, i.header.stamp.nanosec): i for i in infos}
+            return next(((m, by_stamp[(m.header.stamp.sec, m.header.stamp.nanosec)]) for m in images
+                         if (m.header.stamp.sec, m.header.stamp.nanosec) in by_stamp), None)
+        ros.until(lambda: frame() is not None, "an image and its camera_info")
+        img_msg, info = frame()
+        img = vision_conv.image_from_msg(img_msg)
+        assert img.shape == (720, 1280, 3) and img_msg.encoding == "bgr8"
         assert np.array_equal(img[:, :, 0], img[:, :, 2])  # grey in three channels
-        cam = vision_conv.camera_from_msg(infos[-1], np.eye(4))
-        assert (cam.width, cam.height) == (1280, 720) and infos[-1].header.frame_id == SIM_CAMERA_FRAME
+        cam = vision_conv.camera_from_msg(info, np.eye(4))
+        assert (cam.width, cam.height) == (1280, 720) and info.header.frame_id == SIM_CAMERA_FRAME
         eps = [int(v["episode"]) for _name, _lvl, _msg, v in status]
         assert eps == sorted(eps) and len(eps) >= 2
         assert sim.poll() is None
