@@ -12,6 +12,8 @@ while the arm moves.
 
 from __future__ import annotations
 
+import time
+
 import rosutil  # noqa: F401,I001  (before rclpy: loopback DDS, this run's domain)
 from rosutil import CONFIG, Participant, start_node, stop_node
 
@@ -297,12 +299,14 @@ def test_publish_tf_false_leaves_the_links_to_a_real_robot_state_publisher(tmp_p
         descriptions: list = []
         peer.node.create_subscription(String, "/robot_description", descriptions.append, description_qos())
 
-        def enough() -> bool:
+        def enough() -> bool:  # TF would go out with each joint state, with its stamp
             assert proc.poll() is None, log.read_text()[-2000:]
-            return bool(descriptions) and len(peer.joint_states) >= 50
+            return bool(descriptions) and bool(peer.joint_states) and \
+                max(peer.joint_states) - min(peer.joint_states) >= 500_000_000
 
-        peer.wait(enough, "the arm's latched URDF and 50 joint states")
+        peer.wait(enough, "the arm's latched URDF and its joint states over 0.5 s of their stamps")
         assert not peer.tree.frames() and not peer.dynamic and not peer.static_children
+        assert peer.node.count_publishers("/tf") == peer.node.count_publishers("/tf_static") == 0
     finally:
         peer.close()
         assert stop_node(proc) == 0, log.read_text()[-2000:]
@@ -401,12 +405,14 @@ def test_the_tool_frame_in_tf_is_the_forward_kinematics_of_the_joint_state_with_
     Q = start + (3 * u ** 2 - 2 * u ** 3)[:, None] * (goal - start)
     V = (6 * u * (1 - u) / 2.0)[:, None] * (goal - start)
     peer.wait(lambda: peer.traj_pub.get_subscription_count() > 0, "the arm's trajectory subscription")
+    sent = time.time_ns()
     peer.traj_pub.publish(peer.trajectory_conv.trajectory_to_msg(Trajectory(tuple(joints), t, Q, V)))
 
     def moved() -> list[int]:
-        """Stamps of joint states away from the start whose moving links' TF came with that stamp."""
-        return [ns for ns, q in list(peer.joint_states.items())
-                if np.max(np.abs(np.array([q[j] for j in joints]) - start)) > 0.05
+        """Stamps of joint states of this motion (stamped after it was sent, away from the start) whose moving
+        links' TF came with that stamp."""
+        return [ns for ns, q in list(peer.joint_states.items()) if ns > sent
+                and np.max(np.abs(np.array([q[j] for j in joints]) - start)) > 0.05
                 and all(ns in peer.dynamic.get(f"panda_link{i}", ()) for i in range(1, 8))]
 
     def enough() -> bool:
@@ -414,7 +420,7 @@ def test_the_tool_frame_in_tf_is_the_forward_kinematics_of_the_joint_state_with_
         return len(moved()) >= 20
 
     peer.wait(enough, "20 joint states of the motion with their links' TF")
-    stamps = sorted(moved())[-20:]
+    stamps = sorted(moved())[:20]  # the first ones: while the arm moves
     worst = 0.0
     for ns in stamps:
         q = np.array([peer.joint_states[ns][j] for j in joints])
