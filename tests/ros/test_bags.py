@@ -417,7 +417,8 @@ def test_play_burst_of_a_split_bag_reaches_every_reliable_subscriber(tmp_path, s
         assert rc == 0, err
         assert f"played {n} messages" in out, out
         for ls in listeners:  # the player exits after every matched reader acknowledged every message
-            wait_for(lambda ls=ls: len(ls.got[topic]) >= n, what="the burst")
+            # the last id, by its id (one reliable writer, in order: every id before it has come by then)
+            wait_for(lambda ls=ls: n - 1 in ls.got[topic], what="the burst's last message")
             assert ls.got[topic] == list(range(n))
     finally:
         for ls in listeners:
