@@ -130,9 +130,10 @@ def test_one_learner_learns_from_both_arms_and_both_policies_follow_every_versio
     pending: dict[str, tuple] = {}
     end = time.monotonic() + RUN_DEADLINE
 
+    wanted = set(range(1, VERSIONS + 1))  # the versions by number: v1, v2
+
     def updates_seen() -> bool:
-        new = sorted(set(v for v in w.versions if v > 0))
-        return len(new) >= VERSIONS and all(set(new) <= set(w.loaded(ns)) for ns in ARMS)
+        return wanted <= set(w.versions) and all(wanted <= set(w.loaded(ns)) for ns in ARMS)
 
     while not updates_seen():
         assert time.monotonic() < end, (w.versions, {ns: w.loaded(ns) for ns in ARMS}, _logs(procs, system["logs"]))
@@ -158,8 +159,10 @@ def test_one_learner_learns_from_both_arms_and_both_policies_follow_every_versio
         acted = [r for r in results[ns] if r.acted]
         assert acted, (ns, results[ns])
         ids = {r.rollout_id for r in acted}
-        # each arm's rollouts and rewards are on its own topics only
-        assert ids <= set(w.rollouts[ns]) and not ids & set(w.rollouts[other[ns]])
+        # each arm's rollouts and rewards are on its own topics only (a rollout goes out before its result, on
+        # another topic: waited for by its id)
+        w.wait(lambda: ids <= set(w.rollouts[ns]), f"{ns}'s rollouts")
+        assert not ids & set(w.rollouts[other[ns]])
         w.wait(lambda: ids <= set(w.rewards[ns]), f"{ns}'s rewards")
         assert not ids & set(w.rewards[other[ns]])
         # stamped by their publishers (the policy when it sent the motion, the arm when it scored it)
