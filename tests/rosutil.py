@@ -62,6 +62,17 @@ def wait_for(predicate: Callable[[], bool], timeout: float = DEADLINE, spin: Cal
         raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
 
 
+def stamp_of(msg) -> float:
+    """A message's header stamp (s)."""
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+def stamped_after(msgs: list, t: float):
+    """The first of ``msgs`` (received messages with a header) stamped later than ``t`` (s), None while none is:
+    e.g. a joint state published after a request, not one received before it."""
+    return next((m for m in msgs if stamp_of(m) > t), None)
+
+
 def call(client, request=None, *, spin: Callable[[], None] | None = None, what: str | None = None,
          timeout: float = DEADLINE, resend_every: float | None = RESEND_EVERY):
     """:func:`drgmm_ros.participant.call_service` (an idempotent call sent again after ``resend_every`` s without an
