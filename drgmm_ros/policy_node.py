@@ -27,6 +27,7 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from rclpy.task import Future
 from nav_msgs.msg import Path as PathMsg
 from sensor_msgs.msg import JointState as JointStateMsg
+from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
@@ -47,6 +48,7 @@ from .conversions import (act as act_conv, context as context_conv, geometry as 
                           interfaces as interfaces_conv, learning as learning_conv, time as time_conv,
                           trajectory as trajectory_conv)
 from .controller_client import FEEDBACK_PERIOD, POLL_PERIOD, ControllerClient, wait_for_future
+from .gripper_client import GripperClient, describe as describe_gripper
 from .model_reloader import ModelReloader
 from .node_utils import (StatusPublisher, ThrottledLog, build_robot_from, declare_robot_params,
                          declare_table, latched_qos, reliable_qos, robot_status, run, sensor_qos, table_changes)
@@ -95,6 +97,11 @@ PARAMETERS = SettingsTable(NODE_NAME, [
             "(the simulated arm's topic interface).", read_only=True),
     Setting("trajectory_topic", str, "drgmm/joint_trajectory", "JointTrajectory topic the trajectories go to "
             "when controller_action is empty.", read_only=True),
+    Setting("gripper_action", str, "", "GripperCommand action of the hand's controller (e.g. "
+            "/panda_hand_controller/gripper_cmd), for models with the gripper DoF: its commands are sent where the "
+            "decoded opening crosses gripper_threshold, timed from the arm's trajectory; empty = no gripper (such "
+            "a model's executing requests are refused).", read_only=True),
+    *GripperSettings.TABLE,
     Setting("max_context_age", float, 1.0, "Largest age of the latest context an ~/act goal without values uses "
             "(from its header stamp, else its arrival); 0 = any age.", range=(0.0, 1e6), unit="s"),
     Setting("max_joint_state_age", float, 0.5, "Largest age of the joint state an executing request starts "
@@ -193,6 +200,7 @@ class PolicyNode(LifecycleNode):
         self._feedback_seq: dict[int, Any] = {}  # goal handle -> the numbers of its feedback (itertools.count)
         self._entities: list[tuple[str, Any]] = []
         self.controller: ControllerClient | None = None  # the controller's action client (controller_action set)
+        self.gripper: GripperClient | None = None  # the hand's GripperCommand client (gripper_action set)
         # model files announced, asked for by ~/reload_model or set as model_path: loaded and swapped in the background
         self.reloader = ModelReloader(self, self.model_cache, self._resolve, self._status)
         self.add_on_set_parameters_callback(self._check_params)
@@ -376,6 +384,7 @@ class PolicyNode(LifecycleNode):
         self.path_pub = self.create_lifecycle_publisher(PathMsg, "~/planned_path", reliable)
         self.controller = (ControllerClient(self, self.controller_action, self._steady)
                            if self.controller_action else None)
+        self.gripper = GripperClient(self, self.gripper_action, self._steady) if self.gripper_action else None
         self._entities = [
             ("publisher", self.traj_pub), ("publisher", self.rollout_pub), ("publisher", self.plan_pub),
             ("publisher", self.path_pub),
@@ -394,6 +403,8 @@ class PolicyNode(LifecycleNode):
         ]
         if self.controller is not None:
             self._entities.append(("controller", self.controller))
+        if self.gripper is not None:
+            self._entities.append(("controller", self.gripper))
 
     def _release(self) -> None:
         destroy = {"publisher": self.destroy_lifecycle_publisher, "subscription": self.destroy_subscription,
@@ -403,6 +414,7 @@ class PolicyNode(LifecycleNode):
             destroy[kind](entity)
         self._entities = []
         self.controller = None
+        self.gripper = None
         self.policy = None
 
     # ------------------------------------------------------------------ inputs
@@ -551,19 +563,25 @@ class PolicyNode(LifecycleNode):
 
     def _publish_plan(self, a: Action, traj_msg: JointTrajectory, stamp: float) -> None:
         """Publish a plan: the trajectory on ``~/planned_trajectory``, the tool's path on ``~/planned_path`` (in
-        the robot's root frame, stamped ``stamp`` (s), else now)."""
-        self.plan_pub.publish(traj_msg)
+        the robot's root frame); both stamped with the request's context stamp ``stamp`` (s), else now, so that a
+        client can tell which request a plan answers (the trajectory sent to the arm keeps its zero stamp)."""
+        when = time_conv.time_to_msg(stamp) if stamp > 0 else self.get_clock().now().to_msg()
+        self.plan_pub.publish(JointTrajectory(header=Header(stamp=when, frame_id=traj_msg.header.frame_id),
+                                              joint_names=traj_msg.joint_names, points=traj_msg.points))
         robot = self.robot
         if self._fk is None or self._fk[0] is not robot:
             self._fk = (robot, BatchForwardKinematics(robot), base_frame(robot))
         _, tool = self._fk[1](a.positions)
-        when = time_conv.time_to_msg(stamp) if stamp > 0 else self.get_clock().now().to_msg()
         self.path_pub.publish(geometry_conv.tool_path_to_msg(tool, self._fk[2], when))
 
     # ------------------------------------------------------------------ executing on the trajectory topic
     async def _execute_topic(self, a: Action, policy: Policy, traj_msg: JointTrajectory, token: Any,
                              handle) -> ActResult:
         """Publish on ``trajectory_topic``, then hold the gate until the motion has ended (docs/nodes.md)."""
+        if a.gripper is not None:  # the topic carries the arm only
+            return ActResult(False, "controller_unavailable", "the model has the gripper DoF: its GripperCommand "
+                             "goals are timed from the arm's controller goal, and controller_action is empty "
+                             "(nothing sent)", "", a.component, a)
         cancel = Future(executor=self.executor)
         self._running = (token, cancel)
         where = self.traj_pub.topic_name
@@ -631,20 +649,50 @@ class PolicyNode(LifecycleNode):
     # ------------------------------------------------------------------ executing through the controller
     async def _execute(self, a: Action, policy: Policy, traj_msg: JointTrajectory, token: Any,
                        handle) -> ActResult:
+        if a.gripper is not None and self.gripper is None:
+            return ActResult(False, "controller_unavailable", "the model has the gripper DoF and gripper_action is "
+                             "empty: no GripperCommand server to open and close the hand (nothing sent)", "",
+                             a.component, a)
         cancel = Future(executor=self.executor)
         self._running = (token, cancel)
+        hand: dict[str, Any] = {}  # the gripper's commands, started with the arm's motion
         try:
             outcome, code, text, rid = await self.controller.follow(
                 self._controller_goal(a), a.duration, cancel, wait=self.controller_wait,
-                timeout=self.controller_timeout, on_accepted=lambda: self._rollout(a, policy, traj_msg),
+                timeout=self.controller_timeout, on_accepted=lambda: self._motion_started(a, policy, traj_msg, cancel,
+                                                                                          hand),
                 on_progress=None if handle is None else
                 lambda fraction: self._feedback(handle, act_conv.Act.Feedback.STAGE_EXECUTING, fraction))
+            if "task" in hand:  # the arm's motion ended: commands not sent by now are not sent after a failure
+                if outcome != "succeeded" and not hand["stop"].done():
+                    hand["stop"].set_result(None)
+                hand["outcomes"] = await hand["task"]
         finally:
             self._running = None
             self.motion_end = self._now()
         ex = controller_outcome(outcome, self.controller_action, code, text, self.controller_timeout)
         message = ex.message if outcome != "canceled" else f"{cancel.result()}: {ex.message}"
-        return ActResult(ex.acted, ex.reason, message, rid, a.component, a, code, text)
+        acted, reason = ex.acted, ex.reason
+        if "outcomes" in hand:
+            message = f"{message}; {describe_gripper(hand['outcomes'], self.gripper_action)}"
+            if acted and not all(o.ok for o in hand["outcomes"]):
+                acted, reason = False, "controller_failed"
+        return ActResult(acted, reason, message, rid, a.component, a, code, text)
+
+    def _motion_started(self, a: Action, policy: Policy, traj_msg: JointTrajectory, cancel: Future,
+                        hand: dict) -> str:
+        """The arm accepted the trajectory: publish its rollout (returns its id) and, for a model with the gripper
+        DoF, start the gripper's commands on the trajectory's clock (``hand``: their stop signal and task)."""
+        rid = self._rollout(a, policy, traj_msg)
+        if a.gripper is not None:
+            settings = GripperSettings(**{n: getattr(self, n) for n in GripperSettings.TABLE.names})
+            switches = gripper_switches(a.times[a.motion_start:], a.gripper, settings)
+            stop = hand["stop"] = Future(executor=self.executor)
+            cancel.add_done_callback(lambda _f: stop.done() or stop.set_result(None))
+            hand["task"] = self.executor.create_task(
+                self.gripper.run, switches, time.monotonic(), stop, max_effort=settings.gripper_max_effort,
+                wait=self.controller_wait, timeout=self.controller_timeout)
+        return rid
 
     async def _arm_state(self, joints: Sequence[str]) -> None:
         """Wait (at most ``controller_wait``) for the state an executing request starts from: every joint fresher
@@ -669,7 +717,7 @@ class PolicyNode(LifecycleNode):
         """The request's log line (throttled) and status."""
         version = policy.model_version if policy is not None else -1
         # which request this answers for a client that only published a context (``drgmm context pub --plan``)
-        stamp = repr(float(goal.context.stamp)) if len(goal.context) else ""
+        stamp = repr(float(goal.context.stamp)) if len(goal.context) or goal.context.stamp else ""
         if not result.acted:
             self.no_actions[result.reason] = self.no_actions.get(result.reason, 0) + 1
             self._log(result.reason, "info", f"no action for request {index} ({result.reason}): {result.message}")

@@ -55,6 +55,9 @@ PARAMETERS = SettingsTable(NODE_NAME, [
             range=(0.05, 3600.0), unit="s", read_only=True),
     Setting("max_samples", int, 1000000, "Largest number of joint states one recording holds; beyond it the "
             "recording is refused at ~/stop.", range=(10, 100000000), read_only=True),
+    Setting("gripper_joint", str, "", "A finger joint (e.g. panda_finger_joint1) whose position on joint_states is "
+            "recorded as the demonstrations' last DoF, gripper (the hand's opening, docs/gripper.md); empty = no "
+            "gripper DoF.", read_only=True),
 ], teaching.TeachSettings.TABLE.rules)
 
 
@@ -265,20 +268,26 @@ class TeachNode(Node):
             return False, (f"refused: the context names {list(ctx.names)} are not those of the demonstrations kept "
                            f"so far {list(self.demos[-1].context_names)}")
         max_age = float(self._p("max_joint_state_age"))
-        _, _, missing = self.joints.state(self.joint_names, now)
+        recorded = self._recorded_joints()
+        _, _, missing = self.joints.state(recorded, now)
         if missing:
             why = f" (last refused: {self.joints.refused})" if self.joints.refused else ""
             return False, f"refused: no joint states of {', '.join(missing)} on joint_states{why}"
-        if max_age > 0 and not self.joints.received_since(self.joint_names, now - max_age):
+        if max_age > 0 and not self.joints.received_since(recorded, now - max_age):
             return False, (f"refused: no joint states of every robot joint in the last {max_age:g} s "
                            "(max_joint_state_age)")
-        self.recorder = teaching.JointRecorder(self.joint_names)
+        self.recorder = teaching.JointRecorder(recorded)
         self.recording_context = ctx
         self.recording_label = int(self._p("label"))
         self.recording_error = ""
         self.n_started += 1
         return True, (f"recording {self.n_started} started: context {_fmt(ctx.values)} "
                       f"({age(ctx.stamp, self.latest[1], now):.2f} s old), label {self.recording_label}")
+
+    def _recorded_joints(self) -> list[str]:
+        """The robot's joints, then ``gripper_joint`` when set."""
+        finger = str(self._p("gripper_joint"))
+        return [*self.joint_names, finger] if finger else list(self.joint_names)
 
     def _stop(self) -> tuple[bool, str]:
         if self.recorder is None:
@@ -297,8 +306,11 @@ class TeachNode(Node):
         try:
             settings = self._settings()
             times, positions = rec.times, rec.positions
+            n_arm = len(self.joint_names)  # the robot's joints, then the finger joint when recorded
+            opening = positions[:, n_arm] if positions.shape[1] > n_arm else None
+            positions = positions[:, :n_arm]
             demo = teaching.demonstration(self.robot, times, positions, ctx.values, ctx.names, label, settings,
-                                          self.reference)
+                                          self.reference, gripper=opening)
             # the trimmed start on the joint states' clock: the path's poses are stamped with their times
             start = float(teaching.trim_rests(times, positions, settings.rest_velocity)[0][0])
         except DrgmmInputError as exc:

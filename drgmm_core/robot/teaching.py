@@ -43,6 +43,7 @@ from scipy.spatial.transform import Rotation
 from ..errors import DrgmmInputError
 from ..model.demos import DemoSet
 from ..settings import setting, settings_class
+from .gripper import GRIPPER_DOF
 from .kinematics import BatchForwardKinematics, RobotModel, unwrap_rotation_vectors
 from .trajectory import JointState
 
@@ -432,6 +433,9 @@ class Demonstration:
         What :attr:`dofs` are: ``poses`` or ``joint_positions``.
     reference : ndarray, shape (3, 3), optional
         R_ref of ``poses`` (None: identity).
+    gripper : ndarray, shape (T,), optional
+        The hand's opening (the finger joint's position), the last DoF :data:`~drgmm_core.robot.gripper.GRIPPER_DOF`
+        when recorded (None: no gripper DoF).
     """
 
     times: np.ndarray
@@ -444,16 +448,20 @@ class Demonstration:
     start: float = 0.0
     dof_space: str = "pose"
     reference: np.ndarray | None = None
+    gripper: np.ndarray | None = None
 
     @property
     def dofs(self) -> np.ndarray:
-        """The model's DoFs (T, d): ``poses`` (d = 6) or ``joint_positions`` (d = n), as ``dof_space`` says."""
-        return self.joint_positions if self.dof_space == "joints" else self.poses
+        """The model's DoFs (T, d): ``poses`` (d = 6) or ``joint_positions`` (d = n), as ``dof_space`` says, then
+        the hand's opening when recorded."""
+        arm = self.joint_positions if self.dof_space == "joints" else self.poses
+        return arm if self.gripper is None else np.column_stack([arm, self.gripper])
 
     @property
     def dof_names(self) -> tuple[str, ...]:
-        """The names of :attr:`dofs`: :data:`POSE_DOF_NAMES` or the joints."""
-        return tuple(self.joint_names) if self.dof_space == "joints" else POSE_DOF_NAMES
+        """The names of :attr:`dofs`: :data:`POSE_DOF_NAMES` or the joints, then ``gripper`` when recorded."""
+        arm = tuple(self.joint_names) if self.dof_space == "joints" else POSE_DOF_NAMES
+        return arm if self.gripper is None else (*arm, GRIPPER_DOF)
 
     @property
     def duration(self) -> float:
@@ -495,7 +503,7 @@ def _check_context(context, context_names: Sequence[str]) -> tuple[np.ndarray, t
 
 def demonstration(robot: RobotModel, times, positions, context, context_names: Sequence[str] = (),
                   label: int = NO_LABEL, settings: TeachSettings = TeachSettings(),
-                  reference: np.ndarray | None = None) -> Demonstration:
+                  reference: np.ndarray | None = None, gripper=None) -> Demonstration:
     """A recorded joint path -> a demonstration (module docstring: trim, check, resample, FK).
 
     Parameters
@@ -515,6 +523,9 @@ def demonstration(robot: RobotModel, times, positions, context, context_names: S
     reference : ndarray, shape (3, 3), optional
         The policy's reference orientation (:class:`~drgmm_core.robot.kinematics.PoseReference`; default
         identity).
+    gripper : ndarray, shape (T,), optional
+        The finger joint's position at ``times``: trimmed and resampled with the joints, the demonstration's
+        ``gripper`` DoF.
 
     Returns
     -------
@@ -530,6 +541,12 @@ def demonstration(robot: RobotModel, times, positions, context, context_names: S
     t, Q = _check_path(times, positions)
     if Q.shape[1] != robot.nq:
         raise DrgmmInputError(f"joint positions have {Q.shape[1]} columns for the robot's {robot.nq} joints")
+    if gripper is not None:  # one more column, trimmed and resampled with the joints
+        g = np.asarray(gripper, float).reshape(-1)
+        if g.shape != (len(t),) or not np.all(np.isfinite(g)):
+            raise DrgmmInputError(f"the gripper opening needs one finite value per joint state ({len(t)}), got "
+                                  f"{g.size}")
+        Q = np.column_stack([Q, g])
     s, names = _check_context(context, context_names)
     if len(t) < 2:
         raise DrgmmInputError(f"only {len(t)} joint state{'s' if len(t) != 1 else ''} recorded")
@@ -542,10 +559,12 @@ def demonstration(robot: RobotModel, times, positions, context, context_names: S
         raise DrgmmInputError(f"demonstration of {dur:.2f} s is shorter than min_duration "
                               f"{settings.min_duration:g} s")
     t, Q = resample(t, Q, settings.n_steps)
+    opening = None if gripper is None else Q[:, -1].copy()
+    Q = Q[:, :robot.nq]
     R = np.eye(3) if reference is None else np.asarray(reference, float).reshape(3, 3)
     Y = pose_vectors(robot, Q, R)
     return Demonstration(t - t[0], Q, Y, s, names, int(label), tuple(robot.joint_names), float(t[0]),
-                         settings.dof_space, R)
+                         settings.dof_space, R, opening)
 
 
 def demo_set(demos: Sequence[Demonstration]) -> DemoSet:

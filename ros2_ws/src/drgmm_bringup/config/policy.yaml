@@ -77,6 +77,19 @@
     controller_action: ""
     # JointTrajectory topic the trajectories go to when controller_action is empty. Read-only.
     trajectory_topic: "drgmm/joint_trajectory"
+    # GripperCommand action of the hand's controller (e.g. /panda_hand_controller/gripper_cmd), for models with the
+    # gripper DoF: its commands are sent where the decoded opening crosses gripper_threshold, timed from the arm's
+    # trajectory; empty = no gripper (such a model's executing requests are refused). Read-only.
+    gripper_action: ""
+    # Opening (the finger joint's position, m for the Panda) that separates open from closed in a model with the
+    # gripper DoF: a GripperCommand goal is sent where the decoded opening crosses it. Range [0, 10].
+    gripper_threshold: 0.02
+    # GripperCommand position of an opening command (the Panda's fingers fully open). Range [0, 10].
+    gripper_open_position: 0.04
+    # GripperCommand position of a closing command (fully closed: on an object the fingers stall). Range [0, 10].
+    gripper_closed_position: 0.0
+    # GripperCommand max_effort of every command. Range [0, 10000] N.
+    gripper_max_effort: 20.0
     # Largest age of the latest context an ~/act goal without values uses (from its header stamp, else its arrival); 0
     # = any age. Range [0, 1e+06] s.
     max_context_age: 1.0

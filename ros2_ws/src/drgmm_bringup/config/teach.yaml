@@ -53,3 +53,6 @@
     # Largest number of joint states one recording holds; beyond it the recording is refused at ~/stop. Range [10,
     # 100000000]. Read-only.
     max_samples: 1000000
+    # A finger joint (e.g. panda_finger_joint1) whose position on joint_states is recorded as the demonstrations' last
+    # DoF, gripper (the hand's opening, docs/gripper.md); empty = no gripper DoF. Read-only.
+    gripper_joint: ""

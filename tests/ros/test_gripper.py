@@ -1,0 +1,204 @@
+"""The gripper over DDS (issue 20 item 4): the simulated arm (executor_sim_node with gripper_joint) serves
+GripperCommand as Jazzy's GripperActionController does, its finger joint in joint_states; a URDF without the finger
+joint means no gripper, said in one line; policy_node acts a model with the gripper DoF through
+FollowJointTrajectory and GripperCommand, the hand closing and opening at the demonstrated phases of the trajectory,
+and reports the gripper's outcome in the Act result; without gripper_action such a model is refused."""
+
+from __future__ import annotations
+
+import rosutil  # noqa: I001  (before rclpy: loopback DDS, this run's domain)
+from rosutil import CONFIG, Participant, start_node, stop_node, wait_for
+
+import numpy as np
+import pytest
+from action_msgs.msg import GoalStatus
+from rclpy.action import ActionClient
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState as JointStateMsg
+
+from drgmm_core.robot.gripper import GripperGoal
+from drgmm_ros.conversions import gripper as gripper_conv, learning as learning_conv, time as time_conv
+from gripperutil import CLOSE, OPEN, gripper_model
+from test_policy_node import ActPeer
+
+FINGER = "panda_finger_joint1"
+GRIPPER_ACTION = "/panda_hand_controller/gripper_cmd"
+ARM_ACTION = "/panda_arm_controller/follow_joint_trajectory"
+RELIABLE = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=1000,
+                      durability=DurabilityPolicy.VOLATILE)
+DURATION, N_WAYPOINTS = 3.0, 60
+
+
+def finger_of(msg) -> float | None:
+    return msg.position[list(msg.name).index(FINGER)] if FINGER in msg.name else None
+
+
+@pytest.fixture(scope="module")
+def model_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("gripper") / "gripper.npz"
+    gripper_model().save(path)
+    return str(path)
+
+
+@pytest.fixture(scope="module")
+def nodes(model_file, tmp_path_factory):
+    """The simulated arm with the Panda's finger joint and a policy with the gripper, both in /hand."""
+    logs = tmp_path_factory.mktemp("gripper_logs")
+    sim = start_node("executor_sim_node", "-r", "__ns:=/hand", "--params-file", str(CONFIG / "robot.yaml"),
+                     "--params-file", str(CONFIG / "executor_sim.yaml"), "-p", f"gripper_joint:={FINGER}",
+                     "-p", "gripper.allow_stalling:=true", log=logs / "executor.log")
+    pol = start_node("policy_node", "-r", "__ns:=/hand", "--params-file", str(CONFIG / "robot.yaml"),
+                     "-p", f"model_path:={model_file}", "-p", "act_on_context:=off",
+                     "-p", f"controller_action:={ARM_ACTION}", "-p", f"gripper_action:={GRIPPER_ACTION}",
+                     "-p", f"duration:={DURATION}", "-p", "max_duration:=20.0", "-p", f"n_waypoints:={N_WAYPOINTS}",
+                     log=logs / "policy.log")
+    peer = ActPeer("/hand")
+    states: list = []
+    peer.node.create_subscription(JointStateMsg, "/hand/joint_states", states.append, 100)
+    gripper = ActionClient(peer.node, gripper_conv.GripperCommand, GRIPPER_ACTION)
+    try:
+        peer.wait(lambda: peer.client.server_is_ready() and gripper.server_is_ready() and states
+                  or sim.poll() is not None or pol.poll() is not None, "the simulated arm, its gripper and the policy")
+        assert sim.poll() is None and pol.poll() is None, (logs / "executor.log").read_text()
+        yield peer, gripper, states, logs
+    finally:
+        codes = [stop_node(pol), stop_node(sim)]
+        peer.close()
+    assert codes == [0, 0]
+
+
+def command(peer, gripper, position: float, max_effort: float = 5.0):
+    """Send one GripperCommand goal and wait for its result: (status, GripperResult)."""
+    sent = gripper.send_goal_async(gripper_conv.gripper_goal_to_msg(GripperGoal(position, max_effort)))
+    peer.wait(sent.done, "the gripper's acceptance")
+    handle = sent.result()
+    assert handle.accepted  # the controller accepts every goal
+    done = handle.get_result_async()
+    peer.wait(done.done, "the gripper's result")
+    r = done.result()
+    return r.status, gripper_conv.gripper_result_from_msg(r.result, r.status)
+
+
+def test_the_simulated_gripper_serves_gripper_command_and_publishes_the_finger_joint(nodes):
+    peer, gripper, states, _ = nodes
+    assert finger_of(states[-1]) == pytest.approx(0.04)  # starts open (the joint's upper limit)
+    status, r = command(peer, gripper, 0.0, 7.0)
+    assert status == GoalStatus.STATUS_SUCCEEDED and r.reached_goal and not r.stalled and r.effort == 7.0
+    assert abs(r.position) < 0.01  # within goal_tolerance
+    peer.wait(lambda: finger_of(states[-1]) == pytest.approx(0.0, abs=1e-9), "the fingers closed in joint_states")
+    # a goal beyond the joint's limit is accepted; the fingers stop at the limit and stall (allow_stalling: success)
+    status, r = command(peer, gripper, 0.1)
+    assert status == GoalStatus.STATUS_SUCCEEDED and r.stalled and not r.reached_goal
+    assert r.position == pytest.approx(0.04)
+
+
+def test_a_model_with_the_gripper_dof_closes_and_opens_the_hand_at_the_demonstrated_phases(nodes):
+    peer, gripper, states, _ = nodes
+    command(peer, gripper, 0.04)  # open, as the demonstrations start
+    peer.handshake()
+    status, res, feedback, raw = peer.act([0.1], names=["s"], execute=True)
+    assert status == GoalStatus.STATUS_SUCCEEDED and res.acted, res
+    assert "gripper" in res.message and "close at" in res.message and "open at" in res.message, res.message
+    peer.wait(lambda: peer.rollout(res.rollout_id) is not None, "the rollout")
+    start = time_conv.time_from_msg(peer.rollout(res.rollout_id).header.stamp)  # stamped at the arm's acceptance
+    times = np.array([time_conv.duration_from_msg(p.time_from_start) for p in raw.trajectory.points])
+    motion = times[len(times) - N_WAYPOINTS:]
+    phase = lambda z: motion[int(round(z * (N_WAYPOINTS - 1)))]  # noqa: E731
+    seen = [(rosutil.stamp_of(m), finger_of(m)) for m in states if rosutil.stamp_of(m) >= start - 0.5]
+    closing = next(t for t, q in seen if q < 0.039)
+    closed = next(t for t, q in seen if t > closing and q < 1e-6)
+    opening = next(t for t, q in seen if t > closed and q > 1e-3)
+    # each command at its waypoint's time_from_start (the crossing is within a waypoint of the demonstrated phase),
+    # give or take the timers of a loaded machine
+    assert closing - start == pytest.approx(phase(CLOSE), abs=0.35)
+    assert opening - start == pytest.approx(phase(OPEN), abs=0.35)
+    assert closing - start < opening - start - 0.5
+
+
+def test_without_gripper_action_a_gripper_model_is_refused_and_nothing_moves(model_file, tmp_path):
+    pol = start_node("policy_node", "-r", "__ns:=/nohand", "--params-file", str(CONFIG / "robot.yaml"),
+                     "-p", f"model_path:={model_file}", "-p", "act_on_context:=off",
+                     "-p", "controller_action:=/nohand_arm/follow_joint_trajectory", log=tmp_path / "policy.log")
+    peer = ActPeer("/nohand")
+    try:
+        peer.node.create_timer(0.05, lambda: peer.publish_joint_state(*_home()))  # an arm at rest, while spun
+        peer.handshake()
+        status, res, _, _ = peer.act([0.1], names=["s"], execute=True)
+        assert not res.acted and res.reason == "controller_unavailable" and "gripper_action" in res.message, res
+        assert res.rollout_id == "" and not peer.rollouts
+    finally:
+        code = stop_node(pol)
+        peer.close()
+    assert code == 0
+
+
+def _home():
+    from drgmm_core.robot.kinematics import PANDA_ARM_JOINTS, PANDA_HOME
+
+    return list(PANDA_ARM_JOINTS), list(PANDA_HOME), [0.0] * 7
+
+
+def test_a_urdf_without_the_finger_joint_means_no_gripper_in_one_line(tmp_path):
+    log = tmp_path / "executor.log"
+    sim = start_node("executor_sim_node", "-r", "__ns:=/nofinger", "--params-file", str(CONFIG / "robot.yaml"),
+                     "--params-file", str(CONFIG / "executor_sim.yaml"), "-p", "gripper_joint:=left_finger",
+                     log=log)
+    try:
+        wait_for(lambda: "no gripper:" in log.read_text() or sim.poll() is not None, 60.0)
+        text = log.read_text()
+        assert sim.poll() is None, text  # the arm goes on without a gripper
+        assert "robot 'panda' has no finger joint 'left_finger'" in text and "panda_finger_joint1" in text
+    finally:
+        code = stop_node(sim)
+    assert code == 0
+
+
+def test_teach_node_records_the_finger_joint_as_the_gripper_dof(tmp_path):
+    from drgmm_core.model.demos import DemoSet
+    from drgmm_core.robot.gripper import GRIPPER_DOF
+    from drgmm_core.robot.kinematics import PANDA_HOME
+    from drgmm_core.tasks.feeding import CONTEXT_NAMES
+    from test_teach_node import JOINTS, Arm
+
+    class HandArm(Arm):
+        """The arm with its hand: a position (8,) is the robot's joints and the finger joint."""
+
+        def joint_state(self, q, names=None, stamp=None):
+            if names is None and len(q) == len(JOINTS) + 1:
+                names = [*JOINTS, FINGER]
+            super().joint_state(q, names, stamp)
+
+    duration, home = 3.0, np.asarray(PANDA_HOME, float)
+
+    def path(t: float) -> np.ndarray:  # the arm moves; the hand closes over [1, 2] s (ramps of 0.2 s)
+        z = min(max(t / duration, 0.0), 1.0)
+        q = home + (10 * z**3 - 15 * z**4 + 6 * z**5) * np.array([0.3, 0.2, 0.0, 0.2, 0.0, 0.1, 0.2])
+        finger = 0.04 * (1.0 - np.clip((t - 1.0) / 0.2, 0, 1) + np.clip((t - 2.0) / 0.2, 0, 1))
+        return np.r_[q, finger]
+
+    out = tmp_path / "demos.npz"
+    p = start_node("teach_node", "--params-file", str(CONFIG / "robot.yaml"), "--params-file",
+                   str(CONFIG / "teach.yaml"), "-p", f"out_path:={out}", "-p", "max_joint_state_age:=0.0",
+                   "-p", "robot_description_timeout:=600.0", "-p", f"gripper_joint:={FINGER}",
+                   log=tmp_path / "teach.log")
+    arm = HandArm()
+    try:
+        arm.wait_connected()
+        arm.start([0.5, 0.1, 0.0, 0.6, 0.0, 0.5, 1.0], path(0.0))
+        arm.play(path, duration)
+        ok, msg = arm.call("stop")
+        assert ok, msg
+        ok, msg = arm.call("save")
+        assert ok, msg
+        ds = DemoSet.load(out)
+        assert list(ds.dof_names)[-1] == GRIPPER_DOF and len(ds.dof_names) == 7
+        g = ds.trajectories[0][:, -1]
+        z = np.linspace(0.0, 1.0, len(g))
+        # open at both ends, closed in the middle: the recorded finger joint, on the demonstration's clock
+        assert g[0] == pytest.approx(0.04, abs=1e-3) and g[-1] == pytest.approx(0.04, abs=1e-3)
+        assert np.all(g[(z > 0.42) & (z < 0.64)] < 1e-3)
+        assert list(ds.context_names) == list(CONTEXT_NAMES)
+    finally:
+        arm.close()
+        code = stop_node(p)
+    assert code == 0
