@@ -11,6 +11,7 @@ status). Conditions are waited on with deadlines (rosutil.wait_for), never fixed
 
 from __future__ import annotations
 
+import itertools
 import os
 import signal
 import subprocess
@@ -77,7 +78,8 @@ def core(model_file) -> Policy:
 class Probe:
     """This test's ROS side for one policy node (topics under ``prefix``, statuses named ``name`` on /diagnostics):
     publishers of contexts and model announcements, and every trajectory (sent to the arm), plan and planned path
-    (``<name>/planned_trajectory``, ``<name>/planned_path``), rollout and status it receives."""
+    (``<name>/planned_trajectory``, ``<name>/planned_path``), rollout and status it receives. Each context it sends
+    carries a stamp of its own: the request's status (``context_stamp``), plan and path carry it back."""
 
     def __init__(self, node, prefix: str = "/drgmm", name: str = "/policy_node") -> None:
         from nav_msgs.msg import Path as PathMsg
@@ -88,6 +90,7 @@ class Probe:
         self.paths: list = []
         self.rollouts: list = []
         self.status: list[tuple[str, str, str, dict]] = []
+        self._stamps = itertools.count(10_000)  # whole seconds: exact through a message's sec / nanosec
         self.ctx_pub = node.create_publisher(context_conv.Context, f"{prefix}/context", RELIABLE)
         self.model_pub = node.create_publisher(learning_conv.ModelUpdate, f"{prefix}/model", LATCHED)
         self.subs = [
@@ -105,58 +108,66 @@ class Probe:
         return self.ctx_pub.get_subscription_count() > 0 and self.model_pub.get_subscription_count() > 0 and all(
             s.get_publisher_count() > 0 for s in self.subs)
 
-    def path_stamps(self) -> set[float]:
-        return {time_conv.time_from_msg(p.header.stamp) for p in self.paths}
+    def next_stamp(self) -> float:
+        """A context stamp (s) no other message of this probe carries."""
+        return float(next(self._stamps))
 
-    def requests(self, first: int = 0) -> dict[int, tuple[str, dict]]:
-        """index -> (level, values) of the request statuses with index >= first."""
-        out = {}
-        for _, level, _, v in self.status:
-            if v.get("event") in ("action", "no_action") and int(v["index"]) >= first:
-                out[int(v["index"])] = (level, v)
-        return out
+    def answer(self, stamp: float) -> tuple[str, dict] | None:
+        """(level, values) of the request status for the context stamped ``stamp``, None before it came."""
+        return next(((level, v) for _, level, _, v in self.status if v.get("event") in ("action", "no_action")
+                     and v.get("context_stamp") and float(v["context_stamp"]) == stamp), None)
+
+    def stamped(self, msgs: list, stamp: float) -> list:
+        """The messages of ``msgs`` (plans, paths) whose header stamp is ``stamp``."""
+        return [m for m in msgs if time_conv.time_from_msg(m.header.stamp) == stamp]
 
     def events(self, event: str) -> list[tuple[str, str, dict]]:
         return [(lv, msg, v) for _, lv, msg, v in self.status if v.get("event") == event]
 
-    def next_index(self) -> int:
-        """The index the node gives the next context (it counts every context message it received)."""
-        r = self.requests()
-        return max(r) + 1 if r else 0
-
-    def send(self, values, names=NAMES, stamp: float = 0.0) -> None:
+    def send(self, values, names=NAMES, stamp: float | None = None) -> float:
+        """Publish a context stamped ``stamp`` (default :meth:`next_stamp`); returns its stamp."""
+        stamp = self.next_stamp() if stamp is None else float(stamp)
         self.ctx_pub.publish(context_conv.context_to_msg(Context(np.asarray(values, float), tuple(names), stamp)))
+        return stamp
 
-    def wait_requests(self, first: int, n: int, what: str = "request statuses") -> dict[int, tuple[str, dict]]:
-        """The statuses of requests first .. first + n - 1, each waited for by its index."""
-        wait_for(lambda: set(range(first, first + n)) <= set(self.requests(first)), spin=self.spin, what=what)
-        return self.requests(first)
+    def wait_answers(self, stamps, what: str = "request statuses") -> dict[float, tuple[str, dict]]:
+        """stamp -> (level, values) of the requests of the contexts stamped ``stamps``, each waited for by its
+        stamp."""
+        wait_for(lambda: all(self.answer(s) is not None for s in stamps), spin=self.spin, what=what)
+        return {s: self.answer(s) for s in stamps}
+
+    def wait_plans(self, stamps, what: str = "the plans and their paths") -> dict[float, tuple]:
+        """stamp -> (plan, planned path) of the requests of the contexts stamped ``stamps``, each waited for by its
+        stamp."""
+        wait_for(lambda: all(self.stamped(self.plans, s) and self.stamped(self.paths, s) for s in stamps),
+                 spin=self.spin, what=what)
+        return {s: (self.stamped(self.plans, s)[0], self.stamped(self.paths, s)[0]) for s in stamps}
 
     def handshake(self, context, acts: bool = True, last=None) -> None:
         """Make sure the node's writers know our readers: its first messages can be lost while only our side has
-        matched (a VOLATILE writer sends to the readers it knows). Resend ``context`` until its answer (status, and
-        plan and planned path when it ``acts``: the node plans contexts) arrives, then send ``last`` (a context
-        whose plan ends elsewhere) and wait for all of its messages: what was published before it has then
-        arrived, or never will."""
-        sent = 0
+        matched (a VOLATILE writer sends to the readers it knows). Resend ``context`` (a new stamp each time) until
+        the answer to one arrives (status, and plan and planned path when it ``acts``: the node plans contexts),
+        then send ``last`` and wait for all of its messages: what was published before it has then arrived, or
+        never will."""
+        sent: list[float] = []
 
         def answered() -> bool:
-            return bool(self.requests()) and (not acts or (bool(self.plans) and bool(self.paths)))
+            return any(self.answer(s) is not None and (not acts or (self.stamped(self.plans, s)
+                                                                     and self.stamped(self.paths, s)))
+                       for s in sent)
 
+        end = time.monotonic() + DEADLINE
         while not answered():
-            self.send(context)  # our writer has matched the node's reader: this is delivered, in order
-            sent += 1
+            assert time.monotonic() < end, "the policy node does not answer"
+            sent.append(self.send(context))  # our writer has matched the node's reader: this is delivered
             try:
                 wait_for(answered, timeout=1.0, spin=self.spin)
             except AssertionError:
-                assert sent < DEADLINE, "the policy node does not answer"
-        self.send(context if last is None else last, stamp=4242.0)
-        wait_for(lambda: sent in self.requests(), spin=self.spin, what="the handshake's last answer")
+                pass
+        final = self.send(context if last is None else last)
+        self.wait_answers([final], "the handshake's last answer")
         if acts:
-            end = self.plans[0].points[-1].positions
-            wait_for(lambda: 4242.0 in self.path_stamps() and not np.allclose(self.plans[-1].points[-1].positions,
-                                                                              end),
-                     spin=self.spin, what="its plan and path")
+            self.wait_plans([final], "its plan and path")
 
 
 @pytest.fixture(scope="module")
@@ -210,17 +221,23 @@ def context_bag(tmp_path_factory, contexts) -> Path:
     items.append((contexts[3], []))
     path = tmp_path_factory.mktemp("policy_bag") / "contexts"
     t0 = 1_700_000_000_000_000_000
-    return bags.write_bag(path, [("/drgmm/context", context_conv.context_to_msg(values, names), t0 + i * 100_000_000)
-                                 for i, (values, names) in enumerate(items)], storage="sqlite3")
+    return bags.write_bag(path, [("/drgmm/context", context_conv.context_to_msg(
+        values, names, stamp=time_conv.time_to_msg(BAG_STAMP + i)), t0 + i * 100_000_000)
+        for i, (values, names) in enumerate(items)], storage="sqlite3")
 
 
-def read_bag(path: Path) -> list[tuple[bytes, np.ndarray, list[str]]]:
+#: the bag's context stamps (s): BAG_STAMP + record number, apart from the probes' own
+BAG_STAMP = 5000.0
+
+
+def read_bag(path: Path) -> list[tuple[bytes, np.ndarray, list[str], float]]:
+    """(CDR bytes, values, names, header stamp (s)) of each record."""
     from drgmm_ros import bags
 
     out = []
     for m in bags.iter_raw(path):
         c = context_conv.context_from_msg(bags.deserialize(m.data, m.msgtype), check=False)
-        out.append((m.data, c.values, list(c.names)))
+        out.append((m.data, c.values, list(c.names), c.stamp))
     return out
 
 
@@ -244,25 +261,29 @@ def assert_rollout_equals(r, a, rollout_id: str) -> None:
     assert_trajectory_equals(r.trajectory, a)
 
 
-def check_actions(probe: Probe, first: int, expected: dict[int, object], n_plans: int) -> None:
-    """The node's answers to contexts first.. (act_on_context plan, the default) equal ``expected`` (index -> core
-    result): plans published on ~/planned_trajectory with equal trajectories, in order, after the ``n_plans`` plans
-    received before, each with its planned path; no actions with the same reason and nothing published; nothing
-    sent to the arm, no rollout."""
-    got = probe.requests(first)
-    assert sorted(got) == sorted(expected)
-    acts = [i for i in sorted(expected) if expected[i].ok]
-    wait_for(lambda: len(probe.plans) >= n_plans + len(acts) and len(probe.paths) >= n_plans + len(acts),
-             spin=probe.spin, what="the plans and their paths")
-    assert len(probe.plans) == len(probe.paths) == n_plans + len(acts)  # nothing for the no-action requests
-    for k, i in enumerate(acts):
-        assert got[i][0] == "ok" and got[i][1]["rollout_id"] == "" and got[i][1]["executed"] == "False"
-        assert_trajectory_equals(probe.plans[n_plans + k], expected[i])
-        assert len(probe.paths[n_plans + k].poses) == len(expected[i].times)
-    for i in sorted(expected):
-        if not expected[i].ok:
-            assert got[i][0] == "warn" and got[i][1]["reason"] == expected[i].reason, (i, got[i])
+def check_actions(probe: Probe, expected: dict[float, object]) -> None:
+    """The node's answers to the contexts stamped as ``expected``'s keys (act_on_context plan, the default) equal
+    ``expected`` (stamp -> core result): each acted one a plan on ~/planned_trajectory with an equal trajectory and
+    its planned path, both stamped with its context's stamp, exactly once; no actions with the same reason and no
+    plan stamped as theirs; nothing sent to the arm, no rollout."""
+    got = probe.wait_answers(list(expected))
+    acts = [s for s in expected if expected[s].ok]
+    plans = probe.wait_plans(acts)
+    for s in acts:
+        assert got[s][0] == "ok" and got[s][1]["rollout_id"] == "" and got[s][1]["executed"] == "False"
+        assert_trajectory_equals(plans[s][0], expected[s])
+        assert len(plans[s][1].poses) == len(expected[s].times)
+        assert len(probe.stamped(probe.plans, s)) == len(probe.stamped(probe.paths, s)) == 1  # one plan each
+    for s in expected:
+        if not expected[s].ok:
+            assert got[s][0] == "warn" and got[s][1]["reason"] == expected[s].reason, (s, got[s])
+            assert not probe.stamped(probe.plans, s) and not probe.stamped(probe.paths, s)  # nothing published
     assert not probe.traj and not probe.rollouts  # planned, never sent
+
+
+def index_of(answer: tuple[str, dict]) -> int:
+    """The request index the node gave a request (sample mode draws by it)."""
+    return int(answer[1]["index"])
 
 
 def set_params(ros, name: str, **values):
@@ -281,16 +302,14 @@ def test_default_model_path_is_the_shipped_model():
 
 def test_bag_replay_gives_the_core_trajectories(nodes, probe, core, context_bag):
     records = read_bag(context_bag)
-    first = probe.next_index()
-    n_plans = len(probe.plans)
     pub = probe.ctx_pub
-    for raw, _, _ in records:  # the bag's CDR bytes as recorded, back to back
+    for raw, _, _, _ in records:  # the bag's CDR bytes as recorded, back to back
         pub.publish(raw)
-    probe.wait_requests(first, len(records), "an answer to every bag record")
-    expected = {first + i: core.act(v, names, first + i) for i, (_, v, names) in enumerate(records)}
-    reasons = [expected[i].reason for i in sorted(expected) if not expected[i].ok]
+    got = probe.wait_answers([s for *_, s in records], "an answer to every bag record")
+    expected = {s: core.act(v, names, index_of(got[s])) for _, v, names, s in records}
+    reasons = [expected[s].reason for _, _, _, s in records if not expected[s].ok]
     assert reasons == ["nan_context", "wrong_length", "out_of_support"]
-    check_actions(probe, first, expected, n_plans)
+    check_actions(probe, expected)
     assert nodes["main"].poll() is None
 
 
@@ -301,14 +320,12 @@ def test_sample_mode_and_runtime_parameters(nodes, probe, ros, model_file, conte
         assert set_params(ros, "policy_node", mode="banana") == [False]
         assert set_params(ros, "policy_node", n_waypoints=1) == [False]
         assert set_params(ros, "policy_node", urdf_path="/other.urdf") == [False]  # read-only
-        first, n_plans = probe.next_index(), len(probe.plans)
-        for c in contexts[:4]:
-            probe.send(c)
-        probe.wait_requests(first, 4)
+        stamps = [probe.send(c) for c in contexts[:4]]
+        got = probe.wait_answers(stamps)
         sampler = Policy(DrGmmModel.load(model_file), feeding_robot(), PolicySettings(mode="sample", seed=5))
-        expected = {first + i: sampler.act(c, NAMES, first + i) for i, c in enumerate(contexts[:4])}
+        expected = {s: sampler.act(c, NAMES, index_of(got[s])) for s, c in zip(stamps, contexts[:4])}
         assert all(a.ok for a in expected.values())
-        check_actions(probe, first, expected, n_plans)
+        check_actions(probe, expected)
     finally:
         assert set_params(ros, "policy_node", mode="mean", seed=0) == [True, True]
     assert nodes["main"].poll() is None
@@ -319,10 +336,8 @@ def test_published_times_strictly_increase_for_95_waypoints_over_12_s(nodes, pro
     must carry them into the next second, or time_from_start goes back and a controller rejects the trajectory."""
     assert set_params(ros, "policy_node", duration=12.0, n_waypoints=95) == [True, True]
     try:
-        n_plans = len(probe.plans)
-        probe.send(contexts[0])
-        wait_for(lambda: len(probe.plans) > n_plans, spin=probe.spin, what="the 95-point trajectory")
-        msg = probe.plans[n_plans]
+        s = probe.send(contexts[0])
+        msg = probe.wait_plans([s], "the 95-point trajectory")[s][0]
         t = [p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec for p in msg.points]
         assert len(t) == 95 and all(b > a for a, b in zip(t, t[1:]))
         assert t[-1] == 12_000_000_000
@@ -334,8 +349,7 @@ def test_bad_input_matrix(nodes, probe, core, contexts):
     """Every bad message: a warn status with its reason, nothing on the trajectory or rollout topics, a log
     line; the node then serves a good context."""
     s = contexts[0]
-    n_plans, n_roll = len(probe.plans), len(probe.rollouts)
-    first = probe.next_index()
+    n_roll = len(probe.rollouts)
     bad = {
         "nan_context": ([np.nan] * 7, NAMES),
         "wrong_length": (s[:3], NAMES[:3]),
@@ -343,21 +357,24 @@ def test_bad_input_matrix(nodes, probe, core, contexts):
         "wrong_names": (s, ["spoon_x", *NAMES[1:]]),  # not the model's names (a permutation is reordered)
         "out_of_support": (np.r_[s[:4], 2.0, 1.5, s[6]], NAMES),  # the head 1 m behind its range
     }
-    for values, names in bad.values():
-        probe.send(values, names)
-    probe.ctx_pub.publish(context_conv.Context(values=[float("inf")] * 7))
-    probe.ctx_pub.publish(context_conv.Context(names=["a", "b"], values=[float(v) for v in s]))  # 2 names for 7 values
+    stamps = [probe.send(values, names) for values, names in bad.values()]
+    for raw in (context_conv.Context(values=[float("inf")] * 7),
+                context_conv.Context(names=["a", "b"], values=[float(v) for v in s])):  # 2 names for 7 values
+        stamps.append(probe.next_stamp())
+        raw.header.stamp = time_conv.time_to_msg(stamps[-1])
+        probe.ctx_pub.publish(raw)
     probe.model_pub.publish(learning_conv.ModelUpdate(version=3, path=""))  # an announcement without a path
-    probe.send(s)  # and a good one after all that
-    got = probe.wait_requests(first, len(bad) + 3)
-    assert [got[first + i][1]["reason"] for i in range(len(bad) + 2)] == [*bad, "nan_context", "wrong_names"]
-    assert all(got[first + i][0] == "warn" for i in range(len(bad) + 2))
-    wait_for(lambda: probe.events("model_refused"), spin=probe.spin, what="the refused model announcement")
-    i_good = first + len(bad) + 2
-    assert got[i_good][0] == "ok"
-    wait_for(lambda: len(probe.plans) > n_plans, spin=probe.spin, what="the good trajectory")
-    assert len(probe.plans) == n_plans + 1 and len(probe.rollouts) == n_roll == 0  # only the good one, planned
-    assert_trajectory_equals(probe.plans[-1], core.act(s, NAMES, i_good))
+    good = probe.send(s)  # and a good one after all that
+    got = probe.wait_answers([*stamps, good])
+    assert [got[t][1]["reason"] for t in stamps] == [*bad, "nan_context", "wrong_names"]
+    assert all(got[t][0] == "warn" for t in stamps)
+    wait_for(lambda: any(lv == "warn" and "path" not in v for lv, _, v in probe.events("model_refused")),
+             spin=probe.spin, what="the refused model announcement")
+    assert got[good][0] == "ok"
+    assert not any(probe.stamped(probe.plans, t) or probe.stamped(probe.paths, t) for t in stamps)
+    check_actions(probe, {good: core.act(s, NAMES, index_of(got[good])),
+                          **{t: core.act(*bad[r], index_of(got[t])) for t, r in zip(stamps, bad)}})
+    assert len(probe.rollouts) == n_roll == 0  # only the good one, planned
     assert nodes["main"].poll() is None
     log = (nodes["logs"] / "policy_node.log").read_text()
     for reason in bad:
@@ -367,18 +384,13 @@ def test_bad_input_matrix(nodes, probe, core, contexts):
 def test_permuted_context_names_are_put_in_the_model_order(nodes, probe, core, contexts):
     """A context whose names are a permutation of the model's acts as the same context in the model's order."""
     order = np.arange(len(NAMES))[::-1]
-    first, n_plans = probe.next_index(), len(probe.plans)
-    probe.send(contexts[1][order], [NAMES[i] for i in order])
-    probe.wait_requests(first, 1)
-    check_actions(probe, first, {first: core.act(contexts[1], NAMES, first)}, n_plans)
+    s = probe.send(contexts[1][order], [NAMES[i] for i in order])
+    check_actions(probe, {s: core.act(contexts[1], NAMES, index_of(probe.wait_answers([s])[s]))})
 
 
 def test_ik_unreachable_robot(nodes, contexts):
     p = nodes["probes"]["arm3"]
-    first = p.next_index()
-    p.send(contexts[0])
-    p.send(contexts[1])
-    got = p.wait_requests(first, 2)
+    got = p.wait_answers([p.send(contexts[0]), p.send(contexts[1])])
     assert all(level == "warn" and v["reason"] == "ik_unreachable" for level, v in got.values()), got
     assert not p.traj and not p.rollouts
     assert nodes["arm3"].poll() is None
@@ -389,22 +401,23 @@ def test_ik_unreachable_robot(nodes, contexts):
 def test_corrupt_model_announced_keeps_the_old_model(nodes, probe, core, contexts, tmp_path):
     bad = tmp_path / "model_v9.npz"
     bad.write_bytes(b"PK\x03\x04 not really a zip")
-    n_refused = len(probe.events("model_refused"))
+    paths = [str(bad), str(tmp_path / "missing.npz")]  # this test's own: the refusals' identity
+
+    def refused() -> list[tuple[str, str, dict]]:
+        return [e for e in probe.events("model_refused") if e[2].get("path") in paths]
     for version, path in ((9, bad), (10, tmp_path / "missing.npz")):  # one at a time: a newer one would win
         probe.model_pub.publish(learning_conv.model_update_to_msg(UpdateResult(version, path, 10, -1.0)))
-        wait_for(lambda p=str(path): any(v["path"] == p for _, _, v in probe.events("model_refused")[n_refused:]),
+        wait_for(lambda p=str(path): any(v["path"] == p for _, _, v in refused()),
                  spin=probe.spin, what=f"the refusal of {path.name}")
     # a request after both: still answered by the old model, and each announcement was refused once although
     # both of the node's subscriptions got it
-    first, n_plans = probe.next_index(), len(probe.plans)
-    probe.send(contexts[2])
-    probe.wait_requests(first, 1)
-    check_actions(probe, first, {first: core.act(contexts[2], NAMES, first)}, n_plans)
-    refused = probe.events("model_refused")[n_refused:]
-    assert sorted(v["path"] for _, _, v in refused) == sorted([str(bad), str(tmp_path / "missing.npz")])
-    for level, text, _ in refused:
+    s = probe.send(contexts[2])
+    got = probe.wait_answers([s])
+    check_actions(probe, {s: core.act(contexts[2], NAMES, index_of(got[s]))})
+    assert sorted(v["path"] for _, _, v in refused()) == sorted(paths)
+    for level, text, _ in refused():
         assert level == "error" and "keeping model v0" in text
-    assert probe.requests(first)[first][1]["model_version"] == "0"
+    assert got[s][1]["model_version"] == "0"
     assert nodes["main"].poll() is None
 
 
@@ -417,37 +430,36 @@ def test_reload_without_dropping_a_request(nodes, probe, core, model_file, conte
     R = -np.abs(V[:, 0] - V[:, 0].mean())
     m1 = m0.update(S, V, R)
     assert m1.version_ == 1
-    path = tmp_path / "model_v1.npz"
+    path = tmp_path / "model_v1.npz"  # this test's own: the reload's identity
     m1.save(path)
     cores = {0: core, 1: Policy(DrGmmModel.load(path), feeding_robot(), PolicySettings())}
+
+    def loaded() -> list[dict]:
+        return [v for _, _, v in probe.events("model_loaded") if v.get("path") == str(path)]
     burst = np.vstack([contexts] * 3)  # 24 requests
-    first, n_plans = probe.next_index(), len(probe.plans)
-    n_loaded = len(probe.events("model_loaded"))
+    stamps = []
     for i, c in enumerate(burst):
-        probe.send(c)
+        stamps.append(probe.send(c))
         if i == 5:
             probe.model_pub.publish(learning_conv.model_update_to_msg(UpdateResult(1, path, len(S), float(R.mean()))))
-    got = probe.wait_requests(first, len(burst), "an answer to every request of the burst")
-    wait_for(lambda: len(probe.events("model_loaded")) > n_loaded, spin=probe.spin, what="the reload")
-    assert probe.events("model_loaded")[-1][2]["model_version"] == "1"
-    versions = [int(got[first + i][1]["model_version"]) for i in range(len(burst))]
+    got = probe.wait_answers(stamps, "an answer to every request of the burst")
+    wait_for(loaded, spin=probe.spin, what="the reload")
+    assert [v["model_version"] for v in loaded()] == ["1"]
     assert all(level == "ok" for level, _ in got.values())  # nothing dropped, nothing refused
+    order = sorted(stamps, key=lambda s: index_of(got[s]))
+    assert order == stamps  # answered in the order sent
+    versions = [int(got[s][1]["model_version"]) for s in stamps]
     assert versions == sorted(versions) and versions[0] == 0
-    expected = {first + i: cores[v].act(c, NAMES, first + i) for i, (c, v) in enumerate(zip(burst, versions))}
-    check_actions(probe, first, expected, n_plans)
+    check_actions(probe, {s: cores[v].act(c, NAMES, index_of(got[s])) for s, c, v in zip(stamps, burst, versions)})
     # after the swap every request is served by v1
-    first, n_plans = probe.next_index(), len(probe.plans)
-    probe.send(contexts[0])
-    probe.wait_requests(first, 1)
-    check_actions(probe, first, {first: cores[1].act(contexts[0], NAMES, first)}, n_plans)
-    assert probe.requests(first)[first][1]["model_version"] == "1"
-    # the same announcement again (e.g. a latched repeat) is ignored
-    n_loaded = len(probe.events("model_loaded"))
+    s = probe.send(contexts[0])
+    got = probe.wait_answers([s])
+    check_actions(probe, {s: cores[1].act(contexts[0], NAMES, index_of(got[s]))})
+    assert got[s][1]["model_version"] == "1"
+    # the same announcement again (e.g. a latched repeat) is ignored: a request answered after it, no second load
     probe.model_pub.publish(learning_conv.model_update_to_msg(UpdateResult(1, path, len(S), float(R.mean()))))
-    first = probe.next_index()
-    probe.send(contexts[1])
-    probe.wait_requests(first, 1)
-    assert len(probe.events("model_loaded")) == n_loaded
+    probe.wait_answers([probe.send(contexts[1])])
+    assert len(loaded()) == 1
     assert nodes["main"].poll() is None
 
 
@@ -467,18 +479,40 @@ def test_startup_failures_exit_with_one_line(model_file, tmp_path):
                           "goal_tolerance.position must be > 0"),
     }
     exe = Path(sys.executable).parent / "policy_node"
-    procs = {k: rosutil.popen([str(exe), "--ros-args", *args], env=ros_env(), stdout=subprocess.PIPE,
-                                 stderr=subprocess.STDOUT, text=True, stdin=subprocess.DEVNULL)
-             for k, (args, _) in cases.items()}
-    for k, p in procs.items():
-        try:
-            out, _ = p.communicate(timeout=DEADLINE)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            raise AssertionError(f"{k}: policy_node did not exit")
+    outputs = run_at_most(STARTUP_BATCH, {k: [str(exe), "--ros-args", *args] for k, (args, _) in cases.items()})
+    for k, (code, out) in outputs.items():
         lines = [ln for ln in out.splitlines() if ln.strip()]
-        assert p.returncode != 0, (k, out)
+        assert code != 0, (k, out)
         assert len(lines) == 1 and cases[k][1].lower() in lines[0].lower(), (k, out)
+
+
+#: how many failing policy nodes test_startup_failures_exit_with_one_line runs at once (two cores)
+STARTUP_BATCH = 3
+
+
+def run_at_most(n: int, commands: dict[str, list[str]], timeout: float = DEADLINE) -> dict[str, tuple[int, str]]:
+    """Run ``commands`` (name -> command line, ROS environment) with at most ``n`` at a time, each given ``timeout``
+    s from its own start to exit (a test failure when it does not): name -> (exit code, its output)."""
+    waiting, running, done = list(commands.items()), {}, {}
+    try:
+        while waiting or running:
+            while waiting and len(running) < n:
+                k, cmd = waiting.pop(0)
+                running[k] = (rosutil.popen(cmd, env=ros_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                            text=True, stdin=subprocess.DEVNULL), time.monotonic() + timeout)
+            k = next(iter(running))  # the oldest: a node failing at start-up prints one line, so the pipe never fills
+            p, end = running.pop(k)
+            try:
+                out, _ = p.communicate(timeout=max(0.0, end - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                p.kill()
+                raise AssertionError(f"{k}: policy_node did not exit within {timeout:.0f} s of its start") from None
+            done[k] = (p.returncode, out)
+    finally:
+        for p, _ in running.values():
+            p.kill()
+            p.wait()
+    return done
 
 
 # ============================================================================ the Act action, the lifecycle, the arm
@@ -509,6 +543,16 @@ class ActPeer(Participant):
         self.change = n.create_client(ChangeState, f"{self.fqn}/change_state")
         self.get = n.create_client(GetState, f"{self.fqn}/get_state")
         self.reload = n.create_client(Trigger, f"{self.fqn}/reload_model")
+        self._stamps = itertools.count(20_000)  # whole seconds: exact through a message's sec / nanosec
+
+    def next_stamp(self) -> float:
+        """A goal context stamp (s) no other goal of this peer carries: the request's status says it
+        (``context_stamp``, :func:`answer_to`)."""
+        return float(next(self._stamps))
+
+    def rollout(self, rollout_id: str):
+        """The rollout of id ``rollout_id`` received, None before it came."""
+        return next((r for r in self.rollouts if r.id == rollout_id), None)
 
     def call(self, client, request, resend_every: float | None = None):
         """The service's answer; ``resend_every`` (idempotent requests only): send again after that many seconds
@@ -531,13 +575,13 @@ class ActPeer(Participant):
         """Send one goal: (its goal handle, the feedback list it fills). A plan-only goal (harmless twice) is sent
         again after 10 s without a goal response: on a loaded machine the server can answer before its response
         writer has matched this client, and DDS drops that answer (the service race of ``call``)."""
-        feedback: list = []
+        feedback = FeedbackLog()
         goal = act_conv.act_goal_to_msg(ActGoal(Context(values, tuple(names) if len(values) else (), stamp), mode,
                                                 execute))
         self.wait(self.client.server_is_ready, "the Act server")
         end = time.monotonic() + DEADLINE
         while True:
-            f = self.client.send_goal_async(goal, lambda m: feedback.append(act_conv.act_feedback_from_msg(m.feedback)))
+            f = self.client.send_goal_async(goal, feedback.on_msg)
             step = DEADLINE if execute else 10.0
             try:
                 self.wait(f.done, "the goal response", timeout=max(0.0, min(step, end - time.monotonic())))
@@ -572,9 +616,12 @@ class ActPeer(Participant):
             self.result(handle)
 
     def act(self, values=(), names=NAMES, **kw):
+        """Send a goal and wait for its result and for every feedback message published before it (the result
+        says how many: they are numbered)."""
         handle, feedback = self.send(values, names, **kw)
         assert handle.accepted
         status, res, raw = self.result(handle)
+        self.wait(lambda: feedback.has(raw.feedback_count), "the goal's feedback up to its result")
         return status, res, feedback, raw
 
     def set_params(self, **values) -> list[bool]:
@@ -589,6 +636,22 @@ class ActPeer(Participant):
 
         self.js_pub.publish(JointStateMsg(name=list(names), position=[float(v) for v in positions],
                                           velocity=[float(v) for v in velocities]))
+
+
+class FeedbackLog(list):
+    """One goal's feedback: ActFeedback in the order received; ``sequences``: their numbers (1, 2, ...)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.sequences: list[int] = []
+
+    def on_msg(self, msg) -> None:
+        self.sequences.append(int(msg.feedback.sequence))
+        self.append(act_conv.act_feedback_from_msg(msg.feedback))
+
+    def has(self, n: int) -> bool:
+        """Whether feedback number ``n`` arrived (the numbers before it came before it: one writer, in order)."""
+        return n == 0 or n in self.sequences
 
 
 class FakeController:
@@ -700,29 +763,30 @@ def test_act_executes_through_the_controller(arm, arm_core):
     feedback planning, then executing with a progress that grows to 1; the result reports the controller's code."""
     peer, fake = arm["peer"], arm["fake"]
     fake.mode = "succeed"
-    n_goals, n_roll, n_status = len(fake.goals), len(peer.rollouts), len(peer.status)
-    status, res, feedback, raw = peer.act(SOUP, execute=True)
+    n_goals, n_roll, stamp = len(fake.goals), len(peer.rollouts), peer.next_stamp()
+    status, res, feedback, raw = peer.act(SOUP, execute=True, stamp=stamp)
     assert res.acted and res.reason == "" and status == GoalStatus.STATUS_SUCCEEDED, res
     assert res.controller_error_code == 0 and "executed by /arm/fake_controller" in res.message
     expected = arm_core.act(SOUP, NAMES, current=JointState(PANDA_ARM_JOINTS, PANDA_HOME))
     assert expected.ok and expected.motion_start > 0
     assert_trajectory_equals(raw.trajectory, expected)
     np.testing.assert_allclose(res.trajectory.positions[0], PANDA_HOME, atol=1e-12)
-    assert len(fake.goals) == n_goals + 1
-    sent = fake.goals[-1]
+    (sent,) = fake.goals[n_goals:]  # the controller got it once (its result came after it)
     np.testing.assert_allclose([p.accelerations for p in sent.points], expected.accelerations, atol=1e-12)
     np.testing.assert_array_equal(sent.points[-1].velocities, 0.0)
-    peer.wait(lambda: len(peer.rollouts) > n_roll, "the rollout")
-    assert len(peer.rollouts) == n_roll + 1 and peer.rollouts[-1].id == res.rollout_id
-    assert res.component == expected.component == peer.rollouts[-1].component
-    assert_trajectory_equals(peer.rollouts[-1].trajectory, expected)
+    peer.wait(lambda: peer.rollout(res.rollout_id) is not None, "the rollout")
+    assert [r.id for r in peer.rollouts[n_roll:]] == [res.rollout_id]  # once
+    rollout = peer.rollout(res.rollout_id)
+    assert res.component == expected.component == rollout.component
+    assert_trajectory_equals(rollout.trajectory, expected)
     stages = [f.stage for f in feedback]
     assert stages[0] == "planning" and "executing" in stages
     done = [f.progress for f in feedback if f.stage == "executing"]
     assert done == sorted(done) and done[-1] == 1.0 and any(0 < p < 1 for p in done)
     assert not peer.traj  # with a controller nothing goes to the trajectory topic
-    peer.wait(lambda: statuses_since(peer, n_status, "action"), "the action status")
-    assert statuses_since(peer, n_status, "action")[0]["rollout_id"] == res.rollout_id
+    peer.wait(lambda: answer_to(peer, stamp) is not None, "the action status")
+    level, _, v = answer_to(peer, stamp)
+    assert level == "ok" and v["event"] == "action" and v["rollout_id"] == res.rollout_id
     assert "request" in arm["log"].read_text() and res.rollout_id in arm["log"].read_text()
 
 
@@ -732,8 +796,9 @@ def test_goals_carry_the_tolerance_parameters(arm):
     (> 0, 0 or -1) are refused."""
     peer, fake = arm["peer"], arm["fake"]
     fake.mode = "succeed"
+    n_goals = len(fake.goals)
     assert peer.act(SOUP, execute=True)[1].acted
-    g = fake.goals[-1]
+    (g,) = fake.goals[n_goals:]  # this goal's (its result came after it)
     assert [t.name for t in g.path_tolerance] == list(PANDA_ARM_JOINTS) == [t.name for t in g.goal_tolerance]
     assert {(t.position, t.velocity, t.acceleration) for t in g.path_tolerance} == {(0.05, 0.5, 0.0)}
     assert {(t.position, t.velocity, t.acceleration) for t in g.goal_tolerance} == {(0.01, 0.05, 0.0)}
@@ -744,8 +809,9 @@ def test_goals_carry_the_tolerance_parameters(arm):
         for bad in (-0.5, -2.0, float("nan"), float("inf")):
             assert peer.set_params(**{"goal_tolerance.position": bad}) == [False], bad
         assert peer.set_params(goal_time_tolerance=-0.5) == [False]
+        n_goals = len(fake.goals)
         assert peer.act(SOUP, execute=True)[1].acted
-        g = fake.goals[-1]
+        (g,) = fake.goals[n_goals:]
         assert {t.position for t in g.path_tolerance} == {0.02} and {t.velocity for t in g.goal_tolerance} == {-1.0}
         assert {t.position for t in g.goal_tolerance} == {0.01} and g.goal_time_tolerance == 2.5
     finally:
@@ -810,7 +876,7 @@ def test_busy_then_cancel_during_execution(arm):
     assert status == GoalStatus.STATUS_CANCELED and not res.acted and res.reason == "canceled", res
     assert "canceled by its client" in res.message and res.rollout_id
     assert fake.canceled == canceled + 1
-    peer.wait(lambda: len(peer.rollouts) > n_roll, "the held goal's rollout")
+    peer.wait(lambda: peer.rollout(res.rollout_id) is not None, "the held goal's rollout")
     assert [r.id for r in peer.rollouts[n_roll:]] == [res.rollout_id]  # it was accepted; none for the busy goals
     assert peer.set_params(controller_timeout=1.5) == [True]
 
@@ -823,9 +889,9 @@ def test_controller_refusals(arm, mode, reason, code):
     motion's duration + controller_timeout): a clear result; a rejected goal publishes no rollout."""
     peer, fake = arm["peer"], arm["fake"]
     fake.mode = mode
-    n_roll, canceled = len(peer.rollouts), fake.canceled
+    n_roll, canceled, stamp = len(peer.rollouts), fake.canceled, peer.next_stamp()
     try:
-        status, res, _, _ = peer.act(SOUP, execute=True)
+        status, res, _, _ = peer.act(SOUP, execute=True, stamp=stamp)
     finally:
         fake.mode = "succeed"
     assert not res.acted and res.reason == reason and status == GoalStatus.STATUS_ABORTED, res
@@ -836,8 +902,11 @@ def test_controller_refusals(arm, mode, reason, code):
         assert "controller_timeout" in res.message and fake.canceled == canceled + 1
     if mode == "reject":
         assert res.rollout_id == ""
-        peer.wait(lambda: statuses_since(peer, 0, "no_action"), "the status")
-        assert len(peer.rollouts) == n_roll
+        peer.wait(lambda: answer_to(peer, stamp) is not None, "the request's status")
+        assert answer_to(peer, stamp)[2]["reason"] == reason
+        assert len(peer.rollouts) == n_roll  # the status goes out after where a rollout would have
+    else:
+        peer.wait(lambda: peer.rollout(res.rollout_id) is not None, "the rollout of the accepted goal")
     assert arm["proc"].poll() is None
 
 
@@ -863,8 +932,9 @@ def test_a_goal_the_controller_never_answers_is_canceled_by_its_id(model_file, t
         status, res, _, _ = peer.act(SOUP, execute=True)
         assert not res.acted and res.reason == "controller_failed" and "controller_timeout" in res.message, res
         assert status == GoalStatus.STATUS_ABORTED and silent.goal_ids
-        peer.wait(lambda: silent.goal_ids[-1] in silent.cancel_ids, "the cancel of the unanswered goal")
-        assert len(set(silent.goal_ids)) == len(silent.goal_ids)  # every goal has its own id
+        sent = list(silent.goal_ids)  # every goal the node sent, each unanswered: each is canceled by its id
+        peer.wait(lambda: set(sent) <= set(silent.cancel_ids), "the cancel of every unanswered goal")
+        assert len(set(sent)) == len(sent)  # every goal has its own id
         assert proc.poll() is None
     finally:
         peer.node.destroy_timer(timer)
@@ -886,11 +956,11 @@ def test_bad_goal_contexts_and_modes(arm, arm_core):
     for reason, kw in cases.items():
         status, res, _, _ = peer.act(execute=True, **kw)
         assert not res.acted and res.reason == reason and status == GoalStatus.STATUS_ABORTED, (reason, res)
-    n_status = len(peer.status)
-    status, res, _, raw = peer.act(SOUP, mode="sample")  # plan only
+    stamp = peer.next_stamp()
+    status, res, _, raw = peer.act(SOUP, mode="sample", stamp=stamp)  # plan only
     assert res.acted and res.rollout_id == ""
-    peer.wait(lambda: statuses_since(peer, n_status, "action"), "the plan's status")
-    index = int(statuses_since(peer, n_status, "action")[0]["index"])
+    peer.wait(lambda: answer_to(peer, stamp) is not None, "the plan's status")
+    index = int(answer_to(peer, stamp)[2]["index"])
     sampler = Policy(arm_core.model, arm_core.robot, arm_core.settings.replace(mode="sample"))
     expected = sampler.act(SOUP, NAMES, index, current=JointState(PANDA_ARM_JOINTS, fake.q))
     assert_trajectory_equals(raw.trajectory, expected)
@@ -957,7 +1027,10 @@ def test_act_on_the_simulated_arm(model_file, tmp_path):
             return res.acted and np.allclose(res.trajectory.positions[0], PANDA_HOME, atol=1e-9)
         peer.wait(plans_from_the_arm, "the policy planning from the arm's joint_states")
         for _ in range(2):  # the second starts where the first ended
-            q = np.array([states[-1].position[states[-1].name.index(j)] for j in PANDA_ARM_JOINTS])
+            now = time.time()
+            peer.wait(lambda: rosutil.stamped_after(states, now) is not None, "a joint state of the arm from now")
+            state = rosutil.stamped_after(states, now)
+            q = np.array([state.position[state.name.index(j)] for j in PANDA_ARM_JOINTS])
             status, res, feedback, raw = peer.act(SOUP, execute=True)
             assert res.acted and status == GoalStatus.STATUS_SUCCEEDED and res.controller_error_code == 0, res
             np.testing.assert_allclose(res.trajectory.positions[0], q, atol=1e-9)
@@ -981,6 +1054,21 @@ def answer_to(peer: ActPeer, stamp: float) -> tuple[str, str, dict] | None:
     """(level, message, values) of the node's request status for the context message stamped ``stamp``."""
     return next(((level, text, v) for _, level, text, v in peer.status if v.get("event") in ("action", "no_action")
                  and v.get("context_stamp") and float(v["context_stamp"]) == stamp), None)
+
+
+def sent_trajectory(peer: ActPeer, rollout_id: str, n_before: int | None = None) -> JointTrajectory:
+    """The trajectory a request sent on the trajectory topic, found by its rollout (id ``rollout_id``, from the
+    request's status; a rollout carries the trajectory sent): the one received equal to the rollout's; with
+    ``n_before`` (the trajectories received before the request), the only one received after those."""
+    assert rollout_id, "the request sent nothing"
+    peer.wait(lambda: peer.rollout(rollout_id) is not None, f"rollout {rollout_id}")
+    points = [list(p.positions) for p in peer.rollout(rollout_id).trajectory.points]
+    peer.wait(lambda: any([list(p.positions) for p in t.points] == points for t in peer.traj[n_before or 0:]),
+              "the trajectory of the rollout")
+    if n_before is None:
+        return next(t for t in peer.traj if [list(p.positions) for p in t.points] == points)
+    (sent,) = peer.traj[n_before:]  # once, and nothing else
+    return sent
 
 
 def sim_nodes(ns: str, logs: Path, model_file: str, policy_args=(), executor_args=()):
@@ -1060,9 +1148,10 @@ def test_goal_tolerances_on_the_simulated_arm_abort_late_arrivals_unless_unbound
         status, res, _, _ = peer.act(SOUP, execute=True)
         assert status == GoalStatus.STATUS_SUCCEEDED and res.acted and res.controller_error_code == 0, res
         assert res.controller_error_string == "Goal successfully reached!"
-        n = len(states)
-        peer.wait(lambda: len(states) > n, "a joint state after the success")
-        q = [states[-1].position[states[-1].name.index(j)] for j in PANDA_ARM_JOINTS]
+        done = time.time()
+        peer.wait(lambda: rosutil.stamped_after(states, done) is not None, "a joint state after the success")
+        state = rosutil.stamped_after(states, done)
+        q = [state.position[state.name.index(j)] for j in PANDA_ARM_JOINTS]
         np.testing.assert_allclose(q, res.trajectory.positions[-1], atol=0.01)
     finally:
         assert peer.set_params(**{"path_tolerance.position": 0.05, "goal_time_tolerance": 1.0}) == [True, True]
@@ -1102,21 +1191,24 @@ def test_on_the_trajectory_topic_a_context_holds_the_gate_until_the_arm_is_at_re
     level, text, v = answer_to(peer, s2)
     assert (level, v["reason"]) == ("warn", "busy") and answer_to(peer, s1) is None, (text, answer_to(peer, s1))
     peer.wait(lambda: answer_to(peer, s1) is not None, "the end of the first motion")
-    ended = time.monotonic()
+    ended, answered = time.monotonic(), time.time()  # (joint states are stamped by the wall clock)
     level, text, v = answer_to(peer, s1)
     assert level == "ok" and v["executed"] == "True" and v["rollout_id"], text
     assert "the arm at rest at its end" in text, text
     assert ended - t0 >= float(v["duration"])  # not before the motion's duration
-    assert len(peer.traj) == n_traj + 1  # nothing for the busy one
-    end = [p.positions for p in peer.traj[-1].points][-1]
-    q = [states[-1].position[states[-1].name.index(j)] for j in PANDA_ARM_JOINTS]
+    first = sent_trajectory(peer, v["rollout_id"], n_traj)
+    assert len(peer.traj) == n_traj + 1  # nothing for the busy one (answered before the first motion ended)
+    end = [p.positions for p in first.points][-1]
+    peer.wait(lambda: rosutil.stamped_after(states, answered) is not None, "a joint state after the answer")
+    state = rosutil.stamped_after(states, answered)
+    q = [state.position[state.name.index(j)] for j in PANDA_ARM_JOINTS]
     np.testing.assert_allclose(q, end, atol=0.01)  # rest_position_tolerance
     s3 = send_context(peer, SOUP, time.time() + 2.0)
     peer.wait(lambda: answer_to(peer, s3) is not None, "the third context's motion")
     level, text, v = answer_to(peer, s3)
     assert level == "ok" and v["executed"] == "True", text
-    assert len(peer.traj) == n_traj + 2
-    np.testing.assert_allclose(peer.traj[-1].points[0].positions, end, atol=0.01)  # from where the arm was
+    third = sent_trajectory(peer, v["rollout_id"], n_traj + 1)
+    np.testing.assert_allclose(third.points[0].positions, end, atol=0.01)  # from where the arm was
     assert all(p.poll() is None for p in topic_arm["procs"])
 
 
@@ -1167,12 +1259,18 @@ def test_on_the_trajectory_topic_executing_needs_a_fresh_joint_state_once_the_ar
         peer.wait(stale_refused, "the stale joint state's refusal")
         assert "s old (max_joint_state_age 0.5 s)" in answer()[1]
         arm["q"] = [float(q) for q in PANDA_HOME]  # fresh states, the arm does not move
-        peer.wait(lambda: answer()[2].get("reason") != "no_joint_state", "a fresh joint state")
+        seen: dict = {}
+
+        def fresh_state_used() -> bool:
+            seen.update(answer()[2])
+            return seen.get("reason") != "no_joint_state"
+        peer.wait(fresh_state_used, "a fresh joint state")
+        sent_trajectory(peer, seen["rollout_id"])  # that request's trajectory has come: none is on its way
         n_traj = len(peer.traj)
         level, text, v = answer()
         assert v.get("reason") == "controller_failed" and "came to rest" in text, text
-        np.testing.assert_allclose(peer.traj[-1].points[0].positions, PANDA_HOME, atol=1e-9)  # from the arm
-        assert len(peer.traj) == n_traj + 1
+        sent = sent_trajectory(peer, v["rollout_id"], n_traj)  # once
+        np.testing.assert_allclose(sent.points[0].positions, PANDA_HOME, atol=1e-9)  # from the arm
         arm["follow"] = True  # now the arm goes where it is sent
         level, text, v = answer()
         assert level == "ok" and "the arm at rest at its end" in text, text
