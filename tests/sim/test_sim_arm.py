@@ -3,6 +3,8 @@ spline, path / goal tolerances, results, cancel and preemption (docs/controller.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -558,3 +560,27 @@ def test_quintic_goals_follow_the_interpolant_cycle_after_cycle():
     for g, w in zip(got, want):
         np.testing.assert_allclose(g, w, rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(ctl.joint_state(5.0).positions, P[-1], atol=1e-12)
+
+
+def test_the_controller_parameters_are_the_settings_fields_by_the_real_controllers_names():
+    """parameter_table declares every ControllerSettings field once, under joint_trajectory_controller's names, at
+    the dataclass's defaults; from_parameters reads them back by joint."""
+    from drgmm_core.sim.jtc.parameters import parameter_table
+
+    table = parameter_table(("a", "b"))
+    by_joint = {"trajectory", "goal", "max_velocity"}
+    for f in dataclasses.fields(ControllerSettings):
+        if f.name not in by_joint:
+            name = f.name if f.name in table else f"constraints.{f.name}"
+            assert table[name].default == getattr(ControllerSettings(), f.name), f.name
+    assert {"constraints.a.trajectory", "constraints.b.goal", "max_joint_velocity"} <= set(table.names)
+    assert ControllerSettings.from_parameters(table.defaults(), ("a", "b")).goal == {"a": 0.0, "b": 0.0}
+    values = {**table.defaults(), "constraints.b.goal": 0.02, "constraints.goal_time": 0.5,
+              "max_joint_velocity": (0.0, 0.3), "command_interfaces": ("position", "velocity")}
+    s = ControllerSettings.from_parameters(table.check(values), ("a", "b"))
+    assert s.goal == {"a": 0.0, "b": 0.02} and s.goal_time == 0.5 and s.max_velocity == {"a": 0.0, "b": 0.3}
+    assert s.measures("velocity")
+    with pytest.raises(DrgmmInputError, match="max_joint_velocity needs one value per joint"):
+        ControllerSettings.from_parameters({"max_joint_velocity": (0.1,)}, ("a", "b"))
+    with pytest.raises(DrgmmInputError, match="command_interfaces"):
+        table.check({"command_interfaces": ("effort",)})
