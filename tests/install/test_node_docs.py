@@ -13,7 +13,8 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 TOOL = REPO / "tools" / "node_docs.py"
-NODES = ("policy_node", "perception_node", "learner_node", "teach_node", "camera_sim_node", "executor_sim_node")
+NODES = ("policy_node", "perception_node", "context_node", "learner_node", "teach_node", "camera_sim_node",
+         "executor_sim_node")
 
 
 @pytest.fixture(scope="module")
@@ -44,11 +45,11 @@ def test_every_node_has_one_section_and_one_parameters_placeholder(node_docs) ->
     """One section per node, each with its params file's tables, and the robot's once."""
     template = node_docs.TEMPLATE.read_text(encoding="utf-8")
     sections = re.findall(r"^## (\w+)$", template, re.M)
-    assert [s for s in sections if s != "context_node"] == list(NODES) and "context_node" in sections
+    assert sections == list(NODES)
     files = [node.removesuffix("_node") + ".yaml" for node in NODES]
     assert node_docs.PLACEHOLDER.findall(template) == ["robot.yaml", *files]
     text = node_docs.render()
-    assert "{{" not in text and text.count("### Parameters") == len(NODES) + 2  # robot.yaml's, context_node's
+    assert "{{" not in text and text.count("### Parameters") == len(NODES) + 1  # and robot.yaml's
 
 
 def test_an_unknown_node_in_the_template_is_an_error_naming_it(node_docs) -> None:
