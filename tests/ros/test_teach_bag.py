@@ -17,7 +17,7 @@ from test_ros_tools import assert_one_line_error  # noqa: E402  (the CLI's one-l
 
 from drgmm_core.experiments.feeding import demonstration as feeding_demonstration
 from drgmm_core.model.demos import DemoSet
-from drgmm_core.robot.kinematics import PANDA_ARM_JOINTS, PoseReference, build_robot, split_pose_vectors
+from drgmm_core.robot.kinematics import PANDA_ARM_JOINTS, PANDA_HOME, PoseReference, build_robot, split_pose_vectors
 from drgmm_core.robot.teaching import POSE_DOF_NAMES, pose_vectors
 from drgmm_core.tasks.feeding import (CONTEXT_NAMES, DEMO_DURATION, SPOON_FRAME, SPOON_TOOL_OFFSET, feeding_robot,
                                       random_scene)
@@ -246,6 +246,11 @@ def test_from_bag_robot_options(tmp_path, taught, robot):
     ds = DemoSet.load(out)
     np.testing.assert_array_equal(ds.orientation_reference, np.eye(3))
     np.testing.assert_allclose(ds.trajectories[0], pose_vectors(tcp, Q[o:o + len(traj)]), atol=1e-9)
+    q_home = PANDA_HOME + 0.2  # --q-home: the home the reference is taken at (the policy's q_home)
+    rc, _, err = run("demos", "from-bag", bag, "-o", out, "--tool-offset", "0", "0", "0", "0", "0", "0",
+                     "--tip-frame", "panda_hand_tcp", "--q-home", *(repr(float(v)) for v in q_home))
+    assert rc == 0, err
+    np.testing.assert_allclose(DemoSet.load(out).orientation_reference, tcp.fk(q_home)[1], atol=1e-9)
     rc, _, err = run("demos", "from-bag", bag, "-o", out, "--dof-space", "joints")
     assert rc == 0, err
     ds = DemoSet.load(out)
