@@ -1,8 +1,10 @@
 """The gripper over DDS (issue 20 item 4): the simulated arm (executor_sim_node with gripper_joint) serves
-GripperCommand as Jazzy's GripperActionController does, its finger joint in joint_states; a URDF without the finger
-joint means no gripper, said in one line; policy_node acts a model with the gripper DoF through
+GripperCommand as Jazzy's GripperActionController does (reaching, stalling, preemption, cancel), its finger joint in
+joint_states; a URDF without the finger joint means
+no gripper, said in one line; policy_node acts a model with the gripper DoF through
 FollowJointTrajectory and GripperCommand, the hand closing and opening at the demonstrated phases of the trajectory,
-and reports the gripper's outcome in the Act result; without gripper_action such a model is refused."""
+and reports the gripper's outcome in the Act result; without gripper_action such a model is refused; teach_node
+records the finger joint as the gripper DoF."""
 
 from __future__ import annotations
 
@@ -92,9 +94,38 @@ def test_the_simulated_gripper_serves_gripper_command_and_publishes_the_finger_j
     assert r.position == pytest.approx(0.04)
 
 
+def test_a_new_goal_preempts_the_active_one_and_a_cancel_holds_the_fingers(nodes):
+    peer, gripper, states, _ = nodes
+    command(peer, gripper, 0.04)
+    # a goal beyond the joint's limit ends only by a stall (stall_timeout): one to preempt, one to cancel
+    first = gripper.send_goal_async(gripper_conv.gripper_goal_to_msg(GripperGoal(0.1)))
+    peer.wait(first.done, "the first goal's acceptance")
+    status, r = command(peer, gripper, 0.0)  # preempts it
+    assert status == GoalStatus.STATUS_SUCCEEDED and r.reached_goal
+    done = first.result().get_result_async()
+    peer.wait(done.done, "the preempted goal's result")
+    assert done.result().status == GoalStatus.STATUS_ABORTED
+    pre = done.result().result
+    assert not pre.reached_goal and not pre.stalled and pre.position == 0.0  # the empty result
+    sent = gripper.send_goal_async(gripper_conv.gripper_goal_to_msg(GripperGoal(0.1)))  # beyond the limit
+    peer.wait(sent.done, "the goal's acceptance")
+    handle = sent.result()
+    peer.wait(lambda: finger_of(states[-1]) > 0.005, "the fingers opening")
+    canceling = handle.cancel_goal_async()
+    peer.wait(canceling.done, "the cancel's answer")
+    done = handle.get_result_async()
+    peer.wait(done.done, "the canceled goal's result")
+    assert done.result().status == GoalStatus.STATUS_CANCELED
+    held = finger_of(states[-1])
+    n = len(states)
+    peer.wait(lambda: len(states) > n + 20, "more joint states")
+    assert finger_of(states[-1]) == pytest.approx(held, abs=1e-9)  # held (drgmm_core.sim.gripper: where)
+
+
 def test_a_model_with_the_gripper_dof_closes_and_opens_the_hand_at_the_demonstrated_phases(nodes):
     peer, gripper, states, _ = nodes
-    command(peer, gripper, 0.04)  # open, as the demonstrations start
+    command(peer, gripper, 0.04)  # open, as the demonstrations start (the result comes within goal_tolerance)
+    peer.wait(lambda: finger_of(states[-1]) == pytest.approx(0.04, abs=1e-9), "the fingers fully open")
     peer.handshake()
     status, res, feedback, raw = peer.act([0.1], names=["s"], execute=True)
     assert status == GoalStatus.STATUS_SUCCEEDED and res.acted, res
@@ -104,7 +135,7 @@ def test_a_model_with_the_gripper_dof_closes_and_opens_the_hand_at_the_demonstra
     times = np.array([time_conv.duration_from_msg(p.time_from_start) for p in raw.trajectory.points])
     motion = times[len(times) - N_WAYPOINTS:]
     phase = lambda z: motion[int(round(z * (N_WAYPOINTS - 1)))]  # noqa: E731
-    seen = [(rosutil.stamp_of(m), finger_of(m)) for m in states if rosutil.stamp_of(m) >= start - 0.5]
+    seen = [(rosutil.stamp_of(m), finger_of(m)) for m in states if rosutil.stamp_of(m) >= start]
     closing = next(t for t, q in seen if q < 0.039)
     closed = next(t for t, q in seen if t > closing and q < 1e-6)
     opening = next(t for t, q in seen if t > closed and q > 1e-3)
