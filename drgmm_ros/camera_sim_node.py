@@ -1,4 +1,5 @@
-"""camera_sim_node: the simulated camera of the feeding scene (the embedded default, the tests, ``drgmm demo``).
+"""camera_sim_node: the simulated camera of a task's scene (feeding, peg: ``task``; the embedded default, the tests,
+``drgmm demo``).
 
 A thin ROS shell on :class:`drgmm_core.sim.camera.CameraSimulator`: images, camera_info, the camera's frames and the
 true context of the current episode's scene; the scene changes with each episode.
@@ -22,10 +23,11 @@ from drgmm_core.errors import DrgmmInputError, error_line
 from drgmm_core.robot.vision import Camera
 from drgmm_core.robot.vision.camera import DISTORTION_MODELS
 from drgmm_core.sim.camera import (FOOD_CHOICES, SIM_BASE_FRAME, SIM_CAMERA_BODY_FRAME,
-                                   SIM_CAMERA_FRAME, CameraSimulator, SceneLook, as_encoding, camera_frames, vec3)
+                                   SIM_CAMERA_FRAME, CameraSimulator, SceneLook, as_encoding, camera_frames,
+                                   scenes_for, vec3)
 from drgmm_core.settings import Setting, SettingsTable
-from drgmm_core.tasks.feeding import CONTEXT_NAMES, layout_ok, scene_from_context
 from drgmm_core.tasks.feeding import tags as look
+from drgmm_core.tasks.task_file import load_task
 
 from .conversions import (context as context_conv, geometry as geometry_conv, interfaces as interfaces_conv,
                           learning as learning_conv, std as std_conv, vision as vision_conv)
@@ -38,6 +40,8 @@ ENCODINGS = ("mono8", "bgr8")
 IMAGE_QOS_DEPTH = 5
 #: camera_sim_node's parameters: its own, then the look's (:class:`drgmm_core.sim.camera.SceneLook`)
 PARAMETERS = SettingsTable(NODE_NAME, [
+    Setting("task", str, "feeding", "The task whose scene is simulated: a shipped task's name (feeding, peg) or a "
+            "task file of one of them; sim/context_truth has its context's layout.", read_only=True),
     Setting("rate", float, 15.0, "Frames per second published on camera/image_raw and camera/camera_info (and "
             "sim/context_truth).", range=(0.1, 120.0), unit="Hz", read_only=True),
     Setting("seed", int, 0, "Seed of the scene sequence (scene k = the k-th drgmm_core.tasks.feeding.random_scene "
@@ -105,7 +109,8 @@ def simulator_from(P: dict[str, Any]) -> CameraSimulator:
         raise DrgmmInputError("camera_eye and camera_target must differ")
     camera = Camera.looking_at(eye, target, int(P["width"]), int(P["height"]), float(P["fov_x_deg"]),
                                [float(v) for v in P["distortion_coefficients"]], str(P["distortion_model"]))
-    return CameraSimulator(camera, int(P["seed"]), look_from(P), float(P["table_z"]), bool(P["random_yaw"]))
+    return CameraSimulator(camera, int(P["seed"]), look_from(P), float(P["table_z"]), bool(P["random_yaw"]),
+                           scenes=scenes_for(load_task(P["task"]).name))
 
 
 class CameraSimNode(Node):
@@ -113,6 +118,7 @@ class CameraSimNode(Node):
         super().__init__(NODE_NAME)
         interfaces_conv.require_interfaces()  # the truth is a drgmm_interfaces/Context
         P = self._params = declare_parameters(self)
+        self.task = load_task(P["task"])
         self.sim = simulator_from(P)
         self.camera = self.sim.camera
         self._last_change = self.get_clock().now()
@@ -196,7 +202,8 @@ class CameraSimNode(Node):
                 self._publish_truth()
 
     def _publish_truth(self) -> None:
-        self.pub_truth.publish(context_conv.context_to_msg(self.sim.truth(self._params["food"]), CONTEXT_NAMES,
+        self.pub_truth.publish(context_conv.context_to_msg(self.sim.truth(self._params["food"]),
+                                                           self.task.context_names,
                                                            self.get_clock().now().to_msg(),
                                                            str(self._params["base_frame"])))
 
@@ -205,10 +212,8 @@ class CameraSimNode(Node):
 
     def _on_arrange(self, msg: Any) -> None:
         try:
-            values = context_conv.context_from_msg(msg, CONTEXT_NAMES).values
-            scene, _ = scene_from_context(values, self.sim.table_z)
-            if not layout_ok(scene.soup_xy, scene.apple_xy, scene.head_xy):
-                raise DrgmmInputError("the plates are too close together or the head too close to a plate")
+            values = context_conv.context_from_msg(msg, self.task.context_names).values
+            scene = self.sim.scenes.arranged(values, self.sim.table_z)
         except DrgmmInputError as exc:
             self.get_logger().warning(f"sim/arrange refused: {exc}")
             return
@@ -230,13 +235,12 @@ class CameraSimNode(Node):
         if ep.food is not None:
             self.set_parameters([Parameter("food", value=ep.food)])
             self.pub_food.publish(std_conv.string_to_msg(ep.food))
-        s = ep.scene
-        self.get_logger().info(f"episode {ep.index}: soup {np.round(s.soup_xy, 3).tolist()}, apple "
-                               f"{np.round(s.apple_xy, 3).tolist()}, head {np.round(s.head_xy, 3).tolist()}, "
-                               f"food {self._params['food']}")
-        self.status.publish("ok", f"episode {ep.index}", {
-            "episode": ep.index, "soup_xy": list(s.soup_xy), "apple_xy": list(s.apple_xy),
-            "head_xy": list(s.head_xy), "food": self._params["food"]})
+        values = self.sim.scenes.describe(ep.scene)
+        if self.task.choices:
+            values["food"] = self._params["food"]
+        self.get_logger().info(f"episode {ep.index}: " + ", ".join(
+            f"{k} {np.round(v, 3).tolist()}" if not isinstance(v, str) else f"{k} {v}" for k, v in values.items()))
+        self.status.publish("ok", f"episode {ep.index}", {"episode": ep.index, **values})
 
     def frame(self) -> np.ndarray:
         """The current episode's image with fresh sensor noise (grey uint8, H x W)."""

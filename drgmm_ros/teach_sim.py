@@ -22,6 +22,11 @@ demonstration it
    spreads the demonstrations over the workspace).
 
 A refused demonstration (e.g. a context that aged while the machine was busy) is taught again in the same scene.
+
+``--task peg``: the camera draws the peg board (``camera_sim_node task:=peg``), the perception reads [s1, s2] from
+the peg task file, and per demonstration the teacher labels it with the context component its habit comes from,
+guides the tool from the board's centre into the hole (:func:`drgmm_core.tasks.peg.teacher.demonstration`) with the
+same human timing, and asks the camera for the next scene of its sequence (``sim/next_episode``).
 Finally ``~/save`` writes the demo set (``--out``, replaced). The teacher stands for the arm: it publishes the arm's
 URDF on ``robot_description`` (latched, as robot_state_publisher does), which teach_node takes its robot from. The
 teacher runs faster than real time (:data:`SPEEDUP`): the joint states' stamps, not their arrival, are the
@@ -58,6 +63,8 @@ CAMERA_RATE = 5.0
 #: points of each taught demonstration (the generated feeding demonstrations' N_STEPS)
 N_STEPS = 200
 TEACH_NODE = "/teach_node"
+#: the tasks the simulated teacher can teach
+TASKS = ("feeding", "peg")
 DURATION_RANGE = (8.0, 12.0)  # s of motion of one demonstration
 PAUSE_RANGE = (0.5, 1.5)  # s still before and after it
 TREMOR = 5e-4  # rad: standard deviation of the tremor of each joint
@@ -272,11 +279,14 @@ class Teacher(Participant):
         if not all(r.successful for r in res.results):
             raise RuntimeError(f"teach_node refused label {label}: {res.results}")
 
-    def wait_ready(self, timeout: float = 120.0) -> None:
+    def wait_ready(self, timeout: float = 120.0, food: bool = True) -> None:
+        """Wait for the nodes: a context and a truth, teach_node's services and robot, the food's subscribers (the
+        camera and, with ``food``, the perception)."""
         self.wait_for(lambda: self.stream is not None and self.truth is not None, timeout,
                         "a context from perception_node and the camera's truth")
         self.wait_for(lambda: self.js_pub.get_subscription_count() > 0 and all(
-            c.service_is_ready() for c in self.clients.values()) and self.food_pub.get_subscription_count() >= 2,
+            c.service_is_ready() for c in self.clients.values())
+            and self.food_pub.get_subscription_count() >= (2 if food else 1),
             timeout, "teach_node, camera_sim_node and perception_node to connect")
         self.wait_for(lambda: self.teach_robot is not None, timeout,
                         "teach_node's robot (from the URDF this teacher publishes on robot_description)")
@@ -315,12 +325,15 @@ def robot_urdf_text() -> str:
     return panda_urdf_path().read_text(encoding="utf-8")
 
 
-def start_nodes(procs, out: Path, seed: int) -> None:
+def start_nodes(procs, out: Path, seed: int, task: str = "feeding") -> None:
     """camera_sim_node (scene sequence of ``seed``, :data:`CAMERA_RATE` fps), perception_node, teach_node (robot.yaml
-    + teach.yaml, ``out_path`` = ``out`` replaced, :data:`N_STEPS` points)."""
+    + teach.yaml, ``out_path`` = ``out`` replaced, :data:`N_STEPS` points); the camera and the perception on
+    ``task``."""
     from . import bringup
 
-    overrides = {"camera_sim_node": ["-p", f"seed:={seed}", "-p", f"rate:={CAMERA_RATE!r}"], "perception_node": [],
+    on_task = ["-p", f"task:={task}"]
+    overrides = {"camera_sim_node": ["-p", f"seed:={seed}", "-p", f"rate:={CAMERA_RATE!r}", *on_task],
+                 "perception_node": on_task,
                  "teach_node": ["-p", f"out_path:={out}", "-p", "append:=false", "-p", f"n_steps:={N_STEPS}"]}
     for spec in bringup.TEACH_NODES:
         procs.start(spec.name, spec.executable, [*_params(spec.executable), *overrides[spec.executable]])
@@ -368,11 +381,50 @@ def teach_one(teacher: Teacher, index: int, food: str, robot, rng: np.random.Gen
     return row
 
 
+def teach_one_peg(teacher: Teacher, index: int, robot, rng: np.random.Generator, timeout: float,
+                  max_tries: int = 3) -> dict[str, Any]:
+    """Teach peg demonstration ``index`` in the camera's current scene (labelled with its context component);
+    returns its row."""
+    from drgmm_core.tasks.peg import teacher as peg_teacher
+    from drgmm_core.tasks.peg.scene import scene_from_context
+
+    names = list(robot.joint_names)
+    n0 = max(teacher.n_stream, teacher.n_stream_at_scene)
+    teacher.wait_for(lambda: teacher.n_stream >= n0 + 3 and teacher.truth is not None, timeout,
+                     f"a perceived peg context (demonstration {index + 1})")
+    truth = teacher.truth.copy()
+    scene = scene_from_context(truth)  # the person sees where the hole is and how it turns
+    peg = peg_teacher.make_task(0)
+    label = peg_teacher.component_of(peg, truth)
+    teacher.set_label(label)
+    _, ik = peg_teacher.demonstration(scene, robot, rng, N_STEPS, peg)
+    row: dict[str, Any] = {"demo": index + 1, "label": label, "truth": truth.tolist()}
+    for attempt in range(max_tries):
+        times, Q, (m0, m1) = human_joint_path(ik.q, rng)
+        if teacher.q is not None:  # to this demonstration's start, not recorded
+            teacher.publish(return_path(teacher.q, Q[0]), names)
+        teacher.publish(np.repeat(Q[:1], int(round(0.3 * RATE)), axis=0), names)
+        teacher.hold_until(lambda: teacher.stream_age() < 0.5, Q[0], names, timeout, "a fresh perception")
+        perceived = np.array(teacher.stream.values)
+        ok, msg = teacher.trigger("start")
+        if ok:
+            teacher.publish(Q, names)
+            ok, msg = teacher.trigger("stop")
+        row.update({"attempts": attempt + 1, "ok": ok, "message": msg, "context": perceived.tolist(),
+                    "context_error_rad": float(np.max(np.abs(perceived - truth))),
+                    "duration_s": float(m1 - m0), "pauses_s": [float(m0), float(times[-1] - m1)]})
+        if ok:
+            break
+    return row
+
+
 def run_teach_sim(n_demos: int = 40, out: Path = Path("build/teach/demos.npz"), seed: int = 0,
-                  timeout: float = 120.0, progress: bool = True) -> dict[str, Any]:
-    """Teach ``n_demos`` demonstrations (module docstring) into ``out``; returns the summary: n_demos (kept and
-    saved), rows (one per demonstration), the save's message, wall seconds, the nodes' exit codes. The caller
-    configures the process (:func:`cmd_teach_sim` does)."""
+                  timeout: float = 120.0, progress: bool = True, task: str = "feeding") -> dict[str, Any]:
+    """Teach ``n_demos`` demonstrations (module docstring) of ``task`` (feeding, peg) into ``out``; returns the
+    summary: n_demos (kept and saved), rows (one per demonstration), the save's message, wall seconds, the nodes'
+    exit codes. The caller configures the process (:func:`cmd_teach_sim` does)."""
+    if task not in TASKS:
+        raise DrgmmInputError(f"teach-sim --task: {task!r} is not one of {', '.join(TASKS)}")
     from tqdm import tqdm
 
     from drgmm_core.tasks.feeding import feeding_robot
@@ -395,10 +447,18 @@ def run_teach_sim(n_demos: int = 40, out: Path = Path("build/teach/demos.npz"), 
     t0 = time.monotonic()
     saved = (False, "not saved")
     try:
-        start_nodes(procs, out, seed)
-        teacher.wait_ready(timeout)
+        start_nodes(procs, out, seed, task)
+        teacher.wait_ready(timeout, food=task == "feeding")
         bar = tqdm(range(n_demos), desc="demonstrations", unit="demo", file=sys.stderr, disable=not progress)
         for i in bar:
+            if task == "peg":
+                rows.append(teach_one_peg(teacher, i, robot, rng, timeout))
+                bar.set_postfix(kept=sum(r["ok"] for r in rows), err_rad=f"{rows[-1]['context_error_rad']:.3f}")
+                if i + 1 < n_demos:  # the camera's next scene
+                    scene = teacher.scene
+                    teacher.next_pub.publish(teacher.std_conv.empty_to_msg())
+                    teacher.wait_for(lambda: teacher.scene > scene, timeout, "the next scene")
+                continue
             rows.append(teach_one(teacher, i, ("soup", "apple")[i % 2], robot, rng, timeout))
             bar.set_postfix(kept=sum(r["ok"] for r in rows), err_mm=f"{1000 * rows[-1]['context_error_m']:.1f}")
             if i + 1 < n_demos:  # the next scene: the teacher arranges one unlike those taught
@@ -414,11 +474,12 @@ def run_teach_sim(n_demos: int = 40, out: Path = Path("build/teach/demos.npz"), 
         codes = procs.stop()
         teacher.close()
     kept = sum(r["ok"] for r in rows)
-    errs = [r["context_error_m"] for r in rows if r["ok"]]
-    return {"n_demos": kept if saved[0] else 0, "requested": n_demos, "out": str(out), "saved": saved[0],
-            "save_message": saved[1], "wall_s": time.monotonic() - t0, "exit_codes": codes,
-            "context_error_max_m": max(errs) if errs else None,
-            "context_error_median_m": float(np.median(errs)) if errs else None, "rows": rows}
+    unit = "rad" if task == "peg" else "m"
+    errs = [r[f"context_error_{unit}"] for r in rows if r["ok"]]
+    return {"task": task, "n_demos": kept if saved[0] else 0, "requested": n_demos, "out": str(out),
+            "saved": saved[0], "save_message": saved[1], "wall_s": time.monotonic() - t0, "exit_codes": codes,
+            f"context_error_max_{unit}": max(errs) if errs else None,
+            f"context_error_median_{unit}": float(np.median(errs)) if errs else None, "rows": rows}
 
 
 def cmd_teach_sim(args: argparse.Namespace) -> int:
@@ -427,9 +488,17 @@ def cmd_teach_sim(args: argparse.Namespace) -> int:
     from . import env
 
     env.configure()
-    res = run_teach_sim(int(args.demos), Path(args.out), int(args.seed), progress=not args.json)
+    task = str(getattr(args, "task", "feeding"))
+    res = run_teach_sim(int(args.demos), Path(args.out), int(args.seed), progress=not args.json, task=task)
     if args.json:
         print(json.dumps(res, indent=1))
+    elif task == "peg":
+        for r in res["rows"]:
+            print(f"component {r['label']} {r['message']} (perceived within {r['context_error_rad']:.4f} rad)")
+        print(f"{res['save_message']} ({res['wall_s']:.0f} s; contexts within "
+              f"{res['context_error_max_rad'] or 0:.4f} rad of the scenes)")
+        if res["saved"]:
+            print(f"next: drgmm fit {res['out']} -o peg_model.npz")
     else:
         for r in res["rows"]:
             print(f"{r['food']:5s} {r['message']} (perceived within {1000 * r['context_error_m']:.1f} mm)")

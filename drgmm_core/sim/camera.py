@@ -1,5 +1,9 @@
-"""The simulated camera of the feeding scene, ROS-free: one scene per episode, rendered once, a fresh sensor noise
-per frame — the logic of ``camera_sim_node``.
+"""The simulated camera of a task's scene (feeding by default, peg), ROS-free: one scene per episode, rendered once,
+a fresh sensor noise per frame — the logic of ``camera_sim_node``.
+
+Scene kinds: what is the task's — drawing a scene, arranging one from a context, drawing it, its true context — is
+a scene kind (:class:`FeedingScenes` here, :class:`drgmm_core.tasks.peg.look.PegScenes`; :func:`scenes_for` a
+task's); the episodes, the noise, the look and the frames are this module's, the same for every task.
 
 Episodes: scene k of a run is the k-th draw of :func:`drgmm_core.tasks.feeding.random_scene` from
 ``numpy.random.default_rng(seed)`` (the table frame is the robot base frame), so a seed replays the same scene
@@ -218,6 +222,114 @@ def varied_camera(rng: np.random.Generator | int | None = None, eye: Sequence[fl
                              model)
 
 
+class FeedingScenes:
+    """The feeding scenes of the camera simulator: :func:`drgmm_core.tasks.feeding.random_scene` draws, drawn by
+    :func:`~drgmm_core.tasks.feeding.tags.render_feeding_scene`, the truth the feeding context for the food asked."""
+
+    name = "feeding"
+
+    def random(self, rng: np.random.Generator, table_z: float) -> Scene:
+        """The next scene of ``rng``'s sequence.
+
+        Parameters
+        ----------
+        rng : Generator
+        table_z : float
+
+        Returns
+        -------
+        Scene
+        """
+        return random_scene(rng, table_z=table_z)
+
+    def arranged(self, values: np.ndarray, table_z: float) -> Scene:
+        """The layout of a feeding context (``sim/arrange``); DrgmmInputError for a bad one.
+
+        Parameters
+        ----------
+        values : (7,) array
+        table_z : float
+
+        Returns
+        -------
+        Scene
+        """
+        from ..tasks.feeding import layout_ok, scene_from_context
+
+        scene, _ = scene_from_context(values, table_z)
+        if not layout_ok(scene.soup_xy, scene.apple_xy, scene.head_xy):
+            raise DrgmmInputError("the plates are too close together or the head too close to a plate")
+        return scene
+
+    def render(self, camera: Camera, scene: Scene, yaws: tuple[float, float], look: "SceneLook") -> np.ndarray:
+        """The clean rendering of ``scene`` in ``look``.
+
+        Parameters
+        ----------
+        camera : Camera
+        scene : Scene
+        yaws : (float, float)
+            The plate tags' yaws.
+        look : SceneLook
+
+        Returns
+        -------
+        (H, W) uint8 array
+        """
+        return render_feeding_scene(camera, scene, noise=0.0, yaws=yaws, **look.render_settings())
+
+    def truth(self, scene: Scene, choices: dict) -> np.ndarray:
+        """The feeding context (7,) of ``scene`` for ``choices["food"]``.
+
+        Parameters
+        ----------
+        scene : Scene
+        choices : dict
+
+        Returns
+        -------
+        (7,) array
+        """
+        return scene.context(choices["food"])
+
+    def describe(self, scene: Scene) -> dict:
+        """The scene's values for the status and the log.
+
+        Parameters
+        ----------
+        scene : Scene
+
+        Returns
+        -------
+        dict
+        """
+        return {"soup_xy": list(scene.soup_xy), "apple_xy": list(scene.apple_xy), "head_xy": list(scene.head_xy)}
+
+
+#: the scene kind of each shipped task (module:class)
+SCENE_KINDS = {"feeding": "drgmm_core.sim.camera:FeedingScenes", "peg": "drgmm_core.tasks.peg.look:PegScenes"}
+
+
+def scenes_for(task_name: str):
+    """The scene kind of a task (:data:`SCENE_KINDS`); DrgmmInputError naming the tasks that have one.
+
+    Parameters
+    ----------
+    task_name : str
+
+    Returns
+    -------
+    FeedingScenes or PegScenes
+    """
+    import importlib
+
+    if task_name not in SCENE_KINDS:
+        raise DrgmmInputError(f"no simulated scene for task {task_name!r} (the simulators know "
+                              f"{', '.join(SCENE_KINDS)})")
+    module, _, name = SCENE_KINDS[task_name].partition(":")
+    return getattr(importlib.import_module(module), name)()
+
+
 @dataclass(frozen=True)
 class Episode:
     """One episode: its index (0, 1, ...), the scene, the plate tags' yaws (rad) and the food the simulator drew
@@ -226,7 +338,8 @@ class Episode:
     Attributes
     ----------
     index : int
-    scene : Scene
+    scene : Scene or PegScene
+        The scene kind's scene.
     yaws : (float, float)
     food : str or None
     """
@@ -295,6 +408,8 @@ class CameraSimulator:
     noise : float, optional
         Sensor noise standard deviation (grey levels), default the look's; ``noise`` is an attribute, changeable
         at any time (it is the look's ``noise``).
+    scenes : FeedingScenes or PegScenes, optional
+        The task's scene kind (:func:`scenes_for`; default feeding's).
 
     Attributes
     ----------
@@ -303,8 +418,9 @@ class CameraSimulator:
     """
 
     def __init__(self, camera: Camera, seed: int = 0, look: SceneLook | None = None, table_z: float = 0.0,
-                 random_yaw: bool = True, noise: float | None = None) -> None:
+                 random_yaw: bool = True, noise: float | None = None, scenes=None) -> None:
         self.camera = camera
+        self.scenes = FeedingScenes() if scenes is None else scenes
         self.look = SceneLook() if look is None else look
         if noise is not None:
             self.look = replace(self.look, noise=float(noise))
@@ -331,8 +447,8 @@ class CameraSimulator:
         -------
         Episode
         """
-        scene = random_scene(self._scene_rng, table_z=self.table_z) if scene is None else \
-            Scene(scene.soup_xy, scene.apple_xy, scene.head_xy, self.table_z)
+        scene = self.scenes.random(self._scene_rng, self.table_z) if scene is None else \
+            replace(scene, table_z=self.table_z)
         yaw = self._extra_rng.uniform(-np.pi, np.pi, 2)
         food = FOOD_CHOICES[int(self._extra_rng.integers(len(FOOD_CHOICES)))] if draw_food else None
         index = 0 if self.episode is None else self.episode.index + 1
@@ -377,8 +493,7 @@ class CameraSimulator:
         if self.episode is None:
             raise RuntimeError("no episode yet: call new_episode() first")
         if self._clean is None:
-            img = render_feeding_scene(self.camera, self.episode.scene, noise=0.0, yaws=self.episode.yaws,
-                                       **self.look.render_settings())
+            img = self.scenes.render(self.camera, self.episode.scene, self.episode.yaws, self.look)
             self._clean = img.astype(np.float32)
         return self._clean
 
@@ -393,21 +508,21 @@ class CameraSimulator:
         img = self.noise_bank.apply(self.clean(), self.noise)
         return jpeg(img, self.look.jpeg_quality) if self.look.jpeg_quality else img
 
-    def truth(self, food: str) -> np.ndarray:
-        """The true context (7,) of the current scene for ``food`` (the layout of ``/drgmm/context``).
+    def truth(self, food: str | None = None) -> np.ndarray:
+        """The true context (n,) of the current scene (the layout of ``/drgmm/context``), for ``food`` in feeding.
 
         Parameters
         ----------
-        food : str
-            The food requested.
+        food : str, optional
+            The food requested (feeding).
 
         Returns
         -------
-        (7,) array
+        (n,) array
         """
         if self.episode is None:
             raise RuntimeError("no episode yet: call new_episode() first")
-        return self.episode.scene.context(food)
+        return self.scenes.truth(self.episode.scene, {"food": food})
 
 
 def camera_frames(T_base_optical: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -30,10 +30,12 @@ from drgmm_core.tasks.feeding import CONTEXT_NAMES, FOOD_CODES, feeding_checks, 
 PERCEPTION_TOL = 0.005  # m: the perception's accuracy on the simulated scenes (docs: contexts within 5 mm)
 
 
-def teach_sim(out, n: int, seed: int | None = None, timeout: float = 900.0) -> dict:
+def teach_sim(out, n: int, seed: int | None = None, timeout: float = 900.0, task: str | None = None) -> dict:
     cmd = [sys.executable, "-m", "drgmm_ros.cli", "teach-sim", "--demos", str(n), "--out", str(out), "--json"]
     if seed is not None:
         cmd += ["--seed", str(seed)]
+    if task is not None:
+        cmd += ["--task", task]
     p = subprocess.run(cmd, capture_output=True, text=True, env=ros_env(), timeout=timeout)
     if p.returncode != 0:  # the demonstrations that were not kept, and why, rather than the summary's tail
         try:
@@ -109,6 +111,31 @@ def test_a_small_run_teaches_the_camera_scenes(tmp_path):
         assert np.linalg.norm(y[0, :3] - home[:3]) < 0.01  # the motion starts at home (the rest trimmed)
         checks = feeding_checks(scene, food, y[:, :3])
         assert checks.plate_hit and checks.mouth_hit and checks.other_plate_clear, (k, food, checks)
+
+
+def test_peg_is_taught_in_the_camera_scenes(tmp_path):
+    """``--task peg``: each demonstration in the camera's next peg scene, its context [s1, s2] perceived within
+    0.03 rad, labelled with its context component, the tool from the board's centre into the hole."""
+    from drgmm_core.tasks.peg import teacher as peg_teacher
+    from drgmm_core.tasks.peg.look import PegScenes
+
+    n, seed = 3, 2
+    out = tmp_path / "peg" / "demos.npz"
+    res = teach_sim(out, n, seed, task="peg")
+    assert res["task"] == "peg" and res["n_demos"] == n and res["saved"], res["save_message"]
+    assert set(res["exit_codes"].values()) == {0}, res["exit_codes"]
+    ds = DemoSet.load(out)
+    assert ds.context_names == ["s1", "s2"] and ds.dof_names == ["x", "y", "z", "rx", "ry", "rz"]
+    kind, rng = PegScenes(), np.random.default_rng(seed)
+    scenes = [kind.random(rng, 0.0) for _ in range(n)]  # the camera's sequence of the seed
+    peg = peg_teacher.make_task(0)
+    for k, sc in enumerate(scenes):
+        np.testing.assert_allclose(ds.contexts[k], sc.context, atol=0.03)
+        assert ds.labels[k] == peg_teacher.component_of(peg, sc.context)
+        y = ds.trajectories[k]
+        assert np.linalg.norm(y[0, :3] - sc.start) < 0.01  # from the board's centre (the rest trimmed)
+        assert np.linalg.norm(y[-1, :3] - sc.goal) < 0.04  # into the hole, as the teacher ends (not exactly)
+        assert np.abs(y[:, 2] - sc.start[2]).max() < 0.005  # in the peg's plane
 
 
 @pytest.fixture(scope="module")

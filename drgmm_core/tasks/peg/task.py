@@ -1,5 +1,5 @@
-"""Peg insertion in a movable hole (paper Sec. V-C): the task, its demonstrations and its reward. The learning
-experiment (Algorithm 1 against three baselines) is :mod:`drgmm_core.experiments.peg`.
+"""Peg insertion in a movable hole (paper Sec. V-C), planar: the task and its demonstrations; its reward is
+:mod:`.reward`. The learning experiment (Algorithm 1 against three baselines) is :mod:`drgmm_core.experiments.peg`.
 
 Task
 ----
@@ -26,7 +26,7 @@ centred variance outside their dominant 4-D principal subspace (``variance_outsi
 ``with_outside_variance(task, fraction)`` returns the task whose jitter std gives about that fraction (the
 DR study of :mod:`drgmm_core.experiments.peg`; the fraction reached is measured on the demonstrations drawn).
 
-Reward (``peg_rewards``; all terms >= 0, reward = minus their weighted sum, larger is better, 0 is ideal):
+Reward (:mod:`.reward` ``peg_rewards``; all terms >= 0, reward = minus their weighted sum, larger is better, 0 is ideal):
 
     r = -( W_GOAL * ||y(1) - g(s1)||                   goal error (R = 1 units)
          + W_ANGLE * angle(v_end, u(s2))                arrival-angle error in rad, in [0, pi]
@@ -46,10 +46,10 @@ from functools import cached_property
 
 import numpy as np
 
-from ..errors import DrgmmInputError
-from ..model.demos import DemoSet
-from ..model.mixture import GMM
-from ..model.promp import BasisSettings, decoding_matrix, phase
+from ...errors import DrgmmInputError
+from ...model.demos import DemoSet
+from ...model.mixture import GMM
+from ...model.promp import BasisSettings, decoding_matrix, phase
 
 W_GOAL = 10.0
 W_ANGLE = 1.0
@@ -277,7 +277,7 @@ def with_outside_variance(task: PegTask, fraction: float, n_per_component: int =
     PegTask
         ``dataclasses.replace(task, weight_jitter=sigma)``.
     """
-    from ..model.promp import ProMP
+    from ...model.promp import ProMP
 
     base = dataclasses.replace(task, weight_jitter=0.0)
     W = ProMP(n_basis=task.n_basis).fit(make_demos(base, n_per_component, [int(seed), 5]).trajectories).weights_
@@ -289,82 +289,3 @@ def with_outside_variance(task: PegTask, fraction: float, n_per_component: int =
         raise DrgmmInputError(f"fraction {fraction} outside [{outside / total:.4f}, {(P - FAMILY_DIM) / P:.2f})")
     sigma2 = (fraction * total - outside) / (P - FAMILY_DIM - P * fraction)
     return dataclasses.replace(task, weight_jitter=float(np.sqrt(sigma2)))
-
-
-def reward_terms(Y: np.ndarray, S: np.ndarray, task: PegTask) -> dict[str, np.ndarray]:
-    """The reward terms of N trajectories at once.
-
-    Parameters
-    ----------
-    Y : ndarray, shape (N, T, 2)
-    S : ndarray, shape (N, 2)
-    task : PegTask
-
-    Returns
-    -------
-    dict of ndarray, shape (N,)
-        ``goal_error``, ``angle_error`` (rad) and ``acceleration`` (mean squared, phase units).
-    """
-    Y = np.asarray(Y, float)
-    S = np.asarray(S, float)
-    goal_err = np.linalg.norm(Y[:, -1] - task.goal(S[:, 0]), axis=1)
-    v = Y[:, -1] - Y[:, -1 - task.n_back]
-    cs, sn = np.cos(S[:, 1]), np.sin(S[:, 1])
-    angle = np.abs(np.arctan2(v[:, 0] * sn - v[:, 1] * cs, v[:, 0] * cs + v[:, 1] * sn))
-    dz = 1.0 / (Y.shape[1] - 1)
-    acc = (Y[:, 2:] - 2.0 * Y[:, 1:-1] + Y[:, :-2]) / dz ** 2
-    acc2 = np.mean(np.sum(acc ** 2, axis=2), axis=1)
-    return {"goal_error": goal_err, "angle_error": angle, "acceleration": acc2}
-
-
-def peg_rewards(Y: np.ndarray, S: np.ndarray, task: PegTask) -> np.ndarray:
-    """r (N,) of N trajectories Y (N, T, 2) for contexts S (N, 2) (module docstring).
-
-    Parameters
-    ----------
-    Y : (N, T, 2) array
-        Trajectories.
-    S : (N, 2) array
-        Their contexts.
-    task : PegTask
-        The task.
-
-    Returns
-    -------
-    (N,) array
-    """
-    t = reward_terms(Y, S, task)
-    return -(task.w_goal * t["goal_error"] + task.w_angle * t["angle_error"] + task.w_acc * t["acceleration"])
-
-
-def peg_reward_single(y: np.ndarray, s: np.ndarray, task: PegTask) -> float:
-    """The reward of one trajectory (T, 2), written as a plain loop: the reference for ``peg_rewards``.
-
-    Parameters
-    ----------
-    y : (T, 2) array
-        A trajectory.
-    s : (2,) array
-        Its context.
-    task : PegTask
-        The task.
-
-    Returns
-    -------
-    float
-    """
-    g = task.goal(float(s[0]))
-    goal_err = float(np.hypot(y[-1, 0] - g[0], y[-1, 1] - g[1]))
-    vx, vy = y[-1, 0] - y[-1 - task.n_back, 0], y[-1, 1] - y[-1 - task.n_back, 1]
-    heading = np.arctan2(vy, vx)
-    diff = (heading - float(s[1]) + np.pi) % (2 * np.pi) - np.pi
-    if vx == 0.0 and vy == 0.0:
-        diff = 0.0
-    dz = 1.0 / (len(y) - 1)
-    acc = 0.0
-    for t in range(1, len(y) - 1):
-        ax = (y[t + 1, 0] - 2 * y[t, 0] + y[t - 1, 0]) / dz ** 2
-        ay = (y[t + 1, 1] - 2 * y[t, 1] + y[t - 1, 1]) / dz ** 2
-        acc += ax * ax + ay * ay
-    acc /= len(y) - 2
-    return -(task.w_goal * goal_err + task.w_angle * abs(diff) + task.w_acc * acc)

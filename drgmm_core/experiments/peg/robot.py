@@ -1,0 +1,272 @@
+"""The peg experiment on the robot, in the core: the peg scene on the Panda's table (:mod:`drgmm_core.tasks.peg`),
+demonstrations by the simulated teacher recorded as teach_node records them, the fit ``drgmm fit`` makes, the
+policy acting from the arm's home, the peg task file's reward (:mod:`drgmm_core.sim.scoring`) and the learner's
+updates — the loop ``drgmm teach-sim --task peg`` and ``drgmm demo --task peg`` run over ROS, without ROS, to
+measure the held-out mean policy's reward per model version over seeds.
+
+``python -m drgmm_core.experiments.peg.robot --seeds 5 --episodes 100``: the study (docs/results.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+import numpy as np
+
+#: held-out peg scenes and their seed (the teaching and the episodes draw from others)
+HELDOUT_SCENES = 50
+HELDOUT_SEED = 4343
+#: demonstrations taught (the paper's 80: 20 per context component, here drawn from the mixture)
+N_DEMOS = 80
+#: seconds of one demonstration's motion, and its recorded points (teach-sim's N_STEPS)
+DEMO_DURATION = 10.0
+N_STEPS = 200
+#: the learning settings of the peg loop, beside the demo's (:class:`~drgmm_core.experiments.learning_demo.
+#: LearningSettings`): credit by episode (the terms' credit moves only the conditional means' parts each term
+#: measured; the peg's goal and angle are both at the end, and the held-out reward fell with it), exploration 1.5
+#: and epsilon 2 (the largest gains of a grid on seed 0: docs/results.md)
+PEG_LEARNING = {"credit": "episode", "exploration": 1.5, "epsilon": 2.0}
+
+
+def _robot():
+    from ...tasks.feeding import feeding_robot
+
+    return feeding_robot()
+
+
+def scenes(n: int, seed: int) -> list:
+    """``n`` peg scenes of the camera simulator's sequence for ``seed`` (:class:`~drgmm_core.tasks.peg.look.
+    PegScenes`).
+
+    Parameters
+    ----------
+    n, seed : int
+
+    Returns
+    -------
+    list of PegScene
+    """
+    from ...tasks.peg.look import PegScenes
+
+    kind, rng = PegScenes(), np.random.default_rng(int(seed))
+    return [kind.random(rng, 0.0) for _ in range(int(n))]
+
+
+def teach(n_demos: int = N_DEMOS, seed: int = 0, robot=None):
+    """The demonstrations the simulated teacher gives in ``n_demos`` scenes (the camera's sequence of ``seed``),
+    recorded as teach_node records a joint path (the home orientation reference, ``N_STEPS`` points, the context
+    component as label).
+
+    Parameters
+    ----------
+    n_demos, seed : int
+    robot : RobotModel, optional
+
+    Returns
+    -------
+    DemoSet
+    """
+    from ...robot.kinematics import PoseReference
+    from ...robot.teaching import TeachSettings, demo_set, demonstration
+    from ...tasks.peg import teacher
+    from ...tasks.task_file import load_task
+
+    robot = _robot() if robot is None else robot
+    names = load_task("peg").context_names
+    ref = PoseReference().matrix(robot)
+    rng = np.random.default_rng([int(seed), 10])
+    peg = teacher.make_task(0)
+    out = []
+    for sc in scenes(n_demos, seed):
+        _, ik = teacher.demonstration(sc, robot, rng, N_STEPS, peg)
+        t = np.linspace(0.0, DEMO_DURATION, len(ik.q))
+        out.append(demonstration(robot, t, ik.q, sc.context, names, label=teacher.component_of(peg, sc.context),
+                                 settings=TeachSettings(n_steps=N_STEPS), reference=ref))
+    return demo_set(out)
+
+
+def fit(demos, n_basis: int = 10, rho: float = 0.998):
+    """The model ``drgmm fit --rho 0.998`` makes of ``demos`` (its DTW time alignment, N_f 10; rho 0.98 keeps one
+    latent dimension of the peg demonstrations, too few for the hole's place on the semicircle).
+
+    Parameters
+    ----------
+    demos : DemoSet
+    n_basis : int
+    rho : float
+
+    Returns
+    -------
+    DrGmmModel
+    """
+    from ...model import DrGmmModel
+    from ...model.alignment import align_demos
+
+    aligned, _ = align_demos(demos)
+    return DrGmmModel(n_basis=n_basis, rho=rho).fit(aligned)
+
+
+def _score(task, fn, robot, context, action) -> Any:
+    from ...robot.trajectory import Trajectory
+    from ...sim.executor import ExecutorSettings
+    from ...sim.scoring import TrueScene, score
+
+    traj = Trajectory(tuple(action.joint_names), action.times, action.positions, np.zeros_like(action.positions))
+    return score(fn, TrueScene(task, np.asarray(context, float), robot, ExecutorSettings()), traj)
+
+
+def _policy(model, robot, **settings):
+    from ...robot.kinematics import PoseReference
+    from ...robot.policy import Policy, PolicySettings
+
+    return Policy(model, robot, PolicySettings(**settings), reference=PoseReference().matrix(robot))
+
+
+def _home(robot):
+    from ...robot.trajectory import JointState
+
+    return JointState(list(robot.joint_names), [float(q) for q in robot.q_home])
+
+
+def heldout_evaluation(models: list, heldout: list, robot=None) -> dict[str, Any]:
+    """The mean policy of each model version on the same held-out scenes, from the arm's home, scored by the peg
+    reward.
+
+    Parameters
+    ----------
+    models : list of DrGmmModel
+    heldout : list of PegScene
+    robot : RobotModel, optional
+
+    Returns
+    -------
+    dict
+        ``versions``, ``reward_mean``, ``reward_ci95``, ``goal_error_mm``, ``angle_error_deg``, ``no_action_rate``
+        (lists, one entry per version).
+    """
+    from ...sim.scoring import reward_function
+    from ...tasks.task_file import load_task
+    from ..confidence import ci95
+
+    robot = _robot() if robot is None else robot
+    task = load_task("peg")
+    fn = reward_function(task)
+    keys = ("versions", "reward_mean", "reward_ci95", "goal_error_mm", "angle_error_deg", "no_action_rate")
+    out: dict[str, Any] = {"n_scenes": len(heldout), **{k: [] for k in keys}}
+    for model in models:
+        pol = _policy(model, robot, mode="mean")
+        r, g, a = [], [], []
+        for sc in heldout:
+            act = pol.act(sc.context, current=_home(robot))
+            if act.ok:
+                s = _score(task, fn, robot, sc.context, act)
+                r.append(s.reward)
+                g.append(1000 * s.details["goal_error_m"])
+                a.append(s.details["angle_error_deg"])
+        row = (int(model.version_), float(np.mean(r)) if r else float("nan"),
+               float(ci95(np.array(r))) if len(r) > 1 else float("nan"), float(np.mean(g)) if g else float("nan"),
+               float(np.mean(a)) if a else float("nan"), 1.0 - len(r) / len(heldout))
+        for k, v in zip(keys, row):
+            out[k].append(v)
+    return out
+
+
+def peg_learning_settings():
+    """The demo's learning settings with :data:`PEG_LEARNING`.
+
+    Returns
+    -------
+    LearningSettings
+    """
+    import dataclasses
+
+    from ..learning_demo import LearningSettings
+
+    return dataclasses.replace(LearningSettings(), **PEG_LEARNING)
+
+
+def simulate_learning(model, n_episodes: int, settings=None, seed: int = 0, robot=None) -> list:
+    """The demo's learning loop on the peg scene in one process: per episode a scene of the camera's sequence
+    (seed ``[seed, 1]``), one sample-mode action from home, its peg reward; every ``batch_size`` rewarded rollouts
+    one update with the demo's learning settings.
+
+    Parameters
+    ----------
+    model : DrGmmModel
+    n_episodes : int
+    settings : LearningSettings, optional
+        Default :func:`peg_learning_settings`.
+    seed : int
+    robot : RobotModel, optional
+
+    Returns
+    -------
+    list of DrGmmModel
+        Every version, v0 first.
+    """
+    from ...sim.scoring import reward_function
+    from ...tasks.task_file import load_task
+    robot = _robot() if robot is None else robot
+    st = peg_learning_settings() if settings is None else settings
+    task = load_task("peg")
+    fn = reward_function(task)
+    eps = scenes(n_episodes, int(seed) * 1000 + 1)
+    versions, batch = [model], []
+    kw = dict(mode="sample", exploration=st.exploration, seed=int(seed), max_draws=st.max_draws,
+              smooth_iterations=st.smooth_iterations)
+    pol = _policy(model, robot, **kw)
+    for ep, sc in enumerate(eps):
+        a = pol.act(sc.context, index=ep, current=_home(robot))
+        if not a.ok:
+            continue
+        s = _score(task, fn, robot, sc.context, a)
+        batch.append((sc.context, a.latent, s.reward, a.component, s.terms, a.times[a.motion_start:]))
+        if len(batch) == st.batch_size:
+            S, V, R, comp, terms, times = zip(*batch)
+            versions.append(versions[-1].update(np.array(S), np.array(V), np.array(R), forgetting=st.forgetting,
+                                                epsilon=st.epsilon, reps=st.reps, components=np.array(comp),
+                                                scope=st.scope, credit=st.credit, terms=list(terms),
+                                                motion_times=list(times)))
+            pol = _policy(versions[-1], robot, **kw)
+            batch = []
+    return versions
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The study: one start model, ``--seeds`` learning runs of ``--episodes``, the held-out evaluation of every
+    version of each run; JSON on stdout.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The command line (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The exit code (0).
+    """
+    p = argparse.ArgumentParser(prog="python -m drgmm_core.experiments.peg.robot")
+    p.add_argument("--seeds", type=int, default=5)
+    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--demos", type=int, default=N_DEMOS)
+    a = p.parse_args(argv)
+    robot = _robot()
+    start = fit(teach(a.demos, 0, robot))
+    held = scenes(HELDOUT_SCENES, HELDOUT_SEED)
+    runs = []
+    for sd in range(a.seeds):
+        versions = simulate_learning(start, a.episodes, seed=sd, robot=robot)
+        ev = heldout_evaluation(versions, held, robot)
+        runs.append({"seed": sd, **ev})
+        print(json.dumps({"seed": sd, "versions": ev["versions"], "reward_mean": ev["reward_mean"],
+                          "reward_ci95": ev["reward_ci95"]}), file=sys.stderr)
+    json.dump({"episodes": a.episodes, "demos": a.demos, "runs": runs}, sys.stdout, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
