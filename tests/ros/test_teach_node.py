@@ -450,6 +450,7 @@ def test_start_refused_when_the_joint_states_stopped(arm, paths):
 
 @pytest.mark.parametrize("overrides, word", [
     (["n_steps:=1"], "n_steps"), (["urdf_path:=/nonexistent/arm.urdf"], "/nonexistent/arm.urdf"),
+    (["orientation_reference:=mean"], "orientation_reference"), (["dof_space:=cartesian"], "dof_space"),
     ([f"urdf_path:={PANDA_URDF}", "tip_frame:=no_such_frame"], "no_such_frame"),
     ([f"urdf_path:={PANDA_URDF.parents[2] / 'ur_description' / 'urdf' / 'ur5_robot.urdf'}"], "panda_joint1")])
 def test_a_bad_parameter_stops_the_node_with_one_line(tmp_path, overrides, word):
