@@ -1259,13 +1259,13 @@ def test_on_the_trajectory_topic_executing_needs_a_fresh_joint_state_once_the_ar
         peer.wait(stale_refused, "the stale joint state's refusal")
         assert "s old (max_joint_state_age 0.5 s)" in answer()[1]
         arm["q"] = [float(q) for q in PANDA_HOME]  # fresh states, the arm does not move
-        seen: dict = {}
+        seen: list[dict] = []
 
         def fresh_state_used() -> bool:
-            seen.update(answer()[2])
-            return seen.get("reason") != "no_joint_state"
+            seen.append(answer()[2])
+            return seen[-1].get("reason") != "no_joint_state"
         peer.wait(fresh_state_used, "a fresh joint state")
-        sent_trajectory(peer, seen["rollout_id"])  # that request's trajectory has come: none is on its way
+        sent_trajectory(peer, seen[-1]["rollout_id"])  # that request's trajectory has come: none is on its way
         n_traj = len(peer.traj)
         level, text, v = answer()
         assert v.get("reason") == "controller_failed" and "came to rest" in text, text
