@@ -668,6 +668,8 @@ class PolicyNode(LifecycleNode):
                     hand["stop"].set_result(None)
                 hand["outcomes"] = await hand["task"]
         finally:
+            if "stop" in hand and not hand["stop"].done():  # an error on the way: no more gripper commands
+                hand["stop"].set_result(None)
             self._running = None
             self.motion_end = self._now()
         ex = controller_outcome(outcome, self.controller_action, code, text, self.controller_timeout)
