@@ -1,10 +1,10 @@
 """Demonstration sets: trajectories with their contexts, and the demo-set ``.npz`` file format.
 
 File format (fixed public surface): ``trajectories`` float (N_d, N_t, d) **or** ``points`` (sum N_t, d) +
-``lengths`` (N_d,); ``contexts`` float (N_d, n_s); optional ``dof_names``, ``context_names`` (string arrays), ``labels`` (N_d,) ints
-and ``orientation_reference`` (9 floats, row-major: the rotation R_ref the pose vectors of a taught set are relative
-to, :mod:`drgmm_core.robot.kinematics`; a fitted model stores it in its provenance under the same key, for the
-policy to decode with and check against its own).
+``lengths`` (N_d,); ``contexts`` float (N_d, n_s); optional ``dof_names``, ``context_names`` (string arrays),
+``labels`` (N_d,) ints and ``orientation_reference`` (9 floats, row-major: the rotation R_ref the pose vectors of a
+taught set are relative to, :mod:`drgmm_core.robot.kinematics`; a fitted model stores it in its provenance under the
+same key, for the policy to decode with and check against its own).
 """
 
 from __future__ import annotations

@@ -214,11 +214,13 @@ def acting(taught):
     sim = start_node("executor_sim_node", "-r", f"__ns:={ns}", *robot_args(arm), "-p", f"controller_action:={action}",
                      "-p", f"initial_positions:={floats(home)}", "-p", "publish_tf:=false",
                      log=tmp / "sim.log")
-    policies = {space: start_node("policy_node", "-r", f"__ns:={ns}/{space}", "-r", f"joint_states:={ns}/joint_states",
-                                  *robot_args(arm), "-p", f"model_path:={tmp / space}_model.npz",
-                                  "-p", f"controller_action:={action}", "-p", "act_on_context:=off",
-                                  "-p", "duration:=2.0", "-p", "max_duration:=20.0", "-p", "follow_model_updates:=false",
-                                  log=tmp / f"policy_{space}.log") for space in SPACES}
+    policies = {space: start_node(
+        "policy_node", "-r", f"__ns:={ns}/{space}", "-r", f"joint_states:={ns}/joint_states", *robot_args(arm),
+        "-p", f"model_path:={tmp / space}_model.npz", "-p", f"controller_action:={action}",
+        "-p", "act_on_context:=off", "-p", "duration:=2.0", "-p", "max_duration:=20.0",
+        "-p", "follow_model_updates:=false",
+        "-p", f"controller_wait:={DEADLINE!r}",  # a loaded machine may take seconds to match the arm's endpoints
+        log=tmp / f"policy_{space}.log") for space in SPACES}
     taught["teacher"].procs = {"sim": (sim, tmp / "sim.log"), **{space: (p, tmp / f"policy_{space}.log")
                                                                 for space, p in policies.items()}}
     try:
