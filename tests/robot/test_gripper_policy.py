@@ -41,3 +41,17 @@ def test_a_model_without_the_gripper_dof_has_no_opening():
     from drgmm_core.model import DrGmmModel
     policy = Policy(DrGmmModel.load(shipped.path_of("feeding")), load_panda())
     assert policy.gripper_index is None
+
+
+def test_a_pose_model_with_the_gripper_dof_goes_through_the_ik_and_decodes_the_opening():
+    from drgmm_core.robot.policy import Policy
+    from gripperutil import gripper_pose_model
+
+    policy = Policy(gripper_pose_model(), load_panda())
+    assert not policy.joint_space and policy.gripper_index == 6
+    a = policy.act([-0.1])
+    assert a.ok, a.message
+    assert a.ik_iterations > 0 and a.poses.shape[1] == 6 and a.positions.shape[1] == 7
+    s = gripper_switches(a.times[a.motion_start:], a.gripper)
+    assert [x.closing for x in s] == [True, False]
+    assert [x.waypoint / (len(a.gripper) - 1) for x in s] == pytest.approx([CLOSE, OPEN], abs=0.03)
