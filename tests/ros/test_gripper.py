@@ -233,3 +233,30 @@ def test_teach_node_records_the_finger_joint_as_the_gripper_dof(tmp_path):
         arm.close()
         code = stop_node(p)
     assert code == 0
+
+
+def test_gripper_command_is_the_wire_type_of_jazzy():
+    """The venv's GripperCommand (tools/venv_interfaces/control_msgs) has control_msgs 5.8.0's fields; the message's
+    RIHS01 hash is the real one (the same value another ROS 2 client library asserts for control_msgs/GripperCommand;
+    comments are not hashed)."""
+    import json
+    import sys
+    from pathlib import Path
+
+    from control_msgs.msg import GripperCommand as GripperCommandMsg
+
+    G = gripper_conv.GripperCommand
+    assert GripperCommandMsg.get_fields_and_field_types() == {"position": "double", "max_effort": "double"}
+    assert G.Goal.get_fields_and_field_types() == {"command": "control_msgs/GripperCommand"}
+    fields = {"position": "double", "effort": "double", "stalled": "boolean", "reached_goal": "boolean"}
+    assert G.Result.get_fields_and_field_types() == fields and G.Feedback.get_fields_and_field_types() == fields
+    desc = json.loads((Path(sys.prefix) / "share" / "control_msgs" / "msg" / "GripperCommand.json").read_text())
+    hashes = {h["type_name"]: h["hash_string"] for h in desc["type_hashes"]}
+    assert hashes["control_msgs/msg/GripperCommand"] == \
+        "RIHS01_57eb8f326c9889ca8bb34ead82cc94cc09bf6bc5c3b6c09546dca3a00b589890"
+    r = gripper_conv.gripper_result_from_msg(gripper_conv.gripper_result_to_msg(
+        gripper_conv.gripper_result_from_msg(G.Result(position=0.01, effort=2.0, stalled=True), "aborted")),
+        GoalStatus.STATUS_ABORTED)
+    assert (r.status, r.position, r.effort, r.stalled, r.reached_goal) == ("aborted", 0.01, 2.0, True, False)
+    g = gripper_conv.gripper_goal_from_msg(gripper_conv.gripper_goal_to_msg(GripperGoal(0.02, 3.0)))
+    assert (g.position, g.max_effort) == (0.02, 3.0)
