@@ -9,7 +9,7 @@ records the finger joint as the gripper DoF."""
 from __future__ import annotations
 
 import rosutil  # noqa: I001  (before rclpy: loopback DDS, this run's domain)
-from rosutil import CONFIG, Participant, start_node, stop_node, wait_for
+from rosutil import CONFIG, start_node, stop_node, wait_for
 
 import numpy as np
 import pytest
@@ -19,7 +19,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import JointState as JointStateMsg
 
 from drgmm_core.robot.gripper import GripperGoal
-from drgmm_ros.conversions import gripper as gripper_conv, learning as learning_conv, time as time_conv
+from drgmm_ros.conversions import gripper as gripper_conv, time as time_conv
 from gripperutil import CLOSE, OPEN, gripper_model
 from test_policy_node import ActPeer
 
