@@ -306,6 +306,9 @@ def test_a_pose_model_taught_on_the_ur5_with_the_home_reference_reaches_the_taug
     assert max(np.abs(d.poses[:, 3:]).max() for d in demos) < 1.0  # far from the wrap at pi
     ds = demo_set(demos)
     np.testing.assert_allclose(ds.orientation_reference, ref)  # the demo set records it, the fit stores it
+    from drgmm_core.model.alignment import align_demos
+
+    np.testing.assert_allclose(align_demos(ds)[0].orientation_reference, ref)  # drgmm fit's alignment keeps it
     ds.save(tmp_path / "ur5_demos.npz")
     model = DrGmmModel(n_basis=8, rho=0.999, seed=0).fit(DemoSet.load(tmp_path / "ur5_demos.npz"))
     np.testing.assert_allclose(stored_orientation_reference(model.provenance_), ref)
