@@ -26,31 +26,32 @@ from drgmm_core.robot.kinematics import PANDA_HOME, tool_offset_se3
 from drgmm_core.robot.urdf import LinkTransforms
 from drgmm_core.robot.joint_trajectory import ErrorCode, TrajectoryGoal
 from drgmm_core.sim.jtc.controller import SimulatedJointTrajectoryController
-from drgmm_core.sim.jtc.parameters import ControllerSettings
+from drgmm_core.sim.jtc.parameters import ControllerSettings, parameter_table
 from drgmm_core.sim.executor import ExecutorSettings, Outcome, SimExecutor
+from drgmm_core.sim.scoring import reward_function
 from drgmm_core.sim.pacing import Pacer
 from drgmm_core.sim.recording import Execution, RecordingArm, goal_key
 from drgmm_core.settings import Setting, SettingsTable
-from drgmm_core.tasks.feeding import CONTEXT_NAMES, FeedingExecutor, RewardWeights
+from drgmm_core.tasks.feeding import FeedingExecutor, RewardWeights
+from drgmm_core.tasks.task_file import load_task
 
 from .conversions import (context as context_conv, geometry as geometry_conv, interfaces as interfaces_conv,
                           learning as learning_conv, std as std_conv, trajectory as trajectory_conv)
 from .node_utils import (StatusPublisher, build_robot_from, declare_robot_params, declare_table, latched_qos,
                          params_source, reliable_qos, robot_status, run, table_changes)
+from . import gripper_server
 from .robot_description import DescriptionWatcher, publish_description
 from .tf import Broadcaster, StaticBroadcaster
 
 NODE_NAME = "executor_sim_node"
-WEIGHTS = ("food", "mouth", "smooth", "collision", "limits")
-_DEFAULT_W = RewardWeights()
-_DEFAULT_C = ControllerSettings()
 CONTROLLER_ACTION = "/panda_arm_controller/follow_joint_trajectory"
-SWITCHES = ("allow_partial_joints_goal", "allow_nonzero_velocity_at_trajectory_end",
-            "allow_integration_in_goal_trajectories", "interpolate_from_desired_state")
 
 
 #: executor_sim_node's parameters but the controller's (:func:`controller_parameters`) and the robot's (robot.yaml)
 PARAMETERS = SettingsTable(NODE_NAME, [
+    Setting("task", str, "feeding", "The task scored: a shipped task's name (feeding, peg) or a task file's path; "
+            "its context is sim/context_truth's layout and its reward function (the file's reward: module:function) "
+            "scores each executed motion.", read_only=True),
     Setting("publish_robot_description", bool, True, "Stand for robot_state_publisher: build the simulated arm from "
             "robot_description / urdf_path (both empty: the Panda of example-robot-data) and publish its URDF on "
             "robot_description (latched). false: take the URDF as every other node does (the parameters, else the "
@@ -58,75 +59,31 @@ PARAMETERS = SettingsTable(NODE_NAME, [
     Setting("publish_tf", bool, True, "Stand for robot_state_publisher's TF too: every link of the URDF on /tf "
             "(moving joints, with each joint state and its stamp) and /tf_static (fixed joints, and tool_frame in "
             "tip_frame). false: a real robot_state_publisher publishes them.", read_only=True),
-    *(Setting(f"w_{w}", float, float(getattr(_DEFAULT_W, w)), f"Weight of the {w} term of the reward "
-              "(drgmm_core.tasks.feeding): reward = -(w_food * food distance + w_mouth * mouth distance + w_smooth "
-              "* smoothness + w_collision * penetration depth + w_limits * joint limit excess).", range=(0.0, 1e6))
-      for w in WEIGHTS),
+    *RewardWeights.TABLE,
     *ExecutorSettings.TABLE,
     Setting("next_episode_on_failure", bool, True, "Publish sim/next_episode also after a refused or dropped "
             "rollout."),
     Setting("scene_history", int, 50, "Ground-truth scenes kept for matching.", range=(1, 100000), read_only=True),
     Setting("qos_depth", int, 100, "Keep-last depth of the RELIABLE rollout subscription and reward publisher.",
             range=(1, 1000000), read_only=True),
+    *gripper_server.PARAMETERS,
 ])
 
 
 def controller_parameters(joints) -> SettingsTable:
-    """The simulated controller's parameters for ``joints`` (read-only, as a configured controller's; Jazzy
-    joint_trajectory_controller's names, :class:`~drgmm_core.sim.jtc.parameters.ControllerSettings`' defaults)."""
-    joints = tuple(joints)
+    """The simulated arm's parameters for ``joints``: its action, pace and start, then the controller's
+    (:func:`drgmm_core.sim.jtc.parameters.parameter_table`: Jazzy joint_trajectory_controller's names and defaults);
+    all read-only, as a configured controller's."""
     return SettingsTable("controller", [
         Setting("controller_action", str, CONTROLLER_ACTION, "Name of the FollowJointTrajectory action server "
                 "(a relative name resolves in the node's namespace).", read_only=True),
-        Setting("update_rate", float, float(_DEFAULT_C.update_rate), "Control cycles per second; joint_states are "
-                "published every 1 / update_rate wall seconds.", range=(1.0, 2000.0), unit="Hz", read_only=True),
         Setting("real_time_factor", float, 1.0, "Simulated seconds per wall-clock second: the arm runs the control "
                 "cycles the wall clock owes at this factor (a late timer call catches up on up to 0.1 s of them; 1 "
                 "= real time, as a real arm). Header stamps of goals are honoured at 1 only.", range=(0.1, 100.0),
                 read_only=True),
         Setting("initial_positions", float, tuple(float(q) for q in PANDA_HOME), "Where the arm starts, one position "
                 "per joint of joint_names (default the Panda home).", array=True, read_only=True),
-        *(Setting(name, bool, bool(getattr(_DEFAULT_C, name)), f"joint_trajectory_controller's {name}" + (
-            " (false: a goal whose last point has a non-zero velocity is rejected)."
-            if name == "allow_nonzero_velocity_at_trajectory_end" else "."), read_only=True) for name in SWITCHES),
-        Setting("interpolation_method", str, _DEFAULT_C.interpolation_method, "How the controller samples between "
-                "points.", choices=("splines", "none"), read_only=True),
-        Setting("lag", float, float(_DEFAULT_C.lag), "The simulated arm's first-order time constant; 0 = the arm is "
-                "where it was commanded.", range=(0.0, 10.0), unit="s", read_only=True),
-        Setting("max_joint_velocity", float, (0.0,) * len(joints), "The fastest the simulated arm moves each joint "
-                "of joint_names, one per joint (0 = no bound): a slower joint falls behind its command, and the "
-                "path and goal tolerances see it (a disturbance to try them on).", unit="rad/s", array=True,
-                read_only=True),
-        Setting("constraints.stopped_velocity_tolerance", float, float(_DEFAULT_C.stopped_velocity_tolerance),
-                "Default goal velocity tolerance of every joint (checked only with a velocity command interface).",
-                range=(0.0, 100.0), unit="rad/s", read_only=True),
-        Setting("constraints.goal_time", float, float(_DEFAULT_C.goal_time), "Default seconds after the last point "
-                "to reach the goal tolerances; 0 = wait without limit.", range=(0.0, 3600.0), unit="s",
-                read_only=True),
-        *(Setting(f"constraints.{j}.{kind}", float, 0.0, f"Default {what} position tolerance of {j} (rad, or m for "
-                  "a prismatic joint); 0 = not enforced.", range=(0.0, 100.0), read_only=True)
-          for j in joints for kind, what in (("trajectory", "path"), ("goal", "goal"))),
-    ])
-
-
-def controller_settings(get, joints) -> ControllerSettings:
-    """The :class:`ControllerSettings` of the parameters (``get(name)`` -> value)."""
-    return ControllerSettings(
-        update_rate=float(get("update_rate")), **{name: bool(get(name)) for name in SWITCHES},
-        interpolation_method=str(get("interpolation_method")),
-        stopped_velocity_tolerance=float(get("constraints.stopped_velocity_tolerance")),
-        goal_time=float(get("constraints.goal_time")),
-        trajectory={j: float(get(f"constraints.{j}.trajectory")) for j in joints},
-        goal={j: float(get(f"constraints.{j}.goal")) for j in joints}, lag=float(get("lag")),
-        max_velocity=_per_joint("max_joint_velocity", get("max_joint_velocity"), joints))
-
-
-def _per_joint(name: str, values, joints) -> dict[str, float]:
-    """{joint: value} of a list parameter with one value per joint; DrgmmInputError when the lengths differ."""
-    values = [float(v) for v in values]
-    if len(values) != len(joints):
-        raise DrgmmInputError(f"{name} needs one value per joint of joint_names ({len(joints)}), got {len(values)}")
-    return dict(zip(joints, values))
+    ]) + parameter_table(joints)
 
 
 @dataclasses.dataclass
@@ -143,6 +100,8 @@ class ExecutorSimNode(Node):
             raise ImportError("control_msgs is not built: run `make venv` (or source a ROS install that has it)")
         declare_robot_params(self)
         values = declare_table(self, PARAMETERS)
+        self.task = load_task(values["task"])  # a task file or reward that does not resolve stops the node (one line)
+        reward_function(self.task)
         self.publish_description, self.publish_tf = values["publish_robot_description"], values["publish_tf"]
         self.links = None  # the URDF's link transforms (drgmm_core.robot.urdf.LinkTransforms), with publish_tf
         self.tf_pub = self.tf_static_pub = None
@@ -152,16 +111,17 @@ class ExecutorSimNode(Node):
             own = (source, *build_robot_from(self, source))
         joints = tuple(self._param("joint_names"))
         self.controller_table = controller_parameters(joints)
-        declare_table(self, self.controller_table)
+        controller = declare_table(self, self.controller_table)
         self.add_on_set_parameters_callback(self._check_params)
+        self.gripper = None  # the GripperCommand server (gripper_server), built with the robot
         self.core: SimExecutor | None = None  # built with the robot (_use_robot)
         self.robot_error = "waiting for the robot's URDF"  # why there is no core ("" once there is one)
         self.robot_values: dict = {}
         self._truths: deque = deque(maxlen=int(self._param("scene_history")))  # ground truth before the core
         self.add_post_set_parameters_callback(
             lambda _params: self.core is not None and setattr(self.core, "settings", self._settings()))
-        settings = controller_settings(self._param, joints)
-        self.arm = RecordingArm(SimulatedJointTrajectoryController(joints, self._param("initial_positions"),
+        settings = ControllerSettings.from_parameters(controller, joints)
+        self.arm = RecordingArm(SimulatedJointTrajectoryController(joints, controller["initial_positions"],
                                                                    settings))
         self.rate = settings.update_rate
         # control cycles due on the wall clock at the real-time factor (late timer calls catch up, up to 0.1 s)
@@ -196,8 +156,11 @@ class ExecutorSimNode(Node):
         self._use_robot(source, summary, robot)
 
     def _use_robot(self, source, summary, robot) -> None:
-        self.core = SimExecutor(FeedingExecutor(robot), self._settings(), int(self._param("scene_history")))
+        self.core = SimExecutor(FeedingExecutor(robot), self._settings(), int(self._param("scene_history")),
+                                self.task)
         self.robot_error = ""
+        if self.gripper is None:
+            self.gripper = gripper_server.start(self, source.text(), self.rate, self.status)
         level, text, self.robot_values = robot_status(self, source, summary, robot)
         self.robot_source = source
         if self.publish_tf:
@@ -294,7 +257,7 @@ class ExecutorSimNode(Node):
         return SetParametersResult(successful=True)
 
     def _settings(self) -> ExecutorSettings:
-        return ExecutorSettings(RewardWeights(**{w: float(self._param(f"w_{w}")) for w in WEIGHTS}),
+        return ExecutorSettings(RewardWeights(**{name: self._param(name) for name in RewardWeights.TABLE.names}),
                                 **{name: self._param(name) for name in ExecutorSettings.TABLE.names})
 
     def _ros_seconds(self) -> float:
@@ -391,6 +354,8 @@ class ExecutorSimNode(Node):
                 active.handle.publish_feedback(trajectory_conv.fjt_feedback_to_msg(feedback, stamp=ros.to_msg()))
             state = dataclasses.replace(self.arm.joint_state(self.arm_now), stamp=ros.nanoseconds * 1e-9)
             msg = trajectory_conv.joint_state_to_msg(state)
+            if self.gripper is not None:
+                self.gripper.add_to(msg)
             self.joint_state_pub.publish(msg)
             if self.links is not None:
                 self._send_tf(msg)
@@ -409,6 +374,8 @@ class ExecutorSimNode(Node):
             for exe in ended:
                 self._execution_ended(exe)
         step = self.arm.step(now)
+        if self.gripper is not None:
+            self.gripper.cycle(now)
         feedback = None
         if active is not None and active.result is None:
             feedback = step.feedback
@@ -424,7 +391,7 @@ class ExecutorSimNode(Node):
     # ------------------------------------------------------------------ scoring inputs: convert, call the core
     def _on_truth(self, msg) -> None:
         try:
-            values = context_conv.context_from_msg(msg, CONTEXT_NAMES).values
+            values = context_conv.context_from_msg(msg, self.task.context_names).values
         except DrgmmInputError as exc:
             if self.core is not None:
                 self._publish([self.core.refuse(f"ground truth refused: {exc}")])
@@ -479,14 +446,15 @@ class ExecutorSimNode(Node):
                                                             stamp=self.get_clock().now().to_msg()))
         motion = {"execution": exe.status if exe is not None else "planned (not executed)",
                   "samples": len(exe.motion.times) if exe is not None else 0}
-        values = {"rollout_id": o.rollout_id, "planned_food": o.planned_food or "", "context_error": o.context_error,
+        planned = {f"planned_{name}": o.planned.get(name, "") for name in self.task.choices}
+        values = {"rollout_id": o.rollout_id, **planned, "context_error": o.context_error,
                   **motion, **self._counts(), **_rounded(res.summary())}
-        if o.planned_food is not None and o.planned_food != truth.food:
-            self.get_logger().warning(f"rollout {o.rollout_id} was planned for {o.planned_food}, the scene asks "
-                                      f"for {truth.food}")
-        self.get_logger().info(
-            f"{o.message} ({truth.food}: food {100 * res.food_distance:.1f} cm, mouth {100 * res.mouth_distance:.1f}"
-            f" cm, smoothness {res.smoothness:.2f}, collision {100 * res.collision_depth:.1f} cm)")
+        for name, value in o.planned.items():
+            if value != truth.choices.get(name):
+                self.get_logger().warning(f"rollout {o.rollout_id} was planned for {name} {value}, the scene asks "
+                                          f"for {truth.choices.get(name)}")
+        terms = ", ".join(f"{t.name} {t.value:.4f}" for t in res.reward_terms())
+        self.get_logger().info(f"{o.message} ({', '.join(truth.choices.values()) or self.task.name}: {terms})")
         self.status.publish("ok", o.message, values)
         self.episode_pub.publish(std_conv.empty_to_msg())
 

@@ -1,12 +1,12 @@
 """The simulated arm's scoring: each executed motion (:class:`~drgmm_core.sim.recording.Execution`: the joint
 positions the arm actually went through, with their times) is scored by forward kinematics in the ground-truth scene
-its rollout was planned for (:class:`drgmm_core.tasks.feeding.FeedingExecutor`) — the logic of
-``executor_sim_node``, without ROS.
+its rollout was planned for, with the reward function its task file names (:mod:`drgmm_core.sim.scoring`;
+feeding's by default) — the logic of ``executor_sim_node``, without ROS.
 
 * **Scene history.** The last ``history`` distinct ground-truth scenes are kept (:class:`SceneHistory`); a rollout
-  is scored in the newest one whose object positions are within ``scene_match_tolerance`` (m, max over the 6
-  coordinates) of the rollout's context and whose choice (the food) equals the rollout's, i.e. the scene the
-  rollout was planned for even when the simulator has moved on (tolerance 0: always the newest scene).
+  is scored in the newest one whose measured entries (the task's tag entries) are within ``scene_match_tolerance``
+  (max over them) of the rollout's context and whose choices (feeding's food) equal the rollout's, i.e. the scene
+  the rollout was planned for even when the simulator has moved on (tolerance 0: always the newest scene).
 * **Pairing by content.** The trajectory a rollout carries is also sent to the arm (an action goal or a topic
   message); the execution whose trajectory has the same content (joint names, times, positions:
   :func:`~drgmm_core.sim.recording.trajectory_key`) is that rollout's, in either order: a rollout waits while its
@@ -29,6 +29,7 @@ from __future__ import annotations
 
 from collections import OrderedDict, deque
 from dataclasses import dataclass, field
+from typing import Sequence
 
 import numpy as np
 
@@ -36,12 +37,12 @@ from ..errors import DrgmmInputError
 from ..robot.learner import Rollout
 from ..robot.trajectory import Trajectory
 from ..settings import setting, settings_class
-from ..tasks.feeding import (CONTEXT_NAMES, FOODS, ExecutionResult, FeedingExecutor, RewardWeights,
-                             Scene, scene_from_context)
+from ..tasks.feeding import FeedingExecutor, RewardWeights
+from ..tasks.task_file import Task, load_task
 from ..robot.joint_trajectory import ErrorCode
 from .recording import Execution, trajectory_key
+from .scoring import Score, TrueScene, reward_function, score
 
-N_OBJECT_COORDS = 6  # soup x, y, apple x, y, head x, y: the part of the context a scene is matched on
 MAX_DONE_IDS = 100_000
 MAX_KEYS = 10_000
 #: how executions end that are scored: the arm moved so by itself (an abort by a tolerance is the motion's failure)
@@ -55,7 +56,7 @@ class ExecutorSettings:
     Attributes
     ----------
     weights : RewardWeights
-        The reward's weights (the node's ``w_<term>`` parameters).
+        The reward's weights (its settings ``w_<term>``: the node's parameters of the same names).
     """
 
     weights: RewardWeights = field(default_factory=RewardWeights)
@@ -76,20 +77,20 @@ class ExecutorSettings:
 
 @dataclass(frozen=True)
 class Truth:
-    """One ground-truth scene: its context ``values`` (7,), the :class:`Scene`, the food asked for, arrival time.
+    """One ground-truth scene: its context ``values`` (n,), the choices it asks for, its arrival time.
 
     Attributes
     ----------
-    values : (7,) array
-    scene : Scene
-    food : str
+    values : (n,) array
+        The true context, in the task's order.
+    choices : dict of str to str
+        Each choice's value name (feeding: ``{"food": "soup"}``).
     received : float
         Arrival time (s).
     """
 
     values: np.ndarray
-    scene: Scene
-    food: str
+    choices: dict
     received: float
 
 
@@ -110,14 +111,14 @@ class Outcome:
     message : str
         One line.
     rollout_id : str or None
-    result : ExecutionResult or None
+    result : Score or None
         The score, when something was scored.
     truth : Truth or None
         The scene it was scored in.
-    planned_food : str or None
-        The food the rollout's context asked for.
+    planned : dict of str to str
+        The choices the rollout's context asked for (empty: none, or not valid codes).
     context_error : float
-        Distance (m) of the rollout's context to its scene (nan: none).
+        Distance of the rollout's context to its scene over the measured entries (nan: none).
     episode : bool
     execution : Execution or None
     """
@@ -125,9 +126,9 @@ class Outcome:
     kind: str
     message: str
     rollout_id: str | None = None
-    result: ExecutionResult | None = None
+    result: Score | None = None
     truth: Truth | None = None
-    planned_food: str | None = None
+    planned: dict = field(default_factory=dict)
     context_error: float = float("nan")
     episode: bool = False
     execution: Execution | None = None
@@ -143,7 +144,7 @@ class _Job:
     rollout_id: str
     context: np.ndarray
     trajectory: Trajectory
-    planned_food: str | None
+    planned: dict
     key: str
     arrived: float
     deadline: float
@@ -155,32 +156,40 @@ def _key(traj: Trajectory) -> str:
     return trajectory_key(traj.joint_names, traj.times, traj.positions)
 
 
-def context_distance(a: np.ndarray, b: np.ndarray) -> float:
-    """Largest |difference| over the object coordinates of two feeding contexts (m).
+def context_distance(a: np.ndarray, b: np.ndarray, measured: Sequence[int]) -> float:
+    """Largest |difference| of two contexts over their measured entries (the task's tag entries).
 
     Parameters
     ----------
-    a, b : (7,) array
-        Feeding contexts.
+    a, b : (n,) array
+        Contexts.
+    measured : sequence of int
+        The indices compared.
 
     Returns
     -------
     float
     """
-    return float(np.max(np.abs(np.asarray(a)[:N_OBJECT_COORDS] - np.asarray(b)[:N_OBJECT_COORDS])))
+    i = list(measured)
+    return float(np.max(np.abs(np.asarray(a, float)[i] - np.asarray(b, float)[i]))) if i else 0.0
 
 
 class SceneHistory:
-    """The last ``maxlen`` distinct ground-truth scenes, newest last.
+    """The last ``maxlen`` distinct ground-truth scenes of a task, newest last.
 
     Parameters
     ----------
     maxlen : int
         Scenes kept.
+    task : Task, optional
+        The task whose contexts they are (default feeding): which entries are measured, which are choices.
     """
 
-    def __init__(self, maxlen: int = 50) -> None:
+    def __init__(self, maxlen: int = 50, task: Task | None = None) -> None:
         self.truths: deque[Truth] = deque(maxlen=int(maxlen))
+        self.task = load_task("feeding") if task is None else task
+        self.measured = tuple(i for i, e in enumerate(self.task.entries) if e.choice is None)
+        self.choice_index = tuple(i for i, e in enumerate(self.task.entries) if e.choice is not None)
 
     def __len__(self) -> int:
         return len(self.truths)
@@ -208,15 +217,15 @@ class SceneHistory:
         return True
 
     def match(self, context: np.ndarray, tolerance: float) -> Truth | None:
-        """The newest scene within ``tolerance`` of ``context`` with the same choice (tolerance <= 0, or a context
-        without the object coordinates: the newest scene); None when there is none.
+        """The newest scene within ``tolerance`` of ``context`` with the same choices (tolerance <= 0, or a
+        context of another length: the newest scene); None when there is none.
 
         Parameters
         ----------
-        context : (7,) array
+        context : (n,) array
             A rollout's context.
         tolerance : float
-            Largest object distance (m).
+            Largest distance over the measured entries.
 
         Returns
         -------
@@ -224,47 +233,80 @@ class SceneHistory:
         """
         if not self.truths:
             return None
-        if tolerance <= 0.0 or len(context) < N_OBJECT_COORDS:
+        if tolerance <= 0.0 or len(context) != len(self.task.entries):
             return self.truths[-1]
         for tr in reversed(self.truths):
-            same_food = len(context) <= N_OBJECT_COORDS or len(tr.values) <= N_OBJECT_COORDS or \
-                tr.values[N_OBJECT_COORDS] == context[N_OBJECT_COORDS]
-            if same_food and context_distance(tr.values, context) <= tolerance:
-                return tr  # the scene *and the food* the rollout was planned for
+            same_choices = all(tr.values[i] == context[i] for i in self.choice_index)
+            if same_choices and context_distance(tr.values, context, self.measured) <= tolerance:
+                return tr  # the scene *and the choices* the rollout was planned for
         return None
 
     def nearest_distance(self, context: np.ndarray) -> float | None:
-        """Distance of ``context`` to the nearest kept scene (None without scenes or object coordinates).
+        """Distance of ``context`` to the nearest kept scene (None without scenes, or for another length).
 
         Parameters
         ----------
-        context : (7,) array
+        context : (n,) array
             A rollout's context.
 
         Returns
         -------
         float or None
         """
-        if not self.truths or len(context) < N_OBJECT_COORDS:
+        if not self.truths or len(context) != len(self.task.entries):
             return None
-        return min(context_distance(tr.values, context) for tr in self.truths)
+        return min(context_distance(tr.values, context, self.measured) for tr in self.truths)
 
 
-def planned_food(context: np.ndarray) -> str | None:
-    """The food a feeding context asks for (None when the context has no valid choice).
+def choices_of(task: Task, context: np.ndarray) -> dict[str, str]:
+    """The choices a context asks for, by value name (empty when it has the wrong length or a code is none).
 
     Parameters
     ----------
-    context : (7,) array
-        A feeding context.
+    task : Task
+    context : (n,) array
 
     Returns
     -------
-    str or None
+    dict of str to str
     """
-    if len(context) != len(CONTEXT_NAMES):
-        return None
-    return FOODS.get(int(round(float(context[-1]))))
+    if len(context) != len(task.entries):
+        return {}
+    out = {}
+    for e, v in zip(task.entries, context):
+        if e.choice is not None:
+            names = [k for k, c in task.choices[e.choice].codes.items() if c == float(v)]
+            if not names:
+                return {}
+            out[e.choice] = names[0]
+    return out
+
+
+def checked_truth(task: Task, values: np.ndarray) -> dict[str, str]:
+    """A ground-truth context checked against its task: its length, finite values, each choice one of its codes.
+
+    Parameters
+    ----------
+    task : Task
+    values : (n,) array
+
+    Returns
+    -------
+    dict of str to str
+        The choices it asks for.
+    """
+    names = task.context_names
+    if len(values) != len(names):
+        raise DrgmmInputError(f"a {task.name} context has {len(names)} values ({', '.join(names)}), got "
+                              f"{len(values)}")
+    if not np.all(np.isfinite(values)):
+        raise DrgmmInputError(f"{task.name} context contains NaN or infinite values")
+    for e, v in zip(task.entries, values):
+        if e.choice is not None and float(v) not in task.choices[e.choice].codes.values():
+            codes = task.choices[e.choice].codes
+            raise DrgmmInputError(f"{e.choice} choice must be "
+                                  f"{' or '.join(f'{c:g} ({k})' for k, c in codes.items())}, got {v}")
+    return choices_of(task, values)
 
 
 def _arrays(traj: Trajectory) -> tuple:
@@ -306,11 +348,14 @@ class SimExecutor:
     Parameters
     ----------
     feeding : FeedingExecutor
-        The robot (with its tool) and the reward.
+        The robot (with its tool): its forward kinematics and the trajectories' checks.
     settings : ExecutorSettings, optional
         Replace the attribute to change them at run time.
     history : int
         Ground-truth scenes kept for matching.
+    task : Task, optional
+        The task (default feeding): its context and the reward function it names
+        (:func:`~drgmm_core.sim.scoring.reward_function`; a TaskFileError line when it does not resolve).
 
     Attributes
     ----------
@@ -319,10 +364,12 @@ class SimExecutor:
     """
 
     def __init__(self, feeding: FeedingExecutor, settings: ExecutorSettings | None = None,
-                 history: int = 50) -> None:
+                 history: int = 50, task: Task | None = None) -> None:
         self.feeding = feeding
         self.settings = ExecutorSettings() if settings is None else settings
-        self.history = SceneHistory(history)
+        self.task = load_task("feeding") if task is None else task
+        self.reward = reward_function(self.task)
+        self.history = SceneHistory(history, self.task)
         self.waiting: deque[_Job] = deque()
         self.running: OrderedDict[str, float] = OrderedDict()  # keys of the trajectories executing now
         self.ended: OrderedDict[str, tuple[float, Execution]] = OrderedDict()  # executions waiting for a rollout
@@ -352,11 +399,11 @@ class SimExecutor:
         return Outcome(kind, message, episode=episode)
 
     def add_truth(self, values: np.ndarray, now: float) -> list[Outcome]:
-        """A ground-truth context (7,) of the simulator; then every waiting rollout it completes is scored.
+        """A ground-truth context (n,) of the simulator; then every waiting rollout it completes is scored.
 
         Parameters
         ----------
-        values : (7,) array
+        values : (n,) array
             The ground-truth context.
         now : float
             The clock's time (s).
@@ -367,10 +414,10 @@ class SimExecutor:
         """
         values = np.asarray(values, float).reshape(-1)
         try:
-            scene, food = scene_from_context(values, float(self.settings.table_z))
+            choices = checked_truth(self.task, values)
         except DrgmmInputError as exc:
             return [self.refuse(f"ground truth refused: {exc}")]
-        self.history.add(Truth(values, scene, food, now))
+        self.history.add(Truth(values, choices, now))
         return self._run_waiting(now)
 
     def add_rollout(self, rollout: Rollout, now: float) -> list[Outcome]:
@@ -399,7 +446,7 @@ class SimExecutor:
         self.done_ids[rid] = None
         _trim(self.done_ids, MAX_DONE_IDS)
         ctx = np.asarray(rollout.context, float).reshape(-1)
-        self.waiting.append(_Job(rid, ctx, rollout.trajectory, planned_food(ctx), _key(rollout.trajectory), now,
+        self.waiting.append(_Job(rid, ctx, rollout.trajectory, choices_of(self.task, ctx), _key(rollout.trajectory), now,
                                  now + float(self.settings.scene_timeout)))
         return self._run_waiting(now)
 
@@ -505,9 +552,22 @@ class SimExecutor:
         return (f"no ground-truth scene within {self.settings.scene_match_tolerance} m of its context"
                 + (f" (nearest {near:.3f} m)" if near is not None else ""))
 
-    def _score(self, truth: Truth, traj: Trajectory) -> ExecutionResult:
-        self.feeding.weights = self.settings.weights
-        return self.feeding.execute(truth.scene, truth.food, traj.joint_names, traj.times, traj.positions)
+    def true_scene(self, truth: Truth) -> TrueScene:
+        """The scene a reward function is given for ``truth``.
+
+        Parameters
+        ----------
+        truth : Truth
+
+        Returns
+        -------
+        TrueScene
+        """
+        return TrueScene(self.task, truth.values, self.feeding.robot, self.settings)
+
+    def _score(self, truth: Truth, traj: Trajectory) -> Score:
+        self.feeding.checked(*_arrays(traj))
+        return score(self.reward, self.true_scene(truth), traj)
 
     def _execute(self, job: _Job, truth: Truth) -> Outcome:
         exe = job.execution
@@ -520,9 +580,10 @@ class SimExecutor:
         self.n_executed += 1
         self.scored_keys[job.key] = job.rollout_id
         _trim(self.scored_keys, MAX_KEYS)
-        err = context_distance(truth.values, job.context) if len(job.context) >= N_OBJECT_COORDS else float("nan")
+        err = context_distance(truth.values, job.context, self.history.measured) \
+            if len(job.context) == len(truth.values) else float("nan")
         return Outcome("executed", f"rollout {job.rollout_id}: reward {res.reward:.4f} ({what})", job.rollout_id,
-                       res, truth, job.planned_food, err, episode=True, execution=exe)
+                       res, truth, job.planned, err, episode=True, execution=exe)
 
     def _score_bare(self, now: float) -> list[Outcome]:
         out: list[Outcome] = []

@@ -49,15 +49,15 @@ def test_scene_history_matches_the_scene_and_the_food_a_rollout_was_planned_for(
     h = SceneHistory(maxlen=2)
     a, b, c = scenes
     for i, s in enumerate((a, b)):
-        assert h.add(Truth(s.context("soup"), s, "soup", float(i)))
-    assert not h.add(Truth(b.context("soup"), b, "soup", 2.0))  # a repeat of the newest is merged
+        assert h.add(Truth(s.context("soup"), {"food": "soup"}, float(i)))
+    assert not h.add(Truth(b.context("soup"), {"food": "soup"}, 2.0))  # a repeat of the newest is merged
     noisy = a.context("soup") + 0.004
     noisy[6] = 1.0
-    assert h.match(noisy, 0.03).scene == a
+    assert np.array_equal(h.match(noisy, 0.03).values, a.context("soup"))
     assert h.match(a.context("apple"), 0.03) is None  # the same table asked for the other food: another episode
     assert h.match(c.context("soup"), 0.03) is None
-    assert h.match(c.context("soup"), 0.0).scene == b  # tolerance 0: the newest scene
-    h.add(Truth(c.context("soup"), c, "soup", 3.0))
+    assert np.array_equal(h.match(c.context("soup"), 0.0).values, b.context("soup"))  # tolerance 0: the newest
+    h.add(Truth(c.context("soup"), {"food": "soup"}, 3.0))
     assert h.match(a.context("soup"), 0.03) is None  # history of 2: the oldest is gone
     assert h.nearest_distance(a.context("soup")) > 0.03
 
@@ -83,7 +83,8 @@ def test_a_rollout_is_scored_on_its_executed_motion_once_in_its_scene(feeding, s
     m = executed(t).motion
     assert out.result.reward == feeding.execute(a, "soup", m.joint_names, m.times, m.positions).reward
     assert out.result.reward != feeding.execute(a, "soup", t.joint_names, t.times, t.positions).reward
-    assert out.truth.scene == a and out.context_error == 0.0 and out.planned_food == "soup"
+    assert np.array_equal(out.truth.values, a.context("soup")) and out.truth.choices == {"food": "soup"}
+    assert out.context_error == 0.0 and out.planned == {"food": "soup"}
     assert [o.kind for o in sim.add_rollout(rollout("r1", a.context("soup"), traj()), 5.2)] == ["repeated"]
     assert [o.kind for o in sim.add_execution(executed(t), 5.3)] == ["repeated"]  # its trajectory again
     assert (sim.n_executed, sim.n_refused) == (1, 0)
@@ -181,8 +182,8 @@ def test_settings_change_the_reward_weights_at_run_time(feeding, scenes):
     sim = SimExecutor(feeding, ExecutorSettings(pair_timeout=0.0))
     sim.add_truth(a.context("soup"), 0.0)
     (r1,) = sim.add_rollout(rollout("w1", a.context("soup"), traj()), 0.0)
-    sim.settings = dataclasses.replace(sim.settings, weights=W.RewardWeights(food=0.0, mouth=0.0, smooth=0.0,
-                                                                            collision=0.0, limits=0.0))
+    sim.settings = dataclasses.replace(sim.settings, weights=W.RewardWeights(w_food=0.0, w_mouth=0.0, w_smooth=0.0,
+                                                                            w_collision=0.0, w_limits=0.0))
     (r2,) = sim.add_rollout(rollout("w2", a.context("soup"), traj()), 0.0)
     assert r1.result.reward < 0.0 and r2.result.reward == 0.0
 

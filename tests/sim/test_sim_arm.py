@@ -306,28 +306,28 @@ def test_goal_tolerance_with_a_goal_time_aborts_and_without_waits_for_the_arm():
 
 
 def test_a_slow_joint_falls_behind_violates_the_path_then_the_goal_time_and_otherwise_arrives_late():
-    """max_velocity: joint a moves at most 0.2 rad/s (the goal asks 0.4 rad in 1 s): with a path tolerance the goal
-    aborts while moving; without one it misses the goal time tolerance at the end; without either it arrives,
-    late, and succeeds. The other joints follow their command."""
+    """max_joint_velocity: joint a moves at most 0.2 rad/s (the goal asks 0.4 rad in 1 s): with a path tolerance
+    the goal aborts while moving; without one it misses the goal time tolerance at the end; without either it
+    arrives, late, and succeeds. The other joints follow their command."""
     end = Q0 + [0.4, 0.2, -0.3]
-    ctl = make(max_velocity={"a": 0.2}, trajectory={"a": 0.02})
+    ctl = make(max_joint_velocity={"a": 0.2}, trajectory={"a": 0.02})
     ctl.start(goal(), 0.0)
     feedback, result, now = run(ctl)
     assert (result.status, result.error_code) == ("aborted", ErrorCode.PATH_TOLERANCE_VIOLATED) and now < 1.0
     steps = np.diff([Q0[0]] + [f.actual.positions[0] for f in feedback])
     assert np.all(np.abs(steps) <= 0.2 * DT + 1e-12) and steps.max() == pytest.approx(0.2 * DT)
-    ctl = make(max_velocity={"a": 0.2}, goal={"a": 0.001}, goal_time=0.1)
+    ctl = make(max_joint_velocity={"a": 0.2}, goal={"a": 0.001}, goal_time=0.1)
     ctl.start(goal(), 0.0)
     _, result, now = run(ctl)
     assert result.error_code == ErrorCode.GOAL_TOLERANCE_VIOLATED and now == pytest.approx(1.1 + 2 * DT, abs=DT)
     assert result.error_string.startswith("Aborted due to goal_time_tolerance exceeding by ")
-    ctl = make(max_velocity={"a": 0.2}, goal={"a": 0.001})
+    ctl = make(max_joint_velocity={"a": 0.2}, goal={"a": 0.001})
     ctl.start(goal(), 0.0)
     _, result, now = run(ctl, cycles=1000)
     assert result.status == "succeeded" and 0.4 / 0.2 <= now <= 0.4 / 0.2 + 0.1  # a's 0.4 rad at 0.2 rad/s
     np.testing.assert_allclose(ctl.joint_state(now).positions, end, atol=1e-3)
-    with pytest.raises(DrgmmInputError, match="max_velocity"):
-        make(max_velocity={"a": -1.0})
+    with pytest.raises(DrgmmInputError, match="max_joint_velocity"):
+        make(max_joint_velocity={"a": -1.0})
 
 
 def test_velocity_errors_count_only_with_a_velocity_command_interface():
@@ -568,7 +568,7 @@ def test_the_controller_parameters_are_the_settings_fields_by_the_real_controlle
     from drgmm_core.sim.jtc.parameters import parameter_table
 
     table = parameter_table(("a", "b"))
-    by_joint = {"trajectory", "goal", "max_velocity"}
+    by_joint = {"trajectory", "goal", "max_joint_velocity"}
     for f in dataclasses.fields(ControllerSettings):
         if f.name not in by_joint:
             name = f.name if f.name in table else f"constraints.{f.name}"
@@ -578,7 +578,7 @@ def test_the_controller_parameters_are_the_settings_fields_by_the_real_controlle
     values = {**table.defaults(), "constraints.b.goal": 0.02, "constraints.goal_time": 0.5,
               "max_joint_velocity": (0.0, 0.3), "command_interfaces": ("position", "velocity")}
     s = ControllerSettings.from_parameters(table.check(values), ("a", "b"))
-    assert s.goal == {"a": 0.0, "b": 0.02} and s.goal_time == 0.5 and s.max_velocity == {"a": 0.0, "b": 0.3}
+    assert s.goal == {"a": 0.0, "b": 0.02} and s.goal_time == 0.5 and s.max_joint_velocity == {"a": 0.0, "b": 0.3}
     assert s.measures("velocity")
     with pytest.raises(DrgmmInputError, match="max_joint_velocity needs one value per joint"):
         ControllerSettings.from_parameters({"max_joint_velocity": (0.1,)}, ("a", "b"))

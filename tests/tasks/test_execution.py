@@ -227,14 +227,14 @@ def test_joint_order_does_not_matter(ex, demos):
 def test_weights_scale_their_terms(ex, demos):
     scene, food, Q = demos[3]
     a = ex.execute(scene, food, ex.joint_names, _t(), Q)
-    ex2 = FeedingExecutor(ex.robot, RewardWeights(food=20.0, mouth=0.0))
+    ex2 = FeedingExecutor(ex.robot, RewardWeights(w_food=20.0, w_mouth=0.0))
     b = ex2.execute(scene, food, ex.joint_names, _t(), Q)
     assert b.terms["food"] == pytest.approx(2 * a.terms["food"]) and b.terms["mouth"] == 0.0
     assert b.terms["smooth"] == a.terms["smooth"]
-    with pytest.raises(DrgmmInputError):
-        RewardWeights(food=-1.0)
-    with pytest.raises(DrgmmInputError):
-        RewardWeights(smooth=float("nan"))
+    with pytest.raises(DrgmmInputError, match=r"w_food=-1.0 is outside \[0, 1e\+06\]"):
+        RewardWeights(w_food=-1.0)
+    with pytest.raises(DrgmmInputError, match="w_smooth must be finite"):
+        RewardWeights(w_smooth=float("nan"))
 
 
 def test_random_trajectories_give_finite_rewards(ex):

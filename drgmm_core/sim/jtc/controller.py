@@ -75,7 +75,7 @@ class SimulatedJointTrajectoryController:
         zero = np.zeros_like(q)
         self.period = 1.0 / self.settings.update_rate
         self._period_ns = to_ns(self.period)
-        vmax = np.array([self.settings.max_velocity.get(j, 0.0) for j in self.joint_names])
+        vmax = np.array([self.settings.max_joint_velocity.get(j, 0.0) for j in self.joint_names])
         self._bounded = vmax > 0.0  # the joints that move at most self._vmax rad/s
         self._vmax = np.where(self._bounded, vmax, np.inf)
         self._defaults = default_tolerances(self.joint_names, self.settings)
@@ -93,7 +93,7 @@ class SimulatedJointTrajectoryController:
     # -- the arm ------------------------------------------------------------------------------------------------
     def joint_state(self, now: float) -> JointSample:
         """The simulated arm at ``now`` (the last command, or on its way there with the first-order lag; a joint
-        bounded by ``max_velocity`` moves at most that fast from where the last command found it).
+        bounded by ``max_joint_velocity`` moves at most that fast from where the last command found it).
 
         Parameters
         ----------

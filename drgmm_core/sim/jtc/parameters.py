@@ -20,7 +20,7 @@ COMMAND_INTERFACES = ("position", "velocity", "acceleration")  # effort (a PID o
 STATE_INTERFACES = ("position", "velocity", "acceleration")
 #: the fields that are ``constraints.<field>`` parameters, and those given by joint
 _CONSTRAINTS = ("stopped_velocity_tolerance", "goal_time")
-_BY_JOINT = ("trajectory", "goal", "max_velocity")
+_BY_JOINT = ("trajectory", "goal", "max_joint_velocity")
 #: the goal-handling switches, each a boolean parameter of the real controller
 SWITCHES = ("allow_partial_joints_goal", "allow_nonzero_velocity_at_trajectory_end",
             "allow_integration_in_goal_trajectories", "interpolate_from_desired_state")
@@ -33,7 +33,7 @@ class ControllerSettings:
     Each field is the parameter of the same name (:func:`parameter_table` describes them):
     ``stopped_velocity_tolerance`` and ``goal_time`` are ``constraints.<name>``, ``trajectory`` and ``goal`` the
     ``constraints.<joint>.trajectory`` / ``.goal`` position tolerances by joint (missing or 0 = not enforced),
-    ``max_velocity`` the parameter max_joint_velocity by joint (missing or 0 = no bound).
+    ``max_joint_velocity`` the list parameter by joint (missing or 0 = no bound).
 
     Parameters
     ----------
@@ -45,7 +45,7 @@ class ControllerSettings:
     stopped_velocity_tolerance, goal_time : float
     trajectory, goal : mapping joint name -> float
     lag : float
-    max_velocity : mapping joint name -> float
+    max_joint_velocity : mapping joint name -> float
     """
 
     update_rate: float = 100.0
@@ -61,7 +61,7 @@ class ControllerSettings:
     trajectory: Mapping[str, float] = field(default_factory=dict)
     goal: Mapping[str, float] = field(default_factory=dict)
     lag: float = 0.0
-    max_velocity: Mapping[str, float] = field(default_factory=dict)
+    max_joint_velocity: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for name, allowed in (("command_interfaces", COMMAND_INTERFACES), ("state_interfaces", STATE_INTERFACES)):
@@ -78,9 +78,11 @@ class ControllerSettings:
             raise DrgmmInputError("goal_time and lag must be >= 0")
         object.__setattr__(self, "trajectory", dict(self.trajectory))
         object.__setattr__(self, "goal", dict(self.goal))
-        object.__setattr__(self, "max_velocity", {str(k): float(v) for k, v in dict(self.max_velocity).items()})
-        if not all(math.isfinite(v) and v >= 0.0 for v in self.max_velocity.values()):
-            raise DrgmmInputError(f"max_velocity must be >= 0 rad/s (0 = no bound), got {self.max_velocity}")
+        object.__setattr__(self, "max_joint_velocity",
+                           {str(k): float(v) for k, v in dict(self.max_joint_velocity).items()})
+        if not all(math.isfinite(v) and v >= 0.0 for v in self.max_joint_velocity.values()):
+            raise DrgmmInputError(f"max_joint_velocity must be >= 0 rad/s (0 = no bound), "
+                                  f"got {self.max_joint_velocity}")
 
     @classmethod
     def from_parameters(cls, values: Mapping[str, Any], joints: Sequence[str]) -> "ControllerSettings":
@@ -115,7 +117,7 @@ class ControllerSettings:
             v = [float(x) for x in values["max_joint_velocity"]]
             if len(v) != len(joints):
                 raise DrgmmInputError(f"max_joint_velocity needs one value per joint ({len(joints)}), got {len(v)}")
-            kw["max_velocity"] = dict(zip(joints, v))
+            kw["max_joint_velocity"] = dict(zip(joints, v))
         return cls(**kw)
 
     def measures(self, interface: str) -> bool:

@@ -28,4 +28,4 @@ robot:
   params: robot.yaml
   tip_frame: panda_hand_tcp
   tool_frame: spoon
-reward: drgmm_core.tasks.feeding.reward:feeding_checks
+reward: drgmm_core.tasks.feeding.reward:feeding_reward

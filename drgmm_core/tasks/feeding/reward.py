@@ -48,6 +48,7 @@ Input errors (wrong or repeated joint names, NaN, fewer than 4 waypoints, times 
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import asdict, dataclass, field
 from typing import Any, Sequence
 
@@ -56,6 +57,7 @@ import numpy as np
 from ...errors import DrgmmInputError
 from ...model.credit import RewardTerm
 from ...robot.kinematics import BatchForwardKinematics, RobotModel
+from ...settings import setting, settings_class
 from .tool import feeding_robot
 from .world import (FOOD_PHASE, MOUTH_HIT_TOL, OTHER_PLATE_CLEARANCE, PLATE_HIT_TOL, PLATE_RADIUS, Scene, food_name,
                     other_food, scene_from_context)
@@ -140,26 +142,24 @@ def feeding_checks(scene: Scene, food: str | int, spoon_path: np.ndarray,
                          other_plate_clear=d_other >= OTHER_PLATE_CLEARANCE, food_index=i_food)
 
 
-@dataclass(frozen=True)
+_WEIGHT = "Weight of the {} in the feeding reward (minus the sum of each weight times its term)."
+
+
+@settings_class
 class RewardWeights:
-    """Weights of the reward terms (see the module docstring for units).
+    """Weights of the reward terms (the module docstring gives each term and its unit); executor_sim_node's
+    parameters of the same names."""
 
-    Attributes
-    ----------
-    food, mouth, smooth, collision, limits : float
-        Finite, >= 0.
-    """
-
-    food: float = 10.0
-    mouth: float = 10.0
-    smooth: float = 0.02
-    collision: float = 50.0
-    limits: float = 10.0
-
-    def __post_init__(self) -> None:
-        for k, v in asdict(self).items():
-            if not (np.isfinite(v) and v >= 0.0):
-                raise DrgmmInputError(f"reward weight {k} must be finite and >= 0, got {v}")
+    w_food: float = setting(10.0, _WEIGHT.format("food distance (the spoon's closest approach to the chosen food "
+                                                 "in the food phase)"), range=(0.0, 1e6), unit="1/m")
+    w_mouth: float = setting(10.0, _WEIGHT.format("mouth distance (the spoon's distance to the mouth at the end)"),
+                             range=(0.0, 1e6), unit="1/m")
+    w_smooth: float = setting(0.02, _WEIGHT.format("smoothness (RMS joint acceleration and jerk, scaled)"),
+                              range=(0.0, 1e6))
+    w_collision: float = setting(50.0, _WEIGHT.format("collision depth (the deepest penetration into the other "
+                                                      "plate or below the table)"), range=(0.0, 1e6), unit="1/m")
+    w_limits: float = setting(10.0, _WEIGHT.format("joint limit excess (beyond a position limit, rad, plus over a "
+                                                   "velocity limit, as a fraction of it)"), range=(0.0, 1e6))
 
 
 @dataclass
@@ -321,8 +321,8 @@ class FeedingExecutor:
         pts = np.concatenate([spoon[:, None, :], joints[:, 1:, :3, 3]], axis=1)  # (T, P, 3)
         depth = _collision_depth(scene, other_food(f), pts)
         limits = self._limit_violation(Q, V)
-        terms = {"food": -w.food * checks.food_distance, "mouth": -w.mouth * checks.mouth_distance,
-                 "smooth": -w.smooth * smooth, "collision": -w.collision * depth, "limits": -w.limits * limits}
+        terms = {"food": -w.w_food * checks.food_distance, "mouth": -w.w_mouth * checks.mouth_distance,
+                 "smooth": -w.w_smooth * smooth, "collision": -w.w_collision * depth, "limits": -w.w_limits * limits}
         reward = float(sum(terms.values()))
         if not np.isfinite(reward):  # pragma: no cover - finite inputs give a finite reward
             raise DrgmmInputError("the reward is not finite")
@@ -431,3 +431,34 @@ def _collision_depth(scene: Scene, other: str, pts: np.ndarray) -> float:
     plate_depth = np.where(inside, np.minimum(radial, vertical), 0.0)
     table_depth = np.maximum(-height, 0.0)
     return float(max(plate_depth.max(), table_depth.max()))
+
+
+# ============================================================================ the task file's reward
+_EXECUTORS: "weakref.WeakKeyDictionary[RobotModel, FeedingExecutor]" = weakref.WeakKeyDictionary()
+
+
+def feeding_reward(scene: Any, motion: Any) -> tuple[float, tuple[RewardTerm, ...], dict[str, Any]]:
+    """Feeding's reward function (``feeding.task.yaml``'s ``reward``): :meth:`FeedingExecutor.execute` of the
+    motion in the true scene, with the executor's weights.
+
+    Parameters
+    ----------
+    scene : drgmm_core.sim.scoring.TrueScene
+        The true feeding context, the robot, the executor's settings (``table_z``, ``weights``).
+    motion : Trajectory
+        The executed motion (joint names, times, positions).
+
+    Returns
+    -------
+    reward : float
+    terms : tuple of RewardTerm
+    details : dict
+        :meth:`ExecutionResult.summary` (the distances and checks).
+    """
+    executor = _EXECUTORS.get(scene.robot)
+    if executor is None:
+        executor = _EXECUTORS[scene.robot] = FeedingExecutor(scene.robot)
+    executor.weights = scene.settings.weights
+    res = executor.execute_context(scene.values, motion.joint_names, motion.times, motion.positions,
+                                   float(scene.settings.table_z))
+    return res.reward, res.reward_terms(), res.summary()

@@ -9,6 +9,9 @@
 # changed at run time (ros2 param set).
 /**/executor_sim_node:
   ros__parameters:
+    # The task scored: a shipped task's name (feeding, peg) or a task file's path; its context is sim/context_truth's
+    # layout and its reward function (the file's reward: module:function) scores each executed motion. Read-only.
+    task: "feeding"
     # Stand for robot_state_publisher: build the simulated arm from robot_description / urdf_path (both empty: the
     # Panda of example-robot-data) and publish its URDF on robot_description (latched). false: take the URDF as every
     # other node does (the parameters, else the robot_description topic). Read-only.
@@ -17,25 +20,20 @@
     # and its stamp) and /tf_static (fixed joints, and tool_frame in tip_frame). false: a real robot_state_publisher
     # publishes them. Read-only.
     publish_tf: true
-    # Weight of the food term of the reward (drgmm_core.tasks.feeding): reward = -(w_food * food distance + w_mouth *
-    # mouth distance + w_smooth * smoothness + w_collision * penetration depth + w_limits * joint limit excess). Range
-    # [0, 1e+06].
+    # Weight of the food distance (the spoon's closest approach to the chosen food in the food phase) in the feeding
+    # reward (minus the sum of each weight times its term). Range [0, 1e+06] 1/m.
     w_food: 10.0
-    # Weight of the mouth term of the reward (drgmm_core.tasks.feeding): reward = -(w_food * food distance + w_mouth *
-    # mouth distance + w_smooth * smoothness + w_collision * penetration depth + w_limits * joint limit excess). Range
-    # [0, 1e+06].
+    # Weight of the mouth distance (the spoon's distance to the mouth at the end) in the feeding reward (minus the sum
+    # of each weight times its term). Range [0, 1e+06] 1/m.
     w_mouth: 10.0
-    # Weight of the smooth term of the reward (drgmm_core.tasks.feeding): reward = -(w_food * food distance + w_mouth
-    # * mouth distance + w_smooth * smoothness + w_collision * penetration depth + w_limits * joint limit excess).
-    # Range [0, 1e+06].
+    # Weight of the smoothness (RMS joint acceleration and jerk, scaled) in the feeding reward (minus the sum of each
+    # weight times its term). Range [0, 1e+06].
     w_smooth: 0.02
-    # Weight of the collision term of the reward (drgmm_core.tasks.feeding): reward = -(w_food * food distance +
-    # w_mouth * mouth distance + w_smooth * smoothness + w_collision * penetration depth + w_limits * joint limit
-    # excess). Range [0, 1e+06].
+    # Weight of the collision depth (the deepest penetration into the other plate or below the table) in the feeding
+    # reward (minus the sum of each weight times its term). Range [0, 1e+06] 1/m.
     w_collision: 50.0
-    # Weight of the limits term of the reward (drgmm_core.tasks.feeding): reward = -(w_food * food distance + w_mouth
-    # * mouth distance + w_smooth * smoothness + w_collision * penetration depth + w_limits * joint limit excess).
-    # Range [0, 1e+06].
+    # Weight of the joint limit excess (beyond a position limit, rad, plus over a velocity limit, as a fraction of it)
+    # in the feeding reward (minus the sum of each weight times its term). Range [0, 1e+06].
     w_limits: 10.0
     # Height of the table top in the robot base frame (camera_sim_node's table_z must be the same). Range [-2, 2] m.
     table_z: 0.0
@@ -57,17 +55,47 @@
     scene_history: 50
     # Keep-last depth of the RELIABLE rollout subscription and reward publisher. Range [1, 1000000]. Read-only.
     qos_depth: 100
+    # The simulated gripper's finger joint (e.g. panda_finger_joint1), a joint of the URDF with limits; empty = no
+    # gripper. Its position joins joint_states. Read-only.
+    gripper_joint: ""
+    # Name of the GripperCommand action server. Read-only.
+    gripper_action: "/panda_hand_controller/gripper_cmd"
+    gripper:
+      # GripperActionController goal_tolerance: |command - position| below it ends a goal succeeded, reached_goal.
+      # Range [0, 10]. Read-only.
+      goal_tolerance: 0.01
+      # GripperActionController max_effort: the effort limit it holds with after a cancel. Range [0, 1e+06] N. Read-
+      # only.
+      max_effort: 0.0
+      # GripperActionController allow_stalling: a stalled goal succeeds (true) or is aborted (false). Read-only.
+      allow_stalling: false
+      # Finger speed above which the fingers count as moving. Range [0, 100]. Read-only.
+      stall_velocity_threshold: 0.001
+      # Seconds without movement before a goal stalls. Range [0, 3600] s. Read-only.
+      stall_timeout: 1.0
+      # Rate at which a goal's result is sent. Range [0.1, 1000] Hz. Read-only.
+      action_monitor_rate: 20.0
+      # Where the fingers start; -1 = the joint's upper limit (open). Range [-1, 10]. Read-only.
+      initial_position: -1.0
+      # A simulated object between the fingers: a position they cannot close past (at or below the joint's lower
+      # limit: none). Range [0, 10]. Read-only.
+      stop: 0.0
     # Name of the FollowJointTrajectory action server (a relative name resolves in the node's namespace). Read-only.
     controller_action: "/panda_arm_controller/follow_joint_trajectory"
-    # Control cycles per second; joint_states are published every 1 / update_rate wall seconds. Range [1, 2000] Hz.
-    # Read-only.
-    update_rate: 100.0
     # Simulated seconds per wall-clock second: the arm runs the control cycles the wall clock owes at this factor (a
     # late timer call catches up on up to 0.1 s of them; 1 = real time, as a real arm). Header stamps of goals are
     # honoured at 1 only. Range [0.1, 100]. Read-only.
     real_time_factor: 1.0
     # Where the arm starts, one position per joint of joint_names (default the Panda home). Read-only.
     initial_positions: [0.0, -0.785398, 0.0, -2.35619, 0.0, 1.5707, 0.785398]
+    # Control cycles per second; joint_states are published every 1 / update_rate wall seconds. Range [1, 2000] Hz.
+    # Read-only.
+    update_rate: 100.0
+    # The simulated command interfaces, position first (velocity errors are measured with a velocity command and state
+    # interface, as the real controller does). One of: position, velocity, acceleration. Read-only.
+    command_interfaces: ["position"]
+    # The simulated state interfaces, position first. One of: position, velocity, acceleration. Read-only.
+    state_interfaces: ["position", "velocity"]
     # joint_trajectory_controller's allow_partial_joints_goal. Read-only.
     allow_partial_joints_goal: false
     # joint_trajectory_controller's allow_nonzero_velocity_at_trajectory_end (false: a goal whose last point has a
@@ -83,8 +111,8 @@
     # only.
     lag: 0.0
     # The fastest the simulated arm moves each joint of joint_names, one per joint (0 = no bound): a slower joint
-    # falls behind its command, and the path and goal tolerances see it (a disturbance to try them on). Unit: rad/s.
-    # Read-only.
+    # falls behind its command, and the path and goal tolerances see it (a disturbance to try them on). Range [0,
+    # 1e+06] rad/s. Read-only.
     max_joint_velocity: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     constraints:
       # Default goal velocity tolerance of every joint (checked only with a velocity command interface). Range [0,
