@@ -1,10 +1,10 @@
 """The gripper over DDS (issue 20 item 4): the simulated arm (executor_sim_node with gripper_joint) serves
 GripperCommand as Jazzy's GripperActionController does (reaching, stalling, preemption, cancel), its finger joint in
-joint_states; a URDF without the finger joint means
-no gripper, said in one line; policy_node acts a model with the gripper DoF through
-FollowJointTrajectory and GripperCommand, the hand closing and opening at the demonstrated phases of the trajectory,
-and reports the gripper's outcome in the Act result; without gripper_action such a model is refused; teach_node
-records the finger joint as the gripper DoF."""
+joint_states; a URDF without the finger joint means no gripper, said in one line; policy_node acts a model with the
+gripper DoF through FollowJointTrajectory and GripperCommand, the hand closing and opening at the demonstrated phases
+of the trajectory, and reports the gripper's outcome in the Act result (a close stalled on an object and aborted:
+controller_failed); without gripper_action such a model is refused; teach_node records the finger joint as the
+gripper DoF; the venv's GripperCommand is the wire type of Jazzy's."""
 
 from __future__ import annotations
 
@@ -260,3 +260,35 @@ def test_gripper_command_is_the_wire_type_of_jazzy():
     assert (r.status, r.position, r.effort, r.stalled, r.reached_goal) == ("aborted", 0.01, 2.0, True, False)
     g = gripper_conv.gripper_goal_from_msg(gripper_conv.gripper_goal_to_msg(GripperGoal(0.02, 3.0)))
     assert (g.position, g.max_effort) == (0.02, 3.0)
+
+
+def test_an_object_in_the_hand_stalls_the_close_and_the_request_says_so(model_file, tmp_path):
+    """The fingers close on an object (gripper.stop) and stall; without allow_stalling the controller aborts that
+    command, and the request, whose arm motion succeeded, is controller_failed with the gripper's outcome."""
+    sim = start_node("executor_sim_node", "-r", "__ns:=/grasp", "--params-file", str(CONFIG / "robot.yaml"),
+                     "--params-file", str(CONFIG / "executor_sim.yaml"), "-p", f"gripper_joint:={FINGER}",
+                     "-p", "gripper_action:=hand/gripper_cmd", "-p", "controller_action:=arm/follow_joint_trajectory",
+                     "-p", "gripper.stop:=0.02", "-p", "gripper.stall_timeout:=0.3", log=tmp_path / "executor.log")
+    pol = start_node("policy_node", "-r", "__ns:=/grasp", "--params-file", str(CONFIG / "robot.yaml"),
+                     "-p", f"model_path:={model_file}", "-p", "act_on_context:=off",
+                     "-p", "controller_action:=arm/follow_joint_trajectory", "-p", "gripper_action:=hand/gripper_cmd",
+                     "-p", f"duration:={DURATION}", "-p", "max_duration:=20.0", "-p", f"n_waypoints:={N_WAYPOINTS}",
+                     log=tmp_path / "policy.log")
+    peer = ActPeer("/grasp")
+    states: list = []
+    peer.node.create_subscription(JointStateMsg, "/grasp/joint_states", states.append, 100)
+    try:
+        peer.wait(lambda: peer.client.server_is_ready() and states or sim.poll() is not None
+                  or pol.poll() is not None, "the simulated arm and the policy")
+        assert sim.poll() is None and pol.poll() is None, (tmp_path / "executor.log").read_text()
+        peer.handshake()
+        status, res, _, _ = peer.act([0.0], names=["s"], execute=True)
+        assert status == GoalStatus.STATUS_ABORTED and not res.acted and res.reason == "controller_failed", res
+        assert "executed by" in res.message, res.message  # the arm's motion itself succeeded
+        assert "close at" in res.message and "aborted at 0.02 (stalled)" in res.message, res.message
+        assert res.rollout_id  # the motion ran: its rollout went out
+        assert min(finger_of(m) for m in states if FINGER in m.name) == pytest.approx(0.02, abs=1e-9)
+    finally:
+        codes = [stop_node(pol), stop_node(sim)]
+        peer.close()
+    assert codes == [0, 0]
