@@ -24,6 +24,9 @@ N_DEMOS = 80
 #: seconds of one demonstration's motion, and its recorded points (teach-sim's N_STEPS)
 DEMO_DURATION = 10.0
 N_STEPS = 200
+#: the demo's start model is mistaught, as feeding's (``feeding_mistaught``): its teacher stops the peg this far
+#: (m) before the hole along the hole's axis, an error the learning removes (:func:`teach`'s ``short``)
+MISTAUGHT_SHORT = 0.03
 #: the learning settings of the peg loop, beside the demo's (:class:`~drgmm_core.experiments.learning_demo.
 #: LearningSettings`): credit by episode (the terms' credit moves only the conditional means' parts each term
 #: measured; the peg's goal and angle are both at the end, and the held-out reward fell with it), exploration 1.5
@@ -55,7 +58,7 @@ def scenes(n: int, seed: int) -> list:
     return [kind.random(rng, 0.0) for _ in range(int(n))]
 
 
-def teach(n_demos: int = N_DEMOS, seed: int = 0, robot=None):
+def teach(n_demos: int = N_DEMOS, seed: int = 0, robot=None, short: float = 0.0):
     """The demonstrations the simulated teacher gives in ``n_demos`` scenes (the camera's sequence of ``seed``),
     recorded as teach_node records a joint path (the home orientation reference, ``N_STEPS`` points, the context
     component as label).
@@ -64,6 +67,8 @@ def teach(n_demos: int = N_DEMOS, seed: int = 0, robot=None):
     ----------
     n_demos, seed : int
     robot : RobotModel, optional
+    short : float
+        The teacher stops this far (m) before the hole (:data:`MISTAUGHT_SHORT`: the demo's start).
 
     Returns
     -------
@@ -81,7 +86,7 @@ def teach(n_demos: int = N_DEMOS, seed: int = 0, robot=None):
     peg = teacher.make_task(0)
     out = []
     for sc in scenes(n_demos, seed):
-        _, ik = teacher.demonstration(sc, robot, rng, N_STEPS, peg)
+        _, ik = teacher.demonstration(sc, robot, rng, N_STEPS, peg, short=short)
         t = np.linspace(0.0, DEMO_DURATION, len(ik.q))
         out.append(demonstration(robot, t, ik.q, sc.context, names, label=teacher.component_of(peg, sc.context),
                                  settings=TeachSettings(n_steps=N_STEPS), reference=ref))
@@ -255,7 +260,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--demos", type=int, default=N_DEMOS)
     a = p.parse_args(argv)
     robot = _robot()
-    start = fit(teach(a.demos, 0, robot))
+    start = fit(teach(a.demos, 0, robot, short=MISTAUGHT_SHORT))
     held = scenes(HELDOUT_SCENES, HELDOUT_SEED)
     runs = []
     for sd in range(a.seeds):

@@ -33,9 +33,10 @@ def component_of(task: PegTask, context: np.ndarray) -> int:
 
 
 def demonstration_path(scene: PegScene, rng: np.random.Generator, n_steps: int = 100,
-                       task: PegTask | None = None) -> np.ndarray:
+                       task: PegTask | None = None, short: float = 0.0) -> np.ndarray:
     """The tool's path (n_steps, 3) of one demonstration in ``scene`` (base frame, m): the planar demonstration's
-    shape for the scene's context, scaled by the radius onto the board, in the peg's plane.
+    shape for the scene's context, scaled by the radius onto the board, in the peg's plane; ``short`` > 0: a
+    teacher who stops that far (m) before the hole along its axis (a mistaught start for learning to correct).
 
     Parameters
     ----------
@@ -44,6 +45,8 @@ def demonstration_path(scene: PegScene, rng: np.random.Generator, n_steps: int =
     n_steps : int
     task : PegTask, optional
         The demonstrator's habits and noise (default ``make_task(0)``).
+    short : float
+        Metres short of the hole the demonstration ends.
 
     Returns
     -------
@@ -54,7 +57,8 @@ def demonstration_path(scene: PegScene, rng: np.random.Generator, n_steps: int =
     z = phase(n_steps)[:, None]
     a, b = 4.0 * z * (1.0 - z), z * (2.0 * z - 1.0)
     g = task.goal(scene.s1)
-    end = g + task.end_std * rng.standard_normal(2)
+    end = g + task.end_std * rng.standard_normal(2) - (short / RADIUS) * np.array([np.cos(scene.s2),
+                                                                                  np.sin(scene.s2)])
     normal = np.array([-np.sin(scene.s1), np.cos(scene.s1)])
     via = 0.5 * g + (task.via_offsets[k] + task.via_offset_std * rng.standard_normal()) * normal
     Phi = task.basis(phase(n_steps))
@@ -65,7 +69,7 @@ def demonstration_path(scene: PegScene, rng: np.random.Generator, n_steps: int =
 
 
 def demonstration(scene: PegScene, robot, rng: np.random.Generator, n_steps: int = 100,
-                  task: PegTask | None = None, max_tries: int = 20):
+                  task: PegTask | None = None, max_tries: int = 20, short: float = 0.0):
     """One demonstration's joint path in ``scene``, feasible on ``robot``: IK within its tolerances at every
     sample with the tool's orientation at the robot's home held (redrawn up to ``max_tries`` times).
 
@@ -77,6 +81,8 @@ def demonstration(scene: PegScene, robot, rng: np.random.Generator, n_steps: int
     n_steps : int
     task : PegTask, optional
     max_tries : int
+    short : float
+        Metres short of the hole (:func:`demonstration_path`).
 
     Returns
     -------
@@ -92,7 +98,7 @@ def demonstration(scene: PegScene, robot, rng: np.random.Generator, n_steps: int
     R = BatchForwardKinematics(robot)(q_home[None])[1][0, :3, :3]
     clik = Clik(robot, IKSettings(extrapolate=False))
     for _ in range(max_tries):
-        P = demonstration_path(scene, rng, n_steps, task)
+        P = demonstration_path(scene, rng, n_steps, task, short)
         ik = clik.solve_path(P, np.tile(R, (n_steps, 1, 1)), q_home)
         if ik.success:
             return P, ik

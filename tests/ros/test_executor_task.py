@@ -1,0 +1,105 @@
+"""executor_sim_node's ``task`` (issue 20 item 5): started with ``task:=peg`` it reads the peg ground truth [s1, s2]
+and scores a rollout with the peg task file's reward function (the reward equal to the function's offline, its
+terms on the Reward topic); a task file whose reward does not resolve stops it with one line naming the key."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import rosutil  # noqa: I001  (before rclpy: loopback DDS, this run's domain)
+from rosutil import CONFIG, Participant, popen, ros_env, start_node, stop_node
+
+import numpy as np
+import pytest
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from drgmm_core.robot.learner import Rollout
+from drgmm_core.robot.trajectory import Trajectory
+from drgmm_core.sim.executor import ExecutorSettings
+from drgmm_core.sim.scoring import TrueScene, reward_function, score
+from drgmm_core.tasks.feeding import FeedingExecutor
+from drgmm_core.tasks.peg import scene as PS
+from drgmm_core.tasks.task_file import load_task
+from drgmm_ros.conversions import context as context_conv, learning as learning_conv, trajectory as trajectory_conv
+
+RELIABLE = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=100,
+                      durability=DurabilityPolicy.VOLATILE)
+LATCHED = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=5,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def peg_trajectory(ex: FeedingExecutor, peg: PS.PegScene, n: int = 60) -> Trajectory:
+    """The tool from the board's centre to the hole in the peg's plane, rest to rest, by IK."""
+    from drgmm_core.robot.ik import Clik
+    from drgmm_core.robot.kinematics import PANDA_HOME, BatchForwardKinematics
+
+    z = np.linspace(0.0, 1.0, n)
+    P = peg.start + (3 * z ** 2 - 2 * z ** 3)[:, None] * (peg.goal - peg.start)
+    R = BatchForwardKinematics(ex.robot)(np.asarray(PANDA_HOME, float)[None])[1][0, :3, :3]
+    path = Clik(ex.robot).solve_path(P, np.tile(R, (n, 1, 1)), np.asarray(PANDA_HOME, float))
+    assert path.failed_at is None
+    return Trajectory.uniform([f"panda_joint{i}" for i in range(1, 8)], path.q, 6.0)
+
+
+def test_the_peg_task_is_scored_with_the_peg_reward(tmp_path):
+    task = load_task("peg")
+    ex = FeedingExecutor()
+    peg = PS.PegScene(0.9, 1.2)
+    plan = peg_trajectory(ex, peg)
+    expected = score(reward_function(task), TrueScene(task, peg.context, ex.robot, ExecutorSettings()), plan)
+    log = tmp_path / "executor.log"
+    proc = start_node("executor_sim_node", "--params-file", str(CONFIG / "robot.yaml"), "--params-file",
+                      str(CONFIG / "executor_sim.yaml"), "-p", "task:=peg", "-p", "pair_timeout:=0.3", log=log)
+    peer = Participant(f"executor_task_test_{os.getpid()}")
+    rewards: dict[str, object] = {}
+    try:
+        n = peer.node
+        truth = n.create_publisher(context_conv.Context, "sim/context_truth", LATCHED)
+        rollouts = n.create_publisher(learning_conv.Rollout, "drgmm/rollout", RELIABLE)
+        n.create_subscription(learning_conv.Reward, "drgmm/reward",
+                              lambda m: rewards.setdefault(m.rollout_id, learning_conv.reward_from_msg(m)), RELIABLE)
+        peer.wait(lambda: rollouts.get_subscription_count() >= 1 and truth.get_subscription_count() >= 1,
+                  "the executor's endpoints")
+        truth.publish(context_conv.context_to_msg(peg.context, task.context_names))
+        k, sent = 0, -1.0
+
+        def scored() -> bool:  # the rollout alone (its trajectory never sent to the arm): scored on its plan
+            nonlocal k, sent
+            if any(r.startswith("peg-") for r in rewards):
+                return True
+            if time.monotonic() - sent < 1.0:  # one rollout a second until the reward's reader has matched
+                return False
+            k, sent = k + 1, time.monotonic()
+            msg = learning_conv.rollout_to_msg(Rollout(f"peg-{k}", peg.context, np.zeros(3), 0, 0,
+                                                       task.context_names, np.array([1.0, 0.0])),
+                                               trajectory_msg=trajectory_conv.trajectory_to_msg(plan))
+            rollouts.publish(msg)
+            return False
+
+        peer.wait(scored, "a peg reward")
+        rid = next(r for r in rewards if r.startswith("peg-"))
+        got = rewards[rid]
+        assert got[1] == pytest.approx(expected.reward, abs=1e-9)
+        terms = {t.name: t.value for t in got[2]}
+        assert terms == pytest.approx({t.name: t.value for t in expected.terms}, abs=1e-9)
+        assert set(terms) == {"goal", "angle", "acceleration"}
+        assert proc.poll() is None
+    finally:
+        peer.close()
+        stop_node(proc)
+    assert "rollout peg-" in log.read_text()
+
+
+def test_a_task_whose_reward_does_not_resolve_stops_the_node_in_one_line(tmp_path):
+    bad = tmp_path / "bad.task.yaml"
+    bad.write_text(Path(load_task("peg").source).read_text().replace("peg.reward:peg_reward", "peg.reward:no_such"))
+    cmd = [sys.executable, "-m", "drgmm_ros.executor_sim_node", "--ros-args", "-p", f"task:={bad}"]
+    p = popen(cmd, env=ros_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 2, err
+    assert err.strip().splitlines()[-1].endswith(
+        f"error: {bad}: reward: 'drgmm_core.tasks.peg.reward:no_such': drgmm_core.tasks.peg.reward has no 'no_such'"), err
