@@ -27,7 +27,7 @@ from drgmm_core.settings import Setting, SettingsTable
 
 from .conversions import diagnostics as diagnostics_conv
 from . import env
-from .teardown import exit_now, run_bounded
+from .teardown import TEARDOWN_TIMEOUT_S, exit_deadline, exit_now, run_bounded
 
 #: where every node's status goes: the ROS-wide diagnostics topic (absolute: one for the whole system, whatever the
 #: node's namespace), read by rqt_robot_monitor and diagnostic_aggregator
@@ -361,7 +361,7 @@ class ThrottledLog:
 
 # ============================================================================ main
 def run(node_factory: Callable[[], Node], argv: Sequence[str] | None = None,
-        executor_threads: int = 1) -> int:
+        executor_threads: int = 1, *, ends_process: bool = True) -> int:
     """The body of a node's ``main``: one BLAS thread, rclpy.init with the given arguments (``--ros-args`` and all)
     in the DDS environment as given, one INFO line saying what that DDS set-up is, spin until SIGINT/SIGTERM, clean
     shutdown. A node that cannot start (a bad parameter, a bad model file) -> one line on stderr, exit code 2.
@@ -370,7 +370,10 @@ def run(node_factory: Callable[[], Node], argv: Sequence[str] | None = None,
     one the node's ``before_shutdown(spin)`` runs while the node can still talk (the policy cancels the controller
     goal it is executing and waits for the answer; ``spin(seconds)`` spins and returns True, False once a second
     signal came: the wait ends). Then the node is destroyed within
-    :data:`drgmm_ros.teardown.TEARDOWN_TIMEOUT_S`.
+    :data:`drgmm_ros.teardown.TEARDOWN_TIMEOUT_S`. With ``ends_process`` (a node's main) the process also ends
+    with the status returned here when a DDS teardown blocks with the GIL held, during the node's destruction or
+    in the interpreter's finalisation (:func:`drgmm_ros.teardown.exit_deadline`); a caller that goes on after this
+    returns passes False.
     """
     from rclpy.signals import SignalHandlerOptions
 
@@ -400,6 +403,8 @@ def run(node_factory: Callable[[], Node], argv: Sequence[str] | None = None,
         for sig, handler in old.items():
             signal.signal(sig, handler)
         print(f"{args[0] if args else 'node'}: error: {exc}", file=sys.stderr)
+        if ends_process:
+            exit_deadline(2, TEARDOWN_TIMEOUT_S)
         rclpy.try_shutdown()
         return 2
     node.get_logger().info(env.describe(rmw=rclpy.get_rmw_implementation_identifier()))
@@ -432,8 +437,12 @@ def run(node_factory: Callable[[], Node], argv: Sequence[str] | None = None,
             _destroy(node)
             rclpy.try_shutdown()
 
+        if ends_process:  # a deadlock in the steps that holds the GIL (run_bounded's wait could not end)
+            exit_deadline(0, 2 * TEARDOWN_TIMEOUT_S)
         if not run_bounded(steps, node.get_fully_qualified_name()):
             exit_now(0)  # stopped as asked; the deadlocked DDS teardown is left to the operating system
+        if ends_process:  # the participant goes with the context, often in the interpreter's finalisation
+            exit_deadline(0, TEARDOWN_TIMEOUT_S)
     return 0
 
 

@@ -73,7 +73,7 @@ from drgmm_core import cli as core
 
 from . import act, bag, context, demo, reward, teach
 from .common import (ACTED, DEFAULT_CONTEXT_TOPIC, DEFAULT_POLICY_NODE, NO_ACTION, TEARDOWN_HUNG, CliError,
-                     error_line)
+                     error_line, exit_status, report_error)
 from .reward import ACCEPTED, DEFAULT_LEARNER_NODE, REFUSED, reward_term_from_spec
 from .teach import DEFAULT_JOINT_STATES_TOPIC
 
@@ -142,10 +142,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(core.protect_negative_numbers(argv, ("--context",)))
     args.ros_args = ros_args
     code = _run_command(args)
-    if TEARDOWN_HUNG.is_set():  # the command is done and its output written; the stuck teardown is not waited for
-        from ..teardown import exit_now
+    from ..teardown import TEARDOWN_TIMEOUT_S, exit_deadline, exit_now
 
+    if TEARDOWN_HUNG.is_set():  # the command is done and its output written; the stuck teardown is not waited for
         exit_now(code)
+    # the participant is deleted when its context is collected, often in the interpreter's finalisation, with the
+    # GIL held: a deadlock there ends the process with the command's status
+    exit_deadline(code, TEARDOWN_TIMEOUT_S)
     return code
 
 
@@ -156,13 +159,13 @@ def _run_command(args: argparse.Namespace) -> int:
         configure_blas(1)
         status = args.func(args)
     except KeyboardInterrupt:
-        return 130
+        return exit_status(KeyboardInterrupt)
     except BrokenPipeError:
         sys.stderr.close()
-        return 0
+        return exit_status(BrokenPipeError)
     except Exception as exc:  # noqa: BLE001 - every error of a ROS tool is reported, as one line
         if os.environ.get("DRGMM_DEBUG"):
             raise
-        print(f"drgmm: error: {error_line(exc)}", file=sys.stderr)
-        return 2
+        report_error(exc)
+        return exit_status(type(exc))
     return int(status or 0)

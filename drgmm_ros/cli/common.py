@@ -7,6 +7,7 @@ import argparse
 import math
 import os
 import signal
+import sys
 import threading
 import time
 from typing import Any, Callable, Sequence
@@ -99,9 +100,14 @@ class Ros(Participant):
         """Spin until ``cond`` holds; a CliError ``"<what> within <timeout> s"`` after ``timeout`` s."""
         self.wait(cond, what, timeout)
 
-    def close(self) -> bool:
+    def close(self, status: int = 0) -> bool:
         """Close the participant within :data:`drgmm_ros.teardown.TEARDOWN_TIMEOUT_S`: when the DDS teardown
-        deadlocks, :func:`main` leaves with the command's exit status without it."""
+        deadlocks, :func:`main` leaves with the command's exit status without it. A deadlock that holds the GIL
+        (no Python runs) ends the process with ``status`` (the command's, as far as known here) instead
+        (:func:`drgmm_ros.teardown.exit_deadline`; :func:`main` re-arms it with the final status)."""
+        from ..teardown import TEARDOWN_TIMEOUT_S, exit_deadline
+
+        exit_deadline(status, 2 * TEARDOWN_TIMEOUT_S)
         try:
             done = super().close()
             if not done:
@@ -112,6 +118,30 @@ class Ros(Participant):
 
     def __enter__(self) -> "Ros":
         return self
+
+    def __exit__(self, exc_type: Any, exc: BaseException | None, _tb: Any) -> None:
+        if isinstance(exc, Exception) and not isinstance(exc, BrokenPipeError):
+            report_error(exc)  # now: a teardown that freezes the process would lose it
+        self.close(exit_status(exc_type))
+
+
+def report_error(exc: BaseException) -> None:
+    """Print the one line of a command's error on stderr, once (a second call for the same error prints nothing)."""
+    if getattr(exc, "_drgmm_reported", False):
+        return
+    print(f"drgmm: error: {error_line(exc)}", file=sys.stderr, flush=True)
+    try:
+        exc._drgmm_reported = True  # type: ignore[attr-defined]
+    except AttributeError:  # an exception type without a __dict__
+        pass
+
+
+def exit_status(exc_type: type[BaseException] | None) -> int:
+    """A tool's exit status for the exception that ended its command (None: it returned): 0, 130 for Ctrl-C
+    (KeyboardInterrupt), 0 for a reader gone (BrokenPipeError), 2 for every other error."""
+    if exc_type is None or issubclass(exc_type, BrokenPipeError):
+        return 0
+    return 130 if issubclass(exc_type, KeyboardInterrupt) else 2
 
 
 def sub_qos(node: Any, topic: str, depth: int = 10) -> Any:

@@ -88,3 +88,80 @@ def test_a_node_whose_teardown_hangs_still_stops_when_asked():
                          timeout=DEADLINE)
     assert res.returncode == 0, res
     assert "/hanging_teardown_node: warning: the DDS teardown did not finish within 1 s" in res.stderr
+
+
+# A deadlock that holds the GIL: ctypes.PyDLL calls C without releasing it, as rclpy deletes a participant.
+GIL_HELD_SLEEP = "ctypes.PyDLL(None).sleep(3600)"
+
+
+def _python(code: str, *args: str) -> tuple[subprocess.CompletedProcess, float]:
+    t0 = time.monotonic()
+    res = subprocess.run([sys.executable, "-c", code, *args], env=ros_env(), capture_output=True, text=True,
+                         timeout=DEADLINE)
+    return res, time.monotonic() - t0
+
+
+def test_exit_deadline_ends_a_process_whose_interpreter_is_frozen_with_the_status_armed():
+    res, took = _python(f"import ctypes\nfrom drgmm_ros.teardown import exit_deadline\n"
+                        f"print(exit_deadline(7, 0.5), flush=True)\n{GIL_HELD_SLEEP}\nprint('not reached')")
+    assert (res.returncode, res.stdout.split()) == (7, ["True"]), res
+    assert took < DEADLINE / 2
+
+
+def test_exit_deadline_rearmed_takes_the_last_status_and_cancelled_fires_never():
+    res, _ = _python("import time\nfrom drgmm_ros.teardown import exit_deadline\n"
+                     "exit_deadline(7, 0.3); exit_deadline(5, 0.8); time.sleep(3); print('not reached')")
+    assert res.returncode == 5 and "not reached" not in res.stdout, res
+    res, _ = _python("import time\nfrom drgmm_ros.teardown import cancel_exit_deadline, exit_deadline\n"
+                     "exit_deadline(7, 0.3); cancel_exit_deadline(); time.sleep(1.0); print('still here')")
+    assert (res.returncode, res.stdout.strip()) == (0, "still here"), res
+
+
+FROZEN_FINALISATION = f"""
+import atexit, ctypes, sys
+from drgmm_ros import teardown
+teardown.TEARDOWN_TIMEOUT_S = 1.0
+atexit.register(lambda: {GIL_HELD_SLEEP})  # the participant deleted in the finalisation, deadlocked
+from drgmm_ros import cli
+sys.exit(cli.main(sys.argv[1:]))
+"""
+
+
+def test_a_command_whose_finalisation_freezes_the_interpreter_exits_with_its_status():
+    """What the flake tally saw once: `drgmm bag play` printed its result and never exited (its participant's
+    deletion, after main returned, deadlocked with the GIL held, so no Python deadline could run)."""
+    res, took = _python(FROZEN_FINALISATION, "context", "echo", "--topic", "/teardown_final", "--count", "1",
+                        "--timeout", "0.5")
+    assert res.returncode == 2, res
+    assert any(line.startswith("drgmm: error: received 0 of 1 messages") for line in res.stderr.splitlines()), res
+    assert took < DEADLINE / 2
+
+
+FROZEN_TEARDOWN = f"""
+import ctypes, sys
+import rclpy.node
+from drgmm_ros import teardown
+teardown.TEARDOWN_TIMEOUT_S = 1.0
+rclpy.node.Node.destroy_node = lambda self: {GIL_HELD_SLEEP}
+from drgmm_ros import cli
+sys.exit(cli.main(sys.argv[1:]))
+"""
+
+
+def test_a_command_whose_teardown_freezes_the_interpreter_exits_with_its_status():
+    res, took = _python(FROZEN_TEARDOWN, "context", "echo", "--topic", "/teardown_frozen", "--count", "1",
+                        "--timeout", "0.5")
+    assert res.returncode == 2, res
+    assert any(line.startswith("drgmm: error: received 0 of 1 messages") for line in res.stderr.splitlines()), res
+    assert took < DEADLINE / 2
+
+
+FROZEN_NODE = HANGING_NODE.replace("threading.Event().wait()", GIL_HELD_SLEEP).replace(
+    "import os, signal, sys, threading", "import ctypes, os, signal, sys, threading")
+
+
+def test_a_node_whose_teardown_freezes_the_interpreter_still_stops_with_status_0():
+    assert GIL_HELD_SLEEP in FROZEN_NODE
+    res, took = _python(FROZEN_NODE)
+    assert res.returncode == 0, res
+    assert took < DEADLINE / 2
