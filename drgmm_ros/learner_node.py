@@ -20,6 +20,7 @@ from std_srvs.srv import Trigger
 from drgmm_core.errors import DrgmmInputError, error_line
 from drgmm_core.settings import Setting, SettingsTable
 from drgmm_core.robot.learner import Learner, LearnerSettings
+from drgmm_core.tasks.resolve import TASK, resolve_task
 
 from .conversions import interfaces as interfaces_conv, learning as learning_conv
 from .node_utils import StatusPublisher, declare_table, latched_qos, reliable_qos, run
@@ -29,8 +30,9 @@ DEFAULT_OUT_DIR = "~/.ros/drgmm_learner"
 
 #: the node's parameters (all read-only: edit and restart), the Learner's settings among them
 PARAMETERS = SettingsTable(NODE_NAME, [
-    Setting("model_path", str, "", "Start model (.npz written by `drgmm fit` / DrGmmModel.save); required. A newer "
-            "model in out_dir wins on restart.", read_only=True),
+    TASK,
+    Setting("model_path", str, "", "Start model (.npz written by `drgmm fit` / DrGmmModel.save); required unless "
+            "the task names one (then its default). A newer model in out_dir wins on restart.", read_only=True),
     Setting("out_dir", str, DEFAULT_OUT_DIR, "Directory of the journal (journal.jsonl) and of the versioned models "
             "model_v{N}.npz; reuse it to resume after a restart. Policies need not see it: each version is "
             "announced on drgmm/model with the file's bytes and sha256 (and this path, for policies that share "
@@ -61,12 +63,15 @@ class LearnerNode(Node):
                                                  values["reward_topics"])
         self.update_delay = values["update_delay"]
         learning = {name: values[name] for name in LearnerSettings.TABLE.names}
+        self.task = resolve_task(values["task"])  # its model is model_path's default; its context is checked
+        model_path = self.task.model_path(model_path) or ""
         if not model_path:
-            raise DrgmmInputError("parameter model_path is required (the start model .npz)")
+            raise DrgmmInputError("parameter model_path is required (the start model .npz; or a task naming one)")
         rollout_topics, reward_topics = _topics("rollout_topics", rollout_topics), _topics("reward_topics",
                                                                                            reward_topics)
         out = Path(os.path.expanduser(out_dir))
         self.learner = Learner(model_path, out, **learning)
+        self.task.check_model(self.learner.model, self.learner.model_path)
         self.bad_inputs = 0
         self.last_bad_input = ""
         self.last_update_error = ""

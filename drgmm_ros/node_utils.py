@@ -182,7 +182,7 @@ def robot_settings() -> SettingsTable:
     ])
 
 
-def declare_robot_params(node: Node) -> None:
+def declare_robot_params(node: Node, defaults: Mapping[str, Any] | None = None) -> None:
     """Declare the robot parameters (:data:`ROBOT_PARAMS`, read-only), without building the robot (a managed node
     builds it when it is configured: :func:`build_robot_from`).
 
@@ -193,8 +193,15 @@ def declare_robot_params(node: Node) -> None:
     the frame the tool is attached to, the controlled joints (checked against the URDF), and the tool —
     ``tool_offset`` [x, y, z, roll, pitch, yaw] in ``tip_frame``, default the feeding spoon
     (:data:`drgmm_core.tasks.feeding.SPOON_TOOL_OFFSET`, frame :data:`~drgmm_core.tasks.feeding.SPOON_FRAME`).
+    ``defaults``: name -> default replacing the table's (what a node's ``task`` decides: its tip and tool frames).
     """
-    declare_table(node, robot_settings())
+    table = robot_settings()
+    if defaults:
+        import dataclasses
+
+        table = SettingsTable(table.concept, [dataclasses.replace(s, default=defaults[s.name]) if s.name in defaults
+                                              else s for s in table], table.rules)
+    declare_table(node, table)
 
 
 def params_source(node: Node):

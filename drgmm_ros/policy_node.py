@@ -42,6 +42,7 @@ from drgmm_core.robot.learner import Rollout
 from drgmm_core.robot.urdf import urdf_summary
 from drgmm_core.robot.policy import Action, NoAction, Policy, PolicySettings
 from drgmm_core.settings import Setting, SettingsTable
+from drgmm_core.tasks.resolve import TASK, resolve_task
 from drgmm_core.robot.joint_trajectory import JointTolerance, TrajectoryGoal
 
 from .conversions import (act as act_conv, context as context_conv, geometry as geometry_conv,
@@ -80,9 +81,10 @@ _CONVENTIONS = " > 0 a bound, 0 the controller's own default, -1 no bound."
 #: the node's parameters: the policy's settings (PolicySettings.TABLE) and the node's own; written once here,
 #: declared by declare_table and written into drgmm_bringup's policy.yaml (drgmm_ros.params_yaml)
 PARAMETERS = SettingsTable(NODE_NAME, [
-    Setting("model_path", str, "", "Model file (.npz of DrGmmModel.save); empty = the shipped feeding model "
-            "(models/feeding.npz of the source tree, or share/drgmm_ros/models/feeding.npz of an installed "
-            "package). Setting it at run time loads that model in the background."),
+    TASK,
+    Setting("model_path", str, "", "Model file (.npz of DrGmmModel.save); empty = the task's model, without a task "
+            "the shipped feeding model (models/feeding.npz of the source tree, or share/drgmm_ros/models/feeding.npz "
+            "of an installed package). Setting it at run time loads that model in the background."),
     Setting("follow_model_updates", bool, True, "Reload the model the learner announces on drgmm/model."),
     *PolicySettings.TABLE,
     Setting("autostart", bool, True, "Configure and activate at start-up (false: wait for the lifecycle "
@@ -136,7 +138,7 @@ PARAMETERS = SettingsTable(NODE_NAME, [
 #: the node's parameters that are not the policy's settings
 NODE_PARAMETERS = tuple(n for n in PARAMETERS.names if n not in PolicySettings.TABLE)
 #: node parameter -> the attribute that holds its value
-_ATTRIBUTES = {"follow_model_updates": "follow_updates", "qos_depth": "depth"}
+_ATTRIBUTES = {"follow_model_updates": "follow_updates", "qos_depth": "depth", "task": "task_name"}
 
 
 # ============================================================================ defaults
@@ -226,12 +228,13 @@ class PolicyNode(LifecycleNode):
         cache = values["model_cache_dir"]
         self.model_cache = default_model_cache(self.get_fully_qualified_name()) if not cache else \
             Path(os.path.expanduser(cache))
-        declare_robot_params(self)  # the robot and tool parameters every node shares; built when configured
+        self.task = resolve_task(values["task"])  # what the task decides: the defaults below, checked
+        declare_robot_params(self, self.task.frames())  # the robot and tool parameters every node shares
+        self.task.check_frames({n: self.get_parameter(n).value for n in self.task.frames()})
 
     # ------------------------------------------------------------------ helpers
-    @staticmethod
-    def _resolve(path: str) -> Path:
-        return Path(os.path.expanduser(path)).resolve() if path else default_model_path()
+    def _resolve(self, path: str) -> Path:
+        return self.task.model_path(path) or default_model_path()
 
     def _status(self, level: str, message: str, values: dict | None = None) -> None:
         self.status.publish(level, message, values)
@@ -248,6 +251,7 @@ class PolicyNode(LifecycleNode):
         if self.description.override() is None:
             path = self._resolve(self.model_path)
             self._preloaded = (str(path), DrGmmModel.load(path))
+            self.task.check_model(self._preloaded[1], path)
             self._autostart_waiting = True
             self.get_logger().info(f"waiting up to {self.description.timeout:g} s for the robot's URDF on "
                                    f"{self.description.sub.topic_name}")
@@ -302,6 +306,7 @@ class PolicyNode(LifecycleNode):
             path = self._resolve(self.model_path)
             preloaded, self._preloaded = self._preloaded, None
             model = preloaded[1] if preloaded is not None and preloaded[0] == str(path) else DrGmmModel.load(path)
+            self.task.check_model(model, path)
             self.reference = PoseReference(orientation_reference=self.orientation_reference).matrix(robot)
             policy = Policy(model, robot, self.settings, self.reference)
         except Exception as exc:  # a bad URDF, robot or model: the node stays unconfigured and says why

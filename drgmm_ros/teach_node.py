@@ -24,6 +24,7 @@ from drgmm_core.robot import teaching
 from drgmm_core.robot.acting import JointStates, NoAction, age, pick_context
 from drgmm_core.robot.kinematics import Q_HOME, PoseReference
 from drgmm_core.settings import Setting, SettingsTable
+from drgmm_core.tasks.resolve import TASK, resolve_task
 
 from .conversions import (context as context_conv, geometry as geometry_conv, interfaces as interfaces_conv,
                           trajectory as trajectory_conv)
@@ -37,6 +38,7 @@ DEFAULT_OUT_PATH = "~/.ros/drgmm_teach/demos.npz"
 #: and home (the same declarations as policy_node's) and the node's own (the robot's are robot.yaml's,
 #: :func:`drgmm_ros.node_utils.declare_robot_params`); the run-time changeable ones are read at each service call
 PARAMETERS = SettingsTable(NODE_NAME, [
+    TASK,
     *teaching.TeachSettings.TABLE,
     *PoseReference.TABLE,
     Q_HOME,
@@ -72,7 +74,9 @@ class TeachNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         interfaces_conv.require_interfaces()
         self._declare_parameters()
-        declare_robot_params(self)
+        self.task = resolve_task(self._p("task"))  # its frames are the defaults; its context names are checked
+        declare_robot_params(self, self.task.frames())
+        self.task.check_frames({n: self._p(n) for n in self.task.frames()})
         self.robot = None  # built when the URDF's source is known (_use_robot)
         self.reference = None  # R_ref of the pose vectors, the policy's (orientation_reference, q_home)
         self.robot_error = ""  # why the URDF that came does not fit ("" = none refused)
@@ -264,6 +268,10 @@ class TeachNode(Node):
             what = "no context was received on drgmm/context" if ctx.reason == "no_context" else \
                 f"no fresh context: {ctx.message}"
             return False, f"refused: {what}"
+        try:
+            self.task.check_context_names(ctx.names, "drgmm/context")
+        except DrgmmInputError as exc:
+            return False, f"refused: {exc}"
         if self.demos and tuple(ctx.names) != tuple(self.demos[-1].context_names):
             return False, (f"refused: the context names {list(ctx.names)} are not those of the demonstrations kept "
                            f"so far {list(self.demos[-1].context_names)}")

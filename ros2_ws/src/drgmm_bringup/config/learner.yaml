@@ -7,8 +7,12 @@
 #   ros2 run drgmm_ros learner_node --ros-args --params-file learner.yaml -p model_path:=/path/to/model.npz
 /**/learner_node:
   ros__parameters:
-    # Start model (.npz written by `drgmm fit` / DrGmmModel.save); required. A newer model in out_dir wins on restart.
-    # Read-only.
+    # The task (docs/tasks.md): a shipped task's name (feeding, peg) or a task file's path; what it declares (its
+    # model, robot.tip_frame and robot.tool_frame, its context's names) is the default, and a setting or model that
+    # contradicts it is refused at start. Empty = no task. Read-only.
+    task: ""
+    # Start model (.npz written by `drgmm fit` / DrGmmModel.save); required unless the task names one (then its
+    # default). A newer model in out_dir wins on restart. Read-only.
     model_path: ""
     # Directory of the journal (journal.jsonl) and of the versioned models model_v{N}.npz; reuse it to resume after a
     # restart. Policies need not see it: each version is announced on drgmm/model with the file's bytes and sha256

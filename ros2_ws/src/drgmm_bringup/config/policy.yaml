@@ -11,9 +11,13 @@
 #     -p controller_action:=/panda_arm_controller/follow_joint_trajectory -p act_on_context:=off
 /**/policy_node:
   ros__parameters:
-    # Model file (.npz of DrGmmModel.save); empty = the shipped feeding model (models/feeding.npz of the source tree,
-    # or share/drgmm_ros/models/feeding.npz of an installed package). Setting it at run time loads that model in the
-    # background.
+    # The task (docs/tasks.md): a shipped task's name (feeding, peg) or a task file's path; what it declares (its
+    # model, robot.tip_frame and robot.tool_frame, its context's names) is the default, and a setting or model that
+    # contradicts it is refused at start. Empty = no task. Read-only.
+    task: ""
+    # Model file (.npz of DrGmmModel.save); empty = the task's model, without a task the shipped feeding model
+    # (models/feeding.npz of the source tree, or share/drgmm_ros/models/feeding.npz of an installed package). Setting
+    # it at run time loads that model in the background.
     model_path: ""
     # Reload the model the learner announces on drgmm/model.
     follow_model_updates: true

@@ -9,6 +9,10 @@
 # (ros2 param set /teach_node NAME VALUE), read at each service call.
 /**/teach_node:
   ros__parameters:
+    # The task (docs/tasks.md): a shipped task's name (feeding, peg) or a task file's path; what it declares (its
+    # model, robot.tip_frame and robot.tool_frame, its context's names) is the default, and a setting or model that
+    # contradicts it is refused at start. Empty = no task. Read-only.
+    task: ""
     # Joint speed (norm over the joints) below which the arm is at rest: the still parts at both ends of a
     # demonstration are trimmed. Range (0, 100] rad/s.
     rest_velocity: 0.05
