@@ -302,13 +302,23 @@ def test_launch_file_pushes_the_namespace_onto_every_node(tmp_path, monkeypatch)
 
 
 def test_launch_file_takes_the_task_and_where_the_contexts_come_from(tmp_path, monkeypatch):
-    """task:= goes to the node making the contexts; context_source:= poses starts context_node (a user's own
+    """task:= goes to every node (the task's model theirs unless model_path:= is given); context_source:= poses starts context_node (a user's own
     detector's TF frames and pose topics, with its params file) instead of perception_node and the simulated camera,
     none starts neither."""
     import yaml
 
     _, nodes = run_launch(tmp_path, monkeypatch, task="peg")
     assert {"task": "peg"} in nodes["perception_node"]["parameters"] and "context_node" not in nodes
+    # task:= reaches every node, and without model_path the task's model is the nodes' (no model_path override)
+    assert set(nodes) == set(NODES)
+    for exe, kw in nodes.items():
+        overrides = [p for p in kw["parameters"] if isinstance(p, dict)]
+        assert {"task": "peg"} in overrides, exe
+        assert not any("model_path" in p for p in overrides), exe
+    _, nodes = run_launch(tmp_path, monkeypatch, task="peg", model_path="/data/peg_v3.npz")
+    for exe in ("policy_node", "learner_node"):
+        assert {"model_path": "/data/peg_v3.npz"} in nodes[exe]["parameters"] and \
+            {"task": "peg"} in nodes[exe]["parameters"]
     task_file = str(tmp_path / "box.task.yaml")
     _, nodes = run_launch(tmp_path, monkeypatch, use_sim="false", context_source="poses", task=task_file,
                           namespace="arm1")

@@ -19,13 +19,15 @@ Arguments:
   namespace          namespace of every node (default: none, the root): the nodes' relative topic names resolve
                      in it (namespace:=arm1 -> /arm1/drgmm/context, /arm1/camera/image_raw, /arm1/policy_node);
                      /diagnostics stays global
-  model_path         start model of policy_node and learner_node (default: share/drgmm_ros/models/feeding.npz)
+  model_path         start model of policy_node and learner_node (default: the task's model; without a task
+                     share/drgmm_ros/models/feeding.npz)
   config_dir         folder of the params files perception.yaml, policy.yaml, learner.yaml, camera_sim.yaml,
                      executor_sim.yaml, context.yaml and robot.yaml (default: share/drgmm_bringup/config); copy it
                      to edit the parameters. robot.yaml (the robot and its tool) is loaded by policy_node and
                      executor_sim_node, before their own file: one tool definition for the planner and the scorer
-  task               the task (a shipped name, e.g. feeding, or a task file: docs/tasks.md) of the node that makes
-                     the contexts (default: empty, its params file's; perception.yaml: feeding)
+  task               the task (a shipped name, e.g. feeding, or a task file: docs/tasks.md), given to every node
+                     (default: empty, each node's params file's); what it declares (model, tip and tool frames,
+                     context names) is the nodes' default and a parameter contradicting it stops the node
   context_source     what makes the contexts: camera (perception_node: the task's QR tags in the camera image;
                      the default), poses (context_node: the task's TF frames and PoseStamped topics, from your own
                      detector; needs task) or none (your own node publishes drgmm/context). The simulated camera
@@ -101,10 +103,11 @@ def _nodes(context):
     use_sim = _true(arg("use_sim"))
     namespace = arg("namespace").strip() or None
     config_dir = arg("config_dir") or os.path.join(get_package_share_directory("drgmm_bringup"), "config")
-    model_path = arg("model_path") or os.path.join(get_package_share_directory("drgmm_ros"), "models",
-                                                   "feeding.npz")
-    remappings = [(inner, arg(name)) for name, inner, _ in TOPIC_ARGS if arg(name) and arg(name) != inner]
     task = arg("task").strip()
+    # with a task and no model_path, the nodes take the task's model (drgmm_core.tasks.resolve)
+    model_path = arg("model_path") or ("" if task else os.path.join(get_package_share_directory("drgmm_ros"),
+                                                                     "models", "feeding.npz"))
+    remappings = [(inner, arg(name)) for name, inner, _ in TOPIC_ARGS if arg(name) and arg(name) != inner]
     context_node = _context_source(arg("context_source"), task)
     actions = []
     for spec in NODES:
@@ -126,11 +129,11 @@ def _nodes(context):
                 parameters.append(path)
             else:
                 actions.append(LogInfo(msg=f"feeding.launch.py: no {path}; {executable} uses its defaults for it"))
-        if spec.uses_model:
+        if spec.uses_model and model_path:
             parameters.append({"model_path": model_path})
         if executable == "policy_node":
             parameters += _policy_overrides(use_sim, arg("controller_action"))
-        if executable in ("perception_node", CONTEXT_NODE.executable) and task:
+        if task:  # every node of the bringup takes the task
             parameters.append({"task": task})
         actions.append(Node(package="drgmm_ros", executable=executable, name=executable, namespace=namespace,
                             output="screen", parameters=parameters, remappings=remappings,
@@ -150,14 +153,14 @@ def generate_launch_description():
         DeclareLaunchArgument("namespace", default_value="",
                               description="namespace of every node (empty: the root), e.g. arm1"),
         DeclareLaunchArgument("model_path", default_value="",
-                              description="start model of policy_node and learner_node "
-                                          "(empty: share/drgmm_ros/models/feeding.npz)"),
+                              description="start model of policy_node and learner_node (empty: the task's; "
+                                          "without a task share/drgmm_ros/models/feeding.npz)"),
         DeclareLaunchArgument("config_dir", default_value="",
                               description="folder of the params files (empty: share/drgmm_bringup/config)"),
         DeclareLaunchArgument("log_level", default_value="info", description="log level of every node"),
         DeclareLaunchArgument("task", default_value="",
-                              description="task of the context node: a shipped name (feeding) or a task file "
-                                          "(empty: perception.yaml's)"),
+                              description="task of every node: a shipped name (feeding, peg) or a task file "
+                                          "(empty: each params file's)"),
         DeclareLaunchArgument("context_source", default_value="camera",
                               description="camera (perception_node, QR tags), poses (context_node: TF frames and "
                                           "PoseStamped topics of your detector; needs task) or none (your node)"),
