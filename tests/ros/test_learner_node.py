@@ -237,7 +237,9 @@ def test_bag_replay_gives_the_core_update(start_model, peer, tmp_path, reps):
         for topic, raw, _ in records:
             pubs[topic].publish(raw)  # the recorded bytes, as `ros2 bag play` sends them
         peer.wait(lambda: any(m.version == 1 for m in peer.models), "model v1")
-        peer.wait(lambda: len(peer.acked("rollout")) == 10 and len(peer.acked("reward")) == 10, "20 acks")
+        ids = {r.id for r, _ in pairs}
+        peer.wait(lambda: ids <= peer.acked("rollout") and ids <= peer.acked("reward"), "the acks of the 10 pairs")
+        assert peer.acked("rollout") == peer.acked("reward") == ids
         ann = [m for m in peer.models if m.version == 1][0]
         expected = core_update(model, pairs, 0.7, 0.4, reps)
         if reps == "per_component":  # the two REPS give different models: the parameter reached the update
@@ -282,7 +284,7 @@ def test_bad_input_matrix_is_refused_and_the_node_lives(start_model, peer, tmp_p
     proc = start_learner(start_model, out, tmp_path / "learner.log", "batch_size:=3")
     try:
         peer.wait_connected()
-        peer.wait(lambda: len(peer.status) > 0, "a first status")
+        peer.wait(lambda: any(s[3].get("bad_inputs") == "0" for s in peer.status), "a status before any bad input")
         n_bad = 0
         for label, spec in BAD_ROLLOUTS.items():
             ctx = np.asarray(good.context)
@@ -380,7 +382,8 @@ def test_sigkill_loses_no_acknowledged_reward_and_leaves_a_loadable_model(start_
     for r, w in batch1:
         peer.rollout_pub.publish(r)
         peer.reward_pub.publish(w)
-    peer.wait(lambda: len(peer.acked("reward")) == 5 and len(peer.acked("rollout")) == 5, "the acks of batch 1")
+    ids1 = {r.id for r, _ in batch1}
+    peer.wait(lambda: ids1 <= peer.acked("reward") and ids1 <= peer.acked("rollout"), "the acks of batch 1")
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=DEADLINE)
     roll_ids, rew_ids = journal_ids(out)
@@ -446,7 +449,7 @@ def test_submit_reward_service_and_save(start_model, peer, tmp_path):
         peer.wait_connected()
         for r, _ in pairs:
             peer.rollout_pub.publish(r)
-        peer.wait(lambda: len(peer.acked("rollout")) == 3, "the rollout acks")
+        peer.wait(lambda: {r.id for r, _ in pairs} <= peer.acked("rollout"), "the rollout acks")
         first = pairs[0][1]
         res = peer.submit(first.rollout_id, first.reward)
         assert res.accepted and "journaled; 1 of 3 rewarded rollouts pending" in res.message, res.message
@@ -487,7 +490,7 @@ def test_a_reward_the_service_accepted_survives_sigkill(start_model, peer, tmp_p
     peer.wait_connected()
     for r, _ in pairs:
         peer.rollout_pub.publish(r)
-    peer.wait(lambda: len(peer.acked("rollout")) == 2, "the rollout acks")
+    peer.wait(lambda: {r.id for r, _ in pairs} <= peer.acked("rollout"), "the rollout acks")
     assert all(peer.submit(w.rollout_id, w.reward).accepted for _, w in pairs)
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=DEADLINE)
@@ -603,7 +606,7 @@ def test_drgmm_reward_submits_terms_the_learner_journals(start_model, peer, tmp_
         peer.wait_connected()
         for r, _ in pairs:
             peer.rollout_pub.publish(r)
-        peer.wait(lambda: len(peer.acked("rollout")) == 3, "the rollout acks")
+        peer.wait(lambda: {r.id for r, _ in pairs} <= peer.acked("rollout"), "the rollout acks")
         a, b = pairs[0][0].id, pairs[1][0].id
         rc, so, se = drgmm("reward", a, "--term", "mouth=-0.03@0.9/position", "--term", "smooth=-0.01", "--json")
         assert rc == 0, (so, se)

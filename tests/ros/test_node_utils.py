@@ -314,12 +314,12 @@ def test_status_messages_name_the_node_and_carry_every_level():
 
 
 SIGNAL_WHILE_STARTING = """
-import os, signal, sys, time
+import os, signal, sys
 import rclpy.node
 from drgmm_ros import node_utils
 def factory():
     os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C while the node is still starting (e.g. replaying a journal)
-    time.sleep(0.3)
+    # (no sleep needed: the handler runs at this thread's next bytecode, inside the factory)
     n = rclpy.node.Node("slow_start_node")
     print("started", flush=True)
     return n
