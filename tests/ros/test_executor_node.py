@@ -350,15 +350,15 @@ def _rejected_goals(q0: np.ndarray) -> dict[str, TrajectoryGoal]:
 def test_each_rejection_reason_of_the_controller_rejects_the_goal_and_nothing_moves(node):
     proc, peer, log = node
     q0 = peer.here()
-    n0 = len(peer.status)
+    n0 = len(peer.status)  # the statuses from here on (none of them is waited for by position)
     goals = _rejected_goals(q0)
     for why, goal in goals.items():
         accepted, _ = peer.send(goal)
         assert not accepted, why
-    peer.wait(lambda: sum(1 for x in peer.status[n0:] if "goal rejected" in x[2]) >= len(goals), "the rejections")
+        # this goal's rejection status, by its reason (each goal's differs)
+        peer.wait(lambda: any("goal rejected" in x[2] and why in x[2] for x in peer.status[n0:]),
+                  f"the status of the goal rejected for {why!r}")
     rejected = [x[2] for x in peer.status[n0:] if "goal rejected" in x[2]]
-    for why in goals:
-        assert any(why in r for r in rejected), (why, rejected)
     assert any("INVALID_JOINTS" in r for r in rejected) and any("INVALID_GOAL" in r for r in rejected)
     np.testing.assert_array_equal(peer.here(), q0)  # nothing executed
     assert proc.poll() is None
@@ -385,15 +385,16 @@ def test_cancel_during_execution_answers_canceled_and_the_arm_holds_and_a_new_go
     feedback: list[Feedback] = []
     accepted, handle = peer.send(move_from(q0, dq, 3.0), feedback)
     assert accepted
-    peer.wait(lambda: len(feedback) > 50, "half a second of feedback")
+    peer.wait(lambda: any(f.time_from_start >= 0.5 for f in feedback), "the feedback of the motion's 0.5 s")
     cancel = handle.cancel_goal_async()
     result = peer.result(handle)
     assert cancel.done() and result.status == "canceled"
     held = peer.here()
     assert 0.0 < held[0] - q0[0] < 0.2  # stopped on the way
-    n = len(peer.joint_states)
-    peer.wait(lambda: len(peer.joint_states) > n + 20, "joint states after the cancel")
-    np.testing.assert_array_equal(peer.here(), held)  # and holds
+    since = peer.joint_states[-1].stamp  # the joint state here() read
+    peer.wait(lambda: peer.joint_states[-1].stamp > since + 20 / RATE, "0.2 s of joint states after the cancel")
+    after = [s for s in peer.joint_states if s.stamp >= since]
+    assert len(after) > 1 and all(np.array_equal(s.positions, held) for s in after)  # and holds
     # a goal while another executes preempts it: the first is aborted (INVALID_GOAL), the second runs
     _, first = peer.send(move_from(held, -dq, 3.0))
     peer.spin()
@@ -406,11 +407,12 @@ def test_cancel_during_execution_answers_canceled_and_the_arm_holds_and_a_new_go
 def test_joint_states_are_published_at_the_update_rate_when_idle(node):
     proc, peer, _ = node
     peer.here()
-    n0 = len(peer.joint_states)
-    peer.wait(lambda: len(peer.joint_states) >= n0 + 30, "30 joint states")
-    last = peer.joint_states[n0:]
+    t0 = peer.joint_states[-1].stamp  # the joint state here() read
+    window = 30 / RATE * 3  # 30 states at the update rate take 0.3 s: at least 30 in three times that
+    peer.wait(lambda: peer.joint_states[-1].stamp >= t0 + window, f"the joint states of {window:g} s")
+    last = [s for s in peer.joint_states if t0 <= s.stamp <= t0 + window]
     stamps = [s.stamp for s in last]
-    assert all(b > a for a, b in zip(stamps, stamps[1:])) and stamps[-1] - stamps[0] < 30 / RATE * 3
+    assert all(b > a for a, b in zip(stamps, stamps[1:])) and len(last) >= 30, (len(last), stamps)
     assert all(s.names == tuple(JOINTS) and s.velocities is not None for s in last)
     assert all(np.array_equal(s.positions, last[0].positions) for s in last)  # idle: it holds
 
