@@ -19,7 +19,7 @@ import os
 import time
 
 import rosutil  # noqa: I001  (before rclpy: loopback DDS, this run's domain)
-from rosutil import CONFIG, Participant, start_node, stop_node, subscribe_statuses
+from rosutil import CONFIG, Participant, start_node, stop_node, stamped_after, subscribe_statuses
 
 import numpy as np
 import pinocchio as pin
@@ -157,13 +157,15 @@ class Arm(Participant):
             if k == n_rest0 + n_move - 1:
                 out["end"] = self.t
             lag = wall0 + (k + 1) / (RATE * SPEEDUP) - time.monotonic()
-            if lag > 0:
+            if lag > 0:  # paces the stimulus (an arm's publishing rate), not a wait for an answer
                 time.sleep(lag)
         return out
 
-    def hold(self, q, seconds: float = 0.1) -> None:
+    def hold(self, q, seconds: float = 0.1, names=None) -> None:
+        """Publish q for ``seconds`` of stamps, paced at RATE * SPEEDUP as an arm publishes (the sleep paces the
+        stimulus; nothing waits on it)."""
         for _ in range(int(seconds * RATE)):
-            self.joint_state(q)
+            self.joint_state(q, names)
             time.sleep(1.0 / (RATE * SPEEDUP))
 
     def context(self, values, stamp: float | None = None, names=CONTEXT_NAMES) -> None:
@@ -271,14 +273,15 @@ def test_robot_from_the_latched_topic_named_in_the_status(arm):
 def test_round_trip_poses_are_the_fk_of_the_published_joint_states(arm, paths):
     scene, ctx, path = paths[0]
     arm.set_params(label=1)
-    n_paths = len(arm.paths)
+    before = arm.t  # the path's stamp (its first pose's) is a joint state's published after this
     ok, msg, span = teach(arm, ctx, path)
     assert ok, msg
     assert msg.startswith("demo 1: ") and "samples" in msg and "label 1" in msg, msg
-    arm.wait(lambda: len(arm.paths) > n_paths, "the ~/demonstration path")
-    times, poses = geometry_conv.pose_path_from_msg(arm.paths[-1])
+    arm.wait(lambda: stamped_after(arm.paths, before) is not None, "the ~/demonstration path")
+    shown = stamped_after(arm.paths, before)
+    times, poses = geometry_conv.pose_path_from_msg(shown)
     # base_frame "" (teach.yaml): the root link of the URDF the robot came from, the frame FK gives the poses in
-    assert arm.paths[-1].header.frame_id == "panda_link0" == ROBOT.model.frames[1].name
+    assert shown.header.frame_id == "panda_link0" == ROBOT.model.frames[1].name
     assert f"{len(poses)} samples" in msg
     assert len(poses) > 0.5 * 6.0 * RATE  # at most the motion, most of it received
     # every pose is the FK of the joint state published with its stamp
@@ -304,12 +307,12 @@ def test_resampled_to_n_steps_points_uniform_in_time(arm, paths):
     _, ctx, path = paths[1]
     arm.set_params(n_steps=50)
     try:
-        n_paths = len(arm.paths)
+        before = arm.t
         ok, msg, span = teach(arm, ctx, path)
         assert ok, msg
         assert msg.startswith("demo 2: 50 samples"), msg
-        arm.wait(lambda: len(arm.paths) > n_paths, "the ~/demonstration path")
-        times, poses = geometry_conv.pose_path_from_msg(arm.paths[-1])
+        arm.wait(lambda: stamped_after(arm.paths, before) is not None, "the ~/demonstration path")
+        times, poses = geometry_conv.pose_path_from_msg(stamped_after(arm.paths, before))
         assert len(poses) == 50
         np.testing.assert_allclose(np.diff(times), (times[-1] - times[0]) / 49, atol=1e-6)
         errors = np.array([fk_errors(path(np.clip(t - span["start"], 0.0, 6.0)), y) for t, y in zip(times, poses)])
@@ -350,9 +353,7 @@ def test_every_refusal_while_teaching(arm, paths):
     refused(arm.call("stop"), "backwards")
     # missing joints: the recording's joint states lack panda_joint7
     arm.start(ctx, q0)
-    for _ in range(10):
-        arm.joint_state(q0[:6], names=JOINTS[:6])
-        time.sleep(1.0 / (RATE * SPEEDUP))
+    arm.hold(q0[:6], names=JOINTS[:6])
     refused(arm.call("stop"), "lacks joints", "panda_joint7")
     # context names other than the kept demonstrations'
     arm.hold(q0)
