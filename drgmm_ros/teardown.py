@@ -1,23 +1,15 @@
 """A ROS process's teardown with a deadline.
 
-Destroying the last node of a context deletes its Fast DDS participant, and that can deadlock: with
-``rmw_fastrtps_cpp`` 8.4.3 / Fast DDS 2.14.5 (the Jazzy wheels), ``destroy_participant`` clears the participant's
-listener and waits for the listener callbacks in flight to return, while a discovery thread, in such a callback
-(another process's writer leaving the graph at that moment), waits on a lock the destroying thread holds. Measured
-here: 1 of 10 ``drgmm context echo`` processes that ended as the player it listened to exited hung there, every
-message already printed (gdb: the main thread in ``DomainParticipant::set_listener``, a UDP receive thread in
-``onWriterDiscovery``, still so 40 s later).
+Destroying the last node of a context deletes its Fast DDS participant, and with the Jazzy wheels that can deadlock
+(the participant's listener removed while a discovery thread is inside one of its callbacks; docs/teardown.md has
+the traces). A process that is exiting loses nothing by not waiting for it: its output is written, and the other
+processes drop its entities when its lease runs out.
 
-A process that is exiting loses nothing by not waiting for that: its output is written, and the other processes
-drop its entities when its lease runs out. :func:`run_bounded` runs the teardown on a helper thread and gives up
-after a deadline; the caller then leaves with :func:`exit_now` (``os._exit``: the interpreter's own finalisation
-would wait on the same participant).
-
-That covers a deadlock that lets the interpreter run. rclpy holds the interpreter's lock (the GIL) while it deletes
-a participant, and the participant of a context is deleted when the context is garbage collected, often only during
-the interpreter's finalisation: a deadlock there freezes every Python thread. :func:`exit_deadline` arms a timer of
-the C library whose expiry ends the process with a given status from a thread of its own, without the GIL; a
-process's entry point arms it once its result is known (docs/teardown.md).
+:func:`run_bounded` runs the teardown on a helper thread and gives up after a deadline; the caller then leaves with
+:func:`exit_now` (``os._exit``: the interpreter's own finalisation would wait on the same participant). That works
+while the interpreter can run. rclpy keeps the GIL inside the deletion, which then freezes every Python thread:
+:func:`exit_deadline` arms a C library timer that ends the process with a given status without the GIL, armed by a
+process's entry point once its result is known.
 
 Importing this module changes nothing global and imports no ROS.
 """
