@@ -96,6 +96,27 @@ class TaskDefaults:
             raise TaskFileError(f"context of {len(values)} value(s) for task {self.name}, whose context has "
                                 f"{len(self.context_names)} ([{', '.join(self.context_names)}])")
 
+    def name_context(self, values: Sequence[float], names: Sequence[str] = ()) -> tuple[str, ...]:
+        """The names of a context given as values: the task's, checked against the values' count and the names
+        given (a tool's ``--names``); without a task the names given.
+
+        Parameters
+        ----------
+        values : sequence of float, shape (n_context,)
+        names : sequence of str
+            The names given ('' none).
+
+        Returns
+        -------
+        tuple of str
+        """
+        if self.context_names is None:
+            return tuple(names)
+        self.check_context_values(values)
+        if names:
+            self.check_context_names(names, "--names")
+        return self.context_names
+
     def model_path(self, given: str | Path = "") -> Path | None:
         """The model file to use: ``given`` when set (its context is checked on load: :meth:`check_model`), else the
         task's.

@@ -12,13 +12,17 @@ from drgmm_core.errors import DrgmmError
 from drgmm_core.robot.policy_settings import PolicySettings
 
 from .common import ACTED, DEFAULT_POLICY_NODE, NO_ACTION, CliError, Ros, add_namespace, context_values
+from .context import task_context_names
 
 
 def add_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--context", default="", metavar="V,...",
                    help="the context values, comma-separated (default none: the policy's latest context)")
     p.add_argument("--names", default="", metavar="N,...", help="comma-separated names of the values (default "
-                   "none: the model's order)")
+                   "none: the model's order; with --task the task's)")
+    p.add_argument("--task", default="", metavar="NAME|FILE", help="the task (a shipped name or a task file, "
+                   "docs/tasks.md): names the --context values as its context entries, refused when their count "
+                   "or --names are not the task's")
     mode = PolicySettings.TABLE["mode"]
     p.add_argument("--mode", choices=mode.choices, default="", help=f"{mode.summary()} Default: the node's mode "
                    "parameter.")
@@ -43,6 +47,8 @@ def _act_context(a: argparse.Namespace) -> tuple[list[float], list[str]]:
     if names and len(names) != len(values):
         raise CliError(f"--names has {len(names)} names for {len(values)} values" if values else
                        "--names needs --context (the values they name)")
+    if values and a.task.strip():
+        names = list(task_context_names(a.task, values, names))
     if not (math.isfinite(a.wait) and a.wait > 0):
         raise CliError(f"--wait must be > 0 s, got {a.wait}")
     if a.timeout is not None and not (math.isfinite(a.timeout) and a.timeout > 0):

@@ -25,7 +25,10 @@ def add_parser(c: argparse.ArgumentParser) -> None:
     mode.add_argument("--rate", type=float, default=None, help="publish repeatedly at HZ (default 1 Hz)")
     pub.add_argument("--times", type=int, default=None, help="with --rate: stop after N messages")
     pub.add_argument("--names", default="", help="comma-separated names of the values (default none: the "
-                     "model's order)")
+                     "model's order; with --task the task's)")
+    pub.add_argument("--task", default="", metavar="NAME|FILE", help="the task (a shipped name or a task file, "
+                     "docs/tasks.md): names the values as its context entries, refused when their count or "
+                     "--names are not the task's")
     pub.add_argument("--frame-id", default="", help="header frame_id (the frame of the positions)")
     pub.add_argument("--topic", default=DEFAULT_CONTEXT_TOPIC)
     pub.add_argument("--wait", type=float, default=10.0,
@@ -51,11 +54,25 @@ def add_parser(c: argparse.ArgumentParser) -> None:
     echo.set_defaults(func=cmd_context_echo)
 
 
+def task_context_names(task: str, values: list[float], names: list[str]) -> tuple[str, ...]:
+    """The names of context values given with ``--task`` (:meth:`drgmm_core.tasks.resolve.TaskDefaults.
+    name_context`); CliError with the one line when the task cannot be read or disagrees."""
+    from drgmm_core.errors import DrgmmInputError
+    from drgmm_core.tasks.resolve import resolve_task
+
+    try:
+        return resolve_task(task).name_context(values, names)
+    except DrgmmInputError as exc:
+        raise CliError(str(exc)) from None
+
+
 def cmd_context_pub(a: argparse.Namespace) -> int:
     values = context_values(a.values)
     names = [n.strip() for n in a.names.split(",")] if a.names else []
     if names and len(names) != len(values):
         raise CliError(f"--names has {len(names)} names for {len(values)} values")
+    if a.task.strip():
+        names = list(task_context_names(a.task, values, names))
     rate = 1.0 if a.rate is None else a.rate
     if not (math.isfinite(rate) and rate > 0):
         raise CliError(f"--rate must be a positive number of Hz, got {a.rate}")
