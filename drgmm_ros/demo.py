@@ -26,6 +26,13 @@ The nodes get the params files of drgmm_bringup (:func:`drgmm_ros.resources.para
 the installed share directory, else the package data; an error naming them when none has one): ``robot.yaml``
 for the policy and the executor (the one tool definition), then each node's own file.
 
+``--task peg`` (:func:`run_demo`'s ``task``): the peg scene instead (the camera, the perception and the simulated
+arm's scoring on ``task:=peg``: the board with its tagged hole, the context [s1, s2], the peg reward), no food; the
+start model, unless one is given, the fit of the simulated teacher's demonstrations (what ``drgmm teach-sim --task
+peg`` then ``drgmm fit --rho 0.998`` give: :mod:`drgmm_core.experiments.peg.robot`), mistaught as feeding's start
+is (the teacher stopping 3 cm before the hole: an error for the learning to remove), the learning settings
+``PEG_LEARNING``'s, the held-out evaluation the peg reward of each version's mean policy.
+
 Importing this module changes nothing; its command, ``drgmm demo`` (:mod:`drgmm_ros.cli.demo`), configures the
 process: loopback DDS (:func:`drgmm_ros.env.configure`) and one BLAS thread.
 """
@@ -66,6 +73,8 @@ ACT_ACTION = "/policy_node/act"  # the policy's Act action (the node's name kept
 #: the simulated arm's FollowJointTrajectory action (executor_sim_node's ``controller_action`` default), the
 #: policy's controller in the demo
 ARM_ACTION = "/panda_arm_controller/follow_joint_trajectory"
+#: the tasks the demo runs
+TASKS = ("feeding", "peg")
 
 
 def _node_cmd(executable: str) -> list[str]:
@@ -118,10 +127,10 @@ def _overrides(**values: Any) -> list[str]:
 
 
 def start_nodes(procs: Processes, model_path: Path, learn_dir: Path, batch_size: int, seed: int,
-                learning: LearningSettings = LearningSettings()) -> None:
+                learning: LearningSettings = LearningSettings(), task: str = "feeding") -> None:
     """The five nodes, with the demo's learning settings (``batch_size`` replaces ``learning``'s), the
     perception's context stream remapped and the policy acting on Act goals only, through the simulated arm's
-    action."""
+    action; the camera, the perception and the arm's scoring on ``task``."""
     st = dataclasses.replace(learning, batch_size=batch_size)
     policy = {name: getattr(st, name) for name in LearningSettings.TABLE.names if name in PolicySettings.TABLE}
     learner = {name: getattr(st, name) for name in LearningSettings.TABLE.names if name in LearnerSettings.TABLE}
@@ -133,6 +142,9 @@ def start_nodes(procs: Processes, model_path: Path, learn_dir: Path, batch_size:
         "camera_sim_node": ["-p", f"seed:={seed}"],
         "executor_sim_node": ["-p", f"controller_action:={ARM_ACTION}", "-p", f"real_time_factor:={SIM_SPEED!r}"],
     }
+    if task != "feeding":
+        for name in ("camera_sim_node", "perception_node", "executor_sim_node"):
+            overrides[name] += ["-p", f"task:={task}"]
     for spec in bringup.NODES:
         procs.start(spec.name, spec.executable, [*_params(spec.executable), *overrides[spec.executable]])
 
@@ -219,6 +231,23 @@ class Coordinator(Participant):
             raise RuntimeError(f"no Act server at {ACT_ACTION}, or perception_node / the simulated arm never "
                                f"connected; logs in {log_dir}")
 
+    def peg_episode(self, ep: int, timeout: float) -> dict[str, Any]:
+        """A peg episode: an Act goal with a context of this scene, its result and reward; then a new scene."""
+        n0 = max(self.n_stream, self.n_stream_at_scene)
+        ok = self.spin_until(lambda: self.n_stream >= n0 + 3 and self.stream.stamp >= self.scene_stamp, timeout)
+        scene = self.scene
+        if not ok:
+            row = {"episode": ep, "status": "no context"}
+        else:
+            sent, truth = self.stream, self.truth.copy()
+            row = {"episode": ep, "context_error_rad": float(np.max(np.abs(sent.values - truth)))}
+            row.update(self._act(sent, {}, timeout))
+        if self.scene == scene:
+            if row["status"] != "ok":
+                self.next_pub.publish(self.std_conv.empty_to_msg())
+            self.spin_until(lambda: self.scene > scene, timeout)
+        return row
+
     def episode(self, ep: int, foods_of: dict[int, str], timeout: float) -> dict[str, Any]:
         """Ask for this episode's food, send an Act goal with a context of this scene, wait for its result and
         the reward of its rollout; then make sure the next episode gets a new scene. Returns the episode's row."""
@@ -283,21 +312,32 @@ class Coordinator(Participant):
 
 
 def run_demo(episodes: int = 30, out_dir: Path = Path("build/demo"), batch_size: int = 10, seed: int = 0,
-             episode_timeout: float = 30.0, progress: bool = True, model: str = START_MODEL) -> dict[str, Any]:
-    """Run the demo (module docstring); returns the summary (:func:`drgmm_core.experiments.learning_demo.
-    write_report`). ``model``: the start model, a shipped model's name or a model file. The caller configures the
-    process (``drgmm demo`` does)."""
+             episode_timeout: float = 30.0, progress: bool = True, model: str | None = START_MODEL,
+             task: str = "feeding") -> dict[str, Any]:
+    """Run the demo (module docstring) of ``task`` (feeding, peg); returns the summary
+    (:func:`drgmm_core.experiments.learning_demo.write_report`). ``model``: the start model, a shipped model's name
+    or a model file (None: the task's default). The caller configures the process (``drgmm demo`` does)."""
     from tqdm import tqdm
 
     from drgmm_core.experiments.feeding import component_foods
     from drgmm_core.model import DrGmmModel
 
+    if task not in TASKS:
+        raise DrgmmInputError(f"demo --task: {task!r} is not one of {', '.join(TASKS)}")
     out_dir = Path(out_dir)
     log_dir = out_dir / "logs"
     log_dir.mkdir(parents=True, exist_ok=True)
     learn_dir = Path(tempfile.mkdtemp(prefix="learner_", dir=out_dir))
-    model_path = start_model_path(model)
-    foods_of = component_foods(DrGmmModel.load(model_path))
+    learning = LearningSettings()
+    if task == "peg":
+        from drgmm_core.experiments.peg import robot as peg_robot
+
+        learning = peg_robot.peg_learning_settings()
+        model_path = start_model_path(model) if model else peg_start_model(out_dir / "peg_start.npz")
+        foods_of: dict[int, str] = {}
+    else:
+        model_path = start_model_path(model or START_MODEL)
+        foods_of = component_foods(DrGmmModel.load(model_path))
     for spec in bringup.NODES:  # every params file is found before a process starts, or a clear error
         _params(spec.executable)
     procs = Processes(log_dir)
@@ -305,10 +345,15 @@ def run_demo(episodes: int = 30, out_dir: Path = Path("build/demo"), batch_size:
     rows: list[dict[str, Any]] = []
     t_start = time.monotonic()
     try:
-        start_nodes(procs, model_path, learn_dir, batch_size, seed)
+        start_nodes(procs, model_path, learn_dir, batch_size, seed, learning, task)
         coord.wait_ready(log_dir)
         bar = tqdm(range(episodes), desc="episodes", unit="ep", file=sys.stderr, disable=not progress)
         for ep in bar:
+            if task == "peg":
+                rows.append(coord.peg_episode(ep, episode_timeout))
+                r = rows[-1]
+                bar.set_postfix(status=r["status"], reward=f"{r['reward']:.2f}" if "reward" in r else "-")
+                continue
             rows.append(coord.episode(ep, foods_of, episode_timeout))
             ctrl_err = sum(controller_error(r) for r in rows)
             if rows[-1]["status"] == "ok":
@@ -320,8 +365,35 @@ def run_demo(episodes: int = 30, out_dir: Path = Path("build/demo"), batch_size:
         codes = procs.stop()
         coord.close()
     wall = time.monotonic() - t_start
+    if task == "peg":
+        return write_report(rows, coord.versions, codes, wall, out_dir, batch_size,
+                            evaluate_peg_versions(model_path, learn_dir, coord.versions))
     return write_report(rows, coord.versions, codes, wall, out_dir, batch_size,
                         evaluate_versions(model_path, learn_dir, coord.versions))
+
+
+def peg_start_model(path: Path) -> Path:
+    """The peg demo's default start model, written to ``path``: the fit of the simulated teacher's demonstrations,
+    mistaught as feeding's start is (the teacher stops ``MISTAUGHT_SHORT`` before the hole:
+    :func:`drgmm_core.experiments.peg.robot.teach`, :func:`~drgmm_core.experiments.peg.robot.fit`)."""
+    from drgmm_core.experiments.peg import robot as peg_robot
+
+    peg_robot.fit(peg_robot.teach(short=peg_robot.MISTAUGHT_SHORT)).save(path)
+    return path
+
+
+def evaluate_peg_versions(start: Path, learn_dir: Path, announced: list[int]) -> dict[str, Any] | None:
+    """The peg held-out evaluation (:func:`drgmm_core.experiments.peg.robot.heldout_evaluation`) of the start model
+    and of every version the learner announced and wrote; None without an update."""
+    from drgmm_core.experiments.peg import robot as peg_robot
+    from drgmm_core.model import DrGmmModel
+
+    paths = [learn_dir / f"model_v{v}.npz" for v in sorted(set(announced)) if v > 0]
+    paths = [p for p in paths if p.exists()]
+    if not paths:
+        return None
+    held = peg_robot.scenes(peg_robot.HELDOUT_SCENES, peg_robot.HELDOUT_SEED)
+    return peg_robot.heldout_evaluation([DrGmmModel.load(p) for p in (start, *paths)], held)
 
 
 def start_model_path(model: str) -> Path:

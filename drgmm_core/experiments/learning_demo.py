@@ -311,18 +311,25 @@ def summarize(rows: list[dict], versions: list[int], codes: dict[str, int], wall
     ok = [r for r in rows if r["status"] == "ok"]
     rewards = np.array([r["reward"] for r in ok])
     errs = np.array([r["context_error_m"] for r in rows if "context_error_m" in r])
-    correct = np.mean([r["chosen_food"] == r["food"] for r in ok]) if ok else float("nan")
+    fed = [r for r in ok if "food" in r]  # a task without a food (peg) has no right food
+    correct = np.mean([r["chosen_food"] == r["food"] for r in fed]) if fed else float("nan")
     return {
         "episodes": len(rows), "acted": len(ok), "food_correct_rate": float(correct),
         "controller_errors": sum(controller_error(r) for r in rows),
         "context_error_mm": {"median": float(np.median(errs) * 1000) if len(errs) else None,
                              "max": float(np.max(errs) * 1000) if len(errs) else None},
+        "context_error_rad": _median_max([r["context_error_rad"] for r in rows if "context_error_rad" in r]),
         "reward_first_batch": float(rewards[:batch_size].mean()) if len(rewards) else None,
         "reward_last_batch": float(rewards[-batch_size:].mean()) if len(rewards) else None,
         "model_versions": sorted(set(versions)), "wall_seconds": wall, "exit_codes": codes,
         "batch_mean_rewards": [float(rewards[i:i + batch_size].mean()) for i in range(0, len(rewards), batch_size)],
         "heldout": heldout, "episodes_detail": rows,
     }
+
+
+def _median_max(values: list) -> dict[str, float | None]:
+    """{"median", "max"} of values (None for none)."""
+    return {"median": float(np.median(values)) if values else None, "max": float(np.max(values)) if values else None}
 
 
 def summary_text(s: dict[str, Any], batch_size: int, paths: tuple[Path, Path]) -> str:
@@ -342,10 +349,14 @@ def summary_text(s: dict[str, Any], batch_size: int, paths: tuple[Path, Path]) -
     str
     """
     h, cem = s["heldout"], s["context_error_mm"]
-    lines = [f"drgmm demo: {s['episodes']} episodes, {s['acted']} acted, right food {s['food_correct_rate']:.0%}, "
+    food = f"right food {s['food_correct_rate']:.0%}, " if np.isfinite(s["food_correct_rate"]) else ""
+    lines = [f"drgmm demo: {s['episodes']} episodes, {s['acted']} acted, {food}"
              f"{s['controller_errors']} controller error(s)",
              f"  perception error (max |xy - truth|): median {cem['median']:.1f} mm, max {cem['max']:.1f} mm"
-             if cem["median"] is not None else "  no context perceived",
+             if cem["median"] is not None else
+             f"  perception error (max |context - truth|): median {s['context_error_rad']['median']:.4f} rad, max "
+             f"{s['context_error_rad']['max']:.4f} rad" if s.get("context_error_rad", {}).get("median") is not None
+             else "  no context perceived",
              f"  reward: first {batch_size} episodes {s['reward_first_batch']:.3f}, last {batch_size} "
              f"{s['reward_last_batch']:.3f}" if s["reward_first_batch"] is not None else "  no reward",
              f"  model versions announced by the learner: {s['model_versions']}",
@@ -367,12 +378,19 @@ def heldout_line(h: dict[str, Any]) -> str:
     -------
     str
     """
+    label, key = _heldout_error(h)
+
     def at(i: int) -> str:
-        return (f"{h['reward_mean'][i]:.3f} +- {h['reward_ci95'][i]:.3f} (v{h['versions'][i]}, mouth "
-                f"{h['mouth_error_mm'][i]:.1f} mm)")
+        return (f"{h['reward_mean'][i]:.3f} +- {h['reward_ci95'][i]:.3f} (v{h['versions'][i]}, {label} "
+                f"{h[key][i]:.1f} mm)")
 
     return (f"  mean policy on {h['n_scenes']} held-out scenes: reward {at(0)} -> {at(-1)}, no action "
             f"{h['no_action_rate'][0]:.0%} -> {h['no_action_rate'][-1]:.0%}")
+
+
+def _heldout_error(h: dict[str, Any]) -> tuple[str, str]:
+    """(label, key) of a held-out evaluation's error in mm: feeding's mouth error, peg's goal error."""
+    return ("mouth", "mouth_error_mm") if "mouth_error_mm" in h else ("goal", "goal_error_mm")
 
 
 def plot_learning_curve(rows: list[dict], batch_size: int, path: Path,
@@ -428,8 +446,9 @@ def _plot_heldout(ax, h: dict[str, Any]) -> None:
     ax.set_xlabel("model version")
     ax.set_ylabel("held-out reward")
     ax2 = ax.twinx()
-    ax2.plot(v, h["mouth_error_mm"], "s--", color="tab:red", label="mouth error (mm)")
-    ax2.set_ylabel("mouth error (mm)", color="tab:red")
+    label, key = _heldout_error(h)
+    ax2.plot(v, h[key], "s--", color="tab:red", label=f"{label} error (mm)")
+    ax2.set_ylabel(f"{label} error (mm)", color="tab:red")
     ax.set_title(f"the mean policy of each version on {h['n_scenes']} held-out scenes")
     lines = ax.get_legend_handles_labels()[0] + ax2.get_legend_handles_labels()[0]
     ax.legend(lines, [ln.get_label() for ln in lines], loc="upper left", fontsize=8)

@@ -20,7 +20,9 @@ def add_parser(d: argparse.ArgumentParser) -> None:
     d.add_argument("--seed", type=int, default=0, help="seed of the scenes and of the policy's samples")
     d.add_argument("--model", default=None, help="start model: a shipped model's name or a model file (default: "
                    "drgmm_ros.demo.START_MODEL, feeding_mistaught, taught with a 4 cm error that the learner "
-                   "removes)")
+                   "removes; --task peg: the fit of the simulated teacher's demonstrations)")
+    d.add_argument("--task", default="feeding", choices=("feeding", "peg"),
+                   help="the task: feeding (default) or peg (the board with its tagged hole)")
     d.set_defaults(func=cmd_demo)
 
 
@@ -35,7 +37,7 @@ def cmd_demo(a: argparse.Namespace) -> None:
         raise CliError(f"--batch-size: {exc}") from None
     env.configure()  # the demo's own simulated world: loopback where the user set nothing, on every install
     try:
-        res = demo.run_demo(a.episodes, Path(a.out), batch_size, a.seed, model=a.model or demo.START_MODEL)
+        res = demo.run_demo(a.episodes, Path(a.out), batch_size, a.seed, model=a.model, task=a.task)
     except DrgmmInputError as exc:
         raise CliError(str(exc)) from None
     finally:

@@ -6,7 +6,6 @@ docs/results.md)."""
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 from drgmm_core.experiments.peg import robot as R

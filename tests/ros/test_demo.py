@@ -62,3 +62,24 @@ def test_the_demo_alternates_the_foods_of_the_feeding_world():
     foods = [alternating_food(i) for i in range(5)]
     assert foods == ["soup", "apple", "soup", "apple", "soup"]
     assert set(foods) == set(FOODS.values()) and [FOOD_CODES[f] for f in foods[:2]] == sorted(FOODS)
+
+
+def test_the_peg_demo_runs_the_peg_loop_through_the_nodes(tmp_path):
+    """``drgmm demo --task peg``: the peg scene's camera and perception, the policy acting on the Panda through the
+    simulated arm, the peg reward on its executed motion, the learner's versions, the peg held-out evaluation."""
+    out = tmp_path / "peg"
+    p = subprocess.run([sys.executable, "-m", "drgmm_ros.cli", "demo", "--task", "peg", "--episodes", "8",
+                        "--batch-size", "3", "--out", str(out)], capture_output=True, text=True, env=ros_env(),
+                       timeout=600)
+    assert p.returncode == 0, p.stderr[-3000:]
+    s = json.loads((out / "demo_summary.json").read_text())
+    assert s["episodes"] == 8 and s["acted"] >= 6, s["episodes_detail"]
+    assert s["context_error_rad"]["max"] < 0.03  # [s1, s2] perceived within 0.03 rad of the simulator's truth
+    assert max(s["model_versions"]) >= 2 and set(s["exit_codes"].values()) == {0}, s["exit_codes"]
+    ok = [r for r in s["episodes_detail"] if r["status"] == "ok"]
+    assert all(r["controller_error_code"] == 0 and -20.0 < r["reward"] < 0.0 for r in ok), ok
+    log = (out / "logs" / "executor_sim.log").read_text()
+    assert log.count("(peg: goal ") >= len(ok)  # scored by the peg task file's reward function
+    h = s["heldout"]
+    assert h["versions"][0] == 0 and len(h["goal_error_mm"]) == len(h["versions"]) >= 2
+    assert "food" not in p.stdout.split("\n")[0] and "held-out scenes" in p.stdout

@@ -10,7 +10,7 @@ import sys
 import time
 from pathlib import Path
 
-import rosutil  # noqa: I001  (before rclpy: loopback DDS, this run's domain)
+import rosutil  # noqa: F401,I001  (before rclpy: loopback DDS, this run's domain)
 from rosutil import CONFIG, Participant, popen, ros_env, start_node, stop_node
 
 import numpy as np

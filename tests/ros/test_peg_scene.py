@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import os
 
-import rosutil  # noqa: I001  (before rclpy: loopback DDS, this run's domain)
+import rosutil  # noqa: F401,I001  (before rclpy: loopback DDS, this run's domain)
 from rosutil import CONFIG, Participant, start_node, stop_node
 
 import numpy as np

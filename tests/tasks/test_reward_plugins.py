@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import math
 import sys
-import textwrap
 
 import numpy as np
 import pytest
