@@ -440,9 +440,12 @@ def test_record_then_play_keeps_messages_order_and_timing(node, tmp_path):
     node.create_subscription(rollout_cls, t_roll2, lambda m: got.append((t_roll, m, time.monotonic())), qos)
     play = start("bag", "play", bag, "--rate", "2", "--wait-for-subscribers",
                  "--remap", f"{t_ctx}:={t_ctx2}", "--remap", f"{t_roll}:={t_roll2}")
-    wait_for(lambda: len(got) >= len(sent) or play.poll() is not None, spin=spinner(node),
-             what="the played messages")
-    wait_for(lambda: len(got) >= len(sent), timeout=5.0, spin=spinner(node), what="the last played messages")
+
+    def all_played() -> bool:  # every sent message, by its content (each one differs)
+        return all(any(t == ts and m == ms for t, m, _ in got) for ts, ms in sent)
+
+    wait_for(lambda: all_played() or play.poll() is not None, spin=spinner(node), what="the played messages")
+    wait_for(all_played, timeout=5.0, spin=spinner(node), what="the last played messages")
     rc, out, err = finish(play)
     assert rc == 0, err
     assert f"played {len(sent)} messages" in out
@@ -495,20 +498,26 @@ def test_play_clock_drives_a_node_that_uses_sim_time(tmp_path):
 
     topic = f"{TOPIC_PREFIX}/clocked"
     t0 = 1_700_000_000_000_000_000
-    bag = bags.write_bag(tmp_path / "clocked", [(topic, context_to_msg([float(i)]), t0 + 100_000_000 * i)
-                                                for i in range(8)])
+    contexts = [context_to_msg([float(i)]) for i in range(8)]
+    bag = bags.write_bag(tmp_path / "clocked", [(topic, c, t0 + 100_000_000 * i) for i, c in enumerate(contexts)])
     p = Participant(f"sim_time_{os.getpid()}")
     try:
         p.node.set_parameters([Parameter("use_sim_time", value=True)])
-        clocks, got = [], []
+        clocks, received = [], []  # received: (the context, the node's clock when it arrived)
         p.node.create_subscription(Clock, "/clock", lambda m: clocks.append(conv_time(m.clock)), 10)
-        p.node.create_subscription(Context, topic, lambda m: got.append(p.node.get_clock().now().nanoseconds), 10)
+        p.node.create_subscription(Context, topic, lambda m: received.append(
+            (m, p.node.get_clock().now().nanoseconds)), 10)
+
+        def all_played() -> bool:  # each of the 8 contexts, by its value
+            return all(any(m == c for m, _ in received) for c in contexts)
         assert p.node.get_clock().now().nanoseconds == 0  # no /clock yet
         play = start("bag", "play", bag, "--clock", "50", "--rate", "2")
-        p.wait(lambda: len(got) == 8 or play.poll() is not None, "the played messages")
+        p.wait(lambda: all_played() or play.poll() is not None, "the played messages")
         rc, out, err = finish(play)
         assert rc == 0, err
-        p.wait(lambda: len(got) == 8, "the last played messages")
+        p.wait(all_played, "the last played messages")
+        assert [m for m, _ in received] == contexts  # once each, in order
+        got = [t for _, t in received]
         assert clocks == sorted(clocks) and clocks[0] >= t0 and clocks[-1] == t0 + 700_000_000, clocks
         assert len(clocks) >= 15  # 50 Hz over the 0.35 s the bag lasts at rate 2, and one per message
         assert t0 <= got[0] and got[-1] <= t0 + 700_000_000  # the node's clock is the bag's
