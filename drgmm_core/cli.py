@@ -122,6 +122,8 @@ def cmd_fit(a: argparse.Namespace) -> None:
     from .model.drgmm import DrGmmModel
 
     demos = DemoSet.load(a.demos)
+    if demos.n_demos < 2:  # the mixture over [s; nu] needs a spread of demonstrations
+        raise DrgmmInputError(f"{a.demos} holds {demos.n_demos} demonstration; a fit needs at least 2")
     if a.n_components == "auto":
         k: int | str = "auto"
     else:
@@ -137,8 +139,13 @@ def cmd_fit(a: argparse.Namespace) -> None:
 
         demos, fitted = align_demos(demos)
         alignment = fitted.summary()
-    model = DrGmmModel(n_basis=a.n_basis, rho=a.rho if a.rho is not None else 0.98, n_latent=a.n_latent,
-                       n_components=k, seed=a.seed).fit(demos)
+    try:
+        model = DrGmmModel(n_basis=a.n_basis, rho=a.rho if a.rho is not None else 0.98, n_latent=a.n_latent,
+                           n_components=k, seed=a.seed).fit(demos)
+    except np.linalg.LinAlgError as exc:  # a set degenerate beyond the fit's covariance floors
+        raise DrgmmInputError(f"the fit of {a.demos} is numerically singular ({exc}); the demonstrations are "
+                              "too alike or too few for --n-latent/--n-components: record more varied ones "
+                              "or lower them") from None
     model.provenance_ = dict(model.provenance_, time_alignment=alignment)
     model.save(a.output)
     h = model.homology_

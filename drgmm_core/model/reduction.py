@@ -7,6 +7,12 @@ The EM never forms the (N_j d) x (N_j d) matrix Gamma of the paper's E-step. By 
 of nu_j is Gaussian with precision ``P_j = Sigma_nu^-1 + Omega^T (Sigma_y^-1 (x) G_j) Omega`` (M_f x M_f), where
 ``G_j = Phi_j^T Phi_j``; every quantity needs only the per-demo statistics Phi_j^T Phi_j, Phi_j^T Y_j and Y_j^T Y_j.
 The derivation (and the paper's typos it corrects) is in docs/derivations.md.
+
+Degenerate sets (noise-free demos in the span of the basis, identical demos, a constant DoF, fewer demos than M_f)
+have a maximum-likelihood Sigma_y or Sigma_nu of lower rank than its size. Both covariances are estimated subject to
+a floor, ``Sigma >= tau * scale * I`` with ``scale`` the data's mean square (fixed from the data once), whose exact
+M-step clips the eigenvalues at the floor (docs/derivations.md, "Covariance floor"). A set with nothing to model
+(every sample zero) is a :class:`~drgmm_core.errors.DrgmmInputError`.
 """
 
 from __future__ import annotations
@@ -18,6 +24,9 @@ from ..errors import DrgmmInputError
 from .promp import BasisSettings, matrix_to_omega, omega_to_matrix, segment_statistics
 
 LOG2PI = np.log(2.0 * np.pi)
+#: relative covariance floor: eigenvalues of Sigma_y (Sigma_nu) at least FLOOR times the mean square of a sample
+#: (a ProMP weight): far above the rounding of the residual statistics, below any measured set's residual
+FLOOR = 1e-10
 
 
 def n_latent_for_variance(singular_values: np.ndarray, rho: float) -> int:
@@ -40,6 +49,33 @@ def n_latent_for_variance(singular_values: np.ndarray, rho: float) -> int:
     if energy[-1] <= 0:
         return 1
     return int(min(np.searchsorted(energy / energy[-1], rho - 1e-12) + 1, len(energy)))
+
+
+def floor_eigenvalues(S: np.ndarray, floor: float) -> np.ndarray:
+    """The covariance nearest the maximum-likelihood S subject to ``Sigma >= floor * I``: eigenvalues clipped.
+
+    Maximising ``-log|Sigma| - tr(Sigma^-1 S)`` over ``Sigma >= floor I`` keeps S's eigenvectors and replaces each
+    eigenvalue s by max(s, floor) (docs/derivations.md, "Covariance floor"); S is returned unchanged (the same
+    array) when its eigenvalues are all at least ``floor``.
+
+    Parameters
+    ----------
+    S : (n, n) array
+        Symmetric estimate.
+    floor : float
+        The smallest eigenvalue allowed; 0: no floor (S returned as it is).
+
+    Returns
+    -------
+    (n, n) array
+    """
+    if not floor > 0:
+        return S
+    lam, V = np.linalg.eigh(S)
+    if lam[0] >= floor:
+        return S
+    C = (V * np.maximum(lam, floor)) @ V.T
+    return 0.5 * (C + C.T)
 
 
 def _chol_inv_logdet(P: np.ndarray) -> tuple[np.ndarray, float]:
@@ -67,7 +103,7 @@ class DRProMP:
     basis : BasisSettings
         The N_f Gaussians per DoF.
     n_latent : int, optional
-        M_f; if None it is chosen by ``rho`` (eq. 30).
+        M_f; if None it is chosen by ``rho`` (eq. 30). Either way at most the numerical rank of the demos' weights.
     rho : float
         Fraction of the squared singular values kept.
     max_iter, tol : int, float
@@ -92,7 +128,13 @@ class DRProMP:
         One per EM iteration: the weighted marginal LL of the parameters entering it.
     latents_ : ndarray, shape (N_d, M_f)
         The demonstrations' nu_j by eq. (31).
+    floor_y_, floor_nu_ : float
+        The smallest eigenvalues Sigma_y and Sigma_nu may take (FLOOR times the data's mean square).
     """
+
+    #: the covariance floors (set by :meth:`fit` from the data; 0 for parameters set by hand: no floor)
+    floor_y_ = 0.0
+    floor_nu_ = 0.0
 
     def __init__(self, basis: BasisSettings, n_latent: int | None = None, rho: float = 0.98,
                  max_iter: int = 100, tol: float = 1e-7, reg_covar: float = 1e-9, ridge: float = 1e-8) -> None:
@@ -129,6 +171,7 @@ class DRProMP:
         d_j = np.ones(n_demos) if sample_weight is None else np.asarray(sample_weight, float)
         if d_j.shape != (n_demos,) or np.any(~np.isfinite(d_j)) or np.any(d_j < 0) or d_j.sum() <= 0:
             raise DrgmmInputError("sample_weight must be finite, non-negative, not all zero, one per demo")
+        self._set_floors(stats, d_j)
         self._init_pca(stats, d_j)
         groups = _Groups(stats)
         self.log_likelihood_ = []
@@ -143,6 +186,14 @@ class DRProMP:
         self.latents_ = self.latents_from_stats(stats)
         return self
 
+    def _set_floors(self, stats: dict[str, np.ndarray], d_j: np.ndarray) -> None:
+        """The floors of Sigma_y and Sigma_nu: FLOOR times the weighted mean square of a sample (of a weight)."""
+        per_sample = np.einsum("n,naa->", d_j, stats["YTY"]) / (d_j @ stats["n_steps"]) / self.n_dofs_
+        if not per_sample > 0:
+            raise DrgmmInputError("every sample of every demonstration is zero: there is no motion to model "
+                                  "(check the recorded DoFs)")
+        self.floor_y_ = FLOOR * per_sample
+
     def _init_pca(self, stats: dict[str, np.ndarray], d_j: np.ndarray) -> None:
         """Algorithm 2, step 1: PCA of the demos' LS weight vectors gives M_f and theta_0.
 
@@ -155,24 +206,31 @@ class DRProMP:
         w = d_j / d_j.sum()
         _, sv, vt = np.linalg.svd(np.sqrt(w)[:, None] * omegas, full_matrices=False)
         self.singular_values_ = sv
+        self.floor_nu_ = FLOOR * max(float(np.sum(sv ** 2)) / omegas.shape[1], self.floor_y_)
         m = self.n_latent if self.n_latent is not None else n_latent_for_variance(sv, self.rho)
         m = int(m)
         if not 1 <= m <= omegas.shape[1]:
             raise DrgmmInputError(f"n_latent must be in [1, {omegas.shape[1]}], got {m}")
+        # latent directions beyond the numerical rank of the weights (numpy.linalg.matrix_rank's tolerance) are
+        # ones no demonstration varies along: unidentifiable, so M_f stops at the rank
+        rank = max(1, int(np.sum(sv > sv[0] * max(omegas.shape) * np.finfo(float).eps)))
+        m = min(m, rank)
         self.n_latent_ = m
         self.explained_variance_ = float(np.sum(sv[:m] ** 2) / np.sum(sv ** 2)) if np.sum(sv ** 2) > 0 else 1.0
         self.omega_ = vt[:m].T.copy()
         nu = omegas @ self.omega_
         self.mu_nu_ = w @ nu
         diff = nu - self.mu_nu_
-        self.sigma_nu_ = self._regularise((diff * w[:, None]).T @ diff)
+        self.sigma_nu_ = self._regularise((diff * w[:, None]).T @ diff, self.floor_nu_)
         Wm = omega_to_matrix(nu @ self.omega_.T, self.n_dofs_)
-        self.sigma_y_ = self._regularise(self._residual_scatter(stats, Wm, d_j) / (d_j @ stats["n_steps"]))
+        self.sigma_y_ = self._regularise(self._residual_scatter(stats, Wm, d_j) / (d_j @ stats["n_steps"]),
+                                         self.floor_y_)
 
-    def _regularise(self, S: np.ndarray) -> np.ndarray:
+    def _regularise(self, S: np.ndarray, floor: float) -> np.ndarray:
+        """Symmetrise, add ``reg_covar`` times the mean diagonal, then hold the eigenvalues at ``floor``."""
         S = 0.5 * (S + S.T)
-        scale = max(float(np.trace(S)) / len(S), 1e-300)
-        return S + self.reg_covar * scale * np.eye(len(S))
+        scale = max(float(np.trace(S)) / len(S), 0.0)
+        return floor_eigenvalues(S + self.reg_covar * scale * np.eye(len(S)), floor)
 
     @staticmethod
     def _residual_scatter(stats: dict[str, np.ndarray], Wm: np.ndarray, d_j: np.ndarray) -> np.ndarray:
@@ -227,7 +285,7 @@ class DRProMP:
         # corrected eq. (36b): mean of the posteriors about mu_nu (the paper writes mu_omega)
         diff = mu - self.mu_nu_
         scatter = (diff * d_j[:, None]).T @ diff + sum(wg * C for wg, C in zip(w_group, covs))
-        self.sigma_nu_ = self._regularise(scatter / D)
+        self.sigma_nu_ = self._regularise(scatter / D, self.floor_nu_)
         # corrected eq. (37): sum_g G_g Omega_a S_g = sum_j d_j Phi_j^T y_a^j mu_j^T for every DoF a, where
         # S_g = sum_{j in g} d_j (Sigma_j + mu_j mu_j^T). Sigma_y cancels; one small Kronecker solve.
         phity = stats["PhiTY"].reshape(len(mu), -1)  # (N_d, N_f d)
@@ -250,7 +308,7 @@ class DRProMP:
         for wg, C, G in zip(w_group, covs, groups.G):
             OCO = (self.omega_ @ C @ self.omega_.T).reshape(d, n_f, d, n_f)
             scatter_y += wg * np.einsum("afbg,fg->ab", OCO, G)
-        self.sigma_y_ = self._regularise(scatter_y / (d_j @ stats["n_steps"]))
+        self.sigma_y_ = self._regularise(scatter_y / (d_j @ stats["n_steps"]), self.floor_y_)
         self._orthonormalise()
 
     def _orthonormalise(self) -> None:
@@ -267,7 +325,9 @@ class DRProMP:
         self.omega_ = Q
         self.mu_nu_ = R @ self.mu_nu_
         S = R @ self.sigma_nu_ @ R.T
-        self.sigma_nu_ = 0.5 * (S + S.T)
+        # the floor holds in this gauge, where Sigma_nu is the weight-space covariance on span(Omega); an R near
+        # singular (latent directions the demos never vary along) would otherwise carry it below the floor
+        self.sigma_nu_ = floor_eigenvalues(0.5 * (S + S.T), self.floor_nu_)
 
     # --------------------------------------------------------------- using it
     def latents_from_stats(self, stats: dict[str, np.ndarray]) -> np.ndarray:

@@ -1,0 +1,117 @@
+"""Degenerate demo sets (docs/derivations.md, "Covariance floor"): noise-free demos in the basis' span whose variation
+is rank one, identical demos, a constant DoF, fewer demos than M_f. The fit stays well defined (covariances held at
+their floor, M_f at the weights' rank, EM monotone to rounding); a set with nothing to model, or one demonstration,
+is one error line from `drgmm fit`."""
+
+import numpy as np
+import pytest
+
+from drgmm_core import BasisSettings, DRProMP
+from drgmm_core.cli import main
+from drgmm_core.model.demos import DemoSet
+from drgmm_core.model.promp import phase
+from drgmm_core.model.reduction import FLOOR, floor_eigenvalues
+
+N_F, D, N_T = 10, 7, 100
+
+
+def _sets():
+    """name -> (trajectories, contexts): every one exactly in the span of the N_F basis (no residual)."""
+    Phi = BasisSettings(N_F)(phase(N_T))
+    rng = np.random.default_rng(3)
+    W0, Wd, W2 = (rng.normal(size=(N_F, D)) for _ in range(3))
+    c = np.linspace(0.0, 1.0, 20)
+    W0c, Wdc = W0.copy(), Wd.copy()
+    W0c[:, 3], Wdc[:, 3] = 0.3, 0.0  # DoF 3 constant
+    W0z, Wdz = W0.copy(), Wd.copy()
+    W0z[:, 3], Wdz[:, 3] = 0.0, 0.0  # DoF 3 zero throughout
+    return {
+        "rank_one": ([Phi @ (W0 + s * Wd) for s in c], c),
+        "identical": ([Phi @ W0 for _ in c], c),
+        "fewer_than_latent": ([Phi @ (W0 + s * Wd + s ** 2 * W2) for s in c[:3]], c[:3]),
+        "constant_dof": ([Phi @ (W0c + s * Wdc) for s in c], c),
+        "zero_dof": ([Phi @ (W0z + s * Wdz) for s in c], c),
+    }
+
+
+SETS = _sets()
+
+
+@pytest.mark.parametrize("name", sorted(SETS))
+@pytest.mark.parametrize("n_latent", [None, 5])
+def test_degenerate_set_fits_with_floored_covariances(name, n_latent):
+    trajs, _ = SETS[name]
+    dr = DRProMP(BasisSettings(N_F), n_latent=n_latent).fit(trajs)
+    per_sample = np.mean([np.mean(t ** 2) for t in trajs])
+    assert dr.floor_y_ == pytest.approx(FLOOR * per_sample, rel=1e-12)
+    for S, floor in ((dr.sigma_y_, dr.floor_y_), (dr.sigma_nu_, dr.floor_nu_)):
+        lam = np.linalg.eigvalsh(S)
+        assert lam[0] >= floor - 64 * np.finfo(float).eps * lam[-1], (lam[0], floor)  # eigh's rounding
+        np.linalg.cholesky(S)
+    # M_f never exceeds the numerical rank of the demos' weights (at most N_d, and 1 for identical demos)
+    assert dr.n_latent_ == dr.omega_.shape[1] <= len(trajs)
+    if name == "identical":
+        assert dr.n_latent_ == 1
+    ll = np.asarray(dr.log_likelihood_)
+    assert np.all(np.isfinite(ll)) and np.all(np.isfinite(dr.latents_))
+    # the mean motion reproduces the noise-free demos' mean
+    mean = (BasisSettings(N_F)(phase(N_T)) @ dr.omega_from_latent(dr.mu_nu_).reshape(D, N_F).T)
+    np.testing.assert_allclose(mean, np.mean(trajs, axis=0), atol=1e-6 * np.abs(trajs).max())
+
+
+@pytest.mark.parametrize("name", sorted(SETS))
+def test_em_on_a_degenerate_set_does_not_decrease_beyond_rounding(name):
+    trajs, _ = SETS[name]
+    dr = DRProMP(BasisSettings(N_F), max_iter=30, tol=-np.inf).fit(trajs)
+    ll = np.asarray(dr.log_likelihood_)
+    # with Sigma_y at its floor the quadratic term of every sample is ~d / FLOOR, so the log-likelihood carries a
+    # rounding of about eps * d / FLOOR per sample: steps down are never larger than that
+    rounding = np.finfo(float).eps * D / FLOOR * sum(len(t) for t in trajs)
+    assert np.all(np.diff(ll) >= -rounding), (np.diff(ll).min(), rounding)
+    assert ll[-1] >= ll[0] - rounding
+
+
+def test_floor_eigenvalues_is_the_constrained_maximum_likelihood():
+    rng = np.random.default_rng(0)
+    V = np.linalg.qr(rng.normal(size=(4, 4)))[0]
+    S = (V * np.array([0.0, 1e-20, 0.5, 2.0])) @ V.T
+    floor = 1e-3
+    C = floor_eigenvalues(S, floor)
+    np.testing.assert_allclose(np.linalg.eigvalsh(C), [1e-3, 1e-3, 0.5, 2.0], rtol=1e-9)
+
+    def objective(X):
+        return -np.linalg.slogdet(X)[1] - np.trace(np.linalg.solve(X, S))
+
+    for _ in range(200):  # every feasible neighbour (X >= floor I) is no better
+        E = rng.normal(size=(4, 4)) * 1e-3
+        X = floor_eigenvalues(C + 0.5 * (E + E.T), floor)
+        assert objective(X) <= objective(C) + 1e-12
+    well = (V * np.array([1.0, 2.0, 3.0, 4.0])) @ V.T
+    assert floor_eigenvalues(well, floor) is well  # unchanged (bitwise) above the floor
+    assert floor_eigenvalues(S, 0.0) is S  # no floor
+
+
+def _save(tmp_path, trajs, contexts):
+    path = tmp_path / "demos.npz"
+    DemoSet(trajs, contexts).save(path)
+    return path
+
+
+@pytest.mark.parametrize("name", sorted(SETS))
+@pytest.mark.parametrize("extra", [[], ["--n-latent", "5"], ["--rho", "1.0"], ["--align", "none"]])
+def test_drgmm_fit_on_a_degenerate_set_writes_a_model(tmp_path, capsys, name, extra):
+    path = _save(tmp_path, *SETS[name])
+    assert main(["fit", str(path), "-o", str(tmp_path / "m.npz"), *extra]) == 0, capsys.readouterr().err
+    assert (tmp_path / "m.npz").exists()
+
+
+@pytest.mark.parametrize("trajs,contexts,expected", [
+    ([np.zeros((50, 3)) for _ in range(5)], np.arange(5.0), "every sample of every demonstration is zero"),
+    ([np.ones((50, 3))], np.zeros(1), "a fit needs at least 2"),
+])
+def test_drgmm_fit_on_a_set_with_nothing_to_model_is_one_error_line(tmp_path, capsys, trajs, contexts, expected):
+    path = _save(tmp_path, trajs, contexts)
+    assert main(["fit", str(path), "-o", str(tmp_path / "m.npz")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and expected in err and "Traceback" not in err, err
+    assert not (tmp_path / "m.npz").exists()
