@@ -116,7 +116,7 @@ class Teacher(Participant):
         for k, q in enumerate(qs):
             self.joint_state(q)
             lag = wall0 + (k + 1) / (RATE * SPEEDUP) - time.monotonic()
-            if lag > 0:
+            if lag > 0:  # paces the stimulus (an arm's publishing rate), not a wait for an answer
                 time.sleep(lag)
 
     def teach(self, nodes, s: float, path) -> list[str]:

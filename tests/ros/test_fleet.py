@@ -19,6 +19,7 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import rosutil  # noqa: I001  (before rclpy: loopback DDS, this run's domain)
@@ -171,13 +172,14 @@ class Robot(Participant):
         """The learner's announcements by version (the test's own publisher's aside)."""
         return {int(m.version): m for m in self.announced if m.path}
 
-    def plan(self, context) -> object:
-        """One plan-only Act goal with ``context``; its result."""
+    def plan(self, context, stamp: float = 0.0) -> object:
+        """One plan-only Act goal with ``context`` (stamped ``stamp``: its status's ``context_stamp``); its
+        result."""
         from drgmm_core.robot.acting import ActGoal
         from drgmm_core.robot.context import Context
         from drgmm_core.tasks.feeding.world import CONTEXT_NAMES
 
-        goal = self.act_conv.act_goal_to_msg(ActGoal(Context(context, tuple(CONTEXT_NAMES)), "", False))
+        goal = self.act_conv.act_goal_to_msg(ActGoal(Context(context, tuple(CONTEXT_NAMES), stamp), "", False))
         sent = self.act.send_goal_async(goal)
         self.wait(sent.done, "the plan goal's acceptance")
         assert sent.result().accepted
@@ -279,11 +281,16 @@ def test_a_policy_that_cannot_read_the_learners_out_dir_loads_every_version_from
         assert current == cache_path(cache, VERSIONS, journaled[VERSIONS])
         assert file_sha256(current) == journaled[VERSIONS]
         # the policy acts with the version it loaded
-        n_actions = len(w.events("action"))
-        result = w.plan(random_scene(np.random.default_rng(7)).context("soup"))
+        stamp = time.time()  # the plan's identity in its status (a plan has no rollout id)
+        result = w.plan(random_scene(np.random.default_rng(7)).context("soup"), stamp)
         assert result.acted, result
-        w.wait(lambda: len(w.events("action")) > n_actions, "the plan's status")
-        assert int(w.events("action")[-1]["model_version"]) == VERSIONS
+
+        def mine() -> list[dict]:
+            return [e for e in w.events("action") if e.get("context_stamp") and float(e["context_stamp"]) == stamp]
+
+        w.wait(mine, "the plan's status")
+        (action,) = mine()
+        assert int(action["model_version"]) == VERSIONS
 
         # a tampered announcement (the bytes of the last version with one byte changed, its sha256) is refused
         tampered = w.learning_conv.model_update_to_msg(UpdateResult(
