@@ -57,9 +57,6 @@ PARAMETERS = SettingsTable(NODE_NAME, [
             range=(0.05, 3600.0), unit="s", read_only=True),
     Setting("max_samples", int, 1000000, "Largest number of joint states one recording holds; beyond it the "
             "recording is refused at ~/stop.", range=(10, 100000000), read_only=True),
-    Setting("gripper_joint", str, "", "A finger joint (e.g. panda_finger_joint1) whose position on joint_states is "
-            "recorded as the demonstrations' last DoF, gripper (the hand's opening, docs/gripper.md); empty = no "
-            "gripper DoF.", read_only=True),
 ], teaching.TeachSettings.TABLE.rules)
 
 

@@ -88,6 +88,9 @@ class TeachSettings:
                              "vector x, y, z, rx, ry, rz (rotation relative to orientation_reference), joints = "
                              "the robot's joint positions, named by the joints (the policy acts such a model "
                              "without IK).", choices=DOF_SPACES)
+    gripper_joint: str = setting("", "A finger joint (e.g. panda_finger_joint1) whose position on joint_states is "
+                                 "recorded as the demonstrations' last DoF, gripper (the hand's opening, "
+                                 "docs/gripper.md); empty = no gripper DoF.", read_only=True)
 
 
 # ============================================================================ recording
@@ -616,7 +619,8 @@ def demonstrations_from_stream(robot: RobotModel, times, positions, contexts: Se
                                settings: TeachSettings = TeachSettings(), order_times=None, label: int = NO_LABEL,
                                min_rest: float = 0.5, max_gap: float = 0.5,
                                reference: np.ndarray | None = None,
-                               return_tolerance: float | None = None) -> tuple[list[Demonstration], list[str]]:
+                               return_tolerance: float | None = None,
+                               gripper=None) -> tuple[list[Demonstration], list[str]]:
     """The demonstrations of a long joint stream (a bag recorded while teaching): one per motion between rests
     (:func:`split_motions`), each with the latest context before it starts.
 
@@ -641,6 +645,10 @@ def demonstrations_from_stream(robot: RobotModel, times, positions, contexts: Se
     return_tolerance : float, optional
         When given (rad): a motion that ends within this distance (joint-space norm) of the first motion's start is
         the teacher bringing the arm back to the start, not a demonstration: skipped. None: every motion is one.
+    gripper : ndarray, shape (T,), optional
+        The finger joint's position with every joint state (``TeachSettings.gripper_joint``): each demonstration's
+        ``gripper`` DoF, as :func:`demonstration` records it; the hand's motion counts as motion in the split, as
+        it does in :func:`demonstration`'s trimming (a grasp at rest is kept).
 
     Returns
     -------
@@ -652,10 +660,14 @@ def demonstrations_from_stream(robot: RobotModel, times, positions, contexts: Se
     order = t if order_times is None else np.asarray(order_times, float).reshape(-1)
     if order.shape != t.shape:
         raise DrgmmInputError(f"order_times ({order.size},) for {t.size} joint states")
+    g = None if gripper is None else np.asarray(gripper, float).reshape(-1)
+    if g is not None and (g.shape != t.shape or not np.all(np.isfinite(g))):
+        raise DrgmmInputError(f"the gripper opening needs one finite value per joint state ({t.size}), got {g.size}")
     ctx_t = np.array([float(c[0]) for c in contexts], float)
     demos: list[Demonstration] = []
     skipped: list[str] = []
-    motions = split_motions(t, Q, settings.rest_velocity, settings.min_duration, min_rest, max_gap)
+    moving = Q if g is None else np.column_stack([Q, g])
+    motions = split_motions(t, moving, settings.rest_velocity, settings.min_duration, min_rest, max_gap)
     for s, e in motions:
         k = int(np.searchsorted(ctx_t, order[s], side="right")) - 1
         where = f"motion at {t[s] - t[0]:.2f}-{t[e - 1] - t[0]:.2f} s"
@@ -668,7 +680,7 @@ def demonstrations_from_stream(robot: RobotModel, times, positions, contexts: Se
         c = contexts[k][1]
         try:
             demos.append(demonstration(robot, t[s:e], Q[s:e], c.values, tuple(c.names), label, settings,
-                                       reference))
+                                       reference, gripper=None if g is None else g[s:e]))
         except DrgmmInputError as exc:
             skipped.append(f"{where}: {exc}")
     return demos, skipped

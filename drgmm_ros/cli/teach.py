@@ -28,9 +28,10 @@ def add_demos_parser(d: argparse.ArgumentParser) -> None:
                     help=f"sensor_msgs/JointState topic (default {DEFAULT_JOINT_STATES_TOPIC}; relative = under /)")
     fb.add_argument("--context", default=DEFAULT_CONTEXT_TOPIC, metavar="TOPIC",
                     help=f"drgmm_interfaces/Context topic (default {DEFAULT_CONTEXT_TOPIC})")
-    # --rest-velocity, --min-duration, --n-steps, --dof-space (also spelled --rest_velocity ...): TeachSettings'
-    # own settings; --orientation-reference and --q-home: the policy's (teach_node's parameters of those names)
-    add_arguments(fb, TeachSettings.TABLE, ("rest_velocity", "min_duration", "n_steps", "dof_space"))
+    # --rest-velocity, --min-duration, --n-steps, --dof-space, --gripper-joint (also spelled --rest_velocity ...):
+    # TeachSettings' own settings; --orientation-reference and --q-home: the policy's (teach_node's parameters of
+    # those names)
+    add_arguments(fb, TeachSettings.TABLE, ("rest_velocity", "min_duration", "n_steps", "dof_space", "gripper_joint"))
     add_arguments(fb, PoseReference.TABLE)
     add_arguments(fb, SettingsTable("q_home", [Q_HOME]), defaults={"q_home": None})
     fb.add_argument("--min-rest", type=float, default=0.5, metavar="S",
@@ -93,7 +94,7 @@ def _bag_topic(name: str) -> str:
 def _teach_settings(a: argparse.Namespace):
     """The trimming / resampling settings of ``demos from-bag`` (checked by TeachSettings' table)."""
     settings = TeachSettings(rest_velocity=a.rest_velocity, min_duration=a.min_duration, n_steps=a.n_steps,
-                             dof_space=a.dof_space)
+                             dof_space=a.dof_space, gripper_joint=a.gripper_joint)
     if not (math.isfinite(a.min_rest) and a.min_rest >= 0):
         raise CliError(f"--min-rest must be >= 0 s, got {a.min_rest}")
     if a.skip_returns is not None and not (math.isfinite(a.skip_returns) and a.skip_returns > 0):
@@ -125,15 +126,16 @@ def _bag_robot(a: argparse.Namespace):
 
 
 def _read_teaching_bag(a: argparse.Namespace, robot, js_topic: str, ctx_topic: str, info: dict):
-    """The bag's joint states (a JointRecorder, with each kept sample's bag time) and contexts; a bad message is
-    skipped and noted (``bad``: one line per message, by kind), never fatal."""
+    """The bag's joint states (a JointRecorder of the robot's joints, then --gripper-joint's as teach_node records
+    them, with each kept sample's bag time) and contexts; a bad message is skipped and noted (``bad``: one line per
+    message, by kind), never fatal."""
     from drgmm_core.robot.teaching import JointRecorder
 
     from ..bags import deserialize, iter_raw
     from ..conversions.context import context_from_msg
     from ..conversions.trajectory import joint_state_from_msg
 
-    rec = JointRecorder(robot.joint_names)
+    rec = JointRecorder([*robot.joint_names, a.gripper_joint] if a.gripper_joint else robot.joint_names)
     order: list[float] = []  # the bag's time of every recorded sample
     contexts: list = []  # (bag time, Context)
     bad: dict[str, list[str]] = {"joint state": [], "context": []}
@@ -205,9 +207,12 @@ def cmd_demos_from_bag(a: argparse.Namespace) -> None:
     robot = _bag_robot(a)
     rec, order, contexts, bad = _read_teaching_bag(a, robot, js_topic, ctx_topic, info)
     reference = PoseReference(orientation_reference=a.orientation_reference).matrix(robot)
-    demos, skipped = demonstrations_from_stream(robot, rec.times, rec.positions, contexts, settings,
+    n_arm = len(robot.joint_names)  # the robot's joints, then the finger joint when recorded (teach_node's split)
+    positions = rec.positions
+    opening = positions[:, n_arm] if positions.shape[1] > n_arm else None
+    demos, skipped = demonstrations_from_stream(robot, rec.times, positions[:, :n_arm], contexts, settings,
                                                 np.array(order), a.label, a.min_rest, reference=reference,
-                                                return_tolerance=a.skip_returns)
+                                                return_tolerance=a.skip_returns, gripper=opening)
     if not demos:
         why = f": {skipped[0]}" if skipped else ""
         raise CliError(f"bag {a.bag}: no motion between rests of at least {settings.min_duration:g} s{why}")

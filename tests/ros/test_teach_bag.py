@@ -101,10 +101,11 @@ def teaching_session(returns: bool) -> dict:
 
 
 def write_taught_bag(path: Path, taught: dict, storage: str, js_topic: str = "/joint_states",
-                     ctx_topic: str | None = "/drgmm/context", corrupt: dict | None = None) -> Path:
+                     ctx_topic: str | None = "/drgmm/context", corrupt: dict | None = None,
+                     fingers: np.ndarray | None = None) -> Path:
     """The session as a rosbag2 bag written with rosbags' own Writer and CDR serializer (no rclpy); the joint states
-    stamped with their time and also naming the fingers; ``corrupt``: {index: positions} of joint states to replace
-    (e.g. NaN)."""
+    stamped with their time and also naming the fingers (at ``fingers[i]`` each, one per joint state, else 0.04:
+    the hand open and still); ``corrupt``: {index: positions} of joint states to replace (e.g. NaN)."""
     from rosbags.rosbag2 import StoragePlugin, Writer
 
     store = bags.typestore([JS_TYPE, CTX_TYPE])
@@ -126,8 +127,9 @@ def write_taught_bag(path: Path, taught: dict, storage: str, js_topic: str = "/j
         for t, kind, i, v in events:
             if kind == 0:
                 q = np.asarray(corrupt.get(i, v) if corrupt else v, float)
+                f = 0.04 if fingers is None else float(fingers[i])
                 msg = JointState(header=header(t), name=[*PANDA_ARM_JOINTS, *FINGERS],
-                                 position=np.r_[q, 0.04, 0.04], velocity=np.array([], float),
+                                 position=np.r_[q, f, f], velocity=np.array([], float),
                                  effort=np.array([], float))
                 w.write(cj, int(round(t * 1e9)) + 1_000_000, store.serialize_cdr(msg, JS_TYPE))  # received 1 ms later
             else:
@@ -260,6 +262,61 @@ def test_from_bag_robot_options(tmp_path, taught, robot):
     assert rc == 2 and len(err.strip().splitlines()) == 1 and "invalid choice: 'mean'" in err, err
     rc, out_, err = run("demos", "from-bag", bag, "-o", out, "--tip-frame", "no_such_frame")
     assert_one_line_error(rc, out_, err, "no_such_frame")
+
+
+def closing_hand(taught: dict) -> np.ndarray:
+    """The finger joint of every joint state of ``taught``: open (0.04 m) until 60 % of each motion, closing to
+    0.01 m (an object in the hand) by its end, at rest closed after it, opened again before the next motion."""
+    t = np.array([ts for ts, _ in taught["js"]])
+    f = np.full(len(t), 0.04)
+    for t_move, t_end, _ in taught["motions"]:
+        a, b = t_move + 0.6 * (t_end - t_move), t_end
+        f = np.where((t >= a) & (t <= b), 0.04 - 0.03 * (t - a) / (b - a), f)
+        f = np.where((t > b) & (t <= b + 1.5 + 1e-9), 0.01, f)  # the rest after the motion, the object held
+    return f
+
+
+def test_from_bag_records_the_finger_joint_as_teach_node_does(tmp_path, taught, robot):
+    """--gripper-joint (TeachSettings' gripper_joint, teach_node's parameter of that name): the finger joint's
+    position becomes the last DoF, gripper; each demonstration is the one teach_node makes of the same joint states
+    (teaching.demonstration with the opening) when the teacher starts and stops it in the rests around the motion."""
+    from drgmm_core.robot.gripper import GRIPPER_DOF
+    from drgmm_core.robot.teaching import TeachSettings, demonstration
+
+    fingers = closing_hand(taught)
+    bag = write_taught_bag(tmp_path / "teach", taught, "mcap", fingers=fingers)
+    out, plain = tmp_path / "hand.npz", tmp_path / "plain.npz"
+    rc, stdout, err = run("demos", "from-bag", bag, "-o", out, "--gripper-joint", FINGERS[0], "--json")
+    assert rc == 0, err
+    res = json.loads(stdout)
+    ds = DemoSet.load(out)
+    assert ds.n_demos == 3 and ds.dof_names == [*POSE_DOF_NAMES, GRIPPER_DOF]
+    rc, _, err = run("demos", "from-bag", bag, "-o", plain)  # the same bag without the option: no gripper DoF
+    assert rc == 0, err
+    without = DemoSet.load(plain)
+    assert without.dof_names == list(POSE_DOF_NAMES)
+    t_js = np.array([ts for ts, _ in taught["js"]])
+    Q_js = np.stack([q for _, q in taught["js"]])
+    settings = TeachSettings(gripper_joint=FINGERS[0])
+    ref = PoseReference().matrix(robot)
+    for j, ((t_move, t_end, Q), c, traj, rep) in enumerate(zip(taught["motions"], taught["contexts"],
+                                                                 ds.trajectories, res["demos"])):
+        o = motion_offset(rep, t_move)
+        g = traj[:, -1]
+        # the opening is the published finger position, sample for sample: open, then closing to 0.01 m
+        np.testing.assert_allclose(g, fingers[np.searchsorted(t_js, t_move) + o:][:len(traj)], atol=1e-12)
+        assert g[0] == pytest.approx(0.04) and g[-1] < 0.02 and np.all(np.diff(g) <= 1e-12)
+        np.testing.assert_allclose(traj[:, :6], without.trajectories[j], atol=1e-12)  # the arm's DoFs unchanged
+        # teach_node's demonstration of the recording from ~/start (in the rest before) to ~/stop (in the rest
+        # after): the same samples, the same DoFs
+        live = (t_js >= t_move - 1.0) & (t_js <= t_end + 1.0)
+        demo = demonstration(robot, t_js[live], Q_js[live], c, CONTEXT_NAMES, -1, settings, ref,
+                             gripper=fingers[live])
+        assert demo.dof_names == tuple(ds.dof_names)
+        np.testing.assert_allclose(traj, demo.dofs, atol=1e-12)
+    # a finger joint the bag's joint states do not name: one line
+    rc, stdout, err = run("demos", "from-bag", bag, "-o", tmp_path / "x.npz", "--gripper-joint", "no_finger")
+    assert_one_line_error(rc, stdout, err, "no_finger")
 
 
 def test_from_bag_skips_bad_messages(tmp_path, taught):

@@ -28,6 +28,9 @@
     # (rotation relative to orientation_reference), joints = the robot's joint positions, named by the joints (the
     # policy acts such a model without IK). One of: pose, joints.
     dof_space: "pose"
+    # A finger joint (e.g. panda_finger_joint1) whose position on joint_states is recorded as the demonstrations' last
+    # DoF, gripper (the hand's opening, docs/gripper.md); empty = no gripper DoF. Read-only.
+    gripper_joint: ""
     # Reference orientation R_ref of the taught pose vectors: home = the controlled frame's orientation at q_home
     # (keeps taught tools away from the rotation vector's wrap at pi), identity = the base frame's (the shipped
     # feeding models'). Teaching and acting must use the same: the policy refuses a model taught with another. One of:
@@ -57,6 +60,3 @@
     # Largest number of joint states one recording holds; beyond it the recording is refused at ~/stop. Range [10,
     # 100000000]. Read-only.
     max_samples: 1000000
-    # A finger joint (e.g. panda_finger_joint1) whose position on joint_states is recorded as the demonstrations' last
-    # DoF, gripper (the hand's opening, docs/gripper.md); empty = no gripper DoF. Read-only.
-    gripper_joint: ""
