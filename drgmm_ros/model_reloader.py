@@ -136,6 +136,7 @@ class ModelReloader:
                 placed = place_model(update, self.cache_dir)
                 path, source, checked = str(placed.path), placed.source, placed.checked
             model = DrGmmModel.load(path)
+            node.task.check_model(model, path)  # a model of another task's context is refused
             new = Policy(model, node.robot, node.settings, node.reference)
         except Exception as exc:  # a bad file or checksum, or anything else: the same answer, never a dead thread
             text = (f"model {'v' + str(version) + ' ' if version is not None else ''}from "

@@ -67,6 +67,15 @@ def test_policy_with_only_a_task_plans_with_the_tasks_model(peg_task, tmp_path):
         assert res.acted, res
         assert_trajectory_equals(raw.trajectory, core.act(SOUP, list(CONTEXT_NAMES)))
         assert f"({shipped})" in (tmp_path / "feed.log").read_text()  # "configured: model v0 (<path>)"
+        # a model of another context set at run time is refused too; the task's model stays
+        n = len(peers["feed"].status)
+        assert peers["feed"].set_params(model_path=str(path_of("peg"))) == [True]
+        peers["feed"].wait(lambda: any(v.get("event") == "model_refused" for *_, v in peers["feed"].status[n:]),
+                           "the refusal of the peg model")
+        text = next(t for _, _, t, v in peers["feed"].status[n:] if v.get("event") == "model_refused")
+        assert "[goal_angle, arrival_angle] is not task feeding's context" in text, text
+        _, res, _, raw = peers["feed"].act(SOUP, list(CONTEXT_NAMES))
+        assert_trajectory_equals(raw.trajectory, core.act(SOUP, list(CONTEXT_NAMES)))
 
         ctx = np.array([1.2, 0.4])
         peg_core = Policy(DrGmmModel.load(peg_model), feeding_robot(), PolicySettings())
