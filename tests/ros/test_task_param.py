@@ -200,3 +200,39 @@ def test_context_pub_task_names_the_values():
         peer.close()
     c = context_conv.context_from_msg(got[0])
     assert tuple(c.names) == tuple(CONTEXT_NAMES) and np.allclose(c.values, values)
+
+
+def test_teach_with_a_task_refuses_a_context_not_named_as_its_entries(tmp_path):
+    """teach_node task:=peg: ~/start on a context named as feeding's is refused, naming both contexts; on one named
+    [s1, s2] it goes on to the next check (the joint states)."""
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from std_srvs.srv import Trigger
+
+    from drgmm_core.robot.context import Context
+    from drgmm_ros.conversions import context as context_conv
+
+    proc = start_node("teach_node", "-r", "__ns:=/task_teach", "-p", "task:=peg", "-p",
+                      f"urdf_path:={default_urdf_path()}", log=tmp_path / "teach.log")
+    peer = Participant("task_teach_peer")
+    pub = peer.node.create_publisher(context_conv.Context, "/task_teach/drgmm/context",
+                                     QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                                                history=HistoryPolicy.KEEP_LAST, depth=10))
+    start = peer.node.create_client(Trigger, "/task_teach/teach_node/start")
+    try:
+        peer.wait(lambda: proc.poll() is not None or (start.service_is_ready() and pub.get_subscription_count() > 0),
+                  "teach_node's ~/start and context subscription")
+        assert proc.poll() is None, (tmp_path / "teach.log").read_text()
+
+        def answer_to(names, values) -> str:
+            pub.publish(context_conv.context_to_msg(Context(values, tuple(names), 0.0)))
+            return rosutil.call(start, Trigger.Request(), spin=peer.spin).message
+
+        peer.wait(lambda: "is not task peg's context" in answer_to(CONTEXT_NAMES, SOUP), "the refusal")
+        text = answer_to(CONTEXT_NAMES, SOUP)
+        assert text.startswith("refused: drgmm/context: context [soup_x") and "[s1, s2]" in text, text
+        peer.wait(lambda: "joint states" in answer_to(("s1", "s2"), np.array([1.2, 0.4])),
+                  "the task's context passing to the joint-state check")
+    finally:
+        code = stop_node(proc)
+        peer.close()
+    assert code == 0, (tmp_path / "teach.log").read_text()
