@@ -109,7 +109,9 @@ class DRProMP:
     max_iter, tol : int, float
         EM stops when the weighted log-likelihood gains less than ``tol * |LL|``.
     reg_covar : float
-        Added to the diagonals of Sigma_nu and Sigma_y, relative to their mean diagonal.
+        Added to the diagonals of Sigma_nu and Sigma_y, relative to their mean diagonal. Not an exact M-step: on a
+        degenerate set (a covariance at its floor) EM may step down slightly with it; with 0 the floor alone keeps
+        them SPD and EM is monotone to rounding.
     ridge : float
         Ridge factor of the per-demo least-squares weights of the PCA.
 
@@ -211,9 +213,9 @@ class DRProMP:
         m = int(m)
         if not 1 <= m <= omegas.shape[1]:
             raise DrgmmInputError(f"n_latent must be in [1, {omegas.shape[1]}], got {m}")
-        # latent directions beyond the numerical rank of the weights (numpy.linalg.matrix_rank's tolerance) are
-        # ones no demonstration varies along: unidentifiable, so M_f stops at the rank
-        rank = max(1, int(np.sum(sv > sv[0] * max(omegas.shape) * np.finfo(float).eps)))
+        # a direction whose mean square sigma_i^2 is below Sigma_nu's floor is one no demonstration varies along
+        # beyond it: unidentifiable (its column of Omega fitted to rounding), so M_f stops before it
+        rank = max(1, int(np.sum(sv ** 2 > self.floor_nu_)))
         m = min(m, rank)
         self.n_latent_ = m
         self.explained_variance_ = float(np.sum(sv[:m] ** 2) / np.sum(sv ** 2)) if np.sum(sv ** 2) > 0 else 1.0

@@ -16,7 +16,7 @@ N_F, D, N_T = 10, 7, 100
 
 
 def _sets():
-    """name -> (trajectories, contexts): every one exactly in the span of the N_F basis (no residual)."""
+    """name -> (trajectories, contexts): all but the first exactly in the span of the N_F basis (no residual)."""
     Phi = BasisSettings(N_F)(phase(N_T))
     rng = np.random.default_rng(3)
     W0, Wd, W2 = (rng.normal(size=(N_F, D)) for _ in range(3))
@@ -25,7 +25,10 @@ def _sets():
     W0c[:, 3], Wdc[:, 3] = 0.3, 0.0  # DoF 3 constant
     W0z, Wdz = W0.copy(), Wd.copy()
     W0z[:, 3], Wdz[:, 3] = 0.0, 0.0  # DoF 3 zero throughout
+    z = phase(N_T)[:, None]
+    base = np.sin(np.pi * z * np.arange(1, D + 1) / 3)  # not in the span: Sigma_y above its floor, Sigma_nu at it
     return {
+        "rank_one_off_span": ([base + s * z * np.linspace(0.2, 1.0, D) for s in c], c),
         "rank_one": ([Phi @ (W0 + s * Wd) for s in c], c),
         "identical": ([Phi @ W0 for _ in c], c),
         "fewer_than_latent": ([Phi @ (W0 + s * Wd + s ** 2 * W2) for s in c[:3]], c[:3]),
@@ -35,6 +38,8 @@ def _sets():
 
 
 SETS = _sets()
+#: the rank of each set's weight matrix (the noise-free weights W0 + s Wd span two directions)
+RANK = {"rank_one_off_span": 2, "rank_one": 2, "identical": 1, "fewer_than_latent": 3, "constant_dof": 2, "zero_dof": 2}
 
 
 @pytest.mark.parametrize("name", sorted(SETS))
@@ -48,21 +53,27 @@ def test_degenerate_set_fits_with_floored_covariances(name, n_latent):
         lam = np.linalg.eigvalsh(S)
         assert lam[0] >= floor - 64 * np.finfo(float).eps * lam[-1], (lam[0], floor)  # eigh's rounding
         np.linalg.cholesky(S)
-    # M_f never exceeds the numerical rank of the demos' weights (at most N_d, and 1 for identical demos)
-    assert dr.n_latent_ == dr.omega_.shape[1] <= len(trajs)
-    if name == "identical":
-        assert dr.n_latent_ == 1
+    # M_f stops at the rank of the demos' weights (uncentred: their mean direction and their variation)
+    assert dr.n_latent_ == dr.omega_.shape[1] <= RANK[name]
+    if n_latent is not None:
+        assert dr.n_latent_ == RANK[name]
     ll = np.asarray(dr.log_likelihood_)
     assert np.all(np.isfinite(ll)) and np.all(np.isfinite(dr.latents_))
-    # the mean motion reproduces the noise-free demos' mean
-    mean = (BasisSettings(N_F)(phase(N_T)) @ dr.omega_from_latent(dr.mu_nu_).reshape(D, N_F).T)
-    np.testing.assert_allclose(mean, np.mean(trajs, axis=0), atol=1e-6 * np.abs(trajs).max())
+    if dr.n_latent_ < RANK[name]:  # M_f chosen by rho below the rank: the mean is approximated (not checked)
+        return
+    # with every direction kept, the mean motion is the demos' mean projected on the basis (itself, in the span)
+    Phi = BasisSettings(N_F)(phase(N_T))
+    mean = Phi @ dr.omega_from_latent(dr.mu_nu_).reshape(D, N_F).T
+    projected = Phi @ np.linalg.lstsq(Phi, np.mean(trajs, axis=0), rcond=None)[0]
+    np.testing.assert_allclose(mean, projected, atol=1e-6 * np.abs(trajs).max())
 
 
 @pytest.mark.parametrize("name", sorted(SETS))
-def test_em_on_a_degenerate_set_does_not_decrease_beyond_rounding(name):
+@pytest.mark.parametrize("n_latent", [None, 5])
+def test_em_on_a_degenerate_set_does_not_decrease_beyond_rounding(name, n_latent):
+    """The floor's M-step is exact (reg_covar 0: the relative ridge is not an exact M-step)."""
     trajs, _ = SETS[name]
-    dr = DRProMP(BasisSettings(N_F), max_iter=30, tol=-np.inf).fit(trajs)
+    dr = DRProMP(BasisSettings(N_F), n_latent=n_latent, max_iter=30, tol=-np.inf, reg_covar=0.0).fit(trajs)
     ll = np.asarray(dr.log_likelihood_)
     # with Sigma_y at its floor the quadratic term of every sample is ~d / FLOOR, so the log-likelihood carries a
     # rounding of about eps * d / FLOOR per sample: steps down are never larger than that
