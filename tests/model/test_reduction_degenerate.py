@@ -30,6 +30,8 @@ def _sets():
     return {
         "rank_one_off_span": ([base + s * z * np.linspace(0.2, 1.0, D) for s in c], c),
         "rank_one": ([Phi @ (W0 + s * Wd) for s in c], c),
+        "rank_one_lengths": ([BasisSettings(N_F)(phase(int(n))) @ (W0 + s * Wd)  # the Kronecker M-step
+                              for s, n in zip(c, rng.integers(60, 140, size=len(c)))], c),
         "identical": ([Phi @ W0 for _ in c], c),
         "fewer_than_latent": ([Phi @ (W0 + s * Wd + s ** 2 * W2) for s in c[:3]], c[:3]),
         "constant_dof": ([Phi @ (W0c + s * Wdc) for s in c], c),
@@ -39,7 +41,7 @@ def _sets():
 
 SETS = _sets()
 #: the rank of each set's weight matrix (the noise-free weights W0 + s Wd span two directions)
-RANK = {"rank_one_off_span": 2, "rank_one": 2, "identical": 1, "fewer_than_latent": 3, "constant_dof": 2, "zero_dof": 2}
+RANK = {"rank_one_off_span": 2, "rank_one": 2, "rank_one_lengths": 2, "identical": 1, "fewer_than_latent": 3, "constant_dof": 2, "zero_dof": 2}
 
 
 @pytest.mark.parametrize("name", sorted(SETS))
@@ -59,7 +61,7 @@ def test_degenerate_set_fits_with_floored_covariances(name, n_latent):
         assert dr.n_latent_ == RANK[name]
     ll = np.asarray(dr.log_likelihood_)
     assert np.all(np.isfinite(ll)) and np.all(np.isfinite(dr.latents_))
-    if dr.n_latent_ < RANK[name]:  # M_f chosen by rho below the rank: the mean is approximated (not checked)
+    if dr.n_latent_ < RANK[name] or len({len(t) for t in trajs}) > 1:  # M_f below the rank: the mean approximated
         return
     # with every direction kept, the mean motion is the demos' mean projected on the basis (itself, in the span)
     Phi = BasisSettings(N_F)(phase(N_T))
