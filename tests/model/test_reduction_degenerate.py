@@ -41,7 +41,8 @@ def _sets():
 
 SETS = _sets()
 #: the rank of each set's weight matrix (the noise-free weights W0 + s Wd span two directions)
-RANK = {"rank_one_off_span": 2, "rank_one": 2, "rank_one_lengths": 2, "identical": 1, "fewer_than_latent": 3, "constant_dof": 2, "zero_dof": 2}
+RANK = {"rank_one_off_span": 2, "rank_one": 2, "rank_one_lengths": 2, "identical": 1, "fewer_than_latent": 3,
+        "constant_dof": 2, "zero_dof": 2}
 
 
 @pytest.mark.parametrize("name", sorted(SETS))
