@@ -10,7 +10,11 @@
   ``make_feeding_demos(mouth_offset=...)``), so that the model misses every user's mouth by 4 cm; the start model
   of ``drgmm demo``, whose learner removes the error from rewards (docs/learning.md).
 * ``peg.npz`` — the peg-in-hole model after learning: Algorithm 2 on the initial demonstrations (task seed 0),
-  then Algorithm 1 for 100 updates of 100 rollouts (trial 0 of the experiment's RWR+GMM+DR method).
+  then Algorithm 1 for 100 updates of 100 rollouts (trial 0 of the experiment's RWR+GMM+DR method); planar, the
+  paper's experiment.
+* ``peg_robot.npz`` — the peg task on the Panda (``peg.task.yaml``'s model, context [s1, s2], tool poses): the fit
+  ``drgmm fit --rho 0.998`` makes of the simulated teacher's 80 demonstrations in the camera's scenes of seed 0
+  (:mod:`drgmm_core.experiments.peg.robot`); what policy_node acts on with ``task:=peg``.
 
 Where they live: :data:`MODELS_DIR`, the package data directory ``models`` of :mod:`drgmm_core.experiments`
 (found with :mod:`importlib.resources`, so a wheel, a colcon install and the checkout read the same files). In the
@@ -38,7 +42,7 @@ def _package_models_dir() -> Path:
 
 #: the shipped models' directory (package data; in the checkout a symlink to the top-level models/)
 MODELS_DIR = _package_models_dir()
-NAMES = ("letters", "feeding", "feeding_mistaught", "peg")
+NAMES = ("letters", "feeding", "feeding_mistaught", "peg", "peg_robot")
 #: the mistaught teacher's error (m, face frame: to the face's left, toward the robot, up)
 MISTAUGHT_OFFSET = (0.04, 0.0, 0.0)
 
@@ -105,8 +109,21 @@ def build_peg(n_updates: int = 100, n_samples: int = 100) -> DrGmmModel:
     return runner.run_rwr_trial(start, task, n_updates, n_samples, ctx_rng, pol_rng)["model"]
 
 
+def build_peg_robot() -> DrGmmModel:
+    """The peg task's model on the Panda: the simulated teacher's demonstrations (faithful, scene seed 0), fitted.
+
+    Returns
+    -------
+    DrGmmModel
+    """
+    from .peg import robot
+
+    return robot.fit(robot.teach(robot.N_DEMOS, 0))
+
+
 BUILDERS: dict[str, Callable[[], DrGmmModel]] = {"letters": build_letters, "feeding": build_feeding,
-                                                  "feeding_mistaught": build_feeding_mistaught, "peg": build_peg}
+                                                  "feeding_mistaught": build_feeding_mistaught, "peg": build_peg,
+                                                  "peg_robot": build_peg_robot}
 
 
 def path_of(name: str, directory: Path = MODELS_DIR) -> Path:

@@ -25,7 +25,7 @@ def test_shipped_model_loads_without_pickle(name):
 
 @pytest.mark.parametrize("name", [pytest.param("letters", marks=pytest.mark.skipif(
     not HAVE_LETTERS, reason="../shared/data/2Dletters is absent (a user's fresh clone has no ../shared)")),
-    "feeding", "feeding_mistaught", "peg"])
+    "feeding", "feeding_mistaught", "peg", "peg_robot"])
 def test_shipped_model_agrees_with_a_fresh_build(name):
     shipped_model = DrGmmModel.load(shipped.path_of(name))
     fresh = shipped.BUILDERS[name]()
@@ -63,11 +63,13 @@ def test_main_exits_non_zero_when_a_builder_fails(tmp_path, monkeypatch, capsys)
     monkeypatch.setitem(shipped.BUILDERS, "feeding", _small_model)
     monkeypatch.setitem(shipped.BUILDERS, "feeding_mistaught", _small_model)
     monkeypatch.setitem(shipped.BUILDERS, "peg", _small_model)
+    monkeypatch.setitem(shipped.BUILDERS, "peg_robot", _small_model)
     assert shipped.main(["--out", str(tmp_path)]) == 1
     err = capsys.readouterr().err
     assert "letters: not rebuilt" in err and "A.mat not found" in err
     # the others are still built
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["feeding.npz", "feeding_mistaught.npz", "peg.npz"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["feeding.npz", "feeding_mistaught.npz", "peg.npz",
+                                                              "peg_robot.npz"]
     assert blas == [1]
     assert DrGmmModel.load(tmp_path / "peg.npz").provenance_["shipped"] == "peg"
     assert shipped.main(["--out", str(tmp_path), "--only", "feeding"]) == 0

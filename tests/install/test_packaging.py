@@ -18,7 +18,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 BRINGUP_CONFIG = REPO / "ros2_ws" / "src" / "drgmm_bringup" / "config"
-MODELS = ("letters", "feeding", "feeding_mistaught", "peg")
+MODELS = ("letters", "feeding", "feeding_mistaught", "peg", "peg_robot")
 TASKS = ("feeding", "peg")  # the shipped task files (drgmm_core.tasks.task_file.shipped_tasks)
 NODES = ("perception_node", "policy_node", "learner_node", "camera_sim_node", "executor_sim_node", "teach_node")
 

@@ -10,7 +10,7 @@ from drgmm_core.experiments.shipped import path_of
 from drgmm_core.model import DrGmmModel
 from drgmm_core.tasks.feeding import SPOON_FRAME
 from drgmm_core.tasks.resolve import TASK, TaskDefaults, resolve_task
-from drgmm_core.tasks.task_file import TaskFileError, load_task
+from drgmm_core.tasks.task_file import TaskFileError, load_task, shipped_tasks
 
 FEEDING_NAMES = ("soup_x", "soup_y", "apple_x", "apple_y", "head_x", "head_y", "choice")
 
@@ -62,7 +62,18 @@ def test_shipped_feeding():
 
 def test_shipped_peg_names_its_model_without_robot_frames():
     d = resolve_task("peg")
-    assert d.context_names == ("s1", "s2") and d.model == path_of("peg").resolve() and d.frames() == {}
+    assert d.context_names == ("s1", "s2") and d.model == path_of("peg_robot").resolve() and d.frames() == {}
+
+
+@pytest.mark.parametrize("name", sorted(shipped_tasks()))
+def test_every_shipped_task_names_a_shipped_model_of_its_own_context(name):
+    """`ros2 launch drgmm_bringup drgmm.launch.py task:=NAME` starts the policy and the learner on the task's model:
+    it exists and its context entries are the task's (the planar `peg` model is not the Panda's peg task's)."""
+    d = resolve_task(name)
+    assert d.model is not None and d.model.is_file(), d.model
+    model = DrGmmModel.load(d.model)
+    d.check_model(model, d.model)
+    assert tuple(model.context_names_) == d.context_names
 
 
 def test_a_loaded_task_and_a_file_path(tmp_path):

@@ -11,5 +11,6 @@ tags:
 context:
   - {name: s1, tag: hole, quantity: angle_about, about: [0.0, 0.0], frame: board}
   - {name: s2, tag: hole, quantity: yaw, frame: board}
-model: peg
+# the Panda's model of this task (models/peg_robot.npz: drgmm_core.experiments.shipped); `peg` is the planar one
+model: peg_robot
 reward: drgmm_core.tasks.peg.reward:peg_reward
