@@ -154,6 +154,8 @@ class Coordinator(Participant):
     model announcements, and sends one Act goal per episode to the policy; every wait checks that the node
     processes are alive."""
 
+    frozen_exit_status = 2  # a teardown frozen with the GIL held: the demo's report is not written yet
+
     spin_period = 0.05
 
     def __init__(self, procs: Processes) -> None:

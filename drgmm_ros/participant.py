@@ -167,11 +167,16 @@ class Participant:
     def _release(self) -> None:
         """What to let go of before the executor stops (subclasses: e.g. callbacks that wait)."""
 
+    #: the status this process ends with if the teardown deadlocks with the GIL held, when the participant belongs
+    #: to a program that ends after it (a tool, the demo's coordinator); None: never (a test's participant)
+    frozen_exit_status: int | None = None
+
     def close(self) -> bool:
         """Release what waits, shut the executor down, destroy the owned entities, the node and the context, within
         :data:`drgmm_ros.teardown.TEARDOWN_TIMEOUT_S`; returns False when the DDS teardown deadlocked (it is left
-        behind on its thread after a warning, so one stuck participant does not hang its program)."""
-        from .teardown import run_bounded
+        behind on its thread after a warning, so one stuck participant does not hang its program). A deadlock that
+        holds the GIL ends the process with :attr:`frozen_exit_status` when set (docs/teardown.md)."""
+        from .teardown import TEARDOWN_TIMEOUT_S, cancel_exit_deadline, exit_deadline, run_bounded
 
         self._release()
 
@@ -184,7 +189,13 @@ class Participant:
             finally:
                 self._rclpy.try_shutdown(context=self.ctx)
 
-        return run_bounded(steps, self.label)
+        if self.frozen_exit_status is None:
+            return run_bounded(steps, self.label)
+        exit_deadline(self.frozen_exit_status, 2 * TEARDOWN_TIMEOUT_S)
+        try:
+            return run_bounded(steps, self.label)
+        finally:  # Python runs again: the program goes on (a report to write) under its own control
+            cancel_exit_deadline()
 
     def __enter__(self) -> "Participant":
         return self

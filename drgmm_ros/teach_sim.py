@@ -172,6 +172,8 @@ class Teacher(Participant):
     next-episode trigger and the teach node's services out. Every wait checks that the node processes are alive
     and fails with a RuntimeError that points to their logs."""
 
+    frozen_exit_status = 2  # a teardown frozen with the GIL held: the demo set is saved, the summary not printed
+
     def __init__(self, procs, log_dir: Path, urdf_xml: str) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
         from sensor_msgs.msg import JointState

@@ -104,10 +104,9 @@ class Ros(Participant):
         """Close the participant within :data:`drgmm_ros.teardown.TEARDOWN_TIMEOUT_S`: when the DDS teardown
         deadlocks, :func:`main` leaves with the command's exit status without it. A deadlock that holds the GIL
         (no Python runs) ends the process with ``status`` (the command's, as far as known here) instead
-        (:func:`drgmm_ros.teardown.exit_deadline`; :func:`main` re-arms it with the final status)."""
-        from ..teardown import TEARDOWN_TIMEOUT_S, exit_deadline
-
-        exit_deadline(status, 2 * TEARDOWN_TIMEOUT_S)
+        (:attr:`~drgmm_ros.participant.Participant.frozen_exit_status`; :func:`main` arms the same for the
+        interpreter's finalisation with the final status)."""
+        self.frozen_exit_status = status
         try:
             done = super().close()
             if not done:

@@ -165,3 +165,12 @@ def test_a_node_whose_teardown_freezes_the_interpreter_still_stops_with_status_0
     res, took = _python(FROZEN_NODE)
     assert res.returncode == 0, res
     assert took < DEADLINE / 2
+
+
+def test_a_participant_that_closes_leaves_no_deadline_behind():
+    """The demo closes its coordinator and then writes its report: a close that returned disarms the deadline."""
+    res, _ = _python("import time\nfrom drgmm_ros import teardown\nteardown.TEARDOWN_TIMEOUT_S = 0.5\n"
+                     "from drgmm_ros.participant import Participant\n"
+                     "p = Participant('closes_cleanly'); p.frozen_exit_status = 2\n"
+                     "print(p.close(), flush=True); time.sleep(2.0); print('report written')")
+    assert (res.returncode, res.stdout.split()) == (0, ["True", "report", "written"]), res
