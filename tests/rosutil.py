@@ -115,6 +115,39 @@ def start_node(executable: str, *ros_args: str, log: Path | None = None, **extra
     return popen(cmd, env=ros_env(**extra_env), stdout=out, stderr=subprocess.STDOUT)
 
 
+def node_report(procs: dict, node=None, since: float | None = None) -> str:
+    """What a failure message needs to say why nodes were not up: for each ``procs`` entry (its log path ->
+    its Popen), whether it runs or its exit code, and its log's tail; the load average; ``node`` given, the nodes
+    its graph shows (a node that is up but not discovered is in the log and not in the graph); ``since`` given
+    (time.monotonic()), the seconds waited."""
+    parts = [f"after {time.monotonic() - since:.0f} s" if since is not None else "",
+             "load average %.1f %.1f %.1f" % os.getloadavg()]
+    if node is not None:
+        try:
+            names = sorted(f"{ns.rstrip('/')}/{n}" for n, ns in node.get_node_names_and_namespaces())
+        except Exception as exc:  # a destroyed node: say so, the report is still worth having
+            names = [f"(no graph: {exc})"]
+        parts.append(f"nodes in the graph: {', '.join(names) or 'none'}")
+    for log, p in procs.items():
+        state = "running" if p.poll() is None else f"exit code {p.returncode}"
+        tail = Path(log).read_text(errors="replace")[-1500:] if Path(log).exists() else "(no log)"
+        parts.append(f"{Path(log).name} (pid {p.pid}, {state}):\n{tail}")
+    return "; ".join(x for x in parts if x)
+
+
+def wait_up(participant, predicate: Callable[[], bool], what: str, procs: dict, timeout: float = DEADLINE) -> None:
+    """``participant.wait`` for ``predicate`` while every process of ``procs`` ({log path: Popen}) runs; a
+    timeout or an exit fails with :func:`node_report` (each log's tail, the graph, the load), so that a node
+    that did not come up says why."""
+    t0 = time.monotonic()
+    try:
+        participant.wait(lambda: predicate() or any(p.poll() is not None for p in procs.values()), what, timeout)
+    except AssertionError as exc:
+        raise AssertionError(f"{exc}; {node_report(procs, participant.node, t0)}") from None
+    if any(p.poll() is not None for p in procs.values()):
+        raise AssertionError(f"a node exited while waiting for {what}: {node_report(procs, participant.node, t0)}")
+
+
 def stop_node(p: subprocess.Popen, timeout: float = 15.0) -> int:
     """SIGINT, then wait (SIGKILL after ``timeout``); returns the exit code."""
     if p.poll() is None:
@@ -232,6 +265,23 @@ class ThreadedParticipant(Participant):
     def close(self) -> None:
         super().close()
         self.thread.join(5.0)
+        self._retrieve_lost_replies()
+
+    def _retrieve_lost_replies(self) -> None:
+        """Take the InvalidHandle of each callback that was still answering when the node was destroyed (a request
+        held until :meth:`close`, as :class:`SilentActionServer` holds its goals: its reply is lost by design).
+
+        rclpy's multi-threaded executor takes a callback's outcome only in its next turn, so after its shutdown
+        nobody does and Python prints "exception was never retrieved" when the task is collected; any other
+        exception is printed with its traceback (it is a fault of the stand-in)."""
+        import traceback
+
+        from rclpy.exceptions import InvalidHandle
+
+        for task in list(getattr(self.executor, "_futures", ())):  # the handlers the executor did not check
+            exc = task.exception() if task.done() else None
+            if exc is not None and not isinstance(exc, InvalidHandle):
+                traceback.print_exception(type(exc), exc, exc.__traceback__, file=sys.stderr)
 
 
 class SilentActionServer(ThreadedParticipant):

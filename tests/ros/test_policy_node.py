@@ -732,8 +732,7 @@ def arm(model_file, tmp_path_factory):
     peer = ActPeer("/arm")
     fake = FakeController(peer, "/arm/fake_controller/follow_joint_trajectory", PANDA_ARM_JOINTS, PANDA_HOME)
     try:
-        peer.wait(lambda: peer.client.server_is_ready() or proc.poll() is not None, "the arm's policy node")
-        assert proc.poll() is None, log.read_text()
+        rosutil.wait_up(peer, peer.client.server_is_ready, "the arm's policy node", {log: proc})
         peer.wait(lambda: all(s.get_publisher_count() > 0 for s in peer.subs[:2]), "the node's publishers")
         peer.handshake()
         # the arm's joint states reach the node (discovery of that pair can lag the others on a crowded domain):
@@ -925,8 +924,7 @@ def test_a_goal_the_controller_never_answers_is_canceled_by_its_id(model_file, t
     timer = peer.node.create_timer(0.05, lambda: peer.publish_joint_state(PANDA_ARM_JOINTS, PANDA_HOME,
                                                                           np.zeros(len(PANDA_HOME))))
     try:
-        peer.wait(lambda: peer.client.server_is_ready() or proc.poll() is not None, "the policy node")
-        assert proc.poll() is None, log.read_text()
+        rosutil.wait_up(peer, peer.client.server_is_ready, "the policy node", {log: proc})
         peer.handshake()
         peer.wait(lambda: peer.act(SOUP, execute=True)[1].reason != "no_joint_state", "the arm's joint states")
         status, res, _, _ = peer.act(SOUP, execute=True)
@@ -1086,12 +1084,13 @@ def sim_nodes(ns: str, logs: Path, model_file: str, policy_args=(), executor_arg
 def wait_planning_from_the_arm(peer: ActPeer, procs, logs: Path) -> None:
     """Until a plan-only goal starts at the simulated arm's home: the policy has the arm's joint states."""
     def ready() -> bool:
-        assert all(p.poll() is None for p in procs), [f.read_text()[-2000:] for f in logs.iterdir()]
         if not peer.client.server_is_ready():
             return False
         res = peer.act(SOUP)[1]
         return res.acted and np.allclose(res.trajectory.positions[0], PANDA_HOME, atol=1e-9)
-    peer.wait(ready, "the policy planning from the arm's joint_states")
+    sim, pol = procs
+    rosutil.wait_up(peer, ready, "the policy planning from the arm's joint_states",
+                    {logs / "executor.log": sim, logs / "policy.log": pol})
 
 
 @pytest.fixture(scope="module")
@@ -1376,8 +1375,7 @@ def test_sigint_cancels_the_goal_the_arm_executes_and_the_node_exits_cleanly(mod
     peer = ActPeer(ns)
     fake = FakeController(peer, f"{ns}/fake_controller/follow_joint_trajectory", PANDA_ARM_JOINTS, PANDA_HOME)
     try:
-        peer.wait(lambda: peer.client.server_is_ready() or proc.poll() is not None, "the policy node")
-        assert proc.poll() is None, log.read_text()
+        rosutil.wait_up(peer, peer.client.server_is_ready, "the policy node", {log: proc})
         peer.handshake()  # a fresh clone's run once lost the reply to the first executing goal
         fake.mode = "reject"
         peer.wait(lambda: peer.act(SOUP, execute=True)[1].reason != "no_joint_state", "the arm's joint states")
