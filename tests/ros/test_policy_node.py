@@ -744,7 +744,7 @@ def arm(model_file, tmp_path_factory):
     finally:
         code = stop_node(proc)
         peer.close()
-    assert code == 0
+    assert code == 0, rosutil.node_report({log: proc})
 
 
 @pytest.fixture(scope="module")
@@ -1109,7 +1109,7 @@ def slow_arm(model_file, tmp_path_factory):
     finally:
         codes = [stop_node(pol), stop_node(sim)]
         peer.close()
-    assert codes == [0, 0]
+    assert codes == [0, 0], rosutil.node_report({logs / "policy.log": pol, logs / "executor.log": sim})
 
 
 def test_a_path_tolerance_violated_on_the_simulated_arm_is_controller_failed_with_its_code(slow_arm):
@@ -1174,7 +1174,7 @@ def topic_arm(model_file, tmp_path_factory):
     finally:
         codes = [stop_node(pol), stop_node(sim)]
         peer.close()
-    assert codes == [0, 0]
+    assert codes == [0, 0], rosutil.node_report({logs / "policy.log": pol, logs / "executor.log": sim})
 
 
 def test_on_the_trajectory_topic_a_context_holds_the_gate_until_the_arm_is_at_rest_at_the_end(topic_arm):
