@@ -1099,7 +1099,7 @@ def slow_arm(model_file, tmp_path_factory):
     joints fall behind), and a policy executing through its action (act_on_context off)."""
     logs = tmp_path_factory.mktemp("slow_arm")
     sim, pol, action = sim_nodes("/slow", logs, model_file,
-                                 ("-p", "act_on_context:=off", "-p", f"controller_action:=/slow/panda_arm_controller/"
+                                 ("-p", "act_on_context:=off", "-p", "controller_action:=/slow/panda_arm_controller/"
                                   "follow_joint_trajectory"),
                                  ("-p", f"max_joint_velocity:={[0.15] * len(PANDA_ARM_JOINTS)}",))
     peer = ActPeer("/slow")

@@ -365,7 +365,7 @@ def test_a_motion_samples_the_same_instants_whatever_the_clock_reads_when_it_sta
     def cycles_from(c0: int):
         ctl = make(trajectory={j: 0.01 for j in J}, goal={j: 1e-6 for j in J})
         assert ctl.start(goal(times=(0.37, 2.0)), c0 / RATE).verdict.ok
-        feedback, now = [], None
+        feedback = []
         for k in range(1, 1000):
             out = ctl.step((c0 + k) / RATE)
             if isinstance(out, Result):
