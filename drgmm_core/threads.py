@@ -80,10 +80,32 @@ def worker_init() -> None:
     configure_blas(1)
 
 
+def start_method() -> str:
+    """How :func:`worker_pool` starts its processes: ``fork`` in a process that runs one thread (the fast way), else
+    ``forkserver`` (or ``spawn`` where there is none). Forking a process with other threads copies locks they hold:
+    a pool forked from a process with DDS threads (a test worker that ran a ROS test before) crashed in the child.
+
+    Returns
+    -------
+    str
+        A start method of :mod:`multiprocessing`.
+    """
+    import multiprocessing as mp
+
+    methods = mp.get_all_start_methods()
+    try:
+        n_threads = len(os.listdir("/proc/self/task"))  # the OS threads, native ones included (Linux)
+    except OSError:
+        n_threads = 0  # unknown: never fork
+    if "fork" in methods and n_threads == 1:
+        return "fork"
+    return "forkserver" if "forkserver" in methods else "spawn"
+
+
 def worker_pool(n_workers: int):
     """A ``concurrent.futures.ProcessPoolExecutor`` of ``n_workers`` processes, each on one BLAS thread
-    (:func:`worker_init`); forked where the platform can fork (the jobs' models need not be pickled back in),
-    spawned elsewhere. The experiments' trials and the learning study's seeds run on it.
+    (:func:`worker_init`), started as :func:`start_method` says. The experiments' trials and the learning study's
+    seeds run on it.
 
     Parameters
     ----------
@@ -97,5 +119,5 @@ def worker_pool(n_workers: int):
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
-    ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+    ctx = mp.get_context(start_method())
     return ProcessPoolExecutor(max_workers=int(n_workers), mp_context=ctx, initializer=worker_init)
