@@ -6,6 +6,7 @@ The resolver itself: tests/tasks/test_task_resolve.py.
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -37,8 +38,8 @@ def peg_task(tmp_path_factory) -> tuple[Path, Path]:
     (d / "models").mkdir()
     model = d / "models" / "peg_robot.npz"
     peg_robot.fit(peg_robot.teach()).save(model)
-    text = PEG_TASK.read_text().replace("\nmodel: peg\n", "\nmodel: models/peg_robot.npz\n")
-    assert "models/peg_robot.npz" in text
+    text, n = re.subn(r"(?m)^model: .*$", "model: models/peg_robot.npz", PEG_TASK.read_text())
+    assert n == 1
     task = d / "mypeg.task.yaml"
     task.write_text(text)
     return task, model
@@ -95,8 +96,9 @@ def test_contradictions_stop_the_node_with_one_line(peg_task, tmp_path):
     both."""
     task_file, _ = peg_task
     arm_task = tmp_path / "arm.task.yaml"
-    arm_task.write_text(PEG_TASK.read_text().replace("\nmodel: peg\n", "\nrobot: {tip_frame: tool0, tool_frame: "
-                                                     "gripper}\n"))
+    text, n = re.subn(r"(?m)^model: .*$", "robot: {tip_frame: tool0, tool_frame: gripper}", PEG_TASK.read_text())
+    assert n == 1
+    arm_task.write_text(text)
     bin_dir = Path(sys.executable).parent
     policy, learner, teach = (str(bin_dir / n) for n in ("policy_node", "learner_node", "teach_node"))
     feeding, peg = path_of("feeding"), path_of("peg")

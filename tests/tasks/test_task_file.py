@@ -190,7 +190,7 @@ context:
 
 def test_the_peg_file_measures_the_holes_angle_and_approach_on_the_board():
     task = TF.load_task("peg")
-    assert task.context_names == ("s1", "s2") and task.model == "peg"
+    assert task.context_names == ("s1", "s2") and task.model == "peg_robot"
     rng = np.random.default_rng(5)
     for _ in range(30):
         s1, s2 = rng.uniform(0.1, np.pi - 0.1), rng.uniform(-np.pi + 0.1, np.pi - 0.1)
