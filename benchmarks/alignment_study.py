@@ -7,11 +7,13 @@
    shape's size (``experiments.letters.letter_rmse``), and how many are within 10 %.
 2. Feeding (a continuous scene and a food of two values): the default's aligned demonstrations against those of the
    former default (the largest difference), and the plate hits of the fitted models (``experiments.feeding``).
-3. Cost: ``drgmm fit`` of 5000 demonstrations with the default and with ``--align none`` in the same run, on the
-   letters tiled with a little noise (labels) and on generated strokes placed by a 2-D context (continuous).
+3. Cost: ``drgmm fit`` of 5000 demonstrations with the default and with ``--align none`` in the same run,
+   alternated ``--repeat`` times (the least of each and their ratio: on a shared machine the ratio to the peer is
+   the figure that carries over), on the letters tiled with a little noise (labels) and on generated strokes placed
+   by a 2-D context (continuous); the load average is printed with them.
 
 Run:
-    .venv/bin/python benchmarks/alignment_study.py [--letters DIR] [--quick]
+    .venv/bin/python benchmarks/alignment_study.py [--letters DIR] [--quick] [--only cost] [--n 5000] [--repeat 3]
 The figures in docs/derivations.md (section 9) come from this script.
 """
 
@@ -20,6 +22,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
+import os
 import sys
 import tempfile
 import time
@@ -100,32 +103,46 @@ def tiled(demos: DemoSet, n: int, rng: np.random.Generator) -> DemoSet:
                    None if demos.labels is None else demos.labels[idx])
 
 
-def study_cost(sets: dict[str, DemoSet], work: Path, n: int) -> None:
-    print(f"3. cost: drgmm fit of {n} demonstrations, the default against --align none (same run)")
+def study_cost(sets: dict[str, DemoSet], work: Path, n: int, repeat: int) -> None:
+    print(f"3. cost: drgmm fit of {n} demonstrations, the default against --align none (same run, alternated "
+          f"{repeat} times, the least of each)")
     rng = np.random.default_rng(0)
     first = next(iter(sets))
     big = {f"labels ({first}, tiled)": tiled(sets[first], n, rng),
            "continuous (strokes placed by a 2-D context)": make_shapes(n_classes=4, demos_per_class=n // 4,
                                                                        seed=0, context="position")}
     for name, demos in big.items():
-        _, t_none = fit_cli(demos, work, "--align", "none")
-        _, t_default = fit_cli(demos, work)
-        print(f"   {name}: default {t_default:.2f} s, --align none {t_none:.2f} s, ratio "
-              f"{t_default / t_none:.2f}")
+        runs: dict[str, list[float]] = {"default": [], "--align none": []}
+        for _ in range(repeat):
+            runs["--align none"].append(fit_cli(demos, work, "--align", "none")[1])
+            runs["default"].append(fit_cli(demos, work)[1])
+        t_default, t_none = min(runs["default"]), min(runs["--align none"])
+        print(f"   {name}: default {t_default:.2f} s, --align none {t_none:.2f} s, ratio {t_default / t_none:.2f} "
+              f"(all: default {', '.join(f'{t:.2f}' for t in runs['default'])}; none "
+              f"{', '.join(f'{t:.2f}' for t in runs['--align none'])}; load average "
+              f"{', '.join(f'{v:.1f}' for v in os.getloadavg())})")
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--letters", type=Path, default=None, help="the 2Dletters folder")
     ap.add_argument("--quick", action="store_true", help="fewer sets and scenes, 1000 demonstrations")
+    ap.add_argument("--only", choices=("labels", "feeding", "cost"), action="append",
+                    help="run only this study (repeatable; default all three)")
+    ap.add_argument("--n", type=int, default=None, help="demonstrations of the cost study (default 5000)")
+    ap.add_argument("--repeat", type=int, default=3, help="alternated runs of each fit in the cost study")
     args = ap.parse_args(argv)
+    only = set(args.only or ("labels", "feeding", "cost"))
     configure_blas(1)  # one BLAS thread for the process (drgmm_core.threads)
     sets = label_sets(args.letters, args.quick)
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
-        study_labels(sets, work)
-        study_feeding(work, args.quick)
-        study_cost(sets, work, 1000 if args.quick else 5000)
+        if "labels" in only:
+            study_labels(sets, work)
+        if "feeding" in only:
+            study_feeding(work, args.quick)
+        if "cost" in only:
+            study_cost(sets, work, args.n or (1000 if args.quick else 5000), max(1, args.repeat))
     return 0
 
 

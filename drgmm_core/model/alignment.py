@@ -143,7 +143,7 @@ def dtw_paths(reference: np.ndarray, features: np.ndarray, max_step: int = 2,
     The path j(i) gives the demonstration's sample matched to reference sample i: j(0) = 0, j(T - 1) = T' - 1,
     j(i) - j(i - 1) in {0, ..., ``max_step``}; it minimises sum_i ||r_i - f_{j(i)}||^2 plus ``slope_penalty``
     for every step other than 1 (dynamic programming row by row: D[i, j] = c[i, j] + min_s (D[i-1, j-s] +
-    penalty_s)).
+    penalty_s); of equal predecessors the smallest step).
 
     Parameters
     ----------
@@ -166,47 +166,56 @@ def dtw_paths(reference: np.ndarray, features: np.ndarray, max_step: int = 2,
     """
     n, t_demo, _ = features.shape
     t_ref = reference.shape[-2]
-    if not 1 <= max_step <= 127:  # the back-pointers are int8
+    if not 1 <= max_step <= 127:
         raise DrgmmInputError(f"max_step must be in 1 .. 127, got {max_step}")
     if t_demo > max_step * (t_ref - 1) + 1:
         raise DrgmmInputError(f"a demonstration of {t_demo} samples cannot be warped onto {t_ref} reference "
                               f"samples with steps of at most {max_step}")
-    # c[:, i, j] = ||r_i - f_j||^2, from the expanded square (one matrix product)
-    cost = reference @ features.transpose(0, 2, 1)
-    cost *= -2.0
-    cost += np.sum(reference**2, axis=-1)[..., :, None] + np.sum(features**2, axis=2)[:, None, :]
-    np.maximum(cost, 0.0, out=cost)
     penalty = np.full(max_step + 1, float(slope_penalty))
     penalty[1] = 0.0
-    back = np.zeros((n, t_ref, t_demo), np.int8)
-    acc = np.full((n, t_demo), np.inf)
-    acc[:, 0] = cost[:, 0, 0]
-    best, shifted, better = np.empty_like(acc), np.empty_like(acc), np.empty(acc.shape, bool)
-    lo = 0
+    # the band of cells of row i that lie on some path from the start to the end: no path passes outside it
+    # (a cell that cannot reach the end leads only to such cells), so only the band is computed
+    rows_i = np.arange(t_ref)
+    band_lo = np.maximum(0, t_demo - 1 - max_step * (t_ref - 1 - rows_i))
+    band_hi = np.minimum(t_demo - 1, max_step * rows_i) + 1
+    # D is computed in place of -2 r_i . f_j (one matrix product; scaling by -2 is exact), each row completed to
+    # c[i, j] = ||r_i - f_j||^2 = -2 r_i . f_j + (||r_i||^2 + ||f_j||^2) on its band just before it is needed
+    acc = (-2.0 * reference) @ features.transpose(0, 2, 1)
+    sq_ref = np.sum(reference**2, axis=-1).reshape(-1, t_ref, 1)  # (1 or N, T, 1)
+    sq_feat = np.sum(features**2, axis=2)
+    best, came = np.empty((n, t_demo)), np.empty((n, t_demo))
+    acc[:, 0, 0] = np.maximum(acc[:, 0, 0] + (sq_ref[:, 0, 0] + sq_feat[:, 0]), 0.0)
     for i in range(1, t_ref):
-        # the band of samples reachable from the start that can still reach the end: outside it no path passes
-        # (a cell that cannot reach the end leads only to such cells), so only the band is computed
-        old_lo, lo = lo, max(0, t_demo - 1 - max_step * (t_ref - 1 - i))
-        hi = min(t_demo - 1, max_step * i) + 1
-        np.add(acc[:, lo:hi], penalty[0], out=best[:, lo:hi])  # step 0
+        lo, hi, hi_prev = band_lo[i], band_hi[i], band_hi[i - 1]
+        prev, w = acc[:, i - 1], hi - lo
+        prev[:, hi_prev:hi] = np.inf  # cells not reachable from the start
+        np.add(prev[:, lo:hi], penalty[0], out=best[:, :w])  # step 0
         for s in range(1, max_step + 1):  # step s reaches sample j from j - s
             a = max(lo, s)
             if a >= hi:
                 continue
-            came = acc[:, a - s:hi - s]
+            step = prev[:, a - s:hi - s]
             if penalty[s]:
-                came = np.add(came, penalty[s], out=shifted[:, a:hi])
-            np.less(came, best[:, a:hi], out=better[:, a:hi])
-            np.copyto(best[:, a:hi], came, where=better[:, a:hi])
-            np.copyto(back[:, i, a:hi], s, where=better[:, a:hi])
-        acc[:, old_lo:lo] = np.inf
-        np.add(cost[:, i, lo:hi], best[:, lo:hi], out=acc[:, lo:hi])
+                step = np.add(step, penalty[s], out=came[:, :hi - a])
+            np.minimum(best[:, a - lo:w], step, out=best[:, a - lo:w])
+        row = acc[:, i, lo:hi]
+        np.add(sq_ref[:, i], sq_feat[:, lo:hi], out=came[:, :w])
+        row += came[:, :w]
+        np.maximum(row, 0.0, out=row)
+        row += best[:, :w]
+    # back from the end: at each row the predecessor of least D + penalty, the smallest step of equal ones (the
+    # same comparisons as the forward pass, so the path is the one of its minimum)
     paths = np.empty((n, t_ref), int)
     paths[:, -1] = t_demo - 1
-    rows = np.arange(n)
+    flat, steps = acc.reshape(-1), np.arange(max_step + 1)
+    starts = np.arange(n)[:, None] * (t_ref * t_demo) - steps  # D[k, 0, j - s] at flat[starts[k, s] + j]
     for i in range(t_ref - 1, 0, -1):
-        paths[:, i - 1] = paths[:, i] - back[rows, i, paths[:, i]]
-    return paths, acc[:, -1]
+        j = paths[:, i, None]
+        d = flat[starts + ((i - 1) * t_demo) + j]
+        d += penalty
+        d[j < steps] = np.inf  # before the demonstration's first sample
+        paths[:, i - 1] = paths[:, i] - np.argmin(d, axis=1)
+    return paths, acc[:, -1, -1].copy()
 
 
 def smooth_time_maps(paths: np.ndarray, n_demo_steps: int, n_knots: int = 12, identity_share: float = 0.02

@@ -120,6 +120,45 @@ def test_dtw_paths_are_monotone_staircases_that_find_a_shift():
     assert np.all(np.abs(paths[1, 15:45] - (np.arange(15, 45) + 6)) <= 1)
 
 
+def dtw_by_definition(ref: np.ndarray, feat: np.ndarray, max_step: int, penalty: float) -> tuple[list, float]:
+    """One demonstration's DTW cell by cell, as dtw_paths' docstring defines it (of equal predecessors the
+    smallest step)."""
+    t_ref, t_demo = len(ref), len(feat)
+    D = np.full((t_ref, t_demo), np.inf)
+    back = np.zeros((t_ref, t_demo), int)
+    D[0, 0] = np.sum((ref[0] - feat[0]) ** 2)
+    for i in range(1, t_ref):
+        for j in range(t_demo):
+            options = [D[i - 1, j - s] + (0.0 if s == 1 else penalty) if j >= s else np.inf
+                       for s in range(max_step + 1)]
+            back[i, j] = int(np.argmin(options))
+            D[i, j] = np.sum((ref[i] - feat[j]) ** 2) + options[back[i, j]]
+    path = [t_demo - 1]
+    for i in range(t_ref - 1, 0, -1):
+        path.append(path[-1] - back[i, path[-1]])
+    return path[::-1], D[-1, -1]
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_dtw_paths_are_the_least_cost_paths_of_the_definition(seed):
+    """All demonstrations at once on the band of cells that lie on a path give each one's path and cost of the
+    recursion cell by cell, also with equal predecessors (integer features), shared or own references, T' < T and
+    T' > T."""
+    rng = np.random.default_rng(seed)
+    max_step, penalty = [(2, 1.0), (3, 0.0), (2, 0.5), (1, 0.0), (2, 0.0), (3, 2.0)][seed]
+    t_ref = int(rng.integers(4, 25))
+    t_demo = int(rng.integers(2, max_step * (t_ref - 1) + 2)) if max_step > 1 else t_ref
+    feat = rng.normal(size=(5, t_demo, 3))
+    ref = rng.normal(size=(5, t_ref, 3)) if seed % 2 else rng.normal(size=(t_ref, 3))
+    if seed >= 3:  # many equal costs
+        feat, ref = np.round(feat), np.round(ref)
+    paths, costs = dtw_paths(ref, feat, max_step=max_step, slope_penalty=penalty)
+    for k in range(5):
+        path, cost = dtw_by_definition(ref if ref.ndim == 2 else ref[k], feat[k], max_step, penalty)
+        assert paths[k].tolist() == path, (k, paths[k], path)
+        assert costs[k] == pytest.approx(cost, rel=1e-12, abs=1e-12)
+
+
 def test_references_follow_the_contexts():
     """Demonstrations of other places (the context), each with its own timing: aligned to the reference of their
     context they end up with one timing, where the mean of all would mislead the pose features."""
