@@ -1,8 +1,9 @@
 """The simulators behind the sim nodes, ROS-free: :mod:`.jtc` (the simulated ros2_control arm: Jazzy's
 joint_trajectory_controller on a position-controlled arm), :mod:`.recording` (that arm recording the motions it
 executes), :mod:`.pacing` (the steps the wall clock owes a simulation at a real-time factor), :mod:`.executor`
-(scores each executed motion in the ground-truth scene its rollout was planned for) and :mod:`.camera` (the
-simulated camera's episodes and frames).
+(scores each executed motion in the ground-truth scene its rollout was planned for), :mod:`.camera` (the
+simulated camera's episodes and frames), :mod:`.task_scene` and :mod:`.teacher` (the scene and the simulated teacher
+of a task file's ``scene`` and ``teach`` sections).
 
 The names below are imported on first use, so that ``drgmm_core.sim.jtc`` (numpy only) can be imported without the
 robot model and the feeding world the executor needs.

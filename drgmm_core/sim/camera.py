@@ -2,8 +2,9 @@
 a fresh sensor noise per frame — the logic of ``camera_sim_node``.
 
 Scene kinds: what is the task's — drawing a scene, arranging one from a context, drawing it, its true context — is
-a scene kind (:class:`FeedingScenes` here, :class:`drgmm_core.tasks.peg.look.PegScenes`; :func:`scenes_for` a
-task's); the episodes, the noise, the look and the frames are this module's, the same for every task.
+a scene kind (:class:`FeedingScenes` here, :class:`drgmm_core.tasks.peg.look.PegScenes`, a task file's ``scene``
+section's :class:`drgmm_core.sim.task_scene.TaskScenes`; :func:`scenes_for` a task's); the episodes, the noise,
+the look and the frames are this module's, the same for every task.
 
 Episodes: scene k of a run is the k-th draw of :func:`drgmm_core.tasks.feeding.random_scene` from
 ``numpy.random.default_rng(seed)`` (the table frame is the robot base frame), so a seed replays the same scene
@@ -310,22 +311,29 @@ class FeedingScenes:
 SCENE_KINDS = {"feeding": "drgmm_core.sim.camera:FeedingScenes", "peg": "drgmm_core.tasks.peg.look:PegScenes"}
 
 
-def scenes_for(task_name: str):
-    """The scene kind of a task (:data:`SCENE_KINDS`); DrgmmInputError naming the tasks that have one.
+def scenes_for(task):
+    """The scene kind of a task: a shipped one's (:data:`SCENE_KINDS`), else that of its file's ``scene`` section
+    (:class:`drgmm_core.sim.task_scene.TaskScenes`); DrgmmInputError when it has neither.
 
     Parameters
     ----------
-    task_name : str
+    task : str or Task
+        A shipped task's name, or a task (a :class:`~drgmm_core.tasks.task_file.Task`).
 
     Returns
     -------
-    FeedingScenes or PegScenes
+    FeedingScenes or PegScenes or TaskScenes
     """
     import importlib
 
+    task_name = task if isinstance(task, str) else task.name
     if task_name not in SCENE_KINDS:
+        if not isinstance(task, str) and task.scene:
+            from .task_scene import TaskScenes
+
+            return TaskScenes(task)
         raise DrgmmInputError(f"no simulated scene for task {task_name!r} (the simulators know "
-                              f"{', '.join(SCENE_KINDS)})")
+                              f"{', '.join(SCENE_KINDS)} and task files with a scene section)")
     module, _, name = SCENE_KINDS[task_name].partition(":")
     return getattr(importlib.import_module(module), name)()
 

@@ -6,7 +6,8 @@ settings) and the executed motion (a :class:`~drgmm_core.robot.trajectory.Trajec
 positions) and returns ``(reward, terms)``: the reward (a finite float, larger is better) and its terms (a mapping
 name -> value, or a sequence of :class:`~drgmm_core.model.credit.RewardTerm` with the interval each was measured
 on); an optional third item, a mapping of plain values, goes to the executor's status. ``feeding`` and ``peg`` ship
-theirs (:func:`drgmm_core.tasks.feeding.reward.feeding_reward`, :func:`drgmm_core.tasks.peg.reward.peg_reward`).
+theirs (:func:`drgmm_core.tasks.feeding.reward.feeding_reward`, :func:`drgmm_core.tasks.peg.reward.peg_reward`);
+:func:`reach_reward` is the generic one of a task file with a ``teach`` section.
 
 A user's own evaluator (a real arm, a script) does not use this: it publishes ``drgmm/reward`` or calls
 ``submit_reward``.
@@ -141,6 +142,58 @@ def reward_function(task: Task) -> RewardFunction:
     except ValueError:  # no signature to read (a builtin): let the call say
         pass
     return obj
+
+
+def end_position(robot: Any, motion: Any) -> np.ndarray:
+    """The controlled frame's position (3,) at a joint motion's last sample (forward kinematics of ``robot``).
+
+    Parameters
+    ----------
+    robot : RobotModel
+    motion : Trajectory
+        Joint names (any order, the robot's among them), positions (T, n).
+
+    Returns
+    -------
+    ndarray, shape (3,)
+    """
+    names = list(motion.joint_names)
+    missing = [j for j in robot.joint_names if j not in names]
+    if missing:
+        raise DrgmmInputError(f"the motion lacks joint(s) {', '.join(missing)} of the robot")
+    last = np.asarray(motion.positions, float)[-1]
+    return robot.fk(np.array([last[names.index(j)] for j in robot.joint_names]))[0]
+
+
+def reach_reward(scene: TrueScene, motion: Any) -> tuple[float, dict[str, float], dict[str, Any]]:
+    """The generic reward of a task file's ``teach`` section: minus the distance (m) of the tool at the motion's
+    end to the declared target (``teach.target``: its tag's pose, recovered from the true context, applied to its
+    offset).
+
+    Parameters
+    ----------
+    scene : TrueScene
+        The true context, the robot (its tool frame), the executor's settings (``table_z``).
+    motion : Trajectory
+        The executed motion.
+
+    Returns
+    -------
+    reward : float
+    terms : dict of str to float
+        ``miss``: the reward itself (one term).
+    details : dict
+        ``miss_m`` and ``miss_x``, ``miss_y``, ``miss_z`` (the end less the target, base frame, m), ``target``.
+    """
+    from .task_scene import scene_from_context, target_point
+
+    truth = scene_from_context(scene.task, scene.values, float(getattr(scene.settings, "table_z", 0.0)))
+    target = target_point(scene.task, truth.poses)
+    error = end_position(scene.robot, motion) - target
+    miss = float(np.linalg.norm(error))
+    details = {"miss_m": miss, **{f"miss_{a}": float(e) for a, e in zip("xyz", error)},
+               "target": [float(v) for v in target]}
+    return -miss, {"miss": -miss}, details
 
 
 def score(function: RewardFunction, scene: TrueScene, motion: Any) -> Score:

@@ -5,6 +5,9 @@ Generic and ROS-free: a perception node reads a task file instead of knowing one
 documented in docs/tasks.md; every mistake is one :class:`TaskFileError` line naming the file and the key path
 (``context[2].quantity: 'yawn' is not one of x, y, z, yaw, roll, pitch, angle_about, distance``).
 
+Optional ``scene`` and ``teach`` sections declare a task's simulation (where each tag is placed, what the
+simulated teacher does); :mod:`drgmm_core.sim.task_scene` and :mod:`drgmm_core.sim.teacher` run them.
+
 A shipped task is named by its file's stem: ``drgmm_core/tasks/<name>/<name>.task.yaml`` or
 ``drgmm_core/tasks/<name>.task.yaml`` (:func:`shipped_tasks`); anything else given to :func:`load_task` is a path.
 """
@@ -29,7 +32,7 @@ QUANTITIES = ("x", "y", "z", "yaw", "roll", "pitch", "angle_about", "distance")
 BASE = "base"
 #: the file name ending of task files
 SUFFIX = ".task.yaml"
-_TOP_KEYS = ("task", "description", "tags", "choices", "context", "model", "robot", "reward")
+_TOP_KEYS = ("task", "description", "tags", "choices", "context", "model", "robot", "reward", "scene", "teach")
 _TAG_KEYS = ("size", "tf", "pose_topic")
 #: where a tag's pose comes from: a QR code in the camera image, a TF frame, a geometry_msgs/PoseStamped topic
 TAG_KINDS = ("qr", "tf", "pose_topic")
@@ -42,6 +45,19 @@ _TOPIC = re.compile(r"~?/?[A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*\Z")
 _DOTTED = r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*"
 _REWARD = re.compile(rf"{_DOTTED}:{_DOTTED}\Z")
 _MAX_SIZE = 1.0  # m: a printed tag larger than this is a typo
+#: the coordinates a ``scene`` places a tag by: its position and its orientation as tf2's RPY (as the entries read)
+PLACEMENT_COORDS = ("x", "y", "z", "yaw", "pitch", "roll")
+#: the frame a ``scene`` places a tag in by default: the table top (the base frame's axes, its origin the table's
+#: height ``table_z`` above the base's)
+TABLE = "table"
+_PLACEMENT_KEYS = (*PLACEMENT_COORDS, "frame")
+_TEACH_KEYS = ("target", "approach", "duration", "noise")
+_TARGET_KEYS = ("tag", "offset")
+_MAX_REACH = 2.0  # m: an offset or a placement farther than this from its frame is a typo
+_MAX_TEACH_DURATION = 120.0  # s
+_MAX_TEACH_NOISE = 0.1  # m
+#: the generic reward: the distance of the motion's end to ``teach.target`` (needs a ``teach`` section)
+REACH_REWARD = "drgmm_core.sim.scoring:reach_reward"
 
 
 class TaskFileError(DrgmmInputError):
@@ -172,6 +188,94 @@ class Entry:
 
 
 @dataclass(frozen=True)
+class Coordinate:
+    """How a simulated scene sets one coordinate of a tag: a fixed value, a uniform draw from a range, or one of
+    a few values, each as likely.
+
+    Attributes
+    ----------
+    fixed : float or None
+        The value (None: drawn).
+    low, high : float or None
+        The range drawn from (``low < high``).
+    choices : tuple of float
+        The values drawn from (empty: a range or fixed).
+    """
+
+    fixed: float | None = 0.0
+    low: float | None = None
+    high: float | None = None
+    choices: tuple[float, ...] = ()
+
+    @property
+    def sampled(self) -> bool:
+        """Whether each scene draws it."""
+        return self.fixed is None
+
+    def draw(self, rng: np.random.Generator) -> float:
+        """A value: the fixed one (no draw), one uniform draw in the range, or one integer draw among the choices.
+
+        Parameters
+        ----------
+        rng : numpy Generator
+
+        Returns
+        -------
+        float
+        """
+        if self.fixed is not None:
+            return float(self.fixed)
+        if self.choices:
+            return float(self.choices[int(rng.integers(len(self.choices)))])
+        return float(rng.uniform(self.low, self.high))
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Where a simulated scene puts one tag (the ``scene`` section).
+
+    Attributes
+    ----------
+    tag : str
+        The tag's name.
+    frame : str
+        :data:`TABLE`, or a tag placed before it (the coordinates in that tag's frame).
+    coords : mapping of str to Coordinate
+        One per :data:`PLACEMENT_COORDS` (0 where the file gives none).
+    """
+
+    tag: str
+    frame: str
+    coords: Mapping[str, Coordinate]
+
+
+@dataclass(frozen=True)
+class Teach:
+    """What the simulated teacher does in a scene (the ``teach`` section): it moves the tool from where the arm is
+    to the target, through the approach waypoint when there is one, the tool's orientation held.
+
+    Attributes
+    ----------
+    tag : str
+        The tag whose pose the target is given in (a placed one).
+    offset : tuple of float, shape (3,)
+        The target in the tag's frame (m).
+    approach : tuple of float or None, shape (3,)
+        A waypoint before the target, from the target along the tag's axes (m); None: straight there.
+    duration : tuple of float or None, shape (2,)
+        The range (s) each demonstration's motion lasts (None: the simulated teacher's default).
+    noise : float
+        Standard deviation (m) of the teacher's miss of the target, on each axis.
+    """
+
+    tag: str
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    approach: tuple[float, float, float] | None = None
+    duration: tuple[float, float] | None = None
+    noise: float = 0.0
+
+
+@dataclass(frozen=True)
 class Robot:
     """The robot and tool a task is taught and acted with (references only: the nodes read the files).
 
@@ -213,6 +317,10 @@ class Task:
         ``module:function`` of the reward (syntax checked only).
     source : str
         Where it was read from (a path, or ``<string>``).
+    scene : tuple of Placement
+        The simulated scene (empty: none declared; the shipped tasks bring their own code).
+    teach : Teach or None
+        The simulated teacher's motion.
     """
 
     name: str
@@ -224,6 +332,8 @@ class Task:
     robot: Robot = Robot()
     reward: str | None = None
     source: str = "<string>"
+    scene: tuple[Placement, ...] = ()
+    teach: Teach | None = None
 
     @property
     def context_names(self) -> tuple[str, ...]:
@@ -510,8 +620,12 @@ class _Parser:
         robot = self.robot(d.get("robot", {}))
         reward = None if d.get("reward") is None else self.string(
             d["reward"], "reward", _REWARD, "module:function (dotted module, a colon, a function name)")
+        scene = self.scene(d.get("scene"), tags, context)
+        teach = self.teach(d.get("teach"), scene)
+        if reward == REACH_REWARD and teach is None:
+            self.fail("reward", f"{REACH_REWARD} scores the distance to teach.target: declare a teach section")
         return Task(name, context, MappingProxyType(tags), MappingProxyType(choices), description, model, robot,
-                    reward, self.source)
+                    reward, self.source, scene, teach)
 
     def tags(self, value: Any) -> dict[str, Tag]:
         if value is None:
@@ -629,6 +743,99 @@ class _Parser:
         if quantity in ("yaw", "roll", "pitch") and offset is not None:
             self.fail(f"{path}.offset", f"an offset moves a point; {quantity} is the tag's orientation")
         return Entry(name, tag, quantity, frame, offset, about, to)
+
+    def scene(self, value: Any, tags: dict, entries: tuple[Entry, ...]) -> tuple[Placement, ...]:
+        if value is None:
+            return ()
+        if not isinstance(value, dict) or not value:
+            self.fail("scene", f"must be a mapping of tag -> its placement, got {_kind(value)}")
+        out: list[Placement] = []
+        for tag, spec in value.items():
+            path = f"scene.{tag}"
+            self.declared_tag(tag, path, tags)
+            if tags[tag].kind != "qr":
+                self.fail(path, f"a {tags[tag].kind} tag: the simulated camera draws QR codes only")
+            spec = self.mapping({} if spec is None else spec, path, _PLACEMENT_KEYS)
+            frame = TABLE if spec.get("frame") is None else self.string(spec["frame"], f"{path}.frame")
+            placed = [p.tag for p in out]
+            if frame != TABLE and frame not in placed:
+                self.fail(f"{path}.frame", f"{frame!r} is neither {TABLE!r} nor a tag placed before it "
+                          f"({', '.join(placed) or 'none'})")
+            coords = {c: self.coordinate(spec.get(c), f"{path}.{c}") for c in PLACEMENT_COORDS}
+            pitch = coords["pitch"]
+            if any(abs(v) >= math.pi / 2 for v in (pitch.fixed, pitch.low, pitch.high, *pitch.choices)
+                   if v is not None):
+                self.fail(f"{path}.pitch", "must stay inside (-pi/2, pi/2) (tf2's RPY: a tag turned over is a roll)")
+            out.append(Placement(tag, frame, MappingProxyType(coords)))
+        placed = {p.tag for p in out}
+        for e in entries:
+            for t in e.tags:
+                if t not in placed:
+                    self.fail("scene", f"tag {t!r} (context entry {e.name!r}) is not placed")
+        for p in out:  # the simulator recovers a scene from its true context: every drawn coordinate is measured
+            measured_in = BASE if p.frame == TABLE else p.frame
+            for c, coord in p.coords.items():
+                if coord.sampled and not any(e.tag == p.tag and e.quantity == c and e.frame == measured_in
+                                             for e in entries):
+                    self.fail(f"scene.{p.tag}.{c}", f"drawn, but no context entry measures it ({{tag: {p.tag}, "
+                              f"quantity: {c}, frame: {measured_in}}}): the context must determine the scene")
+        return tuple(out)
+
+    def coordinate(self, value: Any, path: str) -> Coordinate:
+        if value is None:
+            return Coordinate()
+        if isinstance(value, list):
+            if len(value) != 2:
+                self.fail(path, f"a range is [low, high], got {_kind(value)}")
+            low, high = (self.number(v, f"{path}[{i}]") for i, v in enumerate(value))
+            if not low < high:
+                self.fail(path, f"a range [low, high] needs low < high, got [{low:g}, {high:g}] (a number fixes it)")
+            c = Coordinate(None, low, high)
+        elif isinstance(value, dict):
+            self.mapping(value, path, ("choices",), ("choices",))
+            values = value["choices"]
+            if not isinstance(values, list) or not values:
+                self.fail(f"{path}.choices", f"must be a non-empty list of numbers, got {_kind(values)}")
+            c = Coordinate(None, choices=tuple(self.number(v, f"{path}.choices[{i}]") for i, v in enumerate(values)))
+        else:
+            c = Coordinate(self.number(value, path))
+        if path.rsplit(".", 1)[-1] in ("x", "y", "z") and any(
+                abs(v) > _MAX_REACH for v in (c.fixed, c.low, c.high, *c.choices) if v is not None):
+            self.fail(path, f"more than {_MAX_REACH:g} m from its frame")
+        return c
+
+    def teach(self, value: Any, scene: tuple[Placement, ...]) -> Teach | None:
+        if value is None:
+            return None
+        if not scene:
+            self.fail("teach", "needs a scene section (the teacher moves to a placed tag)")
+        d = self.mapping(value, "teach", _TEACH_KEYS, ("target",))
+        target = self.mapping(d["target"], "teach.target", _TARGET_KEYS, ("tag",))
+        tag = self.string(target["tag"], "teach.target.tag")
+        placed = [p.tag for p in scene]
+        if tag not in placed:
+            self.fail("teach.target.tag", f"{tag!r} is not one of the placed tags ({', '.join(placed)})")
+        offset = (0.0, 0.0, 0.0) if target.get("offset") is None else self.point(target["offset"],
+                                                                                 "teach.target.offset")
+        approach = None if d.get("approach") is None else self.point(d["approach"], "teach.approach")
+        duration = None
+        if d.get("duration") is not None:
+            raw = d["duration"]
+            lo, hi = self.numbers(raw, "teach.duration", 2) if isinstance(raw, list) else \
+                (self.number(raw, "teach.duration"),) * 2
+            if not 0.0 < lo <= hi <= _MAX_TEACH_DURATION:
+                self.fail("teach.duration", f"[{lo:g}, {hi:g}] s is not a range inside (0, {_MAX_TEACH_DURATION:g}]")
+            duration = (lo, hi)
+        noise = 0.0 if d.get("noise") is None else self.number(d["noise"], "teach.noise")
+        if not 0.0 <= noise <= _MAX_TEACH_NOISE:
+            self.fail("teach.noise", f"{noise:g} m is outside [0, {_MAX_TEACH_NOISE:g}]")
+        return Teach(tag, offset, approach, duration, noise)
+
+    def point(self, value: Any, path: str) -> tuple[float, float, float]:
+        p = self.numbers(value, path, 3)
+        if float(np.linalg.norm(p)) > _MAX_REACH:
+            self.fail(path, f"more than {_MAX_REACH:g} m from its tag")
+        return p
 
     def robot(self, value: Any) -> Robot:
         if value is None:

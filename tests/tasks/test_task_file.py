@@ -342,3 +342,105 @@ def test_the_documented_example_is_a_valid_task_file():
     assert task.name == "reach_box" and len(task.entries) == 8 and task.reward == "my_package.rewards:reach"
     assert task.choices["speed"].topic == "drgmm/speed" and task.robot.tool_frame == "gripper"
     assert all(f"`{q}`" in doc for q in TF.QUANTITIES) and all(f"`{k}`" in doc for k in ("size", "tf", "pose_topic"))
+
+
+# ------------------------------------------------------------------------------------------------ scene and teach
+REACH = """
+task: reach_box
+tags:
+  box: {size: 0.06}
+  lid: {size: 0.04}
+scene:
+  box: {x: [0.45, 0.60], y: [-0.12, 0.12], z: [0.02, 0.12], yaw: {choices: [0.0, 0.5]}}
+  lid: {frame: box, x: 0.03, z: [0.05, 0.10]}
+context:
+  - {name: box_x, tag: box, quantity: x}
+  - {name: box_y, tag: box, quantity: y}
+  - {name: box_z, tag: box, quantity: z, offset: [0.01, 0.02, 0.0]}
+  - {name: box_yaw, tag: box, quantity: yaw}
+  - {name: lid_h, tag: lid, quantity: z, frame: box}
+teach:
+  target: {tag: lid, offset: [0.0, 0.0, 0.10]}
+  approach: [0.0, 0.0, 0.05]
+  duration: [4, 6]
+  noise: 0.002
+reward: drgmm_core.sim.scoring:reach_reward
+"""
+
+
+def test_the_scene_and_teach_sections_are_read():
+    task = TF.task_from_yaml(REACH)
+    box, lid = task.scene
+    assert (box.tag, box.frame, lid.tag, lid.frame) == ("box", TF.TABLE, "lid", "box")
+    assert box.coords["x"] == TF.Coordinate(None, 0.45, 0.60) and box.coords["yaw"].choices == (0.0, 0.5)
+    assert box.coords["roll"] == TF.Coordinate(0.0) and not box.coords["roll"].sampled
+    assert lid.coords["x"].fixed == 0.03 and lid.coords["z"].sampled
+    assert task.teach == TF.Teach("lid", (0.0, 0.0, 0.1), (0.0, 0.0, 0.05), (4.0, 6.0), 0.002)
+    assert TF.task_from_yaml(REACH.replace("duration: [4, 6]", "duration: 5")).teach.duration == (5.0, 5.0)
+    bare = TF.task_from_yaml(ONE_TAG)
+    assert bare.scene == () and bare.teach is None  # the shipped tasks bring their own code
+    assert all(TF.load_task(n).scene == () for n in TF.shipped_tasks())
+
+
+def test_a_coordinate_draws_in_its_range_or_among_its_choices():
+    rng = np.random.default_rng(0)
+    r, c = TF.Coordinate(None, -0.1, 0.2), TF.Coordinate(None, choices=(1.0, 2.0, 3.0))
+    x = [r.draw(rng) for _ in range(400)]
+    assert min(x) >= -0.1 and max(x) <= 0.2 and max(x) - min(x) > 0.25
+    assert set(c.draw(rng) for _ in range(100)) == {1.0, 2.0, 3.0}
+    state = rng.bit_generator.state
+    assert TF.Coordinate(0.7).draw(rng) == 0.7 and rng.bit_generator.state == state  # a fixed value draws nothing
+
+
+#: (a change to REACH's text: old -> new, the one-line error expected after "<string>: ")
+SCENE_MISTAKES = [
+    ("z: [0.02, 0.12]", "z: [0.12, 0.02]", "scene.box.z: a range [low, high] needs low < high, got [0.12, 0.02]"),
+    ("z: [0.02, 0.12]", "z: [0.02]", "scene.box.z: a range is [low, high], got a list of 1"),
+    ("z: [0.02, 0.12]", "z: high", "scene.box.z: must be a finite number, got str 'high'"),
+    ("z: [0.02, 0.12]", "z: 3.5", "scene.box.z: more than 2 m from its frame"),
+    ("yaw: {choices: [0.0, 0.5]}", "yaw: {choices: []}", "scene.box.yaw.choices: must be a non-empty list of numbers"),
+    ("yaw: {choices: [0.0, 0.5]}", "yaw: {pick: [0.0]}", "scene.box.yaw.pick: unknown key (known: choices)"),
+    ("yaw: {choices: [0.0, 0.5]}", "yaw: 0, pitch: 1.6", "scene.box.pitch: must stay inside (-pi/2, pi/2)"),
+    ("yaw: {choices: [0.0, 0.5]}", "yaw: 0, colour: red",
+     "scene.box.colour: unknown key (known: x, y, z, yaw, pitch, roll, frame)"),
+    ("  lid: {frame: box,", "  cup: {frame: box,", "scene.cup: 'cup' is not one of the tags (box, lid)"),
+    ("  lid: {frame: box,", "  lid: {frame: cup,", "scene.lid.frame: 'cup' is neither 'table' nor a tag placed "
+     "before it (box)"),
+    ("  lid: {frame: box, x: 0.03, z: [0.05, 0.10]}\n", "",
+     "scene: tag 'lid' (context entry 'lid_h') is not placed"),
+    ("  - {name: box_yaw, tag: box, quantity: yaw}\n", "",
+     "scene.box.yaw: drawn, but no context entry measures it ({tag: box, quantity: yaw, frame: base})"),
+    ("  - {name: lid_h, tag: lid, quantity: z, frame: box}", "  - {name: lid_h, tag: lid, quantity: z}",
+     "scene.lid.z: drawn, but no context entry measures it ({tag: lid, quantity: z, frame: box})"),
+    ("lid: {size: 0.04}", "lid: {tf: lid_link}", "scene.lid: a tf tag: the simulated camera draws QR codes only"),
+    ("target: {tag: lid,", "target: {tag: cup,", "teach.target.tag: 'cup' is not one of the placed tags (box, lid)"),
+    ("target: {tag: lid,", "target: {", "teach.target: missing key 'tag'"),
+    ("offset: [0.0, 0.0, 0.10]}", "offset: [0.0, 0.10]}", "teach.target.offset: must be a list of 3 numbers"),
+    ("approach: [0.0, 0.0, 0.05]", "approach: [0.0, 0.0, 5.0]", "teach.approach: more than 2 m from its tag"),
+    ("duration: [4, 6]", "duration: [6, 4]", "teach.duration: [6, 4] s is not a range inside (0, 120]"),
+    ("duration: [4, 6]", "duration: 0", "teach.duration: [0, 0] s is not a range inside (0, 120]"),
+    ("noise: 0.002", "noise: -0.002", "teach.noise: -0.002 m is outside [0, 0.1]"),
+    ("noise: 0.002", "speed: 2", "teach.speed: unknown key (known: target, approach, duration, noise)"),
+]
+
+
+@pytest.mark.parametrize("old, new, expect", SCENE_MISTAKES, ids=[m[2][:40] for m in SCENE_MISTAKES])
+def test_each_scene_or_teach_mistake_is_one_line_naming_its_key(old, new, expect):
+    assert old in REACH
+    with pytest.raises(TF.TaskFileError) as info:
+        TF.task_from_yaml(REACH.replace(old, new, 1))
+    text = str(info.value)
+    assert "\n" not in text and text.startswith("<string>: ") and expect in text, text
+
+
+def test_the_reach_reward_and_a_teach_section_without_a_scene_are_refused():
+    no_teach = REACH.split("teach:\n")[0] + "reward: drgmm_core.sim.scoring:reach_reward\n"
+    with pytest.raises(TF.TaskFileError, match=r"<string>: reward: drgmm_core.sim.scoring:reach_reward scores the "
+                                               r"distance to teach.target: declare a teach section"):
+        TF.task_from_yaml(no_teach)
+    no_scene = ONE_TAG + "teach: {target: {tag: box}}\n"
+    with pytest.raises(TF.TaskFileError, match=r"<string>: scene: must be a mapping of tag -> its placement, got a "
+                                               r"list of 0"):
+        TF.task_from_yaml(ONE_TAG + "scene: []\n")
+    with pytest.raises(TF.TaskFileError, match=r"<string>: teach: needs a scene section"):
+        TF.task_from_yaml(no_scene)
