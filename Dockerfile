@@ -1,6 +1,6 @@
 # drgmm on a full ROS 2 Jazzy install: the colcon workspace ros2_ws (drgmm_interfaces, drgmm_ros, drgmm_bringup)
 # built on ros:jazzy-ros-base, so that `ros2 run drgmm_ros policy_node`, `ros2 launch drgmm_bringup
-# feeding.launch.py` and `ros2 bag play` work. The dependencies are those of the packages' package.xml (rosdep)
+# drgmm.launch.py` and `ros2 bag play` work. The dependencies are those of the packages' package.xml (rosdep)
 # plus the libraries that only the package index has (pip): ros2_ws/README.md "Build" does the same by hand.
 #
 #   docker build -t drgmm .
@@ -12,7 +12,7 @@
 #   P=/opt/drgmm/install/drgmm_ros/share/drgmm_ros/config/fastdds_localhost.xml
 #   docker run --rm -it --network host --ipc host -e ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST \
 #       -e FASTRTPS_DEFAULT_PROFILES_FILE=$P -e FASTDDS_DEFAULT_PROFILES_FILE=$P \
-#       drgmm ros2 launch drgmm_bringup feeding.launch.py
+#       drgmm ros2 launch drgmm_bringup drgmm.launch.py
 #
 # --network host --ipc host let containers on one machine talk (loopback UDP and shared memory). Beside a camera
 # driver or ros2_control on other machines: the same -e ROS_DOMAIN_ID=<id> as theirs, and a profile of your own

@@ -1,9 +1,12 @@
-"""The nodes of the feeding bringup and the params files each reads: the one list that drgmm_bringup's
-``feeding.launch.py``, ``drgmm demo`` and ``drgmm teach-sim`` start their nodes from.
+"""The nodes of the bringup and the params files each reads: the one list that drgmm_bringup's ``drgmm.launch.py``,
+``drgmm demo`` and ``drgmm teach-sim`` start their nodes from, which of them a set-up starts, and the robot params
+file a task is run with.
 
 ``robot.yaml`` (the robot and its tool) comes first for the nodes that plan or score the tool, so that the planner
-and the scorer share one tool definition; then each node's own file. Plain data: the launch file imports it from the
-installed drgmm_ros package, without rclpy.
+and the scorer share one tool definition; then each node's own file. A task's ``robot.params`` names the robot
+file it is run with (the shipped ``robot.yaml`` or its own, :func:`robot_params_file`); the frames the task names
+must be that file's (a contradiction is one line naming both). Plain data and ROS-free: the launch file imports it
+from the installed drgmm_ros package, without rclpy.
 
 Importing this module changes nothing global.
 """
@@ -11,6 +14,8 @@ Importing this module changes nothing global.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 #: the robot and its tool, shared by the nodes that plan or score it
 ROBOT_FILE = "robot.yaml"
@@ -38,7 +43,8 @@ class BringupNode:
         return tuple(f.removesuffix(".yaml") for f in self.params_files)
 
 
-#: the feeding task's nodes, in their start order
+#: the nodes of a set-up that learns (the perception, the policy, the learner and the two simulators), in their
+#: start order
 NODES = (
     BringupNode("perception_node", ("perception.yaml",)),
     BringupNode("policy_node", (ROBOT_FILE, "policy.yaml"), uses_model=True),
@@ -53,8 +59,10 @@ TEACH_NODES = (
     BringupNode("teach_node", (ROBOT_FILE, "teach.yaml")),
 )
 #: the node that makes the contexts from a task's TF frames and pose topics, in perception_node's place
-#: (feeding.launch.py's ``context_source:=poses``)
+#: (``drgmm.launch.py context_source:=poses``)
 CONTEXT_NODE = BringupNode("context_node", ("context.yaml",))
+#: ``context_source`` -> the node that makes the contexts (None: the user's own node publishes drgmm/context)
+CONTEXT_SOURCES = {"camera": "perception_node", "poses": CONTEXT_NODE.executable, "none": None}
 
 
 def node(executable: str) -> BringupNode:
@@ -64,3 +72,118 @@ def node(executable: str) -> BringupNode:
             return n
     known = ", ".join(n.executable for n in (*NODES, TEACH_NODES[-1], CONTEXT_NODE))
     raise KeyError(f"{executable!r} is not a bringup node ({known})")
+
+
+def selected_nodes(use_sim: bool, context_source: str = "camera", task: str = "") -> tuple[BringupNode, ...]:
+    """The nodes a set-up starts, in :data:`NODES`' order.
+
+    Parameters
+    ----------
+    use_sim : bool
+        Also the simulators (the simulated camera only when perception_node makes the contexts).
+    context_source : str
+        A key of :data:`CONTEXT_SOURCES`: ``camera`` (perception_node), ``poses`` (context_node in its place: a
+        user's detector's TF frames and pose topics; needs ``task``) or ``none`` (the user's own node).
+    task : str
+        The task given ('' none).
+
+    Returns
+    -------
+    tuple of BringupNode
+
+    Raises
+    ------
+    ValueError
+        An unknown ``context_source``, or ``poses`` without a task (one line).
+    """
+    source = context_source.strip().lower()
+    if source not in CONTEXT_SOURCES:
+        raise ValueError(f"context_source must be one of {', '.join(CONTEXT_SOURCES)}, got {context_source!r}")
+    if source == "poses" and not str(task).strip():
+        raise ValueError("context_source:=poses needs task:= (a task file whose tags are TF frames or pose topics)")
+    maker = CONTEXT_SOURCES[source]
+    out = []
+    for spec in NODES:
+        if spec.simulator and not use_sim:
+            continue
+        if spec.executable == "camera_sim_node" and maker != "perception_node":
+            continue  # the simulated camera serves perception_node only
+        if spec.executable == "perception_node":
+            if maker is None:
+                continue
+            spec = node(maker)
+        out.append(spec)
+    return tuple(out)
+
+
+def robot_params_file(task: Any, config_dir: str | Path) -> Path:
+    """The robot params file a task runs with: its ``robot.params`` — ``robot.yaml`` is the one of ``config_dir``,
+    another path is relative to the task file's folder — else ``config_dir``'s ``robot.yaml``.
+
+    The frames the task names (``robot.tip_frame``, ``robot.tool_frame``) must be the file's: the tool's offset
+    belongs to its frame, so a task of another tool than the file's needs its own file, never a renamed frame.
+
+    Parameters
+    ----------
+    task : str, Path or Task
+        A shipped task's name, a task file, a loaded task, or '' (no task: ``robot.yaml``).
+    config_dir : str or Path
+        The folder of the bringup's params files.
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    drgmm_core.tasks.task_file.TaskFileError
+        The task does not load, its ``robot.params`` is no file, or a frame of the file contradicts the task's
+        (one line naming the file, the task and both values).
+    """
+    default = Path(config_dir) / ROBOT_FILE
+    if not isinstance(task, (str, Path)) or str(task).strip():
+        from drgmm_core.tasks.task_file import Task, TaskFileError, load_task
+
+        loaded = task if isinstance(task, Task) else load_task(task)
+        params = loaded.robot.params
+        if params is None or params == ROBOT_FILE:
+            path = default
+        else:
+            path = Path(params).expanduser()
+            if not path.is_absolute():
+                path = Path(loaded.source).parent / path
+            if not path.is_file():
+                raise TaskFileError(f"{loaded.source}: robot.params: {params!r}: no such file ({path})")
+        check_robot_frames(loaded, path)
+        return path
+    return default
+
+
+def check_robot_frames(task: Any, path: str | Path) -> None:
+    """Refuse a robot params file whose ``tip_frame`` / ``tool_frame`` (under any node key) is not the task's.
+
+    Parameters
+    ----------
+    task : Task
+    path : str or Path
+        A ROS 2 params file (``<node key>: {ros__parameters: {...}}``); a missing file names no frame.
+    """
+    from drgmm_core.tasks.task_file import TaskFileError
+
+    path = Path(path)
+    if not path.is_file():
+        return
+    import yaml
+
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+    except (OSError, yaml.YAMLError) as exc:
+        raise TaskFileError(f"{path}: cannot read: {' '.join(str(exc).split())}") from None
+    for key, section in (data.items() if isinstance(data, dict) else ()):
+        params = section.get("ros__parameters", {}) if isinstance(section, dict) else {}
+        for name in ("tip_frame", "tool_frame"):
+            want = getattr(task.robot, name)
+            if want is not None and name in params and params[name] != want:
+                raise TaskFileError(f"{path}: {name} {params[name]!r} ({key}) contradicts task {task.name}'s "
+                                    f"robot.{name} {want!r} ({task.source}); a task of another tool names its "
+                                    "own robot.params")

@@ -73,7 +73,7 @@ def test_colcon_builds_what_the_dockerfile_builds(install):
     for exe in [*NODES, "drgmm"]:
         assert (inst / "drgmm_ros" / "lib" / "drgmm_ros" / exe).exists(), exe  # what `ros2 run drgmm_ros X` runs
     share = inst / "drgmm_bringup" / "share" / "drgmm_bringup"
-    assert (share / "launch" / "feeding.launch.py").exists()
+    assert (share / "launch" / "drgmm.launch.py").exists()
     for name in ("perception", "policy", "learner", "camera_sim", "executor_sim", "teach"):
         assert (share / "config" / f"{name}.yaml").exists(), name
     assert (inst / "drgmm_ros" / "share" / "drgmm_ros" / "models" / "feeding.npz").exists()

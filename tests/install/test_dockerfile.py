@@ -1,11 +1,10 @@
 """The full-install side, checked without Docker or a ROS install: the Dockerfile (hadolint; the colcon build it
 runs covers exactly the packages of ros2_ws/src) and the colcon packages it builds (package.xml, the
-ament_python setup of drgmm_ros, the launch file of drgmm_bringup run against stand-ins of launch/launch_ros)."""
+ament_python setup of drgmm_ros). The launch file of drgmm_bringup: tests/install/test_launch.py."""
 
 from __future__ import annotations
 
 import os
-import py_compile
 import re
 import shutil
 import subprocess
@@ -18,10 +17,7 @@ import pytest
 REPO = Path(__file__).resolve().parents[2]
 DOCKERFILE = REPO / "Dockerfile"
 WS_SRC = REPO / "ros2_ws" / "src"
-BRINGUP = WS_SRC / "drgmm_bringup"
-LAUNCH_FILE = BRINGUP / "launch" / "feeding.launch.py"
 NODES = ("perception_node", "policy_node", "learner_node", "camera_sim_node", "executor_sim_node")
-SIMULATORS = ("camera_sim_node", "executor_sim_node")
 
 
 def dockerfile_commands() -> list[str]:
@@ -206,132 +202,3 @@ def test_drgmm_ros_package_installs_the_repository_packages():
     pyproject = tomllib.loads((REPO / "pyproject.toml").read_text())
     assert captured["package_data"] == pyproject["tool"]["setuptools"]["package-data"]
     assert captured["package_data"]["drgmm_core.experiments"] == ["models/*.npz"]
-
-
-# ----------------------------------------------------------------------------------------------- launch
-class _Cfg:
-    def __init__(self, name):
-        self.name = name
-
-    def perform(self, context):
-        return context[self.name]
-
-
-class _Action:
-    def __init__(self, *args, **kwargs):
-        self.args, self.kwargs = args, kwargs
-
-
-def _launch_stubs(share: dict[str, Path]) -> dict[str, types.ModuleType]:
-    mods = {n: types.ModuleType(n) for n in ("launch", "launch.actions", "launch.substitutions", "launch_ros",
-                                             "launch_ros.actions", "ament_index_python",
-                                             "ament_index_python.packages")}
-    mods["launch"].LaunchDescription = lambda entities: list(entities)
-    for name in ("DeclareLaunchArgument", "LogInfo", "OpaqueFunction"):
-        setattr(mods["launch.actions"], name, type(name, (_Action,), {}))
-    mods["launch.substitutions"].LaunchConfiguration = _Cfg
-    mods["launch_ros.actions"].Node = type("Node", (_Action,), {})
-    mods["ament_index_python.packages"].get_package_share_directory = lambda pkg: str(share[pkg])
-    return mods
-
-
-def run_launch(tmp_path, monkeypatch, **overrides):
-    py_compile.compile(str(LAUNCH_FILE), cfile=str(tmp_path / "launch.pyc"), doraise=True)
-    share = {"drgmm_bringup": BRINGUP, "drgmm_ros": tmp_path / "share" / "drgmm_ros"}
-    for name, mod in _launch_stubs(share).items():
-        monkeypatch.setitem(sys.modules, name, mod)
-    ns = {"__name__": "feeding_launch", "__file__": str(LAUNCH_FILE)}
-    exec(compile(LAUNCH_FILE.read_text(), str(LAUNCH_FILE), "exec"), ns)
-    entities = ns["generate_launch_description"]()
-    declared = {e.args[0]: e.kwargs["default_value"] for e in entities if type(e).__name__ == "DeclareLaunchArgument"}
-    assert set(overrides) <= set(declared), set(overrides) - set(declared)
-    (opaque,) = [e for e in entities if type(e).__name__ == "OpaqueFunction"]
-    actions = opaque.kwargs["function"]({**declared, **overrides})
-    return declared, {a.kwargs["executable"]: a.kwargs for a in actions if type(a).__name__ == "Node"}
-
-
-def test_launch_file_starts_the_five_nodes_with_their_params(tmp_path, monkeypatch):
-    declared, nodes = run_launch(tmp_path, monkeypatch)
-    assert {"use_sim", "model_path"} <= set(declared) and declared["use_sim"] == "true"
-    assert set(nodes) == set(NODES)
-    model = str(tmp_path / "share" / "drgmm_ros" / "models" / "feeding.npz")
-    for exe, kw in nodes.items():
-        assert kw["package"] == "drgmm_ros" and kw["name"] == exe
-        files = [p for p in kw["parameters"] if isinstance(p, str)]
-        assert all(Path(f).parent == BRINGUP / "config" and Path(f).is_file() for f in files)
-        overrides = [p for p in kw["parameters"] if isinstance(p, dict)]
-        assert overrides == ([{"model_path": model}] if exe in ("policy_node", "learner_node") else []) + (
-            [{"act_on_context": "execute"}] if exe == "policy_node" else [])  # the simulated arm moves, asked here
-        assert kw["remappings"] == [] and kw["namespace"] is None  # the root namespace by default
-    # every params file in config/ is used, and names its node (but teach.yaml: teach_node is the teaching
-    # workflow's, run on its own, README "Teach your own model"; context.yaml: context_node's, context_source:=poses)
-    import yaml
-
-    used = {Path(f).name: exe for exe, kw in nodes.items() for f in kw["parameters"] if isinstance(f, str)}
-    assert used.keys() == {p.name for p in (BRINGUP / "config").glob("*.yaml")} - {"teach.yaml", "context.yaml"}
-    assert set(yaml.safe_load((BRINGUP / "config" / "teach.yaml").read_text())) == {"/**/teach_node"}
-    for fname, exe in used.items():
-        # keyed /**/<node> (issue 8): the file applies to the node under any namespace
-        assert set(yaml.safe_load((BRINGUP / "config" / fname).read_text())) <= {f"/**/{exe}", "/**/*"}, fname
-
-
-def test_launch_file_for_a_real_camera_and_arm(tmp_path, monkeypatch):
-    _, nodes = run_launch(tmp_path, monkeypatch, use_sim="false", model_path="/data/m.npz",
-                          trajectory_topic="/panda_arm_controller/joint_trajectory",
-                          controller_action="/panda_arm_controller/follow_joint_trajectory",
-                          image_topic="/camera/color/image_raw", camera_info_topic="/camera/color/camera_info")
-    assert set(nodes) == set(NODES) - set(SIMULATORS)
-    assert {"model_path": "/data/m.npz"} in nodes["policy_node"]["parameters"]
-    assert {"model_path": "/data/m.npz"} in nodes["learner_node"]["parameters"]
-    # a real arm: the policy acts on Act goals only, through the controller's action
-    assert {"act_on_context": "off"} in nodes["policy_node"]["parameters"]
-    assert {"controller_action": "/panda_arm_controller/follow_joint_trajectory"} in nodes["policy_node"]["parameters"]
-    assert set(nodes["policy_node"]["remappings"]) == {
-        ("drgmm/joint_trajectory", "/panda_arm_controller/joint_trajectory"),
-        ("camera/image_raw", "/camera/color/image_raw"), ("camera/camera_info", "/camera/color/camera_info")}
-    with pytest.raises(ValueError, match="use_sim"):
-        run_launch(tmp_path, monkeypatch, use_sim="maybe")
-
-
-def test_launch_file_pushes_the_namespace_onto_every_node(tmp_path, monkeypatch):
-    declared, nodes = run_launch(tmp_path, monkeypatch, namespace="arm1", image_topic="image")
-    assert declared["namespace"] == ""
-    assert set(nodes) == set(NODES) and {kw["namespace"] for kw in nodes.values()} == {"arm1"}
-    # a relative remap target resolves in the namespace too: /arm1/image
-    assert ("camera/image_raw", "image") in nodes["perception_node"]["remappings"]
-
-
-def test_launch_file_takes_the_task_and_where_the_contexts_come_from(tmp_path, monkeypatch):
-    """task:= goes to every node (the task's model theirs unless model_path:= is given); context_source:= poses starts context_node (a user's own
-    detector's TF frames and pose topics, with its params file) instead of perception_node and the simulated camera,
-    none starts neither."""
-    import yaml
-
-    _, nodes = run_launch(tmp_path, monkeypatch, task="peg")
-    assert {"task": "peg"} in nodes["perception_node"]["parameters"] and "context_node" not in nodes
-    # task:= reaches every node, and without model_path the task's model is the nodes' (no model_path override)
-    assert set(nodes) == set(NODES)
-    for exe, kw in nodes.items():
-        overrides = [p for p in kw["parameters"] if isinstance(p, dict)]
-        assert {"task": "peg"} in overrides, exe
-        assert not any("model_path" in p for p in overrides), exe
-    _, nodes = run_launch(tmp_path, monkeypatch, task="peg", model_path="/data/peg_v3.npz")
-    for exe in ("policy_node", "learner_node"):
-        assert {"model_path": "/data/peg_v3.npz"} in nodes[exe]["parameters"] and \
-            {"task": "peg"} in nodes[exe]["parameters"]
-    task_file = str(tmp_path / "box.task.yaml")
-    _, nodes = run_launch(tmp_path, monkeypatch, use_sim="false", context_source="poses", task=task_file,
-                          namespace="arm1")
-    assert set(nodes) == (set(NODES) - set(SIMULATORS) - {"perception_node"}) | {"context_node"}
-    ctx = nodes["context_node"]
-    assert ctx["parameters"] == [str(BRINGUP / "config" / "context.yaml"), {"task": task_file}]
-    assert ctx["namespace"] == "arm1" and ctx["name"] == "context_node"
-    assert set(yaml.safe_load((BRINGUP / "config" / "context.yaml").read_text())) == {"/**/context_node"}
-    _, nodes = run_launch(tmp_path, monkeypatch, context_source="poses", task=task_file)  # simulated arm, no camera
-    assert "camera_sim_node" not in nodes and {"context_node", "executor_sim_node"} <= set(nodes)
-    _, nodes = run_launch(tmp_path, monkeypatch, use_sim="false", context_source="none")
-    assert set(nodes) == set(NODES) - set(SIMULATORS) - {"perception_node"}
-    with pytest.raises(ValueError, match="context_source must be one of camera, poses, none"):
-        run_launch(tmp_path, monkeypatch, context_source="lidar")
-    with pytest.raises(ValueError, match="needs task"):
-        run_launch(tmp_path, monkeypatch, context_source="poses")

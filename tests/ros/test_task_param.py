@@ -96,7 +96,8 @@ def test_contradictions_stop_the_node_with_one_line(peg_task, tmp_path):
     both."""
     task_file, _ = peg_task
     arm_task = tmp_path / "arm.task.yaml"
-    text, n = re.subn(r"(?m)^model: .*$", "robot: {tip_frame: tool0, tool_frame: gripper}", PEG_TASK.read_text())
+    text, n = re.subn(r"(?m)^robot:\n(?:  .*\n)+", "robot: {tip_frame: tool0, tool_frame: gripper}\n",
+                      PEG_TASK.read_text())
     assert n == 1
     arm_task.write_text(text)
     bin_dir = Path(sys.executable).parent

@@ -186,7 +186,7 @@ def test_the_transforms_fill_a_tree_whose_lookups_are_the_forward_kinematics():
 ROOT = "panda_link0"
 ROBOT_PARAMS = yaml.safe_load((CONFIG / "robot.yaml").read_text())["/**/*"]["ros__parameters"]
 TOOL = ROBOT_PARAMS["tool_frame"]
-#: as feeding.launch.py starts the simulated set-up: robot.yaml first for the nodes that use the robot
+#: as drgmm.launch.py starts the simulated set-up: robot.yaml first for the nodes that use the robot
 NODES = {
     "executor_sim_node": ["robot.yaml", "executor_sim.yaml"],
     "camera_sim_node": ["camera_sim.yaml"],

@@ -60,9 +60,12 @@ def test_shipped_feeding():
     d.check_model(DrGmmModel.load(d.model), d.model)  # the shipped model is the task's
 
 
-def test_shipped_peg_names_its_model_without_robot_frames():
+def test_shipped_peg_names_its_model_and_feedings_robot():
+    """The Panda holds the peg where feeding holds its spoon: the same robot file and frames."""
     d = resolve_task("peg")
-    assert d.context_names == ("s1", "s2") and d.model == path_of("peg_robot").resolve() and d.frames() == {}
+    assert d.context_names == ("s1", "s2") and d.model == path_of("peg_robot").resolve()
+    assert d.frames() == resolve_task("feeding").frames() == {"tip_frame": "panda_hand_tcp", "tool_frame": SPOON_FRAME}
+    assert d.task.robot == resolve_task("feeding").task.robot
 
 
 @pytest.mark.parametrize("name", sorted(shipped_tasks()))

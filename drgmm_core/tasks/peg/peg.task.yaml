@@ -13,4 +13,9 @@ context:
   - {name: s2, tag: hole, quantity: yaw, frame: board}
 # the Panda's model of this task (models/peg_robot.npz: drgmm_core.experiments.shipped); `peg` is the planar one
 model: peg_robot
+# the Panda holding the peg where feeding holds its spoon: the same robot file and tool (offset and frame)
+robot:
+  params: robot.yaml
+  tip_frame: panda_hand_tcp
+  tool_frame: spoon
 reward: drgmm_core.tasks.peg.reward:peg_reward

@@ -4,8 +4,9 @@
   <name>drgmm_bringup</name>
   <version>0.1.0</version>
   <description>
-    Launch files and parameter files of the DR-GMM node suite: feeding.launch.py starts perception_node,
-    policy_node and learner_node, plus camera_sim_node and executor_sim_node when use_sim is true.
+    Launch file and parameter files of the DR-GMM node suite: drgmm.launch.py task:=NAME|FILE starts the
+    context's maker (perception_node or context_node), policy_node and learner_node, plus camera_sim_node and
+    executor_sim_node when use_sim is true.
   </description>
   <maintainer email="drgmm@example.com">drgmm</maintainer>
   <license>MIT</license>

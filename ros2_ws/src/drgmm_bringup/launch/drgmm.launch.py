@@ -1,15 +1,23 @@
-"""The feeding task: perception_node -> policy_node -> learner_node, plus the simulated camera and arm.
+"""The drgmm node suite for a task: the context's maker -> policy_node -> learner_node, and the simulated camera
+and arm (drgmm_ros.bringup: which nodes, with which params files).
 
-    ros2 launch drgmm_bringup feeding.launch.py                      # simulated scene and arm (use_sim:=true)
-    ros2 launch drgmm_bringup feeding.launch.py namespace:=arm1      # the same, every node under /arm1
-    ros2 launch drgmm_bringup feeding.launch.py rviz:=true           # and RViz (rviz/drgmm.rviz)
-    ros2 launch drgmm_bringup feeding.launch.py use_sim:=false context_source:=poses task:=/path/my.task.yaml \
+    ros2 launch drgmm_bringup drgmm.launch.py                        # feeding, simulated scene and arm
+    ros2 launch drgmm_bringup drgmm.launch.py task:=peg              # the peg insertion
+    ros2 launch drgmm_bringup drgmm.launch.py namespace:=arm1        # every node under /arm1
+    ros2 launch drgmm_bringup drgmm.launch.py rviz:=true             # and RViz (rviz/drgmm.rviz)
+    ros2 launch drgmm_bringup drgmm.launch.py use_sim:=false context_source:=poses task:=/path/my.task.yaml \\
         controller_action:=/arm_controller/follow_joint_trajectory   # your own detector's TF frames / poses
-    ros2 launch drgmm_bringup feeding.launch.py use_sim:=false \\
+    ros2 launch drgmm_bringup drgmm.launch.py use_sim:=false \\
         image_topic:=/camera/color/image_raw camera_info_topic:=/camera/color/camera_info \\
         controller_action:=/panda_arm_controller/follow_joint_trajectory   # a real camera and arm
 
 Arguments:
+  task               the task (a shipped name, feeding or peg, or a task file: docs/tasks.md), given to every node
+                     (default: empty, each node's params file's: feeding); what it declares (model, tip and tool
+                     frames, context names) is the nodes' default and a parameter contradicting it stops the node.
+                     Its robot.params is the robot file of the nodes that use the robot (robot.yaml: config_dir's;
+                     another path: relative to the task file); a frame of that file contradicting the task's
+                     robot section stops the launch with one line naming both
   use_sim            true: also start camera_sim_node and executor_sim_node (default true), and, unless
                      controller_action is given, policy_node gets act_on_context execute: each perceived context
                      moves the simulated arm, one motion at a time; false (a real arm): act_on_context off, so
@@ -23,11 +31,8 @@ Arguments:
                      share/drgmm_ros/models/feeding.npz)
   config_dir         folder of the params files perception.yaml, policy.yaml, learner.yaml, camera_sim.yaml,
                      executor_sim.yaml, context.yaml and robot.yaml (default: share/drgmm_bringup/config); copy it
-                     to edit the parameters. robot.yaml (the robot and its tool) is loaded by policy_node and
-                     executor_sim_node, before their own file: one tool definition for the planner and the scorer
-  task               the task (a shipped name, e.g. feeding, or a task file: docs/tasks.md), given to every node
-                     (default: empty, each node's params file's); what it declares (model, tip and tool frames,
-                     context names) is the nodes' default and a parameter contradicting it stops the node
+                     to edit the parameters. The robot file (robot.yaml, or the task's robot.params) is loaded by
+                     policy_node and executor_sim_node before their own file: one tool for the planner and scorer
   context_source     what makes the contexts: camera (perception_node: the task's QR tags in the camera image;
                      the default), poses (context_node: the task's TF frames and PoseStamped topics, from your own
                      detector; needs task) or none (your own node publishes drgmm/context). The simulated camera
@@ -44,7 +49,7 @@ Arguments:
 The topic arguments are remappings applied to every node that uses the topic, so the simulators follow them; a
 relative value resolves in the namespace, an absolute one (/camera/color/image_raw) is used as it is.
 Each node is started as `ros2 run drgmm_ros <node> --ros-args --params-file <config_dir>/<file>` would start it
-(with `--params-file <config_dir>/robot.yaml` first for the nodes that use the robot).
+(with `--params-file <robot file>` first for the nodes that use the robot).
 """
 
 import os
@@ -55,9 +60,9 @@ from launch.actions import DeclareLaunchArgument, LogInfo, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-# the nodes, the params files each reads (robot.yaml first for the robot's users) and which are simulators: the
-# list drgmm demo starts its nodes from too
-from drgmm_ros.bringup import CONTEXT_NODE, NODES
+# which nodes a set-up starts, the params files each reads (the robot file first for the robot's users) and the
+# robot file of a task: the lists drgmm demo and drgmm teach-sim start their nodes from too
+from drgmm_ros.bringup import ROBOT_FILE, robot_params_file, selected_nodes
 
 RVIZ_FILE = "drgmm.rviz"  # in share/drgmm_bringup/rviz
 TOPIC_ARGS = (  # launch argument, topic name inside the nodes, description
@@ -74,20 +79,6 @@ def _true(text, name="use_sim"):
     if text.strip().lower() in ("false", "0", "no", "off"):
         return False
     raise ValueError(f"{name} must be true or false, got {text!r}")
-
-
-#: context_source -> the node that makes the contexts (None: the user's own)
-CONTEXT_SOURCES = {"camera": "perception_node", "poses": "context_node", "none": None}
-
-
-def _context_source(text, task):
-    """The executable making the contexts for the ``context_source`` argument; ValueError for a bad value."""
-    source = text.strip().lower()
-    if source not in CONTEXT_SOURCES:
-        raise ValueError(f"context_source must be one of {', '.join(CONTEXT_SOURCES)}, got {text!r}")
-    if source == "poses" and not task:
-        raise ValueError("context_source:=poses needs task:= (a task file whose tags are TF frames or pose topics)")
-    return CONTEXT_SOURCES[source]
 
 
 def _policy_overrides(use_sim, controller_action):
@@ -108,27 +99,17 @@ def _nodes(context):
     model_path = arg("model_path") or ("" if task else os.path.join(get_package_share_directory("drgmm_ros"),
                                                                      "models", "feeding.npz"))
     remappings = [(inner, arg(name)) for name, inner, _ in TOPIC_ARGS if arg(name) and arg(name) != inner]
-    context_node = _context_source(arg("context_source"), task)
+    robot_file = str(robot_params_file(task, config_dir))  # the task's robot file, its frames checked
     actions = []
-    for spec in NODES:
+    for spec in selected_nodes(use_sim, arg("context_source"), task):
         executable = spec.executable
-        if spec.simulator and not use_sim:
-            continue
-        if executable == "camera_sim_node" and context_node != "perception_node":
-            continue  # the simulated camera serves perception_node only
-        if executable == "perception_node":
-            if context_node is None:
-                continue
-            if context_node == CONTEXT_NODE.executable:  # in perception_node's place, with its own params file
-                spec = CONTEXT_NODE
-                executable = spec.executable
         parameters = []
         for name in spec.params_files:
-            path = os.path.join(config_dir, name)
+            path = robot_file if name == ROBOT_FILE else os.path.join(config_dir, name)
             if os.path.isfile(path):
                 parameters.append(path)
             else:
-                actions.append(LogInfo(msg=f"feeding.launch.py: no {path}; {executable} uses its defaults for it"))
+                actions.append(LogInfo(msg=f"drgmm.launch.py: no {path}; {executable} uses its defaults for it"))
         if spec.uses_model and model_path:
             parameters.append({"model_path": model_path})
         if executable == "policy_node":
@@ -148,6 +129,9 @@ def _nodes(context):
 
 def generate_launch_description():
     args = [
+        DeclareLaunchArgument("task", default_value="",
+                              description="task of every node: a shipped name (feeding, peg) or a task file "
+                                          "(empty: each params file's); its robot.params is the robot file"),
         DeclareLaunchArgument("use_sim", default_value="true",
                               description="start camera_sim_node and executor_sim_node (simulated scene and arm)"),
         DeclareLaunchArgument("namespace", default_value="",
@@ -158,9 +142,6 @@ def generate_launch_description():
         DeclareLaunchArgument("config_dir", default_value="",
                               description="folder of the params files (empty: share/drgmm_bringup/config)"),
         DeclareLaunchArgument("log_level", default_value="info", description="log level of every node"),
-        DeclareLaunchArgument("task", default_value="",
-                              description="task of every node: a shipped name (feeding, peg) or a task file "
-                                          "(empty: each params file's)"),
         DeclareLaunchArgument("context_source", default_value="camera",
                               description="camera (perception_node, QR tags), poses (context_node: TF frames and "
                                           "PoseStamped topics of your detector; needs task) or none (your node)"),
