@@ -156,11 +156,17 @@ def default_urdf_path() -> str:
                           "the urdf_path parameter")
 
 
+#: the default tool: the frame and the [x, y, z, roll, pitch, yaw] in the Panda's TCP frame (m, rad) of the spoon
+#: both shipped tasks hold (drgmm_core.tasks.feeding.tool), as values: a real robot's node imports no task module
+#: (tests/install/test_layers.py checks both, and that these are the spoon's)
+DEFAULT_TOOL_FRAME = "spoon"
+DEFAULT_TOOL_OFFSET = (0.12, 0.0, 0.0, 3.141592653589793, 0.0, 0.0)
+
+
 def robot_settings() -> SettingsTable:
     """The robot parameters (:data:`ROBOT_PARAMS`, all read-only), one table for every node that needs the robot
     (drgmm_bringup's ``robot.yaml`` is written from it)."""
     from drgmm_core.robot.kinematics import PANDA_ARM_JOINTS, PANDA_TCP_FRAME
-    from drgmm_core.tasks.feeding import SPOON_FRAME, SPOON_TOOL_OFFSET
 
     return SettingsTable("robot", [
         Setting("robot_description", str, "", "The robot's URDF as text; overrides urdf_path and the "
@@ -173,8 +179,8 @@ def robot_settings() -> SettingsTable:
                 "latched robot_description topic when neither parameter gives the URDF; then the Panda of "
                 "example-robot-data, with a WARN status.", range=(0.0, 3600.0), unit="s", read_only=True),
         Setting("tip_frame", str, PANDA_TCP_FRAME, "Frame of the URDF the tool is attached to.", read_only=True),
-        Setting("tool_frame", str, SPOON_FRAME, "Name of the controlled tool frame.", read_only=True),
-        Setting("tool_offset", float, tuple(SPOON_TOOL_OFFSET), "Tool placement in tip_frame, [x, y, z, roll, "
+        Setting("tool_frame", str, DEFAULT_TOOL_FRAME, "Name of the controlled tool frame.", read_only=True),
+        Setting("tool_offset", float, DEFAULT_TOOL_OFFSET, "Tool placement in tip_frame, [x, y, z, roll, "
                 "pitch, yaw] (m, rad); all zeros = control tip_frame itself. The default is the feeding spoon "
                 "(drgmm_core.tasks.feeding.SPOON_TOOL_OFFSET).", array=True, read_only=True),
         Setting("joint_names", str, tuple(PANDA_ARM_JOINTS), "Controlled joints (the URDF's other joints are "
@@ -192,7 +198,7 @@ def declare_robot_params(node: Node, defaults: Mapping[str, Any] | None = None) 
     ``robot_description_timeout`` s, else the Panda of example-robot-data (:mod:`drgmm_ros.robot_description`) —,
     the frame the tool is attached to, the controlled joints (checked against the URDF), and the tool —
     ``tool_offset`` [x, y, z, roll, pitch, yaw] in ``tip_frame``, default the feeding spoon
-    (:data:`drgmm_core.tasks.feeding.SPOON_TOOL_OFFSET`, frame :data:`~drgmm_core.tasks.feeding.SPOON_FRAME`).
+    (:data:`DEFAULT_TOOL_OFFSET`, frame :data:`DEFAULT_TOOL_FRAME`).
     ``defaults``: name -> default replacing the table's (what a node's ``task`` decides: its tip and tool frames).
     """
     table = robot_settings()

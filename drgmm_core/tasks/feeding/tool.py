@@ -1,7 +1,9 @@
 """The feeding tool: the spoon the Panda holds, and the feeding robot (the Panda controlling the spoon frame).
 
-The one definition of the tool: the nodes read it as their ``tool_offset`` / ``tool_frame`` parameters
-(``SPOON_TOOL_OFFSET``, ``SPOON_FRAME``), the experiments and the executor through :func:`feeding_robot`.
+The one definition of the tool: the experiments and the executor take it through :func:`feeding_robot`; the nodes'
+default ``tool_offset`` / ``tool_frame`` parameters are its values, written out (``drgmm_ros.node_utils``: a real
+robot's node imports no task module; tests/install/test_layers.py checks they are ``SPOON_TOOL_OFFSET``,
+``SPOON_FRAME``).
 """
 
 from __future__ import annotations
