@@ -116,9 +116,10 @@ def selected_nodes(use_sim: bool, context_source: str = "camera", task: str = ""
     return tuple(out)
 
 
-def robot_params_file(task: Any, config_dir: str | Path) -> Path:
-    """The robot params file a task runs with: its ``robot.params`` — ``robot.yaml`` is the one of ``config_dir``,
-    another path is relative to the task file's folder — else ``config_dir``'s ``robot.yaml``.
+def robot_params_file(task: Any, config_dir: str | Path, given: str | Path = "") -> Path:
+    """The robot params file a task runs with: ``given`` when set (the launch file's ``robot_file``), else its
+    ``robot.params`` — ``robot.yaml`` is the one of ``config_dir``, another path is relative to the task file's
+    folder — else ``config_dir``'s ``robot.yaml``.
 
     The frames the task names (``robot.tip_frame``, ``robot.tool_frame``) must be the file's: the tool's offset
     belongs to its frame, so a task of another tool than the file's needs its own file, never a renamed frame.
@@ -129,6 +130,8 @@ def robot_params_file(task: Any, config_dir: str | Path) -> Path:
         A shipped task's name, a task file, a loaded task, or '' (no task: ``robot.yaml``).
     config_dir : str or Path
         The folder of the bringup's params files.
+    given : str or Path
+        An explicit robot file ('' none); it must exist, and its frames are checked against the task's too.
 
     Returns
     -------
@@ -140,13 +143,17 @@ def robot_params_file(task: Any, config_dir: str | Path) -> Path:
         The task does not load, its ``robot.params`` is no file, or a frame of the file contradicts the task's
         (one line naming the file, the task and both values).
     """
-    default = Path(config_dir) / ROBOT_FILE
-    if not isinstance(task, (str, Path)) or str(task).strip():
-        from drgmm_core.tasks.task_file import Task, TaskFileError, load_task
+    from drgmm_core.tasks.task_file import Task, TaskFileError, load_task
 
+    default = Path(config_dir) / ROBOT_FILE
+    if str(given).strip():
+        default = Path(given).expanduser()
+        if not default.is_file():
+            raise TaskFileError(f"robot_file {str(given)!r}: no such file")
+    if not isinstance(task, (str, Path)) or str(task).strip():
         loaded = task if isinstance(task, Task) else load_task(task)
         params = loaded.robot.params
-        if params is None or params == ROBOT_FILE:
+        if str(given).strip() or params is None or params == ROBOT_FILE:
             path = default
         else:
             path = Path(params).expanduser()

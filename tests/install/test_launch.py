@@ -207,6 +207,17 @@ def test_the_task_names_the_robot_file_of_the_nodes_that_use_the_robot(tmp_path,
     assert {exe: f for exe, f in _robot_files(nodes).items() if f} == {
         "policy_node": [str(own)], "executor_sim_node": [str(own)]}
     assert nodes["policy_node"]["parameters"][:2] == [str(own), str(BRINGUP / "config" / "policy.yaml")]
+    # robot_file:= instead of the task's (checked alike), or of robot.yaml without a task
+    other = arm / "ur5_copy.yaml"
+    other.write_text(own.read_text())
+    for given_task in (str(task), ""):
+        _, nodes = run_launch(tmp_path, monkeypatch, task=given_task, robot_file=str(other))
+        assert {exe: f for exe, f in _robot_files(nodes).items() if f} == {
+            "policy_node": [str(other)], "executor_sim_node": [str(other)]}
+    with pytest.raises(TaskFileError, match="robot_file '/no/arm.yaml': no such file"):
+        run_launch(tmp_path, monkeypatch, robot_file="/no/arm.yaml")
+    with pytest.raises(TaskFileError, match="ur5_copy.yaml: tip_frame 'tool0'.*contradicts task peg's robot.tip_frame"):
+        run_launch(tmp_path, monkeypatch, task="peg", robot_file=str(other))
 
 
 def test_a_robot_file_that_contradicts_the_task_stops_the_launch_with_one_line(tmp_path, monkeypatch):

@@ -18,6 +18,8 @@ Arguments:
                      Its robot.params is the robot file of the nodes that use the robot (robot.yaml: config_dir's;
                      another path: relative to the task file); a frame of that file contradicting the task's
                      robot section stops the launch with one line naming both
+  robot_file         the robot file instead (default: empty, the task's robot.params, else robot.yaml), e.g. a
+                     copy of robot.yaml for your own arm (README "Your own arm"); its frames are checked alike
   use_sim            true: also start camera_sim_node and executor_sim_node (default true), and, unless
                      controller_action is given, policy_node gets act_on_context execute: each perceived context
                      moves the simulated arm, one motion at a time; false (a real arm): act_on_context off, so
@@ -99,7 +101,7 @@ def _nodes(context):
     model_path = arg("model_path") or ("" if task else os.path.join(get_package_share_directory("drgmm_ros"),
                                                                      "models", "feeding.npz"))
     remappings = [(inner, arg(name)) for name, inner, _ in TOPIC_ARGS if arg(name) and arg(name) != inner]
-    robot_file = str(robot_params_file(task, config_dir))  # the task's robot file, its frames checked
+    robot_file = str(robot_params_file(task, config_dir, arg("robot_file")))  # its frames checked against the task
     actions = []
     for spec in selected_nodes(use_sim, arg("context_source"), task):
         executable = spec.executable
@@ -132,6 +134,9 @@ def generate_launch_description():
         DeclareLaunchArgument("task", default_value="",
                               description="task of every node: a shipped name (feeding, peg) or a task file "
                                           "(empty: each params file's); its robot.params is the robot file"),
+        DeclareLaunchArgument("robot_file", default_value="",
+                              description="robot params file of the nodes that use the robot (empty: the task's "
+                                          "robot.params, else config_dir's robot.yaml)"),
         DeclareLaunchArgument("use_sim", default_value="true",
                               description="start camera_sim_node and executor_sim_node (simulated scene and arm)"),
         DeclareLaunchArgument("namespace", default_value="",
