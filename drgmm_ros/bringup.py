@@ -180,11 +180,12 @@ def check_robot_frames(task: Any, path: str | Path) -> None:
     path = Path(path)
     if not path.is_file():
         return
-    import yaml
+    from ruamel.yaml import YAML
+    from ruamel.yaml.error import YAMLError
 
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
-    except (OSError, yaml.YAMLError) as exc:
+        data = YAML(typ="safe", pure=True).load(path.read_text(encoding="utf-8")) or {}
+    except (OSError, UnicodeDecodeError, YAMLError) as exc:
         raise TaskFileError(f"{path}: cannot read: {' '.join(str(exc).split())}") from None
     for key, section in (data.items() if isinstance(data, dict) else ()):
         params = section.get("ros__parameters", {}) if isinstance(section, dict) else {}
