@@ -16,6 +16,7 @@ from typing import Any
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from std_msgs.msg import Empty
 from trajectory_msgs.msg import JointTrajectory
@@ -233,7 +234,8 @@ class ExecutorSimNode(Node):
         self.joint_state_pub = self.create_publisher(trajectory_conv.JointStateMsg, "joint_states", reliable_qos(10))
         self.status = StatusPublisher(self)
         self.create_subscription(learning_conv.Rollout, "drgmm/rollout", self._on_rollout, reliable)
-        self.create_subscription(JointTrajectory, "drgmm/joint_trajectory", self._on_trajectory, 10)
+        self.create_subscription(JointTrajectory, "drgmm/joint_trajectory", self._on_trajectory, 10,
+                                 event_callbacks=SubscriptionEventCallbacks(matched=self._on_trajectory_matched))
         # ground truth twice: VOLATILE matches every reliable publisher (``ros2 topic pub`` too), TRANSIENT_LOCAL
         # also gets camera_sim_node's latched last scene when this node starts later; repeats are merged
         self.create_subscription(context_conv.Context, "sim/context_truth", self._on_truth, 20)
@@ -318,6 +320,13 @@ class ExecutorSimNode(Node):
         self.get_logger().info(f"goal {result.status} (error code {int(result.error_code)}"
                                f"{': ' + result.error_string if result.error_string else ''})")
         return trajectory_conv.fjt_result_to_msg(result)
+
+    def _on_trajectory_matched(self, info) -> None:
+        """A publisher of the trajectory topic came or went (DDS matched it to this node's reader): a status with
+        their number, so that a client knows a trajectory it publishes now reaches the arm."""
+        n = int(info.current_count)
+        self.status.publish("ok", f"{n} publisher(s) on the trajectory topic",
+                            {"event": "trajectory_topic_matched", "publishers": n})
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
         if self.core is None:

@@ -23,6 +23,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.task import Future
 from nav_msgs.msg import Path as PathMsg
@@ -383,7 +384,9 @@ class PolicyNode(LifecycleNode):
 
     def _create_entities(self) -> None:
         reliable = reliable_qos(self.depth)
-        self.traj_pub = self.create_lifecycle_publisher(JointTrajectory, self.trajectory_topic, reliable)
+        self.traj_pub = self.create_lifecycle_publisher(
+            JointTrajectory, self.trajectory_topic, reliable,
+            event_callbacks=PublisherEventCallbacks(matched=self._on_trajectory_matched))
         self.rollout_pub = self.create_lifecycle_publisher(learning_conv.Rollout, "drgmm/rollout", reliable)
         self.plan_pub = self.create_lifecycle_publisher(JointTrajectory, "~/planned_trajectory", reliable)
         self.path_pub = self.create_lifecycle_publisher(PathMsg, "~/planned_path", reliable)
@@ -580,6 +583,16 @@ class PolicyNode(LifecycleNode):
         self.path_pub.publish(geometry_conv.tool_path_to_msg(tool, self._fk[2], when))
 
     # ------------------------------------------------------------------ executing on the trajectory topic
+    def _on_trajectory_matched(self, info) -> None:
+        """A subscriber of ``trajectory_topic`` came or went (DDS matched it to this node's writer): a status with
+        their number when the trajectories go there (``controller_action`` empty); WARN when none is left."""
+        if self.controller_action:
+            return
+        n, where = int(info.current_count), self.traj_pub.topic_name
+        self._status("ok" if n else "warn", f"{n} subscriber(s) on {where}" if n else
+                     f"no subscriber on {where}: contexts to execute are answered controller_unavailable",
+                     {"event": "trajectory_topic_matched", "subscribers": n})
+
     async def _execute_topic(self, a: Action, policy: Policy, traj_msg: JointTrajectory, token: Any,
                              handle) -> ActResult:
         """Publish on ``trajectory_topic``, then hold the gate until the motion has ended (docs/nodes.md)."""
@@ -587,9 +600,12 @@ class PolicyNode(LifecycleNode):
             return ActResult(False, "controller_unavailable", "the model has the gripper DoF: its GripperCommand "
                              "goals are timed from the arm's controller goal, and controller_action is empty "
                              "(nothing sent)", "", a.component, a)
+        where = self.traj_pub.topic_name
+        if self.traj_pub.get_subscription_count() == 0:  # published to nobody, the arm would not move
+            return ActResult(False, "controller_unavailable", f"no subscriber on {where} (nothing sent): is the "
+                             "controller's trajectory topic remapped to it?", "", a.component, a)
         cancel = Future(executor=self.executor)
         self._running = (token, cancel)
-        where = self.traj_pub.topic_name
         try:
             self.traj_pub.publish(traj_msg)
             rid = self._rollout(a, policy, traj_msg)

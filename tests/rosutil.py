@@ -9,6 +9,7 @@ Fast DDS profile of drgmm_ros.env, where the caller set none).
 
 from __future__ import annotations
 
+import contextlib
 import os
 import random
 import subprocess
@@ -133,6 +134,23 @@ def node_report(procs: dict, node=None, since: float | None = None) -> str:
         tail = Path(log).read_text(errors="replace")[-1500:] if Path(log).exists() else "(no log)"
         parts.append(f"{Path(log).name} (pid {p.pid}, {state}):\n{tail}")
     return "; ".join(x for x in parts if x)
+
+
+@contextlib.contextmanager
+def reporting(procs: dict, node=None):
+    """Within it, an AssertionError (a failed assert or wait) carries :func:`node_report` of ``procs`` ({log path:
+    Popen}): the nodes' log tails say what they did while the test saw something else."""
+    t0 = time.monotonic()
+    try:
+        yield
+    except AssertionError as exc:
+        raise AssertionError(f"{exc}; {node_report(procs, node, t0)}") from None
+
+
+def last_status_value(statuses: list, name: str, event: str, key: str) -> str | None:
+    """The value ``key`` of the last status of node ``name`` (fully qualified) with event ``event`` in
+    ``statuses`` (as :func:`subscribe_statuses` collects them), None when there is none."""
+    return next((v.get(key) for n, _, _, v in reversed(statuses) if n == name and v.get("event") == event), None)
 
 
 def wait_up(participant, predicate: Callable[[], bool], what: str, procs: dict, timeout: float = DEADLINE) -> None:

@@ -513,7 +513,8 @@ def test_bad_parameter_values_stop_the_node_with_one_line(tmp_path):
 
 
 def test_the_real_time_factor_runs_the_arm_faster_than_the_wall_clock(tmp_path):
-    """real_time_factor 10: a 3 s goal ends in well under 3 s of wall time, exactly at its last point."""
+    """real_time_factor 10: a 3 s goal ends in less than its 3 s of wall time (at real time it cannot), exactly at
+    its last point."""
     proc = start_node("executor_sim_node", "--params-file", str(ROBOT_YAML), "--params-file", str(YAML),
                       "-r", "__ns:=/fast", "-p", "real_time_factor:=10.0",
                       "-p", "controller_action:=panda_arm_controller/follow_joint_trajectory",
@@ -529,7 +530,9 @@ def test_the_real_time_factor_runs_the_arm_faster_than_the_wall_clock(tmp_path):
         result = peer.result(handle)
         wall = time.monotonic() - t0
         assert (result.status, result.error_code) == ("succeeded", ErrorCode.SUCCESSFUL)
-        assert wall < 1.5, f"a 3 s motion took {wall:.2f} s of wall time at real_time_factor 10"
+        # 0.3 s on an idle machine; the bound is the claim itself (a loaded machine took 1.5 s and more: a bound
+        # near 0.3 s tests the scheduler, not the factor)
+        assert wall < 3.0, f"a 3 s motion took {wall:.2f} s of wall time at real_time_factor 10"
         np.testing.assert_allclose(peer.here(), goal.points[-1].positions, atol=1e-12)
     finally:
         peer.close()

@@ -521,7 +521,7 @@ class ActPeer(Participant):
     ``<ns>/<node>/act``, a context publisher, the trajectory and rollout topics, the node's statuses, and the
     lifecycle and reload services."""
 
-    def __init__(self, ns: str, node: str = "policy_node") -> None:
+    def __init__(self, ns: str, node: str = "policy_node", watch_trajectory: bool = True) -> None:
         from lifecycle_msgs.srv import ChangeState, GetState
         from rclpy.action import ActionClient
         from sensor_msgs.msg import JointState as JointStateMsg
@@ -535,11 +535,12 @@ class ActPeer(Participant):
         self.traj: list[JointTrajectory] = []
         self.rollouts: list = []
         self.status: list[tuple[str, str, str, dict]] = []
-        self.subs = [n.create_subscription(JointTrajectory, f"{ns}/drgmm/joint_trajectory", self.traj.append,
-                                           RELIABLE),
-                     n.create_subscription(learning_conv.Rollout, f"{ns}/drgmm/rollout", self.rollouts.append,
+        self.subs = [n.create_subscription(learning_conv.Rollout, f"{ns}/drgmm/rollout", self.rollouts.append,
                                            RELIABLE),
                      subscribe_statuses(n, self.status, self.fqn)]
+        if watch_trajectory:  # (a subscriber of the trajectory topic: the policy's topic mode counts it)
+            self.subs.insert(0, n.create_subscription(JointTrajectory, f"{ns}/drgmm/joint_trajectory",
+                                                      self.traj.append, RELIABLE))
         self.change = n.create_client(ChangeState, f"{self.fqn}/change_state")
         self.get = n.create_client(GetState, f"{self.fqn}/get_state")
         self.reload = n.create_client(Trigger, f"{self.fqn}/reload_model")
@@ -1160,16 +1161,28 @@ def test_goal_tolerances_on_the_simulated_arm_abort_late_arrivals_unless_unbound
 def topic_arm(model_file, tmp_path_factory):
     """The simulated arm in /topic and a policy publishing on its trajectory topic (controller_action "") with
     act_on_context execute: each context message moves the arm."""
-    logs = tmp_path_factory.mktemp("topic_arm")
-    sim, pol, _ = sim_nodes("/topic", logs, model_file, ("-p", "act_on_context:=execute"))
-    peer = ActPeer("/topic")
     from sensor_msgs.msg import JointState as JointStateMsg
 
+    logs = tmp_path_factory.mktemp("topic_arm")
+    peer = ActPeer("/topic")  # first: its latched statuses get the nodes' matched events whenever they come
     states: list = []
     peer.node.create_subscription(JointStateMsg, "/topic/joint_states", states.append, 10)
+    matched: list = []
+    rosutil.subscribe_statuses(peer.node, matched, latched=True)
+    sim, pol, _ = sim_nodes("/topic", logs, model_file, ("-p", "act_on_context:=execute"))
+
+    def delivered() -> bool:  # a trajectory the policy publishes now reaches the arm (and this peer)
+        # both sides of DDS matching: the policy's writer has the arm's and this peer's readers, the arm's reader
+        # has the policy's writer (a reader that matches its writer later drops what was sent before)
+        return (int(rosutil.last_status_value(matched, "/topic/policy_node", "trajectory_topic_matched",
+                                              "subscribers") or 0) >= 2
+                and int(rosutil.last_status_value(matched, "/topic/executor_sim_node", "trajectory_topic_matched",
+                                                 "publishers") or 0) >= 1)
     try:
         wait_planning_from_the_arm(peer, (sim, pol), logs)
         peer.wait(lambda: all(s.get_publisher_count() > 0 for s in peer.subs), "the policy's publishers")
+        rosutil.wait_up(peer, delivered, "the trajectory topic matched on both sides",
+                        {logs / "executor.log": sim, logs / "policy.log": pol})
         yield {"peer": peer, "procs": (sim, pol), "states": states, "logs": logs}
     finally:
         codes = [stop_node(pol), stop_node(sim)]
@@ -1181,7 +1194,15 @@ def test_on_the_trajectory_topic_a_context_holds_the_gate_until_the_arm_is_at_re
     """Two contexts back to back: the first moves the arm; the second, during that motion, is answered busy and
     sends nothing. The first is answered only after its duration, the arm at rest at the trajectory's last point;
     a third context then moves the arm again, from there."""
-    peer, states = topic_arm["peer"], topic_arm["states"]
+    peer, states, logs = topic_arm["peer"], topic_arm["states"], topic_arm["logs"]
+    sim, pol = topic_arm["procs"]
+    with rosutil.reporting({logs / "executor.log": sim, logs / "policy.log": pol}, peer.node):
+        gate_held_until_rest(peer, states)
+    assert all(p.poll() is None for p in topic_arm["procs"])
+
+
+def gate_held_until_rest(peer: ActPeer, states: list) -> None:
+    """The body of the test above, its failures carrying the nodes' log tails."""
     n_traj = len(peer.traj)
     t0 = time.monotonic()
     s1 = send_context(peer, SOUP, time.time())
@@ -1208,7 +1229,57 @@ def test_on_the_trajectory_topic_a_context_holds_the_gate_until_the_arm_is_at_re
     assert level == "ok" and v["executed"] == "True", text
     third = sent_trajectory(peer, v["rollout_id"], n_traj + 1)
     np.testing.assert_allclose(third.points[0].positions, end, atol=0.01)  # from where the arm was
-    assert all(p.poll() is None for p in topic_arm["procs"])
+
+
+def test_on_the_trajectory_topic_with_no_subscriber_nothing_is_sent_and_the_status_says_who_listens(model_file,
+                                                                                                    tmp_path):
+    """A policy on the trajectory topic: an executing goal while nobody subscribes to the topic is answered
+    controller_unavailable and publishes nothing (a trajectory sent to nobody would not move the arm); each change in
+    the topic's subscribers is a status (WARN at none); with a subscriber the goal executes."""
+    ns = "/nobody"
+    log = tmp_path / "policy_node.log"
+    peer = ActPeer(ns, watch_trajectory=False)
+    matched: list = []
+    subscribe_statuses(peer.node, matched, f"{ns}/policy_node", latched=True)
+    proc = start_node("policy_node", "-r", f"__ns:={ns}", "-p", f"model_path:={model_file}",
+                      "-p", "act_on_context:=off", "-p", "duration:=0.3", "-p", "n_waypoints:=10", log=log)
+
+    def subscribers() -> int | None:
+        n = rosutil.last_status_value(matched, f"{ns}/policy_node", "trajectory_topic_matched", "subscribers")
+        return None if n is None else int(n)
+    arm = {"q": list(PANDA_HOME)}  # the fake arm: at home, at a trajectory's last point once it got one
+    peer.node.create_timer(0.05, lambda: peer.publish_joint_state(PANDA_ARM_JOINTS, arm["q"],
+                                                                  np.zeros(len(PANDA_ARM_JOINTS))))
+    got: list = []
+
+    def on_trajectory(msg) -> None:
+        got.append(msg)
+        arm["q"] = list(msg.points[-1].positions)
+    try:
+        with rosutil.reporting({log: proc}, peer.node):
+            rosutil.wait_up(peer, peer.client.server_is_ready, "the policy node", {log: proc})
+            # (nothing is sent while nobody listens: asking again until the arm's states came is harmless)
+            peer.wait(lambda: peer.act(SOUP, execute=True)[1].reason != "no_joint_state", "the arm's joint states")
+            _, res, _, _ = peer.act(SOUP, execute=True)
+            assert (res.acted, res.reason) == (False, "controller_unavailable"), res
+            assert f"no subscriber on {ns}/drgmm/joint_trajectory" in res.message and res.rollout_id == "", res
+            assert not peer.rollouts
+            sub = peer.node.create_subscription(JointTrajectory, f"{ns}/drgmm/joint_trajectory", on_trajectory,
+                                                RELIABLE)
+            peer.wait(lambda: subscribers() == 1 and sub.get_publisher_count() == 1, "the policy's writer matched")
+            _, res, _, _ = peer.act(SOUP, execute=True)
+            assert res.acted and res.rollout_id, res
+            peer.wait(lambda: len(got) == 1 and peer.rollout(res.rollout_id) is not None, "the trajectory sent")
+            assert [list(p.positions) for p in got[0].points] == [
+                list(p.positions) for p in peer.rollout(res.rollout_id).trajectory.points]
+            peer.node.destroy_subscription(sub)
+            peer.wait(lambda: subscribers() == 0, "the status that nobody listens any more")
+            level = next(lv for n, lv, _, v in reversed(matched) if v.get("event") == "trajectory_topic_matched")
+            assert level == "warn"
+        assert proc.poll() is None
+    finally:
+        stop_node(proc)
+        peer.close()
 
 
 def test_on_the_trajectory_topic_executing_needs_a_fresh_joint_state_once_the_arm_published_them(model_file,
