@@ -1,4 +1,4 @@
-"""executor_sim_node: the simulated ros2_control arm, scoring each executed motion in the simulated feeding scene.
+"""executor_sim_node: the simulated ros2_control arm, scoring each executed motion in the task's simulated scene.
 
 A thin ROS shell on :class:`drgmm_core.sim.recording.RecordingArm` (a ``FollowJointTrajectory`` server that acts as
 Jazzy's joint_trajectory_controller does, ``docs/controller.md``) and :class:`drgmm_core.sim.executor.SimExecutor`
@@ -28,12 +28,12 @@ from drgmm_core.robot.urdf import LinkTransforms
 from drgmm_core.robot.joint_trajectory import ErrorCode, TrajectoryGoal
 from drgmm_core.sim.jtc.controller import SimulatedJointTrajectoryController
 from drgmm_core.sim.jtc.parameters import ControllerSettings, parameter_table
-from drgmm_core.sim.executor import ExecutorSettings, Outcome, SimExecutor
+from drgmm_core.sim.executor import ExecutorSettings, Outcome, SimExecutor, reward_settings
 from drgmm_core.sim.scoring import reward_function
 from drgmm_core.sim.pacing import Pacer
 from drgmm_core.sim.recording import Execution, RecordingArm, goal_key
 from drgmm_core.settings import Setting, SettingsTable
-from drgmm_core.tasks.feeding import FeedingExecutor, RewardWeights
+from drgmm_core.tasks.feeding import RewardWeights  # the shipped tasks' reward weights: parameters of the node
 from drgmm_core.tasks.task_file import load_task
 
 from .conversions import (context as context_conv, geometry as geometry_conv, interfaces as interfaces_conv,
@@ -102,7 +102,14 @@ class ExecutorSimNode(Node):
         declare_robot_params(self)
         values = declare_table(self, PARAMETERS)
         self.task = load_task(values["task"])  # a task file or reward that does not resolve stops the node (one line)
-        reward_function(self.task)
+        self.reward = reward_function(self.task)
+        # the settings the reward declares (reward_settings) are parameters too: those beyond the shipped weights
+        own = getattr(self.reward, "settings", None)
+        extra = [s for s in (own.TABLE if own is not None else ()) if s.name not in PARAMETERS.names]
+        self.table = PARAMETERS
+        if extra:
+            self.table = PARAMETERS + SettingsTable("reward", extra)
+            declare_table(self, SettingsTable("reward", extra))
         self.publish_description, self.publish_tf = values["publish_robot_description"], values["publish_tf"]
         self.links = None  # the URDF's link transforms (drgmm_core.robot.urdf.LinkTransforms), with publish_tf
         self.tf_pub = self.tf_static_pub = None
@@ -157,7 +164,7 @@ class ExecutorSimNode(Node):
         self._use_robot(source, summary, robot)
 
     def _use_robot(self, source, summary, robot) -> None:
-        self.core = SimExecutor(FeedingExecutor(robot), self._settings(), int(self._param("scene_history")),
+        self.core = SimExecutor(robot, self._settings(), int(self._param("scene_history")),
                                 self.task)
         self.robot_error = ""
         if self.gripper is None:
@@ -251,15 +258,16 @@ class ExecutorSimNode(Node):
         return self.get_parameter(name).value
 
     def _check_params(self, params: list) -> SetParametersResult:
-        """A change :data:`PARAMETERS` refuses is refused (the controller's are read-only)."""
+        """A change :data:`PARAMETERS` (and the reward's own settings) refuse is refused (the controller's are
+        read-only)."""
         try:
-            table_changes(PARAMETERS, {name: self._param(name) for name in PARAMETERS.names}, params)
+            table_changes(self.table, {name: self._param(name) for name in self.table.names}, params)
         except DrgmmInputError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
 
     def _settings(self) -> ExecutorSettings:
-        return ExecutorSettings(RewardWeights(**{name: self._param(name) for name in RewardWeights.TABLE.names}),
+        return ExecutorSettings(reward=reward_settings(self.reward, self._param),
                                 **{name: self._param(name) for name in ExecutorSettings.TABLE.names})
 
     def _ros_seconds(self) -> float:

@@ -1,7 +1,9 @@
 """The simulated arm's scoring: each executed motion (:class:`~drgmm_core.sim.recording.Execution`: the joint
-positions the arm actually went through, with their times) is scored by forward kinematics in the ground-truth scene
-its rollout was planned for, with the reward function its task file names (:mod:`drgmm_core.sim.scoring`;
-feeding's by default) — the logic of ``executor_sim_node``, without ROS.
+positions the arm actually went through, with their times) is scored in the ground-truth scene its rollout was
+planned for, with the reward function its task file names (:mod:`drgmm_core.sim.scoring`; feeding's by default) —
+the logic of ``executor_sim_node``, without ROS. Generic: what is one task's (its scene, its scoring, its reward's
+weights) is reached through the task's reward function; every motion is checked against the robot that runs it
+(:class:`~drgmm_core.robot.motion.MotionCheck`).
 
 * **Scene history.** The last ``history`` distinct ground-truth scenes are kept (:class:`SceneHistory`); a rollout
   is scored in the newest one whose measured entries (the task's tag entries) are within ``scene_match_tolerance``
@@ -29,15 +31,16 @@ from __future__ import annotations
 
 from collections import OrderedDict, deque
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
 from ..errors import DrgmmInputError
+from ..robot.kinematics import RobotModel
 from ..robot.learner import Rollout
+from ..robot.motion import MotionCheck
 from ..robot.trajectory import Trajectory
 from ..settings import setting, settings_class
-from ..tasks.feeding import FeedingExecutor, RewardWeights
 from ..tasks.task_file import Task, load_task
 from ..robot.joint_trajectory import ErrorCode
 from .recording import Execution, trajectory_key
@@ -55,11 +58,12 @@ class ExecutorSettings:
 
     Attributes
     ----------
-    weights : RewardWeights
-        The reward's weights (its settings ``w_<term>``: the node's parameters of the same names).
+    reward : object or None
+        The reward function's own settings (:func:`reward_settings`: feeding's ``RewardWeights``, from the node's
+        ``w_<term>`` parameters); None: the function's defaults.
     """
 
-    weights: RewardWeights = field(default_factory=RewardWeights)
+    reward: Any = None
     table_z: float = setting(0.0, "Height of the table top in the robot base frame (camera_sim_node's table_z must "
                              "be the same).", range=(-2.0, 2.0), unit="m")
     scene_match_tolerance: float = setting(0.03, "Largest distance between a rollout's context and a ground-truth "
@@ -309,8 +313,31 @@ def checked_truth(task: Task, values: np.ndarray) -> dict[str, str]:
     return choices_of(task, values)
 
 
+def reward_settings(function: Callable, values: Mapping[str, Any] | Callable[[str], Any]) -> Any:
+    """The settings a reward function declares, built from ``values``: its ``settings`` attribute, a settings class
+    (:func:`~drgmm_core.settings.settings_class`; feeding's ``RewardWeights``), filled from ``values`` by its
+    table's names (the simulated executor's parameters of those names); None for a function that declares none.
+
+    Parameters
+    ----------
+    function : callable
+        The reward function (:func:`~drgmm_core.sim.scoring.reward_function`).
+    values : mapping of str to Any, or callable
+        Name -> value (a callable: ``values(name)``).
+
+    Returns
+    -------
+    object or None
+    """
+    cls = getattr(function, "settings", None)
+    if cls is None:
+        return None
+    get = values if callable(values) else values.__getitem__
+    return cls(**{name: get(name) for name in cls.TABLE.names})
+
+
 def _arrays(traj: Trajectory) -> tuple:
-    """(joint_names, times, positions) of a trajectory, as :meth:`FeedingExecutor.checked` takes them."""
+    """(joint_names, times, positions) of a trajectory, as :meth:`MotionCheck.checked` takes them."""
     return traj.joint_names, traj.times, traj.positions
 
 
@@ -347,8 +374,9 @@ class SimExecutor:
 
     Parameters
     ----------
-    feeding : FeedingExecutor
-        The robot (with its tool): its forward kinematics and the trajectories' checks.
+    robot : RobotModel
+        The robot that executes the motions (with its tool: the frame the policy controls): every rollout's
+        trajectory and executed motion is checked against it, and the reward function is given it.
     settings : ExecutorSettings, optional
         Replace the attribute to change them at run time.
     history : int
@@ -363,9 +391,10 @@ class SimExecutor:
         Rollouts scored; inputs refused or dropped.
     """
 
-    def __init__(self, feeding: FeedingExecutor, settings: ExecutorSettings | None = None,
+    def __init__(self, robot: RobotModel, settings: ExecutorSettings | None = None,
                  history: int = 50, task: Task | None = None) -> None:
-        self.feeding = feeding
+        self.robot = robot
+        self.motions = MotionCheck(robot)
         self.settings = ExecutorSettings() if settings is None else settings
         self.task = load_task("feeding") if task is None else task
         self.reward = reward_function(self.task)
@@ -440,7 +469,7 @@ class SimExecutor:
         try:
             if rollout.trajectory is None:
                 raise DrgmmInputError("trajectory has no points")
-            self.feeding.checked(*_arrays(rollout.trajectory))
+            self.motions.checked(*_arrays(rollout.trajectory))
         except DrgmmInputError as exc:
             return [self.refuse(f"rollout {rid} refused: {exc}", episode=True)]
         self.done_ids[rid] = None
@@ -563,10 +592,10 @@ class SimExecutor:
         -------
         TrueScene
         """
-        return TrueScene(self.task, truth.values, self.feeding.robot, self.settings)
+        return TrueScene(self.task, truth.values, self.robot, self.settings)
 
     def _score(self, truth: Truth, traj: Trajectory) -> Score:
-        self.feeding.checked(*_arrays(traj))
+        self.motions.checked(*_arrays(traj))
         return score(self.reward, self.true_scene(truth), traj)
 
     def _execute(self, job: _Job, truth: Truth) -> Outcome:

@@ -121,8 +121,9 @@ def imports_of(root: Path, name: str) -> list[tuple[str, int]]:
     return out
 
 
-def import_chains(root: Path, start: str, tasks: tuple[str, ...]) -> list[str]:
-    """Each forbidden module the graph from ``start`` reaches, with the chain of imports that reaches it."""
+def import_chains(root: Path, start: str, tasks: tuple[str, ...], bad=forbidden) -> list[str]:
+    """Each module the graph from ``start`` reaches that ``bad(module, tasks)`` refuses (default
+    :func:`forbidden`), with the chain of imports that reaches it."""
     parent: dict[str, tuple[str, int] | None] = {start: None}
     todo = [start]
     while todo:
@@ -132,7 +133,7 @@ def import_chains(root: Path, start: str, tasks: tuple[str, ...]) -> list[str]:
                 parent[dep] = (mod, line)
                 todo.append(dep)
     out = []
-    for mod in sorted(m for m in parent if forbidden(m, tasks)):
+    for mod in sorted(m for m in parent if bad(m, tasks)):
         chain, cur = [mod], mod
         while parent[cur] is not None:
             cur, line = parent[cur]
@@ -144,6 +145,17 @@ def import_chains(root: Path, start: str, tasks: tuple[str, ...]) -> list[str]:
 @pytest.mark.parametrize("node", REAL_NODES)
 def test_no_import_of_a_real_robots_node_reaches_a_simulator_or_a_task_module(node):
     assert import_chains(REPO, f"drgmm_ros.{node}", task_packages()) == []
+
+
+def test_the_simulated_arm_s_scorer_is_generic():
+    """drgmm_core.sim.executor imports no task's package: a task's scoring is reached through its reward
+    function (the task file's module:function); the robot's check is drgmm_core.robot.motion."""
+    def task_module(module, tasks):
+        return any(module == t or module.startswith(t + ".") for t in tasks)
+
+    assert import_chains(REPO, "drgmm_core.sim.executor", task_packages(), task_module) == []
+    source = (REPO / "drgmm_core" / "sim" / "executor.py").read_text()
+    assert "FeedingExecutor" not in source
 
 
 def test_the_source_check_names_a_lazy_import_of_the_plumbing(tmp_path):

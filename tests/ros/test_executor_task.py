@@ -45,15 +45,15 @@ def peg_trajectory(ex: FeedingExecutor, peg: PS.PegScene, n: int = 60) -> Trajec
     return Trajectory.uniform([f"panda_joint{i}" for i in range(1, 8)], path.q, 6.0)
 
 
-def test_the_peg_task_is_scored_with_the_peg_reward(tmp_path):
-    task = load_task("peg")
-    ex = FeedingExecutor()
-    peg = PS.PegScene(0.9, 1.2)
-    plan = peg_trajectory(ex, peg)
-    expected = score(reward_function(task), TrueScene(task, peg.context, ex.robot, ExecutorSettings()), plan)
+def reward_through_the_node(tmp_path, task, peg: PS.PegScene, plan: Trajectory, *ros_args: str, **env: str):
+    """executor_sim_node on ``task`` (a name or file, with ``ros_args``): the true scene of ``peg`` on
+    sim/context_truth, a rollout planned for it (its trajectory never sent to the arm: scored on its plan) until its
+    reward comes; that Reward (reward_from_msg) and the node's log."""
     log = tmp_path / "executor.log"
     proc = start_node("executor_sim_node", "--params-file", str(CONFIG / "robot.yaml"), "--params-file",
-                      str(CONFIG / "executor_sim.yaml"), "-p", "task:=peg", "-p", "pair_timeout:=0.3", log=log)
+                      str(CONFIG / "executor_sim.yaml"), "-p", f"task:={task}", "-p", "pair_timeout:=0.3",
+                      *ros_args, log=log, **env)
+    names = load_task("peg").context_names
     peer = Participant(f"executor_task_test_{os.getpid()}")
     rewards: dict[str, object] = {}
     try:
@@ -62,12 +62,14 @@ def test_the_peg_task_is_scored_with_the_peg_reward(tmp_path):
         rollouts = n.create_publisher(learning_conv.Rollout, "drgmm/rollout", RELIABLE)
         n.create_subscription(learning_conv.Reward, "drgmm/reward",
                               lambda m: rewards.setdefault(m.rollout_id, learning_conv.reward_from_msg(m)), RELIABLE)
-        peer.wait(lambda: rollouts.get_subscription_count() >= 1 and truth.get_subscription_count() >= 1,
+        peer.wait(lambda: proc.poll() is not None or (rollouts.get_subscription_count() >= 1 and
+                                                      truth.get_subscription_count() >= 1),
                   "the executor's endpoints")
-        truth.publish(context_conv.context_to_msg(peg.context, task.context_names))
+        assert proc.poll() is None, log.read_text()
+        truth.publish(context_conv.context_to_msg(peg.context, names))
         k, sent = 0, -1.0
 
-        def scored() -> bool:  # the rollout alone (its trajectory never sent to the arm): scored on its plan
+        def scored() -> bool:
             nonlocal k, sent
             if any(r.startswith("peg-") for r in rewards):
                 return True
@@ -75,23 +77,71 @@ def test_the_peg_task_is_scored_with_the_peg_reward(tmp_path):
                 return False
             k, sent = k + 1, time.monotonic()
             msg = learning_conv.rollout_to_msg(Rollout(f"peg-{k}", peg.context, np.zeros(3), 0, 0,
-                                                       task.context_names, np.array([1.0, 0.0])),
+                                                       names, np.array([1.0, 0.0])),
                                                trajectory_msg=trajectory_conv.trajectory_to_msg(plan))
             rollouts.publish(msg)
             return False
 
         peer.wait(scored, "a peg reward")
-        rid = next(r for r in rewards if r.startswith("peg-"))
-        got = rewards[rid]
-        assert got[1] == pytest.approx(expected.reward, abs=1e-9)
-        terms = {t.name: t.value for t in got[2]}
-        assert terms == pytest.approx({t.name: t.value for t in expected.terms}, abs=1e-9)
-        assert set(terms) == {"goal", "angle", "acceleration"}
+        got = rewards[next(r for r in rewards if r.startswith("peg-"))]
         assert proc.poll() is None
     finally:
         peer.close()
         stop_node(proc)
-    assert "rollout peg-" in log.read_text()
+    return got, log.read_text()
+
+
+def test_the_peg_task_is_scored_with_the_peg_reward(tmp_path):
+    task = load_task("peg")
+    ex = FeedingExecutor()
+    peg = PS.PegScene(0.9, 1.2)
+    plan = peg_trajectory(ex, peg)
+    expected = score(reward_function(task), TrueScene(task, peg.context, ex.robot, ExecutorSettings()), plan)
+    got, log = reward_through_the_node(tmp_path, "peg", peg, plan)
+    assert got[1] == pytest.approx(expected.reward, abs=1e-9)
+    terms = {t.name: t.value for t in got[2]}
+    assert terms == pytest.approx({t.name: t.value for t in expected.terms}, abs=1e-9)
+    assert set(terms) == {"goal", "angle", "acceleration"}
+    assert "rollout peg-" in log
+
+
+SCALED_REWARD = """
+from drgmm_core.settings import setting, settings_class
+from drgmm_core.tasks.peg.reward import peg_reward
+
+
+@settings_class
+class Gain:
+    \"\"\"The scaled peg reward's gain.\"\"\"
+
+    gain: float = setting(1.0, "Factor of the peg reward.", range=(0.0, 100.0))
+
+
+def scaled(scene, motion):
+    reward, terms, details = peg_reward(scene, motion)
+    return reward * scene.settings.reward.gain, {"scaled": reward * scene.settings.reward.gain}, details
+
+
+scaled.settings = Gain
+"""
+
+
+def test_a_reward_s_own_settings_are_parameters_of_the_node(tmp_path):
+    """A user's reward that declares settings (reward.settings = a settings class): the node declares their
+    parameters at start (gain, set here by -p) and the function gets their values (scene.settings.reward)."""
+    (tmp_path / "scaled_peg.py").write_text(SCALED_REWARD)
+    mine = tmp_path / "scaled.task.yaml"
+    mine.write_text(Path(load_task("peg").source).read_text().replace("drgmm_core.tasks.peg.reward:peg_reward",
+                                                                      "scaled_peg:scaled"))
+    task = load_task("peg")
+    ex = FeedingExecutor()
+    peg = PS.PegScene(0.9, 1.2)
+    plan = peg_trajectory(ex, peg)
+    expected = score(reward_function(task), TrueScene(task, peg.context, ex.robot, ExecutorSettings()), plan)
+    path = os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    got, _ = reward_through_the_node(tmp_path, mine, peg, plan, "-p", "gain:=2.5", PYTHONPATH=path)
+    assert got[1] == pytest.approx(2.5 * expected.reward, abs=1e-9) and expected.reward < 0.0
+    assert {t.name for t in got[2]} == {"scaled"}
 
 
 def test_a_task_whose_reward_does_not_resolve_stops_the_node_in_one_line(tmp_path):

@@ -199,7 +199,7 @@ def _tool_fk(robot_yaml) -> dict:
             n = cls()
             if name == "policy":
                 n.trigger_configure()  # a managed node: it builds its robot when configured (no topic wait)
-            robot = n.robot if name == "policy" else n.core.feeding.robot
+            robot = n.robot if name == "policy" else n.core.robot
             out[name] = {{"frame": robot.frame, "T": robot.fk_matrix(q).tolist()}}
             n.destroy_node()
             rclpy.shutdown()

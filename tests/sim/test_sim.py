@@ -70,7 +70,7 @@ def executed(t: Trajectory, status: str = "succeeded", source: str = "action", c
 
 
 def test_a_rollout_is_scored_on_its_executed_motion_once_in_its_scene(feeding, scenes):
-    sim = SimExecutor(feeding, ExecutorSettings(scene_timeout=1.0))
+    sim = SimExecutor(feeding.robot, ExecutorSettings(scene_timeout=1.0))
     a, b, _ = scenes
     assert sim.add_truth(a.context("soup"), 0.0) == []
     sim.add_truth(b.context("soup"), 0.1)  # the simulator moved on
@@ -91,7 +91,7 @@ def test_a_rollout_is_scored_on_its_executed_motion_once_in_its_scene(feeding, s
 
 
 def test_an_execution_that_ended_waits_for_its_rollout_and_a_canceled_one_gets_no_reward(feeding, scenes):
-    sim = SimExecutor(feeding, ExecutorSettings(pair_timeout=0.5))
+    sim = SimExecutor(feeding.robot, ExecutorSettings(pair_timeout=0.5))
     a = scenes[0]
     sim.add_truth(a.context("soup"), 0.0)
     t, t2, t3 = traj(), traj(offset=0.01), traj(offset=0.02)
@@ -111,7 +111,7 @@ def test_an_execution_that_ended_waits_for_its_rollout_and_a_canceled_one_gets_n
 
 def test_a_rollout_that_never_reached_the_arm_is_scored_on_its_plan_after_pair_timeout(feeding, scenes):
     a = scenes[0]
-    sim = SimExecutor(feeding, ExecutorSettings(pair_timeout=0.5))
+    sim = SimExecutor(feeding.robot, ExecutorSettings(pair_timeout=0.5))
     sim.add_truth(a.context("soup"), 0.0)
     t = traj()
     assert sim.add_rollout(rollout("plan", a.context("soup"), t), 0.0) == []
@@ -119,7 +119,7 @@ def test_a_rollout_that_never_reached_the_arm_is_scored_on_its_plan_after_pair_t
     (out,) = sim.tick(0.5)
     assert out.kind == "executed" and out.execution is None and "did not reach the arm" in out.message
     assert out.result.reward == feeding.execute(a, "soup", t.joint_names, t.times, t.positions).reward
-    strict = SimExecutor(feeding, ExecutorSettings(pair_timeout=0.5, score_unexecuted_rollouts=False))
+    strict = SimExecutor(feeding.robot, ExecutorSettings(pair_timeout=0.5, score_unexecuted_rollouts=False))
     strict.add_truth(a.context("soup"), 0.0)
     strict.add_rollout(rollout("plan", a.context("soup"), t), 0.0)
     (out,) = strict.tick(0.6)
@@ -127,7 +127,7 @@ def test_a_rollout_that_never_reached_the_arm_is_scored_on_its_plan_after_pair_t
 
 
 def test_rollout_waits_for_its_scene_then_is_dropped_at_its_deadline(feeding, scenes):
-    sim = SimExecutor(feeding, ExecutorSettings(scene_timeout=1.0, pair_timeout=0.0))
+    sim = SimExecutor(feeding.robot, ExecutorSettings(scene_timeout=1.0, pair_timeout=0.0))
     a, b, c = scenes
     assert sim.add_rollout(rollout("early", a.context("soup"), traj()), 0.0) == []  # no ground truth yet
     out = sim.add_truth(a.context("soup"), 0.5)
@@ -140,7 +140,7 @@ def test_rollout_waits_for_its_scene_then_is_dropped_at_its_deadline(feeding, sc
 
 
 def test_bad_rollouts_and_ground_truth_are_refused_and_counted(feeding, scenes):
-    sim = SimExecutor(feeding)
+    sim = SimExecutor(feeding.robot)
     a = scenes[0]
     few = traj(n=3)
     same_t = dataclasses.replace(traj(), times=np.zeros(20))
@@ -155,7 +155,7 @@ def test_bad_rollouts_and_ground_truth_are_refused_and_counted(feeding, scenes):
 
 
 def test_an_execution_without_a_rollout_is_scored_bare_after_pair_timeout(feeding, scenes):
-    sim = SimExecutor(feeding, ExecutorSettings(pair_timeout=0.5))
+    sim = SimExecutor(feeding.robot, ExecutorSettings(pair_timeout=0.5))
     a = scenes[0]
     bare = traj(offset=1e-3)
     assert sim.add_execution(executed(bare, "completed", "topic"), 0.3) == []  # no ground truth yet
@@ -169,7 +169,7 @@ def test_an_execution_without_a_rollout_is_scored_bare_after_pair_timeout(feedin
     m = executed(bare).motion
     assert scored.result.reward == feeding.execute(a, "soup", m.joint_names, m.times, m.positions).reward
     assert sim.tick(5.0) == []
-    off = SimExecutor(feeding, ExecutorSettings(pair_timeout=0.0, score_bare_trajectories=False))
+    off = SimExecutor(feeding.robot, ExecutorSettings(pair_timeout=0.0, score_bare_trajectories=False))
     off.add_execution(executed(bare), 0.0)
     assert off.tick(1.0) == []
     paired = traj()
@@ -179,13 +179,35 @@ def test_an_execution_without_a_rollout_is_scored_bare_after_pair_timeout(feedin
 
 def test_settings_change_the_reward_weights_at_run_time(feeding, scenes):
     a = scenes[0]
-    sim = SimExecutor(feeding, ExecutorSettings(pair_timeout=0.0))
+    sim = SimExecutor(feeding.robot, ExecutorSettings(pair_timeout=0.0))
     sim.add_truth(a.context("soup"), 0.0)
     (r1,) = sim.add_rollout(rollout("w1", a.context("soup"), traj()), 0.0)
-    sim.settings = dataclasses.replace(sim.settings, weights=W.RewardWeights(w_food=0.0, w_mouth=0.0, w_smooth=0.0,
+    sim.settings = dataclasses.replace(sim.settings, reward=W.RewardWeights(w_food=0.0, w_mouth=0.0, w_smooth=0.0,
                                                                             w_collision=0.0, w_limits=0.0))
     (r2,) = sim.add_rollout(rollout("w2", a.context("soup"), traj()), 0.0)
     assert r1.result.reward < 0.0 and r2.result.reward == 0.0
+
+
+def test_a_reward_declares_its_settings_and_the_executor_hands_them_over(feeding, scenes):
+    """reward_settings builds the settings class a reward function names (feeding's RewardWeights from the
+    node's w_* values), None for one that names none (peg's); the scene a reward is given carries them."""
+    from drgmm_core.sim.executor import reward_settings
+    from drgmm_core.tasks.feeding.reward import feeding_reward
+    from drgmm_core.tasks.peg.reward import peg_reward
+
+    values = {name: 1.5 for name in W.RewardWeights.TABLE.names}
+    assert reward_settings(feeding_reward, values) == W.RewardWeights(**values)
+    assert reward_settings(feeding_reward, values.__getitem__) == W.RewardWeights(**values)
+    assert reward_settings(peg_reward, values) is None
+    sim = SimExecutor(feeding.robot, ExecutorSettings(reward=W.RewardWeights(**values)))
+    truth = Truth(scenes[0].context("soup"), {"food": "soup"}, 0.0)
+    scene = sim.true_scene(truth)
+    assert scene.robot is feeding.robot and scene.settings.reward == W.RewardWeights(**values)
+    m = traj()
+    weighted = W.FeedingExecutor(feeding.robot, W.RewardWeights(**values)).execute(
+        scenes[0], "soup", m.joint_names, m.times, m.positions).reward
+    assert feeding_reward(scene, m)[0] == weighted != feeding.execute(scenes[0], "soup", m.joint_names, m.times,
+                                                                       m.positions).reward
 
 
 def test_the_recording_arm_records_the_motion_the_arm_made_and_how_it_ended():

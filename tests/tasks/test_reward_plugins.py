@@ -100,7 +100,7 @@ def test_a_task_without_a_reward_cannot_be_scored():
     with pytest.raises(TaskFileError, match=r"^plain.task.yaml: reward: none given"):
         reward_function(task)
     with pytest.raises(TaskFileError, match="reward: none given"):
-        SimExecutor(W.FeedingExecutor(), task=task)
+        SimExecutor(W.feeding_robot(), task=task)
 
 
 def test_a_reward_functions_bad_answers_refuse_the_motion_in_one_line(user_module):
@@ -124,7 +124,7 @@ def rollout(rid, context, names, t):
 
 def test_the_simulated_executor_scores_a_users_task_with_its_function(user_module):
     task = user_task("my_rewards:reach")
-    sim = SimExecutor(W.FeedingExecutor(), ExecutorSettings(pair_timeout=0.0), task=task)
+    sim = SimExecutor(W.feeding_robot(), ExecutorSettings(pair_timeout=0.0), task=task)
     assert sim.add_truth(np.array([0.35, 0.1]), 0.0) == []
     (o,) = sim.add_rollout(rollout("r", [0.351, 0.1], task.context_names, traj()), 0.0)
     assert o.kind == "executed" and o.result.reward == pytest.approx(-0.15) and o.context_error == pytest.approx(1e-3)

@@ -16,8 +16,9 @@ The public names of ``world``, ``tool`` and ``reward`` are re-exported: ``from d
 Scene, FeedingExecutor, feeding_robot``.
 """
 
-from .reward import (ACC_SCALE, JERK_SCALE, MIN_WAYPOINTS, OTHER_PLATE_HEIGHT, ExecutionResult,
-                     FeedingChecks, FeedingExecutor, RewardWeights, feeding_checks)
+from ...robot.motion import MIN_WAYPOINTS
+from .reward import (ACC_SCALE, JERK_SCALE, OTHER_PLATE_HEIGHT, ExecutionResult, FeedingChecks, FeedingExecutor,
+                     RewardWeights, feeding_checks)
 from .tool import (SPOON_ANGLE, SPOON_FRAME, SPOON_LENGTH, SPOON_OFFSET, SPOON_TOOL_OFFSET, feeding_robot,
                    spoon_offset)
 from .world import (CONTEXT_NAMES, DEMO_DURATION, DOF_NAMES, FOOD_CODES, FOOD_HEIGHT, FOOD_PHASE, FOODS, HEAD_RANGE,

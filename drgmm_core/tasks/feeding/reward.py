@@ -57,6 +57,7 @@ import numpy as np
 from ...errors import DrgmmInputError
 from ...model.credit import RewardTerm
 from ...robot.kinematics import BatchForwardKinematics, RobotModel
+from ...robot.motion import MotionCheck
 from ...settings import setting, settings_class
 from .tool import feeding_robot
 from .world import (FOOD_PHASE, MOUTH_HIT_TOL, OTHER_PLATE_CLEARANCE, PLATE_HIT_TOL, PLATE_RADIUS, Scene, food_name,
@@ -71,7 +72,6 @@ OTHER_PLATE_HEIGHT = 0.05
 #: normalisers of the smoothness term
 ACC_SCALE = 1.0  # rad/s^2
 JERK_SCALE = 10.0  # rad/s^3
-MIN_WAYPOINTS = 4
 
 
 @dataclass(frozen=True)
@@ -231,8 +231,10 @@ class ExecutionResult:
 
 
 # ============================================================================ the executor
-class FeedingExecutor:
-    """Executes joint trajectories by forward kinematics in feeding scenes and scores them.
+class FeedingExecutor(MotionCheck):
+    """Executes joint trajectories by forward kinematics in feeding scenes and scores them; a trajectory is checked
+    as the simulated arm checks every motion (:class:`~drgmm_core.robot.motion.MotionCheck`: ``joint_matrix``,
+    ``checked``).
 
     Parameters
     ----------
@@ -243,49 +245,9 @@ class FeedingExecutor:
     """
 
     def __init__(self, robot: RobotModel | None = None, weights: RewardWeights | None = None) -> None:
-        self.robot = feeding_robot() if robot is None else robot
+        super().__init__(feeding_robot() if robot is None else robot)
         self.weights = RewardWeights() if weights is None else weights
         self.fk = BatchForwardKinematics(self.robot)
-        m = self.robot.model
-        # joint name -> column of q (the model's order, whatever order RobotModel.joint_names lists them in)
-        self.q_index = {name: int(m.joints[m.getJointId(name)].idx_q) for name in self.robot.joint_names}
-
-    @property
-    def joint_names(self) -> list[str]:
-        """The robot's joints, in the model's order."""
-        return list(self.robot.joint_names)
-
-    def joint_matrix(self, joint_names: Sequence[str], positions: np.ndarray) -> np.ndarray:
-        """positions (T, len(joint_names)) in any joint order -> (T, nq) in the model's order (validated).
-
-        Parameters
-        ----------
-        joint_names : sequence of str
-            The columns' joints.
-        positions : (T, n) array
-            Joint positions.
-
-        Returns
-        -------
-        (T, nq) array
-        """
-        names = list(joint_names)
-        P = np.asarray(positions, float)
-        if len(set(names)) != len(names):
-            raise DrgmmInputError(f"repeated joint names in {names}")
-        unknown = [n for n in names if n not in self.q_index]
-        missing = [n for n in self.q_index if n not in names]
-        if unknown or missing:
-            raise DrgmmInputError(f"trajectory joints do not match the robot: unknown {unknown}, missing {missing} "
-                                  f"(expected {self.joint_names})")
-        if P.ndim != 2 or P.shape[1] != len(names):
-            raise DrgmmInputError(f"positions must be (T, {len(names)}), got {P.shape}")
-        if not np.all(np.isfinite(P)):
-            raise DrgmmInputError("trajectory positions contain NaN or infinite values")
-        Q = np.empty((len(P), self.robot.nq))
-        for j, n in enumerate(names):
-            Q[:, self.q_index[n]] = P[:, j]
-        return Q
 
     def execute(self, scene: Scene, food: str | int, joint_names: Sequence[str], times: np.ndarray,
                 positions: np.ndarray) -> ExecutionResult:
@@ -333,31 +295,6 @@ class FeedingExecutor:
                                rms_acceleration=rms_acc, rms_jerk=rms_jerk, collision_depth=depth,
                                limit_violation=limits, collision=depth > 0.0, spoon_path=spoon, term_times=when)
 
-    def checked(self, joint_names: Sequence[str], times: np.ndarray, positions: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray]:
-        """A trajectory validated for :meth:`execute` (the one check, also run by the simulated arm on arrival).
-
-        Parameters
-        ----------
-        joint_names : sequence of str, length n
-        times : ndarray, shape (T,)
-        positions : ndarray, shape (T, n)
-
-        Returns
-        -------
-        Q : ndarray, shape (T, nq)
-            The positions in the robot model's joint order.
-        t : ndarray, shape (T,)
-
-        Raises
-        ------
-        DrgmmInputError
-            Unless the joints are exactly the robot's, the values finite, T >= ``MIN_WAYPOINTS`` and the times
-            strictly increasing.
-        """
-        Q = self.joint_matrix(joint_names, positions)
-        return Q, _checked_times(times, len(Q))
-
     def _limit_violation(self, Q: np.ndarray, V: np.ndarray) -> float:
         """Largest excursion beyond a position limit (rad) plus the largest speed excess over the velocity limit
         (fraction of the limit) of positions Q and velocities V (T, nq)."""
@@ -390,21 +327,6 @@ class FeedingExecutor:
         """
         scene, food = scene_from_context(context, table_z)
         return self.execute(scene, food, joint_names, times, positions)
-
-
-def _checked_times(times: np.ndarray, n_waypoints: int) -> np.ndarray:
-    """The trajectory's times (T,) as floats; DrgmmInputError unless there are ``n_waypoints`` >= MIN_WAYPOINTS
-    finite, strictly increasing ones."""
-    t = np.asarray(times, float).reshape(-1)
-    if n_waypoints < MIN_WAYPOINTS:
-        raise DrgmmInputError(f"a trajectory needs at least {MIN_WAYPOINTS} waypoints, got {n_waypoints}")
-    if len(t) != n_waypoints:
-        raise DrgmmInputError(f"{len(t)} times for {n_waypoints} waypoints")
-    if not np.all(np.isfinite(t)):
-        raise DrgmmInputError("trajectory times contain NaN or infinite values")
-    if not np.all(np.diff(t) > 0):
-        raise DrgmmInputError("trajectory times (time_from_start) must be strictly increasing")
-    return t
 
 
 def _rms_acceleration_and_jerk(Q: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, float, float]:
@@ -444,7 +366,9 @@ def feeding_reward(scene: Any, motion: Any) -> tuple[float, tuple[RewardTerm, ..
     Parameters
     ----------
     scene : drgmm_core.sim.scoring.TrueScene
-        The true feeding context, the robot, the executor's settings (``table_z``, ``weights``).
+        The true feeding context, the robot, the executor's settings (``table_z``; ``reward``: the
+        :class:`RewardWeights` built from the node's ``w_*`` parameters, :attr:`feeding_reward.settings`; None: the
+        defaults).
     motion : Trajectory
         The executed motion (joint names, times, positions).
 
@@ -458,7 +382,12 @@ def feeding_reward(scene: Any, motion: Any) -> tuple[float, tuple[RewardTerm, ..
     executor = _EXECUTORS.get(scene.robot)
     if executor is None:
         executor = _EXECUTORS[scene.robot] = FeedingExecutor(scene.robot)
-    executor.weights = scene.settings.weights
+    weights = getattr(scene.settings, "reward", None)
+    executor.weights = RewardWeights() if weights is None else weights
     res = executor.execute_context(scene.values, motion.joint_names, motion.times, motion.positions,
                                    float(scene.settings.table_z))
     return res.reward, res.reward_terms(), res.summary()
+
+
+#: the settings feeding's reward takes (the simulated executor builds them from its parameters of these names)
+feeding_reward.settings = RewardWeights
