@@ -117,22 +117,30 @@ def warp_batch(trajectories: list[np.ndarray], tau: np.ndarray) -> np.ndarray:
     trajectories : list of ndarray, each of shape (N_t_j, d)
         Samples at ``phase(N_t_j)``.
     tau : ndarray, shape (N, T)
-        Phases in [0, 1], one row per demonstration.
+        Phases in [0, 1], one row per demonstration (a row broadcast to all, stride 0: computed once).
 
     Returns
     -------
     ndarray, shape (N, T, d)
     """
     lengths = np.array([len(y) for y in trajectories])
-    out = np.empty(tau.shape + (trajectories[0].shape[1],))
+    d = trajectories[0].shape[1]
+    shared = tau.strides[0] == 0 and len(tau) > 1  # np.broadcast_to of one row: the same phases for all
+    out = np.empty(tau.shape + (d,))
     for n in np.unique(lengths):
         idx = np.flatnonzero(lengths == n)
-        Y = np.stack([trajectories[j] for j in idx])
-        x = np.clip(tau[idx], 0.0, 1.0) * (n - 1)
+        every = len(idx) == len(trajectories)
+        Y = np.stack(trajectories if every else [trajectories[j] for j in idx]).reshape(-1, d)
+        x = np.clip(tau[:1] if shared else tau if every else tau[idx], 0.0, 1.0) * (n - 1)
         k = np.minimum(x.astype(int), n - 2)
         w = (x - k)[..., None]
-        rows = np.arange(len(idx))[:, None]
-        out[idx] = Y[rows, k] * (1.0 - w) + Y[rows, k + 1] * w
+        k = k + (n * np.arange(len(idx)))[:, None]  # rows of Y, the demonstrations one after another
+        res = Y[k] * (1.0 - w)
+        res += Y[k + 1] * w
+        if every:
+            out[:] = res
+        else:
+            out[idx] = res
     return out
 
 
@@ -178,44 +186,48 @@ def dtw_paths(reference: np.ndarray, features: np.ndarray, max_step: int = 2,
     rows_i = np.arange(t_ref)
     band_lo = np.maximum(0, t_demo - 1 - max_step * (t_ref - 1 - rows_i))
     band_hi = np.minimum(t_demo - 1, max_step * rows_i) + 1
-    # D is computed in place of -2 r_i . f_j (one matrix product; scaling by -2 is exact), each row completed to
-    # c[i, j] = ||r_i - f_j||^2 = -2 r_i . f_j + (||r_i||^2 + ||f_j||^2) on its band just before it is needed
-    acc = (-2.0 * reference) @ features.transpose(0, 2, 1)
-    sq_ref = np.sum(reference**2, axis=-1).reshape(-1, t_ref, 1)  # (1 or N, T, 1)
-    sq_feat = np.sum(features**2, axis=2)
-    best, came = np.empty((n, t_demo)), np.empty((n, t_demo))
-    acc[:, 0, 0] = np.maximum(acc[:, 0, 0] + (sq_ref[:, 0, 0] + sq_feat[:, 0]), 0.0)
+    # -2 r_i . f_j of every cell by one matrix product (scaling by -2 is exact); the least path costs D are laid
+    # out (T, T', N), the demonstrations last, so that a row's band is one contiguous block; each row's cells are
+    # completed to c[i, j] = ||r_i - f_j||^2 = (||f_j||^2 + ||r_i||^2) - 2 r_i . f_j on its band as it is reached
+    # (cells outside the bands are never read: below, no step reaches them; above, they are set to inf)
+    prod = (-2.0 * reference) @ features.transpose(0, 2, 1)  # (N, T, T')
+    sq_ref = np.sum(reference**2, axis=-1).reshape(-1, t_ref).T  # (T, 1 or N)
+    sq_feat = np.ascontiguousarray(np.sum(features**2, axis=2).T)  # (T', N)
+    D = np.empty((t_ref, t_demo, n))
+    best, came = np.empty((t_demo, n)), np.empty((t_demo, n))
+    D[0, 0] = np.maximum(prod[:, 0, 0] + (sq_ref[0] + sq_feat[0]), 0.0)
     for i in range(1, t_ref):
         lo, hi, hi_prev = band_lo[i], band_hi[i], band_hi[i - 1]
-        prev, w = acc[:, i - 1], hi - lo
-        prev[:, hi_prev:hi] = np.inf  # cells not reachable from the start
-        np.add(prev[:, lo:hi], penalty[0], out=best[:, :w])  # step 0
+        prev, w = D[i - 1], hi - lo
+        prev[hi_prev:hi] = np.inf  # cells not reachable from the start
+        np.add(prev[lo:hi], penalty[0], out=best[:w])  # step 0
         for s in range(1, max_step + 1):  # step s reaches sample j from j - s
             a = max(lo, s)
             if a >= hi:
                 continue
-            step = prev[:, a - s:hi - s]
+            step = prev[a - s:hi - s]
             if penalty[s]:
-                step = np.add(step, penalty[s], out=came[:, :hi - a])
-            np.minimum(best[:, a - lo:w], step, out=best[:, a - lo:w])
-        row = acc[:, i, lo:hi]
-        np.add(sq_ref[:, i], sq_feat[:, lo:hi], out=came[:, :w])
-        row += came[:, :w]
+                step = np.add(step, penalty[s], out=came[:hi - a])
+            np.minimum(best[a - lo:w], step, out=best[a - lo:w])
+        row = D[i, lo:hi]
+        np.add(sq_feat[lo:hi], sq_ref[i], out=row)
+        row += prod[:, i, lo:hi].T
         np.maximum(row, 0.0, out=row)
-        row += best[:, :w]
+        row += best[:w]
     # back from the end: at each row the predecessor of least D + penalty, the smallest step of equal ones (the
     # same comparisons as the forward pass, so the path is the one of its minimum)
-    paths = np.empty((n, t_ref), int)
-    paths[:, -1] = t_demo - 1
-    flat, steps = acc.reshape(-1), np.arange(max_step + 1)
-    starts = np.arange(n)[:, None] * (t_ref * t_demo) - steps  # D[k, 0, j - s] at flat[starts[k, s] + j]
+    paths = np.empty((t_ref, n), int)
+    paths[-1] = t_demo - 1
+    flat, steps = D.reshape(-1), np.arange(max_step + 1)[:, None]
+    cols = np.arange(n) - steps * n  # D[i, j - s, k] at flat[(i T' + j) N + cols[s, k]]
     for i in range(t_ref - 1, 0, -1):
-        j = paths[:, i, None]
-        d = flat[starts + ((i - 1) * t_demo) + j]
-        d += penalty
-        d[j < steps] = np.inf  # before the demonstration's first sample
-        paths[:, i - 1] = paths[:, i] - np.argmin(d, axis=1)
-    return paths, acc[:, -1, -1].copy()
+        j = paths[i]
+        d = flat[((i - 1) * t_demo + j) * n + cols]  # (max_step + 1, N)
+        d += penalty[:, None]
+        if j.min() < max_step:
+            d[j < steps] = np.inf  # before the demonstration's first sample
+        paths[i - 1] = j - np.argmin(d, axis=0)
+    return paths.T.copy(), D[-1, -1].copy()
 
 
 def smooth_time_maps(paths: np.ndarray, n_demo_steps: int, n_knots: int = 12, identity_share: float = 0.02
