@@ -194,21 +194,24 @@ def dtw_paths(reference: np.ndarray, features: np.ndarray, max_step: int = 2,
     sq_ref = np.sum(reference**2, axis=-1).reshape(-1, t_ref).T  # (T, 1 or N)
     sq_feat = np.ascontiguousarray(np.sum(features**2, axis=2).T)  # (T', N)
     D = np.empty((t_ref, t_demo, n))
-    best, came = np.empty((t_demo, n)), np.empty((t_demo, n))
+    best = np.empty((t_demo, n))
     D[0, 0] = np.maximum(prod[:, 0, 0] + (sq_ref[0] + sq_feat[0]), 0.0)
     for i in range(1, t_ref):
         lo, hi, hi_prev = band_lo[i], band_hi[i], band_hi[i - 1]
         prev, w = D[i - 1], hi - lo
         prev[hi_prev:hi] = np.inf  # cells not reachable from the start
-        np.add(prev[lo:hi], penalty[0], out=best[:w])  # step 0
-        for s in range(1, max_step + 1):  # step s reaches sample j from j - s
+        # step s reaches sample j from j - s; the steps other than 1 share the penalty, added once to their least D
+        # (rounding is monotone: min(a + p, b + p) = min(a, b) + p exactly)
+        best[:w] = prev[lo:hi]  # step 0
+        for s in range(2, max_step + 1):
             a = max(lo, s)
-            if a >= hi:
-                continue
-            step = prev[a - s:hi - s]
-            if penalty[s]:
-                step = np.add(step, penalty[s], out=came[:hi - a])
-            np.minimum(best[a - lo:w], step, out=best[a - lo:w])
+            if a < hi:
+                np.minimum(best[a - lo:w], prev[a - s:hi - s], out=best[a - lo:w])
+        if slope_penalty:
+            best[:w] += slope_penalty
+        a = max(lo, 1)
+        if a < hi:
+            np.minimum(best[a - lo:w], prev[a - 1:hi - 1], out=best[a - lo:w])
         row = D[i, lo:hi]
         np.add(sq_feat[lo:hi], sq_ref[i], out=row)
         row += prod[:, i, lo:hi].T
@@ -261,6 +264,34 @@ def smooth_time_maps(paths: np.ndarray, n_demo_steps: int, n_knots: int = 12, id
     return PchipInterpolator(knots_z, knots_tau, axis=1)(z)
 
 
+def interp_rows(x: np.ndarray, xp: np.ndarray, fp: np.ndarray) -> np.ndarray:
+    """``np.interp(x, xp, f)`` of every row f of ``fp`` at once, by np.interp's own arithmetic (the same values:
+    the row's end value outside [xp_0, xp_-1], f_j at x = xp_j, else slope (x - xp_j) + f_j).
+
+    Parameters
+    ----------
+    x : ndarray, shape (M,)
+        Where to interpolate.
+    xp : ndarray, shape (T,)
+        Increasing sample points (T >= 2).
+    fp : ndarray, shape (N, T)
+        The rows' values at ``xp``.
+
+    Returns
+    -------
+    ndarray, shape (N, M)
+    """
+    t = len(xp)
+    j = np.searchsorted(xp, x, side="right") - 1  # xp_j <= x < xp_j+1
+    k = np.clip(j, 0, t - 2)
+    out = (fp[:, k + 1] - fp[:, k]) / (xp[k + 1] - xp[k]) * (x - xp[k]) + fp[:, k]
+    hit = (j >= 0) & (j < t - 1) & (xp[k] == x)
+    out[:, hit] = fp[:, k[hit]]
+    out[:, j < 0] = fp[:, :1]
+    out[:, j >= t - 1] = fp[:, -1:]
+    return out
+
+
 def recentre(tau: np.ndarray) -> np.ndarray:
     """Time maps whose mean is the identity: tau_j o m^-1 with m the mean of the maps (the demonstrations'
     average timing is kept, not that of the first references).
@@ -276,7 +307,7 @@ def recentre(tau: np.ndarray) -> np.ndarray:
     """
     z = phase(tau.shape[1])
     m_inv = np.interp(z, tau.mean(axis=0), z)
-    return np.stack([np.interp(m_inv, z, t) for t in tau])
+    return interp_rows(m_inv, z, tau)
 
 
 def label_columns(contexts: np.ndarray) -> np.ndarray:
@@ -506,7 +537,7 @@ class TimeAlignment:
     def _warp_all(self, trajs: list[np.ndarray], tau: np.ndarray, n_steps: int) -> np.ndarray:
         """Y_j(tau_j(z)) on ``n_steps`` phase points, tau on the DTW grid: (N, n_steps, d)."""
         z = phase(n_steps)
-        return warp_batch(trajs, np.stack([np.interp(z, self._grid, t) for t in tau]))
+        return warp_batch(trajs, interp_rows(z, self._grid, tau))
 
     def _prepare(self, trajs: list[np.ndarray], contexts) -> tuple[np.ndarray, np.ndarray]:
         """Scales of the features, the labels and the context design; returns the linearly resampled demos and
@@ -589,7 +620,7 @@ class TimeAlignment:
             tau, self.costs_ = self._maps(np.einsum("np,ptf->ntf", X_all, self._coef), trajs)
             tau = recentre(tau)
         z = phase(self.n_steps_)
-        self.time_maps_ = np.stack([np.interp(z, self._grid, t) for t in tau])
+        self.time_maps_ = interp_rows(z, self._grid, tau)
         self.aligned_ = self._warp_all(trajs, tau, self.n_steps_)
         self.reference_ = self.aligned_.mean(axis=0)
         return self

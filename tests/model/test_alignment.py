@@ -120,6 +120,15 @@ def test_dtw_paths_are_monotone_staircases_that_find_a_shift():
     assert np.all(np.abs(paths[1, 15:45] - (np.arange(15, 45) + 6)) <= 1)
 
 
+def test_interp_rows_is_np_interp_of_every_row():
+    """Bit for bit, with points outside the samples, on them and between them."""
+    rng = np.random.default_rng(3)
+    xp = np.concatenate([[0.0], np.sort(rng.uniform(0, 1, 30)), [1.0]])
+    x = np.concatenate([[-0.2, 0.0, 1.0, 1.3], xp[::4], rng.uniform(0, 1, 50)])
+    fp = np.cumsum(rng.uniform(0, 1, (7, len(xp))), axis=1)
+    np.testing.assert_array_equal(alignment.interp_rows(x, xp, fp), np.stack([np.interp(x, xp, f) for f in fp]))
+
+
 def dtw_by_definition(ref: np.ndarray, feat: np.ndarray, max_step: int, penalty: float) -> tuple[list, float]:
     """One demonstration's DTW cell by cell, as dtw_paths' docstring defines it (of equal predecessors the
     smallest step)."""
