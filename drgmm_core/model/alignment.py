@@ -130,13 +130,24 @@ def warp_batch(trajectories: list[np.ndarray], tau: np.ndarray) -> np.ndarray:
     for n in np.unique(lengths):
         idx = np.flatnonzero(lengths == n)
         every = len(idx) == len(trajectories)
-        Y = np.stack(trajectories if every else [trajectories[j] for j in idx]).reshape(-1, d)
-        x = np.clip(tau[:1] if shared else tau if every else tau[idx], 0.0, 1.0) * (n - 1)
+        group = trajectories if every else [trajectories[j] for j in idx]
+        x = np.clip(tau[0] if shared else tau if every else tau[idx], 0.0, 1.0) * (n - 1)
         k = np.minimum(x.astype(int), n - 2)
-        w = (x - k)[..., None]
-        k = k + (n * np.arange(len(idx)))[:, None]  # rows of Y, the demonstrations one after another
-        res = Y[k] * (1.0 - w)
-        res += Y[k + 1] * w
+        w = x - k
+        if shared:  # the samples laid out (n, demonstrations x d): each phase's two neighbours are two rows
+            Y = np.stack(group, axis=1).reshape(n, -1)
+            res = Y[k] * (1.0 - w[:, None])
+            res += Y[k + 1] * w[:, None]
+            res = res.reshape(len(k), len(idx), d).transpose(1, 0, 2)
+        else:  # each DoF of all demonstrations as one flat array, indexed by sample + n x demonstration
+            Y = np.stack(group)
+            k = k + (n * np.arange(len(idx)))[:, None]
+            res = np.empty(k.shape + (d,))
+            for c in range(d):
+                y = np.ascontiguousarray(Y[..., c]).reshape(-1)
+                r = y.take(k) * (1.0 - w)
+                r += y.take(k + 1) * w
+                res[..., c] = r
         if every:
             out[:] = res
         else:
