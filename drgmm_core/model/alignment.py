@@ -57,7 +57,8 @@ from .promp import phase
 
 #: fewest samples a demonstration needs to be aligned (a velocity and a path that can bend)
 MIN_STEPS = 4
-#: demonstrations per DTW call (the cost array is DTW_CHUNK x dtw_steps^2 floats)
+#: demonstrations per DTW call (its two arrays, the cells' products and the path costs, are DTW_CHUNK x dtw_steps^2
+#: floats each)
 DTW_CHUNK = 256
 
 
