@@ -8,11 +8,12 @@ of nu_j is Gaussian with precision ``P_j = Sigma_nu^-1 + Omega^T (Sigma_y^-1 (x)
 ``G_j = Phi_j^T Phi_j``; every quantity needs only the per-demo statistics Phi_j^T Phi_j, Phi_j^T Y_j and Y_j^T Y_j.
 The derivation (and the paper's typos it corrects) is in docs/derivations.md.
 
-Degenerate sets (noise-free demos in the span of the basis, identical demos, a constant DoF, fewer demos than M_f)
-have a maximum-likelihood Sigma_y or Sigma_nu of lower rank than its size. Both covariances are estimated subject to
-a floor, ``Sigma >= tau * scale * I`` with ``scale`` the data's mean square (fixed from the data once), whose exact
-M-step clips the eigenvalues at the floor (docs/derivations.md, "Covariance floor"). A set with nothing to model
-(every sample zero) is a :class:`~drgmm_core.errors.DrgmmInputError`.
+The fit maximises a penalised log-likelihood: the weighted marginal log-likelihood plus a conjugate
+(inverse-Wishart kernel) prior on Sigma_y whose MAP estimate is the ML one plus a ridge fixed once per fit, with
+Sigma_y and Sigma_nu held above a floor ``Sigma >= tau * scale * I`` (``scale`` the data's mean square) that keeps
+degenerate sets (noise-free demos in the span of the basis, identical demos, a constant DoF, fewer demos than M_f)
+defined. EM never decreases it (docs/derivations.md, "The objective" and "Covariance floor"). A set with nothing to
+model (every sample zero) is a :class:`~drgmm_core.errors.DrgmmInputError`.
 """
 
 from __future__ import annotations
@@ -107,11 +108,10 @@ class DRProMP:
     rho : float
         Fraction of the squared singular values kept.
     max_iter, tol : int, float
-        EM stops when the weighted log-likelihood gains less than ``tol * |LL|``.
+        EM stops when the objective (the penalised log-likelihood) gains less than ``tol * |objective|``.
     reg_covar : float
-        Added to the diagonals of Sigma_nu and Sigma_y, relative to their mean diagonal. Not an exact M-step: on a
-        degenerate set (a covariance at its floor) EM may step down slightly with it; with 0 the floor alone keeps
-        them SPD and EM is monotone to rounding.
+        Strength of the prior on Sigma_y: its ridge is ``reg_covar`` times the mean diagonal of the initial (PCA)
+        estimate of Sigma_y, fixed for the whole fit; 0: no prior (maximum likelihood under the floor).
     ridge : float
         Ridge factor of the per-demo least-squares weights of the PCA.
 
@@ -128,15 +128,21 @@ class DRProMP:
     n_latent_, n_dofs_, n_iter_ : int
     log_likelihood_ : list of float
         One per EM iteration: the weighted marginal LL of the parameters entering it.
+    objective_ : list of float
+        One per EM iteration: ``log_likelihood_`` plus the log prior, the quantity EM never decreases.
+    ridge_y_ : float
+        The ridge the prior adds to the maximum-likelihood Sigma_y in every M-step.
     latents_ : ndarray, shape (N_d, M_f)
         The demonstrations' nu_j by eq. (31).
     floor_y_, floor_nu_ : float
         The smallest eigenvalues Sigma_y and Sigma_nu may take (FLOOR times the data's mean square).
     """
 
-    #: the covariance floors (set by :meth:`fit` from the data; 0 for parameters set by hand: no floor)
+    #: the covariance floors and the prior's ridge (set by :meth:`fit` from the data; 0 for parameters set by
+    #: hand: no floor, no prior)
     floor_y_ = 0.0
     floor_nu_ = 0.0
+    ridge_y_ = 0.0
 
     def __init__(self, basis: BasisSettings, n_latent: int | None = None, rho: float = 0.98,
                  max_iter: int = 100, tol: float = 1e-7, reg_covar: float = 1e-9, ridge: float = 1e-8) -> None:
@@ -176,17 +182,44 @@ class DRProMP:
         self._set_floors(stats, d_j)
         self._init_pca(stats, d_j)
         groups = _Groups(stats)
-        self.log_likelihood_ = []
-        for _ in range(self.max_iter):
+        self.log_likelihood_, self.objective_ = [], []
+        last = None  # the parameters entering the last M-step and their posterior
+        for it in range(self.max_iter + 1):
             post = self._e_step(stats, groups)
-            ll = float(d_j @ post["loglik"])
-            self.log_likelihood_.append(ll)
-            if len(self.log_likelihood_) > 1 and ll - self.log_likelihood_[-2] < self.tol * abs(ll):
+            obj = self._objective(post, stats, d_j)
+            if last is not None and obj < self.objective_[-1]:  # instead, the M-step that keeps Omega
+                post = self._fall_back(stats, groups, d_j, *last)
+                obj = self._objective(post, stats, d_j)
+            if it == self.max_iter:  # the last M-step checked, not recorded
                 break
+            self.log_likelihood_.append(float(d_j @ post["loglik"]))
+            self.objective_.append(obj)
+            if len(self.objective_) > 1 and obj - self.objective_[-2] < self.tol * abs(obj):
+                break
+            last = (self._parameters(), post)
             self._m_step(stats, groups, post, d_j)
         self.n_iter_ = len(self.log_likelihood_)
         self.latents_ = self.latents_from_stats(stats)
         return self
+
+    def _objective(self, post: dict[str, object], stats: dict[str, np.ndarray], d_j: np.ndarray) -> float:
+        """The penalised log-likelihood of the parameters ``post`` was computed from (docs/derivations.md)."""
+        log_prior = -0.5 * (d_j @ stats["n_steps"]) * self.ridge_y_ * post["tr_inv_y"]
+        return float(d_j @ post["loglik"]) + log_prior
+
+    def _parameters(self) -> tuple[np.ndarray, ...]:
+        return self.omega_, self.mu_nu_, self.sigma_nu_, self.sigma_y_
+
+    def _fall_back(self, stats: dict[str, np.ndarray], groups: _Groups, d_j: np.ndarray,
+                   params: tuple[np.ndarray, ...], post: dict[str, object]) -> dict[str, object]:
+        """Replace a full M-step that lowered the objective by the one that keeps Omega; its new posterior.
+
+        Only Sigma_nu's floor, stated in Omega's orthonormal gauge, can make the full step lower it (on a
+        degenerate set); the M-step with Omega held is an exact conditional maximisation, never below.
+        """
+        self.omega_, self.mu_nu_, self.sigma_nu_, self.sigma_y_ = params
+        self._m_step(stats, groups, post, d_j, update_omega=False)
+        return self._e_step(stats, groups)
 
     def _set_floors(self, stats: dict[str, np.ndarray], d_j: np.ndarray) -> None:
         """The floors of Sigma_y and Sigma_nu: FLOOR times the weighted mean square of a sample (of a weight)."""
@@ -223,16 +256,19 @@ class DRProMP:
         nu = omegas @ self.omega_
         self.mu_nu_ = w @ nu
         diff = nu - self.mu_nu_
-        self.sigma_nu_ = self._regularise((diff * w[:, None]).T @ diff, self.floor_nu_)
+        S_nu = (diff * w[:, None]).T @ diff
         Wm = omega_to_matrix(nu @ self.omega_.T, self.n_dofs_)
-        self.sigma_y_ = self._regularise(self._residual_scatter(stats, Wm, d_j) / (d_j @ stats["n_steps"]),
-                                         self.floor_y_)
+        S_y = self._residual_scatter(stats, Wm, d_j) / (d_j @ stats["n_steps"])
+        # the prior on Sigma_y: a ridge fixed from its initial estimate (reg_covar times its mean diagonal)
+        self.ridge_y_ = self.reg_covar * max(float(np.trace(S_y)) / len(S_y), 0.0)
+        self.sigma_nu_ = self._regularise(S_nu, 0.0, self.floor_nu_)
+        self.sigma_y_ = self._regularise(S_y, self.ridge_y_, self.floor_y_)
 
-    def _regularise(self, S: np.ndarray, floor: float) -> np.ndarray:
-        """Symmetrise, add ``reg_covar`` times the mean diagonal, then hold the eigenvalues at ``floor``."""
+    @staticmethod
+    def _regularise(S: np.ndarray, ridge: float, floor: float) -> np.ndarray:
+        """The MAP covariance under the floor: symmetrise, add the prior's ``ridge``, hold eigenvalues at ``floor``."""
         S = 0.5 * (S + S.T)
-        scale = max(float(np.trace(S)) / len(S), 0.0)
-        return floor_eigenvalues(S + self.reg_covar * scale * np.eye(len(S)), floor)
+        return floor_eigenvalues(S + ridge * np.eye(len(S)), floor)
 
     @staticmethod
     def _residual_scatter(stats: dict[str, np.ndarray], Wm: np.ndarray, d_j: np.ndarray) -> np.ndarray:
@@ -272,10 +308,12 @@ class DRProMP:
             quad -= np.sum((u @ P_inv) * u, axis=1)  # u_j^T P^-1 u_j
             n_t = stats["n_steps"][idx]
             loglik[idx] = -0.5 * (n_t * d * LOG2PI + n_t * logdet_y + logdet_nu + logdet_P + quad)
-        return {"mu": mu, "covs": covs, "loglik": loglik}
+        return {"mu": mu, "covs": covs, "loglik": loglik, "tr_inv_y": float(np.trace(Sy_inv))}
 
     def _m_step(self, stats: dict[str, np.ndarray], groups: _Groups, post: dict[str, object],
-                d_j: np.ndarray) -> None:
+                d_j: np.ndarray, update_omega: bool = True) -> None:
+        """The M-step: mu_nu, Omega (unless ``update_omega`` is False), the MAP Sigma_y, then Sigma_nu in Omega's
+        orthonormal gauge, each the exact maximiser given the ones before (docs/derivations.md)."""
         d = self.n_dofs_
         n_f = self.basis.n_basis
         mu = post["mu"]
@@ -286,8 +324,28 @@ class DRProMP:
         self.mu_nu_ = d_j @ mu / D
         # corrected eq. (36b): mean of the posteriors about mu_nu (the paper writes mu_omega)
         diff = mu - self.mu_nu_
-        scatter = (diff * d_j[:, None]).T @ diff + sum(wg * C for wg, C in zip(w_group, covs))
-        self.sigma_nu_ = self._regularise(scatter / D, self.floor_nu_)
+        S_nu = ((diff * d_j[:, None]).T @ diff + sum(wg * C for wg, C in zip(w_group, covs))) / D
+        if update_omega:
+            self._update_omega(stats, groups, post, d_j)
+        # corrected eq. (39): mean squared residual plus the posterior covariance term, per sample
+        Wm = omega_to_matrix(mu @ self.omega_.T, d)
+        scatter_y = self._residual_scatter(stats, Wm, d_j)
+        for wg, C, G in zip(w_group, covs, groups.G):
+            OCO = (self.omega_ @ C @ self.omega_.T).reshape(d, n_f, d, n_f)
+            scatter_y += wg * np.einsum("afbg,fg->ab", OCO, G)
+        self.sigma_y_ = self._regularise(scatter_y / (d_j @ stats["n_steps"]), self.ridge_y_, self.floor_y_)
+        if update_omega:
+            S_nu = self._orthonormalise(S_nu)
+        self.sigma_nu_ = self._regularise(S_nu, 0.0, self.floor_nu_)
+
+    def _update_omega(self, stats: dict[str, np.ndarray], groups: _Groups, post: dict[str, object],
+                      d_j: np.ndarray) -> None:
+        """Omega maximising the expected complete-data log-likelihood (it does not involve Sigma_y)."""
+        d = self.n_dofs_
+        n_f = self.basis.n_basis
+        mu = post["mu"]
+        covs = post["covs"]
+        w_group = [d_j[idx].sum() for idx in groups.index]
         # corrected eq. (37): sum_g G_g Omega_a S_g = sum_j d_j Phi_j^T y_a^j mu_j^T for every DoF a, where
         # S_g = sum_{j in g} d_j (Sigma_j + mu_j mu_j^T). Sigma_y cancels; one small Kronecker solve.
         phity = stats["PhiTY"].reshape(len(mu), -1)  # (N_d, N_f d)
@@ -304,17 +362,10 @@ class DRProMP:
             B = rhs.transpose(2, 1, 0).reshape(m * n_f, d)
             X = linalg.solve(K, B, assume_a="pos").reshape(m, n_f, d).transpose(2, 1, 0)
         self.omega_ = X.reshape(d * n_f, m)  # DoF-major rows
-        # corrected eq. (39): mean squared residual plus the posterior covariance term, per sample
-        Wm = omega_to_matrix(mu @ self.omega_.T, d)
-        scatter_y = self._residual_scatter(stats, Wm, d_j)
-        for wg, C, G in zip(w_group, covs, groups.G):
-            OCO = (self.omega_ @ C @ self.omega_.T).reshape(d, n_f, d, n_f)
-            scatter_y += wg * np.einsum("afbg,fg->ab", OCO, G)
-        self.sigma_y_ = self._regularise(scatter_y / (d_j @ stats["n_steps"]), self.floor_y_)
-        self._orthonormalise()
 
-    def _orthonormalise(self) -> None:
-        """Re-parametrise so that Omega has orthonormal columns: Omega = Q R, Omega <- Q, nu <- R nu.
+    def _orthonormalise(self, S_nu: np.ndarray) -> np.ndarray:
+        """Re-parametrise so that Omega has orthonormal columns: Omega = Q R, Omega <- Q, nu <- R nu; returns the
+        latent scatter ``S_nu`` in the new gauge, R S_nu R^T, for the M-step of Sigma_nu there.
 
         The model only sees Omega nu, so (Omega A^-1, A mu_nu, A Sigma_nu A^T) has the same likelihood for any
         invertible A; left free, EM lets Omega drift towards ill-conditioning (cond ~1e13 when M_f reaches the
@@ -326,10 +377,9 @@ class DRProMP:
         Q, R = Q * sign, R * sign[:, None]
         self.omega_ = Q
         self.mu_nu_ = R @ self.mu_nu_
-        S = R @ self.sigma_nu_ @ R.T
-        # the floor holds in this gauge, where Sigma_nu is the weight-space covariance on span(Omega); an R near
-        # singular (latent directions the demos never vary along) would otherwise carry it below the floor
-        self.sigma_nu_ = floor_eigenvalues(0.5 * (S + S.T), self.floor_nu_)
+        # the floor holds in this gauge, where Sigma_nu is the weight-space covariance on span(Omega);
+        # an R near singular (latent directions the demos never vary along) would otherwise carry it below the floor
+        return R @ S_nu @ R.T
 
     # --------------------------------------------------------------- using it
     def latents_from_stats(self, stats: dict[str, np.ndarray]) -> np.ndarray:
@@ -380,8 +430,10 @@ class DRProMP:
         """
         return np.asarray(nu) @ self.omega_.T
 
-    def log_likelihood(self, trajectories: list[np.ndarray], sample_weight: np.ndarray | None = None) -> float:
-        """Weighted marginal log-likelihood sum_j d_j log p(Y^j | theta).
+    def log_likelihood(self, trajectories: list[np.ndarray], sample_weight: np.ndarray | None = None,
+                       penalised: bool = False) -> float:
+        """Weighted marginal log-likelihood sum_j d_j log p(Y^j | theta); ``penalised``: plus the log prior on
+        Sigma_y, the objective EM maximises (``objective_``).
 
         Parameters
         ----------
@@ -389,6 +441,8 @@ class DRProMP:
             The trajectories.
         sample_weight : (N,) array, optional
             The d_j (default all one).
+        penalised : bool
+            Add the prior's log (docs/derivations.md, "The objective").
 
         Returns
         -------
@@ -396,4 +450,5 @@ class DRProMP:
         """
         stats = segment_statistics(self.basis, trajectories)
         d_j = np.ones(len(trajectories)) if sample_weight is None else np.asarray(sample_weight, float)
-        return float(d_j @ self._e_step(stats, _Groups(stats))["loglik"])
+        post = self._e_step(stats, _Groups(stats))
+        return self._objective(post, stats, d_j) if penalised else float(d_j @ post["loglik"])

@@ -1,6 +1,6 @@
 """DR-ProMP (paper Sec. II-A and Appendix): the Woodbury E-step against the naive formulas with the full
-Gamma = I (x) Sigma_y + H Omega Sigma_nu Omega^T H^T, EM monotonicity of the weighted marginal log-likelihood,
-and the equivalence of integer weights d_j with repeated demonstrations."""
+Gamma = I (x) Sigma_y + H Omega Sigma_nu Omega^T H^T, EM monotonicity of the objective (the weighted marginal
+log-likelihood plus the prior on Sigma_y), and the equivalence of integer weights d_j with repeated demonstrations."""
 
 import numpy as np
 import pytest
@@ -185,11 +185,14 @@ def test_weighted_em_log_likelihood_never_decreases(seed, multi_length, n_latent
     model = DRProMP(BasisSettings(n_f), n_latent=n_latent, max_iter=30, tol=-np.inf).fit(trajs, w)
     ll = np.asarray(model.log_likelihood_)
     assert len(ll) == 30 and np.all(np.isfinite(ll))
-    steps = np.diff(ll)
-    assert np.all(steps >= -1e-9 * np.abs(ll[1:])), steps.min()
-    # the trace holds the weighted marginal log-likelihood of the parameters entering each E-step: after the
-    # last M-step the likelihood is at least the last recorded value
-    assert model.log_likelihood(trajs, w) >= ll[-1] - 1e-9 * abs(ll[-1])
+    # what EM never decreases is the objective, the log-likelihood plus the default reg_covar's prior on Sigma_y
+    # (docs/derivations.md, "The objective"; tests/model/test_reduction_objective.py)
+    obj = np.asarray(model.objective_)
+    steps = np.diff(obj)
+    assert np.all(steps >= -1e-9 * np.abs(obj[1:])), steps.min()
+    # the trace holds the objective of the parameters entering each E-step: after the last M-step the objective
+    # is at least the last recorded value
+    assert model.log_likelihood(trajs, w, penalised=True) >= obj[-1] - 1e-9 * abs(obj[-1])
     for S in (model.sigma_nu_, model.sigma_y_):
         np.testing.assert_allclose(S, S.T, atol=1e-12)
         np.linalg.cholesky(S)

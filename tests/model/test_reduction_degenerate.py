@@ -1,7 +1,7 @@
 """Degenerate demo sets (docs/derivations.md, "Covariance floor"): noise-free demos in the basis' span whose variation
 is rank one, identical demos, a constant DoF, fewer demos than M_f. The fit stays well defined (covariances held at
-their floor, M_f at the weights' rank, EM monotone to rounding); a set with nothing to model, or one demonstration,
-is one error line from `drgmm fit`."""
+their floor, M_f at the weights' rank, EM's objective monotone to rounding); a set with nothing to model, or one
+demonstration, is one error line from `drgmm fit`."""
 
 import numpy as np
 import pytest
@@ -73,16 +73,21 @@ def test_degenerate_set_fits_with_floored_covariances(name, n_latent):
 
 @pytest.mark.parametrize("name", sorted(SETS))
 @pytest.mark.parametrize("n_latent", [None, 5])
-def test_em_on_a_degenerate_set_does_not_decrease_beyond_rounding(name, n_latent):
-    """The floor's M-step is exact (reg_covar 0: the relative ridge is not an exact M-step)."""
+@pytest.mark.parametrize("reg_covar", [0.0, 1e-9, 1e-3])
+def test_em_on_a_degenerate_set_does_not_decrease_the_objective_beyond_rounding(name, n_latent, reg_covar):
+    """The floor's M-step is exact, and so is the prior's (the default reg_covar 1e-9 included); with reg_covar 0
+    the objective is the log-likelihood."""
     trajs, _ = SETS[name]
-    dr = DRProMP(BasisSettings(N_F), n_latent=n_latent, max_iter=30, tol=-np.inf, reg_covar=0.0).fit(trajs)
-    ll = np.asarray(dr.log_likelihood_)
+    dr = DRProMP(BasisSettings(N_F), n_latent=n_latent, max_iter=30, tol=-np.inf, reg_covar=reg_covar).fit(trajs)
+    obj = np.asarray(dr.objective_)
     # with Sigma_y at its floor the quadratic term of every sample is ~d / FLOOR, so the log-likelihood carries a
     # rounding of about eps * d / FLOOR per sample: steps down are never larger than that
     rounding = np.finfo(float).eps * D / FLOOR * sum(len(t) for t in trajs)
-    assert np.all(np.diff(ll) >= -rounding), (np.diff(ll).min(), rounding)
-    assert ll[-1] >= ll[0] - rounding
+    assert np.all(np.diff(obj) >= -rounding), (np.diff(obj).min(), rounding)
+    assert obj[-1] >= obj[0] - rounding
+    assert dr.log_likelihood(trajs, penalised=True) >= obj[-1] - rounding  # the last M-step (not recorded) too
+    if reg_covar == 0.0:
+        np.testing.assert_array_equal(obj, dr.log_likelihood_)
 
 
 def test_floor_eigenvalues_is_the_constrained_maximum_likelihood():
