@@ -180,30 +180,78 @@ def simulate_learning(model, n_episodes: int, settings: LearningSettings = Learn
     list of DrGmmModel
         Every version, v0 first.
     """
-    from ..robot.policy import Policy, PolicySettings
+    from ..robot.policy import Policy
     from ..tasks.feeding import FeedingExecutor, feeding_robot, random_scene
 
     robot = feeding_robot() if robot is None else robot
     ex = FeedingExecutor(robot)
     rng = np.random.default_rng([int(seed), 1])
+    policy_settings = sample_policy_settings(settings, seed)
+
+    def score(c: np.ndarray, a) -> tuple[float, dict]:
+        res = ex.execute_context(c, a.joint_names, a.times, a.positions)
+        return res.reward, res.reward_terms()
+
+    contexts = (random_scene(rng).context(alternating_food(ep)) for ep in range(int(n_episodes)))
+    return learning_loop(model, contexts, lambda m: Policy(m, robot, policy_settings), score, settings)
+
+
+def sample_policy_settings(settings: LearningSettings, seed: int = 0) -> PolicySettings:
+    """The policy of a learning loop: sample mode, with the loop's exploration, draws and smoothing.
+
+    Parameters
+    ----------
+    settings : LearningSettings
+    seed : int
+        The policy's draws.
+
+    Returns
+    -------
+    PolicySettings
+    """
+    return PolicySettings(mode="sample", exploration=settings.exploration, seed=int(seed),
+                          max_draws=settings.max_draws, smooth_iterations=settings.smooth_iterations)
+
+
+def learning_loop(model, contexts, make_policy, score, settings: LearningSettings, current=None) -> list:
+    """The learning loop of any task in one process: per context one action, its reward; every ``batch_size``
+    rewarded rollouts one update (``DrGmmModel.update``, Algorithm 1 lines 7-11) and a policy of the new version.
+
+    Parameters
+    ----------
+    model : DrGmmModel
+        The starting model (v0).
+    contexts : iterable of (n_s,) arrays
+        One per episode, in order (episode i acts with request index i).
+    make_policy : callable
+        DrGmmModel -> Policy, for v0 and every new version.
+    score : callable
+        (context, Action) -> (reward, reward terms) of the action's rollout.
+    settings : LearningSettings
+    current : JointState, optional
+        The arm's state every action starts from (default: the policy's own start).
+
+    Returns
+    -------
+    list of DrGmmModel
+        Every version, v0 first.
+    """
     st = settings
     versions, batch = [model], []
-    pol = Policy(model, robot, PolicySettings(mode="sample", exploration=st.exploration, seed=int(seed),
-                                              max_draws=st.max_draws, smooth_iterations=st.smooth_iterations))
-    for ep in range(int(n_episodes)):
-        c = random_scene(rng).context(alternating_food(ep))
-        a = pol.act(c, index=ep)
+    pol = make_policy(model)
+    for ep, c in enumerate(contexts):
+        a = pol.act(c, index=ep, current=current)
         if not a.ok:
             continue
-        res = ex.execute_context(c, a.joint_names, a.times, a.positions)
-        batch.append((c, a.latent, res.reward, a.component, res.reward_terms(), a.times[a.motion_start:]))
+        reward, terms = score(c, a)
+        batch.append((c, a.latent, reward, a.component, terms, a.times[a.motion_start:]))
         if len(batch) == st.batch_size:
-            S, V, R, comp, terms, times = zip(*batch)
+            S, V, R, comp, terms_, times = zip(*batch)
             versions.append(versions[-1].update(np.array(S), np.array(V), np.array(R), forgetting=st.forgetting,
                                                 epsilon=st.epsilon, reps=st.reps, components=np.array(comp),
-                                                scope=st.scope, credit=st.credit, terms=list(terms),
+                                                scope=st.scope, credit=st.credit, terms=list(terms_),
                                                 motion_times=list(times)))
-            pol = Policy(versions[-1], robot, pol.settings)
+            pol = make_policy(versions[-1])
             batch = []
     return versions
 

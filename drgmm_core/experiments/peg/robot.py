@@ -123,11 +123,11 @@ def _score(task, fn, robot, context, action) -> Any:
     return score(fn, TrueScene(task, np.asarray(context, float), robot, ExecutorSettings()), traj)
 
 
-def _policy(model, robot, **settings):
+def _policy(model, robot, settings):
     from ...robot.kinematics import PoseReference
-    from ...robot.policy import Policy, PolicySettings
+    from ...robot.policy import Policy
 
-    return Policy(model, robot, PolicySettings(**settings), reference=PoseReference().matrix(robot))
+    return Policy(model, robot, settings, reference=PoseReference().matrix(robot))
 
 
 def _home(robot):
@@ -152,6 +152,7 @@ def heldout_evaluation(models: list, heldout: list, robot=None) -> dict[str, Any
         ``versions``, ``reward_mean``, ``reward_ci95``, ``goal_error_mm``, ``angle_error_deg``, ``no_action_rate``
         (lists, one entry per version).
     """
+    from ...robot.policy_settings import PolicySettings
     from ...sim.scoring import reward_function
     from ...tasks.task_file import load_task
     from ..confidence import ci95
@@ -162,7 +163,7 @@ def heldout_evaluation(models: list, heldout: list, robot=None) -> dict[str, Any
     keys = ("versions", "reward_mean", "reward_ci95", "goal_error_mm", "angle_error_deg", "no_action_rate")
     out: dict[str, Any] = {"n_scenes": len(heldout), **{k: [] for k in keys}}
     for model in models:
-        pol = _policy(model, robot, mode="mean")
+        pol = _policy(model, robot, PolicySettings(mode="mean"))
         r, g, a = [], [], []
         for sc in heldout:
             act = pol.act(sc.context, current=_home(robot))
@@ -194,9 +195,9 @@ def peg_learning_settings():
 
 
 def simulate_learning(model, n_episodes: int, settings=None, seed: int = 0, robot=None) -> list:
-    """The demo's learning loop on the peg scene in one process: per episode a scene of the camera's sequence
-    (seed ``[seed, 1]``), one sample-mode action from home, its peg reward; every ``batch_size`` rewarded rollouts
-    one update with the demo's learning settings.
+    """The demo's learning loop (:func:`~drgmm_core.experiments.learning_demo.learning_loop`) on the peg scene in
+    one process: per episode a scene of the camera's sequence (seed ``1000 seed + 1``), one sample-mode action from
+    home, its peg reward; every ``batch_size`` rewarded rollouts one update with the learning settings.
 
     Parameters
     ----------
@@ -214,30 +215,21 @@ def simulate_learning(model, n_episodes: int, settings=None, seed: int = 0, robo
     """
     from ...sim.scoring import reward_function
     from ...tasks.task_file import load_task
+    from ..learning_demo import learning_loop, sample_policy_settings
+
     robot = _robot() if robot is None else robot
     st = peg_learning_settings() if settings is None else settings
     task = load_task("peg")
     fn = reward_function(task)
-    eps = scenes(n_episodes, int(seed) * 1000 + 1)
-    versions, batch = [model], []
-    kw = dict(mode="sample", exploration=st.exploration, seed=int(seed), max_draws=st.max_draws,
-              smooth_iterations=st.smooth_iterations)
-    pol = _policy(model, robot, **kw)
-    for ep, sc in enumerate(eps):
-        a = pol.act(sc.context, index=ep, current=_home(robot))
-        if not a.ok:
-            continue
-        s = _score(task, fn, robot, sc.context, a)
-        batch.append((sc.context, a.latent, s.reward, a.component, s.terms, a.times[a.motion_start:]))
-        if len(batch) == st.batch_size:
-            S, V, R, comp, terms, times = zip(*batch)
-            versions.append(versions[-1].update(np.array(S), np.array(V), np.array(R), forgetting=st.forgetting,
-                                                epsilon=st.epsilon, reps=st.reps, components=np.array(comp),
-                                                scope=st.scope, credit=st.credit, terms=list(terms),
-                                                motion_times=list(times)))
-            pol = _policy(versions[-1], robot, **kw)
-            batch = []
-    return versions
+    policy_settings = sample_policy_settings(st, seed)
+
+    def score(context: np.ndarray, action) -> tuple[float, dict]:
+        s = _score(task, fn, robot, context, action)
+        return s.reward, s.terms
+
+    contexts = [sc.context for sc in scenes(n_episodes, int(seed) * 1000 + 1)]
+    return learning_loop(model, contexts, lambda m: _policy(m, robot, policy_settings), score, st,
+                         current=_home(robot))
 
 
 def main(argv: list[str] | None = None) -> int:
