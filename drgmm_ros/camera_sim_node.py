@@ -1,5 +1,5 @@
-"""camera_sim_node: the simulated camera of a task's scene (feeding, peg: ``task``; the embedded default, the tests,
-``drgmm demo``).
+"""camera_sim_node: the simulated camera of a task's scene (feeding, peg, a task file's ``scene`` section: ``task``;
+the embedded default, the tests, ``drgmm demo``).
 
 A thin ROS shell on :class:`drgmm_core.sim.camera.CameraSimulator`: images, camera_info, the camera's frames and the
 true context of the current episode's scene; the scene changes with each episode.
@@ -41,7 +41,8 @@ IMAGE_QOS_DEPTH = 5
 #: camera_sim_node's parameters: its own, then the look's (:class:`drgmm_core.sim.camera.SceneLook`)
 PARAMETERS = SettingsTable(NODE_NAME, [
     Setting("task", str, "feeding", "The task whose scene is simulated: a shipped task's name (feeding, peg) or a "
-            "task file of one of them; sim/context_truth has its context's layout.", read_only=True),
+            "task file (of one of them, or with a scene section); sim/context_truth has its context's layout.",
+            read_only=True),
     Setting("rate", float, 15.0, "Frames per second published on camera/image_raw and camera/camera_info (and "
             "sim/context_truth).", range=(0.1, 120.0), unit="Hz", read_only=True),
     Setting("seed", int, 0, "Seed of the scene sequence (scene k = the k-th drgmm_core.tasks.feeding.random_scene "
@@ -110,7 +111,7 @@ def simulator_from(P: dict[str, Any]) -> CameraSimulator:
     camera = Camera.looking_at(eye, target, int(P["width"]), int(P["height"]), float(P["fov_x_deg"]),
                                [float(v) for v in P["distortion_coefficients"]], str(P["distortion_model"]))
     return CameraSimulator(camera, int(P["seed"]), look_from(P), float(P["table_z"]), bool(P["random_yaw"]),
-                           scenes=scenes_for(load_task(P["task"]).name))
+                           scenes=scenes_for(load_task(P["task"])))
 
 
 class CameraSimNode(Node):

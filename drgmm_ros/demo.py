@@ -33,6 +33,12 @@ peg`` then ``drgmm fit --rho 0.998`` give: :mod:`drgmm_core.experiments.peg.robo
 is (the teacher stopping 3 cm before the hole: an error for the learning to remove), the learning settings
 ``PEG_LEARNING``'s, the held-out evaluation the peg reward of each version's mean policy.
 
+``--task FILE``: a task file with a ``scene`` section and a ``reward`` (docs/tasks.md): the camera draws its scene,
+the perception reads its context, the simulated arm scores with its reward; no food; the start model ``--model`` or
+the file's ``model``; the learning settings the defaults of
+:class:`~drgmm_core.experiments.learning_demo.LearningSettings`; no held-out evaluation (it is each shipped task's
+own).
+
 Importing this module changes nothing; its command, ``drgmm demo`` (:mod:`drgmm_ros.cli.demo`), configures the
 process: loopback DDS (:func:`drgmm_ros.env.configure`) and one BLAS thread.
 """
@@ -73,7 +79,7 @@ ACT_ACTION = "/policy_node/act"  # the policy's Act action (the node's name kept
 #: the simulated arm's FollowJointTrajectory action (executor_sim_node's ``controller_action`` default), the
 #: policy's controller in the demo
 ARM_ACTION = "/panda_arm_controller/follow_joint_trajectory"
-#: the tasks the demo runs
+#: the shipped tasks the demo runs with their own code (a task file with a scene section and a reward runs too)
 TASKS = ("feeding", "peg")
 
 
@@ -233,8 +239,9 @@ class Coordinator(Participant):
             raise RuntimeError(f"no Act server at {ACT_ACTION}, or perception_node / the simulated arm never "
                                f"connected; logs in {log_dir}")
 
-    def peg_episode(self, ep: int, timeout: float) -> dict[str, Any]:
-        """A peg episode: an Act goal with a context of this scene, its result and reward; then a new scene."""
+    def peg_episode(self, ep: int, timeout: float, error_key: str = "context_error_rad") -> dict[str, Any]:
+        """An episode without a food (peg, a task file's): an Act goal with a context of this scene, its result and
+        reward; then a new scene. ``error_key``: the row's field of the perception error (max |context - truth|)."""
         n0 = max(self.n_stream, self.n_stream_at_scene)
         ok = self.spin_until(lambda: self.n_stream >= n0 + 3 and self.stream.stamp >= self.scene_stamp, timeout)
         scene = self.scene
@@ -242,7 +249,7 @@ class Coordinator(Participant):
             row = {"episode": ep, "status": "no context"}
         else:
             sent, truth = self.stream, self.truth.copy()
-            row = {"episode": ep, "context_error_rad": float(np.max(np.abs(sent.values - truth)))}
+            row = {"episode": ep, error_key: float(np.max(np.abs(sent.values - truth)))}
             row.update(self._act(sent, {}, timeout))
         if self.scene == scene:
             if row["status"] != "ok":
@@ -316,7 +323,7 @@ class Coordinator(Participant):
 def run_demo(episodes: int = 30, out_dir: Path = Path("build/demo"), batch_size: int = 10, seed: int = 0,
              episode_timeout: float = 30.0, progress: bool = True, model: str | None = START_MODEL,
              task: str = "feeding") -> dict[str, Any]:
-    """Run the demo (module docstring) of ``task`` (feeding, peg); returns the summary
+    """Run the demo (module docstring) of ``task`` (feeding, peg, a task file's path); returns the summary
     (:func:`drgmm_core.experiments.learning_demo.write_report`). ``model``: the start model, a shipped model's name
     or a model file (None: the task's default). The caller configures the process (``drgmm demo`` does)."""
     from tqdm import tqdm
@@ -324,19 +331,26 @@ def run_demo(episodes: int = 30, out_dir: Path = Path("build/demo"), batch_size:
     from drgmm_core.experiments.feeding import component_foods
     from drgmm_core.model import DrGmmModel
 
-    if task not in TASKS:
-        raise DrgmmInputError(f"demo --task: {task!r} is not one of {', '.join(TASKS)}")
+    kind, task, declared = demo_task(task)
     out_dir = Path(out_dir)
     log_dir = out_dir / "logs"
     log_dir.mkdir(parents=True, exist_ok=True)
     learn_dir = Path(tempfile.mkdtemp(prefix="learner_", dir=out_dir))
     learning = LearningSettings()
-    if task == "peg":
+    foods_of: dict[int, str] = {}
+    if kind == "peg":
         from drgmm_core.experiments.peg import robot as peg_robot
 
         learning = peg_robot.peg_learning_settings()
         model_path = start_model_path(model) if model else peg_start_model(out_dir / "peg_start.npz")
-        foods_of: dict[int, str] = {}
+    elif kind == "file":
+        from drgmm_core.tasks.resolve import model_file
+
+        if not model and declared.model is None:
+            raise DrgmmInputError(f"demo --task {task}: no start model (--model, or the task file's model)")
+        model_path = start_model_path(model) if model else model_file(declared)
+        if not model_path.is_file():
+            raise DrgmmInputError(f"demo --task {task}: the task file's model {model_path} is not a file")
     else:
         model_path = start_model_path(model or START_MODEL)
         foods_of = component_foods(DrGmmModel.load(model_path))
@@ -351,8 +365,9 @@ def run_demo(episodes: int = 30, out_dir: Path = Path("build/demo"), batch_size:
         coord.wait_ready(log_dir)
         bar = tqdm(range(episodes), desc="episodes", unit="ep", file=sys.stderr, disable=not progress)
         for ep in bar:
-            if task == "peg":
-                rows.append(coord.peg_episode(ep, episode_timeout))
+            if kind != "feeding":
+                rows.append(coord.peg_episode(ep, episode_timeout,
+                                              "context_error_rad" if kind == "peg" else "context_error"))
                 r = rows[-1]
                 bar.set_postfix(status=r["status"], reward=f"{r['reward']:.2f}" if "reward" in r else "-")
                 continue
@@ -367,11 +382,31 @@ def run_demo(episodes: int = 30, out_dir: Path = Path("build/demo"), batch_size:
         codes = procs.stop()
         coord.close()
     wall = time.monotonic() - t_start
-    if task == "peg":
+    if kind == "file":
+        return write_report(rows, coord.versions, codes, wall, out_dir, batch_size, None)
+    if kind == "peg":
         return write_report(rows, coord.versions, codes, wall, out_dir, batch_size,
                             evaluate_peg_versions(model_path, learn_dir, coord.versions))
     return write_report(rows, coord.versions, codes, wall, out_dir, batch_size,
                         evaluate_versions(model_path, learn_dir, coord.versions))
+
+
+def demo_task(task: str):
+    """(kind, the task as the nodes get it, the Task) of ``demo --task``: kind ``feeding`` or ``peg`` (their own
+    code, for a task of that name: the simulators take it by its name) or ``file`` (a task file with a scene section
+    and a reward); a file is passed to the nodes by its absolute path; DrgmmInputError when the demo cannot run
+    it."""
+    from drgmm_core.tasks.task_file import load_task, shipped_tasks, task_path
+
+    spec = load_task(task)
+    path = task_path(task).resolve()
+    if spec.name in TASKS:  # as the simulators take it (drgmm_core.sim.camera.scenes_for): by its name
+        shipped = shipped_tasks().get(spec.name, Path()).resolve() == path
+        return spec.name, spec.name if shipped else str(path), spec
+    if spec.scene and spec.reward:
+        return "file", str(path), spec
+    raise DrgmmInputError(f"demo --task: task {spec.name} ({path}) needs a scene section and a reward: the demo "
+                          f"runs {', '.join(TASKS)} and task files with both (docs/tasks.md)")
 
 
 def peg_start_model(path: Path) -> Path:

@@ -27,6 +27,11 @@ A refused demonstration (e.g. a context that aged while the machine was busy) is
 the peg task file, and per demonstration the teacher labels it with the context component its habit comes from,
 guides the tool from the board's centre into the hole (:func:`drgmm_core.tasks.peg.teacher.demonstration`) with the
 same human timing, and asks the camera for the next scene of its sequence (``sim/next_episode``).
+
+``--task FILE`` (a task file with ``scene`` and ``teach`` sections, docs/tasks.md): the camera draws the file's
+scene, the perception reads its context, and per demonstration the teacher recovers the scene from the camera's
+truth and moves the tool from home to the declared target (:func:`drgmm_core.sim.teacher.demonstration`) with the
+same human timing (its ``teach.duration`` when given), then asks for the next scene (``sim/next_episode``).
 Finally ``~/save`` writes the demo set (``--out``, replaced). The teacher stands for the arm: it publishes the arm's
 URDF on ``robot_description`` (latched, as robot_state_publisher does), which teach_node takes its robot from. The
 teacher runs faster than real time (:data:`SPEEDUP`): the joint states' stamps, not their arrival, are the
@@ -63,7 +68,8 @@ CAMERA_RATE = 5.0
 #: points of each taught demonstration (the generated feeding demonstrations' N_STEPS)
 N_STEPS = 200
 TEACH_NODE = "/teach_node"
-#: the tasks the simulated teacher can teach
+#: the shipped tasks the simulated teacher teaches with their own code (a task file with scene and teach sections
+#: is taught by drgmm_core.sim.teacher)
 TASKS = ("feeding", "peg")
 DURATION_RANGE = (8.0, 12.0)  # s of motion of one demonstration
 PAUSE_RANGE = (0.5, 1.5)  # s still before and after it
@@ -85,7 +91,8 @@ ARRANGE_CANDIDATES = 4
 
 
 # ============================================================================ the teacher's motion (ROS-free)
-def human_joint_path(q_phase: np.ndarray, rng: np.random.Generator, rate: float = RATE
+def human_joint_path(q_phase: np.ndarray, rng: np.random.Generator, rate: float = RATE,
+                     duration_range: tuple[float, float] = DURATION_RANGE
                      ) -> tuple[np.ndarray, np.ndarray, tuple[float, float]]:
     """A joint path over the phase played with human timing.
 
@@ -96,13 +103,15 @@ def human_joint_path(q_phase: np.ndarray, rng: np.random.Generator, rate: float 
     rng : numpy Generator
     rate : float
         Hz of the samples.
+    duration_range : (float, float)
+        Seconds the motion lasts (one uniform draw in it).
 
     Returns
     -------
     times : ndarray, shape (T,)
         Seconds from 0, 1 / rate apart.
     positions : ndarray, shape (T, n)
-        The still start (a pause of :data:`PAUSE_RANGE` s), the motion over a duration of :data:`DURATION_RANGE`
+        The still start (a pause of :data:`PAUSE_RANGE` s), the motion over a duration of ``duration_range``
         s whose speed varies along the way (the phase advances at 1 + two slow sinusoids of random amplitudes in
         :data:`SPEED_VARIATION`, frequencies and phases), the still end (another pause); a tremor on every joint
         throughout (a sum of three 1-3 Hz sinusoids, :data:`TREMOR` rad standard deviation: its joint speed stays
@@ -113,7 +122,7 @@ def human_joint_path(q_phase: np.ndarray, rng: np.random.Generator, rate: float 
     from scipy.interpolate import PchipInterpolator
 
     Q = np.asarray(q_phase, float)
-    duration = rng.uniform(*DURATION_RANGE)
+    duration = rng.uniform(*duration_range)
     p0, p1 = rng.uniform(*PAUSE_RANGE), rng.uniform(*PAUSE_RANGE)
     n_move = int(round(duration * rate)) + 1
     u = np.linspace(0.0, 1.0, n_move)
@@ -341,6 +350,15 @@ def start_nodes(procs, out: Path, seed: int, task: str = "feeding") -> None:
         procs.start(spec.name, spec.executable, [*_params(spec.executable), *overrides[spec.executable]])
 
 
+def perceived_truth(teacher: Teacher, what: str, index: int, timeout: float, also=lambda: True) -> np.ndarray:
+    """The camera's truth of the current scene (a copy) once the perception has sent three contexts of it and
+    ``also()`` holds; ``what`` names the wait in its timeout message."""
+    n0 = max(teacher.n_stream, teacher.n_stream_at_scene)
+    teacher.wait_for(lambda: teacher.n_stream >= n0 + 3 and teacher.truth is not None and also(), timeout,
+                     f"a perceived {what} (demonstration {index + 1})")
+    return teacher.truth.copy()
+
+
 def teach_one(teacher: Teacher, index: int, food: str, robot, rng: np.random.Generator, timeout: float,
               max_tries: int = 3) -> dict[str, Any]:
     """Teach demonstration ``index`` (food ``food``) in the camera's current scene; returns its row."""
@@ -351,35 +369,13 @@ def teach_one(teacher: Teacher, index: int, food: str, robot, rng: np.random.Gen
     code = FOOD_CODES[food]
     teacher.food_pub.publish(teacher.std_conv.string_to_msg(food))
     teacher.set_label(code)
-    n0 = max(teacher.n_stream, teacher.n_stream_at_scene)
-    teacher.wait_for(lambda: teacher.n_stream >= n0 + 3 and abs(teacher.stream.values[6] - code) < 1e-9
-                       and teacher.truth is not None and abs(teacher.truth[6] - code) < 1e-9, timeout,
-                       f"a perceived context with {food} (demonstration {index + 1})")
-    truth = teacher.truth.copy()
+    truth = perceived_truth(teacher, f"context with {food}", index, timeout,
+                            lambda: abs(teacher.stream.values[6] - code) < 1e-9 and abs(teacher.truth[6] - code) < 1e-9)
     scene, _ = scene_from_context(truth)  # the person sees where the plates and the head are
     _, ik = demonstration(scene, food, rng, N_STEPS, robot, return_ik=True)
-    row: dict[str, Any] = {"demo": index + 1, "food": food, "truth": truth.tolist()}
-    for attempt in range(max_tries):
-        times, Q, (m0, m1) = human_joint_path(ik.q, rng)
-        if teacher.q is not None:  # back home (or to this demonstration's start), not recorded
-            teacher.publish(return_path(teacher.q, Q[0]), names)
-        split = int(round(0.3 * RATE))  # ~/start 0.3 s into the pause before the motion
-        teacher.publish(np.repeat(Q[:1], split, axis=0), names)
-        # a context observed in the last half second, by its stamp as teach_node measures it (the node takes the
-        # latest one, max_context_age old at most): a context that arrives late on a loaded machine is not fresh;
-        # meanwhile the arm is held still and its joint states keep coming, as a real arm's do (teach_node's
-        # ~/start wants one within max_joint_state_age)
-        teacher.hold_until(lambda: teacher.stream_age() < 0.5, Q[0], names, timeout, "a fresh perception")
-        perceived = np.array(teacher.stream.values)
-        ok, msg = teacher.trigger("start")
-        if ok:
-            teacher.publish(Q, names)
-            ok, msg = teacher.trigger("stop")
-        row.update({"attempts": attempt + 1, "ok": ok, "message": msg, "context": perceived.tolist(),
-                    "context_error_m": float(np.max(np.abs(perceived[:6] - truth[:6]))),
-                    "duration_s": float(m1 - m0), "pauses_s": [float(m0), float(times[-1] - m1)]})
-        if ok:
-            break
+    row = {"demo": index + 1, "food": food, "truth": truth.tolist(),
+           **record_motion(teacher, ik.q, names, rng, timeout, max_tries)}
+    row["context_error_m"] = float(np.max(np.abs(np.asarray(row["context"])[:6] - truth[:6])))
     return row
 
 
@@ -391,42 +387,90 @@ def teach_one_peg(teacher: Teacher, index: int, robot, rng: np.random.Generator,
     from drgmm_core.tasks.peg.scene import scene_from_context
 
     names = list(robot.joint_names)
-    n0 = max(teacher.n_stream, teacher.n_stream_at_scene)
-    teacher.wait_for(lambda: teacher.n_stream >= n0 + 3 and teacher.truth is not None, timeout,
-                     f"a perceived peg context (demonstration {index + 1})")
-    truth = teacher.truth.copy()
+    truth = perceived_truth(teacher, "peg context", index, timeout)
     scene = scene_from_context(truth)  # the person sees where the hole is and how it turns
     peg = peg_teacher.make_task(0)
     label = peg_teacher.component_of(peg, truth)
     teacher.set_label(label)
     _, ik = peg_teacher.demonstration(scene, robot, rng, N_STEPS, peg)
-    row: dict[str, Any] = {"demo": index + 1, "label": label, "truth": truth.tolist()}
+    row = {"demo": index + 1, "label": label, "truth": truth.tolist(),
+           **record_motion(teacher, ik.q, names, rng, timeout, max_tries)}
+    row["context_error_rad"] = float(np.max(np.abs(np.asarray(row["context"]) - truth)))
+    return row
+
+
+def teach_one_task(teacher: Teacher, index: int, task, robot, rng: np.random.Generator, timeout: float,
+                   max_tries: int = 3) -> dict[str, Any]:
+    """Teach demonstration ``index`` of a task file's ``teach`` section in the camera's current scene (no label);
+    returns its row."""
+    from drgmm_core.sim import teacher as sim_teacher
+    from drgmm_core.sim.task_scene import scene_from_context
+
+    names = list(robot.joint_names)
+    truth = perceived_truth(teacher, f"{task.name} context", index, timeout)
+    scene = scene_from_context(task, truth)  # the person sees where the tags are (camera_sim_node's table_z 0)
+    _, ik = sim_teacher.demonstration(task, scene, robot, rng, N_STEPS)
+    row = {"demo": index + 1, "truth": truth.tolist(),
+           **record_motion(teacher, ik.q, names, rng, timeout, max_tries, task.teach.duration or DURATION_RANGE)}
+    row["context_error"] = float(np.max(np.abs(np.asarray(row["context"]) - truth)))
+    return row
+
+
+def record_motion(teacher: Teacher, q_phase: np.ndarray, names: list[str], rng: np.random.Generator,
+                  timeout: float, max_tries: int = 3, duration_range: tuple[float, float] = DURATION_RANGE
+                  ) -> dict[str, Any]:
+    """One demonstration's recording: the arm to the motion's start (not recorded), ``~/start`` on a fresh
+    perception, the motion with human timing (:func:`human_joint_path`), ``~/stop``; again (a new timing) when
+    teach_node refuses it, up to ``max_tries`` times. Returns the row's fields: attempts, ok, message, context (the
+    perceived one at the start), duration_s, pauses_s."""
+    out: dict[str, Any] = {}
     for attempt in range(max_tries):
-        times, Q, (m0, m1) = human_joint_path(ik.q, rng)
-        if teacher.q is not None:  # to this demonstration's start, not recorded
+        times, Q, (m0, m1) = human_joint_path(q_phase, rng, duration_range=duration_range)
+        if teacher.q is not None:  # back home (or to this demonstration's start), not recorded
             teacher.publish(return_path(teacher.q, Q[0]), names)
-        teacher.publish(np.repeat(Q[:1], int(round(0.3 * RATE)), axis=0), names)
+        teacher.publish(np.repeat(Q[:1], int(round(0.3 * RATE)), axis=0), names)  # ~/start 0.3 s into the pause
+        # a context observed in the last half second, by its stamp as teach_node measures it (the node takes the
+        # latest one, max_context_age old at most): a context that arrives late on a loaded machine is not fresh;
+        # meanwhile the arm is held still and its joint states keep coming, as a real arm's do (teach_node's
+        # ~/start wants one within max_joint_state_age)
         teacher.hold_until(lambda: teacher.stream_age() < 0.5, Q[0], names, timeout, "a fresh perception")
         perceived = np.array(teacher.stream.values)
         ok, msg = teacher.trigger("start")
         if ok:
             teacher.publish(Q, names)
             ok, msg = teacher.trigger("stop")
-        row.update({"attempts": attempt + 1, "ok": ok, "message": msg, "context": perceived.tolist(),
-                    "context_error_rad": float(np.max(np.abs(perceived - truth))),
-                    "duration_s": float(m1 - m0), "pauses_s": [float(m0), float(times[-1] - m1)]})
+        out = {"attempts": attempt + 1, "ok": ok, "message": msg, "context": perceived.tolist(),
+               "duration_s": float(m1 - m0), "pauses_s": [float(m0), float(times[-1] - m1)]}
         if ok:
             break
-    return row
+    return out
+
+
+def taught_task(task: str):
+    """(kind, the task as the nodes get it, the Task) of ``teach-sim --task``: kind ``feeding`` or ``peg`` (their own
+    code, for a task of that name: the simulators take it by its name) or ``file`` (a task file with scene and
+    teach sections); a file is passed to the nodes by its absolute path; DrgmmInputError when the teacher cannot
+    teach it."""
+    from drgmm_core.tasks.task_file import load_task, shipped_tasks, task_path
+
+    spec = load_task(task)
+    path = task_path(task).resolve()
+    if spec.name in TASKS:  # as the simulators take it (drgmm_core.sim.camera.scenes_for): by its name
+        shipped = shipped_tasks().get(spec.name, Path()).resolve() == path
+        return spec.name, spec.name if shipped else str(path), spec
+    if spec.scene and spec.teach is not None:
+        return "file", str(path), spec
+    raise DrgmmInputError(f"teach-sim --task: task {spec.name} ({path}) has no scene and teach sections: the "
+                          f"simulated teacher teaches {', '.join(TASKS)} and task files with both (docs/tasks.md)")
 
 
 def run_teach_sim(n_demos: int = 40, out: Path = Path("build/teach/demos.npz"), seed: int = 0,
                   timeout: float = 120.0, progress: bool = True, task: str = "feeding") -> dict[str, Any]:
-    """Teach ``n_demos`` demonstrations (module docstring) of ``task`` (feeding, peg) into ``out``; returns the
-    summary: n_demos (kept and saved), rows (one per demonstration), the save's message, wall seconds, the nodes'
-    exit codes. The caller configures the process (:func:`cmd_teach_sim` does)."""
-    if task not in TASKS:
-        raise DrgmmInputError(f"teach-sim --task: {task!r} is not one of {', '.join(TASKS)}")
+    """Teach ``n_demos`` demonstrations (module docstring) of ``task`` (feeding, peg, or a task file with scene and
+    teach sections) into ``out``; returns the summary: n_demos (kept and saved), rows (one per demonstration), the
+    save's message, wall seconds, the nodes' exit codes. The caller configures the process (:func:`cmd_teach_sim`
+    does)."""
+    kind, task, declared = taught_task(task)
     from tqdm import tqdm
 
     from drgmm_core.tasks.feeding import feeding_robot
@@ -450,12 +494,16 @@ def run_teach_sim(n_demos: int = 40, out: Path = Path("build/teach/demos.npz"), 
     saved = (False, "not saved")
     try:
         start_nodes(procs, out, seed, task)
-        teacher.wait_ready(timeout, food=task == "feeding")
+        teacher.wait_ready(timeout, food=kind == "feeding")
         bar = tqdm(range(n_demos), desc="demonstrations", unit="demo", file=sys.stderr, disable=not progress)
         for i in bar:
-            if task == "peg":
-                rows.append(teach_one_peg(teacher, i, robot, rng, timeout))
-                bar.set_postfix(kept=sum(r["ok"] for r in rows), err_rad=f"{rows[-1]['context_error_rad']:.3f}")
+            if kind != "feeding":
+                if kind == "peg":
+                    rows.append(teach_one_peg(teacher, i, robot, rng, timeout))
+                    bar.set_postfix(kept=sum(r["ok"] for r in rows), err_rad=f"{rows[-1]['context_error_rad']:.3f}")
+                else:
+                    rows.append(teach_one_task(teacher, i, declared, robot, rng, timeout))
+                    bar.set_postfix(kept=sum(r["ok"] for r in rows), err=f"{rows[-1]['context_error']:.4f}")
                 if i + 1 < n_demos:  # the camera's next scene
                     scene = teacher.scene
                     teacher.next_pub.publish(teacher.std_conv.empty_to_msg())
@@ -476,12 +524,12 @@ def run_teach_sim(n_demos: int = 40, out: Path = Path("build/teach/demos.npz"), 
         codes = procs.stop()
         teacher.close()
     kept = sum(r["ok"] for r in rows)
-    unit = "rad" if task == "peg" else "m"
-    errs = [r[f"context_error_{unit}"] for r in rows if r["ok"]]
+    unit = {"peg": "_rad", "feeding": "_m"}.get(kind, "")  # a task file's entries: m or rad as each measures
+    errs = [r[f"context_error{unit}"] for r in rows if r["ok"]]
     return {"task": task, "n_demos": kept if saved[0] else 0, "requested": n_demos, "out": str(out),
             "saved": saved[0], "save_message": saved[1], "wall_s": time.monotonic() - t0, "exit_codes": codes,
-            f"context_error_max_{unit}": max(errs) if errs else None,
-            f"context_error_median_{unit}": float(np.median(errs)) if errs else None, "rows": rows}
+            f"context_error_max{unit}": max(errs) if errs else None,
+            f"context_error_median{unit}": float(np.median(errs)) if errs else None, "rows": rows}
 
 
 def cmd_teach_sim(args: argparse.Namespace) -> int:
@@ -494,6 +542,13 @@ def cmd_teach_sim(args: argparse.Namespace) -> int:
     res = run_teach_sim(int(args.demos), Path(args.out), int(args.seed), progress=not args.json, task=task)
     if args.json:
         print(json.dumps(res, indent=1))
+    elif "context_error_max" in res:  # a task file's
+        for r in res["rows"]:
+            print(f"demo {r['demo']} {r['message']} (perceived within {r['context_error']:.4f})")
+        print(f"{res['save_message']} ({res['wall_s']:.0f} s; contexts within {res['context_error_max'] or 0:.4f} "
+              "of the scenes)")
+        if res["saved"]:
+            print(f"next: drgmm fit {res['out']} -o model.npz")
     elif task == "peg":
         for r in res["rows"]:
             print(f"component {r['label']} {r['message']} (perceived within {r['context_error_rad']:.4f} rad)")

@@ -192,7 +192,7 @@ def reach_reward(scene: TrueScene, motion: Any) -> tuple[float, dict[str, float]
     error = end_position(scene.robot, motion) - target
     miss = float(np.linalg.norm(error))
     details = {"miss_m": miss, **{f"miss_{a}": float(e) for a, e in zip("xyz", error)},
-               "target": [float(v) for v in target]}
+               "target": [round(float(v), 6) for v in target]}
     return -miss, {"miss": -miss}, details
 
 

@@ -21,8 +21,9 @@ def add_parser(d: argparse.ArgumentParser) -> None:
     d.add_argument("--model", default=None, help="start model: a shipped model's name or a model file (default: "
                    "drgmm_ros.demo.START_MODEL, feeding_mistaught, taught with a 4 cm error that the learner "
                    "removes; --task peg: the fit of the simulated teacher's demonstrations)")
-    d.add_argument("--task", default="feeding", choices=("feeding", "peg"),
-                   help="the task: feeding (default) or peg (the board with its tagged hole)")
+    d.add_argument("--task", default="feeding", metavar="NAME|FILE",
+                   help="the task: feeding (default), peg (the board with its tagged hole), or a task file with a "
+                        "scene section and a reward (docs/tasks.md; its start model --model or the file's model)")
     d.set_defaults(func=cmd_demo)
 
 

@@ -59,8 +59,9 @@ def add_teach_sim_parser(t: argparse.ArgumentParser) -> None:
     t.add_argument("--demos", type=int, default=40, help="demonstrations to teach (default 40)")
     t.add_argument("--out", default="build/teach/demos.npz", help="the demo set (default build/teach/demos.npz)")
     t.add_argument("--seed", type=int, default=0, help="seed of the scenes and of the teacher")
-    t.add_argument("--task", default="feeding", choices=("feeding", "peg"),
-                   help="the task taught: feeding (default) or peg (the board with its tagged hole)")
+    t.add_argument("--task", default="feeding", metavar="NAME|FILE",
+                   help="the task taught: feeding (default), peg (the board with its tagged hole), or a task file "
+                        "with scene and teach sections (docs/tasks.md)")
     t.add_argument("--json", action="store_true", help="print one JSON object")
     t.set_defaults(func=cmd_teach_sim)
 

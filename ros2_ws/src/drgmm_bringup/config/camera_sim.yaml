@@ -7,8 +7,8 @@
 #   ros2 run drgmm_ros camera_sim_node --ros-args --params-file camera_sim.yaml -p seed:=3
 /**/camera_sim_node:
   ros__parameters:
-    # The task whose scene is simulated: a shipped task's name (feeding, peg) or a task file of one of them;
-    # sim/context_truth has its context's layout. Read-only.
+    # The task whose scene is simulated: a shipped task's name (feeding, peg) or a task file (of one of them, or with
+    # a scene section); sim/context_truth has its context's layout. Read-only.
     task: "feeding"
     # Frames per second published on camera/image_raw and camera/camera_info (and sim/context_truth). Range [0.1, 120]
     # Hz. Read-only.
