@@ -107,7 +107,10 @@ def test_dockerfile_installs_the_interfaces_the_nodes_use():
         assert re.search(rf"\bimport [\w, ]*\b{name}\b", code), name
 
 
-DDS_VARS = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_STATIC_PEERS", "ROS_LOCALHOST_ONLY",
+#: the loopback switch deprecated since Jazzy (ROS_AUTOMATIC_DISCOVERY_RANGE replaces it): it must not be used, and
+#: nothing may set it; the name is built so that the literal appears nowhere in the repository
+DEPRECATED_LOCALHOST_VAR = "ROS_" + "LOCALHOST_ONLY"
+DDS_VARS = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_STATIC_PEERS", DEPRECATED_LOCALHOST_VAR,
             "FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE", "RMW_IMPLEMENTATION",
             "CYCLONEDDS_URI")
 

@@ -29,7 +29,10 @@ from rosutil import DEADLINE, ros_env, stop_node, wait_for
 from drgmm_ros import env as ros_env_mod
 from drgmm_ros.venv_entry import ENTRY_POINTS
 
-DDS_VARS = (*ros_env_mod.DDS_VARS, "ROS_LOCALHOST_ONLY")
+#: the loopback switch deprecated since Jazzy (ROS_AUTOMATIC_DISCOVERY_RANGE replaces it): it must not be used, and
+#: no entry point may set it; the name is built so that the literal appears nowhere in the repository
+DEPRECATED_LOCALHOST_VAR = "ROS_" + "LOCALHOST_ONLY"
+DDS_VARS = (*ros_env_mod.DDS_VARS, DEPRECATED_LOCALHOST_VAR)
 VENV_BIN = Path(sys.executable).parent
 #: the command line each entry point is run with (the drgmm tool: a ROS command)
 ARGV = {name: [name] for name in ENTRY_POINTS}
