@@ -8,9 +8,10 @@
 2. Feeding (a continuous scene and a food of two values): the default's aligned demonstrations against those of the
    former default (the largest difference), and the plate hits of the fitted models (``experiments.feeding``).
 3. Cost: ``drgmm fit`` of 5000 demonstrations with the default and with ``--align none`` in the same run,
-   alternated ``--repeat`` times (the least of each and their ratio: on a shared machine the ratio to the peer is
-   the figure that carries over), on the letters tiled with a little noise (labels) and on generated strokes placed
-   by a 2-D context (continuous); the load average is printed with them.
+   alternated ``--repeat`` times (the least of each and their ratio, wall-clock and CPU seconds: on a shared
+   machine the ratio to the peer and the CPU time are the figures that carry over), on the letters tiled with a
+   little noise (labels) and on generated strokes placed by a 2-D context (continuous); the load average is
+   printed with them.
 
 Run:
     .venv/bin/python benchmarks/alignment_study.py [--letters DIR] [--quick] [--only cost] [--n 5000] [--repeat 3]
@@ -41,17 +42,18 @@ from drgmm_core.model.drgmm import DrGmmModel  # noqa: E402
 from drgmm_core.threads import configure_blas  # noqa: E402
 
 
-def fit_cli(demos: DemoSet, work: Path, *options: str) -> tuple[DrGmmModel, float]:
-    """``drgmm fit`` in this process; the model and the command's seconds."""
+def fit_cli(demos: DemoSet, work: Path, *options: str) -> tuple[DrGmmModel, float, float]:
+    """``drgmm fit`` in this process; the model, the command's wall-clock seconds and its CPU seconds (this process
+    only: the fit runs in it, on one BLAS thread, so on a loaded machine the CPU time is the steadier figure)."""
     src, out = work / "demos.npz", work / "model.npz"
     demos.save(src)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     with contextlib.redirect_stdout(io.StringIO()):
         code = cli.main(["fit", str(src), "-o", str(out), "--json", *options])
-    seconds = time.perf_counter() - t0
+    seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
     if code != 0:
         raise SystemExit(f"drgmm fit {' '.join(options)} failed ({code})")
-    return DrGmmModel.load(out), seconds
+    return DrGmmModel.load(out), seconds, cpu
 
 
 def label_sets(letters_dir: Path | None, quick: bool) -> dict[str, DemoSet]:
@@ -67,8 +69,8 @@ def label_sets(letters_dir: Path | None, quick: bool) -> dict[str, DemoSet]:
 def study_labels(sets: dict[str, DemoSet], work: Path) -> None:
     print("1. label contexts: per class the conditioned mean's time-indexed RMSE / the shape's size")
     for name, demos in sets.items():
-        default, _ = fit_cli(demos, work)
-        none, _ = fit_cli(demos, work, "--align", "none")
+        default = fit_cli(demos, work)[0]
+        none = fit_cli(demos, work, "--align", "none")[0]
         as_number = DrGmmModel().fit(align_demos(demos, TimeAlignment(labels=()))[0])
         for label, model in (("default", default), ("--align none", none), ("label as a number", as_number)):
             r, _ = letter_rmse(model, demos)
@@ -87,7 +89,7 @@ def study_feeding(work: Path, quick: bool) -> None:
         diff = float(np.abs(new.aligned_ - old.aligned_).max())
         rates = {}
         for label, opts in (("default", ()), ("--align none", ("--align", "none"))):
-            model, _ = fit_cli(demos, work, "--n-basis", "15", "--rho", "0.998", *opts)
+            model = fit_cli(demos, work, "--n-basis", "15", "--rho", "0.998", *opts)[0]
             rates[label] = evaluate(model, n_scenes=25 if quick else 50)["plate_hit_rate_when_acting"]
         print(f"   seed {seed}: label entries {new.summary()['label_entries']}, largest difference of the aligned "
               f"demonstrations {diff:.1e}; plate hits when acting: default {rates['default']:.2f}, "
@@ -112,15 +114,19 @@ def study_cost(sets: dict[str, DemoSet], work: Path, n: int, repeat: int) -> Non
            "continuous (strokes placed by a 2-D context)": make_shapes(n_classes=4, demos_per_class=n // 4,
                                                                        seed=0, context="position")}
     for name, demos in big.items():
-        runs: dict[str, list[float]] = {"default": [], "--align none": []}
+        wall: dict[str, list[float]] = {"default": [], "none": []}
+        cpu: dict[str, list[float]] = {"default": [], "none": []}
         for _ in range(repeat):
-            runs["--align none"].append(fit_cli(demos, work, "--align", "none")[1])
-            runs["default"].append(fit_cli(demos, work)[1])
-        t_default, t_none = min(runs["default"]), min(runs["--align none"])
-        print(f"   {name}: default {t_default:.2f} s, --align none {t_none:.2f} s, ratio {t_default / t_none:.2f} "
-              f"(all: default {', '.join(f'{t:.2f}' for t in runs['default'])}; none "
-              f"{', '.join(f'{t:.2f}' for t in runs['--align none'])}; load average "
-              f"{', '.join(f'{v:.1f}' for v in os.getloadavg())})")
+            for key, opts in (("none", ("--align", "none")), ("default", ())):
+                _, w, c = fit_cli(demos, work, *opts)
+                wall[key].append(w)
+                cpu[key].append(c)
+        for label, t in (("wall-clock", wall), ("CPU", cpu)):
+            best_default, best_none = min(t["default"]), min(t["none"])
+            print(f"   {name}, {label}: default {best_default:.2f} s, --align none {best_none:.2f} s, ratio "
+                  f"{best_default / best_none:.2f} (all: default {', '.join(f'{v:.2f}' for v in t['default'])}; "
+                  f"none {', '.join(f'{v:.2f}' for v in t['none'])})")
+        print(f"   load average {', '.join(f'{v:.1f}' for v in os.getloadavg())}")
 
 
 def main(argv: list[str] | None = None) -> int:
