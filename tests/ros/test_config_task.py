@@ -4,7 +4,8 @@ and the generic reach reward declared in the file, no line of code for it — ta
 (``drgmm teach-sim --task FILE``: camera_sim_node drawing the file's scene, perception_node reading its context,
 teach_node recording), fitted (``drgmm fit``) and acted on by ``policy_node`` through the simulated controller
 (``executor_sim_node task:=FILE``, scoring with ``drgmm_core.sim.scoring:reach_reward``); on held-out scenes the
-acted motion ends near the declared target, and the executor's reward is minus that miss."""
+acted motion ends near the declared target, and the executor's reward is minus that miss; ``drgmm demo --task
+FILE`` learns on it."""
 
 from __future__ import annotations
 
@@ -108,6 +109,25 @@ def test_the_file_task_is_taught_in_its_camera_scenes(taught):
         assert np.linalg.norm(traj[-1, :3] - target) < TAUGHT_TOL
     assert taught["fit"]["n_demos"] == N_DEMOS and taught["fit"]["n_components"] == 1
     assert list(DrGmmModel.load(taught["model"]).context_names_) == list(task.context_names)
+
+
+def test_the_demo_learns_on_the_file_task(taught):
+    """``drgmm demo --task FILE --model MODEL``: the five nodes on the file's scenes and reward, the learner updating
+    the fitted model from the executor's rewards (before the acting fixture: the demo starts nodes of the same
+    names)."""
+    out = taught["tmp"] / "demo"
+    p = popen(drgmm_cmd("demo", "--task", taught["path"], "--model", taught["model"], "--episodes", "4",
+                        "--batch-size", "2", "--out", out), env=ros_env(), stdout=subprocess.PIPE,
+              stderr=subprocess.PIPE, text=True)
+    _, err = p.communicate(timeout=20 * DEADLINE)
+    assert p.returncode == 0, err[-3000:]
+    summary = json.loads((out / "demo_summary.json").read_text())
+    rows = summary["episodes_detail"]
+    assert [r["status"] for r in rows] == ["ok"] * 4 and summary["controller_errors"] == 0, rows
+    assert max(summary["model_versions"]) >= 1  # the learner updated the model from this task's rewards
+    assert max(r["context_error"] for r in rows) < 0.01
+    # the policy samples around its mean in the demo (exploration): measured rewards -4 to -11 mm at seed 3
+    assert min(r["reward"] for r in rows) > -1.5 * ACTED_TOL, rows
 
 
 @pytest.fixture(scope="module")
