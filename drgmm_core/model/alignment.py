@@ -237,10 +237,14 @@ def dtw_paths(reference: np.ndarray, features: np.ndarray, max_step: int = 2,
     cols = np.arange(n) - steps * n  # D[i, j - s, k] at flat[(i T' + j) N + cols[s, k]]
     for i in range(t_ref - 1, 0, -1):
         j = paths[i]
-        d = flat[((i - 1) * t_demo + j) * n + cols]  # (max_step + 1, N)
+        idx = ((i - 1) * t_demo + j) * n + cols  # (max_step + 1, N)
+        before = j < steps if j.min() < max_step else None  # steps from before the demonstration's first sample
+        if before is not None:
+            idx[before] = np.broadcast_to(np.arange(n), idx.shape)[before]  # read D[0, 0] there instead, then inf
+        d = flat[idx]
         d += penalty[:, None]
-        if j.min() < max_step:
-            d[j < steps] = np.inf  # before the demonstration's first sample
+        if before is not None:
+            d[before] = np.inf
         paths[i - 1] = j - np.argmin(d, axis=0)
     return paths.T.copy(), D[-1, -1].copy()
 
