@@ -4,7 +4,8 @@ smooth monotone time maps.
 * time-warped copies of one motion are aligned back (their warps undone up to one common warp), the aligned set
   far tighter than the linear phase's;
 * demonstrations that are already aligned are left as they are (the identity maps);
-* the time maps are strictly increasing and keep the end points; the DTW paths are monotone staircases;
+* the time maps are strictly increasing and keep the end points; the DTW paths are monotone staircases, and they
+  and their costs are those of the recursion computed cell by cell (ties included); interp_rows is np.interp;
 * the references follow the contexts: demonstrations of different places, one timing each, aligned by context;
 * a label context (a class index) is a kind of scene, not a place: each demonstration is aligned within its label,
   so every class keeps its own mean motion (a ridge on the label's number blends classes and warps them); a label
