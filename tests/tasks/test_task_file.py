@@ -444,3 +444,15 @@ def test_the_reach_reward_and_a_teach_section_without_a_scene_are_refused():
         TF.task_from_yaml(ONE_TAG + "scene: []\n")
     with pytest.raises(TF.TaskFileError, match=r"<string>: teach: needs a scene section"):
         TF.task_from_yaml(no_scene)
+
+
+def test_the_documented_simulation_example_is_a_valid_task_file():
+    """docs/tasks.md's task in simulation parses, with its scene and teacher, and the generic reward."""
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "tasks.md").read_text()
+    example = doc.split("## A task in simulation", 1)[1].split("```yaml\n", 1)[1].split("```", 1)[0]
+    task = TF.task_from_yaml(example, "docs/tasks.md")
+    assert task.reward == TF.REACH_REWARD and [p.tag for p in task.scene] == ["box"]
+    assert task.teach == TF.Teach("box", (0.0, 0.0, 0.1), (0.0, 0.0, 0.08), (4.0, 6.0), 0.003)
+    assert all(f"`{k}`" in doc for k in (*TF.PLACEMENT_COORDS, "frame", "target", "approach", "duration", "noise"))
