@@ -546,6 +546,8 @@ class DrGmmModel:
             "omega": self.dr_.omega_, "mu_nu": self.dr_.mu_nu_, "sigma_nu": self.dr_.sigma_nu_,
             "sigma_y": self.dr_.sigma_y_, "singular_values": self.dr_.singular_values_,
             "dr_log_likelihood": np.asarray(self.dr_.log_likelihood_),
+            "dr_ridge_y": np.asarray(self.dr_.ridge_y_), "dr_floor_y": np.asarray(self.dr_.floor_y_),
+            "dr_floor_nu": np.asarray(self.dr_.floor_nu_),
             "gmm_weights": self.gmm_.weights, "gmm_means": self.gmm_.means,
             "gmm_covariances": self.gmm_.covariances, "counts": self.counts_,
             "reg_vector": self.reg_vector_, "context_min": self.context_min_, "context_max": self.context_max_,
@@ -682,6 +684,11 @@ def _dr_from_arrays(m: DrGmmModel, arrays: dict[str, np.ndarray], meta: dict[str
     dr.sigma_nu_, dr.sigma_y_ = arrays["sigma_nu"].astype(float), arrays["sigma_y"].astype(float)
     dr.singular_values_ = arrays.get("singular_values", np.zeros(0))
     dr.log_likelihood_ = list(arrays.get("dr_log_likelihood", np.zeros(0)))
+    # the fit's prior and floors; a file from before they were saved does not know its prior (None: a penalised
+    # log-likelihood of it raises rather than silently leaving the prior out)
+    dr.ridge_y_ = float(arrays["dr_ridge_y"]) if "dr_ridge_y" in arrays else None
+    dr.floor_y_ = float(arrays.get("dr_floor_y", 0.0))
+    dr.floor_nu_ = float(arrays.get("dr_floor_nu", 0.0))
     dr.explained_variance_ = float(meta["explained_variance"])
     dr.n_latent_ = dr.omega_.shape[1]
     return dr

@@ -130,8 +130,9 @@ class DRProMP:
         One per EM iteration: the weighted marginal LL of the parameters entering it.
     objective_ : list of float
         One per EM iteration: ``log_likelihood_`` plus the log prior, the quantity EM never decreases.
-    ridge_y_ : float
-        The ridge the prior adds to the maximum-likelihood Sigma_y in every M-step.
+    ridge_y_ : float or None
+        The ridge the prior adds to the maximum-likelihood Sigma_y in every M-step (None: unknown, a model file
+        that did not record it).
     latents_ : ndarray, shape (N_d, M_f)
         The demonstrations' nu_j by eq. (31).
     floor_y_, floor_nu_ : float
@@ -448,6 +449,9 @@ class DRProMP:
         -------
         float
         """
+        if penalised and self.ridge_y_ is None:
+            raise DrgmmInputError("the prior on Sigma_y is unknown (a model file saved without it): "
+                                  "only penalised=False is defined")
         stats = segment_statistics(self.basis, trajectories)
         d_j = np.ones(len(trajectories)) if sample_weight is None else np.asarray(sample_weight, float)
         post = self._e_step(stats, _Groups(stats))

@@ -59,6 +59,7 @@ def _model_arrays(m: DrGmmModel) -> dict[str, np.ndarray]:
         "gmm_weights": m.gmm_.weights, "gmm_means": m.gmm_.means, "gmm_covariances": m.gmm_.covariances,
         "counts": m.counts_, "reg_vector": m.reg_vector_, "context_min": m.context_min_,
         "context_max": m.context_max_, "training_x": m.training_x_,
+        "dr_ridge_y": m.dr_.ridge_y_, "dr_floor_y": m.dr_.floor_y_, "dr_floor_nu": m.dr_.floor_nu_,
     }
     if m.homology_ is not None:
         out.update(barcode=m.homology_.barcode, ph_clusters=m.homology_.clusters, ph_labels=m.homology_.labels)
@@ -124,6 +125,33 @@ def _assert_same_behaviour(m: DrGmmModel, r: DrGmmModel) -> None:
 
 
 # ----------------------------------------------------------------------------------------------- round trips
+def test_loaded_model_keeps_the_prior_so_the_penalised_log_likelihood_is_the_same(model, demos, tmp_path):
+    """The DR fit's prior (ridge_y_) and floors are saved: a loaded model's penalised log-likelihood is the fitted
+    one's, not the unpenalised value."""
+    model.save(tmp_path / "m.npz")
+    r = DrGmmModel.load(tmp_path / "m.npz")
+    trajs = demos.trajectories
+    fitted = model.dr_.log_likelihood(trajs, penalised=True)
+    assert model.dr_.ridge_y_ > 0 and fitted != model.dr_.log_likelihood(trajs)  # the prior is not a no-op here
+    assert r.dr_.log_likelihood(trajs, penalised=True) == fitted
+    assert (r.dr_.ridge_y_, r.dr_.floor_y_, r.dr_.floor_nu_) == \
+        (model.dr_.ridge_y_, model.dr_.floor_y_, model.dr_.floor_nu_)
+
+
+def test_model_file_without_the_prior_loads_and_refuses_only_the_penalised_log_likelihood(model, demos, tmp_path):
+    """A file written before the prior was saved (the shipped models) loads as before; its penalised
+    log-likelihood is undefined and says so in one line instead of leaving the prior out."""
+    model.save(tmp_path / "m.npz")
+    with np.load(tmp_path / "m.npz", allow_pickle=False) as z:
+        old = {k: z[k] for k in z.files if k not in ("dr_ridge_y", "dr_floor_y", "dr_floor_nu")}
+    np.savez(tmp_path / "old.npz", **old)
+    r = DrGmmModel.load(tmp_path / "old.npz")
+    trajs = demos.trajectories
+    assert r.dr_.log_likelihood(trajs) == model.dr_.log_likelihood(trajs)
+    with pytest.raises(DrgmmInputError, match="prior on Sigma_y is unknown"):
+        r.dr_.log_likelihood(trajs, penalised=True)
+
+
 @pytest.mark.parametrize("which", ["model", "fixed_model", "updated_model"])
 def test_save_load_round_trip_is_exact(which, request, tmp_path):
     m = request.getfixturevalue(which)
