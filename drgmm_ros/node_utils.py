@@ -239,11 +239,15 @@ def build_robot_from(node: Node, source, q_home: Sequence[float] | None = None):
     Raises
     ------
     DrgmmInputError
-        "robot from <source>: <why>": not a URDF, ``joint_names`` or ``tip_frame`` not in it, a bad tool offset.
+        "robot from <source>: <why>": not a URDF, ``joint_names`` or ``tip_frame`` not in it, a bad tool offset;
+        a ``tool_frame`` other than :data:`DEFAULT_TOOL_FRAME` with the default offset
+        (:func:`drgmm_core.tasks.resolve.check_tool_offset`).
     """
     from drgmm_core.robot.kinematics import build_robot
+    from drgmm_core.tasks.resolve import check_tool_offset
 
     value = {name: node.get_parameter(name).value for name in ROBOT_PARAMS}
+    check_tool_offset(value["tool_frame"], value["tool_offset"], DEFAULT_TOOL_FRAME, DEFAULT_TOOL_OFFSET)
     try:
         xml = source.text()
         summary = source.summary()

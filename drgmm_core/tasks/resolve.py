@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
+from ..errors import DrgmmInputError
 from ..settings import Setting
 from .task_file import Task, TaskFileError, load_task
 
@@ -173,6 +174,33 @@ def model_file(task: Task) -> Path | None:
                                 "file")
         p = Path(task.source).parent / p
     return p.resolve()
+
+
+def check_tool_offset(tool_frame: str, tool_offset: Sequence[float], default_frame: str,
+                      default_offset: Sequence[float]) -> None:
+    """Refuse a tool frame other than the default tool's that keeps the default tool's offset.
+
+    A ``tool_offset`` belongs to its frame: a task's ``robot.tool_frame`` or a ``tool_frame`` parameter naming
+    another tool with the offset left at its default (the spoon's) would plan for the spoon. The default offset
+    under another frame is taken as not given (give zeros to control the tip itself).
+
+    Parameters
+    ----------
+    tool_frame : str
+    tool_offset : sequence of float, shape (6,)
+        [x, y, z, roll, pitch, yaw] as given.
+    default_frame : str
+        The default tool's frame.
+    default_offset : sequence of float, shape (6,)
+        The default tool's offset.
+
+    Raises
+    ------
+    DrgmmInputError
+        One line naming the frame.
+    """
+    if tool_frame != default_frame and [float(v) for v in tool_offset] == [float(v) for v in default_offset]:
+        raise DrgmmInputError(f"tool_frame {tool_frame!r} has no tool_offset: give it (zeros = the tip)")
 
 
 def resolve_task(task: str | Path | Task) -> TaskDefaults:

@@ -8,8 +8,9 @@ import pytest
 
 from drgmm_core.experiments.shipped import path_of
 from drgmm_core.model import DrGmmModel
-from drgmm_core.tasks.feeding import SPOON_FRAME
-from drgmm_core.tasks.resolve import TASK, TaskDefaults, resolve_task
+from drgmm_core.errors import DrgmmInputError
+from drgmm_core.tasks.feeding import SPOON_FRAME, SPOON_TOOL_OFFSET
+from drgmm_core.tasks.resolve import TASK, TaskDefaults, check_tool_offset, resolve_task
 from drgmm_core.tasks.task_file import TaskFileError, load_task, shipped_tasks
 
 FEEDING_NAMES = ("soup_x", "soup_y", "apple_x", "apple_y", "head_x", "head_y", "choice")
@@ -139,3 +140,15 @@ def test_relative_model_of_a_task_not_from_a_file():
     with pytest.raises(TaskFileError) as exc:
         resolve_task(task_from_yaml(TASK_TEXT.replace("MODEL", "m.npz")))
     assert "relative path" in _one_line(exc)
+
+
+def test_another_tool_frame_with_the_spoons_offset_is_refused_in_one_line(tmp_path):
+    """A task (or parameter) naming tool frame 'gripper' and no tool_offset would plan for the spoon: refused,
+    naming the frame; an offset given (zeros = the tip) or the spoon's own frame passes."""
+    d = resolve_task(_task_file(tmp_path, "feeding"))
+    with pytest.raises(DrgmmInputError) as exc:
+        check_tool_offset(d.tool_frame, SPOON_TOOL_OFFSET, SPOON_FRAME, SPOON_TOOL_OFFSET)
+    assert _one_line(exc) == "tool_frame 'gripper' has no tool_offset: give it (zeros = the tip)"
+    check_tool_offset(d.tool_frame, [0.0] * 6, SPOON_FRAME, SPOON_TOOL_OFFSET)
+    check_tool_offset(d.tool_frame, [0.05, 0.0, 0.1, 0.0, 0.0, 0.0], SPOON_FRAME, SPOON_TOOL_OFFSET)
+    check_tool_offset(SPOON_FRAME, SPOON_TOOL_OFFSET, SPOON_FRAME, SPOON_TOOL_OFFSET)
