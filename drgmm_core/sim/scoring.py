@@ -157,12 +157,16 @@ def end_position(robot: Any, motion: Any) -> np.ndarray:
     -------
     ndarray, shape (3,)
     """
+    from ..robot.motion import MotionCheck
+
     names = list(motion.joint_names)
     missing = [j for j in robot.joint_names if j not in names]
     if missing:
         raise DrgmmInputError(f"the motion lacks joint(s) {', '.join(missing)} of the robot")
     last = np.asarray(motion.positions, float)[-1]
-    return robot.fk(np.array([last[names.index(j)] for j in robot.joint_names]))[0]
+    mine = list(robot.joint_names)  # fk takes the model's q order, which these may list otherwise
+    q = MotionCheck(robot).joint_matrix(mine, last[[names.index(j) for j in mine]][None, :])[0]
+    return robot.fk(q)[0]
 
 
 def reach_reward(scene: TrueScene, motion: Any) -> tuple[float, dict[str, float], dict[str, Any]]:

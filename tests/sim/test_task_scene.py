@@ -138,3 +138,22 @@ def test_the_reach_reward_is_minus_the_distance_of_the_tools_end_to_the_target(t
     reward, terms, details = reach_reward(scene, short)
     miss = robot.fk(ik.q[19])[0] - TS.target_point(task, s.poses)
     assert reward == pytest.approx(-np.linalg.norm(miss)) and details["miss_z"] == pytest.approx(miss[2])
+
+
+def test_the_reach_reward_of_a_panda_listing_its_joints_in_another_order_is_the_urdf_orders(task, robot):
+    """robot.joint_names in another order than the model's q: the tool's end is still the forward kinematics of the
+    motion's joints by name (the model's q order, as MotionCheck maps it)."""
+    from drgmm_core.robot.kinematics import build_robot
+    from drgmm_core.tasks.feeding import SPOON_FRAME, SPOON_TOOL_OFFSET
+
+    names = list(robot.joint_names)
+    shuffled = build_robot(None, "panda_hand_tcp", names[::-1], SPOON_TOOL_OFFSET, SPOON_FRAME, None)
+    assert list(shuffled.joint_names) == names[::-1]
+    rng = np.random.default_rng(4)
+    s = TS.random_scene(task, rng)
+    _, ik = T.demonstration(task, s, robot, rng, 40)
+    motion = Trajectory(names, np.linspace(0.0, 4.0, 40), ik.q, np.zeros_like(ik.q))
+    want = reach_reward(TrueScene(task, s.context(), robot, ExecutorSettings()), motion)
+    got = reach_reward(TrueScene(task, s.context(), shuffled, ExecutorSettings()), motion)
+    assert want[1]["miss"] > -0.002 and got[0] == pytest.approx(want[0], abs=1e-12)
+    assert got[2]["miss_m"] == pytest.approx(want[2]["miss_m"], abs=1e-12)
