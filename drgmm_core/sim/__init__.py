@@ -6,7 +6,7 @@ simulated camera's episodes and frames), :mod:`.task_scene` and :mod:`.teacher` 
 of a task file's ``scene`` and ``teach`` sections).
 
 The names below are imported on first use, so that ``drgmm_core.sim.jtc`` (numpy only) can be imported without the
-robot model and the feeding world the executor needs.
+robot model (pinocchio) and the task loader the executor and the camera import.
 """
 
 from importlib import import_module

@@ -584,3 +584,15 @@ def test_the_controller_parameters_are_the_settings_fields_by_the_real_controlle
         ControllerSettings.from_parameters({"max_joint_velocity": (0.1,)}, ("a", "b"))
     with pytest.raises(DrgmmInputError, match="command_interfaces"):
         table.check({"command_interfaces": ("effort",)})
+
+
+def test_the_simulated_arm_imports_without_the_robot_model_or_the_tasks():
+    """drgmm_core.sim's lazy exports (its docstring): the arm is numpy only, no pinocchio, no task loader."""
+    import subprocess
+    import sys
+
+    code = ("import sys, drgmm_core.sim.jtc.controller, drgmm_core.sim.jtc.parameters; "
+            "print(sorted(m for m in sys.modules if m == 'pinocchio' or m.startswith(('drgmm_core.tasks', "
+            "'drgmm_core.robot.kinematics'))))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True)
+    assert out.stdout.strip() == "[]"
