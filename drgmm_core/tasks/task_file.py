@@ -802,6 +802,10 @@ class _Parser:
         if path.rsplit(".", 1)[-1] in ("x", "y", "z") and any(
                 abs(v) > _MAX_REACH for v in (c.fixed, c.low, c.high, *c.choices) if v is not None):
             self.fail(path, f"more than {_MAX_REACH:g} m from its frame")
+        if path.rsplit(".", 1)[-1] in ("yaw", "roll", "pitch") and c.sampled and any(
+                not -math.pi < v <= math.pi for v in (c.low, c.high, *c.choices) if v is not None):
+            self.fail(path, "a drawn angle must stay inside (-pi, pi] (the measured context wraps there: 3.2 reads "
+                      "as -3.08)")
         return c
 
     def teach(self, value: Any, scene: tuple[Placement, ...]) -> Teach | None:
