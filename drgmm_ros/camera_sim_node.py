@@ -45,8 +45,9 @@ PARAMETERS = SettingsTable(NODE_NAME, [
             read_only=True),
     Setting("rate", float, 15.0, "Frames per second published on camera/image_raw and camera/camera_info (and "
             "sim/context_truth).", range=(0.1, 120.0), unit="Hz", read_only=True),
-    Setting("seed", int, 0, "Seed of the scene sequence (scene k = the k-th drgmm_core.tasks.feeding.random_scene "
-            "draw) and of the sensor noise.", range=(0, 2**31 - 1), read_only=True),
+    Setting("seed", int, 0, "Seed of the scene sequence (scene k = the task's k-th scene drawn from "
+            "numpy.random.default_rng(seed): feeding's or peg's random_scene, a task file's scene section) and "
+            "of the sensor noise.", range=(0, 2**31 - 1), read_only=True),
     Setting("width", int, 1280, "Image width.", range=(64, 4096), unit="px", read_only=True),
     Setting("height", int, 720, "Image height.", range=(48, 4096), unit="px", read_only=True),
     Setting("fov_x_deg", float, float(look.SIM_CAMERA_FOV_X), "Horizontal field of view: fx = fy = width / 2 / "

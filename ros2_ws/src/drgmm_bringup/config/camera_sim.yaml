@@ -13,8 +13,8 @@
     # Frames per second published on camera/image_raw and camera/camera_info (and sim/context_truth). Range [0.1, 120]
     # Hz. Read-only.
     rate: 15.0
-    # Seed of the scene sequence (scene k = the k-th drgmm_core.tasks.feeding.random_scene draw) and of the sensor
-    # noise. Range [0, 2147483647]. Read-only.
+    # Seed of the scene sequence (scene k = the task's k-th scene drawn from numpy.random.default_rng(seed): feeding's
+    # or peg's random_scene, a task file's scene section) and of the sensor noise. Range [0, 2147483647]. Read-only.
     seed: 0
     # Image width. Range [64, 4096] px. Read-only.
     width: 1280
