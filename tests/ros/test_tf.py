@@ -30,7 +30,7 @@ def test_transform_messages_round_trip():
 
 # ============================================================================ the launch file and RViz
 def test_the_rviz_argument_opens_rviz2_with_the_shipped_config(tmp_path, monkeypatch):
-    from test_dockerfile import BRINGUP, run_launch
+    from test_launch import BRINGUP, run_launch
 
     declared, nodes = run_launch(tmp_path, monkeypatch)
     assert declared["rviz"] == "false" and "rviz2" not in nodes
@@ -50,7 +50,7 @@ def test_the_rviz_config_shows_what_the_nodes_publish():
     import yaml
 
     from drgmm_core.sim.camera import SIM_BASE_FRAME
-    from test_dockerfile import BRINGUP
+    from test_launch import BRINGUP
 
     cfg = yaml.safe_load((BRINGUP / "rviz" / "drgmm.rviz").read_text())
     vm = cfg["Visualization Manager"]
