@@ -367,6 +367,7 @@ def summarize(rows: list[dict], versions: list[int], codes: dict[str, int], wall
         "context_error_mm": {"median": float(np.median(errs) * 1000) if len(errs) else None,
                              "max": float(np.max(errs) * 1000) if len(errs) else None},
         "context_error_rad": _median_max([r["context_error_rad"] for r in rows if "context_error_rad" in r]),
+        "context_error": _median_max([r["context_error"] for r in rows if "context_error" in r]),  # a task file's
         "reward_first_batch": float(rewards[:batch_size].mean()) if len(rewards) else None,
         "reward_last_batch": float(rewards[-batch_size:].mean()) if len(rewards) else None,
         "model_versions": sorted(set(versions)), "wall_seconds": wall, "exit_codes": codes,
@@ -396,7 +397,7 @@ def summary_text(s: dict[str, Any], batch_size: int, paths: tuple[Path, Path]) -
     -------
     str
     """
-    h, cem = s["heldout"], s["context_error_mm"]
+    h, cem, ce = s["heldout"], s["context_error_mm"], s.get("context_error", {})
     food = f"right food {s['food_correct_rate']:.0%}, " if np.isfinite(s["food_correct_rate"]) else ""
     lines = [f"drgmm demo: {s['episodes']} episodes, {s['acted']} acted, {food}"
              f"{s['controller_errors']} controller error(s)",
@@ -404,11 +405,14 @@ def summary_text(s: dict[str, Any], batch_size: int, paths: tuple[Path, Path]) -
              if cem["median"] is not None else
              f"  perception error (max |context - truth|): median {s['context_error_rad']['median']:.4f} rad, max "
              f"{s['context_error_rad']['max']:.4f} rad" if s.get("context_error_rad", {}).get("median") is not None
-             else "  no context perceived",
+             else f"  perception error (max |context - truth|, in the context's units): median {ce['median']:.4f}, "
+             f"max {ce['max']:.4f}" if ce.get("median") is not None else "  no context perceived",
              f"  reward: first {batch_size} episodes {s['reward_first_batch']:.3f}, last {batch_size} "
              f"{s['reward_last_batch']:.3f}" if s["reward_first_batch"] is not None else "  no reward",
              f"  model versions announced by the learner: {s['model_versions']}",
-             heldout_line(h) if h and len(h["versions"]) > 1 else "  no model update: no held-out evaluation",
+             heldout_line(h) if h and len(h["versions"]) > 1 else
+             "  no held-out evaluation of this task" if s["model_versions"] else
+             "  no model update: no held-out evaluation",
              f"  {s['wall_seconds']:.0f} s; nodes stopped with exit codes {s['exit_codes']}",
              f"  learning curve: {paths[0]}; summary: {paths[1]}"]
     return "\n".join(lines)

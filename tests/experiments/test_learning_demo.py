@@ -123,3 +123,18 @@ def test_learning_runs_give_the_same_evaluations_in_worker_processes_as_in_this_
     for a, b in zip(here, there):  # the same runs, up to the last bits of the floating point
         for k in ("reward_mean", "reward_ci95", "mouth_error_mm", "no_action_rate"):
             np.testing.assert_allclose(a[k], b[k], rtol=1e-6)
+
+
+def test_the_summary_of_a_task_files_demo_says_what_happened(tmp_path):
+    """A task file's demo (rows with ``context_error``, no held-out evaluation): the printed summary reports its
+    perception error and, when the learner announced versions, does not claim there was no model update."""
+    from drgmm_core.experiments.learning_demo import summarize, summary_text
+
+    rows = [{"episode": i, "context_error": 0.002 * (i + 1), "status": "ok", "reward": -0.01, "model_version": i // 2,
+             "rollout_id": str(i), "controller_error_code": 0} for i in range(4)]
+    paths = (tmp_path / "curve.png", tmp_path / "summary.json")
+    updated = summary_text(summarize(rows, [1], {}, 1.0, 2), 2, paths)
+    assert "perception error (max |context - truth|, in the context's units): median 0.0050, max 0.0080" in updated
+    assert "no context perceived" not in updated and "no model update" not in updated
+    assert "model versions announced by the learner: [1]" in updated and "no held-out evaluation" in updated
+    assert "no model update: no held-out evaluation" in summary_text(summarize(rows, [], {}, 1.0, 2), 2, paths)
