@@ -195,3 +195,97 @@ def check_robot_frames(task: Any, path: str | Path) -> None:
                 raise TaskFileError(f"{path}: {name} {params[name]!r} ({key}) contradicts task {task.name}'s "
                                     f"robot.{name} {want!r} ({task.source}); a task of another tool names its "
                                     "own robot.params")
+
+
+def robot_from_params_file(path: str | Path) -> tuple[Any, str]:
+    """The robot a robot params file defines, as the nodes that read it build it, and its URDF's text (what a
+    simulated arm publishes on ``robot_description``).
+
+    Parameters
+    ----------
+    path : str or Path
+        A ROS 2 params file (the values of every node key, later keys winning); its ``robot_description`` text,
+        else its ``urdf_path``, else the Panda of example-robot-data.
+
+    Returns
+    -------
+    robot : drgmm_core.robot.kinematics.RobotModel
+    urdf_xml : str
+    """
+    from ruamel.yaml import YAML
+
+    from drgmm_core.robot.kinematics import NO_TOOL, PANDA_ARM_JOINTS, PANDA_TCP_FRAME, build_robot, panda_urdf_path
+
+    data = YAML(typ="safe", pure=True).load(Path(path).read_text(encoding="utf-8")) or {}
+    p: dict[str, Any] = {}
+    for section in (data.values() if isinstance(data, dict) else ()):
+        if isinstance(section, dict):
+            p.update(section.get("ros__parameters", {}) or {})
+    xml = str(p.get("robot_description") or "")
+    urdf = str(p.get("urdf_path") or "")
+    robot = build_robot(urdf or None, p.get("tip_frame", PANDA_TCP_FRAME), p.get("joint_names", PANDA_ARM_JOINTS),
+                        p.get("tool_offset", NO_TOOL), p.get("tool_frame", "tool"), urdf_xml=xml)
+    return robot, xml or Path(urdf or panda_urdf_path()).read_text(encoding="utf-8")
+
+
+@dataclass(frozen=True)
+class SimTask:
+    """A task as ``drgmm teach-sim`` and ``drgmm demo`` run it.
+
+    Attributes
+    ----------
+    kind : str
+        ``feeding`` or ``peg`` (the shipped file: their own code, :func:`drgmm_core.sim.camera.shipped_kind`) or
+        ``file`` (any other task file: its own sections).
+    arg : str
+        The task as the nodes get it (``task:=``): the shipped name, else the file's absolute path.
+    task : Task
+    robot_file : Path
+        Its robot params file (:func:`robot_params_file`, frames checked).
+    """
+
+    kind: str
+    arg: str
+    task: Any
+    robot_file: Path
+
+
+def sim_task(task: str, tool: str, needs: tuple[str, ...], config_dir: str | Path) -> SimTask:
+    """The :class:`SimTask` of ``tool --task`` (``tool``: the command's name, for the message).
+
+    Parameters
+    ----------
+    task : str
+        A shipped task's name or a task file's path.
+    tool : str
+        ``teach-sim`` or ``demo``.
+    needs : tuple of str
+        The sections a task file other than a shipped one must have (``scene``, ``teach``, ``reward``).
+    config_dir : str or Path
+        The folder of the bringup's params files (its ``robot.yaml``).
+
+    Returns
+    -------
+    SimTask
+
+    Raises
+    ------
+    drgmm_core.errors.DrgmmInputError
+        The task does not load, lacks a section of ``needs``, or its robot file does not fit it (one line).
+    """
+    from drgmm_core.errors import DrgmmInputError
+    from drgmm_core.sim.camera import SCENE_KINDS, shipped_kind
+    from drgmm_core.tasks.task_file import load_task, task_path
+
+    spec = load_task(task)
+    path = task_path(task).resolve()
+    kind = shipped_kind(spec)
+    if kind is None:
+        missing = [s for s in needs if not getattr(spec, s)]
+        if missing:
+            shadow = (f" (not the shipped {spec.name}: a task file of its own runs by its own sections)"
+                      if spec.name in SCENE_KINDS else "")
+            raise DrgmmInputError(f"{tool} --task: task {spec.name} ({path}) has no {' and '.join(needs)} "
+                                  f"sections{shadow}: {tool} runs the shipped {', '.join(SCENE_KINDS)} and task "
+                                  f"files with both (docs/tasks.md)")
+    return SimTask(kind or "file", kind or str(path), spec, robot_params_file(spec, config_dir))

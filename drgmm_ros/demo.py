@@ -23,8 +23,9 @@ the reward and the controller's error; at the end it writes a learning-curve PNG
 (:mod:`drgmm_core.experiments.learning_demo`), and stops every process cleanly (SIGINT, then waits).
 
 The nodes get the params files of drgmm_bringup (:func:`drgmm_ros.resources.params_file`: the source tree, else
-the installed share directory, else the package data; an error naming them when none has one): ``robot.yaml``
-for the policy and the executor (the one tool definition), then each node's own file.
+the installed share directory, else the package data; an error naming them when none has one): the task's robot
+file (``robot.yaml`` or its ``robot.params``, :func:`drgmm_ros.bringup.sim_task`) for the policy and the executor
+(the one tool definition), then each node's own file; every node ``task:=`` the task.
 
 ``--task peg`` (:func:`run_demo`'s ``task``): the peg scene instead (the camera, the perception and the simulated
 arm's scoring on ``task:=peg``: the board with its tagged hole, the context [s1, s2], the peg reward), no food; the
@@ -79,8 +80,6 @@ ACT_ACTION = "/policy_node/act"  # the policy's Act action (the node's name kept
 #: the simulated arm's FollowJointTrajectory action (executor_sim_node's ``controller_action`` default), the
 #: policy's controller in the demo
 ARM_ACTION = "/panda_arm_controller/follow_joint_trajectory"
-#: the shipped tasks the demo runs with their own code (a task file with a scene section and a reward runs too)
-TASKS = ("feeding", "peg")
 
 
 def _node_cmd(executable: str) -> list[str]:
@@ -88,10 +87,13 @@ def _node_cmd(executable: str) -> list[str]:
     return [str(exe)] if exe.exists() else [sys.executable, "-m", f"drgmm_ros.{executable}"]
 
 
-def _params(executable: str) -> list[str]:
-    """``--params-file`` arguments of a bringup node (:data:`drgmm_ros.bringup.NODES`: robot.yaml first for the
-    robot's users, then its own file)."""
-    return [a for f in bringup.node(executable).params_names for a in ("--params-file", str(params_file(f)))]
+def _params(executable: str, robot_file: Path | None = None) -> list[str]:
+    """``--params-file`` arguments of a bringup node (:data:`drgmm_ros.bringup.NODES`: the task's robot file
+    ``robot_file`` (None: robot.yaml) first for the robot's users, then its own file)."""
+    spec = bringup.node(executable)
+    files = [str(robot_file) if f == bringup.ROBOT_FILE and robot_file is not None else str(params_file(name))
+             for f, name in zip(spec.params_files, spec.params_names)]
+    return [a for f in files for a in ("--params-file", f)]
 
 
 class Processes:
@@ -133,10 +135,11 @@ def _overrides(**values: Any) -> list[str]:
 
 
 def start_nodes(procs: Processes, model_path: Path, learn_dir: Path, batch_size: int, seed: int,
-                learning: LearningSettings = LearningSettings(), task: str = "feeding") -> None:
+                learning: LearningSettings = LearningSettings(), task: str = "feeding",
+                robot_file: Path | None = None) -> None:
     """The five nodes, with the demo's learning settings (``batch_size`` replaces ``learning``'s), the
     perception's context stream remapped and the policy acting on Act goals only, through the simulated arm's
-    action; the camera, the perception and the arm's scoring on ``task``."""
+    action; every node on ``task``, the policy and the arm with its robot file ``robot_file``."""
     st = dataclasses.replace(learning, batch_size=batch_size)
     policy = {name: getattr(st, name) for name in LearningSettings.TABLE.names if name in PolicySettings.TABLE}
     learner = {name: getattr(st, name) for name in LearningSettings.TABLE.names if name in LearnerSettings.TABLE}
@@ -148,11 +151,10 @@ def start_nodes(procs: Processes, model_path: Path, learn_dir: Path, batch_size:
         "camera_sim_node": ["-p", f"seed:={seed}"],
         "executor_sim_node": ["-p", f"controller_action:={ARM_ACTION}", "-p", f"real_time_factor:={SIM_SPEED!r}"],
     }
-    if task != "feeding":
-        for name in ("camera_sim_node", "perception_node", "executor_sim_node"):
-            overrides[name] += ["-p", f"task:={task}"]
+    for name in overrides:
+        overrides[name] += ["-p", f"task:={task}"]
     for spec in bringup.NODES:
-        procs.start(spec.name, spec.executable, [*_params(spec.executable), *overrides[spec.executable]])
+        procs.start(spec.name, spec.executable, [*_params(spec.executable, robot_file), *overrides[spec.executable]])
 
 
 class Coordinator(Participant):
@@ -331,7 +333,9 @@ def run_demo(episodes: int = 30, out_dir: Path = Path("build/demo"), batch_size:
     from drgmm_core.experiments.feeding import component_foods
     from drgmm_core.model import DrGmmModel
 
-    kind, task, declared = demo_task(task)
+    config_dir = params_file(bringup.ROBOT_FILE.removesuffix(".yaml")).parent
+    run = bringup.sim_task(task, "demo", ("scene", "reward"), config_dir)
+    kind, task, declared = run.kind, run.arg, run.task
     out_dir = Path(out_dir)
     log_dir = out_dir / "logs"
     log_dir.mkdir(parents=True, exist_ok=True)
@@ -355,13 +359,13 @@ def run_demo(episodes: int = 30, out_dir: Path = Path("build/demo"), batch_size:
         model_path = start_model_path(model or START_MODEL)
         foods_of = component_foods(DrGmmModel.load(model_path))
     for spec in bringup.NODES:  # every params file is found before a process starts, or a clear error
-        _params(spec.executable)
+        _params(spec.executable, run.robot_file)
     procs = Processes(log_dir)
     coord = Coordinator(procs)
     rows: list[dict[str, Any]] = []
     t_start = time.monotonic()
     try:
-        start_nodes(procs, model_path, learn_dir, batch_size, seed, learning, task)
+        start_nodes(procs, model_path, learn_dir, batch_size, seed, learning, task, run.robot_file)
         coord.wait_ready(log_dir)
         bar = tqdm(range(episodes), desc="episodes", unit="ep", file=sys.stderr, disable=not progress)
         for ep in bar:
@@ -389,24 +393,6 @@ def run_demo(episodes: int = 30, out_dir: Path = Path("build/demo"), batch_size:
                             evaluate_peg_versions(model_path, learn_dir, coord.versions))
     return write_report(rows, coord.versions, codes, wall, out_dir, batch_size,
                         evaluate_versions(model_path, learn_dir, coord.versions))
-
-
-def demo_task(task: str):
-    """(kind, the task as the nodes get it, the Task) of ``demo --task``: kind ``feeding`` or ``peg`` (their own
-    code, for a task of that name: the simulators take it by its name) or ``file`` (a task file with a scene section
-    and a reward); a file is passed to the nodes by its absolute path; DrgmmInputError when the demo cannot run
-    it."""
-    from drgmm_core.tasks.task_file import load_task, shipped_tasks, task_path
-
-    spec = load_task(task)
-    path = task_path(task).resolve()
-    if spec.name in TASKS:  # as the simulators take it (drgmm_core.sim.camera.scenes_for): by its name
-        shipped = shipped_tasks().get(spec.name, Path()).resolve() == path
-        return spec.name, spec.name if shipped else str(path), spec
-    if spec.scene and spec.reward:
-        return "file", str(path), spec
-    raise DrgmmInputError(f"demo --task: task {spec.name} ({path}) needs a scene section and a reward: the demo "
-                          f"runs {', '.join(TASKS)} and task files with both (docs/tasks.md)")
 
 
 def peg_start_model(path: Path) -> Path:

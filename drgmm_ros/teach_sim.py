@@ -39,8 +39,10 @@ recorder's clock, so the demonstrations keep their human timing. Then
 ``drgmm fit DEMOS.npz -o MODEL.npz --n-basis 15 --rho 0.998`` gives the feeding model and
 ``policy_node -p model_path:=MODEL.npz`` acts with it (README, "Teach your own model").
 
-The nodes get the params files of drgmm_bringup (:func:`drgmm_ros.resources.params_file`): ``robot.yaml`` then
-``teach.yaml`` for teach_node (the one tool definition, the policy's), ``camera_sim.yaml``, ``perception.yaml``.
+The nodes get the params files of drgmm_bringup (:func:`drgmm_ros.resources.params_file`): the task's robot file
+(:func:`drgmm_ros.bringup.sim_task`: ``robot.yaml`` or the task's ``robot.params``, frames checked) then
+``teach.yaml`` for teach_node (the one tool definition, the policy's), ``camera_sim.yaml``, ``perception.yaml``;
+every node ``task:=`` the task. The teacher's arm (its IK, its ``robot_description``) is that robot file's.
 Their logs go to ``<out's directory>/logs``.
 """
 
@@ -68,9 +70,6 @@ CAMERA_RATE = 5.0
 #: points of each taught demonstration (the generated feeding demonstrations' N_STEPS)
 N_STEPS = 200
 TEACH_NODE = "/teach_node"
-#: the shipped tasks the simulated teacher teaches with their own code (a task file with scene and teach sections
-#: is taught by drgmm_core.sim.teacher)
-TASKS = ("feeding", "peg")
 DURATION_RANGE = (8.0, 12.0)  # s of motion of one demonstration
 PAUSE_RANGE = (0.5, 1.5)  # s still before and after it
 TREMOR = 5e-4  # rad: standard deviation of the tremor of each joint
@@ -320,34 +319,40 @@ class Teacher(Participant):
                 time.sleep(lag)
 
 
-def _params(executable: str) -> list[str]:
-    """``--params-file`` arguments of a teaching node (:data:`drgmm_ros.bringup.TEACH_NODES`)."""
+def _params(executable: str, robot_file: Path | None = None) -> list[str]:
+    """``--params-file`` arguments of a teaching node (:data:`drgmm_ros.bringup.TEACH_NODES`): the task's robot
+    file (``robot_file``; None: robot.yaml) in robot.yaml's place."""
     from . import bringup
     from .resources import params_file
 
-    return [a for f in bringup.node(executable).params_names for a in ("--params-file", str(params_file(f)))]
+    spec = bringup.node(executable)
+    files = [str(robot_file) if f == bringup.ROBOT_FILE and robot_file is not None else str(params_file(name))
+             for f, name in zip(spec.params_files, spec.params_names)]
+    return [a for f in files for a in ("--params-file", f)]
 
 
-def robot_urdf_text() -> str:
-    """The simulated arm's URDF (the Panda of example-robot-data, the teacher's :func:`feeding_robot`): the
-    ``robot_description`` the teacher publishes."""
-    from drgmm_core.robot.kinematics import panda_urdf_path
-
-    return panda_urdf_path().read_text(encoding="utf-8")
-
-
-def start_nodes(procs, out: Path, seed: int, task: str = "feeding") -> None:
-    """camera_sim_node (scene sequence of ``seed``, :data:`CAMERA_RATE` fps), perception_node, teach_node (robot.yaml
-    + teach.yaml, ``out_path`` = ``out`` replaced, :data:`N_STEPS` points); the camera and the perception on
-    ``task``."""
+def start_nodes(procs, out: Path, seed: int, task: str = "feeding", robot_file: Path | None = None) -> None:
+    """camera_sim_node (scene sequence of ``seed``, :data:`CAMERA_RATE` fps), perception_node, teach_node (the
+    task's robot file ``robot_file`` + teach.yaml, ``out_path`` = ``out`` replaced, :data:`N_STEPS` points); every
+    one on ``task``."""
     from . import bringup
 
     on_task = ["-p", f"task:={task}"]
     overrides = {"camera_sim_node": ["-p", f"seed:={seed}", "-p", f"rate:={CAMERA_RATE!r}", *on_task],
                  "perception_node": on_task,
-                 "teach_node": ["-p", f"out_path:={out}", "-p", "append:=false", "-p", f"n_steps:={N_STEPS}"]}
+                 "teach_node": ["-p", f"out_path:={out}", "-p", "append:=false", "-p", f"n_steps:={N_STEPS}",
+                                *on_task]}
     for spec in bringup.TEACH_NODES:
-        procs.start(spec.name, spec.executable, [*_params(spec.executable), *overrides[spec.executable]])
+        procs.start(spec.name, spec.executable, [*_params(spec.executable, robot_file), *overrides[spec.executable]])
+
+
+def named_path(robot, q: np.ndarray) -> np.ndarray:
+    """(N, n) the columns of ``robot.joint_names`` of a joint path ``q`` (N, nq) in the model's order (an IK
+    solution's), so that joint states name each value's joint."""
+    from drgmm_core.robot.motion import MotionCheck
+
+    index = MotionCheck(robot).q_index
+    return np.asarray(q, float)[:, [index[name] for name in robot.joint_names]]
 
 
 def perceived_truth(teacher: Teacher, what: str, index: int, timeout: float, also=lambda: True) -> np.ndarray:
@@ -374,7 +379,7 @@ def teach_one(teacher: Teacher, index: int, food: str, robot, rng: np.random.Gen
     scene, _ = scene_from_context(truth)  # the person sees where the plates and the head are
     _, ik = demonstration(scene, food, rng, N_STEPS, robot, return_ik=True)
     row = {"demo": index + 1, "food": food, "truth": truth.tolist(),
-           **record_motion(teacher, ik.q, names, rng, timeout, max_tries)}
+           **record_motion(teacher, named_path(robot, ik.q), names, rng, timeout, max_tries)}
     row["context_error_m"] = float(np.max(np.abs(np.asarray(row["context"])[:6] - truth[:6])))
     return row
 
@@ -394,7 +399,7 @@ def teach_one_peg(teacher: Teacher, index: int, robot, rng: np.random.Generator,
     teacher.set_label(label)
     _, ik = peg_teacher.demonstration(scene, robot, rng, N_STEPS, peg)
     row = {"demo": index + 1, "label": label, "truth": truth.tolist(),
-           **record_motion(teacher, ik.q, names, rng, timeout, max_tries)}
+           **record_motion(teacher, named_path(robot, ik.q), names, rng, timeout, max_tries)}
     row["context_error_rad"] = float(np.max(np.abs(np.asarray(row["context"]) - truth)))
     return row
 
@@ -411,7 +416,7 @@ def teach_one_task(teacher: Teacher, index: int, task, robot, rng: np.random.Gen
     scene = scene_from_context(task, truth)  # the person sees where the tags are (camera_sim_node's table_z 0)
     _, ik = sim_teacher.demonstration(task, scene, robot, rng, N_STEPS)
     row = {"demo": index + 1, "truth": truth.tolist(),
-           **record_motion(teacher, ik.q, names, rng, timeout, max_tries, task.teach.duration or DURATION_RANGE)}
+           **record_motion(teacher, named_path(robot, ik.q), names, rng, timeout, max_tries, task.teach.duration or DURATION_RANGE)}
     row["context_error"] = float(np.max(np.abs(np.asarray(row["context"]) - truth)))
     return row
 
@@ -446,36 +451,20 @@ def record_motion(teacher: Teacher, q_phase: np.ndarray, names: list[str], rng: 
     return out
 
 
-def taught_task(task: str):
-    """(kind, the task as the nodes get it, the Task) of ``teach-sim --task``: kind ``feeding`` or ``peg`` (their own
-    code, for a task of that name: the simulators take it by its name) or ``file`` (a task file with scene and
-    teach sections); a file is passed to the nodes by its absolute path; DrgmmInputError when the teacher cannot
-    teach it."""
-    from drgmm_core.tasks.task_file import load_task, shipped_tasks, task_path
-
-    spec = load_task(task)
-    path = task_path(task).resolve()
-    if spec.name in TASKS:  # as the simulators take it (drgmm_core.sim.camera.scenes_for): by its name
-        shipped = shipped_tasks().get(spec.name, Path()).resolve() == path
-        return spec.name, spec.name if shipped else str(path), spec
-    if spec.scene and spec.teach is not None:
-        return "file", str(path), spec
-    raise DrgmmInputError(f"teach-sim --task: task {spec.name} ({path}) has no scene and teach sections: the "
-                          f"simulated teacher teaches {', '.join(TASKS)} and task files with both (docs/tasks.md)")
-
-
 def run_teach_sim(n_demos: int = 40, out: Path = Path("build/teach/demos.npz"), seed: int = 0,
                   timeout: float = 120.0, progress: bool = True, task: str = "feeding") -> dict[str, Any]:
     """Teach ``n_demos`` demonstrations (module docstring) of ``task`` (feeding, peg, or a task file with scene and
     teach sections) into ``out``; returns the summary: n_demos (kept and saved), rows (one per demonstration), the
     save's message, wall seconds, the nodes' exit codes. The caller configures the process (:func:`cmd_teach_sim`
     does)."""
-    kind, task, declared = taught_task(task)
     from tqdm import tqdm
 
-    from drgmm_core.tasks.feeding import feeding_robot
-
+    from .bringup import ROBOT_FILE, robot_from_params_file, sim_task
     from .demo import Processes
+    from .resources import params_file
+
+    taught = sim_task(task, "teach-sim", ("scene", "teach"), params_file(ROBOT_FILE.removesuffix(".yaml")).parent)
+    kind, task, declared = taught.kind, taught.arg, taught.task
 
     out = Path(out).resolve()
     log_dir = out.parent / "logs"
@@ -483,17 +472,17 @@ def run_teach_sim(n_demos: int = 40, out: Path = Path("build/teach/demos.npz"), 
     from .bringup import TEACH_NODES
 
     for spec in TEACH_NODES:  # every params file found before a process starts
-        _params(spec.executable)
-    robot = feeding_robot()
+        _params(spec.executable, taught.robot_file)
+    robot, urdf_xml = robot_from_params_file(taught.robot_file)  # the arm the nodes are given
     rng = np.random.default_rng([seed, 10])
     layout_rng = np.random.default_rng([seed, 11])  # the layouts the teacher arranges
     procs = Processes(log_dir)
-    teacher = Teacher(procs, log_dir, robot_urdf_text())
+    teacher = Teacher(procs, log_dir, urdf_xml)
     rows: list[dict[str, Any]] = []
     t0 = time.monotonic()
     saved = (False, "not saved")
     try:
-        start_nodes(procs, out, seed, task)
+        start_nodes(procs, out, seed, task, taught.robot_file)
         teacher.wait_ready(timeout, food=kind == "feeding")
         bar = tqdm(range(n_demos), desc="demonstrations", unit="demo", file=sys.stderr, disable=not progress)
         for i in bar:
@@ -526,7 +515,7 @@ def run_teach_sim(n_demos: int = 40, out: Path = Path("build/teach/demos.npz"), 
     kept = sum(r["ok"] for r in rows)
     unit = {"peg": "_rad", "feeding": "_m"}.get(kind, "")  # a task file's entries: m or rad as each measures
     errs = [r[f"context_error{unit}"] for r in rows if r["ok"]]
-    return {"task": task, "n_demos": kept if saved[0] else 0, "requested": n_demos, "out": str(out),
+    return {"task": task, "kind": kind, "n_demos": kept if saved[0] else 0, "requested": n_demos, "out": str(out),
             "saved": saved[0], "save_message": saved[1], "wall_s": time.monotonic() - t0, "exit_codes": codes,
             f"context_error_max{unit}": max(errs) if errs else None,
             f"context_error_median{unit}": float(np.median(errs)) if errs else None, "rows": rows}
@@ -542,14 +531,14 @@ def cmd_teach_sim(args: argparse.Namespace) -> int:
     res = run_teach_sim(int(args.demos), Path(args.out), int(args.seed), progress=not args.json, task=task)
     if args.json:
         print(json.dumps(res, indent=1))
-    elif "context_error_max" in res:  # a task file's
+    elif res["kind"] == "file":
         for r in res["rows"]:
             print(f"demo {r['demo']} {r['message']} (perceived within {r['context_error']:.4f})")
         print(f"{res['save_message']} ({res['wall_s']:.0f} s; contexts within {res['context_error_max'] or 0:.4f} "
               "of the scenes)")
         if res["saved"]:
             print(f"next: drgmm fit {res['out']} -o model.npz")
-    elif task == "peg":
+    elif res["kind"] == "peg":
         for r in res["rows"]:
             print(f"component {r['label']} {r['message']} (perceived within {r['context_error_rad']:.4f} rad)")
         print(f"{res['save_message']} ({res['wall_s']:.0f} s; contexts within "

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import colorsys
 from dataclasses import dataclass, fields, replace
+from pathlib import Path
 from typing import Sequence
 
 import numpy as np
@@ -311,14 +312,37 @@ class FeedingScenes:
 SCENE_KINDS = {"feeding": "drgmm_core.sim.camera:FeedingScenes", "peg": "drgmm_core.tasks.peg.look:PegScenes"}
 
 
-def scenes_for(task):
-    """The scene kind of a task: a shipped one's (:data:`SCENE_KINDS`), else that of its file's ``scene`` section
-    (:class:`drgmm_core.sim.task_scene.TaskScenes`); DrgmmInputError when it has neither.
+def shipped_kind(task) -> str | None:
+    """The shipped task a task is, whose simulators' own code (:data:`SCENE_KINDS`) it runs with: its name when its
+    file is the shipped file of that name, else None (a user file named as a shipped task is run by its own
+    sections, never by the shipped code).
 
     Parameters
     ----------
-    task : str or Task
-        A shipped task's name, or a task (a :class:`~drgmm_core.tasks.task_file.Task`).
+    task : str, Path or Task
+        A shipped task's name, a task file's path, or a loaded task.
+
+    Returns
+    -------
+    str or None
+    """
+    from drgmm_core.tasks.task_file import load_task, shipped_tasks
+
+    spec = load_task(task) if isinstance(task, (str, Path)) else task
+    shipped = shipped_tasks().get(spec.name)
+    if spec.name not in SCENE_KINDS or shipped is None:
+        return None
+    return spec.name if Path(spec.source).resolve() == shipped.resolve() else None
+
+
+def scenes_for(task):
+    """The scene kind of a task: a shipped one's (:data:`SCENE_KINDS`, :func:`shipped_kind`), else that of its
+    file's ``scene`` section (:class:`drgmm_core.sim.task_scene.TaskScenes`); DrgmmInputError when it has neither.
+
+    Parameters
+    ----------
+    task : str, Path or Task
+        A shipped task's name, a task file's path, or a task (a :class:`~drgmm_core.tasks.task_file.Task`).
 
     Returns
     -------
@@ -326,15 +350,21 @@ def scenes_for(task):
     """
     import importlib
 
-    task_name = task if isinstance(task, str) else task.name
-    if task_name not in SCENE_KINDS:
-        if not isinstance(task, str) and task.scene:
+    from drgmm_core.tasks.task_file import TaskFileError, load_task
+
+    try:
+        spec = load_task(task) if isinstance(task, (str, Path)) else task
+    except TaskFileError as exc:
+        raise DrgmmInputError(f"no simulated scene for task {str(task)!r}: {exc}") from None
+    kind = shipped_kind(spec)
+    if kind is None:
+        if spec.scene:
             from .task_scene import TaskScenes
 
-            return TaskScenes(task)
-        raise DrgmmInputError(f"no simulated scene for task {task_name!r} (the simulators know "
-                              f"{', '.join(SCENE_KINDS)} and task files with a scene section)")
-    module, _, name = SCENE_KINDS[task_name].partition(":")
+            return TaskScenes(spec)
+        raise DrgmmInputError(f"no simulated scene for task {spec.name!r} ({spec.source}): the simulators know the "
+                              f"shipped {', '.join(SCENE_KINDS)} and task files with a scene section")
+    module, _, name = SCENE_KINDS[kind].partition(":")
     return getattr(importlib.import_module(module), name)()
 
 

@@ -1,0 +1,104 @@
+"""The task ``drgmm teach-sim`` and ``drgmm demo`` run (drgmm_ros/bringup.py sim_task, robot_from_params_file;
+drgmm_core/sim/camera.py shipped_kind): the shipped code only for the shipped file, the task's robot file for the
+nodes and the teacher, and the teacher's joint states in the order their names say (drgmm_ros/teach_sim.py
+named_path). ROS-free."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from drgmm_core.errors import DrgmmInputError
+from drgmm_core.sim.camera import FeedingScenes, scenes_for, shipped_kind
+from drgmm_core.sim.task_scene import TaskScenes
+from drgmm_core.tasks.feeding import feeding_robot
+from drgmm_core.tasks.task_file import shipped_tasks
+from drgmm_ros import bringup
+from drgmm_ros.resources import params_file
+from drgmm_ros.teach_sim import named_path
+
+CONFIG = params_file("robot").parent
+
+# a user's task named as a shipped one, with its own scene and teach sections
+OWN_FEEDING = """
+task: feeding
+tags:
+  box: {size: 0.06}
+scene:
+  box: {x: [0.45, 0.60], y: [-0.10, 0.05]}
+context:
+  - {name: box_x, tag: box, quantity: x}
+  - {name: box_y, tag: box, quantity: y}
+teach:
+  target: {tag: box, offset: [0.0, 0.0, 0.10]}
+reward: drgmm_core.sim.scoring:reach_reward
+"""
+
+
+def test_the_shipped_code_runs_only_the_shipped_file(tmp_path):
+    assert shipped_kind("feeding") == "feeding" and shipped_kind(str(shipped_tasks()["peg"])) == "peg"
+    own = tmp_path / "feeding.task.yaml"
+    own.write_text(OWN_FEEDING)
+    assert shipped_kind(str(own)) is None
+    assert isinstance(scenes_for("feeding"), FeedingScenes)
+    assert isinstance(scenes_for(str(own)), TaskScenes)  # its own scene, not the shipped plates
+    copy = tmp_path / "peg.task.yaml"  # the shipped peg's text in a user's file: no scene section of its own
+    copy.write_text(shipped_tasks()["peg"].read_text())
+    with pytest.raises(DrgmmInputError, match="no simulated scene for task 'peg'"):
+        scenes_for(str(copy))
+
+
+def test_sim_task_kinds_and_arguments(tmp_path):
+    run = bringup.sim_task("feeding", "demo", ("scene", "reward"), CONFIG)
+    assert (run.kind, run.arg, run.robot_file) == ("feeding", "feeding", CONFIG / bringup.ROBOT_FILE)
+    run = bringup.sim_task(str(shipped_tasks()["peg"]), "teach-sim", ("scene", "teach"), CONFIG)
+    assert (run.kind, run.arg) == ("peg", "peg")
+    own = tmp_path / "feeding.task.yaml"
+    own.write_text(OWN_FEEDING)
+    run = bringup.sim_task(str(own), "teach-sim", ("scene", "teach"), CONFIG)
+    assert (run.kind, run.arg, run.task.name) == ("file", str(own.resolve()), "feeding")
+    copy = tmp_path / "peg.task.yaml"
+    copy.write_text(shipped_tasks()["peg"].read_text())
+    with pytest.raises(DrgmmInputError, match=r"has no scene and teach sections \(not the shipped peg"):
+        bringup.sim_task(str(copy), "teach-sim", ("scene", "teach"), CONFIG)
+
+
+def test_sim_task_takes_the_tasks_robot_file(tmp_path):
+    (tmp_path / "arm.yaml").write_text(
+        '/**/*:\n  ros__parameters:\n    tip_frame: "panda_link8"\n    tool_frame: "probe"\n'
+        '    tool_offset: [0.0, 0.0, 0.2, 0.0, 0.0, 0.0]\n'
+        '    joint_names: [panda_joint7, panda_joint6, panda_joint5, panda_joint4, panda_joint3, panda_joint2, '
+        'panda_joint1]\n')
+    task = tmp_path / "probe.task.yaml"
+    task.write_text(OWN_FEEDING.replace("task: feeding", "task: probe")
+                    + "robot: {params: arm.yaml, tool_frame: probe}\n")
+    run = bringup.sim_task(str(task), "demo", ("scene", "reward"), CONFIG)
+    assert run.robot_file == tmp_path / "arm.yaml"
+    robot, xml = bringup.robot_from_params_file(run.robot_file)
+    assert robot.frame == "probe" and list(robot.joint_names)[0] == "panda_joint7" and "<robot" in xml
+    bad = tmp_path / "bad.task.yaml"
+    bad.write_text(task.read_text().replace("tool_frame: probe", "tool_frame: spoon"))
+    with pytest.raises(DrgmmInputError, match="contradicts task probe's robot.tool_frame 'spoon'"):
+        bringup.sim_task(str(bad), "demo", ("scene", "reward"), CONFIG)
+
+
+def test_the_shipped_robot_file_is_the_feeding_robot():
+    robot, _ = bringup.robot_from_params_file(CONFIG / bringup.ROBOT_FILE)
+    spoon = feeding_robot()
+    assert list(robot.joint_names) == list(spoon.joint_names) and robot.frame == spoon.frame
+    q = spoon.q_home
+    for mine, theirs in zip(robot.fk(q), spoon.fk(q)):
+        assert np.allclose(mine, theirs, atol=1e-9)
+
+
+def test_joint_states_name_each_value_by_its_joint(tmp_path):
+    (tmp_path / "arm.yaml").write_text(
+        '/**/*:\n  ros__parameters:\n    joint_names: [panda_joint3, panda_joint1, panda_joint2, panda_joint4, '
+        'panda_joint5, panda_joint6, panda_joint7]\n')
+    robot, _ = bringup.robot_from_params_file(tmp_path / "arm.yaml")
+    m = robot.model
+    q = np.arange(3 * robot.nq, dtype=float).reshape(3, robot.nq)
+    named = named_path(robot, q)
+    for k, name in enumerate(robot.joint_names):
+        assert np.array_equal(named[:, k], q[:, m.joints[m.getJointId(name)].idx_q])
+    assert not np.array_equal(named, q)  # the names' order is not the model's here
