@@ -102,3 +102,20 @@ def test_joint_states_name_each_value_by_its_joint(tmp_path):
     for k, name in enumerate(robot.joint_names):
         assert np.array_equal(named[:, k], q[:, m.joints[m.getJointId(name)].idx_q])
     assert not np.array_equal(named, q)  # the names' order is not the model's here
+
+
+def test_teach_sim_prints_the_summary_of_the_resolved_kind(monkeypatch, capsys):
+    """``--task path/to/peg.task.yaml`` is peg: the peg lines, not the feeding branch's foods."""
+    import argparse
+
+    from drgmm_ros import env, teach_sim
+
+    row = {"demo": 1, "label": 0, "message": "kept", "context_error_rad": 0.001, "ok": True}
+    summary = {"task": "peg", "kind": "peg", "n_demos": 1, "requested": 1, "out": "d.npz", "saved": True,
+               "save_message": "saved 1", "wall_s": 1.0, "context_error_max_rad": 0.001, "rows": [row]}
+    monkeypatch.setattr(env, "configure", lambda: None)
+    monkeypatch.setattr(teach_sim, "run_teach_sim", lambda *a, **k: summary)
+    args = argparse.Namespace(demos=1, out="d.npz", seed=0, json=False, task=str(shipped_tasks()["peg"]))
+    assert teach_sim.cmd_teach_sim(args) == 0
+    out = capsys.readouterr().out
+    assert "component 0 kept" in out and "peg_model.npz" in out
