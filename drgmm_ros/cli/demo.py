@@ -23,7 +23,8 @@ def add_parser(d: argparse.ArgumentParser) -> None:
                    "removes; --task peg: the fit of the simulated teacher's demonstrations)")
     d.add_argument("--task", default="feeding", metavar="NAME|FILE",
                    help="the task: feeding (default), peg (the board with its tagged hole), or a task file with a "
-                        "scene section and a reward (docs/tasks.md; its start model --model or the file's model)")
+                        "scene section and a reward (docs/tasks.md; its start model --model or the file's model); the policy and the arm use "
+                        "its robot file (robot.params, else robot.yaml)")
     d.set_defaults(func=cmd_demo)
 
 

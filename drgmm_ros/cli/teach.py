@@ -61,7 +61,8 @@ def add_teach_sim_parser(t: argparse.ArgumentParser) -> None:
     t.add_argument("--seed", type=int, default=0, help="seed of the scenes and of the teacher")
     t.add_argument("--task", default="feeding", metavar="NAME|FILE",
                    help="the task taught: feeding (default), peg (the board with its tagged hole), or a task file "
-                        "with scene and teach sections (docs/tasks.md)")
+                        "with scene and teach sections (docs/tasks.md); the nodes and the teacher's arm use its robot file "
+                        "(robot.params, else robot.yaml)")
     t.add_argument("--json", action="store_true", help="print one JSON object")
     t.set_defaults(func=cmd_teach_sim)
 
