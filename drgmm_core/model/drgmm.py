@@ -546,13 +546,14 @@ class DrGmmModel:
             "omega": self.dr_.omega_, "mu_nu": self.dr_.mu_nu_, "sigma_nu": self.dr_.sigma_nu_,
             "sigma_y": self.dr_.sigma_y_, "singular_values": self.dr_.singular_values_,
             "dr_log_likelihood": np.asarray(self.dr_.log_likelihood_),
-            "dr_ridge_y": np.asarray(self.dr_.ridge_y_), "dr_floor_y": np.asarray(self.dr_.floor_y_),
-            "dr_floor_nu": np.asarray(self.dr_.floor_nu_),
+            "dr_floor_y": np.asarray(self.dr_.floor_y_), "dr_floor_nu": np.asarray(self.dr_.floor_nu_),
             "gmm_weights": self.gmm_.weights, "gmm_means": self.gmm_.means,
             "gmm_covariances": self.gmm_.covariances, "counts": self.counts_,
             "reg_vector": self.reg_vector_, "context_min": self.context_min_, "context_max": self.context_max_,
             "training_x": self.training_x_,
         }
+        if self.dr_.ridge_y_ is not None:  # (None: loaded from a file written before the prior was saved)
+            arrays["dr_ridge_y"] = np.asarray(self.dr_.ridge_y_)
         if self.homology_ is not None:
             arrays["barcode"] = self.homology_.barcode
             arrays["ph_clusters"] = self.homology_.clusters

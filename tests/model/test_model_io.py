@@ -150,6 +150,10 @@ def test_model_file_without_the_prior_loads_and_refuses_only_the_penalised_log_l
     assert r.dr_.log_likelihood(trajs) == model.dr_.log_likelihood(trajs)
     with pytest.raises(DrgmmInputError, match="prior on Sigma_y is unknown"):
         r.dr_.log_likelihood(trajs, penalised=True)
+    r.save(tmp_path / "again.npz")  # and saves again as it came (the learner saves its updates of such models)
+    again = DrGmmModel.load(tmp_path / "again.npz")
+    assert again.dr_.ridge_y_ is None
+    _assert_same_model(r, again)
 
 
 @pytest.mark.parametrize("which", ["model", "fixed_model", "updated_model"])
