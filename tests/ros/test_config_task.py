@@ -148,11 +148,12 @@ def acting(taught):
     peer = Participant(f"config_task_test_{os.getpid()}")
     rewards: dict[str, tuple] = {}
     truth = peer.node.create_publisher(context_conv.Context, "sim/context_truth", LATCHED)
-    peer.node.create_subscription(learning_conv.Reward, "drgmm/reward",
-                                  lambda m: rewards.setdefault(m.rollout_id, learning_conv.reward_from_msg(m)),
-                                  RELIABLE)
+    reward_sub = peer.node.create_subscription(
+        learning_conv.Reward, "drgmm/reward",
+        lambda m: rewards.setdefault(m.rollout_id, learning_conv.reward_from_msg(m)), RELIABLE)
     try:
-        peer.wait(lambda: truth.get_subscription_count() >= 1 and peer.node.count_publishers("/drgmm/reward") >= 1,
+        # matched, not only in the graph: this reader has the arm's reward writer, the arm has the truth reader
+        peer.wait(lambda: truth.get_subscription_count() >= 1 and reward_sub.get_publisher_count() >= 1,
                   "the simulated arm's endpoints")
         yield {**taught, "truth": truth, "rewards": rewards, "peer": peer, "logs": logs}
     finally:
