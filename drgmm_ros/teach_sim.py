@@ -404,6 +404,41 @@ def teach_one_peg(teacher: Teacher, index: int, robot, rng: np.random.Generator,
     return row
 
 
+#: the unit of each quantity a task file's context entry measures (a choice's code has none)
+QUANTITY_UNITS = {"x": "m", "y": "m", "z": "m", "distance": "m",
+                  "yaw": "rad", "roll": "rad", "pitch": "rad", "angle_about": "rad"}
+
+
+def entry_units(task) -> dict[str, str]:
+    """Each context entry's unit by its name: ``m``, ``rad``, or '' (a choice's code)."""
+    return {e.name: QUANTITY_UNITS.get(e.quantity, "") for e in task.entries}
+
+
+def entry_errors(task, context, truth) -> dict[str, float]:
+    """Each context entry's error |perceived - truth| by its name, in its own unit (an angle's wrapped to
+    [0, pi]): metres and radians are never compared with each other."""
+    diff = np.abs(np.asarray(context, dtype=float) - np.asarray(truth, dtype=float))
+    units = entry_units(task)
+    return {name: float(np.pi - abs(np.pi - d % (2 * np.pi)) if units[name] == "rad" else d)
+            for name, d in zip(units, diff)}
+
+
+def entry_error_summary(task, rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """The kept rows' ``context_errors``, per entry: ``{name: {"unit", "max", "median"}}`` (None without a kept
+    row)."""
+    out: dict[str, dict[str, Any]] = {}
+    for name, unit in entry_units(task).items():
+        errs = [r["context_errors"][name] for r in rows if r["ok"]]
+        out[name] = {"unit": unit, "max": max(errs) if errs else None,
+                     "median": float(np.median(errs)) if errs else None}
+    return out
+
+
+def format_entry_errors(errors: dict[str, float], units: dict[str, str]) -> str:
+    """``box_x 0.0012 m, box_yaw 0.0100 rad``."""
+    return ", ".join(f"{n} {v:.4f}{' ' + units[n] if units[n] else ''}" for n, v in errors.items())
+
+
 def teach_one_task(teacher: Teacher, index: int, task, robot, rng: np.random.Generator, timeout: float,
                    max_tries: int = 3) -> dict[str, Any]:
     """Teach demonstration ``index`` of a task file's ``teach`` section in the camera's current scene (no label);
@@ -417,7 +452,7 @@ def teach_one_task(teacher: Teacher, index: int, task, robot, rng: np.random.Gen
     _, ik = sim_teacher.demonstration(task, scene, robot, rng, N_STEPS)
     row = {"demo": index + 1, "truth": truth.tolist(),
            **record_motion(teacher, named_path(robot, ik.q), names, rng, timeout, max_tries, task.teach.duration or DURATION_RANGE)}
-    row["context_error"] = float(np.max(np.abs(np.asarray(row["context"]) - truth)))
+    row["context_errors"] = entry_errors(task, row["context"], truth)
     return row
 
 
@@ -492,7 +527,8 @@ def run_teach_sim(n_demos: int = 40, out: Path = Path("build/teach/demos.npz"), 
                     bar.set_postfix(kept=sum(r["ok"] for r in rows), err_rad=f"{rows[-1]['context_error_rad']:.3f}")
                 else:
                     rows.append(teach_one_task(teacher, i, declared, robot, rng, timeout))
-                    bar.set_postfix(kept=sum(r["ok"] for r in rows), err=f"{rows[-1]['context_error']:.4f}")
+                    bar.set_postfix(kept=sum(r["ok"] for r in rows),
+                                    err=format_entry_errors(rows[-1]["context_errors"], entry_units(declared)))
                 if i + 1 < n_demos:  # the camera's next scene
                     scene = teacher.scene
                     teacher.next_pub.publish(teacher.std_conv.empty_to_msg())
@@ -513,12 +549,17 @@ def run_teach_sim(n_demos: int = 40, out: Path = Path("build/teach/demos.npz"), 
         codes = procs.stop()
         teacher.close()
     kept = sum(r["ok"] for r in rows)
-    unit = {"peg": "_rad", "feeding": "_m"}.get(kind, "")  # a task file's entries: m or rad as each measures
+    res = {"task": task, "kind": kind, "n_demos": kept if saved[0] else 0, "requested": n_demos, "out": str(out),
+           "saved": saved[0], "save_message": saved[1], "wall_s": time.monotonic() - t0, "exit_codes": codes,
+           "rows": rows}
+    if kind == "file":  # a task file's entries each in its own unit (metres and radians never in one max)
+        res["context_errors"] = entry_error_summary(declared, rows)
+        return res
+    unit = {"peg": "_rad", "feeding": "_m"}[kind]
     errs = [r[f"context_error{unit}"] for r in rows if r["ok"]]
-    return {"task": task, "kind": kind, "n_demos": kept if saved[0] else 0, "requested": n_demos, "out": str(out),
-            "saved": saved[0], "save_message": saved[1], "wall_s": time.monotonic() - t0, "exit_codes": codes,
-            f"context_error_max{unit}": max(errs) if errs else None,
-            f"context_error_median{unit}": float(np.median(errs)) if errs else None, "rows": rows}
+    res[f"context_error_max{unit}"] = max(errs) if errs else None
+    res[f"context_error_median{unit}"] = float(np.median(errs)) if errs else None
+    return res
 
 
 def cmd_teach_sim(args: argparse.Namespace) -> int:
@@ -532,9 +573,12 @@ def cmd_teach_sim(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(res, indent=1))
     elif res["kind"] == "file":
+        units = {n: e["unit"] for n, e in res["context_errors"].items()}
         for r in res["rows"]:
-            print(f"demo {r['demo']} {r['message']} (perceived within {r['context_error']:.4f})")
-        print(f"{res['save_message']} ({res['wall_s']:.0f} s; contexts within {res['context_error_max'] or 0:.4f} "
+            within = format_entry_errors(r["context_errors"], units)
+            print(f"demo {r['demo']} {r['message']} (perceived within {within})")
+        worst = {n: e["max"] or 0.0 for n, e in res["context_errors"].items()}
+        print(f"{res['save_message']} ({res['wall_s']:.0f} s; contexts within {format_entry_errors(worst, units)} "
               "of the scenes)")
         if res["saved"]:
             print(f"next: drgmm fit {res['out']} -o model.npz")

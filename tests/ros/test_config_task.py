@@ -100,7 +100,9 @@ def test_the_file_task_is_taught_in_its_camera_scenes(taught):
     rng = np.random.default_rng(SEED)
     for r in res["rows"]:
         np.testing.assert_allclose(r["truth"], random_scene(task, rng).context(), atol=1e-9)
-    assert res["context_error_max"] < 0.01  # the perception read the box within a centimetre
+    errs = res["context_errors"]  # the perception read the box within a centimetre, on each axis
+    assert {n: e["unit"] for n, e in errs.items()} == dict.fromkeys(task.context_names, "m")
+    assert all(e["max"] < 0.01 for e in errs.values()), errs
     assert all(4.0 <= r["duration_s"] <= 6.0 for r in res["rows"])  # the file's teach.duration
     demos = DemoSet.load(taught["demos"])
     assert demos.context_names == list(task.context_names) and demos.dof_names[:3] == ["x", "y", "z"]
