@@ -180,21 +180,61 @@ def check_robot_frames(task: Any, path: str | Path) -> None:
     path = Path(path)
     if not path.is_file():
         return
-    from ruamel.yaml import YAML
     from ruamel.yaml.error import YAMLError
 
     try:
-        data = YAML(typ="safe", pure=True).load(path.read_text(encoding="utf-8")) or {}
+        sections = params_sections(path)
     except (OSError, UnicodeDecodeError, YAMLError) as exc:
         raise TaskFileError(f"{path}: cannot read: {' '.join(str(exc).split())}") from None
-    for key, section in (data.items() if isinstance(data, dict) else ()):
-        params = section.get("ros__parameters", {}) if isinstance(section, dict) else {}
+    for key, params in sections.items():
         for name in ("tip_frame", "tool_frame"):
             want = getattr(task.robot, name)
             if want is not None and name in params and params[name] != want:
                 raise TaskFileError(f"{path}: {name} {params[name]!r} ({key}) contradicts task {task.name}'s "
                                     f"robot.{name} {want!r} ({task.source}); a task of another tool names its "
                                     "own robot.params")
+
+
+def params_sections(path: str | Path) -> dict[str, dict[str, Any]]:
+    """A ROS 2 params file's ``ros__parameters`` by node key (the one reader of the robot files).
+
+    Parameters
+    ----------
+    path : str or Path
+        ``<node key>: {ros__parameters: {...}}``; a key without parameters maps to ``{}``.
+
+    Returns
+    -------
+    dict of str to dict
+
+    Raises
+    ------
+    OSError, UnicodeDecodeError, ruamel.yaml.error.YAMLError
+        The file cannot be read or parsed.
+    """
+    from ruamel.yaml import YAML
+
+    data = YAML(typ="safe", pure=True).load(Path(path).read_text(encoding="utf-8")) or {}
+    return {str(key): dict((section.get("ros__parameters") or {}) if isinstance(section, dict) else {})
+            for key, section in (data.items() if isinstance(data, dict) else ())}
+
+
+def robot_params(path: str | Path) -> dict[str, Any]:
+    """The parameters of a robot params file, every node key's merged (later keys winning): what the nodes that
+    read it get (urdf_path, tip_frame, tool_frame, tool_offset, joint_names, robot_description).
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    dict of str to Any
+    """
+    out: dict[str, Any] = {}
+    for params in params_sections(path).values():
+        out.update(params)
+    return out
 
 
 def robot_from_params_file(path: str | Path) -> tuple[Any, str]:
@@ -212,15 +252,9 @@ def robot_from_params_file(path: str | Path) -> tuple[Any, str]:
     robot : drgmm_core.robot.kinematics.RobotModel
     urdf_xml : str
     """
-    from ruamel.yaml import YAML
-
     from drgmm_core.robot.kinematics import NO_TOOL, PANDA_ARM_JOINTS, PANDA_TCP_FRAME, build_robot, panda_urdf_path
 
-    data = YAML(typ="safe", pure=True).load(Path(path).read_text(encoding="utf-8")) or {}
-    p: dict[str, Any] = {}
-    for section in (data.values() if isinstance(data, dict) else ()):
-        if isinstance(section, dict):
-            p.update(section.get("ros__parameters", {}) or {})
+    p = robot_params(path)
     xml = str(p.get("robot_description") or "")
     urdf = str(p.get("urdf_path") or "")
     robot = build_robot(urdf or None, p.get("tip_frame", PANDA_TCP_FRAME), p.get("joint_names", PANDA_ARM_JOINTS),

@@ -6,7 +6,6 @@ import argparse
 import json
 import math
 import sys
-from typing import Any
 
 from drgmm_core import cli as core
 from drgmm_core.robot.kinematics import Q_HOME, PoseReference
@@ -71,21 +70,6 @@ JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
 CONTEXT_TYPE = "drgmm_interfaces/msg/Context"
 
 
-def robot_defaults() -> dict[str, Any]:
-    """The robot parameters of the shipped ``robot.yaml`` (urdf_path, tip_frame, tool_frame, tool_offset,
-    joint_names, robot_description)."""
-    from ruamel.yaml import YAML
-
-    from ..resources import params_file
-
-    path = params_file("robot")
-    data = YAML(typ="safe").load(path.read_text()) or {}
-    out: dict[str, Any] = {}
-    for key in data.values():
-        out.update((key or {}).get("ros__parameters", {}) or {})
-    return out
-
-
 def _bag_topic(name: str) -> str:
     name = name.strip()
     if not name:
@@ -119,7 +103,10 @@ def _bag_robot(a: argparse.Namespace):
     ``q_home`` --q-home, else the policy's default (the Panda's home, the neutral configuration of another arm)."""
     from drgmm_core.robot.kinematics import build_robot
 
-    d = robot_defaults()
+    from ..bringup import robot_params
+    from ..resources import params_file
+
+    d = robot_params(params_file("robot"))
     joints = [j.strip() for j in a.joint_names.split(",") if j.strip()] if a.joint_names else d["joint_names"]
     q_home = getattr(a, "q_home", None)
     return build_robot(a.urdf if a.urdf is not None else d.get("urdf_path", ""), a.tip_frame or d["tip_frame"],

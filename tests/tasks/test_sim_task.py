@@ -91,6 +91,21 @@ def test_the_shipped_robot_file_is_the_feeding_robot():
         assert np.allclose(mine, theirs, atol=1e-9)
 
 
+def test_demos_from_bag_reads_robot_yaml_as_the_nodes_do():
+    """``drgmm demos from-bag`` without robot options: the arm of robot.yaml, read by bringup's one reader."""
+    import argparse
+
+    from drgmm_ros.cli.teach import _bag_robot
+
+    robot = _bag_robot(argparse.Namespace(urdf=None, tip_frame=None, joint_names=None, tool_offset=None,
+                                          q_home=None))
+    nodes, _ = bringup.robot_from_params_file(CONFIG / bringup.ROBOT_FILE)
+    assert list(robot.joint_names) == list(nodes.joint_names) and robot.frame == nodes.frame
+    for mine, theirs in zip(robot.fk(robot.q_home), nodes.fk(robot.q_home)):
+        assert np.allclose(mine, theirs, atol=1e-9)
+    assert bringup.robot_params(CONFIG / bringup.ROBOT_FILE)["joint_names"] == list(robot.joint_names)
+
+
 def test_joint_states_name_each_value_by_its_joint(tmp_path):
     (tmp_path / "arm.yaml").write_text(
         '/**/*:\n  ros__parameters:\n    joint_names: [panda_joint3, panda_joint1, panda_joint2, panda_joint4, '
