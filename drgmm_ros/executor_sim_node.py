@@ -28,12 +28,11 @@ from drgmm_core.robot.urdf import LinkTransforms
 from drgmm_core.robot.joint_trajectory import ErrorCode, TrajectoryGoal
 from drgmm_core.sim.jtc.controller import SimulatedJointTrajectoryController
 from drgmm_core.sim.jtc.parameters import ControllerSettings, parameter_table
-from drgmm_core.sim.executor import ExecutorSettings, Outcome, SimExecutor, reward_settings
+from drgmm_core.sim.executor import ExecutorSettings, Outcome, SimExecutor, reward_settings, reward_table
 from drgmm_core.sim.scoring import reward_function
 from drgmm_core.sim.pacing import Pacer
 from drgmm_core.sim.recording import Execution, RecordingArm, goal_key
 from drgmm_core.settings import Setting, SettingsTable
-from drgmm_core.tasks.feeding import RewardWeights  # the shipped tasks' reward weights: parameters of the node
 from drgmm_core.tasks.task_file import load_task
 
 from .conversions import (context as context_conv, geometry as geometry_conv, interfaces as interfaces_conv,
@@ -48,7 +47,8 @@ NODE_NAME = "executor_sim_node"
 CONTROLLER_ACTION = "/panda_arm_controller/follow_joint_trajectory"
 
 
-#: executor_sim_node's parameters but the controller's (:func:`controller_parameters`) and the robot's (robot.yaml)
+#: executor_sim_node's parameters but the controller's (:func:`controller_parameters`), the robot's (robot.yaml) and
+#: the task's reward's own (:func:`drgmm_core.sim.executor.reward_table`: feeding's w_* weights)
 PARAMETERS = SettingsTable(NODE_NAME, [
     Setting("task", str, "feeding", "The task scored: a shipped task's name (feeding, peg) or a task file's path; "
             "its context is sim/context_truth's layout and its reward function (the file's reward: module:function) "
@@ -60,7 +60,6 @@ PARAMETERS = SettingsTable(NODE_NAME, [
     Setting("publish_tf", bool, True, "Stand for robot_state_publisher's TF too: every link of the URDF on /tf "
             "(moving joints, with each joint state and its stamp) and /tf_static (fixed joints, and tool_frame in "
             "tip_frame). false: a real robot_state_publisher publishes them.", read_only=True),
-    *RewardWeights.TABLE,
     *ExecutorSettings.TABLE,
     Setting("next_episode_on_failure", bool, True, "Publish sim/next_episode also after a refused or dropped "
             "rollout."),
@@ -103,13 +102,6 @@ class ExecutorSimNode(Node):
         values = declare_table(self, PARAMETERS)
         self.task = load_task(values["task"])  # a task file or reward that does not resolve stops the node (one line)
         self.reward = reward_function(self.task)
-        # the settings the reward declares (reward_settings) are parameters too: those beyond the shipped weights
-        own = getattr(self.reward, "settings", None)
-        extra = [s for s in (own.TABLE if own is not None else ()) if s.name not in PARAMETERS.names]
-        self.table = PARAMETERS
-        if extra:
-            self.table = PARAMETERS + SettingsTable("reward", extra)
-            declare_table(self, SettingsTable("reward", extra))
         self.publish_description, self.publish_tf = values["publish_robot_description"], values["publish_tf"]
         self.links = None  # the URDF's link transforms (drgmm_core.robot.urdf.LinkTransforms), with publish_tf
         self.tf_pub = self.tf_static_pub = None
@@ -120,6 +112,14 @@ class ExecutorSimNode(Node):
         joints = tuple(self._param("joint_names"))
         self.controller_table = controller_parameters(joints)
         controller = declare_table(self, self.controller_table)
+        # the settings the task's reward declares are parameters too; one that a node parameter has stops the node
+        mine = reward_table(self.reward)
+        taken = [name for name in mine.names if self.has_parameter(name)]
+        if taken:
+            raise DrgmmInputError(f"{self.task.source}: the reward's setting(s) {', '.join(taken)} "
+                                  f"are {NODE_NAME} parameters: rename them in its settings class")
+        declare_table(self, mine)
+        self.table = PARAMETERS + mine
         self.add_on_set_parameters_callback(self._check_params)
         self.gripper = None  # the GripperCommand server (gripper_server), built with the robot
         self.core: SimExecutor | None = None  # built with the robot (_use_robot)

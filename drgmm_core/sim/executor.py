@@ -40,7 +40,7 @@ from ..robot.kinematics import RobotModel
 from ..robot.learner import Rollout
 from ..robot.motion import MotionCheck
 from ..robot.trajectory import Trajectory
-from ..settings import setting, settings_class
+from ..settings import SettingsTable, setting, settings_class
 from ..tasks.task_file import Task, load_task
 from ..robot.joint_trajectory import ErrorCode
 from .recording import Execution, trajectory_key
@@ -311,6 +311,23 @@ def checked_truth(task: Task, values: np.ndarray) -> dict[str, str]:
             raise DrgmmInputError(f"{e.choice} choice must be "
                                   f"{' or '.join(f'{c:g} ({k})' for k, c in codes.items())}, got {v}")
     return choices_of(task, values)
+
+
+def reward_table(function: Callable) -> SettingsTable:
+    """The settings a reward function declares (its ``settings`` class's table; feeding's ``w_<term>`` weights):
+    the simulated executor's parameters for that reward; empty for a function that declares none.
+
+    Parameters
+    ----------
+    function : callable
+        The reward function (:func:`~drgmm_core.sim.scoring.reward_function`).
+
+    Returns
+    -------
+    SettingsTable
+    """
+    cls = getattr(function, "settings", None)
+    return SettingsTable("reward", list(cls.TABLE) if cls is not None else [])
 
 
 def reward_settings(function: Callable, values: Mapping[str, Any] | Callable[[str], Any]) -> Any:

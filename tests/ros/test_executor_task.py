@@ -153,3 +153,52 @@ def test_a_task_whose_reward_does_not_resolve_stops_the_node_in_one_line(tmp_pat
     assert p.returncode == 2, err
     assert err.strip().splitlines()[-1].endswith(
         f"error: {bad}: reward: 'drgmm_core.tasks.peg.reward:no_such': drgmm_core.tasks.peg.reward has no 'no_such'"), err
+
+
+@pytest.mark.parametrize("task", ["feeding", "peg"])
+def test_the_node_declares_the_weights_of_its_task_s_reward_only(task):
+    """The w_* weights are the feeding reward's settings: declared with task:=feeding, absent with task:=peg (whose
+    reward declares none), executor_sim.yaml loaded in both."""
+    from drgmm_core.tasks.feeding import RewardWeights
+
+    _, desc = rosutil.describe_parameters("executor_sim_node", "ExecutorSimNode", CONFIG / "robot.yaml", "/**/*",
+                                          "--params-file", str(CONFIG / "executor_sim.yaml"), "-p", f"task:={task}")
+    weights = {name for name in desc if name.startswith("w_")}
+    assert weights == (set(RewardWeights.TABLE.names) if task == "feeding" else set())
+    assert "table_z" in desc and "controller_action" in desc
+
+
+COLLIDING_REWARD = """
+from drgmm_core.settings import setting, settings_class
+from drgmm_core.tasks.peg.reward import peg_reward
+
+
+@settings_class
+class Clash:
+    \"\"\"Settings named as two of executor_sim_node's parameters.\"\"\"
+
+    table_z: float = setting(0.5, "Not the node's table height.", range=(-2.0, 2.0))
+    update_rate: float = setting(10.0, "Not the controller's rate.", range=(1.0, 1000.0))
+
+
+def clash(scene, motion):
+    return peg_reward(scene, motion)
+
+
+clash.settings = Clash
+"""
+
+
+def test_a_reward_setting_named_as_a_node_parameter_stops_the_node_in_one_line(tmp_path):
+    (tmp_path / "clash_peg.py").write_text(COLLIDING_REWARD)
+    mine = tmp_path / "clash.task.yaml"
+    mine.write_text(Path(load_task("peg").source).read_text().replace("drgmm_core.tasks.peg.reward:peg_reward",
+                                                                      "clash_peg:clash"))
+    path = os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    cmd = [sys.executable, "-m", "drgmm_ros.executor_sim_node", "--ros-args", "-p", f"task:={mine}"]
+    p = popen(cmd, env=ros_env(PYTHONPATH=path), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 2, err
+    assert err.strip().splitlines()[-1].endswith(
+        f"error: {mine}: the reward's setting(s) table_z, update_rate are executor_sim_node parameters: rename them "
+        "in its settings class"), err
