@@ -25,6 +25,7 @@ from drgmm_core.robot.vision.camera import DISTORTION_MODELS
 from drgmm_core.sim.camera import (FOOD_CHOICES, SIM_BASE_FRAME, SIM_CAMERA_BODY_FRAME,
                                    SIM_CAMERA_FRAME, CameraSimulator, SceneLook, as_encoding, camera_frames,
                                    scenes_for, vec3)
+from drgmm_core.sim.executor import ExecutorSettings
 from drgmm_core.settings import Setting, SettingsTable
 from drgmm_core.tasks.feeding import tags as look
 from drgmm_core.tasks.task_file import load_task
@@ -57,8 +58,7 @@ PARAMETERS = SettingsTable(NODE_NAME, [
             array=True, read_only=True),
     Setting("camera_target", float, tuple(float(v) for v in look.SIM_CAMERA_TARGET), "Point [x, y, z] the camera "
             "looks at, in base_frame; the image x axis stays horizontal.", unit="m", array=True, read_only=True),
-    Setting("table_z", float, 0.0, "Height of the table top in the robot base frame (executor_sim_node's table_z "
-            "must be the same).", range=(-1.0, 1.0), unit="m", read_only=True),
+    replace(ExecutorSettings.TABLE["table_z"], read_only=True),  # the one table height of the scene
     Setting("encoding", str, "mono8", "Image encoding: mono8 (grey), or bgr8 (the grey image in 3 channels).",
             choices=ENCODINGS, read_only=True),
     Setting("random_yaw", bool, True, "Rotate the plate tags at random in each episode.", read_only=True),

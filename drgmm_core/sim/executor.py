@@ -64,8 +64,8 @@ class ExecutorSettings:
     """
 
     reward: Any = None
-    table_z: float = setting(0.0, "Height of the table top in the robot base frame (camera_sim_node's table_z must "
-                             "be the same).", range=(-2.0, 2.0), unit="m")
+    table_z: float = setting(0.0, "Height of the table top in the robot base frame (camera_sim_node and "
+                             "executor_sim_node must have the same).", range=(-1.0, 1.0), unit="m")
     scene_match_tolerance: float = setting(0.03, "Largest distance between a rollout's context and a ground-truth "
                                            "scene to score it there (max over the object coordinates); 0 = always "
                                            "the newest scene.", range=(0.0, 10.0), unit="m")

@@ -191,7 +191,7 @@ def reach_reward(scene: TrueScene, motion: Any) -> tuple[float, dict[str, float]
     """
     from .task_scene import scene_from_context, target_point
 
-    truth = scene_from_context(scene.task, scene.values, float(getattr(scene.settings, "table_z", 0.0)))
+    truth = scene_from_context(scene.task, scene.values, float(scene.settings.table_z))
     target = target_point(scene.task, truth.poses)
     error = end_position(scene.robot, motion) - target
     miss = float(np.linalg.norm(error))

@@ -80,3 +80,14 @@ def test_drgmm_demo_takes_the_learners_batch_size_from_its_table(capsys):
     assert parser.parse_args(["demo", "--batch-size", "4"]).batch_size == 4
     with pytest.raises(CliError, match="--batch-size: batch_size=0 is outside"):
         cmd_demo(parser.parse_args(["demo", "--batch-size", "0"]))
+
+
+def test_table_z_is_one_setting_of_both_simulators():
+    """camera_sim_node's table_z is ExecutorSettings' (the same range, unit and description: the table the camera
+    renders is the one the executor scores on), read-only in the camera."""
+    import dataclasses
+
+    from drgmm_core.sim.executor import ExecutorSettings
+    from drgmm_ros.camera_sim_node import PARAMETERS as CAMERA
+
+    assert CAMERA["table_z"] == dataclasses.replace(ExecutorSettings.TABLE["table_z"], read_only=True)

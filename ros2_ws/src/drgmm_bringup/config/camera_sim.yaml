@@ -28,8 +28,8 @@
     camera_eye: [0.0, 0.0, 1.1]
     # Point [x, y, z] the camera looks at, in base_frame; the image x axis stays horizontal. Unit: m. Read-only.
     camera_target: [0.6, 0.0, 0.1]
-    # Height of the table top in the robot base frame (executor_sim_node's table_z must be the same). Range [-1, 1] m.
-    # Read-only.
+    # Height of the table top in the robot base frame (camera_sim_node and executor_sim_node must have the same).
+    # Range [-1, 1] m. Read-only.
     table_z: 0.0
     # Image encoding: mono8 (grey), or bgr8 (the grey image in 3 channels). One of: mono8, bgr8. Read-only.
     encoding: "mono8"

@@ -21,7 +21,8 @@
     # and its stamp) and /tf_static (fixed joints, and tool_frame in tip_frame). false: a real robot_state_publisher
     # publishes them. Read-only.
     publish_tf: true
-    # Height of the table top in the robot base frame (camera_sim_node's table_z must be the same). Range [-2, 2] m.
+    # Height of the table top in the robot base frame (camera_sim_node and executor_sim_node must have the same).
+    # Range [-1, 1] m.
     table_z: 0.0
     # Largest distance between a rollout's context and a ground-truth scene to score it there (max over the object
     # coordinates); 0 = always the newest scene. Range [0, 10] m.
