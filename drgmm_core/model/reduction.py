@@ -130,6 +130,10 @@ class DRProMP:
         One per EM iteration: the weighted marginal LL of the parameters entering it.
     objective_ : list of float
         One per EM iteration: ``log_likelihood_`` plus the log prior, the quantity EM never decreases.
+    n_fallbacks_ : int
+        How many full M-steps (the last one, checked, included) lowered the objective and were replaced by the
+        one that keeps Omega: 0 on a non-degenerate set stopped before rounding (a non-zero count there means a
+        wrong full step, which the monotone ``objective_`` would hide).
     ridge_y_ : float or None
         The ridge the prior adds to the maximum-likelihood Sigma_y in every M-step (None: unknown, a model file
         that did not record it).
@@ -184,12 +188,14 @@ class DRProMP:
         self._init_pca(stats, d_j)
         groups = _Groups(stats)
         self.log_likelihood_, self.objective_ = [], []
+        self.n_fallbacks_ = 0
         last = None  # the parameters entering the last M-step and their posterior
         for it in range(self.max_iter + 1):
             post = self._e_step(stats, groups)
             obj = self._objective(post, stats, d_j)
             if last is not None and obj < self.objective_[-1]:  # instead, the M-step that keeps Omega
                 post = self._fall_back(stats, groups, d_j, *last)
+                self.n_fallbacks_ += 1
                 obj = self._objective(post, stats, d_j)
             if it == self.max_iter:  # the last M-step checked, not recorded
                 break

@@ -141,6 +141,78 @@ def test_a_full_step_that_lowers_the_objective_is_replaced_by_the_one_that_keeps
     monkeypatch.setattr(DRProMP, "_fall_back", counted_fall_back)
     model = DRProMP(BasisSettings(5), n_latent=2, max_iter=20, tol=-np.inf, reg_covar=1e-3).fit(trajs, w)
     obj = np.asarray(model.objective_)
-    assert calls["fallback"] >= 1
+    assert calls["fallback"] >= 1 and model.n_fallbacks_ == calls["fallback"]
     assert np.all(np.diff(obj) >= -1e-11 * np.abs(obj[1:])), np.diff(obj).min()
     assert model.log_likelihood(trajs, w, penalised=True) >= obj[-1] - 1e-11 * abs(obj[-1])
+
+
+#: where the fit stops in the fall-back tests: the first full step that gains less than PLATEAU * |J|. That is the
+#: plateau: far above the rounding of J (a few ulps per demo's term, summed), so a full M-step that lowers J
+#: before it is a wrong step, not rounding; below it a step of J may be rounding either way and a fall-back there
+#: means nothing
+PLATEAU = 1e-10
+
+
+def _non_degenerate(seed, multi_length, n_demos):
+    """Noisy demos, at least four more than latent directions: no covariance floor binds, Sigma_nu's ML is
+    well inside the cone (with about M_f + 1 demos it creeps towards singular for thousands of steps)."""
+    rng = np.random.default_rng(seed)
+    trajs = _demos(rng, n_demos, multi_length)
+    return trajs, rng.uniform(0.05, 5.0, size=n_demos)
+
+
+def assert_no_fall_back_before_the_plateau(trajs, w, n_latent, reg):
+    """Fit to the plateau: every full M-step taken (the fall-back replaces none) raised J. A fall-back is the only
+    trace of a wrong full step: the Omega-keeping step it takes instead keeps ``objective_`` monotone."""
+    model = DRProMP(BasisSettings(5), n_latent=n_latent, max_iter=2000, tol=PLATEAU, reg_covar=reg).fit(trajs, w)
+    # every step the fit took before stopping gained at least PLATEAU * |J| (or it ran out of steps first)
+    assert model.n_fallbacks_ == 0, (model.n_fallbacks_, model.n_iter_)
+    return model
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), multi_length=st.booleans(), n_latent=st.integers(1, 4),
+       extra=st.integers(4, 10), reg=st.sampled_from([0.0, 1e-9, 1e-3, 1e-1]))
+def test_no_full_step_falls_back_before_the_plateau(seed, multi_length, n_latent, extra, reg):
+    """Guards the full step itself (Omega, Sigma_y, Sigma_nu updates), which the monotonicity tests cannot."""
+    trajs, w = _non_degenerate(seed, multi_length, n_latent + extra)
+    assert_no_fall_back_before_the_plateau(trajs, w, n_latent, reg)
+
+
+def _drop_the_posterior_term_of_sigma_y(self, stats, groups, post, d_j):
+    """Sigma_y of the full step without the posterior-covariance term of eq. (39): the plain residual scatter."""
+    d, n_f = self.n_dofs_, self.basis.n_basis
+    term = sum(d_j[idx].sum() * np.einsum("afbg,fg->ab", (self.omega_ @ C @ self.omega_.T).reshape(d, n_f, d, n_f), G)
+               for idx, C, G in zip(groups.index, post["covs"], groups.G))
+    self.sigma_y_ = self.sigma_y_ - term / (d_j @ stats["n_steps"])
+
+
+def _shift_omega(self, stats, groups, post, d_j):
+    """Omega of the full step 0.1 % off its maximiser along a fixed direction."""
+    shift = np.cos(np.arange(self.omega_.size)).reshape(self.omega_.shape)
+    self.omega_ = self.omega_ + 1e-3 * np.sqrt(np.mean(self.omega_ ** 2)) * shift
+
+
+@pytest.mark.parametrize("breakage", [_drop_the_posterior_term_of_sigma_y, _shift_omega], ids=["sigma_y", "omega"])
+@pytest.mark.parametrize("seed, multi_length, n_latent, n_demos, reg", [(2, False, 3, 9, 1e-1), (1, True, 2, 7, 1e-3)])
+def test_a_broken_full_m_step_is_caught_by_its_fall_backs_not_by_monotonicity(monkeypatch, breakage, seed,
+                                                                               multi_length, n_latent, n_demos, reg):
+    """A wrong full M-step (monkeypatched after the honest one; the fall-back's Omega-keeping step left honest):
+    the recorded objective stays monotone, only the fall-back count shows it. Not every wrong step leaves one:
+    one whose own fixed point J approaches from below never lowers J; the stationarity test above guards that."""
+    trajs, w = _non_degenerate(seed, multi_length, n_demos)
+    assert_no_fall_back_before_the_plateau(trajs, w, n_latent, reg)  # the honest step passes on this set
+    honest = DRProMP._m_step
+
+    def broken_m_step(self, stats, groups, post, d_j, update_omega=True):
+        honest(self, stats, groups, post, d_j, update_omega=update_omega)
+        if update_omega:
+            breakage(self, stats, groups, post, d_j)
+
+    monkeypatch.setattr(DRProMP, "_m_step", broken_m_step)
+    with pytest.raises(AssertionError):
+        assert_no_fall_back_before_the_plateau(trajs, w, n_latent, reg)
+    model = DRProMP(BasisSettings(5), n_latent=n_latent, max_iter=2000, tol=PLATEAU, reg_covar=reg).fit(trajs, w)
+    obj = np.asarray(model.objective_)
+    assert model.n_fallbacks_ > 0
+    assert np.all(np.diff(obj) >= -1e-11 * np.abs(obj[1:])), np.diff(obj).min()  # what monotonicity sees
