@@ -164,8 +164,7 @@ class ExecutorSimNode(Node):
         self._use_robot(source, summary, robot)
 
     def _use_robot(self, source, summary, robot) -> None:
-        self.core = SimExecutor(robot, self._settings(), int(self._param("scene_history")),
-                                self.task)
+        self.core = SimExecutor(robot, self.task, self._settings(), int(self._param("scene_history")))
         self.robot_error = ""
         if self.gripper is None:
             self.gripper = gripper_server.start(self, source.text(), self.rate, self.status)

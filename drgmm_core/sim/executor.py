@@ -1,6 +1,6 @@
 """The simulated arm's scoring: each executed motion (:class:`~drgmm_core.sim.recording.Execution`: the joint
 positions the arm actually went through, with their times) is scored in the ground-truth scene its rollout was
-planned for, with the reward function its task file names (:mod:`drgmm_core.sim.scoring`; feeding's by default) —
+planned for, with the reward function its task file names (:mod:`drgmm_core.sim.scoring`) —
 the logic of ``executor_sim_node``, without ROS. Generic: what is one task's (its scene, its scoring, its reward's
 weights) is reached through the task's reward function; every motion is checked against the robot that runs it
 (:class:`~drgmm_core.robot.motion.MotionCheck`).
@@ -41,7 +41,7 @@ from ..robot.learner import Rollout
 from ..robot.motion import MotionCheck
 from ..robot.trajectory import Trajectory
 from ..settings import SettingsTable, setting, settings_class
-from ..tasks.task_file import Task, load_task
+from ..tasks.task_file import Task
 from ..robot.joint_trajectory import ErrorCode
 from .recording import Execution, trajectory_key
 from .scoring import Score, TrueScene, reward_function, score
@@ -183,15 +183,15 @@ class SceneHistory:
 
     Parameters
     ----------
+    task : Task
+        The task whose contexts they are: which entries are measured, which are choices.
     maxlen : int
         Scenes kept.
-    task : Task, optional
-        The task whose contexts they are (default feeding): which entries are measured, which are choices.
     """
 
-    def __init__(self, maxlen: int = 50, task: Task | None = None) -> None:
+    def __init__(self, task: Task, maxlen: int = 50) -> None:
         self.truths: deque[Truth] = deque(maxlen=int(maxlen))
-        self.task = load_task("feeding") if task is None else task
+        self.task = task
         self.measured = tuple(i for i, e in enumerate(self.task.entries) if e.choice is None)
         self.choice_index = tuple(i for i, e in enumerate(self.task.entries) if e.choice is not None)
 
@@ -394,13 +394,13 @@ class SimExecutor:
     robot : RobotModel
         The robot that executes the motions (with its tool: the frame the policy controls): every rollout's
         trajectory and executed motion is checked against it, and the reward function is given it.
+    task : Task
+        The task: its context and the reward function it names (:func:`~drgmm_core.sim.scoring.reward_function`;
+        a TaskFileError line when it does not resolve).
     settings : ExecutorSettings, optional
         Replace the attribute to change them at run time.
     history : int
         Ground-truth scenes kept for matching.
-    task : Task, optional
-        The task (default feeding): its context and the reward function it names
-        (:func:`~drgmm_core.sim.scoring.reward_function`; a TaskFileError line when it does not resolve).
 
     Attributes
     ----------
@@ -408,14 +408,14 @@ class SimExecutor:
         Rollouts scored; inputs refused or dropped.
     """
 
-    def __init__(self, robot: RobotModel, settings: ExecutorSettings | None = None,
-                 history: int = 50, task: Task | None = None) -> None:
+    def __init__(self, robot: RobotModel, task: Task, settings: ExecutorSettings | None = None,
+                 history: int = 50) -> None:
         self.robot = robot
         self.motions = MotionCheck(robot)
         self.settings = ExecutorSettings() if settings is None else settings
-        self.task = load_task("feeding") if task is None else task
+        self.task = task
         self.reward = reward_function(self.task)
-        self.history = SceneHistory(history, self.task)
+        self.history = SceneHistory(self.task, history)
         self.waiting: deque[_Job] = deque()
         self.running: OrderedDict[str, float] = OrderedDict()  # keys of the trajectories executing now
         self.ended: OrderedDict[str, tuple[float, Execution]] = OrderedDict()  # executions waiting for a rollout

@@ -20,8 +20,10 @@ from drgmm_core.sim.recording import Execution, RecordingArm, goal_key
 from drgmm_core.tasks import feeding as W
 from drgmm_core.tasks.feeding import FeedingExecutor
 from drgmm_core.tasks.feeding.tags import feeding_camera
+from drgmm_core.tasks.task_file import load_task
 
 JOINTS = [f"panda_joint{i}" for i in range(1, 8)]
+FEEDING = load_task("feeding")
 
 
 @pytest.fixture(scope="module")
@@ -46,7 +48,7 @@ def rollout(rid: str, context: np.ndarray, t: Trajectory | None) -> Rollout:
 
 
 def test_scene_history_matches_the_scene_and_the_food_a_rollout_was_planned_for(scenes):
-    h = SceneHistory(maxlen=2)
+    h = SceneHistory(FEEDING, maxlen=2)
     a, b, c = scenes
     for i, s in enumerate((a, b)):
         assert h.add(Truth(s.context("soup"), {"food": "soup"}, float(i)))
@@ -62,6 +64,16 @@ def test_scene_history_matches_the_scene_and_the_food_a_rollout_was_planned_for(
     assert h.nearest_distance(a.context("soup")) > 0.03
 
 
+
+def test_the_scoring_has_no_default_task():
+    """SceneHistory and SimExecutor score the task they are given (peg: its two measured entries), none by default."""
+    peg = load_task("peg")
+    assert SceneHistory(peg).measured == (0, 1) and SimExecutor(W.feeding_robot(), peg).history.task is peg
+    with pytest.raises(TypeError):
+        SceneHistory()
+    with pytest.raises(TypeError):
+        SimExecutor(W.feeding_robot())
+
 def executed(t: Trajectory, status: str = "succeeded", source: str = "action", code: int = 0) -> Execution:
     """An execution of ``t`` whose executed motion is ``t`` shifted by 1 mrad (not the plan: the arm's own)."""
     motion = dataclasses.replace(t, positions=t.positions + 1e-3)
@@ -70,7 +82,7 @@ def executed(t: Trajectory, status: str = "succeeded", source: str = "action", c
 
 
 def test_a_rollout_is_scored_on_its_executed_motion_once_in_its_scene(feeding, scenes):
-    sim = SimExecutor(feeding.robot, ExecutorSettings(scene_timeout=1.0))
+    sim = SimExecutor(feeding.robot, FEEDING, ExecutorSettings(scene_timeout=1.0))
     a, b, _ = scenes
     assert sim.add_truth(a.context("soup"), 0.0) == []
     sim.add_truth(b.context("soup"), 0.1)  # the simulator moved on
@@ -91,7 +103,7 @@ def test_a_rollout_is_scored_on_its_executed_motion_once_in_its_scene(feeding, s
 
 
 def test_an_execution_that_ended_waits_for_its_rollout_and_a_canceled_one_gets_no_reward(feeding, scenes):
-    sim = SimExecutor(feeding.robot, ExecutorSettings(pair_timeout=0.5))
+    sim = SimExecutor(feeding.robot, FEEDING, ExecutorSettings(pair_timeout=0.5))
     a = scenes[0]
     sim.add_truth(a.context("soup"), 0.0)
     t, t2, t3 = traj(), traj(offset=0.01), traj(offset=0.02)
@@ -111,7 +123,7 @@ def test_an_execution_that_ended_waits_for_its_rollout_and_a_canceled_one_gets_n
 
 def test_a_rollout_that_never_reached_the_arm_is_scored_on_its_plan_after_pair_timeout(feeding, scenes):
     a = scenes[0]
-    sim = SimExecutor(feeding.robot, ExecutorSettings(pair_timeout=0.5))
+    sim = SimExecutor(feeding.robot, FEEDING, ExecutorSettings(pair_timeout=0.5))
     sim.add_truth(a.context("soup"), 0.0)
     t = traj()
     assert sim.add_rollout(rollout("plan", a.context("soup"), t), 0.0) == []
@@ -119,7 +131,7 @@ def test_a_rollout_that_never_reached_the_arm_is_scored_on_its_plan_after_pair_t
     (out,) = sim.tick(0.5)
     assert out.kind == "executed" and out.execution is None and "did not reach the arm" in out.message
     assert out.result.reward == feeding.execute(a, "soup", t.joint_names, t.times, t.positions).reward
-    strict = SimExecutor(feeding.robot, ExecutorSettings(pair_timeout=0.5, score_unexecuted_rollouts=False))
+    strict = SimExecutor(feeding.robot, FEEDING, ExecutorSettings(pair_timeout=0.5, score_unexecuted_rollouts=False))
     strict.add_truth(a.context("soup"), 0.0)
     strict.add_rollout(rollout("plan", a.context("soup"), t), 0.0)
     (out,) = strict.tick(0.6)
@@ -127,7 +139,7 @@ def test_a_rollout_that_never_reached_the_arm_is_scored_on_its_plan_after_pair_t
 
 
 def test_rollout_waits_for_its_scene_then_is_dropped_at_its_deadline(feeding, scenes):
-    sim = SimExecutor(feeding.robot, ExecutorSettings(scene_timeout=1.0, pair_timeout=0.0))
+    sim = SimExecutor(feeding.robot, FEEDING, ExecutorSettings(scene_timeout=1.0, pair_timeout=0.0))
     a, b, c = scenes
     assert sim.add_rollout(rollout("early", a.context("soup"), traj()), 0.0) == []  # no ground truth yet
     out = sim.add_truth(a.context("soup"), 0.5)
@@ -140,7 +152,7 @@ def test_rollout_waits_for_its_scene_then_is_dropped_at_its_deadline(feeding, sc
 
 
 def test_bad_rollouts_and_ground_truth_are_refused_and_counted(feeding, scenes):
-    sim = SimExecutor(feeding.robot)
+    sim = SimExecutor(feeding.robot, FEEDING)
     a = scenes[0]
     few = traj(n=3)
     same_t = dataclasses.replace(traj(), times=np.zeros(20))
@@ -155,7 +167,7 @@ def test_bad_rollouts_and_ground_truth_are_refused_and_counted(feeding, scenes):
 
 
 def test_an_execution_without_a_rollout_is_scored_bare_after_pair_timeout(feeding, scenes):
-    sim = SimExecutor(feeding.robot, ExecutorSettings(pair_timeout=0.5))
+    sim = SimExecutor(feeding.robot, FEEDING, ExecutorSettings(pair_timeout=0.5))
     a = scenes[0]
     bare = traj(offset=1e-3)
     assert sim.add_execution(executed(bare, "completed", "topic"), 0.3) == []  # no ground truth yet
@@ -169,7 +181,7 @@ def test_an_execution_without_a_rollout_is_scored_bare_after_pair_timeout(feedin
     m = executed(bare).motion
     assert scored.result.reward == feeding.execute(a, "soup", m.joint_names, m.times, m.positions).reward
     assert sim.tick(5.0) == []
-    off = SimExecutor(feeding.robot, ExecutorSettings(pair_timeout=0.0, score_bare_trajectories=False))
+    off = SimExecutor(feeding.robot, FEEDING, ExecutorSettings(pair_timeout=0.0, score_bare_trajectories=False))
     off.add_execution(executed(bare), 0.0)
     assert off.tick(1.0) == []
     paired = traj()
@@ -179,7 +191,7 @@ def test_an_execution_without_a_rollout_is_scored_bare_after_pair_timeout(feedin
 
 def test_settings_change_the_reward_weights_at_run_time(feeding, scenes):
     a = scenes[0]
-    sim = SimExecutor(feeding.robot, ExecutorSettings(pair_timeout=0.0))
+    sim = SimExecutor(feeding.robot, FEEDING, ExecutorSettings(pair_timeout=0.0))
     sim.add_truth(a.context("soup"), 0.0)
     (r1,) = sim.add_rollout(rollout("w1", a.context("soup"), traj()), 0.0)
     sim.settings = dataclasses.replace(sim.settings, reward=W.RewardWeights(w_food=0.0, w_mouth=0.0, w_smooth=0.0,
@@ -199,7 +211,7 @@ def test_a_reward_declares_its_settings_and_the_executor_hands_them_over(feeding
     assert reward_settings(feeding_reward, values) == W.RewardWeights(**values)
     assert reward_settings(feeding_reward, values.__getitem__) == W.RewardWeights(**values)
     assert reward_settings(peg_reward, values) is None
-    sim = SimExecutor(feeding.robot, ExecutorSettings(reward=W.RewardWeights(**values)))
+    sim = SimExecutor(feeding.robot, FEEDING, ExecutorSettings(reward=W.RewardWeights(**values)))
     truth = Truth(scenes[0].context("soup"), {"food": "soup"}, 0.0)
     scene = sim.true_scene(truth)
     assert scene.robot is feeding.robot and scene.settings.reward == W.RewardWeights(**values)

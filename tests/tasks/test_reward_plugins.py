@@ -124,7 +124,7 @@ def rollout(rid, context, names, t):
 
 def test_the_simulated_executor_scores_a_users_task_with_its_function(user_module):
     task = user_task("my_rewards:reach")
-    sim = SimExecutor(W.feeding_robot(), ExecutorSettings(pair_timeout=0.0), task=task)
+    sim = SimExecutor(W.feeding_robot(), task, ExecutorSettings(pair_timeout=0.0))
     assert sim.add_truth(np.array([0.35, 0.1]), 0.0) == []
     (o,) = sim.add_rollout(rollout("r", [0.351, 0.1], task.context_names, traj()), 0.0)
     assert o.kind == "executed" and o.result.reward == pytest.approx(-0.15) and o.context_error == pytest.approx(1e-3)
