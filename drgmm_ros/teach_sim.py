@@ -169,8 +169,9 @@ def next_layout(taught: list, rng: np.random.Generator, n_candidates: int = ARRA
 def return_path(q_from: np.ndarray, q_to: np.ndarray, rate: float = RATE,
                 duration: float = RETURN_DURATION) -> np.ndarray:
     """(T, n) a smooth (quintic, at rest at both ends) joint path from ``q_from`` to ``q_to``."""
-    s = np.linspace(0.0, 1.0, max(int(round(duration * rate)), 2))
-    w = 10 * s**3 - 15 * s**4 + 6 * s**5
+    from drgmm_core.sim.teacher import minimum_jerk
+
+    w = minimum_jerk(max(int(round(duration * rate)), 2))
     return np.asarray(q_from, float)[None, :] + w[:, None] * (np.asarray(q_to, float) - np.asarray(q_from, float))
 
 
