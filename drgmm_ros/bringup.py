@@ -74,6 +74,18 @@ def node(executable: str) -> BringupNode:
     raise KeyError(f"{executable!r} is not a bringup node ({known})")
 
 
+def params_args(executable: str, robot_file: Path | None = None) -> list[str]:
+    """The ``--params-file`` arguments of bringup node ``executable`` in its files' order, the task's robot file
+    ``robot_file`` (None: the shipped robot.yaml) in robot.yaml's place: how ``drgmm demo`` and ``drgmm teach-sim``
+    start a node as the launch file does."""
+    from .resources import params_file
+
+    spec = node(executable)
+    files = [str(robot_file) if f == ROBOT_FILE and robot_file is not None else str(params_file(name))
+             for f, name in zip(spec.params_files, spec.params_names)]
+    return [a for f in files for a in ("--params-file", f)]
+
+
 def selected_nodes(use_sim: bool, context_source: str = "camera", task: str = "") -> tuple[BringupNode, ...]:
     """The nodes a set-up starts, in :data:`NODES`' order.
 

@@ -87,15 +87,6 @@ def _node_cmd(executable: str) -> list[str]:
     return [str(exe)] if exe.exists() else [sys.executable, "-m", f"drgmm_ros.{executable}"]
 
 
-def _params(executable: str, robot_file: Path | None = None) -> list[str]:
-    """``--params-file`` arguments of a bringup node (:data:`drgmm_ros.bringup.NODES`: the task's robot file
-    ``robot_file`` (None: robot.yaml) first for the robot's users, then its own file)."""
-    spec = bringup.node(executable)
-    files = [str(robot_file) if f == bringup.ROBOT_FILE and robot_file is not None else str(params_file(name))
-             for f, name in zip(spec.params_files, spec.params_names)]
-    return [a for f in files for a in ("--params-file", f)]
-
-
 class Processes:
     """The node processes of the demo; stopped with SIGINT (then SIGKILL after a deadline) on exit."""
 
@@ -154,7 +145,8 @@ def start_nodes(procs: Processes, model_path: Path, learn_dir: Path, batch_size:
     for name in overrides:
         overrides[name] += ["-p", f"task:={task}"]
     for spec in bringup.NODES:
-        procs.start(spec.name, spec.executable, [*_params(spec.executable, robot_file), *overrides[spec.executable]])
+        procs.start(spec.name, spec.executable,
+                    [*bringup.params_args(spec.executable, robot_file), *overrides[spec.executable]])
 
 
 class Coordinator(Participant):
@@ -359,7 +351,7 @@ def run_demo(episodes: int = 30, out_dir: Path = Path("build/demo"), batch_size:
         model_path = start_model_path(model or START_MODEL)
         foods_of = component_foods(DrGmmModel.load(model_path))
     for spec in bringup.NODES:  # every params file is found before a process starts, or a clear error
-        _params(spec.executable, run.robot_file)
+        bringup.params_args(spec.executable, run.robot_file)
     procs = Processes(log_dir)
     coord = Coordinator(procs)
     rows: list[dict[str, Any]] = []

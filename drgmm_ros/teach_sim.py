@@ -320,18 +320,6 @@ class Teacher(Participant):
                 time.sleep(lag)
 
 
-def _params(executable: str, robot_file: Path | None = None) -> list[str]:
-    """``--params-file`` arguments of a teaching node (:data:`drgmm_ros.bringup.TEACH_NODES`): the task's robot
-    file (``robot_file``; None: robot.yaml) in robot.yaml's place."""
-    from . import bringup
-    from .resources import params_file
-
-    spec = bringup.node(executable)
-    files = [str(robot_file) if f == bringup.ROBOT_FILE and robot_file is not None else str(params_file(name))
-             for f, name in zip(spec.params_files, spec.params_names)]
-    return [a for f in files for a in ("--params-file", f)]
-
-
 def start_nodes(procs, out: Path, seed: int, task: str = "feeding", robot_file: Path | None = None) -> None:
     """camera_sim_node (scene sequence of ``seed``, :data:`CAMERA_RATE` fps), perception_node, teach_node (the
     task's robot file ``robot_file`` + teach.yaml, ``out_path`` = ``out`` replaced, :data:`N_STEPS` points); every
@@ -344,7 +332,8 @@ def start_nodes(procs, out: Path, seed: int, task: str = "feeding", robot_file: 
                  "teach_node": ["-p", f"out_path:={out}", "-p", "append:=false", "-p", f"n_steps:={N_STEPS}",
                                 *on_task]}
     for spec in bringup.TEACH_NODES:
-        procs.start(spec.name, spec.executable, [*_params(spec.executable, robot_file), *overrides[spec.executable]])
+        procs.start(spec.name, spec.executable,
+                    [*bringup.params_args(spec.executable, robot_file), *overrides[spec.executable]])
 
 
 def named_path(robot, q: np.ndarray) -> np.ndarray:
@@ -505,10 +494,10 @@ def run_teach_sim(n_demos: int = 40, out: Path = Path("build/teach/demos.npz"), 
     out = Path(out).resolve()
     log_dir = out.parent / "logs"
     log_dir.mkdir(parents=True, exist_ok=True)
-    from .bringup import TEACH_NODES
+    from .bringup import TEACH_NODES, params_args
 
     for spec in TEACH_NODES:  # every params file found before a process starts
-        _params(spec.executable, taught.robot_file)
+        params_args(spec.executable, taught.robot_file)
     robot, urdf_xml = robot_from_params_file(taught.robot_file)  # the arm the nodes are given
     rng = np.random.default_rng([seed, 10])
     layout_rng = np.random.default_rng([seed, 11])  # the layouts the teacher arranges
