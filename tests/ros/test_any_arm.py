@@ -90,16 +90,17 @@ class Teacher(Participant):
         self.clients: dict = {}
         self.t = time.time()
 
-    def call(self, node: str, service: str) -> tuple[bool, str]:
+    def call(self, node: str, service: str, resend_every: float | None = None) -> tuple[bool, str]:
+        """The node's answer to ``~/<service>``; ``resend_every``: sent again after that many seconds without an
+        answer (a server can answer before its reply writer matched this client, and DDS drops that reply)."""
         from std_srvs.srv import Trigger
 
         name = f"{self.ns}/{node}/{service}"
         client = self.clients.get(name) or self.clients.setdefault(name, self.node.create_client(Trigger, name))
         self.wait(lambda: client.service_is_ready() or self.died(), f"the service {name}")
         assert not self.died(), self.died()
-        future = client.call_async(Trigger.Request())
-        self.wait(future.done, f"the answer of {name}")
-        return bool(future.result().success), future.result().message
+        answer = rosutil.call(client, Trigger.Request(), spin=self.spin, resend_every=resend_every)
+        return bool(answer.success), answer.message
 
     def died(self) -> str:
         """The log tail of a node that exited ("" while all run)."""
@@ -130,7 +131,13 @@ class Teacher(Participant):
             msg.header.stamp = time_conv.time_to_msg(time.time())
             self.ctx_pub.publish(msg)
             self.spin()
-            started.update(n for n in nodes if n not in started and self.call(n, "start")[0])
+            for n in nodes:
+                if n not in started:
+                    # sent again without an answer: a lost reply of a start that began the recording is answered
+                    # "already running" (only this test starts recordings on these nodes)
+                    ok, msg = self.call(n, "start", resend_every=rosutil.RESEND_EVERY)
+                    if ok or "is already running" in msg:
+                        started.add(n)
             return started == set(nodes)
 
         self.wait(start, f"recordings to start in {nodes}")
