@@ -2,9 +2,12 @@
 ``drgmm act``'s and the demo's goals to the policy.
 
 :meth:`ActionCall.call` waits for the server, sends the goal with an id of the caller's own
-(:mod:`drgmm_ros.goal_ids`), and when no acceptance comes in time cancels that id on the action's cancel service,
-and cancels the goal again if the acceptance arrives late (a reply lost in DDS discovery must not leave a motion
-running); once accepted it waits for the result up to a timeout, canceling the goal on timeout or on the caller's
+(:mod:`drgmm_ros.goal_ids`), and when no answer comes within the resend period cancels that id on the action's
+cancel service (and again if the acceptance arrives late: a lost reply must not leave a motion running) and sends
+the goal again under a new id, until the acceptance deadline. A server's reply is lost when its reply writer has
+not yet matched the client's reader (DDS discovery is not symmetric: the client can see the server before the server
+sees the client); rclpy's and rclcpp's servers then keep the goal accepted but never execute it, so a copy under a
+new id is what gets the goal done, and the same id again would be refused as a known goal. Once accepted it waits for the result up to a timeout, canceling the goal on timeout or on the caller's
 cancel request. The feedback of the goal is collected by its id from the action's feedback topic; feedback sent
 before the result travels on that topic while the result comes as a service reply, so after the result the call
 waits for the feedback still in flight: until it has them all when the result says how many were sent (Act's
@@ -32,6 +35,7 @@ from rclpy.task import Future
 
 from . import goal_ids
 from .goal_status import status_name
+from .participant import RESEND_EVERY
 
 POLL_PERIOD = 0.05  # s between two checks for the action server
 
@@ -65,7 +69,8 @@ class GoalOutcome:
     ``outcome``: the goal's terminal state (``succeeded``, ``aborted``, ``canceled``) when its result came, else
     ``unavailable`` (no server in time), ``no_response`` (no acceptance in time: canceled by its id), ``rejected``,
     ``timeout`` (no result in time: canceled), ``canceled`` (the caller's cancel request, before a result).
-    ``status`` the result's ``action_msgs/GoalStatus`` code (STATUS_UNKNOWN without a result); ``result`` the
+    ``goal_id`` the id of the last copy sent; ``attempts`` how many copies of the goal were sent (each unanswered
+    one canceled by its id). ``status`` the result's ``action_msgs/GoalStatus`` code (STATUS_UNKNOWN without a result); ``result`` the
     result message (None without one, also after a cancel whose result did not come); ``feedback`` the goal's
     feedback messages in arrival order; ``accepted`` whether the server accepted it; ``cancel_requested`` whether
     this call asked the server to cancel it; ``note`` a sentence on a cancel left unanswered.
@@ -73,6 +78,7 @@ class GoalOutcome:
 
     outcome: str
     goal_id: Any
+    attempts: int = 0
     status: int = GoalStatus.STATUS_UNKNOWN
     result: Any = None
     feedback: list = field(default_factory=list)
@@ -135,17 +141,20 @@ class ActionCall:
 
     async def call(self, goal: Any, *, server_timeout: float, accept_timeout: float, result_timeout: float | None,
                    cancel: Future | None = None, cancel_timeout: float = 5.0, cancel_wait: float = 0.0,
+                   resend_every: float | None = RESEND_EVERY,
                    on_accepted: Callable[[Any], None] | None = None,
                    on_feedback: Callable[[Any], None] | None = None,
                    feedback_grace: float = 0.0, feedback_count: Callable[[Any], int | None] | None = None,
                    feedback_timeout: float = 2.0) -> GoalOutcome:
         """Send ``goal`` (the action's Goal message) and wait for its end.
 
-        ``server_timeout``: s for the server to appear; ``accept_timeout``: s for the acceptance (unanswered: the
-        goal is canceled by its id, and again if accepted late; ``cancel_wait`` s are spent waiting for that cancel's
-        answer); ``result_timeout``: s from the acceptance for the result (None: no deadline; late: the goal is
-        canceled); ``cancel`` done = stop the goal (before its acceptance: as an unanswered one); ``cancel_timeout``:
-        s for the answer to a cancel and then for the result of the canceled goal. ``on_accepted(handle)`` runs once
+        ``server_timeout``: s for the server to appear; ``accept_timeout``: s for the acceptance; ``resend_every``:
+        s after which a copy without an answer is canceled by its id (again if accepted late) and the goal sent again
+        under a new id (None: one copy); a goal unanswered at the deadline ends ``no_response``, ``cancel_wait`` s
+        spent waiting for the last cancel's answer; ``result_timeout``: s from the acceptance for the result (None:
+        no deadline; late: the goal is canceled); ``cancel`` done = stop the goal (before its acceptance: as an
+        unanswered one); ``cancel_timeout``: s for the answer to a cancel and then for the result of the canceled
+        goal. ``on_accepted(handle)`` runs once
         the goal is accepted, ``on_feedback(msg)`` on each feedback message of this goal. After the result the call
         takes the feedback still in flight: until there are ``feedback_count(result)`` messages, at most
         ``feedback_timeout`` s, when the result says how many were sent; else for ``feedback_grace`` s.
@@ -172,16 +181,27 @@ class ActionCall:
         expected: int | None = None
         key = bytes(goal_id.uuid)
         self._collectors[key] = feedback
+        deadline = time.monotonic() + accept_timeout
         try:
-            sent = self.client.send_goal_async(goal, goal_uuid=goal_id)
-            if not await self.wait(sent, accept_timeout, *stop):
+            while True:
+                out.attempts += 1
+                sent, t_sent = self.client.send_goal_async(goal, goal_uuid=goal_id), time.monotonic()
+                left = max(0.0, deadline - t_sent)
+                if await self.wait(sent, left if resend_every is None else min(resend_every, left), *stop):
+                    break
                 sent.add_done_callback(self._cancel_late)  # accepted after all: stop it
-                answer = self._cancel_unanswered(goal_id, accept_timeout)
-                out.cancel_requested = True
-                if cancel_wait > 0:
-                    await self.wait(answer, cancel_wait)
-                out.outcome = "canceled" if canceled() else "no_response"
-                return out
+                last = canceled() or resend_every is None or deadline - time.monotonic() < 1e-3
+                answer = self._cancel_unanswered(goal_id, time.monotonic() - t_sent, again=not last)
+                if last:
+                    out.cancel_requested = True
+                    if cancel_wait > 0:
+                        await self.wait(answer, cancel_wait)
+                    out.outcome = "canceled" if canceled() else "no_response"
+                    return out
+                del self._collectors[key]
+                goal_id = out.goal_id = goal_ids.new_goal_id()
+                key = bytes(goal_id.uuid)
+                self._collectors[key] = feedback
             handle = sent.result()
             if not handle.accepted:
                 out.outcome = "rejected"
@@ -211,13 +231,13 @@ class ActionCall:
         finally:
             del self._collectors[key]
 
-    def _cancel_unanswered(self, goal_id: Any, timeout: float) -> Future:
-        """Ask the server to cancel a goal it never answered: it may have accepted it, its reply lost, and be
-        executing it."""
+    def _cancel_unanswered(self, goal_id: Any, waited: float, again: bool) -> Future:
+        """Ask the server to cancel a goal it never answered (within ``waited`` s): it may have accepted it, its
+        reply lost; ``again``: the goal is sent again."""
         if self.log:
             self.node.get_logger().warning(
-                f"no answer from {self.name} to goal {goal_ids.goal_id_hex(goal_id)} within {timeout:g} s: asking it "
-                "to cancel that goal in case it was accepted")
+                f"no answer from {self.name} to goal {goal_ids.goal_id_hex(goal_id)} within {waited:.3g} s: asking it "
+                "to cancel that goal in case it was accepted" + ("; sending the goal again" if again else ""))
         return goal_ids.cancel_by_id(self.cancel_client, goal_id)
 
     @staticmethod

@@ -1,7 +1,8 @@
 """The policy node's client of the arm controller's ``control_msgs/action/FollowJointTrajectory`` action.
 
 One goal at a time from :meth:`ControllerClient.follow`, sent by :class:`drgmm_ros.action_call.ActionCall` (our
-own goal id, the cancel by id of an unanswered goal and of a late acceptance, the result wait up to the motion's
+own goal id, the cancel by id of an unanswered goal and of a late acceptance, a copy sent again under a new id
+when half the accept timeout passed unanswered, the result wait up to the motion's
 duration plus the timeout, the cancel on a cancel request or a late result); this class turns its outcome into the
 controller's terminal status, error code and string, and reports the motion's progress. The timeouts are
 arguments, since the node's parameters change at run time.
@@ -69,7 +70,7 @@ class ControllerClient:
         try:
             out = await self.call.call(trajectory_conv.fjt_goal_to_msg(goal), server_timeout=wait,
                                        accept_timeout=timeout, result_timeout=duration + timeout, cancel=cancel,
-                                       cancel_timeout=timeout, on_accepted=started)
+                                       cancel_timeout=timeout, on_accepted=started, resend_every=timeout / 2)
         finally:
             if "timer" in accepted:
                 self.node.destroy_timer(accepted["timer"])

@@ -66,7 +66,7 @@ class GripperClient:
                 continue
             goal = gripper_conv.gripper_goal_to_msg(GripperGoal(sw.position, max_effort))
             r = await self.call.call(goal, server_timeout=wait, accept_timeout=timeout, result_timeout=timeout,
-                                     cancel=stop, cancel_timeout=timeout)
+                                     cancel=stop, cancel_timeout=timeout, resend_every=timeout / 2)
             ended = r.result is not None and r.outcome in ("succeeded", "aborted", "canceled")
             result = gripper_conv.gripper_result_from_msg(r.result, r.status) if ended else None
             out.append(GripperOutcome(sw, r.outcome, result))

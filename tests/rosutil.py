@@ -277,10 +277,21 @@ class ThreadedParticipant(Participant):
     def start(self) -> None:
         import threading
 
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.closing = False
+        self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
 
+    def _spin(self) -> None:
+        from rclpy.exceptions import InvalidHandle
+
+        try:
+            self.executor.spin()
+        except InvalidHandle:  # a held reply sent while close destroys the node: by design, see below
+            if not self.closing:
+                raise
+
     def close(self) -> None:
+        self.closing = True
         super().close()
         self.thread.join(5.0)
         self._retrieve_lost_replies()
@@ -306,10 +317,11 @@ class SilentActionServer(ThreadedParticipant):
     """An action server whose goal replies are lost (as DDS loses a reply sent before the server's reply writer has
     matched the client): the action's three services and two topics by hand (``action_type.Impl``). A goal
     request's callback waits until :meth:`close` (its reply never arrives in time); a cancel request is recorded
-    and answered as by a server that had accepted the goal. ``goal_ids`` / ``cancel_ids``: the ids received
-    (bytes)."""
+    and answered as by a server that had accepted the goal. ``lose`` given, only the first ``lose`` goals are lost:
+    the later ones are accepted and their result request answered at once, status SUCCEEDED and ``result`` (the
+    action's default Result without one). ``goal_ids`` / ``cancel_ids``: the ids received (bytes)."""
 
-    def __init__(self, action_type, name: str) -> None:
+    def __init__(self, action_type, name: str, lose: int | None = None, result=None) -> None:
         import threading
 
         from action_msgs.msg import GoalStatusArray
@@ -317,14 +329,16 @@ class SilentActionServer(ThreadedParticipant):
         from rclpy.callback_groups import ReentrantCallbackGroup
         from rclpy.qos import qos_profile_action_status_default
 
-        super().__init__("silent_action_server", threads=3)
+        super().__init__("silent_action_server", threads=8)  # held goals each keep a thread
         self.goal_ids: list[bytes] = []
         self.cancel_ids: list[bytes] = []
+        self.answered: list[bytes] = []
+        self.lose, self.result = lose, result
         self.CancelGoal = CancelGoal
         self.released = threading.Event()
         n, group, impl = self.node, ReentrantCallbackGroup(), action_type.Impl
         for srv_type, suffix, cb in ((impl.SendGoalService, "send_goal", self._on_goal),
-                                     (impl.GetResultService, "get_result", self._hold),
+                                     (impl.GetResultService, "get_result", self._on_result),
                                      (CancelGoal, "cancel_goal", self._on_cancel)):
             n.create_service(srv_type, f"{name}/_action/{suffix}", cb, callback_group=group)
         n.create_publisher(impl.FeedbackMessage, f"{name}/_action/feedback", 10)
@@ -337,7 +351,22 @@ class SilentActionServer(ThreadedParticipant):
 
     def _on_goal(self, request, response):
         self.goal_ids.append(bytes(request.goal_id.uuid))
-        return self._hold(request, response)
+        if self.lose is None or len(self.goal_ids) <= self.lose:
+            return self._hold(request, response)
+        self.answered.append(bytes(request.goal_id.uuid))
+        response.accepted = True
+        response.stamp = self.node.get_clock().now().to_msg()
+        return response
+
+    def _on_result(self, request, response):
+        from action_msgs.msg import GoalStatus
+
+        if bytes(request.goal_id.uuid) not in self.answered:
+            return self._hold(request, response)
+        response.status = GoalStatus.STATUS_SUCCEEDED
+        if self.result is not None:
+            response.result = self.result
+        return response
 
     def _on_cancel(self, request, response):
         self.cancel_ids.append(bytes(request.goal_info.goal_id.uuid))

@@ -125,8 +125,12 @@ def cmd_act(a: argparse.Namespace) -> int:
             ros.spin()
         out = task.result()
         if out.outcome == "no_response":
-            raise CliError(f"no answer to the goal from {name} within {a.wait:g} s; asked it to cancel that "
-                           f"goal ({goal_ids.goal_id_hex(out.goal_id)}) in case it was accepted")
+            if out.attempts == 1:
+                raise CliError(f"no answer to the goal from {name} within {a.wait:g} s; asked it to cancel that "
+                               f"goal ({goal_ids.goal_id_hex(out.goal_id)}) in case it was accepted")
+            raise CliError(f"no answer to the goal from {name} within {a.wait:g} s ({out.attempts} copies sent, "
+                           f"the last {goal_ids.goal_id_hex(out.goal_id)}); asked it to cancel each in case it was "
+                           "accepted")
         if out.outcome == "unavailable":
             raise CliError(f"no Act server at {name} within {a.wait:g} s")
         if out.outcome == "rejected":
