@@ -6,8 +6,8 @@
 cancel service (and again if the acceptance arrives late: a lost reply must not leave a motion running) and sends
 the goal again under a new id, until the acceptance deadline. A server's reply is lost when its reply writer has
 not yet matched the client's reader (DDS discovery is not symmetric: the client can see the server before the server
-sees the client); rclpy's and rclcpp's servers then keep the goal accepted but never execute it, so a copy under a
-new id is what gets the goal done, and the same id again would be refused as a known goal. Once accepted it waits for the result up to a timeout, canceling the goal on timeout or on the caller's
+sees the client); rclpy's and rclcpp's servers then never execute that goal (rclpy keeps it as accepted, so the
+same id again would be refused as a known goal), and a copy under a new id is what gets it done. Once accepted it waits for the result up to a timeout, canceling the goal on timeout or on the caller's
 cancel request. The feedback of the goal is collected by its id from the action's feedback topic; feedback sent
 before the result travels on that topic while the result comes as a service reply, so after the result the call
 waits for the feedback still in flight: until it has them all when the result says how many were sent (Act's
