@@ -65,7 +65,7 @@ from drgmm_core.robot.learner import LearnerSettings
 from drgmm_core.robot.policy_settings import PolicySettings
 from drgmm_core.settings import yaml_value
 
-from . import bringup, env
+from . import bringup, child_process, env
 from .participant import Participant
 from .resources import params_file
 
@@ -88,7 +88,8 @@ def _node_cmd(executable: str) -> list[str]:
 
 
 class Processes:
-    """The node processes of the demo; stopped with SIGINT (then SIGKILL after a deadline) on exit."""
+    """The node processes of a tool (the demo, teach-sim); stopped with SIGINT (then SIGKILL after a deadline) on
+    exit, and sent SIGTERM by the kernel should the tool die first (:mod:`drgmm_ros.child_process`)."""
 
     def __init__(self, log_dir: Path) -> None:
         self.log_dir = log_dir
@@ -97,7 +98,7 @@ class Processes:
     def start(self, name: str, executable: str, ros_args: list[str]) -> None:
         log = open(self.log_dir / f"{name}.log", "w")
         cmd = _node_cmd(executable) + ["--ros-args", *ros_args]  # node names kept: the YAML files use them
-        self.procs[name] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env.loopback_env())
+        self.procs[name] = child_process.popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env.loopback_env())
 
     def check_alive(self) -> None:
         dead = {n: p.returncode for n, p in self.procs.items() if p.poll() is not None}

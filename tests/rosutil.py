@@ -91,20 +91,15 @@ def drgmm_cmd(*args: str | os.PathLike) -> list[str]:
     return head + [str(a) for a in args]
 
 
-def _die_with_the_test() -> None:
-    """In the child, before exec: SIGKILL when the process that started it (the pytest worker) dies."""
-    import ctypes
+def popen(cmd, **kwargs) -> subprocess.Popen:
+    """:class:`subprocess.Popen` for every process a test starts: it dies (SIGKILL) with the test's process
+    (:func:`drgmm_ros.child_process.popen`), so a run that is interrupted or crashes leaves no node behind on its
+    DDS domain to answer the next run's tests."""
     import signal
 
-    PR_SET_PDEATHSIG = 1
-    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+    from drgmm_ros import child_process
 
-
-def popen(cmd, **kwargs) -> subprocess.Popen:
-    """:class:`subprocess.Popen` for every process a test starts: it dies with the test's process (Linux's
-    parent-death signal), so a run that is interrupted or crashes leaves no node behind on its DDS domain to
-    answer the next run's tests."""
-    return subprocess.Popen(cmd, preexec_fn=_die_with_the_test, **kwargs)
+    return child_process.popen(cmd, death_signal=signal.SIGKILL, **kwargs)
 
 
 def start_node(executable: str, *ros_args: str, log: Path | None = None, **extra_env: str) -> subprocess.Popen:
