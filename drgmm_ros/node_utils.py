@@ -301,11 +301,31 @@ def matching_qos(best_effort: bool, latched: bool, depth: int = 10, keep_all: bo
                       durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
 
-def sensor_qos() -> QoSProfile:
-    """The sensor-data profile (BEST_EFFORT, keep-last 5): images and camera_info, compatible with reliable and
-    best-effort cameras."""
+def take_pending(subscriptions: Sequence[Any], limit: int) -> int:
+    """Run each subscription's callback on the messages DDS already holds for it (at most ``limit`` each, oldest
+    first), as the executor would; returns how many. A service request can be served before the executor took the
+    messages that arrived before it (it takes one message per subscription per wait), so a request whose answer
+    depends on them (teach_node's ~/stop: every joint state of the recording) takes them first. Call it from a
+    callback of a single-threaded executor (no other take runs meanwhile)."""
+    n = 0
+    for sub in subscriptions:
+        for _ in range(limit):
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            if taken is None:
+                break
+            sub.callback(taken[0])
+            n += 1
+    return n
+
+
+def sensor_qos(depth: int | None = None) -> QoSProfile:
+    """The sensor-data profile (BEST_EFFORT, keep-last 5, or ``depth``): images and camera_info, joint states;
+    compatible with reliable and best-effort publishers. A subscriber that needs every sample (a recording) gives a
+    deeper queue."""
     return QoSProfile(reliability=qos_profile_sensor_data.reliability, history=qos_profile_sensor_data.history,
-                      depth=qos_profile_sensor_data.depth, durability=qos_profile_sensor_data.durability)
+                      depth=qos_profile_sensor_data.depth if depth is None else int(depth),
+                      durability=qos_profile_sensor_data.durability)
 
 
 # ============================================================================ status and logging

@@ -29,11 +29,12 @@ from drgmm_core.tasks.resolve import TASK, resolve_task
 from .conversions import (context as context_conv, geometry as geometry_conv, interfaces as interfaces_conv,
                           trajectory as trajectory_conv)
 from .node_utils import (StatusPublisher, ThrottledLog, build_robot_from, declare_robot_params, declare_table,
-                         latched_qos, reliable_qos, robot_status, run, sensor_qos, table_changes)
+                         latched_qos, reliable_qos, robot_status, run, sensor_qos, table_changes, take_pending)
 from .robot_description import DescriptionWatcher
 
 NODE_NAME = "teach_node"
 DEFAULT_OUT_PATH = "~/.ros/drgmm_teach/demos.npz"
+SERVICES = ("start", "stop", "discard", "save")  # the Trigger services ~/<name>, each a method _<name>
 #: teach_node's parameters: :class:`drgmm_core.robot.teaching.TeachSettings`', the policy's orientation reference
 #: and home (the same declarations as policy_node's) and the node's own (the robot's are robot.yaml's,
 #: :func:`drgmm_ros.node_utils.declare_robot_params`); the run-time changeable ones are read at each service call
@@ -51,8 +52,9 @@ PARAMETERS = SettingsTable(NODE_NAME, [
             "(false: the file is replaced by every demonstration kept since the node started)."),
     Setting("base_frame", str, "", "frame_id of the ~/demonstration paths: the robot base frame the poses are in; "
             "empty = the root link of the robot's URDF.", read_only=True),
-    Setting("qos_depth", int, 100, "Keep-last depth of the RELIABLE context subscription.", range=(1, 100000),
-            read_only=True),
+    Setting("qos_depth", int, 1000, "Keep-last depth of the RELIABLE context subscription and of the best-effort "
+            "joint-state queue (a recording takes every joint state: at 1 kHz, a second of them).",
+            range=(1, 100000), read_only=True),
     Setting("status_period", float, 1.0, "Seconds between two periodic status messages on /diagnostics.",
             range=(0.05, 3600.0), unit="s", read_only=True),
     Setting("max_samples", int, 1000000, "Largest number of joint states one recording holds; beyond it the "
@@ -96,13 +98,13 @@ class TeachNode(Node):
         self.n_started = 0
 
         reliable = reliable_qos(self.depth)
-        self.create_subscription(JointStateMsg, "joint_states", self._on_joint_state, sensor_qos())
-        self.create_subscription(context_conv.Context, "drgmm/context", self._on_context, reliable)
+        self.inputs = [  # what ~/start and ~/stop take first (take_pending): every input received before them
+            self.create_subscription(JointStateMsg, "joint_states", self._on_joint_state, sensor_qos(self.depth)),
+            self.create_subscription(context_conv.Context, "drgmm/context", self._on_context, reliable)]
         self.path_pub = self.create_publisher(PathMsg, "~/demonstration", latched_qos(1))
-        self.create_service(Trigger, "~/start", self._guarded(self._start))
-        self.create_service(Trigger, "~/stop", self._guarded(self._stop))
-        self.create_service(Trigger, "~/discard", self._guarded(self._discard))
-        self.create_service(Trigger, "~/save", self._guarded(self._save))
+        self.calls = dict.fromkeys(SERVICES, 0)  # the calls of each service so far (in every status)
+        for name in SERVICES:
+            self.create_service(Trigger, f"~/{name}", self._guarded(name, getattr(self, f"_{name}")))
         self.create_timer(self.status_period, self._periodic_status)
         self.description = DescriptionWatcher(self, float(self._p("robot_description_timeout")),
                                               on_description=self._on_description)
@@ -232,11 +234,13 @@ class TeachNode(Node):
         self.latest = (ctx, self._now())
 
     # ------------------------------------------------------------------ services
-    def _guarded(self, handler):
-        """The service callback: ``handler()`` -> (success, message); a failure inside is an answer, never a crash;
-        every answer is logged and is one status."""
+    def _guarded(self, name: str, handler):
+        """The callback of service ``~/<name>``: ``handler()`` -> (success, message); a failure inside is an answer,
+        never a crash; every answer is logged and is one status, which names the service and the call's number
+        (``service``, ``call``): a client whose reply DDS lost reads its answer there."""
 
         def callback(request, response):
+            self.calls[name] += 1
             try:
                 ok, message = handler()
             except Exception as exc:  # pragma: no cover - a bug: answer it, stay up
@@ -248,12 +252,14 @@ class TeachNode(Node):
             else:
                 self.last_refusal = message
                 self.get_logger().warning(message)
-            self.status.publish("ok" if ok else "warn", message, self._values())
+            self.status.publish("ok" if ok else "warn", message,
+                                {**self._values(), "service": name, "call": self.calls[name]})
             return response
 
         return callback
 
     def _start(self) -> tuple[bool, str]:
+        take_pending(self.inputs, self.depth)
         if self.robot is None:
             return False, "refused: no robot: " + (self.robot_error or "waiting for the URDF on robot_description")
         if self.recorder is not None:
@@ -295,6 +301,7 @@ class TeachNode(Node):
         return [*self.joint_names, finger] if finger else list(self.joint_names)
 
     def _stop(self) -> tuple[bool, str]:
+        take_pending(self.inputs, self.depth)
         if self.recorder is None:
             return False, "refused: stop without start (no recording is running)"
         rec, ctx, label, error = self.recorder, self.recording_context, self.recording_label, self.recording_error
@@ -368,7 +375,8 @@ class TeachNode(Node):
                 "recording_error": self.recording_error, "kept": len(self.demos),
                 "unsaved": len(self.demos) - self.saved, "out_path": str(self._out_path()),
                 "last_refusal": self.last_refusal, "bad_joint_states": self.bad_joint_states,
-                "bad_contexts": self.bad_contexts, "robot_error": self.robot_error, **self.robot_values}
+                "bad_contexts": self.bad_contexts, "robot_error": self.robot_error, **self.robot_values,
+                **{f"{name}_calls": n for name, n in self.calls.items()}}
 
     def _periodic_status(self) -> None:
         if self.recorder is not None:

@@ -187,8 +187,8 @@ class Teacher(Participant):
         from diagnostic_msgs.msg import DiagnosticArray
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Empty, String
-        from std_srvs.srv import Trigger
 
+        from .command_calls import CommandCalls
         from .conversions import (context as context_conv, diagnostics as diagnostics_conv, std as std_conv,
                                   time as time_conv)
         from .node_utils import STATUS_TOPIC, reliable_qos
@@ -199,7 +199,7 @@ class Teacher(Participant):
         self.procs, self.log_dir = procs, log_dir
         self.context_conv, self.diagnostics_conv = context_conv, diagnostics_conv
         self.std_conv, self.time_conv = std_conv, time_conv
-        self.JointState, self.Trigger = JointState, Trigger
+        self.JointState = JointState
         n = self.node
         self.stream = None  # the last perceived context (drgmm_core.robot.context.Context)
         self.stream_wall = 0.0
@@ -211,7 +211,7 @@ class Teacher(Participant):
         self.next_pub = n.create_publisher(Empty, "sim/next_episode", 10)
         self.arrange_pub = n.create_publisher(context_conv.Context, "sim/arrange", 10)
         self.food_pub = n.create_publisher(String, "drgmm/food", reliable_qos(10))
-        self.clients = {s: n.create_client(Trigger, f"{TEACH_NODE}/{s}") for s in ("start", "stop", "save")}
+        self.commands = CommandCalls(n, TEACH_NODE, ("start", "stop", "save"))  # each sent once, see trigger
         from rcl_interfaces.srv import SetParameters
 
         self.SetParameters = SetParameters
@@ -277,10 +277,9 @@ class Teacher(Participant):
             self.publish(hold, names)
 
     def trigger(self, service: str, timeout: float = 60.0) -> tuple[bool, str]:
-        """Call teach_node's ``~/<service>`` (start, stop, save) once: (success, message)."""
-        res = self.call(self.clients[service], self.Trigger.Request(), timeout=timeout, resend_every=None,
-                        what=f"the answer of {TEACH_NODE}/{service}")
-        return bool(res.success), str(res.message)
+        """Call teach_node's ``~/<service>`` (start, stop, save) once: (success, message), from the reply or, when
+        DDS lost it, from the node's status of that call (:class:`drgmm_ros.command_calls.CommandCalls`)."""
+        return self.commands.call(self, service, timeout)
 
     def set_label(self, label: int, timeout: float = 60.0) -> None:
         from rclpy.parameter import Parameter
@@ -296,7 +295,7 @@ class Teacher(Participant):
         self.wait_for(lambda: self.stream is not None and self.truth is not None, timeout,
                         "a context from perception_node and the camera's truth")
         self.wait_for(lambda: self.js_pub.get_subscription_count() > 0 and all(
-            c.service_is_ready() for c in self.clients.values())
+            c.service_is_ready() for c in self.commands.clients.values())
             and self.food_pub.get_subscription_count() >= (2 if food else 1),
             timeout, "teach_node, camera_sim_node and perception_node to connect")
         self.wait_for(lambda: self.teach_robot is not None, timeout,

@@ -84,6 +84,35 @@ def call(client, request=None, *, spin: Callable[[], None] | None = None, what: 
         raise AssertionError(str(exc)) from None
 
 
+_CANCEL_CLIENTS: dict = {}  # an action client's cancel-service client, by id of the action client
+
+
+def send_goal(client, goal, *, spin: Callable[[], None] | None = None, what: str = "the goal's acceptance",
+              timeout: float = DEADLINE, resend_every: float | None = RESEND_EVERY, feedback_callback=None):
+    """The goal handle (accepted or not) of ``goal`` sent on the rclpy ``ActionClient`` ``client``, for a test that
+    needs the handle: :class:`drgmm_ros.action_call.ActionCall`'s rule, a copy unanswered for ``resend_every`` s
+    (its reply lost: the server never executes it) canceled by its id, again if accepted late, and the goal sent
+    again under a new id (None: one copy); a test failure after ``timeout`` s."""
+    from drgmm_ros import goal_ids
+
+    entry = _CANCEL_CLIENTS.get(id(client))
+    if entry is None or entry[0] is not client:
+        entry = _CANCEL_CLIENTS[id(client)] = (client, goal_ids.cancel_client(client._node, client._action_name))
+    canceler = entry[1]
+    end, copies = time.monotonic() + timeout, 0
+    wait_for(client.server_is_ready, timeout, spin, f"the action server {client._action_name}")
+    while True:
+        goal_id, copies = goal_ids.new_goal_id(), copies + 1
+        sent = client.send_goal_async(goal, feedback_callback, goal_uuid=goal_id)
+        left = max(0.0, end - time.monotonic())
+        if wait_until(sent.done, left if resend_every is None else min(resend_every, left), spin):
+            return sent.result()
+        sent.add_done_callback(lambda f: f.result().cancel_goal_async() if f.result().accepted else None)
+        goal_ids.cancel_by_id(canceler, goal_id)
+        if resend_every is None or time.monotonic() >= end:
+            raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what} ({copies} copies sent)")
+
+
 def drgmm_cmd(*args: str | os.PathLike) -> list[str]:
     """The command line of the venv's ``drgmm`` console script (``python -m drgmm_ros.cli`` without it)."""
     exe = Path(sys.executable).parent / "drgmm"

@@ -90,17 +90,17 @@ class Teacher(Participant):
         self.clients: dict = {}
         self.t = time.time()
 
-    def call(self, node: str, service: str, resend_every: float | None = None) -> tuple[bool, str]:
-        """The node's answer to ``~/<service>``; ``resend_every``: sent again after that many seconds without an
-        answer (a server can answer before its reply writer matched this client, and DDS drops that reply)."""
-        from std_srvs.srv import Trigger
+    def call(self, node: str, service: str) -> tuple[bool, str]:
+        """The node's answer to ``~/<service>``, sent once (the teach services are not idempotent): the reply, or
+        the node's status of the call when DDS lost the reply (drgmm_ros.command_calls)."""
+        from drgmm_ros.command_calls import CommandCalls
 
-        name = f"{self.ns}/{node}/{service}"
-        client = self.clients.get(name) or self.clients.setdefault(name, self.node.create_client(Trigger, name))
-        self.wait(lambda: client.service_is_ready() or self.died(), f"the service {name}")
+        name = f"{self.ns}/{node}"
+        calls = self.clients.get(name) or self.clients.setdefault(
+            name, CommandCalls(self.node, name, ("start", "stop", "save")))
+        self.wait(lambda: calls.ready() or bool(self.died()), f"the services and a status of {name}")
         assert not self.died(), self.died()
-        answer = rosutil.call(client, Trigger.Request(), spin=self.spin, resend_every=resend_every)
-        return bool(answer.success), answer.message
+        return calls.call(self, service, DEADLINE)
 
     def died(self) -> str:
         """The log tail of a node that exited ("" while all run)."""
@@ -132,12 +132,8 @@ class Teacher(Participant):
             self.ctx_pub.publish(msg)
             self.spin()
             for n in nodes:
-                if n not in started:
-                    # sent again without an answer: a lost reply of a start that began the recording is answered
-                    # "already running" (only this test starts recordings on these nodes)
-                    ok, msg = self.call(n, "start", resend_every=rosutil.RESEND_EVERY)
-                    if ok or "is already running" in msg:
-                        started.add(n)
+                if n not in started and self.call(n, "start")[0]:  # refused until the context is there
+                    started.add(n)
             return started == set(nodes)
 
         self.wait(start, f"recordings to start in {nodes}")

@@ -97,11 +97,10 @@ class Peer(Participant):
 
     def send(self, goal: TrajectoryGoal, feedback: list | None = None):
         """Send a FollowJointTrajectory goal; (accepted, goal handle)."""
-        fut = self.arm.send_goal_async(trajectory_conv.fjt_goal_to_msg(goal), feedback_callback=(
+        handle = rosutil.send_goal(self.arm, trajectory_conv.fjt_goal_to_msg(goal), spin=self.spin, feedback_callback=(
             (lambda f: feedback.append(trajectory_conv.fjt_feedback_from_msg(f.feedback))) if feedback is not None
             else None))
-        self.wait(fut.done, "the goal's acceptance")
-        return fut.result().accepted, fut.result()
+        return handle.accepted, handle
 
     def result(self, handle) -> Result:
         fut = handle.get_result_async()

@@ -180,10 +180,9 @@ class Robot(Participant):
         from drgmm_core.tasks.feeding.world import CONTEXT_NAMES
 
         goal = self.act_conv.act_goal_to_msg(ActGoal(Context(context, tuple(CONTEXT_NAMES), stamp), "", False))
-        sent = self.act.send_goal_async(goal)
-        self.wait(sent.done, "the plan goal's acceptance")
-        assert sent.result().accepted
-        got = sent.result().get_result_async()
+        handle = rosutil.send_goal(self.act, goal, spin=self.spin, what="the plan goal's acceptance")
+        assert handle.accepted
+        got = handle.get_result_async()
         self.wait(got.done, "the plan goal's result")
         return self.act_conv.act_result_from_msg(got.result().result)
 

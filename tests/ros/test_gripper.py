@@ -71,9 +71,8 @@ def nodes(model_file, tmp_path_factory):
 
 def command(peer, gripper, position: float, max_effort: float = 5.0):
     """Send one GripperCommand goal and wait for its result: (status, GripperResult)."""
-    sent = gripper.send_goal_async(gripper_conv.gripper_goal_to_msg(GripperGoal(position, max_effort)))
-    peer.wait(sent.done, "the gripper's acceptance")
-    handle = sent.result()
+    handle = rosutil.send_goal(gripper, gripper_conv.gripper_goal_to_msg(GripperGoal(position, max_effort)),
+                               spin=peer.spin, what="the gripper's acceptance")
     assert handle.accepted  # the controller accepts every goal
     done = handle.get_result_async()
     peer.wait(done.done, "the gripper's result")
@@ -98,18 +97,17 @@ def test_a_new_goal_preempts_the_active_one_and_a_cancel_holds_the_fingers(nodes
     peer, gripper, states, _ = nodes
     command(peer, gripper, 0.04)
     # a goal beyond the joint's limit ends only by a stall (stall_timeout): one to preempt, one to cancel
-    first = gripper.send_goal_async(gripper_conv.gripper_goal_to_msg(GripperGoal(0.1)))
-    peer.wait(first.done, "the first goal's acceptance")
+    first = rosutil.send_goal(gripper, gripper_conv.gripper_goal_to_msg(GripperGoal(0.1)), spin=peer.spin,
+                              what="the first goal's acceptance")
     status, r = command(peer, gripper, 0.0)  # preempts it
     assert status == GoalStatus.STATUS_SUCCEEDED and r.reached_goal
-    done = first.result().get_result_async()
+    done = first.get_result_async()
     peer.wait(done.done, "the preempted goal's result")
     assert done.result().status == GoalStatus.STATUS_ABORTED
     pre = done.result().result
     assert not pre.reached_goal and not pre.stalled and pre.position == 0.0  # the empty result
-    sent = gripper.send_goal_async(gripper_conv.gripper_goal_to_msg(GripperGoal(0.1)))  # beyond the limit
-    peer.wait(sent.done, "the goal's acceptance")
-    handle = sent.result()
+    handle = rosutil.send_goal(gripper, gripper_conv.gripper_goal_to_msg(GripperGoal(0.1)),  # beyond the limit
+                               spin=peer.spin, what="the goal's acceptance")
     peer.wait(lambda: finger_of(states[-1]) > 0.005, "the fingers opening")
     canceling = handle.cancel_goal_async()
     peer.wait(canceling.done, "the cancel's answer")

@@ -573,23 +573,13 @@ class ActPeer(Participant):
         return self.call(self.change, ChangeState.Request(transition=Transition(label=label))).success
 
     def send(self, values=(), names=NAMES, mode: str = "", execute: bool = False, stamp: float = 0.0):
-        """Send one goal: (its goal handle, the feedback list it fills). A plan-only goal (harmless twice) is sent
-        again after 10 s without a goal response: on a loaded machine the server can answer before its response
-        writer has matched this client, and DDS drops that answer (the service race of ``call``)."""
+        """Send one goal: (its goal handle, the feedback list it fills); a copy whose reply is lost is canceled by
+        its id and the goal sent again (rosutil.send_goal)."""
         feedback = FeedbackLog()
         goal = act_conv.act_goal_to_msg(ActGoal(Context(values, tuple(names) if len(values) else (), stamp), mode,
                                                 execute))
-        self.wait(self.client.server_is_ready, "the Act server")
-        end = time.monotonic() + DEADLINE
-        while True:
-            f = self.client.send_goal_async(goal, feedback.on_msg)
-            step = DEADLINE if execute else 10.0
-            try:
-                self.wait(f.done, "the goal response", timeout=max(0.0, min(step, end - time.monotonic())))
-                return f.result(), feedback
-            except AssertionError:
-                if execute or time.monotonic() >= end:
-                    raise
+        return rosutil.send_goal(self.client, goal, spin=self.spin, what="the goal response",
+                                 feedback_callback=feedback.on_msg), feedback
 
     def result(self, handle, timeout: float = DEADLINE):
         """(goal status, ActResult, the result message) of an accepted goal; the result is asked for again every

@@ -31,6 +31,7 @@ from scipy.interpolate import CubicSpline
 from drgmm_core.model.demos import DemoSet
 from drgmm_core.robot.kinematics import PoseReference, build_robot, panda_urdf_path, split_pose_vectors
 from drgmm_core.tasks.feeding import CONTEXT_NAMES, random_scene
+from drgmm_ros.command_calls import CommandCalls
 from drgmm_ros.conversions import context as context_conv, geometry as geometry_conv, time as time_conv
 
 pytestmark = pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")
@@ -92,6 +93,7 @@ class Arm(Participant):
         self.status: list = []
         self.status_sub = subscribe_statuses(self.node, self.status, NODE)
         self.clients: dict = {}
+        self.commands = CommandCalls(self.node, NODE, ("start", "stop", "discard", "save"))
         self.t = time.time()  # the stamps' clock (s): advances RATE per sample, faster than the wall clock
         self.published: dict[int, np.ndarray] = {}  # stamp (ns) -> positions, of every published joint state
         # the arm's URDF, latched as robot_state_publisher offers it: the node's robot (robot.yaml sets none)
@@ -106,16 +108,11 @@ class Arm(Participant):
 
     # ------------------------------------------------------------------ services and parameters
     def call(self, service: str) -> tuple[bool, str]:
-        from std_srvs.srv import Trigger
-
-        name = f"{NODE}/{service}"
-        client = self.clients.get(name) or self.clients.setdefault(name, self.node.create_client(Trigger, name))
-        self.wait(client.service_is_ready, f"the service {name}")
-        future = client.call_async(Trigger.Request())
-        self.wait(future.done, f"the answer of {name}")
-        res = future.result()
-        assert "\n" not in res.message and res.message.strip()
-        return bool(res.success), res.message
+        """The node's answer to ``~/<service>``, sent once (not idempotent): its reply, or its status of the call
+        when DDS lost the reply (drgmm_ros.command_calls)."""
+        ok, message = self.commands.call(self, service, rosutil.DEADLINE)
+        assert "\n" not in message and message.strip()
+        return ok, message
 
     def set_params(self, **values) -> None:
         from rcl_interfaces.srv import SetParameters

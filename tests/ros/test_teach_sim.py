@@ -189,3 +189,50 @@ def test_forty_taught_demonstrations_fit_a_model_that_feeds_like_the_generated_o
     # and it acts on the new scenes the generated model acts on (the support of 20 demonstrations per food)
     assert taught["in_support_rate"] >= generated["in_support_rate"] - 0.03
     assert taught["food_correct_rate"] >= generated["food_correct_rate"] - 0.03
+
+
+def test_a_lost_reply_of_teach_node_is_read_from_its_status(tmp_path):
+    """teach-sim's calls of teach_node's services are not idempotent, so each is sent once: when DDS loses the reply
+    (here: the reply never reaches the call's future) the answer is the node's status of that call, which names
+    the service and the call's number; the next call is told apart by its number."""
+    from rclpy.task import Future
+    from rosutil import DEADLINE
+
+    from drgmm_ros.bringup import ROBOT_FILE, params_args, robot_from_params_file
+    from drgmm_ros.demo import Processes
+    from drgmm_ros.resources import params_file
+    from drgmm_ros.teach_sim import Teacher
+
+    robot_file = params_file(ROBOT_FILE.removesuffix(".yaml"))
+    _, urdf_xml = robot_from_params_file(robot_file)
+    procs = Processes(tmp_path)
+    procs.start("teach_node", "teach_node", [*params_args("teach_node", robot_file), "-p", "task:=feeding"])
+    teacher = Teacher(procs, tmp_path, urdf_xml)
+    try:
+        teacher.wait_for(lambda: teacher.teach_robot is not None, DEADLINE, "teach_node's robot")
+        real = teacher.commands.clients["stop"]
+
+        class LostReplies:  # the request reaches the node; its reply never comes back
+            def service_is_ready(self) -> bool:
+                return real.service_is_ready()
+
+            def call_async(self, request) -> Future:
+                real.call_async(request)
+                return Future()
+
+            def remove_pending_request(self, _future) -> None:
+                pass
+
+        teacher.commands.clients["stop"] = LostReplies()
+        assert teacher.trigger("stop", timeout=DEADLINE) == (False, teacher.commands.answers[("stop", 1)][1])
+        ok, message = teacher.commands.answers[("stop", 1)]
+        assert not ok and "refused" in message  # nothing is recording
+        assert teacher.trigger("stop", timeout=DEADLINE)[0] is False and ("stop", 2) in teacher.commands.answers
+        teacher.commands.clients["stop"] = real
+        ok, message = teacher.trigger("stop", timeout=DEADLINE)  # the reply this time
+        assert not ok and "refused" in message and teacher.commands.calls["stop"] == 3
+        teacher.wait_for(lambda: ("stop", 3) in teacher.commands.answers, DEADLINE, "the third call's status")
+    finally:
+        codes = procs.stop()
+        teacher.close()
+    assert codes == {"teach_node": 0}, (tmp_path / "teach_node.log").read_text()

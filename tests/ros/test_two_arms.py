@@ -141,13 +141,11 @@ def test_one_learner_learns_from_both_arms_and_both_policies_follow_every_versio
         for ns in ARMS:  # both arms at once: one executing goal each
             if ns not in pending:
                 goal = act_conv.Act.Goal(execute=True)  # the context: the latest the arm's perception published
-                pending[ns] = ("sent", w.act[ns].send_goal_async(goal))
-            stage, fut = pending[ns]
-            if stage == "sent" and fut.done():
-                handle = fut.result()
+                handle = rosutil.send_goal(w.act[ns], goal, spin=w.spin, what=f"{ns}'s goal acceptance")
                 assert handle.accepted
                 pending[ns] = ("accepted", handle.get_result_async())
-            elif stage == "accepted" and fut.done():
+            stage, fut = pending[ns]
+            if fut.done():
                 results[ns].append(act_conv.act_result_from_msg(fut.result().result))
                 del pending[ns]
         w.spin()

@@ -53,8 +53,9 @@
     # frame_id of the ~/demonstration paths: the robot base frame the poses are in; empty = the root link of the
     # robot's URDF. Read-only.
     base_frame: ""
-    # Keep-last depth of the RELIABLE context subscription. Range [1, 100000]. Read-only.
-    qos_depth: 100
+    # Keep-last depth of the RELIABLE context subscription and of the best-effort joint-state queue (a recording takes
+    # every joint state: at 1 kHz, a second of them). Range [1, 100000]. Read-only.
+    qos_depth: 1000
     # Seconds between two periodic status messages on /diagnostics. Range [0.05, 3600] s. Read-only.
     status_period: 1.0
     # Largest number of joint states one recording holds; beyond it the recording is refused at ~/stop. Range [10,
