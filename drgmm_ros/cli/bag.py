@@ -166,12 +166,10 @@ def _remaps(specs: Sequence[str], resolve: Callable[[str], str]) -> dict[str, st
 
 
 #: seconds the ROS graph must stay unchanged, every subscriber matched, before ``bag play`` starts: discovery brings
-#: the peers in over time (a graph seen at once can still lack them), and a subscriber matches the player a moment
-#: after the player matched it (a message published in between is lost to a volatile subscriber). 0.5 s lost the
-#: first message to a subscriber in 1 of about 10 plays during the full test suite on a 2-core machine (the
-#: subscriber's process matched the player's writer that much later); no DDS interface tells the player when the
-#: subscriber's side has matched, so the settle time is the guard
-SETTLE_S = 1.5
+#: the peers in over time (a graph seen at once can still lack them), and a subscriber matches the player some time
+#: after the player matched it (a message published in between is lost to a volatile subscriber); no DDS interface
+#: tells the player when the subscriber's side has matched, so the settle time is the guard (README, "bag play")
+SETTLE_S = 3.0
 CLOCK_TOPIC = "/clock"
 
 
