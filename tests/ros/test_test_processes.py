@@ -29,18 +29,23 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
+def _dies_with(starter: subprocess.Popen, child: int) -> bool:
+    """SIGKILL ``starter``, then whether its ``child`` (a pid) is gone within 30 s."""
+    os.kill(starter.pid, signal.SIGKILL)
+    starter.wait(timeout=30)
+    deadline = time.monotonic() + 30
+    while _alive(child) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return not _alive(child)
+
+
 def test_a_process_a_test_started_dies_when_the_test_process_is_killed():
     tests_dir = str(Path(__file__).resolve().parents[1])
     parent = subprocess.Popen([sys.executable, "-c", PARENT, tests_dir], stdout=subprocess.PIPE, text=True)
     try:
         child = int(parent.stdout.readline())
         assert _alive(child)
-        os.kill(parent.pid, signal.SIGKILL)
-        parent.wait(timeout=30)
-        deadline = time.monotonic() + 30
-        while _alive(child) and time.monotonic() < deadline:
-            time.sleep(0.05)
-        assert not _alive(child), "the test's child outlived it"
+        assert _dies_with(parent, child), "the test's child outlived it"
     finally:
         if parent.poll() is None:
             parent.kill()
@@ -72,12 +77,7 @@ def test_a_node_a_tool_started_ends_when_the_tool_is_killed(tmp_path):
         while "DDS set-up" not in (log.read_text() if log.exists() else "") and time.monotonic() < deadline:
             time.sleep(0.1)
         assert "DDS set-up" in log.read_text() and _alive(node), log.read_text()
-        os.kill(tool.pid, signal.SIGKILL)
-        tool.wait(timeout=30)
-        deadline = time.monotonic() + 30
-        while _alive(node) and time.monotonic() < deadline:
-            time.sleep(0.05)
-        assert not _alive(node), "the tool's node outlived it"
+        assert _dies_with(tool, node), "the tool's node outlived it"
         assert "Traceback" not in log.read_text(), log.read_text()
     finally:
         if tool.poll() is None:
@@ -111,12 +111,7 @@ def test_a_tools_child_gets_sigterm_when_the_tool_dies(tmp_path):
         deadline = time.monotonic() + 30
         while not Path(f"{mark}.up").exists() and time.monotonic() < deadline:
             time.sleep(0.05)
-        os.kill(starter.pid, signal.SIGKILL)
-        starter.wait(timeout=30)
-        deadline = time.monotonic() + 30
-        while _alive(child) and time.monotonic() < deadline:
-            time.sleep(0.05)
-        assert not _alive(child) and mark.read_text() == "SIGTERM"
+        assert _dies_with(starter, child) and mark.read_text() == "SIGTERM"
     finally:
         if starter.poll() is None:
             starter.kill()
