@@ -4,14 +4,17 @@
 :meth:`ActionCall.call` waits for the server, sends the goal with an id of the caller's own
 (:mod:`drgmm_ros.goal_ids`), and when no answer comes within the resend period cancels that id on the action's
 cancel service (and again if the acceptance arrives late: a lost reply must not leave a motion running) and sends
-the goal again under a new id, until the acceptance deadline. A server's reply is lost when its reply writer has
-not yet matched the client's reader (DDS discovery is not symmetric: the client can see the server before the server
-sees the client); rclpy's and rclcpp's servers then never execute that goal (rclpy keeps it as accepted, so the
-same id again would be refused as a known goal), and a copy under a new id is what gets it done. Once accepted it waits for the result up to a timeout, canceling the goal on timeout or on the caller's
-cancel request. The feedback of the goal is collected by its id from the action's feedback topic; feedback sent
-before the result travels on that topic while the result comes as a service reply, so after the result the call
-waits for the feedback still in flight: until it has them all when the result says how many were sent (Act's
-``feedback_count``), else a short grace.
+the goal again under a new id, until the acceptance deadline (:meth:`ActionCall.send` is that part alone: it returns
+the goal's handle to a caller that follows the goal itself). A server's reply is lost when its reply writer has not
+yet matched the client's reader (DDS discovery is not symmetric: the client can see the server before the server
+sees the client); rclpy's and rclcpp's servers then never execute that goal (rclpy keeps it as accepted, so the same
+id again would be refused as a known goal), and a copy under a new id is what gets it done. Once accepted it waits
+for the result up to a timeout (:meth:`ActionCall.result`: asked again every resend period without an answer, as a
+result's reply can be lost too), canceling the goal on timeout or on the caller's cancel request. The feedback of
+the goal is collected by its id from the action's feedback topic; feedback sent before the result travels on that
+topic while the result comes as a service reply, so after the result the call waits for the feedback still in
+flight: until it has them all when the result says how many were sent (Act's ``feedback_count``), else a short
+grace.
 
 Every wait is a coroutine of the node's executor (:func:`wait_for_future`: futures, done-callbacks and a timer of a
 steady clock, never a spin inside a callback), so a call runs in a lifecycle node's multi-threaded executor as well
@@ -68,12 +71,14 @@ class GoalOutcome:
 
     ``outcome``: the goal's terminal state (``succeeded``, ``aborted``, ``canceled``) when its result came, else
     ``unavailable`` (no server in time), ``no_response`` (no acceptance in time: canceled by its id), ``rejected``,
-    ``timeout`` (no result in time: canceled), ``canceled`` (the caller's cancel request, before a result).
+    ``timeout`` (no result in time: canceled), ``canceled`` (the caller's cancel request, before a result);
+    ``accepted`` from :meth:`ActionCall.send`, which does not wait for the result.
     ``goal_id`` the id of the last copy sent; ``attempts`` how many copies of the goal were sent (each unanswered
-    one canceled by its id). ``status`` the result's ``action_msgs/GoalStatus`` code (STATUS_UNKNOWN without a result); ``result`` the
-    result message (None without one, also after a cancel whose result did not come); ``feedback`` the goal's
-    feedback messages in arrival order; ``accepted`` whether the server accepted it; ``cancel_requested`` whether
-    this call asked the server to cancel it; ``note`` a sentence on a cancel left unanswered.
+    one canceled by its id). ``status`` the result's ``action_msgs/GoalStatus`` code (STATUS_UNKNOWN without a
+    result); ``result`` the result message (None without one, also after a cancel whose result did not come);
+    ``feedback`` the goal's feedback messages in arrival order; ``accepted`` whether the server accepted it;
+    ``cancel_requested`` whether this call asked the server to cancel it; ``note`` a sentence on a cancel left
+    unanswered.
     """
 
     outcome: str
@@ -85,6 +90,7 @@ class GoalOutcome:
     accepted: bool = False
     cancel_requested: bool = False
     note: str = ""
+    handle: Any = field(default=None, repr=False)  # rclpy's ClientGoalHandle once the server answered
 
     @property
     def status_name(self) -> str:
@@ -139,6 +145,85 @@ class ActionCall:
             await self.wait(Future(), min(POLL_PERIOD, max(1e-3, deadline - time.monotonic())), *stop)
         return True
 
+    async def send(self, goal: Any, *, server_timeout: float, accept_timeout: float,
+                   resend_every: float | None = RESEND_EVERY, cancel: Future | None = None, cancel_wait: float = 0.0,
+                   on_feedback: Callable[[Any], None] | None = None) -> GoalOutcome:
+        """Send ``goal`` (the action's Goal message) until the server answers; the result is not waited for.
+
+        ``server_timeout``: s for the server to appear; ``accept_timeout``: s for the acceptance; ``resend_every``:
+        s after which a copy without an answer is canceled by its id (again if accepted late) and the goal sent again
+        under a new id (None: one copy); ``cancel`` done = stop sending (the copy in flight canceled as an
+        unanswered one); ``cancel_wait``: s spent waiting for the last cancel's answer. The outcome is
+        ``accepted`` (:attr:`GoalOutcome.handle` set; the goal's feedback goes to ``out.feedback`` and
+        ``on_feedback(msg)`` until :meth:`forget`), ``rejected``, ``unavailable``, ``no_response`` or
+        ``canceled``.
+        """
+        out = GoalOutcome("unavailable", goal_ids.new_goal_id())  # our id, so that an unanswered goal can be canceled
+
+        def canceled() -> bool:
+            return cancel is not None and cancel.done()
+
+        def collect(msg: Any) -> None:
+            out.feedback.append(msg)
+            if on_feedback is not None:
+                on_feedback(msg)
+
+        if not await self.wait_server(server_timeout, cancel):
+            out.outcome = "canceled" if canceled() else "unavailable"
+            return out
+        stop = () if cancel is None else (cancel,)
+        deadline = time.monotonic() + accept_timeout
+        while True:
+            out.attempts += 1
+            self._collectors[bytes(out.goal_id.uuid)] = collect
+            sent, t_sent = self.client.send_goal_async(goal, goal_uuid=out.goal_id), time.monotonic()
+            left = max(0.0, deadline - t_sent)
+            if await self.wait(sent, left if resend_every is None else min(resend_every, left), *stop):
+                break
+            self.forget(out)
+            sent.add_done_callback(self._cancel_late)  # accepted after all: stop it
+            last = canceled() or resend_every is None or deadline - time.monotonic() < 1e-3
+            answer = self._cancel_unanswered(out.goal_id, time.monotonic() - t_sent, again=not last)
+            if last:
+                out.cancel_requested = True
+                if cancel_wait > 0:
+                    await self.wait(answer, cancel_wait)
+                out.outcome = "canceled" if canceled() else "no_response"
+                return out
+            out.goal_id = goal_ids.new_goal_id()
+        out.handle = sent.result()
+        out.accepted = out.handle.accepted
+        out.outcome = "accepted" if out.accepted else "rejected"
+        if not out.accepted:
+            self.forget(out)
+        return out
+
+    async def result(self, handle: Any, timeout: float | None, *, resend_every: float | None = RESEND_EVERY,
+                     cancel: Future | None = None, asked: list[Future] | None = None) -> Any:
+        """The result response (``status``, ``result``) of the accepted goal ``handle``, None after ``timeout`` s
+        (None: no deadline) or on ``cancel``. The result is asked for again every ``resend_every`` s without an
+        answer (None: once): asking is idempotent, and its reply can be lost as a goal's can; the server answers
+        every request once the goal ends. ``asked``: the requests so far (appended to; passed again for the same
+        goal, an earlier request's answer still counts)."""
+        asked = [] if asked is None else asked
+        stop = () if cancel is None else (cancel,)
+        end = None if timeout is None else time.monotonic() + timeout
+        while True:
+            asked.append(handle.get_result_async())
+            left = None if end is None else max(0.0, end - time.monotonic())
+            step = left if resend_every is None else resend_every if left is None else min(resend_every, left)
+            await self.wait(asked[-1], step, *asked[:-1], *stop)
+            answered = next((f for f in asked if f.done()), None)
+            if answered is not None:
+                return answered.result()
+            if (cancel is not None and cancel.done()) or resend_every is None or (
+                    end is not None and end - time.monotonic() < 1e-3):
+                return None
+
+    def forget(self, out: GoalOutcome) -> None:
+        """Stop collecting the feedback of the goal of ``out``."""
+        self._collectors.pop(bytes(out.goal_id.uuid), None)
+
     async def call(self, goal: Any, *, server_timeout: float, accept_timeout: float, result_timeout: float | None,
                    cancel: Future | None = None, cancel_timeout: float = 5.0, cancel_wait: float = 0.0,
                    resend_every: float | None = RESEND_EVERY,
@@ -146,90 +231,60 @@ class ActionCall:
                    on_feedback: Callable[[Any], None] | None = None,
                    feedback_grace: float = 0.0, feedback_count: Callable[[Any], int | None] | None = None,
                    feedback_timeout: float = 2.0) -> GoalOutcome:
-        """Send ``goal`` (the action's Goal message) and wait for its end.
+        """Send ``goal`` (the action's Goal message, by :meth:`send`) and wait for its end.
 
-        ``server_timeout``: s for the server to appear; ``accept_timeout``: s for the acceptance; ``resend_every``:
-        s after which a copy without an answer is canceled by its id (again if accepted late) and the goal sent again
-        under a new id (None: one copy); a goal unanswered at the deadline ends ``no_response``, ``cancel_wait`` s
-        spent waiting for the last cancel's answer; ``result_timeout``: s from the acceptance for the result (None:
-        no deadline; late: the goal is canceled); ``cancel`` done = stop the goal (before its acceptance: as an
+        ``server_timeout``, ``accept_timeout``, ``resend_every``, ``cancel_wait``: as :meth:`send`; a goal unanswered
+        at the deadline ends ``no_response``. ``result_timeout``: s from the acceptance for the result (None: no
+        deadline; late: the goal is canceled); ``cancel`` done = stop the goal (before its acceptance: as an
         unanswered one); ``cancel_timeout``: s for the answer to a cancel and then for the result of the canceled
-        goal. ``on_accepted(handle)`` runs once
-        the goal is accepted, ``on_feedback(msg)`` on each feedback message of this goal. After the result the call
-        takes the feedback still in flight: until there are ``feedback_count(result)`` messages, at most
-        ``feedback_timeout`` s, when the result says how many were sent; else for ``feedback_grace`` s.
+        goal. ``on_accepted(handle)`` runs once the goal is accepted, ``on_feedback(msg)`` on each feedback message
+        of this goal. After the result the call takes the feedback still in flight: until there are
+        ``feedback_count(result)`` messages, at most ``feedback_timeout`` s, when the result says how many were sent;
+        else for ``feedback_grace`` s.
         """
-        stop = () if cancel is None else (cancel,)
-
-        def canceled() -> bool:
-            return cancel is not None and cancel.done()
-
-        goal_id = goal_ids.new_goal_id()  # ours, so that an unanswered goal can still be canceled
-        out = GoalOutcome("unavailable", goal_id)
-        if not await self.wait_server(server_timeout, cancel):
-            out.outcome = "canceled" if canceled() else "unavailable"
-            return out
         arrived = Future(executor=self.node.executor)  # done when the feedback expected is all there
+        expected: int | None = None
+        received = 0
 
         def feedback(msg: Any) -> None:
-            out.feedback.append(msg)
+            nonlocal received
+            received += 1
             if on_feedback is not None:
                 on_feedback(msg)
-            if expected is not None and len(out.feedback) >= expected and not arrived.done():
+            if expected is not None and received >= expected and not arrived.done():
                 arrived.set_result(None)
 
-        expected: int | None = None
-        key = bytes(goal_id.uuid)
-        self._collectors[key] = feedback
-        deadline = time.monotonic() + accept_timeout
+        out = await self.send(goal, server_timeout=server_timeout, accept_timeout=accept_timeout,
+                              resend_every=resend_every, cancel=cancel, cancel_wait=cancel_wait, on_feedback=feedback)
+        if out.outcome != "accepted":
+            return out
         try:
-            while True:
-                out.attempts += 1
-                sent, t_sent = self.client.send_goal_async(goal, goal_uuid=goal_id), time.monotonic()
-                left = max(0.0, deadline - t_sent)
-                if await self.wait(sent, left if resend_every is None else min(resend_every, left), *stop):
-                    break
-                sent.add_done_callback(self._cancel_late)  # accepted after all: stop it
-                last = canceled() or resend_every is None or deadline - time.monotonic() < 1e-3
-                answer = self._cancel_unanswered(goal_id, time.monotonic() - t_sent, again=not last)
-                if last:
-                    out.cancel_requested = True
-                    if cancel_wait > 0:
-                        await self.wait(answer, cancel_wait)
-                    out.outcome = "canceled" if canceled() else "no_response"
-                    return out
-                del self._collectors[key]
-                goal_id = out.goal_id = goal_ids.new_goal_id()
-                key = bytes(goal_id.uuid)
-                self._collectors[key] = feedback
-            handle = sent.result()
-            if not handle.accepted:
-                out.outcome = "rejected"
-                return out
-            out.accepted = True
+            handle = out.handle
             if on_accepted is not None:
                 on_accepted(handle)
-            done = handle.get_result_async()
-            if not await self.wait(done, result_timeout, *stop):
-                out.outcome = "canceled" if canceled() else "timeout"
+            asked: list[Future] = []
+            got = await self.result(handle, result_timeout, resend_every=resend_every, cancel=cancel, asked=asked)
+            if got is None:
+                out.outcome = "canceled" if cancel is not None and cancel.done() else "timeout"
                 out.cancel_requested = True
                 await self.wait(handle.cancel_goal_async(), cancel_timeout)
-                if not await self.wait(done, cancel_timeout):
+                got = await self.result(handle, cancel_timeout, resend_every=resend_every, asked=asked)
+                if got is None:
                     out.note = (f"no result from {self.name} within {cancel_timeout:g} s of the cancel: its goal "
                                 "may still be executing")
                     return out
-                out.status, out.result = done.result().status, done.result().result
+                out.status, out.result = got.status, got.result
                 return out
-            out.status, out.result = done.result().status, done.result().result
+            out.status, out.result = got.status, got.result
             out.outcome = status_name(out.status)
             expected = None if feedback_count is None else feedback_count(out.result)
             if expected is None and feedback_grace > 0:
                 await self.wait(Future(), feedback_grace)
-            elif expected is not None and len(out.feedback) < expected:
+            elif expected is not None and received < expected:
                 await self.wait(arrived, feedback_timeout)
             return out
         finally:
-            del self._collectors[key]
+            self.forget(out)
 
     def _cancel_unanswered(self, goal_id: Any, waited: float, again: bool) -> Future:
         """Ask the server to cancel a goal it never answered (within ``waited`` s): it may have accepted it, its

@@ -184,20 +184,18 @@ class Teacher(Participant):
     frozen_exit_status = 2  # a teardown frozen with the GIL held: the demo set is saved, the summary not printed
 
     def __init__(self, procs, log_dir: Path, urdf_xml: str) -> None:
-        from diagnostic_msgs.msg import DiagnosticArray
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Empty, String
 
         from .command_calls import CommandCalls
-        from .conversions import (context as context_conv, diagnostics as diagnostics_conv, std as std_conv,
-                                  time as time_conv)
-        from .node_utils import STATUS_TOPIC, reliable_qos
+        from .conversions import context as context_conv, std as std_conv, time as time_conv
+        from .node_utils import reliable_qos
         from .robot_description import publish_description
 
         super().__init__("drgmm_teacher")
         self.label = "drgmm teach-sim"
         self.procs, self.log_dir = procs, log_dir
-        self.context_conv, self.diagnostics_conv = context_conv, diagnostics_conv
+        self.context_conv = context_conv
         self.std_conv, self.time_conv = std_conv, time_conv
         self.JointState = JointState
         n = self.node
@@ -220,8 +218,6 @@ class Teacher(Participant):
         self.q = None  # where the simulated arm is
         # the arm's URDF, latched on robot_description as robot_state_publisher publishes it beside a real arm
         self.description_pub = publish_description(n, urdf_xml)
-        self.teach_robot: dict | None = None  # the robot teach_node's status names, once it has one
-        n.create_subscription(DiagnosticArray, STATUS_TOPIC, self._on_status, 50)
 
     # ------------------------------------------------------------------ inputs
     def _on_stream(self, msg) -> None:
@@ -239,10 +235,11 @@ class Teacher(Participant):
             return time.time() - self.stream.stamp
         return time.monotonic() - self.stream_wall
 
-    def _on_status(self, msg) -> None:
-        for name, level, text, values in self.diagnostics_conv.statuses_from_msg(msg):
-            if name == TEACH_NODE and "robot_source" in values:
-                self.teach_robot = values
+    @property
+    def teach_robot(self) -> dict | None:
+        """teach_node's latest status values once they name its robot (``robot_source``), else None."""
+        values = self.commands.values
+        return values if values is not None and "robot_source" in values else None
 
     def _on_truth(self, msg) -> None:
         try:

@@ -84,33 +84,28 @@ def call(client, request=None, *, spin: Callable[[], None] | None = None, what: 
         raise AssertionError(str(exc)) from None
 
 
-_CANCEL_CLIENTS: dict = {}  # an action client's cancel-service client, by id of the action client
+def send_goal(peer, call, goal, *, what: str = "the goal's acceptance", timeout: float = DEADLINE,
+              resend_every: float | None = RESEND_EVERY, on_feedback=None):
+    """The goal handle (accepted or not) of ``goal`` sent by ``call`` (an
+    :class:`~drgmm_ros.action_call.ActionCall` of the participant ``peer``) with
+    :meth:`~drgmm_ros.action_call.ActionCall.send`, for a test that follows the goal itself; ``on_feedback(msg)``
+    gets the goal's feedback messages; no answer within ``timeout`` s is a test failure."""
+    out = peer.run(call.send(goal, server_timeout=timeout, accept_timeout=timeout, resend_every=resend_every,
+                             on_feedback=on_feedback))
+    if out.handle is None:
+        raise AssertionError(f"{out.outcome} after {timeout:.0f} s waiting for {what} ({out.attempts} copies sent)")
+    return out.handle
 
 
-def send_goal(client, goal, *, spin: Callable[[], None] | None = None, what: str = "the goal's acceptance",
-              timeout: float = DEADLINE, resend_every: float | None = RESEND_EVERY, feedback_callback=None):
-    """The goal handle (accepted or not) of ``goal`` sent on the rclpy ``ActionClient`` ``client``, for a test that
-    needs the handle: :class:`drgmm_ros.action_call.ActionCall`'s rule, a copy unanswered for ``resend_every`` s
-    (its reply lost: the server never executes it) canceled by its id, again if accepted late, and the goal sent
-    again under a new id (None: one copy); a test failure after ``timeout`` s."""
-    from drgmm_ros import goal_ids
-
-    entry = _CANCEL_CLIENTS.get(id(client))
-    if entry is None or entry[0] is not client:
-        entry = _CANCEL_CLIENTS[id(client)] = (client, goal_ids.cancel_client(client._node, client._action_name))
-    canceler = entry[1]
-    end, copies = time.monotonic() + timeout, 0
-    wait_for(client.server_is_ready, timeout, spin, f"the action server {client._action_name}")
-    while True:
-        goal_id, copies = goal_ids.new_goal_id(), copies + 1
-        sent = client.send_goal_async(goal, feedback_callback, goal_uuid=goal_id)
-        left = max(0.0, end - time.monotonic())
-        if wait_until(sent.done, left if resend_every is None else min(resend_every, left), spin):
-            return sent.result()
-        sent.add_done_callback(lambda f: f.result().cancel_goal_async() if f.result().accepted else None)
-        goal_ids.cancel_by_id(canceler, goal_id)
-        if resend_every is None or time.monotonic() >= end:
-            raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what} ({copies} copies sent)")
+def goal_result(peer, call, handle, *, what: str = "the goal's result", timeout: float = DEADLINE,
+                resend_every: float | None = RESEND_EVERY):
+    """The result response (``status``, ``result``) of the accepted goal ``handle`` of ``call`` (an ActionCall of
+    the participant ``peer``) by :meth:`~drgmm_ros.action_call.ActionCall.result` (asked again every
+    ``resend_every`` s without an answer); none within ``timeout`` s is a test failure."""
+    got = peer.run(call.result(handle, timeout, resend_every=resend_every))
+    if got is None:
+        raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
+    return got
 
 
 def drgmm_cmd(*args: str | os.PathLike) -> list[str]:
@@ -343,9 +338,12 @@ class SilentActionServer(ThreadedParticipant):
     request's callback waits until :meth:`close` (its reply never arrives in time); a cancel request is recorded
     and answered as by a server that had accepted the goal. ``lose`` given, only the first ``lose`` goals are lost:
     the later ones are accepted and their result request answered at once, status SUCCEEDED and ``result`` (the
-    action's default Result without one). ``goal_ids`` / ``cancel_ids``: the ids received (bytes)."""
+    action's default Result without one), except the first ``lose_results`` result requests, lost as well;
+    ``feedback`` given (a Feedback message), it is published once for each accepted goal. ``goal_ids`` /
+    ``cancel_ids`` / ``result_ids``: the ids of the requests received (bytes)."""
 
-    def __init__(self, action_type, name: str, lose: int | None = None, result=None) -> None:
+    def __init__(self, action_type, name: str, lose: int | None = None, result=None, feedback=None,
+                 lose_results: int = 0) -> None:
         import threading
 
         from action_msgs.msg import GoalStatusArray
@@ -356,8 +354,10 @@ class SilentActionServer(ThreadedParticipant):
         super().__init__("silent_action_server", threads=8)  # held goals each keep a thread
         self.goal_ids: list[bytes] = []
         self.cancel_ids: list[bytes] = []
+        self.result_ids: list[bytes] = []
         self.answered: list[bytes] = []
-        self.lose, self.result = lose, result
+        self.lose, self.result, self.feedback, self.lose_results = lose, result, feedback, lose_results
+        self.FeedbackMessage = action_type.Impl.FeedbackMessage
         self.CancelGoal = CancelGoal
         self.released = threading.Event()
         n, group, impl = self.node, ReentrantCallbackGroup(), action_type.Impl
@@ -365,7 +365,7 @@ class SilentActionServer(ThreadedParticipant):
                                      (impl.GetResultService, "get_result", self._on_result),
                                      (CancelGoal, "cancel_goal", self._on_cancel)):
             n.create_service(srv_type, f"{name}/_action/{suffix}", cb, callback_group=group)
-        n.create_publisher(impl.FeedbackMessage, f"{name}/_action/feedback", 10)
+        self.feedback_pub = n.create_publisher(impl.FeedbackMessage, f"{name}/_action/feedback", 10)
         n.create_publisher(GoalStatusArray, f"{name}/_action/status", qos_profile_action_status_default)
         self.start()
 
@@ -380,12 +380,15 @@ class SilentActionServer(ThreadedParticipant):
         self.answered.append(bytes(request.goal_id.uuid))
         response.accepted = True
         response.stamp = self.node.get_clock().now().to_msg()
+        if self.feedback is not None:
+            self.feedback_pub.publish(self.FeedbackMessage(goal_id=request.goal_id, feedback=self.feedback))
         return response
 
     def _on_result(self, request, response):
         from action_msgs.msg import GoalStatus
 
-        if bytes(request.goal_id.uuid) not in self.answered:
+        self.result_ids.append(bytes(request.goal_id.uuid))
+        if bytes(request.goal_id.uuid) not in self.answered or len(self.result_ids) <= self.lose_results:
             return self._hold(request, response)
         response.status = GoalStatus.STATUS_SUCCEEDED
         if self.result is not None:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import rosutil  # noqa: F401,I001  (tests/conftest.py set this run's domain and loopback DDS)
 from rosutil import DEADLINE, Participant, SilentActionServer, wait_for
 
+from action_msgs.msg import GoalStatus
 from control_msgs.action import FollowJointTrajectory
 
 from drgmm_ros.action_call import ActionCall
@@ -35,6 +36,42 @@ def test_a_goal_whose_reply_is_lost_is_sent_again_under_a_new_id_and_the_lost_on
         assert bytes(out.goal_id.uuid) == second != first and server.answered == [second]
         wait_for(lambda: first in server.cancel_ids, what="the cancel of the lost copy")
         assert second not in server.cancel_ids and not out.cancel_requested
+    finally:
+        server.close()
+
+
+def test_send_returns_the_handle_of_the_copy_answered_and_its_feedback():
+    feedback = FollowJointTrajectory.Feedback(joint_names=["j1"])
+    server = SilentActionServer(FollowJointTrajectory, f"{NAME}_send", lose=1, feedback=feedback)
+    p = Participant("action_call_sender")
+    call = ActionCall(p.node, FollowJointTrajectory, f"{NAME}_send", log=False)
+    p.owned.append(call)
+    seen: list = []
+    try:
+        out = p.run(call.send(FollowJointTrajectory.Goal(), server_timeout=DEADLINE, accept_timeout=DEADLINE,
+                              resend_every=1.0, on_feedback=seen.append))
+        assert out.outcome == "accepted" and out.handle.accepted and out.attempts == 2, out
+        first, second = server.goal_ids
+        assert bytes(out.handle.goal_id.uuid) == bytes(out.goal_id.uuid) == second != first
+        p.wait(lambda: len(seen) == 1, "the accepted copy's feedback")
+        assert out.feedback == seen and list(seen[0].joint_names) == ["j1"]
+        got = p.run(call.result(out.handle, DEADLINE))
+        assert got is not None and got.status == GoalStatus.STATUS_SUCCEEDED
+        wait_for(lambda: first in server.cancel_ids, what="the cancel of the lost copy")
+        assert second not in server.cancel_ids and not out.cancel_requested
+    finally:
+        p.close()
+        server.close()
+
+
+def test_a_result_whose_reply_is_lost_is_asked_for_again():
+    result = FollowJointTrajectory.Result(error_string="the second answer")
+    server = SilentActionServer(FollowJointTrajectory, f"{NAME}_result", lose=0, lose_results=1, result=result)
+    try:
+        out = _call(f"{NAME}_result", accept_timeout=DEADLINE, resend_every=1.0)
+        assert out.outcome == "succeeded" and out.attempts == 1 and out.result.error_string == "the second answer"
+        assert len(server.result_ids) >= 2 and set(server.result_ids) == {bytes(out.goal_id.uuid)}, out
+        assert not server.cancel_ids
     finally:
         server.close()
 

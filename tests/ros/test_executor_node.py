@@ -20,7 +20,6 @@ from rosutil import CONFIG, DEADLINE, Participant, start_node, stop_node, subscr
 import numpy as np
 import pytest
 from action_msgs.msg import GoalStatus
-from rclpy.action import ActionClient
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Empty
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -35,6 +34,7 @@ from drgmm_core.sim.jtc.controller import SimulatedJointTrajectoryController
 from drgmm_core.sim.jtc.parameters import ControllerSettings
 from drgmm_core.sim.recording import RecordingArm
 from drgmm_core.tasks.feeding import FeedingExecutor
+from drgmm_ros.action_call import ActionCall
 from drgmm_ros.conversions import (context as context_conv, learning as learning_conv, std as std_conv,
                                    time as time_conv, trajectory as trajectory_conv)
 from feedingutil import feasible_joint_paths
@@ -84,7 +84,8 @@ class Peer(Participant):
             n.create_subscription(trajectory_conv.JointStateMsg, f"{ns}/joint_states", self._on_joint_state, 10),
         ]
         self.joint_states: list[JointState] = []
-        self.arm = ActionClient(n, trajectory_conv.FollowJointTrajectory, f"{ns}{ACTION}")
+        self.arm = ActionCall(n, trajectory_conv.FollowJointTrajectory, f"{ns}{ACTION}", log=False)
+        self.owned.append(self.arm)
 
     def _on_joint_state(self, msg) -> None:
         self.joint_states.append(trajectory_conv.joint_state_from_msg(msg))
@@ -97,15 +98,13 @@ class Peer(Participant):
 
     def send(self, goal: TrajectoryGoal, feedback: list | None = None):
         """Send a FollowJointTrajectory goal; (accepted, goal handle)."""
-        handle = rosutil.send_goal(self.arm, trajectory_conv.fjt_goal_to_msg(goal), spin=self.spin, feedback_callback=(
-            (lambda f: feedback.append(trajectory_conv.fjt_feedback_from_msg(f.feedback))) if feedback is not None
-            else None))
+        handle = rosutil.send_goal(self, self.arm, trajectory_conv.fjt_goal_to_msg(goal), on_feedback=(
+            (lambda f: feedback.append(trajectory_conv.fjt_feedback_from_msg(f))) if feedback is not None else None))
         return handle.accepted, handle
 
     def result(self, handle) -> Result:
-        fut = handle.get_result_async()
-        self.wait(fut.done, "the goal's result")
-        return trajectory_conv.fjt_result_from_msg(fut.result().result, fut.result().status)
+        r = rosutil.goal_result(self, self.arm, handle)
+        return trajectory_conv.fjt_result_from_msg(r.result, r.status)
 
     def _on_episode(self, msg) -> None:
         std_conv.empty_from_msg(msg)

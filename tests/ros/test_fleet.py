@@ -147,8 +147,7 @@ class Robot(Participant):
     statuses, and Act goals to the policy."""
 
     def __init__(self) -> None:
-        from rclpy.action import ActionClient
-
+        from drgmm_ros.action_call import ActionCall
         from drgmm_ros.conversions import act as act_conv, learning as learning_conv
         from drgmm_ros.node_utils import latched_qos, reliable_qos
 
@@ -163,7 +162,8 @@ class Robot(Participant):
                                                latched_qos(100))
         self.status: list = []
         self.status_sub = subscribe_statuses(n, self.status, "/policy_node")
-        self.act = ActionClient(n, act_conv.Act, "/policy_node/act")
+        self.act = ActionCall(n, act_conv.Act, "/policy_node/act", log=False)
+        self.owned.append(self.act)
 
     def events(self, event: str) -> list[dict]:
         return [v for _, _, _, v in self.status if v.get("event") == event]
@@ -180,11 +180,10 @@ class Robot(Participant):
         from drgmm_core.tasks.feeding.world import CONTEXT_NAMES
 
         goal = self.act_conv.act_goal_to_msg(ActGoal(Context(context, tuple(CONTEXT_NAMES), stamp), "", False))
-        handle = rosutil.send_goal(self.act, goal, spin=self.spin, what="the plan goal's acceptance")
+        handle = rosutil.send_goal(self, self.act, goal, what="the plan goal's acceptance")
         assert handle.accepted
-        got = handle.get_result_async()
-        self.wait(got.done, "the plan goal's result")
-        return self.act_conv.act_result_from_msg(got.result().result)
+        got = rosutil.goal_result(self, self.act, handle, what="the plan goal's result")
+        return self.act_conv.act_result_from_msg(got.result)
 
 
 def _batch(model: DrGmmModel, n: int, seed: int, version: int) -> list[tuple]:

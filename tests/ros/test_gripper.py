@@ -14,11 +14,11 @@ from rosutil import CONFIG, start_node, stop_node, wait_for
 import numpy as np
 import pytest
 from action_msgs.msg import GoalStatus
-from rclpy.action import ActionClient
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState as JointStateMsg
 
 from drgmm_core.robot.gripper import GripperGoal
+from drgmm_ros.action_call import ActionCall
 from drgmm_ros.conversions import gripper as gripper_conv, time as time_conv
 from gripperutil import CLOSE, OPEN, gripper_model
 from test_policy_node import ActPeer
@@ -57,7 +57,8 @@ def nodes(model_file, tmp_path_factory):
     peer = ActPeer("/hand")
     states: list = []
     peer.node.create_subscription(JointStateMsg, "/hand/joint_states", states.append, 100)
-    gripper = ActionClient(peer.node, gripper_conv.GripperCommand, GRIPPER_ACTION)
+    gripper = ActionCall(peer.node, gripper_conv.GripperCommand, GRIPPER_ACTION, log=False)
+    peer.owned.append(gripper)
     try:
         peer.wait(lambda: peer.client.server_is_ready() and gripper.server_is_ready() and states
                   or sim.poll() is not None or pol.poll() is not None, "the simulated arm, its gripper and the policy")
@@ -71,12 +72,10 @@ def nodes(model_file, tmp_path_factory):
 
 def command(peer, gripper, position: float, max_effort: float = 5.0):
     """Send one GripperCommand goal and wait for its result: (status, GripperResult)."""
-    handle = rosutil.send_goal(gripper, gripper_conv.gripper_goal_to_msg(GripperGoal(position, max_effort)),
-                               spin=peer.spin, what="the gripper's acceptance")
+    handle = rosutil.send_goal(peer, gripper, gripper_conv.gripper_goal_to_msg(GripperGoal(position, max_effort)),
+                               what="the gripper's acceptance")
     assert handle.accepted  # the controller accepts every goal
-    done = handle.get_result_async()
-    peer.wait(done.done, "the gripper's result")
-    r = done.result()
+    r = rosutil.goal_result(peer, gripper, handle, what="the gripper's result")
     return r.status, gripper_conv.gripper_result_from_msg(r.result, r.status)
 
 
@@ -97,23 +96,21 @@ def test_a_new_goal_preempts_the_active_one_and_a_cancel_holds_the_fingers(nodes
     peer, gripper, states, _ = nodes
     command(peer, gripper, 0.04)
     # a goal beyond the joint's limit ends only by a stall (stall_timeout): one to preempt, one to cancel
-    first = rosutil.send_goal(gripper, gripper_conv.gripper_goal_to_msg(GripperGoal(0.1)), spin=peer.spin,
+    first = rosutil.send_goal(peer, gripper, gripper_conv.gripper_goal_to_msg(GripperGoal(0.1)),
                               what="the first goal's acceptance")
     status, r = command(peer, gripper, 0.0)  # preempts it
     assert status == GoalStatus.STATUS_SUCCEEDED and r.reached_goal
-    done = first.get_result_async()
-    peer.wait(done.done, "the preempted goal's result")
-    assert done.result().status == GoalStatus.STATUS_ABORTED
-    pre = done.result().result
+    done = rosutil.goal_result(peer, gripper, first, what="the preempted goal's result")
+    assert done.status == GoalStatus.STATUS_ABORTED
+    pre = done.result
     assert not pre.reached_goal and not pre.stalled and pre.position == 0.0  # the empty result
-    handle = rosutil.send_goal(gripper, gripper_conv.gripper_goal_to_msg(GripperGoal(0.1)),  # beyond the limit
-                               spin=peer.spin, what="the goal's acceptance")
+    handle = rosutil.send_goal(peer, gripper, gripper_conv.gripper_goal_to_msg(GripperGoal(0.1)),  # beyond the limit
+                               what="the goal's acceptance")
     peer.wait(lambda: finger_of(states[-1]) > 0.005, "the fingers opening")
     canceling = handle.cancel_goal_async()
     peer.wait(canceling.done, "the cancel's answer")
-    done = handle.get_result_async()
-    peer.wait(done.done, "the canceled goal's result")
-    assert done.result().status == GoalStatus.STATUS_CANCELED
+    done = rosutil.goal_result(peer, gripper, handle, what="the canceled goal's result")
+    assert done.status == GoalStatus.STATUS_CANCELED
     held = finger_of(states[-1])
     n = len(states)
     peer.wait(lambda: len(states) > n + 20, "more joint states")

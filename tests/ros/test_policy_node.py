@@ -41,6 +41,7 @@ from drgmm_core.robot.learner import UpdateResult  # noqa: E402
 from drgmm_core.robot.policy import JointState, Policy, PolicySettings  # noqa: E402
 from drgmm_core.tasks import feeding as W  # noqa: E402
 from drgmm_core.tasks.feeding import feeding_robot  # noqa: E402
+from drgmm_ros.action_call import ActionCall  # noqa: E402
 from drgmm_ros.conversions import (act as act_conv, context as context_conv, learning as learning_conv,  # noqa: E402
                                    time as time_conv, trajectory as trajectory_conv)
 from drgmm_ros.policy_node import default_model_path  # noqa: E402
@@ -50,6 +51,7 @@ from test_policy_core import feeding_model_file  # noqa: E402
 pytestmark = pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")
 
 NAMES = list(W.CONTEXT_NAMES)
+FIRST_FEEDBACK_S = 5.0  # s an Act goal's feedback is waited for before any came (ActPeer.act)
 RELIABLE = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=1000,
                       durability=DurabilityPolicy.VOLATILE)
 # announcements as the learner sends them (latched): both of the node's /drgmm/model subscriptions get each one
@@ -523,13 +525,14 @@ class ActPeer(Participant):
 
     def __init__(self, ns: str, node: str = "policy_node", watch_trajectory: bool = True) -> None:
         from lifecycle_msgs.srv import ChangeState, GetState
-        from rclpy.action import ActionClient
         from sensor_msgs.msg import JointState as JointStateMsg
         from std_srvs.srv import Trigger
 
         super().__init__(f"act_peer_{ns.strip('/')}_{node}_{os.getpid()}")
         n, self.ns, self.fqn = self.node, ns, f"{ns}/{node}"
-        self.client = ActionClient(n, act_conv.Act, f"{self.fqn}/act")
+        self.client = ActionCall(n, act_conv.Act, f"{self.fqn}/act", log=False)
+        self.owned.append(self.client)
+        self.feedback_seen = False  # a feedback message of the node came: its feedback writer matched our reader
         self.ctx_pub = n.create_publisher(context_conv.Context, f"{ns}/drgmm/context", RELIABLE)
         self.js_pub = n.create_publisher(JointStateMsg, f"{ns}/joint_states", RELIABLE)
         self.traj: list[JointTrajectory] = []
@@ -574,45 +577,48 @@ class ActPeer(Participant):
 
     def send(self, values=(), names=NAMES, mode: str = "", execute: bool = False, stamp: float = 0.0):
         """Send one goal: (its goal handle, the feedback list it fills); a copy whose reply is lost is canceled by
-        its id and the goal sent again (rosutil.send_goal)."""
+        its id and the goal sent again (ActionCall.send)."""
         feedback = FeedbackLog()
+
+        def on_feedback(msg) -> None:
+            self.feedback_seen = True
+            feedback.on_msg(msg)
+
         goal = act_conv.act_goal_to_msg(ActGoal(Context(values, tuple(names) if len(values) else (), stamp), mode,
                                                 execute))
-        return rosutil.send_goal(self.client, goal, spin=self.spin, what="the goal response",
-                                 feedback_callback=feedback.on_msg), feedback
+        return rosutil.send_goal(self, self.client, goal, what="the goal response", on_feedback=on_feedback), feedback
 
     def result(self, handle, timeout: float = DEADLINE):
-        """(goal status, ActResult, the result message) of an accepted goal; the result is asked for again every
-        10 s without an answer (asking is idempotent; a reply can be lost as in ``call``)."""
-        end = time.monotonic() + timeout
-        asked = [handle.get_result_async()]
-        while True:
-            try:
-                self.wait(lambda: any(f.done() for f in asked), "the Act result",
-                          timeout=max(0.0, min(10.0, end - time.monotonic())))
-                break
-            except AssertionError:
-                if time.monotonic() >= end:
-                    raise
-                asked.append(handle.get_result_async())
-        r = next(f for f in asked if f.done()).result()
+        """(goal status, ActResult, the result message) of an accepted goal (rosutil.goal_result: asked again
+        without an answer)."""
+        r = rosutil.goal_result(self, self.client, handle, what="the Act result", timeout=timeout)
         return r.status, act_conv.act_result_from_msg(r.result), r.result
 
-    def handshake(self) -> None:
+    def handshake(self, values=None, names=NAMES) -> None:
         """A plan-only goal without values (sent again while its reply is lost, see ``send``) and its result: once
         they have come, the node's goal and result replies reach this client, so an executing goal's are not
-        lost (a goal sent the moment the server shows ready can lose its reply on a loaded machine)."""
+        lost (a goal sent the moment the server shows ready can lose its reply on a loaded machine). With
+        ``values`` (a context the node plans), then plan-only goals of that context until their feedback reaches
+        this peer (:meth:`act`): every later goal's feedback does."""
         handle, _ = self.send()
         if handle.accepted:
             self.result(handle)
+        if values is not None:
+            self.wait(lambda: self.act(values, names)[1] is not None and self.feedback_seen,
+                      "the policy's feedback reaching this peer")
 
     def act(self, values=(), names=NAMES, **kw):
         """Send a goal and wait for its result and for every feedback message published before it (the result
-        says how many: they are numbered)."""
+        says how many: they are numbered). DDS delivers the feedback only once the node's feedback writer has
+        matched this peer's reader, which this side cannot see (the result, a service reply, can come without
+        it): before a first feedback message came (``feedback_seen``) the feedback is waited for
+        FIRST_FEEDBACK_S s and may be missing; once one came, all of every goal's feedback is due."""
         handle, feedback = self.send(values, names, **kw)
         assert handle.accepted
         status, res, raw = self.result(handle)
-        self.wait(lambda: feedback.has(raw.feedback_count), "the goal's feedback up to its result")
+        grace = time.monotonic() + FIRST_FEEDBACK_S
+        self.wait(lambda: feedback.has(raw.feedback_count) or (not self.feedback_seen and time.monotonic() > grace),
+                  "the goal's feedback up to its result")
         return status, res, feedback, raw
 
     def set_params(self, **values) -> list[bool]:
@@ -636,9 +642,10 @@ class FeedbackLog(list):
         super().__init__()
         self.sequences: list[int] = []
 
-    def on_msg(self, msg) -> None:
-        self.sequences.append(int(msg.feedback.sequence))
-        self.append(act_conv.act_feedback_from_msg(msg.feedback))
+    def on_msg(self, feedback) -> None:
+        """Take one Act feedback message (the action's Feedback)."""
+        self.sequences.append(int(feedback.sequence))
+        self.append(act_conv.act_feedback_from_msg(feedback))
 
     def has(self, n: int) -> bool:
         """Whether feedback number ``n`` arrived (the numbers before it came before it: one writer, in order)."""
@@ -725,7 +732,7 @@ def arm(model_file, tmp_path_factory):
     try:
         rosutil.wait_up(peer, peer.client.server_is_ready, "the arm's policy node", {log: proc})
         peer.wait(lambda: all(s.get_publisher_count() > 0 for s in peer.subs[:2]), "the node's publishers")
-        peer.handshake()
+        peer.handshake(SOUP)
         # the arm's joint states reach the node (discovery of that pair can lag the others on a crowded domain):
         # until they do an executing goal is answered no_joint_state; the fake refuses these probes meanwhile
         fake.mode = "reject"
@@ -916,7 +923,7 @@ def test_a_goal_the_controller_never_answers_is_canceled_by_its_id(model_file, t
                                                                           np.zeros(len(PANDA_HOME))))
     try:
         rosutil.wait_up(peer, peer.client.server_is_ready, "the policy node", {log: proc})
-        peer.handshake()
+        peer.handshake(SOUP)
         peer.wait(lambda: peer.act(SOUP, execute=True)[1].reason != "no_joint_state", "the arm's joint states")
         status, res, _, _ = peer.act(SOUP, execute=True)
         assert not res.acted and res.reason == "controller_failed" and "controller_timeout" in res.message, res
@@ -1077,8 +1084,8 @@ def wait_planning_from_the_arm(peer: ActPeer, procs, logs: Path) -> None:
     def ready() -> bool:
         if not peer.client.server_is_ready():
             return False
-        res = peer.act(SOUP)[1]
-        return res.acted and np.allclose(res.trajectory.positions[0], PANDA_HOME, atol=1e-9)
+        res = peer.act(SOUP)[1]  # and its feedback came: every later goal's will (ActPeer.act)
+        return res.acted and np.allclose(res.trajectory.positions[0], PANDA_HOME, atol=1e-9) and peer.feedback_seen
     sim, pol = procs
     rosutil.wait_up(peer, ready, "the policy planning from the arm's joint_states",
                     {logs / "executor.log": sim, logs / "policy.log": pol})
@@ -1437,7 +1444,7 @@ def test_sigint_cancels_the_goal_the_arm_executes_and_the_node_exits_cleanly(mod
     fake = FakeController(peer, f"{ns}/fake_controller/follow_joint_trajectory", PANDA_ARM_JOINTS, PANDA_HOME)
     try:
         rosutil.wait_up(peer, peer.client.server_is_ready, "the policy node", {log: proc})
-        peer.handshake()  # a fresh clone's run once lost the reply to the first executing goal
+        peer.handshake(SOUP)  # a fresh clone's run once lost the reply to the first executing goal
         fake.mode = "reject"
         peer.wait(lambda: peer.act(SOUP, execute=True)[1].reason != "no_joint_state", "the arm's joint states")
         fake.mode = "hold"

@@ -14,9 +14,9 @@ import rosutil  # noqa: I001  (before rclpy: loopback DDS, this run's domain)
 from rosutil import CONFIG, DEADLINE, Participant, start_node, stop_node, subscribe_statuses
 
 import pytest
-from rclpy.action import ActionClient
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+from drgmm_ros.action_call import ActionCall
 from drgmm_ros.conversions import act as act_conv, learning as learning_conv
 from drgmm_ros.policy_node import default_model_path
 
@@ -50,7 +50,8 @@ class Watcher(Participant):
         reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.act = {ns: ActionClient(n, act_conv.Act, f"{ns}/policy_node/act") for ns in ARMS}
+        self.act = {ns: ActionCall(n, act_conv.Act, f"{ns}/policy_node/act", log=False) for ns in ARMS}
+        self.owned.extend(self.act.values())
         self.rollouts: dict[str, dict] = {ns: {} for ns in ARMS}
         self.rewards: dict[str, dict] = {ns: {} for ns in ARMS}
         for ns in ARMS:
@@ -141,11 +142,13 @@ def test_one_learner_learns_from_both_arms_and_both_policies_follow_every_versio
         for ns in ARMS:  # both arms at once: one executing goal each
             if ns not in pending:
                 goal = act_conv.Act.Goal(execute=True)  # the context: the latest the arm's perception published
-                handle = rosutil.send_goal(w.act[ns], goal, spin=w.spin, what=f"{ns}'s goal acceptance")
+                handle = rosutil.send_goal(w, w.act[ns], goal, what=f"{ns}'s goal acceptance")
                 assert handle.accepted
-                pending[ns] = ("accepted", handle.get_result_async())
+                # a task of the watcher's executor: the result, asked again without an answer (None after DEADLINE)
+                pending[ns] = ("accepted", w.executor.create_task(w.act[ns].result(handle, DEADLINE)))
             stage, fut = pending[ns]
             if fut.done():
+                assert fut.result() is not None, f"no result of {ns}'s goal within {DEADLINE:.0f} s"
                 results[ns].append(act_conv.act_result_from_msg(fut.result().result))
                 del pending[ns]
         w.spin()
