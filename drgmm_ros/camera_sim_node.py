@@ -67,10 +67,11 @@ PARAMETERS = SettingsTable(NODE_NAME, [
             read_only=True),
     Setting("advance_on_reward", bool, False, "Also a new scene after each reward on drgmm/reward (leave it off "
             "when the executor publishes sim/next_episode).", read_only=True),
-    Setting("food", str, "soup", "Food the user asks for (the truth's choice); follows drgmm/food.",
-            choices=FOOD_CHOICES),
+    Setting("food", str, "soup", "Food the user asks for (the truth's choice); follows drgmm/food unless "
+            "random_food.", choices=FOOD_CHOICES),
     Setting("random_food", bool, False, "Draw the food of each episode and publish it on drgmm/food (the simulator "
-            "plays the user).", read_only=True),
+            "plays the user, and follows no food from drgmm/food: its own announcements come back there).",
+            read_only=True),
     Setting("frame_id", str, SIM_CAMERA_FRAME, "frame_id of the image and camera_info headers: the camera's "
             "optical frame (z forward, x right, y down).", read_only=True),
     Setting("camera_frame", str, SIM_CAMERA_BODY_FRAME, "The camera's body frame (x forward, y left, z up), parent "
@@ -138,7 +139,8 @@ class CameraSimNode(Node):
         self._arranged: Any = None
         if interfaces_conv.interfaces_available():
             self.create_subscription(context_conv.Context, "sim/arrange", self._on_arrange, 10)
-        self.create_subscription(String, "drgmm/food", self._on_food, 10)
+        if not P["random_food"]:  # else this node is the user: a late echo of its own would undo a later episode's
+            self.create_subscription(String, "drgmm/food", self._on_food, 10)
         if P["advance_on_reward"]:
             if interfaces_conv.interfaces_available():
                 self.create_subscription(learning_conv.Reward, "drgmm/reward", self._on_next_episode, 10)

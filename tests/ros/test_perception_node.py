@@ -784,6 +784,12 @@ def test_camera_sim_episodes_food_and_encoding(tmp_path):
             codes, said = [t[6] for t in got], [FOOD_CODE[f] for f in foods]
             return any(said[i:i + len(codes)] == codes for i in range(len(said)))
         ros.until(announced, "the announcements of the three episodes' foods")
+        # playing the user, it follows no drgmm/food: a late echo of its own announcement would set an earlier
+        # episode's food on a later scene (seen in a flake tally: one scene's truths with both foods)
+        def subscriptions() -> dict:
+            return dict(n.get_subscriber_names_and_types_by_node("camera_sim_node", "/"))
+        ros.until(lambda: "/sim/next_episode" in subscriptions(), "the camera's subscriptions in the graph")
+        assert "/drgmm/food" not in subscriptions(), subscriptions()
         def frame():  # an image and the camera_info of the same frame (by stamp; best effort: either can be lost)
             by_stamp = {(i.header.stamp.sec, i.header.stamp.nanosec): i for i in infos}
             return next(((m, by_stamp[(m.header.stamp.sec, m.header.stamp.nanosec)]) for m in images

@@ -41,9 +41,10 @@
     # Also a new scene after each reward on drgmm/reward (leave it off when the executor publishes sim/next_episode).
     # Read-only.
     advance_on_reward: false
-    # Food the user asks for (the truth's choice); follows drgmm/food. One of: soup, apple.
+    # Food the user asks for (the truth's choice); follows drgmm/food unless random_food. One of: soup, apple.
     food: "soup"
-    # Draw the food of each episode and publish it on drgmm/food (the simulator plays the user). Read-only.
+    # Draw the food of each episode and publish it on drgmm/food (the simulator plays the user, and follows no food
+    # from drgmm/food: its own announcements come back there). Read-only.
     random_food: false
     # frame_id of the image and camera_info headers: the camera's optical frame (z forward, x right, y down). Read-
     # only.
