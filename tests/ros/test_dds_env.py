@@ -39,7 +39,8 @@ ARGV = {name: [name] for name in ENTRY_POINTS}
 ARGV["drgmm"] = ["drgmm", "context", "pub", "0.45", "-0.15", "0.45", "0.15", "0.75", "0.0", "1", "--once"]
 #: Fast DDS's default port base and domain gain (RTPS well-known ports: base + gain * domain + offsets)
 PORT_BASE, DOMAIN_GAIN = 7400, 250
-MARKER_PORT_BASE = 17400
+#: the marker profile's port base: its domains' ports (up to 4400 + 250 * 102) stay below the kernel's ephemeral range
+MARKER_PORT_BASE = 4400
 
 # replaces rclpy.init: prints the DDS variables as the entry point left them, and exits before any participant
 AT_INIT = textwrap.dedent(f"""
@@ -193,9 +194,19 @@ def udp_ports(pid: int) -> list[tuple[str, int]]:
     return out
 
 
-def domain_ports(port_base: int) -> range:
-    d = int(rosutil.DOMAIN)
-    return range(port_base + DOMAIN_GAIN * d, port_base + DOMAIN_GAIN * (d + 1))
+def ephemeral_ports() -> range:
+    """The kernel's ephemeral port range: where a socket bound to port 0 gets its port."""
+    low, high = map(int, Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split())
+    return range(low, high + 1)
+
+
+def domain_ports(port_base: int) -> list[int]:
+    """The well-known RTPS ports of this run's domain at ``port_base``, without the kernel's ephemeral ones: Fast DDS
+    binds its sending sockets to port 0 (on 0.0.0.0 and the host's address too; it sends only to the whitelisted
+    loopback), and the kernel's port for one can fall in a domain's range (a flake tally saw 0.0.0.0:40393 in domain
+    91's range of the marker base 17400 of then)."""
+    d, ephemeral = int(rosutil.DOMAIN), ephemeral_ports()
+    return [p for p in range(port_base + DOMAIN_GAIN * d, port_base + DOMAIN_GAIN * (d + 1)) if p not in ephemeral]
 
 
 @pytest.mark.parametrize("how", ["plain", "venv", "venv-unset"])
