@@ -38,7 +38,7 @@ from rclpy.task import Future
 
 from . import goal_ids
 from .goal_status import status_name
-from .participant import RESEND_EVERY
+from .participant import RESEND_EVERY, resend_step
 
 POLL_PERIOD = 0.05  # s between two checks for the action server
 
@@ -178,7 +178,7 @@ class ActionCall:
             self._collectors[bytes(out.goal_id.uuid)] = collect
             sent, t_sent = self.client.send_goal_async(goal, goal_uuid=out.goal_id), time.monotonic()
             left = max(0.0, deadline - t_sent)
-            if await self.wait(sent, left if resend_every is None else min(resend_every, left), *stop):
+            if await self.wait(sent, resend_step(left, resend_every), *stop):
                 break
             self.forget(out)
             sent.add_done_callback(self._cancel_late)  # accepted after all: stop it
@@ -211,8 +211,7 @@ class ActionCall:
         while True:
             asked.append(handle.get_result_async())
             left = None if end is None else max(0.0, end - time.monotonic())
-            step = left if resend_every is None else resend_every if left is None else min(resend_every, left)
-            await self.wait(asked[-1], step, *asked[:-1], *stop)
+            await self.wait(asked[-1], resend_step(left, resend_every), *asked[:-1], *stop)
             answered = next((f for f in asked if f.done()), None)
             if answered is not None:
                 return answered.result()

@@ -23,6 +23,14 @@ from drgmm_core.errors import DrgmmInputError
 RESEND_EVERY = 5.0
 
 
+def resend_step(left: float | None, resend_every: float | None) -> float | None:
+    """How long to wait for an answer before the next copy: ``resend_every`` s, no longer than the ``left`` s to
+    the deadline (None for either: no bound from it)."""
+    if resend_every is None or left is None:
+        return left if resend_every is None else resend_every
+    return min(resend_every, left)
+
+
 def wait_until(predicate: Callable[[], bool], timeout: float, spin: Callable[[], None] | None = None) -> bool:
     """Poll ``predicate`` (running ``spin`` between polls, else sleeping 10 ms) until it holds or ``timeout``
     seconds passed; returns whether it held."""
@@ -63,7 +71,7 @@ def call_service(client: Any, request: Any = None, *, timeout: float, spin: Call
         while True:
             futures.append(send())
             left = end - time.monotonic()
-            step = left if resend_every is None else min(resend_every, left)
+            step = resend_step(left, resend_every)
             if wait_until(lambda: any(f.done() for f in futures), max(0.0, step), spin):
                 return next(f for f in futures if f.done()).result()
             if time.monotonic() >= end or resend_every is None:

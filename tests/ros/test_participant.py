@@ -10,7 +10,7 @@ import pytest
 
 import rosutil  # noqa: F401,I001  (tests/conftest.py set this run's domain and loopback DDS)
 
-from drgmm_ros.participant import Participant, call_service
+from drgmm_ros.participant import Participant, call_service, resend_step
 
 
 class FakeFuture:
@@ -38,6 +38,14 @@ def test_an_unanswered_request_is_sent_again_and_the_first_answer_of_any_copy_is
 
     assert call_service(send, timeout=10.0, spin=spin, resend_every=0.1) == "second"
     assert len(sent) == 2
+
+
+def test_the_wait_before_a_resend_is_the_period_bounded_by_the_deadline():
+    assert resend_step(3.0, 5.0) == 3.0  # the deadline comes first
+    assert resend_step(8.0, 5.0) == 5.0
+    assert resend_step(None, 5.0) == 5.0  # no deadline: the period
+    assert resend_step(8.0, None) == 8.0  # sent once: up to the deadline
+    assert resend_step(None, None) is None
 
 
 def test_a_call_sent_once_times_out_with_the_number_of_requests():
