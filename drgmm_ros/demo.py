@@ -37,8 +37,9 @@ is (the teacher stopping 3 cm before the hole: an error for the learning to remo
 ``--task FILE``: a task file with a ``scene`` section and a ``reward`` (docs/tasks.md): the camera draws its scene,
 the perception reads its context, the simulated arm scores with its reward; no food; the start model ``--model`` or
 the file's ``model``; the learning settings the defaults of
-:class:`~drgmm_core.experiments.learning_demo.LearningSettings`; no held-out evaluation (it is each shipped task's
-own).
+:class:`~drgmm_core.experiments.learning_demo.LearningSettings`; the held-out evaluation the file's reward of each
+version's mean policy on 50 scenes of the file's (:mod:`drgmm_core.experiments.task_heldout`). Peg's and a file's
+perception error is each context entry's, in its unit.
 
 Importing this module changes nothing; its command, ``drgmm demo`` (:mod:`drgmm_ros.cli.demo`), configures the
 process: loopback DDS (:func:`drgmm_ros.env.configure`) and one BLAS thread.
@@ -234,9 +235,12 @@ class Coordinator(Participant):
             raise RuntimeError(f"no Act server at {ACT_ACTION}, or perception_node / the simulated arm never "
                                f"connected; logs in {log_dir}")
 
-    def peg_episode(self, ep: int, timeout: float, error_key: str = "context_error_rad") -> dict[str, Any]:
+    def task_episode(self, ep: int, timeout: float, task: Any) -> dict[str, Any]:
         """An episode without a food (peg, a task file's): an Act goal with a context of this scene, its result and
-        reward; then a new scene. ``error_key``: the row's field of the perception error (max |context - truth|)."""
+        reward; then a new scene. The row's ``context_errors``: the perception's error of each entry of ``task``
+        (the Task), in its unit (:func:`drgmm_core.tasks.context_errors.entry_errors`)."""
+        from drgmm_core.tasks.context_errors import entry_errors
+
         n0 = max(self.n_stream, self.n_stream_at_scene)
         ok = self.spin_until(lambda: self.n_stream >= n0 + 3 and self.stream.stamp >= self.scene_stamp, timeout)
         scene = self.scene
@@ -244,7 +248,7 @@ class Coordinator(Participant):
             row = {"episode": ep, "status": "no context"}
         else:
             sent, truth = self.stream, self.truth.copy()
-            row = {"episode": ep, error_key: float(np.max(np.abs(sent.values - truth)))}
+            row = {"episode": ep, "context_errors": entry_errors(task, sent.values, truth)}
             row.update(self._act(sent, {}, timeout))
         if self.scene == scene:
             if row["status"] != "ok":
@@ -363,8 +367,7 @@ def run_demo(episodes: int = 30, out_dir: Path = Path("build/demo"), batch_size:
         bar = tqdm(range(episodes), desc="episodes", unit="ep", file=sys.stderr, disable=not progress)
         for ep in bar:
             if kind != "feeding":
-                rows.append(coord.peg_episode(ep, episode_timeout,
-                                              "context_error_rad" if kind == "peg" else "context_error"))
+                rows.append(coord.task_episode(ep, episode_timeout, declared))
                 r = rows[-1]
                 bar.set_postfix(status=r["status"], reward=f"{r['reward']:.2f}" if "reward" in r else "-")
                 continue
@@ -379,11 +382,13 @@ def run_demo(episodes: int = 30, out_dir: Path = Path("build/demo"), batch_size:
         codes = procs.stop()
         coord.close()
     wall = time.monotonic() - t_start
-    if kind == "file":
-        return write_report(rows, coord.versions, codes, wall, out_dir, batch_size, None)
-    if kind == "peg":
-        return write_report(rows, coord.versions, codes, wall, out_dir, batch_size,
-                            evaluate_peg_versions(model_path, learn_dir, coord.versions))
+    if kind != "feeding":
+        from drgmm_core.tasks.context_errors import entry_units
+
+        held = evaluate_peg_versions(model_path, learn_dir, coord.versions) if kind == "peg" else \
+            evaluate_task_versions(declared, run.robot_file, model_path, learn_dir, coord.versions)
+        return write_report(rows, coord.versions, codes, wall, out_dir, batch_size, held,
+                            context_units=entry_units(declared))
     return write_report(rows, coord.versions, codes, wall, out_dir, batch_size,
                         evaluate_versions(model_path, learn_dir, coord.versions))
 
@@ -404,8 +409,7 @@ def evaluate_peg_versions(start: Path, learn_dir: Path, announced: list[int]) ->
     from drgmm_core.experiments.peg import robot as peg_robot
     from drgmm_core.model import DrGmmModel
 
-    paths = [learn_dir / f"model_v{v}.npz" for v in sorted(set(announced)) if v > 0]
-    paths = [p for p in paths if p.exists()]
+    paths = version_paths(learn_dir, announced)
     if not paths:
         return None
     held = peg_robot.scenes(peg_robot.HELDOUT_SCENES, peg_robot.HELDOUT_SEED)
@@ -426,6 +430,26 @@ def start_model_path(model: str) -> Path:
 def evaluate_versions(start: Path, learn_dir: Path, announced: list[int]) -> dict[str, Any] | None:
     """The held-out evaluation (:func:`drgmm_core.experiments.learning_demo.heldout_evaluation`) of the start
     model and of every version the learner announced and wrote (``model_v{N}.npz``); None without an update."""
-    paths = [learn_dir / f"model_v{v}.npz" for v in sorted(set(announced)) if v > 0]
-    paths = [p for p in paths if p.exists()]
+    paths = version_paths(learn_dir, announced)
     return heldout_evaluation([start, *paths], heldout_contexts()) if paths else None
+
+
+def evaluate_task_versions(task: Any, robot_file: Path, start: Path, learn_dir: Path,
+                           announced: list[int]) -> dict[str, Any] | None:
+    """A task file's held-out evaluation (:func:`drgmm_core.experiments.task_heldout.heldout_evaluation`: the
+    file's reward of each version's mean policy on the file's held-out scenes, on the robot of its robot file) of
+    the start model and of every version the learner announced and wrote; None without an update."""
+    from drgmm_core.experiments import task_heldout
+
+    paths = version_paths(learn_dir, announced)
+    if not paths:
+        return None
+    robot = bringup.robot_from_params_file(robot_file)[0]
+    return task_heldout.heldout_evaluation([start, *paths], task, task_heldout.heldout_contexts(task), robot)
+
+
+def version_paths(learn_dir: Path, announced: list[int]) -> list[Path]:
+    """The model files (``model_v{N}.npz``) the learner wrote in ``learn_dir`` of the versions it announced after
+    the start (version 0), in order."""
+    paths = [learn_dir / f"model_v{v}.npz" for v in sorted(set(announced)) if v > 0]
+    return [p for p in paths if p.exists()]

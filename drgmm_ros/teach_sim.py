@@ -58,6 +58,7 @@ from typing import Any, Callable
 import numpy as np
 
 from drgmm_core.errors import DrgmmInputError
+from drgmm_core.tasks.context_errors import entry_error_summary, entry_errors, entry_units, format_entry_errors
 
 from .participant import Participant
 
@@ -376,6 +377,7 @@ def teach_one_peg(teacher: Teacher, index: int, robot, rng: np.random.Generator,
     returns its row."""
     from drgmm_core.tasks.peg import teacher as peg_teacher
     from drgmm_core.tasks.peg.scene import scene_from_context
+    from drgmm_core.tasks.task_file import load_task
 
     names = list(robot.joint_names)
     truth = perceived_truth(teacher, "peg context", index, timeout)
@@ -386,43 +388,9 @@ def teach_one_peg(teacher: Teacher, index: int, robot, rng: np.random.Generator,
     _, ik = peg_teacher.demonstration(scene, robot, rng, N_STEPS, peg)
     row = {"demo": index + 1, "label": label, "truth": truth.tolist(),
            **record_motion(teacher, named_path(robot, ik.q), names, rng, timeout, max_tries)}
-    row["context_error_rad"] = float(np.max(np.abs(np.asarray(row["context"]) - truth)))
+    # s1 and s2 are angles: an axis read across +-pi is a small error (entry_errors wraps it)
+    row["context_error_rad"] = max(entry_errors(load_task("peg"), row["context"], truth).values())
     return row
-
-
-#: the unit of each quantity a task file's context entry measures (a choice's code has none)
-QUANTITY_UNITS = {"x": "m", "y": "m", "z": "m", "distance": "m",
-                  "yaw": "rad", "roll": "rad", "pitch": "rad", "angle_about": "rad"}
-
-
-def entry_units(task) -> dict[str, str]:
-    """Each context entry's unit by its name: ``m``, ``rad``, or '' (a choice's code)."""
-    return {e.name: QUANTITY_UNITS.get(e.quantity, "") for e in task.entries}
-
-
-def entry_errors(task, context, truth) -> dict[str, float]:
-    """Each context entry's error |perceived - truth| by its name, in its own unit (an angle's wrapped to
-    [0, pi]): metres and radians are never compared with each other."""
-    diff = np.abs(np.asarray(context, dtype=float) - np.asarray(truth, dtype=float))
-    units = entry_units(task)
-    return {name: float(np.pi - abs(np.pi - d % (2 * np.pi)) if units[name] == "rad" else d)
-            for name, d in zip(units, diff)}
-
-
-def entry_error_summary(task, rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
-    """The kept rows' ``context_errors``, per entry: ``{name: {"unit", "max", "median"}}`` (None without a kept
-    row)."""
-    out: dict[str, dict[str, Any]] = {}
-    for name, unit in entry_units(task).items():
-        errs = [r["context_errors"][name] for r in rows if r["ok"]]
-        out[name] = {"unit": unit, "max": max(errs) if errs else None,
-                     "median": float(np.median(errs)) if errs else None}
-    return out
-
-
-def format_entry_errors(errors: dict[str, float], units: dict[str, str]) -> str:
-    """``box_x 0.0012 m, box_yaw 0.0100 rad``."""
-    return ", ".join(f"{n} {v:.4f}{' ' + units[n] if units[n] else ''}" for n, v in errors.items())
 
 
 def teach_one_task(teacher: Teacher, index: int, task, robot, rng: np.random.Generator, timeout: float,
@@ -437,7 +405,8 @@ def teach_one_task(teacher: Teacher, index: int, task, robot, rng: np.random.Gen
     scene = scene_from_context(task, truth)  # the person sees where the tags are (camera_sim_node's table_z 0)
     _, ik = sim_teacher.demonstration(task, scene, robot, rng, N_STEPS)
     row = {"demo": index + 1, "truth": truth.tolist(),
-           **record_motion(teacher, named_path(robot, ik.q), names, rng, timeout, max_tries, task.teach.duration or DURATION_RANGE)}
+           **record_motion(teacher, named_path(robot, ik.q), names, rng, timeout, max_tries,
+                           task.teach.duration or DURATION_RANGE)}
     row["context_errors"] = entry_errors(task, row["context"], truth)
     return row
 
@@ -539,7 +508,8 @@ def run_teach_sim(n_demos: int = 40, out: Path = Path("build/teach/demos.npz"), 
            "saved": saved[0], "save_message": saved[1], "wall_s": time.monotonic() - t0, "exit_codes": codes,
            "rows": rows}
     if kind == "file":  # a task file's entries each in its own unit (metres and radians never in one max)
-        res["context_errors"] = entry_error_summary(declared, rows)
+        res["context_errors"] = entry_error_summary(entry_units(declared),
+                                                    [r["context_errors"] for r in rows if r["ok"]])
         return res
     unit = {"peg": "_rad", "feeding": "_m"}[kind]
     errs = [r[f"context_error{unit}"] for r in rows if r["ok"]]

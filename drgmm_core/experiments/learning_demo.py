@@ -334,7 +334,7 @@ def update_episodes(ok: list[dict]) -> list[tuple[int, int]]:
 
 
 def summarize(rows: list[dict], versions: list[int], codes: dict[str, int], wall: float, batch_size: int,
-              heldout: dict[str, Any] | None = None) -> dict[str, Any]:
+              heldout: dict[str, Any] | None = None, context_units: dict[str, str] | None = None) -> dict[str, Any]:
     """The demo's summary (``demo_summary.json`` without ``figure`` and ``text``).
 
     Parameters
@@ -351,11 +351,16 @@ def summarize(rows: list[dict], versions: list[int], codes: dict[str, int], wall
         Rollouts per update (the reward is reported per batch).
     heldout : dict, optional
         :func:`heldout_evaluation` of every model version.
+    context_units : dict of str to str, optional
+        A task's entries and their units (:func:`drgmm_core.tasks.context_errors.entry_units`): the rows'
+        ``context_errors`` are summarised entry by entry (peg, a task file's).
 
     Returns
     -------
     dict
     """
+    from ..tasks.context_errors import entry_error_summary
+
     ok = [r for r in rows if r["status"] == "ok"]
     rewards = np.array([r["reward"] for r in ok])
     errs = np.array([r["context_error_m"] for r in rows if "context_error_m" in r])
@@ -366,19 +371,14 @@ def summarize(rows: list[dict], versions: list[int], codes: dict[str, int], wall
         "controller_errors": sum(controller_error(r) for r in rows),
         "context_error_mm": {"median": float(np.median(errs) * 1000) if len(errs) else None,
                              "max": float(np.max(errs) * 1000) if len(errs) else None},
-        "context_error_rad": _median_max([r["context_error_rad"] for r in rows if "context_error_rad" in r]),
-        "context_error": _median_max([r["context_error"] for r in rows if "context_error" in r]),  # a task file's
+        "context_errors": None if context_units is None else  # each entry in its unit (peg, a task file)
+        entry_error_summary(context_units, [r["context_errors"] for r in rows if "context_errors" in r]),
         "reward_first_batch": float(rewards[:batch_size].mean()) if len(rewards) else None,
         "reward_last_batch": float(rewards[-batch_size:].mean()) if len(rewards) else None,
         "model_versions": sorted(set(versions)), "wall_seconds": wall, "exit_codes": codes,
         "batch_mean_rewards": [float(rewards[i:i + batch_size].mean()) for i in range(0, len(rewards), batch_size)],
         "heldout": heldout, "episodes_detail": rows,
     }
-
-
-def _median_max(values: list) -> dict[str, float | None]:
-    """{"median", "max"} of values (None for none)."""
-    return {"median": float(np.median(values)) if values else None, "max": float(np.max(values)) if values else None}
 
 
 def summary_text(s: dict[str, Any], batch_size: int, paths: tuple[Path, Path]) -> str:
@@ -397,25 +397,31 @@ def summary_text(s: dict[str, Any], batch_size: int, paths: tuple[Path, Path]) -
     -------
     str
     """
-    h, cem, ce = s["heldout"], s["context_error_mm"], s.get("context_error", {})
+    h, cem, ce = s["heldout"], s["context_error_mm"], s.get("context_errors")
     food = f"right food {s['food_correct_rate']:.0%}, " if np.isfinite(s["food_correct_rate"]) else ""
     lines = [f"drgmm demo: {s['episodes']} episodes, {s['acted']} acted, {food}"
              f"{s['controller_errors']} controller error(s)",
              f"  perception error (max |xy - truth|): median {cem['median']:.1f} mm, max {cem['max']:.1f} mm"
              if cem["median"] is not None else
-             f"  perception error (max |context - truth|): median {s['context_error_rad']['median']:.4f} rad, max "
-             f"{s['context_error_rad']['max']:.4f} rad" if s.get("context_error_rad", {}).get("median") is not None
-             else f"  perception error (max |context - truth|, in the context's units): median {ce['median']:.4f}, "
-             f"max {ce['max']:.4f}" if ce.get("median") is not None else "  no context perceived",
+             f"  perception error (|context - truth| per entry): median {_entry_line(ce, 'median')}; max "
+             f"{_entry_line(ce, 'max')}" if ce and all(e["max"] is not None for e in ce.values())
+             else "  no context perceived",
              f"  reward: first {batch_size} episodes {s['reward_first_batch']:.3f}, last {batch_size} "
              f"{s['reward_last_batch']:.3f}" if s["reward_first_batch"] is not None else "  no reward",
              f"  model versions announced by the learner: {s['model_versions']}",
              heldout_line(h) if h and len(h["versions"]) > 1 else
-             "  no held-out evaluation of this task" if s["model_versions"] else
+             "  no held-out evaluation: the learner wrote no model file of its versions" if s["model_versions"] else
              "  no model update: no held-out evaluation",
              f"  {s['wall_seconds']:.0f} s; nodes stopped with exit codes {s['exit_codes']}",
              f"  learning curve: {paths[0]}; summary: {paths[1]}"]
     return "\n".join(lines)
+
+
+def _entry_line(errors: dict[str, dict[str, Any]], stat: str) -> str:
+    """``s1 0.0040 rad, s2 0.0100 rad``: one statistic of each entry's errors, with its unit."""
+    from ..tasks.context_errors import format_entry_errors
+
+    return format_entry_errors({n: e[stat] for n, e in errors.items()}, {n: e["unit"] for n, e in errors.items()})
 
 
 def heldout_line(h: dict[str, Any]) -> str:
@@ -433,16 +439,20 @@ def heldout_line(h: dict[str, Any]) -> str:
     label, key = _heldout_error(h)
 
     def at(i: int) -> str:
-        return (f"{h['reward_mean'][i]:.3f} +- {h['reward_ci95'][i]:.3f} (v{h['versions'][i]}, {label} "
-                f"{h[key][i]:.1f} mm)")
+        error = f", {label} {h[key][i]:.1f} mm" if key else ""
+        return f"{h['reward_mean'][i]:.3f} +- {h['reward_ci95'][i]:.3f} (v{h['versions'][i]}{error})"
 
     return (f"  mean policy on {h['n_scenes']} held-out scenes: reward {at(0)} -> {at(-1)}, no action "
             f"{h['no_action_rate'][0]:.0%} -> {h['no_action_rate'][-1]:.0%}")
 
 
-def _heldout_error(h: dict[str, Any]) -> tuple[str, str]:
-    """(label, key) of a held-out evaluation's error in mm: feeding's mouth error, peg's goal error."""
-    return ("mouth", "mouth_error_mm") if "mouth_error_mm" in h else ("goal", "goal_error_mm")
+def _heldout_error(h: dict[str, Any]) -> tuple[str, str | None]:
+    """(label, key) of a held-out evaluation's error in mm: feeding's mouth error, peg's goal error; a task
+    file's has none (key None)."""
+    for label, key in (("mouth", "mouth_error_mm"), ("goal", "goal_error_mm")):
+        if key in h:
+            return label, key
+    return "", None
 
 
 def plot_learning_curve(rows: list[dict], batch_size: int, path: Path,
@@ -483,7 +493,7 @@ def plot_learning_curve(rows: list[dict], batch_size: int, path: Path,
             ax.text(e, ax.get_ylim()[1], f" v{v}", fontsize=7, va="top")
     ax.set_xlabel("episode")
     ax.set_ylabel("reward (higher is better)")
-    ax.set_title("drgmm demo: feeding with learning (dashed: a new model version in use)")
+    ax.set_title("drgmm demo: acting with learning (dashed: a new model version in use)")
     ax.legend(loc="lower right")
     if ax_h is not None:
         _plot_heldout(ax_h, heldout)
@@ -497,17 +507,21 @@ def _plot_heldout(ax, h: dict[str, Any]) -> None:
     ax.fill_between(v, mean - ci, mean + ci, color="tab:blue", alpha=0.2, label="95 % CI")
     ax.set_xlabel("model version")
     ax.set_ylabel("held-out reward")
-    ax2 = ax.twinx()
+    ax.set_title(f"the mean policy of each version on {h['n_scenes']} held-out scenes")
     label, key = _heldout_error(h)
+    if key is None:
+        ax.legend(loc="upper left", fontsize=8)
+        return
+    ax2 = ax.twinx()
     ax2.plot(v, h[key], "s--", color="tab:red", label=f"{label} error (mm)")
     ax2.set_ylabel(f"{label} error (mm)", color="tab:red")
-    ax.set_title(f"the mean policy of each version on {h['n_scenes']} held-out scenes")
     lines = ax.get_legend_handles_labels()[0] + ax2.get_legend_handles_labels()[0]
     ax.legend(lines, [ln.get_label() for ln in lines], loc="upper left", fontsize=8)
 
 
 def write_report(rows: list[dict], versions: list[int], codes: dict[str, int], wall: float, out_dir: Path,
-                 batch_size: int, heldout: dict[str, Any] | None = None) -> dict[str, Any]:
+                 batch_size: int, heldout: dict[str, Any] | None = None,
+                 context_units: dict[str, str] | None = None) -> dict[str, Any]:
     """Figure (``learning_curve.png``), ``demo_summary.json`` and ``demo_summary.md`` in ``out_dir``; returns the
     summary with ``figure`` and ``text`` (the printed lines).
 
@@ -527,6 +541,8 @@ def write_report(rows: list[dict], versions: list[int], codes: dict[str, int], w
         Rollouts per update.
     heldout : dict, optional
         The held-out evaluation.
+    context_units : dict of str to str, optional
+        As :func:`summarize`'s.
 
     Returns
     -------
@@ -534,7 +550,7 @@ def write_report(rows: list[dict], versions: list[int], codes: dict[str, int], w
     """
     out_dir = Path(out_dir)
     png = plot_learning_curve(rows, batch_size, out_dir / "learning_curve.png", heldout)
-    summary = summarize(rows, versions, codes, wall, batch_size, heldout)
+    summary = summarize(rows, versions, codes, wall, batch_size, heldout, context_units)
     summary["figure"] = str(png)
     (out_dir / "demo_summary.json").write_text(json.dumps(summary, indent=2))
     text = summary_text(summary, batch_size, (png, out_dir / "demo_summary.json"))

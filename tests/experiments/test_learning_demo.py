@@ -126,15 +126,29 @@ def test_learning_runs_give_the_same_evaluations_in_worker_processes_as_in_this_
 
 
 def test_the_summary_of_a_task_files_demo_says_what_happened(tmp_path):
-    """A task file's demo (rows with ``context_error``, no held-out evaluation): the printed summary reports its
-    perception error and, when the learner announced versions, does not claim there was no model update."""
+    """A task file's demo (rows with each entry's ``context_errors``): the printed summary reports each entry's
+    perception error in its unit (metres and radians never in one number), the held-out evaluation's rewards
+    without a mm error it does not have, and, when the learner announced versions, no claim of no model update."""
     from drgmm_core.experiments.learning_demo import summarize, summary_text
 
-    rows = [{"episode": i, "context_error": 0.002 * (i + 1), "status": "ok", "reward": -0.01, "model_version": i // 2,
-             "rollout_id": str(i), "controller_error_code": 0} for i in range(4)]
+    units = {"box_x": "m", "box_yaw": "rad"}
+    rows = [{"episode": i, "context_errors": {"box_x": 0.002 * (i + 1), "box_yaw": 0.01 * (4 - i)}, "status": "ok",
+             "reward": -0.01, "model_version": i // 2, "rollout_id": str(i), "controller_error_code": 0}
+            for i in range(4)]
     paths = (tmp_path / "curve.png", tmp_path / "summary.json")
-    updated = summary_text(summarize(rows, [1], {}, 1.0, 2), 2, paths)
-    assert "perception error (max |context - truth|, in the context's units): median 0.0050, max 0.0080" in updated
+    s = summarize(rows, [1], {}, 1.0, 2, None, units)
+    assert s["context_errors"]["box_x"] == {"unit": "m", "median": pytest.approx(0.005), "max": pytest.approx(0.008)}
+    updated = summary_text(s, 2, paths)
+    assert ("perception error (|context - truth| per entry): median box_x 0.0050 m, box_yaw 0.0250 rad; max "
+            "box_x 0.0080 m, box_yaw 0.0400 rad") in updated
     assert "no context perceived" not in updated and "no model update" not in updated
     assert "model versions announced by the learner: [1]" in updated and "no held-out evaluation" in updated
-    assert "no model update: no held-out evaluation" in summary_text(summarize(rows, [], {}, 1.0, 2), 2, paths)
+    assert "no model update: no held-out evaluation" in summary_text(summarize(rows, [], {}, 1.0, 2, None, units),
+                                                                       2, paths)
+    held = {"n_scenes": 50, "versions": [0, 1], "reward_mean": [-0.05, -0.01], "reward_ci95": [0.002, 0.001],
+            "no_action_rate": [0.0, 0.0], "terms": {"miss": [-0.05, -0.01]}, "details": {"miss_m": [0.05, 0.01]}}
+    text = summary_text(summarize(rows, [1], {}, 1.0, 2, held, units), 2, paths)
+    assert "mean policy on 50 held-out scenes: reward -0.050 +- 0.002 (v0) -> -0.010 +- 0.001 (v1)" in text
+    from drgmm_core.experiments.learning_demo import plot_learning_curve
+
+    assert plot_learning_curve(rows, 2, tmp_path / "file.png", held).stat().st_size > 0  # no error axis, no error

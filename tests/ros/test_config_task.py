@@ -25,25 +25,8 @@ from drgmm_core.sim.task_scene import random_scene, scene_from_context, target_p
 from drgmm_core.tasks.feeding import feeding_robot
 from drgmm_core.tasks.task_file import load_task
 from drgmm_ros.conversions import context as context_conv, learning as learning_conv
+from taskutil import REACH_BOX as TASK
 
-TASK = """
-task: reach_box
-description: Bring the tool 10 cm above a tagged box whose place and height vary.
-tags:
-  box: {size: 0.06}
-scene:
-  box: {x: [0.45, 0.60], y: [-0.12, 0.12], z: [0.02, 0.12]}
-context:
-  - {name: box_x, tag: box, quantity: x}
-  - {name: box_y, tag: box, quantity: y}
-  - {name: box_z, tag: box, quantity: z}
-teach:
-  target: {tag: box, offset: [0.0, 0.0, 0.10]}
-  approach: [0.0, 0.0, 0.08]
-  duration: [4.0, 6.0]
-  noise: 0.003
-reward: drgmm_core.sim.scoring:reach_reward
-"""
 N_DEMOS = 20
 SEED = 3  # the camera's scene sequence and the teacher's draws
 HELD_OUT = 5  # scenes of another seed, acted on
@@ -121,13 +104,23 @@ def test_the_demo_learns_on_the_file_task(taught):
     p = popen(drgmm_cmd("demo", "--task", taught["path"], "--model", taught["model"], "--episodes", "4",
                         "--batch-size", "2", "--out", out), env=ros_env(), stdout=subprocess.PIPE,
               stderr=subprocess.PIPE, text=True)
-    _, err = p.communicate(timeout=20 * DEADLINE)
+    printed, err = p.communicate(timeout=20 * DEADLINE)
     assert p.returncode == 0, err[-3000:]
     summary = json.loads((out / "demo_summary.json").read_text())
     rows = summary["episodes_detail"]
     assert [r["status"] for r in rows] == ["ok"] * 4 and summary["controller_errors"] == 0, rows
     assert max(summary["model_versions"]) >= 1  # the learner updated the model from this task's rewards
-    assert max(r["context_error"] for r in rows) < 0.01
+    errs = summary["context_errors"]  # each coordinate of the box perceived within a centimetre
+    assert list(errs) == list(taught["task"].context_names) and all(e["max"] < 0.01 for e in errs.values()), errs
+    # the held-out evaluation: the mean policy of the start model and of each version on the file's 50 scenes of
+    # their own seed, scored by the file's reach reward (minus the miss of the end to the target, a few mm taught)
+    h = summary["heldout"]
+    assert h["n_scenes"] == 50 and h["versions"][0] == 0 and len(h["versions"]) >= 2, h
+    # no action: a scene in a corner of the box's ranges, outside the support of the 20 demonstrations (measured: 1
+    # of the 50, out_of_support, at the teaching seed 3)
+    assert max(h["no_action_rate"]) <= 0.1 and list(h["terms"]) == ["miss"], h
+    assert all(-ACTED_TOL < r < 0.0 for r in h["reward_mean"]), h
+    assert "mean policy on 50 held-out scenes" in printed, printed
     # the policy samples around its mean in the demo (exploration): measured rewards -4 to -11 mm at seed 3
     assert min(r["reward"] for r in rows) > -1.5 * ACTED_TOL, rows
 

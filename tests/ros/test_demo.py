@@ -74,7 +74,8 @@ def test_the_peg_demo_runs_the_peg_loop_through_the_nodes(tmp_path):
     assert p.returncode == 0, p.stderr[-3000:]
     s = json.loads((out / "demo_summary.json").read_text())
     assert s["episodes"] == 8 and s["acted"] >= 6, s["episodes_detail"]
-    assert s["context_error_rad"]["max"] < 0.03  # [s1, s2] perceived within 0.03 rad of the simulator's truth
+    errs = s["context_errors"]  # s1 and s2 perceived within 0.03 rad of the simulator's truth, each
+    assert list(errs) == ["s1", "s2"] and all(e["unit"] == "rad" and e["max"] < 0.03 for e in errs.values()), errs
     assert max(s["model_versions"]) >= 2 and set(s["exit_codes"].values()) == {0}, s["exit_codes"]
     ok = [r for r in s["episodes_detail"] if r["status"] == "ok"]
     assert all(r["controller_error_code"] == 0 and -20.0 < r["reward"] < 0.0 for r in ok), ok

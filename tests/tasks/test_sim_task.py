@@ -152,26 +152,22 @@ reward: drgmm_core.sim.scoring:reach_reward
 
 
 def test_a_task_files_context_error_is_per_entry_in_its_unit(monkeypatch, capsys):
-    """teach-sim's summary of a task file: each entry's error in its own unit (metres and radians never in one
-    max), an angle's across +-pi wrapped; the printed summary names each entry with its unit."""
+    """teach-sim's printed summary of a task file names each entry's error with its unit (the errors:
+    tests/tasks/test_context_errors.py)."""
     import argparse
 
     from ruamel.yaml import YAML
 
+    from drgmm_core.tasks.context_errors import entry_error_summary, entry_errors, entry_units
     from drgmm_core.tasks.task_file import parse_task
     from drgmm_ros import env, teach_sim
 
     task = parse_task(YAML(typ="safe").load(MIXED))
-    assert teach_sim.entry_units(task) == {"box_x": "m", "box_yaw": "rad"}
-    # perceived yaw -3.13 of a true 3.13: 0.0232 rad across pi, not 6.26
-    err = teach_sim.entry_errors(task, [0.502, -3.13], [0.500, 3.13])
-    assert err["box_x"] == pytest.approx(0.002) and err["box_yaw"] == pytest.approx(2 * np.pi - 6.26)
+    err = entry_errors(task, [0.502, -3.13], [0.500, 3.13])
     rows = [{"demo": 1, "message": "kept", "ok": True, "context_errors": err},
             {"demo": 2, "message": "kept", "ok": True, "context_errors": {"box_x": 0.004, "box_yaw": 0.001}},
             {"demo": 3, "message": "refused", "ok": False, "context_errors": {"box_x": 9.0, "box_yaw": 9.0}}]
-    s = teach_sim.entry_error_summary(task, rows)
-    assert s["box_x"] == {"unit": "m", "max": pytest.approx(0.004), "median": pytest.approx(0.003)}
-    assert s["box_yaw"]["unit"] == "rad" and s["box_yaw"]["max"] == pytest.approx(err["box_yaw"])
+    s = entry_error_summary(entry_units(task), [r["context_errors"] for r in rows if r["ok"]])
     summary = {"task": "/t/turned_box.task.yaml", "kind": "file", "n_demos": 2, "requested": 3, "out": "d.npz",
                "saved": True, "save_message": "saved 2", "wall_s": 1.0, "context_errors": s, "rows": rows}
     monkeypatch.setattr(env, "configure", lambda: None)

@@ -114,31 +114,9 @@ def fit(demos, n_basis: int = 10, rho: float = 0.998):
     return DrGmmModel(n_basis=n_basis, rho=rho).fit(aligned)
 
 
-def _score(task, fn, robot, context, action) -> Any:
-    from ...robot.trajectory import Trajectory
-    from ...sim.executor import ExecutorSettings
-    from ...sim.scoring import TrueScene, score
-
-    traj = Trajectory(tuple(action.joint_names), action.times, action.positions, np.zeros_like(action.positions))
-    return score(fn, TrueScene(task, np.asarray(context, float), robot, ExecutorSettings()), traj)
-
-
-def _policy(model, robot, settings):
-    from ...robot.kinematics import PoseReference
-    from ...robot.policy import Policy
-
-    return Policy(model, robot, settings, reference=PoseReference().matrix(robot))
-
-
-def _home(robot):
-    from ...robot.trajectory import JointState
-
-    return JointState(list(robot.joint_names), [float(q) for q in robot.q_home])
-
-
 def heldout_evaluation(models: list, heldout: list, robot=None) -> dict[str, Any]:
     """The mean policy of each model version on the same held-out scenes, from the arm's home, scored by the peg
-    reward.
+    reward (:func:`drgmm_core.experiments.task_heldout.heldout_evaluation` on the peg scenes).
 
     Parameters
     ----------
@@ -150,33 +128,16 @@ def heldout_evaluation(models: list, heldout: list, robot=None) -> dict[str, Any
     -------
     dict
         ``versions``, ``reward_mean``, ``reward_ci95``, ``goal_error_mm``, ``angle_error_deg``, ``no_action_rate``
-        (lists, one entry per version).
+        (lists, one entry per version), with the generic ``terms`` and ``details``.
     """
-    from ...robot.policy_settings import PolicySettings
-    from ...sim.scoring import reward_function
     from ...tasks.task_file import load_task
-    from ..confidence import ci95
+    from ..task_heldout import heldout_evaluation as evaluate
 
     robot = _robot() if robot is None else robot
-    task = load_task("peg")
-    fn = reward_function(task)
-    keys = ("versions", "reward_mean", "reward_ci95", "goal_error_mm", "angle_error_deg", "no_action_rate")
-    out: dict[str, Any] = {"n_scenes": len(heldout), **{k: [] for k in keys}}
-    for model in models:
-        pol = _policy(model, robot, PolicySettings(mode="mean"))
-        r, g, a = [], [], []
-        for sc in heldout:
-            act = pol.act(sc.context, current=_home(robot))
-            if act.ok:
-                s = _score(task, fn, robot, sc.context, act)
-                r.append(s.reward)
-                g.append(1000 * s.details["goal_error_m"])
-                a.append(s.details["angle_error_deg"])
-        row = (int(model.version_), float(np.mean(r)) if r else float("nan"),
-               float(ci95(np.array(r))) if len(r) > 1 else float("nan"), float(np.mean(g)) if g else float("nan"),
-               float(np.mean(a)) if a else float("nan"), 1.0 - len(r) / len(heldout))
-        for k, v in zip(keys, row):
-            out[k].append(v)
+    out = evaluate(models, load_task("peg"), np.array([sc.context for sc in heldout], float), robot)
+    none = [float("nan")] * len(out["versions"])
+    out["goal_error_mm"] = [1000 * v for v in out["details"].get("goal_error_m", none)]
+    out["angle_error_deg"] = list(out["details"].get("angle_error_deg", none))
     return out
 
 
@@ -216,6 +177,7 @@ def simulate_learning(model, n_episodes: int, settings=None, seed: int = 0, robo
     from ...sim.scoring import reward_function
     from ...tasks.task_file import load_task
     from ..learning_demo import learning_loop, sample_policy_settings
+    from ..task_heldout import home_state, score_action, task_policy
 
     robot = _robot() if robot is None else robot
     st = peg_learning_settings() if settings is None else settings
@@ -224,12 +186,12 @@ def simulate_learning(model, n_episodes: int, settings=None, seed: int = 0, robo
     policy_settings = sample_policy_settings(st, seed)
 
     def score(context: np.ndarray, action) -> tuple[float, dict]:
-        s = _score(task, fn, robot, context, action)
+        s = score_action(fn, task, robot, context, action)
         return s.reward, s.terms
 
     contexts = [sc.context for sc in scenes(n_episodes, int(seed) * 1000 + 1)]
-    return learning_loop(model, contexts, lambda m: _policy(m, robot, policy_settings), score, st,
-                         current=_home(robot))
+    return learning_loop(model, contexts, lambda m: task_policy(m, robot, policy_settings), score, st,
+                         current=home_state(robot))
 
 
 def main(argv: list[str] | None = None) -> int:
