@@ -43,6 +43,14 @@ def pytest_configure(config) -> None:
     rosutil.configure_test_process()
 
 
+def pytest_sessionfinish(session, exitstatus) -> None:
+    # the run's own process, once its workers are done: the shared memory its killed nodes left (rosutil)
+    if "PYTEST_XDIST_WORKER" not in os.environ:
+        import rosutil
+
+        rosutil.clean_dead_shm()
+
+
 def pytest_collection_modifyitems(config, items) -> None:
     for item in items:
         try:

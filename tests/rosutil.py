@@ -185,6 +185,33 @@ def wait_up(participant, predicate: Callable[[], bool], what: str, procs: dict, 
         raise AssertionError(f"a node exited while waiting for {what}: {node_report(procs, participant.node, t0)}")
 
 
+def shm_files_of(pid: int) -> set[Path]:
+    """The Fast DDS shared-memory files process ``pid`` has mapped (its participants' segments and the ports it
+    uses), each with its lock file (``<name>_el``) where one exists."""
+    maps = Path(f"/proc/{pid}/maps").read_text().splitlines()
+    files = {Path(line.split()[-1]) for line in maps if "/dev/shm/fastrtps_" in line}
+    return files | {f.with_name(f.name + "_el") for f in files if f.with_name(f.name + "_el").exists()}
+
+
+def clean_dead_shm() -> str:
+    """Remove the Fast DDS shared-memory files of processes that died without closing their participants (the
+    learner's SIGKILL tests, a hung teardown's ``os._exit``), which Fast DDS leaves in /dev/shm (8.4 MiB a
+    participant), with Fast DDS's own ``fastdds shm clean``: a file no live process holds the lock of is a zombie, so
+    a live participant's (another run's too) are kept. Returns the tool's report, or why there is none (not
+    installed, failed): hygiene at the end of a run never fails it, tests/ros/test_shm_clean.py checks the report."""
+    import shutil
+
+    exe = Path(sys.executable).parent / "fastdds"
+    tool = str(exe) if exe.exists() else shutil.which("fastdds")
+    if tool is None:
+        return "fastdds: not installed"
+    try:
+        p = subprocess.run([tool, "shm", "clean"], capture_output=True, text=True, timeout=120)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        return f"fastdds shm clean: {exc}"
+    return p.stdout if p.returncode == 0 else f"fastdds shm clean: exit {p.returncode}: {p.stderr.strip()}"
+
+
 def stop_node(p: subprocess.Popen, timeout: float = 15.0) -> int:
     """SIGINT, then wait (SIGKILL after ``timeout``); returns the exit code."""
     if p.poll() is None:
